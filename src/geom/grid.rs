@@ -1,0 +1,275 @@
+//! Voxel grids: a regular lattice of cubic cells (origin, spacing, dims) carrying occupancy or scalar values.
+//!
+//! Cells are indexed `i + nx * (j + ny * k)` (x fastest). A planar (2D) grid has `dims[2] == 1`.
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::geom::solid::Solid;
+
+/// The lattice: where cell (0,0,0) starts, the edge length of every cell, and the cell counts.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GridSpec {
+    /// Minimum corner of cell (0, 0, 0).
+    pub origin: DVec3,
+    /// Edge length of a (cubic) cell.
+    pub spacing: f64,
+    /// Number of cells along x, y, z.
+    pub dims: [usize; 3],
+}
+
+impl GridSpec {
+    /// A grid with the given origin, spacing and cell counts; rejects non-finite or non-positive values.
+    pub fn new(origin: DVec3, spacing: f64, dims: [usize; 3]) -> Result<Self> {
+        if !origin.is_finite() {
+            return Err(Error::Invalid(format!(
+                "grid origin {origin} is not finite"
+            )));
+        }
+        if !(spacing.is_finite() && spacing > 0.0) {
+            return Err(Error::Invalid(format!(
+                "grid spacing {spacing} must be a positive finite number"
+            )));
+        }
+        if dims.contains(&0) {
+            return Err(Error::Invalid(format!(
+                "grid dims {dims:?} must all be at least 1"
+            )));
+        }
+        let n = dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+        match n {
+            Some(n) if n <= (1usize << 34) => Ok(Self {
+                origin,
+                spacing,
+                dims,
+            }),
+            _ => Err(Error::Invalid(format!(
+                "grid dims {dims:?} give too many cells; use a larger voxel size"
+            ))),
+        }
+    }
+
+    /// The smallest grid of cell size `spacing` starting at `min` that covers the box `[min, max]`.
+    /// An axis of zero extent gets one cell (a planar grid when it is z).
+    pub fn covering(min: DVec3, max: DVec3, spacing: f64) -> Result<Self> {
+        if !(min.is_finite() && max.is_finite()) || max.cmplt(min).any() {
+            return Err(Error::Invalid(format!(
+                "box min {min} max {max} is not a finite box with min <= max"
+            )));
+        }
+        if !(spacing.is_finite() && spacing > 0.0) {
+            return Err(Error::Invalid(format!(
+                "voxel size {spacing} must be a positive finite number"
+            )));
+        }
+        let ext = (max - min) / spacing;
+        // Round up, but forgive round-off: 10.0000000001 cells is 10 cells.
+        let cells = |e: f64| ((e - 1e-9).ceil().max(1.0)) as usize;
+        Self::new(min, spacing, [cells(ext.x), cells(ext.y), cells(ext.z)])
+    }
+
+    /// Total number of cells.
+    pub fn len(&self) -> usize {
+        self.dims[0] * self.dims[1] * self.dims[2]
+    }
+
+    /// Whether the grid has no cells (never true for a grid made by [`GridSpec::new`]).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Whether the grid is planar (one layer of cells along z): a 2D problem.
+    pub fn is_planar(&self) -> bool {
+        self.dims[2] == 1
+    }
+
+    /// Linear index of cell `(i, j, k)`.
+    #[inline]
+    pub fn index(&self, i: usize, j: usize, k: usize) -> usize {
+        i + self.dims[0] * (j + self.dims[1] * k)
+    }
+
+    /// Cell coordinates `(i, j, k)` of linear index `idx`.
+    #[inline]
+    pub fn coords(&self, idx: usize) -> [usize; 3] {
+        let i = idx % self.dims[0];
+        let r = idx / self.dims[0];
+        [i, r % self.dims[1], r / self.dims[1]]
+    }
+
+    /// Centre of cell `(i, j, k)`.
+    #[inline]
+    pub fn center(&self, i: usize, j: usize, k: usize) -> DVec3 {
+        self.origin + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * self.spacing
+    }
+
+    /// Centre of the cell with linear index `idx`.
+    #[inline]
+    pub fn center_of(&self, idx: usize) -> DVec3 {
+        let [i, j, k] = self.coords(idx);
+        self.center(i, j, k)
+    }
+
+    /// Volume of one cell (area for a planar grid, i.e. per unit thickness).
+    pub fn cell_volume(&self) -> f64 {
+        if self.is_planar() {
+            self.spacing * self.spacing
+        } else {
+            self.spacing.powi(3)
+        }
+    }
+
+    /// Maximum corner of the grid.
+    pub fn max(&self) -> DVec3 {
+        self.origin
+            + DVec3::new(
+                self.dims[0] as f64,
+                self.dims[1] as f64,
+                self.dims[2] as f64,
+            ) * self.spacing
+    }
+
+    /// Half the cell diagonal: every point of a cell lies within this distance of its centre.
+    pub fn half_diagonal(&self) -> f64 {
+        0.5 * self.spacing * if self.is_planar() { 2f64.sqrt() } else { 3f64.sqrt() }
+    }
+
+    /// The cell containing point `p`, if inside the grid.
+    pub fn cell_of(&self, p: DVec3) -> Option<[usize; 3]> {
+        let q = (p - self.origin) / self.spacing;
+        let mut c = [0usize; 3];
+        for a in 0..3 {
+            if !(q[a] >= 0.0) || q[a] >= self.dims[a] as f64 {
+                return None;
+            }
+            c[a] = q[a] as usize;
+        }
+        Some(c)
+    }
+}
+
+/// A boolean field on a grid: which cells are material.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Occupancy {
+    /// The lattice.
+    pub spec: GridSpec,
+    /// One flag per cell, in [`GridSpec::index`] order.
+    pub cells: Vec<bool>,
+}
+
+impl Occupancy {
+    /// All cells set to `value`.
+    pub fn filled(spec: GridSpec, value: bool) -> Self {
+        Self {
+            spec,
+            cells: vec![value; spec.len()],
+        }
+    }
+
+    /// Number of occupied cells.
+    pub fn count(&self) -> usize {
+        self.cells.iter().filter(|&&c| c).count()
+    }
+
+    /// Occupied volume: count times cell volume.
+    pub fn volume(&self) -> f64 {
+        self.count() as f64 * self.spec.cell_volume()
+    }
+
+    /// Whether cell `(i, j, k)` is occupied.
+    #[inline]
+    pub fn get(&self, i: usize, j: usize, k: usize) -> bool {
+        self.cells[self.spec.index(i, j, k)]
+    }
+
+    /// The occupancy as a 0/1 scalar field (for isosurfaces at 0.5 and convolution).
+    pub fn to_scalar(&self) -> ScalarField {
+        ScalarField {
+            spec: self.spec,
+            values: self.cells.iter().map(|&c| c as u8 as f64).collect(),
+        }
+    }
+
+    /// Cell-wise intersection with another occupancy on the same lattice.
+    pub fn intersect(&self, other: &Occupancy) -> Result<Occupancy> {
+        if self.spec != other.spec {
+            return Err(Error::Invalid(
+                "cannot intersect occupancies on different grids".into(),
+            ));
+        }
+        Ok(Occupancy {
+            spec: self.spec,
+            cells: self
+                .cells
+                .iter()
+                .zip(&other.cells)
+                .map(|(&a, &b)| a && b)
+                .collect(),
+        })
+    }
+}
+
+/// A real value per cell.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScalarField {
+    /// The lattice.
+    pub spec: GridSpec,
+    /// One value per cell, in [`GridSpec::index`] order.
+    pub values: Vec<f64>,
+}
+
+impl ScalarField {
+    /// All cells set to `value`.
+    pub fn filled(spec: GridSpec, value: f64) -> Self {
+        Self {
+            spec,
+            values: vec![value; spec.len()],
+        }
+    }
+
+    /// Cells whose value is at least `level`.
+    pub fn threshold(&self, level: f64) -> Occupancy {
+        Occupancy {
+            spec: self.spec,
+            cells: self.values.iter().map(|&v| v >= level).collect(),
+        }
+    }
+}
+
+/// Classify every cell centre of `spec` against `solid`, in parallel.
+pub fn voxelize<S: Solid + ?Sized>(solid: &S, spec: GridSpec) -> Occupancy {
+    let centers: Vec<DVec3> = (0..spec.len())
+        .into_par_iter()
+        .map(|i| spec.center_of(i))
+        .collect();
+    Occupancy {
+        spec,
+        cells: solid.classify(&centers),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn index_and_coords_are_inverse() {
+        let g = GridSpec::new(DVec3::ZERO, 0.5, [3, 4, 5]).unwrap();
+        for idx in 0..g.len() {
+            let [i, j, k] = g.coords(idx);
+            assert_eq!(g.index(i, j, k), idx);
+        }
+        assert_eq!(g.cell_of(g.center(2, 3, 4)), Some([2, 3, 4]));
+        assert_eq!(g.cell_of(DVec3::new(-0.1, 0.0, 0.0)), None);
+    }
+
+    #[test]
+    fn covering_rounds_up_and_forgives_roundoff() {
+        let g = GridSpec::covering(DVec3::ZERO, DVec3::new(1.0, 0.3, 0.0), 0.1).unwrap();
+        assert_eq!(g.dims, [10, 3, 1]);
+        assert!(g.is_planar());
+        assert!(GridSpec::covering(DVec3::ZERO, DVec3::ONE, f64::NAN).is_err());
+        assert!(GridSpec::covering(DVec3::ONE, DVec3::ZERO, 0.1).is_err());
+    }
+}

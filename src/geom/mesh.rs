@@ -1,0 +1,256 @@
+//! Triangle meshes: f64 vertices, u32 triangles, and the validation report (closed, manifold, oriented, volume …).
+
+use std::collections::HashMap;
+
+use glam::DVec3;
+
+use crate::error::{Error, Result};
+
+/// An indexed triangle mesh. Triangles are counter-clockwise seen from outside for a solid.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TriMesh {
+    /// Vertex positions.
+    pub vertices: Vec<DVec3>,
+    /// Vertex indices of each triangle.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// Axis-aligned bounding box in f64.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Aabb {
+    /// Minimum corner.
+    pub min: DVec3,
+    /// Maximum corner.
+    pub max: DVec3,
+}
+
+impl Aabb {
+    /// The empty box (min = +inf, max = -inf), neutral for [`Aabb::grow`].
+    pub const EMPTY: Aabb = Aabb {
+        min: DVec3::INFINITY,
+        max: DVec3::NEG_INFINITY,
+    };
+
+    /// Box of a set of points.
+    pub fn of_points<'a>(pts: impl IntoIterator<Item = &'a DVec3>) -> Aabb {
+        pts.into_iter().fold(Aabb::EMPTY, |b, &p| b.grow(p))
+    }
+
+    /// The box grown to contain `p`.
+    #[inline]
+    pub fn grow(self, p: DVec3) -> Aabb {
+        Aabb {
+            min: self.min.min(p),
+            max: self.max.max(p),
+        }
+    }
+
+    /// Union of two boxes.
+    #[inline]
+    pub fn union(self, o: Aabb) -> Aabb {
+        Aabb {
+            min: self.min.min(o.min),
+            max: self.max.max(o.max),
+        }
+    }
+
+    /// Extent `max - min`.
+    pub fn size(&self) -> DVec3 {
+        self.max - self.min
+    }
+
+    /// Centre point.
+    pub fn center(&self) -> DVec3 {
+        0.5 * (self.min + self.max)
+    }
+
+    /// Whether `p` lies in the closed box.
+    #[inline]
+    pub fn contains(&self, p: DVec3) -> bool {
+        p.cmpge(self.min).all() && p.cmple(self.max).all()
+    }
+
+    /// Whether two closed boxes overlap.
+    #[inline]
+    pub fn overlaps(&self, o: &Aabb) -> bool {
+        self.min.cmple(o.max).all() && o.min.cmple(self.max).all()
+    }
+
+    /// Squared distance from `p` to the box (0 inside).
+    #[inline]
+    pub fn distance_squared(&self, p: DVec3) -> f64 {
+        let d = (self.min - p).max(p - self.max).max(DVec3::ZERO);
+        d.length_squared()
+    }
+}
+
+impl TriMesh {
+    /// A mesh from vertices and triangles, checking finiteness and index range.
+    pub fn new(vertices: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Result<Self> {
+        let m = TriMesh {
+            vertices,
+            triangles,
+        };
+        m.check()?;
+        Ok(m)
+    }
+
+    /// Check that every coordinate is finite and every index is in range.
+    pub fn check(&self) -> Result<()> {
+        if let Some((i, v)) = self
+            .vertices
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !v.is_finite())
+        {
+            return Err(Error::Invalid(format!(
+                "vertex {i} has a non-finite coordinate ({v}); fix or remove it"
+            )));
+        }
+        let n = self.vertices.len();
+        if let Some((t, tri)) = self
+            .triangles
+            .iter()
+            .enumerate()
+            .find(|(_, t)| t.iter().any(|&i| i as usize >= n))
+        {
+            return Err(Error::Invalid(format!(
+                "triangle {t} refers to vertex {tri:?} but the mesh has only {n} vertices"
+            )));
+        }
+        Ok(())
+    }
+
+    /// The three corner positions of triangle `t`.
+    #[inline]
+    pub fn corners(&self, t: usize) -> [DVec3; 3] {
+        let [a, b, c] = self.triangles[t];
+        [
+            self.vertices[a as usize],
+            self.vertices[b as usize],
+            self.vertices[c as usize],
+        ]
+    }
+
+    /// Bounding box of the vertices used by triangles (all vertices if there are no triangles).
+    pub fn bounds(&self) -> Aabb {
+        Aabb::of_points(&self.vertices)
+    }
+
+    /// Signed volume (divergence theorem); positive for an outward-oriented closed mesh.
+    pub fn signed_volume(&self) -> f64 {
+        // Accumulate relative to the box centre to limit cancellation.
+        let c = self.bounds().center();
+        let c = if c.is_finite() { c } else { DVec3::ZERO };
+        let mut acc = KahanSum::default();
+        for t in 0..self.triangles.len() {
+            let [a, b, cc] = self.corners(t);
+            acc.add((a - c).dot((b - c).cross(cc - c)) / 6.0);
+        }
+        acc.value()
+    }
+
+    /// Total surface area.
+    pub fn area(&self) -> f64 {
+        (0..self.triangles.len())
+            .map(|t| {
+                let [a, b, c] = self.corners(t);
+                0.5 * (b - a).cross(c - a).length()
+            })
+            .sum()
+    }
+
+    /// Merge vertices closer than `tol` (grid hashing); returns the welded mesh and the number merged.
+    /// Triangles that become degenerate (two equal indices) are dropped.
+    pub fn welded(&self, tol: f64) -> (TriMesh, usize) {
+        let cell = if tol > 0.0 { tol } else { f64::MIN_POSITIVE };
+        let key = |p: DVec3| -> [i64; 3] {
+            let q = (p / cell).floor();
+            [q.x as i64, q.y as i64, q.z as i64]
+        };
+        let mut buckets: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+        let mut remap = vec![0u32; self.vertices.len()];
+        let mut out: Vec<DVec3> = Vec::with_capacity(self.vertices.len());
+        for (i, &p) in self.vertices.iter().enumerate() {
+            let k = key(p);
+            let mut found = None;
+            'search: for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        if let Some(list) = buckets.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
+                            for &j in list {
+                                if out[j as usize].distance(p) <= tol {
+                                    found = Some(j);
+                                    break 'search;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            remap[i] = match found {
+                Some(j) => j,
+                None => {
+                    let j = out.len() as u32;
+                    out.push(p);
+                    buckets.entry(k).or_default().push(j);
+                    j
+                }
+            };
+        }
+        let merged = self.vertices.len() - out.len();
+        let triangles = self
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| remap[i as usize]))
+            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+            .collect();
+        (
+            TriMesh {
+                vertices: out,
+                triangles,
+            },
+            merged,
+        )
+    }
+
+    /// Append another mesh.
+    pub fn append(&mut self, other: &TriMesh) {
+        let off = self.vertices.len() as u32;
+        self.vertices.extend_from_slice(&other.vertices);
+        self.triangles
+            .extend(other.triangles.iter().map(|t| t.map(|i| i + off)));
+    }
+
+    /// Apply a transform to every vertex (flipping orientation if it mirrors).
+    pub fn transformed(&self, m: &glam::DAffine3) -> TriMesh {
+        let flip = m.matrix3.determinant() < 0.0;
+        TriMesh {
+            vertices: self.vertices.iter().map(|&p| m.transform_point3(p)).collect(),
+            triangles: self
+                .triangles
+                .iter()
+                .map(|&[a, b, c]| if flip { [a, c, b] } else { [a, b, c] })
+                .collect(),
+        }
+    }
+}
+
+/// Compensated summation, for volumes of meshes with many small triangles.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct KahanSum {
+    sum: f64,
+    c: f64,
+}
+
+impl KahanSum {
+    pub(crate) fn add(&mut self, x: f64) {
+        let y = x - self.c;
+        let t = self.sum + y;
+        self.c = (t - self.sum) - y;
+        self.sum = t;
+    }
+    pub(crate) fn value(&self) -> f64 {
+        self.sum
+    }
+}
