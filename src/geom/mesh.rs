@@ -163,47 +163,66 @@ impl TriMesh {
     /// Merge vertices closer than `tol` (grid hashing); returns the welded mesh and the number merged.
     /// Triangles that become degenerate (two equal indices) are dropped.
     pub fn welded(&self, tol: f64) -> (TriMesh, usize) {
-        let cell = if tol > 0.0 { tol } else { f64::MIN_POSITIVE };
-        let key = |p: DVec3| -> [i64; 3] {
-            let q = (p / cell).floor();
-            [q.x as i64, q.y as i64, q.z as i64]
-        };
-        let mut buckets: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+        let (mut m, merged) = self.welded_keep_degenerate(tol);
+        m.triangles
+            .retain(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]);
+        (m, merged)
+    }
+
+    /// Merge vertices closer than `tol`, keeping every triangle (even those that collapse).
+    pub fn welded_keep_degenerate(&self, tol: f64) -> (TriMesh, usize) {
         let mut remap = vec![0u32; self.vertices.len()];
         let mut out: Vec<DVec3> = Vec::with_capacity(self.vertices.len());
-        for (i, &p) in self.vertices.iter().enumerate() {
-            let k = key(p);
-            let mut found = None;
-            'search: for dx in -1..=1 {
-                for dy in -1..=1 {
-                    for dz in -1..=1 {
-                        if let Some(list) = buckets.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                            for &j in list {
-                                if out[j as usize].distance(p) <= tol {
-                                    found = Some(j);
-                                    break 'search;
+        if !(tol > 0.0) {
+            // Exact duplicates only: hash the bit patterns (-0.0 and 0.0 are the same point).
+            let mut seen: HashMap<[u64; 3], u32> = HashMap::with_capacity(self.vertices.len());
+            for (i, &p) in self.vertices.iter().enumerate() {
+                let k = (p + DVec3::ZERO).to_array().map(f64::to_bits);
+                remap[i] = *seen.entry(k).or_insert_with(|| {
+                    out.push(p);
+                    out.len() as u32 - 1
+                });
+            }
+        } else {
+            let base = self.bounds().min;
+            let key = |p: DVec3| -> [i64; 3] {
+                let q = ((p - base) / tol).floor();
+                [q.x as i64, q.y as i64, q.z as i64]
+            };
+            let mut buckets: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+            for (i, &p) in self.vertices.iter().enumerate() {
+                let k = key(p);
+                let mut found = None;
+                'search: for dx in -1..=1 {
+                    for dy in -1..=1 {
+                        for dz in -1..=1 {
+                            if let Some(list) = buckets.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
+                                for &j in list {
+                                    if out[j as usize].distance(p) <= tol {
+                                        found = Some(j);
+                                        break 'search;
+                                    }
                                 }
                             }
                         }
                     }
                 }
+                remap[i] = match found {
+                    Some(j) => j,
+                    None => {
+                        let j = out.len() as u32;
+                        out.push(p);
+                        buckets.entry(k).or_default().push(j);
+                        j
+                    }
+                };
             }
-            remap[i] = match found {
-                Some(j) => j,
-                None => {
-                    let j = out.len() as u32;
-                    out.push(p);
-                    buckets.entry(k).or_default().push(j);
-                    j
-                }
-            };
         }
         let merged = self.vertices.len() - out.len();
         let triangles = self
             .triangles
             .iter()
             .map(|t| t.map(|i| remap[i as usize]))
-            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
             .collect();
         (
             TriMesh {

@@ -2,10 +2,18 @@
 //!
 //! It knows nothing of constraints or physics.
 
+pub mod bvh;
 pub mod grid;
+pub mod io;
 pub mod mesh;
+pub mod pmc;
+pub mod polygon;
 pub mod solid;
+pub mod validate;
 
 pub use grid::{GridSpec, Occupancy, ScalarField};
+pub use io::{load_mesh, save_mesh};
 pub use mesh::{Aabb, TriMesh};
-pub use solid::Solid;
+pub use pmc::{MeshSolid, PmcMethod};
+pub use solid::{Csg, Cuboid, Cylinder, HalfSpace, Solid, Sphere, Transformed};
+pub use validate::MeshReport;

@@ -1,0 +1,319 @@
+//! Bounding volume hierarchy over triangles: built by obvhs (PLOC), refitted and traversed in f64.
+//!
+//! obvhs builds the tree from f32 boxes; every box is then refitted from the f64 triangles, so
+//! culling is conservative and the exact tests (ray, winding number, overlap) decide.
+
+use std::time::Duration;
+
+use glam::{DVec3, Vec3A};
+
+use crate::geom::mesh::{Aabb, TriMesh};
+
+/// One node: a box and either two children (`count == 0`, children at `first` and `first + 1`)
+/// or a run of `count` triangles starting at slot `first`.
+#[derive(Clone, Copy, Debug)]
+pub struct Node {
+    /// Bounds of everything below.
+    pub bounds: Aabb,
+    /// First child index (inner) or first triangle slot (leaf).
+    pub first: u32,
+    /// Number of triangles (leaf) or 0 (inner).
+    pub count: u32,
+}
+
+impl Node {
+    /// Whether the node is a leaf.
+    #[inline]
+    pub fn is_leaf(&self) -> bool {
+        self.count > 0
+    }
+}
+
+/// A BVH over the triangles of a mesh, with the triangles stored in leaf order.
+#[derive(Clone, Debug)]
+pub struct TriangleBvh {
+    /// Nodes; the root is node 0 (absent for an empty mesh).
+    pub nodes: Vec<Node>,
+    /// Triangle corners in leaf order.
+    pub tris: Vec<[DVec3; 3]>,
+    /// Original triangle index of each slot.
+    pub tri_ids: Vec<u32>,
+}
+
+impl TriangleBvh {
+    /// Build over all triangles of `mesh`.
+    pub fn new(mesh: &TriMesh) -> Self {
+        let n = mesh.triangles.len();
+        if n == 0 {
+            return Self {
+                nodes: Vec::new(),
+                tris: Vec::new(),
+                tri_ids: Vec::new(),
+            };
+        }
+        let aabbs: Vec<obvhs::aabb::Aabb> = (0..n)
+            .map(|t| {
+                let b = Aabb::of_points(&mesh.corners(t));
+                obvhs::aabb::Aabb::new(to_f32(b.min), to_f32(b.max))
+            })
+            .collect();
+        let mut params = obvhs::BvhBuildParams::fast_build();
+        params.max_prims_per_leaf = 4;
+        let bvh = obvhs::bvh2::builder::build_bvh2(&aabbs, params, &mut Duration::default());
+
+        // Copy the topology; lay triangles out in leaf order.
+        let mut nodes = Vec::with_capacity(bvh.nodes.len());
+        let mut tris = Vec::with_capacity(n);
+        let mut tri_ids = Vec::with_capacity(n);
+        for node in &bvh.nodes {
+            if node.is_leaf() {
+                let first = tris.len() as u32;
+                let s = node.first_index as usize;
+                for &p in &bvh.primitive_indices[s..s + node.prim_count as usize] {
+                    tris.push(mesh.corners(p as usize));
+                    tri_ids.push(p);
+                }
+                nodes.push(Node {
+                    bounds: Aabb::EMPTY,
+                    first,
+                    count: node.prim_count,
+                });
+            } else {
+                nodes.push(Node {
+                    bounds: Aabb::EMPTY,
+                    first: node.first_index,
+                    count: 0,
+                });
+            }
+        }
+        let mut out = Self {
+            nodes,
+            tris,
+            tri_ids,
+        };
+        out.refit();
+        out
+    }
+
+    /// Recompute every box from the f64 triangles (post-order).
+    fn refit(&mut self) {
+        // Iterative post-order: visit, then children, then compute on the way back.
+        let mut stack: Vec<(u32, bool)> = vec![(0, false)];
+        while let Some((i, done)) = stack.pop() {
+            let node = self.nodes[i as usize];
+            if node.is_leaf() {
+                let s = node.first as usize;
+                let b = self.tris[s..s + node.count as usize]
+                    .iter()
+                    .fold(Aabb::EMPTY, |b, t| {
+                        b.grow(t[0]).grow(t[1]).grow(t[2])
+                    });
+                self.nodes[i as usize].bounds = b;
+            } else if done {
+                let l = self.nodes[node.first as usize].bounds;
+                let r = self.nodes[node.first as usize + 1].bounds;
+                self.nodes[i as usize].bounds = l.union(r);
+            } else {
+                stack.push((i, true));
+                stack.push((node.first, false));
+                stack.push((node.first + 1, false));
+            }
+        }
+    }
+
+    /// Bounds of the whole tree.
+    pub fn bounds(&self) -> Aabb {
+        self.nodes.first().map_or(Aabb::EMPTY, |n| n.bounds)
+    }
+
+    /// Call `visit(slot)` for every triangle whose leaf box meets the ray `o + t d`, `0 <= t <= t_max`.
+    /// `visit` returns `false` to stop early.
+    #[inline]
+    pub fn ray_leaves<F: FnMut(usize) -> bool>(&self, o: DVec3, d: DVec3, t_max: f64, mut visit: F) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let inv = d.recip();
+        let hit = |b: &Aabb| -> bool {
+            let t0 = (b.min - o) * inv;
+            let t1 = (b.max - o) * inv;
+            let tmin = t0.min(t1).max_element().max(0.0);
+            let tmax = t0.max(t1).min_element().min(t_max);
+            // NaN (0 * inf on a slab plane) compares false: treat as a hit to stay conservative.
+            !(tmin > tmax)
+        };
+        let mut stack = [0u32; 128];
+        let mut sp = 0usize;
+        if !hit(&self.nodes[0].bounds) {
+            return;
+        }
+        let mut cur = 0u32;
+        loop {
+            let node = &self.nodes[cur as usize];
+            if node.is_leaf() {
+                let s = node.first as usize;
+                for slot in s..s + node.count as usize {
+                    if !visit(slot) {
+                        return;
+                    }
+                }
+            } else {
+                let l = node.first;
+                let hl = hit(&self.nodes[l as usize].bounds);
+                let hr = hit(&self.nodes[l as usize + 1].bounds);
+                match (hl, hr) {
+                    (true, true) => {
+                        if sp < stack.len() {
+                            stack[sp] = l + 1;
+                            sp += 1;
+                            cur = l;
+                            continue;
+                        }
+                        // Extremely deep tree: fall back to recursion-free slow path.
+                        self.ray_leaves_slow(l + 1, o, d, t_max, &mut visit);
+                        cur = l;
+                        continue;
+                    }
+                    (true, false) => {
+                        cur = l;
+                        continue;
+                    }
+                    (false, true) => {
+                        cur = l + 1;
+                        continue;
+                    }
+                    (false, false) => {}
+                }
+            }
+            if sp == 0 {
+                return;
+            }
+            sp -= 1;
+            cur = stack[sp];
+        }
+    }
+
+    fn ray_leaves_slow<F: FnMut(usize) -> bool>(
+        &self,
+        root: u32,
+        o: DVec3,
+        d: DVec3,
+        t_max: f64,
+        visit: &mut F,
+    ) {
+        let mut stack = vec![root];
+        while let Some(i) = stack.pop() {
+            let node = &self.nodes[i as usize];
+            let b = &node.bounds;
+            let inv = d.recip();
+            let t0 = (b.min - o) * inv;
+            let t1 = (b.max - o) * inv;
+            let tmin = t0.min(t1).max_element().max(0.0);
+            let tmax = t0.max(t1).min_element().min(t_max);
+            if tmin > tmax {
+                continue;
+            }
+            if node.is_leaf() {
+                let s = node.first as usize;
+                for slot in s..s + node.count as usize {
+                    if !visit(slot) {
+                        return;
+                    }
+                }
+            } else {
+                stack.push(node.first);
+                stack.push(node.first + 1);
+            }
+        }
+    }
+
+    /// Call `visit(slot)` for every triangle whose leaf box overlaps `query`.
+    pub fn box_leaves<F: FnMut(usize)>(&self, query: &Aabb, mut visit: F) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let mut stack = vec![0u32];
+        while let Some(i) = stack.pop() {
+            let node = &self.nodes[i as usize];
+            if !node.bounds.overlaps(query) {
+                continue;
+            }
+            if node.is_leaf() {
+                let s = node.first as usize;
+                (s..s + node.count as usize).for_each(&mut visit);
+            } else {
+                stack.push(node.first);
+                stack.push(node.first + 1);
+            }
+        }
+    }
+}
+
+fn to_f32(v: DVec3) -> Vec3A {
+    Vec3A::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid_mesh(n: usize) -> TriMesh {
+        // A flat n x n grid of triangles in z = 0.
+        let mut v = Vec::new();
+        for j in 0..=n {
+            for i in 0..=n {
+                v.push(DVec3::new(i as f64, j as f64, 0.0));
+            }
+        }
+        let mut t = Vec::new();
+        let w = (n + 1) as u32;
+        for j in 0..n as u32 {
+            for i in 0..n as u32 {
+                let a = j * w + i;
+                t.push([a, a + 1, a + w + 1]);
+                t.push([a, a + w + 1, a + w]);
+            }
+        }
+        TriMesh::new(v, t).unwrap()
+    }
+
+    #[test]
+    fn every_triangle_is_in_one_leaf_and_boxes_contain_children() {
+        let m = grid_mesh(20);
+        let bvh = TriangleBvh::new(&m);
+        let mut ids = bvh.tri_ids.clone();
+        ids.sort();
+        assert_eq!(ids, (0..m.triangles.len() as u32).collect::<Vec<_>>());
+        for node in &bvh.nodes {
+            if !node.is_leaf() {
+                for c in [node.first, node.first + 1] {
+                    let cb = bvh.nodes[c as usize].bounds;
+                    assert!(node.bounds.contains(cb.min) && node.bounds.contains(cb.max));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn box_query_finds_exactly_the_overlapping_triangles() {
+        let m = grid_mesh(10);
+        let bvh = TriangleBvh::new(&m);
+        let q = Aabb {
+            min: DVec3::new(2.5, 2.5, -1.0),
+            max: DVec3::new(4.5, 3.5, 1.0),
+        };
+        let mut found = Vec::new();
+        bvh.box_leaves(&q, |s| {
+            let t = bvh.tris[s];
+            if Aabb::of_points(&t).overlaps(&q) {
+                found.push(bvh.tri_ids[s]);
+            }
+        });
+        found.sort();
+        let brute: Vec<u32> = (0..m.triangles.len())
+            .filter(|&t| Aabb::of_points(&m.corners(t)).overlaps(&q))
+            .map(|t| t as u32)
+            .collect();
+        assert_eq!(found, brute);
+    }
+}

@@ -1,0 +1,313 @@
+//! Mesh validation report: counts, bounds, closedness, manifoldness, orientation, degeneracy, volume, components.
+
+use glam::DVec3;
+
+use crate::geom::mesh::TriMesh;
+
+/// What a mesh is, as a solid modeller needs to know before trusting it.
+///
+/// Topology is computed after welding vertices closer than `weld_tolerance`.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct MeshReport {
+    /// Vertices as given.
+    pub vertices: usize,
+    /// Triangles as given.
+    pub triangles: usize,
+    /// Minimum corner of the bounding box.
+    pub bbox_min: [f64; 3],
+    /// Maximum corner of the bounding box.
+    pub bbox_max: [f64; 3],
+    /// Distance below which two vertices are the same (1e-9 of the box diagonal).
+    pub weld_tolerance: f64,
+    /// Vertices merged into another by welding.
+    pub duplicate_vertices: usize,
+    /// Vertices that no triangle uses.
+    pub unused_vertices: usize,
+    /// Triangles with a repeated vertex (after welding) or zero area.
+    pub degenerate_triangles: usize,
+    /// Edges used by exactly one triangle.
+    pub boundary_edges: usize,
+    /// Edges used by more than two triangles.
+    pub non_manifold_edges: usize,
+    /// Vertices whose triangles form more than one fan.
+    pub non_manifold_vertices: usize,
+    /// Two-triangle edges traversed in the same direction by both (orientation flips).
+    pub inconsistent_edges: usize,
+    /// Every edge in exactly two triangles.
+    pub closed: bool,
+    /// No non-manifold edges or vertices.
+    pub manifold: bool,
+    /// Every two-triangle edge traversed once in each direction.
+    pub consistently_oriented: bool,
+    /// Signed volume by the divergence theorem (meaningful when closed).
+    pub signed_volume: f64,
+    /// Total area.
+    pub area: f64,
+    /// Connected components (triangles sharing a vertex).
+    pub components: usize,
+    /// Genus (for a closed, manifold, oriented mesh: from the Euler characteristic, summed over components).
+    pub genus: Option<i64>,
+}
+
+impl MeshReport {
+    /// Validate `mesh`.
+    pub fn of(mesh: &TriMesh) -> MeshReport {
+        let b = mesh.bounds();
+        let diag = if mesh.vertices.is_empty() {
+            0.0
+        } else {
+            b.size().length()
+        };
+        let weld_tolerance = 1e-9 * diag;
+        let (w, duplicate_vertices) = mesh.welded_keep_degenerate(weld_tolerance);
+        let nv = w.vertices.len();
+        let mut used = vec![false; nv];
+        for t in &w.triangles {
+            for &i in t {
+                used[i as usize] = true;
+            }
+        }
+        let unused_vertices = used.iter().filter(|u| !**u).count();
+        let area_eps = (diag * 1e-12).powi(2);
+        let degenerate_triangles = w
+            .triangles
+            .iter()
+            .enumerate()
+            .filter(|(t, tri)| {
+                tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] || {
+                    let [a, bb, c] = w.corners(*t);
+                    (bb - a).cross(c - a).length_squared() <= 4.0 * area_eps
+                }
+            })
+            .count();
+
+        // Undirected edges, sorted: (min, max, +1 if a->b with a < b else -1).
+        let mut edges: Vec<(u64, i8)> = Vec::with_capacity(3 * w.triangles.len());
+        for t in &w.triangles {
+            for e in 0..3 {
+                let (a, c) = (t[e], t[(e + 1) % 3]);
+                if a == c {
+                    continue;
+                }
+                let (lo, hi, dir) = if a < c { (a, c, 1) } else { (c, a, -1) };
+                edges.push(((lo as u64) << 32 | hi as u64, dir));
+            }
+        }
+        edges.sort_unstable();
+        let (mut boundary_edges, mut non_manifold_edges, mut inconsistent_edges) = (0, 0, 0);
+        let mut n_edges = 0usize;
+        let mut i = 0;
+        while i < edges.len() {
+            let mut j = i;
+            let mut dsum = 0i64;
+            while j < edges.len() && edges[j].0 == edges[i].0 {
+                dsum += edges[j].1 as i64;
+                j += 1;
+            }
+            n_edges += 1;
+            match j - i {
+                1 => boundary_edges += 1,
+                2 => {
+                    if dsum != 0 {
+                        inconsistent_edges += 1
+                    }
+                }
+                _ => non_manifold_edges += 1,
+            }
+            i = j;
+        }
+        let non_manifold_vertices = count_non_manifold_vertices(&w);
+        let components = count_components(&w, &used);
+        let closed = boundary_edges == 0 && non_manifold_edges == 0 && !w.triangles.is_empty();
+        let manifold = non_manifold_edges == 0 && non_manifold_vertices == 0;
+        let consistently_oriented = inconsistent_edges == 0;
+        let genus = (closed && manifold && consistently_oriented).then(|| {
+            let v = (nv - unused_vertices) as i64;
+            let chi = v - n_edges as i64 + w.triangles.len() as i64;
+            (2 * components as i64 - chi) / 2
+        });
+        MeshReport {
+            vertices: mesh.vertices.len(),
+            triangles: mesh.triangles.len(),
+            bbox_min: finite_or_zero(b.min).to_array(),
+            bbox_max: finite_or_zero(b.max).to_array(),
+            weld_tolerance,
+            duplicate_vertices,
+            unused_vertices,
+            degenerate_triangles,
+            boundary_edges,
+            non_manifold_edges,
+            non_manifold_vertices,
+            inconsistent_edges,
+            closed,
+            manifold,
+            consistently_oriented,
+            signed_volume: w.signed_volume(),
+            area: w.area(),
+            components,
+            genus,
+        }
+    }
+
+    /// Closed, manifold and consistently oriented: ray parity is exact and the volume is meaningful.
+    pub fn is_watertight(&self) -> bool {
+        self.closed && self.manifold && self.consistently_oriented
+    }
+
+    /// Absolute volume.
+    pub fn volume(&self) -> f64 {
+        self.signed_volume.abs()
+    }
+
+    /// A human-readable multi-line summary.
+    pub fn summary(&self) -> String {
+        let yn = |b: bool| if b { "yes" } else { "no" };
+        let mut s = String::new();
+        s += &format!(
+            "vertices {}  triangles {}  components {}\n",
+            self.vertices, self.triangles, self.components
+        );
+        s += &format!(
+            "bbox min [{:.6}, {:.6}, {:.6}]  max [{:.6}, {:.6}, {:.6}]\n",
+            self.bbox_min[0],
+            self.bbox_min[1],
+            self.bbox_min[2],
+            self.bbox_max[0],
+            self.bbox_max[1],
+            self.bbox_max[2]
+        );
+        s += &format!(
+            "closed {}  manifold {}  consistently oriented {}{}\n",
+            yn(self.closed),
+            yn(self.manifold),
+            yn(self.consistently_oriented),
+            self.genus.map(|g| format!("  genus {g}")).unwrap_or_default()
+        );
+        s += &format!(
+            "boundary edges {}  non-manifold edges {}  non-manifold vertices {}  flipped edges {}\n",
+            self.boundary_edges,
+            self.non_manifold_edges,
+            self.non_manifold_vertices,
+            self.inconsistent_edges
+        );
+        s += &format!(
+            "duplicate vertices {} (weld tolerance {:.3e})  unused vertices {}  degenerate triangles {}\n",
+            self.duplicate_vertices,
+            self.weld_tolerance,
+            self.unused_vertices,
+            self.degenerate_triangles
+        );
+        s += &format!(
+            "signed volume {:.9}  area {:.9}\n",
+            self.signed_volume, self.area
+        );
+        s += &format!(
+            "point membership: {}\n",
+            if self.is_watertight() {
+                "ray parity (closed)"
+            } else {
+                "winding number (open or non-manifold)"
+            }
+        );
+        s
+    }
+}
+
+fn finite_or_zero(v: DVec3) -> DVec3 {
+    if v.is_finite() { v } else { DVec3::ZERO }
+}
+
+/// Vertices whose incident triangles do not form a single edge-connected fan.
+fn count_non_manifold_vertices(m: &TriMesh) -> usize {
+    let nv = m.vertices.len();
+    // CSR of incident triangles.
+    let mut start = vec![0usize; nv + 1];
+    for t in &m.triangles {
+        for &i in t {
+            start[i as usize + 1] += 1;
+        }
+    }
+    for i in 0..nv {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut inc = vec![0u32; start[nv]];
+    for (ti, t) in m.triangles.iter().enumerate() {
+        for &i in t {
+            inc[fill[i as usize]] = ti as u32;
+            fill[i as usize] += 1;
+        }
+    }
+    let mut bad = 0;
+    let mut link: Vec<(u32, u32)> = Vec::new();
+    let mut parent: Vec<usize> = Vec::new();
+    let mut ids: Vec<u32> = Vec::new();
+    for v in 0..nv {
+        let faces = &inc[start[v]..start[v + 1]];
+        if faces.len() < 2 {
+            continue;
+        }
+        // The link of v: for each face (v, a, b), the edge a-b. v is a manifold vertex iff the
+        // link graph is connected.
+        link.clear();
+        ids.clear();
+        for &f in faces {
+            let t = m.triangles[f as usize];
+            let others: Vec<u32> = t.iter().copied().filter(|&x| x as usize != v).collect();
+            if others.len() == 2 {
+                link.push((others[0], others[1]));
+                ids.push(others[0]);
+                ids.push(others[1]);
+            }
+        }
+        ids.sort_unstable();
+        ids.dedup();
+        parent.clear();
+        parent.extend(0..ids.len());
+        let find = |parent: &mut Vec<usize>, mut x: usize| {
+            while parent[x] != x {
+                parent[x] = parent[parent[x]];
+                x = parent[x];
+            }
+            x
+        };
+        let mut comps = ids.len();
+        for &(a, b) in &link {
+            let ia = ids.binary_search(&a).unwrap_or(0);
+            let ib = ids.binary_search(&b).unwrap_or(0);
+            let (ra, rb) = (find(&mut parent, ia), find(&mut parent, ib));
+            if ra != rb {
+                parent[ra] = rb;
+                comps -= 1;
+            }
+        }
+        if comps > 1 {
+            bad += 1;
+        }
+    }
+    bad
+}
+
+/// Connected components of used vertices, joined by triangles.
+fn count_components(m: &TriMesh, used: &[bool]) -> usize {
+    let mut parent: Vec<u32> = (0..m.vertices.len() as u32).collect();
+    fn find(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    for t in &m.triangles {
+        let r0 = find(&mut parent, t[0]);
+        for &i in &t[1..] {
+            let r = find(&mut parent, i);
+            if r != r0 {
+                parent[r as usize] = r0;
+            }
+        }
+    }
+    (0..m.vertices.len() as u32)
+        .filter(|&v| used[v as usize] && find(&mut parent, v) == v)
+        .count()
+}
