@@ -6,9 +6,10 @@ welding (loader and weld as in refmesh.py: trimesh.load_scene(process=False) + k
 default tol 1e-9 x bbox diagonal, degenerate triangles dropped), trimesh's closedness
 (is_watertight: every edge in exactly two faces, consistently wound), winding consistency,
 signed volume and area, body counts (bodies_vertex: trimesh.body_count, vertex-connected;
-bodies_face: trimesh split on face adjacency),
-pinched (non-manifold) vertices: more than one fan of triangles around them, and manifold3d's status, volume, area and genus
-(Manifold from a Mesh64, f64 positions; volume/area null when manifold3d rejects the mesh).
+bodies_face: trimesh split on face adjacency), pinched (non-manifold) vertices (more than
+one fan of triangles around them), CGAL does_self_intersect, and manifold3d's status, volume,
+area and genus (Manifold from a Mesh64, f64 positions; volume/area null when manifold3d
+rejects the mesh).
 
 Why: our volumes must match manifold3d within 1e-9 relative, and what we export (STL/OBJ/GLB)
 must read back closed with the same volume. --json prints compact single-line JSON (default
@@ -50,6 +51,13 @@ def pinched_vertices(F):
     return int(np.sum(np.bincount(fans) > 1))
 
 
+def cgal_self_intersecting(V, F):
+    """CGAL PMP::does_self_intersect (exact; faces sharing only an edge/vertex don't count)."""
+    from CGAL import CGAL_Polygon_mesh_processing as pmp
+
+    return bool(pmp.does_self_intersect(refmesh.CgalSide(V, F).poly))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("mesh")
@@ -75,6 +83,7 @@ def main():
         "trimesh_area": float(tm.area),
         "bodies_vertex": int(tm.body_count),
         "bodies_face": int(len(tm.split(only_watertight=False))),
+        "cgal_self_intersecting": cgal_self_intersecting(V, F),
         "manifold3d": refmesh.manifold_props(V, F),
     }
     print(json.dumps(out, indent=None if a.json else 2))
