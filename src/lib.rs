@@ -4,6 +4,7 @@
 //! phase 2 (explore) traces the Pareto front of compliance against volume inside it.
 #![warn(missing_docs)]
 
+pub mod cli;
 pub mod error;
 pub mod geom;
 

@@ -173,6 +173,8 @@ struct Moments {
     n: DVec3,
     /// Sum of area * (centroid - p) ⊗ normal.
     c: DMat3,
+    /// For each normal component i, the symmetric matrix ∫ n_i (x - p)(x - p)ᵀ dA.
+    m: [DMat3; 3],
     /// Radius of a ball about `p` holding every triangle of the node.
     r: f64,
     /// Total triangle area.
@@ -205,7 +207,7 @@ impl MeshSolid {
             ));
         }
         let method = match method {
-            PmcMethod::Auto if report.is_watertight() => PmcMethod::Parity,
+            PmcMethod::Auto if report.parity_ok() => PmcMethod::Parity,
             PmcMethod::Auto => PmcMethod::Winding,
             m => m,
         };
@@ -223,6 +225,13 @@ impl MeshSolid {
             _ => s.moments = s.compute_moments(),
         }
         Ok(s)
+    }
+
+    /// Far-field accuracy of the fast winding number: a node is expanded when the query is farther
+    /// than `beta` times its radius (default 2, as in Barill et al. 2018; larger is slower and more accurate).
+    pub fn with_beta(mut self, beta: f64) -> Self {
+        self.beta = beta.max(1.0);
+        self
     }
 
     /// The method in use (never `Auto`).
@@ -321,6 +330,7 @@ impl MeshSolid {
                 p: DVec3::ZERO,
                 n: DVec3::ZERO,
                 c: DMat3::ZERO,
+                m: [DMat3::ZERO; 3],
                 r: 0.0,
                 area: 0.0,
             };
@@ -348,16 +358,32 @@ impl MeshSolid {
                 }
                 let p = if area > 0.0 { pc / area } else { bounds.center() };
                 let mut c = DMat3::ZERO;
+                let mut mm = [DMat3::ZERO; 3];
                 let mut r: f64 = 0.0;
                 for t in tris {
                     let an = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]);
                     let cen = (t[0] + t[1] + t[2]) / 3.0;
                     c += outer(cen - p, an);
+                    // ∫_T d dᵀ dA = A/12 (Σ d_i d_iᵀ + s sᵀ), d_i = v_i - p, s = Σ d_i.
+                    let d = [t[0] - p, t[1] - p, t[2] - p];
+                    let s = d[0] + d[1] + d[2];
+                    let second = (outer(d[0], d[0]) + outer(d[1], d[1]) + outer(d[2], d[2]) + outer(s, s))
+                        * (1.0 / 12.0);
+                    for (k, mk) in mm.iter_mut().enumerate() {
+                        *mk += second * an[k];
+                    }
                     for v in t {
                         r = r.max(v.distance(p));
                     }
                 }
-                out[i as usize] = Moments { p, n, c, r, area };
+                out[i as usize] = Moments {
+                    p,
+                    n,
+                    c,
+                    m: mm,
+                    r,
+                    area,
+                };
             } else if done {
                 let a = out[node.first as usize];
                 let b = out[node.first as usize + 1];
@@ -368,6 +394,14 @@ impl MeshSolid {
                     bounds.center()
                 };
                 let c = a.c + outer(a.p - p, a.n) + b.c + outer(b.p - p, b.n);
+                let mut mm = [DMat3::ZERO; 3];
+                for child in [&a, &b] {
+                    let e = child.p - p;
+                    for (k, mk) in mm.iter_mut().enumerate() {
+                        let u = child.c.col(k);
+                        *mk += child.m[k] + outer(u, e) + outer(e, u) + outer(e, e) * child.n[k];
+                    }
+                }
                 let r_children = (a.p.distance(p) + a.r).max(b.p.distance(p) + b.r);
                 let r_box = corners(&bounds)
                     .iter()
@@ -377,6 +411,7 @@ impl MeshSolid {
                     p,
                     n: a.n + b.n,
                     c,
+                    m: mm,
                     r: r_children.min(r_box),
                     area,
                 };
@@ -401,7 +436,23 @@ fn far_field(m: &Moments, r: DVec3, d2: f64) -> f64 {
     // r^T C r with C stored column-major: C = sum (c - p) n^T, so column j is n_j (c - p).
     let cr = m.c * r;
     let second = tr * inv3 - 3.0 * r.dot(cr) * inv5;
-    first + second
+    first + second + third_order(m, r, d2, inv5)
+}
+
+/// Third-order far-field term: ½ Σ H_ijk M_ijk with H the Hessian of (x - q)/|x - q|³.
+#[inline]
+fn third_order(m: &Moments, r: DVec3, d2: f64, inv5: f64) -> f64 {
+    let inv7 = inv5 / d2;
+    let mut lin = 0.0; // Σ_i (M_i r)_i
+    let mut tr = 0.0; // Σ_i r_i tr(M_i)
+    let mut cub = 0.0; // Σ_i r_i rᵀ M_i r
+    for k in 0..3 {
+        let mr = m.m[k] * r;
+        lin += mr[k];
+        tr += r[k] * (m.m[k].x_axis.x + m.m[k].y_axis.y + m.m[k].z_axis.z);
+        cub += r[k] * r.dot(mr);
+    }
+    0.5 * (-3.0 * inv5 * (2.0 * lin + tr) + 15.0 * inv7 * cub)
 }
 
 /// Outer product `a ⊗ b` (a bᵀ).

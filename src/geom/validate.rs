@@ -154,6 +154,11 @@ impl MeshReport {
         self.closed && self.manifold && self.consistently_oriented
     }
 
+    /// Every edge in exactly two triangles: ray parity is exact (orientation does not matter).
+    pub fn parity_ok(&self) -> bool {
+        self.closed
+    }
+
     /// Absolute volume.
     pub fn volume(&self) -> f64 {
         self.signed_volume.abs()
@@ -203,7 +208,7 @@ impl MeshReport {
         );
         s += &format!(
             "point membership: {}\n",
-            if self.is_watertight() {
+            if self.parity_ok() {
                 "ray parity (closed)"
             } else {
                 "winding number (open or non-manifold)"

@@ -1,0 +1,157 @@
+//! `feasible mesh …`: validation report, point classification, voxelization and format conversion.
+
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Subcommand;
+use glam::DVec3;
+
+use crate::geom::{self, MeshReport, MeshSolid, PmcMethod, Solid};
+
+/// Mesh subcommands.
+#[derive(Subcommand, Debug)]
+pub enum MeshCommand {
+    /// Print the validation report of a mesh (OBJ, glTF/GLB, STL).
+    Info {
+        /// The mesh file.
+        file: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Classify points against a mesh: one line per point, 1 inside, 0 outside.
+    Classify {
+        /// The mesh file.
+        mesh: PathBuf,
+        /// CSV of points, `x,y,z` per line (a header line is allowed).
+        #[arg(long)]
+        points: PathBuf,
+        /// Point-membership method: auto (parity if closed, else winding), parity or winding.
+        #[arg(long, default_value = "auto")]
+        method: PmcMethod,
+        /// Print timings as one JSON line on stderr.
+        #[arg(long)]
+        stats: bool,
+    },
+    /// Convert a mesh between formats (by extension).
+    Convert {
+        /// Input mesh.
+        input: PathBuf,
+        /// Output mesh (.stl, .obj or .glb).
+        output: PathBuf,
+    },
+}
+
+/// Run a mesh subcommand.
+pub fn run(cmd: MeshCommand) -> Result<()> {
+    match cmd {
+        MeshCommand::Info { file, json } => {
+            let mesh = geom::load_mesh(&file)?;
+            let report = MeshReport::of(&mesh);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{}\n{}", file.display(), report.summary());
+            }
+            Ok(())
+        }
+        MeshCommand::Classify {
+            mesh,
+            points,
+            method,
+            stats,
+        } => classify(&mesh, &points, method, stats),
+        MeshCommand::Convert { input, output } => {
+            let mesh = geom::load_mesh(&input)?;
+            geom::save_mesh(&mesh, &output)?;
+            Ok(())
+        }
+    }
+}
+
+fn classify(mesh_path: &Path, points_path: &Path, method: PmcMethod, stats: bool) -> Result<()> {
+    let mesh = geom::load_mesh(mesh_path)?;
+    let pts = read_points(points_path)?;
+    let t0 = Instant::now();
+    let report = MeshReport::of(&mesh);
+    if method == PmcMethod::Parity && !report.parity_ok() {
+        eprintln!(
+            "warning: {} is not closed ({} boundary edges, {} non-manifold edges); ray parity may be wrong, use --method winding",
+            mesh_path.display(),
+            report.boundary_edges,
+            report.non_manifold_edges
+        );
+    }
+    let solid = MeshSolid::with_report(&mesh, &report, method)
+        .with_context(|| format!("{}", mesh_path.display()))?;
+    let build = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let inside = solid.classify(&pts);
+    let classify = t1.elapsed().as_secs_f64();
+    let out = std::io::stdout();
+    let mut w = BufWriter::new(out.lock());
+    for b in &inside {
+        w.write_all(if *b { b"1\n" } else { b"0\n" })?;
+    }
+    w.flush()?;
+    if stats {
+        eprintln!(
+            "{}",
+            serde_json::json!({
+                "points": pts.len(),
+                "triangles": mesh.triangles.len(),
+                "method": solid.method().to_string(),
+                "build_seconds": build,
+                "classify_seconds": classify,
+                "points_per_second": pts.len() as f64 / classify.max(1e-12),
+            })
+        );
+    }
+    Ok(())
+}
+
+/// Read `x,y,z` lines; a first line that is not numeric is a header; `#` starts a comment.
+pub fn read_points(path: &Path) -> Result<Vec<DVec3>> {
+    if path.is_dir() {
+        bail!("{}: is a directory, not a CSV file of points", path.display());
+    }
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read the points file", path.display()))?;
+    parse_points(&text).map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))
+}
+
+/// Parse the text of a points CSV (see [`read_points`]).
+pub fn parse_points(text: &str) -> std::result::Result<Vec<DVec3>, String> {
+    let mut pts = Vec::new();
+    for (ln, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = line.split([',', ';', ' ', '\t']).filter(|s| !s.is_empty()).collect();
+        let nums: Vec<Option<f64>> = fields.iter().map(|f| f.parse::<f64>().ok()).collect();
+        if pts.is_empty() && ln == first_content_line(text) && nums.iter().any(|n| n.is_none()) {
+            continue; // header
+        }
+        if fields.len() != 3 || nums.iter().any(|n| n.is_none()) {
+            return Err(format!(
+                "line {}: expected three numbers `x,y,z`, got `{line}`",
+                ln + 1
+            ));
+        }
+        let p = DVec3::new(nums[0].unwrap_or(0.0), nums[1].unwrap_or(0.0), nums[2].unwrap_or(0.0));
+        if !p.is_finite() {
+            return Err(format!("line {}: coordinate is not finite: `{line}`", ln + 1));
+        }
+        pts.push(p);
+    }
+    Ok(pts)
+}
+
+fn first_content_line(text: &str) -> usize {
+    text.lines()
+        .position(|l| !l.split('#').next().unwrap_or("").trim().is_empty())
+        .unwrap_or(0)
+}
