@@ -35,6 +35,21 @@ pub enum MeshCommand {
         #[arg(long)]
         stats: bool,
     },
+    /// Extrude a simple polygon along z into a closed prism mesh.
+    Extrude {
+        /// Corners `x,y` separated by spaces, e.g. "0,0 60,0 60,20 0,20".
+        #[arg(long, allow_hyphen_values = true)]
+        polygon: String,
+        /// Lower z.
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        from: f64,
+        /// Upper z.
+        #[arg(long, allow_hyphen_values = true)]
+        to: f64,
+        /// Output mesh (.stl, .obj or .glb).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Convert a mesh between formats (by extension).
     Convert {
         /// Input mesh.
@@ -63,6 +78,28 @@ pub fn run(cmd: MeshCommand) -> Result<()> {
             method,
             stats,
         } => classify(&mesh, &points, method, stats),
+        MeshCommand::Extrude {
+            polygon,
+            from,
+            to,
+            out,
+        } => {
+            let pts = polygon
+                .split_whitespace()
+                .enumerate()
+                .map(|(i, c)| {
+                    let xy: Vec<f64> = c.split(',').filter_map(|v| v.trim().parse().ok()).collect();
+                    match xy[..] {
+                        [x, y] => Ok(glam::DVec2::new(x, y)),
+                        _ => bail!("--polygon corner {} `{c}` is not `x,y`", i + 1),
+                    }
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let poly = geom::polygon::Polygon::new(pts).context("--polygon")?;
+            let mesh = geom::polygon::Extrusion::new(poly, 2, from, to)?.to_mesh()?;
+            geom::save_mesh(&mesh, &out)?;
+            Ok(())
+        }
         MeshCommand::Convert { input, output } => {
             let mesh = geom::load_mesh(&input)?;
             geom::save_mesh(&mesh, &output)?;
@@ -115,7 +152,10 @@ fn classify(mesh_path: &Path, points_path: &Path, method: PmcMethod, stats: bool
 /// Read `x,y,z` lines; a first line that is not numeric is a header; `#` starts a comment.
 pub fn read_points(path: &Path) -> Result<Vec<DVec3>> {
     if path.is_dir() {
-        bail!("{}: is a directory, not a CSV file of points", path.display());
+        bail!(
+            "{}: is a directory, not a CSV file of points",
+            path.display()
+        );
     }
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read the points file", path.display()))?;
@@ -130,7 +170,10 @@ pub fn parse_points(text: &str) -> std::result::Result<Vec<DVec3>, String> {
         if line.is_empty() {
             continue;
         }
-        let fields: Vec<&str> = line.split([',', ';', ' ', '\t']).filter(|s| !s.is_empty()).collect();
+        let fields: Vec<&str> = line
+            .split([',', ';', ' ', '\t'])
+            .filter(|s| !s.is_empty())
+            .collect();
         let nums: Vec<Option<f64>> = fields.iter().map(|f| f.parse::<f64>().ok()).collect();
         if pts.is_empty() && ln == first_content_line(text) && nums.iter().any(|n| n.is_none()) {
             continue; // header
@@ -141,9 +184,16 @@ pub fn parse_points(text: &str) -> std::result::Result<Vec<DVec3>, String> {
                 ln + 1
             ));
         }
-        let p = DVec3::new(nums[0].unwrap_or(0.0), nums[1].unwrap_or(0.0), nums[2].unwrap_or(0.0));
+        let p = DVec3::new(
+            nums[0].unwrap_or(0.0),
+            nums[1].unwrap_or(0.0),
+            nums[2].unwrap_or(0.0),
+        );
         if !p.is_finite() {
-            return Err(format!("line {}: coordinate is not finite: `{line}`", ln + 1));
+            return Err(format!(
+                "line {}: coordinate is not finite: `{line}`",
+                ln + 1
+            ));
         }
         pts.push(p);
     }

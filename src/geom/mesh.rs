@@ -1,6 +1,6 @@
 //! Triangle meshes: f64 vertices, u32 triangles, and the validation report (closed, manifold, oriented, volume …).
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use glam::DVec3;
 
@@ -175,7 +175,8 @@ impl TriMesh {
         let mut out: Vec<DVec3> = Vec::with_capacity(self.vertices.len());
         if !(tol > 0.0) {
             // Exact duplicates only: hash the bit patterns (-0.0 and 0.0 are the same point).
-            let mut seen: HashMap<[u64; 3], u32> = HashMap::with_capacity(self.vertices.len());
+            let mut seen: HashMap<[u64; 3], u32> =
+                HashMap::with_capacity_and_hasher(self.vertices.len(), Default::default());
             for (i, &p) in self.vertices.iter().enumerate() {
                 let k = (p + DVec3::ZERO).to_array().map(f64::to_bits);
                 remap[i] = *seen.entry(k).or_insert_with(|| {
@@ -189,7 +190,7 @@ impl TriMesh {
                 let q = ((p - base) / tol).floor();
                 [q.x as i64, q.y as i64, q.z as i64]
             };
-            let mut buckets: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+            let mut buckets: HashMap<[i64; 3], Vec<u32>> = HashMap::default();
             for (i, &p) in self.vertices.iter().enumerate() {
                 let k = key(p);
                 let mut found = None;
@@ -245,7 +246,11 @@ impl TriMesh {
     pub fn transformed(&self, m: &glam::DAffine3) -> TriMesh {
         let flip = m.matrix3.determinant() < 0.0;
         TriMesh {
-            vertices: self.vertices.iter().map(|&p| m.transform_point3(p)).collect(),
+            vertices: self
+                .vertices
+                .iter()
+                .map(|&p| m.transform_point3(p))
+                .collect(),
             triangles: self
                 .triangles
                 .iter()

@@ -14,6 +14,7 @@
 use std::collections::VecDeque;
 
 use glam::{DMat3, DVec3};
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::geom::bvh::TriangleBvh;
@@ -187,6 +188,10 @@ pub struct MeshSolid {
     bvh: TriangleBvh,
     method: PmcMethod,
     moments: Vec<Moments>,
+    /// Per node, for traversal: expansion centre, (β r)² and children/triangles (compact, hot).
+    wnodes: Vec<WindingNode>,
+    /// Per node: far-field coefficients in f32 (cold, read only when a node is expanded).
+    expansions: Vec<Expansion>,
     cache: Option<CellCache>,
     beta: f64,
 }
@@ -194,6 +199,7 @@ pub struct MeshSolid {
 impl MeshSolid {
     /// Weld, validate and index `mesh`; `method` [`PmcMethod::Auto`] picks parity for closed meshes.
     pub fn new(mesh: &TriMesh, method: PmcMethod) -> Result<Self> {
+        mesh.check()?;
         let report = MeshReport::of(mesh);
         Self::with_report(mesh, &report, method)
     }
@@ -217,12 +223,17 @@ impl MeshSolid {
             bvh,
             method,
             moments: Vec::new(),
+            wnodes: Vec::new(),
+            expansions: Vec::new(),
             cache: None,
             beta: 2.0,
         };
         match method {
             PmcMethod::Parity => s.cache = Some(CellCache::build(&s)),
-            _ => s.moments = s.compute_moments(),
+            _ => {
+                s.moments = s.compute_moments();
+                s.update_reach();
+            }
         }
         Ok(s)
     }
@@ -231,7 +242,25 @@ impl MeshSolid {
     /// than `beta` times its radius (default 2, as in Barill et al. 2018; larger is slower and more accurate).
     pub fn with_beta(mut self, beta: f64) -> Self {
         self.beta = beta.max(1.0);
+        self.update_reach();
         self
+    }
+
+    fn update_reach(&mut self) {
+        let b2 = self.beta * self.beta;
+        self.wnodes = self
+            .moments
+            .iter()
+            .zip(&self.bvh.nodes)
+            .map(|(m, n)| WindingNode {
+                p: m.p,
+                reach2: b2 * m.r * m.r,
+                reach: self.beta * m.r,
+                first: n.first,
+                count: n.count,
+            })
+            .collect();
+        self.expansions = self.moments.iter().map(Expansion::from).collect();
     }
 
     /// The method in use (never `Auto`).
@@ -295,17 +324,120 @@ impl MeshSolid {
             return self.winding_number_exact(p);
         }
         let mut sum = 0.0;
-        let mut stack: Vec<u32> = Vec::with_capacity(64);
-        stack.push(0);
-        let beta2 = self.beta * self.beta;
+        let mut stack = [0u32; 96];
+        let mut sp = 1usize;
+        while sp > 0 {
+            sp -= 1;
+            let i = stack[sp] as usize;
+            let node = &self.wnodes[i];
+            let r = node.p - p;
+            let d2 = r.length_squared();
+            if d2 > node.reach2 {
+                let e = &self.expansions[i];
+                sum += if d2 > 4.0 * node.reach2 {
+                    e.low(r, d2)
+                } else {
+                    e.full(r, d2)
+                };
+            } else if node.count > 0 {
+                let s = node.first as usize;
+                for t in &self.bvh.tris[s..s + node.count as usize] {
+                    sum += solid_angle(t, p);
+                }
+            } else if sp + 2 <= stack.len() {
+                stack[sp] = node.first;
+                stack[sp + 1] = node.first + 1;
+                sp += 2;
+            } else {
+                // Deeper than the fixed stack: finish this subtree exactly.
+                sum += self.subtree_exact(node.first, p) + self.subtree_exact(node.first + 1, p);
+            }
+        }
+        sum / (4.0 * std::f64::consts::PI)
+    }
+
+    /// Winding numbers of a few nearby points at once: the tree is walked once for the group, and a
+    /// node is expanded for all of them when it is far from the group's bounding sphere.
+    fn winding_numbers_group(&self, pts: &[DVec3], out: &mut [f64]) {
+        let n = pts.len();
+        let g = pts.iter().copied().sum::<DVec3>() / n as f64;
+        let rho = pts.iter().map(|p| p.distance(g)).fold(0.0, f64::max);
+        out.iter_mut().for_each(|w| *w = 0.0);
+        let mut stack = [0u32; 96];
+        let mut sp = 1usize;
+        while sp > 0 {
+            sp -= 1;
+            let i = stack[sp] as usize;
+            let node = &self.wnodes[i];
+            let dg = node.p.distance(g);
+            if dg > node.reach + rho {
+                let e = &self.expansions[i];
+                for (w, &p) in out.iter_mut().zip(pts) {
+                    let r = node.p - p;
+                    let d2 = r.length_squared();
+                    *w += if d2 > 4.0 * node.reach2 {
+                        e.low(r, d2)
+                    } else {
+                        e.full(r, d2)
+                    };
+                }
+            } else if node.count > 0 {
+                let s = node.first as usize;
+                let tris = &self.bvh.tris[s..s + node.count as usize];
+                let e = &self.expansions[i];
+                for (w, &p) in out.iter_mut().zip(pts) {
+                    let r = node.p - p;
+                    let d2 = r.length_squared();
+                    if d2 > node.reach2 {
+                        *w += e.full(r, d2);
+                    } else {
+                        *w += tris.iter().map(|t| solid_angle(t, p)).sum::<f64>();
+                    }
+                }
+            } else if sp + 2 <= stack.len() {
+                stack[sp] = node.first;
+                stack[sp + 1] = node.first + 1;
+                sp += 2;
+            } else {
+                for (w, &p) in out.iter_mut().zip(pts) {
+                    *w += self.subtree_exact(node.first, p) + self.subtree_exact(node.first + 1, p);
+                }
+            }
+        }
+        out.iter_mut()
+            .for_each(|w| *w /= 4.0 * std::f64::consts::PI);
+    }
+
+    /// Winding numbers of many points (Morton-ordered groups, in parallel).
+    pub fn winding_numbers(&self, points: &[DVec3]) -> Vec<f64> {
+        if self.moments.is_empty() {
+            return points
+                .par_iter()
+                .map(|&p| self.winding_number_exact(p))
+                .collect();
+        }
+        const GROUP: usize = 8;
+        let order = morton_order(points, &self.bounds());
+        let sorted: Vec<DVec3> = order.iter().map(|&i| points[i as usize]).collect();
+        let mut w_sorted = vec![0.0; points.len()];
+        w_sorted
+            .par_chunks_mut(GROUP)
+            .zip(sorted.par_chunks(GROUP))
+            .with_min_len(32)
+            .for_each(|(w, p)| self.winding_numbers_group(p, w));
+        let mut out = vec![0.0; points.len()];
+        for (&i, &w) in order.iter().zip(&w_sorted) {
+            out[i as usize] = w;
+        }
+        out
+    }
+
+    fn subtree_exact(&self, root: u32, p: DVec3) -> f64 {
+        let mut sum = 0.0;
+        let mut stack = vec![root];
         while let Some(i) = stack.pop() {
             let node = &self.bvh.nodes[i as usize];
-            let m = &self.moments[i as usize];
-            let r = m.p - p;
-            let d2 = r.length_squared();
-            if d2 > beta2 * m.r * m.r {
-                sum += far_field(m, r, d2);
-            } else if node.is_leaf() {
+            if node.is_leaf() {
                 let s = node.first as usize;
                 for t in &self.bvh.tris[s..s + node.count as usize] {
                     sum += solid_angle(t, p);
@@ -315,7 +447,7 @@ impl MeshSolid {
                 stack.push(node.first + 1);
             }
         }
-        sum / (4.0 * std::f64::consts::PI)
+        sum
     }
 
     /// Generalized winding number at `p`, summed exactly over every triangle (O(n), for tests).
@@ -356,7 +488,11 @@ impl MeshSolid {
                     pc += a * (t[0] + t[1] + t[2]) / 3.0;
                     n += an;
                 }
-                let p = if area > 0.0 { pc / area } else { bounds.center() };
+                let p = if area > 0.0 {
+                    pc / area
+                } else {
+                    bounds.center()
+                };
                 let mut c = DMat3::ZERO;
                 let mut mm = [DMat3::ZERO; 3];
                 let mut r: f64 = 0.0;
@@ -367,8 +503,9 @@ impl MeshSolid {
                     // ∫_T d dᵀ dA = A/12 (Σ d_i d_iᵀ + s sᵀ), d_i = v_i - p, s = Σ d_i.
                     let d = [t[0] - p, t[1] - p, t[2] - p];
                     let s = d[0] + d[1] + d[2];
-                    let second = (outer(d[0], d[0]) + outer(d[1], d[1]) + outer(d[2], d[2]) + outer(s, s))
-                        * (1.0 / 12.0);
+                    let second =
+                        (outer(d[0], d[0]) + outer(d[1], d[1]) + outer(d[2], d[2]) + outer(s, s))
+                            * (1.0 / 12.0);
                     for (k, mk) in mm.iter_mut().enumerate() {
                         *mk += second * an[k];
                     }
@@ -425,34 +562,100 @@ impl MeshSolid {
     }
 }
 
-/// Second-order far-field solid angle of a node (r = p_node - q).
-#[inline]
-fn far_field(m: &Moments, r: DVec3, d2: f64) -> f64 {
-    let d = d2.sqrt();
-    let inv3 = 1.0 / (d2 * d);
-    let inv5 = inv3 / d2;
-    let first = r.dot(m.n) * inv3;
-    let tr = m.c.x_axis.x + m.c.y_axis.y + m.c.z_axis.z;
-    // r^T C r with C stored column-major: C = sum (c - p) n^T, so column j is n_j (c - p).
-    let cr = m.c * r;
-    let second = tr * inv3 - 3.0 * r.dot(cr) * inv5;
-    first + second + third_order(m, r, d2, inv5)
+/// Traversal data of a node for the fast winding number.
+#[derive(Clone, Copy, Debug)]
+struct WindingNode {
+    /// Expansion centre.
+    p: DVec3,
+    /// (β r)²: beyond this squared distance the node is expanded instead of opened.
+    reach2: f64,
+    /// β r.
+    reach: f64,
+    /// As [`crate::geom::bvh::Node`].
+    first: u32,
+    /// As [`crate::geom::bvh::Node`].
+    count: u32,
 }
 
-/// Third-order far-field term: ½ Σ H_ijk M_ijk with H the Hessian of (x - q)/|x - q|³.
-#[inline]
-fn third_order(m: &Moments, r: DVec3, d2: f64, inv5: f64) -> f64 {
-    let inv7 = inv5 / d2;
-    let mut lin = 0.0; // Σ_i (M_i r)_i
-    let mut tr = 0.0; // Σ_i r_i tr(M_i)
-    let mut cub = 0.0; // Σ_i r_i rᵀ M_i r
-    for k in 0..3 {
-        let mr = m.m[k] * r;
-        lin += mr[k];
-        tr += r[k] * (m.m[k].x_axis.x + m.m[k].y_axis.y + m.m[k].z_axis.z);
-        cub += r[k] * r.dot(mr);
+/// Far-field coefficients of a node, f32 (their error is far below the truncation error).
+#[derive(Clone, Copy, Debug)]
+struct Expansion {
+    /// Σ area-weighted normals.
+    n: [f32; 3],
+    /// Σ a (c - p) ⊗ n, row-major.
+    c: [f32; 9],
+    /// For each normal component i, the symmetric matrix ∫ n_i d dᵀ (xx, yy, zz, xy, xz, yz).
+    m: [[f32; 6]; 3],
+}
+
+impl From<&Moments> for Expansion {
+    fn from(m: &Moments) -> Self {
+        let c = m.c.transpose().to_cols_array(); // rows of C
+        let sym = |a: &DMat3| {
+            [
+                a.x_axis.x, a.y_axis.y, a.z_axis.z, a.y_axis.x, a.z_axis.x, a.z_axis.y,
+            ]
+            .map(|v| v as f32)
+        };
+        Expansion {
+            n: m.n.to_array().map(|v| v as f32),
+            c: c.map(|v| v as f32),
+            m: [sym(&m.m[0]), sym(&m.m[1]), sym(&m.m[2])],
+        }
     }
-    0.5 * (-3.0 * inv5 * (2.0 * lin + tr) + 15.0 * inv7 * cub)
+}
+
+impl Expansion {
+    #[inline]
+    fn n(&self) -> DVec3 {
+        DVec3::new(self.n[0] as f64, self.n[1] as f64, self.n[2] as f64)
+    }
+
+    /// r · (C r) and tr C.
+    #[inline]
+    fn c_terms(&self, r: DVec3) -> (f64, f64) {
+        let c = self.c.map(|v| v as f64);
+        let cr = DVec3::new(
+            c[0] * r.x + c[1] * r.y + c[2] * r.z,
+            c[3] * r.x + c[4] * r.y + c[5] * r.z,
+            c[6] * r.x + c[7] * r.y + c[8] * r.z,
+        );
+        (r.dot(cr), c[0] + c[4] + c[8])
+    }
+
+    /// Solid angle to second order (dipole and first moment): for distant nodes.
+    #[inline]
+    fn low(&self, r: DVec3, d2: f64) -> f64 {
+        let inv3 = 1.0 / (d2 * d2.sqrt());
+        let (rcr, tr) = self.c_terms(r);
+        (r.dot(self.n()) + tr) * inv3 - 3.0 * rcr * inv3 / d2
+    }
+
+    /// Solid angle to third order (Barill et al. 2018, eq. 17–19).
+    #[inline]
+    fn full(&self, r: DVec3, d2: f64) -> f64 {
+        let inv3 = 1.0 / (d2 * d2.sqrt());
+        let inv5 = inv3 / d2;
+        let inv7 = inv5 / d2;
+        let (rcr, tr) = self.c_terms(r);
+        let first = r.dot(self.n()) * inv3;
+        let second = tr * inv3 - 3.0 * rcr * inv5;
+        // ½ Σ H_ijk M_ijk, H the Hessian of (x - q)/|x - q|³.
+        let (mut lin, mut trm, mut cub) = (0.0, 0.0, 0.0);
+        for (k, m) in self.m.iter().enumerate() {
+            let [xx, yy, zz, xy, xz, yz] = m.map(|v| v as f64);
+            let mr = DVec3::new(
+                xx * r.x + xy * r.y + xz * r.z,
+                xy * r.x + yy * r.y + yz * r.z,
+                xz * r.x + yz * r.y + zz * r.z,
+            );
+            lin += mr[k];
+            trm += r[k] * (xx + yy + zz);
+            cub += r[k] * r.dot(mr);
+        }
+        let third = 0.5 * (-3.0 * inv5 * (2.0 * lin + trm) + 15.0 * inv7 * cub);
+        first + second + third
+    }
 }
 
 /// Outer product `a ⊗ b` (a bᵀ).
@@ -474,6 +677,31 @@ fn corners(b: &Aabb) -> [DVec3; 8] {
 }
 
 impl Solid for MeshSolid {
+    /// Classify in Morton (Z-curve) order, so that neighbouring queries share BVH nodes in cache.
+    fn classify(&self, points: &[DVec3]) -> Vec<bool> {
+        if points.len() < 4096 {
+            return points.par_iter().map(|&p| self.contains(p)).collect();
+        }
+        if self.method == PmcMethod::Winding && std::env::var_os("NOGROUP").is_none() {
+            return self
+                .winding_numbers(points)
+                .into_iter()
+                .map(|w| w > 0.5)
+                .collect();
+        }
+        let order = morton_order(points, &self.bounds());
+        let sorted: Vec<bool> = order
+            .par_iter()
+            .with_min_len(256)
+            .map(|&i| self.contains(points[i as usize]))
+            .collect();
+        let mut out = vec![false; points.len()];
+        for (&i, &v) in order.iter().zip(&sorted) {
+            out[i as usize] = v;
+        }
+        out
+    }
+
     fn contains(&self, p: DVec3) -> bool {
         match self.method {
             PmcMethod::Winding => self.winding_number(p) > 0.5,
@@ -518,7 +746,9 @@ impl CellCache {
         let ext = size + 2.0 * pad;
         // About 8 cells per triangle, at most 128 along an axis.
         let target = (8 * solid.bvh.tris.len()).clamp(4096, 1 << 21) as f64;
-        let h = (ext.x * ext.y * ext.z / target).cbrt().max(ext.max_element() / 128.0);
+        let h = (ext.x * ext.y * ext.z / target)
+            .cbrt()
+            .max(ext.max_element() / 128.0);
         let dims = [
             ((ext.x / h).ceil() as usize).clamp(1, 256),
             ((ext.y / h).ceil() as usize).clamp(1, 256),
@@ -626,6 +856,32 @@ impl CellCache {
         }
         self.state[i + self.dims[0] * (j + self.dims[1] * k)]
     }
+}
+
+/// Indices of `points` sorted along a Z-order curve over `bounds` (points outside are clamped).
+fn morton_order(points: &[DVec3], bounds: &Aabb) -> Vec<u32> {
+    let top = (1u64 << 21) as f64 - 1.0;
+    let scale = DVec3::splat(top) / bounds.size().max(DVec3::splat(1e-300));
+    let spread = |v: u64| -> u64 {
+        let mut x = v & 0x1f_ffff;
+        x = (x | x << 32) & 0x1f_0000_0000_ffff;
+        x = (x | x << 16) & 0x1f_0000_ff00_00ff;
+        x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
+        x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
+        x = (x | x << 2) & 0x1249_2492_4924_9249;
+        x
+    };
+    let mut keyed: Vec<(u64, u32)> = points
+        .par_iter()
+        .enumerate()
+        .map(|(i, &p)| {
+            let q = ((p - bounds.min) * scale).clamp(DVec3::ZERO, DVec3::splat(top));
+            let code = spread(q.x as u64) | spread(q.y as u64) << 1 | spread(q.z as u64) << 2;
+            (code, i as u32)
+        })
+        .collect();
+    keyed.par_sort_unstable_by_key(|k| k.0);
+    keyed.into_iter().map(|k| k.1).collect()
 }
 
 /// Conservative triangle–box overlap: bounding boxes overlap and the triangle's plane meets the box.
