@@ -144,7 +144,7 @@ impl TriangleBvh {
             let tmin = t0.min(t1).max_element().max(0.0);
             let tmax = t0.max(t1).min_element().min(t_max);
             // NaN (0 * inf on a slab plane) compares false: treat as a hit to stay conservative.
-            !(tmin > tmax)
+            tmin <= tmax || tmin.is_nan() || tmax.is_nan()
         };
         let mut stack = [0u32; 128];
         let mut sp = 0usize;

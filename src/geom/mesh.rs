@@ -173,7 +173,7 @@ impl TriMesh {
     pub fn welded_keep_degenerate(&self, tol: f64) -> (TriMesh, usize) {
         let mut remap = vec![0u32; self.vertices.len()];
         let mut out: Vec<DVec3> = Vec::with_capacity(self.vertices.len());
-        if !(tol > 0.0) {
+        if tol.is_nan() || tol <= 0.0 {
             // Exact duplicates only: hash the bit patterns (-0.0 and 0.0 are the same point).
             let mut seen: HashMap<[u64; 3], u32> =
                 HashMap::with_capacity_and_hasher(self.vertices.len(), Default::default());

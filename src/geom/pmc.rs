@@ -63,7 +63,7 @@ impl std::fmt::Display for PmcMethod {
 const RAY_DIRS: [[f64; 3]; 4] = [
     [0.5773502691896258, 0.6180339887498949, 0.5338118741358502],
     [-0.3819660112501051, 0.8090169943749475, -0.4472135954999579],
-    [0.7071067811865476, -0.2360679774997897, 0.6666666666666666],
+    [0.7236067977499789, -0.2360679774997897, 0.6490711984999862],
     [-0.6180339887498949, -0.5773502691896258, 0.5338118741358502],
 ];
 
@@ -79,7 +79,8 @@ struct WatertightRay {
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum Hit {
     Miss,
-    Hit,
+    /// A proper crossing.
+    Cross,
     /// The ray meets an edge or vertex exactly, or lies in the triangle's plane: cast again.
     Degenerate,
     /// The origin lies on the triangle.
@@ -147,7 +148,7 @@ impl WatertightRay {
         if t == 0.0 {
             return Hit::OnSurface;
         }
-        Hit::Hit
+        Hit::Cross
     }
 }
 
@@ -303,7 +304,7 @@ impl MeshSolid {
         self.bvh.ray_leaves(o, d, t_max, |slot| {
             match ray.intersect(&self.bvh.tris[slot], t_max) {
                 Hit::Miss => {}
-                Hit::Hit => odd = !odd,
+                Hit::Cross => odd = !odd,
                 Hit::Degenerate => degenerate = true,
                 Hit::OnSurface => on_surface = true,
             }

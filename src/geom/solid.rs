@@ -206,7 +206,7 @@ impl<S: Solid> Transformed<S> {
     /// `inner` placed by `transform`; rejects singular or non-finite transforms.
     pub fn new(inner: S, transform: DAffine3) -> Result<Self> {
         let det = transform.matrix3.determinant();
-        if !(det.is_finite() && det.abs() > 1e-300) || !transform.translation.is_finite() {
+        if !det.is_finite() || det.abs() <= 1e-300 || !transform.translation.is_finite() {
             return Err(Error::Invalid("transform is singular or not finite".into()));
         }
         Ok(Self {
@@ -247,7 +247,7 @@ mod tests {
         assert!(!d.contains(DVec3::splat(0.95)));
         assert!(!d.contains(DVec3::new(0.05, 0.05, 0.5)));
         let u = Csg::Union(vec![Box::new(b), Box::new(s)]);
-        assert!(u.contains(DVec3::splat(1.3)));
+        assert!(u.contains(DVec3::splat(1.2)) && !u.contains(DVec3::splat(1.4)));
         let i = Csg::Intersection(vec![Box::new(b), Box::new(h)]);
         assert!(i.contains(DVec3::new(0.2, 0.5, 0.5)) && !i.contains(DVec3::new(0.7, 0.5, 0.5)));
         let t =
