@@ -242,16 +242,23 @@ impl ScalarField {
     }
 }
 
-/// Classify every cell centre of `spec` against `solid`, in parallel.
+/// Classify every cell centre of `spec` against `solid`, in parallel (the solid's fastest way:
+/// a mesh with ray parity casts one ray per row).
 pub fn voxelize<S: Solid + ?Sized>(solid: &S, spec: GridSpec) -> Occupancy {
-    let centers: Vec<DVec3> = (0..spec.len())
-        .into_par_iter()
-        .map(|i| spec.center_of(i))
-        .collect();
-    Occupancy {
-        spec,
-        cells: solid.classify(&centers),
+    solid.voxelize(spec)
+}
+
+/// Classify cell centres one z-slab at a time with [`Solid::classify`] (bounded memory).
+pub fn voxelize_by_slabs<S: Solid + ?Sized>(solid: &S, spec: GridSpec) -> Occupancy {
+    let slab = spec.dims[0] * spec.dims[1];
+    let mut cells = Vec::with_capacity(spec.len());
+    let mut centers = Vec::with_capacity(slab);
+    for k in 0..spec.dims[2] {
+        centers.clear();
+        centers.par_extend((0..slab).into_par_iter().map(|i| spec.center_of(k * slab + i)));
+        cells.extend(solid.classify(&centers));
     }
+    Occupancy { spec, cells }
 }
 
 #[cfg(test)]

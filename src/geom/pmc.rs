@@ -18,6 +18,7 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::geom::bvh::TriangleBvh;
+use crate::geom::grid::{GridSpec, Occupancy};
 use crate::geom::mesh::{Aabb, TriMesh};
 use crate::geom::solid::Solid;
 use crate::geom::validate::MeshReport;
@@ -112,6 +113,12 @@ impl WatertightRay {
     /// Test against a triangle; hits with parameter in `(0, t_max]` count.
     #[inline]
     fn intersect(&self, tri: &[DVec3; 3], t_max: f64) -> Hit {
+        self.intersect_t(tri, t_max).0
+    }
+
+    /// As [`WatertightRay::intersect`], also returning the ray parameter of a crossing.
+    #[inline]
+    fn intersect_t(&self, tri: &[DVec3; 3], t_max: f64) -> (Hit, f64) {
         let [kx, ky, kz] = self.k;
         let [sx, sy, sz] = self.s;
         let a = tri[0] - self.o;
@@ -127,7 +134,7 @@ impl WatertightRay {
         let v = ax * cy - ay * cx;
         let w = bx * ay - by * ax;
         if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
-            return Hit::Miss;
+            return (Hit::Miss, 0.0);
         }
         let det = u + v + w;
         let az = sz * a[kz];
@@ -136,19 +143,19 @@ impl WatertightRay {
         let t = u * az + v * bz + w * cz;
         let (t, det_abs) = if det < 0.0 { (-t, -det) } else { (t, det) };
         if t < 0.0 || t > t_max * det_abs {
-            return Hit::Miss;
+            return (Hit::Miss, 0.0);
         }
         if u == 0.0 || v == 0.0 || w == 0.0 || det == 0.0 {
             // On an edge or vertex of the projection: ambiguous for parity.
             if t == 0.0 {
-                return Hit::OnSurface;
+                return (Hit::OnSurface, 0.0);
             }
-            return Hit::Degenerate;
+            return (Hit::Degenerate, 0.0);
         }
         if t == 0.0 {
-            return Hit::OnSurface;
+            return (Hit::OnSurface, 0.0);
         }
-        Hit::Cross
+        (Hit::Cross, t / det_abs)
     }
 }
 
@@ -317,6 +324,54 @@ impl MeshSolid {
         } else {
             Some(odd)
         }
+    }
+
+    /// Occupancy of cell centres by casting one ray per grid row along +x (parity mode): every
+    /// crossing of the row is found once and the centres between crossings are filled. A row whose
+    /// ray meets an edge or vertex exactly falls back to per-centre queries.
+    fn voxelize_rows(&self, spec: GridSpec) -> Occupancy {
+        let [nx, ny, _] = spec.dims;
+        let b = self.bounds();
+        let x0 = b.min.x.min(spec.origin.x) - spec.spacing;
+        let mut cells = vec![false; spec.len()];
+        cells
+            .par_chunks_mut(nx)
+            .enumerate()
+            .for_each(|(row, out)| {
+                let (j, k) = (row % ny, row / ny);
+                let c = spec.center(0, j, k);
+                if c.y < b.min.y || c.y > b.max.y || c.z < b.min.z || c.z > b.max.z {
+                    return;
+                }
+                let o = DVec3::new(x0, c.y, c.z);
+                let ray = WatertightRay::new(o, DVec3::X);
+                let mut ts: Vec<f64> = Vec::new();
+                let mut clean = true;
+                self.bvh.ray_leaves(o, DVec3::X, f64::INFINITY, |slot| {
+                    match ray.intersect_t(&self.bvh.tris[slot], f64::INFINITY) {
+                        (Hit::Miss, _) => {}
+                        (Hit::Cross, t) => ts.push(x0 + t),
+                        _ => clean = false,
+                    }
+                    clean
+                });
+                if !clean {
+                    for (i, v) in out.iter_mut().enumerate() {
+                        *v = self.contains(spec.center(i, j, k));
+                    }
+                    return;
+                }
+                ts.sort_unstable_by(f64::total_cmp);
+                let mut next = 0;
+                for (i, v) in out.iter_mut().enumerate() {
+                    let x = spec.center(i, j, k).x;
+                    while next < ts.len() && ts[next] < x {
+                        next += 1;
+                    }
+                    *v = next % 2 == 1;
+                }
+            });
+        Occupancy { spec, cells }
     }
 
     /// Generalized winding number at `p` (fast, second-order far field).
@@ -678,6 +733,13 @@ fn corners(b: &Aabb) -> [DVec3; 8] {
 }
 
 impl Solid for MeshSolid {
+    fn voxelize(&self, spec: GridSpec) -> Occupancy {
+        match self.method {
+            PmcMethod::Parity => self.voxelize_rows(spec),
+            _ => crate::geom::grid::voxelize_by_slabs(self, spec),
+        }
+    }
+
     /// Classify in Morton (Z-curve) order, so that neighbouring queries share BVH nodes in cache.
     fn classify(&self, points: &[DVec3]) -> Vec<bool> {
         if points.len() < 4096 {

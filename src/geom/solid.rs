@@ -4,6 +4,7 @@ use glam::{DAffine3, DVec3};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
+use crate::geom::grid::{GridSpec, Occupancy};
 
 /// Anything that can say whether a point is inside it.
 pub trait Solid: Sync + Send {
@@ -18,6 +19,11 @@ pub trait Solid: Sync + Send {
             .map(|&p| self.contains(p))
             .collect()
     }
+
+    /// Occupancy of every cell centre of `spec` (default: [`Solid::classify`] one z-slab at a time).
+    fn voxelize(&self, spec: GridSpec) -> Occupancy {
+        crate::geom::grid::voxelize_by_slabs(self, spec)
+    }
 }
 
 impl<S: Solid + ?Sized> Solid for Box<S> {
@@ -27,6 +33,9 @@ impl<S: Solid + ?Sized> Solid for Box<S> {
     fn classify(&self, points: &[DVec3]) -> Vec<bool> {
         (**self).classify(points)
     }
+    fn voxelize(&self, spec: GridSpec) -> Occupancy {
+        (**self).voxelize(spec)
+    }
 }
 
 impl<S: Solid + ?Sized> Solid for std::sync::Arc<S> {
@@ -35,6 +44,9 @@ impl<S: Solid + ?Sized> Solid for std::sync::Arc<S> {
     }
     fn classify(&self, points: &[DVec3]) -> Vec<bool> {
         (**self).classify(points)
+    }
+    fn voxelize(&self, spec: GridSpec) -> Occupancy {
+        (**self).voxelize(spec)
     }
 }
 
