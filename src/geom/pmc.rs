@@ -962,3 +962,77 @@ fn cell_touches_triangle(cell: &Aabb, tri: &[DVec3; 3], nrm: DVec3) -> bool {
     let rad = e.x * nrm.x.abs() + e.y * nrm.y.abs() + e.z * nrm.z.abs();
     dist.abs() <= rad * (1.0 + 1e-9)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The surface of the cube [0, n]^3 split into unit squares (vertices on the integer lattice).
+    fn lattice_cube(n: u32) -> TriMesh {
+        let mut m = TriMesh::default();
+        let mut idx = std::collections::HashMap::new();
+        let mut v = |m: &mut TriMesh, p: [u32; 3]| -> u32 {
+            *idx.entry(p).or_insert_with(|| {
+                m.vertices.push(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+                m.vertices.len() as u32 - 1
+            })
+        };
+        for axis in 0..3 {
+            for side in [0, n] {
+                for a in 0..n {
+                    for b in 0..n {
+                        let (u, w) = ((axis + 1) % 3, (axis + 2) % 3);
+                        let corner = |da: u32, db: u32| {
+                            let mut p = [0; 3];
+                            p[axis] = side;
+                            p[u] = a + da;
+                            p[w] = b + db;
+                            p
+                        };
+                        let q = [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)];
+                        let q: Vec<u32> = q.iter().map(|&p| v(&mut m, p)).collect();
+                        // (u, w, axis) is right-handed: CCW in (u, w) faces +axis.
+                        if side == n {
+                            m.triangles.push([q[0], q[1], q[2]]);
+                            m.triangles.push([q[0], q[2], q[3]]);
+                        } else {
+                            m.triangles.push([q[0], q[2], q[1]]);
+                            m.triangles.push([q[0], q[3], q[2]]);
+                        }
+                    }
+                }
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn rays_through_edges_and_vertices_never_miscount() {
+        let n = 4;
+        let mesh = lattice_cube(n);
+        let report = MeshReport::of(&mesh);
+        assert!(report.is_watertight(), "{}", report.summary());
+        assert!((report.signed_volume - (n * n * n) as f64).abs() < 1e-12);
+        let solid = MeshSolid::new(&mesh, PmcMethod::Parity).unwrap();
+        // Axis-aligned rays along lattice lines hit edges and vertices exactly: they must be
+        // detected as degenerate, never counted twice.
+        let ray = WatertightRay::new(DVec3::new(-1.0, 1.0, 1.0), DVec3::X);
+        let hits: Vec<Hit> = solid.bvh.tris.iter().map(|t| ray.intersect(t, f64::INFINITY)).collect();
+        assert!(hits.contains(&Hit::Degenerate));
+        // Cell centres on a half-integer lattice: rows along +x run exactly through mesh vertices
+        // at y, z integer; all must match the analytic answer.
+        let spec = GridSpec::new(DVec3::splat(-1.25), 0.5, [14, 14, 14]).unwrap();
+        let occ = solid.voxelize(spec);
+        for idx in 0..spec.len() {
+            let c = spec.center_of(idx);
+            let inside = c.cmpgt(DVec3::ZERO).all() && c.cmplt(DVec3::splat(n as f64)).all();
+            let on = c.to_array().iter().any(|&x| x == 0.0 || x == n as f64)
+                && c.cmpge(DVec3::ZERO).all()
+                && c.cmple(DVec3::splat(n as f64)).all();
+            if !on {
+                assert_eq!(occ.cells[idx], inside, "row voxelization wrong at {c}");
+                assert_eq!(solid.parity_contains(c), inside, "parity wrong at {c}");
+            }
+        }
+    }
+}
