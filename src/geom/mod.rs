@@ -3,6 +3,7 @@
 //! It knows nothing of constraints or physics.
 
 pub mod bvh;
+pub mod distance;
 pub mod grid;
 pub mod io;
 pub mod mesh;
