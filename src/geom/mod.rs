@@ -7,6 +7,7 @@ pub mod distance;
 pub mod grid;
 pub mod io;
 pub mod mesh;
+pub mod motion;
 pub mod pmc;
 pub mod polygon;
 pub mod solid;
