@@ -29,5 +29,6 @@
 pub mod cli;
 pub mod error;
 pub mod geom;
+pub mod prune;
 
 pub use error::{Error, Result};

@@ -231,6 +231,30 @@ impl TriangleBvh {
         }
     }
 
+    /// Whether `pred(slot)` holds for some triangle whose leaf box overlaps `query` (stops early).
+    pub fn any_in_box<F: FnMut(usize) -> bool>(&self, query: &Aabb, mut pred: F) -> bool {
+        if self.nodes.is_empty() {
+            return false;
+        }
+        let mut stack = vec![0u32];
+        while let Some(i) = stack.pop() {
+            let node = &self.nodes[i as usize];
+            if !node.bounds.overlaps(query) {
+                continue;
+            }
+            if node.is_leaf() {
+                let s = node.first as usize;
+                if (s..s + node.count as usize).any(&mut pred) {
+                    return true;
+                }
+            } else {
+                stack.push(node.first);
+                stack.push(node.first + 1);
+            }
+        }
+        false
+    }
+
     /// Call `visit(slot)` for every triangle whose leaf box overlaps `query`.
     pub fn box_leaves<F: FnMut(usize)>(&self, query: &Aabb, mut visit: F) {
         if self.nodes.is_empty() {

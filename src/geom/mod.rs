@@ -11,6 +11,7 @@ pub mod motion;
 pub mod pmc;
 pub mod polygon;
 pub mod solid;
+pub mod trajectory;
 pub mod validate;
 
 pub use grid::{GridSpec, Occupancy, ScalarField};

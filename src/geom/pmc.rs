@@ -302,6 +302,21 @@ impl MeshSolid {
         self.winding_number_exact(p) > 0.5
     }
 
+    /// Whether the closed segment `a`–`b` meets the surface (touching counts, conservatively).
+    pub fn segment_meets_surface(&self, a: DVec3, b: DVec3) -> bool {
+        let d = b - a;
+        if d == DVec3::ZERO {
+            return false;
+        }
+        let ray = WatertightRay::new(a, d);
+        let mut hit = false;
+        self.bvh.ray_leaves(a, d, 1.0, |slot| {
+            hit = ray.intersect(&self.bvh.tris[slot], 1.0) != Hit::Miss;
+            !hit
+        });
+        hit
+    }
+
     /// Parity of crossings along `o + t d`, `0 < t <= t_max`; `None` when degenerate.
     fn ray_parity(&self, o: DVec3, d: DVec3, t_max: f64) -> Option<bool> {
         let ray = WatertightRay::new(o, d);

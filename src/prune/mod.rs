@@ -1,0 +1,179 @@
+//! Phase 1, design space pruning: pointwise constraints, their maximal elements on the domain
+//! grid, and the intersection of all of them (identical in any order).
+//!
+//! A pointwise constraint is a membership test that depends on the query point alone. Each one
+//! is evaluated on the domain's cells independently of the others, so the maximal element
+//! Ω*_P = Ω0 ∩ Ω*_1 ∩ … ∩ Ω*_n and the per-constraint provenance do not depend on the order.
+
+pub mod constraints;
+
+use std::time::Instant;
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::geom::{GridSpec, Occupancy};
+
+pub use constraints::{ContainmentUnderMotion, KeepIn, KeepOut, TrajectoryTest};
+
+/// How a cell is classified against a constraint.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// The cell centre satisfies the constraint.
+    #[default]
+    Center,
+    /// Certified: every point of the cell (the ball of its half-diagonal) satisfies it, so any
+    /// design made of such cells satisfies the constraint at any resolution.
+    Inner,
+}
+
+impl Mode {
+    /// The certification radius of a cell of `spec` in this mode.
+    pub fn radius(&self, spec: &GridSpec) -> f64 {
+        match self {
+            Mode::Center => 0.0,
+            Mode::Inner => spec.half_diagonal(),
+        }
+    }
+}
+
+/// A constraint that can be decided from the query point alone.
+pub trait PointwiseConstraint: Send + Sync {
+    /// The user's name for it.
+    fn name(&self) -> &str;
+    /// Its kind, as written in problem files (e.g. `containment_under_motion`).
+    fn kind(&self) -> &'static str;
+    /// One line saying what it requires.
+    fn description(&self) -> String;
+    /// Whether every point within distance `r` of `x` satisfies it (`r = 0`: the point itself).
+    fn admits(&self, x: DVec3, r: f64) -> bool;
+    /// A continuous margin g*(x), ≤ 0 where feasible, whose zero level is the boundary of the
+    /// maximal element; `None` where the constraint has none.
+    fn margin(&self, _x: DVec3) -> Option<f64> {
+        None
+    }
+    /// Classify the cells of `spec` selected by `mask` (unselected cells come out `false`).
+    /// The default tests [`PointwiseConstraint::admits`] at every selected cell centre in parallel;
+    /// grid-based constraints (convolutions) override it.
+    fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Vec<bool> {
+        let r = mode.radius(spec);
+        mask.par_iter()
+            .enumerate()
+            .with_min_len(64)
+            .map(|(i, &m)| m && self.admits(spec.center_of(i), r))
+            .collect()
+    }
+}
+
+/// What one constraint did to the domain.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Provenance {
+    /// Constraint name.
+    pub name: String,
+    /// Constraint kind.
+    pub kind: String,
+    /// Always "pointwise" here (the class decides the solver).
+    pub class: &'static str,
+    /// What it requires.
+    pub description: String,
+    /// Domain cells it removes (whether or not another constraint removes them too).
+    #[serde(skip)]
+    pub removed: Vec<bool>,
+    /// Volume of the removed cells.
+    pub removed_volume: f64,
+    /// Wall time of its classification.
+    pub seconds: f64,
+}
+
+/// The maximal element of a set of pointwise constraints on a domain grid.
+#[derive(Clone, Debug)]
+pub struct MaximalElement {
+    /// The domain Ω0 as cells.
+    pub domain: Occupancy,
+    /// Cells that satisfy every constraint: Ω*_P.
+    pub occupancy: Occupancy,
+    /// Cells that must stay material (preserved regions), all inside `occupancy`.
+    pub preserved: Vec<bool>,
+    /// Per constraint, in the order given.
+    pub provenance: Vec<Provenance>,
+    /// The classification mode used.
+    pub mode: Mode,
+}
+
+impl MaximalElement {
+    /// Volume of the maximal element.
+    pub fn volume(&self) -> f64 {
+        self.occupancy.volume()
+    }
+}
+
+/// Intersect the maximal elements of `constraints` on `domain`. `preserved` marks cells that
+/// must remain: if a constraint removes one, the problem is infeasible and the error says which
+/// constraint and where. `on_constraint(i, name)` is called before each constraint (progress).
+pub fn prune(
+    domain: &Occupancy,
+    preserved: Option<&[bool]>,
+    constraints: &[Box<dyn PointwiseConstraint>],
+    mode: Mode,
+    mut on_constraint: impl FnMut(usize, &str),
+) -> Result<MaximalElement> {
+    let spec = domain.spec;
+    let mut cells = domain.cells.clone();
+    let mut provenance = Vec::with_capacity(constraints.len());
+    for (i, c) in constraints.iter().enumerate() {
+        on_constraint(i, c.name());
+        let t = Instant::now();
+        let ok = c.classify(&spec, mode, &domain.cells);
+        let removed: Vec<bool> = domain.cells.iter().zip(&ok).map(|(&d, &k)| d && !k).collect();
+        for (m, &k) in cells.iter_mut().zip(&ok) {
+            *m &= k;
+        }
+        let n_removed = removed.iter().filter(|&&r| r).count();
+        provenance.push(Provenance {
+            name: c.name().to_string(),
+            kind: c.kind().to_string(),
+            class: "pointwise",
+            description: c.description(),
+            removed,
+            removed_volume: n_removed as f64 * spec.cell_volume(),
+            seconds: t.elapsed().as_secs_f64(),
+        });
+    }
+    let preserved: Vec<bool> = match preserved {
+        Some(p) => p.iter().zip(&domain.cells).map(|(&p, &d)| p && d).collect(),
+        None => vec![false; spec.len()],
+    };
+    let mut conflicts = Vec::new();
+    for p in &provenance {
+        let hit: Vec<usize> = (0..spec.len()).filter(|&i| preserved[i] && p.removed[i]).collect();
+        if let Some(&first) = hit.first() {
+            conflicts.push(format!(
+                "constraint `{}` ({}) removes {} preserved cells, e.g. the cell at {}",
+                p.name,
+                p.kind,
+                hit.len(),
+                spec.center_of(first)
+            ));
+        }
+    }
+    if !conflicts.is_empty() {
+        return Err(Error::Invalid(format!(
+            "the problem is infeasible: {}; relax the constraint or shrink the preserved region",
+            conflicts.join("; ")
+        )));
+    }
+    let occupancy = Occupancy { spec, cells };
+    if occupancy.count() == 0 {
+        let worst = provenance
+            .iter()
+            .max_by(|a, b| a.removed_volume.total_cmp(&b.removed_volume))
+            .map(|p| format!(" (`{}` alone removes {:.6} of {:.6})", p.name, p.removed_volume, domain.volume()))
+            .unwrap_or_default();
+        return Err(Error::Invalid(format!(
+            "the constraints leave no material: their intersection with the domain is empty{worst}"
+        )));
+    }
+    Ok(MaximalElement { domain: domain.clone(), occupancy, preserved, provenance, mode })
+}
