@@ -2,7 +2,9 @@
 //!
 //! It knows nothing of constraints or physics.
 
+pub mod fft;
 pub mod grid;
+pub mod isosurface;
 pub mod mesh;
 pub mod solid;
 

@@ -1,0 +1,1 @@
+//! Closed, oriented, manifold isosurfaces of scalar and occupancy grids (marching tetrahedra).
