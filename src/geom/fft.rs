@@ -377,7 +377,13 @@ impl Convolver {
         let spec = &spec;
         let mut out = vec![0.0; dims[0] * dims[1] * dims[2]];
         out.par_chunks_mut(wx).enumerate().for_each_init(
-            || (vec![C64::new(0.0, 0.0); cx], vec![0.0; px], c2r.make_scratch_vec()),
+            || {
+                (
+                    vec![C64::new(0.0, 0.0); cx],
+                    vec![0.0; px],
+                    c2r.make_scratch_vec(),
+                )
+            },
             |(line_buf, real, scratch), (line, row)| {
                 let (j, k) = (offset[1] + line % wy, offset[2] + line / wy);
                 line_buf.copy_from_slice(&spec[cx * (j + py * k)..][..cx]);
@@ -395,15 +401,13 @@ impl Convolver {
 
 /// Transform along y every column of the first `planes` z-planes.
 fn y_pass(spec: &mut [C64], cx: usize, py: usize, planes: usize, fft: &dyn Fft<f64>) {
-    spec.par_chunks_mut(cx * py)
-        .take(planes)
-        .for_each_init(
-            || scratch_for(fft),
-            |(buf, scratch), plane| {
-                let mut rows: Vec<&mut [C64]> = plane.chunks_mut(cx).collect();
-                columns(&mut rows, fft, buf, scratch);
-            },
-        );
+    spec.par_chunks_mut(cx * py).take(planes).for_each_init(
+        || scratch_for(fft),
+        |(buf, scratch), plane| {
+            let mut rows: Vec<&mut [C64]> = plane.chunks_mut(cx).collect();
+            columns(&mut rows, fft, buf, scratch);
+        },
+    );
 }
 
 /// Transform along z every (x, y) column.
@@ -602,7 +606,10 @@ mod tests {
         assert!(convolve(&[], [0, 1, 1], &[1.0], [1, 1, 1]).is_err());
         let conv = Convolver::new(&[1.0; 4], [2, 2, 1], [3, 3, 1]).unwrap();
         assert!(conv.convolve(&[1.0; 8]).is_err());
-        assert!(conv.convolve_window(&[1.0; 9], [3, 0, 0], [2, 4, 1]).is_err());
+        assert!(
+            conv.convolve_window(&[1.0; 9], [3, 0, 0], [2, 4, 1])
+                .is_err()
+        );
         assert!(conv.convolve_centered(&[1.0; 9], [2, 0, 0]).is_err());
         assert!(flip(&[1.0; 5], [2, 2, 1]).is_err());
     }
