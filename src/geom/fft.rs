@@ -49,7 +49,7 @@ pub fn fast_len(n: usize) -> usize {
     loop {
         let mut r = m;
         for p in [2, 3, 5, 7] {
-            while r % p == 0 {
+            while r.is_multiple_of(p) {
                 r /= p;
             }
         }
@@ -63,7 +63,7 @@ pub fn fast_len(n: usize) -> usize {
 /// The smallest even product of 2, 3, 5 and 7 that is at least `n` (and at least 2).
 fn fast_even_len(n: usize) -> usize {
     let mut m = fast_len(n.max(2));
-    while m % 2 != 0 {
+    while !m.is_multiple_of(2) {
         m = fast_len(m + 1);
     }
     m

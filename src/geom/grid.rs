@@ -145,7 +145,7 @@ impl GridSpec {
         let q = (p - self.origin) / self.spacing;
         let mut c = [0usize; 3];
         for a in 0..3 {
-            if !(q[a] >= 0.0) || q[a] >= self.dims[a] as f64 {
+            if q[a].is_nan() || q[a] < 0.0 || q[a] >= self.dims[a] as f64 {
                 return None;
             }
             c[a] = q[a] as usize;

@@ -386,10 +386,8 @@ fn emit_tet(
             // The vertex alone on its side, then the others, ordered to be positively oriented.
             let lone = (0..4).find(|&v| tin[v] == (n_in == 1)).unwrap_or_default();
             let mut o = [lone, 0, 0, 0];
-            let mut s = 1;
-            for v in (0..4).filter(|&v| v != lone) {
+            for (s, v) in (1..).zip((0..4).filter(|&v| v != lone)) {
                 o[s] = v;
-                s += 1;
             }
             if even(o) != positive {
                 o.swap(2, 3);
@@ -405,8 +403,8 @@ fn emit_tet(
         2 => {
             let mut o = [0usize; 4];
             let (mut a, mut c) = (0, 2);
-            for v in 0..4 {
-                if tin[v] {
+            for (v, &is_in) in tin.iter().enumerate() {
+                if is_in {
                     o[a] = v;
                     a += 1;
                 } else {
