@@ -707,12 +707,24 @@ mod tests {
         ];
         for (name, dims, on) in cases {
             let mut occ = Occupancy::filled(spec(dims, h), false);
-            for c in on {
+            for &c in &on {
                 occ.cells[c] = true;
             }
             let mesh = occupancy_surface(&occ).unwrap();
             let v = check_solid(&mesh, h);
             eprintln!("{name}: volume {v}");
+            // Two 3D voxels: apart they are two single-voxel solids (h^3 / 2 each); along a
+            // Kuhn direction ((1,1,0)-type or (1,1,1)) the split bridges them, adding volume.
+            if dims == [2, 2, 2] && on.len() == 2 {
+                let apart = h * h * h;
+                let d = [0, 1, 2].map(|b| ((on[1] >> b) & 1) as i64 - ((on[0] >> b) & 1) as i64);
+                let kuhn = d.iter().all(|&x| x >= 0) || d.iter().all(|&x| x <= 0);
+                if kuhn {
+                    assert!(v > apart + 1e-9, "{name}: {v}");
+                } else {
+                    assert!((v - apart).abs() < 1e-12, "{name}: {v}");
+                }
+            }
         }
         // Checkerboards, 2D-thick and 3D.
         for dims in [[5, 4, 3], [6, 6, 6], [3, 3, 2]] {
@@ -745,6 +757,50 @@ mod tests {
                 check_solid(&occupancy_surface(&occ).unwrap(), h);
             }
         }
+    }
+
+    #[test]
+    fn random_and_saddle_fields_are_closed_manifolds() {
+        // Quantised noise: many samples exactly at the level, every sign pattern of a tet.
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        for (dims, planar_ok) in [([9, 8, 7], false), ([13, 11, 1], true)] {
+            let s = spec(dims, 0.2);
+            assert_eq!(s.is_planar(), planar_ok);
+            let values: Vec<f64> = (0..s.len())
+                .map(|_| {
+                    seed ^= seed << 13;
+                    seed ^= seed >> 7;
+                    seed ^= seed << 17;
+                    ((seed >> 11) % 9) as f64 * 0.25 - 1.0
+                })
+                .collect();
+            for level in [0.0, 0.1, -0.5] {
+                let mesh = isosurface(
+                    &ScalarField {
+                        spec: s,
+                        values: values.clone(),
+                    },
+                    level,
+                )
+                .unwrap();
+                check_solid(&mesh, 0.2);
+            }
+        }
+        // A gyroid sheet: saddles everywhere, genus far above zero.
+        let h = 1.0 / 24.0;
+        let s = GridSpec::new(DVec3::ZERO, h, [24, 24, 24]).unwrap();
+        let values = (0..s.len())
+            .map(|i| {
+                let q = s.center_of(i) * 4.0 * std::f64::consts::PI;
+                0.4 - (q.x.sin() * q.y.cos() + q.y.sin() * q.z.cos() + q.z.sin() * q.x.cos()).abs()
+            })
+            .collect();
+        let mesh = isosurface(&ScalarField { spec: s, values }, 0.0).unwrap();
+        check_solid(&mesh, h);
+        // Euler characteristic V - E + F = 2 - 2g summed over components: here far below 2.
+        let chi = mesh.vertices.len() as i64 - (3 * mesh.triangles.len() / 2) as i64
+            + mesh.triangles.len() as i64;
+        assert!(chi < 0, "gyroid sheet should have high genus, chi = {chi}");
     }
 
     #[test]
