@@ -4,8 +4,10 @@
 
 pub mod bvh;
 pub mod distance;
+pub mod fft;
 pub mod grid;
 pub mod io;
+pub mod isosurface;
 pub mod mesh;
 pub mod motion;
 pub mod pmc;
