@@ -51,7 +51,7 @@ impl GridSpec {
     }
 
     /// The smallest grid of cell size `spacing` starting at `min` that covers the box `[min, max]`.
-    /// An axis of zero extent gets one cell (a planar grid when it is z).
+    /// An axis of zero extent gets one cell centred on that plane (a planar grid when it is z).
     pub fn covering(min: DVec3, max: DVec3, spacing: f64) -> Result<Self> {
         if !(min.is_finite() && max.is_finite()) || max.cmplt(min).any() {
             return Err(Error::Invalid(format!(
@@ -66,7 +66,14 @@ impl GridSpec {
         let ext = (max - min) / spacing;
         // Round up, but forgive round-off: 10.0000000001 cells is 10 cells.
         let cells = |e: f64| ((e - 1e-9).ceil().max(1.0)) as usize;
-        Self::new(min, spacing, [cells(ext.x), cells(ext.y), cells(ext.z)])
+        // An axis of zero extent gets one cell centred on the plane (a 2D problem lives at z = min.z).
+        let mut origin = min;
+        for a in 0..3 {
+            if max[a] == min[a] {
+                origin[a] -= 0.5 * spacing;
+            }
+        }
+        Self::new(origin, spacing, [cells(ext.x), cells(ext.y), cells(ext.z)])
     }
 
     /// Total number of cells.

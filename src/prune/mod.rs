@@ -5,6 +5,7 @@
 //! is evaluated on the domain's cells independently of the others, so the maximal element
 //! Ω*_P = Ω0 ∩ Ω*_1 ∩ … ∩ Ω*_n and the per-constraint provenance do not depend on the order.
 
+pub mod check;
 pub mod constraints;
 
 use std::time::Instant;
@@ -176,4 +177,57 @@ pub fn prune(
         )));
     }
     Ok(MaximalElement { domain: domain.clone(), occupancy, preserved, provenance, mode })
+}
+
+/// The initial design domain Ω0: a box or a closed mesh (e.g. the raw stock).
+pub enum Domain {
+    /// An axis-aligned box.
+    Box {
+        /// Minimum corner.
+        min: DVec3,
+        /// Maximum corner.
+        max: DVec3,
+    },
+    /// A closed mesh.
+    Mesh(crate::geom::MeshSolid),
+}
+
+impl Domain {
+    /// Bounding box of the domain.
+    pub fn bounds(&self) -> crate::geom::Aabb {
+        match self {
+            Domain::Box { min, max } => crate::geom::Aabb { min: *min, max: *max },
+            Domain::Mesh(m) => m.bounds(),
+        }
+    }
+
+    /// The grid of cell size `voxel` covering the domain (a box flat in z gives a planar grid).
+    pub fn grid(&self, voxel: f64) -> Result<GridSpec> {
+        let b = self.bounds();
+        GridSpec::covering(b.min, b.max, voxel)
+    }
+
+    /// The domain's cells on `spec`: centre inside (`Center`) or whole cell inside (`Inner`).
+    pub fn cells(&self, spec: GridSpec, mode: Mode) -> Occupancy {
+        let h = 0.5 * spec.spacing;
+        let cells = (0..spec.len())
+            .into_par_iter()
+            .map(|i| {
+                let c = spec.center_of(i);
+                match (self, mode) {
+                    (Domain::Box { min, max }, Mode::Center) => c.cmpge(*min).all() && c.cmple(*max).all(),
+                    (Domain::Box { min, max }, Mode::Inner) => {
+                        let half = if spec.is_planar() { DVec3::new(h, h, 0.0) } else { DVec3::splat(h) };
+                        let tol = 1e-9 * spec.spacing;
+                        (c - half).cmpge(*min - tol).all() && (c + half).cmple(*max + tol).all()
+                    }
+                    (Domain::Mesh(m), Mode::Center) => crate::geom::Solid::contains(m, c),
+                    (Domain::Mesh(m), Mode::Inner) => {
+                        crate::geom::Solid::contains(m, c) && m.bvh().distance(c) >= spec.half_diagonal()
+                    }
+                }
+            })
+            .collect();
+        Occupancy { spec, cells }
+    }
 }
