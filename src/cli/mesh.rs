@@ -50,6 +50,20 @@ pub enum MeshCommand {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Voxelize a mesh at cell centres and write the closed isosurface of the occupancy.
+    Voxelize {
+        /// The mesh file.
+        mesh: PathBuf,
+        /// Voxel edge length.
+        #[arg(long)]
+        voxel: f64,
+        /// Output mesh (.stl, .obj or .glb).
+        #[arg(long)]
+        out: PathBuf,
+        /// Point-membership method.
+        #[arg(long, default_value = "auto")]
+        method: PmcMethod,
+    },
     /// Convert a mesh between formats (by extension).
     Convert {
         /// Input mesh.
@@ -98,6 +112,32 @@ pub fn run(cmd: MeshCommand) -> Result<()> {
             let poly = geom::polygon::Polygon::new(pts).context("--polygon")?;
             let mesh = geom::polygon::Extrusion::new(poly, 2, from, to)?.to_mesh()?;
             geom::save_mesh(&mesh, &out)?;
+            Ok(())
+        }
+        MeshCommand::Voxelize { mesh, voxel, out, method } => {
+            let m = geom::load_mesh(&mesh)?;
+            let solid = MeshSolid::new(&m, method).with_context(|| format!("{}", mesh.display()))?;
+            let b = solid.bounds();
+            let spec = geom::GridSpec::covering(b.min - voxel, b.max + voxel, voxel)
+                .with_context(|| format!("--voxel {voxel}"))?;
+            let t = Instant::now();
+            let occ = geom::grid::voxelize(&solid, spec);
+            let t_vox = t.elapsed().as_secs_f64();
+            let surface = geom::isosurface::occupancy_surface(&occ)?;
+            geom::save_mesh(&surface, &out)?;
+            eprintln!(
+                "{} cells ({}x{}x{}), {} occupied, volume {:.9} (mesh {:.9}); voxelized in {:.3}s; wrote {} ({} triangles)",
+                spec.len(),
+                spec.dims[0],
+                spec.dims[1],
+                spec.dims[2],
+                occ.count(),
+                occ.volume(),
+                MeshReport::of(&m).signed_volume,
+                t_vox,
+                out.display(),
+                surface.triangles.len()
+            );
             Ok(())
         }
         MeshCommand::Convert { input, output } => {
