@@ -30,5 +30,6 @@ pub mod cli;
 pub mod error;
 pub mod geom;
 pub mod prune;
+pub mod report;
 
 pub use error::{Error, Result};

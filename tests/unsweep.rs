@@ -99,8 +99,8 @@ fn pruning_is_the_same_in_every_order() {
         let cells = domain.cells(spec, mode);
         let mut results: Vec<Vec<bool>> = Vec::new();
         for order in [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
-            let cs: Vec<_> = order.iter().map(|&k| make(k)).collect();
-            let m = prune(&cells, None, &cs, mode, |_, _| {}).unwrap();
+            let cs: Vec<_> = order.iter().map(|&k| (make(k), mode)).collect();
+            let m = prune(&cells, None, &cs, |_, _| {}).unwrap();
             // Provenance is per constraint, whatever the order.
             let mut removed: Vec<(String, usize)> =
                 m.provenance.iter().map(|p| (p.name.clone(), p.removed.iter().filter(|&&r| r).count())).collect();
@@ -115,19 +115,20 @@ fn pruning_is_the_same_in_every_order() {
 #[test]
 fn preserved_cells_removed_by_a_constraint_are_a_conflict_and_empty_results_an_error() {
     let env = latch();
-    let c: Vec<Box<dyn PointwiseConstraint>> =
-        vec![Box::new(ContainmentUnderMotion::new("swing", &env, swing(), TrajectoryTest::Exact).unwrap())];
+    let c: Vec<(Box<dyn PointwiseConstraint>, Mode)> =
+        vec![(Box::new(ContainmentUnderMotion::new("swing", &env, swing(), TrajectoryTest::Exact).unwrap()), Mode::Center)];
     let domain = Domain::Box { min: DVec3::ZERO, max: DVec3::new(60.0, 40.0, 5.0) };
     let spec = domain.grid(1.0).unwrap();
     let cells = domain.cells(spec, Mode::Center);
     // The far tip of the hook swings out of the envelope: preserving it is infeasible.
     let keep: Vec<bool> = (0..spec.len()).map(|i| spec.center_of(i).x > 58.0 && spec.center_of(i).y > 18.0).collect();
-    let err = prune(&cells, Some(&keep), &c, Mode::Center, |_, _| {}).unwrap_err().to_string();
+    let err = prune(&cells, Some(&keep), &c, |_, _| {}).unwrap_err().to_string();
     assert!(err.contains("infeasible") && err.contains("swing"), "{err}");
     // A keep-out covering everything leaves nothing.
     let all = Cuboid::new(DVec3::splat(-1.0), DVec3::new(61.0, 41.0, 6.0)).unwrap();
-    let c: Vec<Box<dyn PointwiseConstraint>> = vec![Box::new(KeepOut::new("all", &common::cuboid_mesh(&all)).unwrap())];
-    let err = prune(&cells, None, &c, Mode::Center, |_, _| {}).unwrap_err().to_string();
+    let c: Vec<(Box<dyn PointwiseConstraint>, Mode)> =
+        vec![(Box::new(KeepOut::new("all", &common::cuboid_mesh(&all)).unwrap()), Mode::Center)];
+    let err = prune(&cells, None, &c, |_, _| {}).unwrap_err().to_string();
     assert!(err.contains("no material"), "{err}");
     // An open envelope is refused.
     let bunny = load_mesh(common::shared_mesh("stanford-bunny.obj")).unwrap();

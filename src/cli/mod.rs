@@ -1,6 +1,7 @@
 //! Command-line front end: argument types and the implementation of each subcommand.
 
 pub mod mesh;
+pub mod prune;
 
 use clap::{Parser, Subcommand};
 
@@ -19,11 +20,14 @@ pub enum Command {
     /// Mesh tools: validate, classify points, voxelize, convert.
     #[command(subcommand)]
     Mesh(mesh::MeshCommand),
+    /// Phase 1: intersect the maximal elements of all pointwise constraints of a problem.
+    Prune(prune::PruneArgs),
 }
 
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Mesh(c) => mesh::run(c),
+        Command::Prune(a) => prune::run(&a),
     }
 }

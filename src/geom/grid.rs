@@ -292,3 +292,90 @@ mod tests {
         assert!(GridSpec::covering(DVec3::ONE, DVec3::ZERO, 0.1).is_err());
     }
 }
+
+/// Run lengths of alternating `false` / `true` runs, starting with `false` (a first 0 if it starts true).
+pub fn run_lengths(cells: &[bool]) -> Vec<u64> {
+    let mut out = Vec::new();
+    let mut cur = false;
+    let mut n = 0u64;
+    for &c in cells {
+        if c == cur {
+            n += 1;
+        } else {
+            out.push(n);
+            cur = c;
+            n = 1;
+        }
+    }
+    out.push(n);
+    out
+}
+
+/// Cells from [`run_lengths`]; `None` if the runs do not add up to `len`.
+pub fn from_run_lengths(runs: &[u64], len: usize) -> Option<Vec<bool>> {
+    let total: u64 = runs.iter().try_fold(0u64, |a, &r| a.checked_add(r))?;
+    if total != len as u64 {
+        return None;
+    }
+    let mut out = Vec::with_capacity(len);
+    for (i, &r) in runs.iter().enumerate() {
+        out.extend(std::iter::repeat_n(i % 2 == 1, r as usize));
+    }
+    Some(out)
+}
+
+/// The `.grid` file: a JSON object, documented in the README.
+///
+/// `{"format": "feasible-grid", "version": 1, "origin": [x, y, z], "spacing": h,
+///   "dims": [nx, ny, nz], "occupied": [runs…], "preserved": [runs…] | null}` where runs are the
+/// lengths of alternating empty/occupied runs over cells in `i + nx (j + ny k)` order,
+/// starting with an empty run.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct GridFile {
+    format: String,
+    version: u32,
+    origin: [f64; 3],
+    spacing: f64,
+    dims: [usize; 3],
+    occupied: Vec<u64>,
+    #[serde(default)]
+    preserved: Option<Vec<u64>>,
+}
+
+impl Occupancy {
+    /// Write the occupancy (and optionally preserved cells) as a `.grid` file.
+    pub fn write_grid(&self, preserved: Option<&[bool]>, path: &std::path::Path) -> Result<()> {
+        let f = GridFile {
+            format: "feasible-grid".into(),
+            version: 1,
+            origin: self.spec.origin.to_array(),
+            spacing: self.spec.spacing,
+            dims: self.spec.dims,
+            occupied: run_lengths(&self.cells),
+            preserved: preserved.map(run_lengths),
+        };
+        let text = serde_json::to_string(&f).map_err(|e| Error::Invalid(e.to_string()))?;
+        std::fs::write(path, text).map_err(|e| Error::io(path, e))
+    }
+
+    /// Read a `.grid` file: the occupancy and the preserved cells (if recorded).
+    pub fn read_grid(path: &std::path::Path) -> Result<(Occupancy, Option<Vec<bool>>)> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let f: GridFile = serde_json::from_str(&text)
+            .map_err(|e| Error::format(path, format!("not a feasible grid file: {e}")))?;
+        if f.format != "feasible-grid" || f.version != 1 {
+            return Err(Error::format(path, format!("format `{}` version {} is not feasible-grid 1", f.format, f.version)));
+        }
+        let spec = GridSpec::new(DVec3::from_array(f.origin), f.spacing, f.dims).map_err(|e| Error::format(path, e.to_string()))?;
+        let cells = from_run_lengths(&f.occupied, spec.len())
+            .ok_or_else(|| Error::format(path, format!("`occupied` runs do not add up to {} cells", spec.len())))?;
+        let preserved = match f.preserved {
+            Some(r) => Some(
+                from_run_lengths(&r, spec.len())
+                    .ok_or_else(|| Error::format(path, format!("`preserved` runs do not add up to {} cells", spec.len())))?,
+            ),
+            None => None,
+        };
+        Ok((Occupancy { spec, cells }, preserved))
+    }
+}

@@ -203,6 +203,37 @@ impl Motion {
     }
 }
 
+impl std::fmt::Display for Motion {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = |v: &DVec3| format!("[{}, {}, {}]", v.x, v.y, v.z);
+        match self {
+            Motion::Rotation { axis, pivot, from, to } => write!(
+                f,
+                "rotation about {} through {} from {}° to {}°",
+                v(axis),
+                v(pivot),
+                from.to_degrees(),
+                to.to_degrees()
+            ),
+            Motion::Screw { axis, pivot, from, to, advance } => write!(
+                f,
+                "screw about {} through {} from {}° to {}°, advancing {advance}",
+                v(axis),
+                v(pivot),
+                from.to_degrees(),
+                to.to_degrees()
+            ),
+            Motion::Translation { path } => {
+                write!(f, "translation along {}", path.iter().map(v).collect::<Vec<_>>().join(" → "))
+            }
+            Motion::Keyframes(k) => write!(f, "{} keyframed poses", k.len()),
+            Motion::Sequence(parts) => {
+                write!(f, "{}", parts.iter().map(|p| p.to_string()).collect::<Vec<_>>().join(", then "))
+            }
+        }
+    }
+}
+
 /// Rotation by `angle` about the line through `pivot` along unit `axis`.
 pub fn rotation_about(axis: DVec3, pivot: DVec3, angle: f64) -> DAffine3 {
     DAffine3::from_translation(pivot) * DAffine3::from_axis_angle(axis, angle) * DAffine3::from_translation(-pivot)

@@ -60,6 +60,9 @@ impl ContainmentUnderMotion {
 }
 
 impl PointwiseConstraint for ContainmentUnderMotion {
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
     fn name(&self) -> &str {
         &self.name
     }
@@ -67,7 +70,7 @@ impl PointwiseConstraint for ContainmentUnderMotion {
         "containment_under_motion"
     }
     fn description(&self) -> String {
-        format!("stays inside the envelope under {:?}", self.motion)
+        format!("stays inside the envelope under {}", self.motion)
     }
     fn admits(&self, x: DVec3, r: f64) -> bool {
         match self.test {
@@ -101,6 +104,9 @@ impl KeepIn {
 }
 
 impl PointwiseConstraint for KeepIn {
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
     fn name(&self) -> &str {
         &self.name
     }
@@ -133,6 +139,9 @@ impl KeepOut {
 }
 
 impl PointwiseConstraint for KeepOut {
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
     fn name(&self) -> &str {
         &self.name
     }

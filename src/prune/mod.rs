@@ -5,8 +5,10 @@
 //! is evaluated on the domain's cells independently of the others, so the maximal element
 //! Ω*_P = Ω0 ∩ Ω*_1 ∩ … ∩ Ω*_n and the per-constraint provenance do not depend on the order.
 
+pub mod access;
 pub mod check;
 pub mod constraints;
+pub mod problem;
 
 use std::time::Instant;
 
@@ -55,6 +57,8 @@ pub trait PointwiseConstraint: Send + Sync {
     fn margin(&self, _x: DVec3) -> Option<f64> {
         None
     }
+    /// The constraint as `Any`, so reports can reach kind-specific checks.
+    fn as_any(&self) -> &dyn std::any::Any;
     /// Classify the cells of `spec` selected by `mask` (unselected cells come out `false`).
     /// The default tests [`PointwiseConstraint::admits`] at every selected cell centre in parallel;
     /// grid-based constraints (convolutions) override it.
@@ -86,6 +90,8 @@ pub struct Provenance {
     pub removed_volume: f64,
     /// Wall time of its classification.
     pub seconds: f64,
+    /// How its cells were classified.
+    pub mode: Mode,
 }
 
 /// The maximal element of a set of pointwise constraints on a domain grid.
@@ -99,8 +105,6 @@ pub struct MaximalElement {
     pub preserved: Vec<bool>,
     /// Per constraint, in the order given.
     pub provenance: Vec<Provenance>,
-    /// The classification mode used.
-    pub mode: Mode,
 }
 
 impl MaximalElement {
@@ -110,20 +114,21 @@ impl MaximalElement {
     }
 }
 
-/// Intersect the maximal elements of `constraints` on `domain`. `preserved` marks cells that
+/// Intersect the maximal elements of `constraints` (each with its classification mode) on
+/// `domain`. `preserved` marks cells that
 /// must remain: if a constraint removes one, the problem is infeasible and the error says which
 /// constraint and where. `on_constraint(i, name)` is called before each constraint (progress).
 pub fn prune(
     domain: &Occupancy,
     preserved: Option<&[bool]>,
-    constraints: &[Box<dyn PointwiseConstraint>],
-    mode: Mode,
+    constraints: &[(Box<dyn PointwiseConstraint>, Mode)],
     mut on_constraint: impl FnMut(usize, &str),
 ) -> Result<MaximalElement> {
     let spec = domain.spec;
     let mut cells = domain.cells.clone();
     let mut provenance = Vec::with_capacity(constraints.len());
-    for (i, c) in constraints.iter().enumerate() {
+    for (i, (c, mode)) in constraints.iter().enumerate() {
+        let mode = *mode;
         on_constraint(i, c.name());
         let t = Instant::now();
         let ok = c.classify(&spec, mode, &domain.cells);
@@ -140,6 +145,7 @@ pub fn prune(
             removed,
             removed_volume: n_removed as f64 * spec.cell_volume(),
             seconds: t.elapsed().as_secs_f64(),
+            mode,
         });
     }
     let preserved: Vec<bool> = match preserved {
@@ -176,7 +182,7 @@ pub fn prune(
             "the constraints leave no material: their intersection with the domain is empty{worst}"
         )));
     }
-    Ok(MaximalElement { domain: domain.clone(), occupancy, preserved, provenance, mode })
+    Ok(MaximalElement { domain: domain.clone(), occupancy, preserved, provenance })
 }
 
 /// The initial design domain Ω0: a box or a closed mesh (e.g. the raw stock).

@@ -1,0 +1,352 @@
+//! Grid-based pointwise constraints computed by FFT convolution: 2.5D fixture accessibility
+//! (paper §4.4) and Minkowski containment Ω ⊕ B ⊆ E; and the direct mesh–mesh check of
+//! accessibility used to verify the convolution.
+
+use glam::{DAffine3, DVec3};
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::geom::fft::{convolve, flip};
+use crate::geom::{GridSpec, MeshSolid, PmcMethod, Solid, TriMesh};
+use crate::prune::constraints::closed_solid;
+use crate::prune::{Mode, PointwiseConstraint};
+
+/// Occupancy (0/1 as f64) of `solid` on a lattice `origin + (i + ½) h`; `grow` also marks cells the
+/// surface passes within `grow` of the centre (conservative voxelization).
+fn indicator(solid: &MeshSolid, origin: DVec3, h: f64, dims: [usize; 3], grow: f64) -> Vec<f64> {
+    let n = dims[0] * dims[1] * dims[2];
+    (0..n)
+        .into_par_iter()
+        .map(|idx| {
+            let i = idx % dims[0];
+            let j = (idx / dims[0]) % dims[1];
+            let k = idx / (dims[0] * dims[1]);
+            let c = origin + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * h;
+            let inside = solid.contains(c) || (grow > 0.0 && solid.bvh().distance(c) <= grow);
+            inside as u8 as f64
+        })
+        .collect()
+}
+
+/// Lattice index range `[lo, hi]` of cells whose centres `origin + (i + ½) h` cover `[a, b]`.
+fn cover(a: f64, b: f64, origin: f64, h: f64) -> (i64, i64) {
+    (((a - origin) / h - 0.5).floor() as i64 - 1, ((b - origin) / h - 0.5).ceil() as i64 + 1)
+}
+
+/// A head H moved over the plane above the stock must not hit the fixtures F:
+/// Ω* = {(x, y, z) ∈ Ω0 : ∃θ, (R_θ H + (x, y, 0)) ∩ F = ∅}.
+///
+/// The head is given in the frame of the tool point (the wire or beam at x = y = 0), at its real
+/// height. Computed as the correlation of voxelized F with voxelized H (one FFT convolution per
+/// head rotation), taken on the slice of zero vertical offset, thresholded at 0.5.
+pub struct FixtureAccessibility {
+    name: String,
+    head: TriMesh,
+    fixtures: TriMesh,
+    fixture_solid: MeshSolid,
+    rotations_deg: Vec<f64>,
+}
+
+impl FixtureAccessibility {
+    /// The constraint for a closed head mesh and closed fixture meshes, with head rotations about z.
+    pub fn new(name: &str, head: &TriMesh, fixtures: &[TriMesh], rotations_deg: &[f64]) -> Result<Self> {
+        closed_solid(head, &format!("the head of `{name}`"))?;
+        let mut all = TriMesh::default();
+        for (i, f) in fixtures.iter().enumerate() {
+            closed_solid(f, &format!("fixture {i} of `{name}`"))?;
+            all.append(f);
+        }
+        if rotations_deg.is_empty() || rotations_deg.iter().any(|r| !r.is_finite()) {
+            return Err(Error::Invalid("head_rotations_deg must list finite angles".into()));
+        }
+        // Several fixtures may touch or overlap: winding number handles their union robustly.
+        let fixture_solid = MeshSolid::new(&all, PmcMethod::Winding)?;
+        Ok(Self { name: name.into(), head: head.clone(), fixtures: all, fixture_solid, rotations_deg: rotations_deg.to_vec() })
+    }
+
+    /// The accessible tool positions on the xy lattice of `spec`: one flag per (i, j).
+    pub fn accessible_xy(&self, spec: &GridSpec, conservative: bool) -> Result<Vec<bool>> {
+        let h = spec.spacing;
+        let [nx, ny, _] = spec.dims;
+        let grow = if conservative { 0.5 * h * 3f64.sqrt() } else { 0.0 };
+        let mut ok = vec![false; nx * ny];
+        for &deg in &self.rotations_deg {
+            let head = self.head.transformed(&DAffine3::from_rotation_z(deg.to_radians()));
+            let hb = head.bounds();
+            let fb = self.fixtures.bounds();
+            let hs = MeshSolid::new(&head, PmcMethod::Parity)?;
+            // Common z lattice over both; head x/y lattice relative to the tool point.
+            let z0 = hb.min.z.min(fb.min.z) - h;
+            let nz = (((hb.max.z.max(fb.max.z) + h - z0) / h).ceil() as usize).max(1);
+            let (a0, a1) = cover(hb.min.x, hb.max.x, -0.5 * h, h);
+            let (b0, b1) = cover(hb.min.y, hb.max.y, -0.5 * h, h);
+            let hdims = [(a1 - a0 + 1) as usize, (b1 - b0 + 1) as usize, nz];
+            // Head cell (m) sits at offset (a0 + m) h from the tool point.
+            let head_origin = DVec3::new((a0 as f64 - 0.5) * h, (b0 as f64 - 0.5) * h, z0);
+            let hv = indicator(&hs, head_origin, h, hdims, grow);
+            // Fixture grid: the domain's xy lattice extended by the head's reach.
+            let (fx0, fy0) = (a0.min(0), b0.min(0));
+            let fdims = [(nx as i64 + a1.max(0) - fx0 + 1) as usize, (ny as i64 + b1.max(0) - fy0 + 1) as usize, nz];
+            let f_origin = DVec3::new(spec.origin.x + fx0 as f64 * h, spec.origin.y + fy0 as f64 * h, z0);
+            let fv = indicator(&self.fixture_solid, f_origin, h, fdims, grow);
+            // Correlation C[i, j] = Σ H[m] F[(i, j, 0) − (fx0, fy0, 0) + (a0, b0, 0) + m]; with the
+            // flipped head as kernel it is full[(i − fx0 + a0 + Mx − 1, …, Mz − 1)].
+            let kernel = flip(&hv, hdims)?;
+            let (full, fd) = convolve(&fv, fdims, &kernel, hdims)?;
+            for j in 0..ny {
+                for i in 0..nx {
+                    let p = [
+                        (i as i64 - fx0 + a0 + hdims[0] as i64 - 1) as usize,
+                        (j as i64 - fy0 + b0 + hdims[1] as i64 - 1) as usize,
+                        hdims[2] - 1,
+                    ];
+                    let v = full[p[0] + fd[0] * (p[1] + fd[1] * p[2])];
+                    if v < 0.5 {
+                        ok[i + nx * j] = true;
+                    }
+                }
+            }
+        }
+        Ok(ok)
+    }
+
+    /// Direct check at one tool position: does the head (rotated by each angle, translated by
+    /// (x, y, 0)) meet the fixtures? Triangle pairs by parry3d (GJK), plus containment either way.
+    pub fn collides_at(&self, x: f64, y: f64) -> bool {
+        self.rotations_deg.iter().all(|&deg| {
+            let t = DAffine3::from_translation(DVec3::new(x, y, 0.0)) * DAffine3::from_rotation_z(deg.to_radians());
+            meshes_intersect(&self.head.transformed(&t), &self.fixtures, &self.fixture_solid)
+        })
+    }
+}
+
+/// Whether two closed meshes intersect: a pair of triangles meets (parry3d), or one lies inside
+/// the other (checked on a vertex, which surface tests miss).
+pub fn meshes_intersect(a: &TriMesh, b: &TriMesh, b_solid: &MeshSolid) -> bool {
+    use parry3d::math::{Pose, Vector};
+    use parry3d::shape::Triangle;
+    let v = |p: DVec3| Vector::new(p.x as f32, p.y as f32, p.z as f32);
+    let bvh = b_solid.bvh();
+    let surfaces = (0..a.triangles.len()).into_par_iter().any(|t| {
+        let c = a.corners(t);
+        let tb = crate::geom::Aabb::of_points(&c);
+        let ta = Triangle::new(v(c[0]), v(c[1]), v(c[2]));
+        bvh.any_in_box(&tb, |slot| {
+            let d = bvh.tris[slot];
+            if !crate::geom::Aabb::of_points(&d).overlaps(&tb) {
+                return false;
+            }
+            let tbb = Triangle::new(v(d[0]), v(d[1]), v(d[2]));
+            parry3d::query::intersection_test(&Pose::identity(), &ta, &Pose::identity(), &tbb)
+                .map(|r| r.intersecting)
+                .unwrap_or(true)
+        })
+    });
+    if surfaces {
+        return true;
+    }
+    let a_in_b = a.vertices.first().is_some_and(|&p| b_solid.contains(p));
+    let b_in_a = match (b.vertices.first(), MeshSolid::new(a, PmcMethod::Auto)) {
+        (Some(&p), Ok(s)) => s.contains(p),
+        _ => false,
+    };
+    a_in_b || b_in_a
+}
+
+impl PointwiseConstraint for FixtureAccessibility {
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn kind(&self) -> &'static str {
+        "fixture_accessibility"
+    }
+    fn description(&self) -> String {
+        format!("the head clears the fixtures at some rotation of {:?} degrees", self.rotations_deg)
+    }
+    fn admits(&self, x: DVec3, _r: f64) -> bool {
+        !self.collides_at(x.x, x.y)
+    }
+    fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Vec<bool> {
+        let conservative = mode == Mode::Inner;
+        let [nx, ny, _] = spec.dims;
+        let mut ok = match self.accessible_xy(spec, conservative) {
+            Ok(v) => v,
+            Err(_) => return mask.par_iter().enumerate().map(|(i, &m)| m && self.admits(spec.center_of(i), 0.0)).collect(),
+        };
+        if conservative {
+            // Every point of the cell's footprint: erode by one cell (8-neighbourhood).
+            let src = ok.clone();
+            for j in 0..ny {
+                for i in 0..nx {
+                    let mut all = true;
+                    for dj in -1i64..=1 {
+                        for di in -1i64..=1 {
+                            let (u, w) = (i as i64 + di, j as i64 + dj);
+                            if u >= 0 && w >= 0 && (u as usize) < nx && (w as usize) < ny {
+                                all &= src[u as usize + nx * w as usize];
+                            }
+                        }
+                    }
+                    ok[i + nx * j] = all;
+                }
+            }
+        }
+        mask.iter().enumerate().map(|(idx, &m)| m && ok[idx % (nx * ny)]).collect()
+    }
+}
+
+/// The body B of a Minkowski containment.
+pub enum Body {
+    /// A closed mesh, in its own frame (B is added at every point of the design).
+    Mesh(TriMesh),
+    /// A ball of this radius about the origin.
+    Ball(f64),
+}
+
+/// Ω ⊕ B ⊆ E: x qualifies iff x + B ⊆ E, i.e. Ω* = E ⊖ (−B), computed as the zero set of the
+/// convolution of E's complement with the reflected body.
+pub struct MinkowskiContainment {
+    name: String,
+    envelope: MeshSolid,
+    body: Body,
+    body_solid: Option<MeshSolid>,
+}
+
+impl MinkowskiContainment {
+    /// The constraint for a closed envelope and a body.
+    pub fn new(name: &str, envelope: &TriMesh, body: Body) -> Result<Self> {
+        let envelope = closed_solid(envelope, &format!("the envelope of `{name}`"))?;
+        let body_solid = match &body {
+            Body::Mesh(m) => Some(closed_solid(m, &format!("the body of `{name}`"))?),
+            Body::Ball(_) => None,
+        };
+        Ok(Self { name: name.into(), envelope, body, body_solid })
+    }
+}
+
+impl PointwiseConstraint for MinkowskiContainment {
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn kind(&self) -> &'static str {
+        "minkowski_containment"
+    }
+    fn description(&self) -> String {
+        match self.body {
+            Body::Ball(r) => format!("the design grown by a ball of radius {r} stays inside the envelope"),
+            Body::Mesh(_) => "the design grown by the body stays inside the envelope".into(),
+        }
+    }
+    fn admits(&self, x: DVec3, r: f64) -> bool {
+        match &self.body {
+            // Exact for a ball: x + B(ρ) ⊆ E iff x ∈ E and dist(x, ∂E) ≥ ρ.
+            Body::Ball(rho) => self.envelope.contains(x) && self.envelope.bvh().distance(x) >= rho + r,
+            // Mesh body: its vertices and the surface in between, checked by the translated mesh.
+            Body::Mesh(m) => {
+                let t = m.transformed(&DAffine3::from_translation(x));
+                t.vertices.iter().all(|&p| self.envelope.contains(p))
+                    && !meshes_surface_meet(&t, &self.envelope)
+                    && (r == 0.0 || t.vertices.iter().all(|&p| self.envelope.bvh().distance(p) >= r))
+            }
+        }
+    }
+    fn margin(&self, x: DVec3) -> Option<f64> {
+        match self.body {
+            Body::Ball(rho) => {
+                let d = self.envelope.bvh().distance(x);
+                Some(if self.envelope.contains(x) { rho - d } else { rho + d })
+            }
+            Body::Mesh(_) => None,
+        }
+    }
+    fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Vec<bool> {
+        let Some(body) = &self.body_solid else {
+            let r = mode.radius(spec);
+            return mask.par_iter().enumerate().map(|(i, &m)| m && self.admits(spec.center_of(i), r)).collect();
+        };
+        // FFT: count cells of (x + B) outside E. B on a lattice of offsets a h from x.
+        let h = spec.spacing;
+        let bb = body.bounds();
+        let (a0, a1) = cover(bb.min.x, bb.max.x, -0.5 * h, h);
+        let (b0, b1) = cover(bb.min.y, bb.max.y, -0.5 * h, h);
+        let (c0, c1) = if spec.is_planar() { (0, 0) } else { cover(bb.min.z, bb.max.z, -0.5 * h, h) };
+        let bdims = [(a1 - a0 + 1) as usize, (b1 - b0 + 1) as usize, (c1 - c0 + 1) as usize];
+        let b_origin = DVec3::new((a0 as f64 - 0.5) * h, (b0 as f64 - 0.5) * h, if spec.is_planar() { -0.5 * h } else { (c0 as f64 - 0.5) * h });
+        let grow = if mode == Mode::Inner { spec.half_diagonal() } else { 0.0 };
+        let bv = indicator(body, b_origin, h, bdims, grow);
+        // Complement of E on the domain grid extended by the body's reach.
+        let (ex0, ey0, ez0) = (a0.min(0), b0.min(0), c0.min(0));
+        let [nx, ny, nz] = spec.dims;
+        let edims = [
+            (nx as i64 + a1.max(0) - ex0 + 1) as usize,
+            (ny as i64 + b1.max(0) - ey0 + 1) as usize,
+            (nz as i64 + c1.max(0) - ez0 + 1) as usize,
+        ];
+        let e_origin = spec.origin + DVec3::new(ex0 as f64, ey0 as f64, ez0 as f64) * h;
+        let inside = indicator(&self.envelope, e_origin, h, edims, 0.0);
+        let outside: Vec<f64> = if mode == Mode::Inner {
+            // Conservative: a cell counts as outside if the surface passes through it.
+            inside
+                .par_iter()
+                .enumerate()
+                .map(|(idx, &i)| {
+                    let ii = idx % edims[0];
+                    let jj = (idx / edims[0]) % edims[1];
+                    let kk = idx / (edims[0] * edims[1]);
+                    let c = e_origin + (DVec3::new(ii as f64, jj as f64, kk as f64) + 0.5) * h;
+                    (i < 0.5 || self.envelope.bvh().distance(c) <= spec.half_diagonal()) as u8 as f64
+                })
+                .collect()
+        } else {
+            inside.iter().map(|&i| 1.0 - i).collect()
+        };
+        let kernel = match flip(&bv, bdims) {
+            Ok(k) => k,
+            Err(_) => return vec![false; mask.len()],
+        };
+        let Ok((full, fd)) = convolve(&outside, edims, &kernel, bdims) else {
+            return vec![false; mask.len()];
+        };
+        (0..spec.len())
+            .into_par_iter()
+            .map(|idx| {
+                if !mask[idx] {
+                    return false;
+                }
+                let [i, j, k] = spec.coords(idx);
+                let p = [
+                    (i as i64 - ex0 + a0 + bdims[0] as i64 - 1) as usize,
+                    (j as i64 - ey0 + b0 + bdims[1] as i64 - 1) as usize,
+                    (k as i64 - ez0 + c0 + bdims[2] as i64 - 1) as usize,
+                ];
+                full[p[0] + fd[0] * (p[1] + fd[1] * p[2])] < 0.5
+            })
+            .collect()
+    }
+}
+
+/// Whether the surfaces of a mesh and a solid's mesh meet (triangle pairs via parry3d).
+fn meshes_surface_meet(a: &TriMesh, b: &MeshSolid) -> bool {
+    use parry3d::math::{Pose, Vector};
+    use parry3d::shape::Triangle;
+    let v = |p: DVec3| Vector::new(p.x as f32, p.y as f32, p.z as f32);
+    let bvh = b.bvh();
+    (0..a.triangles.len()).any(|t| {
+        let c = a.corners(t);
+        let tb = crate::geom::Aabb::of_points(&c);
+        let ta = Triangle::new(v(c[0]), v(c[1]), v(c[2]));
+        bvh.any_in_box(&tb, |slot| {
+            let d = bvh.tris[slot];
+            crate::geom::Aabb::of_points(&d).overlaps(&tb)
+                && parry3d::query::intersection_test(&Pose::identity(), &ta, &Pose::identity(), &Triangle::new(v(d[0]), v(d[1]), v(d[2])))
+                    .map(|r| r.intersecting)
+                    .unwrap_or(true)
+        })
+    })
+}
