@@ -1,0 +1,107 @@
+//! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
+//! `cargo bench --bench unsweep [-- quick]`. Needs the Python packages of tests/reference.
+//!
+//! For each case: our center and inner results (time, volume, error against manifold3d's
+//! extrapolated limit), manifold3d's N-copy results (time, volume), and for every result the
+//! number of interior samples whose trajectory leaves the envelope (exact arc test).
+
+use std::process::Command;
+use std::time::Instant;
+
+use feasible::geom::motion::Motion;
+use feasible::geom::{GridSpec, MeshSolid, PmcMethod, Solid, TriMesh, load_mesh};
+use feasible::prune::{ContainmentUnderMotion, Domain, Mode, PointwiseConstraint, TrajectoryTest};
+use glam::DVec3;
+
+fn manifold3d(envelope: &str, axis: DVec3, pivot: DVec3, to_deg: f64, ns: &[usize], dir: &str) -> serde_json::Value {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/reference/unsweep_reference.py");
+    let mut cmd = Command::new("python3");
+    cmd.arg(script).arg("--envelope").arg(envelope);
+    cmd.arg("--axis").args([axis.x, axis.y, axis.z].map(|v| v.to_string()));
+    cmd.arg("--pivot").args([pivot.x, pivot.y, pivot.z].map(|v| v.to_string()));
+    cmd.args(["--from-deg", "0", "--to-deg", &to_deg.to_string(), "--out-dir", dir, "--n"]);
+    cmd.args(ns.iter().map(|n| n.to_string()));
+    let out = cmd.output().expect("python3");
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|_| panic!("unsweep_reference.py failed: {}", String::from_utf8_lossy(&out.stderr)))
+}
+
+/// Interior samples of a solid (cell centres of a lattice) whose exact trajectory leaves E.
+fn exits(solid: &dyn Solid, b: (DVec3, DVec3), n: usize, c: &ContainmentUnderMotion) -> (usize, usize) {
+    let h = (b.1 - b.0).max_element() / n as f64;
+    let spec = GridSpec::covering(b.0, b.1, h).unwrap();
+    let pts: Vec<DVec3> = (0..spec.len()).map(|i| spec.center_of(i)).collect();
+    let inside = solid.classify(&pts);
+    let inner: Vec<DVec3> = pts.into_iter().zip(inside).filter(|(_, k)| *k).map(|(p, _)| p).collect();
+    use rayon::prelude::*;
+    let bad = inner.par_iter().filter(|&&p| !c.admits(p, 0.0)).count();
+    (bad, inner.len())
+}
+
+fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, ns: &[usize]) {
+    let Motion::Rotation { axis, pivot, to, .. } = motion else { unreachable!() };
+    println!("\n## {name}: {} triangles, voxel {voxel}", env.triangles.len());
+    let c = ContainmentUnderMotion::new(name, env, motion.clone(), TrajectoryTest::Exact).unwrap();
+    let b = c.envelope().bounds();
+    let domain = Domain::Box { min: b.min, max: b.max };
+    let spec = domain.grid(voxel).unwrap();
+    let dir = tempfile_dir();
+    let m = manifold3d(env_path, axis, pivot, to.to_degrees(), ns, &dir);
+    let v_inf = m["v_inf"].as_f64().unwrap_or(f64::NAN);
+    println!("manifold3d extrapolated limit V∞ = {v_inf:.7}");
+    println!("| method | seconds | volume | error vs V∞ | exits / interior samples |");
+    println!("|---|---|---|---|---|");
+    for mode in [Mode::Center, Mode::Inner] {
+        let t = Instant::now();
+        let cells = domain.cells(spec, Mode::Center);
+        let ok = c.classify(&spec, mode, &cells.cells);
+        let s = t.elapsed().as_secs_f64();
+        let occ = feasible::geom::Occupancy { spec, cells: ok };
+        let v = occ.volume();
+        // Exits of our cells: every cell centre (center) or corner (inner) along the exact test.
+        let pts = feasible::prune::check::sample_cells(&occ, if mode == Mode::Inner { 2 } else { 1 }, |_| true);
+        use rayon::prelude::*;
+        let bad = pts.par_iter().filter(|&&p| !c.admits(p, 0.0)).count();
+        println!(
+            "| ours {mode:?} ({} cells, {:.2} M cells/s) | {s:.2} | {v:.7} | {:+.3}% | {bad} / {} |",
+            spec.len(),
+            spec.len() as f64 / s / 1e6,
+            100.0 * (v - v_inf) / v_inf,
+            pts.len()
+        );
+    }
+    for r in m["results"].as_array().into_iter().flatten() {
+        let n = r["n"].as_u64().unwrap_or(0);
+        let v = r["volume"].as_f64().unwrap_or(f64::NAN);
+        let secs = r["boolean_s"].as_f64().unwrap_or(f64::NAN);
+        let (bad, total) = match r["obj"].as_str().map(load_mesh) {
+            Some(Ok(mesh)) => match MeshSolid::new(&mesh, PmcMethod::Auto) {
+                Ok(s) => exits(&s, (b.min, b.max), 128, &c),
+                Err(_) => (0, 0),
+            },
+            _ => (0, 0),
+        };
+        println!("| manifold3d N={n} | {secs:.2} | {v:.7} | {:+.3}% | {bad} / {total} |", 100.0 * (v - v_inf) / v_inf);
+    }
+}
+
+fn tempfile_dir() -> String {
+    let d = std::env::temp_dir().join(format!("feasible-unsweep-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.to_string_lossy().into_owned()
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "quick");
+    let latch_path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj");
+    let latch = load_mesh(latch_path).unwrap();
+    let swing = Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0).unwrap();
+    case("latch", latch_path, &latch, swing, if quick { 0.25 } else { 0.1 }, &[22, 43, 85, 169, 337]);
+    let rocker_path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/meshes/rocker-arm.obj");
+    if let Ok(rocker) = load_mesh(rocker_path) {
+        let b = rocker.bounds();
+        let pivot = DVec3::new(b.min.x, 0.5 * (b.min.y + b.max.y), 0.5 * (b.min.z + b.max.z));
+        let m = Motion::rotation_deg(DVec3::Z, pivot, 0.0, 30.0).unwrap();
+        let n = if quick { 128.0 } else { 256.0 };
+        case("rocker-arm", rocker_path, &rocker, m, b.size().max_element() / n, &[43, 169]);
+    }
+}
