@@ -148,7 +148,27 @@ proptest! {
         let _ = parse_obj(&bytes);
         let _ = parse_stl(&bytes);
         let _ = parse_gltf(&bytes, None);
-        let _ = feasible::cli::mesh::parse_points(&String::from_utf8_lossy(&bytes));
+        let text = String::from_utf8_lossy(&bytes);
+        let _ = feasible::cli::mesh::parse_points(&text);
+        let _ = feasible::geom::Occupancy::parse_grid(&text, std::path::Path::new("fuzz.grid"));
+    }
+
+    #[test]
+    fn grid_files_round_trip_and_mutations_never_panic(cells in proptest::collection::vec(any::<bool>(), 24), flips in proptest::collection::vec((any::<usize>(), any::<u8>()), 0..6)) {
+        let spec = feasible::geom::GridSpec::new(glam::DVec3::ZERO, 0.5, [2, 3, 4]).unwrap();
+        let occ = feasible::geom::Occupancy { spec, cells };
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("g.grid");
+        occ.write_grid(Some(&occ.cells), &p).unwrap();
+        let (back, pres) = feasible::geom::Occupancy::read_grid(&p).unwrap();
+        prop_assert_eq!(&back, &occ);
+        prop_assert_eq!(pres.as_ref(), Some(&occ.cells));
+        let mut text = std::fs::read(&p).unwrap();
+        for (at, b) in flips {
+            let n = text.len();
+            text[at % n] = b;
+        }
+        let _ = feasible::geom::Occupancy::parse_grid(&String::from_utf8_lossy(&text), &p);
     }
 
     #[test]

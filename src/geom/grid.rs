@@ -361,7 +361,12 @@ impl Occupancy {
     /// Read a `.grid` file: the occupancy and the preserved cells (if recorded).
     pub fn read_grid(path: &std::path::Path) -> Result<(Occupancy, Option<Vec<bool>>)> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let f: GridFile = serde_json::from_str(&text)
+        Self::parse_grid(&text, path)
+    }
+
+    /// Parse the text of a `.grid` file (`path` names it in errors).
+    pub fn parse_grid(text: &str, path: &std::path::Path) -> Result<(Occupancy, Option<Vec<bool>>)> {
+        let f: GridFile = serde_json::from_str(text)
             .map_err(|e| Error::format(path, format!("not a feasible grid file: {e}")))?;
         if f.format != "feasible-grid" || f.version != 1 {
             return Err(Error::format(path, format!("format `{}` version {} is not feasible-grid 1", f.format, f.version)));
