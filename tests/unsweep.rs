@@ -154,3 +154,63 @@ fn screw_and_keyframe_motions_are_certified_by_sphere_tracing() {
         assert_eq!(r.exits, 0, "{mode:?}: {:?}", r.first_exit);
     }
 }
+
+#[test]
+fn regularization_drops_slivers_and_stays_inside() {
+    let spec = GridSpec::new(DVec3::ZERO, 1.0, [20, 10, 1]).unwrap();
+    // A block with a one-cell-thin spike.
+    let cells: Vec<bool> = (0..spec.len())
+        .map(|i| {
+            let [x, y, _] = spec.coords(i);
+            (x < 8 && y < 8) || (y == 4 && x < 18)
+        })
+        .collect();
+    let occ = Occupancy { spec, cells };
+    let keep = vec![false; spec.len()];
+    let reg = feasible::prune::regularize(&occ, &keep);
+    assert!(reg.cells.iter().zip(&occ.cells).all(|(&r, &o)| !r || o), "opening must be a subset");
+    assert!(!reg.get(15, 4, 0), "the spike survives");
+    assert!(reg.get(3, 3, 0), "the block is lost");
+    // The cross-shaped structuring element rounds the block's four corners; the spike is gone
+    // except where it meets the block.
+    assert_eq!(reg.count(), 64 - 4 + 1, "{:?}", reg.cells);
+}
+
+/// manifold3d, rocker-arm screwed 0 → 30° about z through (x_min, y_mid, z_mid) advancing 0.1:
+/// N = 43: 0.0133105729, N = 169: 0.0133018243 (tests/reference/unsweep_reference.py, 12 s and
+/// 113 s here); first-order extrapolation 0.0132989081.
+#[test]
+fn rocker_arm_screw_unsweep_converges_to_the_manifold3d_limit() {
+    let mesh = load_mesh(common::shared_mesh("rocker-arm.obj")).unwrap();
+    let b = mesh.bounds();
+    let pivot = DVec3::new(b.min.x, 0.5 * (b.min.y + b.max.y), 0.5 * (b.min.z + b.max.z));
+    let screw = Motion::screw_deg(DVec3::Z, pivot, 0.0, 30.0, 0.1).unwrap();
+    let c = ContainmentUnderMotion::new("screw", &mesh, screw.clone(), TrajectoryTest::Exact).unwrap();
+    let domain = Domain::Box { min: b.min, max: b.max };
+    let limit = 0.0132989081;
+    let mut errs = Vec::new();
+    for n in [32.0, 64.0] {
+        let spec = domain.grid(b.size().max_element() / n).unwrap();
+        let cells = domain.cells(spec, Mode::Center);
+        let occ = Occupancy { spec, cells: c.classify(&spec, Mode::Center, &cells.cells) };
+        errs.push((occ.volume() - limit) / limit);
+        let pts = sample_cells(&occ, 1, |_| true);
+        let r = check_points(&pts, c.envelope(), &screw, 200);
+        assert_eq!(r.exits, 0, "{:?}", r.first_exit);
+    }
+    eprintln!("rocker-arm screw: relative volume error at 32, 64 voxels {errs:?}");
+    assert!(errs[1].abs() < 0.03, "{errs:?}");
+}
+
+#[test]
+fn a_mesh_domain_restricts_the_design_space() {
+    let mesh = load_mesh(common::shared_mesh("fandisk.obj")).unwrap();
+    let solid = feasible::geom::MeshSolid::new(&mesh, feasible::geom::PmcMethod::Auto).unwrap();
+    let exact = feasible::geom::MeshReport::of(&mesh).signed_volume;
+    let domain = Domain::Mesh(solid);
+    let spec = domain.grid(domain.bounds().size().max_element() / 64.0).unwrap();
+    let center = domain.cells(spec, Mode::Center);
+    let inner = domain.cells(spec, Mode::Inner);
+    assert!((center.volume() - exact).abs() / exact < 0.03);
+    assert!(inner.volume() < exact && inner.cells.iter().zip(&center.cells).all(|(&i, &c)| !i || c));
+}

@@ -57,7 +57,10 @@ pub fn run(args: &PruneArgs) -> Result<()> {
         bar.set_message(name.to_string());
     });
     bar.finish_and_clear();
-    let max = result.with_context(|| format!("{}", args.problem.display()))?;
+    let mut max = result.with_context(|| format!("{}", args.problem.display()))?;
+    if problem.file.domain.regularize {
+        max.occupancy = crate::prune::regularize(&max.occupancy, &max.preserved);
+    }
 
     // Outputs.
     let grid_path = args.out.join("maximal.grid");

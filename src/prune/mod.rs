@@ -237,3 +237,44 @@ impl Domain {
         Occupancy { spec, cells }
     }
 }
+
+/// Regularize a maximal element: the morphological opening of its cells (erode, then dilate by
+/// one cell, 6-neighbourhood), which drops slivers thinner than two cells. The result is a subset
+/// of the input, so it still satisfies every constraint; preserved cells are kept.
+pub fn regularize(occ: &Occupancy, keep: &[bool]) -> Occupancy {
+    let spec = occ.spec;
+    let [nx, ny, nz] = spec.dims;
+    let step = |src: &[bool], erode: bool| -> Vec<bool> {
+        (0..spec.len())
+            .into_par_iter()
+            .map(|idx| {
+                let [i, j, k] = spec.coords(idx);
+                let mut nb = [None; 6];
+                nb[0] = (i > 0).then(|| idx - 1);
+                nb[1] = (i + 1 < nx).then(|| idx + 1);
+                nb[2] = (j > 0).then(|| idx - nx);
+                nb[3] = (j + 1 < ny).then(|| idx + nx);
+                if nz > 1 {
+                    nb[4] = (k > 0).then(|| idx - nx * ny);
+                    nb[5] = (k + 1 < nz).then(|| idx + nx * ny);
+                }
+                let planar_skip = |n: usize| nz == 1 && n >= 4;
+                if erode {
+                    src[idx]
+                        && nb.iter().enumerate().all(|(n, o)| planar_skip(n) || o.is_some_and(|o| src[o]))
+                } else {
+                    src[idx] || nb.iter().flatten().any(|&o| src[o])
+                }
+            })
+            .collect()
+    };
+    let eroded = step(&occ.cells, true);
+    let opened = step(&eroded, false);
+    let cells = opened
+        .iter()
+        .zip(&occ.cells)
+        .zip(keep)
+        .map(|((&o, &c), &k)| c && (o || k))
+        .collect();
+    Occupancy { spec, cells }
+}

@@ -57,6 +57,9 @@ pub struct DomainSpec {
     /// Default classification mode of the constraints: "center" or "inner".
     #[serde(default)]
     pub mode: Option<Mode>,
+    /// Drop slivers thinner than two cells from the result (morphological opening).
+    #[serde(default)]
+    pub regularize: bool,
 }
 
 /// An axis-aligned box in a problem file.
