@@ -13,36 +13,82 @@ use feasible::geom::{GridSpec, MeshSolid, PmcMethod, Solid, TriMesh, load_mesh};
 use feasible::prune::{ContainmentUnderMotion, Domain, Mode, PointwiseConstraint, TrajectoryTest};
 use glam::DVec3;
 
-fn manifold3d(envelope: &str, axis: DVec3, pivot: DVec3, to_deg: f64, ns: &[usize], dir: &str) -> serde_json::Value {
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/reference/unsweep_reference.py");
+fn manifold3d(
+    envelope: &str,
+    axis: DVec3,
+    pivot: DVec3,
+    to_deg: f64,
+    ns: &[usize],
+    dir: &str,
+) -> serde_json::Value {
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/reference/unsweep_reference.py"
+    );
     let mut cmd = Command::new("python3");
     cmd.arg(script).arg("--envelope").arg(envelope);
-    cmd.arg("--axis").args([axis.x, axis.y, axis.z].map(|v| v.to_string()));
-    cmd.arg("--pivot").args([pivot.x, pivot.y, pivot.z].map(|v| v.to_string()));
-    cmd.args(["--from-deg", "0", "--to-deg", &to_deg.to_string(), "--out-dir", dir, "--n"]);
+    cmd.arg("--axis")
+        .args([axis.x, axis.y, axis.z].map(|v| v.to_string()));
+    cmd.arg("--pivot")
+        .args([pivot.x, pivot.y, pivot.z].map(|v| v.to_string()));
+    cmd.args([
+        "--from-deg",
+        "0",
+        "--to-deg",
+        &to_deg.to_string(),
+        "--out-dir",
+        dir,
+        "--n",
+    ]);
     cmd.args(ns.iter().map(|n| n.to_string()));
     let out = cmd.output().expect("python3");
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|_| panic!("unsweep_reference.py failed: {}", String::from_utf8_lossy(&out.stderr)))
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|_| {
+        panic!(
+            "unsweep_reference.py failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
 }
 
 /// Interior samples of a solid (cell centres of a lattice) whose exact trajectory leaves E.
-fn exits(solid: &dyn Solid, b: (DVec3, DVec3), n: usize, c: &ContainmentUnderMotion) -> (usize, usize) {
+fn exits(
+    solid: &dyn Solid,
+    b: (DVec3, DVec3),
+    n: usize,
+    c: &ContainmentUnderMotion,
+) -> (usize, usize) {
     let h = (b.1 - b.0).max_element() / n as f64;
     let spec = GridSpec::covering(b.0, b.1, h).unwrap();
     let pts: Vec<DVec3> = (0..spec.len()).map(|i| spec.center_of(i)).collect();
     let inside = solid.classify(&pts);
-    let inner: Vec<DVec3> = pts.into_iter().zip(inside).filter(|(_, k)| *k).map(|(p, _)| p).collect();
+    let inner: Vec<DVec3> = pts
+        .into_iter()
+        .zip(inside)
+        .filter(|(_, k)| *k)
+        .map(|(p, _)| p)
+        .collect();
     use rayon::prelude::*;
     let bad = inner.par_iter().filter(|&&p| !c.admits(p, 0.0)).count();
     (bad, inner.len())
 }
 
 fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, ns: &[usize]) {
-    let Motion::Rotation { axis, pivot, to, .. } = motion else { unreachable!() };
-    println!("\n## {name}: {} triangles, voxel {voxel}", env.triangles.len());
+    let Motion::Rotation {
+        axis, pivot, to, ..
+    } = motion
+    else {
+        unreachable!()
+    };
+    println!(
+        "\n## {name}: {} triangles, voxel {voxel}",
+        env.triangles.len()
+    );
     let c = ContainmentUnderMotion::new(name, env, motion.clone(), TrajectoryTest::Exact).unwrap();
     let b = c.envelope().bounds();
-    let domain = Domain::Box { min: b.min, max: b.max };
+    let domain = Domain::Box {
+        min: b.min,
+        max: b.max,
+    };
     let spec = domain.grid(voxel).unwrap();
     let dir = tempfile_dir();
     let m = manifold3d(env_path, axis, pivot, to.to_degrees(), ns, &dir);
@@ -58,7 +104,11 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
         let occ = feasible::geom::Occupancy { spec, cells: ok };
         let v = occ.volume();
         // Exits of our cells: every cell centre (center) or corner (inner) along the exact test.
-        let pts = feasible::prune::check::sample_cells(&occ, if mode == Mode::Inner { 2 } else { 1 }, |_| true);
+        let pts = feasible::prune::check::sample_cells(
+            &occ,
+            if mode == Mode::Inner { 2 } else { 1 },
+            |_| true,
+        );
         use rayon::prelude::*;
         let bad = pts.par_iter().filter(|&&p| !c.admits(p, 0.0)).count();
         println!(
@@ -80,7 +130,10 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
             },
             _ => (0, 0),
         };
-        println!("| manifold3d N={n} | {secs:.2} | {v:.7} | {:+.3}% | {bad} / {total} |", 100.0 * (v - v_inf) / v_inf);
+        println!(
+            "| manifold3d N={n} | {secs:.2} | {v:.7} | {:+.3}% | {bad} / {total} |",
+            100.0 * (v - v_inf) / v_inf
+        );
     }
 }
 
@@ -95,13 +148,34 @@ fn main() {
     let latch_path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj");
     let latch = load_mesh(latch_path).unwrap();
     let swing = Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0).unwrap();
-    case("latch", latch_path, &latch, swing, if quick { 0.25 } else { 0.1 }, &[22, 43, 85, 169, 337]);
-    let rocker_path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/meshes/rocker-arm.obj");
+    case(
+        "latch",
+        latch_path,
+        &latch,
+        swing,
+        if quick { 0.25 } else { 0.1 },
+        &[22, 43, 85, 169, 337],
+    );
+    let rocker_path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/meshes/rocker-arm.obj"
+    );
     if let Ok(rocker) = load_mesh(rocker_path) {
         let b = rocker.bounds();
-        let pivot = DVec3::new(b.min.x, 0.5 * (b.min.y + b.max.y), 0.5 * (b.min.z + b.max.z));
+        let pivot = DVec3::new(
+            b.min.x,
+            0.5 * (b.min.y + b.max.y),
+            0.5 * (b.min.z + b.max.z),
+        );
         let m = Motion::rotation_deg(DVec3::Z, pivot, 0.0, 30.0).unwrap();
         let n = if quick { 128.0 } else { 256.0 };
-        case("rocker-arm", rocker_path, &rocker, m, b.size().max_element() / n, &[43, 169]);
+        case(
+            "rocker-arm",
+            rocker_path,
+            &rocker,
+            m,
+            b.size().max_element() / n,
+            &[43, 169],
+        );
     }
 }

@@ -1,5 +1,6 @@
 //! 2.5D fixture accessibility (FFT) against the analytic answer and direct mesh–mesh tests;
 //! Minkowski containment against the exact erosion by a ball.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 
@@ -23,18 +24,27 @@ fn setup() -> (FixtureAccessibility, Vec<Cuboid>, Cuboid) {
     ];
     let head = fb([-3.0, -3.0, 5.0], [3.0, 3.0, 8.0]);
     let meshes: Vec<_> = clamps.iter().map(cuboid_mesh).collect();
-    (FixtureAccessibility::new("clamps", &cuboid_mesh(&head), &meshes, &[0.0]).unwrap(), clamps, head)
+    (
+        FixtureAccessibility::new("clamps", &cuboid_mesh(&head), &meshes, &[0.0]).unwrap(),
+        clamps,
+        head,
+    )
 }
 
 fn analytic_accessible(x: f64, y: f64, clamps: &[Cuboid]) -> bool {
-    clamps.iter().all(|c| x + 3.0 <= c.min.x || x - 3.0 >= c.max.x || y + 3.0 <= c.min.y || y - 3.0 >= c.max.y)
+    clamps.iter().all(|c| {
+        x + 3.0 <= c.min.x || x - 3.0 >= c.max.x || y + 3.0 <= c.min.y || y - 3.0 >= c.max.y
+    })
 }
 
 #[test]
 fn fft_accessibility_matches_the_analytic_set_and_direct_tests() {
     let (fa, clamps, _) = setup();
     let h = 0.5;
-    let domain = Domain::Box { min: DVec3::ZERO, max: DVec3::new(40.0, 30.0, 2.0) };
+    let domain = Domain::Box {
+        min: DVec3::ZERO,
+        max: DVec3::new(40.0, 30.0, 2.0),
+    };
     let spec = domain.grid(h).unwrap();
     let cells = domain.cells(spec, Mode::Center);
     let ok = fa.classify(&spec, Mode::Center, &cells.cells);
@@ -49,7 +59,11 @@ fn fft_accessibility_matches_the_analytic_set_and_direct_tests() {
             .map(|b| {
                 let dx = (b.min.x - 3.0 - c.x).max(c.x - b.max.x - 3.0);
                 let dy = (b.min.y - 3.0 - c.y).max(c.y - b.max.y - 3.0);
-                dx.max(dy).abs().min(if dx > 0.0 && dy > 0.0 { dx.min(dy) } else { f64::INFINITY })
+                dx.max(dy).abs().min(if dx > 0.0 && dy > 0.0 {
+                    dx.min(dy)
+                } else {
+                    f64::INFINITY
+                })
             })
             .fold(f64::INFINITY, f64::min);
         if ok[i] != truth {
@@ -67,8 +81,13 @@ fn fft_accessibility_matches_the_analytic_set_and_direct_tests() {
             assert_eq!(ok[i + k * slab], ok[i]);
         }
     }
-    eprintln!("FFT vs analytic: {wrong} of {slab} positions differ, all within one voxel of the boundary ({near} such positions); direct tests: {direct_wrong} wrong");
-    assert_eq!(direct_wrong, 0, "parry3d direct tests disagree with the analytic set");
+    eprintln!(
+        "FFT vs analytic: {wrong} of {slab} positions differ, all within one voxel of the boundary ({near} such positions); direct tests: {direct_wrong} wrong"
+    );
+    assert_eq!(
+        direct_wrong, 0,
+        "parry3d direct tests disagree with the analytic set"
+    );
     // Inner mode is a subset.
     let inner = fa.classify(&spec, Mode::Inner, &domain.cells(spec, Mode::Center).cells);
     assert!(inner.iter().zip(&ok).all(|(&i, &c)| !i || c));
@@ -76,7 +95,10 @@ fn fft_accessibility_matches_the_analytic_set_and_direct_tests() {
         if inner[i] {
             let c = spec.center_of(i);
             for (dx, dy) in [(-0.25, -0.25), (0.25, 0.25), (-0.25, 0.25), (0.25, -0.25)] {
-                assert!(analytic_accessible(c.x + dx, c.y + dy, &clamps), "inner cell at {c} has a blocked corner");
+                assert!(
+                    analytic_accessible(c.x + dx, c.y + dy, &clamps),
+                    "inner cell at {c} has a blocked corner"
+                );
             }
         }
     }
@@ -88,11 +110,15 @@ fn rotating_the_head_opens_more_positions() {
     let long_head = fb([-6.0, -1.0, 5.0], [6.0, 1.0, 8.0]);
     let meshes: Vec<_> = clamps.iter().map(cuboid_mesh).collect();
     let fixed = FixtureAccessibility::new("h0", &cuboid_mesh(&long_head), &meshes, &[0.0]).unwrap();
-    let turning = FixtureAccessibility::new("h", &cuboid_mesh(&long_head), &meshes, &[0.0, 90.0]).unwrap();
+    let turning =
+        FixtureAccessibility::new("h", &cuboid_mesh(&long_head), &meshes, &[0.0, 90.0]).unwrap();
     let spec = GridSpec::covering(DVec3::ZERO, DVec3::new(40.0, 30.0, 0.0), 0.5).unwrap();
     let a = fixed.accessible_xy(&spec, false).unwrap();
     let b = turning.accessible_xy(&spec, false).unwrap();
-    assert!(a.iter().zip(&b).all(|(&x, &y)| !x || y), "more rotations can only add positions");
+    assert!(
+        a.iter().zip(&b).all(|(&x, &y)| !x || y),
+        "more rotations can only add positions"
+    );
     assert!(b.iter().filter(|&&v| v).count() > a.iter().filter(|&&v| v).count());
 }
 
@@ -100,13 +126,24 @@ fn rotating_the_head_opens_more_positions() {
 fn minkowski_containment_by_fft_matches_the_exact_ball_erosion() {
     let env = cuboid_mesh(&fb([0.0, 0.0, 0.0], [10.0, 8.0, 6.0]));
     let ball = feasible::geom::polygon::Polygon::new(
-        (0..48).map(|i| { let t = i as f64 / 48.0 * std::f64::consts::TAU; glam::DVec2::new(1.5 * t.cos(), 1.5 * t.sin()) }).collect(),
+        (0..48)
+            .map(|i| {
+                let t = i as f64 / 48.0 * std::f64::consts::TAU;
+                glam::DVec2::new(1.5 * t.cos(), 1.5 * t.sin())
+            })
+            .collect(),
     )
     .unwrap();
     // A disc-shaped body (extruded polygon, thickness 2): x + B ⊆ E.
-    let disc = feasible::geom::polygon::Extrusion::new(ball, 2, -1.0, 1.0).unwrap().to_mesh().unwrap();
+    let disc = feasible::geom::polygon::Extrusion::new(ball, 2, -1.0, 1.0)
+        .unwrap()
+        .to_mesh()
+        .unwrap();
     let by_mesh = MinkowskiContainment::new("disc", &env, Body::Mesh(disc.clone())).unwrap();
-    let domain = Domain::Box { min: DVec3::ZERO, max: DVec3::new(10.0, 8.0, 6.0) };
+    let domain = Domain::Box {
+        min: DVec3::ZERO,
+        max: DVec3::new(10.0, 8.0, 6.0),
+    };
     let spec = domain.grid(0.25).unwrap();
     let cells = domain.cells(spec, Mode::Center);
     let fft = by_mesh.classify(&spec, Mode::Center, &cells.cells);
@@ -115,12 +152,20 @@ fn minkowski_containment_by_fft_matches_the_exact_ball_erosion() {
     for i in 0..spec.len() {
         let c = spec.center_of(i);
         let exact = by_mesh.admits(c, 0.0);
-        let truth_margin = (c.x - 1.5).min(8.5 - c.x).min(c.y - 1.5).min(6.5 - c.y).min(c.z - 1.0).min(5.0 - c.z);
+        let truth_margin = (c.x - 1.5)
+            .min(8.5 - c.x)
+            .min(c.y - 1.5)
+            .min(6.5 - c.y)
+            .min(c.z - 1.0)
+            .min(5.0 - c.z);
         if fft[i] != exact && truth_margin.abs() > 0.5 {
             wrong_far += 1;
         }
     }
-    assert_eq!(wrong_far, 0, "FFT erosion differs from the pointwise test away from the boundary");
+    assert_eq!(
+        wrong_far, 0,
+        "FFT erosion differs from the pointwise test away from the boundary"
+    );
     let exact = 7.0 * 5.0 * 4.0;
     let v_center = Occupancy { spec, cells: fft }.volume();
     // Inner (conservative voxelization of B, surface cells of E count as outside) is certified.
@@ -128,12 +173,20 @@ fn minkowski_containment_by_fft_matches_the_exact_ball_erosion() {
     for i in 0..spec.len() {
         if inner[i] {
             let c = spec.center_of(i);
-            assert!(by_mesh.admits(c, 0.0), "inner cell at {c} is not admitted pointwise");
+            assert!(
+                by_mesh.admits(c, 0.0),
+                "inner cell at {c} is not admitted pointwise"
+            );
         }
     }
     let v_inner = Occupancy { spec, cells: inner }.volume();
-    eprintln!("Minkowski erosion of a box by a disc: inner {v_inner}, exact {exact}, center {v_center}");
-    assert!(v_inner <= exact && exact <= v_center * 1.02, "{v_inner} <= {exact} <= {v_center}");
+    eprintln!(
+        "Minkowski erosion of a box by a disc: inner {v_inner}, exact {exact}, center {v_center}"
+    );
+    assert!(
+        v_inner <= exact && exact <= v_center * 1.02,
+        "{v_inner} <= {exact} <= {v_center}"
+    );
     assert!(v_center / exact < 1.25 && v_inner / exact > 0.6);
     // A ball body is exact: the erosion of the box by r.
     let b = MinkowskiContainment::new("ball", &env, Body::Ball(1.5)).unwrap();

@@ -201,20 +201,29 @@ fn exported_isosurfaces_are_closed_for_manifold3d() {
         let b = solid.bounds();
         let h = b.size().max_element() / 64.0;
         let spec = feasible::geom::GridSpec::covering(b.min - h, b.max + h, h).unwrap();
-        let surface = feasible::geom::isosurface::occupancy_surface(&feasible::geom::grid::voxelize(&solid, spec)).unwrap();
+        let surface = feasible::geom::isosurface::occupancy_surface(
+            &feasible::geom::grid::voxelize(&solid, spec),
+        )
+        .unwrap();
         let ours = MeshReport::of(&surface);
         assert!(ours.is_watertight(), "{name}: {}", ours.summary());
         for ext in ["stl", "glb", "obj"] {
             let out = dir.path().join(format!("{name}.iso.{ext}"));
             save_mesh(&surface, &out).unwrap();
-            let r: serde_json::Value =
-                serde_json::from_str(&reference("mesh_reference.py", &[out.to_str().unwrap(), "--json"])).unwrap();
+            let r: serde_json::Value = serde_json::from_str(&reference(
+                "mesh_reference.py",
+                &[out.to_str().unwrap(), "--json"],
+            ))
+            .unwrap();
             assert_eq!(r["is_watertight"], true, "{name}.{ext}");
             assert_eq!(r["manifold3d"]["status"], "NoError", "{name}.{ext}");
             let v = r["manifold3d"]["volume"].as_f64().unwrap();
             let tol = if ext == "obj" { 1e-12 } else { 1e-6 };
-            assert!((v - ours.signed_volume).abs() / v < tol, "{name}.{ext}: {v} vs {}", ours.signed_volume);
+            assert!(
+                (v - ours.signed_volume).abs() / v < tol,
+                "{name}.{ext}: {v} vs {}",
+                ours.signed_volume
+            );
         }
     }
 }
-

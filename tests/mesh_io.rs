@@ -6,7 +6,8 @@ use feasible::geom::io::{parse_gltf, parse_obj, parse_stl, write_glb, write_obj,
 use feasible::geom::{MeshReport, TriMesh};
 use glam::DVec3;
 
-const TET_OBJ: &str = "o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\ng b\nf 1 4 3\nf 2 3 4\n";
+const TET_OBJ: &str =
+    "o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\ng b\nf 1 4 3\nf 2 3 4\n";
 
 #[test]
 fn obj_merges_objects_and_triangulates_polygons() {
@@ -60,7 +61,10 @@ fn f32s(v: &[f32]) -> Vec<u8> {
 fn gltf_applies_node_transforms_and_reads_every_triangle_primitive() {
     // Buffer: 4 positions (unit right triangle + apex), u16 indices of two triangles, then a strip.
     let pos = f32s(&[0., 0., 0., 1., 0., 0., 0., 1., 0., 0., 0., 1.]);
-    let idx: Vec<u8> = [0u16, 1, 2, 0, 1, 3].iter().flat_map(|i| i.to_le_bytes()).collect();
+    let idx: Vec<u8> = [0u16, 1, 2, 0, 1, 3]
+        .iter()
+        .flat_map(|i| i.to_le_bytes())
+        .collect();
     let mut buf = pos.clone();
     buf.extend(&idx);
     let uri = format!(

@@ -6,8 +6,14 @@ use std::process::Command;
 use feasible::geom::{MeshReport, Occupancy, load_mesh};
 
 fn run(args: &[&str]) -> (i32, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_feasible")).args(args).output().unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stderr).into_owned())
+    let out = Command::new(env!("CARGO_BIN_EXE_feasible"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 const LATCH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj");
@@ -21,7 +27,10 @@ fn problem(dir: &tempfile::TempDir, body: &str) -> String {
 #[test]
 fn prune_writes_meshes_grid_image_and_report() {
     let d = tempfile::tempdir().unwrap();
-    let p = problem(&d, &format!(r#"
+    let p = problem(
+        &d,
+        &format!(
+            r#"
 [domain]
 box = {{ min = [0, 0, 0], max = [60, 40, 5] }}
 voxel = 1.0
@@ -36,14 +45,23 @@ mode = "inner"
 [[constraint]]
 kind = "keep_out"
 region = {{ box = {{ min = [2, 2, 0], max = [4, 4, 5] }} }}
-"#));
+"#
+        ),
+    );
     let out = d.path().join("out");
     let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
     assert_eq!(code, 0, "{err}");
-    for f in ["maximal.stl", "maximal.glb", "maximal.grid", "report.json", "section.png"] {
+    for f in [
+        "maximal.stl",
+        "maximal.glb",
+        "maximal.grid",
+        "report.json",
+        "section.png",
+    ] {
         assert!(out.join(f).exists(), "{f} missing");
     }
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(r["domain_volume"], 12000.0);
     let v = r["maximal_volume"].as_f64().unwrap();
     assert!(v > 500.0 && v < 1842.6, "{v}");

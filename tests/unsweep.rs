@@ -10,15 +10,28 @@ use feasible::geom::polygon::{Extrusion, Polygon};
 use feasible::geom::{Cuboid, GridSpec, Occupancy, TriMesh, load_mesh};
 use feasible::prune::check::{boundary_cells, check_points, sample_cells};
 use feasible::prune::{
-    ContainmentUnderMotion, Domain, KeepIn, KeepOut, Mode, PointwiseConstraint, TrajectoryTest, prune,
+    ContainmentUnderMotion, Domain, KeepIn, KeepOut, Mode, PointwiseConstraint, TrajectoryTest,
+    prune,
 };
 use glam::{DVec2, DVec3};
 
 /// The latch envelope of the paper's example, extruded 0..5.
 fn latch() -> TriMesh {
-    let p = [(0., 0.), (60., 0.), (60., 20.), (50., 20.), (50., 10.), (12., 10.), (12., 40.), (0., 40.)];
+    let p = [
+        (0., 0.),
+        (60., 0.),
+        (60., 20.),
+        (50., 20.),
+        (50., 10.),
+        (12., 10.),
+        (12., 40.),
+        (0., 40.),
+    ];
     let poly = Polygon::new(p.iter().map(|&(x, y)| DVec2::new(x, y)).collect()).unwrap();
-    Extrusion::new(poly, 2, 0.0, 5.0).unwrap().to_mesh().unwrap()
+    Extrusion::new(poly, 2, 0.0, 5.0)
+        .unwrap()
+        .to_mesh()
+        .unwrap()
 }
 
 fn swing() -> Motion {
@@ -32,7 +45,10 @@ const LATCH_LIMIT: f64 = 1842.52748;
 /// One layer of the latch problem at mid-height: the answer is a prism, so its area × 5 is the volume.
 fn latch_layer(h: f64, mode: Mode) -> (f64, Occupancy, ContainmentUnderMotion) {
     let c = ContainmentUnderMotion::new("swing", &latch(), swing(), TrajectoryTest::Exact).unwrap();
-    let domain = Domain::Box { min: DVec3::new(0.0, 0.0, 2.5), max: DVec3::new(60.0, 40.0, 2.5) };
+    let domain = Domain::Box {
+        min: DVec3::new(0.0, 0.0, 2.5),
+        max: DVec3::new(60.0, 40.0, 2.5),
+    };
     let spec = domain.grid(h).unwrap();
     assert!(spec.is_planar());
     let cells = domain.cells(spec, Mode::Center);
@@ -46,23 +62,42 @@ fn latch_unsweep_matches_the_manifold3d_limit_and_inner_never_exits() {
     let (v_center, _, _) = latch_layer(0.1, Mode::Center);
     let (v_inner, inner, c) = latch_layer(0.1, Mode::Inner);
     let err = (v_center - LATCH_LIMIT) / LATCH_LIMIT;
-    eprintln!("latch h=0.1: center {v_center:.3} ({:+.3}%), inner {v_inner:.3}, limit {LATCH_LIMIT}", 100.0 * err);
-    assert!(err.abs() < 2e-3, "center volume {v_center} vs limit {LATCH_LIMIT}");
-    assert!(v_inner < LATCH_LIMIT, "inner {v_inner} must be below the limit");
+    eprintln!(
+        "latch h=0.1: center {v_center:.3} ({:+.3}%), inner {v_inner:.3}, limit {LATCH_LIMIT}",
+        100.0 * err
+    );
+    assert!(
+        err.abs() < 2e-3,
+        "center volume {v_center} vs limit {LATCH_LIMIT}"
+    );
+    assert!(
+        v_inner < LATCH_LIMIT,
+        "inner {v_inner} must be below the limit"
+    );
     // Forward check of the certified cells next to the boundary: corners and edges of every cell,
     // 2000 poses.
     let edge = boundary_cells(&inner);
     let pts = sample_cells(&inner, 3, |i| edge[i]);
     let report = check_points(&pts, c.envelope(), c.motion(), 2000);
-    eprintln!("inner boundary check: {} points x {} poses, {} exits", report.points, report.poses, report.exits);
+    eprintln!(
+        "inner boundary check: {} points x {} poses, {} exits",
+        report.points, report.poses, report.exits
+    );
     assert!(report.points > 10_000);
-    assert_eq!(report.exits, 0, "an inner cell leaves the envelope: {:?}", report.first_exit);
+    assert_eq!(
+        report.exits, 0,
+        "an inner cell leaves the envelope: {:?}",
+        report.first_exit
+    );
 }
 
 #[test]
 fn exact_trajectories_never_admit_what_sampling_rejects() {
-    let c_exact = ContainmentUnderMotion::new("exact", &latch(), swing(), TrajectoryTest::Exact).unwrap();
-    let c_sampled = ContainmentUnderMotion::new("sampled", &latch(), swing(), TrajectoryTest::Sampled(3000)).unwrap();
+    let c_exact =
+        ContainmentUnderMotion::new("exact", &latch(), swing(), TrajectoryTest::Exact).unwrap();
+    let c_sampled =
+        ContainmentUnderMotion::new("sampled", &latch(), swing(), TrajectoryTest::Sampled(3000))
+            .unwrap();
     let mut rng = Rng(5);
     let (mut only_sampled, mut both) = (0, 0);
     for _ in 0..20_000 {
@@ -78,7 +113,9 @@ fn exact_trajectories_never_admit_what_sampling_rejects() {
         }
         both += e as usize;
     }
-    eprintln!("exact admits {both}; sampling (3000 poses) also admits {only_sampled} that exit between poses");
+    eprintln!(
+        "exact admits {both}; sampling (3000 poses) also admits {only_sampled} that exit between poses"
+    );
 }
 
 #[test]
@@ -88,51 +125,85 @@ fn pruning_is_the_same_in_every_order() {
     let keep_in = Cuboid::new(DVec3::new(-1.0, -1.0, -1.0), DVec3::new(55.0, 41.0, 6.0)).unwrap();
     let make = |k: usize| -> Box<dyn PointwiseConstraint> {
         match k {
-            0 => Box::new(ContainmentUnderMotion::new("swing", &env, swing(), TrajectoryTest::Exact).unwrap()),
+            0 => Box::new(
+                ContainmentUnderMotion::new("swing", &env, swing(), TrajectoryTest::Exact).unwrap(),
+            ),
             1 => Box::new(KeepOut::new("clamp", &common::cuboid_mesh(&keep_out)).unwrap()),
             _ => Box::new(KeepIn::new("bay", &common::cuboid_mesh(&keep_in)).unwrap()),
         }
     };
-    let domain = Domain::Box { min: DVec3::ZERO, max: DVec3::new(60.0, 40.0, 5.0) };
+    let domain = Domain::Box {
+        min: DVec3::ZERO,
+        max: DVec3::new(60.0, 40.0, 5.0),
+    };
     let spec = domain.grid(1.0).unwrap();
     for mode in [Mode::Center, Mode::Inner] {
         let cells = domain.cells(spec, mode);
         let mut results: Vec<Vec<bool>> = Vec::new();
-        for order in [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
+        for order in [
+            [0, 1, 2],
+            [0, 2, 1],
+            [1, 0, 2],
+            [1, 2, 0],
+            [2, 0, 1],
+            [2, 1, 0],
+        ] {
             let cs: Vec<_> = order.iter().map(|&k| (make(k), mode)).collect();
             let m = prune(&cells, None, &cs, |_, _| {}).unwrap();
             // Provenance is per constraint, whatever the order.
-            let mut removed: Vec<(String, usize)> =
-                m.provenance.iter().map(|p| (p.name.clone(), p.removed.iter().filter(|&&r| r).count())).collect();
+            let mut removed: Vec<(String, usize)> = m
+                .provenance
+                .iter()
+                .map(|p| (p.name.clone(), p.removed.iter().filter(|&&r| r).count()))
+                .collect();
             removed.sort();
             assert!(removed.iter().all(|(_, n)| *n > 0), "{removed:?}");
             results.push(m.occupancy.cells);
         }
-        assert!(results.windows(2).all(|w| w[0] == w[1]), "{mode:?}: order changed the result");
+        assert!(
+            results.windows(2).all(|w| w[0] == w[1]),
+            "{mode:?}: order changed the result"
+        );
     }
 }
 
 #[test]
 fn preserved_cells_removed_by_a_constraint_are_a_conflict_and_empty_results_an_error() {
     let env = latch();
-    let c: Vec<(Box<dyn PointwiseConstraint>, Mode)> =
-        vec![(Box::new(ContainmentUnderMotion::new("swing", &env, swing(), TrajectoryTest::Exact).unwrap()), Mode::Center)];
-    let domain = Domain::Box { min: DVec3::ZERO, max: DVec3::new(60.0, 40.0, 5.0) };
+    let c: Vec<(Box<dyn PointwiseConstraint>, Mode)> = vec![(
+        Box::new(
+            ContainmentUnderMotion::new("swing", &env, swing(), TrajectoryTest::Exact).unwrap(),
+        ),
+        Mode::Center,
+    )];
+    let domain = Domain::Box {
+        min: DVec3::ZERO,
+        max: DVec3::new(60.0, 40.0, 5.0),
+    };
     let spec = domain.grid(1.0).unwrap();
     let cells = domain.cells(spec, Mode::Center);
     // The far tip of the hook swings out of the envelope: preserving it is infeasible.
-    let keep: Vec<bool> = (0..spec.len()).map(|i| spec.center_of(i).x > 58.0 && spec.center_of(i).y > 18.0).collect();
-    let err = prune(&cells, Some(&keep), &c, |_, _| {}).unwrap_err().to_string();
+    let keep: Vec<bool> = (0..spec.len())
+        .map(|i| spec.center_of(i).x > 58.0 && spec.center_of(i).y > 18.0)
+        .collect();
+    let err = prune(&cells, Some(&keep), &c, |_, _| {})
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("infeasible") && err.contains("swing"), "{err}");
     // A keep-out covering everything leaves nothing.
     let all = Cuboid::new(DVec3::splat(-1.0), DVec3::new(61.0, 41.0, 6.0)).unwrap();
-    let c: Vec<(Box<dyn PointwiseConstraint>, Mode)> =
-        vec![(Box::new(KeepOut::new("all", &common::cuboid_mesh(&all)).unwrap()), Mode::Center)];
+    let c: Vec<(Box<dyn PointwiseConstraint>, Mode)> = vec![(
+        Box::new(KeepOut::new("all", &common::cuboid_mesh(&all)).unwrap()),
+        Mode::Center,
+    )];
     let err = prune(&cells, None, &c, |_, _| {}).unwrap_err().to_string();
     assert!(err.contains("no material"), "{err}");
     // An open envelope is refused.
     let bunny = load_mesh(common::shared_mesh("stanford-bunny.obj")).unwrap();
-    let err = ContainmentUnderMotion::new("open", &bunny, swing(), TrajectoryTest::Exact).err().unwrap().to_string();
+    let err = ContainmentUnderMotion::new("open", &bunny, swing(), TrajectoryTest::Exact)
+        .err()
+        .unwrap()
+        .to_string();
     assert!(err.contains("not closed"), "{err}");
 }
 
@@ -140,8 +211,12 @@ fn preserved_cells_removed_by_a_constraint_are_a_conflict_and_empty_results_an_e
 fn screw_and_keyframe_motions_are_certified_by_sphere_tracing() {
     let env = latch();
     let screw = Motion::screw_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -15.0, 1.0).unwrap();
-    let c = ContainmentUnderMotion::new("screw", &env, screw.clone(), TrajectoryTest::Exact).unwrap();
-    let domain = Domain::Box { min: DVec3::ZERO, max: DVec3::new(60.0, 40.0, 5.0) };
+    let c =
+        ContainmentUnderMotion::new("screw", &env, screw.clone(), TrajectoryTest::Exact).unwrap();
+    let domain = Domain::Box {
+        min: DVec3::ZERO,
+        max: DVec3::new(60.0, 40.0, 5.0),
+    };
     let spec = GridSpec::covering(DVec3::ZERO, DVec3::new(60.0, 40.0, 5.0), 1.0).unwrap();
     let cells = domain.cells(spec, Mode::Center);
     for mode in [Mode::Center, Mode::Inner] {
@@ -168,7 +243,10 @@ fn regularization_drops_slivers_and_stays_inside() {
     let occ = Occupancy { spec, cells };
     let keep = vec![false; spec.len()];
     let reg = feasible::prune::regularize(&occ, &keep);
-    assert!(reg.cells.iter().zip(&occ.cells).all(|(&r, &o)| !r || o), "opening must be a subset");
+    assert!(
+        reg.cells.iter().zip(&occ.cells).all(|(&r, &o)| !r || o),
+        "opening must be a subset"
+    );
     assert!(!reg.get(15, 4, 0), "the spike survives");
     assert!(reg.get(3, 3, 0), "the block is lost");
     // The cross-shaped structuring element rounds the block's four corners; the spike is gone
@@ -183,16 +261,27 @@ fn regularization_drops_slivers_and_stays_inside() {
 fn rocker_arm_screw_unsweep_converges_to_the_manifold3d_limit() {
     let mesh = load_mesh(common::shared_mesh("rocker-arm.obj")).unwrap();
     let b = mesh.bounds();
-    let pivot = DVec3::new(b.min.x, 0.5 * (b.min.y + b.max.y), 0.5 * (b.min.z + b.max.z));
+    let pivot = DVec3::new(
+        b.min.x,
+        0.5 * (b.min.y + b.max.y),
+        0.5 * (b.min.z + b.max.z),
+    );
     let screw = Motion::screw_deg(DVec3::Z, pivot, 0.0, 30.0, 0.1).unwrap();
-    let c = ContainmentUnderMotion::new("screw", &mesh, screw.clone(), TrajectoryTest::Exact).unwrap();
-    let domain = Domain::Box { min: b.min, max: b.max };
+    let c =
+        ContainmentUnderMotion::new("screw", &mesh, screw.clone(), TrajectoryTest::Exact).unwrap();
+    let domain = Domain::Box {
+        min: b.min,
+        max: b.max,
+    };
     let limit = 0.0132989081;
     let mut errs = Vec::new();
     for n in [32.0, 64.0] {
         let spec = domain.grid(b.size().max_element() / n).unwrap();
         let cells = domain.cells(spec, Mode::Center);
-        let occ = Occupancy { spec, cells: c.classify(&spec, Mode::Center, &cells.cells) };
+        let occ = Occupancy {
+            spec,
+            cells: c.classify(&spec, Mode::Center, &cells.cells),
+        };
         errs.push((occ.volume() - limit) / limit);
         let pts = sample_cells(&occ, 1, |_| true);
         let r = check_points(&pts, c.envelope(), &screw, 200);
@@ -207,10 +296,19 @@ fn a_mesh_domain_restricts_the_design_space() {
     let mesh = load_mesh(common::shared_mesh("fandisk.obj")).unwrap();
     let solid = feasible::geom::MeshSolid::new(&mesh, feasible::geom::PmcMethod::Auto).unwrap();
     let exact = feasible::geom::MeshReport::of(&mesh).signed_volume;
-    let domain = Domain::Mesh(solid);
-    let spec = domain.grid(domain.bounds().size().max_element() / 64.0).unwrap();
+    let domain = Domain::Mesh(Box::new(solid));
+    let spec = domain
+        .grid(domain.bounds().size().max_element() / 64.0)
+        .unwrap();
     let center = domain.cells(spec, Mode::Center);
     let inner = domain.cells(spec, Mode::Inner);
     assert!((center.volume() - exact).abs() / exact < 0.03);
-    assert!(inner.volume() < exact && inner.cells.iter().zip(&center.cells).all(|(&i, &c)| !i || c));
+    assert!(
+        inner.volume() < exact
+            && inner
+                .cells
+                .iter()
+                .zip(&center.cells)
+                .all(|(&i, &c)| !i || c)
+    );
 }

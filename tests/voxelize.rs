@@ -17,7 +17,12 @@ fn row_casting_equals_per_centre_classification() {
         let spec = GridSpec::covering(b.min - h, b.max + h, h).unwrap();
         let rows = voxelize(&solid, spec);
         let slabs = voxelize_by_slabs(&solid, spec);
-        let diff = rows.cells.iter().zip(&slabs.cells).filter(|(a, b)| a != b).count();
+        let diff = rows
+            .cells
+            .iter()
+            .zip(&slabs.cells)
+            .filter(|(a, b)| a != b)
+            .count();
         assert_eq!(diff, 0, "{name}: {diff} cells differ");
     }
 }
@@ -48,7 +53,10 @@ fn voxel_volume_converges_to_mesh_volume() {
         );
         // Centre sampling is first order in h at worst; over 32..256 voxels it must show it.
         let order = (errs[0] / errs[3]).log2() / 3.0;
-        assert!(order >= 0.8, "{name}: mean order {order} over 32..256 voxels: {errs:?}");
+        assert!(
+            order >= 0.8,
+            "{name}: mean order {order} over 32..256 voxels: {errs:?}"
+        );
         assert!(errs[3] < 5e-3, "{name}: error {} at 256 voxels", errs[3]);
     }
 }

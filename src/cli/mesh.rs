@@ -114,9 +114,15 @@ pub fn run(cmd: MeshCommand) -> Result<()> {
             geom::save_mesh(&mesh, &out)?;
             Ok(())
         }
-        MeshCommand::Voxelize { mesh, voxel, out, method } => {
+        MeshCommand::Voxelize {
+            mesh,
+            voxel,
+            out,
+            method,
+        } => {
             let m = geom::load_mesh(&mesh)?;
-            let solid = MeshSolid::new(&m, method).with_context(|| format!("{}", mesh.display()))?;
+            let solid =
+                MeshSolid::new(&m, method).with_context(|| format!("{}", mesh.display()))?;
             let b = solid.bounds();
             let spec = geom::GridSpec::covering(b.min - voxel, b.max + voxel, voxel)
                 .with_context(|| format!("--voxel {voxel}"))?;

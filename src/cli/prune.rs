@@ -36,17 +36,27 @@ pub fn run(args: &PruneArgs) -> Result<()> {
     let t0 = Instant::now();
     let problem = Problem::read(&args.problem)?;
     let (domain, voxel) = problem.domain()?;
-    let spec = domain.grid(voxel).with_context(|| format!("{}: [domain] voxel", args.problem.display()))?;
+    let spec = domain
+        .grid(voxel)
+        .with_context(|| format!("{}: [domain] voxel", args.problem.display()))?;
     let dmode = problem.file.domain.mode.unwrap_or_default();
     let cells = domain.cells(spec, dmode);
     if cells.count() == 0 {
-        anyhow::bail!("{}: the domain holds no whole voxel; use a smaller [domain] voxel", args.problem.display());
+        anyhow::bail!(
+            "{}: the domain holds no whole voxel; use a smaller [domain] voxel",
+            args.problem.display()
+        );
     }
     let preserved = problem.preserved(&spec)?;
     let constraints = problem.constraints()?;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
 
-    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(constraints.len() as u64) };
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(constraints.len() as u64)
+    };
     bar.set_style(
         ProgressStyle::with_template("{spinner} prune [{bar:30}] {pos}/{len} {msg} ({elapsed})")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -100,7 +110,10 @@ pub fn run(args: &PruneArgs) -> Result<()> {
         "section_png": { "file": "section.png", "layer": k, "z": spec.center(0, 0, k).z },
         "seconds": t0.elapsed().as_secs_f64(),
     });
-    std::fs::write(args.out.join("report.json"), serde_json::to_string_pretty(&report)?)?;
+    std::fs::write(
+        args.out.join("report.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
     eprintln!(
         "domain {:.6}, maximal {:.6} ({:.1}%), {} cells of {}; wrote {}",
         cells.volume(),
@@ -120,7 +133,10 @@ pub fn run(args: &PruneArgs) -> Result<()> {
 
 /// Re-check the result by forward solvers: dense samples of the boundary cells along the motion
 /// (containment), direct mesh–mesh tests on a subset of positions (fixture accessibility).
-fn forward_checks(max: &MaximalElement, constraints: &[(Box<dyn PointwiseConstraint>, Mode)]) -> serde_json::Value {
+fn forward_checks(
+    max: &MaximalElement,
+    constraints: &[(Box<dyn PointwiseConstraint>, Mode)],
+) -> serde_json::Value {
     let edge = boundary_cells(&max.occupancy);
     let mut out = Vec::new();
     for (c, mode) in constraints {
@@ -142,13 +158,19 @@ fn forward_checks(max: &MaximalElement, constraints: &[(Box<dyn PointwiseConstra
             let slab = spec.dims[0] * spec.dims[1];
             let k = spec.dims[2] / 2;
             // Positions on the boundary of the accessible set and a sample of the rest.
-            let idx: Vec<usize> = (0..slab).filter(|&i| max.domain.cells[k * slab + i]).step_by((slab / 400).max(1)).collect();
+            let idx: Vec<usize> = (0..slab)
+                .filter(|&i| max.domain.cells[k * slab + i])
+                .step_by((slab / 400).max(1))
+                .collect();
             let disagreements: Vec<[f64; 3]> = idx
                 .par_iter()
                 .filter_map(|&i| {
                     let x = spec.center_of(k * slab + i);
                     let direct = c.admits(x, 0.0);
-                    let fft = !max.provenance.iter().any(|p| p.name == c.name() && p.removed[k * slab + i]);
+                    let fft = !max
+                        .provenance
+                        .iter()
+                        .any(|p| p.name == c.name() && p.removed[k * slab + i]);
                     (direct != fft).then(|| x.to_array())
                 })
                 .collect();
@@ -169,12 +191,22 @@ fn constraint_as<T: 'static>(c: &dyn PointwiseConstraint) -> Option<&T> {
 
 /// The zero level of the combined margin max_i g_i (+ r for certified constraints), evaluated on
 /// cells near the boundary of the maximal element; cells far from it take ±3h.
-fn smooth_surface(max: &MaximalElement, constraints: &[(Box<dyn PointwiseConstraint>, Mode)]) -> Result<geom::TriMesh> {
+fn smooth_surface(
+    max: &MaximalElement,
+    constraints: &[(Box<dyn PointwiseConstraint>, Mode)],
+) -> Result<geom::TriMesh> {
     let occ = &max.occupancy;
     let spec: GridSpec = occ.spec;
     let h = spec.spacing;
     let near = dilate(&boundary_cells(occ), &spec, 2);
-    let outside_near = dilate(&boundary_cells(&Occupancy { spec, cells: occ.cells.iter().map(|c| !c).collect() }), &spec, 2);
+    let outside_near = dilate(
+        &boundary_cells(&Occupancy {
+            spec,
+            cells: occ.cells.iter().map(|c| !c).collect(),
+        }),
+        &spec,
+        2,
+    );
     let values: Vec<f64> = (0..spec.len())
         .into_par_iter()
         .map(|i| {
@@ -186,14 +218,23 @@ fn smooth_surface(max: &MaximalElement, constraints: &[(Box<dyn PointwiseConstra
             for ((c, mode), p) in constraints.iter().zip(&max.provenance) {
                 let gi = match c.margin(x) {
                     Some(m) => m + mode.radius(&spec),
-                    None => if p.removed[i] { 0.5 * h } else { -0.5 * h },
+                    None => {
+                        if p.removed[i] {
+                            0.5 * h
+                        } else {
+                            -0.5 * h
+                        }
+                    }
                 };
                 g = g.max(gi);
             }
             -g
         })
         .collect();
-    Ok(geom::isosurface::isosurface(&ScalarField { spec, values }, 0.0)?)
+    Ok(geom::isosurface::isosurface(
+        &ScalarField { spec, values },
+        0.0,
+    )?)
 }
 
 fn dilate(cells: &[bool], spec: &GridSpec, steps: usize) -> Vec<bool> {
@@ -219,4 +260,3 @@ fn dilate(cells: &[bool], spec: &GridSpec, steps: usize) -> Vec<bool> {
     }
     cur
 }
-

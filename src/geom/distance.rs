@@ -109,7 +109,8 @@ impl TriangleBvh {
 
     /// Distance from `p` to the nearest triangle (infinite for an empty tree).
     pub fn distance(&self, p: DVec3) -> f64 {
-        self.closest(p, f64::INFINITY).map_or(f64::INFINITY, |(d, _)| d)
+        self.closest(p, f64::INFINITY)
+            .map_or(f64::INFINITY, |(d, _)| d)
     }
 }
 
@@ -143,7 +144,9 @@ mod tests {
         let mut s = 1u64;
         for _ in 0..500 {
             let mut r = || {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 (s >> 11) as f64 / (1u64 << 53) as f64
             };
             let p = DVec3::new(r() * 14.0 - 1.0, r() * 14.0 - 1.0, r() * 6.0 - 3.0);

@@ -262,7 +262,11 @@ pub fn voxelize_by_slabs<S: Solid + ?Sized>(solid: &S, spec: GridSpec) -> Occupa
     let mut centers = Vec::with_capacity(slab);
     for k in 0..spec.dims[2] {
         centers.clear();
-        centers.par_extend((0..slab).into_par_iter().map(|i| spec.center_of(k * slab + i)));
+        centers.par_extend(
+            (0..slab)
+                .into_par_iter()
+                .map(|i| spec.center_of(k * slab + i)),
+        );
         cells.extend(solid.classify(&centers));
     }
     Occupancy { spec, cells }
@@ -365,20 +369,36 @@ impl Occupancy {
     }
 
     /// Parse the text of a `.grid` file (`path` names it in errors).
-    pub fn parse_grid(text: &str, path: &std::path::Path) -> Result<(Occupancy, Option<Vec<bool>>)> {
+    pub fn parse_grid(
+        text: &str,
+        path: &std::path::Path,
+    ) -> Result<(Occupancy, Option<Vec<bool>>)> {
         let f: GridFile = serde_json::from_str(text)
             .map_err(|e| Error::format(path, format!("not a feasible grid file: {e}")))?;
         if f.format != "feasible-grid" || f.version != 1 {
-            return Err(Error::format(path, format!("format `{}` version {} is not feasible-grid 1", f.format, f.version)));
+            return Err(Error::format(
+                path,
+                format!(
+                    "format `{}` version {} is not feasible-grid 1",
+                    f.format, f.version
+                ),
+            ));
         }
-        let spec = GridSpec::new(DVec3::from_array(f.origin), f.spacing, f.dims).map_err(|e| Error::format(path, e.to_string()))?;
-        let cells = from_run_lengths(&f.occupied, spec.len())
-            .ok_or_else(|| Error::format(path, format!("`occupied` runs do not add up to {} cells", spec.len())))?;
+        let spec = GridSpec::new(DVec3::from_array(f.origin), f.spacing, f.dims)
+            .map_err(|e| Error::format(path, e.to_string()))?;
+        let cells = from_run_lengths(&f.occupied, spec.len()).ok_or_else(|| {
+            Error::format(
+                path,
+                format!("`occupied` runs do not add up to {} cells", spec.len()),
+            )
+        })?;
         let preserved = match f.preserved {
-            Some(r) => Some(
-                from_run_lengths(&r, spec.len())
-                    .ok_or_else(|| Error::format(path, format!("`preserved` runs do not add up to {} cells", spec.len())))?,
-            ),
+            Some(r) => Some(from_run_lengths(&r, spec.len()).ok_or_else(|| {
+                Error::format(
+                    path,
+                    format!("`preserved` runs do not add up to {} cells", spec.len()),
+                )
+            })?),
             None => None,
         };
         Ok((Occupancy { spec, cells }, preserved))

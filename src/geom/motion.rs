@@ -48,7 +48,9 @@ pub enum Motion {
 fn unit(axis: DVec3, what: &str) -> Result<DVec3> {
     let l = axis.length();
     if !(l.is_finite() && l > 0.0) {
-        return Err(Error::Invalid(format!("{what} axis {axis} must be a non-zero finite vector")));
+        return Err(Error::Invalid(format!(
+            "{what} axis {axis} must be a non-zero finite vector"
+        )));
     }
     Ok(axis / l)
 }
@@ -65,7 +67,9 @@ impl Motion {
     /// A rotation in degrees (validated; the axis is normalised).
     pub fn rotation_deg(axis: DVec3, pivot: DVec3, from_deg: f64, to_deg: f64) -> Result<Self> {
         if !pivot.is_finite() {
-            return Err(Error::Invalid(format!("rotation pivot {pivot} is not finite")));
+            return Err(Error::Invalid(format!(
+                "rotation pivot {pivot} is not finite"
+            )));
         }
         Ok(Motion::Rotation {
             axis: unit(axis, "rotation")?,
@@ -76,20 +80,42 @@ impl Motion {
     }
 
     /// A screw in degrees and length units.
-    pub fn screw_deg(axis: DVec3, pivot: DVec3, from_deg: f64, to_deg: f64, advance: f64) -> Result<Self> {
-        let Motion::Rotation { axis, pivot, from, to } = Self::rotation_deg(axis, pivot, from_deg, to_deg)? else {
+    pub fn screw_deg(
+        axis: DVec3,
+        pivot: DVec3,
+        from_deg: f64,
+        to_deg: f64,
+        advance: f64,
+    ) -> Result<Self> {
+        let Motion::Rotation {
+            axis,
+            pivot,
+            from,
+            to,
+        } = Self::rotation_deg(axis, pivot, from_deg, to_deg)?
+        else {
             unreachable!("rotation_deg returns a rotation")
         };
-        Ok(Motion::Screw { axis, pivot, from, to, advance: finite(advance, "screw advance")? })
+        Ok(Motion::Screw {
+            axis,
+            pivot,
+            from,
+            to,
+            advance: finite(advance, "screw advance")?,
+        })
     }
 
     /// A straight or polyline translation through the given displacements (at least two).
     pub fn translation(path: Vec<DVec3>) -> Result<Self> {
         if path.len() < 2 {
-            return Err(Error::Invalid("a translation path needs at least two points".into()));
+            return Err(Error::Invalid(
+                "a translation path needs at least two points".into(),
+            ));
         }
         if path.iter().any(|p| !p.is_finite()) {
-            return Err(Error::Invalid("a translation path point is not finite".into()));
+            return Err(Error::Invalid(
+                "a translation path point is not finite".into(),
+            ));
         }
         Ok(Motion::Translation { path })
     }
@@ -101,9 +127,14 @@ impl Motion {
         }
         for (i, p) in poses.iter().enumerate() {
             let m = p.matrix3;
-            let err = (m.transpose() * m - glam::DMat3::IDENTITY).to_cols_array().iter().fold(0.0f64, |a, &v| a.max(v.abs()));
-            if !(err < 1e-6 && m.determinant() > 0.0) || !p.translation.is_finite() {
-                return Err(Error::Invalid(format!("keyframe {i} is not a rigid motion (rotation + translation)")));
+            let err = (m.transpose() * m - glam::DMat3::IDENTITY)
+                .to_cols_array()
+                .iter()
+                .fold(0.0f64, |a, &v| a.max(v.abs()));
+            if err.is_nan() || err >= 1e-6 || m.determinant() <= 0.0 || !p.translation.is_finite() {
+                return Err(Error::Invalid(format!(
+                    "keyframe {i} is not a rigid motion (rotation + translation)"
+                )));
             }
         }
         Ok(Motion::Keyframes(poses))
@@ -113,9 +144,21 @@ impl Motion {
     pub fn pose(&self, s: f64) -> DAffine3 {
         let s = s.clamp(0.0, 1.0);
         match self {
-            Motion::Rotation { axis, pivot, from, to } => rotation_about(*axis, *pivot, from + s * (to - from)),
-            Motion::Screw { axis, pivot, from, to, advance } => {
-                DAffine3::from_translation(*axis * (advance * s)) * rotation_about(*axis, *pivot, from + s * (to - from))
+            Motion::Rotation {
+                axis,
+                pivot,
+                from,
+                to,
+            } => rotation_about(*axis, *pivot, from + s * (to - from)),
+            Motion::Screw {
+                axis,
+                pivot,
+                from,
+                to,
+                advance,
+            } => {
+                DAffine3::from_translation(*axis * (advance * s))
+                    * rotation_about(*axis, *pivot, from + s * (to - from))
             }
             Motion::Translation { path } => DAffine3::from_translation(polyline_at(path, s)),
             Motion::Keyframes(k) => {
@@ -126,7 +169,10 @@ impl Motion {
                 let (a, b) = (&k[i], &k[i + 1]);
                 let qa = DQuat::from_mat3(&a.matrix3);
                 let qb = DQuat::from_mat3(&b.matrix3);
-                DAffine3::from_rotation_translation(qa.slerp(qb, f), a.translation.lerp(b.translation, f))
+                DAffine3::from_rotation_translation(
+                    qa.slerp(qb, f),
+                    a.translation.lerp(b.translation, f),
+                )
             }
             Motion::Sequence(parts) => {
                 let n = parts.len().max(1);
@@ -144,8 +190,19 @@ impl Motion {
     /// An upper bound of the speed |d/ds τ(s) x| over s ∈ [0, 1], for certified stepping.
     pub fn speed_bound(&self, x: DVec3) -> f64 {
         match self {
-            Motion::Rotation { axis, pivot, from, to } => (to - from).abs() * distance_to_axis(x, *axis, *pivot),
-            Motion::Screw { axis, pivot, from, to, advance } => {
+            Motion::Rotation {
+                axis,
+                pivot,
+                from,
+                to,
+            } => (to - from).abs() * distance_to_axis(x, *axis, *pivot),
+            Motion::Screw {
+                axis,
+                pivot,
+                from,
+                to,
+                advance,
+            } => {
                 let w = (to - from).abs() * distance_to_axis(x, *axis, *pivot);
                 (w * w + advance * advance).sqrt()
             }
@@ -180,19 +237,45 @@ impl Motion {
     /// `n ≥ 2` poses at s = i / (n − 1).
     pub fn sample(&self, n: usize) -> Vec<DAffine3> {
         let n = n.max(2);
-        (0..n).map(|i| self.pose(i as f64 / (n - 1) as f64)).collect()
+        (0..n)
+            .map(|i| self.pose(i as f64 / (n - 1) as f64))
+            .collect()
     }
 
     /// The inverse family {τ(s)⁻¹} (for rotations, translations, screws and keyframes).
     pub fn inverse(&self) -> Result<Motion> {
         Ok(match self {
-            Motion::Rotation { axis, pivot, from, to } => Motion::Rotation { axis: *axis, pivot: *pivot, from: -from, to: -to },
-            Motion::Screw { axis, pivot, from, to, advance } => {
+            Motion::Rotation {
+                axis,
+                pivot,
+                from,
+                to,
+            } => Motion::Rotation {
+                axis: *axis,
+                pivot: *pivot,
+                from: -from,
+                to: -to,
+            },
+            Motion::Screw {
+                axis,
+                pivot,
+                from,
+                to,
+                advance,
+            } => {
                 // τ⁻¹ = R(−θ) T(−a): the same screw reversed, as keyframes would lose exactness,
                 // so express it as a screw about the same axis with negated angle and advance.
-                Motion::Screw { axis: *axis, pivot: *pivot, from: -from, to: -to, advance: -advance }
+                Motion::Screw {
+                    axis: *axis,
+                    pivot: *pivot,
+                    from: -from,
+                    to: -to,
+                    advance: -advance,
+                }
             }
-            Motion::Translation { path } => Motion::Translation { path: path.iter().map(|p| -*p).collect() },
+            Motion::Translation { path } => Motion::Translation {
+                path: path.iter().map(|p| -*p).collect(),
+            },
             Motion::Keyframes(k) => Motion::Keyframes(k.iter().map(|p| p.inverse()).collect()),
             Motion::Sequence(_) => {
                 return Err(Error::Invalid(
@@ -207,7 +290,12 @@ impl std::fmt::Display for Motion {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let v = |v: &DVec3| format!("[{}, {}, {}]", v.x, v.y, v.z);
         match self {
-            Motion::Rotation { axis, pivot, from, to } => write!(
+            Motion::Rotation {
+                axis,
+                pivot,
+                from,
+                to,
+            } => write!(
                 f,
                 "rotation about {} through {} from {}° to {}°",
                 v(axis),
@@ -215,7 +303,13 @@ impl std::fmt::Display for Motion {
                 from.to_degrees(),
                 to.to_degrees()
             ),
-            Motion::Screw { axis, pivot, from, to, advance } => write!(
+            Motion::Screw {
+                axis,
+                pivot,
+                from,
+                to,
+                advance,
+            } => write!(
                 f,
                 "screw about {} through {} from {}° to {}°, advancing {advance}",
                 v(axis),
@@ -224,11 +318,23 @@ impl std::fmt::Display for Motion {
                 to.to_degrees()
             ),
             Motion::Translation { path } => {
-                write!(f, "translation along {}", path.iter().map(v).collect::<Vec<_>>().join(" → "))
+                write!(
+                    f,
+                    "translation along {}",
+                    path.iter().map(v).collect::<Vec<_>>().join(" → ")
+                )
             }
             Motion::Keyframes(k) => write!(f, "{} keyframed poses", k.len()),
             Motion::Sequence(parts) => {
-                write!(f, "{}", parts.iter().map(|p| p.to_string()).collect::<Vec<_>>().join(", then "))
+                write!(
+                    f,
+                    "{}",
+                    parts
+                        .iter()
+                        .map(|p| p.to_string())
+                        .collect::<Vec<_>>()
+                        .join(", then ")
+                )
             }
         }
     }
@@ -236,7 +342,9 @@ impl std::fmt::Display for Motion {
 
 /// Rotation by `angle` about the line through `pivot` along unit `axis`.
 pub fn rotation_about(axis: DVec3, pivot: DVec3, angle: f64) -> DAffine3 {
-    DAffine3::from_translation(pivot) * DAffine3::from_axis_angle(axis, angle) * DAffine3::from_translation(-pivot)
+    DAffine3::from_translation(pivot)
+        * DAffine3::from_axis_angle(axis, angle)
+        * DAffine3::from_translation(-pivot)
 }
 
 /// Distance from `x` to the line through `pivot` along unit `axis`.
@@ -272,8 +380,14 @@ mod tests {
             Motion::translation(vec![DVec3::ZERO, DVec3::X, DVec3::new(1.0, 2.0, 0.0)]).unwrap(),
             Motion::keyframes(vec![
                 DAffine3::IDENTITY,
-                DAffine3::from_rotation_translation(DQuat::from_rotation_y(0.4), DVec3::new(0.0, 0.0, 1.0)),
-                DAffine3::from_rotation_translation(DQuat::from_rotation_x(-0.3), DVec3::new(1.0, 0.0, 1.0)),
+                DAffine3::from_rotation_translation(
+                    DQuat::from_rotation_y(0.4),
+                    DVec3::new(0.0, 0.0, 1.0),
+                ),
+                DAffine3::from_rotation_translation(
+                    DQuat::from_rotation_x(-0.3),
+                    DVec3::new(1.0, 0.0, 1.0),
+                ),
             ])
             .unwrap(),
             Motion::Sequence(vec![
@@ -293,7 +407,10 @@ mod tests {
             for i in 1..=n {
                 let y = m.pose(i as f64 / n as f64).transform_point3(x);
                 let speed = y.distance(prev) * n as f64;
-                assert!(speed <= v * (1.0 + 1e-6) + 1e-9, "{m:?}: speed {speed} > bound {v}");
+                assert!(
+                    speed <= v * (1.0 + 1e-6) + 1e-9,
+                    "{m:?}: speed {speed} > bound {v}"
+                );
                 prev = y;
             }
         }
@@ -315,6 +432,9 @@ mod tests {
         }
         let rot = Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, 90.0).unwrap();
         let y = rot.pose(1.0).transform_point3(DVec3::new(7.0, 6.0, 0.0));
-        assert!(y.distance(DVec3::new(6.0, 7.0, 0.0)) < 1e-12, "counter-clockwise about +z");
+        assert!(
+            y.distance(DVec3::new(6.0, 7.0, 0.0)) < 1e-12,
+            "counter-clockwise about +z"
+        );
     }
 }

@@ -263,7 +263,6 @@ impl MeshSolid {
             .map(|(m, n)| WindingNode {
                 p: m.p,
                 reach2: b2 * m.r * m.r,
-                reach: self.beta * m.r,
                 first: n.first,
                 count: n.count,
             })
@@ -349,43 +348,40 @@ impl MeshSolid {
         let b = self.bounds();
         let x0 = b.min.x.min(spec.origin.x) - spec.spacing;
         let mut cells = vec![false; spec.len()];
-        cells
-            .par_chunks_mut(nx)
-            .enumerate()
-            .for_each(|(row, out)| {
-                let (j, k) = (row % ny, row / ny);
-                let c = spec.center(0, j, k);
-                if c.y < b.min.y || c.y > b.max.y || c.z < b.min.z || c.z > b.max.z {
-                    return;
+        cells.par_chunks_mut(nx).enumerate().for_each(|(row, out)| {
+            let (j, k) = (row % ny, row / ny);
+            let c = spec.center(0, j, k);
+            if c.y < b.min.y || c.y > b.max.y || c.z < b.min.z || c.z > b.max.z {
+                return;
+            }
+            let o = DVec3::new(x0, c.y, c.z);
+            let ray = WatertightRay::new(o, DVec3::X);
+            let mut ts: Vec<f64> = Vec::new();
+            let mut clean = true;
+            self.bvh.ray_leaves(o, DVec3::X, f64::INFINITY, |slot| {
+                match ray.intersect_t(&self.bvh.tris[slot], f64::INFINITY) {
+                    (Hit::Miss, _) => {}
+                    (Hit::Cross, t) => ts.push(x0 + t),
+                    _ => clean = false,
                 }
-                let o = DVec3::new(x0, c.y, c.z);
-                let ray = WatertightRay::new(o, DVec3::X);
-                let mut ts: Vec<f64> = Vec::new();
-                let mut clean = true;
-                self.bvh.ray_leaves(o, DVec3::X, f64::INFINITY, |slot| {
-                    match ray.intersect_t(&self.bvh.tris[slot], f64::INFINITY) {
-                        (Hit::Miss, _) => {}
-                        (Hit::Cross, t) => ts.push(x0 + t),
-                        _ => clean = false,
-                    }
-                    clean
-                });
-                if !clean {
-                    for (i, v) in out.iter_mut().enumerate() {
-                        *v = self.contains(spec.center(i, j, k));
-                    }
-                    return;
-                }
-                ts.sort_unstable_by(f64::total_cmp);
-                let mut next = 0;
-                for (i, v) in out.iter_mut().enumerate() {
-                    let x = spec.center(i, j, k).x;
-                    while next < ts.len() && ts[next] < x {
-                        next += 1;
-                    }
-                    *v = next % 2 == 1;
-                }
+                clean
             });
+            if !clean {
+                for (i, v) in out.iter_mut().enumerate() {
+                    *v = self.contains(spec.center(i, j, k));
+                }
+                return;
+            }
+            ts.sort_unstable_by(f64::total_cmp);
+            let mut next = 0;
+            for (i, v) in out.iter_mut().enumerate() {
+                let x = spec.center(i, j, k).x;
+                while next < ts.len() && ts[next] < x {
+                    next += 1;
+                }
+                *v = next % 2 == 1;
+            }
+        });
         Occupancy { spec, cells }
     }
 
@@ -427,77 +423,16 @@ impl MeshSolid {
         sum / (4.0 * std::f64::consts::PI)
     }
 
-    /// Winding numbers of a few nearby points at once: the tree is walked once for the group, and a
-    /// node is expanded for all of them when it is far from the group's bounding sphere.
-    fn winding_numbers_group(&self, pts: &[DVec3], out: &mut [f64]) {
-        let n = pts.len();
-        let g = pts.iter().copied().sum::<DVec3>() / n as f64;
-        let rho = pts.iter().map(|p| p.distance(g)).fold(0.0, f64::max);
-        out.iter_mut().for_each(|w| *w = 0.0);
-        let mut stack = [0u32; 96];
-        let mut sp = 1usize;
-        while sp > 0 {
-            sp -= 1;
-            let i = stack[sp] as usize;
-            let node = &self.wnodes[i];
-            let dg = node.p.distance(g);
-            if dg > node.reach + rho {
-                let e = &self.expansions[i];
-                for (w, &p) in out.iter_mut().zip(pts) {
-                    let r = node.p - p;
-                    let d2 = r.length_squared();
-                    *w += if d2 > 4.0 * node.reach2 {
-                        e.low(r, d2)
-                    } else {
-                        e.full(r, d2)
-                    };
-                }
-            } else if node.count > 0 {
-                let s = node.first as usize;
-                let tris = &self.bvh.tris[s..s + node.count as usize];
-                let e = &self.expansions[i];
-                for (w, &p) in out.iter_mut().zip(pts) {
-                    let r = node.p - p;
-                    let d2 = r.length_squared();
-                    if d2 > node.reach2 {
-                        *w += e.full(r, d2);
-                    } else {
-                        *w += tris.iter().map(|t| solid_angle(t, p)).sum::<f64>();
-                    }
-                }
-            } else if sp + 2 <= stack.len() {
-                stack[sp] = node.first;
-                stack[sp + 1] = node.first + 1;
-                sp += 2;
-            } else {
-                for (w, &p) in out.iter_mut().zip(pts) {
-                    *w += self.subtree_exact(node.first, p) + self.subtree_exact(node.first + 1, p);
-                }
-            }
-        }
-        out.iter_mut()
-            .for_each(|w| *w /= 4.0 * std::f64::consts::PI);
-    }
-
-    /// Winding numbers of many points (Morton-ordered groups, in parallel).
+    /// Winding numbers of many points (Morton order, in parallel).
     pub fn winding_numbers(&self, points: &[DVec3]) -> Vec<f64> {
-        if self.moments.is_empty() {
-            return points
-                .par_iter()
-                .map(|&p| self.winding_number_exact(p))
-                .collect();
-        }
-        const GROUP: usize = 8;
         let order = morton_order(points, &self.bounds());
-        let sorted: Vec<DVec3> = order.iter().map(|&i| points[i as usize]).collect();
-        let mut w_sorted = vec![0.0; points.len()];
-        w_sorted
-            .par_chunks_mut(GROUP)
-            .zip(sorted.par_chunks(GROUP))
-            .with_min_len(32)
-            .for_each(|(w, p)| self.winding_numbers_group(p, w));
+        let sorted: Vec<f64> = order
+            .par_iter()
+            .with_min_len(256)
+            .map(|&i| self.winding_number(points[i as usize]))
+            .collect();
         let mut out = vec![0.0; points.len()];
-        for (&i, &w) in order.iter().zip(&w_sorted) {
+        for (&i, &w) in order.iter().zip(&sorted) {
             out[i as usize] = w;
         }
         out
@@ -640,8 +575,6 @@ struct WindingNode {
     p: DVec3,
     /// (β r)²: beyond this squared distance the node is expanded instead of opened.
     reach2: f64,
-    /// β r.
-    reach: f64,
     /// As [`crate::geom::bvh::Node`].
     first: u32,
     /// As [`crate::geom::bvh::Node`].
@@ -988,7 +921,8 @@ mod tests {
         let mut idx = std::collections::HashMap::new();
         let mut v = |m: &mut TriMesh, p: [u32; 3]| -> u32 {
             *idx.entry(p).or_insert_with(|| {
-                m.vertices.push(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+                m.vertices
+                    .push(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
                 m.vertices.len() as u32 - 1
             })
         };
@@ -1032,7 +966,12 @@ mod tests {
         // Axis-aligned rays along lattice lines hit edges and vertices exactly: they must be
         // detected as degenerate, never counted twice.
         let ray = WatertightRay::new(DVec3::new(-1.0, 1.0, 1.0), DVec3::X);
-        let hits: Vec<Hit> = solid.bvh.tris.iter().map(|t| ray.intersect(t, f64::INFINITY)).collect();
+        let hits: Vec<Hit> = solid
+            .bvh
+            .tris
+            .iter()
+            .map(|t| ray.intersect(t, f64::INFINITY))
+            .collect();
         assert!(hits.contains(&Hit::Degenerate));
         // Cell centres on a half-integer lattice: rows along +x run exactly through mesh vertices
         // at y, z integer; all must match the analytic answer.

@@ -41,7 +41,14 @@ impl Arc {
         if delta < 0.0 {
             e2 = -e2;
         }
-        Some(Arc { c, e1, e2, a: axis, rho, sweep: delta.abs().min(TAU) })
+        Some(Arc {
+            c,
+            e1,
+            e2,
+            a: axis,
+            rho,
+            sweep: delta.abs().min(TAU),
+        })
     }
 
     /// Point at angle φ.
@@ -54,7 +61,12 @@ impl Arc {
         let mut b = Aabb::EMPTY.grow(self.at(p0)).grow(self.at(p1));
         for k in 0..3 {
             let phi = self.e2[k].atan2(self.e1[k]);
-            for cand in [phi, phi + std::f64::consts::PI, phi - std::f64::consts::PI, phi + TAU] {
+            for cand in [
+                phi,
+                phi + std::f64::consts::PI,
+                phi - std::f64::consts::PI,
+                phi + TAU,
+            ] {
                 let cand = cand.rem_euclid(TAU);
                 if cand >= p0 && cand <= p1 {
                     b = b.grow(self.at(cand));
@@ -62,7 +74,10 @@ impl Arc {
             }
         }
         let eps = 1e-9 * (self.rho + self.c.abs().max_element());
-        Aabb { min: b.min - eps, max: b.max + eps }
+        Aabb {
+            min: b.min - eps,
+            max: b.max + eps,
+        }
     }
 
     /// Whether the arc meets triangle `t` (touching counts).
@@ -178,14 +193,21 @@ pub fn has_exact_test(m: &Motion) -> bool {
 /// Only for motions with [`has_exact_test`].
 pub fn trajectory_meets_surface(solid: &MeshSolid, m: &Motion, x: DVec3) -> bool {
     match m {
-        Motion::Rotation { axis, pivot, from, to } => {
+        Motion::Rotation {
+            axis,
+            pivot,
+            from,
+            to,
+        } => {
             let start = m.pose(0.0).transform_point3(x);
             match Arc::new(start, *axis, *pivot, to - from) {
                 Some(arc) => arc_meets_surface(solid, &arc),
                 None => false,
             }
         }
-        Motion::Translation { path } => path.windows(2).any(|w| solid.segment_meets_surface(x + w[0], x + w[1])),
+        Motion::Translation { path } => path
+            .windows(2)
+            .any(|w| solid.segment_meets_surface(x + w[0], x + w[1])),
         Motion::Sequence(parts) => {
             let mut y = x;
             for p in parts {

@@ -30,7 +30,10 @@ fn indicator(solid: &MeshSolid, origin: DVec3, h: f64, dims: [usize; 3], grow: f
 
 /// Lattice index range `[lo, hi]` of cells whose centres `origin + (i + ½) h` cover `[a, b]`.
 fn cover(a: f64, b: f64, origin: f64, h: f64) -> (i64, i64) {
-    (((a - origin) / h - 0.5).floor() as i64 - 1, ((b - origin) / h - 0.5).ceil() as i64 + 1)
+    (
+        ((a - origin) / h - 0.5).floor() as i64 - 1,
+        ((b - origin) / h - 0.5).ceil() as i64 + 1,
+    )
 }
 
 /// A head H moved over the plane above the stock must not hit the fixtures F:
@@ -49,7 +52,12 @@ pub struct FixtureAccessibility {
 
 impl FixtureAccessibility {
     /// The constraint for a closed head mesh and closed fixture meshes, with head rotations about z.
-    pub fn new(name: &str, head: &TriMesh, fixtures: &[TriMesh], rotations_deg: &[f64]) -> Result<Self> {
+    pub fn new(
+        name: &str,
+        head: &TriMesh,
+        fixtures: &[TriMesh],
+        rotations_deg: &[f64],
+    ) -> Result<Self> {
         closed_solid(head, &format!("the head of `{name}`"))?;
         let mut all = TriMesh::default();
         for (i, f) in fixtures.iter().enumerate() {
@@ -57,21 +65,35 @@ impl FixtureAccessibility {
             all.append(f);
         }
         if rotations_deg.is_empty() || rotations_deg.iter().any(|r| !r.is_finite()) {
-            return Err(Error::Invalid("head_rotations_deg must list finite angles".into()));
+            return Err(Error::Invalid(
+                "head_rotations_deg must list finite angles".into(),
+            ));
         }
         // Several fixtures may touch or overlap: winding number handles their union robustly.
         let fixture_solid = MeshSolid::new(&all, PmcMethod::Winding)?;
-        Ok(Self { name: name.into(), head: head.clone(), fixtures: all, fixture_solid, rotations_deg: rotations_deg.to_vec() })
+        Ok(Self {
+            name: name.into(),
+            head: head.clone(),
+            fixtures: all,
+            fixture_solid,
+            rotations_deg: rotations_deg.to_vec(),
+        })
     }
 
     /// The accessible tool positions on the xy lattice of `spec`: one flag per (i, j).
     pub fn accessible_xy(&self, spec: &GridSpec, conservative: bool) -> Result<Vec<bool>> {
         let h = spec.spacing;
         let [nx, ny, _] = spec.dims;
-        let grow = if conservative { 0.5 * h * 3f64.sqrt() } else { 0.0 };
+        let grow = if conservative {
+            0.5 * h * 3f64.sqrt()
+        } else {
+            0.0
+        };
         let mut ok = vec![false; nx * ny];
         for &deg in &self.rotations_deg {
-            let head = self.head.transformed(&DAffine3::from_rotation_z(deg.to_radians()));
+            let head = self
+                .head
+                .transformed(&DAffine3::from_rotation_z(deg.to_radians()));
             let hb = head.bounds();
             let fb = self.fixtures.bounds();
             let hs = MeshSolid::new(&head, PmcMethod::Parity)?;
@@ -86,8 +108,16 @@ impl FixtureAccessibility {
             let hv = indicator(&hs, head_origin, h, hdims, grow);
             // Fixture grid: the domain's xy lattice extended by the head's reach.
             let (fx0, fy0) = (a0.min(0), b0.min(0));
-            let fdims = [(nx as i64 + a1.max(0) - fx0 + 1) as usize, (ny as i64 + b1.max(0) - fy0 + 1) as usize, nz];
-            let f_origin = DVec3::new(spec.origin.x + fx0 as f64 * h, spec.origin.y + fy0 as f64 * h, z0);
+            let fdims = [
+                (nx as i64 + a1.max(0) - fx0 + 1) as usize,
+                (ny as i64 + b1.max(0) - fy0 + 1) as usize,
+                nz,
+            ];
+            let f_origin = DVec3::new(
+                spec.origin.x + fx0 as f64 * h,
+                spec.origin.y + fy0 as f64 * h,
+                z0,
+            );
             let fv = indicator(&self.fixture_solid, f_origin, h, fdims, grow);
             // Correlation C[i, j] = Σ H[m] F[(i, j, 0) − (fx0, fy0, 0) + (a0, b0, 0) + m]; with the
             // flipped head as kernel it is full[(i − fx0 + a0 + Mx − 1, …, Mz − 1)].
@@ -114,8 +144,13 @@ impl FixtureAccessibility {
     /// (x, y, 0)) meet the fixtures? Triangle pairs by parry3d (GJK), plus containment either way.
     pub fn collides_at(&self, x: f64, y: f64) -> bool {
         self.rotations_deg.iter().all(|&deg| {
-            let t = DAffine3::from_translation(DVec3::new(x, y, 0.0)) * DAffine3::from_rotation_z(deg.to_radians());
-            meshes_intersect(&self.head.transformed(&t), &self.fixtures, &self.fixture_solid)
+            let t = DAffine3::from_translation(DVec3::new(x, y, 0.0))
+                * DAffine3::from_rotation_z(deg.to_radians());
+            meshes_intersect(
+                &self.head.transformed(&t),
+                &self.fixtures,
+                &self.fixture_solid,
+            )
         })
     }
 }
@@ -164,7 +199,10 @@ impl PointwiseConstraint for FixtureAccessibility {
         "fixture_accessibility"
     }
     fn description(&self) -> String {
-        format!("the head clears the fixtures at some rotation of {:?} degrees", self.rotations_deg)
+        format!(
+            "the head clears the fixtures at some rotation of {:?} degrees",
+            self.rotations_deg
+        )
     }
     fn admits(&self, x: DVec3, _r: f64) -> bool {
         !self.collides_at(x.x, x.y)
@@ -174,7 +212,13 @@ impl PointwiseConstraint for FixtureAccessibility {
         let [nx, ny, _] = spec.dims;
         let mut ok = match self.accessible_xy(spec, conservative) {
             Ok(v) => v,
-            Err(_) => return mask.par_iter().enumerate().map(|(i, &m)| m && self.admits(spec.center_of(i), 0.0)).collect(),
+            Err(_) => {
+                return mask
+                    .par_iter()
+                    .enumerate()
+                    .map(|(i, &m)| m && self.admits(spec.center_of(i), 0.0))
+                    .collect();
+            }
         };
         if conservative {
             // Every point of the cell's footprint: erode by one cell (8-neighbourhood).
@@ -194,7 +238,10 @@ impl PointwiseConstraint for FixtureAccessibility {
                 }
             }
         }
-        mask.iter().enumerate().map(|(idx, &m)| m && ok[idx % (nx * ny)]).collect()
+        mask.iter()
+            .enumerate()
+            .map(|(idx, &m)| m && ok[idx % (nx * ny)])
+            .collect()
     }
 }
 
@@ -223,7 +270,12 @@ impl MinkowskiContainment {
             Body::Mesh(m) => Some(closed_solid(m, &format!("the body of `{name}`"))?),
             Body::Ball(_) => None,
         };
-        Ok(Self { name: name.into(), envelope, body, body_solid })
+        Ok(Self {
+            name: name.into(),
+            envelope,
+            body,
+            body_solid,
+        })
     }
 }
 
@@ -239,20 +291,27 @@ impl PointwiseConstraint for MinkowskiContainment {
     }
     fn description(&self) -> String {
         match self.body {
-            Body::Ball(r) => format!("the design grown by a ball of radius {r} stays inside the envelope"),
+            Body::Ball(r) => {
+                format!("the design grown by a ball of radius {r} stays inside the envelope")
+            }
             Body::Mesh(_) => "the design grown by the body stays inside the envelope".into(),
         }
     }
     fn admits(&self, x: DVec3, r: f64) -> bool {
         match &self.body {
             // Exact for a ball: x + B(ρ) ⊆ E iff x ∈ E and dist(x, ∂E) ≥ ρ.
-            Body::Ball(rho) => self.envelope.contains(x) && self.envelope.bvh().distance(x) >= rho + r,
+            Body::Ball(rho) => {
+                self.envelope.contains(x) && self.envelope.bvh().distance(x) >= rho + r
+            }
             // Mesh body: its vertices and the surface in between, checked by the translated mesh.
             Body::Mesh(m) => {
                 let t = m.transformed(&DAffine3::from_translation(x));
                 t.vertices.iter().all(|&p| self.envelope.contains(p))
                     && !meshes_surface_meet(&t, &self.envelope)
-                    && (r == 0.0 || t.vertices.iter().all(|&p| self.envelope.bvh().distance(p) >= r))
+                    && (r == 0.0
+                        || t.vertices
+                            .iter()
+                            .all(|&p| self.envelope.bvh().distance(p) >= r))
             }
         }
     }
@@ -260,7 +319,11 @@ impl PointwiseConstraint for MinkowskiContainment {
         match self.body {
             Body::Ball(rho) => {
                 let d = self.envelope.bvh().distance(x);
-                Some(if self.envelope.contains(x) { rho - d } else { rho + d })
+                Some(if self.envelope.contains(x) {
+                    rho - d
+                } else {
+                    rho + d
+                })
             }
             Body::Mesh(_) => None,
         }
@@ -268,17 +331,41 @@ impl PointwiseConstraint for MinkowskiContainment {
     fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Vec<bool> {
         let Some(body) = &self.body_solid else {
             let r = mode.radius(spec);
-            return mask.par_iter().enumerate().map(|(i, &m)| m && self.admits(spec.center_of(i), r)).collect();
+            return mask
+                .par_iter()
+                .enumerate()
+                .map(|(i, &m)| m && self.admits(spec.center_of(i), r))
+                .collect();
         };
         // FFT: count cells of (x + B) outside E. B on a lattice of offsets a h from x.
         let h = spec.spacing;
         let bb = body.bounds();
         let (a0, a1) = cover(bb.min.x, bb.max.x, -0.5 * h, h);
         let (b0, b1) = cover(bb.min.y, bb.max.y, -0.5 * h, h);
-        let (c0, c1) = if spec.is_planar() { (0, 0) } else { cover(bb.min.z, bb.max.z, -0.5 * h, h) };
-        let bdims = [(a1 - a0 + 1) as usize, (b1 - b0 + 1) as usize, (c1 - c0 + 1) as usize];
-        let b_origin = DVec3::new((a0 as f64 - 0.5) * h, (b0 as f64 - 0.5) * h, if spec.is_planar() { -0.5 * h } else { (c0 as f64 - 0.5) * h });
-        let grow = if mode == Mode::Inner { spec.half_diagonal() } else { 0.0 };
+        let (c0, c1) = if spec.is_planar() {
+            (0, 0)
+        } else {
+            cover(bb.min.z, bb.max.z, -0.5 * h, h)
+        };
+        let bdims = [
+            (a1 - a0 + 1) as usize,
+            (b1 - b0 + 1) as usize,
+            (c1 - c0 + 1) as usize,
+        ];
+        let b_origin = DVec3::new(
+            (a0 as f64 - 0.5) * h,
+            (b0 as f64 - 0.5) * h,
+            if spec.is_planar() {
+                -0.5 * h
+            } else {
+                (c0 as f64 - 0.5) * h
+            },
+        );
+        let grow = if mode == Mode::Inner {
+            spec.half_diagonal()
+        } else {
+            0.0
+        };
         let bv = indicator(body, b_origin, h, bdims, grow);
         // Complement of E on the domain grid extended by the body's reach.
         let (ex0, ey0, ez0) = (a0.min(0), b0.min(0), c0.min(0));
@@ -300,7 +387,8 @@ impl PointwiseConstraint for MinkowskiContainment {
                     let jj = (idx / edims[0]) % edims[1];
                     let kk = idx / (edims[0] * edims[1]);
                     let c = e_origin + (DVec3::new(ii as f64, jj as f64, kk as f64) + 0.5) * h;
-                    (i < 0.5 || self.envelope.bvh().distance(c) <= spec.half_diagonal()) as u8 as f64
+                    (i < 0.5 || self.envelope.bvh().distance(c) <= spec.half_diagonal()) as u8
+                        as f64
                 })
                 .collect()
         } else {
@@ -344,9 +432,14 @@ fn meshes_surface_meet(a: &TriMesh, b: &MeshSolid) -> bool {
         bvh.any_in_box(&tb, |slot| {
             let d = bvh.tris[slot];
             crate::geom::Aabb::of_points(&d).overlaps(&tb)
-                && parry3d::query::intersection_test(&Pose::identity(), &ta, &Pose::identity(), &Triangle::new(v(d[0]), v(d[1]), v(d[2])))
-                    .map(|r| r.intersecting)
-                    .unwrap_or(true)
+                && parry3d::query::intersection_test(
+                    &Pose::identity(),
+                    &ta,
+                    &Pose::identity(),
+                    &Triangle::new(v(d[0]), v(d[1]), v(d[2])),
+                )
+                .map(|r| r.intersecting)
+                .unwrap_or(true)
         })
     })
 }

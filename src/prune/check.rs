@@ -23,13 +23,21 @@ pub struct ContainmentReport {
 }
 
 /// Test every point at `poses` evenly spaced poses of `motion`: it must stay inside `envelope`.
-pub fn check_points(points: &[DVec3], envelope: &MeshSolid, motion: &Motion, poses: usize) -> ContainmentReport {
+pub fn check_points(
+    points: &[DVec3],
+    envelope: &MeshSolid,
+    motion: &Motion,
+    poses: usize,
+) -> ContainmentReport {
     let taus = motion.sample(poses);
     let exits: Vec<usize> = points
         .par_iter()
         .enumerate()
         .with_min_len(16)
-        .filter(|(_, x)| taus.iter().any(|t| !envelope.contains(t.transform_point3(**x))))
+        .filter(|(_, x)| {
+            taus.iter()
+                .any(|t| !envelope.contains(t.transform_point3(**x)))
+        })
         .map(|(i, _)| i)
         .collect();
     ContainmentReport {
@@ -42,10 +50,20 @@ pub fn check_points(points: &[DVec3], envelope: &MeshSolid, motion: &Motion, pos
 
 /// Sample each occupied cell of `design` on a `per_axis`-point lattice spanning the closed cell
 /// (corners included), restricted to cells with `only(i)`.
-pub fn sample_cells(design: &Occupancy, per_axis: usize, only: impl Fn(usize) -> bool + Sync) -> Vec<DVec3> {
+pub fn sample_cells(
+    design: &Occupancy,
+    per_axis: usize,
+    only: impl Fn(usize) -> bool + Sync,
+) -> Vec<DVec3> {
     let spec = design.spec;
     let n = per_axis.max(1);
-    let off = |k: usize| if n == 1 { 0.0 } else { k as f64 / (n - 1) as f64 - 0.5 };
+    let off = |k: usize| {
+        if n == 1 {
+            0.0
+        } else {
+            k as f64 / (n - 1) as f64 - 0.5
+        }
+    };
     let nz = if spec.is_planar() { 1 } else { n };
     (0..spec.len())
         .into_par_iter()
@@ -74,13 +92,37 @@ pub fn boundary_cells(occ: &Occupancy) -> Vec<bool> {
             }
             let [i, j, k] = s.coords(idx);
             let mut nb = vec![];
-            if i > 0 { nb.push(idx - 1) } else { return true }
-            if i + 1 < nx { nb.push(idx + 1) } else { return true }
-            if j > 0 { nb.push(idx - nx) } else { return true }
-            if j + 1 < ny { nb.push(idx + nx) } else { return true }
+            if i > 0 {
+                nb.push(idx - 1)
+            } else {
+                return true;
+            }
+            if i + 1 < nx {
+                nb.push(idx + 1)
+            } else {
+                return true;
+            }
+            if j > 0 {
+                nb.push(idx - nx)
+            } else {
+                return true;
+            }
+            if j + 1 < ny {
+                nb.push(idx + nx)
+            } else {
+                return true;
+            }
             if nz > 1 {
-                if k > 0 { nb.push(idx - nx * ny) } else { return true }
-                if k + 1 < nz { nb.push(idx + nx * ny) } else { return true }
+                if k > 0 {
+                    nb.push(idx - nx * ny)
+                } else {
+                    return true;
+                }
+                if k + 1 < nz {
+                    nb.push(idx + nx * ny)
+                } else {
+                    return true;
+                }
             }
             nb.iter().any(|&n| !occ.cells[n])
         })

@@ -5,7 +5,9 @@ use glam::DVec3;
 use crate::error::{Error, Result};
 use crate::geom::motion::Motion;
 use crate::geom::pmc::{MeshSolid, PmcMethod};
-use crate::geom::trajectory::{ball_stays_inside, has_exact_test, min_signed_distance, trajectory_meets_surface};
+use crate::geom::trajectory::{
+    ball_stays_inside, has_exact_test, min_signed_distance, trajectory_meets_surface,
+};
 use crate::geom::{MeshReport, Solid, TriMesh};
 use crate::prune::PointwiseConstraint;
 
@@ -42,10 +44,21 @@ pub fn closed_solid(mesh: &TriMesh, what: &str) -> Result<MeshSolid> {
 
 impl ContainmentUnderMotion {
     /// The constraint for a closed envelope mesh.
-    pub fn new(name: &str, envelope: &TriMesh, motion: Motion, test: TrajectoryTest) -> Result<Self> {
+    pub fn new(
+        name: &str,
+        envelope: &TriMesh,
+        motion: Motion,
+        test: TrajectoryTest,
+    ) -> Result<Self> {
         let envelope = closed_solid(envelope, &format!("the envelope of `{name}`"))?;
         let margin_step = 1e-4 * envelope.bounds().size().max_element();
-        Ok(Self { name: name.into(), envelope, motion, test, margin_step })
+        Ok(Self {
+            name: name.into(),
+            envelope,
+            motion,
+            test,
+            margin_step,
+        })
     }
 
     /// The envelope solid.
@@ -79,14 +92,20 @@ impl PointwiseConstraint for ContainmentUnderMotion {
                 self.envelope.contains(y) && (r == 0.0 || self.envelope.bvh().distance(y) >= r)
             }),
             TrajectoryTest::Exact if r == 0.0 && has_exact_test(&self.motion) => {
-                self.envelope.contains(self.motion.pose(0.0).transform_point3(x))
+                self.envelope
+                    .contains(self.motion.pose(0.0).transform_point3(x))
                     && !trajectory_meets_surface(&self.envelope, &self.motion, x)
             }
             TrajectoryTest::Exact => ball_stays_inside(&self.envelope, &self.motion, x, r),
         }
     }
     fn margin(&self, x: DVec3) -> Option<f64> {
-        Some(-min_signed_distance(&self.envelope, &self.motion, x, self.margin_step))
+        Some(-min_signed_distance(
+            &self.envelope,
+            &self.motion,
+            x,
+            self.margin_step,
+        ))
     }
 }
 
@@ -99,7 +118,10 @@ pub struct KeepIn {
 impl KeepIn {
     /// The constraint for a closed region mesh.
     pub fn new(name: &str, region: &TriMesh) -> Result<Self> {
-        Ok(Self { name: name.into(), region: closed_solid(region, &format!("the region of `{name}`"))? })
+        Ok(Self {
+            name: name.into(),
+            region: closed_solid(region, &format!("the region of `{name}`"))?,
+        })
     }
 }
 
@@ -134,7 +156,10 @@ pub struct KeepOut {
 impl KeepOut {
     /// The constraint for a closed region mesh.
     pub fn new(name: &str, region: &TriMesh) -> Result<Self> {
-        Ok(Self { name: name.into(), region: closed_solid(region, &format!("the region of `{name}`"))? })
+        Ok(Self {
+            name: name.into(),
+            region: closed_solid(region, &format!("the region of `{name}`"))?,
+        })
     }
 }
 

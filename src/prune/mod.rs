@@ -132,7 +132,12 @@ pub fn prune(
         on_constraint(i, c.name());
         let t = Instant::now();
         let ok = c.classify(&spec, mode, &domain.cells);
-        let removed: Vec<bool> = domain.cells.iter().zip(&ok).map(|(&d, &k)| d && !k).collect();
+        let removed: Vec<bool> = domain
+            .cells
+            .iter()
+            .zip(&ok)
+            .map(|(&d, &k)| d && !k)
+            .collect();
         for (m, &k) in cells.iter_mut().zip(&ok) {
             *m &= k;
         }
@@ -154,7 +159,9 @@ pub fn prune(
     };
     let mut conflicts = Vec::new();
     for p in &provenance {
-        let hit: Vec<usize> = (0..spec.len()).filter(|&i| preserved[i] && p.removed[i]).collect();
+        let hit: Vec<usize> = (0..spec.len())
+            .filter(|&i| preserved[i] && p.removed[i])
+            .collect();
         if let Some(&first) = hit.first() {
             conflicts.push(format!(
                 "constraint `{}` ({}) removes {} preserved cells, e.g. the cell at {}",
@@ -176,13 +183,25 @@ pub fn prune(
         let worst = provenance
             .iter()
             .max_by(|a, b| a.removed_volume.total_cmp(&b.removed_volume))
-            .map(|p| format!(" (`{}` alone removes {:.6} of {:.6})", p.name, p.removed_volume, domain.volume()))
+            .map(|p| {
+                format!(
+                    " (`{}` alone removes {:.6} of {:.6})",
+                    p.name,
+                    p.removed_volume,
+                    domain.volume()
+                )
+            })
             .unwrap_or_default();
         return Err(Error::Invalid(format!(
             "the constraints leave no material: their intersection with the domain is empty{worst}"
         )));
     }
-    Ok(MaximalElement { domain: domain.clone(), occupancy, preserved, provenance })
+    Ok(MaximalElement {
+        domain: domain.clone(),
+        occupancy,
+        preserved,
+        provenance,
+    })
 }
 
 /// The initial design domain Ω0: a box or a closed mesh (e.g. the raw stock).
@@ -195,14 +214,17 @@ pub enum Domain {
         max: DVec3,
     },
     /// A closed mesh.
-    Mesh(crate::geom::MeshSolid),
+    Mesh(Box<crate::geom::MeshSolid>),
 }
 
 impl Domain {
     /// Bounding box of the domain.
     pub fn bounds(&self) -> crate::geom::Aabb {
         match self {
-            Domain::Box { min, max } => crate::geom::Aabb { min: *min, max: *max },
+            Domain::Box { min, max } => crate::geom::Aabb {
+                min: *min,
+                max: *max,
+            },
             Domain::Mesh(m) => m.bounds(),
         }
     }
@@ -221,15 +243,22 @@ impl Domain {
             .map(|i| {
                 let c = spec.center_of(i);
                 match (self, mode) {
-                    (Domain::Box { min, max }, Mode::Center) => c.cmpge(*min).all() && c.cmple(*max).all(),
+                    (Domain::Box { min, max }, Mode::Center) => {
+                        c.cmpge(*min).all() && c.cmple(*max).all()
+                    }
                     (Domain::Box { min, max }, Mode::Inner) => {
-                        let half = if spec.is_planar() { DVec3::new(h, h, 0.0) } else { DVec3::splat(h) };
+                        let half = if spec.is_planar() {
+                            DVec3::new(h, h, 0.0)
+                        } else {
+                            DVec3::splat(h)
+                        };
                         let tol = 1e-9 * spec.spacing;
                         (c - half).cmpge(*min - tol).all() && (c + half).cmple(*max + tol).all()
                     }
                     (Domain::Mesh(m), Mode::Center) => crate::geom::Solid::contains(m, c),
                     (Domain::Mesh(m), Mode::Inner) => {
-                        crate::geom::Solid::contains(m, c) && m.bvh().distance(c) >= spec.half_diagonal()
+                        crate::geom::Solid::contains(m, c)
+                            && m.bvh().distance(c) >= spec.half_diagonal()
                     }
                 }
             })
@@ -261,7 +290,10 @@ pub fn regularize(occ: &Occupancy, keep: &[bool]) -> Occupancy {
                 let planar_skip = |n: usize| nz == 1 && n >= 4;
                 if erode {
                     src[idx]
-                        && nb.iter().enumerate().all(|(n, o)| planar_skip(n) || o.is_some_and(|o| src[o]))
+                        && nb
+                            .iter()
+                            .enumerate()
+                            .all(|(n, o)| planar_skip(n) || o.is_some_and(|o| src[o]))
                 } else {
                     src[idx] || nb.iter().flatten().any(|&o| src[o])
                 }

@@ -11,7 +11,9 @@ use serde::Deserialize;
 use crate::error::{Error, Result};
 use crate::geom::motion::Motion;
 use crate::geom::{Cuboid, TriMesh, load_mesh};
-use crate::prune::constraints::{ContainmentUnderMotion, KeepIn, KeepOut, TrajectoryTest, closed_solid};
+use crate::prune::constraints::{
+    ContainmentUnderMotion, KeepIn, KeepOut, TrajectoryTest, closed_solid,
+};
 use crate::prune::{Domain, Mode, PointwiseConstraint};
 
 /// The whole problem file as pruning reads it.
@@ -202,8 +204,12 @@ impl Problem {
             return Err(Error::format(path, "is a directory, not a problem file"));
         }
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let file: ProblemFile = toml::from_str(&text).map_err(|e| Error::format(path, format!("{e}")))?;
-        Ok(Problem { path: path.to_path_buf(), file })
+        let file: ProblemFile =
+            toml::from_str(&text).map_err(|e| Error::format(path, format!("{e}")))?;
+        Ok(Problem {
+            path: path.to_path_buf(),
+            file,
+        })
     }
 
     fn resolve(&self, p: &Path) -> PathBuf {
@@ -226,17 +232,25 @@ impl Problem {
     pub fn domain(&self) -> Result<(Domain, f64)> {
         let d = &self.file.domain;
         if !(d.voxel.is_finite() && d.voxel > 0.0) {
-            return Err(self.err(format!("[domain] voxel = {} must be a positive number", d.voxel)));
+            return Err(self.err(format!(
+                "[domain] voxel = {} must be a positive number",
+                d.voxel
+            )));
         }
         let dom = match (&d.bounds, &d.mesh) {
             (Some(b), None) => {
                 let (min, max) = self.box_corners(b, "[domain] box")?;
                 Domain::Box { min, max }
             }
-            (None, Some(m)) => {
-                Domain::Mesh(closed_solid(&self.mesh(m, "[domain] mesh")?, "[domain] mesh").map_err(|e| self.err(e))?)
+            (None, Some(m)) => Domain::Mesh(Box::new(
+                closed_solid(&self.mesh(m, "[domain] mesh")?, "[domain] mesh")
+                    .map_err(|e| self.err(e))?,
+            )),
+            _ => {
+                return Err(self.err(
+                    "[domain] needs exactly one of `box = { min, max }` or `mesh = \"file\"`",
+                ));
             }
-            _ => return Err(self.err("[domain] needs exactly one of `box = { min, max }` or `mesh = \"file\"`")),
         };
         Ok((dom, d.voxel))
     }
@@ -255,7 +269,10 @@ impl Problem {
         };
         let (min, max) = (v(&b.min, "min")?, v(&b.max, "max")?);
         if b.min.len() != b.max.len() || max.cmplt(min).any() {
-            return Err(self.err(format!("{key}: max {:?} must be at least min {:?} on every axis", b.max, b.min)));
+            return Err(self.err(format!(
+                "{key}: max {:?} must be at least min {:?} on every axis",
+                b.max, b.min
+            )));
         }
         Ok((min, max))
     }
@@ -265,7 +282,9 @@ impl Problem {
         match (&r.bounds, &r.mesh) {
             (Some(b), None) => {
                 let (min, max) = self.box_corners(b, &format!("{key}.box"))?;
-                Ok(box_mesh(&Cuboid::new(min, max).map_err(|e| self.err(format!("{key}: {e}")))?))
+                Ok(box_mesh(
+                    &Cuboid::new(min, max).map_err(|e| self.err(format!("{key}: {e}")))?,
+                ))
             }
             (None, Some(m)) => self.mesh(m, &format!("{key}.mesh")),
             _ => Err(self.err(format!("{key} needs exactly one of `box` or `mesh`"))),
@@ -280,7 +299,10 @@ impl Problem {
         }
         let mut cells = vec![false; spec.len()];
         for (i, p) in self.file.preserve.iter().enumerate() {
-            let key = format!("[[preserve]] {}", p.name.clone().unwrap_or_else(|| format!("#{}", i + 1)));
+            let key = format!(
+                "[[preserve]] {}",
+                p.name.clone().unwrap_or_else(|| format!("#{}", i + 1))
+            );
             let m = self.region_mesh(&p.region, &key)?;
             let s = closed_solid(&m, &key).map_err(|e| self.err(e))?;
             let r = spec.half_diagonal();
@@ -304,57 +326,98 @@ impl Problem {
         let default_mode = self.file.domain.mode.unwrap_or_default();
         let mut out: Vec<(Box<dyn PointwiseConstraint>, Mode)> = Vec::new();
         for (i, c) in self.file.constraints.iter().enumerate() {
-            let name = c.name.clone().unwrap_or_else(|| format!("{} #{}", c.kind, i + 1));
+            let name = c
+                .name
+                .clone()
+                .unwrap_or_else(|| format!("{} #{}", c.kind, i + 1));
             let key = format!("[[constraint]] `{name}`");
             let need = |v: bool, what: &str| -> Result<()> {
-                if v { Ok(()) } else { Err(self.err(format!("{key}: kind `{}` needs `{what}`", c.kind))) }
+                if v {
+                    Ok(())
+                } else {
+                    Err(self.err(format!("{key}: kind `{}` needs `{what}`", c.kind)))
+                }
             };
             let mode = c.mode.unwrap_or(default_mode);
             let built: Box<dyn PointwiseConstraint> = match c.kind.as_str() {
                 "containment_under_motion" => {
                     need(c.envelope.is_some(), "envelope")?;
                     need(c.motion.is_some(), "motion")?;
-                    let env = self.mesh(c.envelope.as_ref().unwrap_or(&PathBuf::new()), &format!("{key} envelope"))?;
+                    let env = self.mesh(
+                        c.envelope.as_ref().unwrap_or(&PathBuf::new()),
+                        &format!("{key} envelope"),
+                    )?;
                     let motion = build_motion(c.motion.as_ref().ok_or_else(|| self.err("motion"))?)
                         .map_err(|e| self.err(format!("{key} motion: {e}")))?;
                     let test = match c.test.as_deref().unwrap_or("exact") {
                         "exact" => TrajectoryTest::Exact,
                         "sampled" => TrajectoryTest::Sampled(c.poses.unwrap_or(64)),
-                        other => return Err(self.err(format!("{key}: test = \"{other}\"; use \"exact\" or \"sampled\""))),
+                        other => {
+                            return Err(self.err(format!(
+                                "{key}: test = \"{other}\"; use \"exact\" or \"sampled\""
+                            )));
+                        }
                     };
-                    Box::new(ContainmentUnderMotion::new(&name, &env, motion, test).map_err(|e| self.err(format!("{key}: {e}")))?)
+                    Box::new(
+                        ContainmentUnderMotion::new(&name, &env, motion, test)
+                            .map_err(|e| self.err(format!("{key}: {e}")))?,
+                    )
                 }
                 "keep_in" | "keep_out" => {
-                    let r = c.region.as_ref().ok_or_else(|| self.err(format!("{key}: kind `{}` needs `region`", c.kind)))?;
+                    let r = c.region.as_ref().ok_or_else(|| {
+                        self.err(format!("{key}: kind `{}` needs `region`", c.kind))
+                    })?;
                     let m = self.region_mesh(r, &format!("{key} region"))?;
                     if c.kind == "keep_in" {
-                        Box::new(KeepIn::new(&name, &m).map_err(|e| self.err(format!("{key}: {e}")))?)
+                        Box::new(
+                            KeepIn::new(&name, &m).map_err(|e| self.err(format!("{key}: {e}")))?,
+                        )
                     } else {
-                        Box::new(KeepOut::new(&name, &m).map_err(|e| self.err(format!("{key}: {e}")))?)
+                        Box::new(
+                            KeepOut::new(&name, &m).map_err(|e| self.err(format!("{key}: {e}")))?,
+                        )
                     }
                 }
                 "fixture_accessibility" => {
                     need(c.head.is_some(), "head")?;
-                    need(c.fixtures.as_ref().is_some_and(|f| !f.is_empty()), "fixtures")?;
-                    let head = self.mesh(c.head.as_ref().unwrap_or(&PathBuf::new()), &format!("{key} head"))?;
+                    need(
+                        c.fixtures.as_ref().is_some_and(|f| !f.is_empty()),
+                        "fixtures",
+                    )?;
+                    let head = self.mesh(
+                        c.head.as_ref().unwrap_or(&PathBuf::new()),
+                        &format!("{key} head"),
+                    )?;
                     let mut fixtures = Vec::new();
                     for (k, f) in c.fixtures.iter().flatten().enumerate() {
                         fixtures.push(self.mesh(f, &format!("{key} fixtures[{k}]"))?);
                     }
                     let rotations = c.head_rotations_deg.clone().unwrap_or_else(|| vec![0.0]);
                     Box::new(
-                        crate::prune::access::FixtureAccessibility::new(&name, &head, &fixtures, &rotations)
-                            .map_err(|e| self.err(format!("{key}: {e}")))?,
+                        crate::prune::access::FixtureAccessibility::new(
+                            &name, &head, &fixtures, &rotations,
+                        )
+                        .map_err(|e| self.err(format!("{key}: {e}")))?,
                     )
                 }
                 "minkowski_containment" => {
                     need(c.envelope.is_some(), "envelope")?;
-                    let env = self.mesh(c.envelope.as_ref().unwrap_or(&PathBuf::new()), &format!("{key} envelope"))?;
-                    let body = match (&c.body, c.radius) {
-                        (Some(b), None) => crate::prune::access::Body::Mesh(self.mesh(b, &format!("{key} body"))?),
-                        (None, Some(r)) if r.is_finite() && r > 0.0 => crate::prune::access::Body::Ball(r),
-                        _ => return Err(self.err(format!("{key}: give exactly one of `body = \"mesh\"` or `radius = r > 0`"))),
-                    };
+                    let env = self.mesh(
+                        c.envelope.as_ref().unwrap_or(&PathBuf::new()),
+                        &format!("{key} envelope"),
+                    )?;
+                    let body =
+                        match (&c.body, c.radius) {
+                            (Some(b), None) => crate::prune::access::Body::Mesh(
+                                self.mesh(b, &format!("{key} body"))?,
+                            ),
+                            (None, Some(r)) if r.is_finite() && r > 0.0 => {
+                                crate::prune::access::Body::Ball(r)
+                            }
+                            _ => return Err(self.err(format!(
+                                "{key}: give exactly one of `body = \"mesh\"` or `radius = r > 0`"
+                            ))),
+                        };
                     Box::new(
                         crate::prune::access::MinkowskiContainment::new(&name, &env, body)
                             .map_err(|e| self.err(format!("{key}: {e}")))?,
@@ -376,14 +439,25 @@ impl Problem {
 pub fn build_motion(m: &MotionSpec) -> Result<Motion> {
     let v = |a: &[f64; 3]| DVec3::from_array(*a);
     match m {
-        MotionSpec::Rotation { axis, pivot, from_deg, to_deg } => Motion::rotation_deg(v(axis), v(pivot), *from_deg, *to_deg),
-        MotionSpec::Screw { axis, pivot, from_deg, to_deg, advance } => {
-            Motion::screw_deg(v(axis), v(pivot), *from_deg, *to_deg, *advance)
-        }
+        MotionSpec::Rotation {
+            axis,
+            pivot,
+            from_deg,
+            to_deg,
+        } => Motion::rotation_deg(v(axis), v(pivot), *from_deg, *to_deg),
+        MotionSpec::Screw {
+            axis,
+            pivot,
+            from_deg,
+            to_deg,
+            advance,
+        } => Motion::screw_deg(v(axis), v(pivot), *from_deg, *to_deg, *advance),
         MotionSpec::Translation { by, path } => match (by, path) {
             (Some(b), None) => Motion::translation(vec![DVec3::ZERO, v(b)]),
             (None, Some(p)) => Motion::translation(p.iter().map(v).collect()),
-            _ => Err(Error::Invalid("a translation needs exactly one of `by` or `path`".into())),
+            _ => Err(Error::Invalid(
+                "a translation needs exactly one of `by` or `path`".into(),
+            )),
         },
         MotionSpec::Keyframes { poses } => Motion::keyframes(
             poses
@@ -401,7 +475,9 @@ pub fn build_motion(m: &MotionSpec) -> Result<Motion> {
             if parts.is_empty() {
                 return Err(Error::Invalid("a sequence needs at least one part".into()));
             }
-            Ok(Motion::Sequence(parts.iter().map(build_motion).collect::<Result<_>>()?))
+            Ok(Motion::Sequence(
+                parts.iter().map(build_motion).collect::<Result<_>>()?,
+            ))
         }
     }
 }
@@ -437,6 +513,8 @@ pub fn box_mesh(b: &Cuboid) -> TriMesh {
         [1, 3, 7],
         [1, 7, 5],
     ];
-    TriMesh { vertices: v, triangles: t }
+    TriMesh {
+        vertices: v,
+        triangles: t,
+    }
 }
-

@@ -7,7 +7,13 @@ use crate::geom::GridSpec;
 
 /// Paint a z-section (layer `k`) of `spec`: each layer of `paint` colours its cells, later layers
 /// on top; `scale` pixels per cell; the image's up is +y.
-pub fn section_png(path: &Path, spec: &GridSpec, k: usize, paint: &[(&[bool], [u8; 3])], scale: usize) -> Result<()> {
+pub fn section_png(
+    path: &Path,
+    spec: &GridSpec,
+    k: usize,
+    paint: &[(&[bool], [u8; 3])],
+    scale: usize,
+) -> Result<()> {
     let [nx, ny, _] = spec.dims;
     let s = scale.max(1);
     let (w, h) = (nx * s, ny * s);
@@ -34,8 +40,11 @@ pub fn section_png(path: &Path, spec: &GridSpec, k: usize, paint: &[(&[bool], [u
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
-    let mut wr = enc.write_header().map_err(|e| Error::format(path, e.to_string()))?;
-    wr.write_image_data(&img).map_err(|e| Error::format(path, e.to_string()))?;
+    let mut wr = enc
+        .write_header()
+        .map_err(|e| Error::format(path, e.to_string()))?;
+    wr.write_image_data(&img)
+        .map_err(|e| Error::format(path, e.to_string()))?;
     Ok(())
 }
 
