@@ -5,6 +5,8 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod fea;
 pub mod geom;
 
 pub use error::{Error, Result};
+

@@ -1,0 +1,44 @@
+//! Linear elasticity on voxel grids (2D Q4 / 3D H8): matrix-free operator, geometric multigrid, PCG, direct reference.
+//!
+//! Build a [`Model`] once per problem (grid, material, supports, loads); then call [`solve`] for
+//! each design with per-element stiffness scales, optionally warm-started from the previous
+//! [`Solution`]:
+//!
+//! ```
+//! use feasible::fea::{Load, LoadKind, Material, Model, Region, Support, SolverOptions, solve};
+//! use feasible::geom::GridSpec;
+//! use glam::DVec3;
+//!
+//! // A 2D cantilever, 16 × 4 voxels, clamped on the left, pulled down at the right.
+//! let grid = GridSpec::new(DVec3::ZERO, 1.0, [16, 4, 1]).unwrap();
+//! let support = Support { name: "wall".into(), region: Region::Face(feasible::fea::Face::parse("x-").unwrap()), fix: [true; 3] };
+//! let load = Load {
+//!     name: "tip".into(), case: "default".into(),
+//!     region: Region::Face(feasible::fea::Face::parse("x+").unwrap()),
+//!     kind: LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)),
+//! };
+//! let model = Model::new(grid, Material::default(), &[support], &[load], SolverOptions::default()).unwrap();
+//! let scale = model.element_scales(None).unwrap();
+//! let sol = solve(&model, &scale, None).unwrap();
+//! assert!(sol.compliance() > 0.0);
+//! ```
+
+pub mod bc;
+pub mod command;
+pub mod element;
+pub mod lattice;
+pub mod model;
+pub mod multigrid;
+pub mod operator;
+pub mod post;
+pub mod problem;
+pub mod solve;
+pub mod vtk;
+
+pub use bc::{Face, Load, LoadKind, Region, Support};
+pub use element::{Element, Material, Plane};
+pub use lattice::Lattice;
+pub use model::{Method, Model, SolverOptions};
+pub use multigrid::MultigridOptions;
+pub use post::{ElementFields, element_fields, reactions};
+pub use solve::{CaseSolution, Solution, solve, solve_with};

@@ -1,0 +1,426 @@
+//! The analysis model, built once per problem: grid, material, element matrices, fixed dofs and load cases.
+
+use std::sync::OnceLock;
+
+use faer::sparse::linalg::solvers::SymbolicLlt;
+use glam::DVec3;
+
+use crate::error::{Error, Result};
+use crate::fea::bc::{Load, LoadKind, Region, Support, node_position};
+use crate::fea::element::{Element, Material};
+use crate::fea::lattice::Lattice;
+use crate::fea::multigrid::MultigridOptions;
+use crate::geom::{GridSpec, Occupancy};
+
+/// Element scale below which an element counts as void in robustness checks.
+pub const VOID_LEVEL: f64 = 1e-3;
+
+/// Which linear solver to use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Direct for small problems (at most [`SolverOptions::direct_max_dofs`]), multigrid-CG otherwise.
+    Auto,
+    /// Conjugate gradients preconditioned by a geometric multigrid V-cycle.
+    Multigrid,
+    /// Sparse Cholesky of the assembled matrix (memory grows fast: small problems only).
+    Direct,
+}
+
+/// Solver settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolverOptions {
+    /// Which solver.
+    pub method: Method,
+    /// CG stops when `‖f − K u‖ ≤ tolerance · ‖f‖`.
+    pub tolerance: f64,
+    /// CG iteration limit (an error past it).
+    pub max_iterations: usize,
+    /// `Auto` solves directly up to this many dofs.
+    pub direct_max_dofs: usize,
+    /// Multigrid settings.
+    pub multigrid: MultigridOptions,
+    /// Look for material islands not connected to a support (a connected-components pass per solve).
+    pub check_islands: bool,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        Self {
+            method: Method::Auto,
+            tolerance: 1e-8,
+            max_iterations: 2000,
+            direct_max_dofs: 5000,
+            multigrid: MultigridOptions::default(),
+            check_islands: true,
+        }
+    }
+}
+
+/// A support after node selection.
+#[derive(Clone, Debug)]
+pub struct SupportInfo {
+    /// Its name.
+    pub name: String,
+    /// The fixed dofs it contributes.
+    pub dofs: Vec<usize>,
+}
+
+/// A load after node selection.
+#[derive(Clone, Debug)]
+pub struct LoadInfo {
+    /// Its name.
+    pub name: String,
+    /// The loaded nodes (empty for gravity).
+    pub nodes: Vec<usize>,
+}
+
+/// One load case: the design-independent nodal forces plus an optional body acceleration.
+#[derive(Clone, Debug)]
+pub struct LoadCase {
+    /// Its name.
+    pub name: String,
+    /// Nodal forces from point, region and pressure loads (a dof vector).
+    pub force: Vec<f64>,
+    /// Body acceleration; the element weight is `density · g · volume · min(scale, 1)`.
+    pub gravity: DVec3,
+    /// The loads of this case.
+    pub loads: Vec<LoadInfo>,
+}
+
+/// Everything about a problem that does not change between designs.
+pub struct Model {
+    /// The voxel grid (elements are its cells).
+    pub grid: GridSpec,
+    /// Element/node numbering.
+    pub lattice: Lattice,
+    /// The material.
+    pub material: Material,
+    /// The shared element matrices.
+    pub element: Element,
+    /// Fixed dofs, sorted.
+    pub fixed: Vec<usize>,
+    /// Per-dof flag: fixed.
+    pub fixed_mask: Vec<bool>,
+    /// Supports after selection.
+    pub supports: Vec<SupportInfo>,
+    /// Load cases, in order of first appearance.
+    pub cases: Vec<LoadCase>,
+    /// Solver settings.
+    pub options: SolverOptions,
+    /// Warnings found while building (the solve adds design-dependent ones).
+    pub warnings: Vec<String>,
+    pub(crate) mg_symbolic: OnceLock<SymbolicLlt<usize>>,
+    pub(crate) direct_symbolic: OnceLock<SymbolicLlt<usize>>,
+}
+
+impl Model {
+    /// Build the model: a planar grid (`dims[2] == 1`) gives a 2D problem.
+    pub fn new(
+        grid: GridSpec,
+        material: Material,
+        supports: &[Support],
+        loads: &[Load],
+        options: SolverOptions,
+    ) -> Result<Model> {
+        material.validate()?;
+        if !(options.tolerance.is_finite() && options.tolerance > 0.0) {
+            return Err(Error::Invalid(format!(
+                "solver tolerance {} must be a positive number",
+                options.tolerance
+            )));
+        }
+        let dim = if grid.is_planar() { 2 } else { 3 };
+        let lattice = Lattice::new(dim, grid.dims);
+        let ndof = lattice.num_dofs();
+        let element = Element::new(&material, dim, grid.spacing);
+        let mut warnings = Vec::new();
+
+        if supports.is_empty() {
+            return Err(Error::Invalid(
+                "no supports: the structure is a mechanism; add a [[support]]".into(),
+            ));
+        }
+        let mut fixed_mask = vec![false; ndof];
+        let mut infos = Vec::new();
+        for s in supports {
+            let nodes = s.region.select(&grid, &lattice).map_err(|e| {
+                Error::Invalid(format!("support '{}': {e}", s.name))
+            })?;
+            if nodes.is_empty() {
+                return Err(Error::Invalid(format!(
+                    "support '{}' ({:?}) selects no grid node; grid nodes lie on multiples of the \
+                     voxel size from {}",
+                    s.name, s.region, grid.origin
+                )));
+            }
+            if !s.fix[..dim].iter().any(|&f| f) {
+                return Err(Error::Invalid(format!(
+                    "support '{}' fixes no axis of this {dim}D problem",
+                    s.name
+                )));
+            }
+            let mut dofs = Vec::new();
+            for &n in &nodes {
+                for a in 0..dim {
+                    if s.fix[a] {
+                        fixed_mask[dim * n + a] = true;
+                        dofs.push(dim * n + a);
+                    }
+                }
+            }
+            infos.push(SupportInfo {
+                name: s.name.clone(),
+                dofs,
+            });
+        }
+        let fixed: Vec<usize> = (0..ndof).filter(|&d| fixed_mask[d]).collect();
+        check_rigid_modes(&grid, &lattice, &fixed)?;
+
+        let mut cases: Vec<LoadCase> = Vec::new();
+        for l in loads {
+            let ci = match cases.iter().position(|c| c.name == l.case) {
+                Some(i) => i,
+                None => {
+                    cases.push(LoadCase {
+                        name: l.case.clone(),
+                        force: vec![0.0; ndof],
+                        gravity: DVec3::ZERO,
+                        loads: Vec::new(),
+                    });
+                    cases.len() - 1
+                }
+            };
+            let case = &mut cases[ci];
+            let named = |e: Error| Error::Invalid(format!("load '{}': {e}", l.name));
+            let mut nodes = Vec::new();
+            match l.kind {
+                LoadKind::Force(f) => {
+                    if !f.is_finite() {
+                        return Err(named(Error::Invalid(format!("force {f} is not finite"))));
+                    }
+                    nodes = l.region.select(&grid, &lattice).map_err(named)?;
+                    if nodes.is_empty() {
+                        return Err(Error::Invalid(format!(
+                            "load '{}' ({:?}) selects no grid node",
+                            l.name, l.region
+                        )));
+                    }
+                    let share = f / nodes.len() as f64;
+                    for &n in &nodes {
+                        for a in 0..dim {
+                            case.force[dim * n + a] += share[a];
+                        }
+                    }
+                }
+                LoadKind::Pressure(p) => {
+                    if !p.is_finite() {
+                        return Err(named(Error::Invalid(format!("pressure {p} is not finite"))));
+                    }
+                    let Region::Face(face) = l.region else {
+                        return Err(named(Error::Invalid(
+                            "a pressure needs a face region, e.g. region = { face = \"z+\" }"
+                                .into(),
+                        )));
+                    };
+                    if face.axis >= dim {
+                        return Err(named(Error::Invalid(format!(
+                            "face {face} does not exist in a 2D problem"
+                        ))));
+                    }
+                    nodes = l.region.select(&grid, &lattice).map_err(named)?;
+                    // Consistent nodal forces: each face cell gives its area / 2^(dim-1) to each corner.
+                    let h = grid.spacing;
+                    let cell_area = if dim == 3 { h * h } else { h * material.thickness };
+                    let share = cell_area / (1 << (dim - 1)) as f64;
+                    let dir = -face.normal() * p;
+                    let at = lattice.nodes_per_axis()[face.axis] - 1;
+                    let at = if face.max { at } else { 0 };
+                    let ecount = lattice.elems;
+                    for e in 0..lattice.num_elems() {
+                        let c = lattice.elem_coords(e);
+                        let on = if face.max { c[face.axis] + 1 == ecount[face.axis] } else { c[face.axis] == 0 };
+                        if !on {
+                            continue;
+                        }
+                        let en = lattice.elem_nodes(c[0], c[1], c[2]);
+                        for &n in &en[..lattice.nodes_per_elem()] {
+                            if lattice.node_coords(n)[face.axis] == at {
+                                for a in 0..dim {
+                                    case.force[dim * n + a] += share * dir[a];
+                                }
+                            }
+                        }
+                    }
+                }
+                LoadKind::Gravity(g) => {
+                    if !g.is_finite() {
+                        return Err(named(Error::Invalid(format!("gravity {g} is not finite"))));
+                    }
+                    if material.density == 0.0 {
+                        warnings.push(format!(
+                            "load '{}': gravity has no effect because the material density is 0",
+                            l.name
+                        ));
+                    }
+                    case.gravity += g;
+                }
+            }
+            if !nodes.is_empty() && nodes.iter().all(|&n| (0..dim).all(|a| fixed_mask[dim * n + a])) {
+                warnings.push(format!(
+                    "load '{}' acts only on supported nodes: it goes straight into the reactions",
+                    l.name
+                ));
+            }
+            case.loads.push(LoadInfo {
+                name: l.name.clone(),
+                nodes,
+            });
+        }
+        if cases.is_empty() {
+            warnings.push("no loads: the displacement is zero".into());
+        }
+        Ok(Model {
+            grid,
+            lattice,
+            material,
+            element,
+            fixed,
+            fixed_mask,
+            supports: infos,
+            cases,
+            options,
+            warnings,
+            mg_symbolic: OnceLock::new(),
+            direct_symbolic: OnceLock::new(),
+        })
+    }
+
+    /// Spatial dimension, 2 or 3.
+    pub fn dim(&self) -> usize {
+        self.lattice.dim
+    }
+
+    /// Number of dofs.
+    pub fn num_dofs(&self) -> usize {
+        self.lattice.num_dofs()
+    }
+
+    /// Element scales for a design: 1 where solid, the material's void scale elsewhere; all solid
+    /// without a design.
+    pub fn element_scales(&self, design: Option<&Occupancy>) -> Result<Vec<f64>> {
+        match design {
+            None => Ok(vec![1.0; self.lattice.num_elems()]),
+            Some(o) => {
+                if o.spec.dims != self.grid.dims {
+                    return Err(Error::Invalid(format!(
+                        "design grid {:?} does not match the domain grid {:?}",
+                        o.spec.dims, self.grid.dims
+                    )));
+                }
+                Ok(o.cells
+                    .iter()
+                    .map(|&c| if c { 1.0 } else { self.material.void_scale })
+                    .collect())
+            }
+        }
+    }
+
+    /// The full force vector of case `c` for the given element scales (gravity depends on them).
+    pub fn force(&self, c: usize, scale: &[f64]) -> Vec<f64> {
+        let case = &self.cases[c];
+        let mut f = case.force.clone();
+        let g = case.gravity;
+        if g != DVec3::ZERO && self.material.density > 0.0 {
+            let d = self.dim();
+            let nn = self.lattice.nodes_per_elem();
+            let w = self.material.density * self.element.volume / nn as f64;
+            for (e, &s) in scale.iter().enumerate() {
+                let [i, j, k] = self.lattice.elem_coords(e);
+                let en = self.lattice.elem_nodes(i, j, k);
+                for &n in &en[..nn] {
+                    for a in 0..d {
+                        f[d * n + a] += w * s.min(1.0) * g[a];
+                    }
+                }
+            }
+        }
+        f
+    }
+
+    /// Position of node `n`.
+    pub fn node_position(&self, n: usize) -> DVec3 {
+        node_position(&self.grid, self.lattice.node_coords(n))
+    }
+}
+
+/// The rigid-body motions must all be blocked by the fixed dofs, or the problem is a mechanism.
+fn check_rigid_modes(grid: &GridSpec, lat: &Lattice, fixed: &[usize]) -> Result<()> {
+    let d = lat.dim;
+    let center = 0.5 * (grid.origin + grid.max());
+    let scale = grid.spacing * lat.elems.iter().copied().max().unwrap_or(1) as f64;
+    let names: Vec<&str> = if d == 2 {
+        vec!["translation along x", "translation along y", "rotation about z"]
+    } else {
+        vec![
+            "translation along x",
+            "translation along y",
+            "translation along z",
+            "rotation about x",
+            "rotation about y",
+            "rotation about z",
+        ]
+    };
+    let m = names.len();
+    // Value of rigid mode r at dof (node, axis), rotations normalised by the domain size.
+    let mode = |r: usize, n: usize, a: usize| -> f64 {
+        if r < d {
+            return (r == a) as u8 as f64;
+        }
+        let p = (node_position(grid, lat.node_coords(n)) - center) / scale;
+        let axis = if d == 2 { 2 } else { r - 3 };
+        let mut w = DVec3::ZERO;
+        w[axis] = 1.0;
+        w.cross(p)[a]
+    };
+    let mut g = vec![0.0; m * m];
+    for &dof in fixed {
+        let (n, a) = (dof / d, dof % d);
+        let v: Vec<f64> = (0..m).map(|r| mode(r, n, a)).collect();
+        for r in 0..m {
+            for c in 0..m {
+                g[r * m + c] += v[r] * v[c];
+            }
+        }
+    }
+    // Cholesky of the Gram matrix; a tiny pivot means an unblocked motion.
+    let tr: f64 = (0..m).map(|r| g[r * m + r]).sum();
+    let mut l = vec![0.0; m * m];
+    for j in 0..m {
+        let mut s = g[j * m + j];
+        for k in 0..j {
+            s -= l[j * m + k] * l[j * m + k];
+        }
+        if s <= 1e-10 * tr {
+            // Report the basic motion that the supports do not touch, or the j-th as a hint.
+            let free = (0..m)
+                .find(|&r| g[r * m + r] <= 1e-10 * tr)
+                .unwrap_or(j);
+            return Err(Error::Invalid(format!(
+                "the supports leave a rigid-body motion free (e.g. {}): the structure is a \
+                 mechanism; fix more axes or more nodes",
+                names[free]
+            )));
+        }
+        let djj = s.sqrt();
+        l[j * m + j] = djj;
+        for i in j + 1..m {
+            let mut s = g[i * m + j];
+            for k in 0..j {
+                s -= l[i * m + k] * l[j * m + k];
+            }
+            l[i * m + j] = s / djj;
+        }
+    }
+    Ok(())
+}

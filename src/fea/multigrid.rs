@@ -1,0 +1,738 @@
+//! Geometric multigrid for voxel elasticity: Galerkin coarse levels `Pᵀ A P` in structured stencil
+//! storage, damped Jacobi smoothing, a symmetric V-cycle and a sparse Cholesky (faer) at the bottom.
+//!
+//! Prolongation is (bi/tri)linear interpolation in index space: fine node `i` sits at coarse
+//! position `i / 2` along each axis, and coarse lattices have `ceil(n / 2)` elements per axis (a
+//! coarse element may reach past the domain; its missing children contribute nothing). Fixed fine
+//! dofs are masked out of `P`, so the coarse operators see supports and voids exactly; a coarse
+//! dof whose interpolation touches only fixed dofs is *dead* (identity, no coupling).
+//!
+//! The first coarse level is assembled from the fine elements directly (each coarse element is a
+//! scaled sum of 2^dim child matrices `R_cᵀ K_e R_c`); deeper levels by the stencil product.
+
+use faer::Side;
+use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{SparseColMat, Triplet};
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::fea::lattice::{Lattice, corner_bit};
+use crate::fea::operator::FineOperator;
+
+/// Number of stencil neighbours (self included) of a node: 3^dim.
+#[inline]
+pub fn stencil_len(dim: usize) -> usize {
+    if dim == 2 { 9 } else { 27 }
+}
+
+/// An assembled operator on a lattice in stencil form: for each node, a `dim × dim` block for each
+/// of its 3^dim neighbour offsets `o ∈ {-1,0,1}^dim` (index `(ox+1) + 3(oy+1) + 9(oz+1)`),
+/// row-major; blocks of absent neighbours are zero.
+#[derive(Clone, Debug)]
+pub struct Stencil {
+    /// The lattice.
+    pub lat: Lattice,
+    /// Blocks, `num_nodes × 3^dim × dim²`.
+    pub blocks: Vec<f64>,
+}
+
+impl Stencil {
+    /// A zero operator on `lat`.
+    pub fn zeros(lat: Lattice) -> Self {
+        let d = lat.dim;
+        Self {
+            lat,
+            blocks: vec![0.0; lat.num_nodes() * stencil_len(d) * d * d],
+        }
+    }
+
+    /// `y = A x`.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let lat = self.lat;
+        let d = lat.dim;
+        let ns = stencil_len(d);
+        let bs = ns * d * d;
+        let nodes = lat.nodes_per_axis();
+        let offs = neighbour_offsets(d);
+        y.par_chunks_mut(d)
+            .zip(self.blocks.par_chunks(bs))
+            .enumerate()
+            .for_each(|(n, (yn, blk))| {
+                let c = lat.node_coords(n);
+                yn.fill(0.0);
+                for (oi, o) in offs.iter().enumerate() {
+                    let Some(m) = shift(c, *o, nodes, &lat) else {
+                        continue;
+                    };
+                    let b = &blk[oi * d * d..(oi + 1) * d * d];
+                    for r in 0..d {
+                        let mut acc = 0.0;
+                        for q in 0..d {
+                            acc += b[r * d + q] * x[d * m + q];
+                        }
+                        yn[r] += acc;
+                    }
+                }
+            });
+    }
+
+    /// The diagonal entries.
+    pub fn diagonal(&self) -> Vec<f64> {
+        let d = self.lat.dim;
+        let ns = stencil_len(d);
+        let center = ns / 2;
+        (0..self.lat.num_dofs())
+            .map(|g| {
+                let (n, r) = (g / d, g % d);
+                self.blocks[((n * ns + center) * d + r) * d + r]
+            })
+            .collect()
+    }
+
+    /// Lower-triangle triplets of the whole pattern (structural zeros included, so the pattern
+    /// depends only on the lattice), with `dead` dofs replaced by identity rows.
+    fn lower_triplets(&self, dead: &[bool]) -> Vec<Triplet<usize, usize, f64>> {
+        let lat = self.lat;
+        let d = lat.dim;
+        let ns = stencil_len(d);
+        let nodes = lat.nodes_per_axis();
+        let offs = neighbour_offsets(d);
+        let mut t = Vec::new();
+        for n in 0..lat.num_nodes() {
+            let c = lat.node_coords(n);
+            for (oi, o) in offs.iter().enumerate() {
+                let Some(m) = shift(c, *o, nodes, &lat) else {
+                    continue;
+                };
+                if m < n {
+                    continue;
+                }
+                for r in 0..d {
+                    for q in 0..d {
+                        let (row, col) = (d * m + q, d * n + r);
+                        if row < col {
+                            continue;
+                        }
+                        // Entry A[row][col] = A[d n + r][d m + q] (symmetric).
+                        let mut v = self.blocks[((n * ns + oi) * d + r) * d + q];
+                        if dead[row] || dead[col] {
+                            v = if row == col { 1.0 } else { 0.0 };
+                        }
+                        t.push(Triplet::new(row, col, v));
+                    }
+                }
+            }
+        }
+        t
+    }
+}
+
+/// The offsets `{-1,0,1}^dim` in stencil index order.
+pub fn neighbour_offsets(dim: usize) -> Vec<[isize; 3]> {
+    let zr: &[isize] = if dim == 2 { &[0] } else { &[-1, 0, 1] };
+    let mut v = Vec::new();
+    for &z in zr {
+        for y in -1..=1 {
+            for x in -1..=1 {
+                v.push([x, y, z]);
+            }
+        }
+    }
+    v
+}
+
+#[inline]
+fn stencil_index(o: [isize; 3], dim: usize) -> usize {
+    let i = (o[0] + 1) + 3 * (o[1] + 1);
+    (if dim == 3 { i + 9 * (o[2] + 1) } else { i }) as usize
+}
+
+#[inline]
+fn shift(c: [usize; 3], o: [isize; 3], nodes: [usize; 3], lat: &Lattice) -> Option<usize> {
+    let mut q = [0usize; 3];
+    for a in 0..3 {
+        let v = c[a] as isize + o[a];
+        if v < 0 || v >= nodes[a] as isize {
+            return None;
+        }
+        q[a] = v as usize;
+    }
+    Some(lat.node(q[0], q[1], q[2]))
+}
+
+/// Interpolation weights of fine node index `i` along one axis: `(coarse index, weight)` pairs.
+#[inline]
+fn prolong_1d(i: usize) -> ([(usize, f64); 2], usize) {
+    if i % 2 == 0 {
+        ([(i / 2, 1.0), (0, 0.0)], 1)
+    } else {
+        ([((i - 1) / 2, 0.5), ((i + 1) / 2, 0.5)], 2)
+    }
+}
+
+/// Interpolation weights from the coarse nodes of a lattice to fine node `c` (up to 2^dim pairs).
+fn prolong_weights(c: [usize; 3], dim: usize, coarse: &Lattice) -> Vec<(usize, f64)> {
+    let (px, nx) = prolong_1d(c[0]);
+    let (py, ny) = prolong_1d(c[1]);
+    let (pz, nz) = if dim == 3 {
+        prolong_1d(c[2])
+    } else {
+        ([(0, 1.0), (0, 0.0)], 1)
+    };
+    let mut v = Vec::with_capacity(8);
+    for &(kz, wz) in &pz[..nz] {
+        for &(ky, wy) in &py[..ny] {
+            for &(kx, wx) in &px[..nx] {
+                v.push((coarse.node(kx, ky, kz), wx * wy * wz));
+            }
+        }
+    }
+    v
+}
+
+/// `x_fine += P x_coarse`, then zero the fine dofs in `mask`.
+pub fn prolong_add(fine: &Lattice, coarse: &Lattice, xc: &[f64], xf: &mut [f64], mask: &[bool]) {
+    let d = fine.dim;
+    xf.par_chunks_mut(d)
+        .zip(mask.par_chunks(d))
+        .enumerate()
+        .for_each(|(n, (xn, mn))| {
+            let c = fine.node_coords(n);
+            for (m, w) in prolong_weights(c, d, coarse) {
+                for a in 0..d {
+                    xn[a] += w * xc[d * m + a];
+                }
+            }
+            for a in 0..d {
+                if mn[a] {
+                    xn[a] = 0.0;
+                }
+            }
+        });
+}
+
+/// `r_coarse = Pᵀ r_fine`, with the coarse dofs in `mask` zeroed.
+pub fn restrict(fine: &Lattice, coarse: &Lattice, rf: &[f64], rc: &mut [f64], mask: &[bool]) {
+    let d = fine.dim;
+    let fnodes = fine.nodes_per_axis();
+    rc.par_chunks_mut(d)
+        .zip(mask.par_chunks(d))
+        .enumerate()
+        .for_each(|(n, (rn, mn))| {
+            let c = coarse.node_coords(n);
+            rn.fill(0.0);
+            let range = |a: usize| -> Vec<(usize, f64)> {
+                if a == 2 && d == 2 {
+                    return vec![(0, 1.0)];
+                }
+                let ci = 2 * c[a] as isize;
+                [(ci - 1, 0.5), (ci, 1.0), (ci + 1, 0.5)]
+                    .into_iter()
+                    .filter(|&(i, _)| i >= 0 && (i as usize) < fnodes[a])
+                    .map(|(i, w)| (i as usize, w))
+                    .collect()
+            };
+            let (rx, ry, rz) = (range(0), range(1), range(2));
+            for &(k, wz) in &rz {
+                for &(j, wy) in &ry {
+                    for &(i, wx) in &rx {
+                        let f = fine.node(i, j, k);
+                        let w = wx * wy * wz;
+                        for a in 0..d {
+                            rn[a] += w * rf[d * f + a];
+                        }
+                    }
+                }
+            }
+            for a in 0..d {
+                if mn[a] {
+                    rn[a] = 0.0;
+                }
+            }
+        });
+}
+
+/// Scatter per-element matrices into a stencil, in parallel over slabs of one parity at a time.
+/// `f(elem_coords, out)` writes the element's `ndof × ndof` matrix (local binary order) into `out`.
+pub fn assemble_elements<F>(lat: Lattice, f: F) -> Stencil
+where
+    F: Fn([usize; 3], &mut [f64]) + Sync,
+{
+    let d = lat.dim;
+    let nn = lat.nodes_per_elem();
+    let ne = d * nn;
+    let ns = stencil_len(d);
+    let bs = ns * d * d;
+    let mut st = Stencil::zeros(lat);
+    let ax = lat.slab_axis();
+    let nodes = lat.nodes_per_axis();
+    let layer_nodes: usize = nodes[..ax].iter().product();
+    let nslabs = lat.elems[ax];
+    let per_slab: usize = lat.elems[..ax].iter().product();
+    let local_off: Vec<[isize; 3]> = (0..nn)
+        .map(|l| {
+            [
+                corner_bit(l, 0) as isize,
+                corner_bit(l, 1) as isize,
+                corner_bit(l, 2) as isize,
+            ]
+        })
+        .collect();
+    for parity in 0..2 {
+        let start = (parity * layer_nodes * bs).min(st.blocks.len());
+        st.blocks[start..]
+            .par_chunks_mut(2 * layer_nodes * bs)
+            .enumerate()
+            .for_each(|(m, chunk)| {
+                let s = 2 * m + parity;
+                if s >= nslabs {
+                    return;
+                }
+                let base = s * layer_nodes;
+                let mut ke = vec![0.0; ne * ne];
+                for q in 0..per_slab {
+                    let [i, j, k] = lat.elem_coords(q + s * per_slab);
+                    ke.fill(0.0);
+                    f([i, j, k], &mut ke);
+                    let en = lat.elem_nodes(i, j, k);
+                    for a in 0..nn {
+                        let row = (en[a] - base) * bs;
+                        for b in 0..nn {
+                            let mut o = [0isize; 3];
+                            for x in 0..3 {
+                                o[x] = local_off[b][x] - local_off[a][x];
+                            }
+                            let oi = stencil_index(o, d);
+                            let blk = &mut chunk[row + oi * d * d..row + (oi + 1) * d * d];
+                            for r in 0..d {
+                                for c in 0..d {
+                                    blk[r * d + c] += ke[(d * a + r) * ne + d * b + c];
+                                }
+                            }
+                        }
+                    }
+                }
+            });
+    }
+    st
+}
+
+/// The child-to-parent interpolation `R_c` of child `c` (offset bits) inside a coarse element, as
+/// the scalar `nn × nn` matrix `T[l_fine][l_coarse]`.
+fn child_interp(dim: usize, c: usize) -> Vec<f64> {
+    let nn = 1usize << dim;
+    let mut t = vec![0.0; nn * nn];
+    for lf in 0..nn {
+        for lc in 0..nn {
+            let mut w = 1.0;
+            for a in 0..dim {
+                let p = (corner_bit(c, a) + corner_bit(lf, a)) as f64 / 2.0;
+                w *= if corner_bit(lc, a) == 1 { p } else { 1.0 - p };
+            }
+            t[lf * nn + lc] = w;
+        }
+    }
+    t
+}
+
+/// `Rᵀ K R` for `R = T ⊗ I_dim`, all row-major.
+fn rtkr(dim: usize, t: &[f64], k: &[f64]) -> Vec<f64> {
+    let nn = 1usize << dim;
+    let ne = dim * nn;
+    let r = |fine: usize, coarse: usize| -> f64 {
+        if fine % dim == coarse % dim {
+            t[(fine / dim) * nn + coarse / dim]
+        } else {
+            0.0
+        }
+    };
+    let mut kr = vec![0.0; ne * ne];
+    for i in 0..ne {
+        for j in 0..ne {
+            kr[i * ne + j] = (0..ne).map(|l| k[i * ne + l] * r(l, j)).sum();
+        }
+    }
+    let mut out = vec![0.0; ne * ne];
+    for i in 0..ne {
+        for j in 0..ne {
+            out[i * ne + j] = (0..ne).map(|l| r(l, i) * kr[l * ne + j]).sum();
+        }
+    }
+    out
+}
+
+/// The first coarse level `Pᵀ K P`, assembled from the fine elements.
+fn galerkin_from_elements(op: &FineOperator, fixed_mask: &[bool], coarse: Lattice) -> Stencil {
+    let fine = op.lat;
+    let d = fine.dim;
+    let nn = fine.nodes_per_elem();
+    let ne = d * nn;
+    let interps: Vec<Vec<f64>> = (0..nn).map(|c| child_interp(d, c)).collect();
+    let m: Vec<Vec<f64>> = interps.iter().map(|t| rtkr(d, t, op.ke)).collect();
+    assemble_elements(coarse, |[ci, cj, ck], out| {
+        for c in 0..nn {
+            let (fi, fj, fk) = (
+                2 * ci + corner_bit(c, 0),
+                2 * cj + corner_bit(c, 1),
+                2 * ck + corner_bit(c, 2),
+            );
+            if fi >= fine.elems[0] || fj >= fine.elems[1] || fk >= fine.elems[2] {
+                continue;
+            }
+            let s = op.scale[fine.elem(fi, fj, fk)];
+            let en = fine.elem_nodes(fi, fj, fk);
+            let local_fixed: Vec<bool> = (0..ne).map(|l| fixed_mask[d * en[l / d] + l % d]).collect();
+            if local_fixed.iter().any(|&f| f) {
+                let mut km = op.ke.to_vec();
+                for r in 0..ne {
+                    for q in 0..ne {
+                        if local_fixed[r] || local_fixed[q] {
+                            km[r * ne + q] = 0.0;
+                        }
+                    }
+                }
+                let rk = rtkr(d, &interps[c], &km);
+                for (o, v) in out.iter_mut().zip(&rk) {
+                    *o += s * v;
+                }
+            } else {
+                for (o, v) in out.iter_mut().zip(&m[c]) {
+                    *o += s * v;
+                }
+            }
+        }
+    })
+}
+
+/// `Pᵀ A P` of a stencil operator onto the next coarser lattice.
+fn galerkin_from_stencil(a: &Stencil, coarse: Lattice) -> Stencil {
+    let fine = a.lat;
+    let d = fine.dim;
+    let ns = stencil_len(d);
+    let bs = ns * d * d;
+    let fnodes = fine.nodes_per_axis();
+    let offs = neighbour_offsets(d);
+    let mut st = Stencil::zeros(coarse);
+    st.blocks
+        .par_chunks_mut(bs)
+        .enumerate()
+        .for_each(|(ni, row)| {
+            let c = coarse.node_coords(ni);
+            let range = |a: usize| -> Vec<(usize, f64)> {
+                if a == 2 && d == 2 {
+                    return vec![(0, 1.0)];
+                }
+                let ci = 2 * c[a] as isize;
+                [(ci - 1, 0.5), (ci, 1.0), (ci + 1, 0.5)]
+                    .into_iter()
+                    .filter(|&(i, _)| i >= 0 && (i as usize) < fnodes[a])
+                    .map(|(i, w)| (i as usize, w))
+                    .collect()
+            };
+            let (rx, ry, rz) = (range(0), range(1), range(2));
+            for &(k, wz) in &rz {
+                for &(j, wy) in &ry {
+                    for &(i, wx) in &rx {
+                        let wi = wx * wy * wz;
+                        let fnode = fine.node(i, j, k);
+                        for (oi, o) in offs.iter().enumerate() {
+                            let Some(m) = shift([i, j, k], *o, fnodes, &fine) else {
+                                continue;
+                            };
+                            let blk = &a.blocks[(fnode * ns + oi) * d * d..(fnode * ns + oi + 1) * d * d];
+                            if blk.iter().all(|&v| v == 0.0) {
+                                continue;
+                            }
+                            let mc = fine.node_coords(m);
+                            for (cm, wj) in prolong_weights(mc, d, &coarse) {
+                                let cc = coarse.node_coords(cm);
+                                let oc = [
+                                    cc[0] as isize - c[0] as isize,
+                                    cc[1] as isize - c[1] as isize,
+                                    cc[2] as isize - c[2] as isize,
+                                ];
+                                let w = wi * wj;
+                                let dst = &mut row[stencil_index(oc, d) * d * d..][..d * d];
+                                for (x, y) in dst.iter_mut().zip(blk) {
+                                    *x += w * y;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        });
+    st
+}
+
+/// Multigrid settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MultigridOptions {
+    /// Damping factor of the Jacobi smoother.
+    pub omega: f64,
+    /// Smoothing sweeps before and after the coarse correction (the same, for symmetry).
+    pub sweeps: usize,
+    /// Stop coarsening once a level has at most this many dofs.
+    pub max_coarse_dofs: usize,
+}
+
+impl Default for MultigridOptions {
+    fn default() -> Self {
+        Self {
+            omega: 0.6,
+            sweeps: 2,
+            max_coarse_dofs: 8000,
+        }
+    }
+}
+
+/// The lattices of the hierarchy, finest first.
+pub fn level_lattices(fine: Lattice, max_coarse_dofs: usize) -> Vec<Lattice> {
+    let mut v = vec![fine];
+    loop {
+        let last = *v.last().unwrap_or(&fine);
+        let c = last.coarsened();
+        if last.num_dofs() <= max_coarse_dofs || c == last {
+            break;
+        }
+        v.push(c);
+    }
+    v
+}
+
+/// A sparse Cholesky factor of an assembled stencil operator, dead dofs as identity.
+pub struct DirectSolver {
+    llt: Llt<usize, f64>,
+}
+
+impl DirectSolver {
+    /// Factor `a`, reusing `symbolic` when given (it must come from the same lattice); returns the
+    /// solver and the symbolic analysis for reuse.
+    pub fn new(
+        a: &Stencil,
+        dead: &[bool],
+        symbolic: Option<&SymbolicLlt<usize>>,
+    ) -> Result<(Self, SymbolicLlt<usize>)> {
+        let n = a.lat.num_dofs();
+        let t = a.lower_triplets(dead);
+        let mat = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &t)
+            .map_err(|e| Error::Invalid(format!("cannot assemble the coarse matrix: {e:?}")))?;
+        let sym = match symbolic {
+            Some(s) => s.clone(),
+            None => SymbolicLlt::try_new(mat.symbolic(), Side::Lower)
+                .map_err(|e| Error::Invalid(format!("sparse Cholesky analysis failed: {e:?}")))?,
+        };
+        let llt = Llt::try_new_with_symbolic(sym.clone(), mat.as_ref(), Side::Lower).map_err(|_| {
+            Error::Invalid(
+                "the stiffness matrix is not positive definite: the supports do not hold the \
+                 structure (a mechanism), or a parameter is not finite"
+                    .into(),
+            )
+        })?;
+        Ok((Self { llt }, sym))
+    }
+
+    /// Solve in place.
+    pub fn solve_in_place(&self, b: &mut [f64]) {
+        let n = b.len();
+        let mat = faer::MatMut::from_column_major_slice_mut(b, n, 1);
+        self.llt.solve_in_place(mat);
+    }
+}
+
+struct Level {
+    lat: Lattice,
+    /// `None` on the fine (matrix-free) level.
+    stencil: Option<Stencil>,
+    /// `omega / diag`, zero at fixed or dead dofs.
+    inv_diag: Vec<f64>,
+    /// Fixed (fine) or dead (coarse) dofs.
+    mask: Vec<bool>,
+}
+
+/// Work vectors of one level: right-hand side, iterate, scratch.
+struct Work {
+    b: Vec<f64>,
+    x: Vec<f64>,
+    t: Vec<f64>,
+}
+
+impl Work {
+    fn new(n: usize) -> Self {
+        Self {
+            b: vec![0.0; n],
+            x: vec![0.0; n],
+            t: vec![0.0; n],
+        }
+    }
+}
+
+fn apply_level(op: &FineOperator, lv: &Level, x: &[f64], y: &mut [f64]) {
+    match &lv.stencil {
+        None => op.apply(x, y),
+        Some(s) => s.apply(x, y),
+    }
+}
+
+/// A multigrid V-cycle preconditioner for one design (element scales).
+pub struct Hierarchy<'a> {
+    op: FineOperator<'a>,
+    levels: Vec<Level>,
+    work: Vec<Work>,
+    coarse: DirectSolver,
+    sweeps: usize,
+}
+
+impl<'a> Hierarchy<'a> {
+    /// Build the hierarchy for `op`; `fixed_mask` flags the fine fixed dofs. `symbolic` caches the
+    /// coarsest-level Cholesky analysis across designs (it depends only on the lattice).
+    pub fn new(
+        op: FineOperator<'a>,
+        fixed_mask: &[bool],
+        opts: &MultigridOptions,
+        symbolic: &std::sync::OnceLock<SymbolicLlt<usize>>,
+    ) -> Result<Self> {
+        let lats = level_lattices(op.lat, opts.max_coarse_dofs);
+        let mut levels: Vec<Level> = Vec::with_capacity(lats.len());
+        let inv = |diag: &[f64], mask: &[bool]| -> Vec<f64> {
+            diag.iter()
+                .zip(mask)
+                .map(|(&g, &m)| if m || g <= 0.0 { 0.0 } else { opts.omega / g })
+                .collect()
+        };
+        let fine_diag = op.diagonal();
+        levels.push(Level {
+            lat: op.lat,
+            stencil: None,
+            inv_diag: inv(&fine_diag, fixed_mask),
+            mask: fixed_mask.to_vec(),
+        });
+        for (li, &lat) in lats.iter().enumerate().skip(1) {
+            let st = if li == 1 {
+                galerkin_from_elements(&op, fixed_mask, lat)
+            } else {
+                let prev = levels[li - 1]
+                    .stencil
+                    .as_ref()
+                    .ok_or_else(|| Error::Invalid("multigrid level without operator".into()))?;
+                galerkin_from_stencil(prev, lat)
+            };
+            let diag = st.diagonal();
+            let mask: Vec<bool> = diag.iter().map(|&g| g == 0.0).collect();
+            levels.push(Level {
+                lat,
+                inv_diag: inv(&diag, &mask),
+                stencil: Some(st),
+                mask,
+            });
+        }
+        let last = &levels[levels.len() - 1];
+        let (coarse, sym) = match &last.stencil {
+            // A single level: factor the fine operator itself.
+            None => DirectSolver::new(&fine_stencil(&op, fixed_mask), fixed_mask, symbolic.get())?,
+            Some(st) => DirectSolver::new(st, &last.mask, symbolic.get())?,
+        };
+        let _ = symbolic.set(sym);
+        let work = levels.iter().map(|l| Work::new(l.lat.num_dofs())).collect();
+        Ok(Self {
+            op,
+            levels,
+            work,
+            coarse,
+            sweeps: opts.sweeps.max(1),
+        })
+    }
+
+    /// Number of levels, fine included.
+    pub fn num_levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Dofs of the coarsest level.
+    pub fn coarse_dofs(&self) -> usize {
+        self.levels.last().map_or(0, |l| l.lat.num_dofs())
+    }
+
+    /// `z = M⁻¹ r`: one symmetric V-cycle.
+    pub fn precondition(&mut self, r: &[f64], z: &mut [f64]) {
+        self.work[0].b.copy_from_slice(r);
+        self.vcycle(0);
+        z.copy_from_slice(&self.work[0].x);
+    }
+
+    fn smooth(&mut self, l: usize) {
+        let lv = &self.levels[l];
+        let w = &mut self.work[l];
+        apply_level(&self.op, lv, &w.x, &mut w.t);
+        w.x.par_iter_mut()
+            .zip(&w.b)
+            .zip(&w.t)
+            .zip(&lv.inv_diag)
+            .for_each(|(((x, b), t), d)| *x += d * (b - t));
+    }
+
+    fn vcycle(&mut self, l: usize) {
+        let last = self.levels.len() - 1;
+        if l == last {
+            let (lv, w) = (&self.levels[l], &mut self.work[l]);
+            w.x.copy_from_slice(&w.b);
+            mask_zero(&mut w.x, &lv.mask);
+            self.coarse.solve_in_place(&mut w.x);
+            mask_zero(&mut w.x, &lv.mask);
+            return;
+        }
+        {
+            let (lv, w) = (&self.levels[l], &mut self.work[l]);
+            w.x.par_iter_mut()
+                .zip(&w.b)
+                .zip(&lv.inv_diag)
+                .for_each(|((x, b), d)| *x = d * b);
+        }
+        for _ in 1..self.sweeps {
+            self.smooth(l);
+        }
+        {
+            let (wf, wc) = self.work.split_at_mut(l + 1);
+            let (wf, wc) = (&mut wf[l], &mut wc[0]);
+            let (lf, lc) = (&self.levels[l], &self.levels[l + 1]);
+            apply_level(&self.op, lf, &wf.x, &mut wf.t);
+            wf.t.par_iter_mut().zip(&wf.b).for_each(|(t, b)| *t = b - *t);
+            restrict(&lf.lat, &lc.lat, &wf.t, &mut wc.b, &lc.mask);
+        }
+        self.vcycle(l + 1);
+        {
+            let (wf, wc) = self.work.split_at_mut(l + 1);
+            let (lf, lc) = (&self.levels[l], &self.levels[l + 1]);
+            prolong_add(&lf.lat, &lc.lat, &wc[0].x, &mut wf[l].x, &lf.mask);
+        }
+        for _ in 0..self.sweeps {
+            self.smooth(l);
+        }
+    }
+}
+
+fn mask_zero(x: &mut [f64], mask: &[bool]) {
+    for (v, &m) in x.iter_mut().zip(mask) {
+        if m {
+            *v = 0.0;
+        }
+    }
+}
+
+/// The fine operator assembled as a stencil, fixed dofs' rows and columns zeroed (for direct solves).
+pub fn fine_stencil(op: &FineOperator, fixed_mask: &[bool]) -> Stencil {
+    let d = op.lat.dim;
+    let ne = d * op.lat.nodes_per_elem();
+    assemble_elements(op.lat, |[i, j, k], out| {
+        let s = op.scale[op.lat.elem(i, j, k)];
+        let en = op.lat.elem_nodes(i, j, k);
+        for r in 0..ne {
+            let fr = fixed_mask[d * en[r / d] + r % d];
+            for q in 0..ne {
+                let fq = fixed_mask[d * en[q / d] + q % d];
+                out[r * ne + q] = if fr || fq { 0.0 } else { s * op.ke[r * ne + q] };
+            }
+        }
+    })
+}

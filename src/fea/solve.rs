@@ -1,0 +1,268 @@
+//! The forward solve: `solve(model, element_scale, warm) -> Solution`, by multigrid-preconditioned CG or a direct factorisation.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::fea::model::{Method, Model, SolverOptions, VOID_LEVEL};
+use crate::fea::multigrid::{DirectSolver, Hierarchy, fine_stencil};
+use crate::fea::operator::{FineOperator, axpy, dot};
+
+/// The result of one load case.
+#[derive(Clone, Debug)]
+pub struct CaseSolution {
+    /// Load case name.
+    pub name: String,
+    /// Nodal displacements, interleaved per node (`dim` values each).
+    pub displacement: Vec<f64>,
+    /// The applied nodal forces (gravity included).
+    pub force: Vec<f64>,
+    /// Compliance `fᵀu` (twice the strain energy).
+    pub compliance: f64,
+    /// Largest nodal displacement magnitude.
+    pub max_displacement: f64,
+    /// CG iterations (0 for a direct solve).
+    pub iterations: usize,
+    /// Final `‖f − K u‖ / ‖f‖` over the free dofs.
+    pub relative_residual: f64,
+}
+
+/// The result of a solve: one entry per load case, plus statistics and warnings.
+#[derive(Clone, Debug)]
+pub struct Solution {
+    /// Per load case, in the model's order.
+    pub cases: Vec<CaseSolution>,
+    /// The method actually used.
+    pub method: Method,
+    /// Multigrid levels (1 for direct).
+    pub levels: usize,
+    /// Wall time of the whole solve, seconds.
+    pub seconds: f64,
+    /// Wall time of building the multigrid hierarchy or the factorisation, seconds.
+    pub setup_seconds: f64,
+    /// Design-dependent warnings (islands, loads on void), each naming the region.
+    pub warnings: Vec<String>,
+}
+
+impl Solution {
+    /// Total CG iterations over all cases.
+    pub fn iterations(&self) -> usize {
+        self.cases.iter().map(|c| c.iterations).sum()
+    }
+
+    /// Sum of the compliances of all cases.
+    pub fn compliance(&self) -> f64 {
+        self.cases.iter().map(|c| c.compliance).sum()
+    }
+}
+
+/// Solve every load case of `model` for the design given by per-element stiffness scales
+/// (1 = solid; use [`Model::element_scales`] for an occupancy), warm-starting CG from `warm`
+/// (a previous solution of the same model) when given. Uses `model.options`.
+pub fn solve(model: &Model, element_scale: &[f64], warm: Option<&Solution>) -> Result<Solution> {
+    solve_with(model, element_scale, warm, &model.options)
+}
+
+/// [`solve`] with explicit solver options.
+pub fn solve_with(
+    model: &Model,
+    element_scale: &[f64],
+    warm: Option<&Solution>,
+    opts: &SolverOptions,
+) -> Result<Solution> {
+    let t0 = Instant::now();
+    check_scales(model, element_scale)?;
+    let mut warnings = Vec::new();
+    if opts.check_islands {
+        warnings.extend(crate::fea::post::island_warnings(model, element_scale));
+    }
+    warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
+    let op = FineOperator {
+        lat: model.lattice,
+        ke: &model.element.stiffness,
+        scale: element_scale,
+        fixed: &model.fixed,
+    };
+    let n = model.num_dofs();
+    let method = match opts.method {
+        Method::Auto if n <= opts.direct_max_dofs => Method::Direct,
+        Method::Auto => Method::Multigrid,
+        m => m,
+    };
+    let forces: Vec<Vec<f64>> = (0..model.cases.len())
+        .map(|c| {
+            let mut f = model.force(c, element_scale);
+            for &d in &model.fixed {
+                f[d] = 0.0;
+            }
+            f
+        })
+        .collect();
+    let mut cases = Vec::with_capacity(model.cases.len());
+    let setup_seconds;
+    let levels;
+    match method {
+        Method::Direct => {
+            let st = fine_stencil(&op, &model.fixed_mask);
+            let (direct, sym) =
+                DirectSolver::new(&st, &model.fixed_mask, model.direct_symbolic.get())?;
+            let _ = model.direct_symbolic.set(sym);
+            setup_seconds = t0.elapsed().as_secs_f64();
+            levels = 1;
+            for f in &forces {
+                let mut u = f.clone();
+                direct.solve_in_place(&mut u);
+                for &d in &model.fixed {
+                    u[d] = 0.0;
+                }
+                cases.push((u, 0usize));
+            }
+        }
+        _ => {
+            let mut h = Hierarchy::new(op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
+            setup_seconds = t0.elapsed().as_secs_f64();
+            levels = h.num_levels();
+            for (c, f) in forces.iter().enumerate() {
+                let x0 = warm
+                    .and_then(|w| w.cases.get(c))
+                    .map(|w| w.displacement.as_slice())
+                    .filter(|w| w.len() == n);
+                let (u, it) = pcg(&op, &mut h, f, x0, opts).map_err(|e| {
+                    Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
+                })?;
+                cases.push((u, it));
+            }
+        }
+    }
+    let d = model.dim();
+    let mut out = Vec::with_capacity(cases.len());
+    for ((u, iterations), f) in cases.into_iter().zip(forces) {
+        let mut ku = vec![0.0; n];
+        op.apply(&u, &mut ku);
+        let fnorm = dot(&f, &f).sqrt();
+        let rnorm = ku
+            .iter()
+            .zip(&f)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
+        let compliance = dot(&f, &u);
+        let max_displacement = u
+            .chunks(d)
+            .map(|c| c.iter().map(|v| v * v).sum::<f64>().sqrt())
+            .fold(0.0, f64::max);
+        if !(compliance.is_finite() && max_displacement.is_finite()) {
+            return Err(Error::Invalid(
+                "the solve produced non-finite displacements; check the material and the loads"
+                    .into(),
+            ));
+        }
+        let idx = out.len();
+        out.push(CaseSolution {
+            name: model.cases[idx].name.clone(),
+            displacement: u,
+            force: f,
+            compliance,
+            max_displacement,
+            iterations,
+            relative_residual: if fnorm > 0.0 { rnorm / fnorm } else { 0.0 },
+        });
+    }
+    Ok(Solution {
+        cases: out,
+        method,
+        levels,
+        seconds: t0.elapsed().as_secs_f64(),
+        setup_seconds,
+        warnings,
+    })
+}
+
+fn check_scales(model: &Model, s: &[f64]) -> Result<()> {
+    let ne = model.lattice.num_elems();
+    if s.len() != ne {
+        return Err(Error::Invalid(format!(
+            "element_scale has {} values but the grid has {ne} elements",
+            s.len()
+        )));
+    }
+    if let Some((e, v)) = s
+        .par_iter()
+        .enumerate()
+        .find_first(|(_, v)| !(v.is_finite() && **v > 0.0))
+    {
+        return Err(Error::Invalid(format!(
+            "element {e} (cell {:?}, centre {}) has stiffness scale {v}: scales must be positive and \
+             finite (void is the ersatz scale, e.g. 1e-6, not 0)",
+            model.lattice.elem_coords(e),
+            model.grid.center_of(e)
+        )));
+    }
+    if s.iter().all(|&v| v < VOID_LEVEL) {
+        return Err(Error::Invalid(
+            "the design has no solid element: every element scale is below 1e-3".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Preconditioned conjugate gradients on the free dofs; returns the solution and the iteration count.
+fn pcg(
+    op: &FineOperator,
+    h: &mut Hierarchy,
+    f: &[f64],
+    x0: Option<&[f64]>,
+    opts: &SolverOptions,
+) -> Result<(Vec<f64>, usize)> {
+    let n = f.len();
+    let fnorm = dot(f, f).sqrt();
+    if fnorm == 0.0 {
+        return Ok((vec![0.0; n], 0));
+    }
+    let mut x = match x0 {
+        Some(w) if w.iter().all(|v| v.is_finite()) => w.to_vec(),
+        _ => vec![0.0; n],
+    };
+    for &d in op.fixed {
+        x[d] = 0.0;
+    }
+    let mut q = vec![0.0; n];
+    op.apply(&x, &mut q);
+    let mut r: Vec<f64> = f.par_iter().zip(&q).map(|(a, b)| a - b).collect();
+    let tol = opts.tolerance * fnorm;
+    if dot(&r, &r).sqrt() <= tol {
+        return Ok((x, 0));
+    }
+    let mut z = vec![0.0; n];
+    h.precondition(&r, &mut z);
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
+    for it in 1..=opts.max_iterations {
+        op.apply(&p, &mut q);
+        let pq = dot(&p, &q);
+        if !(pq > 0.0 && pq.is_finite() && rz.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "conjugate gradients broke down at iteration {it} (pᵀKp = {pq}): the stiffness is \
+                 singular or indefinite; check for a mechanism or non-finite parameters"
+            )));
+        }
+        let alpha = rz / pq;
+        axpy(alpha, &p, &mut x);
+        axpy(-alpha, &q, &mut r);
+        let rn = dot(&r, &r).sqrt();
+        if rn <= tol {
+            return Ok((x, it));
+        }
+        h.precondition(&r, &mut z);
+        let rz_new = dot(&r, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        p.par_iter_mut().zip(&z).for_each(|(pi, zi)| *pi = zi + beta * *pi);
+    }
+    Err(Error::Invalid(format!(
+        "conjugate gradients did not reach the tolerance {} in {} iterations; raise \
+         max_iterations or check the design for near-mechanisms",
+        opts.tolerance, opts.max_iterations
+    )))
+}
