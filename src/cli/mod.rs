@@ -19,11 +19,14 @@ pub enum Command {
     /// Mesh tools: validate, classify points, voxelize, convert.
     #[command(subcommand)]
     Mesh(mesh::MeshCommand),
+    /// Linear elastic analysis of a problem (optionally of a design inside its domain).
+    Analyze(crate::fea::command::AnalyzeArgs),
 }
 
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Mesh(c) => mesh::run(c),
+        Command::Analyze(a) => crate::fea::command::run(&a),
     }
 }
