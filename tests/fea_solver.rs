@@ -55,3 +55,287 @@ fn multigrid_matches_direct_2d_and_3d() {
         assert!(g.levels > 1);
     }
 }
+
+fn support(name: &str, region: Region, fix: [bool; 3]) -> Support {
+    Support { name: name.into(), region, fix }
+}
+
+fn load(name: &str, case: &str, region: Region, kind: LoadKind) -> Load {
+    Load { name: name.into(), case: case.into(), region, kind }
+}
+
+fn face(s: &str) -> Region {
+    Region::Face(Face::parse(s).unwrap())
+}
+
+/// A design with holes, 50% void: circular holes (cylinders along y in 3D) of diameter 0.8 p on a
+/// square lattice of period p = height / 2, in the x–y (2D) or x–z (3D) plane; the geometry is fixed
+/// in physical units, so refining the grid resolves the same design.
+fn holes_design(model: &Model) -> Vec<f64> {
+    let g = &model.grid;
+    let planar = g.is_planar();
+    let height = if planar { g.dims[1] } else { g.dims[2] } as f64 * g.spacing;
+    let p = height / 2.0;
+    (0..model.lattice.num_elems())
+        .map(|e| {
+            let c = g.center_of(e) - g.origin;
+            let (x, y) = if planar { (c.x, c.y) } else { (c.x, c.z) };
+            let dx = x - p * ((x / p).floor() + 0.5);
+            let dy = y - p * ((y / p).floor() + 0.5);
+            if (dx * dx + dy * dy).sqrt() < 0.4 * p { model.material.void_scale } else { 1.0 }
+        })
+        .collect()
+}
+
+/// Patch test: uniaxial tension by a pressure on the + faces, rollers on the − faces. The exact
+/// solution is linear, so every nodal displacement must be exact (2D plane stress and strain, 3D).
+#[test]
+fn patch_test_uniform_tension_is_exact() {
+    for (dims, plane) in [
+        ([7, 5, 1], feasible::fea::Plane::Stress),
+        ([7, 5, 1], feasible::fea::Plane::Strain),
+        ([5, 4, 3], feasible::fea::Plane::Stress),
+    ] {
+        let h = 0.5;
+        let grid = GridSpec::new(DVec3::new(1.0, -2.0, 0.5), h, dims).unwrap();
+        let dim = if dims[2] == 1 { 2 } else { 3 };
+        let mat = Material { youngs_modulus: 200.0, poisson_ratio: 0.3, plane, thickness: 2.0, ..Material::default() };
+        let sup: Vec<Support> = ["x-", "y-", "z-"][..dim]
+            .iter()
+            .enumerate()
+            .map(|(a, f)| {
+                let mut fix = [false; 3];
+                fix[a] = true;
+                support(f, face(f), fix)
+            })
+            .collect();
+        let p = 3.0; // tension along x: a negative pressure on x+
+        let loads = [load("pull", "default", face("x+"), LoadKind::Pressure(-p))];
+        let m = Model::new(grid, mat, &sup, &loads, SolverOptions::default()).unwrap();
+        let s = m.element_scales(None).unwrap();
+        for method in [Method::Direct, Method::Multigrid] {
+            let mut o = opts(method, 1e-13);
+            o.multigrid.max_coarse_dofs = 50;
+            let sol = solve_with(&m, &s, None, &o).unwrap();
+            let u = &sol.cases[0].displacement;
+            let (e, nu) = (mat.youngs_modulus, mat.poisson_ratio);
+            // Strains of the exact solution.
+            let (exx, elat) = if dim == 2 && plane == feasible::fea::Plane::Strain {
+                ((1.0 - nu * nu) * p / e, -nu * (1.0 + nu) * p / e)
+            } else {
+                (p / e, -nu * p / e)
+            };
+            let mut worst: f64 = 0.0;
+            for n in 0..m.lattice.num_nodes() {
+                let x = m.node_position(n) - grid.origin;
+                let exact = [exx * x.x, elat * x.y, elat * x.z];
+                for a in 0..dim {
+                    worst = worst.max((u[dim * n + a] - exact[a]).abs());
+                }
+            }
+            let scale = exx * grid.spacing * dims[0] as f64;
+            assert!(worst < 1e-9 * scale, "{dims:?} {plane:?} {method:?}: error {worst:e}");
+        }
+    }
+}
+
+/// Patch test on the operator: any linear displacement field gives zero nodal force at interior
+/// nodes (constant stress is in equilibrium) and the exact constant strain in every element.
+#[test]
+fn patch_test_linear_field_is_in_equilibrium() {
+    for dims in [[6, 5, 1], [4, 5, 3]] {
+        let dim = if dims[2] == 1 { 2 } else { 3 };
+        let grid = GridSpec::new(DVec3::ZERO, 0.25, dims).unwrap();
+        let m = Model::new(
+            grid,
+            Material::default(),
+            &[support("all", face("x-"), [true; 3])],
+            &[],
+            SolverOptions::default(),
+        )
+        .unwrap();
+        let a = [[0.3, -0.2, 0.1], [0.05, 0.4, -0.3], [0.2, 0.1, -0.15]];
+        let mut u = vec![0.0; m.num_dofs()];
+        for n in 0..m.lattice.num_nodes() {
+            let x = m.node_position(n);
+            for r in 0..dim {
+                u[dim * n + r] = (0..dim).map(|c| a[r][c] * x[c]).sum::<f64>() + 0.01 * r as f64;
+            }
+        }
+        let op = feasible::fea::operator::FineOperator {
+            lat: m.lattice,
+            ke: &m.element.stiffness,
+            scale: &vec![1.0; m.lattice.num_elems()],
+            fixed: &[],
+        };
+        let mut ku = vec![0.0; u.len()];
+        op.apply_free(&u, &mut ku);
+        let nodes = m.lattice.nodes_per_axis();
+        for n in 0..m.lattice.num_nodes() {
+            let c = m.lattice.node_coords(n);
+            let interior = (0..dim).all(|ax| c[ax] > 0 && c[ax] + 1 < nodes[ax]);
+            if interior {
+                for r in 0..dim {
+                    assert!(ku[dim * n + r].abs() < 1e-12, "{dims:?} node {c:?}: {}", ku[dim * n + r]);
+                }
+            }
+        }
+        // Element strain equals sym(A) in Voigt order.
+        let sym = |i: usize, j: usize| a[i][j] + a[j][i];
+        let want: Vec<f64> = if dim == 2 {
+            vec![a[0][0], a[1][1], sym(0, 1)]
+        } else {
+            vec![a[0][0], a[1][1], a[2][2], sym(1, 2), sym(0, 2), sym(0, 1)]
+        };
+        let en = m.lattice.elem_nodes(1, 1, 0);
+        let ue: Vec<f64> = (0..dim << dim).map(|l| u[dim * en[l / dim] + l % dim]).collect();
+        let eps = m.element.strain(&ue);
+        for (g, w) in eps.iter().zip(&want) {
+            assert!((g - w).abs() < 1e-12, "{dims:?}: strain {eps:?} vs {want:?}");
+        }
+    }
+}
+
+/// top88's MBB half-beam, 60 × 20, full solid: multigrid compliance equals the direct solve to 1e-10.
+#[test]
+fn mbb_full_solid_compliance_matches_direct() {
+    let grid = GridSpec::new(DVec3::ZERO, 1.0, [60, 20, 1]).unwrap();
+    let sup = [
+        support("symmetry", face("x-"), [true, false, false]),
+        support("roller", Region::Point(DVec3::new(60.0, 0.0, 0.0)), [false, true, false]),
+    ];
+    let loads = [load("F", "default", Region::Point(DVec3::new(0.0, 20.0, 0.0)), LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)))];
+    let m = Model::new(grid, Material::default(), &sup, &loads, SolverOptions::default()).unwrap();
+    let s = m.element_scales(None).unwrap();
+    let d = solve_with(&m, &s, None, &opts(Method::Direct, 1e-14)).unwrap();
+    let mut o = opts(Method::Multigrid, 1e-13);
+    o.multigrid.max_coarse_dofs = 100;
+    let g = solve_with(&m, &s, None, &o).unwrap();
+    assert!(g.levels >= 3);
+    let (cd, cg) = (d.compliance(), g.compliance());
+    eprintln!("MBB 60x20 full solid: compliance direct {cd:.12} multigrid {cg:.12} ({} iterations)", g.iterations());
+    assert!(((cd - cg) / cd).abs() < 1e-10, "{cd} vs {cg}");
+    // Reactions balance the load.
+    let r = feasible::fea::reactions(&m, &s, 0, &g.cases[0].displacement);
+    let tot = feasible::fea::post::total(&m, &r, None);
+    assert!((tot.y - 1.0).abs() < 1e-9 && tot.x.abs() < 1e-9, "{tot}");
+}
+
+/// Iteration counts stay flat as the grid is refined, solid and 50% void (small version of the bench).
+#[test]
+fn multigrid_iterations_do_not_grow_with_resolution() {
+    for void in [false, true] {
+        let mut counts = Vec::new();
+        for n in [32, 64, 128] {
+            let m = cantilever([n, n / 2, 1]);
+            let s = if void { holes_design(&m) } else { m.element_scales(None).unwrap() };
+            let mut o = opts(Method::Multigrid, 1e-8);
+            o.multigrid.max_coarse_dofs = 300;
+            let sol = solve_with(&m, &s, None, &o).unwrap();
+            counts.push(sol.iterations());
+        }
+        eprintln!("2D cantilever void={void}: iterations {counts:?}");
+        assert!(counts[2] as f64 <= 1.3 * counts[0] as f64 + 1.0, "void={void}: {counts:?}");
+    }
+    let mut counts = Vec::new();
+    for n in [8, 16, 32] {
+        let m = cantilever([2 * n, n, n]);
+        let mut o = opts(Method::Multigrid, 1e-8);
+        o.multigrid.max_coarse_dofs = 300;
+        counts.push(solve_with(&m, &m.element_scales(None).unwrap(), None, &o).unwrap().iterations());
+    }
+    eprintln!("3D cantilever: iterations {counts:?}");
+    assert!(counts[2] as f64 <= 1.3 * counts[0] as f64 + 1.0, "{counts:?}");
+}
+
+/// A warm start from a nearby design's solution needs fewer iterations and gives the same answer.
+#[test]
+fn warm_start_saves_iterations() {
+    let m = cantilever([64, 16, 1]);
+    let s1 = holes_design(&m);
+    let mut s2 = s1.clone();
+    for v in s2.iter_mut().step_by(97) {
+        *v = 1.0;
+    }
+    let mut o = opts(Method::Multigrid, 1e-10);
+    o.multigrid.max_coarse_dofs = 100;
+    let a = solve_with(&m, &s1, None, &o).unwrap();
+    let cold = solve_with(&m, &s2, None, &o).unwrap();
+    let warm = solve_with(&m, &s2, Some(&a), &o).unwrap();
+    eprintln!("cold {} warm {} iterations", cold.iterations(), warm.iterations());
+    assert!(warm.iterations() < cold.iterations());
+    assert!(((warm.compliance() - cold.compliance()) / cold.compliance()).abs() < 1e-8);
+}
+
+/// Several load cases in one model; each balances its reactions.
+#[test]
+fn load_cases_and_reactions_balance() {
+    let grid = GridSpec::new(DVec3::ZERO, 1.0, [12, 4, 4]).unwrap();
+    let loads = [
+        load("down", "bend", face("x+"), LoadKind::Force(DVec3::new(0.0, 0.0, -2.0))),
+        load("pull", "axial", Region::Box { min: DVec3::new(12.0, 0.0, 0.0), max: DVec3::new(12.0, 4.0, 4.0) }, LoadKind::Force(DVec3::new(5.0, 0.0, 0.0))),
+        load("weight", "bend", face("x+"), LoadKind::Gravity(DVec3::new(0.0, 0.0, -9.81))),
+    ];
+    let mat = Material { density: 0.01, ..Material::default() };
+    let m = Model::new(grid, mat, &[support("wall", face("x-"), [true; 3])], &loads, SolverOptions::default()).unwrap();
+    assert_eq!(m.cases.len(), 2);
+    let s = m.element_scales(None).unwrap();
+    let sol = solve_with(&m, &s, None, &opts(Method::Multigrid, 1e-11)).unwrap();
+    for (c, cs) in sol.cases.iter().enumerate() {
+        let r = feasible::fea::post::total(&m, &feasible::fea::reactions(&m, &s, c, &cs.displacement), None);
+        let f = feasible::fea::post::total(&m, &m.force(c, &s), None);
+        assert!((r + f).length() < 1e-8 * f.length(), "case {}: {r} vs {f}", cs.name);
+    }
+    // Gravity: 12*4*4 cells * 0.01 * 9.81 = 18.8352 extra downward.
+    let f = feasible::fea::post::total(&m, &m.force(0, &s), None);
+    assert!((f.z + 2.0 + 18.8352).abs() < 1e-9, "{f}");
+}
+
+/// Bad input gives clear errors or warnings, never NaN.
+#[test]
+fn robustness_errors_and_warnings() {
+    let grid = GridSpec::new(DVec3::ZERO, 1.0, [10, 4, 1]).unwrap();
+    let tip = || load("tip", "default", face("x+"), LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)));
+    let mk = |sup: &[Support], loads: &[Load]| Model::new(grid, Material::default(), sup, loads, SolverOptions::default());
+    // No supports.
+    let e = mk(&[], &[tip()]).err().unwrap().to_string();
+    assert!(e.contains("mechanism"), "{e}");
+    // Only x fixed on one face: y translation is free.
+    let e = mk(&[support("wall", face("x-"), [true, false, false])], &[tip()]).err().unwrap().to_string();
+    assert!(e.contains("translation along y"), "{e}");
+    // A single pinned node: rotation is free.
+    let e = mk(&[support("pin", Region::Point(DVec3::ZERO), [true; 3])], &[tip()]).err().unwrap().to_string();
+    assert!(e.contains("rotation"), "{e}");
+    // A region that selects nothing.
+    let empty = Region::Box { min: DVec3::new(0.2, 0.2, 0.0), max: DVec3::new(0.4, 0.4, 0.0) };
+    let e = mk(&[support("tiny", empty, [true; 3])], &[tip()]).err().unwrap().to_string();
+    assert!(e.contains("tiny") && e.contains("selects no grid node"), "{e}");
+    // NaN force and NaN material.
+    let bad = load("nanload", "default", face("x+"), LoadKind::Force(DVec3::new(f64::NAN, 0.0, 0.0)));
+    let e = mk(&[support("wall", face("x-"), [true; 3])], &[bad]).err().unwrap().to_string();
+    assert!(e.contains("nanload"), "{e}");
+    let mat = Material { poisson_ratio: f64::NAN, ..Material::default() };
+    let e = Model::new(grid, mat, &[support("wall", face("x-"), [true; 3])], &[tip()], SolverOptions::default()).err().unwrap().to_string();
+    assert!(e.contains("poisson_ratio"), "{e}");
+
+    let m = mk(&[support("wall", face("x-"), [true; 3])], &[tip()]).unwrap();
+    // NaN and zero element scales name the element.
+    let mut s = vec![1.0; 40];
+    s[13] = f64::NAN;
+    let e = feasible::fea::solve(&m, &s, None).err().unwrap().to_string();
+    assert!(e.contains("element 13"), "{e}");
+    s[13] = 0.0;
+    assert!(feasible::fea::solve(&m, &s, None).is_err());
+    // Load on void and a floating island: warnings, finite output.
+    let mut s = vec![1.0; 40];
+    for j in 0..4 {
+        s[m.lattice.elem(9, j, 0)] = 1e-6; // last column void: the tip load sits on void
+        s[m.lattice.elem(5, j, 0)] = 1e-6; // cut: columns 6..8 float
+    }
+    for method in [Method::Direct, Method::Multigrid] {
+        let sol = solve_with(&m, &s, None, &opts(method, 1e-10)).unwrap();
+        assert!(sol.warnings.iter().any(|w| w.contains("load 'tip'") && w.contains("void")), "{:?}", sol.warnings);
+        assert!(sol.warnings.iter().any(|w| w.contains("island") && w.contains("not connected")), "{:?}", sol.warnings);
+        assert!(sol.cases[0].displacement.iter().all(|v| v.is_finite()));
+    }
+}

@@ -171,8 +171,10 @@ fn prolong_1d(i: usize) -> ([(usize, f64); 2], usize) {
     }
 }
 
-/// Interpolation weights from the coarse nodes of a lattice to fine node `c` (up to 2^dim pairs).
-fn prolong_weights(c: [usize; 3], dim: usize, coarse: &Lattice) -> Vec<(usize, f64)> {
+/// Interpolation weights from the coarse nodes of a lattice to fine node `c`: up to 2^dim
+/// `(coarse node, weight)` pairs and their count.
+#[inline]
+fn prolong_weights(c: [usize; 3], dim: usize, coarse: &Lattice) -> ([(usize, f64); 8], usize) {
     let (px, nx) = prolong_1d(c[0]);
     let (py, ny) = prolong_1d(c[1]);
     let (pz, nz) = if dim == 3 {
@@ -180,15 +182,17 @@ fn prolong_weights(c: [usize; 3], dim: usize, coarse: &Lattice) -> Vec<(usize, f
     } else {
         ([(0, 1.0), (0, 0.0)], 1)
     };
-    let mut v = Vec::with_capacity(8);
+    let mut v = [(0usize, 0.0); 8];
+    let mut n = 0;
     for &(kz, wz) in &pz[..nz] {
         for &(ky, wy) in &py[..ny] {
             for &(kx, wx) in &px[..nx] {
-                v.push((coarse.node(kx, ky, kz), wx * wy * wz));
+                v[n] = (coarse.node(kx, ky, kz), wx * wy * wz);
+                n += 1;
             }
         }
     }
-    v
+    (v, n)
 }
 
 /// `x_fine += P x_coarse`, then zero the fine dofs in `mask`.
@@ -199,7 +203,8 @@ pub fn prolong_add(fine: &Lattice, coarse: &Lattice, xc: &[f64], xf: &mut [f64],
         .enumerate()
         .for_each(|(n, (xn, mn))| {
             let c = fine.node_coords(n);
-            for (m, w) in prolong_weights(c, d, coarse) {
+            let (pw, np) = prolong_weights(c, d, coarse);
+            for &(m, w) in &pw[..np] {
                 for a in 0..d {
                     xn[a] += w * xc[d * m + a];
                 }
@@ -336,27 +341,38 @@ fn child_interp(dim: usize, c: usize) -> Vec<f64> {
     t
 }
 
-/// `Rᵀ K R` for `R = T ⊗ I_dim`, all row-major.
+/// `Rᵀ K R` for `R = T ⊗ I_dim`, all row-major (R is sparse: at most 2^dim nonzeros per row).
 fn rtkr(dim: usize, t: &[f64], k: &[f64]) -> Vec<f64> {
     let nn = 1usize << dim;
     let ne = dim * nn;
-    let r = |fine: usize, coarse: usize| -> f64 {
-        if fine % dim == coarse % dim {
-            t[(fine / dim) * nn + coarse / dim]
-        } else {
-            0.0
-        }
-    };
+    // Sparse rows of R: fine local dof -> (coarse local dof, weight).
+    let rows: Vec<Vec<(usize, f64)>> = (0..ne)
+        .map(|l| {
+            (0..nn)
+                .filter_map(|lc| {
+                    let w = t[(l / dim) * nn + lc];
+                    (w != 0.0).then_some((dim * lc + l % dim, w))
+                })
+                .collect()
+        })
+        .collect();
     let mut kr = vec![0.0; ne * ne];
     for i in 0..ne {
-        for j in 0..ne {
-            kr[i * ne + j] = (0..ne).map(|l| k[i * ne + l] * r(l, j)).sum();
+        for (l, row) in rows.iter().enumerate() {
+            let kil = k[i * ne + l];
+            if kil != 0.0 {
+                for &(j, w) in row {
+                    kr[i * ne + j] += kil * w;
+                }
+            }
         }
     }
     let mut out = vec![0.0; ne * ne];
-    for i in 0..ne {
-        for j in 0..ne {
-            out[i * ne + j] = (0..ne).map(|l| r(l, i) * kr[l * ne + j]).sum();
+    for (l, row) in rows.iter().enumerate() {
+        for &(i, w) in row {
+            for j in 0..ne {
+                out[i * ne + j] += w * kr[l * ne + j];
+            }
         }
     }
     out
@@ -382,7 +398,10 @@ fn galerkin_from_elements(op: &FineOperator, fixed_mask: &[bool], coarse: Lattic
             }
             let s = op.scale[fine.elem(fi, fj, fk)];
             let en = fine.elem_nodes(fi, fj, fk);
-            let local_fixed: Vec<bool> = (0..ne).map(|l| fixed_mask[d * en[l / d] + l % d]).collect();
+            let mut local_fixed = [false; 24];
+            for (l, f) in local_fixed.iter_mut().enumerate().take(ne) {
+                *f = fixed_mask[d * en[l / d] + l % d];
+            }
             if local_fixed.iter().any(|&f| f) {
                 let mut km = op.ke.to_vec();
                 for r in 0..ne {
@@ -445,7 +464,8 @@ fn galerkin_from_stencil(a: &Stencil, coarse: Lattice) -> Stencil {
                                 continue;
                             }
                             let mc = fine.node_coords(m);
-                            for (cm, wj) in prolong_weights(mc, d, &coarse) {
+                            let (pw, np) = prolong_weights(mc, d, &coarse);
+                            for &(cm, wj) in &pw[..np] {
                                 let cc = coarse.node_coords(cm);
                                 let oc = [
                                     cc[0] as isize - c[0] as isize,
@@ -481,7 +501,7 @@ impl Default for MultigridOptions {
     fn default() -> Self {
         Self {
             omega: 0.6,
-            sweeps: 2,
+            sweeps: 1,
             max_coarse_dofs: 8000,
         }
     }

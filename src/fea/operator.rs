@@ -112,23 +112,68 @@ fn apply_elements<const D: usize, const NE: usize>(
         row.copy_from_slice(&ke[r * NE..(r + 1) * NE]);
     }
     let nn = NE / D;
+    let fast = has_avx2_fma();
     for_each_element_scatter(lat, D, y, |e, en, out| {
-        let s = scale[e];
         let mut ue = [0.0; NE];
         for l in 0..nn {
             for a in 0..D {
                 ue[D * l + a] = x[D * en[l] + a];
             }
         }
-        for r in 0..NE {
-            let row = &k[r];
-            let mut acc = 0.0;
-            for c in 0..NE {
-                acc += row[c] * ue[c];
-            }
-            out[r] = s * acc;
+        let out: &mut [f64; NE] = match out.try_into() {
+            Ok(o) => o,
+            Err(_) => return,
+        };
+        #[cfg(target_arch = "x86_64")]
+        if fast {
+            // SAFETY: the CPU supports AVX2 and FMA (checked at run time by `has_avx2_fma`).
+            unsafe { element_kernel_avx2(&k, &ue, scale[e], out) };
+            return;
         }
+        let _ = fast;
+        element_kernel(&k, &ue, scale[e], out);
     });
+}
+
+/// Whether the AVX2 + FMA element kernel can run on this CPU.
+fn has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// `out = s K ue` for a symmetric `K`: accumulate columns (an axpy per dof, which vectorises)
+/// instead of row dot products (strict floating-point reductions do not).
+#[inline(always)]
+fn element_kernel<const NE: usize>(k: &[[f64; NE]; NE], ue: &[f64; NE], s: f64, out: &mut [f64; NE]) {
+    let mut acc = [0.0; NE];
+    for c in 0..NE {
+        let u = ue[c];
+        let col = &k[c];
+        for r in 0..NE {
+            acc[r] += col[r] * u;
+        }
+    }
+    for r in 0..NE {
+        out[r] = s * acc[r];
+    }
+}
+
+/// [`element_kernel`] compiled for AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn element_kernel_avx2<const NE: usize>(
+    k: &[[f64; NE]; NE],
+    ue: &[f64; NE],
+    s: f64,
+    out: &mut [f64; NE],
+) {
+    element_kernel(k, ue, s, out);
 }
 
 /// Parallel dot product.

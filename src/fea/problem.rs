@@ -89,7 +89,7 @@ pub struct SolverSpec {
     pub tolerance: Option<f64>,
     /// CG iteration limit, default 2000.
     pub max_iterations: Option<usize>,
-    /// Jacobi sweeps before and after each coarse correction, default 2.
+    /// Jacobi sweeps before and after each coarse correction, default 1.
     pub smoothing_sweeps: Option<usize>,
     /// Jacobi damping, default 0.6.
     pub jacobi_omega: Option<f64>,

@@ -1,0 +1,107 @@
+#!/usr/bin/env python3
+"""Reference linear elasticity on a voxel grid with scikit-fem (Q1 quads / trilinear hexes) and scipy's sparse direct solver.
+
+Usage: skfem_elasticity.py SPEC.json  -> prints one JSON line:
+  {"compliance": fᵀu, "dofs": n, "assemble_seconds": s, "solve_seconds": s, "max_displacement": m}
+
+SPEC keys (same conventions as feasible's fea module):
+  dims      [nx, ny] or [nx, ny, nz] cells; h: voxel size; origin: optional, default zeros
+  E, nu     material; plane: "stress" | "strain" (2D); thickness (2D, default 1)
+  fixed     list of {"box": [[min...], [max...]], "axes": [0, 1, ...]}  (grid nodes in the box)
+  loads     list of {"box": [[min...], [max...]], "force": [...]}        (total force, shared equally)
+  scales    optional path to a text file, one stiffness scale per cell in feasible's order
+            (i + nx * (j + ny * k))
+"""
+import json
+import sys
+import time
+
+import numpy as np
+import scipy.sparse.linalg as spla
+from skfem import Basis, BilinearForm, ElementHex0, ElementHex1, ElementQuad0, ElementQuad1, ElementVector, MeshHex, MeshQuad, asm, condense, solve
+from skfem.helpers import ddot, eye, sym_grad, trace
+
+
+def main():
+    spec = json.load(open(sys.argv[1]))
+    dims = spec["dims"]
+    dim = len(dims)
+    h = float(spec["h"])
+    origin = spec.get("origin", [0.0] * dim)
+    axes = [origin[a] + h * np.arange(dims[a] + 1) for a in range(dim)]
+    t0 = time.perf_counter()
+    if dim == 2:
+        mesh = MeshQuad.init_tensor(*axes)
+        e1, e0 = ElementQuad1(), ElementQuad0()
+    else:
+        mesh = MeshHex.init_tensor(*axes)
+        e1, e0 = ElementHex1(), ElementHex0()
+    basis = Basis(mesh, ElementVector(e1))
+    basis0 = basis.with_element(e0)
+    E, nu = float(spec["E"]), float(spec["nu"])
+    lam = E * nu / ((1 + nu) * (1 - 2 * nu))
+    mu = E / (2 * (1 + nu))
+    thickness = 1.0
+    if dim == 2:
+        thickness = float(spec.get("thickness", 1.0))
+        if spec.get("plane", "stress") == "stress":
+            lam = 2 * lam * mu / (lam + 2 * mu)
+    # Per-cell scale in skfem's element order, mapped by cell centroid.
+    ncell = int(np.prod(dims))
+    scales = np.ones(ncell)
+    if spec.get("scales"):
+        scales = np.loadtxt(spec["scales"]).reshape(-1)
+    cent = mesh.p[:, mesh.t].mean(axis=1)
+    idx = np.floor((cent - np.array(origin)[:, None]) / h).astype(int)
+    lin = idx[0] + dims[0] * idx[1]
+    if dim == 3:
+        lin = lin + dims[0] * dims[1] * idx[2]
+    s_elem = scales[lin]
+
+    @BilinearForm
+    def elasticity(u, v, w):
+        eps_u = sym_grad(u)
+        sig = 2.0 * mu * eps_u + lam * eye(trace(eps_u), eps_u.shape[0])
+        return thickness * w["s"] * ddot(sig, sym_grad(v))
+
+    K = asm(elasticity, basis, s=basis0.interpolate(s_elem))
+    n = K.shape[0]
+    f = np.zeros(n)
+    p = mesh.p
+    tol = 1e-6 * h
+
+    def nodes_in(box):
+        lo, hi = np.array(box[0], float), np.array(box[1], float)
+        m = np.ones(p.shape[1], bool)
+        for a in range(dim):
+            m &= (p[a] >= lo[a] - tol) & (p[a] <= hi[a] + tol)
+        return np.nonzero(m)[0]
+
+    nd = basis.nodal_dofs  # shape (dim, nnodes)
+    for load in spec.get("loads", []):
+        nodes = nodes_in(load["box"])
+        for a in range(dim):
+            f[nd[a, nodes]] += float(load["force"][a]) / len(nodes)
+    fixed = []
+    for fx in spec.get("fixed", []):
+        nodes = nodes_in(fx["box"])
+        for a in fx["axes"]:
+            fixed.append(nd[a, nodes])
+    D = np.unique(np.concatenate(fixed))
+    t1 = time.perf_counter()
+    u = solve(*condense(K, f, D=D), solver=lambda A, b: spla.spsolve(A, b))
+    t2 = time.perf_counter()
+    umag = np.sqrt(sum(u[nd[a]] ** 2 for a in range(dim)))
+    fl = f.copy()
+    fl[D] = 0.0
+    print(json.dumps({
+        "compliance": float(fl @ u),
+        "dofs": int(n),
+        "assemble_seconds": t1 - t0,
+        "solve_seconds": t2 - t1,
+        "max_displacement": float(umag.max()),
+    }))
+
+
+if __name__ == "__main__":
+    main()
