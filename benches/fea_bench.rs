@@ -9,17 +9,36 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::Instant;
 
-use feasible::fea::{Face, Load, LoadKind, Material, Method, Model, Region, SolverOptions, Support, solve};
+use feasible::fea::{
+    Face, Load, LoadKind, Material, Method, Model, Region, SolverOptions, Support, solve,
+};
 use feasible::geom::GridSpec;
 use glam::DVec3;
 
 fn cantilever(dims: [usize; 3], tol: f64) -> Model {
     let grid = GridSpec::new(DVec3::ZERO, 1.0, dims).expect("grid");
     let planar = dims[2] == 1;
-    let support = Support { name: "wall".into(), region: Region::Face(Face::parse("x-").expect("face")), fix: [true; 3] };
-    let f = if planar { DVec3::new(0.0, -1.0, 0.0) } else { DVec3::new(0.0, 0.0, -1.0) };
-    let load = Load { name: "tip".into(), case: "default".into(), region: Region::Face(Face::parse("x+").expect("face")), kind: LoadKind::Force(f) };
-    let mut opts = SolverOptions { method: Method::Multigrid, tolerance: tol, ..SolverOptions::default() };
+    let support = Support {
+        name: "wall".into(),
+        region: Region::Face(Face::parse("x-").expect("face")),
+        fix: [true; 3],
+    };
+    let f = if planar {
+        DVec3::new(0.0, -1.0, 0.0)
+    } else {
+        DVec3::new(0.0, 0.0, -1.0)
+    };
+    let load = Load {
+        name: "tip".into(),
+        case: "default".into(),
+        region: Region::Face(Face::parse("x+").expect("face")),
+        kind: LoadKind::Force(f),
+    };
+    let mut opts = SolverOptions {
+        method: Method::Multigrid,
+        tolerance: tol,
+        ..SolverOptions::default()
+    };
     // Overrides for experiments: FEA_SWEEPS, FEA_OMEGA, FEA_COARSE.
     let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
     if let Some(v) = env("FEA_SWEEPS") {
@@ -46,7 +65,11 @@ fn holes(model: &Model) -> Vec<f64> {
             let (x, y) = if planar { (c.x, c.y) } else { (c.x, c.z) };
             let dx = x - p * ((x / p).floor() + 0.5);
             let dy = y - p * ((y / p).floor() + 0.5);
-            if (dx * dx + dy * dy).sqrt() < 0.4 * p { model.material.void_scale } else { 1.0 }
+            if (dx * dx + dy * dy).sqrt() < 0.4 * p {
+                model.material.void_scale
+            } else {
+                1.0
+            }
         })
         .collect()
 }
@@ -54,8 +77,16 @@ fn holes(model: &Model) -> Vec<f64> {
 fn vm_hwm_mib() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM")).map(|l| l.to_string()))
-        .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM"))
+                .map(|l| l.to_string())
+        })
+        .and_then(|l| {
+            l.split_whitespace()
+                .nth(1)
+                .and_then(|v| v.parse::<f64>().ok())
+        })
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
@@ -66,19 +97,36 @@ fn child(args: &[String]) {
     let tol: f64 = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(1e-6);
     let t0 = Instant::now();
     let m = cantilever([d[0], d[1], d[2]], tol);
-    let s = if design == "holes" { holes(&m) } else { m.element_scales(None).expect("scales") };
+    let s = if design == "holes" {
+        holes(&m)
+    } else {
+        m.element_scales(None).expect("scales")
+    };
     let build = t0.elapsed().as_secs_f64();
     let sol = solve(&m, &s, None).expect("solve");
     println!(
         "{{\"dofs\": {}, \"model_seconds\": {build}, \"seconds\": {}, \"setup_seconds\": {}, \"iterations\": {}, \"levels\": {}, \"compliance\": {}, \"peak_mib\": {}}}",
-        m.num_dofs(), sol.seconds, sol.setup_seconds, sol.iterations(), sol.levels, sol.compliance(), vm_hwm_mib()
+        m.num_dofs(),
+        sol.seconds,
+        sol.setup_seconds,
+        sol.iterations(),
+        sol.levels,
+        sol.compliance(),
+        vm_hwm_mib()
     );
 }
 
 fn run_child(dims: [usize; 3], design: &str, tol: f64) -> serde_json::Value {
     let exe = std::env::current_exe().expect("exe");
     let out = Command::new(exe)
-        .args(["--child", &dims[0].to_string(), &dims[1].to_string(), &dims[2].to_string(), design, &tol.to_string()])
+        .args([
+            "--child",
+            &dims[0].to_string(),
+            &dims[1].to_string(),
+            &dims[2].to_string(),
+            design,
+            &tol.to_string(),
+        ])
         .output()
         .expect("child");
     let text = String::from_utf8_lossy(&out.stdout);
@@ -118,7 +166,8 @@ fn skfem(dims: [usize; 3], timeout_s: u64) -> Option<serde_json::Value> {
     std::fs::create_dir_all(&dir).ok()?;
     let path = dir.join("spec.json");
     std::fs::write(&path, spec.to_string()).ok()?;
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/reference/skfem_elasticity.py");
+    let script =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/reference/skfem_elasticity.py");
     let out = Command::new("timeout")
         .arg(timeout_s.to_string())
         .arg("python3")
@@ -127,7 +176,13 @@ fn skfem(dims: [usize; 3], timeout_s: u64) -> Option<serde_json::Value> {
         .output()
         .ok()?;
     if !out.status.success() {
-        eprintln!("  scikit-fem {dims:?}: failed or timed out ({timeout_s} s): {}", String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or(""));
+        eprintln!(
+            "  scikit-fem {dims:?}: failed or timed out ({timeout_s} s): {}",
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        );
         return None;
     }
     serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last()?).ok()
@@ -145,14 +200,23 @@ fn main() {
     }
     let python = !args.iter().any(|a| a == "--no-python");
     let quick = args.iter().any(|a| a == "--quick");
-    let sections: Vec<&str> = args.iter().filter(|a| !a.starts_with("--")).map(|s| s.as_str()).collect();
+    let sections: Vec<&str> = args
+        .iter()
+        .filter(|a| !a.starts_with("--"))
+        .map(|s| s.as_str())
+        .collect();
     let want = |s: &str| sections.is_empty() || sections.contains(&s);
     println!("threads: {}", rayon::current_num_threads());
 
     if want("kernel") {
         let m = cantilever([64, 32, 32], 1e-6);
         let s = m.element_scales(None).expect("scales");
-        let op = feasible::fea::operator::FineOperator { lat: m.lattice, ke: &m.element.stiffness, scale: &s, fixed: &m.fixed };
+        let op = feasible::fea::operator::FineOperator {
+            lat: m.lattice,
+            ke: &m.element.stiffness,
+            scale: &s,
+            fixed: &m.fixed,
+        };
         let x: Vec<f64> = (0..m.num_dofs()).map(|i| (i % 7) as f64).collect();
         let mut y = vec![0.0; x.len()];
         op.apply(&x, &mut y);
@@ -161,18 +225,39 @@ fn main() {
             op.apply(&x, &mut y);
         }
         let per = t.elapsed().as_secs_f64() / 20.0;
-        println!("fine apply 64×32×32: {:.4} s ({:.2} GFLOP/s)", per, 2.0 * 576.0 * m.lattice.num_elems() as f64 / per / 1e9);
+        println!(
+            "fine apply 64×32×32: {:.4} s ({:.2} GFLOP/s)",
+            per,
+            2.0 * 576.0 * m.lattice.num_elems() as f64 / per / 1e9
+        );
     }
     if want("cantilever") {
-        println!("\n## 3D cantilever (E=1, nu=0.3, clamped x-, unit load on x+), MG-PCG to 1e-6 relative residual");
-        println!("| elements | dofs | levels | setup s | solve s (total) | CG iterations | peak MiB | compliance |");
+        println!(
+            "\n## 3D cantilever (E=1, nu=0.3, clamped x-, unit load on x+), MG-PCG to 1e-6 relative residual"
+        );
+        println!(
+            "| elements | dofs | levels | setup s | solve s (total) | CG iterations | peak MiB | compliance |"
+        );
         println!("|---|---|---|---|---|---|---|---|");
-        let sizes: &[[usize; 3]] = if quick { &[[64, 32, 32]] } else { &[[64, 32, 32], [128, 64, 64], [192, 96, 96]] };
+        let sizes: &[[usize; 3]] = if quick {
+            &[[64, 32, 32]]
+        } else {
+            &[[64, 32, 32], [128, 64, 64], [192, 96, 96]]
+        };
         for &d in sizes {
             let r = run_child(d, "solid", 1e-6);
             println!(
                 "| {}×{}×{} | {} | {} | {:.2} | {:.2} | {} | {:.0} | {:.6e} |",
-                d[0], d[1], d[2], r["dofs"], r["levels"], f(&r, "setup_seconds"), f(&r, "seconds"), r["iterations"], f(&r, "peak_mib"), f(&r, "compliance")
+                d[0],
+                d[1],
+                d[2],
+                r["dofs"],
+                r["levels"],
+                f(&r, "setup_seconds"),
+                f(&r, "seconds"),
+                r["iterations"],
+                f(&r, "peak_mib"),
+                f(&r, "compliance")
             );
         }
     }
@@ -186,41 +271,96 @@ fn main() {
             for &n in ns {
                 let r = run_child([2 * n, n, n / 2], design, 1e-6);
                 counts.push(r["iterations"].as_u64().unwrap_or(0));
-                println!("| {n}³ | {design} | {} | {} | {:.2} |", r["dofs"], r["iterations"], f(&r, "seconds"));
+                println!(
+                    "| {n}³ | {design} | {} | {} | {:.2} |",
+                    r["dofs"],
+                    r["iterations"],
+                    f(&r, "seconds")
+                );
             }
             let growth = *counts.last().unwrap_or(&0) as f64 / counts[0].max(1) as f64 - 1.0;
-            println!("| | {design}: growth smallest→largest | | {:+.0}% | |", 100.0 * growth);
+            println!(
+                "| | {design}: growth smallest→largest | | {:+.0}% | |",
+                100.0 * growth
+            );
         }
     }
     if want("scipy") && python {
-        println!("\n## Same 3D cantilever: ours (MG-PCG, 1e-8) vs scikit-fem + scipy spsolve (SuperLU)");
-        println!("| elements | dofs | ours s | scipy solve s | scipy assemble s | solve ratio | compliance rel. diff |");
+        println!(
+            "\n## Same 3D cantilever: ours (MG-PCG, 1e-8) vs scikit-fem + scipy spsolve (SuperLU)"
+        );
+        println!(
+            "| elements | dofs | ours s | scipy solve s | scipy assemble s | solve ratio | compliance rel. diff |"
+        );
         println!("|---|---|---|---|---|---|---|");
-        let sizes: &[[usize; 3]] = if quick { &[[32, 16, 16]] } else { &[[32, 16, 16], [48, 24, 24], [64, 32, 32]] };
+        let sizes: &[[usize; 3]] = if quick {
+            &[[32, 16, 16]]
+        } else {
+            &[[32, 16, 16], [48, 24, 24], [64, 32, 32]]
+        };
         for &d in sizes {
             let r = run_child(d, "solid", 1e-8);
             match skfem(d, 900) {
                 Some(s) => println!(
                     "| {}×{}×{} | {} | {:.2} | {:.2} | {:.2} | {:.1}× | {:.1e} |",
-                    d[0], d[1], d[2], r["dofs"], f(&r, "seconds"), f(&s, "solve_seconds"), f(&s, "assemble_seconds"),
+                    d[0],
+                    d[1],
+                    d[2],
+                    r["dofs"],
+                    f(&r, "seconds"),
+                    f(&s, "solve_seconds"),
+                    f(&s, "assemble_seconds"),
                     f(&s, "solve_seconds") / f(&r, "seconds"),
                     ((f(&r, "compliance") - f(&s, "compliance")) / f(&s, "compliance")).abs()
                 ),
-                None => println!("| {}×{}×{} | {} | {:.2} | (failed) | | | |", d[0], d[1], d[2], r["dofs"], f(&r, "seconds")),
+                None => println!(
+                    "| {}×{}×{} | {} | {:.2} | (failed) | | | |",
+                    d[0],
+                    d[1],
+                    d[2],
+                    r["dofs"],
+                    f(&r, "seconds")
+                ),
             }
         }
     }
     if want("mbb") {
-        println!("\n## 2D 300×100 (top88's grid, 61k dofs): one solve (top88 under Octave: 1.23 s per iteration)");
+        println!(
+            "\n## 2D 300×100 (top88's grid, 61k dofs): one solve (top88 under Octave: 1.23 s per iteration)"
+        );
         let grid = GridSpec::new(DVec3::ZERO, 1.0, [300, 100, 1]).expect("grid");
         let sup = [
-            Support { name: "sym".into(), region: Region::Face(Face::parse("x-").expect("f")), fix: [true, false, false] },
-            Support { name: "roller".into(), region: Region::Point(DVec3::new(300.0, 0.0, 0.0)), fix: [false, true, false] },
+            Support {
+                name: "sym".into(),
+                region: Region::Face(Face::parse("x-").expect("f")),
+                fix: [true, false, false],
+            },
+            Support {
+                name: "roller".into(),
+                region: Region::Point(DVec3::new(300.0, 0.0, 0.0)),
+                fix: [false, true, false],
+            },
         ];
-        let load = Load { name: "F".into(), case: "default".into(), region: Region::Point(DVec3::new(0.0, 100.0, 0.0)), kind: LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)) };
+        let load = Load {
+            name: "F".into(),
+            case: "default".into(),
+            region: Region::Point(DVec3::new(0.0, 100.0, 0.0)),
+            kind: LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)),
+        };
         for method in [Method::Multigrid, Method::Direct] {
-            let opts = SolverOptions { method, tolerance: 1e-8, ..SolverOptions::default() };
-            let m = Model::new(grid, Material::default(), &sup, std::slice::from_ref(&load), opts).expect("model");
+            let opts = SolverOptions {
+                method,
+                tolerance: 1e-8,
+                ..SolverOptions::default()
+            };
+            let m = Model::new(
+                grid,
+                Material::default(),
+                &sup,
+                std::slice::from_ref(&load),
+                opts,
+            )
+            .expect("model");
             let s = m.element_scales(None).expect("scales");
             let first = solve(&m, &s, None).expect("solve");
             let reps = 5;
@@ -234,12 +374,21 @@ fn main() {
             let warm = solve(&m, &s, Some(&first)).expect("solve");
             println!(
                 "- {method:?}: {per:.4} s per solve (first {:.4} s), {} iterations, compliance {:.10}; warm start: {:.4} s, {} iterations",
-                first.seconds, sol.iterations(), sol.compliance(), warm_t.elapsed().as_secs_f64(), warm.iterations()
+                first.seconds,
+                sol.iterations(),
+                sol.compliance(),
+                warm_t.elapsed().as_secs_f64(),
+                warm.iterations()
             );
         }
         if python {
             if let Some(s) = skfem([300, 100, 1], 300) {
-                println!("- scikit-fem + scipy spsolve: assemble {:.3} s, solve {:.3} s, compliance {:.10}", f(&s, "assemble_seconds"), f(&s, "solve_seconds"), f(&s, "compliance"));
+                println!(
+                    "- scikit-fem + scipy spsolve: assemble {:.3} s, solve {:.3} s, compliance {:.10}",
+                    f(&s, "assemble_seconds"),
+                    f(&s, "solve_seconds"),
+                    f(&s, "compliance")
+                );
             }
         }
     }

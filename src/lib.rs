@@ -10,4 +10,3 @@ pub mod fea;
 pub mod geom;
 
 pub use error::{Error, Result};
-

@@ -20,7 +20,9 @@ fn python_available() -> bool {
 }
 
 fn reference(script: &str, args: &[&str]) -> String {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/reference").join(script);
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/reference")
+        .join(script);
     let out = Command::new("python3")
         .arg(&path)
         .args(args)
@@ -52,12 +54,19 @@ fn point_membership_agrees_with_libigl_and_cgal() {
         let mut rng = Rng(2024);
         let pts: Vec<_> = (0..n).map(|_| rng.point_in(b.min, b.max)).collect();
         let csv = dir.path().join(format!("{name}.csv"));
-        let body: String = pts.iter().map(|p| format!("{},{},{}\n", p.x, p.y, p.z)).collect();
+        let body: String = pts
+            .iter()
+            .map(|p| format!("{},{},{}\n", p.x, p.y, p.z))
+            .collect();
         std::fs::write(&csv, format!("x,y,z\n{body}")).unwrap();
         let out = dir.path().join(format!("{name}.ref.csv"));
         reference(
             "pmc_reference.py",
-            &[path.to_str().unwrap(), csv.to_str().unwrap(), out.to_str().unwrap()],
+            &[
+                path.to_str().unwrap(),
+                csv.to_str().unwrap(),
+                out.to_str().unwrap(),
+            ],
         );
         let refs: Vec<(i8, i8)> = std::fs::read_to_string(&out)
             .unwrap()
@@ -87,17 +96,33 @@ fn point_membership_agrees_with_libigl_and_cgal() {
             "{name:20} {:8} agree libigl {:.5}%  CGAL {}  farthest disagreement {:.2e} x diag",
             solid.method().to_string(),
             100.0 * agree_igl,
-            if closed { format!("{:.5}%", 100.0 * agree_cgal) } else { "n/a (open)".into() },
+            if closed {
+                format!("{:.5}%", 100.0 * agree_cgal)
+            } else {
+                "n/a (open)".into()
+            },
             far
         ));
         let need = if closed { 0.9999 } else { 0.995 };
-        assert!(agree_igl >= need, "{name}: {agree_igl} agreement with libigl");
+        assert!(
+            agree_igl >= need,
+            "{name}: {agree_igl} agreement with libigl"
+        );
         if closed {
-            assert!(agree_cgal >= 0.9999, "{name}: {agree_cgal} agreement with CGAL");
+            assert!(
+                agree_cgal >= 0.9999,
+                "{name}: {agree_cgal} agreement with CGAL"
+            );
             // Disagreements only in the thin self-intersecting sliver of cow (w = 2) or at the surface.
-            assert!(far <= 2e-3, "{name}: a disagreement lies {far} x diagonal from the surface");
+            assert!(
+                far <= 2e-3,
+                "{name}: a disagreement lies {far} x diagonal from the surface"
+            );
         } else {
-            assert!(far <= 5e-2, "{name}: a disagreement lies {far} x diagonal from the surface");
+            assert!(
+                far <= 5e-2,
+                "{name}: a disagreement lies {far} x diagonal from the surface"
+            );
         }
     }
     eprintln!("{}", summary.join("\n"));
@@ -114,11 +139,18 @@ fn volumes_match_manifold3d_and_exports_round_trip() {
         let path = shared_mesh(name);
         let mesh = load_mesh(&path).unwrap();
         let ours = MeshReport::of(&mesh);
-        let r: serde_json::Value =
-            serde_json::from_str(&reference("mesh_reference.py", &[path.to_str().unwrap(), "--json"])).unwrap();
+        let r: serde_json::Value = serde_json::from_str(&reference(
+            "mesh_reference.py",
+            &[path.to_str().unwrap(), "--json"],
+        ))
+        .unwrap();
         let v_ref = r["manifold3d"]["volume"].as_f64().unwrap();
         let rel = (ours.signed_volume - v_ref).abs() / v_ref;
-        assert!(rel < 1e-9, "{name}: volume {} vs manifold3d {v_ref} ({rel:e})", ours.signed_volume);
+        assert!(
+            rel < 1e-9,
+            "{name}: volume {} vs manifold3d {v_ref} ({rel:e})",
+            ours.signed_volume
+        );
         for ext in ["stl", "obj", "glb"] {
             let out = dir.path().join(format!("{name}.{ext}"));
             save_mesh(&mesh, &out).unwrap();
@@ -126,14 +158,31 @@ fn volumes_match_manifold3d_and_exports_round_trip() {
             let back = MeshReport::of(&load_mesh(&out).unwrap());
             // STL and GLB store f32: compare against the volume of the f32-rounded mesh.
             let tol = if ext == "obj" { 1e-12 } else { 1e-6 };
-            assert!(back.closed && back.consistently_oriented && back.manifold == ours.manifold, "{name}.{ext}: topology changed in the round trip\n{}", back.summary());
-            assert!((back.signed_volume - v_ref).abs() / v_ref < tol, "{name}.{ext}: volume {}", back.signed_volume);
+            assert!(
+                back.closed && back.consistently_oriented && back.manifold == ours.manifold,
+                "{name}.{ext}: topology changed in the round trip\n{}",
+                back.summary()
+            );
+            assert!(
+                (back.signed_volume - v_ref).abs() / v_ref < tol,
+                "{name}.{ext}: volume {}",
+                back.signed_volume
+            );
             // Theirs.
-            let r: serde_json::Value =
-                serde_json::from_str(&reference("mesh_reference.py", &[out.to_str().unwrap(), "--json"])).unwrap();
-            assert_eq!(r["is_watertight"], true, "{name}.{ext}: trimesh says not watertight");
+            let r: serde_json::Value = serde_json::from_str(&reference(
+                "mesh_reference.py",
+                &[out.to_str().unwrap(), "--json"],
+            ))
+            .unwrap();
+            assert_eq!(
+                r["is_watertight"], true,
+                "{name}.{ext}: trimesh says not watertight"
+            );
             let v = r["manifold3d"]["volume"].as_f64().unwrap();
-            assert!((v - v_ref).abs() / v_ref < tol, "{name}.{ext}: manifold3d reads volume {v}");
+            assert!(
+                (v - v_ref).abs() / v_ref < tol,
+                "{name}.{ext}: manifold3d reads volume {v}"
+            );
         }
     }
 }

@@ -21,18 +21,34 @@ fn cantilever(dims: [usize; 3]) -> Model {
         region: Region::Face(Face::parse("x-").unwrap()),
         fix: [true; 3],
     };
-    let f = if dims[2] == 1 { DVec3::new(0.0, -1.0, 0.0) } else { DVec3::new(0.0, 0.0, -1.0) };
+    let f = if dims[2] == 1 {
+        DVec3::new(0.0, -1.0, 0.0)
+    } else {
+        DVec3::new(0.0, 0.0, -1.0)
+    };
     let load = Load {
         name: "tip".into(),
         case: "default".into(),
         region: Region::Face(Face::parse("x+").unwrap()),
         kind: LoadKind::Force(f),
     };
-    Model::new(grid, Material::default(), &[support], &[load], SolverOptions::default()).unwrap()
+    Model::new(
+        grid,
+        Material::default(),
+        &[support],
+        &[load],
+        SolverOptions::default(),
+    )
+    .unwrap()
 }
 
 fn rel(a: &[f64], b: &[f64]) -> f64 {
-    let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
+    let num: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt();
     let den: f64 = b.iter().map(|y| y * y).sum::<f64>().sqrt();
     num / den
 }
@@ -57,11 +73,20 @@ fn multigrid_matches_direct_2d_and_3d() {
 }
 
 fn support(name: &str, region: Region, fix: [bool; 3]) -> Support {
-    Support { name: name.into(), region, fix }
+    Support {
+        name: name.into(),
+        region,
+        fix,
+    }
 }
 
 fn load(name: &str, case: &str, region: Region, kind: LoadKind) -> Load {
-    Load { name: name.into(), case: case.into(), region, kind }
+    Load {
+        name: name.into(),
+        case: case.into(),
+        region,
+        kind,
+    }
 }
 
 fn face(s: &str) -> Region {
@@ -82,7 +107,11 @@ fn holes_design(model: &Model) -> Vec<f64> {
             let (x, y) = if planar { (c.x, c.y) } else { (c.x, c.z) };
             let dx = x - p * ((x / p).floor() + 0.5);
             let dy = y - p * ((y / p).floor() + 0.5);
-            if (dx * dx + dy * dy).sqrt() < 0.4 * p { model.material.void_scale } else { 1.0 }
+            if (dx * dx + dy * dy).sqrt() < 0.4 * p {
+                model.material.void_scale
+            } else {
+                1.0
+            }
         })
         .collect()
 }
@@ -99,7 +128,13 @@ fn patch_test_uniform_tension_is_exact() {
         let h = 0.5;
         let grid = GridSpec::new(DVec3::new(1.0, -2.0, 0.5), h, dims).unwrap();
         let dim = if dims[2] == 1 { 2 } else { 3 };
-        let mat = Material { youngs_modulus: 200.0, poisson_ratio: 0.3, plane, thickness: 2.0, ..Material::default() };
+        let mat = Material {
+            youngs_modulus: 200.0,
+            poisson_ratio: 0.3,
+            plane,
+            thickness: 2.0,
+            ..Material::default()
+        };
         let sup: Vec<Support> = ["x-", "y-", "z-"][..dim]
             .iter()
             .enumerate()
@@ -134,7 +169,10 @@ fn patch_test_uniform_tension_is_exact() {
                 }
             }
             let scale = exx * grid.spacing * dims[0] as f64;
-            assert!(worst < 1e-9 * scale, "{dims:?} {plane:?} {method:?}: error {worst:e}");
+            assert!(
+                worst < 1e-9 * scale,
+                "{dims:?} {plane:?} {method:?}: error {worst:e}"
+            );
         }
     }
 }
@@ -176,7 +214,11 @@ fn patch_test_linear_field_is_in_equilibrium() {
             let interior = (0..dim).all(|ax| c[ax] > 0 && c[ax] + 1 < nodes[ax]);
             if interior {
                 for r in 0..dim {
-                    assert!(ku[dim * n + r].abs() < 1e-12, "{dims:?} node {c:?}: {}", ku[dim * n + r]);
+                    assert!(
+                        ku[dim * n + r].abs() < 1e-12,
+                        "{dims:?} node {c:?}: {}",
+                        ku[dim * n + r]
+                    );
                 }
             }
         }
@@ -188,10 +230,15 @@ fn patch_test_linear_field_is_in_equilibrium() {
             vec![a[0][0], a[1][1], a[2][2], sym(1, 2), sym(0, 2), sym(0, 1)]
         };
         let en = m.lattice.elem_nodes(1, 1, 0);
-        let ue: Vec<f64> = (0..dim << dim).map(|l| u[dim * en[l / dim] + l % dim]).collect();
+        let ue: Vec<f64> = (0..dim << dim)
+            .map(|l| u[dim * en[l / dim] + l % dim])
+            .collect();
         let eps = m.element.strain(&ue);
         for (g, w) in eps.iter().zip(&want) {
-            assert!((g - w).abs() < 1e-12, "{dims:?}: strain {eps:?} vs {want:?}");
+            assert!(
+                (g - w).abs() < 1e-12,
+                "{dims:?}: strain {eps:?} vs {want:?}"
+            );
         }
     }
 }
@@ -202,10 +249,26 @@ fn mbb_full_solid_compliance_matches_direct() {
     let grid = GridSpec::new(DVec3::ZERO, 1.0, [60, 20, 1]).unwrap();
     let sup = [
         support("symmetry", face("x-"), [true, false, false]),
-        support("roller", Region::Point(DVec3::new(60.0, 0.0, 0.0)), [false, true, false]),
+        support(
+            "roller",
+            Region::Point(DVec3::new(60.0, 0.0, 0.0)),
+            [false, true, false],
+        ),
     ];
-    let loads = [load("F", "default", Region::Point(DVec3::new(0.0, 20.0, 0.0)), LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)))];
-    let m = Model::new(grid, Material::default(), &sup, &loads, SolverOptions::default()).unwrap();
+    let loads = [load(
+        "F",
+        "default",
+        Region::Point(DVec3::new(0.0, 20.0, 0.0)),
+        LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)),
+    )];
+    let m = Model::new(
+        grid,
+        Material::default(),
+        &sup,
+        &loads,
+        SolverOptions::default(),
+    )
+    .unwrap();
     let s = m.element_scales(None).unwrap();
     let d = solve_with(&m, &s, None, &opts(Method::Direct, 1e-14)).unwrap();
     let mut o = opts(Method::Multigrid, 1e-13);
@@ -213,7 +276,10 @@ fn mbb_full_solid_compliance_matches_direct() {
     let g = solve_with(&m, &s, None, &o).unwrap();
     assert!(g.levels >= 3);
     let (cd, cg) = (d.compliance(), g.compliance());
-    eprintln!("MBB 60x20 full solid: compliance direct {cd:.12} multigrid {cg:.12} ({} iterations)", g.iterations());
+    eprintln!(
+        "MBB 60x20 full solid: compliance direct {cd:.12} multigrid {cg:.12} ({} iterations)",
+        g.iterations()
+    );
     assert!(((cd - cg) / cd).abs() < 1e-10, "{cd} vs {cg}");
     // Reactions balance the load.
     let r = feasible::fea::reactions(&m, &s, 0, &g.cases[0].displacement);
@@ -228,24 +294,38 @@ fn multigrid_iterations_do_not_grow_with_resolution() {
         let mut counts = Vec::new();
         for n in [32, 64, 128] {
             let m = cantilever([n, n / 2, 1]);
-            let s = if void { holes_design(&m) } else { m.element_scales(None).unwrap() };
+            let s = if void {
+                holes_design(&m)
+            } else {
+                m.element_scales(None).unwrap()
+            };
             let mut o = opts(Method::Multigrid, 1e-8);
             o.multigrid.max_coarse_dofs = 300;
             let sol = solve_with(&m, &s, None, &o).unwrap();
             counts.push(sol.iterations());
         }
         eprintln!("2D cantilever void={void}: iterations {counts:?}");
-        assert!(counts[2] as f64 <= 1.3 * counts[0] as f64 + 1.0, "void={void}: {counts:?}");
+        assert!(
+            counts[2] as f64 <= 1.3 * counts[0] as f64 + 1.0,
+            "void={void}: {counts:?}"
+        );
     }
     let mut counts = Vec::new();
     for n in [8, 16, 32] {
         let m = cantilever([2 * n, n, n]);
         let mut o = opts(Method::Multigrid, 1e-8);
         o.multigrid.max_coarse_dofs = 300;
-        counts.push(solve_with(&m, &m.element_scales(None).unwrap(), None, &o).unwrap().iterations());
+        counts.push(
+            solve_with(&m, &m.element_scales(None).unwrap(), None, &o)
+                .unwrap()
+                .iterations(),
+        );
     }
     eprintln!("3D cantilever: iterations {counts:?}");
-    assert!(counts[2] as f64 <= 1.3 * counts[0] as f64 + 1.0, "{counts:?}");
+    assert!(
+        counts[2] as f64 <= 1.3 * counts[0] as f64 + 1.0,
+        "{counts:?}"
+    );
 }
 
 /// A warm start from a nearby design's solution needs fewer iterations and gives the same answer.
@@ -262,7 +342,11 @@ fn warm_start_saves_iterations() {
     let a = solve_with(&m, &s1, None, &o).unwrap();
     let cold = solve_with(&m, &s2, None, &o).unwrap();
     let warm = solve_with(&m, &s2, Some(&a), &o).unwrap();
-    eprintln!("cold {} warm {} iterations", cold.iterations(), warm.iterations());
+    eprintln!(
+        "cold {} warm {} iterations",
+        cold.iterations(),
+        warm.iterations()
+    );
     assert!(warm.iterations() < cold.iterations());
     assert!(((warm.compliance() - cold.compliance()) / cold.compliance()).abs() < 1e-8);
 }
@@ -272,19 +356,55 @@ fn warm_start_saves_iterations() {
 fn load_cases_and_reactions_balance() {
     let grid = GridSpec::new(DVec3::ZERO, 1.0, [12, 4, 4]).unwrap();
     let loads = [
-        load("down", "bend", face("x+"), LoadKind::Force(DVec3::new(0.0, 0.0, -2.0))),
-        load("pull", "axial", Region::Box { min: DVec3::new(12.0, 0.0, 0.0), max: DVec3::new(12.0, 4.0, 4.0) }, LoadKind::Force(DVec3::new(5.0, 0.0, 0.0))),
-        load("weight", "bend", face("x+"), LoadKind::Gravity(DVec3::new(0.0, 0.0, -9.81))),
+        load(
+            "down",
+            "bend",
+            face("x+"),
+            LoadKind::Force(DVec3::new(0.0, 0.0, -2.0)),
+        ),
+        load(
+            "pull",
+            "axial",
+            Region::Box {
+                min: DVec3::new(12.0, 0.0, 0.0),
+                max: DVec3::new(12.0, 4.0, 4.0),
+            },
+            LoadKind::Force(DVec3::new(5.0, 0.0, 0.0)),
+        ),
+        load(
+            "weight",
+            "bend",
+            face("x+"),
+            LoadKind::Gravity(DVec3::new(0.0, 0.0, -9.81)),
+        ),
     ];
-    let mat = Material { density: 0.01, ..Material::default() };
-    let m = Model::new(grid, mat, &[support("wall", face("x-"), [true; 3])], &loads, SolverOptions::default()).unwrap();
+    let mat = Material {
+        density: 0.01,
+        ..Material::default()
+    };
+    let m = Model::new(
+        grid,
+        mat,
+        &[support("wall", face("x-"), [true; 3])],
+        &loads,
+        SolverOptions::default(),
+    )
+    .unwrap();
     assert_eq!(m.cases.len(), 2);
     let s = m.element_scales(None).unwrap();
     let sol = solve_with(&m, &s, None, &opts(Method::Multigrid, 1e-11)).unwrap();
     for (c, cs) in sol.cases.iter().enumerate() {
-        let r = feasible::fea::post::total(&m, &feasible::fea::reactions(&m, &s, c, &cs.displacement), None);
+        let r = feasible::fea::post::total(
+            &m,
+            &feasible::fea::reactions(&m, &s, c, &cs.displacement),
+            None,
+        );
         let f = feasible::fea::post::total(&m, &m.force(c, &s), None);
-        assert!((r + f).length() < 1e-8 * f.length(), "case {}: {r} vs {f}", cs.name);
+        assert!(
+            (r + f).length() < 1e-8 * f.length(),
+            "case {}: {r} vs {f}",
+            cs.name
+        );
     }
     // Gravity: 12*4*4 cells * 0.01 * 9.81 = 18.8352 extra downward.
     let f = feasible::fea::post::total(&m, &m.force(0, &s), None);
@@ -295,34 +415,93 @@ fn load_cases_and_reactions_balance() {
 #[test]
 fn robustness_errors_and_warnings() {
     let grid = GridSpec::new(DVec3::ZERO, 1.0, [10, 4, 1]).unwrap();
-    let tip = || load("tip", "default", face("x+"), LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)));
-    let mk = |sup: &[Support], loads: &[Load]| Model::new(grid, Material::default(), sup, loads, SolverOptions::default());
+    let tip = || {
+        load(
+            "tip",
+            "default",
+            face("x+"),
+            LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)),
+        )
+    };
+    let mk = |sup: &[Support], loads: &[Load]| {
+        Model::new(
+            grid,
+            Material::default(),
+            sup,
+            loads,
+            SolverOptions::default(),
+        )
+    };
     // No supports.
     let e = mk(&[], &[tip()]).err().unwrap().to_string();
     assert!(e.contains("mechanism"), "{e}");
     // Only x fixed on one face: y translation is free.
-    let e = mk(&[support("wall", face("x-"), [true, false, false])], &[tip()]).err().unwrap().to_string();
+    let e = mk(
+        &[support("wall", face("x-"), [true, false, false])],
+        &[tip()],
+    )
+    .err()
+    .unwrap()
+    .to_string();
     assert!(e.contains("translation along y"), "{e}");
     // A single pinned node: rotation is free.
-    let e = mk(&[support("pin", Region::Point(DVec3::ZERO), [true; 3])], &[tip()]).err().unwrap().to_string();
+    let e = mk(
+        &[support("pin", Region::Point(DVec3::ZERO), [true; 3])],
+        &[tip()],
+    )
+    .err()
+    .unwrap()
+    .to_string();
     assert!(e.contains("rotation"), "{e}");
     // A region that selects nothing.
-    let empty = Region::Box { min: DVec3::new(0.2, 0.2, 0.0), max: DVec3::new(0.4, 0.4, 0.0) };
-    let e = mk(&[support("tiny", empty, [true; 3])], &[tip()]).err().unwrap().to_string();
-    assert!(e.contains("tiny") && e.contains("selects no grid node"), "{e}");
+    let empty = Region::Box {
+        min: DVec3::new(0.2, 0.2, 0.0),
+        max: DVec3::new(0.4, 0.4, 0.0),
+    };
+    let e = mk(&[support("tiny", empty, [true; 3])], &[tip()])
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("tiny") && e.contains("selects no grid node"),
+        "{e}"
+    );
     // NaN force and NaN material.
-    let bad = load("nanload", "default", face("x+"), LoadKind::Force(DVec3::new(f64::NAN, 0.0, 0.0)));
-    let e = mk(&[support("wall", face("x-"), [true; 3])], &[bad]).err().unwrap().to_string();
+    let bad = load(
+        "nanload",
+        "default",
+        face("x+"),
+        LoadKind::Force(DVec3::new(f64::NAN, 0.0, 0.0)),
+    );
+    let e = mk(&[support("wall", face("x-"), [true; 3])], &[bad])
+        .err()
+        .unwrap()
+        .to_string();
     assert!(e.contains("nanload"), "{e}");
-    let mat = Material { poisson_ratio: f64::NAN, ..Material::default() };
-    let e = Model::new(grid, mat, &[support("wall", face("x-"), [true; 3])], &[tip()], SolverOptions::default()).err().unwrap().to_string();
+    let mat = Material {
+        poisson_ratio: f64::NAN,
+        ..Material::default()
+    };
+    let e = Model::new(
+        grid,
+        mat,
+        &[support("wall", face("x-"), [true; 3])],
+        &[tip()],
+        SolverOptions::default(),
+    )
+    .err()
+    .unwrap()
+    .to_string();
     assert!(e.contains("poisson_ratio"), "{e}");
 
     let m = mk(&[support("wall", face("x-"), [true; 3])], &[tip()]).unwrap();
     // NaN and zero element scales name the element.
     let mut s = vec![1.0; 40];
     s[13] = f64::NAN;
-    let e = feasible::fea::solve(&m, &s, None).err().unwrap().to_string();
+    let e = feasible::fea::solve(&m, &s, None)
+        .err()
+        .unwrap()
+        .to_string();
     assert!(e.contains("element 13"), "{e}");
     s[13] = 0.0;
     assert!(feasible::fea::solve(&m, &s, None).is_err());
@@ -334,8 +513,20 @@ fn robustness_errors_and_warnings() {
     }
     for method in [Method::Direct, Method::Multigrid] {
         let sol = solve_with(&m, &s, None, &opts(method, 1e-10)).unwrap();
-        assert!(sol.warnings.iter().any(|w| w.contains("load 'tip'") && w.contains("void")), "{:?}", sol.warnings);
-        assert!(sol.warnings.iter().any(|w| w.contains("island") && w.contains("not connected")), "{:?}", sol.warnings);
+        assert!(
+            sol.warnings
+                .iter()
+                .any(|w| w.contains("load 'tip'") && w.contains("void")),
+            "{:?}",
+            sol.warnings
+        );
+        assert!(
+            sol.warnings
+                .iter()
+                .any(|w| w.contains("island") && w.contains("not connected")),
+            "{:?}",
+            sol.warnings
+        );
         assert!(sol.cases[0].displacement.iter().all(|v| v.is_finite()));
     }
 }

@@ -115,7 +115,10 @@ fn classify(mesh_path: &Path, points_path: &Path, method: PmcMethod, stats: bool
 /// Read `x,y,z` lines; a first line that is not numeric is a header; `#` starts a comment.
 pub fn read_points(path: &Path) -> Result<Vec<DVec3>> {
     if path.is_dir() {
-        bail!("{}: is a directory, not a CSV file of points", path.display());
+        bail!(
+            "{}: is a directory, not a CSV file of points",
+            path.display()
+        );
     }
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read the points file", path.display()))?;
@@ -130,7 +133,10 @@ pub fn parse_points(text: &str) -> std::result::Result<Vec<DVec3>, String> {
         if line.is_empty() {
             continue;
         }
-        let fields: Vec<&str> = line.split([',', ';', ' ', '\t']).filter(|s| !s.is_empty()).collect();
+        let fields: Vec<&str> = line
+            .split([',', ';', ' ', '\t'])
+            .filter(|s| !s.is_empty())
+            .collect();
         let nums: Vec<Option<f64>> = fields.iter().map(|f| f.parse::<f64>().ok()).collect();
         if pts.is_empty() && ln == first_content_line(text) && nums.iter().any(|n| n.is_none()) {
             continue; // header
@@ -141,9 +147,16 @@ pub fn parse_points(text: &str) -> std::result::Result<Vec<DVec3>, String> {
                 ln + 1
             ));
         }
-        let p = DVec3::new(nums[0].unwrap_or(0.0), nums[1].unwrap_or(0.0), nums[2].unwrap_or(0.0));
+        let p = DVec3::new(
+            nums[0].unwrap_or(0.0),
+            nums[1].unwrap_or(0.0),
+            nums[2].unwrap_or(0.0),
+        );
         if !p.is_finite() {
-            return Err(format!("line {}: coordinate is not finite: `{line}`", ln + 1));
+            return Err(format!(
+                "line {}: coordinate is not finite: `{line}`",
+                ln + 1
+            ));
         }
         pts.push(p);
     }

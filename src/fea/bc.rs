@@ -130,7 +130,9 @@ impl Region {
                 let mut c = [0usize; 3];
                 for a in 0..lat.dim {
                     let r = q[a].round();
-                    if r < -1e-6 || r > (nodes[a] - 1) as f64 + 1e-6 || (q[a] - r).abs() > 0.5 + 1e-9
+                    if r < -1e-6
+                        || r > (nodes[a] - 1) as f64 + 1e-6
+                        || (q[a] - r).abs() > 0.5 + 1e-9
                     {
                         return Err(Error::Invalid(format!(
                             "point {p} lies outside the domain {} .. {}",

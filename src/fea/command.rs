@@ -39,7 +39,11 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
     let design = match &args.design {
         None => None,
         Some(p) => {
-            let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+            let ext = p
+                .extension()
+                .and_then(|e| e.to_str())
+                .unwrap_or("")
+                .to_ascii_lowercase();
             let occ = if ext == "vti" {
                 read_design_vti(p, &model.grid)?
             } else {
@@ -74,7 +78,11 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
     let mut cell_data: Vec<(String, Vec<f64>)> = vec![("design".into(), scale.clone())];
     let single = sol.cases.len() == 1;
     for (c, cs) in sol.cases.iter().enumerate() {
-        let suffix = if single { String::new() } else { format!("_{}", cs.name) };
+        let suffix = if single {
+            String::new()
+        } else {
+            format!("_{}", cs.name)
+        };
         let r = reactions(&model, &scale, c, &cs.displacement);
         let applied = total(&model, &model.force(c, &scale), None);
         let reacted = total(&model, &r, None);
@@ -105,10 +113,17 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
             u3[3 * n..3 * n + d].copy_from_slice(chunk);
         }
         point_data.push((format!("displacement{suffix}"), u3));
-        cell_data.push((format!("strain_energy_density{suffix}"), fields.strain_energy_density));
+        cell_data.push((
+            format!("strain_energy_density{suffix}"),
+            fields.strain_energy_density,
+        ));
         cell_data.push((format!("von_mises{suffix}"), fields.von_mises));
     }
-    let max_disp = sol.cases.iter().map(|c| c.max_displacement).fold(0.0, f64::max);
+    let max_disp = sol
+        .cases
+        .iter()
+        .map(|c| c.max_displacement)
+        .fold(0.0, f64::max);
     let mut warnings = model.warnings.clone();
     warnings.extend(sol.warnings.iter().cloned());
     let report = json!({
@@ -137,11 +152,19 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
     let vti_path = args.out.join("analysis.vti");
     let points: Vec<Field> = point_data
         .iter()
-        .map(|(n, v)| Field { name: n, components: 3, values: v })
+        .map(|(n, v)| Field {
+            name: n,
+            components: 3,
+            values: v,
+        })
         .collect();
     let cells: Vec<Field> = cell_data
         .iter()
-        .map(|(n, v)| Field { name: n, components: 1, values: v })
+        .map(|(n, v)| Field {
+            name: n,
+            components: 1,
+            values: v,
+        })
         .collect();
     write_vti(&vti_path, &model.grid, &points, &cells)?;
     if !args.quiet {

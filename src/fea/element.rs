@@ -56,7 +56,11 @@ impl Material {
         };
         let m = self;
         if !(m.youngs_modulus.is_finite() && m.youngs_modulus > 0.0) {
-            return bad("youngs_modulus", m.youngs_modulus, "a positive finite number");
+            return bad(
+                "youngs_modulus",
+                m.youngs_modulus,
+                "a positive finite number",
+            );
         }
         if !(m.poisson_ratio.is_finite() && m.poisson_ratio > -1.0 && m.poisson_ratio < 0.5) {
             return bad("poisson_ratio", m.poisson_ratio, "in (-1, 0.5)");
@@ -91,7 +95,17 @@ impl Material {
             match self.plane {
                 Plane::Stress => {
                     let f = e / (1.0 - nu * nu);
-                    vec![f, f * nu, 0.0, f * nu, f, 0.0, 0.0, 0.0, f * (1.0 - nu) / 2.0]
+                    vec![
+                        f,
+                        f * nu,
+                        0.0,
+                        f * nu,
+                        f,
+                        0.0,
+                        0.0,
+                        0.0,
+                        f * (1.0 - nu) / 2.0,
+                    ]
                 }
                 Plane::Strain => vec![
                     lambda + 2.0 * mu,
@@ -195,14 +209,22 @@ impl Element {
     /// Strain (Voigt) at the centre of an element with local displacements `ue`.
     pub fn strain(&self, ue: &[f64]) -> Vec<f64> {
         (0..self.nv)
-            .map(|r| (0..self.ndof).map(|c| self.b_center[r * self.ndof + c] * ue[c]).sum())
+            .map(|r| {
+                (0..self.ndof)
+                    .map(|c| self.b_center[r * self.ndof + c] * ue[c])
+                    .sum()
+            })
             .collect()
     }
 
     /// Stress (Voigt) for strain `eps`, for a solid element (multiply by the element scale).
     pub fn stress(&self, eps: &[f64]) -> Vec<f64> {
         (0..self.nv)
-            .map(|r| (0..self.nv).map(|c| self.constitutive[r * self.nv + c] * eps[c]).sum())
+            .map(|r| {
+                (0..self.nv)
+                    .map(|c| self.constitutive[r * self.nv + c] * eps[c])
+                    .sum()
+            })
             .collect()
     }
 

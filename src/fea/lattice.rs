@@ -100,7 +100,10 @@ impl Lattice {
     /// The lattice one multigrid level coarser: `ceil(n / 2)` elements per axis.
     pub fn coarsened(&self) -> Lattice {
         let c = |n: usize| n.div_ceil(2);
-        Lattice::new(self.dim, [c(self.elems[0]), c(self.elems[1]), c(self.elems[2])])
+        Lattice::new(
+            self.dim,
+            [c(self.elems[0]), c(self.elems[1]), c(self.elems[2])],
+        )
     }
 
     /// The axis along which work is split into slabs for parallel scatter: z in 3D, y in 2D.

@@ -144,9 +144,10 @@ impl Model {
         let mut fixed_mask = vec![false; ndof];
         let mut infos = Vec::new();
         for s in supports {
-            let nodes = s.region.select(&grid, &lattice).map_err(|e| {
-                Error::Invalid(format!("support '{}': {e}", s.name))
-            })?;
+            let nodes = s
+                .region
+                .select(&grid, &lattice)
+                .map_err(|e| Error::Invalid(format!("support '{}': {e}", s.name)))?;
             if nodes.is_empty() {
                 return Err(Error::Invalid(format!(
                     "support '{}' ({:?}) selects no grid node; grid nodes lie on multiples of the \
@@ -231,7 +232,11 @@ impl Model {
                     nodes = l.region.select(&grid, &lattice).map_err(named)?;
                     // Consistent nodal forces: each face cell gives its area / 2^(dim-1) to each corner.
                     let h = grid.spacing;
-                    let cell_area = if dim == 3 { h * h } else { h * material.thickness };
+                    let cell_area = if dim == 3 {
+                        h * h
+                    } else {
+                        h * material.thickness
+                    };
                     let share = cell_area / (1 << (dim - 1)) as f64;
                     let dir = -face.normal() * p;
                     let at = lattice.nodes_per_axis()[face.axis] - 1;
@@ -239,7 +244,11 @@ impl Model {
                     let ecount = lattice.elems;
                     for e in 0..lattice.num_elems() {
                         let c = lattice.elem_coords(e);
-                        let on = if face.max { c[face.axis] + 1 == ecount[face.axis] } else { c[face.axis] == 0 };
+                        let on = if face.max {
+                            c[face.axis] + 1 == ecount[face.axis]
+                        } else {
+                            c[face.axis] == 0
+                        };
                         if !on {
                             continue;
                         }
@@ -266,7 +275,11 @@ impl Model {
                     case.gravity += g;
                 }
             }
-            if !nodes.is_empty() && nodes.iter().all(|&n| (0..dim).all(|a| fixed_mask[dim * n + a])) {
+            if !nodes.is_empty()
+                && nodes
+                    .iter()
+                    .all(|&n| (0..dim).all(|a| fixed_mask[dim * n + a]))
+            {
                 warnings.push(format!(
                     "load '{}' acts only on supported nodes: it goes straight into the reactions",
                     l.name
@@ -360,7 +373,11 @@ fn check_rigid_modes(grid: &GridSpec, lat: &Lattice, fixed: &[usize]) -> Result<
     let center = 0.5 * (grid.origin + grid.max());
     let scale = grid.spacing * lat.elems.iter().copied().max().unwrap_or(1) as f64;
     let names: Vec<&str> = if d == 2 {
-        vec!["translation along x", "translation along y", "rotation about z"]
+        vec![
+            "translation along x",
+            "translation along y",
+            "rotation about z",
+        ]
     } else {
         vec![
             "translation along x",
@@ -403,9 +420,7 @@ fn check_rigid_modes(grid: &GridSpec, lat: &Lattice, fixed: &[usize]) -> Result<
         }
         if s <= 1e-10 * tr {
             // Report the basic motion that the supports do not touch, or the j-th as a hint.
-            let free = (0..m)
-                .find(|&r| g[r * m + r] <= 1e-10 * tr)
-                .unwrap_or(j);
+            let free = (0..m).find(|&r| g[r * m + r] <= 1e-10 * tr).unwrap_or(j);
             return Err(Error::Invalid(format!(
                 "the supports leave a rigid-body motion free (e.g. {}): the structure is a \
                  mechanism; fix more axes or more nodes",

@@ -459,7 +459,8 @@ fn galerkin_from_stencil(a: &Stencil, coarse: Lattice) -> Stencil {
                             let Some(m) = shift([i, j, k], *o, fnodes, &fine) else {
                                 continue;
                             };
-                            let blk = &a.blocks[(fnode * ns + oi) * d * d..(fnode * ns + oi + 1) * d * d];
+                            let blk =
+                                &a.blocks[(fnode * ns + oi) * d * d..(fnode * ns + oi + 1) * d * d];
                             if blk.iter().all(|&v| v == 0.0) {
                                 continue;
                             }
@@ -543,13 +544,14 @@ impl DirectSolver {
             None => SymbolicLlt::try_new(mat.symbolic(), Side::Lower)
                 .map_err(|e| Error::Invalid(format!("sparse Cholesky analysis failed: {e:?}")))?,
         };
-        let llt = Llt::try_new_with_symbolic(sym.clone(), mat.as_ref(), Side::Lower).map_err(|_| {
-            Error::Invalid(
-                "the stiffness matrix is not positive definite: the supports do not hold the \
+        let llt =
+            Llt::try_new_with_symbolic(sym.clone(), mat.as_ref(), Side::Lower).map_err(|_| {
+                Error::Invalid(
+                    "the stiffness matrix is not positive definite: the supports do not hold the \
                  structure (a mechanism), or a parameter is not finite"
-                    .into(),
-            )
-        })?;
+                        .into(),
+                )
+            })?;
         Ok((Self { llt }, sym))
     }
 
@@ -717,7 +719,9 @@ impl<'a> Hierarchy<'a> {
             let (wf, wc) = (&mut wf[l], &mut wc[0]);
             let (lf, lc) = (&self.levels[l], &self.levels[l + 1]);
             apply_level(&self.op, lf, &wf.x, &mut wf.t);
-            wf.t.par_iter_mut().zip(&wf.b).for_each(|(t, b)| *t = b - *t);
+            wf.t.par_iter_mut()
+                .zip(&wf.b)
+                .for_each(|(t, b)| *t = b - *t);
             restrict(&lf.lat, &lc.lat, &wf.t, &mut wc.b, &lc.mask);
         }
         self.vcycle(l + 1);

@@ -150,7 +150,12 @@ fn has_avx2_fma() -> bool {
 /// `out = s K ue` for a symmetric `K`: accumulate columns (an axpy per dof, which vectorises)
 /// instead of row dot products (strict floating-point reductions do not).
 #[inline(always)]
-fn element_kernel<const NE: usize>(k: &[[f64; NE]; NE], ue: &[f64; NE], s: f64, out: &mut [f64; NE]) {
+fn element_kernel<const NE: usize>(
+    k: &[[f64; NE]; NE],
+    ue: &[f64; NE],
+    s: f64,
+    out: &mut [f64; NE],
+) {
     let mut acc = [0.0; NE];
     for c in 0..NE {
         let u = ue[c];

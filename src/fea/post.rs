@@ -105,7 +105,13 @@ pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
                         continue;
                     }
                     let (a, b, c) = (i as isize + dx, j as isize + dy, k as isize + dz);
-                    if a < 0 || b < 0 || c < 0 || a >= nx as isize || b >= ny as isize || c >= nz as isize {
+                    if a < 0
+                        || b < 0
+                        || c < 0
+                        || a >= nx as isize
+                        || b >= ny as isize
+                        || c >= nz as isize
+                    {
                         continue;
                     }
                     let o = lat.elem(a as usize, b as usize, c as usize);
@@ -151,9 +157,14 @@ pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
         .collect();
     for &r in islands.iter().take(5) {
         let h = model.grid.spacing;
-        let p0 = model.grid.origin + DVec3::new(lo[r][0] as f64, lo[r][1] as f64, lo[r][2] as f64) * h;
+        let p0 =
+            model.grid.origin + DVec3::new(lo[r][0] as f64, lo[r][1] as f64, lo[r][2] as f64) * h;
         let p1 = model.grid.origin
-            + DVec3::new(hi[r][0] as f64 + 1.0, hi[r][1] as f64 + 1.0, hi[r][2] as f64 + 1.0) * h;
+            + DVec3::new(
+                hi[r][0] as f64 + 1.0,
+                hi[r][1] as f64 + 1.0,
+                hi[r][2] as f64 + 1.0,
+            ) * h;
         out.push(format!(
             "material island of {} elements in box {p0} .. {p1} is not connected to any support{}",
             count[r],
@@ -165,7 +176,10 @@ pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
         ));
     }
     if islands.len() > 5 {
-        out.push(format!("... and {} more unsupported islands", islands.len() - 5));
+        out.push(format!(
+            "... and {} more unsupported islands",
+            islands.len() - 5
+        ));
     }
     out
 }

@@ -173,7 +173,11 @@ impl ProblemFile {
 
     /// Spatial dimension: 2 when the domain box has two coordinates.
     pub fn dim(&self) -> usize {
-        if self.domain.bounds.min.len() == 2 { 2 } else { 3 }
+        if self.domain.bounds.min.len() == 2 {
+            2
+        } else {
+            3
+        }
     }
 
     /// Build the analysis model; `base` is the directory that relative mesh paths start from.
@@ -227,7 +231,11 @@ impl ProblemFile {
                     _ => {
                         return Err(Error::Invalid(format!(
                             "support '{name}': fix entry {a:?} is not one of {}",
-                            if dim == 3 { "\"x\", \"y\", \"z\"" } else { "\"x\", \"y\"" }
+                            if dim == 3 {
+                                "\"x\", \"y\", \"z\""
+                            } else {
+                                "\"x\", \"y\""
+                            }
                         )));
                     }
                 };
@@ -306,7 +314,9 @@ fn box_of(b: &BoxSpec, dim: Option<usize>, what: &str) -> Result<(DVec3, DVec3, 
     let min = vector(&b.min, d, what)?;
     let max = vector(&b.max, d, what)?;
     if max.cmplt(min).any() {
-        return Err(Error::Invalid(format!("{what}: max {max} is below min {min}")));
+        return Err(Error::Invalid(format!(
+            "{what}: max {max} is below min {min}"
+        )));
     }
     Ok((min, max, d))
 }

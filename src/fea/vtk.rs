@@ -111,14 +111,21 @@ pub fn read_design_vti(path: &Path, grid: &GridSpec) -> Result<Occupancy> {
     let cd = text
         .find("<CellData")
         .ok_or_else(|| fail("no <CellData>: the design needs a cell array".into()))?;
-    let cd_end = text[cd..].find("</CellData>").map_or(text.len(), |j| cd + j);
+    let cd_end = text[cd..]
+        .find("</CellData>")
+        .map_or(text.len(), |j| cd + j);
     let section = &text[cd..cd_end];
     let mut arrays = Vec::new();
     let mut at = 0;
     while let Some(i) = section[at..].find("<DataArray") {
         let start = at + i;
-        let close = section[start..].find('>').map(|j| start + j).unwrap_or(section.len());
-        let end = section[close..].find("</DataArray>").map_or(section.len(), |j| close + j);
+        let close = section[start..]
+            .find('>')
+            .map(|j| start + j)
+            .unwrap_or(section.len());
+        let end = section[close..]
+            .find("</DataArray>")
+            .map_or(section.len(), |j| close + j);
         arrays.push((&section[start..close], section[close + 1..end].trim()));
         at = end;
     }
@@ -154,7 +161,11 @@ pub fn read_design_vti(path: &Path, grid: &GridSpec) -> Result<Occupancy> {
                 t => return Err(fail(format!("unsupported cell array type {t}"))),
             }
         }
-        f => return Err(fail(format!("unsupported DataArray format {f:?}; use ascii or binary"))),
+        f => {
+            return Err(fail(format!(
+                "unsupported DataArray format {f:?}; use ascii or binary"
+            )));
+        }
     };
     if values.len() != grid.len() {
         return Err(fail(format!(

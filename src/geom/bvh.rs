@@ -105,9 +105,7 @@ impl TriangleBvh {
                 let s = node.first as usize;
                 let b = self.tris[s..s + node.count as usize]
                     .iter()
-                    .fold(Aabb::EMPTY, |b, t| {
-                        b.grow(t[0]).grow(t[1]).grow(t[2])
-                    });
+                    .fold(Aabb::EMPTY, |b, t| b.grow(t[0]).grow(t[1]).grow(t[2]));
                 self.nodes[i as usize].bounds = b;
             } else if done {
                 let l = self.nodes[node.first as usize].bounds;
@@ -129,7 +127,13 @@ impl TriangleBvh {
     /// Call `visit(slot)` for every triangle whose leaf box meets the ray `o + t d`, `0 <= t <= t_max`.
     /// `visit` returns `false` to stop early.
     #[inline]
-    pub fn ray_leaves<F: FnMut(usize) -> bool>(&self, o: DVec3, d: DVec3, t_max: f64, mut visit: F) {
+    pub fn ray_leaves<F: FnMut(usize) -> bool>(
+        &self,
+        o: DVec3,
+        d: DVec3,
+        t_max: f64,
+        mut visit: F,
+    ) {
         if self.nodes.is_empty() {
             return;
         }

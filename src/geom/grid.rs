@@ -132,7 +132,12 @@ impl GridSpec {
 
     /// Half the cell diagonal: every point of a cell lies within this distance of its centre.
     pub fn half_diagonal(&self) -> f64 {
-        0.5 * self.spacing * if self.is_planar() { 2f64.sqrt() } else { 3f64.sqrt() }
+        0.5 * self.spacing
+            * if self.is_planar() {
+                2f64.sqrt()
+            } else {
+                3f64.sqrt()
+            }
     }
 
     /// The cell containing point `p`, if inside the grid.

@@ -245,7 +245,11 @@ impl TriMesh {
     pub fn transformed(&self, m: &glam::DAffine3) -> TriMesh {
         let flip = m.matrix3.determinant() < 0.0;
         TriMesh {
-            vertices: self.vertices.iter().map(|&p| m.transform_point3(p)).collect(),
+            vertices: self
+                .vertices
+                .iter()
+                .map(|&p| m.transform_point3(p))
+                .collect(),
             triangles: self
                 .triangles
                 .iter()

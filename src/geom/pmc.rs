@@ -356,7 +356,11 @@ impl MeshSolid {
                     pc += a * (t[0] + t[1] + t[2]) / 3.0;
                     n += an;
                 }
-                let p = if area > 0.0 { pc / area } else { bounds.center() };
+                let p = if area > 0.0 {
+                    pc / area
+                } else {
+                    bounds.center()
+                };
                 let mut c = DMat3::ZERO;
                 let mut mm = [DMat3::ZERO; 3];
                 let mut r: f64 = 0.0;
@@ -367,8 +371,9 @@ impl MeshSolid {
                     // ∫_T d dᵀ dA = A/12 (Σ d_i d_iᵀ + s sᵀ), d_i = v_i - p, s = Σ d_i.
                     let d = [t[0] - p, t[1] - p, t[2] - p];
                     let s = d[0] + d[1] + d[2];
-                    let second = (outer(d[0], d[0]) + outer(d[1], d[1]) + outer(d[2], d[2]) + outer(s, s))
-                        * (1.0 / 12.0);
+                    let second =
+                        (outer(d[0], d[0]) + outer(d[1], d[1]) + outer(d[2], d[2]) + outer(s, s))
+                            * (1.0 / 12.0);
                     for (k, mk) in mm.iter_mut().enumerate() {
                         *mk += second * an[k];
                     }
@@ -518,7 +523,9 @@ impl CellCache {
         let ext = size + 2.0 * pad;
         // About 8 cells per triangle, at most 128 along an axis.
         let target = (8 * solid.bvh.tris.len()).clamp(4096, 1 << 21) as f64;
-        let h = (ext.x * ext.y * ext.z / target).cbrt().max(ext.max_element() / 128.0);
+        let h = (ext.x * ext.y * ext.z / target)
+            .cbrt()
+            .max(ext.max_element() / 128.0);
         let dims = [
             ((ext.x / h).ceil() as usize).clamp(1, 256),
             ((ext.y / h).ceil() as usize).clamp(1, 256),

@@ -145,7 +145,12 @@ fn orient(a: DVec2, b: DVec2, c: DVec2) -> f64 {
 }
 
 fn segments_intersect(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> bool {
-    let (o1, o2, o3, o4) = (orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b));
+    let (o1, o2, o3, o4) = (
+        orient(a, b, c),
+        orient(a, b, d),
+        orient(c, d, a),
+        orient(c, d, b),
+    );
     if o1 * o2 < 0.0 && o3 * o4 < 0.0 {
         return true;
     }
@@ -175,7 +180,9 @@ impl Extrusion {
     /// Extrude `polygon` along `axis` (0, 1, 2) over `[from, to]`.
     pub fn new(polygon: Polygon, axis: usize, from: f64, to: f64) -> Result<Self> {
         if axis > 2 {
-            return Err(Error::Invalid(format!("extrusion axis {axis} must be 0, 1 or 2")));
+            return Err(Error::Invalid(format!(
+                "extrusion axis {axis} must be 0, 1 or 2"
+            )));
         }
         if !(from.is_finite() && to.is_finite() && from < to) {
             return Err(Error::Invalid(format!(
@@ -274,7 +281,10 @@ mod tests {
         let p = poly.points();
         let tri_area: f64 = tris
             .iter()
-            .map(|t| 0.5 * (p[t[1] as usize] - p[t[0] as usize]).perp_dot(p[t[2] as usize] - p[t[0] as usize]))
+            .map(|t| {
+                0.5 * (p[t[1] as usize] - p[t[0] as usize])
+                    .perp_dot(p[t[2] as usize] - p[t[0] as usize])
+            })
             .sum();
         assert!((tri_area - area).abs() < 1e-9, "{tri_area} vs {area}");
         let ext = Extrusion::new(poly, 2, 0.0, 5.0).unwrap();

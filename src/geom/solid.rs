@@ -50,7 +50,9 @@ fn positive(x: f64, what: &str) -> Result<f64> {
     if x.is_finite() && x > 0.0 {
         Ok(x)
     } else {
-        Err(Error::Invalid(format!("{what} {x} must be positive and finite")))
+        Err(Error::Invalid(format!(
+            "{what} {x} must be positive and finite"
+        )))
     }
 }
 
@@ -205,9 +207,7 @@ impl<S: Solid> Transformed<S> {
     pub fn new(inner: S, transform: DAffine3) -> Result<Self> {
         let det = transform.matrix3.determinant();
         if !(det.is_finite() && det.abs() > 1e-300) || !transform.translation.is_finite() {
-            return Err(Error::Invalid(
-                "transform is singular or not finite".into(),
-            ));
+            return Err(Error::Invalid("transform is singular or not finite".into()));
         }
         Ok(Self {
             inner,
@@ -250,7 +250,8 @@ mod tests {
         assert!(u.contains(DVec3::splat(1.3)));
         let i = Csg::Intersection(vec![Box::new(b), Box::new(h)]);
         assert!(i.contains(DVec3::new(0.2, 0.5, 0.5)) && !i.contains(DVec3::new(0.7, 0.5, 0.5)));
-        let t = Transformed::new(b, DAffine3::from_rotation_z(std::f64::consts::FRAC_PI_2)).unwrap();
+        let t =
+            Transformed::new(b, DAffine3::from_rotation_z(std::f64::consts::FRAC_PI_2)).unwrap();
         assert!(t.contains(DVec3::new(-0.5, 0.5, 0.5)) && !t.contains(DVec3::new(0.5, 0.5, 0.5)));
         assert!(Sphere::new(DVec3::ZERO, -1.0).is_err());
         assert!(Cuboid::new(DVec3::ONE, DVec3::ZERO).is_err());

@@ -186,7 +186,9 @@ impl MeshReport {
             yn(self.closed),
             yn(self.manifold),
             yn(self.consistently_oriented),
-            self.genus.map(|g| format!("  genus {g}")).unwrap_or_default()
+            self.genus
+                .map(|g| format!("  genus {g}"))
+                .unwrap_or_default()
         );
         s += &format!(
             "boundary edges {}  non-manifold edges {}  non-manifold vertices {}  flipped edges {}\n",

@@ -12,7 +12,11 @@ pub fn shared_mesh(name: &str) -> PathBuf {
         .join("shared")
         .join("meshes")
         .join(name);
-    assert!(p.exists(), "test mesh {} is missing: the tests need ../shared/meshes beside the repository", p.display());
+    assert!(
+        p.exists(),
+        "test mesh {} is missing: the tests need ../shared/meshes beside the repository",
+        p.display()
+    );
     p
 }
 

@@ -57,10 +57,12 @@ fn load_buffers(g: &gltf::Gltf, base: Option<&Path>) -> Result<Vec<Vec<u8>>, Str
     let mut out = Vec::new();
     for b in g.buffers() {
         let data = match b.source() {
-            gltf::buffer::Source::Bin => g
-                .blob
-                .clone()
-                .ok_or_else(|| format!("buffer {} refers to the GLB binary chunk, which is missing", b.index()))?,
+            gltf::buffer::Source::Bin => g.blob.clone().ok_or_else(|| {
+                format!(
+                    "buffer {} refers to the GLB binary chunk, which is missing",
+                    b.index()
+                )
+            })?,
             gltf::buffer::Source::Uri(uri) => {
                 if let Some(rest) = uri.strip_prefix("data:") {
                     let (_, payload) = rest
@@ -75,7 +77,11 @@ fn load_buffers(g: &gltf::Gltf, base: Option<&Path>) -> Result<Vec<Vec<u8>>, Str
                     })?;
                     let path = base.join(percent_decode(uri));
                     std::fs::read(&path).map_err(|e| {
-                        format!("buffer {}: cannot read `{}`: {e}", b.index(), path.display())
+                        format!(
+                            "buffer {}: cannot read `{}`: {e}",
+                            b.index(),
+                            path.display()
+                        )
                     })?
                 }
             }
@@ -130,7 +136,10 @@ fn add_primitive(
         )
     };
     let mode = prim.mode();
-    if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
+    if !matches!(
+        mode,
+        Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+    ) {
         return Err(format!(
             "{}: primitive mode {mode:?} is not a triangle mode; export surfaces as triangles",
             what()
@@ -172,7 +181,9 @@ fn add_primitive(
                 }
             })
             .collect(),
-        _ => (2..idx.len()).map(|k| [idx[0], idx[k - 1], idx[k]]).collect(),
+        _ => (2..idx.len())
+            .map(|k| [idx[0], idx[k - 1], idx[k]])
+            .collect(),
     };
     let flip = m.determinant() < 0.0;
     let off = mesh.vertices.len() as u32;
@@ -237,7 +248,11 @@ pub fn write_glb(mesh: &TriMesh) -> Result<Vec<u8>, String> {
         extras: Default::default(),
     };
     let pos_view = root.push(view(0, pos_len, json::buffer::Target::ArrayBuffer));
-    let idx_view = root.push(view(pos_len, idx_len, json::buffer::Target::ElementArrayBuffer));
+    let idx_view = root.push(view(
+        pos_len,
+        idx_len,
+        json::buffer::Target::ElementArrayBuffer,
+    ));
     let pos_acc = root.push(json::Accessor {
         buffer_view: Some(pos_view),
         byte_offset: Some(USize64(0)),

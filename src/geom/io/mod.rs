@@ -92,7 +92,10 @@ pub fn save_mesh(mesh: &TriMesh, path: impl AsRef<Path>) -> Result<()> {
 }
 
 /// Finish a parsed mesh: check coordinates and indices, naming the element at fault.
-pub(crate) fn finish(mesh: TriMesh, what_vertex: impl Fn(usize) -> String) -> Result<TriMesh, String> {
+pub(crate) fn finish(
+    mesh: TriMesh,
+    what_vertex: impl Fn(usize) -> String,
+) -> Result<TriMesh, String> {
     if let Some(i) = mesh.vertices.iter().position(|v| !v.is_finite()) {
         return Err(format!(
             "{} has a non-finite coordinate ({}); replace NaN/inf with real numbers",

@@ -15,10 +15,9 @@ pub fn parse_obj(bytes: &[u8]) -> Result<TriMesh, String> {
         ..Default::default()
     };
     let mut reader = BufReader::new(bytes);
-    let (models, _materials) = tobj::load_obj_buf(&mut reader, &opts, |_| {
-        Err(tobj::LoadError::GenericFailure)
-    })
-    .map_err(|e| describe_error(bytes, e))?;
+    let (models, _materials) =
+        tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::GenericFailure))
+            .map_err(|e| describe_error(bytes, e))?;
     let mut mesh = TriMesh::default();
     for m in &models {
         let pos = &m.mesh.positions;

@@ -16,7 +16,9 @@ pub fn parse_stl(bytes: &[u8]) -> Result<TriMesh, String> {
         }
     }
     let head = &bytes[..bytes.len().min(512)];
-    let starts_solid = String::from_utf8_lossy(head).trim_start().starts_with("solid");
+    let starts_solid = String::from_utf8_lossy(head)
+        .trim_start()
+        .starts_with("solid");
     if starts_solid && std::str::from_utf8(bytes).is_ok() {
         return parse_ascii(bytes);
     }
@@ -53,7 +55,8 @@ fn parse_binary(bytes: &[u8], n: usize) -> Result<TriMesh, String> {
 }
 
 fn parse_ascii(bytes: &[u8]) -> Result<TriMesh, String> {
-    let text = std::str::from_utf8(bytes).map_err(|_| "ASCII STL is not valid UTF-8".to_string())?;
+    let text =
+        std::str::from_utf8(bytes).map_err(|_| "ASCII STL is not valid UTF-8".to_string())?;
     let mut b = Builder::default();
     let mut corners: Vec<DVec3> = Vec::with_capacity(3);
     let mut in_loop = false;
