@@ -251,14 +251,14 @@ fn strain_displacement(dim: usize, h: f64, xi: [f64; 3]) -> Vec<f64> {
         let mut grad = [0.0; 3];
         for (a, ga) in grad.iter_mut().enumerate().take(dim) {
             let mut v = 1.0 / h;
-            for bx in 0..dim {
+            for (bx, &x) in xi.iter().enumerate().take(dim) {
                 let bit = (l >> bx) & 1;
                 v *= if bx == a {
                     if bit == 1 { 1.0 } else { -1.0 }
                 } else if bit == 1 {
-                    xi[bx]
+                    x
                 } else {
-                    1.0 - xi[bx]
+                    1.0 - x
                 };
             }
             *ga = v;

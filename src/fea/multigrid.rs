@@ -164,10 +164,10 @@ fn shift(c: [usize; 3], o: [isize; 3], nodes: [usize; 3], lat: &Lattice) -> Opti
 /// Interpolation weights of fine node index `i` along one axis: `(coarse index, weight)` pairs.
 #[inline]
 fn prolong_1d(i: usize) -> ([(usize, f64); 2], usize) {
-    if i % 2 == 0 {
+    if i.is_multiple_of(2) {
         ([(i / 2, 1.0), (0, 0.0)], 1)
     } else {
-        ([((i - 1) / 2, 0.5), ((i + 1) / 2, 0.5)], 2)
+        ([((i - 1) / 2, 0.5), (i.div_ceil(2), 0.5)], 2)
     }
 }
 

@@ -131,8 +131,8 @@ pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
     let mut count = vec![0usize; ne];
     let mut lo = vec![[usize::MAX; 3]; ne];
     let mut hi = vec![[0usize; 3]; ne];
-    for e in 0..ne {
-        if !solid[e] {
+    for (e, &is_solid) in solid.iter().enumerate() {
+        if !is_solid {
             continue;
         }
         let r = find(&mut parent, e);
