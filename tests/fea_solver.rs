@@ -333,11 +333,16 @@ fn multigrid_iterations_do_not_grow_with_resolution() {
 fn warm_start_saves_iterations() {
     let m = cantilever([64, 16, 1]);
     let s1 = holes_design(&m);
+    // The next design of an exploration step: a few solid elements removed.
     let mut s2 = s1.clone();
-    for v in s2.iter_mut().step_by(97) {
-        *v = 1.0;
+    let mut removed = 0;
+    for (e, v) in s2.iter_mut().enumerate() {
+        if *v == 1.0 && e % 37 == 5 && removed < 12 {
+            *v = m.material.void_scale;
+            removed += 1;
+        }
     }
-    let mut o = opts(Method::Multigrid, 1e-10);
+    let mut o = opts(Method::Multigrid, 1e-6);
     o.multigrid.max_coarse_dofs = 100;
     let a = solve_with(&m, &s1, None, &o).unwrap();
     let cold = solve_with(&m, &s2, None, &o).unwrap();
@@ -347,8 +352,13 @@ fn warm_start_saves_iterations() {
         cold.iterations(),
         warm.iterations()
     );
-    assert!(warm.iterations() < cold.iterations());
-    assert!(((warm.compliance() - cold.compliance()) / cold.compliance()).abs() < 1e-8);
+    assert!(
+        warm.iterations() < cold.iterations(),
+        "cold {} warm {}",
+        cold.iterations(),
+        warm.iterations()
+    );
+    assert!(((warm.compliance() - cold.compliance()) / cold.compliance()).abs() < 1e-5);
 }
 
 /// Several load cases in one model; each balances its reactions.

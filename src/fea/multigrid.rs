@@ -323,16 +323,18 @@ where
     st
 }
 
-/// The child-to-parent interpolation `R_c` of child `c` (offset bits) inside a coarse element, as
-/// the scalar `nn × nn` matrix `T[l_fine][l_coarse]`.
-fn child_interp(dim: usize, c: usize) -> Vec<f64> {
+/// The interpolation from a coarse element `2^level` times larger to its descendant at offset
+/// `o` (in fine elements), as the scalar `nn × nn` matrix `T[l_fine][l_coarse]`: trilinear
+/// interpolation of the descendant's corners, which is the product of the per-level prolongations.
+fn descendant_interp(dim: usize, level: u32, o: [usize; 3]) -> Vec<f64> {
     let nn = 1usize << dim;
+    let m = (1usize << level) as f64;
     let mut t = vec![0.0; nn * nn];
     for lf in 0..nn {
         for lc in 0..nn {
             let mut w = 1.0;
             for a in 0..dim {
-                let p = (corner_bit(c, a) + corner_bit(lf, a)) as f64 / 2.0;
+                let p = (o[a] + corner_bit(lf, a)) as f64 / m;
                 w *= if corner_bit(lc, a) == 1 { p } else { 1.0 - p };
             }
             t[lf * nn + lc] = w;
@@ -340,6 +342,10 @@ fn child_interp(dim: usize, c: usize) -> Vec<f64> {
     }
     t
 }
+
+/// Largest number of fine descendants per coarse element for which a level is assembled
+/// directly from the fine elements (the precomputed `Rᵀ K R` take `count × ndof²` values).
+const MAX_DESCENDANTS: usize = 4096;
 
 /// `Rᵀ K R` for `R = T ⊗ I_dim`, all row-major (R is sparse: at most 2^dim nonzeros per row).
 fn rtkr(dim: usize, t: &[f64], k: &[f64]) -> Vec<f64> {
@@ -378,47 +384,58 @@ fn rtkr(dim: usize, t: &[f64], k: &[f64]) -> Vec<f64> {
     out
 }
 
-/// The first coarse level `Pᵀ K P`, assembled from the fine elements.
-fn galerkin_from_elements(op: &FineOperator, fixed_mask: &[bool], coarse: Lattice) -> Stencil {
+/// The Galerkin operator `Pᵀ K P` on the lattice `level` times coarser, assembled from the fine
+/// elements directly: each coarse element sums `s_d R_dᵀ K R_d` over its fine descendants `d`
+/// (precomputed per offset), except descendants with fixed dofs, whose rows and columns are
+/// masked first. `elem_fixed` flags fine elements that touch a fixed dof.
+fn galerkin_from_elements(
+    op: &FineOperator,
+    fixed_mask: &[bool],
+    elem_fixed: &[bool],
+    coarse: Lattice,
+    level: u32,
+) -> Stencil {
     let fine = op.lat;
     let d = fine.dim;
     let nn = fine.nodes_per_elem();
     let ne = d * nn;
-    let interps: Vec<Vec<f64>> = (0..nn).map(|c| child_interp(d, c)).collect();
-    let m: Vec<Vec<f64>> = interps.iter().map(|t| rtkr(d, t, op.ke)).collect();
+    let m = 1usize << level;
+    let mz = if d == 3 { m } else { 1 };
+    let offsets: Vec<[usize; 3]> = (0..m * m * mz)
+        .map(|q| [q % m, (q / m) % m, q / (m * m)])
+        .collect();
+    let interps: Vec<Vec<f64>> = offsets
+        .iter()
+        .map(|&o| descendant_interp(d, level, o))
+        .collect();
+    let mats: Vec<Vec<f64>> = interps.par_iter().map(|t| rtkr(d, t, op.ke)).collect();
+    let fast = crate::fea::operator::has_avx2_fma();
     assemble_elements(coarse, |[ci, cj, ck], out| {
-        for c in 0..nn {
-            let (fi, fj, fk) = (
-                2 * ci + corner_bit(c, 0),
-                2 * cj + corner_bit(c, 1),
-                2 * ck + corner_bit(c, 2),
-            );
+        for (q, o) in offsets.iter().enumerate() {
+            let (fi, fj, fk) = (m * ci + o[0], m * cj + o[1], m * ck + o[2]);
             if fi >= fine.elems[0] || fj >= fine.elems[1] || fk >= fine.elems[2] {
                 continue;
             }
-            let s = op.scale[fine.elem(fi, fj, fk)];
-            let en = fine.elem_nodes(fi, fj, fk);
-            let mut local_fixed = [false; 24];
-            for (l, f) in local_fixed.iter_mut().enumerate().take(ne) {
-                *f = fixed_mask[d * en[l / d] + l % d];
-            }
-            if local_fixed.iter().any(|&f| f) {
+            let e = fine.elem(fi, fj, fk);
+            let s = op.scale[e];
+            if elem_fixed[e] {
+                let en = fine.elem_nodes(fi, fj, fk);
+                let mut local_fixed = [false; 24];
+                for (l, f) in local_fixed.iter_mut().enumerate().take(ne) {
+                    *f = fixed_mask[d * en[l / d] + l % d];
+                }
                 let mut km = op.ke.to_vec();
                 for r in 0..ne {
-                    for q in 0..ne {
-                        if local_fixed[r] || local_fixed[q] {
-                            km[r * ne + q] = 0.0;
+                    for c in 0..ne {
+                        if local_fixed[r] || local_fixed[c] {
+                            km[r * ne + c] = 0.0;
                         }
                     }
                 }
-                let rk = rtkr(d, &interps[c], &km);
-                for (o, v) in out.iter_mut().zip(&rk) {
-                    *o += s * v;
-                }
+                let rk = rtkr(d, &interps[q], &km);
+                crate::fea::operator::scaled_add(fast, out, s, &rk);
             } else {
-                for (o, v) in out.iter_mut().zip(&m[c]) {
-                    *o += s * v;
-                }
+                crate::fea::operator::scaled_add(fast, out, s, &mats[q]);
             }
         }
     })
@@ -615,6 +632,8 @@ impl<'a> Hierarchy<'a> {
         opts: &MultigridOptions,
         symbolic: &std::sync::OnceLock<SymbolicLlt<usize>>,
     ) -> Result<Self> {
+        let trace = std::env::var_os("FEASIBLE_FEA_TRACE").is_some();
+        let t0 = std::time::Instant::now();
         let lats = level_lattices(op.lat, opts.max_coarse_dofs);
         let mut levels: Vec<Level> = Vec::with_capacity(lats.len());
         let inv = |diag: &[f64], mask: &[bool]| -> Vec<f64> {
@@ -624,6 +643,7 @@ impl<'a> Hierarchy<'a> {
                 .collect()
         };
         let fine_diag = op.diagonal();
+        let elem_fixed = elements_touching(&op.lat, fixed_mask);
         levels.push(Level {
             lat: op.lat,
             stencil: None,
@@ -631,8 +651,9 @@ impl<'a> Hierarchy<'a> {
             mask: fixed_mask.to_vec(),
         });
         for (li, &lat) in lats.iter().enumerate().skip(1) {
-            let st = if li == 1 {
-                galerkin_from_elements(&op, fixed_mask, lat)
+            let descendants = 1usize << (li * op.lat.dim);
+            let st = if descendants <= MAX_DESCENDANTS {
+                galerkin_from_elements(&op, fixed_mask, &elem_fixed, lat, li as u32)
             } else {
                 let prev = levels[li - 1]
                     .stencil
@@ -642,6 +663,13 @@ impl<'a> Hierarchy<'a> {
             };
             let diag = st.diagonal();
             let mask: Vec<bool> = diag.iter().map(|&g| g == 0.0).collect();
+            if trace {
+                eprintln!(
+                    "level {li} {:?}: {:.3} s",
+                    lat.elems,
+                    t0.elapsed().as_secs_f64()
+                );
+            }
             levels.push(Level {
                 lat,
                 inv_diag: inv(&diag, &mask),
@@ -656,6 +684,9 @@ impl<'a> Hierarchy<'a> {
             Some(st) => DirectSolver::new(st, &last.mask, symbolic.get())?,
         };
         let _ = symbolic.set(sym);
+        if trace {
+            eprintln!("coarse factor: {:.3} s", t0.elapsed().as_secs_f64());
+        }
         let work = levels.iter().map(|l| Work::new(l.lat.num_dofs())).collect();
         Ok(Self {
             op,
@@ -734,6 +765,22 @@ impl<'a> Hierarchy<'a> {
             self.smooth(l);
         }
     }
+}
+
+/// Per element: whether any of its dofs is fixed.
+fn elements_touching(lat: &Lattice, fixed_mask: &[bool]) -> Vec<bool> {
+    let d = lat.dim;
+    let nn = lat.nodes_per_elem();
+    (0..lat.num_elems())
+        .into_par_iter()
+        .map(|e| {
+            let [i, j, k] = lat.elem_coords(e);
+            let en = lat.elem_nodes(i, j, k);
+            en[..nn]
+                .iter()
+                .any(|&n| (0..d).any(|a| fixed_mask[d * n + a]))
+        })
+        .collect()
 }
 
 fn mask_zero(x: &mut [f64], mask: &[bool]) {

@@ -135,8 +135,33 @@ fn apply_elements<const D: usize, const NE: usize>(
     });
 }
 
-/// Whether the AVX2 + FMA element kernel can run on this CPU.
-fn has_avx2_fma() -> bool {
+/// `out += s * v`, with the AVX2 + FMA build when `fast` (which must come from [`has_avx2_fma`]).
+pub(crate) fn scaled_add(fast: bool, out: &mut [f64], s: f64, v: &[f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if fast {
+        // SAFETY: `fast` is only true when the CPU supports AVX2 and FMA.
+        unsafe { scaled_add_avx2(out, s, v) };
+        return;
+    }
+    let _ = fast;
+    scaled_add_plain(out, s, v);
+}
+
+#[inline(always)]
+fn scaled_add_plain(out: &mut [f64], s: f64, v: &[f64]) {
+    for (o, x) in out.iter_mut().zip(v) {
+        *o += s * x;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn scaled_add_avx2(out: &mut [f64], s: f64, v: &[f64]) {
+    scaled_add_plain(out, s, v);
+}
+
+/// Whether the AVX2 + FMA kernels can run on this CPU.
+pub(crate) fn has_avx2_fma() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
