@@ -168,7 +168,11 @@ fn skfem(dims: [usize; 3], timeout_s: u64) -> Option<serde_json::Value> {
     std::fs::write(&path, spec.to_string()).ok()?;
     let script =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/reference/skfem_elasticity.py");
-    let out = Command::new("timeout")
+    // Capped at 10 GiB of address space and `timeout_s` seconds, so a large direct solve fails
+    // instead of starving the machine.
+    let out = Command::new("prlimit")
+        .arg("--as=10737418240")
+        .arg("timeout")
         .arg(timeout_s.to_string())
         .arg("python3")
         .arg(script)
@@ -177,7 +181,7 @@ fn skfem(dims: [usize; 3], timeout_s: u64) -> Option<serde_json::Value> {
         .ok()?;
     if !out.status.success() {
         eprintln!(
-            "  scikit-fem {dims:?}: failed or timed out ({timeout_s} s): {}",
+            "  scikit-fem {dims:?}: failed, out of memory (10 GiB cap) or timed out ({timeout_s} s): {}",
             String::from_utf8_lossy(&out.stderr)
                 .lines()
                 .last()

@@ -137,3 +137,80 @@ fn analyze_reports_unknown_keys_and_mechanisms() {
         "{err}"
     );
 }
+
+/// A closed OBJ box (outward-facing triangles).
+fn obj_box(min: [f64; 3], max: [f64; 3]) -> String {
+    let mut s = String::new();
+    for k in 0..8 {
+        let p = [
+            if k & 1 == 0 { min[0] } else { max[0] },
+            if k & 2 == 0 { min[1] } else { max[1] },
+            if k & 4 == 0 { min[2] } else { max[2] },
+        ];
+        s += &format!("v {} {} {}\n", p[0], p[1], p[2]);
+    }
+    // Faces as quads (1-based), counter-clockwise seen from outside.
+    for q in [
+        [1, 3, 4, 2],
+        [5, 6, 8, 7],
+        [1, 2, 6, 5],
+        [3, 7, 8, 4],
+        [1, 5, 7, 3],
+        [2, 4, 8, 6],
+    ] {
+        s += &format!(
+            "f {} {} {}\nf {} {} {}\n",
+            q[0], q[1], q[2], q[0], q[2], q[3]
+        );
+    }
+    s
+}
+
+/// Mesh-selected supports and a mesh design give the same answer as the equivalent box and grid.
+#[test]
+fn analyze_with_mesh_region_and_mesh_design() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("wall.obj"),
+        obj_box([-0.5, -0.5, -0.5], [0.5, 4.5, 4.5]),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("part.obj"),
+        obj_box([0.0, 0.0, 0.0], [12.0, 4.0, 2.0]),
+    )
+    .unwrap();
+    let base = "[domain]\nbox = { min = [0, 0, 0], max = [12, 4, 4] }\nvoxel = 1.0\n[material]\nyoungs_modulus = 100.0\npoisson_ratio = 0.3\n";
+    let tail =
+        "[[load]]\nregion = { box = { min = [12, 0, 0], max = [12, 4, 2] } }\nforce = [0, 0, -1]\n";
+    let with_mesh = format!("{base}[[support]]\nregion = {{ mesh = \"wall.obj\" }}\n{tail}");
+    let with_box = format!(
+        "{base}[[support]]\nregion = {{ box = {{ min = [0, 0, 0], max = [0, 4, 4] }} }}\n{tail}"
+    );
+    let mut results = Vec::new();
+    for (name, text) in [("mesh.toml", with_mesh), ("box.toml", with_box)] {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        let out = dir.path().join(format!("out_{name}"));
+        let design = dir.path().join("part.obj");
+        let o = analyze(&[
+            p.to_str().unwrap(),
+            "--design",
+            design.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("analysis.json")).unwrap())
+                .unwrap();
+        assert_eq!(j["solid_elements"].as_u64().unwrap(), 12 * 4 * 2);
+        assert_eq!(j["fixed_dofs"].as_u64().unwrap(), 5 * 5 * 3);
+        results.push(j["compliance"].as_f64().unwrap());
+    }
+    assert!(
+        (results[0] - results[1]).abs() < 1e-12 * results[1],
+        "{results:?}"
+    );
+}

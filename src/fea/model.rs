@@ -1,15 +1,12 @@
 //! The analysis model, built once per problem: grid, material, element matrices, fixed dofs and load cases.
 
-use std::sync::OnceLock;
-
-use faer::sparse::linalg::solvers::SymbolicLlt;
 use glam::DVec3;
 
 use crate::error::{Error, Result};
 use crate::fea::bc::{Load, LoadKind, Region, Support, node_position};
 use crate::fea::element::{Element, Material};
 use crate::fea::lattice::Lattice;
-use crate::fea::multigrid::MultigridOptions;
+use crate::fea::multigrid::{MultigridOptions, SymbolicCache};
 use crate::geom::{GridSpec, Occupancy};
 
 /// Element scale below which an element counts as void in robustness checks.
@@ -110,8 +107,8 @@ pub struct Model {
     pub options: SolverOptions,
     /// Warnings found while building (the solve adds design-dependent ones).
     pub warnings: Vec<String>,
-    pub(crate) mg_symbolic: OnceLock<SymbolicLlt<usize>>,
-    pub(crate) direct_symbolic: OnceLock<SymbolicLlt<usize>>,
+    pub(crate) mg_symbolic: SymbolicCache,
+    pub(crate) direct_symbolic: SymbolicCache,
 }
 
 impl Model {
@@ -304,8 +301,8 @@ impl Model {
             cases,
             options,
             warnings,
-            mg_symbolic: OnceLock::new(),
-            direct_symbolic: OnceLock::new(),
+            mg_symbolic: SymbolicCache::default(),
+            direct_symbolic: SymbolicCache::default(),
         })
     }
 

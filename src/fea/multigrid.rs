@@ -47,7 +47,7 @@ impl Stencil {
         }
     }
 
-    /// `y = A x`.
+    /// `y = A x`, in parallel over rows of nodes.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
         let lat = self.lat;
         let d = lat.dim;
@@ -55,23 +55,42 @@ impl Stencil {
         let bs = ns * d * d;
         let nodes = lat.nodes_per_axis();
         let offs = neighbour_offsets(d);
-        y.par_chunks_mut(d)
-            .zip(self.blocks.par_chunks(bs))
+        let lin: Vec<isize> = offs
+            .iter()
+            .map(|o| o[0] + nodes[0] as isize * (o[1] + nodes[1] as isize * o[2]))
+            .collect();
+        let row = nodes[0];
+        y.par_chunks_mut(row * d)
+            .zip(self.blocks.par_chunks(row * bs))
             .enumerate()
-            .for_each(|(n, (yn, blk))| {
-                let c = lat.node_coords(n);
-                yn.fill(0.0);
-                for (oi, o) in offs.iter().enumerate() {
-                    let Some(m) = shift(c, *o, nodes, &lat) else {
-                        continue;
-                    };
-                    let b = &blk[oi * d * d..(oi + 1) * d * d];
-                    for r in 0..d {
-                        let mut acc = 0.0;
-                        for q in 0..d {
-                            acc += b[r * d + q] * x[d * m + q];
+            .for_each(|(r, (yrow, brow))| {
+                let (j, k) = ((r % nodes[1]) as isize, (r / nodes[1]) as isize);
+                let base = r * row;
+                for i in 0..row {
+                    let yn = &mut yrow[i * d..(i + 1) * d];
+                    let blk = &brow[i * bs..(i + 1) * bs];
+                    yn.fill(0.0);
+                    for (oi, o) in offs.iter().enumerate() {
+                        let (a, b, c) = (i as isize + o[0], j + o[1], k + o[2]);
+                        if a < 0
+                            || b < 0
+                            || c < 0
+                            || a >= nodes[0] as isize
+                            || b >= nodes[1] as isize
+                            || c >= nodes[2] as isize
+                        {
+                            continue;
                         }
-                        yn[r] += acc;
+                        let m = (base as isize + i as isize + lin[oi]) as usize;
+                        let bb = &blk[oi * d * d..(oi + 1) * d * d];
+                        let xm = &x[d * m..d * m + d];
+                        for (rr, yv) in yn.iter_mut().enumerate() {
+                            let mut acc = 0.0;
+                            for q in 0..d {
+                                acc += bb[rr * d + q] * xm[q];
+                            }
+                            *yv += acc;
+                        }
                     }
                 }
             });
@@ -198,61 +217,86 @@ fn prolong_weights(c: [usize; 3], dim: usize, coarse: &Lattice) -> ([(usize, f64
 /// `x_fine += P x_coarse`, then zero the fine dofs in `mask`.
 pub fn prolong_add(fine: &Lattice, coarse: &Lattice, xc: &[f64], xf: &mut [f64], mask: &[bool]) {
     let d = fine.dim;
-    xf.par_chunks_mut(d)
-        .zip(mask.par_chunks(d))
+    let fnodes = fine.nodes_per_axis();
+    let row = fnodes[0];
+    xf.par_chunks_mut(row * d)
+        .zip(mask.par_chunks(row * d))
         .enumerate()
-        .for_each(|(n, (xn, mn))| {
-            let c = fine.node_coords(n);
-            let (pw, np) = prolong_weights(c, d, coarse);
-            for &(m, w) in &pw[..np] {
-                for a in 0..d {
-                    xn[a] += w * xc[d * m + a];
+        .for_each(|(r, (xrow, mrow))| {
+            let (j, k) = (r % fnodes[1], r / fnodes[1]);
+            for i in 0..row {
+                let (pw, np) = prolong_weights([i, j, k], d, coarse);
+                let xn = &mut xrow[i * d..(i + 1) * d];
+                for &(m, w) in &pw[..np] {
+                    for a in 0..d {
+                        xn[a] += w * xc[d * m + a];
+                    }
                 }
-            }
-            for a in 0..d {
-                if mn[a] {
-                    xn[a] = 0.0;
+                for a in 0..d {
+                    if mrow[i * d + a] {
+                        xn[a] = 0.0;
+                    }
                 }
             }
         });
+}
+
+/// The fine nodes along one axis that coarse node `c` interpolates to, with weights.
+#[inline]
+fn restrict_1d(c: usize, n_fine: usize, planar_axis: bool) -> ([(usize, f64); 3], usize) {
+    if planar_axis {
+        return ([(0, 1.0), (0, 0.0), (0, 0.0)], 1);
+    }
+    let mut v = [(0usize, 0.0); 3];
+    let mut n = 0;
+    let ci = 2 * c;
+    if ci >= 1 && ci - 1 < n_fine {
+        v[n] = (ci - 1, 0.5);
+        n += 1;
+    }
+    if ci < n_fine {
+        v[n] = (ci, 1.0);
+        n += 1;
+    }
+    if ci + 1 < n_fine {
+        v[n] = (ci + 1, 0.5);
+        n += 1;
+    }
+    (v, n)
 }
 
 /// `r_coarse = Pᵀ r_fine`, with the coarse dofs in `mask` zeroed.
 pub fn restrict(fine: &Lattice, coarse: &Lattice, rf: &[f64], rc: &mut [f64], mask: &[bool]) {
     let d = fine.dim;
     let fnodes = fine.nodes_per_axis();
-    rc.par_chunks_mut(d)
-        .zip(mask.par_chunks(d))
+    let cnodes = coarse.nodes_per_axis();
+    let row = cnodes[0];
+    rc.par_chunks_mut(row * d)
+        .zip(mask.par_chunks(row * d))
         .enumerate()
-        .for_each(|(n, (rn, mn))| {
-            let c = coarse.node_coords(n);
-            rn.fill(0.0);
-            let range = |a: usize| -> Vec<(usize, f64)> {
-                if a == 2 && d == 2 {
-                    return vec![(0, 1.0)];
-                }
-                let ci = 2 * c[a] as isize;
-                [(ci - 1, 0.5), (ci, 1.0), (ci + 1, 0.5)]
-                    .into_iter()
-                    .filter(|&(i, _)| i >= 0 && (i as usize) < fnodes[a])
-                    .map(|(i, w)| (i as usize, w))
-                    .collect()
-            };
-            let (rx, ry, rz) = (range(0), range(1), range(2));
-            for &(k, wz) in &rz {
-                for &(j, wy) in &ry {
-                    for &(i, wx) in &rx {
-                        let f = fine.node(i, j, k);
-                        let w = wx * wy * wz;
-                        for a in 0..d {
-                            rn[a] += w * rf[d * f + a];
+        .for_each(|(r, (rrow, mrow))| {
+            let (cj, ck) = (r % cnodes[1], r / cnodes[1]);
+            let (ry, ny) = restrict_1d(cj, fnodes[1], false);
+            let (rz, nz) = restrict_1d(ck, fnodes[2], d == 2);
+            for ci in 0..row {
+                let (rx, nx) = restrict_1d(ci, fnodes[0], false);
+                let rn = &mut rrow[ci * d..(ci + 1) * d];
+                rn.fill(0.0);
+                for &(k, wz) in &rz[..nz] {
+                    for &(j, wy) in &ry[..ny] {
+                        for &(i, wx) in &rx[..nx] {
+                            let f = fine.node(i, j, k);
+                            let w = wx * wy * wz;
+                            for a in 0..d {
+                                rn[a] += w * rf[d * f + a];
+                            }
                         }
                     }
                 }
-            }
-            for a in 0..d {
-                if mn[a] {
-                    rn[a] = 0.0;
+                for a in 0..d {
+                    if mrow[ci * d + a] {
+                        rn[a] = 0.0;
+                    }
                 }
             }
         });
@@ -539,6 +583,23 @@ pub fn level_lattices(fine: Lattice, max_coarse_dofs: usize) -> Vec<Lattice> {
     v
 }
 
+/// The symbolic Cholesky analysis of the first lattice factored, kept across designs (the
+/// pattern depends only on the lattice); another lattice is analysed afresh, uncached.
+#[derive(Default)]
+pub struct SymbolicCache(std::sync::OnceLock<(Lattice, SymbolicLlt<usize>)>);
+
+impl SymbolicCache {
+    /// The cached analysis, if it was made for `lat`.
+    pub fn get(&self, lat: &Lattice) -> Option<&SymbolicLlt<usize>> {
+        self.0.get().filter(|(l, _)| l == lat).map(|(_, s)| s)
+    }
+
+    /// Cache `sym` for `lat` unless something is cached already.
+    pub fn set(&self, lat: Lattice, sym: SymbolicLlt<usize>) {
+        let _ = self.0.set((lat, sym));
+    }
+}
+
 /// A sparse Cholesky factor of an assembled stencil operator, dead dofs as identity.
 pub struct DirectSolver {
     llt: Llt<usize, f64>,
@@ -621,6 +682,8 @@ pub struct Hierarchy<'a> {
     work: Vec<Work>,
     coarse: DirectSolver,
     sweeps: usize,
+    /// Time spent in coarsest-level solves so far.
+    pub coarse_seconds: f64,
 }
 
 impl<'a> Hierarchy<'a> {
@@ -630,7 +693,7 @@ impl<'a> Hierarchy<'a> {
         op: FineOperator<'a>,
         fixed_mask: &[bool],
         opts: &MultigridOptions,
-        symbolic: &std::sync::OnceLock<SymbolicLlt<usize>>,
+        symbolic: &SymbolicCache,
     ) -> Result<Self> {
         let trace = std::env::var_os("FEASIBLE_FEA_TRACE").is_some();
         let t0 = std::time::Instant::now();
@@ -678,12 +741,13 @@ impl<'a> Hierarchy<'a> {
             });
         }
         let last = &levels[levels.len() - 1];
+        let cached = symbolic.get(&last.lat);
         let (coarse, sym) = match &last.stencil {
             // A single level: factor the fine operator itself.
-            None => DirectSolver::new(&fine_stencil(&op, fixed_mask), fixed_mask, symbolic.get())?,
-            Some(st) => DirectSolver::new(st, &last.mask, symbolic.get())?,
+            None => DirectSolver::new(&fine_stencil(&op, fixed_mask), fixed_mask, cached)?,
+            Some(st) => DirectSolver::new(st, &last.mask, cached)?,
         };
-        let _ = symbolic.set(sym);
+        symbolic.set(last.lat, sym);
         if trace {
             eprintln!("coarse factor: {:.3} s", t0.elapsed().as_secs_f64());
         }
@@ -694,6 +758,7 @@ impl<'a> Hierarchy<'a> {
             work,
             coarse,
             sweeps: opts.sweeps.max(1),
+            coarse_seconds: 0.0,
         })
     }
 
@@ -731,7 +796,9 @@ impl<'a> Hierarchy<'a> {
             let (lv, w) = (&self.levels[l], &mut self.work[l]);
             w.x.copy_from_slice(&w.b);
             mask_zero(&mut w.x, &lv.mask);
+            let t = std::time::Instant::now();
             self.coarse.solve_in_place(&mut w.x);
+            self.coarse_seconds += t.elapsed().as_secs_f64();
             mask_zero(&mut w.x, &lv.mask);
             return;
         }
@@ -806,4 +873,53 @@ pub fn fine_stencil(op: &FineOperator, fixed_mask: &[bool]) -> Stencil {
             }
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Restriction is the exact transpose of prolongation, also for odd element counts.
+    #[test]
+    fn restriction_is_the_transpose_of_prolongation() {
+        for (dim, elems) in [(2, [5, 4, 1]), (3, [3, 4, 5])] {
+            let fine = Lattice::new(dim, elems);
+            let coarse = fine.coarsened();
+            let nf = fine.num_dofs();
+            let nc = coarse.num_dofs();
+            let x: Vec<f64> = (0..nc).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
+            let y: Vec<f64> = (0..nf).map(|i| ((i * 104729) % 11) as f64 - 5.0).collect();
+            let mut px = vec![0.0; nf];
+            prolong_add(&fine, &coarse, &x, &mut px, &vec![false; nf]);
+            let mut rty = vec![0.0; nc];
+            restrict(&fine, &coarse, &y, &mut rty, &vec![false; nc]);
+            let a: f64 = px.iter().zip(&y).map(|(p, q)| p * q).sum();
+            let b: f64 = x.iter().zip(&rty).map(|(p, q)| p * q).sum();
+            assert!(
+                (a - b).abs() < 1e-9 * a.abs().max(1.0),
+                "{dim}D {elems:?}: {a} vs {b}"
+            );
+            // Prolongation reproduces constants.
+            let mut p1 = vec![0.0; nf];
+            prolong_add(&fine, &coarse, &vec![1.0; nc], &mut p1, &vec![false; nf]);
+            assert!(p1.iter().all(|v| (v - 1.0).abs() < 1e-14));
+        }
+    }
+
+    /// The cache only hands out an analysis made for the same lattice.
+    #[test]
+    fn symbolic_cache_checks_the_lattice() {
+        let cache = SymbolicCache::default();
+        let lat = Lattice::new(2, [2, 2, 1]);
+        let st = Stencil::zeros(lat);
+        let mut dead = vec![true; lat.num_dofs()];
+        dead[0] = false;
+        let mut st2 = st.clone();
+        let center = stencil_len(2) / 2;
+        st2.blocks[center * 4] = 1.0;
+        let (_, sym) = DirectSolver::new(&st2, &dead, None).unwrap();
+        cache.set(lat, sym);
+        assert!(cache.get(&lat).is_some());
+        assert!(cache.get(&Lattice::new(2, [3, 2, 1])).is_none());
+    }
 }

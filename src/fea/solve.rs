@@ -105,9 +105,12 @@ pub fn solve_with(
     match method {
         Method::Direct => {
             let st = fine_stencil(&op, &model.fixed_mask);
-            let (direct, sym) =
-                DirectSolver::new(&st, &model.fixed_mask, model.direct_symbolic.get())?;
-            let _ = model.direct_symbolic.set(sym);
+            let (direct, sym) = DirectSolver::new(
+                &st,
+                &model.fixed_mask,
+                model.direct_symbolic.get(&model.lattice),
+            )?;
+            model.direct_symbolic.set(model.lattice, sym);
             setup_seconds = t0.elapsed().as_secs_f64();
             levels = 1;
             for f in &forces {
@@ -132,6 +135,13 @@ pub fn solve_with(
                     Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
                 })?;
                 cases.push((u, it));
+            }
+            if std::env::var_os("FEASIBLE_FEA_TRACE").is_some() {
+                eprintln!(
+                    "solve: {:.4} s, of which coarsest solves {:.4} s",
+                    t0.elapsed().as_secs_f64(),
+                    h.coarse_seconds
+                );
             }
         }
     }
@@ -238,8 +248,12 @@ fn pcg(
     h.precondition(&r, &mut z);
     let mut p = z.clone();
     let mut rz = dot(&r, &z);
+    let trace = std::env::var_os("FEASIBLE_FEA_TRACE").is_some();
+    let (mut t_apply, mut t_prec) = (0.0, 0.0);
     for it in 1..=opts.max_iterations {
+        let t = Instant::now();
         op.apply(&p, &mut q);
+        t_apply += t.elapsed().as_secs_f64();
         let pq = dot(&p, &q);
         if !(pq > 0.0 && pq.is_finite() && rz.is_finite()) {
             return Err(Error::Invalid(format!(
@@ -252,9 +266,16 @@ fn pcg(
         axpy(-alpha, &q, &mut r);
         let rn = dot(&r, &r).sqrt();
         if rn <= tol {
+            if trace {
+                eprintln!(
+                    "pcg: {it} iterations, fine applies {t_apply:.4} s, V-cycles {t_prec:.4} s"
+                );
+            }
             return Ok((x, it));
         }
+        let t = Instant::now();
         h.precondition(&r, &mut z);
+        t_prec += t.elapsed().as_secs_f64();
         let rz_new = dot(&r, &z);
         let beta = rz_new / rz;
         rz = rz_new;
