@@ -1,6 +1,7 @@
 //! Command-line front end: argument types and the implementation of each subcommand.
 
 pub mod mesh;
+pub mod prune;
 
 use clap::{Parser, Subcommand};
 
@@ -19,6 +20,8 @@ pub enum Command {
     /// Mesh tools: validate, classify points, voxelize, convert.
     #[command(subcommand)]
     Mesh(mesh::MeshCommand),
+    /// Phase 1: intersect the maximal elements of all pointwise constraints of a problem.
+    Prune(prune::PruneArgs),
     /// Linear elastic analysis of a problem (optionally of a design inside its domain).
     Analyze(crate::fea::command::AnalyzeArgs),
 }
@@ -27,6 +30,7 @@ pub enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Mesh(c) => mesh::run(c),
+        Command::Prune(a) => prune::run(&a),
         Command::Analyze(a) => crate::fea::command::run(&a),
     }
 }

@@ -377,8 +377,8 @@ fn descendant_interp(dim: usize, level: u32, o: [usize; 3]) -> Vec<f64> {
     for lf in 0..nn {
         for lc in 0..nn {
             let mut w = 1.0;
-            for a in 0..dim {
-                let p = (o[a] + corner_bit(lf, a)) as f64 / m;
+            for (a, &oa) in o.iter().enumerate().take(dim) {
+                let p = (oa + corner_bit(lf, a)) as f64 / m;
                 w *= if corner_bit(lc, a) == 1 { p } else { 1.0 - p };
             }
             t[lf * nn + lc] = w;

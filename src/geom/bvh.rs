@@ -144,7 +144,7 @@ impl TriangleBvh {
             let tmin = t0.min(t1).max_element().max(0.0);
             let tmax = t0.max(t1).min_element().min(t_max);
             // NaN (0 * inf on a slab plane) compares false: treat as a hit to stay conservative.
-            !(tmin > tmax)
+            tmin <= tmax || tmin.is_nan() || tmax.is_nan()
         };
         let mut stack = [0u32; 128];
         let mut sp = 0usize;
@@ -229,6 +229,30 @@ impl TriangleBvh {
                 stack.push(node.first + 1);
             }
         }
+    }
+
+    /// Whether `pred(slot)` holds for some triangle whose leaf box overlaps `query` (stops early).
+    pub fn any_in_box<F: FnMut(usize) -> bool>(&self, query: &Aabb, mut pred: F) -> bool {
+        if self.nodes.is_empty() {
+            return false;
+        }
+        let mut stack = vec![0u32];
+        while let Some(i) = stack.pop() {
+            let node = &self.nodes[i as usize];
+            if !node.bounds.overlaps(query) {
+                continue;
+            }
+            if node.is_leaf() {
+                let s = node.first as usize;
+                if (s..s + node.count as usize).any(&mut pred) {
+                    return true;
+                }
+            } else {
+                stack.push(node.first);
+                stack.push(node.first + 1);
+            }
+        }
+        false
     }
 
     /// Call `visit(slot)` for every triangle whose leaf box overlaps `query`.

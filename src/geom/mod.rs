@@ -3,12 +3,17 @@
 //! It knows nothing of constraints or physics.
 
 pub mod bvh;
+pub mod distance;
+pub mod fft;
 pub mod grid;
 pub mod io;
+pub mod isosurface;
 pub mod mesh;
+pub mod motion;
 pub mod pmc;
 pub mod polygon;
 pub mod solid;
+pub mod trajectory;
 pub mod validate;
 
 pub use grid::{GridSpec, Occupancy, ScalarField};

@@ -4,6 +4,7 @@ use glam::{DAffine3, DVec3};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
+use crate::geom::grid::{GridSpec, Occupancy};
 
 /// Anything that can say whether a point is inside it.
 pub trait Solid: Sync + Send {
@@ -18,6 +19,11 @@ pub trait Solid: Sync + Send {
             .map(|&p| self.contains(p))
             .collect()
     }
+
+    /// Occupancy of every cell centre of `spec` (default: [`Solid::classify`] one z-slab at a time).
+    fn voxelize(&self, spec: GridSpec) -> Occupancy {
+        crate::geom::grid::voxelize_by_slabs(self, spec)
+    }
 }
 
 impl<S: Solid + ?Sized> Solid for Box<S> {
@@ -27,6 +33,9 @@ impl<S: Solid + ?Sized> Solid for Box<S> {
     fn classify(&self, points: &[DVec3]) -> Vec<bool> {
         (**self).classify(points)
     }
+    fn voxelize(&self, spec: GridSpec) -> Occupancy {
+        (**self).voxelize(spec)
+    }
 }
 
 impl<S: Solid + ?Sized> Solid for std::sync::Arc<S> {
@@ -35,6 +44,9 @@ impl<S: Solid + ?Sized> Solid for std::sync::Arc<S> {
     }
     fn classify(&self, points: &[DVec3]) -> Vec<bool> {
         (**self).classify(points)
+    }
+    fn voxelize(&self, spec: GridSpec) -> Occupancy {
+        (**self).voxelize(spec)
     }
 }
 
@@ -206,7 +218,7 @@ impl<S: Solid> Transformed<S> {
     /// `inner` placed by `transform`; rejects singular or non-finite transforms.
     pub fn new(inner: S, transform: DAffine3) -> Result<Self> {
         let det = transform.matrix3.determinant();
-        if !(det.is_finite() && det.abs() > 1e-300) || !transform.translation.is_finite() {
+        if !det.is_finite() || det.abs() <= 1e-300 || !transform.translation.is_finite() {
             return Err(Error::Invalid("transform is singular or not finite".into()));
         }
         Ok(Self {
@@ -247,7 +259,7 @@ mod tests {
         assert!(!d.contains(DVec3::splat(0.95)));
         assert!(!d.contains(DVec3::new(0.05, 0.05, 0.5)));
         let u = Csg::Union(vec![Box::new(b), Box::new(s)]);
-        assert!(u.contains(DVec3::splat(1.3)));
+        assert!(u.contains(DVec3::splat(1.2)) && !u.contains(DVec3::splat(1.4)));
         let i = Csg::Intersection(vec![Box::new(b), Box::new(h)]);
         assert!(i.contains(DVec3::new(0.2, 0.5, 0.5)) && !i.contains(DVec3::new(0.7, 0.5, 0.5)));
         let t =

@@ -50,7 +50,7 @@ pub struct MeshReport {
 }
 
 impl MeshReport {
-    /// Validate `mesh`.
+    /// Validate `mesh`, which must pass [`TriMesh::check`] (every loader guarantees it).
     pub fn of(mesh: &TriMesh) -> MeshReport {
         let b = mesh.bounds();
         let diag = if mesh.vertices.is_empty() {

@@ -1,6 +1,6 @@
 //! STL, binary and ASCII: facets are indexed by merging bit-identical corners.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use glam::DVec3;
 
