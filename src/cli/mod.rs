@@ -22,6 +22,8 @@ pub enum Command {
     Mesh(mesh::MeshCommand),
     /// Phase 1: intersect the maximal elements of all pointwise constraints of a problem.
     Prune(prune::PruneArgs),
+    /// Linear elastic analysis of a problem (optionally of a design inside its domain).
+    Analyze(crate::fea::command::AnalyzeArgs),
 }
 
 /// Run a parsed command line.
@@ -29,5 +31,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Mesh(c) => mesh::run(c),
         Command::Prune(a) => prune::run(&a),
+        Command::Analyze(a) => crate::fea::command::run(&a),
     }
 }

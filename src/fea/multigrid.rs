@@ -1,0 +1,925 @@
+//! Geometric multigrid for voxel elasticity: Galerkin coarse levels `Pᵀ A P` in structured stencil
+//! storage, damped Jacobi smoothing, a symmetric V-cycle and a sparse Cholesky (faer) at the bottom.
+//!
+//! Prolongation is (bi/tri)linear interpolation in index space: fine node `i` sits at coarse
+//! position `i / 2` along each axis, and coarse lattices have `ceil(n / 2)` elements per axis (a
+//! coarse element may reach past the domain; its missing children contribute nothing). Fixed fine
+//! dofs are masked out of `P`, so the coarse operators see supports and voids exactly; a coarse
+//! dof whose interpolation touches only fixed dofs is *dead* (identity, no coupling).
+//!
+//! The first coarse level is assembled from the fine elements directly (each coarse element is a
+//! scaled sum of 2^dim child matrices `R_cᵀ K_e R_c`); deeper levels by the stencil product.
+
+use faer::Side;
+use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{SparseColMat, Triplet};
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::fea::lattice::{Lattice, corner_bit};
+use crate::fea::operator::FineOperator;
+
+/// Number of stencil neighbours (self included) of a node: 3^dim.
+#[inline]
+pub fn stencil_len(dim: usize) -> usize {
+    if dim == 2 { 9 } else { 27 }
+}
+
+/// An assembled operator on a lattice in stencil form: for each node, a `dim × dim` block for each
+/// of its 3^dim neighbour offsets `o ∈ {-1,0,1}^dim` (index `(ox+1) + 3(oy+1) + 9(oz+1)`),
+/// row-major; blocks of absent neighbours are zero.
+#[derive(Clone, Debug)]
+pub struct Stencil {
+    /// The lattice.
+    pub lat: Lattice,
+    /// Blocks, `num_nodes × 3^dim × dim²`.
+    pub blocks: Vec<f64>,
+}
+
+impl Stencil {
+    /// A zero operator on `lat`.
+    pub fn zeros(lat: Lattice) -> Self {
+        let d = lat.dim;
+        Self {
+            lat,
+            blocks: vec![0.0; lat.num_nodes() * stencil_len(d) * d * d],
+        }
+    }
+
+    /// `y = A x`, in parallel over rows of nodes.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let lat = self.lat;
+        let d = lat.dim;
+        let ns = stencil_len(d);
+        let bs = ns * d * d;
+        let nodes = lat.nodes_per_axis();
+        let offs = neighbour_offsets(d);
+        let lin: Vec<isize> = offs
+            .iter()
+            .map(|o| o[0] + nodes[0] as isize * (o[1] + nodes[1] as isize * o[2]))
+            .collect();
+        let row = nodes[0];
+        y.par_chunks_mut(row * d)
+            .zip(self.blocks.par_chunks(row * bs))
+            .enumerate()
+            .for_each(|(r, (yrow, brow))| {
+                let (j, k) = ((r % nodes[1]) as isize, (r / nodes[1]) as isize);
+                let base = r * row;
+                for i in 0..row {
+                    let yn = &mut yrow[i * d..(i + 1) * d];
+                    let blk = &brow[i * bs..(i + 1) * bs];
+                    yn.fill(0.0);
+                    for (oi, o) in offs.iter().enumerate() {
+                        let (a, b, c) = (i as isize + o[0], j + o[1], k + o[2]);
+                        if a < 0
+                            || b < 0
+                            || c < 0
+                            || a >= nodes[0] as isize
+                            || b >= nodes[1] as isize
+                            || c >= nodes[2] as isize
+                        {
+                            continue;
+                        }
+                        let m = (base as isize + i as isize + lin[oi]) as usize;
+                        let bb = &blk[oi * d * d..(oi + 1) * d * d];
+                        let xm = &x[d * m..d * m + d];
+                        for (rr, yv) in yn.iter_mut().enumerate() {
+                            let mut acc = 0.0;
+                            for q in 0..d {
+                                acc += bb[rr * d + q] * xm[q];
+                            }
+                            *yv += acc;
+                        }
+                    }
+                }
+            });
+    }
+
+    /// The diagonal entries.
+    pub fn diagonal(&self) -> Vec<f64> {
+        let d = self.lat.dim;
+        let ns = stencil_len(d);
+        let center = ns / 2;
+        (0..self.lat.num_dofs())
+            .map(|g| {
+                let (n, r) = (g / d, g % d);
+                self.blocks[((n * ns + center) * d + r) * d + r]
+            })
+            .collect()
+    }
+
+    /// Lower-triangle triplets of the whole pattern (structural zeros included, so the pattern
+    /// depends only on the lattice), with `dead` dofs replaced by identity rows.
+    fn lower_triplets(&self, dead: &[bool]) -> Vec<Triplet<usize, usize, f64>> {
+        let lat = self.lat;
+        let d = lat.dim;
+        let ns = stencil_len(d);
+        let nodes = lat.nodes_per_axis();
+        let offs = neighbour_offsets(d);
+        let mut t = Vec::new();
+        for n in 0..lat.num_nodes() {
+            let c = lat.node_coords(n);
+            for (oi, o) in offs.iter().enumerate() {
+                let Some(m) = shift(c, *o, nodes, &lat) else {
+                    continue;
+                };
+                if m < n {
+                    continue;
+                }
+                for r in 0..d {
+                    for q in 0..d {
+                        let (row, col) = (d * m + q, d * n + r);
+                        if row < col {
+                            continue;
+                        }
+                        // Entry A[row][col] = A[d n + r][d m + q] (symmetric).
+                        let mut v = self.blocks[((n * ns + oi) * d + r) * d + q];
+                        if dead[row] || dead[col] {
+                            v = if row == col { 1.0 } else { 0.0 };
+                        }
+                        t.push(Triplet::new(row, col, v));
+                    }
+                }
+            }
+        }
+        t
+    }
+}
+
+/// The offsets `{-1,0,1}^dim` in stencil index order.
+pub fn neighbour_offsets(dim: usize) -> Vec<[isize; 3]> {
+    let zr: &[isize] = if dim == 2 { &[0] } else { &[-1, 0, 1] };
+    let mut v = Vec::new();
+    for &z in zr {
+        for y in -1..=1 {
+            for x in -1..=1 {
+                v.push([x, y, z]);
+            }
+        }
+    }
+    v
+}
+
+#[inline]
+fn stencil_index(o: [isize; 3], dim: usize) -> usize {
+    let i = (o[0] + 1) + 3 * (o[1] + 1);
+    (if dim == 3 { i + 9 * (o[2] + 1) } else { i }) as usize
+}
+
+#[inline]
+fn shift(c: [usize; 3], o: [isize; 3], nodes: [usize; 3], lat: &Lattice) -> Option<usize> {
+    let mut q = [0usize; 3];
+    for a in 0..3 {
+        let v = c[a] as isize + o[a];
+        if v < 0 || v >= nodes[a] as isize {
+            return None;
+        }
+        q[a] = v as usize;
+    }
+    Some(lat.node(q[0], q[1], q[2]))
+}
+
+/// Interpolation weights of fine node index `i` along one axis: `(coarse index, weight)` pairs.
+#[inline]
+fn prolong_1d(i: usize) -> ([(usize, f64); 2], usize) {
+    if i.is_multiple_of(2) {
+        ([(i / 2, 1.0), (0, 0.0)], 1)
+    } else {
+        ([((i - 1) / 2, 0.5), (i.div_ceil(2), 0.5)], 2)
+    }
+}
+
+/// Interpolation weights from the coarse nodes of a lattice to fine node `c`: up to 2^dim
+/// `(coarse node, weight)` pairs and their count.
+#[inline]
+fn prolong_weights(c: [usize; 3], dim: usize, coarse: &Lattice) -> ([(usize, f64); 8], usize) {
+    let (px, nx) = prolong_1d(c[0]);
+    let (py, ny) = prolong_1d(c[1]);
+    let (pz, nz) = if dim == 3 {
+        prolong_1d(c[2])
+    } else {
+        ([(0, 1.0), (0, 0.0)], 1)
+    };
+    let mut v = [(0usize, 0.0); 8];
+    let mut n = 0;
+    for &(kz, wz) in &pz[..nz] {
+        for &(ky, wy) in &py[..ny] {
+            for &(kx, wx) in &px[..nx] {
+                v[n] = (coarse.node(kx, ky, kz), wx * wy * wz);
+                n += 1;
+            }
+        }
+    }
+    (v, n)
+}
+
+/// `x_fine += P x_coarse`, then zero the fine dofs in `mask`.
+pub fn prolong_add(fine: &Lattice, coarse: &Lattice, xc: &[f64], xf: &mut [f64], mask: &[bool]) {
+    let d = fine.dim;
+    let fnodes = fine.nodes_per_axis();
+    let row = fnodes[0];
+    xf.par_chunks_mut(row * d)
+        .zip(mask.par_chunks(row * d))
+        .enumerate()
+        .for_each(|(r, (xrow, mrow))| {
+            let (j, k) = (r % fnodes[1], r / fnodes[1]);
+            for i in 0..row {
+                let (pw, np) = prolong_weights([i, j, k], d, coarse);
+                let xn = &mut xrow[i * d..(i + 1) * d];
+                for &(m, w) in &pw[..np] {
+                    for a in 0..d {
+                        xn[a] += w * xc[d * m + a];
+                    }
+                }
+                for a in 0..d {
+                    if mrow[i * d + a] {
+                        xn[a] = 0.0;
+                    }
+                }
+            }
+        });
+}
+
+/// The fine nodes along one axis that coarse node `c` interpolates to, with weights.
+#[inline]
+fn restrict_1d(c: usize, n_fine: usize, planar_axis: bool) -> ([(usize, f64); 3], usize) {
+    if planar_axis {
+        return ([(0, 1.0), (0, 0.0), (0, 0.0)], 1);
+    }
+    let mut v = [(0usize, 0.0); 3];
+    let mut n = 0;
+    let ci = 2 * c;
+    if ci >= 1 && ci - 1 < n_fine {
+        v[n] = (ci - 1, 0.5);
+        n += 1;
+    }
+    if ci < n_fine {
+        v[n] = (ci, 1.0);
+        n += 1;
+    }
+    if ci + 1 < n_fine {
+        v[n] = (ci + 1, 0.5);
+        n += 1;
+    }
+    (v, n)
+}
+
+/// `r_coarse = Pᵀ r_fine`, with the coarse dofs in `mask` zeroed.
+pub fn restrict(fine: &Lattice, coarse: &Lattice, rf: &[f64], rc: &mut [f64], mask: &[bool]) {
+    let d = fine.dim;
+    let fnodes = fine.nodes_per_axis();
+    let cnodes = coarse.nodes_per_axis();
+    let row = cnodes[0];
+    rc.par_chunks_mut(row * d)
+        .zip(mask.par_chunks(row * d))
+        .enumerate()
+        .for_each(|(r, (rrow, mrow))| {
+            let (cj, ck) = (r % cnodes[1], r / cnodes[1]);
+            let (ry, ny) = restrict_1d(cj, fnodes[1], false);
+            let (rz, nz) = restrict_1d(ck, fnodes[2], d == 2);
+            for ci in 0..row {
+                let (rx, nx) = restrict_1d(ci, fnodes[0], false);
+                let rn = &mut rrow[ci * d..(ci + 1) * d];
+                rn.fill(0.0);
+                for &(k, wz) in &rz[..nz] {
+                    for &(j, wy) in &ry[..ny] {
+                        for &(i, wx) in &rx[..nx] {
+                            let f = fine.node(i, j, k);
+                            let w = wx * wy * wz;
+                            for a in 0..d {
+                                rn[a] += w * rf[d * f + a];
+                            }
+                        }
+                    }
+                }
+                for a in 0..d {
+                    if mrow[ci * d + a] {
+                        rn[a] = 0.0;
+                    }
+                }
+            }
+        });
+}
+
+/// Scatter per-element matrices into a stencil, in parallel over slabs of one parity at a time.
+/// `f(elem_coords, out)` writes the element's `ndof × ndof` matrix (local binary order) into `out`.
+pub fn assemble_elements<F>(lat: Lattice, f: F) -> Stencil
+where
+    F: Fn([usize; 3], &mut [f64]) + Sync,
+{
+    let d = lat.dim;
+    let nn = lat.nodes_per_elem();
+    let ne = d * nn;
+    let ns = stencil_len(d);
+    let bs = ns * d * d;
+    let mut st = Stencil::zeros(lat);
+    let ax = lat.slab_axis();
+    let nodes = lat.nodes_per_axis();
+    let layer_nodes: usize = nodes[..ax].iter().product();
+    let nslabs = lat.elems[ax];
+    let per_slab: usize = lat.elems[..ax].iter().product();
+    let local_off: Vec<[isize; 3]> = (0..nn)
+        .map(|l| {
+            [
+                corner_bit(l, 0) as isize,
+                corner_bit(l, 1) as isize,
+                corner_bit(l, 2) as isize,
+            ]
+        })
+        .collect();
+    for parity in 0..2 {
+        let start = (parity * layer_nodes * bs).min(st.blocks.len());
+        st.blocks[start..]
+            .par_chunks_mut(2 * layer_nodes * bs)
+            .enumerate()
+            .for_each(|(m, chunk)| {
+                let s = 2 * m + parity;
+                if s >= nslabs {
+                    return;
+                }
+                let base = s * layer_nodes;
+                let mut ke = vec![0.0; ne * ne];
+                for q in 0..per_slab {
+                    let [i, j, k] = lat.elem_coords(q + s * per_slab);
+                    ke.fill(0.0);
+                    f([i, j, k], &mut ke);
+                    let en = lat.elem_nodes(i, j, k);
+                    for a in 0..nn {
+                        let row = (en[a] - base) * bs;
+                        for b in 0..nn {
+                            let mut o = [0isize; 3];
+                            for x in 0..3 {
+                                o[x] = local_off[b][x] - local_off[a][x];
+                            }
+                            let oi = stencil_index(o, d);
+                            let blk = &mut chunk[row + oi * d * d..row + (oi + 1) * d * d];
+                            for r in 0..d {
+                                for c in 0..d {
+                                    blk[r * d + c] += ke[(d * a + r) * ne + d * b + c];
+                                }
+                            }
+                        }
+                    }
+                }
+            });
+    }
+    st
+}
+
+/// The interpolation from a coarse element `2^level` times larger to its descendant at offset
+/// `o` (in fine elements), as the scalar `nn × nn` matrix `T[l_fine][l_coarse]`: trilinear
+/// interpolation of the descendant's corners, which is the product of the per-level prolongations.
+fn descendant_interp(dim: usize, level: u32, o: [usize; 3]) -> Vec<f64> {
+    let nn = 1usize << dim;
+    let m = (1usize << level) as f64;
+    let mut t = vec![0.0; nn * nn];
+    for lf in 0..nn {
+        for lc in 0..nn {
+            let mut w = 1.0;
+            for (a, &oa) in o.iter().enumerate().take(dim) {
+                let p = (oa + corner_bit(lf, a)) as f64 / m;
+                w *= if corner_bit(lc, a) == 1 { p } else { 1.0 - p };
+            }
+            t[lf * nn + lc] = w;
+        }
+    }
+    t
+}
+
+/// Largest number of fine descendants per coarse element for which a level is assembled
+/// directly from the fine elements (the precomputed `Rᵀ K R` take `count × ndof²` values).
+const MAX_DESCENDANTS: usize = 4096;
+
+/// `Rᵀ K R` for `R = T ⊗ I_dim`, all row-major (R is sparse: at most 2^dim nonzeros per row).
+fn rtkr(dim: usize, t: &[f64], k: &[f64]) -> Vec<f64> {
+    let nn = 1usize << dim;
+    let ne = dim * nn;
+    // Sparse rows of R: fine local dof -> (coarse local dof, weight).
+    let rows: Vec<Vec<(usize, f64)>> = (0..ne)
+        .map(|l| {
+            (0..nn)
+                .filter_map(|lc| {
+                    let w = t[(l / dim) * nn + lc];
+                    (w != 0.0).then_some((dim * lc + l % dim, w))
+                })
+                .collect()
+        })
+        .collect();
+    let mut kr = vec![0.0; ne * ne];
+    for i in 0..ne {
+        for (l, row) in rows.iter().enumerate() {
+            let kil = k[i * ne + l];
+            if kil != 0.0 {
+                for &(j, w) in row {
+                    kr[i * ne + j] += kil * w;
+                }
+            }
+        }
+    }
+    let mut out = vec![0.0; ne * ne];
+    for (l, row) in rows.iter().enumerate() {
+        for &(i, w) in row {
+            for j in 0..ne {
+                out[i * ne + j] += w * kr[l * ne + j];
+            }
+        }
+    }
+    out
+}
+
+/// The Galerkin operator `Pᵀ K P` on the lattice `level` times coarser, assembled from the fine
+/// elements directly: each coarse element sums `s_d R_dᵀ K R_d` over its fine descendants `d`
+/// (precomputed per offset), except descendants with fixed dofs, whose rows and columns are
+/// masked first. `elem_fixed` flags fine elements that touch a fixed dof.
+fn galerkin_from_elements(
+    op: &FineOperator,
+    fixed_mask: &[bool],
+    elem_fixed: &[bool],
+    coarse: Lattice,
+    level: u32,
+) -> Stencil {
+    let fine = op.lat;
+    let d = fine.dim;
+    let nn = fine.nodes_per_elem();
+    let ne = d * nn;
+    let m = 1usize << level;
+    let mz = if d == 3 { m } else { 1 };
+    let offsets: Vec<[usize; 3]> = (0..m * m * mz)
+        .map(|q| [q % m, (q / m) % m, q / (m * m)])
+        .collect();
+    let interps: Vec<Vec<f64>> = offsets
+        .iter()
+        .map(|&o| descendant_interp(d, level, o))
+        .collect();
+    let mats: Vec<Vec<f64>> = interps.par_iter().map(|t| rtkr(d, t, op.ke)).collect();
+    let fast = crate::fea::operator::has_avx2_fma();
+    assemble_elements(coarse, |[ci, cj, ck], out| {
+        for (q, o) in offsets.iter().enumerate() {
+            let (fi, fj, fk) = (m * ci + o[0], m * cj + o[1], m * ck + o[2]);
+            if fi >= fine.elems[0] || fj >= fine.elems[1] || fk >= fine.elems[2] {
+                continue;
+            }
+            let e = fine.elem(fi, fj, fk);
+            let s = op.scale[e];
+            if elem_fixed[e] {
+                let en = fine.elem_nodes(fi, fj, fk);
+                let mut local_fixed = [false; 24];
+                for (l, f) in local_fixed.iter_mut().enumerate().take(ne) {
+                    *f = fixed_mask[d * en[l / d] + l % d];
+                }
+                let mut km = op.ke.to_vec();
+                for r in 0..ne {
+                    for c in 0..ne {
+                        if local_fixed[r] || local_fixed[c] {
+                            km[r * ne + c] = 0.0;
+                        }
+                    }
+                }
+                let rk = rtkr(d, &interps[q], &km);
+                crate::fea::operator::scaled_add(fast, out, s, &rk);
+            } else {
+                crate::fea::operator::scaled_add(fast, out, s, &mats[q]);
+            }
+        }
+    })
+}
+
+/// `Pᵀ A P` of a stencil operator onto the next coarser lattice.
+fn galerkin_from_stencil(a: &Stencil, coarse: Lattice) -> Stencil {
+    let fine = a.lat;
+    let d = fine.dim;
+    let ns = stencil_len(d);
+    let bs = ns * d * d;
+    let fnodes = fine.nodes_per_axis();
+    let offs = neighbour_offsets(d);
+    let mut st = Stencil::zeros(coarse);
+    st.blocks
+        .par_chunks_mut(bs)
+        .enumerate()
+        .for_each(|(ni, row)| {
+            let c = coarse.node_coords(ni);
+            let range = |a: usize| -> Vec<(usize, f64)> {
+                if a == 2 && d == 2 {
+                    return vec![(0, 1.0)];
+                }
+                let ci = 2 * c[a] as isize;
+                [(ci - 1, 0.5), (ci, 1.0), (ci + 1, 0.5)]
+                    .into_iter()
+                    .filter(|&(i, _)| i >= 0 && (i as usize) < fnodes[a])
+                    .map(|(i, w)| (i as usize, w))
+                    .collect()
+            };
+            let (rx, ry, rz) = (range(0), range(1), range(2));
+            for &(k, wz) in &rz {
+                for &(j, wy) in &ry {
+                    for &(i, wx) in &rx {
+                        let wi = wx * wy * wz;
+                        let fnode = fine.node(i, j, k);
+                        for (oi, o) in offs.iter().enumerate() {
+                            let Some(m) = shift([i, j, k], *o, fnodes, &fine) else {
+                                continue;
+                            };
+                            let blk =
+                                &a.blocks[(fnode * ns + oi) * d * d..(fnode * ns + oi + 1) * d * d];
+                            if blk.iter().all(|&v| v == 0.0) {
+                                continue;
+                            }
+                            let mc = fine.node_coords(m);
+                            let (pw, np) = prolong_weights(mc, d, &coarse);
+                            for &(cm, wj) in &pw[..np] {
+                                let cc = coarse.node_coords(cm);
+                                let oc = [
+                                    cc[0] as isize - c[0] as isize,
+                                    cc[1] as isize - c[1] as isize,
+                                    cc[2] as isize - c[2] as isize,
+                                ];
+                                let w = wi * wj;
+                                let dst = &mut row[stencil_index(oc, d) * d * d..][..d * d];
+                                for (x, y) in dst.iter_mut().zip(blk) {
+                                    *x += w * y;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        });
+    st
+}
+
+/// Multigrid settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MultigridOptions {
+    /// Damping factor of the Jacobi smoother.
+    pub omega: f64,
+    /// Smoothing sweeps before and after the coarse correction (the same, for symmetry).
+    pub sweeps: usize,
+    /// Stop coarsening once a level has at most this many dofs.
+    pub max_coarse_dofs: usize,
+}
+
+impl Default for MultigridOptions {
+    fn default() -> Self {
+        Self {
+            omega: 0.6,
+            sweeps: 1,
+            max_coarse_dofs: 8000,
+        }
+    }
+}
+
+/// The lattices of the hierarchy, finest first.
+pub fn level_lattices(fine: Lattice, max_coarse_dofs: usize) -> Vec<Lattice> {
+    let mut v = vec![fine];
+    loop {
+        let last = *v.last().unwrap_or(&fine);
+        let c = last.coarsened();
+        if last.num_dofs() <= max_coarse_dofs || c == last {
+            break;
+        }
+        v.push(c);
+    }
+    v
+}
+
+/// The symbolic Cholesky analysis of the first lattice factored, kept across designs (the
+/// pattern depends only on the lattice); another lattice is analysed afresh, uncached.
+#[derive(Default)]
+pub struct SymbolicCache(std::sync::OnceLock<(Lattice, SymbolicLlt<usize>)>);
+
+impl SymbolicCache {
+    /// The cached analysis, if it was made for `lat`.
+    pub fn get(&self, lat: &Lattice) -> Option<&SymbolicLlt<usize>> {
+        self.0.get().filter(|(l, _)| l == lat).map(|(_, s)| s)
+    }
+
+    /// Cache `sym` for `lat` unless something is cached already.
+    pub fn set(&self, lat: Lattice, sym: SymbolicLlt<usize>) {
+        let _ = self.0.set((lat, sym));
+    }
+}
+
+/// A sparse Cholesky factor of an assembled stencil operator, dead dofs as identity.
+pub struct DirectSolver {
+    llt: Llt<usize, f64>,
+}
+
+impl DirectSolver {
+    /// Factor `a`, reusing `symbolic` when given (it must come from the same lattice); returns the
+    /// solver and the symbolic analysis for reuse.
+    pub fn new(
+        a: &Stencil,
+        dead: &[bool],
+        symbolic: Option<&SymbolicLlt<usize>>,
+    ) -> Result<(Self, SymbolicLlt<usize>)> {
+        let n = a.lat.num_dofs();
+        let t = a.lower_triplets(dead);
+        let mat = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &t)
+            .map_err(|e| Error::Invalid(format!("cannot assemble the coarse matrix: {e:?}")))?;
+        let sym = match symbolic {
+            Some(s) => s.clone(),
+            None => SymbolicLlt::try_new(mat.symbolic(), Side::Lower)
+                .map_err(|e| Error::Invalid(format!("sparse Cholesky analysis failed: {e:?}")))?,
+        };
+        let llt =
+            Llt::try_new_with_symbolic(sym.clone(), mat.as_ref(), Side::Lower).map_err(|_| {
+                Error::Invalid(
+                    "the stiffness matrix is not positive definite: the supports do not hold the \
+                 structure (a mechanism), or a parameter is not finite"
+                        .into(),
+                )
+            })?;
+        Ok((Self { llt }, sym))
+    }
+
+    /// Solve in place.
+    pub fn solve_in_place(&self, b: &mut [f64]) {
+        let n = b.len();
+        let mat = faer::MatMut::from_column_major_slice_mut(b, n, 1);
+        self.llt.solve_in_place(mat);
+    }
+}
+
+struct Level {
+    lat: Lattice,
+    /// `None` on the fine (matrix-free) level.
+    stencil: Option<Stencil>,
+    /// `omega / diag`, zero at fixed or dead dofs.
+    inv_diag: Vec<f64>,
+    /// Fixed (fine) or dead (coarse) dofs.
+    mask: Vec<bool>,
+}
+
+/// Work vectors of one level: right-hand side, iterate, scratch.
+struct Work {
+    b: Vec<f64>,
+    x: Vec<f64>,
+    t: Vec<f64>,
+}
+
+impl Work {
+    fn new(n: usize) -> Self {
+        Self {
+            b: vec![0.0; n],
+            x: vec![0.0; n],
+            t: vec![0.0; n],
+        }
+    }
+}
+
+fn apply_level(op: &FineOperator, lv: &Level, x: &[f64], y: &mut [f64]) {
+    match &lv.stencil {
+        None => op.apply(x, y),
+        Some(s) => s.apply(x, y),
+    }
+}
+
+/// A multigrid V-cycle preconditioner for one design (element scales).
+pub struct Hierarchy<'a> {
+    op: FineOperator<'a>,
+    levels: Vec<Level>,
+    work: Vec<Work>,
+    coarse: DirectSolver,
+    sweeps: usize,
+    /// Time spent in coarsest-level solves so far.
+    pub coarse_seconds: f64,
+}
+
+impl<'a> Hierarchy<'a> {
+    /// Build the hierarchy for `op`; `fixed_mask` flags the fine fixed dofs. `symbolic` caches the
+    /// coarsest-level Cholesky analysis across designs (it depends only on the lattice).
+    pub fn new(
+        op: FineOperator<'a>,
+        fixed_mask: &[bool],
+        opts: &MultigridOptions,
+        symbolic: &SymbolicCache,
+    ) -> Result<Self> {
+        let trace = std::env::var_os("FEASIBLE_FEA_TRACE").is_some();
+        let t0 = std::time::Instant::now();
+        let lats = level_lattices(op.lat, opts.max_coarse_dofs);
+        let mut levels: Vec<Level> = Vec::with_capacity(lats.len());
+        let inv = |diag: &[f64], mask: &[bool]| -> Vec<f64> {
+            diag.iter()
+                .zip(mask)
+                .map(|(&g, &m)| if m || g <= 0.0 { 0.0 } else { opts.omega / g })
+                .collect()
+        };
+        let fine_diag = op.diagonal();
+        let elem_fixed = elements_touching(&op.lat, fixed_mask);
+        levels.push(Level {
+            lat: op.lat,
+            stencil: None,
+            inv_diag: inv(&fine_diag, fixed_mask),
+            mask: fixed_mask.to_vec(),
+        });
+        for (li, &lat) in lats.iter().enumerate().skip(1) {
+            let descendants = 1usize << (li * op.lat.dim);
+            let st = if descendants <= MAX_DESCENDANTS {
+                galerkin_from_elements(&op, fixed_mask, &elem_fixed, lat, li as u32)
+            } else {
+                let prev = levels[li - 1]
+                    .stencil
+                    .as_ref()
+                    .ok_or_else(|| Error::Invalid("multigrid level without operator".into()))?;
+                galerkin_from_stencil(prev, lat)
+            };
+            let diag = st.diagonal();
+            let mask: Vec<bool> = diag.iter().map(|&g| g == 0.0).collect();
+            if trace {
+                eprintln!(
+                    "level {li} {:?}: {:.3} s",
+                    lat.elems,
+                    t0.elapsed().as_secs_f64()
+                );
+            }
+            levels.push(Level {
+                lat,
+                inv_diag: inv(&diag, &mask),
+                stencil: Some(st),
+                mask,
+            });
+        }
+        let last = &levels[levels.len() - 1];
+        let cached = symbolic.get(&last.lat);
+        let (coarse, sym) = match &last.stencil {
+            // A single level: factor the fine operator itself.
+            None => DirectSolver::new(&fine_stencil(&op, fixed_mask), fixed_mask, cached)?,
+            Some(st) => DirectSolver::new(st, &last.mask, cached)?,
+        };
+        symbolic.set(last.lat, sym);
+        if trace {
+            eprintln!("coarse factor: {:.3} s", t0.elapsed().as_secs_f64());
+        }
+        let work = levels.iter().map(|l| Work::new(l.lat.num_dofs())).collect();
+        Ok(Self {
+            op,
+            levels,
+            work,
+            coarse,
+            sweeps: opts.sweeps.max(1),
+            coarse_seconds: 0.0,
+        })
+    }
+
+    /// Number of levels, fine included.
+    pub fn num_levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Dofs of the coarsest level.
+    pub fn coarse_dofs(&self) -> usize {
+        self.levels.last().map_or(0, |l| l.lat.num_dofs())
+    }
+
+    /// `z = M⁻¹ r`: one symmetric V-cycle.
+    pub fn precondition(&mut self, r: &[f64], z: &mut [f64]) {
+        self.work[0].b.copy_from_slice(r);
+        self.vcycle(0);
+        z.copy_from_slice(&self.work[0].x);
+    }
+
+    fn smooth(&mut self, l: usize) {
+        let lv = &self.levels[l];
+        let w = &mut self.work[l];
+        apply_level(&self.op, lv, &w.x, &mut w.t);
+        w.x.par_iter_mut()
+            .zip(&w.b)
+            .zip(&w.t)
+            .zip(&lv.inv_diag)
+            .for_each(|(((x, b), t), d)| *x += d * (b - t));
+    }
+
+    fn vcycle(&mut self, l: usize) {
+        let last = self.levels.len() - 1;
+        if l == last {
+            let (lv, w) = (&self.levels[l], &mut self.work[l]);
+            w.x.copy_from_slice(&w.b);
+            mask_zero(&mut w.x, &lv.mask);
+            let t = std::time::Instant::now();
+            self.coarse.solve_in_place(&mut w.x);
+            self.coarse_seconds += t.elapsed().as_secs_f64();
+            mask_zero(&mut w.x, &lv.mask);
+            return;
+        }
+        {
+            let (lv, w) = (&self.levels[l], &mut self.work[l]);
+            w.x.par_iter_mut()
+                .zip(&w.b)
+                .zip(&lv.inv_diag)
+                .for_each(|((x, b), d)| *x = d * b);
+        }
+        for _ in 1..self.sweeps {
+            self.smooth(l);
+        }
+        {
+            let (wf, wc) = self.work.split_at_mut(l + 1);
+            let (wf, wc) = (&mut wf[l], &mut wc[0]);
+            let (lf, lc) = (&self.levels[l], &self.levels[l + 1]);
+            apply_level(&self.op, lf, &wf.x, &mut wf.t);
+            wf.t.par_iter_mut()
+                .zip(&wf.b)
+                .for_each(|(t, b)| *t = b - *t);
+            restrict(&lf.lat, &lc.lat, &wf.t, &mut wc.b, &lc.mask);
+        }
+        self.vcycle(l + 1);
+        {
+            let (wf, wc) = self.work.split_at_mut(l + 1);
+            let (lf, lc) = (&self.levels[l], &self.levels[l + 1]);
+            prolong_add(&lf.lat, &lc.lat, &wc[0].x, &mut wf[l].x, &lf.mask);
+        }
+        for _ in 0..self.sweeps {
+            self.smooth(l);
+        }
+    }
+}
+
+/// Per element: whether any of its dofs is fixed.
+fn elements_touching(lat: &Lattice, fixed_mask: &[bool]) -> Vec<bool> {
+    let d = lat.dim;
+    let nn = lat.nodes_per_elem();
+    (0..lat.num_elems())
+        .into_par_iter()
+        .map(|e| {
+            let [i, j, k] = lat.elem_coords(e);
+            let en = lat.elem_nodes(i, j, k);
+            en[..nn]
+                .iter()
+                .any(|&n| (0..d).any(|a| fixed_mask[d * n + a]))
+        })
+        .collect()
+}
+
+fn mask_zero(x: &mut [f64], mask: &[bool]) {
+    for (v, &m) in x.iter_mut().zip(mask) {
+        if m {
+            *v = 0.0;
+        }
+    }
+}
+
+/// The fine operator assembled as a stencil, fixed dofs' rows and columns zeroed (for direct solves).
+pub fn fine_stencil(op: &FineOperator, fixed_mask: &[bool]) -> Stencil {
+    let d = op.lat.dim;
+    let ne = d * op.lat.nodes_per_elem();
+    assemble_elements(op.lat, |[i, j, k], out| {
+        let s = op.scale[op.lat.elem(i, j, k)];
+        let en = op.lat.elem_nodes(i, j, k);
+        for r in 0..ne {
+            let fr = fixed_mask[d * en[r / d] + r % d];
+            for q in 0..ne {
+                let fq = fixed_mask[d * en[q / d] + q % d];
+                out[r * ne + q] = if fr || fq { 0.0 } else { s * op.ke[r * ne + q] };
+            }
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Restriction is the exact transpose of prolongation, also for odd element counts.
+    #[test]
+    fn restriction_is_the_transpose_of_prolongation() {
+        for (dim, elems) in [(2, [5, 4, 1]), (3, [3, 4, 5])] {
+            let fine = Lattice::new(dim, elems);
+            let coarse = fine.coarsened();
+            let nf = fine.num_dofs();
+            let nc = coarse.num_dofs();
+            let x: Vec<f64> = (0..nc).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
+            let y: Vec<f64> = (0..nf).map(|i| ((i * 104729) % 11) as f64 - 5.0).collect();
+            let mut px = vec![0.0; nf];
+            prolong_add(&fine, &coarse, &x, &mut px, &vec![false; nf]);
+            let mut rty = vec![0.0; nc];
+            restrict(&fine, &coarse, &y, &mut rty, &vec![false; nc]);
+            let a: f64 = px.iter().zip(&y).map(|(p, q)| p * q).sum();
+            let b: f64 = x.iter().zip(&rty).map(|(p, q)| p * q).sum();
+            assert!(
+                (a - b).abs() < 1e-9 * a.abs().max(1.0),
+                "{dim}D {elems:?}: {a} vs {b}"
+            );
+            // Prolongation reproduces constants.
+            let mut p1 = vec![0.0; nf];
+            prolong_add(&fine, &coarse, &vec![1.0; nc], &mut p1, &vec![false; nf]);
+            assert!(p1.iter().all(|v| (v - 1.0).abs() < 1e-14));
+        }
+    }
+
+    /// The cache only hands out an analysis made for the same lattice.
+    #[test]
+    fn symbolic_cache_checks_the_lattice() {
+        let cache = SymbolicCache::default();
+        let lat = Lattice::new(2, [2, 2, 1]);
+        let st = Stencil::zeros(lat);
+        let mut dead = vec![true; lat.num_dofs()];
+        dead[0] = false;
+        let mut st2 = st.clone();
+        let center = stencil_len(2) / 2;
+        st2.blocks[center * 4] = 1.0;
+        let (_, sym) = DirectSolver::new(&st2, &dead, None).unwrap();
+        cache.set(lat, sym);
+        assert!(cache.get(&lat).is_some());
+        assert!(cache.get(&Lattice::new(2, [3, 2, 1])).is_none());
+    }
+}
