@@ -385,15 +385,13 @@ fn main() {
                 warm.iterations()
             );
         }
-        if python {
-            if let Some(s) = skfem([300, 100, 1], 300) {
-                println!(
-                    "- scikit-fem + scipy spsolve: assemble {:.3} s, solve {:.3} s, compliance {:.10}",
-                    f(&s, "assemble_seconds"),
-                    f(&s, "solve_seconds"),
-                    f(&s, "compliance")
-                );
-            }
+        if python && let Some(s) = skfem([300, 100, 1], 300) {
+            println!(
+                "- scikit-fem + scipy spsolve: assemble {:.3} s, solve {:.3} s, compliance {:.10}",
+                f(&s, "assemble_seconds"),
+                f(&s, "solve_seconds"),
+                f(&s, "compliance")
+            );
         }
     }
 }

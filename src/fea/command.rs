@@ -16,7 +16,7 @@ use crate::geom::grid::voxelize;
 pub struct AnalyzeArgs {
     /// The problem file (TOML; see src/fea/PROBLEM.md).
     pub problem: PathBuf,
-    /// A design inside the domain: a closed mesh (.obj, .stl, .gltf, .glb; cells whose centre is
+    /// A design inside the domain: a `.grid` file from `feasible prune`, a `.vti`, or a closed mesh (.obj, .stl, .gltf, .glb; cells whose centre is
     /// inside are solid) or a .vti grid with a cell array (value >= 0.5 is solid). Default: the
     /// whole domain is solid.
     #[arg(long)]
@@ -46,6 +46,25 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
                 .to_ascii_lowercase();
             let occ = if ext == "vti" {
                 read_design_vti(p, &model.grid)?
+            } else if ext == "grid" {
+                // A maximal element from `feasible prune` (or any feasible-grid file), sampled at
+                // the analysis grid's cell centres.
+                let (g, _) = crate::geom::Occupancy::read_grid(p)?;
+                if g.spec == model.grid {
+                    g
+                } else {
+                    let grid = model.grid;
+                    crate::geom::Occupancy {
+                        spec: grid,
+                        cells: (0..grid.len())
+                            .map(|i| {
+                                g.spec
+                                    .cell_of(grid.center_of(i))
+                                    .is_some_and(|[a, b, c]| g.get(a, b, c))
+                            })
+                            .collect(),
+                    }
+                }
             } else {
                 let solid = load_solid(p)?;
                 voxelize(&*solid, model.grid)

@@ -30,6 +30,15 @@ pub struct ProblemFile {
     /// Loads, `[[load]]`.
     #[serde(default, rename = "load")]
     pub loads: Vec<LoadSpec>,
+    /// Pointwise constraints, read by `feasible prune` (see `prune::problem`).
+    #[serde(default, rename = "constraint")]
+    pub constraints: Option<toml::Value>,
+    /// Preserved regions, read by `feasible prune`.
+    #[serde(default)]
+    pub preserve: Option<toml::Value>,
+    /// Exploration settings, read by `feasible explore`.
+    #[serde(default)]
+    pub explore: Option<toml::Value>,
 }
 
 /// `[domain]`.
@@ -41,6 +50,12 @@ pub struct DomainSpec {
     pub bounds: BoxSpec,
     /// Voxel edge length.
     pub voxel: f64,
+    /// Pruning's default classification mode (read by `feasible prune`).
+    #[serde(default)]
+    pub mode: Option<toml::Value>,
+    /// Pruning's regularization flag (read by `feasible prune`).
+    #[serde(default)]
+    pub regularize: Option<toml::Value>,
 }
 
 /// `{ min = [..], max = [..] }` with 2 or 3 coordinates.
