@@ -14,7 +14,7 @@ use crate::geom::grid::voxelize;
 /// Arguments of `feasible analyze`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct AnalyzeArgs {
-    /// The problem file (TOML; see src/fea/PROBLEM.md).
+    /// The problem file (TOML; every key is documented in the README).
     pub problem: PathBuf,
     /// A design inside the domain: a `.grid` file from `feasible prune`, a `.vti`, or a closed mesh (.obj, .stl, .gltf, .glb; cells whose centre is
     /// inside are solid) or a .vti grid with a cell array (value >= 0.5 is solid). Default: the

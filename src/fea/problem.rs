@@ -1,4 +1,4 @@
-//! The analysis problem file (TOML): domain box and voxel, material, solver, supports and loads; see `src/fea/PROBLEM.md`.
+//! The analysis problem file (TOML): domain box and voxel, material, solver, supports and loads; every key is documented in the README.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
