@@ -59,29 +59,5 @@ pub fn distance_to_mesh(mesh: &feasible::geom::TriMesh, p: DVec3) -> f64 {
 
 /// A closed, outward-oriented mesh of an axis-aligned box.
 pub fn cuboid_mesh(b: &feasible::geom::Cuboid) -> feasible::geom::TriMesh {
-    let (lo, hi) = (b.min, b.max);
-    let v: Vec<DVec3> = (0..8)
-        .map(|i| {
-            DVec3::new(
-                if i & 1 == 0 { lo.x } else { hi.x },
-                if i & 2 == 0 { lo.y } else { hi.y },
-                if i & 4 == 0 { lo.z } else { hi.z },
-            )
-        })
-        .collect();
-    let t = vec![
-        [0, 2, 3],
-        [0, 3, 1],
-        [4, 5, 7],
-        [4, 7, 6],
-        [0, 1, 5],
-        [0, 5, 4],
-        [2, 6, 7],
-        [2, 7, 3],
-        [0, 4, 6],
-        [0, 6, 2],
-        [1, 3, 7],
-        [1, 7, 5],
-    ];
-    feasible::geom::TriMesh::new(v, t).unwrap()
+    feasible::prune::problem::box_mesh(b)
 }
