@@ -227,3 +227,82 @@ fn exported_isosurfaces_are_closed_for_manifold3d() {
         }
     }
 }
+
+/// The latch unsweep against manifold3d's intersection of N rotated copies, run side by side:
+/// our exact `center` result at voxel 0.1 must lie within 0.2% of manifold3d's first-order
+/// extrapolation N → ∞, and manifold3d's volumes must fall toward it.
+#[test]
+fn latch_unsweep_agrees_with_manifold3d_batch_intersection() {
+    if !python_available() {
+        return;
+    }
+    use feasible::geom::motion::Motion;
+    use feasible::prune::{
+        ContainmentUnderMotion, Domain, Mode, PointwiseConstraint, TrajectoryTest,
+    };
+    use glam::DVec3;
+    let latch = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj");
+    let out = reference(
+        "unsweep_reference.py",
+        &[
+            "--envelope",
+            latch,
+            "--axis",
+            "0",
+            "0",
+            "1",
+            "--pivot",
+            "6",
+            "6",
+            "0",
+            "--from-deg",
+            "0",
+            "--to-deg",
+            "-21",
+            "--n",
+            "22",
+            "43",
+            "85",
+            "169",
+        ],
+    );
+    let r: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let v_inf = r["v_inf"].as_f64().unwrap();
+    let vols: Vec<f64> = r["results"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x["volume"].as_f64().unwrap())
+        .collect();
+    assert!(
+        vols.windows(2).all(|w| w[1] < w[0]),
+        "manifold3d volumes must fall with N: {vols:?}"
+    );
+    let motion = Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0).unwrap();
+    let c = ContainmentUnderMotion::new(
+        "swing",
+        &load_mesh(latch).unwrap(),
+        motion,
+        TrajectoryTest::Exact,
+    )
+    .unwrap();
+    // The answer is a prism: one layer at mid-height, times the height 5.
+    let domain = Domain::Box {
+        min: DVec3::new(0.0, 0.0, 2.5),
+        max: DVec3::new(60.0, 40.0, 2.5),
+    };
+    let spec = domain.grid(0.1).unwrap();
+    let cells = domain.cells(spec, Mode::Center);
+    let ok = c.classify(&spec, Mode::Center, &cells.cells);
+    let ours = ok.iter().filter(|&&k| k).count() as f64 * spec.cell_volume() * 5.0;
+    let err = (ours - v_inf) / v_inf;
+    eprintln!(
+        "latch: ours {ours:.3}, manifold3d {vols:.3?} -> V∞ {v_inf:.4} ({:+.4}%)",
+        100.0 * err
+    );
+    assert!(err.abs() < 2e-3, "ours {ours} vs manifold3d limit {v_inf}");
+    assert!(
+        ours < vols[0],
+        "ours must be below manifold3d's N=22 volume (which misses exits between poses)"
+    );
+}
