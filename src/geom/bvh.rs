@@ -138,14 +138,7 @@ impl TriangleBvh {
             return;
         }
         let inv = d.recip();
-        let hit = |b: &Aabb| -> bool {
-            let t0 = (b.min - o) * inv;
-            let t1 = (b.max - o) * inv;
-            let tmin = t0.min(t1).max_element().max(0.0);
-            let tmax = t0.max(t1).min_element().min(t_max);
-            // NaN (0 * inf on a slab plane) compares false: treat as a hit to stay conservative.
-            tmin <= tmax || tmin.is_nan() || tmax.is_nan()
-        };
+        let hit = |b: &Aabb| ray_meets_box(b, o, inv, t_max);
         let mut stack = [0u32; 128];
         let mut sp = 0usize;
         if !hit(&self.nodes[0].bounds) {
@@ -208,13 +201,7 @@ impl TriangleBvh {
         let mut stack = vec![root];
         while let Some(i) = stack.pop() {
             let node = &self.nodes[i as usize];
-            let b = &node.bounds;
-            let inv = d.recip();
-            let t0 = (b.min - o) * inv;
-            let t1 = (b.max - o) * inv;
-            let tmin = t0.min(t1).max_element().max(0.0);
-            let tmax = t0.max(t1).min_element().min(t_max);
-            if tmin > tmax {
+            if !ray_meets_box(&node.bounds, o, d.recip(), t_max) {
                 continue;
             }
             if node.is_leaf() {
@@ -275,6 +262,17 @@ impl TriangleBvh {
             }
         }
     }
+}
+
+/// Slab test of the ray `o + t d` (`inv` = 1/d), `0 <= t <= t_max`, against a box. NaN (0 · ∞ on
+/// a slab plane) counts as a hit, to stay conservative.
+#[inline]
+fn ray_meets_box(b: &Aabb, o: DVec3, inv: DVec3, t_max: f64) -> bool {
+    let t0 = (b.min - o) * inv;
+    let t1 = (b.max - o) * inv;
+    let tmin = t0.min(t1).max_element().max(0.0);
+    let tmax = t0.max(t1).min_element().min(t_max);
+    tmin <= tmax || tmin.is_nan() || tmax.is_nan()
 }
 
 fn to_f32(v: DVec3) -> Vec3A {

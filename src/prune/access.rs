@@ -45,6 +45,8 @@ fn cover(a: f64, b: f64, origin: f64, h: f64) -> (i64, i64) {
 pub struct FixtureAccessibility {
     name: String,
     head: TriMesh,
+    /// The head as a solid, built once, for the "fixture inside the head" test.
+    head_solid: MeshSolid,
     fixtures: TriMesh,
     fixture_solid: MeshSolid,
     rotations_deg: Vec<f64>,
@@ -58,7 +60,7 @@ impl FixtureAccessibility {
         fixtures: &[TriMesh],
         rotations_deg: &[f64],
     ) -> Result<Self> {
-        closed_solid(head, &format!("the head of `{name}`"))?;
+        let head_solid = closed_solid(head, &format!("the head of `{name}`"))?;
         let mut all = TriMesh::default();
         for (i, f) in fixtures.iter().enumerate() {
             closed_solid(f, &format!("fixture {i} of `{name}`"))?;
@@ -74,6 +76,7 @@ impl FixtureAccessibility {
         Ok(Self {
             name: name.into(),
             head: head.clone(),
+            head_solid,
             fixtures: all,
             fixture_solid,
             rotations_deg: rotations_deg.to_vec(),
@@ -146,46 +149,46 @@ impl FixtureAccessibility {
         self.rotations_deg.iter().all(|&deg| {
             let t = DAffine3::from_translation(DVec3::new(x, y, 0.0))
                 * DAffine3::from_rotation_z(deg.to_radians());
-            meshes_intersect(
-                &self.head.transformed(&t),
-                &self.fixtures,
-                &self.fixture_solid,
-            )
+            let head = self.head.transformed(&t);
+            let head_in_fixtures = head
+                .vertices
+                .first()
+                .is_some_and(|&p| self.fixture_solid.contains(p));
+            let fixtures_in_head = self
+                .fixtures
+                .vertices
+                .first()
+                .is_some_and(|&p| self.head_solid.contains(t.inverse().transform_point3(p)));
+            head_in_fixtures || fixtures_in_head || surfaces_meet(&head, &self.fixture_solid)
         })
     }
 }
 
-/// Whether two closed meshes intersect: a pair of triangles meets (parry3d), or one lies inside
-/// the other (checked on a vertex, which surface tests miss).
-pub fn meshes_intersect(a: &TriMesh, b: &TriMesh, b_solid: &MeshSolid) -> bool {
+/// Whether the surfaces of mesh `a` and solid `b` meet: candidate triangle pairs from `b`'s BVH,
+/// each tested by parry3d (GJK on two triangles). Containment of one in the other is not a
+/// surface contact; callers test it on a vertex.
+pub fn surfaces_meet(a: &TriMesh, b: &MeshSolid) -> bool {
     use parry3d::math::{Pose, Vector};
     use parry3d::shape::Triangle;
     let v = |p: DVec3| Vector::new(p.x as f32, p.y as f32, p.z as f32);
-    let bvh = b_solid.bvh();
-    let surfaces = (0..a.triangles.len()).into_par_iter().any(|t| {
+    let bvh = b.bvh();
+    (0..a.triangles.len()).into_par_iter().any(|t| {
         let c = a.corners(t);
         let tb = crate::geom::Aabb::of_points(&c);
         let ta = Triangle::new(v(c[0]), v(c[1]), v(c[2]));
         bvh.any_in_box(&tb, |slot| {
             let d = bvh.tris[slot];
-            if !crate::geom::Aabb::of_points(&d).overlaps(&tb) {
-                return false;
-            }
-            let tbb = Triangle::new(v(d[0]), v(d[1]), v(d[2]));
-            parry3d::query::intersection_test(&Pose::identity(), &ta, &Pose::identity(), &tbb)
+            crate::geom::Aabb::of_points(&d).overlaps(&tb)
+                && parry3d::query::intersection_test(
+                    &Pose::identity(),
+                    &ta,
+                    &Pose::identity(),
+                    &Triangle::new(v(d[0]), v(d[1]), v(d[2])),
+                )
                 .map(|r| r.intersecting)
                 .unwrap_or(true)
         })
-    });
-    if surfaces {
-        return true;
-    }
-    let a_in_b = a.vertices.first().is_some_and(|&p| b_solid.contains(p));
-    let b_in_a = match (b.vertices.first(), MeshSolid::new(a, PmcMethod::Auto)) {
-        (Some(&p), Ok(s)) => s.contains(p),
-        _ => false,
-    };
-    a_in_b || b_in_a
+    })
 }
 
 impl PointwiseConstraint for FixtureAccessibility {
@@ -307,7 +310,7 @@ impl PointwiseConstraint for MinkowskiContainment {
             Body::Mesh(m) => {
                 let t = m.transformed(&DAffine3::from_translation(x));
                 t.vertices.iter().all(|&p| self.envelope.contains(p))
-                    && !meshes_surface_meet(&t, &self.envelope)
+                    && !surfaces_meet(&t, &self.envelope)
                     && (r == 0.0
                         || t.vertices
                             .iter()
@@ -417,29 +420,4 @@ impl PointwiseConstraint for MinkowskiContainment {
             })
             .collect()
     }
-}
-
-/// Whether the surfaces of a mesh and a solid's mesh meet (triangle pairs via parry3d).
-fn meshes_surface_meet(a: &TriMesh, b: &MeshSolid) -> bool {
-    use parry3d::math::{Pose, Vector};
-    use parry3d::shape::Triangle;
-    let v = |p: DVec3| Vector::new(p.x as f32, p.y as f32, p.z as f32);
-    let bvh = b.bvh();
-    (0..a.triangles.len()).any(|t| {
-        let c = a.corners(t);
-        let tb = crate::geom::Aabb::of_points(&c);
-        let ta = Triangle::new(v(c[0]), v(c[1]), v(c[2]));
-        bvh.any_in_box(&tb, |slot| {
-            let d = bvh.tris[slot];
-            crate::geom::Aabb::of_points(&d).overlaps(&tb)
-                && parry3d::query::intersection_test(
-                    &Pose::identity(),
-                    &ta,
-                    &Pose::identity(),
-                    &Triangle::new(v(d[0]), v(d[1]), v(d[2])),
-                )
-                .map(|r| r.intersecting)
-                .unwrap_or(true)
-        })
-    })
 }
