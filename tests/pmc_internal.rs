@@ -4,6 +4,7 @@ mod common;
 
 use common::{CLOSED, OPEN, Rng, shared_mesh};
 use feasible::geom::{MeshSolid, PmcMethod, Solid, load_mesh};
+use glam::DVec3;
 
 #[test]
 fn parity_agrees_with_exact_winding_number_on_closed_meshes() {
@@ -44,5 +45,54 @@ fn fast_winding_number_matches_exact_sum() {
             worst = worst.max(e);
         }
         assert!(worst < 5e-3, "{name}: fast winding number off by {worst}");
+    }
+}
+
+/// The batched winding-number classification (octree cells decided from their centres) gives the
+/// per-point answer, except where the exact winding number is within the far-field slack of 0.5.
+#[test]
+fn batched_winding_classification_matches_pointwise() {
+    for name in OPEN.iter().chain(CLOSED.iter()) {
+        let mesh = load_mesh(shared_mesh(name)).unwrap();
+        let solid = MeshSolid::new(&mesh, PmcMethod::Winding).unwrap();
+        let b = solid.bounds();
+        let pad = 0.1 * b.size();
+        let mut rng = Rng(23);
+        let mut pts: Vec<_> = (0..30_000)
+            .map(|_| rng.point_in(b.min - pad, b.max + pad))
+            .collect();
+        // A lattice too (aligned, repeated coordinates), and mesh vertices (on the surface).
+        let n = 24;
+        for i in 0..n * n * n {
+            let t = DVec3::new((i % n) as f64, (i / n % n) as f64, (i / (n * n)) as f64);
+            pts.push(b.min + b.size() * t / (n - 1) as f64);
+        }
+        pts.extend(mesh.vertices.iter().take(2000));
+        let batched = solid.classify(&pts);
+        let mut differ = 0;
+        for (p, &got) in pts.iter().zip(&batched) {
+            if got != (solid.winding_number(*p) > 0.5) {
+                // On the surface (lattice points on planar faces, the vertices) either is right.
+                if common::distance_to_mesh(&mesh, *p) < 1e-9 * b.size().length() {
+                    continue;
+                }
+                differ += 1;
+                let exact = solid.winding_number_exact(*p);
+                assert!(
+                    (exact - 0.5).abs() < 0.02,
+                    "{name}: batched {got} at {p}, exact w = {exact}"
+                );
+            }
+        }
+        eprintln!(
+            "{name}: {differ} of {} off-surface points differ from pointwise",
+            pts.len()
+        );
+        // Off the surface, only points with w within the slack of 0.5 may differ: very few.
+        assert!(
+            differ * 10_000 < pts.len(),
+            "{name}: {differ} of {} differ",
+            pts.len()
+        );
     }
 }

@@ -264,14 +264,18 @@ impl TriangleBvh {
     }
 }
 
-/// Slab test of the ray `o + t d` (`inv` = 1/d), `0 <= t <= t_max`, against a box. NaN (0 · ∞ on
-/// a slab plane) counts as a hit, to stay conservative.
+/// Slab test of the ray `o + t d` (`inv` = 1/d), `0 <= t <= t_max`, against a box, boundary
+/// included. A zero direction component gives 0 · ∞ = NaN when the origin lies on one of that
+/// axis's slab planes: the ray then runs in the plane, so that axis admits every t.
 #[inline]
 fn ray_meets_box(b: &Aabb, o: DVec3, inv: DVec3, t_max: f64) -> bool {
     let t0 = (b.min - o) * inv;
     let t1 = (b.max - o) * inv;
-    let tmin = t0.min(t1).max_element().max(0.0);
-    let tmax = t0.max(t1).min_element().min(t_max);
+    let in_plane = t0.is_nan_mask() | t1.is_nan_mask();
+    let near = DVec3::select(in_plane, DVec3::NEG_INFINITY, t0.min(t1));
+    let far = DVec3::select(in_plane, DVec3::INFINITY, t0.max(t1));
+    let tmin = near.max_element().max(0.0);
+    let tmax = far.min_element().min(t_max);
     tmin <= tmax || tmin.is_nan() || tmax.is_nan()
 }
 
@@ -282,6 +286,27 @@ fn to_f32(v: DVec3) -> Vec3A {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn axis_rays_in_a_slab_plane_meet_the_box() {
+        let b = Aabb {
+            min: DVec3::ZERO,
+            max: DVec3::ONE,
+        };
+        for d in [DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Z] {
+            // Origins on a face plane of the box (and on an edge), the ray running in that plane.
+            for o in [
+                DVec3::new(0.5, 0.0, 0.5),
+                DVec3::new(0.5, 1.0, 1.0),
+                DVec3::new(0.0, 0.5, 0.0),
+            ] {
+                let o = o - 2.0 * d;
+                assert!(ray_meets_box(&b, o, d.recip(), 10.0), "{o} + t {d}");
+            }
+            let away = DVec3::new(2.0, 2.0, 2.0) - 2.0 * d;
+            assert!(!ray_meets_box(&b, away, d.recip(), 10.0));
+        }
+    }
 
     fn grid_mesh(n: usize) -> TriMesh {
         // A flat n x n grid of triangles in z = 0.

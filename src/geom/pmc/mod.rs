@@ -11,9 +11,17 @@
 //!   second-order far-field expansion per BVH node (β = 2) and exact solid angles
 //!   (Van Oosterom–Strackee) near the query; inside when w > 0.5.
 
+mod curve;
+mod winding;
+
+use curve::BoundaryCurve;
+
+pub use winding::solid_angle;
+use winding::{Expansion, Moments, WindingNode};
+
 use std::collections::VecDeque;
 
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
@@ -119,6 +127,14 @@ impl WatertightRay {
     /// As [`WatertightRay::intersect`], also returning the ray parameter of a crossing.
     #[inline]
     fn intersect_t(&self, tri: &[DVec3; 3], t_max: f64) -> (Hit, f64) {
+        let (hit, t, _) = self.intersect_signed(tri, t_max);
+        (hit, t)
+    }
+
+    /// As [`WatertightRay::intersect_t`], also telling whether the ray runs along the triangle's
+    /// normal (true) or against it.
+    #[inline]
+    fn intersect_signed(&self, tri: &[DVec3; 3], t_max: f64) -> (Hit, f64, bool) {
         let [kx, ky, kz] = self.k;
         let [sx, sy, sz] = self.s;
         let a = tri[0] - self.o;
@@ -134,7 +150,7 @@ impl WatertightRay {
         let v = ax * cy - ay * cx;
         let w = bx * ay - by * ax;
         if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
-            return (Hit::Miss, 0.0);
+            return (Hit::Miss, 0.0, false);
         }
         let det = u + v + w;
         let az = sz * a[kz];
@@ -143,51 +159,20 @@ impl WatertightRay {
         let t = u * az + v * bz + w * cz;
         let (t, det_abs) = if det < 0.0 { (-t, -det) } else { (t, det) };
         if t < 0.0 || t > t_max * det_abs {
-            return (Hit::Miss, 0.0);
+            return (Hit::Miss, 0.0, false);
         }
         if u == 0.0 || v == 0.0 || w == 0.0 || det == 0.0 {
             // On an edge or vertex of the projection: ambiguous for parity.
             if t == 0.0 {
-                return (Hit::OnSurface, 0.0);
+                return (Hit::OnSurface, 0.0, false);
             }
-            return (Hit::Degenerate, 0.0);
+            return (Hit::Degenerate, 0.0, false);
         }
         if t == 0.0 {
-            return (Hit::OnSurface, 0.0);
+            return (Hit::OnSurface, 0.0, false);
         }
-        (Hit::Cross, t / det_abs)
+        (Hit::Cross, t / det_abs, det < 0.0)
     }
-}
-
-/// Exact solid angle of triangle `t` seen from `q` (Van Oosterom–Strackee), signed by orientation.
-#[inline]
-pub fn solid_angle(tri: &[DVec3; 3], q: DVec3) -> f64 {
-    let a = tri[0] - q;
-    let b = tri[1] - q;
-    let c = tri[2] - q;
-    let la = a.length();
-    let lb = b.length();
-    let lc = c.length();
-    let det = a.dot(b.cross(c));
-    let den = la * lb * lc + a.dot(b) * lc + a.dot(c) * lb + b.dot(c) * la;
-    2.0 * det.atan2(den)
-}
-
-/// Far-field data of a BVH node for the fast winding number.
-#[derive(Clone, Copy, Debug)]
-struct Moments {
-    /// Area-weighted centroid.
-    p: DVec3,
-    /// Sum of area-weighted normals (half the sum of edge cross products).
-    n: DVec3,
-    /// Sum of area * (centroid - p) ⊗ normal.
-    c: DMat3,
-    /// For each normal component i, the symmetric matrix ∫ n_i (x - p)(x - p)ᵀ dA.
-    m: [DMat3; 3],
-    /// Radius of a ball about `p` holding every triangle of the node.
-    r: f64,
-    /// Total triangle area.
-    area: f64,
 }
 
 /// Ray parity, winding number and a coarse cell cache over one mesh.
@@ -198,6 +183,8 @@ pub struct MeshSolid {
     moments: Vec<Moments>,
     /// Per node, for traversal: expansion centre, (β r)² and children/triangles (compact, hot).
     wnodes: Vec<WindingNode>,
+    /// The mesh's boundary curve, which bounds how fast the winding number varies off the surface.
+    boundary: BoundaryCurve,
     /// Per node: far-field coefficients in f32 (cold, read only when a node is expanded).
     expansions: Vec<Expansion>,
     cache: Option<CellCache>,
@@ -232,6 +219,7 @@ impl MeshSolid {
             method,
             moments: Vec::new(),
             wnodes: Vec::new(),
+            boundary: BoundaryCurve::default(),
             expansions: Vec::new(),
             cache: None,
             beta: 2.0,
@@ -239,35 +227,12 @@ impl MeshSolid {
         match method {
             PmcMethod::Parity => s.cache = Some(CellCache::build(&s)),
             _ => {
+                s.boundary = BoundaryCurve::of(&welded);
                 s.moments = s.compute_moments();
                 s.update_reach();
             }
         }
         Ok(s)
-    }
-
-    /// Far-field accuracy of the fast winding number: a node is expanded when the query is farther
-    /// than `beta` times its radius (default 2, as in Barill et al. 2018; larger is slower and more accurate).
-    pub fn with_beta(mut self, beta: f64) -> Self {
-        self.beta = beta.max(1.0);
-        self.update_reach();
-        self
-    }
-
-    fn update_reach(&mut self) {
-        let b2 = self.beta * self.beta;
-        self.wnodes = self
-            .moments
-            .iter()
-            .zip(&self.bvh.nodes)
-            .map(|(m, n)| WindingNode {
-                p: m.p,
-                reach2: b2 * m.r * m.r,
-                first: n.first,
-                count: n.count,
-            })
-            .collect();
-        self.expansions = self.moments.iter().map(Expansion::from).collect();
     }
 
     /// The method in use (never `Auto`).
@@ -314,6 +279,28 @@ impl MeshSolid {
             !hit
         });
         hit
+    }
+
+    /// The jump of the winding number from `a` to `b` across the surface: +1 for each crossing
+    /// against a triangle's normal, −1 along it. `None` when the segment meets an edge, a vertex or
+    /// a triangle's plane exactly, or starts or ends on the surface.
+    fn signed_crossings(&self, a: DVec3, b: DVec3) -> Option<i32> {
+        let d = b - a;
+        if d == DVec3::ZERO {
+            return Some(0);
+        }
+        let ray = WatertightRay::new(a, d);
+        let mut net = 0i32;
+        let mut ok = true;
+        self.bvh.ray_leaves(a, d, 1.0, |slot| {
+            match ray.intersect_signed(&self.bvh.tris[slot], 1.0) {
+                (Hit::Miss, _, _) => {}
+                (Hit::Cross, t, along) if t < 1.0 => net += if along { -1 } else { 1 },
+                _ => ok = false,
+            }
+            ok
+        });
+        ok.then_some(net)
     }
 
     /// Parity of crossings along `o + t d`, `0 < t <= t_max`; `None` when degenerate.
@@ -384,300 +371,6 @@ impl MeshSolid {
         });
         Occupancy { spec, cells }
     }
-
-    /// Generalized winding number at `p` (fast, second-order far field).
-    pub fn winding_number(&self, p: DVec3) -> f64 {
-        if self.moments.is_empty() {
-            return self.winding_number_exact(p);
-        }
-        let mut sum = 0.0;
-        let mut stack = [0u32; 96];
-        let mut sp = 1usize;
-        while sp > 0 {
-            sp -= 1;
-            let i = stack[sp] as usize;
-            let node = &self.wnodes[i];
-            let r = node.p - p;
-            let d2 = r.length_squared();
-            if d2 > node.reach2 {
-                let e = &self.expansions[i];
-                sum += if d2 > 4.0 * node.reach2 {
-                    e.low(r, d2)
-                } else {
-                    e.full(r, d2)
-                };
-            } else if node.count > 0 {
-                let s = node.first as usize;
-                for t in &self.bvh.tris[s..s + node.count as usize] {
-                    sum += solid_angle(t, p);
-                }
-            } else if sp + 2 <= stack.len() {
-                stack[sp] = node.first;
-                stack[sp + 1] = node.first + 1;
-                sp += 2;
-            } else {
-                // Deeper than the fixed stack: finish this subtree exactly.
-                sum += self.subtree_exact(node.first, p) + self.subtree_exact(node.first + 1, p);
-            }
-        }
-        sum / (4.0 * std::f64::consts::PI)
-    }
-
-    /// Winding numbers of many points (Morton order, in parallel).
-    pub fn winding_numbers(&self, points: &[DVec3]) -> Vec<f64> {
-        let order = morton_order(points, &self.bounds());
-        let sorted: Vec<f64> = order
-            .par_iter()
-            .with_min_len(256)
-            .map(|&i| self.winding_number(points[i as usize]))
-            .collect();
-        let mut out = vec![0.0; points.len()];
-        for (&i, &w) in order.iter().zip(&sorted) {
-            out[i as usize] = w;
-        }
-        out
-    }
-
-    fn subtree_exact(&self, root: u32, p: DVec3) -> f64 {
-        let mut sum = 0.0;
-        let mut stack = vec![root];
-        while let Some(i) = stack.pop() {
-            let node = &self.bvh.nodes[i as usize];
-            if node.is_leaf() {
-                let s = node.first as usize;
-                for t in &self.bvh.tris[s..s + node.count as usize] {
-                    sum += solid_angle(t, p);
-                }
-            } else {
-                stack.push(node.first);
-                stack.push(node.first + 1);
-            }
-        }
-        sum
-    }
-
-    /// Generalized winding number at `p`, summed exactly over every triangle (O(n), for tests).
-    pub fn winding_number_exact(&self, p: DVec3) -> f64 {
-        self.bvh.tris.iter().map(|t| solid_angle(t, p)).sum::<f64>() / (4.0 * std::f64::consts::PI)
-    }
-
-    fn compute_moments(&self) -> Vec<Moments> {
-        let nodes = &self.bvh.nodes;
-        let mut out = vec![
-            Moments {
-                p: DVec3::ZERO,
-                n: DVec3::ZERO,
-                c: DMat3::ZERO,
-                m: [DMat3::ZERO; 3],
-                r: 0.0,
-                area: 0.0,
-            };
-            nodes.len()
-        ];
-        if nodes.is_empty() {
-            return out;
-        }
-        let mut stack: Vec<(u32, bool)> = vec![(0, false)];
-        while let Some((i, done)) = stack.pop() {
-            let node = nodes[i as usize];
-            let bounds = node.bounds;
-            if node.is_leaf() {
-                let s = node.first as usize;
-                let tris = &self.bvh.tris[s..s + node.count as usize];
-                let mut area = 0.0;
-                let mut pc = DVec3::ZERO;
-                let mut n = DVec3::ZERO;
-                for t in tris {
-                    let an = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]);
-                    let a = an.length();
-                    area += a;
-                    pc += a * (t[0] + t[1] + t[2]) / 3.0;
-                    n += an;
-                }
-                let p = if area > 0.0 {
-                    pc / area
-                } else {
-                    bounds.center()
-                };
-                let mut c = DMat3::ZERO;
-                let mut mm = [DMat3::ZERO; 3];
-                let mut r: f64 = 0.0;
-                for t in tris {
-                    let an = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]);
-                    let cen = (t[0] + t[1] + t[2]) / 3.0;
-                    c += outer(cen - p, an);
-                    // ∫_T d dᵀ dA = A/12 (Σ d_i d_iᵀ + s sᵀ), d_i = v_i - p, s = Σ d_i.
-                    let d = [t[0] - p, t[1] - p, t[2] - p];
-                    let s = d[0] + d[1] + d[2];
-                    let second =
-                        (outer(d[0], d[0]) + outer(d[1], d[1]) + outer(d[2], d[2]) + outer(s, s))
-                            * (1.0 / 12.0);
-                    for (k, mk) in mm.iter_mut().enumerate() {
-                        *mk += second * an[k];
-                    }
-                    for v in t {
-                        r = r.max(v.distance(p));
-                    }
-                }
-                out[i as usize] = Moments {
-                    p,
-                    n,
-                    c,
-                    m: mm,
-                    r,
-                    area,
-                };
-            } else if done {
-                let a = out[node.first as usize];
-                let b = out[node.first as usize + 1];
-                let area = a.area + b.area;
-                let p = if area > 0.0 {
-                    (a.area * a.p + b.area * b.p) / area
-                } else {
-                    bounds.center()
-                };
-                let c = a.c + outer(a.p - p, a.n) + b.c + outer(b.p - p, b.n);
-                let mut mm = [DMat3::ZERO; 3];
-                for child in [&a, &b] {
-                    let e = child.p - p;
-                    for (k, mk) in mm.iter_mut().enumerate() {
-                        let u = child.c.col(k);
-                        *mk += child.m[k] + outer(u, e) + outer(e, u) + outer(e, e) * child.n[k];
-                    }
-                }
-                let r_children = (a.p.distance(p) + a.r).max(b.p.distance(p) + b.r);
-                let r_box = corners(&bounds)
-                    .iter()
-                    .map(|v| v.distance(p))
-                    .fold(0.0, f64::max);
-                out[i as usize] = Moments {
-                    p,
-                    n: a.n + b.n,
-                    c,
-                    m: mm,
-                    r: r_children.min(r_box),
-                    area,
-                };
-            } else {
-                stack.push((i, true));
-                stack.push((node.first, false));
-                stack.push((node.first + 1, false));
-            }
-        }
-        out
-    }
-}
-
-/// Traversal data of a node for the fast winding number.
-#[derive(Clone, Copy, Debug)]
-struct WindingNode {
-    /// Expansion centre.
-    p: DVec3,
-    /// (β r)²: beyond this squared distance the node is expanded instead of opened.
-    reach2: f64,
-    /// As [`crate::geom::bvh::Node`].
-    first: u32,
-    /// As [`crate::geom::bvh::Node`].
-    count: u32,
-}
-
-/// Far-field coefficients of a node, f32 (their error is far below the truncation error).
-#[derive(Clone, Copy, Debug)]
-struct Expansion {
-    /// Σ area-weighted normals.
-    n: [f32; 3],
-    /// Σ a (c - p) ⊗ n, row-major.
-    c: [f32; 9],
-    /// For each normal component i, the symmetric matrix ∫ n_i d dᵀ (xx, yy, zz, xy, xz, yz).
-    m: [[f32; 6]; 3],
-}
-
-impl From<&Moments> for Expansion {
-    fn from(m: &Moments) -> Self {
-        let c = m.c.transpose().to_cols_array(); // rows of C
-        let sym = |a: &DMat3| {
-            [
-                a.x_axis.x, a.y_axis.y, a.z_axis.z, a.y_axis.x, a.z_axis.x, a.z_axis.y,
-            ]
-            .map(|v| v as f32)
-        };
-        Expansion {
-            n: m.n.to_array().map(|v| v as f32),
-            c: c.map(|v| v as f32),
-            m: [sym(&m.m[0]), sym(&m.m[1]), sym(&m.m[2])],
-        }
-    }
-}
-
-impl Expansion {
-    #[inline]
-    fn n(&self) -> DVec3 {
-        DVec3::new(self.n[0] as f64, self.n[1] as f64, self.n[2] as f64)
-    }
-
-    /// r · (C r) and tr C.
-    #[inline]
-    fn c_terms(&self, r: DVec3) -> (f64, f64) {
-        let c = self.c.map(|v| v as f64);
-        let cr = DVec3::new(
-            c[0] * r.x + c[1] * r.y + c[2] * r.z,
-            c[3] * r.x + c[4] * r.y + c[5] * r.z,
-            c[6] * r.x + c[7] * r.y + c[8] * r.z,
-        );
-        (r.dot(cr), c[0] + c[4] + c[8])
-    }
-
-    /// Solid angle to second order (dipole and first moment): for distant nodes.
-    #[inline]
-    fn low(&self, r: DVec3, d2: f64) -> f64 {
-        let inv3 = 1.0 / (d2 * d2.sqrt());
-        let (rcr, tr) = self.c_terms(r);
-        (r.dot(self.n()) + tr) * inv3 - 3.0 * rcr * inv3 / d2
-    }
-
-    /// Solid angle to third order (Barill et al. 2018, eq. 17–19).
-    #[inline]
-    fn full(&self, r: DVec3, d2: f64) -> f64 {
-        let inv3 = 1.0 / (d2 * d2.sqrt());
-        let inv5 = inv3 / d2;
-        let inv7 = inv5 / d2;
-        let (rcr, tr) = self.c_terms(r);
-        let first = r.dot(self.n()) * inv3;
-        let second = tr * inv3 - 3.0 * rcr * inv5;
-        // ½ Σ H_ijk M_ijk, H the Hessian of (x - q)/|x - q|³.
-        let (mut lin, mut trm, mut cub) = (0.0, 0.0, 0.0);
-        for (k, m) in self.m.iter().enumerate() {
-            let [xx, yy, zz, xy, xz, yz] = m.map(|v| v as f64);
-            let mr = DVec3::new(
-                xx * r.x + xy * r.y + xz * r.z,
-                xy * r.x + yy * r.y + yz * r.z,
-                xz * r.x + yz * r.y + zz * r.z,
-            );
-            lin += mr[k];
-            trm += r[k] * (xx + yy + zz);
-            cub += r[k] * r.dot(mr);
-        }
-        let third = 0.5 * (-3.0 * inv5 * (2.0 * lin + trm) + 15.0 * inv7 * cub);
-        first + second + third
-    }
-}
-
-/// Outer product `a ⊗ b` (a bᵀ).
-#[inline]
-fn outer(a: DVec3, b: DVec3) -> DMat3 {
-    DMat3::from_cols(a * b.x, a * b.y, a * b.z)
-}
-
-fn corners(b: &Aabb) -> [DVec3; 8] {
-    let mut out = [DVec3::ZERO; 8];
-    for (i, o) in out.iter_mut().enumerate() {
-        *o = DVec3::new(
-            if i & 1 == 0 { b.min.x } else { b.max.x },
-            if i & 2 == 0 { b.min.y } else { b.max.y },
-            if i & 4 == 0 { b.min.z } else { b.max.z },
-        );
-    }
-    out
 }
 
 impl Solid for MeshSolid {
@@ -693,12 +386,15 @@ impl Solid for MeshSolid {
         if points.len() < 4096 {
             return points.par_iter().map(|&p| self.contains(p)).collect();
         }
-        if self.method == PmcMethod::Winding && std::env::var_os("NOGROUP").is_none() {
-            return self
-                .winding_numbers(points)
-                .into_iter()
-                .map(|w| w > 0.5)
-                .collect();
+        if self.method == PmcMethod::Winding {
+            return if std::env::var_os("FEASIBLE_NO_CELLS").is_some() {
+                self.winding_numbers(points)
+                    .into_iter()
+                    .map(|w| w > 0.5)
+                    .collect()
+            } else {
+                self.classify_winding(points)
+            };
         }
         let order = morton_order(points, &self.bounds());
         let sorted: Vec<bool> = order
@@ -871,6 +567,14 @@ impl CellCache {
 
 /// Indices of `points` sorted along a Z-order curve over `bounds` (points outside are clamped).
 fn morton_order(points: &[DVec3], bounds: &Aabb) -> Vec<u32> {
+    morton_keys(points, bounds)
+        .into_iter()
+        .map(|k| k.1)
+        .collect()
+}
+
+/// (Morton code, index) of each point, 21 bits per axis over `bounds` (outside clamped), sorted by code.
+fn morton_keys(points: &[DVec3], bounds: &Aabb) -> Vec<(u64, u32)> {
     let top = (1u64 << 21) as f64 - 1.0;
     let scale = DVec3::splat(top) / bounds.size().max(DVec3::splat(1e-300));
     let spread = |v: u64| -> u64 {
@@ -892,7 +596,7 @@ fn morton_order(points: &[DVec3], bounds: &Aabb) -> Vec<u32> {
         })
         .collect();
     keyed.par_sort_unstable_by_key(|k| k.0);
-    keyed.into_iter().map(|k| k.1).collect()
+    keyed
 }
 
 /// Conservative triangle–box overlap: bounding boxes overlap and the triangle's plane meets the box.
@@ -953,6 +657,33 @@ mod tests {
             }
         }
         m
+    }
+
+    #[test]
+    fn crossings_are_signed_by_the_normal() {
+        // The triangle's normal is +z; the winding number drops by one crossing it along +z.
+        let m = TriMesh {
+            vertices: vec![
+                DVec3::new(0.0, 0.0, 0.0),
+                DVec3::new(1.0, 0.0, 0.0),
+                DVec3::new(0.0, 1.0, 0.0),
+            ],
+            triangles: vec![[0, 1, 2]],
+        };
+        let s = MeshSolid::new(&m, PmcMethod::Winding).unwrap();
+        let (lo, hi) = (DVec3::new(0.2, 0.3, -1.0), DVec3::new(0.2, 0.3, 1.0));
+        assert_eq!(s.signed_crossings(lo, hi), Some(-1));
+        assert_eq!(s.signed_crossings(hi, lo), Some(1));
+        assert_eq!(s.signed_crossings(lo, DVec3::new(0.2, 0.3, -0.5)), Some(0));
+        // Ending on the surface, or through an edge, is left undecided.
+        assert_eq!(s.signed_crossings(lo, DVec3::new(0.2, 0.3, 0.0)), None);
+        assert_eq!(
+            s.signed_crossings(DVec3::new(0.5, 0.0, -1.0), DVec3::new(0.5, 0.0, 1.0)),
+            None
+        );
+        let (above, below) = (DVec3::new(0.2, 0.3, 1e-7), DVec3::new(0.2, 0.3, -1e-7));
+        let jump = s.winding_number_exact(above) - s.winding_number_exact(below);
+        assert!((jump - -1.0).abs() < 1e-6, "jump {jump}");
     }
 
     #[test]
