@@ -14,7 +14,7 @@ fn parity_agrees_with_exact_winding_number_on_closed_meshes() {
         assert_eq!(solid.method(), PmcMethod::Parity, "{name}");
         let b = solid.bounds();
         let mut rng = Rng(7);
-        let pts: Vec<_> = (0..1500).map(|_| rng.point_in(b.min, b.max)).collect();
+        let mut pts: Vec<_> = (0..1500).map(|_| rng.point_in(b.min, b.max)).collect();
         let cached = solid.classify(&pts);
         let mut bad = 0;
         for (p, &c) in pts.iter().zip(&cached) {
@@ -28,6 +28,30 @@ fn parity_agrees_with_exact_winding_number_on_closed_meshes() {
             }
         }
         assert_eq!(bad, 0, "{name}: parity and winding number disagree");
+        // Lattice points (many on the planar faces of CAD parts) and vertices: the cache answers
+        // as a full ray would. On the surface itself (within rounding) either answer is allowed.
+        pts.clear();
+        let n = 40;
+        for i in 0..n * n * n {
+            let t = DVec3::new((i % n) as f64, (i / n % n) as f64, (i / (n * n)) as f64);
+            pts.push(b.min + b.size() * t / (n - 1) as f64);
+        }
+        pts.extend(mesh.vertices.iter().step_by(7));
+        let mut on_surface = 0;
+        for (p, &c) in pts.iter().zip(&solid.classify(&pts)) {
+            if solid.parity_contains(*p) != c {
+                let d = common::distance_to_mesh(&mesh, *p);
+                assert!(
+                    d < 1e-9 * b.size().length(),
+                    "{name}: cache changed the answer at {p}"
+                );
+                on_surface += 1;
+            }
+        }
+        eprintln!(
+            "{name}: {on_surface} surface points of {} answered differently",
+            pts.len()
+        );
     }
 }
 

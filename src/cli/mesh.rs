@@ -158,7 +158,9 @@ fn classify(mesh_path: &Path, points_path: &Path, method: PmcMethod, stats: bool
     let mesh = geom::load_mesh(mesh_path)?;
     let pts = read_points(points_path)?;
     let t0 = Instant::now();
-    let report = MeshReport::of(&mesh);
+    let solid =
+        MeshSolid::new(&mesh, method).with_context(|| format!("{}", mesh_path.display()))?;
+    let report = solid.report();
     if method == PmcMethod::Parity && !report.parity_ok() {
         eprintln!(
             "warning: {} is not closed ({} boundary edges, {} non-manifold edges); ray parity may be wrong, use --method winding",
@@ -167,8 +169,6 @@ fn classify(mesh_path: &Path, points_path: &Path, method: PmcMethod, stats: bool
             report.non_manifold_edges
         );
     }
-    let solid = MeshSolid::with_report(&mesh, &report, method)
-        .with_context(|| format!("{}", mesh_path.display()))?;
     let build = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let inside = solid.classify(&pts);

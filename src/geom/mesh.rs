@@ -185,27 +185,33 @@ impl TriMesh {
                 });
             }
         } else {
+            // Buckets of side 2·tol: the tol-ball about a point meets at most two per axis, its
+            // own and the neighbour on the side it is nearer. Each bucket is a list threaded
+            // through `next`; the earliest kept vertex within tol wins.
             let base = self.bounds().min;
-            let key = |p: DVec3| -> [i64; 3] {
-                let q = ((p - base) / tol).floor();
-                [q.x as i64, q.y as i64, q.z as i64]
-            };
-            let mut buckets: HashMap<[i64; 3], Vec<u32>> = HashMap::default();
+            let inv = 0.5 / tol;
+            let mut head: HashMap<[i64; 3], u32> =
+                HashMap::with_capacity_and_hasher(self.vertices.len(), Default::default());
+            let mut next: Vec<u32> = Vec::with_capacity(self.vertices.len());
             for (i, &p) in self.vertices.iter().enumerate() {
-                let k = key(p);
-                let mut found = None;
-                'search: for dx in -1..=1 {
-                    for dy in -1..=1 {
-                        for dz in -1..=1 {
-                            if let Some(list) = buckets.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                                for &j in list {
-                                    if out[j as usize].distance(p) <= tol {
-                                        found = Some(j);
-                                        break 'search;
-                                    }
-                                }
-                            }
+                let q = (p - base) * inv;
+                let f = q.floor();
+                let k = [f.x as i64, f.y as i64, f.z as i64];
+                let side = (q - f).to_array().map(|t| if t < 0.5 { -1 } else { 1 });
+                let mut found: Option<u32> = None;
+                for corner in 0..8 {
+                    let mut key = k;
+                    for (a, s) in side.iter().enumerate() {
+                        if corner >> a & 1 == 1 {
+                            key[a] += s;
                         }
+                    }
+                    let mut j = head.get(&key).copied().unwrap_or(u32::MAX);
+                    while j != u32::MAX {
+                        if out[j as usize].distance(p) <= tol && found.is_none_or(|f| j < f) {
+                            found = Some(j);
+                        }
+                        j = next[j as usize];
                     }
                 }
                 remap[i] = match found {
@@ -213,7 +219,7 @@ impl TriMesh {
                     None => {
                         let j = out.len() as u32;
                         out.push(p);
-                        buckets.entry(k).or_default().push(j);
+                        next.push(head.insert(k, j).unwrap_or(u32::MAX));
                         j
                     }
                 };

@@ -1,6 +1,7 @@
 //! Mesh validation report: counts, bounds, closedness, manifoldness, orientation, degeneracy, volume, components.
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use crate::geom::mesh::TriMesh;
 
@@ -52,6 +53,12 @@ pub struct MeshReport {
 impl MeshReport {
     /// Validate `mesh`, which must pass [`TriMesh::check`] (every loader guarantees it).
     pub fn of(mesh: &TriMesh) -> MeshReport {
+        Self::with_welded(mesh).0
+    }
+
+    /// As [`MeshReport::of`], also returning the mesh welded at the report's `weld_tolerance`
+    /// (degenerate triangles kept), so that a caller need not weld again.
+    pub fn with_welded(mesh: &TriMesh) -> (MeshReport, TriMesh) {
         let b = mesh.bounds();
         let diag = if mesh.vertices.is_empty() {
             0.0
@@ -93,7 +100,7 @@ impl MeshReport {
                 edges.push(((lo as u64) << 32 | hi as u64, dir));
             }
         }
-        edges.sort_unstable();
+        edges.par_sort_unstable();
         let (mut boundary_edges, mut non_manifold_edges, mut inconsistent_edges) = (0, 0, 0);
         let mut n_edges = 0usize;
         let mut i = 0;
@@ -126,7 +133,7 @@ impl MeshReport {
             let chi = v - n_edges as i64 + w.triangles.len() as i64;
             (2 * components as i64 - chi) / 2
         });
-        MeshReport {
+        let report = MeshReport {
             vertices: mesh.vertices.len(),
             triangles: mesh.triangles.len(),
             bbox_min: finite_or_zero(b.min).to_array(),
@@ -146,7 +153,8 @@ impl MeshReport {
             area: w.area(),
             components,
             genus,
-        }
+        };
+        (report, w)
     }
 
     /// Closed, manifold and consistently oriented: ray parity is exact and the volume is meaningful.
@@ -260,11 +268,15 @@ fn count_non_manifold_vertices(m: &TriMesh) -> usize {
         ids.clear();
         for &f in faces {
             let t = m.triangles[f as usize];
-            let others: Vec<u32> = t.iter().copied().filter(|&x| x as usize != v).collect();
-            if others.len() == 2 {
-                link.push((others[0], others[1]));
-                ids.push(others[0]);
-                ids.push(others[1]);
+            let (a, b) = match t.iter().position(|&x| x as usize == v) {
+                Some(0) => (t[1], t[2]),
+                Some(1) => (t[2], t[0]),
+                _ => (t[0], t[1]),
+            };
+            if a as usize != v && b as usize != v {
+                link.push((a, b));
+                ids.push(a);
+                ids.push(b);
             }
         }
         ids.sort_unstable();

@@ -8,7 +8,7 @@ use crate::geom::pmc::{MeshSolid, PmcMethod};
 use crate::geom::trajectory::{
     ball_stays_inside, has_exact_test, min_signed_distance, trajectory_meets_surface,
 };
-use crate::geom::{MeshReport, Solid, TriMesh};
+use crate::geom::{Solid, TriMesh};
 use crate::prune::PointwiseConstraint;
 
 /// How containment under a motion is decided for a point.
@@ -32,14 +32,15 @@ pub struct ContainmentUnderMotion {
 
 /// A closed mesh as a solid with exact parity, or an error naming `what`.
 pub fn closed_solid(mesh: &TriMesh, what: &str) -> Result<MeshSolid> {
-    let report = MeshReport::of(mesh);
+    let solid = MeshSolid::new(mesh, PmcMethod::Parity)?;
+    let report = solid.report();
     if !report.parity_ok() {
         return Err(Error::Invalid(format!(
             "{what} is not closed ({} boundary edges, {} non-manifold edges): a containment region must be a closed mesh; repair it (fill holes) first",
             report.boundary_edges, report.non_manifold_edges
         )));
     }
-    MeshSolid::with_report(mesh, &report, PmcMethod::Parity)
+    Ok(solid)
 }
 
 impl ContainmentUnderMotion {

@@ -5,11 +5,15 @@
 //!   Woop, Benthin and Wald (2013). Shared edges are evaluated from the same transformed vertices,
 //!   so their edge functions are exact negatives of each other and a ray through an edge counts
 //!   once; a ray that hits an edge or vertex exactly (an edge function of exactly zero) is cast
-//!   again in another direction. Batches are accelerated by a coarse cell grid: cells that no
-//!   triangle touches are classified once per connected region, so most points need no ray.
-//! * **Generalized winding number** (open or self-intersecting meshes): Barill et al. 2018, with a
-//!   second-order far-field expansion per BVH node (β = 2) and exact solid angles
-//!   (Van Oosterom–Strackee) near the query; inside when w > 0.5.
+//!   again in another direction. A coarse grid of cubes caches the state of every cube's centre
+//!   (one ray per row of cubes): a point in a cube no triangle touches needs no ray at all, and a
+//!   point in a cube the surface passes through needs only the short segment from the centre.
+//! * **Generalized winding number** (open or self-intersecting meshes, `winding`): Barill et al.
+//!   2018, with a third-order far-field expansion per BVH node (β = 2) and exact solid angles
+//!   (Van Oosterom–Strackee) near the query; inside when w > 0.5. Batches are decided a whole
+//!   octree cell at a time where the mesh's boundary curve (`curve`) bounds how much w can vary.
+//!
+//! A point on the surface itself (within rounding) may be reported either way.
 
 mod curve;
 mod winding;
@@ -19,7 +23,7 @@ use curve::BoundaryCurve;
 pub use winding::solid_angle;
 use winding::{Expansion, Moments, WindingNode};
 
-use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU8, Ordering};
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -180,6 +184,7 @@ impl WatertightRay {
 pub struct MeshSolid {
     bvh: TriangleBvh,
     method: PmcMethod,
+    report: MeshReport,
     moments: Vec<Moments>,
     /// Per node, for traversal: expansion centre, (β r)² and children/triangles (compact, hot).
     wnodes: Vec<WindingNode>,
@@ -195,16 +200,26 @@ impl MeshSolid {
     /// Weld, validate and index `mesh`; `method` [`PmcMethod::Auto`] picks parity for closed meshes.
     pub fn new(mesh: &TriMesh, method: PmcMethod) -> Result<Self> {
         mesh.check()?;
-        let report = MeshReport::of(mesh);
-        Self::with_report(mesh, &report, method)
+        let (report, welded) = MeshReport::with_welded(mesh);
+        Self::from_welded(welded, report, method)
     }
 
     /// As [`MeshSolid::new`], reusing a validation report already computed for `mesh`.
     pub fn with_report(mesh: &TriMesh, report: &MeshReport, method: PmcMethod) -> Result<Self> {
         mesh.check()?;
-        if mesh.triangles.is_empty() {
+        let (welded, _) = mesh.welded_keep_degenerate(report.weld_tolerance);
+        Self::from_welded(welded, report.clone(), method)
+    }
+
+    /// Index `welded`, the mesh welded at `report.weld_tolerance`.
+    fn from_welded(mut welded: TriMesh, report: MeshReport, method: PmcMethod) -> Result<Self> {
+        welded
+            .triangles
+            .retain(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]);
+        if welded.triangles.is_empty() {
             return Err(Error::Invalid(
-                "the mesh has no triangles, so it bounds no solid".into(),
+                "the mesh has no triangles (after merging coincident vertices), so it bounds no solid"
+                    .into(),
             ));
         }
         let method = match method {
@@ -212,11 +227,11 @@ impl MeshSolid {
             PmcMethod::Auto => PmcMethod::Winding,
             m => m,
         };
-        let (welded, _) = mesh.welded(report.weld_tolerance);
         let bvh = TriangleBvh::new(&welded);
         let mut s = Self {
             bvh,
             method,
+            report,
             moments: Vec::new(),
             wnodes: Vec::new(),
             boundary: BoundaryCurve::default(),
@@ -225,7 +240,9 @@ impl MeshSolid {
             beta: 2.0,
         };
         match method {
-            PmcMethod::Parity => s.cache = Some(CellCache::build(&s)),
+            PmcMethod::Parity => {
+                s.cache = Some(CellCache::build(&s));
+            }
             _ => {
                 s.boundary = BoundaryCurve::of(&welded);
                 s.moments = s.compute_moments();
@@ -233,6 +250,11 @@ impl MeshSolid {
             }
         }
         Ok(s)
+    }
+
+    /// The validation report of the mesh this solid was built from.
+    pub fn report(&self) -> &MeshReport {
+        &self.report
     }
 
     /// The method in use (never `Auto`).
@@ -292,15 +314,45 @@ impl MeshSolid {
         let ray = WatertightRay::new(a, d);
         let mut net = 0i32;
         let mut ok = true;
-        self.bvh.ray_leaves(a, d, 1.0, |slot| {
-            match ray.intersect_signed(&self.bvh.tris[slot], 1.0) {
+        // Look a little past `b`, so that a crossing at `b` itself is seen whichever way it rounds.
+        let reach = 1.0 + 1e-9;
+        self.bvh.ray_leaves(a, d, reach, |slot| {
+            match ray.intersect_signed(&self.bvh.tris[slot], reach) {
                 (Hit::Miss, _, _) => {}
-                (Hit::Cross, t, along) if t < 1.0 => net += if along { -1 } else { 1 },
+                (Hit::Cross, t, along) if t < 1.0 - 1e-9 => net += if along { -1 } else { 1 },
                 _ => ok = false,
             }
             ok
         });
         ok.then_some(net)
+    }
+
+    /// Whether `p` is inside, given that `c` (clear of the surface) is inside or not: the state
+    /// flips at each crossing of the segment from `c` to `p`. Falls back to a full ray when the
+    /// segment meets an edge or vertex exactly or `p` is on (or within rounding of) the surface.
+    fn parity_from(&self, c: DVec3, inside: bool, p: DVec3) -> bool {
+        let d = p - c;
+        if d == DVec3::ZERO {
+            return inside;
+        }
+        let ray = WatertightRay::new(c, d);
+        let mut odd = false;
+        let mut clean = true;
+        // Look a little past `p`, so that a crossing at `p` itself is seen whichever way it rounds.
+        let reach = 1.0 + 1e-9;
+        self.bvh.ray_leaves(c, d, reach, |slot| {
+            match ray.intersect_t(&self.bvh.tris[slot], reach) {
+                (Hit::Miss, _) => {}
+                (Hit::Cross, t) if t < 1.0 - 1e-9 => odd = !odd,
+                _ => clean = false,
+            }
+            clean
+        });
+        if clean {
+            inside != odd
+        } else {
+            self.parity_contains(p)
+        }
     }
 
     /// Parity of crossings along `o + t d`, `0 < t <= t_max`; `None` when degenerate.
@@ -396,17 +448,40 @@ impl Solid for MeshSolid {
                 self.classify_winding(points)
             };
         }
-        let order = morton_order(points, &self.bounds());
-        let sorted: Vec<bool> = order
+        // Points in cells free of the surface are answered by the cache at once; the rest are
+        // traced in Z order so that neighbouring rays share BVH nodes.
+        let cached: Vec<Option<bool>> = match &self.cache {
+            Some(cache) => points
+                .par_iter()
+                .map(|&p| match cache.lookup(p).0 {
+                    CellState::Outside => Some(false),
+                    CellState::Inside => Some(true),
+                    _ => None,
+                })
+                .collect(),
+            None => vec![None; points.len()],
+        };
+        let todo: Vec<DVec3> = points
+            .iter()
+            .zip(&cached)
+            .filter(|(_, c)| c.is_none())
+            .map(|(p, _)| *p)
+            .collect();
+        let order = morton_order(&todo, &self.bounds());
+        let traced: Vec<bool> = order
             .par_iter()
             .with_min_len(256)
-            .map(|&i| self.contains(points[i as usize]))
+            .map(|&i| self.contains(todo[i as usize]))
             .collect();
-        let mut out = vec![false; points.len()];
-        for (&i, &v) in order.iter().zip(&sorted) {
-            out[i as usize] = v;
+        let mut by_todo = vec![false; todo.len()];
+        for (&i, &v) in order.iter().zip(&traced) {
+            by_todo[i as usize] = v;
         }
-        out
+        let mut rest = by_todo.into_iter();
+        cached
+            .into_iter()
+            .map(|c| c.unwrap_or_else(|| rest.next().unwrap_or(false)))
+            .collect()
     }
 
     fn contains(&self, p: DVec3) -> bool {
@@ -414,9 +489,11 @@ impl Solid for MeshSolid {
             PmcMethod::Winding => self.winding_number(p) > 0.5,
             _ => match &self.cache {
                 Some(cache) => match cache.lookup(p) {
-                    CellState::Outside => false,
-                    CellState::Inside => true,
-                    CellState::Surface => self.parity_contains(p),
+                    (CellState::Outside, _) => false,
+                    (CellState::Inside, _) => true,
+                    (CellState::SurfaceOutside, c) => self.parity_from(c, false, p),
+                    (CellState::SurfaceInside, c) => self.parity_from(c, true, p),
+                    (CellState::Surface, _) => self.parity_contains(p),
                 },
                 None => self.parity_contains(p),
             },
@@ -428,18 +505,28 @@ impl Solid for MeshSolid {
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 #[repr(u8)]
 enum CellState {
+    /// No triangle touches the cell, which is outside.
     Outside = 0,
+    /// No triangle touches the cell, which is inside.
     Inside = 1,
-    /// Some triangle may touch the cell: cast a ray.
-    Surface = 2,
+    /// Triangles may touch the cell; its centre, clear of them, is outside.
+    SurfaceOutside = 2,
+    /// Triangles may touch the cell; its centre, clear of them, is inside.
+    SurfaceInside = 3,
+    /// The centre lies on (or within rounding of) a triangle's plane: cast a full ray.
+    Surface = 4,
 }
 
-/// A coarse grid over the mesh box: cells free of the surface carry their inside/outside state.
+/// A coarse grid of cubes over the mesh box, each with the state of its centre.
+///
+/// A point in a cell no triangle touches has the cell's state. A point in a cell the surface
+/// passes through has the centre's state flipped once per crossing of the short segment from the
+/// centre to it, which meets only the few triangles near the cell.
 #[derive(Clone, Debug)]
 struct CellCache {
     origin: DVec3,
-    /// Inverse cell size per axis.
-    inv: DVec3,
+    /// Cell size.
+    h: f64,
     dims: [usize; 3],
     state: Vec<CellState>,
 }
@@ -456,112 +543,93 @@ impl CellCache {
         let h = (ext.x * ext.y * ext.z / target)
             .cbrt()
             .max(ext.max_element() / 128.0);
-        let dims = [
-            ((ext.x / h).ceil() as usize).clamp(1, 256),
-            ((ext.y / h).ceil() as usize).clamp(1, 256),
-            ((ext.z / h).ceil() as usize).clamp(1, 256),
-        ];
-        let hs = DVec3::new(
-            ext.x / dims[0] as f64,
-            ext.y / dims[1] as f64,
-            ext.z / dims[2] as f64,
-        );
+        let dims = [0, 1, 2].map(|a| ((ext[a] / h).ceil() as usize).clamp(1, 129));
         let n = dims[0] * dims[1] * dims[2];
         let idx = |i: usize, j: usize, k: usize| i + dims[0] * (j + dims[1] * k);
-        let mut surface = vec![false; n];
-        for tri in &solid.bvh.tris {
-            let tb = Aabb::of_points(tri);
-            let lo = ((tb.min - min) / hs).floor() - DVec3::ONE;
-            let hi = ((tb.max - min) / hs).floor() + DVec3::ONE;
-            let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
-            let (i0, i1) = (clamp(lo.x, dims[0]), clamp(hi.x, dims[0]));
-            let (j0, j1) = (clamp(lo.y, dims[1]), clamp(hi.y, dims[1]));
-            let (k0, k1) = (clamp(lo.z, dims[2]), clamp(hi.z, dims[2]));
-            let nrm = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
-            for k in k0..=k1 {
-                for j in j0..=j1 {
-                    for i in i0..=i1 {
-                        let cmin = min + DVec3::new(i as f64, j as f64, k as f64) * hs;
-                        let cell = Aabb {
-                            min: cmin,
-                            max: cmin + hs,
-                        };
-                        if cell_touches_triangle(&cell, tri, nrm) {
-                            surface[idx(i, j, k)] = true;
+        // Mark (bit 0) every cell a triangle may touch: the cells its box overlaps (with a sliver
+        // of slack), filtered by the plane test; and (bit 1) cells whose centre is within rounding
+        // of such a triangle's plane, where the centre's state cannot be trusted.
+        const TOUCHED: u8 = 1;
+        const UNSAFE: u8 = 2;
+        let marks: Vec<AtomicU8> = (0..n).map(|_| AtomicU8::new(0)).collect();
+        solid
+            .bvh
+            .tris
+            .par_iter()
+            .with_min_len(1024)
+            .for_each(|tri| {
+                let tb = Aabb::of_points(tri);
+                let lo = ((tb.min - min) / h - DVec3::splat(1e-6)).floor();
+                let hi = ((tb.max - min) / h + DVec3::splat(1e-6)).floor();
+                let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
+                let (i0, i1) = (clamp(lo.x, dims[0]), clamp(hi.x, dims[0]));
+                let (j0, j1) = (clamp(lo.y, dims[1]), clamp(hi.y, dims[1]));
+                let (k0, k1) = (clamp(lo.z, dims[2]), clamp(hi.z, dims[2]));
+                let nrm = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+                let clear = 1e-9 * h * nrm.length();
+                for k in k0..=k1 {
+                    for j in j0..=j1 {
+                        for i in i0..=i1 {
+                            let cmin = min + DVec3::new(i as f64, j as f64, k as f64) * h;
+                            let cell = Aabb {
+                                min: cmin,
+                                max: cmin + DVec3::splat(h),
+                            };
+                            if cell_touches_triangle(&cell, tri, nrm) {
+                                let off = nrm.dot(cell.center() - tri[0]).abs();
+                                let m = if off > clear {
+                                    TOUCHED
+                                } else {
+                                    TOUCHED | UNSAFE
+                                };
+                                marks[idx(i, j, k)].fetch_or(m, Ordering::Relaxed);
+                            }
                         }
                     }
                 }
-            }
-        }
-        // Flood the surface-free cells; one ray per connected region decides its state.
-        let mut state = vec![CellState::Surface; n];
-        let mut seen = surface.clone();
-        let mut queue = VecDeque::new();
-        for start in 0..n {
-            if seen[start] {
-                continue;
-            }
-            let i = start % dims[0];
-            let j = (start / dims[0]) % dims[1];
-            let k = start / (dims[0] * dims[1]);
-            let c = min + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * hs;
-            let s = if solid.parity_contains(c) {
-                CellState::Inside
-            } else {
-                CellState::Outside
-            };
-            seen[start] = true;
-            queue.push_back(start);
-            while let Some(cur) = queue.pop_front() {
-                state[cur] = s;
-                let i = cur % dims[0];
-                let j = (cur / dims[0]) % dims[1];
-                let k = cur / (dims[0] * dims[1]);
-                let mut push = |nb: usize| {
-                    if !seen[nb] {
-                        seen[nb] = true;
-                        queue.push_back(nb);
-                    }
-                };
-                if i > 0 {
-                    push(cur - 1);
-                }
-                if i + 1 < dims[0] {
-                    push(cur + 1);
-                }
-                if j > 0 {
-                    push(cur - dims[0]);
-                }
-                if j + 1 < dims[1] {
-                    push(cur + dims[0]);
-                }
-                if k > 0 {
-                    push(cur - dims[0] * dims[1]);
-                }
-                if k + 1 < dims[2] {
-                    push(cur + dims[0] * dims[1]);
-                }
-            }
-        }
+            });
+        // The state of every centre, by one ray along each row of cells.
+        let centres = GridSpec {
+            origin: min,
+            spacing: h,
+            dims,
+        };
+        let inside = solid.voxelize_rows(centres).cells;
+        let state = marks
+            .into_iter()
+            .zip(inside)
+            .map(|(m, inside)| match (m.into_inner(), inside) {
+                (0, false) => CellState::Outside,
+                (0, true) => CellState::Inside,
+                (TOUCHED, false) => CellState::SurfaceOutside,
+                (TOUCHED, true) => CellState::SurfaceInside,
+                _ => CellState::Surface,
+            })
+            .collect();
         CellCache {
             origin: min,
-            inv: hs.recip(),
+            h,
             dims,
             state,
         }
     }
 
+    /// The state of the cell holding `p` and that cell's centre (`Outside` beyond the grid).
     #[inline]
-    fn lookup(&self, p: DVec3) -> CellState {
-        let q = (p - self.origin) * self.inv;
+    fn lookup(&self, p: DVec3) -> (CellState, DVec3) {
+        let q = (p - self.origin) / self.h;
         if !(q.x >= 0.0 && q.y >= 0.0 && q.z >= 0.0) {
-            return CellState::Outside;
+            return (CellState::Outside, p);
         }
         let (i, j, k) = (q.x as usize, q.y as usize, q.z as usize);
         if i >= self.dims[0] || j >= self.dims[1] || k >= self.dims[2] {
-            return CellState::Outside;
+            return (CellState::Outside, p);
         }
-        self.state[i + self.dims[0] * (j + self.dims[1] * k)]
+        let centre = self.origin + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * self.h;
+        (
+            self.state[i + self.dims[0] * (j + self.dims[1] * k)],
+            centre,
+        )
     }
 }
 
