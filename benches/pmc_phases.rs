@@ -90,6 +90,23 @@ fn bench(name: &str, mesh: &TriMesh, n: usize) {
             n as f64 / (q + build) / 1e6,
             frac
         );
+        if method == PmcMethod::Winding {
+            // The same points one by one (no octree cells), for the batching gain.
+            let t = Instant::now();
+            let w = solid.winding_numbers(&pts);
+            let q1 = t.elapsed().as_secs_f64();
+            let same = w
+                .iter()
+                .zip(&inside)
+                .filter(|(w, i)| (**w > 0.5) == **i)
+                .count();
+            println!(
+                "  pointwise query {q1:.3}s  {:.3} M points/s; batched is {:.1}x faster, {:.4}% equal",
+                n as f64 / q1 / 1e6,
+                q1 / q,
+                100.0 * same as f64 / n as f64
+            );
+        }
     }
 }
 

@@ -439,14 +439,7 @@ impl Solid for MeshSolid {
             return points.par_iter().map(|&p| self.contains(p)).collect();
         }
         if self.method == PmcMethod::Winding {
-            return if std::env::var_os("FEASIBLE_NO_CELLS").is_some() {
-                self.winding_numbers(points)
-                    .into_iter()
-                    .map(|w| w > 0.5)
-                    .collect()
-            } else {
-                self.classify_winding(points)
-            };
+            return self.classify_winding(points);
         }
         // Points in cells free of the surface are answered by the cache at once; the rest are
         // traced in Z order so that neighbouring rays share BVH nodes.
