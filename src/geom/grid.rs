@@ -255,17 +255,20 @@ pub fn voxelize<S: Solid + ?Sized>(solid: &S, spec: GridSpec) -> Occupancy {
     solid.voxelize(spec)
 }
 
-/// Classify cell centres one z-slab at a time with [`Solid::classify`] (bounded memory).
+/// Classify cell centres a block of z-layers at a time with [`Solid::classify`] (bounded memory).
 pub fn voxelize_by_slabs<S: Solid + ?Sized>(solid: &S, spec: GridSpec) -> Occupancy {
+    // Several layers at a time (about 2^20 centres), so that batch classifiers see 3D blocks.
     let slab = spec.dims[0] * spec.dims[1];
+    let layers = ((1usize << 20) / slab.max(1)).max(1);
     let mut cells = Vec::with_capacity(spec.len());
-    let mut centers = Vec::with_capacity(slab);
-    for k in 0..spec.dims[2] {
+    let mut centers = Vec::with_capacity(slab * layers.min(spec.dims[2]));
+    for k0 in (0..spec.dims[2]).step_by(layers) {
+        let k1 = (k0 + layers).min(spec.dims[2]);
         centers.clear();
         centers.par_extend(
-            (0..slab)
+            (k0 * slab..k1 * slab)
                 .into_par_iter()
-                .map(|i| spec.center_of(k * slab + i)),
+                .map(|i| spec.center_of(i)),
         );
         cells.extend(solid.classify(&centers));
     }
