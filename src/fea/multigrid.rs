@@ -49,6 +49,38 @@ impl Stencil {
 
     /// `y = A x`, in parallel over rows of nodes.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        if self.lat.dim == 2 {
+            self.apply_2d(x, y);
+        } else {
+            self.apply_generic(x, y);
+        }
+    }
+
+    /// [`Stencil::apply`] for 2D lattices: per node row, the three neighbouring rows of `x` against
+    /// the node's blocks (the three blocks of one row offset are contiguous).
+    fn apply_2d(&self, x: &[f64], y: &mut [f64]) {
+        let nodes = self.lat.nodes_per_axis();
+        let (nx, ny) = (nodes[0], nodes[1]);
+        let row = 2 * nx;
+        let rpt = crate::fea::operator::rows_per_task(ny);
+        let fast = crate::fea::operator::has_avx2_fma();
+        y.par_chunks_mut(row * rpt)
+            .zip(self.blocks.par_chunks(36 * nx * rpt))
+            .enumerate()
+            .for_each(|(c, (ys, bs))| {
+                #[cfg(target_arch = "x86_64")]
+                if fast {
+                    // SAFETY: the CPU supports AVX2 and FMA (checked by `has_avx2_fma`).
+                    unsafe { stencil_rows_2d_avx2(nx, ny, c * rpt, x, bs, ys) };
+                    return;
+                }
+                let _ = fast;
+                stencil_rows_2d(nx, ny, c * rpt, x, bs, ys);
+            });
+    }
+
+    /// The dimension-generic [`Stencil::apply`] (the reference for the 2D path).
+    fn apply_generic(&self, x: &[f64], y: &mut [f64]) {
         let lat = self.lat;
         let d = lat.dim;
         let ns = stencil_len(d);
@@ -147,6 +179,68 @@ impl Stencil {
     }
 }
 
+/// [`stencil_rows_2d`] compiled for AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn stencil_rows_2d_avx2(
+    nx: usize,
+    ny: usize,
+    j0: usize,
+    x: &[f64],
+    bs: &[f64],
+    ys: &mut [f64],
+) {
+    stencil_rows_2d(nx, ny, j0, x, bs, ys);
+}
+
+/// Node rows `j0..` of a 2D stencil product: `ys` and `bs` hold whole rows of `y` and of blocks.
+#[inline(always)]
+fn stencil_rows_2d(nx: usize, ny: usize, j0: usize, x: &[f64], bs: &[f64], ys: &mut [f64]) {
+    let row = 2 * nx;
+    for (r, (yrow, brow)) in ys
+        .chunks_exact_mut(row)
+        .zip(bs.chunks_exact(36 * nx))
+        .enumerate()
+    {
+        let j = j0 + r;
+        // The rows of x at offsets -1, 0, +1 (absent ones have zero blocks and are skipped).
+        let xr: [Option<&[f64]>; 3] = [
+            j.checked_sub(1).map(|q| &x[q * row..(q + 1) * row]),
+            Some(&x[j * row..(j + 1) * row]),
+            (j + 1 < ny).then(|| &x[(j + 1) * row..(j + 2) * row]),
+        ];
+        for i in 0..nx {
+            let blk = &brow[36 * i..36 * (i + 1)];
+            let mut acc = [0.0; 2];
+            for (oy, xrow) in xr.iter().enumerate() {
+                let Some(xrow) = xrow else { continue };
+                let b = &blk[12 * oy..12 * (oy + 1)];
+                if i >= 1 && i + 1 < nx {
+                    let xs = &xrow[2 * i - 2..2 * i + 4];
+                    for ox in 0..3 {
+                        for q in 0..2 {
+                            acc[0] += b[4 * ox + q] * xs[2 * ox + q];
+                            acc[1] += b[4 * ox + 2 + q] * xs[2 * ox + q];
+                        }
+                    }
+                } else {
+                    for ox in 0..3 {
+                        let Some(m) = (i + ox).checked_sub(1).filter(|&m| m < nx) else {
+                            continue;
+                        };
+                        for q in 0..2 {
+                            acc[0] += b[4 * ox + q] * xrow[2 * m + q];
+                            acc[1] += b[4 * ox + 2 + q] * xrow[2 * m + q];
+                        }
+                    }
+                }
+            }
+            yrow[2 * i] = acc[0];
+            yrow[2 * i + 1] = acc[1];
+        }
+    }
+}
+
 /// The offsets `{-1,0,1}^dim` in stencil index order.
 pub fn neighbour_offsets(dim: usize) -> Vec<[isize; 3]> {
     let zr: &[isize] = if dim == 2 { &[0] } else { &[-1, 0, 1] };
@@ -216,6 +310,68 @@ fn prolong_weights(c: [usize; 3], dim: usize, coarse: &Lattice) -> ([(usize, f64
 
 /// `x_fine += P x_coarse`, then zero the fine dofs in `mask`.
 pub fn prolong_add(fine: &Lattice, coarse: &Lattice, xc: &[f64], xf: &mut [f64], mask: &[bool]) {
+    if fine.dim == 2 {
+        prolong_add_2d(fine, coarse, xc, xf, mask);
+    } else {
+        prolong_add_generic(fine, coarse, xc, xf, mask);
+    }
+}
+
+/// `out = a` or `out = (a + b) / 2` over whole rows.
+#[inline]
+fn row_mean(out: &mut [f64], a: &[f64], b: Option<&[f64]>) {
+    match b {
+        Some(b) => {
+            for ((o, p), q) in out.iter_mut().zip(a).zip(b) {
+                *o = 0.5 * (p + q);
+            }
+        }
+        None => out.copy_from_slice(a),
+    }
+}
+
+/// [`prolong_add`] in 2D: interpolate between coarse rows first, then along the row.
+fn prolong_add_2d(fine: &Lattice, coarse: &Lattice, xc: &[f64], xf: &mut [f64], mask: &[bool]) {
+    let (fx, fy) = (fine.nodes_per_axis()[0], fine.nodes_per_axis()[1]);
+    let crow_len = 2 * coarse.nodes_per_axis()[0];
+    let crow_at = |q: usize| &xc[q * crow_len..(q + 1) * crow_len];
+    let rpt = crate::fea::operator::rows_per_task(fy);
+    xf.par_chunks_mut(2 * fx * rpt)
+        .zip(mask.par_chunks(2 * fx * rpt))
+        .enumerate()
+        .for_each(|(c, (xs, ms))| {
+            let mut crow = vec![0.0; crow_len];
+            for (r, (xrow, mrow)) in xs
+                .chunks_exact_mut(2 * fx)
+                .zip(ms.chunks_exact(2 * fx))
+                .enumerate()
+            {
+                let j = c * rpt + r;
+                let other = (j % 2 == 1).then(|| crow_at(j.div_ceil(2)));
+                row_mean(&mut crow, crow_at(j / 2), other);
+                for i in 0..fx {
+                    for a in 0..2 {
+                        let v = if i % 2 == 0 {
+                            crow[i + a]
+                        } else {
+                            0.5 * (crow[i - 1 + a] + crow[i + 1 + a])
+                        };
+                        let g = 2 * i + a;
+                        xrow[g] = if mrow[g] { 0.0 } else { xrow[g] + v };
+                    }
+                }
+            }
+        });
+}
+
+/// The dimension-generic [`prolong_add`] (the reference for the 2D path).
+fn prolong_add_generic(
+    fine: &Lattice,
+    coarse: &Lattice,
+    xc: &[f64],
+    xf: &mut [f64],
+    mask: &[bool],
+) {
     let d = fine.dim;
     let fnodes = fine.nodes_per_axis();
     let row = fnodes[0];
@@ -267,6 +423,59 @@ fn restrict_1d(c: usize, n_fine: usize, planar_axis: bool) -> ([(usize, f64); 3]
 
 /// `r_coarse = Pᵀ r_fine`, with the coarse dofs in `mask` zeroed.
 pub fn restrict(fine: &Lattice, coarse: &Lattice, rf: &[f64], rc: &mut [f64], mask: &[bool]) {
+    if fine.dim == 2 {
+        restrict_2d(fine, coarse, rf, rc, mask);
+    } else {
+        restrict_generic(fine, coarse, rf, rc, mask);
+    }
+}
+
+/// [`restrict`] in 2D: combine the three fine rows first, then along the row.
+fn restrict_2d(fine: &Lattice, coarse: &Lattice, rf: &[f64], rc: &mut [f64], mask: &[bool]) {
+    let (fx, fy) = (fine.nodes_per_axis()[0], fine.nodes_per_axis()[1]);
+    let (cx, cy) = (coarse.nodes_per_axis()[0], coarse.nodes_per_axis()[1]);
+    let frow_at = |q: usize| &rf[2 * fx * q..2 * fx * (q + 1)];
+    let rpt = crate::fea::operator::rows_per_task(cy);
+    rc.par_chunks_mut(2 * cx * rpt)
+        .zip(mask.par_chunks(2 * cx * rpt))
+        .enumerate()
+        .for_each(|(c, (rs, ms))| {
+            let mut frow = vec![0.0; 2 * fx];
+            for (r, (rrow, mrow)) in rs
+                .chunks_exact_mut(2 * cx)
+                .zip(ms.chunks_exact(2 * cx))
+                .enumerate()
+            {
+                let fj = 2 * (c * rpt + r);
+                // A coarse node may sit past the fine domain (odd element counts).
+                frow.fill(0.0);
+                for (q, w) in [(fj.wrapping_sub(1), 0.5), (fj, 1.0), (fj + 1, 0.5)] {
+                    if q < fy {
+                        for (o, v) in frow.iter_mut().zip(frow_at(q)) {
+                            *o += w * v;
+                        }
+                    }
+                }
+                for ci in 0..cx {
+                    let fi = 2 * ci;
+                    for a in 0..2 {
+                        let mut v = if fi < fx { frow[2 * fi + a] } else { 0.0 };
+                        if fi >= 1 && fi - 1 < fx {
+                            v += 0.5 * frow[2 * (fi - 1) + a];
+                        }
+                        if fi + 1 < fx {
+                            v += 0.5 * frow[2 * (fi + 1) + a];
+                        }
+                        let g = 2 * ci + a;
+                        rrow[g] = if mrow[g] { 0.0 } else { v };
+                    }
+                }
+            }
+        });
+}
+
+/// The dimension-generic [`restrict`] (the reference for the 2D path).
+fn restrict_generic(fine: &Lattice, coarse: &Lattice, rf: &[f64], rc: &mut [f64], mask: &[bool]) {
     let d = fine.dim;
     let fnodes = fine.nodes_per_axis();
     let cnodes = coarse.nodes_per_axis();
@@ -706,7 +915,13 @@ impl<'a> Hierarchy<'a> {
                 .collect()
         };
         let fine_diag = op.diagonal();
+        if trace {
+            eprintln!("fine diag: {:.4} s", t0.elapsed().as_secs_f64());
+        }
         let elem_fixed = elements_touching(&op.lat, fixed_mask);
+        if trace {
+            eprintln!("elem fixed: {:.4} s", t0.elapsed().as_secs_f64());
+        }
         levels.push(Level {
             lat: op.lat,
             stencil: None,
@@ -728,7 +943,7 @@ impl<'a> Hierarchy<'a> {
             let mask: Vec<bool> = diag.iter().map(|&g| g == 0.0).collect();
             if trace {
                 eprintln!(
-                    "level {li} {:?}: {:.3} s",
+                    "level {li} {:?}: {:.4} s",
                     lat.elems,
                     t0.elapsed().as_secs_f64()
                 );
@@ -749,7 +964,7 @@ impl<'a> Hierarchy<'a> {
         };
         symbolic.set(last.lat, sym);
         if trace {
-            eprintln!("coarse factor: {:.3} s", t0.elapsed().as_secs_f64());
+            eprintln!("coarse factor: {:.4} s", t0.elapsed().as_secs_f64());
         }
         let work = levels.iter().map(|l| Work::new(l.lat.num_dofs())).collect();
         Ok(Self {
@@ -903,6 +1118,49 @@ mod tests {
             let mut p1 = vec![0.0; nf];
             prolong_add(&fine, &coarse, &vec![1.0; nc], &mut p1, &vec![false; nf]);
             assert!(p1.iter().all(|v| (v - 1.0).abs() < 1e-14));
+        }
+    }
+
+    /// The 2D stencil product and transfers agree with the dimension-generic ones.
+    #[test]
+    fn planar_paths_match_the_generic_ones() {
+        for elems in [[7, 5, 1], [1, 1, 1], [6, 1, 1], [1, 4, 1], [12, 9, 1]] {
+            let fine = Lattice::new(2, elems);
+            let coarse = fine.coarsened();
+            let (nf, nc) = (fine.num_dofs(), coarse.num_dofs());
+            let x: Vec<f64> = (0..nf).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
+            let xc: Vec<f64> = (0..nc).map(|i| ((i * 104729) % 11) as f64 - 5.0).collect();
+            let mask: Vec<bool> = (0..nf).map(|i| i % 7 == 3).collect();
+            let cmask: Vec<bool> = (0..nc).map(|i| i % 5 == 1).collect();
+            let close = |a: &[f64], b: &[f64]| {
+                let n = a.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
+                a.iter().zip(b).all(|(p, q)| (p - q).abs() <= 1e-12 * n)
+            };
+            let mut st = Stencil::zeros(fine);
+            for (i, b) in st.blocks.iter_mut().enumerate() {
+                *b = ((i * 31) % 19) as f64 - 9.0;
+            }
+            // Blocks of absent neighbours are zero in an assembled stencil.
+            let offs = neighbour_offsets(2);
+            for n in 0..fine.num_nodes() {
+                for (oi, o) in offs.iter().enumerate() {
+                    if shift(fine.node_coords(n), *o, fine.nodes_per_axis(), &fine).is_none() {
+                        st.blocks[(n * 9 + oi) * 4..(n * 9 + oi + 1) * 4].fill(0.0);
+                    }
+                }
+            }
+            let (mut y0, mut y1) = (vec![0.0; nf], vec![1.0; nf]);
+            st.apply_generic(&x, &mut y0);
+            st.apply_2d(&x, &mut y1);
+            assert!(close(&y0, &y1), "{elems:?}: stencil");
+            let (mut p0, mut p1) = (x.clone(), x.clone());
+            prolong_add_generic(&fine, &coarse, &xc, &mut p0, &mask);
+            prolong_add_2d(&fine, &coarse, &xc, &mut p1, &mask);
+            assert!(close(&p0, &p1), "{elems:?}: prolongation");
+            let (mut r0, mut r1) = (vec![0.0; nc], vec![1.0; nc]);
+            restrict_generic(&fine, &coarse, &x, &mut r0, &cmask);
+            restrict_2d(&fine, &coarse, &x, &mut r1, &cmask);
+            assert!(close(&r0, &r1), "{elems:?}: restriction");
         }
     }
 

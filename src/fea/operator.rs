@@ -1,8 +1,9 @@
 //! Matrix-free fine-level stiffness operator: `y = K(s) x` element by element over the grid, in parallel.
 //!
-//! Every element shares one stiffness matrix scaled by its element scale `s_e`. Work is split
-//! into slabs of elements along the last axis; slabs of one parity touch disjoint node layers,
-//! so two passes scatter without locks. Fixed dofs act as identity rows and columns.
+//! Every element shares one stiffness matrix scaled by its element scale `s_e`. In 3D, work is
+//! split into slabs of elements along the last axis; slabs of one parity touch disjoint node
+//! layers, so two passes scatter without locks. In 2D, each node row gathers from the element
+//! rows below and above it (no scatter at all). Fixed dofs act as identity rows and columns.
 
 use rayon::prelude::*;
 
@@ -34,7 +35,7 @@ impl FineOperator<'_> {
     /// `y = K x` with no boundary conditions applied (used for reaction forces).
     pub fn apply_free(&self, x: &[f64], y: &mut [f64]) {
         if self.lat.dim == 2 {
-            apply_elements::<2, 8>(self.lat, self.ke, self.scale, x, y);
+            apply_q4(self.lat, self.ke, self.scale, x, y);
         } else {
             apply_elements::<3, 24>(self.lat, self.ke, self.scale, x, y);
         }
@@ -45,16 +46,198 @@ impl FineOperator<'_> {
         let mut d = vec![0.0; self.lat.num_dofs()];
         let ndof = self.lat.dim << self.lat.dim;
         let diag: Vec<f64> = (0..ndof).map(|r| self.ke[r * ndof + r]).collect();
-        for_each_element_scatter(self.lat, self.lat.dim, &mut d, |e, _nodes, out| {
-            for (o, k) in out.iter_mut().zip(&diag) {
-                *o = self.scale[e] * k;
-            }
-        });
+        if self.lat.dim == 2 {
+            diagonal_q4(self.lat, &diag, self.scale, &mut d);
+        } else {
+            for_each_element_scatter(self.lat, self.lat.dim, &mut d, |e, _nodes, out| {
+                for (o, k) in out.iter_mut().zip(&diag) {
+                    *o = self.scale[e] * k;
+                }
+            });
+        }
         for &f in self.fixed {
             d[f] = 1.0;
         }
         d
     }
+}
+
+/// Node rows per parallel task for 2D kernels over `rows` node rows: a few tasks per thread.
+pub(crate) fn rows_per_task(rows: usize) -> usize {
+    rows.div_ceil(4 * rayon::current_num_threads()).max(1)
+}
+
+/// The Q4 element matrix split by node row: `bottom[c][r] = K[r][c]` and `top[c][r] = K[4 + r][c]`
+/// (rows of the element's lower and upper node pairs, by column).
+struct Q4Halves {
+    bottom: [[f64; 4]; 8],
+    top: [[f64; 4]; 8],
+}
+
+impl Q4Halves {
+    fn new(ke: &[f64]) -> Self {
+        let mut h = Self {
+            bottom: [[0.0; 4]; 8],
+            top: [[0.0; 4]; 8],
+        };
+        for c in 0..8 {
+            for r in 0..4 {
+                h.bottom[c][r] = ke[r * 8 + c];
+                h.top[c][r] = ke[(4 + r) * 8 + c];
+            }
+        }
+        h
+    }
+}
+
+/// `y = K x` for Q4 elements, node row by node row: node row `j` adds the upper halves of the
+/// element row below it and the lower halves of the element row above it, so every value of `y`
+/// is written once, with neither scatter conflicts nor a zero fill.
+fn apply_q4(lat: Lattice, ke: &[f64], scale: &[f64], x: &[f64], y: &mut [f64]) {
+    let k = Q4Halves::new(ke);
+    let nodes = lat.nodes_per_axis();
+    let row = 2 * nodes[0];
+    let rpt = rows_per_task(nodes[1]);
+    let fast = has_avx2_fma();
+    y.par_chunks_mut(row * rpt).enumerate().for_each(|(c, ys)| {
+        #[cfg(target_arch = "x86_64")]
+        if fast {
+            // SAFETY: the CPU supports AVX2 and FMA (checked at run time by `has_avx2_fma`).
+            unsafe { q4_rows_avx2(&k, lat, scale, x, c * rpt, ys) };
+            return;
+        }
+        let _ = fast;
+        q4_rows::<false>(&k, lat, scale, x, c * rpt, ys);
+    });
+}
+
+/// [`q4_rows`] compiled for AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn q4_rows_avx2(
+    k: &Q4Halves,
+    lat: Lattice,
+    scale: &[f64],
+    x: &[f64],
+    j0: usize,
+    ys: &mut [f64],
+) {
+    q4_rows::<true>(k, lat, scale, x, j0, ys);
+}
+
+/// Node rows `j0..` of `y = K x` (see [`apply_q4`]); `ys` holds whole node rows.
+#[inline(always)]
+fn q4_rows<const FMA: bool>(
+    k: &Q4Halves,
+    lat: Lattice,
+    scale: &[f64],
+    x: &[f64],
+    j0: usize,
+    ys: &mut [f64],
+) {
+    let [nex, ney, _] = lat.elems;
+    let row = 2 * (nex + 1);
+    for (r, yrow) in ys.chunks_exact_mut(row).enumerate() {
+        let j = j0 + r;
+        // Element row j - 1 (this node row is its top) and element row j (its bottom).
+        let below = (j >= 1).then(|| {
+            (
+                &x[(j - 1) * row..(j + 1) * row],
+                &scale[(j - 1) * nex..j * nex],
+            )
+        });
+        let above = (j < ney).then(|| (&x[j * row..(j + 2) * row], &scale[j * nex..(j + 1) * nex]));
+        match (below, above) {
+            (Some(b), Some(a)) => q4_row::<FMA, true, true>(k, b, a, yrow),
+            (Some(b), None) => q4_row::<FMA, true, false>(k, b, b, yrow),
+            (None, Some(a)) => q4_row::<FMA, false, true>(k, a, a, yrow),
+            (None, None) => yrow.fill(0.0),
+        }
+    }
+}
+
+#[inline(always)]
+fn fmadd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if FMA { a.mul_add(b, c) } else { a * b + c }
+}
+
+/// `acc = s · Kh u` for a 4 × 8 half `kh` (by column) and the element dofs `u` read from two node
+/// rows `xs` (element columns `i`, `i + 1`).
+#[inline(always)]
+fn q4_half<const FMA: bool>(kh: &[[f64; 4]; 8], xs: &[f64], i: usize, s: f64, acc: &mut [f64; 4]) {
+    let row = xs.len() / 2;
+    let lo: &[f64; 4] = xs[2 * i..2 * i + 4].try_into().unwrap_or(&[0.0; 4]);
+    let hi: &[f64; 4] = xs[row + 2 * i..row + 2 * i + 4]
+        .try_into()
+        .unwrap_or(&[0.0; 4]);
+    let mut a = [0.0; 4];
+    for c in 0..4 {
+        for r in 0..4 {
+            a[r] = fmadd::<FMA>(kh[c][r], lo[c], a[r]);
+        }
+    }
+    for c in 0..4 {
+        for r in 0..4 {
+            a[r] = fmadd::<FMA>(kh[4 + c][r], hi[c], a[r]);
+        }
+    }
+    for r in 0..4 {
+        acc[r] = fmadd::<FMA>(s, a[r], acc[r]);
+    }
+}
+
+/// One node row of `y = K x`: `below` and `above` are the two node rows of `x` and the scales of
+/// the element rows under and over it (used only where `B` and `A` say they exist).
+#[inline(always)]
+fn q4_row<const FMA: bool, const B: bool, const A: bool>(
+    k: &Q4Halves,
+    below: (&[f64], &[f64]),
+    above: (&[f64], &[f64]),
+    yrow: &mut [f64],
+) {
+    let nex = yrow.len() / 2 - 1;
+    let mut carry = [0.0; 2];
+    for i in 0..nex {
+        let mut w = [0.0; 4];
+        if B {
+            q4_half::<FMA>(&k.top, below.0, i, below.1[i], &mut w);
+        }
+        if A {
+            q4_half::<FMA>(&k.bottom, above.0, i, above.1[i], &mut w);
+        }
+        yrow[2 * i] = carry[0] + w[0];
+        yrow[2 * i + 1] = carry[1] + w[1];
+        carry = [w[2], w[3]];
+    }
+    yrow[2 * nex] = carry[0];
+    yrow[2 * nex + 1] = carry[1];
+}
+
+/// The diagonal of the Q4 operator: node `(i, j)` sums `s_e K_ll` over the elements around it.
+fn diagonal_q4(lat: Lattice, kdiag: &[f64], scale: &[f64], d: &mut [f64]) {
+    let [nex, ney, _] = lat.elems;
+    let row = 2 * (nex + 1);
+    d.par_chunks_mut(row).enumerate().for_each(|(j, drow)| {
+        for (i, dn) in drow.chunks_exact_mut(2).enumerate() {
+            dn.fill(0.0);
+            // Element (i - 1 + bx, j - 1 + by) sees this node as its local node (1 - bx) + 2 (1 - by).
+            for by in 0..2 {
+                for bx in 0..2 {
+                    let (Some(ei), Some(ej)) = ((i + bx).checked_sub(1), (j + by).checked_sub(1))
+                    else {
+                        continue;
+                    };
+                    if ei >= nex || ej >= ney {
+                        continue;
+                    }
+                    let l = (1 - bx) + 2 * (1 - by);
+                    let s = scale[ei + nex * ej];
+                    dn[0] += s * kdiag[2 * l];
+                    dn[1] += s * kdiag[2 * l + 1];
+                }
+            }
+        }
+    });
 }
 
 /// Visit every element of `lat` in parallel and scatter-add the per-element vector that `f`
@@ -223,4 +406,48 @@ pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
                 *p += alpha * q;
             }
         });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fea::element::{Element, Material};
+
+    /// The 2D node-row kernel and diagonal agree with the generic element-by-element scatter.
+    #[test]
+    fn q4_kernel_matches_the_generic_scatter() {
+        let el = Element::new(&Material::default(), 2, 0.5);
+        for elems in [[7, 5, 1], [1, 1, 1], [4, 1, 1], [1, 6, 1], [30, 11, 1]] {
+            let lat = Lattice::new(2, elems);
+            let scale: Vec<f64> = (0..lat.num_elems())
+                .map(|e| 1e-3 + ((e * 7919) % 17) as f64 / 17.0)
+                .collect();
+            let x: Vec<f64> = (0..lat.num_dofs())
+                .map(|i| ((i * 104729) % 23) as f64 / 7.0 - 1.5)
+                .collect();
+            let mut y0 = vec![0.0; x.len()];
+            let mut y1 = vec![1.0; x.len()];
+            apply_elements::<2, 8>(lat, &el.stiffness, &scale, &x, &mut y0);
+            apply_q4(lat, &el.stiffness, &scale, &x, &mut y1);
+            let norm = y0.iter().map(|v| v * v).sum::<f64>().sqrt();
+            for (a, b) in y0.iter().zip(&y1) {
+                assert!((a - b).abs() <= 1e-12 * norm, "{elems:?}: {a} vs {b}");
+            }
+            let kd: Vec<f64> = (0..8).map(|r| el.stiffness[r * 8 + r]).collect();
+            let mut d0 = vec![0.0; x.len()];
+            for_each_element_scatter(lat, 2, &mut d0, |e, _, out| {
+                for (o, k) in out.iter_mut().zip(&kd) {
+                    *o = scale[e] * k;
+                }
+            });
+            let mut d1 = vec![0.0; x.len()];
+            diagonal_q4(lat, &kd, &scale, &mut d1);
+            for (a, b) in d0.iter().zip(&d1) {
+                assert!(
+                    (a - b).abs() <= 1e-14 * a.abs().max(1.0),
+                    "{elems:?}: {a} vs {b}"
+                );
+            }
+        }
+    }
 }
