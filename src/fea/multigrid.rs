@@ -10,10 +10,17 @@
 //! The first coarse level is assembled from the fine elements directly (each coarse element is a
 //! scaled sum of 2^dim child matrices `R_cᵀ K_e R_c`); deeper levels by the stencil product.
 
-use faer::Side;
-use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use std::sync::Arc;
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::SupernodalThreshold;
+use faer::sparse::linalg::cholesky::{
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
+    factorize_symbolic_cholesky,
+};
 use faer::sparse::{SparseColMat, Triplet};
+use faer::{Par, Side};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
@@ -62,7 +69,7 @@ impl Stencil {
         let nodes = self.lat.nodes_per_axis();
         let (nx, ny) = (nodes[0], nodes[1]);
         let row = 2 * nx;
-        let rpt = crate::fea::operator::rows_per_task(ny);
+        let rpt = crate::fea::operator::rows_per_task(ny, 18 * row);
         let fast = crate::fea::operator::has_avx2_fma();
         y.par_chunks_mut(row * rpt)
             .zip(self.blocks.par_chunks(36 * nx * rpt))
@@ -179,7 +186,55 @@ impl Stencil {
     }
 }
 
-/// [`stencil_rows_2d`] compiled for AVX2 + FMA.
+/// The rows of `x` at row offsets -1, 0, +1 from node row `j` (absent ones have zero blocks).
+#[inline]
+fn neighbour_rows(x: &[f64], row: usize, ny: usize, j: usize) -> [Option<&[f64]>; 3] {
+    [
+        j.checked_sub(1).map(|q| &x[q * row..(q + 1) * row]),
+        Some(&x[j * row..(j + 1) * row]),
+        (j + 1 < ny).then(|| &x[(j + 1) * row..(j + 2) * row]),
+    ]
+}
+
+/// One node of a 2D stencil product, bounds-checked: `blk` its 36 block values, `i` its index in
+/// the row, `xr` the neighbouring rows of `x`.
+#[inline]
+fn stencil_node_2d(blk: &[f64], xr: &[Option<&[f64]>; 3], i: usize, nx: usize) -> [f64; 2] {
+    let mut acc = [0.0; 2];
+    for (oy, xrow) in xr.iter().enumerate() {
+        let Some(xrow) = xrow else { continue };
+        let b = &blk[12 * oy..12 * (oy + 1)];
+        for ox in 0..3 {
+            let Some(m) = (i + ox).checked_sub(1).filter(|&m| m < nx) else {
+                continue;
+            };
+            for q in 0..2 {
+                acc[0] += b[4 * ox + q] * xrow[2 * m + q];
+                acc[1] += b[4 * ox + 2 + q] * xrow[2 * m + q];
+            }
+        }
+    }
+    acc
+}
+
+/// Node rows `j0..` of a 2D stencil product: `ys` and `bs` hold whole rows of `y` and of blocks.
+fn stencil_rows_2d(nx: usize, ny: usize, j0: usize, x: &[f64], bs: &[f64], ys: &mut [f64]) {
+    let row = 2 * nx;
+    for (r, (yrow, brow)) in ys
+        .chunks_exact_mut(row)
+        .zip(bs.chunks_exact(36 * nx))
+        .enumerate()
+    {
+        let xr = neighbour_rows(x, row, ny, j0 + r);
+        for i in 0..nx {
+            let v = stencil_node_2d(&brow[36 * i..36 * (i + 1)], &xr, i, nx);
+            yrow[2 * i..2 * i + 2].copy_from_slice(&v);
+        }
+    }
+}
+
+/// [`stencil_rows_2d`] with AVX2 + FMA for the nodes inside the row: one register accumulates
+/// `[b00 x0, b01 x1, b10 x0, b11 x1]` over the nine blocks, then adds its lane pairs.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn stencil_rows_2d_avx2(
@@ -190,53 +245,38 @@ unsafe fn stencil_rows_2d_avx2(
     bs: &[f64],
     ys: &mut [f64],
 ) {
-    stencil_rows_2d(nx, ny, j0, x, bs, ys);
-}
-
-/// Node rows `j0..` of a 2D stencil product: `ys` and `bs` hold whole rows of `y` and of blocks.
-#[inline(always)]
-fn stencil_rows_2d(nx: usize, ny: usize, j0: usize, x: &[f64], bs: &[f64], ys: &mut [f64]) {
+    use std::arch::x86_64::*;
     let row = 2 * nx;
     for (r, (yrow, brow)) in ys
         .chunks_exact_mut(row)
         .zip(bs.chunks_exact(36 * nx))
         .enumerate()
     {
-        let j = j0 + r;
-        // The rows of x at offsets -1, 0, +1 (absent ones have zero blocks and are skipped).
-        let xr: [Option<&[f64]>; 3] = [
-            j.checked_sub(1).map(|q| &x[q * row..(q + 1) * row]),
-            Some(&x[j * row..(j + 1) * row]),
-            (j + 1 < ny).then(|| &x[(j + 1) * row..(j + 2) * row]),
-        ];
-        for i in 0..nx {
-            let blk = &brow[36 * i..36 * (i + 1)];
-            let mut acc = [0.0; 2];
+        let xr = neighbour_rows(x, row, ny, j0 + r);
+        for i in [0, nx - 1] {
+            let v = stencil_node_2d(&brow[36 * i..36 * (i + 1)], &xr, i, nx);
+            yrow[2 * i..2 * i + 2].copy_from_slice(&v);
+        }
+        for i in 1..nx.saturating_sub(1) {
+            let mut acc = _mm256_setzero_pd();
             for (oy, xrow) in xr.iter().enumerate() {
                 let Some(xrow) = xrow else { continue };
-                let b = &blk[12 * oy..12 * (oy + 1)];
-                if i >= 1 && i + 1 < nx {
-                    let xs = &xrow[2 * i - 2..2 * i + 4];
+                // SAFETY: 1 <= i < nx - 1, so x[2i - 2 .. 2i + 4] lies in the row (length 2 nx),
+                // and the node's 36 block values lie in `brow` (length 36 nx).
+                unsafe {
+                    let xp = xrow.as_ptr().add(2 * i - 2);
+                    let bp = brow.as_ptr().add(36 * i + 12 * oy);
                     for ox in 0..3 {
-                        for q in 0..2 {
-                            acc[0] += b[4 * ox + q] * xs[2 * ox + q];
-                            acc[1] += b[4 * ox + 2 + q] * xs[2 * ox + q];
-                        }
-                    }
-                } else {
-                    for ox in 0..3 {
-                        let Some(m) = (i + ox).checked_sub(1).filter(|&m| m < nx) else {
-                            continue;
-                        };
-                        for q in 0..2 {
-                            acc[0] += b[4 * ox + q] * xrow[2 * m + q];
-                            acc[1] += b[4 * ox + 2 + q] * xrow[2 * m + q];
-                        }
+                        let xv = _mm_loadu_pd(xp.add(2 * ox));
+                        let xx = _mm256_set_m128d(xv, xv);
+                        acc = _mm256_fmadd_pd(_mm256_loadu_pd(bp.add(4 * ox)), xx, acc);
                     }
                 }
             }
-            yrow[2 * i] = acc[0];
-            yrow[2 * i + 1] = acc[1];
+            let h = _mm256_hadd_pd(acc, acc);
+            let v = _mm_unpacklo_pd(_mm256_castpd256_pd128(h), _mm256_extractf128_pd::<1>(h));
+            // SAFETY: 2i + 2 <= 2 nx.
+            unsafe { _mm_storeu_pd(yrow.as_mut_ptr().add(2 * i), v) };
         }
     }
 }
@@ -335,7 +375,7 @@ fn prolong_add_2d(fine: &Lattice, coarse: &Lattice, xc: &[f64], xf: &mut [f64], 
     let (fx, fy) = (fine.nodes_per_axis()[0], fine.nodes_per_axis()[1]);
     let crow_len = 2 * coarse.nodes_per_axis()[0];
     let crow_at = |q: usize| &xc[q * crow_len..(q + 1) * crow_len];
-    let rpt = crate::fea::operator::rows_per_task(fy);
+    let rpt = crate::fea::operator::rows_per_task(fy, 2 * fx);
     xf.par_chunks_mut(2 * fx * rpt)
         .zip(mask.par_chunks(2 * fx * rpt))
         .enumerate()
@@ -423,24 +463,55 @@ fn restrict_1d(c: usize, n_fine: usize, planar_axis: bool) -> ([(usize, f64); 3]
 
 /// `r_coarse = Pᵀ r_fine`, with the coarse dofs in `mask` zeroed.
 pub fn restrict(fine: &Lattice, coarse: &Lattice, rf: &[f64], rc: &mut [f64], mask: &[bool]) {
+    restrict_impl(fine, coarse, rf, None, rc, mask);
+}
+
+/// `r_coarse = Pᵀ (b − ax)` (the restricted residual, without forming it), coarse dofs in `mask`
+/// zeroed.
+pub fn restrict_residual(
+    fine: &Lattice,
+    coarse: &Lattice,
+    b: &[f64],
+    ax: &[f64],
+    rc: &mut [f64],
+    mask: &[bool],
+) {
+    restrict_impl(fine, coarse, b, Some(ax), rc, mask);
+}
+
+fn restrict_impl(
+    fine: &Lattice,
+    coarse: &Lattice,
+    rf: &[f64],
+    sub: Option<&[f64]>,
+    rc: &mut [f64],
+    mask: &[bool],
+) {
     if fine.dim == 2 {
-        restrict_2d(fine, coarse, rf, rc, mask);
+        restrict_2d(fine, coarse, rf, sub, rc, mask);
     } else {
-        restrict_generic(fine, coarse, rf, rc, mask);
+        restrict_generic(fine, coarse, rf, sub, rc, mask);
     }
 }
 
-/// [`restrict`] in 2D: combine the three fine rows first, then along the row.
-fn restrict_2d(fine: &Lattice, coarse: &Lattice, rf: &[f64], rc: &mut [f64], mask: &[bool]) {
+/// [`restrict`] in 2D (of `rf − sub`): combine the three fine rows first, then along the row.
+fn restrict_2d(
+    fine: &Lattice,
+    coarse: &Lattice,
+    rf: &[f64],
+    sub: Option<&[f64]>,
+    rc: &mut [f64],
+    mask: &[bool],
+) {
     let (fx, fy) = (fine.nodes_per_axis()[0], fine.nodes_per_axis()[1]);
     let (cx, cy) = (coarse.nodes_per_axis()[0], coarse.nodes_per_axis()[1]);
-    let frow_at = |q: usize| &rf[2 * fx * q..2 * fx * (q + 1)];
-    let rpt = crate::fea::operator::rows_per_task(cy);
+    let frow = 2 * fx;
+    let rpt = crate::fea::operator::rows_per_task(cy, 6 * frow);
     rc.par_chunks_mut(2 * cx * rpt)
         .zip(mask.par_chunks(2 * cx * rpt))
         .enumerate()
         .for_each(|(c, (rs, ms))| {
-            let mut frow = vec![0.0; 2 * fx];
+            let mut comb = vec![0.0; frow];
             for (r, (rrow, mrow)) in rs
                 .chunks_exact_mut(2 * cx)
                 .zip(ms.chunks_exact(2 * cx))
@@ -448,23 +519,35 @@ fn restrict_2d(fine: &Lattice, coarse: &Lattice, rf: &[f64], rc: &mut [f64], mas
             {
                 let fj = 2 * (c * rpt + r);
                 // A coarse node may sit past the fine domain (odd element counts).
-                frow.fill(0.0);
+                comb.fill(0.0);
                 for (q, w) in [(fj.wrapping_sub(1), 0.5), (fj, 1.0), (fj + 1, 0.5)] {
-                    if q < fy {
-                        for (o, v) in frow.iter_mut().zip(frow_at(q)) {
-                            *o += w * v;
+                    if q >= fy {
+                        continue;
+                    }
+                    let rows = q * frow..(q + 1) * frow;
+                    match sub {
+                        Some(ax) => {
+                            for ((o, v), a) in comb.iter_mut().zip(&rf[rows.clone()]).zip(&ax[rows])
+                            {
+                                *o += w * (v - a);
+                            }
+                        }
+                        None => {
+                            for (o, v) in comb.iter_mut().zip(&rf[rows]) {
+                                *o += w * v;
+                            }
                         }
                     }
                 }
                 for ci in 0..cx {
                     let fi = 2 * ci;
                     for a in 0..2 {
-                        let mut v = if fi < fx { frow[2 * fi + a] } else { 0.0 };
+                        let mut v = if fi < fx { comb[2 * fi + a] } else { 0.0 };
                         if fi >= 1 && fi - 1 < fx {
-                            v += 0.5 * frow[2 * (fi - 1) + a];
+                            v += 0.5 * comb[2 * (fi - 1) + a];
                         }
                         if fi + 1 < fx {
-                            v += 0.5 * frow[2 * (fi + 1) + a];
+                            v += 0.5 * comb[2 * (fi + 1) + a];
                         }
                         let g = 2 * ci + a;
                         rrow[g] = if mrow[g] { 0.0 } else { v };
@@ -474,8 +557,15 @@ fn restrict_2d(fine: &Lattice, coarse: &Lattice, rf: &[f64], rc: &mut [f64], mas
         });
 }
 
-/// The dimension-generic [`restrict`] (the reference for the 2D path).
-fn restrict_generic(fine: &Lattice, coarse: &Lattice, rf: &[f64], rc: &mut [f64], mask: &[bool]) {
+/// The dimension-generic [`restrict`] of `rf − sub` (the reference for the 2D path).
+fn restrict_generic(
+    fine: &Lattice,
+    coarse: &Lattice,
+    rf: &[f64],
+    sub: Option<&[f64]>,
+    rc: &mut [f64],
+    mask: &[bool],
+) {
     let d = fine.dim;
     let fnodes = fine.nodes_per_axis();
     let cnodes = coarse.nodes_per_axis();
@@ -496,8 +586,9 @@ fn restrict_generic(fine: &Lattice, coarse: &Lattice, rf: &[f64], rc: &mut [f64]
                         for &(i, wx) in &rx[..nx] {
                             let f = fine.node(i, j, k);
                             let w = wx * wy * wz;
-                            for a in 0..d {
-                                rn[a] += w * rf[d * f + a];
+                            for (a, v) in rn.iter_mut().enumerate() {
+                                let g = d * f + a;
+                                *v += w * (rf[g] - sub.map_or(0.0, |s| s[g]));
                             }
                         }
                     }
@@ -517,26 +608,37 @@ pub fn assemble_elements<F>(lat: Lattice, f: F) -> Stencil
 where
     F: Fn([usize; 3], &mut [f64]) + Sync,
 {
-    let d = lat.dim;
-    let nn = lat.nodes_per_elem();
-    let ne = d * nn;
-    let ns = stencil_len(d);
-    let bs = ns * d * d;
+    if lat.dim == 2 {
+        assemble_elements_dim::<2, 4, 8, F>(lat, f)
+    } else {
+        assemble_elements_dim::<3, 8, 24, F>(lat, f)
+    }
+}
+
+/// [`assemble_elements`] for dimension `D` with `NN` nodes and `NE` dofs per element.
+fn assemble_elements_dim<const D: usize, const NN: usize, const NE: usize, F>(
+    lat: Lattice,
+    f: F,
+) -> Stencil
+where
+    F: Fn([usize; 3], &mut [f64]) + Sync,
+{
+    let bs = stencil_len(D) * D * D;
     let mut st = Stencil::zeros(lat);
     let ax = lat.slab_axis();
     let nodes = lat.nodes_per_axis();
     let layer_nodes: usize = nodes[..ax].iter().product();
     let nslabs = lat.elems[ax];
     let per_slab: usize = lat.elems[..ax].iter().product();
-    let local_off: Vec<[isize; 3]> = (0..nn)
-        .map(|l| {
-            [
-                corner_bit(l, 0) as isize,
-                corner_bit(l, 1) as isize,
-                corner_bit(l, 2) as isize,
-            ]
-        })
-        .collect();
+    // Offset of the block of local node pair (a, b) inside node a's stencil row.
+    let mut pair_block = [[0usize; NN]; NN];
+    for (a, row) in pair_block.iter_mut().enumerate() {
+        for (b, p) in row.iter_mut().enumerate() {
+            let o = [0, 1, 2].map(|x| corner_bit(b, x) as isize - corner_bit(a, x) as isize);
+            *p = stencil_index(o, D) * D * D;
+        }
+    }
+    let ex = lat.elems[0];
     for parity in 0..2 {
         let start = (parity * layer_nodes * bs).min(st.blocks.len());
         st.blocks[start..]
@@ -548,24 +650,25 @@ where
                     return;
                 }
                 let base = s * layer_nodes;
-                let mut ke = vec![0.0; ne * ne];
+                let mut ke = [[0.0; NE]; NE];
                 for q in 0..per_slab {
-                    let [i, j, k] = lat.elem_coords(q + s * per_slab);
-                    ke.fill(0.0);
-                    f([i, j, k], &mut ke);
+                    // Element coordinates within the slab, without a division per element in 2D.
+                    let (i, j, k) = if D == 2 {
+                        (q, s, 0)
+                    } else {
+                        (q % ex, q / ex, s)
+                    };
+                    let flat = ke.as_flattened_mut();
+                    flat.fill(0.0);
+                    f([i, j, k], flat);
                     let en = lat.elem_nodes(i, j, k);
-                    for a in 0..nn {
-                        let row = (en[a] - base) * bs;
-                        for b in 0..nn {
-                            let mut o = [0isize; 3];
-                            for x in 0..3 {
-                                o[x] = local_off[b][x] - local_off[a][x];
-                            }
-                            let oi = stencil_index(o, d);
-                            let blk = &mut chunk[row + oi * d * d..row + (oi + 1) * d * d];
-                            for r in 0..d {
-                                for c in 0..d {
-                                    blk[r * d + c] += ke[(d * a + r) * ne + d * b + c];
+                    for a in 0..NN {
+                        let row = &mut chunk[(en[a] - base) * bs..][..bs];
+                        for b in 0..NN {
+                            let blk = &mut row[pair_block[a][b]..][..D * D];
+                            for r in 0..D {
+                                for c in 0..D {
+                                    blk[r * D + c] += ke[D * a + r][D * b + c];
                                 }
                             }
                         }
@@ -792,26 +895,32 @@ pub fn level_lattices(fine: Lattice, max_coarse_dofs: usize) -> Vec<Lattice> {
     v
 }
 
+/// A symbolic sparse Cholesky analysis (fill-reducing ordering and factor pattern), shareable.
+pub type Symbolic = Arc<SymbolicCholesky<usize>>;
+
 /// The symbolic Cholesky analysis of the first lattice factored, kept across designs (the
 /// pattern depends only on the lattice); another lattice is analysed afresh, uncached.
 #[derive(Default)]
-pub struct SymbolicCache(std::sync::OnceLock<(Lattice, SymbolicLlt<usize>)>);
+pub struct SymbolicCache(std::sync::OnceLock<(Lattice, Symbolic)>);
 
 impl SymbolicCache {
     /// The cached analysis, if it was made for `lat`.
-    pub fn get(&self, lat: &Lattice) -> Option<&SymbolicLlt<usize>> {
+    pub fn get(&self, lat: &Lattice) -> Option<&Symbolic> {
         self.0.get().filter(|(l, _)| l == lat).map(|(_, s)| s)
     }
 
     /// Cache `sym` for `lat` unless something is cached already.
-    pub fn set(&self, lat: Lattice, sym: SymbolicLlt<usize>) {
+    pub fn set(&self, lat: Lattice, sym: Symbolic) {
         let _ = self.0.set((lat, sym));
     }
 }
 
-/// A sparse Cholesky factor of an assembled stencil operator, dead dofs as identity.
+/// A sparse Cholesky factor of an assembled stencil operator, dead dofs as identity: faer's
+/// supernodal `LLᵀ` (sequential), with its solve workspace kept for repeated solves.
 pub struct DirectSolver {
-    llt: Llt<usize, f64>,
+    symbolic: Symbolic,
+    values: Vec<f64>,
+    work: MemBuffer,
 }
 
 impl DirectSolver {
@@ -820,33 +929,73 @@ impl DirectSolver {
     pub fn new(
         a: &Stencil,
         dead: &[bool],
-        symbolic: Option<&SymbolicLlt<usize>>,
-    ) -> Result<(Self, SymbolicLlt<usize>)> {
+        symbolic: Option<&Symbolic>,
+    ) -> Result<(Self, Symbolic)> {
         let n = a.lat.num_dofs();
         let t = a.lower_triplets(dead);
         let mat = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &t)
             .map_err(|e| Error::Invalid(format!("cannot assemble the coarse matrix: {e:?}")))?;
-        let sym = match symbolic {
+        let oom = |_| Error::Invalid("out of memory in the sparse Cholesky factorisation".into());
+        let symbolic = match symbolic {
             Some(s) => s.clone(),
-            None => SymbolicLlt::try_new(mat.symbolic(), Side::Lower)
-                .map_err(|e| Error::Invalid(format!("sparse Cholesky analysis failed: {e:?}")))?,
+            None => {
+                let params = CholeskySymbolicParams {
+                    supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
+                    ..Default::default()
+                };
+                let sym = factorize_symbolic_cholesky(
+                    mat.symbolic(),
+                    Side::Lower,
+                    SymmetricOrdering::Amd,
+                    params,
+                )
+                .map_err(|e| Error::Invalid(format!("sparse Cholesky analysis failed: {e:?}")))?;
+                Arc::new(sym)
+            }
         };
-        let llt =
-            Llt::try_new_with_symbolic(sym.clone(), mat.as_ref(), Side::Lower).map_err(|_| {
+        let mut values = vec![0.0; symbolic.len_val()];
+        let req = symbolic
+            .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default())
+            .or(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq));
+        let mut work = MemBuffer::try_new(req).map_err(oom)?;
+        symbolic
+            .factorize_numeric_llt(
+                &mut values,
+                mat.as_ref(),
+                Side::Lower,
+                LltRegularization::default(),
+                Par::Seq,
+                MemStack::new(&mut work),
+                Default::default(),
+            )
+            .map_err(|_| {
                 Error::Invalid(
                     "the stiffness matrix is not positive definite: the supports do not hold the \
-                 structure (a mechanism), or a parameter is not finite"
+                     structure (a mechanism), or a parameter is not finite"
                         .into(),
                 )
             })?;
-        Ok((Self { llt }, sym))
+        let sym = symbolic.clone();
+        Ok((
+            Self {
+                symbolic,
+                values,
+                work,
+            },
+            sym,
+        ))
     }
 
     /// Solve in place.
-    pub fn solve_in_place(&self, b: &mut [f64]) {
+    pub fn solve_in_place(&mut self, b: &mut [f64]) {
         let n = b.len();
-        let mat = faer::MatMut::from_column_major_slice_mut(b, n, 1);
-        self.llt.solve_in_place(mat);
+        let rhs = faer::MatMut::from_column_major_slice_mut(b, n, 1);
+        LltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
+            faer::Conj::No,
+            rhs,
+            Par::Seq,
+            MemStack::new(&mut self.work),
+        );
     }
 }
 
@@ -860,7 +1009,9 @@ struct Level {
     mask: Vec<bool>,
 }
 
-/// Work vectors of one level: right-hand side, iterate, scratch.
+/// Work vectors of one level: right-hand side, iterate, scratch (the fine level uses only the
+/// scratch: its right-hand side and iterate are the caller's).
+#[derive(Default)]
 struct Work {
     b: Vec<f64>,
     x: Vec<f64>,
@@ -868,12 +1019,36 @@ struct Work {
 }
 
 impl Work {
-    fn new(n: usize) -> Self {
+    fn new(n: usize, fine: bool) -> Self {
+        let m = if fine { 0 } else { n };
         Self {
-            b: vec![0.0; n],
-            x: vec![0.0; n],
+            b: vec![0.0; m],
+            x: vec![0.0; m],
             t: vec![0.0; n],
         }
+    }
+}
+
+/// Elementwise loops over shorter vectors run serially: a parallel split costs more than it saves.
+const PAR_MIN_LEN: usize = 16 * 1024;
+
+/// `x = d ∘ b` (the first Jacobi sweep from zero).
+fn jacobi_first(x: &mut [f64], b: &[f64], d: &[f64]) {
+    let f = |((x, b), d): ((&mut f64, &f64), &f64)| *x = d * b;
+    if x.len() < PAR_MIN_LEN {
+        x.iter_mut().zip(b).zip(d).for_each(f);
+    } else {
+        x.par_iter_mut().zip(b).zip(d).for_each(f);
+    }
+}
+
+/// `x += d ∘ (b − t)` with `t = A x` (a Jacobi sweep).
+fn jacobi_update(x: &mut [f64], b: &[f64], t: &[f64], d: &[f64]) {
+    let f = |(((x, b), t), d): (((&mut f64, &f64), &f64), &f64)| *x += d * (b - t);
+    if x.len() < PAR_MIN_LEN {
+        x.iter_mut().zip(b).zip(t).zip(d).for_each(f);
+    } else {
+        x.par_iter_mut().zip(b).zip(t).zip(d).for_each(f);
     }
 }
 
@@ -918,7 +1093,7 @@ impl<'a> Hierarchy<'a> {
         if trace {
             eprintln!("fine diag: {:.4} s", t0.elapsed().as_secs_f64());
         }
-        let elem_fixed = elements_touching(&op.lat, fixed_mask);
+        let elem_fixed = elements_touching(&op.lat, op.fixed);
         if trace {
             eprintln!("elem fixed: {:.4} s", t0.elapsed().as_secs_f64());
         }
@@ -966,7 +1141,11 @@ impl<'a> Hierarchy<'a> {
         if trace {
             eprintln!("coarse factor: {:.4} s", t0.elapsed().as_secs_f64());
         }
-        let work = levels.iter().map(|l| Work::new(l.lat.num_dofs())).collect();
+        let work = levels
+            .iter()
+            .enumerate()
+            .map(|(i, l)| Work::new(l.lat.num_dofs(), i == 0))
+            .collect();
         Ok(Self {
             op,
             levels,
@@ -989,80 +1168,73 @@ impl<'a> Hierarchy<'a> {
 
     /// `z = M⁻¹ r`: one symmetric V-cycle.
     pub fn precondition(&mut self, r: &[f64], z: &mut [f64]) {
-        self.work[0].b.copy_from_slice(r);
-        self.vcycle(0);
-        z.copy_from_slice(&self.work[0].x);
+        let mut t = std::mem::take(&mut self.work[0].t);
+        self.vcycle(0, r, z, &mut t);
+        self.work[0].t = t;
     }
 
-    fn smooth(&mut self, l: usize) {
+    /// `x += ω D⁻¹ (b − A x)` on level `l`, `t` scratch.
+    fn smooth(&self, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
         let lv = &self.levels[l];
-        let w = &mut self.work[l];
-        apply_level(&self.op, lv, &w.x, &mut w.t);
-        w.x.par_iter_mut()
-            .zip(&w.b)
-            .zip(&w.t)
-            .zip(&lv.inv_diag)
-            .for_each(|(((x, b), t), d)| *x += d * (b - t));
+        apply_level(&self.op, lv, x, t);
+        jacobi_update(x, b, t, &lv.inv_diag);
     }
 
-    fn vcycle(&mut self, l: usize) {
+    /// One V-cycle for `A_l x = b` on level `l`, from `x = 0`; `t` is scratch.
+    fn vcycle(&mut self, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
         let last = self.levels.len() - 1;
         if l == last {
-            let (lv, w) = (&self.levels[l], &mut self.work[l]);
-            w.x.copy_from_slice(&w.b);
-            mask_zero(&mut w.x, &lv.mask);
-            let t = std::time::Instant::now();
-            self.coarse.solve_in_place(&mut w.x);
-            self.coarse_seconds += t.elapsed().as_secs_f64();
-            mask_zero(&mut w.x, &lv.mask);
+            let mask = &self.levels[l].mask;
+            x.copy_from_slice(b);
+            mask_zero(x, mask);
+            let t0 = std::time::Instant::now();
+            self.coarse.solve_in_place(x);
+            self.coarse_seconds += t0.elapsed().as_secs_f64();
+            mask_zero(x, mask);
             return;
         }
-        {
-            let (lv, w) = (&self.levels[l], &mut self.work[l]);
-            w.x.par_iter_mut()
-                .zip(&w.b)
-                .zip(&lv.inv_diag)
-                .for_each(|((x, b), d)| *x = d * b);
+        let sweeps = self.sweeps;
+        jacobi_first(x, b, &self.levels[l].inv_diag);
+        for _ in 1..sweeps {
+            self.smooth(l, b, x, t);
         }
-        for _ in 1..self.sweeps {
-            self.smooth(l);
-        }
+        // Coarse correction: b_c = Pᵀ (b − A x), solved recursively, then x += P x_c.
+        let mut wc = std::mem::take(&mut self.work[l + 1]);
         {
-            let (wf, wc) = self.work.split_at_mut(l + 1);
-            let (wf, wc) = (&mut wf[l], &mut wc[0]);
             let (lf, lc) = (&self.levels[l], &self.levels[l + 1]);
-            apply_level(&self.op, lf, &wf.x, &mut wf.t);
-            wf.t.par_iter_mut()
-                .zip(&wf.b)
-                .for_each(|(t, b)| *t = b - *t);
-            restrict(&lf.lat, &lc.lat, &wf.t, &mut wc.b, &lc.mask);
+            apply_level(&self.op, lf, x, t);
+            restrict_residual(&lf.lat, &lc.lat, b, t, &mut wc.b, &lc.mask);
         }
-        self.vcycle(l + 1);
+        self.vcycle(l + 1, &wc.b, &mut wc.x, &mut wc.t);
         {
-            let (wf, wc) = self.work.split_at_mut(l + 1);
             let (lf, lc) = (&self.levels[l], &self.levels[l + 1]);
-            prolong_add(&lf.lat, &lc.lat, &wc[0].x, &mut wf[l].x, &lf.mask);
+            prolong_add(&lf.lat, &lc.lat, &wc.x, x, &lf.mask);
         }
-        for _ in 0..self.sweeps {
-            self.smooth(l);
+        self.work[l + 1] = wc;
+        for _ in 0..sweeps {
+            self.smooth(l, b, x, t);
         }
     }
 }
 
-/// Per element: whether any of its dofs is fixed.
-fn elements_touching(lat: &Lattice, fixed_mask: &[bool]) -> Vec<bool> {
-    let d = lat.dim;
-    let nn = lat.nodes_per_elem();
-    (0..lat.num_elems())
-        .into_par_iter()
-        .map(|e| {
-            let [i, j, k] = lat.elem_coords(e);
-            let en = lat.elem_nodes(i, j, k);
-            en[..nn]
-                .iter()
-                .any(|&n| (0..d).any(|a| fixed_mask[d * n + a]))
-        })
-        .collect()
+/// Per element: whether any of its dofs is one of the `fixed` dofs.
+fn elements_touching(lat: &Lattice, fixed: &[usize]) -> Vec<bool> {
+    let mut touched = vec![false; lat.num_elems()];
+    for &g in fixed {
+        let c = lat.node_coords(g / lat.dim);
+        // The (up to) 2^dim elements around the node.
+        'corner: for l in 0..lat.nodes_per_elem() {
+            let mut ec = [0usize; 3];
+            for a in 0..lat.dim {
+                match (c[a] + corner_bit(l, a)).checked_sub(1) {
+                    Some(v) if v < lat.elems[a] => ec[a] = v,
+                    _ => continue 'corner,
+                }
+            }
+            touched[lat.elem(ec[0], ec[1], ec[2])] = true;
+        }
+    }
+    touched
 }
 
 fn mask_zero(x: &mut [f64], mask: &[bool]) {
@@ -1130,6 +1302,7 @@ mod tests {
             let (nf, nc) = (fine.num_dofs(), coarse.num_dofs());
             let x: Vec<f64> = (0..nf).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
             let xc: Vec<f64> = (0..nc).map(|i| ((i * 104729) % 11) as f64 - 5.0).collect();
+            let xs: Vec<f64> = (0..nf).map(|i| ((i * 31) % 7) as f64 - 2.0).collect();
             let mask: Vec<bool> = (0..nf).map(|i| i % 7 == 3).collect();
             let cmask: Vec<bool> = (0..nc).map(|i| i % 5 == 1).collect();
             let close = |a: &[f64], b: &[f64]| {
@@ -1158,8 +1331,8 @@ mod tests {
             prolong_add_2d(&fine, &coarse, &xc, &mut p1, &mask);
             assert!(close(&p0, &p1), "{elems:?}: prolongation");
             let (mut r0, mut r1) = (vec![0.0; nc], vec![1.0; nc]);
-            restrict_generic(&fine, &coarse, &x, &mut r0, &cmask);
-            restrict_2d(&fine, &coarse, &x, &mut r1, &cmask);
+            restrict_generic(&fine, &coarse, &x, Some(&xs), &mut r0, &cmask);
+            restrict_2d(&fine, &coarse, &x, Some(&xs), &mut r1, &cmask);
             assert!(close(&r0, &r1), "{elems:?}: restriction");
         }
     }

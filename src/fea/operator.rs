@@ -62,9 +62,14 @@ impl FineOperator<'_> {
     }
 }
 
-/// Node rows per parallel task for 2D kernels over `rows` node rows: a few tasks per thread.
-pub(crate) fn rows_per_task(rows: usize) -> usize {
-    rows.div_ceil(4 * rayon::current_num_threads()).max(1)
+/// Node rows per parallel task for 2D kernels over `rows` node rows costing about `row_cost`
+/// value operations each: a few tasks per thread, but none so small that the split costs more
+/// than it saves.
+pub(crate) fn rows_per_task(rows: usize, row_cost: usize) -> usize {
+    const MIN_TASK: usize = 16 * 1024;
+    rows.div_ceil(4 * rayon::current_num_threads())
+        .max(MIN_TASK.div_ceil(row_cost.max(1)))
+        .max(1)
 }
 
 /// The Q4 element matrix split by node row: `bottom[c][r] = K[r][c]` and `top[c][r] = K[4 + r][c]`
@@ -95,115 +100,62 @@ impl Q4Halves {
 /// is written once, with neither scatter conflicts nor a zero fill.
 fn apply_q4(lat: Lattice, ke: &[f64], scale: &[f64], x: &[f64], y: &mut [f64]) {
     let k = Q4Halves::new(ke);
-    let nodes = lat.nodes_per_axis();
-    let row = 2 * nodes[0];
-    let rpt = rows_per_task(nodes[1]);
+    let [nex, ney, _] = lat.elems;
+    let row = 2 * (nex + 1);
+    // Per node row: two element rows of 4 × 8 products per element.
+    let rpt = rows_per_task(ney + 1, 64 * nex);
     let fast = has_avx2_fma();
     y.par_chunks_mut(row * rpt).enumerate().for_each(|(c, ys)| {
-        #[cfg(target_arch = "x86_64")]
-        if fast {
-            // SAFETY: the CPU supports AVX2 and FMA (checked at run time by `has_avx2_fma`).
-            unsafe { q4_rows_avx2(&k, lat, scale, x, c * rpt, ys) };
-            return;
+        for (r, yrow) in ys.chunks_exact_mut(row).enumerate() {
+            let j = c * rpt + r;
+            // Element row j - 1 (this node row is its top) and element row j (its bottom):
+            // two node rows of x and one row of scales each.
+            let below = (j >= 1).then(|| {
+                (
+                    &x[(j - 1) * row..(j + 1) * row],
+                    &scale[(j - 1) * nex..j * nex],
+                )
+            });
+            let above =
+                (j < ney).then(|| (&x[j * row..(j + 2) * row], &scale[j * nex..(j + 1) * nex]));
+            #[cfg(target_arch = "x86_64")]
+            if fast {
+                // SAFETY: the CPU supports AVX2 and FMA (checked at run time by `has_avx2_fma`).
+                unsafe { q4_row_avx2_dispatch(&k, below, above, yrow) };
+                continue;
+            }
+            let _ = fast;
+            q4_row_plain(&k, below, above, yrow);
         }
-        let _ = fast;
-        q4_rows::<false>(&k, lat, scale, x, c * rpt, ys);
     });
 }
 
-/// [`q4_rows`] compiled for AVX2 + FMA.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn q4_rows_avx2(
-    k: &Q4Halves,
-    lat: Lattice,
-    scale: &[f64],
-    x: &[f64],
-    j0: usize,
-    ys: &mut [f64],
-) {
-    q4_rows::<true>(k, lat, scale, x, j0, ys);
-}
+/// Two node rows of `x` and the scales of the element row between them.
+type ElementRow<'a> = Option<(&'a [f64], &'a [f64])>;
 
-/// Node rows `j0..` of `y = K x` (see [`apply_q4`]); `ys` holds whole node rows.
-#[inline(always)]
-fn q4_rows<const FMA: bool>(
-    k: &Q4Halves,
-    lat: Lattice,
-    scale: &[f64],
-    x: &[f64],
-    j0: usize,
-    ys: &mut [f64],
-) {
-    let [nex, ney, _] = lat.elems;
-    let row = 2 * (nex + 1);
-    for (r, yrow) in ys.chunks_exact_mut(row).enumerate() {
-        let j = j0 + r;
-        // Element row j - 1 (this node row is its top) and element row j (its bottom).
-        let below = (j >= 1).then(|| {
-            (
-                &x[(j - 1) * row..(j + 1) * row],
-                &scale[(j - 1) * nex..j * nex],
-            )
-        });
-        let above = (j < ney).then(|| (&x[j * row..(j + 2) * row], &scale[j * nex..(j + 1) * nex]));
-        match (below, above) {
-            (Some(b), Some(a)) => q4_row::<FMA, true, true>(k, b, a, yrow),
-            (Some(b), None) => q4_row::<FMA, true, false>(k, b, b, yrow),
-            (None, Some(a)) => q4_row::<FMA, false, true>(k, a, a, yrow),
-            (None, None) => yrow.fill(0.0),
-        }
-    }
-}
-
-#[inline(always)]
-fn fmadd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
-    if FMA { a.mul_add(b, c) } else { a * b + c }
-}
-
-/// `acc = s · Kh u` for a 4 × 8 half `kh` (by column) and the element dofs `u` read from two node
-/// rows `xs` (element columns `i`, `i + 1`).
-#[inline(always)]
-fn q4_half<const FMA: bool>(kh: &[[f64; 4]; 8], xs: &[f64], i: usize, s: f64, acc: &mut [f64; 4]) {
-    let row = xs.len() / 2;
-    let lo: &[f64; 4] = xs[2 * i..2 * i + 4].try_into().unwrap_or(&[0.0; 4]);
-    let hi: &[f64; 4] = xs[row + 2 * i..row + 2 * i + 4]
-        .try_into()
-        .unwrap_or(&[0.0; 4]);
-    let mut a = [0.0; 4];
-    for c in 0..4 {
-        for r in 0..4 {
-            a[r] = fmadd::<FMA>(kh[c][r], lo[c], a[r]);
-        }
-    }
-    for c in 0..4 {
-        for r in 0..4 {
-            a[r] = fmadd::<FMA>(kh[4 + c][r], hi[c], a[r]);
-        }
-    }
-    for r in 0..4 {
-        acc[r] = fmadd::<FMA>(s, a[r], acc[r]);
-    }
-}
-
-/// One node row of `y = K x`: `below` and `above` are the two node rows of `x` and the scales of
-/// the element rows under and over it (used only where `B` and `A` say they exist).
-#[inline(always)]
-fn q4_row<const FMA: bool, const B: bool, const A: bool>(
-    k: &Q4Halves,
-    below: (&[f64], &[f64]),
-    above: (&[f64], &[f64]),
-    yrow: &mut [f64],
-) {
+/// One node row of `y = K x` in plain code (see [`apply_q4`]).
+fn q4_row_plain(k: &Q4Halves, below: ElementRow, above: ElementRow, yrow: &mut [f64]) {
     let nex = yrow.len() / 2 - 1;
+    let half = |kh: &[[f64; 4]; 8], xs: &[f64], s: f64, i: usize, w: &mut [f64; 4]| {
+        let row = xs.len() / 2;
+        let mut a = [0.0; 4];
+        for c in 0..4 {
+            for r in 0..4 {
+                a[r] += kh[c][r] * xs[2 * i + c] + kh[4 + c][r] * xs[row + 2 * i + c];
+            }
+        }
+        for r in 0..4 {
+            w[r] += s * a[r];
+        }
+    };
     let mut carry = [0.0; 2];
     for i in 0..nex {
         let mut w = [0.0; 4];
-        if B {
-            q4_half::<FMA>(&k.top, below.0, i, below.1[i], &mut w);
+        if let Some((xs, s)) = below {
+            half(&k.top, xs, s[i], i, &mut w);
         }
-        if A {
-            q4_half::<FMA>(&k.bottom, above.0, i, above.1[i], &mut w);
+        if let Some((xs, s)) = above {
+            half(&k.bottom, xs, s[i], i, &mut w);
         }
         yrow[2 * i] = carry[0] + w[0];
         yrow[2 * i + 1] = carry[1] + w[1];
@@ -211,6 +163,84 @@ fn q4_row<const FMA: bool, const B: bool, const A: bool>(
     }
     yrow[2 * nex] = carry[0];
     yrow[2 * nex + 1] = carry[1];
+}
+
+/// One node row of `y = K x` with AVX2 + FMA: one pass over the element row below (upper
+/// halves), then one over the element row above (lower halves), so that each pass keeps its eight
+/// matrix columns in registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn q4_row_avx2_dispatch(
+    k: &Q4Halves,
+    below: ElementRow,
+    above: ElementRow,
+    yrow: &mut [f64],
+) {
+    // SAFETY (all calls): the caller guarantees AVX2 + FMA.
+    match (below, above) {
+        (Some((xb, sb)), Some((xa, sa))) => unsafe {
+            q4_pass_avx2::<false>(&k.top, xb, sb, yrow);
+            q4_pass_avx2::<true>(&k.bottom, xa, sa, yrow);
+        },
+        (Some((xb, sb)), None) => unsafe { q4_pass_avx2::<false>(&k.top, xb, sb, yrow) },
+        (None, Some((xa, sa))) => unsafe { q4_pass_avx2::<false>(&k.bottom, xa, sa, yrow) },
+        (None, None) => yrow.fill(0.0),
+    }
+}
+
+/// One element row's contribution to a node row (`y =` or, with `ACC`, `y +=`), AVX2 + FMA: a
+/// 4-lane register holds one element's half-result (two nodes × two dofs); the right node's pair
+/// carries over to the next element. `kh` is the 4 × 8 half by column, `xs` the element row's two
+/// node rows of `x`, `s` its scales.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn q4_pass_avx2<const ACC: bool>(
+    kh: &[[f64; 4]; 8],
+    xs: &[f64],
+    s: &[f64],
+    yrow: &mut [f64],
+) {
+    use std::arch::x86_64::*;
+    let row = yrow.len();
+    let nex = row / 2 - 1;
+    // The unchecked accesses below stay inside these bounds: element i reads x[2i .. 2i + 4] and
+    // x[row + 2i .. row + 2i + 4] with 2i + 4 <= row, and writes y[2i .. 2i + 2].
+    assert!(xs.len() == 2 * row && s.len() >= nex);
+    let mut kc = [_mm256_setzero_pd(); 8];
+    for c in 0..8 {
+        // SAFETY: each column is 4 contiguous f64.
+        kc[c] = unsafe { _mm256_loadu_pd(kh[c].as_ptr()) };
+    }
+    let mut carry = _mm_setzero_pd();
+    let (xp, yp) = (xs.as_ptr(), yrow.as_mut_ptr());
+    for (i, &se) in s[..nex].iter().enumerate() {
+        // SAFETY: in bounds by the assertion above.
+        unsafe {
+            let p = xp.add(2 * i);
+            let q = p.add(row);
+            let mut a0 = _mm256_mul_pd(kc[0], _mm256_broadcast_sd(&*p));
+            let mut a1 = _mm256_mul_pd(kc[4], _mm256_broadcast_sd(&*q));
+            for c in 1..4 {
+                a0 = _mm256_fmadd_pd(kc[c], _mm256_broadcast_sd(&*p.add(c)), a0);
+                a1 = _mm256_fmadd_pd(kc[4 + c], _mm256_broadcast_sd(&*q.add(c)), a1);
+            }
+            let w = _mm256_mul_pd(_mm256_set1_pd(se), _mm256_add_pd(a0, a1));
+            let mut v = _mm_add_pd(carry, _mm256_castpd256_pd128(w));
+            if ACC {
+                v = _mm_add_pd(v, _mm_loadu_pd(yp.add(2 * i)));
+            }
+            _mm_storeu_pd(yp.add(2 * i), v);
+            carry = _mm256_extractf128_pd::<1>(w);
+        }
+    }
+    // SAFETY: 2 nex + 2 == row.
+    unsafe {
+        let mut v = carry;
+        if ACC {
+            v = _mm_add_pd(v, _mm_loadu_pd(yp.add(2 * nex)));
+        }
+        _mm_storeu_pd(yp.add(2 * nex), v);
+    }
 }
 
 /// The diagonal of the Q4 operator: node `(i, j)` sums `s_e K_ll` over the elements around it.

@@ -3,6 +3,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
+use crate::fea::lattice::corner_bit;
 use crate::fea::model::{Model, VOID_LEVEL};
 use crate::fea::operator::FineOperator;
 
@@ -91,84 +92,137 @@ pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
         x
     }
     let [nx, ny, nz] = lat.elems;
-    for e in 0..ne {
-        if !solid[e] {
-            continue;
-        }
-        let [i, j, k] = lat.elem_coords(e);
-        let zr: &[isize] = if d == 3 { &[-1, 0] } else { &[0] };
-        for &dz in zr {
-            for dy in -1isize..=1 {
-                for dx in -1isize..=1 {
-                    // Only "earlier" neighbours: each pair once.
-                    if (dz, dy, dx) >= (0, 0, 0) {
-                        continue;
-                    }
-                    let (a, b, c) = (i as isize + dx, j as isize + dy, k as isize + dz);
-                    if a < 0
-                        || b < 0
-                        || c < 0
-                        || a >= nx as isize
-                        || b >= ny as isize
-                        || c >= nz as isize
-                    {
-                        continue;
-                    }
-                    let o = lat.elem(a as usize, b as usize, c as usize);
-                    if solid[o] {
-                        let (ra, rb) = (find(&mut parent, e), find(&mut parent, o));
-                        if ra != rb {
-                            parent[ra] = rb;
-                        }
-                    }
+    // "Earlier" neighbours (each pair once), as coordinate offsets and linear index offsets.
+    let zr: &[isize] = if d == 3 { &[-1, 0] } else { &[0] };
+    let mut earlier = Vec::new();
+    for &dz in zr {
+        for dy in -1isize..=1 {
+            for dx in -1isize..=1 {
+                if (dz, dy, dx) < (0, 0, 0) {
+                    let lin = dx + nx as isize * (dy + ny as isize * dz);
+                    earlier.push(([dx, dy, dz], lin));
                 }
             }
         }
     }
-    let nn = lat.nodes_per_elem();
-    let mut supported = vec![false; ne];
-    let mut loaded = vec![false; ne];
-    let mut count = vec![0usize; ne];
-    let mut lo = vec![[usize::MAX; 3]; ne];
-    let mut hi = vec![[0usize; 3]; ne];
-    for (e, &is_solid) in solid.iter().enumerate() {
-        if !is_solid {
-            continue;
-        }
-        let r = find(&mut parent, e);
-        let c = lat.elem_coords(e);
-        count[r] += 1;
-        for a in 0..3 {
-            lo[r][a] = lo[r][a].min(c[a]);
-            hi[r][a] = hi[r][a].max(c[a]);
-        }
-        let en = lat.elem_nodes(c[0], c[1], c[2]);
-        for &n in &en[..nn] {
-            for a in 0..d {
-                let g = d * n + a;
-                supported[r] |= model.fixed_mask[g];
-                loaded[r] |= model.cases.iter().any(|cs| cs.force[g] != 0.0);
+    let mut e = 0;
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                if solid[e] {
+                    // e's root so far; components link under their smallest element.
+                    let mut re = e;
+                    for &(o, lin) in &earlier {
+                        let inside = |c: usize, oc: isize, n: usize| {
+                            let v = c as isize + oc;
+                            v >= 0 && (v as usize) < n
+                        };
+                        if !(inside(i, o[0], nx) && inside(j, o[1], ny) && inside(k, o[2], nz)) {
+                            continue;
+                        }
+                        let other = (e as isize + lin) as usize;
+                        if solid[other] {
+                            let ro = find(&mut parent, other);
+                            if ro != re {
+                                let (lo, hi) = (ro.min(re), ro.max(re));
+                                parent[hi] = lo;
+                                re = lo;
+                            }
+                        }
+                    }
+                }
+                e += 1;
             }
         }
     }
-    let mut out = Vec::new();
+    // Per node: does it carry a fixed dof, a load?
+    let mut node_fixed = vec![false; lat.num_nodes()];
+    for &g in &model.fixed {
+        node_fixed[g / d] = true;
+    }
+    let mut node_loaded = vec![false; lat.num_nodes()];
+    for case in &model.cases {
+        for (g, f) in case.force.iter().enumerate() {
+            if *f != 0.0 {
+                node_loaded[g / d] = true;
+            }
+        }
+    }
+    let nn = lat.nodes_per_elem();
+    // Which components touch a support (indexed by root).
+    let mut supported = vec![false; ne];
+    let for_each_solid = |f: &mut dyn FnMut(usize, [usize; 3])| {
+        let mut e = 0;
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    if solid[e] {
+                        f(e, [i, j, k]);
+                    }
+                    e += 1;
+                }
+            }
+        }
+    };
+    for_each_solid(&mut |e, [i, j, k]| {
+        let r = find(&mut parent, e);
+        parent[e] = r;
+        if !supported[r] {
+            supported[r] = lat.elem_nodes(i, j, k)[..nn].iter().any(|&n| node_fixed[n]);
+        }
+    });
     let islands: Vec<usize> = (0..ne)
-        .filter(|&e| solid[e] && find(&mut parent, e) == e && !supported[e])
+        .filter(|&e| solid[e] && parent[e] == e && !supported[e])
         .collect();
+    if islands.is_empty() {
+        return Vec::new();
+    }
+    // Size, bounding box and load of the unsupported islands only (usually none).
+    #[derive(Clone, Copy)]
+    struct Island {
+        count: usize,
+        lo: [usize; 3],
+        hi: [usize; 3],
+        loaded: bool,
+    }
+    let mut stats: rustc_hash::FxHashMap<usize, Island> = islands
+        .iter()
+        .map(|&r| {
+            let empty = Island {
+                count: 0,
+                lo: [usize::MAX; 3],
+                hi: [0; 3],
+                loaded: false,
+            };
+            (r, empty)
+        })
+        .collect();
+    for_each_solid(&mut |e, c| {
+        if let Some(st) = stats.get_mut(&parent[e]) {
+            st.count += 1;
+            for (a, &ca) in c.iter().enumerate() {
+                st.lo[a] = st.lo[a].min(ca);
+                st.hi[a] = st.hi[a].max(ca);
+            }
+            let en = lat.elem_nodes(c[0], c[1], c[2]);
+            st.loaded |= en[..nn].iter().any(|&n| node_loaded[n]);
+        }
+    });
+    let mut out = Vec::new();
     for &r in islands.iter().take(5) {
+        let Island {
+            count,
+            lo,
+            hi,
+            loaded,
+        } = stats[&r];
         let h = model.grid.spacing;
-        let p0 =
-            model.grid.origin + DVec3::new(lo[r][0] as f64, lo[r][1] as f64, lo[r][2] as f64) * h;
+        let p0 = model.grid.origin + DVec3::new(lo[0] as f64, lo[1] as f64, lo[2] as f64) * h;
         let p1 = model.grid.origin
-            + DVec3::new(
-                hi[r][0] as f64 + 1.0,
-                hi[r][1] as f64 + 1.0,
-                hi[r][2] as f64 + 1.0,
-            ) * h;
+            + DVec3::new(hi[0] as f64 + 1.0, hi[1] as f64 + 1.0, hi[2] as f64 + 1.0) * h;
         out.push(format!(
-            "material island of {} elements in box {p0} .. {p1} is not connected to any support{}",
-            count[r],
-            if loaded[r] {
+            "material island of {count} elements in box {p0} .. {p1} is not connected to any support{}",
+            if loaded {
                 " and carries load: only the ersatz void material holds it (large displacement)"
             } else {
                 "; it carries no load"
@@ -188,19 +242,28 @@ pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
 pub fn void_load_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
     let lat = model.lattice;
     let nn = lat.nodes_per_elem();
-    let mut touches_solid = vec![false; lat.num_nodes()];
-    for (e, &s) in scale.iter().enumerate() {
-        if s >= VOID_LEVEL {
-            let [i, j, k] = lat.elem_coords(e);
-            for &n in &lat.elem_nodes(i, j, k)[..nn] {
-                touches_solid[n] = true;
+    let elems = lat.elems;
+    // Whether node n touches a solid element: look at the (up to) 2^dim elements around it.
+    let touches_solid = |n: usize| -> bool {
+        let c = lat.node_coords(n);
+        (0..nn).any(|l| {
+            let mut ec = [0usize; 3];
+            for a in 0..lat.dim {
+                let Some(v) = (c[a] + corner_bit(l, a)).checked_sub(1) else {
+                    return false;
+                };
+                if v >= elems[a] {
+                    return false;
+                }
+                ec[a] = v;
             }
-        }
-    }
+            scale[lat.elem(ec[0], ec[1], ec[2])] >= VOID_LEVEL
+        })
+    };
     let mut out = Vec::new();
     for case in &model.cases {
         for l in &case.loads {
-            let bad = l.nodes.iter().filter(|&&n| !touches_solid[n]).count();
+            let bad = l.nodes.iter().filter(|&&n| !touches_solid(n)).count();
             if bad > 0 {
                 out.push(format!(
                     "load '{}' (case '{}'): {bad} of its {} nodes touch only void elements; that \

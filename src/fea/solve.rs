@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use crate::error::{Error, Result};
 use crate::fea::model::{Method, Model, SolverOptions, VOID_LEVEL};
 use crate::fea::multigrid::{DirectSolver, Hierarchy, fine_stencil};
-use crate::fea::operator::{FineOperator, axpy, dot};
+use crate::fea::operator::{FineOperator, dot};
 
 /// The result of one load case.
 #[derive(Clone, Debug)]
@@ -71,6 +71,17 @@ pub fn solve_with(
     warm: Option<&Solution>,
     opts: &SolverOptions,
 ) -> Result<Solution> {
+    // Run on a pool thread: the many short parallel loops of a solve then split work between
+    // pool threads directly instead of each handing off from the caller's thread.
+    rayon::scope(|_| solve_in_pool(model, element_scale, warm, opts))
+}
+
+fn solve_in_pool(
+    model: &Model,
+    element_scale: &[f64],
+    warm: Option<&Solution>,
+    opts: &SolverOptions,
+) -> Result<Solution> {
     let t0 = Instant::now();
     check_scales(model, element_scale)?;
     let mut warnings = Vec::new();
@@ -78,6 +89,9 @@ pub fn solve_with(
         warnings.extend(crate::fea::post::island_warnings(model, element_scale));
     }
     warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
+    if std::env::var_os("FEASIBLE_FEA_TRACE").is_some() {
+        eprintln!("checks: {:.4} s", t0.elapsed().as_secs_f64());
+    }
     let op = FineOperator {
         lat: model.lattice,
         ke: &model.element.stiffness,
@@ -105,7 +119,7 @@ pub fn solve_with(
     match method {
         Method::Direct => {
             let st = fine_stencil(&op, &model.fixed_mask);
-            let (direct, sym) = DirectSolver::new(
+            let (mut direct, sym) = DirectSolver::new(
                 &st,
                 &model.fixed_mask,
                 model.direct_symbolic.get(&model.lattice),
@@ -262,9 +276,7 @@ fn pcg(
             )));
         }
         let alpha = rz / pq;
-        axpy(alpha, &p, &mut x);
-        axpy(-alpha, &q, &mut r);
-        let rn = dot(&r, &r).sqrt();
+        let rn = cg_step(alpha, &p, &q, &mut x, &mut r).sqrt();
         if rn <= tol {
             if trace {
                 eprintln!(
@@ -288,4 +300,22 @@ fn pcg(
          max_iterations or check the design for near-mechanisms",
         opts.tolerance, opts.max_iterations
     )))
+}
+
+/// `x += α p`, `r −= α q` in one pass; returns `rᵀ r`.
+fn cg_step(alpha: f64, p: &[f64], q: &[f64], x: &mut [f64], r: &mut [f64]) -> f64 {
+    const CHUNK: usize = 8192;
+    x.par_chunks_mut(CHUNK)
+        .zip(r.par_chunks_mut(CHUNK))
+        .zip(p.par_chunks(CHUNK).zip(q.par_chunks(CHUNK)))
+        .map(|((xc, rc), (pc, qc))| {
+            let mut rr = 0.0;
+            for (((xi, ri), pi), qi) in xc.iter_mut().zip(rc.iter_mut()).zip(pc).zip(qc) {
+                *xi += alpha * pi;
+                *ri -= alpha * qi;
+                rr += *ri * *ri;
+            }
+            rr
+        })
+        .sum()
 }
