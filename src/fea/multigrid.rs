@@ -1326,6 +1326,9 @@ mod tests {
             st.apply_generic(&x, &mut y0);
             st.apply_2d(&x, &mut y1);
             assert!(close(&y0, &y1), "{elems:?}: stencil");
+            let nodes = fine.nodes_per_axis();
+            stencil_rows_2d(nodes[0], nodes[1], 0, &x, &st.blocks, &mut y1);
+            assert!(close(&y0, &y1), "{elems:?}: stencil, plain");
             let (mut p0, mut p1) = (x.clone(), x.clone());
             prolong_add_generic(&fine, &coarse, &xc, &mut p0, &mask);
             prolong_add_2d(&fine, &coarse, &xc, &mut p1, &mask);

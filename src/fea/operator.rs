@@ -99,12 +99,16 @@ impl Q4Halves {
 /// element row below it and the lower halves of the element row above it, so every value of `y`
 /// is written once, with neither scatter conflicts nor a zero fill.
 fn apply_q4(lat: Lattice, ke: &[f64], scale: &[f64], x: &[f64], y: &mut [f64]) {
+    apply_q4_with(has_avx2_fma(), lat, ke, scale, x, y);
+}
+
+/// [`apply_q4`] with the AVX2 + FMA kernel when `fast` (which must come from [`has_avx2_fma`]).
+fn apply_q4_with(fast: bool, lat: Lattice, ke: &[f64], scale: &[f64], x: &[f64], y: &mut [f64]) {
     let k = Q4Halves::new(ke);
     let [nex, ney, _] = lat.elems;
     let row = 2 * (nex + 1);
     // Per node row: two element rows of 4 × 8 products per element.
     let rpt = rows_per_task(ney + 1, 64 * nex);
-    let fast = has_avx2_fma();
     y.par_chunks_mut(row * rpt).enumerate().for_each(|(c, ys)| {
         for (r, yrow) in ys.chunks_exact_mut(row).enumerate() {
             let j = c * rpt + r;
@@ -457,11 +461,17 @@ mod tests {
                 .collect();
             let mut y0 = vec![0.0; x.len()];
             let mut y1 = vec![1.0; x.len()];
+            let mut y2 = vec![1.0; x.len()];
             apply_elements::<2, 8>(lat, &el.stiffness, &scale, &x, &mut y0);
             apply_q4(lat, &el.stiffness, &scale, &x, &mut y1);
+            apply_q4_with(false, lat, &el.stiffness, &scale, &x, &mut y2);
             let norm = y0.iter().map(|v| v * v).sum::<f64>().sqrt();
-            for (a, b) in y0.iter().zip(&y1) {
+            for ((a, b), c) in y0.iter().zip(&y1).zip(&y2) {
                 assert!((a - b).abs() <= 1e-12 * norm, "{elems:?}: {a} vs {b}");
+                assert!(
+                    (a - c).abs() <= 1e-12 * norm,
+                    "{elems:?} (plain): {a} vs {c}"
+                );
             }
             let kd: Vec<f64> = (0..8).map(|r| el.stiffness[r * 8 + r]).collect();
             let mut d0 = vec![0.0; x.len()];
