@@ -1,8 +1,9 @@
 //! Matrix-free fine-level stiffness operator: `y = K(s) x` element by element over the grid, in parallel.
 //!
-//! Every element shares one stiffness matrix scaled by its element scale `s_e`. Work is split
-//! into slabs of elements along the last axis; slabs of one parity touch disjoint node layers,
-//! so two passes scatter without locks. Fixed dofs act as identity rows and columns.
+//! Every element shares one stiffness matrix scaled by its element scale `s_e`. In 3D, work is
+//! split into slabs of elements along the last axis; slabs of one parity touch disjoint node
+//! layers, so two passes scatter without locks. In 2D, each node row gathers from the element
+//! rows below and above it (no scatter at all). Fixed dofs act as identity rows and columns.
 
 use rayon::prelude::*;
 
@@ -34,7 +35,7 @@ impl FineOperator<'_> {
     /// `y = K x` with no boundary conditions applied (used for reaction forces).
     pub fn apply_free(&self, x: &[f64], y: &mut [f64]) {
         if self.lat.dim == 2 {
-            apply_elements::<2, 8>(self.lat, self.ke, self.scale, x, y);
+            apply_q4(self.lat, self.ke, self.scale, x, y);
         } else {
             apply_elements::<3, 24>(self.lat, self.ke, self.scale, x, y);
         }
@@ -45,16 +46,232 @@ impl FineOperator<'_> {
         let mut d = vec![0.0; self.lat.num_dofs()];
         let ndof = self.lat.dim << self.lat.dim;
         let diag: Vec<f64> = (0..ndof).map(|r| self.ke[r * ndof + r]).collect();
-        for_each_element_scatter(self.lat, self.lat.dim, &mut d, |e, _nodes, out| {
-            for (o, k) in out.iter_mut().zip(&diag) {
-                *o = self.scale[e] * k;
-            }
-        });
+        if self.lat.dim == 2 {
+            diagonal_q4(self.lat, &diag, self.scale, &mut d);
+        } else {
+            for_each_element_scatter(self.lat, self.lat.dim, &mut d, |e, _nodes, out| {
+                for (o, k) in out.iter_mut().zip(&diag) {
+                    *o = self.scale[e] * k;
+                }
+            });
+        }
         for &f in self.fixed {
             d[f] = 1.0;
         }
         d
     }
+}
+
+/// Node rows per parallel task for 2D kernels over `rows` node rows costing about `row_cost`
+/// value operations each: a few tasks per thread, but none so small that the split costs more
+/// than it saves.
+pub(crate) fn rows_per_task(rows: usize, row_cost: usize) -> usize {
+    const MIN_TASK: usize = 16 * 1024;
+    rows.div_ceil(4 * rayon::current_num_threads())
+        .max(MIN_TASK.div_ceil(row_cost.max(1)))
+        .max(1)
+}
+
+/// The Q4 element matrix split by node row: `bottom[c][r] = K[r][c]` and `top[c][r] = K[4 + r][c]`
+/// (rows of the element's lower and upper node pairs, by column).
+struct Q4Halves {
+    bottom: [[f64; 4]; 8],
+    top: [[f64; 4]; 8],
+}
+
+impl Q4Halves {
+    fn new(ke: &[f64]) -> Self {
+        let mut h = Self {
+            bottom: [[0.0; 4]; 8],
+            top: [[0.0; 4]; 8],
+        };
+        for c in 0..8 {
+            for r in 0..4 {
+                h.bottom[c][r] = ke[r * 8 + c];
+                h.top[c][r] = ke[(4 + r) * 8 + c];
+            }
+        }
+        h
+    }
+}
+
+/// `y = K x` for Q4 elements, node row by node row: node row `j` adds the upper halves of the
+/// element row below it and the lower halves of the element row above it, so every value of `y`
+/// is written once, with neither scatter conflicts nor a zero fill.
+fn apply_q4(lat: Lattice, ke: &[f64], scale: &[f64], x: &[f64], y: &mut [f64]) {
+    apply_q4_with(has_avx2_fma(), lat, ke, scale, x, y);
+}
+
+/// [`apply_q4`] with the AVX2 + FMA kernel when `fast` (which must come from [`has_avx2_fma`]).
+fn apply_q4_with(fast: bool, lat: Lattice, ke: &[f64], scale: &[f64], x: &[f64], y: &mut [f64]) {
+    let k = Q4Halves::new(ke);
+    let [nex, ney, _] = lat.elems;
+    let row = 2 * (nex + 1);
+    // Per node row: two element rows of 4 × 8 products per element.
+    let rpt = rows_per_task(ney + 1, 64 * nex);
+    y.par_chunks_mut(row * rpt).enumerate().for_each(|(c, ys)| {
+        for (r, yrow) in ys.chunks_exact_mut(row).enumerate() {
+            let j = c * rpt + r;
+            // Element row j - 1 (this node row is its top) and element row j (its bottom):
+            // two node rows of x and one row of scales each.
+            let below = (j >= 1).then(|| {
+                (
+                    &x[(j - 1) * row..(j + 1) * row],
+                    &scale[(j - 1) * nex..j * nex],
+                )
+            });
+            let above =
+                (j < ney).then(|| (&x[j * row..(j + 2) * row], &scale[j * nex..(j + 1) * nex]));
+            #[cfg(target_arch = "x86_64")]
+            if fast {
+                // SAFETY: the CPU supports AVX2 and FMA (checked at run time by `has_avx2_fma`).
+                unsafe { q4_row_avx2_dispatch(&k, below, above, yrow) };
+                continue;
+            }
+            let _ = fast;
+            q4_row_plain(&k, below, above, yrow);
+        }
+    });
+}
+
+/// Two node rows of `x` and the scales of the element row between them.
+type ElementRow<'a> = Option<(&'a [f64], &'a [f64])>;
+
+/// One node row of `y = K x` in plain code (see [`apply_q4`]).
+fn q4_row_plain(k: &Q4Halves, below: ElementRow, above: ElementRow, yrow: &mut [f64]) {
+    let nex = yrow.len() / 2 - 1;
+    let half = |kh: &[[f64; 4]; 8], xs: &[f64], s: f64, i: usize, w: &mut [f64; 4]| {
+        let row = xs.len() / 2;
+        let mut a = [0.0; 4];
+        for c in 0..4 {
+            for r in 0..4 {
+                a[r] += kh[c][r] * xs[2 * i + c] + kh[4 + c][r] * xs[row + 2 * i + c];
+            }
+        }
+        for r in 0..4 {
+            w[r] += s * a[r];
+        }
+    };
+    let mut carry = [0.0; 2];
+    for i in 0..nex {
+        let mut w = [0.0; 4];
+        if let Some((xs, s)) = below {
+            half(&k.top, xs, s[i], i, &mut w);
+        }
+        if let Some((xs, s)) = above {
+            half(&k.bottom, xs, s[i], i, &mut w);
+        }
+        yrow[2 * i] = carry[0] + w[0];
+        yrow[2 * i + 1] = carry[1] + w[1];
+        carry = [w[2], w[3]];
+    }
+    yrow[2 * nex] = carry[0];
+    yrow[2 * nex + 1] = carry[1];
+}
+
+/// One node row of `y = K x` with AVX2 + FMA: one pass over the element row below (upper
+/// halves), then one over the element row above (lower halves), so that each pass keeps its eight
+/// matrix columns in registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn q4_row_avx2_dispatch(
+    k: &Q4Halves,
+    below: ElementRow,
+    above: ElementRow,
+    yrow: &mut [f64],
+) {
+    // SAFETY (all calls): the caller guarantees AVX2 + FMA.
+    match (below, above) {
+        (Some((xb, sb)), Some((xa, sa))) => unsafe {
+            q4_pass_avx2::<false>(&k.top, xb, sb, yrow);
+            q4_pass_avx2::<true>(&k.bottom, xa, sa, yrow);
+        },
+        (Some((xb, sb)), None) => unsafe { q4_pass_avx2::<false>(&k.top, xb, sb, yrow) },
+        (None, Some((xa, sa))) => unsafe { q4_pass_avx2::<false>(&k.bottom, xa, sa, yrow) },
+        (None, None) => yrow.fill(0.0),
+    }
+}
+
+/// One element row's contribution to a node row (`y =` or, with `ACC`, `y +=`), AVX2 + FMA: a
+/// 4-lane register holds one element's half-result (two nodes × two dofs); the right node's pair
+/// carries over to the next element. `kh` is the 4 × 8 half by column, `xs` the element row's two
+/// node rows of `x`, `s` its scales.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn q4_pass_avx2<const ACC: bool>(
+    kh: &[[f64; 4]; 8],
+    xs: &[f64],
+    s: &[f64],
+    yrow: &mut [f64],
+) {
+    use std::arch::x86_64::*;
+    let row = yrow.len();
+    let nex = row / 2 - 1;
+    // The unchecked accesses below stay inside these bounds: element i reads x[2i .. 2i + 4] and
+    // x[row + 2i .. row + 2i + 4] with 2i + 4 <= row, and writes y[2i .. 2i + 2].
+    assert!(xs.len() == 2 * row && s.len() >= nex);
+    let mut kc = [_mm256_setzero_pd(); 8];
+    for c in 0..8 {
+        // SAFETY: each column is 4 contiguous f64.
+        kc[c] = unsafe { _mm256_loadu_pd(kh[c].as_ptr()) };
+    }
+    let mut carry = _mm_setzero_pd();
+    let (xp, yp) = (xs.as_ptr(), yrow.as_mut_ptr());
+    for (i, &se) in s[..nex].iter().enumerate() {
+        // SAFETY: in bounds by the assertion above.
+        unsafe {
+            let p = xp.add(2 * i);
+            let q = p.add(row);
+            let mut a0 = _mm256_mul_pd(kc[0], _mm256_broadcast_sd(&*p));
+            let mut a1 = _mm256_mul_pd(kc[4], _mm256_broadcast_sd(&*q));
+            for c in 1..4 {
+                a0 = _mm256_fmadd_pd(kc[c], _mm256_broadcast_sd(&*p.add(c)), a0);
+                a1 = _mm256_fmadd_pd(kc[4 + c], _mm256_broadcast_sd(&*q.add(c)), a1);
+            }
+            let w = _mm256_mul_pd(_mm256_set1_pd(se), _mm256_add_pd(a0, a1));
+            let mut v = _mm_add_pd(carry, _mm256_castpd256_pd128(w));
+            if ACC {
+                v = _mm_add_pd(v, _mm_loadu_pd(yp.add(2 * i)));
+            }
+            _mm_storeu_pd(yp.add(2 * i), v);
+            carry = _mm256_extractf128_pd::<1>(w);
+        }
+    }
+    // SAFETY: 2 nex + 2 == row.
+    unsafe {
+        let mut v = carry;
+        if ACC {
+            v = _mm_add_pd(v, _mm_loadu_pd(yp.add(2 * nex)));
+        }
+        _mm_storeu_pd(yp.add(2 * nex), v);
+    }
+}
+
+/// The diagonal of the Q4 operator: node `(i, j)` sums `s_e K_ll` over the elements around it.
+fn diagonal_q4(lat: Lattice, kdiag: &[f64], scale: &[f64], d: &mut [f64]) {
+    let [nex, ney, _] = lat.elems;
+    let row = 2 * (nex + 1);
+    d.par_chunks_mut(row).enumerate().for_each(|(j, drow)| {
+        for (i, dn) in drow.chunks_exact_mut(2).enumerate() {
+            dn.fill(0.0);
+            // Element (i - 1 + bx, j - 1 + by) sees this node as its local node (1 - bx) + 2 (1 - by).
+            for by in 0..2 {
+                for bx in 0..2 {
+                    let (Some(ei), Some(ej)) = ((i + bx).checked_sub(1), (j + by).checked_sub(1))
+                    else {
+                        continue;
+                    };
+                    if ei >= nex || ej >= ney {
+                        continue;
+                    }
+                    let l = (1 - bx) + 2 * (1 - by);
+                    let s = scale[ei + nex * ej];
+                    dn[0] += s * kdiag[2 * l];
+                    dn[1] += s * kdiag[2 * l + 1];
+                }
+            }
+        }
+    });
 }
 
 /// Visit every element of `lat` in parallel and scatter-add the per-element vector that `f`
@@ -223,4 +440,54 @@ pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
                 *p += alpha * q;
             }
         });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fea::element::{Element, Material};
+
+    /// The 2D node-row kernel and diagonal agree with the generic element-by-element scatter.
+    #[test]
+    fn q4_kernel_matches_the_generic_scatter() {
+        let el = Element::new(&Material::default(), 2, 0.5);
+        for elems in [[7, 5, 1], [1, 1, 1], [4, 1, 1], [1, 6, 1], [30, 11, 1]] {
+            let lat = Lattice::new(2, elems);
+            let scale: Vec<f64> = (0..lat.num_elems())
+                .map(|e| 1e-3 + ((e * 7919) % 17) as f64 / 17.0)
+                .collect();
+            let x: Vec<f64> = (0..lat.num_dofs())
+                .map(|i| ((i * 104729) % 23) as f64 / 7.0 - 1.5)
+                .collect();
+            let mut y0 = vec![0.0; x.len()];
+            let mut y1 = vec![1.0; x.len()];
+            let mut y2 = vec![1.0; x.len()];
+            apply_elements::<2, 8>(lat, &el.stiffness, &scale, &x, &mut y0);
+            apply_q4(lat, &el.stiffness, &scale, &x, &mut y1);
+            apply_q4_with(false, lat, &el.stiffness, &scale, &x, &mut y2);
+            let norm = y0.iter().map(|v| v * v).sum::<f64>().sqrt();
+            for ((a, b), c) in y0.iter().zip(&y1).zip(&y2) {
+                assert!((a - b).abs() <= 1e-12 * norm, "{elems:?}: {a} vs {b}");
+                assert!(
+                    (a - c).abs() <= 1e-12 * norm,
+                    "{elems:?} (plain): {a} vs {c}"
+                );
+            }
+            let kd: Vec<f64> = (0..8).map(|r| el.stiffness[r * 8 + r]).collect();
+            let mut d0 = vec![0.0; x.len()];
+            for_each_element_scatter(lat, 2, &mut d0, |e, _, out| {
+                for (o, k) in out.iter_mut().zip(&kd) {
+                    *o = scale[e] * k;
+                }
+            });
+            let mut d1 = vec![0.0; x.len()];
+            diagonal_q4(lat, &kd, &scale, &mut d1);
+            for (a, b) in d0.iter().zip(&d1) {
+                assert!(
+                    (a - b).abs() <= 1e-14 * a.abs().max(1.0),
+                    "{elems:?}: {a} vs {b}"
+                );
+            }
+        }
+    }
 }
