@@ -93,6 +93,19 @@ fn batched_winding_classification_matches_pointwise() {
         }
         pts.extend(mesh.vertices.iter().take(2000));
         let batched = solid.classify(&pts);
+        let mut with_nan = pts.clone();
+        with_nan.push(DVec3::new(f64::NAN, 0.0, 0.0));
+        with_nan.push(DVec3::INFINITY);
+        let labels = solid.classify(&with_nan);
+        assert_eq!(
+            &labels[..pts.len()],
+            &batched[..],
+            "{name}: a NaN query changed the others"
+        );
+        assert!(
+            !labels[pts.len()] && !labels[pts.len() + 1],
+            "{name}: non-finite inside"
+        );
         let mut differ = 0;
         for (p, &got) in pts.iter().zip(&batched) {
             if got != (solid.winding_number(*p) > 0.5) {

@@ -134,8 +134,10 @@ impl MeshSolid {
     /// split further, down to a few queries, which are evaluated one by one.
     pub fn classify_winding(&self, points: &[DVec3]) -> Vec<bool> {
         let bounds = Aabb::of_points(points.iter().filter(|p| p.is_finite()));
-        let keys = morton_keys(points, &bounds);
-        let mut sorted = vec![false; points.len()];
+        let mut keys = morton_keys(points, &bounds);
+        // A point with a NaN or infinite coordinate is in no solid.
+        keys.retain(|k| points[k.1 as usize].is_finite());
+        let mut sorted = vec![false; keys.len()];
         self.decide_cell(points, &keys, &mut sorted);
         let mut out = vec![false; points.len()];
         for (k, &v) in keys.iter().zip(&sorted) {
