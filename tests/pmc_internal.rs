@@ -133,3 +133,33 @@ fn batched_winding_classification_matches_pointwise() {
         );
     }
 }
+
+/// Lattice points straddling the faces of an axis-aligned box put many octree-cell centres
+/// exactly on a face: the batched winding number must still match the exact one everywhere.
+#[test]
+fn batched_winding_on_lattices_straddling_faces() {
+    let b = feasible::geom::Cuboid::new(DVec3::ZERO, DVec3::new(4.0, 3.0, 2.0)).unwrap();
+    let mesh = common::cuboid_mesh(&b);
+    let solid = MeshSolid::new(&mesh, PmcMethod::Winding).unwrap();
+    for h in [0.25, 0.5, 1.0 / 3.0] {
+        let n = [24, 20, 16];
+        let mut pts = Vec::new();
+        for k in 0..n[2] {
+            for j in 0..n[1] {
+                for i in 0..n[0] {
+                    // Centres at (m + 0.5) h from -1: cells straddle the faces at 0, 2, 3 and 4.
+                    let q = DVec3::new(i as f64, j as f64, k as f64) + 0.5;
+                    pts.push(DVec3::splat(-1.0) + q * h);
+                }
+            }
+        }
+        let got = solid.classify(&pts);
+        for (p, &g) in pts.iter().zip(&got) {
+            if common::distance_to_mesh(&mesh, *p) < 1e-12 {
+                continue;
+            }
+            let inside = p.cmpgt(DVec3::ZERO).all() && p.cmplt(DVec3::new(4.0, 3.0, 2.0)).all();
+            assert_eq!(g, inside, "h = {h}: wrong at {p}");
+        }
+    }
+}

@@ -220,7 +220,10 @@ impl MeshSolid {
             return false;
         }
         let free = !self.bvh.any_within(c, rho * (1.0 + 1e-9));
-        if !free && keys.len() > CROSSING_MAX_POINTS {
+        // Crossings are counted from `c`: it must be clearly off the surface, so that the side the
+        // solid angles put it on is the side the crossing test sees (a cell of lattice points
+        // straddling a planar face has its centre exactly on the face).
+        if !free && (keys.len() > CROSSING_MAX_POINTS || self.bvh.any_within(c, 1e-9 * rho)) {
             return false;
         }
         let w = self.winding_number(c);
