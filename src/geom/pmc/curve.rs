@@ -14,6 +14,8 @@ use crate::geom::mesh::TriMesh;
 
 /// Boundary segments of at most this many per leaf.
 const LEAF: usize = 4;
+/// Curves of at most this many segments also get the field bound, which sums over all of them.
+const EXACT_FIELD_SEGMENTS: usize = 2048;
 
 /// A node of the segment hierarchy: a ball holding its segments, their weighted length, children.
 #[derive(Clone, Copy, Debug)]
@@ -56,6 +58,8 @@ impl BoundaryCurve {
             .into_iter()
             .filter(|&(_, k)| k != 0)
             .map(|((a, b), k)| {
+                // Oriented along the chain: a → b when the triangles traverse it that way on net.
+                let (a, b) = if k > 0 { (a, b) } else { (b, a) };
                 let seg = [mesh.vertices[a as usize], mesh.vertices[b as usize]];
                 (seg, k.unsigned_abs() as f64)
             })
@@ -118,44 +122,73 @@ impl BoundaryCurve {
         index
     }
 
-    /// An upper bound on |Ω(x) − Ω(c)| over the ball of radius `rho` about `c`, assumed free of the
-    /// surface (so every segment is farther than `rho`); the traversal stops once it passes `limit`.
+    /// An upper bound on |Ω(x) − Ω(c)| over the ball of radius `rho` about `c`, apart from the
+    /// ±4π jumps where the path from `c` crosses the surface. Every segment must be farther than
+    /// `rho` from `c` (else the bound is infinite); the traversal stops once it passes `limit`.
     ///
-    /// Along a path of length ρ from `c`, a segment of weighted length L at distance d changes Ω by
-    /// at most ∫₀^ρ L / (d − s)² ds = L (1/(d − ρ) − 1/d); a node bounds d below by D − r.
+    /// Two bounds, the smaller is returned. Along a path of length ρ from `c`, a segment of
+    /// weighted length L at distance d changes Ω by at most ∫₀^ρ L / (d − s)² ds =
+    /// L (1/(d − ρ) − 1/d) (a node bounds d below by D − r). And, keeping the cancellation
+    /// between segments, by at most ρ |B(c)| + ρ² Σ L / (d − ρ)³, where B is the exact field at
+    /// `c` and 2L/(d − ρ)³ bounds the gradient of a segment's field over the ball (computed when
+    /// the curve has at most [`EXACT_FIELD_SEGMENTS`] segments).
     pub(super) fn variation(&self, c: DVec3, rho: f64, limit: f64) -> f64 {
         if self.nodes.is_empty() {
             return 0.0;
         }
-        let term = |l: f64, d: f64| {
+        let field = (self.segments.len() <= EXACT_FIELD_SEGMENTS).then(|| self.field(c).length());
+        // [first bound, Σ L / (d − ρ)³]
+        let mut sums = [0.0f64; 2];
+        let add = |sums: &mut [f64; 2], l: f64, d: f64| {
             if d > rho {
-                l * (1.0 / (d - rho) - 1.0 / d)
+                sums[0] += l * (1.0 / (d - rho) - 1.0 / d);
+                sums[1] += l / (d - rho).powi(3);
             } else {
-                f64::INFINITY
+                *sums = [f64::INFINITY; 2];
             }
         };
-        let mut sum = 0.0;
+        let bound = |sums: &[f64; 2]| match field {
+            Some(b) => sums[0].min(rho * b + rho * rho * sums[1]),
+            None => sums[0],
+        };
         let mut stack = vec![0u32];
         while let Some(i) = stack.pop() {
             let node = &self.nodes[i as usize];
             let near = node.centre.distance(c) - node.radius;
             if near > 2.0 * rho {
-                sum += term(node.weight, near);
+                add(&mut sums, node.weight, near);
             } else if node.count > 0 {
                 let s = node.first as usize;
                 for (seg, k) in &self.segments[s..s + node.count as usize] {
                     let d = point_segment_distance(c, seg[0], seg[1]);
-                    sum += term(k * seg[0].distance(seg[1]), d);
+                    add(&mut sums, k * seg[0].distance(seg[1]), d);
                 }
             } else {
                 stack.push(node.right);
                 stack.push(node.first);
             }
-            if sum > limit {
+            if bound(&sums) > limit {
                 break;
             }
         }
-        sum
+        bound(&sums)
+    }
+
+    /// The Biot–Savart field of the curve at `p` (off the curve): the gradient of Ω, up to sign.
+    fn field(&self, p: DVec3) -> DVec3 {
+        self.segments
+            .iter()
+            .map(|(seg, k)| {
+                let (a, b) = (seg[0] - p, seg[1] - p);
+                let (la, lb) = (a.length(), b.length());
+                let den = la * lb * (la * lb + a.dot(b));
+                if den > 0.0 {
+                    a.cross(b) * (k * (la + lb) / den)
+                } else {
+                    DVec3::ZERO
+                }
+            })
+            .sum()
     }
 }
 
@@ -190,6 +223,37 @@ mod tests {
             m.triangles.extend([[0, 2, 1], [0, 3, 2]]);
         }
         m
+    }
+
+    #[test]
+    fn the_field_is_the_gradient_of_the_solid_angle() {
+        let mesh = square(false);
+        let curve = BoundaryCurve::of(&mesh);
+        let omega = |q: DVec3| -> f64 {
+            mesh.triangles
+                .iter()
+                .map(|t| super::super::solid_angle(&t.map(|i| mesh.vertices[i as usize]), q))
+                .sum()
+        };
+        for p in [
+            DVec3::new(0.3, 0.6, 0.4),
+            DVec3::new(1.5, -0.5, -0.2),
+            DVec3::new(0.5, 0.5, -3.0),
+        ] {
+            let e = 1e-5;
+            let grad = DVec3::new(
+                omega(p + e * DVec3::X) - omega(p - e * DVec3::X),
+                omega(p + e * DVec3::Y) - omega(p - e * DVec3::Y),
+                omega(p + e * DVec3::Z) - omega(p - e * DVec3::Z),
+            ) / (2.0 * e);
+            let b = curve.field(p);
+            // Same line, either sign (the orientation convention is irrelevant to the bound).
+            let err = (b - grad).length().min((b + grad).length());
+            assert!(
+                err < 1e-6 * grad.length().max(1.0),
+                "at {p}: B {b}, ∇Ω {grad}"
+            );
+        }
     }
 
     #[test]
