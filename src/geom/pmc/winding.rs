@@ -130,8 +130,10 @@ impl MeshSolid {
     /// The queries are sorted along a Z-order curve and split as an octree. A cell of queries is
     /// decided as a whole when the winding number at its centre, plus a bound on how much w can
     /// vary over the cell, stays clear of 0.5: every point then gets the same answer as it would
-    /// alone (up to the far-field error, which the bound allows for). Cells near the surface are
-    /// split further, down to a few queries, which are evaluated one by one.
+    /// alone (up to the far-field error, which the bound allows for). Other cells are split; once
+    /// small, a cell the surface passes through is decided point by point from its centre and
+    /// the surface crossings in between (see `decide_ball`). What is left — points where w is
+    /// near 0.5 or the boundary curve is near — is evaluated one point at a time.
     pub fn classify_winding(&self, points: &[DVec3]) -> Vec<bool> {
         let bounds = Aabb::of_points(points.iter().filter(|p| p.is_finite()));
         let mut keys = morton_keys(points, &bounds);
