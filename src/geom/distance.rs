@@ -107,52 +107,9 @@ impl TriangleBvh {
         best.map(|s| (best2.sqrt(), s))
     }
 
-    /// Whether some triangle comes within `dist` of `p` (stops at the first one found).
+    /// Whether some triangle comes within `dist` of `p`.
     pub fn any_within(&self, p: DVec3, dist: f64) -> bool {
-        let d2 = dist * dist;
-        self.any_near(p, d2, |slot| {
-            let [a, b, c] = self.tris[slot];
-            closest_point_on_triangle(p, a, b, c).distance_squared(p) <= d2
-        })
-    }
-
-    /// Whether `pred(slot)` holds for a triangle in a leaf whose box is within √`d2` of `p`.
-    fn any_near<F: FnMut(usize) -> bool>(&self, p: DVec3, d2: f64, mut pred: F) -> bool {
-        if self.nodes.is_empty() {
-            return false;
-        }
-        let mut stack = [0u32; 96];
-        let mut sp = 1usize;
-        let mut overflow: Vec<u32> = Vec::new();
-        loop {
-            let i = if sp > 0 {
-                sp -= 1;
-                stack[sp]
-            } else if let Some(i) = overflow.pop() {
-                i
-            } else {
-                return false;
-            };
-            let node = &self.nodes[i as usize];
-            if node.bounds.distance_squared(p) > d2 {
-                continue;
-            }
-            if node.is_leaf() {
-                let s = node.first as usize;
-                if (s..s + node.count as usize).any(&mut pred) {
-                    return true;
-                }
-            } else {
-                for c in [node.first + 1, node.first] {
-                    if sp < stack.len() {
-                        stack[sp] = c;
-                        sp += 1;
-                    } else {
-                        overflow.push(c);
-                    }
-                }
-            }
-        }
+        self.closest(p, dist.next_up()).is_some()
     }
 
     /// Distance from `p` to the nearest triangle (infinite for an empty tree).
