@@ -331,27 +331,10 @@ impl MeshSolid {
     /// flips at each crossing of the segment from `c` to `p`. Falls back to a full ray when the
     /// segment meets an edge or vertex exactly or `p` is on (or within rounding of) the surface.
     fn parity_from(&self, c: DVec3, inside: bool, p: DVec3) -> bool {
-        let d = p - c;
-        if d == DVec3::ZERO {
-            return inside;
-        }
-        let ray = WatertightRay::new(c, d);
-        let mut odd = false;
-        let mut clean = true;
-        // Look a little past `p`, so that a crossing at `p` itself is seen whichever way it rounds.
-        let reach = 1.0 + 1e-9;
-        self.bvh.ray_leaves(c, d, reach, |slot| {
-            match ray.intersect_t(&self.bvh.tris[slot], reach) {
-                (Hit::Miss, _) => {}
-                (Hit::Cross, t) if t < 1.0 - 1e-9 => odd = !odd,
-                _ => clean = false,
-            }
-            clean
-        });
-        if clean {
-            inside != odd
-        } else {
-            self.parity_contains(p)
+        match self.signed_crossings(c, p) {
+            // An odd number of crossings has an odd signed sum.
+            Some(net) => inside != (net % 2 != 0),
+            None => self.parity_contains(p),
         }
     }
 
