@@ -244,23 +244,10 @@ impl TriangleBvh {
 
     /// Call `visit(slot)` for every triangle whose leaf box overlaps `query`.
     pub fn box_leaves<F: FnMut(usize)>(&self, query: &Aabb, mut visit: F) {
-        if self.nodes.is_empty() {
-            return;
-        }
-        let mut stack = vec![0u32];
-        while let Some(i) = stack.pop() {
-            let node = &self.nodes[i as usize];
-            if !node.bounds.overlaps(query) {
-                continue;
-            }
-            if node.is_leaf() {
-                let s = node.first as usize;
-                (s..s + node.count as usize).for_each(&mut visit);
-            } else {
-                stack.push(node.first);
-                stack.push(node.first + 1);
-            }
-        }
+        self.any_in_box(query, |slot| {
+            visit(slot);
+            false
+        });
     }
 }
 
