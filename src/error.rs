@@ -25,6 +25,13 @@ pub enum Error {
     /// An input value (not from a file) is invalid.
     #[error("{0}")]
     Invalid(String),
+    /// The input is valid but the problem has no solution (e.g. a constraint removes a
+    /// preserved cell, or nothing is left).
+    #[error("infeasible: {0}")]
+    Infeasible(String),
+    /// A numerical method failed (no convergence, breakdown, non-finite values).
+    #[error("numerical failure: {0}")]
+    Numerical(String),
 }
 
 impl Error {

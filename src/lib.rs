@@ -28,6 +28,7 @@
 
 pub mod cli;
 pub mod error;
+pub mod explore;
 pub mod fea;
 pub mod geom;
 pub mod prune;
