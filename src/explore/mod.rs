@@ -6,6 +6,8 @@
 //! field (paper sections 5.3–5.4; Suresh 2010). Terms for constraints other than compliance
 //! implement [`Term`].
 
+pub mod filter;
 pub mod term;
 
+pub use filter::Filter;
 pub use term::{DesignState, Term, TermEval, TermRole};
