@@ -130,7 +130,7 @@ def main():
     ap.add_argument("--points", type=int, default=None, help="default 10^6 (10^5 with --quick)")
     ap.add_argument("--quick", action="store_true", help="10^5 points")
     ap.add_argument("--triangles", type=int, default=100_000, help="sphere size (approx.)")
-    ap.add_argument("--bunny", default=str(ROOT.parent / "shared" / "meshes" / "stanford-bunny.obj"))
+    ap.add_argument("--bunny", default=str(ROOT / "data" / "meshes" / "stanford-bunny.obj"))
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-cgal", action="store_true", help="skip CGAL (slowest reference)")
     a = ap.parse_args()

@@ -116,7 +116,7 @@ fn main() {
         .find_map(|a| a.parse().ok())
         .unwrap_or(1_000_000);
     bench("UV sphere", &uv_sphere(159, 318), n);
-    let shared = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes");
+    let shared = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/meshes");
     for m in ["rocker-arm.obj", "stanford-bunny.obj"] {
         if let Ok(mesh) = load_mesh(shared.join(m)) {
             bench(m, &mesh, n / 4);

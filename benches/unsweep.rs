@@ -158,7 +158,7 @@ fn main() {
     );
     let rocker_path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../shared/meshes/rocker-arm.obj"
+        "/data/meshes/rocker-arm.obj"
     );
     if let Ok(rocker) = load_mesh(rocker_path) {
         let b = rocker.bounds();

@@ -1,7 +1,7 @@
 //! Cross-validation of the geometry core against libigl, CGAL, manifold3d and trimesh (Python).
 //!
 //! Needs the packages in tests/reference/requirements.txt (`.ci/run` installs them). Set
-//! `FEASIBLE_SKIP_PYTHON=1` to skip these tests on a machine without them.
+//! `FEASIBLE_SKIP_PYTHON=1` to skip these tests on a machine without them (the skip is printed).
 
 mod common;
 
@@ -12,11 +12,7 @@ use common::{CLOSED, OPEN, Rng, distance_to_mesh, shared_mesh};
 use feasible::geom::{MeshReport, MeshSolid, PmcMethod, Solid, load_mesh, save_mesh};
 
 fn python_available() -> bool {
-    if std::env::var_os("FEASIBLE_SKIP_PYTHON").is_some() {
-        eprintln!("FEASIBLE_SKIP_PYTHON is set: skipping the reference comparison");
-        return false;
-    }
-    true
+    !common::skip_python("the reference comparison in tests/cross_validation.rs")
 }
 
 fn reference(script: &str, args: &[&str]) -> String {

@@ -4,6 +4,8 @@
 //! The scikit-fem side is tests/reference/skfem_elasticity.py (needs `scikit-fem scipy numpy`,
 //! see tests/reference/requirements.txt). Set `FEASIBLE_SKIP_PYTHON=1` to skip it.
 
+mod common;
+
 use std::path::Path;
 use std::process::Command;
 
@@ -140,8 +142,7 @@ fn compare(dims: [usize; 3], h: f64, plane: Plane, holes: bool) {
 
 #[test]
 fn compliance_matches_scikit_fem_2d_and_3d() {
-    if std::env::var_os("FEASIBLE_SKIP_PYTHON").is_some() {
-        eprintln!("FEASIBLE_SKIP_PYTHON is set: skipping the scikit-fem comparison");
+    if common::skip_python("the scikit-fem comparison in tests/fea_reference.rs") {
         return;
     }
     compare([40, 16, 1], 0.25, Plane::Stress, false);

@@ -97,7 +97,7 @@ fn bad_problem_files_name_the_key_or_file() {
         ),
         (
             format!("[domain]\nbox = {{ min = [0,0,0], max = [1,1,1] }}\nvoxel = 0.1\n[[constraint]]\nkind = \"containment_under_motion\"\nenvelope = \"{}\"\nmotion = {{ kind = \"rotation\", axis = [0,0,1], pivot = [0,0,0], to_deg = 10 }}\n",
-                concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/meshes/stanford-bunny.obj")),
+                concat!(env!("CARGO_MANIFEST_DIR"), "/data/meshes/stanford-bunny.obj")),
             vec!["not closed"],
         ),
         ("[domain]\nbox = { min = [0,0,0], max = [1,1,1] }\nvoxel = 0.1\n[[constraint]]\nkind = \"teleport\"\n".into(), vec!["teleport"]),

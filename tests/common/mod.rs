@@ -1,23 +1,35 @@
-//! Shared helpers of the integration tests: paths to the shared meshes, a small seeded RNG.
+//! Shared helpers of the integration tests: paths to the test meshes, the Python switch, a small seeded RNG.
 #![allow(dead_code)]
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use glam::DVec3;
 
-/// `../shared/meshes/NAME` beside the repository.
+/// `data/meshes/NAME` in the repository (see data/meshes/README.md for sources and licences).
 pub fn shared_mesh(name: &str) -> PathBuf {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("shared")
+        .join("data")
         .join("meshes")
         .join(name);
-    assert!(
-        p.exists(),
-        "test mesh {} is missing: the tests need ../shared/meshes beside the repository",
-        p.display()
-    );
+    assert!(p.exists(), "test mesh {} is missing from the repository", p.display());
     p
+}
+
+/// Whether the Python reference comparisons are switched off: `FEASIBLE_SKIP_PYTHON=1` (or
+/// `true`, `yes`) skips them, unset or `0` runs them. A skip is printed straight to the
+/// terminal (not captured by the test harness), so it shows in `cargo test`'s output.
+pub fn skip_python(what: &str) -> bool {
+    let skip = std::env::var("FEASIBLE_SKIP_PYTHON")
+        .map(|v| matches!(v.trim().to_ascii_lowercase().as_str(), "1" | "true" | "yes"))
+        .unwrap_or(false);
+    if skip {
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED (FEASIBLE_SKIP_PYTHON is set): {what}"
+        );
+    }
+    skip
 }
 
 /// The closed shared meshes.
