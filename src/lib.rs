@@ -31,6 +31,7 @@ pub mod error;
 pub mod explore;
 pub mod fea;
 pub mod geom;
+pub mod problem;
 pub mod prune;
 pub mod report;
 

@@ -10,7 +10,7 @@ use feasible::geom::polygon::{Extrusion, Polygon};
 use feasible::geom::{Cuboid, GridSpec, Occupancy, TriMesh, load_mesh};
 use feasible::prune::check::{boundary_cells, check_points, sample_cells};
 use feasible::prune::{
-    ContainmentUnderMotion, Domain, KeepIn, KeepOut, Mode, PointwiseConstraint, TrajectoryTest,
+    ContainmentUnderMotion, Domain, KeepRegion, Mode, PointwiseConstraint, Side, TrajectoryTest,
     prune,
 };
 use glam::{DVec2, DVec3};
@@ -128,8 +128,8 @@ fn pruning_is_the_same_in_every_order() {
             0 => Box::new(
                 ContainmentUnderMotion::new("swing", &env, swing(), TrajectoryTest::Exact).unwrap(),
             ),
-            1 => Box::new(KeepOut::new("clamp", &common::cuboid_mesh(&keep_out)).unwrap()),
-            _ => Box::new(KeepIn::new("bay", &common::cuboid_mesh(&keep_in)).unwrap()),
+            1 => Box::new(KeepRegion::new("clamp", &common::cuboid_mesh(&keep_out), Side::Out).unwrap()),
+            _ => Box::new(KeepRegion::new("bay", &common::cuboid_mesh(&keep_in), Side::In).unwrap()),
         }
     };
     let domain = Domain::Box {
@@ -193,7 +193,7 @@ fn preserved_cells_removed_by_a_constraint_are_a_conflict_and_empty_results_an_e
     // A keep-out covering everything leaves nothing.
     let all = Cuboid::new(DVec3::splat(-1.0), DVec3::new(61.0, 41.0, 6.0)).unwrap();
     let c: Vec<(Box<dyn PointwiseConstraint>, Mode)> = vec![(
-        Box::new(KeepOut::new("all", &common::cuboid_mesh(&all)).unwrap()),
+        Box::new(KeepRegion::new("all", &common::cuboid_mesh(&all), Side::Out).unwrap()),
         Mode::Center,
     )];
     let err = prune(&cells, None, &c, |_, _| {}).unwrap_err().to_string();

@@ -1,9 +1,11 @@
-//! Command-line front end: argument types and the implementation of each subcommand.
+//! Command-line front end: one file per verb, argument types and the glue that calls the library; no domain logic.
 
+pub mod analyze;
 pub mod mesh;
 pub mod prune;
 
 use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
 
 /// feasible: explore the feasible design space of a part under heterogeneous constraints.
 #[derive(Parser, Debug)]
@@ -23,7 +25,7 @@ pub enum Command {
     /// Phase 1: intersect the maximal elements of all pointwise constraints of a problem.
     Prune(prune::PruneArgs),
     /// Linear elastic analysis of a problem (optionally of a design inside its domain).
-    Analyze(crate::fea::command::AnalyzeArgs),
+    Analyze(analyze::AnalyzeArgs),
 }
 
 /// Run a parsed command line.
@@ -31,6 +33,23 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Mesh(c) => mesh::run(c),
         Command::Prune(a) => prune::run(&a),
-        Command::Analyze(a) => crate::fea::command::run(&a),
+        Command::Analyze(a) => analyze::run(&a),
     }
+}
+
+/// A progress bar on stderr for `len` steps, hidden when `quiet` (every command's `--quiet`
+/// means: only warnings and errors).
+pub fn progress(quiet: bool, len: u64, label: &str) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{spinner}} {label} [{{bar:30}}] {{pos}}/{{len}} {{msg}} ({{elapsed}})"
+        ))
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar
 }

@@ -24,14 +24,12 @@
 //! ```
 
 pub mod bc;
-pub mod command;
 pub mod element;
 pub mod lattice;
 pub mod model;
 pub mod multigrid;
 pub mod operator;
 pub mod post;
-pub mod problem;
 pub mod solve;
 pub mod vtk;
 

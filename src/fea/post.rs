@@ -277,3 +277,32 @@ pub fn void_load_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
     }
     out
 }
+
+/// Largest nodal displacement magnitude over the nodes of solid elements (scale above the void
+/// level): the displacement of the part, not of the ersatz material around it. 0 when no element
+/// is solid.
+pub fn max_solid_displacement(model: &Model, scale: &[f64], u: &[f64]) -> f64 {
+    let lat = model.lattice;
+    let d = lat.dim;
+    let mut solid_node = vec![false; lat.num_nodes()];
+    for e in 0..lat.num_elems() {
+        if scale[e] > VOID_LEVEL {
+            let [i, j, k] = lat.elem_coords(e);
+            for &n in &lat.elem_nodes(i, j, k)[..lat.nodes_per_elem()] {
+                solid_node[n] = true;
+            }
+        }
+    }
+    solid_node
+        .par_iter()
+        .enumerate()
+        .filter(|&(_, &s)| s)
+        .map(|(n, _)| {
+            u[d * n..d * n + d]
+                .iter()
+                .map(|x| x * x)
+                .sum::<f64>()
+                .sqrt()
+        })
+        .reduce(|| 0.0, f64::max)
+}

@@ -9,6 +9,7 @@ pub mod grid;
 pub mod io;
 pub mod isosurface;
 pub mod mesh;
+pub mod morphology;
 pub mod motion;
 pub mod pmc;
 pub mod polygon;

@@ -89,6 +89,44 @@ impl Cuboid {
         }
         Ok(Self { min, max })
     }
+
+    /// A closed, outward-oriented triangle mesh of the box (12 triangles); a box flat on an axis
+    /// is thickened by 1e-9 (relative) on that axis so the mesh stays closed and non-degenerate.
+    pub fn mesh(&self) -> crate::geom::TriMesh {
+        let (lo, mut hi) = (self.min, self.max);
+        for a in 0..3 {
+            if hi[a] == lo[a] {
+                hi[a] = lo[a] + 1e-9 * (1.0 + lo[a].abs());
+            }
+        }
+        let vertices: Vec<DVec3> = (0..8)
+            .map(|i| {
+                DVec3::new(
+                    if i & 1 == 0 { lo.x } else { hi.x },
+                    if i & 2 == 0 { lo.y } else { hi.y },
+                    if i & 4 == 0 { lo.z } else { hi.z },
+                )
+            })
+            .collect();
+        let triangles = vec![
+            [0, 2, 3],
+            [0, 3, 1],
+            [4, 5, 7],
+            [4, 7, 6],
+            [0, 1, 5],
+            [0, 5, 4],
+            [2, 6, 7],
+            [2, 7, 3],
+            [0, 4, 6],
+            [0, 6, 2],
+            [1, 3, 7],
+            [1, 7, 5],
+        ];
+        crate::geom::TriMesh {
+            vertices,
+            triangles,
+        }
+    }
 }
 
 impl Solid for Cuboid {

@@ -7,7 +7,8 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::geom::fft::{convolve, flip};
-use crate::geom::{GridSpec, MeshSolid, PmcMethod, Solid, TriMesh};
+use crate::geom::{GridSpec, MeshSolid, Occupancy, PmcMethod, Solid, TriMesh};
+use crate::prune::check::{Check, check_points_of};
 use crate::prune::constraints::closed_solid;
 use crate::prune::{Mode, PointwiseConstraint};
 
@@ -192,8 +193,42 @@ pub fn surfaces_meet(a: &TriMesh, b: &MeshSolid) -> bool {
 }
 
 impl PointwiseConstraint for FixtureAccessibility {
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
+    fn check(&self, design: &Occupancy, mode: Mode) -> Option<Check> {
+        // 2.5D: test the design's footprint (columns with material) by direct head–fixture
+        // intersection tests (parry3d), at cell centres or, for inner, the footprint corners.
+        let spec = design.spec;
+        let [nx, ny, nz] = spec.dims;
+        let h = spec.spacing;
+        let columns: Vec<usize> = (0..nx * ny)
+            .filter(|&c| (0..nz).any(|k| design.cells[c + nx * ny * k]))
+            .collect();
+        let stride = columns.len().div_ceil(2000).max(1);
+        let offsets: &[(f64, f64)] = if mode == Mode::Inner {
+            &[(-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5)]
+        } else {
+            &[(0.0, 0.0)]
+        };
+        let pts: Vec<DVec3> = columns
+            .iter()
+            .step_by(stride)
+            .flat_map(|&c| {
+                let x = spec.center_of(c);
+                offsets
+                    .iter()
+                    .map(move |&(a, b)| DVec3::new(x.x + a * h, x.y + b * h, x.z))
+            })
+            .collect();
+        let bad: Vec<DVec3> = pts
+            .par_iter()
+            .filter(|p| self.collides_at(p.x, p.y))
+            .copied()
+            .collect();
+        Some(Check::new(
+            self,
+            "design footprint (corners for inner) by direct head-fixture intersection tests (parry3d)",
+            pts.len(),
+            &bad,
+        ))
     }
     fn name(&self) -> &str {
         &self.name
@@ -261,14 +296,15 @@ pub enum Body {
 pub struct MinkowskiContainment {
     name: String,
     envelope: MeshSolid,
+    envelope_mesh: TriMesh,
     body: Body,
     body_solid: Option<MeshSolid>,
 }
 
 impl MinkowskiContainment {
     /// The constraint for a closed envelope and a body.
-    pub fn new(name: &str, envelope: &TriMesh, body: Body) -> Result<Self> {
-        let envelope = closed_solid(envelope, &format!("the envelope of `{name}`"))?;
+    pub fn new(name: &str, envelope_mesh: &TriMesh, body: Body) -> Result<Self> {
+        let envelope = closed_solid(envelope_mesh, &format!("the envelope of `{name}`"))?;
         let body_solid = match &body {
             Body::Mesh(m) => Some(closed_solid(m, &format!("the body of `{name}`"))?),
             Body::Ball(_) => None,
@@ -276,6 +312,7 @@ impl MinkowskiContainment {
         Ok(Self {
             name: name.into(),
             envelope,
+            envelope_mesh: envelope_mesh.clone(),
             body,
             body_solid,
         })
@@ -283,8 +320,48 @@ impl MinkowskiContainment {
 }
 
 impl PointwiseConstraint for MinkowskiContainment {
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
+    fn check(&self, design: &Occupancy, mode: Mode) -> Option<Check> {
+        // x + B ⊆ E at the check points, tested with winding numbers of E (independent of the
+        // ray parity and the convolution that pruned): a ball by 26 points on its sphere and its
+        // centre, a mesh body by its vertices and triangle centroids.
+        let winding = MeshSolid::new(&self.envelope_mesh, PmcMethod::Winding).ok()?;
+        let probes: Vec<DVec3> = match &self.body {
+            Body::Ball(rho) => {
+                let mut v = vec![DVec3::ZERO];
+                for a in -1i32..=1 {
+                    for b in -1i32..=1 {
+                        for c in -1i32..=1 {
+                            if (a, b, c) != (0, 0, 0) {
+                                v.push(DVec3::new(a as f64, b as f64, c as f64).normalize() * *rho);
+                            }
+                        }
+                    }
+                }
+                v
+            }
+            Body::Mesh(m) => {
+                let mut v = m.vertices.clone();
+                v.extend((0..m.triangles.len()).map(|t| {
+                    let [a, b, c] = m.corners(t);
+                    (a + b + c) / 3.0
+                }));
+                v
+            }
+        };
+        let pts = check_points_of(design, mode);
+        let stride = (pts.len() * probes.len()).div_ceil(2_000_000).max(1);
+        let pts: Vec<DVec3> = pts.into_iter().step_by(stride).collect();
+        let bad: Vec<DVec3> = pts
+            .par_iter()
+            .filter(|&&x| probes.iter().any(|&p| !winding.contains(x + p)))
+            .copied()
+            .collect();
+        Some(Check::new(
+            self,
+            "boundary cells (corners for inner): points of the moved body inside the envelope by winding numbers",
+            pts.len(),
+            &bad,
+        ))
     }
     fn name(&self) -> &str {
         &self.name

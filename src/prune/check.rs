@@ -8,6 +8,7 @@ use rayon::prelude::*;
 
 use crate::geom::motion::Motion;
 use crate::geom::{MeshSolid, Occupancy, Solid};
+use crate::prune::Mode;
 
 /// What a forward containment check found.
 #[derive(Clone, Debug, Default, serde::Serialize)]
@@ -80,51 +81,58 @@ pub fn sample_cells(
         .collect()
 }
 
-/// Cells of `occ` with a face neighbour that is empty (or outside the grid).
-pub fn boundary_cells(occ: &Occupancy) -> Vec<bool> {
-    let s = occ.spec;
-    let [nx, ny, nz] = s.dims;
-    (0..s.len())
-        .into_par_iter()
-        .map(|idx| {
-            if !occ.cells[idx] {
-                return false;
-            }
-            let [i, j, k] = s.coords(idx);
-            let mut nb = vec![];
-            if i > 0 {
-                nb.push(idx - 1)
-            } else {
-                return true;
-            }
-            if i + 1 < nx {
-                nb.push(idx + 1)
-            } else {
-                return true;
-            }
-            if j > 0 {
-                nb.push(idx - nx)
-            } else {
-                return true;
-            }
-            if j + 1 < ny {
-                nb.push(idx + nx)
-            } else {
-                return true;
-            }
-            if nz > 1 {
-                if k > 0 {
-                    nb.push(idx - nx * ny)
-                } else {
-                    return true;
-                }
-                if k + 1 < nz {
-                    nb.push(idx + nx * ny)
-                } else {
-                    return true;
-                }
-            }
-            nb.iter().any(|&n| !occ.cells[n])
-        })
-        .collect()
+/// Poses per point of the containment forward check.
+pub const CHECK_POSES: usize = 720;
+
+/// At most this many points per forward check (a stride over the boundary cells' points).
+pub const CHECK_MAX_POINTS: usize = 100_000;
+
+/// The points a forward check tests on a design: the centres (`center`) or the corners
+/// (`inner`) of its boundary cells, at most [`CHECK_MAX_POINTS`] (evenly strided).
+pub fn check_points_of(design: &Occupancy, mode: Mode) -> Vec<DVec3> {
+    let edge = design.boundary();
+    let per_axis = if mode == Mode::Inner { 2 } else { 1 };
+    let all = sample_cells(design, per_axis, |i| edge[i]);
+    let stride = all.len().div_ceil(CHECK_MAX_POINTS).max(1);
+    all.into_iter().step_by(stride).collect()
+}
+
+/// The outcome of re-checking a design against one constraint by a forward test that is
+/// independent of the method that pruned it. `ok` is computed: false when any tested point fails.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Check {
+    /// The constraint's name.
+    pub constraint: String,
+    /// The constraint's kind.
+    pub kind: String,
+    /// What was tested, and how.
+    pub method: String,
+    /// Points (or positions) tested.
+    pub points: usize,
+    /// Points that violate the constraint.
+    pub failures: usize,
+    /// One violating point, if any.
+    pub first_failure: Option<[f64; 3]>,
+    /// No failures.
+    pub ok: bool,
+}
+
+impl Check {
+    /// A check of constraint `c` by `method` over `points` points, `bad` of which failed.
+    pub fn new(
+        c: &dyn crate::prune::PointwiseConstraint,
+        method: &str,
+        points: usize,
+        bad: &[DVec3],
+    ) -> Check {
+        Check {
+            constraint: c.name().to_string(),
+            kind: c.kind().to_string(),
+            method: method.to_string(),
+            points,
+            failures: bad.len(),
+            first_failure: bad.first().map(|p| p.to_array()),
+            ok: bad.is_empty(),
+        }
+    }
 }

@@ -1,4 +1,4 @@
-//! The pointwise constraints: containment under motion (unsweep), keep-in and keep-out.
+//! The pointwise constraints: containment under motion (unsweep), keep-in / keep-out of a region.
 
 use glam::DVec3;
 
@@ -8,8 +8,10 @@ use crate::geom::pmc::{MeshSolid, PmcMethod};
 use crate::geom::trajectory::{
     ball_stays_inside, has_exact_test, min_signed_distance, trajectory_meets_surface,
 };
-use crate::geom::{Solid, TriMesh};
-use crate::prune::PointwiseConstraint;
+use crate::geom::{Occupancy, Solid, TriMesh};
+use crate::prune::check::{CHECK_POSES, Check, check_points_of};
+use crate::prune::{Mode, PointwiseConstraint};
+use rayon::prelude::*;
 
 /// How containment under a motion is decided for a point.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -74,9 +76,6 @@ impl ContainmentUnderMotion {
 }
 
 impl PointwiseConstraint for ContainmentUnderMotion {
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
     fn name(&self) -> &str {
         &self.name
     }
@@ -108,80 +107,107 @@ impl PointwiseConstraint for ContainmentUnderMotion {
             self.margin_step,
         ))
     }
+    fn check(&self, design: &Occupancy, mode: Mode) -> Option<Check> {
+        let pts = check_points_of(design, mode);
+        let r = crate::prune::check::check_points(&pts, &self.envelope, &self.motion, CHECK_POSES);
+        let mut c = Check::new(
+            self,
+            &format!("boundary cells (corners for inner) x {CHECK_POSES} evenly spaced poses"),
+            r.points,
+            &[],
+        );
+        c.failures = r.exits;
+        c.first_failure = r.first_exit;
+        c.ok = r.exits == 0;
+        Some(c)
+    }
 }
 
-/// Stay inside a closed region (no motion): x ∈ K.
-pub struct KeepIn {
+/// Which side of a closed region a keep-in / keep-out constraint requires.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Side {
+    /// Stay inside the region: x ∈ K (`keep_in`).
+    In,
+    /// Stay outside the region: x ∉ K (`keep_out`).
+    Out,
+}
+
+/// Keep-in or keep-out of a closed region K (no motion): x ∈ K or x ∉ K. In `inner` mode the
+/// whole ball of the cell's half-diagonal must be on the required side (distance to ∂K ≥ r).
+pub struct KeepRegion {
     name: String,
     region: MeshSolid,
+    mesh: TriMesh,
+    side: Side,
 }
 
-impl KeepIn {
-    /// The constraint for a closed region mesh.
-    pub fn new(name: &str, region: &TriMesh) -> Result<Self> {
+impl KeepRegion {
+    /// The constraint for a closed region mesh and the side to keep to.
+    pub fn new(name: &str, region: &TriMesh, side: Side) -> Result<Self> {
         Ok(Self {
             name: name.into(),
             region: closed_solid(region, &format!("the region of `{name}`"))?,
+            mesh: region.clone(),
+            side,
         })
+    }
+
+    /// The region K.
+    pub fn region(&self) -> &MeshSolid {
+        &self.region
+    }
+
+    /// The side required.
+    pub fn side(&self) -> Side {
+        self.side
+    }
+
+    fn on_side(&self, inside: bool) -> bool {
+        inside == (self.side == Side::In)
     }
 }
 
-impl PointwiseConstraint for KeepIn {
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
+impl PointwiseConstraint for KeepRegion {
     fn name(&self) -> &str {
         &self.name
     }
     fn kind(&self) -> &'static str {
-        "keep_in"
+        match self.side {
+            Side::In => "keep_in",
+            Side::Out => "keep_out",
+        }
     }
     fn description(&self) -> String {
-        "inside the region".into()
+        match self.side {
+            Side::In => "inside the region".into(),
+            Side::Out => "outside the region".into(),
+        }
     }
     fn admits(&self, x: DVec3, r: f64) -> bool {
-        self.region.contains(x) && (r == 0.0 || self.region.bvh().distance(x) >= r)
+        self.on_side(self.region.contains(x)) && (r == 0.0 || self.region.bvh().distance(x) >= r)
     }
     fn margin(&self, x: DVec3) -> Option<f64> {
         let d = self.region.bvh().distance(x);
-        Some(if self.region.contains(x) { -d } else { d })
-    }
-}
-
-/// Stay out of a closed region: x ∉ K.
-pub struct KeepOut {
-    name: String,
-    region: MeshSolid,
-}
-
-impl KeepOut {
-    /// The constraint for a closed region mesh.
-    pub fn new(name: &str, region: &TriMesh) -> Result<Self> {
-        Ok(Self {
-            name: name.into(),
-            region: closed_solid(region, &format!("the region of `{name}`"))?,
+        Some(if self.on_side(self.region.contains(x)) {
+            -d
+        } else {
+            d
         })
     }
-}
-
-impl PointwiseConstraint for KeepOut {
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn kind(&self) -> &'static str {
-        "keep_out"
-    }
-    fn description(&self) -> String {
-        "outside the region".into()
-    }
-    fn admits(&self, x: DVec3, r: f64) -> bool {
-        !self.region.contains(x) && (r == 0.0 || self.region.bvh().distance(x) >= r)
-    }
-    fn margin(&self, x: DVec3) -> Option<f64> {
-        let d = self.region.bvh().distance(x);
-        Some(if self.region.contains(x) { d } else { -d })
+    fn check(&self, design: &Occupancy, mode: Mode) -> Option<Check> {
+        // Independent membership: the generalized winding number instead of ray parity.
+        let winding = MeshSolid::new(&self.mesh, PmcMethod::Winding).ok()?;
+        let pts = check_points_of(design, mode);
+        let bad: Vec<DVec3> = pts
+            .par_iter()
+            .filter(|&&x| !self.on_side(winding.contains(x)))
+            .copied()
+            .collect();
+        Some(Check::new(
+            self,
+            "boundary cells (corners for inner) against the region by winding numbers",
+            pts.len(),
+            &bad,
+        ))
     }
 }

@@ -8,7 +8,7 @@
 pub mod access;
 pub mod check;
 pub mod constraints;
-pub mod problem;
+pub mod surface;
 
 use std::time::Instant;
 
@@ -18,7 +18,8 @@ use rayon::prelude::*;
 use crate::error::{Error, Result};
 use crate::geom::{GridSpec, Occupancy};
 
-pub use constraints::{ContainmentUnderMotion, KeepIn, KeepOut, TrajectoryTest};
+pub use constraints::{ContainmentUnderMotion, KeepRegion, Side, TrajectoryTest};
+pub use surface::smooth_surface;
 
 /// How a cell is classified against a constraint.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
@@ -57,8 +58,14 @@ pub trait PointwiseConstraint: Send + Sync {
     fn margin(&self, _x: DVec3) -> Option<f64> {
         None
     }
-    /// The constraint as `Any`, so reports can reach kind-specific checks.
-    fn as_any(&self) -> &dyn std::any::Any;
+    /// Re-check a design against the constraint by a forward test independent of
+    /// [`PointwiseConstraint::classify`] (dense sampled poses, direct intersection tests, another
+    /// point-membership method), at the points `mode` promises: the centres (`center`) or the
+    /// corners (`inner`) of the design's boundary cells. `None` where the constraint has no
+    /// independent test.
+    fn check(&self, _design: &Occupancy, _mode: Mode) -> Option<check::Check> {
+        None
+    }
     /// Classify the cells of `spec` selected by `mask` (unselected cells come out `false`).
     /// The default tests [`PointwiseConstraint::admits`] at every selected cell centre in parallel;
     /// grid-based constraints (convolutions) override it.
@@ -173,8 +180,8 @@ pub fn prune(
         }
     }
     if !conflicts.is_empty() {
-        return Err(Error::Invalid(format!(
-            "the problem is infeasible: {}; relax the constraint or shrink the preserved region",
+        return Err(Error::Infeasible(format!(
+            "{}; relax the constraint or shrink the preserved region",
             conflicts.join("; ")
         )));
     }
@@ -192,7 +199,7 @@ pub fn prune(
                 )
             })
             .unwrap_or_default();
-        return Err(Error::Invalid(format!(
+        return Err(Error::Infeasible(format!(
             "the constraints leave no material: their intersection with the domain is empty{worst}"
         )));
     }
@@ -269,44 +276,18 @@ impl Domain {
 
 /// Regularize a maximal element: the morphological opening of its cells (erode, then dilate by
 /// one cell, 6-neighbourhood), which drops slivers thinner than two cells. The result is a subset
-/// of the input, so it still satisfies every constraint; preserved cells are kept.
+/// of the input, so it still satisfies every constraint; preserved cells (`keep`) are kept.
 pub fn regularize(occ: &Occupancy, keep: &[bool]) -> Occupancy {
-    let spec = occ.spec;
-    let [nx, ny, nz] = spec.dims;
-    let step = |src: &[bool], erode: bool| -> Vec<bool> {
-        (0..spec.len())
-            .into_par_iter()
-            .map(|idx| {
-                let [i, j, k] = spec.coords(idx);
-                let mut nb = [None; 6];
-                nb[0] = (i > 0).then(|| idx - 1);
-                nb[1] = (i + 1 < nx).then(|| idx + 1);
-                nb[2] = (j > 0).then(|| idx - nx);
-                nb[3] = (j + 1 < ny).then(|| idx + nx);
-                if nz > 1 {
-                    nb[4] = (k > 0).then(|| idx - nx * ny);
-                    nb[5] = (k + 1 < nz).then(|| idx + nx * ny);
-                }
-                let planar_skip = |n: usize| nz == 1 && n >= 4;
-                if erode {
-                    src[idx]
-                        && nb
-                            .iter()
-                            .enumerate()
-                            .all(|(n, o)| planar_skip(n) || o.is_some_and(|o| src[o]))
-                } else {
-                    src[idx] || nb.iter().flatten().any(|&o| src[o])
-                }
-            })
-            .collect()
-    };
-    let eroded = step(&occ.cells, true);
-    let opened = step(&eroded, false);
+    let opened = occ.open(1);
     let cells = opened
+        .cells
         .iter()
         .zip(&occ.cells)
         .zip(keep)
         .map(|((&o, &c), &k)| c && (o || k))
         .collect();
-    Occupancy { spec, cells }
+    Occupancy {
+        spec: occ.spec,
+        cells,
+    }
 }

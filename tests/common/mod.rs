@@ -71,5 +71,5 @@ pub fn distance_to_mesh(mesh: &feasible::geom::TriMesh, p: DVec3) -> f64 {
 
 /// A closed, outward-oriented mesh of an axis-aligned box.
 pub fn cuboid_mesh(b: &feasible::geom::Cuboid) -> feasible::geom::TriMesh {
-    feasible::prune::problem::box_mesh(b)
+    b.mesh()
 }

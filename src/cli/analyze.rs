@@ -1,0 +1,176 @@
+//! `feasible analyze PROBLEM.toml [--design GRID_OR_MESH] --out DIR`: one linear elastic analysis, written as JSON and VTK.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::fea::post::{element_fields, max_solid_displacement, reactions, total};
+use crate::fea::solve::solve;
+use crate::fea::vtk::{Field, read_design_vti, write_vti};
+use crate::fea::Model;
+use crate::geom::Occupancy;
+use crate::geom::grid::voxelize;
+use crate::problem::Problem;
+use crate::problem::analysis::load_solid;
+use crate::report::{AnalysisReport, CaseReport, GridReport, ReactionReport, write_json};
+
+/// Arguments of `feasible analyze`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct AnalyzeArgs {
+    /// The problem file (TOML; see docs/problem-file.md).
+    pub problem: PathBuf,
+    /// A design inside the domain: a `.grid` file (e.g. `maximal.grid` from `feasible prune`,
+    /// sampled at the analysis cell centres), a `.vti` with a cell array (value >= 0.5 is solid),
+    /// or a closed mesh (.obj, .stl, .gltf, .glb; cells whose centre is inside are solid).
+    /// Default: the domain (every cell of a box domain, the cells inside a mesh domain).
+    #[arg(long)]
+    pub design: Option<PathBuf>,
+    /// Output directory (created): analysis.json and analysis.vti.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Print only warnings and errors (no summary).
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Read a design file onto the model's grid: `.grid` (resampled at cell centres), `.vti`, or a mesh.
+pub fn read_design(path: &Path, model: &Model) -> anyhow::Result<Occupancy> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let occ = match ext.as_str() {
+        "vti" => read_design_vti(path, &model.grid)?,
+        "grid" => Occupancy::read_grid(path)?.0.resample(model.grid),
+        _ => voxelize(&*load_solid(path)?, model.grid),
+    };
+    if occ.count() == 0 {
+        anyhow::bail!(
+            "{}: the design has no solid cell inside the domain {} .. {}",
+            path.display(),
+            model.grid.origin,
+            model.grid.max()
+        );
+    }
+    Ok(occ)
+}
+
+/// Run the analysis.
+pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
+    let problem = Problem::read(&args.problem)?;
+    let model = problem.model()?;
+    let design = match &args.design {
+        None => problem.domain_design()?,
+        Some(p) => Some(read_design(p, &model)?),
+    };
+    let scale = model.element_scales(design.as_ref())?;
+    for w in &model.warnings {
+        eprintln!("warning: {w}");
+    }
+    let sol = solve(&model, &scale, None)?;
+    for w in &sol.warnings {
+        eprintln!("warning: {w}");
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+
+    let d = model.dim();
+    let mut cases = Vec::new();
+    let mut point_data: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut cell_data: Vec<(String, Vec<f64>)> = vec![("design".into(), scale.clone())];
+    let single = sol.cases.len() == 1;
+    for (c, cs) in sol.cases.iter().enumerate() {
+        let suffix = if single {
+            String::new()
+        } else {
+            format!("_{}", cs.name)
+        };
+        let r = reactions(&model, &scale, c, &cs.displacement);
+        let applied = total(&model, &model.force(c, &scale), None);
+        let reacted = total(&model, &r, None);
+        let fields = element_fields(&model, &scale, &cs.displacement);
+        cases.push(CaseReport {
+            name: cs.name.clone(),
+            compliance: cs.compliance,
+            max_displacement: max_solid_displacement(&model, &scale, &cs.displacement),
+            iterations: cs.iterations,
+            relative_residual: cs.relative_residual,
+            applied_force: applied.to_array()[..d].to_vec(),
+            reaction_force: reacted.to_array()[..d].to_vec(),
+            force_imbalance: (applied + reacted).length(),
+            reactions: model
+                .supports
+                .iter()
+                .map(|s| ReactionReport {
+                    support: s.name.clone(),
+                    force: total(&model, &r, Some(&s.dofs)).to_array()[..d].to_vec(),
+                })
+                .collect(),
+            max_von_mises: fields.von_mises.iter().copied().fold(0.0, f64::max),
+        });
+        let mut u3 = vec![0.0; 3 * model.lattice.num_nodes()];
+        for (n, chunk) in cs.displacement.chunks(d).enumerate() {
+            u3[3 * n..3 * n + d].copy_from_slice(chunk);
+        }
+        point_data.push((format!("displacement{suffix}"), u3));
+        cell_data.push((
+            format!("strain_energy_density{suffix}"),
+            fields.strain_energy_density,
+        ));
+        cell_data.push((format!("von_mises{suffix}"), fields.von_mises));
+    }
+    let mut warnings = model.warnings.clone();
+    warnings.extend(sol.warnings.iter().cloned());
+    let report = AnalysisReport {
+        problem: args.problem.display().to_string(),
+        design: args.design.as_ref().map(|p| p.display().to_string()),
+        grid: GridReport::new(&model.grid, d),
+        elements: model.lattice.num_elems(),
+        solid_elements: design
+            .as_ref()
+            .map_or(model.lattice.num_elems(), |o| o.count()),
+        dofs: model.num_dofs(),
+        fixed_dofs: model.fixed.len(),
+        method: format!("{:?}", sol.method).to_lowercase(),
+        levels: sol.levels,
+        iterations: sol.iterations(),
+        seconds: sol.seconds,
+        setup_seconds: sol.setup_seconds,
+        compliance: sol.compliance(),
+        max_displacement: cases.iter().map(|c| c.max_displacement).fold(0.0, f64::max),
+        cases,
+        warnings,
+    };
+    let json_path = args.out.join("analysis.json");
+    write_json(&json_path, &report)?;
+    let vti_path = args.out.join("analysis.vti");
+    let points: Vec<Field> = point_data.iter().map(|f| as_field(f, 3)).collect();
+    let cells: Vec<Field> = cell_data.iter().map(|f| as_field(f, 1)).collect();
+    write_vti(&vti_path, &model.grid, &points, &cells)?;
+    if !args.quiet {
+        eprintln!(
+            "{} dofs, {} load case(s), {} in {:.3} s ({} iterations, {} levels): compliance {:.6e}, \
+             max displacement {:.6e}\nwrote {} and {}",
+            report.dofs,
+            report.cases.len(),
+            report.method,
+            report.seconds,
+            report.iterations,
+            report.levels,
+            report.compliance,
+            report.max_displacement,
+            json_path.display(),
+            vti_path.display()
+        );
+    }
+    Ok(())
+}
+
+fn as_field((name, values): &(String, Vec<f64>), components: usize) -> Field<'_> {
+    Field {
+        name,
+        components,
+        values,
+    }
+}

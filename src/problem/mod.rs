@@ -1,0 +1,104 @@
+//! The problem file: one typed schema ([`spec`]) for every command, read once into a [`Problem`].
+//!
+//! A problem states the domain and its voxel grid, the pointwise constraints, preserved regions,
+//! material, supports, loads, solver and exploration settings. `prune`, `analyze` and `explore`
+//! all read the same file: every file one command accepts, the others accept, and each takes the
+//! sections it needs as library values ([`Problem::domain`], [`Problem::constraints`],
+//! [`Problem::preserved`], [`Problem::model`]). Paths are relative to the problem file. Errors
+//! name the file, the key and what to do.
+
+pub mod analysis;
+pub mod material;
+pub mod motion;
+pub mod prune;
+pub mod spec;
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::geom::{GridSpec, TriMesh, load_mesh};
+
+pub use spec::ProblemFile;
+
+/// A parsed problem file with the path its relative paths start from.
+#[derive(Clone, Debug)]
+pub struct Problem {
+    /// The file it came from (used in messages and to resolve relative paths).
+    pub path: PathBuf,
+    /// The parsed file.
+    pub file: ProblemFile,
+}
+
+impl Problem {
+    /// Read and parse a problem file; unknown keys and bad values are errors naming the key and line.
+    pub fn read(path: &Path) -> Result<Problem> {
+        if path.is_dir() {
+            return Err(Error::format(path, "is a directory, not a problem file"));
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::parse(&text, path)
+    }
+
+    /// Parse problem text as if read from `path` (relative paths start from its folder).
+    pub fn parse(text: &str, path: &Path) -> Result<Problem> {
+        let file: ProblemFile =
+            toml::from_str(text).map_err(|e| Error::format(path, e.to_string()))?;
+        Ok(Problem {
+            path: path.to_path_buf(),
+            file,
+        })
+    }
+
+    /// The problem's name: `name = …`, else the file stem.
+    pub fn name(&self) -> String {
+        self.file.name.clone().unwrap_or_else(|| {
+            self.path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "problem".into())
+        })
+    }
+
+    /// The folder that relative paths start from.
+    pub fn base(&self) -> &Path {
+        match self.path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        }
+    }
+
+    /// `p` relative to the problem file's folder (absolute paths unchanged).
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.base().join(p)
+        }
+    }
+
+    /// Load a mesh named by `key`; errors name the problem file and the key.
+    pub fn mesh(&self, p: &Path, key: &str) -> Result<TriMesh> {
+        load_mesh(self.resolve(p)).map_err(|e| self.err(format!("{key}: {e}")))
+    }
+
+    /// An error about this problem file.
+    pub fn err(&self, m: impl std::fmt::Display) -> Error {
+        Error::format(&self.path, m.to_string())
+    }
+
+    /// The spatial dimension: 2 when the domain box has two coordinates per corner, else 3.
+    pub fn dim(&self) -> usize {
+        match &self.file.domain.bounds {
+            Some(b) if b.min.len() == 2 => 2,
+            _ => 3,
+        }
+    }
+
+    /// The voxel grid of the domain: cells of edge `[domain] voxel` covering its box or mesh.
+    pub fn grid(&self) -> Result<GridSpec> {
+        let (domain, voxel) = self.domain()?;
+        domain
+            .grid(voxel)
+            .map_err(|e| self.err(format!("[domain] voxel: {e}")))
+    }
+}

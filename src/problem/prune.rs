@@ -1,0 +1,221 @@
+//! The pruning sections of a problem: the domain Ω0, the pointwise constraints with their modes, the preserved cells.
+
+use std::path::PathBuf;
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::error::Result;
+use crate::geom::{Cuboid, GridSpec, Solid, TriMesh};
+use crate::prune::access::{Body, FixtureAccessibility, MinkowskiContainment};
+use crate::prune::constraints::{
+    ContainmentUnderMotion, KeepRegion, Side, TrajectoryTest, closed_solid,
+};
+use crate::prune::{Domain, Mode, PointwiseConstraint};
+use crate::problem::Problem;
+use crate::problem::motion::build_motion;
+use crate::problem::spec::{BoxSpec, RegionSpec};
+
+impl Problem {
+    /// The domain Ω0 (a box or a closed mesh) and its voxel size.
+    pub fn domain(&self) -> Result<(Domain, f64)> {
+        let d = &self.file.domain;
+        if !(d.voxel.is_finite() && d.voxel > 0.0) {
+            return Err(self.err(format!(
+                "[domain] voxel = {} must be a positive number",
+                d.voxel
+            )));
+        }
+        let dom = match (&d.bounds, &d.mesh) {
+            (Some(b), None) => {
+                let (min, max) = self.box_corners(b, "[domain] box")?;
+                Domain::Box { min, max }
+            }
+            (None, Some(m)) => Domain::Mesh(Box::new(
+                closed_solid(&self.mesh(m, "[domain] mesh")?, "[domain] mesh")
+                    .map_err(|e| self.err(e))?,
+            )),
+            _ => {
+                return Err(self.err(
+                    "[domain] needs exactly one of `box = { min, max }` or `mesh = \"file\"`",
+                ));
+            }
+        };
+        Ok((dom, d.voxel))
+    }
+
+    /// The default classification mode of the constraints (`[domain] mode`, else `center`).
+    pub fn default_mode(&self) -> Mode {
+        self.file.domain.mode.unwrap_or_default()
+    }
+
+    /// Box corners from 2 or 3 coordinates (2: a planar problem at z = 0).
+    pub fn box_corners(&self, b: &BoxSpec, key: &str) -> Result<(DVec3, DVec3)> {
+        let v = |c: &[f64], w: &str| -> Result<DVec3> {
+            if c.iter().any(|x| !x.is_finite()) {
+                return Err(self.err(format!("{key}.{w} = {c:?} has a non-finite number")));
+            }
+            match c {
+                [x, y] => Ok(DVec3::new(*x, *y, 0.0)),
+                [x, y, z] => Ok(DVec3::new(*x, *y, *z)),
+                _ => Err(self.err(format!("{key}.{w} = {c:?} needs 2 or 3 numbers"))),
+            }
+        };
+        let (min, max) = (v(&b.min, "min")?, v(&b.max, "max")?);
+        if b.min.len() != b.max.len() || max.cmplt(min).any() {
+            return Err(self.err(format!(
+                "{key}: max {:?} must be at least min {:?} on every axis",
+                b.max, b.min
+            )));
+        }
+        Ok((min, max))
+    }
+
+    /// A volume region (`box` or `mesh`) as a closed mesh.
+    pub fn region_mesh(&self, r: &RegionSpec, key: &str) -> Result<TriMesh> {
+        if r.face.is_some() || r.point.is_some() {
+            return Err(self.err(format!(
+                "{key}: `face` and `point` select grid nodes for supports and loads; a volume region needs `box` or `mesh`"
+            )));
+        }
+        match (&r.bounds, &r.mesh) {
+            (Some(b), None) => {
+                let (min, max) = self.box_corners(b, &format!("{key}.box"))?;
+                Ok(Cuboid::new(min, max)
+                    .map_err(|e| self.err(format!("{key}: {e}")))?
+                    .mesh())
+            }
+            (None, Some(m)) => self.mesh(m, &format!("{key}.mesh")),
+            _ => Err(self.err(format!("{key} needs exactly one of `box` or `mesh`"))),
+        }
+    }
+
+    /// Cells of the preserved regions on `spec` (a cell is preserved if its centre is inside or
+    /// the region's surface passes within its half-diagonal), or `None` without `[[preserve]]`.
+    pub fn preserved(&self, spec: &GridSpec) -> Result<Option<Vec<bool>>> {
+        if self.file.preserve.is_empty() {
+            return Ok(None);
+        }
+        let mut cells = vec![false; spec.len()];
+        for (i, p) in self.file.preserve.iter().enumerate() {
+            let key = format!(
+                "[[preserve]] {}",
+                p.name.clone().unwrap_or_else(|| format!("#{}", i + 1))
+            );
+            let m = self.region_mesh(&p.region, &key)?;
+            let s = closed_solid(&m, &key).map_err(|e| self.err(e))?;
+            let r = spec.half_diagonal();
+            let here: Vec<bool> = (0..spec.len())
+                .into_par_iter()
+                .map(|c| {
+                    let x = spec.center_of(c);
+                    s.contains(x) || s.bvh().distance(x) <= r
+                })
+                .collect();
+            for (c, h) in cells.iter_mut().zip(here) {
+                *c |= h;
+            }
+        }
+        Ok(Some(cells))
+    }
+
+    /// Build every pointwise constraint with its mode.
+    pub fn constraints(&self) -> Result<Vec<(Box<dyn PointwiseConstraint>, Mode)>> {
+        let default_mode = self.default_mode();
+        let mut out: Vec<(Box<dyn PointwiseConstraint>, Mode)> = Vec::new();
+        for (i, c) in self.file.constraints.iter().enumerate() {
+            let name = c
+                .name
+                .clone()
+                .unwrap_or_else(|| format!("{} #{}", c.kind, i + 1));
+            let key = format!("[[constraint]] `{name}`");
+            let need = |v: bool, what: &str| -> Result<()> {
+                if v {
+                    Ok(())
+                } else {
+                    Err(self.err(format!("{key}: kind `{}` needs `{what}`", c.kind)))
+                }
+            };
+            let path = |p: &Option<PathBuf>| p.clone().unwrap_or_default();
+            let mode = c.mode.unwrap_or(default_mode);
+            let built: Box<dyn PointwiseConstraint> = match c.kind.as_str() {
+                "containment_under_motion" => {
+                    need(c.envelope.is_some(), "envelope")?;
+                    need(c.motion.is_some(), "motion")?;
+                    let env = self.mesh(&path(&c.envelope), &format!("{key} envelope"))?;
+                    let motion = build_motion(c.motion.as_ref().ok_or_else(|| self.err("motion"))?)
+                        .map_err(|e| self.err(format!("{key} motion: {e}")))?;
+                    let test = match c.test.as_deref().unwrap_or("exact") {
+                        "exact" => TrajectoryTest::Exact,
+                        "sampled" => TrajectoryTest::Sampled(c.poses.unwrap_or(64)),
+                        other => {
+                            return Err(self.err(format!(
+                                "{key}: test = \"{other}\"; use \"exact\" or \"sampled\""
+                            )));
+                        }
+                    };
+                    Box::new(
+                        ContainmentUnderMotion::new(&name, &env, motion, test)
+                            .map_err(|e| self.err(format!("{key}: {e}")))?,
+                    )
+                }
+                "keep_in" | "keep_out" => {
+                    let r = c.region.as_ref().ok_or_else(|| {
+                        self.err(format!("{key}: kind `{}` needs `region`", c.kind))
+                    })?;
+                    let m = self.region_mesh(r, &format!("{key} region"))?;
+                    let side = if c.kind == "keep_in" {
+                        Side::In
+                    } else {
+                        Side::Out
+                    };
+                    Box::new(
+                        KeepRegion::new(&name, &m, side)
+                            .map_err(|e| self.err(format!("{key}: {e}")))?,
+                    )
+                }
+                "fixture_accessibility" => {
+                    need(c.head.is_some(), "head")?;
+                    need(
+                        c.fixtures.as_ref().is_some_and(|f| !f.is_empty()),
+                        "fixtures",
+                    )?;
+                    let head = self.mesh(&path(&c.head), &format!("{key} head"))?;
+                    let mut fixtures = Vec::new();
+                    for (k, f) in c.fixtures.iter().flatten().enumerate() {
+                        fixtures.push(self.mesh(f, &format!("{key} fixtures[{k}]"))?);
+                    }
+                    let rotations = c.head_rotations_deg.clone().unwrap_or_else(|| vec![0.0]);
+                    Box::new(
+                        FixtureAccessibility::new(&name, &head, &fixtures, &rotations)
+                            .map_err(|e| self.err(format!("{key}: {e}")))?,
+                    )
+                }
+                "minkowski_containment" => {
+                    need(c.envelope.is_some(), "envelope")?;
+                    let env = self.mesh(&path(&c.envelope), &format!("{key} envelope"))?;
+                    let body = match (&c.body, c.radius) {
+                        (Some(b), None) => Body::Mesh(self.mesh(b, &format!("{key} body"))?),
+                        (None, Some(r)) if r.is_finite() && r > 0.0 => Body::Ball(r),
+                        _ => {
+                            return Err(self.err(format!(
+                                "{key}: give exactly one of `body = \"mesh\"` or `radius = r > 0`"
+                            )));
+                        }
+                    };
+                    Box::new(
+                        MinkowskiContainment::new(&name, &env, body)
+                            .map_err(|e| self.err(format!("{key}: {e}")))?,
+                    )
+                }
+                other => {
+                    return Err(self.err(format!(
+                        "{key}: unknown kind `{other}`; pointwise kinds are containment_under_motion, keep_in, keep_out, fixture_accessibility, minkowski_containment"
+                    )));
+                }
+            };
+            out.push((built, mode));
+        }
+        Ok(out)
+    }
+}
