@@ -25,6 +25,7 @@
 
 pub mod bc;
 pub mod command;
+pub mod direct;
 pub mod element;
 pub mod lattice;
 pub mod model;

@@ -1,4 +1,4 @@
-//! Mesh validation report: counts, bounds, closedness, manifoldness, orientation, degeneracy, volume, components.
+//! Mesh validation: the report (counts, bounds, closedness, manifoldness, orientation, degeneracy, volume, components) and the strict closed-manifold check.
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -329,4 +329,116 @@ fn count_components(m: &TriMesh, used: &[bool]) -> usize {
     (0..m.vertices.len() as u32)
         .filter(|&v| used[v as usize] && find(&mut parent, v) == v)
         .count()
+}
+
+/// Check that `mesh` is a closed, consistently oriented 2-manifold: every directed edge occurs
+/// exactly once and its reverse once (so every edge is in exactly two triangles, traversed in
+/// opposite directions), no triangle repeats a vertex, every vertex is used, and the triangles
+/// around every vertex form a single fan. Returns what is wrong first.
+pub fn check_closed_manifold(mesh: &TriMesh) -> std::result::Result<(), String> {
+    use std::collections::HashMap;
+    let nv = mesh.vertices.len();
+    let mut directed: HashMap<(u32, u32), usize> = HashMap::with_capacity(3 * mesh.triangles.len());
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if tri.iter().any(|&v| v as usize >= nv) {
+            return Err(format!("triangle {t} {tri:?} indexes past {nv} vertices"));
+        }
+        if tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] {
+            return Err(format!("triangle {t} {tri:?} repeats a vertex"));
+        }
+        for e in 0..3 {
+            let key = (tri[e], tri[(e + 1) % 3]);
+            if let Some(other) = directed.insert(key, t) {
+                return Err(format!(
+                    "directed edge {key:?} is in triangles {other} and {t}: non-manifold or inconsistently oriented"
+                ));
+            }
+        }
+    }
+    for &(a, b) in directed.keys() {
+        if !directed.contains_key(&(b, a)) {
+            return Err(format!(
+                "edge ({a}, {b}) has no opposite half: boundary or orientation flip"
+            ));
+        }
+    }
+    // Vertex fans: the link of v (edge b -> c of each triangle (v, b, c)) must be one cycle.
+    let mut link: Vec<Vec<(u32, u32)>> = vec![Vec::new(); nv];
+    for tri in &mesh.triangles {
+        for e in 0..3 {
+            link[tri[e] as usize].push((tri[(e + 1) % 3], tri[(e + 2) % 3]));
+        }
+    }
+    for (v, edges) in link.iter().enumerate() {
+        if edges.is_empty() {
+            return Err(format!("vertex {v} is used by no triangle"));
+        }
+        let next: HashMap<u32, u32> = edges.iter().copied().collect();
+        let start = edges[0].0;
+        let (mut cur, mut steps) = (start, 0);
+        loop {
+            cur = match next.get(&cur) {
+                Some(&n) => n,
+                None => return Err(format!("vertex {v}: its fan is open")),
+            };
+            steps += 1;
+            if cur == start || steps > edges.len() {
+                break;
+            }
+        }
+        if steps != edges.len() {
+            return Err(format!(
+                "vertex {v}: its {} triangles form more than one fan (pinched)",
+                edges.len()
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::grid::{GridSpec, Occupancy};
+    use crate::geom::isosurface::occupancy_surface;
+
+    fn spec(dims: [usize; 3], h: f64) -> GridSpec {
+        GridSpec::new(DVec3::new(-0.3, 0.2, -0.1), h, dims).unwrap()
+    }
+
+    #[test]
+    fn checker_rejects_broken_meshes() {
+        let occ = Occupancy::filled(spec([1, 1, 1], 1.0), true);
+        let mut m = occupancy_surface(&occ).unwrap();
+        m.triangles.pop();
+        assert!(check_closed_manifold(&m).is_err());
+        let mut m = occupancy_surface(&occ).unwrap();
+        m.triangles[0].swap(0, 1);
+        assert!(check_closed_manifold(&m).is_err());
+        // Two tetrahedra sharing one vertex: closed and oriented, but pinched.
+        let x = DVec3::X;
+        let (y, z) = (DVec3::Y, DVec3::Z);
+        let tet = TriMesh {
+            vertices: vec![DVec3::ZERO, x, y, z],
+            triangles: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+        };
+        check_closed_manifold(&tet).unwrap();
+        assert!(tet.signed_volume() > 0.0);
+        let two = TriMesh {
+            vertices: vec![DVec3::ZERO, x, y, z, -x, -y, -z],
+            triangles: vec![
+                [0, 2, 1],
+                [0, 1, 3],
+                [0, 3, 2],
+                [1, 2, 3],
+                [0, 4, 5],
+                [0, 6, 4],
+                [0, 5, 6],
+                [4, 6, 5],
+            ],
+        };
+        let err = check_closed_manifold(&two).unwrap_err();
+        assert!(err.contains("fan"), "{err}");
+        assert!((two.signed_volume() - 2.0 / 6.0).abs() < 1e-12);
+    }
 }

@@ -3,8 +3,11 @@
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
-use super::{MeshSolid, morton_keys, morton_order};
-use crate::geom::mesh::Aabb;
+use super::curve::BoundaryCurve;
+use super::morton::{morton_keys, morton_order};
+use super::{Index, MeshSolid};
+use crate::geom::bvh::TriangleBvh;
+use crate::geom::mesh::{Aabb, TriMesh};
 
 /// Cells of at most this many queries are evaluated point by point.
 const CELL_MIN_POINTS: usize = 1;
@@ -32,7 +35,7 @@ pub fn solid_angle(tri: &[DVec3; 3], q: DVec3) -> f64 {
 
 /// Far-field data of a BVH node for the fast winding number.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Moments {
+struct Moments {
     /// Area-weighted centroid.
     p: DVec3,
     /// Sum of area-weighted normals (half the sum of edge cross products).
@@ -47,21 +50,39 @@ pub(super) struct Moments {
     area: f64,
 }
 
-impl MeshSolid {
-    /// Far-field accuracy of the fast winding number: a node is expanded when the query is farther
-    /// than `beta` times its radius (default 2, as in Barill et al. 2018; larger is slower and more accurate).
-    pub fn with_beta(mut self, beta: f64) -> Self {
-        self.beta = beta.max(1.0);
-        self.update_reach();
-        self
+/// The winding-number index of a mesh: far-field data per BVH node and the boundary curve.
+#[derive(Clone, Debug)]
+pub(super) struct WindingIndex {
+    moments: Vec<Moments>,
+    /// Per node, for traversal: expansion centre, (β r)² and children/triangles (compact, hot).
+    wnodes: Vec<WindingNode>,
+    /// The mesh's boundary curve, which bounds how fast the winding number varies off the surface.
+    boundary: BoundaryCurve,
+    /// Per node: far-field coefficients in f32 (cold, read only when a node is expanded).
+    expansions: Vec<Expansion>,
+    beta: f64,
+}
+
+impl WindingIndex {
+    /// Index the triangles of `bvh`, built over `welded`, at β = 2.
+    pub(super) fn build(bvh: &TriangleBvh, welded: &TriMesh) -> Self {
+        let mut w = WindingIndex {
+            boundary: BoundaryCurve::of(welded),
+            moments: compute_moments(bvh),
+            wnodes: Vec::new(),
+            expansions: Vec::new(),
+            beta: 2.0,
+        };
+        w.update_reach(bvh);
+        w
     }
 
-    pub(super) fn update_reach(&mut self) {
+    fn update_reach(&mut self, bvh: &TriangleBvh) {
         let b2 = self.beta * self.beta;
         self.wnodes = self
             .moments
             .iter()
-            .zip(&self.bvh.nodes)
+            .zip(&bvh.nodes)
             .map(|(m, n)| WindingNode {
                 p: m.p,
                 reach2: b2 * m.r * m.r,
@@ -71,23 +92,43 @@ impl MeshSolid {
             .collect();
         self.expansions = self.moments.iter().map(Expansion::from).collect();
     }
+}
+
+impl MeshSolid {
+    /// Far-field accuracy of the fast winding number: a node is expanded when the query is farther
+    /// than `beta` times its radius (default 2, as in Barill et al. 2018; larger is slower and more accurate).
+    pub fn with_beta(mut self, beta: f64) -> Self {
+        if let Index::Winding(w) = &mut self.index {
+            w.beta = beta.max(1.0);
+            w.update_reach(&self.bvh);
+        }
+        self
+    }
+
+    /// The winding-number index, if this solid has one with far-field data.
+    fn winding_index(&self) -> Option<&WindingIndex> {
+        match &self.index {
+            Index::Winding(w) if !w.moments.is_empty() => Some(w),
+            _ => None,
+        }
+    }
 
     /// Generalized winding number at `p` (fast, second-order far field).
     pub fn winding_number(&self, p: DVec3) -> f64 {
-        if self.moments.is_empty() {
+        let Some(ix) = self.winding_index() else {
             return self.winding_number_exact(p);
-        }
+        };
         let mut sum = 0.0;
         let mut stack = [0u32; 96];
         let mut sp = 1usize;
         while sp > 0 {
             sp -= 1;
             let i = stack[sp] as usize;
-            let node = &self.wnodes[i];
+            let node = &ix.wnodes[i];
             let r = node.p - p;
             let d2 = r.length_squared();
             if d2 > node.reach2 {
-                let e = &self.expansions[i];
+                let e = &ix.expansions[i];
                 sum += if d2 > 4.0 * node.reach2 {
                     e.low(r, d2)
                 } else {
@@ -213,11 +254,11 @@ impl MeshSolid {
         rho: f64,
     ) -> bool {
         use std::f64::consts::PI;
-        if self.moments.is_empty() {
+        let Some(ix) = self.winding_index() else {
             return false;
-        }
+        };
         let limit = 0.5 - FAR_FIELD_SLACK;
-        let var = self.boundary.variation(c, rho, 4.0 * PI * limit) / (4.0 * PI) + FAR_FIELD_SLACK;
+        let var = ix.boundary.variation(c, rho, 4.0 * PI * limit) / (4.0 * PI) + FAR_FIELD_SLACK;
         if var >= 0.5 {
             return false;
         }
@@ -266,119 +307,125 @@ impl MeshSolid {
 
     /// Generalized winding number at `p`, summed exactly over every triangle (O(n), for tests).
     pub fn winding_number_exact(&self, p: DVec3) -> f64 {
-        self.bvh.tris.iter().map(|t| solid_angle(t, p)).sum::<f64>() / (4.0 * std::f64::consts::PI)
+        winding_number_exact(&self.bvh, p)
     }
+}
 
-    pub(super) fn compute_moments(&self) -> Vec<Moments> {
-        let nodes = &self.bvh.nodes;
-        let mut out = vec![
-            Moments {
-                p: DVec3::ZERO,
-                n: DVec3::ZERO,
-                c: DMat3::ZERO,
-                m: [DMat3::ZERO; 3],
-                r: 0.0,
-                area: 0.0,
-            };
-            nodes.len()
-        ];
-        if nodes.is_empty() {
-            return out;
-        }
-        let mut stack: Vec<(u32, bool)> = vec![(0, false)];
-        while let Some((i, done)) = stack.pop() {
-            let node = nodes[i as usize];
-            let bounds = node.bounds;
-            if node.is_leaf() {
-                let s = node.first as usize;
-                let tris = &self.bvh.tris[s..s + node.count as usize];
-                let mut area = 0.0;
-                let mut pc = DVec3::ZERO;
-                let mut n = DVec3::ZERO;
-                for t in tris {
-                    let an = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]);
-                    let a = an.length();
-                    area += a;
-                    pc += a * (t[0] + t[1] + t[2]) / 3.0;
-                    n += an;
-                }
-                let p = if area > 0.0 {
-                    pc / area
-                } else {
-                    bounds.center()
-                };
-                let mut c = DMat3::ZERO;
-                let mut mm = [DMat3::ZERO; 3];
-                let mut r: f64 = 0.0;
-                for t in tris {
-                    let an = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]);
-                    let cen = (t[0] + t[1] + t[2]) / 3.0;
-                    c += outer(cen - p, an);
-                    // ∫_T d dᵀ dA = A/12 (Σ d_i d_iᵀ + s sᵀ), d_i = v_i - p, s = Σ d_i.
-                    let d = [t[0] - p, t[1] - p, t[2] - p];
-                    let s = d[0] + d[1] + d[2];
-                    let second =
-                        (outer(d[0], d[0]) + outer(d[1], d[1]) + outer(d[2], d[2]) + outer(s, s))
-                            * (1.0 / 12.0);
-                    for (k, mk) in mm.iter_mut().enumerate() {
-                        *mk += second * an[k];
-                    }
-                    for v in t {
-                        r = r.max(v.distance(p));
-                    }
-                }
-                out[i as usize] = Moments {
-                    p,
-                    n,
-                    c,
-                    m: mm,
-                    r,
-                    area,
-                };
-            } else if done {
-                let a = out[node.first as usize];
-                let b = out[node.first as usize + 1];
-                let area = a.area + b.area;
-                let p = if area > 0.0 {
-                    (a.area * a.p + b.area * b.p) / area
-                } else {
-                    bounds.center()
-                };
-                let c = a.c + outer(a.p - p, a.n) + b.c + outer(b.p - p, b.n);
-                let mut mm = [DMat3::ZERO; 3];
-                for child in [&a, &b] {
-                    let e = child.p - p;
-                    for (k, mk) in mm.iter_mut().enumerate() {
-                        let u = child.c.col(k);
-                        *mk += child.m[k] + outer(u, e) + outer(e, u) + outer(e, e) * child.n[k];
-                    }
-                }
-                let r_children = (a.p.distance(p) + a.r).max(b.p.distance(p) + b.r);
-                let r_box = corners(&bounds)
-                    .iter()
-                    .map(|v| v.distance(p))
-                    .fold(0.0, f64::max);
-                out[i as usize] = Moments {
-                    p,
-                    n: a.n + b.n,
-                    c,
-                    m: mm,
-                    r: r_children.min(r_box),
-                    area,
-                };
-            } else {
-                stack.push((i, true));
-                stack.push((node.first, false));
-                stack.push((node.first + 1, false));
-            }
-        }
-        out
+/// Generalized winding number at `p`, summed exactly over every triangle of `bvh`.
+pub(super) fn winding_number_exact(bvh: &TriangleBvh, p: DVec3) -> f64 {
+    bvh.tris.iter().map(|t| solid_angle(t, p)).sum::<f64>() / (4.0 * std::f64::consts::PI)
+}
+
+/// Far-field data of every node of `bvh`, bottom up.
+fn compute_moments(bvh: &TriangleBvh) -> Vec<Moments> {
+    let nodes = &bvh.nodes;
+    let mut out = vec![
+        Moments {
+            p: DVec3::ZERO,
+            n: DVec3::ZERO,
+            c: DMat3::ZERO,
+            m: [DMat3::ZERO; 3],
+            r: 0.0,
+            area: 0.0,
+        };
+        nodes.len()
+    ];
+    if nodes.is_empty() {
+        return out;
     }
+    let mut stack: Vec<(u32, bool)> = vec![(0, false)];
+    while let Some((i, done)) = stack.pop() {
+        let node = nodes[i as usize];
+        let bounds = node.bounds;
+        if node.is_leaf() {
+            let s = node.first as usize;
+            let tris = &bvh.tris[s..s + node.count as usize];
+            let mut area = 0.0;
+            let mut pc = DVec3::ZERO;
+            let mut n = DVec3::ZERO;
+            for t in tris {
+                let an = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]);
+                let a = an.length();
+                area += a;
+                pc += a * (t[0] + t[1] + t[2]) / 3.0;
+                n += an;
+            }
+            let p = if area > 0.0 {
+                pc / area
+            } else {
+                bounds.center()
+            };
+            let mut c = DMat3::ZERO;
+            let mut mm = [DMat3::ZERO; 3];
+            let mut r: f64 = 0.0;
+            for t in tris {
+                let an = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]);
+                let cen = (t[0] + t[1] + t[2]) / 3.0;
+                c += outer(cen - p, an);
+                // ∫_T d dᵀ dA = A/12 (Σ d_i d_iᵀ + s sᵀ), d_i = v_i - p, s = Σ d_i.
+                let d = [t[0] - p, t[1] - p, t[2] - p];
+                let s = d[0] + d[1] + d[2];
+                let second =
+                    (outer(d[0], d[0]) + outer(d[1], d[1]) + outer(d[2], d[2]) + outer(s, s))
+                        * (1.0 / 12.0);
+                for (k, mk) in mm.iter_mut().enumerate() {
+                    *mk += second * an[k];
+                }
+                for v in t {
+                    r = r.max(v.distance(p));
+                }
+            }
+            out[i as usize] = Moments {
+                p,
+                n,
+                c,
+                m: mm,
+                r,
+                area,
+            };
+        } else if done {
+            let a = out[node.first as usize];
+            let b = out[node.first as usize + 1];
+            let area = a.area + b.area;
+            let p = if area > 0.0 {
+                (a.area * a.p + b.area * b.p) / area
+            } else {
+                bounds.center()
+            };
+            let c = a.c + outer(a.p - p, a.n) + b.c + outer(b.p - p, b.n);
+            let mut mm = [DMat3::ZERO; 3];
+            for child in [&a, &b] {
+                let e = child.p - p;
+                for (k, mk) in mm.iter_mut().enumerate() {
+                    let u = child.c.col(k);
+                    *mk += child.m[k] + outer(u, e) + outer(e, u) + outer(e, e) * child.n[k];
+                }
+            }
+            let r_children = (a.p.distance(p) + a.r).max(b.p.distance(p) + b.r);
+            let r_box = corners(&bounds)
+                .iter()
+                .map(|v| v.distance(p))
+                .fold(0.0, f64::max);
+            out[i as usize] = Moments {
+                p,
+                n: a.n + b.n,
+                c,
+                m: mm,
+                r: r_children.min(r_box),
+                area,
+            };
+        } else {
+            stack.push((i, true));
+            stack.push((node.first, false));
+            stack.push((node.first + 1, false));
+        }
+    }
+    out
 }
 
 /// Traversal data of a node for the fast winding number.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct WindingNode {
+struct WindingNode {
     /// Expansion centre.
     p: DVec3,
     /// (β r)²: beyond this squared distance the node is expanded instead of opened.
@@ -391,7 +438,7 @@ pub(super) struct WindingNode {
 
 /// Far-field coefficients of a node, f32 (their error is far below the truncation error).
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Expansion {
+struct Expansion {
     /// Σ area-weighted normals.
     n: [f32; 3],
     /// Σ a (c - p) ⊗ n, row-major.

@@ -1,0 +1,305 @@
+//! Geometric multigrid for voxel elasticity: Galerkin coarse levels `Pᵀ A P` in structured stencil
+//! storage, damped Jacobi smoothing, a symmetric V-cycle and a sparse Cholesky
+//! ([`DirectSolver`]) at the bottom.
+//!
+//! Levels halve the lattice (`ceil(n / 2)` elements per axis) until one has at most
+//! [`MultigridOptions::max_coarse_dofs`] dofs. The fine level is matrix-free ([`FineOperator`]);
+//! coarse ones are [`Stencil`]s built by `galerkin` from the transfers in `transfer`. Fixed
+//! fine dofs are masked out of `P`, so the coarse operators see supports and voids exactly; a
+//! coarse dof whose interpolation touches only fixed dofs is *dead* (identity, no coupling).
+
+mod galerkin;
+mod stencil;
+mod transfer;
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::fea::lattice::{Lattice, corner_bit};
+use crate::fea::operator::FineOperator;
+use galerkin::{MAX_DESCENDANTS, galerkin_from_elements, galerkin_from_stencil};
+
+pub use crate::fea::direct::{DirectSolver, Symbolic, SymbolicCache};
+pub use stencil::{Stencil, assemble_elements, fine_stencil, neighbour_offsets, stencil_len};
+pub use transfer::{prolong_add, restrict, restrict_residual};
+
+/// Multigrid settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MultigridOptions {
+    /// Damping factor of the Jacobi smoother.
+    pub omega: f64,
+    /// Smoothing sweeps before and after the coarse correction (the same, for symmetry).
+    pub sweeps: usize,
+    /// Stop coarsening once a level has at most this many dofs.
+    pub max_coarse_dofs: usize,
+}
+
+impl Default for MultigridOptions {
+    fn default() -> Self {
+        Self {
+            omega: 0.6,
+            sweeps: 1,
+            max_coarse_dofs: 8000,
+        }
+    }
+}
+
+/// The lattices of the hierarchy, finest first.
+pub fn level_lattices(fine: Lattice, max_coarse_dofs: usize) -> Vec<Lattice> {
+    let mut v = vec![fine];
+    loop {
+        let last = *v.last().unwrap_or(&fine);
+        let c = last.coarsened();
+        if last.num_dofs() <= max_coarse_dofs || c == last {
+            break;
+        }
+        v.push(c);
+    }
+    v
+}
+
+struct Level {
+    lat: Lattice,
+    /// `None` on the fine (matrix-free) level.
+    stencil: Option<Stencil>,
+    /// `omega / diag`, zero at fixed or dead dofs.
+    inv_diag: Vec<f64>,
+    /// Fixed (fine) or dead (coarse) dofs.
+    mask: Vec<bool>,
+}
+
+/// Work vectors of one level: right-hand side, iterate, scratch (the fine level uses only the
+/// scratch: its right-hand side and iterate are the caller's).
+#[derive(Default)]
+struct Work {
+    b: Vec<f64>,
+    x: Vec<f64>,
+    t: Vec<f64>,
+}
+
+impl Work {
+    fn new(n: usize, fine: bool) -> Self {
+        let m = if fine { 0 } else { n };
+        Self {
+            b: vec![0.0; m],
+            x: vec![0.0; m],
+            t: vec![0.0; n],
+        }
+    }
+}
+
+/// Elementwise loops over shorter vectors run serially: a parallel split costs more than it saves.
+const PAR_MIN_LEN: usize = 16 * 1024;
+
+/// `x = d ∘ b` (the first Jacobi sweep from zero).
+fn jacobi_first(x: &mut [f64], b: &[f64], d: &[f64]) {
+    let f = |((x, b), d): ((&mut f64, &f64), &f64)| *x = d * b;
+    if x.len() < PAR_MIN_LEN {
+        x.iter_mut().zip(b).zip(d).for_each(f);
+    } else {
+        x.par_iter_mut().zip(b).zip(d).for_each(f);
+    }
+}
+
+/// `x += d ∘ (b − t)` with `t = A x` (a Jacobi sweep).
+fn jacobi_update(x: &mut [f64], b: &[f64], t: &[f64], d: &[f64]) {
+    let f = |(((x, b), t), d): (((&mut f64, &f64), &f64), &f64)| *x += d * (b - t);
+    if x.len() < PAR_MIN_LEN {
+        x.iter_mut().zip(b).zip(t).zip(d).for_each(f);
+    } else {
+        x.par_iter_mut().zip(b).zip(t).zip(d).for_each(f);
+    }
+}
+
+fn apply_level(op: &FineOperator, lv: &Level, x: &[f64], y: &mut [f64]) {
+    match &lv.stencil {
+        None => op.apply(x, y),
+        Some(s) => s.apply(x, y),
+    }
+}
+
+/// A multigrid V-cycle preconditioner for one design (element scales).
+pub struct Hierarchy<'a> {
+    op: FineOperator<'a>,
+    levels: Vec<Level>,
+    work: Vec<Work>,
+    coarse: DirectSolver,
+    sweeps: usize,
+    /// Time spent in coarsest-level solves so far.
+    pub coarse_seconds: f64,
+}
+
+impl<'a> Hierarchy<'a> {
+    /// Build the hierarchy for `op`; `fixed_mask` flags the fine fixed dofs. `symbolic` caches the
+    /// coarsest-level Cholesky analysis across designs (it depends only on the lattice).
+    pub fn new(
+        op: FineOperator<'a>,
+        fixed_mask: &[bool],
+        opts: &MultigridOptions,
+        symbolic: &SymbolicCache,
+    ) -> Result<Self> {
+        let trace = std::env::var_os("FEASIBLE_FEA_TRACE").is_some();
+        let t0 = std::time::Instant::now();
+        let lats = level_lattices(op.lat, opts.max_coarse_dofs);
+        let mut levels: Vec<Level> = Vec::with_capacity(lats.len());
+        let inv = |diag: &[f64], mask: &[bool]| -> Vec<f64> {
+            diag.iter()
+                .zip(mask)
+                .map(|(&g, &m)| if m || g <= 0.0 { 0.0 } else { opts.omega / g })
+                .collect()
+        };
+        let fine_diag = op.diagonal();
+        if trace {
+            eprintln!("fine diag: {:.4} s", t0.elapsed().as_secs_f64());
+        }
+        let elem_fixed = elements_touching(&op.lat, op.fixed);
+        if trace {
+            eprintln!("elem fixed: {:.4} s", t0.elapsed().as_secs_f64());
+        }
+        levels.push(Level {
+            lat: op.lat,
+            stencil: None,
+            inv_diag: inv(&fine_diag, fixed_mask),
+            mask: fixed_mask.to_vec(),
+        });
+        for (li, &lat) in lats.iter().enumerate().skip(1) {
+            let descendants = 1usize << (li * op.lat.dim);
+            let st = if descendants <= MAX_DESCENDANTS {
+                galerkin_from_elements(&op, fixed_mask, &elem_fixed, lat, li as u32)
+            } else {
+                let prev = levels[li - 1]
+                    .stencil
+                    .as_ref()
+                    .ok_or_else(|| Error::Invalid("multigrid level without operator".into()))?;
+                galerkin_from_stencil(prev, lat)
+            };
+            let diag = st.diagonal();
+            let mask: Vec<bool> = diag.iter().map(|&g| g == 0.0).collect();
+            if trace {
+                eprintln!(
+                    "level {li} {:?}: {:.4} s",
+                    lat.elems,
+                    t0.elapsed().as_secs_f64()
+                );
+            }
+            levels.push(Level {
+                lat,
+                inv_diag: inv(&diag, &mask),
+                stencil: Some(st),
+                mask,
+            });
+        }
+        let last = &levels[levels.len() - 1];
+        let cached = symbolic.get(&last.lat);
+        let (coarse, sym) = match &last.stencil {
+            // A single level: factor the fine operator itself.
+            None => DirectSolver::new(&fine_stencil(&op, fixed_mask), fixed_mask, cached)?,
+            Some(st) => DirectSolver::new(st, &last.mask, cached)?,
+        };
+        symbolic.set(last.lat, sym);
+        if trace {
+            eprintln!("coarse factor: {:.4} s", t0.elapsed().as_secs_f64());
+        }
+        let work = levels
+            .iter()
+            .enumerate()
+            .map(|(i, l)| Work::new(l.lat.num_dofs(), i == 0))
+            .collect();
+        Ok(Self {
+            op,
+            levels,
+            work,
+            coarse,
+            sweeps: opts.sweeps.max(1),
+            coarse_seconds: 0.0,
+        })
+    }
+
+    /// Number of levels, fine included.
+    pub fn num_levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Dofs of the coarsest level.
+    pub fn coarse_dofs(&self) -> usize {
+        self.levels.last().map_or(0, |l| l.lat.num_dofs())
+    }
+
+    /// `z = M⁻¹ r`: one symmetric V-cycle.
+    pub fn precondition(&mut self, r: &[f64], z: &mut [f64]) {
+        let mut t = std::mem::take(&mut self.work[0].t);
+        self.vcycle(0, r, z, &mut t);
+        self.work[0].t = t;
+    }
+
+    /// `x += ω D⁻¹ (b − A x)` on level `l`, `t` scratch.
+    fn smooth(&self, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
+        let lv = &self.levels[l];
+        apply_level(&self.op, lv, x, t);
+        jacobi_update(x, b, t, &lv.inv_diag);
+    }
+
+    /// One V-cycle for `A_l x = b` on level `l`, from `x = 0`; `t` is scratch.
+    fn vcycle(&mut self, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
+        let last = self.levels.len() - 1;
+        if l == last {
+            let mask = &self.levels[l].mask;
+            x.copy_from_slice(b);
+            mask_zero(x, mask);
+            let t0 = std::time::Instant::now();
+            self.coarse.solve_in_place(x);
+            self.coarse_seconds += t0.elapsed().as_secs_f64();
+            mask_zero(x, mask);
+            return;
+        }
+        let sweeps = self.sweeps;
+        jacobi_first(x, b, &self.levels[l].inv_diag);
+        for _ in 1..sweeps {
+            self.smooth(l, b, x, t);
+        }
+        // Coarse correction: b_c = Pᵀ (b − A x), solved recursively, then x += P x_c.
+        let mut wc = std::mem::take(&mut self.work[l + 1]);
+        {
+            let (lf, lc) = (&self.levels[l], &self.levels[l + 1]);
+            apply_level(&self.op, lf, x, t);
+            restrict_residual(&lf.lat, &lc.lat, b, t, &mut wc.b, &lc.mask);
+        }
+        self.vcycle(l + 1, &wc.b, &mut wc.x, &mut wc.t);
+        {
+            let (lf, lc) = (&self.levels[l], &self.levels[l + 1]);
+            prolong_add(&lf.lat, &lc.lat, &wc.x, x, &lf.mask);
+        }
+        self.work[l + 1] = wc;
+        for _ in 0..sweeps {
+            self.smooth(l, b, x, t);
+        }
+    }
+}
+
+/// Per element: whether any of its dofs is one of the `fixed` dofs.
+fn elements_touching(lat: &Lattice, fixed: &[usize]) -> Vec<bool> {
+    let mut touched = vec![false; lat.num_elems()];
+    for &g in fixed {
+        let c = lat.node_coords(g / lat.dim);
+        // The (up to) 2^dim elements around the node.
+        'corner: for l in 0..lat.nodes_per_elem() {
+            let mut ec = [0usize; 3];
+            for a in 0..lat.dim {
+                match (c[a] + corner_bit(l, a)).checked_sub(1) {
+                    Some(v) if v < lat.elems[a] => ec[a] = v,
+                    _ => continue 'corner,
+                }
+            }
+            touched[lat.elem(ec[0], ec[1], ec[2])] = true;
+        }
+    }
+    touched
+}
+
+fn mask_zero(x: &mut [f64], mask: &[bool]) {
+    for (v, &m) in x.iter_mut().zip(mask) {
+        if m {
+            *v = 0.0;
+        }
+    }
+}

@@ -1,0 +1,438 @@
+//! Assembled operators on a lattice in stencil form: a `dim × dim` block per node and neighbour
+//! offset in `{-1,0,1}^dim`, the parallel product `y = A x` (row-blocked in 2D, with an AVX2 + FMA
+//! kernel, against a dimension-generic reference), and element-by-element assembly in slabs of
+//! alternating parity, so that no two parallel tasks write the same node.
+
+use faer::sparse::Triplet;
+use rayon::prelude::*;
+
+use crate::fea::lattice::{Lattice, corner_bit};
+use crate::fea::operator::FineOperator;
+
+/// Number of stencil neighbours (self included) of a node: 3^dim.
+#[inline]
+pub fn stencil_len(dim: usize) -> usize {
+    if dim == 2 { 9 } else { 27 }
+}
+
+/// An assembled operator on a lattice in stencil form: for each node, a `dim × dim` block for each
+/// of its 3^dim neighbour offsets `o ∈ {-1,0,1}^dim` (index `(ox+1) + 3(oy+1) + 9(oz+1)`),
+/// row-major; blocks of absent neighbours are zero.
+#[derive(Clone, Debug)]
+pub struct Stencil {
+    /// The lattice.
+    pub lat: Lattice,
+    /// Blocks, `num_nodes × 3^dim × dim²`.
+    pub blocks: Vec<f64>,
+}
+
+impl Stencil {
+    /// A zero operator on `lat`.
+    pub fn zeros(lat: Lattice) -> Self {
+        let d = lat.dim;
+        Self {
+            lat,
+            blocks: vec![0.0; lat.num_nodes() * stencil_len(d) * d * d],
+        }
+    }
+
+    /// `y = A x`, in parallel over rows of nodes.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        if self.lat.dim == 2 {
+            self.apply_2d(x, y);
+        } else {
+            self.apply_generic(x, y);
+        }
+    }
+
+    /// [`Stencil::apply`] for 2D lattices: per node row, the three neighbouring rows of `x` against
+    /// the node's blocks (the three blocks of one row offset are contiguous).
+    fn apply_2d(&self, x: &[f64], y: &mut [f64]) {
+        let nodes = self.lat.nodes_per_axis();
+        let (nx, ny) = (nodes[0], nodes[1]);
+        let row = 2 * nx;
+        let rpt = crate::fea::operator::rows_per_task(ny, 18 * row);
+        let fast = crate::fea::operator::has_avx2_fma();
+        y.par_chunks_mut(row * rpt)
+            .zip(self.blocks.par_chunks(36 * nx * rpt))
+            .enumerate()
+            .for_each(|(c, (ys, bs))| {
+                #[cfg(target_arch = "x86_64")]
+                if fast {
+                    // SAFETY: the CPU supports AVX2 and FMA (checked by `has_avx2_fma`).
+                    unsafe { stencil_rows_2d_avx2(nx, ny, c * rpt, x, bs, ys) };
+                    return;
+                }
+                let _ = fast;
+                stencil_rows_2d(nx, ny, c * rpt, x, bs, ys);
+            });
+    }
+
+    /// The dimension-generic [`Stencil::apply`] (the reference for the 2D path).
+    fn apply_generic(&self, x: &[f64], y: &mut [f64]) {
+        let lat = self.lat;
+        let d = lat.dim;
+        let ns = stencil_len(d);
+        let bs = ns * d * d;
+        let nodes = lat.nodes_per_axis();
+        let offs = neighbour_offsets(d);
+        let lin: Vec<isize> = offs
+            .iter()
+            .map(|o| o[0] + nodes[0] as isize * (o[1] + nodes[1] as isize * o[2]))
+            .collect();
+        let row = nodes[0];
+        y.par_chunks_mut(row * d)
+            .zip(self.blocks.par_chunks(row * bs))
+            .enumerate()
+            .for_each(|(r, (yrow, brow))| {
+                let (j, k) = ((r % nodes[1]) as isize, (r / nodes[1]) as isize);
+                let base = r * row;
+                for i in 0..row {
+                    let yn = &mut yrow[i * d..(i + 1) * d];
+                    let blk = &brow[i * bs..(i + 1) * bs];
+                    yn.fill(0.0);
+                    for (oi, o) in offs.iter().enumerate() {
+                        let (a, b, c) = (i as isize + o[0], j + o[1], k + o[2]);
+                        if a < 0
+                            || b < 0
+                            || c < 0
+                            || a >= nodes[0] as isize
+                            || b >= nodes[1] as isize
+                            || c >= nodes[2] as isize
+                        {
+                            continue;
+                        }
+                        let m = (base as isize + i as isize + lin[oi]) as usize;
+                        let bb = &blk[oi * d * d..(oi + 1) * d * d];
+                        let xm = &x[d * m..d * m + d];
+                        for (rr, yv) in yn.iter_mut().enumerate() {
+                            let mut acc = 0.0;
+                            for q in 0..d {
+                                acc += bb[rr * d + q] * xm[q];
+                            }
+                            *yv += acc;
+                        }
+                    }
+                }
+            });
+    }
+
+    /// The diagonal entries.
+    pub fn diagonal(&self) -> Vec<f64> {
+        let d = self.lat.dim;
+        let ns = stencil_len(d);
+        let center = ns / 2;
+        (0..self.lat.num_dofs())
+            .map(|g| {
+                let (n, r) = (g / d, g % d);
+                self.blocks[((n * ns + center) * d + r) * d + r]
+            })
+            .collect()
+    }
+
+    /// Lower-triangle triplets of the whole pattern (structural zeros included, so the pattern
+    /// depends only on the lattice), with `dead` dofs replaced by identity rows.
+    /// (Used by [`crate::fea::direct::DirectSolver`] to build the sparse matrix.)
+    pub(crate) fn lower_triplets(&self, dead: &[bool]) -> Vec<Triplet<usize, usize, f64>> {
+        let lat = self.lat;
+        let d = lat.dim;
+        let ns = stencil_len(d);
+        let nodes = lat.nodes_per_axis();
+        let offs = neighbour_offsets(d);
+        let mut t = Vec::new();
+        for n in 0..lat.num_nodes() {
+            let c = lat.node_coords(n);
+            for (oi, o) in offs.iter().enumerate() {
+                let Some(m) = shift(c, *o, nodes, &lat) else {
+                    continue;
+                };
+                if m < n {
+                    continue;
+                }
+                for r in 0..d {
+                    for q in 0..d {
+                        let (row, col) = (d * m + q, d * n + r);
+                        if row < col {
+                            continue;
+                        }
+                        // Entry A[row][col] = A[d n + r][d m + q] (symmetric).
+                        let mut v = self.blocks[((n * ns + oi) * d + r) * d + q];
+                        if dead[row] || dead[col] {
+                            v = if row == col { 1.0 } else { 0.0 };
+                        }
+                        t.push(Triplet::new(row, col, v));
+                    }
+                }
+            }
+        }
+        t
+    }
+}
+
+/// The rows of `x` at row offsets -1, 0, +1 from node row `j` (absent ones have zero blocks).
+#[inline]
+fn neighbour_rows(x: &[f64], row: usize, ny: usize, j: usize) -> [Option<&[f64]>; 3] {
+    [
+        j.checked_sub(1).map(|q| &x[q * row..(q + 1) * row]),
+        Some(&x[j * row..(j + 1) * row]),
+        (j + 1 < ny).then(|| &x[(j + 1) * row..(j + 2) * row]),
+    ]
+}
+
+/// One node of a 2D stencil product, bounds-checked: `blk` its 36 block values, `i` its index in
+/// the row, `xr` the neighbouring rows of `x`.
+#[inline]
+fn stencil_node_2d(blk: &[f64], xr: &[Option<&[f64]>; 3], i: usize, nx: usize) -> [f64; 2] {
+    let mut acc = [0.0; 2];
+    for (oy, xrow) in xr.iter().enumerate() {
+        let Some(xrow) = xrow else { continue };
+        let b = &blk[12 * oy..12 * (oy + 1)];
+        for ox in 0..3 {
+            let Some(m) = (i + ox).checked_sub(1).filter(|&m| m < nx) else {
+                continue;
+            };
+            for q in 0..2 {
+                acc[0] += b[4 * ox + q] * xrow[2 * m + q];
+                acc[1] += b[4 * ox + 2 + q] * xrow[2 * m + q];
+            }
+        }
+    }
+    acc
+}
+
+/// Node rows `j0..` of a 2D stencil product: `ys` and `bs` hold whole rows of `y` and of blocks.
+fn stencil_rows_2d(nx: usize, ny: usize, j0: usize, x: &[f64], bs: &[f64], ys: &mut [f64]) {
+    let row = 2 * nx;
+    for (r, (yrow, brow)) in ys
+        .chunks_exact_mut(row)
+        .zip(bs.chunks_exact(36 * nx))
+        .enumerate()
+    {
+        let xr = neighbour_rows(x, row, ny, j0 + r);
+        for i in 0..nx {
+            let v = stencil_node_2d(&brow[36 * i..36 * (i + 1)], &xr, i, nx);
+            yrow[2 * i..2 * i + 2].copy_from_slice(&v);
+        }
+    }
+}
+
+/// [`stencil_rows_2d`] with AVX2 + FMA for the nodes inside the row: one register accumulates
+/// `[b00 x0, b01 x1, b10 x0, b11 x1]` over the nine blocks, then adds its lane pairs.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn stencil_rows_2d_avx2(
+    nx: usize,
+    ny: usize,
+    j0: usize,
+    x: &[f64],
+    bs: &[f64],
+    ys: &mut [f64],
+) {
+    use std::arch::x86_64::*;
+    let row = 2 * nx;
+    for (r, (yrow, brow)) in ys
+        .chunks_exact_mut(row)
+        .zip(bs.chunks_exact(36 * nx))
+        .enumerate()
+    {
+        let xr = neighbour_rows(x, row, ny, j0 + r);
+        for i in [0, nx - 1] {
+            let v = stencil_node_2d(&brow[36 * i..36 * (i + 1)], &xr, i, nx);
+            yrow[2 * i..2 * i + 2].copy_from_slice(&v);
+        }
+        for i in 1..nx.saturating_sub(1) {
+            let mut acc = _mm256_setzero_pd();
+            for (oy, xrow) in xr.iter().enumerate() {
+                let Some(xrow) = xrow else { continue };
+                // SAFETY: 1 <= i < nx - 1, so x[2i - 2 .. 2i + 4] lies in the row (length 2 nx),
+                // and the node's 36 block values lie in `brow` (length 36 nx).
+                unsafe {
+                    let xp = xrow.as_ptr().add(2 * i - 2);
+                    let bp = brow.as_ptr().add(36 * i + 12 * oy);
+                    for ox in 0..3 {
+                        let xv = _mm_loadu_pd(xp.add(2 * ox));
+                        let xx = _mm256_set_m128d(xv, xv);
+                        acc = _mm256_fmadd_pd(_mm256_loadu_pd(bp.add(4 * ox)), xx, acc);
+                    }
+                }
+            }
+            let h = _mm256_hadd_pd(acc, acc);
+            let v = _mm_unpacklo_pd(_mm256_castpd256_pd128(h), _mm256_extractf128_pd::<1>(h));
+            // SAFETY: 2i + 2 <= 2 nx.
+            unsafe { _mm_storeu_pd(yrow.as_mut_ptr().add(2 * i), v) };
+        }
+    }
+}
+
+/// The offsets `{-1,0,1}^dim` in stencil index order.
+pub fn neighbour_offsets(dim: usize) -> Vec<[isize; 3]> {
+    let zr: &[isize] = if dim == 2 { &[0] } else { &[-1, 0, 1] };
+    let mut v = Vec::new();
+    for &z in zr {
+        for y in -1..=1 {
+            for x in -1..=1 {
+                v.push([x, y, z]);
+            }
+        }
+    }
+    v
+}
+
+/// The stencil index of neighbour offset `o`.
+#[inline]
+pub(super) fn stencil_index(o: [isize; 3], dim: usize) -> usize {
+    let i = (o[0] + 1) + 3 * (o[1] + 1);
+    (if dim == 3 { i + 9 * (o[2] + 1) } else { i }) as usize
+}
+
+/// The node at offset `o` from node coordinates `c`, if it lies in the lattice.
+#[inline]
+pub(super) fn shift(
+    c: [usize; 3],
+    o: [isize; 3],
+    nodes: [usize; 3],
+    lat: &Lattice,
+) -> Option<usize> {
+    let mut q = [0usize; 3];
+    for a in 0..3 {
+        let v = c[a] as isize + o[a];
+        if v < 0 || v >= nodes[a] as isize {
+            return None;
+        }
+        q[a] = v as usize;
+    }
+    Some(lat.node(q[0], q[1], q[2]))
+}
+
+/// Scatter per-element matrices into a stencil, in parallel over slabs of one parity at a time.
+/// `f(elem_coords, out)` writes the element's `ndof × ndof` matrix (local binary order) into `out`.
+pub fn assemble_elements<F>(lat: Lattice, f: F) -> Stencil
+where
+    F: Fn([usize; 3], &mut [f64]) + Sync,
+{
+    if lat.dim == 2 {
+        assemble_elements_dim::<2, 4, 8, F>(lat, f)
+    } else {
+        assemble_elements_dim::<3, 8, 24, F>(lat, f)
+    }
+}
+
+/// [`assemble_elements`] for dimension `D` with `NN` nodes and `NE` dofs per element.
+fn assemble_elements_dim<const D: usize, const NN: usize, const NE: usize, F>(
+    lat: Lattice,
+    f: F,
+) -> Stencil
+where
+    F: Fn([usize; 3], &mut [f64]) + Sync,
+{
+    let bs = stencil_len(D) * D * D;
+    let mut st = Stencil::zeros(lat);
+    let ax = lat.slab_axis();
+    let nodes = lat.nodes_per_axis();
+    let layer_nodes: usize = nodes[..ax].iter().product();
+    let nslabs = lat.elems[ax];
+    let per_slab: usize = lat.elems[..ax].iter().product();
+    // Offset of the block of local node pair (a, b) inside node a's stencil row.
+    let mut pair_block = [[0usize; NN]; NN];
+    for (a, row) in pair_block.iter_mut().enumerate() {
+        for (b, p) in row.iter_mut().enumerate() {
+            let o = [0, 1, 2].map(|x| corner_bit(b, x) as isize - corner_bit(a, x) as isize);
+            *p = stencil_index(o, D) * D * D;
+        }
+    }
+    let ex = lat.elems[0];
+    for parity in 0..2 {
+        let start = (parity * layer_nodes * bs).min(st.blocks.len());
+        st.blocks[start..]
+            .par_chunks_mut(2 * layer_nodes * bs)
+            .enumerate()
+            .for_each(|(m, chunk)| {
+                let s = 2 * m + parity;
+                if s >= nslabs {
+                    return;
+                }
+                let base = s * layer_nodes;
+                let mut ke = [[0.0; NE]; NE];
+                for q in 0..per_slab {
+                    // Element coordinates within the slab, without a division per element in 2D.
+                    let (i, j, k) = if D == 2 {
+                        (q, s, 0)
+                    } else {
+                        (q % ex, q / ex, s)
+                    };
+                    let flat = ke.as_flattened_mut();
+                    flat.fill(0.0);
+                    f([i, j, k], flat);
+                    let en = lat.elem_nodes(i, j, k);
+                    for a in 0..NN {
+                        let row = &mut chunk[(en[a] - base) * bs..][..bs];
+                        for b in 0..NN {
+                            let blk = &mut row[pair_block[a][b]..][..D * D];
+                            for r in 0..D {
+                                for c in 0..D {
+                                    blk[r * D + c] += ke[D * a + r][D * b + c];
+                                }
+                            }
+                        }
+                    }
+                }
+            });
+    }
+    st
+}
+
+/// The fine operator assembled as a stencil, fixed dofs' rows and columns zeroed (for direct solves).
+pub fn fine_stencil(op: &FineOperator, fixed_mask: &[bool]) -> Stencil {
+    let d = op.lat.dim;
+    let ne = d * op.lat.nodes_per_elem();
+    assemble_elements(op.lat, |[i, j, k], out| {
+        let s = op.scale[op.lat.elem(i, j, k)];
+        let en = op.lat.elem_nodes(i, j, k);
+        for r in 0..ne {
+            let fr = fixed_mask[d * en[r / d] + r % d];
+            for q in 0..ne {
+                let fq = fixed_mask[d * en[q / d] + q % d];
+                out[r * ne + q] = if fr || fq { 0.0 } else { s * op.ke[r * ne + q] };
+            }
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 2D stencil product agrees with the dimension-generic one.
+    #[test]
+    fn planar_stencil_product_matches_the_generic_one() {
+        for elems in [[7, 5, 1], [1, 1, 1], [6, 1, 1], [1, 4, 1], [12, 9, 1]] {
+            let fine = Lattice::new(2, elems);
+            let nf = fine.num_dofs();
+            let x: Vec<f64> = (0..nf).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
+            let close = |a: &[f64], b: &[f64]| {
+                let n = a.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
+                a.iter().zip(b).all(|(p, q)| (p - q).abs() <= 1e-12 * n)
+            };
+            let mut st = Stencil::zeros(fine);
+            for (i, b) in st.blocks.iter_mut().enumerate() {
+                *b = ((i * 31) % 19) as f64 - 9.0;
+            }
+            // Blocks of absent neighbours are zero in an assembled stencil.
+            let offs = neighbour_offsets(2);
+            for n in 0..fine.num_nodes() {
+                for (oi, o) in offs.iter().enumerate() {
+                    if shift(fine.node_coords(n), *o, fine.nodes_per_axis(), &fine).is_none() {
+                        st.blocks[(n * 9 + oi) * 4..(n * 9 + oi + 1) * 4].fill(0.0);
+                    }
+                }
+            }
+            let (mut y0, mut y1) = (vec![0.0; nf], vec![1.0; nf]);
+            st.apply_generic(&x, &mut y0);
+            st.apply_2d(&x, &mut y1);
+            assert!(close(&y0, &y1), "{elems:?}: stencil");
+            let nodes = fine.nodes_per_axis();
+            stencil_rows_2d(nodes[0], nodes[1], 0, &x, &st.blocks, &mut y1);
+            assert!(close(&y0, &y1), "{elems:?}: stencil, plain");
+        }
+    }
+}

@@ -1,0 +1,363 @@
+//! Ray parity for closed, manifold, consistently oriented meshes, and its index: a coarse grid
+//! of cubes caching the state of every cube's centre.
+//!
+//! A ray in a fixed, slightly irrational direction is traversed through the BVH and tested
+//! against triangles with the watertight test (`super::ray`); a ray that meets an edge or a
+//! vertex exactly is cast again in another direction. The cache ([`ParityIndex`]) holds the state
+//! of every cube's centre, found with one ray per row of cubes: a point in a cube no triangle
+//! touches needs no ray at all, and a point in a cube the surface passes through needs only the
+//! short segment from the centre, whose crossings flip the centre's state.
+
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use super::MeshSolid;
+use super::ray::{Hit, WatertightRay};
+use super::winding::winding_number_exact;
+use crate::geom::bvh::TriangleBvh;
+use crate::geom::grid::{GridSpec, Occupancy};
+use crate::geom::mesh::Aabb;
+
+/// The main ray direction and its fallbacks: unit vectors in no axis plane.
+const RAY_DIRS: [[f64; 3]; 4] = [
+    [0.5773502691896258, 0.6180339887498949, 0.5338118741358502],
+    [-0.3819660112501051, 0.8090169943749475, -0.4472135954999579],
+    [0.7236067977499789, -0.2360679774997897, 0.6490711984999862],
+    [-0.6180339887498949, -0.5773502691896258, 0.5338118741358502],
+];
+
+impl MeshSolid {
+    /// Parity of the number of surface crossings of a ray from `p` (inside when odd).
+    /// Points on the surface count as inside.
+    pub fn parity_contains(&self, p: DVec3) -> bool {
+        parity_contains(&self.bvh, p)
+    }
+
+    /// Whether `p` is inside, given that `c` (clear of the surface) is inside or not: the state
+    /// flips at each crossing of the segment from `c` to `p`. Falls back to a full ray when the
+    /// segment meets an edge or vertex exactly or `p` is on (or within rounding of) the surface.
+    pub(super) fn parity_from(&self, c: DVec3, inside: bool, p: DVec3) -> bool {
+        match self.signed_crossings(c, p) {
+            // An odd number of crossings has an odd signed sum.
+            Some(net) => inside != (net % 2 != 0),
+            None => self.parity_contains(p),
+        }
+    }
+}
+
+/// [`MeshSolid::parity_contains`] over the triangles of `bvh`.
+fn parity_contains(bvh: &TriangleBvh, p: DVec3) -> bool {
+    if !bvh.bounds().contains(p) {
+        return false;
+    }
+    for d in RAY_DIRS {
+        match ray_parity(bvh, p, DVec3::from_array(d), f64::INFINITY) {
+            Some(inside) => return inside,
+            None => continue,
+        }
+    }
+    // Every direction was degenerate (practically impossible): decide by winding number.
+    winding_number_exact(bvh, p) > 0.5
+}
+
+/// Parity of crossings along `o + t d`, `0 < t <= t_max`; `None` when degenerate.
+fn ray_parity(bvh: &TriangleBvh, o: DVec3, d: DVec3, t_max: f64) -> Option<bool> {
+    let ray = WatertightRay::new(o, d);
+    let mut odd = false;
+    let mut degenerate = false;
+    let mut on_surface = false;
+    bvh.ray_leaves(o, d, t_max, |slot| {
+        match ray.intersect(&bvh.tris[slot], t_max) {
+            Hit::Miss => {}
+            Hit::Cross => odd = !odd,
+            Hit::Degenerate => degenerate = true,
+            Hit::OnSurface => on_surface = true,
+        }
+        !(degenerate || on_surface)
+    });
+    if on_surface {
+        Some(true)
+    } else if degenerate {
+        None
+    } else {
+        Some(odd)
+    }
+}
+
+/// Occupancy of cell centres by casting one ray per grid row along +x (parity mode): every
+/// crossing of the row is found once and the centres between crossings are filled. A row whose
+/// ray meets an edge or vertex exactly falls back to per-centre queries by `fallback`.
+pub(super) fn voxelize_rows<F>(bvh: &TriangleBvh, spec: GridSpec, fallback: F) -> Occupancy
+where
+    F: Fn(DVec3) -> bool + Sync,
+{
+    let [nx, ny, _] = spec.dims;
+    let b = bvh.bounds();
+    let x0 = b.min.x.min(spec.origin.x) - spec.spacing;
+    let mut cells = vec![false; spec.len()];
+    cells.par_chunks_mut(nx).enumerate().for_each(|(row, out)| {
+        let (j, k) = (row % ny, row / ny);
+        let c = spec.center(0, j, k);
+        if c.y < b.min.y || c.y > b.max.y || c.z < b.min.z || c.z > b.max.z {
+            return;
+        }
+        let o = DVec3::new(x0, c.y, c.z);
+        let ray = WatertightRay::new(o, DVec3::X);
+        let mut ts: Vec<f64> = Vec::new();
+        let mut clean = true;
+        bvh.ray_leaves(o, DVec3::X, f64::INFINITY, |slot| {
+            match ray.intersect_t(&bvh.tris[slot], f64::INFINITY) {
+                (Hit::Miss, _) => {}
+                (Hit::Cross, t) => ts.push(x0 + t),
+                _ => clean = false,
+            }
+            clean
+        });
+        if !clean {
+            for (i, v) in out.iter_mut().enumerate() {
+                *v = fallback(spec.center(i, j, k));
+            }
+            return;
+        }
+        ts.sort_unstable_by(f64::total_cmp);
+        let mut next = 0;
+        for (i, v) in out.iter_mut().enumerate() {
+            let x = spec.center(i, j, k).x;
+            while next < ts.len() && ts[next] < x {
+                next += 1;
+            }
+            *v = next % 2 == 1;
+        }
+    });
+    Occupancy { spec, cells }
+}
+
+/// State of a cell of the cache grid.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+#[repr(u8)]
+pub(super) enum CellState {
+    /// No triangle touches the cell, which is outside.
+    Outside = 0,
+    /// No triangle touches the cell, which is inside.
+    Inside = 1,
+    /// Triangles may touch the cell; its centre, clear of them, is outside.
+    SurfaceOutside = 2,
+    /// Triangles may touch the cell; its centre, clear of them, is inside.
+    SurfaceInside = 3,
+    /// The centre lies on (or within rounding of) a triangle's plane: cast a full ray.
+    Surface = 4,
+}
+
+/// A coarse grid of cubes over the mesh box, each with the state of its centre.
+///
+/// A point in a cell no triangle touches has the cell's state. A point in a cell the surface
+/// passes through has the centre's state flipped once per crossing of the short segment from the
+/// centre to it, which meets only the few triangles near the cell.
+#[derive(Clone, Debug)]
+pub(super) struct ParityIndex {
+    origin: DVec3,
+    /// Cell size.
+    h: f64,
+    dims: [usize; 3],
+    state: Vec<CellState>,
+}
+
+impl ParityIndex {
+    /// Build the cache over the triangles of `bvh`.
+    pub(super) fn build(bvh: &TriangleBvh) -> ParityIndex {
+        let b = bvh.bounds();
+        let size = b.size().max(DVec3::splat(1e-300));
+        let pad = size * 1e-6 + DVec3::splat(1e-12 * size.max_element());
+        let min = b.min - pad;
+        let ext = size + 2.0 * pad;
+        // About 8 cells per triangle, at most 128 along an axis.
+        let target = (8 * bvh.tris.len()).clamp(4096, 1 << 21) as f64;
+        let h = (ext.x * ext.y * ext.z / target)
+            .cbrt()
+            .max(ext.max_element() / 128.0);
+        let dims = [0, 1, 2].map(|a| ((ext[a] / h).ceil() as usize).clamp(1, 129));
+        let n = dims[0] * dims[1] * dims[2];
+        let idx = |i: usize, j: usize, k: usize| i + dims[0] * (j + dims[1] * k);
+        // Mark (bit 0) every cell a triangle may touch: the cells its box overlaps (with a sliver
+        // of slack), filtered by the plane test; and (bit 1) cells whose centre is within rounding
+        // of such a triangle's plane, where the centre's state cannot be trusted.
+        const TOUCHED: u8 = 1;
+        const UNSAFE: u8 = 2;
+        let marks: Vec<AtomicU8> = (0..n).map(|_| AtomicU8::new(0)).collect();
+        bvh.tris.par_iter().with_min_len(1024).for_each(|tri| {
+            let tb = Aabb::of_points(tri);
+            let lo = ((tb.min - min) / h - DVec3::splat(1e-6)).floor();
+            let hi = ((tb.max - min) / h + DVec3::splat(1e-6)).floor();
+            let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
+            let (i0, i1) = (clamp(lo.x, dims[0]), clamp(hi.x, dims[0]));
+            let (j0, j1) = (clamp(lo.y, dims[1]), clamp(hi.y, dims[1]));
+            let (k0, k1) = (clamp(lo.z, dims[2]), clamp(hi.z, dims[2]));
+            let nrm = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+            let clear = 1e-9 * h * nrm.length();
+            for k in k0..=k1 {
+                for j in j0..=j1 {
+                    for i in i0..=i1 {
+                        let cmin = min + DVec3::new(i as f64, j as f64, k as f64) * h;
+                        let cell = Aabb {
+                            min: cmin,
+                            max: cmin + DVec3::splat(h),
+                        };
+                        if cell_touches_triangle(&cell, tri, nrm) {
+                            let off = nrm.dot(cell.center() - tri[0]).abs();
+                            let m = if off > clear {
+                                TOUCHED
+                            } else {
+                                TOUCHED | UNSAFE
+                            };
+                            marks[idx(i, j, k)].fetch_or(m, Ordering::Relaxed);
+                        }
+                    }
+                }
+            }
+        });
+        // The state of every centre, by one ray along each row of cells.
+        let centres = GridSpec {
+            origin: min,
+            spacing: h,
+            dims,
+        };
+        let inside = voxelize_rows(bvh, centres, |p| parity_contains(bvh, p)).cells;
+        let state = marks
+            .into_iter()
+            .zip(inside)
+            .map(|(m, inside)| match (m.into_inner(), inside) {
+                (0, false) => CellState::Outside,
+                (0, true) => CellState::Inside,
+                (TOUCHED, false) => CellState::SurfaceOutside,
+                (TOUCHED, true) => CellState::SurfaceInside,
+                _ => CellState::Surface,
+            })
+            .collect();
+        ParityIndex {
+            origin: min,
+            h,
+            dims,
+            state,
+        }
+    }
+
+    /// The state of the cell holding `p` and that cell's centre (`Outside` beyond the grid).
+    #[inline]
+    pub(super) fn lookup(&self, p: DVec3) -> (CellState, DVec3) {
+        let q = (p - self.origin) / self.h;
+        if !(q.x >= 0.0 && q.y >= 0.0 && q.z >= 0.0) {
+            return (CellState::Outside, p);
+        }
+        let (i, j, k) = (q.x as usize, q.y as usize, q.z as usize);
+        if i >= self.dims[0] || j >= self.dims[1] || k >= self.dims[2] {
+            return (CellState::Outside, p);
+        }
+        let centre = self.origin + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * self.h;
+        (
+            self.state[i + self.dims[0] * (j + self.dims[1] * k)],
+            centre,
+        )
+    }
+}
+
+/// Conservative triangle–box overlap: bounding boxes overlap and the triangle's plane meets the box.
+fn cell_touches_triangle(cell: &Aabb, tri: &[DVec3; 3], nrm: DVec3) -> bool {
+    let eps = cell.size() * 1e-9;
+    let grown = Aabb {
+        min: cell.min - eps,
+        max: cell.max + eps,
+    };
+    if !Aabb::of_points(tri).overlaps(&grown) {
+        return false;
+    }
+    let e = 0.5 * cell.size() + eps;
+    let dist = nrm.dot(cell.center() - tri[0]);
+    let rad = e.x * nrm.x.abs() + e.y * nrm.y.abs() + e.z * nrm.z.abs();
+    dist.abs() <= rad * (1.0 + 1e-9)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::mesh::TriMesh;
+    use crate::geom::pmc::PmcMethod;
+    use crate::geom::solid::Solid;
+    use crate::geom::validate::MeshReport;
+
+    /// The surface of the cube [0, n]^3 split into unit squares (vertices on the integer lattice).
+    fn lattice_cube(n: u32) -> TriMesh {
+        let mut m = TriMesh::default();
+        let mut idx = std::collections::HashMap::new();
+        let mut v = |m: &mut TriMesh, p: [u32; 3]| -> u32 {
+            *idx.entry(p).or_insert_with(|| {
+                m.vertices
+                    .push(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+                m.vertices.len() as u32 - 1
+            })
+        };
+        for axis in 0..3 {
+            for side in [0, n] {
+                for a in 0..n {
+                    for b in 0..n {
+                        let (u, w) = ((axis + 1) % 3, (axis + 2) % 3);
+                        let corner = |da: u32, db: u32| {
+                            let mut p = [0; 3];
+                            p[axis] = side;
+                            p[u] = a + da;
+                            p[w] = b + db;
+                            p
+                        };
+                        let q = [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)];
+                        let q: Vec<u32> = q.iter().map(|&p| v(&mut m, p)).collect();
+                        // (u, w, axis) is right-handed: CCW in (u, w) faces +axis.
+                        if side == n {
+                            m.triangles.push([q[0], q[1], q[2]]);
+                            m.triangles.push([q[0], q[2], q[3]]);
+                        } else {
+                            m.triangles.push([q[0], q[2], q[1]]);
+                            m.triangles.push([q[0], q[3], q[2]]);
+                        }
+                    }
+                }
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn rays_through_edges_and_vertices_never_miscount() {
+        let n = 4;
+        let mesh = lattice_cube(n);
+        let report = MeshReport::of(&mesh);
+        assert!(report.is_watertight(), "{}", report.summary());
+        assert!((report.signed_volume - (n * n * n) as f64).abs() < 1e-12);
+        let solid = MeshSolid::new(&mesh, PmcMethod::Parity).unwrap();
+        // Axis-aligned rays along lattice lines hit edges and vertices exactly: they must be
+        // detected as degenerate, never counted twice.
+        let ray = WatertightRay::new(DVec3::new(-1.0, 1.0, 1.0), DVec3::X);
+        let hits: Vec<Hit> = solid
+            .bvh
+            .tris
+            .iter()
+            .map(|t| ray.intersect(t, f64::INFINITY))
+            .collect();
+        assert!(hits.contains(&Hit::Degenerate));
+        // Cell centres on a half-integer lattice: rows along +x run exactly through mesh vertices
+        // at y, z integer; all must match the analytic answer.
+        let spec = GridSpec::new(DVec3::splat(-1.25), 0.5, [14, 14, 14]).unwrap();
+        let occ = solid.voxelize(spec);
+        for idx in 0..spec.len() {
+            let c = spec.center_of(idx);
+            let inside = c.cmpgt(DVec3::ZERO).all() && c.cmplt(DVec3::splat(n as f64)).all();
+            let on = c.to_array().iter().any(|&x| x == 0.0 || x == n as f64)
+                && c.cmpge(DVec3::ZERO).all()
+                && c.cmple(DVec3::splat(n as f64)).all();
+            if !on {
+                assert_eq!(occ.cells[idx], inside, "row voxelization wrong at {c}");
+                assert_eq!(solid.parity_contains(c), inside, "parity wrong at {c}");
+            }
+        }
+    }
+}
