@@ -24,6 +24,7 @@
 //! ```
 
 pub mod bc;
+pub mod direct;
 pub mod element;
 pub mod lattice;
 pub mod model;
