@@ -156,10 +156,7 @@ fn main() {
         if quick { 0.25 } else { 0.1 },
         &[22, 43, 85, 169, 337],
     );
-    let rocker_path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/data/meshes/rocker-arm.obj"
-    );
+    let rocker_path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/meshes/rocker-arm.obj");
     if let Ok(rocker) = load_mesh(rocker_path) {
         let b = rocker.bounds();
         let pivot = DVec3::new(

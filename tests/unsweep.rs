@@ -8,7 +8,7 @@ use common::Rng;
 use feasible::geom::motion::Motion;
 use feasible::geom::polygon::{Extrusion, Polygon};
 use feasible::geom::{Cuboid, GridSpec, Occupancy, TriMesh, load_mesh};
-use feasible::prune::check::{boundary_cells, check_points, sample_cells};
+use feasible::prune::check::{check_points, sample_cells};
 use feasible::prune::{
     ContainmentUnderMotion, Domain, KeepRegion, Mode, PointwiseConstraint, Side, TrajectoryTest,
     prune,
@@ -76,7 +76,7 @@ fn latch_unsweep_matches_the_manifold3d_limit_and_inner_never_exits() {
     );
     // Forward check of the certified cells next to the boundary: corners and edges of every cell,
     // 2000 poses.
-    let edge = boundary_cells(&inner);
+    let edge = inner.boundary();
     let pts = sample_cells(&inner, 3, |i| edge[i]);
     let report = check_points(&pts, c.envelope(), c.motion(), 2000);
     eprintln!(
@@ -128,8 +128,12 @@ fn pruning_is_the_same_in_every_order() {
             0 => Box::new(
                 ContainmentUnderMotion::new("swing", &env, swing(), TrajectoryTest::Exact).unwrap(),
             ),
-            1 => Box::new(KeepRegion::new("clamp", &common::cuboid_mesh(&keep_out), Side::Out).unwrap()),
-            _ => Box::new(KeepRegion::new("bay", &common::cuboid_mesh(&keep_in), Side::In).unwrap()),
+            1 => Box::new(
+                KeepRegion::new("clamp", &common::cuboid_mesh(&keep_out), Side::Out).unwrap(),
+            ),
+            _ => {
+                Box::new(KeepRegion::new("bay", &common::cuboid_mesh(&keep_in), Side::In).unwrap())
+            }
         }
     };
     let domain = Domain::Box {

@@ -4,10 +4,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
+use crate::fea::Model;
 use crate::fea::post::{element_fields, max_solid_displacement, reactions, total};
 use crate::fea::solve::solve;
 use crate::fea::vtk::{Field, read_design_vti, write_vti};
-use crate::fea::Model;
 use crate::geom::Occupancy;
 use crate::geom::grid::voxelize;
 use crate::problem::Problem;

@@ -94,8 +94,7 @@ pub fn run(args: &PruneArgs) -> Result<()> {
         grid: GridReport::new(&spec, problem.dim()),
         domain_volume: cells.volume(),
         maximal_volume: max.volume(),
-        preserved_volume: max.preserved.iter().filter(|&&p| p).count() as f64
-            * spec.cell_volume(),
+        preserved_volume: max.preserved.iter().filter(|&&p| p).count() as f64 * spec.cell_volume(),
         constraints: max
             .provenance
             .iter()

@@ -285,8 +285,8 @@ pub fn max_solid_displacement(model: &Model, scale: &[f64], u: &[f64]) -> f64 {
     let lat = model.lattice;
     let d = lat.dim;
     let mut solid_node = vec![false; lat.num_nodes()];
-    for e in 0..lat.num_elems() {
-        if scale[e] > VOID_LEVEL {
+    for (e, &s) in scale.iter().enumerate().take(lat.num_elems()) {
+        if s > VOID_LEVEL {
             let [i, j, k] = lat.elem_coords(e);
             for &n in &lat.elem_nodes(i, j, k)[..lat.nodes_per_elem()] {
                 solid_node[n] = true;

@@ -160,8 +160,10 @@ mod tests {
         let mut s = seed;
         let cells = (0..spec.len())
             .map(|_| {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                (s >> 33) % 3 != 0
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                !(s >> 33).is_multiple_of(3)
             })
             .collect();
         Occupancy { spec, cells }

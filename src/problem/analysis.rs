@@ -318,7 +318,10 @@ force = [0, 0, -1]
                     [material]\nyoungs_modulus = nan\npoisson_ratio = 0.3\n\
                     [[support]]\nregion = { face = \"x-\" }\n";
         let e = parse(text).unwrap().model().err().unwrap().to_string();
-        assert!(e.contains("youngs_modulus") && e.contains("test.toml"), "{e}");
+        assert!(
+            e.contains("youngs_modulus") && e.contains("test.toml"),
+            "{e}"
+        );
     }
 
     #[test]

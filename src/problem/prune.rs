@@ -7,14 +7,14 @@ use rayon::prelude::*;
 
 use crate::error::Result;
 use crate::geom::{Cuboid, GridSpec, Solid, TriMesh};
+use crate::problem::Problem;
+use crate::problem::motion::build_motion;
+use crate::problem::spec::{BoxSpec, RegionSpec};
 use crate::prune::access::{Body, FixtureAccessibility, MinkowskiContainment};
 use crate::prune::constraints::{
     ContainmentUnderMotion, KeepRegion, Side, TrajectoryTest, closed_solid,
 };
 use crate::prune::{Domain, Mode, PointwiseConstraint};
-use crate::problem::Problem;
-use crate::problem::motion::build_motion;
-use crate::problem::spec::{BoxSpec, RegionSpec};
 
 impl Problem {
     /// The domain Ω0 (a box or a closed mesh) and its voxel size.

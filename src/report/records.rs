@@ -3,8 +3,8 @@
 use serde::Serialize;
 
 use crate::geom::GridSpec;
-use crate::prune::check::Check;
 use crate::prune::Mode;
+use crate::prune::check::Check;
 
 /// The voxel grid, identical in every report.
 #[derive(Clone, Debug, Serialize)]

@@ -12,7 +12,11 @@ pub fn shared_mesh(name: &str) -> PathBuf {
         .join("data")
         .join("meshes")
         .join(name);
-    assert!(p.exists(), "test mesh {} is missing from the repository", p.display());
+    assert!(
+        p.exists(),
+        "test mesh {} is missing from the repository",
+        p.display()
+    );
     p
 }
 
