@@ -73,7 +73,8 @@ region = {{ box = {{ min = [2, 2, 0], max = [4, 4, 5] }} }}
         }
         assert_eq!(c["class"], "pointwise");
     }
-    assert_eq!(r["checks"][0]["exits"], 0);
+    assert_eq!(r["checks"][0]["failures"], 0);
+    assert_eq!(r["checks"][0]["ok"], true);
     let (occ, _) = Occupancy::read_grid(&out.join("maximal.grid")).unwrap();
     assert!((occ.volume() - v).abs() < 1e-9);
     for f in ["maximal.stl", "maximal.glb"] {
@@ -116,4 +117,89 @@ fn bad_problem_files_name_the_key_or_file() {
             assert!(err.contains(n), "error `{err}` does not name `{n}`");
         }
     }
+}
+
+/// The shipped latch problem at a coarse voxel (same keys, envelope path made absolute).
+fn coarse_latch(dir: &tempfile::TempDir, voxel: f64) -> String {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.toml"))
+        .unwrap()
+        .replace("voxel = 0.25", &format!("voxel = {voxel}"))
+        .replace("envelope = \"latch.obj\"", &format!("envelope = \"{LATCH}\""));
+    assert!(text.contains(&format!("voxel = {voxel}")));
+    problem(dir, &text)
+}
+
+#[test]
+fn prune_and_analyze_run_on_the_same_latch_file() {
+    let d = tempfile::tempdir().unwrap();
+    let p = coarse_latch(&d, 0.5);
+    let a = d.path().join("A");
+    let (code, err) = run(&["prune", &p, "--out", a.to_str().unwrap(), "--quiet"]);
+    assert_eq!(code, 0, "{err}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["checks_ok"], true);
+    assert_eq!(report["grid"]["dims"], serde_json::json!([120, 80, 10]));
+    let b = d.path().join("B");
+    let grid = a.join("maximal.grid");
+    let (code, err) = run(&[
+        "analyze",
+        &p,
+        "--design",
+        grid.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let analysis: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("analysis.json")).unwrap()).unwrap();
+    // The same grid block in both reports.
+    assert_eq!(analysis["grid"], report["grid"]);
+    let solid = analysis["solid_elements"].as_f64().unwrap();
+    let cell = 0.5f64.powi(3);
+    assert!((solid * cell - report["maximal_volume"].as_f64().unwrap()).abs() < 1e-9);
+    let c = analysis["compliance"].as_f64().unwrap();
+    assert!(c.is_finite() && c > 0.0, "{analysis}");
+    // Both loads act on the part: the reaction balances the applied force.
+    let case = &analysis["cases"][0];
+    let imbalance = case["force_imbalance"].as_f64().unwrap();
+    assert!(imbalance < 1e-6 * 100.0, "{case}");
+}
+
+#[test]
+fn a_mesh_domain_is_accepted_by_prune_and_analyze() {
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        &d,
+        &format!(
+            r#"
+material = "Al6061"
+[domain]
+mesh = "{LATCH}"
+voxel = 1.0
+
+[[constraint]]
+kind = "keep_out"
+region = {{ box = {{ min = [30, 0, 0], max = [36, 3, 5] }} }}
+
+[[support]]
+region = {{ box = {{ min = [0, 0, 0], max = [0, 40, 5] }} }}
+
+[[load]]
+region = {{ box = {{ min = [60, 0, 0], max = [60, 20, 5] }} }}
+force = [0, -10, 0]
+"#
+        ),
+    );
+    let a = d.path().join("A");
+    let (code, err) = run(&["prune", &p, "--out", a.to_str().unwrap(), "--quiet"]);
+    assert_eq!(code, 0, "{err}");
+    let b = d.path().join("B");
+    let (code, err) = run(&["analyze", &p, "--out", b.to_str().unwrap(), "--quiet"]);
+    assert_eq!(code, 0, "{err}");
+    let analysis: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("analysis.json")).unwrap()).unwrap();
+    // Without --design a mesh domain analyses the cells inside the mesh (5300 of 12000).
+    assert_eq!(analysis["solid_elements"].as_u64(), Some(5300), "{analysis}");
 }

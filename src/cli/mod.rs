@@ -11,6 +11,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 #[derive(Parser, Debug)]
 #[command(name = "feasible", version, about, long_about = None)]
 pub struct Cli {
+    /// Print solver and set-up timings (debug log) on stderr.
+    #[arg(long, short, global = true)]
+    pub verbose: bool,
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
@@ -30,6 +33,9 @@ pub enum Command {
 
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    if cli.verbose {
+        init_logging(log::LevelFilter::Debug);
+    }
     match cli.command {
         Command::Mesh(c) => mesh::run(c),
         Command::Prune(a) => prune::run(&a),
@@ -52,4 +58,26 @@ pub fn progress(quiet: bool, len: u64, label: &str) -> ProgressBar {
     );
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     bar
+}
+
+/// A minimal `log` backend: records at or above the level go to stderr, prefixed by the level.
+struct StderrLog;
+
+impl log::Log for StderrLog {
+    fn enabled(&self, m: &log::Metadata) -> bool {
+        m.level() <= log::max_level()
+    }
+    fn log(&self, r: &log::Record) {
+        if self.enabled(r.metadata()) {
+            eprintln!("{}: {}", r.level().as_str().to_lowercase(), r.args());
+        }
+    }
+    fn flush(&self) {}
+}
+
+/// Send the library's `log` records up to `level` to stderr (once per process).
+pub fn init_logging(level: log::LevelFilter) {
+    if log::set_logger(&StderrLog).is_ok() {
+        log::set_max_level(level);
+    }
 }

@@ -89,9 +89,7 @@ fn solve_in_pool(
         warnings.extend(crate::fea::post::island_warnings(model, element_scale));
     }
     warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
-    if std::env::var_os("FEASIBLE_FEA_TRACE").is_some() {
-        eprintln!("checks: {:.4} s", t0.elapsed().as_secs_f64());
-    }
+    log::debug!("solve: design checks {:.4} s", t0.elapsed().as_secs_f64());
     let op = FineOperator {
         lat: model.lattice,
         ke: &model.element.stiffness,
@@ -150,13 +148,11 @@ fn solve_in_pool(
                 })?;
                 cases.push((u, it));
             }
-            if std::env::var_os("FEASIBLE_FEA_TRACE").is_some() {
-                eprintln!(
-                    "solve: {:.4} s, of which coarsest solves {:.4} s",
-                    t0.elapsed().as_secs_f64(),
-                    h.coarse_seconds
-                );
-            }
+            log::debug!(
+                "solve: {:.4} s, of which coarsest solves {:.4} s",
+                t0.elapsed().as_secs_f64(),
+                h.coarse_seconds
+            );
         }
     }
     let d = model.dim();
@@ -262,7 +258,6 @@ fn pcg(
     h.precondition(&r, &mut z);
     let mut p = z.clone();
     let mut rz = dot(&r, &z);
-    let trace = std::env::var_os("FEASIBLE_FEA_TRACE").is_some();
     let (mut t_apply, mut t_prec) = (0.0, 0.0);
     for it in 1..=opts.max_iterations {
         let t = Instant::now();
@@ -270,7 +265,7 @@ fn pcg(
         t_apply += t.elapsed().as_secs_f64();
         let pq = dot(&p, &q);
         if !(pq > 0.0 && pq.is_finite() && rz.is_finite()) {
-            return Err(Error::Invalid(format!(
+            return Err(Error::Numerical(format!(
                 "conjugate gradients broke down at iteration {it} (pᵀKp = {pq}): the stiffness is \
                  singular or indefinite; check for a mechanism or non-finite parameters"
             )));
@@ -278,11 +273,9 @@ fn pcg(
         let alpha = rz / pq;
         let rn = cg_step(alpha, &p, &q, &mut x, &mut r).sqrt();
         if rn <= tol {
-            if trace {
-                eprintln!(
-                    "pcg: {it} iterations, fine applies {t_apply:.4} s, V-cycles {t_prec:.4} s"
-                );
-            }
+            log::debug!(
+                "pcg: {it} iterations, fine applies {t_apply:.4} s, V-cycles {t_prec:.4} s"
+            );
             return Ok((x, it));
         }
         let t = Instant::now();
@@ -295,7 +288,7 @@ fn pcg(
             .zip(&z)
             .for_each(|(pi, zi)| *pi = zi + beta * *pi);
     }
-    Err(Error::Invalid(format!(
+    Err(Error::Numerical(format!(
         "conjugate gradients did not reach the tolerance {} in {} iterations; raise \
          max_iterations or check the design for near-mechanisms",
         opts.tolerance, opts.max_iterations

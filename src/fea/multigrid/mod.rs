@@ -138,7 +138,6 @@ impl<'a> Hierarchy<'a> {
         opts: &MultigridOptions,
         symbolic: &SymbolicCache,
     ) -> Result<Self> {
-        let trace = std::env::var_os("FEASIBLE_FEA_TRACE").is_some();
         let t0 = std::time::Instant::now();
         let lats = level_lattices(op.lat, opts.max_coarse_dofs);
         let mut levels: Vec<Level> = Vec::with_capacity(lats.len());
@@ -149,13 +148,9 @@ impl<'a> Hierarchy<'a> {
                 .collect()
         };
         let fine_diag = op.diagonal();
-        if trace {
-            eprintln!("fine diag: {:.4} s", t0.elapsed().as_secs_f64());
-        }
+        log::debug!("multigrid set-up: fine diagonal {:.4} s", t0.elapsed().as_secs_f64());
         let elem_fixed = elements_touching(&op.lat, op.fixed);
-        if trace {
-            eprintln!("elem fixed: {:.4} s", t0.elapsed().as_secs_f64());
-        }
+        log::debug!("multigrid set-up: fixed elements {:.4} s", t0.elapsed().as_secs_f64());
         levels.push(Level {
             lat: op.lat,
             stencil: None,
@@ -170,18 +165,16 @@ impl<'a> Hierarchy<'a> {
                 let prev = levels[li - 1]
                     .stencil
                     .as_ref()
-                    .ok_or_else(|| Error::Invalid("multigrid level without operator".into()))?;
+                    .ok_or_else(|| Error::Numerical("multigrid level without operator (internal)".into()))?;
                 galerkin_from_stencil(prev, lat)
             };
             let diag = st.diagonal();
             let mask: Vec<bool> = diag.iter().map(|&g| g == 0.0).collect();
-            if trace {
-                eprintln!(
-                    "level {li} {:?}: {:.4} s",
-                    lat.elems,
-                    t0.elapsed().as_secs_f64()
-                );
-            }
+            log::debug!(
+                "multigrid set-up: level {li} {:?} {:.4} s",
+                lat.elems,
+                t0.elapsed().as_secs_f64()
+            );
             levels.push(Level {
                 lat,
                 inv_diag: inv(&diag, &mask),
@@ -197,9 +190,7 @@ impl<'a> Hierarchy<'a> {
             Some(st) => DirectSolver::new(st, &last.mask, cached)?,
         };
         symbolic.set(last.lat, sym);
-        if trace {
-            eprintln!("coarse factor: {:.4} s", t0.elapsed().as_secs_f64());
-        }
+        log::debug!("multigrid set-up: coarse factor {:.4} s", t0.elapsed().as_secs_f64());
         let work = levels
             .iter()
             .enumerate()
