@@ -7,7 +7,17 @@
 //! implement [`Term`].
 
 pub mod filter;
+pub mod filters;
+pub mod settings;
+pub mod stress;
+pub mod support;
 pub mod term;
+pub mod tool;
 
 pub use filter::Filter;
+pub use filters::{Extrusion, FeatureSize, FilterSettings, Mirror, build_filter};
+pub use settings::{TermSettings, WeightSettings, build_term};
+pub use stress::{StressSettings, StressTerm};
+pub use support::{SupportSettings, SupportTerm};
 pub use term::{DesignState, Term, TermEval, TermRole};
+pub use tool::{ToolSettings, ToolTerm};

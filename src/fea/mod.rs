@@ -23,6 +23,7 @@
 //! assert!(sol.compliance() > 0.0);
 //! ```
 
+pub mod adjoint;
 pub mod bc;
 pub mod command;
 pub mod element;
@@ -35,6 +36,7 @@ pub mod problem;
 pub mod solve;
 pub mod vtk;
 
+pub use adjoint::solve_rhs;
 pub use bc::{Face, Load, LoadKind, Region, Support};
 pub use element::{Element, Material, Plane};
 pub use lattice::Lattice;
