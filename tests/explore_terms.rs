@@ -113,7 +113,7 @@ fn brute_support(dims: [usize; 3], b: SignedAxis, deg: f64, solid: &[bool]) -> u
 }
 
 #[test]
-fn support_change_on_removing_each_cell_equals_a_brute_force_recount() {
+fn support_change_on_removing_or_adding_each_cell_equals_a_brute_force_recount() {
     let mut rng = Rng(0x9e3779b97f4a7c15);
     let cases = [
         ([9, 7, 1], up(1, true), 45.0),
@@ -141,22 +141,24 @@ fn support_change_on_removing_each_cell_equals_a_brute_force_recount() {
             assert!(cells.iter().zip(&solid).all(|(&c, &s)| !(c && s)));
             for e in 0..n {
                 let mut s = solid.clone();
-                if !s[e] {
-                    assert_eq!(delta[e], 0);
-                    continue;
-                }
-                s[e] = false;
-                let after = brute_support(dims, b, deg, &s) as i64;
+                s[e] = !s[e];
+                let other = brute_support(dims, b, deg, &s) as i64;
+                // Removed: S(Ω ∖ e) = S + Δ; added back: S(Ω ∪ e) = S − Δ.
+                let want = if solid[e] {
+                    count as i64 + delta[e]
+                } else {
+                    count as i64 - delta[e]
+                };
                 assert_eq!(
-                    after,
-                    count as i64 + delta[e],
-                    "{dims:?} {b:?} {deg} cell {e}"
+                    other, want,
+                    "{dims:?} {b:?} {deg} cell {e} solid {}",
+                    solid[e]
                 );
                 checked += 1;
             }
         }
     }
-    assert!(checked > 300, "{checked}");
+    assert!(checked > 900, "{checked}");
 }
 
 /// Cells of a 2D `nx × ny` grid from a picture (top row first, '#' solid).

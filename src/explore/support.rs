@@ -1,6 +1,6 @@
 //! Additive-manufacturing support volume and its exact discrete topological sensitivity
 //! (Mirzendehdel & Suresh 2016, "Support structure constrained topology optimization for
-//! additive manufacturing", paper ref. [18]; paper section 5.2, eqs. 68–69).
+//! additive manufacturing", paper ref. \[18\]; paper section 5.2, eqs. 68–69).
 //!
 //! **Definition (on the voxel grid).** The build direction is a signed grid axis (`+z` in 3D,
 //! `+y` in 2D by default); *layers* are the grid slices normal to it, layer 0 lies on the build
@@ -24,11 +24,14 @@
 //!
 //! **Sensitivity.** `field[e]` is the exact discrete change of support *count* when solid cell e
 //! alone is removed, i.e. `(S(Ω∖e) − S(Ω)) / V_e` with S the support volume, so
-//! `S(Ω∖e) = value + field[e] · V_e` holds exactly (tested against brute force); void cells get 0
-//! (removing nothing changes nothing). Removing e changes only (i) the run below e (no longer
-//! needed), (ii) the run below the nearest solid cell a above e (it merges with e's cell and the run
-//! below e, and a may lose its support if it sat directly on e), and (iii) cells of layer L + 1 in
-//! e's cone that had e as their only support (they start to overhang, adding their run). With
+//! `S(Ω∖e) = value + field[e] · V_e` holds exactly (tested against brute force). A void cell
+//! gets the same difference seen from the other side, `(S(Ω) − S(Ω ∪ e)) / V_e` (minus the change
+//! when it alone is added back), so a level-set tracer that may re-admit cells sees what
+//! re-admitting would save; for every cell, `field[e] = (S(Ω ∖ e) − S(Ω ∪ e)) / V_e`. Removing e
+//! changes only (i) the run below e (no longer needed), (ii) the run below the nearest solid
+//! cell a above e (it merges with e's cell and the run below e, and a may lose its support if it
+//! sat directly on e), and (iii) cells of layer L + 1 in e's cone that had e as their only
+//! support (they start to overhang, adding their run); adding a cell is the mirror image. With
 //! per-cell counts of cone support and the void gaps above and below precomputed, this is
 //! O(cone) per cell, in parallel. Positive field = removing e adds support = keep e (the crate's
 //! sign convention); overhang tips have negative field and go first.
@@ -296,8 +299,9 @@ impl SupportRule {
         Ok(count(&an))
     }
 
-    /// The support count and, per cell, the exact change of the count when that solid cell
-    /// alone is removed (0 for void cells).
+    /// The support count and, per cell e, the exact two-sided difference
+    /// `count(Ω ∖ {e}) − count(Ω ∪ {e})`: for a solid cell the change when it alone is removed,
+    /// for a void cell minus the change when it alone is added back.
     pub fn count_and_removal_change(&self, solid: &[bool]) -> Result<(u64, Vec<i64>)> {
         self.check(solid)?;
         let an = self.analyse(solid);
@@ -306,7 +310,7 @@ impl SupportRule {
             .into_par_iter()
             .map(|e| {
                 if !solid[e] {
-                    return 0;
+                    return -self.addition_change(&an, solid, e);
                 }
                 let c = self.coords(e);
                 let below = an.gap_below[e] as i64;
@@ -350,6 +354,47 @@ impl SupportRule {
             })
             .collect();
         Ok((total, delta))
+    }
+}
+
+impl SupportRule {
+    /// The exact change of the support count when void cell `e` alone is made solid.
+    fn addition_change(&self, an: &Analysis, solid: &[bool], e: usize) -> i64 {
+        let c = self.coords(e);
+        let below = an.gap_below[e] as i64;
+        let mut d = 0i64;
+        // e itself overhangs unless on the plate or resting on its cone.
+        if self.layer(c) > 0 && an.cone_count[e] == 0 {
+            d += below;
+        }
+        // The run through e below the nearest solid cell above is cut at e.
+        if an.gap_above[e] != u32::MAX {
+            let above = an.gap_above[e] as i64;
+            if let Some(a) = self.shifted(c, above as isize + 1, [0, 0]) {
+                let a = self.index(a);
+                let before = an.overhang[a];
+                let after = before && above > 0;
+                if before {
+                    d -= above + 1 + below;
+                }
+                if after {
+                    d += above;
+                }
+            }
+        }
+        // Overhanging cells of the next layer in e's cone now rest on e.
+        for &o in &self.cone {
+            if o == [0, 0] {
+                continue;
+            }
+            if let Some(x) = self.shifted(c, 1, o) {
+                let x = self.index(x);
+                if solid[x] && an.cone_count[x] == 0 {
+                    d -= an.gap_below[x] as i64;
+                }
+            }
+        }
+        d
     }
 }
 

@@ -2,7 +2,7 @@
 //!
 //! A constraint on a function F(u) of the displacement (e.g. a stress p-norm) needs the adjoint
 //! λ with `K λ = ∂F/∂u` for its sensitivity. [`solve_rhs`] solves `K(s) x = b` for any number of
-//! right-hand sides with the same stiffness as [`crate::fea::solve`]: the same element scales,
+//! right-hand sides with the same stiffness as [`crate::fea::solve()`]: the same element scales,
 //! the same fixed dofs (homogeneous: `x = 0` there, whatever `b` holds), the same method choice
 //! (`model.options`: direct below `direct_max_dofs`, else multigrid-preconditioned CG with the
 //! same hierarchy settings and tolerance `‖b − K x‖ ≤ tol ‖b‖`). The factorisation or hierarchy
