@@ -517,4 +517,21 @@ mod tests {
             );
         }
     }
+
+    #[test]
+    fn two_identical_load_cases_scale_the_norm_and_the_field_by_two_to_the_one_over_p() {
+        let m = model([16, 6, 1], Plane::Stress);
+        let density = vec![1.0; m.lattice.num_elems()];
+        let sol = solve(&m, &density, None).unwrap();
+        let u = sol.cases[0].displacement.as_slice();
+        let p = 8.0;
+        let one = stress_sensitivity(&m, &density, &[u], p, None).unwrap();
+        let two = stress_sensitivity(&m, &density, &[u, u], p, None).unwrap();
+        let k = 2f64.powf(1.0 / p);
+        assert!((two.p_norm - k * one.p_norm).abs() < 1e-12 * one.p_norm);
+        let fmax = one.field.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        for (a, b) in one.field.iter().zip(&two.field) {
+            assert!((b - k * a).abs() < 1e-9 * fmax, "{a} {b}");
+        }
+    }
 }
