@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use feasible::explore::filters::{Extrusion, FeatureSize, Mirror, build_filter};
-use feasible::explore::settings::SignedAxis;
+use feasible::explore::terms::SignedAxis;
 use feasible::explore::stress::stress_sensitivity;
 use feasible::explore::support::SupportRule;
 use feasible::explore::tool::{ToolShape, ToolTerm};

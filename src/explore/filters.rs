@@ -25,7 +25,7 @@ use serde::Deserialize;
 
 use crate::error::{Error, Result};
 use crate::explore::filter::Filter;
-use crate::explore::settings::{check_axis_dim, parse_axis};
+use crate::explore::terms::{check_axis_dim, parse_axis};
 use crate::fea::Lattice;
 use crate::geom::GridSpec;
 

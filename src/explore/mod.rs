@@ -8,7 +8,7 @@
 
 pub mod filter;
 pub mod filters;
-pub mod settings;
+pub mod terms;
 pub mod stress;
 pub mod support;
 pub mod term;
@@ -16,7 +16,7 @@ pub mod tool;
 
 pub use filter::Filter;
 pub use filters::{Extrusion, FeatureSize, FilterSettings, Mirror, build_filter};
-pub use settings::{TermSettings, WeightSettings, build_term};
+pub use terms::{TermSettings, WeightSettings, build_term};
 pub use stress::{StressSettings, StressTerm};
 pub use support::{SupportSettings, SupportTerm};
 pub use term::{DesignState, Term, TermEval, TermRole};

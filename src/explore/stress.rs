@@ -53,7 +53,7 @@ use rayon::prelude::*;
 use serde::Deserialize;
 
 use crate::error::{Error, Result};
-use crate::explore::settings::WeightSettings;
+use crate::explore::terms::WeightSettings;
 use crate::explore::term::{DesignState, Term, TermEval, TermRole};
 use crate::fea::Model;
 use crate::fea::adjoint::solve_rhs;

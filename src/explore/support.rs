@@ -36,14 +36,14 @@
 //! O(cone) per cell, in parallel. Positive field = removing e adds support = keep e (the crate's
 //! sign convention); overhang tips have negative field and go first.
 //!
-//! **Weight.** [`crate::explore::settings::WeightSettings`], default a ramp 0.5 → 1 from vf 1 to
+//! **Weight.** [`crate::explore::terms::WeightSettings`], default a ramp 0.5 → 1 from vf 1 to
 //! 0.3, with violation gain 1 when a limit is set.
 
 use rayon::prelude::*;
 use serde::Deserialize;
 
 use crate::error::{Error, Result};
-use crate::explore::settings::{SignedAxis, WeightSettings, check_axis_dim, parse_axis};
+use crate::explore::terms::{SignedAxis, WeightSettings, check_axis_dim, parse_axis};
 use crate::explore::term::{DesignState, Term, TermEval, TermRole};
 use crate::fea::Model;
 

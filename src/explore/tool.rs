@@ -41,7 +41,7 @@ use rayon::prelude::*;
 use serde::Deserialize;
 
 use crate::error::{Error, Result};
-use crate::explore::settings::WeightSettings;
+use crate::explore::terms::WeightSettings;
 use crate::explore::term::{DesignState, Term, TermEval, TermRole};
 use crate::geom::fft::{Convolver, flip};
 use crate::geom::grid::voxelize;
