@@ -208,7 +208,8 @@ mod tests {
             o.cells[spec.index(i, 3, 0)] = true;
         }
         let opened = o.open(1);
-        assert!(opened.get(3, 3, 0) && opened.get(1, 1, 0));
+        // A cross-shaped element: the block keeps its faces but loses its corners.
+        assert!(opened.get(3, 3, 0) && opened.get(1, 3, 0) && !opened.get(1, 1, 0));
         assert!((7..11).all(|i| !opened.get(i, 3, 0)));
     }
 
