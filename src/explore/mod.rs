@@ -4,10 +4,50 @@
 //! step; each step is brought back to the front by a fixed-point iteration on the thresholded,
 //! augmented (global constraints) and penalised (local constraints) topological sensitivity
 //! field (paper sections 5.3–5.4; Suresh 2010). Terms for constraints other than compliance
-//! implement [`Term`].
+//! implement [`Term`], design filters [`Filter`].
+//!
+//! One concept per file: [`tsf`] (hole sensitivities of the compliance, 2D and 3D),
+//! [`combine`] (augmented and penalised field), [`smooth`] (nodal averaging), [`threshold`]
+//! (level set and its fractional volume), [`connect`] (load paths), [`start`] (start set and
+//! frozen elements), [`settings`], [`front`] (results), [`trace`] (the loop).
+//!
+//! ```
+//! use feasible::explore::{self, Settings, Start};
+//! use feasible::fea::{Face, Load, LoadKind, Material, Model, Region, SolverOptions, Support};
+//! use feasible::geom::GridSpec;
+//! use glam::DVec3;
+//!
+//! let grid = GridSpec::new(DVec3::ZERO, 1.0, [24, 12, 1])?;
+//! let wall = Support { name: "wall".into(), region: Region::Face(Face::parse("x-")?), fix: [true; 3] };
+//! let tip = Load {
+//!     name: "tip".into(), case: "default".into(),
+//!     region: Region::Point(DVec3::new(24.0, 6.0, 0.0)),
+//!     kind: LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)),
+//! };
+//! let model = Model::new(grid, Material::default(), &[wall], &[tip], SolverOptions::default())?;
+//! let settings = Settings { min_volume_fraction: 0.6, ..Settings::default() };
+//! let front = explore::trace(&model, &Start::domain(&model), &settings, &mut [], &[], &mut |_| {})?;
+//! let last = front.points.last().unwrap();
+//! assert!((last.volume_fraction - 0.6).abs() < 0.01);
+//! assert!(last.compliance > front.points[0].compliance);
+//! # Ok::<(), feasible::Error>(())
+//! ```
 
+pub mod combine;
+pub mod connect;
 pub mod filter;
+pub mod front;
+pub mod settings;
+pub mod smooth;
+pub mod start;
 pub mod term;
+pub mod threshold;
+pub mod trace;
+pub mod tsf;
 
 pub use filter::Filter;
+pub use front::{Design, FrontPoint, ParetoFront, StopReason, TermPoint};
+pub use settings::Settings;
+pub use start::Start;
 pub use term::{DesignState, Term, TermEval, TermRole};
+pub use trace::{Event, Progress, trace};

@@ -40,5 +40,5 @@ pub use element::{Element, Material, Plane};
 pub use lattice::Lattice;
 pub use model::{Method, Model, SolverOptions};
 pub use multigrid::MultigridOptions;
-pub use post::{ElementFields, element_fields, reactions};
+pub use post::{ElementFields, element_fields, element_stresses, reactions};
 pub use solve::{CaseSolution, Solution, solve, solve_with};

@@ -277,3 +277,33 @@ pub fn void_load_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
     }
     out
 }
+
+/// Element-centre stresses of displacement `u` under `scale`, for every element at once:
+/// `[element * nv + c]` in Voigt order (2D: xx, yy, xy; 3D: xx, yy, zz, yz, xz, xy; shear as
+/// tensor components τ, not engineering strains), multiplied by the element's scale.
+pub fn element_stresses(model: &Model, scale: &[f64], u: &[f64]) -> Vec<f64> {
+    let lat = model.lattice;
+    let el = &model.element;
+    let (d, nn, nv, ndof) = (lat.dim, lat.nodes_per_elem(), el.nv, el.ndof);
+    let mut out = vec![0.0; lat.num_elems() * nv];
+    out.par_chunks_mut(nv).enumerate().for_each(|(e, s)| {
+        let [i, j, k] = lat.elem_coords(e);
+        let en = lat.elem_nodes(i, j, k);
+        let mut ue = [0.0; 24];
+        for l in 0..nn {
+            for a in 0..d {
+                ue[d * l + a] = u[d * en[l] + a];
+            }
+        }
+        let mut eps = [0.0; 6];
+        for (r, er) in eps.iter_mut().enumerate().take(nv) {
+            let row = &el.b_center[r * ndof..(r + 1) * ndof];
+            *er = row.iter().zip(&ue[..ndof]).map(|(b, x)| b * x).sum();
+        }
+        for (r, sr) in s.iter_mut().enumerate() {
+            let row = &el.constitutive[r * nv..(r + 1) * nv];
+            *sr = scale[e] * row.iter().zip(&eps[..nv]).map(|(c, x)| c * x).sum::<f64>();
+        }
+    });
+    out
+}

@@ -1,0 +1,122 @@
+//! The augmented and penalised sensitivity T̂ of a design (paper eqs. 76–77): compliance TSF, terms, filters.
+//!
+//! T̂ = 𝒯_J / max|𝒯_J| + Σ_augment w_i(v) F_i / max|F_i| + Σ_penalty w_j(v) g_j, the maxima over
+//! the start set, then every filter in order. 𝒯_J is the per-element compliance sensitivity
+//! (weighted over load cases, [`crate::explore::tsf::element_tsf`]); larger means "keep".
+
+use crate::error::{Error, Result};
+use crate::explore::filter::Filter;
+use crate::explore::front::TermPoint;
+use crate::explore::start::Roles;
+use crate::explore::term::{DesignState, Term, TermRole};
+use crate::explore::tsf;
+use crate::fea::{Model, Solution, element_stresses};
+
+/// The sensitivity of one design, with the terms' values there.
+#[derive(Clone, Debug)]
+pub struct Sensitivity {
+    /// T̂ per element.
+    pub field: Vec<f64>,
+    /// Per term: value, limit, feasibility, weight.
+    pub terms: Vec<TermPoint>,
+}
+
+/// Largest |v| over the start set (1 when all are zero, so that dividing keeps zeros).
+fn max_abs(v: &[f64], roles: &Roles) -> f64 {
+    let m = v
+        .iter()
+        .zip(&roles.start)
+        .filter(|(_, s)| **s)
+        .map(|(x, _)| x.abs())
+        .fold(0.0, f64::max);
+    if m > 0.0 { m } else { 1.0 }
+}
+
+/// Everything the combination needs about the design being analysed.
+pub struct Analysed<'a> {
+    /// The model.
+    pub model: &'a Model,
+    /// Element roles (start, frozen, active).
+    pub roles: &'a Roles,
+    /// Per-element material fraction.
+    pub density: &'a [f64],
+    /// Per-element stiffness scale the solve used.
+    pub scale: &'a [f64],
+    /// The solve.
+    pub solution: &'a Solution,
+    /// Load-case weights.
+    pub weights: &'a [f64],
+    /// The step's target volume fraction.
+    pub volume_fraction: f64,
+}
+
+/// Compute T̂ for a design.
+pub fn sensitivity(
+    a: &Analysed,
+    terms: &mut [Box<dyn Term>],
+    filters: &[Box<dyn Filter>],
+) -> Result<Sensitivity> {
+    let model = a.model;
+    let ne = model.lattice.num_elems();
+    let stresses: Vec<Vec<f64>> = a
+        .solution
+        .cases
+        .iter()
+        .map(|c| element_stresses(model, a.scale, &c.displacement))
+        .collect();
+    let mut field = vec![0.0; ne];
+    tsf::element_tsf(model, a.scale, &stresses, a.weights, &mut field);
+    let m = max_abs(&field, a.roles);
+    field.iter_mut().for_each(|v| *v /= m);
+    let mut points = Vec::with_capacity(terms.len());
+    if !terms.is_empty() {
+        let state = DesignState {
+            model,
+            density: a.density,
+            solution: a.solution,
+            stress: &stresses,
+            active: &a.roles.active,
+            volume_fraction: a.volume_fraction,
+        };
+        for t in terms.iter_mut() {
+            let ev = t.evaluate(&state)?;
+            if ev.field.len() != ne {
+                return Err(Error::Invalid(format!(
+                    "term '{}' returned {} field values for {ne} elements",
+                    t.name(),
+                    ev.field.len()
+                )));
+            }
+            let w = t.weight(a.volume_fraction);
+            let norm = match t.role() {
+                TermRole::Augment => max_abs(&ev.field, a.roles),
+                TermRole::Penalty => 1.0,
+            };
+            let k = w / norm;
+            field
+                .iter_mut()
+                .zip(&ev.field)
+                .for_each(|(f, g)| *f += k * g);
+            points.push(TermPoint {
+                name: t.name().to_string(),
+                value: ev.value,
+                limit: ev.limit,
+                feasible: ev.limit.is_none_or(|l| ev.value <= l),
+                weight: w,
+            });
+        }
+    }
+    for f in filters {
+        f.apply(&model.lattice, &a.roles.active, &mut field);
+    }
+    if let Some(e) = field.iter().position(|v| !v.is_finite()) {
+        return Err(Error::Numerical(format!(
+            "the sensitivity of element {e} (cell {:?}) is not finite",
+            model.lattice.elem_coords(e)
+        )));
+    }
+    Ok(Sensitivity {
+        field,
+        terms: points,
+    })
+}

@@ -1,0 +1,53 @@
+//! Load paths: is every load still connected to a support through material? A flood fill over face-adjacent elements.
+//!
+//! Material is an element with a positive fraction. Elements that share only an edge or a
+//! corner do not connect (a one-node hinge carries no moment). The fill starts from the
+//! elements touching supported nodes; a load whose elements it does not reach floats on the
+//! ersatz void material, and the tracer rejects the step.
+
+use crate::explore::start::Roles;
+use crate::fea::Lattice;
+
+/// The name of the first load not connected to a support through elements with `density > 0`,
+/// or `None` when all are.
+pub fn disconnected_load(lat: &Lattice, roles: &Roles, density: &[f64]) -> Option<String> {
+    let ne = lat.num_elems();
+    let mut seen = vec![false; ne];
+    let mut stack: Vec<usize> = (0..ne)
+        .filter(|&e| roles.supported[e] && density[e] > 0.0)
+        .collect();
+    stack.iter().for_each(|&e| seen[e] = true);
+    let [nx, ny, nz] = lat.elems;
+    while let Some(e) = stack.pop() {
+        let [i, j, k] = lat.elem_coords(e);
+        let mut visit = |o: usize| {
+            if !seen[o] && density[o] > 0.0 {
+                seen[o] = true;
+                stack.push(o);
+            }
+        };
+        if i > 0 {
+            visit(e - 1);
+        }
+        if i + 1 < nx {
+            visit(e + 1);
+        }
+        if j > 0 {
+            visit(e - nx);
+        }
+        if j + 1 < ny {
+            visit(e + nx);
+        }
+        if k > 0 {
+            visit(e - nx * ny);
+        }
+        if k + 1 < nz {
+            visit(e + nx * ny);
+        }
+    }
+    roles
+        .loads
+        .iter()
+        .find(|(_, elems)| !elems.iter().any(|&e| seen[e]))
+        .map(|(name, _)| name.clone())
+}

@@ -1,0 +1,535 @@
+//! PareTO tracing (Suresh 2010, "A 199-line Matlab code for Pareto-optimal tracing in topology optimization"; Suresh lab's PyTO): the front of compliance against volume, by fixed-point iterations on the thresholded sensitivity.
+//!
+//! From the start set at volume fraction 1, each step lowers the target by Δv and iterates to
+//! a fixed point: solve (warm-started), sensitivity T̂ ([`crate::explore::combine`]), smooth it
+//! (elements → nodes → elements), average with the previous iteration's field, take the
+//! nodal field's superlevel set at the τ that meets the target volume
+//! ([`crate::explore::threshold`]), until the compliance changes by less than `tolerance`.
+//!
+//! Invariants: every design is a subset of the start set; frozen elements (preserved, touching
+//! a support or a load) stay solid; a step that disconnects a load from the supports, jumps
+//! the compliance by more than `jump_ratio` or does not converge is retried with half the
+//! step, down to `min_step` (a non-converged step at `min_step` is accepted and flagged).
+//! Δv grows by 1.5 up to `max_step` where the front is flat.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::explore::combine::{Analysed, Sensitivity, sensitivity};
+use crate::explore::connect::disconnected_load;
+use crate::explore::filter::Filter;
+use crate::explore::front::{Design, FrontPoint, ParetoFront, StopReason};
+use crate::explore::settings::Settings;
+use crate::explore::smooth;
+use crate::explore::start::{Roles, Start};
+use crate::explore::term::Term;
+use crate::explore::threshold::LevelSet;
+use crate::fea::{Model, Solution, solve};
+
+/// What the tracer is doing, for progress bars and logs.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Event {
+    /// The start set has been analysed.
+    Start,
+    /// One fixed-point iteration finished.
+    Inner,
+    /// A step was accepted as a front point.
+    Accepted,
+    /// A step was rejected and will be retried with a smaller Δv.
+    Retry(String),
+}
+
+/// A progress report.
+#[derive(Clone, Debug)]
+pub struct Progress {
+    /// What happened.
+    pub event: Event,
+    /// The targeted volume fraction.
+    pub volume_fraction: f64,
+    /// The current Δv.
+    pub step: f64,
+    /// The inner iteration (0 outside the inner loop).
+    pub inner_iteration: usize,
+    /// The latest compliance.
+    pub compliance: f64,
+}
+
+/// Trace the Pareto front of `model` from `start`; see the module doc. `terms` and `filters`
+/// shape the sensitivity; `observer` sees every iteration.
+pub fn trace(
+    model: &Model,
+    start: &Start,
+    settings: &Settings,
+    terms: &mut [Box<dyn Term>],
+    filters: &[Box<dyn Filter>],
+    observer: &mut dyn FnMut(&Progress),
+) -> Result<ParetoFront> {
+    let tracer = Tracer::new(model, start, settings)?;
+    let mut cur = tracer.initial(terms, filters, observer)?;
+    let mut front = tracer.begin(&cur);
+    let mut step = settings.step;
+    let mut spent = Spent::default();
+    let stop_reason = loop {
+        let Some(target) = tracer.next_target(cur.target, step) else {
+            break tracer.end_reason(cur.target);
+        };
+        let at_min = step <= settings.min_step * (1.0 + 1e-9);
+        let outcome = tracer.attempt(&cur, target, step, at_min, terms, filters, observer)?;
+        spent.add(&outcome.spent);
+        match outcome.result {
+            Ok(next) => {
+                step = tracer.adapt(step, &cur, &next);
+                tracer.record(&mut front, &next, &mut spent);
+                cur = next;
+            }
+            Err(why) if at_min => break tracer.failure(why),
+            Err(why) => {
+                observer(&tracer.progress(Event::Retry(why.to_string()), target, step, 0, 0.0));
+                step = (0.5 * step).max(settings.min_step);
+            }
+        }
+    };
+    front.designs.push(cur.design(&tracer));
+    front
+        .designs
+        .dedup_by(|a, b| (a.volume_fraction - b.volume_fraction).abs() < 1e-12);
+    front.stop_reason = stop_reason;
+    Ok(front)
+}
+
+/// Why a step failed.
+#[derive(Clone, Debug)]
+enum Failure {
+    Disconnected(String),
+    Jump(f64),
+    NotConverged(usize),
+    Displacement(f64),
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Failure::Disconnected(l) => write!(f, "load '{l}' lost its connection to the supports"),
+            Failure::Jump(r) => write!(f, "the compliance jumped by a factor {r:.3}"),
+            Failure::NotConverged(n) => {
+                write!(f, "the inner loop did not converge in {n} iterations")
+            }
+            Failure::Displacement(d) => write!(f, "the displacement {d:.4e} exceeds the bound"),
+        }
+    }
+}
+
+/// Solves and time spent since the last accepted point.
+#[derive(Clone, Copy, Debug, Default)]
+struct Spent {
+    solves: usize,
+    cg: usize,
+    seconds: f64,
+    setup: f64,
+}
+
+impl Spent {
+    fn add(&mut self, o: &Spent) {
+        self.solves += o.solves;
+        self.cg += o.cg;
+        self.seconds += o.seconds;
+        self.setup += o.setup;
+    }
+}
+
+/// An analysed design (a front point once accepted).
+struct Current {
+    /// The targeted volume fraction (steps are taken from it).
+    target: f64,
+    /// The volume fraction reached (within one sub-cell of the target).
+    vf: f64,
+    density: Vec<f64>,
+    solution: Solution,
+    compliance: f64,
+    max_displacement: f64,
+    /// Smoothed, averaged element field that the design was thresholded from.
+    field: Vec<f64>,
+    nodal: Vec<f64>,
+    tau: f64,
+    /// T̂ of this design (the next step's first input).
+    sens: Sensitivity,
+    inner: usize,
+    converged: bool,
+    step: f64,
+}
+
+impl Current {
+    fn design(&self, t: &Tracer) -> Design {
+        Design {
+            volume_fraction: self.vf,
+            density: self.density.clone(),
+            nodal_field: self.nodal.clone(),
+            tau: self.tau,
+            start: t.roles.start.clone(),
+            frozen: t.roles.frozen.clone(),
+        }
+    }
+}
+
+struct Outcome {
+    result: std::result::Result<Current, Failure>,
+    spent: Spent,
+}
+
+struct Tracer<'a> {
+    model: &'a Model,
+    settings: &'a Settings,
+    roles: Roles,
+    weights: Vec<f64>,
+    /// Start-set size in elements.
+    start_count: f64,
+    /// Volume fraction of the frozen elements.
+    frozen_vf: f64,
+    /// The last target: the minimum volume fraction or the mass limit's.
+    last_vf: f64,
+    /// Volume fractions to land on, decreasing.
+    landmarks: Vec<f64>,
+}
+
+impl<'a> Tracer<'a> {
+    fn new(model: &'a Model, start: &Start, settings: &'a Settings) -> Result<Self> {
+        settings.validate(model)?;
+        let roles = Roles::new(model, start)?;
+        let start_count = roles.start.iter().filter(|&&s| s).count() as f64;
+        let frozen_vf = roles.frozen.iter().filter(|&&f| f).count() as f64 / start_count;
+        let mut last_vf = settings.min_volume_fraction;
+        if let Some(m) = settings.mass_limit {
+            let full = model.material.density * start_count * model.element.volume;
+            last_vf = last_vf.max(m / full);
+        }
+        let mut landmarks: Vec<f64> = settings.designs_at.clone();
+        landmarks.push(last_vf);
+        landmarks.sort_by(|a, b| b.total_cmp(a));
+        Ok(Tracer {
+            model,
+            settings,
+            roles,
+            weights: settings.weights(model),
+            start_count,
+            frozen_vf,
+            last_vf,
+            landmarks,
+        })
+    }
+
+    fn progress(&self, event: Event, vf: f64, step: f64, inner: usize, c: f64) -> Progress {
+        Progress {
+            event,
+            volume_fraction: vf,
+            step,
+            inner_iteration: inner,
+            compliance: c,
+        }
+    }
+
+    /// The start set, analysed.
+    fn initial(
+        &self,
+        terms: &mut [Box<dyn Term>],
+        filters: &[Box<dyn Filter>],
+        observer: &mut dyn FnMut(&Progress),
+    ) -> Result<Current> {
+        let density: Vec<f64> = self.roles.start.iter().map(|&s| s as u8 as f64).collect();
+        let (solution, compliance) = self.solve(&density, None)?;
+        let sens = self.sensitivity(&density, &solution, 1.0, terms, filters)?;
+        let lat = &self.model.lattice;
+        let mut field = sens.field.clone();
+        let mut nodal = vec![0.0; lat.num_nodes()];
+        smooth::smooth(lat, &mut field, &mut nodal);
+        smooth::to_nodes(lat, &field, &mut nodal);
+        let tau = self.start_nodes_min(&nodal);
+        observer(&self.progress(Event::Start, 1.0, 0.0, 0, compliance));
+        Ok(Current {
+            target: 1.0,
+            vf: 1.0,
+            max_displacement: self.max_displacement(&density, &solution),
+            density,
+            solution,
+            compliance,
+            field,
+            nodal,
+            tau,
+            sens,
+            inner: 0,
+            converged: true,
+            step: 0.0,
+        })
+    }
+
+    fn begin(&self, cur: &Current) -> ParetoFront {
+        let mut front = ParetoFront {
+            points: Vec::new(),
+            designs: vec![cur.design(self)],
+            stop_reason: StopReason::MinVolumeFraction,
+        };
+        let spent = Spent {
+            solves: 1,
+            cg: cur.solution.iterations(),
+            seconds: cur.solution.seconds,
+            setup: cur.solution.setup_seconds,
+        };
+        front.points.push(self.point(cur, &spent));
+        front
+    }
+
+    /// One step: the fixed-point loop at `target`, or why it failed.
+    #[allow(clippy::too_many_arguments)]
+    fn attempt(
+        &self,
+        prev: &Current,
+        target: f64,
+        step: f64,
+        at_min: bool,
+        terms: &mut [Box<dyn Term>],
+        filters: &[Box<dyn Filter>],
+        observer: &mut dyn FnMut(&Progress),
+    ) -> Result<Outcome> {
+        let t0 = Instant::now();
+        let lat = &self.model.lattice;
+        let s = self.settings;
+        let mut spent = Spent::default();
+        let mut field = prev.field.clone();
+        let mut smoothed = vec![0.0; lat.num_elems()];
+        let mut nodal = vec![0.0; lat.num_nodes()];
+        let mut sens = prev.sens.clone();
+        let mut warm = &prev.solution;
+        let mut last: Option<Current> = None;
+        let mut j_prev = prev.compliance;
+        let target_elems = target * self.start_count;
+        let mut result = Err(Failure::NotConverged(s.max_inner_iterations));
+        for it in 1..=s.max_inner_iterations {
+            smoothed.copy_from_slice(&sens.field);
+            smooth::smooth(lat, &mut smoothed, &mut nodal);
+            field
+                .par_iter_mut()
+                .zip(&smoothed)
+                .for_each(|(f, g)| *f = 0.5 * (*f + g));
+            smooth::to_nodes(lat, &field, &mut nodal);
+            let ls = LevelSet::new(
+                lat,
+                &nodal,
+                &self.roles.active,
+                &self.roles.frozen,
+                s.subsamples,
+            );
+            let tau = ls.find(target_elems)?;
+            let density = ls.density(tau, &self.roles.frozen);
+            if s.check_connectivity
+                && let Some(l) = disconnected_load(lat, &self.roles, &density)
+            {
+                result = Err(Failure::Disconnected(l));
+                break;
+            }
+            let (solution, compliance) = self.solve(&density, Some(warm))?;
+            spent.solves += 1;
+            spent.cg += solution.iterations();
+            spent.setup += solution.setup_seconds;
+            sens = self.sensitivity(&density, &solution, target, terms, filters)?;
+            observer(&self.progress(Event::Inner, target, step, it, compliance));
+            let converged = it >= 2 && (compliance - j_prev).abs() <= s.tolerance * compliance;
+            j_prev = compliance;
+            let cur = Current {
+                target,
+                vf: density.iter().sum::<f64>() / self.start_count,
+                max_displacement: self.max_displacement(&density, &solution),
+                density,
+                solution,
+                compliance,
+                field: field.clone(),
+                nodal: nodal.clone(),
+                tau,
+                sens: sens.clone(),
+                inner: it,
+                converged,
+                step,
+            };
+            last = Some(cur);
+            warm = &last.as_ref().expect("just set").solution;
+            if converged {
+                break;
+            }
+        }
+        if let Some(cur) = last.take() {
+            let ratio = cur.compliance / prev.compliance;
+            result = if ratio > s.jump_ratio {
+                Err(Failure::Jump(ratio))
+            } else if s.max_displacement.is_some_and(|b| cur.max_displacement > b) {
+                Err(Failure::Displacement(cur.max_displacement))
+            } else if !cur.converged && !at_min {
+                Err(Failure::NotConverged(cur.inner))
+            } else {
+                Ok(cur)
+            };
+        }
+        spent.seconds = t0.elapsed().as_secs_f64();
+        if let Ok(c) = &result {
+            observer(&self.progress(Event::Accepted, c.vf, step, c.inner, c.compliance));
+        }
+        Ok(Outcome { result, spent })
+    }
+
+    fn solve(&self, density: &[f64], warm: Option<&Solution>) -> Result<(Solution, f64)> {
+        let void = self.model.material.void_scale;
+        let scale: Vec<f64> = density.par_iter().map(|&d| d.max(void)).collect();
+        let sol = solve(self.model, &scale, warm).map_err(|e| match e {
+            Error::Invalid(m) => Error::Numerical(m),
+            e => e,
+        })?;
+        let j = sol
+            .cases
+            .iter()
+            .zip(&self.weights)
+            .map(|(c, w)| w * c.compliance)
+            .sum();
+        Ok((sol, j))
+    }
+
+    fn sensitivity(
+        &self,
+        density: &[f64],
+        solution: &Solution,
+        vf: f64,
+        terms: &mut [Box<dyn Term>],
+        filters: &[Box<dyn Filter>],
+    ) -> Result<Sensitivity> {
+        let void = self.model.material.void_scale;
+        let scale: Vec<f64> = density.par_iter().map(|&d| d.max(void)).collect();
+        let a = Analysed {
+            model: self.model,
+            roles: &self.roles,
+            density,
+            scale: &scale,
+            solution,
+            weights: &self.weights,
+            volume_fraction: vf,
+        };
+        sensitivity(&a, terms, filters)
+    }
+
+    /// Largest nodal displacement over nodes of elements with fraction ≥ ½, over all cases.
+    fn max_displacement(&self, density: &[f64], sol: &Solution) -> f64 {
+        let lat = &self.model.lattice;
+        let (d, nn) = (lat.dim, lat.nodes_per_elem());
+        let mut solid_node = vec![false; lat.num_nodes()];
+        for (e, &f) in density.iter().enumerate() {
+            if f >= 0.5 {
+                let [i, j, k] = lat.elem_coords(e);
+                lat.elem_nodes(i, j, k)[..nn]
+                    .iter()
+                    .for_each(|&n| solid_node[n] = true);
+            }
+        }
+        sol.cases
+            .iter()
+            .map(|c| {
+                c.displacement
+                    .par_chunks(d)
+                    .zip(&solid_node)
+                    .filter(|(_, s)| **s)
+                    .map(|(u, _)| u.iter().map(|x| x * x).sum::<f64>().sqrt())
+                    .reduce(|| 0.0, f64::max)
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Smallest nodal value over the start set's nodes (the level that keeps all of it).
+    fn start_nodes_min(&self, nodal: &[f64]) -> f64 {
+        let lat = &self.model.lattice;
+        let nn = lat.nodes_per_elem();
+        (0..lat.num_elems())
+            .filter(|&e| self.roles.start[e])
+            .flat_map(|e| {
+                let [i, j, k] = lat.elem_coords(e);
+                lat.elem_nodes(i, j, k)[..nn].to_vec()
+            })
+            .map(|n| nodal[n])
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The next target below `vf`: `vf − step`, but not past a landmark or the frozen volume.
+    fn next_target(&self, vf: f64, step: f64) -> Option<f64> {
+        let floor = self.last_vf.max(self.frozen_vf);
+        if vf <= floor + 1e-9 {
+            return None;
+        }
+        let landmark = self
+            .landmarks
+            .iter()
+            .copied()
+            .find(|&l| l < vf - 1e-9)
+            .unwrap_or(floor);
+        Some((vf - step).max(landmark).max(floor))
+    }
+
+    fn end_reason(&self, vf: f64) -> StopReason {
+        if self.frozen_vf >= self.last_vf && vf <= self.frozen_vf + 1e-9 {
+            StopReason::OnlyFrozenLeft
+        } else if self.last_vf > self.settings.min_volume_fraction {
+            StopReason::MassLimit
+        } else {
+            StopReason::MinVolumeFraction
+        }
+    }
+
+    fn failure(&self, why: Failure) -> StopReason {
+        match why {
+            Failure::Displacement(d) => StopReason::MaxDisplacement { exceeded: d },
+            w => StopReason::CannotRecover { why: w.to_string() },
+        }
+    }
+
+    /// The next Δv after an accepted step.
+    fn adapt(&self, step: f64, prev: &Current, next: &Current) -> f64 {
+        let s = self.settings;
+        if !next.converged {
+            return step;
+        }
+        if next.compliance < s.flat_ratio * prev.compliance {
+            (1.5 * step).min(s.max_step)
+        } else if step < s.step {
+            (1.5 * step).min(s.step)
+        } else {
+            step
+        }
+    }
+
+    fn point(&self, c: &Current, spent: &Spent) -> FrontPoint {
+        FrontPoint {
+            volume_fraction: c.vf,
+            volume: c.vf * self.start_count * self.model.element.volume,
+            compliance: c.compliance,
+            max_displacement: c.max_displacement,
+            inner_iterations: c.inner,
+            converged: c.converged,
+            solves: spent.solves,
+            cg_iterations: spent.cg,
+            seconds: spent.seconds,
+            setup_seconds: spent.setup,
+            step: c.step,
+            tau: c.tau,
+            terms: c.sens.terms.clone(),
+        }
+    }
+
+    /// Add an accepted design to the front (and keep it when it sits on `designs_at`).
+    fn record(&self, front: &mut ParetoFront, c: &Current, spent: &mut Spent) {
+        front.points.push(self.point(c, spent));
+        *spent = Spent::default();
+        let target = c.target;
+        if self
+            .settings
+            .designs_at
+            .iter()
+            .any(|&v| (v - target).abs() <= 1e-9)
+        {
+            front.designs.push(c.design(self));
+        }
+    }
+}
