@@ -25,10 +25,15 @@ pub struct Settings {
     /// Grow Δv by 1.5 (up to `max_step`) after a step whose compliance rose by less than this
     /// ratio (e.g. 1.02: less than 2%) and whose inner loop converged.
     pub flat_ratio: f64,
-    /// Halve Δv and retry when a step raises the compliance by more than this ratio.
-    pub jump_ratio: f64,
+    /// Halve Δv and retry when a step's compliance ratio exceeds the volume ratio to this power:
+    /// C_new/C_old > (v_old/v_new)^jump_exponent. A traced front rises like v^−p with p about
+    /// 1–2, so a step of local exponent above 3 is a jump (a member cut, a collapse).
+    pub jump_exponent: f64,
     /// Cap on fixed-point (inner) iterations per step; a step that reaches it has not converged.
     pub max_inner_iterations: usize,
+    /// After this many inner iterations, the share of the new sensitivity in the running
+    /// average decays (×0.8 per iteration from ½), so that oscillating loops settle.
+    pub relax_after: usize,
     /// The inner loop has converged when the compliance changes by less than this, relative,
     /// between two inner iterations.
     pub tolerance: f64,
@@ -56,8 +61,9 @@ impl Default for Settings {
             max_step: 0.05,
             min_step: 0.025 / 16.0,
             flat_ratio: 1.02,
-            jump_ratio: 1.3,
+            jump_exponent: 3.0,
             max_inner_iterations: 25,
+            relax_after: 5,
             tolerance: 1e-3,
             designs_at: Vec::new(),
             max_displacement: None,
@@ -94,8 +100,8 @@ impl Settings {
         if !(s.flat_ratio.is_finite() && s.flat_ratio >= 1.0) {
             return bad("flat_ratio", &s.flat_ratio, "a number >= 1");
         }
-        if !(s.jump_ratio.is_finite() && s.jump_ratio > 1.0) {
-            return bad("jump_ratio", &s.jump_ratio, "a number > 1");
+        if !(s.jump_exponent.is_finite() && s.jump_exponent > 0.0) {
+            return bad("jump_exponent", &s.jump_exponent, "a positive number");
         }
         if s.max_inner_iterations < 2 {
             return bad(

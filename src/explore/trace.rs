@@ -11,6 +11,11 @@
 //! the compliance by more than `jump_ratio` or does not converge is retried with half the
 //! step, down to `min_step` (a non-converged step at `min_step` is accepted and flagged).
 //! Δv grows by 1.5 up to `max_step` where the front is flat.
+//!
+//! One extension of Suresh's loop: the averaging with the previous field is 50/50 for the first
+//! `relax_after` inner iterations, then the new field's share decays geometrically (×0.8 per
+//! iteration). Near topology changes the plain loop can cycle between two designs forever; the
+//! decaying share makes the design, and so the compliance, settle.
 
 use std::time::Instant;
 
@@ -307,10 +312,13 @@ impl<'a> Tracer<'a> {
         for it in 1..=s.max_inner_iterations {
             smoothed.copy_from_slice(&sens.field);
             smooth::smooth(lat, &mut smoothed, &mut nodal);
+            // Half old, half new; past `relax_after` iterations the new share decays by 0.8 per
+            // iteration, so that a loop caught in a cycle settles instead of oscillating.
+            let alpha = 0.5 * 0.8f64.powi(it.saturating_sub(s.relax_after) as i32);
             field
                 .par_iter_mut()
                 .zip(&smoothed)
-                .for_each(|(f, g)| *f = 0.5 * (*f + g));
+                .for_each(|(f, g)| *f += alpha * (g - *f));
             smooth::to_nodes(lat, &field, &mut nodal);
             let ls = LevelSet::new(
                 lat,
@@ -358,7 +366,7 @@ impl<'a> Tracer<'a> {
         }
         if let Some(cur) = last.take() {
             let ratio = cur.compliance / prev.compliance;
-            result = if ratio > s.jump_ratio {
+            result = if ratio > (prev.vf / cur.vf).powf(s.jump_exponent) {
                 Err(Failure::Jump(ratio))
             } else if s.max_displacement.is_some_and(|b| cur.max_displacement > b) {
                 Err(Failure::Displacement(cur.max_displacement))
@@ -485,18 +493,16 @@ impl<'a> Tracer<'a> {
         }
     }
 
-    /// The next Δv after an accepted step.
+    /// The next Δv after an accepted step: up by 1.5 (to `max_step`) where the front is flat,
+    /// otherwise back towards the nominal `step`.
     fn adapt(&self, step: f64, prev: &Current, next: &Current) -> f64 {
         let s = self.settings;
         if !next.converged {
-            return step;
-        }
-        if next.compliance < s.flat_ratio * prev.compliance {
-            (1.5 * step).min(s.max_step)
-        } else if step < s.step {
-            (1.5 * step).min(s.step)
-        } else {
             step
+        } else if next.compliance < s.flat_ratio * prev.compliance {
+            (1.5 * step).min(s.max_step)
+        } else {
+            (1.5 * step).min(s.step)
         }
     }
 
