@@ -169,10 +169,10 @@ fn l_bracket() -> (Model, Start) {
     .unwrap();
     let mut occ = Occupancy::filled(grid, true);
     let mut preserved = vec![false; grid.len()];
-    for e in 0..grid.len() {
+    for (e, (cell, keep)) in occ.cells.iter_mut().zip(&mut preserved).enumerate() {
         let [i, j, _] = grid.coords(e);
-        occ.cells[e] = i < 20 || j < 20;
-        preserved[e] = (4..10).contains(&i) && (28..34).contains(&j);
+        *cell = i < 20 || j < 20;
+        *keep = (4..10).contains(&i) && (28..34).contains(&j);
     }
     (
         model,

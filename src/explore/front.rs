@@ -47,7 +47,9 @@ pub struct FrontPoint {
     pub cg_iterations: usize,
     /// Wall time spent on this point, seconds.
     pub seconds: f64,
-    /// Of which multigrid/factorisation setup, seconds.
+    /// Of which FE solves, seconds.
+    pub solve_seconds: f64,
+    /// Of which multigrid/factorisation setup (part of the solves), seconds.
     pub setup_seconds: f64,
     /// The volume step Δv that led here.
     pub step: f64,

@@ -51,6 +51,8 @@ pub struct Settings {
     pub subsamples: usize,
     /// Reject steps that disconnect a load from the supports.
     pub check_connectivity: bool,
+    /// CG tolerance of the tracer's solves (relative residual); `None`: the model's.
+    pub solver_tolerance: Option<f64>,
 }
 
 impl Default for Settings {
@@ -71,6 +73,7 @@ impl Default for Settings {
             case_weights: BTreeMap::new(),
             subsamples: 4,
             check_connectivity: true,
+            solver_tolerance: None,
         }
     }
 }
@@ -146,6 +149,11 @@ impl Settings {
             if !(w.is_finite() && *w >= 0.0) {
                 return bad(&format!("case_weights.{name}"), w, "a number >= 0");
             }
+        }
+        if let Some(t) = s.solver_tolerance
+            && !(t.is_finite() && t > 0.0 && t < 1.0)
+        {
+            return bad("solver_tolerance", &t, "in (0, 1)");
         }
         if !(1..=16).contains(&s.subsamples) {
             return bad("subsamples", &s.subsamples, "between 1 and 16");

@@ -5,9 +5,10 @@
 //! (exact when the element is not cut: all corners above gives 1, all below 0, since the
 //! interpolant lies between its corner extremes). Frozen elements count 1, elements outside
 //! the start set 0. The volume V(τ) = Σ fractions is non-increasing in τ; bisection on τ
-//! brackets the target between V(lo) ≥ target ≥ V(hi) until the bracket is at round-off
-//! width, and keeps the side closer to the target. V is a step function with steps of one
-//! sub-cell, so the volume is met to within one sub-cell (1/s^dim of an element).
+//! brackets the target between V(lo) ≥ target ≥ V(hi) and drops the elements the bracket
+//! decides, until the undecided ones' samples fit a buffer; their exact quantile then gives τ.
+//! V is a step function with steps of one sub-cell, so the volume is met to within one
+//! sub-cell (1/s^dim of an element; ties of equal samples aside).
 
 use rayon::prelude::*;
 
@@ -55,15 +56,19 @@ impl SubSamples {
         self.weights.len() / self.corners
     }
 
+    /// The interpolant of corner values `v` at every sample, in sample order.
+    #[inline]
+    pub fn values<'s>(&'s self, v: &'s [f64]) -> impl Iterator<Item = f64> + 's {
+        let v = &v[..self.corners];
+        self.weights
+            .chunks_exact(self.corners)
+            .map(move |w| w.iter().zip(v).map(|(a, b)| a * b).sum::<f64>())
+    }
+
     /// Share of the samples where the interpolant of corner values `v` is at least `tau`.
     #[inline]
     pub fn fraction(&self, v: &[f64], tau: f64) -> f64 {
-        let v = &v[..self.corners];
-        let above = self
-            .weights
-            .chunks_exact(self.corners)
-            .filter(|w| w.iter().zip(v).map(|(a, b)| a * b).sum::<f64>() >= tau)
-            .count();
+        let above = self.values(v).filter(|&x| x >= tau).count();
         above as f64 / self.count() as f64
     }
 }
@@ -135,18 +140,12 @@ impl LevelSet {
                 .sum::<f64>()
     }
 
-    /// The τ whose volume is closest to `target` (in elements), by bisection.
+    /// The τ whose volume is closest to `target` (in elements). Bisection on τ narrows the
+    /// bracket, dropping the elements it decides (all corners above or below it), until the
+    /// undecided elements' samples fit in a buffer; then τ is the exact quantile of those
+    /// samples (a selection, O(n)), so the volume meets the target to one sub-cell.
     pub fn find(&self, target: f64) -> Result<f64> {
-        let lo0 = self
-            .cells
-            .iter()
-            .map(|c| c.lo)
-            .fold(f64::INFINITY, f64::min);
-        let hi0 = self
-            .cells
-            .iter()
-            .map(|c| c.hi)
-            .fold(f64::NEG_INFINITY, f64::max);
+        const BUDGET: usize = 1 << 22;
         let full = self.frozen as f64 + self.cells.len() as f64;
         if !(target >= self.frozen as f64 - 1e-9 && target <= full + 1e-9) {
             return Err(Error::Infeasible(format!(
@@ -157,29 +156,55 @@ impl LevelSet {
         if self.cells.is_empty() {
             return Ok(0.0);
         }
-        if !(lo0.is_finite() && hi0.is_finite()) {
+        let mut lo = self
+            .cells
+            .iter()
+            .map(|c| c.lo)
+            .fold(f64::INFINITY, f64::min);
+        let mut hi = self
+            .cells
+            .iter()
+            .map(|c| c.hi)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if !(lo.is_finite() && hi.is_finite()) {
             return Err(Error::Numerical(
                 "the sensitivity field is not finite; check the loads and the material".into(),
             ));
         }
-        let (mut lo, mut hi) = (lo0, hi0 + 1e-12 * hi0.abs().max(1e-300));
-        if hi <= hi0 {
-            hi = hi0 + f64::EPSILON;
-        }
-        let (mut vlo, mut vhi) = (full, self.volume(hi));
-        for _ in 0..200 {
+        let sub = &self.sub;
+        let count = sub.count();
+        // For τ in [lo, hi]: `solid` elements are full, `open` ones undecided.
+        let mut solid = self.frozen as f64;
+        let mut open: Vec<&Cell> = self.cells.iter().collect();
+        while open.len() * count > BUDGET {
             let mid = 0.5 * (lo + hi);
             if !(mid > lo && mid < hi) {
                 break;
             }
-            let v = self.volume(mid);
+            let v = solid + open.par_iter().map(|c| c.fraction(sub, mid)).sum::<f64>();
             if v >= target {
-                (lo, vlo) = (mid, v);
+                lo = mid;
             } else {
-                (hi, vhi) = (mid, v);
+                hi = mid;
             }
+            solid += open.iter().filter(|c| c.lo >= hi).count() as f64;
+            open.retain(|c| c.lo < hi && c.hi >= lo);
         }
-        Ok(if vlo - target <= target - vhi { lo } else { hi })
+        let mut samples: Vec<f64> = open
+            .par_iter()
+            .flat_map_iter(|c| sub.values(&c.v))
+            .collect();
+        // The k-th largest sample keeps k samples (ties aside): k = (target − solid) · count.
+        let k = ((target - solid) * count as f64).round().max(0.0) as usize;
+        Ok(if k == 0 {
+            let top = samples.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            if top.is_finite() { top.next_up() } else { hi }
+        } else if k >= samples.len() {
+            samples.iter().copied().fold(lo, f64::min)
+        } else {
+            let (_, kth, _) = samples.select_nth_unstable_by(k - 1, |a, b| b.total_cmp(a));
+            *kth
+        })
     }
 
     /// Element material fractions at `tau`: active elements sub-sampled, `frozen` 1, the rest 0.

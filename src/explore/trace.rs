@@ -31,7 +31,7 @@ use crate::explore::smooth;
 use crate::explore::start::{Roles, Start};
 use crate::explore::term::Term;
 use crate::explore::threshold::LevelSet;
-use crate::fea::{Model, Solution, solve};
+use crate::fea::{Model, Solution, SolverOptions, solve_with};
 
 /// What the tracer is doing, for progress bars and logs.
 #[derive(Clone, Debug, PartialEq)]
@@ -133,6 +133,7 @@ struct Spent {
     cg: usize,
     seconds: f64,
     setup: f64,
+    solve: f64,
 }
 
 impl Spent {
@@ -141,6 +142,7 @@ impl Spent {
         self.cg += o.cg;
         self.seconds += o.seconds;
         self.setup += o.setup;
+        self.solve += o.solve;
     }
 }
 
@@ -279,6 +281,7 @@ impl<'a> Tracer<'a> {
             cg: cur.solution.iterations(),
             seconds: cur.solution.seconds,
             setup: cur.solution.setup_seconds,
+            solve: cur.solution.seconds,
         };
         front.points.push(self.point(cur, &spent));
         front
@@ -339,6 +342,7 @@ impl<'a> Tracer<'a> {
             spent.solves += 1;
             spent.cg += solution.iterations();
             spent.setup += solution.setup_seconds;
+            spent.solve += solution.seconds;
             sens = self.sensitivity(&density, &solution, target, terms, filters)?;
             observer(&self.progress(Event::Inner, target, step, it, compliance));
             let converged = it >= 2 && (compliance - j_prev).abs() <= s.tolerance * compliance;
@@ -386,7 +390,14 @@ impl<'a> Tracer<'a> {
     fn solve(&self, density: &[f64], warm: Option<&Solution>) -> Result<(Solution, f64)> {
         let void = self.model.material.void_scale;
         let scale: Vec<f64> = density.par_iter().map(|&d| d.max(void)).collect();
-        let sol = solve(self.model, &scale, warm).map_err(|e| match e {
+        let opts = SolverOptions {
+            tolerance: self
+                .settings
+                .solver_tolerance
+                .unwrap_or(self.model.options.tolerance),
+            ..self.model.options
+        };
+        let sol = solve_with(self.model, &scale, warm, &opts).map_err(|e| match e {
             Error::Invalid(m) => Error::Numerical(m),
             e => e,
         })?;
@@ -518,6 +529,7 @@ impl<'a> Tracer<'a> {
             cg_iterations: spent.cg,
             seconds: spent.seconds,
             setup_seconds: spent.setup,
+            solve_seconds: spent.solve,
             step: c.step,
             tau: c.tau,
             terms: c.sens.terms.clone(),
