@@ -6,9 +6,9 @@
 use std::path::Path;
 
 use feasible::explore::filters::{Extrusion, FeatureSize, Mirror, build_filter};
-use feasible::explore::terms::SignedAxis;
 use feasible::explore::stress::stress_sensitivity;
 use feasible::explore::support::SupportRule;
+use feasible::explore::terms::SignedAxis;
 use feasible::explore::tool::{ToolShape, ToolTerm};
 use feasible::explore::{
     DesignState, Filter, FilterSettings, StressSettings, StressTerm, SupportSettings, SupportTerm,

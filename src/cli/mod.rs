@@ -1,6 +1,7 @@
 //! Command-line front end: one file per verb, argument types and the glue that calls the library; no domain logic.
 
 pub mod analyze;
+pub mod explore;
 pub mod mesh;
 pub mod prune;
 
@@ -29,6 +30,8 @@ pub enum Command {
     Prune(prune::PruneArgs),
     /// Linear elastic analysis of a problem (optionally of a design inside its domain).
     Analyze(analyze::AnalyzeArgs),
+    /// Phase 2: trace the Pareto front of compliance against volume inside the maximal element.
+    Explore(explore::ExploreArgs),
 }
 
 /// Run a parsed command line.
@@ -40,6 +43,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Mesh(c) => mesh::run(c),
         Command::Prune(a) => prune::run(&a),
         Command::Analyze(a) => analyze::run(&a),
+        Command::Explore(a) => explore::run(&a),
     }
 }
 

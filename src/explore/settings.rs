@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::fea::Model;
 
 /// PareTO tracing settings.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Settings {
     /// Stop at this volume fraction (the lightest design traced), in (0, 1).
@@ -53,6 +53,12 @@ pub struct Settings {
     pub check_connectivity: bool,
     /// CG tolerance of the tracer's solves (relative residual); `None`: the model's.
     pub solver_tolerance: Option<f64>,
+    /// Constraint terms, `[[explore.term]]` (support volume, stress, tool access); the caller
+    /// builds them with [`crate::explore::build_term`] and passes them to the tracer.
+    pub term: Vec<crate::explore::TermSettings>,
+    /// Design filters, `[[explore.filter]]` (extrusion, mirror, feature size); built with
+    /// [`crate::explore::build_filter`].
+    pub filter: Vec<crate::explore::FilterSettings>,
 }
 
 impl Default for Settings {
@@ -74,6 +80,8 @@ impl Default for Settings {
             subsamples: 4,
             check_connectivity: true,
             solver_tolerance: None,
+            term: Vec::new(),
+            filter: Vec::new(),
         }
     }
 }

@@ -53,8 +53,8 @@ use rayon::prelude::*;
 use serde::Deserialize;
 
 use crate::error::{Error, Result};
-use crate::explore::terms::WeightSettings;
 use crate::explore::term::{DesignState, Term, TermEval, TermRole};
+use crate::explore::terms::WeightSettings;
 use crate::fea::Model;
 use crate::fea::adjoint::solve_rhs;
 use crate::fea::element::Plane;

@@ -43,8 +43,8 @@ use rayon::prelude::*;
 use serde::Deserialize;
 
 use crate::error::{Error, Result};
-use crate::explore::terms::{SignedAxis, WeightSettings, check_axis_dim, parse_axis};
 use crate::explore::term::{DesignState, Term, TermEval, TermRole};
+use crate::explore::terms::{SignedAxis, WeightSettings, check_axis_dim, parse_axis};
 use crate::fea::Model;
 
 /// `[[explore.term]] kind = "support"`: the support volume of additive manufacturing.

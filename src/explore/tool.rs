@@ -41,8 +41,8 @@ use rayon::prelude::*;
 use serde::Deserialize;
 
 use crate::error::{Error, Result};
-use crate::explore::terms::WeightSettings;
 use crate::explore::term::{DesignState, Term, TermEval, TermRole};
+use crate::explore::terms::WeightSettings;
 use crate::geom::fft::{Convolver, flip};
 use crate::geom::grid::voxelize;
 use crate::geom::polygon::Polygon;

@@ -39,9 +39,10 @@ pub struct ProblemFile {
     /// Loads, `[[load]]`.
     #[serde(default, rename = "load")]
     pub loads: Vec<LoadSpec>,
-    /// Exploration settings (`[explore]`), read by `feasible explore`.
+    /// Exploration settings (`[explore]`, with `[[explore.term]]` and `[[explore.filter]]`),
+    /// read by `feasible explore`; every key has a default.
     #[serde(default)]
-    pub explore: Option<toml::Table>,
+    pub explore: crate::explore::Settings,
 }
 
 /// `[domain]`: a box or a closed mesh, the voxel size, the default classification mode.

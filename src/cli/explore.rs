@@ -1,0 +1,389 @@
+//! `feasible explore PROBLEM.toml --out DIR [--from PRUNE_DIR]`: Phase 2, the Pareto front of
+//! compliance against volume inside the maximal element, with a design at chosen volume fractions.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use serde::Serialize;
+
+use crate::explore::{
+    self, Design, Event, FrontPoint, ParetoFront, Progress, Start, StopReason, build_filter,
+    build_term,
+};
+use crate::fea::Model;
+use crate::geom::{self, Occupancy};
+use crate::problem::Problem;
+use crate::prune::prune;
+use crate::report::{GridReport, write_json};
+
+/// Arguments of `feasible explore`.
+#[derive(Args, Debug)]
+pub struct ExploreArgs {
+    /// The problem file (TOML; see docs/problem-file.md, section `[explore]`).
+    pub problem: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Start from the maximal element a previous `feasible prune` wrote to this folder
+    /// (`maximal.grid`). Without it the problem's pointwise constraints are pruned first (the
+    /// whole domain is the start when there are none).
+    #[arg(long)]
+    pub from: Option<PathBuf>,
+    /// Print only warnings and errors (no progress bar, no summary).
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `front.json`: the traced front and why it stopped.
+#[derive(Serialize)]
+struct FrontReport<'a> {
+    problem: String,
+    grid: GridReport,
+    start: &'static str,
+    start_volume: f64,
+    points: &'a [FrontPoint],
+    stop_reason: &'a StopReason,
+    designs: Vec<DesignFiles>,
+    seconds: f64,
+}
+
+/// The files written for one kept design.
+#[derive(Serialize)]
+struct DesignFiles {
+    volume_fraction: f64,
+    grid: String,
+    stl: String,
+    glb: String,
+    png: String,
+    mesh_volume: f64,
+    triangles: usize,
+}
+
+/// Run `feasible explore`.
+pub fn run(args: &ExploreArgs) -> Result<()> {
+    let t0 = Instant::now();
+    let problem = Problem::read(&args.problem)?;
+    let model = problem.model()?;
+    let (start, start_kind) = start_set(&problem, &model, args.from.as_deref(), args.quiet)?;
+    let settings = &problem.file.explore;
+    settings
+        .validate(&model)
+        .map_err(|e| problem.err(format!("[explore]: {e}")))?;
+    let mut terms = settings
+        .term
+        .iter()
+        .map(|t| build_term(t, &model, problem.base()))
+        .collect::<crate::Result<Vec<_>>>()
+        .map_err(|e| problem.err(format!("[[explore.term]]: {e}")))?;
+    let filters = settings
+        .filter
+        .iter()
+        .map(|f| build_filter(f, &model.grid))
+        .collect::<crate::Result<Vec<_>>>()
+        .map_err(|e| problem.err(format!("[[explore.filter]]: {e}")))?;
+    for w in &model.warnings {
+        eprintln!("warning: {w}");
+    }
+
+    let bar = super::progress(args.quiet, 100, "explore");
+    let min_vf = settings.min_volume_fraction;
+    let mut observer = |p: &Progress| {
+        let done = ((1.0 - p.volume_fraction) / (1.0 - min_vf)).clamp(0.0, 1.0);
+        bar.set_position((100.0 * done) as u64);
+        let what = match &p.event {
+            Event::Retry(why) => format!("retry with a smaller step: {why}"),
+            _ => format!("inner iteration {}", p.inner_iteration),
+        };
+        bar.set_message(format!(
+            "vf {:.3}, compliance {:.5e}, {what}",
+            p.volume_fraction, p.compliance
+        ));
+    };
+    let front = explore::trace(
+        &model,
+        &start,
+        settings,
+        &mut terms,
+        &filters,
+        &mut observer,
+    )
+    .with_context(|| format!("{}", args.problem.display()))?;
+    bar.finish_and_clear();
+
+    std::fs::create_dir_all(args.out.join("designs"))
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    write_csv(
+        &args.out.join("pareto.csv"),
+        &front,
+        settings.max_displacement,
+    )?;
+    plot_front(&args.out.join("pareto.svg"), &front, &problem.name())?;
+    let mut designs = Vec::new();
+    for d in &front.designs {
+        designs.push(write_design(&args.out.join("designs"), &model, d)?);
+    }
+    let report = FrontReport {
+        problem: args.problem.display().to_string(),
+        grid: GridReport::new(&model.grid, problem.dim()),
+        start: start_kind,
+        start_volume: start.occupancy.volume(),
+        points: &front.points,
+        stop_reason: &front.stop_reason,
+        designs,
+        seconds: t0.elapsed().as_secs_f64(),
+    };
+    write_json(&args.out.join("front.json"), &report)?;
+    if !args.quiet {
+        let last = front.points.last();
+        eprintln!(
+            "{} front points from vf 1 to {:.3} (compliance {:.5e} → {:.5e}), stopped: {}; {} designs; {:.1} s; wrote {}",
+            front.points.len(),
+            last.map_or(1.0, |p| p.volume_fraction),
+            front.points.first().map_or(0.0, |p| p.compliance),
+            last.map_or(0.0, |p| p.compliance),
+            stop_text(&front.stop_reason),
+            front.designs.len(),
+            report.seconds,
+            args.out.display()
+        );
+    }
+    Ok(())
+}
+
+/// The start set: a previous prune's maximal element, the problem pruned now, or the domain.
+fn start_set(
+    problem: &Problem,
+    model: &Model,
+    from: Option<&Path>,
+    quiet: bool,
+) -> Result<(Start, &'static str)> {
+    let spec = model.grid;
+    if let Some(dir) = from {
+        let path = dir.join("maximal.grid");
+        let (occ, preserved) = Occupancy::read_grid(&path)?;
+        let preserved = preserved
+            .map(|p| {
+                Occupancy {
+                    spec: occ.spec,
+                    cells: p,
+                }
+                .resample(spec)
+                .cells
+            })
+            .unwrap_or_default();
+        return Ok((
+            Start {
+                occupancy: occ.resample(spec),
+                preserved,
+            },
+            "maximal element read with --from",
+        ));
+    }
+    let (domain, _) = problem.domain()?;
+    let preserved = problem.preserved(&spec)?;
+    let constraints = problem.constraints()?;
+    if constraints.is_empty() {
+        let occupancy = problem
+            .domain_design()?
+            .unwrap_or_else(|| Occupancy::filled(spec, true));
+        let preserved = preserved
+            .map(|p| {
+                p.iter()
+                    .zip(&occupancy.cells)
+                    .map(|(&a, &b)| a && b)
+                    .collect()
+            })
+            .unwrap_or_default();
+        return Ok((
+            Start {
+                occupancy,
+                preserved,
+            },
+            "domain",
+        ));
+    }
+    let cells = domain.cells(spec, problem.default_mode());
+    let bar = super::progress(quiet, constraints.len() as u64, "prune");
+    let max = prune(&cells, preserved.as_deref(), &constraints, |i, name| {
+        bar.set_position(i as u64);
+        bar.set_message(name.to_string());
+    })
+    .with_context(|| format!("{}", problem.path.display()))?;
+    bar.finish_and_clear();
+    let occupancy = if problem.file.domain.regularize {
+        crate::prune::regularize(&max.occupancy, &max.preserved)
+    } else {
+        max.occupancy.clone()
+    };
+    Ok((
+        Start {
+            occupancy,
+            preserved: max.preserved.clone(),
+        },
+        "maximal element of the pointwise constraints",
+    ))
+}
+
+fn stop_text(r: &StopReason) -> String {
+    match r {
+        StopReason::MinVolumeFraction => "reached min_volume_fraction".into(),
+        StopReason::MassLimit => "reached the mass limit".into(),
+        StopReason::MaxDisplacement { exceeded } => {
+            format!("the next step exceeds max_displacement ({exceeded:.4e})")
+        }
+        StopReason::CannotRecover { why } => format!("cannot recover: {why}"),
+        StopReason::OnlyFrozenLeft => "only frozen elements are left".into(),
+    }
+}
+
+/// `pareto.csv`: one row per front point; one value and one `feasible` column per term.
+fn write_csv(path: &Path, front: &ParetoFront, max_disp: Option<f64>) -> Result<()> {
+    let mut s = String::from(
+        "volume_fraction,volume,compliance,max_displacement,inner_iterations,converged,solves,cg_iterations,seconds,solve_seconds,setup_seconds",
+    );
+    let names: Vec<String> = front
+        .points
+        .first()
+        .map(|p| p.terms.iter().map(|t| column(&t.name)).collect())
+        .unwrap_or_default();
+    for n in &names {
+        let _ = write!(s, ",{n}_value,{n}_feasible");
+    }
+    if max_disp.is_some() {
+        s.push_str(",max_displacement_feasible");
+    }
+    s.push('\n');
+    for p in &front.points {
+        let _ = write!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            p.volume_fraction,
+            p.volume,
+            p.compliance,
+            p.max_displacement,
+            p.inner_iterations,
+            p.converged,
+            p.solves,
+            p.cg_iterations,
+            p.seconds,
+            p.solve_seconds,
+            p.setup_seconds
+        );
+        for t in &p.terms {
+            let _ = write!(s, ",{},{}", t.value, t.feasible);
+        }
+        if let Some(b) = max_disp {
+            let _ = write!(s, ",{}", p.max_displacement <= b);
+        }
+        s.push('\n');
+    }
+    std::fs::write(path, s).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// A CSV column name from a term name: lower case, non-alphanumerics as `_`.
+fn column(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// `pareto.svg`: compliance against volume fraction (plotters); points where a term's
+/// constraint fails are marked red.
+fn plot_front(path: &Path, front: &ParetoFront, title: &str) -> Result<()> {
+    use plotters::prelude::*;
+    let pts: Vec<(f64, f64, bool)> = front
+        .points
+        .iter()
+        .map(|p| {
+            (
+                p.volume_fraction,
+                p.compliance,
+                p.terms.iter().all(|t| t.feasible),
+            )
+        })
+        .collect();
+    let (xmin, cmax) = pts
+        .iter()
+        .fold((1.0f64, 0.0f64), |(x, c), p| (x.min(p.0), c.max(p.1)));
+    let cmin = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    let draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(format!("{title}: Pareto front"), ("sans-serif", 20))
+            .margin(16)
+            .x_label_area_size(44)
+            .y_label_area_size(80)
+            .build_cartesian_2d(
+                (xmin - 0.02).max(0.0)..1.0,
+                (0.95 * cmin.min(cmax))..(1.05 * cmax.max(1e-300)),
+            )?;
+        chart
+            .configure_mesh()
+            .x_desc("volume fraction")
+            .y_desc("compliance")
+            .draw()?;
+        chart.draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), &BLUE))?;
+        chart.draw_series(
+            pts.iter()
+                .map(|p| Circle::new((p.0, p.1), 3, if p.2 { BLUE } else { RED }.filled())),
+        )?;
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", path.display()))
+}
+
+/// A kept design: its cells (`.grid`), its smoothed surface (`.stl`, `.glb`, closed and
+/// manifold: the isosurface of the nodal field at τ) and a picture of its middle layer.
+fn write_design(dir: &Path, model: &Model, d: &Design) -> Result<DesignFiles> {
+    let stem = format!("vf_{:.3}", d.volume_fraction);
+    let occ = Occupancy {
+        spec: model.grid,
+        cells: d.density.iter().map(|&x| x >= 0.5).collect(),
+    };
+    let grid = format!("{stem}.grid");
+    occ.write_grid(Some(&d.frozen), &dir.join(&grid))?;
+    let mesh = d.mesh(model, 2)?;
+    let report = geom::MeshReport::of(&mesh);
+    if !report.is_watertight() {
+        anyhow::bail!(
+            "the surface of the design at vf {:.3} is not closed and manifold ({}); this is a bug",
+            d.volume_fraction,
+            report.summary()
+        );
+    }
+    let (stl, glb, png) = (
+        format!("{stem}.stl"),
+        format!("{stem}.glb"),
+        format!("{stem}.png"),
+    );
+    geom::save_mesh(&mesh, dir.join(&stl))?;
+    geom::save_mesh(&mesh, dir.join(&glb))?;
+    let spec = model.grid;
+    let paint: Vec<(&[bool], [u8; 3])> = vec![
+        (&d.start, [225, 225, 225]),
+        (&occ.cells, [40, 70, 160]),
+        (&d.frozen, [20, 160, 60]),
+    ];
+    let scale = (800 / spec.dims[0].max(spec.dims[1])).clamp(1, 8);
+    crate::report::section_png(&dir.join(&png), &spec, spec.dims[2] / 2, &paint, scale)?;
+    Ok(DesignFiles {
+        volume_fraction: d.volume_fraction,
+        grid: format!("designs/{grid}"),
+        stl: format!("designs/{stl}"),
+        glb: format!("designs/{glb}"),
+        png: format!("designs/{png}"),
+        mesh_volume: mesh.signed_volume(),
+        triangles: mesh.triangles.len(),
+    })
+}
