@@ -180,17 +180,15 @@ fn classify(mesh_path: &Path, points_path: &Path, method: PmcMethod, stats: bool
     }
     w.flush()?;
     if stats {
-        eprintln!(
-            "{}",
-            serde_json::json!({
-                "points": pts.len(),
-                "triangles": mesh.triangles.len(),
-                "method": solid.method().to_string(),
-                "build_seconds": build,
-                "classify_seconds": classify,
-                "points_per_second": pts.len() as f64 / classify.max(1e-12),
-            })
-        );
+        let report = crate::report::ClassifyStats {
+            points: pts.len(),
+            triangles: mesh.triangles.len(),
+            method: solid.method().to_string(),
+            build_seconds: build,
+            classify_seconds: classify,
+            points_per_second: pts.len() as f64 / classify.max(1e-12),
+        };
+        eprintln!("{}", serde_json::to_string(&report)?);
     }
     Ok(())
 }

@@ -196,13 +196,36 @@ pub struct ConstraintSpec {
 }
 
 /// `material = "NAME"` (a preset) or a `[material]` table (a preset plus overrides, or all keys).
-#[derive(Clone, Debug, Deserialize)]
-#[serde(untagged)]
+#[derive(Clone, Debug)]
 pub enum MaterialSpec {
     /// A preset by name.
     Preset(String),
     /// A table.
     Table(MaterialTable),
+}
+
+impl<'de> Deserialize<'de> for MaterialSpec {
+    // By hand rather than `untagged`, so that an unknown key in the table is reported by name.
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = MaterialSpec;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a preset name (e.g. \"SS304\") or a [material] table")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<MaterialSpec, E> {
+                Ok(MaterialSpec::Preset(v.to_string()))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                m: A,
+            ) -> Result<MaterialSpec, A::Error> {
+                MaterialTable::deserialize(serde::de::value::MapAccessDeserializer::new(m))
+                    .map(MaterialSpec::Table)
+            }
+        }
+        d.deserialize_any(V)
+    }
 }
 
 /// `[material]`.

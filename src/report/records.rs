@@ -174,3 +174,20 @@ pub struct AnalysisReport {
     /// Warnings (model and solve).
     pub warnings: Vec<String>,
 }
+
+/// The `--stats` line of `feasible mesh classify`.
+#[derive(Clone, Debug, Serialize)]
+pub struct ClassifyStats {
+    /// Points classified.
+    pub points: usize,
+    /// Triangles of the mesh.
+    pub triangles: usize,
+    /// Point-membership method used.
+    pub method: String,
+    /// Seconds to load the mesh and build the index.
+    pub build_seconds: f64,
+    /// Seconds to classify.
+    pub classify_seconds: f64,
+    /// Points per second of the classification.
+    pub points_per_second: f64,
+}
