@@ -16,7 +16,6 @@ use crate::explore::{
 use crate::fea::Model;
 use crate::geom::{self, Occupancy};
 use crate::problem::Problem;
-use crate::prune::prune;
 use crate::report::{GridReport, write_json};
 
 /// Arguments of `feasible explore`.
@@ -182,14 +181,12 @@ fn start_set(
             "maximal element read with --from",
         ));
     }
-    let (domain, _) = problem.domain()?;
-    let preserved = problem.preserved(&spec)?;
-    let constraints = problem.constraints()?;
-    if constraints.is_empty() {
+    if problem.file.constraints.is_empty() {
         let occupancy = problem
             .domain_design()?
             .unwrap_or_else(|| Occupancy::filled(spec, true));
-        let preserved = preserved
+        let preserved = problem
+            .preserved(&spec)?
             .map(|p| {
                 p.iter()
                     .zip(&occupancy.cells)
@@ -205,24 +202,15 @@ fn start_set(
             "domain",
         ));
     }
-    let cells = domain.cells(spec, problem.default_mode());
-    let bar = super::progress(quiet, constraints.len() as u64, "prune");
-    let max = prune(&cells, preserved.as_deref(), &constraints, |i, name| {
+    let bar = super::progress(quiet, 0, "prune");
+    let (max, _) = problem.maximal_element(|i, n, name| {
+        bar.set_length(n as u64);
         bar.set_position(i as u64);
         bar.set_message(name.to_string());
-    })
-    .with_context(|| format!("{}", problem.path.display()))?;
+    })?;
     bar.finish_and_clear();
-    let occupancy = if problem.file.domain.regularize {
-        crate::prune::regularize(&max.occupancy, &max.preserved)
-    } else {
-        max.occupancy.clone()
-    };
     Ok((
-        Start {
-            occupancy,
-            preserved: max.preserved.clone(),
-        },
+        Start::maximal(&max),
         "maximal element of the pointwise constraints",
     ))
 }

@@ -9,7 +9,7 @@ use clap::Args;
 
 use crate::geom;
 use crate::problem::Problem;
-use crate::prune::{prune, smooth_surface};
+use crate::prune::smooth_surface;
 use crate::report::{
     ConstraintReport, GridReport, PruneReport, SectionReport, SurfaceReport, write_json,
 };
@@ -38,30 +38,17 @@ pub struct PruneArgs {
 pub fn run(args: &PruneArgs) -> Result<()> {
     let t0 = Instant::now();
     let problem = Problem::read(&args.problem)?;
-    let spec = problem.grid()?;
-    let (domain, _) = problem.domain()?;
-    let cells = domain.cells(spec, problem.default_mode());
-    if cells.count() == 0 {
-        anyhow::bail!(
-            "{}: the domain holds no whole voxel; use a smaller [domain] voxel",
-            args.problem.display()
-        );
-    }
-    let preserved = problem.preserved(&spec)?;
-    let constraints = problem.constraints()?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-
-    let bar = super::progress(args.quiet, constraints.len() as u64, "prune");
-    let result = prune(&cells, preserved.as_deref(), &constraints, |i, name| {
+    let bar = super::progress(args.quiet, 0, "prune");
+    let (max, constraints) = problem.maximal_element(|i, n, name| {
+        bar.set_length(n as u64);
         bar.set_position(i as u64);
         bar.set_message(name.to_string());
-    });
+    })?;
     bar.finish_and_clear();
-    let mut max = result.with_context(|| format!("{}", args.problem.display()))?;
-    if problem.file.domain.regularize {
-        max.occupancy = crate::prune::regularize(&max.occupancy, &max.preserved);
-    }
+    let spec = max.occupancy.spec;
+    let cells = &max.domain;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
 
     // Outputs.
     max.occupancy

@@ -9,12 +9,11 @@
 //! is built once per call and shared by all right-hand sides. The CG loop is a copy of the
 //! forward solve's (kept private there); both use the public operator and hierarchy.
 
-use rayon::prelude::*;
-
 use crate::error::{Error, Result};
 use crate::fea::model::{Method, Model, SolverOptions};
 use crate::fea::multigrid::{DirectSolver, Hierarchy, fine_stencil};
-use crate::fea::operator::{FineOperator, dot};
+use crate::fea::operator::FineOperator;
+use crate::fea::solve::pcg;
 
 /// Solutions of `K(element_scale) x = b` for each `b` in `rhs` (each a dof vector), with
 /// `x = 0` at the fixed dofs; `warm` gives CG start vectors (one per right-hand side, ignored by
@@ -127,75 +126,11 @@ fn solve_in_pool(
                     .and_then(|w| w.get(i))
                     .map(|w| w.as_slice())
                     .filter(|w| w.len() == n);
-                out.push(pcg(&op, &mut h, b, x0, opts)?);
+                out.push(pcg(&op, &mut h, b, x0, opts)?.0);
             }
         }
     }
     Ok(out)
-}
-
-/// Preconditioned CG on the free dofs (fixed dofs stay 0).
-fn pcg(
-    op: &FineOperator,
-    h: &mut Hierarchy,
-    f: &[f64],
-    x0: Option<&[f64]>,
-    opts: &SolverOptions,
-) -> Result<Vec<f64>> {
-    let n = f.len();
-    let fnorm = dot(f, f).sqrt();
-    if fnorm == 0.0 {
-        return Ok(vec![0.0; n]);
-    }
-    let mut x = match x0 {
-        Some(w) if w.iter().all(|v| v.is_finite()) => w.to_vec(),
-        _ => vec![0.0; n],
-    };
-    for &d in op.fixed {
-        x[d] = 0.0;
-    }
-    let mut q = vec![0.0; n];
-    op.apply(&x, &mut q);
-    let mut r: Vec<f64> = f.par_iter().zip(&q).map(|(a, b)| a - b).collect();
-    let tol = opts.tolerance * fnorm;
-    if dot(&r, &r).sqrt() <= tol {
-        return Ok(x);
-    }
-    let mut z = vec![0.0; n];
-    h.precondition(&r, &mut z);
-    let mut p = z.clone();
-    let mut rz = dot(&r, &z);
-    for it in 1..=opts.max_iterations {
-        op.apply(&p, &mut q);
-        let pq = dot(&p, &q);
-        if !(pq > 0.0 && pq.is_finite() && rz.is_finite()) {
-            return Err(Error::Numerical(format!(
-                "adjoint CG broke down at iteration {it} (pᵀKp = {pq}): the stiffness is \
-                 singular or indefinite"
-            )));
-        }
-        let alpha = rz / pq;
-        x.par_iter_mut()
-            .zip(&p)
-            .for_each(|(xi, pi)| *xi += alpha * pi);
-        r.par_iter_mut()
-            .zip(&q)
-            .for_each(|(ri, qi)| *ri -= alpha * qi);
-        if dot(&r, &r).sqrt() <= tol {
-            return Ok(x);
-        }
-        h.precondition(&r, &mut z);
-        let rz_new = dot(&r, &z);
-        let beta = rz_new / rz;
-        rz = rz_new;
-        p.par_iter_mut()
-            .zip(&z)
-            .for_each(|(pi, zi)| *pi = zi + beta * *pi);
-    }
-    Err(Error::Numerical(format!(
-        "adjoint CG did not reach the tolerance {} in {} iterations; raise max_iterations",
-        opts.tolerance, opts.max_iterations
-    )))
 }
 
 #[cfg(test)]

@@ -227,8 +227,9 @@ fn check_scales(model: &Model, s: &[f64]) -> Result<()> {
     Ok(())
 }
 
-/// Preconditioned conjugate gradients on the free dofs; returns the solution and the iteration count.
-fn pcg(
+/// Preconditioned conjugate gradients on the free dofs (fixed dofs stay 0); returns the solution
+/// and the iteration count. Shared by the forward solve and [`crate::fea::adjoint`].
+pub(crate) fn pcg(
     op: &FineOperator,
     h: &mut Hierarchy,
     f: &[f64],

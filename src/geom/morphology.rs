@@ -49,34 +49,37 @@ impl Occupancy {
 
     /// Dilation by `steps` face-neighbour steps (cells outside the grid are never added).
     pub fn dilate(&self, steps: usize) -> Occupancy {
-        let mut cur = self.clone();
-        for _ in 0..steps {
-            let src = &cur.cells;
-            let cells = (0..self.spec.len())
-                .into_par_iter()
-                .map(|idx| {
-                    let (nb, n) = neighbours(&self.spec, idx);
-                    src[idx] || nb[..n].iter().flatten().any(|&o| src[o])
-                })
-                .collect();
-            cur = Occupancy {
-                spec: self.spec,
-                cells,
-            };
-        }
-        cur
+        self.repeat(steps, |src, nb| nb.iter().flatten().any(|&o| src[o]), true)
     }
 
     /// Erosion by `steps` face-neighbour steps (outside the grid counts as empty).
     pub fn erode(&self, steps: usize) -> Occupancy {
+        self.repeat(
+            steps,
+            |src, nb| nb.iter().all(|o| o.is_some_and(|o| src[o])),
+            false,
+        )
+    }
+
+    /// `steps` parallel passes; a cell whose state is `keep_if` stays, others take
+    /// `rule(cells, face neighbours)`.
+    fn repeat(
+        &self,
+        steps: usize,
+        rule: impl Fn(&[bool], &[Option<usize>]) -> bool + Sync,
+        keep_if: bool,
+    ) -> Occupancy {
         let mut cur = self.clone();
         for _ in 0..steps {
             let src = &cur.cells;
             let cells = (0..self.spec.len())
                 .into_par_iter()
                 .map(|idx| {
+                    if src[idx] == keep_if {
+                        return keep_if;
+                    }
                     let (nb, n) = neighbours(&self.spec, idx);
-                    src[idx] && nb[..n].iter().all(|o| o.is_some_and(|o| src[o]))
+                    rule(src, &nb[..n])
                 })
                 .collect();
             cur = Occupancy {

@@ -14,9 +14,38 @@ use crate::prune::access::{Body, FixtureAccessibility, MinkowskiContainment};
 use crate::prune::constraints::{
     ContainmentUnderMotion, KeepRegion, Side, TrajectoryTest, closed_solid,
 };
-use crate::prune::{Domain, Mode, PointwiseConstraint};
+use crate::prune::{Domain, MaximalElement, Mode, PointwiseConstraint, prune};
+
+/// The pointwise constraints of a problem, each with its mode.
+pub type Constraints = Vec<(Box<dyn PointwiseConstraint>, Mode)>;
 
 impl Problem {
+    /// Phase 1 for this problem: the maximal element of its pointwise constraints on the domain
+    /// grid (regularized when `[domain] regularize`), and the constraints it was built from.
+    /// `on_constraint(i, n, name)` is called before each of the `n` constraints (progress).
+    pub fn maximal_element(
+        &self,
+        mut on_constraint: impl FnMut(usize, usize, &str),
+    ) -> Result<(MaximalElement, Constraints)> {
+        let spec = self.grid()?;
+        let (domain, _) = self.domain()?;
+        let cells = domain.cells(spec, self.default_mode());
+        if cells.count() == 0 {
+            return Err(self.err("the domain holds no whole voxel; use a smaller [domain] voxel"));
+        }
+        let preserved = self.preserved(&spec)?;
+        let constraints = self.constraints()?;
+        let n = constraints.len();
+        let mut max = prune(&cells, preserved.as_deref(), &constraints, |i, name| {
+            on_constraint(i, n, name)
+        })
+        .map_err(|e| self.err(e))?;
+        if self.file.domain.regularize {
+            max.occupancy = crate::prune::regularize(&max.occupancy, &max.preserved);
+        }
+        Ok((max, constraints))
+    }
+
     /// The domain Ω0 (a box or a closed mesh) and its voxel size.
     pub fn domain(&self) -> Result<(Domain, f64)> {
         let d = &self.file.domain;
