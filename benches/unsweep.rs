@@ -99,7 +99,7 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
     for mode in [Mode::Center, Mode::Inner] {
         let t = Instant::now();
         let cells = domain.cells(spec, Mode::Center);
-        let ok = c.classify(&spec, mode, &cells.cells);
+        let ok = c.classify(&spec, mode, &cells.cells).unwrap();
         let s = t.elapsed().as_secs_f64();
         let occ = feasible::geom::Occupancy { spec, cells: ok };
         let v = occ.volume();

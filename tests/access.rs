@@ -47,7 +47,7 @@ fn fft_accessibility_matches_the_analytic_set_and_direct_tests() {
     };
     let spec = domain.grid(h).unwrap();
     let cells = domain.cells(spec, Mode::Center);
-    let ok = fa.classify(&spec, Mode::Center, &cells.cells);
+    let ok = fa.classify(&spec, Mode::Center, &cells.cells).unwrap();
     let slab = spec.dims[0] * spec.dims[1];
     let (mut wrong, mut near, mut direct_wrong) = (0, 0, 0);
     for i in 0..slab {
@@ -89,7 +89,9 @@ fn fft_accessibility_matches_the_analytic_set_and_direct_tests() {
         "parry3d direct tests disagree with the analytic set"
     );
     // Inner mode is a subset.
-    let inner = fa.classify(&spec, Mode::Inner, &domain.cells(spec, Mode::Center).cells);
+    let inner = fa
+        .classify(&spec, Mode::Inner, &domain.cells(spec, Mode::Center).cells)
+        .unwrap();
     assert!(inner.iter().zip(&ok).all(|(&i, &c)| !i || c));
     for i in 0..slab {
         if inner[i] {
@@ -146,7 +148,7 @@ fn minkowski_containment_by_fft_matches_the_exact_ball_erosion() {
     };
     let spec = domain.grid(0.25).unwrap();
     let cells = domain.cells(spec, Mode::Center);
-    let fft = by_mesh.classify(&spec, Mode::Center, &cells.cells);
+    let fft = by_mesh.classify(&spec, Mode::Center, &cells.cells).unwrap();
     // Exact answer: |x - 5| ≤ 5 - 1.5·cos-ish (polygon inscribed in r = 1.5), z in [1, 5].
     let mut wrong_far = 0;
     for i in 0..spec.len() {
@@ -169,7 +171,7 @@ fn minkowski_containment_by_fft_matches_the_exact_ball_erosion() {
     let exact = 7.0 * 5.0 * 4.0;
     let v_center = Occupancy { spec, cells: fft }.volume();
     // Inner (conservative voxelization of B, surface cells of E count as outside) is certified.
-    let inner = by_mesh.classify(&spec, Mode::Inner, &cells.cells);
+    let inner = by_mesh.classify(&spec, Mode::Inner, &cells.cells).unwrap();
     for i in 0..spec.len() {
         if inner[i] {
             let c = spec.center_of(i);
@@ -191,4 +193,207 @@ fn minkowski_containment_by_fft_matches_the_exact_ball_erosion() {
     // A ball body is exact: the erosion of the box by r.
     let b = MinkowskiContainment::new("ball", &env, Body::Ball(1.5)).unwrap();
     assert!(b.admits(DVec3::new(5.0, 4.0, 3.0), 0.0) && !b.admits(DVec3::new(1.4, 4.0, 3.0), 0.0));
+}
+
+/// A prism: the polygon `pts` in the xy plane, shifted by `shift`, between heights `z0` and `z1`.
+fn prism(pts: &[(f64, f64)], shift: (f64, f64), z0: f64, z1: f64) -> feasible::geom::TriMesh {
+    let poly = feasible::geom::polygon::Polygon::new(
+        pts.iter()
+            .map(|&(x, y)| glam::DVec2::new(x + shift.0, y + shift.1))
+            .collect(),
+    )
+    .unwrap();
+    feasible::geom::polygon::Extrusion::new(poly, 2, z0, z1)
+        .unwrap()
+        .to_mesh()
+        .unwrap()
+}
+
+/// For a box envelope E, x + B ⊆ E exactly when x lies in the box [E.min − B.min, E.max − B.max]
+/// of B's bounds: the exact maximal element at cell centres, with a count of centres within
+/// `tol` of its boundary (ties that rounding may decide either way).
+fn box_erosion(
+    spec: &GridSpec,
+    mask: &[bool],
+    e: (DVec3, DVec3),
+    b: (DVec3, DVec3),
+) -> (Vec<bool>, Vec<bool>) {
+    let (lo, hi) = (e.0 - b.0, e.1 - b.1);
+    let tol = 1e-9;
+    let exact = (0..spec.len())
+        .map(|i| {
+            let c = spec.center_of(i);
+            mask[i] && c.cmpge(lo - tol).all() && c.cmple(hi + tol).all()
+        })
+        .collect();
+    let tie = (0..spec.len())
+        .map(|i| {
+            let c = spec.center_of(i);
+            (0..3).any(|a| (c[a] - lo[a]).abs() < 1e-6 || (c[a] - hi[a]).abs() < 1e-6)
+        })
+        .collect();
+    (exact, tie)
+}
+
+#[test]
+fn center_minkowski_with_a_unit_cube_body_keeps_exactly_the_81_of_the_exact_set() {
+    // Issue 13: E = [0,10]²×[0,2], B = the unit cube about the origin, voxel 0.1: the exact
+    // set is [0.5, 9.5]²×[0.5, 1.5] (volume 81); the lattice-sampled body gave 91.09.
+    let env = cuboid_mesh(&fb([0.0, 0.0, 0.0], [10.0, 10.0, 2.0]));
+    let cube = cuboid_mesh(&fb([-0.5, -0.5, -0.5], [0.5, 0.5, 0.5]));
+    let c = MinkowskiContainment::new("cube", &env, Body::Mesh(cube)).unwrap();
+    let domain = Domain::Box {
+        min: DVec3::splat(-1.0),
+        max: DVec3::new(11.0, 11.0, 3.0),
+    };
+    let spec = domain.grid(0.1).unwrap();
+    let cells = domain.cells(spec, Mode::Center);
+    let got = c.classify(&spec, Mode::Center, &cells.cells).unwrap();
+    let (exact, _) = box_erosion(
+        &spec,
+        &cells.cells,
+        (DVec3::ZERO, DVec3::new(10.0, 10.0, 2.0)),
+        (DVec3::splat(-0.5), DVec3::splat(0.5)),
+    );
+    let v = Occupancy {
+        spec,
+        cells: got.clone(),
+    }
+    .volume();
+    assert!((v - 81.0).abs() < 1e-9, "centre-mode volume {v}, exact 81");
+    let wrong = (0..spec.len()).filter(|&i| got[i] != exact[i]).count();
+    assert_eq!(wrong, 0, "cells that differ from the exact set");
+}
+
+#[test]
+fn center_minkowski_with_an_l_shaped_and_an_off_grid_box_body_equals_the_exact_set() {
+    let (emin, emax) = (DVec3::ZERO, DVec3::new(6.0, 5.0, 3.0));
+    let env = cuboid_mesh(&fb(emin.to_array(), emax.to_array()));
+    let l_shape = prism(
+        &[
+            (0.0, 0.0),
+            (2.0, 0.0),
+            (2.0, 0.5),
+            (0.5, 0.5),
+            (0.5, 1.5),
+            (0.0, 1.5),
+        ],
+        (-0.33, -0.21),
+        -0.37,
+        0.61,
+    );
+    let off_grid = cuboid_mesh(&fb([-0.41, -0.17, -0.52], [0.63, 0.29, 0.08]));
+    let domain = Domain::Box {
+        min: DVec3::splat(-0.5),
+        max: DVec3::new(6.5, 5.5, 3.5),
+    };
+    let spec = domain.grid(0.25).unwrap();
+    let cells = domain.cells(spec, Mode::Center);
+    for (name, body) in [("L-shape", l_shape), ("off-grid box", off_grid)] {
+        let bb = body.bounds();
+        let c = MinkowskiContainment::new(name, &env, Body::Mesh(body)).unwrap();
+        let got = c.classify(&spec, Mode::Center, &cells.cells).unwrap();
+        let (exact, tie) = box_erosion(&spec, &cells.cells, (emin, emax), (bb.min, bb.max));
+        let wrong: Vec<DVec3> = (0..spec.len())
+            .filter(|&i| got[i] != exact[i] && !tie[i])
+            .map(|i| spec.center_of(i))
+            .collect();
+        assert!(
+            wrong.is_empty(),
+            "{name}: {} cells differ, e.g. {:?}",
+            wrong.len(),
+            wrong.first()
+        );
+        assert!(
+            exact.iter().any(|&e| e),
+            "{name}: the exact set is not empty"
+        );
+        // The exact test at centres (brute force) agrees on every cell.
+        for i in (0..spec.len()).filter(|&i| cells.cells[i] && !tie[i]) {
+            assert_eq!(
+                c.admits(spec.center_of(i), 0.0),
+                exact[i],
+                "{name}: admits at {}",
+                spec.center_of(i)
+            );
+        }
+    }
+}
+
+/// Dense samples of a cell of `spec` around centre `c`: a 3-point lattice per axis (corners,
+/// edge and face midpoints, centre).
+fn cell_samples(spec: &GridSpec, c: DVec3) -> Vec<DVec3> {
+    let h = spec.spacing;
+    let mut v = Vec::new();
+    for a in [-0.5, 0.0, 0.5] {
+        for b in [-0.5, 0.0, 0.5] {
+            for z in [-0.5, 0.0, 0.5] {
+                v.push(c + DVec3::new(a, b, z) * h);
+            }
+        }
+    }
+    v
+}
+
+#[test]
+fn inner_minkowski_with_asymmetric_bodies_keeps_only_cells_whose_every_point_qualifies() {
+    // Non-convex envelope (an L-shaped prism) and asymmetric bodies: every sample of every
+    // kept cell, corners included, must satisfy x + B ⊆ E (the exact test at points).
+    let env = prism(
+        &[
+            (0.0, 0.0),
+            (6.0, 0.0),
+            (6.0, 2.5),
+            (2.5, 2.5),
+            (2.5, 5.0),
+            (0.0, 5.0),
+        ],
+        (0.0, 0.0),
+        0.0,
+        3.0,
+    );
+    let l_shape = prism(
+        &[
+            (0.0, 0.0),
+            (1.6, 0.0),
+            (1.6, 0.4),
+            (0.4, 0.4),
+            (0.4, 1.2),
+            (0.0, 1.2),
+        ],
+        (-0.33, -0.21),
+        -0.37,
+        0.41,
+    );
+    let off_grid = cuboid_mesh(&fb([-0.41, -0.17, -0.52], [0.63, 0.29, 0.08]));
+    let domain = Domain::Box {
+        min: DVec3::splat(-0.5),
+        max: DVec3::new(6.5, 5.5, 3.5),
+    };
+    let spec = domain.grid(0.25).unwrap();
+    let cells = domain.cells(spec, Mode::Center);
+    for (name, body) in [("L-shape", l_shape), ("off-grid box", off_grid)] {
+        let c = MinkowskiContainment::new(name, &env, Body::Mesh(body)).unwrap();
+        let inner = c.classify(&spec, Mode::Inner, &cells.cells).unwrap();
+        let center = c.classify(&spec, Mode::Center, &cells.cells).unwrap();
+        let kept: Vec<usize> = (0..spec.len()).filter(|&i| inner[i]).collect();
+        let bad: Vec<DVec3> = kept
+            .iter()
+            .flat_map(|&i| cell_samples(&spec, spec.center_of(i)))
+            .filter(|&p| !c.admits(p, 0.0))
+            .collect();
+        assert!(
+            bad.is_empty(),
+            "{name}: {} samples of certified cells violate, e.g. {:?}",
+            bad.len(),
+            bad.first()
+        );
+        assert!(kept.iter().all(|&i| center[i]), "{name}: inner ⊆ center");
+        let (n_in, n_c) = (kept.len(), center.iter().filter(|&&v| v).count());
+        eprintln!("{name}: inner {n_in} cells, center {n_c}");
+        assert!(
+            n_in as f64 > 0.25 * n_c as f64,
+            "{name}: inner {n_in} vs center {n_c}"
+        );
+    }
 }

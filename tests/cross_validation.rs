@@ -289,7 +289,7 @@ fn latch_unsweep_agrees_with_manifold3d_batch_intersection() {
     };
     let spec = domain.grid(0.1).unwrap();
     let cells = domain.cells(spec, Mode::Center);
-    let ok = c.classify(&spec, Mode::Center, &cells.cells);
+    let ok = c.classify(&spec, Mode::Center, &cells.cells).unwrap();
     let ours = ok.iter().filter(|&&k| k).count() as f64 * spec.cell_volume() * 5.0;
     let err = (ours - v_inf) / v_inf;
     eprintln!(

@@ -124,7 +124,10 @@ fn coarse_latch(dir: &tempfile::TempDir, voxel: f64) -> String {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.toml"))
         .unwrap()
         .replace("voxel = 0.25", &format!("voxel = {voxel}"))
-        .replace("envelope = \"latch.obj\"", &format!("envelope = \"{LATCH}\""));
+        .replace(
+            "envelope = \"latch.obj\"",
+            &format!("envelope = \"{LATCH}\""),
+        );
     assert!(text.contains(&format!("voxel = {voxel}")));
     problem(dir, &text)
 }
@@ -201,5 +204,9 @@ force = [0, -10, 0]
     let analysis: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(b.join("analysis.json")).unwrap()).unwrap();
     // Without --design a mesh domain analyses the cells inside the mesh (5300 of 12000).
-    assert_eq!(analysis["solid_elements"].as_u64(), Some(5300), "{analysis}");
+    assert_eq!(
+        analysis["solid_elements"].as_u64(),
+        Some(5300),
+        "{analysis}"
+    );
 }

@@ -52,7 +52,7 @@ fn latch_layer(h: f64, mode: Mode) -> (f64, Occupancy, ContainmentUnderMotion) {
     let spec = domain.grid(h).unwrap();
     assert!(spec.is_planar());
     let cells = domain.cells(spec, Mode::Center);
-    let ok = c.classify(&spec, mode, &cells.cells);
+    let ok = c.classify(&spec, mode, &cells.cells).unwrap();
     let occ = Occupancy { spec, cells: ok };
     (occ.volume() * 5.0, occ, c)
 }
@@ -224,7 +224,7 @@ fn screw_and_keyframe_motions_are_certified_by_sphere_tracing() {
     let spec = GridSpec::covering(DVec3::ZERO, DVec3::new(60.0, 40.0, 5.0), 1.0).unwrap();
     let cells = domain.cells(spec, Mode::Center);
     for mode in [Mode::Center, Mode::Inner] {
-        let ok = c.classify(&spec, mode, &cells.cells);
+        let ok = c.classify(&spec, mode, &cells.cells).unwrap();
         let occ = Occupancy { spec, cells: ok };
         assert!(occ.count() > 0);
         let per_axis = if mode == Mode::Inner { 3 } else { 1 };
@@ -284,7 +284,7 @@ fn rocker_arm_screw_unsweep_converges_to_the_manifold3d_limit() {
         let cells = domain.cells(spec, Mode::Center);
         let occ = Occupancy {
             spec,
-            cells: c.classify(&spec, Mode::Center, &cells.cells),
+            cells: c.classify(&spec, Mode::Center, &cells.cells).unwrap(),
         };
         errs.push((occ.volume() - limit) / limit);
         let pts = sample_cells(&occ, 1, |_| true);

@@ -242,6 +242,12 @@ impl TriangleBvh {
         false
     }
 
+    /// Whether some triangle meets the closed box `query` (exact separating-axis test per
+    /// candidate, boundary contact included).
+    pub fn meets_box(&self, query: &Aabb) -> bool {
+        self.any_in_box(query, |slot| triangle_meets_box(&self.tris[slot], query))
+    }
+
     /// Call `visit(slot)` for every triangle whose leaf box overlaps `query`.
     pub fn box_leaves<F: FnMut(usize)>(&self, query: &Aabb, mut visit: F) {
         self.any_in_box(query, |slot| {
@@ -249,6 +255,45 @@ impl TriangleBvh {
             false
         });
     }
+}
+
+/// Whether the triangle `t` meets the closed box `b` (Akenine-Möller's separating-axis test:
+/// the box's 3 face normals, the triangle's normal and the 9 edge cross products). Touching
+/// counts as meeting; a box of zero thickness along an axis (a square in a plane) is allowed.
+pub fn triangle_meets_box(t: &[DVec3; 3], b: &Aabb) -> bool {
+    let c = 0.5 * (b.min + b.max);
+    let e = 0.5 * (b.max - b.min);
+    let v = [t[0] - c, t[1] - c, t[2] - c];
+    // The box's face normals: the triangle's bounds against the box.
+    for a in 0..3 {
+        let lo = v[0][a].min(v[1][a]).min(v[2][a]);
+        let hi = v[0][a].max(v[1][a]).max(v[2][a]);
+        if lo > e[a] || hi < -e[a] {
+            return false;
+        }
+    }
+    let f = [v[1] - v[0], v[2] - v[1], v[0] - v[2]];
+    let separated = |axis: DVec3| {
+        if axis.length_squared() == 0.0 {
+            return false;
+        }
+        let p = [axis.dot(v[0]), axis.dot(v[1]), axis.dot(v[2])];
+        let r = e.x * axis.x.abs() + e.y * axis.y.abs() + e.z * axis.z.abs();
+        let lo = p[0].min(p[1]).min(p[2]);
+        let hi = p[0].max(p[1]).max(p[2]);
+        lo > r || hi < -r
+    };
+    if separated(f[0].cross(f[1])) {
+        return false;
+    }
+    for edge in f {
+        for a in [DVec3::X, DVec3::Y, DVec3::Z] {
+            if separated(a.cross(edge)) {
+                return false;
+            }
+        }
+    }
+    true
 }
 
 /// Slab test of the ray `o + t d` (`inv` = 1/d), `0 <= t <= t_max`, against a box, boundary

@@ -245,17 +245,25 @@ impl PointwiseConstraint for FixtureAccessibility {
     fn admits(&self, x: DVec3, _r: f64) -> bool {
         !self.collides_at(x.x, x.y)
     }
-    fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Vec<bool> {
+    fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Vec<bool>> {
         let conservative = mode == Mode::Inner;
         let [nx, ny, _] = spec.dims;
         let mut ok = match self.accessible_xy(spec, conservative) {
             Ok(v) => v,
+            // Centre mode keeps its guarantee with the direct test at every centre; inner mode
+            // has no direct certificate, so it stops rather than silently test centres.
+            Err(e) if conservative => {
+                return Err(Error::Invalid(format!(
+                    "constraint `{}`: the accessibility convolution failed ({e}), and `mode = \"inner\"` cannot be certified without it; use a larger voxel or `mode = \"center\"`",
+                    self.name
+                )));
+            }
             Err(_) => {
-                return mask
+                return Ok(mask
                     .par_iter()
                     .enumerate()
                     .map(|(i, &m)| m && self.admits(spec.center_of(i), 0.0))
-                    .collect();
+                    .collect());
             }
         };
         if conservative {
@@ -276,10 +284,11 @@ impl PointwiseConstraint for FixtureAccessibility {
                 }
             }
         }
-        mask.iter()
+        Ok(mask
+            .iter()
             .enumerate()
             .map(|(idx, &m)| m && ok[idx % (nx * ny)])
-            .collect()
+            .collect())
     }
 }
 
@@ -297,8 +306,42 @@ pub struct MinkowskiContainment {
     name: String,
     envelope: MeshSolid,
     envelope_mesh: TriMesh,
+    /// One vertex of every connected component of ∂E (a component inside the moved body is a
+    /// cavity of E that the body would swallow).
+    envelope_reps: Vec<DVec3>,
     body: Body,
     body_solid: Option<MeshSolid>,
+}
+
+/// One vertex of each connected component (by shared vertices) of `m`'s triangles.
+fn component_representatives(m: &TriMesh) -> Vec<DVec3> {
+    fn find(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    let mut parent: Vec<u32> = (0..m.vertices.len() as u32).collect();
+    for t in &m.triangles {
+        let r0 = find(&mut parent, t[0]);
+        for &i in &t[1..] {
+            let r = find(&mut parent, i);
+            if r != r0 {
+                parent[r as usize] = r0;
+            }
+        }
+    }
+    let mut used = vec![false; m.vertices.len()];
+    for t in &m.triangles {
+        for &i in t {
+            used[i as usize] = true;
+        }
+    }
+    (0..m.vertices.len() as u32)
+        .filter(|&v| used[v as usize] && find(&mut parent, v) == v)
+        .map(|v| m.vertices[v as usize])
+        .collect()
 }
 
 impl MinkowskiContainment {
@@ -313,6 +356,7 @@ impl MinkowskiContainment {
             name: name.into(),
             envelope,
             envelope_mesh: envelope_mesh.clone(),
+            envelope_reps: component_representatives(envelope_mesh),
             body,
             body_solid,
         })
@@ -386,8 +430,14 @@ impl PointwiseConstraint for MinkowskiContainment {
             // Mesh body: its vertices and the surface in between, checked by the translated mesh.
             Body::Mesh(m) => {
                 let t = m.transformed(&DAffine3::from_translation(x));
+                let body = self.body_solid.as_ref();
                 t.vertices.iter().all(|&p| self.envelope.contains(p))
                     && !surfaces_meet(&t, &self.envelope)
+                    // A component of ∂E (a cavity of E) wholly inside the moved body.
+                    && !self
+                        .envelope_reps
+                        .iter()
+                        .any(|&v| body.is_some_and(|b| b.contains(v - x)))
                     && (r == 0.0
                         || t.vertices
                             .iter()
@@ -408,46 +458,77 @@ impl PointwiseConstraint for MinkowskiContainment {
             Body::Mesh(_) => None,
         }
     }
-    fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Vec<bool> {
+    fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Vec<bool>> {
         let Some(body) = &self.body_solid else {
             let r = mode.radius(spec);
-            return mask
+            return Ok(mask
                 .par_iter()
                 .enumerate()
                 .map(|(i, &m)| m && self.admits(spec.center_of(i), r))
-                .collect();
+                .collect());
         };
-        // FFT: count cells of (x + B) outside E. B on a lattice of offsets a h from x.
+        // Translations x by domain cell centres map the lattice of offsets o = (a, b, c) h onto
+        // the cell centres of the domain's lattice, so every test below is a convolution of a
+        // body indicator over offsets with an envelope indicator over (extended) domain cells.
+        //
+        // Sufficient: every lattice cell o + C (C = [−h/2, h/2]^d) that meets B (centre) or
+        // meets C ⊕ B (inner: the L∞ distance of o to B is at most h, i.e. o + 2C meets B) lies
+        // wholly inside E. Then x + B (or x + C + B) is covered by cells inside E.
+        // Necessary (centre): every offset o ∈ B has x + o ∈ E.
+        // Centre cells where the two disagree are decided by the exact test `admits(x, 0)`.
         let h = spec.spacing;
+        let planar = spec.is_planar();
+        let half = if planar {
+            DVec3::new(0.5 * h, 0.5 * h, 0.0)
+        } else {
+            DVec3::splat(0.5 * h)
+        };
+        let inner = mode == Mode::Inner;
+        let reach = if inner { 2.0 * half } else { half };
+        // A cell whose face lies on a surface (cells aligned with a box envelope) is inside.
+        let shrink = if planar {
+            DVec3::new(1e-9 * h, 1e-9 * h, 0.0)
+        } else {
+            DVec3::splat(1e-9 * h)
+        };
         let bb = body.bounds();
-        let (a0, a1) = cover(bb.min.x, bb.max.x, -0.5 * h, h);
-        let (b0, b1) = cover(bb.min.y, bb.max.y, -0.5 * h, h);
-        let (c0, c1) = if spec.is_planar() {
+        let (a0, a1) = cover(bb.min.x - reach.x, bb.max.x + reach.x, -0.5 * h, h);
+        let (b0, b1) = cover(bb.min.y - reach.y, bb.max.y + reach.y, -0.5 * h, h);
+        let (c0, c1) = if planar {
             (0, 0)
         } else {
-            cover(bb.min.z, bb.max.z, -0.5 * h, h)
+            cover(bb.min.z - reach.z, bb.max.z + reach.z, -0.5 * h, h)
         };
         let bdims = [
             (a1 - a0 + 1) as usize,
             (b1 - b0 + 1) as usize,
             (c1 - c0 + 1) as usize,
         ];
-        let b_origin = DVec3::new(
-            (a0 as f64 - 0.5) * h,
-            (b0 as f64 - 0.5) * h,
-            if spec.is_planar() {
-                -0.5 * h
-            } else {
-                (c0 as f64 - 0.5) * h
-            },
-        );
-        let grow = if mode == Mode::Inner {
-            spec.half_diagonal()
-        } else {
-            0.0
+        let offset = |idx: usize| {
+            let i = idx % bdims[0];
+            let j = (idx / bdims[0]) % bdims[1];
+            let k = idx / (bdims[0] * bdims[1]);
+            DVec3::new(
+                (a0 + i as i64) as f64 * h,
+                (b0 + j as i64) as f64 * h,
+                (c0 + k as i64) as f64 * h,
+            )
         };
-        let bv = indicator(body, b_origin, h, bdims, grow);
-        // Complement of E on the domain grid extended by the body's reach.
+        let nb = bdims[0] * bdims[1] * bdims[2];
+        let body_cover: Vec<f64> = (0..nb)
+            .into_par_iter()
+            .map(|idx| {
+                let o = offset(idx);
+                // Open cells: boundary contact alone does not make a cell meet B (the closed
+                // cells that meet B's interior still cover it).
+                let cell = crate::geom::Aabb {
+                    min: o - reach + shrink,
+                    max: o + reach - shrink,
+                };
+                (body.contains(o) || body.bvh().meets_box(&cell)) as u8 as f64
+            })
+            .collect();
+        // The envelope on the domain grid extended by the body's reach.
         let (ex0, ey0, ez0) = (a0.min(0), b0.min(0), c0.min(0));
         let [nx, ny, nz] = spec.dims;
         let edims = [
@@ -456,45 +537,71 @@ impl PointwiseConstraint for MinkowskiContainment {
             (nz as i64 + c1.max(0) - ez0 + 1) as usize,
         ];
         let e_origin = spec.origin + DVec3::new(ex0 as f64, ey0 as f64, ez0 as f64) * h;
-        let inside = indicator(&self.envelope, e_origin, h, edims, 0.0);
-        let outside: Vec<f64> = if mode == Mode::Inner {
-            // Conservative: a cell counts as outside if the surface passes through it.
-            inside
-                .par_iter()
-                .enumerate()
-                .map(|(idx, &i)| {
-                    let ii = idx % edims[0];
-                    let jj = (idx / edims[0]) % edims[1];
-                    let kk = idx / (edims[0] * edims[1]);
-                    let c = e_origin + (DVec3::new(ii as f64, jj as f64, kk as f64) + 0.5) * h;
-                    (i < 0.5 || self.envelope.bvh().distance(c) <= spec.half_diagonal()) as u8
-                        as f64
-                })
-                .collect()
-        } else {
-            inside.iter().map(|&i| 1.0 - i).collect()
+        let ne = edims[0] * edims[1] * edims[2];
+        let e_centre = |idx: usize| {
+            let ii = idx % edims[0];
+            let jj = (idx / edims[0]) % edims[1];
+            let kk = idx / (edims[0] * edims[1]);
+            let mut c = e_origin + (DVec3::new(ii as f64, jj as f64, kk as f64) + 0.5) * h;
+            if planar {
+                c.z = spec.center_of(0).z;
+            }
+            c
         };
-        let kernel = match flip(&bv, bdims) {
-            Ok(k) => k,
-            Err(_) => return vec![false; mask.len()],
-        };
-        let Ok((full, fd)) = convolve(&outside, edims, &kernel, bdims) else {
-            return vec![false; mask.len()];
-        };
-        (0..spec.len())
+        // 1 where the centre is inside E (necessary test) / where the whole cell is (sufficient).
+        let e_in: Vec<bool> = (0..ne)
+            .into_par_iter()
+            .map(|idx| self.envelope.contains(e_centre(idx)))
+            .collect();
+        let e_cell_out: Vec<f64> = (0..ne)
             .into_par_iter()
             .map(|idx| {
-                if !mask[idx] {
-                    return false;
-                }
-                let [i, j, k] = spec.coords(idx);
-                let p = [
-                    (i as i64 - ex0 + a0 + bdims[0] as i64 - 1) as usize,
-                    (j as i64 - ey0 + b0 + bdims[1] as i64 - 1) as usize,
-                    (k as i64 - ez0 + c0 + bdims[2] as i64 - 1) as usize,
-                ];
-                full[p[0] + fd[0] * (p[1] + fd[1] * p[2])] < 0.5
+                let c = e_centre(idx);
+                let cell = crate::geom::Aabb {
+                    min: c - half + shrink,
+                    max: c + half - shrink,
+                };
+                (!e_in[idx] || self.envelope.bvh().meets_box(&cell)) as u8 as f64
             })
-            .collect()
+            .collect();
+        let fft_err = |e: Error| {
+            Error::Invalid(format!(
+                "constraint `{}`: the Minkowski convolution failed ({e}); use a larger voxel",
+                self.name
+            ))
+        };
+        let at = |full: &[f64], fd: [usize; 3], idx: usize| {
+            let [i, j, k] = spec.coords(idx);
+            let p = [
+                (i as i64 - ex0 + a0 + bdims[0] as i64 - 1) as usize,
+                (j as i64 - ey0 + b0 + bdims[1] as i64 - 1) as usize,
+                (k as i64 - ez0 + c0 + bdims[2] as i64 - 1) as usize,
+            ];
+            full[p[0] + fd[0] * (p[1] + fd[1] * p[2])]
+        };
+        let kernel = flip(&body_cover, bdims).map_err(fft_err)?;
+        let (sure, sd) = convolve(&e_cell_out, edims, &kernel, bdims).map_err(fft_err)?;
+        if inner {
+            return Ok((0..spec.len())
+                .into_par_iter()
+                .map(|idx| mask[idx] && at(&sure, sd, idx) < 0.5)
+                .collect());
+        }
+        let body_pts: Vec<f64> = (0..nb)
+            .into_par_iter()
+            .map(|idx| body.contains(offset(idx)) as u8 as f64)
+            .collect();
+        let e_out: Vec<f64> = e_in.iter().map(|&i| (!i) as u8 as f64).collect();
+        let kernel = flip(&body_pts, bdims).map_err(fft_err)?;
+        let (maybe, md) = convolve(&e_out, edims, &kernel, bdims).map_err(fft_err)?;
+        Ok((0..spec.len())
+            .into_par_iter()
+            .with_min_len(64)
+            .map(|idx| {
+                mask[idx]
+                    && (at(&sure, sd, idx) < 0.5
+                        || (at(&maybe, md, idx) < 0.5 && self.admits(spec.center_of(idx), 0.0)))
+            })
+            .collect())
     }
 }

@@ -68,14 +68,16 @@ pub trait PointwiseConstraint: Send + Sync {
     }
     /// Classify the cells of `spec` selected by `mask` (unselected cells come out `false`).
     /// The default tests [`PointwiseConstraint::admits`] at every selected cell centre in parallel;
-    /// grid-based constraints (convolutions) override it.
-    fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Vec<bool> {
+    /// grid-based constraints (convolutions) override it. An error where the mode's guarantee
+    /// cannot be kept (never a silent downgrade).
+    fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Vec<bool>> {
         let r = mode.radius(spec);
-        mask.par_iter()
+        Ok(mask
+            .par_iter()
             .enumerate()
             .with_min_len(64)
             .map(|(i, &m)| m && self.admits(spec.center_of(i), r))
-            .collect()
+            .collect())
     }
 }
 
@@ -138,7 +140,7 @@ pub fn prune(
         let mode = *mode;
         on_constraint(i, c.name());
         let t = Instant::now();
-        let ok = c.classify(&spec, mode, &domain.cells);
+        let ok = c.classify(&spec, mode, &domain.cells)?;
         let removed: Vec<bool> = domain
             .cells
             .iter()

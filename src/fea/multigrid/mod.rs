@@ -148,9 +148,15 @@ impl<'a> Hierarchy<'a> {
                 .collect()
         };
         let fine_diag = op.diagonal();
-        log::debug!("multigrid set-up: fine diagonal {:.4} s", t0.elapsed().as_secs_f64());
+        log::debug!(
+            "multigrid set-up: fine diagonal {:.4} s",
+            t0.elapsed().as_secs_f64()
+        );
         let elem_fixed = elements_touching(&op.lat, op.fixed);
-        log::debug!("multigrid set-up: fixed elements {:.4} s", t0.elapsed().as_secs_f64());
+        log::debug!(
+            "multigrid set-up: fixed elements {:.4} s",
+            t0.elapsed().as_secs_f64()
+        );
         levels.push(Level {
             lat: op.lat,
             stencil: None,
@@ -162,10 +168,9 @@ impl<'a> Hierarchy<'a> {
             let st = if descendants <= MAX_DESCENDANTS {
                 galerkin_from_elements(&op, fixed_mask, &elem_fixed, lat, li as u32)
             } else {
-                let prev = levels[li - 1]
-                    .stencil
-                    .as_ref()
-                    .ok_or_else(|| Error::Numerical("multigrid level without operator (internal)".into()))?;
+                let prev = levels[li - 1].stencil.as_ref().ok_or_else(|| {
+                    Error::Numerical("multigrid level without operator (internal)".into())
+                })?;
                 galerkin_from_stencil(prev, lat)
             };
             let diag = st.diagonal();
@@ -190,7 +195,10 @@ impl<'a> Hierarchy<'a> {
             Some(st) => DirectSolver::new(st, &last.mask, cached)?,
         };
         symbolic.set(last.lat, sym);
-        log::debug!("multigrid set-up: coarse factor {:.4} s", t0.elapsed().as_secs_f64());
+        log::debug!(
+            "multigrid set-up: coarse factor {:.4} s",
+            t0.elapsed().as_secs_f64()
+        );
         let work = levels
             .iter()
             .enumerate()
