@@ -210,3 +210,99 @@ force = [0, -10, 0]
         "{analysis}"
     );
 }
+
+/// The preserved cells of a problem text (paths relative to `dir`).
+fn preserved_cells(dir: &std::path::Path, text: &str) -> feasible::Result<usize> {
+    let p = feasible::problem::Problem::parse(text, &dir.join("p.toml"))?;
+    let spec = p.grid()?;
+    let (domain, _) = p.domain()?;
+    let cells = domain.cells(spec, p.default_mode());
+    Ok(p.preserved(&cells)?
+        .map_or(0, |v| v.iter().filter(|&&c| c).count()))
+}
+
+#[test]
+fn a_preserved_box_inside_one_cell_preserves_exactly_that_cell() {
+    let d = tempfile::tempdir().unwrap();
+    let n = preserved_cells(
+        d.path(),
+        r#"
+[domain]
+box = { min = [0, 0, 0], max = [2, 2, 2] }
+voxel = 0.1
+[[preserve]]
+region = { box = { min = [1.01, 1.01, 1.01], max = [1.02, 1.02, 1.02] } }
+"#,
+    )
+    .unwrap();
+    assert_eq!(n, 1);
+}
+
+#[test]
+fn the_latch_pivot_box_preserves_exactly_the_1728_cells_it_overlaps() {
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.toml"))
+        .unwrap()
+        .replace(
+            "envelope = \"latch.obj\"",
+            &format!("envelope = \"{LATCH}\""),
+        );
+    // [4.5, 7.5]² × [1, 4] at voxel 0.25: 12 × 12 × 12 cells (the old rule took 14³ = 2744).
+    assert_eq!(preserved_cells(d.path(), &text).unwrap(), 12 * 12 * 12);
+}
+
+#[test]
+fn a_preserved_mesh_takes_the_cells_it_meets_like_the_same_box() {
+    let d = tempfile::tempdir().unwrap();
+    let (min, max) = ([0.33, 0.71, 0.52], [1.27, 1.04, 1.49]);
+    let mesh = feasible::geom::Cuboid::new(glam::DVec3::from(min), glam::DVec3::from(max))
+        .unwrap()
+        .mesh();
+    feasible::geom::save_mesh(&mesh, d.path().join("r.obj")).unwrap();
+    let head = "[domain]\nbox = { min = [0, 0, 0], max = [2, 2, 2] }\nvoxel = 0.1\n[[preserve]]\n";
+    let by_box = preserved_cells(
+        d.path(),
+        &format!("{head}region = {{ box = {{ min = {min:?}, max = {max:?} }} }}\n"),
+    )
+    .unwrap();
+    let by_mesh = preserved_cells(
+        d.path(),
+        &format!("{head}region = {{ mesh = \"r.obj\" }}\n"),
+    )
+    .unwrap();
+    // x: cells 3..=12 (10), y: 7..=10 (4), z: 5..=14 (10).
+    assert_eq!(by_box, 10 * 4 * 10);
+    assert_eq!(by_mesh, by_box);
+    let tiny = feasible::geom::Cuboid::new(glam::DVec3::splat(1.01), glam::DVec3::splat(1.02))
+        .unwrap()
+        .mesh();
+    feasible::geom::save_mesh(&tiny, d.path().join("t.obj")).unwrap();
+    let n = preserved_cells(
+        d.path(),
+        &format!("{head}region = {{ mesh = \"t.obj\" }}\n"),
+    )
+    .unwrap();
+    assert_eq!(n, 1);
+}
+
+#[test]
+fn a_preserved_region_outside_the_domain_is_an_error() {
+    let d = tempfile::tempdir().unwrap();
+    let e = preserved_cells(
+        d.path(),
+        r#"
+[domain]
+box = { min = [0, 0, 0], max = [2, 2, 2] }
+voxel = 0.1
+[[preserve]]
+name = "far"
+region = { box = { min = [5, 5, 5], max = [6, 6, 6] } }
+"#,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("far") && e.contains("meets no cell of the domain"),
+        "{e}"
+    );
+}

@@ -47,7 +47,7 @@ pub fn run(args: &PruneArgs) -> Result<()> {
             args.problem.display()
         );
     }
-    let preserved = problem.preserved(&spec)?;
+    let preserved = problem.preserved(&cells)?;
     let constraints = problem.constraints()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;

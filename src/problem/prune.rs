@@ -6,7 +6,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::error::Result;
-use crate::geom::{Cuboid, GridSpec, Solid, TriMesh};
+use crate::geom::{Aabb, Cuboid, Occupancy, Solid, TriMesh};
 use crate::problem::Problem;
 use crate::problem::motion::build_motion;
 use crate::problem::spec::{BoxSpec, RegionSpec};
@@ -90,28 +90,68 @@ impl Problem {
         }
     }
 
-    /// Cells of the preserved regions on `spec` (a cell is preserved if its centre is inside or
-    /// the region's surface passes within its half-diagonal), or `None` without `[[preserve]]`.
-    pub fn preserved(&self, spec: &GridSpec) -> Result<Option<Vec<bool>>> {
+    /// Cells of the preserved regions on the domain's grid, or `None` without `[[preserve]]`.
+    ///
+    /// The rule: a cell is preserved when it meets the region. For a `box`, the cell and the box
+    /// overlap with positive volume (area in 2D), so a box that only touches a cell's face does
+    /// not take it; for a `mesh`, the cell's centre lies inside or the region's surface crosses
+    /// the (open) cell. Only domain cells are preserved; a region that meets no domain cell is
+    /// an error.
+    pub fn preserved(&self, domain: &Occupancy) -> Result<Option<Vec<bool>>> {
         if self.file.preserve.is_empty() {
             return Ok(None);
         }
+        let spec = domain.spec;
+        let planar = spec.is_planar();
+        let h = spec.spacing;
+        let half = if planar {
+            DVec3::new(0.5 * h, 0.5 * h, 0.0)
+        } else {
+            DVec3::splat(0.5 * h)
+        };
+        let axes = if planar { 2 } else { 3 };
         let mut cells = vec![false; spec.len()];
         for (i, p) in self.file.preserve.iter().enumerate() {
             let key = format!(
                 "[[preserve]] {}",
                 p.name.clone().unwrap_or_else(|| format!("#{}", i + 1))
             );
-            let m = self.region_mesh(&p.region, &key)?;
-            let s = closed_solid(&m, &key).map_err(|e| self.err(e))?;
-            let r = spec.half_diagonal();
-            let here: Vec<bool> = (0..spec.len())
-                .into_par_iter()
-                .map(|c| {
-                    let x = spec.center_of(c);
-                    s.contains(x) || s.bvh().distance(x) <= r
-                })
-                .collect();
+            let here: Vec<bool> = match (&p.region.bounds, &p.region.mesh) {
+                (Some(b), None) if p.region.face.is_none() && p.region.point.is_none() => {
+                    let (min, max) = self.box_corners(b, &format!("{key} region.box"))?;
+                    (0..spec.len())
+                        .into_par_iter()
+                        .map(|c| {
+                            let x = spec.center_of(c);
+                            domain.cells[c]
+                                && (0..axes).all(|a| {
+                                    (x[a] + half[a]).min(max[a]) > (x[a] - half[a]).max(min[a])
+                                })
+                        })
+                        .collect()
+                }
+                _ => {
+                    let m = self.region_mesh(&p.region, &format!("{key} region"))?;
+                    let s = closed_solid(&m, &key).map_err(|e| self.err(e))?;
+                    let shrink = 1e-9 * half;
+                    (0..spec.len())
+                        .into_par_iter()
+                        .map(|c| {
+                            let x = spec.center_of(c);
+                            let cell = Aabb {
+                                min: x - half + shrink,
+                                max: x + half - shrink,
+                            };
+                            domain.cells[c] && (s.contains(x) || s.bvh().meets_box(&cell))
+                        })
+                        .collect()
+                }
+            };
+            if !here.contains(&true) {
+                return Err(self.err(format!(
+                    "{key}: the region meets no cell of the domain; move it inside [domain] or remove it"
+                )));
+            }
             for (c, h) in cells.iter_mut().zip(here) {
                 *c |= h;
             }
