@@ -306,3 +306,87 @@ region = { box = { min = [5, 5, 5], max = [6, 6, 6] } }
         "{e}"
     );
 }
+
+#[test]
+fn a_3d_box_one_voxel_thick_stays_3d_in_prune_and_analyze() {
+    // [0,0,0]..[10,10,0.5] at voxel 0.5: 20 × 20 × 1 cells of volume 0.125 = 50 (not an area of 100).
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        &d,
+        r#"
+material = "unit"
+[domain]
+box = { min = [0, 0, 0], max = [10, 10, 0.5] }
+voxel = 0.5
+[[constraint]]
+kind = "keep_in"
+region = { box = { min = [-1, -1, -1], max = [11, 11, 1] } }
+[[support]]
+region = { face = "x-" }
+[[load]]
+region = { face = "x+" }
+force = [0, 0, -1]
+"#,
+    );
+    let out = d.path().join("out");
+    let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
+    assert_eq!(code, 0, "{err}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let v = report["domain_volume"].as_f64().unwrap();
+    assert!((v - 50.0).abs() < 1e-9, "domain_volume {v}");
+    // The grid file keeps the dimension: analyze on the pruned design is 3D too.
+    let grid = out.join("maximal.grid");
+    let (occ, _) = Occupancy::read_grid(&grid).unwrap();
+    assert!(!occ.spec.is_planar() && occ.spec.dims == [20, 20, 1]);
+    for design in [None, Some(grid.to_str().unwrap())] {
+        let b = d.path().join("fea");
+        let mut args = vec!["analyze", &p, "--out", b.to_str().unwrap(), "--quiet"];
+        if let Some(g) = design {
+            args.extend(["--design", g]);
+        }
+        let (code, err) = run(&args);
+        assert_eq!(code, 0, "{err}");
+        let a: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(b.join("analysis.json")).unwrap())
+                .unwrap();
+        let c = a["compliance"].as_f64().unwrap();
+        assert!(
+            c.is_finite() && c > 0.0,
+            "the z force bends the plate: compliance {c}"
+        );
+    }
+}
+
+#[test]
+fn a_zero_extent_with_three_coordinates_and_a_z_load_on_a_2d_problem_are_errors() {
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        &d,
+        "[domain]\nbox = { min = [0, 0, 0], max = [10, 10, 0] }\nvoxel = 0.5\n",
+    );
+    let out = d.path().join("out");
+    let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("zero extent along z") && err.contains("[domain] box"),
+        "{err}"
+    );
+    let p = problem(
+        &d,
+        r#"
+material = "unit"
+[domain]
+box = { min = [0, 0], max = [10, 10] }
+voxel = 0.5
+[[support]]
+region = { face = "x-" }
+[[load]]
+region = { face = "x+" }
+force = [0, 0, -1]
+"#,
+    );
+    let (code, err) = run(&["analyze", &p, "--out", out.to_str().unwrap(), "--quiet"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("force") && err.contains("2D"), "{err}");
+}

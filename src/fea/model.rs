@@ -112,7 +112,8 @@ pub struct Model {
 }
 
 impl Model {
-    /// Build the model: a planar grid (`dims[2] == 1`) gives a 2D problem.
+    /// Build the model: a planar grid ([`GridSpec::is_planar`], the problem's dimension) gives a
+    /// 2D problem; a 3D grid of one layer gives hexahedra.
     pub fn new(
         grid: GridSpec,
         material: Material,

@@ -1,6 +1,8 @@
 //! Voxel grids: a regular lattice of cubic cells (origin, spacing, dims) carrying occupancy or scalar values.
 //!
-//! Cells are indexed `i + nx * (j + ny * k)` (x fastest). A planar (2D) grid has `dims[2] == 1`.
+//! Cells are indexed `i + nx * (j + ny * k)` (x fastest). A planar (2D) grid has `dims[2] == 1`
+//! and says so ([`GridSpec::planar`]): the dimension is the problem's, so a 3D box one voxel
+//! thick is a 3D grid of one layer.
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -17,6 +19,9 @@ pub struct GridSpec {
     pub spacing: f64,
     /// Number of cells along x, y, z.
     pub dims: [usize; 3],
+    /// A 2D problem (one layer of cells, `dims[2] == 1`, areas instead of volumes); a 3D grid
+    /// may also have one layer.
+    pub planar: bool,
 }
 
 impl GridSpec {
@@ -43,6 +48,7 @@ impl GridSpec {
                 origin,
                 spacing,
                 dims,
+                planar: dims[2] == 1,
             }),
             _ => Err(Error::Invalid(format!(
                 "grid dims {dims:?} give too many cells; use a larger voxel size"
@@ -50,8 +56,21 @@ impl GridSpec {
         }
     }
 
+    /// The same grid as a 3D one (`planar = false`) or, when it has one layer, a 2D one.
+    pub fn with_planar(mut self, planar: bool) -> Result<Self> {
+        if planar && self.dims[2] != 1 {
+            return Err(Error::Invalid(format!(
+                "a planar grid has one layer of cells; dims {:?}",
+                self.dims
+            )));
+        }
+        self.planar = planar;
+        Ok(self)
+    }
+
     /// The smallest grid of cell size `spacing` starting at `min` that covers the box `[min, max]`.
-    /// An axis of zero extent gets one cell centred on that plane (a planar grid when it is z).
+    /// An axis of zero extent gets one cell centred on that plane; the grid is planar (2D) when
+    /// z has zero extent, and 3D otherwise, even with one layer of cells.
     pub fn covering(min: DVec3, max: DVec3, spacing: f64) -> Result<Self> {
         if !(min.is_finite() && max.is_finite()) || max.cmplt(min).any() {
             return Err(Error::Invalid(format!(
@@ -73,7 +92,8 @@ impl GridSpec {
                 origin[a] -= 0.5 * spacing;
             }
         }
-        Self::new(origin, spacing, [cells(ext.x), cells(ext.y), cells(ext.z)])
+        Self::new(origin, spacing, [cells(ext.x), cells(ext.y), cells(ext.z)])?
+            .with_planar(max.z == min.z)
     }
 
     /// Total number of cells.
@@ -86,9 +106,9 @@ impl GridSpec {
         self.len() == 0
     }
 
-    /// Whether the grid is planar (one layer of cells along z): a 2D problem.
+    /// Whether the grid is planar: a 2D problem (one layer of cells along z).
     pub fn is_planar(&self) -> bool {
-        self.dims[2] == 1
+        self.planar
     }
 
     /// Linear index of cell `(i, j, k)`.
@@ -344,6 +364,9 @@ struct GridFile {
     origin: [f64; 3],
     spacing: f64,
     dims: [usize; 3],
+    /// 3 for a 3D grid of one layer (absent otherwise: one layer means 2D, more means 3D).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    dim: Option<u8>,
     occupied: Vec<u64>,
     #[serde(default)]
     preserved: Option<Vec<u64>>,
@@ -358,6 +381,7 @@ impl Occupancy {
             origin: self.spec.origin.to_array(),
             spacing: self.spec.spacing,
             dims: self.spec.dims,
+            dim: (!self.spec.planar && self.spec.dims[2] == 1).then_some(3),
             occupied: run_lengths(&self.cells),
             preserved: preserved.map(run_lengths),
         };
@@ -388,6 +412,12 @@ impl Occupancy {
             ));
         }
         let spec = GridSpec::new(DVec3::from_array(f.origin), f.spacing, f.dims)
+            .and_then(|s| match f.dim {
+                None => Ok(s),
+                Some(3) => s.with_planar(false),
+                Some(2) => s.with_planar(true),
+                Some(d) => Err(Error::Invalid(format!("`dim` = {d} must be 2 or 3"))),
+            })
             .map_err(|e| Error::format(path, e.to_string()))?;
         let cells = from_run_lengths(&f.occupied, spec.len()).ok_or_else(|| {
             Error::format(

@@ -1,6 +1,7 @@
 //! Binary morphology on occupancy grids: boundary cells, dilation, erosion, opening (6-neighbourhood).
 //!
-//! Face neighbours only (6 in 3D, 4 on a planar grid, whose single layer has no z neighbours).
+//! Face neighbours only (6 in 3D, 4 on a planar grid, whose single layer has no z neighbours;
+//! a 3D grid of one layer has z neighbours outside the grid).
 //! Cells outside the grid count as empty: a cell on the grid's border is a boundary cell, and
 //! erosion removes it. Each step is one parallel pass over the cells.
 
@@ -21,7 +22,7 @@ fn neighbours(spec: &GridSpec, idx: usize) -> ([Option<usize>; 6], usize) {
         (k > 0).then(|| idx - nx * ny),
         (k + 1 < nz).then(|| idx + nx * ny),
     ];
-    (nb, if nz > 1 { 6 } else { 4 })
+    (nb, if spec.is_planar() { 4 } else { 6 })
 }
 
 impl Occupancy {

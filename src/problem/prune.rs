@@ -29,6 +29,15 @@ impl Problem {
         let dom = match (&d.bounds, &d.mesh) {
             (Some(b), None) => {
                 let (min, max) = self.box_corners(b, "[domain] box")?;
+                let axes = b.min.len();
+                if let Some(a) = (0..axes).find(|&a| max[a] <= min[a]) {
+                    return Err(self.err(format!(
+                        "[domain] box has zero extent along {} (min {:?}, max {:?}); a 2D problem gives 2 coordinates per corner, a 3D one a positive thickness",
+                        ["x", "y", "z"][a],
+                        b.min,
+                        b.max
+                    )));
+                }
                 Domain::Box { min, max }
             }
             (None, Some(m)) => Domain::Mesh(Box::new(

@@ -238,7 +238,8 @@ impl Domain {
         }
     }
 
-    /// The grid of cell size `voxel` covering the domain (a box flat in z gives a planar grid).
+    /// The grid of cell size `voxel` covering the domain: planar (2D) for a box flat in z (a
+    /// 2-coordinate box), 3D otherwise, even when one voxel thick.
     pub fn grid(&self, voxel: f64) -> Result<GridSpec> {
         let b = self.bounds();
         GridSpec::covering(b.min, b.max, voxel)

@@ -222,6 +222,7 @@ impl ParityIndex {
             origin: min,
             spacing: h,
             dims,
+            planar: false,
         };
         let inside = voxelize_rows(bvh, centres, |p| parity_contains(bvh, p)).cells;
         let state = marks
