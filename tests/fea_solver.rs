@@ -540,3 +540,29 @@ fn robustness_errors_and_warnings() {
         assert!(sol.cases[0].displacement.iter().all(|v| v.is_finite()));
     }
 }
+
+#[test]
+fn a_case_max_displacement_is_over_the_nodes_of_solid_elements_only() {
+    // A 2D cantilever 40 × 12 whose top half beyond x = 20 is void: the void nodes swing with
+    // the tip and move further than the part does.
+    let m = cantilever([40, 12, 1]);
+    let mut s = m.element_scales(None).unwrap();
+    for j in 6..12 {
+        for i in 20..40 {
+            s[i + 40 * j] = 1e-6;
+        }
+    }
+    let sol = solve_with(&m, &s, None, &opts(Method::Direct, 1e-10)).unwrap();
+    let c = &sol.cases[0];
+    let solid = feasible::fea::post::max_solid_displacement(&m, &s, &c.displacement);
+    let all = c
+        .displacement
+        .chunks(2)
+        .map(|v| (v[0] * v[0] + v[1] * v[1]).sqrt())
+        .fold(0.0, f64::max);
+    assert!(
+        all > solid * 1.01,
+        "void nodes move more: all {all}, solid {solid}"
+    );
+    assert_eq!(c.max_displacement, solid);
+}

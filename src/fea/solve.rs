@@ -20,7 +20,8 @@ pub struct CaseSolution {
     pub force: Vec<f64>,
     /// Compliance `fᵀu` (twice the strain energy).
     pub compliance: f64,
-    /// Largest nodal displacement magnitude.
+    /// Largest nodal displacement magnitude over the nodes of solid elements (the part, not
+    /// the ersatz void; [`crate::fea::post::max_solid_displacement`]).
     pub max_displacement: f64,
     /// CG iterations (0 for a direct solve).
     pub iterations: usize,
@@ -155,7 +156,6 @@ fn solve_in_pool(
             );
         }
     }
-    let d = model.dim();
     let mut out = Vec::with_capacity(cases.len());
     for ((u, iterations), f) in cases.into_iter().zip(forces) {
         let mut ku = vec![0.0; n];
@@ -168,11 +168,9 @@ fn solve_in_pool(
             .sum::<f64>()
             .sqrt();
         let compliance = dot(&f, &u);
-        let max_displacement = u
-            .chunks(d)
-            .map(|c| c.iter().map(|v| v * v).sum::<f64>().sqrt())
-            .fold(0.0, f64::max);
-        if !(compliance.is_finite() && max_displacement.is_finite()) {
+        let all_finite = u.iter().all(|v| v.is_finite());
+        let max_displacement = crate::fea::post::max_solid_displacement(model, element_scale, &u);
+        if !(compliance.is_finite() && all_finite) {
             return Err(Error::Invalid(
                 "the solve produced non-finite displacements; check the material and the loads"
                     .into(),
