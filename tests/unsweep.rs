@@ -316,3 +316,79 @@ fn a_mesh_domain_restricts_the_design_space() {
                 .all(|(&i, &c)| !i || c)
     );
 }
+
+/// A sequence whose later parts do not start at rest: a rotation from 30° to 60° about a pivot,
+/// then a translation along a path that starts at [1, 0, 0].
+fn offset_sequence() -> Motion {
+    Motion::Sequence(vec![
+        Motion::rotation_deg(DVec3::Z, DVec3::new(5.0, 5.0, 0.0), 0.0, 20.0).unwrap(),
+        Motion::rotation_deg(DVec3::Z, DVec3::new(4.0, 6.0, 0.0), 30.0, 60.0).unwrap(),
+        Motion::translation(vec![DVec3::new(1.0, 0.0, 0.0), DVec3::new(1.0, 1.5, 0.0)]).unwrap(),
+    ])
+}
+
+#[test]
+fn a_sequence_whose_parts_do_not_start_at_rest_moves_continuously() {
+    let m = offset_sequence();
+    let mut rng = Rng(7);
+    for _ in 0..50 {
+        let x = rng.point_in(DVec3::ZERO, DVec3::new(10.0, 10.0, 1.0));
+        let v = m.speed_bound(x);
+        let n = 3000;
+        for i in 0..n {
+            let (s0, s1) = (i as f64 / n as f64, (i + 1) as f64 / n as f64);
+            let step = m.pose(s1).transform_point3(x) - m.pose(s0).transform_point3(x);
+            assert!(
+                step.length() <= v * (s1 - s0) * (1.0 + 1e-6) + 1e-12,
+                "jump of {} at s = {s0} for x = {x} (speed bound {v})",
+                step.length()
+            );
+        }
+    }
+}
+
+#[test]
+fn the_exact_test_and_sphere_tracing_cover_a_sequence_that_does_not_start_at_rest() {
+    use feasible::geom::trajectory::{ball_stays_inside, trajectory_meets_surface};
+    use feasible::geom::{MeshSolid, PmcMethod, Solid};
+    let env = common::cuboid_mesh(&Cuboid::new(DVec3::ZERO, DVec3::new(10.0, 10.0, 1.0)).unwrap());
+    let solid = MeshSolid::new(&env, PmcMethod::Parity).unwrap();
+    let m = offset_sequence();
+    let poses = m.sample(20_000);
+    let mut rng = Rng(11);
+    let (mut n_exact, mut n_dense, mut n_traced) = (0, 0, 0);
+    for _ in 0..400 {
+        let x = rng.point_in(DVec3::new(0.0, 0.0, 0.5), DVec3::new(10.0, 10.0, 0.5));
+        let dense = poses.iter().all(|t| solid.contains(t.transform_point3(x)));
+        let exact = solid.contains(m.pose(0.0).transform_point3(x))
+            && !trajectory_meets_surface(&solid, &m, x);
+        let traced = ball_stays_inside(&solid, &m, x, 0.0);
+        // The least distance along the dense poses: a point far from the boundary must agree.
+        let margin = poses
+            .iter()
+            .map(|t| solid.bvh().distance(t.transform_point3(x)))
+            .fold(f64::INFINITY, f64::min);
+        if exact {
+            assert!(
+                dense,
+                "exact admits {x}, but a dense pose leaves the envelope"
+            );
+        } else if margin > 1e-3 {
+            assert!(
+                !dense,
+                "exact rejects {x}, which stays inside at every dense pose"
+            );
+        }
+        if traced {
+            assert!(
+                dense,
+                "sphere tracing admits {x}, but a dense pose leaves the envelope"
+            );
+        }
+        n_exact += exact as usize;
+        n_dense += dense as usize;
+        n_traced += traced as usize;
+    }
+    eprintln!("admitted: exact {n_exact}, dense {n_dense}, traced {n_traced}");
+    assert!(n_exact > 20 && n_traced > 10);
+}

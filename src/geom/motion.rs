@@ -40,8 +40,10 @@ pub enum Motion {
     },
     /// Poses at s = i / (n − 1), rotation interpolated by slerp and translation linearly.
     Keyframes(Vec<DAffine3>),
-    /// Each part in turn, starting from where the previous one ended; part i covers
-    /// s ∈ [i/n, (i+1)/n].
+    /// Each part in turn; part i covers s ∈ [i/n, (i+1)/n]. The first part moves the point as it
+    /// would alone; every later part moves it relative to its own start, τᵢ(t) τᵢ(0)⁻¹, from where
+    /// the previous part left it, so the trajectory is continuous even when a part does not start
+    /// at rest (`from_deg ≠ 0`, a path not starting at 0).
     Sequence(Vec<Motion>),
 }
 
@@ -178,13 +180,23 @@ impl Motion {
                 let n = parts.len().max(1);
                 let u = s * n as f64;
                 let i = (u.floor() as usize).min(n - 1);
-                let mut acc = DAffine3::IDENTITY;
-                for p in &parts[..i] {
-                    acc = p.pose(1.0) * acc;
+                let mut acc = parts[0].pose(1.0);
+                for p in &parts[1..i.max(1)] {
+                    acc = p.relative(1.0) * acc;
                 }
-                parts[i].pose(u - i as f64) * acc
+                if i == 0 {
+                    parts[0].pose(u)
+                } else {
+                    parts[i].relative(u - i as f64) * acc
+                }
             }
         }
+    }
+
+    /// The pose at `s` relative to the start: τ(s) τ(0)⁻¹ (identity at s = 0). A later part of a
+    /// sequence moves by this from where the previous part ended.
+    pub fn relative(&self, s: f64) -> DAffine3 {
+        self.pose(s) * self.pose(0.0).inverse()
     }
 
     /// An upper bound of the speed |d/ds τ(s) x| over s ∈ [0, 1], for certified stepping.
@@ -222,12 +234,9 @@ impl Motion {
             }
             Motion::Sequence(parts) => {
                 let n = parts.len() as f64;
-                let mut acc = DAffine3::IDENTITY;
                 let mut v: f64 = 0.0;
-                for p in parts {
-                    let y = acc.transform_point3(x);
+                for (p, y) in parts.iter().zip(sequence_starts(parts, x)) {
                     v = v.max(n * p.speed_bound(y));
-                    acc = p.pose(1.0) * acc;
                 }
                 v
             }
@@ -338,6 +347,24 @@ impl std::fmt::Display for Motion {
             }
         }
     }
+}
+
+/// For each part of a sequence, the point that the part's own pose family moves: `x` for the
+/// first part, and τᵢ(0)⁻¹ y for a later one, y being where the previous parts left `x` (so that
+/// τᵢ(t) applied to it is the sequence's trajectory on part i).
+pub fn sequence_starts(parts: &[Motion], x: DVec3) -> Vec<DVec3> {
+    let mut out = Vec::with_capacity(parts.len());
+    let mut y = x;
+    for (i, p) in parts.iter().enumerate() {
+        let pre = if i == 0 {
+            y
+        } else {
+            p.pose(0.0).inverse().transform_point3(y)
+        };
+        out.push(pre);
+        y = p.pose(1.0).transform_point3(pre);
+    }
+    out
 }
 
 /// Rotation by `angle` about the line through `pivot` along unit `axis`.

@@ -208,16 +208,10 @@ pub fn trajectory_meets_surface(solid: &MeshSolid, m: &Motion, x: DVec3) -> bool
         Motion::Translation { path } => path
             .windows(2)
             .any(|w| solid.segment_meets_surface(x + w[0], x + w[1])),
-        Motion::Sequence(parts) => {
-            let mut y = x;
-            for p in parts {
-                if trajectory_meets_surface(solid, p, y) {
-                    return true;
-                }
-                y = p.pose(1.0).transform_point3(y);
-            }
-            false
-        }
+        Motion::Sequence(parts) => parts
+            .iter()
+            .zip(crate::geom::motion::sequence_starts(parts, x))
+            .any(|(p, y)| trajectory_meets_surface(solid, p, y)),
         _ => true,
     }
 }
