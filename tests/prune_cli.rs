@@ -390,3 +390,79 @@ force = [0, 0, -1]
     assert_ne!(code, 0);
     assert!(err.contains("force") && err.contains("2D"), "{err}");
 }
+
+fn swing_problem(d: &tempfile::TempDir, keys: &str) -> String {
+    problem(
+        d,
+        &format!(
+            r#"
+[domain]
+box = {{ min = [0, 0, 0], max = [60, 40, 5] }}
+voxel = 1.0
+
+[[constraint]]
+name = "swing"
+kind = "containment_under_motion"
+envelope = "{LATCH}"
+motion = {{ kind = "rotation", axis = [0, 0, 1], pivot = [6, 6, 0], from_deg = 0, to_deg = -21 }}
+{keys}
+"#
+        ),
+    )
+}
+
+#[test]
+fn inner_mode_with_a_sampled_test_is_an_error_that_says_why() {
+    let d = tempfile::tempdir().unwrap();
+    let p = swing_problem(&d, "mode = \"inner\"\ntest = \"sampled\"\nposes = 32");
+    let out = d.path().join("out");
+    let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("swing") && err.contains("sampled") && err.contains("cannot certify"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_report_records_the_trajectory_test_and_a_sampled_check_with_exits_fails() {
+    let d = tempfile::tempdir().unwrap();
+    // Two poses (the ends) miss the swing between them: the 720-pose forward check finds exits.
+    let p = swing_problem(&d, "test = \"sampled\"\nposes = 2");
+    let out = d.path().join("out");
+    let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
+    assert_ne!(code, 0, "a failed check fails the command");
+    assert!(err.contains("forward check"), "{err}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let c = &report["constraints"][0];
+    assert_eq!(c["test"], "sampled");
+    assert_eq!(c["poses"], 2);
+    let check = &report["checks"][0];
+    assert!(check["failures"].as_u64().unwrap() > 0, "{check}");
+    assert_eq!(check["ok"], false);
+    assert_eq!(report["checks_ok"], false);
+    let (code, err) = run(&[
+        "prune",
+        &p,
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--allow-failed-checks",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    for (keys, test) in [
+        ("", "exact"),
+        ("mode = \"inner\"", "certified_sphere_tracing"),
+    ] {
+        let p = swing_problem(&d, keys);
+        let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
+        assert_eq!(code, 0, "{err}");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
+                .unwrap();
+        assert_eq!(report["constraints"][0]["test"], test);
+        assert!(report["constraints"][0].get("poses").is_none());
+        assert_eq!(report["checks"][0]["ok"], true);
+    }
+}

@@ -107,6 +107,8 @@ pub fn run(args: &PruneArgs) -> Result<()> {
                 removed_volume: p.removed_volume,
                 seconds: p.seconds,
                 points_per_second: cells.count() as f64 / p.seconds.max(1e-9),
+                test: p.test.clone(),
+                poses: p.poses,
             })
             .collect(),
         checks,

@@ -196,6 +196,11 @@ impl Problem {
                         .map_err(|e| self.err(format!("{key} motion: {e}")))?;
                     let test = match c.test.as_deref().unwrap_or("exact") {
                         "exact" => TrajectoryTest::Exact,
+                        "sampled" if mode == Mode::Inner => {
+                            return Err(self.err(format!(
+                                "{key}: `test = \"sampled\"` with `mode = \"inner\"`: a sampled test checks only its poses and cannot certify cells; use `test = \"exact\"` (certified) or `mode = \"center\"`"
+                            )));
+                        }
                         "sampled" => TrajectoryTest::Sampled(c.poses.unwrap_or(64)),
                         other => {
                             return Err(self.err(format!(

@@ -8,7 +8,7 @@ use crate::geom::pmc::{MeshSolid, PmcMethod};
 use crate::geom::trajectory::{
     ball_stays_inside, has_exact_test, min_signed_distance, trajectory_meets_surface,
 };
-use crate::geom::{Occupancy, Solid, TriMesh};
+use crate::geom::{GridSpec, Occupancy, Solid, TriMesh};
 use crate::prune::check::{CHECK_POSES, Check, check_points_of};
 use crate::prune::{Mode, PointwiseConstraint};
 use rayon::prelude::*;
@@ -98,6 +98,30 @@ impl PointwiseConstraint for ContainmentUnderMotion {
             }
             TrajectoryTest::Exact => ball_stays_inside(&self.envelope, &self.motion, x, r),
         }
+    }
+    fn test_used(&self, mode: Mode) -> Option<(String, Option<usize>)> {
+        Some(match self.test {
+            TrajectoryTest::Sampled(n) => ("sampled".into(), Some(n)),
+            TrajectoryTest::Exact if mode == Mode::Center && has_exact_test(&self.motion) => {
+                ("exact".into(), None)
+            }
+            TrajectoryTest::Exact => ("certified_sphere_tracing".into(), None),
+        })
+    }
+    fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Vec<bool>> {
+        if let (Mode::Inner, TrajectoryTest::Sampled(_)) = (mode, self.test) {
+            return Err(Error::Invalid(format!(
+                "constraint `{}`: `mode = \"inner\"` certifies every point of a cell along the whole motion, which a sampled test cannot; use `test = \"exact\"` or `mode = \"center\"`",
+                self.name
+            )));
+        }
+        let r = mode.radius(spec);
+        Ok(mask
+            .par_iter()
+            .enumerate()
+            .with_min_len(64)
+            .map(|(i, &m)| m && self.admits(spec.center_of(i), r))
+            .collect())
     }
     fn margin(&self, x: DVec3) -> Option<f64> {
         Some(-min_signed_distance(

@@ -66,6 +66,12 @@ pub trait PointwiseConstraint: Send + Sync {
     fn check(&self, _design: &Occupancy, _mode: Mode) -> Option<check::Check> {
         None
     }
+    /// Which membership test decides cells in `mode`, and its pose count where it samples poses:
+    /// `("exact", None)`, `("certified_sphere_tracing", None)`, `("sampled", Some(n))`. `None`
+    /// where the constraint has a single method.
+    fn test_used(&self, _mode: Mode) -> Option<(String, Option<usize>)> {
+        None
+    }
     /// Classify the cells of `spec` selected by `mask` (unselected cells come out `false`).
     /// The default tests [`PointwiseConstraint::admits`] at every selected cell centre in parallel;
     /// grid-based constraints (convolutions) override it. An error where the mode's guarantee
@@ -101,6 +107,10 @@ pub struct Provenance {
     pub seconds: f64,
     /// How its cells were classified.
     pub mode: Mode,
+    /// Which membership test ran ([`PointwiseConstraint::test_used`]), if the kind has several.
+    pub test: Option<String>,
+    /// Poses of a sampled test.
+    pub poses: Option<usize>,
 }
 
 /// The maximal element of a set of pointwise constraints on a domain grid.
@@ -160,6 +170,8 @@ pub fn prune(
             removed_volume: n_removed as f64 * spec.cell_volume(),
             seconds: t.elapsed().as_secs_f64(),
             mode,
+            test: c.test_used(mode).map(|t| t.0),
+            poses: c.test_used(mode).and_then(|t| t.1),
         });
     }
     let preserved: Vec<bool> = match preserved {

@@ -53,6 +53,13 @@ pub struct ConstraintReport {
     pub seconds: f64,
     /// Domain cells classified per second.
     pub points_per_second: f64,
+    /// Which membership test ran (containment under motion: `exact`,
+    /// `certified_sphere_tracing` or `sampled`); absent for kinds with one method.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub test: Option<String>,
+    /// Poses of a `sampled` test.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub poses: Option<usize>,
 }
 
 /// The exported surface.
