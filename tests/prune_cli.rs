@@ -210,3 +210,259 @@ force = [0, -10, 0]
         "{analysis}"
     );
 }
+
+/// The preserved cells of a problem text (paths relative to `dir`).
+fn preserved_cells(dir: &std::path::Path, text: &str) -> feasible::Result<usize> {
+    let p = feasible::problem::Problem::parse(text, &dir.join("p.toml"))?;
+    let spec = p.grid()?;
+    let (domain, _) = p.domain()?;
+    let cells = domain.cells(spec, p.default_mode());
+    Ok(p.preserved(&cells)?
+        .map_or(0, |v| v.iter().filter(|&&c| c).count()))
+}
+
+#[test]
+fn a_preserved_box_inside_one_cell_preserves_exactly_that_cell() {
+    let d = tempfile::tempdir().unwrap();
+    let n = preserved_cells(
+        d.path(),
+        r#"
+[domain]
+box = { min = [0, 0, 0], max = [2, 2, 2] }
+voxel = 0.1
+[[preserve]]
+region = { box = { min = [1.01, 1.01, 1.01], max = [1.02, 1.02, 1.02] } }
+"#,
+    )
+    .unwrap();
+    assert_eq!(n, 1);
+}
+
+#[test]
+fn the_latch_pivot_box_preserves_exactly_the_1728_cells_it_overlaps() {
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.toml"))
+        .unwrap()
+        .replace(
+            "envelope = \"latch.obj\"",
+            &format!("envelope = \"{LATCH}\""),
+        );
+    // [4.5, 7.5]² × [1, 4] at voxel 0.25: 12 × 12 × 12 cells (the old rule took 14³ = 2744).
+    assert_eq!(preserved_cells(d.path(), &text).unwrap(), 12 * 12 * 12);
+}
+
+#[test]
+fn a_preserved_mesh_takes_the_cells_it_meets_like_the_same_box() {
+    let d = tempfile::tempdir().unwrap();
+    let (min, max) = ([0.33, 0.71, 0.52], [1.27, 1.04, 1.49]);
+    let mesh = feasible::geom::Cuboid::new(glam::DVec3::from(min), glam::DVec3::from(max))
+        .unwrap()
+        .mesh();
+    feasible::geom::save_mesh(&mesh, d.path().join("r.obj")).unwrap();
+    let head = "[domain]\nbox = { min = [0, 0, 0], max = [2, 2, 2] }\nvoxel = 0.1\n[[preserve]]\n";
+    let by_box = preserved_cells(
+        d.path(),
+        &format!("{head}region = {{ box = {{ min = {min:?}, max = {max:?} }} }}\n"),
+    )
+    .unwrap();
+    let by_mesh = preserved_cells(
+        d.path(),
+        &format!("{head}region = {{ mesh = \"r.obj\" }}\n"),
+    )
+    .unwrap();
+    // x: cells 3..=12 (10), y: 7..=10 (4), z: 5..=14 (10).
+    assert_eq!(by_box, 10 * 4 * 10);
+    assert_eq!(by_mesh, by_box);
+    let tiny = feasible::geom::Cuboid::new(glam::DVec3::splat(1.01), glam::DVec3::splat(1.02))
+        .unwrap()
+        .mesh();
+    feasible::geom::save_mesh(&tiny, d.path().join("t.obj")).unwrap();
+    let n = preserved_cells(
+        d.path(),
+        &format!("{head}region = {{ mesh = \"t.obj\" }}\n"),
+    )
+    .unwrap();
+    assert_eq!(n, 1);
+}
+
+#[test]
+fn a_preserved_region_outside_the_domain_is_an_error() {
+    let d = tempfile::tempdir().unwrap();
+    let e = preserved_cells(
+        d.path(),
+        r#"
+[domain]
+box = { min = [0, 0, 0], max = [2, 2, 2] }
+voxel = 0.1
+[[preserve]]
+name = "far"
+region = { box = { min = [5, 5, 5], max = [6, 6, 6] } }
+"#,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("far") && e.contains("meets no cell of the domain"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_3d_box_one_voxel_thick_stays_3d_in_prune_and_analyze() {
+    // [0,0,0]..[10,10,0.5] at voxel 0.5: 20 × 20 × 1 cells of volume 0.125 = 50 (not an area of 100).
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        &d,
+        r#"
+material = "unit"
+[domain]
+box = { min = [0, 0, 0], max = [10, 10, 0.5] }
+voxel = 0.5
+[[constraint]]
+kind = "keep_in"
+region = { box = { min = [-1, -1, -1], max = [11, 11, 1] } }
+[[support]]
+region = { face = "x-" }
+[[load]]
+region = { face = "x+" }
+force = [0, 0, -1]
+"#,
+    );
+    let out = d.path().join("out");
+    let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
+    assert_eq!(code, 0, "{err}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let v = report["domain_volume"].as_f64().unwrap();
+    assert!((v - 50.0).abs() < 1e-9, "domain_volume {v}");
+    // The grid file keeps the dimension: analyze on the pruned design is 3D too.
+    let grid = out.join("maximal.grid");
+    let (occ, _) = Occupancy::read_grid(&grid).unwrap();
+    assert!(!occ.spec.is_planar() && occ.spec.dims == [20, 20, 1]);
+    for design in [None, Some(grid.to_str().unwrap())] {
+        let b = d.path().join("fea");
+        let mut args = vec!["analyze", &p, "--out", b.to_str().unwrap(), "--quiet"];
+        if let Some(g) = design {
+            args.extend(["--design", g]);
+        }
+        let (code, err) = run(&args);
+        assert_eq!(code, 0, "{err}");
+        let a: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(b.join("analysis.json")).unwrap())
+                .unwrap();
+        let c = a["compliance"].as_f64().unwrap();
+        assert!(
+            c.is_finite() && c > 0.0,
+            "the z force bends the plate: compliance {c}"
+        );
+    }
+}
+
+#[test]
+fn a_zero_extent_with_three_coordinates_and_a_z_load_on_a_2d_problem_are_errors() {
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        &d,
+        "[domain]\nbox = { min = [0, 0, 0], max = [10, 10, 0] }\nvoxel = 0.5\n",
+    );
+    let out = d.path().join("out");
+    let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("zero extent along z") && err.contains("[domain] box"),
+        "{err}"
+    );
+    let p = problem(
+        &d,
+        r#"
+material = "unit"
+[domain]
+box = { min = [0, 0], max = [10, 10] }
+voxel = 0.5
+[[support]]
+region = { face = "x-" }
+[[load]]
+region = { face = "x+" }
+force = [0, 0, -1]
+"#,
+    );
+    let (code, err) = run(&["analyze", &p, "--out", out.to_str().unwrap(), "--quiet"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("force") && err.contains("2D"), "{err}");
+}
+
+fn swing_problem(d: &tempfile::TempDir, keys: &str) -> String {
+    problem(
+        d,
+        &format!(
+            r#"
+[domain]
+box = {{ min = [0, 0, 0], max = [60, 40, 5] }}
+voxel = 1.0
+
+[[constraint]]
+name = "swing"
+kind = "containment_under_motion"
+envelope = "{LATCH}"
+motion = {{ kind = "rotation", axis = [0, 0, 1], pivot = [6, 6, 0], from_deg = 0, to_deg = -21 }}
+{keys}
+"#
+        ),
+    )
+}
+
+#[test]
+fn inner_mode_with_a_sampled_test_is_an_error_that_says_why() {
+    let d = tempfile::tempdir().unwrap();
+    let p = swing_problem(&d, "mode = \"inner\"\ntest = \"sampled\"\nposes = 32");
+    let out = d.path().join("out");
+    let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("swing") && err.contains("sampled") && err.contains("cannot certify"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_report_records_the_trajectory_test_and_a_sampled_check_with_exits_fails() {
+    let d = tempfile::tempdir().unwrap();
+    // Two poses (the ends) miss the swing between them: the 720-pose forward check finds exits.
+    let p = swing_problem(&d, "test = \"sampled\"\nposes = 2");
+    let out = d.path().join("out");
+    let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
+    assert_ne!(code, 0, "a failed check fails the command");
+    assert!(err.contains("forward check"), "{err}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let c = &report["constraints"][0];
+    assert_eq!(c["test"], "sampled");
+    assert_eq!(c["poses"], 2);
+    let check = &report["checks"][0];
+    assert!(check["failures"].as_u64().unwrap() > 0, "{check}");
+    assert_eq!(check["ok"], false);
+    assert_eq!(report["checks_ok"], false);
+    let (code, err) = run(&[
+        "prune",
+        &p,
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--allow-failed-checks",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    for (keys, test) in [
+        ("", "exact"),
+        ("mode = \"inner\"", "certified_sphere_tracing"),
+    ] {
+        let p = swing_problem(&d, keys);
+        let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
+        assert_eq!(code, 0, "{err}");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
+                .unwrap();
+        assert_eq!(report["constraints"][0]["test"], test);
+        assert!(report["constraints"][0].get("poses").is_none());
+        assert_eq!(report["checks"][0]["ok"], true);
+    }
+}

@@ -185,15 +185,7 @@ fn start_set(
         let occupancy = problem
             .domain_design()?
             .unwrap_or_else(|| Occupancy::filled(spec, true));
-        let preserved = problem
-            .preserved(&spec)?
-            .map(|p| {
-                p.iter()
-                    .zip(&occupancy.cells)
-                    .map(|(&a, &b)| a && b)
-                    .collect()
-            })
-            .unwrap_or_default();
+        let preserved = problem.preserved(&occupancy)?.unwrap_or_default();
         return Ok((
             Start {
                 occupancy,

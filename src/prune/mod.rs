@@ -66,16 +66,24 @@ pub trait PointwiseConstraint: Send + Sync {
     fn check(&self, _design: &Occupancy, _mode: Mode) -> Option<check::Check> {
         None
     }
+    /// Which membership test decides cells in `mode`, and its pose count where it samples poses:
+    /// `("exact", None)`, `("certified_sphere_tracing", None)`, `("sampled", Some(n))`. `None`
+    /// where the constraint has a single method.
+    fn test_used(&self, _mode: Mode) -> Option<(String, Option<usize>)> {
+        None
+    }
     /// Classify the cells of `spec` selected by `mask` (unselected cells come out `false`).
     /// The default tests [`PointwiseConstraint::admits`] at every selected cell centre in parallel;
-    /// grid-based constraints (convolutions) override it.
-    fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Vec<bool> {
+    /// grid-based constraints (convolutions) override it. An error where the mode's guarantee
+    /// cannot be kept (never a silent downgrade).
+    fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Vec<bool>> {
         let r = mode.radius(spec);
-        mask.par_iter()
+        Ok(mask
+            .par_iter()
             .enumerate()
             .with_min_len(64)
             .map(|(i, &m)| m && self.admits(spec.center_of(i), r))
-            .collect()
+            .collect())
     }
 }
 
@@ -99,6 +107,10 @@ pub struct Provenance {
     pub seconds: f64,
     /// How its cells were classified.
     pub mode: Mode,
+    /// Which membership test ran ([`PointwiseConstraint::test_used`]), if the kind has several.
+    pub test: Option<String>,
+    /// Poses of a sampled test.
+    pub poses: Option<usize>,
 }
 
 /// The maximal element of a set of pointwise constraints on a domain grid.
@@ -138,7 +150,7 @@ pub fn prune(
         let mode = *mode;
         on_constraint(i, c.name());
         let t = Instant::now();
-        let ok = c.classify(&spec, mode, &domain.cells);
+        let ok = c.classify(&spec, mode, &domain.cells)?;
         let removed: Vec<bool> = domain
             .cells
             .iter()
@@ -158,6 +170,8 @@ pub fn prune(
             removed_volume: n_removed as f64 * spec.cell_volume(),
             seconds: t.elapsed().as_secs_f64(),
             mode,
+            test: c.test_used(mode).map(|t| t.0),
+            poses: c.test_used(mode).and_then(|t| t.1),
         });
     }
     let preserved: Vec<bool> = match preserved {
@@ -236,7 +250,8 @@ impl Domain {
         }
     }
 
-    /// The grid of cell size `voxel` covering the domain (a box flat in z gives a planar grid).
+    /// The grid of cell size `voxel` covering the domain: planar (2D) for a box flat in z (a
+    /// 2-coordinate box), 3D otherwise, even when one voxel thick.
     pub fn grid(&self, voxel: f64) -> Result<GridSpec> {
         let b = self.bounds();
         GridSpec::covering(b.min, b.max, voxel)
