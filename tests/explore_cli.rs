@@ -60,6 +60,7 @@ fn the_cantilever_front_is_written_with_csv_plot_and_closed_design_meshes() {
     assert!(c.last().unwrap() / c[0] < 2.717 * 1.05, "{c:?}");
     let svg = std::fs::read_to_string(d.path().join("pareto.svg")).unwrap();
     assert!(svg.contains("<svg") && svg.contains("volume fraction"));
+    assert_eq!(png_size(&d.path().join("pareto.png")), (720, 480));
     let start = Occupancy::filled(
         Occupancy::read_grid(&d.path().join("designs/vf_1.000.grid"))
             .unwrap()
@@ -83,6 +84,43 @@ fn the_cantilever_front_is_written_with_csv_plot_and_closed_design_meshes() {
         serde_json::from_str(&std::fs::read_to_string(d.path().join("front.json")).unwrap())
             .unwrap();
     assert_eq!(front["stop_reason"]["reason"], "min_volume_fraction");
+}
+
+/// Width and height of a PNG file (its IHDR chunk).
+fn png_size(path: &std::path::Path) -> (u32, u32) {
+    let b = std::fs::read(path).unwrap();
+    assert_eq!(&b[1..4], b"PNG", "{} is not a PNG", path.display());
+    let be = |i: usize| u32::from_be_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    (be(16), be(20))
+}
+
+#[test]
+fn a_3d_design_is_pictured_by_its_three_middle_sections() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("c3.toml");
+    std::fs::write(
+        &p,
+        r#"
+material = "unit"
+[domain]
+box = { min = [0, 0, 0], max = [12, 6, 4] }
+voxel = 1.0
+[[support]]
+region = { face = "x-" }
+[[load]]
+region = { point = [12, 3, 2] }
+force = [0, 0, -1]
+[explore]
+min_volume_fraction = 0.7
+"#,
+    )
+    .unwrap();
+    let (code, err) = explore(p.to_str().unwrap(), &d.path().join("out"));
+    assert_eq!(code, 0, "{err}");
+    // z-section 12×6, y-section 12×4, x-section 6×4 side by side with 2-cell gaps, 8 px a cell.
+    let (w, h) = png_size(&d.path().join("out/designs/vf_0.700.png"));
+    assert_eq!((w, h), ((12 + 12 + 6 + 4) * 8, 6 * 8));
+    assert_eq!(png_size(&d.path().join("out/pareto.png")), (720, 480));
 }
 
 #[test]

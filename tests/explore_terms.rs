@@ -762,11 +762,9 @@ fn the_extrusion_filter_makes_the_field_constant_along_its_axis() {
         let orig = random_field(n, &mut rng);
         let mut f = orig.clone();
         Extrusion { axis }.apply(&lat, &active, &mut f);
+        // Each element: the mean over the elements of its column with the same activity (active
+        // values never mix with inactive ones).
         for e in 0..n {
-            if !active[e] {
-                assert_eq!(f[e], orig[e]);
-                continue;
-            }
             let c = lat.elem_coords(e);
             let mut sum = 0.0;
             let mut cnt = 0;
@@ -774,7 +772,7 @@ fn the_extrusion_filter_makes_the_field_constant_along_its_axis() {
                 let mut q = c;
                 q[axis] = l;
                 let j = lat.elem(q[0], q[1], q[2]);
-                if active[j] {
+                if active[j] == active[e] {
                     assert!((f[j] - f[e]).abs() < 1e-14);
                     sum += orig[j];
                     cnt += 1;

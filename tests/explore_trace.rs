@@ -248,6 +248,47 @@ fn the_front_is_monotone_as_the_volume_drops() {
 }
 
 #[test]
+fn one_topology_jump_at_the_smallest_step_is_accepted_and_flagged_and_a_second_stops_the_trace() {
+    // A low jump exponent makes the steep end of the cantilever front count as jumps: each is
+    // retried down to the smallest step, then accepted once.
+    let model = cantilever([48, 24, 1]);
+    let settings = Settings {
+        min_volume_fraction: 0.3,
+        jump_exponent: 1.2,
+        ..Settings::default()
+    };
+    let front = run(&model, &Start::domain(&model), &settings);
+    print(&front);
+    let jumps: Vec<usize> = (0..front.points.len())
+        .filter(|&i| front.points[i].jump.is_some())
+        .collect();
+    assert!(!jumps.is_empty(), "no jump on this front");
+    for &i in &jumps {
+        let p = &front.points[i];
+        let r = p.jump.unwrap();
+        assert!(p.step <= settings.min_step * (1.0 + 1e-9), "{}", p.step);
+        assert!(r > 1.0 && r <= settings.max_jump_ratio, "{r}");
+        // The flagged ratio is the recorded compliance ratio.
+        let c = p.compliance / front.points[i - 1].compliance;
+        assert!((c - r).abs() < 1e-12, "{c} vs {r}");
+        assert!(front.points[i - 1].jump.is_none(), "two jumps in a row");
+    }
+    // With no jump allowed the trace stops at the first one, and says why.
+    let strict = Settings {
+        max_jump_ratio: 1.0,
+        ..settings.clone()
+    };
+    let stopped = run(&model, &Start::domain(&model), &strict);
+    let first = &front.points[jumps[0]];
+    assert!(stopped.points.iter().all(|p| p.jump.is_none()));
+    match &stopped.stop_reason {
+        StopReason::CannotRecover { why } => assert!(why.contains("jumped"), "{why}"),
+        r => panic!("{r:?}"),
+    }
+    assert!(stopped.points.last().unwrap().volume_fraction > first.volume_fraction - 1e-9);
+}
+
+#[test]
 fn a_3d_cantilever_front_reaches_a_third_of_the_volume() {
     let model = cantilever([24, 12, 6]);
     let settings = Settings {

@@ -119,7 +119,12 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         &front,
         settings.max_displacement,
     )?;
-    plot_front(&args.out.join("pareto.svg"), &front, &problem.name())?;
+    plot_front(
+        &args.out.join("pareto.svg"),
+        &args.out.join("pareto.png"),
+        &front,
+        &problem.name(),
+    )?;
     let mut designs = Vec::new();
     for d in &front.designs {
         designs.push(write_design(&args.out.join("designs"), &model, d)?);
@@ -222,7 +227,7 @@ fn stop_text(r: &StopReason) -> String {
 /// `pareto.csv`: one row per front point; one value and one `feasible` column per term.
 fn write_csv(path: &Path, front: &ParetoFront, max_disp: Option<f64>) -> Result<()> {
     let mut s = String::from(
-        "volume_fraction,volume,compliance,max_displacement,inner_iterations,converged,solves,cg_iterations,seconds,solve_seconds,setup_seconds",
+        "volume_fraction,volume,compliance,max_displacement,inner_iterations,converged,jump,solves,cg_iterations,seconds,solve_seconds,setup_seconds",
     );
     let names: Vec<String> = front
         .points
@@ -239,13 +244,14 @@ fn write_csv(path: &Path, front: &ParetoFront, max_disp: Option<f64>) -> Result<
     for p in &front.points {
         let _ = write!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
             p.volume_fraction,
             p.volume,
             p.compliance,
             p.max_displacement,
             p.inner_iterations,
             p.converged,
+            p.jump.map_or(String::new(), |r| r.to_string()),
             p.solves,
             p.cg_iterations,
             p.seconds,
@@ -276,11 +282,39 @@ fn column(name: &str) -> String {
         .collect()
 }
 
-/// `pareto.svg`: compliance against volume fraction (plotters); points where a term's
-/// constraint fails are marked red.
-fn plot_front(path: &Path, front: &ParetoFront, title: &str) -> Result<()> {
+/// `pareto.svg` and `pareto.png`: compliance against volume fraction (plotters); points where a
+/// term's constraint fails are red, accepted topology jumps hollow.
+fn plot_front(svg: &Path, png: &Path, front: &ParetoFront, title: &str) -> Result<()> {
     use plotters::prelude::*;
-    let pts: Vec<(f64, f64, bool)> = front
+    const SIZE: (u32, u32) = (720, 480);
+    let err =
+        |p: &Path, e: &dyn std::fmt::Display| anyhow::anyhow!("cannot draw {}: {e}", p.display());
+    // Text is laid out with the bundled font in both backends.
+    crate::report::register_font();
+    draw_front(SVGBackend::new(svg, SIZE).into_drawing_area(), front, title)
+        .map_err(|e| err(svg, &e))?;
+    let mut rgb = vec![0u8; 3 * (SIZE.0 * SIZE.1) as usize];
+    draw_front(
+        BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area(),
+        front,
+        title,
+    )
+    .map_err(|e| err(png, &e))?;
+    crate::report::write_png(png, SIZE.0 as usize, SIZE.1 as usize, &rgb)?;
+    Ok(())
+}
+
+/// Draw the front on any plotters backend.
+fn draw_front<DB: plotters::prelude::DrawingBackend>(
+    root: plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
+    front: &ParetoFront,
+    title: &str,
+) -> std::result::Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    use plotters::prelude::*;
+    let pts: Vec<(f64, f64, bool, bool)> = front
         .points
         .iter()
         .map(|p| {
@@ -288,6 +322,7 @@ fn plot_front(path: &Path, front: &ParetoFront, title: &str) -> Result<()> {
                 p.volume_fraction,
                 p.compliance,
                 p.terms.iter().all(|t| t.feasible),
+                p.jump.is_some(),
             )
         })
         .collect();
@@ -295,36 +330,38 @@ fn plot_front(path: &Path, front: &ParetoFront, title: &str) -> Result<()> {
         .iter()
         .fold((1.0f64, 0.0f64), |(x, c), p| (x.min(p.0), c.max(p.1)));
     let cmin = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
-    let draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
-        let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(format!("{title}: Pareto front"), ("sans-serif", 20))
-            .margin(16)
-            .x_label_area_size(44)
-            .y_label_area_size(80)
-            .build_cartesian_2d(
-                (xmin - 0.02).max(0.0)..1.0,
-                (0.95 * cmin.min(cmax))..(1.05 * cmax.max(1e-300)),
-            )?;
-        chart
-            .configure_mesh()
-            .x_desc("volume fraction")
-            .y_desc("compliance")
-            .draw()?;
-        chart.draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), &BLUE))?;
-        chart.draw_series(
-            pts.iter()
-                .map(|p| Circle::new((p.0, p.1), 3, if p.2 { BLUE } else { RED }.filled())),
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{title}: Pareto front"), ("sans-serif", 20))
+        .margin(16)
+        .x_label_area_size(44)
+        .y_label_area_size(80)
+        .build_cartesian_2d(
+            (xmin - 0.02).max(0.0)..1.0,
+            (0.95 * cmin.min(cmax))..(1.05 * cmax.max(1e-300)),
         )?;
-        root.present()?;
-        Ok(())
-    };
-    draw().map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", path.display()))
+    chart
+        .configure_mesh()
+        .x_desc("volume fraction")
+        .y_desc("compliance")
+        .draw()?;
+    chart.draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), &BLUE))?;
+    chart.draw_series(pts.iter().map(|p| {
+        let colour = if p.2 { BLUE } else { RED };
+        let style = if p.3 {
+            colour.stroke_width(1)
+        } else {
+            colour.filled()
+        };
+        Circle::new((p.0, p.1), 3, style)
+    }))?;
+    root.present()?;
+    Ok(())
 }
 
 /// A kept design: its cells (`.grid`), its smoothed surface (`.stl`, `.glb`, closed and
-/// manifold: the isosurface of the nodal field at τ) and a picture of its middle layer.
+/// manifold: the isosurface of the nodal field at τ) and a picture (2D: the design; 3D: its
+/// three middle sections).
 fn write_design(dir: &Path, model: &Model, d: &Design) -> Result<DesignFiles> {
     let stem = format!("vf_{:.3}", d.volume_fraction);
     let occ = Occupancy {
@@ -355,8 +392,10 @@ fn write_design(dir: &Path, model: &Model, d: &Design) -> Result<DesignFiles> {
         (&occ.cells, [40, 70, 160]),
         (&d.frozen, [20, 160, 60]),
     ];
-    let scale = (800 / spec.dims[0].max(spec.dims[1])).clamp(1, 8);
-    crate::report::section_png(&dir.join(&png), &spec, spec.dims[2] / 2, &paint, scale)?;
+    let [nx, ny, nz] = spec.dims;
+    let width = if nz == 1 { nx } else { 2 * nx + ny };
+    let scale = (1200 / width.max(ny).max(nz)).clamp(1, 8);
+    crate::report::sections_png(&dir.join(&png), &spec, &paint, scale)?;
     Ok(DesignFiles {
         volume_fraction: d.volume_fraction,
         grid: format!("designs/{grid}"),

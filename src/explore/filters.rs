@@ -1,15 +1,18 @@
 //! Design filters on element fields: extrusion, mirror symmetry, minimum feature size.
 //!
-//! All three act on the *active* elements only (those the tracer may change; see
-//! [`Filter::apply`]): inactive elements keep their values and never feed into active ones, so
-//! the filtered design stays inside the start set and frozen or outside elements do not steer it.
+//! All three decide the *active* elements from active elements only (those the tracer may
+//! change; see [`Filter::apply`]): inactive values never enter an active element's filtered
+//! value, so the filtered design stays inside the start set and frozen or outside elements do
+//! not steer it.
 //!
 //! * [`Extrusion`] (through-cut, paper Fig. 5 (c), section 5.6): every active element gets the
-//!   mean of the field over the active elements of its column along the axis. The superlevel set
-//!   is then constant along each column's active part: a 2.5D extrusion wherever the start set is
-//!   one. Where a column is only partly active, the inactive cells keep their own status (they
-//!   are frozen or outside the start set), so the design is an extrusion restricted to the start
-//!   set, never material added outside it.
+//!   mean of the field over the active elements of its column along the axis, and every inactive
+//!   one the mean over the column's inactive elements (they never become active values, but they
+//!   feed the nodal field that thresholds their neighbours, which must be constant along the
+//!   axis too). The superlevel set is then constant along each column's active part: a 2.5D
+//!   extrusion wherever the start set and the frozen set are one. Where a column is only partly
+//!   active, the inactive cells keep their own status (frozen or outside the start set), so the
+//!   design is an extrusion restricted to the start set, never material added outside it.
 //! * [`Mirror`]: every active element whose mirror image (through the plane normal to the axis)
 //!   is active too gets the mean of the two values, so the field, and the design thresholded from
 //!   it, are mirror-equal. The plane must map the grid onto itself (the grid's mid-plane along
@@ -98,27 +101,27 @@ impl Filter for Extrusion {
         let bases: Vec<usize> = (0..lattice.num_elems())
             .filter(|&e| lattice.elem_coords(e)[a] == 0)
             .collect();
-        let means: Vec<Option<f64>> = bases
+        // Per column, the mean over its active and over its inactive elements: the active
+        // ones decide the design, the inactive ones (frozen, outside the start set) feed the
+        // nodal field that thresholds their neighbours, so both must be constant along the axis.
+        let means: Vec<[Option<f64>; 2]> = bases
             .par_iter()
             .map(|&b| {
-                let (mut s, mut c) = (0.0, 0usize);
+                let (mut s, mut c) = ([0.0; 2], [0usize; 2]);
                 for l in 0..n {
                     let e = b + l * stride;
-                    if active[e] {
-                        s += field[e];
-                        c += 1;
-                    }
+                    let g = active[e] as usize;
+                    s[g] += field[e];
+                    c[g] += 1;
                 }
-                (c > 0).then(|| s / c as f64)
+                [0, 1].map(|g| (c[g] > 0).then(|| s[g] / c[g] as f64))
             })
             .collect();
         for (&b, m) in bases.iter().zip(means) {
-            if let Some(m) = m {
-                for l in 0..n {
-                    let e = b + l * stride;
-                    if active[e] {
-                        field[e] = m;
-                    }
+            for l in 0..n {
+                let e = b + l * stride;
+                if let Some(v) = m[active[e] as usize] {
+                    field[e] = v;
                 }
             }
         }

@@ -41,6 +41,9 @@ pub struct FrontPoint {
     pub inner_iterations: usize,
     /// Whether the inner loop met the tolerance (false: it hit the cap).
     pub converged: bool,
+    /// `Some(C_new/C_old)` when this step's compliance jumped and it was accepted at the
+    /// smallest step as a topology change (`Settings::max_jump_ratio`).
+    pub jump: Option<f64>,
     /// FE solves spent on this point, rejected attempts included.
     pub solves: usize,
     /// CG iterations of those solves.

@@ -29,6 +29,11 @@ pub struct Settings {
     /// C_new/C_old > (v_old/v_new)^jump_exponent. A traced front rises like v^−p with p about
     /// 1–2, so a step of local exponent above 3 is a jump (a member cut, a collapse).
     pub jump_exponent: f64,
+    /// At the smallest step `min_step`, a jump whose compliance ratio C_new/C_old is at most
+    /// this is accepted as a topology change (a member cut that no smaller step avoids) and
+    /// flagged in the front (`jump`); a larger one, or a second jump right after an accepted
+    /// one, stops the trace (`cannot_recover`).
+    pub max_jump_ratio: f64,
     /// Cap on fixed-point (inner) iterations per step; a step that reaches it has not converged.
     pub max_inner_iterations: usize,
     /// After this many inner iterations, the share of the new sensitivity in the running
@@ -70,6 +75,7 @@ impl Default for Settings {
             min_step: 0.025 / 16.0,
             flat_ratio: 1.02,
             jump_exponent: 3.0,
+            max_jump_ratio: 1.25,
             max_inner_iterations: 25,
             relax_after: 5,
             tolerance: 1e-3,
@@ -113,6 +119,9 @@ impl Settings {
         }
         if !(s.jump_exponent.is_finite() && s.jump_exponent > 0.0) {
             return bad("jump_exponent", &s.jump_exponent, "a positive number");
+        }
+        if !(s.max_jump_ratio.is_finite() && s.max_jump_ratio >= 1.0) {
+            return bad("max_jump_ratio", &s.max_jump_ratio, "a number >= 1");
         }
         if s.max_inner_iterations < 2 {
             return bad(

@@ -8,8 +8,11 @@
 //!
 //! Invariants: every design is a subset of the start set; frozen elements (preserved, touching
 //! a support or a load) stay solid; a step that disconnects a load from the supports, jumps
-//! the compliance by more than `jump_ratio` or does not converge is retried with half the
-//! step, down to `min_step` (a non-converged step at `min_step` is accepted and flagged).
+//! the compliance (local exponent above `jump_exponent`) or does not converge is retried with
+//! half the step, down to `min_step`. At `min_step` a non-converged step is accepted and
+//! flagged, and so is a jump up to `max_jump_ratio` (a topology change, e.g. a member cut, that
+//! no smaller step avoids) unless the previous point was one too; a larger jump, a second
+//! jump in a row or a disconnection there stops the trace.
 //! Δv grows by 1.5 up to `max_step` where the front is flat.
 //!
 //! One extension of Suresh's loop: the averaging with the previous field is 50/50 for the first
@@ -109,6 +112,7 @@ pub fn trace(
 enum Failure {
     Disconnected(String),
     Jump(f64),
+    JumpAgain(f64),
     NotConverged(usize),
     Displacement(f64),
 }
@@ -118,6 +122,11 @@ impl std::fmt::Display for Failure {
         match self {
             Failure::Disconnected(l) => write!(f, "load '{l}' lost its connection to the supports"),
             Failure::Jump(r) => write!(f, "the compliance jumped by a factor {r:.3}"),
+            Failure::JumpAgain(r) => write!(
+                f,
+                "the compliance jumped by a factor {r:.3} right after an accepted jump: the \
+                 front is steeper than the smallest step can follow"
+            ),
             Failure::NotConverged(n) => {
                 write!(f, "the inner loop did not converge in {n} iterations")
             }
@@ -165,6 +174,8 @@ struct Current {
     inner: usize,
     converged: bool,
     step: f64,
+    /// The compliance ratio of a jump accepted at the smallest step.
+    jump: Option<f64>,
 }
 
 impl Current {
@@ -267,6 +278,7 @@ impl<'a> Tracer<'a> {
             inner: 0,
             converged: true,
             step: 0.0,
+            jump: None,
         })
     }
 
@@ -361,6 +373,7 @@ impl<'a> Tracer<'a> {
                 inner: it,
                 converged,
                 step,
+                jump: None,
             };
             last = Some(cur);
             warm = &last.as_ref().expect("just set").solution;
@@ -368,10 +381,21 @@ impl<'a> Tracer<'a> {
                 break;
             }
         }
-        if let Some(cur) = last.take() {
+        if let Some(mut cur) = last.take() {
             let ratio = cur.compliance / prev.compliance;
-            result = if ratio > (prev.vf / cur.vf).powf(s.jump_exponent) {
-                Err(Failure::Jump(ratio))
+            let jumped = ratio > (prev.vf / cur.vf).powf(s.jump_exponent);
+            // At the smallest step a bounded jump is a topology change no smaller step avoids;
+            // jumps in a row are not one change but a front steeper than the steps can follow.
+            let accept_jump = at_min && ratio <= s.max_jump_ratio && prev.jump.is_none();
+            if jumped && accept_jump {
+                cur.jump = Some(ratio);
+            }
+            result = if jumped && !accept_jump {
+                Err(if at_min && prev.jump.is_some() {
+                    Failure::JumpAgain(ratio)
+                } else {
+                    Failure::Jump(ratio)
+                })
             } else if s.max_displacement.is_some_and(|b| cur.max_displacement > b) {
                 Err(Failure::Displacement(cur.max_displacement))
             } else if !cur.converged && !at_min {
@@ -525,6 +549,7 @@ impl<'a> Tracer<'a> {
             max_displacement: c.max_displacement,
             inner_iterations: c.inner,
             converged: c.converged,
+            jump: c.jump,
             solves: spent.solves,
             cg_iterations: spent.cg,
             seconds: spent.seconds,

@@ -7,7 +7,7 @@
 pub mod image;
 pub mod records;
 
-pub use image::{palette, section_png};
+pub use image::{palette, register_font, section_png, sections_png, write_png};
 pub use records::*;
 
 use std::path::Path;
