@@ -72,6 +72,44 @@ fn multigrid_matches_direct_2d_and_3d() {
     }
 }
 
+#[test]
+fn an_interior_support_on_an_odd_grid_does_not_break_the_coarse_level() {
+    // Five layers coarsen to three: the last coarse node lies beyond the grid. With the pin
+    // fixing fine layers 1..4, two coarse nodes of a column then reach the same free fine
+    // nodes (layer 5) only, and the Galerkin operator is singular there: the solver must still
+    // solve the well-posed fine problem (here on fewer levels).
+    let grid = GridSpec::new(DVec3::ZERO, 1.0, [16, 10, 5]).unwrap();
+    let pin = support(
+        "pin",
+        Region::Box {
+            min: DVec3::new(2.5, 2.5, 1.0),
+            max: DVec3::new(5.5, 5.5, 4.0),
+        },
+        [true; 3],
+    );
+    let push = load(
+        "push",
+        "default",
+        Region::Face(Face::parse("x+").unwrap()),
+        LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)),
+    );
+    let m = Model::new(
+        grid,
+        Material::default(),
+        &[pin],
+        &[push],
+        SolverOptions::default(),
+    )
+    .unwrap();
+    let s = m.element_scales(None).unwrap();
+    let d = solve_with(&m, &s, None, &opts(Method::Direct, 1e-12)).unwrap();
+    let mut o = opts(Method::Multigrid, 1e-12);
+    o.multigrid.max_coarse_dofs = 2000;
+    let g = solve_with(&m, &s, None, &o).unwrap();
+    let e = rel(&g.cases[0].displacement, &d.cases[0].displacement);
+    assert!(e < 1e-8, "{e}");
+}
+
 fn support(name: &str, region: Region, fix: [bool; 3]) -> Support {
     Support {
         name: name.into(),

@@ -187,13 +187,31 @@ impl<'a> Hierarchy<'a> {
                 mask,
             });
         }
-        let last = &levels[levels.len() - 1];
-        let cached = symbolic.get(&last.lat);
-        let (coarse, sym) = match &last.stencil {
-            // A single level: factor the fine operator itself.
-            None => DirectSolver::new(&fine_stencil(&op, fixed_mask), fixed_mask, cached)?,
-            Some(st) => DirectSolver::new(st, &last.mask, cached)?,
+        // The coarsest Galerkin operator can be singular where an odd lattice was coarsened past
+        // its last node next to a support (two coarse nodes then reach the same free fine nodes
+        // only). Such a level cannot be factored: drop it and factor the level above instead
+        // (slower set-up, same solution); the fine operator failing is a real mechanism.
+        let (coarse, sym) = loop {
+            let last = &levels[levels.len() - 1];
+            let cached = symbolic.get(&last.lat);
+            match &last.stencil {
+                // A single level: factor the fine operator itself.
+                None => {
+                    break DirectSolver::new(&fine_stencil(&op, fixed_mask), fixed_mask, cached)?;
+                }
+                Some(st) => match DirectSolver::new(st, &last.mask, cached) {
+                    Ok(f) => break f,
+                    Err(e) => {
+                        log::info!(
+                            "multigrid: the coarse level {:?} is singular ({e}); using the level above as the coarsest",
+                            last.lat.elems
+                        );
+                        levels.pop();
+                    }
+                },
+            }
         };
+        let last = &levels[levels.len() - 1];
         symbolic.set(last.lat, sym);
         log::debug!(
             "multigrid set-up: coarse factor {:.4} s",
