@@ -76,8 +76,8 @@ fn multigrid_matches_direct_2d_and_3d() {
 fn an_interior_support_on_an_odd_grid_does_not_break_the_coarse_level() {
     // Five layers coarsen to three: the last coarse node lies beyond the grid. With the pin
     // fixing fine layers 1..4, two coarse nodes of a column then reach the same free fine
-    // nodes (layer 5) only, and the Galerkin operator is singular there: the solver must still
-    // solve the well-posed fine problem (here on fewer levels).
+    // nodes (layer 5) only, and the Galerkin operator is singular there: the coarse solve must
+    // cope without losing the hierarchy, since the fine problem is well posed.
     let grid = GridSpec::new(DVec3::ZERO, 1.0, [16, 10, 5]).unwrap();
     let pin = support(
         "pin",
@@ -106,6 +106,8 @@ fn an_interior_support_on_an_odd_grid_does_not_break_the_coarse_level() {
     let mut o = opts(Method::Multigrid, 1e-12);
     o.multigrid.max_coarse_dofs = 2000;
     let g = solve_with(&m, &s, None, &o).unwrap();
+    assert_eq!(g.levels, 2, "the coarse level was dropped");
+    assert!(g.cases[0].iterations < 40, "{}", g.cases[0].iterations);
     let e = rel(&g.cases[0].displacement, &d.cases[0].displacement);
     assert!(e < 1e-8, "{e}");
 }

@@ -187,10 +187,13 @@ impl<'a> Hierarchy<'a> {
                 mask,
             });
         }
-        // The coarsest Galerkin operator can be singular where an odd lattice was coarsened past
-        // its last node next to a support (two coarse nodes then reach the same free fine nodes
-        // only). Such a level cannot be factored: drop it and factor the level above instead
-        // (slower set-up, same solution); the fine operator failing is a real mechanism.
+        // The coarsest Galerkin operator can be singular (semidefinite) where an odd lattice was
+        // coarsened past its last node beside a support: two coarse nodes then reach the same
+        // free fine nodes only, so v = e_a − e_b has P v = 0 on the free dofs. A restricted
+        // residual Pᵀ r is orthogonal to such v, so factoring A_c + ε diag(A_c) (ε = 1e-8) gives
+        // the same prolongated correction up to O(ε): the preconditioner stays symmetric
+        // positive definite. Should even that fail, the level is dropped and the level above
+        // factored; the fine operator failing is a real mechanism.
         let (coarse, sym) = loop {
             let last = &levels[levels.len() - 1];
             let cached = symbolic.get(&last.lat);
@@ -199,16 +202,25 @@ impl<'a> Hierarchy<'a> {
                 None => {
                     break DirectSolver::new(&fine_stencil(&op, fixed_mask), fixed_mask, cached)?;
                 }
-                Some(st) => match DirectSolver::new(st, &last.mask, cached) {
-                    Ok(f) => break f,
-                    Err(e) => {
-                        log::info!(
-                            "multigrid: the coarse level {:?} is singular ({e}); using the level above as the coarsest",
+                Some(st) => {
+                    let f = DirectSolver::new(st, &last.mask, cached).or_else(|_| {
+                        log::debug!(
+                            "multigrid: coarse level {:?} is semidefinite; shifted",
                             last.lat.elems
                         );
-                        levels.pop();
+                        DirectSolver::new(&st.with_diagonal_shift(1e-8), &last.mask, cached)
+                    });
+                    match f {
+                        Ok(f) => break f,
+                        Err(e) => {
+                            log::info!(
+                                "multigrid: the coarse level {:?} is singular ({e}); using the level above as the coarsest",
+                                last.lat.elems
+                            );
+                            levels.pop();
+                        }
                     }
-                },
+                }
             }
         };
         let last = &levels[levels.len() - 1];

@@ -130,6 +130,19 @@ impl Stencil {
             .collect()
     }
 
+    /// `A + ε diag(A)`: every diagonal entry scaled by `1 + eps`.
+    pub fn with_diagonal_shift(&self, eps: f64) -> Stencil {
+        let d = self.lat.dim;
+        let ns = stencil_len(d);
+        let center = ns / 2;
+        let mut out = self.clone();
+        for g in 0..self.lat.num_dofs() {
+            let (n, r) = (g / d, g % d);
+            out.blocks[((n * ns + center) * d + r) * d + r] *= 1.0 + eps;
+        }
+        out
+    }
+
     /// Lower-triangle triplets of the whole pattern (structural zeros included, so the pattern
     /// depends only on the lattice), with `dead` dofs replaced by identity rows.
     /// (Used by [`crate::fea::direct::DirectSolver`] to build the sparse matrix.)
