@@ -1,7 +1,8 @@
 //! `feasible`: explore the feasible design space of a part under heterogeneous constraints.
 //!
 //! Phase 1 (**prune**) intersects the maximal elements of all pointwise constraints;
-//! phase 2 (**explore**) traces the Pareto front of compliance against volume inside it.
+//! phase 2 (**explore**) traces the Pareto front of compliance against volume inside it;
+//! [`workflow`] classifies every requirement, plans the phases and checks any design.
 //! Both stand on the geometry kernel [`geom`]: meshes and their files, robust point membership,
 //! voxel grids.
 //!
@@ -34,5 +35,6 @@ pub mod geom;
 pub mod problem;
 pub mod prune;
 pub mod report;
+pub mod workflow;
 
 pub use error::{Error, Result};

@@ -7,11 +7,9 @@ use anyhow::Context;
 use crate::fea::Model;
 use crate::fea::post::{element_fields, max_solid_displacement, reactions, total};
 use crate::fea::solve::solve;
-use crate::fea::vtk::{Field, read_design_vti, write_vti};
+use crate::fea::vtk::{Field, write_vti};
 use crate::geom::Occupancy;
-use crate::geom::grid::voxelize;
 use crate::problem::Problem;
-use crate::problem::analysis::load_solid;
 use crate::report::{AnalysisReport, CaseReport, GridReport, ReactionReport, write_json};
 
 /// Arguments of `feasible analyze`.
@@ -33,27 +31,10 @@ pub struct AnalyzeArgs {
     pub quiet: bool,
 }
 
-/// Read a design file onto the model's grid: `.grid` (resampled at cell centres), `.vti`, or a mesh.
+/// Read a design file onto the model's grid: `.grid` (resampled at cell centres), `.vti`, or a
+/// mesh ([`crate::workflow::read_design`]).
 pub fn read_design(path: &Path, model: &Model) -> anyhow::Result<Occupancy> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    let occ = match ext.as_str() {
-        "vti" => read_design_vti(path, &model.grid)?,
-        "grid" => Occupancy::read_grid(path)?.0.resample(model.grid),
-        _ => voxelize(&*load_solid(path)?, model.grid),
-    };
-    if occ.count() == 0 {
-        anyhow::bail!(
-            "{}: the design has no solid cell inside the domain {} .. {}",
-            path.display(),
-            model.grid.origin,
-            model.grid.max()
-        );
-    }
-    Ok(occ)
+    Ok(crate::workflow::read_design(path, model.grid)?.occupancy)
 }
 
 /// Run the analysis.

@@ -1,8 +1,10 @@
 //! Command-line front end: one file per verb, argument types and the glue that calls the library; no domain logic.
 
 pub mod analyze;
+pub mod check;
 pub mod explore;
 pub mod mesh;
+pub mod plan;
 pub mod prune;
 
 use clap::{Parser, Subcommand};
@@ -32,18 +34,25 @@ pub enum Command {
     Analyze(analyze::AnalyzeArgs),
     /// Phase 2: trace the Pareto front of compliance against volume inside the maximal element.
     Explore(explore::ExploreArgs),
+    /// Classify every requirement (pointwise, global, local, filter, stop) and print the plan.
+    Plan(plan::PlanArgs),
+    /// Check a design against every requirement; exit status 0 only when all pass.
+    Check(check::CheckArgs),
 }
 
-/// Run a parsed command line.
-pub fn run(cli: Cli) -> anyhow::Result<()> {
+/// Run a parsed command line: `Ok(true)` on success, `Ok(false)` when the command ran but its
+/// verdict is negative (`check` with a failing requirement: exit status 1), `Err` on bad input.
+pub fn run(cli: Cli) -> anyhow::Result<bool> {
     if cli.verbose {
         init_logging(log::LevelFilter::Debug);
     }
     match cli.command {
-        Command::Mesh(c) => mesh::run(c),
-        Command::Prune(a) => prune::run(&a),
-        Command::Analyze(a) => analyze::run(&a),
-        Command::Explore(a) => explore::run(&a),
+        Command::Mesh(c) => mesh::run(c).map(|_| true),
+        Command::Prune(a) => prune::run(&a).map(|_| true),
+        Command::Analyze(a) => analyze::run(&a).map(|_| true),
+        Command::Explore(a) => explore::run(&a).map(|_| true),
+        Command::Plan(a) => plan::run(&a).map(|_| true),
+        Command::Check(a) => check::run(&a),
     }
 }
 
