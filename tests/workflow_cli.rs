@@ -33,9 +33,10 @@ fn latch(dir: &Path, extra: &str) -> PathBuf {
         .unwrap()
         .mesh();
     save_mesh(&bar, &tool).unwrap();
-    let text = text
-        .replace("voxel = 0.25", "voxel = 1.0")
-        .replace("envelope = \"latch.obj\"", &format!("envelope = \"{DATA}/latch.obj\""));
+    let text = text.replace("voxel = 0.25", "voxel = 1.0").replace(
+        "envelope = \"latch.obj\"",
+        &format!("envelope = \"{DATA}/latch.obj\""),
+    );
     let text = format!(
         r#"{text}
 [solver]
@@ -117,7 +118,12 @@ fn plan_classifies_the_latch_containment_as_pointwise_the_tool_as_local_and_supp
         .collect();
     assert_eq!(phases, ["prune", "explore", "check"]);
     let prune = &plan["phases"][0];
-    assert!(prune["summary"].as_str().unwrap().contains("order is irrelevant"));
+    assert!(
+        prune["summary"]
+            .as_str()
+            .unwrap()
+            .contains("order is irrelevant")
+    );
     let pruned: Vec<&str> = prune["steps"]
         .as_array()
         .unwrap()
@@ -129,10 +135,23 @@ fn plan_classifies_the_latch_containment_as_pointwise_the_tool_as_local_and_supp
         .as_array()
         .unwrap()
         .iter()
-        .map(|s| (s["requirement"].as_str().unwrap(), s["action"].as_str().unwrap()))
+        .map(|s| {
+            (
+                s["requirement"].as_str().unwrap(),
+                s["action"].as_str().unwrap(),
+            )
+        })
         .collect();
-    assert!(explored.iter().any(|(n, a)| *n == "drill access" && a.contains("penalises")));
-    assert!(explored.iter().any(|(n, a)| *n == "print support" && a.contains("augments")));
+    assert!(
+        explored
+            .iter()
+            .any(|(n, a)| *n == "drill access" && a.contains("penalises"))
+    );
+    assert!(
+        explored
+            .iter()
+            .any(|(n, a)| *n == "print support" && a.contains("augments"))
+    );
 
     let (code, text, err) = run(&["plan", p.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
@@ -158,7 +177,10 @@ fn check_passes_the_maximal_element_and_fails_it_scaled_up_1_3_times_about_its_c
         report_path.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{text}\n{err}");
-    assert!(text.contains("swing clearance") && text.contains("pass"), "{text}");
+    assert!(
+        text.contains("swing clearance") && text.contains("pass"),
+        "{text}"
+    );
     let r = json(&std::fs::read_to_string(&report_path).unwrap());
     assert_eq!(r["all_ok"], true);
     let swing = row(&r, "swing clearance");
@@ -166,7 +188,10 @@ fn check_passes_the_maximal_element_and_fails_it_scaled_up_1_3_times_about_its_c
     assert!(swing["margin"].as_f64().unwrap() >= 0.0, "{swing}");
     assert_eq!(row(&r, "pivot bore")["ok"], true);
     assert_eq!(row(&r, "mass limit")["ok"], true);
-    assert!(row(&r, "compliance")["ok"].is_null(), "compliance is a value");
+    assert!(
+        row(&r, "compliance")["ok"].is_null(),
+        "compliance is a value"
+    );
     assert!(row(&r, "compliance")["value"].as_f64().unwrap() > 0.0);
 
     // Scaled up 1.3× about its centroid: it now sweeps out of the envelope.
@@ -178,7 +203,10 @@ fn check_passes_the_maximal_element_and_fails_it_scaled_up_1_3_times_about_its_c
     let scaled = d.path().join("scaled.stl");
     save_mesh(&mesh.transformed(&t), &scaled).unwrap();
     let (code, out, err) = run(&["check", ps, scaled.to_str().unwrap(), "--json"]);
-    assert_eq!(code, 1, "a design that breaks containment must exit 1: {err}");
+    assert_eq!(
+        code, 1,
+        "a design that breaks containment must exit 1: {err}"
+    );
     let r = json(&out);
     assert_eq!(r["all_ok"], false);
     let swing = row(&r, "swing clearance");
@@ -190,8 +218,14 @@ fn check_passes_the_maximal_element_and_fails_it_scaled_up_1_3_times_about_its_c
     // The table says which requirement fails and where.
     let (code, text, _) = run(&["check", ps, scaled.to_str().unwrap()]);
     assert_eq!(code, 1);
-    assert!(text.contains("FAIL") && text.contains("worst point"), "{text}");
-    assert!(text.lines().last().unwrap().contains("swing clearance"), "{text}");
+    assert!(
+        text.contains("FAIL") && text.contains("worst point"),
+        "{text}"
+    );
+    assert!(
+        text.lines().last().unwrap().contains("swing clearance"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -215,13 +249,21 @@ fn a_design_without_the_preserved_bore_fails_and_a_mass_limit_below_its_mass_fai
     }
     let path = d.path().join("holed.grid");
     holed.write_grid(None, &path).unwrap();
-    let (code, out_json, err) = run(&["check", p.to_str().unwrap(), path.to_str().unwrap(), "--json"]);
+    let (code, out_json, err) = run(&[
+        "check",
+        p.to_str().unwrap(),
+        path.to_str().unwrap(),
+        "--json",
+    ]);
     assert_eq!(code, 1, "{err}");
     let r = json(&out_json);
     let bore = row(&r, "pivot bore");
     assert_eq!(bore["ok"], false, "{bore}");
     let missing = preserved.iter().filter(|&&p| p).count() as f64;
-    assert_eq!(bore["value"].as_f64().unwrap(), missing * occ.spec.cell_volume());
+    assert_eq!(
+        bore["value"].as_f64().unwrap(),
+        missing * occ.spec.cell_volume()
+    );
     let w = bore["worst_point"].as_array().unwrap();
     let x = w[0].as_f64().unwrap();
     assert!((4.0..8.0).contains(&x), "{bore}");
@@ -234,12 +276,21 @@ fn a_design_without_the_preserved_bore_fails_and_a_mass_limit_below_its_mass_fai
         .replace("mass_limit = 1e-4", &format!("mass_limit = {}", 0.9 * mass));
     std::fs::write(&tight, text).unwrap();
     let grid = out.join("maximal.grid");
-    let (code, out_json, err) = run(&["check", tight.to_str().unwrap(), grid.to_str().unwrap(), "--json", "-q"]);
+    let (code, out_json, err) = run(&[
+        "check",
+        tight.to_str().unwrap(),
+        grid.to_str().unwrap(),
+        "--json",
+        "-q",
+    ]);
     assert_eq!(code, 1, "{err}");
     let r = json(&out_json);
     let m = row(&r, "mass limit");
     assert_eq!(m["ok"], false, "{m}");
-    assert!((m["value"].as_f64().unwrap() - mass).abs() < 1e-9 * mass, "{m}");
+    assert!(
+        (m["value"].as_f64().unwrap() - mass).abs() < 1e-9 * mass,
+        "{m}"
+    );
     assert_eq!(r["failed"], 1, "{r:#}");
 }
 
@@ -250,7 +301,10 @@ fn check_errors_name_the_file_and_what_to_do() {
     let ps = p.to_str().unwrap();
     let (code, _, err) = run(&["check", ps, "/nonexistent/part.stl"]);
     assert_ne!(code, 0);
-    assert!(err.contains("error:") && err.contains("/nonexistent/part.stl"), "{err}");
+    assert!(
+        err.contains("error:") && err.contains("/nonexistent/part.stl"),
+        "{err}"
+    );
     let txt = d.path().join("part.txt");
     std::fs::write(&txt, "not a mesh").unwrap();
     let (code, _, err) = run(&["check", ps, txt.to_str().unwrap()]);
@@ -258,15 +312,29 @@ fn check_errors_name_the_file_and_what_to_do() {
     assert!(err.contains("part.txt") && err.contains(".stl"), "{err}");
     // A design far from the domain.
     let far = d.path().join("far.stl");
-    let m = Cuboid::new(DVec3::splat(1000.0), DVec3::splat(1001.0)).unwrap().mesh();
+    let m = Cuboid::new(DVec3::splat(1000.0), DVec3::splat(1001.0))
+        .unwrap()
+        .mesh();
     save_mesh(&m, &far).unwrap();
     let (code, _, err) = run(&["check", ps, far.to_str().unwrap()]);
     assert_ne!(code, 0);
-    assert!(err.contains("far.stl") && err.contains("no solid cell"), "{err}");
+    assert!(
+        err.contains("far.stl") && err.contains("no solid cell"),
+        "{err}"
+    );
     // A bad key in the problem names it.
     let bad = d.path().join("bad.toml");
-    std::fs::write(&bad, std::fs::read_to_string(&p).unwrap().replace("mass_limit", "mass_limt")).unwrap();
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(&p)
+            .unwrap()
+            .replace("mass_limit", "mass_limt"),
+    )
+    .unwrap();
     let (code, _, err) = run(&["plan", bad.to_str().unwrap()]);
     assert_ne!(code, 0);
-    assert!(err.contains("bad.toml") && err.contains("mass_limt"), "{err}");
+    assert!(
+        err.contains("bad.toml") && err.contains("mass_limt"),
+        "{err}"
+    );
 }

@@ -487,7 +487,7 @@ impl<'p> Checker<'p> {
                     row.worst_point.get_or_insert(corner.to_array());
                 }
                 detail = format!(
-                    "{detail}; the mesh's bounding box reaches {e:.4} beyond the domain box (allowed {tol})"
+                    "{detail}; the mesh's bounding box reaches {e:.4} beyond the domain box (allowed {tol}; the worst point is a corner of that box)"
                 );
             }
             None => {
@@ -666,7 +666,7 @@ pub fn check(problem: &Problem, design: &DesignInput) -> Result<CheckReport> {
 
 fn num(v: Option<f64>) -> String {
     match v {
-        Some(x) if x == 0.0 => "0".into(),
+        Some(0.0) => "0".into(),
         Some(x) if (1e-3..1e5).contains(&x.abs()) => format!("{x:.4}"),
         Some(x) => format!("{x:.4e}"),
         None => "-".into(),
@@ -750,11 +750,7 @@ mod tests {
     }
 
     fn design(occupancy: Occupancy) -> DesignInput {
-        DesignInput {
-            path: "design.grid".into(),
-            occupancy,
-            mesh_bounds: None,
-        }
+        DesignInput::new("design.grid", occupancy)
     }
 
     fn ok(r: &CheckReport, kind: &str) -> Option<bool> {

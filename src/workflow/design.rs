@@ -19,6 +19,18 @@ pub struct DesignInput {
     pub mesh_bounds: Option<Aabb>,
 }
 
+impl DesignInput {
+    /// A design already on the problem's grid (e.g. a design the tracer just made), named by
+    /// `path` in reports.
+    pub fn new(path: impl Into<PathBuf>, occupancy: Occupancy) -> DesignInput {
+        DesignInput {
+            path: path.into(),
+            occupancy,
+            mesh_bounds: None,
+        }
+    }
+}
+
 /// Read a design file onto `grid`: `.grid` (resampled at the cell centres), `.vti` (the cell
 /// array `design`, `density` or `occupancy`, thresholded at 0.5), or a mesh of any supported
 /// format (cells whose centre is inside are solid; ray parity for closed meshes, winding

@@ -189,7 +189,8 @@ impl Plan {
             "no [[support]] and [[load]]: nothing to explore; the maximal element is the result"
                 .to_string()
         };
-        if !has_loads && !(e.term.is_empty() && e.filter.is_empty()) {
+        let has_terms = !e.term.is_empty() || !e.filter.is_empty();
+        if !has_loads && has_terms {
             warnings.push(
                 "[[explore.term]] / [[explore.filter]] are given but there are no [[support]] and [[load]]: they are not used".into(),
             );
