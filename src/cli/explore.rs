@@ -49,16 +49,16 @@ struct FrontReport<'a> {
     seconds: f64,
 }
 
-/// The files written for one kept design.
-#[derive(Serialize)]
-struct DesignFiles {
-    volume_fraction: f64,
-    grid: String,
-    stl: String,
-    glb: String,
-    png: String,
-    mesh_volume: f64,
-    triangles: usize,
+/// The files written for one kept design (paths relative to the output folder).
+#[derive(Clone, Serialize)]
+pub(super) struct DesignFiles {
+    pub(super) volume_fraction: f64,
+    pub(super) grid: String,
+    pub(super) stl: String,
+    pub(super) glb: String,
+    pub(super) png: String,
+    pub(super) mesh_volume: f64,
+    pub(super) triangles: usize,
 }
 
 /// Run `feasible explore`.
@@ -118,6 +118,8 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         &args.out.join("pareto.csv"),
         &front,
         settings.max_displacement,
+        &[],
+        true,
     )?;
     plot_front(
         &args.out.join("pareto.svg"),
@@ -212,7 +214,8 @@ fn start_set(
     ))
 }
 
-fn stop_text(r: &StopReason) -> String {
+/// Why the trace stopped, in words.
+pub(super) fn stop_text(r: &StopReason) -> String {
     match r {
         StopReason::MinVolumeFraction => "reached min_volume_fraction".into(),
         StopReason::MassLimit => "reached the mass limit".into(),
@@ -224,11 +227,25 @@ fn stop_text(r: &StopReason) -> String {
     }
 }
 
-/// `pareto.csv`: one row per front point; one value and one `feasible` column per term.
-fn write_csv(path: &Path, front: &ParetoFront, max_disp: Option<f64>) -> Result<()> {
+/// Extra `pareto.csv` columns: a name and one optional value per front point (empty when `None`).
+pub(super) type Column = (String, Vec<Option<bool>>);
+
+/// `pareto.csv`: one row per front point; one value and one `feasible` column per term, then
+/// the `extra` columns. Without `timings` the wall-time columns are left out (a rerun then
+/// writes the same file).
+pub(super) fn write_csv(
+    path: &Path,
+    front: &ParetoFront,
+    max_disp: Option<f64>,
+    extra: &[Column],
+    timings: bool,
+) -> Result<()> {
     let mut s = String::from(
-        "volume_fraction,volume,compliance,max_displacement,inner_iterations,converged,jump,solves,cg_iterations,seconds,solve_seconds,setup_seconds",
+        "volume_fraction,volume,compliance,max_displacement,inner_iterations,converged,jump,solves,cg_iterations",
     );
+    if timings {
+        s.push_str(",seconds,solve_seconds,setup_seconds");
+    }
     let names: Vec<String> = front
         .points
         .first()
@@ -240,11 +257,14 @@ fn write_csv(path: &Path, front: &ParetoFront, max_disp: Option<f64>) -> Result<
     if max_disp.is_some() {
         s.push_str(",max_displacement_feasible");
     }
+    for (name, _) in extra {
+        let _ = write!(s, ",{name}");
+    }
     s.push('\n');
-    for p in &front.points {
+    for (i, p) in front.points.iter().enumerate() {
         let _ = write!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{}",
             p.volume_fraction,
             p.volume,
             p.compliance,
@@ -254,15 +274,18 @@ fn write_csv(path: &Path, front: &ParetoFront, max_disp: Option<f64>) -> Result<
             p.jump.map_or(String::new(), |r| r.to_string()),
             p.solves,
             p.cg_iterations,
-            p.seconds,
-            p.solve_seconds,
-            p.setup_seconds
         );
+        if timings {
+            let _ = write!(s, ",{},{},{}", p.seconds, p.solve_seconds, p.setup_seconds);
+        }
         for t in &p.terms {
             let _ = write!(s, ",{},{}", t.value, t.feasible);
         }
         if let Some(b) = max_disp {
             let _ = write!(s, ",{}", p.max_displacement <= b);
+        }
+        for (_, v) in extra {
+            let _ = write!(s, ",{}", v[i].map_or(String::new(), |b| b.to_string()));
         }
         s.push('\n');
     }
@@ -270,7 +293,7 @@ fn write_csv(path: &Path, front: &ParetoFront, max_disp: Option<f64>) -> Result<
 }
 
 /// A CSV column name from a term name: lower case, non-alphanumerics as `_`.
-fn column(name: &str) -> String {
+pub(super) fn column(name: &str) -> String {
     name.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() {
@@ -284,7 +307,7 @@ fn column(name: &str) -> String {
 
 /// `pareto.svg` and `pareto.png`: compliance against volume fraction (plotters); points where a
 /// term's constraint fails are red, accepted topology jumps hollow.
-fn plot_front(svg: &Path, png: &Path, front: &ParetoFront, title: &str) -> Result<()> {
+pub(super) fn plot_front(svg: &Path, png: &Path, front: &ParetoFront, title: &str) -> Result<()> {
     use plotters::prelude::*;
     const SIZE: (u32, u32) = (720, 480);
     let err =
@@ -362,7 +385,7 @@ where
 /// A kept design: its cells (`.grid`), its smoothed surface (`.stl`, `.glb`, closed and
 /// manifold: the isosurface of the nodal field at τ) and a picture (2D: the design; 3D: its
 /// three middle sections).
-fn write_design(dir: &Path, model: &Model, d: &Design) -> Result<DesignFiles> {
+pub(super) fn write_design(dir: &Path, model: &Model, d: &Design) -> Result<DesignFiles> {
     let stem = format!("vf_{:.3}", d.volume_fraction);
     let occ = Occupancy {
         spec: model.grid,

@@ -6,6 +6,7 @@ pub mod explore;
 pub mod mesh;
 pub mod plan;
 pub mod prune;
+pub mod run;
 
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -38,6 +39,9 @@ pub enum Command {
     Plan(plan::PlanArgs),
     /// Check a design against every requirement; exit status 0 only when all pass.
     Check(check::CheckArgs),
+    /// The whole workflow: plan, prune, explore, check every design, report (HTML and JSON).
+    /// Without a problem, the built-in 2D hood latch.
+    Run(run::RunArgs),
 }
 
 /// Run a parsed command line: `Ok(true)` on success, `Ok(false)` when the command ran but its
@@ -53,6 +57,7 @@ pub fn run(cli: Cli) -> anyhow::Result<bool> {
         Command::Explore(a) => explore::run(&a).map(|_| true),
         Command::Plan(a) => plan::run(&a).map(|_| true),
         Command::Check(a) => check::run(&a),
+        Command::Run(a) => run::run(&a),
     }
 }
 

@@ -118,7 +118,13 @@ impl Problem {
         }
         match (&r.bounds, &r.mesh) {
             (Some(b), None) => {
-                let (min, max) = self.box_corners(b, &format!("{key}.box"))?;
+                let (mut min, mut max) = self.box_corners(b, &format!("{key}.box"))?;
+                if b.min.len() == 2 {
+                    // A 2D box is a rectangle in the plane z = 0: as a closed mesh, the prism
+                    // over it through the plane (its faces off the plane never meet a 2D cell).
+                    let half = (max - min).max_element().max(1.0);
+                    (min.z, max.z) = (-half, half);
+                }
                 Ok(Cuboid::new(min, max)
                     .map_err(|e| self.err(format!("{key}: {e}")))?
                     .mesh())

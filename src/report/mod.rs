@@ -4,7 +4,8 @@
 //! dims, cell count) in every report; volumes in the problem's length unit cubed (squared times
 //! thickness in 2D is not applied: 2D volumes are areas); times in seconds.
 
-pub mod image;
+pub mod html;
+mod image;
 pub mod records;
 
 pub use image::{palette, register_font, section_png, sections_png, write_png};

@@ -1,0 +1,489 @@
+//! `feasible run [PROBLEM.toml] [--out DIR]`: the whole workflow — plan, prune, explore, check
+//! every design, report (report.json and a self-contained index.html) — written atomically.
+//!
+//! With no problem it runs the built-in 2D hood latch (`data/latch2d.toml`). The resolved
+//! problem and its meshes are copied into `DIR/problem.toml` (+ files), so that
+//! `feasible check DIR/problem.toml DIR/designs/vf_X.grid` works on its own. Everything is
+//! written into `DIR.partial` first and renamed to `DIR` at the end: an interrupted run never
+//! leaves a folder that looks complete. `pareto.csv` holds no timings (they are in
+//! `report.json`), so a rerun of the same problem writes the same CSV and grids.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use serde::Serialize;
+
+use super::explore::{Column, DesignFiles, column, plot_front, stop_text, write_csv, write_design};
+use crate::explore::{
+    self, Event, FrontPoint, Progress, Start, StopReason, build_filter, build_term,
+};
+use crate::geom::{self, Occupancy};
+use crate::problem::Problem;
+use crate::report::{GridReport, write_json};
+use crate::workflow::{CheckReport, Checker, DesignInput, Plan};
+
+const BUILTIN_PROBLEM: &str = include_str!("../../data/latch2d.toml");
+const BUILTIN_ENVELOPE: &[u8] = include_bytes!("../../data/latch2d.obj");
+
+/// Arguments of `feasible run`.
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// The problem file (TOML; see docs/problem-file.md). Without it, the built-in 2D hood latch.
+    pub problem: Option<PathBuf>,
+    /// Output folder; default `./feasible-out/<problem name>/`. Replaced as a whole at the end.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print only warnings and errors (no plan, progress or summary).
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// The pruning phase in `report.json`.
+#[derive(Serialize)]
+struct PruneSummary {
+    domain_volume: f64,
+    maximal_volume: f64,
+    preserved_volume: f64,
+    /// Per constraint: name, kind, removed volume, seconds.
+    constraints: Vec<ConstraintSummary>,
+    section_png: String,
+    maximal_stl: String,
+    seconds: f64,
+}
+
+#[derive(Serialize)]
+struct ConstraintSummary {
+    name: String,
+    kind: String,
+    removed_volume: f64,
+    seconds: f64,
+}
+
+/// One kept design with its files and its check.
+#[derive(Serialize)]
+pub(crate) struct CheckedDesign {
+    files: DesignFiles,
+    check: CheckReport,
+}
+
+/// `report.json`: every figure of the run.
+#[derive(Serialize)]
+pub(crate) struct RunReport {
+    problem: String,
+    name: String,
+    grid: GridReport,
+    plan: Plan,
+    prune: PruneSummary,
+    points: Vec<FrontPoint>,
+    stop_reason: StopReason,
+    stop_text: String,
+    designs: Vec<CheckedDesign>,
+    /// Every kept design passes every requirement with a bound.
+    all_ok: bool,
+    seconds: Timings,
+}
+
+#[derive(Serialize)]
+struct Timings {
+    prune: f64,
+    explore: f64,
+    check: f64,
+    total: f64,
+}
+
+/// Run `feasible run`: `Ok(true)` when every kept design passes every check.
+pub fn run(args: &RunArgs) -> Result<bool> {
+    let t0 = Instant::now();
+    let (text, source, base) = match &args.problem {
+        Some(p) => (
+            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?,
+            p.clone(),
+            p.parent().map(Path::to_path_buf).unwrap_or_default(),
+        ),
+        None => (
+            BUILTIN_PROBLEM.to_string(),
+            PathBuf::from("data/latch2d.toml (built in)"),
+            PathBuf::new(),
+        ),
+    };
+    let first = Problem::parse(&text, &source)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("feasible-out").join(first.name()));
+    if let Some(p) = &args.problem {
+        check_out(&out, p)?;
+    }
+    let staging = partial_dir(&out)?;
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging)
+            .with_context(|| format!("cannot remove the stale {}", staging.display()))?;
+    }
+    std::fs::create_dir_all(staging.join("designs"))
+        .with_context(|| format!("cannot create {}", staging.display()))?;
+    let resolved = if args.problem.is_some() {
+        copy_problem(&text, &source, &base, &staging)?
+    } else {
+        std::fs::write(staging.join("latch2d.obj"), BUILTIN_ENVELOPE)
+            .with_context(|| format!("cannot write into {}", staging.display()))?;
+        text.clone()
+    };
+    let problem_path = staging.join("problem.toml");
+    std::fs::write(&problem_path, &resolved)
+        .with_context(|| format!("cannot write {}", problem_path.display()))?;
+    let problem = Problem::read(&problem_path)?;
+    let say = |s: String| {
+        if !args.quiet {
+            eprintln!("{s}");
+        }
+    };
+
+    // Plan.
+    let plan = Plan::new(&problem)?;
+    say(format!("{plan}"));
+
+    // Prune.
+    let tp = Instant::now();
+    let bar = super::progress(args.quiet, 0, "prune");
+    let (max, _) = problem.maximal_element(|i, n, name| {
+        bar.set_length(n as u64);
+        bar.set_position(i as u64);
+        bar.set_message(name.to_string());
+    })?;
+    bar.finish_and_clear();
+    let spec = max.occupancy.spec;
+    max.occupancy
+        .write_grid(Some(&max.preserved), &staging.join("maximal.grid"))?;
+    geom::save_mesh(
+        &geom::isosurface::occupancy_surface(&max.occupancy)?,
+        staging.join("maximal.stl"),
+    )?;
+    let mut paint: Vec<(&[bool], [u8; 3])> = vec![(&max.domain.cells, [225, 225, 225])];
+    for (i, p) in max.provenance.iter().enumerate() {
+        paint.push((&p.removed, crate::report::palette(i)));
+    }
+    paint.push((&max.occupancy.cells, [40, 70, 160]));
+    paint.push((&max.preserved, [20, 160, 60]));
+    let [nx, ny, nz] = spec.dims;
+    let width = if nz == 1 { nx } else { 2 * nx + ny };
+    let scale = (1200 / width.max(ny).max(nz)).clamp(1, 8);
+    crate::report::sections_png(&staging.join("section.png"), &spec, &paint, scale)?;
+    let prune = PruneSummary {
+        domain_volume: max.domain.volume(),
+        maximal_volume: max.volume(),
+        preserved_volume: max.preserved.iter().filter(|&&p| p).count() as f64 * spec.cell_volume(),
+        constraints: max
+            .provenance
+            .iter()
+            .map(|p| ConstraintSummary {
+                name: p.name.clone(),
+                kind: p.kind.clone(),
+                removed_volume: p.removed_volume,
+                seconds: p.seconds,
+            })
+            .collect(),
+        section_png: "section.png".into(),
+        maximal_stl: "maximal.stl".into(),
+        seconds: tp.elapsed().as_secs_f64(),
+    };
+    let prune_seconds = prune.seconds;
+    say(format!(
+        "pruned: maximal volume {:.4} of the domain's {:.4} in {:.1} s",
+        prune.maximal_volume, prune.domain_volume, prune.seconds
+    ));
+
+    // Explore.
+    let te = Instant::now();
+    let model = problem.model()?;
+    let mut settings = problem.file.explore.clone();
+    if settings.designs_at.is_empty() {
+        // Keep a design every 0.1 of volume fraction, so that the front can be checked.
+        let mut v = 0.9;
+        while v > settings.min_volume_fraction + 1e-9 {
+            settings.designs_at.push((v * 10.0f64).round() / 10.0);
+            v -= 0.1;
+        }
+    }
+    settings
+        .validate(&model)
+        .map_err(|e| problem.err(format!("[explore]: {e}")))?;
+    let mut terms = settings
+        .term
+        .iter()
+        .map(|t| build_term(t, &model, problem.base()))
+        .collect::<crate::Result<Vec<_>>>()
+        .map_err(|e| problem.err(format!("[[explore.term]]: {e}")))?;
+    let filters = settings
+        .filter
+        .iter()
+        .map(|f| build_filter(f, &model.grid))
+        .collect::<crate::Result<Vec<_>>>()
+        .map_err(|e| problem.err(format!("[[explore.filter]]: {e}")))?;
+    for w in &model.warnings {
+        eprintln!("warning: {w}");
+    }
+    let start = Start::maximal(&max);
+    let bar = super::progress(args.quiet, 100, "explore");
+    let min_vf = settings.min_volume_fraction;
+    let mut observer = |p: &Progress| {
+        let done = ((1.0 - p.volume_fraction) / (1.0 - min_vf)).clamp(0.0, 1.0);
+        bar.set_position((100.0 * done) as u64);
+        let what = match &p.event {
+            Event::Retry(why) => format!("retry with a smaller step: {why}"),
+            _ => format!("inner iteration {}", p.inner_iteration),
+        };
+        bar.set_message(format!(
+            "vf {:.3}, compliance {:.5e}, {what}",
+            p.volume_fraction, p.compliance
+        ));
+    };
+    let front = explore::trace(
+        &model,
+        &start,
+        &settings,
+        &mut terms,
+        &filters,
+        &mut observer,
+    )?;
+    bar.finish_and_clear();
+    let explore_seconds = te.elapsed().as_secs_f64();
+    say(format!(
+        "explored: {} front points to vf {:.3} in {:.1} s; {}",
+        front.points.len(),
+        front.points.last().map_or(1.0, |p| p.volume_fraction),
+        explore_seconds,
+        stop_text(&front.stop_reason)
+    ));
+
+    // Check every kept design against every requirement.
+    let tc = Instant::now();
+    let mut checker = Checker::new(&problem)?.with_start(max.occupancy.clone())?;
+    let mut designs = Vec::new();
+    for d in &front.designs {
+        let files = write_design(&staging.join("designs"), &model, d)?;
+        let occ = Occupancy {
+            spec: model.grid,
+            cells: d.density.iter().map(|&x| x >= 0.5).collect(),
+        };
+        let check = checker.check(&DesignInput::new(&files.grid, occ))?;
+        designs.push(CheckedDesign { files, check });
+    }
+    let check_seconds = tc.elapsed().as_secs_f64();
+    let all_ok = designs.iter().all(|d| d.check.all_ok);
+    for d in designs.iter().filter(|d| !d.check.all_ok) {
+        let failed: Vec<&str> = d
+            .check
+            .rows
+            .iter()
+            .filter(|r| r.ok == Some(false))
+            .map(|r| r.name.as_str())
+            .collect();
+        eprintln!(
+            "warning: the design at vf {:.3} fails {}",
+            d.files.volume_fraction,
+            failed.join(", ")
+        );
+    }
+
+    // Outputs: the front with one feasibility column per checked requirement.
+    let columns = feasibility_columns(&front.points, &designs);
+    write_csv(
+        &staging.join("pareto.csv"),
+        &front,
+        settings.max_displacement,
+        &columns,
+        false,
+    )?;
+    plot_front(
+        &staging.join("pareto.svg"),
+        &staging.join("pareto.png"),
+        &front,
+        &problem.name(),
+    )?;
+    let report = RunReport {
+        problem: source.display().to_string(),
+        name: problem.name(),
+        grid: GridReport::new(&spec, problem.dim()),
+        plan,
+        prune,
+        points: front.points.clone(),
+        stop_text: stop_text(&front.stop_reason),
+        stop_reason: front.stop_reason.clone(),
+        designs,
+        all_ok,
+        seconds: Timings {
+            prune: prune_seconds,
+            explore: explore_seconds,
+            check: check_seconds,
+            total: t0.elapsed().as_secs_f64(),
+        },
+    };
+    write_json(&staging.join("report.json"), &report)?;
+    crate::report::html::write_index(&staging, &report_json(&report)?)?;
+    publish(&staging, &out)?;
+    say(format!(
+        "{}: {} designs checked, {}; {:.1} s; open {}",
+        problem.name(),
+        report.designs.len(),
+        if all_ok {
+            "all pass every requirement".to_string()
+        } else {
+            "SOME FAIL (see the check table)".to_string()
+        },
+        t0.elapsed().as_secs_f64(),
+        out.join("index.html").display()
+    ));
+    Ok(all_ok)
+}
+
+/// The report as a JSON value (what the HTML page reads).
+fn report_json(r: &RunReport) -> Result<serde_json::Value> {
+    Ok(serde_json::to_value(r)?)
+}
+
+/// `DIR.partial` beside `DIR`.
+fn partial_dir(out: &Path) -> Result<PathBuf> {
+    let name = out
+        .file_name()
+        .and_then(|n| n.to_str())
+        .filter(|n| !n.is_empty() && *n != "." && *n != "..")
+        .with_context(|| {
+            format!(
+                "--out {}: give a folder name (e.g. out/latch), not a root or `..`",
+                out.display()
+            )
+        })?;
+    Ok(out.with_file_name(format!(".{name}.partial")))
+}
+
+/// Replace `out` by the finished `staging` folder.
+fn publish(staging: &Path, out: &Path) -> Result<()> {
+    if out.exists() {
+        std::fs::remove_dir_all(out)
+            .with_context(|| format!("cannot replace {} (remove it by hand)", out.display()))?;
+    }
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create {}", parent.display()))?;
+    }
+    std::fs::rename(staging, out)
+        .with_context(|| format!("cannot move {} to {}", staging.display(), out.display()))
+}
+
+/// Mesh-file extensions whose string values are copied beside `problem.toml`.
+const MESH_EXTENSIONS: [&str; 5] = ["obj", "stl", "gltf", "glb", "grid"];
+
+/// The problem text with every referenced mesh file copied into `dir` (flat, by file name) and
+/// its path rewritten to that name.
+fn copy_problem(text: &str, source: &Path, base: &Path, dir: &Path) -> Result<String> {
+    let mut table: toml::Table = text
+        .parse()
+        .with_context(|| format!("{}: not a TOML file", source.display()))?;
+    let mut copied: Vec<(PathBuf, String)> = Vec::new();
+    for (_, v) in table.iter_mut() {
+        rewrite(v, base, dir, &mut copied)?;
+    }
+    Ok(toml::to_string_pretty(&table)?)
+}
+
+fn rewrite(
+    v: &mut toml::Value,
+    base: &Path,
+    dir: &Path,
+    copied: &mut Vec<(PathBuf, String)>,
+) -> Result<()> {
+    match v {
+        toml::Value::String(s) => {
+            let p = Path::new(s.as_str());
+            let is_mesh = p
+                .extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| MESH_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()));
+            let full = if p.is_absolute() {
+                p.to_path_buf()
+            } else {
+                base.join(p)
+            };
+            if !is_mesh || !full.is_file() {
+                return Ok(());
+            }
+            if let Some((_, name)) = copied.iter().find(|(f, _)| *f == full) {
+                *s = name.clone();
+                return Ok(());
+            }
+            let stem = p.file_name().and_then(|n| n.to_str()).unwrap_or("mesh");
+            let mut name = stem.to_string();
+            let mut k = 1;
+            while copied.iter().any(|(_, n)| *n == name) {
+                name = format!("{k}_{stem}");
+                k += 1;
+            }
+            std::fs::copy(&full, dir.join(&name)).with_context(|| {
+                format!("cannot copy {} into {}", full.display(), dir.display())
+            })?;
+            copied.push((full, name.clone()));
+            *s = name;
+        }
+        toml::Value::Array(a) => {
+            for x in a {
+                rewrite(x, base, dir, copied)?;
+            }
+        }
+        toml::Value::Table(t) => {
+            for (_, x) in t.iter_mut() {
+                rewrite(x, base, dir, copied)?;
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// One `NAME_feasible` column per requirement with a bound, filled at the points whose design
+/// was kept and checked (empty elsewhere), and `all_feasible`.
+fn feasibility_columns(points: &[FrontPoint], designs: &[CheckedDesign]) -> Vec<Column> {
+    let at = |d: &CheckedDesign| {
+        points
+            .iter()
+            .position(|p| (p.volume_fraction - d.files.volume_fraction).abs() < 1e-12)
+    };
+    let mut names: Vec<String> = Vec::new();
+    for d in designs {
+        for r in d.check.rows.iter().filter(|r| r.ok.is_some()) {
+            if !names.contains(&r.name) {
+                names.push(r.name.clone());
+            }
+        }
+    }
+    let mut cols: Vec<Column> = names
+        .iter()
+        .map(|n| (format!("{}_feasible", column(n)), vec![None; points.len()]))
+        .collect();
+    let mut all = vec![None; points.len()];
+    for d in designs {
+        let Some(i) = at(d) else { continue };
+        for (c, n) in cols.iter_mut().zip(&names) {
+            c.1[i] = d.check.row(n).and_then(|r| r.ok);
+        }
+        all[i] = Some(d.check.all_ok);
+    }
+    cols.push(("all_feasible".into(), all));
+    cols
+}
+
+/// Refuse an output folder that is the problem's own folder (it is replaced as a whole).
+pub(crate) fn check_out(out: &Path, problem: &Path) -> Result<()> {
+    if let (Ok(a), Some(Ok(b))) = (
+        out.canonicalize(),
+        problem.parent().map(|p| p.canonicalize()),
+    ) && a == b
+    {
+        bail!(
+            "--out {} is the problem's folder, which `run` would replace: choose another folder",
+            out.display()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,199 @@
+//! `feasible run`: the whole workflow on the 2D hood latch at a coarse voxel — every output
+//! written, every design checked and passing, `check` standing on the copied problem alone,
+//! reruns byte-identical, and the HTML report rendered by a real browser (headless Chromium).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const LATCH2D: &str = include_str!("../data/latch2d.toml");
+const ENVELOPE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch2d.obj");
+
+fn feasible(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_feasible"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// The built-in latch at voxel 0.5 in its own folder with its envelope.
+fn coarse_latch(dir: &Path) -> PathBuf {
+    std::fs::create_dir_all(dir.join("in")).unwrap();
+    std::fs::copy(ENVELOPE, dir.join("in/latch2d.obj")).unwrap();
+    let text = LATCH2D
+        .replace("voxel = 0.25", "voxel = 0.5")
+        .replace(
+            "designs_at = [0.9, 0.8, 0.7, 0.6, 0.5, 0.4]",
+            "designs_at = [0.7, 0.5]",
+        )
+        .replace("min_volume_fraction = 0.3", "min_volume_fraction = 0.4");
+    assert!(text.contains("voxel = 0.5"));
+    let p = dir.join("in/latch.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn chromium() -> Option<PathBuf> {
+    ["chromium", "chromium-browser", "google-chrome"]
+        .iter()
+        .map(|b| Path::new("/usr/bin").join(b))
+        .find(|p| p.exists())
+}
+
+#[test]
+fn run_writes_the_whole_report_checks_every_design_and_reruns_identically() {
+    let d = tempfile::tempdir().unwrap();
+    let problem = coarse_latch(d.path());
+    let out = d.path().join("out");
+    let (code, _, err) = feasible(&[
+        "run",
+        problem.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    for f in [
+        "report.json",
+        "index.html",
+        "pareto.csv",
+        "pareto.svg",
+        "pareto.png",
+        "problem.toml",
+        "latch2d.obj",
+        "maximal.stl",
+        "maximal.grid",
+        "section.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing; {err}");
+    }
+    assert!(!d.path().join(".out.partial").exists());
+    // Every kept design is feasible, with one column per checked requirement.
+    let csv = std::fs::read_to_string(out.join("pareto.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    for col in [
+        "swing_clearance_feasible",
+        "clamp_feasible",
+        "pivot_bore_feasible",
+        "all_feasible",
+    ] {
+        assert!(header.contains(&col), "{header:?}");
+    }
+    assert!(
+        !header.contains(&"seconds"),
+        "timings belong in report.json"
+    );
+    let all = header.iter().position(|h| *h == "all_feasible").unwrap();
+    let checked: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(all).unwrap_or(""))
+        .filter(|v| !v.is_empty())
+        .collect();
+    assert!(checked.len() >= 3, "{checked:?}");
+    assert!(checked.iter().all(|v| *v == "true"), "{checked:?}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["all_ok"], true);
+    let designs = report["designs"].as_array().unwrap();
+    assert_eq!(designs.len(), checked.len());
+    // `check` stands on the copied problem alone, and agrees.
+    let last = designs.last().unwrap()["files"]["grid"].as_str().unwrap();
+    let (code, stdout, err) = feasible(&[
+        "check",
+        out.join("problem.toml").to_str().unwrap(),
+        out.join(last).to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{err}");
+    // A rerun writes the same front and designs, byte for byte.
+    let again = d.path().join("again");
+    let (code, _, err) = feasible(&[
+        "run",
+        problem.to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(
+        csv,
+        std::fs::read_to_string(again.join("pareto.csv")).unwrap()
+    );
+    for d in designs {
+        let g = d["files"]["grid"].as_str().unwrap();
+        assert_eq!(
+            std::fs::read(out.join(g)).unwrap(),
+            std::fs::read(again.join(g)).unwrap(),
+            "{g}"
+        );
+    }
+
+    // The page, in a real browser.
+    let Some(browser) = chromium() else {
+        eprintln!("SKIPPED: the browser test of index.html (no chromium in /usr/bin)");
+        return;
+    };
+    let url = format!("file://{}", out.join("index.html").display());
+    let dom = Command::new(&browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--virtual-time-budget=5000",
+            "--dump-dom",
+            &url,
+        ])
+        .output()
+        .unwrap();
+    let dom = String::from_utf8_lossy(&dom.stdout);
+    assert!(
+        dom.contains("data-viewer=\"ready\""),
+        "the 3D view did not draw"
+    );
+    assert!(
+        dom.contains("<svg") && dom.contains("volume fraction"),
+        "no plot"
+    );
+    let rows = dom.matches("<tr class=\"check\">").count();
+    assert!(rows >= 4, "{rows} check rows");
+    assert!(dom.contains("swing clearance"));
+    let shot = d.path().join("page.png");
+    let st = Command::new(&browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            "--window-size=1280,2400",
+            &format!("--screenshot={}", shot.display()),
+            &url,
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let png = std::fs::read(&shot).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    assert!(png.len() > 20_000, "a blank page? {} bytes", png.len());
+}
+
+#[test]
+fn run_refuses_to_replace_the_problems_own_folder() {
+    let d = tempfile::tempdir().unwrap();
+    let problem = coarse_latch(d.path());
+    let (code, _, err) = feasible(&[
+        "run",
+        problem.to_str().unwrap(),
+        "--out",
+        d.path().join("in").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1);
+    assert!(err.contains("problem's folder"), "{err}");
+    assert!(problem.exists());
+}
