@@ -41,7 +41,22 @@ fn cantilever(dims: [usize; 3]) -> Model {
         Material::default(),
         &[wall],
         &[tip],
-        SolverOptions::default(),
+        {
+            let mut o = SolverOptions::default();
+            if let Some(c) = std::env::var("FEAS_COARSE").ok().and_then(|v| v.parse().ok()) {
+                o.multigrid.max_coarse_dofs = c;
+            }
+            if let Some(c) = std::env::var("FEAS_SWEEPS").ok().and_then(|v| v.parse().ok()) {
+                o.multigrid.sweeps = c;
+            }
+            if let Some(c) = std::env::var("FEAS_OMEGA").ok().and_then(|v| v.parse().ok()) {
+                o.multigrid.omega = c;
+            }
+            if let Some(c) = std::env::var("FEAS_DIRECT").ok().and_then(|v| v.parse().ok()) {
+                o.direct_max_dofs = c;
+            }
+            o
+        },
     )
     .expect("model")
 }
@@ -53,6 +68,7 @@ fn run(name: &str, dims: [usize; 3], min_vf: f64, tol: Option<f64>, verbose: boo
         solver_tolerance: tol,
         ..Settings::default()
     };
+    let cpu0 = common::cpu_seconds();
     let (front, secs) = common::timed(|| {
         explore::trace(
             &model,
@@ -64,6 +80,7 @@ fn run(name: &str, dims: [usize; 3], min_vf: f64, tol: Option<f64>, verbose: boo
         )
         .expect("trace")
     });
+    let cpu = common::cpu_seconds() - cpu0;
     let pts = &front.points;
     let solves: usize = pts.iter().map(|p| p.solves).sum();
     let inner: usize = pts.iter().map(|p| p.inner_iterations).sum();
@@ -73,7 +90,7 @@ fn run(name: &str, dims: [usize; 3], min_vf: f64, tol: Option<f64>, verbose: boo
     let last = pts.last().expect("a point");
     println!(
         "{name} {:?}, CG tolerance {:.0e}: {} points to vf {:.3} (C/C0 {:.3}), {solves} solves, {inner} inner iterations, \
-         {cg} CG iterations; {secs:.3} s total, {:.3} s per point, {:.4} s per solve, solves {:.1}% of the time, setup {:.1}%; \
+         {cg} CG iterations; {secs:.3} s total ({cpu:.2} s CPU), {:.3} s per point, {:.4} s per solve, solves {:.1}% of the time, setup {:.1}%; \
          stop: {:?}",
         dims,
         tol.unwrap_or(model.options.tolerance),
@@ -102,15 +119,35 @@ fn run(name: &str, dims: [usize; 3], min_vf: f64, tol: Option<f64>, verbose: boo
     }
 }
 
+/// `-v`: the library's `log::debug!` timings on stderr.
+struct StderrLog;
+
+impl log::Log for StderrLog {
+    fn enabled(&self, _: &log::Metadata) -> bool {
+        true
+    }
+    fn log(&self, r: &log::Record) {
+        eprintln!("[{}] {}", r.level(), r.args());
+    }
+    fn flush(&self) {}
+}
+
+static LOGGER: StderrLog = StderrLog;
+
 fn main() {
-    let args = common::args();
+    if std::env::args().any(|a| a == "-v") {
+        let _ = log::set_logger(&LOGGER);
+        log::set_max_level(log::LevelFilter::Debug);
+    }
+    let args: Vec<String> = common::args().into_iter().filter(|a| a != "-v").collect();
     let verbose = std::env::args().any(|a| a == "--points");
     let want = |s: &str| args.is_empty() || args.iter().any(|a| a == s);
     if let Ok(l) = std::fs::read_to_string("/proc/loadavg") {
         println!("load average: {}", l.trim());
     }
     println!("rayon threads: {}", rayon::current_num_threads());
-    for tol in [None, Some(1e-6)] {
+    let tols = if std::env::var("FEAS_ONE").is_ok() { vec![None] } else { vec![None, Some(1e-6)] };
+    for tol in tols {
         if want("2d") {
             run("2D cantilever", [180, 60, 1], 0.3, tol, verbose);
         }

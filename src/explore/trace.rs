@@ -31,7 +31,7 @@ use crate::explore::smooth;
 use crate::explore::start::{Roles, Start};
 use crate::explore::term::Term;
 use crate::explore::threshold::LevelSet;
-use crate::fea::{Model, Solution, SolverOptions, solve_with};
+use crate::fea::{Model, Reuse, Solution, Solver, SolverOptions};
 
 /// What the tracer is doing, for progress bars and logs.
 #[derive(Clone, Debug, PartialEq)]
@@ -187,6 +187,8 @@ struct Outcome {
 
 struct Tracer<'a> {
     model: &'a Model,
+    /// One solver for every design of the trace: its hierarchy is kept between solves.
+    solver: std::cell::RefCell<Solver<'a>>,
     settings: &'a Settings,
     roles: Roles,
     weights: Vec<f64>,
@@ -214,8 +216,10 @@ impl<'a> Tracer<'a> {
         let mut landmarks: Vec<f64> = settings.designs_at.clone();
         landmarks.push(last_vf);
         landmarks.sort_by(|a, b| b.total_cmp(a));
+        let reuse = if std::env::var("FEAS_REFRESH").is_ok() { Reuse::Refresh } else { Reuse::Adaptive };
         Ok(Tracer {
             model,
+            solver: std::cell::RefCell::new(Solver::new(model, reuse)),
             settings,
             roles,
             weights: settings.weights(model),
@@ -397,7 +401,7 @@ impl<'a> Tracer<'a> {
                 .unwrap_or(self.model.options.tolerance),
             ..self.model.options
         };
-        let sol = solve_with(self.model, &scale, warm, &opts).map_err(|e| match e {
+        let sol = self.solver.borrow_mut().solve(&scale, warm, &opts).map_err(|e| match e {
             Error::Invalid(m) => Error::Numerical(m),
             e => e,
         })?;

@@ -120,13 +120,13 @@ fn solve_in_pool(
             }
         }
         _ => {
-            let mut h = Hierarchy::new(op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
+            let mut h = Hierarchy::new(&op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
             for (i, b) in rhs.iter().enumerate() {
                 let x0 = warm
                     .and_then(|w| w.get(i))
                     .map(|w| w.as_slice())
                     .filter(|w| w.len() == n);
-                out.push(pcg(&op, &mut h, b, x0, opts)?.0);
+                out.push(pcg(&op, &mut h, b, x0, opts)?.x);
             }
         }
     }

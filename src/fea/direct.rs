@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::sparse::SparseColMat;
+use faer::sparse::{SparseColMat, Triplet};
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
@@ -42,11 +42,18 @@ impl SymbolicCache {
 }
 
 /// A sparse Cholesky factor of an assembled stencil operator, dead dofs as identity: faer's
-/// supernodal `LLᵀ` (sequential), with its solve workspace kept for repeated solves.
+/// supernodal `LLᵀ` (sequential), with its solve workspace kept for repeated solves. The
+/// assembled matrix and the map from stencil entries to its values are kept too, so that
+/// [`DirectSolver::refactor`] factors another operator on the same lattice without assembling
+/// or sorting anything.
 pub struct DirectSolver {
     symbolic: Symbolic,
     values: Vec<f64>,
     work: MemBuffer,
+    /// The lower triangle in compressed columns (pattern fixed by the lattice).
+    mat: SparseColMat<usize, f64>,
+    /// Position in `mat`'s values of each entry of [`Stencil::lower_triplets`], in its order.
+    map: Vec<usize>,
 }
 
 impl DirectSolver {
@@ -61,7 +68,7 @@ impl DirectSolver {
         let t = a.lower_triplets(dead);
         let mat = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &t)
             .map_err(|e| Error::Invalid(format!("cannot assemble the coarse matrix: {e:?}")))?;
-        let oom = |_| Error::Invalid("out of memory in the sparse Cholesky factorisation".into());
+        let map = value_map(&mat, &t)?;
         let symbolic = match symbolic {
             Some(s) => s.clone(),
             None => {
@@ -79,19 +86,50 @@ impl DirectSolver {
                 Arc::new(sym)
             }
         };
-        let mut values = vec![0.0; symbolic.len_val()];
         let req = symbolic
             .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default())
             .or(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq));
-        let mut work = MemBuffer::try_new(req).map_err(oom)?;
-        symbolic
+        let work = MemBuffer::try_new(req).map_err(oom)?;
+        let mut solver = Self {
+            values: vec![0.0; symbolic.len_val()],
+            symbolic: symbolic.clone(),
+            work,
+            mat,
+            map,
+        };
+        solver.factor()?;
+        Ok((solver, symbolic))
+    }
+
+    /// Factor `a`, an operator on the lattice this solver was built for, in place (the same
+    /// result as [`DirectSolver::new`], without assembling the sparse matrix afresh).
+    pub fn refactor(&mut self, a: &Stencil, dead: &[bool]) -> Result<()> {
+        let vals = self.mat.val_mut();
+        let mut k = 0;
+        let ok = a.for_each_lower(dead, |_, _, v| {
+            if let Some(&p) = self.map.get(k) {
+                vals[p] = v;
+            }
+            k += 1;
+        });
+        if !ok || k != self.map.len() {
+            return Err(Error::Numerical(
+                "the operator does not match the factorisation's lattice (internal)".into(),
+            ));
+        }
+        self.factor()
+    }
+
+    /// The numeric factorisation of `mat` into `values`.
+    fn factor(&mut self) -> Result<()> {
+        self.symbolic
             .factorize_numeric_llt(
-                &mut values,
-                mat.as_ref(),
+                &mut self.values,
+                self.mat.as_ref(),
                 Side::Lower,
                 LltRegularization::default(),
                 Par::Seq,
-                MemStack::new(&mut work),
+                MemStack::new(&mut self.work),
                 Default::default(),
             )
             .map_err(|_| {
@@ -101,15 +139,7 @@ impl DirectSolver {
                         .into(),
                 )
             })?;
-        let sym = symbolic.clone();
-        Ok((
-            Self {
-                symbolic,
-                values,
-                work,
-            },
-            sym,
-        ))
+        Ok(())
     }
 
     /// Solve in place.
@@ -123,6 +153,26 @@ impl DirectSolver {
             MemStack::new(&mut self.work),
         );
     }
+}
+
+fn oom<E>(_: E) -> Error {
+    Error::Invalid("out of memory in the sparse Cholesky factorisation".into())
+}
+
+/// For each triplet, the position of its entry among `mat`'s values (the triplets are unique).
+fn value_map(mat: &SparseColMat<usize, f64>, t: &[Triplet<usize, usize, f64>]) -> Result<Vec<usize>> {
+    let sym = mat.symbolic();
+    let rows = sym.row_idx();
+    t.iter()
+        .map(|e| {
+            let r = sym.col_range(e.col);
+            let a = r.start;
+            rows[r]
+                .binary_search(&e.row)
+                .map(|i| a + i)
+                .map_err(|_| Error::Numerical("sparse matrix pattern mismatch (internal)".into()))
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::fea::model::{Method, Model, SolverOptions, VOID_LEVEL};
-use crate::fea::multigrid::{DirectSolver, Hierarchy, fine_stencil};
+use crate::fea::multigrid::{DirectSolver, Hierarchy, MultigridOptions, fine_stencil};
 use crate::fea::operator::{FineOperator, dot};
 
 /// The result of one load case.
@@ -72,129 +72,263 @@ pub fn solve_with(
     warm: Option<&Solution>,
     opts: &SolverOptions,
 ) -> Result<Solution> {
-    // Run on a pool thread: the many short parallel loops of a solve then split work between
-    // pool threads directly instead of each handing off from the caller's thread.
-    rayon::scope(|_| solve_in_pool(model, element_scale, warm, opts))
+    Solver::new(model, Reuse::Refresh).solve(element_scale, warm, opts)
 }
 
-fn solve_in_pool(
-    model: &Model,
-    element_scale: &[f64],
-    warm: Option<&Solution>,
-    opts: &SolverOptions,
-) -> Result<Solution> {
-    let t0 = Instant::now();
-    check_scales(model, element_scale)?;
-    let mut warnings = Vec::new();
-    if opts.check_islands {
-        warnings.extend(crate::fea::post::island_warnings(model, element_scale));
+/// What a [`Solver`] keeps of its multigrid preconditioner from one design to the next.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reuse {
+    /// Rebuild the hierarchy's numbers for every design, in place (the same preconditioner as a
+    /// hierarchy built afresh, so the same iterates; only design-independent work is saved).
+    Refresh,
+    /// Keep the coarse levels of an earlier design (the fine smoother is always the current
+    /// design's) while CG converges nearly as fast as it did right after the last rebuild:
+    /// once the convergence factor per iteration `ρ` has `ln ρ > STALE_RATIO · ln ρ_fresh`, the
+    /// next solve rebuilds. For a sequence of similar designs (the inner loop of a trace).
+    /// The solution meets the same tolerance; only the iterates differ.
+    Adaptive,
+}
+
+/// With [`Reuse::Adaptive`], rebuild once a solve with kept coarse levels needs more than
+/// `1 / STALE_RATIO` times the iterations per decade of residual of a fresh hierarchy.
+pub const STALE_RATIO: f64 = 0.7;
+
+/// A solver for the designs of one model, keeping its multigrid hierarchy (or the direct
+/// factorisation's matrix pattern) and work vectors between solves; see [`Reuse`].
+pub struct Solver<'m> {
+    model: &'m Model,
+    reuse: Reuse,
+    mg: Option<(MultigridOptions, Hierarchy)>,
+    direct: Option<DirectSolver>,
+    /// Largest CG convergence factor per iteration over the cases of the last solve with a
+    /// freshly rebuilt hierarchy.
+    fresh_rate: Option<f64>,
+    /// The kept coarse levels have become too weak: rebuild at the next solve.
+    stale: bool,
+    /// Hierarchy rebuilds (fresh or in place) so far.
+    rebuilds: usize,
+}
+
+impl<'m> Solver<'m> {
+    /// A solver for `model`; nothing is built before the first solve.
+    pub fn new(model: &'m Model, reuse: Reuse) -> Self {
+        Self {
+            model,
+            reuse,
+            mg: None,
+            direct: None,
+            fresh_rate: None,
+            stale: false,
+            rebuilds: 0,
+        }
     }
-    warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
-    log::debug!("solve: design checks {:.4} s", t0.elapsed().as_secs_f64());
-    let op = FineOperator {
-        lat: model.lattice,
-        ke: &model.element.stiffness,
-        scale: element_scale,
-        fixed: &model.fixed,
-    };
-    let n = model.num_dofs();
-    let method = match opts.method {
-        Method::Auto if n <= opts.direct_max_dofs => Method::Direct,
-        Method::Auto => Method::Multigrid,
-        m => m,
-    };
-    let forces: Vec<Vec<f64>> = (0..model.cases.len())
-        .map(|c| {
-            let mut f = model.force(c, element_scale);
-            for &d in &model.fixed {
-                f[d] = 0.0;
-            }
-            f
-        })
-        .collect();
-    let mut cases = Vec::with_capacity(model.cases.len());
-    let setup_seconds;
-    let levels;
-    match method {
-        Method::Direct => {
-            let st = fine_stencil(&op, &model.fixed_mask);
-            let (mut direct, sym) = DirectSolver::new(
-                &st,
-                &model.fixed_mask,
-                model.direct_symbolic.get(&model.lattice),
-            )?;
-            model.direct_symbolic.set(model.lattice, sym);
-            setup_seconds = t0.elapsed().as_secs_f64();
-            levels = 1;
-            for f in &forces {
-                let mut u = f.clone();
-                direct.solve_in_place(&mut u);
-                for &d in &model.fixed {
-                    u[d] = 0.0;
+
+    /// How many times the multigrid hierarchy has been built or rebuilt.
+    pub fn rebuilds(&self) -> usize {
+        self.rebuilds
+    }
+
+    /// [`solve_with`] for `element_scale`, reusing what this solver kept from earlier solves.
+    pub fn solve(
+        &mut self,
+        element_scale: &[f64],
+        warm: Option<&Solution>,
+        opts: &SolverOptions,
+    ) -> Result<Solution> {
+        // Run on a pool thread: the many short parallel loops of a solve then split work between
+        // pool threads directly instead of each handing off from the caller's thread.
+        rayon::scope(|_| self.solve_in_pool(element_scale, warm, opts))
+    }
+
+    /// Make the hierarchy ready for `op`; true when its coarse levels are the current design's.
+    fn prepare_multigrid(&mut self, op: &FineOperator, opts: &SolverOptions) -> Result<bool> {
+        let model = self.model;
+        match &mut self.mg {
+            Some((o, h)) if *o == opts.multigrid => {
+                if self.reuse == Reuse::Adaptive && !self.stale && self.fresh_rate.is_some() {
+                    h.refresh_smoother(op);
+                    return Ok(false);
                 }
-                cases.push((u, 0usize));
+                h.refresh(op)?;
+            }
+            _ => {
+                let h = Hierarchy::new(op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
+                self.mg = Some((opts.multigrid, h));
             }
         }
-        _ => {
-            let mut h = Hierarchy::new(op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
-            setup_seconds = t0.elapsed().as_secs_f64();
-            levels = h.num_levels();
-            for (c, f) in forces.iter().enumerate() {
-                let x0 = warm
-                    .and_then(|w| w.cases.get(c))
-                    .map(|w| w.displacement.as_slice())
-                    .filter(|w| w.len() == n);
-                let (u, it) = pcg(&op, &mut h, f, x0, opts).map_err(|e| {
-                    Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
-                })?;
-                cases.push((u, it));
+        self.rebuilds += 1;
+        self.stale = false;
+        self.fresh_rate = None;
+        Ok(true)
+    }
+
+    fn solve_in_pool(
+        &mut self,
+        element_scale: &[f64],
+        warm: Option<&Solution>,
+        opts: &SolverOptions,
+    ) -> Result<Solution> {
+        let model = self.model;
+        let t0 = Instant::now();
+        check_scales(model, element_scale)?;
+        let mut warnings = Vec::new();
+        if opts.check_islands {
+            warnings.extend(crate::fea::post::island_warnings(model, element_scale));
+        }
+        warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
+        log::debug!("solve: design checks {:.4} s", t0.elapsed().as_secs_f64());
+        let op = FineOperator {
+            lat: model.lattice,
+            ke: &model.element.stiffness,
+            scale: element_scale,
+            fixed: &model.fixed,
+        };
+        let n = model.num_dofs();
+        let method = match opts.method {
+            Method::Auto if n <= opts.direct_max_dofs => Method::Direct,
+            Method::Auto => Method::Multigrid,
+            m => m,
+        };
+        let forces: Vec<Vec<f64>> = (0..model.cases.len())
+            .map(|c| {
+                let mut f = model.force(c, element_scale);
+                for &d in &model.fixed {
+                    f[d] = 0.0;
+                }
+                f
+            })
+            .collect();
+        let mut cases = Vec::with_capacity(model.cases.len());
+        let setup_seconds;
+        let levels;
+        match method {
+            Method::Direct => {
+                let st = fine_stencil(&op, &model.fixed_mask);
+                let direct = match &mut self.direct {
+                    Some(d) => {
+                        d.refactor(&st, &model.fixed_mask)?;
+                        d
+                    }
+                    None => {
+                        let (d, sym) = DirectSolver::new(
+                            &st,
+                            &model.fixed_mask,
+                            model.direct_symbolic.get(&model.lattice),
+                        )?;
+                        model.direct_symbolic.set(model.lattice, sym);
+                        self.direct.insert(d)
+                    }
+                };
+                setup_seconds = t0.elapsed().as_secs_f64();
+                levels = 1;
+                for f in &forces {
+                    let mut u = f.clone();
+                    direct.solve_in_place(&mut u);
+                    for &d in &model.fixed {
+                        u[d] = 0.0;
+                    }
+                    cases.push((u, 0usize));
+                }
             }
-            log::debug!(
-                "solve: {:.4} s, of which coarsest solves {:.4} s",
-                t0.elapsed().as_secs_f64(),
-                h.coarse_seconds
-            );
+            _ => {
+                let mut fresh = self.prepare_multigrid(&op, opts)?;
+                let t_setup = t0.elapsed().as_secs_f64();
+                let mut rates = Vec::with_capacity(forces.len());
+                let mut c = 0;
+                while c < forces.len() {
+                    let x0 = warm
+                        .and_then(|w| w.cases.get(c))
+                        .map(|w| w.displacement.as_slice())
+                        .filter(|w| w.len() == n);
+                    let h = match &mut self.mg {
+                        Some((_, h)) => h,
+                        None => {
+                            return Err(Error::Numerical(
+                                "multigrid hierarchy missing (internal)".into(),
+                            ));
+                        }
+                    };
+                    match pcg(&op, h, &forces[c], x0, opts) {
+                        Ok(r) => {
+                            rates.push(r.rate);
+                            cases.push((r.x, r.iterations));
+                            c += 1;
+                        }
+                        // Kept coarse levels may be too weak for a much changed design: rebuild
+                        // them and start over before giving up.
+                        Err(_) if !fresh => {
+                            self.stale = true;
+                            fresh = self.prepare_multigrid(&op, opts)?;
+                            cases.clear();
+                            rates.clear();
+                            c = 0;
+                        }
+                        Err(e) => {
+                            return Err(Error::Invalid(format!(
+                                "load case '{}': {e}",
+                                model.cases[c].name
+                            )));
+                        }
+                    }
+                }
+                let rate = rates.iter().copied().filter(|r| r.is_finite()).fold(None, |a: Option<f64>, r| Some(a.map_or(r, |a| a.max(r))));
+                if fresh {
+                    self.fresh_rate = rate;
+                } else if let (Some(r), Some(f)) = (rate, self.fresh_rate) {
+                    self.stale = r.ln() > STALE_RATIO * f.ln();
+                }
+                setup_seconds = if fresh { t_setup } else { 0.0 };
+                let h = self.mg.as_ref().map(|(_, h)| h);
+                levels = h.map_or(1, |h| h.num_levels());
+                log::debug!(
+                    "solve: {:.4} s ({} coarse levels), of which coarsest solves {:.4} s",
+                    t0.elapsed().as_secs_f64(),
+                    if fresh { "fresh" } else { "kept" },
+                    h.map_or(0.0, |h| h.coarse_seconds)
+                );
+            }
         }
-    }
-    let mut out = Vec::with_capacity(cases.len());
-    for ((u, iterations), f) in cases.into_iter().zip(forces) {
-        let mut ku = vec![0.0; n];
-        op.apply(&u, &mut ku);
-        let fnorm = dot(&f, &f).sqrt();
-        let rnorm = ku
-            .iter()
-            .zip(&f)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f64>()
-            .sqrt();
-        let compliance = dot(&f, &u);
-        let all_finite = u.iter().all(|v| v.is_finite());
-        let max_displacement = crate::fea::post::max_solid_displacement(model, element_scale, &u);
-        if !(compliance.is_finite() && all_finite) {
-            return Err(Error::Invalid(
-                "the solve produced non-finite displacements; check the material and the loads"
-                    .into(),
-            ));
+        let mut out = Vec::with_capacity(cases.len());
+        for ((u, iterations), f) in cases.into_iter().zip(forces) {
+            let mut ku = vec![0.0; n];
+            op.apply(&u, &mut ku);
+            let fnorm = dot(&f, &f).sqrt();
+            let rnorm = ku
+                .iter()
+                .zip(&f)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                .sqrt();
+            let compliance = dot(&f, &u);
+            let all_finite = u.iter().all(|v| v.is_finite());
+            let max_displacement =
+                crate::fea::post::max_solid_displacement(model, element_scale, &u);
+            if !(compliance.is_finite() && all_finite) {
+                return Err(Error::Invalid(
+                    "the solve produced non-finite displacements; check the material and the loads"
+                        .into(),
+                ));
+            }
+            let idx = out.len();
+            out.push(CaseSolution {
+                name: model.cases[idx].name.clone(),
+                displacement: u,
+                force: f,
+                compliance,
+                max_displacement,
+                iterations,
+                relative_residual: if fnorm > 0.0 { rnorm / fnorm } else { 0.0 },
+            });
         }
-        let idx = out.len();
-        out.push(CaseSolution {
-            name: model.cases[idx].name.clone(),
-            displacement: u,
-            force: f,
-            compliance,
-            max_displacement,
-            iterations,
-            relative_residual: if fnorm > 0.0 { rnorm / fnorm } else { 0.0 },
-        });
+        Ok(Solution {
+            cases: out,
+            method,
+            levels,
+            seconds: t0.elapsed().as_secs_f64(),
+            setup_seconds,
+            warnings,
+        })
     }
-    Ok(Solution {
-        cases: out,
-        method,
-        levels,
-        seconds: t0.elapsed().as_secs_f64(),
-        setup_seconds,
-        warnings,
-    })
 }
 
 fn check_scales(model: &Model, s: &[f64]) -> Result<()> {
@@ -225,19 +359,34 @@ fn check_scales(model: &Model, s: &[f64]) -> Result<()> {
     Ok(())
 }
 
-/// Preconditioned conjugate gradients on the free dofs (fixed dofs stay 0); returns the solution
-/// and the iteration count. Shared by the forward solve and [`crate::fea::adjoint`].
+/// The result of [`pcg`].
+pub(crate) struct Pcg {
+    /// The solution.
+    pub x: Vec<f64>,
+    /// Iterations taken.
+    pub iterations: usize,
+    /// Mean residual reduction per iteration, `(‖r_final‖ / ‖r_0‖)^(1/iterations)` (NaN for 0).
+    pub rate: f64,
+}
+
+/// Preconditioned conjugate gradients on the free dofs (fixed dofs stay 0). Shared by the
+/// forward solve and [`crate::fea::adjoint`].
 pub(crate) fn pcg(
     op: &FineOperator,
     h: &mut Hierarchy,
     f: &[f64],
     x0: Option<&[f64]>,
     opts: &SolverOptions,
-) -> Result<(Vec<f64>, usize)> {
+) -> Result<Pcg> {
     let n = f.len();
     let fnorm = dot(f, f).sqrt();
+    let done = |x, iterations, rate| Pcg {
+        x,
+        iterations,
+        rate,
+    };
     if fnorm == 0.0 {
-        return Ok((vec![0.0; n], 0));
+        return Ok(done(vec![0.0; n], 0, f64::NAN));
     }
     let mut x = match x0 {
         Some(w) if w.iter().all(|v| v.is_finite()) => w.to_vec(),
@@ -250,11 +399,12 @@ pub(crate) fn pcg(
     op.apply(&x, &mut q);
     let mut r: Vec<f64> = f.par_iter().zip(&q).map(|(a, b)| a - b).collect();
     let tol = opts.tolerance * fnorm;
-    if dot(&r, &r).sqrt() <= tol {
-        return Ok((x, 0));
+    let r0 = dot(&r, &r).sqrt();
+    if r0 <= tol {
+        return Ok(done(x, 0, f64::NAN));
     }
     let mut z = vec![0.0; n];
-    h.precondition(&r, &mut z);
+    h.precondition(op, &r, &mut z);
     let mut p = z.clone();
     let mut rz = dot(&r, &z);
     let (mut t_apply, mut t_prec) = (0.0, 0.0);
@@ -275,10 +425,11 @@ pub(crate) fn pcg(
             log::debug!(
                 "pcg: {it} iterations, fine applies {t_apply:.4} s, V-cycles {t_prec:.4} s"
             );
-            return Ok((x, it));
+            let rate = (rn / r0).powf(1.0 / it as f64);
+            return Ok(done(x, it, rate));
         }
         let t = Instant::now();
-        h.precondition(&r, &mut z);
+        h.precondition(op, &r, &mut z);
         t_prec += t.elapsed().as_secs_f64();
         let rz_new = dot(&r, &z);
         let beta = rz_new / rz;

@@ -9,7 +9,7 @@
 use rayon::prelude::*;
 
 use super::stencil::{
-    Stencil, assemble_elements, neighbour_offsets, shift, stencil_index, stencil_len,
+    Stencil, assemble_elements_into, neighbour_offsets, shift, stencil_index, stencil_len,
 };
 use super::transfer::prolong_weights;
 use crate::fea::lattice::{Lattice, corner_bit};
@@ -76,76 +76,142 @@ fn rtkr(dim: usize, t: &[f64], k: &[f64]) -> Vec<f64> {
     out
 }
 
+/// Per fine element, the set of its local dofs that are fixed, as bits (0: none fixed).
+pub(super) fn fixed_patterns(fine: &Lattice, fixed_mask: &[bool]) -> Vec<u32> {
+    let d = fine.dim;
+    let ne = d * fine.nodes_per_elem();
+    (0..fine.num_elems())
+        .into_par_iter()
+        .map(|e| {
+            let [i, j, k] = fine.elem_coords(e);
+            let en = fine.elem_nodes(i, j, k);
+            (0..ne)
+                .filter(|&l| fixed_mask[d * en[l / d] + l % d])
+                .fold(0u32, |p, l| p | (1 << l))
+        })
+        .collect()
+}
+
+/// The design-independent part of [`galerkin_from_elements`] for one level: `Rᵀ K R` per
+/// descendant offset, and per (offset, fixed-dof pattern) occurring in the model the product of
+/// the masked element matrix. Only the element scales change between designs.
+pub(super) struct ElementProducts {
+    coarse: Lattice,
+    /// `2^level`.
+    m: usize,
+    offsets: Vec<[usize; 3]>,
+    mats: Vec<Vec<f64>>,
+    masked: rustc_hash::FxHashMap<(usize, u32), Vec<f64>>,
+}
+
+impl ElementProducts {
+    /// The products for the lattice `level` times coarser than `fine`, element matrix `ke`;
+    /// `patterns` from [`fixed_patterns`].
+    pub(super) fn new(
+        fine: &Lattice,
+        ke: &[f64],
+        patterns: &[u32],
+        coarse: Lattice,
+        level: u32,
+    ) -> Self {
+        let d = fine.dim;
+        let ne = d * fine.nodes_per_elem();
+        let m = 1usize << level;
+        let mz = if d == 3 { m } else { 1 };
+        let offsets: Vec<[usize; 3]> = (0..m * m * mz)
+            .map(|q| [q % m, (q / m) % m, q / (m * m)])
+            .collect();
+        let interps: Vec<Vec<f64>> = offsets
+            .iter()
+            .map(|&o| descendant_interp(d, level, o))
+            .collect();
+        let mats: Vec<Vec<f64>> = interps.par_iter().map(|t| rtkr(d, t, ke)).collect();
+        // The distinct (offset, pattern) pairs of the fixed elements.
+        let mut keys: Vec<(usize, u32)> = patterns
+            .par_iter()
+            .enumerate()
+            .filter(|(_, p)| **p != 0)
+            .map(|(e, &p)| {
+                let [i, j, k] = fine.elem_coords(e);
+                ((i % m) + m * ((j % m) + m * (k % m)), p)
+            })
+            .collect();
+        keys.sort_unstable();
+        keys.dedup();
+        let masked = keys
+            .par_iter()
+            .map(|&(q, pat)| {
+                let mut km = ke.to_vec();
+                for r in 0..ne {
+                    for c in 0..ne {
+                        if pat & (1 << r) != 0 || pat & (1 << c) != 0 {
+                            km[r * ne + c] = 0.0;
+                        }
+                    }
+                }
+                ((q, pat), rtkr(d, &interps[q], &km))
+            })
+            .collect();
+        Self {
+            coarse,
+            m,
+            offsets,
+            mats,
+            masked,
+        }
+    }
+}
+
 /// The Galerkin operator `Pᵀ K P` on the lattice `level` times coarser, assembled from the fine
-/// elements directly: each coarse element sums `s_d R_dᵀ K R_d` over its fine descendants `d`
-/// (precomputed per offset), except descendants with fixed dofs, whose rows and columns are
-/// masked first. `elem_fixed` flags fine elements that touch a fixed dof.
+/// elements directly into `out` (overwritten): each coarse element sums `s_d R_dᵀ K R_d` over
+/// its fine descendants `d` (precomputed per offset in `prod`), except descendants with fixed
+/// dofs, whose rows and columns are masked first (`patterns` from [`fixed_patterns`]).
 pub(super) fn galerkin_from_elements(
     op: &FineOperator,
-    fixed_mask: &[bool],
-    elem_fixed: &[bool],
-    coarse: Lattice,
-    level: u32,
-) -> Stencil {
+    patterns: &[u32],
+    prod: &ElementProducts,
+    out: &mut Stencil,
+) {
     let fine = op.lat;
-    let d = fine.dim;
-    let nn = fine.nodes_per_elem();
-    let ne = d * nn;
-    let m = 1usize << level;
-    let mz = if d == 3 { m } else { 1 };
-    let offsets: Vec<[usize; 3]> = (0..m * m * mz)
-        .map(|q| [q % m, (q / m) % m, q / (m * m)])
-        .collect();
-    let interps: Vec<Vec<f64>> = offsets
-        .iter()
-        .map(|&o| descendant_interp(d, level, o))
-        .collect();
-    let mats: Vec<Vec<f64>> = interps.par_iter().map(|t| rtkr(d, t, op.ke)).collect();
+    let m = prod.m;
+    debug_assert_eq!(out.lat, prod.coarse);
     let fast = crate::fea::operator::has_avx2_fma();
-    assemble_elements(coarse, |[ci, cj, ck], out| {
-        for (q, o) in offsets.iter().enumerate() {
+    assemble_elements_into(out, |[ci, cj, ck], out| {
+        for (q, o) in prod.offsets.iter().enumerate() {
             let (fi, fj, fk) = (m * ci + o[0], m * cj + o[1], m * ck + o[2]);
             if fi >= fine.elems[0] || fj >= fine.elems[1] || fk >= fine.elems[2] {
                 continue;
             }
             let e = fine.elem(fi, fj, fk);
             let s = op.scale[e];
-            if elem_fixed[e] {
-                let en = fine.elem_nodes(fi, fj, fk);
-                let mut local_fixed = [false; 24];
-                for (l, f) in local_fixed.iter_mut().enumerate().take(ne) {
-                    *f = fixed_mask[d * en[l / d] + l % d];
-                }
-                let mut km = op.ke.to_vec();
-                for r in 0..ne {
-                    for c in 0..ne {
-                        if local_fixed[r] || local_fixed[c] {
-                            km[r * ne + c] = 0.0;
-                        }
-                    }
-                }
-                let rk = rtkr(d, &interps[q], &km);
-                crate::fea::operator::scaled_add(fast, out, s, &rk);
+            let pat = patterns[e];
+            let mat = if pat == 0 {
+                &prod.mats[q]
             } else {
-                crate::fea::operator::scaled_add(fast, out, s, &mats[q]);
-            }
+                match prod.masked.get(&(q, pat)) {
+                    Some(v) => v,
+                    None => continue,
+                }
+            };
+            crate::fea::operator::scaled_add(fast, out, s, mat);
         }
     })
 }
 
 /// `Pᵀ A P` of a stencil operator onto the next coarser lattice.
-pub(super) fn galerkin_from_stencil(a: &Stencil, coarse: Lattice) -> Stencil {
+pub(super) fn galerkin_from_stencil(a: &Stencil, st: &mut Stencil) {
+    let coarse = st.lat;
     let fine = a.lat;
     let d = fine.dim;
     let ns = stencil_len(d);
     let bs = ns * d * d;
     let fnodes = fine.nodes_per_axis();
     let offs = neighbour_offsets(d);
-    let mut st = Stencil::zeros(coarse);
     st.blocks
         .par_chunks_mut(bs)
         .enumerate()
         .for_each(|(ni, row)| {
+            row.fill(0.0);
             let c = coarse.node_coords(ni);
             let range = |a: usize| -> Vec<(usize, f64)> {
                 if a == 2 && d == 2 {
@@ -193,5 +259,4 @@ pub(super) fn galerkin_from_stencil(a: &Stencil, coarse: Lattice) -> Stencil {
                 }
             }
         });
-    st
 }

@@ -15,9 +15,11 @@ mod transfer;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::fea::lattice::{Lattice, corner_bit};
+use crate::fea::lattice::Lattice;
 use crate::fea::operator::FineOperator;
-use galerkin::{MAX_DESCENDANTS, galerkin_from_elements, galerkin_from_stencil};
+use galerkin::{
+    ElementProducts, MAX_DESCENDANTS, fixed_patterns, galerkin_from_elements, galerkin_from_stencil,
+};
 
 pub use crate::fea::direct::{DirectSolver, Symbolic, SymbolicCache};
 pub use stencil::{Stencil, assemble_elements, fine_stencil, neighbour_offsets, stencil_len};
@@ -118,80 +120,86 @@ fn apply_level(op: &FineOperator, lv: &Level, x: &[f64], y: &mut [f64]) {
     }
 }
 
-/// A multigrid V-cycle preconditioner for one design (element scales).
-pub struct Hierarchy<'a> {
-    op: FineOperator<'a>,
+/// `omega / diag` into `out`, zero at masked dofs or non-positive diagonals.
+fn inverse_diagonal(omega: f64, diag: &[f64], mask: &[bool], out: &mut Vec<f64>) {
+    out.clear();
+    out.extend(
+        diag.iter()
+            .zip(mask)
+            .map(|(&g, &m)| if m || g <= 0.0 { 0.0 } else { omega / g }),
+    );
+}
+
+/// A multigrid V-cycle preconditioner. Built for one design (element scales) and one set of
+/// fixed dofs; [`Hierarchy::refresh`] rebuilds its numbers for another design of the same model
+/// in place, keeping everything that does not depend on the design (level lattices, the
+/// element products of the Galerkin levels, the coarse matrix pattern and its symbolic
+/// Cholesky analysis, work vectors).
+pub struct Hierarchy {
+    omega: f64,
+    sweeps: usize,
     levels: Vec<Level>,
     work: Vec<Work>,
     coarse: DirectSolver,
-    sweeps: usize,
+    /// Per fine element, its fixed local dofs as bits.
+    patterns: Vec<u32>,
+    /// Per level, the element products when it is assembled from the fine elements.
+    products: Vec<Option<ElementProducts>>,
     /// Time spent in coarsest-level solves so far.
     pub coarse_seconds: f64,
 }
 
-impl<'a> Hierarchy<'a> {
+impl Hierarchy {
     /// Build the hierarchy for `op`; `fixed_mask` flags the fine fixed dofs. `symbolic` caches the
     /// coarsest-level Cholesky analysis across designs (it depends only on the lattice).
     pub fn new(
-        op: FineOperator<'a>,
+        op: &FineOperator,
         fixed_mask: &[bool],
         opts: &MultigridOptions,
         symbolic: &SymbolicCache,
     ) -> Result<Self> {
         let t0 = std::time::Instant::now();
         let lats = level_lattices(op.lat, opts.max_coarse_dofs);
-        let mut levels: Vec<Level> = Vec::with_capacity(lats.len());
-        let inv = |diag: &[f64], mask: &[bool]| -> Vec<f64> {
-            diag.iter()
-                .zip(mask)
-                .map(|(&g, &m)| if m || g <= 0.0 { 0.0 } else { opts.omega / g })
-                .collect()
-        };
-        let fine_diag = op.diagonal();
+        let patterns = fixed_patterns(&op.lat, fixed_mask);
+        let products: Vec<Option<ElementProducts>> = lats
+            .iter()
+            .enumerate()
+            .map(|(li, &lat)| {
+                let descendants = 1usize << (li * op.lat.dim);
+                (li > 0 && descendants <= MAX_DESCENDANTS)
+                    .then(|| ElementProducts::new(&op.lat, op.ke, &patterns, lat, li as u32))
+            })
+            .collect();
         log::debug!(
-            "multigrid set-up: fine diagonal {:.4} s",
+            "multigrid set-up: element products {:.4} s",
             t0.elapsed().as_secs_f64()
         );
-        let elem_fixed = elements_touching(&op.lat, op.fixed);
-        log::debug!(
-            "multigrid set-up: fixed elements {:.4} s",
-            t0.elapsed().as_secs_f64()
-        );
-        levels.push(Level {
-            lat: op.lat,
-            stencil: None,
-            inv_diag: inv(&fine_diag, fixed_mask),
-            mask: fixed_mask.to_vec(),
-        });
-        for (li, &lat) in lats.iter().enumerate().skip(1) {
-            let descendants = 1usize << (li * op.lat.dim);
-            let st = if descendants <= MAX_DESCENDANTS {
-                galerkin_from_elements(&op, fixed_mask, &elem_fixed, lat, li as u32)
-            } else {
-                let prev = levels[li - 1].stencil.as_ref().ok_or_else(|| {
-                    Error::Numerical("multigrid level without operator (internal)".into())
-                })?;
-                galerkin_from_stencil(prev, lat)
-            };
-            let diag = st.diagonal();
-            let mask: Vec<bool> = diag.iter().map(|&g| g == 0.0).collect();
-            log::debug!(
-                "multigrid set-up: level {li} {:?} {:.4} s",
-                lat.elems,
-                t0.elapsed().as_secs_f64()
-            );
-            levels.push(Level {
+        let levels: Vec<Level> = lats
+            .iter()
+            .enumerate()
+            .map(|(li, &lat)| Level {
                 lat,
-                inv_diag: inv(&diag, &mask),
-                stencil: Some(st),
-                mask,
-            });
-        }
+                stencil: (li > 0).then(|| Stencil::zeros(lat)),
+                inv_diag: Vec::new(),
+                mask: if li == 0 {
+                    fixed_mask.to_vec()
+                } else {
+                    vec![false; lat.num_dofs()]
+                },
+            })
+            .collect();
+        let work = levels
+            .iter()
+            .enumerate()
+            .map(|(i, l)| Work::new(l.lat.num_dofs(), i == 0))
+            .collect();
+        let mut levels = levels;
+        fill_levels(&mut levels, &products, &patterns, opts.omega, op)?;
         let last = &levels[levels.len() - 1];
         let cached = symbolic.get(&last.lat);
         let (coarse, sym) = match &last.stencil {
             // A single level: factor the fine operator itself.
-            None => DirectSolver::new(&fine_stencil(&op, fixed_mask), fixed_mask, cached)?,
+            None => DirectSolver::new(&fine_stencil(op, fixed_mask), fixed_mask, cached)?,
             Some(st) => DirectSolver::new(st, &last.mask, cached)?,
         };
         symbolic.set(last.lat, sym);
@@ -199,19 +207,54 @@ impl<'a> Hierarchy<'a> {
             "multigrid set-up: coarse factor {:.4} s",
             t0.elapsed().as_secs_f64()
         );
-        let work = levels
-            .iter()
-            .enumerate()
-            .map(|(i, l)| Work::new(l.lat.num_dofs(), i == 0))
-            .collect();
         Ok(Self {
-            op,
+            omega: opts.omega,
+            sweeps: opts.sweeps.max(1),
             levels,
             work,
             coarse,
-            sweeps: opts.sweeps.max(1),
+            patterns,
+            products,
             coarse_seconds: 0.0,
         })
+    }
+
+    /// Rebuild the numbers for the design of `op` (a design of the model this hierarchy was
+    /// built for: the same lattice, element matrix and fixed dofs), in place. The result
+    /// preconditions exactly as a hierarchy built afresh by [`Hierarchy::new`].
+    pub fn refresh(&mut self, op: &FineOperator) -> Result<()> {
+        if op.lat != self.levels[0].lat {
+            return Err(Error::Numerical(
+                "multigrid hierarchy refreshed for another lattice (internal)".into(),
+            ));
+        }
+        let t0 = std::time::Instant::now();
+        fill_levels(
+            &mut self.levels,
+            &self.products,
+            &self.patterns,
+            self.omega,
+            op,
+        )?;
+        let last = &self.levels[self.levels.len() - 1];
+        match &last.stencil {
+            None => self
+                .coarse
+                .refactor(&fine_stencil(op, &last.mask), &last.mask)?,
+            Some(st) => self.coarse.refactor(st, &last.mask)?,
+        }
+        log::debug!(
+            "multigrid refresh: coarse factor {:.4} s",
+            t0.elapsed().as_secs_f64()
+        );
+        Ok(())
+    }
+
+    /// Rebuild only the fine smoother (the diagonal of `op`), keeping the coarse levels of an
+    /// earlier design: still a symmetric positive definite preconditioner for `op` (the coarse
+    /// levels are a consistent hierarchy of their own), only a less effective one.
+    pub fn refresh_smoother(&mut self, op: &FineOperator) {
+        fine_smoother(&mut self.levels[0], self.omega, op);
     }
 
     /// Number of levels, fine included.
@@ -224,22 +267,23 @@ impl<'a> Hierarchy<'a> {
         self.levels.last().map_or(0, |l| l.lat.num_dofs())
     }
 
-    /// `z = M⁻¹ r`: one symmetric V-cycle.
-    pub fn precondition(&mut self, r: &[f64], z: &mut [f64]) {
+    /// `z = M⁻¹ r`: one symmetric V-cycle, with `op` the fine operator (the design's; see
+    /// [`Hierarchy::refresh`]).
+    pub fn precondition(&mut self, op: &FineOperator, r: &[f64], z: &mut [f64]) {
         let mut t = std::mem::take(&mut self.work[0].t);
-        self.vcycle(0, r, z, &mut t);
+        self.vcycle(op, 0, r, z, &mut t);
         self.work[0].t = t;
     }
 
     /// `x += ω D⁻¹ (b − A x)` on level `l`, `t` scratch.
-    fn smooth(&self, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
+    fn smooth(&self, op: &FineOperator, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
         let lv = &self.levels[l];
-        apply_level(&self.op, lv, x, t);
+        apply_level(op, lv, x, t);
         jacobi_update(x, b, t, &lv.inv_diag);
     }
 
     /// One V-cycle for `A_l x = b` on level `l`, from `x = 0`; `t` is scratch.
-    fn vcycle(&mut self, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
+    fn vcycle(&mut self, op: &FineOperator, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
         let last = self.levels.len() - 1;
         if l == last {
             let mask = &self.levels[l].mask;
@@ -254,45 +298,70 @@ impl<'a> Hierarchy<'a> {
         let sweeps = self.sweeps;
         jacobi_first(x, b, &self.levels[l].inv_diag);
         for _ in 1..sweeps {
-            self.smooth(l, b, x, t);
+            self.smooth(op, l, b, x, t);
         }
         // Coarse correction: b_c = Pᵀ (b − A x), solved recursively, then x += P x_c.
         let mut wc = std::mem::take(&mut self.work[l + 1]);
         {
             let (lf, lc) = (&self.levels[l], &self.levels[l + 1]);
-            apply_level(&self.op, lf, x, t);
+            apply_level(op, lf, x, t);
             restrict_residual(&lf.lat, &lc.lat, b, t, &mut wc.b, &lc.mask);
         }
-        self.vcycle(l + 1, &wc.b, &mut wc.x, &mut wc.t);
+        self.vcycle(op, l + 1, &wc.b, &mut wc.x, &mut wc.t);
         {
             let (lf, lc) = (&self.levels[l], &self.levels[l + 1]);
             prolong_add(&lf.lat, &lc.lat, &wc.x, x, &lf.mask);
         }
         self.work[l + 1] = wc;
         for _ in 0..sweeps {
-            self.smooth(l, b, x, t);
+            self.smooth(op, l, b, x, t);
         }
     }
 }
 
-/// Per element: whether any of its dofs is one of the `fixed` dofs.
-fn elements_touching(lat: &Lattice, fixed: &[usize]) -> Vec<bool> {
-    let mut touched = vec![false; lat.num_elems()];
-    for &g in fixed {
-        let c = lat.node_coords(g / lat.dim);
-        // The (up to) 2^dim elements around the node.
-        'corner: for l in 0..lat.nodes_per_elem() {
-            let mut ec = [0usize; 3];
-            for a in 0..lat.dim {
-                match (c[a] + corner_bit(l, a)).checked_sub(1) {
-                    Some(v) if v < lat.elems[a] => ec[a] = v,
-                    _ => continue 'corner,
-                }
+/// The fine level's smoother for the design of `op`.
+fn fine_smoother(lv: &mut Level, omega: f64, op: &FineOperator) {
+    inverse_diagonal(omega, &op.diagonal(), &lv.mask, &mut lv.inv_diag);
+}
+
+/// Stencils, diagonals and masks of every level for the design of `op`.
+fn fill_levels(
+    levels: &mut [Level],
+    products: &[Option<ElementProducts>],
+    patterns: &[u32],
+    omega: f64,
+    op: &FineOperator,
+) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    fine_smoother(&mut levels[0], omega, op);
+    for li in 1..levels.len() {
+        let (done, rest) = levels.split_at_mut(li);
+        let lv = &mut rest[0];
+        let Some(st) = lv.stencil.as_mut() else {
+            return Err(Error::Numerical(
+                "multigrid level without operator (internal)".into(),
+            ));
+        };
+        match &products[li] {
+            Some(prod) => galerkin_from_elements(op, patterns, prod, st),
+            None => {
+                let prev = done[li - 1].stencil.as_ref().ok_or_else(|| {
+                    Error::Numerical("multigrid level without operator (internal)".into())
+                })?;
+                galerkin_from_stencil(prev, st);
             }
-            touched[lat.elem(ec[0], ec[1], ec[2])] = true;
         }
+        let diag = st.diagonal();
+        lv.mask.clear();
+        lv.mask.extend(diag.iter().map(|&g| g == 0.0));
+        inverse_diagonal(omega, &diag, &lv.mask, &mut lv.inv_diag);
+        log::debug!(
+            "multigrid set-up: level {li} {:?} {:.4} s",
+            lv.lat.elems,
+            t0.elapsed().as_secs_f64()
+        );
     }
-    touched
+    Ok(())
 }
 
 fn mask_zero(x: &mut [f64], mask: &[bool]) {

@@ -134,12 +134,22 @@ impl Stencil {
     /// depends only on the lattice), with `dead` dofs replaced by identity rows.
     /// (Used by [`crate::fea::direct::DirectSolver`] to build the sparse matrix.)
     pub(crate) fn lower_triplets(&self, dead: &[bool]) -> Vec<Triplet<usize, usize, f64>> {
+        let mut t = Vec::new();
+        self.for_each_lower(dead, |row, col, v| t.push(Triplet::new(row, col, v)));
+        t
+    }
+
+    /// Call `f(row, col, value)` for every entry of [`Stencil::lower_triplets`], in its order;
+    /// `false` when `dead` does not have one flag per dof (nothing is visited then).
+    pub(crate) fn for_each_lower(&self, dead: &[bool], mut f: impl FnMut(usize, usize, f64)) -> bool {
         let lat = self.lat;
         let d = lat.dim;
+        if dead.len() != lat.num_dofs() {
+            return false;
+        }
         let ns = stencil_len(d);
         let nodes = lat.nodes_per_axis();
         let offs = neighbour_offsets(d);
-        let mut t = Vec::new();
         for n in 0..lat.num_nodes() {
             let c = lat.node_coords(n);
             for (oi, o) in offs.iter().enumerate() {
@@ -160,12 +170,12 @@ impl Stencil {
                         if dead[row] || dead[col] {
                             v = if row == col { 1.0 } else { 0.0 };
                         }
-                        t.push(Triplet::new(row, col, v));
+                        f(row, col, v);
                     }
                 }
             }
         }
-        t
+        true
     }
 }
 
@@ -310,23 +320,33 @@ pub fn assemble_elements<F>(lat: Lattice, f: F) -> Stencil
 where
     F: Fn([usize; 3], &mut [f64]) + Sync,
 {
-    if lat.dim == 2 {
-        assemble_elements_dim::<2, 4, 8, F>(lat, f)
+    let mut st = Stencil::zeros(lat);
+    assemble_elements_into(&mut st, f);
+    st
+}
+
+/// [`assemble_elements`] into an existing stencil (its blocks are overwritten).
+pub fn assemble_elements_into<F>(st: &mut Stencil, f: F)
+where
+    F: Fn([usize; 3], &mut [f64]) + Sync,
+{
+    st.blocks.par_iter_mut().for_each(|v| *v = 0.0);
+    if st.lat.dim == 2 {
+        assemble_elements_dim::<2, 4, 8, F>(st, f)
     } else {
-        assemble_elements_dim::<3, 8, 24, F>(lat, f)
+        assemble_elements_dim::<3, 8, 24, F>(st, f)
     }
 }
 
 /// [`assemble_elements`] for dimension `D` with `NN` nodes and `NE` dofs per element.
 fn assemble_elements_dim<const D: usize, const NN: usize, const NE: usize, F>(
-    lat: Lattice,
+    st: &mut Stencil,
     f: F,
-) -> Stencil
-where
+) where
     F: Fn([usize; 3], &mut [f64]) + Sync,
 {
+    let lat = st.lat;
     let bs = stencil_len(D) * D * D;
-    let mut st = Stencil::zeros(lat);
     let ax = lat.slab_axis();
     let nodes = lat.nodes_per_axis();
     let layer_nodes: usize = nodes[..ax].iter().product();
@@ -378,7 +398,6 @@ where
                 }
             });
     }
-    st
 }
 
 /// The fine operator assembled as a stencil, fixed dofs' rows and columns zeroed (for direct solves).
