@@ -1,8 +1,13 @@
 //! PareTO tracing benchmark: a 2D cantilever front 180×60 from vf 1 to 0.3 (goal < 2 s on 2
 //! cores) and a 3D cantilever 40×20×10 to vf 0.5 (goal < 1.5 s).
 //!
-//! `cargo bench --bench explore_bench -- [2d] [3d] [--points]`: solves, inner iterations,
-//! seconds per point and the share of multigrid setup; `--points` prints every point.
+//! `cargo bench --bench explore_bench -- [2d] [3d] [top88] [3d-large] [1m] [--points] [-v]`:
+//! solves, inner iterations, seconds per point, solves per point and the share of multigrid
+//! setup; `--points` prints every point, `-v` the solver's debug timings. With `2d` (or
+//! `top88`), GNU Octave's top88 (benches/top88.m: SIMP, the same 180×60 cantilever, to vf 0.5)
+//! runs in the same process when `octave-cli` is on PATH, and our time is reported as a ratio
+//! to its. Opt-in: `3d-large` (96×48×48 to vf 0.3, goal < 5 min) and `1m` (200×100×50 = 10^6
+//! elements to vf 0.3, goal < 20 min), with peak memory.
 
 mod common;
 
@@ -61,7 +66,8 @@ fn cantilever(dims: [usize; 3]) -> Model {
     .expect("model")
 }
 
-fn run(name: &str, dims: [usize; 3], min_vf: f64, tol: Option<f64>, verbose: bool) {
+/// Trace one front and print its statistics; returns the wall time in seconds.
+fn run(name: &str, dims: [usize; 3], min_vf: f64, tol: Option<f64>, verbose: bool) -> f64 {
     let model = cantilever(dims);
     let settings = Settings {
         min_volume_fraction: min_vf,
@@ -103,6 +109,13 @@ fn run(name: &str, dims: [usize; 3], min_vf: f64, tol: Option<f64>, verbose: boo
         100.0 * setup / secs,
         front.stop_reason
     );
+    println!(
+        "  solves per point {:.2} (the start excluded: {:.2}); setup {:.1}% of solve time; peak RSS {:.0} MiB",
+        solves as f64 / pts.len() as f64,
+        (solves - 1) as f64 / (pts.len() - 1).max(1) as f64,
+        100.0 * setup / solve,
+        common::peak_rss_mib()
+    );
     if verbose {
         for p in pts {
             println!(
@@ -116,6 +129,28 @@ fn run(name: &str, dims: [usize; 3], min_vf: f64, tol: Option<f64>, verbose: boo
                 p.setup_seconds
             );
         }
+    }
+    secs
+}
+
+/// GNU Octave's top88 (benches/top88.m) on the 2D cantilever grid to `vf`: the wall time of the
+/// whole Octave process and the line top88 prints, or why it did not run.
+fn top88(nelx: usize, nely: usize, vf: f64) -> Result<(f64, String), String> {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/benches");
+    let script = format!("top88({nelx},{nely},{vf},3,1.5,1,'cantilever');");
+    let (out, secs) = common::timed(|| {
+        std::process::Command::new("octave-cli")
+            .args(["-q", "--no-init-file", "--path", dir, "--eval", &script])
+            .output()
+    });
+    let out = out.map_err(|e| format!("octave not found ({e})"))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    match text.lines().find(|l| l.starts_with("top88")) {
+        Some(l) => Ok((secs, l.to_string())),
+        None => Err(format!(
+            "octave failed: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        )),
     }
 }
 
@@ -147,12 +182,45 @@ fn main() {
     }
     println!("rayon threads: {}", rayon::current_num_threads());
     let tols = if std::env::var("FEAS_ONE").is_ok() { vec![None] } else { vec![None, Some(1e-6)] };
+    let mut ours_2d = None;
     for tol in tols {
         if want("2d") {
-            run("2D cantilever", [180, 60, 1], 0.3, tol, verbose);
+            let t = run("2D cantilever", [180, 60, 1], 0.3, tol, verbose);
+            ours_2d.get_or_insert(t);
         }
         if want("3d") {
             run("3D cantilever", [40, 20, 10], 0.5, tol, verbose);
+        }
+    }
+    // Opt-in: the large fronts (minutes).
+    if args.iter().any(|a| a == "3d-large") {
+        run("3D cantilever (large)", [96, 48, 48], 0.3, None, verbose);
+    }
+    if args.iter().any(|a| a == "1m") {
+        run("3D cantilever (10^6 elements)", [200, 100, 50], 0.3, None, verbose);
+    }
+    if want("top88") || want("2d") {
+        let octave = std::process::Command::new("octave-cli")
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if !octave {
+            println!("top88 skipped: octave not found");
+            return;
+        }
+        match top88(180, 60, 0.5) {
+            Ok((secs, line)) => {
+                println!("{line} (Octave process {secs:.2} s wall)");
+                if let Some(ours) = ours_2d {
+                    println!(
+                        "2D 180x60: our front to vf 0.3 {ours:.3} s vs top88 to vf 0.5 {secs:.2} s: \
+                         ratio {:.4} (top88 / ours {:.0}x)",
+                        ours / secs,
+                        secs / ours
+                    );
+                }
+            }
+            Err(why) => println!("top88 skipped: {why}"),
         }
     }
 }

@@ -31,7 +31,7 @@ use crate::explore::smooth;
 use crate::explore::start::{Roles, Start};
 use crate::explore::term::Term;
 use crate::explore::threshold::LevelSet;
-use crate::fea::{Model, Reuse, Solution, Solver, SolverOptions};
+use crate::fea::{Model, Solution, Solver, SolverOptions};
 
 /// What the tracer is doing, for progress bars and logs.
 #[derive(Clone, Debug, PartialEq)]
@@ -216,10 +216,9 @@ impl<'a> Tracer<'a> {
         let mut landmarks: Vec<f64> = settings.designs_at.clone();
         landmarks.push(last_vf);
         landmarks.sort_by(|a, b| b.total_cmp(a));
-        let reuse = if std::env::var("FEAS_REFRESH").is_ok() { Reuse::Refresh } else { Reuse::Adaptive };
         Ok(Tracer {
             model,
-            solver: std::cell::RefCell::new(Solver::new(model, reuse)),
+            solver: std::cell::RefCell::new(Solver::new(model)),
             settings,
             roles,
             weights: settings.weights(model),

@@ -42,4 +42,4 @@ pub use lattice::Lattice;
 pub use model::{Method, Model, SolverOptions};
 pub use multigrid::MultigridOptions;
 pub use post::{ElementFields, element_fields, element_stresses, reactions};
-pub use solve::{CaseSolution, Reuse, STALE_RATIO, Solution, Solver, solve, solve_with};
+pub use solve::{CaseSolution, Solution, Solver, solve, solve_with};

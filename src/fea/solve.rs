@@ -72,60 +72,37 @@ pub fn solve_with(
     warm: Option<&Solution>,
     opts: &SolverOptions,
 ) -> Result<Solution> {
-    Solver::new(model, Reuse::Refresh).solve(element_scale, warm, opts)
+    Solver::new(model).solve(element_scale, warm, opts)
 }
 
-/// What a [`Solver`] keeps of its multigrid preconditioner from one design to the next.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Reuse {
-    /// Rebuild the hierarchy's numbers for every design, in place (the same preconditioner as a
-    /// hierarchy built afresh, so the same iterates; only design-independent work is saved).
-    Refresh,
-    /// Keep the coarse levels of an earlier design (the fine smoother is always the current
-    /// design's) while CG converges nearly as fast as it did right after the last rebuild:
-    /// once the convergence factor per iteration `ρ` has `ln ρ > STALE_RATIO · ln ρ_fresh`, the
-    /// next solve rebuilds. For a sequence of similar designs (the inner loop of a trace).
-    /// The solution meets the same tolerance; only the iterates differ.
-    Adaptive,
-}
-
-/// With [`Reuse::Adaptive`], rebuild once a solve with kept coarse levels needs more than
-/// `1 / STALE_RATIO` times the iterations per decade of residual of a fresh hierarchy.
-pub const STALE_RATIO: f64 = 0.7;
-
-/// A solver for the designs of one model, keeping its multigrid hierarchy (or the direct
-/// factorisation's matrix pattern) and work vectors between solves; see [`Reuse`].
+/// A solver for the designs of one model, keeping between solves what does not depend on the
+/// design: the multigrid hierarchy's lattices, element products, coarse matrix pattern and
+/// symbolic factorisation and work vectors ([`Hierarchy::refresh`]), or the direct
+/// factorisation's matrix pattern. Every solve rebuilds the numbers for its design, so a kept
+/// solver gives the same iterates as a fresh one.
 pub struct Solver<'m> {
     model: &'m Model,
-    reuse: Reuse,
     mg: Option<(MultigridOptions, Hierarchy)>,
     direct: Option<DirectSolver>,
-    /// Largest CG convergence factor per iteration over the cases of the last solve with a
-    /// freshly rebuilt hierarchy.
-    fresh_rate: Option<f64>,
-    /// The kept coarse levels have become too weak: rebuild at the next solve.
-    stale: bool,
-    /// Hierarchy rebuilds (fresh or in place) so far.
-    rebuilds: usize,
+    /// Hierarchies built from scratch so far.
+    builds: usize,
 }
 
 impl<'m> Solver<'m> {
     /// A solver for `model`; nothing is built before the first solve.
-    pub fn new(model: &'m Model, reuse: Reuse) -> Self {
+    pub fn new(model: &'m Model) -> Self {
         Self {
             model,
-            reuse,
             mg: None,
             direct: None,
-            fresh_rate: None,
-            stale: false,
-            rebuilds: 0,
+            builds: 0,
         }
     }
 
-    /// How many times the multigrid hierarchy has been built or rebuilt.
-    pub fn rebuilds(&self) -> usize {
-        self.rebuilds
+    /// How many times a multigrid hierarchy was built from scratch (once, unless the multigrid
+    /// options changed between solves).
+    pub fn builds(&self) -> usize {
+        self.builds
     }
 
     /// [`solve_with`] for `element_scale`, reusing what this solver kept from earlier solves.
@@ -140,26 +117,18 @@ impl<'m> Solver<'m> {
         rayon::scope(|_| self.solve_in_pool(element_scale, warm, opts))
     }
 
-    /// Make the hierarchy ready for `op`; true when its coarse levels are the current design's.
-    fn prepare_multigrid(&mut self, op: &FineOperator, opts: &SolverOptions) -> Result<bool> {
+    /// Make the hierarchy ready for `op`: refreshed in place, or built for new options.
+    fn prepare_multigrid(&mut self, op: &FineOperator, opts: &SolverOptions) -> Result<()> {
         let model = self.model;
         match &mut self.mg {
-            Some((o, h)) if *o == opts.multigrid => {
-                if self.reuse == Reuse::Adaptive && !self.stale && self.fresh_rate.is_some() {
-                    h.refresh_smoother(op);
-                    return Ok(false);
-                }
-                h.refresh(op)?;
-            }
+            Some((o, h)) if *o == opts.multigrid => h.refresh(op)?,
             _ => {
                 let h = Hierarchy::new(op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
                 self.mg = Some((opts.multigrid, h));
+                self.builds += 1;
             }
         }
-        self.rebuilds += 1;
-        self.stale = false;
-        self.fresh_rate = None;
-        Ok(true)
+        Ok(())
     }
 
     fn solve_in_pool(
@@ -231,60 +200,29 @@ impl<'m> Solver<'m> {
                 }
             }
             _ => {
-                let mut fresh = self.prepare_multigrid(&op, opts)?;
-                let t_setup = t0.elapsed().as_secs_f64();
-                let mut rates = Vec::with_capacity(forces.len());
-                let mut c = 0;
-                while c < forces.len() {
+                self.prepare_multigrid(&op, opts)?;
+                setup_seconds = t0.elapsed().as_secs_f64();
+                let Some((_, h)) = &mut self.mg else {
+                    return Err(Error::Numerical(
+                        "multigrid hierarchy missing (internal)".into(),
+                    ));
+                };
+                h.coarse_seconds = 0.0;
+                levels = h.num_levels();
+                for (c, f) in forces.iter().enumerate() {
                     let x0 = warm
                         .and_then(|w| w.cases.get(c))
                         .map(|w| w.displacement.as_slice())
                         .filter(|w| w.len() == n);
-                    let h = match &mut self.mg {
-                        Some((_, h)) => h,
-                        None => {
-                            return Err(Error::Numerical(
-                                "multigrid hierarchy missing (internal)".into(),
-                            ));
-                        }
-                    };
-                    match pcg(&op, h, &forces[c], x0, opts) {
-                        Ok(r) => {
-                            rates.push(r.rate);
-                            cases.push((r.x, r.iterations));
-                            c += 1;
-                        }
-                        // Kept coarse levels may be too weak for a much changed design: rebuild
-                        // them and start over before giving up.
-                        Err(_) if !fresh => {
-                            self.stale = true;
-                            fresh = self.prepare_multigrid(&op, opts)?;
-                            cases.clear();
-                            rates.clear();
-                            c = 0;
-                        }
-                        Err(e) => {
-                            return Err(Error::Invalid(format!(
-                                "load case '{}': {e}",
-                                model.cases[c].name
-                            )));
-                        }
-                    }
+                    let r = pcg(&op, h, f, x0, opts).map_err(|e| {
+                        Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
+                    })?;
+                    cases.push((r.x, r.iterations));
                 }
-                let rate = rates.iter().copied().filter(|r| r.is_finite()).fold(None, |a: Option<f64>, r| Some(a.map_or(r, |a| a.max(r))));
-                if fresh {
-                    self.fresh_rate = rate;
-                } else if let (Some(r), Some(f)) = (rate, self.fresh_rate) {
-                    self.stale = r.ln() > STALE_RATIO * f.ln();
-                }
-                setup_seconds = if fresh { t_setup } else { 0.0 };
-                let h = self.mg.as_ref().map(|(_, h)| h);
-                levels = h.map_or(1, |h| h.num_levels());
                 log::debug!(
-                    "solve: {:.4} s ({} coarse levels), of which coarsest solves {:.4} s",
+                    "solve: {:.4} s, of which coarsest solves {:.4} s",
                     t0.elapsed().as_secs_f64(),
-                    if fresh { "fresh" } else { "kept" },
-                    h.map_or(0.0, |h| h.coarse_seconds)
+                    h.coarse_seconds
                 );
             }
         }
@@ -365,8 +303,6 @@ pub(crate) struct Pcg {
     pub x: Vec<f64>,
     /// Iterations taken.
     pub iterations: usize,
-    /// Mean residual reduction per iteration, `(‖r_final‖ / ‖r_0‖)^(1/iterations)` (NaN for 0).
-    pub rate: f64,
 }
 
 /// Preconditioned conjugate gradients on the free dofs (fixed dofs stay 0). Shared by the
@@ -380,13 +316,9 @@ pub(crate) fn pcg(
 ) -> Result<Pcg> {
     let n = f.len();
     let fnorm = dot(f, f).sqrt();
-    let done = |x, iterations, rate| Pcg {
-        x,
-        iterations,
-        rate,
-    };
+    let done = |x, iterations| Pcg { x, iterations };
     if fnorm == 0.0 {
-        return Ok(done(vec![0.0; n], 0, f64::NAN));
+        return Ok(done(vec![0.0; n], 0));
     }
     let mut x = match x0 {
         Some(w) if w.iter().all(|v| v.is_finite()) => w.to_vec(),
@@ -399,9 +331,8 @@ pub(crate) fn pcg(
     op.apply(&x, &mut q);
     let mut r: Vec<f64> = f.par_iter().zip(&q).map(|(a, b)| a - b).collect();
     let tol = opts.tolerance * fnorm;
-    let r0 = dot(&r, &r).sqrt();
-    if r0 <= tol {
-        return Ok(done(x, 0, f64::NAN));
+    if dot(&r, &r).sqrt() <= tol {
+        return Ok(done(x, 0));
     }
     let mut z = vec![0.0; n];
     h.precondition(op, &r, &mut z);
@@ -425,8 +356,7 @@ pub(crate) fn pcg(
             log::debug!(
                 "pcg: {it} iterations, fine applies {t_apply:.4} s, V-cycles {t_prec:.4} s"
             );
-            let rate = (rn / r0).powf(1.0 / it as f64);
-            return Ok(done(x, it, rate));
+            return Ok(done(x, it));
         }
         let t = Instant::now();
         h.precondition(op, &r, &mut z);

@@ -250,13 +250,6 @@ impl Hierarchy {
         Ok(())
     }
 
-    /// Rebuild only the fine smoother (the diagonal of `op`), keeping the coarse levels of an
-    /// earlier design: still a symmetric positive definite preconditioner for `op` (the coarse
-    /// levels are a consistent hierarchy of their own), only a less effective one.
-    pub fn refresh_smoother(&mut self, op: &FineOperator) {
-        fine_smoother(&mut self.levels[0], self.omega, op);
-    }
-
     /// Number of levels, fine included.
     pub fn num_levels(&self) -> usize {
         self.levels.len()
