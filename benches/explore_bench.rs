@@ -1,7 +1,8 @@
 //! PareTO tracing benchmark: a 2D cantilever front 180×60 from vf 1 to 0.3 (goal < 2 s on 2
 //! cores) and a 3D cantilever 40×20×10 to vf 0.5 (goal < 1.5 s).
 //!
-//! `cargo bench --bench explore_bench -- [2d] [3d] [top88] [3d-large] [1m] [--points] [-v]`:
+//! `cargo bench --bench explore_bench -- [2d] [3d] [top88] [3d-large] [1m] [--points] [-v]
+//! [--no-top88]`:
 //! solves, inner iterations, seconds per point, solves per point and the share of multigrid
 //! setup; `--points` prints every point, `-v` the solver's debug timings. With `2d` (or
 //! `top88`), GNU Octave's top88 (benches/top88.m: SIMP, the same 180×60 cantilever, to vf 0.5)
@@ -199,7 +200,8 @@ fn main() {
     if args.iter().any(|a| a == "1m") {
         run("3D cantilever (10^6 elements)", [200, 100, 50], 0.3, None, verbose);
     }
-    if want("top88") || want("2d") {
+    let no_top88 = std::env::args().any(|a| a == "--no-top88");
+    if (want("top88") || want("2d")) && !no_top88 {
         let octave = std::process::Command::new("octave-cli")
             .arg("--version")
             .output()

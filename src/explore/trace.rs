@@ -33,6 +33,12 @@ use crate::explore::term::Term;
 use crate::explore::threshold::LevelSet;
 use crate::fea::{Model, Solution, Solver, SolverOptions};
 
+/// Relative CG residual of the inner iterates that do not end a step's loop; the iterate that
+/// ends it is solved again to the full tolerance, warm-started, on the same hierarchy. (1e-6
+/// leaves the benchmark fronts as they are with full-tolerance iterates; 1e-5 moved the 2D
+/// one past a topology change.)
+pub const INNER_TOLERANCE: f64 = 1e-6;
+
 /// What the tracer is doing, for progress bars and logs.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Event {
@@ -137,6 +143,13 @@ struct Spent {
 }
 
 impl Spent {
+    fn add_solve(&mut self, sol: &Solution) {
+        self.solves += 1;
+        self.cg += sol.iterations();
+        self.setup += sol.setup_seconds;
+        self.solve += sol.seconds;
+    }
+
     fn add(&mut self, o: &Spent) {
         self.solves += o.solves;
         self.cg += o.cg;
@@ -247,7 +260,7 @@ impl<'a> Tracer<'a> {
         observer: &mut dyn FnMut(&Progress),
     ) -> Result<Current> {
         let density: Vec<f64> = self.roles.start.iter().map(|&s| s as u8 as f64).collect();
-        let (solution, compliance) = self.solve(&density, None)?;
+        let (solution, compliance) = self.solve(&density, None, self.tolerance())?;
         let sens = self.sensitivity(&density, &solution, 1.0, terms, filters)?;
         let lat = &self.model.lattice;
         let mut field = sens.field.clone();
@@ -341,14 +354,22 @@ impl<'a> Tracer<'a> {
                 result = Err(Failure::Disconnected(l));
                 break;
             }
-            let (solution, compliance) = self.solve(&density, Some(warm))?;
-            spent.solves += 1;
-            spent.cg += solution.iterations();
-            spent.setup += solution.setup_seconds;
-            spent.solve += solution.seconds;
+            // Inner iterates are solved to a looser tolerance; the one that ends the loop is
+            // solved again to the full tolerance (from the loose solution, on the same
+            // hierarchy) before its compliance and sensitivity are used.
+            let (mut solution, mut compliance) =
+                self.solve(&density, Some(warm), self.inner_tolerance())?;
+            spent.add_solve(&solution);
+            let converged = it >= 2 && (compliance - j_prev).abs() <= s.tolerance * compliance;
+            if (converged || it == s.max_inner_iterations)
+                && self.inner_tolerance() > self.tolerance()
+            {
+                (solution, compliance) =
+                    self.solve(&density, Some(&solution), self.tolerance())?;
+                spent.add_solve(&solution);
+            }
             sens = self.sensitivity(&density, &solution, target, terms, filters)?;
             observer(&self.progress(Event::Inner, target, step, it, compliance));
-            let converged = it >= 2 && (compliance - j_prev).abs() <= s.tolerance * compliance;
             j_prev = compliance;
             let cur = Current {
                 target,
@@ -390,14 +411,24 @@ impl<'a> Tracer<'a> {
         Ok(Outcome { result, spent })
     }
 
-    fn solve(&self, density: &[f64], warm: Option<&Solution>) -> Result<(Solution, f64)> {
+    /// The CG tolerance of the front's points.
+    fn tolerance(&self) -> f64 {
+        self.settings
+            .solver_tolerance
+            .unwrap_or(self.model.options.tolerance)
+    }
+
+    /// The CG tolerance of inner iterates that do not end the loop: [`INNER_TOLERANCE`], or
+    /// the full one when that is looser.
+    fn inner_tolerance(&self) -> f64 {
+        self.tolerance().max(INNER_TOLERANCE)
+    }
+
+    fn solve(&self, density: &[f64], warm: Option<&Solution>, tol: f64) -> Result<(Solution, f64)> {
         let void = self.model.material.void_scale;
         let scale: Vec<f64> = density.par_iter().map(|&d| d.max(void)).collect();
         let opts = SolverOptions {
-            tolerance: self
-                .settings
-                .solver_tolerance
-                .unwrap_or(self.model.options.tolerance),
+            tolerance: tol,
             ..self.model.options
         };
         let sol = self.solver.borrow_mut().solve(&scale, warm, &opts).map_err(|e| match e {

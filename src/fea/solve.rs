@@ -84,6 +84,9 @@ pub struct Solver<'m> {
     model: &'m Model,
     mg: Option<(MultigridOptions, Hierarchy)>,
     direct: Option<DirectSolver>,
+    /// The element scales the hierarchy was last built for (a repeated solve of the same
+    /// design, e.g. at a tighter tolerance, reuses it as it is).
+    built_for: Vec<f64>,
     /// Hierarchies built from scratch so far.
     builds: usize,
 }
@@ -95,6 +98,7 @@ impl<'m> Solver<'m> {
             model,
             mg: None,
             direct: None,
+            built_for: Vec::new(),
             builds: 0,
         }
     }
@@ -121,12 +125,22 @@ impl<'m> Solver<'m> {
     fn prepare_multigrid(&mut self, op: &FineOperator, opts: &SolverOptions) -> Result<()> {
         let model = self.model;
         match &mut self.mg {
-            Some((o, h)) if *o == opts.multigrid => h.refresh(op)?,
+            Some((o, _)) if *o == opts.multigrid && self.built_for == op.scale => {}
+            Some((o, h)) if *o == opts.multigrid => {
+                // Forget the design first: a failed refresh leaves the hierarchy half built.
+                self.built_for.clear();
+                h.refresh(op)?;
+            }
             _ => {
+                self.built_for.clear();
                 let h = Hierarchy::new(op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
                 self.mg = Some((opts.multigrid, h));
                 self.builds += 1;
             }
+        }
+        if self.built_for != op.scale {
+            self.built_for.clear();
+            self.built_for.extend_from_slice(op.scale);
         }
         Ok(())
     }
