@@ -42,28 +42,34 @@ fn cantilever(dims: [usize; 3]) -> Model {
         region: Region::Point(at),
         kind: LoadKind::Force(f),
     };
-    Model::new(
-        grid,
-        Material::default(),
-        &[wall],
-        &[tip],
+    Model::new(grid, Material::default(), &[wall], &[tip], {
+        let mut o = SolverOptions::default();
+        if let Some(c) = std::env::var("FEAS_COARSE")
+            .ok()
+            .and_then(|v| v.parse().ok())
         {
-            let mut o = SolverOptions::default();
-            if let Some(c) = std::env::var("FEAS_COARSE").ok().and_then(|v| v.parse().ok()) {
-                o.multigrid.max_coarse_dofs = c;
-            }
-            if let Some(c) = std::env::var("FEAS_SWEEPS").ok().and_then(|v| v.parse().ok()) {
-                o.multigrid.sweeps = c;
-            }
-            if let Some(c) = std::env::var("FEAS_OMEGA").ok().and_then(|v| v.parse().ok()) {
-                o.multigrid.omega = c;
-            }
-            if let Some(c) = std::env::var("FEAS_DIRECT").ok().and_then(|v| v.parse().ok()) {
-                o.direct_max_dofs = c;
-            }
-            o
-        },
-    )
+            o.multigrid.max_coarse_dofs = c;
+        }
+        if let Some(c) = std::env::var("FEAS_SWEEPS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+        {
+            o.multigrid.sweeps = c;
+        }
+        if let Some(c) = std::env::var("FEAS_OMEGA")
+            .ok()
+            .and_then(|v| v.parse().ok())
+        {
+            o.multigrid.omega = c;
+        }
+        if let Some(c) = std::env::var("FEAS_DIRECT")
+            .ok()
+            .and_then(|v| v.parse().ok())
+        {
+            o.direct_max_dofs = c;
+        }
+        o
+    })
     .expect("model")
 }
 
@@ -182,7 +188,11 @@ fn main() {
         println!("load average: {}", l.trim());
     }
     println!("rayon threads: {}", rayon::current_num_threads());
-    let tols = if std::env::var("FEAS_ONE").is_ok() { vec![None] } else { vec![None, Some(1e-6)] };
+    let tols = if std::env::var("FEAS_ONE").is_ok() {
+        vec![None]
+    } else {
+        vec![None, Some(1e-6)]
+    };
     let mut ours_2d = None;
     for tol in tols {
         if want("2d") {
@@ -198,7 +208,13 @@ fn main() {
         run("3D cantilever (large)", [96, 48, 48], 0.3, None, verbose);
     }
     if args.iter().any(|a| a == "1m") {
-        run("3D cantilever (10^6 elements)", [200, 100, 50], 0.3, None, verbose);
+        run(
+            "3D cantilever (10^6 elements)",
+            [200, 100, 50],
+            0.3,
+            None,
+            verbose,
+        );
     }
     let no_top88 = std::env::args().any(|a| a == "--no-top88");
     if (want("top88") || want("2d")) && !no_top88 {

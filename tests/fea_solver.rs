@@ -1,7 +1,8 @@
 //! Solver validation: MG-PCG against the direct reference, patch tests, MBB beam, robustness.
 
 use feasible::fea::{
-    Face, Load, LoadKind, Material, Method, Model, Region, SolverOptions, Support, solve_with,
+    Face, Load, LoadKind, Material, Method, Model, Region, Solver, SolverOptions, Support,
+    solve_with,
 };
 use feasible::geom::GridSpec;
 use glam::DVec3;
@@ -565,4 +566,41 @@ fn a_case_max_displacement_is_over_the_nodes_of_solid_elements_only() {
         "void nodes move more: all {all}, solid {solid}"
     );
     assert_eq!(c.max_displacement, solid);
+}
+
+/// A solver kept across designs (hierarchy refreshed in place: element products, coarse matrix
+/// pattern and factorisation, work vectors reused) gives the displacement of a fresh solve, for
+/// multigrid with several levels and for the direct method, in 2D and 3D.
+#[test]
+fn a_reused_hierarchy_solves_like_a_fresh_one() {
+    for dims in [[48, 16, 1], [12, 6, 6]] {
+        let m = cantilever(dims);
+        let void = m.material.void_scale;
+        // Scattered void elements (the structure stays connected), then a different scatter.
+        let design = |k: usize| -> Vec<f64> {
+            (0..m.lattice.num_elems())
+                .map(|e| if (e * k) % 13 < 3 { void } else { 1.0 })
+                .collect()
+        };
+        let (first, second) = (design(5), design(7));
+        for method in [Method::Multigrid, Method::Direct] {
+            let mut o = opts(method, 1e-10);
+            o.multigrid.max_coarse_dofs = 150;
+            let mut solver = Solver::new(&m);
+            let a = solver.solve(&first, None, &o).unwrap();
+            let reused = solver.solve(&second, Some(&a), &o).unwrap();
+            let fresh = solve_with(&m, &second, Some(&a), &o).unwrap();
+            if method == Method::Multigrid {
+                assert!(reused.levels >= 3, "{dims:?}: {} levels", reused.levels);
+                assert_eq!(solver.builds(), 1);
+                assert_eq!(reused.iterations(), fresh.iterations(), "{dims:?}");
+            }
+            let e = rel(&reused.cases[0].displacement, &fresh.cases[0].displacement);
+            assert!(e < 1e-12, "{dims:?} {method:?}: reused vs fresh {e:e}");
+            // And back to the first design: the same as its own fresh solve.
+            let again = solver.solve(&first, None, &o).unwrap();
+            let e = rel(&again.cases[0].displacement, &a.cases[0].displacement);
+            assert!(e < 1e-12, "{dims:?} {method:?}: first design again {e:e}");
+        }
+    }
 }

@@ -364,8 +364,7 @@ impl<'a> Tracer<'a> {
             if (converged || it == s.max_inner_iterations)
                 && self.inner_tolerance() > self.tolerance()
             {
-                (solution, compliance) =
-                    self.solve(&density, Some(&solution), self.tolerance())?;
+                (solution, compliance) = self.solve(&density, Some(&solution), self.tolerance())?;
                 spent.add_solve(&solution);
             }
             sens = self.sensitivity(&density, &solution, target, terms, filters)?;
@@ -431,10 +430,14 @@ impl<'a> Tracer<'a> {
             tolerance: tol,
             ..self.model.options
         };
-        let sol = self.solver.borrow_mut().solve(&scale, warm, &opts).map_err(|e| match e {
-            Error::Invalid(m) => Error::Numerical(m),
-            e => e,
-        })?;
+        let sol = self
+            .solver
+            .borrow_mut()
+            .solve(&scale, warm, &opts)
+            .map_err(|e| match e {
+                Error::Invalid(m) => Error::Numerical(m),
+                e => e,
+            })?;
         let j = sol
             .cases
             .iter()

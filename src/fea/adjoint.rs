@@ -120,7 +120,8 @@ fn solve_in_pool(
             }
         }
         _ => {
-            let mut h = Hierarchy::new(&op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
+            let mut h =
+                Hierarchy::new(&op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
             for (i, b) in rhs.iter().enumerate() {
                 let x0 = warm
                     .and_then(|w| w.get(i))

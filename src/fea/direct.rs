@@ -9,12 +9,12 @@ use std::sync::Arc;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::sparse::{SparseColMat, Triplet};
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
     factorize_symbolic_cholesky,
 };
+use faer::sparse::{SparseColMat, Triplet};
 use faer::{Par, Side};
 
 use crate::error::{Error, Result};
@@ -160,7 +160,10 @@ fn oom<E>(_: E) -> Error {
 }
 
 /// For each triplet, the position of its entry among `mat`'s values (the triplets are unique).
-fn value_map(mat: &SparseColMat<usize, f64>, t: &[Triplet<usize, usize, f64>]) -> Result<Vec<usize>> {
+fn value_map(
+    mat: &SparseColMat<usize, f64>,
+    t: &[Triplet<usize, usize, f64>],
+) -> Result<Vec<usize>> {
     let sym = mat.symbolic();
     let rows = sym.row_idx();
     t.iter()

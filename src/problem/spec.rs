@@ -263,7 +263,7 @@ pub struct SolverSpec {
     pub smoothing_sweeps: Option<usize>,
     /// Jacobi damping, default 0.6.
     pub jacobi_omega: Option<f64>,
-    /// Coarsest multigrid level size (dofs), default 8000.
+    /// Coarsest multigrid level size (dofs), default 3000.
     pub max_coarse_dofs: Option<usize>,
     /// `auto` solves directly up to this many dofs, default 5000.
     pub direct_max_dofs: Option<usize>,

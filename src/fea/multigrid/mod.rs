@@ -41,7 +41,7 @@ impl Default for MultigridOptions {
         Self {
             omega: 0.6,
             sweeps: 1,
-            max_coarse_dofs: 8000,
+            max_coarse_dofs: 3000,
         }
     }
 }

@@ -141,7 +141,11 @@ impl Stencil {
 
     /// Call `f(row, col, value)` for every entry of [`Stencil::lower_triplets`], in its order;
     /// `false` when `dead` does not have one flag per dof (nothing is visited then).
-    pub(crate) fn for_each_lower(&self, dead: &[bool], mut f: impl FnMut(usize, usize, f64)) -> bool {
+    pub(crate) fn for_each_lower(
+        &self,
+        dead: &[bool],
+        mut f: impl FnMut(usize, usize, f64),
+    ) -> bool {
         let lat = self.lat;
         let d = lat.dim;
         if dead.len() != lat.num_dofs() {
