@@ -2,13 +2,14 @@
 //! cores) and a 3D cantilever 40×20×10 to vf 0.5 (goal < 1.5 s).
 //!
 //! `cargo bench --bench explore_bench -- [2d] [3d] [top88] [3d-large] [1m] [--points] [-v]
-//! [--no-top88]`:
+//! [--no-top88] [--default-tolerance]`:
 //! solves, inner iterations, seconds per point, solves per point and the share of multigrid
 //! setup; `--points` prints every point, `-v` the solver's debug timings. With `2d` (or
 //! `top88`), GNU Octave's top88 (benches/top88.m: SIMP, the same 180×60 cantilever, to vf 0.5)
 //! runs in the same process when `octave-cli` is on PATH, and our time is reported as a ratio
 //! to its. Opt-in: `3d-large` (96×48×48 to vf 0.3, goal < 5 min) and `1m` (200×100×50 = 10^6
-//! elements to vf 0.3, goal < 20 min), with peak memory.
+//! elements to vf 0.3, goal < 20 min), with peak memory. The 2D and 3D fronts run at the
+//! model's CG tolerance and at 1e-6; `--default-tolerance` skips the 1e-6 runs.
 
 mod common;
 
@@ -42,34 +43,13 @@ fn cantilever(dims: [usize; 3]) -> Model {
         region: Region::Point(at),
         kind: LoadKind::Force(f),
     };
-    Model::new(grid, Material::default(), &[wall], &[tip], {
-        let mut o = SolverOptions::default();
-        if let Some(c) = std::env::var("FEAS_COARSE")
-            .ok()
-            .and_then(|v| v.parse().ok())
-        {
-            o.multigrid.max_coarse_dofs = c;
-        }
-        if let Some(c) = std::env::var("FEAS_SWEEPS")
-            .ok()
-            .and_then(|v| v.parse().ok())
-        {
-            o.multigrid.sweeps = c;
-        }
-        if let Some(c) = std::env::var("FEAS_OMEGA")
-            .ok()
-            .and_then(|v| v.parse().ok())
-        {
-            o.multigrid.omega = c;
-        }
-        if let Some(c) = std::env::var("FEAS_DIRECT")
-            .ok()
-            .and_then(|v| v.parse().ok())
-        {
-            o.direct_max_dofs = c;
-        }
-        o
-    })
+    Model::new(
+        grid,
+        Material::default(),
+        &[wall],
+        &[tip],
+        SolverOptions::default(),
+    )
     .expect("model")
 }
 
@@ -188,7 +168,7 @@ fn main() {
         println!("load average: {}", l.trim());
     }
     println!("rayon threads: {}", rayon::current_num_threads());
-    let tols = if std::env::var("FEAS_ONE").is_ok() {
+    let tols = if std::env::args().any(|a| a == "--default-tolerance") {
         vec![None]
     } else {
         vec![None, Some(1e-6)]
