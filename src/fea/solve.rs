@@ -129,7 +129,13 @@ impl<'m> Solver<'m> {
             Some((o, h)) if *o == opts.multigrid => {
                 // Forget the design first: a failed refresh leaves the hierarchy half built.
                 self.built_for.clear();
-                h.refresh(op)?;
+                if let Err(e) = h.refresh(op) {
+                    // A coarsest level that no longer factors: build afresh (it may be dropped).
+                    log::debug!("multigrid refresh failed ({e}); building afresh");
+                    *h =
+                        Hierarchy::new(op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
+                    self.builds += 1;
+                }
             }
             _ => {
                 self.built_for.clear();

@@ -188,21 +188,53 @@ impl Hierarchy {
                 },
             })
             .collect();
+        let mut levels = levels;
+        let mut products = products;
+        fill_levels(&mut levels, &products, &patterns, opts.omega, op)?;
+        // The coarsest Galerkin operator can be singular (semidefinite) where an odd lattice was
+        // coarsened past its last node beside a support: two coarse nodes then reach the same
+        // free fine nodes only, so v = e_a − e_b has P v = 0 on the free dofs. A restricted
+        // residual Pᵀ r is orthogonal to such v, so factoring A_c + ε diag(A_c) (ε = 1e-8) gives
+        // the same prolongated correction up to O(ε): the preconditioner stays symmetric
+        // positive definite. Should even that fail, the level is dropped and the level above
+        // factored; the fine operator failing is a real mechanism.
+        let (coarse, sym) = loop {
+            let last = &levels[levels.len() - 1];
+            let cached = symbolic.get(&last.lat);
+            match &last.stencil {
+                // A single level: factor the fine operator itself.
+                None => {
+                    break DirectSolver::new(&fine_stencil(op, fixed_mask), fixed_mask, cached)?;
+                }
+                Some(st) => {
+                    let f = DirectSolver::new(st, &last.mask, cached).or_else(|_| {
+                        log::debug!(
+                            "multigrid: coarse level {:?} is semidefinite; shifted",
+                            last.lat.elems
+                        );
+                        DirectSolver::new(&st.with_diagonal_shift(1e-8), &last.mask, cached)
+                    });
+                    match f {
+                        Ok(f) => break f,
+                        Err(e) => {
+                            log::info!(
+                                "multigrid: the coarse level {:?} is singular ({e}); using the level above as the coarsest",
+                                last.lat.elems
+                            );
+                            levels.pop();
+                            products.pop();
+                        }
+                    }
+                }
+            }
+        };
+        let last = &levels[levels.len() - 1];
+        symbolic.set(last.lat, sym);
         let work = levels
             .iter()
             .enumerate()
             .map(|(i, l)| Work::new(l.lat.num_dofs(), i == 0))
             .collect();
-        let mut levels = levels;
-        fill_levels(&mut levels, &products, &patterns, opts.omega, op)?;
-        let last = &levels[levels.len() - 1];
-        let cached = symbolic.get(&last.lat);
-        let (coarse, sym) = match &last.stencil {
-            // A single level: factor the fine operator itself.
-            None => DirectSolver::new(&fine_stencil(op, fixed_mask), fixed_mask, cached)?,
-            Some(st) => DirectSolver::new(st, &last.mask, cached)?,
-        };
-        symbolic.set(last.lat, sym);
         log::debug!(
             "multigrid set-up: coarse factor {:.4} s",
             t0.elapsed().as_secs_f64()
@@ -221,7 +253,9 @@ impl Hierarchy {
 
     /// Rebuild the numbers for the design of `op` (a design of the model this hierarchy was
     /// built for: the same lattice, element matrix and fixed dofs), in place. The result
-    /// preconditions exactly as a hierarchy built afresh by [`Hierarchy::new`].
+    /// preconditions exactly as a hierarchy built afresh by [`Hierarchy::new`] with the same
+    /// levels (a semidefinite coarsest operator is shifted as there; an error when even that
+    /// fails: build afresh then, which may drop the level).
     pub fn refresh(&mut self, op: &FineOperator) -> Result<()> {
         if op.lat != self.levels[0].lat {
             return Err(Error::Numerical(
@@ -241,7 +275,12 @@ impl Hierarchy {
             None => self
                 .coarse
                 .refactor(&fine_stencil(op, &last.mask), &last.mask)?,
-            Some(st) => self.coarse.refactor(st, &last.mask)?,
+            Some(st) => {
+                if self.coarse.refactor(st, &last.mask).is_err() {
+                    self.coarse
+                        .refactor(&st.with_diagonal_shift(1e-8), &last.mask)?;
+                }
+            }
         }
         log::debug!(
             "multigrid refresh: coarse factor {:.4} s",
