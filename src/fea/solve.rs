@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::fea::model::{Method, Model, SolverOptions, VOID_LEVEL};
-use crate::fea::multigrid::{DirectSolver, Hierarchy, fine_stencil};
+use crate::fea::multigrid::{DirectSolver, Hierarchy, MultigridOptions, fine_stencil};
 use crate::fea::operator::{FineOperator, dot};
 
 /// The result of one load case.
@@ -72,129 +72,221 @@ pub fn solve_with(
     warm: Option<&Solution>,
     opts: &SolverOptions,
 ) -> Result<Solution> {
-    // Run on a pool thread: the many short parallel loops of a solve then split work between
-    // pool threads directly instead of each handing off from the caller's thread.
-    rayon::scope(|_| solve_in_pool(model, element_scale, warm, opts))
+    Solver::new(model).solve(element_scale, warm, opts)
 }
 
-fn solve_in_pool(
-    model: &Model,
-    element_scale: &[f64],
-    warm: Option<&Solution>,
-    opts: &SolverOptions,
-) -> Result<Solution> {
-    let t0 = Instant::now();
-    check_scales(model, element_scale)?;
-    let mut warnings = Vec::new();
-    if opts.check_islands {
-        warnings.extend(crate::fea::post::island_warnings(model, element_scale));
+/// A solver for the designs of one model, keeping between solves what does not depend on the
+/// design: the multigrid hierarchy's lattices, element products, coarse matrix pattern and
+/// symbolic factorisation and work vectors ([`Hierarchy::refresh`]), or the direct
+/// factorisation's matrix pattern. Every solve rebuilds the numbers for its design, so a kept
+/// solver gives the same iterates as a fresh one.
+pub struct Solver<'m> {
+    model: &'m Model,
+    mg: Option<(MultigridOptions, Hierarchy)>,
+    direct: Option<DirectSolver>,
+    /// The element scales the hierarchy was last built for (a repeated solve of the same
+    /// design, e.g. at a tighter tolerance, reuses it as it is).
+    built_for: Vec<f64>,
+    /// Hierarchies built from scratch so far.
+    builds: usize,
+}
+
+impl<'m> Solver<'m> {
+    /// A solver for `model`; nothing is built before the first solve.
+    pub fn new(model: &'m Model) -> Self {
+        Self {
+            model,
+            mg: None,
+            direct: None,
+            built_for: Vec::new(),
+            builds: 0,
+        }
     }
-    warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
-    log::debug!("solve: design checks {:.4} s", t0.elapsed().as_secs_f64());
-    let op = FineOperator {
-        lat: model.lattice,
-        ke: &model.element.stiffness,
-        scale: element_scale,
-        fixed: &model.fixed,
-    };
-    let n = model.num_dofs();
-    let method = match opts.method {
-        Method::Auto if n <= opts.direct_max_dofs => Method::Direct,
-        Method::Auto => Method::Multigrid,
-        m => m,
-    };
-    let forces: Vec<Vec<f64>> = (0..model.cases.len())
-        .map(|c| {
-            let mut f = model.force(c, element_scale);
-            for &d in &model.fixed {
-                f[d] = 0.0;
-            }
-            f
-        })
-        .collect();
-    let mut cases = Vec::with_capacity(model.cases.len());
-    let setup_seconds;
-    let levels;
-    match method {
-        Method::Direct => {
-            let st = fine_stencil(&op, &model.fixed_mask);
-            let (mut direct, sym) = DirectSolver::new(
-                &st,
-                &model.fixed_mask,
-                model.direct_symbolic.get(&model.lattice),
-            )?;
-            model.direct_symbolic.set(model.lattice, sym);
-            setup_seconds = t0.elapsed().as_secs_f64();
-            levels = 1;
-            for f in &forces {
-                let mut u = f.clone();
-                direct.solve_in_place(&mut u);
-                for &d in &model.fixed {
-                    u[d] = 0.0;
+
+    /// How many times a multigrid hierarchy was built from scratch (once, unless the multigrid
+    /// options changed between solves).
+    pub fn builds(&self) -> usize {
+        self.builds
+    }
+
+    /// [`solve_with`] for `element_scale`, reusing what this solver kept from earlier solves.
+    pub fn solve(
+        &mut self,
+        element_scale: &[f64],
+        warm: Option<&Solution>,
+        opts: &SolverOptions,
+    ) -> Result<Solution> {
+        // Run on a pool thread: the many short parallel loops of a solve then split work between
+        // pool threads directly instead of each handing off from the caller's thread.
+        rayon::scope(|_| self.solve_in_pool(element_scale, warm, opts))
+    }
+
+    /// Make the hierarchy ready for `op`: refreshed in place, or built for new options.
+    fn prepare_multigrid(&mut self, op: &FineOperator, opts: &SolverOptions) -> Result<()> {
+        let model = self.model;
+        match &mut self.mg {
+            Some((o, _)) if *o == opts.multigrid && self.built_for == op.scale => {}
+            Some((o, h)) if *o == opts.multigrid => {
+                // Forget the design first: a failed refresh leaves the hierarchy half built.
+                self.built_for.clear();
+                if let Err(e) = h.refresh(op) {
+                    // A coarsest level that no longer factors: build afresh (it may be dropped).
+                    log::debug!("multigrid refresh failed ({e}); building afresh");
+                    *h =
+                        Hierarchy::new(op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
+                    self.builds += 1;
                 }
-                cases.push((u, 0usize));
+            }
+            _ => {
+                self.built_for.clear();
+                let h = Hierarchy::new(op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
+                self.mg = Some((opts.multigrid, h));
+                self.builds += 1;
             }
         }
-        _ => {
-            let mut h = Hierarchy::new(op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
-            setup_seconds = t0.elapsed().as_secs_f64();
-            levels = h.num_levels();
-            for (c, f) in forces.iter().enumerate() {
-                let x0 = warm
-                    .and_then(|w| w.cases.get(c))
-                    .map(|w| w.displacement.as_slice())
-                    .filter(|w| w.len() == n);
-                let (u, it) = pcg(&op, &mut h, f, x0, opts).map_err(|e| {
-                    Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
-                })?;
-                cases.push((u, it));
+        if self.built_for != op.scale {
+            self.built_for.clear();
+            self.built_for.extend_from_slice(op.scale);
+        }
+        Ok(())
+    }
+
+    fn solve_in_pool(
+        &mut self,
+        element_scale: &[f64],
+        warm: Option<&Solution>,
+        opts: &SolverOptions,
+    ) -> Result<Solution> {
+        let model = self.model;
+        let t0 = Instant::now();
+        check_scales(model, element_scale)?;
+        let mut warnings = Vec::new();
+        if opts.check_islands {
+            warnings.extend(crate::fea::post::island_warnings(model, element_scale));
+        }
+        warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
+        log::debug!("solve: design checks {:.4} s", t0.elapsed().as_secs_f64());
+        let op = FineOperator {
+            lat: model.lattice,
+            ke: &model.element.stiffness,
+            scale: element_scale,
+            fixed: &model.fixed,
+        };
+        let n = model.num_dofs();
+        let method = match opts.method {
+            Method::Auto if n <= opts.direct_max_dofs => Method::Direct,
+            Method::Auto => Method::Multigrid,
+            m => m,
+        };
+        let forces: Vec<Vec<f64>> = (0..model.cases.len())
+            .map(|c| {
+                let mut f = model.force(c, element_scale);
+                for &d in &model.fixed {
+                    f[d] = 0.0;
+                }
+                f
+            })
+            .collect();
+        let mut cases = Vec::with_capacity(model.cases.len());
+        let setup_seconds;
+        let levels;
+        match method {
+            Method::Direct => {
+                let st = fine_stencil(&op, &model.fixed_mask);
+                let direct = match &mut self.direct {
+                    Some(d) => {
+                        d.refactor(&st, &model.fixed_mask)?;
+                        d
+                    }
+                    None => {
+                        let (d, sym) = DirectSolver::new(
+                            &st,
+                            &model.fixed_mask,
+                            model.direct_symbolic.get(&model.lattice),
+                        )?;
+                        model.direct_symbolic.set(model.lattice, sym);
+                        self.direct.insert(d)
+                    }
+                };
+                setup_seconds = t0.elapsed().as_secs_f64();
+                levels = 1;
+                for f in &forces {
+                    let mut u = f.clone();
+                    direct.solve_in_place(&mut u);
+                    for &d in &model.fixed {
+                        u[d] = 0.0;
+                    }
+                    cases.push((u, 0usize));
+                }
             }
-            log::debug!(
-                "solve: {:.4} s, of which coarsest solves {:.4} s",
-                t0.elapsed().as_secs_f64(),
-                h.coarse_seconds
-            );
+            _ => {
+                self.prepare_multigrid(&op, opts)?;
+                setup_seconds = t0.elapsed().as_secs_f64();
+                let Some((_, h)) = &mut self.mg else {
+                    return Err(Error::Numerical(
+                        "multigrid hierarchy missing (internal)".into(),
+                    ));
+                };
+                h.coarse_seconds = 0.0;
+                levels = h.num_levels();
+                for (c, f) in forces.iter().enumerate() {
+                    let x0 = warm
+                        .and_then(|w| w.cases.get(c))
+                        .map(|w| w.displacement.as_slice())
+                        .filter(|w| w.len() == n);
+                    let r = pcg(&op, h, f, x0, opts).map_err(|e| {
+                        Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
+                    })?;
+                    cases.push((r.x, r.iterations));
+                }
+                log::debug!(
+                    "solve: {:.4} s, of which coarsest solves {:.4} s",
+                    t0.elapsed().as_secs_f64(),
+                    h.coarse_seconds
+                );
+            }
         }
-    }
-    let mut out = Vec::with_capacity(cases.len());
-    for ((u, iterations), f) in cases.into_iter().zip(forces) {
-        let mut ku = vec![0.0; n];
-        op.apply(&u, &mut ku);
-        let fnorm = dot(&f, &f).sqrt();
-        let rnorm = ku
-            .iter()
-            .zip(&f)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f64>()
-            .sqrt();
-        let compliance = dot(&f, &u);
-        let all_finite = u.iter().all(|v| v.is_finite());
-        let max_displacement = crate::fea::post::max_solid_displacement(model, element_scale, &u);
-        if !(compliance.is_finite() && all_finite) {
-            return Err(Error::Invalid(
-                "the solve produced non-finite displacements; check the material and the loads"
-                    .into(),
-            ));
+        let mut out = Vec::with_capacity(cases.len());
+        for ((u, iterations), f) in cases.into_iter().zip(forces) {
+            let mut ku = vec![0.0; n];
+            op.apply(&u, &mut ku);
+            let fnorm = dot(&f, &f).sqrt();
+            let rnorm = ku
+                .iter()
+                .zip(&f)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                .sqrt();
+            let compliance = dot(&f, &u);
+            let all_finite = u.iter().all(|v| v.is_finite());
+            let max_displacement =
+                crate::fea::post::max_solid_displacement(model, element_scale, &u);
+            if !(compliance.is_finite() && all_finite) {
+                return Err(Error::Invalid(
+                    "the solve produced non-finite displacements; check the material and the loads"
+                        .into(),
+                ));
+            }
+            let idx = out.len();
+            out.push(CaseSolution {
+                name: model.cases[idx].name.clone(),
+                displacement: u,
+                force: f,
+                compliance,
+                max_displacement,
+                iterations,
+                relative_residual: if fnorm > 0.0 { rnorm / fnorm } else { 0.0 },
+            });
         }
-        let idx = out.len();
-        out.push(CaseSolution {
-            name: model.cases[idx].name.clone(),
-            displacement: u,
-            force: f,
-            compliance,
-            max_displacement,
-            iterations,
-            relative_residual: if fnorm > 0.0 { rnorm / fnorm } else { 0.0 },
-        });
+        Ok(Solution {
+            cases: out,
+            method,
+            levels,
+            seconds: t0.elapsed().as_secs_f64(),
+            setup_seconds,
+            warnings,
+        })
     }
-    Ok(Solution {
-        cases: out,
-        method,
-        levels,
-        seconds: t0.elapsed().as_secs_f64(),
-        setup_seconds,
-        warnings,
-    })
 }
 
 fn check_scales(model: &Model, s: &[f64]) -> Result<()> {
@@ -225,19 +317,28 @@ fn check_scales(model: &Model, s: &[f64]) -> Result<()> {
     Ok(())
 }
 
-/// Preconditioned conjugate gradients on the free dofs (fixed dofs stay 0); returns the solution
-/// and the iteration count. Shared by the forward solve and [`crate::fea::adjoint`].
+/// The result of [`pcg`].
+pub(crate) struct Pcg {
+    /// The solution.
+    pub x: Vec<f64>,
+    /// Iterations taken.
+    pub iterations: usize,
+}
+
+/// Preconditioned conjugate gradients on the free dofs (fixed dofs stay 0). Shared by the
+/// forward solve and [`crate::fea::adjoint`].
 pub(crate) fn pcg(
     op: &FineOperator,
     h: &mut Hierarchy,
     f: &[f64],
     x0: Option<&[f64]>,
     opts: &SolverOptions,
-) -> Result<(Vec<f64>, usize)> {
+) -> Result<Pcg> {
     let n = f.len();
     let fnorm = dot(f, f).sqrt();
+    let done = |x, iterations| Pcg { x, iterations };
     if fnorm == 0.0 {
-        return Ok((vec![0.0; n], 0));
+        return Ok(done(vec![0.0; n], 0));
     }
     let mut x = match x0 {
         Some(w) if w.iter().all(|v| v.is_finite()) => w.to_vec(),
@@ -251,10 +352,10 @@ pub(crate) fn pcg(
     let mut r: Vec<f64> = f.par_iter().zip(&q).map(|(a, b)| a - b).collect();
     let tol = opts.tolerance * fnorm;
     if dot(&r, &r).sqrt() <= tol {
-        return Ok((x, 0));
+        return Ok(done(x, 0));
     }
     let mut z = vec![0.0; n];
-    h.precondition(&r, &mut z);
+    h.precondition(op, &r, &mut z);
     let mut p = z.clone();
     let mut rz = dot(&r, &z);
     let (mut t_apply, mut t_prec) = (0.0, 0.0);
@@ -275,10 +376,10 @@ pub(crate) fn pcg(
             log::debug!(
                 "pcg: {it} iterations, fine applies {t_apply:.4} s, V-cycles {t_prec:.4} s"
             );
-            return Ok((x, it));
+            return Ok(done(x, it));
         }
         let t = Instant::now();
-        h.precondition(&r, &mut z);
+        h.precondition(op, &r, &mut z);
         t_prec += t.elapsed().as_secs_f64();
         let rz_new = dot(&r, &z);
         let beta = rz_new / rz;
