@@ -68,49 +68,8 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     let model = problem.model()?;
     let (start, start_kind) = start_set(&problem, &model, args.from.as_deref(), args.quiet)?;
     let settings = &problem.file.explore;
-    settings
-        .validate(&model)
-        .map_err(|e| problem.err(format!("[explore]: {e}")))?;
-    let mut terms = settings
-        .term
-        .iter()
-        .map(|t| build_term(t, &model, problem.base()))
-        .collect::<crate::Result<Vec<_>>>()
-        .map_err(|e| problem.err(format!("[[explore.term]]: {e}")))?;
-    let filters = settings
-        .filter
-        .iter()
-        .map(|f| build_filter(f, &model.grid))
-        .collect::<crate::Result<Vec<_>>>()
-        .map_err(|e| problem.err(format!("[[explore.filter]]: {e}")))?;
-    for w in &model.warnings {
-        eprintln!("warning: {w}");
-    }
-
-    let bar = super::progress(args.quiet, 100, "explore");
-    let min_vf = settings.min_volume_fraction;
-    let mut observer = |p: &Progress| {
-        let done = ((1.0 - p.volume_fraction) / (1.0 - min_vf)).clamp(0.0, 1.0);
-        bar.set_position((100.0 * done) as u64);
-        let what = match &p.event {
-            Event::Retry(why) => format!("retry with a smaller step: {why}"),
-            _ => format!("inner iteration {}", p.inner_iteration),
-        };
-        bar.set_message(format!(
-            "vf {:.3}, compliance {:.5e}, {what}",
-            p.volume_fraction, p.compliance
-        ));
-    };
-    let front = explore::trace(
-        &model,
-        &start,
-        settings,
-        &mut terms,
-        &filters,
-        &mut observer,
-    )
-    .with_context(|| format!("{}", args.problem.display()))?;
-    bar.finish_and_clear();
+    let front = trace_problem(&problem, &model, &start, settings, args.quiet)
+        .with_context(|| format!("{}", args.problem.display()))?;
 
     std::fs::create_dir_all(args.out.join("designs"))
         .with_context(|| format!("cannot create {}", args.out.display()))?;
@@ -159,6 +118,52 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     Ok(())
 }
 
+/// Validate `settings`, build its terms and filters, and trace the front of `model` from
+/// `start` with a progress bar (hidden when `quiet`); errors name the problem's table.
+pub(super) fn trace_problem(
+    problem: &Problem,
+    model: &Model,
+    start: &Start,
+    settings: &explore::Settings,
+    quiet: bool,
+) -> Result<ParetoFront> {
+    settings
+        .validate(model)
+        .map_err(|e| problem.err(format!("[explore]: {e}")))?;
+    let mut terms = settings
+        .term
+        .iter()
+        .map(|t| build_term(t, model, problem.base()))
+        .collect::<crate::Result<Vec<_>>>()
+        .map_err(|e| problem.err(format!("[[explore.term]]: {e}")))?;
+    let filters = settings
+        .filter
+        .iter()
+        .map(|f| build_filter(f, &model.grid))
+        .collect::<crate::Result<Vec<_>>>()
+        .map_err(|e| problem.err(format!("[[explore.filter]]: {e}")))?;
+    for w in &model.warnings {
+        eprintln!("warning: {w}");
+    }
+    let bar = super::progress(quiet, 100, "explore");
+    let min_vf = settings.min_volume_fraction;
+    let mut observer = |p: &Progress| {
+        let done = ((1.0 - p.volume_fraction) / (1.0 - min_vf)).clamp(0.0, 1.0);
+        bar.set_position((100.0 * done) as u64);
+        let what = match &p.event {
+            Event::Retry(why) => format!("retry with a smaller step: {why}"),
+            _ => format!("inner iteration {}", p.inner_iteration),
+        };
+        bar.set_message(format!(
+            "vf {:.3}, compliance {:.5e}, {what}",
+            p.volume_fraction, p.compliance
+        ));
+    };
+    let front = explore::trace(model, start, settings, &mut terms, &filters, &mut observer)?;
+    bar.finish_and_clear();
+    Ok(front)
+}
+
 /// The start set: a previous prune's maximal element, the problem pruned now, or the domain.
 fn start_set(
     problem: &Problem,
@@ -201,13 +206,7 @@ fn start_set(
             "domain",
         ));
     }
-    let bar = super::progress(quiet, 0, "prune");
-    let (max, _) = problem.maximal_element(|i, n, name| {
-        bar.set_length(n as u64);
-        bar.set_position(i as u64);
-        bar.set_message(name.to_string());
-    })?;
-    bar.finish_and_clear();
+    let (max, _) = super::prune::maximal_with_progress(problem, quiet)?;
     Ok((
         Start::maximal(&max),
         "maximal element of the pointwise constraints",

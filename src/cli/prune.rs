@@ -34,17 +34,29 @@ pub struct PruneArgs {
     pub quiet: bool,
 }
 
+/// The problem's maximal element, with a progress bar per constraint (hidden when `quiet`).
+pub(super) fn maximal_with_progress(
+    problem: &Problem,
+    quiet: bool,
+) -> crate::Result<(
+    crate::prune::MaximalElement,
+    crate::problem::prune::Constraints,
+)> {
+    let bar = super::progress(quiet, 0, "prune");
+    let out = problem.maximal_element(|i, n, name| {
+        bar.set_length(n as u64);
+        bar.set_position(i as u64);
+        bar.set_message(name.to_string());
+    });
+    bar.finish_and_clear();
+    out
+}
+
 /// Run `feasible prune`.
 pub fn run(args: &PruneArgs) -> Result<()> {
     let t0 = Instant::now();
     let problem = Problem::read(&args.problem)?;
-    let bar = super::progress(args.quiet, 0, "prune");
-    let (max, constraints) = problem.maximal_element(|i, n, name| {
-        bar.set_length(n as u64);
-        bar.set_position(i as u64);
-        bar.set_message(name.to_string());
-    })?;
-    bar.finish_and_clear();
+    let (max, constraints) = maximal_with_progress(&problem, args.quiet)?;
     let spec = max.occupancy.spec;
     let cells = &max.domain;
     std::fs::create_dir_all(&args.out)

@@ -15,10 +15,10 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::Serialize;
 
-use super::explore::{Column, DesignFiles, column, plot_front, stop_text, write_csv, write_design};
-use crate::explore::{
-    self, Event, FrontPoint, Progress, Start, StopReason, build_filter, build_term,
+use super::explore::{
+    Column, DesignFiles, column, plot_front, stop_text, trace_problem, write_csv, write_design,
 };
+use crate::explore::{FrontPoint, Start, StopReason};
 use crate::geom::{self, Occupancy};
 use crate::problem::Problem;
 use crate::report::{GridReport, write_json};
@@ -146,13 +146,7 @@ pub fn run(args: &RunArgs) -> Result<bool> {
 
     // Prune.
     let tp = Instant::now();
-    let bar = super::progress(args.quiet, 0, "prune");
-    let (max, _) = problem.maximal_element(|i, n, name| {
-        bar.set_length(n as u64);
-        bar.set_position(i as u64);
-        bar.set_message(name.to_string());
-    })?;
-    bar.finish_and_clear();
+    let (max, _) = super::prune::maximal_with_progress(&problem, args.quiet)?;
     let spec = max.occupancy.spec;
     max.occupancy
         .write_grid(Some(&max.preserved), &staging.join("maximal.grid"))?;
@@ -206,48 +200,8 @@ pub fn run(args: &RunArgs) -> Result<bool> {
             v -= 0.1;
         }
     }
-    settings
-        .validate(&model)
-        .map_err(|e| problem.err(format!("[explore]: {e}")))?;
-    let mut terms = settings
-        .term
-        .iter()
-        .map(|t| build_term(t, &model, problem.base()))
-        .collect::<crate::Result<Vec<_>>>()
-        .map_err(|e| problem.err(format!("[[explore.term]]: {e}")))?;
-    let filters = settings
-        .filter
-        .iter()
-        .map(|f| build_filter(f, &model.grid))
-        .collect::<crate::Result<Vec<_>>>()
-        .map_err(|e| problem.err(format!("[[explore.filter]]: {e}")))?;
-    for w in &model.warnings {
-        eprintln!("warning: {w}");
-    }
     let start = Start::maximal(&max);
-    let bar = super::progress(args.quiet, 100, "explore");
-    let min_vf = settings.min_volume_fraction;
-    let mut observer = |p: &Progress| {
-        let done = ((1.0 - p.volume_fraction) / (1.0 - min_vf)).clamp(0.0, 1.0);
-        bar.set_position((100.0 * done) as u64);
-        let what = match &p.event {
-            Event::Retry(why) => format!("retry with a smaller step: {why}"),
-            _ => format!("inner iteration {}", p.inner_iteration),
-        };
-        bar.set_message(format!(
-            "vf {:.3}, compliance {:.5e}, {what}",
-            p.volume_fraction, p.compliance
-        ));
-    };
-    let front = explore::trace(
-        &model,
-        &start,
-        &settings,
-        &mut terms,
-        &filters,
-        &mut observer,
-    )?;
-    bar.finish_and_clear();
+    let front = trace_problem(&problem, &model, &start, &settings, args.quiet)?;
     let explore_seconds = te.elapsed().as_secs_f64();
     say(format!(
         "explored: {} front points to vf {:.3} in {:.1} s; {}",
