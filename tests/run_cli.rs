@@ -5,20 +5,11 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod common;
+use common::feasible;
+
 const LATCH2D: &str = include_str!("../data/latch2d.toml");
 const ENVELOPE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch2d.obj");
-
-fn feasible(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_feasible"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 /// The built-in latch at voxel 0.5 in its own folder with its envelope.
 fn coarse_latch(dir: &Path) -> PathBuf {

@@ -4,24 +4,14 @@
 //! clear error.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+mod common;
+use common::feasible as run;
 
 use feasible::geom::{Cuboid, Occupancy, TriMesh, load_mesh, save_mesh};
 use glam::{DAffine3, DVec3};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data");
-
-fn run(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_feasible"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 /// data/latch.toml at voxel 1 (inner cells, as the original), the envelope by absolute path, a
 /// direct solver (small), a mass limit, a support term, a tool term; `extra` is appended.

@@ -414,10 +414,12 @@ pub(super) fn write_design(dir: &Path, model: &Model, d: &Design) -> Result<Desi
         (&occ.cells, [40, 70, 160]),
         (&d.frozen, [20, 160, 60]),
     ];
-    let [nx, ny, nz] = spec.dims;
-    let width = if nz == 1 { nx } else { 2 * nx + ny };
-    let scale = (1200 / width.max(ny).max(nz)).clamp(1, 8);
-    crate::report::sections_png(&dir.join(&png), &spec, &paint, scale)?;
+    crate::report::sections_png(
+        &dir.join(&png),
+        &spec,
+        &paint,
+        crate::report::sections_scale(&spec),
+    )?;
     Ok(DesignFiles {
         volume_fraction: d.volume_fraction,
         grid: format!("designs/{grid}"),

@@ -34,6 +34,18 @@ pub struct PruneArgs {
     pub quiet: bool,
 }
 
+/// The colours of a maximal element's picture: the domain grey, each constraint's removed cells
+/// in its palette colour, the maximal element blue, preserved cells green (later on top).
+pub(super) fn maximal_paint(max: &crate::prune::MaximalElement) -> Vec<(&[bool], [u8; 3])> {
+    let mut paint: Vec<(&[bool], [u8; 3])> = vec![(&max.domain.cells, [225, 225, 225])];
+    for (i, p) in max.provenance.iter().enumerate() {
+        paint.push((&p.removed, crate::report::palette(i)));
+    }
+    paint.push((&max.occupancy.cells, [40, 70, 160]));
+    paint.push((&max.preserved, [20, 160, 60]));
+    paint
+}
+
 /// The problem's maximal element, with a progress bar per constraint (hidden when `quiet`).
 pub(super) fn maximal_with_progress(
     problem: &Problem,
@@ -73,12 +85,7 @@ pub fn run(args: &PruneArgs) -> Result<()> {
     geom::save_mesh(&surface, args.out.join("maximal.stl"))?;
     geom::save_mesh(&surface, args.out.join("maximal.glb"))?;
     let k = spec.dims[2] / 2;
-    let mut paint: Vec<(&[bool], [u8; 3])> = vec![(&cells.cells, [225, 225, 225])];
-    for (i, p) in max.provenance.iter().enumerate() {
-        paint.push((&p.removed, crate::report::palette(i)));
-    }
-    paint.push((&max.occupancy.cells, [40, 70, 160]));
-    paint.push((&max.preserved, [20, 160, 60]));
+    let paint = maximal_paint(&max);
     let scale = (800 / spec.dims[0].max(spec.dims[1])).clamp(1, 8);
     crate::report::section_png(&args.out.join("section.png"), &spec, k, &paint, scale)?;
 

@@ -154,16 +154,12 @@ pub fn run(args: &RunArgs) -> Result<bool> {
         &geom::isosurface::occupancy_surface(&max.occupancy)?,
         staging.join("maximal.stl"),
     )?;
-    let mut paint: Vec<(&[bool], [u8; 3])> = vec![(&max.domain.cells, [225, 225, 225])];
-    for (i, p) in max.provenance.iter().enumerate() {
-        paint.push((&p.removed, crate::report::palette(i)));
-    }
-    paint.push((&max.occupancy.cells, [40, 70, 160]));
-    paint.push((&max.preserved, [20, 160, 60]));
-    let [nx, ny, nz] = spec.dims;
-    let width = if nz == 1 { nx } else { 2 * nx + ny };
-    let scale = (1200 / width.max(ny).max(nz)).clamp(1, 8);
-    crate::report::sections_png(&staging.join("section.png"), &spec, &paint, scale)?;
+    crate::report::sections_png(
+        &staging.join("section.png"),
+        &spec,
+        &super::prune::maximal_paint(&max),
+        crate::report::sections_scale(&spec),
+    )?;
     let prune = PruneSummary {
         domain_volume: max.domain.volume(),
         maximal_volume: max.volume(),

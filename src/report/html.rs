@@ -235,12 +235,7 @@ fn class_text(v: &Value) -> String {
 }
 
 fn num(v: &Value) -> String {
-    match v.as_f64() {
-        Some(0.0) => "0".into(),
-        Some(x) if (1e-3..1e5).contains(&x.abs()) => format!("{x:.4}"),
-        Some(x) => format!("{x:.4e}"),
-        None => "-".into(),
-    }
+    crate::workflow::check::num(v.as_f64())
 }
 
 /// HTML-escape text.

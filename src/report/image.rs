@@ -71,6 +71,13 @@ pub fn sections_png(
     img.save(path)
 }
 
+/// Pixels per cell for [`sections_png`]: the picture about 1200 pixels wide, 1 to 8 per cell.
+pub fn sections_scale(spec: &GridSpec) -> usize {
+    let [nx, ny, nz] = spec.dims;
+    let width = if nz == 1 { nx } else { 2 * nx + ny };
+    (1200 / width.max(ny).max(nz)).clamp(1, 8)
+}
+
 /// Write an 8-bit RGB image (`rgb.len() == 3 w h`, rows top to bottom) as a PNG.
 pub fn write_png(path: &Path, w: usize, h: usize, rgb: &[u8]) -> Result<()> {
     let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;

@@ -8,7 +8,7 @@ pub mod html;
 mod image;
 pub mod records;
 
-pub use image::{palette, register_font, section_png, sections_png, write_png};
+pub use image::{palette, register_font, section_png, sections_png, sections_scale, write_png};
 pub use records::*;
 
 use std::path::Path;

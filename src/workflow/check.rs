@@ -664,7 +664,8 @@ pub fn check(problem: &Problem, design: &DesignInput) -> Result<CheckReport> {
     Checker::new(problem)?.check(design)
 }
 
-fn num(v: Option<f64>) -> String {
+/// A number for tables: 4 decimals in [1e-3, 1e5), scientific outside, `-` for none.
+pub(crate) fn num(v: Option<f64>) -> String {
     match v {
         Some(0.0) => "0".into(),
         Some(x) if (1e-3..1e5).contains(&x.abs()) => format!("{x:.4}"),

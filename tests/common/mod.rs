@@ -1,4 +1,4 @@
-//! Shared helpers of the integration tests: paths to the test meshes, the Python switch, a small seeded RNG.
+//! Shared helpers of the integration tests: the `feasible` binary, paths to the test meshes, the Python switch, a small seeded RNG.
 #![allow(dead_code)]
 
 use std::io::Write;
@@ -76,4 +76,17 @@ pub fn distance_to_mesh(mesh: &feasible::geom::TriMesh, p: DVec3) -> f64 {
 /// A closed, outward-oriented mesh of an axis-aligned box.
 pub fn cuboid_mesh(b: &feasible::geom::Cuboid) -> feasible::geom::TriMesh {
     b.mesh()
+}
+
+/// Run the `feasible` binary with `args`: exit code, stdout, stderr.
+pub fn feasible(args: &[&str]) -> (i32, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_feasible"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
