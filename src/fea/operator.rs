@@ -1,9 +1,13 @@
 //! Matrix-free fine-level stiffness operator: `y = K(s) x` element by element over the grid, in parallel.
 //!
-//! Every element shares one stiffness matrix scaled by its element scale `s_e`. In 3D, work is
-//! split into slabs of elements along the last axis; slabs of one parity touch disjoint node
-//! layers, so two passes scatter without locks. In 2D, each node row gathers from the element
-//! rows below and above it (no scatter at all). Fixed dofs act as identity rows and columns.
+//! Every element shares one stiffness matrix scaled by its element scale `s_e`. The product
+//! gathers: in 2D each node row takes the element rows below and above it, in 3D each node
+//! line (fixed y and z) takes the four element rows around it, each contributing the rows of the
+//! element matrix that belong to the line's two nodes, so every value of `y` is written once,
+//! by one task, with neither scatter conflicts nor a zero fill, and the work per node line is
+//! the same everywhere (good balance on any grid). The generic element-by-element scatter
+//! ([`for_each_element_scatter`], slabs of alternating parity) is their tested reference.
+//! Fixed dofs act as identity rows and columns.
 
 use rayon::prelude::*;
 
@@ -37,7 +41,7 @@ impl FineOperator<'_> {
         if self.lat.dim == 2 {
             apply_q4(self.lat, self.ke, self.scale, x, y);
         } else {
-            apply_elements::<3, 24>(self.lat, self.ke, self.scale, x, y);
+            apply_h8(self.lat, self.ke, self.scale, x, y);
         }
     }
 
@@ -132,6 +136,141 @@ fn apply_q4_with(fast: bool, lat: Lattice, ke: &[f64], scale: &[f64], x: &[f64],
             q4_row_plain(&k, below, above, yrow);
         }
     });
+}
+
+/// The H8 element matrix by node line: `quarter[q][c]` holds, for column `c`, the rows of the
+/// element's two nodes on line `q = by + 2 bz` (local nodes `2q`, `2q + 1`: six dofs, padded to
+/// eight lanes).
+struct H8Quarters {
+    quarter: [[[f64; 8]; 24]; 4],
+}
+
+impl H8Quarters {
+    fn new(ke: &[f64]) -> Self {
+        let mut h = Self {
+            quarter: [[[0.0; 8]; 24]; 4],
+        };
+        for (q, quarter) in h.quarter.iter_mut().enumerate() {
+            for (c, col) in quarter.iter_mut().enumerate() {
+                for (r, v) in col.iter_mut().take(6).enumerate() {
+                    *v = ke[(6 * q + r) * 24 + c];
+                }
+            }
+        }
+        h
+    }
+}
+
+/// `y = K x` for H8 elements, node line by node line (see the module doc): line `(j, k)` adds,
+/// for each of the (up to) four element rows `(j − by, k − bz)` around it, the quarter `by + 2 bz`
+/// of every element's product. The element's 24 dofs are four runs of six contiguous values of
+/// `x`, one per node line of the element row.
+fn apply_h8(lat: Lattice, ke: &[f64], scale: &[f64], x: &[f64], y: &mut [f64]) {
+    apply_h8_with(has_avx2_fma(), lat, ke, scale, x, y);
+}
+
+/// [`apply_h8`] with the AVX2 + FMA build of the kernel when `fast` (which must come from
+/// [`has_avx2_fma`]).
+fn apply_h8_with(fast: bool, lat: Lattice, ke: &[f64], scale: &[f64], x: &[f64], y: &mut [f64]) {
+    let k = H8Quarters::new(ke);
+    let [nex, ney, nez] = lat.elems;
+    let (line, nny) = (3 * (nex + 1), ney + 1);
+    let lines = nny * (nez + 1);
+    // Per node line: up to four element rows of 8 × 24 products per element.
+    let lpt = rows_per_task(lines, 4 * 192 * nex);
+    y.par_chunks_mut(line * lpt)
+        .enumerate()
+        .for_each(|(c, ys)| {
+            for (r, yline) in ys.chunks_exact_mut(line).enumerate() {
+                let l = c * lpt + r;
+                let (jn, kn) = (l % nny, l / nny);
+                yline.fill(0.0);
+                for (q, quarter) in k.quarter.iter().enumerate() {
+                    let (by, bz) = (q & 1, q >> 1);
+                    let (Some(je), Some(ke)) = (jn.checked_sub(by), kn.checked_sub(bz)) else {
+                        continue;
+                    };
+                    if je >= ney || ke >= nez {
+                        continue;
+                    }
+                    let xl = |dy: usize, dz: usize| {
+                        let n = je + dy + nny * (ke + dz);
+                        &x[n * line..(n + 1) * line]
+                    };
+                    let xs = [xl(0, 0), xl(1, 0), xl(0, 1), xl(1, 1)];
+                    let s = &scale[(je + ney * ke) * nex..(je + 1 + ney * ke) * nex];
+                    #[cfg(target_arch = "x86_64")]
+                    if fast {
+                        // SAFETY: the CPU supports AVX2 and FMA (checked at run time by `has_avx2_fma`).
+                        unsafe { h8_pass_avx2(quarter, &xs, s, yline) };
+                        continue;
+                    }
+                    let _ = fast;
+                    h8_pass(quarter, &xs, s, yline);
+                }
+            }
+        });
+}
+
+/// One element row's contribution to a node line: `y[3i .. 3i + 6] += s_i K_q u_i` for every
+/// element `i` of the row, `u_i` its 24 dofs from the four node lines `xs`.
+#[inline(always)]
+fn h8_pass(kq: &[[f64; 8]; 24], xs: &[&[f64]; 4], s: &[f64], y: &mut [f64]) {
+    for (i, &se) in s.iter().enumerate() {
+        let mut acc = [0.0; 8];
+        for (l, xl) in xs.iter().enumerate() {
+            let u = &xl[3 * i..3 * i + 6];
+            for (c, &uc) in u.iter().enumerate() {
+                let col = &kq[6 * l + c];
+                for r in 0..8 {
+                    acc[r] += col[r] * uc;
+                }
+            }
+        }
+        for (yv, a) in y[3 * i..3 * i + 6].iter_mut().zip(&acc) {
+            *yv += se * a;
+        }
+    }
+}
+
+/// [`h8_pass`] with AVX2 + FMA: per element, four independent accumulator pairs (one per node
+/// line of the element, lanes 0–3 and 4–5 of the quarter's six rows), so that the FMA chains
+/// are six deep instead of twenty-four.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn h8_pass_avx2(kq: &[[f64; 8]; 24], xs: &[&[f64]; 4], s: &[f64], y: &mut [f64]) {
+    use std::arch::x86_64::*;
+    let n = s.len();
+    // The unchecked accesses below stay inside these bounds: element i reads x[3i .. 3i + 6] of
+    // each line and writes y[3i .. 3i + 6].
+    assert!(xs.iter().all(|x| x.len() >= 3 * n + 3) && y.len() >= 3 * n + 3);
+    let (yp, xp) = (y.as_mut_ptr(), xs.map(|x| x.as_ptr()));
+    for (i, &se) in s.iter().enumerate() {
+        // SAFETY: in bounds by the assertion above; every column holds eight values.
+        unsafe {
+            let mut lo = [_mm256_setzero_pd(); 4];
+            let mut hi = [_mm_setzero_pd(); 4];
+            for l in 0..4 {
+                let u = xp[l].add(3 * i);
+                for c in 0..6 {
+                    let b = _mm256_broadcast_sd(&*u.add(c));
+                    let col = kq[6 * l + c].as_ptr();
+                    lo[l] = _mm256_fmadd_pd(_mm256_loadu_pd(col), b, lo[l]);
+                    hi[l] =
+                        _mm_fmadd_pd(_mm_loadu_pd(col.add(4)), _mm256_castpd256_pd128(b), hi[l]);
+                }
+            }
+            let l4 = _mm256_add_pd(_mm256_add_pd(lo[0], lo[1]), _mm256_add_pd(lo[2], lo[3]));
+            let h2 = _mm_add_pd(_mm_add_pd(hi[0], hi[1]), _mm_add_pd(hi[2], hi[3]));
+            let yq = yp.add(3 * i);
+            _mm256_storeu_pd(
+                yq,
+                _mm256_fmadd_pd(_mm256_set1_pd(se), l4, _mm256_loadu_pd(yq)),
+            );
+            let yh = yq.add(4);
+            _mm_storeu_pd(yh, _mm_fmadd_pd(_mm_set1_pd(se), h2, _mm_loadu_pd(yh)));
+        }
+    }
 }
 
 /// Two node rows of `x` and the scales of the element row between them.
@@ -317,6 +456,8 @@ where
     }
 }
 
+/// The generic element-by-element product, the reference of the node-row and node-line kernels.
+#[cfg(test)]
 fn apply_elements<const D: usize, const NE: usize>(
     lat: Lattice,
     ke: &[f64],
@@ -391,6 +532,7 @@ pub(crate) fn has_avx2_fma() -> bool {
 
 /// `out = s K ue` for a symmetric `K`: accumulate columns (an axpy per dof, which vectorises)
 /// instead of row dot products (strict floating-point reductions do not).
+#[cfg(test)]
 #[inline(always)]
 fn element_kernel<const NE: usize>(
     k: &[[f64; NE]; NE],
@@ -412,7 +554,7 @@ fn element_kernel<const NE: usize>(
 }
 
 /// [`element_kernel`] compiled for AVX2 + FMA.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(test, target_arch = "x86_64"))]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn element_kernel_avx2<const NE: usize>(
     k: &[[f64; NE]; NE],
@@ -446,6 +588,43 @@ pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 mod tests {
     use super::*;
     use crate::fea::element::{Element, Material};
+
+    /// The 3D node-line kernel agrees with the generic element-by-element scatter, on grids
+    /// that are one element thick along each axis too.
+    #[test]
+    fn h8_kernel_matches_the_generic_scatter() {
+        let el = Element::new(&Material::default(), 3, 0.5);
+        for elems in [
+            [4, 3, 2],
+            [1, 1, 1],
+            [3, 1, 1],
+            [1, 4, 1],
+            [1, 1, 5],
+            [9, 6, 7],
+        ] {
+            let lat = Lattice::new(3, elems);
+            let scale: Vec<f64> = (0..lat.num_elems())
+                .map(|e| 1e-3 + ((e * 7919) % 17) as f64 / 17.0)
+                .collect();
+            let x: Vec<f64> = (0..lat.num_dofs())
+                .map(|i| ((i * 104729) % 23) as f64 / 7.0 - 1.5)
+                .collect();
+            let mut y0 = vec![0.0; x.len()];
+            let mut y1 = vec![1.0; x.len()];
+            let mut y2 = vec![1.0; x.len()];
+            apply_elements::<3, 24>(lat, &el.stiffness, &scale, &x, &mut y0);
+            apply_h8(lat, &el.stiffness, &scale, &x, &mut y1);
+            apply_h8_with(false, lat, &el.stiffness, &scale, &x, &mut y2);
+            let norm = y0.iter().map(|v| v * v).sum::<f64>().sqrt();
+            for ((a, b), c) in y0.iter().zip(&y1).zip(&y2) {
+                assert!((a - b).abs() <= 1e-12 * norm, "{elems:?}: {a} vs {b}");
+                assert!(
+                    (a - c).abs() <= 1e-12 * norm,
+                    "{elems:?} (plain): {a} vs {c}"
+                );
+            }
+        }
+    }
 
     /// The 2D node-row kernel and diagonal agree with the generic element-by-element scatter.
     #[test]

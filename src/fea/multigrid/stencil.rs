@@ -41,7 +41,7 @@ impl Stencil {
         if self.lat.dim == 2 {
             self.apply_2d(x, y);
         } else {
-            self.apply_generic(x, y);
+            self.apply_3d(x, y);
         }
     }
 
@@ -68,7 +68,51 @@ impl Stencil {
             });
     }
 
-    /// The dimension-generic [`Stencil::apply`] (the reference for the 2D path).
+    /// [`Stencil::apply`] for 3D lattices: per node line (fixed y and z), the nine neighbouring
+    /// lines of `x` against the node's blocks (the three blocks of one line offset are
+    /// contiguous).
+    fn apply_3d(&self, x: &[f64], y: &mut [f64]) {
+        let nodes = self.lat.nodes_per_axis();
+        let (nx, ny, nz) = (nodes[0], nodes[1], nodes[2]);
+        let (line, lines) = (3 * nx, ny * nz);
+        let lpt = crate::fea::operator::rows_per_task(lines, 243 * nx);
+        let fast = crate::fea::operator::has_avx2_fma();
+        y.par_chunks_mut(line * lpt)
+            .zip(self.blocks.par_chunks(243 * nx * lpt))
+            .enumerate()
+            .for_each(|(c, (ys, bs))| {
+                for (r, (yline, bline)) in ys
+                    .chunks_exact_mut(line)
+                    .zip(bs.chunks_exact(243 * nx))
+                    .enumerate()
+                {
+                    let l = c * lpt + r;
+                    let (j, k) = (l % ny, l / ny);
+                    let mut xl: [Option<&[f64]>; 9] = [None; 9];
+                    for (t, xr) in xl.iter_mut().enumerate() {
+                        let (jj, kk) = ((j + t % 3).checked_sub(1), (k + t / 3).checked_sub(1));
+                        if let (Some(jj), Some(kk)) = (jj, kk)
+                            && jj < ny
+                            && kk < nz
+                        {
+                            let m = jj + ny * kk;
+                            *xr = Some(&x[m * line..(m + 1) * line]);
+                        }
+                    }
+                    #[cfg(target_arch = "x86_64")]
+                    if fast {
+                        // SAFETY: the CPU supports AVX2 and FMA (checked by `has_avx2_fma`).
+                        unsafe { stencil_line_3d_avx2(&xl, bline, yline) };
+                        continue;
+                    }
+                    let _ = fast;
+                    stencil_line_3d(&xl, bline, yline);
+                }
+            });
+    }
+
+    /// The dimension-generic [`Stencil::apply`] (the reference for the 2D and 3D paths).
+    #[cfg(test)]
     fn apply_generic(&self, x: &[f64], y: &mut [f64]) {
         let lat = self.lat;
         let d = lat.dim;
@@ -225,6 +269,38 @@ fn stencil_node_2d(blk: &[f64], xr: &[Option<&[f64]>; 3], i: usize, nx: usize) -
         }
     }
     acc
+}
+
+/// One node line of a 3D stencil product: `xl[oy + 3 oz]` the neighbouring lines of `x` (absent
+/// outside the lattice), `bline` the line's blocks, `y` its values.
+#[inline(always)]
+fn stencil_line_3d(xl: &[Option<&[f64]>; 9], bline: &[f64], y: &mut [f64]) {
+    let nx = y.len() / 3;
+    for i in 0..nx {
+        let blk = &bline[243 * i..243 * (i + 1)];
+        let lo = usize::from(i == 0);
+        let hi = if i + 1 == nx { 2 } else { 3 };
+        let mut acc = [0.0; 3];
+        for (t, xr) in xl.iter().enumerate() {
+            let Some(xr) = xr else { continue };
+            for ox in lo..hi {
+                let m = i + ox - 1;
+                let b = &blk[9 * (ox + 3 * t)..9 * (ox + 3 * t) + 9];
+                let xm = &xr[3 * m..3 * m + 3];
+                for (rr, a) in acc.iter_mut().enumerate() {
+                    *a += b[3 * rr] * xm[0] + b[3 * rr + 1] * xm[1] + b[3 * rr + 2] * xm[2];
+                }
+            }
+        }
+        y[3 * i..3 * i + 3].copy_from_slice(&acc);
+    }
+}
+
+/// [`stencil_line_3d`] compiled for AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn stencil_line_3d_avx2(xl: &[Option<&[f64]>; 9], bline: &[f64], y: &mut [f64]) {
+    stencil_line_3d(xl, bline, y);
 }
 
 /// Node rows `j0..` of a 2D stencil product: `ys` and `bs` hold whole rows of `y` and of blocks.
@@ -469,6 +545,43 @@ mod tests {
             let nodes = fine.nodes_per_axis();
             stencil_rows_2d(nodes[0], nodes[1], 0, &x, &st.blocks, &mut y1);
             assert!(close(&y0, &y1), "{elems:?}: stencil, plain");
+        }
+    }
+
+    /// The 3D node-line stencil product agrees with the dimension-generic one, on lattices one
+    /// node line wide along each axis too.
+    #[test]
+    fn spatial_stencil_product_matches_the_generic_one() {
+        for elems in [
+            [4, 3, 2],
+            [1, 1, 1],
+            [5, 1, 1],
+            [1, 4, 1],
+            [1, 1, 3],
+            [9, 6, 7],
+        ] {
+            let lat = Lattice::new(3, elems);
+            let n = lat.num_dofs();
+            let x: Vec<f64> = (0..n).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
+            let mut st = Stencil::zeros(lat);
+            for (i, b) in st.blocks.iter_mut().enumerate() {
+                *b = ((i * 31) % 19) as f64 - 9.0;
+            }
+            let offs = neighbour_offsets(3);
+            for m in 0..lat.num_nodes() {
+                for (oi, o) in offs.iter().enumerate() {
+                    if shift(lat.node_coords(m), *o, lat.nodes_per_axis(), &lat).is_none() {
+                        st.blocks[(m * 27 + oi) * 9..(m * 27 + oi + 1) * 9].fill(0.0);
+                    }
+                }
+            }
+            let (mut y0, mut y1) = (vec![0.0; n], vec![1.0; n]);
+            st.apply_generic(&x, &mut y0);
+            st.apply_3d(&x, &mut y1);
+            let norm = y0.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
+            for (a, b) in y0.iter().zip(&y1) {
+                assert!((a - b).abs() <= 1e-12 * norm, "{elems:?}: {a} vs {b}");
+            }
         }
     }
 }

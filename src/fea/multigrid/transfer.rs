@@ -4,7 +4,9 @@
 //! Fine node `i` sits at coarse position `i / 2` along each axis, and coarse lattices have
 //! `ceil(n / 2)` elements per axis (a coarse element may reach past the domain; its missing
 //! children contribute nothing). Fixed fine dofs are masked out of `P`, and dead coarse dofs out
-//! of `Pᵀ`. Each transfer has a row-by-row 2D path and a dimension-generic reference.
+//! of `Pᵀ`. Each transfer has a row-by-row 2D path, a line-by-line 3D path (combine the
+//! neighbouring lines along y and z first, then interpolate along the line) and a
+//! dimension-generic reference.
 
 use rayon::prelude::*;
 
@@ -53,7 +55,7 @@ pub fn prolong_add(fine: &Lattice, coarse: &Lattice, xc: &[f64], xf: &mut [f64],
     if fine.dim == 2 {
         prolong_add_2d(fine, coarse, xc, xf, mask);
     } else {
-        prolong_add_generic(fine, coarse, xc, xf, mask);
+        prolong_add_3d(fine, coarse, xc, xf, mask);
     }
 }
 
@@ -104,7 +106,64 @@ fn prolong_add_2d(fine: &Lattice, coarse: &Lattice, xc: &[f64], xf: &mut [f64], 
         });
 }
 
-/// The dimension-generic [`prolong_add`] (the reference for the 2D path).
+/// The coarse lines (index along y and z) that fine line `(j, k)` interpolates from, with
+/// weights: up to four.
+fn coarse_lines(j: usize, k: usize, cy: usize) -> ([(usize, f64); 4], usize) {
+    let (py, ny) = prolong_1d(j);
+    let (pz, nz) = prolong_1d(k);
+    let mut v = [(0usize, 0.0); 4];
+    let mut n = 0;
+    for &(kz, wz) in &pz[..nz] {
+        for &(ky, wy) in &py[..ny] {
+            v[n] = (ky + cy * kz, wy * wz);
+            n += 1;
+        }
+    }
+    (v, n)
+}
+
+/// [`prolong_add`] in 3D: combine the (up to four) coarse lines around each fine line, then
+/// interpolate along the line.
+fn prolong_add_3d(fine: &Lattice, coarse: &Lattice, xc: &[f64], xf: &mut [f64], mask: &[bool]) {
+    let [fx, fy, fz] = fine.nodes_per_axis();
+    let [cx, cy, _] = coarse.nodes_per_axis();
+    let (fline, cline) = (3 * fx, 3 * cx);
+    let lpt = crate::fea::operator::rows_per_task(fy * fz, 4 * fline);
+    xf.par_chunks_mut(fline * lpt)
+        .zip(mask.par_chunks(fline * lpt))
+        .enumerate()
+        .for_each(|(c, (xs, ms))| {
+            let mut comb = vec![0.0; cline];
+            for (r, (xline, mline)) in xs
+                .chunks_exact_mut(fline)
+                .zip(ms.chunks_exact(fline))
+                .enumerate()
+            {
+                let l = c * lpt + r;
+                let (lines, n) = coarse_lines(l % fy, l / fy, cy);
+                comb.fill(0.0);
+                for &(q, w) in &lines[..n] {
+                    for (o, v) in comb.iter_mut().zip(&xc[q * cline..(q + 1) * cline]) {
+                        *o += w * v;
+                    }
+                }
+                for i in 0..fx {
+                    for a in 0..3 {
+                        let v = if i % 2 == 0 {
+                            comb[3 * (i / 2) + a]
+                        } else {
+                            0.5 * (comb[3 * (i / 2) + a] + comb[3 * (i / 2 + 1) + a])
+                        };
+                        let g = 3 * i + a;
+                        xline[g] = if mline[g] { 0.0 } else { xline[g] + v };
+                    }
+                }
+            }
+        });
+}
+
+/// The dimension-generic [`prolong_add`] (the reference for the 2D and 3D paths).
+#[cfg(test)]
 fn prolong_add_generic(
     fine: &Lattice,
     coarse: &Lattice,
@@ -190,7 +249,7 @@ fn restrict_impl(
     if fine.dim == 2 {
         restrict_2d(fine, coarse, rf, sub, rc, mask);
     } else {
-        restrict_generic(fine, coarse, rf, sub, rc, mask);
+        restrict_3d(fine, coarse, rf, sub, rc, mask);
     }
 }
 
@@ -257,7 +316,74 @@ fn restrict_2d(
         });
 }
 
-/// The dimension-generic [`restrict`] of `rf − sub` (the reference for the 2D path).
+/// [`restrict`] in 3D (of `rf − sub`): combine the (up to nine) fine lines around each coarse
+/// line, then along the line.
+fn restrict_3d(
+    fine: &Lattice,
+    coarse: &Lattice,
+    rf: &[f64],
+    sub: Option<&[f64]>,
+    rc: &mut [f64],
+    mask: &[bool],
+) {
+    let [fx, fy, fz] = fine.nodes_per_axis();
+    let [cx, cy, cz] = coarse.nodes_per_axis();
+    let (fline, cline) = (3 * fx, 3 * cx);
+    let lpt = crate::fea::operator::rows_per_task(cy * cz, 9 * fline);
+    rc.par_chunks_mut(cline * lpt)
+        .zip(mask.par_chunks(cline * lpt))
+        .enumerate()
+        .for_each(|(c, (rs, ms))| {
+            let mut comb = vec![0.0; fline];
+            for (r, (rline, mline)) in rs
+                .chunks_exact_mut(cline)
+                .zip(ms.chunks_exact(cline))
+                .enumerate()
+            {
+                let l = c * lpt + r;
+                let (ry, ny) = restrict_1d(l % cy, fy, false);
+                let (rz, nz) = restrict_1d(l / cy, fz, false);
+                comb.fill(0.0);
+                for &(k, wz) in &rz[..nz] {
+                    for &(j, wy) in &ry[..ny] {
+                        let (q, w) = (j + fy * k, wy * wz);
+                        let span = q * fline..(q + 1) * fline;
+                        match sub {
+                            Some(ax) => {
+                                for ((o, v), a) in
+                                    comb.iter_mut().zip(&rf[span.clone()]).zip(&ax[span])
+                                {
+                                    *o += w * (v - a);
+                                }
+                            }
+                            None => {
+                                for (o, v) in comb.iter_mut().zip(&rf[span]) {
+                                    *o += w * v;
+                                }
+                            }
+                        }
+                    }
+                }
+                for ci in 0..cx {
+                    let fi = 2 * ci;
+                    for a in 0..3 {
+                        let mut v = if fi < fx { comb[3 * fi + a] } else { 0.0 };
+                        if fi >= 1 && fi - 1 < fx {
+                            v += 0.5 * comb[3 * (fi - 1) + a];
+                        }
+                        if fi + 1 < fx {
+                            v += 0.5 * comb[3 * (fi + 1) + a];
+                        }
+                        let g = 3 * ci + a;
+                        rline[g] = if mline[g] { 0.0 } else { v };
+                    }
+                }
+            }
+        });
+}
+
+/// The dimension-generic [`restrict`] of `rf − sub` (the reference for the 2D and 3D paths).
+#[cfg(test)]
 fn restrict_generic(
     fine: &Lattice,
     coarse: &Lattice,
@@ -333,11 +459,21 @@ mod tests {
         }
     }
 
-    /// The 2D transfers agree with the dimension-generic ones.
+    /// The 2D and 3D transfers agree with the dimension-generic ones, for odd element counts
+    /// and lattices one element thick too.
     #[test]
-    fn planar_transfers_match_the_generic_ones() {
-        for elems in [[7, 5, 1], [1, 1, 1], [6, 1, 1], [1, 4, 1], [12, 9, 1]] {
-            let fine = Lattice::new(2, elems);
+    fn planar_and_spatial_transfers_match_the_generic_ones() {
+        let planar = [[7, 5, 1], [1, 1, 1], [6, 1, 1], [1, 4, 1], [12, 9, 1]].map(|e| (2, e));
+        let spatial = [
+            [5, 4, 3],
+            [1, 1, 1],
+            [6, 1, 1],
+            [1, 3, 1],
+            [1, 1, 4],
+            [8, 7, 9],
+        ];
+        for (dim, elems) in planar.into_iter().chain(spatial.map(|e| (3, e))) {
+            let fine = Lattice::new(dim, elems);
             let coarse = fine.coarsened();
             let (nf, nc) = (fine.num_dofs(), coarse.num_dofs());
             let x: Vec<f64> = (0..nf).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
@@ -351,11 +487,11 @@ mod tests {
             };
             let (mut p0, mut p1) = (x.clone(), x.clone());
             prolong_add_generic(&fine, &coarse, &xc, &mut p0, &mask);
-            prolong_add_2d(&fine, &coarse, &xc, &mut p1, &mask);
+            prolong_add(&fine, &coarse, &xc, &mut p1, &mask);
             assert!(close(&p0, &p1), "{elems:?}: prolongation");
             let (mut r0, mut r1) = (vec![0.0; nc], vec![1.0; nc]);
             restrict_generic(&fine, &coarse, &x, Some(&xs), &mut r0, &cmask);
-            restrict_2d(&fine, &coarse, &x, Some(&xs), &mut r1, &cmask);
+            restrict_impl(&fine, &coarse, &x, Some(&xs), &mut r1, &cmask);
             assert!(close(&r0, &r1), "{elems:?}: restriction");
         }
     }
