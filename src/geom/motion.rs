@@ -309,8 +309,8 @@ impl std::fmt::Display for Motion {
                 "rotation about {} through {} from {}° to {}°",
                 v(axis),
                 v(pivot),
-                from.to_degrees(),
-                to.to_degrees()
+                crate::report::tidy(from.to_degrees()),
+                crate::report::tidy(to.to_degrees())
             ),
             Motion::Screw {
                 axis,
@@ -323,8 +323,8 @@ impl std::fmt::Display for Motion {
                 "screw about {} through {} from {}° to {}°, advancing {advance}",
                 v(axis),
                 v(pivot),
-                from.to_degrees(),
-                to.to_degrees()
+                crate::report::tidy(from.to_degrees()),
+                crate::report::tidy(to.to_degrees())
             ),
             Motion::Translation { path } => {
                 write!(

@@ -28,20 +28,18 @@ impl Polygon {
                 pts.len()
             )));
         }
+        // Corners and edges are counted from 1 in messages: edge k joins corner k to corner k + 1
+        // (the last edge joins the last corner to the first).
         if let Some(i) = pts.iter().position(|p| !p.is_finite()) {
             return Err(Error::Invalid(format!(
-                "polygon corner {i} is not finite ({})",
+                "polygon corner {} is not finite ({})",
+                i + 1,
                 pts[i]
             )));
         }
-        let area = signed_area(&pts);
-        if area == 0.0 {
-            return Err(Error::Invalid("the polygon has zero area".into()));
-        }
-        if area < 0.0 {
-            pts.reverse();
-        }
         let n = pts.len();
+        // Crossings first, in the given order: a self-intersecting polygon is not simple, whatever
+        // its signed area (a bow tie's is zero).
         for i in 0..n {
             for j in i + 1..n {
                 // Skip adjacent edges (they share a corner).
@@ -50,10 +48,25 @@ impl Polygon {
                 }
                 if segments_intersect(pts[i], pts[(i + 1) % n], pts[j], pts[(j + 1) % n]) {
                     return Err(Error::Invalid(format!(
-                        "polygon edges {i} and {j} cross; give the corners of a simple polygon in order"
+                        "polygon edges {} (corners {} to {}) and {} (corners {} to {}) cross: the polygon intersects itself; give the corners of a simple polygon in order",
+                        i + 1,
+                        i + 1,
+                        (i + 1) % n + 1,
+                        j + 1,
+                        j + 1,
+                        (j + 1) % n + 1
                     )));
                 }
             }
+        }
+        let area = signed_area(&pts);
+        if area == 0.0 {
+            return Err(Error::Invalid(
+                "the polygon has zero area: its corners lie on one line".into(),
+            ));
+        }
+        if area < 0.0 {
+            pts.reverse();
         }
         Ok(Self { points: pts })
     }
@@ -99,7 +112,8 @@ impl Polygon {
             let (a, b) = (handles[i], handles[(i + 1) % n]);
             if !cdt.can_add_constraint(a, b) {
                 return Err(Error::Invalid(format!(
-                    "polygon edge {i} crosses another edge; the polygon must be simple"
+                    "polygon edge {} crosses another edge; the polygon must be simple",
+                    i + 1
                 )));
             }
             cdt.add_constraint(a, b);

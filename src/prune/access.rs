@@ -64,13 +64,19 @@ impl FixtureAccessibility {
         let head_solid = closed_solid(head, &format!("the head of `{name}`"))?;
         let mut all = TriMesh::default();
         for (i, f) in fixtures.iter().enumerate() {
-            closed_solid(f, &format!("fixture {i} of `{name}`"))?;
+            closed_solid(f, &format!("fixtures[{i}] of `{name}`"))?;
             all.append(f);
         }
-        if rotations_deg.is_empty() || rotations_deg.iter().any(|r| !r.is_finite()) {
+        if rotations_deg.is_empty() {
             return Err(Error::Invalid(
-                "head_rotations_deg must list finite angles".into(),
+                "head_rotations_deg is empty: list at least one angle (leave the key out for the default [0])".into(),
             ));
+        }
+        if let Some(i) = rotations_deg.iter().position(|r| !r.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "head_rotations_deg[{i}] = {} is not a finite angle",
+                rotations_deg[i]
+            )));
         }
         // Several fixtures may touch or overlap: winding number handles their union robustly.
         let fixture_solid = MeshSolid::new(&all, PmcMethod::Winding)?;

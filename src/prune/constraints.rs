@@ -38,7 +38,7 @@ pub fn closed_solid(mesh: &TriMesh, what: &str) -> Result<MeshSolid> {
     let report = solid.report();
     if !report.parity_ok() {
         return Err(Error::Invalid(format!(
-            "{what} is not closed ({} boundary edges, {} non-manifold edges): a containment region must be a closed mesh; repair it (fill holes) first",
+            "{what} is not closed ({} boundary edges, {} non-manifold edges): it must be a closed mesh (inside and outside are undefined otherwise); repair it (fill holes) first",
             report.boundary_edges, report.non_manifold_edges
         )));
     }
