@@ -3,14 +3,42 @@
 //! Material is an element with a positive fraction. Elements that share only an edge or a
 //! corner do not connect (a one-node hinge carries no moment). The fill starts from the
 //! elements touching supported nodes; a load whose elements it does not reach floats on the
-//! ersatz void material, and the tracer rejects the step.
+//! ersatz void material, and the tracer rejects the step. Under gravity (a body force) every
+//! piece of material is loaded by its own weight, so material the fill does not reach is a
+//! disconnected load too: exploration never produces an island that carries load.
 
 use crate::explore::start::Roles;
 use crate::fea::Lattice;
 
 /// The name of the first load not connected to a support through elements with `density > 0`,
-/// or `None` when all are.
+/// or `None` when all are. Under gravity ([`Roles::body_force`]), material not connected to a
+/// support carries its weight: it is reported as `gravity (N elements not connected to a
+/// support)`.
 pub fn disconnected_load(lat: &Lattice, roles: &Roles, density: &[f64]) -> Option<String> {
+    let seen = reached(lat, roles, density);
+    if let Some(name) = roles
+        .loads
+        .iter()
+        .find(|(_, elems)| !elems.iter().any(|&e| seen[e]))
+        .map(|(name, _)| name.clone())
+    {
+        return Some(name);
+    }
+    if roles.body_force {
+        let floating = (0..seen.len())
+            .filter(|&e| density[e] > 0.0 && !seen[e])
+            .count();
+        if floating > 0 {
+            return Some(format!(
+                "gravity ({floating} elements not connected to a support carry their weight)"
+            ));
+        }
+    }
+    None
+}
+
+/// The elements with `density > 0` connected to a support through face-adjacent material.
+pub fn reached(lat: &Lattice, roles: &Roles, density: &[f64]) -> Vec<bool> {
     let ne = lat.num_elems();
     let mut seen = vec![false; ne];
     let mut stack: Vec<usize> = (0..ne)
@@ -45,9 +73,5 @@ pub fn disconnected_load(lat: &Lattice, roles: &Roles, density: &[f64]) -> Optio
             visit(e + nx * ny);
         }
     }
-    roles
-        .loads
-        .iter()
-        .find(|(_, elems)| !elems.iter().any(|&e| seen[e]))
-        .map(|(name, _)| name.clone())
+    seen
 }

@@ -58,6 +58,9 @@ pub struct Roles {
     pub supported: Vec<bool>,
     /// Per load (over all cases): the start elements touching its nodes (empty for gravity).
     pub loads: Vec<(String, Vec<usize>)>,
+    /// Whether a case has a body force (gravity with a positive density): then every element
+    /// is loaded by its weight and must stay connected to a support.
+    pub body_force: bool,
 }
 
 impl Roles {
@@ -134,12 +137,26 @@ impl Roles {
             }
         }
         let active = (0..ne).map(|e| inside[e] && !frozen[e]).collect();
-        Ok(Roles {
+        let body_force = model.material.density > 0.0
+            && model.cases.iter().any(|c| c.gravity != glam::DVec3::ZERO);
+        let roles = Roles {
             start: inside.clone(),
             frozen,
             active,
             supported,
             loads,
-        })
+            body_force,
+        };
+        if body_force {
+            let density: Vec<f64> = inside.iter().map(|&c| c as u8 as f64).collect();
+            let seen = crate::explore::connect::reached(&lat, &roles, &density);
+            let floating = (0..ne).filter(|&e| inside[e] && !seen[e]).count();
+            if floating > 0 {
+                return Err(Error::Infeasible(format!(
+                    "under gravity, {floating} elements of the start set are not connected to a support (through faces) and would float on the ersatz material carrying their weight; remove them from the start set or support them"
+                )));
+            }
+        }
+        Ok(roles)
     }
 }

@@ -76,9 +76,13 @@ pub fn total(model: &Model, v: &[f64], dofs: Option<&[usize]>) -> DVec3 {
     t
 }
 
-/// Warnings for material islands (elements at scale ≥ 1e-3 connected through shared nodes) that
-/// touch no support: they float on the ersatz material.
-pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
+/// Material islands (elements at scale ≥ 1e-3 connected through shared nodes) that touch no
+/// support float on the ersatz material. Returns `(warnings, errors)`: an island that carries no
+/// load is a warning; one that carries load — a force on its nodes or its own weight under
+/// gravity — is an error-level warning naming its share of each case's load (the sum of the
+/// nodal force magnitudes on its nodes over that sum on all nodes), since the displacements
+/// and compliance then describe the ersatz material rather than the part.
+pub fn islands(model: &Model, scale: &[f64]) -> (Vec<String>, Vec<String>) {
     let lat = model.lattice;
     let d = lat.dim;
     let ne = lat.num_elems();
@@ -140,14 +144,6 @@ pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
     for &g in &model.fixed {
         node_fixed[g / d] = true;
     }
-    let mut node_loaded = vec![false; lat.num_nodes()];
-    for case in &model.cases {
-        for (g, f) in case.force.iter().enumerate() {
-            if *f != 0.0 {
-                node_loaded[g / d] = true;
-            }
-        }
-    }
     let nn = lat.nodes_per_elem();
     // Which components touch a support (indexed by root).
     let mut supported = vec![false; ne];
@@ -175,7 +171,7 @@ pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
         .filter(|&e| solid[e] && parent[e] == e && !supported[e])
         .collect();
     if islands.is_empty() {
-        return Vec::new();
+        return (Vec::new(), Vec::new());
     }
     // Size, bounding box and load of the unsupported islands only (usually none).
     #[derive(Clone, Copy)]
@@ -183,7 +179,6 @@ pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
         count: usize,
         lo: [usize; 3],
         hi: [usize; 3],
-        loaded: bool,
     }
     let mut stats: rustc_hash::FxHashMap<usize, Island> = islands
         .iter()
@@ -192,11 +187,12 @@ pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
                 count: 0,
                 lo: [usize::MAX; 3],
                 hi: [0; 3],
-                loaded: false,
             };
             (r, empty)
         })
         .collect();
+    // The island (root) of each node of an unsupported island's elements.
+    let mut node_island = vec![usize::MAX; lat.num_nodes()];
     for_each_solid(&mut |e, c| {
         if let Some(st) = stats.get_mut(&parent[e]) {
             st.count += 1;
@@ -205,37 +201,77 @@ pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
                 st.hi[a] = st.hi[a].max(ca);
             }
             let en = lat.elem_nodes(c[0], c[1], c[2]);
-            st.loaded |= en[..nn].iter().any(|&n| node_loaded[n]);
+            en[..nn].iter().for_each(|&n| node_island[n] = parent[e]);
         }
     });
-    let mut out = Vec::new();
-    for &r in islands.iter().take(5) {
-        let Island {
-            count,
-            lo,
-            hi,
-            loaded,
-        } = stats[&r];
+    // Per case, each island's share of the load (gravity included, by the design's weights).
+    let mut shares: rustc_hash::FxHashMap<usize, Vec<f64>> = islands
+        .iter()
+        .map(|&r| (r, vec![0.0; model.cases.len()]))
+        .collect();
+    for c in 0..model.cases.len() {
+        let f = model.force(c, scale);
+        let mut total = 0.0;
+        for (n, fn_) in f.chunks(d).enumerate() {
+            let m = fn_.iter().map(|x| x * x).sum::<f64>().sqrt();
+            total += m;
+            if node_island[n] != usize::MAX
+                && let Some(s) = shares.get_mut(&node_island[n])
+            {
+                s[c] += m;
+            }
+        }
+        if total > 0.0 {
+            shares.values_mut().for_each(|s| s[c] /= total);
+        }
+    }
+    let mut warnings = Vec::new();
+    let mut errors = Vec::new();
+    for &r in &islands {
+        let Island { count, lo, hi } = stats[&r];
         let h = model.grid.spacing;
         let p0 = model.grid.origin + DVec3::new(lo[0] as f64, lo[1] as f64, lo[2] as f64) * h;
         let p1 = model.grid.origin
             + DVec3::new(hi[0] as f64 + 1.0, hi[1] as f64 + 1.0, hi[2] as f64 + 1.0) * h;
-        out.push(format!(
-            "material island of {count} elements in box {p0} .. {p1} is not connected to any support{}",
-            if loaded {
-                " and carries load: only the ersatz void material holds it (large displacement)"
-            } else {
-                "; it carries no load"
+        let what = format!(
+            "material island of {count} elements in box {p0} .. {p1} is not connected to any support"
+        );
+        // A share below 1e-6 is the ersatz weight of void elements around it, not a load.
+        let carried: Vec<String> = shares[&r]
+            .iter()
+            .zip(&model.cases)
+            .filter(|(s, _)| **s > 1e-6)
+            .map(|(s, case)| {
+                let pct = 100.0 * s;
+                let pct = if pct >= 0.1 {
+                    format!("{pct:.1}%")
+                } else {
+                    format!("{pct:.2e}%")
+                };
+                format!("{pct} of the load of case '{}'", case.name)
+            })
+            .collect();
+        if carried.is_empty() {
+            if warnings.len() < 5 {
+                warnings.push(format!("{what}; it carries no load"));
+            } else if warnings.len() == 5 {
+                warnings.push("... and more unsupported islands that carry no load".into());
             }
-        ));
+        } else {
+            errors.push(format!(
+                "{what} and carries {} (forces on its nodes and its own weight): only the ersatz void material holds it, so the displacements and compliance do not describe the part; connect it to a support or remove it",
+                carried.join(", ")
+            ));
+        }
     }
-    if islands.len() > 5 {
-        out.push(format!(
-            "... and {} more unsupported islands",
-            islands.len() - 5
-        ));
-    }
-    out
+    (warnings, errors)
+}
+
+/// The warnings of [`islands`] followed by its error-level warnings, as one list.
+pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
+    let (mut w, e) = islands(model, scale);
+    w.extend(e);
+    w
 }
 
 /// Warnings for loads whose nodes touch only void elements.

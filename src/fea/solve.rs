@@ -44,6 +44,9 @@ pub struct Solution {
     pub setup_seconds: f64,
     /// Design-dependent warnings (islands, loads on void), each naming the region.
     pub warnings: Vec<String>,
+    /// Error-level warnings: material islands that carry load (their share named), whose
+    /// displacements describe the ersatz material, not the part.
+    pub errors: Vec<String>,
 }
 
 impl Solution {
@@ -161,8 +164,11 @@ impl<'m> Solver<'m> {
         let t0 = Instant::now();
         check_scales(model, element_scale)?;
         let mut warnings = Vec::new();
+        let mut errors = Vec::new();
         if opts.check_islands {
-            warnings.extend(crate::fea::post::island_warnings(model, element_scale));
+            let (w, e) = crate::fea::post::islands(model, element_scale);
+            warnings.extend(w);
+            errors.extend(e);
         }
         warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
         log::debug!("solve: design checks {:.4} s", t0.elapsed().as_secs_f64());
@@ -285,6 +291,7 @@ impl<'m> Solver<'m> {
             seconds: t0.elapsed().as_secs_f64(),
             setup_seconds,
             warnings,
+            errors,
         })
     }
 }
@@ -389,9 +396,10 @@ pub(crate) fn pcg(
             .for_each(|(pi, zi)| *pi = zi + beta * *pi);
     }
     Err(Error::Numerical(format!(
-        "conjugate gradients did not reach the tolerance {} in {} iterations; raise \
-         max_iterations or check the design for near-mechanisms",
-        opts.tolerance, opts.max_iterations
+        "conjugate gradients did not reach the tolerance {:e} in {} iterations (the relative \
+         residual); raise [solver] max_iterations or check the design for near-mechanisms",
+        crate::report::tidy(opts.tolerance),
+        opts.max_iterations
     )))
 }
 

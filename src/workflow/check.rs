@@ -265,6 +265,7 @@ impl<'p> Checker<'p> {
                 })?;
                 warnings.extend(model.warnings.iter().cloned());
                 warnings.extend(sol.warnings.iter().cloned());
+                warnings.extend(sol.errors.iter().map(|e| format!("error: {e}")));
                 Some((scale, sol))
             }
             None => None,
