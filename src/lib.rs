@@ -32,6 +32,7 @@ pub mod error;
 pub mod explore;
 pub mod fea;
 pub mod geom;
+pub mod memory;
 pub mod problem;
 pub mod prune;
 pub mod report;

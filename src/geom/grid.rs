@@ -24,6 +24,10 @@ pub struct GridSpec {
     pub planar: bool,
 }
 
+/// The most cells a grid may hold (2^32): far beyond what any command can work on in memory,
+/// and refused before anything is allocated.
+pub const MAX_CELLS: usize = 1 << 32;
+
 impl GridSpec {
     /// A grid with the given origin, spacing and cell counts; rejects non-finite or non-positive values.
     pub fn new(origin: DVec3, spacing: f64, dims: [usize; 3]) -> Result<Self> {
@@ -44,14 +48,15 @@ impl GridSpec {
         }
         let n = dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
         match n {
-            Some(n) if n <= (1usize << 34) => Ok(Self {
+            Some(n) if n <= MAX_CELLS => Ok(Self {
                 origin,
                 spacing,
                 dims,
                 planar: dims[2] == 1,
             }),
             _ => Err(Error::Invalid(format!(
-                "grid dims {dims:?} give too many cells; use a larger voxel size"
+                "grid dims {dims:?} give {} cells, more than the {MAX_CELLS} a grid may hold; use a larger voxel size",
+                dims.iter().map(|&d| d as f64).product::<f64>()
             ))),
         }
     }
@@ -94,6 +99,20 @@ impl GridSpec {
         }
         Self::new(origin, spacing, [cells(ext.x), cells(ext.y), cells(ext.z)])?
             .with_planar(max.z == min.z)
+    }
+
+    /// The number of cells [`GridSpec::covering`] would make for the box at `spacing`, counted
+    /// in floating point (so that an absurd count is a number, not an overflow); `None` for a
+    /// box or spacing it would refuse.
+    pub fn covering_cells(min: DVec3, max: DVec3, spacing: f64) -> Option<f64> {
+        if !(min.is_finite() && max.is_finite() && spacing.is_finite() && spacing > 0.0)
+            || max.cmplt(min).any()
+        {
+            return None;
+        }
+        let ext = (max - min) / spacing;
+        let cells = |e: f64| (e - 1e-9).ceil().max(1.0);
+        Some(cells(ext.x) * cells(ext.y) * cells(ext.z))
     }
 
     /// Total number of cells.
@@ -419,6 +438,11 @@ impl Occupancy {
                 Some(d) => Err(Error::Invalid(format!("`dim` = {d} must be 2 or 3"))),
             })
             .map_err(|e| Error::format(path, e.to_string()))?;
+        crate::memory::check_bytes(
+            &format!("its grid of {} cells", spec.len()),
+            2 * spec.len() as u64,
+        )
+        .map_err(|e| Error::format(path, e.to_string()))?;
         let cells = from_run_lengths(&f.occupied, spec.len()).ok_or_else(|| {
             Error::format(
                 path,

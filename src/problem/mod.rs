@@ -101,4 +101,43 @@ impl Problem {
             .grid(voxel)
             .map_err(|e| self.err(format!("[domain] voxel: {e}")))
     }
+
+    /// Refuse `work` (what a command does on the domain grid) when its estimated peak memory
+    /// exceeds the available memory or `--max-memory` ([`crate::memory::check`]); the error
+    /// names the file, the estimate and the `[domain] voxel` that would fit. Pruning work is
+    /// costed with FFT grids when a constraint needs them.
+    pub fn check_memory(&self, what: &str, work: crate::memory::Work) -> Result<()> {
+        use crate::memory::Work;
+        // Counted from the domain's box before the grid is built, so that a grid too large to
+        // build gets the same answer: the estimate and the voxel that fits.
+        let (domain, voxel) = self.domain()?;
+        let b = domain.bounds();
+        let cells = GridSpec::covering_cells(b.min, b.max, voxel).unwrap_or(0.0);
+        let fft = self.file.constraints.iter().any(|c| {
+            matches!(
+                c.kind.as_str(),
+                "fixture_accessibility" | "minkowski_containment"
+            )
+        });
+        let work = match work {
+            Work::Prune if fft => Work::PruneFft,
+            w => w,
+        };
+        let check = |w: Work| {
+            crate::memory::check(
+                what,
+                w,
+                cells.min(u64::MAX as f64) as u64,
+                voxel,
+                self.dim(),
+            )
+            .map_err(|e| self.err(format!("[domain] voxel: {e}")))
+        };
+        check(work)?;
+        // Commands that analyse also prune first when there are constraints.
+        if matches!(work, Work::Analyze | Work::Explore) && fft {
+            check(Work::PruneFft)?;
+        }
+        Ok(())
+    }
 }
