@@ -166,6 +166,11 @@ impl Problem {
                 )
             };
             let region = match (&l.region, kind) {
+                (Some(_), LoadKind::Gravity(_)) => {
+                    return Err(self.err(format!(
+                        "load '{name}': `region` does not belong to a gravity load (gravity acts on all the material, by its density); remove `region`"
+                    )));
+                }
                 (Some(r), _) => self
                     .node_region(r, dim)
                     .map_err(|e| self.err(format!("[[load]] '{name}': {e}")))?,
@@ -238,7 +243,13 @@ impl Problem {
             return Ok(Region::Point(vector(p, dim, "region point")?));
         }
         let path = self.resolve(r.mesh.as_deref().unwrap_or(Path::new("")));
-        Ok(Region::Solid(load_solid(&path)?))
+        // As in pruning, a mesh region must be closed: its inside is undefined otherwise.
+        let mesh = crate::geom::load_mesh(&path)?;
+        let solid = crate::prune::constraints::closed_solid(
+            &mesh,
+            &format!("region mesh {}", path.display()),
+        )?;
+        Ok(Region::Solid(Arc::new(solid)))
     }
 }
 

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use crate::error::Result;
 use crate::geom::{Aabb, Cuboid, Occupancy, Solid, TriMesh};
 use crate::problem::Problem;
-use crate::problem::motion::build_motion;
+use crate::problem::motion::{build_motion, leaves_plane};
 use crate::problem::spec::{BoxSpec, RegionSpec};
 use crate::prune::access::{Body, FixtureAccessibility, MinkowskiContainment};
 use crate::prune::constraints::{
@@ -109,6 +109,36 @@ impl Problem {
         Ok((min, max))
     }
 
+    /// A mesh that a 2D problem sections at its plane z = 0 (an envelope, a region, a body),
+    /// loaded by [`Problem::mesh`]. In a 2D problem the mesh must reach through the plane:
+    /// one that ends at it (a prism extruded from z = 0) or has a face lying in it has no
+    /// well-defined section there (cell centres lie on its surface), and is an error.
+    pub fn section_mesh(&self, p: &std::path::Path, key: &str) -> Result<TriMesh> {
+        let m = self.mesh(p, key)?;
+        if self.dim() != 2 {
+            return Ok(m);
+        }
+        let b = m.bounds();
+        let tol = 1e-12 * (b.max - b.min).max_element().max(1.0);
+        let fix = "this 2D problem is the cross-section z = 0: give a mesh that reaches through that plane (e.g. `feasible mesh extrude --from -1 --to 1`)";
+        if b.min.z >= -tol || b.max.z <= tol {
+            return Err(self.err(format!(
+                "{key}: the mesh spans z = {} .. {}, so it does not reach through the plane z = 0; {fix}",
+                crate::report::tidy(b.min.z),
+                crate::report::tidy(b.max.z)
+            )));
+        }
+        if let Some(t) =
+            (0..m.triangles.len()).find(|&t| m.corners(t).iter().all(|v| v.z.abs() <= tol))
+        {
+            return Err(self.err(format!(
+                "{key}: triangle {} lies in the plane z = 0, where its section is undefined; {fix}",
+                t + 1
+            )));
+        }
+        Ok(m)
+    }
+
     /// A volume region (`box` or `mesh`) as a closed mesh.
     pub fn region_mesh(&self, r: &RegionSpec, key: &str) -> Result<TriMesh> {
         if r.face.is_some() || r.point.is_some() {
@@ -129,7 +159,7 @@ impl Problem {
                     .map_err(|e| self.err(format!("{key}: {e}")))?
                     .mesh())
             }
-            (None, Some(m)) => self.mesh(m, &format!("{key}.mesh")),
+            (None, Some(m)) => self.section_mesh(m, &format!("{key}.mesh")),
             _ => Err(self.err(format!("{key} needs exactly one of `box` or `mesh`"))),
         }
     }
@@ -203,6 +233,53 @@ impl Problem {
         Ok(Some(cells))
     }
 
+    /// Keys that do not belong to the constraint's kind are errors (they would be ignored):
+    /// `poses` without `test = "sampled"`, `envelope` on `keep_in`, and so on.
+    fn check_constraint_keys(
+        &self,
+        c: &crate::problem::spec::ConstraintSpec,
+        key: &str,
+    ) -> Result<()> {
+        let present = [
+            ("envelope", c.envelope.is_some()),
+            ("motion", c.motion.is_some()),
+            ("test", c.test.is_some()),
+            ("poses", c.poses.is_some()),
+            ("region", c.region.is_some()),
+            ("head", c.head.is_some()),
+            ("fixtures", c.fixtures.is_some()),
+            ("head_rotations_deg", c.head_rotations_deg.is_some()),
+            ("body", c.body.is_some()),
+            ("radius", c.radius.is_some()),
+        ];
+        let allowed: &[&str] = match c.kind.as_str() {
+            "containment_under_motion" => &["envelope", "motion", "test", "poses"],
+            "keep_in" | "keep_out" => &["region"],
+            "fixture_accessibility" => &["head", "fixtures", "head_rotations_deg"],
+            "minkowski_containment" => &["envelope", "body", "radius"],
+            // An unknown kind is reported by the caller.
+            _ => return Ok(()),
+        };
+        if let Some((k, _)) = present.iter().find(|(k, p)| *p && !allowed.contains(k)) {
+            return Err(self.err(format!(
+                "{key}: `{k}` does not belong to kind `{}` (its keys: name, kind, mode, {}); remove it or change the kind",
+                c.kind,
+                allowed.join(", ")
+            )));
+        }
+        if c.poses.is_some() && c.test.as_deref() != Some("sampled") {
+            return Err(self.err(format!(
+                "{key}: `poses` applies only with `test = \"sampled\"` (the exact test checks the whole trajectory); remove `poses` or add `test = \"sampled\"`"
+            )));
+        }
+        if c.poses == Some(0) {
+            return Err(self.err(format!(
+                "{key}: `poses = 0`; a sampled test needs at least 1 pose"
+            )));
+        }
+        Ok(())
+    }
+
     /// Build every pointwise constraint with its mode.
     pub fn constraints(&self) -> Result<Vec<(Box<dyn PointwiseConstraint>, Mode)>> {
         let default_mode = self.default_mode();
@@ -220,13 +297,21 @@ impl Problem {
                     Err(self.err(format!("{key}: kind `{}` needs `{what}`", c.kind)))
                 }
             };
+            self.check_constraint_keys(c, &key)?;
             let path = |p: &Option<PathBuf>| p.clone().unwrap_or_default();
             let mode = c.mode.unwrap_or(default_mode);
             let built: Box<dyn PointwiseConstraint> = match c.kind.as_str() {
                 "containment_under_motion" => {
                     need(c.envelope.is_some(), "envelope")?;
                     need(c.motion.is_some(), "motion")?;
-                    let env = self.mesh(&path(&c.envelope), &format!("{key} envelope"))?;
+                    if self.dim() == 2
+                        && let Some(why) = c.motion.as_ref().and_then(leaves_plane)
+                    {
+                        return Err(self.err(format!(
+                            "{key} motion: this 2D problem is the cross-section z = 0, and the motion must keep that plane: {why}"
+                        )));
+                    }
+                    let env = self.section_mesh(&path(&c.envelope), &format!("{key} envelope"))?;
                     let motion = build_motion(c.motion.as_ref().ok_or_else(|| self.err("motion"))?)
                         .map_err(|e| self.err(format!("{key} motion: {e}")))?;
                     let test = match c.test.as_deref().unwrap_or("exact") {
@@ -282,9 +367,11 @@ impl Problem {
                 }
                 "minkowski_containment" => {
                     need(c.envelope.is_some(), "envelope")?;
-                    let env = self.mesh(&path(&c.envelope), &format!("{key} envelope"))?;
+                    let env = self.section_mesh(&path(&c.envelope), &format!("{key} envelope"))?;
                     let body = match (&c.body, c.radius) {
-                        (Some(b), None) => Body::Mesh(self.mesh(b, &format!("{key} body"))?),
+                        (Some(b), None) => {
+                            Body::Mesh(self.section_mesh(b, &format!("{key} body"))?)
+                        }
                         (None, Some(r)) if r.is_finite() && r > 0.0 => Body::Ball(r),
                         _ => {
                             return Err(self.err(format!(
