@@ -14,7 +14,23 @@ use crate::geom::mesh::TriMesh;
 /// buffers allowed). Every triangle primitive of every mesh node in the default scene (or of all
 /// scenes when none is marked default, or all root nodes when there are no scenes) is merged, with
 /// node transforms applied.
+///
+/// Primitives that are not triangles (points, lines) are skipped with a warning (`log`).
 pub fn parse_gltf(bytes: &[u8], base: Option<&Path>) -> Result<TriMesh, String> {
+    let (mesh, skipped) = parse_gltf_skipping(bytes, base)?;
+    for s in skipped {
+        log::warn!("{s}");
+    }
+    Ok(mesh)
+}
+
+/// [`parse_gltf`], returning the messages of the skipped (non-triangle) primitives instead of
+/// logging them.
+pub fn parse_gltf_skipping(
+    bytes: &[u8],
+    base: Option<&Path>,
+) -> Result<(TriMesh, Vec<String>), String> {
+    let mut skipped = Vec::new();
     let g = gltf::Gltf::from_slice(bytes).map_err(|e| format!("malformed glTF: {e}"))?;
     let buffers = load_buffers(&g, base)?;
     let mut mesh = TriMesh::default();
@@ -43,14 +59,17 @@ pub fn parse_gltf(bytes: &[u8], base: Option<&Path>) -> Result<TriMesh, String> 
         let m = parent * DMat4::from_cols_array_2d(&local.map(|c| c.map(|x| x as f64)));
         if let Some(gm) = node.mesh() {
             for prim in gm.primitives() {
-                add_primitive(&mut mesh, &prim, &buffers, &m, &node, &gm)?;
+                if let Some(s) = add_primitive(&mut mesh, &prim, &buffers, &m, &node, &gm)? {
+                    skipped.push(s);
+                }
             }
         }
         for c in node.children() {
             stack.push((c, m, depth + 1));
         }
     }
-    finish(mesh, |i| format!("vertex {i} (after node transforms)"))
+    let mesh = finish(mesh, |i| format!("vertex {i} (after node transforms)"))?;
+    Ok((mesh, skipped))
 }
 
 fn load_buffers(g: &gltf::Gltf, base: Option<&Path>) -> Result<Vec<Vec<u8>>, String> {
@@ -126,7 +145,7 @@ fn add_primitive(
     m: &DMat4,
     node: &gltf::Node,
     gm: &gltf::Mesh,
-) -> Result<(), String> {
+) -> Result<Option<String>, String> {
     let what = || {
         format!(
             "node {} (`{}`), mesh {} (`{}`), primitive {}",
@@ -142,10 +161,10 @@ fn add_primitive(
         mode,
         Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
     ) {
-        return Err(format!(
-            "{}: primitive mode {mode:?} is not a triangle mode; export surfaces as triangles",
+        return Ok(Some(format!(
+            "{}: primitive mode {mode:?} is not a triangle mode; skipped (only triangles make a surface)",
             what()
-        ));
+        )));
     }
     let reader = prim.reader(|b| buffers.get(b.index()).map(|v| v.as_slice()));
     let positions: Vec<[f32; 3]> = reader
@@ -201,7 +220,7 @@ fn add_primitive(
             [a + off, b + off, c + off]
         }
     }));
-    Ok(())
+    Ok(None)
 }
 
 /// Write a binary glTF (GLB) with one mesh, one node and one scene (f32 positions, u32 indices).

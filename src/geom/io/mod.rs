@@ -56,20 +56,32 @@ pub fn load_mesh(path: impl AsRef<Path>) -> Result<TriMesh> {
         return Err(Error::format(path, "is a directory, not a mesh file"));
     }
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let mut skipped = Vec::new();
     let mesh = match format {
         MeshFormat::Obj => parse_obj(&bytes),
         MeshFormat::Stl => parse_stl(&bytes),
         MeshFormat::Gltf | MeshFormat::Glb => {
             let base = path.parent().unwrap_or(Path::new("."));
-            parse_gltf(&bytes, Some(base))
+            gltf_io::parse_gltf_skipping(&bytes, Some(base)).map(|(m, s)| {
+                skipped = s;
+                m
+            })
         }
     }
     .map_err(|m| Error::format(path, m))?;
     if mesh.triangles.is_empty() {
+        let why = if skipped.is_empty() {
+            String::new()
+        } else {
+            format!(" (skipped: {})", skipped.join("; "))
+        };
         return Err(Error::format(
             path,
-            "contains no triangles; export the solid as a triangle mesh",
+            format!("contains no triangles{why}; export the solid as a triangle mesh"),
         ));
+    }
+    for s in skipped {
+        log::warn!("{}: {s}", path.display());
     }
     Ok(mesh)
 }
