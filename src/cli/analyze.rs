@@ -27,7 +27,8 @@ pub struct AnalyzeArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Print only warnings and errors (no summary).
-    #[arg(long, short)]
+    /// Set from the global `-q/--quiet`.
+    #[arg(skip)]
     pub quiet: bool,
 }
 
@@ -40,18 +41,35 @@ pub fn read_design(path: &Path, model: &Model) -> anyhow::Result<Occupancy> {
 /// Run the analysis.
 pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
     let problem = Problem::read(&args.problem)?;
+    problem.check_memory("analyze", crate::memory::Work::Analyze)?;
+    let bar = super::progress(args.quiet, 3, "analyze");
+    bar.set_message("building the model (supports, loads, element stiffness)");
     let model = problem.model()?;
+    bar.set_position(1);
+    bar.set_message("reading the design");
     let design = match &args.design {
         None => problem.domain_design()?,
         Some(p) => Some(read_design(p, &model)?),
     };
-    let scale = model.element_scales(design.as_ref())?;
+    let scale = model
+        .element_scales(design.as_ref())
+        .map_err(|e| problem.err(e))?;
     for w in &model.warnings {
-        eprintln!("warning: {w}");
+        bar.suspend(|| eprintln!("warning: {w}"));
     }
-    let sol = solve(&model, &scale, None)?;
+    bar.set_position(2);
+    bar.set_message(format!(
+        "solving {} dofs, {} load case(s)",
+        model.num_dofs(),
+        model.cases.len()
+    ));
+    let sol = solve(&model, &scale, None).map_err(|e| problem.err(e))?;
+    bar.finish_and_clear();
     for w in &sol.warnings {
         eprintln!("warning: {w}");
+    }
+    for e in &sol.errors {
+        eprintln!("error: {}: {e}", args.problem.display());
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
@@ -103,6 +121,7 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
     }
     let mut warnings = model.warnings.clone();
     warnings.extend(sol.warnings.iter().cloned());
+    let errors = sol.errors.clone();
     let report = AnalysisReport {
         problem: args.problem.display().to_string(),
         design: args.design.as_ref().map(|p| p.display().to_string()),
@@ -122,6 +141,7 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
         max_displacement: cases.iter().map(|c| c.max_displacement).fold(0.0, f64::max),
         cases,
         warnings,
+        errors,
     };
     let json_path = args.out.join("analysis.json");
     write_json(&json_path, &report)?;
@@ -131,18 +151,26 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
     write_vti(&vti_path, &model.grid, &points, &cells)?;
     if !args.quiet {
         eprintln!(
-            "{} dofs, {} load case(s), {} in {:.3} s ({} iterations, {} levels): compliance {:.6e}, \
-             max displacement {:.6e}\nwrote {} and {}",
+            "{} dofs, {} load case(s), {} in {:.3} s ({} iterations, {} levels): compliance {}, \
+             max displacement {} (over the nodes of solid elements)\nwrote {} and {}",
             report.dofs,
             report.cases.len(),
             report.method,
             report.seconds,
             report.iterations,
             report.levels,
-            report.compliance,
-            report.max_displacement,
+            crate::report::sci(report.compliance, 6),
+            crate::report::sci(report.max_displacement, 6),
             json_path.display(),
             vti_path.display()
+        );
+    }
+    if !sol.errors.is_empty() {
+        anyhow::bail!(
+            "{}: the analysis has {} error-level warning(s) (above, and `errors` in {}): its displacements and compliance do not describe the part",
+            args.problem.display(),
+            sol.errors.len(),
+            json_path.display()
         );
     }
     Ok(())

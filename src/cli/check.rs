@@ -24,13 +24,20 @@ pub struct CheckArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Print only warnings, errors and the failing requirements.
-    #[arg(long, short)]
+    /// Set from the global `-q/--quiet`.
+    #[arg(skip)]
     pub quiet: bool,
 }
 
 /// Run `feasible check`: `Ok(true)` when every requirement with a bound passes.
 pub fn run(args: &CheckArgs) -> Result<bool> {
     let problem = Problem::read(&args.problem)?;
+    let work = if problem.file.loads.is_empty() {
+        crate::memory::Work::Prune
+    } else {
+        crate::memory::Work::Analyze
+    };
+    problem.check_memory("check", work)?;
     let bar = super::progress(args.quiet || args.json, 3, "check");
     bar.set_message("building the constraints and the analysis model");
     let mut checker = Checker::new(&problem)?;

@@ -32,7 +32,8 @@ pub struct ExploreArgs {
     #[arg(long)]
     pub from: Option<PathBuf>,
     /// Print only warnings and errors (no progress bar, no summary).
-    #[arg(long, short)]
+    /// Set from the global `-q/--quiet`.
+    #[arg(skip)]
     pub quiet: bool,
 }
 
@@ -65,11 +66,11 @@ pub(super) struct DesignFiles {
 pub fn run(args: &ExploreArgs) -> Result<()> {
     let t0 = Instant::now();
     let problem = Problem::read(&args.problem)?;
+    problem.check_memory("explore", crate::memory::Work::Explore)?;
     let model = problem.model()?;
     let (start, start_kind) = start_set(&problem, &model, args.from.as_deref(), args.quiet)?;
     let settings = &problem.file.explore;
-    let front = trace_problem(&problem, &model, &start, settings, args.quiet)
-        .with_context(|| format!("{}", args.problem.display()))?;
+    let front = trace_problem(&problem, &model, &start, settings, args.quiet)?;
 
     std::fs::create_dir_all(args.out.join("designs"))
         .with_context(|| format!("cannot create {}", args.out.display()))?;
@@ -104,11 +105,11 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     if !args.quiet {
         let last = front.points.last();
         eprintln!(
-            "{} front points from vf 1 to {:.3} (compliance {:.5e} → {:.5e}), stopped: {}; {} designs; {:.1} s; wrote {}",
+            "{} front points from vf 1 to {:.3} (compliance {} → {}), stopped: {}; {} designs; {:.1} s; wrote {}",
             front.points.len(),
             last.map_or(1.0, |p| p.volume_fraction),
-            front.points.first().map_or(0.0, |p| p.compliance),
-            last.map_or(0.0, |p| p.compliance),
+            crate::report::sci(front.points.first().map_or(0.0, |p| p.compliance), 5),
+            crate::report::sci(last.map_or(0.0, |p| p.compliance), 5),
             stop_text(&front.stop_reason),
             front.designs.len(),
             report.seconds,
@@ -155,11 +156,13 @@ pub(super) fn trace_problem(
             _ => format!("inner iteration {}", p.inner_iteration),
         };
         bar.set_message(format!(
-            "vf {:.3}, compliance {:.5e}, {what}",
-            p.volume_fraction, p.compliance
+            "vf {:.3}, compliance {}, {what}",
+            p.volume_fraction,
+            crate::report::sci(p.compliance, 5)
         ));
     };
-    let front = explore::trace(model, start, settings, &mut terms, &filters, &mut observer)?;
+    let front = explore::trace(model, start, settings, &mut terms, &filters, &mut observer)
+        .map_err(|e| problem.err(e))?;
     bar.finish_and_clear();
     Ok(front)
 }

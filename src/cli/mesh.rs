@@ -73,8 +73,8 @@ pub enum MeshCommand {
     },
 }
 
-/// Run a mesh subcommand.
-pub fn run(cmd: MeshCommand) -> Result<()> {
+/// Run a mesh subcommand (`quiet`: no summary line, only warnings and errors).
+pub fn run(cmd: MeshCommand, quiet: bool) -> Result<()> {
     match cmd {
         MeshCommand::Info { file, json } => {
             let mesh = geom::load_mesh(&file)?;
@@ -123,27 +123,49 @@ pub fn run(cmd: MeshCommand) -> Result<()> {
             let m = geom::load_mesh(&mesh)?;
             let solid =
                 MeshSolid::new(&m, method).with_context(|| format!("{}", mesh.display()))?;
+            warn_parity_on_open(&mesh, &solid, method);
             let b = solid.bounds();
+            if let Some(cells) = geom::GridSpec::covering_cells(b.min - voxel, b.max + voxel, voxel)
+            {
+                crate::memory::check(
+                    "mesh voxelize",
+                    crate::memory::Work::Voxelize,
+                    cells.min(u64::MAX as f64) as u64,
+                    voxel,
+                    3,
+                )
+                .with_context(|| format!("--voxel {voxel}"))?;
+            }
             let spec = geom::GridSpec::covering(b.min - voxel, b.max + voxel, voxel)
                 .with_context(|| format!("--voxel {voxel}"))?;
             let t = Instant::now();
             let occ = geom::grid::voxelize(&solid, spec);
             let t_vox = t.elapsed().as_secs_f64();
+            if occ.count() == 0 {
+                bail!(
+                    "--voxel {voxel}: no cell centre of the grid lies inside {} (its box is {} .. {}); nothing to write, use a voxel smaller than the mesh",
+                    mesh.display(),
+                    b.min,
+                    b.max
+                );
+            }
             let surface = geom::isosurface::occupancy_surface(&occ)?;
             geom::save_mesh(&surface, &out)?;
-            eprintln!(
-                "{} cells ({}x{}x{}), {} occupied, volume {:.9} (mesh {:.9}); voxelized in {:.3}s; wrote {} ({} triangles)",
-                spec.len(),
-                spec.dims[0],
-                spec.dims[1],
-                spec.dims[2],
-                occ.count(),
-                occ.volume(),
-                MeshReport::of(&m).signed_volume,
-                t_vox,
-                out.display(),
-                surface.triangles.len()
-            );
+            if !quiet {
+                eprintln!(
+                    "{} cells ({}x{}x{}), {} occupied, volume {:.9} (mesh {:.9}); voxelized in {:.3}s; wrote {} ({} triangles)",
+                    spec.len(),
+                    spec.dims[0],
+                    spec.dims[1],
+                    spec.dims[2],
+                    occ.count(),
+                    occ.volume(),
+                    MeshReport::of(&m).signed_volume,
+                    t_vox,
+                    out.display(),
+                    surface.triangles.len()
+                );
+            }
             Ok(())
         }
         MeshCommand::Convert { input, output } => {
@@ -154,12 +176,9 @@ pub fn run(cmd: MeshCommand) -> Result<()> {
     }
 }
 
-fn classify(mesh_path: &Path, points_path: &Path, method: PmcMethod, stats: bool) -> Result<()> {
-    let mesh = geom::load_mesh(mesh_path)?;
-    let pts = read_points(points_path)?;
-    let t0 = Instant::now();
-    let solid =
-        MeshSolid::new(&mesh, method).with_context(|| format!("{}", mesh_path.display()))?;
+/// `--method parity` on a mesh that is not closed: ray parity may be wrong there (a warning,
+/// the same for `classify` and `voxelize`).
+fn warn_parity_on_open(mesh_path: &Path, solid: &MeshSolid, method: PmcMethod) {
     let report = solid.report();
     if method == PmcMethod::Parity && !report.parity_ok() {
         eprintln!(
@@ -169,6 +188,15 @@ fn classify(mesh_path: &Path, points_path: &Path, method: PmcMethod, stats: bool
             report.non_manifold_edges
         );
     }
+}
+
+fn classify(mesh_path: &Path, points_path: &Path, method: PmcMethod, stats: bool) -> Result<()> {
+    let mesh = geom::load_mesh(mesh_path)?;
+    let pts = read_points(points_path)?;
+    let t0 = Instant::now();
+    let solid =
+        MeshSolid::new(&mesh, method).with_context(|| format!("{}", mesh_path.display()))?;
+    warn_parity_on_open(mesh_path, &solid, method);
     let build = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let inside = solid.classify(&pts);

@@ -18,6 +18,14 @@ pub struct Cli {
     /// Print solver and set-up timings (debug log) on stderr.
     #[arg(long, short, global = true)]
     pub verbose: bool,
+    /// Print only warnings and errors (no progress bars, no summaries); every command.
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
+    /// Memory the command may use, e.g. `8GiB`, `512MiB` (default: the machine's available
+    /// memory). A grid whose estimated peak memory exceeds it is refused before anything is
+    /// allocated, with the voxel size that would fit.
+    #[arg(long, global = true, value_parser = parse_max_memory)]
+    pub max_memory: Option<u64>,
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
@@ -47,17 +55,81 @@ pub enum Command {
 /// Run a parsed command line: `Ok(true)` on success, `Ok(false)` when the command ran but its
 /// verdict is negative (`check` with a failing requirement: exit status 1), `Err` on bad input.
 pub fn run(cli: Cli) -> anyhow::Result<bool> {
-    if cli.verbose {
-        init_logging(log::LevelFilter::Debug);
-    }
+    // Warnings of the library (e.g. a skipped glTF primitive) always show; -v adds timings.
+    init_logging(if cli.verbose {
+        log::LevelFilter::Debug
+    } else {
+        log::LevelFilter::Warn
+    });
+    crate::memory::set_limit(cli.max_memory);
+    let quiet = cli.quiet;
     match cli.command {
-        Command::Mesh(c) => mesh::run(c).map(|_| true),
-        Command::Prune(a) => prune::run(&a).map(|_| true),
-        Command::Analyze(a) => analyze::run(&a).map(|_| true),
-        Command::Explore(a) => explore::run(&a).map(|_| true),
-        Command::Plan(a) => plan::run(&a).map(|_| true),
-        Command::Check(a) => check::run(&a),
-        Command::Run(a) => run::run(&a),
+        Command::Mesh(c) => mesh::run(c, quiet).map(|_| true),
+        Command::Prune(mut a) => {
+            a.quiet = quiet;
+            prune::run(&a).map(|_| true)
+        }
+        Command::Analyze(mut a) => {
+            a.quiet = quiet;
+            analyze::run(&a).map(|_| true)
+        }
+        Command::Explore(mut a) => {
+            a.quiet = quiet;
+            explore::run(&a).map(|_| true)
+        }
+        Command::Plan(mut a) => {
+            a.quiet = quiet;
+            plan::run(&a).map(|_| true)
+        }
+        Command::Check(mut a) => {
+            a.quiet = quiet;
+            check::run(&a)
+        }
+        Command::Run(mut a) => {
+            a.quiet = quiet;
+            run::run(&a)
+        }
+    }
+}
+
+/// `--max-memory SIZE` ([`crate::memory::parse_size`]).
+fn parse_max_memory(s: &str) -> Result<u64, String> {
+    crate::memory::parse_size(s)
+}
+
+/// The message of an error and its causes, each said once: a cause whose text the message
+/// already contains (an I/O error that names its file and repeats the system's words) is
+/// left out.
+pub fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        // A context that only names the file, and a cause that starts with the same words.
+        if !out.is_empty() && text.starts_with(&out) {
+            out = text;
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
+
+/// Parse the command line: help and version print and exit 0; an argument error prints clap's
+/// message and exits with status 1, like every other error.
+pub fn parse_args() -> Cli {
+    match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 1 } else { 0 };
+            let _ = e.print();
+            std::process::exit(code);
+        }
     }
 }
 
@@ -87,7 +159,11 @@ impl log::Log for StderrLog {
     }
     fn log(&self, r: &log::Record) {
         if self.enabled(r.metadata()) {
-            eprintln!("{}: {}", r.level().as_str().to_lowercase(), r.args());
+            let level = match r.level() {
+                log::Level::Warn => "warning".to_string(),
+                l => l.as_str().to_lowercase(),
+            };
+            eprintln!("{level}: {}", r.args());
         }
     }
     fn flush(&self) {}

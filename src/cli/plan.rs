@@ -17,7 +17,8 @@ pub struct PlanArgs {
     #[arg(long)]
     pub json: bool,
     /// Print only warnings and errors (with `--json`, the JSON still goes to stdout).
-    #[arg(long, short)]
+    /// Set from the global `-q/--quiet`.
+    #[arg(skip)]
     pub quiet: bool,
 }
 

@@ -30,7 +30,8 @@ pub struct PruneArgs {
     #[arg(long)]
     pub allow_failed_checks: bool,
     /// Print only warnings and errors (no progress bar, no summary).
-    #[arg(long, short)]
+    /// Set from the global `-q/--quiet`.
+    #[arg(skip)]
     pub quiet: bool,
 }
 
@@ -68,13 +69,16 @@ pub(super) fn maximal_with_progress(
 pub fn run(args: &PruneArgs) -> Result<()> {
     let t0 = Instant::now();
     let problem = Problem::read(&args.problem)?;
+    problem.check_memory("prune", crate::memory::Work::Prune)?;
     let (max, constraints) = maximal_with_progress(&problem, args.quiet)?;
     let spec = max.occupancy.spec;
     let cells = &max.domain;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
 
-    // Outputs.
+    // Outputs, then the checks: each phase shows on the progress bar.
+    let bar = super::progress(args.quiet, 3, "prune");
+    bar.set_message("writing the grid and extracting the surface");
     max.occupancy
         .write_grid(Some(&max.preserved), &args.out.join("maximal.grid"))?;
     let surface = if args.smooth {
@@ -90,10 +94,16 @@ pub fn run(args: &PruneArgs) -> Result<()> {
     crate::report::section_png(&args.out.join("section.png"), &spec, k, &paint, scale)?;
 
     // Forward checks, each by a method independent of the one that pruned.
+    bar.set_position(1);
     let checks: Vec<_> = constraints
         .iter()
-        .filter_map(|(c, mode)| c.check(&max.occupancy, *mode))
+        .filter_map(|(c, mode)| {
+            bar.set_message(format!("forward check of `{}`", c.name()));
+            c.check(&max.occupancy, *mode)
+        })
         .collect();
+    bar.set_position(3);
+    bar.finish_and_clear();
     let checks_ok = checks.iter().all(|c| c.ok);
     let report = PruneReport {
         problem: args.problem.display().to_string(),

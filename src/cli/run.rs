@@ -36,7 +36,8 @@ pub struct RunArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Print only warnings and errors (no plan, progress or summary).
-    #[arg(long, short)]
+    /// Set from the global `-q/--quiet`.
+    #[arg(skip)]
     pub quiet: bool,
 }
 
@@ -109,6 +110,7 @@ pub fn run(args: &RunArgs) -> Result<bool> {
         ),
     };
     let first = Problem::parse(&text, &source)?;
+    first.check_memory("run", crate::memory::Work::Explore)?;
     let out = args
         .out
         .clone()

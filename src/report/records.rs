@@ -180,6 +180,9 @@ pub struct AnalysisReport {
     pub cases: Vec<CaseReport>,
     /// Warnings (model and solve).
     pub warnings: Vec<String>,
+    /// Error-level warnings: results that do not describe the part (a material island that
+    /// carries load, its share named); the command exits with status 1 after writing them.
+    pub errors: Vec<String>,
 }
 
 /// The `--stats` line of `feasible mesh classify`.
