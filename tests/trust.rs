@@ -926,6 +926,26 @@ fn random_problem(rng: &mut Rng, env: &str) -> String {
     t
 }
 
+/// Run the binary under an address-space limit (`ulimit -v`): a command that allocated far
+/// beyond its `--max-memory` would fail to allocate and abort (exit 134) instead of passing.
+/// The limit leaves room for the threads' stacks and allocator arenas.
+fn feasible_limited(args: &[&str]) -> (i32, String, String) {
+    let threads = std::thread::available_parallelism().map_or(4, |n| n.get()) as u64;
+    let kib = (4u64 << 20) + threads * (256 << 10);
+    let out = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(format!("ulimit -v {kib} && exec \"$0\" \"$@\""))
+        .arg(env!("CARGO_BIN_EXE_feasible"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 #[test]
 fn every_command_on_random_problem_files_exits_0_or_1_without_panic_or_abort() {
     let d = tempfile::tempdir().unwrap();
@@ -946,7 +966,7 @@ fn every_command_on_random_problem_files_exits_0_or_1_without_panic_or_abort() {
     let mut rng = Rng(13);
     let t0 = std::time::Instant::now();
     let (mut ran, mut succeeded) = (0, 0);
-    for i in 0..24 {
+    for i in 0..40 {
         let text = random_problem(&mut rng, &env);
         let p = write(d.path(), &format!("f{i}.toml"), &text);
         let o = s(&d.path().join(format!("o{i}")));
@@ -959,9 +979,9 @@ fn every_command_on_random_problem_files_exits_0_or_1_without_panic_or_abort() {
             vec!["run", &p, "--out", &o],
         ];
         for mut args in commands {
-            // A guard that let a huge grid through would abort (exit 134) or be killed.
+            // A guard that let a huge grid through would abort (exit 134) under the limit.
             args.extend(["-q", "--max-memory", "512MiB"]);
-            let (code, _, err) = feasible(&args);
+            let (code, _, err) = feasible_limited(&args);
             assert!(
                 code == 0 || code == 1,
                 "{args:?} on\n{text}\nexit code {code}: {err}"
@@ -994,11 +1014,11 @@ fn every_command_on_random_problem_files_exits_0_or_1_without_panic_or_abort() {
             "ok.toml",
             "[domain]\nbox = { min = [0, 0], max = [4, 2] }\nvoxel = 1\n",
         );
-        let (code, _, err) = feasible(&["check", &p, &g, "--max-memory", "512MiB"]);
+        let (code, _, err) = feasible_limited(&["check", &p, &g, "--max-memory", "512MiB"]);
         assert!(code == 0 || code == 1, "check with {dims:?}: {code}: {err}");
     }
     for voxel in ["1e-4", "0", "nan", "-1", "1e300"] {
-        let (code, _, err) = feasible(&[
+        let (code, _, err) = feasible_limited(&[
             "mesh",
             "voxelize",
             &env,
