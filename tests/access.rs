@@ -67,8 +67,9 @@ fn fft_accessibility_matches_the_analytic_set_and_direct_tests() {
             })
             .fold(f64::INFINITY, f64::min);
         if ok[i] != truth {
+            // Centre mode is exact at centres: only ties (the head touching a clamp) may differ.
             wrong += 1;
-            assert!(margin <= h + 1e-9, "FFT wrong at {c} (margin {margin})");
+            assert!(margin <= 1e-9, "centre mode wrong at {c} (margin {margin})");
         }
         if margin <= h {
             near += 1;
@@ -82,7 +83,7 @@ fn fft_accessibility_matches_the_analytic_set_and_direct_tests() {
         }
     }
     eprintln!(
-        "FFT vs analytic: {wrong} of {slab} positions differ, all within one voxel of the boundary ({near} such positions); direct tests: {direct_wrong} wrong"
+        "centre mode vs analytic: {wrong} of {slab} positions differ, all ties ({near} positions within a voxel of the boundary); direct tests: {direct_wrong} wrong"
     );
     assert_eq!(
         direct_wrong, 0,
@@ -396,4 +397,167 @@ fn inner_minkowski_with_asymmetric_bodies_keeps_only_cells_whose_every_point_qua
             "{name}: inner {n_in} vs center {n_c}"
         );
     }
+}
+
+/// An L-shaped head above the stock (z 1.5..3), its tool point at a corner of the L, rotated by
+/// `deg` about z and shifted by `shift` from the tool point: an asymmetric head.
+fn l_head(shift: (f64, f64), arm: f64) -> feasible::geom::TriMesh {
+    prism(
+        &[
+            (0.0, 0.0),
+            (arm, 0.0),
+            (arm, 0.3),
+            (0.3, 0.3),
+            (0.3, 0.8 * arm),
+            (0.0, 0.8 * arm),
+        ],
+        shift,
+        1.5,
+        3.0,
+    )
+}
+
+/// Every certified (inner) column of the stock [0, side]² must clear the clamps at every point of
+/// its footprint: a 5 × 5 lattice of tool positions per cell, corners included, each tested by
+/// the direct head–fixture test. Returns the violating positions.
+fn inner_access_violations(fa: &FixtureAccessibility, h: f64, side: f64) -> (usize, Vec<DVec3>) {
+    let domain = Domain::Box {
+        min: DVec3::ZERO,
+        max: DVec3::new(side, side, 1.0),
+    };
+    let spec = domain.grid(h).unwrap();
+    let slab = spec.dims[0] * spec.dims[1];
+    let mask = vec![true; slab];
+    let flat = GridSpec {
+        dims: [spec.dims[0], spec.dims[1], 1],
+        ..spec
+    };
+    let inner = fa.classify(&flat, Mode::Inner, &mask).unwrap();
+    let mut bad = Vec::new();
+    for i in (0..slab).filter(|&i| inner[i]) {
+        let c = flat.center_of(i);
+        for a in 0..5 {
+            for b in 0..5 {
+                let p = c + DVec3::new(a as f64 / 4.0 - 0.5, b as f64 / 4.0 - 0.5, 0.0) * h;
+                if fa.collides_at(p.x, p.y) {
+                    bad.push(p);
+                }
+            }
+        }
+    }
+    (inner.iter().filter(|&&v| v).count(), bad)
+}
+
+#[test]
+fn inner_accessibility_certifies_the_corner_cells_beside_a_clamp_just_outside_the_stock() {
+    // A clamp 0.06 outside a corner of the stock [0, 3]² (voxel 0.5), an off-centre head whose
+    // corner reaches 0.065 from the tool point toward it: the head collides at the stock's
+    // corner, but the lattice position of the corner cell's centre is clear even with the
+    // conservative voxelization (the head's cell beyond is 0.435 > 0.433 from the head, the
+    // clamp's cells 0.438 from the clamp). Only the lattice position outside the domain is
+    // blocked: the erosion used to skip it and certify the corner cell.
+    let (u, g) = (0.065, 0.06);
+    for (sx, sy) in [(1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)] {
+        let corner = |x: f64, y: f64| (1.5 + 1.5 * sx * x, 1.5 + 1.5 * sy * y);
+        let (a, b) = (
+            corner(1.0 + g / 1.5, 1.0 + g / 1.5),
+            corner(1.0 + 1.0 / 1.5, 1.0 + 1.0 / 1.5),
+        );
+        let clamp = fb(
+            [a.0.min(b.0), a.1.min(b.1), 0.0],
+            [a.0.max(b.0), a.1.max(b.1), 2.5],
+        );
+        let (h0, h1) = ((sx * u, sy * u), (-sx * 0.4, -sy * 0.4));
+        let head = fb(
+            [h0.0.min(h1.0), h0.1.min(h1.1), 1.5],
+            [h0.0.max(h1.0), h0.1.max(h1.1), 3.0],
+        );
+        let fa = FixtureAccessibility::new(
+            "corner clamp",
+            &cuboid_mesh(&head),
+            &[cuboid_mesh(&clamp)],
+            &[0.0],
+        )
+        .unwrap();
+        let (x, y) = corner(1.0, 1.0);
+        assert!(
+            fa.collides_at(x, y),
+            "the head collides at the stock's corner"
+        );
+        let (kept, bad) = inner_access_violations(&fa, 0.5, 3.0);
+        assert!(kept > 0);
+        assert!(
+            bad.is_empty(),
+            "corner ({sx}, {sy}): {} footprint points of certified cells collide, e.g. {:?}",
+            bad.len(),
+            bad[0]
+        );
+    }
+}
+
+#[test]
+fn inner_accessibility_certifies_whole_footprints_beside_clamps_on_every_side() {
+    // Clamps just outside the stock [0, 6]² on every side (gaps 0 to 0.3 of a 0.5 voxel), an
+    // asymmetric L-shaped head, one rotation and several: no point of a certified footprint
+    // collides (5 × 5 samples per footprint, direct head–fixture tests).
+    let mut failures = Vec::new();
+    let mut kept_total = 0;
+    for (n, gap) in [0.02, 0.11, 0.2, 0.29].into_iter().enumerate() {
+        let clamps = [
+            fb([6.0 + gap, 1.0, 0.0], [7.5, 4.0, 2.5]),
+            fb([-1.5, 2.0, 0.0], [-gap, 5.0, 2.5]),
+            fb([2.0, 6.0 + gap, 0.0], [4.5, 7.0, 2.5]),
+            fb([0.5, -1.0, 0.0], [3.0, -gap, 2.5]),
+        ];
+        let meshes: Vec<_> = clamps.iter().map(cuboid_mesh).collect();
+        let shift = (-0.07 * n as f64, 0.05 * n as f64 - 0.1);
+        for rotations in [vec![0.0], vec![0.0, 90.0], vec![30.0, 120.0, 210.0, 300.0]] {
+            let head = l_head(shift, 0.9 + 0.1 * n as f64);
+            let fa = FixtureAccessibility::new("clamps", &head, &meshes, &rotations).unwrap();
+            let (kept, bad) = inner_access_violations(&fa, 0.5, 6.0);
+            kept_total += kept;
+            if !bad.is_empty() {
+                failures.push(format!(
+                    "gap {gap}, rotations {rotations:?}: {} footprint points collide, e.g. {:?}",
+                    bad.len(),
+                    bad[0]
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert!(kept_total > 0, "inner keeps some cells");
+}
+
+#[test]
+fn inner_accessibility_needs_one_rotation_per_point_not_one_per_corner() {
+    // A long bar head that fits between two clamps only along y (rotation 90) at the left of a
+    // cell and only along x (rotation 0) at the right: the corners are cleared by different
+    // rotations; points between them by neither. Dense footprint samples decide.
+    let mut failures = Vec::new();
+    for (k, off) in [0.0, 0.13, 0.26, 0.39].into_iter().enumerate() {
+        let clamps = [
+            fb([2.0 + off, 3.4, 0.0], [2.6 + off, 4.2, 2.5]),
+            fb([3.4 + off, 2.0, 0.0], [4.2 + off, 2.6, 2.5]),
+            fb([1.0, 1.0 + off, 0.0], [1.6, 1.5 + off, 2.5]),
+        ];
+        let meshes: Vec<_> = clamps.iter().map(cuboid_mesh).collect();
+        let head = prism(
+            &[(0.0, 0.0), (1.3, 0.0), (1.3, 0.2), (0.0, 0.2)],
+            (-0.1 - 0.05 * k as f64, -0.1),
+            1.5,
+            3.0,
+        );
+        let fa =
+            FixtureAccessibility::new("bars", &head, &meshes, &[0.0, 90.0, 180.0, 270.0]).unwrap();
+        let (_, bad) = inner_access_violations(&fa, 0.5, 6.0);
+        if !bad.is_empty() {
+            failures.push(format!(
+                "offset {off}: {} points, e.g. {:?}",
+                bad.len(),
+                bad[0]
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
 }

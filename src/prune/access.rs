@@ -12,10 +12,21 @@ use crate::prune::check::{Check, check_points_of};
 use crate::prune::constraints::closed_solid;
 use crate::prune::{Mode, PointwiseConstraint};
 
-/// Occupancy (0/1 as f64) of `solid` on a lattice `origin + (i + ½) h`; `grow` also marks cells the
-/// surface passes within `grow` of the centre (conservative voxelization).
-fn indicator(solid: &MeshSolid, origin: DVec3, h: f64, dims: [usize; 3], grow: f64) -> Vec<f64> {
+/// How a solid is voxelized on a lattice of cells of half-diagonal `R`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Cover {
+    /// Every cell that meets the solid (centre inside, or the surface within `R` of the centre):
+    /// the marked cells cover the solid.
+    Grown,
+    /// Only cells wholly inside the solid (centre inside, the surface at least `R` away): the
+    /// solid covers the marked cells.
+    Shrunk,
+}
+
+/// Occupancy (0/1 as f64) of `solid` on a lattice `origin + (i + ½) h`, marked as `cover` says.
+fn indicator(solid: &MeshSolid, origin: DVec3, h: f64, dims: [usize; 3], cover: Cover) -> Vec<f64> {
     let n = dims[0] * dims[1] * dims[2];
+    let r = 0.5 * h * 3f64.sqrt();
     (0..n)
         .into_par_iter()
         .map(|idx| {
@@ -23,7 +34,10 @@ fn indicator(solid: &MeshSolid, origin: DVec3, h: f64, dims: [usize; 3], grow: f
             let j = (idx / dims[0]) % dims[1];
             let k = idx / (dims[0] * dims[1]);
             let c = origin + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * h;
-            let inside = solid.contains(c) || (grow > 0.0 && solid.bvh().distance(c) <= grow);
+            let inside = match cover {
+                Cover::Grown => solid.contains(c) || solid.bvh().distance(c) <= r,
+                Cover::Shrunk => solid.contains(c) && solid.bvh().distance(c) >= r,
+            };
             inside as u8 as f64
         })
         .collect()
@@ -85,15 +99,75 @@ impl FixtureAccessibility {
     }
 
     /// The accessible tool positions on the xy lattice of `spec`: one flag per (i, j).
+    ///
+    /// `conservative = false` (`center`): the tool point at the cell centre clears the fixtures
+    /// at some rotation, exactly: a centre that the grown voxelization clears at some rotation
+    /// is clear (sufficient), one that the shrunk voxelization blocks at every rotation is
+    /// blocked (necessary), and the centres in between are decided by the direct head–fixture
+    /// test. `conservative = true` (`inner`): every point of the cell's footprint clears them:
+    /// see [`FixtureAccessibility::clear_lattices`] for the covering argument; a footprint
+    /// quadrant is certified by a rotation that clears its four lattice corners, and a cell is
+    /// kept when each of its four quadrants is certified by some rotation (different quadrants
+    /// may use different rotations: every point has its own).
     pub fn accessible_xy(&self, spec: &GridSpec, conservative: bool) -> Result<Vec<bool>> {
+        let [nx, ny, _] = spec.dims;
+        let ex = nx + 2;
+        let at = |i: i64, j: i64| (i + 1) as usize + ex * (j + 1) as usize;
+        let grown = self.clear_lattices(spec, Cover::Grown)?;
+        if conservative {
+            let mut ok = vec![false; nx * ny];
+            for j in 0..ny as i64 {
+                for i in 0..nx as i64 {
+                    ok[i as usize + nx * j as usize] = [(-1, -1), (1, -1), (-1, 1), (1, 1)]
+                        .iter()
+                        .all(|&(sx, sy)| {
+                            grown.iter().any(|clear| {
+                                clear[at(i, j)]
+                                    && clear[at(i + sx, j)]
+                                    && clear[at(i, j + sy)]
+                                    && clear[at(i + sx, j + sy)]
+                            })
+                        });
+                }
+            }
+            return Ok(ok);
+        }
+        let shrunk = self.clear_lattices(spec, Cover::Shrunk)?;
+        Ok((0..nx * ny)
+            .into_par_iter()
+            .map(|c| {
+                let (i, j) = ((c % nx) as i64, (c / nx) as i64);
+                if grown.iter().any(|clear| clear[at(i, j)]) {
+                    true
+                } else if shrunk.iter().all(|clear| !clear[at(i, j)]) {
+                    false
+                } else {
+                    let x = spec.center(i as usize, j as usize, 0);
+                    !self.collides_at(x.x, x.y)
+                }
+            })
+            .collect())
+    }
+
+    /// Per head rotation, whether the tool point at each lattice position clears the fixtures,
+    /// on the domain's xy lattice of cell centres extended by one cell on every side (index
+    /// `(i + 1) + (nx + 2)(j + 1)` for `i ∈ [−1, nx]`, `j ∈ [−1, ny]`): fixtures just outside
+    /// the stock are seen by the border cells.
+    ///
+    /// [`Cover::Shrunk`]: a blocked position q has a cell inside both H + q and F, so the tool
+    /// point at q collides. [`Cover::Grown`]: head and fixtures are voxelized by every cell that
+    /// meets them (centre inside, or the surface within a half-diagonal of the centre), so the
+    /// marked cells cover each solid. A clear lattice position q then means cover(H) + q and cover(F) share no
+    /// cell. For a tool point p = q + δ in the quadrant of q's footprint toward (sx, sy)
+    /// (|δx|, |δy| ≤ h/2, δz = 0), every cell of cover(H) shifted by δ lies in the union of its
+    /// shifts by 0, sx·h, sy·h and (sx, sy)·h, so H + p ⊆ ∪ cover(H) + q + s; when q and its
+    /// three quadrant neighbours are all clear for one rotation, H + p misses F (a contact on a
+    /// cell face also marks the shared cell on both sides, so touching counts as a collision).
+    pub fn clear_lattices(&self, spec: &GridSpec, voxels: Cover) -> Result<Vec<Vec<bool>>> {
         let h = spec.spacing;
         let [nx, ny, _] = spec.dims;
-        let grow = if conservative {
-            0.5 * h * 3f64.sqrt()
-        } else {
-            0.0
-        };
-        let mut ok = vec![false; nx * ny];
+        let (ex, ey) = (nx + 2, ny + 2);
+        let mut out = Vec::with_capacity(self.rotations_deg.len());
         for &deg in &self.rotations_deg {
             let head = self
                 .head
@@ -109,12 +183,13 @@ impl FixtureAccessibility {
             let hdims = [(a1 - a0 + 1) as usize, (b1 - b0 + 1) as usize, nz];
             // Head cell (m) sits at offset (a0 + m) h from the tool point.
             let head_origin = DVec3::new((a0 as f64 - 0.5) * h, (b0 as f64 - 0.5) * h, z0);
-            let hv = indicator(&hs, head_origin, h, hdims, grow);
-            // Fixture grid: the domain's xy lattice extended by the head's reach.
-            let (fx0, fy0) = (a0.min(0), b0.min(0));
+            let hv = indicator(&hs, head_origin, h, hdims, voxels);
+            // Fixture grid: the extended lattice i ∈ [−1, nx] plus the head's reach; its cell 0
+            // is the domain lattice cell (fx0, fy0).
+            let (fx0, fy0) = (a0 - 1, b0 - 1);
             let fdims = [
-                (nx as i64 + a1.max(0) - fx0 + 1) as usize,
-                (ny as i64 + b1.max(0) - fy0 + 1) as usize,
+                (nx as i64 + a1 - fx0 + 1) as usize,
+                (ny as i64 + b1 - fy0 + 1) as usize,
                 nz,
             ];
             let f_origin = DVec3::new(
@@ -122,26 +197,26 @@ impl FixtureAccessibility {
                 spec.origin.y + fy0 as f64 * h,
                 z0,
             );
-            let fv = indicator(&self.fixture_solid, f_origin, h, fdims, grow);
+            let fv = indicator(&self.fixture_solid, f_origin, h, fdims, voxels);
             // Correlation C[i, j] = Σ H[m] F[(i, j, 0) − (fx0, fy0, 0) + (a0, b0, 0) + m]; with the
             // flipped head as kernel it is full[(i − fx0 + a0 + Mx − 1, …, Mz − 1)].
             let kernel = flip(&hv, hdims)?;
             let (full, fd) = convolve(&fv, fdims, &kernel, hdims)?;
-            for j in 0..ny {
-                for i in 0..nx {
+            let mut clear = vec![false; ex * ey];
+            for j in -1..=ny as i64 {
+                for i in -1..=nx as i64 {
                     let p = [
-                        (i as i64 - fx0 + a0 + hdims[0] as i64 - 1) as usize,
-                        (j as i64 - fy0 + b0 + hdims[1] as i64 - 1) as usize,
+                        (i - fx0 + a0 + hdims[0] as i64 - 1) as usize,
+                        (j - fy0 + b0 + hdims[1] as i64 - 1) as usize,
                         hdims[2] - 1,
                     ];
                     let v = full[p[0] + fd[0] * (p[1] + fd[1] * p[2])];
-                    if v < 0.5 {
-                        ok[i + nx * j] = true;
-                    }
+                    clear[(i + 1) as usize + ex * (j + 1) as usize] = v < 0.5;
                 }
             }
+            out.push(clear);
         }
-        Ok(ok)
+        Ok(out)
     }
 
     /// Direct check at one tool position: does the head (rotated by each angle, translated by
@@ -202,9 +277,23 @@ impl PointwiseConstraint for FixtureAccessibility {
         let columns: Vec<usize> = (0..nx * ny)
             .filter(|&c| (0..nz).any(|k| design.cells[c + nx * ny * k]))
             .collect();
-        let stride = columns.len().div_ceil(2000).max(1);
+        let stride = columns
+            .len()
+            .div_ceil(if mode == Mode::Inner { 1000 } else { 4000 })
+            .max(1);
+        // Inner: a 3 × 3 lattice over the closed footprint (corners, edge midpoints, centre).
         let offsets: &[(f64, f64)] = if mode == Mode::Inner {
-            &[(-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5)]
+            &[
+                (-0.5, -0.5),
+                (0.0, -0.5),
+                (0.5, -0.5),
+                (-0.5, 0.0),
+                (0.0, 0.0),
+                (0.5, 0.0),
+                (-0.5, 0.5),
+                (0.0, 0.5),
+                (0.5, 0.5),
+            ]
         } else {
             &[(0.0, 0.0)]
         };
@@ -225,7 +314,7 @@ impl PointwiseConstraint for FixtureAccessibility {
             .collect();
         Some(Check::new(
             self,
-            "design footprint (corners for inner) by direct head-fixture intersection tests (parry3d)",
+            "design footprint (3 x 3 points per cell for inner) by direct head-fixture intersection tests (parry3d)",
             pts.len(),
             &bad,
         ))
@@ -248,7 +337,7 @@ impl PointwiseConstraint for FixtureAccessibility {
     fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Vec<bool>> {
         let conservative = mode == Mode::Inner;
         let [nx, ny, _] = spec.dims;
-        let mut ok = match self.accessible_xy(spec, conservative) {
+        let ok = match self.accessible_xy(spec, conservative) {
             Ok(v) => v,
             // Centre mode keeps its guarantee with the direct test at every centre; inner mode
             // has no direct certificate, so it stops rather than silently test centres.
@@ -266,24 +355,6 @@ impl PointwiseConstraint for FixtureAccessibility {
                     .collect());
             }
         };
-        if conservative {
-            // Every point of the cell's footprint: erode by one cell (8-neighbourhood).
-            let src = ok.clone();
-            for j in 0..ny {
-                for i in 0..nx {
-                    let mut all = true;
-                    for dj in -1i64..=1 {
-                        for di in -1i64..=1 {
-                            let (u, w) = (i as i64 + di, j as i64 + dj);
-                            if u >= 0 && w >= 0 && (u as usize) < nx && (w as usize) < ny {
-                                all &= src[u as usize + nx * w as usize];
-                            }
-                        }
-                    }
-                    ok[i + nx * j] = all;
-                }
-            }
-        }
         Ok(mask
             .iter()
             .enumerate()
