@@ -329,6 +329,20 @@ impl Model {
                         o.spec.dims, self.grid.dims
                     )));
                 }
+                // Same cells, not only as many: origin and spacing to rounding.
+                let tol = 1e-9 * self.grid.spacing.max(1e-300);
+                if (o.spec.origin - self.grid.origin).abs().max_element() > tol {
+                    return Err(Error::Invalid(format!(
+                        "design grid origin {} does not match the domain grid origin {}; put the design on the problem's grid",
+                        o.spec.origin, self.grid.origin
+                    )));
+                }
+                if (o.spec.spacing - self.grid.spacing).abs() > tol {
+                    return Err(Error::Invalid(format!(
+                        "design grid spacing {} does not match the domain grid spacing {}; use the problem's voxel",
+                        o.spec.spacing, self.grid.spacing
+                    )));
+                }
                 Ok(o.cells
                     .iter()
                     .map(|&c| if c { 1.0 } else { self.material.void_scale })

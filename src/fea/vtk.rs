@@ -5,6 +5,8 @@ use std::path::Path;
 
 use base64::Engine as _;
 
+use glam::DVec3;
+
 use crate::error::{Error, Result};
 use crate::geom::{GridSpec, Occupancy};
 
@@ -100,11 +102,50 @@ pub fn read_design_vti(path: &Path, grid: &GridSpec) -> Result<Occupancy> {
     if ext.len() != 6 {
         return Err(fail("missing or bad WholeExtent".into()));
     }
-    let dims = [ext[1] - ext[0], ext[3] - ext[2], (ext[5] - ext[4]).max(1)];
+    let span =
+        |a: usize| {
+            ext[2 * a + 1].checked_sub(ext[2 * a]).ok_or_else(|| {
+            fail(format!(
+                "WholeExtent \"{}\" ends before it starts on axis {a}; write \"0 nx 0 ny 0 nz\"",
+                ext.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(" ")
+            ))
+        })
+        };
+    let dims = [span(0)?, span(1)?, span(2)?.max(1)];
     if dims != grid.dims {
         return Err(fail(format!(
             "design grid {dims:?} cells differs from the problem's grid {:?}; use the same domain and voxel",
             grid.dims
+        )));
+    }
+    // The lattice, not only its size: the design's cells must be the problem's cells.
+    let triple = |key: &str| -> Result<DVec3> {
+        let v: Vec<f64> = attr(image, key)
+            .unwrap_or("")
+            .split_whitespace()
+            .filter_map(|v| v.parse().ok())
+            .collect();
+        match v[..] {
+            [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(DVec3::new(x, y, z)),
+            _ => Err(fail(format!("missing or bad {key} (three numbers)"))),
+        }
+    };
+    let (origin, spacing) = (triple("Origin")?, triple("Spacing")?);
+    let tol = 1e-6 * grid.spacing;
+    let planar_z = grid.is_planar() && ext[5] == ext[4];
+    if (origin - grid.origin).abs().max_element() > tol {
+        return Err(fail(format!(
+            "Origin {origin} differs from the problem's grid origin {}; use the same domain and voxel",
+            grid.origin
+        )));
+    }
+    if (spacing.x - grid.spacing).abs() > tol
+        || (spacing.y - grid.spacing).abs() > tol
+        || (!planar_z && (spacing.z - grid.spacing).abs() > tol)
+    {
+        return Err(fail(format!(
+            "Spacing {spacing} differs from the problem's voxel {}; use the same voxel",
+            grid.spacing
         )));
     }
     let big_header = text.contains("header_type=\"UInt64\"");
