@@ -376,12 +376,14 @@ pub enum Body {
 pub struct MinkowskiContainment {
     name: String,
     envelope: MeshSolid,
-    envelope_mesh: TriMesh,
     /// One vertex of every connected component of ∂E (a component inside the moved body is a
     /// cavity of E that the body would swallow).
     envelope_reps: Vec<DVec3>,
     body: Body,
     body_solid: Option<MeshSolid>,
+    /// E by winding numbers: the forward check's membership, independent of the ray parity
+    /// and the convolutions that prune (built with the constraint, so a check always runs).
+    envelope_winding: MeshSolid,
 }
 
 /// One vertex of each connected component (by shared vertices) of `m`'s triangles.
@@ -426,10 +428,10 @@ impl MinkowskiContainment {
         Ok(Self {
             name: name.into(),
             envelope,
-            envelope_mesh: envelope_mesh.clone(),
             envelope_reps: component_representatives(envelope_mesh),
             body,
             body_solid,
+            envelope_winding: MeshSolid::new(envelope_mesh, PmcMethod::Winding)?,
         })
     }
 }
@@ -439,7 +441,7 @@ impl PointwiseConstraint for MinkowskiContainment {
         // x + B ⊆ E at the check points, tested with winding numbers of E (independent of the
         // ray parity and the convolution that pruned): a ball by 26 points on its sphere and its
         // centre, a mesh body by its vertices and triangle centroids.
-        let winding = MeshSolid::new(&self.envelope_mesh, PmcMethod::Winding).ok()?;
+        let winding = &self.envelope_winding;
         let probes: Vec<DVec3> = match &self.body {
             Body::Ball(rho) => {
                 let mut v = vec![DVec3::ZERO];
@@ -473,7 +475,7 @@ impl PointwiseConstraint for MinkowskiContainment {
             .collect();
         Some(Check::new(
             self,
-            "boundary cells (corners for inner): points of the moved body inside the envelope by winding numbers",
+            "boundary and interior cells (corners for inner): points of the moved body inside the envelope by winding numbers",
             pts.len(),
             &bad,
         ))

@@ -84,17 +84,32 @@ pub fn sample_cells(
 /// Poses per point of the containment forward check.
 pub const CHECK_POSES: usize = 720;
 
-/// At most this many points per forward check (a stride over the boundary cells' points).
+/// At most this many points of boundary cells per forward check (evenly strided beyond it).
 pub const CHECK_MAX_POINTS: usize = 100_000;
 
+/// At most this many interior cells per forward check (evenly strided beyond it).
+pub const CHECK_MAX_INTERIOR_CELLS: usize = 25_000;
+
 /// The points a forward check tests on a design: the centres (`center`) or the corners
-/// (`inner`) of its boundary cells, at most [`CHECK_MAX_POINTS`] (evenly strided).
+/// (`inner`) of its boundary cells, at most [`CHECK_MAX_POINTS`] (evenly strided), then those of
+/// its interior cells, at most [`CHECK_MAX_INTERIOR_CELLS`] cells (evenly strided). The interior
+/// matters: a keep-out region or a cavity of an envelope inside the design meets no boundary cell.
 pub fn check_points_of(design: &Occupancy, mode: Mode) -> Vec<DVec3> {
     let edge = design.boundary();
     let per_axis = if mode == Mode::Inner { 2 } else { 1 };
     let all = sample_cells(design, per_axis, |i| edge[i]);
     let stride = all.len().div_ceil(CHECK_MAX_POINTS).max(1);
-    all.into_iter().step_by(stride).collect()
+    let mut pts: Vec<DVec3> = all.into_iter().step_by(stride).collect();
+    let interior: Vec<usize> = (0..design.spec.len())
+        .filter(|&i| design.cells[i] && !edge[i])
+        .collect();
+    let stride = interior.len().div_ceil(CHECK_MAX_INTERIOR_CELLS).max(1);
+    let mut chosen = vec![false; design.spec.len()];
+    for &i in interior.iter().step_by(stride) {
+        chosen[i] = true;
+    }
+    pts.extend(sample_cells(design, per_axis, |i| chosen[i]));
+    pts
 }
 
 /// The outcome of re-checking a design against one constraint by a forward test that is
@@ -113,6 +128,11 @@ pub struct Check {
     pub failures: usize,
     /// One violating point, if any.
     pub first_failure: Option<[f64; 3]>,
+    /// Whether the check is exact at its points (`true`) or samples a continuum, such as the
+    /// poses of a motion (`false`).
+    pub exact: bool,
+    /// Poses per point, for a check along a motion (sampled evenly in the motion parameter).
+    pub poses: Option<usize>,
     /// No failures.
     pub ok: bool,
 }
@@ -132,6 +152,8 @@ impl Check {
             points,
             failures: bad.len(),
             first_failure: bad.first().map(|p| p.to_array()),
+            exact: true,
+            poses: None,
             ok: bad.is_empty(),
         }
     }

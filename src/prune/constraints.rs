@@ -136,12 +136,16 @@ impl PointwiseConstraint for ContainmentUnderMotion {
         let r = crate::prune::check::check_points(&pts, &self.envelope, &self.motion, CHECK_POSES);
         let mut c = Check::new(
             self,
-            &format!("boundary cells (corners for inner) x {CHECK_POSES} evenly spaced poses"),
+            &format!(
+                "boundary and interior cells (corners for inner) x {CHECK_POSES} evenly spaced poses"
+            ),
             r.points,
             &[],
         );
         c.failures = r.exits;
         c.first_failure = r.first_exit;
+        c.exact = false;
+        c.poses = Some(r.poses);
         c.ok = r.exits == 0;
         Some(c)
     }
@@ -161,7 +165,8 @@ pub enum Side {
 pub struct KeepRegion {
     name: String,
     region: MeshSolid,
-    mesh: TriMesh,
+    /// K by winding numbers, for the forward check (independent of the ray parity that prunes).
+    winding: MeshSolid,
     side: Side,
 }
 
@@ -171,7 +176,7 @@ impl KeepRegion {
         Ok(Self {
             name: name.into(),
             region: closed_solid(region, &format!("the region of `{name}`"))?,
-            mesh: region.clone(),
+            winding: MeshSolid::new(region, PmcMethod::Winding)?,
             side,
         })
     }
@@ -220,7 +225,7 @@ impl PointwiseConstraint for KeepRegion {
     }
     fn check(&self, design: &Occupancy, mode: Mode) -> Option<Check> {
         // Independent membership: the generalized winding number instead of ray parity.
-        let winding = MeshSolid::new(&self.mesh, PmcMethod::Winding).ok()?;
+        let winding = &self.winding;
         let pts = check_points_of(design, mode);
         let bad: Vec<DVec3> = pts
             .par_iter()
@@ -229,7 +234,7 @@ impl PointwiseConstraint for KeepRegion {
             .collect();
         Some(Check::new(
             self,
-            "boundary cells (corners for inner) against the region by winding numbers",
+            "boundary and interior cells (corners for inner) against the region by winding numbers",
             pts.len(),
             &bad,
         ))
