@@ -1,12 +1,14 @@
-//! Forward checks that can fail, and the design-grid checks of the FEA input: a design on
-//! another lattice is refused, a malformed `.vti` is an error, never a panic.
+//! Independent checks of the building blocks that the certificates and exploration stand on
+//! (element energy density, the arc–triangle test), forward checks that can fail, and the
+//! design-grid checks of the FEA input.
 #![allow(clippy::needless_range_loop)]
 
 mod common;
 
-use common::cuboid_mesh;
+use common::{Rng, cuboid_mesh};
 use feasible::fea::{Face, Load, LoadKind, Material, Model, Region, SolverOptions, Support};
 use feasible::geom::motion::Motion;
+use feasible::geom::trajectory::Arc;
 use feasible::geom::{Cuboid, GridSpec, Occupancy};
 use feasible::prune::access::{Body, FixtureAccessibility, MinkowskiContainment};
 use feasible::prune::{
@@ -39,6 +41,79 @@ fn block_model(dims: [usize; 3], material: Material) -> Model {
         SolverOptions::default(),
     )
     .unwrap()
+}
+
+#[test]
+fn element_energy_density_and_von_mises_equal_the_analytic_values_of_a_linear_field() {
+    // u = G x has the constant strain ε = sym(G); the energy density is ½ σ:ε with Hooke's law,
+    // computed here from Lamé's constants (3D) or the plane-stress matrix (2D), not by the
+    // element routines. A scale s multiplies the energy density and the stress.
+    let g = glam::DMat3::from_cols_array(&[0.3, -0.1, 0.05, 0.2, -0.15, 0.07, -0.04, 0.11, 0.25]);
+    let (e, nu) = (210.0, 0.28);
+    for dims in [[3, 2, 2], [4, 3, 1]] {
+        let material = Material {
+            youngs_modulus: e,
+            poisson_ratio: nu,
+            ..Material::default()
+        };
+        let m = block_model(dims, material);
+        let d = m.dim();
+        let mut u = vec![0.0; m.num_dofs()];
+        for n in 0..u.len() / d {
+            let x = m.node_position(n);
+            let v = g * x;
+            for a in 0..d {
+                u[d * n + a] = v[a];
+            }
+        }
+        let eps = |i: usize, j: usize| 0.5 * (g.col(j)[i] + g.col(i)[j]);
+        let (sed, vm) = if d == 3 {
+            let lam = e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu));
+            let mu = e / (2.0 * (1.0 + nu));
+            let tr = eps(0, 0) + eps(1, 1) + eps(2, 2);
+            let s = |i: usize, j: usize| 2.0 * mu * eps(i, j) + if i == j { lam * tr } else { 0.0 };
+            let mut w = 0.0;
+            for i in 0..3 {
+                for j in 0..3 {
+                    w += 0.5 * s(i, j) * eps(i, j);
+                }
+            }
+            let vm = (0.5
+                * ((s(0, 0) - s(1, 1)).powi(2)
+                    + (s(1, 1) - s(2, 2)).powi(2)
+                    + (s(2, 2) - s(0, 0)).powi(2))
+                + 3.0 * (s(0, 1).powi(2) + s(1, 2).powi(2) + s(0, 2).powi(2)))
+            .sqrt();
+            (w, vm)
+        } else {
+            let k = e / (1.0 - nu * nu);
+            let (ex, ey, gxy) = (eps(0, 0), eps(1, 1), 2.0 * eps(0, 1));
+            let (sx, sy, txy) = (
+                k * (ex + nu * ey),
+                k * (ey + nu * ex),
+                k * 0.5 * (1.0 - nu) * gxy,
+            );
+            let w = 0.5 * (sx * ex + sy * ey + txy * gxy);
+            (w, (sx * sx - sx * sy + sy * sy + 3.0 * txy * txy).sqrt())
+        };
+        let scale: Vec<f64> = (0..u.len())
+            .take(m.lattice.num_elems())
+            .map(|i| if i % 3 == 1 { 0.5 } else { 1.0 })
+            .collect();
+        let f = feasible::fea::element_fields(&m, &scale, &u);
+        for (i, s) in scale.iter().enumerate() {
+            let (a, b) = (f.strain_energy_density[i], s * sed);
+            assert!(
+                (a - b).abs() <= 1e-9 * b.abs(),
+                "{dims:?} element {i}: energy density {a}, analytic {b}"
+            );
+            let (a, b) = (f.von_mises[i], s * vm);
+            assert!(
+                (a - b).abs() <= 1e-9 * b.abs(),
+                "{dims:?} element {i}: von Mises {a}, analytic {b}"
+            );
+        }
+    }
 }
 
 #[test]
@@ -112,6 +187,99 @@ fn a_vti_design_with_a_reversed_extent_or_another_lattice_is_an_error_not_a_pani
             "{needle}: {err}"
         );
     }
+}
+
+/// Whether the arc meets the closed triangle, by brute force: 20 000 samples of the arc, each
+/// sign change of the distance to the triangle's plane refined by bisection and its crossing
+/// tested against the triangle. `None` when the answer is within rounding of either (a crossing
+/// within 1e-7 of an edge, or the arc within 1e-4 of the plane over the triangle without a
+/// crossing found).
+fn arc_meets_triangle_by_sampling(arc: &Arc, t: &[DVec3; 3]) -> Option<bool> {
+    let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize();
+    let f = |phi: f64| n.dot(arc.at(phi) - t[0]);
+    // Signed distance of the plane point p to the triangle's edges (≥ 0 inside), relative.
+    let inside = |p: DVec3| {
+        (0..3)
+            .map(|k| {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let e = b - a;
+                n.cross(e).normalize().dot(p - a)
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let steps = 20_000;
+    let mut ambiguous = false;
+    let mut prev = (0.0, f(0.0));
+    for s in 1..=steps {
+        let phi = arc.sweep * s as f64 / steps as f64;
+        let cur = (phi, f(phi));
+        if prev.1 == 0.0 || prev.1.signum() != cur.1.signum() {
+            let (mut lo, mut hi) = (prev.0, cur.0);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if f(mid).signum() == f(lo).signum() && f(lo) != 0.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            let m = inside(arc.at(0.5 * (lo + hi)));
+            if m > 1e-7 {
+                return Some(true);
+            }
+            ambiguous |= m > -1e-7;
+        } else if cur.1.abs() < 1e-4 {
+            let p = arc.at(cur.0) - n * cur.1;
+            ambiguous |= inside(p) > -1e-4;
+        }
+        prev = cur;
+    }
+    if ambiguous { None } else { Some(false) }
+}
+
+#[test]
+fn arc_meets_triangle_agrees_with_brute_force_sampling_of_the_arc() {
+    let mut rng = Rng(99);
+    let (mut hits, mut misses, mut undecided) = (0, 0, 0);
+    for _ in 0..600 {
+        let axis =
+            (rng.point_in(DVec3::splat(-1.0), DVec3::splat(1.0)) + DVec3::Z * 0.1).normalize();
+        let pivot = rng.point_in(DVec3::splat(-1.0), DVec3::splat(1.0));
+        let start = rng.point_in(DVec3::splat(-2.0), DVec3::splat(2.0));
+        let delta = (rng.next_f64() - 0.3) * 5.0;
+        let Some(arc) = Arc::new(start, axis, pivot, delta) else {
+            continue;
+        };
+        // A triangle in a plane through a point of the arc (or of its full circle): the point
+        // inside it with positive barycentric weights, or outside (one weight negative).
+        let p = arc.at(rng.next_f64() * std::f64::consts::TAU.min(1.5 * arc.sweep));
+        let v = [
+            rng.point_in(DVec3::splat(-1.0), DVec3::splat(1.0)),
+            rng.point_in(DVec3::splat(-1.0), DVec3::splat(1.0)),
+            rng.point_in(DVec3::splat(-1.0), DVec3::splat(1.0)),
+        ];
+        let mut w = [rng.next_f64(), rng.next_f64(), rng.next_f64()];
+        if rng.next_f64() < 0.4 {
+            w[0] = -w[0];
+        }
+        let sum = w[0] + w[1] + w[2];
+        let q = (v[0] * w[0] + v[1] * w[1] + v[2] * w[2]) / sum;
+        let t = [v[0] + p - q, v[1] + p - q, v[2] + p - q];
+        if (t[1] - t[0]).cross(t[2] - t[0]).length() < 1e-3 || sum.abs() < 0.1 {
+            continue;
+        }
+        let got = arc.meets_triangle(&t);
+        match arc_meets_triangle_by_sampling(&arc, &t) {
+            Some(want) => {
+                assert_eq!(got, want, "arc {arc:?}, triangle {t:?}");
+                if want { hits += 1 } else { misses += 1 }
+            }
+            None => undecided += 1,
+        }
+    }
+    eprintln!("arc-triangle: {hits} hits, {misses} misses, {undecided} within rounding");
+    assert!(hits > 100 && misses > 100, "{hits} hits, {misses} misses");
+    assert!(undecided < 20);
 }
 
 #[test]

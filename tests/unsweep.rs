@@ -66,9 +66,41 @@ fn latch_unsweep_matches_the_manifold3d_limit_and_inner_never_exits() {
         "latch h=0.1: center {v_center:.3} ({:+.3}%), inner {v_inner:.3}, limit {LATCH_LIMIT}",
         100.0 * err
     );
+    // Observed −0.012% (exact trajectories at cell centres): the bound is 2.5× that, not 17×.
     assert!(
-        err.abs() < 2e-3,
-        "center volume {v_center} vs limit {LATCH_LIMIT}"
+        err.abs() < 3e-4,
+        "center volume {v_center} vs limit {LATCH_LIMIT} ({:+.4}%)",
+        100.0 * err
+    );
+    // A naive 22-pose sampler on the same grid keeps cells that leave the envelope between its
+    // poses: the exact set is a strict subset of it, by more than the voxelization's own error.
+    let sampled =
+        ContainmentUnderMotion::new("sampled", &latch(), swing(), TrajectoryTest::Sampled(22))
+            .unwrap();
+    let spec = inner.spec;
+    let domain_cells = Domain::Box {
+        min: DVec3::new(0.0, 0.0, 2.5),
+        max: DVec3::new(60.0, 40.0, 2.5),
+    }
+    .cells(spec, Mode::Center);
+    let s_cells = sampled
+        .classify(&spec, Mode::Center, &domain_cells.cells)
+        .unwrap();
+    let exact_cells = c
+        .classify(&spec, Mode::Center, &domain_cells.cells)
+        .unwrap();
+    assert!(
+        exact_cells.iter().zip(&s_cells).all(|(&e, &s)| !e || s),
+        "exact ⊆ sampled"
+    );
+    let v_sampled = s_cells.iter().filter(|&&v| v).count() as f64 * spec.cell_volume() * 5.0;
+    eprintln!(
+        "22-pose sampler {v_sampled:.3} ({:+.4}% vs the limit)",
+        100.0 * (v_sampled - LATCH_LIMIT) / LATCH_LIMIT
+    );
+    assert!(
+        v_sampled - v_center > 1e-4 * LATCH_LIMIT,
+        "the 22-pose sampler keeps {v_sampled}, the exact test {v_center}"
     );
     assert!(
         v_inner < LATCH_LIMIT,
@@ -92,30 +124,65 @@ fn latch_unsweep_matches_the_manifold3d_limit_and_inner_never_exits() {
 }
 
 #[test]
-fn exact_trajectories_never_admit_what_sampling_rejects() {
+fn exact_trajectories_never_admit_what_sampling_rejects_and_catch_exits_between_poses() {
+    // A coarse sampler (8 poses, 3° apart) admits points that leave the envelope between
+    // its poses; the exact test rejects them, and their true exit depth is positive and at most
+    // half the arc length between two poses (the nearest pose is inside). A point the exact test
+    // rejects that stays deep inside would have a negative margin below −2δ.
     let c_exact =
         ContainmentUnderMotion::new("exact", &latch(), swing(), TrajectoryTest::Exact).unwrap();
+    let poses = 8;
     let c_sampled =
-        ContainmentUnderMotion::new("sampled", &latch(), swing(), TrajectoryTest::Sampled(3000))
+        ContainmentUnderMotion::new("sampled", &latch(), swing(), TrajectoryTest::Sampled(poses))
             .unwrap();
+    let step = 21f64.to_radians() / (poses - 1) as f64;
+    let pivot = DVec3::new(6.0, 6.0, 0.0);
+    let delta = 1e-4 * 60.0; // the margin's step (1e-4 of the envelope's size)
     let mut rng = Rng(5);
-    let (mut only_sampled, mut both) = (0, 0);
-    for _ in 0..20_000 {
-        let x = rng.point_in(DVec3::new(0.0, 0.0, 0.1), DVec3::new(60.0, 40.0, 4.9));
+    let (mut only_sampled, mut only_exact, mut both) = (0, 0, 0);
+    let m = swing();
+    for k in 0..20_000 {
+        // Half uniform, half on the arcs through the envelope's reflex corners (12, 10) and
+        // (50, 10), where exits between poses happen.
+        let x = if k % 2 == 0 {
+            rng.point_in(DVec3::new(0.0, 0.0, 0.1), DVec3::new(60.0, 40.0, 4.9))
+        } else {
+            let corner = if k % 4 == 1 {
+                DVec3::new(12.0, 10.0, 0.0)
+            } else {
+                DVec3::new(50.0, 10.0, 0.0)
+            };
+            let near =
+                corner + rng.point_in(DVec3::new(-0.6, -0.6, 0.1), DVec3::new(0.6, 0.6, 4.9));
+            m.pose(rng.next_f64()).inverse().transform_point3(near)
+        };
         let e = c_exact.admits(x, 0.0);
         let s = c_sampled.admits(x, 0.0);
-        assert!(!e || s, "exact admits {x} but a sampled pose is outside");
+        only_exact += (e && !s) as usize;
         if s && !e {
             only_sampled += 1;
-            // Such points leave E only between samples: their deepest exit is tiny.
             let m = c_exact.margin(x).unwrap();
-            assert!(m < 1e-3, "{x}: sampling missed an exit of depth {m}");
+            let rho = (x - pivot).truncate().length();
+            let bound = 0.5 * rho * step;
+            assert!(
+                m > -2.0 * delta && m <= bound + 2.0 * delta,
+                "{x}: the exact test rejects it with margin {m} (exit depth between 0 and {bound})"
+            );
         }
         both += e as usize;
     }
     eprintln!(
-        "exact admits {both}; sampling (3000 poses) also admits {only_sampled} that exit between poses"
+        "exact admits {both}; sampling ({poses} poses) also admits {only_sampled} that exit between poses"
     );
+    assert_eq!(
+        only_exact, 0,
+        "the exact test admits points a sampled pose rejects"
+    );
+    assert!(
+        only_sampled >= 50,
+        "the coarse sampler should admit points that exit between its poses ({only_sampled})"
+    );
+    assert!(both > 1500);
 }
 
 #[test]
@@ -167,6 +234,21 @@ fn pruning_is_the_same_in_every_order() {
         assert!(
             results.windows(2).all(|w| w[0] == w[1]),
             "{mode:?}: order changed the result"
+        );
+        // Not by construction only: the result equals the cells that every constraint admits,
+        // decided one cell at a time by the constraints' own point tests.
+        let r = mode.radius(&spec);
+        let cs: Vec<_> = (0..3).map(make).collect();
+        let wrong = (0..spec.len())
+            .filter(|&i| {
+                let x = spec.center_of(i);
+                let want = cells.cells[i] && cs.iter().all(|c| c.admits(x, r));
+                want != results[0][i]
+            })
+            .count();
+        assert_eq!(
+            wrong, 0,
+            "{mode:?}: cells that differ from the pointwise intersection"
         );
     }
 }
