@@ -1,5 +1,6 @@
-//! Independent checks of the building blocks that the certificates and exploration stand on
-//! (element energy density, the arc–triangle test), forward checks that can fail, and the
+//! What `mode = "inner"` promises, tried on random problems: every point of every certified cell
+//! satisfies the constraint. Also the independent checks of the building blocks that the
+//! certificates and exploration stand on (element energy density, the arc–triangle test) and the
 //! design-grid checks of the FEA input.
 #![allow(clippy::needless_range_loop)]
 
@@ -8,16 +9,221 @@ mod common;
 use common::{Rng, cuboid_mesh};
 use feasible::fea::{Face, Load, LoadKind, Material, Model, Region, SolverOptions, Support};
 use feasible::geom::motion::Motion;
+use feasible::geom::polygon::{Extrusion, Polygon};
 use feasible::geom::trajectory::Arc;
-use feasible::geom::{Cuboid, GridSpec, Occupancy};
+use feasible::geom::{Cuboid, GridSpec, Occupancy, TriMesh};
 use feasible::prune::access::{Body, FixtureAccessibility, MinkowskiContainment};
 use feasible::prune::{
     ContainmentUnderMotion, Domain, KeepRegion, Mode, PointwiseConstraint, Side, TrajectoryTest,
 };
-use glam::DVec3;
+use glam::{DVec2, DVec3};
 
 fn cuboid(min: DVec3, max: DVec3) -> Cuboid {
     Cuboid::new(min, max).unwrap()
+}
+
+/// A prism over the polygon `pts` between heights `z0` and `z1`.
+fn prism(pts: &[DVec2], z0: f64, z1: f64) -> TriMesh {
+    Extrusion::new(Polygon::new(pts.to_vec()).unwrap(), 2, z0, z1)
+        .unwrap()
+        .to_mesh()
+        .unwrap()
+}
+
+/// A random L-shaped polygon in the box `[x0, x0 + w] × [y0, y0 + d]` (the notch at a random
+/// corner-free fraction of each side).
+fn l_polygon(rng: &mut Rng, x0: f64, y0: f64, w: f64, d: f64) -> Vec<DVec2> {
+    let (a, b) = (0.3 + 0.4 * rng.next_f64(), 0.3 + 0.4 * rng.next_f64());
+    [
+        (0.0, 0.0),
+        (w, 0.0),
+        (w, b * d),
+        (a * w, b * d),
+        (a * w, d),
+        (0.0, d),
+    ]
+    .iter()
+    .map(|&(x, y)| DVec2::new(x0 + x, y0 + y))
+    .collect()
+}
+
+/// A random envelope: a box or an L-shaped prism inside about [0, 6] × [0, 5] × [0, 3].
+fn random_envelope(rng: &mut Rng) -> TriMesh {
+    let (w, d, t) = (
+        4.0 + 2.0 * rng.next_f64(),
+        3.5 + 1.5 * rng.next_f64(),
+        1.5 + 1.5 * rng.next_f64(),
+    );
+    if rng.next_f64() < 0.5 {
+        cuboid_mesh(&cuboid(DVec3::ZERO, DVec3::new(w, d, t)))
+    } else {
+        prism(&l_polygon(rng, 0.0, 0.0, w, d), 0.0, t)
+    }
+}
+
+/// A random small body about the origin: an off-centre box or an L-shaped prism.
+fn random_body(rng: &mut Rng) -> TriMesh {
+    let lo = DVec3::new(
+        -0.2 - 0.4 * rng.next_f64(),
+        -0.2 - 0.4 * rng.next_f64(),
+        -0.1 - 0.4 * rng.next_f64(),
+    );
+    let size = DVec3::new(
+        0.3 + 0.7 * rng.next_f64(),
+        0.3 + 0.7 * rng.next_f64(),
+        0.2 + 0.5 * rng.next_f64(),
+    );
+    if rng.next_f64() < 0.5 {
+        cuboid_mesh(&cuboid(lo, lo + size))
+    } else {
+        prism(
+            &l_polygon(rng, lo.x, lo.y, size.x, size.y),
+            lo.z,
+            lo.z + size.z,
+        )
+    }
+}
+
+/// A random rigid motion: a rotation about a random axis through a random pivot, a translation
+/// along a random two-segment path, or a sequence of both (the later part from where the
+/// earlier ended).
+fn random_motion(rng: &mut Rng) -> Motion {
+    let rotation = |rng: &mut Rng| {
+        let axis = DVec3::new(
+            rng.next_f64() - 0.5,
+            rng.next_f64() - 0.5,
+            1.0 + rng.next_f64(),
+        )
+        .normalize();
+        let pivot = rng.point_in(DVec3::ZERO, DVec3::new(5.0, 4.0, 2.0));
+        Motion::rotation_deg(axis, pivot, 0.0, 25.0 * (2.0 * rng.next_f64() - 1.0)).unwrap()
+    };
+    let translation = |rng: &mut Rng| {
+        let a = rng.point_in(DVec3::splat(-0.4), DVec3::splat(0.4));
+        let b = a + rng.point_in(DVec3::splat(-0.4), DVec3::splat(0.4));
+        Motion::translation(vec![DVec3::ZERO, a, b]).unwrap()
+    };
+    match (rng.next_f64() * 3.0) as usize {
+        0 => rotation(rng),
+        1 => translation(rng),
+        _ => Motion::Sequence(vec![rotation(rng), translation(rng)]),
+    }
+}
+
+/// Dense samples of a closed cell: a 3-point lattice per axis (corners, edge and face
+/// midpoints, centre), or per footprint axis in 2.5D (`flat`).
+fn cell_samples(spec: &GridSpec, i: usize, flat: bool) -> Vec<DVec3> {
+    let (c, h) = (spec.center_of(i), spec.spacing);
+    let zs: &[f64] = if flat { &[0.0] } else { &[-0.5, 0.0, 0.5] };
+    let mut v = Vec::new();
+    for a in [-0.5, -0.25, 0.0, 0.25, 0.5] {
+        for b in [-0.5, -0.25, 0.0, 0.25, 0.5] {
+            for &z in zs {
+                v.push(c + DVec3::new(a, b, z) * h);
+            }
+        }
+    }
+    v
+}
+
+#[test]
+fn no_certified_cell_of_a_random_problem_has_a_violating_point() {
+    let mut rng = Rng(2026);
+    let (mut kept_total, mut samples) = (0usize, 0usize);
+    let mut failures = Vec::new();
+    for trial in 0..16 {
+        let env = random_envelope(&mut rng);
+        let eb = env.bounds();
+        let (c, flat): (Box<dyn PointwiseConstraint>, bool) = match trial % 4 {
+            0 => (
+                Box::new(
+                    ContainmentUnderMotion::new(
+                        "motion",
+                        &env,
+                        random_motion(&mut rng),
+                        TrajectoryTest::Exact,
+                    )
+                    .unwrap(),
+                ),
+                false,
+            ),
+            1 => (
+                Box::new(
+                    MinkowskiContainment::new("body", &env, Body::Mesh(random_body(&mut rng)))
+                        .unwrap(),
+                ),
+                false,
+            ),
+            2 => (
+                Box::new(
+                    KeepRegion::new(
+                        "region",
+                        &env,
+                        if rng.next_f64() < 0.5 {
+                            Side::In
+                        } else {
+                            Side::Out
+                        },
+                    )
+                    .unwrap(),
+                ),
+                false,
+            ),
+            _ => {
+                // Clamps beside and just outside the stock (the envelope's box), an asymmetric
+                // head above it, random rotations.
+                let mut clamps = Vec::new();
+                for _ in 0..3 {
+                    let p = rng.point_in(
+                        DVec3::new(eb.min.x - 1.0, eb.min.y - 1.0, 0.0),
+                        DVec3::new(eb.max.x + 0.2, eb.max.y + 0.2, 0.0),
+                    );
+                    let s = DVec3::new(0.4 + rng.next_f64(), 0.4 + rng.next_f64(), 0.0);
+                    clamps.push(cuboid_mesh(&cuboid(
+                        DVec3::new(p.x, p.y, 0.0),
+                        DVec3::new(p.x + s.x, p.y + s.y, eb.max.z + 1.0),
+                    )));
+                }
+                let body = random_body(&mut rng);
+                let head = body.transformed(&glam::DAffine3::from_translation(DVec3::new(
+                    0.0,
+                    0.0,
+                    eb.max.z + 0.7 - body.bounds().min.z,
+                )));
+                let n = 1 + (rng.next_f64() * 3.0) as usize;
+                let rot: Vec<f64> = (0..n).map(|_| 360.0 * rng.next_f64()).collect();
+                (
+                    Box::new(FixtureAccessibility::new("clamps", &head, &clamps, &rot).unwrap()),
+                    true,
+                )
+            }
+        };
+        let domain = Domain::Box {
+            min: eb.min - 0.3,
+            max: eb.max + 0.3,
+        };
+        let spec = domain.grid(0.45).unwrap();
+        let cells = domain.cells(spec, Mode::Inner);
+        let inner = c.classify(&spec, Mode::Inner, &cells.cells).unwrap();
+        for i in (0..spec.len()).filter(|&i| inner[i]) {
+            kept_total += 1;
+            for p in cell_samples(&spec, i, flat) {
+                samples += 1;
+                if !c.admits(p, 0.0) {
+                    failures.push(format!("trial {trial} ({}): {p}", c.kind()));
+                    break;
+                }
+            }
+        }
+    }
+    eprintln!("{kept_total} certified cells, {samples} samples");
+    assert!(
+        failures.is_empty(),
+        "{} certified cells hold a violating point: {:#?}",
+        failures.len(),
+        &failures[..failures.len().min(10)]
+    );
+    assert!(kept_total > 1000, "the trials certify cells");
 }
 
 fn block_model(dims: [usize; 3], material: Material) -> Model {
