@@ -377,6 +377,15 @@ fn a_vti_design_with_a_reversed_extent_or_another_lattice_is_an_error_not_a_pani
     let read = |p: &std::path::Path| feasible::fea::vtk::read_design_vti(p, &grid);
     let good = write_vti(&dir, "0 4 0 2 0 2", "0.3 -0.2 0.1", "0.5 0.5 0.5");
     assert_eq!(read(&good).unwrap().count(), 16);
+    // A 2D grid: one layer, zero z extent; the plane's z is not compared.
+    let flat = GridSpec::new(DVec3::new(0.3, -0.2, 0.1), 0.5, [4, 4, 1]).unwrap();
+    let p = write_vti(&dir, "0 4 0 4 0 0", "0.3 -0.2 0", "0.5 0.5 0.5");
+    assert_eq!(
+        feasible::fea::vtk::read_design_vti(&p, &flat)
+            .unwrap()
+            .count(),
+        16
+    );
     for (extent, origin, spacing, needle) in [
         ("4 0 0 2 0 2", "0.3 -0.2 0.1", "0.5 0.5 0.5", "WholeExtent"),
         ("0 4 0 2 0 2", "0 0 0", "0.5 0.5 0.5", "Origin"),
@@ -551,4 +560,46 @@ fn every_forward_check_fails_on_a_design_that_violates_its_constraint() {
             );
         }
     }
+}
+
+#[test]
+fn a_maximal_element_that_touches_the_envelope_passes_its_own_check() {
+    // Issue 13's example at a coarser voxel: E = [0, 4]² × [0, 2], the unit cube about the
+    // origin; the exact set [0.5, 3.5]² × [0.5, 1.5] is aligned with the cells, so inner cells
+    // put the moved body on ∂E. Touching is inside (closed sets): only a point outside by more
+    // than rounding fails a check.
+    let e = cuboid_mesh(&cuboid(DVec3::ZERO, DVec3::new(4.0, 4.0, 2.0)));
+    let cube = cuboid_mesh(&cuboid(DVec3::splat(-0.5), DVec3::splat(0.5)));
+    let shift = Motion::translation(vec![DVec3::ZERO, DVec3::new(1.0, 0.0, 0.0)]).unwrap();
+    let cs: Vec<Box<dyn PointwiseConstraint>> = vec![
+        Box::new(MinkowskiContainment::new("cube", &e, Body::Mesh(cube)).unwrap()),
+        Box::new(KeepRegion::new("in", &e, Side::In).unwrap()),
+        Box::new(ContainmentUnderMotion::new("shift", &e, shift, TrajectoryTest::Exact).unwrap()),
+    ];
+    let domain = Domain::Box {
+        min: DVec3::splat(-1.0),
+        max: DVec3::new(5.0, 5.0, 3.0),
+    };
+    let spec = domain.grid(0.25).unwrap();
+    let cells = domain.cells(spec, Mode::Center);
+    for mode in [Mode::Center, Mode::Inner] {
+        for c in &cs {
+            let cells = c.classify(&spec, mode, &cells.cells).unwrap();
+            let max = Occupancy { spec, cells };
+            assert!(max.count() > 0);
+            let chk = c.check(&max, mode).unwrap();
+            assert!(chk.ok, "{} ({mode:?}): {chk:?}", c.kind());
+        }
+    }
+    let cube = cuboid_mesh(&cuboid(DVec3::splat(-0.5), DVec3::splat(0.5)));
+    let m = MinkowskiContainment::new("cube", &e, Body::Mesh(cube)).unwrap();
+    let v = Occupancy {
+        spec,
+        cells: m.classify(&spec, Mode::Inner, &cells.cells).unwrap(),
+    }
+    .volume();
+    assert!(
+        (v - 9.0).abs() < 1e-9,
+        "inner keeps the exact 3 × 3 × 1, got {v}"
+    );
 }

@@ -133,7 +133,12 @@ pub fn read_design_vti(path: &Path, grid: &GridSpec) -> Result<Occupancy> {
     let (origin, spacing) = (triple("Origin")?, triple("Spacing")?);
     let tol = 1e-6 * grid.spacing;
     let planar_z = grid.is_planar() && ext[5] == ext[4];
-    if (origin - grid.origin).abs().max_element() > tol {
+    // A 2D problem's cells have no z extent: its plane's z is a convention, not compared.
+    let mut off = (origin - grid.origin).abs();
+    if planar_z {
+        off.z = 0.0;
+    }
+    if off.max_element() > tol {
         return Err(fail(format!(
             "Origin {origin} differs from the problem's grid origin {}; use the same domain and voxel",
             grid.origin

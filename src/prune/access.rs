@@ -331,8 +331,11 @@ impl PointwiseConstraint for FixtureAccessibility {
             self.rotations_deg
         )
     }
-    fn admits(&self, x: DVec3, _r: f64) -> bool {
-        !self.collides_at(x.x, x.y)
+    /// The direct test at `x` (`r = 0`). There is no pointwise certificate of a ball here (inner
+    /// cells are certified by [`FixtureAccessibility::accessible_xy`]), so `r > 0` is refused
+    /// (false) rather than answered for the centre alone.
+    fn admits(&self, x: DVec3, r: f64) -> bool {
+        r == 0.0 && !self.collides_at(x.x, x.y)
     }
     fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Vec<bool>> {
         let conservative = mode == Mode::Inner;
@@ -442,6 +445,7 @@ impl PointwiseConstraint for MinkowskiContainment {
         // ray parity and the convolution that pruned): a ball by 26 points on its sphere and its
         // centre, a mesh body by its vertices and triangle centroids.
         let winding = &self.envelope_winding;
+        let eps = crate::prune::check::tie_tolerance(winding);
         let probes: Vec<DVec3> = match &self.body {
             Body::Ball(rho) => {
                 let mut v = vec![DVec3::ZERO];
@@ -470,7 +474,11 @@ impl PointwiseConstraint for MinkowskiContainment {
         let pts: Vec<DVec3> = pts.into_iter().step_by(stride).collect();
         let bad: Vec<DVec3> = pts
             .par_iter()
-            .filter(|&&x| probes.iter().any(|&p| !winding.contains(x + p)))
+            .filter(|&&x| {
+                probes
+                    .iter()
+                    .any(|&p| crate::prune::check::wrong_side(winding, x + p, true, eps))
+            })
             .copied()
             .collect();
         Some(Check::new(

@@ -23,7 +23,20 @@ pub struct ContainmentReport {
     pub first_exit: Option<[f64; 3]>,
 }
 
-/// Test every point at `poses` evenly spaced poses of `motion`: it must stay inside `envelope`.
+/// The rounding tolerance of a forward check against `solid`: 1e-9 of its box diagonal.
+pub fn tie_tolerance(solid: &MeshSolid) -> f64 {
+    1e-9 * solid.bvh().bounds().size().length()
+}
+
+/// Whether `p` is on the wrong side of `solid` by more than `eps`: `inside` wanted and `p` is
+/// outside (or the reverse), farther than `eps` from the surface. Points within rounding of the
+/// surface are ties and pass: the constraints are closed sets (touching the envelope is inside).
+pub fn wrong_side(solid: &MeshSolid, p: DVec3, inside: bool, eps: f64) -> bool {
+    solid.contains(p) != inside && solid.bvh().distance(p) > eps
+}
+
+/// Test every point at `poses` evenly spaced poses of `motion`: it must stay inside `envelope`
+/// (to [`tie_tolerance`]).
 pub fn check_points(
     points: &[DVec3],
     envelope: &MeshSolid,
@@ -31,13 +44,14 @@ pub fn check_points(
     poses: usize,
 ) -> ContainmentReport {
     let taus = motion.sample(poses);
+    let eps = tie_tolerance(envelope);
     let exits: Vec<usize> = points
         .par_iter()
         .enumerate()
         .with_min_len(16)
         .filter(|(_, x)| {
             taus.iter()
-                .any(|t| !envelope.contains(t.transform_point3(**x)))
+                .any(|t| wrong_side(envelope, t.transform_point3(**x), true, eps))
         })
         .map(|(i, _)| i)
         .collect();

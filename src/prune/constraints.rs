@@ -226,10 +226,12 @@ impl PointwiseConstraint for KeepRegion {
     fn check(&self, design: &Occupancy, mode: Mode) -> Option<Check> {
         // Independent membership: the generalized winding number instead of ray parity.
         let winding = &self.winding;
+        let eps = crate::prune::check::tie_tolerance(winding);
+        let want_inside = self.side == Side::In;
         let pts = check_points_of(design, mode);
         let bad: Vec<DVec3> = pts
             .par_iter()
-            .filter(|&&x| !self.on_side(winding.contains(x)))
+            .filter(|&&x| crate::prune::check::wrong_side(winding, x, want_inside, eps))
             .copied()
             .collect();
         Some(Check::new(
