@@ -23,7 +23,20 @@ pub struct ContainmentReport {
     pub first_exit: Option<[f64; 3]>,
 }
 
-/// Test every point at `poses` evenly spaced poses of `motion`: it must stay inside `envelope`.
+/// The rounding tolerance of a forward check against `solid`: 1e-9 of its box diagonal.
+pub fn tie_tolerance(solid: &MeshSolid) -> f64 {
+    1e-9 * solid.bvh().bounds().size().length()
+}
+
+/// Whether `p` is on the wrong side of `solid` by more than `eps`: `inside` wanted and `p` is
+/// outside (or the reverse), farther than `eps` from the surface. Points within rounding of the
+/// surface are ties and pass: the constraints are closed sets (touching the envelope is inside).
+pub fn wrong_side(solid: &MeshSolid, p: DVec3, inside: bool, eps: f64) -> bool {
+    solid.contains(p) != inside && solid.bvh().distance(p) > eps
+}
+
+/// Test every point at `poses` evenly spaced poses of `motion`: it must stay inside `envelope`
+/// (to [`tie_tolerance`]).
 pub fn check_points(
     points: &[DVec3],
     envelope: &MeshSolid,
@@ -31,13 +44,14 @@ pub fn check_points(
     poses: usize,
 ) -> ContainmentReport {
     let taus = motion.sample(poses);
+    let eps = tie_tolerance(envelope);
     let exits: Vec<usize> = points
         .par_iter()
         .enumerate()
         .with_min_len(16)
         .filter(|(_, x)| {
             taus.iter()
-                .any(|t| !envelope.contains(t.transform_point3(**x)))
+                .any(|t| wrong_side(envelope, t.transform_point3(**x), true, eps))
         })
         .map(|(i, _)| i)
         .collect();
@@ -84,17 +98,32 @@ pub fn sample_cells(
 /// Poses per point of the containment forward check.
 pub const CHECK_POSES: usize = 720;
 
-/// At most this many points per forward check (a stride over the boundary cells' points).
+/// At most this many points of boundary cells per forward check (evenly strided beyond it).
 pub const CHECK_MAX_POINTS: usize = 100_000;
 
+/// At most this many interior cells per forward check (evenly strided beyond it).
+pub const CHECK_MAX_INTERIOR_CELLS: usize = 25_000;
+
 /// The points a forward check tests on a design: the centres (`center`) or the corners
-/// (`inner`) of its boundary cells, at most [`CHECK_MAX_POINTS`] (evenly strided).
+/// (`inner`) of its boundary cells, at most [`CHECK_MAX_POINTS`] (evenly strided), then those of
+/// its interior cells, at most [`CHECK_MAX_INTERIOR_CELLS`] cells (evenly strided). The interior
+/// matters: a keep-out region or a cavity of an envelope inside the design meets no boundary cell.
 pub fn check_points_of(design: &Occupancy, mode: Mode) -> Vec<DVec3> {
     let edge = design.boundary();
     let per_axis = if mode == Mode::Inner { 2 } else { 1 };
     let all = sample_cells(design, per_axis, |i| edge[i]);
     let stride = all.len().div_ceil(CHECK_MAX_POINTS).max(1);
-    all.into_iter().step_by(stride).collect()
+    let mut pts: Vec<DVec3> = all.into_iter().step_by(stride).collect();
+    let interior: Vec<usize> = (0..design.spec.len())
+        .filter(|&i| design.cells[i] && !edge[i])
+        .collect();
+    let stride = interior.len().div_ceil(CHECK_MAX_INTERIOR_CELLS).max(1);
+    let mut chosen = vec![false; design.spec.len()];
+    for &i in interior.iter().step_by(stride) {
+        chosen[i] = true;
+    }
+    pts.extend(sample_cells(design, per_axis, |i| chosen[i]));
+    pts
 }
 
 /// The outcome of re-checking a design against one constraint by a forward test that is
@@ -113,6 +142,11 @@ pub struct Check {
     pub failures: usize,
     /// One violating point, if any.
     pub first_failure: Option<[f64; 3]>,
+    /// Whether the check is exact at its points (`true`) or samples a continuum, such as the
+    /// poses of a motion (`false`).
+    pub exact: bool,
+    /// Poses per point, for a check along a motion (sampled evenly in the motion parameter).
+    pub poses: Option<usize>,
     /// No failures.
     pub ok: bool,
 }
@@ -132,6 +166,8 @@ impl Check {
             points,
             failures: bad.len(),
             first_failure: bad.first().map(|p| p.to_array()),
+            exact: true,
+            poses: None,
             ok: bad.is_empty(),
         }
     }
