@@ -292,6 +292,110 @@ fn the_extrusion_filter_traces_3d_designs_that_are_extrusions() {
     assert!(varying > 10, "{varying}");
 }
 
+/// A 2D cantilever 40×20 with two tip loads at mirror-image points, 1 down at 3/4 height and
+/// 0.3 up at 1/4: the frozen cells are mirror-symmetric, the loading is not, so the unfiltered
+/// designs are not symmetric about mid-height.
+fn asymmetric_cantilever() -> Model {
+    cantilever(
+        [40, 20, 1],
+        &[
+            load(
+                "default",
+                Region::Point(DVec3::new(40.0, 15.0, 0.0)),
+                DVec3::new(0.0, -1.0, 0.0),
+            ),
+            load(
+                "default",
+                Region::Point(DVec3::new(40.0, 5.0, 0.0)),
+                DVec3::new(0.0, 0.3, 0.0),
+            ),
+        ],
+    )
+}
+
+/// Cells of `d` whose mirror image about mid-height differs.
+fn mirror_mismatch(d: &[f64], nx: usize, ny: usize) -> usize {
+    (0..nx * ny)
+        .filter(|&c| {
+            let (i, j) = (c % nx, c / nx);
+            (d[c] - d[i + (ny - 1 - j) * nx]).abs() > 1e-9
+        })
+        .count()
+}
+
+#[test]
+fn the_mirror_filter_traces_mirror_equal_designs_where_the_load_is_not_symmetric() {
+    let model = asymmetric_cantilever();
+    let settings = Settings {
+        min_volume_fraction: 0.5,
+        designs_at: vec![0.7],
+        filter: vec![FilterSettings::Mirror {
+            axis: "y".into(),
+            at: 10.0,
+        }],
+        ..Settings::default()
+    };
+    let front = trace_with(&model, &settings);
+    assert!(front.points.last().unwrap().volume_fraction < 0.52);
+    for d in &front.designs {
+        let m = mirror_mismatch(&d.density, 40, 20);
+        assert_eq!(
+            m, 0,
+            "vf {}: {m} cells differ from their mirror image",
+            d.volume_fraction
+        );
+    }
+    // Without the filter the designs are not symmetric (the test can fail).
+    let free = trace_with(
+        &model,
+        &Settings {
+            filter: Vec::new(),
+            ..settings
+        },
+    );
+    let m = mirror_mismatch(&free.designs.last().unwrap().density, 40, 20);
+    assert!(m > 20, "without the filter only {m} cells differ");
+}
+
+/// Solid–void edges of a 2D design (density ≥ ½ solid), the domain's boundary excluded: the
+/// perimeter of its holes and members.
+fn perimeter(d: &[f64], nx: usize, ny: usize) -> usize {
+    let solid = |i: usize, j: usize| d[i + j * nx] >= 0.5;
+    let mut n = 0;
+    for j in 0..ny {
+        for i in 0..nx {
+            n += (i + 1 < nx && solid(i, j) != solid(i + 1, j)) as usize;
+            n += (j + 1 < ny && solid(i, j) != solid(i, j + 1)) as usize;
+        }
+    }
+    n
+}
+
+#[test]
+fn the_feature_size_filter_traces_designs_with_fewer_thinner_members() {
+    let model = tip_cantilever(60, 30);
+    let settings = Settings {
+        min_volume_fraction: 0.4,
+        designs_at: vec![0.4],
+        ..Settings::default()
+    };
+    let free = trace_with(&model, &settings);
+    let filtered = trace_with(
+        &model,
+        &Settings {
+            filter: vec![FilterSettings::FeatureSize { radius: 4.0 }],
+            ..settings
+        },
+    );
+    let p = |f: &ParetoFront| perimeter(&f.designs.last().unwrap().density, 60, 30);
+    let (a, b) = (p(&free), p(&filtered));
+    eprintln!("perimeter at vf 0.4: {a} cell edges without the filter, {b} with radius 4");
+    assert!(
+        (b as f64) < 0.85 * a as f64,
+        "the filter should merge members: perimeter {b} vs {a}"
+    );
+}
+
 // ---------------------------------------------------------------- load cases
 
 /// Two load cases: "up" at the top right corner, "down" at the bottom right corner.

@@ -466,3 +466,31 @@ fn the_report_records_the_trajectory_test_and_a_sampled_check_with_exits_fails()
         assert_eq!(report["checks"][0]["ok"], true);
     }
 }
+
+#[test]
+fn a_preserved_region_that_a_constraint_removes_is_infeasible_and_the_message_names_it() {
+    // The keep-out box covers the preserved bore: no design can hold both.
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        &d,
+        r#"
+[domain]
+box = { min = [0, 0], max = [10, 10] }
+voxel = 0.5
+[[constraint]]
+name = "clamp"
+kind = "keep_out"
+region = { box = { min = [0, 0], max = [5, 5] } }
+[[preserve]]
+name = "bore"
+region = { box = { min = [1, 1], max = [2, 2] } }
+"#,
+    );
+    let out = d.path().join("out");
+    let (code, text) = run(&["prune", &p, "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 1, "{text}");
+    assert!(
+        text.contains("no feasible design exists") && text.contains("`clamp`"),
+        "{text}"
+    );
+}

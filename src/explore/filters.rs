@@ -14,10 +14,13 @@
 //!   active, the inactive cells keep their own status (frozen or outside the start set), so the
 //!   design is an extrusion restricted to the start set, never material added outside it.
 //! * [`Mirror`]: every active element whose mirror image (through the plane normal to the axis)
-//!   is active too gets the mean of the two values, so the field, and the design thresholded from
-//!   it, are mirror-equal. The plane must map the grid onto itself (the grid's mid-plane along
-//!   the axis, to 1e-6 cells), else construction fails naming the plane. Elements whose mirror is
-//!   inactive keep their value (symmetry there is impossible inside the start set).
+//!   is active too gets the mean of the two values, and so does every inactive element whose
+//!   mirror is inactive (as for the extrusion, they feed the nodal field that thresholds their
+//!   active neighbours), so the field, and the design thresholded from it, are mirror-equal
+//!   wherever the start and frozen sets are. The plane must map the grid onto itself (the grid's
+//!   mid-plane along the axis, to 1e-6 cells), else construction fails naming the plane.
+//!   Elements whose mirror has the other status keep their value (symmetry there is impossible
+//!   inside the start set).
 //! * [`FeatureSize`]: the linear cone ("hat") filter of radius r of Bruns & Tortorelli (2001) as
 //!   in top88 (Andreassen et al. 2011): `f̃_e = Σ_j w_ej f_j / Σ_j w_ej`, `w_ej = max(0, r − |x_e − x_j|)`
 //!   over active j, in parallel over e. It preserves constants and smooths out features thinner
@@ -183,7 +186,7 @@ impl Filter for Mirror {
                 let mut c = lattice.elem_coords(e);
                 c[a] = n - 1 - c[a];
                 let m = lattice.elem(c[0], c[1], c[2]);
-                if active[e] && active[m] {
+                if active[e] == active[m] {
                     0.5 * (field[e] + field[m])
                 } else {
                     field[e]

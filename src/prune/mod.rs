@@ -195,7 +195,7 @@ pub fn prune(
     }
     if !conflicts.is_empty() {
         return Err(Error::Infeasible(format!(
-            "{}; relax the constraint or shrink the preserved region",
+            "no feasible design exists: {}; relax the constraint or shrink the preserved region",
             conflicts.join("; ")
         )));
     }
@@ -214,7 +214,7 @@ pub fn prune(
             })
             .unwrap_or_default();
         return Err(Error::Infeasible(format!(
-            "the constraints leave no material: their intersection with the domain is empty{worst}"
+            "no feasible design exists: the constraints leave no material, their intersection with the domain is empty{worst}"
         )));
     }
     Ok(MaximalElement {
