@@ -16,7 +16,9 @@
 //! * filters and the minimum volume fraction, as values.
 //!
 //! Every row's `ok` is computed: `Some(value <= limit)` where the requirement has a bound,
-//! `None` (a value, not a pass/fail) where it has none (compliance, a term without `limit`).
+//! `None` (a value, not a pass/fail) where it has none (compliance, a term without `limit`);
+//! compliance fails when the analysis finds material off the supports that carries load (an
+//! error-level island: the design cannot carry that load).
 //! Margins are signed, positive when satisfied, in the requirement's units.
 
 use std::fmt;
@@ -335,6 +337,13 @@ impl<'p> Checker<'p> {
                             sol.cases.len(),
                             sol.iterations()
                         );
+                        // A load carried by material off the supports acts on the ersatz void
+                        // stiffness only: the design cannot carry it, whatever its compliance.
+                        if !sol.errors.is_empty() {
+                            row.ok = Some(false);
+                            row.detail =
+                                format!("the load path is broken: {}", sol.errors.join("; "));
+                        }
                     }
                     row
                 }
@@ -815,6 +824,29 @@ limit = 0
             }
         }
         o
+    }
+
+    #[test]
+    fn a_design_whose_loaded_tip_floats_off_the_supports_fails_compliance() {
+        let loose = cantilever(1e6, 1e9, 1e9, 1e9);
+        let mut checker = Checker::new(&loose).unwrap();
+        let spec = checker.grid();
+        // A void column at x in [10, 11] cuts the loaded half off the clamped one.
+        let mut cut = Occupancy::filled(spec, true);
+        for i in 0..spec.len() {
+            if (10.0..11.0).contains(&spec.center_of(i).x) {
+                cut.cells[i] = false;
+            }
+        }
+        let r = checker.check(&design(cut)).unwrap();
+        let row = r.row("compliance").unwrap();
+        assert_eq!(row.ok, Some(false), "{r}");
+        assert!(row.detail.contains("load path is broken"), "{}", row.detail);
+        assert!(!r.all_ok);
+        let whole = checker
+            .check(&design(Occupancy::filled(spec, true)))
+            .unwrap();
+        assert_eq!(whole.row("compliance").unwrap().ok, None, "{whole}");
     }
 
     #[test]
