@@ -59,8 +59,8 @@ fn tool_access_raises_the_latch_compliance_as_in_fig_23() {
     let milled = trace(&problem, &model, &start, true);
     eprintln!("stops: {:?} / {:?}", free.stop_reason, milled.stop_reason);
     // At this coarse voxel (0.5 mm, 18 s in a debug build) neither front reaches the paper's
-    // 0.35: the unconstrained one cuts a member just below vf 0.39 and the milled one just below
-    // 0.5 (compliance jumps of ×1.9 and ×59 that the smallest step cannot follow; the trace
+    // 0.35: the unconstrained one stops just below vf 0.39 and the milled one just below 0.5,
+    // where every step at the smallest Δv cuts the safety stop's arm off the pivot (the trace
     // stops there and says so). The comparison is made at vf 0.5, the lowest landmark both
     // reach: 1.426 without access, 1.518 with (×1.065 against the paper's ×1.156).
     let (rf, rm) = (at(&free, 0.5), at(&milled, 0.5));

@@ -1,7 +1,10 @@
 //! Load paths: is every load still connected to a support through material? A flood fill over face-adjacent elements.
 //!
-//! Material is an element with a positive fraction. Elements that share only an edge or a
-//! corner do not connect (a one-node hinge carries no moment). The fill starts from the
+//! Material is an element with a fraction of at least ½ ([`SOLID_FRACTION`]): the cells of the
+//! design as it is written (`.grid`, `check`), so that a sliver of a few sub-cells, which the
+//! fractional model lets carry load but the delivered part does not have, never counts as a
+//! load path. Elements that share only an edge or a corner do not connect (a one-node hinge
+//! carries no moment). The fill starts from the
 //! elements touching supported nodes; a load whose elements it does not reach floats on the
 //! ersatz void material, and the tracer rejects the step. Under gravity (a body force) every
 //! piece of material is loaded by its own weight, so material the fill does not reach is a
@@ -10,7 +13,11 @@
 use crate::explore::start::Roles;
 use crate::fea::Lattice;
 
-/// The name of the first load not connected to a support through elements with `density > 0`,
+/// The fraction from which an element is material of the delivered design (the threshold of
+/// the written `.grid` and of the solid nodes of the displacement bound).
+pub const SOLID_FRACTION: f64 = 0.5;
+
+/// The name of the first load not connected to a support through material elements,
 /// or `None` when all are. Under gravity ([`Roles::body_force`]), material not connected to a
 /// support carries its weight: it is reported as `gravity (N elements not connected to a
 /// support)`.
@@ -26,7 +33,7 @@ pub fn disconnected_load(lat: &Lattice, roles: &Roles, density: &[f64]) -> Optio
     }
     if roles.body_force {
         let floating = (0..seen.len())
-            .filter(|&e| density[e] > 0.0 && !seen[e])
+            .filter(|&e| density[e] >= SOLID_FRACTION && !seen[e])
             .count();
         if floating > 0 {
             return Some(format!(
@@ -37,19 +44,19 @@ pub fn disconnected_load(lat: &Lattice, roles: &Roles, density: &[f64]) -> Optio
     None
 }
 
-/// The elements with `density > 0` connected to a support through face-adjacent material.
+/// The material elements connected to a support through face-adjacent material.
 pub fn reached(lat: &Lattice, roles: &Roles, density: &[f64]) -> Vec<bool> {
     let ne = lat.num_elems();
     let mut seen = vec![false; ne];
     let mut stack: Vec<usize> = (0..ne)
-        .filter(|&e| roles.supported[e] && density[e] > 0.0)
+        .filter(|&e| roles.supported[e] && density[e] >= SOLID_FRACTION)
         .collect();
     stack.iter().for_each(|&e| seen[e] = true);
     let [nx, ny, nz] = lat.elems;
     while let Some(e) = stack.pop() {
         let [i, j, k] = lat.elem_coords(e);
         let mut visit = |o: usize| {
-            if !seen[o] && density[o] > 0.0 {
+            if !seen[o] && density[o] >= SOLID_FRACTION {
                 seen[o] = true;
                 stack.push(o);
             }
