@@ -253,6 +253,29 @@ fn restrict_impl(
     }
 }
 
+/// `out += w (rf − sub)` over `span` of the fine vectors (`sub` absent: zero).
+#[inline]
+fn add_scaled_span(
+    out: &mut [f64],
+    w: f64,
+    rf: &[f64],
+    sub: Option<&[f64]>,
+    span: std::ops::Range<usize>,
+) {
+    match sub {
+        Some(ax) => {
+            for ((o, v), a) in out.iter_mut().zip(&rf[span.clone()]).zip(&ax[span]) {
+                *o += w * (v - a);
+            }
+        }
+        None => {
+            for (o, v) in out.iter_mut().zip(&rf[span]) {
+                *o += w * v;
+            }
+        }
+    }
+}
+
 /// [`restrict`] in 2D (of `rf − sub`): combine the three fine rows first, then along the row.
 fn restrict_2d(
     fine: &Lattice,
@@ -283,20 +306,7 @@ fn restrict_2d(
                     if q >= fy {
                         continue;
                     }
-                    let rows = q * frow..(q + 1) * frow;
-                    match sub {
-                        Some(ax) => {
-                            for ((o, v), a) in comb.iter_mut().zip(&rf[rows.clone()]).zip(&ax[rows])
-                            {
-                                *o += w * (v - a);
-                            }
-                        }
-                        None => {
-                            for (o, v) in comb.iter_mut().zip(&rf[rows]) {
-                                *o += w * v;
-                            }
-                        }
-                    }
+                    add_scaled_span(&mut comb, w, rf, sub, q * frow..(q + 1) * frow);
                 }
                 for ci in 0..cx {
                     let fi = 2 * ci;
@@ -347,21 +357,7 @@ fn restrict_3d(
                 for &(k, wz) in &rz[..nz] {
                     for &(j, wy) in &ry[..ny] {
                         let (q, w) = (j + fy * k, wy * wz);
-                        let span = q * fline..(q + 1) * fline;
-                        match sub {
-                            Some(ax) => {
-                                for ((o, v), a) in
-                                    comb.iter_mut().zip(&rf[span.clone()]).zip(&ax[span])
-                                {
-                                    *o += w * (v - a);
-                                }
-                            }
-                            None => {
-                                for (o, v) in comb.iter_mut().zip(&rf[span]) {
-                                    *o += w * v;
-                                }
-                            }
-                        }
+                        add_scaled_span(&mut comb, w, rf, sub, q * fline..(q + 1) * fline);
                     }
                 }
                 for ci in 0..cx {
