@@ -96,12 +96,16 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
     println!("manifold3d extrapolated limit V∞ = {v_inf:.7}");
     println!("| method | seconds | volume | error vs V∞ | exits / interior samples |");
     println!("|---|---|---|---|---|");
+    let mut center_s = f64::NAN;
     for mode in [Mode::Center, Mode::Inner] {
         let t = Instant::now();
         let cells = domain.cells(spec, Mode::Center);
-        let ok = c.classify(&spec, mode, &cells.cells).unwrap();
+        let got = c.classify_volumes(&spec, mode, &cells.cells).unwrap();
         let s = t.elapsed().as_secs_f64();
-        let occ = feasible::geom::Occupancy { spec, cells: ok };
+        let occ = feasible::geom::Occupancy {
+            spec,
+            cells: got.cells,
+        };
         let v = occ.volume();
         // Exits of our cells: every cell centre (center) or corner (inner) along the exact test.
         let pts = feasible::prune::check::sample_cells(
@@ -111,13 +115,34 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
         );
         use rayon::prelude::*;
         let bad = pts.par_iter().filter(|&&p| !c.admits(p, 0.0)).count();
+        let pct = |x: f64| 100.0 * (x - v_inf) / v_inf;
+        let label = match mode {
+            Mode::Center => {
+                center_s = s;
+                format!(
+                    "ours center ({} cells, {:.2} M cells/s)",
+                    spec.len(),
+                    spec.len() as f64 / s / 1e6
+                )
+            }
+            Mode::Inner => format!(
+                "ours inner, whole cells kept ({:.2}× center time)",
+                s / center_s
+            ),
+        };
         println!(
-            "| ours {mode:?} ({} cells, {:.2} M cells/s) | {s:.2} | {v:.7} | {:+.3}% | {bad} / {} |",
-            spec.len(),
-            spec.len() as f64 / s / 1e6,
-            100.0 * (v - v_inf) / v_inf,
+            "| {label} | {s:.2} | {v:.7} | {:+.3}% | {bad} / {} |",
+            pct(v),
             pts.len()
         );
+        if let (Some(cert), Some(und)) = (got.certified_volume, got.undecided_volume) {
+            println!(
+                "| ours inner, certified down to 1/{} cells (same run) | — | {cert:.7} | {:+.3}% (undecided {und:.4}; V∞ ≤ {:.4}) | — |",
+                1 << feasible::prune::certify::SUBCELL_LEVELS,
+                pct(cert),
+                cert + und
+            );
+        }
     }
     for r in m["results"].as_array().into_iter().flatten() {
         let n = r["n"].as_u64().unwrap_or(0);

@@ -451,18 +451,29 @@ fn the_report_records_the_trajectory_test_and_a_sampled_check_with_exits_fails()
         "--allow-failed-checks",
     ]);
     assert_eq!(code, 0, "{err}");
-    for (keys, test) in [
-        ("", "exact"),
-        ("mode = \"inner\"", "certified_sphere_tracing"),
-    ] {
+    for (keys, test) in [("", "exact"), ("mode = \"inner\"", "swept_slab")] {
         let p = swing_problem(&d, keys);
         let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
         assert_eq!(code, 0, "{err}");
         let report: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
                 .unwrap();
-        assert_eq!(report["constraints"][0]["test"], test);
-        assert!(report["constraints"][0].get("poses").is_none());
+        let k = &report["constraints"][0];
+        assert_eq!(k["test"], test);
+        assert!(k.get("poses").is_none());
+        if test == "swept_slab" {
+            // The certified volume counts sub-cells too: at least the kept cells, and with the
+            // undecided volume it bounds the centre-mode volume's limit from above.
+            let (cert, und) = (
+                k["certified_volume"].as_f64().unwrap(),
+                k["undecided_volume"].as_f64().unwrap(),
+            );
+            assert!(
+                cert >= report["maximal_volume"].as_f64().unwrap() - 1e-9,
+                "{k}"
+            );
+            assert!(und > 0.0, "{k}");
+        }
         assert_eq!(report["checks"][0]["ok"], true);
     }
 }

@@ -236,20 +236,55 @@ fn pruning_is_the_same_in_every_order() {
             "{mode:?}: order changed the result"
         );
         // Not by construction only: the result equals the cells that every constraint admits,
-        // decided one cell at a time by the constraints' own point tests.
+        // decided one cell at a time by the constraints' own point tests. In `inner` mode the
+        // swept-box certificate is tighter than the ball of the half-diagonal (the disc times
+        // slab of a cell lies inside that ball), so it keeps every cell the ball test certifies
+        // and more, and every point sampled in a kept cell passes the exact point tests.
         let r = mode.radius(&spec);
         let cs: Vec<_> = (0..3).map(make).collect();
-        let wrong = (0..spec.len())
-            .filter(|&i| {
-                let x = spec.center_of(i);
-                let want = cells.cells[i] && cs.iter().all(|c| c.admits(x, r));
-                want != results[0][i]
-            })
-            .count();
-        assert_eq!(
-            wrong, 0,
-            "{mode:?}: cells that differ from the pointwise intersection"
-        );
+        let by_point: Vec<bool> = (0..spec.len())
+            .map(|i| cells.cells[i] && cs.iter().all(|c| c.admits(spec.center_of(i), r)))
+            .collect();
+        if mode == Mode::Center {
+            let wrong = (0..spec.len())
+                .filter(|&i| by_point[i] != results[0][i])
+                .count();
+            assert_eq!(
+                wrong, 0,
+                "cells that differ from the pointwise intersection"
+            );
+        } else {
+            let missed = (0..spec.len())
+                .filter(|&i| by_point[i] && !results[0][i])
+                .count();
+            assert_eq!(missed, 0, "inner drops cells the ball certificate keeps");
+            let (ball, ours) = (
+                by_point.iter().filter(|&&k| k).count(),
+                results[0].iter().filter(|&&k| k).count(),
+            );
+            assert!(
+                ours > ball,
+                "inner keeps {ours} cells, the ball test {ball}"
+            );
+            // 4 × 4 × 4 points per kept cell, the outer ones 1e-6 of the cell inside its faces
+            // (a point exactly on ∂E is on the boundary, which the point tests may call either
+            // side; kept cells may lie on the envelope's flat top and bottom faces).
+            let off = [-0.5 + 1e-6, -1.0 / 6.0, 1.0 / 6.0, 0.5 - 1e-6];
+            let bad = (0..spec.len())
+                .filter(|&i| results[0][i])
+                .flat_map(|i| {
+                    let c = spec.center_of(i);
+                    (0..64).map(move |k| {
+                        c + DVec3::new(off[k % 4], off[(k / 4) % 4], off[k / 16]) * spec.spacing
+                    })
+                })
+                .filter(|&x| !cs.iter().all(|c| c.admits(x, 0.0)))
+                .count();
+            assert_eq!(
+                bad, 0,
+                "points of kept inner cells that violate a constraint"
+            );
+        }
     }
 }
 

@@ -125,6 +125,8 @@ pub fn run(args: &PruneArgs) -> Result<()> {
                 points_per_second: cells.count() as f64 / p.seconds.max(1e-9),
                 test: p.test.clone(),
                 poses: p.poses,
+                certified_volume: p.certified_volume,
+                undecided_volume: p.undecided_volume,
             })
             .collect(),
         checks,

@@ -11,6 +11,7 @@ pub mod isosurface;
 pub mod mesh;
 pub mod morphology;
 pub mod motion;
+pub mod planar_sweep;
 pub mod pmc;
 pub mod polygon;
 pub mod solid;

@@ -220,13 +220,18 @@ pub fn trajectory_meets_surface(solid: &MeshSolid, m: &Motion, x: DVec3) -> bool
 /// solid along the whole motion. Steps are bounded by (d − r) / speed, with d the distance to the
 /// surface, so no point of the ball can cross the surface between steps.
 pub fn ball_stays_inside(solid: &MeshSolid, m: &Motion, x: DVec3, r: f64) -> bool {
+    let start = m.pose(0.0).transform_point3(x);
+    crate::geom::solid::Solid::contains(solid, start) && ball_sweep_clear(solid, m, x, r)
+}
+
+/// Certified sphere tracing: whether the ball of radius `r` about `x`, moved rigidly with `x`,
+/// never comes within 1e-9 of the solid's size of its surface along the whole motion (it then
+/// stays on one side). Steps are bounded by (d − r) / speed, with d the distance from the moved
+/// centre to the surface, so no point of the ball can reach the surface between steps.
+pub fn ball_sweep_clear(solid: &MeshSolid, m: &Motion, x: DVec3, r: f64) -> bool {
     let v = m.speed_bound(x);
     let scale = solid.bounds().size().max_element();
     let floor = 1e-9 * scale;
-    let start = m.pose(0.0).transform_point3(x);
-    if !crate::geom::solid::Solid::contains(solid, start) {
-        return false;
-    }
     let mut s = 0.0;
     let mut steps = 0usize;
     loop {
@@ -235,10 +240,7 @@ pub fn ball_stays_inside(solid: &MeshSolid, m: &Motion, x: DVec3, r: f64) -> boo
         if d - r <= floor {
             return false;
         }
-        if s >= 1.0 {
-            return true;
-        }
-        if v == 0.0 {
+        if s >= 1.0 || v == 0.0 {
             return true;
         }
         s = (s + (d - r) / v).min(1.0);

@@ -9,8 +9,9 @@ use crate::geom::trajectory::{
     ball_stays_inside, has_exact_test, min_signed_distance, trajectory_meets_surface,
 };
 use crate::geom::{GridSpec, Occupancy, Solid, TriMesh};
+use crate::prune::certify::{Certifier, SUBCELL_LEVELS};
 use crate::prune::check::{CHECK_POSES, Check, check_points_of};
-use crate::prune::{Mode, PointwiseConstraint};
+use crate::prune::{Classified, Mode, PointwiseConstraint};
 use rayon::prelude::*;
 
 /// How containment under a motion is decided for a point.
@@ -105,23 +106,43 @@ impl PointwiseConstraint for ContainmentUnderMotion {
             TrajectoryTest::Exact if mode == Mode::Center && has_exact_test(&self.motion) => {
                 ("exact".into(), None)
             }
-            TrajectoryTest::Exact => ("certified_sphere_tracing".into(), None),
+            TrajectoryTest::Exact => (
+                Certifier::new(&self.envelope, &self.motion, SUBCELL_LEVELS)
+                    .test()
+                    .into(),
+                None,
+            ),
         })
     }
     fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Vec<bool>> {
-        if let (Mode::Inner, TrajectoryTest::Sampled(_)) = (mode, self.test) {
-            return Err(Error::Invalid(format!(
-                "constraint `{}`: `mode = \"inner\"` certifies every point of a cell along the whole motion, which a sampled test cannot; use `test = \"exact\"` or `mode = \"center\"`",
-                self.name
-            )));
+        Ok(self.classify_volumes(spec, mode, mask)?.cells)
+    }
+    fn classify_volumes(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Classified> {
+        if mode == Mode::Inner {
+            if let TrajectoryTest::Sampled(_) = self.test {
+                return Err(Error::Invalid(format!(
+                    "constraint `{}`: `mode = \"inner\"` certifies every point of a cell along the whole motion, which a sampled test cannot; use `test = \"exact\"` or `mode = \"center\"`",
+                    self.name
+                )));
+            }
+            let c =
+                Certifier::new(&self.envelope, &self.motion, SUBCELL_LEVELS).classify(spec, mask);
+            return Ok(Classified {
+                cells: c.cells,
+                certified_volume: Some(c.certified_volume),
+                undecided_volume: Some(c.undecided_volume),
+            });
         }
-        let r = mode.radius(spec);
-        Ok(mask
-            .par_iter()
-            .enumerate()
-            .with_min_len(64)
-            .map(|(i, &m)| m && self.admits(spec.center_of(i), r))
-            .collect())
+        Ok(Classified {
+            cells: mask
+                .par_iter()
+                .enumerate()
+                .with_min_len(64)
+                .map(|(i, &m)| m && self.admits(spec.center_of(i), 0.0))
+                .collect(),
+            certified_volume: None,
+            undecided_volume: None,
+        })
     }
     fn margin(&self, x: DVec3) -> Option<f64> {
         Some(-min_signed_distance(

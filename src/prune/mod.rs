@@ -6,6 +6,7 @@
 //! Ω*_P = Ω0 ∩ Ω*_1 ∩ … ∩ Ω*_n and the per-constraint provenance do not depend on the order.
 
 pub mod access;
+pub mod certify;
 pub mod check;
 pub mod constraints;
 pub mod surface;
@@ -67,7 +68,7 @@ pub trait PointwiseConstraint: Send + Sync {
         None
     }
     /// Which membership test decides cells in `mode`, and its pose count where it samples poses:
-    /// `("exact", None)`, `("certified_sphere_tracing", None)`, `("sampled", Some(n))`. `None`
+    /// `("exact", None)`, `("swept_slab", None)`, `("sampled", Some(n))`. `None`
     /// where the constraint has a single method.
     fn test_used(&self, _mode: Mode) -> Option<(String, Option<usize>)> {
         None
@@ -85,6 +86,26 @@ pub trait PointwiseConstraint: Send + Sync {
             .map(|(i, &m)| m && self.admits(spec.center_of(i), r))
             .collect())
     }
+    /// [`PointwiseConstraint::classify`] with, where the constraint certifies below the cell
+    /// (containment under motion in `inner` mode, [`certify`]), the volumes it proved.
+    fn classify_volumes(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Classified> {
+        Ok(Classified {
+            cells: self.classify(spec, mode, mask)?,
+            certified_volume: None,
+            undecided_volume: None,
+        })
+    }
+}
+
+/// Cells of a classification and, for certified results, what was proved below the cell.
+#[derive(Clone, Debug)]
+pub struct Classified {
+    /// The cells that satisfy the constraint (in the mode's sense).
+    pub cells: Vec<bool>,
+    /// Volume proved to satisfy it, sub-cells of boundary cells included (`inner` only).
+    pub certified_volume: Option<f64>,
+    /// Volume neither proved feasible nor infeasible at the finest sub-cell level (`inner` only).
+    pub undecided_volume: Option<f64>,
 }
 
 /// What one constraint did to the domain.
@@ -111,6 +132,12 @@ pub struct Provenance {
     pub test: Option<String>,
     /// Poses of a sampled test.
     pub poses: Option<usize>,
+    /// Volume proved feasible down to sub-cells (certified `inner` results only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub certified_volume: Option<f64>,
+    /// Volume of boundary sub-cells left undecided (certified `inner` results only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub undecided_volume: Option<f64>,
 }
 
 /// The maximal element of a set of pointwise constraints on a domain grid.
@@ -150,7 +177,11 @@ pub fn prune(
         let mode = *mode;
         on_constraint(i, c.name());
         let t = Instant::now();
-        let ok = c.classify(&spec, mode, &domain.cells)?;
+        let Classified {
+            cells: ok,
+            certified_volume,
+            undecided_volume,
+        } = c.classify_volumes(&spec, mode, &domain.cells)?;
         let removed: Vec<bool> = domain
             .cells
             .iter()
@@ -172,6 +203,8 @@ pub fn prune(
             mode,
             test: c.test_used(mode).map(|t| t.0),
             poses: c.test_used(mode).and_then(|t| t.1),
+            certified_volume,
+            undecided_volume,
         });
     }
     let preserved: Vec<bool> = match preserved {

@@ -53,13 +53,22 @@ pub struct ConstraintReport {
     pub seconds: f64,
     /// Domain cells classified per second.
     pub points_per_second: f64,
-    /// Which membership test ran (containment under motion: `exact`,
-    /// `certified_sphere_tracing` or `sampled`); absent for kinds with one method.
+    /// Which membership test ran (containment under motion: `exact` or `sampled` for centres;
+    /// `swept_slab` or `swept_ball` for certified cells); absent for kinds with one method.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub test: Option<String>,
     /// Poses of a `sampled` test.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub poses: Option<usize>,
+    /// Certified (`inner`) containment under motion: the volume proved feasible down to
+    /// sub-cells of the boundary cells (at least the kept cells' volume).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub certified_volume: Option<f64>,
+    /// Certified containment under motion: the boundary volume left undecided at the finest
+    /// sub-cell level (the exact maximal element lies between `certified_volume` and
+    /// `certified_volume + undecided_volume`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub undecided_volume: Option<f64>,
 }
 
 /// The exported surface.

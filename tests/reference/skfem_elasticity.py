@@ -1,8 +1,11 @@
 #!/usr/bin/env python3
 """Reference linear elasticity on a voxel grid with scikit-fem (Q1 quads / trilinear hexes) and scipy's sparse direct solver.
 
-Usage: skfem_elasticity.py SPEC.json  -> prints one JSON line:
+Usage: skfem_elasticity.py SPEC.json [--solver direct|pyamg]  -> prints one JSON line:
   {"compliance": fᵀu, "dofs": n, "assemble_seconds": s, "solve_seconds": s, "max_displacement": m}
+  With --solver pyamg: pyamg's smoothed-aggregation AMG (rigid-body modes as the near null space)
+  as the preconditioner of CG to a relative residual of SPEC's "tolerance" (default 1e-8); adds
+  "setup_seconds" (the AMG hierarchy, inside solve_seconds) and "iterations".
 
 SPEC keys (same conventions as feasible's fea module):
   dims      [nx, ny] or [nx, ny, nz] cells; h: voxel size; origin: optional, default zeros
@@ -88,8 +91,30 @@ def main():
         for a in fx["axes"]:
             fixed.append(nd[a, nodes])
     D = np.unique(np.concatenate(fixed))
+    extra = {}
     t1 = time.perf_counter()
-    u = solve(*condense(K, f, D=D), solver=lambda A, b: spla.spsolve(A, b))
+    if "--solver" in sys.argv and sys.argv[sys.argv.index("--solver") + 1] == "pyamg":
+        import pyamg
+
+        A, b, x, I = condense(K, f, D=D)
+        # Rigid-body modes at the free dofs: translations and infinitesimal rotations.
+        modes = [np.zeros(n) for _ in range(3 if dim == 2 else 6)]
+        for a in range(dim):
+            modes[a][nd[a]] = 1.0
+        rot = [(0, 1)] if dim == 2 else [(0, 1), (1, 2), (2, 0)]
+        for m, (a, c) in zip(modes[dim:], rot):
+            m[nd[a]] = -p[c]
+            m[nd[c]] = p[a]
+        B = np.stack([m[I] for m in modes], axis=1)
+        ml = pyamg.smoothed_aggregation_solver(A.tocsr(), B=B, max_coarse=500)
+        t_setup = time.perf_counter()
+        res = []
+        ui = ml.solve(b, tol=float(spec.get("tolerance", 1e-8)), accel="cg", maxiter=2000, residuals=res)
+        u = np.zeros(n)
+        u[I] = ui
+        extra = {"setup_seconds": t_setup - t1, "iterations": len(res) - 1, "solver": "pyamg-sa-cg"}
+    else:
+        u = solve(*condense(K, f, D=D), solver=lambda A, b: spla.spsolve(A, b))
     t2 = time.perf_counter()
     umag = np.sqrt(sum(u[nd[a]] ** 2 for a in range(dim)))
     fl = f.copy()
@@ -100,6 +125,7 @@ def main():
         "assemble_seconds": t1 - t0,
         "solve_seconds": t2 - t1,
         "max_displacement": float(umag.max()),
+        **extra,
     }))
 
 

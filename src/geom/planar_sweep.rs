@@ -1,0 +1,691 @@
+//! Planar motions and the swept-slab test: does a box moved by a rotation about a grid axis (or a
+//! translation across it) ever meet a triangle mesh?
+//!
+//! A motion is *planar about grid axis k* when every part of it is a rotation about ±e_k or a
+//! translation with no e_k component: every point keeps its k coordinate w and moves in the
+//! (u, v) plane across it. A box Q = S × [w0, w1] (S a rectangle with half-diagonal r) then stays
+//! inside the union, over the path of its centre, of the discs of radius r about the centre,
+//! times the slab [w0, w1]: a rigid in-plane motion maps the disc about the centre onto the disc
+//! about the moved centre and never changes w.
+//!
+//! That region meets a triangle T only if T crosses the open slab (w0, w1) and the projection onto
+//! (u, v) of T clipped to the slab — a convex polygon — comes within r of the centre's path. The
+//! path is a union of circular arcs (cut into pieces of at most 90°, so each lies in a convex
+//! wedge about its centre) and segments, and the polygon–path distance is exact in closed form:
+//! for a point p in the wedge of an arc the nearest arc point lies on the ray through p, at
+//! distance ||p − o| − ρ|; outside it the nearest is an end point; along a segment |p(t) − o| is
+//! convex in t, so its range over the part in the wedge is known from the foot of the
+//! perpendicular and the two ends. Slab faces that only touch a triangle (within a tolerance of
+//! 1e-9 of the mesh's size, the project's convention for contact) do not count as meeting, so a
+//! box lying on a flat face of the mesh along the axis is clear.
+//!
+//! The test is conservative (it may report a meeting for a box that does not quite reach T: the
+//! disc contains the rectangle), never the other way.
+
+use std::f64::consts::{FRAC_PI_2, TAU};
+
+use glam::{DVec2, DVec3};
+
+use crate::geom::bvh::TriangleBvh;
+use crate::geom::motion::{Motion, sequence_starts};
+
+/// One piece of a point's path in the (u, v) plane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Piece {
+    /// The point does not move.
+    Point(DVec2),
+    /// A straight move from the first point to the second.
+    Segment(DVec2, DVec2),
+    /// A circular arc about `o` of radius `rho` from angle `lo` to `hi` (0 < hi − lo ≤ π/2).
+    Arc {
+        /// Centre.
+        o: DVec2,
+        /// Radius (> 0).
+        rho: f64,
+        /// Unit direction at the smaller angle.
+        dlo: DVec2,
+        /// Unit direction at the larger angle.
+        dhi: DVec2,
+    },
+}
+
+impl Piece {
+    /// A point of the piece (its start).
+    pub fn start(&self) -> DVec2 {
+        match *self {
+            Piece::Point(p) | Piece::Segment(p, _) => p,
+            Piece::Arc { o, rho, dlo, .. } => o + rho * dlo,
+        }
+    }
+
+    /// The pieces of the arc of `p` rotated by `delta` radians (counter-clockwise for delta > 0)
+    /// about `o`, each of at most 90° (a full turn where |delta| ≥ 2π).
+    pub fn arc(o: DVec2, p: DVec2, delta: f64) -> Vec<Piece> {
+        let q = p - o;
+        let rho = q.length();
+        if rho == 0.0 || delta == 0.0 {
+            return vec![Piece::Point(p)];
+        }
+        let sweep = delta.clamp(-TAU, TAU);
+        let n = (sweep.abs() / FRAC_PI_2).ceil().max(1.0) as usize;
+        let phi0 = q.y.atan2(q.x);
+        (0..n)
+            .map(|i| {
+                let a = phi0 + sweep * i as f64 / n as f64;
+                let b = phi0 + sweep * (i + 1) as f64 / n as f64;
+                let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+                Piece::Arc {
+                    o,
+                    rho,
+                    dlo: DVec2::new(lo.cos(), lo.sin()),
+                    dhi: DVec2::new(hi.cos(), hi.sin()),
+                }
+            })
+            .collect()
+    }
+
+    /// A box containing the piece.
+    fn bounds(&self) -> (DVec2, DVec2) {
+        match *self {
+            Piece::Point(p) => (p, p),
+            Piece::Segment(a, b) => (a.min(b), a.max(b)),
+            Piece::Arc { o, rho, dlo, dhi } => {
+                // The arc lies in the triangle of its ends and the meeting point of the tangents.
+                let (a, b) = (o + rho * dlo, o + rho * dhi);
+                let m = (dlo + dhi).normalize();
+                let apex = o + m * (rho / m.dot(dlo));
+                (a.min(b).min(apex), a.max(b).max(apex))
+            }
+        }
+    }
+
+    /// Distance from point `p` to the piece.
+    pub fn distance_to_point(&self, p: DVec2) -> f64 {
+        match *self {
+            Piece::Point(q) => p.distance(q),
+            Piece::Segment(a, b) => point_segment(p, a, b),
+            Piece::Arc { o, rho, dlo, dhi } => {
+                let q = p - o;
+                if dlo.perp_dot(q) >= 0.0 && dhi.perp_dot(q) <= 0.0 {
+                    (q.length() - rho).abs()
+                } else {
+                    p.distance(o + rho * dlo).min(p.distance(o + rho * dhi))
+                }
+            }
+        }
+    }
+
+    /// Distance from segment `s0`–`s1` to the piece (0 where they meet).
+    pub fn distance_to_segment(&self, s0: DVec2, s1: DVec2) -> f64 {
+        let d = s1 - s0;
+        if d.length_squared() == 0.0 {
+            return self.distance_to_point(s0);
+        }
+        match *self {
+            Piece::Point(q) => point_segment(q, s0, s1),
+            Piece::Segment(a, b) => segment_segment(a, b, s0, s1),
+            Piece::Arc { o, rho, dlo, dhi } => {
+                let ends =
+                    point_segment(o + rho * dlo, s0, s1).min(point_segment(o + rho * dhi, s0, s1));
+                // The part of the segment inside the wedge: cross(dlo, p − o) ≥ 0, cross(dhi, p − o) ≤ 0.
+                let (mut t0, mut t1) = (0.0f64, 1.0f64);
+                for (dir, sign) in [(dlo, 1.0), (dhi, -1.0)] {
+                    let f0 = sign * dir.perp_dot(s0 - o);
+                    let f1 = sign * dir.perp_dot(s1 - o);
+                    if f0 < 0.0 && f1 < 0.0 {
+                        return ends;
+                    }
+                    if f0 < 0.0 {
+                        t0 = t0.max(f0 / (f0 - f1));
+                    } else if f1 < 0.0 {
+                        t1 = t1.min(f0 / (f0 - f1));
+                    }
+                }
+                if t0 > t1 {
+                    return ends;
+                }
+                let at = |t: f64| (s0 + d * t - o).length();
+                let foot = (-(s0 - o).dot(d) / d.length_squared()).clamp(t0, t1);
+                let (m_lo, m_hi) = (at(foot), at(t0).max(at(t1)));
+                let inner = if m_lo <= rho && rho <= m_hi {
+                    0.0
+                } else {
+                    (m_lo - rho).abs().min((m_hi - rho).abs())
+                };
+                ends.min(inner)
+            }
+        }
+    }
+
+    /// Distance from the convex polygon `poly` (1 to n vertices, either orientation) to the piece.
+    pub fn distance_to_polygon(&self, poly: &[DVec2]) -> f64 {
+        match poly.len() {
+            0 => f64::INFINITY,
+            1 => self.distance_to_point(poly[0]),
+            2 => self.distance_to_segment(poly[0], poly[1]),
+            n => {
+                if inside_convex(poly, self.start()) {
+                    return 0.0;
+                }
+                (0..n)
+                    .map(|i| self.distance_to_segment(poly[i], poly[(i + 1) % n]))
+                    .fold(f64::INFINITY, f64::min)
+            }
+        }
+    }
+}
+
+fn point_segment(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let d = b - a;
+    let l = d.length_squared();
+    if l == 0.0 {
+        return p.distance(a);
+    }
+    let t = ((p - a).dot(d) / l).clamp(0.0, 1.0);
+    p.distance(a + d * t)
+}
+
+fn segment_segment(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> f64 {
+    let o = |p: DVec2, q: DVec2, r: DVec2| (q - p).perp_dot(r - p);
+    let (d1, d2, d3, d4) = (o(c, d, a), o(c, d, b), o(a, b, c), o(a, b, d));
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+    {
+        return 0.0;
+    }
+    point_segment(a, c, d)
+        .min(point_segment(b, c, d))
+        .min(point_segment(c, a, b))
+        .min(point_segment(d, a, b))
+}
+
+/// Whether `p` lies in the closed convex polygon (of positive area, either orientation).
+fn inside_convex(poly: &[DVec2], p: DVec2) -> bool {
+    let n = poly.len();
+    let area: f64 = (0..n)
+        .map(|i| poly[i].perp_dot(poly[(i + 1) % n]))
+        .sum::<f64>();
+    if area == 0.0 {
+        return false; // degenerate: its edges decide
+    }
+    (0..n).all(|i| {
+        let e = (poly[(i + 1) % n] - poly[i]).perp_dot(p - poly[i]);
+        if area > 0.0 { e >= 0.0 } else { e <= 0.0 }
+    })
+}
+
+/// A motion that is planar about grid axis `k`, with the in-plane coordinates (u, v).
+#[derive(Clone, Debug)]
+pub struct PlanarMotion {
+    motion: Motion,
+    k: usize,
+    u: usize,
+    v: usize,
+}
+
+impl PlanarMotion {
+    /// The motion as planar about a grid axis, or `None` where it is not (a rotation about a
+    /// skew axis, a translation with a component along every axis, a screw, keyframes). `tol`:
+    /// how far a translation may move along the axis and still count as planar.
+    pub fn new(motion: &Motion, tol: f64) -> Option<PlanarMotion> {
+        (0..3).rev().find_map(|k| {
+            planar_about(motion, k, tol).then(|| PlanarMotion {
+                motion: motion.clone(),
+                k,
+                u: (k + 1) % 3,
+                v: (k + 2) % 3,
+            })
+        })
+    }
+
+    /// The grid axis the motion keeps.
+    pub fn axis(&self) -> usize {
+        self.k
+    }
+
+    fn uv(&self, p: DVec3) -> DVec2 {
+        DVec2::new(p[self.u], p[self.v])
+    }
+
+    /// The path of point `x` in the (u, v) plane, piece by piece.
+    pub fn path(&self, x: DVec3) -> Vec<Piece> {
+        let mut out = Vec::new();
+        self.path_into(x, &mut out);
+        out
+    }
+
+    fn part_path(&self, m: &Motion, x: DVec3, out: &mut Vec<Piece>) {
+        match m {
+            Motion::Rotation {
+                axis,
+                pivot,
+                from,
+                to,
+            } => {
+                let start = m.pose(0.0).transform_point3(x);
+                let sign = axis[self.k].signum();
+                out.extend(Piece::arc(
+                    self.uv(*pivot),
+                    self.uv(start),
+                    sign * (to - from),
+                ));
+            }
+            Motion::Translation { path } => {
+                if path.len() < 2 {
+                    out.push(Piece::Point(
+                        self.uv(x + path.first().copied().unwrap_or_default()),
+                    ));
+                }
+                for w in path.windows(2) {
+                    out.push(Piece::Segment(self.uv(x + w[0]), self.uv(x + w[1])));
+                }
+            }
+            Motion::Sequence(parts) => {
+                for (p, y) in parts.iter().zip(sequence_starts(parts, x)) {
+                    self.part_path(p, y, out);
+                }
+            }
+            // `new` admits only rotations, translations and sequences of them.
+            Motion::Screw { .. } | Motion::Keyframes(_) => out.push(Piece::Point(self.uv(x))),
+        }
+    }
+
+    /// The path of point `x`, into `out` (cleared first).
+    pub fn path_into(&self, x: DVec3, out: &mut Vec<Piece>) {
+        out.clear();
+        match &self.motion {
+            Motion::Sequence(parts) => {
+                for (p, y) in parts.iter().zip(sequence_starts(parts, x)) {
+                    self.part_path(p, y, out);
+                }
+            }
+            m => self.part_path(m, x, out),
+        }
+    }
+}
+
+/// A triangle seen along the axis: its range along it, its corners in the plane, and whether it
+/// is parallel to the axis (its projection is a segment whatever slab clips it).
+#[derive(Clone, Copy, Debug)]
+struct AxisTriangle {
+    lo: f64,
+    hi: f64,
+    parallel: bool,
+    /// The corners in the plane; for a face parallel to the axis, its projection's two ends
+    /// (the projection of any slab's part of it lies on that segment).
+    uv: [DVec2; 3],
+}
+
+/// What the swept-slab test found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sweep {
+    /// The swept box never meets the surface.
+    Clear,
+    /// It comes within reach of a triangle; `slanted`: the triangle is not parallel to the
+    /// axis, so a thinner slab could clear it.
+    Meets {
+        /// Whether the triangle met is not parallel to the axis.
+        slanted: bool,
+    },
+}
+
+/// The swept-slab test of boxes under a planar motion against one mesh's triangles.
+#[derive(Clone, Debug)]
+pub struct SlabSweep<'a> {
+    motion: PlanarMotion,
+    bvh: &'a TriangleBvh,
+    tris: Vec<AxisTriangle>,
+    tol: f64,
+}
+
+thread_local! {
+    static PATH: std::cell::RefCell<Vec<Piece>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+impl<'a> SlabSweep<'a> {
+    /// The test for `motion` against the triangles of `bvh`; `tol`: contact tolerance.
+    pub fn new(motion: PlanarMotion, bvh: &'a TriangleBvh, tol: f64) -> Self {
+        let k = motion.k;
+        let tris = bvh
+            .tris
+            .iter()
+            .map(|t| {
+                let n = (t[1] - t[0]).cross(t[2] - t[0]);
+                let l = n.length();
+                let parallel = l == 0.0 || n[k].abs() <= 1e-12 * l;
+                let mut uv = t.map(|p| DVec2::new(p[motion.u], p[motion.v]));
+                if parallel {
+                    let (mut a, mut b, mut best) = (0, 1, -1.0);
+                    for i in 0..3 {
+                        for j in i + 1..3 {
+                            let d = uv[i].distance_squared(uv[j]);
+                            if d > best {
+                                (a, b, best) = (i, j, d);
+                            }
+                        }
+                    }
+                    uv = [uv[a], uv[b], uv[b]];
+                }
+                AxisTriangle {
+                    lo: t[0][k].min(t[1][k]).min(t[2][k]),
+                    hi: t[0][k].max(t[1][k]).max(t[2][k]),
+                    parallel,
+                    uv,
+                }
+            })
+            .collect();
+        Self {
+            motion,
+            bvh,
+            tris,
+            tol,
+        }
+    }
+
+    /// The planar motion.
+    pub fn motion(&self) -> &PlanarMotion {
+        &self.motion
+    }
+
+    /// Whether the box of centre `c` and half-extents `h` (h along the axis may be 0: a planar
+    /// section) sweeps clear of every triangle, farther than `tol` beyond contact. Conservative:
+    /// `Meets` may also mean "too close to tell".
+    pub fn box_test(&self, c: DVec3, h: DVec3) -> Sweep {
+        PATH.with(|p| {
+            let mut path = p.borrow_mut();
+            self.motion.path_into(c, &mut path);
+            self.box_test_on(&path, c, h)
+        })
+    }
+
+    /// Whether the box of centre `c` and half-extents `h`, not moving, is clear of every triangle
+    /// (as [`SlabSweep::box_test`] for a motion that stays at rest).
+    pub fn box_test_at_rest(&self, c: DVec3, h: DVec3) -> Sweep {
+        let p = DVec2::new(c[self.motion.u], c[self.motion.v]);
+        self.box_test_on(&[Piece::Point(p)], c, h)
+    }
+
+    fn box_test_on(&self, path: &[Piece], c: DVec3, h: DVec3) -> Sweep {
+        let (k, u, v, tol) = (self.motion.k, self.motion.u, self.motion.v, self.tol);
+        let uv = |p: DVec3| DVec2::new(p[u], p[v]);
+        let (w0, w1) = (c[k] - h[k], c[k] + h[k]);
+        let flat = h[k] == 0.0;
+        // A w-range that crosses the open slab (or, for a section, touches its plane).
+        let crosses = |lo: f64, hi: f64| {
+            if flat {
+                lo <= w0 + tol && hi >= w0 - tol
+            } else {
+                hi > w0 + tol && lo < w1 - tol
+            }
+        };
+        let (cw0, cw1) = if flat { (w0 - tol, w0 + tol) } else { (w0, w1) };
+        let r = DVec2::new(h[u], h[v]).length() + tol;
+        let (mut pmin, mut pmax) = (DVec2::INFINITY, DVec2::NEG_INFINITY);
+        for p in path {
+            let (a, b) = p.bounds();
+            pmin = pmin.min(a);
+            pmax = pmax.max(b);
+        }
+        let (pmin, pmax) = (pmin - r, pmax + r);
+        // Arcs lie on circles: a box whose distances from a circle's centre all miss
+        // [ρ − r, ρ + r] is out of reach of that arc.
+        let all_arcs = path.iter().all(|p| matches!(p, Piece::Arc { .. }));
+        let apart = |bmin: DVec2, bmax: DVec2| {
+            if bmax.x < pmin.x || bmax.y < pmin.y || bmin.x > pmax.x || bmin.y > pmax.y {
+                return true;
+            }
+            all_arcs
+                && path.iter().all(|p| match *p {
+                    Piece::Arc { o, rho, .. } => {
+                        let near = o.clamp(bmin, bmax).distance(o);
+                        let far = (o - bmin).abs().max((bmax - o).abs()).length();
+                        near > rho + r || far < rho - r
+                    }
+                    _ => false,
+                })
+        };
+        let near = |poly: &[DVec2]| path.iter().any(|q| q.distance_to_polygon(poly) <= r);
+        if self.bvh.nodes.is_empty() {
+            return Sweep::Clear;
+        }
+        let mut stack = [0u32; 128];
+        let mut top = 1usize;
+        while top > 0 {
+            top -= 1;
+            let node = &self.bvh.nodes[stack[top] as usize];
+            let b = &node.bounds;
+            if !crosses(b.min[k], b.max[k]) {
+                continue;
+            }
+            let (bmin, bmax) = (uv(b.min), uv(b.max));
+            if apart(bmin, bmax) {
+                continue;
+            }
+            if node.is_leaf() {
+                let s = node.first as usize;
+                for slot in s..s + node.count as usize {
+                    let at = &self.tris[slot];
+                    if !crosses(at.lo, at.hi) {
+                        continue;
+                    }
+                    let mut poly = [DVec2::ZERO; 5];
+                    let n = if at.parallel {
+                        poly[..2].copy_from_slice(&at.uv[..2]);
+                        2
+                    } else if at.lo >= cw0 && at.hi <= cw1 {
+                        poly[..3].copy_from_slice(&at.uv);
+                        3
+                    } else {
+                        let t = &self.bvh.tris[slot];
+                        clip_to_slab(t, k, cw0, cw1, |i, p| poly[i] = uv(p))
+                    };
+                    let poly = &poly[..n];
+                    let (qmin, qmax) = poly
+                        .iter()
+                        .fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(a, b), &p| {
+                            (a.min(p), b.max(p))
+                        });
+                    if apart(qmin, qmax) {
+                        continue;
+                    }
+                    if near(poly) {
+                        return Sweep::Meets {
+                            slanted: !at.parallel,
+                        };
+                    }
+                }
+            } else {
+                let rect = [
+                    bmin,
+                    DVec2::new(bmax.x, bmin.y),
+                    bmax,
+                    DVec2::new(bmin.x, bmax.y),
+                ];
+                if near(&rect) {
+                    if top + 2 > stack.len() {
+                        // Deeper than any BVH obvhs builds; decide conservatively.
+                        return Sweep::Meets { slanted: true };
+                    }
+                    stack[top] = node.first;
+                    stack[top + 1] = node.first + 1;
+                    top += 2;
+                }
+            }
+        }
+        Sweep::Clear
+    }
+}
+
+fn planar_about(m: &Motion, k: usize, tol: f64) -> bool {
+    match m {
+        Motion::Rotation { axis, .. } => axis[k].abs() >= 1.0 - 1e-12,
+        Motion::Translation { path } => path.iter().all(|p| (p[k] - path[0][k]).abs() <= tol),
+        Motion::Sequence(parts) => parts.iter().all(|p| planar_about(p, k, tol)),
+        Motion::Screw { .. } | Motion::Keyframes(_) => false,
+    }
+}
+
+/// The triangle clipped to the slab lo ≤ p[k] ≤ hi (Sutherland–Hodgman): calls `put(i, p)` for
+/// each corner of the result and returns how many there are (0 to 5).
+fn clip_to_slab(
+    t: &[DVec3; 3],
+    k: usize,
+    lo: f64,
+    hi: f64,
+    mut put: impl FnMut(usize, DVec3),
+) -> usize {
+    let mut a = [DVec3::ZERO; 5];
+    a[..3].copy_from_slice(t);
+    let mut na = 3;
+    for (bound, keep_above) in [(lo, true), (hi, false)] {
+        let inside = |p: &DVec3| {
+            if keep_above {
+                p[k] >= bound
+            } else {
+                p[k] <= bound
+            }
+        };
+        let mut b = [DVec3::ZERO; 5];
+        let mut nb = 0;
+        for i in 0..na {
+            let (p, q) = (a[i], a[(i + 1) % na]);
+            let (ip, iq) = (inside(&p), inside(&q));
+            if ip && nb < 5 {
+                b[nb] = p;
+                nb += 1;
+            }
+            if ip != iq && nb < 5 {
+                let s = (bound - p[k]) / (q[k] - p[k]);
+                let mut x = p + (q - p) * s;
+                x[k] = bound;
+                b[nb] = x;
+                nb += 1;
+            }
+        }
+        a = b;
+        na = nb;
+        if na == 0 {
+            break;
+        }
+    }
+    for (i, p) in a[..na].iter().enumerate() {
+        put(i, *p);
+    }
+    na
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Brute force: the least distance between dense samples of the piece and of the segment.
+    fn sampled(piece: &Piece, s0: DVec2, s1: DVec2) -> f64 {
+        let n = 2000;
+        let pts: Vec<DVec2> = match *piece {
+            Piece::Point(p) => vec![p],
+            Piece::Segment(a, b) => (0..=n)
+                .map(|i| a + (b - a) * (i as f64 / n as f64))
+                .collect(),
+            Piece::Arc { o, rho, dlo, dhi } => {
+                let (lo, mut hi) = (dlo.y.atan2(dlo.x), dhi.y.atan2(dhi.x));
+                if hi < lo {
+                    hi += TAU;
+                }
+                (0..=n)
+                    .map(|i| {
+                        let a = lo + (hi - lo) * i as f64 / n as f64;
+                        o + rho * DVec2::new(a.cos(), a.sin())
+                    })
+                    .collect()
+            }
+        };
+        pts.iter()
+            .map(|&p| point_segment(p, s0, s1))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn rng(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    #[test]
+    fn segment_to_arc_distance_matches_dense_sampling() {
+        let mut seed = 7u64;
+        for _ in 0..3000 {
+            let mut r = || 4.0 * rng(&mut seed) - 2.0;
+            let o = DVec2::new(r(), r());
+            let p = DVec2::new(r(), r());
+            let delta = 2.0 * r();
+            let (s0, s1) = (DVec2::new(r(), r()), DVec2::new(r(), r()));
+            for piece in Piece::arc(o, p, delta) {
+                let exact = piece.distance_to_segment(s0, s1);
+                let brute = sampled(&piece, s0, s1);
+                // Sampling overestimates by at most half a sample spacing (arc length ≤ 2π·2/4).
+                assert!(
+                    exact <= brute + 1e-12 && brute - exact <= 3e-3,
+                    "{piece:?} vs {s0}–{s1}: exact {exact}, sampled {brute}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn segment_to_segment_distance_matches_dense_sampling() {
+        let mut seed = 11u64;
+        for _ in 0..2000 {
+            let mut r = || 4.0 * rng(&mut seed) - 2.0;
+            let piece = Piece::Segment(DVec2::new(r(), r()), DVec2::new(r(), r()));
+            let (s0, s1) = (DVec2::new(r(), r()), DVec2::new(r(), r()));
+            let exact = piece.distance_to_segment(s0, s1);
+            let brute = sampled(&piece, s0, s1);
+            assert!(exact <= brute + 1e-12 && brute - exact <= 3e-3);
+        }
+    }
+
+    #[test]
+    fn an_arc_inside_a_polygon_is_at_distance_zero_and_one_beside_it_is_not() {
+        let sq = [
+            DVec2::new(-5.0, -5.0),
+            DVec2::new(5.0, -5.0),
+            DVec2::new(5.0, 5.0),
+            DVec2::new(-5.0, 5.0),
+        ];
+        let arc = Piece::arc(DVec2::ZERO, DVec2::new(1.0, 0.0), 1.0)[0];
+        assert_eq!(arc.distance_to_polygon(&sq), 0.0);
+        let far = sq.map(|p| p + DVec2::new(20.0, 0.0));
+        assert!((arc.distance_to_polygon(&far) - 14.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn clipping_a_triangle_to_a_slab_keeps_the_part_inside() {
+        let t = [
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(1.0, 0.0, 2.0),
+            DVec3::new(0.0, 1.0, 2.0),
+        ];
+        let mut out = Vec::new();
+        let n = clip_to_slab(&t, 2, 0.5, 1.0, |_, p| out.push(p));
+        assert_eq!(n, 4);
+        assert!(out.iter().all(|p| p.z >= 0.5 - 1e-15 && p.z <= 1.0 + 1e-15));
+        assert_eq!(clip_to_slab(&t, 2, 3.0, 4.0, |_, _| ()), 0);
+    }
+
+    #[test]
+    fn only_rotations_about_a_grid_axis_and_translations_across_it_are_planar() {
+        let rot = Motion::rotation_deg(DVec3::NEG_Z, DVec3::ONE, 0.0, 30.0).unwrap();
+        assert_eq!(PlanarMotion::new(&rot, 1e-9).map(|p| p.axis()), Some(2));
+        let rx = Motion::rotation_deg(DVec3::X, DVec3::ONE, 0.0, 30.0).unwrap();
+        assert_eq!(PlanarMotion::new(&rx, 1e-9).map(|p| p.axis()), Some(0));
+        let skew = Motion::rotation_deg(DVec3::new(1.0, 1.0, 0.0), DVec3::ONE, 0.0, 30.0).unwrap();
+        assert!(PlanarMotion::new(&skew, 1e-9).is_none());
+        let t = Motion::Translation {
+            path: vec![DVec3::ZERO, DVec3::new(1.0, 2.0, 0.0)],
+        };
+        assert_eq!(PlanarMotion::new(&t, 1e-9).map(|p| p.axis()), Some(2));
+        let seq = Motion::Sequence(vec![rot.clone(), rx]);
+        assert!(PlanarMotion::new(&seq, 1e-9).is_none());
+    }
+}
