@@ -20,10 +20,20 @@ use plotters::prelude::*;
 /// One plotted design: volume, compliance, and whether it passes every check.
 type Mark = (f64, f64, bool);
 
-fn trace(model: &Model, start: &Start, at: &[f64], low: f64) -> Result<ParetoFront> {
+/// Trace to `low`, keeping the designs at `at`, within the mass limit and the deflection
+/// limit of `limits` (strategy 1 delivers only designs within them).
+fn trace(
+    model: &Model,
+    start: &Start,
+    at: &[f64],
+    low: f64,
+    limits: Option<&Settings>,
+) -> Result<ParetoFront> {
     let settings = Settings {
         min_volume_fraction: low,
         designs_at: at.to_vec(),
+        mass_limit: limits.and_then(|l| l.mass_limit),
+        max_displacement: limits.and_then(|l| l.max_displacement),
         ..Settings::default()
     };
     Ok(explore::trace(
@@ -65,8 +75,14 @@ fn main() -> Result<()> {
     };
     let designs_at: Vec<f64> = (1..=10).map(|i| 1.0 - 0.05 * i as f64).collect();
 
-    // 1: prune, then explore.
-    let one = trace(&model, &Start::maximal(&max), &designs_at, 0.5)?;
+    // 1: prune, then explore; the designs within the latch's mass and deflection limits.
+    let one = trace(
+        &model,
+        &Start::maximal(&max),
+        &designs_at,
+        0.45,
+        Some(&problem.file.explore),
+    )?;
     let mut s1: Vec<Mark> = Vec::new();
     for d in &one.designs {
         let occ = cells(&model, &d.density);
@@ -84,7 +100,7 @@ fn main() -> Result<()> {
         occupancy: outline,
         preserved: max.preserved.clone(),
     };
-    let two = trace(&model, &start2, &at2, 0.5 * r)?;
+    let two = trace(&model, &start2, &at2, 0.5 * r, None)?;
     let (mut s2, mut s3): (Vec<Mark>, Vec<Mark>) = (Vec::new(), Vec::new());
     for d in two.designs.iter().skip(1) {
         let occ = cells(&model, &d.density);

@@ -325,7 +325,7 @@ fn a_3d_cantilever_front_reaches_a_third_of_the_volume() {
 }
 
 #[test]
-fn a_displacement_bound_stops_at_the_lightest_design_that_meets_it() {
+fn a_displacement_bound_stops_the_trace_where_it_is_crossed_and_no_delivered_design_exceeds_it() {
     let model = cantilever([40, 20, 1]);
     let full = run(
         &model,
@@ -346,19 +346,38 @@ fn a_displacement_bound_stops_at_the_lightest_design_that_meets_it() {
     assert!(
         matches!(front.stop_reason, StopReason::MaxDisplacement { exceeded } if exceeded > bound)
     );
+    // Measured on the delivered cells (fraction >= 1/2) by an independent solve.
+    for d in &front.designs {
+        let occ = Occupancy {
+            spec: model.grid,
+            cells: d.density.iter().map(|&x| x >= 0.5).collect(),
+        };
+        let scale = model.element_scales(Some(&occ)).unwrap();
+        let u = feasible::fea::solve(&model, &scale, None).unwrap().cases[0].max_displacement;
+        assert!(
+            u <= bound * (1.0 + 1e-6),
+            "vf {}: {u} > {bound}",
+            d.volume_fraction
+        );
+    }
+    assert!(
+        front
+            .points
+            .iter()
+            .all(|p| p.design_max_displacement.unwrap() <= bound)
+    );
     let last = front.points.last().unwrap();
-    assert!(last.max_displacement <= bound);
     assert!(last.volume_fraction < 0.9 && last.volume_fraction > 0.2);
 }
 
-#[test]
-fn a_mass_limit_sets_the_last_volume() {
+/// A 40 × 20 cantilever of density 2: full mass 2 × 800 = 1600.
+fn heavy_cantilever() -> Model {
     let grid = GridSpec::new(DVec3::ZERO, 1.0, [40, 20, 1]).unwrap();
     let material = Material {
         density: 2.0,
         ..Material::default()
     };
-    let model = Model::new(
+    Model::new(
         grid,
         material,
         &[support("wall", face("x-"), [true; 3])],
@@ -368,17 +387,93 @@ fn a_mass_limit_sets_the_last_volume() {
         )],
         SolverOptions::default(),
     )
-    .unwrap();
-    // Full mass 2 × 800 = 1600; a limit of 960 is volume fraction 0.6.
+    .unwrap()
+}
+
+#[test]
+fn a_mass_limit_delivers_only_the_designs_within_it_starting_with_one_at_the_limit() {
+    let model = heavy_cantilever();
+    // A limit of 960 is volume fraction 0.6; the trace goes on to 0.3.
     let settings = Settings {
         mass_limit: Some(960.0),
+        designs_at: vec![0.8, 0.5],
         ..Settings::default()
     };
     let front = run(&model, &Start::domain(&model), &settings);
-    assert_eq!(front.stop_reason, StopReason::MassLimit);
-    let last = front.points.last().unwrap();
-    assert!((last.volume_fraction - 0.6).abs() < 1e-3);
-    assert!(2.0 * last.volume <= 960.0 + 1e-6 * 960.0 + 2.0 / 16.0);
+    print(&front);
+    assert_eq!(front.stop_reason, StopReason::MinVolumeFraction);
+    assert!((front.points.last().unwrap().volume_fraction - 0.3).abs() < 1e-3);
+    // The heavier points were traced but are not delivered.
+    assert!(front.undelivered.len() >= 3);
+    assert!(
+        front
+            .undelivered
+            .iter()
+            .all(|u| u.above_mass_limit && u.point.mass.unwrap() > 960.0)
+    );
+    // Every delivered design weighs at most the limit, counted cell by cell (fraction >= 1/2).
+    let mass = |d: &explore::Design| 2.0 * d.density.iter().filter(|&&x| x >= 0.5).count() as f64;
+    assert!(front.designs.len() >= 2);
+    assert!(
+        front.designs.iter().all(|d| mass(d) <= 960.0),
+        "{:?}",
+        front.designs.iter().map(mass).collect::<Vec<_>>()
+    );
+    assert!(front.points.iter().all(|p| p.mass.unwrap() <= 960.0));
+    // The first delivered design sits at the limit (within 2%), and it is kept.
+    let first = &front.designs[0];
+    assert!(mass(first) > 0.98 * 960.0, "{}", mass(first));
+    assert_eq!(first.volume_fraction, front.points[0].volume_fraction);
+    assert!(front.designs.iter().all(|d| d.volume_fraction < 0.62));
+}
+
+#[test]
+fn limits_that_no_traced_design_meets_are_errors_naming_the_constraint() {
+    let model = heavy_cantilever();
+    let start = Start::domain(&model);
+    let mass = Settings {
+        mass_limit: Some(100.0),
+        min_volume_fraction: 0.6,
+        ..Settings::default()
+    };
+    match explore::trace(&model, &start, &mass, &mut [], &[], &mut |_| {}) {
+        Err(Error::Infeasible(m)) => {
+            assert!(
+                m.contains("no feasible design exists: constraint `mass limit`"),
+                "{m}"
+            );
+            assert!(m.contains("min_volume_fraction"), "{m}");
+        }
+        other => panic!(
+            "expected infeasible, got {:?}",
+            other.map(|f| f.points.len())
+        ),
+    }
+    let full = run(
+        &model,
+        &start,
+        &Settings {
+            min_volume_fraction: 0.95,
+            ..Settings::default()
+        },
+    );
+    let disp = Settings {
+        max_displacement: Some(0.5 * full.points[0].max_displacement),
+        min_volume_fraction: 0.8,
+        ..Settings::default()
+    };
+    match explore::trace(&model, &start, &disp, &mut [], &[], &mut |_| {}) {
+        Err(Error::Infeasible(m)) => {
+            assert!(
+                m.contains("no feasible design exists: constraint `max displacement`"),
+                "{m}"
+            );
+        }
+        other => panic!(
+            "expected infeasible, got {:?}",
+            other.map(|f| f.points.len())
+        ),
+    }
 }
 
 #[test]

@@ -19,11 +19,20 @@ fn latch() -> Problem {
     Problem::parse(&text, path).unwrap()
 }
 
-/// Trace to `low`, keeping the designs at `at` (volume fractions of `start`).
-fn trace(model: &Model, start: &Start, at: &[f64], low: f64) -> ParetoFront {
+/// Trace to `low`, keeping the designs at `at` (volume fractions of `start`), within the
+/// mass limit and the displacement bound of `limits` (if any).
+fn trace(
+    model: &Model,
+    start: &Start,
+    at: &[f64],
+    low: f64,
+    limits: Option<&Settings>,
+) -> ParetoFront {
     let settings = Settings {
         min_volume_fraction: low,
         designs_at: at.to_vec(),
+        mass_limit: limits.and_then(|l| l.mass_limit),
+        max_displacement: limits.and_then(|l| l.max_displacement),
         ..Settings::default()
     };
     explore::trace(model, start, &settings, &mut [], &[], &mut |_| {}).unwrap()
@@ -70,8 +79,12 @@ fn only_pruning_first_gives_designs_that_are_feasible_and_efficient_as_in_fig_16
         (swing, r.all_ok)
     };
 
-    // 1: prune, then explore. Every kept design passes every check.
-    let one = trace(&model, &Start::maximal(&max), &[0.8, 0.6], 0.5);
+    // 1: prune, then explore, within the latch's mass and deflection limits. Every delivered
+    // design passes every check.
+    let limits = &problem.file.explore;
+    assert!(limits.mass_limit.is_some() && limits.max_displacement.is_some());
+    let one = trace(&model, &Start::maximal(&max), &[0.6], 0.5, Some(limits));
+    assert!(one.designs.len() >= 2 && !one.undelivered.is_empty());
     for d in &one.designs {
         let (swing, all) = swing_ok(&mut checker, "s1", cells(&model, &d.density));
         assert!(swing && all, "strategy 1 at vf {}", d.volume_fraction);
@@ -95,6 +108,7 @@ fn only_pruning_first_gives_designs_that_are_feasible_and_efficient_as_in_fig_16
         },
         &[0.8 * r, 0.6 * r],
         0.6 * r,
+        None,
     );
     let mut infeasible = 0;
     for d in two.designs.iter().skip(1) {

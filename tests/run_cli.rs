@@ -18,11 +18,12 @@ fn coarse_latch(dir: &Path) -> PathBuf {
     let text = LATCH2D
         .replace("voxel = 0.25", "voxel = 0.5")
         .replace(
-            "designs_at = [0.9, 0.8, 0.7, 0.6, 0.5, 0.4]",
+            "designs_at = [0.7, 0.6, 0.5, 0.4]",
             "designs_at = [0.7, 0.5]",
         )
         .replace("min_volume_fraction = 0.3", "min_volume_fraction = 0.4");
-    assert!(text.contains("voxel = 0.5"));
+    assert!(text.contains("voxel = 0.5") && text.contains("designs_at = [0.7, 0.5]"));
+    assert!(text.contains("mass_limit = 2.0e-6") && text.contains("max_displacement = 0.065"));
     let p = dir.join("in/latch.toml");
     std::fs::write(&p, text).unwrap();
     p
@@ -69,6 +70,8 @@ fn run_writes_the_whole_report_checks_every_design_and_reruns_identically() {
         "swing_clearance_feasible",
         "clamp_feasible",
         "pivot_bore_feasible",
+        "mass_limit_feasible",
+        "max_displacement_feasible",
         "all_feasible",
     ] {
         assert!(header.contains(&col), "{header:?}");
@@ -91,6 +94,59 @@ fn run_writes_the_whole_report_checks_every_design_and_reruns_identically() {
     assert_eq!(report["all_ok"], true);
     let designs = report["designs"].as_array().unwrap();
     assert_eq!(designs.len(), checked.len());
+    // The limits bind: every delivered point and design is within both (the CSV's own values
+    // and `check`'s), some traced designs were heavier (not delivered), and the trace stopped
+    // where the deflection would exceed its limit.
+    let (mass_limit, disp_limit) = (2.0e-6, 0.065);
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (mc, dc) = (col("mass"), col("design_max_displacement"));
+    for l in csv.lines().skip(1) {
+        let v: Vec<&str> = l.split(',').collect();
+        assert!(v[mc].parse::<f64>().unwrap() <= mass_limit, "{l}");
+        assert!(v[dc].parse::<f64>().unwrap() <= disp_limit, "{l}");
+    }
+    for d in designs {
+        let rows = d["check"]["rows"].as_array().unwrap();
+        for (name, limit) in [("mass limit", mass_limit), ("max displacement", disp_limit)] {
+            let r = rows.iter().find(|r| r["name"] == name).unwrap();
+            assert_eq!(r["ok"], true, "{name}: {r}");
+            assert!(r["value"].as_f64().unwrap() <= limit);
+        }
+    }
+    let undelivered = report["undelivered"].as_array().unwrap();
+    let heavier = undelivered
+        .iter()
+        .filter(|u| u["above_mass_limit"] == true)
+        .count();
+    assert!(heavier >= 2, "{undelivered:?}");
+    assert_eq!(
+        report["stop_reason"]["reason"], "max_displacement",
+        "{}",
+        report["stop_text"]
+    );
+    assert!(err.contains("above the mass limit"), "{err}");
+    // The maximal element is feasible for every pointwise constraint but too heavy: `check`
+    // fails it on mass (exit status 1), and on nothing pointwise.
+    let (code, stdout, err) = feasible(&[
+        "check",
+        out.join("problem.toml").to_str().unwrap(),
+        out.join("maximal.grid").to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(code, 1, "{stdout}\n{err}");
+    let r: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let failed: Vec<&str> = r["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["ok"] == false)
+        .map(|r| r["name"].as_str().unwrap())
+        .collect();
+    assert!(failed.contains(&"mass limit"), "{failed:?}");
+    assert!(
+        !failed.contains(&"swing clearance") && !failed.contains(&"clamp"),
+        "{failed:?}"
+    );
     // `check` stands on the copied problem alone, and agrees.
     let last = designs.last().unwrap()["files"]["grid"].as_str().unwrap();
     let (code, stdout, err) = feasible(&[
@@ -187,4 +243,30 @@ fn run_refuses_to_replace_the_problems_own_folder() {
     assert_eq!(code, 1);
     assert!(err.contains("problem's folder"), "{err}");
     assert!(problem.exists());
+}
+
+#[test]
+fn a_run_whose_limits_no_traced_design_meets_ends_naming_the_constraint() {
+    let d = tempfile::tempdir().unwrap();
+    let problem = coarse_latch(d.path());
+    let text = std::fs::read_to_string(&problem)
+        .unwrap()
+        .replace("mass_limit = 2.0e-6", "mass_limit = 2.0e-7")
+        .replace("min_volume_fraction = 0.4", "min_volume_fraction = 0.8");
+    std::fs::write(&problem, text).unwrap();
+    let out = d.path().join("out");
+    let (code, _, err) = feasible(&[
+        "run",
+        problem.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("no feasible design exists: constraint `mass limit`"),
+        "{err}"
+    );
+    assert!(err.contains("latch.toml"), "{err}");
+    assert!(!out.exists());
 }

@@ -98,7 +98,7 @@ fn plan_classifies_the_latch_containment_as_pointwise_the_tool_as_local_and_supp
     assert_eq!(class("pivot bore"), "pointwise");
     assert_eq!(class("drill access"), "local");
     assert_eq!(class("print support"), "global");
-    assert_eq!(class("mass limit"), "stop");
+    assert_eq!(class("mass limit"), "global");
     assert_eq!(class("compliance"), "objective");
     let phases: Vec<&str> = plan["phases"]
         .as_array()
@@ -141,6 +141,11 @@ fn plan_classifies_the_latch_containment_as_pointwise_the_tool_as_local_and_supp
         explored
             .iter()
             .any(|(n, a)| *n == "print support" && a.contains("augments"))
+    );
+    assert!(
+        explored
+            .iter()
+            .any(|(n, a)| *n == "mass limit" && a.contains("delivered"))
     );
 
     let (code, text, err) = run(&["plan", p.to_str().unwrap()]);

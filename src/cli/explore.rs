@@ -45,6 +45,8 @@ struct FrontReport<'a> {
     start: &'static str,
     start_volume: f64,
     points: &'a [FrontPoint],
+    /// Traced points above the mass limit or the displacement bound (not delivered).
+    undelivered: &'a [explore::Undelivered],
     stop_reason: &'a StopReason,
     designs: Vec<DesignFiles>,
     seconds: f64,
@@ -77,7 +79,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     write_csv(
         &args.out.join("pareto.csv"),
         &front,
-        settings.max_displacement,
+        Limits::of(settings, true),
         &[],
         true,
     )?;
@@ -97,6 +99,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         start: start_kind,
         start_volume: start.occupancy.volume(),
         points: &front.points,
+        undelivered: &front.undelivered,
         stop_reason: &front.stop_reason,
         designs,
         seconds: t0.elapsed().as_secs_f64(),
@@ -220,7 +223,6 @@ fn start_set(
 pub(super) fn stop_text(r: &StopReason) -> String {
     match r {
         StopReason::MinVolumeFraction => "reached min_volume_fraction".into(),
-        StopReason::MassLimit => "reached the mass limit".into(),
         StopReason::MaxDisplacement { exceeded } => {
             format!("the next step exceeds max_displacement ({exceeded:.4e})")
         }
@@ -232,13 +234,36 @@ pub(super) fn stop_text(r: &StopReason) -> String {
 /// Extra `pareto.csv` columns: a name and one optional value per front point (empty when `None`).
 pub(super) type Column = (String, Vec<Option<bool>>);
 
-/// `pareto.csv`: one row per front point; one value and one `feasible` column per term, then
-/// the `extra` columns. Without `timings` the wall-time columns are left out (a rerun then
-/// writes the same file).
+/// The limits on delivered designs, for the CSV's columns.
+#[derive(Clone, Copy)]
+pub(super) struct Limits {
+    /// `[explore] mass_limit`: a `mass` column.
+    pub(super) mass: Option<f64>,
+    /// `[explore] max_displacement`: a `design_max_displacement` column.
+    pub(super) displacement: Option<f64>,
+    /// Also write `mass_limit_feasible` / `max_displacement_feasible` from the traced values
+    /// (`run` leaves them to `check`'s columns).
+    pub(super) feasibility: bool,
+}
+
+impl Limits {
+    /// The limits of `settings`.
+    pub(super) fn of(settings: &explore::Settings, feasibility: bool) -> Limits {
+        Limits {
+            mass: settings.mass_limit,
+            displacement: settings.max_displacement,
+            feasibility,
+        }
+    }
+}
+
+/// `pareto.csv`: one row per front point; one value and one `feasible` column per term, the
+/// limits' columns, then the `extra` columns. Without `timings` the wall-time columns are left
+/// out (a rerun then writes the same file).
 pub(super) fn write_csv(
     path: &Path,
     front: &ParetoFront,
-    max_disp: Option<f64>,
+    limits: Limits,
     extra: &[Column],
     timings: bool,
 ) -> Result<()> {
@@ -256,8 +281,17 @@ pub(super) fn write_csv(
     for n in &names {
         let _ = write!(s, ",{n}_value,{n}_feasible");
     }
-    if max_disp.is_some() {
-        s.push_str(",max_displacement_feasible");
+    if limits.mass.is_some() {
+        s.push_str(",mass");
+        if limits.feasibility {
+            s.push_str(",mass_limit_feasible");
+        }
+    }
+    if limits.displacement.is_some() {
+        s.push_str(",design_max_displacement");
+        if limits.feasibility {
+            s.push_str(",max_displacement_feasible");
+        }
     }
     for (name, _) in extra {
         let _ = write!(s, ",{name}");
@@ -283,8 +317,20 @@ pub(super) fn write_csv(
         for t in &p.terms {
             let _ = write!(s, ",{},{}", t.value, t.feasible);
         }
-        if let Some(b) = max_disp {
-            let _ = write!(s, ",{}", p.max_displacement <= b);
+        let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
+        if let Some(m) = limits.mass {
+            let _ = write!(s, ",{}", opt(p.mass));
+            if limits.feasibility {
+                let ok = p.mass.map_or(String::new(), |x| (x <= m).to_string());
+                let _ = write!(s, ",{ok}");
+            }
+        }
+        if let Some(b) = limits.displacement {
+            let d = p.design_max_displacement.unwrap_or(p.max_displacement);
+            let _ = write!(s, ",{d}");
+            if limits.feasibility {
+                let _ = write!(s, ",{}", d <= b);
+            }
         }
         for (_, v) in extra {
             let _ = write!(s, ",{}", v[i].map_or(String::new(), |b| b.to_string()));

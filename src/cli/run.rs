@@ -16,9 +16,10 @@ use clap::Args;
 use serde::Serialize;
 
 use super::explore::{
-    Column, DesignFiles, column, plot_front, stop_text, trace_problem, write_csv, write_design,
+    Column, DesignFiles, Limits, column, plot_front, stop_text, trace_problem, write_csv,
+    write_design,
 };
-use crate::explore::{FrontPoint, Start, StopReason};
+use crate::explore::{FrontPoint, Start, StopReason, Undelivered};
 use crate::geom::{self, Occupancy};
 use crate::problem::Problem;
 use crate::report::{GridReport, write_json};
@@ -77,7 +78,11 @@ pub(crate) struct RunReport {
     grid: GridReport,
     plan: Plan,
     prune: PruneSummary,
+    /// The delivered front (within the mass limit and the displacement bound).
     points: Vec<FrontPoint>,
+    /// Traced points above the mass limit or the displacement bound: intermediate iterates,
+    /// not delivered (no design written or checked).
+    undelivered: Vec<Undelivered>,
     stop_reason: StopReason,
     stop_text: String,
     designs: Vec<CheckedDesign>,
@@ -119,18 +124,40 @@ pub fn run(args: &RunArgs) -> Result<bool> {
         check_out(&out, p)?;
     }
     let staging = partial_dir(&out)?;
+    let result = run_staged(args, t0, &text, &source, &base, &out, &staging);
+    if let Err(e) = result {
+        // A failed run leaves no staging folder, and its messages name the user's problem
+        // file, not the copy the run reads.
+        let _ = std::fs::remove_dir_all(&staging);
+        let copy = staging.join("problem.toml").display().to_string();
+        let msg = format!("{e:#}").replace(&copy, &source.display().to_string());
+        return Err(anyhow::anyhow!(msg));
+    }
+    result
+}
+
+/// The run proper, written into `staging` and published to `out` at the end.
+fn run_staged(
+    args: &RunArgs,
+    t0: Instant,
+    text: &str,
+    source: &Path,
+    base: &Path,
+    out: &Path,
+    staging: &Path,
+) -> Result<bool> {
     if staging.exists() {
-        std::fs::remove_dir_all(&staging)
+        std::fs::remove_dir_all(staging)
             .with_context(|| format!("cannot remove the stale {}", staging.display()))?;
     }
     std::fs::create_dir_all(staging.join("designs"))
         .with_context(|| format!("cannot create {}", staging.display()))?;
     let resolved = if args.problem.is_some() {
-        copy_problem(&text, &source, &base, &staging)?
+        copy_problem(text, source, base, staging)?
     } else {
         std::fs::write(staging.join("latch2d.obj"), BUILTIN_ENVELOPE)
             .with_context(|| format!("cannot write into {}", staging.display()))?;
-        text.clone()
+        text.to_string()
     };
     let problem_path = staging.join("problem.toml");
     std::fs::write(&problem_path, &resolved)
@@ -203,11 +230,20 @@ pub fn run(args: &RunArgs) -> Result<bool> {
     let explore_seconds = te.elapsed().as_secs_f64();
     say(format!(
         "explored: {} front points to vf {:.3} in {:.1} s; {}",
-        front.points.len(),
+        front.points.len() + front.undelivered.len(),
         front.points.last().map_or(1.0, |p| p.volume_fraction),
         explore_seconds,
         stop_text(&front.stop_reason)
     ));
+    if !front.undelivered.is_empty() {
+        let count = |f: fn(&Undelivered) -> bool| front.undelivered.iter().filter(|u| f(u)).count();
+        say(format!(
+            "delivered: {} front points; {} traced designs above the mass limit and {} above the displacement bound are intermediate iterates, not delivered",
+            front.points.len(),
+            count(|u| u.above_mass_limit),
+            count(|u| u.above_max_displacement)
+        ));
+    }
 
     // Check every kept design against every requirement.
     let tc = Instant::now();
@@ -244,7 +280,7 @@ pub fn run(args: &RunArgs) -> Result<bool> {
     write_csv(
         &staging.join("pareto.csv"),
         &front,
-        settings.max_displacement,
+        Limits::of(&settings, false),
         &columns,
         false,
     )?;
@@ -261,6 +297,7 @@ pub fn run(args: &RunArgs) -> Result<bool> {
         plan,
         prune,
         points: front.points.clone(),
+        undelivered: front.undelivered.clone(),
         stop_text: stop_text(&front.stop_reason),
         stop_reason: front.stop_reason.clone(),
         designs,
@@ -273,8 +310,8 @@ pub fn run(args: &RunArgs) -> Result<bool> {
         },
     };
     write_json(&staging.join("report.json"), &report)?;
-    crate::report::html::write_index(&staging, &report_json(&report)?)?;
-    publish(&staging, &out)?;
+    crate::report::html::write_index(staging, &report_json(&report)?)?;
+    publish(staging, out)?;
     say(format!(
         "{}: {} designs checked, {}; {:.1} s; open {}",
         problem.name(),

@@ -60,6 +60,23 @@ pub struct FrontPoint {
     pub tau: f64,
     /// Per term, in the order given.
     pub terms: Vec<TermPoint>,
+    /// Mass of the design's cells of fraction ≥ ½ (what the `.grid` holds and `check`
+    /// weighs): material density × their volume; `None` without a material density.
+    pub mass: Option<f64>,
+    /// Largest nodal displacement of the design's cells of fraction ≥ ½ analysed as a 0/1
+    /// design (what `check` analyses), over all load cases; only with a displacement bound.
+    pub design_max_displacement: Option<f64>,
+}
+
+/// A traced point that is not delivered: a mass or displacement limit that it breaks.
+#[derive(Clone, Debug, Serialize)]
+pub struct Undelivered {
+    /// The traced point.
+    pub point: FrontPoint,
+    /// Its mass is above `mass_limit`.
+    pub above_mass_limit: bool,
+    /// Its displacement is above `max_displacement`.
+    pub above_max_displacement: bool,
 }
 
 /// A kept design.
@@ -85,8 +102,6 @@ pub struct Design {
 pub enum StopReason {
     /// It reached the smallest volume fraction asked for.
     MinVolumeFraction,
-    /// It reached the volume set by the mass limit.
-    MassLimit,
     /// The next step would exceed the displacement bound; the last point is the lightest design meeting it.
     MaxDisplacement {
         /// The displacement the rejected lighter design had.
@@ -104,10 +119,15 @@ pub enum StopReason {
 /// The traced front.
 #[derive(Clone, Debug)]
 pub struct ParetoFront {
-    /// The accepted points, volume fraction decreasing (the first is the start set).
+    /// The delivered points, volume fraction decreasing: every accepted step within the mass
+    /// limit and the displacement bound (without them, the first is the start set).
     pub points: Vec<FrontPoint>,
-    /// The kept designs (first, last, and those at `designs_at`), volume fraction decreasing.
+    /// The kept designs among the delivered points (the first and the last delivered, those at
+    /// `designs_at` and the one at the mass limit), volume fraction decreasing.
     pub designs: Vec<Design>,
+    /// Traced points that break the mass limit or the displacement bound: intermediate
+    /// iterates, not part of the delivered family (volume fraction decreasing).
+    pub undelivered: Vec<Undelivered>,
     /// Why it stopped.
     pub stop_reason: StopReason,
 }

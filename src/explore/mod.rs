@@ -53,7 +53,7 @@ pub mod tsf;
 
 pub use filter::Filter;
 pub use filters::{Extrusion, FeatureSize, FilterSettings, Mirror, build_filter};
-pub use front::{Design, FrontPoint, ParetoFront, StopReason, TermPoint};
+pub use front::{Design, FrontPoint, ParetoFront, StopReason, TermPoint, Undelivered};
 pub use settings::Settings;
 pub use start::Start;
 pub use stress::{StressSettings, StressTerm};

@@ -45,10 +45,15 @@ pub struct Settings {
     /// Volume fractions at which to keep the design (the trace lands on each exactly); the
     /// first and the last design are always kept.
     pub designs_at: Vec<f64>,
-    /// Stop at the lightest design whose largest nodal displacement (over the design's nodes,
-    /// all load cases) stays at or below this bound.
+    /// Bound on the largest nodal displacement of a delivered design (the FEA of its cells of
+    /// fraction ≥ ½, over their nodes, all load cases): the trace stops at the first step that
+    /// takes the displacement from within the bound to above it, and a traced design above it
+    /// (e.g. a start set with a floppy island) is not delivered.
     pub max_displacement: Option<f64>,
-    /// Mass limit: material density × volume of the last design (needs a material density).
+    /// Mass limit, a requirement mass ≤ M on every delivered design (material density × the
+    /// volume of its cells of fraction ≥ ½; needs a material density). The trace lands a
+    /// design at the limit and goes on to `min_volume_fraction`; the heavier designs it passed
+    /// through are intermediate iterates, not delivered ([`crate::explore::ParetoFront::undelivered`]).
     pub mass_limit: Option<f64>,
     /// Weights of the load cases' compliances by case name (missing cases weigh 1).
     pub case_weights: BTreeMap<String, f64>,

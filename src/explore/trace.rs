@@ -15,6 +15,15 @@
 //! jump in a row or a disconnection there stops the trace.
 //! Δv grows by 1.5 up to `max_step` where the front is flat.
 //!
+//! Limits on the delivered designs (`mass_limit`, `max_displacement`) are measured on what is
+//! delivered and checked: the cells of fraction ≥ ½ (their mass; their displacement by one more
+//! solve of the 0/1 design). A mass limit lands a design at the limit and lets the trace go on;
+//! the heavier points are intermediate iterates, returned in
+//! [`ParetoFront::undelivered`](crate::explore::ParetoFront), not in its points or designs. A
+//! displacement bound stops the trace at the first step that crosses it; points above it are
+//! undelivered too. When nothing is delivered the trace is an [`Error::Infeasible`] that names
+//! the constraint.
+//!
 //! One extension of Suresh's loop: the averaging with the previous field is 50/50 for the first
 //! `relax_after` inner iterations, then the new field's share decays geometrically (×0.8 per
 //! iteration). Near topology changes the plain loop can cycle between two designs forever; the
@@ -28,7 +37,7 @@ use crate::error::{Error, Result};
 use crate::explore::combine::{Analysed, Sensitivity, sensitivity};
 use crate::explore::connect::disconnected_load;
 use crate::explore::filter::Filter;
-use crate::explore::front::{Design, FrontPoint, ParetoFront, StopReason};
+use crate::explore::front::{Design, FrontPoint, ParetoFront, StopReason, Undelivered};
 use crate::explore::settings::Settings;
 use crate::explore::smooth;
 use crate::explore::start::{Roles, Start};
@@ -80,9 +89,13 @@ pub fn trace(
     filters: &[Box<dyn Filter>],
     observer: &mut dyn FnMut(&Progress),
 ) -> Result<ParetoFront> {
-    let tracer = Tracer::new(model, start, settings)?;
+    let mut tracer = Tracer::new(model, start, settings)?;
     let mut cur = tracer.initial(terms, filters, observer)?;
     let mut front = tracer.begin(&cur);
+    // The lightest delivered design so far (kept at the end), when limits can exclude points.
+    let limited = settings.mass_limit.is_some() || settings.max_displacement.is_some();
+    let mut any_delivered = tracer.delivered(&cur);
+    let mut last_delivered = (limited && any_delivered).then(|| cur.design(&tracer));
     let mut step = settings.step;
     let mut spent = Spent::default();
     let stop_reason = loop {
@@ -96,6 +109,15 @@ pub fn trace(
             Ok(next) => {
                 step = tracer.adapt(step, &cur, &next);
                 tracer.record(&mut front, &next, &mut spent);
+                if limited && tracer.delivered(&next) {
+                    if !any_delivered {
+                        // The first delivered design is always kept.
+                        front.designs.push(next.design(&tracer));
+                    }
+                    any_delivered = true;
+                    last_delivered = Some(next.design(&tracer));
+                }
+                tracer.refine_mass_landmark(&next);
                 cur = next;
             }
             Err(why) if at_min => break tracer.failure(why),
@@ -105,12 +127,96 @@ pub fn trace(
             }
         }
     };
-    front.designs.push(cur.design(&tracer));
+    front
+        .designs
+        .push(last_delivered.unwrap_or_else(|| cur.design(&tracer)));
+    front
+        .designs
+        .sort_by(|a, b| b.volume_fraction.total_cmp(&a.volume_fraction));
     front
         .designs
         .dedup_by(|a, b| (a.volume_fraction - b.volume_fraction).abs() < 1e-12);
     front.stop_reason = stop_reason;
+    deliver(&mut front, settings)?;
     Ok(front)
+}
+
+/// Split the traced points into the delivered family and the undelivered iterates (above the
+/// mass limit or the displacement bound); keep only the delivered designs. No delivered point
+/// is the error "no feasible design exists", naming the constraint that excludes them.
+fn deliver(front: &mut ParetoFront, s: &Settings) -> Result<()> {
+    let above_mass = |p: &FrontPoint| s.mass_limit.is_some_and(|m| p.mass.is_some_and(|x| x > m));
+    let above_disp = |p: &FrontPoint| {
+        s.max_displacement
+            .is_some_and(|b| p.design_max_displacement.is_some_and(|d| d > b))
+    };
+    let traced = std::mem::take(&mut front.points);
+    let last = traced.last().cloned();
+    for p in traced {
+        let (m, d) = (above_mass(&p), above_disp(&p));
+        if m || d {
+            front.undelivered.push(Undelivered {
+                point: p,
+                above_mass_limit: m,
+                above_max_displacement: d,
+            });
+        } else {
+            front.points.push(p);
+        }
+    }
+    let kept: Vec<f64> = front.points.iter().map(|p| p.volume_fraction).collect();
+    front
+        .designs
+        .retain(|d| kept.iter().any(|&v| (v - d.volume_fraction).abs() < 1e-12));
+    if !front.points.is_empty() {
+        return Ok(());
+    }
+    let stopped = match &front.stop_reason {
+        StopReason::MinVolumeFraction => "it reached min_volume_fraction".to_string(),
+        StopReason::MaxDisplacement { exceeded } => {
+            format!("it stopped where the displacement reached {exceeded:.4e}")
+        }
+        StopReason::CannotRecover { why } => format!("it stopped early: {why}"),
+        StopReason::OnlyFrozenLeft => "only frozen material was left".into(),
+    };
+    let lightest = last.as_ref();
+    let u = &front.undelivered;
+    if let Some(m) = s.mass_limit
+        && u.iter().all(|x| x.above_mass_limit)
+    {
+        let (vf, mass) =
+            lightest.map_or((1.0, 0.0), |p| (p.volume_fraction, p.mass.unwrap_or(0.0)));
+        return Err(Error::Infeasible(format!(
+            "no feasible design exists: constraint `mass limit` ([explore] mass_limit = {m:e}): every traced design is heavier; the lightest, at volume fraction {vf:.3}, weighs {mass:.4e} ({stopped}); raise mass_limit, or lower min_volume_fraction below {:.3} if the trace reached it",
+            vf * m / mass.max(f64::MIN_POSITIVE)
+        )));
+    }
+    let b = s.max_displacement.unwrap_or(0.0);
+    let best = u
+        .iter()
+        .filter(|x| !x.above_mass_limit)
+        .filter_map(|x| {
+            x.point
+                .design_max_displacement
+                .map(|d| (d, x.point.volume_fraction))
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .unwrap_or((0.0, 1.0));
+    let within = if s.mass_limit.is_some() {
+        "every traced design within the mass limit exceeds it"
+    } else {
+        "every traced design exceeds it"
+    };
+    Err(Error::Infeasible(format!(
+        "no feasible design exists: constraint `max displacement` ([explore] max_displacement = {b:e}): {within}; the least is {:.4e} at volume fraction {:.3} ({stopped}); raise max_displacement{}",
+        best.0,
+        best.1,
+        if s.mass_limit.is_some() {
+            " or mass_limit"
+        } else {
+            ""
+        }
+    )))
 }
 
 /// Why a step failed.
@@ -136,7 +242,9 @@ impl std::fmt::Display for Failure {
             Failure::NotConverged(n) => {
                 write!(f, "the inner loop did not converge in {n} iterations")
             }
-            Failure::Displacement(d) => write!(f, "the displacement {d:.4e} exceeds the bound"),
+            Failure::Displacement(d) => {
+                write!(f, "the design's displacement {d:.4e} exceeds the bound")
+            }
         }
     }
 }
@@ -189,6 +297,10 @@ struct Current {
     step: f64,
     /// The compliance ratio of a jump accepted at the smallest step.
     jump: Option<f64>,
+    /// Mass of the cells of fraction ≥ ½ (with a material density).
+    mass: Option<f64>,
+    /// Displacement of the cells of fraction ≥ ½ as a 0/1 design (with a displacement bound).
+    design_disp: Option<f64>,
 }
 
 impl Current {
@@ -220,10 +332,14 @@ struct Tracer<'a> {
     start_count: f64,
     /// Volume fraction of the frozen elements.
     frozen_vf: f64,
-    /// The last target: the minimum volume fraction or the mass limit's.
+    /// The last target: the minimum volume fraction.
     last_vf: f64,
     /// Volume fractions to land on, decreasing.
     landmarks: Vec<f64>,
+    /// Targets whose designs are kept: `designs_at` and the mass limit's.
+    keep: Vec<f64>,
+    /// The target meant to land on the mass limit, and how often it was lowered.
+    mass_target: Option<(f64, usize)>,
 }
 
 impl<'a> Tracer<'a> {
@@ -232,13 +348,21 @@ impl<'a> Tracer<'a> {
         let roles = Roles::new(model, start)?;
         let start_count = roles.start.iter().filter(|&&s| s).count() as f64;
         let frozen_vf = roles.frozen.iter().filter(|&&f| f).count() as f64 / start_count;
-        let mut last_vf = settings.min_volume_fraction;
-        if let Some(m) = settings.mass_limit {
-            let full = model.material.density * start_count * model.element.volume;
-            last_vf = last_vf.max(m / full);
-        }
+        let last_vf = settings.min_volume_fraction;
         let mut landmarks: Vec<f64> = settings.designs_at.clone();
         landmarks.push(last_vf);
+        let mut keep = settings.designs_at.clone();
+        // A design lands on the mass limit (the heaviest, so stiffest, delivered one).
+        let mut mass_target = None;
+        if let Some(m) = settings.mass_limit {
+            let full = model.material.density * start_count * model.element.volume;
+            let v = m / full;
+            if v > last_vf + 1e-9 && v < 1.0 - 1e-9 {
+                landmarks.push(v);
+                keep.push(v);
+                mass_target = Some((v, 0));
+            }
+        }
         landmarks.sort_by(|a, b| b.total_cmp(a));
         Ok(Tracer {
             model,
@@ -250,7 +374,71 @@ impl<'a> Tracer<'a> {
             frozen_vf,
             last_vf,
             landmarks,
+            keep,
+            mass_target,
         })
+    }
+
+    /// Whether a design is delivered: within the mass limit and the displacement bound.
+    fn delivered(&self, c: &Current) -> bool {
+        let s = self.settings;
+        !(s.mass_limit.is_some_and(|m| c.mass.is_some_and(|x| x > m))
+            || s.max_displacement
+                .is_some_and(|b| c.design_disp.is_some_and(|d| d > b)))
+    }
+
+    /// The design at the mass limit's target is weighed by its cells (fraction ≥ ½), which can
+    /// weigh a little more than its fractional volume: then land once more, proportionally
+    /// lower (at most three times).
+    fn refine_mass_landmark(&mut self, c: &Current) {
+        let (Some(m), Some(mass), Some((t, n))) =
+            (self.settings.mass_limit, c.mass, self.mass_target)
+        else {
+            return;
+        };
+        if (c.target - t).abs() > 1e-12 || mass <= m || n >= 3 {
+            return;
+        }
+        let v = t * m / mass * (1.0 - 1e-3);
+        if v <= self.last_vf + 1e-9 {
+            return;
+        }
+        self.landmarks.push(v);
+        self.landmarks.sort_by(|a, b| b.total_cmp(a));
+        self.keep.push(v);
+        self.mass_target = Some((v, n + 1));
+    }
+
+    /// Mass of the cells of fraction ≥ ½; `None` without a material density.
+    fn cell_mass(&self, density: &[f64]) -> Option<f64> {
+        let rho = self.model.material.density;
+        (rho > 0.0).then(|| {
+            rho * self.model.element.volume * density.iter().filter(|&&d| d >= 0.5).count() as f64
+        })
+    }
+
+    /// With a displacement bound: the largest displacement of the cells of fraction ≥ ½ as a
+    /// 0/1 design (what `check` analyses), by one more solve warm-started from `sol` unless
+    /// the design is 0/1 already.
+    fn design_displacement(
+        &self,
+        density: &[f64],
+        sol: &Solution,
+        spent: &mut Spent,
+    ) -> Result<Option<f64>> {
+        if self.settings.max_displacement.is_none() {
+            return Ok(None);
+        }
+        if density.iter().all(|&d| d == 0.0 || d == 1.0) {
+            return Ok(Some(self.max_displacement(density, sol)));
+        }
+        let cells: Vec<f64> = density
+            .iter()
+            .map(|&d| if d >= 0.5 { 1.0 } else { 0.0 })
+            .collect();
+        let (s, _) = self.solve(&cells, Some(sol), self.tolerance())?;
+        spent.add_solve(&s);
+        Ok(Some(self.max_displacement(&cells, &s)))
     }
 
     fn progress(&self, event: Event, vf: f64, step: f64, inner: usize, c: f64) -> Progress {
@@ -280,10 +468,13 @@ impl<'a> Tracer<'a> {
         smooth::to_nodes(lat, &field, &mut nodal);
         let tau = self.start_nodes_min(&nodal);
         observer(&self.progress(Event::Start, 1.0, 0.0, 0, compliance));
+        let max_displacement = self.max_displacement(&density, &solution);
         Ok(Current {
             target: 1.0,
             vf: 1.0,
-            max_displacement: self.max_displacement(&density, &solution),
+            mass: self.cell_mass(&density),
+            design_disp: self.settings.max_displacement.map(|_| max_displacement),
+            max_displacement,
             density,
             solution,
             compliance,
@@ -303,6 +494,7 @@ impl<'a> Tracer<'a> {
             points: Vec::new(),
             designs: vec![cur.design(self)],
             stop_reason: StopReason::MinVolumeFraction,
+            undelivered: Vec::new(),
         };
         let spent = Spent {
             solves: 1,
@@ -397,6 +589,8 @@ impl<'a> Tracer<'a> {
                 converged,
                 step,
                 jump: None,
+                mass: None,
+                design_disp: None,
             };
             last = Some(cur);
             warm = &last.as_ref().expect("just set").solution;
@@ -413,14 +607,26 @@ impl<'a> Tracer<'a> {
             if jumped && accept_jump {
                 cur.jump = Some(ratio);
             }
-            result = if jumped && !accept_jump {
+            let rejected = jumped && !accept_jump;
+            if !rejected {
+                cur.mass = self.cell_mass(&cur.density);
+                cur.design_disp =
+                    self.design_displacement(&cur.density, &cur.solution, &mut spent)?;
+            }
+            // The bound stops the trace where a step takes the displacement from within it to
+            // above it; a start set above it (a floppy island the first steps remove) does not.
+            let crossed = match (s.max_displacement, cur.design_disp, prev.design_disp) {
+                (Some(b), Some(d), Some(p)) => d > b && p <= b,
+                _ => false,
+            };
+            result = if rejected {
                 Err(if at_min && prev.jump.is_some() {
                     Failure::JumpAgain(ratio)
                 } else {
                     Failure::Jump(ratio)
                 })
-            } else if s.max_displacement.is_some_and(|b| cur.max_displacement > b) {
-                Err(Failure::Displacement(cur.max_displacement))
+            } else if crossed {
+                Err(Failure::Displacement(cur.design_disp.unwrap_or(0.0)))
             } else if !cur.converged && !at_min {
                 Err(Failure::NotConverged(cur.inner))
             } else {
@@ -551,8 +757,6 @@ impl<'a> Tracer<'a> {
     fn end_reason(&self, vf: f64) -> StopReason {
         if self.frozen_vf >= self.last_vf && vf <= self.frozen_vf + 1e-9 {
             StopReason::OnlyFrozenLeft
-        } else if self.last_vf > self.settings.min_volume_fraction {
-            StopReason::MassLimit
         } else {
             StopReason::MinVolumeFraction
         }
@@ -595,6 +799,8 @@ impl<'a> Tracer<'a> {
             step: c.step,
             tau: c.tau,
             terms: c.sens.terms.clone(),
+            mass: c.mass,
+            design_max_displacement: c.design_disp,
         }
     }
 
@@ -603,12 +809,7 @@ impl<'a> Tracer<'a> {
         front.points.push(self.point(c, spent));
         *spent = Spent::default();
         let target = c.target;
-        if self
-            .settings
-            .designs_at
-            .iter()
-            .any(|&v| (v - target).abs() <= 1e-9)
-        {
+        if self.keep.iter().any(|&v| (v - target).abs() <= 1e-9) {
             front.designs.push(c.design(self));
         }
     }

@@ -96,6 +96,18 @@ pub fn write_index(dir: &Path, r: &Value) -> Result<()> {
         "<h2>Pareto front</h2><div id=\"plot\">{}</div><div class=\"designs\">",
         svg.trim_start_matches(|c| c != '<')
     );
+    let undelivered = r["undelivered"]
+        .as_array()
+        .map_or(&[][..], |a| a.as_slice());
+    if !undelivered.is_empty() {
+        let count = |key: &str| undelivered.iter().filter(|u| u[key] == true).count();
+        let _ = write!(
+            h,
+            "<p class=\"undelivered\">Not delivered: {} traced designs above the mass limit and              {} above the deflection limit (intermediate iterates of the trace).</p>",
+            count("above_mass_limit"),
+            count("above_max_displacement")
+        );
+    }
     for d in &designs {
         let f = &d["files"];
         let vf = f["volume_fraction"].as_f64().unwrap_or(0.0);

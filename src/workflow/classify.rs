@@ -7,8 +7,9 @@
 //! (§5.2, §5.3.2, eq. 76). A **local** one depends on the design near the point (a tool that can
 //! hit the part itself, §4.5, §5.7): its violation field penalises the TSF (§5.3.3, eq. 77).
 //! **Filters** shape the sensitivity (2.5D, symmetry, feature size; Fig. 5). **Stop** criteria
-//! end the trace (mass limit, minimum volume fraction, displacement bound). The **objective**
-//! is compliance against volume (§5.1).
+//! end the trace (minimum volume fraction, displacement bound). A mass limit is global too, but
+//! mass falls monotonically along the front: it bounds which traced designs are delivered
+//! instead of adding a term. The **objective** is compliance against volume (§5.1).
 //!
 //! The rule that decides "pointwise" is the paper's: a constraint whose parameters make it
 //! depend on the design is not pointwise, whatever section of the file it is written in. A
@@ -272,8 +273,8 @@ pub fn classify(problem: &Problem) -> Result<Vec<Requirement>> {
             source: Source::Explore {
                 key: "mass_limit".into(),
             },
-            class: Class::Stop,
-            reason: "mass = density × vol[Ω] is global but falls monotonically along the front, so the trace meets it by stopping at the lightest design it allows instead of a TSF term (§5.1, §5.5)".into(),
+            class: Class::Global,
+            reason: "mass = density × vol[Ω] depends on the whole design (global) and falls monotonically along the front, so it needs no TSF term: it is a requirement mass ≤ M on the delivered designs; the trace lands a design at the limit, and the heavier designs it passes are intermediate iterates (§5.1, §5.5)".into(),
             limit: Some(m),
             unit: "mass".into(),
         });
@@ -286,7 +287,7 @@ pub fn classify(problem: &Problem) -> Result<Vec<Requirement>> {
                 key: "max_displacement".into(),
             },
             class: Class::Stop,
-            reason: "the largest displacement depends on the FEA of the whole design and grows as material is removed: used as a stop, the trace ends at the lightest design within the bound (§5.5)".into(),
+            reason: "the largest displacement depends on the FEA of the whole design (global) and grows as material is removed: used as a stop, the trace ends at the first step that exceeds it, and no delivered design exceeds it (§5.5)".into(),
             limit: Some(d),
             unit: "length".into(),
         });
@@ -396,7 +397,7 @@ mass_limit = 10.0
         assert_eq!(class("tool"), Class::Local);
         assert_eq!(class("support"), Class::Global);
         assert_eq!(class("mirror"), Class::Filter);
-        assert_eq!(class("mass_limit"), Class::Stop);
+        assert_eq!(class("mass_limit"), Class::Global);
         assert_eq!(class("compliance"), Class::Objective);
         let support = r.iter().find(|q| q.kind == "support").unwrap();
         assert_eq!(support.limit, Some(2.0));

@@ -147,6 +147,11 @@ impl Plan {
                 (Class::Objective, _) => {
                     "removed step by step from the start set (volume fraction 1 → the stop)".into()
                 }
+                (Class::Global, "mass_limit") => format!(
+                    "a design lands at mass {}; only designs with mass ≤ {} are delivered (the heavier ones are intermediate iterates)",
+                    r.limit.unwrap_or(0.0),
+                    r.limit.unwrap_or(0.0)
+                ),
                 (Class::Global, _) => format!(
                     "augments the TSF (eq. 76){}",
                     r.limit
@@ -160,12 +165,8 @@ impl Plan {
                         .unwrap_or_default()
                 ),
                 (Class::Filter, _) => "filters the TSF before thresholding".into(),
-                (Class::Stop, "mass_limit") => format!(
-                    "stop at mass {}: the lightest design it allows is the last",
-                    r.limit.unwrap_or(0.0)
-                ),
                 (Class::Stop, "max_displacement") => format!(
-                    "stop at the lightest design whose displacement stays within {}",
+                    "stop at the first step whose design exceeds displacement {}; no delivered design exceeds it",
                     r.limit.unwrap_or(0.0)
                 ),
                 (Class::Stop, _) => format!("stop at volume fraction {}", e.min_volume_fraction),
@@ -177,7 +178,10 @@ impl Plan {
         let explore_summary = if has_loads {
             format!(
                 "PareTO from the start set: the compliance TSF augmented by {} global term(s), penalised by {} local term(s), {} filter(s); stops at the first of {} criteria",
-                n(Class::Global),
+                requirements
+                    .iter()
+                    .filter(|r| r.class == Class::Global && matches!(r.source, Source::Term { .. }))
+                    .count(),
                 requirements
                     .iter()
                     .filter(|r| r.class == Class::Local && matches!(r.source, Source::Term { .. }))
