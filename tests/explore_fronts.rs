@@ -183,23 +183,31 @@ fn with_a_t_tool_the_fronts_order_as_in_fig_22_and_removed_material_is_reachable
 
 // ---------------------------------------------------------------- support volume (Fig. 12)
 
-fn support_settings(weight: &str) -> Settings {
-    let text = format!(
-        "min_volume_fraction = 0.4\ndesigns_at = [0.9, 0.7, 0.6, 0.5, 0.4]\n\
-         [[term]]\nkind = \"support\"\nbuild_direction = \"+y\"\n{weight}\n"
+/// `data/explore/cantilever_support.toml` at voxel 1 (60 × 30 cells), with `weight` added to its
+/// support term: its model and its `[explore]` settings.
+fn support_problem(weight: &str) -> (Model, Settings) {
+    let path = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/data/explore/cantilever_support.toml"
+    ));
+    let text = std::fs::read_to_string(path).unwrap();
+    assert!(text.contains("voxel = 0.25") && text.contains("kind = \"support\""));
+    let text = text.replace("voxel = 0.25", "voxel = 1.0").replace(
+        "kind = \"support\"",
+        &format!("kind = \"support\"\n{weight}"),
     );
-    toml::from_str(&text).unwrap()
+    let problem = feasible::problem::Problem::parse(&text, path).unwrap();
+    (problem.model().unwrap(), problem.file.explore.clone())
 }
 
 #[test]
 fn below_seventy_percent_the_support_term_needs_less_support_as_in_fig_12() {
-    let model = tip_cantilever(60, 30);
     // Weight 0: the support volume is measured at every point but does not steer the design.
-    let without = trace_with(
-        &model,
-        &support_settings("weight = { start = 0.0, end = 0.0, end_fraction = 0.0 }"),
-    );
-    let with = trace_with(&model, &support_settings(""));
+    let (model, zero) = support_problem("weight = { start = 0.0, end = 0.0, end_fraction = 0.0 }");
+    assert_eq!(model.grid.dims, [60, 30, 1]);
+    let without = trace_with(&model, &zero);
+    let (_, given) = support_problem("");
+    let with = trace_with(&model, &given);
     let support = |f: &ParetoFront, vf: f64| at(f, vf).terms[0].value;
     for vf in [0.9, 0.7, 0.6, 0.5, 0.4] {
         println!(
