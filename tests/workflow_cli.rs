@@ -14,10 +14,13 @@ use glam::{DAffine3, DVec3};
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data");
 
 /// data/latch.toml at voxel 1 (inner cells, as the original), the envelope by absolute path, a
-/// direct solver (small), a mass limit, a support term, a tool term; `extra` is appended.
+/// direct solver (small), its own mass limit (no deflection limit), a support term, a tool
+/// term; `extra` is appended.
 fn latch(dir: &Path, extra: &str) -> PathBuf {
     let text = std::fs::read_to_string(format!("{DATA}/latch.toml")).unwrap();
     assert!(text.contains("voxel = 0.25") && text.contains("envelope = \"latch.obj\""));
+    // Its own [explore] limits replace the file's (the last table).
+    let text = text[..text.find("\n[explore]").unwrap_or(text.len())].to_string();
     let tool = dir.join("tool.stl");
     let bar = Cuboid::new(DVec3::new(-0.4, -0.4, 0.0), DVec3::new(0.4, 0.4, 20.0))
         .unwrap()
