@@ -83,7 +83,11 @@ fn variants(which: &str, root: &Path) -> Result<(PathBuf, String, Vec<Variant>)>
                     text,
                 },
             ];
-            (path, "2D hood latch with tool access (paper Figs. 23–24)".into(), v)
+            (
+                path,
+                "2D hood latch with tool access (paper Figs. 23–24)".into(),
+                v,
+            )
         }
         "support" => {
             let (path, text) = read("data/explore/cantilever_support.toml")?;
@@ -106,7 +110,11 @@ fn variants(which: &str, root: &Path) -> Result<(PathBuf, String, Vec<Variant>)>
                     text,
                 },
             ];
-            (path, "support-constrained cantilever (paper Fig. 12)".into(), v)
+            (
+                path,
+                "support-constrained cantilever (paper Fig. 12)".into(),
+                v,
+            )
         }
         w => bail!("unknown example `{w}`: give ttool, latch-tool or support"),
     })
@@ -213,7 +221,12 @@ fn main() -> Result<()> {
         });
     }
     let voxel = Problem::parse(&variants[0].text, &path)?.file.domain.voxel;
-    plot(&out, &format!("{title}, voxel {voxel}"), &traced, which == "support")?;
+    plot(
+        &out,
+        &format!("{title}, voxel {voxel}"),
+        &traced,
+        which == "support",
+    )?;
     println!("wrote {}", out.display());
     Ok(())
 }

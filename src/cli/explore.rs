@@ -71,7 +71,9 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     problem.check_memory("explore", crate::memory::Work::Explore)?;
     let model = problem.model()?;
     let (start, start_kind) = start_set(&problem, &model, args.from.as_deref(), args.quiet)?;
-    let settings = &problem.file.explore;
+    let mut settings = problem.file.explore.clone();
+    settings.term = crate::workflow::classify::explore_terms(&problem)?;
+    let settings = &settings;
     let front = trace_problem(&problem, &model, &start, settings, args.quiet)?;
 
     std::fs::create_dir_all(args.out.join("designs"))

@@ -217,6 +217,7 @@ fn run_staged(
     let te = Instant::now();
     let model = problem.model()?;
     let mut settings = problem.file.explore.clone();
+    settings.term = crate::workflow::classify::explore_terms(&problem)?;
     if settings.designs_at.is_empty() {
         // Keep a design every 0.1 of volume fraction, so that the front can be checked.
         let mut v = 0.9;

@@ -78,6 +78,10 @@ pub struct ToolSettings {
     /// 3D orientations as axis–angle rotations (instead of `angles_deg`).
     #[serde(default)]
     pub rotations: Option<Vec<RotationSettings>>,
+    /// The tool point (the tip that cuts) in the mesh's coordinates; the mesh is moved so that
+    /// it sits at the origin. Default the origin. Only with `mesh`.
+    #[serde(default)]
+    pub tip: Option<[f64; 3]>,
     /// μ above which a removed cell counts as inaccessible, in [0, 1); default 0 (any collision).
     #[serde(default)]
     pub threshold: f64,
@@ -267,6 +271,12 @@ impl ToolTerm {
     /// Build from settings for the design grid `grid`; mesh paths resolve against `base_dir`.
     pub fn new(settings: &ToolSettings, grid: &GridSpec, base_dir: &Path) -> Result<Self> {
         let shape = match (&settings.polygon, &settings.mesh) {
+            (Some(_), None) if settings.tip.is_some() => {
+                return Err(Error::Invalid(
+                    "tool.tip is for a tool mesh; a polygon is given with its tip at the origin"
+                        .into(),
+                ));
+            }
             (Some(p), None) => ToolShape::Polygon(
                 Polygon::new(p.iter().map(|&[x, y]| DVec2::new(x, y)).collect())
                     .map_err(|e| Error::Invalid(format!("tool.polygon: {e}")))?,
@@ -277,7 +287,15 @@ impl ToolTerm {
                 } else {
                     base_dir.join(path)
                 };
-                ToolShape::Mesh(load_mesh(&path)?)
+                let mut mesh = load_mesh(&path)?;
+                if let Some(t) = settings.tip {
+                    let t = DVec3::from(t);
+                    if !t.is_finite() {
+                        return Err(Error::Invalid(format!("tool.tip = {t} must be finite")));
+                    }
+                    mesh.vertices.iter_mut().for_each(|v| *v -= t);
+                }
+                ToolShape::Mesh(mesh)
             }
             _ => {
                 return Err(Error::Invalid(

@@ -146,6 +146,9 @@ pub struct Checker<'p> {
     model: Option<Model>,
     /// Per `[[explore.term]]`, the term (with a model).
     terms: Vec<Box<dyn Term>>,
+    /// The settings of `terms`: the file's and the routed ones
+    /// ([`crate::workflow::classify::explore_terms`]).
+    term_settings: Vec<TermSettings>,
     /// The start set of exploration (the maximal element, or the domain), when known.
     start: Option<Occupancy>,
 }
@@ -172,11 +175,12 @@ impl<'p> Checker<'p> {
             None
         };
         let mut terms = Vec::new();
+        let term_settings = crate::workflow::classify::explore_terms(problem)?;
         if let Some(m) = &model {
             f.explore
                 .validate(m)
                 .map_err(|e| problem.err(format!("[explore]: {e}")))?;
-            for t in &f.explore.term {
+            for t in &term_settings {
                 terms.push(
                     build_term(t, m, problem.base())
                         .map_err(|e| problem.err(format!("[[explore.term]]: {e}")))?,
@@ -197,6 +201,7 @@ impl<'p> Checker<'p> {
             preserved,
             model,
             terms,
+            term_settings,
             start,
         })
     }
@@ -358,10 +363,7 @@ impl<'p> Checker<'p> {
                     if let Some(Some(ev)) = term_evals.get(*index) {
                         row.limit = ev.limit;
                         row = row.bound(ev.value);
-                        if matches!(
-                            self.problem.file.explore.term[*index],
-                            TermSettings::Tool(_)
-                        ) {
+                        if matches!(self.term_settings[*index], TermSettings::Tool(_)) {
                             // The worst inaccessible removed cell: void, in the start set, largest μ.
                             let worst = (0..spec.len())
                                 .filter(|&i| !occ.cells[i] && start_cells.cells[i])

@@ -197,8 +197,17 @@ pub fn classify(problem: &Problem) -> Result<Vec<Requirement>> {
             unit: "length^3".into(),
         });
     }
-    for (i, t) in f.explore.term.iter().enumerate() {
+    let n_file_terms = f.explore.term.len();
+    for (i, t) in explore_terms(problem)?.iter().enumerate() {
         let (kind, name, class, reason, limit, unit) = match t {
+            TermSettings::Tool(s) if i >= n_file_terms => (
+                "tool",
+                s.name.clone(),
+                Class::Local,
+                "routed from a fixture-accessibility [[constraint]] whose head reaches below the top of the domain: the head can hit the part itself, so reachability depends on the design near x (§4.5); the head, its tip at its lowest point, becomes a tool-access term whose violation field μ penalises the TSF (§5.3.3, eq. 77; §5.7), while its clearance of the fixtures stays pruned",
+                s.limit,
+                "length^3",
+            ),
             TermSettings::Support(s) => (
                 "support",
                 s.name.clone(),
@@ -311,6 +320,58 @@ pub fn classify(problem: &Problem) -> Result<Vec<Requirement>> {
     Ok(out)
 }
 
+/// The `[[explore.term]]` list that exploration and `check` use: the file's terms, then one
+/// tool-access term per fixture-accessibility constraint whose head reaches below the top of
+/// the domain (§4.5: the head can hit the part itself, which no pruning can decide). That
+/// term is the head mesh with its tip (the tool point) at its lowest point, the constraint's
+/// head rotations about z, and the name `NAME (part access)`; the constraint itself stays
+/// pruned for its design-independent part, the head against the fixtures.
+pub fn explore_terms(problem: &Problem) -> Result<Vec<TermSettings>> {
+    let mut out = problem.file.explore.term.clone();
+    let top = domain_top(problem)?;
+    for (i, c) in problem.file.constraints.iter().enumerate() {
+        if c.kind != "fixture_accessibility" {
+            continue;
+        }
+        let (Some(head), Some((low, _))) = (&c.head, head_into_domain(problem, c, top)?) else {
+            continue;
+        };
+        let name = c
+            .name
+            .clone()
+            .unwrap_or_else(|| format!("{} #{}", c.kind, i + 1));
+        out.push(TermSettings::Tool(crate::explore::ToolSettings {
+            name: Some(format!("{name} (part access)")),
+            polygon: None,
+            mesh: Some(head.clone()),
+            angles_deg: Some(c.head_rotations_deg.clone().unwrap_or_else(|| vec![0.0])),
+            rotations: None,
+            tip: Some([0.0, 0.0, low]),
+            threshold: 0.0,
+            limit: None,
+            density_threshold: 0.5,
+            weight: None,
+        }));
+    }
+    Ok(out)
+}
+
+/// For a fixture-accessibility constraint: `Some((lowest z of the head, top of the domain))`
+/// when the head reaches below the top, so it can hit the part itself.
+fn head_into_domain(
+    problem: &Problem,
+    c: &crate::problem::spec::ConstraintSpec,
+    top: Option<f64>,
+) -> Result<Option<(f64, f64)>> {
+    let (Some(head), Some(top)) = (&c.head, top) else {
+        return Ok(None);
+    };
+    let mesh = problem.mesh(head, "[[constraint]] head")?;
+    let low = mesh.bounds().min.z;
+    let tol = 1e-9 * (1.0 + top.abs());
+    Ok((low < top - tol).then_some((low, top)))
+}
+
 /// The top of the domain (largest z), where a 2.5D head must stay above to be pointwise.
 fn domain_top(problem: &Problem) -> Result<Option<f64>> {
     if problem.file.constraints.is_empty() {
@@ -334,21 +395,14 @@ fn fixture_class(
             "the head moves in a plane above the stock and can only hit the fixtures, which are fixed: decidable at (x, y) alone (§4.4, 2.5D); pruned up front, order irrelevant (Proposition 3)".to_string(),
         )
     };
-    let (Some(head), Some(top)) = (&c.head, top) else {
-        return Ok(pointwise());
-    };
-    let mesh = problem.mesh(head, "[[constraint]] head")?;
-    let low = mesh.bounds().min.z;
-    let tol = 1e-9 * (1.0 + top.abs());
-    if low < top - tol {
-        Ok((
+    match head_into_domain(problem, c, top)? {
+        Some((low, top)) => Ok((
             Class::Local,
             format!(
-                "the head reaches down to z = {low} below the top of the domain (z = {top}), so it can hit the part itself: whether x is reachable depends on the design, not on x alone (§4.5); not pointwise: state it as an [[explore.term]] kind = \"tool\" (penalised TSF, §5.7)"
+                "the head reaches down to z = {low} below the top of the domain (z = {top}), so it can hit the part itself: whether x is reachable depends on the design, not on x alone (§4.5); not pointwise: its clearance of the fixtures (design-independent) is pruned, and the part itself is routed to exploration as a tool-access term (penalised TSF, §5.7)"
             ),
-        ))
-    } else {
-        Ok(pointwise())
+        )),
+        None => Ok(pointwise()),
     }
 }
 
@@ -432,5 +486,78 @@ mass_limit = 10.0
         let local = c(&into);
         assert_eq!(local.class, Class::Local);
         assert!(local.reason.contains("§4.5"), "{}", local.reason);
+    }
+
+    #[test]
+    fn a_head_that_reaches_into_the_part_is_routed_to_exploration_as_a_tool_term() {
+        let dir = tempfile::tempdir().unwrap();
+        let cuboid = |name: &str, z0: f64, z1: f64| {
+            let m = crate::geom::Cuboid::new(
+                glam::DVec3::new(-1.0, -1.0, z0),
+                glam::DVec3::new(1.0, 1.0, z1),
+            )
+            .unwrap()
+            .mesh();
+            let p = dir.path().join(name);
+            crate::geom::save_mesh(&m, &p).unwrap();
+            p
+        };
+        let (above, into) = (cuboid("above.stl", 5.0, 8.0), cuboid("into.stl", 3.0, 6.0));
+        let fixture = cuboid("fixture.stl", 0.0, 1.0);
+        let text = |h: &Path| {
+            format!(
+                "material = \"unit\"\n[domain]\nbox = {{ min = [0, 0, 0], max = [10, 10, 5] }}\nvoxel = 1\n\
+                 [[constraint]]\nname = \"reach\"\nkind = \"fixture_accessibility\"\nhead = {:?}\nfixtures = [{:?}]\nhead_rotations_deg = [0, 90]\n\
+                 [[support]]\nregion = {{ face = \"x-\" }}\n[[load]]\nregion = {{ point = [10, 5, 2.5] }}\nforce = [0, 0, -1]\n",
+                h.to_str().unwrap(),
+                fixture.to_str().unwrap()
+            )
+        };
+        // Into the part: local, its fixture clearance pruned, the part itself a tool term.
+        let p = parse(&text(&into));
+        let terms = explore_terms(&p).unwrap();
+        assert_eq!(terms.len(), 1);
+        let TermSettings::Tool(t) = &terms[0] else {
+            panic!("{terms:?}")
+        };
+        assert_eq!(t.name.as_deref(), Some("reach (part access)"));
+        assert_eq!(t.mesh.as_deref(), Some(into.as_path()));
+        assert_eq!(t.tip, Some([0.0, 0.0, 3.0]));
+        assert_eq!(t.angles_deg, Some(vec![0.0, 90.0]));
+        let plan = crate::workflow::Plan::new(&p).unwrap();
+        assert!(plan.warnings.is_empty(), "{:?}", plan.warnings);
+        let constraint = plan
+            .requirements
+            .iter()
+            .find(|r| r.name == "reach")
+            .unwrap();
+        assert_eq!(constraint.class, Class::Local);
+        let prune = &plan.phases[0].steps;
+        let reach = prune.iter().find(|s| s.requirement == "reach").unwrap();
+        assert!(
+            reach.action.contains("routed to exploration"),
+            "{}",
+            reach.action
+        );
+        let explore = &plan.phases[1].steps;
+        let routed = explore
+            .iter()
+            .find(|s| s.requirement == "reach (part access)")
+            .unwrap_or_else(|| panic!("{explore:?}"));
+        assert_eq!(routed.class, Class::Local);
+        assert!(routed.action.contains("penalises"), "{}", routed.action);
+        // The routed term builds on the problem's model (the head moved to its tip).
+        let model = p.model().unwrap();
+        crate::explore::build_term(&terms[0], &model, p.base()).unwrap();
+        // Above the part: pointwise, nothing routed.
+        let p = parse(&text(&above));
+        assert!(explore_terms(&p).unwrap().is_empty());
+        let plan = crate::workflow::Plan::new(&p).unwrap();
+        assert!(
+            plan.phases[1]
+                .steps
+                .iter()
+                .all(|s| s.requirement != "reach (part access)")
+        );
     }
 }

@@ -27,6 +27,6 @@ pub mod design;
 pub mod plan;
 
 pub use check::{CheckReport, CheckRow, Checker, check};
-pub use classify::{Class, Requirement, Source, classify};
+pub use classify::{Class, Requirement, Source, classify, explore_terms};
 pub use design::{DesignInput, read_design};
 pub use plan::{Phase, Plan, Step};

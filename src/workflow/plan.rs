@@ -111,13 +111,12 @@ impl Plan {
                     ));
                 }
                 (Source::Constraint { .. }, _) => {
-                    warnings.push(format!(
-                        "[[constraint]] `{}` is {} ({}); pruning it as if pointwise would be unsound — move it to [[explore.term]] kind = \"tool\"",
-                        r.name, r.class, r.reason
-                    ));
                     prune.push(step(
                         r,
-                        "written as a [[constraint]] but not pointwise: pruned as given, which does not guarantee it (see the warning)",
+                        format!(
+                            "{}: only its design-independent part is pruned (the head against the fixtures); the part itself is routed to exploration as the tool-access term `{} (part access)`",
+                            r.class, r.name
+                        ),
                     ));
                 }
                 (Source::Preserve { .. }, _) => {
