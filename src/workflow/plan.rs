@@ -111,13 +111,12 @@ impl Plan {
                     ));
                 }
                 (Source::Constraint { .. }, _) => {
-                    warnings.push(format!(
-                        "[[constraint]] `{}` is {} ({}); pruning it as if pointwise would be unsound — move it to [[explore.term]] kind = \"tool\"",
-                        r.name, r.class, r.reason
-                    ));
                     prune.push(step(
                         r,
-                        "written as a [[constraint]] but not pointwise: pruned as given, which does not guarantee it (see the warning)",
+                        format!(
+                            "{}: only its design-independent part is pruned (the head against the fixtures); the part itself is routed to exploration as the tool-access term `{} (part access)`",
+                            r.class, r.name
+                        ),
                     ));
                 }
                 (Source::Preserve { .. }, _) => {
@@ -147,6 +146,11 @@ impl Plan {
                 (Class::Objective, _) => {
                     "removed step by step from the start set (volume fraction 1 → the stop)".into()
                 }
+                (Class::Global, "mass_limit") => format!(
+                    "a design lands at mass {}; only designs with mass ≤ {} are delivered (the heavier ones are intermediate iterates)",
+                    r.limit.unwrap_or(0.0),
+                    r.limit.unwrap_or(0.0)
+                ),
                 (Class::Global, _) => format!(
                     "augments the TSF (eq. 76){}",
                     r.limit
@@ -160,12 +164,8 @@ impl Plan {
                         .unwrap_or_default()
                 ),
                 (Class::Filter, _) => "filters the TSF before thresholding".into(),
-                (Class::Stop, "mass_limit") => format!(
-                    "stop at mass {}: the lightest design it allows is the last",
-                    r.limit.unwrap_or(0.0)
-                ),
                 (Class::Stop, "max_displacement") => format!(
-                    "stop at the lightest design whose displacement stays within {}",
+                    "stop at the first step whose design exceeds displacement {}; no delivered design exceeds it",
                     r.limit.unwrap_or(0.0)
                 ),
                 (Class::Stop, _) => format!("stop at volume fraction {}", e.min_volume_fraction),
@@ -177,7 +177,10 @@ impl Plan {
         let explore_summary = if has_loads {
             format!(
                 "PareTO from the start set: the compliance TSF augmented by {} global term(s), penalised by {} local term(s), {} filter(s); stops at the first of {} criteria",
-                n(Class::Global),
+                requirements
+                    .iter()
+                    .filter(|r| r.class == Class::Global && matches!(r.source, Source::Term { .. }))
+                    .count(),
                 requirements
                     .iter()
                     .filter(|r| r.class == Class::Local && matches!(r.source, Source::Term { .. }))
