@@ -1,8 +1,9 @@
 //! FEA benchmark: 3D cantilever solve time, CG iterations and peak memory; multigrid iteration growth;
-//! the same problems through scikit-fem + scipy's sparse direct solver; the 2D 300×100 MBB solve.
+//! the same problems through scikit-fem + scipy's sparse direct solver and through scikit-fem +
+//! pyamg's smoothed-aggregation AMG-preconditioned CG; the 2D 300×100 MBB solve.
 //!
 //! `cargo bench --bench fea_bench -- [SECTION...] [--no-python] [--quick]` with sections
-//! `cantilever`, `iterations`, `scipy`, `mbb` (default: all). Each 3D size runs in a child
+//! `cantilever`, `iterations`, `scipy`, `pyamg`, `mbb` (default: all). Each 3D size runs in a child
 //! process so that its peak memory (VmHWM) is its own. Run on the target machine (2 cores).
 
 use std::path::PathBuf;
@@ -136,7 +137,9 @@ fn run_child(dims: [usize; 3], design: &str, tol: f64) -> serde_json::Value {
     })
 }
 
-fn skfem(dims: [usize; 3], timeout_s: u64) -> Option<serde_json::Value> {
+/// scikit-fem on the cantilever `dims`: `solver` is `direct` (scipy's SuperLU) or `pyamg`
+/// (smoothed-aggregation AMG as the CG preconditioner, to the same 1e-8 tolerance as ours).
+fn skfem(dims: [usize; 3], timeout_s: u64, solver: &str) -> Option<serde_json::Value> {
     let planar = dims[2] == 1;
     let (dd, fixed_max, load_min, load_max, force) = if planar {
         (
@@ -177,6 +180,8 @@ fn skfem(dims: [usize; 3], timeout_s: u64) -> Option<serde_json::Value> {
         .arg("python3")
         .arg(script)
         .arg(&path)
+        .arg("--solver")
+        .arg(solver)
         .output()
         .ok()?;
     if !out.status.success() {
@@ -304,7 +309,7 @@ fn main() {
         };
         for &d in sizes {
             let r = run_child(d, "solid", 1e-8);
-            match skfem(d, 900) {
+            match skfem(d, 900, "direct") {
                 Some(s) => println!(
                     "| {}×{}×{} | {} | {:.2} | {:.2} | {:.2} | {:.1}× | {:.1e} |",
                     d[0],
@@ -314,6 +319,45 @@ fn main() {
                     f(&r, "seconds"),
                     f(&s, "solve_seconds"),
                     f(&s, "assemble_seconds"),
+                    f(&s, "solve_seconds") / f(&r, "seconds"),
+                    ((f(&r, "compliance") - f(&s, "compliance")) / f(&s, "compliance")).abs()
+                ),
+                None => println!(
+                    "| {}×{}×{} | {} | {:.2} | (failed) | | | |",
+                    d[0],
+                    d[1],
+                    d[2],
+                    r["dofs"],
+                    f(&r, "seconds")
+                ),
+            }
+        }
+    }
+    if want("pyamg") && python {
+        println!(
+            "\n## Same 3D cantilever: ours (MG-PCG, 1e-8) vs scikit-fem + pyamg smoothed aggregation as the CG preconditioner (1e-8)"
+        );
+        println!(
+            "| elements | dofs | ours s | pyamg setup + solve s | pyamg iterations | ratio | compliance rel. diff |"
+        );
+        println!("|---|---|---|---|---|---|---|");
+        let sizes: &[[usize; 3]] = if quick {
+            &[[32, 16, 16]]
+        } else {
+            &[[32, 16, 16], [48, 24, 24], [64, 32, 32]]
+        };
+        for &d in sizes {
+            let r = run_child(d, "solid", 1e-8);
+            match skfem(d, 900, "pyamg") {
+                Some(s) => println!(
+                    "| {}×{}×{} | {} | {:.2} | {:.2} | {} | {:.1}× | {:.1e} |",
+                    d[0],
+                    d[1],
+                    d[2],
+                    r["dofs"],
+                    f(&r, "seconds"),
+                    f(&s, "solve_seconds"),
+                    s["iterations"],
                     f(&s, "solve_seconds") / f(&r, "seconds"),
                     ((f(&r, "compliance") - f(&s, "compliance")) / f(&s, "compliance")).abs()
                 ),
@@ -385,7 +429,7 @@ fn main() {
                 warm.iterations()
             );
         }
-        if python && let Some(s) = skfem([300, 100, 1], 300) {
+        if python && let Some(s) = skfem([300, 100, 1], 300, "direct") {
             println!(
                 "- scikit-fem + scipy spsolve: assemble {:.3} s, solve {:.3} s, compliance {:.10}",
                 f(&s, "assemble_seconds"),
