@@ -158,10 +158,14 @@ pub fn convolve_direct(
 /// FFT convolution with one fixed operand (the kernel), pre-transformed, against any number of
 /// inputs of one fixed size.
 ///
-/// Plans for every axis and the kernel's spectrum are made once in [`Convolver::new`]; each
-/// call then costs one forward and one inverse transform of the padded input. Memory per call
-/// is one padded half-spectrum (`(px/2+1) * py * pz` complex values, see
-/// [`Convolver::spectrum_bytes`]) plus the output; the convolver itself holds one more.
+/// Plans for every axis and the kernel's partial transform are made once in
+/// [`Convolver::new`]. The kernel is kept transformed along x (real-to-complex, half size) and
+/// y only, `cx * py * kz` complex values (`cx = px/2 + 1`, see [`Convolver::spectrum_bytes`]):
+/// its z transform is redone column by column inside each call, fused with the input's z
+/// transform, the product and the inverse z transform, so no full padded 3D spectrum is ever
+/// stored. Each call allocates one buffer of `cx * py * max(nz, wz)` complex values (`nz` the
+/// input's planes, `wz` the window's) that the result is written into in place: the call's
+/// memory is about the padded output, nothing more.
 pub struct Convolver {
     kernel_dims: [usize; 3],
     input_dims: [usize; 3],
@@ -173,8 +177,9 @@ pub struct Convolver {
     /// Forward and inverse complex plans along y and z (`None` where the padded length is 1).
     fwd: [Option<Arc<dyn Fft<f64>>>; 2],
     inv: [Option<Arc<dyn Fft<f64>>>; 2],
-    /// Spectrum of the zero-padded kernel, already divided by `px * py * pz`.
-    kernel_hat: Vec<C64>,
+    /// The zero-padded kernel transformed along x and y (`kz` planes of `cx * py`), already
+    /// divided by `px * py * pz`.
+    kernel_xy: Vec<C64>,
 }
 
 impl std::fmt::Debug for Convolver {
@@ -240,12 +245,16 @@ impl Convolver {
             c2r: rplanner.plan_fft_inverse(pad[0]),
             fwd,
             inv,
-            kernel_hat: Vec::new(),
+            kernel_xy: Vec::new(),
         };
-        let mut hat = conv.forward(kernel, kernel_dims);
+        let mut hat = conv.forward_xy(kernel, kernel_dims, kernel_dims[2]);
         let scale = 1.0 / (pad[0] * pad[1] * pad[2]) as f64;
-        hat.par_iter_mut().for_each(|c| *c *= scale);
-        conv.kernel_hat = hat;
+        hat.par_chunks_mut(4096).for_each(|c| {
+            for v in c {
+                *v *= scale;
+            }
+        });
+        conv.kernel_xy = hat;
         Ok(conv)
     }
 
@@ -269,9 +278,10 @@ impl Convolver {
         self.kernel_dims
     }
 
-    /// Bytes of one padded half-spectrum (held once by the convolver, allocated once per call).
+    /// Bytes the convolver holds for the kernel: its transform along x and y,
+    /// `(px/2 + 1) * py * kz` complex values.
     pub fn spectrum_bytes(&self) -> usize {
-        self.kernel_hat.len() * std::mem::size_of::<C64>()
+        self.kernel_xy.len() * std::mem::size_of::<C64>()
     }
 
     /// The full linear convolution of `input` with the kernel, dims [`Convolver::full_dims`].
@@ -296,7 +306,7 @@ impl Convolver {
     }
 
     /// The box of the full convolution starting at `offset` with dims `dims` (must lie inside
-    /// [`Convolver::full_dims`]). Only that box is inverse-transformed along x and y.
+    /// [`Convolver::full_dims`]). Only that box is inverse-transformed along z, y and x.
     pub fn convolve_window(
         &self,
         input: &[f64],
@@ -317,28 +327,26 @@ impl Convolver {
                 self.full
             )));
         }
-        let mut spec = self.forward(input, self.input_dims);
-        spec.par_chunks_mut(4096)
-            .zip(self.kernel_hat.par_chunks(4096))
-            .for_each(|(s, k)| {
-                for (a, b) in s.iter_mut().zip(k) {
-                    *a *= *b;
-                }
-            });
-        Ok(self.inverse(spec, offset, dims))
+        let nz = self.input_dims[2];
+        let mut spec = self.forward_xy(input, self.input_dims, nz.max(dims[2]));
+        self.z_product(&mut spec, offset[2], dims[2]);
+        Ok(self.inverse_xy(spec, offset, dims))
     }
 
-    /// Zero-padded half-spectrum of `values` (dims `dims`, each at most the padded dims).
-    fn forward(&self, values: &[f64], dims: [usize; 3]) -> Vec<C64> {
-        let [px, py, pz] = self.pad;
+    /// `values` (dims `dims`, each at most the padded dims) zero-padded and transformed along x
+    /// and y, in a buffer of `planes >= dims[2]` planes of `cx * py` (the planes past
+    /// `dims[2]` are zero).
+    fn forward_xy(&self, values: &[f64], dims: [usize; 3], planes: usize) -> Vec<C64> {
+        let [px, py, _] = self.pad;
         let cx = self.cx;
         let [nx, ny, nz] = dims;
-        let mut spec = vec![C64::new(0.0, 0.0); cx * py * pz];
+        let mut spec = zeroed_complex(cx * py * planes);
         // x: real-to-complex on the lines that hold data; the others stay zero.
         let r2c = &self.r2c;
-        spec.par_chunks_mut(cx)
+        spec[..cx * py * nz]
+            .par_chunks_mut(cx)
             .enumerate()
-            .filter(|(line, _)| line % py < ny && line / py < nz)
+            .filter(|(line, _)| line % py < ny)
             .for_each_init(
                 || (vec![0.0; px], r2c.make_scratch_vec()),
                 |(buf, scratch), (line, out)| {
@@ -353,50 +361,303 @@ impl Convolver {
         if let Some(fft) = &self.fwd[0] {
             y_pass(&mut spec, cx, py, nz, fft.as_ref());
         }
-        // z: every (x, y) column.
-        if let Some(fft) = &self.fwd[1] {
-            z_pass(&mut spec, cx, py, fft.as_ref());
-        }
         spec
     }
 
-    /// Inverse transform of a full half-spectrum, returning the window `offset .. offset + dims`.
-    fn inverse(&self, mut spec: Vec<C64>, offset: [usize; 3], dims: [usize; 3]) -> Vec<f64> {
-        let [px, py, _] = self.pad;
+    /// The fused z stage, column by column: the input's x-y transform (the first `nz` planes
+    /// of `spec`) and the kernel's, both zero-padded to `pz` and transformed along z,
+    /// multiplied, transformed back, and the planes `z0 .. z0 + wz` of the result written to
+    /// the planes `0 .. wz` of `spec`.
+    fn z_product(&self, spec: &mut [C64], z0: usize, wz: usize) {
+        let [_, py, pz] = self.pad;
         let cx = self.cx;
-        if let Some(fft) = &self.inv[1] {
-            z_pass(&mut spec, cx, py, fft.as_ref());
+        let nz = self.input_dims[2];
+        let kz = self.kernel_dims[2];
+        let kernel = &self.kernel_xy;
+        let planes = spec.len() / (cx * py);
+        let mut groups: Vec<Vec<&mut [C64]>> =
+            (0..py).map(|_| Vec::with_capacity(planes)).collect();
+        for plane in spec.chunks_mut(cx * py) {
+            for (y, row) in plane.chunks_mut(cx).enumerate() {
+                groups[y].push(row);
+            }
         }
-        if let Some(fft) = &self.inv[0] {
-            // Planes before offset[2] are not needed either, but y_pass works on a prefix;
-            // the saving would be small.
-            y_pass(&mut spec, cx, py, offset[2] + dims[2], fft.as_ref());
-        }
-        let [wx, wy, _] = dims;
-        let c2r = &self.c2r;
-        let spec = &spec;
-        let mut out = vec![0.0; dims[0] * dims[1] * dims[2]];
-        out.par_chunks_mut(wx).enumerate().for_each_init(
+        let (fwd, inv) = (self.fwd[1].as_deref(), self.inv[1].as_deref());
+        let scratch_len = fwd
+            .map_or(0, |f| f.get_inplace_scratch_len())
+            .max(inv.map_or(0, |f| f.get_inplace_scratch_len()));
+        let zero = C64::new(0.0, 0.0);
+        groups.par_iter_mut().enumerate().for_each_init(
             || {
                 (
-                    vec![C64::new(0.0, 0.0); cx],
-                    vec![0.0; px],
-                    c2r.make_scratch_vec(),
+                    vec![zero; BLOCK * pz],
+                    vec![zero; BLOCK * pz],
+                    vec![zero; scratch_len],
                 )
             },
-            |(line_buf, real, scratch), (line, row)| {
-                let (j, k) = (offset[1] + line % wy, offset[2] + line / wy);
-                line_buf.copy_from_slice(&spec[cx * (j + py * k)..][..cx]);
-                // The true DC and Nyquist terms of a real signal are real; drop round-off.
-                line_buf[0].im = 0.0;
-                line_buf[cx - 1].im = 0.0;
-                c2r.process_with_scratch(line_buf, real, scratch)
-                    .expect("buffer sizes come from the plan");
-                row.copy_from_slice(&real[offset[0]..offset[0] + wx]);
+            |(a, k, scratch), (y, rows)| {
+                let mut x0 = 0;
+                while x0 < cx {
+                    let w = BLOCK.min(cx - x0);
+                    for b in 0..w {
+                        a[b * pz + nz..(b + 1) * pz].fill(zero);
+                        k[b * pz + kz..(b + 1) * pz].fill(zero);
+                    }
+                    for (z, row) in rows[..nz].iter().enumerate() {
+                        for (b, &v) in row[x0..x0 + w].iter().enumerate() {
+                            a[b * pz + z] = v;
+                        }
+                    }
+                    for z in 0..kz {
+                        let row = &kernel[cx * (y + py * z) + x0..][..w];
+                        for (b, &v) in row.iter().enumerate() {
+                            k[b * pz + z] = v;
+                        }
+                    }
+                    let (a, k) = (&mut a[..w * pz], &mut k[..w * pz]);
+                    if let Some(f) = fwd {
+                        f.process_with_scratch(a, scratch);
+                        f.process_with_scratch(k, scratch);
+                    }
+                    for (u, v) in a.iter_mut().zip(k.iter()) {
+                        *u *= *v;
+                    }
+                    if let Some(f) = inv {
+                        f.process_with_scratch(a, scratch);
+                    }
+                    for (p, row) in rows[..wz].iter_mut().enumerate() {
+                        for (b, v) in row[x0..x0 + w].iter_mut().enumerate() {
+                            *v = a[b * pz + z0 + p];
+                        }
+                    }
+                    x0 += w;
+                }
             },
         );
+    }
+
+    /// Inverse transform along y and x of the first `dims[2]` planes of `spec` (already
+    /// inverse-transformed along z), returning the window `offset .. offset + dims` (its z
+    /// offset already applied), written in place into `spec`'s memory.
+    fn inverse_xy(&self, mut spec: Vec<C64>, offset: [usize; 3], dims: [usize; 3]) -> Vec<f64> {
+        let [px, py, _] = self.pad;
+        let cx = self.cx;
+        let [wx, wy, wz] = dims;
+        if let Some(fft) = &self.inv[0] {
+            y_pass(&mut spec, cx, py, wz, fft.as_ref());
+        }
+        // x: each needed line back to real, its window packed at the start of its own slot
+        // (a slot of cx complex values holds px + 2 >= wx reals).
+        let c2r = &self.c2r;
+        spec[..cx * py * wz]
+            .par_chunks_mut(cx)
+            .enumerate()
+            .filter(|(line, _)| (offset[1]..offset[1] + wy).contains(&(line % py)))
+            .for_each_init(
+                || {
+                    (
+                        vec![C64::new(0.0, 0.0); cx],
+                        vec![0.0; px],
+                        c2r.make_scratch_vec(),
+                    )
+                },
+                |(line_buf, real, scratch), (_, slot)| {
+                    line_buf.copy_from_slice(slot);
+                    // The true DC and Nyquist terms of a real signal are real; drop round-off.
+                    line_buf[0].im = 0.0;
+                    line_buf[cx - 1].im = 0.0;
+                    c2r.process_with_scratch(line_buf, real, scratch)
+                        .expect("buffer sizes come from the plan");
+                    let win = &real[offset[0]..offset[0] + wx];
+                    for (c, pair) in slot.iter_mut().zip(win.chunks(2)) {
+                        *c = C64::new(pair[0], pair.get(1).copied().unwrap_or(0.0));
+                    }
+                },
+            );
+        // Compact the windows, in order: line L = j + wy p goes to L * wx, which is never past
+        // its own slot (2 cx (offset_y + j + py p) >= wx L), so no unread line is overwritten.
+        let mut out = complex_into_reals(spec);
+        for p in 0..wz {
+            for j in 0..wy {
+                let src = 2 * cx * (offset[1] + j + py * p);
+                out.copy_within(src..src + wx, wx * (j + wy * p));
+            }
+        }
+        out.truncate(wx * wy * wz);
+        out.shrink_to_fit();
         out
     }
+}
+
+/// `n` zero complex values, allocated zeroed (the pages are mapped on first write, not
+/// written twice).
+fn zeroed_complex(n: usize) -> Vec<C64> {
+    let v = vec![0.0f64; 2 * n];
+    if v.capacity() != 2 * n {
+        // Not expected from `vec!`; keep the safe path.
+        return vec![C64::new(0.0, 0.0); n];
+    }
+    let mut v = std::mem::ManuallyDrop::new(v);
+    // SAFETY: `Complex<f64>` is `#[repr(C)] { re: f64, im: f64 }`: size 16 and alignment 8,
+    // the layout of `[f64; 2]`. The allocation of `2 n` f64 (capacity `2 n`, checked above) is
+    // therefore exactly an allocation of `n` complex values, all zero (0.0 + 0.0i).
+    unsafe { Vec::from_raw_parts(v.as_mut_ptr().cast::<C64>(), n, n) }
+}
+
+/// The same memory as `2 * len` reals (`re, im, re, im, …`), without a copy.
+fn complex_into_reals(v: Vec<C64>) -> Vec<f64> {
+    let mut v = std::mem::ManuallyDrop::new(v);
+    let (ptr, len, cap) = (v.as_mut_ptr(), v.len(), v.capacity());
+    // SAFETY: `Complex<f64>` is `#[repr(C)] { re: f64, im: f64 }` (size 16, alignment 8), so
+    // an allocation of `cap` complex values is one of `2 cap` f64 with the same size and
+    // alignment, and its first `len` complex values are `2 len` initialised f64.
+    unsafe { Vec::from_raw_parts(ptr.cast::<f64>(), 2 * len, 2 * cap) }
+}
+
+/// Valid 2D correlations summed over layers, by real FFTs of the layers: for `f` of dims
+/// `[fx, fy, nz]` and `h` of dims `[hx, hy, nz]` (the same number of layers, `hx <= fx`,
+/// `hy <= fy`),
+///
+/// ```text
+/// out[i + ox * j] = sum over k, m < hx, n < hy of h[m, n, k] * f[i + m, j + n, k]
+/// ```
+///
+/// for `i < ox = fx - hx + 1`, `j < oy = fy - hy + 1`; returns the values and `[ox, oy]`.
+/// This is the slice at zero offset along z of the 3D correlation of `f` with `h` (the 3D
+/// convolution of `f` with [`flip`]`(h)` read at `z = nz - 1`), computed as forward 2D
+/// transforms of each layer, a sum of the products in frequency space and one inverse 2D
+/// transform: no padding along z and no 3D transform. Only the valid part (where `h` lies
+/// wholly inside `f`) is returned, so each axis is padded to `fx` (`fy`) only, not
+/// `fx + hx - 1`. Layers where either grid is all zero are skipped.
+pub fn correlate_layers(
+    f: &[f64],
+    f_dims: [usize; 3],
+    h: &[f64],
+    h_dims: [usize; 3],
+) -> Result<(Vec<f64>, [usize; 2])> {
+    check_dims("grid", f, f_dims)?;
+    check_dims("kernel", h, h_dims)?;
+    let [fx, fy, nz] = f_dims;
+    let [hx, hy, hz] = h_dims;
+    if hz != nz || hx > fx || hy > fy {
+        return Err(Error::Invalid(format!(
+            "layered correlation needs a kernel {h_dims:?} with as many layers as the grid \
+             {f_dims:?} and no larger in x and y"
+        )));
+    }
+    let (ox, oy) = (fx - hx + 1, fy - hy + 1);
+    let (px, py) = (fast_even_len(fx), fast_len(fy));
+    let cx = px / 2 + 1;
+    cx.checked_mul(py)
+        .filter(|&n| n <= MAX_SPECTRUM)
+        .ok_or_else(|| {
+            Error::Invalid(format!(
+                "correlating layers of {f_dims:?} needs planes of {px} x {py}, too large"
+            ))
+        })?;
+    let (fl, hl) = (fx * fy, hx * hy);
+    let layers: Vec<usize> = (0..nz)
+        .filter(|&k| {
+            h[hl * k..hl * (k + 1)].iter().any(|&v| v != 0.0)
+                && f[fl * k..fl * (k + 1)].iter().any(|&v| v != 0.0)
+        })
+        .collect();
+    if layers.is_empty() {
+        return Ok((vec![0.0; ox * oy], [ox, oy]));
+    }
+    let mut rplanner = RealFftPlanner::<f64>::new();
+    let (r2c, c2r) = (rplanner.plan_fft_forward(px), rplanner.plan_fft_inverse(px));
+    let mut planner = FftPlanner::<f64>::new();
+    let (yf, yi) = if py > 1 {
+        (
+            Some(planner.plan_fft_forward(py)),
+            Some(planner.plan_fft_inverse(py)),
+        )
+    } else {
+        (None, None)
+    };
+    let zero = C64::new(0.0, 0.0);
+    // Zero-padded 2D half-spectrum of one layer (dims `[nx, ny]`) into `spec`.
+    let transform = |layer: &[f64], nx: usize, ny: usize, spec: &mut [C64], w: &mut Work| {
+        for (j, out) in spec.chunks_mut(cx).enumerate() {
+            if j < ny {
+                w.real[..nx].copy_from_slice(&layer[nx * j..][..nx]);
+                w.real[nx..].fill(0.0);
+                r2c.process_with_scratch(&mut w.real, out, &mut w.rscratch)
+                    .expect("buffer sizes come from the plan");
+            } else {
+                out.fill(zero);
+            }
+        }
+        if let Some(fft) = &yf {
+            let mut rows: Vec<&mut [C64]> = spec.chunks_mut(cx).collect();
+            columns(&mut rows, fft.as_ref(), &mut w.buf, &mut w.scratch);
+        }
+    };
+    let new_work = || Work {
+        real: vec![0.0; px],
+        rscratch: r2c.make_scratch_vec(),
+        buf: vec![zero; BLOCK * py],
+        scratch: vec![zero; yf.as_ref().map_or(0, |f| f.get_inplace_scratch_len())],
+        fs: vec![zero; cx * py],
+        hs: vec![zero; cx * py],
+        acc: vec![zero; cx * py],
+    };
+    let mut acc = layers
+        .par_iter()
+        .fold(new_work, |mut w, &k| {
+            let (mut fs, mut hs) = (std::mem::take(&mut w.fs), std::mem::take(&mut w.hs));
+            transform(&f[fl * k..fl * (k + 1)], fx, fy, &mut fs, &mut w);
+            transform(&h[hl * k..hl * (k + 1)], hx, hy, &mut hs, &mut w);
+            // Correlation: F times the conjugate of H.
+            for ((a, u), v) in w.acc.iter_mut().zip(&fs).zip(&hs) {
+                *a += u * v.conj();
+            }
+            (w.fs, w.hs) = (fs, hs);
+            w
+        })
+        .map(|w| w.acc)
+        .reduce_with(|mut a, b| {
+            for (u, v) in a.iter_mut().zip(&b) {
+                *u += v;
+            }
+            a
+        })
+        .unwrap_or_else(|| vec![zero; cx * py]);
+    // One inverse 2D transform.
+    if let Some(fft) = &yi {
+        let mut rows: Vec<&mut [C64]> = acc.chunks_mut(cx).collect();
+        let mut buf = vec![zero; BLOCK * py];
+        let mut scratch = vec![zero; fft.get_inplace_scratch_len()];
+        columns(&mut rows, fft.as_ref(), &mut buf, &mut scratch);
+    }
+    let scale = 1.0 / (px * py) as f64;
+    let mut out = vec![0.0; ox * oy];
+    out.par_chunks_mut(ox).zip(acc.par_chunks(cx)).for_each_init(
+        || (vec![zero; cx], vec![0.0; px], c2r.make_scratch_vec()),
+        |(line, real, scratch), (row, spec)| {
+            line.copy_from_slice(spec);
+            line[0].im = 0.0;
+            line[cx - 1].im = 0.0;
+            c2r.process_with_scratch(line, real, scratch)
+                .expect("buffer sizes come from the plan");
+            for (o, &v) in row.iter_mut().zip(real.iter()) {
+                *o = v * scale;
+            }
+        },
+    );
+    Ok((out, [ox, oy]))
+}
+
+/// Per-thread buffers of [`correlate_layers`].
+struct Work {
+    real: Vec<f64>,
+    rscratch: Vec<C64>,
+    buf: Vec<C64>,
+    scratch: Vec<C64>,
+    fs: Vec<C64>,
+    hs: Vec<C64>,
+    acc: Vec<C64>,
 }
 
 /// Transform along y every column of the first `planes` z-planes.
@@ -407,21 +668,6 @@ fn y_pass(spec: &mut [C64], cx: usize, py: usize, planes: usize, fft: &dyn Fft<f
             let mut rows: Vec<&mut [C64]> = plane.chunks_mut(cx).collect();
             columns(&mut rows, fft, buf, scratch);
         },
-    );
-}
-
-/// Transform along z every (x, y) column.
-fn z_pass(spec: &mut [C64], cx: usize, py: usize, fft: &dyn Fft<f64>) {
-    let pz = spec.len() / (cx * py);
-    let mut groups: Vec<Vec<&mut [C64]>> = (0..py).map(|_| Vec::with_capacity(pz)).collect();
-    for plane in spec.chunks_mut(cx * py) {
-        for (y, row) in plane.chunks_mut(cx).enumerate() {
-            groups[y].push(row);
-        }
-    }
-    groups.par_iter_mut().for_each_init(
-        || scratch_for(fft),
-        |(buf, scratch), rows| columns(rows, fft, buf, scratch),
     );
 }
 
@@ -525,6 +771,136 @@ mod tests {
         check_against_direct([10, 9, 8], [10, 9, 8], 10);
         check_against_direct([4, 1, 7], [2, 3, 1], 11);
         check_against_direct([13, 5, 3], [1, 1, 1], 12);
+    }
+
+    #[test]
+    fn r2c_path_matches_direct_sum_on_odd_even_and_non_cubic_grids() {
+        // Odd and even sizes on every axis, kernels larger than inputs, flat and tall grids.
+        check_against_direct([5, 3, 7], [2, 6, 3], 40);
+        check_against_direct([6, 4, 2], [3, 3, 3], 41);
+        check_against_direct([1, 5, 4], [4, 1, 2], 42);
+        check_against_direct([8, 2, 1], [3, 2, 1], 43);
+        check_against_direct([9, 7, 11], [4, 5, 6], 44);
+        check_against_direct([3, 12, 5], [7, 2, 9], 45);
+        check_against_direct([2, 2, 13], [2, 3, 1], 46);
+        check_against_direct([15, 1, 6], [1, 1, 5], 47);
+    }
+
+    #[test]
+    fn windows_match_the_direct_sum() {
+        for (ad, bd, seed) in [
+            ([7, 6, 5], [3, 4, 2], 50),
+            ([4, 9, 3], [5, 2, 6], 51),
+            ([6, 5, 1], [3, 3, 1], 52),
+        ] {
+            let a = noise(ad.iter().product(), seed);
+            let b = noise(bd.iter().product(), seed + 1);
+            let (slow, f) = convolve_direct(&a, ad, &b, bd).unwrap();
+            let conv = Convolver::new(&b, bd, ad).unwrap();
+            let windows = [
+                ([0, 0, 0], f),
+                ([1, 2, 0], [f[0] - 2, f[1] - 2, f[2]]),
+                ([f[0] - 1, 0, f[2] - 1], [1, f[1], 1]),
+                ([2, 1, 1.min(f[2] - 1)], [3, 2, f[2] - 1.min(f[2] - 1)]),
+            ];
+            for (o, d) in windows {
+                let w = conv.convolve_window(&a, o, d).unwrap();
+                assert_eq!(w.len(), d.iter().product::<usize>());
+                for k in 0..d[2] {
+                    for j in 0..d[1] {
+                        for i in 0..d[0] {
+                            let x = w[i + d[0] * (j + d[1] * k)];
+                            let y = slow[o[0] + i + f[0] * (o[1] + j + f[1] * (o[2] + k))];
+                            assert!((x - y).abs() < 1e-12, "{ad:?} * {bd:?} window {o:?} {d:?}");
+                        }
+                    }
+                }
+            }
+            // Centred reads are the window at the centre.
+            let c = [bd[0] / 2, bd[1] / 2, bd[2] / 2];
+            let w = conv.convolve_centered(&a, c).unwrap();
+            assert_eq!(w, conv.convolve_window(&a, c, ad).unwrap());
+        }
+    }
+
+    /// Brute-force layered valid correlation.
+    fn correlate_layers_direct(f: &[f64], fd: [usize; 3], h: &[f64], hd: [usize; 3]) -> Vec<f64> {
+        let (ox, oy) = (fd[0] - hd[0] + 1, fd[1] - hd[1] + 1);
+        let mut out = vec![0.0; ox * oy];
+        for j in 0..oy {
+            for i in 0..ox {
+                let mut s = 0.0;
+                for k in 0..fd[2] {
+                    for n in 0..hd[1] {
+                        for m in 0..hd[0] {
+                            s += h[m + hd[0] * (n + hd[1] * k)]
+                                * f[i + m + fd[0] * (j + n + fd[1] * k)];
+                        }
+                    }
+                }
+                out[i + ox * j] = s;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn layered_correlation_matches_brute_force_and_the_3d_slice() {
+        for (fd, hd, seed) in [
+            ([9, 7, 4], [3, 2, 4], 60),
+            ([10, 8, 3], [10, 1, 3], 61),
+            ([5, 6, 1], [2, 6, 1], 62),
+            ([13, 11, 6], [4, 5, 6], 63),
+            ([1, 4, 2], [1, 3, 2], 64),
+            ([8, 8, 5], [1, 1, 5], 65),
+        ] {
+            let mut f = noise(fd.iter().product(), seed);
+            let h = noise(hd.iter().product(), seed + 1);
+            // An empty layer of f is skipped and must not matter.
+            if fd[2] > 2 {
+                f[fd[0] * fd[1]..2 * fd[0] * fd[1]].fill(0.0);
+            }
+            let (fast, od) = correlate_layers(&f, fd, &h, hd).unwrap();
+            assert_eq!(od, [fd[0] - hd[0] + 1, fd[1] - hd[1] + 1]);
+            let slow = correlate_layers_direct(&f, fd, &h, hd);
+            let scale: f64 =
+                f.iter().map(|v| v.abs()).sum::<f64>() * h.iter().map(|v| v.abs()).sum::<f64>();
+            for (x, y) in fast.iter().zip(&slow) {
+                assert!((x - y).abs() < 1e-12 * scale, "{fd:?} * {hd:?}: {x} vs {y}");
+            }
+            // The same values as the 3D convolution with the flipped kernel at z = nz - 1.
+            let (full, d) = convolve(&f, fd, &flip(&h, hd).unwrap(), hd).unwrap();
+            for j in 0..od[1] {
+                for i in 0..od[0] {
+                    let v = full[i + hd[0] - 1 + d[0] * (j + hd[1] - 1 + d[1] * (hd[2] - 1))];
+                    assert!((v - fast[i + od[0] * j]).abs() < 1e-9 * scale);
+                }
+            }
+        }
+        // All-zero operands and bad shapes.
+        let (z, _) = correlate_layers(&[0.0; 12], [3, 2, 2], &[1.0; 2], [1, 1, 2]).unwrap();
+        assert!(z.iter().all(|&v| v == 0.0));
+        assert!(correlate_layers(&[0.0; 12], [3, 2, 2], &[1.0; 3], [1, 1, 3]).is_err());
+        assert!(correlate_layers(&[0.0; 12], [3, 2, 2], &[1.0; 8], [4, 1, 2]).is_err());
+    }
+
+    #[test]
+    fn layered_occupancy_counts_are_exact() {
+        let (fd, hd) = ([17, 14, 9], [6, 5, 9]);
+        let f: Vec<f64> = noise(fd.iter().product(), 70)
+            .iter()
+            .map(|&v| (v > 0.3) as u8 as f64)
+            .collect();
+        let h: Vec<f64> = noise(hd.iter().product(), 71)
+            .iter()
+            .map(|&v| (v > 0.5) as u8 as f64)
+            .collect();
+        let (fast, _) = correlate_layers(&f, fd, &h, hd).unwrap();
+        let slow = correlate_layers_direct(&f, fd, &h, hd);
+        for (x, y) in fast.iter().zip(&slow) {
+            assert_eq!(x.round(), *y);
+            assert_eq!(*x > 0.5, *y > 0.0);
+        }
     }
 
     #[test]

@@ -6,8 +6,8 @@ use glam::{DAffine3, DVec3};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::geom::fft::{convolve, flip};
-use crate::geom::{GridSpec, MeshSolid, Occupancy, PmcMethod, Solid, TriMesh};
+use crate::geom::fft::{convolve, correlate_layers, flip};
+use crate::geom::{Aabb, GridSpec, MeshSolid, Occupancy, PmcMethod, Solid, TriMesh};
 use crate::prune::check::{Check, check_points_of};
 use crate::prune::constraints::closed_solid;
 use crate::prune::{Mode, PointwiseConstraint};
@@ -43,6 +43,63 @@ fn indicator(solid: &MeshSolid, origin: DVec3, h: f64, dims: [usize; 3], cover: 
         .collect()
 }
 
+/// [`indicator`] on the layers `k` with `layers[k]` only (the others are zero), skipping the
+/// cells that are zero for certain: a cell centre farther than the half-diagonal `R` from
+/// every box of `boxes` (the bounds of the solid's closed parts, whose union it is) is outside
+/// the solid and more than `R` from its surface, so neither cover marks it. Every other cell
+/// gets exactly [`indicator`]'s test, so the result is the same as [`indicator`]'s on the
+/// chosen layers.
+fn indicator_in(
+    solid: &MeshSolid,
+    boxes: &[Aabb],
+    origin: DVec3,
+    h: f64,
+    dims: [usize; 3],
+    cover: Cover,
+    layers: &[bool],
+) -> Vec<f64> {
+    let r = 0.5 * h * 3f64.sqrt();
+    // The skip must never drop a marked cell: grow the boxes a little more than `R`.
+    let grow = DVec3::splat(r * (1.0 + 1e-6) + 1e-9 * h);
+    let grown: Vec<Aabb> = boxes
+        .iter()
+        .map(|b| Aabb {
+            min: b.min - grow,
+            max: b.max + grow,
+        })
+        .collect();
+    let mut out = vec![0.0; dims[0] * dims[1] * dims[2]];
+    out.par_chunks_mut(dims[0])
+        .enumerate()
+        .for_each(|(line, row)| {
+            let (j, k) = (line % dims[1], line / dims[1]);
+            if !layers[k] {
+                return;
+            }
+            let y = origin.y + (j as f64 + 0.5) * h;
+            let z = origin.z + (k as f64 + 0.5) * h;
+            let near: Vec<&Aabb> = grown
+                .iter()
+                .filter(|b| (b.min.y..=b.max.y).contains(&y) && (b.min.z..=b.max.z).contains(&z))
+                .collect();
+            if near.is_empty() {
+                return;
+            }
+            for (i, v) in row.iter_mut().enumerate() {
+                let c = DVec3::new(origin.x + (i as f64 + 0.5) * h, y, z);
+                if !near.iter().any(|b| (b.min.x..=b.max.x).contains(&c.x)) {
+                    continue;
+                }
+                let inside = match cover {
+                    Cover::Grown => solid.contains(c) || solid.bvh().distance(c) <= r,
+                    Cover::Shrunk => solid.contains(c) && solid.bvh().distance(c) >= r,
+                };
+                *v = inside as u8 as f64;
+            }
+        });
+    out
+}
+
 /// Lattice index range `[lo, hi]` of cells whose centres `origin + (i + ½) h` cover `[a, b]`.
 fn cover(a: f64, b: f64, origin: f64, h: f64) -> (i64, i64) {
     (
@@ -63,8 +120,26 @@ pub struct FixtureAccessibility {
     /// The head as a solid, built once, for the "fixture inside the head" test.
     head_solid: MeshSolid,
     fixtures: TriMesh,
+    /// Bounds of each fixture mesh: cells far from all of them need no test.
+    fixture_bounds: Vec<Aabb>,
     fixture_solid: MeshSolid,
     rotations_deg: Vec<f64>,
+}
+
+/// The lattices of one head rotation: the head's grid relative to the tool point and the
+/// fixtures' grid over the extended domain lattice plus the head's reach, on a common z lattice.
+struct Lattices {
+    /// The rotated head, as a solid.
+    head: MeshSolid,
+    hdims: [usize; 3],
+    head_origin: DVec3,
+    fdims: [usize; 3],
+    f_origin: DVec3,
+    /// Head lattice x/y start `(a0, b0)` and fixture lattice start `(fx0, fy0)` in cells.
+    a0: i64,
+    b0: i64,
+    fx0: i64,
+    fy0: i64,
 }
 
 impl FixtureAccessibility {
@@ -77,9 +152,11 @@ impl FixtureAccessibility {
     ) -> Result<Self> {
         let head_solid = closed_solid(head, &format!("the head of `{name}`"))?;
         let mut all = TriMesh::default();
+        let mut fixture_bounds = Vec::with_capacity(fixtures.len());
         for (i, f) in fixtures.iter().enumerate() {
             closed_solid(f, &format!("fixtures[{i}] of `{name}`"))?;
             all.append(f);
+            fixture_bounds.push(f.bounds());
         }
         if rotations_deg.is_empty() {
             return Err(Error::Invalid(
@@ -99,6 +176,7 @@ impl FixtureAccessibility {
             head: head.clone(),
             head_solid,
             fixtures: all,
+            fixture_bounds,
             fixture_solid,
             rotations_deg: rotations_deg.to_vec(),
         })
@@ -116,10 +194,33 @@ impl FixtureAccessibility {
     /// kept when each of its four quadrants is certified by some rotation (different quadrants
     /// may use different rotations: every point has its own).
     pub fn accessible_xy(&self, spec: &GridSpec, conservative: bool) -> Result<Vec<bool>> {
+        self.accessible_xy_with(spec, conservative, |s, c| self.clear_lattices(s, c))
+    }
+
+    /// [`FixtureAccessibility::accessible_xy`] on the previous path
+    /// ([`FixtureAccessibility::clear_lattices_reference`]): the reference that tests and
+    /// benches compare the layered correlation with. Not for other use.
+    #[doc(hidden)]
+    pub fn accessible_xy_reference(
+        &self,
+        spec: &GridSpec,
+        conservative: bool,
+    ) -> Result<Vec<bool>> {
+        self.accessible_xy_with(spec, conservative, |s, c| {
+            self.clear_lattices_reference(s, c)
+        })
+    }
+
+    fn accessible_xy_with(
+        &self,
+        spec: &GridSpec,
+        conservative: bool,
+        lattices: impl Fn(&GridSpec, Cover) -> Result<Vec<Vec<bool>>>,
+    ) -> Result<Vec<bool>> {
         let [nx, ny, _] = spec.dims;
         let ex = nx + 2;
         let at = |i: i64, j: i64| (i + 1) as usize + ex * (j + 1) as usize;
-        let grown = self.clear_lattices(spec, Cover::Grown)?;
+        let grown = lattices(spec, Cover::Grown)?;
         if conservative {
             let mut ok = vec![false; nx * ny];
             for j in 0..ny as i64 {
@@ -138,7 +239,7 @@ impl FixtureAccessibility {
             }
             return Ok(ok);
         }
-        let shrunk = self.clear_lattices(spec, Cover::Shrunk)?;
+        let shrunk = lattices(spec, Cover::Shrunk)?;
         Ok((0..nx * ny)
             .into_par_iter()
             .map(|c| {
@@ -169,41 +270,105 @@ impl FixtureAccessibility {
     /// shifts by 0, sx·h, sy·h and (sx, sy)·h, so H + p ⊆ ∪ cover(H) + q + s; when q and its
     /// three quadrant neighbours are all clear for one rotation, H + p misses F (a contact on a
     /// cell face also marks the shared cell on both sides, so touching counts as a collision).
+    ///
+    /// Computed per rotation as the slice at zero vertical offset of the correlation of the
+    /// fixtures with the head, `Σ_z (F_z ⋆ H_z)(x, y)`: a sum over layers of 2D correlations
+    /// ([`correlate_layers`]), thresholded at 0.5. Only the layers where the head has cells are
+    /// voxelized on the fixture side, and only near the fixtures.
     pub fn clear_lattices(&self, spec: &GridSpec, voxels: Cover) -> Result<Vec<Vec<bool>>> {
         let h = spec.spacing;
         let [nx, ny, _] = spec.dims;
         let (ex, ey) = (nx + 2, ny + 2);
         let mut out = Vec::with_capacity(self.rotations_deg.len());
         for &deg in &self.rotations_deg {
-            let head = self
-                .head
-                .transformed(&DAffine3::from_rotation_z(deg.to_radians()));
-            let hb = head.bounds();
-            let fb = self.fixtures.bounds();
-            let hs = MeshSolid::new(&head, PmcMethod::Parity)?;
-            // Common z lattice over both; head x/y lattice relative to the tool point.
-            let z0 = hb.min.z.min(fb.min.z) - h;
-            let nz = (((hb.max.z.max(fb.max.z) + h - z0) / h).ceil() as usize).max(1);
-            let (a0, a1) = cover(hb.min.x, hb.max.x, -0.5 * h, h);
-            let (b0, b1) = cover(hb.min.y, hb.max.y, -0.5 * h, h);
-            let hdims = [(a1 - a0 + 1) as usize, (b1 - b0 + 1) as usize, nz];
-            // Head cell (m) sits at offset (a0 + m) h from the tool point.
-            let head_origin = DVec3::new((a0 as f64 - 0.5) * h, (b0 as f64 - 0.5) * h, z0);
-            let hv = indicator(&hs, head_origin, h, hdims, voxels);
-            // Fixture grid: the extended lattice i ∈ [−1, nx] plus the head's reach; its cell 0
-            // is the domain lattice cell (fx0, fy0).
-            let (fx0, fy0) = (a0 - 1, b0 - 1);
-            let fdims = [
-                (nx as i64 + a1 - fx0 + 1) as usize,
-                (ny as i64 + b1 - fy0 + 1) as usize,
-                nz,
-            ];
-            let f_origin = DVec3::new(
-                spec.origin.x + fx0 as f64 * h,
-                spec.origin.y + fy0 as f64 * h,
-                z0,
+            let l = self.lattices(spec, deg)?;
+            let hv = indicator(&l.head, l.head_origin, h, l.hdims, voxels);
+            // Layers where the head has a cell: only these can meet the fixtures.
+            let layer = l.hdims[0] * l.hdims[1];
+            let layers: Vec<bool> = hv.chunks(layer).map(|c| c.iter().any(|&v| v > 0.0)).collect();
+            let fv = indicator_in(
+                &self.fixture_solid,
+                &self.fixture_bounds,
+                l.f_origin,
+                h,
+                l.fdims,
+                voxels,
+                &layers,
             );
-            let fv = indicator(&self.fixture_solid, f_origin, h, fdims, voxels);
+            // C[i, j] = Σ H[m] F[(i, j, 0) − (fx0, fy0, 0) + (a0, b0, 0) + m] with
+            // fx0 = a0 − 1, fy0 = b0 − 1: the valid correlation at (i + 1, j + 1), which
+            // covers i ∈ [−1, nx], j ∈ [−1, ny] exactly.
+            let (corr, cd) = correlate_layers(&fv, l.fdims, &hv, l.hdims)?;
+            debug_assert_eq!(cd, [ex, ey]);
+            debug_assert_eq!((l.a0 - l.fx0, l.b0 - l.fy0), (1, 1));
+            out.push(corr.iter().map(|&v| v < 0.5).collect());
+        }
+        Ok(out)
+    }
+
+    /// The head and fixture lattices of rotation `deg` (see [`Lattices`]).
+    fn lattices(&self, spec: &GridSpec, deg: f64) -> Result<Lattices> {
+        let h = spec.spacing;
+        let [nx, ny, _] = spec.dims;
+        let head = self
+            .head
+            .transformed(&DAffine3::from_rotation_z(deg.to_radians()));
+        let hb = head.bounds();
+        let fb = self.fixtures.bounds();
+        let hs = MeshSolid::new(&head, PmcMethod::Parity)?;
+        // Common z lattice over both; head x/y lattice relative to the tool point.
+        let z0 = hb.min.z.min(fb.min.z) - h;
+        let nz = (((hb.max.z.max(fb.max.z) + h - z0) / h).ceil() as usize).max(1);
+        let (a0, a1) = cover(hb.min.x, hb.max.x, -0.5 * h, h);
+        let (b0, b1) = cover(hb.min.y, hb.max.y, -0.5 * h, h);
+        let hdims = [(a1 - a0 + 1) as usize, (b1 - b0 + 1) as usize, nz];
+        // Head cell (m) sits at offset (a0 + m) h from the tool point.
+        let head_origin = DVec3::new((a0 as f64 - 0.5) * h, (b0 as f64 - 0.5) * h, z0);
+        // Fixture grid: the extended lattice i ∈ [−1, nx] plus the head's reach; its cell 0
+        // is the domain lattice cell (fx0, fy0).
+        let (fx0, fy0) = (a0 - 1, b0 - 1);
+        let fdims = [
+            (nx as i64 + a1 - fx0 + 1) as usize,
+            (ny as i64 + b1 - fy0 + 1) as usize,
+            nz,
+        ];
+        let f_origin = DVec3::new(
+            spec.origin.x + fx0 as f64 * h,
+            spec.origin.y + fy0 as f64 * h,
+            z0,
+        );
+        Ok(Lattices {
+            head: hs,
+            hdims,
+            head_origin,
+            fdims,
+            f_origin,
+            a0,
+            b0,
+            fx0,
+            fy0,
+        })
+    }
+
+    /// [`FixtureAccessibility::clear_lattices`] by the previous path: the whole fixture grid
+    /// voxelized, the full 3D convolution with the flipped head, one slice of it read. The
+    /// reference that tests and benches compare the layered correlation with; not for other use.
+    #[doc(hidden)]
+    pub fn clear_lattices_reference(
+        &self,
+        spec: &GridSpec,
+        voxels: Cover,
+    ) -> Result<Vec<Vec<bool>>> {
+        let h = spec.spacing;
+        let [nx, ny, _] = spec.dims;
+        let (ex, ey) = (nx + 2, ny + 2);
+        let mut out = Vec::with_capacity(self.rotations_deg.len());
+        for &deg in &self.rotations_deg {
+            let l = self.lattices(spec, deg)?;
+            let (hdims, fdims) = (l.hdims, l.fdims);
+            let (a0, b0, fx0, fy0) = (l.a0, l.b0, l.fx0, l.fy0);
+            let hv = indicator(&l.head, l.head_origin, h, hdims, voxels);
+            let fv = indicator(&self.fixture_solid, l.f_origin, h, fdims, voxels);
             // Correlation C[i, j] = Σ H[m] F[(i, j, 0) − (fx0, fy0, 0) + (a0, b0, 0) + m]; with the
             // flipped head as kernel it is full[(i − fx0 + a0 + Mx − 1, …, Mz − 1)].
             let kernel = flip(&hv, hdims)?;
