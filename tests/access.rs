@@ -561,3 +561,84 @@ fn inner_accessibility_needs_one_rotation_per_point_not_one_per_corner() {
     }
     assert!(failures.is_empty(), "{failures:#?}");
 }
+
+/// Deterministic pseudo-random numbers in [0, 1) (xorshift).
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.next()
+    }
+}
+
+/// The layered 2D correlation (sum over layers of 2D correlations, only the head's layers
+/// voxelized on the fixture side) gives exactly the lattices and classifications of the
+/// previous path (the full 3D convolution read on one slice), on random fixture problems:
+/// rotated boxes and prisms as fixtures and head, several head rotations, odd and even grids.
+#[test]
+fn layered_accessibility_equals_the_3d_convolution_path_on_random_problems() {
+    use feasible::prune::access::Cover;
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    for case in 0..8 {
+        let side = (rng.range(6.0, 12.0), rng.range(5.0, 11.0));
+        let h = rng.range(0.3, 0.7);
+        let mut fixtures = Vec::new();
+        for _ in 0..1 + case % 3 {
+            let (cx, cy) = (
+                rng.range(-1.0, side.0 + 1.0),
+                rng.range(-1.0, side.1 + 1.0),
+            );
+            let (w, d) = (rng.range(0.5, 3.0), rng.range(0.5, 3.0));
+            let top = rng.range(1.0, 6.0);
+            let m = prism(
+                &[(-w, -d), (w, -d), (w, d), (-w, d)],
+                (0.0, 0.0),
+                0.0,
+                top,
+            )
+            .transformed(
+                &(glam::DAffine3::from_translation(DVec3::new(cx, cy, 0.0))
+                    * glam::DAffine3::from_rotation_z(rng.range(0.0, 3.0))),
+            );
+            fixtures.push(m);
+        }
+        // A head: a triangle-ish prism or an L, off the tool point, starting at some height.
+        let z0 = rng.range(0.5, 4.0);
+        let head = if case % 2 == 0 {
+            prism(
+                &[(-1.2, -0.7), (1.5, -0.4), (0.2, 1.3)],
+                (rng.range(-0.5, 0.5), rng.range(-0.5, 0.5)),
+                z0,
+                z0 + rng.range(0.5, 3.0),
+            )
+        } else {
+            l_head((rng.range(-1.0, 0.0), rng.range(-1.0, 0.0)), rng.range(1.0, 2.5))
+        };
+        let rotations: Vec<f64> = (0..1 + case % 2).map(|_| rng.range(0.0, 360.0)).collect();
+        let fa = FixtureAccessibility::new("random", &head, &fixtures, &rotations).unwrap();
+        let spec =
+            GridSpec::covering(DVec3::ZERO, DVec3::new(side.0, side.1, 0.0), h).unwrap();
+        for cover in [Cover::Grown, Cover::Shrunk] {
+            let new = fa.clear_lattices(&spec, cover).unwrap();
+            let old = fa.clear_lattices_reference(&spec, cover).unwrap();
+            assert_eq!(new, old, "case {case}: {cover:?} lattices differ");
+        }
+        for conservative in [false, true] {
+            let new = fa.accessible_xy(&spec, conservative).unwrap();
+            let old = fa.accessible_xy_reference(&spec, conservative).unwrap();
+            assert_eq!(new, old, "case {case}: classification differs (inner {conservative})");
+            let open = new.iter().filter(|&&v| v).count();
+            eprintln!(
+                "case {case}: lattice {:?}, inner {conservative}: {open} of {} positions accessible",
+                spec.dims,
+                new.len()
+            );
+        }
+    }
+}

@@ -36,8 +36,16 @@ use crate::error::{Error, Result};
 
 type C64 = Complex<f64>;
 
-/// Columns gathered per block in the strided (y and z) passes: 16 complex values = 256 bytes per row.
-const BLOCK: usize = 16;
+/// Columns gathered per block in the strided (y and z) passes: 64 complex values = 1 KiB per row.
+const BLOCK: usize = 64;
+
+/// Stride, in complex values, between the gathered columns of length `n` in a block buffer:
+/// `n` rounded up to a multiple of 4 (one 64-byte line) plus one line, so the columns of a
+/// block start on different cache sets (a power-of-two stride would make every column of the
+/// block compete for the same few sets of the L1 cache).
+fn skewed(n: usize) -> usize {
+    n.div_ceil(4) * 4 + 4
+}
 
 /// Largest padded spectrum accepted, in complex values (2^31 values = 32 GiB): beyond it the
 /// caller should coarsen the grid or crop the kernel.
@@ -341,8 +349,31 @@ impl Convolver {
         let cx = self.cx;
         let [nx, ny, nz] = dims;
         let mut spec = zeroed_complex(cx * py * planes);
-        // x: real-to-complex on the lines that hold data; the others stay zero.
         let r2c = &self.r2c;
+        if let (Some(fft), true) = (&self.fwd[0], by_planes(nz)) {
+            // Plane by plane, x then y while the plane is still in cache.
+            spec[..cx * py * nz]
+                .par_chunks_mut(cx * py)
+                .enumerate()
+                .for_each_init(
+                    || {
+                        let (buf, scratch) = scratch_for(fft.as_ref());
+                        (vec![0.0; px], r2c.make_scratch_vec(), buf, scratch)
+                    },
+                    |(real, rscratch, buf, scratch), (k, plane)| {
+                        for (j, out) in plane.chunks_mut(cx).take(ny).enumerate() {
+                            real[..nx].copy_from_slice(&values[nx * (j + ny * k)..][..nx]);
+                            real[nx..].fill(0.0);
+                            r2c.process_with_scratch(real, out, rscratch)
+                                .expect("buffer sizes come from the plan");
+                        }
+                        let mut rows: Vec<&mut [C64]> = plane.chunks_mut(cx).collect();
+                        columns(&mut rows, fft.as_ref(), buf, scratch);
+                    },
+                );
+            return spec;
+        }
+        // x: real-to-complex on the lines that hold data; the others stay zero.
         spec[..cx * py * nz]
             .par_chunks_mut(cx)
             .enumerate()
@@ -387,11 +418,12 @@ impl Convolver {
             .map_or(0, |f| f.get_inplace_scratch_len())
             .max(inv.map_or(0, |f| f.get_inplace_scratch_len()));
         let zero = C64::new(0.0, 0.0);
+        let st = skewed(pz);
         groups.par_iter_mut().enumerate().for_each_init(
             || {
                 (
-                    vec![zero; BLOCK * pz],
-                    vec![zero; BLOCK * pz],
+                    vec![zero; BLOCK * st],
+                    vec![zero; BLOCK * st],
                     vec![zero; scratch_len],
                 )
             },
@@ -400,34 +432,37 @@ impl Convolver {
                 while x0 < cx {
                     let w = BLOCK.min(cx - x0);
                     for b in 0..w {
-                        a[b * pz + nz..(b + 1) * pz].fill(zero);
-                        k[b * pz + kz..(b + 1) * pz].fill(zero);
+                        a[b * st + nz..b * st + pz].fill(zero);
+                        k[b * st + kz..b * st + pz].fill(zero);
                     }
                     for (z, row) in rows[..nz].iter().enumerate() {
                         for (b, &v) in row[x0..x0 + w].iter().enumerate() {
-                            a[b * pz + z] = v;
+                            a[b * st + z] = v;
                         }
                     }
                     for z in 0..kz {
                         let row = &kernel[cx * (y + py * z) + x0..][..w];
                         for (b, &v) in row.iter().enumerate() {
-                            k[b * pz + z] = v;
+                            k[b * st + z] = v;
                         }
                     }
-                    let (a, k) = (&mut a[..w * pz], &mut k[..w * pz]);
-                    if let Some(f) = fwd {
-                        f.process_with_scratch(a, scratch);
-                        f.process_with_scratch(k, scratch);
-                    }
-                    for (u, v) in a.iter_mut().zip(k.iter()) {
-                        *u *= *v;
-                    }
-                    if let Some(f) = inv {
-                        f.process_with_scratch(a, scratch);
+                    for b in 0..w {
+                        let col = &mut a[b * st..b * st + pz];
+                        let kc = &mut k[b * st..b * st + pz];
+                        if let Some(f) = fwd {
+                            f.process_with_scratch(col, scratch);
+                            f.process_with_scratch(kc, scratch);
+                        }
+                        for (u, v) in col.iter_mut().zip(kc.iter()) {
+                            *u *= *v;
+                        }
+                        if let Some(f) = inv {
+                            f.process_with_scratch(col, scratch);
+                        }
                     }
                     for (p, row) in rows[..wz].iter_mut().enumerate() {
                         for (b, v) in row[x0..x0 + w].iter_mut().enumerate() {
-                            *v = a[b * pz + z0 + p];
+                            *v = a[b * st + z0 + p];
                         }
                     }
                     x0 += w;
@@ -443,50 +478,101 @@ impl Convolver {
         let [px, py, _] = self.pad;
         let cx = self.cx;
         let [wx, wy, wz] = dims;
-        if let Some(fft) = &self.inv[0] {
-            y_pass(&mut spec, cx, py, wz, fft.as_ref());
-        }
-        // x: each needed line back to real, its window packed at the start of its own slot
-        // (a slot of cx complex values holds px + 2 >= wx reals).
         let c2r = &self.c2r;
-        spec[..cx * py * wz]
-            .par_chunks_mut(cx)
-            .enumerate()
-            .filter(|(line, _)| (offset[1]..offset[1] + wy).contains(&(line % py)))
-            .for_each_init(
-                || {
-                    (
-                        vec![C64::new(0.0, 0.0); cx],
-                        vec![0.0; px],
-                        c2r.make_scratch_vec(),
-                    )
-                },
-                |(line_buf, real, scratch), (_, slot)| {
-                    line_buf.copy_from_slice(slot);
-                    // The true DC and Nyquist terms of a real signal are real; drop round-off.
-                    line_buf[0].im = 0.0;
-                    line_buf[cx - 1].im = 0.0;
-                    c2r.process_with_scratch(line_buf, real, scratch)
-                        .expect("buffer sizes come from the plan");
-                    let win = &real[offset[0]..offset[0] + wx];
-                    for (c, pair) in slot.iter_mut().zip(win.chunks(2)) {
-                        *c = C64::new(pair[0], pair.get(1).copied().unwrap_or(0.0));
-                    }
-                },
-            );
-        // Compact the windows, in order: line L = j + wy p goes to L * wx, which is never past
-        // its own slot (2 cx (offset_y + j + py p) >= wx L), so no unread line is overwritten.
-        let mut out = complex_into_reals(spec);
-        for p in 0..wz {
-            for j in 0..wy {
-                let src = 2 * cx * (offset[1] + j + py * p);
-                out.copy_within(src..src + wx, wx * (j + wy * p));
+        // Each needed x line back to real, its window packed at the start of its own slot (a
+        // slot of cx complex values holds px + 2 >= wx reals).
+        let line_back = |line_buf: &mut [C64], real: &mut [f64], scratch: &mut [C64], slot: &mut [C64]| {
+            line_buf.copy_from_slice(slot);
+            // The true DC and Nyquist terms of a real signal are real; drop round-off.
+            line_buf[0].im = 0.0;
+            line_buf[cx - 1].im = 0.0;
+            c2r.process_with_scratch(line_buf, real, scratch)
+                .expect("buffer sizes come from the plan");
+            let win = &real[offset[0]..offset[0] + wx];
+            for (c, pair) in slot.iter_mut().zip(win.chunks(2)) {
+                *c = C64::new(pair[0], pair.get(1).copied().unwrap_or(0.0));
             }
+        };
+        match (&self.inv[0], by_planes(wz)) {
+            (Some(fft), true) => {
+                // Plane by plane, y then x while the plane is still in cache.
+                spec[..cx * py * wz].par_chunks_mut(cx * py).for_each_init(
+                    || {
+                        let (buf, scratch) = scratch_for(fft.as_ref());
+                        let lines = (
+                            vec![C64::new(0.0, 0.0); cx],
+                            vec![0.0; px],
+                            c2r.make_scratch_vec(),
+                        );
+                        (buf, scratch, lines)
+                    },
+                    |(buf, scratch, (line_buf, real, rscratch)), plane| {
+                        let mut rows: Vec<&mut [C64]> = plane.chunks_mut(cx).collect();
+                        columns(&mut rows, fft.as_ref(), buf, scratch);
+                        for slot in rows.into_iter().skip(offset[1]).take(wy) {
+                            line_back(line_buf, real, rscratch, slot);
+                        }
+                    },
+                );
+            }
+            _ => {
+                if let Some(fft) = &self.inv[0] {
+                    y_pass(&mut spec, cx, py, wz, fft.as_ref());
+                }
+                spec[..cx * py * wz]
+                    .par_chunks_mut(cx)
+                    .enumerate()
+                    .filter(|(line, _)| (offset[1]..offset[1] + wy).contains(&(line % py)))
+                    .for_each_init(
+                        || {
+                            (
+                                vec![C64::new(0.0, 0.0); cx],
+                                vec![0.0; px],
+                                c2r.make_scratch_vec(),
+                            )
+                        },
+                        |(line_buf, real, scratch), (_, slot)| {
+                            line_back(line_buf, real, scratch, slot)
+                        },
+                    );
+            }
+        }
+        // Compact the windows, in order: line L = j + wy p goes to L * wx, which is never past
+        // its own slot, src(L) = 2 cx (offset_y + j + py p) >= wx L, so no unread line is
+        // overwritten. In waves: the lines L0 .. L1 with L1 wx <= src(L0) all land before every
+        // source from L0 on, so a wave is copied in parallel.
+        let mut out = complex_into_reals(spec);
+        let src = |l: usize| 2 * cx * (offset[1] + l % wy + py * (l / wy));
+        let lines = wy * wz;
+        let mut l0 = 0;
+        while l0 < lines {
+            let s0 = src(l0);
+            let l1 = (s0 / wx).min(lines);
+            if l1 <= l0 + 1 {
+                out.copy_within(s0..s0 + wx, wx * l0);
+                l0 += 1;
+                continue;
+            }
+            let (head, tail) = out.split_at_mut(s0);
+            head[wx * l0..wx * l1]
+                .par_chunks_mut(wx)
+                .with_min_len(64)
+                .enumerate()
+                .for_each(|(t, d)| {
+                    let s = src(l0 + t) - s0;
+                    d.copy_from_slice(&tail[s..s + wx]);
+                });
+            l0 = l1;
         }
         out.truncate(wx * wy * wz);
         out.shrink_to_fit();
         out
     }
+}
+
+/// Whether `planes` planes are enough to process plane by plane in parallel (a few per thread).
+fn by_planes(planes: usize) -> bool {
+    planes >= 4 * rayon::current_num_threads()
 }
 
 /// `n` zero complex values, allocated zeroed (the pages are mapped on first write, not
@@ -597,7 +683,7 @@ pub fn correlate_layers(
     let new_work = || Work {
         real: vec![0.0; px],
         rscratch: r2c.make_scratch_vec(),
-        buf: vec![zero; BLOCK * py],
+        buf: vec![zero; BLOCK * skewed(py)],
         scratch: vec![zero; yf.as_ref().map_or(0, |f| f.get_inplace_scratch_len())],
         fs: vec![zero; cx * py],
         hs: vec![zero; cx * py],
@@ -627,7 +713,7 @@ pub fn correlate_layers(
     // One inverse 2D transform.
     if let Some(fft) = &yi {
         let mut rows: Vec<&mut [C64]> = acc.chunks_mut(cx).collect();
-        let mut buf = vec![zero; BLOCK * py];
+        let mut buf = vec![zero; BLOCK * skewed(py)];
         let mut scratch = vec![zero; fft.get_inplace_scratch_len()];
         columns(&mut rows, fft.as_ref(), &mut buf, &mut scratch);
     }
@@ -673,29 +759,32 @@ fn y_pass(spec: &mut [C64], cx: usize, py: usize, planes: usize, fft: &dyn Fft<f
 
 fn scratch_for(fft: &dyn Fft<f64>) -> (Vec<C64>, Vec<C64>) {
     (
-        vec![C64::new(0.0, 0.0); BLOCK * fft.len()],
+        vec![C64::new(0.0, 0.0); BLOCK * skewed(fft.len())],
         vec![C64::new(0.0, 0.0); fft.get_inplace_scratch_len()],
     )
 }
 
 /// Transform the columns of `rows` (row `r` is element `r` of each column), `BLOCK` columns at
-/// a time: gather, transform contiguously, scatter.
+/// a time: gather (into columns [`skewed`] apart in `buf`), transform, scatter.
 fn columns(rows: &mut [&mut [C64]], fft: &dyn Fft<f64>, buf: &mut [C64], scratch: &mut [C64]) {
     let n = rows.len();
     debug_assert_eq!(n, fft.len());
+    let st = skewed(n);
     let width = rows[0].len();
     let mut x0 = 0;
     while x0 < width {
         let w = BLOCK.min(width - x0);
         for (r, row) in rows.iter().enumerate() {
             for (b, &v) in row[x0..x0 + w].iter().enumerate() {
-                buf[b * n + r] = v;
+                buf[b * st + r] = v;
             }
         }
-        fft.process_with_scratch(&mut buf[..w * n], scratch);
+        for b in 0..w {
+            fft.process_with_scratch(&mut buf[b * st..b * st + n], scratch);
+        }
         for (r, row) in rows.iter_mut().enumerate() {
             for (b, v) in row[x0..x0 + w].iter_mut().enumerate() {
-                *v = buf[b * n + r];
+                *v = buf[b * st + r];
             }
         }
         x0 += w;
@@ -784,6 +873,31 @@ mod tests {
         check_against_direct([3, 12, 5], [7, 2, 9], 45);
         check_against_direct([2, 2, 13], [2, 3, 1], 46);
         check_against_direct([15, 1, 6], [1, 1, 5], 47);
+    }
+
+    #[test]
+    fn plane_by_plane_passes_match_the_direct_sum() {
+        // Enough planes for the plane-parallel x-y passes whatever the thread count, and a
+        // window of few planes (the line-parallel inverse).
+        let nz = 4 * rayon::current_num_threads() + 1;
+        check_against_direct([5, 4, nz], [2, 3, 2], 80);
+        check_against_direct([4, 3, nz], [3, 1, nz], 81);
+        let (ad, bd) = ([6, 5, nz], [3, 2, 3]);
+        let a = noise(ad.iter().product(), 82);
+        let b = noise(bd.iter().product(), 83);
+        let (slow, f) = convolve_direct(&a, ad, &b, bd).unwrap();
+        let w = Convolver::new(&b, bd, ad)
+            .unwrap()
+            .convolve_window(&a, [1, 1, 2], [4, 3, 2])
+            .unwrap();
+        for k in 0..2 {
+            for j in 0..3 {
+                for i in 0..4 {
+                    let y = slow[1 + i + f[0] * (1 + j + f[1] * (2 + k))];
+                    assert!((w[i + 4 * (j + 3 * k)] - y).abs() < 1e-12);
+                }
+            }
+        }
     }
 
     #[test]
