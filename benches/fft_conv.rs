@@ -20,7 +20,7 @@
 mod common;
 mod fft_old;
 
-use common::{args, peak_rss_mib, timed};
+use common::{args, cpu_seconds, peak_rss_mib, timed};
 use feasible::geom::fft::{Convolver, convolve_direct};
 use feasible::geom::{Cuboid, GridSpec};
 use feasible::prune::access::FixtureAccessibility;
@@ -45,8 +45,10 @@ fn ball(n: [usize; 3]) -> Vec<f64> {
 fn run(name: &str, a_dims: [usize; 3], b_dims: [usize; 3]) {
     let a = ball(a_dims);
     let b = ball(b_dims);
+    let c0 = cpu_seconds();
     let (conv, t_plan) = timed(|| Convolver::new(&b, b_dims, a_dims).expect("valid dims"));
     let (out, t_conv) = timed(|| conv.convolve(&a).expect("valid input"));
+    let cpu = cpu_seconds() - c0;
     let total: f64 = out.iter().sum();
     drop(out);
     let (_, t_again) = timed(|| conv.convolve(&a).expect("valid input"));
@@ -62,7 +64,7 @@ fn run(name: &str, a_dims: [usize; 3], b_dims: [usize; 3]) {
         peak_rss_mib()
     );
     println!(
-        "RESULT end_to_end={:.3} plan={t_plan:.3} convolve={t_conv:.3} again={t_again:.3} rss={:.0}",
+        "RESULT end_to_end={:.3} plan={t_plan:.3} convolve={t_conv:.3} again={t_again:.3} cpu={cpu:.2} rss={:.0}",
         t_plan + t_conv,
         peak_rss_mib()
     );
@@ -73,8 +75,10 @@ fn run(name: &str, a_dims: [usize; 3], b_dims: [usize; 3]) {
 fn run_old(a_dims: [usize; 3], b_dims: [usize; 3]) {
     let a = ball(a_dims);
     let b = ball(b_dims);
+    let c0 = cpu_seconds();
     let (conv, t_plan) = timed(|| fft_old::Convolver::new(&b, b_dims, a_dims).expect("valid"));
     let (out, t_conv) = timed(|| conv.convolve(&a).expect("valid input"));
+    let cpu = cpu_seconds() - c0;
     let total: f64 = out.iter().sum();
     drop(out);
     let (_, t_again) = timed(|| conv.convolve(&a).expect("valid input"));
@@ -86,7 +90,7 @@ fn run_old(a_dims: [usize; 3], b_dims: [usize; 3]) {
         peak_rss_mib()
     );
     println!(
-        "RESULT end_to_end={:.3} plan={t_plan:.3} convolve={t_conv:.3} again={t_again:.3} rss={:.0}",
+        "RESULT end_to_end={:.3} plan={t_plan:.3} convolve={t_conv:.3} again={t_again:.3} cpu={cpu:.2} rss={:.0}",
         t_plan + t_conv,
         peak_rss_mib()
     );
@@ -103,14 +107,14 @@ c = 0.5 * n
 a = (((i - c) ** 2 + (j - c) ** 2 + (k - c) ** 2) <= 0.16 * n * n).astype(np.float64)
 b = a.copy()
 del i, j, k
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 with scipy.fft.set_workers({workers}):
     out = scipy.signal.fftconvolve(a, b)
-t = time.perf_counter() - t
+t, c = time.perf_counter() - t, time.process_time() - c
 err = abs(out.sum() - a.sum() * b.sum()) / (a.sum() * b.sum())
 rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 print(f"full-scipy (scipy {{scipy.__version__}}, workers={workers}): {{t:.2f}} s, sum check {{err:.1e}}, peak RSS {{rss:.0f}} MiB")
-print(f"RESULT end_to_end={{t:.3f}} rss={{rss:.0f}}")
+print(f"RESULT end_to_end={{t:.3f}} cpu={{c:.2f}} rss={{rss:.0f}}")
 "#
     );
     let out = std::process::Command::new("python3")
@@ -171,6 +175,7 @@ fn access_problem() -> (FixtureAccessibility, GridSpec) {
 
 fn run_access(old: bool) {
     let (fa, spec) = access_problem();
+    let c0 = cpu_seconds();
     let (ok, t) = timed(|| {
         if old {
             fa.accessible_xy_reference(&spec, false)
@@ -205,8 +210,9 @@ fn run_access(old: bool) {
         peak_rss_mib()
     );
     println!(
-        "RESULT centre={t:.3} inner={t_inner:.3} total={:.3} rss={:.0} hash={hash:016x}",
+        "RESULT centre={t:.3} inner={t_inner:.3} total={:.3} cpu={:.2} rss={:.0} hash={hash:016x}",
         t + t_inner,
+        cpu_seconds() - c0,
         peak_rss_mib()
     );
 }
