@@ -43,15 +43,20 @@ fn indicator(solid: &MeshSolid, origin: DVec3, h: f64, dims: [usize; 3], cover: 
         .collect()
 }
 
-/// [`indicator`] on the layers `k` with `layers[k]` only (the others are zero), skipping the
-/// cells that are zero for certain: a cell centre farther than the half-diagonal `R` from
-/// every box of `boxes` (the bounds of the solid's closed parts, whose union it is) is outside
-/// the solid and more than `R` from its surface, so neither cover marks it. Every other cell
-/// gets exactly [`indicator`]'s test, so the result is the same as [`indicator`]'s on the
-/// chosen layers.
+/// [`indicator`] of the union of closed `parts` (each with its bounds; `union` is their union
+/// as one solid, for distances) on the layers `k` with `layers[k]` only, the others zero.
+///
+/// The same values as [`indicator`] on `union`, cheaper:
+/// - a cell centre farther than the half-diagonal `R` from the bounds of every part is outside
+///   them all and more than `R` from the surface: neither cover marks it, it is not tested;
+/// - membership is tested part by part by ray parity (inside the union = inside some part)
+///   instead of by the union's winding number. Both covers need membership only where the
+///   surface is at least `R` away (Grown: `inside || d <= R`; Shrunk: `inside && d >= R`),
+///   where every correct membership test gives the same answer; the distance `d` is the same
+///   query on the same tree as [`indicator`]'s.
 fn indicator_in(
-    solid: &MeshSolid,
-    boxes: &[Aabb],
+    parts: &[(Aabb, MeshSolid)],
+    union: &MeshSolid,
     origin: DVec3,
     h: f64,
     dims: [usize; 3],
@@ -61,11 +66,14 @@ fn indicator_in(
     let r = 0.5 * h * 3f64.sqrt();
     // The skip must never drop a marked cell: grow the boxes a little more than `R`.
     let grow = DVec3::splat(r * (1.0 + 1e-6) + 1e-9 * h);
-    let grown: Vec<Aabb> = boxes
+    let grown: Vec<(Aabb, &Aabb, &MeshSolid)> = parts
         .iter()
-        .map(|b| Aabb {
-            min: b.min - grow,
-            max: b.max + grow,
+        .map(|(b, solid)| {
+            let g = Aabb {
+                min: b.min - grow,
+                max: b.max + grow,
+            };
+            (g, b, solid)
         })
         .collect();
     let mut out = vec![0.0; dims[0] * dims[1] * dims[2]];
@@ -76,25 +84,29 @@ fn indicator_in(
             if !layers[k] {
                 return;
             }
-            let y = origin.y + (j as f64 + 0.5) * h;
-            let z = origin.z + (k as f64 + 0.5) * h;
-            let near: Vec<&Aabb> = grown
+            // The centre as `indicator` computes it, to the last bit.
+            let centre = |i: usize| origin + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * h;
+            let (y, z) = (centre(0).y, centre(0).z);
+            let near: Vec<&(Aabb, &Aabb, &MeshSolid)> = grown
                 .iter()
-                .filter(|b| (b.min.y..=b.max.y).contains(&y) && (b.min.z..=b.max.z).contains(&z))
+                .filter(|(g, _, _)| {
+                    (g.min.y..=g.max.y).contains(&y) && (g.min.z..=g.max.z).contains(&z)
+                })
                 .collect();
             if near.is_empty() {
                 return;
             }
             for (i, v) in row.iter_mut().enumerate() {
-                let c = DVec3::new(origin.x + (i as f64 + 0.5) * h, y, z);
-                if !near.iter().any(|b| (b.min.x..=b.max.x).contains(&c.x)) {
+                let c = centre(i);
+                if !near.iter().any(|(g, _, _)| (g.min.x..=g.max.x).contains(&c.x)) {
                     continue;
                 }
-                let inside = match cover {
-                    Cover::Grown => solid.contains(c) || solid.bvh().distance(c) <= r,
-                    Cover::Shrunk => solid.contains(c) && solid.bvh().distance(c) >= r,
+                let inside = || near.iter().any(|(_, b, s)| b.contains(c) && s.contains(c));
+                let marked = match cover {
+                    Cover::Grown => inside() || union.bvh().distance(c) <= r,
+                    Cover::Shrunk => inside() && union.bvh().distance(c) >= r,
                 };
-                *v = inside as u8 as f64;
+                *v = marked as u8 as f64;
             }
         });
     out
@@ -120,8 +132,8 @@ pub struct FixtureAccessibility {
     /// The head as a solid, built once, for the "fixture inside the head" test.
     head_solid: MeshSolid,
     fixtures: TriMesh,
-    /// Bounds of each fixture mesh: cells far from all of them need no test.
-    fixture_bounds: Vec<Aabb>,
+    /// Each fixture mesh with its bounds, as a solid (ray parity) of its own.
+    fixture_parts: Vec<(Aabb, MeshSolid)>,
     fixture_solid: MeshSolid,
     rotations_deg: Vec<f64>,
 }
@@ -152,11 +164,11 @@ impl FixtureAccessibility {
     ) -> Result<Self> {
         let head_solid = closed_solid(head, &format!("the head of `{name}`"))?;
         let mut all = TriMesh::default();
-        let mut fixture_bounds = Vec::with_capacity(fixtures.len());
+        let mut fixture_parts = Vec::with_capacity(fixtures.len());
         for (i, f) in fixtures.iter().enumerate() {
-            closed_solid(f, &format!("fixtures[{i}] of `{name}`"))?;
+            let part = closed_solid(f, &format!("fixtures[{i}] of `{name}`"))?;
             all.append(f);
-            fixture_bounds.push(f.bounds());
+            fixture_parts.push((f.bounds(), part));
         }
         if rotations_deg.is_empty() {
             return Err(Error::Invalid(
@@ -176,7 +188,7 @@ impl FixtureAccessibility {
             head: head.clone(),
             head_solid,
             fixtures: all,
-            fixture_bounds,
+            fixture_parts,
             fixture_solid,
             rotations_deg: rotations_deg.to_vec(),
         })
@@ -274,7 +286,7 @@ impl FixtureAccessibility {
     /// Computed per rotation as the slice at zero vertical offset of the correlation of the
     /// fixtures with the head, `Σ_z (F_z ⋆ H_z)(x, y)`: a sum over layers of 2D correlations
     /// ([`correlate_layers`]), thresholded at 0.5. Only the layers where the head has cells are
-    /// voxelized on the fixture side, and only near the fixtures.
+    /// voxelized on the fixture side, only near the fixtures, membership by ray parity per fixture.
     pub fn clear_lattices(&self, spec: &GridSpec, voxels: Cover) -> Result<Vec<Vec<bool>>> {
         let h = spec.spacing;
         let [nx, ny, _] = spec.dims;
@@ -287,8 +299,8 @@ impl FixtureAccessibility {
             let layer = l.hdims[0] * l.hdims[1];
             let layers: Vec<bool> = hv.chunks(layer).map(|c| c.iter().any(|&v| v > 0.0)).collect();
             let fv = indicator_in(
+                &self.fixture_parts,
                 &self.fixture_solid,
-                &self.fixture_bounds,
                 l.f_origin,
                 h,
                 l.fdims,
