@@ -53,7 +53,7 @@ fn indicator(solid: &MeshSolid, origin: DVec3, h: f64, dims: [usize; 3], cover: 
 ///   instead of by the union's winding number. Both covers need membership only where the
 ///   surface is at least `R` away (Grown: `inside || d <= R`; Shrunk: `inside && d >= R`),
 ///   where every correct membership test gives the same answer; the distance `d` is the same
-///   query on the same tree as [`indicator`]'s.
+///   minimum over the same tree as [`indicator`]'s, searched only up to just past `R`.
 fn indicator_in(
     parts: &[(Aabb, MeshSolid)],
     union: &MeshSolid,
@@ -64,6 +64,10 @@ fn indicator_in(
     layers: &[bool],
 ) -> Vec<f64> {
     let r = 0.5 * h * 3f64.sqrt();
+    // A distance search pruned at `reach` finds the distance exactly (the same minimum over
+    // the same triangles as `distance`) whenever it is below `reach`, and proves it above `R`
+    // (with a margin far beyond round-off) otherwise.
+    let reach = r * (1.0 + 1e-9);
     // The skip must never drop a marked cell: grow the boxes a little more than `R`.
     let grow = DVec3::splat(r * (1.0 + 1e-6) + 1e-9 * h);
     let grown: Vec<(Aabb, &Aabb, &MeshSolid)> = parts
@@ -102,9 +106,11 @@ fn indicator_in(
                     continue;
                 }
                 let inside = || near.iter().any(|(_, b, s)| b.contains(c) && s.contains(c));
+                // The distance when it is below `reach`, found with the search pruned there.
+                let d = || union.bvh().closest(c, reach).map(|(d, _)| d);
                 let marked = match cover {
-                    Cover::Grown => inside() || union.bvh().distance(c) <= r,
-                    Cover::Shrunk => inside() && union.bvh().distance(c) >= r,
+                    Cover::Grown => inside() || d().is_some_and(|d| d <= r),
+                    Cover::Shrunk => inside() && d().is_none_or(|d| d >= r),
                 };
                 *v = marked as u8 as f64;
             }
