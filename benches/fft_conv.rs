@@ -167,8 +167,8 @@ fn access_problem() -> (FixtureAccessibility, GridSpec) {
         b([-4.0, -4.0, 0.0], [3.0, 3.0, 20.0]),
     ];
     let head = b([-6.0, -6.0, 1.0], [6.0, 6.0, 59.0]);
-    let fa = FixtureAccessibility::new("bench", &head, &fixtures, &[0.0, 30.0])
-        .expect("closed meshes");
+    let fa =
+        FixtureAccessibility::new("bench", &head, &fixtures, &[0.0, 30.0]).expect("closed meshes");
     let spec = GridSpec::covering(DVec3::ZERO, DVec3::new(64.0, 64.0, 0.0), 0.25).expect("grid");
     (fa, spec)
 }
@@ -278,7 +278,9 @@ fn compare(cases: &[&str]) {
                     });
                 line += &format!(" {k} {:.3} ({lo:.3}-{hi:.3})", median(vals));
             } else {
-                let same = rs.iter().all(|r| r.iter().any(|(kk, vv)| kk == k && vv == v));
+                let same = rs
+                    .iter()
+                    .all(|r| r.iter().any(|(kk, vv)| kk == k && vv == v));
                 line += &format!(" {k} {v}{}", if same { "" } else { " (varies!)" });
             }
         }

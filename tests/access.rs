@@ -590,19 +590,10 @@ fn layered_accessibility_equals_the_3d_convolution_path_on_random_problems() {
         let h = rng.range(0.3, 0.7);
         let mut fixtures = Vec::new();
         for _ in 0..1 + case % 3 {
-            let (cx, cy) = (
-                rng.range(-1.0, side.0 + 1.0),
-                rng.range(-1.0, side.1 + 1.0),
-            );
+            let (cx, cy) = (rng.range(-1.0, side.0 + 1.0), rng.range(-1.0, side.1 + 1.0));
             let (w, d) = (rng.range(0.5, 3.0), rng.range(0.5, 3.0));
             let top = rng.range(1.0, 6.0);
-            let m = prism(
-                &[(-w, -d), (w, -d), (w, d), (-w, d)],
-                (0.0, 0.0),
-                0.0,
-                top,
-            )
-            .transformed(
+            let m = prism(&[(-w, -d), (w, -d), (w, d), (-w, d)], (0.0, 0.0), 0.0, top).transformed(
                 &(glam::DAffine3::from_translation(DVec3::new(cx, cy, 0.0))
                     * glam::DAffine3::from_rotation_z(rng.range(0.0, 3.0))),
             );
@@ -618,12 +609,14 @@ fn layered_accessibility_equals_the_3d_convolution_path_on_random_problems() {
                 z0 + rng.range(0.5, 3.0),
             )
         } else {
-            l_head((rng.range(-1.0, 0.0), rng.range(-1.0, 0.0)), rng.range(1.0, 2.5))
+            l_head(
+                (rng.range(-1.0, 0.0), rng.range(-1.0, 0.0)),
+                rng.range(1.0, 2.5),
+            )
         };
         let rotations: Vec<f64> = (0..1 + case % 2).map(|_| rng.range(0.0, 360.0)).collect();
         let fa = FixtureAccessibility::new("random", &head, &fixtures, &rotations).unwrap();
-        let spec =
-            GridSpec::covering(DVec3::ZERO, DVec3::new(side.0, side.1, 0.0), h).unwrap();
+        let spec = GridSpec::covering(DVec3::ZERO, DVec3::new(side.0, side.1, 0.0), h).unwrap();
         for cover in [Cover::Grown, Cover::Shrunk] {
             let new = fa.clear_lattices(&spec, cover).unwrap();
             let old = fa.clear_lattices_reference(&spec, cover).unwrap();
@@ -632,7 +625,10 @@ fn layered_accessibility_equals_the_3d_convolution_path_on_random_problems() {
         for conservative in [false, true] {
             let new = fa.accessible_xy(&spec, conservative).unwrap();
             let old = fa.accessible_xy_reference(&spec, conservative).unwrap();
-            assert_eq!(new, old, "case {case}: classification differs (inner {conservative})");
+            assert_eq!(
+                new, old,
+                "case {case}: classification differs (inner {conservative})"
+            );
             let open = new.iter().filter(|&&v| v).count();
             eprintln!(
                 "case {case}: lattice {:?}, inner {conservative}: {open} of {} positions accessible",

@@ -435,4 +435,3 @@ fn columns(rows: &mut [&mut [C64]], fft: &dyn Fft<f64>, buf: &mut [C64], scratch
         x0 += w;
     }
 }
-

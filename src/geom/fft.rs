@@ -481,18 +481,19 @@ impl Convolver {
         let c2r = &self.c2r;
         // Each needed x line back to real, its window packed at the start of its own slot (a
         // slot of cx complex values holds px + 2 >= wx reals).
-        let line_back = |line_buf: &mut [C64], real: &mut [f64], scratch: &mut [C64], slot: &mut [C64]| {
-            line_buf.copy_from_slice(slot);
-            // The true DC and Nyquist terms of a real signal are real; drop round-off.
-            line_buf[0].im = 0.0;
-            line_buf[cx - 1].im = 0.0;
-            c2r.process_with_scratch(line_buf, real, scratch)
-                .expect("buffer sizes come from the plan");
-            let win = &real[offset[0]..offset[0] + wx];
-            for (c, pair) in slot.iter_mut().zip(win.chunks(2)) {
-                *c = C64::new(pair[0], pair.get(1).copied().unwrap_or(0.0));
-            }
-        };
+        let line_back =
+            |line_buf: &mut [C64], real: &mut [f64], scratch: &mut [C64], slot: &mut [C64]| {
+                line_buf.copy_from_slice(slot);
+                // The true DC and Nyquist terms of a real signal are real; drop round-off.
+                line_buf[0].im = 0.0;
+                line_buf[cx - 1].im = 0.0;
+                c2r.process_with_scratch(line_buf, real, scratch)
+                    .expect("buffer sizes come from the plan");
+                let win = &real[offset[0]..offset[0] + wx];
+                for (c, pair) in slot.iter_mut().zip(win.chunks(2)) {
+                    *c = C64::new(pair[0], pair.get(1).copied().unwrap_or(0.0));
+                }
+            };
         match (&self.inv[0], by_planes(wz)) {
             (Some(fft), true) => {
                 // Plane by plane, y then x while the plane is still in cache.
@@ -719,19 +720,21 @@ pub fn correlate_layers(
     }
     let scale = 1.0 / (px * py) as f64;
     let mut out = vec![0.0; ox * oy];
-    out.par_chunks_mut(ox).zip(acc.par_chunks(cx)).for_each_init(
-        || (vec![zero; cx], vec![0.0; px], c2r.make_scratch_vec()),
-        |(line, real, scratch), (row, spec)| {
-            line.copy_from_slice(spec);
-            line[0].im = 0.0;
-            line[cx - 1].im = 0.0;
-            c2r.process_with_scratch(line, real, scratch)
-                .expect("buffer sizes come from the plan");
-            for (o, &v) in row.iter_mut().zip(real.iter()) {
-                *o = v * scale;
-            }
-        },
-    );
+    out.par_chunks_mut(ox)
+        .zip(acc.par_chunks(cx))
+        .for_each_init(
+            || (vec![zero; cx], vec![0.0; px], c2r.make_scratch_vec()),
+            |(line, real, scratch), (row, spec)| {
+                line.copy_from_slice(spec);
+                line[0].im = 0.0;
+                line[cx - 1].im = 0.0;
+                c2r.process_with_scratch(line, real, scratch)
+                    .expect("buffer sizes come from the plan");
+                for (o, &v) in row.iter_mut().zip(real.iter()) {
+                    *o = v * scale;
+                }
+            },
+        );
     Ok((out, [ox, oy]))
 }
 

@@ -102,7 +102,10 @@ fn indicator_in(
             }
             for (i, v) in row.iter_mut().enumerate() {
                 let c = centre(i);
-                if !near.iter().any(|(g, _, _)| (g.min.x..=g.max.x).contains(&c.x)) {
+                if !near
+                    .iter()
+                    .any(|(g, _, _)| (g.min.x..=g.max.x).contains(&c.x))
+                {
                     continue;
                 }
                 let inside = || near.iter().any(|(_, b, s)| b.contains(c) && s.contains(c));
@@ -303,7 +306,10 @@ impl FixtureAccessibility {
             let hv = indicator(&l.head, l.head_origin, h, l.hdims, voxels);
             // Layers where the head has a cell: only these can meet the fixtures.
             let layer = l.hdims[0] * l.hdims[1];
-            let layers: Vec<bool> = hv.chunks(layer).map(|c| c.iter().any(|&v| v > 0.0)).collect();
+            let layers: Vec<bool> = hv
+                .chunks(layer)
+                .map(|c| c.iter().any(|&v| v > 0.0))
+                .collect();
             let fv = indicator_in(
                 &self.fixture_parts,
                 &self.fixture_solid,
