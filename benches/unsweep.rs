@@ -1,5 +1,5 @@
 //! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
-//! `cargo bench --bench unsweep [-- quick]`. Needs the Python packages of tests/reference.
+//! `cargo bench --bench unsweep [-- quick] [latch]`. Needs the Python packages of tests/reference.
 //!
 //! For each case: our center and inner results (time, volume, error against manifold3d's
 //! extrapolated limit), manifold3d's N-copy results (time, volume), and for every result the
@@ -108,11 +108,23 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
         };
         let v = occ.volume();
         // Exits of our cells: every cell centre (center) or corner (inner) along the exact test.
-        let pts = feasible::prune::check::sample_cells(
-            &occ,
-            if mode == Mode::Inner { 2 } else { 1 },
-            |_| true,
-        );
+        // Corners are taken 1e-6 of a cell inside the cell: a corner on a flat face of the
+        // envelope (inner keeps the cells lying on the latch's top and bottom faces) is on ∂E,
+        // where a point test may answer either side.
+        let pts = feasible::prune::check::sample_cells(&occ, 1, |_| true);
+        let pts: Vec<DVec3> = if mode == Mode::Inner {
+            let d = (0.5 - 1e-6) * spec.spacing;
+            pts.iter()
+                .flat_map(|&c| {
+                    (0..8).map(move |k| {
+                        let s = |b: usize| if k & b == 0 { -d } else { d };
+                        c + DVec3::new(s(1), s(2), s(4))
+                    })
+                })
+                .collect()
+        } else {
+            pts
+        };
         use rayon::prelude::*;
         let bad = pts.par_iter().filter(|&&p| !c.admits(p, 0.0)).count();
         let pct = |x: f64| 100.0 * (x - v_inf) / v_inf;
@@ -181,6 +193,9 @@ fn main() {
         if quick { 0.25 } else { 0.1 },
         &[22, 43, 85, 169, 337],
     );
+    if std::env::args().any(|a| a == "latch") {
+        return; // `-- latch`: the latch case only
+    }
     let rocker_path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/meshes/rocker-arm.obj");
     if let Ok(rocker) = load_mesh(rocker_path) {
         let b = rocker.bounds();
