@@ -183,7 +183,10 @@ fn check_passes_the_maximal_element_and_fails_it_scaled_up_1_3_times_about_its_c
     assert_eq!(r["all_ok"], true);
     let swing = row(&r, "swing clearance");
     assert_eq!(swing["ok"], true);
-    assert!(swing["margin"].as_f64().unwrap() >= 0.0, "{swing}");
+    // Certified cells may lie on the envelope's flat top and bottom faces (touching is inside):
+    // the least margin is then zero up to rounding, far within the 1e-9-of-size contact
+    // tolerance (60 mm latch).
+    assert!(swing["margin"].as_f64().unwrap() >= -1e-9 * 60.0, "{swing}");
     assert_eq!(row(&r, "pivot bore")["ok"], true);
     assert_eq!(row(&r, "mass limit")["ok"], true);
     assert!(
