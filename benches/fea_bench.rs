@@ -294,14 +294,22 @@ fn main() {
             );
         }
     }
-    if want("scipy") && python {
+    for (section, solver, title) in [
+        ("scipy", "direct", "scipy spsolve (SuperLU)"),
+        (
+            "pyamg",
+            "pyamg",
+            "pyamg smoothed aggregation as the CG preconditioner (1e-8)",
+        ),
+    ] {
+        if !(want(section) && python) {
+            continue;
+        }
+        println!("\n## Same 3D cantilever: ours (MG-PCG, 1e-8) vs scikit-fem + {title}");
         println!(
-            "\n## Same 3D cantilever: ours (MG-PCG, 1e-8) vs scikit-fem + scipy spsolve (SuperLU)"
+            "| elements | dofs | ours s | {section} solve s | assemble s | solve ratio | compliance rel. diff | iterations |"
         );
-        println!(
-            "| elements | dofs | ours s | scipy solve s | scipy assemble s | solve ratio | compliance rel. diff |"
-        );
-        println!("|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|");
         let sizes: &[[usize; 3]] = if quick {
             &[[32, 16, 16]]
         } else {
@@ -309,9 +317,9 @@ fn main() {
         };
         for &d in sizes {
             let r = run_child(d, "solid", 1e-8);
-            match skfem(d, 900, "direct") {
+            match skfem(d, 900, solver) {
                 Some(s) => println!(
-                    "| {}×{}×{} | {} | {:.2} | {:.2} | {:.2} | {:.1}× | {:.1e} |",
+                    "| {}×{}×{} | {} | {:.2} | {:.2} | {:.2} | {:.1}× | {:.1e} | {} |",
                     d[0],
                     d[1],
                     d[2],
@@ -320,49 +328,12 @@ fn main() {
                     f(&s, "solve_seconds"),
                     f(&s, "assemble_seconds"),
                     f(&s, "solve_seconds") / f(&r, "seconds"),
-                    ((f(&r, "compliance") - f(&s, "compliance")) / f(&s, "compliance")).abs()
+                    ((f(&r, "compliance") - f(&s, "compliance")) / f(&s, "compliance")).abs(),
+                    s.get("iterations")
+                        .map_or("—".to_string(), |i| i.to_string())
                 ),
                 None => println!(
-                    "| {}×{}×{} | {} | {:.2} | (failed) | | | |",
-                    d[0],
-                    d[1],
-                    d[2],
-                    r["dofs"],
-                    f(&r, "seconds")
-                ),
-            }
-        }
-    }
-    if want("pyamg") && python {
-        println!(
-            "\n## Same 3D cantilever: ours (MG-PCG, 1e-8) vs scikit-fem + pyamg smoothed aggregation as the CG preconditioner (1e-8)"
-        );
-        println!(
-            "| elements | dofs | ours s | pyamg setup + solve s | pyamg iterations | ratio | compliance rel. diff |"
-        );
-        println!("|---|---|---|---|---|---|---|");
-        let sizes: &[[usize; 3]] = if quick {
-            &[[32, 16, 16]]
-        } else {
-            &[[32, 16, 16], [48, 24, 24], [64, 32, 32]]
-        };
-        for &d in sizes {
-            let r = run_child(d, "solid", 1e-8);
-            match skfem(d, 900, "pyamg") {
-                Some(s) => println!(
-                    "| {}×{}×{} | {} | {:.2} | {:.2} | {} | {:.1}× | {:.1e} |",
-                    d[0],
-                    d[1],
-                    d[2],
-                    r["dofs"],
-                    f(&r, "seconds"),
-                    f(&s, "solve_seconds"),
-                    s["iterations"],
-                    f(&s, "solve_seconds") / f(&r, "seconds"),
-                    ((f(&r, "compliance") - f(&s, "compliance")) / f(&s, "compliance")).abs()
-                ),
-                None => println!(
-                    "| {}×{}×{} | {} | {:.2} | (failed) | | | |",
+                    "| {}×{}×{} | {} | {:.2} | (failed) | | | | |",
                     d[0],
                     d[1],
                     d[2],

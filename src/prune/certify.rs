@@ -105,6 +105,16 @@ impl<'a> Certifier<'a> {
         }
     }
 
+    /// The name of the swept test that certifies cells under `motion` for `envelope`, without
+    /// building the test.
+    pub fn test_for(envelope: &MeshSolid, motion: &Motion) -> &'static str {
+        let tol = 1e-9 * envelope.bounds().size().max_element();
+        match PlanarMotion::new(motion, tol) {
+            Some(_) => "swept_slab",
+            None => "swept_ball",
+        }
+    }
+
     /// The name of the swept test used.
     pub fn test(&self) -> &'static str {
         match self.sweep {
@@ -245,37 +255,32 @@ impl<'a> Certifier<'a> {
         let (c, h) = Self::cell_box(spec, planar, lo, hi);
         let single = (0..3).all(|a| hi[a] - lo[a] == 1);
         let verdict = self.test_box(c, h);
-        if verdict == Verdict::Clear {
-            let inside = self.inside(c);
+        // A box decided as a whole: every selected cell in it inside (kept) or outside.
+        let mut decide = |inside: bool| {
             let v = spec.cell_volume();
             for k in lo[2]..hi[2] {
                 for j in lo[1]..hi[1] {
                     for i in lo[0]..hi[0] {
                         let idx = spec.index(i, j, k);
-                        if mask[idx] {
-                            if inside {
-                                kept.push(idx);
-                                tally.inside += v;
-                            } else {
-                                tally.outside += v;
-                            }
+                        if !mask[idx] {
+                            continue;
                         }
-                    }
-                }
-            }
-            return;
-        }
-        if self.leaves_somewhere(c, h) {
-            let v = spec.cell_volume();
-            for k in lo[2]..hi[2] {
-                for j in lo[1]..hi[1] {
-                    for i in lo[0]..hi[0] {
-                        if mask[spec.index(i, j, k)] {
+                        if inside {
+                            kept.push(idx);
+                            tally.inside += v;
+                        } else {
                             tally.outside += v;
                         }
                     }
                 }
             }
+        };
+        if verdict == Verdict::Clear {
+            decide(self.inside(c));
+            return;
+        }
+        if self.leaves_somewhere(c, h) {
+            decide(false);
             return;
         }
         if single {

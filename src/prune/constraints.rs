@@ -107,9 +107,7 @@ impl PointwiseConstraint for ContainmentUnderMotion {
                 ("exact".into(), None)
             }
             TrajectoryTest::Exact => (
-                Certifier::new(&self.envelope, &self.motion, SUBCELL_LEVELS)
-                    .test()
-                    .into(),
+                Certifier::test_for(&self.envelope, &self.motion).into(),
                 None,
             ),
         })
