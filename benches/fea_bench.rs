@@ -197,6 +197,45 @@ fn skfem(dims: [usize; 3], timeout_s: u64, solver: &str) -> Option<serde_json::V
     serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last()?).ok()
 }
 
+/// GNU Octave's top88 (benches/top88.m) on the half MBB beam `nelx`×`nely` for `iterations`
+/// iterations: seconds per iteration as top88 itself times them (Octave's start excluded), and
+/// the line it prints; or why it did not run.
+fn top88_mbb_per_iteration(
+    nelx: usize,
+    nely: usize,
+    iterations: usize,
+) -> Result<(f64, String), String> {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/benches");
+    let script = format!("top88({nelx},{nely},0.5,3,1.5,1,'mbb',{iterations});");
+    let out = Command::new("octave-cli")
+        .args(["-q", "--no-init-file", "--path", dir, "--eval", &script])
+        .output()
+        .map_err(|e| format!("octave-cli not found ({e})"))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("top88"))
+        .ok_or_else(|| {
+            format!(
+                "octave failed: {}",
+                String::from_utf8_lossy(&out.stderr).trim()
+            )
+        })?;
+    // "top88 mbb 300x100: N iterations, compliance C, S s"
+    let words: Vec<&str> = line.split_whitespace().collect();
+    let n: f64 = words
+        .get(3)
+        .and_then(|w| w.parse().ok())
+        .ok_or("no iteration count in top88's output")?;
+    let secs: f64 = words
+        .iter()
+        .rev()
+        .nth(1)
+        .and_then(|w| w.parse().ok())
+        .ok_or("no time in top88's output")?;
+    Ok((secs / n.max(1.0), line.to_string()))
+}
+
 fn f(v: &serde_json::Value, k: &str) -> f64 {
     v.get(k).and_then(|x| x.as_f64()).unwrap_or(f64::NAN)
 }
@@ -344,9 +383,13 @@ fn main() {
         }
     }
     if want("mbb") {
-        println!(
-            "\n## 2D 300×100 (top88's grid, 61k dofs): one solve (top88 under Octave: 1.23 s per iteration)"
-        );
+        println!("\n## 2D 300×100 (top88's grid, 61k dofs): one solve");
+        match top88_mbb_per_iteration(300, 100, 5) {
+            Ok((per, line)) => println!(
+                "- top88 under Octave, same run: {per:.3} s per iteration (assembly, direct solve, filter, OC update; `{line}`)"
+            ),
+            Err(e) => println!("- top88 skipped: {e}"),
+        }
         let grid = GridSpec::new(DVec3::ZERO, 1.0, [300, 100, 1]).expect("grid");
         let sup = [
             Support {

@@ -1,5 +1,5 @@
 //! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
-//! `cargo bench --bench unsweep [-- quick] [latch]`. Needs the Python packages of tests/reference.
+//! `cargo bench --bench unsweep [-- quick] [latch | levels]`. Needs the Python packages of tests/reference.
 //!
 //! For each case: our center and inner results (time, volume, error against manifold3d's
 //! extrapolated limit), manifold3d's N-copy results (time, volume), and for every result the
@@ -180,6 +180,62 @@ fn tempfile_dir() -> String {
     d.to_string_lossy().into_owned()
 }
 
+/// The rocker arm's certified volume and time against the number of sub-cell levels, beside
+/// center mode in the same run: what each level of refinement buys.
+fn levels(quick: bool) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/meshes/rocker-arm.obj");
+    let Ok(rocker) = load_mesh(path) else {
+        println!("rocker-arm mesh missing");
+        return;
+    };
+    let b = rocker.bounds();
+    let pivot = DVec3::new(
+        b.min.x,
+        0.5 * (b.min.y + b.max.y),
+        0.5 * (b.min.z + b.max.z),
+    );
+    let motion = Motion::rotation_deg(DVec3::Z, pivot, 0.0, 30.0).unwrap();
+    let n = if quick { 128.0 } else { 256.0 };
+    let c = ContainmentUnderMotion::new("rocker", &rocker, motion.clone(), TrajectoryTest::Exact)
+        .unwrap();
+    let domain = Domain::Box {
+        min: b.min,
+        max: b.max,
+    };
+    let spec = domain.grid(b.size().max_element() / n).unwrap();
+    let mask = domain.cells(spec, Mode::Center).cells;
+    // V∞ of the rocker arm from manifold3d's extrapolation (`cargo bench --bench unsweep`).
+    let v_inf = 0.0169261;
+    let t = Instant::now();
+    let centre = c.classify_volumes(&spec, Mode::Center, &mask).unwrap();
+    let tc = t.elapsed().as_secs_f64();
+    let vc = centre.cells.iter().filter(|&&k| k).count() as f64 * spec.cell_volume();
+    println!(
+        "\n## rocker-arm, {} cells: certified volume by sub-cell levels",
+        spec.len()
+    );
+    println!("V∞ = {v_inf} (manifold3d's extrapolation, stored from the full bench)");
+    println!("| levels | seconds | × center | certified | vs V∞ | undecided |");
+    println!("|---|---|---|---|---|---|");
+    println!(
+        "| center | {tc:.2} | 1 | {vc:.7} | {:+.2}% | — |",
+        100.0 * (vc - v_inf) / v_inf
+    );
+    for levels in 0..=feasible::prune::certify::SUBCELL_LEVELS {
+        let t = Instant::now();
+        let got = feasible::prune::certify::Certifier::new(c.envelope(), &motion, levels)
+            .classify(&spec, &mask);
+        let s = t.elapsed().as_secs_f64();
+        println!(
+            "| {levels} | {s:.2} | {:.1} | {:.7} | {:+.2}% | {:.7} |",
+            s / tc,
+            got.certified_volume,
+            100.0 * (got.certified_volume - v_inf) / v_inf,
+            got.undecided_volume
+        );
+    }
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "quick");
     let latch_path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj");
@@ -195,6 +251,10 @@ fn main() {
     );
     if std::env::args().any(|a| a == "latch") {
         return; // `-- latch`: the latch case only
+    }
+    if std::env::args().any(|a| a == "levels") {
+        levels(quick); // `-- levels`: the rocker arm's certified volume and time by sub-cell depth
+        return;
     }
     let rocker_path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/meshes/rocker-arm.obj");
     if let Ok(rocker) = load_mesh(rocker_path) {

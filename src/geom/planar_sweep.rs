@@ -405,93 +405,116 @@ impl<'a> SlabSweep<'a> {
         self.box_test_on(&[Piece::Point(p)], c, h)
     }
 
-    fn box_test_on(&self, path: &[Piece], c: DVec3, h: DVec3) -> Sweep {
-        let (k, u, v, tol) = (self.motion.k, self.motion.u, self.motion.v, self.tol);
-        let uv = |p: DVec3| DVec2::new(p[u], p[v]);
-        let (w0, w1) = (c[k] - h[k], c[k] + h[k]);
-        let flat = h[k] == 0.0;
-        // A w-range that crosses the open slab (or, for a section, touches its plane).
-        let crosses = |lo: f64, hi: f64| {
-            if flat {
-                lo <= w0 + tol && hi >= w0 - tol
-            } else {
-                hi > w0 + tol && lo < w1 - tol
-            }
-        };
-        let (cw0, cw1) = if flat { (w0 - tol, w0 + tol) } else { (w0, w1) };
-        let r = DVec2::new(h[u], h[v]).length() + tol;
-        let (mut pmin, mut pmax) = (DVec2::INFINITY, DVec2::NEG_INFINITY);
-        for p in path {
-            let (a, b) = p.bounds();
-            pmin = pmin.min(a);
-            pmax = pmax.max(b);
-        }
-        let (pmin, pmax) = (pmin - r, pmax + r);
-        // Arcs lie on circles: a box whose distances from a circle's centre all miss
-        // [ρ − r, ρ + r] is out of reach of that arc.
-        let all_arcs = path.iter().all(|p| matches!(p, Piece::Arc { .. }));
-        let apart = |bmin: DVec2, bmax: DVec2| {
-            if bmax.x < pmin.x || bmax.y < pmin.y || bmin.x > pmax.x || bmin.y > pmax.y {
-                return true;
-            }
-            all_arcs
-                && path.iter().all(|p| match *p {
-                    Piece::Arc { o, rho, .. } => {
-                        let near = o.clamp(bmin, bmax).distance(o);
-                        let far = (o - bmin).abs().max((bmax - o).abs()).length();
-                        near > rho + r || far < rho - r
+    /// Whether the box of centre `c` and half-extents `h` sweeps clear of the triangles of
+    /// `candidates` (slots of the mesh's triangles), as [`SlabSweep::box_test`] restricted to
+    /// them; with `near`, every candidate in reach is pushed to it (no early exit), so the boxes
+    /// inside this one need test only those.
+    ///
+    /// A box inside another (a sub-box, or a thinner slab) sweeps inside the other's region: its
+    /// centre's path stays within the distance between the centres of the other's path (the
+    /// motion is rigid), and that distance plus its half-diagonal is at most the other's. So the
+    /// triangles in reach of a sub-box are among those in reach of the box.
+    pub fn box_test_among(
+        &self,
+        c: DVec3,
+        h: DVec3,
+        candidates: &[u32],
+        near: Option<&mut Vec<u32>>,
+    ) -> Sweep {
+        PATH.with(|p| {
+            let mut path = p.borrow_mut();
+            self.motion.path_into(c, &mut path);
+            self.among_on(&path, c, h, candidates, near)
+        })
+    }
+
+    /// [`SlabSweep::box_test_at_rest`] restricted to `candidates`: where the box is in reach of
+    /// none of them. The box at any pose lies in the region it sweeps, so where `candidates` are
+    /// the triangles in reach of a box containing it, the answer is that of the whole mesh.
+    pub fn box_test_at_rest_among(&self, c: DVec3, h: DVec3, candidates: &[u32]) -> Sweep {
+        let p = DVec2::new(c[self.motion.u], c[self.motion.v]);
+        self.among_on(&[Piece::Point(p)], c, h, candidates, None)
+    }
+
+    fn among_on(
+        &self,
+        path: &[Piece],
+        c: DVec3,
+        h: DVec3,
+        candidates: &[u32],
+        near: Option<&mut Vec<u32>>,
+    ) -> Sweep {
+        {
+            let reach = Reach::new(self, path, c, h);
+            let mut near = near;
+            let mut slanted = None;
+            for &slot in candidates {
+                if let Some(s) = reach.meets(self, slot as usize) {
+                    match near.as_deref_mut() {
+                        Some(out) => {
+                            out.push(slot);
+                            slanted = Some(slanted.unwrap_or(false) | s);
+                        }
+                        None => return Sweep::Meets { slanted: s },
                     }
-                    _ => false,
-                })
-        };
-        let near = |poly: &[DVec2]| path.iter().any(|q| q.distance_to_polygon(poly) <= r);
+                }
+            }
+            match slanted {
+                Some(slanted) => Sweep::Meets { slanted },
+                None => Sweep::Clear,
+            }
+        }
+    }
+
+    /// [`SlabSweep::box_test`] over the whole mesh, pushing every triangle in reach to `near`
+    /// (the candidates of [`SlabSweep::box_test_among`] for the boxes inside this one).
+    pub fn box_test_collect(&self, c: DVec3, h: DVec3, near: &mut Vec<u32>) -> Sweep {
+        PATH.with(|p| {
+            let mut path = p.borrow_mut();
+            self.motion.path_into(c, &mut path);
+            self.traverse(&path, c, h, Some(near))
+        })
+    }
+
+    fn box_test_on(&self, path: &[Piece], c: DVec3, h: DVec3) -> Sweep {
+        self.traverse(path, c, h, None)
+    }
+
+    /// The BVH walk of the swept-slab test: stops at the first triangle in reach, or with
+    /// `near` collects them all.
+    fn traverse(&self, path: &[Piece], c: DVec3, h: DVec3, near: Option<&mut Vec<u32>>) -> Sweep {
         if self.bvh.nodes.is_empty() {
             return Sweep::Clear;
         }
+        let reach = Reach::new(self, path, c, h);
+        let k = self.motion.k;
+        let uv = |p: DVec3| DVec2::new(p[self.motion.u], p[self.motion.v]);
+        let mut near = near;
+        let mut slanted = None;
         let mut stack = [0u32; 128];
         let mut top = 1usize;
         while top > 0 {
             top -= 1;
             let node = &self.bvh.nodes[stack[top] as usize];
             let b = &node.bounds;
-            if !crosses(b.min[k], b.max[k]) {
+            if !reach.crosses(b.min[k], b.max[k]) {
                 continue;
             }
             let (bmin, bmax) = (uv(b.min), uv(b.max));
-            if apart(bmin, bmax) {
+            if reach.apart(bmin, bmax) {
                 continue;
             }
             if node.is_leaf() {
                 let s = node.first as usize;
                 for slot in s..s + node.count as usize {
-                    let at = &self.tris[slot];
-                    if !crosses(at.lo, at.hi) {
-                        continue;
-                    }
-                    let mut poly = [DVec2::ZERO; 5];
-                    let n = if at.parallel {
-                        poly[..2].copy_from_slice(&at.uv[..2]);
-                        2
-                    } else if at.lo >= cw0 && at.hi <= cw1 {
-                        poly[..3].copy_from_slice(&at.uv);
-                        3
-                    } else {
-                        let t = &self.bvh.tris[slot];
-                        clip_to_slab(t, k, cw0, cw1, |i, p| poly[i] = uv(p))
-                    };
-                    let poly = &poly[..n];
-                    let (qmin, qmax) = poly
-                        .iter()
-                        .fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(a, b), &p| {
-                            (a.min(p), b.max(p))
-                        });
-                    if apart(qmin, qmax) {
-                        continue;
-                    }
-                    if near(poly) {
-                        return Sweep::Meets {
-                            slanted: !at.parallel,
-                        };
+                    if let Some(s) = reach.meets(self, slot) {
+                        match near.as_deref_mut() {
+                            Some(out) => {
+                                out.push(slot as u32);
+                                slanted = Some(slanted.unwrap_or(false) | s);
+                            }
+                            None => return Sweep::Meets { slanted: s },
+                        }
                     }
                 }
             } else {
@@ -501,7 +524,7 @@ impl<'a> SlabSweep<'a> {
                     bmax,
                     DVec2::new(bmin.x, bmax.y),
                 ];
-                if near(&rect) {
+                if reach.near(&rect) {
                     if top + 2 > stack.len() {
                         // Deeper than any BVH obvhs builds; decide conservatively.
                         return Sweep::Meets { slanted: true };
@@ -512,7 +535,128 @@ impl<'a> SlabSweep<'a> {
                 }
             }
         }
-        Sweep::Clear
+        match slanted {
+            Some(slanted) => Sweep::Meets { slanted },
+            None => Sweep::Clear,
+        }
+    }
+}
+
+/// The region one box sweeps, as the swept-slab test sees it: the slab along the axis, and the
+/// discs of radius `r` about the centre's path in the plane.
+struct Reach<'p> {
+    path: &'p [Piece],
+    k: usize,
+    u: usize,
+    v: usize,
+    tol: f64,
+    w0: f64,
+    w1: f64,
+    flat: bool,
+    cw0: f64,
+    cw1: f64,
+    r: f64,
+    pmin: DVec2,
+    pmax: DVec2,
+    all_arcs: bool,
+}
+
+impl<'p> Reach<'p> {
+    fn new(sweep: &SlabSweep, path: &'p [Piece], c: DVec3, h: DVec3) -> Self {
+        let (k, u, v, tol) = (sweep.motion.k, sweep.motion.u, sweep.motion.v, sweep.tol);
+        let (w0, w1) = (c[k] - h[k], c[k] + h[k]);
+        let flat = h[k] == 0.0;
+        let (cw0, cw1) = if flat { (w0 - tol, w0 + tol) } else { (w0, w1) };
+        let r = DVec2::new(h[u], h[v]).length() + tol;
+        let (mut pmin, mut pmax) = (DVec2::INFINITY, DVec2::NEG_INFINITY);
+        for p in path {
+            let (a, b) = p.bounds();
+            pmin = pmin.min(a);
+            pmax = pmax.max(b);
+        }
+        Self {
+            path,
+            k,
+            u,
+            v,
+            tol,
+            w0,
+            w1,
+            flat,
+            cw0,
+            cw1,
+            r,
+            pmin: pmin - r,
+            pmax: pmax + r,
+            // Arcs lie on circles: a box whose distances from a circle's centre all miss
+            // [ρ − r, ρ + r] is out of reach of that arc.
+            all_arcs: path.iter().all(|p| matches!(p, Piece::Arc { .. })),
+        }
+    }
+
+    /// Whether a w-range crosses the open slab (or, for a section, touches its plane).
+    fn crosses(&self, lo: f64, hi: f64) -> bool {
+        if self.flat {
+            lo <= self.w0 + self.tol && hi >= self.w0 - self.tol
+        } else {
+            hi > self.w0 + self.tol && lo < self.w1 - self.tol
+        }
+    }
+
+    /// Whether the plane box [bmin, bmax] is surely out of reach.
+    fn apart(&self, bmin: DVec2, bmax: DVec2) -> bool {
+        let (pmin, pmax) = (self.pmin, self.pmax);
+        if bmax.x < pmin.x || bmax.y < pmin.y || bmin.x > pmax.x || bmin.y > pmax.y {
+            return true;
+        }
+        self.all_arcs
+            && self.path.iter().all(|p| match *p {
+                Piece::Arc { o, rho, .. } => {
+                    let near = o.clamp(bmin, bmax).distance(o);
+                    let far = (o - bmin).abs().max((bmax - o).abs()).length();
+                    near > rho + self.r || far < rho - self.r
+                }
+                _ => false,
+            })
+    }
+
+    /// Whether the convex polygon comes within reach of the path.
+    fn near(&self, poly: &[DVec2]) -> bool {
+        self.path
+            .iter()
+            .any(|q| q.distance_to_polygon(poly) <= self.r)
+    }
+
+    /// Whether triangle `slot` is in reach: `Some(slanted)` if so.
+    fn meets(&self, sweep: &SlabSweep, slot: usize) -> Option<bool> {
+        let at = &sweep.tris[slot];
+        if !self.crosses(at.lo, at.hi) {
+            return None;
+        }
+        let (k, u, v) = (self.k, self.u, self.v);
+        let mut poly = [DVec2::ZERO; 5];
+        let n = if at.parallel {
+            poly[..2].copy_from_slice(&at.uv[..2]);
+            2
+        } else if at.lo >= self.cw0 && at.hi <= self.cw1 {
+            poly[..3].copy_from_slice(&at.uv);
+            3
+        } else {
+            let t = &sweep.bvh.tris[slot];
+            clip_to_slab(t, k, self.cw0, self.cw1, |i, p| {
+                poly[i] = DVec2::new(p[u], p[v])
+            })
+        };
+        let poly = &poly[..n];
+        let (qmin, qmax) = poly
+            .iter()
+            .fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(a, b), &p| {
+                (a.min(p), b.max(p))
+            });
+        if self.apart(qmin, qmax) {
+            return None;
+        }
+        self.near(poly).then_some(!at.parallel)
     }
 }
 
@@ -671,6 +815,74 @@ mod tests {
         assert_eq!(n, 4);
         assert!(out.iter().all(|p| p.z >= 0.5 - 1e-15 && p.z <= 1.0 + 1e-15));
         assert_eq!(clip_to_slab(&t, 2, 3.0, 4.0, |_, _| ()), 0);
+    }
+
+    #[test]
+    fn sub_boxes_tested_among_the_triangles_in_reach_of_their_box_answer_as_the_whole_mesh() {
+        use crate::geom::TriMesh;
+        let mut seed = 5u64;
+        let mut r = || rng(&mut seed);
+        // A soup of 400 small triangles in the unit cube, slanted and parallel to the axis.
+        let mut v = Vec::new();
+        let mut t = Vec::new();
+        for i in 0..400u32 {
+            let a = DVec3::new(r(), r(), r());
+            let d = |r: &mut dyn FnMut() -> f64| DVec3::new(r() - 0.5, r() - 0.5, r() - 0.5) * 0.3;
+            let (b, mut c) = (a + d(&mut r), a + d(&mut r));
+            if i % 3 == 0 {
+                c = DVec3::new(b.x, b.y, a.z + 0.2); // a face parallel to z
+            }
+            v.extend([a, b, c]);
+            t.push([3 * i, 3 * i + 1, 3 * i + 2]);
+        }
+        let mesh = TriMesh::new(v, t).unwrap();
+        let bvh = TriangleBvh::new(&mesh);
+        let rot = Motion::rotation_deg(DVec3::Z, DVec3::new(0.5, 0.5, 0.0), 0.0, 30.0).unwrap();
+        let sweep = SlabSweep::new(PlanarMotion::new(&rot, 1e-9).unwrap(), &bvh, 1e-9);
+        let all: Vec<u32> = (0..bvh.tris.len() as u32).collect();
+        let (mut clear, mut meets) = (0, 0);
+        for _ in 0..300 {
+            let c = DVec3::new(r(), r(), r());
+            let h = DVec3::new(r(), r(), r()) * 0.04 + DVec3::splat(0.002);
+            let plain = sweep.box_test(c, h) == Sweep::Clear;
+            let mut near = Vec::new();
+            assert_eq!(
+                sweep.box_test_collect(c, h, &mut near) == Sweep::Clear,
+                plain
+            );
+            assert_eq!(near.is_empty(), plain);
+            assert_eq!(
+                sweep.box_test_among(c, h, &all, None) == Sweep::Clear,
+                plain
+            );
+            for s in 0..8usize {
+                let q = 0.5 * h;
+                let off = |a: usize| if s & (1 << a) == 0 { -q[a] } else { q[a] };
+                let cc = c + DVec3::new(off(0), off(1), off(2));
+                let full = sweep.box_test(cc, q) == Sweep::Clear;
+                assert_eq!(
+                    sweep.box_test_among(cc, q, &near, None) == Sweep::Clear,
+                    full
+                );
+                if full {
+                    clear += 1
+                } else {
+                    meets += 1
+                }
+                // The sub-box at rest anywhere along its path, and its centre's own path.
+                let y = rot.pose(r()).transform_point3(cc);
+                assert_eq!(
+                    sweep.box_test_at_rest_among(y, q, &near) == Sweep::Clear,
+                    sweep.box_test_at_rest(y, q) == Sweep::Clear
+                );
+                assert_eq!(
+                    sweep.box_test_among(cc, DVec3::ZERO, &near, None) == Sweep::Clear,
+                    sweep.box_test(cc, DVec3::ZERO) == Sweep::Clear
+                );
+            }
+        }
+        // Both answers occur, so the comparison means something.
+        assert!(clear > 100 && meets > 100, "clear {clear}, meets {meets}");
     }
 
     #[test]

@@ -39,7 +39,9 @@ def main():
     else:
         mesh = MeshHex.init_tensor(*axes)
         e1, e0 = ElementHex1(), ElementHex0()
-    basis = Basis(mesh, ElementVector(e1))
+    # Two Gauss points per direction integrate the Q1 stiffness on a voxel grid exactly (the
+    # integrand has degree at most 2 in each coordinate); skfem's default order is 2-3x costlier.
+    basis = Basis(mesh, ElementVector(e1), intorder=3)
     basis0 = basis.with_element(e0)
     E, nu = float(spec["E"]), float(spec["nu"])
     lam = E * nu / ((1 + nu) * (1 - 2 * nu))
