@@ -251,7 +251,15 @@ fn main() {
         let sizes: &[[usize; 3]] = if quick {
             &[[64, 32, 32]]
         } else {
-            &[[64, 32, 32], [128, 64, 64], [192, 96, 96]]
+            // Up to 10^7 and 3×10^7 elements (31M and 93M dofs): one at a time, each in its
+            // own process.
+            &[
+                [64, 32, 32],
+                [128, 64, 64],
+                [192, 96, 96],
+                [400, 160, 160],
+                [640, 240, 200],
+            ]
         };
         for &d in sizes {
             let r = run_child(d, "solid", 1e-6);

@@ -166,7 +166,216 @@ impl H8Quarters {
 /// of every element's product. The element's 24 dofs are four runs of six contiguous values of
 /// `x`, one per node line of the element row.
 fn apply_h8(lat: Lattice, ke: &[f64], scale: &[f64], x: &[f64], y: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx512() {
+        apply_h8_wide(lat, ke, scale, x, y);
+        return;
+    }
     apply_h8_with(has_avx2_fma(), lat, ke, scale, x, y);
+}
+
+/// Lanes of the element-parallel H8 kernel: eight consecutive elements of a row.
+const WIDE: usize = 8;
+
+/// The H8 element matrix for the element-parallel kernel: `k[q][c][r] = K[6q + r][c]`, the rows
+/// of the element's two nodes on node line `q` (see [`H8Quarters`]), by column.
+struct H8Rows {
+    k: [[[f64; 6]; 24]; 4],
+}
+
+impl H8Rows {
+    fn new(ke: &[f64]) -> Self {
+        let mut h = Self {
+            k: [[[0.0; 6]; 24]; 4],
+        };
+        for (q, kq) in h.k.iter_mut().enumerate() {
+            for (c, col) in kq.iter_mut().enumerate() {
+                for (r, v) in col.iter_mut().enumerate() {
+                    *v = ke[(6 * q + r) * 24 + c];
+                }
+            }
+        }
+        h
+    }
+}
+
+/// Per-task scratch of the element-parallel H8 kernel: the node lines of `x` around the current
+/// output line, de-interleaved (`3` component runs of `plen` values each, zero-padded), in nine
+/// slots chosen by the line's `(j mod 3, k mod 3)` so that the next output line along y reuses
+/// six of them; and the zero-padded scales of the (up to four) element rows of the line.
+struct WideScratch {
+    plen: usize,
+    lines: Vec<f64>,
+    tags: [usize; 9],
+    scales: Vec<f64>,
+}
+
+impl WideScratch {
+    fn new(nnx: usize) -> Self {
+        let plen = nnx.div_ceil(WIDE) * WIDE + WIDE;
+        Self {
+            plen,
+            lines: vec![0.0; 9 * 3 * plen],
+            tags: [usize::MAX; 9],
+            scales: vec![0.0; 4 * plen],
+        }
+    }
+
+    /// The slot holding node line `(j, k)` (index `id`) of `x`, de-interleaving it on a miss.
+    fn line(&mut self, x: &[f64], line: usize, j: usize, k: usize, id: usize) -> usize {
+        let slot = j % 3 + 3 * (k % 3);
+        if self.tags[slot] != id {
+            let xl = &x[id * line..(id + 1) * line];
+            let dst = &mut self.lines[slot * 3 * self.plen..(slot + 1) * 3 * self.plen];
+            let (d0, rest) = dst.split_at_mut(self.plen);
+            let (d1, d2) = rest.split_at_mut(self.plen);
+            for (i, v) in xl.chunks_exact(3).enumerate() {
+                d0[i] = v[0];
+                d1[i] = v[1];
+                d2[i] = v[2];
+            }
+            self.tags[slot] = id;
+        }
+        slot
+    }
+}
+
+/// `y = K x` for H8 elements, node line by node line as [`apply_h8_with`], but vectorised across
+/// elements instead of matrix rows: eight consecutive elements of a row share every operation
+/// (AVX-512 lanes), the element's 24 values coming from de-interleaved copies of the node lines
+/// (contiguous loads), so no lane is padding and the matrix entries are broadcast operands.
+#[cfg(target_arch = "x86_64")]
+fn apply_h8_wide(lat: Lattice, ke: &[f64], scale: &[f64], x: &[f64], y: &mut [f64]) {
+    let k = H8Rows::new(ke);
+    let [nex, ney, nez] = lat.elems;
+    let (nnx, nny) = (nex + 1, ney + 1);
+    let line = 3 * nnx;
+    let lines = nny * (nez + 1);
+    let lpt = rows_per_task(lines, 4 * 192 * nex);
+    y.par_chunks_mut(line * lpt)
+        .enumerate()
+        .for_each(|(c, ys)| {
+            let mut sc = WideScratch::new(nnx);
+            for (r, yline) in ys.chunks_exact_mut(line).enumerate() {
+                let l = c * lpt + r;
+                let (jn, kn) = (l % nny, l / nny);
+                let mut quarters = [(0usize, [0usize; 4]); 4];
+                let mut nq = 0;
+                for q in 0..4 {
+                    let (by, bz) = (q & 1, q >> 1);
+                    let (Some(je), Some(ke)) = (jn.checked_sub(by), kn.checked_sub(bz)) else {
+                        continue;
+                    };
+                    if je >= ney || ke >= nez {
+                        continue;
+                    }
+                    let mut slots = [0usize; 4];
+                    for (t, slot) in slots.iter_mut().enumerate() {
+                        let (j, kk) = (je + (t & 1), ke + (t >> 1));
+                        *slot = sc.line(x, line, j, kk, j + nny * kk);
+                    }
+                    let s = &scale[(je + ney * ke) * nex..(je + 1 + ney * ke) * nex];
+                    sc.scales[q * sc.plen..q * sc.plen + nex].copy_from_slice(s);
+                    quarters[nq] = (q, slots);
+                    nq += 1;
+                }
+                // SAFETY: the CPU supports AVX-512F (checked by the caller via `has_avx512`).
+                unsafe { h8_line_avx512(&k, &quarters[..nq], &sc, yline) };
+            }
+        });
+}
+
+/// One output node line of [`apply_h8_wide`]: for each run of eight elements, the six rows of
+/// each quarter (the line's two nodes per element) accumulate over the 24 columns, are scaled by
+/// the element scales, and the right node's values move one lane up (carried across runs) to
+/// join the left node's.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn h8_line_avx512(
+    k: &H8Rows,
+    quarters: &[(usize, [usize; 4])],
+    sc: &WideScratch,
+    yline: &mut [f64],
+) {
+    use std::arch::x86_64::*;
+    let nnx = yline.len() / 3;
+    let plen = sc.plen;
+    let chunks = nnx.div_ceil(WIDE);
+    // Loads reach index (chunks - 1) * 8 + 1 + 7 = 8 chunks < plen of each component run.
+    assert!(sc.lines.len() == 27 * plen && sc.scales.len() == 4 * plen && chunks * WIDE < plen);
+    assert!(
+        quarters
+            .iter()
+            .all(|(q, s)| *q < 4 && s.iter().all(|&t| t < 9))
+    );
+    let lp = sc.lines.as_ptr();
+    let sp = sc.scales.as_ptr();
+    // SAFETY (all intrinsics): AVX-512F is enabled; every load lies in the buffers by the
+    // assertions above, and every store goes to a local array.
+    unsafe {
+        let zero = _mm512_setzero_pd();
+        let mut prev = [zero; 3];
+        let mut out = [[0.0f64; WIDE]; 3];
+        for ch in 0..chunks {
+            let i0 = ch * WIDE;
+            let mut w0 = [zero; 3];
+            let mut w1 = [zero; 3];
+            for &(q, slots) in quarters {
+                let kq = &k.k[q];
+                // Two accumulator sets (even and odd node lines of the element) halve the FMA
+                // dependency chains.
+                let mut a = [[zero; 6]; 2];
+                for t in 0..4 {
+                    let base = lp.add(slots[t] * 3 * plen + i0);
+                    let acc = &mut a[t & 1];
+                    for bx in 0..2 {
+                        for comp in 0..3 {
+                            let u = _mm512_loadu_pd(base.add(comp * plen + bx));
+                            let col = &kq[6 * t + 3 * bx + comp];
+                            for r in 0..6 {
+                                acc[r] = _mm512_fmadd_pd(_mm512_set1_pd(col[r]), u, acc[r]);
+                            }
+                        }
+                    }
+                }
+                let s = _mm512_loadu_pd(sp.add(q * plen + i0));
+                for comp in 0..3 {
+                    let lo = _mm512_add_pd(a[0][comp], a[1][comp]);
+                    let hi = _mm512_add_pd(a[0][3 + comp], a[1][3 + comp]);
+                    w0[comp] = _mm512_fmadd_pd(s, lo, w0[comp]);
+                    w1[comp] = _mm512_fmadd_pd(s, hi, w1[comp]);
+                }
+            }
+            for comp in 0..3 {
+                // Lane 0 takes the previous run's last right-node value, lane j the right-node
+                // value of element j - 1.
+                let sh = _mm512_castsi512_pd(_mm512_alignr_epi64::<7>(
+                    _mm512_castpd_si512(w1[comp]),
+                    _mm512_castpd_si512(prev[comp]),
+                ));
+                prev[comp] = w1[comp];
+                _mm512_storeu_pd(out[comp].as_mut_ptr(), _mm512_add_pd(w0[comp], sh));
+            }
+            let n = (nnx - i0).min(WIDE);
+            for (i, yv) in yline[3 * i0..3 * (i0 + n)].chunks_exact_mut(3).enumerate() {
+                yv[0] = out[0][i];
+                yv[1] = out[1][i];
+                yv[2] = out[2][i];
+            }
+        }
+    }
+}
+
+/// Whether the AVX-512F element-parallel kernels can run on this CPU.
+pub(crate) fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 
 /// [`apply_h8`] with the AVX2 + FMA build of the kernel when `fast` (which must come from
@@ -601,6 +810,11 @@ mod tests {
             [1, 4, 1],
             [1, 1, 5],
             [9, 6, 7],
+            [7, 2, 3],
+            [8, 3, 2],
+            [15, 2, 2],
+            [16, 1, 2],
+            [23, 4, 3],
         ] {
             let lat = Lattice::new(3, elems);
             let scale: Vec<f64> = (0..lat.num_elems())
@@ -615,12 +829,18 @@ mod tests {
             apply_elements::<3, 24>(lat, &el.stiffness, &scale, &x, &mut y0);
             apply_h8(lat, &el.stiffness, &scale, &x, &mut y1);
             apply_h8_with(false, lat, &el.stiffness, &scale, &x, &mut y2);
+            let mut y3 = vec![1.0; x.len()];
+            apply_h8_with(has_avx2_fma(), lat, &el.stiffness, &scale, &x, &mut y3);
             let norm = y0.iter().map(|v| v * v).sum::<f64>().sqrt();
-            for ((a, b), c) in y0.iter().zip(&y1).zip(&y2) {
+            for (((a, b), c), d) in y0.iter().zip(&y1).zip(&y2).zip(&y3) {
                 assert!((a - b).abs() <= 1e-12 * norm, "{elems:?}: {a} vs {b}");
                 assert!(
                     (a - c).abs() <= 1e-12 * norm,
                     "{elems:?} (plain): {a} vs {c}"
+                );
+                assert!(
+                    (a - d).abs() <= 1e-12 * norm,
+                    "{elems:?} (avx2): {a} vs {d}"
                 );
             }
         }

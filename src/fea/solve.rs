@@ -184,14 +184,8 @@ impl<'m> Solver<'m> {
             Method::Auto => Method::Multigrid,
             m => m,
         };
-        let forces: Vec<Vec<f64>> = (0..model.cases.len())
-            .map(|c| {
-                let mut f = model.force(c, element_scale);
-                for &d in &model.fixed {
-                    f[d] = 0.0;
-                }
-                f
-            })
+        let mut forces: Vec<Vec<f64>> = (0..model.cases.len())
+            .map(|c| case_force(model, c, element_scale))
             .collect();
         let mut cases = Vec::with_capacity(model.cases.len());
         let setup_seconds;
@@ -235,14 +229,17 @@ impl<'m> Solver<'m> {
                 };
                 h.coarse_seconds = 0.0;
                 levels = h.num_levels();
-                for (c, f) in forces.iter().enumerate() {
+                for (c, f) in forces.iter_mut().enumerate() {
                     let x0 = warm
                         .and_then(|w| w.cases.get(c))
                         .map(|w| w.displacement.as_slice())
                         .filter(|w| w.len() == n);
-                    let r = pcg(&op, h, f, x0, opts).map_err(|e| {
+                    // The force vector becomes the residual during the iterations; built again
+                    // after them.
+                    let r = pcg_owned(&op, h, std::mem::take(f), x0, opts).map_err(|e| {
                         Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
                     })?;
+                    *f = case_force(model, c, element_scale);
                     cases.push((r.x, r.iterations));
                 }
                 log::debug!(
@@ -296,6 +293,15 @@ impl<'m> Solver<'m> {
     }
 }
 
+/// The force vector of load case `c`, zero at the fixed dofs.
+fn case_force(model: &Model, c: usize, element_scale: &[f64]) -> Vec<f64> {
+    let mut f = model.force(c, element_scale);
+    for &d in &model.fixed {
+        f[d] = 0.0;
+    }
+    f
+}
+
 fn check_scales(model: &Model, s: &[f64]) -> Result<()> {
     let ne = model.lattice.num_elems();
     if s.len() != ne {
@@ -341,8 +347,21 @@ pub(crate) fn pcg(
     x0: Option<&[f64]>,
     opts: &SolverOptions,
 ) -> Result<Pcg> {
+    pcg_owned(op, h, f.to_vec(), x0, opts)
+}
+
+/// [`pcg`] taking the right-hand side by value: its storage becomes the residual (one vector
+/// fewer held during the iterations). The fine V-cycle's scratch is the `K p` vector, free
+/// between its uses.
+pub(crate) fn pcg_owned(
+    op: &FineOperator,
+    h: &mut Hierarchy,
+    f: Vec<f64>,
+    x0: Option<&[f64]>,
+    opts: &SolverOptions,
+) -> Result<Pcg> {
     let n = f.len();
-    let fnorm = dot(f, f).sqrt();
+    let fnorm = dot(&f, &f).sqrt();
     let done = |x, iterations| Pcg { x, iterations };
     if fnorm == 0.0 {
         return Ok(done(vec![0.0; n], 0));
@@ -356,13 +375,14 @@ pub(crate) fn pcg(
     }
     let mut q = vec![0.0; n];
     op.apply(&x, &mut q);
-    let mut r: Vec<f64> = f.par_iter().zip(&q).map(|(a, b)| a - b).collect();
+    let mut r = f;
+    r.par_iter_mut().zip(&q).for_each(|(a, b)| *a -= b);
     let tol = opts.tolerance * fnorm;
     if dot(&r, &r).sqrt() <= tol {
         return Ok(done(x, 0));
     }
     let mut z = vec![0.0; n];
-    h.precondition(op, &r, &mut z);
+    h.precondition_with(op, &r, &mut z, &mut q);
     let mut p = z.clone();
     let mut rz = dot(&r, &z);
     let (mut t_apply, mut t_prec) = (0.0, 0.0);
@@ -386,7 +406,7 @@ pub(crate) fn pcg(
             return Ok(done(x, it));
         }
         let t = Instant::now();
-        h.precondition(op, &r, &mut z);
+        h.precondition_with(op, &r, &mut z, &mut q);
         t_prec += t.elapsed().as_secs_f64();
         let rz_new = dot(&r, &z);
         let beta = rz_new / rz;

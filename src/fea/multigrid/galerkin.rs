@@ -9,7 +9,8 @@
 use rayon::prelude::*;
 
 use super::stencil::{
-    Stencil, assemble_elements_into, neighbour_offsets, shift, stencil_index, stencil_len,
+    HalfStencil, Stencil, assemble_elements_half, assemble_elements_into, neighbour_offsets, shift,
+    stencil_index, stencil_len,
 };
 use super::transfer::prolong_weights;
 use crate::fea::lattice::{Lattice, corner_bit};
@@ -101,6 +102,9 @@ pub(super) struct ElementProducts {
     m: usize,
     offsets: Vec<[usize; 3]>,
     mats: Vec<Vec<f64>>,
+    /// `Σ mats`: the product of a coarse element whose descendants all have one scale and no
+    /// fixed dof (most of a solid or void region).
+    sum: Vec<f64>,
     masked: rustc_hash::FxHashMap<(usize, u32), Vec<f64>>,
 }
 
@@ -152,11 +156,18 @@ impl ElementProducts {
                 ((q, pat), rtkr(d, &interps[q], &km))
             })
             .collect();
+        let mut sum = vec![0.0; ne * ne];
+        for mat in &mats {
+            for (a, b) in sum.iter_mut().zip(mat) {
+                *a += b;
+            }
+        }
         Self {
             coarse,
             m,
             offsets,
             mats,
+            sum,
             masked,
         }
     }
@@ -165,18 +176,56 @@ impl ElementProducts {
 /// The Galerkin operator `Pᵀ K P` on the lattice `level` times coarser, assembled from the fine
 /// elements directly into `out` (overwritten): each coarse element sums `s_d R_dᵀ K R_d` over
 /// its fine descendants `d` (precomputed per offset in `prod`), except descendants with fixed
-/// dofs, whose rows and columns are masked first (`patterns` from [`fixed_patterns`]).
+/// dofs, whose rows and columns are masked first (`patterns` from [`fixed_patterns`]). A coarse
+/// element whose descendants all lie in the grid, share one scale `s` and have no fixed dof
+/// takes `s Σ_d R_dᵀ K R_d` at once (the same sum, added in another order).
 pub(super) fn galerkin_from_elements(
     op: &FineOperator,
     patterns: &[u32],
     prod: &ElementProducts,
     out: &mut Stencil,
 ) {
+    debug_assert_eq!(out.lat, prod.coarse);
+    assemble_elements_into(out, coarse_element(op, patterns, prod));
+}
+
+/// [`galerkin_from_elements`] into the compact single-precision storage (3D).
+pub(super) fn galerkin_from_elements_half(
+    op: &FineOperator,
+    patterns: &[u32],
+    prod: &ElementProducts,
+    out: &mut HalfStencil,
+) {
+    debug_assert_eq!(out.lat, prod.coarse);
+    assemble_elements_half(out, coarse_element(op, patterns, prod));
+}
+
+/// The element matrices of [`galerkin_from_elements`]: `f(coarse element, out)` adds its matrix.
+fn coarse_element<'a>(
+    op: &'a FineOperator,
+    patterns: &'a [u32],
+    prod: &'a ElementProducts,
+) -> impl Fn([usize; 3], &mut [f64]) + Sync + 'a {
     let fine = op.lat;
     let m = prod.m;
-    debug_assert_eq!(out.lat, prod.coarse);
     let fast = crate::fea::operator::has_avx2_fma();
-    assemble_elements_into(out, |[ci, cj, ck], out| {
+    let mz = if fine.dim == 3 { m } else { 1 };
+    move |[ci, cj, ck], out: &mut [f64]| {
+        let (fi, fj, fk) = (m * ci, m * cj, m * ck);
+        if fi + m <= fine.elems[0] && fj + m <= fine.elems[1] && fk + mz <= fine.elems[2] {
+            let s0 = op.scale[fine.elem(fi, fj, fk)];
+            let uniform = (0..mz).all(|dk| {
+                (0..m).all(|dj| {
+                    let e = fine.elem(fi, fj + dj, fk + dk);
+                    op.scale[e..e + m].iter().all(|&s| s == s0)
+                        && patterns[e..e + m].iter().all(|&p| p == 0)
+                })
+            });
+            if uniform {
+                crate::fea::operator::scaled_add(fast, out, s0, &prod.sum);
+                return;
+            }
+        }
         for (q, o) in prod.offsets.iter().enumerate() {
             let (fi, fj, fk) = (m * ci + o[0], m * cj + o[1], m * ck + o[2]);
             if fi >= fine.elems[0] || fj >= fine.elems[1] || fk >= fine.elems[2] {
@@ -195,7 +244,7 @@ pub(super) fn galerkin_from_elements(
             };
             crate::fea::operator::scaled_add(fast, out, s, mat);
         }
-    })
+    }
 }
 
 /// `Pᵀ A P` of a stencil operator onto the next coarser lattice.

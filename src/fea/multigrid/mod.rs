@@ -18,11 +18,15 @@ use crate::error::{Error, Result};
 use crate::fea::lattice::Lattice;
 use crate::fea::operator::FineOperator;
 use galerkin::{
-    ElementProducts, MAX_DESCENDANTS, fixed_patterns, galerkin_from_elements, galerkin_from_stencil,
+    ElementProducts, MAX_DESCENDANTS, fixed_patterns, galerkin_from_elements,
+    galerkin_from_elements_half, galerkin_from_stencil,
 };
 
 pub use crate::fea::direct::{DirectSolver, Symbolic, SymbolicCache};
-pub use stencil::{Stencil, assemble_elements, fine_stencil, neighbour_offsets, stencil_len};
+pub use stencil::{
+    HalfStencil, Stencil, assemble_elements, assemble_elements_half, fine_stencil,
+    neighbour_offsets, stencil_len,
+};
 pub use transfer::{prolong_add, restrict, restrict_residual};
 
 /// Multigrid settings.
@@ -60,12 +64,30 @@ pub fn level_lattices(fine: Lattice, max_coarse_dofs: usize) -> Vec<Lattice> {
     v
 }
 
+/// The operator of a level.
+enum LevelOp {
+    /// The fine level: matrix-free ([`FineOperator`]).
+    Fine,
+    /// An assembled stencil (the coarsest level, and levels a coarser one is computed from).
+    Full(Stencil),
+    /// A compact single-precision stencil (the other 3D levels, assembled from fine elements).
+    Half(HalfStencil),
+}
+
+impl LevelOp {
+    fn full(&self) -> Option<&Stencil> {
+        match self {
+            LevelOp::Full(s) => Some(s),
+            _ => None,
+        }
+    }
+}
+
 struct Level {
     lat: Lattice,
-    /// `None` on the fine (matrix-free) level.
-    stencil: Option<Stencil>,
-    /// `omega / diag`, zero at fixed or dead dofs.
-    inv_diag: Vec<f64>,
+    op: LevelOp,
+    /// `omega / diag` (single precision), zero at fixed or dead dofs.
+    inv_diag: Vec<f32>,
     /// Fixed (fine) or dead (coarse) dofs.
     mask: Vec<bool>,
 }
@@ -81,11 +103,12 @@ struct Work {
 
 impl Work {
     fn new(n: usize, fine: bool) -> Self {
+        // The fine level's scratch is allocated on first use (the solver lends its own).
         let m = if fine { 0 } else { n };
         Self {
             b: vec![0.0; m],
             x: vec![0.0; m],
-            t: vec![0.0; n],
+            t: vec![0.0; m],
         }
     }
 }
@@ -94,8 +117,8 @@ impl Work {
 const PAR_MIN_LEN: usize = 16 * 1024;
 
 /// `x = d ∘ b` (the first Jacobi sweep from zero).
-fn jacobi_first(x: &mut [f64], b: &[f64], d: &[f64]) {
-    let f = |((x, b), d): ((&mut f64, &f64), &f64)| *x = d * b;
+fn jacobi_first(x: &mut [f64], b: &[f64], d: &[f32]) {
+    let f = |((x, b), d): ((&mut f64, &f64), &f32)| *x = f64::from(*d) * b;
     if x.len() < PAR_MIN_LEN {
         x.iter_mut().zip(b).zip(d).for_each(f);
     } else {
@@ -104,8 +127,8 @@ fn jacobi_first(x: &mut [f64], b: &[f64], d: &[f64]) {
 }
 
 /// `x += d ∘ (b − t)` with `t = A x` (a Jacobi sweep).
-fn jacobi_update(x: &mut [f64], b: &[f64], t: &[f64], d: &[f64]) {
-    let f = |(((x, b), t), d): (((&mut f64, &f64), &f64), &f64)| *x += d * (b - t);
+fn jacobi_update(x: &mut [f64], b: &[f64], t: &[f64], d: &[f32]) {
+    let f = |(((x, b), t), d): (((&mut f64, &f64), &f64), &f32)| *x += f64::from(*d) * (b - t);
     if x.len() < PAR_MIN_LEN {
         x.iter_mut().zip(b).zip(t).zip(d).for_each(f);
     } else {
@@ -114,20 +137,23 @@ fn jacobi_update(x: &mut [f64], b: &[f64], t: &[f64], d: &[f64]) {
 }
 
 fn apply_level(op: &FineOperator, lv: &Level, x: &[f64], y: &mut [f64]) {
-    match &lv.stencil {
-        None => op.apply(x, y),
-        Some(s) => s.apply(x, y),
+    match &lv.op {
+        LevelOp::Fine => op.apply(x, y),
+        LevelOp::Full(s) => s.apply(x, y),
+        LevelOp::Half(s) => s.apply(x, y),
     }
 }
 
 /// `omega / diag` into `out`, zero at masked dofs or non-positive diagonals.
-fn inverse_diagonal(omega: f64, diag: &[f64], mask: &[bool], out: &mut Vec<f64>) {
+fn inverse_diagonal(omega: f64, diag: &[f64], mask: &[bool], out: &mut Vec<f32>) {
     out.clear();
-    out.extend(
-        diag.iter()
-            .zip(mask)
-            .map(|(&g, &m)| if m || g <= 0.0 { 0.0 } else { omega / g }),
-    );
+    out.extend(diag.iter().zip(mask).map(|(&g, &m)| {
+        if m || g <= 0.0 {
+            0.0
+        } else {
+            (omega / g) as f32
+        }
+    }));
 }
 
 /// A multigrid V-cycle preconditioner. Built for one design (element scales) and one set of
@@ -179,7 +205,13 @@ impl Hierarchy {
             .enumerate()
             .map(|(li, &lat)| Level {
                 lat,
-                stencil: (li > 0).then(|| Stencil::zeros(lat)),
+                op: if li == 0 {
+                    LevelOp::Fine
+                } else if half_level(&lats, &products, li) {
+                    LevelOp::Half(HalfStencil::zeros(lat))
+                } else {
+                    LevelOp::Full(Stencil::zeros(lat))
+                },
                 inv_diag: Vec::new(),
                 mask: if li == 0 {
                     fixed_mask.to_vec()
@@ -201,12 +233,17 @@ impl Hierarchy {
         let (coarse, sym) = loop {
             let last = &levels[levels.len() - 1];
             let cached = symbolic.get(&last.lat);
-            match &last.stencil {
+            match &last.op {
                 // A single level: factor the fine operator itself.
-                None => {
+                LevelOp::Fine => {
                     break DirectSolver::new(&fine_stencil(op, fixed_mask), fixed_mask, cached)?;
                 }
-                Some(st) => {
+                LevelOp::Half(_) => {
+                    return Err(Error::Numerical(
+                        "multigrid coarsest level in compact storage (internal)".into(),
+                    ));
+                }
+                LevelOp::Full(st) => {
                     let f = DirectSolver::new(st, &last.mask, cached).or_else(|_| {
                         log::debug!(
                             "multigrid: coarse level {:?} is semidefinite; shifted",
@@ -223,6 +260,12 @@ impl Hierarchy {
                             );
                             levels.pop();
                             products.pop();
+                            // The new coarsest level is factored: it needs the full stencil.
+                            let li = levels.len() - 1;
+                            if matches!(levels[li].op, LevelOp::Half(_)) {
+                                levels[li].op = LevelOp::Full(Stencil::zeros(levels[li].lat));
+                                fill_levels(&mut levels[..], &products, &patterns, opts.omega, op)?;
+                            }
                         }
                     }
                 }
@@ -271,11 +314,16 @@ impl Hierarchy {
             op,
         )?;
         let last = &self.levels[self.levels.len() - 1];
-        match &last.stencil {
-            None => self
+        match &last.op {
+            LevelOp::Fine => self
                 .coarse
                 .refactor(&fine_stencil(op, &last.mask), &last.mask)?,
-            Some(st) => {
+            LevelOp::Half(_) => {
+                return Err(Error::Numerical(
+                    "multigrid coarsest level in compact storage (internal)".into(),
+                ));
+            }
+            LevelOp::Full(st) => {
                 if self.coarse.refactor(st, &last.mask).is_err() {
                     self.coarse
                         .refactor(&st.with_diagonal_shift(1e-8), &last.mask)?;
@@ -303,8 +351,21 @@ impl Hierarchy {
     /// [`Hierarchy::refresh`]).
     pub fn precondition(&mut self, op: &FineOperator, r: &[f64], z: &mut [f64]) {
         let mut t = std::mem::take(&mut self.work[0].t);
+        t.resize(r.len(), 0.0);
         self.vcycle(op, 0, r, z, &mut t);
         self.work[0].t = t;
+    }
+
+    /// [`Hierarchy::precondition`] with `scratch` (one value per fine dof, overwritten) as the
+    /// fine level's work vector, so that the hierarchy keeps none of its own.
+    pub fn precondition_with(
+        &mut self,
+        op: &FineOperator,
+        r: &[f64],
+        z: &mut [f64],
+        scratch: &mut [f64],
+    ) {
+        self.vcycle(op, 0, r, z, scratch);
     }
 
     /// `x += ω D⁻¹ (b − A x)` on level `l`, `t` scratch.
@@ -351,6 +412,17 @@ impl Hierarchy {
     }
 }
 
+/// Whether level `li` of the hierarchy over `lats` is kept as a [`HalfStencil`]: a 3D level
+/// assembled from the fine elements that is neither the coarsest nor the source of the next
+/// level's triple product.
+fn half_level(lats: &[Lattice], products: &[Option<ElementProducts>], li: usize) -> bool {
+    li > 0
+        && lats[li].dim == 3
+        && li + 1 < lats.len()
+        && products[li].is_some()
+        && products[li + 1].is_some()
+}
+
 /// The fine level's smoother for the design of `op`.
 fn fine_smoother(lv: &mut Level, omega: f64, op: &FineOperator) {
     inverse_diagonal(omega, &op.diagonal(), &lv.mask, &mut lv.inv_diag);
@@ -369,21 +441,28 @@ fn fill_levels(
     for li in 1..levels.len() {
         let (done, rest) = levels.split_at_mut(li);
         let lv = &mut rest[0];
-        let Some(st) = lv.stencil.as_mut() else {
-            return Err(Error::Numerical(
-                "multigrid level without operator (internal)".into(),
-            ));
-        };
-        match &products[li] {
-            Some(prod) => galerkin_from_elements(op, patterns, prod, st),
-            None => {
-                let prev = done[li - 1].stencil.as_ref().ok_or_else(|| {
+        let diag = match (&mut lv.op, &products[li]) {
+            (LevelOp::Half(st), Some(prod)) => {
+                galerkin_from_elements_half(op, patterns, prod, st);
+                st.diagonal()
+            }
+            (LevelOp::Full(st), Some(prod)) => {
+                galerkin_from_elements(op, patterns, prod, st);
+                st.diagonal()
+            }
+            (LevelOp::Full(st), None) => {
+                let prev = done[li - 1].op.full().ok_or_else(|| {
                     Error::Numerical("multigrid level without operator (internal)".into())
                 })?;
                 galerkin_from_stencil(prev, st);
+                st.diagonal()
             }
-        }
-        let diag = st.diagonal();
+            _ => {
+                return Err(Error::Numerical(
+                    "multigrid level without operator (internal)".into(),
+                ));
+            }
+        };
         lv.mask.clear();
         lv.mask.extend(diag.iter().map(|&g| g == 0.0));
         inverse_diagonal(omega, &diag, &lv.mask, &mut lv.inv_diag);

@@ -493,6 +493,252 @@ fn assemble_elements_dim<const D: usize, const NN: usize, const NE: usize, F>(
     }
 }
 
+/// Blocks per node of a [`HalfStencil`]: the node itself and its 13 neighbours later in node
+/// order (stencil indices 13 to 26).
+pub const HALF_BLOCKS: usize = 14;
+
+/// A symmetric 3D stencil operator in compact storage: per node, in single precision, the
+/// `3 × 3` blocks of its own offset and of the 13 offsets `o` with stencil index above 13
+/// (later nodes); the block of `-o` at node `n + o` is the transpose of the block of `o` at `n`.
+/// A quarter of a [`Stencil`]'s memory, for the large coarse levels of the multigrid hierarchy
+/// (a preconditioner: the single-precision rounding of its entries, exactly symmetric, changes
+/// the V-cycle by about 1e-7 relative).
+#[derive(Clone, Debug)]
+pub struct HalfStencil {
+    /// The lattice (3D).
+    pub lat: Lattice,
+    /// Blocks, `num_nodes × 14 × 9`.
+    pub blocks: Vec<f32>,
+}
+
+impl HalfStencil {
+    /// A zero operator on `lat` (3D).
+    pub fn zeros(lat: Lattice) -> Self {
+        debug_assert_eq!(lat.dim, 3);
+        Self {
+            lat,
+            blocks: vec![0.0; lat.num_nodes() * HALF_BLOCKS * 9],
+        }
+    }
+
+    /// The diagonal.
+    pub fn diagonal(&self) -> Vec<f64> {
+        let mut d = vec![0.0; self.lat.num_dofs()];
+        d.par_chunks_mut(3)
+            .zip(self.blocks.par_chunks(HALF_BLOCKS * 9))
+            .for_each(|(dn, b)| {
+                for r in 0..3 {
+                    dn[r] = f64::from(b[4 * r]);
+                }
+            });
+        d
+    }
+
+    /// `y = A x`, in parallel over node lines: per node line, its own blocks against the node
+    /// lines at the 14 forward offsets, and the transposed blocks of the node lines at the 13
+    /// backward offsets.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let nodes = self.lat.nodes_per_axis();
+        let (nx, ny, nz) = (nodes[0], nodes[1], nodes[2]);
+        let (line, lines) = (3 * nx, ny * nz);
+        let bline = HALF_BLOCKS * 9 * nx;
+        let lpt = crate::fea::operator::rows_per_task(lines, 243 * nx);
+        let fast = crate::fea::operator::has_avx2_fma();
+        let offs = neighbour_offsets(3);
+        y.par_chunks_mut(line * lpt)
+            .enumerate()
+            .for_each(|(c, ys)| {
+                for (r, yline) in ys.chunks_exact_mut(line).enumerate() {
+                    let l = c * lpt + r;
+                    let (j, k) = (l % ny, l / ny);
+                    // Per forward offset f (stencil index 13 + f): the x line and the block line
+                    // of the forward neighbour line, and those of the backward one.
+                    let mut fwd: [Option<&[f64]>; HALF_BLOCKS] = [None; HALF_BLOCKS];
+                    let mut bwd: [Option<(&[f64], &[f32])>; HALF_BLOCKS] = [None; HALF_BLOCKS];
+                    for f in 0..HALF_BLOCKS {
+                        let o = offs[13 + f];
+                        let at = |sy: isize, sz: isize| {
+                            let (jj, kk) = (j as isize + sy * o[1], k as isize + sz * o[2]);
+                            (jj >= 0 && kk >= 0 && (jj as usize) < ny && (kk as usize) < nz)
+                                .then(|| jj as usize + ny * kk as usize)
+                        };
+                        if let Some(m) = at(1, 1) {
+                            fwd[f] = Some(&x[m * line..(m + 1) * line]);
+                        }
+                        if f > 0
+                            && let Some(m) = at(-1, -1)
+                        {
+                            bwd[f] = Some((
+                                &x[m * line..(m + 1) * line],
+                                &self.blocks[m * bline..(m + 1) * bline],
+                            ));
+                        }
+                    }
+                    let own = &self.blocks[l * bline..(l + 1) * bline];
+                    #[cfg(target_arch = "x86_64")]
+                    if fast {
+                        // SAFETY: the CPU supports AVX2 and FMA (checked by `has_avx2_fma`).
+                        unsafe { half_line_avx2(&offs, own, &fwd, &bwd, yline) };
+                        continue;
+                    }
+                    let _ = fast;
+                    half_line(&offs, own, &fwd, &bwd, yline);
+                }
+            });
+    }
+
+    /// The full stencil with the same entries (for tests and the coarsest level's factor).
+    pub fn to_full(&self) -> Stencil {
+        let lat = self.lat;
+        let mut st = Stencil::zeros(lat);
+        let offs = neighbour_offsets(3);
+        let nodes = lat.nodes_per_axis();
+        for n in 0..lat.num_nodes() {
+            let c = lat.node_coords(n);
+            for f in 0..HALF_BLOCKS {
+                let Some(m) = shift(c, offs[13 + f], nodes, &lat) else {
+                    continue;
+                };
+                let b = &self.blocks[(n * HALF_BLOCKS + f) * 9..][..9];
+                for r in 0..3 {
+                    for q in 0..3 {
+                        let v = f64::from(b[3 * r + q]);
+                        st.blocks[(n * 27 + 13 + f) * 9 + 3 * r + q] = v;
+                        st.blocks[(m * 27 + 13 - f) * 9 + 3 * q + r] = v;
+                    }
+                }
+            }
+        }
+        st
+    }
+}
+
+/// One node line of [`HalfStencil::apply`]: `own` the line's blocks, `fwd[f]` the x line at
+/// forward offset `f`, `bwd[f]` the x line and blocks at backward offset `f` (absent outside
+/// the lattice; blocks towards absent nodes are zero).
+#[inline(always)]
+fn half_line(
+    offs: &[[isize; 3]],
+    own: &[f32],
+    fwd: &[Option<&[f64]>; HALF_BLOCKS],
+    bwd: &[Option<(&[f64], &[f32])>; HALF_BLOCKS],
+    y: &mut [f64],
+) {
+    let nx = y.len() / 3;
+    for i in 0..nx {
+        let mut acc = [0.0f64; 3];
+        for f in 0..HALF_BLOCKS {
+            let ox = offs[13 + f][0];
+            if let Some(xr) = fwd[f] {
+                let m = i as isize + ox;
+                if m >= 0 && (m as usize) < nx {
+                    let m = m as usize;
+                    let b = &own[(i * HALF_BLOCKS + f) * 9..][..9];
+                    let xm = &xr[3 * m..3 * m + 3];
+                    for (rr, a) in acc.iter_mut().enumerate() {
+                        *a += f64::from(b[3 * rr]) * xm[0]
+                            + f64::from(b[3 * rr + 1]) * xm[1]
+                            + f64::from(b[3 * rr + 2]) * xm[2];
+                    }
+                }
+            }
+            if let Some((xr, br)) = bwd[f] {
+                let m = i as isize - ox;
+                if m >= 0 && (m as usize) < nx {
+                    let m = m as usize;
+                    let b = &br[(m * HALF_BLOCKS + f) * 9..][..9];
+                    let xm = &xr[3 * m..3 * m + 3];
+                    for (rr, a) in acc.iter_mut().enumerate() {
+                        *a += f64::from(b[rr]) * xm[0]
+                            + f64::from(b[3 + rr]) * xm[1]
+                            + f64::from(b[6 + rr]) * xm[2];
+                    }
+                }
+            }
+        }
+        y[3 * i..3 * i + 3].copy_from_slice(&acc);
+    }
+}
+
+/// [`half_line`] compiled for AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn half_line_avx2(
+    offs: &[[isize; 3]],
+    own: &[f32],
+    fwd: &[Option<&[f64]>; HALF_BLOCKS],
+    bwd: &[Option<(&[f64], &[f32])>; HALF_BLOCKS],
+    y: &mut [f64],
+) {
+    half_line(offs, own, fwd, bwd, y);
+}
+
+/// Scatter per-element matrices into a [`HalfStencil`] (its blocks are overwritten): as
+/// [`assemble_elements_into`], keeping the blocks of the forward offsets only.
+pub fn assemble_elements_half<F>(st: &mut HalfStencil, f: F)
+where
+    F: Fn([usize; 3], &mut [f64]) + Sync,
+{
+    const NN: usize = 8;
+    const NE: usize = 24;
+    st.blocks.par_iter_mut().for_each(|v| *v = 0.0);
+    let lat = st.lat;
+    let bs = HALF_BLOCKS * 9;
+    let nodes = lat.nodes_per_axis();
+    let layer_nodes = nodes[0] * nodes[1];
+    let nslabs = lat.elems[2];
+    let per_slab = lat.elems[0] * lat.elems[1];
+    // Offset of the block of local node pair (a, b) in node a's row, for forward pairs.
+    let mut pair_block = [[None; NN]; NN];
+    for (a, row) in pair_block.iter_mut().enumerate() {
+        for (b, p) in row.iter_mut().enumerate() {
+            let o = [0, 1, 2].map(|x| corner_bit(b, x) as isize - corner_bit(a, x) as isize);
+            let idx = stencil_index(o, 3);
+            *p = (idx >= 13).then(|| (idx - 13) * 9);
+        }
+    }
+    let ex = lat.elems[0];
+    for parity in 0..2 {
+        let start = (parity * layer_nodes * bs).min(st.blocks.len());
+        st.blocks[start..]
+            .par_chunks_mut(2 * layer_nodes * bs)
+            .enumerate()
+            .for_each(|(m, chunk)| {
+                let s = 2 * m + parity;
+                if s >= nslabs {
+                    return;
+                }
+                let base = s * layer_nodes;
+                let mut ke = [[0.0; NE]; NE];
+                for q in 0..per_slab {
+                    let (i, j, k) = (q % ex, q / ex, s);
+                    let flat = ke.as_flattened_mut();
+                    flat.fill(0.0);
+                    f([i, j, k], flat);
+                    let en = lat.elem_nodes(i, j, k);
+                    for a in 0..NN {
+                        let row = &mut chunk[(en[a] - base) * bs..][..bs];
+                        for b in 0..NN {
+                            let Some(pb) = pair_block[a][b] else {
+                                continue;
+                            };
+                            let blk = &mut row[pb..][..9];
+                            for r in 0..3 {
+                                for c in 0..3 {
+                                    // Summed in double precision per element, rounded once
+                                    // per element into the block.
+                                    blk[r * 3 + c] = (f64::from(blk[r * 3 + c])
+                                        + ke[3 * a + r][3 * b + c])
+                                        as f32;
+                                }
+                            }
+                        }
+                    }
+                }
+            });
+    }
+}
+
 /// The fine operator assembled as a stencil, fixed dofs' rows and columns zeroed (for direct solves).
 pub fn fine_stencil(op: &FineOperator, fixed_mask: &[bool]) -> Stencil {
     let d = op.lat.dim;
@@ -545,6 +791,50 @@ mod tests {
             let nodes = fine.nodes_per_axis();
             stencil_rows_2d(nodes[0], nodes[1], 0, &x, &st.blocks, &mut y1);
             assert!(close(&y0, &y1), "{elems:?}: stencil, plain");
+        }
+    }
+
+    /// The compact single-precision stencil assembles the same operator as the full one (to
+    /// single-precision rounding) and its product agrees with the full stencil of its own entries.
+    #[test]
+    fn half_stencil_matches_the_full_one() {
+        for elems in [
+            [4, 3, 2],
+            [1, 1, 1],
+            [5, 1, 1],
+            [1, 4, 1],
+            [1, 1, 3],
+            [9, 6, 7],
+        ] {
+            let lat = Lattice::new(3, elems);
+            let n = lat.num_dofs();
+            // A symmetric element matrix per element.
+            let elem = |[i, j, k]: [usize; 3], out: &mut [f64]| {
+                let e = (i + 3 * j + 7 * k) as f64;
+                for r in 0..24 {
+                    for c in 0..24 {
+                        let (a, b) = (r.min(c), r.max(c));
+                        out[r * 24 + c] = ((a * 31 + b * 17) % 23) as f64 / 7.0 - 1.0 + 0.01 * e;
+                    }
+                }
+            };
+            let full = assemble_elements(lat, elem);
+            let mut half = HalfStencil::zeros(lat);
+            assemble_elements_half(&mut half, elem);
+            let scale = full.blocks.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let back = half.to_full();
+            for (a, b) in full.blocks.iter().zip(&back.blocks) {
+                assert!((a - b).abs() <= 1e-6 * scale, "{elems:?}: {a} vs {b}");
+            }
+            let x: Vec<f64> = (0..n).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
+            let (mut y0, mut y1) = (vec![0.0; n], vec![1.0; n]);
+            back.apply(&x, &mut y0);
+            half.apply(&x, &mut y1);
+            let norm = y0.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
+            for (a, b) in y0.iter().zip(&y1) {
+                assert!((a - b).abs() <= 1e-12 * norm, "{elems:?}: {a} vs {b}");
+            }
+            assert_eq!(half.diagonal(), back.diagonal(), "{elems:?}: diagonal");
         }
     }
 
