@@ -323,21 +323,28 @@ unsafe fn h8_line_avx512(
             for &(q, slots) in quarters {
                 let kq = &k.k[q];
                 // Two accumulator sets (even and odd node lines of the element) halve the FMA
-                // dependency chains.
-                let mut a = [[zero; 6]; 2];
-                for t in 0..4 {
-                    let base = lp.add(slots[t] * 3 * plen + i0);
-                    let acc = &mut a[t & 1];
-                    for bx in 0..2 {
-                        for comp in 0..3 {
-                            let u = _mm512_loadu_pd(base.add(comp * plen + bx));
-                            let col = &kq[6 * t + 3 * bx + comp];
-                            for r in 0..6 {
-                                acc[r] = _mm512_fmadd_pd(_mm512_set1_pd(col[r]), u, acc[r]);
+                // dependency chains; the macro keeps every index constant (registers, no spill).
+                let mut a0 = [zero; 6];
+                let mut a1 = [zero; 6];
+                macro_rules! node_line {
+                    ($acc:ident, $t:expr) => {
+                        let base = lp.add(slots[$t] * 3 * plen + i0);
+                        for bx in 0..2 {
+                            for comp in 0..3 {
+                                let u = _mm512_loadu_pd(base.add(comp * plen + bx));
+                                let col = &kq[6 * $t + 3 * bx + comp];
+                                for r in 0..6 {
+                                    $acc[r] = _mm512_fmadd_pd(_mm512_set1_pd(col[r]), u, $acc[r]);
+                                }
                             }
                         }
-                    }
+                    };
                 }
+                node_line!(a0, 0);
+                node_line!(a1, 1);
+                node_line!(a0, 2);
+                node_line!(a1, 3);
+                let a = [a0, a1];
                 let s = _mm512_loadu_pd(sp.add(q * plen + i0));
                 for comp in 0..3 {
                     let lo = _mm512_add_pd(a[0][comp], a[1][comp]);

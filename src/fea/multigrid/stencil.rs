@@ -497,6 +497,10 @@ fn assemble_elements_dim<const D: usize, const NN: usize, const NE: usize, F>(
 /// order (stencil indices 13 to 26).
 pub const HALF_BLOCKS: usize = 14;
 
+/// Zeros after the last block of a [`HalfStencil`], so that a block's last row can be read as
+/// four values.
+const HALF_PAD: usize = 4;
+
 /// A symmetric 3D stencil operator in compact storage: per node, in single precision, the
 /// `3 × 3` blocks of its own offset and of the 13 offsets `o` with stencil index above 13
 /// (later nodes); the block of `-o` at node `n + o` is the transpose of the block of `o` at `n`.
@@ -507,7 +511,7 @@ pub const HALF_BLOCKS: usize = 14;
 pub struct HalfStencil {
     /// The lattice (3D).
     pub lat: Lattice,
-    /// Blocks, `num_nodes × 14 × 9`.
+    /// Blocks, `num_nodes × 14 × 9` (then a few zeros).
     pub blocks: Vec<f32>,
 }
 
@@ -517,7 +521,7 @@ impl HalfStencil {
         debug_assert_eq!(lat.dim, 3);
         Self {
             lat,
-            blocks: vec![0.0; lat.num_nodes() * HALF_BLOCKS * 9],
+            blocks: vec![0.0; lat.num_nodes() * HALF_BLOCKS * 9 + HALF_PAD],
         }
     }
 
@@ -538,12 +542,17 @@ impl HalfStencil {
     /// lines at the 14 forward offsets, and the transposed blocks of the node lines at the 13
     /// backward offsets.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        self.apply_with(crate::fea::operator::has_avx2_fma(), x, y);
+    }
+
+    /// [`HalfStencil::apply`] with the AVX2 + FMA kernel when `fast` (which must come from
+    /// `has_avx2_fma`).
+    fn apply_with(&self, fast: bool, x: &[f64], y: &mut [f64]) {
         let nodes = self.lat.nodes_per_axis();
         let (nx, ny, nz) = (nodes[0], nodes[1], nodes[2]);
         let (line, lines) = (3 * nx, ny * nz);
         let bline = HALF_BLOCKS * 9 * nx;
         let lpt = crate::fea::operator::rows_per_task(lines, 243 * nx);
-        let fast = crate::fea::operator::has_avx2_fma();
         let offs = neighbour_offsets(3);
         y.par_chunks_mut(line * lpt)
             .enumerate()
@@ -570,11 +579,11 @@ impl HalfStencil {
                         {
                             bwd[f] = Some((
                                 &x[m * line..(m + 1) * line],
-                                &self.blocks[m * bline..(m + 1) * bline],
+                                &self.blocks[m * bline..(m + 1) * bline + HALF_PAD],
                             ));
                         }
                     }
-                    let own = &self.blocks[l * bline..(l + 1) * bline];
+                    let own = &self.blocks[l * bline..(l + 1) * bline + HALF_PAD];
                     #[cfg(target_arch = "x86_64")]
                     if fast {
                         // SAFETY: the CPU supports AVX2 and FMA (checked by `has_avx2_fma`).
@@ -660,7 +669,10 @@ fn half_line(
     }
 }
 
-/// [`half_line`] compiled for AVX2 + FMA.
+/// [`half_line`] with AVX2 + FMA: a block's rows are read as four single-precision values
+/// (the fourth belongs to the next row or block, or the padding) and widened. Forward blocks
+/// multiply `x` row by row into three accumulators (one per output row, summed across lanes
+/// once per node); backward blocks, transposed, take each row times one broadcast value of `x`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn half_line_avx2(
@@ -670,7 +682,66 @@ unsafe fn half_line_avx2(
     bwd: &[Option<(&[f64], &[f32])>; HALF_BLOCKS],
     y: &mut [f64],
 ) {
-    half_line(offs, own, fwd, bwd, y);
+    use std::arch::x86_64::*;
+    let nx = y.len() / 3;
+    let bl = HALF_BLOCKS * 9;
+    // Rows are read as [b0, b1, b2, next]: every block line carries HALF_PAD values more.
+    assert!(own.len() >= bl * nx + HALF_PAD);
+    assert!(fwd.iter().flatten().all(|x| x.len() >= 3 * nx));
+    assert!(
+        bwd.iter()
+            .flatten()
+            .all(|(x, b)| x.len() >= 3 * nx && b.len() >= bl * nx + HALF_PAD)
+    );
+    // SAFETY (all intrinsics): AVX2 and FMA are enabled; every read lies in the slices by the
+    // assertions above (node indices are checked against nx before each access).
+    unsafe {
+        let row = |p: *const f32| _mm256_cvtps_pd(_mm_loadu_ps(p));
+        // [x0, x1, x2, 0]: the zero lane keeps the accumulators' fourth lanes zero.
+        let xv = |p: *const f64| {
+            _mm256_insertf128_pd::<1>(
+                _mm256_castpd128_pd256(_mm_loadu_pd(p)),
+                _mm_load_sd(p.add(2)),
+            )
+        };
+        for i in 0..nx {
+            let zero = _mm256_setzero_pd();
+            let (mut p0, mut p1, mut p2, mut acc) = (zero, zero, zero, zero);
+            for f in 0..HALF_BLOCKS {
+                let ox = offs[13 + f][0];
+                if let Some(xr) = fwd[f] {
+                    let m = i as isize + ox;
+                    if m >= 0 && (m as usize) < nx {
+                        let b = own.as_ptr().add((i * HALF_BLOCKS + f) * 9);
+                        let x = xv(xr.as_ptr().add(3 * m as usize));
+                        p0 = _mm256_fmadd_pd(row(b), x, p0);
+                        p1 = _mm256_fmadd_pd(row(b.add(3)), x, p1);
+                        p2 = _mm256_fmadd_pd(row(b.add(6)), x, p2);
+                    }
+                }
+                if let Some((xr, br)) = bwd[f] {
+                    let m = i as isize - ox;
+                    if m >= 0 && (m as usize) < nx {
+                        let m = m as usize;
+                        let b = br.as_ptr().add((m * HALF_BLOCKS + f) * 9);
+                        let x = xr.as_ptr().add(3 * m);
+                        acc = _mm256_fmadd_pd(row(b), _mm256_broadcast_sd(&*x), acc);
+                        acc = _mm256_fmadd_pd(row(b.add(3)), _mm256_broadcast_sd(&*x.add(1)), acc);
+                        acc = _mm256_fmadd_pd(row(b.add(6)), _mm256_broadcast_sd(&*x.add(2)), acc);
+                    }
+                }
+            }
+            // [p0·x, p1·x, p2·x, _] from the row accumulators.
+            let h01 = _mm256_hadd_pd(p0, p1);
+            let h2 = _mm256_hadd_pd(p2, p2);
+            let lo = _mm256_permute2f128_pd::<0x20>(h01, h2);
+            let hi = _mm256_permute2f128_pd::<0x31>(h01, h2);
+            let v = _mm256_add_pd(_mm256_add_pd(lo, hi), acc);
+            let yp = y.as_mut_ptr().add(3 * i);
+            _mm_storeu_pd(yp, _mm256_castpd256_pd128(v));
+            _mm_store_sd(yp.add(2), _mm256_extractf128_pd::<1>(v));
+        }
+    }
 }
 
 /// Scatter per-element matrices into a [`HalfStencil`] (its blocks are overwritten): as
@@ -830,6 +901,14 @@ mod tests {
             let (mut y0, mut y1) = (vec![0.0; n], vec![1.0; n]);
             back.apply(&x, &mut y0);
             half.apply(&x, &mut y1);
+            let mut y2 = vec![1.0; n];
+            half.apply_with(false, &x, &mut y2);
+            for (a, b) in y1.iter().zip(&y2) {
+                assert!(
+                    (a - b).abs() <= 1e-12 * a.abs().max(1.0),
+                    "{elems:?} (plain): {a} vs {b}"
+                );
+            }
             let norm = y0.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
             for (a, b) in y0.iter().zip(&y1) {
                 assert!((a - b).abs() <= 1e-12 * norm, "{elems:?}: {a} vs {b}");
