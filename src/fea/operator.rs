@@ -785,8 +785,27 @@ unsafe fn element_kernel_avx2<const NE: usize>(
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.par_chunks(8192)
         .zip(b.par_chunks(8192))
-        .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>())
+        .map(|(x, y)| dot_serial(x, y))
         .sum()
+}
+
+/// Serial dot product with eight partial sums (independent additions, which vectorise; a
+/// single running sum is one long dependency chain).
+pub(crate) fn dot_serial(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(p, q)| p * q)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
 }
 
 /// Parallel `y += alpha * x`.

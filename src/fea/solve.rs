@@ -430,13 +430,13 @@ fn cg_step(alpha: f64, p: &[f64], q: &[f64], x: &mut [f64], r: &mut [f64]) -> f6
         .zip(r.par_chunks_mut(CHUNK))
         .zip(p.par_chunks(CHUNK).zip(q.par_chunks(CHUNK)))
         .map(|((xc, rc), (pc, qc))| {
-            let mut rr = 0.0;
-            for (((xi, ri), pi), qi) in xc.iter_mut().zip(rc.iter_mut()).zip(pc).zip(qc) {
+            for (xi, pi) in xc.iter_mut().zip(pc) {
                 *xi += alpha * pi;
-                *ri -= alpha * qi;
-                rr += *ri * *ri;
             }
-            rr
+            for (ri, qi) in rc.iter_mut().zip(qc) {
+                *ri -= alpha * qi;
+            }
+            crate::fea::operator::dot_serial(rc, rc)
         })
         .sum()
 }
