@@ -157,6 +157,35 @@ fn holes_design(model: &Model) -> Vec<f64> {
         .collect()
 }
 
+/// The fast 3D path (element-parallel fine kernel, compact single-precision coarse stencils on
+/// the levels between the fine and the coarsest ones, uniform-block coarse assembly) solves a
+/// design with voids to the direct solution within what the solver tolerance allows.
+#[test]
+fn the_fast_multigrid_path_matches_direct_on_a_design_with_voids() {
+    let m = cantilever([32, 16, 16]);
+    let s = holes_design(&m);
+    let d = solve_with(&m, &s, None, &opts(Method::Direct, 1e-12)).unwrap();
+    for tol in [1e-6, 1e-10] {
+        let mut o = opts(Method::Multigrid, tol);
+        o.multigrid.max_coarse_dofs = 200;
+        let g = solve_with(&m, &s, None, &o).unwrap();
+        let e = rel(&g.cases[0].displacement, &d.cases[0].displacement);
+        let ce = (g.compliance() / d.compliance() - 1.0).abs();
+        eprintln!(
+            "tol {tol:e}: levels {} iterations {} rel {e:e} compliance {ce:e}",
+            g.levels, g.cases[0].iterations
+        );
+        assert!(g.levels >= 4, "{} levels", g.levels);
+        assert!(
+            g.cases[0].relative_residual <= tol,
+            "{}",
+            g.cases[0].relative_residual
+        );
+        assert!(e < tol, "tol {tol:e}: displacement {e}");
+        assert!(ce < tol, "tol {tol:e}: compliance {ce}");
+    }
+}
+
 /// Patch test: uniaxial tension by a pressure on the + faces, rollers on the − faces. The exact
 /// solution is linear, so every nodal displacement must be exact (2D plane stress and strain, 3D).
 #[test]
