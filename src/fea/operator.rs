@@ -5,8 +5,11 @@
 //! line (fixed y and z) takes the four element rows around it, each contributing the rows of the
 //! element matrix that belong to the line's two nodes, so every value of `y` is written once,
 //! by one task, with neither scatter conflicts nor a zero fill, and the work per node line is
-//! the same everywhere (good balance on any grid). The generic element-by-element scatter
-//! ([`for_each_element_scatter`], slabs of alternating parity) is their tested reference.
+//! the same everywhere (good balance on any grid). Where the CPU has AVX-512 the 3D line kernel
+//! runs across elements instead of matrix rows (eight consecutive elements per register, the
+//! element matrix entries as broadcast operands, the node lines de-interleaved per task). The
+//! generic element-by-element scatter ([`for_each_element_scatter`], slabs of alternating
+//! parity) is their tested reference.
 //! Fixed dofs act as identity rows and columns.
 
 use rayon::prelude::*;
@@ -824,8 +827,9 @@ mod tests {
     use super::*;
     use crate::fea::element::{Element, Material};
 
-    /// The 3D node-line kernel agrees with the generic element-by-element scatter, on grids
-    /// that are one element thick along each axis too.
+    /// The 3D node-line kernels (the element-parallel AVX-512 one where the CPU has it, the AVX2
+    /// and the plain one) agree with the generic element-by-element scatter, on grids that are
+    /// one element thick along each axis too and on rows that are not a multiple of eight long.
     #[test]
     fn h8_kernel_matches_the_generic_scatter() {
         let el = Element::new(&Material::default(), 3, 0.5);

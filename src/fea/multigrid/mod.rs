@@ -4,7 +4,9 @@
 //!
 //! Levels halve the lattice (`ceil(n / 2)` elements per axis) until one has at most
 //! [`MultigridOptions::max_coarse_dofs`] dofs. The fine level is matrix-free ([`FineOperator`]);
-//! coarse ones are [`Stencil`]s built by `galerkin` from the transfers in `transfer`. Fixed
+//! coarse ones are [`Stencil`]s built by `galerkin` from the transfers in `transfer` (in 3D,
+//! the levels between the fine and the coarsest are kept as single-precision symmetric
+//! [`HalfStencil`]s, a quarter of the memory, unless a coarser level is computed from them). Fixed
 //! fine dofs are masked out of `P`, so the coarse operators see supports and voids exactly; a
 //! coarse dof whose interpolation touches only fixed dofs is *dead* (identity, no coupling).
 
