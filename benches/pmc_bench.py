@@ -10,6 +10,15 @@ coordinates), N uniform random points (seeded) in its bounding box, timed with
   ours     `feasible mesh classify OBJ --points P.csv --method M --stats`, M = parity, winding;
            timed by the JSON line on stderr (build_seconds + classify_seconds, no CSV I/O)
 Open case: the Stanford bunny (open scan), ours --method winding vs libigl.
+Large and open cases (`--cases large,open,cad`, each against libigl in the same run, whole process):
+  large  a closed, non-convex bumpy icosphere of 1,310,720 triangles (trimesh icosphere,
+         8 subdivisions, radius 1 + 0.15 sin 6x sin 6y sin 6z), 10^6 points
+  open   an open mesh of ~10^5 triangles: a bumpy icosphere of 6 subdivisions (81,920 triangles)
+         with 40 random faces removed, 10^6 points
+  cad    the CAD-like rocker arm (20,088 triangles) with 8 random faces removed, 2*10^5 points
+The meshes are generated into a temp dir (nothing large is committed). For these, "whole" is the
+wall time of the whole `feasible mesh classify` process (OBJ and CSV parsing, build, query,
+output); libigl's time is its call on in-memory arrays (no file I/O).
 
 References are timed on in-memory arrays; "build" is the cost of the first one-point query
 (libigl builds its tree on every call, so its query time = full call - build). The table gives
@@ -19,6 +28,7 @@ run and ours is reported as skipped.
 
 Usage: benches/pmc_bench.py [--feasible target/release/feasible] [--points N] [--quick]
                             [--triangles T] [--bunny PATH] [--seed S] [--no-cgal]
+                            [--cases sphere,bunny,large,open,cad]
 """
 import argparse
 import itertools
@@ -101,6 +111,7 @@ def bench_ours(exe, mesh, csv, method, n):
         skip(f"ours ({method}): skipped, expected {n} 0/1 lines, got {len(labels)}")
         return None
     note = f"{s.get('method', method)}, wall {wall:.2f}s incl. CSV I/O"
+    bench_ours.wall = wall
     return labels, float(s["build_seconds"]), float(s["classify_seconds"]), note
 
 
@@ -124,6 +135,63 @@ def report(case, tris, res, n):
         print(f"| {a} vs {b} | {100 * (1 - d / n):.4f} | {d} |")
 
 
+def bumpy_sphere(subdivisions):
+    """A closed, non-convex sphere: trimesh's icosphere, radius 1 + 0.15 sin 6x sin 6y sin 6z."""
+    m = trimesh.creation.icosphere(subdivisions=subdivisions)
+    v = m.vertices
+    r = 1 + 0.15 * np.sin(6 * v[:, 0]) * np.sin(6 * v[:, 1]) * np.sin(6 * v[:, 2])
+    return v * r[:, None], np.asarray(m.faces)
+
+
+def drop_faces(F, k, rng):
+    keep = np.ones(len(F), bool)
+    keep[rng.choice(len(F), k, replace=False)] = False
+    return F[keep]
+
+
+def whole_case(exe, name, tmp, V, F, n, rng):
+    """Ours (auto method) as a whole process vs libigl on the same mesh and points."""
+    stem = name.replace(" ", "_")
+    obj = Path(tmp) / f"{stem}.obj"
+    trimesh.Trimesh(V, F, process=False).export(obj)
+    V, F, _ = refmesh.load_mesh(obj)
+    Q = rng.uniform(V.min(axis=0), V.max(axis=0), (n, 3))
+    csv = Path(tmp) / f"{stem}.csv"
+    refmesh.write_points(csv, Q)
+    # Alternate: ours, libigl, ours, libigl; the best of two of each.
+    best = {}
+    for _ in range(2):
+        r = bench_ours(exe, obj, csv, "auto", n)
+        if r:
+            labels, b, q, note = r
+            wall = bench_ours.wall
+            if "ours" not in best or wall < best["ours"][3]:
+                best["ours"] = (labels, b, q, wall, note.split(",")[0])
+        t = time.perf_counter()
+        w = refmesh.igl_winding(V, F, Q)
+        dt = time.perf_counter() - t
+        if "igl" not in best or dt < best["igl"][3]:
+            best["igl"] = ((w > 0.5).astype(np.int8), 0.0, dt, dt, "")
+    closed = refmesh_closed(V, F)
+    print(f"\n### {name}: {len(F)} triangles ({'closed' if closed else 'open'}), {n} points\n")
+    for msg in SKIPPED:
+        print(f"- {msg}")
+    SKIPPED.clear()
+    if "ours" not in best:
+        return
+    lab_o, b, q, wall, method = best["ours"]
+    lab_i, _, _, t_igl, _ = best["igl"]
+    agree = 100 * np.mean(lab_o == lab_i)
+    print("| | build s | query s | build+query s | whole process s | x libigl (build+query) | x libigl (whole) | agreement with libigl % |")
+    print("|---|---|---|---|---|---|---|---|")
+    print(f"| ours ({method}) | {b:.3f} | {q:.3f} | {b + q:.3f} | {wall:.3f} | {t_igl / (b + q):.1f} | {t_igl / wall:.1f} | {agree:.4f} |")
+    print(f"| libigl fast_winding_number | - | - | {t_igl:.3f} | (in memory) | 1 | 1 | |")
+
+
+def refmesh_closed(V, F):
+    return bool(trimesh.Trimesh(V, F, process=False).is_watertight)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--feasible", default=str(ROOT / "target" / "release" / "feasible"))
@@ -133,11 +201,15 @@ def main():
     ap.add_argument("--bunny", default=str(ROOT / "data" / "meshes" / "stanford-bunny.obj"))
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-cgal", action="store_true", help="skip CGAL (slowest reference)")
+    ap.add_argument("--cases", default="sphere,bunny,large,open,cad",
+                    help="comma-separated: sphere, bunny (side by side), large, open, cad (whole process)")
     a = ap.parse_args()
+    cases = set(a.cases.split(","))
     n = a.points or (100_000 if a.quick else 1_000_000)
     rng = np.random.default_rng(a.seed)
 
     with tempfile.TemporaryDirectory() as tmp:
+      if "sphere" in cases:
         # closed: UV sphere with 4c(c-2) triangles
         c = int(round(1 + np.sqrt(1 + a.triangles / 4)))
         obj = Path(tmp) / "sphere.obj"
@@ -153,6 +225,7 @@ def main():
                 res[f"ours-{m}"] = r
         report("closed: UV sphere", len(F), res, n)
 
+      if "bunny" in cases:
         # open: Stanford bunny, winding number only
         if Path(a.bunny).is_file():
             V, F, _ = refmesh.load_mesh(a.bunny)
@@ -165,6 +238,15 @@ def main():
             report(f"open: {os.path.basename(a.bunny)}", len(F), res, n)
         else:
             print(f"\nopen case skipped: no {a.bunny}")
+      if "large" in cases:
+        V, F = bumpy_sphere(8)
+        whole_case(a.feasible, "large bumpy sphere", tmp, V, F, a.points or 1_000_000, rng)
+      if "open" in cases:
+        V, F = bumpy_sphere(6)
+        whole_case(a.feasible, "open bumpy sphere", tmp, V, drop_faces(F, 40, rng), a.points or 1_000_000, rng)
+      if "cad" in cases:
+        V, F, _ = refmesh.load_mesh(ROOT / "data" / "meshes" / "rocker-arm.obj")
+        whole_case(a.feasible, "open rocker arm", tmp, V, drop_faces(F, 8, rng), a.points or 200_000, rng)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\n{os.cpu_count()} CPUs, load average {load:.1f} at the end; ours from {a.feasible}")
 

@@ -1,13 +1,20 @@
-//! Bounding volume hierarchy over triangles: built by obvhs (PLOC), refitted and traversed in f64.
+//! Bounding volume hierarchy over triangles: built by obvhs (PLOC) or, for large meshes, as a linear BVH (Z-order splits) in parallel; traversed in f64.
 //!
-//! obvhs builds the tree from f32 boxes; every box is then refitted from the f64 triangles, so
-//! culling is conservative and the exact tests (ray, winding number, overlap) decide.
+//! Boxes are computed from the f64 triangles (obvhs builds from f32 boxes, which are then
+//! refitted), so culling is conservative and the exact tests (ray, winding number, overlap) decide.
 
 use std::time::Duration;
 
 use glam::{DVec3, Vec3A};
+use rayon::prelude::*;
 
 use crate::geom::mesh::{Aabb, TriMesh};
+
+/// Most triangles in a leaf.
+pub const LEAF_SIZE: usize = 4;
+
+/// Meshes of at least this many triangles get a linear BVH (see [`TriangleBvh::new`]).
+pub const LINEAR_MIN_TRIANGLES: usize = 1 << 18;
 
 /// One node: a box and either two children (`count == 0`, children at `first` and `first + 1`)
 /// or a run of `count` triangles starting at slot `first`.
@@ -41,8 +48,19 @@ pub struct TriangleBvh {
 }
 
 impl TriangleBvh {
-    /// Build over all triangles of `mesh`.
+    /// Build over all triangles of `mesh`: with obvhs (PLOC) below [`LINEAR_MIN_TRIANGLES`]
+    /// triangles, where queries dominate, and as a linear BVH from there on, where the build does.
     pub fn new(mesh: &TriMesh) -> Self {
+        if mesh.triangles.len() < LINEAR_MIN_TRIANGLES {
+            Self::new_ploc(mesh)
+        } else {
+            Self::new_linear(mesh)
+        }
+    }
+
+    /// Build with obvhs (PLOC, `fast_build`, leaves of at most [`LEAF_SIZE`]), boxes refitted in f64:
+    /// slower to build than [`TriangleBvh::new_linear`], faster to query.
+    pub fn new_ploc(mesh: &TriMesh) -> Self {
         let n = mesh.triangles.len();
         if n == 0 {
             return Self {
@@ -52,13 +70,14 @@ impl TriangleBvh {
             };
         }
         let aabbs: Vec<obvhs::aabb::Aabb> = (0..n)
+            .into_par_iter()
             .map(|t| {
                 let b = Aabb::of_points(&mesh.corners(t));
                 obvhs::aabb::Aabb::new(to_f32(b.min), to_f32(b.max))
             })
             .collect();
         let mut params = obvhs::BvhBuildParams::fast_build();
-        params.max_prims_per_leaf = 4;
+        params.max_prims_per_leaf = LEAF_SIZE as u32;
         let bvh = obvhs::bvh2::builder::build_bvh2(&aabbs, params, &mut Duration::default());
 
         // Copy the topology; lay triangles out in leaf order.
@@ -116,6 +135,98 @@ impl TriangleBvh {
                 stack.push((node.first, false));
                 stack.push((node.first + 1, false));
             }
+        }
+    }
+
+    /// Build a linear BVH, in parallel.
+    ///
+    /// Triangles are sorted along a Z-order curve of their centroids; every node splits its run
+    /// at the highest bit in which the run's codes differ (in the middle when they are all equal),
+    /// down to leaves of at most [`LEAF_SIZE`] triangles. Boxes are then computed bottom up in f64.
+    pub fn new_linear(mesh: &TriMesh) -> Self {
+        let n = mesh.triangles.len();
+        if n == 0 {
+            return Self {
+                nodes: Vec::new(),
+                tris: Vec::new(),
+                tri_ids: Vec::new(),
+            };
+        }
+        let centroids: Vec<DVec3> = (0..n)
+            .into_par_iter()
+            .map(|t| {
+                let [a, b, c] = mesh.corners(t);
+                (a + b + c) / 3.0
+            })
+            .collect();
+        let cb = centroids
+            .par_iter()
+            .fold(|| Aabb::EMPTY, |b, &p| b.grow(p))
+            .reduce(|| Aabb::EMPTY, Aabb::union);
+        let keys = crate::geom::morton::morton_keys(&centroids, &cb);
+        drop(centroids);
+        let (tris, tri_ids): (Vec<[DVec3; 3]>, Vec<u32>) = keys
+            .par_iter()
+            .map(|k| (mesh.corners(k.1 as usize), k.1))
+            .unzip();
+        let codes: Vec<u64> = keys.into_iter().map(|k| k.0).collect();
+
+        // The top levels breadth first, until there are enough runs to share among threads;
+        // children are created after their parent, in pairs.
+        let mut nodes = vec![BLANK];
+        let mut level: Vec<(u32, usize, usize)> = vec![(0, 0, n)];
+        let mut tasks = Vec::new();
+        while !level.is_empty() && tasks.len() + level.len() < 256 {
+            let mut next = Vec::with_capacity(2 * level.len());
+            for (i, lo, hi) in level {
+                if hi - lo <= 4096 {
+                    tasks.push((i, lo, hi));
+                    continue;
+                }
+                let mid = lo + split(&codes[lo..hi]);
+                let l = nodes.len() as u32;
+                nodes.extend([BLANK, BLANK]);
+                nodes[i as usize].first = l;
+                next.extend([(l, lo, mid), (l + 1, mid, hi)]);
+            }
+            level = next;
+        }
+        tasks.extend(level);
+        let top = nodes.len();
+        // Each run's subtree in its own array, root first, in parallel.
+        let subtrees: Vec<Vec<Node>> = tasks
+            .par_iter()
+            .map(|&(_, lo, hi)| {
+                let mut sub = Vec::with_capacity(2 * (hi - lo) / LEAF_SIZE + 1);
+                sub.push(BLANK);
+                grow(&mut sub, 0, lo, hi, &codes, &tris);
+                sub
+            })
+            .collect();
+        // Splice: a subtree's root replaces its placeholder, the rest is appended.
+        for (&(i, _, _), sub) in tasks.iter().zip(subtrees) {
+            let off = nodes.len() as u32 - 1;
+            let place = |mut node: Node| {
+                if !node.is_leaf() {
+                    node.first += off;
+                }
+                node
+            };
+            nodes[i as usize] = place(sub[0]);
+            nodes.extend(sub[1..].iter().map(|&node| place(node)));
+        }
+        // Boxes of the top levels, from the last back (children follow their parents).
+        for i in (0..top).rev() {
+            let node = nodes[i];
+            if !node.is_leaf() {
+                let f = node.first as usize;
+                nodes[i].bounds = nodes[f].bounds.union(nodes[f + 1].bounds);
+            }
+        }
+        Self {
+            nodes,
+            tris,
+            tri_ids,
         }
     }
 
@@ -257,6 +368,54 @@ impl TriangleBvh {
     }
 }
 
+/// A node to be filled in.
+const BLANK: Node = Node {
+    bounds: Aabb::EMPTY,
+    first: 0,
+    count: 0,
+};
+
+/// Where to split a sorted run of Z-order codes: at the highest bit in which they differ, or in
+/// the middle when they are all equal. Both parts are non-empty for a run of two or more.
+fn split(codes: &[u64]) -> usize {
+    let (a, b) = (codes[0], codes[codes.len() - 1]);
+    if a == b {
+        codes.len() / 2
+    } else {
+        let bit = 63 - (a ^ b).leading_zeros();
+        codes.partition_point(|&c| (c >> bit) & 1 == 0)
+    }
+}
+
+/// Build the subtree of `nodes[i]` over the slots `lo..hi` (appending its descendants, children
+/// in pairs) and return its box.
+fn grow(
+    nodes: &mut Vec<Node>,
+    i: usize,
+    lo: usize,
+    hi: usize,
+    codes: &[u64],
+    tris: &[[DVec3; 3]],
+) -> Aabb {
+    let b = if hi - lo <= LEAF_SIZE {
+        nodes[i].first = lo as u32;
+        nodes[i].count = (hi - lo) as u32;
+        tris[lo..hi]
+            .iter()
+            .fold(Aabb::EMPTY, |b, t| b.grow(t[0]).grow(t[1]).grow(t[2]))
+    } else {
+        let mid = lo + split(&codes[lo..hi]);
+        let l = nodes.len();
+        nodes.extend([BLANK, BLANK]);
+        nodes[i].first = l as u32;
+        let left = grow(nodes, l, lo, mid, codes, tris);
+        let right = grow(nodes, l + 1, mid, hi, codes, tris);
+        left.union(right)
+    };
+    nodes[i].bounds = b;
+    b
+}
+
 /// Whether the triangle `t` meets the closed box `b` (Akenine-Möller's separating-axis test:
 /// the box's 3 face normals, the triangle's normal and the 9 edge cross products). Touching
 /// counts as meeting; a box of zero thickness along an axis (a square in a plane) is allowed.
@@ -363,12 +522,30 @@ mod tests {
     #[test]
     fn every_triangle_is_in_one_leaf_and_boxes_contain_children() {
         let m = grid_mesh(20);
-        let bvh = TriangleBvh::new(&m);
+        for bvh in [TriangleBvh::new_ploc(&m), TriangleBvh::new_linear(&m)] {
+            check_tree(&m, &bvh);
+        }
+        // Large enough for the linear build's parallel runs, with repeated centroids.
+        let mut big = grid_mesh(160);
+        let copy = big.clone();
+        big.append(&copy);
+        check_tree(&big, &TriangleBvh::new_linear(&big));
+    }
+
+    fn check_tree(m: &TriMesh, bvh: &TriangleBvh) {
         let mut ids = bvh.tri_ids.clone();
         ids.sort();
         assert_eq!(ids, (0..m.triangles.len() as u32).collect::<Vec<_>>());
+        for (slot, &id) in bvh.tri_ids.iter().enumerate() {
+            assert_eq!(bvh.tris[slot], m.corners(id as usize));
+        }
         for node in &bvh.nodes {
-            if !node.is_leaf() {
+            if node.is_leaf() {
+                let s = node.first as usize;
+                for t in &bvh.tris[s..s + node.count as usize] {
+                    assert!(t.iter().all(|&v| node.bounds.contains(v)));
+                }
+            } else {
                 for c in [node.first, node.first + 1] {
                     let cb = bvh.nodes[c as usize].bounds;
                     assert!(node.bounds.contains(cb.min) && node.bounds.contains(cb.max));
@@ -380,7 +557,12 @@ mod tests {
     #[test]
     fn box_query_finds_exactly_the_overlapping_triangles() {
         let m = grid_mesh(10);
-        let bvh = TriangleBvh::new(&m);
+        for bvh in [TriangleBvh::new_ploc(&m), TriangleBvh::new_linear(&m)] {
+            box_query(&m, &bvh);
+        }
+    }
+
+    fn box_query(m: &TriMesh, bvh: &TriangleBvh) {
         let q = Aabb {
             min: DVec3::new(2.5, 2.5, -1.0),
             max: DVec3::new(4.5, 3.5, 1.0),

@@ -3,6 +3,7 @@
 use rustc_hash::FxHashMap as HashMap;
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 
@@ -160,7 +161,7 @@ impl TriMesh {
             .sum()
     }
 
-    /// Merge vertices closer than `tol` (grid hashing); returns the welded mesh and the number merged.
+    /// Merge vertices closer than `tol` (sorted grid buckets, in parallel); returns the welded mesh and the number merged.
     /// Triangles that become degenerate (two equal indices) are dropped.
     pub fn welded(&self, tol: f64) -> (TriMesh, usize) {
         let (mut m, merged) = self.welded_keep_degenerate(tol);
@@ -185,41 +186,28 @@ impl TriMesh {
                 });
             }
         } else {
-            // Buckets of side 2·tol: the tol-ball about a point meets at most two per axis, its
-            // own and the neighbour on the side it is nearer. Each bucket is a list threaded
-            // through `next`; the earliest kept vertex within tol wins.
-            let base = self.bounds().min;
-            let inv = 0.5 / tol;
-            let mut head: HashMap<[i64; 3], u32> =
-                HashMap::with_capacity_and_hasher(self.vertices.len(), Default::default());
-            let mut next: Vec<u32> = Vec::with_capacity(self.vertices.len());
+            let close = self.close_pairs(tol);
+            // Greedy in vertex order: a vertex joins the earliest kept vertex within tol, if any.
+            let mut kept = vec![u32::MAX; self.vertices.len()];
+            let mut next = close.iter().peekable();
             for (i, &p) in self.vertices.iter().enumerate() {
-                let q = (p - base) * inv;
-                let f = q.floor();
-                let k = [f.x as i64, f.y as i64, f.z as i64];
-                let side = (q - f).to_array().map(|t| if t < 0.5 { -1 } else { 1 });
                 let mut found: Option<u32> = None;
-                for corner in 0..8 {
-                    let mut key = k;
-                    for (a, s) in side.iter().enumerate() {
-                        if corner >> a & 1 == 1 {
-                            key[a] += s;
-                        }
+                while let Some(&&(a, j)) = next.peek() {
+                    if a as usize != i {
+                        break;
                     }
-                    let mut j = head.get(&key).copied().unwrap_or(u32::MAX);
-                    while j != u32::MAX {
-                        if out[j as usize].distance(p) <= tol && found.is_none_or(|f| j < f) {
-                            found = Some(j);
-                        }
-                        j = next[j as usize];
+                    let k = kept[j as usize];
+                    if k != u32::MAX && found.is_none_or(|f| k < f) {
+                        found = Some(k);
                     }
+                    next.next();
                 }
                 remap[i] = match found {
                     Some(j) => j,
                     None => {
                         let j = out.len() as u32;
                         out.push(p);
-                        next.push(head.insert(k, j).unwrap_or(u32::MAX));
+                        kept[i] = j;
                         j
                     }
                 };
@@ -228,7 +216,7 @@ impl TriMesh {
         let merged = self.vertices.len() - out.len();
         let triangles = self
             .triangles
-            .iter()
+            .par_iter()
             .map(|t| t.map(|i| remap[i as usize]))
             .collect();
         (
@@ -238,6 +226,106 @@ impl TriMesh {
             },
             merged,
         )
+    }
+
+    /// Every pair `(i, j)`, `j < i`, of vertices at most `tol > 0` apart, sorted.
+    ///
+    /// Vertices are bucketed in parallel into cubes of side `g ≥ 4 tol` (sorted by cube key);
+    /// a vertex is compared with the others of its cube, and with those of the neighbouring cubes
+    /// only along the axes where it lies within `2 tol` of a face.
+    fn close_pairs(&self, tol: f64) -> Vec<(u32, u32)> {
+        let b = self.bounds();
+        // At most 2^20 cubes along an axis, so that a key packs into 3 × 21 bits.
+        let g = (b.size().max_element() / (1u64 << 20) as f64).max(4.0 * tol);
+        let inv = 1.0 / g;
+        // (Truncation is the floor here: every coordinate is at least the box's.)
+        let cell = |p: DVec3| {
+            let q = (p - b.min) * inv;
+            [q.x as u64, q.y as u64, q.z as u64]
+        };
+        let pack = |c: [u64; 3]| c[0] << 42 | c[1] << 21 | c[2];
+        let mut keys: Vec<(u64, u32)> = self
+            .vertices
+            .par_iter()
+            .enumerate()
+            .map(|(i, &p)| (pack(cell(p)), i as u32))
+            .collect();
+        crate::geom::morton::sort_keys(&mut keys);
+        // Which axes' neighbour cubes a vertex must look into (-1, 0 or +1 per axis).
+        let steps = |p: DVec3| {
+            let q = (p - b.min) * inv;
+            let c = cell(p);
+            let mut step = [0i64; 3];
+            for a in 0..3 {
+                let f = q[a] - c[a] as f64;
+                if f * g <= 2.0 * tol {
+                    step[a] = -1;
+                } else if (1.0 - f) * g <= 2.0 * tol {
+                    step[a] = 1;
+                }
+            }
+            step
+        };
+        // Most vertices share their cube with no other and lie far from its faces: skip those.
+        let candidates: Vec<usize> = (0..keys.len())
+            .into_par_iter()
+            .with_min_len(4096)
+            .filter(|&at| {
+                let key = keys[at].0;
+                (at > 0 && keys[at - 1].0 == key)
+                    || keys.get(at + 1).is_some_and(|k| k.0 == key)
+                    || steps(self.vertices[keys[at].1 as usize]) != [0; 3]
+            })
+            .collect();
+        let mut pairs: Vec<(u32, u32)> = candidates
+            .par_iter()
+            .flat_map_iter(|&at| {
+                let (key, i) = keys[at];
+                let p = self.vertices[i as usize];
+                let mut found = Vec::new();
+                let mut take = |j: u32| {
+                    if j < i && self.vertices[j as usize].distance(p) <= tol {
+                        found.push((i, j));
+                    }
+                };
+                // The own cube: the run of equal keys about `at`.
+                let same = |k: &&(u64, u32)| k.0 == key;
+                keys[..at]
+                    .iter()
+                    .rev()
+                    .take_while(same)
+                    .for_each(|k| take(k.1));
+                keys[at + 1..]
+                    .iter()
+                    .take_while(same)
+                    .for_each(|k| take(k.1));
+                let c = cell(p);
+                let step = steps(p);
+                if step != [0; 3] {
+                    for corner in 1..8usize {
+                        let mut n = c.map(|v| v as i64);
+                        let mut ok = true;
+                        for a in 0..3 {
+                            if corner >> a & 1 == 1 {
+                                ok &= step[a] != 0;
+                                n[a] += step[a];
+                            }
+                        }
+                        if ok && n.iter().all(|&v| (0..1 << 21).contains(&v)) {
+                            let nk = pack(n.map(|v| v as u64));
+                            let lo = keys.partition_point(|k| k.0 < nk);
+                            keys[lo..]
+                                .iter()
+                                .take_while(|k| k.0 == nk)
+                                .for_each(|k| take(k.1));
+                        }
+                    }
+                }
+                found
+            })
+            .collect();
+        pairs.par_sort_unstable();
+        pairs
     }
 
     /// Append another mesh.
@@ -282,5 +370,74 @@ impl KahanSum {
     }
     pub(crate) fn value(&self) -> f64 {
         self.sum
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Greedy welding by brute force: each vertex joins the earliest kept vertex within `tol`.
+    fn weld_brute(v: &[DVec3], tol: f64) -> Vec<u32> {
+        let mut kept: Vec<DVec3> = Vec::new();
+        v.iter()
+            .map(|&p| match kept.iter().position(|k| k.distance(p) <= tol) {
+                Some(j) => j as u32,
+                None => {
+                    kept.push(p);
+                    kept.len() as u32 - 1
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn welding_matches_a_brute_force_greedy_weld() {
+        // Clusters of near-coincident points, some straddling bucket faces, and exact repeats.
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut r = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let tol = 1e-3;
+        let mut v = Vec::new();
+        for _ in 0..400 {
+            let c = DVec3::new(r(), r(), r());
+            for _ in 0..(1 + (r() * 4.0) as usize) {
+                let d = DVec3::new(r() - 0.5, r() - 0.5, r() - 0.5) * (2.0 * tol);
+                v.push(c + d);
+            }
+            if r() < 0.3 {
+                v.push(c);
+            }
+        }
+        // Points on a lattice of the bucket size, so that many sit on bucket faces.
+        for i in 0..200 {
+            v.push(DVec3::new(i as f64 * 4e-3, 0.5, 0.5));
+            v.push(DVec3::new(i as f64 * 4e-3 + 0.9 * tol, 0.5, 0.5));
+        }
+        let mesh = TriMesh {
+            vertices: v.clone(),
+            triangles: Vec::new(),
+        };
+        let (w, merged) = mesh.welded_keep_degenerate(tol);
+        let brute = weld_brute(&v, tol);
+        let kept = brute.iter().copied().max().map_or(0, |m| m as usize + 1);
+        assert_eq!(merged, v.len() - kept);
+        assert_eq!(w.vertices.len(), kept);
+        // Same partition: the welded mesh of one triangle per vertex triple agrees index by index.
+        let tri: Vec<[u32; 3]> = (0..v.len() as u32 / 3)
+            .map(|i| [3 * i, 3 * i + 1, 3 * i + 2])
+            .collect();
+        let with_tris = TriMesh {
+            vertices: v.clone(),
+            triangles: tri.clone(),
+        };
+        let (wt, _) = with_tris.welded_keep_degenerate(tol);
+        for (t, wt) in tri.iter().zip(&wt.triangles) {
+            assert_eq!(t.map(|i| brute[i as usize]), *wt);
+        }
     }
 }

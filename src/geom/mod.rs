@@ -10,6 +10,7 @@ pub mod io;
 pub mod isosurface;
 pub mod mesh;
 pub mod morphology;
+pub(crate) mod morton;
 pub mod motion;
 pub mod planar_sweep;
 pub mod pmc;

@@ -68,17 +68,13 @@ impl MeshReport {
         let weld_tolerance = 1e-9 * diag;
         let (w, duplicate_vertices) = mesh.welded_keep_degenerate(weld_tolerance);
         let nv = w.vertices.len();
-        let mut used = vec![false; nv];
-        for t in &w.triangles {
-            for &i in t {
-                used[i as usize] = true;
-            }
-        }
+        let inc = Incidence::of(&w);
+        let used: Vec<bool> = (0..nv).map(|v| !inc.faces(v).is_empty()).collect();
         let unused_vertices = used.iter().filter(|u| !**u).count();
         let area_eps = (diag * 1e-12).powi(2);
         let degenerate_triangles = w
             .triangles
-            .iter()
+            .par_iter()
             .enumerate()
             .filter(|(t, tri)| {
                 tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] || {
@@ -87,43 +83,20 @@ impl MeshReport {
                 }
             })
             .count();
-
-        // Undirected edges, sorted: (min, max, +1 if a->b with a < b else -1).
-        let mut edges: Vec<(u64, i8)> = Vec::with_capacity(3 * w.triangles.len());
-        for t in &w.triangles {
-            for e in 0..3 {
-                let (a, c) = (t[e], t[(e + 1) % 3]);
-                if a == c {
-                    continue;
-                }
-                let (lo, hi, dir) = if a < c { (a, c, 1) } else { (c, a, -1) };
-                edges.push(((lo as u64) << 32 | hi as u64, dir));
-            }
-        }
-        edges.par_sort_unstable();
-        let (mut boundary_edges, mut non_manifold_edges, mut inconsistent_edges) = (0, 0, 0);
-        let mut n_edges = 0usize;
-        let mut i = 0;
-        while i < edges.len() {
-            let mut j = i;
-            let mut dsum = 0i64;
-            while j < edges.len() && edges[j].0 == edges[i].0 {
-                dsum += edges[j].1 as i64;
-                j += 1;
-            }
-            n_edges += 1;
-            match j - i {
-                1 => boundary_edges += 1,
-                2 => {
-                    if dsum != 0 {
-                        inconsistent_edges += 1
-                    }
-                }
-                _ => non_manifold_edges += 1,
-            }
-            i = j;
-        }
-        let non_manifold_vertices = count_non_manifold_vertices(&w);
+        let counts = (0..nv)
+            .into_par_iter()
+            .with_min_len(1024)
+            .map_init(VertexScratch::default, |scratch, v| {
+                scratch.examine(&w, inc.faces(v), v as u32)
+            })
+            .reduce(VertexCounts::default, VertexCounts::add);
+        let VertexCounts {
+            edges: n_edges,
+            boundary_edges,
+            non_manifold_edges,
+            inconsistent_edges,
+            non_manifold_vertices,
+        } = counts;
         let components = count_components(&w, &used);
         let closed = boundary_edges == 0 && non_manifold_edges == 0 && !w.triangles.is_empty();
         let manifold = non_manifold_edges == 0 && non_manifold_vertices == 0;
@@ -232,57 +205,144 @@ fn finite_or_zero(v: DVec3) -> DVec3 {
     if v.is_finite() { v } else { DVec3::ZERO }
 }
 
-/// Vertices whose incident triangles do not form a single edge-connected fan.
-fn count_non_manifold_vertices(m: &TriMesh) -> usize {
-    let nv = m.vertices.len();
-    // CSR of incident triangles.
-    let mut start = vec![0usize; nv + 1];
-    for t in &m.triangles {
-        for &i in t {
-            start[i as usize + 1] += 1;
+/// The triangles around every vertex (each once, in increasing order), in one flat array.
+struct Incidence {
+    start: Vec<usize>,
+    faces: Vec<u32>,
+}
+
+impl Incidence {
+    /// Corners are counted and placed in one sequential pass each.
+    fn of(m: &TriMesh) -> Incidence {
+        let nv = m.vertices.len();
+        let mut start = vec![0usize; nv + 1];
+        for t in &m.triangles {
+            for &i in t {
+                start[i as usize + 1] += 1;
+            }
+        }
+        for i in 0..nv {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut faces = vec![0u32; start[nv]];
+        for (ti, t) in m.triangles.iter().enumerate() {
+            for (c, &i) in t.iter().enumerate() {
+                // A triangle that repeats the vertex is listed once.
+                let repeat = t[..c].contains(&i);
+                faces[fill[i as usize]] = if repeat { u32::MAX } else { ti as u32 };
+                fill[i as usize] += 1;
+            }
+        }
+        Incidence { start, faces }
+    }
+
+    /// The triangles around `v`, in increasing order; the extra copies of a triangle that repeats `v` read `u32::MAX`.
+    fn faces(&self, v: usize) -> &[u32] {
+        &self.faces[self.start[v]..self.start[v + 1]]
+    }
+}
+
+/// Edge and vertex counts of the report, summed over vertices.
+#[derive(Default, Clone, Copy)]
+struct VertexCounts {
+    /// Distinct undirected edges.
+    edges: usize,
+    boundary_edges: usize,
+    non_manifold_edges: usize,
+    inconsistent_edges: usize,
+    non_manifold_vertices: usize,
+}
+
+impl VertexCounts {
+    fn add(self, o: VertexCounts) -> VertexCounts {
+        VertexCounts {
+            edges: self.edges + o.edges,
+            boundary_edges: self.boundary_edges + o.boundary_edges,
+            non_manifold_edges: self.non_manifold_edges + o.non_manifold_edges,
+            inconsistent_edges: self.inconsistent_edges + o.inconsistent_edges,
+            non_manifold_vertices: self.non_manifold_vertices + o.non_manifold_vertices,
         }
     }
-    for i in 0..nv {
-        start[i + 1] += start[i];
-    }
-    let mut fill = start.clone();
-    let mut inc = vec![0u32; start[nv]];
-    for (ti, t) in m.triangles.iter().enumerate() {
-        for &i in t {
-            inc[fill[i as usize]] = ti as u32;
-            fill[i as usize] += 1;
-        }
-    }
-    let mut bad = 0;
-    let mut link: Vec<(u32, u32)> = Vec::new();
-    let mut parent: Vec<usize> = Vec::new();
-    let mut ids: Vec<u32> = Vec::new();
-    for v in 0..nv {
-        let faces = &inc[start[v]..start[v + 1]];
-        if faces.len() < 2 {
-            continue;
-        }
-        // The link of v: for each face (v, a, b), the edge a-b. v is a manifold vertex iff the
-        // link graph is connected.
-        link.clear();
-        ids.clear();
+}
+
+/// Per-thread buffers for [`VertexScratch::examine`].
+#[derive(Default)]
+struct VertexScratch {
+    /// (other end, +1 if traversed from the lower end), for edges whose lower end is the vertex.
+    ends: Vec<(u32, i8)>,
+    link: Vec<(u32, u32)>,
+    ids: Vec<u32>,
+    parent: Vec<usize>,
+}
+
+impl VertexScratch {
+    /// The edges whose lower end is `v` (each counted once, at that end) and whether the
+    /// triangles `faces` around `v` form one edge-connected fan.
+    fn examine(&mut self, m: &TriMesh, faces: &[u32], v: u32) -> VertexCounts {
+        let mut out = VertexCounts::default();
+        self.ends.clear();
         for &f in faces {
+            if f == u32::MAX {
+                continue;
+            }
             let t = m.triangles[f as usize];
-            let (a, b) = match t.iter().position(|&x| x as usize == v) {
+            for e in 0..3 {
+                let (a, c) = (t[e], t[(e + 1) % 3]);
+                if a != c && a.min(c) == v {
+                    self.ends.push(if a < c { (c, 1) } else { (a, -1) });
+                }
+            }
+        }
+        self.ends.sort_unstable();
+        let mut i = 0;
+        while i < self.ends.len() {
+            let mut j = i;
+            let mut dsum = 0i64;
+            while j < self.ends.len() && self.ends[j].0 == self.ends[i].0 {
+                dsum += self.ends[j].1 as i64;
+                j += 1;
+            }
+            out.edges += 1;
+            match j - i {
+                1 => out.boundary_edges += 1,
+                2 => out.inconsistent_edges += (dsum != 0) as usize,
+                _ => out.non_manifold_edges += 1,
+            }
+            i = j;
+        }
+        out.non_manifold_vertices = self.pinched(m, faces, v) as usize;
+        out
+    }
+
+    /// Whether the triangles around `v` do not form a single edge-connected fan: the link of `v`
+    /// (for each face (v, a, b), the edge a–b) is disconnected.
+    fn pinched(&mut self, m: &TriMesh, faces: &[u32], v: u32) -> bool {
+        if faces.iter().filter(|&&f| f != u32::MAX).count() < 2 {
+            return false;
+        }
+        self.link.clear();
+        self.ids.clear();
+        for &f in faces {
+            if f == u32::MAX {
+                continue;
+            }
+            let t = m.triangles[f as usize];
+            let (a, b) = match t.iter().position(|&x| x == v) {
                 Some(0) => (t[1], t[2]),
                 Some(1) => (t[2], t[0]),
                 _ => (t[0], t[1]),
             };
-            if a as usize != v && b as usize != v {
-                link.push((a, b));
-                ids.push(a);
-                ids.push(b);
+            if a != v && b != v {
+                self.link.push((a, b));
+                self.ids.push(a);
+                self.ids.push(b);
             }
         }
-        ids.sort_unstable();
-        ids.dedup();
-        parent.clear();
-        parent.extend(0..ids.len());
+        self.ids.sort_unstable();
+        self.ids.dedup();
+        self.parent.clear();
+        self.parent.extend(0..self.ids.len());
         let find = |parent: &mut Vec<usize>, mut x: usize| {
             while parent[x] != x {
                 parent[x] = parent[parent[x]];
@@ -290,21 +350,18 @@ fn count_non_manifold_vertices(m: &TriMesh) -> usize {
             }
             x
         };
-        let mut comps = ids.len();
-        for &(a, b) in &link {
-            let ia = ids.binary_search(&a).unwrap_or(0);
-            let ib = ids.binary_search(&b).unwrap_or(0);
-            let (ra, rb) = (find(&mut parent, ia), find(&mut parent, ib));
+        let mut comps = self.ids.len();
+        for &(a, b) in &self.link {
+            let ia = self.ids.binary_search(&a).unwrap_or(0);
+            let ib = self.ids.binary_search(&b).unwrap_or(0);
+            let (ra, rb) = (find(&mut self.parent, ia), find(&mut self.parent, ib));
             if ra != rb {
-                parent[ra] = rb;
+                self.parent[ra] = rb;
                 comps -= 1;
             }
         }
-        if comps > 1 {
-            bad += 1;
-        }
+        comps > 1
     }
-    bad
 }
 
 /// Connected components of used vertices, joined by triangles.

@@ -16,7 +16,6 @@
 //! way.
 
 mod curve;
-mod morton;
 mod parity;
 mod ray;
 mod winding;
@@ -30,9 +29,9 @@ use crate::error::{Error, Result};
 use crate::geom::bvh::TriangleBvh;
 use crate::geom::grid::{GridSpec, Occupancy};
 use crate::geom::mesh::{Aabb, TriMesh};
+use crate::geom::morton::morton_order;
 use crate::geom::solid::Solid;
 use crate::geom::validate::MeshReport;
-use morton::morton_order;
 use parity::{CellState, ParityIndex, voxelize_rows};
 use winding::WindingIndex;
 

@@ -134,6 +134,86 @@ where
     Occupancy { spec, cells }
 }
 
+/// Whether each cell centre of `spec` is inside, as [`voxelize_rows`] finds it, but with the
+/// crossings of every row's ray found from the triangles: each is tested only against the rows
+/// whose centre line passes through its box, instead of one BVH traversal per row. A row whose ray
+/// meets an edge or vertex exactly is decided centre by centre with a full ray.
+fn centre_states(bvh: &TriangleBvh, spec: GridSpec) -> Vec<bool> {
+    let [nx, ny, nz] = spec.dims;
+    let h = spec.spacing;
+    let x0 = bvh.bounds().min.x.min(spec.origin.x) - h;
+    let eps = 1e-6 * h;
+    // Rows of centres whose y (or z) lies in [lo - eps, hi + eps].
+    let span = |lo: f64, hi: f64, o: f64, n: usize| {
+        let a = ((lo - eps - o) / h - 0.5).ceil().max(0.0);
+        let b = ((hi + eps - o) / h - 0.5).floor().min(n as f64 - 1.0);
+        (a as usize, b as usize, a <= b)
+    };
+    type Found = (Vec<(u32, f64)>, Vec<u32>);
+    let (mut hits, mut bad): Found = bvh
+        .tris
+        .par_iter()
+        .with_min_len(1024)
+        .fold(
+            || (Vec::new(), Vec::new()),
+            |(mut hits, mut bad): Found, tri| {
+                let lo = tri[0].min(tri[1]).min(tri[2]);
+                let hi = tri[0].max(tri[1]).max(tri[2]);
+                let (j0, j1, jy) = span(lo.y, hi.y, spec.origin.y, ny);
+                let (k0, k1, kz) = span(lo.z, hi.z, spec.origin.z, nz);
+                if !(jy && kz) {
+                    return (hits, bad);
+                }
+                for k in k0..=k1 {
+                    for j in j0..=j1 {
+                        let c = spec.center(0, j, k);
+                        let ray = WatertightRay::new(DVec3::new(x0, c.y, c.z), DVec3::X);
+                        let row = (j + ny * k) as u32;
+                        match ray.intersect_t(tri, f64::INFINITY) {
+                            (Hit::Miss, _) => {}
+                            (Hit::Cross, t) => hits.push((row, x0 + t)),
+                            _ => bad.push(row),
+                        }
+                    }
+                }
+                (hits, bad)
+            },
+        )
+        .reduce(
+            || (Vec::new(), Vec::new()),
+            |(mut h, mut b), (h2, b2)| {
+                h.extend(h2);
+                b.extend(b2);
+                (h, b)
+            },
+        );
+    hits.par_sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    bad.sort_unstable();
+    bad.dedup();
+    let mut cells = vec![false; spec.len()];
+    cells.par_chunks_mut(nx).enumerate().for_each(|(row, out)| {
+        let (j, k) = (row % ny, row / ny);
+        if bad.binary_search(&(row as u32)).is_ok() {
+            for (i, v) in out.iter_mut().enumerate() {
+                *v = parity_contains(bvh, spec.center(i, j, k));
+            }
+            return;
+        }
+        let a = hits.partition_point(|h| (h.0 as usize) < row);
+        let b = hits.partition_point(|h| (h.0 as usize) <= row);
+        let ts = &hits[a..b];
+        let mut next = 0;
+        for (i, v) in out.iter_mut().enumerate() {
+            let x = spec.center(i, j, k).x;
+            while next < ts.len() && ts[next].1 < x {
+                next += 1;
+            }
+            *v = next % 2 == 1;
+        }
+    });
+    cells
+}
+
 /// State of a cell of the cache grid.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 #[repr(u8)]
@@ -224,7 +304,7 @@ impl ParityIndex {
             dims,
             planar: false,
         };
-        let inside = voxelize_rows(bvh, centres, |p| parity_contains(bvh, p)).cells;
+        let inside = centre_states(bvh, centres);
         let state = marks
             .into_iter()
             .zip(inside)
@@ -359,6 +439,18 @@ mod tests {
                 assert_eq!(occ.cells[idx], inside, "row voxelization wrong at {c}");
                 assert_eq!(solid.parity_contains(c), inside, "parity wrong at {c}");
             }
+        }
+    }
+
+    #[test]
+    fn row_states_from_triangles_match_a_traversal_per_row() {
+        let mesh = lattice_cube(4);
+        let bvh = TriangleBvh::new(&mesh);
+        // Centres on the lattice (rows through edges and vertices: degenerate) and off it.
+        for (origin, h) in [(-1.25, 0.5), (-0.9, 0.37), (-1.0, 0.25)] {
+            let spec = GridSpec::new(DVec3::splat(origin), h, [17, 15, 13]).unwrap();
+            let plain = voxelize_rows(&bvh, spec, |p| parity_contains(&bvh, p)).cells;
+            assert_eq!(centre_states(&bvh, spec), plain, "origin {origin}, h {h}");
         }
     }
 }

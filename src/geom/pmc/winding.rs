@@ -4,10 +4,10 @@ use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
 use super::curve::BoundaryCurve;
-use super::morton::{morton_keys, morton_order};
 use super::{Index, MeshSolid};
 use crate::geom::bvh::TriangleBvh;
 use crate::geom::mesh::{Aabb, TriMesh};
+use crate::geom::morton::{morton_keys, morton_order};
 
 /// Cells of at most this many queries are evaluated point by point.
 const CELL_MIN_POINTS: usize = 1;
