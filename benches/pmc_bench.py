@@ -28,7 +28,7 @@ run and ours is reported as skipped.
 
 Usage: benches/pmc_bench.py [--feasible target/release/feasible] [--points N] [--quick]
                             [--triangles T] [--bunny PATH] [--seed S] [--no-cgal]
-                            [--cases sphere,bunny,large,open,cad]
+                            [--cases sphere,bunny,large,open,cad] [--feasible-ref OLD_BINARY]
 """
 import argparse
 import itertools
@@ -149,8 +149,9 @@ def drop_faces(F, k, rng):
     return F[keep]
 
 
-def whole_case(exe, name, tmp, V, F, n, rng):
-    """Ours (auto method) as a whole process vs libigl on the same mesh and points."""
+def whole_case(exe, name, tmp, V, F, n, rng, ref_exe=None):
+    """Ours (auto method) as a whole process vs libigl (and `ref_exe`, an earlier build of ours,
+    when given) on the same mesh and points."""
     stem = name.replace(" ", "_")
     obj = Path(tmp) / f"{stem}.obj"
     trimesh.Trimesh(V, F, process=False).export(obj)
@@ -167,6 +168,12 @@ def whole_case(exe, name, tmp, V, F, n, rng):
             wall = bench_ours.wall
             if "ours" not in best or wall < best["ours"][3]:
                 best["ours"] = (labels, b, q, wall, note.split(",")[0])
+        r = bench_ours(ref_exe, obj, csv, "auto", n) if ref_exe else None
+        if r:
+            labels, b, q, _ = r
+            wall = bench_ours.wall
+            if "ref" not in best or wall < best["ref"][3]:
+                best["ref"] = (labels, b, q, wall)
         t = time.perf_counter()
         w = refmesh.igl_winding(V, F, Q)
         dt = time.perf_counter() - t
@@ -185,6 +192,10 @@ def whole_case(exe, name, tmp, V, F, n, rng):
     print("| | build s | query s | build+query s | whole process s | x libigl (build+query) | x libigl (whole) | agreement with libigl % |")
     print("|---|---|---|---|---|---|---|---|")
     print(f"| ours ({method}) | {b:.3f} | {q:.3f} | {b + q:.3f} | {wall:.3f} | {t_igl / (b + q):.1f} | {t_igl / wall:.1f} | {agree:.4f} |")
+    if "ref" in best:
+        lab_r, b, q, wall = best["ref"]
+        print(f"| previous ({ref_exe}) | {b:.3f} | {q:.3f} | {b + q:.3f} | {wall:.3f} | {t_igl / (b + q):.1f} "
+              f"| {t_igl / wall:.1f} | {100 * np.mean(lab_r == lab_i):.4f} |")
     print(f"| libigl fast_winding_number | - | - | {t_igl:.3f} | (in memory) | 1 | 1 | |")
 
 
@@ -201,6 +212,8 @@ def main():
     ap.add_argument("--bunny", default=str(ROOT / "data" / "meshes" / "stanford-bunny.obj"))
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-cgal", action="store_true", help="skip CGAL (slowest reference)")
+    ap.add_argument("--feasible-ref", default=None,
+                    help="an earlier feasible binary, timed beside ours in the whole-process cases")
     ap.add_argument("--cases", default="sphere,bunny,large,open,cad",
                     help="comma-separated: sphere, bunny (side by side), large, open, cad (whole process)")
     a = ap.parse_args()
@@ -240,13 +253,13 @@ def main():
             print(f"\nopen case skipped: no {a.bunny}")
       if "large" in cases:
         V, F = bumpy_sphere(8)
-        whole_case(a.feasible, "large bumpy sphere", tmp, V, F, a.points or 1_000_000, rng)
+        whole_case(a.feasible, "large bumpy sphere", tmp, V, F, a.points or 1_000_000, rng, a.feasible_ref)
       if "open" in cases:
         V, F = bumpy_sphere(6)
-        whole_case(a.feasible, "open bumpy sphere", tmp, V, drop_faces(F, 40, rng), a.points or 1_000_000, rng)
+        whole_case(a.feasible, "open bumpy sphere", tmp, V, drop_faces(F, 40, rng), a.points or 1_000_000, rng, a.feasible_ref)
       if "cad" in cases:
         V, F, _ = refmesh.load_mesh(ROOT / "data" / "meshes" / "rocker-arm.obj")
-        whole_case(a.feasible, "open rocker arm", tmp, V, drop_faces(F, 8, rng), a.points or 200_000, rng)
+        whole_case(a.feasible, "open rocker arm", tmp, V, drop_faces(F, 8, rng), a.points or 200_000, rng, a.feasible_ref)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\n{os.cpu_count()} CPUs, load average {load:.1f} at the end; ours from {a.feasible}")
 

@@ -234,33 +234,82 @@ pub fn read_points(path: &Path) -> Result<Vec<DVec3>> {
     parse_points(&text).map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))
 }
 
-/// Parse the text of a points CSV (see [`read_points`]).
+/// Parse the text of a points CSV (see [`read_points`]), in parallel over chunks of lines.
 pub fn parse_points(text: &str) -> std::result::Result<Vec<DVec3>, String> {
-    let mut pts = Vec::new();
-    for (ln, line) in text.lines().enumerate() {
-        let line = line.split('#').next().unwrap_or("").trim();
-        if line.is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = line
+    use rayon::prelude::*;
+    // The first content line is a header when one of its fields is not a number.
+    let first = first_content_line(text);
+    let header = text.lines().nth(first).is_some_and(|l| {
+        l.split('#')
+            .next()
+            .unwrap_or("")
             .split([',', ';', ' ', '\t'])
             .filter(|s| !s.is_empty())
-            .collect();
-        let nums: Vec<Option<f64>> = fields.iter().map(|f| f.parse::<f64>().ok()).collect();
-        if pts.is_empty() && ln == first_content_line(text) && nums.iter().any(|n| n.is_none()) {
-            continue; // header
+            .any(|f| f.parse::<f64>().is_err())
+    });
+    let skip = header.then_some(first);
+    // Chunks of whole lines (cut after a newline, which is never inside a UTF-8 sequence).
+    let bytes = text.as_bytes();
+    let parts = (text.len() >> 16).clamp(1, 1024);
+    let mut cuts = vec![0usize];
+    for c in 1..parts {
+        let mut at = (c * text.len() / parts).max(cuts[cuts.len() - 1]);
+        while at < text.len() && bytes[at - 1] != b'\n' {
+            at += 1;
         }
-        if fields.len() != 3 || nums.iter().any(|n| n.is_none()) {
+        cuts.push(at);
+    }
+    cuts.push(text.len());
+    cuts.dedup();
+    let chunks: Vec<&str> = cuts.windows(2).map(|w| &text[w[0]..w[1]]).collect();
+    let mut first_line = Vec::with_capacity(chunks.len());
+    let mut lines = 0;
+    for c in &chunks {
+        first_line.push(lines);
+        lines += c.bytes().filter(|&b| b == b'\n').count();
+    }
+    let parsed: Vec<std::result::Result<Vec<DVec3>, String>> = chunks
+        .par_iter()
+        .zip(first_line)
+        .map(|(chunk, first_line)| parse_point_lines(chunk, first_line, skip))
+        .collect();
+    let mut pts = Vec::with_capacity(parsed.iter().map(|p| p.as_ref().map_or(0, Vec::len)).sum());
+    for p in parsed {
+        pts.extend(p?);
+    }
+    Ok(pts)
+}
+
+/// The points of `text`, whose first line is line `first_line` (from 0) of the file; line
+/// `skip` is the header.
+fn parse_point_lines(
+    text: &str,
+    first_line: usize,
+    skip: Option<usize>,
+) -> std::result::Result<Vec<DVec3>, String> {
+    let mut pts = Vec::with_capacity(text.len() / 40);
+    for (ln, line) in text.lines().enumerate() {
+        let ln = ln + first_line;
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() || skip == Some(ln) {
+            continue;
+        }
+        let (mut v, mut fields, mut ok) = ([0.0; 3], 0, true);
+        for f in line.split([',', ';', ' ', '\t']).filter(|s| !s.is_empty()) {
+            match f.parse::<f64>() {
+                Ok(x) if fields < 3 => v[fields] = x,
+                Ok(_) => {}
+                Err(_) => ok = false,
+            }
+            fields += 1;
+        }
+        if fields != 3 || !ok {
             return Err(format!(
                 "line {}: expected three numbers `x,y,z`, got `{line}`",
                 ln + 1
             ));
         }
-        let p = DVec3::new(
-            nums[0].unwrap_or(0.0),
-            nums[1].unwrap_or(0.0),
-            nums[2].unwrap_or(0.0),
-        );
+        let p = DVec3::from_array(v);
         if !p.is_finite() {
             return Err(format!(
                 "line {}: coordinate is not finite: `{line}`",
@@ -276,4 +325,38 @@ fn first_content_line(text: &str) -> usize {
     text.lines()
         .position(|l| !l.split('#').next().unwrap_or("").trim().is_empty())
         .unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunked_point_parsing_keeps_order_header_and_line_numbers() {
+        // Large enough for many chunks; comments, blank lines and CRLF endings on the way.
+        let mut text = String::from("# points\n\nx, y, z\r\n");
+        let n = 20_000;
+        for i in 0..n {
+            text += &format!("{}.5;{} {}\t# c\r\n", i, -(i as i64), i * 2);
+            if i % 997 == 0 {
+                text += "\n   \n# note\n";
+            }
+        }
+        let pts = parse_points(&text).unwrap();
+        assert_eq!(pts.len(), n);
+        for (i, p) in pts.iter().enumerate() {
+            let i = i as f64;
+            assert_eq!(*p, DVec3::new(i + 0.5, -i, 2.0 * i));
+        }
+        // An error deep in the file names its line.
+        let bad_line = text.lines().count() - 5;
+        let mut lines: Vec<&str> = text.lines().collect();
+        lines[bad_line] = "1,2";
+        let err = parse_points(&lines.join("\n")).unwrap_err();
+        assert!(err.starts_with(&format!("line {}:", bad_line + 1)), "{err}");
+        // A numeric first line is data, a second non-numeric line is an error.
+        assert_eq!(parse_points("1,2,3\n4,5,6").unwrap().len(), 2);
+        assert!(parse_points("1,2,3\nx,y,z").is_err());
+        assert!(parse_points("1,2,nan").is_err());
+    }
 }

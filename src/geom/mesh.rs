@@ -267,6 +267,12 @@ impl TriMesh {
             step
         };
         // Most vertices share their cube with no other and lie far from its faces: skip those.
+        // (Whether a vertex is near a face is found in vertex order, for the memory traffic.)
+        let near: Vec<bool> = self
+            .vertices
+            .par_iter()
+            .map(|&p| steps(p) != [0; 3])
+            .collect();
         let candidates: Vec<usize> = (0..keys.len())
             .into_par_iter()
             .with_min_len(4096)
@@ -274,7 +280,7 @@ impl TriMesh {
                 let key = keys[at].0;
                 (at > 0 && keys[at - 1].0 == key)
                     || keys.get(at + 1).is_some_and(|k| k.0 == key)
-                    || steps(self.vertices[keys[at].1 as usize]) != [0; 3]
+                    || near[keys[at].1 as usize]
             })
             .collect();
         let mut pairs: Vec<(u32, u32)> = candidates
