@@ -13,7 +13,10 @@ use crate::geom::morton::{morton_keys, morton_order};
 const CELL_MIN_POINTS: usize = 1;
 /// Cells the surface passes through are split until they hold at most this many queries; then
 /// each query is decided from the centre's winding number and the surface crossings between.
-const CROSSING_MAX_POINTS: usize = 32;
+/// (A short segment test per query is cheaper than the centre's winding number of every
+/// smaller cell: 512 rather than 32 took the open rocker arm's query from 0.33 s to 0.14 s and
+/// the open bunny's from 0.98 s to 0.78 s, with the same labels.)
+const CROSSING_MAX_POINTS: usize = 512;
 /// Cells holding more queries than this are split across rayon tasks.
 const CELL_PAR_POINTS: usize = 1 << 14;
 /// Allowance in w for the far-field truncation error at a cell centre (the measured worst is 4e-3 at β = 2).
