@@ -172,8 +172,11 @@ fn skfem(dims: [usize; 3], timeout_s: u64, solver: &str) -> Option<serde_json::V
     let script =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/reference/skfem_elasticity.py");
     // Capped at 10 GiB of address space and `timeout_s` seconds, so a large direct solve fails
-    // instead of starving the machine.
+    // instead of starving the machine. OpenBLAS runs one thread: pyamg and SuperLU do their
+    // sparse work on one core anyway, and OpenBLAS's spinning threads made pyamg's small dense
+    // coarse solves up to 30x slower whenever the other core was busy.
     let out = Command::new("prlimit")
+        .env("OPENBLAS_NUM_THREADS", "1")
         .arg("--as=10737418240")
         .arg("timeout")
         .arg(timeout_s.to_string())
@@ -453,7 +456,7 @@ fn main() {
         }
         if python && let Some(s) = skfem([300, 100, 1], 300, "direct") {
             println!(
-                "- scikit-fem + scipy spsolve: assemble {:.3} s, solve {:.3} s, compliance {:.10}",
+                "- scikit-fem + scipy spsolve on the cantilever of the same grid (clamped left edge, load on the right edge; a timing reference, not this problem): assemble {:.3} s, solve {:.3} s, compliance {:.10}",
                 f(&s, "assemble_seconds"),
                 f(&s, "solve_seconds"),
                 f(&s, "compliance")

@@ -4,7 +4,7 @@
 Usage: skfem_elasticity.py SPEC.json [--solver direct|pyamg]  -> prints one JSON line:
   {"compliance": fᵀu, "dofs": n, "assemble_seconds": s, "solve_seconds": s, "max_displacement": m}
   With --solver pyamg: pyamg's smoothed-aggregation AMG (rigid-body modes as the near null space)
-  as the preconditioner of CG to a relative residual of SPEC's "tolerance" (default 1e-8); adds
+  (sparse LU on the coarsest level) as the preconditioner of CG to a relative residual of SPEC's "tolerance" (default 1e-8); adds
   "setup_seconds" (the AMG hierarchy, inside solve_seconds) and "iterations".
 
 SPEC keys (same conventions as feasible's fea module):
@@ -26,6 +26,9 @@ from skfem.helpers import ddot, eye, sym_grad, trace
 
 
 def main():
+    use_pyamg = "--solver" in sys.argv and sys.argv[sys.argv.index("--solver") + 1] == "pyamg"
+    if use_pyamg:
+        import pyamg  # before the clocks start: neither time counts the import
     spec = json.load(open(sys.argv[1]))
     dims = spec["dims"]
     dim = len(dims)
@@ -95,9 +98,7 @@ def main():
     D = np.unique(np.concatenate(fixed))
     extra = {}
     t1 = time.perf_counter()
-    if "--solver" in sys.argv and sys.argv[sys.argv.index("--solver") + 1] == "pyamg":
-        import pyamg
-
+    if use_pyamg:
         A, b, x, I = condense(K, f, D=D)
         # Rigid-body modes at the free dofs: translations and infinitesimal rotations.
         modes = [np.zeros(n) for _ in range(3 if dim == 2 else 6)]
@@ -108,7 +109,7 @@ def main():
             m[nd[a]] = -p[c]
             m[nd[c]] = p[a]
         B = np.stack([m[I] for m in modes], axis=1)
-        ml = pyamg.smoothed_aggregation_solver(A.tocsr(), B=B, max_coarse=500)
+        ml = pyamg.smoothed_aggregation_solver(A.tocsr(), B=B, max_coarse=500, coarse_solver="splu")
         t_setup = time.perf_counter()
         res = []
         ui = ml.solve(b, tol=float(spec.get("tolerance", 1e-8)), accel="cg", maxiter=2000, residuals=res)
