@@ -16,6 +16,24 @@ pub fn peak_rss_mib() -> f64 {
         .map_or(0.0, |kib| kib / 1024.0)
 }
 
+/// Reset the peak resident set size to the current one (Linux `clear_refs` 5; no-op elsewhere),
+/// so that [`peak_rss_mib`] measures the peak of what follows.
+pub fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// Resident set size now, in MiB (Linux `VmRSS`; 0 elsewhere).
+pub fn rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map_or(0.0, |kib| kib / 1024.0)
+}
+
 /// CPU time (user + system) of this process so far, in seconds (Linux `/proc/self/stat`; 0
 /// elsewhere). On a loaded machine it is steadier than the wall time.
 pub fn cpu_seconds() -> f64 {

@@ -1,9 +1,13 @@
 //! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
 //! `cargo bench --bench unsweep [-- quick] [latch]`. Needs the Python packages of tests/reference.
+//! `-- latch05 [center] [inner]` (both by default): the latch at voxel 0.05 (96M cells) alone,
+//! without manifold3d: cells per second, peak RSS of each mode and the per-cell arrays held.
 //!
 //! For each case: our center and inner results (time, volume, error against manifold3d's
 //! extrapolated limit), manifold3d's N-copy results (time, volume), and for every result the
 //! number of interior samples whose trajectory leaves the envelope (exact arc test).
+
+mod common;
 
 use std::process::Command;
 use std::time::Instant;
@@ -180,7 +184,106 @@ fn tempfile_dir() -> String {
     d.to_string_lossy().into_owned()
 }
 
+/// The latch at voxel 0.05 (96M cells), `modes` only: time, cells per second, volume, peak RSS
+/// and the per-cell arrays, and the exits of a strided sample of the kept cells' centres
+/// (center) or corners (inner, 1e-6 of a cell inside) along the exact arc test.
+fn latch05(modes: &[Mode]) {
+    let env = load_mesh(concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj")).unwrap();
+    let swing = Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0).unwrap();
+    let c = ContainmentUnderMotion::new("latch", &env, swing, TrajectoryTest::Exact).unwrap();
+    let b = c.envelope().bounds();
+    let domain = Domain::Box {
+        min: b.min,
+        max: b.max,
+    };
+    let spec = domain.grid(0.05).unwrap();
+    let n = spec.len();
+    let mib = |bytes: usize| bytes as f64 / (1024.0 * 1024.0);
+    println!(
+        "\n## latch, voxel 0.05: {n} cells {:?}, {} threads; V∞ = 1842.5275 (manifold3d's extrapolated limit, stored from the voxel-0.1 run)",
+        spec.dims,
+        rayon::current_num_threads()
+    );
+    println!(
+        "| mode | seconds (CPU) | M cells/s (per CPU s) | volume | error vs V∞ | peak RSS (MiB) | RSS before (MiB) | exits / sampled points |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for &mode in modes {
+        common::reset_peak_rss();
+        let before = common::rss_mib();
+        let cpu = common::cpu_seconds();
+        let t = Instant::now();
+        let cells = domain.cells(spec, Mode::Center);
+        let got = c.classify_volumes(&spec, mode, &cells.cells).unwrap();
+        let s = t.elapsed().as_secs_f64();
+        let cpu = common::cpu_seconds() - cpu;
+        let peak = common::peak_rss_mib();
+        drop(cells);
+        let occ = feasible::geom::Occupancy {
+            spec,
+            cells: got.cells,
+        };
+        let v = occ.volume();
+        // Every 97th kept cell, its centre or corners, without collecting them.
+        use rayon::prelude::*;
+        let d = (0.5 - 1e-6) * spec.spacing;
+        let corners = if mode == Mode::Inner { 8 } else { 1 };
+        let (bad, pts) = (0..n)
+            .into_par_iter()
+            .filter(|&i| occ.cells[i] && i % 97 == 0)
+            .map(|i| {
+                let x = spec.center_of(i);
+                let bad = (0..corners)
+                    .filter(|&k| {
+                        let p = if corners == 1 {
+                            x
+                        } else {
+                            let s = |b: usize| if k & b == 0 { -d } else { d };
+                            x + DVec3::new(s(1), s(2), s(4))
+                        };
+                        !c.admits(p, 0.0)
+                    })
+                    .count();
+                (bad, corners)
+            })
+            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        let label = match mode {
+            Mode::Center => "center".to_string(),
+            Mode::Inner => format!(
+                "inner (certified down to 1/{} cells: {:.4})",
+                1 << feasible::prune::certify::SUBCELL_LEVELS,
+                got.certified_volume.unwrap_or(f64::NAN)
+            ),
+        };
+        println!(
+            "| {label} | {s:.2} ({cpu:.1}) | {:.2} ({:.2}) | {v:.4} | {:+.3}% | {peak:.0} | {before:.0} | {bad} / {pts} |",
+            n as f64 / s / 1e6,
+            n as f64 / cpu / 1e6,
+            100.0 * (v - 1842.5275) / 1842.5275,
+        );
+    }
+    println!(
+        "per-cell arrays: the domain's cells and the classification, Vec<bool> of {:.0} MiB each (1 byte a cell; as bits {:.0} MiB each)",
+        mib(n),
+        mib(n.div_ceil(8))
+    );
+}
+
 fn main() {
+    if std::env::args().any(|a| a == "latch05") {
+        let mut modes: Vec<Mode> = Vec::new();
+        if std::env::args().any(|a| a == "center") {
+            modes.push(Mode::Center);
+        }
+        if std::env::args().any(|a| a == "inner") {
+            modes.push(Mode::Inner);
+        }
+        if modes.is_empty() {
+            modes = vec![Mode::Center, Mode::Inner];
+        }
+        latch05(&modes);
+        return;
+    }
     let quick = std::env::args().any(|a| a == "quick");
     let latch_path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj");
     let latch = load_mesh(latch_path).unwrap();

@@ -505,3 +505,29 @@ region = { box = { min = [1, 1], max = [2, 2] } }
         "{text}"
     );
 }
+
+#[test]
+fn smooth_export_is_a_closed_manifold_inside_the_cells_export() {
+    let d = tempfile::tempdir().unwrap();
+    let p = swing_problem(&d, "mode = \"inner\"");
+    let mut volumes = Vec::new();
+    for smooth in [false, true] {
+        let out = d.path().join(format!("out{smooth}"));
+        let mut args = vec!["prune", &p, "--out", out.to_str().unwrap(), "--quiet"];
+        if smooth {
+            args.push("--smooth");
+        }
+        let (code, err) = run(&args);
+        assert_eq!(code, 0, "{err}");
+        let mesh = load_mesh(out.join("maximal.stl")).unwrap();
+        let r = MeshReport::of(&mesh);
+        assert!(r.closed && r.manifold && r.consistently_oriented, "{r:?}");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
+                .unwrap();
+        assert_eq!(report["surface"]["smooth"], smooth);
+        volumes.push(r.signed_volume);
+    }
+    // Inner mode: the zero level of margin + half-diagonal lies inside the kept cells' boundary.
+    assert!(volumes[1] > 0.0 && volumes[1] < volumes[0], "{volumes:?}");
+}

@@ -15,6 +15,7 @@ pub mod planar_sweep;
 pub mod pmc;
 pub mod polygon;
 pub mod solid;
+pub mod sweep_margin;
 pub mod trajectory;
 pub mod validate;
 

@@ -734,6 +734,10 @@ impl PointwiseConstraint for MinkowskiContainment {
             Body::Mesh(_) => None,
         }
     }
+    fn margin_bounds(&self, x: DVec3, rho: f64, _ceiling: f64, _floor: f64) -> Option<(f64, f64)> {
+        // The ball body's margin is a signed distance shifted: 1-Lipschitz.
+        self.margin(x).map(|m| (m - rho, m + rho))
+    }
     fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Vec<bool>> {
         let Some(body) = &self.body_solid else {
             let r = mode.radius(spec);

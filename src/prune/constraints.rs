@@ -5,13 +5,14 @@ use glam::DVec3;
 use crate::error::{Error, Result};
 use crate::geom::motion::Motion;
 use crate::geom::pmc::{MeshSolid, PmcMethod};
+use crate::geom::sweep_margin::{SweepTables, SweptMargin};
 use crate::geom::trajectory::{
     ball_stays_inside, has_exact_test, min_signed_distance, trajectory_meets_surface,
 };
 use crate::geom::{GridSpec, Occupancy, Solid, TriMesh};
 use crate::prune::certify::{Certifier, SUBCELL_LEVELS};
 use crate::prune::check::{CHECK_POSES, Check, check_points_of};
-use crate::prune::{Classified, Mode, PointwiseConstraint};
+use crate::prune::{Classified, MarginAt, Mode, PointwiseConstraint};
 use rayon::prelude::*;
 
 /// How containment under a motion is decided for a point.
@@ -31,6 +32,8 @@ pub struct ContainmentUnderMotion {
     motion: Motion,
     test: TrajectoryTest,
     margin_step: f64,
+    /// What the fast margin reuses, built on its first query.
+    tables: std::sync::OnceLock<SweepTables>,
 }
 
 /// A closed mesh as a solid with exact parity, or an error naming `what`.
@@ -62,6 +65,7 @@ impl ContainmentUnderMotion {
             motion,
             test,
             margin_step,
+            tables: std::sync::OnceLock::new(),
         })
     }
 
@@ -73,6 +77,14 @@ impl ContainmentUnderMotion {
     /// The motion.
     pub fn motion(&self) -> &Motion {
         &self.motion
+    }
+
+    /// The fast evaluation of [`PointwiseConstraint::margin`] ([`SweptMargin`]).
+    fn swept(&self) -> SweptMargin<'_> {
+        let tables = self
+            .tables
+            .get_or_init(|| SweepTables::new(&self.envelope, &self.motion));
+        SweptMargin::new(&self.envelope, tables, &self.motion, self.margin_step)
     }
 }
 
@@ -149,6 +161,12 @@ impl PointwiseConstraint for ContainmentUnderMotion {
             x,
             self.margin_step,
         ))
+    }
+    fn margin_until(&self, x: DVec3, t: f64) -> Option<MarginAt> {
+        Some(self.swept().margin_until(x, t))
+    }
+    fn margin_bounds(&self, x: DVec3, rho: f64, ceiling: f64, floor: f64) -> Option<(f64, f64)> {
+        self.swept().bounds(x, rho, ceiling, floor)
     }
     fn check(&self, design: &Occupancy, mode: Mode) -> Option<Check> {
         let pts = check_points_of(design, mode);
@@ -241,6 +259,10 @@ impl PointwiseConstraint for KeepRegion {
         } else {
             d
         })
+    }
+    fn margin_bounds(&self, x: DVec3, rho: f64, _ceiling: f64, _floor: f64) -> Option<(f64, f64)> {
+        // A signed distance: 1-Lipschitz.
+        self.margin(x).map(|m| (m - rho, m + rho))
     }
     fn check(&self, design: &Occupancy, mode: Mode) -> Option<Check> {
         // Independent membership: the generalized winding number instead of ray parity.

@@ -19,6 +19,7 @@ use rayon::prelude::*;
 use crate::error::{Error, Result};
 use crate::geom::{GridSpec, Occupancy};
 
+pub use crate::geom::sweep_margin::MarginAt;
 pub use constraints::{ContainmentUnderMotion, KeepRegion, Side, TrajectoryTest};
 pub use surface::smooth_surface;
 
@@ -57,6 +58,24 @@ pub trait PointwiseConstraint: Send + Sync {
     /// A continuous margin g*(x), ≤ 0 where feasible, whose zero level is the boundary of the
     /// maximal element; `None` where the constraint has none.
     fn margin(&self, _x: DVec3) -> Option<f64> {
+        None
+    }
+    /// [`PointwiseConstraint::margin`], worked out only as far as needed to tell whether it
+    /// exceeds `t` (`t = ∞`: in full). [`MarginAt::Exact`] values equal the margin to within
+    /// 1e-12 of the constraint's geometry's size. The default evaluates the margin in full.
+    fn margin_until(&self, x: DVec3, _t: f64) -> Option<MarginAt> {
+        self.margin(x).map(MarginAt::Exact)
+    }
+    /// Bounds `(lo, hi)` of the margin at every point within `rho` of `x`, where `lo` may stop at
+    /// any value above `ceiling` and `hi` need not be worked out below `floor`; `None` (the
+    /// default) where there are none.
+    fn margin_bounds(
+        &self,
+        _x: DVec3,
+        _rho: f64,
+        _ceiling: f64,
+        _floor: f64,
+    ) -> Option<(f64, f64)> {
         None
     }
     /// Re-check a design against the constraint by a forward test independent of

@@ -79,6 +79,39 @@ pub fn occupancy_surface(occ: &Occupancy) -> Result<TriMesh> {
     extract(&occ.spec, &Binary { cells: &occ.cells })
 }
 
+/// The isosurface `{value = level}` of a field given by its sides: sample `i` is inside where
+/// `inside[i]`, and `value(i)` is its value, asked only of samples with a neighbour (along a
+/// lattice edge) on the other side, where it must be `>= level` exactly when `inside[i]`. The
+/// same mesh as [`isosurface`] of the field with those values, without the field in full.
+pub fn isosurface_of_sides(
+    spec: &GridSpec,
+    inside: &[bool],
+    value: impl Fn(usize) -> f64 + Sync,
+    level: f64,
+) -> Result<TriMesh> {
+    if inside.len() != spec.len() {
+        return Err(Error::Invalid(format!(
+            "{} inside flags for a grid {:?} of {} cells",
+            inside.len(),
+            spec.dims,
+            spec.len()
+        )));
+    }
+    if !level.is_finite() {
+        return Err(Error::Invalid(format!(
+            "isosurface level {level} must be finite"
+        )));
+    }
+    extract(
+        spec,
+        &Sides {
+            inside,
+            value,
+            level,
+        },
+    )
+}
+
 /// What the extraction needs of a field: which samples are inside and where an edge crosses.
 trait Source: Sync {
     fn inside(&self, idx: usize) -> bool;
@@ -99,6 +132,24 @@ impl Source for Scalar<'_> {
     #[inline]
     fn crossing(&self, a: usize, b: usize) -> f64 {
         let (va, vb) = (self.values[a], self.values[b]);
+        (va - self.level) / (va - vb)
+    }
+}
+
+struct Sides<'a, F> {
+    inside: &'a [bool],
+    value: F,
+    level: f64,
+}
+
+impl<F: Fn(usize) -> f64 + Sync> Source for Sides<'_, F> {
+    #[inline]
+    fn inside(&self, idx: usize) -> bool {
+        self.inside[idx]
+    }
+    #[inline]
+    fn crossing(&self, a: usize, b: usize) -> f64 {
+        let (va, vb) = ((self.value)(a), (self.value)(b));
         (va - self.level) / (va - vb)
     }
 }
