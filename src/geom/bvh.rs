@@ -203,7 +203,7 @@ impl TriangleBvh {
                 sub
             })
             .collect();
-        // Splice: a subtree's root replaces its placeholder, the rest is appended.
+        // Splice: a subtree's root fills the node slot reserved for it, the rest is appended.
         for (&(i, _, _), sub) in tasks.iter().zip(subtrees) {
             let off = nodes.len() as u32 - 1;
             let place = |mut node: Node| {
