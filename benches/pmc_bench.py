@@ -243,6 +243,7 @@ def main():
         if Path(a.bunny).is_file():
             V, F, _ = refmesh.load_mesh(a.bunny)
             Q = rng.uniform(V.min(axis=0), V.max(axis=0), (n, 3))
+            csv = Path(tmp) / "points.csv"
             refmesh.write_points(csv, Q)
             res = bench_refs(V, F, Q, False, False)
             r = bench_ours(a.feasible, a.bunny, csv, "winding", n)

@@ -82,6 +82,12 @@ impl BoundaryCurve {
         curve
     }
 
+    /// Whether the curve has no segments (the mesh is closed).
+    #[cfg(test)]
+    pub(super) fn is_empty(&self) -> bool {
+        self.segments.is_empty()
+    }
+
     /// Build the subtree over `segments[lo..hi]` (reordering them), returning its node index.
     fn build(&mut self, lo: usize, hi: usize) -> u32 {
         let segs = &mut self.segments[lo..hi];

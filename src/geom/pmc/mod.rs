@@ -15,6 +15,7 @@
 //! Z order (`morton`). A point on the surface itself (within rounding) may be reported either
 //! way.
 
+mod capped;
 mod curve;
 mod parity;
 mod ray;
@@ -32,6 +33,7 @@ use crate::geom::mesh::{Aabb, TriMesh};
 use crate::geom::morton::morton_order;
 use crate::geom::solid::Solid;
 use crate::geom::validate::MeshReport;
+use capped::CappedIndex;
 use parity::{CellState, ParityIndex, voxelize_rows};
 use winding::WindingIndex;
 
@@ -79,6 +81,8 @@ enum Index {
     Parity(ParityIndex),
     /// Winding number: far-field expansions per BVH node and the boundary curve.
     Winding(WindingIndex),
+    /// Winding number through caps: w_S − w_C over the capped mesh (`capped`).
+    Capped(Box<CappedIndex>),
 }
 
 /// Ray parity or winding number over one mesh, with the index of the method in use.
@@ -123,7 +127,10 @@ impl MeshSolid {
         let bvh = TriangleBvh::new(&welded);
         let index = match method {
             PmcMethod::Parity => Index::Parity(ParityIndex::build(&bvh)),
-            _ => Index::Winding(WindingIndex::build(&bvh, &welded)),
+            _ => match CappedIndex::build(&bvh, &welded, winding::DEFAULT_BETA) {
+                Some(c) => Index::Capped(Box::new(c)),
+                None => Index::Winding(WindingIndex::build(&bvh, &welded)),
+            },
         };
         Ok(Self { bvh, report, index })
     }
@@ -137,7 +144,7 @@ impl MeshSolid {
     pub fn method(&self) -> PmcMethod {
         match self.index {
             Index::Parity(_) => PmcMethod::Parity,
-            Index::Winding(_) => PmcMethod::Winding,
+            Index::Winding(_) | Index::Capped(_) => PmcMethod::Winding,
         }
     }
 
@@ -156,7 +163,9 @@ impl Solid for MeshSolid {
     fn voxelize(&self, spec: GridSpec) -> Occupancy {
         match self.index {
             Index::Parity(_) => voxelize_rows(&self.bvh, spec, |p| self.contains(p)),
-            Index::Winding(_) => crate::geom::grid::voxelize_by_slabs(self, spec),
+            Index::Winding(_) | Index::Capped(_) => {
+                crate::geom::grid::voxelize_by_slabs(self, spec)
+            }
         }
     }
 
@@ -165,8 +174,10 @@ impl Solid for MeshSolid {
         if points.len() < 4096 {
             return points.par_iter().map(|&p| self.contains(p)).collect();
         }
-        let Index::Parity(cache) = &self.index else {
-            return self.classify_winding(points);
+        let cache = match &self.index {
+            Index::Parity(cache) => cache,
+            Index::Winding(_) => return self.classify_winding(points),
+            Index::Capped(c) => return c.classify(&self.bvh, points),
         };
         // Points in cells free of the surface are answered by the cache at once; the rest are
         // traced in Z order so that neighbouring rays share BVH nodes.
@@ -204,6 +215,7 @@ impl Solid for MeshSolid {
     fn contains(&self, p: DVec3) -> bool {
         match &self.index {
             Index::Winding(_) => self.winding_number(p) > 0.5,
+            Index::Capped(c) => c.contains(&self.bvh, p),
             Index::Parity(cache) => match cache.lookup(p) {
                 (CellState::Outside, _) => false,
                 (CellState::Inside, _) => true,

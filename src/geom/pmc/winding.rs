@@ -19,6 +19,8 @@ const CELL_MIN_POINTS: usize = 1;
 const CROSSING_MAX_POINTS: usize = 512;
 /// Cells holding more queries than this are split across rayon tasks.
 const CELL_PAR_POINTS: usize = 1 << 14;
+/// β of Barill et al. 2018: a node is expanded beyond β times its radius.
+pub(super) const DEFAULT_BETA: f64 = 2.0;
 /// Allowance in w for the far-field truncation error at a cell centre (the measured worst is 4e-3 at β = 2).
 const FAR_FIELD_SLACK: f64 = 0.01;
 
@@ -74,10 +76,69 @@ impl WindingIndex {
             moments: compute_moments(bvh),
             wnodes: Vec::new(),
             expansions: Vec::new(),
-            beta: 2.0,
+            beta: DEFAULT_BETA,
         };
         w.update_reach(bvh);
         w
+    }
+
+    /// Index the triangles of `bvh` at `beta`, with `boundary` the boundary curve of their mesh
+    /// (its orientation is irrelevant: only the weighted lengths and |field| are used).
+    pub(super) fn with_curve(bvh: &TriangleBvh, boundary: BoundaryCurve, beta: f64) -> Self {
+        let mut w = WindingIndex {
+            boundary,
+            moments: compute_moments(bvh),
+            wnodes: Vec::new(),
+            expansions: Vec::new(),
+            beta,
+        };
+        w.update_reach(bvh);
+        w
+    }
+
+    /// Change the far-field accuracy β (see [`MeshSolid::with_beta`]).
+    pub(super) fn set_beta(&mut self, bvh: &TriangleBvh, beta: f64) {
+        self.beta = beta.max(1.0);
+        self.update_reach(bvh);
+    }
+
+    /// The fast winding number at `p` of the triangles of `bvh` (the hierarchy this index was
+    /// built over): far-field expansions beyond β r, exact solid angles nearer.
+    pub(super) fn winding_number(&self, bvh: &TriangleBvh, p: DVec3) -> f64 {
+        if self.moments.is_empty() {
+            return winding_number_exact(bvh, p);
+        }
+        let mut sum = 0.0;
+        let mut stack = [0u32; 96];
+        let mut sp = 1usize;
+        while sp > 0 {
+            sp -= 1;
+            let i = stack[sp] as usize;
+            let node = &self.wnodes[i];
+            let r = node.p - p;
+            let d2 = r.length_squared();
+            if d2 > node.reach2 {
+                let e = &self.expansions[i];
+                sum += if d2 > 4.0 * node.reach2 {
+                    e.low(r, d2)
+                } else {
+                    e.full(r, d2)
+                };
+            } else if node.count > 0 {
+                let s = node.first as usize;
+                for t in &bvh.tris[s..s + node.count as usize] {
+                    sum += solid_angle(t, p);
+                }
+            } else if sp + 2 <= stack.len() {
+                stack[sp] = node.first;
+                stack[sp + 1] = node.first + 1;
+                sp += 2;
+            } else {
+                // Deeper than the fixed stack: finish this subtree exactly.
+                sum += subtree_exact(bvh, node.first, p) + subtree_exact(bvh, node.first + 1, p);
+            }
+        }
+        sum / (4.0 * std::f64::consts::PI)
     }
 
     fn update_reach(&mut self, bvh: &TriangleBvh) {
@@ -101,9 +162,10 @@ impl MeshSolid {
     /// Far-field accuracy of the fast winding number: a node is expanded when the query is farther
     /// than `beta` times its radius (default 2, as in Barill et al. 2018; larger is slower and more accurate).
     pub fn with_beta(mut self, beta: f64) -> Self {
-        if let Index::Winding(w) = &mut self.index {
-            w.beta = beta.max(1.0);
-            w.update_reach(&self.bvh);
+        match &mut self.index {
+            Index::Winding(w) => w.set_beta(&self.bvh, beta),
+            Index::Capped(c) => c.set_beta(&self.bvh, beta),
+            Index::Parity(_) => {}
         }
         self
     }
@@ -112,46 +174,17 @@ impl MeshSolid {
     fn winding_index(&self) -> Option<&WindingIndex> {
         match &self.index {
             Index::Winding(w) if !w.moments.is_empty() => Some(w),
+            Index::Capped(c) => Some(c.plain(&self.bvh)),
             _ => None,
         }
     }
 
     /// Generalized winding number at `p` (fast, second-order far field).
     pub fn winding_number(&self, p: DVec3) -> f64 {
-        let Some(ix) = self.winding_index() else {
-            return self.winding_number_exact(p);
-        };
-        let mut sum = 0.0;
-        let mut stack = [0u32; 96];
-        let mut sp = 1usize;
-        while sp > 0 {
-            sp -= 1;
-            let i = stack[sp] as usize;
-            let node = &ix.wnodes[i];
-            let r = node.p - p;
-            let d2 = r.length_squared();
-            if d2 > node.reach2 {
-                let e = &ix.expansions[i];
-                sum += if d2 > 4.0 * node.reach2 {
-                    e.low(r, d2)
-                } else {
-                    e.full(r, d2)
-                };
-            } else if node.count > 0 {
-                let s = node.first as usize;
-                for t in &self.bvh.tris[s..s + node.count as usize] {
-                    sum += solid_angle(t, p);
-                }
-            } else if sp + 2 <= stack.len() {
-                stack[sp] = node.first;
-                stack[sp + 1] = node.first + 1;
-                sp += 2;
-            } else {
-                // Deeper than the fixed stack: finish this subtree exactly.
-                sum += self.subtree_exact(node.first, p) + self.subtree_exact(node.first + 1, p);
-            }
+        match self.winding_index() {
+            Some(ix) => ix.winding_number(&self.bvh, p),
+            None => self.winding_number_exact(p),
         }
-        sum / (4.0 * std::f64::consts::PI)
     }
 
     /// Winding numbers of many points (Morton order, in parallel).
@@ -290,28 +323,29 @@ impl MeshSolid {
         true
     }
 
-    fn subtree_exact(&self, root: u32, p: DVec3) -> f64 {
-        let mut sum = 0.0;
-        let mut stack = vec![root];
-        while let Some(i) = stack.pop() {
-            let node = &self.bvh.nodes[i as usize];
-            if node.is_leaf() {
-                let s = node.first as usize;
-                for t in &self.bvh.tris[s..s + node.count as usize] {
-                    sum += solid_angle(t, p);
-                }
-            } else {
-                stack.push(node.first);
-                stack.push(node.first + 1);
-            }
-        }
-        sum
-    }
-
     /// Generalized winding number at `p`, summed exactly over every triangle (O(n), for tests).
     pub fn winding_number_exact(&self, p: DVec3) -> f64 {
         winding_number_exact(&self.bvh, p)
     }
+}
+
+/// Σ of the exact solid angles of the triangles below node `root` of `bvh`, seen from `p`.
+fn subtree_exact(bvh: &TriangleBvh, root: u32, p: DVec3) -> f64 {
+    let mut sum = 0.0;
+    let mut stack = vec![root];
+    while let Some(i) = stack.pop() {
+        let node = &bvh.nodes[i as usize];
+        if node.is_leaf() {
+            let s = node.first as usize;
+            for t in &bvh.tris[s..s + node.count as usize] {
+                sum += solid_angle(t, p);
+            }
+        } else {
+            stack.push(node.first);
+            stack.push(node.first + 1);
+        }
+    }
+    sum
 }
 
 /// Generalized winding number at `p`, summed exactly over every triangle of `bvh`.
