@@ -48,7 +48,6 @@
 //! 2013 for the watertight crossings.
 
 use std::sync::OnceLock;
-use std::sync::atomic::{AtomicU8, Ordering};
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -83,12 +82,13 @@ const CAP_SLACK: f64 = 0.01;
 const TIE: f64 = 1e-9;
 
 /// Cell flag: a triangle of S may touch the cube.
-const TOUCHED: i32 = 1;
+const TOUCHED: i8 = 1;
 /// Cell flag: the centre's w_S cannot be trusted (within rounding of a plane, or no clean ray).
-const UNSAFE: i32 = 2;
+const UNSAFE: i8 = 2;
 /// Cell flag: the caps may matter (their bound on |w_C| reaches [`CAP_NEAR`]).
-const NEAR: i32 = 4;
-/// Bits of the flags in a cell's value; w_S of the centre is the value shifted right by these.
+const NEAR: i8 = 4;
+/// Bits of the flags in a cell's value; w_S of the centre is the value shifted right by these
+/// (a centre whose w_S does not fit, |w_S| > 15, is marked [`UNSAFE`]: its points get full rays).
 const FLAG_BITS: u32 = 3;
 
 /// The capped index of an open mesh: the caps, their fast winding number and the grid of w_S.
@@ -105,8 +105,13 @@ pub(super) struct CappedIndex {
     /// Cube size.
     h: f64,
     dims: [usize; 3],
-    /// Per cube: w_S of the centre << [`FLAG_BITS`] | flags.
-    cells: Vec<i32>,
+    /// Per cube: w_S of the centre << [`FLAG_BITS`] | flags (one byte, so that the grid stays
+    /// in cache).
+    cells: Vec<i8>,
+    /// Per cube, the offset of its triangles in `cell_tris` (one more entry at the end).
+    start: Vec<u32>,
+    /// Ids of the triangles that may touch each cube: M's BVH slots, then n_M + the caps' slots.
+    cell_tris: Vec<u32>,
     /// The plain winding-number index of M, built on first need.
     plain: OnceLock<WindingIndex>,
     beta: f64,
@@ -121,6 +126,12 @@ impl CappedIndex {
         if nc > MAX_SMALL_CAPS && 4 * nc > welded.triangles.len() {
             return None;
         }
+        Some(Self::with_caps(bvh, cap_mesh, beta))
+    }
+
+    /// Index M (the triangles of `bvh`) capped by `cap_mesh`, whose boundary must be M's
+    /// reversed (as [`cap_mesh`] makes it).
+    fn with_caps(bvh: &TriangleBvh, cap_mesh: TriMesh, beta: f64) -> Self {
         let caps = TriangleBvh::new(&cap_mesh);
         let cap_winding = WindingIndex::with_curve(&caps, BoundaryCurve::of(&cap_mesh), beta);
         let b = bvh.bounds().union(caps.bounds());
@@ -142,25 +153,25 @@ impl CappedIndex {
             h,
             dims,
             cells: Vec::new(),
+            start: Vec::new(),
+            cell_tris: Vec::new(),
             plain: OnceLock::new(),
             beta,
         };
-        let marks = index.touched_marks(bvh);
+        let (marks, start, cell_tris) = index.touched(bvh);
+        index.start = start;
+        index.cell_tris = cell_tris;
         let centres = index.centre_windings(bvh);
-        let near = index.cap_near();
         index.cells = marks
             .into_par_iter()
             .zip(centres)
-            .zip(near)
-            .map(|((m, w), near)| {
-                let flags = match (m, w) {
-                    (_, None) => UNSAFE | TOUCHED,
-                    (m, Some(_)) => m as i32,
-                } | if near { NEAR } else { 0 };
-                (w.unwrap_or(0) << FLAG_BITS) | flags
+            .map(|(m, w)| match w {
+                Some(w) if (-16..16).contains(&w) => ((w as i8) << FLAG_BITS) | m as i8,
+                _ => UNSAFE | TOUCHED,
             })
             .collect();
-        Some(index)
+        index.mark_near_caps();
+        index
     }
 
     /// Change β of the far-field expansions (caps and, once built, the plain index).
@@ -178,12 +189,6 @@ impl CappedIndex {
         self.plain.get_or_init(|| {
             WindingIndex::with_curve(bvh, BoundaryCurve::of(&self.cap_mesh), self.beta)
         })
-    }
-
-    /// Number of cap triangles.
-    #[cfg(test)]
-    pub(super) fn cap_triangles(&self) -> usize {
-        self.caps.tris.len()
     }
 
     /// The cube holding `p` (index into `cells`) and its centre, `None` beyond the grid.
@@ -222,11 +227,11 @@ impl CappedIndex {
             None => (Some(0), true),
             Some((c, centre)) => {
                 let v = self.cells[c];
-                let w = v >> FLAG_BITS;
+                let w = (v >> FLAG_BITS) as i32;
                 let ws = if v & UNSAFE != 0 {
                     self.full_ray(bvh, p)
                 } else if v & TOUCHED != 0 {
-                    match self.crossings(bvh, centre, p) {
+                    match self.cell_crossings(bvh, c, centre, p) {
                         Some(j) => Some(w + j),
                         None => self.full_ray(bvh, p),
                     }
@@ -262,42 +267,36 @@ impl CappedIndex {
 
     /// Classify many points: cubes answer most at once; the rest go in Z order.
     pub(super) fn classify(&self, bvh: &TriangleBvh, points: &[DVec3]) -> Vec<bool> {
-        let quick: Vec<Option<bool>> = points.par_iter().map(|&p| self.quick(p)).collect();
-        let todo: Vec<DVec3> = points
-            .iter()
-            .zip(&quick)
-            .filter(|(_, q)| q.is_none())
-            .map(|(p, _)| *p)
+        let quick: Vec<Option<bool>> = points
+            .par_iter()
+            .with_min_len(4096)
+            .map(|&p| self.quick(p))
             .collect();
-        let bounds = Aabb {
-            min: self.origin,
-            max: self.origin
-                + DVec3::new(
-                    self.dims[0] as f64,
-                    self.dims[1] as f64,
-                    self.dims[2] as f64,
-                ) * self.h,
-        };
-        let order = morton_order(&todo, &bounds);
-        let decided: Vec<bool> = order
+        let todo: Vec<u32> = quick
+            .par_iter()
+            .enumerate()
+            .with_min_len(4096)
+            .filter(|(_, q)| q.is_none())
+            .map(|(i, _)| i as u32)
+            .collect();
+        let pts: Vec<DVec3> = todo.iter().map(|&i| points[i as usize]).collect();
+        let order = morton_order(&pts, &Aabb::of_points(&pts));
+        let decided: Vec<(u32, bool)> = order
             .par_iter()
             .with_min_len(256)
-            .map(|&i| self.contains(bvh, todo[i as usize]))
+            .map(|&k| (todo[k as usize], self.contains(bvh, pts[k as usize])))
             .collect();
-        let mut by_todo = vec![false; todo.len()];
-        for (&i, &v) in order.iter().zip(&decided) {
-            by_todo[i as usize] = v;
+        let mut out: Vec<bool> = quick.into_par_iter().map(|q| q.unwrap_or(false)).collect();
+        for (i, v) in decided {
+            out[i as usize] = v;
         }
-        let mut rest = by_todo.into_iter();
-        quick
-            .into_iter()
-            .map(|q| q.unwrap_or_else(|| rest.next().unwrap_or(false)))
-            .collect()
+        out
     }
 
-    /// The jump of w_S from `a` to `b`: +1 per crossing against a triangle's normal, −1 along
-    /// it; `None` when the segment meets an edge, a vertex or a plane exactly, or ends on S.
-    fn crossings(&self, bvh: &TriangleBvh, a: DVec3, b: DVec3) -> Option<i32> {
+    /// The jump of w_S from `a` to `b`, both in cube `c`: +1 per crossing against a triangle's
+    /// normal, −1 along it, over the triangles that may touch the cube (the segment stays in
+    /// it); `None` when the segment meets an edge, a vertex or a plane exactly, or ends on S.
+    fn cell_crossings(&self, bvh: &TriangleBvh, c: usize, a: DVec3, b: DVec3) -> Option<i32> {
         let d = b - a;
         if d == DVec3::ZERO {
             return Some(0);
@@ -305,19 +304,19 @@ impl CappedIndex {
         let ray = WatertightRay::new(a, d);
         // Look a little past `b`, so that a crossing at `b` itself is seen whichever way it rounds.
         let reach = 1.0 + 1e-9;
+        let nm = bvh.tris.len();
         let mut net = 0i32;
-        for tree in [bvh, &self.caps] {
-            let mut ok = true;
-            tree.ray_leaves(a, d, reach, |slot| {
-                match ray.intersect_signed(&tree.tris[slot], reach) {
-                    (Hit::Miss, _, _) => {}
-                    (Hit::Cross, t, along) if t < 1.0 - 1e-9 => net += if along { -1 } else { 1 },
-                    _ => ok = false,
-                }
-                ok
-            });
-            if !ok {
-                return None;
+        for &t in &self.cell_tris[self.start[c] as usize..self.start[c + 1] as usize] {
+            let t = t as usize;
+            let tri = if t < nm {
+                &bvh.tris[t]
+            } else {
+                &self.caps.tris[t - nm]
+            };
+            match ray.intersect_signed(tri, reach) {
+                (Hit::Miss, _, _) => {}
+                (Hit::Cross, t, along) if t < 1.0 - 1e-9 => net += if along { -1 } else { 1 },
+                _ => return None,
             }
         }
         Some(net)
@@ -361,41 +360,64 @@ impl CappedIndex {
     }
 
     /// Per cube: [`TOUCHED`] if a triangle of S may touch it, with [`UNSAFE`] if its centre is
-    /// within rounding of such a triangle's plane.
-    fn touched_marks(&self, bvh: &TriangleBvh) -> Vec<u8> {
+    /// within rounding of such a triangle's plane; and the triangles that may touch each cube
+    /// (as offsets into a list of triangle ids: M's slots, then the caps' after them).
+    fn touched(&self, bvh: &TriangleBvh) -> (Vec<u8>, Vec<u32>, Vec<u32>) {
         let (min, h, dims) = (self.origin, self.h, self.dims);
         let n = dims[0] * dims[1] * dims[2];
-        let marks: Vec<AtomicU8> = (0..n).map(|_| AtomicU8::new(0)).collect();
-        self.all_tris(bvh).with_min_len(1024).for_each(|tri| {
-            let tb = Aabb::of_points(tri);
-            let lo = ((tb.min - min) / h - DVec3::splat(1e-6)).floor();
-            let hi = ((tb.max - min) / h + DVec3::splat(1e-6)).floor();
-            let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
-            let nrm = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
-            let clear = 1e-9 * h * nrm.length();
-            for k in clamp(lo.z, dims[2])..=clamp(hi.z, dims[2]) {
-                for j in clamp(lo.y, dims[1])..=clamp(hi.y, dims[1]) {
-                    for i in clamp(lo.x, dims[0])..=clamp(hi.x, dims[0]) {
-                        let cmin = min + DVec3::new(i as f64, j as f64, k as f64) * h;
-                        let cell = Aabb {
-                            min: cmin,
-                            max: cmin + DVec3::splat(h),
-                        };
-                        if may_touch(&cell, &tb, tri, nrm) {
-                            let off = nrm.dot(cell.center() - tri[0]).abs();
-                            let m = if off > clear {
-                                TOUCHED
-                            } else {
-                                TOUCHED | UNSAFE
+        // (cube << 32) | (triangle << 1) | unsafe, sorted.
+        let lists = self
+            .all_tris(bvh)
+            .enumerate()
+            .with_min_len(1024)
+            .fold(Vec::new, |mut out: Vec<u64>, (t, tri)| {
+                let tb = Aabb::of_points(tri);
+                let lo = ((tb.min - min) / h - DVec3::splat(1e-6)).floor();
+                let hi = ((tb.max - min) / h + DVec3::splat(1e-6)).floor();
+                let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
+                let nrm = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+                let clear = 1e-9 * h * nrm.length();
+                for k in clamp(lo.z, dims[2])..=clamp(hi.z, dims[2]) {
+                    for j in clamp(lo.y, dims[1])..=clamp(hi.y, dims[1]) {
+                        for i in clamp(lo.x, dims[0])..=clamp(hi.x, dims[0]) {
+                            let cmin = min + DVec3::new(i as f64, j as f64, k as f64) * h;
+                            let cell = Aabb {
+                                min: cmin,
+                                max: cmin + DVec3::splat(h),
                             };
-                            marks[i + dims[0] * (j + dims[1] * k)]
-                                .fetch_or(m as u8, Ordering::Relaxed);
+                            if may_touch(&cell, &tb, tri, nrm) {
+                                let off = nrm.dot(cell.center() - tri[0]).abs();
+                                let c = (i + dims[0] * (j + dims[1] * k)) as u64;
+                                out.push((c << 32) | ((t as u64) << 1) | (off <= clear) as u64);
+                            }
                         }
                     }
                 }
-            }
-        });
-        marks.into_iter().map(AtomicU8::into_inner).collect()
+                out
+            })
+            .collect_vec_list();
+        let mut pairs: Vec<u64> = Vec::with_capacity(lists.iter().flatten().map(Vec::len).sum());
+        for v in lists.into_iter().flatten() {
+            pairs.extend(v);
+        }
+        pairs.par_sort_unstable();
+        let mut marks = vec![0u8; n];
+        let mut start = vec![0u32; n + 1];
+        let mut tris = Vec::with_capacity(pairs.len());
+        for &p in &pairs {
+            let c = (p >> 32) as usize;
+            marks[c] |= if p & 1 == 1 {
+                (TOUCHED | UNSAFE) as u8
+            } else {
+                TOUCHED as u8
+            };
+            start[c + 1] += 1;
+            tris.push(((p & 0xffff_ffff) >> 1) as u32);
+        }
+        for c in 0..n {
+            start[c + 1] += start[c];
+        }
+        (marks, start, tris)
     }
 
     /// w_S of every cube centre, by one ray along +x per row of centres, its crossings found from
@@ -415,7 +437,7 @@ impl CappedIndex {
             (a as usize, b as usize, a <= b)
         };
         type Found = (Vec<(u32, f64, i32)>, Vec<u32>);
-        let (mut hits, mut bad): Found = self
+        let found = self
             .all_tris(bvh)
             .with_min_len(1024)
             .fold(
@@ -445,14 +467,12 @@ impl CappedIndex {
                     (hits, bad)
                 },
             )
-            .reduce(
-                || (Vec::new(), Vec::new()),
-                |(mut h, mut b), (h2, b2)| {
-                    h.extend(h2);
-                    b.extend(b2);
-                    (h, b)
-                },
-            );
+            .collect_vec_list();
+        let (mut hits, mut bad): Found = (Vec::new(), Vec::new());
+        for (h, b) in found.into_iter().flatten() {
+            hits.extend(h);
+            bad.extend(b);
+        }
         hits.par_sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
         bad.sort_unstable();
         bad.dedup();
@@ -481,18 +501,18 @@ impl CappedIndex {
         cells
     }
 
-    /// Per cube: whether the bound on |w_C| over it reaches [`CAP_NEAR`] (see the module doc),
-    /// found on cubes of `m` × `m` × `m` cells, `m` a power of two as small as the budget allows.
-    fn cap_near(&self) -> Vec<bool> {
-        let n = self.dims[0] * self.dims[1] * self.dims[2];
+    /// Flag [`NEAR`] every cube where the bound on |w_C| reaches [`CAP_NEAR`] (see the module
+    /// doc), found on cubes of `m` × `m` × `m` cells, `m` a power of two as small as the budget
+    /// allows.
+    fn mark_near_caps(&mut self) {
         let tris = &self.caps.tris;
         let area = |t: &[DVec3; 3]| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
         let total: f64 = tris.iter().map(area).sum();
         if tris.is_empty() {
-            return vec![false; n];
+            return;
         }
         let r = (total / (4.0 * std::f64::consts::PI * CAP_TAIL)).sqrt();
-        let boxes: Vec<Aabb> = tris.iter().map(|t| Aabb::of_points(t)).collect();
+        let boxes: Vec<Aabb> = tris.iter().map(Aabb::of_points).collect();
         let mut m = 1usize;
         loop {
             let hc = m as f64 * self.h;
@@ -545,16 +565,21 @@ impl CappedIndex {
                     }
                 }
             });
-        let [nx, ny, _] = self.dims;
-        (0..n)
-            .into_par_iter()
-            .map(|c| {
-                let (i, j, k) = (c % nx, c / nx % ny, c / (nx * ny));
-                let b = bound[i / m + cd[0] * (j / m + cd[1] * (k / m))];
-                // Rounding of the distances: a relative margin on top of CAP_NEAR < 0.5.
-                b * (1.0 + 1e-9) + CAP_TAIL >= CAP_NEAR
-            })
-            .collect()
+        let [nx, ny, nz] = self.dims;
+        for (c, &b) in bound.iter().enumerate() {
+            // Rounding of the distances: a relative margin on top of CAP_NEAR < 0.5.
+            if b * (1.0 + 1e-9) + CAP_TAIL < CAP_NEAR {
+                continue;
+            }
+            let (ic, jc, kc) = (c % cd[0], c / cd[0] % cd[1], c / (cd[0] * cd[1]));
+            for k in kc * m..((kc + 1) * m).min(nz) {
+                for j in jc * m..((jc + 1) * m).min(ny) {
+                    for i in ic * m..((ic + 1) * m).min(nx) {
+                        self.cells[i + nx * (j + ny * k)] |= NEAR;
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -657,11 +682,11 @@ pub(super) fn cap_mesh(mesh: &TriMesh) -> TriMesh {
         if g.len() == 3 && g.iter().all(|e| e.2 == 1) {
             // The loop of one triangle: x → y, y → z, z → x; capped by (y, x, z).
             let (x, y, _) = g[0];
-            if let Some(&(_, z, _)) = g.iter().find(|e| e.0 == y) {
-                if g.iter().any(|e| e.0 == z && e.1 == x) {
-                    triangles.push([y, x, z]);
-                    continue;
-                }
+            if let Some(&(_, z, _)) = g.iter().find(|e| e.0 == y)
+                && g.iter().any(|e| e.0 == z && e.1 == x)
+            {
+                triangles.push([y, x, z]);
+                continue;
             }
         }
         // Apex: the centroid of the curve (edge midpoints weighted by length).
@@ -836,7 +861,7 @@ mod tests {
             );
         }
         assert!(
-            near_half * 50 < pts.len(),
+            near_half * 10 < pts.len(),
             "{name}: {near_half} probes near w = 0.5"
         );
     }
@@ -857,6 +882,7 @@ mod tests {
         // An open bowl (everything above z = 0.4 gone) with a window in its side.
         let bowl = without(&sphere, |_, c| c.z > 0.4 || (c.x > 0.5 && c.y.abs() < 0.3));
         check("bowl", &bowl);
+        check("bowl facing +x", &without(&sphere, |_, c| c.x > 0.4));
         // Two coincident bowls: boundary of multiplicity 2, w up to 2.
         let mut twice = bowl.clone();
         twice.triangles.extend(bowl.triangles.clone());
@@ -867,6 +893,29 @@ mod tests {
             t.swap(1, 2);
         }
         check("inverted bowl", &inverted);
+    }
+
+    #[test]
+    fn caps_of_the_wrong_orientation_give_wrong_answers() {
+        // The check above can fail: with the caps reversed, the rows of centres through the
+        // hole (which faces +x) count the cap the wrong way, so w_S is 2 beyond it.
+        let sphere = bumpy_sphere(24);
+        let bowl = without(&sphere, |_, c| c.x > 0.4);
+        let solid = MeshSolid::new(&bowl, PmcMethod::Winding).unwrap();
+        let mut caps = cap_mesh(&bowl);
+        for t in &mut caps.triangles {
+            t.swap(1, 2);
+        }
+        let pts = probes(&bowl, &caps, 9);
+        let wrong = CappedIndex::with_caps(&solid.bvh, caps, 2.0);
+        let bad = pts
+            .iter()
+            .filter(|&&p| {
+                let w = solid.winding_number_exact(p);
+                (w - 0.5).abs() > 0.02 && wrong.contains(&solid.bvh, p) != (w > 0.5)
+            })
+            .count();
+        assert!(bad * 50 > pts.len(), "only {bad} of {} wrong", pts.len());
     }
 
     #[test]

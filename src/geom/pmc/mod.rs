@@ -6,10 +6,20 @@
 //!   counts once and an exact hit on an edge or vertex is cast again in another direction. A
 //!   coarse grid of cubes caches the state of every cube's centre, so most points need no ray or
 //!   only a short segment.
-//! * **Generalized winding number** (open or self-intersecting meshes; `winding`): Barill et
-//!   al. 2018, with a third-order far-field expansion per BVH node (β = 2) and exact solid angles
-//!   (Van Oosterom–Strackee) near the query; inside when w > 0.5. Batches are decided a whole
-//!   octree cell at a time where the mesh's boundary curve (`curve`) bounds how much w can vary.
+//! * **Generalized winding number** (open or self-intersecting meshes, or on request; inside
+//!   when w > 0.5), by one of two indexes that compute the same w:
+//!   * **Capped** (`capped`, the default): each connected component of the boundary is capped
+//!     by a cone, so that S = M ∪ C is closed and w_M = w_S − w_C, with w_S an integer — a signed
+//!     count of crossings (never a parity, since S may cross itself), cached per cube of a grid
+//!     — and w_C evaluated (fast winding number of the caps, exact near 0.5) only in the cubes
+//!     where a bound on |w_C| reaches 0.45. Points within 1e-9 of w = 0.5, within rounding of a
+//!     cap, or with no clean ray, get the plain path's answer.
+//!   * **Plain** (`winding`): Barill et al. 2018, with a third-order far-field expansion per BVH
+//!     node (β = 2) and exact solid angles (Van Oosterom–Strackee) near the query. Batches are
+//!     decided a whole octree cell at a time where the mesh's boundary curve (`curve`) bounds
+//!     how much w can vary. Used alone when the caps would be too large (more than 256
+//!     triangles and more than a quarter of the mesh's, e.g. triangle soups), and behind the
+//!     capped index for [`MeshSolid::winding_number`] and its fallbacks (built on first use).
 //!
 //! A [`MeshSolid`] holds the BVH and the index of the one method in use; batches are queried in
 //! Z order (`morton`). A point on the surface itself (within rounding) may be reported either
