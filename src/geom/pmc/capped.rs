@@ -161,15 +161,7 @@ impl CappedIndex {
         let (marks, start, cell_tris) = index.touched(bvh);
         index.start = start;
         index.cell_tris = cell_tris;
-        let centres = index.centre_windings(bvh);
-        index.cells = marks
-            .into_par_iter()
-            .zip(centres)
-            .map(|(m, w)| match w {
-                Some(w) if (-16..16).contains(&w) => ((w as i8) << FLAG_BITS) | m as i8,
-                _ => UNSAFE | TOUCHED,
-            })
-            .collect();
+        index.cells = index.centre_windings(bvh, marks);
         index.mark_near_caps();
         index
     }
@@ -420,10 +412,17 @@ impl CappedIndex {
         (marks, start, tris)
     }
 
-    /// w_S of every cube centre, by one ray along +x per row of centres, its crossings found from
-    /// the triangles (each tested against the rows through its box); `None` where the row's ray
-    /// meets an edge or vertex exactly and a full ray from the centre fails too.
-    fn centre_windings(&self, bvh: &TriangleBvh) -> Vec<Option<i32>> {
+    /// The cubes' values: w_S of every centre, by one ray along +x per row of centres, its
+    /// crossings found from the triangles (each tested against the rows through its box), with
+    /// the flags `marks`; [`UNSAFE`] where the row's ray meets an edge or vertex exactly and a
+    /// full ray from the centre fails too, or w_S does not fit.
+    fn centre_windings(&self, bvh: &TriangleBvh, marks: Vec<u8>) -> Vec<i8> {
+        let encode = |w: Option<i32>, m: &mut i8| {
+            *m = match w {
+                Some(w) if (-16..16).contains(&w) => ((w as i8) << FLAG_BITS) | *m,
+                _ => UNSAFE | TOUCHED,
+            }
+        };
         let [nx, ny, nz] = self.dims;
         let (o, h) = (self.origin, self.h);
         let x0 = o.x - h;
@@ -476,12 +475,12 @@ impl CappedIndex {
         hits.par_sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
         bad.sort_unstable();
         bad.dedup();
-        let mut cells = vec![Some(0); nx * ny * nz];
+        let mut cells: Vec<i8> = marks.into_iter().map(|m| m as i8).collect();
         cells.par_chunks_mut(nx).enumerate().for_each(|(row, out)| {
             let (j, k) = (row % ny, row / ny);
             if bad.binary_search(&(row as u32)).is_ok() {
                 for (i, v) in out.iter_mut().enumerate() {
-                    *v = self.full_ray(bvh, centre(i, j, k));
+                    encode(self.full_ray(bvh, centre(i, j, k)), v);
                 }
                 return;
             }
@@ -495,7 +494,7 @@ impl CappedIndex {
                     w += ts[next].2;
                     next += 1;
                 }
-                *v = Some(w);
+                encode(Some(w), v);
             }
         });
         cells
