@@ -318,8 +318,21 @@ fn face_lower_bound(f: &Face, span: &ArcSpan, best: f64) -> f64 {
     if f.flat {
         return 0.0;
     }
-    // The plane first (it decides most faces), then the boxes' gap, then the edges.
-    let (plo, phi) = span.linear(f.n, f.nk);
+    // The plane first (it decides most faces), then the boxes' gap, then the edges. Along the
+    // arc the plane's value is a + b cos φ + c sin φ, within a ± sqrt(b² + c²): where that
+    // leaves the plane farther than `best` by a margin far above rounding, the face cannot
+    // lower `best` and its range (a square root) is not worked out.
+    let arc = &span.arc;
+    let (a, b, c) = (
+        f.n.dot(arc.c) - f.nk,
+        arc.rho * f.n.dot(arc.e1),
+        arc.rho * f.n.dot(arc.e2),
+    );
+    let m = a.abs() - best - 1e-9 * (a.abs() + best);
+    if m > 0.0 && m * m > (b * b + c * c) * (1.0 + 1e-9) {
+        return best;
+    }
+    let (plo, phi) = sinusoid_range(a, b, c, arc.sweep, span.cs, span.sn);
     let pd = if plo > 0.0 {
         plo
     } else if phi < 0.0 {

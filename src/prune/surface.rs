@@ -31,18 +31,14 @@ pub fn smooth_surface(
 ) -> Result<TriMesh> {
     let spec = max.occupancy.spec;
     let h = spec.spacing;
-    let (inside, values, valued) = smooth_sides(max, constraints);
+    let (inside, values) = smooth_sides(max, constraints);
     geom::isosurface::isosurface_of_sides(
         &spec,
         &inside,
-        |i| {
-            if (valued[i / 64] >> (i % 64)) & 1 != 0 {
-                values[i]
-            } else if inside[i] {
-                3.0 * h
-            } else {
-                -3.0 * h
-            }
+        |i| match values.get(i) {
+            Some(v) => v,
+            None if inside[i] => 3.0 * h,
+            None => -3.0 * h,
         },
         0.0,
     )
@@ -122,6 +118,65 @@ impl Bits {
         let v = self.data[row * self.w + i0 / 64] >> (i0 % 64);
         if n >= 64 { v } else { v & ((1u64 << n) - 1) }
     }
+}
+
+/// Values at some of the cells of a grid: a bit per cell (by cell index), the number of bits
+/// set in the words before each word, and the values in cell order. A value is found by the
+/// rank of its bit, so only the cells that have one take memory.
+struct Sparse {
+    bits: Vec<u64>,
+    before: Vec<usize>,
+    values: Vec<f64>,
+}
+
+impl Sparse {
+    /// The values of `entries` (cell, value), in increasing cell order, over `len` cells.
+    fn new(len: usize, entries: impl Iterator<Item = (usize, f64)>) -> Sparse {
+        let mut bits = vec![0u64; len.div_ceil(64)];
+        let mut values = Vec::new();
+        for (i, v) in entries {
+            bits[i / 64] |= 1 << (i % 64);
+            values.push(v);
+        }
+        let mut before = Vec::with_capacity(bits.len());
+        let mut n = 0;
+        for w in &bits {
+            before.push(n);
+            n += w.count_ones() as usize;
+        }
+        Sparse {
+            bits,
+            before,
+            values,
+        }
+    }
+
+    /// The value of cell `i`, if it has one.
+    #[inline]
+    fn get(&self, i: usize) -> Option<f64> {
+        let (w, b) = (i / 64, i % 64);
+        let word = self.bits[w];
+        if (word >> b) & 1 == 0 {
+            return None;
+        }
+        let below = (word & ((1u64 << b) - 1)).count_ones() as usize;
+        Some(self.values[self.before[w] + below])
+    }
+}
+
+/// The union of two lists of (cell, value) in increasing cell order with no cell in both, in
+/// increasing cell order.
+fn merge_by_cell(
+    a: impl Iterator<Item = (usize, f64)>,
+    b: impl Iterator<Item = (usize, f64)>,
+) -> impl Iterator<Item = (usize, f64)> {
+    let (mut a, mut b) = (a.peekable(), b.peekable());
+    std::iter::from_fn(move || match (a.peek(), b.peek()) {
+        (Some(x), Some(y)) if x.0 < y.0 => a.next(),
+        (Some(_), Some(_)) => b.next(),
+        (Some(_), None) => a.next(),
+        (None, _) => b.next(),
+    })
 }
 
 /// The band of [`smooth_surface_reference`] as bits: the cells within two face steps (in the
@@ -240,13 +295,13 @@ const EDGES: [[i64; 3]; 14] = [
 ];
 
 /// [`smooth_surface`]'s field (see the module documentation): the sides of every cell (inside:
-/// g <= 0), and −g at the cells marked in the bit set (those of the band next to a sign change,
-/// and others where it came out in full); the other cells of a sign change are outside the band,
-/// at ±3h by their side.
+/// g <= 0), and −g at the cells that have a value (those of the band next to a sign change, and
+/// others where it came out in full); the other cells of a sign change are outside the band, at
+/// ±3h by their side.
 fn smooth_sides(
     max: &MaximalElement,
     constraints: &[(Box<dyn PointwiseConstraint>, Mode)],
-) -> (Vec<bool>, Vec<f64>, Vec<u64>) {
+) -> (Vec<bool>, Sparse) {
     let occ = &max.occupancy;
     let spec: GridSpec = occ.spec;
     let [nx, ny, nz] = spec.dims;
@@ -414,14 +469,12 @@ fn smooth_sides(
     };
 
     // Sides of every cell (off the band: the occupancy's), and values where they came out in
-    // full (only the pages of the values near the boundary are ever written).
+    // full, row by row.
     let mut inside = occ.cells.clone();
-    let mut values = vec![0.0f64; spec.len()];
-    let exact_rows: Vec<Vec<usize>> = inside
+    let exact_rows: Vec<Vec<(usize, f64)>> = inside
         .par_chunks_mut(nx)
-        .zip(values.par_chunks_mut(nx))
         .enumerate()
-        .map(|(row, (ins, vals))| {
+        .map(|(row, ins)| {
             let (j, k) = (row % ny, row / ny);
             let mut exact = Vec::new();
             for (wi, &word) in band.data[row * band.w..(row + 1) * band.w]
@@ -441,8 +494,7 @@ fn smooth_sides(
                             let idx = row * nx + i;
                             let (g, full) = cell_g(idx, d.skip, false);
                             if full {
-                                vals[i] = -g;
-                                exact.push(idx);
+                                exact.push((idx, -g));
                             }
                             -g >= 0.0
                         }
@@ -452,51 +504,60 @@ fn smooth_sides(
             exact
         })
         .collect();
-    let mut exact = vec![0u64; spec.len().div_ceil(64)];
-    for &i in exact_rows.iter().flatten() {
-        exact[i / 64] |= 1 << (i % 64);
-    }
 
-    // Values in full at the band cells next to a sign change that have none yet.
-    let (inside_ref, exact_ref, band_ref) = (&inside, &exact, &band);
-    let todo: Vec<usize> = (0..ny * nz)
+    // Values in full at the band cells next to a sign change that have none yet: a cell's
+    // lattice neighbours along the tetrahedra's edges on the grid, compared a word of 64 cells
+    // at a time (the sides and the cells with values as bits, rows as the band's).
+    let ins = Bits::pack(&inside, nx);
+    let w = band.w;
+    let mut has = vec![0u64; band.data.len()];
+    for &(idx, _) in exact_rows.iter().flatten() {
+        let (row, i) = (idx / nx, idx % nx);
+        has[row * w + i / 64] |= 1 << (i % 64);
+    }
+    let todo_rows: Vec<Vec<usize>> = (0..ny * nz)
         .into_par_iter()
-        .flat_map_iter(|row| {
+        .map(|row| {
             let (j, k) = (row % ny, row / ny);
-            let words = &band_ref.data[row * band_ref.w..(row + 1) * band_ref.w];
-            words.iter().enumerate().flat_map(move |(wi, &word)| {
-                let mut bits = word;
-                std::iter::from_fn(move || {
-                    while bits != 0 {
-                        let i = wi * 64 + bits.trailing_zeros() as usize;
-                        bits &= bits - 1;
-                        let idx = row * nx + i;
-                        if (exact_ref[idx / 64] >> (idx % 64)) & 1 != 0 {
-                            continue;
-                        }
-                        let side = inside_ref[idx];
-                        let interior =
-                            i > 0 && j > 0 && k > 0 && i + 1 < nx && j + 1 < ny && k + 1 < nz;
-                        let change = EDGES.iter().any(|e| {
-                            let q = [i as i64 + e[0], j as i64 + e[1], k as i64 + e[2]];
-                            let ok = interior
-                                || (q.iter().all(|&c| c >= 0)
-                                    && q[0] < nx as i64
-                                    && q[1] < ny as i64
-                                    && q[2] < nz as i64);
-                            ok && inside_ref
-                                [q[0] as usize + nx * (q[1] as usize + ny * q[2] as usize)]
-                                != side
-                        });
-                        if change {
-                            return Some(idx);
-                        }
+            let mut out = Vec::new();
+            for wi in 0..w {
+                let mut todo = band.data[row * w + wi] & !has[row * w + wi];
+                if todo == 0 {
+                    continue;
+                }
+                let here = ins.data[row * w + wi];
+                let mut change = 0u64;
+                for e in EDGES {
+                    let (jj, kk) = (j as i64 + e[1], k as i64 + e[2]);
+                    if jj < 0 || kk < 0 || jj >= ny as i64 || kk >= nz as i64 {
+                        continue;
                     }
-                    None
-                })
-            })
+                    let r = &ins.data[(jj as usize + ny * kk as usize) * w..][..w];
+                    // The neighbours' bits under the cells', and the cells whose neighbour
+                    // is off the grid along x.
+                    let there = match e[0] {
+                        1 => (r[wi] >> 1) | if wi + 1 < w { r[wi + 1] << 63 } else { 0 },
+                        -1 => (r[wi] << 1) | if wi > 0 { r[wi - 1] >> 63 } else { 0 },
+                        _ => r[wi],
+                    };
+                    let off = match e[0] {
+                        1 if wi + 1 == w => 1u64 << ((nx - 1) % 64),
+                        -1 if wi == 0 => 1,
+                        _ => 0,
+                    };
+                    change |= (here ^ there) & !off;
+                }
+                todo &= change;
+                while todo != 0 {
+                    let i = wi * 64 + todo.trailing_zeros() as usize;
+                    todo &= todo - 1;
+                    out.push(row * nx + i);
+                }
+            }
+            out
         })
         .collect();
+    let todo: Vec<usize> = todo_rows.concat();
     let full: Vec<f64> = todo
         .par_iter()
         .map(|&idx| {
@@ -504,19 +565,24 @@ fn smooth_sides(
             -cell_g(idx, decision(i, j, k).skip, true).0
         })
         .collect();
-    for (&idx, &v) in todo.iter().zip(&full) {
-        exact[idx / 64] |= 1 << (idx % 64);
-        // The side was decided first; a value in full on the other side (within the margins'
-        // tolerance of zero) keeps it, at zero.
-        values[idx] = if (v >= 0.0) == inside[idx] {
+    // The side was decided first; a value in full on the other side (within the margins'
+    // tolerance of zero) keeps it, at zero.
+    let inside_ref = &inside;
+    let completed = todo.iter().zip(&full).map(|(&idx, &v)| {
+        let v = if (v >= 0.0) == inside_ref[idx] {
             v
-        } else if inside[idx] {
+        } else if inside_ref[idx] {
             0.0
         } else {
             -f64::MIN_POSITIVE
         };
-    }
-    (inside, values, exact)
+        (idx, v)
+    });
+    let values = Sparse::new(
+        spec.len(),
+        merge_by_cell(exact_rows.iter().flatten().copied(), completed),
+    );
+    (inside, values)
 }
 
 #[cfg(test)]
