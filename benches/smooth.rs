@@ -1,13 +1,13 @@
 //! Bench: `feasible prune --smooth` against the plain export on the latch (`cargo bench --bench
-//! smooth [-- VOXEL] [runs=N] [ref] [only]`, default voxel 0.1 and 5 runs; `data/latch.toml`,
+//! smooth [-- VOXEL] [runs=N] [ref] [only|only=plain]`, default voxel 0.1 and 5 runs; `data/latch.toml`,
 //! inner).
 //!
 //! Prunes once, then runs the plain export (the boundary of the occupied cells) and the smooth
 //! surface (the zero level of the margins) alternately `N` times each and prints the medians of
 //! their wall and CPU times and the ratio. `ref` also runs the reference path
 //! ([`feasible::prune::surface::smooth_surface_reference`], every margin of every band cell in
-//! full) once and compares the meshes. `only` runs the smooth surface alone, `N` times (for a
-//! profiler: nothing but the pruning and the smooth surface runs).
+//! full) once and compares the meshes. `only` runs the smooth surface alone `N` times, and
+//! `only=plain` the plain export (for a profiler: nothing else runs but the pruning).
 
 mod common;
 
@@ -45,6 +45,13 @@ fn main() {
         for _ in 0..runs {
             let (m, t) = timed(|| smooth_surface(&max, &constraints).expect("smooth"));
             println!("smooth: {t:.3} s, {} triangles", m.triangles.len());
+        }
+        return;
+    }
+    if a.iter().any(|s| s == "only=plain") {
+        for _ in 0..runs {
+            let (m, t) = timed(|| occupancy_surface(&max.occupancy).expect("surface"));
+            println!("plain export: {t:.3} s, {} triangles", m.triangles.len());
         }
         return;
     }

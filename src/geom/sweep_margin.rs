@@ -8,7 +8,10 @@
 //! edges normal to it, so its distance from a point is at least `sqrt(pd² + max(0, ed)²)` with
 //! `pd` the distance from the plane and `ed` the largest distance outside an edge half-space
 //! (the distance to the half-plane through that edge). The least of these over φ bounds the
-//! distance from the whole arc to the triangle from below ([`arc_lower_bound`], BVH-culled).
+//! distance from the whole arc to the triangle from below ([`arc_lower_bound`], BVH-culled). A
+//! triangle whose plane alone is farther from the arc than the bound sought (by the range
+//! `a ± sqrt(b² + c²)` of the plane's value, with a margin far above rounding) cannot lower it
+//! and is skipped before its exact range is worked out.
 //!
 //! **Where the ends decide.** The sphere trace samples the arc at both ends (s = 0 and s = 1)
 //! and in between, so its value lies between the continuous minimum and the least end value. When
@@ -363,8 +366,24 @@ fn arc_lower_bound(bvh: &TriangleBvh, planes: &SweepTables, span: &ArcSpan, cap:
         return cap;
     }
     let mut best = cap;
-    if planes.faces.len() <= 32 {
-        for f in &planes.faces {
+    let n = planes.faces.len();
+    if n <= 32 {
+        // The planes first, all at once against `cap` (as in [`face_lower_bound`]): a face whose
+        // plane alone is farther than `cap` from the arc cannot lower the bound, whatever the
+        // order of the faces.
+        let arc = &span.arc;
+        let [px, py, pz, pk] = &planes.plane;
+        let (c, e1, e2) = (arc.c, arc.e1 * arc.rho, arc.e2 * arc.rho);
+        let mut far = [false; 32];
+        for (k, far) in far[..n].iter_mut().enumerate() {
+            let (x, y, z) = (px[k], py[k], pz[k]);
+            let a = (x * c.x + y * c.y + z * c.z - pk[k]).abs();
+            let b = x * e1.x + y * e1.y + z * e1.z;
+            let d = x * e2.x + y * e2.y + z * e2.z;
+            let m = a - cap - 1e-9 * (a + cap);
+            *far = m > 0.0 && m * m > (b * b + d * d) * (1.0 + 1e-6);
+        }
+        for (f, _) in planes.faces.iter().zip(&far).filter(|(_, far)| !**far) {
             best = best.min(face_lower_bound(f, span, best));
             if best <= 0.0 {
                 return 0.0;
