@@ -650,6 +650,40 @@ mod tests {
     }
 
     #[test]
+    fn arc_bounds_skipping_far_planes_equal_the_bound_over_every_face() {
+        let solid = latch();
+        let motion = Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0)
+            .expect("rotation");
+        let planes = SweepTables::new(&solid, &motion);
+        let fast = SweptMargin::new(&solid, &planes, &motion, 1e-4 * 60.0);
+        let mut skipped = 0;
+        for i in 0..3000 {
+            let f = i as f64;
+            let x = DVec3::new(
+                (f * 0.6180339).fract() * 64.0 - 2.0,
+                (f * 0.4142135).fract() * 44.0 - 2.0,
+                (f * 0.7320508).fract() * 7.0 - 1.0,
+            );
+            let Some(span) = fast.span(x) else { continue };
+            for cap in [0.01, 0.1, 0.5, 3.0, 1e3] {
+                let every = planes
+                    .faces
+                    .iter()
+                    .map(|f| face_lower_bound(f, &span, f64::INFINITY))
+                    .fold(cap, f64::min)
+                    .max(0.0);
+                assert_eq!(
+                    arc_lower_bound(solid.bvh(), &planes, &span, cap),
+                    every,
+                    "{x}, cap {cap}"
+                );
+                skipped += (every == cap) as usize;
+            }
+        }
+        assert!(skipped > 1000, "only {skipped} bounds at the cap");
+    }
+
+    #[test]
     fn swept_margin_matches_the_sphere_trace() {
         let solid = latch();
         let motion = Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0)

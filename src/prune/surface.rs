@@ -257,6 +257,57 @@ fn band(occ: &Occupancy) -> Bits {
     }
 }
 
+/// The cells marked in `cells` and not in `skip` (bits, rows as [`band`]'s) whose side in `ins`
+/// (the same rows) differs from that of a lattice neighbour on the grid along an edge of the isosurface's
+/// tetrahedra ([`EDGES`]), in increasing cell order; a word of 64 cells at a time.
+fn next_to_a_change(cells: &Bits, skip: &[u64], ins: &Bits, dims: [usize; 3]) -> Vec<usize> {
+    let [nx, ny, nz] = dims;
+    let w = cells.w;
+    let todo_rows: Vec<Vec<usize>> = (0..ny * nz)
+        .into_par_iter()
+        .map(|row| {
+            let (j, k) = (row % ny, row / ny);
+            let mut out = Vec::new();
+            for wi in 0..w {
+                let mut todo = cells.data[row * w + wi] & !skip[row * w + wi];
+                if todo == 0 {
+                    continue;
+                }
+                let here = ins.data[row * w + wi];
+                let mut change = 0u64;
+                for e in EDGES {
+                    let (jj, kk) = (j as i64 + e[1], k as i64 + e[2]);
+                    if jj < 0 || kk < 0 || jj >= ny as i64 || kk >= nz as i64 {
+                        continue;
+                    }
+                    let r = &ins.data[(jj as usize + ny * kk as usize) * w..][..w];
+                    // The neighbours' bits under the cells', and the cells whose neighbour
+                    // is off the grid along x.
+                    let there = match e[0] {
+                        1 => (r[wi] >> 1) | if wi + 1 < w { r[wi + 1] << 63 } else { 0 },
+                        -1 => (r[wi] << 1) | if wi > 0 { r[wi - 1] >> 63 } else { 0 },
+                        _ => r[wi],
+                    };
+                    let off = match e[0] {
+                        1 if wi + 1 == w => 1u64 << ((nx - 1) % 64),
+                        -1 if wi == 0 => 1,
+                        _ => 0,
+                    };
+                    change |= (here ^ there) & !off;
+                }
+                todo &= change;
+                while todo != 0 {
+                    let i = wi * 64 + todo.trailing_zeros() as usize;
+                    todo &= todo - 1;
+                    out.push(row * nx + i);
+                }
+            }
+            out
+        })
+        .collect();
+    todo_rows.concat()
+}
+
 /// A block's sign: every band cell in it inside, outside, neither known, or no band cell.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Sign {
@@ -470,12 +521,14 @@ fn smooth_sides(
 
     // Sides of every cell (off the band: the occupancy's), and values where they came out in
     // full, row by row.
-    let mut inside = occ.cells.clone();
+    // (The occupancy is copied row by row in parallel into zeroed, not yet touched, memory.)
+    let mut inside = vec![false; spec.len()];
     let exact_rows: Vec<Vec<(usize, f64)>> = inside
         .par_chunks_mut(nx)
         .enumerate()
         .map(|(row, ins)| {
             let (j, k) = (row % ny, row / ny);
+            ins.copy_from_slice(&occ.cells[row * nx..(row + 1) * nx]);
             let mut exact = Vec::new();
             for (wi, &word) in band.data[row * band.w..(row + 1) * band.w]
                 .iter()
@@ -515,49 +568,7 @@ fn smooth_sides(
         let (row, i) = (idx / nx, idx % nx);
         has[row * w + i / 64] |= 1 << (i % 64);
     }
-    let todo_rows: Vec<Vec<usize>> = (0..ny * nz)
-        .into_par_iter()
-        .map(|row| {
-            let (j, k) = (row % ny, row / ny);
-            let mut out = Vec::new();
-            for wi in 0..w {
-                let mut todo = band.data[row * w + wi] & !has[row * w + wi];
-                if todo == 0 {
-                    continue;
-                }
-                let here = ins.data[row * w + wi];
-                let mut change = 0u64;
-                for e in EDGES {
-                    let (jj, kk) = (j as i64 + e[1], k as i64 + e[2]);
-                    if jj < 0 || kk < 0 || jj >= ny as i64 || kk >= nz as i64 {
-                        continue;
-                    }
-                    let r = &ins.data[(jj as usize + ny * kk as usize) * w..][..w];
-                    // The neighbours' bits under the cells', and the cells whose neighbour
-                    // is off the grid along x.
-                    let there = match e[0] {
-                        1 => (r[wi] >> 1) | if wi + 1 < w { r[wi + 1] << 63 } else { 0 },
-                        -1 => (r[wi] << 1) | if wi > 0 { r[wi - 1] >> 63 } else { 0 },
-                        _ => r[wi],
-                    };
-                    let off = match e[0] {
-                        1 if wi + 1 == w => 1u64 << ((nx - 1) % 64),
-                        -1 if wi == 0 => 1,
-                        _ => 0,
-                    };
-                    change |= (here ^ there) & !off;
-                }
-                todo &= change;
-                while todo != 0 {
-                    let i = wi * 64 + todo.trailing_zeros() as usize;
-                    todo &= todo - 1;
-                    out.push(row * nx + i);
-                }
-            }
-            out
-        })
-        .collect();
-    let todo: Vec<usize> = todo_rows.concat();
+    let todo = next_to_a_change(&band, &has, &ins, spec.dims);
     let full: Vec<f64> = todo
         .par_iter()
         .map(|&idx| {
@@ -627,6 +638,84 @@ mod tests {
             .map(|(p, q)| p.distance(*q))
             .fold(0.0, f64::max);
         assert!(d <= 1e-9, "vertices differ by {d}");
+    }
+
+    /// A generator of uniform numbers in [0, 1) (xorshift).
+    fn uniform(seed: &mut u64) -> f64 {
+        *seed ^= *seed << 13;
+        *seed ^= *seed >> 7;
+        *seed ^= *seed << 17;
+        (*seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    #[test]
+    fn sparse_values_are_found_by_the_rank_of_their_bit() {
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        for len in [1usize, 63, 64, 65, 1000, 4099] {
+            let mut dense = vec![None; len];
+            let (mut even, mut odd) = (Vec::new(), Vec::new());
+            for (i, d) in dense.iter_mut().enumerate() {
+                if uniform(&mut seed) < 0.3 {
+                    let v = i as f64 * 0.5 - 7.0;
+                    *d = Some(v);
+                    if i % 2 == 0 {
+                        even.push((i, v))
+                    } else {
+                        odd.push((i, v))
+                    }
+                }
+            }
+            let sparse = Sparse::new(len, merge_by_cell(even.into_iter(), odd.into_iter()));
+            for (i, d) in dense.iter().enumerate() {
+                assert_eq!(sparse.get(i), *d, "cell {i} of {len}");
+            }
+        }
+    }
+
+    #[test]
+    fn cells_next_to_a_change_are_those_of_the_neighbour_scan() {
+        let mut seed = 0x2545_F491_4F6C_DD1Du64;
+        // Rows ending inside a word, at a word's end and across words; a planar grid.
+        for dims in [
+            [5, 4, 3],
+            [64, 3, 2],
+            [70, 4, 3],
+            [130, 2, 2],
+            [128, 3, 3],
+            [9, 7, 1],
+        ] {
+            for density in [0.5, 0.05] {
+                let [nx, ny, nz] = dims;
+                let n = nx * ny * nz;
+                let sides: Vec<bool> = (0..n).map(|_| uniform(&mut seed) < density).collect();
+                let marked: Vec<bool> = (0..n).map(|_| uniform(&mut seed) < 0.7).collect();
+                let skipped: Vec<bool> = (0..n).map(|_| uniform(&mut seed) < 0.2).collect();
+                let got = next_to_a_change(
+                    &Bits::pack(&marked, nx),
+                    &Bits::pack(&skipped, nx).data,
+                    &Bits::pack(&sides, nx),
+                    dims,
+                );
+                let want: Vec<usize> = (0..n)
+                    .filter(|&idx| {
+                        let (i, j, k) = (idx % nx, (idx / nx) % ny, idx / (nx * ny));
+                        marked[idx]
+                            && !skipped[idx]
+                            && EDGES.iter().any(|e| {
+                                let q = [i as i64 + e[0], j as i64 + e[1], k as i64 + e[2]];
+                                q.iter().all(|&c| c >= 0)
+                                    && q[0] < nx as i64
+                                    && q[1] < ny as i64
+                                    && q[2] < nz as i64
+                                    && sides
+                                        [q[0] as usize + nx * (q[1] as usize + ny * q[2] as usize)]
+                                        != sides[idx]
+                            })
+                    })
+                    .collect();
+                assert_eq!(got, want, "{dims:?}, density {density}");
+            }
+        }
     }
 
     #[test]
