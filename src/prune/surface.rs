@@ -564,10 +564,15 @@ fn smooth_sides(
     let ins = Bits::pack(&inside, nx);
     let w = band.w;
     let mut has = vec![0u64; band.data.len()];
-    for &(idx, _) in exact_rows.iter().flatten() {
-        let (row, i) = (idx / nx, idx % nx);
-        has[row * w + i / 64] |= 1 << (i % 64);
-    }
+    has.par_chunks_mut(w)
+        .zip(&exact_rows)
+        .enumerate()
+        .for_each(|(row, (has, exact))| {
+            for &(idx, _) in exact {
+                let i = idx - row * nx;
+                has[i / 64] |= 1 << (i % 64);
+            }
+        });
     let todo = next_to_a_change(&band, &has, &ins, spec.dims);
     let full: Vec<f64> = todo
         .par_iter()
