@@ -472,7 +472,8 @@ impl<'a> SweptMargin<'a> {
         self.tol
     }
 
-    fn span(&self, y0: DVec3) -> Option<ArcSpan> {
+    /// The arc of `y0` under a rotation (`None` for other motions and points on the axis).
+    fn arc(&self, y0: DVec3) -> Option<Arc> {
         let Motion::Rotation {
             axis,
             pivot,
@@ -482,7 +483,12 @@ impl<'a> SweptMargin<'a> {
         else {
             return None;
         };
-        Arc::new(y0, *axis, *pivot, to - from).map(|a| ArcSpan::new(a, self.planes.sweep_sin_cos))
+        Arc::new(y0, *axis, *pivot, to - from)
+    }
+
+    fn span(&self, y0: DVec3) -> Option<ArcSpan> {
+        self.arc(y0)
+            .map(|a| ArcSpan::new(a, self.planes.sweep_sin_cos))
     }
 
     /// The sphere trace of [`min_signed_distance`](crate::geom::trajectory::min_signed_distance) (the same poses, each distance the least of the
@@ -517,7 +523,8 @@ impl<'a> SweptMargin<'a> {
     /// [`SweptMargin::tolerance`] (exactly where the sphere trace runs).
     pub fn margin_until(&self, x: DVec3, t: f64) -> MarginAt {
         let y0 = self.planes.ends[0].transform_point3(x);
-        let Some(span) = self.span(y0) else {
+        // (The arc's box only where its bound is sought: from a start inside.)
+        let Some(arc) = self.arc(y0) else {
             return self.trace(x, t);
         };
         let bvh = self.solid.bvh();
@@ -528,6 +535,7 @@ impl<'a> SweptMargin<'a> {
         let mut clear = f64::NEG_INFINITY;
         let mut end = None;
         if in0 && d0 > self.tol {
+            let span = ArcSpan::new(arc, self.planes.sweep_sin_cos);
             clear = arc_lower_bound(bvh, self.planes, &span, d0);
             if clear >= d0 - self.tol {
                 return MarginAt::Exact(-d0);
