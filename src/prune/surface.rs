@@ -368,6 +368,12 @@ fn smooth_sides(
         .map(|(c, _)| c.margin_until(probe, f64::NEG_INFINITY).is_some())
         .collect();
     let removed: Vec<&[bool]> = max.provenance.iter().map(|p| &p.removed[..]).collect();
+    // Constraints without margins need the removed cells of each block (none: no lists).
+    let lists = if has_margin.iter().all(|&m| m) {
+        0
+    } else {
+        constraints.len()
+    };
     // The margins' tolerance; 1e-12 of the grid's size stands for that of the geometry.
     let tol = 1e-12 * (spec.max() - spec.origin).max_element().max(h);
 
@@ -375,8 +381,8 @@ fn smooth_sides(
     let block = |lo: [usize; 3], hi: [usize; 3], inherited: u64| -> Decision {
         let n = hi[0] - lo[0];
         let (mut any, mut all_dom, mut no_dom) = (false, true, true);
-        let mut removed_all = vec![true; constraints.len()];
-        let mut removed_none = vec![true; constraints.len()];
+        let mut removed_all = vec![true; lists];
+        let mut removed_none = vec![true; lists];
         for k in lo[2]..hi[2] {
             for j in lo[1]..hi[1] {
                 let row = j + ny * k;
@@ -388,7 +394,7 @@ fn smooth_sides(
                 let d = dom.span(row, lo[0], n) & b;
                 all_dom &= d == b;
                 no_dom &= d == 0;
-                for (ci, r) in removed.iter().enumerate() {
+                for (ci, r) in removed.iter().enumerate().take(lists) {
                     if has_margin[ci] {
                         continue;
                     }
