@@ -17,6 +17,11 @@
 //! signs are those of the margins in full and the values those of [`smooth_surface_reference`]
 //! (which evaluates every margin of every band cell) to within the margins' tolerance of 1e-12
 //! of the geometry's size: the two surfaces agree to rounding.
+//!
+//! **Layout.** The values are kept only at the cells that have one (a bit per cell, and a value
+//! found by the rank of its bit), not as a field over the grid; the cells next to a sign change
+//! are found a word of 64 cells at a time, comparing the sides' bits with those of the rows of
+//! the fourteen lattice neighbours.
 
 use rayon::prelude::*;
 
