@@ -8,7 +8,10 @@
 //! edges normal to it, so its distance from a point is at least `sqrt(pd² + max(0, ed)²)` with
 //! `pd` the distance from the plane and `ed` the largest distance outside an edge half-space
 //! (the distance to the half-plane through that edge). The least of these over φ bounds the
-//! distance from the whole arc to the triangle from below ([`arc_lower_bound`], BVH-culled).
+//! distance from the whole arc to the triangle from below ([`arc_lower_bound`], BVH-culled). A
+//! triangle whose plane alone is farther from the arc than the bound sought (by the range
+//! `a ± sqrt(b² + c²)` of the plane's value, with a margin far above rounding) cannot lower it
+//! and is skipped before its exact range is worked out.
 //!
 //! **Where the ends decide.** The sphere trace samples the arc at both ends (s = 0 and s = 1)
 //! and in between, so its value lies between the continuous minimum and the least end value. When
@@ -318,8 +321,21 @@ fn face_lower_bound(f: &Face, span: &ArcSpan, best: f64) -> f64 {
     if f.flat {
         return 0.0;
     }
-    // The plane first (it decides most faces), then the boxes' gap, then the edges.
-    let (plo, phi) = span.linear(f.n, f.nk);
+    // The plane first (it decides most faces), then the boxes' gap, then the edges. Along the
+    // arc the plane's value is a + b cos φ + c sin φ, within a ± sqrt(b² + c²): where that
+    // leaves the plane farther than `best` by a margin far above rounding, the face cannot
+    // lower `best` and its range (a square root) is not worked out.
+    let arc = &span.arc;
+    let (a, b, c) = (
+        f.n.dot(arc.c) - f.nk,
+        arc.rho * f.n.dot(arc.e1),
+        arc.rho * f.n.dot(arc.e2),
+    );
+    let m = a.abs() - best - 1e-9 * (a.abs() + best);
+    if m > 0.0 && m * m > (b * b + c * c) * (1.0 + 1e-9) {
+        return best;
+    }
+    let (plo, phi) = sinusoid_range(a, b, c, arc.sweep, span.cs, span.sn);
     let pd = if plo > 0.0 {
         plo
     } else if phi < 0.0 {
@@ -350,8 +366,24 @@ fn arc_lower_bound(bvh: &TriangleBvh, planes: &SweepTables, span: &ArcSpan, cap:
         return cap;
     }
     let mut best = cap;
-    if planes.faces.len() <= 32 {
-        for f in &planes.faces {
+    let n = planes.faces.len();
+    if n <= 32 {
+        // The planes first, all at once against `cap` (as in [`face_lower_bound`]): a face whose
+        // plane alone is farther than `cap` from the arc cannot lower the bound, whatever the
+        // order of the faces.
+        let arc = &span.arc;
+        let [px, py, pz, pk] = &planes.plane;
+        let (c, e1, e2) = (arc.c, arc.e1 * arc.rho, arc.e2 * arc.rho);
+        let mut far = [false; 32];
+        for (k, far) in far[..n].iter_mut().enumerate() {
+            let (x, y, z) = (px[k], py[k], pz[k]);
+            let a = (x * c.x + y * c.y + z * c.z - pk[k]).abs();
+            let b = x * e1.x + y * e1.y + z * e1.z;
+            let d = x * e2.x + y * e2.y + z * e2.z;
+            let m = a - cap - 1e-9 * (a + cap);
+            *far = m > 0.0 && m * m > (b * b + d * d) * (1.0 + 1e-6);
+        }
+        for (f, _) in planes.faces.iter().zip(&far).filter(|(_, far)| !**far) {
             best = best.min(face_lower_bound(f, span, best));
             if best <= 0.0 {
                 return 0.0;
@@ -440,7 +472,8 @@ impl<'a> SweptMargin<'a> {
         self.tol
     }
 
-    fn span(&self, y0: DVec3) -> Option<ArcSpan> {
+    /// The arc of `y0` under a rotation (`None` for other motions and points on the axis).
+    fn arc(&self, y0: DVec3) -> Option<Arc> {
         let Motion::Rotation {
             axis,
             pivot,
@@ -450,7 +483,12 @@ impl<'a> SweptMargin<'a> {
         else {
             return None;
         };
-        Arc::new(y0, *axis, *pivot, to - from).map(|a| ArcSpan::new(a, self.planes.sweep_sin_cos))
+        Arc::new(y0, *axis, *pivot, to - from)
+    }
+
+    fn span(&self, y0: DVec3) -> Option<ArcSpan> {
+        self.arc(y0)
+            .map(|a| ArcSpan::new(a, self.planes.sweep_sin_cos))
     }
 
     /// The sphere trace of [`min_signed_distance`](crate::geom::trajectory::min_signed_distance) (the same poses, each distance the least of the
@@ -485,7 +523,8 @@ impl<'a> SweptMargin<'a> {
     /// [`SweptMargin::tolerance`] (exactly where the sphere trace runs).
     pub fn margin_until(&self, x: DVec3, t: f64) -> MarginAt {
         let y0 = self.planes.ends[0].transform_point3(x);
-        let Some(span) = self.span(y0) else {
+        // (The arc's box only where its bound is sought: from a start inside.)
+        let Some(arc) = self.arc(y0) else {
             return self.trace(x, t);
         };
         let bvh = self.solid.bvh();
@@ -496,6 +535,7 @@ impl<'a> SweptMargin<'a> {
         let mut clear = f64::NEG_INFINITY;
         let mut end = None;
         if in0 && d0 > self.tol {
+            let span = ArcSpan::new(arc, self.planes.sweep_sin_cos);
             clear = arc_lower_bound(bvh, self.planes, &span, d0);
             if clear >= d0 - self.tol {
                 return MarginAt::Exact(-d0);
@@ -615,6 +655,40 @@ mod tests {
             let (_, inside) = planes.signed(&solid, p, scale);
             assert_eq!(inside, solid.contains(p), "{p}");
         }
+    }
+
+    #[test]
+    fn arc_bounds_skipping_far_planes_equal_the_bound_over_every_face() {
+        let solid = latch();
+        let motion = Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0)
+            .expect("rotation");
+        let planes = SweepTables::new(&solid, &motion);
+        let fast = SweptMargin::new(&solid, &planes, &motion, 1e-4 * 60.0);
+        let mut skipped = 0;
+        for i in 0..3000 {
+            let f = i as f64;
+            let x = DVec3::new(
+                (f * 0.6180339).fract() * 64.0 - 2.0,
+                (f * 0.4142135).fract() * 44.0 - 2.0,
+                (f * 0.7320508).fract() * 7.0 - 1.0,
+            );
+            let Some(span) = fast.span(x) else { continue };
+            for cap in [0.01, 0.1, 0.5, 3.0, 1e3] {
+                let every = planes
+                    .faces
+                    .iter()
+                    .map(|f| face_lower_bound(f, &span, f64::INFINITY))
+                    .fold(cap, f64::min)
+                    .max(0.0);
+                assert_eq!(
+                    arc_lower_bound(solid.bvh(), &planes, &span, cap),
+                    every,
+                    "{x}, cap {cap}"
+                );
+                skipped += (every == cap) as usize;
+            }
+        }
+        assert!(skipped > 1000, "only {skipped} bounds at the cap");
     }
 
     #[test]

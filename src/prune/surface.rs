@@ -17,6 +17,11 @@
 //! signs are those of the margins in full and the values those of [`smooth_surface_reference`]
 //! (which evaluates every margin of every band cell) to within the margins' tolerance of 1e-12
 //! of the geometry's size: the two surfaces agree to rounding.
+//!
+//! **Layout.** The values are kept only at the cells that have one (a bit per cell, and a value
+//! found by the rank of its bit), not as a field over the grid; the cells next to a sign change
+//! are found a word of 64 cells at a time, comparing the sides' bits with those of the rows of
+//! the fourteen lattice neighbours.
 
 use rayon::prelude::*;
 
@@ -31,18 +36,14 @@ pub fn smooth_surface(
 ) -> Result<TriMesh> {
     let spec = max.occupancy.spec;
     let h = spec.spacing;
-    let (inside, values, valued) = smooth_sides(max, constraints);
+    let (inside, values) = smooth_sides(max, constraints);
     geom::isosurface::isosurface_of_sides(
         &spec,
         &inside,
-        |i| {
-            if (valued[i / 64] >> (i % 64)) & 1 != 0 {
-                values[i]
-            } else if inside[i] {
-                3.0 * h
-            } else {
-                -3.0 * h
-            }
+        |i| match values.get(i) {
+            Some(v) => v,
+            None if inside[i] => 3.0 * h,
+            None => -3.0 * h,
         },
         0.0,
     )
@@ -124,6 +125,65 @@ impl Bits {
     }
 }
 
+/// Values at some of the cells of a grid: a bit per cell (by cell index), the number of bits
+/// set in the words before each word, and the values in cell order. A value is found by the
+/// rank of its bit, so only the cells that have one take memory.
+struct Sparse {
+    bits: Vec<u64>,
+    before: Vec<usize>,
+    values: Vec<f64>,
+}
+
+impl Sparse {
+    /// The values of `entries` (cell, value), in increasing cell order, over `len` cells.
+    fn new(len: usize, entries: impl Iterator<Item = (usize, f64)>) -> Sparse {
+        let mut bits = vec![0u64; len.div_ceil(64)];
+        let mut values = Vec::new();
+        for (i, v) in entries {
+            bits[i / 64] |= 1 << (i % 64);
+            values.push(v);
+        }
+        let mut before = Vec::with_capacity(bits.len());
+        let mut n = 0;
+        for w in &bits {
+            before.push(n);
+            n += w.count_ones() as usize;
+        }
+        Sparse {
+            bits,
+            before,
+            values,
+        }
+    }
+
+    /// The value of cell `i`, if it has one.
+    #[inline]
+    fn get(&self, i: usize) -> Option<f64> {
+        let (w, b) = (i / 64, i % 64);
+        let word = self.bits[w];
+        if (word >> b) & 1 == 0 {
+            return None;
+        }
+        let below = (word & ((1u64 << b) - 1)).count_ones() as usize;
+        Some(self.values[self.before[w] + below])
+    }
+}
+
+/// The union of two lists of (cell, value) in increasing cell order with no cell in both, in
+/// increasing cell order.
+fn merge_by_cell(
+    a: impl Iterator<Item = (usize, f64)>,
+    b: impl Iterator<Item = (usize, f64)>,
+) -> impl Iterator<Item = (usize, f64)> {
+    let (mut a, mut b) = (a.peekable(), b.peekable());
+    std::iter::from_fn(move || match (a.peek(), b.peek()) {
+        (Some(x), Some(y)) if x.0 < y.0 => a.next(),
+        (Some(_), Some(_)) => b.next(),
+        (Some(_), None) => a.next(),
+        (None, _) => b.next(),
+    })
+}
+
 /// The band of [`smooth_surface_reference`] as bits: the cells within two face steps (in the
 /// grid) of a boundary cell of the occupancy or of its complement, that is of a cell with a face
 /// neighbour of the other state or off the grid (z neighbours do not exist on planar grids).
@@ -202,6 +262,57 @@ fn band(occ: &Occupancy) -> Bits {
     }
 }
 
+/// The cells marked in `cells` and not in `skip` (bits, rows as [`band`]'s) whose side in `ins`
+/// (the same rows) differs from that of a lattice neighbour on the grid along an edge of the isosurface's
+/// tetrahedra ([`EDGES`]), in increasing cell order; a word of 64 cells at a time.
+fn next_to_a_change(cells: &Bits, skip: &[u64], ins: &Bits, dims: [usize; 3]) -> Vec<usize> {
+    let [nx, ny, nz] = dims;
+    let w = cells.w;
+    let todo_rows: Vec<Vec<usize>> = (0..ny * nz)
+        .into_par_iter()
+        .map(|row| {
+            let (j, k) = (row % ny, row / ny);
+            let mut out = Vec::new();
+            for wi in 0..w {
+                let mut todo = cells.data[row * w + wi] & !skip[row * w + wi];
+                if todo == 0 {
+                    continue;
+                }
+                let here = ins.data[row * w + wi];
+                let mut change = 0u64;
+                for e in EDGES {
+                    let (jj, kk) = (j as i64 + e[1], k as i64 + e[2]);
+                    if jj < 0 || kk < 0 || jj >= ny as i64 || kk >= nz as i64 {
+                        continue;
+                    }
+                    let r = &ins.data[(jj as usize + ny * kk as usize) * w..][..w];
+                    // The neighbours' bits under the cells', and the cells whose neighbour
+                    // is off the grid along x.
+                    let there = match e[0] {
+                        1 => (r[wi] >> 1) | if wi + 1 < w { r[wi + 1] << 63 } else { 0 },
+                        -1 => (r[wi] << 1) | if wi > 0 { r[wi - 1] >> 63 } else { 0 },
+                        _ => r[wi],
+                    };
+                    let off = match e[0] {
+                        1 if wi + 1 == w => 1u64 << ((nx - 1) % 64),
+                        -1 if wi == 0 => 1,
+                        _ => 0,
+                    };
+                    change |= (here ^ there) & !off;
+                }
+                todo &= change;
+                while todo != 0 {
+                    let i = wi * 64 + todo.trailing_zeros() as usize;
+                    todo &= todo - 1;
+                    out.push(row * nx + i);
+                }
+            }
+            out
+        })
+        .collect();
+    todo_rows.concat()
+}
+
 /// A block's sign: every band cell in it inside, outside, neither known, or no band cell.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Sign {
@@ -240,13 +351,13 @@ const EDGES: [[i64; 3]; 14] = [
 ];
 
 /// [`smooth_surface`]'s field (see the module documentation): the sides of every cell (inside:
-/// g <= 0), and −g at the cells marked in the bit set (those of the band next to a sign change,
-/// and others where it came out in full); the other cells of a sign change are outside the band,
-/// at ±3h by their side.
+/// g <= 0), and −g at the cells that have a value (those of the band next to a sign change, and
+/// others where it came out in full); the other cells of a sign change are outside the band, at
+/// ±3h by their side.
 fn smooth_sides(
     max: &MaximalElement,
     constraints: &[(Box<dyn PointwiseConstraint>, Mode)],
-) -> (Vec<bool>, Vec<f64>, Vec<u64>) {
+) -> (Vec<bool>, Sparse) {
     let occ = &max.occupancy;
     let spec: GridSpec = occ.spec;
     let [nx, ny, nz] = spec.dims;
@@ -262,6 +373,12 @@ fn smooth_sides(
         .map(|(c, _)| c.margin_until(probe, f64::NEG_INFINITY).is_some())
         .collect();
     let removed: Vec<&[bool]> = max.provenance.iter().map(|p| &p.removed[..]).collect();
+    // Constraints without margins need the removed cells of each block (none: no lists).
+    let lists = if has_margin.iter().all(|&m| m) {
+        0
+    } else {
+        constraints.len()
+    };
     // The margins' tolerance; 1e-12 of the grid's size stands for that of the geometry.
     let tol = 1e-12 * (spec.max() - spec.origin).max_element().max(h);
 
@@ -269,8 +386,8 @@ fn smooth_sides(
     let block = |lo: [usize; 3], hi: [usize; 3], inherited: u64| -> Decision {
         let n = hi[0] - lo[0];
         let (mut any, mut all_dom, mut no_dom) = (false, true, true);
-        let mut removed_all = vec![true; constraints.len()];
-        let mut removed_none = vec![true; constraints.len()];
+        let mut removed_all = vec![true; lists];
+        let mut removed_none = vec![true; lists];
         for k in lo[2]..hi[2] {
             for j in lo[1]..hi[1] {
                 let row = j + ny * k;
@@ -282,7 +399,7 @@ fn smooth_sides(
                 let d = dom.span(row, lo[0], n) & b;
                 all_dom &= d == b;
                 no_dom &= d == 0;
-                for (ci, r) in removed.iter().enumerate() {
+                for (ci, r) in removed.iter().enumerate().take(lists) {
                     if has_margin[ci] {
                         continue;
                     }
@@ -414,15 +531,15 @@ fn smooth_sides(
     };
 
     // Sides of every cell (off the band: the occupancy's), and values where they came out in
-    // full (only the pages of the values near the boundary are ever written).
-    let mut inside = occ.cells.clone();
-    let mut values = vec![0.0f64; spec.len()];
-    let exact_rows: Vec<Vec<usize>> = inside
+    // full, row by row.
+    // (The occupancy is copied row by row in parallel into zeroed, not yet touched, memory.)
+    let mut inside = vec![false; spec.len()];
+    let exact_rows: Vec<Vec<(usize, f64)>> = inside
         .par_chunks_mut(nx)
-        .zip(values.par_chunks_mut(nx))
         .enumerate()
-        .map(|(row, (ins, vals))| {
+        .map(|(row, ins)| {
             let (j, k) = (row % ny, row / ny);
+            ins.copy_from_slice(&occ.cells[row * nx..(row + 1) * nx]);
             let mut exact = Vec::new();
             for (wi, &word) in band.data[row * band.w..(row + 1) * band.w]
                 .iter()
@@ -441,8 +558,7 @@ fn smooth_sides(
                             let idx = row * nx + i;
                             let (g, full) = cell_g(idx, d.skip, false);
                             if full {
-                                vals[i] = -g;
-                                exact.push(idx);
+                                exact.push((idx, -g));
                             }
                             -g >= 0.0
                         }
@@ -452,51 +568,23 @@ fn smooth_sides(
             exact
         })
         .collect();
-    let mut exact = vec![0u64; spec.len().div_ceil(64)];
-    for &i in exact_rows.iter().flatten() {
-        exact[i / 64] |= 1 << (i % 64);
-    }
 
-    // Values in full at the band cells next to a sign change that have none yet.
-    let (inside_ref, exact_ref, band_ref) = (&inside, &exact, &band);
-    let todo: Vec<usize> = (0..ny * nz)
-        .into_par_iter()
-        .flat_map_iter(|row| {
-            let (j, k) = (row % ny, row / ny);
-            let words = &band_ref.data[row * band_ref.w..(row + 1) * band_ref.w];
-            words.iter().enumerate().flat_map(move |(wi, &word)| {
-                let mut bits = word;
-                std::iter::from_fn(move || {
-                    while bits != 0 {
-                        let i = wi * 64 + bits.trailing_zeros() as usize;
-                        bits &= bits - 1;
-                        let idx = row * nx + i;
-                        if (exact_ref[idx / 64] >> (idx % 64)) & 1 != 0 {
-                            continue;
-                        }
-                        let side = inside_ref[idx];
-                        let interior =
-                            i > 0 && j > 0 && k > 0 && i + 1 < nx && j + 1 < ny && k + 1 < nz;
-                        let change = EDGES.iter().any(|e| {
-                            let q = [i as i64 + e[0], j as i64 + e[1], k as i64 + e[2]];
-                            let ok = interior
-                                || (q.iter().all(|&c| c >= 0)
-                                    && q[0] < nx as i64
-                                    && q[1] < ny as i64
-                                    && q[2] < nz as i64);
-                            ok && inside_ref
-                                [q[0] as usize + nx * (q[1] as usize + ny * q[2] as usize)]
-                                != side
-                        });
-                        if change {
-                            return Some(idx);
-                        }
-                    }
-                    None
-                })
-            })
-        })
-        .collect();
+    // Values in full at the band cells next to a sign change that have none yet: a cell's
+    // lattice neighbours along the tetrahedra's edges on the grid, compared a word of 64 cells
+    // at a time (the sides and the cells with values as bits, rows as the band's).
+    let ins = Bits::pack(&inside, nx);
+    let w = band.w;
+    let mut has = vec![0u64; band.data.len()];
+    has.par_chunks_mut(w)
+        .zip(&exact_rows)
+        .enumerate()
+        .for_each(|(row, (has, exact))| {
+            for &(idx, _) in exact {
+                let i = idx - row * nx;
+                has[i / 64] |= 1 << (i % 64);
+            }
+        });
+    let todo = next_to_a_change(&band, &has, &ins, spec.dims);
     let full: Vec<f64> = todo
         .par_iter()
         .map(|&idx| {
@@ -504,19 +592,24 @@ fn smooth_sides(
             -cell_g(idx, decision(i, j, k).skip, true).0
         })
         .collect();
-    for (&idx, &v) in todo.iter().zip(&full) {
-        exact[idx / 64] |= 1 << (idx % 64);
-        // The side was decided first; a value in full on the other side (within the margins'
-        // tolerance of zero) keeps it, at zero.
-        values[idx] = if (v >= 0.0) == inside[idx] {
+    // The side was decided first; a value in full on the other side (within the margins'
+    // tolerance of zero) keeps it, at zero.
+    let inside_ref = &inside;
+    let completed = todo.iter().zip(&full).map(|(&idx, &v)| {
+        let v = if (v >= 0.0) == inside_ref[idx] {
             v
-        } else if inside[idx] {
+        } else if inside_ref[idx] {
             0.0
         } else {
             -f64::MIN_POSITIVE
         };
-    }
-    (inside, values, exact)
+        (idx, v)
+    });
+    let values = Sparse::new(
+        spec.len(),
+        merge_by_cell(exact_rows.iter().flatten().copied(), completed),
+    );
+    (inside, values)
 }
 
 #[cfg(test)]
@@ -561,6 +654,84 @@ mod tests {
             .map(|(p, q)| p.distance(*q))
             .fold(0.0, f64::max);
         assert!(d <= 1e-9, "vertices differ by {d}");
+    }
+
+    /// A generator of uniform numbers in [0, 1) (xorshift).
+    fn uniform(seed: &mut u64) -> f64 {
+        *seed ^= *seed << 13;
+        *seed ^= *seed >> 7;
+        *seed ^= *seed << 17;
+        (*seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    #[test]
+    fn sparse_values_are_found_by_the_rank_of_their_bit() {
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        for len in [1usize, 63, 64, 65, 1000, 4099] {
+            let mut dense = vec![None; len];
+            let (mut even, mut odd) = (Vec::new(), Vec::new());
+            for (i, d) in dense.iter_mut().enumerate() {
+                if uniform(&mut seed) < 0.3 {
+                    let v = i as f64 * 0.5 - 7.0;
+                    *d = Some(v);
+                    if i % 2 == 0 {
+                        even.push((i, v))
+                    } else {
+                        odd.push((i, v))
+                    }
+                }
+            }
+            let sparse = Sparse::new(len, merge_by_cell(even.into_iter(), odd.into_iter()));
+            for (i, d) in dense.iter().enumerate() {
+                assert_eq!(sparse.get(i), *d, "cell {i} of {len}");
+            }
+        }
+    }
+
+    #[test]
+    fn cells_next_to_a_change_are_those_of_the_neighbour_scan() {
+        let mut seed = 0x2545_F491_4F6C_DD1Du64;
+        // Rows ending inside a word, at a word's end and across words; a planar grid.
+        for dims in [
+            [5, 4, 3],
+            [64, 3, 2],
+            [70, 4, 3],
+            [130, 2, 2],
+            [128, 3, 3],
+            [9, 7, 1],
+        ] {
+            for density in [0.5, 0.05] {
+                let [nx, ny, nz] = dims;
+                let n = nx * ny * nz;
+                let sides: Vec<bool> = (0..n).map(|_| uniform(&mut seed) < density).collect();
+                let marked: Vec<bool> = (0..n).map(|_| uniform(&mut seed) < 0.7).collect();
+                let skipped: Vec<bool> = (0..n).map(|_| uniform(&mut seed) < 0.2).collect();
+                let got = next_to_a_change(
+                    &Bits::pack(&marked, nx),
+                    &Bits::pack(&skipped, nx).data,
+                    &Bits::pack(&sides, nx),
+                    dims,
+                );
+                let want: Vec<usize> = (0..n)
+                    .filter(|&idx| {
+                        let (i, j, k) = (idx % nx, (idx / nx) % ny, idx / (nx * ny));
+                        marked[idx]
+                            && !skipped[idx]
+                            && EDGES.iter().any(|e| {
+                                let q = [i as i64 + e[0], j as i64 + e[1], k as i64 + e[2]];
+                                q.iter().all(|&c| c >= 0)
+                                    && q[0] < nx as i64
+                                    && q[1] < ny as i64
+                                    && q[2] < nz as i64
+                                    && sides
+                                        [q[0] as usize + nx * (q[1] as usize + ny * q[2] as usize)]
+                                        != sides[idx]
+                            })
+                    })
+                    .collect();
+                assert_eq!(got, want, "{dims:?}, density {density}");
+            }
+        }
     }
 
     #[test]
