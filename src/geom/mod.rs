@@ -26,3 +26,31 @@ pub use mesh::{Aabb, TriMesh};
 pub use pmc::{MeshSolid, PmcMethod};
 pub use solid::{Csg, Cuboid, Cylinder, HalfSpace, Solid, Sphere, Transformed};
 pub use validate::MeshReport;
+
+/// Phase timer of the point-membership build (weld, report, BVH, cube cache): with the
+/// environment variable `FEASIBLE_PHASES` set, every lap prints its scope, its name and the
+/// milliseconds since the previous lap on stderr, for profiling; otherwise it prints nothing.
+pub(crate) struct Lap {
+    at: std::time::Instant,
+    scope: &'static str,
+}
+
+impl Lap {
+    /// Start timing the phases of `scope`.
+    pub(crate) fn new(scope: &'static str) -> Self {
+        Lap {
+            at: std::time::Instant::now(),
+            scope,
+        }
+    }
+
+    /// End the phase `name` (printing its time when asked to) and start the next.
+    pub(crate) fn lap(&mut self, name: &str) {
+        static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        if *ON.get_or_init(|| std::env::var_os("FEASIBLE_PHASES").is_some()) {
+            let ms = self.at.elapsed().as_secs_f64() * 1e3;
+            eprintln!("phase {:>8} {:<16} {ms:8.2} ms", self.scope, name);
+        }
+        self.at = std::time::Instant::now();
+    }
+}
