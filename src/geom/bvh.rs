@@ -142,7 +142,11 @@ impl TriangleBvh {
     ///
     /// Triangles are sorted along a Z-order curve of their centroids; every node splits its run
     /// at the highest bit in which the run's codes differ (in the middle when they are all equal),
-    /// down to leaves of at most [`LEAF_SIZE`] triangles. Boxes are then computed bottom up in f64.
+    /// down to leaves of at most [`LEAF_SIZE`] triangles. Boxes are computed bottom up in f64.
+    ///
+    /// The top levels are split breadth first into runs of at most 4096 triangles; each run's
+    /// subtree is counted, given its place in the node array, and built there in parallel (its
+    /// root in the slot its parent reserved, children in pairs after their parent).
     pub fn new_linear(mesh: &TriMesh) -> Self {
         let n = mesh.triangles.len();
         if n == 0 {
@@ -152,24 +156,19 @@ impl TriangleBvh {
                 tri_ids: Vec::new(),
             };
         }
-        let centroids: Vec<DVec3> = (0..n)
+        let mut lp = crate::geom::Lap::new("bvh");
+        let centroid = |t: usize| {
+            let [a, b, c] = mesh.corners(t);
+            (a + b + c) / 3.0
+        };
+        let cb = (0..n)
             .into_par_iter()
-            .map(|t| {
-                let [a, b, c] = mesh.corners(t);
-                (a + b + c) / 3.0
-            })
-            .collect();
-        let cb = centroids
-            .par_iter()
-            .fold(|| Aabb::EMPTY, |b, &p| b.grow(p))
+            .with_min_len(4096)
+            .fold(|| Aabb::EMPTY, |b, t| b.grow(centroid(t)))
             .reduce(|| Aabb::EMPTY, Aabb::union);
-        let keys = crate::geom::morton::morton_keys(&centroids, &cb);
-        drop(centroids);
-        let (tris, tri_ids): (Vec<[DVec3; 3]>, Vec<u32>) = keys
-            .par_iter()
-            .map(|k| (mesh.corners(k.1 as usize), k.1))
-            .unzip();
-        let codes: Vec<u64> = keys.into_iter().map(|k| k.0).collect();
+        lp.lap("cbounds");
+        let keys = crate::geom::morton::morton_keys_by(n, &cb, centroid);
+        lp.lap("morton");
 
         // The top levels breadth first, until there are enough runs to share among threads;
         // children are created after their parent, in pairs.
@@ -183,7 +182,7 @@ impl TriangleBvh {
                     tasks.push((i, lo, hi));
                     continue;
                 }
-                let mid = lo + split(&codes[lo..hi]);
+                let mid = lo + split(&keys[lo..hi]);
                 let l = nodes.len() as u32;
                 nodes.extend([BLANK, BLANK]);
                 nodes[i as usize].first = l;
@@ -192,28 +191,58 @@ impl TriangleBvh {
             level = next;
         }
         tasks.extend(level);
+        tasks.sort_unstable_by_key(|t| t.1);
         let top = nodes.len();
-        // Each run's subtree in its own array, root first, in parallel.
-        let subtrees: Vec<Vec<Node>> = tasks
+        // The triangles in leaf order (read once, in the order of the keys), then each run's
+        // splits in preorder (so that the tree is found once, and counted by them).
+        let tris: Vec<[DVec3; 3]> = keys
+            .par_iter()
+            .map(|k| mesh.corners(k.1 as usize))
+            .collect();
+        let tri_ids: Vec<u32> = keys.par_iter().map(|k| k.1).collect();
+        lp.lap("gather");
+        let splits: Vec<Vec<u32>> = tasks
             .par_iter()
             .map(|&(_, lo, hi)| {
-                let mut sub = Vec::with_capacity(2 * (hi - lo) / LEAF_SIZE + 1);
-                sub.push(BLANK);
-                grow(&mut sub, 0, lo, hi, &codes, &tris);
-                sub
+                let mut mids = Vec::with_capacity((hi - lo) / 2);
+                find_splits(&keys, lo, hi, &mut mids);
+                mids
             })
             .collect();
-        // Splice: a subtree's root fills the node slot reserved for it, the rest is appended.
-        for (&(i, _, _), sub) in tasks.iter().zip(subtrees) {
-            let off = nodes.len() as u32 - 1;
-            let place = |mut node: Node| {
-                if !node.is_leaf() {
-                    node.first += off;
-                }
-                node
-            };
-            nodes[i as usize] = place(sub[0]);
-            nodes.extend(sub[1..].iter().map(|&node| place(node)));
+        drop(keys);
+        // Every split makes two nodes: a region of the array for each run's nodes below its root.
+        let total = top + 2 * splits.iter().map(Vec::len).sum::<usize>();
+        nodes.par_extend((top..total).into_par_iter().map(|_| BLANK));
+        lp.lap("splits");
+        let (head, mut rest) = nodes.split_at_mut(top);
+        let mut regions = Vec::with_capacity(tasks.len());
+        let mut base = top;
+        for mids in &splits {
+            let (region, tail) = rest.split_at_mut(2 * mids.len());
+            regions.push((base as u32, region));
+            base += 2 * mids.len();
+            rest = tail;
+        }
+        let roots: Vec<Node> = tasks
+            .par_iter()
+            .zip(regions)
+            .zip(&splits)
+            .map(|((&(_, lo, hi), (base, region)), mids)| {
+                let mut at = Grow {
+                    tris: &tris,
+                    mids,
+                    region,
+                    base,
+                    next_mid: 0,
+                    next_node: 0,
+                };
+                let root = at.grow(lo, hi);
+                debug_assert_eq!(at.next_node, at.region.len());
+                root
+            })
+            .collect();
+        for (&(i, _, _), root) in tasks.iter().zip(roots) {
+            head[i as usize] = root;
         }
         // Boxes of the top levels, from the last back (children follow their parents).
         for i in (0..top).rev() {
@@ -223,6 +252,7 @@ impl TriangleBvh {
                 nodes[i].bounds = nodes[f].bounds.union(nodes[f + 1].bounds);
             }
         }
+        lp.lap("grow");
         Self {
             nodes,
             tris,
@@ -375,45 +405,71 @@ const BLANK: Node = Node {
     count: 0,
 };
 
-/// Where to split a sorted run of Z-order codes: at the highest bit in which they differ, or in
-/// the middle when they are all equal. Both parts are non-empty for a run of two or more.
-fn split(codes: &[u64]) -> usize {
-    let (a, b) = (codes[0], codes[codes.len() - 1]);
+/// Where to split a sorted run of (Z-order code, triangle) keys: at the highest bit in which the
+/// codes differ, or in the middle when they are all equal. Both parts are non-empty for a run of
+/// two or more.
+fn split(keys: &[(u64, u32)]) -> usize {
+    let (a, b) = (keys[0].0, keys[keys.len() - 1].0);
     if a == b {
-        codes.len() / 2
+        keys.len() / 2
     } else {
         let bit = 63 - (a ^ b).leading_zeros();
-        codes.partition_point(|&c| (c >> bit) & 1 == 0)
+        keys.partition_point(|k| (k.0 >> bit) & 1 == 0)
     }
 }
 
-/// Build the subtree of `nodes[i]` over the slots `lo..hi` (appending its descendants, children
-/// in pairs) and return its box.
-fn grow(
-    nodes: &mut Vec<Node>,
-    i: usize,
-    lo: usize,
-    hi: usize,
-    codes: &[u64],
-    tris: &[[DVec3; 3]],
-) -> Aabb {
-    let b = if hi - lo <= LEAF_SIZE {
-        nodes[i].first = lo as u32;
-        nodes[i].count = (hi - lo) as u32;
-        tris[lo..hi]
-            .iter()
-            .fold(Aabb::EMPTY, |b, t| b.grow(t[0]).grow(t[1]).grow(t[2]))
-    } else {
-        let mid = lo + split(&codes[lo..hi]);
-        let l = nodes.len();
-        nodes.extend([BLANK, BLANK]);
-        nodes[i].first = l as u32;
-        let left = grow(nodes, l, lo, mid, codes, tris);
-        let right = grow(nodes, l + 1, mid, hi, codes, tris);
-        left.union(right)
-    };
-    nodes[i].bounds = b;
-    b
+/// Push the split of every inner node of the subtree over the slots `lo..hi` onto `mids`, in
+/// preorder (node, left subtree, right subtree).
+fn find_splits(keys: &[(u64, u32)], lo: usize, hi: usize, mids: &mut Vec<u32>) {
+    if hi - lo > LEAF_SIZE {
+        let mid = lo + split(&keys[lo..hi]);
+        mids.push(mid as u32);
+        find_splits(keys, lo, mid, mids);
+        find_splits(keys, mid, hi, mids);
+    }
+}
+
+/// The build of one run's subtree into its region of the node array.
+struct Grow<'a> {
+    /// Triangles in leaf order (all slots).
+    tris: &'a [[DVec3; 3]],
+    /// The run's splits in preorder ([`find_splits`]).
+    mids: &'a [u32],
+    /// The nodes below the run's root; `region[0]` is node `base` of the whole array.
+    region: &'a mut [Node],
+    base: u32,
+    next_mid: usize,
+    next_node: usize,
+}
+
+impl Grow<'_> {
+    /// Build the subtree over the slots `lo..hi` and return its root, its descendants placed in
+    /// the region in preorder, children in pairs.
+    fn grow(&mut self, lo: usize, hi: usize) -> Node {
+        if hi - lo <= LEAF_SIZE {
+            let bounds = self.tris[lo..hi]
+                .iter()
+                .fold(Aabb::EMPTY, |b, t| b.grow(t[0]).grow(t[1]).grow(t[2]));
+            return Node {
+                bounds,
+                first: lo as u32,
+                count: (hi - lo) as u32,
+            };
+        }
+        let mid = self.mids[self.next_mid] as usize;
+        self.next_mid += 1;
+        let l = self.next_node;
+        self.next_node += 2;
+        let left = self.grow(lo, mid);
+        let right = self.grow(mid, hi);
+        self.region[l] = left;
+        self.region[l + 1] = right;
+        Node {
+            bounds: left.bounds.union(right.bounds),
+            first: self.base + l as u32,
+            count: 0,
+        }
+    }
 }
 
 /// Whether the triangle `t` meets the closed box `b` (Akenine-Möller's separating-axis test:
@@ -477,6 +533,177 @@ fn to_f32(v: DVec3) -> Vec3A {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The linear build as it was before it was built in place (subtrees in arrays of their own,
+    /// spliced one after another): the reference for the tree of [`TriangleBvh::new_linear`].
+    fn linear_by_splicing(mesh: &TriMesh) -> TriangleBvh {
+        let n = mesh.triangles.len();
+        if n == 0 {
+            return TriangleBvh {
+                nodes: Vec::new(),
+                tris: Vec::new(),
+                tri_ids: Vec::new(),
+            };
+        }
+        let centroids: Vec<DVec3> = (0..n)
+            .into_par_iter()
+            .map(|t| {
+                let [a, b, c] = mesh.corners(t);
+                (a + b + c) / 3.0
+            })
+            .collect();
+        let cb = centroids
+            .par_iter()
+            .fold(|| Aabb::EMPTY, |b, &p| b.grow(p))
+            .reduce(|| Aabb::EMPTY, Aabb::union);
+        let keys = crate::geom::morton::morton_keys(&centroids, &cb);
+        drop(centroids);
+        let (tris, tri_ids): (Vec<[DVec3; 3]>, Vec<u32>) = keys
+            .par_iter()
+            .map(|k| (mesh.corners(k.1 as usize), k.1))
+            .unzip();
+        let codes: Vec<u64> = keys.into_iter().map(|k| k.0).collect();
+
+        // The top levels breadth first, until there are enough runs to share among threads;
+        // children are created after their parent, in pairs.
+        let mut nodes = vec![BLANK];
+        let mut level: Vec<(u32, usize, usize)> = vec![(0, 0, n)];
+        let mut tasks = Vec::new();
+        while !level.is_empty() && tasks.len() + level.len() < 256 {
+            let mut next = Vec::with_capacity(2 * level.len());
+            for (i, lo, hi) in level {
+                if hi - lo <= 4096 {
+                    tasks.push((i, lo, hi));
+                    continue;
+                }
+                let mid = lo + split_codes(&codes[lo..hi]);
+                let l = nodes.len() as u32;
+                nodes.extend([BLANK, BLANK]);
+                nodes[i as usize].first = l;
+                next.extend([(l, lo, mid), (l + 1, mid, hi)]);
+            }
+            level = next;
+        }
+        tasks.extend(level);
+        let top = nodes.len();
+        // Each run's subtree in its own array, root first, in parallel.
+        let subtrees: Vec<Vec<Node>> = tasks
+            .par_iter()
+            .map(|&(_, lo, hi)| {
+                let mut sub = Vec::with_capacity(2 * (hi - lo) / LEAF_SIZE + 1);
+                sub.push(BLANK);
+                grow_splice(&mut sub, 0, lo, hi, &codes, &tris);
+                sub
+            })
+            .collect();
+        // Splice: a subtree's root fills the node slot reserved for it, the rest is appended.
+        for (&(i, _, _), sub) in tasks.iter().zip(subtrees) {
+            let off = nodes.len() as u32 - 1;
+            let place = |mut node: Node| {
+                if !node.is_leaf() {
+                    node.first += off;
+                }
+                node
+            };
+            nodes[i as usize] = place(sub[0]);
+            nodes.extend(sub[1..].iter().map(|&node| place(node)));
+        }
+        // Boxes of the top levels, from the last back (children follow their parents).
+        for i in (0..top).rev() {
+            let node = nodes[i];
+            if !node.is_leaf() {
+                let f = node.first as usize;
+                nodes[i].bounds = nodes[f].bounds.union(nodes[f + 1].bounds);
+            }
+        }
+        TriangleBvh {
+            nodes,
+            tris,
+            tri_ids,
+        }
+    }
+
+    /// Where to split a sorted run of Z-order codes: at the highest bit in which they differ, or in
+    /// the middle when they are all equal. Both parts are non-empty for a run of two or more.
+    fn split_codes(codes: &[u64]) -> usize {
+        let (a, b) = (codes[0], codes[codes.len() - 1]);
+        if a == b {
+            codes.len() / 2
+        } else {
+            let bit = 63 - (a ^ b).leading_zeros();
+            codes.partition_point(|&c| (c >> bit) & 1 == 0)
+        }
+    }
+
+    /// Build the subtree of `nodes[i]` over the slots `lo..hi` (appending its descendants, children
+    /// in pairs) and return its box.
+    fn grow_splice(
+        nodes: &mut Vec<Node>,
+        i: usize,
+        lo: usize,
+        hi: usize,
+        codes: &[u64],
+        tris: &[[DVec3; 3]],
+    ) -> Aabb {
+        let b = if hi - lo <= LEAF_SIZE {
+            nodes[i].first = lo as u32;
+            nodes[i].count = (hi - lo) as u32;
+            tris[lo..hi]
+                .iter()
+                .fold(Aabb::EMPTY, |b, t| b.grow(t[0]).grow(t[1]).grow(t[2]))
+        } else {
+            let mid = lo + split_codes(&codes[lo..hi]);
+            let l = nodes.len();
+            nodes.extend([BLANK, BLANK]);
+            nodes[i].first = l as u32;
+            let left = grow_splice(nodes, l, lo, mid, codes, tris);
+            let right = grow_splice(nodes, l + 1, mid, hi, codes, tris);
+            left.union(right)
+        };
+        nodes[i].bounds = b;
+        b
+    }
+
+    /// Whether the subtrees at `a` in `x` and at `b` in `y` are the same tree: the same boxes,
+    /// the same leaves in the same order, left and right children alike.
+    fn same_tree(x: &TriangleBvh, a: u32, y: &TriangleBvh, b: u32) -> bool {
+        let (p, q) = (x.nodes[a as usize], y.nodes[b as usize]);
+        if p.bounds != q.bounds || p.count != q.count {
+            return false;
+        }
+        if p.is_leaf() {
+            return p.first == q.first;
+        }
+        same_tree(x, p.first, y, q.first) && same_tree(x, p.first + 1, y, q.first + 1)
+    }
+
+    #[test]
+    fn the_linear_build_in_place_gives_the_spliced_tree() {
+        // A flat grid (many equal codes), doubled (equal centroids), and a random soup.
+        let mut big = grid_mesh(160);
+        let copy = big.clone();
+        big.append(&copy);
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut r = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let vertices: Vec<DVec3> = (0..30_000).map(|_| DVec3::new(r(), r(), r())).collect();
+        let triangles: Vec<[u32; 3]> = (0..90_000u32)
+            .map(|t| [t % 30_000, (t * 7 + 1) % 30_000, (t * 13 + 5) % 30_000])
+            .collect();
+        let soup = TriMesh::new(vertices, triangles).unwrap();
+        for m in [grid_mesh(3), grid_mesh(40), big, soup] {
+            let (built, spliced) = (TriangleBvh::new_linear(&m), linear_by_splicing(&m));
+            assert_eq!(built.nodes.len(), spliced.nodes.len());
+            assert_eq!(built.tri_ids, spliced.tri_ids);
+            assert_eq!(built.tris, spliced.tris);
+            assert!(same_tree(&built, 0, &spliced, 0));
+            check_tree(&m, &built);
+        }
+    }
 
     #[test]
     fn axis_rays_in_a_slab_plane_meet_the_box() {
