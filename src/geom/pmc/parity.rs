@@ -138,80 +138,124 @@ where
 /// crossings of every row's ray found from the triangles: each is tested only against the rows
 /// whose centre line passes through its box, instead of one BVH traversal per row. A row whose ray
 /// meets an edge or vertex exactly is decided centre by centre with a full ray.
+#[cfg(test)]
 fn centre_states(bvh: &TriangleBvh, spec: GridSpec) -> Vec<bool> {
-    let [nx, ny, nz] = spec.dims;
-    let h = spec.spacing;
-    let x0 = bvh.bounds().min.x.min(spec.origin.x) - h;
-    let eps = 1e-6 * h;
-    // Rows of centres whose y (or z) lies in [lo - eps, hi + eps].
-    let span = |lo: f64, hi: f64, o: f64, n: usize| {
-        let a = ((lo - eps - o) / h - 0.5).ceil().max(0.0);
-        let b = ((hi + eps - o) / h - 0.5).floor().min(n as f64 - 1.0);
-        (a as usize, b as usize, a <= b)
-    };
-    type Found = (Vec<(u32, f64)>, Vec<u32>);
-    let (mut hits, mut bad): Found = bvh
+    let rows = Rows::new(bvh, spec);
+    let (hits, bad) = bvh
         .tris
         .par_iter()
         .with_min_len(1024)
-        .fold(
-            || (Vec::new(), Vec::new()),
-            |(mut hits, mut bad): Found, tri| {
-                let lo = tri[0].min(tri[1]).min(tri[2]);
-                let hi = tri[0].max(tri[1]).max(tri[2]);
-                let (j0, j1, jy) = span(lo.y, hi.y, spec.origin.y, ny);
-                let (k0, k1, kz) = span(lo.z, hi.z, spec.origin.z, nz);
-                if !(jy && kz) {
-                    return (hits, bad);
-                }
-                for k in k0..=k1 {
-                    for j in j0..=j1 {
-                        let c = spec.center(0, j, k);
-                        let ray = WatertightRay::new(DVec3::new(x0, c.y, c.z), DVec3::X);
-                        let row = (j + ny * k) as u32;
-                        match ray.intersect_t(tri, f64::INFINITY) {
-                            (Hit::Miss, _) => {}
-                            (Hit::Cross, t) => hits.push((row, x0 + t)),
-                            _ => bad.push(row),
-                        }
-                    }
-                }
-                (hits, bad)
-            },
-        )
-        .reduce(
-            || (Vec::new(), Vec::new()),
-            |(mut h, mut b), (h2, b2)| {
-                h.extend(h2);
-                b.extend(b2);
-                (h, b)
-            },
-        );
-    hits.par_sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    bad.sort_unstable();
-    bad.dedup();
-    let mut cells = vec![false; spec.len()];
-    cells.par_chunks_mut(nx).enumerate().for_each(|(row, out)| {
-        let (j, k) = (row % ny, row / ny);
-        if bad.binary_search(&(row as u32)).is_ok() {
-            for (i, v) in out.iter_mut().enumerate() {
-                *v = parity_contains(bvh, spec.center(i, j, k));
-            }
+        .fold(Crossings::default, |mut found, tri| {
+            let lo = tri[0].min(tri[1]).min(tri[2]);
+            let hi = tri[0].max(tri[1]).max(tri[2]);
+            rows.cross(tri, lo, hi, &mut found);
+            found
+        })
+        .reduce(Crossings::default, Crossings::join)
+        .into_parts();
+    rows.states(bvh, hits, bad)
+}
+
+/// Crossings of row rays found so far: (row, x) of each proper crossing, and the rows whose ray
+/// meets an edge or vertex exactly.
+#[derive(Default)]
+struct Crossings {
+    hits: Vec<(u32, f64)>,
+    bad: Vec<u32>,
+}
+
+impl Crossings {
+    fn join(mut self, o: Crossings) -> Crossings {
+        self.hits.extend(o.hits);
+        self.bad.extend(o.bad);
+        self
+    }
+
+    fn into_parts(self) -> (Vec<(u32, f64)>, Vec<u32>) {
+        (self.hits, self.bad)
+    }
+}
+
+/// The rows of cell centres of a grid, each with its ray along +x from `x0`, left of the mesh.
+struct Rows {
+    spec: GridSpec,
+    x0: f64,
+    eps: f64,
+}
+
+impl Rows {
+    fn new(bvh: &TriangleBvh, spec: GridSpec) -> Rows {
+        let h = spec.spacing;
+        Rows {
+            spec,
+            x0: bvh.bounds().min.x.min(spec.origin.x) - h,
+            eps: 1e-6 * h,
+        }
+    }
+
+    /// Rows of centres whose y (or z) lies in [lo - eps, hi + eps]: first, last, whether any.
+    #[inline]
+    fn span(&self, lo: f64, hi: f64, o: f64, n: usize) -> (usize, usize, bool) {
+        let h = self.spec.spacing;
+        let a = ceil((lo - self.eps - o) / h - 0.5).max(0.0);
+        let b = floor((hi + self.eps - o) / h - 0.5).min(n as f64 - 1.0);
+        (a as usize, b as usize, a <= b)
+    }
+
+    /// Test `tri` (its box `lo`..`hi`) against the rays of the rows that pass through its box.
+    #[inline]
+    fn cross(&self, tri: &[DVec3; 3], lo: DVec3, hi: DVec3, found: &mut Crossings) {
+        let spec = &self.spec;
+        let [_, ny, nz] = spec.dims;
+        let (j0, j1, jy) = self.span(lo.y, hi.y, spec.origin.y, ny);
+        let (k0, k1, kz) = self.span(lo.z, hi.z, spec.origin.z, nz);
+        if !(jy && kz) {
             return;
         }
-        let a = hits.partition_point(|h| (h.0 as usize) < row);
-        let b = hits.partition_point(|h| (h.0 as usize) <= row);
-        let ts = &hits[a..b];
-        let mut next = 0;
-        for (i, v) in out.iter_mut().enumerate() {
-            let x = spec.center(i, j, k).x;
-            while next < ts.len() && ts[next].1 < x {
-                next += 1;
+        for k in k0..=k1 {
+            for j in j0..=j1 {
+                let c = spec.center(0, j, k);
+                let ray = WatertightRay::new(DVec3::new(self.x0, c.y, c.z), DVec3::X);
+                let row = (j + ny * k) as u32;
+                match ray.intersect_t(tri, f64::INFINITY) {
+                    (Hit::Miss, _) => {}
+                    (Hit::Cross, t) => found.hits.push((row, self.x0 + t)),
+                    _ => found.bad.push(row),
+                }
             }
-            *v = next % 2 == 1;
         }
-    });
-    cells
+    }
+
+    /// Whether each centre is inside, from all crossings of the rows' rays.
+    fn states(&self, bvh: &TriangleBvh, mut hits: Vec<(u32, f64)>, mut bad: Vec<u32>) -> Vec<bool> {
+        let spec = self.spec;
+        let [nx, ny, _] = spec.dims;
+        hits.par_sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        bad.sort_unstable();
+        bad.dedup();
+        let mut cells = vec![false; spec.len()];
+        cells.par_chunks_mut(nx).enumerate().for_each(|(row, out)| {
+            let (j, k) = (row % ny, row / ny);
+            if bad.binary_search(&(row as u32)).is_ok() {
+                for (i, v) in out.iter_mut().enumerate() {
+                    *v = parity_contains(bvh, spec.center(i, j, k));
+                }
+                return;
+            }
+            let a = hits.partition_point(|h| (h.0 as usize) < row);
+            let b = hits.partition_point(|h| (h.0 as usize) <= row);
+            let ts = &hits[a..b];
+            let mut next = 0;
+            for (i, v) in out.iter_mut().enumerate() {
+                let x = spec.center(i, j, k).x;
+                while next < ts.len() && ts[next].1 < x {
+                    next += 1;
+                }
+                *v = next % 2 == 1;
+            }
+        });
+        cells
+    }
 }
 
 /// State of a cell of the cache grid.
@@ -247,64 +291,35 @@ pub(super) struct ParityIndex {
 impl ParityIndex {
     /// Build the cache over the triangles of `bvh`.
     pub(super) fn build(bvh: &TriangleBvh) -> ParityIndex {
-        let b = bvh.bounds();
-        let size = b.size().max(DVec3::splat(1e-300));
-        let pad = size * 1e-6 + DVec3::splat(1e-12 * size.max_element());
-        let min = b.min - pad;
-        let ext = size + 2.0 * pad;
-        // About 8 cells per triangle, at most 128 along an axis.
-        let target = (8 * bvh.tris.len()).clamp(4096, 1 << 21) as f64;
-        let h = (ext.x * ext.y * ext.z / target)
-            .cbrt()
-            .max(ext.max_element() / 128.0);
-        let dims = [0, 1, 2].map(|a| ((ext[a] / h).ceil() as usize).clamp(1, 129));
+        let mut lp = crate::geom::Lap::new("cubes");
+        let (min, h, dims) = cache_grid(bvh);
         let n = dims[0] * dims[1] * dims[2];
-        let idx = |i: usize, j: usize, k: usize| i + dims[0] * (j + dims[1] * k);
-        // Mark (bit 0) every cell a triangle may touch: the cells its box overlaps (with a sliver
-        // of slack), filtered by the plane test; and (bit 1) cells whose centre is within rounding
-        // of such a triangle's plane, where the centre's state cannot be trusted.
-        const TOUCHED: u8 = 1;
-        const UNSAFE: u8 = 2;
         let marks: Vec<AtomicU8> = (0..n).map(|_| AtomicU8::new(0)).collect();
-        bvh.tris.par_iter().with_min_len(1024).for_each(|tri| {
-            let tb = Aabb::of_points(tri);
-            let lo = ((tb.min - min) / h - DVec3::splat(1e-6)).floor();
-            let hi = ((tb.max - min) / h + DVec3::splat(1e-6)).floor();
-            let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
-            let (i0, i1) = (clamp(lo.x, dims[0]), clamp(hi.x, dims[0]));
-            let (j0, j1) = (clamp(lo.y, dims[1]), clamp(hi.y, dims[1]));
-            let (k0, k1) = (clamp(lo.z, dims[2]), clamp(hi.z, dims[2]));
-            let nrm = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
-            let clear = 1e-9 * h * nrm.length();
-            for k in k0..=k1 {
-                for j in j0..=j1 {
-                    for i in i0..=i1 {
-                        let cmin = min + DVec3::new(i as f64, j as f64, k as f64) * h;
-                        let cell = Aabb {
-                            min: cmin,
-                            max: cmin + DVec3::splat(h),
-                        };
-                        if cell_touches_triangle(&cell, tri, nrm) {
-                            let off = nrm.dot(cell.center() - tri[0]).abs();
-                            let m = if off > clear {
-                                TOUCHED
-                            } else {
-                                TOUCHED | UNSAFE
-                            };
-                            marks[idx(i, j, k)].fetch_or(m, Ordering::Relaxed);
-                        }
-                    }
-                }
-            }
-        });
-        // The state of every centre, by one ray along each row of cells.
         let centres = GridSpec {
             origin: min,
             spacing: h,
             dims,
             planar: false,
         };
-        let inside = centre_states(bvh, centres);
+        let rows = Rows::new(bvh, centres);
+        lp.lap("alloc marks");
+        // One pass over the triangles marks the cells and finds the crossings of the rows of
+        // centres (whose states come from one ray along each row of cells).
+        let (hits, bad) = bvh
+            .tris
+            .par_iter()
+            .with_min_len(1024)
+            .fold(Crossings::default, |mut found, tri| {
+                let tb = Aabb::of_points(tri);
+                mark_cells(tri, &tb, min, h, dims, &marks);
+                rows.cross(tri, tb.min, tb.max, &mut found);
+                found
+            })
+            .reduce(Crossings::default, Crossings::join)
+            .into_parts();
+        lp.lap("marks+rows");
+        let inside = rows.states(bvh, hits, bad);
+        lp.lap("centre_states");
         let state = marks
             .into_iter()
             .zip(inside)
@@ -316,6 +331,7 @@ impl ParityIndex {
                 _ => CellState::Surface,
             })
             .collect();
+        lp.lap("state");
         ParityIndex {
             origin: min,
             h,
@@ -343,14 +359,111 @@ impl ParityIndex {
     }
 }
 
-/// Conservative triangle–box overlap: bounding boxes overlap and the triangle's plane meets the box.
-fn cell_touches_triangle(cell: &Aabb, tri: &[DVec3; 3], nrm: DVec3) -> bool {
+/// The cache grid over the triangles of `bvh`: its lower corner, cell size and cells per axis
+/// (about 8 cells per triangle, at most 128 along an axis, over the box padded by a sliver).
+fn cache_grid(bvh: &TriangleBvh) -> (DVec3, f64, [usize; 3]) {
+    let b = bvh.bounds();
+    let size = b.size().max(DVec3::splat(1e-300));
+    let pad = size * 1e-6 + DVec3::splat(1e-12 * size.max_element());
+    let min = b.min - pad;
+    let ext = size + 2.0 * pad;
+    let target = (8 * bvh.tris.len()).clamp(4096, 1 << 21) as f64;
+    let h = (ext.x * ext.y * ext.z / target)
+        .cbrt()
+        .max(ext.max_element() / 128.0);
+    let dims = [0, 1, 2].map(|a| ((ext[a] / h).ceil() as usize).clamp(1, 129));
+    (min, h, dims)
+}
+
+/// A cell a triangle may touch (bit 0 of its mark).
+const TOUCHED: u8 = 1;
+/// A cell whose centre is within rounding of the plane of a triangle touching it (bit 1), so
+/// that the centre's state cannot be trusted.
+const UNSAFE: u8 = 2;
+
+/// Mark the cells of the grid (corner `min`, cell size `h`) that `tri` (its box `tb`) may touch:
+/// the cells its box overlaps (with a sliver of slack), filtered by the plane test; and those
+/// whose centre is within rounding of its plane as unsafe.
+#[inline]
+fn mark_cells(
+    tri: &[DVec3; 3],
+    tb: &Aabb,
+    min: DVec3,
+    h: f64,
+    dims: [usize; 3],
+    marks: &[AtomicU8],
+) {
+    let lo = ((tb.min - min) / h - DVec3::splat(1e-6))
+        .to_array()
+        .map(floor);
+    let hi = ((tb.max - min) / h + DVec3::splat(1e-6))
+        .to_array()
+        .map(floor);
+    let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
+    let (i0, i1) = (clamp(lo[0], dims[0]), clamp(hi[0], dims[0]));
+    let (j0, j1) = (clamp(lo[1], dims[1]), clamp(hi[1], dims[1]));
+    let (k0, k1) = (clamp(lo[2], dims[2]), clamp(hi[2], dims[2]));
+    let nrm = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+    let clear = 1e-9 * h * nrm.length();
+    for k in k0..=k1 {
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                let cmin = min + DVec3::new(i as f64, j as f64, k as f64) * h;
+                let cell = Aabb {
+                    min: cmin,
+                    max: cmin + DVec3::splat(h),
+                };
+                if cell_touches_triangle(&cell, tb, tri, nrm) {
+                    let off = nrm.dot(cell.center() - tri[0]).abs();
+                    let m = if off > clear {
+                        TOUCHED
+                    } else {
+                        TOUCHED | UNSAFE
+                    };
+                    // Most cells are marked already by the triangle before (triangles come in
+                    // Z order): read before the locked write.
+                    let at = &marks[i + dims[0] * (j + dims[1] * k)];
+                    if at.load(Ordering::Relaxed) & m != m {
+                        at.fetch_or(m, Ordering::Relaxed);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `x.floor()`, without the call to the C library that baseline x86-64 makes of it: through the
+/// integer conversion, exact below 2^52 in magnitude (NaN and larger values go the plain way).
+#[inline]
+fn floor(x: f64) -> f64 {
+    if x.abs() < 4_503_599_627_370_496.0 {
+        let t = x as i64 as f64;
+        if t > x { t - 1.0 } else { t }
+    } else {
+        x.floor()
+    }
+}
+
+/// `x.ceil()` as [`floor`] does it (but for the sign of a zero result, which no caller tells apart).
+#[inline]
+fn ceil(x: f64) -> f64 {
+    if x.abs() < 4_503_599_627_370_496.0 {
+        let t = x as i64 as f64;
+        if t < x { t + 1.0 } else { t }
+    } else {
+        x.ceil()
+    }
+}
+
+/// Conservative triangle–box overlap: bounding boxes (`tb` the triangle's) overlap and the
+/// triangle's plane meets the box.
+fn cell_touches_triangle(cell: &Aabb, tb: &Aabb, tri: &[DVec3; 3], nrm: DVec3) -> bool {
     let eps = cell.size() * 1e-9;
     let grown = Aabb {
         min: cell.min - eps,
         max: cell.max + eps,
     };
-    if !Aabb::of_points(tri).overlaps(&grown) {
+    if !tb.overlaps(&grown) {
         return false;
     }
     let e = 0.5 * cell.size() + eps;
@@ -439,6 +552,141 @@ mod tests {
                 assert_eq!(occ.cells[idx], inside, "row voxelization wrong at {c}");
                 assert_eq!(solid.parity_contains(c), inside, "parity wrong at {c}");
             }
+        }
+    }
+
+    /// The cache's states as they were found before the cells were marked in the same pass as
+    /// the rows were crossed: marks in a pass of their own (each cell's overlap test from the
+    /// triangle's box afresh, every mark a locked write), then the centres' states.
+    fn states_by_separate_passes(bvh: &TriangleBvh) -> Vec<CellState> {
+        let (min, h, dims) = cache_grid(bvh);
+        let n = dims[0] * dims[1] * dims[2];
+        let marks: Vec<AtomicU8> = (0..n).map(|_| AtomicU8::new(0)).collect();
+        for tri in &bvh.tris {
+            let tb = Aabb::of_points(tri);
+            let lo = ((tb.min - min) / h - DVec3::splat(1e-6)).floor();
+            let hi = ((tb.max - min) / h + DVec3::splat(1e-6)).floor();
+            let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
+            let nrm = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+            let clear = 1e-9 * h * nrm.length();
+            for k in clamp(lo.z, dims[2])..=clamp(hi.z, dims[2]) {
+                for j in clamp(lo.y, dims[1])..=clamp(hi.y, dims[1]) {
+                    for i in clamp(lo.x, dims[0])..=clamp(hi.x, dims[0]) {
+                        let cmin = min + DVec3::new(i as f64, j as f64, k as f64) * h;
+                        let cell = Aabb {
+                            min: cmin,
+                            max: cmin + DVec3::splat(h),
+                        };
+                        if cell_touches_triangle(&cell, &Aabb::of_points(tri), tri, nrm) {
+                            let off = nrm.dot(cell.center() - tri[0]).abs();
+                            let m = if off > clear {
+                                TOUCHED
+                            } else {
+                                TOUCHED | UNSAFE
+                            };
+                            marks[i + dims[0] * (j + dims[1] * k)].fetch_or(m, Ordering::Relaxed);
+                        }
+                    }
+                }
+            }
+        }
+        let spec = GridSpec {
+            origin: min,
+            spacing: h,
+            dims,
+            planar: false,
+        };
+        marks
+            .into_iter()
+            .zip(centre_states(bvh, spec))
+            .map(|(m, inside)| match (m.into_inner(), inside) {
+                (0, false) => CellState::Outside,
+                (0, true) => CellState::Inside,
+                (TOUCHED, false) => CellState::SurfaceOutside,
+                (TOUCHED, true) => CellState::SurfaceInside,
+                _ => CellState::Surface,
+            })
+            .collect()
+    }
+
+    /// A closed UV sphere of radius `r` about `c`.
+    fn uv_sphere(n_lat: usize, n_lon: usize, r: f64, c: DVec3) -> TriMesh {
+        let mut v = vec![c + r * DVec3::Z];
+        for i in 1..n_lat {
+            let th = std::f64::consts::PI * i as f64 / n_lat as f64;
+            for j in 0..n_lon {
+                let ph = 2.0 * std::f64::consts::PI * j as f64 / n_lon as f64;
+                v.push(c + r * DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()));
+            }
+        }
+        v.push(c - r * DVec3::Z);
+        let s = |i: usize, j: usize| (1 + (i - 1) * n_lon + j % n_lon) as u32;
+        let mut t = Vec::new();
+        for j in 0..n_lon {
+            t.push([0, s(1, j), s(1, j + 1)]);
+        }
+        for i in 1..n_lat - 1 {
+            for j in 0..n_lon {
+                t.push([s(i, j), s(i + 1, j), s(i + 1, j + 1)]);
+                t.push([s(i, j), s(i + 1, j + 1), s(i, j + 1)]);
+            }
+        }
+        let last = (v.len() - 1) as u32;
+        for j in 0..n_lon {
+            t.push([last, s(n_lat - 1, j + 1), s(n_lat - 1, j)]);
+        }
+        TriMesh::new(v, t).unwrap()
+    }
+
+    #[test]
+    fn marking_cells_while_crossing_rows_gives_the_states_of_separate_passes() {
+        let mut spheres = uv_sphere(60, 120, 1.0, DVec3::ZERO);
+        spheres.append(&uv_sphere(30, 50, 0.4, DVec3::new(0.3, -0.2, 0.1)));
+        let mut seen = Vec::new();
+        for mesh in [lattice_cube(4), lattice_cube(9), spheres] {
+            let bvh = TriangleBvh::new(&mesh);
+            let index = ParityIndex::build(&bvh);
+            let reference = states_by_separate_passes(&bvh);
+            assert_eq!(index.state, reference);
+            seen.extend(index.state);
+        }
+        // Every kind of cell occurs, so the comparison can fail.
+        for kind in [
+            CellState::Outside,
+            CellState::Inside,
+            CellState::SurfaceOutside,
+            CellState::SurfaceInside,
+        ] {
+            assert!(seen.contains(&kind), "{kind:?}");
+        }
+    }
+
+    #[test]
+    fn floor_and_ceil_by_integer_conversion_agree_with_the_library() {
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut values = vec![
+            0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5e15, -2.5e15, 4.6e15, 1e300,
+        ];
+        values.extend([
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+        ]);
+        for _ in 0..100_000 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let scale = [1.0, 1e3, 1e-3, 1e9, 4.5e15][(s % 5) as usize];
+            let x = ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * scale;
+            values.extend([x, x.floor(), x.floor() + 0.5, -x]);
+            values.push(f64::from_bits(x.to_bits() + 1));
+        }
+        for x in values {
+            // Equal, or both zero (the sign of zero is not kept), or both NaN.
+            let same = |a: f64, b: f64| a == b || (a.is_nan() && b.is_nan());
+            assert!(same(floor(x), x.floor()), "floor {x}");
+            assert!(same(ceil(x), x.ceil()), "ceil {x}");
         }
     }
 
