@@ -1,5 +1,7 @@
 //! Triangle meshes: f64 vertices, u32 triangles, and the validation report (closed, manifold, oriented, volume …).
 
+use std::borrow::Cow;
+
 use rustc_hash::FxHashMap as HashMap;
 
 use glam::DVec3;
@@ -172,6 +174,13 @@ impl TriMesh {
 
     /// Merge vertices closer than `tol`, keeping every triangle (even those that collapse).
     pub fn welded_keep_degenerate(&self, tol: f64) -> (TriMesh, usize) {
+        let (m, merged) = self.welded_or_same(tol);
+        (m.into_owned(), merged)
+    }
+
+    /// As [`TriMesh::welded_keep_degenerate`], borrowing the mesh itself when `tol > 0` and no
+    /// two vertices are within `tol` (nothing to merge, so the welded mesh is this one).
+    pub(crate) fn welded_or_same(&self, tol: f64) -> (Cow<'_, TriMesh>, usize) {
         let mut remap = vec![0u32; self.vertices.len()];
         let mut out: Vec<DVec3> = Vec::with_capacity(self.vertices.len());
         if tol.is_nan() || tol <= 0.0 {
@@ -187,6 +196,10 @@ impl TriMesh {
             }
         } else {
             let close = self.close_pairs(tol);
+            if close.is_empty() {
+                // Nothing to merge (the common case of an indexed mesh): the mesh as it is.
+                return (Cow::Borrowed(self), 0);
+            }
             // Greedy in vertex order: a vertex joins the earliest kept vertex within tol, if any.
             let mut kept = vec![u32::MAX; self.vertices.len()];
             let mut next = close.iter().peekable();
@@ -220,10 +233,10 @@ impl TriMesh {
             .map(|t| t.map(|i| remap[i as usize]))
             .collect();
         (
-            TriMesh {
+            Cow::Owned(TriMesh {
                 vertices: out,
                 triangles,
-            },
+            }),
             merged,
         )
     }
@@ -395,6 +408,33 @@ mod tests {
                 }
             })
             .collect()
+    }
+
+    #[test]
+    fn a_mesh_with_nothing_to_merge_is_its_own_weld() {
+        // A jittered lattice: no two vertices within tol, so the brute-force weld keeps them all.
+        let mut v = Vec::new();
+        for i in 0..40 {
+            for j in 0..40 {
+                let w = 1e-3 * ((i * 7 + j * 3) % 11) as f64;
+                v.push(DVec3::new(i as f64 * 0.01 + w, j as f64 * 0.01, w));
+            }
+        }
+        let triangles: Vec<[u32; 3]> = (0..v.len() as u32 - 2).map(|i| [i, i + 1, i + 2]).collect();
+        let mesh = TriMesh::new(v.clone(), triangles).unwrap();
+        let tol = 1e-4;
+        let brute = weld_brute(&v, tol);
+        assert_eq!(brute, (0..v.len() as u32).collect::<Vec<_>>());
+        let (same, merged) = mesh.welded_or_same(tol);
+        assert!(matches!(same, Cow::Borrowed(_)));
+        assert_eq!((&*same, merged), (&mesh, 0));
+        // One vertex moved within tol of another: now it is merged, into a mesh of its own.
+        let mut near = mesh.clone();
+        near.vertices[5] = near.vertices[4] + DVec3::splat(1e-5);
+        let (welded, merged) = near.welded_or_same(tol);
+        assert!(matches!(welded, Cow::Owned(_)));
+        assert_eq!(merged, 1);
+        assert_eq!(welded.triangles[3], [3, 4, 4]);
     }
 
     #[test]

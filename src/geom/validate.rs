@@ -1,5 +1,7 @@
 //! Mesh validation: the report (counts, bounds, closedness, manifoldness, orientation, degeneracy, volume, components) and the strict closed-manifold check.
 
+use std::borrow::Cow;
+
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -59,6 +61,30 @@ impl MeshReport {
     /// As [`MeshReport::of`], also returning the mesh welded at the report's `weld_tolerance`
     /// (degenerate triangles kept), so that a caller need not weld again.
     pub fn with_welded(mesh: &TriMesh) -> (MeshReport, TriMesh) {
+        let (report, w) = Self::with_welded_or_same(mesh);
+        (report, w.into_owned())
+    }
+
+    /// As [`MeshReport::with_welded`], borrowing `mesh` itself where welding merges nothing.
+    pub(crate) fn with_welded_or_same(mesh: &TriMesh) -> (MeshReport, Cow<'_, TriMesh>) {
+        let weld_tolerance = Self::weld_tolerance_of(mesh);
+        let (w, duplicate_vertices) = mesh.welded_or_same(weld_tolerance);
+        (Self::of_welded(mesh, &w, duplicate_vertices), w)
+    }
+
+    /// The distance below which two vertices of `mesh` are the same: 1e-9 of its box diagonal.
+    pub(crate) fn weld_tolerance_of(mesh: &TriMesh) -> f64 {
+        if mesh.vertices.is_empty() {
+            0.0
+        } else {
+            1e-9 * mesh.bounds().size().length()
+        }
+    }
+
+    /// The report of `mesh` from `w`, the mesh welded at [`MeshReport::weld_tolerance_of`] with
+    /// `duplicate_vertices` merged.
+    pub(crate) fn of_welded(mesh: &TriMesh, w: &TriMesh, duplicate_vertices: usize) -> MeshReport {
+        let mut lp = crate::geom::Lap::new("report");
         let b = mesh.bounds();
         let diag = if mesh.vertices.is_empty() {
             0.0
@@ -66,30 +92,42 @@ impl MeshReport {
             b.size().length()
         };
         let weld_tolerance = 1e-9 * diag;
-        let (w, duplicate_vertices) = mesh.welded_keep_degenerate(weld_tolerance);
         let nv = w.vertices.len();
-        let inc = Incidence::of(&w);
-        let used: Vec<bool> = (0..nv).map(|v| !inc.faces(v).is_empty()).collect();
-        let unused_vertices = used.iter().filter(|u| !**u).count();
         let area_eps = (diag * 1e-12).powi(2);
-        let degenerate_triangles = w
-            .triangles
-            .par_iter()
-            .enumerate()
-            .filter(|(t, tri)| {
-                tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] || {
-                    let [a, bb, c] = w.corners(*t);
-                    (bb - a).cross(c - a).length_squared() <= 4.0 * area_eps
-                }
-            })
-            .count();
-        let counts = (0..nv)
-            .into_par_iter()
-            .with_min_len(1024)
-            .map_init(VertexScratch::default, |scratch, v| {
-                scratch.examine(&w, inc.faces(v), v as u32)
-            })
-            .reduce(VertexCounts::default, VertexCounts::add);
+        // The per-vertex counts in parallel, beside the serial sums (kept in their order, so
+        // that the volume and area are the same to the last bit).
+        let ((unused_vertices, degenerate_triangles, counts), (components, signed_volume, area)) =
+            rayon::join(
+                || {
+                    let inc = Incidence::of(&w);
+                    let unused = (0..nv).filter(|&v| inc.faces(v).is_empty()).count();
+                    let degenerate = w
+                        .triangles
+                        .par_iter()
+                        .enumerate()
+                        .filter(|(t, tri)| {
+                            tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] || {
+                                let [a, bb, c] = w.corners(*t);
+                                (bb - a).cross(c - a).length_squared() <= 4.0 * area_eps
+                            }
+                        })
+                        .count();
+                    let counts = (0..nv)
+                        .into_par_iter()
+                        .with_min_len(1024)
+                        .map_init(VertexScratch::default, |scratch, v| {
+                            scratch.examine(inc.faces(v), inc.corners(v), v as u32)
+                        })
+                        .reduce(VertexCounts::default, VertexCounts::add);
+                    (unused, degenerate, counts)
+                },
+                || {
+                    let (components, (volume, area)) =
+                        rayon::join(|| count_components(&w), || (w.signed_volume(), w.area()));
+                    (components, volume, area)
+                },
+            );
+        lp.lap("counts etc");
         let VertexCounts {
             edges: n_edges,
             boundary_edges,
@@ -97,7 +135,6 @@ impl MeshReport {
             inconsistent_edges,
             non_manifold_vertices,
         } = counts;
-        let components = count_components(&w, &used);
         let closed = boundary_edges == 0 && non_manifold_edges == 0 && !w.triangles.is_empty();
         let manifold = non_manifold_edges == 0 && non_manifold_vertices == 0;
         let consistently_oriented = inconsistent_edges == 0;
@@ -122,12 +159,12 @@ impl MeshReport {
             closed,
             manifold,
             consistently_oriented,
-            signed_volume: w.signed_volume(),
-            area: w.area(),
+            signed_volume,
+            area,
             components,
             genus,
         };
-        (report, w)
+        report
     }
 
     /// Closed, manifold and consistently oriented: ray parity is exact and the volume is meaningful.
@@ -209,6 +246,9 @@ fn finite_or_zero(v: DVec3) -> DVec3 {
 struct Incidence {
     start: Vec<usize>,
     faces: Vec<u32>,
+    /// The corners of each triangle listed, beside it (read in order when examining a vertex,
+    /// instead of looking every triangle up).
+    corners: Vec<[u32; 3]>,
 }
 
 impl Incidence {
@@ -226,20 +266,31 @@ impl Incidence {
         }
         let mut fill = start.clone();
         let mut faces = vec![0u32; start[nv]];
+        let mut corners = vec![[0u32; 3]; start[nv]];
         for (ti, t) in m.triangles.iter().enumerate() {
             for (c, &i) in t.iter().enumerate() {
                 // A triangle that repeats the vertex is listed once.
                 let repeat = t[..c].contains(&i);
                 faces[fill[i as usize]] = if repeat { u32::MAX } else { ti as u32 };
+                corners[fill[i as usize]] = *t;
                 fill[i as usize] += 1;
             }
         }
-        Incidence { start, faces }
+        Incidence {
+            start,
+            faces,
+            corners,
+        }
     }
 
     /// The triangles around `v`, in increasing order; the extra copies of a triangle that repeats `v` read `u32::MAX`.
     fn faces(&self, v: usize) -> &[u32] {
         &self.faces[self.start[v]..self.start[v + 1]]
+    }
+
+    /// The corners of the triangles of [`Incidence::faces`], in the same order.
+    fn corners(&self, v: usize) -> &[[u32; 3]] {
+        &self.corners[self.start[v]..self.start[v + 1]]
     }
 }
 
@@ -278,15 +329,14 @@ struct VertexScratch {
 
 impl VertexScratch {
     /// The edges whose lower end is `v` (each counted once, at that end) and whether the
-    /// triangles `faces` around `v` form one edge-connected fan.
-    fn examine(&mut self, m: &TriMesh, faces: &[u32], v: u32) -> VertexCounts {
+    /// triangles `faces` around `v` (their corners `corners`) form one edge-connected fan.
+    fn examine(&mut self, faces: &[u32], corners: &[[u32; 3]], v: u32) -> VertexCounts {
         let mut out = VertexCounts::default();
         self.ends.clear();
-        for &f in faces {
+        for (&f, &t) in faces.iter().zip(corners) {
             if f == u32::MAX {
                 continue;
             }
-            let t = m.triangles[f as usize];
             for e in 0..3 {
                 let (a, c) = (t[e], t[(e + 1) % 3]);
                 if a != c && a.min(c) == v {
@@ -311,23 +361,22 @@ impl VertexScratch {
             }
             i = j;
         }
-        out.non_manifold_vertices = self.pinched(m, faces, v) as usize;
+        out.non_manifold_vertices = self.pinched(faces, corners, v) as usize;
         out
     }
 
     /// Whether the triangles around `v` do not form a single edge-connected fan: the link of `v`
     /// (for each face (v, a, b), the edge a–b) is disconnected.
-    fn pinched(&mut self, m: &TriMesh, faces: &[u32], v: u32) -> bool {
+    fn pinched(&mut self, faces: &[u32], corners: &[[u32; 3]], v: u32) -> bool {
         if faces.iter().filter(|&&f| f != u32::MAX).count() < 2 {
             return false;
         }
         self.link.clear();
         self.ids.clear();
-        for &f in faces {
+        for (&f, &t) in faces.iter().zip(corners) {
             if f == u32::MAX {
                 continue;
             }
-            let t = m.triangles[f as usize];
             let (a, b) = match t.iter().position(|&x| x == v) {
                 Some(0) => (t[1], t[2]),
                 Some(1) => (t[2], t[0]),
@@ -335,9 +384,21 @@ impl VertexScratch {
             };
             if a != v && b != v {
                 self.link.push((a, b));
-                self.ids.push(a);
-                self.ids.push(b);
             }
+        }
+        if self.link.len() <= 64 {
+            return !link_connected(&self.link);
+        }
+        self.link_components() > 1
+    }
+
+    /// How many connected components the edges of `self.link` form (edges meet at shared ends),
+    /// by union–find over their ends.
+    fn link_components(&mut self) -> usize {
+        self.ids.clear();
+        for &(a, b) in &self.link {
+            self.ids.push(a);
+            self.ids.push(b);
         }
         self.ids.sort_unstable();
         self.ids.dedup();
@@ -360,13 +421,41 @@ impl VertexScratch {
                 comps -= 1;
             }
         }
-        comps > 1
+        comps
     }
 }
 
-/// Connected components of used vertices, joined by triangles.
-fn count_components(m: &TriMesh, used: &[bool]) -> usize {
+/// Whether the edges `link` (at most 64; none or one count as connected) form one connected
+/// graph, edges meeting at shared ends: a search over a bit set of the edges reached.
+fn link_connected(link: &[(u32, u32)]) -> bool {
+    let k = link.len();
+    debug_assert!(k <= 64);
+    if k <= 1 {
+        return true;
+    }
+    let all = u64::MAX >> (64 - k);
+    let (mut reached, mut frontier) = (1u64, 1u64);
+    while frontier != 0 {
+        let (a, b) = link[frontier.trailing_zeros() as usize];
+        frontier &= frontier - 1;
+        let mut rest = all & !reached;
+        while rest != 0 {
+            let f = rest.trailing_zeros() as usize;
+            rest &= rest - 1;
+            let (c, d) = link[f];
+            if c == a || c == b || d == a || d == b {
+                reached |= 1 << f;
+                frontier |= 1 << f;
+            }
+        }
+    }
+    reached == all
+}
+
+/// Connected components of used vertices (those of some triangle), joined by triangles.
+fn count_components(m: &TriMesh) -> usize {
     let mut parent: Vec<u32> = (0..m.vertices.len() as u32).collect();
+    let mut used = vec![false; m.vertices.len()];
     fn find(p: &mut [u32], mut x: u32) -> u32 {
         while p[x as usize] != x {
             p[x as usize] = p[p[x as usize] as usize];
@@ -376,7 +465,9 @@ fn count_components(m: &TriMesh, used: &[bool]) -> usize {
     }
     for t in &m.triangles {
         let r0 = find(&mut parent, t[0]);
+        used[t[0] as usize] = true;
         for &i in &t[1..] {
+            used[i as usize] = true;
             let r = find(&mut parent, i);
             if r != r0 {
                 parent[r as usize] = r0;
@@ -461,6 +552,36 @@ mod tests {
 
     fn spec(dims: [usize; 3], h: f64) -> GridSpec {
         GridSpec::new(DVec3::new(-0.3, 0.2, -0.1), h, dims).unwrap()
+    }
+
+    #[test]
+    fn the_bit_set_search_of_a_link_agrees_with_union_find() {
+        // Random small links over few ends, so that both connected and split ones occur.
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut r = |m: u64| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) % m
+        };
+        let mut scratch = VertexScratch::default();
+        let (mut split, mut joined) = (0, 0);
+        for trial in 0..20_000 {
+            let k = [0, 1, 2, 3, 5, 8, 13, 40, 63, 64][trial % 10];
+            let ends = 2 + r(2 * k as u64 + 2);
+            scratch.link.clear();
+            for _ in 0..k {
+                scratch.link.push((r(ends) as u32 * 7, r(ends) as u32 * 7));
+            }
+            let connected = link_connected(&scratch.link);
+            let comps = scratch.link_components();
+            assert_eq!(connected, comps <= 1, "{:?}", scratch.link);
+            if connected { joined += 1 } else { split += 1 }
+        }
+        assert!(
+            split > 1000 && joined > 1000,
+            "{split} split, {joined} joined"
+        );
     }
 
     #[test]

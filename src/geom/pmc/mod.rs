@@ -22,6 +22,8 @@ mod winding;
 
 pub use winding::solid_angle;
 
+use std::borrow::Cow;
+
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -89,42 +91,72 @@ pub struct MeshSolid {
     index: Index,
 }
 
-impl MeshSolid {
-    /// Weld, validate and index `mesh`; `method` [`PmcMethod::Auto`] picks parity for closed meshes.
-    pub fn new(mesh: &TriMesh, method: PmcMethod) -> Result<Self> {
-        mesh.check()?;
-        let (report, welded) = MeshReport::with_welded(mesh);
-        Self::from_welded(welded, report, method)
-    }
+/// The welded mesh without its collapsed triangles, and its BVH.
+struct Tree<'a> {
+    mesh: Cow<'a, TriMesh>,
+    bvh: TriangleBvh,
+}
 
-    /// As [`MeshSolid::new`], reusing a validation report already computed for `mesh`.
-    pub fn with_report(mesh: &TriMesh, report: &MeshReport, method: PmcMethod) -> Result<Self> {
-        mesh.check()?;
-        let (welded, _) = mesh.welded_keep_degenerate(report.weld_tolerance);
-        Self::from_welded(welded, report.clone(), method)
-    }
-
-    /// Index `welded`, the mesh welded at `report.weld_tolerance`.
-    fn from_welded(mut welded: TriMesh, report: MeshReport, method: PmcMethod) -> Result<Self> {
-        welded
-            .triangles
-            .retain(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]);
-        if welded.triangles.is_empty() {
+impl<'a> Tree<'a> {
+    /// Drop the triangles of `welded` that repeat a vertex and build the BVH of the rest.
+    fn new(welded: &'a TriMesh) -> Result<Tree<'a>> {
+        let collapsed = |t: &[u32; 3]| t[0] == t[1] || t[1] == t[2] || t[0] == t[2];
+        let mut mesh = Cow::Borrowed(welded);
+        if welded.triangles.par_iter().any(collapsed) {
+            mesh.to_mut().triangles.retain(|t| !collapsed(t));
+        }
+        if mesh.triangles.is_empty() {
             return Err(Error::Invalid(
                 "the mesh has no triangles (after merging coincident vertices), so it bounds no solid"
                     .into(),
             ));
         }
+        let bvh = TriangleBvh::new(&mesh);
+        Ok(Tree { mesh, bvh })
+    }
+}
+
+impl MeshSolid {
+    /// Weld, validate and index `mesh`; `method` [`PmcMethod::Auto`] picks parity for closed meshes.
+    ///
+    /// The report and the BVH are built side by side from the welded mesh (the method, which
+    /// the report decides, only matters for the index after them).
+    pub fn new(mesh: &TriMesh, method: PmcMethod) -> Result<Self> {
+        let mut lp = crate::geom::Lap::new("solid");
+        mesh.check()?;
+        let (welded, duplicates) = mesh.welded_or_same(MeshReport::weld_tolerance_of(mesh));
+        lp.lap("check+weld");
+        let (report, tree) = rayon::join(
+            || MeshReport::of_welded(mesh, &welded, duplicates),
+            || Tree::new(&welded),
+        );
+        lp.lap("report | bvh");
+        Self::index(tree?, report, method)
+    }
+
+    /// As [`MeshSolid::new`], reusing a validation report already computed for `mesh`.
+    pub fn with_report(mesh: &TriMesh, report: &MeshReport, method: PmcMethod) -> Result<Self> {
+        mesh.check()?;
+        let (welded, _) = mesh.welded_or_same(report.weld_tolerance);
+        Self::index(Tree::new(&welded)?, report.clone(), method)
+    }
+
+    /// Index the tree with the method `method` (parity or winding as `report` decides, for
+    /// [`PmcMethod::Auto`]).
+    fn index(tree: Tree<'_>, report: MeshReport, method: PmcMethod) -> Result<Self> {
+        let mut lp = crate::geom::Lap::new("solid");
+        let Tree { mesh: welded, bvh } = tree;
         let method = match method {
             PmcMethod::Auto if report.parity_ok() => PmcMethod::Parity,
             PmcMethod::Auto => PmcMethod::Winding,
             m => m,
         };
-        let bvh = TriangleBvh::new(&welded);
+
         let index = match method {
             PmcMethod::Parity => Index::Parity(ParityIndex::build(&bvh)),
             _ => Index::Winding(WindingIndex::build(&bvh, &welded)),
         };
+        lp.lap("index");
         Ok(Self { bvh, report, index })
     }
 
