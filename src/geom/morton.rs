@@ -179,7 +179,7 @@ mod tests {
                     s ^= s << 13;
                     s ^= s >> 7;
                     s ^= s << 17;
-                    ((s >> shift) % m | high, i)
+                    (((s >> shift) % m) | high, i)
                 })
                 .collect();
             let mut plain = keys.clone();

@@ -99,7 +99,7 @@ impl MeshReport {
         let ((unused_vertices, degenerate_triangles, counts), (components, signed_volume, area)) =
             rayon::join(
                 || {
-                    let inc = Incidence::of(&w);
+                    let inc = Incidence::of(w);
                     let unused = (0..nv).filter(|&v| inc.faces(v).is_empty()).count();
                     let degenerate = w
                         .triangles
@@ -123,7 +123,7 @@ impl MeshReport {
                 },
                 || {
                     let (components, (volume, area)) =
-                        rayon::join(|| count_components(&w), || (w.signed_volume(), w.area()));
+                        rayon::join(|| count_components(w), || (w.signed_volume(), w.area()));
                     (components, volume, area)
                 },
             );
@@ -143,7 +143,7 @@ impl MeshReport {
             let chi = v - n_edges as i64 + w.triangles.len() as i64;
             (2 * components as i64 - chi) / 2
         });
-        let report = MeshReport {
+        MeshReport {
             vertices: mesh.vertices.len(),
             triangles: mesh.triangles.len(),
             bbox_min: finite_or_zero(b.min).to_array(),
@@ -163,8 +163,7 @@ impl MeshReport {
             area,
             components,
             genus,
-        };
-        report
+        }
     }
 
     /// Closed, manifold and consistently oriented: ray parity is exact and the volume is meaningful.

@@ -151,7 +151,6 @@ impl MeshSolid {
             PmcMethod::Auto => PmcMethod::Winding,
             m => m,
         };
-
         let index = match method {
             PmcMethod::Parity => Index::Parity(ParityIndex::build(&bvh)),
             _ => Index::Winding(WindingIndex::build(&bvh, &welded)),
