@@ -53,7 +53,8 @@ use glam::DVec3;
 use rayon::prelude::*;
 use rustc_hash::FxHashMap;
 
-use super::curve::BoundaryCurve;
+use super::curve::{BoundaryCurve, boundary_edges};
+use super::parity::cell_touches_triangle;
 use super::ray::{Hit, WatertightRay};
 use super::winding::{WindingIndex, winding_number_exact};
 use crate::geom::bvh::TriangleBvh;
@@ -377,7 +378,7 @@ impl CappedIndex {
                                 min: cmin,
                                 max: cmin + DVec3::splat(h),
                             };
-                            if may_touch(&cell, &tb, tri, nrm) {
+                            if cell_touches_triangle(&cell, &tb, tri, nrm) {
                                 let off = nrm.dot(cell.center() - tri[0]).abs();
                                 let c = (i + dims[0] * (j + dims[1] * k)) as u64;
                                 out.push((c << 32) | ((t as u64) << 1) | (off <= clear) as u64);
@@ -582,23 +583,6 @@ impl CappedIndex {
     }
 }
 
-/// Conservative triangle–cube overlap: the boxes overlap (with a sliver of slack) and the
-/// triangle's plane meets the cube.
-fn may_touch(cell: &Aabb, tb: &Aabb, tri: &[DVec3; 3], nrm: DVec3) -> bool {
-    let eps = cell.size() * 1e-9;
-    let grown = Aabb {
-        min: cell.min - eps,
-        max: cell.max + eps,
-    };
-    if !tb.overlaps(&grown) {
-        return false;
-    }
-    let e = 0.5 * cell.size() + eps;
-    let dist = nrm.dot(cell.center() - tri[0]);
-    let rad = e.x * nrm.x.abs() + e.y * nrm.y.abs() + e.z * nrm.z.abs();
-    dist.abs() <= rad * (1.0 + 1e-9)
-}
-
 /// Distance between two boxes (0 when they overlap), rounded down a little.
 fn box_distance(a: &Aabb, b: &Aabb) -> f64 {
     let gap = (a.min - b.max).max(b.min - a.max).max(DVec3::ZERO);
@@ -609,31 +593,8 @@ fn box_distance(a: &Aabb, b: &Aabb) -> f64 {
 /// as triangles over the boundary vertices of `mesh` plus one apex per component (see the
 /// module doc).
 pub(super) fn cap_mesh(mesh: &TriMesh) -> TriMesh {
-    let mut net: FxHashMap<(u32, u32), i32> = FxHashMap::default();
-    net.reserve(mesh.triangles.len() * 3 / 2);
-    for t in &mesh.triangles {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            if a == b {
-                continue;
-            }
-            let (key, s) = if a < b { ((a, b), 1) } else { ((b, a), -1) };
-            *net.entry(key).or_insert(0) += s;
-        }
-    }
     // Boundary edges x → y with their multiplicity, in a deterministic order.
-    let mut edges: Vec<(u32, u32, u32)> = net
-        .into_iter()
-        .filter(|&(_, k)| k != 0)
-        .map(|((a, b), k)| {
-            if k > 0 {
-                (a, b, k as u32)
-            } else {
-                (b, a, k.unsigned_abs())
-            }
-        })
-        .collect();
-    edges.sort_unstable();
+    let edges = boundary_edges(mesh);
     let mut triangles = Vec::new();
     if edges.is_empty() {
         return TriMesh {

@@ -32,6 +32,36 @@ struct CurveNode {
     right: u32,
 }
 
+/// The edges of `mesh` whose incident triangles do not cancel, as (x, y, multiplicity): oriented
+/// x → y the way the triangles traverse them on net, sorted.
+pub(super) fn boundary_edges(mesh: &TriMesh) -> Vec<(u32, u32, u32)> {
+    let mut net: FxHashMap<(u32, u32), i32> = FxHashMap::default();
+    net.reserve(mesh.triangles.len() * 3 / 2);
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            if a == b {
+                continue;
+            }
+            let (key, s) = if a < b { ((a, b), 1) } else { ((b, a), -1) };
+            *net.entry(key).or_insert(0) += s;
+        }
+    }
+    let mut edges: Vec<(u32, u32, u32)> = net
+        .into_iter()
+        .filter(|&(_, k)| k != 0)
+        .map(|((a, b), k)| {
+            if k > 0 {
+                (a, b, k as u32)
+            } else {
+                (b, a, k.unsigned_abs())
+            }
+        })
+        .collect();
+    edges.sort_unstable();
+    edges
+}
+
 /// The boundary 1-chain of a mesh with a ball hierarchy over its segments.
 #[derive(Clone, Debug, Default)]
 pub(super) struct BoundaryCurve {
@@ -43,25 +73,11 @@ pub(super) struct BoundaryCurve {
 impl BoundaryCurve {
     /// The edges of `mesh` whose incident triangles do not cancel, with their multiplicity.
     pub(super) fn of(mesh: &TriMesh) -> Self {
-        let mut net: FxHashMap<(u32, u32), i32> = FxHashMap::default();
-        for t in &mesh.triangles {
-            for k in 0..3 {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                if a == b {
-                    continue;
-                }
-                let (key, s) = if a < b { ((a, b), 1) } else { ((b, a), -1) };
-                *net.entry(key).or_insert(0) += s;
-            }
-        }
-        let mut segments: Vec<([DVec3; 2], f64)> = net
+        let mut segments: Vec<([DVec3; 2], f64)> = boundary_edges(mesh)
             .into_iter()
-            .filter(|&(_, k)| k != 0)
-            .map(|((a, b), k)| {
-                // Oriented along the chain: a → b when the triangles traverse it that way on net.
-                let (a, b) = if k > 0 { (a, b) } else { (b, a) };
+            .map(|(a, b, k)| {
                 let seg = [mesh.vertices[a as usize], mesh.vertices[b as usize]];
-                (seg, k.unsigned_abs() as f64)
+                (seg, k as f64)
             })
             .collect();
         // Deterministic order (the hash map's is not).

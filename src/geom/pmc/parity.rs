@@ -457,7 +457,7 @@ fn ceil(x: f64) -> f64 {
 
 /// Conservative triangle–box overlap: bounding boxes (`tb` the triangle's) overlap and the
 /// triangle's plane meets the box.
-fn cell_touches_triangle(cell: &Aabb, tb: &Aabb, tri: &[DVec3; 3], nrm: DVec3) -> bool {
+pub(super) fn cell_touches_triangle(cell: &Aabb, tb: &Aabb, tri: &[DVec3; 3], nrm: DVec3) -> bool {
     let eps = cell.size() * 1e-9;
     let grown = Aabb {
         min: cell.min - eps,
