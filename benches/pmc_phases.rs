@@ -1,6 +1,10 @@
 //! Point-membership bench, Rust side: build phases and query throughput on a UV sphere and the
 //! shared meshes. `cargo bench --bench pmc_phases [-- POINTS]`. The side-by-side comparison with
 //! libigl, CGAL and trimesh is `benches/pmc_bench.py`.
+//!
+//! `cargo bench --bench pmc_phases -- build MESH [RUNS]`: the whole [`MeshSolid::new`] (weld,
+//! report, BVH, index) of one mesh file, `RUNS` times in one process (default 9), each time and
+//! the median printed; with `FEASIBLE_PHASES=1`, the phases of every run too.
 
 use std::time::Instant;
 
@@ -110,7 +114,36 @@ fn bench(name: &str, mesh: &TriMesh, n: usize) {
     }
 }
 
+/// Time [`MeshSolid::new`] on the mesh file `path`, `runs` times.
+fn build_runs(path: &str, runs: usize) {
+    let mesh = load_mesh(path).expect("the mesh file loads");
+    let mut times = Vec::with_capacity(runs);
+    for _ in 0..runs {
+        let t = Instant::now();
+        let solid = MeshSolid::new(&mesh, PmcMethod::Auto).expect("the mesh indexes");
+        times.push(t.elapsed().as_secs_f64());
+        std::hint::black_box(&solid);
+        drop(solid);
+    }
+    let all: Vec<String> = times.iter().map(|t| format!("{t:.4}")).collect();
+    times.sort_by(f64::total_cmp);
+    println!(
+        "{path}: {} triangles; build median {:.4} s, min {:.4} s over {runs} runs ({})",
+        mesh.triangles.len(),
+        times[runs / 2],
+        times[0],
+        all.join(" ")
+    );
+}
+
 fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if let Some(at) = args.iter().position(|a| a == "build") {
+        let path = args.get(at + 1).expect("build MESH [RUNS]");
+        let runs = args.get(at + 2).and_then(|r| r.parse().ok()).unwrap_or(9);
+        build_runs(path, runs.max(1));
+        return;
+    }
     let n: usize = std::env::args()
         .skip(1)
         .find_map(|a| a.parse().ok())

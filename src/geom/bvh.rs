@@ -140,9 +140,10 @@ impl TriangleBvh {
 
     /// Build a linear BVH, in parallel.
     ///
-    /// Triangles are sorted along a Z-order curve of their centroids; every node splits its run
-    /// at the highest bit in which the run's codes differ (in the middle when they are all equal),
-    /// down to leaves of at most [`LEAF_SIZE`] triangles. Boxes are computed bottom up in f64.
+    /// Triangles are sorted along a Z-order curve of their centroids (coded over the box of the
+    /// vertices); every node splits its run at the highest bit in which the run's codes differ
+    /// (in the middle when they are all equal), down to leaves of at most [`LEAF_SIZE`]
+    /// triangles. Boxes are computed bottom up in f64.
     ///
     /// The top levels are split breadth first into runs of at most 4096 triangles; each run's
     /// subtree is counted, given its place in the node array, and built there in parallel (its
@@ -161,13 +162,17 @@ impl TriangleBvh {
             let [a, b, c] = mesh.corners(t);
             (a + b + c) / 3.0
         };
-        let cb = (0..n)
-            .into_par_iter()
+        // Codes over the box of the vertices, which holds every centroid (a pass over the
+        // vertices in order, instead of one over the triangles' corners).
+        let vb = mesh
+            .vertices
+            .par_iter()
             .with_min_len(4096)
-            .fold(|| Aabb::EMPTY, |b, t| b.grow(centroid(t)))
+            .fold(|| Aabb::EMPTY, |b, &v| b.grow(v))
             .reduce(|| Aabb::EMPTY, Aabb::union);
-        lp.lap("cbounds");
-        let keys = crate::geom::morton::morton_keys_by(n, &cb, centroid);
+        lp.lap("vbounds");
+        let (keys, bits) = crate::geom::morton::packed_keys_by(n, &vb, centroid);
+        let mask = crate::geom::morton::index_mask(bits);
         lp.lap("morton");
 
         // The top levels breadth first, until there are enough runs to share among threads;
@@ -197,9 +202,10 @@ impl TriangleBvh {
         // splits in preorder (so that the tree is found once, and counted by them).
         let tris: Vec<[DVec3; 3]> = keys
             .par_iter()
-            .map(|k| mesh.corners(k.1 as usize))
+            .map(|k| mesh.corners((k & mask) as usize))
             .collect();
-        let tri_ids: Vec<u32> = keys.par_iter().map(|k| k.1).collect();
+        lp.lap("gather tris");
+        let tri_ids: Vec<u32> = keys.par_iter().map(|k| (k & mask) as u32).collect();
         lp.lap("gather");
         let splits: Vec<Vec<u32>> = tasks
             .par_iter()
@@ -209,6 +215,7 @@ impl TriangleBvh {
                 mids
             })
             .collect();
+        lp.lap("find splits");
         drop(keys);
         // Every split makes two nodes: a region of the array for each run's nodes below its root.
         let total = top + 2 * splits.iter().map(Vec::len).sum::<usize>();
@@ -405,22 +412,22 @@ const BLANK: Node = Node {
     count: 0,
 };
 
-/// Where to split a sorted run of (Z-order code, triangle) keys: at the highest bit in which the
-/// codes differ, or in the middle when they are all equal. Both parts are non-empty for a run of
-/// two or more.
-fn split(keys: &[(u64, u32)]) -> usize {
-    let (a, b) = (keys[0].0, keys[keys.len() - 1].0);
+/// Where to split a sorted run of packed Z-order keys (`morton::packed_keys_by`): at the
+/// highest bit in which the keys differ (or in the middle were they all equal). Both parts are
+/// non-empty for a run of two or more.
+fn split(keys: &[u64]) -> usize {
+    let (a, b) = (keys[0], keys[keys.len() - 1]);
     if a == b {
         keys.len() / 2
     } else {
         let bit = 63 - (a ^ b).leading_zeros();
-        keys.partition_point(|k| (k.0 >> bit) & 1 == 0)
+        keys.partition_point(|k| (k >> bit) & 1 == 0)
     }
 }
 
 /// Push the split of every inner node of the subtree over the slots `lo..hi` onto `mids`, in
 /// preorder (node, left subtree, right subtree).
-fn find_splits(keys: &[(u64, u32)], lo: usize, hi: usize, mids: &mut Vec<u32>) {
+fn find_splits(keys: &[u64], lo: usize, hi: usize, mids: &mut Vec<u32>) {
     if hi - lo > LEAF_SIZE {
         let mid = lo + split(&keys[lo..hi]);
         mids.push(mid as u32);
@@ -552,17 +559,14 @@ mod tests {
                 (a + b + c) / 3.0
             })
             .collect();
-        let cb = centroids
-            .par_iter()
-            .fold(|| Aabb::EMPTY, |b, &p| b.grow(p))
-            .reduce(|| Aabb::EMPTY, Aabb::union);
-        let keys = crate::geom::morton::morton_keys(&centroids, &cb);
+        let (codes, bits) =
+            crate::geom::morton::packed_keys_by(n, &mesh.bounds(), |t| centroids[t]);
         drop(centroids);
-        let (tris, tri_ids): (Vec<[DVec3; 3]>, Vec<u32>) = keys
+        let mask = crate::geom::morton::index_mask(bits);
+        let (tris, tri_ids): (Vec<[DVec3; 3]>, Vec<u32>) = codes
             .par_iter()
-            .map(|k| (mesh.corners(k.1 as usize), k.1))
+            .map(|k| (mesh.corners((k & mask) as usize), (k & mask) as u32))
             .unzip();
-        let codes: Vec<u64> = keys.into_iter().map(|k| k.0).collect();
 
         // The top levels breadth first, until there are enough runs to share among threads;
         // children are created after their parent, in pairs.

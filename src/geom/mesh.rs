@@ -153,6 +153,26 @@ impl TriMesh {
         acc.value()
     }
 
+    /// [`TriMesh::signed_volume`], [`TriMesh::area`] (the same sums in the same order, so the
+    /// same to the last bit) and the number of triangles whose doubled area is at most
+    /// `2 sqrt(area_eps)` or that repeat a vertex, in one pass over the corners.
+    pub(crate) fn volume_area_degenerate(&self, area_eps: f64) -> (f64, f64, usize) {
+        let c = self.bounds().center();
+        let c = if c.is_finite() { c } else { DVec3::ZERO };
+        let mut volume = KahanSum::default();
+        let mut area = 0.0;
+        let mut degenerate = 0;
+        for (t, tri) in self.triangles.iter().enumerate() {
+            let [a, b, cc] = self.corners(t);
+            volume.add((a - c).dot((b - c).cross(cc - c)) / 6.0);
+            let n = (b - a).cross(cc - a);
+            area += 0.5 * n.length();
+            let repeats = tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2];
+            degenerate += (repeats || n.length_squared() <= 4.0 * area_eps) as usize;
+        }
+        (volume.value(), area, degenerate)
+    }
+
     /// Total surface area.
     pub fn area(&self) -> f64 {
         (0..self.triangles.len())

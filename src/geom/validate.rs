@@ -96,36 +96,21 @@ impl MeshReport {
         let area_eps = (diag * 1e-12).powi(2);
         // The per-vertex counts in parallel, beside the serial sums (kept in their order, so
         // that the volume and area are the same to the last bit).
-        let ((unused_vertices, degenerate_triangles, counts), (components, signed_volume, area)) =
+        let ((unused_vertices, counts), (components, (signed_volume, area, degenerate_triangles))) =
             rayon::join(
                 || {
                     let inc = Incidence::of(w);
-                    let unused = (0..nv).filter(|&v| inc.faces(v).is_empty()).count();
-                    let degenerate = w
-                        .triangles
-                        .par_iter()
-                        .enumerate()
-                        .filter(|(t, tri)| {
-                            tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] || {
-                                let [a, bb, c] = w.corners(*t);
-                                (bb - a).cross(c - a).length_squared() <= 4.0 * area_eps
-                            }
-                        })
-                        .count();
+                    let unused = (0..nv).filter(|&v| inc.around(v).is_empty()).count();
                     let counts = (0..nv)
                         .into_par_iter()
                         .with_min_len(1024)
                         .map_init(VertexScratch::default, |scratch, v| {
-                            scratch.examine(inc.faces(v), inc.corners(v), v as u32)
+                            scratch.examine(inc.around(v), v as u32)
                         })
                         .reduce(VertexCounts::default, VertexCounts::add);
-                    (unused, degenerate, counts)
+                    (unused, counts)
                 },
-                || {
-                    let (components, (volume, area)) =
-                        rayon::join(|| count_components(w), || (w.signed_volume(), w.area()));
-                    (components, volume, area)
-                },
+                || (count_components(w), w.volume_area_degenerate(area_eps)),
             );
         lp.lap("counts etc");
         let VertexCounts {
@@ -241,16 +226,21 @@ fn finite_or_zero(v: DVec3) -> DVec3 {
     if v.is_finite() { v } else { DVec3::ZERO }
 }
 
-/// The triangles around every vertex (each once, in increasing order), in one flat array.
+/// The triangles around every vertex, in one flat array: for each triangle at a vertex `v`, the
+/// two corners that follow `v` in it, `(a, b)` for the triangle `(v, a, b)` (the same triangle,
+/// turned to start at `v`, so the same directed edges `v→a`, `a→b`, `b→v`).
+///
+/// A triangle that repeats `v` is listed once, at the first corner that is `v`; its other
+/// corners at `v` read [`Incidence::REPEAT`].
 struct Incidence {
     start: Vec<usize>,
-    faces: Vec<u32>,
-    /// The corners of each triangle listed, beside it (read in order when examining a vertex,
-    /// instead of looking every triangle up).
-    corners: Vec<[u32; 3]>,
+    next: Vec<[u32; 2]>,
 }
 
 impl Incidence {
+    /// What the extra corners of a triangle that repeats a vertex read.
+    const REPEAT: [u32; 2] = [u32::MAX, u32::MAX];
+
     /// Corners are counted and placed in one sequential pass each.
     fn of(m: &TriMesh) -> Incidence {
         let nv = m.vertices.len();
@@ -264,32 +254,23 @@ impl Incidence {
             start[i + 1] += start[i];
         }
         let mut fill = start.clone();
-        let mut faces = vec![0u32; start[nv]];
-        let mut corners = vec![[0u32; 3]; start[nv]];
-        for (ti, t) in m.triangles.iter().enumerate() {
+        let mut next = vec![[0u32; 2]; start[nv]];
+        for t in &m.triangles {
             for (c, &i) in t.iter().enumerate() {
-                // A triangle that repeats the vertex is listed once.
-                let repeat = t[..c].contains(&i);
-                faces[fill[i as usize]] = if repeat { u32::MAX } else { ti as u32 };
-                corners[fill[i as usize]] = *t;
+                next[fill[i as usize]] = if t[..c].contains(&i) {
+                    Self::REPEAT
+                } else {
+                    [t[(c + 1) % 3], t[(c + 2) % 3]]
+                };
                 fill[i as usize] += 1;
             }
         }
-        Incidence {
-            start,
-            faces,
-            corners,
-        }
+        Incidence { start, next }
     }
 
-    /// The triangles around `v`, in increasing order; the extra copies of a triangle that repeats `v` read `u32::MAX`.
-    fn faces(&self, v: usize) -> &[u32] {
-        &self.faces[self.start[v]..self.start[v + 1]]
-    }
-
-    /// The corners of the triangles of [`Incidence::faces`], in the same order.
-    fn corners(&self, v: usize) -> &[[u32; 3]] {
-        &self.corners[self.start[v]..self.start[v + 1]]
+    /// The triangles around `v`, each as the two corners after `v` (or [`Incidence::REPEAT`]).
+    fn around(&self, v: usize) -> &[[u32; 2]] {
+        &self.next[self.start[v]..self.start[v + 1]]
     }
 }
 
@@ -328,18 +309,19 @@ struct VertexScratch {
 
 impl VertexScratch {
     /// The edges whose lower end is `v` (each counted once, at that end) and whether the
-    /// triangles `faces` around `v` (their corners `corners`) form one edge-connected fan.
-    fn examine(&mut self, faces: &[u32], corners: &[[u32; 3]], v: u32) -> VertexCounts {
+    /// triangles around `v` (`around`, as [`Incidence::around`] lists them) form one
+    /// edge-connected fan.
+    fn examine(&mut self, around: &[[u32; 2]], v: u32) -> VertexCounts {
         let mut out = VertexCounts::default();
         self.ends.clear();
-        for (&f, &t) in faces.iter().zip(corners) {
-            if f == u32::MAX {
+        for &[a, b] in around {
+            if [a, b] == Incidence::REPEAT {
                 continue;
             }
-            for e in 0..3 {
-                let (a, c) = (t[e], t[(e + 1) % 3]);
-                if a != c && a.min(c) == v {
-                    self.ends.push(if a < c { (c, 1) } else { (a, -1) });
+            // The directed edges v→a, a→b, b→v of the triangle (v, a, b).
+            for (p, q) in [(v, a), (a, b), (b, v)] {
+                if p != q && p.min(q) == v {
+                    self.ends.push(if p < q { (q, 1) } else { (p, -1) });
                 }
             }
         }
@@ -360,31 +342,23 @@ impl VertexScratch {
             }
             i = j;
         }
-        out.non_manifold_vertices = self.pinched(faces, corners, v) as usize;
+        out.non_manifold_vertices = self.pinched(around, v) as usize;
         out
     }
 
     /// Whether the triangles around `v` do not form a single edge-connected fan: the link of `v`
     /// (for each face (v, a, b), the edge a–b) is disconnected.
-    fn pinched(&mut self, faces: &[u32], corners: &[[u32; 3]], v: u32) -> bool {
-        if faces.iter().filter(|&&f| f != u32::MAX).count() < 2 {
+    fn pinched(&mut self, around: &[[u32; 2]], v: u32) -> bool {
+        let listed = || around.iter().filter(|&&n| n != Incidence::REPEAT);
+        if listed().count() < 2 {
             return false;
         }
         self.link.clear();
-        self.ids.clear();
-        for (&f, &t) in faces.iter().zip(corners) {
-            if f == u32::MAX {
-                continue;
-            }
-            let (a, b) = match t.iter().position(|&x| x == v) {
-                Some(0) => (t[1], t[2]),
-                Some(1) => (t[2], t[0]),
-                _ => (t[0], t[1]),
-            };
-            if a != v && b != v {
-                self.link.push((a, b));
-            }
-        }
+        self.link.extend(
+            listed()
+                .filter(|&&[a, b]| a != v && b != v)
+                .map(|&[a, b]| (a, b)),
+        );
         if self.link.len() <= 64 {
             return !link_connected(&self.link);
         }

@@ -138,8 +138,9 @@ impl MeshSolid {
     pub fn new(mesh: &TriMesh, method: PmcMethod) -> Result<Self> {
         let mut lp = crate::geom::Lap::new("solid");
         mesh.check()?;
+        lp.lap("check");
         let (welded, duplicates) = mesh.welded_or_same(MeshReport::weld_tolerance_of(mesh));
-        lp.lap("check+weld");
+        lp.lap("weld");
         let (report, tree) = rayon::join(
             || MeshReport::of_welded(mesh, &welded, duplicates),
             || Tree::new(&welded),

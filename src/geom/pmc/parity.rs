@@ -181,6 +181,7 @@ struct Rows {
     spec: GridSpec,
     x0: f64,
     eps: f64,
+    inv_h: f64,
 }
 
 impl Rows {
@@ -190,15 +191,16 @@ impl Rows {
             spec,
             x0: bvh.bounds().min.x.min(spec.origin.x) - h,
             eps: 1e-6 * h,
+            inv_h: 1.0 / h,
         }
     }
 
     /// Rows of centres whose y (or z) lies in [lo - eps, hi + eps]: first, last, whether any.
     #[inline]
     fn span(&self, lo: f64, hi: f64, o: f64, n: usize) -> (usize, usize, bool) {
-        let h = self.spec.spacing;
-        let a = ceil((lo - self.eps - o) / h - 0.5).max(0.0);
-        let b = floor((hi + self.eps - o) / h - 0.5).min(n as f64 - 1.0);
+        // (A product by 1/h rounds differently from the quotient by h, far inside `eps`.)
+        let a = ceil((lo - self.eps - o) * self.inv_h - 0.5).max(0.0);
+        let b = floor((hi + self.eps - o) * self.inv_h - 0.5).min(n as f64 - 1.0);
         (a as usize, b as usize, a <= b)
     }
 
@@ -393,10 +395,12 @@ fn mark_cells(
     dims: [usize; 3],
     marks: &[AtomicU8],
 ) {
-    let lo = ((tb.min - min) / h - DVec3::splat(1e-6))
+    // (A product by 1/h rounds differently from the quotient by h, far inside the slack.)
+    let inv = 1.0 / h;
+    let lo = ((tb.min - min) * inv - DVec3::splat(1e-6))
         .to_array()
         .map(floor);
-    let hi = ((tb.max - min) / h + DVec3::splat(1e-6))
+    let hi = ((tb.max - min) * inv + DVec3::splat(1e-6))
         .to_array()
         .map(floor);
     let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
@@ -405,6 +409,31 @@ fn mark_cells(
     let (k0, k1) = (clamp(lo[2], dims[2]), clamp(hi[2], dims[2]));
     let nrm = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
     let clear = 1e-9 * h * nrm.length();
+    let mark = |i: usize, j: usize, k: usize, centre: DVec3| {
+        let off = nrm.dot(centre - tri[0]).abs();
+        let m = if off > clear {
+            TOUCHED
+        } else {
+            TOUCHED | UNSAFE
+        };
+        // Most cells are marked already by the triangle before (triangles come in Z order):
+        // read before the locked write.
+        let at = &marks[i + dims[0] * (j + dims[1] * k)];
+        if at.load(Ordering::Relaxed) & m != m {
+            at.fetch_or(m, Ordering::Relaxed);
+        }
+    };
+    if i0 == i1 && j0 == j1 && k0 == k1 {
+        // The box lies in one cell, a sliver inside its faces: the triangle touches that cell
+        // (the plane test could only pass).
+        let cmin = min + DVec3::new(i0 as f64, j0 as f64, k0 as f64) * h;
+        let cell = Aabb {
+            min: cmin,
+            max: cmin + DVec3::splat(h),
+        };
+        mark(i0, j0, k0, cell.center());
+        return;
+    }
     for k in k0..=k1 {
         for j in j0..=j1 {
             for i in i0..=i1 {
@@ -414,18 +443,7 @@ fn mark_cells(
                     max: cmin + DVec3::splat(h),
                 };
                 if cell_touches_triangle(&cell, tb, tri, nrm) {
-                    let off = nrm.dot(cell.center() - tri[0]).abs();
-                    let m = if off > clear {
-                        TOUCHED
-                    } else {
-                        TOUCHED | UNSAFE
-                    };
-                    // Most cells are marked already by the triangle before (triangles come in
-                    // Z order): read before the locked write.
-                    let at = &marks[i + dims[0] * (j + dims[1] * k)];
-                    if at.load(Ordering::Relaxed) & m != m {
-                        at.fetch_or(m, Ordering::Relaxed);
-                    }
+                    mark(i, j, k, cell.center());
                 }
             }
         }
@@ -659,6 +677,77 @@ mod tests {
         ] {
             assert!(seen.contains(&kind), "{kind:?}");
         }
+    }
+
+    #[test]
+    fn each_triangle_marks_the_cells_that_the_full_test_marks() {
+        // Triangles inside one cell (the fast path), across cells, on cell faces, and with
+        // a cell centre in their plane (unsafe).
+        let mut mesh = uv_sphere(20, 40, 1.0, DVec3::ZERO);
+        mesh.append(&uv_sphere(60, 120, 0.1, DVec3::new(0.31, 0.22, -0.13)));
+        mesh.append(&lattice_cube(3));
+        let bvh = TriangleBvh::new(&mesh);
+        let (min, h, dims) = cache_grid(&bvh);
+        let marks: Vec<AtomicU8> = (0..dims[0] * dims[1] * dims[2])
+            .map(|_| AtomicU8::new(0))
+            .collect();
+        // Triangles in the plane z = const of a cell centre, inside that cell and across cells.
+        let mut tris = bvh.tris.clone();
+        for (at, d) in [
+            ([3, 4, 5], 0.1),
+            ([7, 2, 6], 0.1),
+            ([5, 5, 5], 0.7),
+            ([2, 8, 3], 1.6),
+        ] {
+            let c = min + (DVec3::new(at[0] as f64, at[1] as f64, at[2] as f64) + 0.5) * h;
+            let e = d * h;
+            tris.push([
+                c + DVec3::new(-e, -e, 0.0),
+                c + DVec3::new(e, -0.5 * e, 0.0),
+                c + DVec3::new(0.2 * e, e, 0.0),
+            ]);
+        }
+        let (mut fast, mut unsafe_cells) = (0, 0);
+        for tri in &tris {
+            let tb = Aabb::of_points(tri);
+            mark_cells(tri, &tb, min, h, dims, &marks);
+            let lo = ((tb.min - min) / h - DVec3::splat(2.0)).floor();
+            let hi = ((tb.max - min) / h + DVec3::splat(2.0)).floor();
+            let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
+            let nrm = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+            let clear = 1e-9 * h * nrm.length();
+            let mut cells = 0;
+            for k in clamp(lo.z, dims[2])..=clamp(hi.z, dims[2]) {
+                for j in clamp(lo.y, dims[1])..=clamp(hi.y, dims[1]) {
+                    for i in clamp(lo.x, dims[0])..=clamp(hi.x, dims[0]) {
+                        let cmin = min + DVec3::new(i as f64, j as f64, k as f64) * h;
+                        let cell = Aabb {
+                            min: cmin,
+                            max: cmin + DVec3::splat(h),
+                        };
+                        let want = if !cell_touches_triangle(&cell, &tb, tri, nrm) {
+                            0
+                        } else if nrm.dot(cell.center() - tri[0]).abs() > clear {
+                            TOUCHED
+                        } else {
+                            TOUCHED | UNSAFE
+                        };
+                        let at = &marks[i + dims[0] * (j + dims[1] * k)];
+                        assert_eq!(
+                            at.swap(0, Ordering::Relaxed),
+                            want,
+                            "{tri:?} cell {i} {j} {k}"
+                        );
+                        cells += (want != 0) as usize;
+                        unsafe_cells += (want & UNSAFE != 0) as usize;
+                    }
+                }
+            }
+            fast += (cells == 1 && Aabb::of_points(tri).size().max_element() < 0.5 * h) as usize;
+        }
+        // Both paths and both marks occur, so the comparison can fail.
+        assert!(fast * 5 > tris.len(), "{fast} of {}", tris.len());
+        assert!(unsafe_cells >= 4, "{unsafe_cells}");
     }
 
     #[test]
