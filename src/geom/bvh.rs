@@ -219,9 +219,10 @@ impl TriangleBvh {
         drop(keys);
         // Every split makes two nodes: a region of the array for each run's nodes below its root.
         let total = top + 2 * splits.iter().map(Vec::len).sum::<usize>();
-        nodes.par_extend((top..total).into_par_iter().map(|_| BLANK));
+        // (Written once, by the builds below, never filled first.)
+        nodes.reserve_exact(total - top);
         lp.lap("splits");
-        let (head, mut rest) = nodes.split_at_mut(top);
+        let mut rest = &mut nodes.spare_capacity_mut()[..total - top];
         let mut regions = Vec::with_capacity(tasks.len());
         let mut base = top;
         for mids in &splits {
@@ -244,12 +245,16 @@ impl TriangleBvh {
                     next_node: 0,
                 };
                 let root = at.grow(lo, hi);
-                debug_assert_eq!(at.next_node, at.region.len());
+                // Every node of the region written (what makes the `set_len` below sound).
+                assert_eq!(at.next_node, at.region.len(), "a subtree filled its region");
                 root
             })
             .collect();
+        // SAFETY: the regions tile the `total - top` slots after the first `top` nodes, and each
+        // was written in full by its build (asserted above).
+        unsafe { nodes.set_len(total) };
         for (&(i, _, _), root) in tasks.iter().zip(roots) {
-            head[i as usize] = root;
+            nodes[i as usize] = root;
         }
         // Boxes of the top levels, from the last back (children follow their parents).
         for i in (0..top).rev() {
@@ -442,8 +447,9 @@ struct Grow<'a> {
     tris: &'a [[DVec3; 3]],
     /// The run's splits in preorder ([`find_splits`]).
     mids: &'a [u32],
-    /// The nodes below the run's root; `region[0]` is node `base` of the whole array.
-    region: &'a mut [Node],
+    /// The nodes below the run's root, each written once; `region[0]` is node `base` of the
+    /// whole array.
+    region: &'a mut [std::mem::MaybeUninit<Node>],
     base: u32,
     next_mid: usize,
     next_node: usize,
@@ -469,8 +475,8 @@ impl Grow<'_> {
         self.next_node += 2;
         let left = self.grow(lo, mid);
         let right = self.grow(mid, hi);
-        self.region[l] = left;
-        self.region[l + 1] = right;
+        self.region[l].write(left);
+        self.region[l + 1].write(right);
         Node {
             bounds: left.bounds.union(right.bounds),
             first: self.base + l as u32,

@@ -137,7 +137,15 @@ impl TriMesh {
 
     /// Bounding box of the vertices used by triangles (all vertices if there are no triangles).
     pub fn bounds(&self) -> Aabb {
-        Aabb::of_points(&self.vertices)
+        // In parallel for large meshes (minima and maxima do not depend on the order).
+        if self.vertices.len() < 1 << 16 {
+            return Aabb::of_points(&self.vertices);
+        }
+        self.vertices
+            .par_iter()
+            .with_min_len(1 << 14)
+            .fold(|| Aabb::EMPTY, |b, &p| b.grow(p))
+            .reduce(|| Aabb::EMPTY, Aabb::union)
     }
 
     /// Signed volume (divergence theorem); positive for an outward-oriented closed mesh.
@@ -277,13 +285,6 @@ impl TriMesh {
             [q.x as u64, q.y as u64, q.z as u64]
         };
         let pack = |c: [u64; 3]| c[0] << 42 | c[1] << 21 | c[2];
-        let mut keys: Vec<(u64, u32)> = self
-            .vertices
-            .par_iter()
-            .enumerate()
-            .map(|(i, &p)| (pack(cell(p)), i as u32))
-            .collect();
-        crate::geom::morton::sort_keys(&mut keys);
         // Which axes' neighbour cubes a vertex must look into (-1, 0 or +1 per axis).
         let steps = |p: DVec3| {
             let q = (p - b.min) * inv;
@@ -300,12 +301,14 @@ impl TriMesh {
             step
         };
         // Most vertices share their cube with no other and lie far from its faces: skip those.
-        // (Whether a vertex is near a face is found in vertex order, for the memory traffic.)
-        let near: Vec<bool> = self
+        // (Whether a vertex is near a face is found in vertex order, beside its cube.)
+        let (mut keys, near): (Vec<(u64, u32)>, Vec<bool>) = self
             .vertices
             .par_iter()
-            .map(|&p| steps(p) != [0; 3])
-            .collect();
+            .enumerate()
+            .map(|(i, &p)| ((pack(cell(p)), i as u32), steps(p) != [0; 3]))
+            .unzip();
+        crate::geom::morton::sort_keys(&mut keys);
         let candidates: Vec<usize> = (0..keys.len())
             .into_par_iter()
             .with_min_len(4096)

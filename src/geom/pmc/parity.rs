@@ -395,14 +395,12 @@ fn mark_cells(
     dims: [usize; 3],
     marks: &[AtomicU8],
 ) {
-    // (A product by 1/h rounds differently from the quotient by h, far inside the slack.)
+    // (A product by 1/h rounds differently from the quotient by h, far inside the slack. The
+    // cell of a coordinate is its floor, clamped to the grid: for the clamped value, the
+    // conversion's truncation is the floor.)
     let inv = 1.0 / h;
-    let lo = ((tb.min - min) * inv - DVec3::splat(1e-6))
-        .to_array()
-        .map(floor);
-    let hi = ((tb.max - min) * inv + DVec3::splat(1e-6))
-        .to_array()
-        .map(floor);
+    let lo = ((tb.min - min) * inv - DVec3::splat(1e-6)).to_array();
+    let hi = ((tb.max - min) * inv + DVec3::splat(1e-6)).to_array();
     let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
     let (i0, i1) = (clamp(lo[0], dims[0]), clamp(hi[0], dims[0]));
     let (j0, j1) = (clamp(lo[1], dims[1]), clamp(hi[1], dims[1]));
