@@ -271,9 +271,13 @@ impl TriMesh {
 
     /// Every pair `(i, j)`, `j < i`, of vertices at most `tol > 0` apart, sorted.
     ///
-    /// Vertices are bucketed in parallel into cubes of side `g ≥ 4 tol` (sorted by cube key);
-    /// a vertex is compared with the others of its cube, and with those of the neighbouring cubes
-    /// only along the axes where it lies within `2 tol` of a face.
+    /// Vertices are bucketed in parallel into cubes of side `g ≥ 4 tol`; a close pair lies in
+    /// one cube, or in two neighbouring cubes along the axes where both vertices lie within
+    /// `2 tol` of a face. First the cubes alone are sorted (8-byte keys), to find the *busy*
+    /// ones: those holding two vertices, and those next to the cube of a vertex near its face
+    /// that hold a vertex (with that vertex's own cube). Only the vertices of busy cubes are
+    /// then compared: with the others of their cube, and with those of the neighbouring cubes
+    /// along the axes where they lie near a face. Most meshes have no busy cube at all.
     fn close_pairs(&self, tol: f64) -> Vec<(u32, u32)> {
         let b = self.bounds();
         // At most 2^20 cubes along an axis, so that a key packs into 3 × 21 bits.
@@ -300,28 +304,76 @@ impl TriMesh {
             }
             step
         };
-        // Most vertices share their cube with no other and lie far from its faces: skip those.
-        // (Whether a vertex is near a face is found in vertex order, beside its cube.)
-        let (mut keys, near): (Vec<(u64, u32)>, Vec<bool>) = self
+        // The keys of the neighbour cubes of a vertex near a face of its cube.
+        let neighbours = |p: DVec3, visit: &mut dyn FnMut(u64)| {
+            let (c, step) = (cell(p), steps(p));
+            if step == [0; 3] {
+                return;
+            }
+            for corner in 1..8usize {
+                let mut n = c.map(|v| v as i64);
+                let mut ok = true;
+                for a in 0..3 {
+                    if corner >> a & 1 == 1 {
+                        ok &= step[a] != 0;
+                        n[a] += step[a];
+                    }
+                }
+                if ok && n.iter().all(|&v| (0..1 << 21).contains(&v)) {
+                    visit(pack(n.map(|v| v as u64)));
+                }
+            }
+        };
+        // The cubes alone, and (in vertex order) whether each vertex is near a face of its cube.
+        let (mut cubes, near): (Vec<u64>, Vec<bool>) = self
+            .vertices
+            .par_iter()
+            .map(|&p| (pack(cell(p)), steps(p) != [0; 3]))
+            .unzip();
+        crate::geom::morton::sort_keys(&mut cubes);
+        let occupied = |k: u64| cubes.binary_search(&k).is_ok();
+        let mut busy: Vec<u64> = (1..cubes.len())
+            .into_par_iter()
+            .with_min_len(4096)
+            .filter(|&at| cubes[at - 1] == cubes[at])
+            .map(|at| cubes[at])
+            .collect();
+        busy.par_extend(
+            (0..self.vertices.len())
+                .into_par_iter()
+                .with_min_len(4096)
+                .filter(|&i| near[i])
+                .flat_map_iter(|i| {
+                    let p = self.vertices[i];
+                    let mut found = Vec::new();
+                    neighbours(p, &mut |nk| {
+                        if occupied(nk) {
+                            found.extend([nk, pack(cell(p))]);
+                        }
+                    });
+                    found
+                }),
+        );
+        if busy.is_empty() {
+            return Vec::new();
+        }
+        busy.par_sort_unstable();
+        busy.dedup();
+        drop(cubes);
+        // The vertices of the busy cubes, by cube.
+        let mut keys: Vec<(u64, u32)> = self
             .vertices
             .par_iter()
             .enumerate()
-            .map(|(i, &p)| ((pack(cell(p)), i as u32), steps(p) != [0; 3]))
-            .unzip();
-        crate::geom::morton::sort_keys(&mut keys);
-        let candidates: Vec<usize> = (0..keys.len())
-            .into_par_iter()
-            .with_min_len(4096)
-            .filter(|&at| {
-                let key = keys[at].0;
-                (at > 0 && keys[at - 1].0 == key)
-                    || keys.get(at + 1).is_some_and(|k| k.0 == key)
-                    || near[keys[at].1 as usize]
+            .filter_map(|(i, &p)| {
+                let k = pack(cell(p));
+                busy.binary_search(&k).is_ok().then_some((k, i as u32))
             })
             .collect();
-        let mut pairs: Vec<(u32, u32)> = candidates
-            .par_iter()
-            .flat_map_iter(|&at| {
+        keys.par_sort_unstable();
+        let mut pairs: Vec<(u32, u32)> = (0..keys.len())
+            .into_par_iter()
+            .flat_map_iter(|at| {
                 let (key, i) = keys[at];
                 let p = self.vertices[i as usize];
                 let mut found = Vec::new();
@@ -341,27 +393,14 @@ impl TriMesh {
                     .iter()
                     .take_while(same)
                     .for_each(|k| take(k.1));
-                let c = cell(p);
-                let step = steps(p);
-                if step != [0; 3] {
-                    for corner in 1..8usize {
-                        let mut n = c.map(|v| v as i64);
-                        let mut ok = true;
-                        for a in 0..3 {
-                            if corner >> a & 1 == 1 {
-                                ok &= step[a] != 0;
-                                n[a] += step[a];
-                            }
-                        }
-                        if ok && n.iter().all(|&v| (0..1 << 21).contains(&v)) {
-                            let nk = pack(n.map(|v| v as u64));
-                            let lo = keys.partition_point(|k| k.0 < nk);
-                            keys[lo..]
-                                .iter()
-                                .take_while(|k| k.0 == nk)
-                                .for_each(|k| take(k.1));
-                        }
-                    }
+                if near[i as usize] {
+                    neighbours(p, &mut |nk| {
+                        let lo = keys.partition_point(|k| k.0 < nk);
+                        keys[lo..]
+                            .iter()
+                            .take_while(|k| k.0 == nk)
+                            .for_each(|k| take(k.1));
+                    });
                 }
                 found
             })
@@ -458,6 +497,50 @@ mod tests {
         assert!(matches!(welded, Cow::Owned(_)));
         assert_eq!(merged, 1);
         assert_eq!(welded.triangles[3], [3, 4, 4]);
+    }
+
+    #[test]
+    fn close_pairs_across_cube_faces_are_found_when_no_cube_holds_two_vertices() {
+        // The box [0, 1]^3 and tol 1e-3 make cubes of side 4e-3: pairs straddle a face, an
+        // edge or a corner of a cube, each vertex alone in its cube; lone vertices near faces
+        // whose neighbour cubes are empty or hold a vertex too far away.
+        let tol = 1e-3;
+        let g = 4e-3;
+        let mut v = vec![DVec3::ZERO, DVec3::ONE];
+        for k in 0..60 {
+            let f = DVec3::new(0.1, 0.3, 0.5) + DVec3::splat(g * (3 * k) as f64);
+            let axes = [DVec3::X, DVec3::new(1.0, 1.0, 0.0), DVec3::ONE][k % 3];
+            let d = 0.25 * tol * axes;
+            let centre = |a: DVec3| a + 0.5 * g * (DVec3::ONE - axes);
+            v.extend([centre(f - d), centre(f + d)]);
+            // Near a face, but the vertex across it is beyond tol.
+            v.extend([
+                centre(f + 0.6 * g * DVec3::Y) - d,
+                centre(f + 0.6 * g * DVec3::Y) + 1.2 * tol * axes,
+            ]);
+        }
+        let mesh = TriMesh {
+            vertices: v.clone(),
+            triangles: Vec::new(),
+        };
+        let pairs = mesh.close_pairs(tol);
+        let mut brute = Vec::new();
+        for i in 0..v.len() {
+            for j in 0..i {
+                if v[i].distance(v[j]) <= tol {
+                    brute.push((i as u32, j as u32));
+                }
+            }
+        }
+        brute.sort_unstable();
+        assert!(brute.len() >= 60, "{}", brute.len());
+        assert_eq!(pairs, brute);
+        let (w, merged) = mesh.welded_keep_degenerate(tol);
+        assert_eq!(merged, v.len() - w.vertices.len());
+        assert_eq!(
+            w.vertices.len(),
+            1 + weld_brute(&v, tol).into_iter().max().unwrap() as usize
+        );
     }
 
     #[test]
