@@ -150,20 +150,12 @@ impl TriMesh {
 
     /// Signed volume (divergence theorem); positive for an outward-oriented closed mesh.
     pub fn signed_volume(&self) -> f64 {
-        // Accumulate relative to the box centre to limit cancellation.
-        let c = self.bounds().center();
-        let c = if c.is_finite() { c } else { DVec3::ZERO };
-        let mut acc = KahanSum::default();
-        for t in 0..self.triangles.len() {
-            let [a, b, cc] = self.corners(t);
-            acc.add((a - c).dot((b - c).cross(cc - c)) / 6.0);
-        }
-        acc.value()
+        self.volume_area_degenerate(0.0).0
     }
 
-    /// [`TriMesh::signed_volume`], [`TriMesh::area`] (the same sums in the same order, so the
-    /// same to the last bit) and the number of triangles whose doubled area is at most
-    /// `2 sqrt(area_eps)` or that repeat a vertex, in one pass over the corners.
+    /// [`TriMesh::signed_volume`] (accumulated relative to the box centre, compensated, to limit
+    /// cancellation), [`TriMesh::area`] and the number of triangles whose doubled area is at
+    /// most `2 sqrt(area_eps)` or that repeat a vertex, in one pass over the corners.
     pub(crate) fn volume_area_degenerate(&self, area_eps: f64) -> (f64, f64, usize) {
         let c = self.bounds().center();
         let c = if c.is_finite() { c } else { DVec3::ZERO };
@@ -183,12 +175,7 @@ impl TriMesh {
 
     /// Total surface area.
     pub fn area(&self) -> f64 {
-        (0..self.triangles.len())
-            .map(|t| {
-                let [a, b, c] = self.corners(t);
-                0.5 * (b - a).cross(c - a).length()
-            })
-            .sum()
+        self.volume_area_degenerate(0.0).1
     }
 
     /// Merge vertices closer than `tol` (sorted grid buckets, in parallel); returns the welded mesh and the number merged.

@@ -54,7 +54,7 @@ use rayon::prelude::*;
 use rustc_hash::FxHashMap;
 
 use super::curve::{BoundaryCurve, boundary_edges};
-use super::parity::cell_touches_triangle;
+use super::parity::touched_cells;
 use super::ray::{Hit, WatertightRay};
 use super::winding::{WindingIndex, winding_number_exact};
 use crate::geom::bvh::TriangleBvh;
@@ -365,27 +365,9 @@ impl CappedIndex {
             .with_min_len(1024)
             .fold(Vec::new, |mut out: Vec<u64>, (t, tri)| {
                 let tb = Aabb::of_points(tri);
-                let lo = ((tb.min - min) / h - DVec3::splat(1e-6)).floor();
-                let hi = ((tb.max - min) / h + DVec3::splat(1e-6)).floor();
-                let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
-                let nrm = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
-                let clear = 1e-9 * h * nrm.length();
-                for k in clamp(lo.z, dims[2])..=clamp(hi.z, dims[2]) {
-                    for j in clamp(lo.y, dims[1])..=clamp(hi.y, dims[1]) {
-                        for i in clamp(lo.x, dims[0])..=clamp(hi.x, dims[0]) {
-                            let cmin = min + DVec3::new(i as f64, j as f64, k as f64) * h;
-                            let cell = Aabb {
-                                min: cmin,
-                                max: cmin + DVec3::splat(h),
-                            };
-                            if cell_touches_triangle(&cell, &tb, tri, nrm) {
-                                let off = nrm.dot(cell.center() - tri[0]).abs();
-                                let c = (i + dims[0] * (j + dims[1] * k)) as u64;
-                                out.push((c << 32) | ((t as u64) << 1) | (off <= clear) as u64);
-                            }
-                        }
-                    }
-                }
+                touched_cells(tri, &tb, min, h, dims, |c, near_plane| {
+                    out.push(((c as u64) << 32) | ((t as u64) << 1) | near_plane as u64);
+                });
                 out
             })
             .collect_vec_list();

@@ -383,9 +383,8 @@ const TOUCHED: u8 = 1;
 /// that the centre's state cannot be trusted.
 const UNSAFE: u8 = 2;
 
-/// Mark the cells of the grid (corner `min`, cell size `h`) that `tri` (its box `tb`) may touch:
-/// the cells its box overlaps (with a sliver of slack), filtered by the plane test; and those
-/// whose centre is within rounding of its plane as unsafe.
+/// Mark the cells of the grid (corner `min`, cell size `h`) that `tri` (its box `tb`) may touch
+/// ([`touched_cells`]), and those whose centre is within rounding of its plane as unsafe.
 #[inline]
 fn mark_cells(
     tri: &[DVec3; 3],
@@ -394,6 +393,34 @@ fn mark_cells(
     h: f64,
     dims: [usize; 3],
     marks: &[AtomicU8],
+) {
+    touched_cells(tri, tb, min, h, dims, |cell, near_plane| {
+        let m = if near_plane {
+            TOUCHED | UNSAFE
+        } else {
+            TOUCHED
+        };
+        // Most cells are marked already by the triangle before (triangles come in Z order):
+        // read before the locked write.
+        let at = &marks[cell];
+        if at.load(Ordering::Relaxed) & m != m {
+            at.fetch_or(m, Ordering::Relaxed);
+        }
+    });
+}
+
+/// Visit each cell of the grid (corner `min`, cell size `h`, `dims` cells) that `tri` (its box
+/// `tb`) may touch: the cells its box overlaps (with a sliver of slack), filtered by the plane
+/// test ([`cell_touches_triangle`]); with the cell's index and whether its centre is within
+/// rounding of the triangle's plane.
+#[inline]
+pub(super) fn touched_cells(
+    tri: &[DVec3; 3],
+    tb: &Aabb,
+    min: DVec3,
+    h: f64,
+    dims: [usize; 3],
+    mut visit: impl FnMut(usize, bool),
 ) {
     // (A product by 1/h rounds differently from the quotient by h, far inside the slack. The
     // cell of a coordinate is its floor, clamped to the grid: for the clamped value, the
@@ -407,31 +434,9 @@ fn mark_cells(
     let (k0, k1) = (clamp(lo[2], dims[2]), clamp(hi[2], dims[2]));
     let nrm = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
     let clear = 1e-9 * h * nrm.length();
-    let mark = |i: usize, j: usize, k: usize, centre: DVec3| {
-        let off = nrm.dot(centre - tri[0]).abs();
-        let m = if off > clear {
-            TOUCHED
-        } else {
-            TOUCHED | UNSAFE
-        };
-        // Most cells are marked already by the triangle before (triangles come in Z order):
-        // read before the locked write.
-        let at = &marks[i + dims[0] * (j + dims[1] * k)];
-        if at.load(Ordering::Relaxed) & m != m {
-            at.fetch_or(m, Ordering::Relaxed);
-        }
-    };
-    if i0 == i1 && j0 == j1 && k0 == k1 {
-        // The box lies in one cell, a sliver inside its faces: the triangle touches that cell
-        // (the plane test could only pass).
-        let cmin = min + DVec3::new(i0 as f64, j0 as f64, k0 as f64) * h;
-        let cell = Aabb {
-            min: cmin,
-            max: cmin + DVec3::splat(h),
-        };
-        mark(i0, j0, k0, cell.center());
-        return;
-    }
+    // The box lies in one cell, a sliver inside its faces: the triangle touches that cell (the
+    // plane test could only pass).
+    let one = i0 == i1 && j0 == j1 && k0 == k1;
     for k in k0..=k1 {
         for j in j0..=j1 {
             for i in i0..=i1 {
@@ -440,8 +445,13 @@ fn mark_cells(
                     min: cmin,
                     max: cmin + DVec3::splat(h),
                 };
-                if cell_touches_triangle(&cell, tb, tri, nrm) {
-                    mark(i, j, k, cell.center());
+                if one || cell_touches_triangle(&cell, tb, tri, nrm) {
+                    let off = nrm.dot(cell.center() - tri[0]).abs();
+                    // (A NaN offset counts as near.)
+                    visit(
+                        i + dims[0] * (j + dims[1] * k),
+                        off <= clear || off.is_nan(),
+                    );
                 }
             }
         }
@@ -571,6 +581,18 @@ mod tests {
         }
     }
 
+    /// The mark of `cell` from `tri` (normal `nrm`, plane clearance `clear`) by the full test:
+    /// 0, [`TOUCHED`], or [`TOUCHED`] | [`UNSAFE`].
+    fn reference_mark(cell: &Aabb, tri: &[DVec3; 3], nrm: DVec3, clear: f64) -> u8 {
+        if !cell_touches_triangle(cell, &Aabb::of_points(tri), tri, nrm) {
+            0
+        } else if nrm.dot(cell.center() - tri[0]).abs() > clear {
+            TOUCHED
+        } else {
+            TOUCHED | UNSAFE
+        }
+    }
+
     /// The cache's states as they were found before the cells were marked in the same pass as
     /// the rows were crossed: marks in a pass of their own (each cell's overlap test from the
     /// triangle's box afresh, every mark a locked write), then the centres' states.
@@ -593,15 +615,8 @@ mod tests {
                             min: cmin,
                             max: cmin + DVec3::splat(h),
                         };
-                        if cell_touches_triangle(&cell, &Aabb::of_points(tri), tri, nrm) {
-                            let off = nrm.dot(cell.center() - tri[0]).abs();
-                            let m = if off > clear {
-                                TOUCHED
-                            } else {
-                                TOUCHED | UNSAFE
-                            };
-                            marks[i + dims[0] * (j + dims[1] * k)].fetch_or(m, Ordering::Relaxed);
-                        }
+                        let m = reference_mark(&cell, tri, nrm, clear);
+                        marks[i + dims[0] * (j + dims[1] * k)].fetch_or(m, Ordering::Relaxed);
                     }
                 }
             }
@@ -723,13 +738,7 @@ mod tests {
                             min: cmin,
                             max: cmin + DVec3::splat(h),
                         };
-                        let want = if !cell_touches_triangle(&cell, &tb, tri, nrm) {
-                            0
-                        } else if nrm.dot(cell.center() - tri[0]).abs() > clear {
-                            TOUCHED
-                        } else {
-                            TOUCHED | UNSAFE
-                        };
+                        let want = reference_mark(&cell, tri, nrm, clear);
                         let at = &marks[i + dims[0] * (j + dims[1] * k)];
                         assert_eq!(
                             at.swap(0, Ordering::Relaxed),
