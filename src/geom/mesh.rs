@@ -266,16 +266,22 @@ impl TriMesh {
     /// then compared: with the others of their cube, and with those of the neighbouring cubes
     /// along the axes where they lie near a face. Most meshes have no busy cube at all.
     fn close_pairs(&self, tol: f64) -> Vec<(u32, u32)> {
+        let mut lp = crate::geom::Lap::new("weld");
         let b = self.bounds();
+        lp.lap("bounds");
         // At most 2^20 cubes along an axis, so that a key packs into 3 × 21 bits.
         let g = (b.size().max_element() / (1u64 << 20) as f64).max(4.0 * tol);
         let inv = 1.0 / g;
-        // (Truncation is the floor here: every coordinate is at least the box's.)
+        // (Truncation is the floor here: every coordinate is at least the box's, and below
+        // 2^21 cubes from it.)
         let cell = |p: DVec3| {
             let q = (p - b.min) * inv;
-            [q.x as u64, q.y as u64, q.z as u64]
+            [q.x as i64 as u64, q.y as i64 as u64, q.z as i64 as u64]
         };
         let pack = |c: [u64; 3]| c[0] << 42 | c[1] << 21 | c[2];
+        // A vertex is near a face of its cube when within 2 tol of it: the fraction of the cube
+        // within `near` of the face (a rounding of 2 tol / g, far inside the 2× slack).
+        let near = 2.0 * tol * inv;
         // Which axes' neighbour cubes a vertex must look into (-1, 0 or +1 per axis).
         let steps = |p: DVec3| {
             let q = (p - b.min) * inv;
@@ -283,13 +289,19 @@ impl TriMesh {
             let mut step = [0i64; 3];
             for a in 0..3 {
                 let f = q[a] - c[a] as f64;
-                if f * g <= 2.0 * tol {
+                if f <= near {
                     step[a] = -1;
-                } else if (1.0 - f) * g <= 2.0 * tol {
+                } else if 1.0 - f <= near {
                     step[a] = 1;
                 }
             }
             step
+        };
+        let is_near = |p: DVec3| {
+            let q = (p - b.min) * inv;
+            let f = q - q.trunc();
+            let near = DVec3::splat(near);
+            f.cmple(near).any() || (DVec3::ONE - f).cmple(near).any()
         };
         // The keys of the neighbour cubes of a vertex near a face of its cube.
         let neighbours = |p: DVec3, visit: &mut dyn FnMut(u64)| {
@@ -311,36 +323,53 @@ impl TriMesh {
                 }
             }
         };
-        // The cubes alone, and (in vertex order) whether each vertex is near a face of its cube.
-        let (mut cubes, near): (Vec<u64>, Vec<bool>) = self
-            .vertices
-            .par_iter()
-            .map(|&p| (pack(cell(p)), steps(p) != [0; 3]))
-            .unzip();
+        // The cubes alone, sorted, and the vertices near a face of their cube.
+        let (mut cubes, near_vertices): (Vec<u64>, Vec<u32>) = rayon::join(
+            || self.vertices.par_iter().map(|&p| pack(cell(p))).collect(),
+            || {
+                (0..self.vertices.len() as u32)
+                    .into_par_iter()
+                    .with_min_len(4096)
+                    .filter(|&i| is_near(self.vertices[i as usize]))
+                    .collect()
+            },
+        );
+        lp.lap("keys");
         crate::geom::morton::sort_keys(&mut cubes);
-        let occupied = |k: u64| cubes.binary_search(&k).is_ok();
+        lp.lap("sort");
         let mut busy: Vec<u64> = (1..cubes.len())
             .into_par_iter()
             .with_min_len(4096)
             .filter(|&at| cubes[at - 1] == cubes[at])
             .map(|at| cubes[at])
             .collect();
-        busy.par_extend(
-            (0..self.vertices.len())
-                .into_par_iter()
-                .with_min_len(4096)
-                .filter(|&i| near[i])
-                .flat_map_iter(|i| {
-                    let p = self.vertices[i];
-                    let mut found = Vec::new();
-                    neighbours(p, &mut |nk| {
-                        if occupied(nk) {
-                            found.extend([nk, pack(cell(p))]);
-                        }
-                    });
-                    found
-                }),
-        );
+        // The neighbour cubes of the near vertices (each with the vertex's own cube), sorted,
+        // then met with the occupied cubes in one merge.
+        let mut asked: Vec<(u64, u64)> = near_vertices
+            .par_iter()
+            .flat_map_iter(|&i| {
+                let p = self.vertices[i as usize];
+                let own = pack(cell(p));
+                let mut found = Vec::new();
+                neighbours(p, &mut |nk| found.push((nk, own)));
+                found
+            })
+            .collect();
+        asked.par_sort_unstable();
+        let mut at = 0;
+        for &(nk, own) in &asked {
+            // (A galloping search from the last place: the asked cubes ascend.)
+            let mut step = 1;
+            while at + step < cubes.len() && cubes[at + step] < nk {
+                step *= 2;
+            }
+            let end = (at + step + 1).min(cubes.len());
+            at += cubes[at..end].partition_point(|&k| k < nk);
+            if cubes.get(at) == Some(&nk) {
+                busy.extend([nk, own]);
+            }
+        }
+        lp.lap("busy cubes");
         if busy.is_empty() {
             return Vec::new();
         }
@@ -380,7 +409,7 @@ impl TriMesh {
                     .iter()
                     .take_while(same)
                     .for_each(|k| take(k.1));
-                if near[i as usize] {
+                if is_near(p) {
                     neighbours(p, &mut |nk| {
                         let lo = keys.partition_point(|k| k.0 < nk);
                         keys[lo..]

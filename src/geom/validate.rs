@@ -99,7 +99,9 @@ impl MeshReport {
         let ((unused_vertices, counts), (components, (signed_volume, area, degenerate_triangles))) =
             rayon::join(
                 || {
+                    let mut l2 = crate::geom::Lap::new("report");
                     let inc = Incidence::of(w);
+                    l2.lap("incidence");
                     let unused = (0..nv).filter(|&v| inc.around(v).is_empty()).count();
                     let counts = (0..nv)
                         .into_par_iter()
@@ -108,9 +110,17 @@ impl MeshReport {
                             scratch.examine(inc.around(v), v as u32)
                         })
                         .reduce(VertexCounts::default, VertexCounts::add);
+                    l2.lap("vertices");
                     (unused, counts)
                 },
-                || (count_components(w), w.volume_area_degenerate(area_eps)),
+                || {
+                    let mut l3 = crate::geom::Lap::new("report");
+                    let c = count_components(w);
+                    l3.lap("components");
+                    let v = w.volume_area_degenerate(area_eps);
+                    l3.lap("volume area");
+                    (c, v)
+                },
             );
         lp.lap("counts etc");
         let VertexCounts {
@@ -275,7 +285,7 @@ impl Incidence {
 }
 
 /// Edge and vertex counts of the report, summed over vertices.
-#[derive(Default, Clone, Copy)]
+#[derive(Default, Clone, Copy, PartialEq, Eq, Debug)]
 struct VertexCounts {
     /// Distinct undirected edges.
     edges: usize,
@@ -312,6 +322,18 @@ impl VertexScratch {
     /// triangles around `v` (`around`, as [`Incidence::around`] lists them) form one
     /// edge-connected fan.
     fn examine(&mut self, around: &[[u32; 2]], v: u32) -> VertexCounts {
+        if let Some(edges) = oriented_disc(around, v) {
+            return VertexCounts {
+                edges,
+                ..VertexCounts::default()
+            };
+        }
+        self.examine_any(around, v)
+    }
+
+    /// [`VertexScratch::examine`] for any vertex: its edges sorted and counted, its link
+    /// searched.
+    fn examine_any(&mut self, around: &[[u32; 2]], v: u32) -> VertexCounts {
         let mut out = VertexCounts::default();
         self.ends.clear();
         for &[a, b] in around {
@@ -396,6 +418,47 @@ impl VertexScratch {
         }
         comps
     }
+}
+
+/// The edges whose lower end is `v` if the triangles around `v` (`around`, as
+/// [`Incidence::around`] lists them) form one closed, consistently oriented fan; `None` if they
+/// may not (then [`VertexScratch::examine_any`] decides).
+///
+/// For the triangles `(v, a_i, b_i)`, the map `a_i ↦ b_i` is walked from `a_0`, each step to the
+/// first triangle whose `a` is the last `b`. If the walk meets every triangle once and comes
+/// back to `a_0`, the `a`s are distinct (a repeated `a` is never the first match), the `b`s are
+/// the same set, and no `a_i = b_i` (that step would meet triangle `i` again). So each edge
+/// `v–x` is in exactly two triangles at `v`, once as `v→x` and once as `x→v`: closed, manifold
+/// and consistent at `v`, with a link that is one cycle (not pinched). Its edges counted at `v`
+/// are those to an `a > v`.
+#[inline]
+fn oriented_disc(around: &[[u32; 2]], v: u32) -> Option<usize> {
+    let k = around.len();
+    if !(2..=64).contains(&k) {
+        return None;
+    }
+    let mut seen = 0u64;
+    let mut at = 0;
+    for _ in 0..k {
+        if seen >> at & 1 == 1 {
+            return None;
+        }
+        seen |= 1 << at;
+        let b = around[at][1];
+        at = around.iter().position(|n| n[0] == b)?;
+    }
+    // (k steps without a repeat met all k triangles.)
+    if at != 0 {
+        return None;
+    }
+    // (Triangles that repeat `v` are left to the general path.)
+    if around
+        .iter()
+        .any(|&[a, b]| a == v || b == v || [a, b] == Incidence::REPEAT)
+    {
+        return None;
+    }
+    Some(around.iter().filter(|n| n[0] > v).count())
 }
 
 /// Whether the edges `link` (at most 64; none or one count as connected) form one connected
@@ -555,6 +618,65 @@ mod tests {
             split > 1000 && joined > 1000,
             "{split} split, {joined} joined"
         );
+    }
+
+    #[test]
+    fn the_fan_walk_counts_every_vertex_as_the_general_examination_does() {
+        // Random fans: one cycle of a permutation (a closed, oriented disc), then broken by
+        // flipping, dropping, doubling or splicing triangles, or by a corner at `v` itself.
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut r = |m: u64| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) % m
+        };
+        let mut scratch = VertexScratch::default();
+        let mut fast = 0;
+        for trial in 0..50_000 {
+            let k = 2 + r(12) as usize;
+            let v = 5 + r(40) as u32;
+            let mut ring: Vec<u32> = (0..k as u32).map(|i| 2 * i + r(2) as u32 * 60).collect();
+            ring.sort_unstable();
+            ring.dedup();
+            for i in (1..ring.len()).rev() {
+                ring.swap(i, r(i as u64 + 1) as usize);
+            }
+            let n = ring.len();
+            if n < 2 {
+                continue;
+            }
+            let mut around: Vec<[u32; 2]> = (0..n).map(|i| [ring[i], ring[(i + 1) % n]]).collect();
+            // Two cycles at once (a pinched vertex) when split.
+            if trial % 8 == 1 && n >= 4 {
+                let h = n / 2;
+                around[h - 1][1] = ring[0];
+                around[n - 1][1] = ring[h];
+            }
+            match trial % 8 {
+                2 => around[r(n as u64) as usize].reverse(),
+                // A walk through `v` itself: (v, x, v) and (v, v, y) in place of (v, x, c), (v, c, y).
+                7 => {
+                    let i = r(n as u64) as usize;
+                    around[i][1] = v;
+                    around[(i + 1) % n][0] = v;
+                }
+                3 => {
+                    around.remove(r(n as u64) as usize);
+                }
+                4 => around.push(around[r(n as u64) as usize]),
+                5 => around[r(n as u64) as usize][r(2) as usize] = v,
+                6 => around[r(n as u64) as usize] = Incidence::REPEAT,
+                _ => {}
+            }
+            for i in (1..around.len()).rev() {
+                around.swap(i, r(i as u64 + 1) as usize);
+            }
+            let general = scratch.examine_any(&around, v);
+            assert_eq!(scratch.examine(&around, v), general, "{around:?} at {v}");
+            fast += oriented_disc(&around, v).is_some() as usize;
+        }
+        assert!(fast > 5000 && fast < 40_000, "{fast} fast");
     }
 
     #[test]

@@ -432,8 +432,8 @@ impl CappedIndex {
                     if !(jy && kz) {
                         return (hits, bad);
                     }
-                    for k in k0..=k1 {
-                        for j in j0..=j1 {
+                    for k in k0..k1 + 1 {
+                        for j in j0..j1 + 1 {
                             let c = centre(0, j, k);
                             let ray = WatertightRay::new(DVec3::new(x0, c.y, c.z), DVec3::X);
                             let row = (j + ny * k) as u32;
@@ -527,8 +527,8 @@ impl CappedIndex {
                     let lo = ((b.min - DVec3::splat(r) - self.origin) / hc).floor();
                     let hi = ((b.max + DVec3::splat(r) - self.origin) / hc).floor();
                     let clamp = |v: f64, d: usize| (v.max(0.0) as usize).min(d - 1);
-                    for jc in clamp(lo.y, cd[1])..=clamp(hi.y, cd[1]) {
-                        for ic in clamp(lo.x, cd[0])..=clamp(hi.x, cd[0]) {
+                    for jc in clamp(lo.y, cd[1])..clamp(hi.y, cd[1]) + 1 {
+                        for ic in clamp(lo.x, cd[0])..clamp(hi.x, cd[0]) + 1 {
                             let cmin =
                                 self.origin + DVec3::new(ic as f64, jc as f64, kc as f64) * hc;
                             let cell = Aabb {

@@ -214,8 +214,9 @@ impl Rows {
         if !(jy && kz) {
             return;
         }
-        for k in k0..=k1 {
-            for j in j0..=j1 {
+        // (Exclusive ranges: an inclusive one costs a flag test per step in the inner loops.)
+        for k in k0..k1 + 1 {
+            for j in j0..j1 + 1 {
                 let c = spec.center(0, j, k);
                 let ray = WatertightRay::new(DVec3::new(self.x0, c.y, c.z), DVec3::X);
                 let row = (j + ny * k) as u32;
@@ -437,9 +438,10 @@ pub(super) fn touched_cells(
     // The box lies in one cell, a sliver inside its faces: the triangle touches that cell (the
     // plane test could only pass).
     let one = i0 == i1 && j0 == j1 && k0 == k1;
-    for k in k0..=k1 {
-        for j in j0..=j1 {
-            for i in i0..=i1 {
+    // (Exclusive ranges: an inclusive one costs a flag test per step.)
+    for k in k0..k1 + 1 {
+        for j in j0..j1 + 1 {
+            for i in i0..i1 + 1 {
                 let cmin = min + DVec3::new(i as f64, j as f64, k as f64) * h;
                 let cell = Aabb {
                     min: cmin,
