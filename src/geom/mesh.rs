@@ -297,12 +297,7 @@ impl TriMesh {
             }
             step
         };
-        let is_near = |p: DVec3| {
-            let q = (p - b.min) * inv;
-            let f = q - q.trunc();
-            let near = DVec3::splat(near);
-            f.cmple(near).any() || (DVec3::ONE - f).cmple(near).any()
-        };
+        let is_near = |p: DVec3| steps(p) != [0; 3];
         // The keys of the neighbour cubes of a vertex near a face of its cube.
         let neighbours = |p: DVec3, visit: &mut dyn FnMut(u64)| {
             let (c, step) = (cell(p), steps(p));

@@ -590,16 +590,20 @@ mod tests {
         GridSpec::new(DVec3::new(-0.3, 0.2, -0.1), h, dims).unwrap()
     }
 
-    #[test]
-    fn the_bit_set_search_of_a_link_agrees_with_union_find() {
-        // Random small links over few ends, so that both connected and split ones occur.
-        let mut s = 0x2545_f491_4f6c_dd1du64;
-        let mut r = |m: u64| {
+    /// A xorshift generator from `seed`: each call gives a number below its argument.
+    fn below(mut s: u64) -> impl FnMut(u64) -> u64 {
+        move |m| {
             s ^= s << 13;
             s ^= s >> 7;
             s ^= s << 17;
             (s >> 11) % m
-        };
+        }
+    }
+
+    #[test]
+    fn the_bit_set_search_of_a_link_agrees_with_union_find() {
+        // Random small links over few ends, so that both connected and split ones occur.
+        let mut r = below(0x2545_f491_4f6c_dd1d);
         let mut scratch = VertexScratch::default();
         let (mut split, mut joined) = (0, 0);
         for trial in 0..20_000 {
@@ -624,13 +628,7 @@ mod tests {
     fn the_fan_walk_counts_every_vertex_as_the_general_examination_does() {
         // Random fans: one cycle of a permutation (a closed, oriented disc), then broken by
         // flipping, dropping, doubling or splicing triangles, or by a corner at `v` itself.
-        let mut s = 0x9e37_79b9_7f4a_7c15u64;
-        let mut r = |m: u64| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) % m
-        };
+        let mut r = below(0x9e37_79b9_7f4a_7c15);
         let mut scratch = VertexScratch::default();
         let mut fast = 0;
         for trial in 0..50_000 {
