@@ -131,7 +131,7 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
             .as_ref()
             .map_or(model.lattice.num_elems(), |o| o.count()),
         dofs: model.num_dofs(),
-        fixed_dofs: model.fixed.len(),
+        fixed_dofs: model.support_dofs(),
         method: format!("{:?}", sol.method).to_lowercase(),
         levels: sol.levels,
         iterations: sol.iterations(),

@@ -73,10 +73,11 @@ fn solve_in_pool(
     warm: Option<&[Vec<f64>]>,
     opts: &SolverOptions,
 ) -> Result<Vec<Vec<f64>>> {
+    let system_scale = model.system_scale(element_scale);
     let op = FineOperator {
         lat: model.lattice,
         ke: &model.element.stiffness,
-        scale: element_scale,
+        scale: &system_scale,
         fixed: &model.fixed,
     };
     let n = model.num_dofs();

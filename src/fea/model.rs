@@ -95,10 +95,15 @@ pub struct Model {
     pub material: Material,
     /// The shared element matrices.
     pub element: Element,
-    /// Fixed dofs, sorted.
+    /// Dofs held at zero, sorted: the supports' fixed dofs and every dof of a node outside the
+    /// model (identity rows of the system).
     pub fixed: Vec<usize>,
-    /// Per-dof flag: fixed.
+    /// Per-dof flag: in [`Model::fixed`].
     pub fixed_mask: Vec<bool>,
+    /// The elements in the system (`None`: all). The others have stiffness 0 whatever the
+    /// design says ([`Model::system_scale`]), and a node that touches none of the active
+    /// elements is no degree of freedom: it is held at zero and no support or load selects it.
+    pub active: Option<Vec<bool>>,
     /// Supports after selection.
     pub supports: Vec<SupportInfo>,
     /// Load cases, in order of first appearance.
@@ -121,6 +126,20 @@ impl Model {
         loads: &[Load],
         options: SolverOptions,
     ) -> Result<Model> {
+        Self::on_cells(grid, material, supports, loads, options, None)
+    }
+
+    /// [`Model::new`] with only the `active` elements in the system (one flag per grid cell;
+    /// `None`: all): supports and loads select among the nodes of active elements only, and a
+    /// region that selects none of them is an error.
+    pub fn on_cells(
+        grid: GridSpec,
+        material: Material,
+        supports: &[Support],
+        loads: &[Load],
+        options: SolverOptions,
+        active: Option<&[bool]>,
+    ) -> Result<Model> {
         material.validate()?;
         if !(options.tolerance.is_finite() && options.tolerance > 0.0) {
             return Err(Error::Invalid(format!(
@@ -133,6 +152,31 @@ impl Model {
         let ndof = lattice.num_dofs();
         let element = Element::new(&material, dim, grid.spacing);
         let mut warnings = Vec::new();
+        let active = match active {
+            Some(a) if a.len() != lattice.num_elems() => {
+                return Err(Error::Invalid(format!(
+                    "the active cells have {} flags but the grid has {} cells (internal)",
+                    a.len(),
+                    lattice.num_elems()
+                )));
+            }
+            Some(a) if a.iter().all(|&x| x) => None,
+            Some(a) if !a.iter().any(|&x| x) => {
+                return Err(Error::Invalid(
+                    "the domain has no cell: no cell centre lies inside the domain mesh; use a \
+                     smaller voxel"
+                        .into(),
+                ));
+            }
+            a => a.map(<[bool]>::to_vec),
+        };
+        let node_active = active.as_ref().map(|a| active_nodes(&lattice, a));
+        let in_model = |n: &usize| node_active.as_ref().is_none_or(|m| m[*n]);
+        let outside = if active.is_some() {
+            " of the domain's cells (a mesh domain's cells are those whose centre is inside)"
+        } else {
+            ""
+        };
 
         if supports.is_empty() {
             return Err(Error::Invalid(
@@ -142,14 +186,15 @@ impl Model {
         let mut fixed_mask = vec![false; ndof];
         let mut infos = Vec::new();
         for s in supports {
-            let nodes = s
+            let mut nodes = s
                 .region
                 .select(&grid, &lattice)
                 .map_err(|e| Error::Invalid(format!("support '{}': {e}", s.name)))?;
+            nodes.retain(in_model);
             if nodes.is_empty() {
                 return Err(Error::Invalid(format!(
-                    "support '{}' ({:?}) selects no grid node; grid nodes lie on multiples of the \
-                     voxel size from {}",
+                    "support '{}' ({:?}) selects no grid node{outside}; grid nodes lie on \
+                     multiples of the voxel size from {}",
                     s.name, s.region, grid.origin
                 )));
             }
@@ -175,6 +220,12 @@ impl Model {
         }
         let fixed: Vec<usize> = (0..ndof).filter(|&d| fixed_mask[d]).collect();
         check_rigid_modes(&grid, &lattice, &fixed)?;
+        if let Some(m) = &node_active {
+            for (n, _) in m.iter().enumerate().filter(|(_, a)| !**a) {
+                fixed_mask[dim * n..dim * (n + 1)].fill(true);
+            }
+        }
+        let fixed: Vec<usize> = (0..ndof).filter(|&d| fixed_mask[d]).collect();
 
         let mut cases: Vec<LoadCase> = Vec::new();
         for l in loads {
@@ -199,9 +250,11 @@ impl Model {
                         return Err(named(Error::Invalid(format!("force {f} is not finite"))));
                     }
                     nodes = l.region.select(&grid, &lattice).map_err(named)?;
+                    nodes.retain(in_model);
                     if nodes.is_empty() {
                         return Err(Error::Invalid(format!(
-                            "load '{}' ({:?}) selects no grid node",
+                            "load '{}' ({:?}) selects no grid node{outside}: it cannot act on the \
+                             part; move its region onto the part",
                             l.name, l.region
                         )));
                     }
@@ -247,7 +300,7 @@ impl Model {
                         } else {
                             c[face.axis] == 0
                         };
-                        if !on {
+                        if !on || active.as_ref().is_some_and(|a| !a[e]) {
                             continue;
                         }
                         let en = lattice.elem_nodes(c[0], c[1], c[2]);
@@ -298,6 +351,7 @@ impl Model {
             element,
             fixed,
             fixed_mask,
+            active,
             supports: infos,
             cases,
             options,
@@ -351,7 +405,28 @@ impl Model {
         }
     }
 
-    /// The full force vector of case `c` for the given element scales (gravity depends on them).
+    /// The stiffness scales the system uses for a design's `scale`: the same, but 0 on the
+    /// elements outside the model ([`Model::active`]); borrowed when every element is active.
+    pub fn system_scale<'s>(&self, scale: &'s [f64]) -> std::borrow::Cow<'s, [f64]> {
+        match &self.active {
+            None => std::borrow::Cow::Borrowed(scale),
+            Some(a) => std::borrow::Cow::Owned(
+                scale
+                    .iter()
+                    .zip(a)
+                    .map(|(&s, &a)| if a { s } else { 0.0 })
+                    .collect(),
+            ),
+        }
+    }
+
+    /// The dofs the supports fix (without the nodes outside the model).
+    pub fn support_dofs(&self) -> usize {
+        self.supports.iter().map(|s| s.dofs.len()).sum()
+    }
+
+    /// The full force vector of case `c` for the given element scales (gravity depends on them;
+    /// elements outside the model weigh nothing).
     pub fn force(&self, c: usize, scale: &[f64]) -> Vec<f64> {
         let case = &self.cases[c];
         let mut f = case.force.clone();
@@ -361,6 +436,9 @@ impl Model {
             let nn = self.lattice.nodes_per_elem();
             let w = self.material.density * self.element.volume / nn as f64;
             for (e, &s) in scale.iter().enumerate() {
+                if self.active.as_ref().is_some_and(|a| !a[e]) {
+                    continue;
+                }
                 let [i, j, k] = self.lattice.elem_coords(e);
                 let en = self.lattice.elem_nodes(i, j, k);
                 for &n in &en[..nn] {
@@ -377,6 +455,19 @@ impl Model {
     pub fn node_position(&self, n: usize) -> DVec3 {
         node_position(&self.grid, self.lattice.node_coords(n))
     }
+}
+
+/// Per node: whether some active element has it as a corner.
+fn active_nodes(lat: &Lattice, active: &[bool]) -> Vec<bool> {
+    let mut m = vec![false; lat.num_nodes()];
+    let nn = lat.nodes_per_elem();
+    for (e, _) in active.iter().enumerate().filter(|(_, a)| **a) {
+        let [i, j, k] = lat.elem_coords(e);
+        for &n in &lat.elem_nodes(i, j, k)[..nn] {
+            m[n] = true;
+        }
+    }
+    m
 }
 
 /// The rigid-body motions must all be blocked by the fixed dofs, or the problem is a mechanism.

@@ -49,15 +49,16 @@ pub fn element_fields(model: &Model, scale: &[f64], u: &[f64]) -> ElementFields 
 /// Reaction forces: `K u − f` at the fixed dofs (zero elsewhere), where `f` is the full load of
 /// case `c` including the parts that act directly on supported dofs.
 pub fn reactions(model: &Model, scale: &[f64], c: usize, u: &[f64]) -> Vec<f64> {
+    let scale = model.system_scale(scale);
     let op = FineOperator {
         lat: model.lattice,
         ke: &model.element.stiffness,
-        scale,
+        scale: &scale,
         fixed: &model.fixed,
     };
     let mut ku = vec![0.0; u.len()];
     op.apply_free(u, &mut ku);
-    let f = model.force(c, scale);
+    let f = model.force(c, &scale);
     let mut r = vec![0.0; u.len()];
     for &d in &model.fixed {
         r[d] = ku[d] - f[d];

@@ -172,6 +172,8 @@ impl<'m> Solver<'m> {
         }
         warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
         log::debug!("solve: design checks {:.4} s", t0.elapsed().as_secs_f64());
+        let system_scale = model.system_scale(element_scale);
+        let element_scale: &[f64] = &system_scale;
         let op = FineOperator {
             lat: model.lattice,
             ke: &model.element.stiffness,

@@ -90,6 +90,7 @@ impl Problem {
             max_iterations: s.max_iterations.unwrap_or(d.max_iterations),
             direct_max_dofs: s.direct_max_dofs.unwrap_or(d.direct_max_dofs),
             multigrid: MultigridOptions {
+                smoother: s.smoother.unwrap_or(d.multigrid.smoother),
                 omega: s.jacobi_omega.unwrap_or(d.multigrid.omega),
                 sweeps: s.smoothing_sweeps.unwrap_or(d.multigrid.sweeps),
                 max_coarse_dofs: s.max_coarse_dofs.unwrap_or(d.multigrid.max_coarse_dofs),
@@ -199,7 +200,9 @@ impl Problem {
         let options = self.solver_options()?;
         let supports = self.supports()?;
         let loads = self.loads()?;
-        Model::new(grid, material, &supports, &loads, options).map_err(|e| self.err(e))
+        let cells = self.domain_design()?;
+        let active = cells.as_ref().map(|o| o.cells.as_slice());
+        Model::on_cells(grid, material, &supports, &loads, options, active).map_err(|e| self.err(e))
     }
 
     /// The design the problem describes before any pruning: the domain's cells (centre inside)

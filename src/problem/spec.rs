@@ -259,7 +259,9 @@ pub struct SolverSpec {
     pub tolerance: Option<f64>,
     /// CG iteration limit, default 2000.
     pub max_iterations: Option<usize>,
-    /// Jacobi sweeps before and after each coarse correction, default 1.
+    /// `chebyshev` (default) or `jacobi`.
+    pub smoother: Option<crate::fea::multigrid::Smoother>,
+    /// Jacobi sweeps, or the Chebyshev degree, before and after each coarse correction, default 2.
     pub smoothing_sweeps: Option<usize>,
     /// Jacobi damping, default 0.6.
     pub jacobi_omega: Option<f64>,

@@ -10,6 +10,7 @@
 //! fine dofs are masked out of `P`, so the coarse operators see supports and voids exactly; a
 //! coarse dof whose interpolation touches only fixed dofs is *dead* (identity, no coupling).
 
+pub mod chebyshev;
 mod galerkin;
 mod stencil;
 mod transfer;
@@ -31,12 +32,27 @@ pub use stencil::{
 };
 pub use transfer::{prolong_add, restrict, restrict_residual};
 
+/// The smoother of every level but the coarsest.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Smoother {
+    /// Chebyshev–Jacobi of degree `sweeps` over the level's estimated spectrum of `D⁻¹A`
+    /// ([`chebyshev`]): converges on any geometry.
+    Chebyshev,
+    /// Damped Jacobi, `sweeps` times with factor `omega`: diverges on modes with
+    /// `omega · λ(D⁻¹A) > 2`, which real parts have.
+    Jacobi,
+}
+
 /// Multigrid settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MultigridOptions {
-    /// Damping factor of the Jacobi smoother.
+    /// The smoother.
+    pub smoother: Smoother,
+    /// Damping factor of the Jacobi smoother (unused by Chebyshev).
     pub omega: f64,
-    /// Smoothing sweeps before and after the coarse correction (the same, for symmetry).
+    /// Smoothing sweeps (Jacobi) or the polynomial degree (Chebyshev) before and after the
+    /// coarse correction (the same, for symmetry).
     pub sweeps: usize,
     /// Stop coarsening once a level has at most this many dofs.
     pub max_coarse_dofs: usize,
@@ -45,8 +61,9 @@ pub struct MultigridOptions {
 impl Default for MultigridOptions {
     fn default() -> Self {
         Self {
+            smoother: Smoother::Chebyshev,
             omega: 0.6,
-            sweeps: 1,
+            sweeps: 2,
             max_coarse_dofs: 3000,
         }
     }
@@ -88,8 +105,11 @@ impl LevelOp {
 struct Level {
     lat: Lattice,
     op: LevelOp,
-    /// `omega / diag` (single precision), zero at fixed or dead dofs.
+    /// `omega / diag` (Jacobi) or `1 / diag` (Chebyshev), single precision, zero at fixed or
+    /// dead dofs.
     inv_diag: Vec<f32>,
+    /// The Chebyshev interval (Chebyshev only).
+    bounds: chebyshev::Bounds,
     /// Fixed (fine) or dead (coarse) dofs.
     mask: Vec<bool>,
 }
@@ -101,6 +121,8 @@ struct Work {
     b: Vec<f64>,
     x: Vec<f64>,
     t: Vec<f64>,
+    /// The Chebyshev direction (allocated on first use).
+    d: Vec<f64>,
 }
 
 impl Work {
@@ -111,6 +133,7 @@ impl Work {
             b: vec![0.0; m],
             x: vec![0.0; m],
             t: vec![0.0; m],
+            d: Vec::new(),
         }
     }
 }
@@ -125,6 +148,44 @@ fn jacobi_first(x: &mut [f64], b: &[f64], d: &[f32]) {
         x.iter_mut().zip(b).zip(d).for_each(f);
     } else {
         x.par_iter_mut().zip(b).zip(d).for_each(f);
+    }
+}
+
+/// One Chebyshev step: `d = c_old d + c_res D⁻¹ (b − t)` (`t = A x`, or 0 when `None`),
+/// then `x += d`.
+fn chebyshev_step(
+    x: &mut [f64],
+    d: &mut [f64],
+    b: &[f64],
+    t: Option<&[f64]>,
+    inv_diag: &[f32],
+    c_old: f64,
+    c_res: f64,
+) {
+    let step = |x: &mut [f64], d: &mut [f64], b: &[f64], t: Option<&[f64]>, g: &[f32]| {
+        for i in 0..x.len() {
+            let r = b[i] - t.map_or(0.0, |t| t[i]);
+            d[i] = c_old * d[i] + c_res * f64::from(g[i]) * r;
+            x[i] += d[i];
+        }
+    };
+    if x.len() < PAR_MIN_LEN {
+        step(x, d, b, t, inv_diag);
+    } else {
+        const CHUNK: usize = 8192;
+        x.par_chunks_mut(CHUNK)
+            .zip(d.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, (xc, dc))| {
+                let r = c * CHUNK..c * CHUNK + xc.len();
+                step(
+                    xc,
+                    dc,
+                    &b[r.clone()],
+                    t.map(|t| &t[r.clone()]),
+                    &inv_diag[r],
+                );
+            });
     }
 }
 
@@ -164,6 +225,7 @@ fn inverse_diagonal(omega: f64, diag: &[f64], mask: &[bool], out: &mut Vec<f32>)
 /// element products of the Galerkin levels, the coarse matrix pattern and its symbolic
 /// Cholesky analysis, work vectors).
 pub struct Hierarchy {
+    smoother: Smoother,
     omega: f64,
     sweeps: usize,
     levels: Vec<Level>,
@@ -215,6 +277,7 @@ impl Hierarchy {
                     LevelOp::Full(Stencil::zeros(lat))
                 },
                 inv_diag: Vec::new(),
+                bounds: chebyshev::Bounds::from_estimate(1.0),
                 mask: if li == 0 {
                     fixed_mask.to_vec()
                 } else {
@@ -224,7 +287,14 @@ impl Hierarchy {
             .collect();
         let mut levels = levels;
         let mut products = products;
-        fill_levels(&mut levels, &products, &patterns, opts.omega, op)?;
+        fill_levels(
+            &mut levels,
+            &products,
+            &patterns,
+            opts.smoother,
+            opts.omega,
+            op,
+        )?;
         // The coarsest Galerkin operator can be singular (semidefinite) where an odd lattice was
         // coarsened past its last node beside a support: two coarse nodes then reach the same
         // free fine nodes only, so v = e_a − e_b has P v = 0 on the free dofs. A restricted
@@ -266,7 +336,14 @@ impl Hierarchy {
                             let li = levels.len() - 1;
                             if matches!(levels[li].op, LevelOp::Half(_)) {
                                 levels[li].op = LevelOp::Full(Stencil::zeros(levels[li].lat));
-                                fill_levels(&mut levels[..], &products, &patterns, opts.omega, op)?;
+                                fill_levels(
+                                    &mut levels[..],
+                                    &products,
+                                    &patterns,
+                                    opts.smoother,
+                                    opts.omega,
+                                    op,
+                                )?;
                             }
                         }
                     }
@@ -285,6 +362,7 @@ impl Hierarchy {
             t0.elapsed().as_secs_f64()
         );
         Ok(Self {
+            smoother: opts.smoother,
             omega: opts.omega,
             sweeps: opts.sweeps.max(1),
             levels,
@@ -312,6 +390,7 @@ impl Hierarchy {
             &mut self.levels,
             &self.products,
             &self.patterns,
+            self.smoother,
             self.omega,
             op,
         )?;
@@ -390,11 +469,8 @@ impl Hierarchy {
             mask_zero(x, mask);
             return;
         }
-        let sweeps = self.sweeps;
-        jacobi_first(x, b, &self.levels[l].inv_diag);
-        for _ in 1..sweeps {
-            self.smooth(op, l, b, x, t);
-        }
+        let mut d = std::mem::take(&mut self.work[l].d);
+        self.presmooth(op, l, b, x, t, &mut d);
         // Coarse correction: b_c = Pᵀ (b − A x), solved recursively, then x += P x_c.
         let mut wc = std::mem::take(&mut self.work[l + 1]);
         {
@@ -408,8 +484,78 @@ impl Hierarchy {
             prolong_add(&lf.lat, &lc.lat, &wc.x, x, &lf.mask);
         }
         self.work[l + 1] = wc;
-        for _ in 0..sweeps {
-            self.smooth(op, l, b, x, t);
+        self.postsmooth(op, l, b, x, t, &mut d);
+        self.work[l].d = d;
+    }
+
+    /// Smoothing from `x = 0` before the coarse correction; `t`, `d` scratch.
+    fn presmooth(
+        &self,
+        op: &FineOperator,
+        l: usize,
+        b: &[f64],
+        x: &mut [f64],
+        t: &mut [f64],
+        d: &mut Vec<f64>,
+    ) {
+        match self.smoother {
+            Smoother::Jacobi => {
+                jacobi_first(x, b, &self.levels[l].inv_diag);
+                for _ in 1..self.sweeps {
+                    self.smooth(op, l, b, x, t);
+                }
+            }
+            Smoother::Chebyshev => self.chebyshev(op, l, b, x, t, d, true),
+        }
+    }
+
+    /// Smoothing from the corrected `x`, the adjoint of [`Hierarchy::presmooth`].
+    fn postsmooth(
+        &self,
+        op: &FineOperator,
+        l: usize,
+        b: &[f64],
+        x: &mut [f64],
+        t: &mut [f64],
+        d: &mut Vec<f64>,
+    ) {
+        match self.smoother {
+            Smoother::Jacobi => {
+                for _ in 0..self.sweeps {
+                    self.smooth(op, l, b, x, t);
+                }
+            }
+            Smoother::Chebyshev => self.chebyshev(op, l, b, x, t, d, false),
+        }
+    }
+
+    /// `sweeps` steps of the Chebyshev recurrence on level `l` ([`chebyshev`]); `from_zero`
+    /// skips the first residual (`x = 0`, `r = b`).
+    #[allow(clippy::too_many_arguments)]
+    fn chebyshev(
+        &self,
+        op: &FineOperator,
+        l: usize,
+        b: &[f64],
+        x: &mut [f64],
+        t: &mut [f64],
+        d: &mut Vec<f64>,
+        from_zero: bool,
+    ) {
+        let lv = &self.levels[l];
+        let mut rec = chebyshev::Recurrence::new(lv.bounds);
+        d.resize(x.len(), 0.0);
+        if from_zero {
+            x.fill(0.0);
+            chebyshev_step(x, d, b, None, &lv.inv_diag, 0.0, rec.first());
+        } else {
+            apply_level(op, lv, x, t);
+            chebyshev_step(x, d, b, Some(t), &lv.inv_diag, 0.0, rec.first());
+        }
+        for _ in 1..self.sweeps {
+            apply_level(op, lv, x, t);
+            let (c_old, c_res) = rec.step();
+            chebyshev_step(x, d, b, Some(t), &lv.inv_diag, c_old, c_res);
         }
     }
 }
@@ -425,21 +571,46 @@ fn half_level(lats: &[Lattice], products: &[Option<ElementProducts>], li: usize)
         && products[li + 1].is_some()
 }
 
-/// The fine level's smoother for the design of `op`.
-fn fine_smoother(lv: &mut Level, omega: f64, op: &FineOperator) {
-    inverse_diagonal(omega, &op.diagonal(), &lv.mask, &mut lv.inv_diag);
+/// The factor of the inverse diagonal: ω for Jacobi, 1 for Chebyshev (its weights come from
+/// the recurrence).
+fn diagonal_factor(smoother: Smoother, omega: f64) -> f64 {
+    match smoother {
+        Smoother::Jacobi => omega,
+        Smoother::Chebyshev => 1.0,
+    }
 }
 
-/// Stencils, diagonals and masks of every level for the design of `op`.
+/// The Chebyshev interval of level `l` from its estimated spectrum (not for the coarsest
+/// level, which is solved directly, nor for Jacobi).
+fn estimate_bounds(levels: &mut [Level], l: usize, smoother: Smoother, op: &FineOperator) {
+    if smoother != Smoother::Chebyshev || l + 1 == levels.len() {
+        return;
+    }
+    let lv = &levels[l];
+    let est =
+        chebyshev::estimate_lambda_max(|x, y| apply_level(op, lv, x, y), &lv.inv_diag, &lv.mask);
+    log::debug!("multigrid set-up: level {l} λ_max(D⁻¹A) ≈ {est:.4}");
+    levels[l].bounds = chebyshev::Bounds::from_estimate(est);
+}
+
+/// Stencils, diagonals, masks and smoother intervals of every level for the design of `op`.
 fn fill_levels(
     levels: &mut [Level],
     products: &[Option<ElementProducts>],
     patterns: &[u32],
+    smoother: Smoother,
     omega: f64,
     op: &FineOperator,
 ) -> Result<()> {
     let t0 = std::time::Instant::now();
-    fine_smoother(&mut levels[0], omega, op);
+    let factor = diagonal_factor(smoother, omega);
+    inverse_diagonal(
+        factor,
+        &op.diagonal(),
+        &levels[0].mask,
+        &mut levels[0].inv_diag,
+    );
+    estimate_bounds(levels, 0, smoother, op);
     for li in 1..levels.len() {
         let (done, rest) = levels.split_at_mut(li);
         let lv = &mut rest[0];
@@ -467,10 +638,11 @@ fn fill_levels(
         };
         lv.mask.clear();
         lv.mask.extend(diag.iter().map(|&g| g == 0.0));
-        inverse_diagonal(omega, &diag, &lv.mask, &mut lv.inv_diag);
+        inverse_diagonal(factor, &diag, &lv.mask, &mut lv.inv_diag);
+        let elems = lv.lat.elems;
+        estimate_bounds(levels, li, smoother, op);
         log::debug!(
-            "multigrid set-up: level {li} {:?} {:.4} s",
-            lv.lat.elems,
+            "multigrid set-up: level {li} {elems:?} {:.4} s",
             t0.elapsed().as_secs_f64()
         );
     }
