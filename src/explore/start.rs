@@ -20,10 +20,14 @@ pub struct Start {
 }
 
 impl Start {
-    /// The whole domain of `model`, nothing preserved.
+    /// The whole domain of `model` (its active cells, [`Model::active`]), nothing preserved.
     pub fn domain(model: &Model) -> Start {
+        let mut occupancy = Occupancy::filled(model.grid, true);
+        if let Some(a) = &model.active {
+            occupancy.cells.copy_from_slice(a);
+        }
         Start {
-            occupancy: Occupancy::filled(model.grid, true),
+            occupancy,
             preserved: Vec::new(),
         }
     }

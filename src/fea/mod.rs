@@ -28,6 +28,7 @@ pub mod bc;
 pub mod direct;
 pub mod element;
 pub mod lattice;
+pub mod mechanisms;
 pub mod model;
 pub mod multigrid;
 pub mod operator;

@@ -170,6 +170,32 @@ impl Model {
             }
             a => a.map(<[bool]>::to_vec),
         };
+        // Only the pieces of the cells that are face-connected to a support are in the model
+        // (a piece held by an edge or a corner turns about it: a mechanism).
+        let active = match active {
+            None => None,
+            Some(a) => {
+                let node_active = active_nodes(&lattice, &a);
+                let mut supported = Vec::new();
+                for s in supports {
+                    let nodes = s
+                        .region
+                        .select(&grid, &lattice)
+                        .map_err(|e| Error::Invalid(format!("support '{}': {e}", s.name)))?;
+                    supported.extend(nodes.into_iter().filter(|&n| node_active[n]));
+                }
+                let kept = crate::fea::mechanisms::supported_pieces(&lattice, &a, &supported);
+                let (dropped, pieces) = kept.dropped;
+                if dropped > 0 {
+                    warnings.push(format!(
+                        "{dropped} of the domain's cells, in {pieces} piece(s) joined to the \
+                         supported part by edges or corners only (no shared face), or not at all, \
+                         are left out of the model: a voxel model carries no load through them"
+                    ));
+                }
+                Some(kept.cells)
+            }
+        };
         let node_active = active.as_ref().map(|a| active_nodes(&lattice, a));
         let in_model = |n: &usize| node_active.as_ref().is_none_or(|m| m[*n]);
         let outside = if active.is_some() {

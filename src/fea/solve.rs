@@ -171,6 +171,11 @@ impl<'m> Solver<'m> {
             errors.extend(e);
         }
         warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
+        if log::log_enabled!(log::Level::Debug) {
+            let solid: Vec<bool> = element_scale.iter().map(|&s| s >= 0.5).collect();
+            let c = crate::fea::mechanisms::count(&model.lattice, &solid);
+            log::debug!("solve: near-mechanisms of the cells of scale ≥ ½: {c:?}");
+        }
         log::debug!("solve: design checks {:.4} s", t0.elapsed().as_secs_f64());
         let system_scale = model.system_scale(element_scale);
         let element_scale: &[f64] = &system_scale;
