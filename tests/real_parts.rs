@@ -105,15 +105,26 @@ fn a_mesh_domain_model_matches_the_box_model_with_vanishing_void() {
         Some(&cells.cells),
     )
     .unwrap();
-    let sp = solve_with(&part, &part.element_scales(Some(&cells)).unwrap(), None, &opts).unwrap();
+    let sp = solve_with(
+        &part,
+        &part.element_scales(Some(&cells)).unwrap(),
+        None,
+        &opts,
+    )
+    .unwrap();
     for (void, agrees) in [(1e-9, true), (1e-3, false)] {
         let m = Material {
             void_scale: void,
             ..material
         };
         let boxed = Model::new(grid, m, &supports, std::slice::from_ref(&load), opts).unwrap();
-        let sb = solve_with(&boxed, &boxed.element_scales(Some(&cells)).unwrap(), None, &opts)
-            .unwrap();
+        let sb = solve_with(
+            &boxed,
+            &boxed.element_scales(Some(&cells)).unwrap(),
+            None,
+            &opts,
+        )
+        .unwrap();
         let rel = (sp.compliance() - sb.compliance()).abs() / sp.compliance();
         let (up, ub) = (&sp.cases[0].displacement, &sb.cases[0].displacement);
         let umax = up.iter().fold(0.0f64, |a, v| a.max(v.abs()));
@@ -123,10 +134,16 @@ fn a_mesh_domain_model_matches_the_box_model_with_vanishing_void() {
             .enumerate()
             .filter(|(d, _)| !part.fixed_mask[*d])
             .fold(0.0f64, |a, (_, (x, y))| a.max((x - y).abs()));
-        eprintln!("void {void}: compliance {rel:e}, displacement {:e}", dmax / umax);
+        eprintln!(
+            "void {void}: compliance {rel:e}, displacement {:e}",
+            dmax / umax
+        );
         if agrees {
             assert!(rel < 1e-6, "void {void}: compliance {rel}");
-            assert!(dmax < 1e-5 * umax, "void {void}: displacement {dmax} of {umax}");
+            assert!(
+                dmax < 1e-5 * umax,
+                "void {void}: displacement {dmax} of {umax}"
+            );
         } else {
             assert!(rel > 1e-4, "void {void}: compliance {rel}");
         }
@@ -142,7 +159,10 @@ fn a_load_beside_a_mesh_domain_is_an_error() {
         .replace("min = [-20, -30, 94]", "min = [-20, 22, 94]");
     let p = Problem::parse(&text, Path::new("data/rocker/rocker.toml")).unwrap();
     let e = p.model().err().unwrap().to_string();
-    assert!(e.contains("load 'top'") && e.contains("cannot act on the part"), "{e}");
+    assert!(
+        e.contains("load 'top'") && e.contains("cannot act on the part"),
+        "{e}"
+    );
 }
 
 /// A thin diagonal strut, 3% of a 28³ box, clamped at the bottom and pushed sideways at the top:

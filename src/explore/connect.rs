@@ -46,17 +46,47 @@ pub fn disconnected_load(lat: &Lattice, roles: &Roles, density: &[f64]) -> Optio
 
 /// The material elements connected to a support through face-adjacent material.
 pub fn reached(lat: &Lattice, roles: &Roles, density: &[f64]) -> Vec<bool> {
+    reached_from(lat, roles, density, |d| d >= SOLID_FRACTION)
+}
+
+/// Clear (set to 0) the material that floats: elements with a positive fraction that no path
+/// of face-adjacent elements with material joins to a support (frozen elements stay). Returns
+/// how many were cleared. Such material is held by the ersatz void alone: it carries nothing,
+/// and its near-rigid-body modes (stiffness contrast 1/`void_stiffness`) are what made CG slow
+/// on the thresholded designs of real parts (the rocker arm at 1 mm: past 600 iterations per
+/// solve and growing at vf 0.7 with them, at most 214 without; README, real parts).
+///
+/// Material joined to the supports only through cut elements (fraction below ½) stays: in the
+/// fractional model those carry load, and clearing it makes the compliance jump (the 2D
+/// cantilever then stops at vf 0.307 on a jump of 1.47 instead of reaching 0.3).
+pub fn clear_floating(lat: &Lattice, roles: &Roles, density: &mut [f64]) -> usize {
+    let seen = reached_from(lat, roles, density, |d| d > 0.0);
+    let clear: Vec<usize> = (0..density.len())
+        .filter(|&e| density[e] > 0.0 && !seen[e] && !roles.frozen[e])
+        .collect();
+    clear.iter().for_each(|&e| density[e] = 0.0);
+    clear.len()
+}
+
+/// The elements whose fraction passes `material`, connected to a support through
+/// face-adjacent such elements.
+fn reached_from(
+    lat: &Lattice,
+    roles: &Roles,
+    density: &[f64],
+    material: impl Fn(f64) -> bool,
+) -> Vec<bool> {
     let ne = lat.num_elems();
     let mut seen = vec![false; ne];
     let mut stack: Vec<usize> = (0..ne)
-        .filter(|&e| roles.supported[e] && density[e] >= SOLID_FRACTION)
+        .filter(|&e| roles.supported[e] && material(density[e]))
         .collect();
     stack.iter().for_each(|&e| seen[e] = true);
     let [nx, ny, nz] = lat.elems;
     while let Some(e) = stack.pop() {
         let [i, j, k] = lat.elem_coords(e);
         let mut visit = |o: usize| {
-            if !seen[o] && density[o] >= SOLID_FRACTION {
+            if !seen[o] && material(density[o]) {
                 seen[o] = true;
                 stack.push(o);
             }

@@ -35,7 +35,7 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::explore::combine::{Analysed, Sensitivity, sensitivity};
-use crate::explore::connect::disconnected_load;
+use crate::explore::connect::{clear_floating, disconnected_load};
 use crate::explore::filter::Filter;
 use crate::explore::front::{Design, FrontPoint, ParetoFront, StopReason, Undelivered};
 use crate::explore::settings::Settings;
@@ -551,13 +551,14 @@ impl<'a> Tracer<'a> {
                 s.subsamples,
             );
             let tau = ls.find(target_elems)?;
-            let density = ls.density(tau, &self.roles.frozen);
+            let mut density = ls.density(tau, &self.roles.frozen);
             if s.check_connectivity
                 && let Some(l) = disconnected_load(lat, &self.roles, &density)
             {
                 result = Err(Failure::Disconnected(l));
                 break;
             }
+            clear_floating(lat, &self.roles, &mut density);
             // Inner iterates are solved to a looser tolerance; the one that ends the loop is
             // solved again to the full tolerance (from the loose solution, on the same
             // hierarchy) before its compliance and sensitivity are used.

@@ -63,7 +63,11 @@ pub fn count(lat: &Lattice, solid: &[bool]) -> Counts {
         for d in axes {
             let (fi, fj, fk) = (i + d[0], j + d[1], k + d[2]);
             if at(fi, fj, fk) {
-                union(&mut parent, e, lat.elem(fi as usize, fj as usize, fk as usize));
+                union(
+                    &mut parent,
+                    e,
+                    lat.elem(fi as usize, fj as usize, fk as usize),
+                );
             }
             if !at(fi, fj, fk) && !at(i - d[0], j - d[1], k - d[2]) {
                 c.thin_cells += 1;
@@ -136,7 +140,10 @@ pub fn supported_pieces(lat: &Lattice, solid: &[bool], supported: &[usize]) -> P
     let nn = lat.nodes_per_elem();
     for e in (0..solid.len()).filter(|&e| solid[e]) {
         let [i, j, k] = lat.elem_coords(e);
-        if lat.elem_nodes(i, j, k)[..nn].iter().any(|&n| node_support[n]) {
+        if lat.elem_nodes(i, j, k)[..nn]
+            .iter()
+            .any(|&n| node_support[n])
+        {
             let r = find(&mut parent, e);
             held[r] = true;
         }
@@ -217,7 +224,12 @@ mod tests {
         let s = grid(&lat, &[[1, 1, 1], [2, 2, 1]]);
         let c = count(&lat, &s);
         assert_eq!(
-            (c.face_components, c.island_cells, c.edge_joints, c.corner_joints),
+            (
+                c.face_components,
+                c.island_cells,
+                c.edge_joints,
+                c.corner_joints
+            ),
             (2, 1, 1, 0)
         );
         // A third cell sharing a face with both closes the joint.
@@ -248,7 +260,10 @@ mod tests {
     fn two_cubes_joined_by_a_corner_are_one_corner_joint() {
         let lat = Lattice::new(3, [3, 3, 3]);
         let c = count(&lat, &grid(&lat, &[[0, 0, 0], [1, 1, 1]]));
-        assert_eq!((c.edge_joints, c.corner_joints, c.face_components), (0, 1, 2));
+        assert_eq!(
+            (c.edge_joints, c.corner_joints, c.face_components),
+            (0, 1, 2)
+        );
         // In 2D a diagonal pair is a corner joint.
         let lat = Lattice::new(2, [3, 3, 1]);
         let c = count(&lat, &grid(&lat, &[[0, 0, 0], [1, 1, 0]]));
@@ -259,8 +274,17 @@ mod tests {
     fn a_solid_block_has_no_near_mechanism_and_a_plate_is_thin_everywhere() {
         let lat = Lattice::new(3, [4, 3, 5]);
         let c = count(&lat, &vec![true; lat.num_elems()]);
-        assert_eq!(c, Counts { solid: 60, face_components: 1, ..Default::default() });
-        let plate: Vec<[usize; 3]> = (0..4).flat_map(|i| (0..3).map(move |j| [i, j, 2])).collect();
+        assert_eq!(
+            c,
+            Counts {
+                solid: 60,
+                face_components: 1,
+                ..Default::default()
+            }
+        );
+        let plate: Vec<[usize; 3]> = (0..4)
+            .flat_map(|i| (0..3).map(move |j| [i, j, 2]))
+            .collect();
         let c = count(&lat, &grid(&lat, &plate));
         assert_eq!((c.thin_cells, c.face_components, c.edge_joints), (12, 1, 0));
     }
