@@ -54,10 +54,7 @@ pub fn count(lat: &Lattice, solid: &[bool]) -> Counts {
     } else {
         &[[1, 0, 0], [0, 1, 0], [0, 0, 1]]
     };
-    for e in 0..solid.len() {
-        if !solid[e] {
-            continue;
-        }
+    for e in (0..solid.len()).filter(|&e| solid[e]) {
         c.solid += 1;
         let [i, j, k] = lat.elem_coords(e).map(|v| v as isize);
         for d in axes {
