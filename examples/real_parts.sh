@@ -32,7 +32,7 @@ run() { # name problem [voxel]
     "$name" "$pts" "$wall" "$((rss / 1024))" "$n" "$max" "$med"
 }
 run rocker-1mm data/rocker/rocker.toml 1.0
-run rocker-0.5mm data/rocker/rocker.toml 0.5
 run fandisk data/meshdomains/fandisk.toml
 run spot data/meshdomains/spot.toml
 run cow data/meshdomains/cow.toml
+run rocker-0.5mm data/rocker/rocker.toml 0.5
