@@ -32,6 +32,9 @@ pub enum Error {
     /// A numerical method failed (no convergence, breakdown, non-finite values).
     #[error("numerical failure: {0}")]
     Numerical(String),
+    /// The caller's progress callback asked to stop ([`crate::cancel`]); nothing was returned.
+    #[error("cancelled by the caller (progress callback); no result was produced")]
+    Cancelled,
 }
 
 impl Error {

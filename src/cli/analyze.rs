@@ -38,6 +38,110 @@ pub fn read_design(path: &Path, model: &Model) -> anyhow::Result<Occupancy> {
     Ok(crate::workflow::read_design(path, model.grid)?.occupancy)
 }
 
+/// One analysis, computed: the report of `analysis.json` and the fields of `analysis.vti`.
+pub struct Analysed {
+    /// `analysis.json`.
+    pub report: AnalysisReport,
+    /// The element scales the design gave (1 solid, the void scale elsewhere).
+    pub scale: Vec<f64>,
+    /// Per load case, in the problem's order.
+    pub cases: Vec<CaseFields>,
+}
+
+/// The fields of one load case.
+pub struct CaseFields {
+    /// The load case's name.
+    pub name: String,
+    /// Nodal displacements, `dim` values per lattice node ([`crate::fea::lattice::Lattice::node`]).
+    pub displacement: Vec<f64>,
+    /// Von Mises stress per element.
+    pub von_mises: Vec<f64>,
+    /// Strain energy density per element.
+    pub strain_energy_density: Vec<f64>,
+}
+
+/// Analyse `design` (default: the problem's domain) on `model`, the model of `problem`;
+/// `design_name` names it in the report. Warnings are in the report, not printed.
+pub fn analyze(
+    problem: &Problem,
+    model: &Model,
+    design: Option<&Occupancy>,
+    design_name: Option<String>,
+) -> anyhow::Result<Analysed> {
+    let scale = model.element_scales(design).map_err(|e| problem.err(e))?;
+    let sol = solve(model, &scale, None).map_err(|e| problem.err(e))?;
+    let d = model.dim();
+    let mut reports = Vec::new();
+    let mut cases = Vec::new();
+    for (c, cs) in sol.cases.iter().enumerate() {
+        let r = reactions(model, &scale, c, &cs.displacement);
+        let applied = total(model, &model.force(c, &scale), None);
+        let reacted = total(model, &r, None);
+        let fields = element_fields(model, &scale, &cs.displacement);
+        reports.push(CaseReport {
+            name: cs.name.clone(),
+            compliance: cs.compliance,
+            max_displacement: max_solid_displacement(model, &scale, &cs.displacement),
+            iterations: cs.iterations,
+            relative_residual: cs.relative_residual,
+            applied_force: applied.to_array()[..d].to_vec(),
+            reaction_force: reacted.to_array()[..d].to_vec(),
+            force_imbalance: (applied + reacted).length(),
+            reactions: model
+                .supports
+                .iter()
+                .map(|s| ReactionReport {
+                    support: s.name.clone(),
+                    force: total(model, &r, Some(&s.dofs)).to_array()[..d].to_vec(),
+                })
+                .collect(),
+            max_von_mises: fields.von_mises.iter().copied().fold(0.0, f64::max),
+        });
+        cases.push(CaseFields {
+            name: cs.name.clone(),
+            displacement: cs.displacement.clone(),
+            von_mises: fields.von_mises,
+            strain_energy_density: fields.strain_energy_density,
+        });
+    }
+    let mut warnings = model.warnings.clone();
+    warnings.extend(sol.warnings.iter().cloned());
+    let report = AnalysisReport {
+        problem: problem.path.display().to_string(),
+        design: design_name,
+        grid: GridReport::new(&model.grid, d),
+        elements: model.lattice.num_elems(),
+        solid_elements: design.map_or(model.lattice.num_elems(), |o| o.count()),
+        dofs: model.num_dofs(),
+        fixed_dofs: model.fixed.len(),
+        method: format!("{:?}", sol.method).to_lowercase(),
+        levels: sol.levels,
+        iterations: sol.iterations(),
+        seconds: sol.seconds,
+        setup_seconds: sol.setup_seconds,
+        compliance: sol.compliance(),
+        max_displacement: reports.iter().map(|c| c.max_displacement).fold(0.0, f64::max),
+        cases: reports,
+        warnings,
+        errors: sol.errors.clone(),
+    };
+    Ok(Analysed {
+        report,
+        scale,
+        cases,
+    })
+}
+
+/// The error of an analysis with error-level warnings (`errors` in `json_path`): its
+/// displacements and compliance do not describe the part.
+pub fn errors_message(problem: &Problem, errors: usize, json_path: &Path) -> String {
+    format!(
+        "{}: the analysis has {errors} error-level warning(s) (above, and `errors` in {}): its displacements and compliance do not describe the part",
+        problem.path.display(),
+        json_path.display()
+    )
+}
+
 /// Run the analysis.
 pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
     let problem = Problem::read(&args.problem)?;
@@ -51,63 +155,35 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
         None => problem.domain_design()?,
         Some(p) => Some(read_design(p, &model)?),
     };
-    let scale = model
-        .element_scales(design.as_ref())
-        .map_err(|e| problem.err(e))?;
-    for w in &model.warnings {
-        bar.suspend(|| eprintln!("warning: {w}"));
-    }
     bar.set_position(2);
     bar.set_message(format!(
         "solving {} dofs, {} load case(s)",
         model.num_dofs(),
         model.cases.len()
     ));
-    let sol = solve(&model, &scale, None).map_err(|e| problem.err(e))?;
+    let name = args.design.as_ref().map(|p| p.display().to_string());
+    let analysed = analyze(&problem, &model, design.as_ref(), name)?;
     bar.finish_and_clear();
-    for w in &sol.warnings {
+    let report = &analysed.report;
+    for w in &report.warnings {
         eprintln!("warning: {w}");
     }
-    for e in &sol.errors {
+    for e in &report.errors {
         eprintln!("error: {}: {e}", args.problem.display());
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
 
-    let d = model.dim();
-    let mut cases = Vec::new();
     let mut point_data: Vec<(String, Vec<f64>)> = Vec::new();
-    let mut cell_data: Vec<(String, Vec<f64>)> = vec![("design".into(), scale.clone())];
-    let single = sol.cases.len() == 1;
-    for (c, cs) in sol.cases.iter().enumerate() {
+    let mut cell_data: Vec<(String, Vec<f64>)> = vec![("design".into(), analysed.scale.clone())];
+    let single = analysed.cases.len() == 1;
+    let d = model.dim();
+    for cs in &analysed.cases {
         let suffix = if single {
             String::new()
         } else {
             format!("_{}", cs.name)
         };
-        let r = reactions(&model, &scale, c, &cs.displacement);
-        let applied = total(&model, &model.force(c, &scale), None);
-        let reacted = total(&model, &r, None);
-        let fields = element_fields(&model, &scale, &cs.displacement);
-        cases.push(CaseReport {
-            name: cs.name.clone(),
-            compliance: cs.compliance,
-            max_displacement: max_solid_displacement(&model, &scale, &cs.displacement),
-            iterations: cs.iterations,
-            relative_residual: cs.relative_residual,
-            applied_force: applied.to_array()[..d].to_vec(),
-            reaction_force: reacted.to_array()[..d].to_vec(),
-            force_imbalance: (applied + reacted).length(),
-            reactions: model
-                .supports
-                .iter()
-                .map(|s| ReactionReport {
-                    support: s.name.clone(),
-                    force: total(&model, &r, Some(&s.dofs)).to_array()[..d].to_vec(),
-                })
-                .collect(),
-            max_von_mises: fields.von_mises.iter().copied().fold(0.0, f64::max),
-        });
         let mut u3 = vec![0.0; 3 * model.lattice.num_nodes()];
         for (n, chunk) in cs.displacement.chunks(d).enumerate() {
             u3[3 * n..3 * n + d].copy_from_slice(chunk);
@@ -115,36 +191,12 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
         point_data.push((format!("displacement{suffix}"), u3));
         cell_data.push((
             format!("strain_energy_density{suffix}"),
-            fields.strain_energy_density,
+            cs.strain_energy_density.clone(),
         ));
-        cell_data.push((format!("von_mises{suffix}"), fields.von_mises));
+        cell_data.push((format!("von_mises{suffix}"), cs.von_mises.clone()));
     }
-    let mut warnings = model.warnings.clone();
-    warnings.extend(sol.warnings.iter().cloned());
-    let errors = sol.errors.clone();
-    let report = AnalysisReport {
-        problem: args.problem.display().to_string(),
-        design: args.design.as_ref().map(|p| p.display().to_string()),
-        grid: GridReport::new(&model.grid, d),
-        elements: model.lattice.num_elems(),
-        solid_elements: design
-            .as_ref()
-            .map_or(model.lattice.num_elems(), |o| o.count()),
-        dofs: model.num_dofs(),
-        fixed_dofs: model.fixed.len(),
-        method: format!("{:?}", sol.method).to_lowercase(),
-        levels: sol.levels,
-        iterations: sol.iterations(),
-        seconds: sol.seconds,
-        setup_seconds: sol.setup_seconds,
-        compliance: sol.compliance(),
-        max_displacement: cases.iter().map(|c| c.max_displacement).fold(0.0, f64::max),
-        cases,
-        warnings,
-        errors,
-    };
     let json_path = args.out.join("analysis.json");
-    write_json(&json_path, &report)?;
+    write_json(&json_path, report)?;
     let vti_path = args.out.join("analysis.vti");
     let points: Vec<Field> = point_data.iter().map(|f| as_field(f, 3)).collect();
     let cells: Vec<Field> = cell_data.iter().map(|f| as_field(f, 1)).collect();
@@ -165,13 +217,8 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
             vti_path.display()
         );
     }
-    if !sol.errors.is_empty() {
-        anyhow::bail!(
-            "{}: the analysis has {} error-level warning(s) (above, and `errors` in {}): its displacements and compliance do not describe the part",
-            args.problem.display(),
-            sol.errors.len(),
-            json_path.display()
-        );
+    if !report.errors.is_empty() {
+        anyhow::bail!(errors_message(&problem, report.errors.len(), &json_path));
     }
     Ok(())
 }

@@ -70,10 +70,10 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     let problem = Problem::read(&args.problem)?;
     problem.check_memory("explore", crate::memory::Work::Explore)?;
     let model = problem.model()?;
-    let (start, start_kind) = start_set(&problem, &model, args.from.as_deref(), args.quiet)?;
-    let mut settings = problem.file.explore.clone();
-    settings.term = crate::workflow::classify::explore_terms(&problem)?;
-    let settings = &settings;
+    let (start, start_kind) = start_set(&problem, &model, args.from.as_deref(), || {
+        Ok(super::prune::maximal_with_progress(&problem, args.quiet)?.0)
+    })?;
+    let settings = &settings_of(&problem)?;
     let front = trace_problem(&problem, &model, &start, settings, args.quiet)?;
 
     std::fs::create_dir_all(args.out.join("designs"))
@@ -133,6 +133,39 @@ pub(super) fn trace_problem(
     settings: &explore::Settings,
     quiet: bool,
 ) -> Result<ParetoFront> {
+    let bar = super::progress(quiet, 100, "explore");
+    let min_vf = settings.min_volume_fraction;
+    let mut observer = |p: &Progress| {
+        bar.set_position((100.0 * done_fraction(p, min_vf)) as u64);
+        let what = match &p.event {
+            Event::Retry(why) => format!("retry with a smaller step: {why}"),
+            _ => format!("inner iteration {}", p.inner_iteration),
+        };
+        bar.set_message(format!(
+            "vf {:.3}, compliance {}, {what}",
+            p.volume_fraction,
+            crate::report::sci(p.compliance, 5)
+        ));
+    };
+    let front = trace_observed(problem, model, start, settings, &mut observer)?;
+    bar.finish_and_clear();
+    Ok(front)
+}
+
+/// How far a trace that stops at `min_vf` has come, in [0, 1], at progress `p`.
+pub fn done_fraction(p: &Progress, min_vf: f64) -> f64 {
+    ((1.0 - p.volume_fraction) / (1.0 - min_vf)).clamp(0.0, 1.0)
+}
+
+/// [`trace_problem`] with any observer instead of the progress bar: it sees every iteration
+/// and may stop the trace ([`crate::cancel`]). Model warnings go to stderr.
+pub fn trace_observed<R: crate::cancel::Flow>(
+    problem: &Problem,
+    model: &Model,
+    start: &Start,
+    settings: &explore::Settings,
+    observer: &mut impl FnMut(&Progress) -> R,
+) -> Result<ParetoFront> {
     settings
         .validate(model)
         .map_err(|e| problem.err(format!("[explore]: {e}")))?;
@@ -151,33 +184,29 @@ pub(super) fn trace_problem(
     for w in &model.warnings {
         eprintln!("warning: {w}");
     }
-    let bar = super::progress(quiet, 100, "explore");
-    let min_vf = settings.min_volume_fraction;
-    let mut observer = |p: &Progress| {
-        let done = ((1.0 - p.volume_fraction) / (1.0 - min_vf)).clamp(0.0, 1.0);
-        bar.set_position((100.0 * done) as u64);
-        let what = match &p.event {
-            Event::Retry(why) => format!("retry with a smaller step: {why}"),
-            _ => format!("inner iteration {}", p.inner_iteration),
-        };
-        bar.set_message(format!(
-            "vf {:.3}, compliance {}, {what}",
-            p.volume_fraction,
-            crate::report::sci(p.compliance, 5)
-        ));
-    };
-    let front = explore::trace(model, start, settings, &mut terms, &filters, &mut observer)
-        .map_err(|e| problem.err(e))?;
-    bar.finish_and_clear();
-    Ok(front)
+    // The error keeps its kind (infeasible, numerical) under the file's name.
+    explore::trace(model, start, settings, &mut terms, &filters, observer).map_err(|e| match e {
+        crate::Error::Cancelled => e.into(),
+        e => anyhow::Error::new(e).context(problem.path.display().to_string()),
+    })
 }
 
-/// The start set: a previous prune's maximal element, the problem pruned now, or the domain.
-fn start_set(
+/// The explore settings of `problem` with the terms its requirements imply
+/// ([`crate::workflow::classify::explore_terms`]).
+pub fn settings_of(problem: &Problem) -> Result<explore::Settings> {
+    let mut settings = problem.file.explore.clone();
+    settings.term = crate::workflow::classify::explore_terms(problem)?;
+    Ok(settings)
+}
+
+/// The start set: a previous prune's maximal element (`from`, a folder with `maximal.grid`),
+/// the problem pruned now (by `prune`, when it has pointwise constraints), or the domain; and
+/// its kind in words.
+pub fn start_set(
     problem: &Problem,
     model: &Model,
     from: Option<&Path>,
-    quiet: bool,
+    prune: impl FnOnce() -> crate::Result<crate::prune::MaximalElement>,
 ) -> Result<(Start, &'static str)> {
     let spec = model.grid;
     if let Some(dir) = from {
@@ -214,7 +243,7 @@ fn start_set(
             "domain",
         ));
     }
-    let (max, _) = super::prune::maximal_with_progress(problem, quiet)?;
+    let max = prune()?;
     Ok((
         Start::maximal(&max),
         "maximal element of the pointwise constraints",
@@ -222,7 +251,7 @@ fn start_set(
 }
 
 /// Why the trace stopped, in words.
-pub(super) fn stop_text(r: &StopReason) -> String {
+pub fn stop_text(r: &StopReason) -> String {
     match r {
         StopReason::MinVolumeFraction => "reached min_volume_fraction".into(),
         StopReason::MaxDisplacement { exceeded } => {
@@ -234,23 +263,23 @@ pub(super) fn stop_text(r: &StopReason) -> String {
 }
 
 /// Extra `pareto.csv` columns: a name and one optional value per front point (empty when `None`).
-pub(super) type Column = (String, Vec<Option<bool>>);
+pub type Column = (String, Vec<Option<bool>>);
 
 /// The limits on delivered designs, for the CSV's columns.
 #[derive(Clone, Copy)]
-pub(super) struct Limits {
+pub struct Limits {
     /// `[explore] mass_limit`: a `mass` column.
-    pub(super) mass: Option<f64>,
+    pub mass: Option<f64>,
     /// `[explore] max_displacement`: a `design_max_displacement` column.
-    pub(super) displacement: Option<f64>,
+    pub displacement: Option<f64>,
     /// Also write `mass_limit_feasible` / `max_displacement_feasible` from the traced values
     /// (`run` leaves them to `check`'s columns).
-    pub(super) feasibility: bool,
+    pub feasibility: bool,
 }
 
 impl Limits {
     /// The limits of `settings`.
-    pub(super) fn of(settings: &explore::Settings, feasibility: bool) -> Limits {
+    pub fn of(settings: &explore::Settings, feasibility: bool) -> Limits {
         Limits {
             mass: settings.mass_limit,
             displacement: settings.max_displacement,
@@ -269,6 +298,12 @@ pub(super) fn write_csv(
     extra: &[Column],
     timings: bool,
 ) -> Result<()> {
+    let s = csv_text(front, limits, extra, timings);
+    std::fs::write(path, s).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The text of `pareto.csv` ([`write_csv`]).
+pub fn csv_text(front: &ParetoFront, limits: Limits, extra: &[Column], timings: bool) -> String {
     let mut s = String::from(
         "volume_fraction,volume,compliance,max_displacement,inner_iterations,converged,jump,solves,cg_iterations",
     );
@@ -339,7 +374,7 @@ pub(super) fn write_csv(
         }
         s.push('\n');
     }
-    std::fs::write(path, s).with_context(|| format!("cannot write {}", path.display()))
+    s
 }
 
 /// A CSV column name from a term name: lower case, non-alphanumerics as `_`.

@@ -72,7 +72,6 @@ pub fn run(args: &PruneArgs) -> Result<()> {
     problem.check_memory("prune", crate::memory::Work::Prune)?;
     let (max, constraints) = maximal_with_progress(&problem, args.quiet)?;
     let spec = max.occupancy.spec;
-    let cells = &max.domain;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
 
@@ -88,61 +87,24 @@ pub fn run(args: &PruneArgs) -> Result<()> {
     };
     geom::save_mesh(&surface, args.out.join("maximal.stl"))?;
     geom::save_mesh(&surface, args.out.join("maximal.glb"))?;
-    let k = spec.dims[2] / 2;
+    let k = section_layer(&spec);
     let paint = maximal_paint(&max);
     let scale = (800 / spec.dims[0].max(spec.dims[1])).clamp(1, 8);
     crate::report::section_png(&args.out.join("section.png"), &spec, k, &paint, scale)?;
 
-    // Forward checks, each by a method independent of the one that pruned.
     bar.set_position(1);
-    let checks: Vec<_> = constraints
-        .iter()
-        .filter_map(|(c, mode)| {
-            bar.set_message(format!("forward check of `{}`", c.name()));
-            c.check(&max.occupancy, *mode)
-        })
-        .collect();
+    let report = prune_report(
+        &problem,
+        &max,
+        &constraints,
+        &surface,
+        args.smooth,
+        t0,
+        |name| bar.set_message(format!("forward check of `{name}`")),
+    );
     bar.set_position(3);
     bar.finish_and_clear();
-    let checks_ok = checks.iter().all(|c| c.ok);
-    let report = PruneReport {
-        problem: args.problem.display().to_string(),
-        grid: GridReport::new(&spec, problem.dim()),
-        domain_volume: cells.volume(),
-        maximal_volume: max.volume(),
-        preserved_volume: max.preserved.iter().filter(|&&p| p).count() as f64 * spec.cell_volume(),
-        constraints: max
-            .provenance
-            .iter()
-            .map(|p| ConstraintReport {
-                name: p.name.clone(),
-                kind: p.kind.clone(),
-                class: p.class.to_string(),
-                mode: p.mode,
-                description: p.description.clone(),
-                removed_volume: p.removed_volume,
-                seconds: p.seconds,
-                points_per_second: cells.count() as f64 / p.seconds.max(1e-9),
-                test: p.test.clone(),
-                poses: p.poses,
-                certified_volume: p.certified_volume,
-                undecided_volume: p.undecided_volume,
-            })
-            .collect(),
-        checks,
-        checks_ok,
-        surface: SurfaceReport {
-            triangles: surface.triangles.len(),
-            volume: surface.signed_volume(),
-            smooth: args.smooth,
-        },
-        section_png: SectionReport {
-            file: "section.png".into(),
-            layer: k,
-            z: spec.center(0, 0, k).z,
-        },
-        seconds: t0.elapsed().as_secs_f64(),
-    };
+    let checks_ok = report.checks_ok;
     write_json(&args.out.join("report.json"), &report)?;
     for c in report.checks.iter().filter(|c| !c.ok) {
         eprintln!(
@@ -170,4 +132,72 @@ pub fn run(args: &PruneArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The layer of the section picture: the middle one.
+fn section_layer(spec: &geom::GridSpec) -> usize {
+    spec.dims[2] / 2
+}
+
+/// `report.json` of `feasible prune`: the maximal element `max` of `problem`, its forward
+/// checks (each by a method independent of the one that pruned; `on_check(name)` is called
+/// before each) and its exported `surface`; `seconds` counts from `t0`.
+pub fn prune_report(
+    problem: &Problem,
+    max: &crate::prune::MaximalElement,
+    constraints: &crate::problem::prune::Constraints,
+    surface: &geom::TriMesh,
+    smooth: bool,
+    t0: Instant,
+    mut on_check: impl FnMut(&str),
+) -> PruneReport {
+    let spec = max.occupancy.spec;
+    let cells = &max.domain;
+    let checks: Vec<_> = constraints
+        .iter()
+        .filter_map(|(c, mode)| {
+            on_check(c.name());
+            c.check(&max.occupancy, *mode)
+        })
+        .collect();
+    let checks_ok = checks.iter().all(|c| c.ok);
+    let k = section_layer(&spec);
+    PruneReport {
+        problem: problem.path.display().to_string(),
+        grid: GridReport::new(&spec, problem.dim()),
+        domain_volume: cells.volume(),
+        maximal_volume: max.volume(),
+        preserved_volume: max.preserved.iter().filter(|&&p| p).count() as f64 * spec.cell_volume(),
+        constraints: max
+            .provenance
+            .iter()
+            .map(|p| ConstraintReport {
+                name: p.name.clone(),
+                kind: p.kind.clone(),
+                class: p.class.to_string(),
+                mode: p.mode,
+                description: p.description.clone(),
+                removed_volume: p.removed_volume,
+                seconds: p.seconds,
+                points_per_second: cells.count() as f64 / p.seconds.max(1e-9),
+                test: p.test.clone(),
+                poses: p.poses,
+                certified_volume: p.certified_volume,
+                undecided_volume: p.undecided_volume,
+            })
+            .collect(),
+        checks,
+        checks_ok,
+        surface: SurfaceReport {
+            triangles: surface.triangles.len(),
+            volume: surface.signed_volume(),
+            smooth,
+        },
+        section_png: SectionReport {
+            file: "section.png".into(),
+            layer: k,
+            z: spec.center(0, 0, k).z,
+        },
+        seconds: t0.elapsed().as_secs_f64(),
+    }
 }

@@ -114,17 +114,31 @@ pub fn run(args: &RunArgs) -> Result<bool> {
             PathBuf::new(),
         ),
     };
-    let first = Problem::parse(&text, &source)?;
+    let given = args.problem.is_some();
+    run_source(&text, &source, &base, given, args.out.clone(), args.quiet, t0)
+}
+
+/// [`run`] on problem `text` read from `source` (relative paths start from `base`): a problem
+/// `given` by the user (its meshes are copied beside the run's `problem.toml`) or the built-in
+/// one; `out` as `--out`, `quiet` as `--quiet`, timings from `t0`.
+pub fn run_source(
+    text: &str,
+    source: &Path,
+    base: &Path,
+    given: bool,
+    out: Option<PathBuf>,
+    quiet: bool,
+    t0: Instant,
+) -> Result<bool> {
+    let first = Problem::parse(text, source)?;
     first.check_memory("run", crate::memory::Work::Explore)?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| Path::new("feasible-out").join(first.name()));
-    if let Some(p) = &args.problem {
-        check_out(&out, p)?;
+    let out = out.unwrap_or_else(|| Path::new("feasible-out").join(first.name()));
+    if given {
+        check_out(&out, source)?;
     }
     let staging = partial_dir(&out)?;
-    let result = run_staged(args, t0, &text, &source, &base, &out, &staging);
+    let args = Staged { given, quiet };
+    let result = run_staged(&args, t0, text, source, base, &out, &staging);
     if let Err(e) = result {
         // A failed run leaves no staging folder, and its messages name the user's problem
         // file, not the copy the run reads.
@@ -136,9 +150,17 @@ pub fn run(args: &RunArgs) -> Result<bool> {
     result
 }
 
+/// What [`run_staged`] needs of the command line.
+struct Staged {
+    /// A problem given by the user (not the built-in one).
+    given: bool,
+    /// `--quiet`.
+    quiet: bool,
+}
+
 /// The run proper, written into `staging` and published to `out` at the end.
 fn run_staged(
-    args: &RunArgs,
+    args: &Staged,
     t0: Instant,
     text: &str,
     source: &Path,
@@ -152,7 +174,7 @@ fn run_staged(
     }
     std::fs::create_dir_all(staging.join("designs"))
         .with_context(|| format!("cannot create {}", staging.display()))?;
-    let resolved = if args.problem.is_some() {
+    let resolved = if args.given {
         copy_problem(text, source, base, staging)?
     } else {
         std::fs::write(staging.join("latch2d.obj"), BUILTIN_ENVELOPE)

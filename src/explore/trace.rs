@@ -33,6 +33,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+use crate::cancel::{self, Flow};
 use crate::error::{Error, Result};
 use crate::explore::combine::{Analysed, Sensitivity, sensitivity};
 use crate::explore::connect::disconnected_load;
@@ -50,6 +51,9 @@ use crate::fea::{Model, Solution, Solver, SolverOptions};
 /// leaves the benchmark fronts as they are with full-tolerance iterates; 1e-5 moved the 2D
 /// one past a topology change.)
 pub const INNER_TOLERANCE: f64 = 1e-6;
+
+/// The tracer's view of the caller's observer: `Err(Error::Cancelled)` stops the trace.
+type Observer<'a> = dyn FnMut(&Progress) -> Result<()> + 'a;
 
 /// What the tracer is doing, for progress bars and logs.
 #[derive(Clone, Debug, PartialEq)]
@@ -80,15 +84,17 @@ pub struct Progress {
 }
 
 /// Trace the Pareto front of `model` from `start`; see the module doc. `terms` and `filters`
-/// shape the sensitivity; `observer` sees every iteration.
-pub fn trace(
+/// shape the sensitivity; `observer` sees every iteration and may stop the trace
+/// ([`crate::cancel`]: it then returns [`Error::Cancelled`]).
+pub fn trace<R: Flow>(
     model: &Model,
     start: &Start,
     settings: &Settings,
     terms: &mut [Box<dyn Term>],
     filters: &[Box<dyn Filter>],
-    observer: &mut dyn FnMut(&Progress),
+    observer: &mut impl FnMut(&Progress) -> R,
 ) -> Result<ParetoFront> {
+    let observer = &mut |p: &Progress| cancel::check(observer(p).flow());
     let mut tracer = Tracer::new(model, start, settings)?;
     let mut cur = tracer.initial(terms, filters, observer)?;
     let mut front = tracer.begin(&cur);
@@ -122,7 +128,7 @@ pub fn trace(
             }
             Err(why) if at_min => break tracer.failure(why),
             Err(why) => {
-                observer(&tracer.progress(Event::Retry(why.to_string()), target, step, 0, 0.0));
+                observer(&tracer.progress(Event::Retry(why.to_string()), target, step, 0, 0.0))?;
                 step = (0.5 * step).max(settings.min_step);
             }
         }
@@ -456,7 +462,7 @@ impl<'a> Tracer<'a> {
         &self,
         terms: &mut [Box<dyn Term>],
         filters: &[Box<dyn Filter>],
-        observer: &mut dyn FnMut(&Progress),
+        observer: &mut Observer,
     ) -> Result<Current> {
         let density: Vec<f64> = self.roles.start.iter().map(|&s| s as u8 as f64).collect();
         let (solution, compliance) = self.solve(&density, None, self.tolerance())?;
@@ -467,7 +473,7 @@ impl<'a> Tracer<'a> {
         smooth::smooth(lat, &mut field, &mut nodal);
         smooth::to_nodes(lat, &field, &mut nodal);
         let tau = self.start_nodes_min(&nodal);
-        observer(&self.progress(Event::Start, 1.0, 0.0, 0, compliance));
+        observer(&self.progress(Event::Start, 1.0, 0.0, 0, compliance))?;
         let max_displacement = self.max_displacement(&density, &solution);
         Ok(Current {
             target: 1.0,
@@ -517,7 +523,7 @@ impl<'a> Tracer<'a> {
         at_min: bool,
         terms: &mut [Box<dyn Term>],
         filters: &[Box<dyn Filter>],
-        observer: &mut dyn FnMut(&Progress),
+        observer: &mut Observer,
     ) -> Result<Outcome> {
         let t0 = Instant::now();
         let lat = &self.model.lattice;
@@ -572,7 +578,7 @@ impl<'a> Tracer<'a> {
                 spent.add_solve(&solution);
             }
             sens = self.sensitivity(&density, &solution, target, terms, filters)?;
-            observer(&self.progress(Event::Inner, target, step, it, compliance));
+            observer(&self.progress(Event::Inner, target, step, it, compliance))?;
             j_prev = compliance;
             let cur = Current {
                 target,
@@ -635,7 +641,7 @@ impl<'a> Tracer<'a> {
         }
         spent.seconds = t0.elapsed().as_secs_f64();
         if let Ok(c) = &result {
-            observer(&self.progress(Event::Accepted, c.vf, step, c.inner, c.compliance));
+            observer(&self.progress(Event::Accepted, c.vf, step, c.inner, c.compliance))?;
         }
         Ok(Outcome { result, spent })
     }

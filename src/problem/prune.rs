@@ -22,10 +22,11 @@ pub type Constraints = Vec<(Box<dyn PointwiseConstraint>, Mode)>;
 impl Problem {
     /// Phase 1 for this problem: the maximal element of its pointwise constraints on the domain
     /// grid (regularized when `[domain] regularize`), and the constraints it was built from.
-    /// `on_constraint(i, n, name)` is called before each of the `n` constraints (progress).
-    pub fn maximal_element(
+    /// `on_constraint(i, n, name)` is called before each of the `n` constraints (progress); it
+    /// may stop the call ([`crate::cancel`]).
+    pub fn maximal_element<R: crate::cancel::Flow>(
         &self,
-        mut on_constraint: impl FnMut(usize, usize, &str),
+        mut on_constraint: impl FnMut(usize, usize, &str) -> R,
     ) -> Result<(MaximalElement, Constraints)> {
         let spec = self.grid()?;
         let (domain, _) = self.domain()?;

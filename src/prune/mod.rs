@@ -183,18 +183,18 @@ impl MaximalElement {
 /// `domain`. `preserved` marks cells that
 /// must remain: if a constraint removes one, the problem is infeasible and the error says which
 /// constraint and where. `on_constraint(i, name)` is called before each constraint (progress).
-pub fn prune(
+pub fn prune<R: crate::cancel::Flow>(
     domain: &Occupancy,
     preserved: Option<&[bool]>,
     constraints: &[(Box<dyn PointwiseConstraint>, Mode)],
-    mut on_constraint: impl FnMut(usize, &str),
+    mut on_constraint: impl FnMut(usize, &str) -> R,
 ) -> Result<MaximalElement> {
     let spec = domain.spec;
     let mut cells = domain.cells.clone();
     let mut provenance = Vec::with_capacity(constraints.len());
     for (i, (c, mode)) in constraints.iter().enumerate() {
         let mode = *mode;
-        on_constraint(i, c.name());
+        crate::cancel::check(on_constraint(i, c.name()).flow())?;
         let t = Instant::now();
         let Classified {
             cells: ok,
