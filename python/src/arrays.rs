@@ -35,7 +35,13 @@ fn coerce<'py>(
 
 /// An `(n, 3)` array of real coordinates as points (`name` in errors).
 pub fn points(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<DVec3>> {
-    let arr = coerce(obj, name, "fiu", "float64", "real coordinates (float or int)")?;
+    let arr = coerce(
+        obj,
+        name,
+        "fiu",
+        "float64",
+        "real coordinates (float or int)",
+    )?;
     let arr: PyReadonlyArrayDyn<'_, f64> = arr.extract()?;
     let shape = arr.shape();
     if shape.len() != 2 || shape[1] != 3 {
@@ -43,7 +49,9 @@ pub fn points(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<DVec3>> {
             "{name}: expected shape (n, 3) (one x, y, z row per point), got {shape:?}"
         )));
     }
-    let flat = arr.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let flat = arr
+        .as_slice()
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
     Ok(flat
         .chunks_exact(3)
         .map(|c| DVec3::new(c[0], c[1], c[2]))
@@ -52,13 +60,7 @@ pub fn points(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<DVec3>> {
 
 /// An `(m, 3)` array of vertex indices below `vertices` as triangles.
 pub fn triangles(obj: &Bound<'_, PyAny>, vertices: usize) -> PyResult<Vec<[u32; 3]>> {
-    let arr = coerce(
-        obj,
-        "triangles",
-        "iu",
-        "int64",
-        "integer vertex indices",
-    )?;
+    let arr = coerce(obj, "triangles", "iu", "int64", "integer vertex indices")?;
     let arr: PyReadonlyArrayDyn<'_, i64> = arr.extract()?;
     let shape = arr.shape();
     if shape.len() != 2 || shape[1] != 3 {
@@ -66,7 +68,9 @@ pub fn triangles(obj: &Bound<'_, PyAny>, vertices: usize) -> PyResult<Vec<[u32; 
             "triangles: expected shape (m, 3) (three vertex indices per triangle), got {shape:?}"
         )));
     }
-    let flat = arr.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let flat = arr
+        .as_slice()
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
     flat.chunks_exact(3)
         .enumerate()
         .map(|(t, c)| {
@@ -109,7 +113,9 @@ pub fn grid_cells(obj: &Bound<'_, PyAny>, name: &str, dims: [usize; 3]) -> PyRes
     let flat = np.call_method1("ravel", (arr, "F"))?;
     let flat = np.call_method1("ascontiguousarray", (flat, "float64"))?;
     let flat: PyReadonlyArrayDyn<'_, f64> = flat.extract()?;
-    let values = flat.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let values = flat
+        .as_slice()
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
     if let Some(i) = values.iter().position(|v| !v.is_finite()) {
         return Err(PyValueError::new_err(format!(
             "{name}: cell {i} (Fortran order) is {}, not a finite value",

@@ -72,7 +72,9 @@ pub fn py_anyhow(e: anyhow::Error) -> PyErr {
     if let Some(inner) = e.downcast_ref::<feasible::Error>() {
         return from_error(inner, message);
     }
-    if e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some()) {
+    if e.chain()
+        .any(|c| c.downcast_ref::<std::io::Error>().is_some())
+    {
         return PyOSError::new_err(message);
     }
     ProblemError::new_err(message)

@@ -98,13 +98,19 @@ impl Mesh {
 
     /// Write the mesh; the format follows the extension (.stl, .obj, .glb).
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
-        py.detach(|| geom::save_mesh(&self.mesh, &path)).map_err(py_err)
+        py.detach(|| geom::save_mesh(&self.mesh, &path))
+            .map_err(py_err)
     }
 
     /// The vertex positions, an (n, 3) float64 array (a copy).
     #[getter]
     fn vertices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let flat: Vec<f64> = self.mesh.vertices.iter().flat_map(|v| v.to_array()).collect();
+        let flat: Vec<f64> = self
+            .mesh
+            .vertices
+            .iter()
+            .flat_map(|v| v.to_array())
+            .collect();
         arrays::rows(py, flat, 3)
     }
 

@@ -42,9 +42,9 @@ fn toml_value(obj: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
         return Ok(toml::Value::Boolean(obj.extract()?));
     }
     if obj.is_instance_of::<PyInt>() {
-        let v: i64 = obj
-            .extract()
-            .map_err(|_| PyValueError::new_err(format!("{key}: the integer {obj} does not fit in 64 bits")))?;
+        let v: i64 = obj.extract().map_err(|_| {
+            PyValueError::new_err(format!("{key}: the integer {obj} does not fit in 64 bits"))
+        })?;
         return Ok(toml::Value::Integer(v));
     }
     if obj.is_instance_of::<PyFloat>() {
@@ -87,9 +87,9 @@ fn toml_value(obj: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
 fn toml_table(d: &Bound<'_, PyDict>, key: &str) -> PyResult<toml::Table> {
     let mut t = toml::Table::new();
     for (k, v) in d.iter() {
-        let name: String = k.extract().map_err(|_| {
-            PyTypeError::new_err(format!("{key}: the key {k:?} is not a string"))
-        })?;
+        let name: String = k
+            .extract()
+            .map_err(|_| PyTypeError::new_err(format!("{key}: the key {k:?} is not a string")))?;
         let path = if key.is_empty() {
             name.clone()
         } else {
@@ -120,10 +120,16 @@ fn design_input(
         return Ok(d);
     }
     if let Ok(v) = obj.cast::<Voxels>() {
-        return Ok(DesignInput::new("<Voxels>", v.get().occupancy.resample(grid)));
+        return Ok(DesignInput::new(
+            "<Voxels>",
+            v.get().occupancy.resample(grid),
+        ));
     }
     if let Ok(m) = obj.cast::<Maximal>() {
-        return Ok(DesignInput::new("<Maximal>", m.get().max.occupancy.resample(grid)));
+        return Ok(DesignInput::new(
+            "<Maximal>",
+            m.get().max.occupancy.resample(grid),
+        ));
     }
     if let Ok(d) = obj.cast::<Design>() {
         return Ok(DesignInput::new("<Design>", d.get().cells().resample(grid)));
@@ -156,7 +162,8 @@ impl Problem {
         let problem = py
             .detach(|| feasible::problem::Problem::read(&path))
             .map_err(py_err)?;
-        let text = std::fs::read_to_string(&path).map_err(|e| py_err(feasible::Error::io(&path, e)))?;
+        let text =
+            std::fs::read_to_string(&path).map_err(|e| py_err(feasible::Error::io(&path, e)))?;
         Ok(Problem {
             problem,
             text,
@@ -171,8 +178,9 @@ impl Problem {
     #[pyo3(signature = (d, base = None))]
     fn from_dict(d: &Bound<'_, PyDict>, base: Option<PathBuf>) -> PyResult<Problem> {
         let table = toml_table(d, "")?;
-        let text = toml::to_string(&table)
-            .map_err(|e| ProblemError::new_err(format!("<dict>: cannot be written as TOML: {e}")))?;
+        let text = toml::to_string(&table).map_err(|e| {
+            ProblemError::new_err(format!("<dict>: cannot be written as TOML: {e}"))
+        })?;
         let path = base.unwrap_or_else(|| PathBuf::from(".")).join("<dict>");
         let problem = feasible::problem::Problem::parse(&text, &path).map_err(py_err)?;
         Ok(Problem {
@@ -368,7 +376,11 @@ impl Problem {
     /// Check `design` against every requirement (as `feasible check --json`): an array on the
     /// grid, a path (.grid, .vti, a mesh), a Mesh, Maximal, Voxels or Design. Returns the
     /// report dict (`rows`, `all_ok`, ...).
-    fn check<'py>(&self, py: Python<'py>, design: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn check<'py>(
+        &self,
+        py: Python<'py>,
+        design: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let work = if self.problem.file.loads.is_empty() {
             Work::Prune
         } else {
@@ -416,7 +428,8 @@ pub fn run<'py>(
         let path: PathBuf = path_or_problem.extract().map_err(|_| {
             PyTypeError::new_err("path_or_problem: expected a problem file's path or a Problem")
         })?;
-        let text = std::fs::read_to_string(&path).map_err(|e| py_err(feasible::Error::io(&path, e)))?;
+        let text =
+            std::fs::read_to_string(&path).map_err(|e| py_err(feasible::Error::io(&path, e)))?;
         (text, path)
     };
     let base = source.parent().map(Path::to_path_buf).unwrap_or_default();
@@ -426,6 +439,7 @@ pub fn run<'py>(
     py.detach(|| cli::run::run_source(&text, &source, &base, true, Some(o), true, Instant::now()))
         .map_err(py_anyhow)?;
     let report = out.join("report.json");
-    let json = std::fs::read_to_string(&report).map_err(|e| py_err(feasible::Error::io(&report, e)))?;
+    let json =
+        std::fs::read_to_string(&report).map_err(|e| py_err(feasible::Error::io(&report, e)))?;
     py.import("json")?.call_method1("loads", (json,))
 }

@@ -19,7 +19,10 @@ use crate::errors::{ProblemError, py_err};
 use crate::mesh::Mesh;
 
 /// A serde value as a Python object (dicts, lists, floats…), through its JSON text.
-pub fn to_python<'py>(py: Python<'py>, value: &impl serde::Serialize) -> PyResult<Bound<'py, PyAny>> {
+pub fn to_python<'py>(
+    py: Python<'py>,
+    value: &impl serde::Serialize,
+) -> PyResult<Bound<'py, PyAny>> {
     let text = serde_json::to_string(value)
         .map_err(|e| ProblemError::new_err(format!("cannot serialize a report: {e}")))?;
     py.import("json")?.call_method1("loads", (text,))
@@ -149,11 +152,8 @@ impl Voxels {
 
     /// Write a `.grid` file (readable by `feasible check`, `analyze --design`, `explore --from`).
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
-        py.detach(|| {
-            self.occupancy
-                .write_grid(self.preserved.as_deref(), &path)
-        })
-        .map_err(py_err)
+        py.detach(|| self.occupancy.write_grid(self.preserved.as_deref(), &path))
+            .map_err(py_err)
     }
 
     fn __repr__(&self) -> String {
@@ -218,7 +218,8 @@ impl Maximal {
     /// volumes and timings, forward checks, the surface).
     #[getter]
     fn report<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        py.import("json")?.call_method1("loads", (self.report.as_str(),))
+        py.import("json")?
+            .call_method1("loads", (self.report.as_str(),))
     }
 
     /// The closed, manifold boundary of the maximal element's cells (`maximal.stl`).
@@ -316,7 +317,8 @@ impl Analysis {
     /// The report: the same dict as `feasible analyze`'s `analysis.json`.
     #[getter]
     fn report<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        py.import("json")?.call_method1("loads", (self.report.as_str(),))
+        py.import("json")?
+            .call_method1("loads", (self.report.as_str(),))
     }
 
     fn __repr__(&self) -> String {
@@ -390,8 +392,7 @@ impl Front {
                 .iter()
                 .map(|r| csv_value(r.get(c).copied().unwrap_or("")))
                 .collect();
-            let all_bool = !cells.is_empty()
-                && cells.iter().all(|v| matches!(v, CsvCell::Bool(_)));
+            let all_bool = !cells.is_empty() && cells.iter().all(|v| matches!(v, CsvCell::Bool(_)));
             if all_bool || name.ends_with("_feasible") || *name == "converged" && !cells.is_empty()
             {
                 let v: Vec<bool> = cells
@@ -527,6 +528,9 @@ impl Design {
     }
 
     fn __repr__(&self) -> String {
-        format!("Design(volume_fraction={:.3})", self.design().volume_fraction)
+        format!(
+            "Design(volume_fraction={:.3})",
+            self.design().volume_fraction
+        )
     }
 }

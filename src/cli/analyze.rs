@@ -120,7 +120,10 @@ pub fn analyze(
         seconds: sol.seconds,
         setup_seconds: sol.setup_seconds,
         compliance: sol.compliance(),
-        max_displacement: reports.iter().map(|c| c.max_displacement).fold(0.0, f64::max),
+        max_displacement: reports
+            .iter()
+            .map(|c| c.max_displacement)
+            .fold(0.0, f64::max),
         cases: reports,
         warnings,
         errors: sol.errors.clone(),

@@ -115,7 +115,15 @@ pub fn run(args: &RunArgs) -> Result<bool> {
         ),
     };
     let given = args.problem.is_some();
-    run_source(&text, &source, &base, given, args.out.clone(), args.quiet, t0)
+    run_source(
+        &text,
+        &source,
+        &base,
+        given,
+        args.out.clone(),
+        args.quiet,
+        t0,
+    )
 }
 
 /// [`run`] on problem `text` read from `source` (relative paths start from `base`): a problem

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::geom::{Aabb, Cuboid, Occupancy, Solid, TriMesh};
 use crate::problem::Problem;
 use crate::problem::motion::{build_motion, leaves_plane};
@@ -37,10 +37,15 @@ impl Problem {
         let preserved = self.preserved(&cells)?;
         let constraints = self.constraints()?;
         let n = constraints.len();
+        // An infeasible problem stays an infeasible error (named by the file), a stop a stop.
         let mut max = prune(&cells, preserved.as_deref(), &constraints, |i, name| {
             on_constraint(i, n, name)
         })
-        .map_err(|e| self.err(e))?;
+        .map_err(|e| match e {
+            Error::Infeasible(m) => Error::Infeasible(format!("{}: {m}", self.path.display())),
+            Error::Cancelled => Error::Cancelled,
+            e => self.err(e),
+        })?;
         if self.file.domain.regularize {
             max.occupancy = crate::prune::regularize(&max.occupancy, &max.preserved);
         }

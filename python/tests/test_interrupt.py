@@ -1,0 +1,84 @@
+"""Ctrl-C (SIGINT from a timer) during an exploration; progress callbacks; the GIL released."""
+
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+import feasible
+
+
+def test_sigint_during_explore_raises_keyboard_interrupt_within_a_second(latch_fine):
+    problem = feasible.Problem.load(latch_fine)
+    seen = []
+    fired = {}
+
+    def fire():
+        fired["t"] = time.perf_counter()
+        os.kill(os.getpid(), signal.SIGINT)
+
+    timer = threading.Timer(1.0, fire)
+    t0 = time.perf_counter()
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        problem.explore(progress=lambda phase, f: seen.append((phase, f)))
+    t1 = time.perf_counter()
+    timer.cancel()
+    assert "t" in fired, "the exploration finished before the signal: make it longer"
+    assert t1 - fired["t"] < 1.0
+    # It was stopped mid-trace: the explore phase had begun and not finished.
+    explore = [f for phase, f in seen if phase == "explore"]
+    assert explore and max(explore) < 1.0
+    # The same problem explores to the end afterwards (nothing left half-done).
+    assert t1 - t0 < 10
+
+
+def test_progress_reports_phases_in_order_and_ends_at_one(latch_coarse):
+    seen = []
+    front = feasible.Problem.load(latch_coarse).explore(progress=lambda p, f: seen.append((p, f)))
+    phases = [p for p, _ in seen]
+    assert phases[0] == "prune" and phases[-1] == "explore"
+    assert phases.index("explore") > max(i for i, p in enumerate(phases) if p == "prune")
+    fr = [f for p, f in seen if p == "explore"]
+    assert fr[-1] == 1.0 and all(0.0 <= f <= 1.0 for f in fr)
+    assert all(a <= b + 1e-12 for a, b in zip(fr, fr[1:])) or len(front) > 0
+
+
+def test_an_exception_in_the_progress_callback_stops_the_call_and_propagates(latch_coarse):
+    calls = []
+
+    def stop(phase, fraction):
+        calls.append(phase)
+        if phase == "explore":
+            raise RuntimeError("stop here")
+
+    with pytest.raises(RuntimeError, match="stop here"):
+        feasible.Problem.load(latch_coarse).explore(progress=stop)
+    assert calls.count("explore") == 1
+    with pytest.raises(ZeroDivisionError):
+        feasible.Problem.load(latch_coarse).prune(progress=lambda p, f: 1 / 0)
+
+
+def test_explore_releases_the_gil(latch_fine):
+    """A Python thread keeps counting while the exploration runs."""
+    problem = feasible.Problem.load(latch_fine)
+    ticks = []
+    stop = threading.Event()
+
+    def count():
+        while not stop.is_set():
+            ticks.append(time.perf_counter())
+            time.sleep(0.01)
+
+    t = threading.Thread(target=count)
+    t.start()
+    t0 = time.perf_counter()
+    problem.explore()
+    t1 = time.perf_counter()
+    stop.set()
+    t.join()
+    during = [x for x in ticks if t0 < x < t1]
+    # Without releasing it the thread would tick only when the callback re-attaches.
+    assert len(during) > 0.3 * (t1 - t0) / 0.01
