@@ -66,10 +66,10 @@ def as_value(text):
     return float(text) if text else float("nan")
 
 
-def test_the_front_equals_the_clis_pareto_csv(latch_coarse, tmp_path):
-    run_cli("explore", latch_coarse, "--out", tmp_path / "cli")
+def test_the_front_equals_the_clis_pareto_csv(latch_fine, tmp_path):
+    run_cli("explore", latch_fine, "--out", tmp_path / "cli")
     rows = read_csv(tmp_path / "cli" / "pareto.csv")
-    front = feasible.Problem.load(latch_coarse).explore()
+    front = feasible.Problem.load(latch_fine).explore()
     pts = front.points
     assert list(pts) == list(rows[0].keys())
     assert len(front) == len(rows) >= 3
@@ -104,13 +104,13 @@ def strip_rows(report):
     return [{k: v for k, v in r.items()} for r in report["rows"]]
 
 
-def test_check_rows_equal_the_clis_for_a_file_an_array_and_a_mesh(latch_coarse, tmp_path):
-    run_cli("prune", latch_coarse, "--out", tmp_path / "p")
+def test_check_rows_equal_the_clis_for_a_file_an_array_and_a_mesh(latch_fine, tmp_path):
+    run_cli("prune", latch_fine, "--out", tmp_path / "p")
     grid = tmp_path / "p" / "maximal.grid"
     stl = tmp_path / "p" / "maximal.stl"
-    problem = feasible.Problem.load(latch_coarse)
+    problem = feasible.Problem.load(latch_fine)
     for design, arg in [(grid, grid), (stl, feasible.Mesh.load(stl))]:
-        p = run_cli("check", latch_coarse, design, "--json", check=False)
+        p = run_cli("check", latch_fine, design, "--json", check=False)
         cli = json.loads(p.stdout)
         ours = problem.check(arg)
         assert strip_rows(ours) == strip_rows(cli)
@@ -153,8 +153,8 @@ def test_from_dict_gives_the_files_problem(latch_coarse):
     assert isinstance(plan, dict) and plan
 
 
-def test_run_writes_the_clis_folder_and_returns_its_report(latch_coarse, tmp_path):
-    report = feasible.run(latch_coarse, out=tmp_path / "run")
+def test_run_writes_the_clis_folder_and_returns_its_report(latch_fine, tmp_path):
+    report = feasible.run(latch_fine, out=tmp_path / "run")
     assert (tmp_path / "run" / "index.html").is_file()
     assert report == json.loads((tmp_path / "run" / "report.json").read_text())
     assert report["all_ok"] in (True, False) and report["designs"]

@@ -8,10 +8,12 @@ import time
 import pytest
 
 import feasible
+from conftest import DATA
 
 
-def test_sigint_during_explore_raises_keyboard_interrupt_within_a_second(latch_fine):
-    problem = feasible.Problem.load(latch_fine)
+def test_sigint_during_explore_raises_keyboard_interrupt_within_a_second():
+    # The built-in latch at full resolution: its exploration takes about 15 s.
+    problem = feasible.Problem.load(DATA / "latch2d.toml")
     seen = []
     fired = {}
 
@@ -31,19 +33,18 @@ def test_sigint_during_explore_raises_keyboard_interrupt_within_a_second(latch_f
     # It was stopped mid-trace: the explore phase had begun and not finished.
     explore = [f for phase, f in seen if phase == "explore"]
     assert explore and max(explore) < 1.0
-    # The same problem explores to the end afterwards (nothing left half-done).
-    assert t1 - t0 < 10
+    assert t1 - t0 < 5
 
 
-def test_progress_reports_phases_in_order_and_ends_at_one(latch_coarse):
+def test_progress_reports_phases_in_order_and_ends_at_one(latch_fine):
     seen = []
-    front = feasible.Problem.load(latch_coarse).explore(progress=lambda p, f: seen.append((p, f)))
+    front = feasible.Problem.load(latch_fine).explore(progress=lambda p, f: seen.append((p, f)))
     phases = [p for p, _ in seen]
     assert phases[0] == "prune" and phases[-1] == "explore"
     assert phases.index("explore") > max(i for i, p in enumerate(phases) if p == "prune")
     fr = [f for p, f in seen if p == "explore"]
     assert fr[-1] == 1.0 and all(0.0 <= f <= 1.0 for f in fr)
-    assert all(a <= b + 1e-12 for a, b in zip(fr, fr[1:])) or len(front) > 0
+    assert len(fr) > len(front) and len(set(fr)) > 2
 
 
 def test_an_exception_in_the_progress_callback_stops_the_call_and_propagates(latch_coarse):

@@ -90,9 +90,10 @@ def test_voxelize_volume_converges_to_the_latch_volume():
     # Cell centres: the occupancy agrees with contains at every centre.
     centres = v.grid.centers().reshape(-1, 3)
     assert np.array_equal(mesh.contains(centres), occ.reshape(-1))
-    surface = v.mesh()
-    assert surface.report()["closed"] is True
-    assert abs(surface.report()["signed_volume"] - v.volume) < 1e-6
+    # Its boundary (marching tetrahedra, corners cut) is closed and holds about the same volume.
+    surface = v.mesh().report()
+    assert surface["closed"] is True and surface["manifold"] is True
+    assert abs(surface["signed_volume"] - v.volume) < 0.01 * v.volume
 
 
 def test_a_unit_cube_built_in_memory_classifies_and_saves(tmp_path):

@@ -1,7 +1,7 @@
 """Type stubs of feasible (the extension module feasible._feasible, re-exported)."""
 
 import os
-from typing import Any, Callable, Optional, Union
+from typing import Any, Callable, Optional, Union, final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -11,7 +11,21 @@ _Progress = Callable[[str, float], Any]
 _DesignArg = Union[ArrayLike, _Path, "Mesh", "Voxels", "Maximal", "Design"]
 
 __version__: str
-__all__: list[str]
+__all__ = [
+    "Analysis",
+    "Design",
+    "Front",
+    "Grid",
+    "InfeasibleError",
+    "Maximal",
+    "Mesh",
+    "NumericalError",
+    "Problem",
+    "ProblemError",
+    "Voxels",
+    "__version__",
+    "run",
+]
 
 class ProblemError(ValueError):
     """A problem, file or value is invalid: the message names the file, the key and the fix."""
@@ -22,6 +36,7 @@ class InfeasibleError(Exception):
 class NumericalError(ArithmeticError):
     """A numerical method failed."""
 
+@final
 class Grid:
     """A voxel grid: cell (i, j, k) spans origin + spacing * [i, i+1] x [j, j+1] x [k, k+1]."""
 
@@ -43,6 +58,7 @@ class Grid:
     def centers(self) -> NDArray[np.float64]:
         """The cell centres, shape (nx, ny, nz, 3), indexed [i, j, k]."""
 
+@final
 class Mesh:
     """A triangle mesh: Mesh(vertices, triangles) or Mesh.load(path)."""
 
@@ -68,6 +84,7 @@ class Mesh:
         """Voxelize at cell centres on a grid of edge `voxel`."""
     def __len__(self) -> int: ...
 
+@final
 class Voxels:
     """Cells on a grid."""
 
@@ -85,6 +102,7 @@ class Voxels:
     def save(self, path: _Path) -> None:
         """Write a .grid file."""
 
+@final
 class Maximal:
     """The maximal element of a problem's pointwise constraints."""
 
@@ -111,6 +129,7 @@ class Maximal:
     def save(self, path: _Path) -> None:
         """Write maximal.grid."""
 
+@final
 class Analysis:
     """One linear elastic analysis."""
 
@@ -137,6 +156,7 @@ class Analysis:
     def report(self) -> dict[str, Any]:
         """The dict of `feasible analyze`'s analysis.json."""
 
+@final
 class Design:
     """A kept design of a front."""
 
@@ -157,6 +177,7 @@ class Design:
     def save(self, path: _Path) -> None:
         """Write the design's .grid file."""
 
+@final
 class Front:
     """The traced Pareto front."""
 
@@ -176,6 +197,7 @@ class Front:
         """Write pareto.csv."""
     def __len__(self) -> int: ...
 
+@final
 class Problem:
     """A problem: the TOML file's schema, from a file or a dict."""
 
@@ -188,8 +210,8 @@ class Problem:
     def to_toml(self) -> str:
         """The problem as TOML text."""
     @property
-    def path(self) -> str:
-        """The file the problem came from."""
+    def path(self) -> "os.PathLike[str]":
+        """The file the problem came from (a pathlib.Path)."""
     @property
     def name(self) -> str:
         """The problem's name."""
