@@ -388,9 +388,8 @@ impl Problem {
         };
         self.check_memory("check", work)?;
         let problem = &self.problem;
-        let grid = py
-            .detach(|| Checker::new(problem).map(|c| c.grid()))
-            .map_err(py_err)?;
+        // The checker's grid is the problem's (Checker::grid).
+        let grid = problem.grid().map_err(py_err)?;
         let input = design_input(py, design, grid)?;
         let report = py
             .detach(|| Checker::new(problem)?.check(&input))
@@ -413,13 +412,16 @@ impl Problem {
 /// The whole workflow (as `feasible run`): plan, prune, explore, check every kept design, and
 /// write `out` (default `feasible-out/<name>`; written as `.<out>.partial` and renamed at the
 /// end, so an interrupted or failed run leaves nothing). `path_or_problem` is a problem file or
-/// a Problem. Returns `report.json` as a dict (`all_ok`: every kept design passes every check).
+/// a Problem. `progress(phase, fraction)` is called between steps ("prune", "explore",
+/// "check"); Ctrl-C raises KeyboardInterrupt within one step. Returns `report.json` as a dict
+/// (`all_ok`: every kept design passes every check).
 #[pyfunction]
-#[pyo3(signature = (path_or_problem, out = None))]
+#[pyo3(signature = (path_or_problem, out = None, progress = None))]
 pub fn run<'py>(
     py: Python<'py>,
     path_or_problem: &Bound<'py, PyAny>,
     out: Option<PathBuf>,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let (text, source) = if let Ok(p) = path_or_problem.cast::<Problem>() {
         let p = p.get();
@@ -436,8 +438,22 @@ pub fn run<'py>(
     let problem = feasible::problem::Problem::parse(&text, &source).map_err(py_err)?;
     let out = out.unwrap_or_else(|| Path::new("feasible-out").join(problem.name()));
     let o = out.clone();
-    py.detach(|| cli::run::run_source(&text, &source, &base, true, Some(o), true, Instant::now()))
-        .map_err(py_anyhow)?;
+    let mut watch = Watch::new(progress);
+    let w = &mut watch;
+    let done = py.detach(move || {
+        cli::run::run_source(
+            &text,
+            &source,
+            &base,
+            true,
+            Some(o),
+            true,
+            Instant::now(),
+            &mut |phase, f| w.step(phase, f),
+        )
+    });
+    watch.finish_anyhow(done)?;
+    watch.done("check")?;
     let report = out.join("report.json");
     let json =
         std::fs::read_to_string(&report).map_err(|e| py_err(feasible::Error::io(&report, e)))?;

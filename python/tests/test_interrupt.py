@@ -83,3 +83,18 @@ def test_explore_releases_the_gil(latch_fine):
     during = [x for x in ticks if t0 < x < t1]
     # Without releasing it the thread would tick only when the callback re-attaches.
     assert len(during) > 0.3 * (t1 - t0) / 0.01
+
+
+def test_sigint_during_run_leaves_no_output_folder(tmp_path):
+    out = tmp_path / "latch"
+    timer = threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT))
+    phases = []
+    timer.start()
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        feasible.run(DATA / "latch2d.toml", out=out, progress=lambda p, f: phases.append(p))
+    timer.cancel()
+    assert time.perf_counter() - t0 < 5  # the whole run takes about 30 s
+    assert "prune" in phases and "check" not in phases
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []  # no .latch.partial either

@@ -74,7 +74,14 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         Ok(super::prune::maximal_with_progress(&problem, args.quiet)?.0)
     })?;
     let settings = &settings_of(&problem)?;
-    let front = trace_problem(&problem, &model, &start, settings, args.quiet)?;
+    let front = trace_problem(
+        &problem,
+        &model,
+        &start,
+        settings,
+        args.quiet,
+        &mut |_, _| std::ops::ControlFlow::Continue(()),
+    )?;
 
     std::fs::create_dir_all(args.out.join("designs"))
         .with_context(|| format!("cannot create {}", args.out.display()))?;
@@ -125,18 +132,21 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
 }
 
 /// Validate `settings`, build its terms and filters, and trace the front of `model` from
-/// `start` with a progress bar (hidden when `quiet`); errors name the problem's table.
+/// `start` with a progress bar (hidden when `quiet`) and `step("explore", fraction)` at every
+/// iteration, which may stop the trace; errors name the problem's table.
 pub(super) fn trace_problem(
     problem: &Problem,
     model: &Model,
     start: &Start,
     settings: &explore::Settings,
     quiet: bool,
+    step: &mut super::Step<'_>,
 ) -> Result<ParetoFront> {
     let bar = super::progress(quiet, 100, "explore");
     let min_vf = settings.min_volume_fraction;
     let mut observer = |p: &Progress| {
-        bar.set_position((100.0 * done_fraction(p, min_vf)) as u64);
+        let done = done_fraction(p, min_vf);
+        bar.set_position((100.0 * done) as u64);
         let what = match &p.event {
             Event::Retry(why) => format!("retry with a smaller step: {why}"),
             _ => format!("inner iteration {}", p.inner_iteration),
@@ -146,6 +156,7 @@ pub(super) fn trace_problem(
             p.volume_fraction,
             crate::report::sci(p.compliance, 5)
         ));
+        step("explore", done)
     };
     let front = trace_observed(problem, model, start, settings, &mut observer)?;
     bar.finish_and_clear();

@@ -52,6 +52,10 @@ pub enum Command {
     Run(run::RunArgs),
 }
 
+/// A front end's step callback: `step(phase, fraction)` between the steps of a long command
+/// (`"prune"`, `"explore"`, `"check"`); `Break` stops it ([`crate::cancel`]).
+pub type Step<'a> = dyn FnMut(&str, f64) -> std::ops::ControlFlow<()> + 'a;
+
 /// Run a parsed command line: `Ok(true)` on success, `Ok(false)` when the command ran but its
 /// verdict is negative (`check` with a failing requirement: exit status 1), `Err` on bad input.
 pub fn run(cli: Cli) -> anyhow::Result<bool> {

@@ -1,6 +1,7 @@
 //! `feasible prune PROBLEM.toml --out DIR`: the maximal element of all pointwise constraints,
 //! with meshes, grid, section image, forward checks and a JSON report.
 
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -55,11 +56,25 @@ pub(super) fn maximal_with_progress(
     crate::prune::MaximalElement,
     crate::problem::prune::Constraints,
 )> {
+    maximal_observed(problem, quiet, &mut |_, _| ControlFlow::Continue(()))
+}
+
+/// [`maximal_with_progress`], also calling `step("prune", fraction)` before each constraint,
+/// which may stop the call ([`crate::cancel`]).
+pub(super) fn maximal_observed(
+    problem: &Problem,
+    quiet: bool,
+    step: &mut super::Step<'_>,
+) -> crate::Result<(
+    crate::prune::MaximalElement,
+    crate::problem::prune::Constraints,
+)> {
     let bar = super::progress(quiet, 0, "prune");
     let out = problem.maximal_element(|i, n, name| {
         bar.set_length(n as u64);
         bar.set_position(i as u64);
         bar.set_message(name.to_string());
+        step("prune", i as f64 / n.max(1) as f64)
     });
     bar.finish_and_clear();
     out

@@ -8,6 +8,7 @@
 //! leaves a folder that looks complete. `pareto.csv` holds no timings (they are in
 //! `report.json`), so a rerun of the same problem writes the same CSV and grids.
 
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -123,12 +124,16 @@ pub fn run(args: &RunArgs) -> Result<bool> {
         args.out.clone(),
         args.quiet,
         t0,
+        &mut |_, _| ControlFlow::Continue(()),
     )
 }
 
 /// [`run`] on problem `text` read from `source` (relative paths start from `base`): a problem
 /// `given` by the user (its meshes are copied beside the run's `problem.toml`) or the built-in
-/// one; `out` as `--out`, `quiet` as `--quiet`, timings from `t0`.
+/// one; `out` as `--out`, `quiet` as `--quiet`, timings from `t0`. `step(phase, fraction)` is
+/// called between the steps of pruning, tracing and checking and may stop the run
+/// ([`crate::cancel`]: the error is then [`crate::Error::Cancelled`] and nothing is left).
+#[allow(clippy::too_many_arguments)]
 pub fn run_source(
     text: &str,
     source: &Path,
@@ -137,6 +142,7 @@ pub fn run_source(
     out: Option<PathBuf>,
     quiet: bool,
     t0: Instant,
+    step: &mut super::Step<'_>,
 ) -> Result<bool> {
     let first = Problem::parse(text, source)?;
     first.check_memory("run", crate::memory::Work::Explore)?;
@@ -145,12 +151,15 @@ pub fn run_source(
         check_out(&out, source)?;
     }
     let staging = partial_dir(&out)?;
-    let args = Staged { given, quiet };
-    let result = run_staged(&args, t0, text, source, base, &out, &staging);
+    let mut args = Staged { given, quiet, step };
+    let result = run_staged(&mut args, t0, text, source, base, &out, &staging);
     if let Err(e) = result {
         // A failed run leaves no staging folder, and its messages name the user's problem
         // file, not the copy the run reads.
         let _ = std::fs::remove_dir_all(&staging);
+        if let Some(crate::Error::Cancelled) = e.downcast_ref::<crate::Error>() {
+            return Err(e);
+        }
         let copy = staging.join("problem.toml").display().to_string();
         let msg = format!("{e:#}").replace(&copy, &source.display().to_string());
         return Err(anyhow::anyhow!(msg));
@@ -159,16 +168,18 @@ pub fn run_source(
 }
 
 /// What [`run_staged`] needs of the command line.
-struct Staged {
+struct Staged<'a, 'b> {
     /// A problem given by the user (not the built-in one).
     given: bool,
     /// `--quiet`.
     quiet: bool,
+    /// The front end's step callback.
+    step: &'a mut super::Step<'b>,
 }
 
 /// The run proper, written into `staging` and published to `out` at the end.
 fn run_staged(
-    args: &Staged,
+    args: &mut Staged<'_, '_>,
     t0: Instant,
     text: &str,
     source: &Path,
@@ -193,8 +204,9 @@ fn run_staged(
     std::fs::write(&problem_path, &resolved)
         .with_context(|| format!("cannot write {}", problem_path.display()))?;
     let problem = Problem::read(&problem_path)?;
-    let say = |s: String| {
-        if !args.quiet {
+    let quiet = args.quiet;
+    let say = move |s: String| {
+        if !quiet {
             eprintln!("{s}");
         }
     };
@@ -205,7 +217,7 @@ fn run_staged(
 
     // Prune.
     let tp = Instant::now();
-    let (max, _) = super::prune::maximal_with_progress(&problem, args.quiet)?;
+    let (max, _) = super::prune::maximal_observed(&problem, args.quiet, args.step)?;
     let spec = max.occupancy.spec;
     max.occupancy
         .write_grid(Some(&max.preserved), &staging.join("maximal.grid"))?;
@@ -257,7 +269,7 @@ fn run_staged(
         }
     }
     let start = Start::maximal(&max);
-    let front = trace_problem(&problem, &model, &start, &settings, args.quiet)?;
+    let front = trace_problem(&problem, &model, &start, &settings, args.quiet, args.step)?;
     let explore_seconds = te.elapsed().as_secs_f64();
     say(format!(
         "explored: {} front points to vf {:.3} in {:.1} s; {}",
@@ -280,7 +292,9 @@ fn run_staged(
     let tc = Instant::now();
     let mut checker = Checker::new(&problem)?.with_start(max.occupancy.clone())?;
     let mut designs = Vec::new();
-    for d in &front.designs {
+    let n = front.designs.len();
+    for (i, d) in front.designs.iter().enumerate() {
+        crate::cancel::check((args.step)("check", i as f64 / n as f64))?;
         let files = write_design(&staging.join("designs"), &model, d)?;
         let occ = Occupancy {
             spec: model.grid,

@@ -231,5 +231,7 @@ class Problem:
     def check(self, design: _DesignArg) -> dict[str, Any]:
         """Check a design against every requirement."""
 
-def run(path_or_problem: Union[_Path, Problem], out: Optional[_Path] = None) -> dict[str, Any]:
+def run(
+    path_or_problem: Union[_Path, Problem], out: Optional[_Path] = None, progress: Optional[_Progress] = None
+) -> dict[str, Any]:
     """The whole workflow, as `feasible run`."""
