@@ -11,7 +11,9 @@
   explore   feasible.Problem.load(P).explore() on data/explore/cantilever2d.toml against the
             CLI's `feasible explore P --out DIR` (whole process, and front.json's seconds).
 
-Each timing is the best of --repeat runs, the methods alternating.
+Each timing is the best and the median of --repeat runs, the methods alternating, with a
+pause of 0.3 s before each (libigl's and embree's worker threads spin for a while after a call,
+and would take cores from the next method).
 
 Usage: benches/python_bench.py [--feasible target/release/feasible] [--points N]
                                [--subdivisions S] [--repeat R] [--no-trimesh] [--cases contains,explore]
@@ -71,24 +73,30 @@ def contains_case(a, tmp):
     ours_t, igl_t, cli_t, tm_t = [], [], [], []
     ours = ref = tm = None
     for _ in range(a.repeat):
+        time.sleep(0.3)
         t = time.perf_counter()
         ours = feasible.Mesh(V, F).contains(Q)
         ours_t.append(time.perf_counter() - t)
+        time.sleep(0.3)
+        cli_t.append(cli_classify(a.feasible, obj, csv))
+        time.sleep(0.3)
         t = time.perf_counter()
         ref = igl.fast_winding_number(V, F, Q) > 0.5
         igl_t.append(time.perf_counter() - t)
-        cli_t.append(cli_classify(a.feasible, obj, csv))
         if not a.no_trimesh:
+            time.sleep(0.3)
             t = time.perf_counter()
             tm = trimesh.Trimesh(V, F, process=False).contains(Q)
             tm_t.append(time.perf_counter() - t)
     o, i, c = min(ours_t), min(igl_t), min(cli_t)
-    print(f"contains: {len(F)} triangles, {len(Q)} points, best of {a.repeat}")
-    print(f"  feasible.Mesh(V, F).contains   {o:.3f} s  ({i / o:.1f}x libigl; "
-          f"{o / c:.3f}x the Rust library's in-memory {c:.3f} s)")
-    print(f"  igl.fast_winding_number > 0.5  {i:.3f} s  (agreement {np.mean(ours == ref):.6f})")
+    med = lambda x: float(np.median(x))  # noqa: E731
+    print(f"contains: {len(F)} triangles, {len(Q)} points, best (median) of {a.repeat}")
+    print(f"  feasible.Mesh(V, F).contains   {o:.3f} s ({med(ours_t):.3f})  ({i / o:.1f}x libigl; "
+          f"{o / c:.3f}x ({med(ours_t) / med(cli_t):.3f}x) the Rust library's in-memory build + "
+          f"query {c:.3f} s ({med(cli_t):.3f}))")
+    print(f"  igl.fast_winding_number > 0.5  {i:.3f} s ({med(igl_t):.3f})  (agreement {np.mean(ours == ref):.6f})")
     if tm_t:
-        print(f"  trimesh contains               {min(tm_t):.3f} s  ({min(tm_t) / o:.1f}x ours; "
+        print(f"  trimesh contains               {min(tm_t):.3f} s ({med(tm_t):.3f})  ({min(tm_t) / o:.1f}x ours; "
               f"agreement {np.mean(ours == tm):.6f})")
 
 
@@ -97,18 +105,22 @@ def explore_case(a, tmp):
     problem = feasible.Problem.load(path)
     py_t, cli_t, cli_inner = [], [], []
     for r in range(a.repeat):
+        time.sleep(0.3)
         t = time.perf_counter()
         front = problem.explore()
         py_t.append(time.perf_counter() - t)
         out = tmp / f"cli{r}"
+        time.sleep(0.3)
         t = time.perf_counter()
         subprocess.run([str(a.feasible), "-q", "explore", str(path), "--out", str(out)], check=True)
         cli_t.append(time.perf_counter() - t)
         cli_inner.append(json.loads((out / "front.json").read_text())["seconds"])
     p, c, ci = min(py_t), min(cli_t), min(cli_inner)
-    print(f"explore: {path.name}, {len(front)} points, best of {a.repeat}")
-    print(f"  problem.explore()          {p:.3f} s  ({p / c:.3f}x the CLI process, {p / ci:.3f}x its own seconds)")
-    print(f"  feasible explore (process) {c:.3f} s  (front.json seconds {ci:.3f}, incl. writing designs)")
+    mp, mc = float(np.median(py_t)), float(np.median(cli_t))
+    print(f"explore: {path.name}, {len(front)} points, best (median) of {a.repeat}")
+    print(f"  problem.explore()          {p:.3f} s ({mp:.3f})  ({p / c:.3f}x ({mp / mc:.3f}x) the CLI process, "
+          f"{p / ci:.3f}x its own seconds)")
+    print(f"  feasible explore (process) {c:.3f} s ({mc:.3f})  (front.json seconds {ci:.3f}, incl. writing designs)")
 
 
 def main():
@@ -116,7 +128,7 @@ def main():
     ap.add_argument("--feasible", type=Path, default=ROOT / "target" / "release" / "feasible")
     ap.add_argument("--points", type=int, default=1_000_000)
     ap.add_argument("--subdivisions", type=int, default=8)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-trimesh", action="store_true")
     ap.add_argument("--cases", default="contains,explore")
     a = ap.parse_args()

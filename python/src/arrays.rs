@@ -71,21 +71,20 @@ pub fn triangles(obj: &Bound<'_, PyAny>, vertices: usize) -> PyResult<Vec<[u32; 
     let flat = arr
         .as_slice()
         .map_err(|e| PyValueError::new_err(e.to_string()))?;
-    flat.chunks_exact(3)
-        .enumerate()
-        .map(|(t, c)| {
-            let mut tri = [0u32; 3];
-            for (slot, &v) in tri.iter_mut().zip(c) {
-                if v < 0 || v as u64 >= vertices as u64 {
-                    return Err(PyValueError::new_err(format!(
-                        "triangles[{t}] = {c:?}: vertex index {v} is outside 0..{vertices} (the vertices' rows)"
-                    )));
-                }
-                *slot = v as u32;
-            }
-            Ok(tri)
-        })
-        .collect()
+    // One pass for the check, one for the copy: no per-index branch on the way.
+    let n = vertices as i64;
+    if let Some(pos) = flat.iter().position(|&v| v < 0 || v >= n) {
+        let t = pos / 3;
+        return Err(PyValueError::new_err(format!(
+            "triangles[{t}] = {:?}: vertex index {} is outside 0..{vertices} (the vertices' rows)",
+            &flat[3 * t..3 * t + 3],
+            flat[pos]
+        )));
+    }
+    Ok(flat
+        .chunks_exact(3)
+        .map(|c| [c[0] as u32, c[1] as u32, c[2] as u32])
+        .collect())
 }
 
 /// A design array on a grid of `dims` cells: bool, or real values (>= 0.5 is solid), of shape
