@@ -11,29 +11,36 @@ import feasible
 from conftest import DATA
 
 
+def interrupter(delay, start_phase):
+    """A progress callable that sends SIGINT `delay` s after the first step of `start_phase`."""
+    state = {"seen": [], "timer": None, "fired": None}
+
+    def fire():
+        state["fired"] = time.perf_counter()
+        os.kill(os.getpid(), signal.SIGINT)
+
+    def progress(phase, fraction):
+        state["seen"].append((phase, fraction))
+        if phase == start_phase and state["timer"] is None:
+            state["timer"] = threading.Timer(delay, fire)
+            state["timer"].start()
+
+    return progress, state
+
+
 def test_sigint_during_explore_raises_keyboard_interrupt_within_a_second():
     # The built-in latch at full resolution: its exploration takes about 15 s.
     problem = feasible.Problem.load(DATA / "latch2d.toml")
-    seen = []
-    fired = {}
-
-    def fire():
-        fired["t"] = time.perf_counter()
-        os.kill(os.getpid(), signal.SIGINT)
-
-    timer = threading.Timer(1.0, fire)
-    t0 = time.perf_counter()
-    timer.start()
+    progress, state = interrupter(0.5, "explore")
     with pytest.raises(KeyboardInterrupt):
-        problem.explore(progress=lambda phase, f: seen.append((phase, f)))
+        problem.explore(progress=progress)
     t1 = time.perf_counter()
-    timer.cancel()
-    assert "t" in fired, "the exploration finished before the signal: make it longer"
-    assert t1 - fired["t"] < 1.0
+    state["timer"].cancel()
+    assert state["fired"] is not None, "the exploration finished before the signal"
+    assert t1 - state["fired"] < 1.0
     # It was stopped mid-trace: the explore phase had begun and not finished.
-    explore = [f for phase, f in seen if phase == "explore"]
+    explore = [f for phase, f in state["seen"] if phase == "explore"]
     assert explore and max(explore) < 1.0
-    assert t1 - t0 < 5
 
 
 def test_progress_reports_phases_in_order_and_ends_at_one(latch_fine):
@@ -87,14 +94,13 @@ def test_explore_releases_the_gil(latch_fine):
 
 def test_sigint_during_run_leaves_no_output_folder(tmp_path):
     out = tmp_path / "latch"
-    timer = threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT))
-    phases = []
-    timer.start()
-    t0 = time.perf_counter()
+    progress, state = interrupter(0.5, "explore")
     with pytest.raises(KeyboardInterrupt):
-        feasible.run(DATA / "latch2d.toml", out=out, progress=lambda p, f: phases.append(p))
-    timer.cancel()
-    assert time.perf_counter() - t0 < 5  # the whole run takes about 30 s
+        feasible.run(DATA / "latch2d.toml", out=out, progress=progress)
+    t1 = time.perf_counter()
+    state["timer"].cancel()
+    assert state["fired"] is not None and t1 - state["fired"] < 1.0  # the whole run takes ~30 s
+    phases = {p for p, _ in state["seen"]}
     assert "prune" in phases and "check" not in phases
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []  # no .latch.partial either
