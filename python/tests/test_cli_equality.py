@@ -158,3 +158,18 @@ def test_run_writes_the_clis_folder_and_returns_its_report(latch_fine, tmp_path)
     assert (tmp_path / "run" / "index.html").is_file()
     assert report == json.loads((tmp_path / "run" / "report.json").read_text())
     assert report["all_ok"] in (True, False) and report["designs"]
+
+
+def test_explore_from_a_maximal_a_prune_folder_or_an_array_is_the_same_front(latch_fine, tmp_path):
+    problem = feasible.Problem.load(latch_fine)
+    plain = problem.explore().points["compliance"]
+    m = problem.prune()
+    run_cli("prune", latch_fine, "--out", tmp_path / "p")
+    for start in [m, tmp_path / "p", str(tmp_path / "p"), m.occupancy]:
+        assert np.array_equal(problem.explore(start=start).points["compliance"], plain), type(start)
+    # Another start gives another front: the comparison can fail.
+    fewer = m.occupancy.copy()
+    fewer[int(0.45 * fewer.shape[0]):] = False  # beyond x = 27 mm, past the pin's load
+    assert fewer.sum() < m.occupancy.sum()
+    other = problem.explore(start=fewer).points["compliance"]
+    assert len(other) != len(plain) or not np.array_equal(other, plain)
