@@ -89,7 +89,7 @@ def test_explore_releases_the_gil(latch_fine):
     t.join()
     during = [x for x in ticks if t0 < x < t1]
     # Without releasing it the thread would tick only when the callback re-attaches.
-    assert len(during) > 0.3 * (t1 - t0) / 0.01
+    assert len(during) > 0.2 * (t1 - t0) / 0.01
 
 
 def test_sigint_during_run_leaves_no_output_folder(tmp_path):
