@@ -5,6 +5,7 @@ import signal
 import threading
 import time
 
+import numpy as np
 import pytest
 
 import feasible
@@ -69,27 +70,32 @@ def test_an_exception_in_the_progress_callback_stops_the_call_and_propagates(lat
         feasible.Problem.load(latch_coarse).prune(progress=lambda p, f: 1 / 0)
 
 
-def test_explore_releases_the_gil(latch_fine):
-    """A Python thread keeps counting while the exploration runs."""
-    problem = feasible.Problem.load(latch_fine)
+def test_long_calls_release_the_gil():
+    """A Python thread keeps ticking while Mesh.contains runs (a call with no step callback, so
+    without releasing the GIL the thread would not tick at all during it)."""
+    mesh = feasible.Mesh.load(DATA / "meshes" / "stanford-bunny.obj")
+    V = mesh.vertices
+    Q = np.random.default_rng(3).uniform(V.min(axis=0), V.max(axis=0), size=(3_000_000, 3))
+    mesh.contains(Q[:10])  # build the index first: time the query alone
     ticks = []
     stop = threading.Event()
 
     def count():
         while not stop.is_set():
             ticks.append(time.perf_counter())
-            time.sleep(0.01)
+            time.sleep(0.005)
 
     t = threading.Thread(target=count)
     t.start()
+    time.sleep(0.05)
     t0 = time.perf_counter()
-    problem.explore()
+    mesh.contains(Q)
     t1 = time.perf_counter()
     stop.set()
     t.join()
     during = [x for x in ticks if t0 < x < t1]
-    # Without releasing it the thread would tick only when the callback re-attaches.
-    assert len(during) > 0.2 * (t1 - t0) / 0.01
+    assert t1 - t0 > 0.05, "the call is too short to tell"
+    assert len(during) >= max(3, 0.2 * (t1 - t0) / 0.005), (len(during), t1 - t0)
 
 
 def test_sigint_during_run_leaves_no_output_folder(tmp_path):
