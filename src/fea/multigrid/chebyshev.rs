@@ -1,11 +1,11 @@
 //! Chebyshev–Jacobi smoothing: a polynomial in `D⁻¹A` that damps the upper part of its spectrum, with the bound found by Lanczos.
 //!
 //! Damped Jacobi `x += ω D⁻¹ (b − A x)` diverges on every mode with `ω λ > 2`, λ an eigenvalue
-//! of `D⁻¹A`. On a box λ_max ≈ 2.2 (3D H8) and ω = 0.6 is safe, but on a real part the spectrum
-//! reaches past 3.3 wherever a node hangs on by few elements of one corner (thin members,
-//! cells joined by an edge or a corner, the boundary of a mesh domain); there Jacobi *amplifies*
-//! error, and more sweeps make the V-cycle worse (the rocker arm: 93 CG iterations with one
-//! sweep, 227 with two, 340 with four). A Chebyshev smoother of degree k (Adams, Brezina, Hu,
+//! of `D⁻¹A`. On a solid box λ_max ≈ 3.43 (3D H8, ν = 0.342: ω λ = 2.06, a few boundary modes
+//! just past the bound), on a real part it is larger wherever a node hangs on by few elements
+//! (thin members, cells joined by an edge, the boundary of a mesh domain: 3.8 on the rocker arm,
+//! 6.0 on the cow); there Jacobi *amplifies* error, and more sweeps make the V-cycle worse (the
+//! rocker arm: 93 CG iterations with one sweep, 227 with two, 340 with four). A Chebyshev smoother of degree k (Adams, Brezina, Hu,
 //! Tuminaro 2003, "Parallel multigrid smoothing: polynomial versus Gauss–Seidel") takes the
 //! eigenvalue interval `[λ_max / RATIO, 1.1 λ_max]` from an estimate of the level's own
 //! `λ_max(D⁻¹A)`, so it damps every mode of that interval for any geometry.
