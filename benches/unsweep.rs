@@ -1,5 +1,5 @@
 //! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
-//! `cargo bench --bench unsweep [-- quick] [latch | levels]`. `-- levels`: the rocker arm's certified
+//! `cargo bench --bench unsweep [-- quick] [latch | oblique | levels]`. `-- levels`: the rocker arm's certified
 //! volume and time by sub-cell depth. Needs the Python packages of tests/reference.
 //! `-- latch05 [center] [inner]` (both by default): the latch at voxel 0.05 (96M cells) alone,
 //! without manifold3d: cells per second, peak RSS of each mode and the per-cell arrays held.
@@ -326,6 +326,25 @@ fn levels(quick: bool) {
     }
 }
 
+/// The oblique rotation: data/bracket.obj (a CAD-like bracket with bosses, holes and a slot,
+/// tests/reference/make_bracket.py) swung 25° about an axis in no grid plane through its
+/// centre, at voxel 0.25 (0.5 with `quick`).
+fn oblique(quick: bool) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bracket.obj");
+    let bracket = load_mesh(path).unwrap();
+    let b = bracket.bounds();
+    let axis = DVec3::new(0.35, -0.45, 0.82);
+    let m = Motion::rotation_deg(axis, 0.5 * (b.min + b.max), 0.0, 25.0).unwrap();
+    case(
+        "bracket, 25° about an oblique axis",
+        path,
+        &bracket,
+        m,
+        if quick { 0.5 } else { 0.25 },
+        &[22, 43, 85, 169],
+    );
+}
+
 fn main() {
     if std::env::args().any(|a| a == "latch05") {
         let mut modes: Vec<Mode> = Vec::new();
@@ -342,6 +361,10 @@ fn main() {
         return;
     }
     let quick = std::env::args().any(|a| a == "quick");
+    if std::env::args().any(|a| a == "oblique") {
+        oblique(quick); // `-- oblique`: the oblique rotation only
+        return;
+    }
     let latch_path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj");
     let latch = load_mesh(latch_path).unwrap();
     let swing = Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0).unwrap();
@@ -360,6 +383,7 @@ fn main() {
         levels(quick); // `-- levels`: the rocker arm's certified volume and time by sub-cell depth
         return;
     }
+    oblique(quick);
     let rocker_path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/meshes/rocker-arm.obj");
     if let Ok(rocker) = load_mesh(rocker_path) {
         let b = rocker.bounds();

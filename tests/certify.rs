@@ -110,6 +110,146 @@ fn random_motion(rng: &mut Rng) -> Motion {
     }
 }
 
+/// A unit axis in no grid plane (every component at least 0.2 in size).
+fn oblique_axis(rng: &mut Rng) -> DVec3 {
+    let c = |rng: &mut Rng| {
+        let v = 0.2 + 0.8 * rng.next_f64();
+        if rng.next_f64() < 0.5 { -v } else { v }
+    };
+    DVec3::new(c(rng), c(rng), 1.0 + rng.next_f64()).normalize()
+}
+
+/// The motions of the oblique trials, one kind per `kind`: a rotation about an oblique axis, a
+/// screw about one, a sequence of rotations about two oblique axes, a screw then a translation
+/// out of every grid plane, keyframes turning about an oblique axis through the origin while
+/// moving along it (screws in their own frame), and keyframes that turn while they translate
+/// across their axis (the ball test's motions).
+fn oblique_motion(rng: &mut Rng, kind: usize) -> Motion {
+    let pivot = |rng: &mut Rng| rng.point_in(DVec3::ZERO, DVec3::new(5.0, 4.0, 2.0));
+    let angle = |rng: &mut Rng| 25.0 * (2.0 * rng.next_f64() - 1.0);
+    match kind % 6 {
+        0 => Motion::rotation_deg(oblique_axis(rng), pivot(rng), 0.0, angle(rng)).unwrap(),
+        1 => Motion::screw_deg(
+            oblique_axis(rng),
+            pivot(rng),
+            5.0,
+            angle(rng),
+            0.4 * (rng.next_f64() - 0.5),
+        )
+        .unwrap(),
+        2 => Motion::Sequence(vec![
+            Motion::rotation_deg(oblique_axis(rng), pivot(rng), 0.0, 0.6 * angle(rng)).unwrap(),
+            Motion::rotation_deg(oblique_axis(rng), pivot(rng), 0.0, 0.6 * angle(rng)).unwrap(),
+        ]),
+        3 => Motion::Sequence(vec![
+            Motion::screw_deg(oblique_axis(rng), pivot(rng), 0.0, angle(rng), 0.1).unwrap(),
+            Motion::translation(vec![
+                DVec3::ZERO,
+                rng.point_in(DVec3::splat(-0.3), DVec3::splat(0.3)),
+            ])
+            .unwrap(),
+        ]),
+        4 => {
+            let a = oblique_axis(rng);
+            let t0 = rng.point_in(DVec3::splat(-0.2), DVec3::splat(0.2));
+            let th = angle(rng).to_radians() / 2.0;
+            let key = |i: f64| {
+                glam::DAffine3::from_rotation_translation(
+                    glam::DQuat::from_axis_angle(a, i * th),
+                    t0 + a * (0.1 * i),
+                )
+            };
+            Motion::keyframes(vec![key(0.0), key(1.0), key(2.0)]).unwrap()
+        }
+        _ => {
+            let q = glam::DQuat::from_axis_angle(oblique_axis(rng), angle(rng).to_radians() / 2.0);
+            Motion::keyframes(vec![
+                glam::DAffine3::IDENTITY,
+                glam::DAffine3::from_rotation_translation(q, DVec3::new(0.2, -0.1, 0.1)),
+            ])
+            .unwrap()
+        }
+    }
+}
+
+/// Whether `p` stays inside the envelope at `n` evenly spaced poses of the motion.
+fn inside_at_poses(env: &feasible::geom::MeshSolid, poses: &[glam::DAffine3], p: DVec3) -> bool {
+    use feasible::geom::Solid;
+    poses.iter().all(|q| env.contains(q.transform_point3(p)))
+}
+
+#[test]
+fn no_certified_cell_under_an_oblique_rotation_screw_or_keyframes_has_a_violating_point() {
+    // Twelve more containment problems, two of each oblique kind: every sample of every
+    // certified cell (corners, edge and face midpoints, centre, and random interior points)
+    // stays inside at 120 poses and passes the exact (or sphere-traced) trajectory test. The
+    // swept-slab certificate serves all but the last kind, the ball the last.
+    let mut rng = Rng(2027);
+    let (mut kept_total, mut samples) = (0usize, 0usize);
+    let mut failures = Vec::new();
+    let mut tests = std::collections::BTreeMap::new();
+    let mut caught = 0;
+    for trial in 0..12 {
+        let env = random_envelope(&mut rng);
+        let eb = env.bounds();
+        let motion = oblique_motion(&mut rng, trial);
+        let c = ContainmentUnderMotion::new("motion", &env, motion.clone(), TrajectoryTest::Exact)
+            .unwrap();
+        let domain = Domain::Box {
+            min: eb.min - 0.3,
+            max: eb.max + 0.3,
+        };
+        let spec = domain.grid(0.45).unwrap();
+        let cells = domain.cells(spec, Mode::Inner);
+        let got = c
+            .classify_volumes(&spec, Mode::Inner, &cells.cells)
+            .unwrap();
+        let test = feasible::prune::certify::Certifier::test_for(c.envelope(), &motion);
+        *tests.entry(test).or_insert(0usize) += 1;
+        let poses = motion.sample(120);
+        let mut kept = 0;
+        for i in (0..spec.len()).filter(|&i| got.cells[i]) {
+            kept += 1;
+            let mut pts = cell_samples(&spec, i, false);
+            let c0 = spec.center_of(i);
+            for _ in 0..8 {
+                pts.push(c0 + (rng.point_in(DVec3::splat(-0.5), DVec3::splat(0.5))) * spec.spacing);
+            }
+            for p in pts {
+                samples += 1;
+                if !inside_at_poses(c.envelope(), &poses, p) || !c.admits(p, 0.0) {
+                    failures.push(format!("trial {trial} ({motion}, {test}): {p}"));
+                    break;
+                }
+            }
+        }
+        kept_total += kept;
+        assert!(kept > 0, "trial {trial} ({motion}) certifies nothing");
+        if trial < 4 {
+            // The same samples catch centre cells that are not certified: the check can fail.
+            let centre = c.classify(&spec, Mode::Center, &cells.cells).unwrap();
+            caught += (0..spec.len())
+                .filter(|&i| centre[i] && !got.cells[i])
+                .filter(|&i| {
+                    cell_samples(&spec, i, false)
+                        .into_iter()
+                        .any(|p| !inside_at_poses(c.envelope(), &poses, p))
+                })
+                .count();
+        }
+    }
+    assert!(caught > 0, "the dense sampling never catches a centre cell");
+    eprintln!("{kept_total} certified cells, {samples} samples, tests {tests:?}");
+    assert!(
+        failures.is_empty(),
+        "{} certified cells hold a violating point: {:#?}",
+        failures.len(),
+        &failures[..failures.len().min(10)]
+    );
+    assert_eq!(tests.get("swept_slab"), Some(&10), "{tests:?}");
+    assert_eq!(tests.get("swept_ball"), Some(&2), "{tests:?}");
+}
+
 /// Dense samples of a closed cell: a 3-point lattice per axis (corners, edge and face
 /// midpoints, centre), or per footprint axis in 2.5D (`flat`).
 fn cell_samples(spec: &GridSpec, i: usize, flat: bool) -> Vec<DVec3> {

@@ -127,6 +127,7 @@ pub fn run(args: &PruneArgs) -> Result<()> {
                 poses: p.poses,
                 certified_volume: p.certified_volume,
                 undecided_volume: p.undecided_volume,
+                refinement: p.refinement,
             })
             .collect(),
         checks,

@@ -12,6 +12,7 @@ pub mod mesh;
 pub mod morphology;
 pub(crate) mod morton;
 pub mod motion;
+pub mod planar_motion;
 pub mod planar_sweep;
 pub mod pmc;
 pub mod polygon;

@@ -26,8 +26,9 @@ use std::f64::consts::{FRAC_PI_2, TAU};
 
 use glam::{DVec2, DVec3};
 
+use crate::geom::TriMesh;
 use crate::geom::bvh::TriangleBvh;
-use crate::geom::motion::{Motion, sequence_starts};
+use crate::geom::planar_motion::{Frame, PlanarMotion};
 
 /// One piece of a point's path in the (u, v) plane.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -214,98 +215,8 @@ fn inside_convex(poly: &[DVec2], p: DVec2) -> bool {
     })
 }
 
-/// A motion that is planar about grid axis `k`, with the in-plane coordinates (u, v).
-#[derive(Clone, Debug)]
-pub struct PlanarMotion {
-    motion: Motion,
-    k: usize,
-    u: usize,
-    v: usize,
-}
-
-impl PlanarMotion {
-    /// The motion as planar about a grid axis, or `None` where it is not (a rotation about a
-    /// skew axis, a translation with a component along every axis, a screw, keyframes). `tol`:
-    /// how far a translation may move along the axis and still count as planar.
-    pub fn new(motion: &Motion, tol: f64) -> Option<PlanarMotion> {
-        (0..3).rev().find_map(|k| {
-            planar_about(motion, k, tol).then(|| PlanarMotion {
-                motion: motion.clone(),
-                k,
-                u: (k + 1) % 3,
-                v: (k + 2) % 3,
-            })
-        })
-    }
-
-    /// The grid axis the motion keeps.
-    pub fn axis(&self) -> usize {
-        self.k
-    }
-
-    fn uv(&self, p: DVec3) -> DVec2 {
-        DVec2::new(p[self.u], p[self.v])
-    }
-
-    /// The path of point `x` in the (u, v) plane, piece by piece.
-    pub fn path(&self, x: DVec3) -> Vec<Piece> {
-        let mut out = Vec::new();
-        self.path_into(x, &mut out);
-        out
-    }
-
-    fn part_path(&self, m: &Motion, x: DVec3, out: &mut Vec<Piece>) {
-        match m {
-            Motion::Rotation {
-                axis,
-                pivot,
-                from,
-                to,
-            } => {
-                let start = m.pose(0.0).transform_point3(x);
-                let sign = axis[self.k].signum();
-                out.extend(Piece::arc(
-                    self.uv(*pivot),
-                    self.uv(start),
-                    sign * (to - from),
-                ));
-            }
-            Motion::Translation { path } => {
-                if path.len() < 2 {
-                    out.push(Piece::Point(
-                        self.uv(x + path.first().copied().unwrap_or_default()),
-                    ));
-                }
-                for w in path.windows(2) {
-                    out.push(Piece::Segment(self.uv(x + w[0]), self.uv(x + w[1])));
-                }
-            }
-            Motion::Sequence(parts) => {
-                for (p, y) in parts.iter().zip(sequence_starts(parts, x)) {
-                    self.part_path(p, y, out);
-                }
-            }
-            // `new` admits only rotations, translations and sequences of them.
-            Motion::Screw { .. } | Motion::Keyframes(_) => out.push(Piece::Point(self.uv(x))),
-        }
-    }
-
-    /// The path of point `x`, into `out` (cleared first).
-    pub fn path_into(&self, x: DVec3, out: &mut Vec<Piece>) {
-        out.clear();
-        match &self.motion {
-            Motion::Sequence(parts) => {
-                for (p, y) in parts.iter().zip(sequence_starts(parts, x)) {
-                    self.part_path(p, y, out);
-                }
-            }
-            m => self.part_path(m, x, out),
-        }
-    }
-}
-
-/// A triangle seen along the axis: its range along it, its corners in the plane, and whether it
-/// is parallel to the axis (its projection is a segment whatever slab clips it).
+/// A triangle seen along a frame's w axis: its range along it, its corners in the (u, v) plane,
+/// and whether it is parallel to the axis (its projection is a segment whatever slab clips it).
 #[derive(Clone, Copy, Debug)]
 struct AxisTriangle {
     lo: f64,
@@ -329,31 +240,36 @@ pub enum Sweep {
     },
 }
 
-/// The swept-slab test of boxes under a planar motion against one mesh's triangles.
+/// The mesh in one frame: its triangles in frame coordinates (w is z), their BVH, and how each
+/// lies along w.
 #[derive(Clone, Debug)]
-pub struct SlabSweep<'a> {
-    motion: PlanarMotion,
-    bvh: &'a TriangleBvh,
+struct FrameMesh {
+    bvh: TriangleBvh,
     tris: Vec<AxisTriangle>,
-    tol: f64,
 }
 
-thread_local! {
-    static PATH: std::cell::RefCell<Vec<Piece>> = const { std::cell::RefCell::new(Vec::new()) };
-}
-
-impl<'a> SlabSweep<'a> {
-    /// The test for `motion` against the triangles of `bvh`; `tol`: contact tolerance.
-    pub fn new(motion: PlanarMotion, bvh: &'a TriangleBvh, tol: f64) -> Self {
-        let k = motion.k;
+impl FrameMesh {
+    fn new(frame: &Frame, bvh: &TriangleBvh) -> Self {
+        let mut vertices = Vec::with_capacity(3 * bvh.tris.len());
+        for t in &bvh.tris {
+            vertices.extend(t.iter().map(|&p| frame.apply(p)));
+        }
+        let triangles = (0..bvh.tris.len() as u32)
+            .map(|i| [3 * i, 3 * i + 1, 3 * i + 2])
+            .collect();
+        let bvh = match TriMesh::new(vertices, triangles) {
+            Ok(m) => TriangleBvh::new(&m),
+            // The mesh's own corners were finite; a rotation keeps them so.
+            Err(_) => unreachable!("a rotated finite mesh is finite"),
+        };
         let tris = bvh
             .tris
             .iter()
             .map(|t| {
                 let n = (t[1] - t[0]).cross(t[2] - t[0]);
                 let l = n.length();
-                let parallel = l == 0.0 || n[k].abs() <= 1e-12 * l;
-                let mut uv = t.map(|p| DVec2::new(p[motion.u], p[motion.v]));
+                let parallel = l == 0.0 || n.z.abs() <= 1e-12 * l;
+                let mut uv = t.map(|p| p.truncate());
                 if parallel {
                     let (mut a, mut b, mut best) = (0, 1, -1.0);
                     for i in 0..3 {
@@ -367,17 +283,77 @@ impl<'a> SlabSweep<'a> {
                     uv = [uv[a], uv[b], uv[b]];
                 }
                 AxisTriangle {
-                    lo: t[0][k].min(t[1][k]).min(t[2][k]),
-                    hi: t[0][k].max(t[1][k]).max(t[2][k]),
+                    lo: t[0].z.min(t[1].z).min(t[2].z),
+                    hi: t[0].z.max(t[1].z).max(t[2].z),
                     parallel,
                     uv,
                 }
             })
             .collect();
+        Self { bvh, tris }
+    }
+}
+
+/// The triangles in reach of a box, per group of the motion's parts (slots of that group's
+/// frame mesh): the candidates of the boxes inside it.
+#[derive(Clone, Debug, Default)]
+pub struct Near {
+    slots: Vec<u32>,
+    ends: Vec<usize>,
+}
+
+impl Near {
+    /// Empty lists.
+    pub fn clear(&mut self) {
+        self.slots.clear();
+        self.ends.clear();
+    }
+
+    /// Whether no group has a triangle in reach.
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+
+    /// Every slot of every group: the whole mesh in each (for tests).
+    pub fn all(sweep: &SlabSweep) -> Near {
+        let mut n = Near::default();
+        for (f, _) in sweep.motion.groups() {
+            n.slots.extend(0..sweep.frames[*f].bvh.tris.len() as u32);
+            n.ends.push(n.slots.len());
+        }
+        n
+    }
+
+    fn group(&self, g: usize) -> &[u32] {
+        let start = if g == 0 { 0 } else { self.ends[g - 1] };
+        &self.slots[start..self.ends[g]]
+    }
+}
+
+/// The swept-slab test of boxes under a planar motion against one mesh's triangles.
+#[derive(Clone, Debug)]
+pub struct SlabSweep {
+    motion: PlanarMotion,
+    frames: Vec<FrameMesh>,
+    tol: f64,
+}
+
+thread_local! {
+    static PATH: std::cell::RefCell<Vec<Piece>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+impl SlabSweep {
+    /// The test for `motion` against the triangles of `bvh` (copied into each frame of the
+    /// motion); `tol`: contact tolerance.
+    pub fn new(motion: PlanarMotion, bvh: &TriangleBvh, tol: f64) -> Self {
+        let frames = motion
+            .frames()
+            .iter()
+            .map(|f| FrameMesh::new(f, bvh))
+            .collect();
         Self {
             motion,
-            bvh,
-            tris,
+            frames,
             tol,
         }
     }
@@ -387,127 +363,184 @@ impl<'a> SlabSweep<'a> {
         &self.motion
     }
 
-    /// Whether the box of centre `c` and half-extents `h` (h along the axis may be 0: a planar
-    /// section) sweeps clear of every triangle, farther than `tol` beyond contact. Conservative:
-    /// `Meets` may also mean "too close to tell".
-    pub fn box_test(&self, c: DVec3, h: DVec3) -> Sweep {
-        PATH.with(|p| {
-            let mut path = p.borrow_mut();
-            self.motion.path_into(c, &mut path);
-            self.box_test_on(&path, c, h)
-        })
+    /// The reach of the box (c, h) over group `g`: its centre's path into `path`, and the slab
+    /// and in-plane radius.
+    fn group_reach<'p>(&self, g: usize, c: DVec3, h: DVec3, path: &'p mut Vec<Piece>) -> Reach<'p> {
+        let (f, parts) = &self.motion.groups()[g];
+        let frame = &self.motion.frames()[*f];
+        path.clear();
+        let (mut w0, mut w1, mut r) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        for p in &self.motion.parts()[parts.clone()] {
+            let (a, b) = p.path_into(frame, c, path);
+            let (rp, hw) = p.extents(frame, h);
+            w0 = w0.min(a - hw);
+            w1 = w1.max(b + hw);
+            r = r.max(rp + p.drift);
+        }
+        Reach::new(path, w0, w1, r, self.tol)
     }
 
-    /// Whether the box of centre `c` and half-extents `h`, not moving, is clear of every triangle
-    /// (as [`SlabSweep::box_test`] for a motion that stays at rest).
-    pub fn box_test_at_rest(&self, c: DVec3, h: DVec3) -> Sweep {
-        let p = DVec2::new(c[self.motion.u], c[self.motion.v]);
-        self.box_test_on(&[Piece::Point(p)], c, h)
+    /// Whether the box of centre `c` and half-extents `h` (world axes; h along the axis may be 0
+    /// for a planar section) sweeps clear of every triangle, farther than `tol` beyond contact.
+    /// Conservative: `Meets` may also mean "too close to tell".
+    pub fn box_test(&self, c: DVec3, h: DVec3) -> Sweep {
+        self.each_group(c, h, |g, reach| self.traverse(g, reach, None))
+    }
+
+    /// [`SlabSweep::box_test`] over the whole mesh, pushing every triangle in reach to `near`
+    /// (the candidates of [`SlabSweep::box_test_among`] for the boxes inside this one).
+    pub fn box_test_collect(&self, c: DVec3, h: DVec3, near: &mut Near) -> Sweep {
+        near.clear();
+        let mut out = Sweep::Clear;
+        for g in 0..self.motion.groups().len() {
+            let v = PATH.with(|p| {
+                let mut path = p.borrow_mut();
+                let reach = self.group_reach(g, c, h, &mut path);
+                self.traverse(g, &reach, Some(&mut near.slots))
+            });
+            near.ends.push(near.slots.len());
+            out = merge(out, v);
+        }
+        out
     }
 
     /// Whether the box of centre `c` and half-extents `h` sweeps clear of the triangles of
-    /// `candidates` (slots of the mesh's triangles), as [`SlabSweep::box_test`] restricted to
-    /// them; with `near`, every candidate in reach is pushed to it (no early exit), so the boxes
-    /// inside this one need test only those.
+    /// `candidates`, as [`SlabSweep::box_test`] restricted to them; with `near`, every candidate
+    /// in reach is pushed to it (no early exit), so the boxes inside this one need test only
+    /// those.
     ///
-    /// A box inside another (a sub-box, or a thinner slab) sweeps inside the other's region: its
-    /// centre's path stays within the distance between the centres of the other's path (the
-    /// motion is rigid), and that distance plus its half-diagonal is at most the other's. So the
+    /// A box inside another (a sub-box halved along every axis, or along the in-plane axes of a
+    /// grid frame) sweeps inside the other's region: its centre's path stays within the
+    /// in-plane distance between the centres of the other's path (the motion is rigid and turns
+    /// about w), and that distance plus its in-plane radius is at most the other's (the corner
+    /// of the sub-box farthest from its centre is half the box's farthest, and the centre offset
+    /// is one of the sub-box's own corner offsets), and its w-range lies in the other's. So the
     /// triangles in reach of a sub-box are among those in reach of the box.
     pub fn box_test_among(
         &self,
         c: DVec3,
         h: DVec3,
-        candidates: &[u32],
-        near: Option<&mut Vec<u32>>,
+        candidates: &Near,
+        near: Option<&mut Near>,
     ) -> Sweep {
-        PATH.with(|p| {
-            let mut path = p.borrow_mut();
-            self.motion.path_into(c, &mut path);
-            self.among_on(&path, c, h, candidates, near)
-        })
+        let mut near = near;
+        if let Some(n) = near.as_deref_mut() {
+            n.clear();
+        }
+        let mut out = Sweep::Clear;
+        for g in 0..self.motion.groups().len() {
+            let v = PATH.with(|p| {
+                let mut path = p.borrow_mut();
+                let reach = self.group_reach(g, c, h, &mut path);
+                self.among(
+                    g,
+                    &reach,
+                    candidates.group(g),
+                    near.as_deref_mut().map(|n| &mut n.slots),
+                )
+            });
+            match near.as_deref_mut() {
+                Some(n) => n.ends.push(n.slots.len()),
+                None if v != Sweep::Clear => return v,
+                None => {}
+            }
+            out = merge(out, v);
+        }
+        out
     }
 
-    /// [`SlabSweep::box_test_at_rest`] restricted to `candidates`: where the box is in reach of
-    /// none of them. The box at any pose lies in the region it sweeps, so where `candidates` are
-    /// the triangles in reach of a box containing it, the answer is that of the whole mesh.
-    pub fn box_test_at_rest_among(&self, c: DVec3, h: DVec3, candidates: &[u32]) -> Sweep {
-        let p = DVec2::new(c[self.motion.u], c[self.motion.v]);
-        self.among_on(&[Piece::Point(p)], c, h, candidates, None)
+    /// Whether the box of centre `c` and half-extents `h`, at the motion's pose `s` and not
+    /// moving, is clear of every triangle: the box as the part covering `s` moves it, tested in
+    /// that part's frame (with `candidates`, among that group's only: the box at any pose lies in
+    /// the region it sweeps, so where `candidates` are the triangles in reach of a box
+    /// containing it, the answer is that of the whole mesh).
+    pub fn box_test_at_pose(&self, s: f64, c: DVec3, h: DVec3, candidates: Option<&Near>) -> Sweep {
+        let i = self.motion.part_at(s);
+        let part = &self.motion.parts()[i];
+        let frame = &self.motion.frames()[part.frame];
+        let g = self
+            .motion
+            .groups()
+            .iter()
+            .position(|(_, r)| r.contains(&i))
+            .unwrap_or(0);
+        let y = frame.apply(self.motion.motion().pose(s).transform_point3(c));
+        let (r, hw) = part.extents(frame, h);
+        let path = [Piece::Point(y.truncate())];
+        let reach = Reach::new(&path, y.z - hw, y.z + hw, r, self.tol);
+        match candidates {
+            Some(cands) => self.among(g, &reach, cands.group(g), None),
+            None => self.traverse(g, &reach, None),
+        }
     }
 
-    fn among_on(
+    fn each_group(&self, c: DVec3, h: DVec3, test: impl Fn(usize, &Reach) -> Sweep) -> Sweep {
+        for g in 0..self.motion.groups().len() {
+            let v = PATH.with(|p| {
+                let mut path = p.borrow_mut();
+                let reach = self.group_reach(g, c, h, &mut path);
+                test(g, &reach)
+            });
+            if v != Sweep::Clear {
+                return v;
+            }
+        }
+        Sweep::Clear
+    }
+
+    fn among(
         &self,
-        path: &[Piece],
-        c: DVec3,
-        h: DVec3,
+        g: usize,
+        reach: &Reach,
         candidates: &[u32],
         near: Option<&mut Vec<u32>>,
     ) -> Sweep {
-        {
-            let reach = Reach::new(self, path, c, h);
-            let mut near = near;
-            let mut slanted = None;
-            for &slot in candidates {
-                if let Some(s) = reach.meets(self, slot as usize) {
-                    match near.as_deref_mut() {
-                        Some(out) => {
-                            out.push(slot);
-                            slanted = Some(slanted.unwrap_or(false) | s);
-                        }
-                        None => return Sweep::Meets { slanted: s },
+        let mesh = &self.frames[self.motion.groups()[g].0];
+        let mut near = near;
+        let mut slanted = None;
+        for &slot in candidates {
+            if let Some(s) = reach.meets(mesh, slot as usize) {
+                match near.as_deref_mut() {
+                    Some(out) => {
+                        out.push(slot);
+                        slanted = Some(slanted.unwrap_or(false) | s);
                     }
+                    None => return Sweep::Meets { slanted: s },
                 }
             }
-            match slanted {
-                Some(slanted) => Sweep::Meets { slanted },
-                None => Sweep::Clear,
-            }
+        }
+        match slanted {
+            Some(slanted) => Sweep::Meets { slanted },
+            None => Sweep::Clear,
         }
     }
 
-    /// [`SlabSweep::box_test`] over the whole mesh, pushing every triangle in reach to `near`
-    /// (the candidates of [`SlabSweep::box_test_among`] for the boxes inside this one).
-    pub fn box_test_collect(&self, c: DVec3, h: DVec3, near: &mut Vec<u32>) -> Sweep {
-        PATH.with(|p| {
-            let mut path = p.borrow_mut();
-            self.motion.path_into(c, &mut path);
-            self.traverse(&path, c, h, Some(near))
-        })
-    }
-
-    fn box_test_on(&self, path: &[Piece], c: DVec3, h: DVec3) -> Sweep {
-        self.traverse(path, c, h, None)
-    }
-
-    /// The BVH walk of the swept-slab test: stops at the first triangle in reach, or with
-    /// `near` collects them all.
-    fn traverse(&self, path: &[Piece], c: DVec3, h: DVec3, near: Option<&mut Vec<u32>>) -> Sweep {
-        if self.bvh.nodes.is_empty() {
+    /// The BVH walk of the swept-slab test in group `g`'s frame: stops at the first triangle in
+    /// reach, or with `near` collects them all.
+    fn traverse(&self, g: usize, reach: &Reach, near: Option<&mut Vec<u32>>) -> Sweep {
+        let mesh = &self.frames[self.motion.groups()[g].0];
+        if mesh.bvh.nodes.is_empty() {
             return Sweep::Clear;
         }
-        let reach = Reach::new(self, path, c, h);
-        let k = self.motion.k;
-        let uv = |p: DVec3| DVec2::new(p[self.motion.u], p[self.motion.v]);
         let mut near = near;
         let mut slanted = None;
         let mut stack = [0u32; 128];
         let mut top = 1usize;
         while top > 0 {
             top -= 1;
-            let node = &self.bvh.nodes[stack[top] as usize];
+            let node = &mesh.bvh.nodes[stack[top] as usize];
             let b = &node.bounds;
-            if !reach.crosses(b.min[k], b.max[k]) {
+            if !reach.crosses(b.min.z, b.max.z) {
                 continue;
             }
-            let (bmin, bmax) = (uv(b.min), uv(b.max));
+            let (bmin, bmax) = (b.min.truncate(), b.max.truncate());
             if reach.apart(bmin, bmax) {
                 continue;
             }
             if node.is_leaf() {
                 let s = node.first as usize;
                 for slot in s..s + node.count as usize {
-                    if let Some(s) = reach.meets(self, slot) {
+                    if let Some(s) = reach.meets(mesh, slot) {
                         match near.as_deref_mut() {
                             Some(out) => {
                                 out.push(slot as u32);
@@ -542,16 +575,23 @@ impl<'a> SlabSweep<'a> {
     }
 }
 
-/// The region one box sweeps, as the swept-slab test sees it: the slab along the axis, and the
-/// discs of radius `r` about the centre's path in the plane.
+/// Two groups' answers as one: a meeting wins; slanted where either is.
+fn merge(a: Sweep, b: Sweep) -> Sweep {
+    match (a, b) {
+        (Sweep::Clear, x) | (x, Sweep::Clear) => x,
+        (Sweep::Meets { slanted: x }, Sweep::Meets { slanted: y }) => {
+            Sweep::Meets { slanted: x | y }
+        }
+    }
+}
+
+/// The region one box sweeps over a group of parts, as the swept-slab test sees it, in the
+/// group's frame: the slab [w0, w1] along w, and the discs of radius `r` about the centre's path
+/// in the (u, v) plane.
 struct Reach<'p> {
     path: &'p [Piece],
-    k: usize,
-    u: usize,
-    v: usize,
     tol: f64,
     w0: f64,
-    w1: f64,
     flat: bool,
     cw0: f64,
     cw1: f64,
@@ -562,12 +602,10 @@ struct Reach<'p> {
 }
 
 impl<'p> Reach<'p> {
-    fn new(sweep: &SlabSweep, path: &'p [Piece], c: DVec3, h: DVec3) -> Self {
-        let (k, u, v, tol) = (sweep.motion.k, sweep.motion.u, sweep.motion.v, sweep.tol);
-        let (w0, w1) = (c[k] - h[k], c[k] + h[k]);
-        let flat = h[k] == 0.0;
+    fn new(path: &'p [Piece], w0: f64, w1: f64, r: f64, tol: f64) -> Self {
+        let flat = w1 <= w0;
         let (cw0, cw1) = if flat { (w0 - tol, w0 + tol) } else { (w0, w1) };
-        let r = DVec2::new(h[u], h[v]).length() + tol;
+        let r = r + tol;
         let (mut pmin, mut pmax) = (DVec2::INFINITY, DVec2::NEG_INFINITY);
         for p in path {
             let (a, b) = p.bounds();
@@ -576,12 +614,8 @@ impl<'p> Reach<'p> {
         }
         Self {
             path,
-            k,
-            u,
-            v,
             tol,
             w0,
-            w1,
             flat,
             cw0,
             cw1,
@@ -599,7 +633,7 @@ impl<'p> Reach<'p> {
         if self.flat {
             lo <= self.w0 + self.tol && hi >= self.w0 - self.tol
         } else {
-            hi > self.w0 + self.tol && lo < self.w1 - self.tol
+            hi > self.cw0 + self.tol && lo < self.cw1 - self.tol
         }
     }
 
@@ -627,13 +661,12 @@ impl<'p> Reach<'p> {
             .any(|q| q.distance_to_polygon(poly) <= self.r)
     }
 
-    /// Whether triangle `slot` is in reach: `Some(slanted)` if so.
-    fn meets(&self, sweep: &SlabSweep, slot: usize) -> Option<bool> {
-        let at = &sweep.tris[slot];
+    /// Whether triangle `slot` of `mesh` is in reach: `Some(slanted)` if so.
+    fn meets(&self, mesh: &FrameMesh, slot: usize) -> Option<bool> {
+        let at = &mesh.tris[slot];
         if !self.crosses(at.lo, at.hi) {
             return None;
         }
-        let (k, u, v) = (self.k, self.u, self.v);
         let mut poly = [DVec2::ZERO; 5];
         let n = if at.parallel {
             poly[..2].copy_from_slice(&at.uv[..2]);
@@ -642,10 +675,8 @@ impl<'p> Reach<'p> {
             poly[..3].copy_from_slice(&at.uv);
             3
         } else {
-            let t = &sweep.bvh.tris[slot];
-            clip_to_slab(t, k, self.cw0, self.cw1, |i, p| {
-                poly[i] = DVec2::new(p[u], p[v])
-            })
+            let t = &mesh.bvh.tris[slot];
+            clip_to_slab(t, 2, self.cw0, self.cw1, |i, p| poly[i] = p.truncate())
         };
         let poly = &poly[..n];
         let (qmin, qmax) = poly
@@ -657,15 +688,6 @@ impl<'p> Reach<'p> {
             return None;
         }
         self.near(poly).then_some(!at.parallel)
-    }
-}
-
-fn planar_about(m: &Motion, k: usize, tol: f64) -> bool {
-    match m {
-        Motion::Rotation { axis, .. } => axis[k].abs() >= 1.0 - 1e-12,
-        Motion::Translation { path } => path.iter().all(|p| (p[k] - path[0][k]).abs() <= tol),
-        Motion::Sequence(parts) => parts.iter().all(|p| planar_about(p, k, tol)),
-        Motion::Screw { .. } | Motion::Keyframes(_) => false,
     }
 }
 
@@ -721,6 +743,7 @@ fn clip_to_slab(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geom::motion::Motion;
 
     /// Brute force: the least distance between dense samples of the piece and of the segment.
     fn sampled(piece: &Piece, s0: DVec2, s1: DVec2) -> f64 {
@@ -817,87 +840,162 @@ mod tests {
         assert_eq!(clip_to_slab(&t, 2, 3.0, 4.0, |_, _| ()), 0);
     }
 
-    #[test]
-    fn sub_boxes_tested_among_the_triangles_in_reach_of_their_box_answer_as_the_whole_mesh() {
-        use crate::geom::TriMesh;
-        let mut seed = 5u64;
-        let mut r = || rng(&mut seed);
-        // A soup of 400 small triangles in the unit cube, slanted and parallel to the axis.
+    /// A soup of 400 small triangles in the unit cube, slanted and parallel to z.
+    fn soup(r: &mut dyn FnMut() -> f64) -> TriangleBvh {
         let mut v = Vec::new();
         let mut t = Vec::new();
         for i in 0..400u32 {
             let a = DVec3::new(r(), r(), r());
-            let d = |r: &mut dyn FnMut() -> f64| DVec3::new(r() - 0.5, r() - 0.5, r() - 0.5) * 0.3;
-            let (b, mut c) = (a + d(&mut r), a + d(&mut r));
+            let mut d = || DVec3::new(r() - 0.5, r() - 0.5, r() - 0.5) * 0.3;
+            let (b, mut c) = (a + d(), a + d());
             if i % 3 == 0 {
                 c = DVec3::new(b.x, b.y, a.z + 0.2); // a face parallel to z
             }
             v.extend([a, b, c]);
             t.push([3 * i, 3 * i + 1, 3 * i + 2]);
         }
-        let mesh = TriMesh::new(v, t).unwrap();
-        let bvh = TriangleBvh::new(&mesh);
-        let rot = Motion::rotation_deg(DVec3::Z, DVec3::new(0.5, 0.5, 0.0), 0.0, 30.0).unwrap();
-        let sweep = SlabSweep::new(PlanarMotion::new(&rot, 1e-9).unwrap(), &bvh, 1e-9);
-        let all: Vec<u32> = (0..bvh.tris.len() as u32).collect();
-        let (mut clear, mut meets) = (0, 0);
-        for _ in 0..300 {
-            let c = DVec3::new(r(), r(), r());
-            let h = DVec3::new(r(), r(), r()) * 0.04 + DVec3::splat(0.002);
-            let plain = sweep.box_test(c, h) == Sweep::Clear;
-            let mut near = Vec::new();
-            assert_eq!(
-                sweep.box_test_collect(c, h, &mut near) == Sweep::Clear,
-                plain
-            );
-            assert_eq!(near.is_empty(), plain);
-            assert_eq!(
-                sweep.box_test_among(c, h, &all, None) == Sweep::Clear,
-                plain
-            );
-            for s in 0..8usize {
-                let q = 0.5 * h;
-                let off = |a: usize| if s & (1 << a) == 0 { -q[a] } else { q[a] };
-                let cc = c + DVec3::new(off(0), off(1), off(2));
-                let full = sweep.box_test(cc, q) == Sweep::Clear;
-                assert_eq!(
-                    sweep.box_test_among(cc, q, &near, None) == Sweep::Clear,
-                    full
-                );
-                if full {
-                    clear += 1
-                } else {
-                    meets += 1
-                }
-                // The sub-box at rest anywhere along its path, and its centre's own path.
-                let y = rot.pose(r()).transform_point3(cc);
-                assert_eq!(
-                    sweep.box_test_at_rest_among(y, q, &near) == Sweep::Clear,
-                    sweep.box_test_at_rest(y, q) == Sweep::Clear
-                );
-                assert_eq!(
-                    sweep.box_test_among(cc, DVec3::ZERO, &near, None) == Sweep::Clear,
-                    sweep.box_test(cc, DVec3::ZERO) == Sweep::Clear
-                );
-            }
-        }
-        // Both answers occur, so the comparison means something.
-        assert!(clear > 100 && meets > 100, "clear {clear}, meets {meets}");
+        TriangleBvh::new(&TriMesh::new(v, t).unwrap())
+    }
+
+    /// Motions of every kind the swept-slab test takes: about a grid axis, an oblique axis, a
+    /// screw, a sequence about two axes with a translation out of every grid plane.
+    fn planar_motions() -> Vec<Motion> {
+        let oblique = DVec3::new(0.4, -0.7, 0.6);
+        vec![
+            Motion::rotation_deg(DVec3::Z, DVec3::new(0.5, 0.5, 0.0), 0.0, 30.0).unwrap(),
+            Motion::rotation_deg(oblique, DVec3::new(0.5, 0.4, 0.6), 0.0, 25.0).unwrap(),
+            Motion::screw_deg(oblique, DVec3::new(0.6, 0.5, 0.4), 5.0, -35.0, 0.05).unwrap(),
+            Motion::Sequence(vec![
+                Motion::rotation_deg(oblique, DVec3::new(0.5, 0.4, 0.6), 0.0, 15.0).unwrap(),
+                Motion::translation(vec![DVec3::ZERO, DVec3::new(0.05, 0.03, 0.04)]).unwrap(),
+                Motion::rotation_deg(DVec3::X, DVec3::new(0.5, 0.5, 0.5), 0.0, -12.0).unwrap(),
+            ]),
+        ]
     }
 
     #[test]
-    fn only_rotations_about_a_grid_axis_and_translations_across_it_are_planar() {
-        let rot = Motion::rotation_deg(DVec3::NEG_Z, DVec3::ONE, 0.0, 30.0).unwrap();
-        assert_eq!(PlanarMotion::new(&rot, 1e-9).map(|p| p.axis()), Some(2));
-        let rx = Motion::rotation_deg(DVec3::X, DVec3::ONE, 0.0, 30.0).unwrap();
-        assert_eq!(PlanarMotion::new(&rx, 1e-9).map(|p| p.axis()), Some(0));
-        let skew = Motion::rotation_deg(DVec3::new(1.0, 1.0, 0.0), DVec3::ONE, 0.0, 30.0).unwrap();
-        assert!(PlanarMotion::new(&skew, 1e-9).is_none());
-        let t = Motion::Translation {
-            path: vec![DVec3::ZERO, DVec3::new(1.0, 2.0, 0.0)],
-        };
-        assert_eq!(PlanarMotion::new(&t, 1e-9).map(|p| p.axis()), Some(2));
-        let seq = Motion::Sequence(vec![rot.clone(), rx]);
-        assert!(PlanarMotion::new(&seq, 1e-9).is_none());
+    fn sub_boxes_tested_among_the_triangles_in_reach_of_their_box_answer_as_the_whole_mesh() {
+        let mut seed = 5u64;
+        let mut r = || rng(&mut seed);
+        let bvh = soup(&mut r);
+        for m in planar_motions() {
+            let sweep = SlabSweep::new(PlanarMotion::new(&m, 1e-9).unwrap(), &bvh, 1e-9);
+            let all = Near::all(&sweep);
+            let (mut clear, mut meets) = (0, 0);
+            for _ in 0..200 {
+                let c = DVec3::new(r(), r(), r());
+                let h = DVec3::new(r(), r(), r()) * 0.04 + DVec3::splat(0.002);
+                let plain = sweep.box_test(c, h) == Sweep::Clear;
+                let mut near = Near::default();
+                assert_eq!(
+                    sweep.box_test_collect(c, h, &mut near) == Sweep::Clear,
+                    plain
+                );
+                assert_eq!(near.is_empty(), plain);
+                assert_eq!(
+                    sweep.box_test_among(c, h, &all, None) == Sweep::Clear,
+                    plain
+                );
+                for s in 0..8usize {
+                    let q = 0.5 * h;
+                    let off = |a: usize| if s & (1 << a) == 0 { -q[a] } else { q[a] };
+                    let cc = c + DVec3::new(off(0), off(1), off(2));
+                    let full = sweep.box_test(cc, q) == Sweep::Clear;
+                    assert_eq!(
+                        sweep.box_test_among(cc, q, &near, None) == Sweep::Clear,
+                        full,
+                        "{m}"
+                    );
+                    if full {
+                        clear += 1
+                    } else {
+                        meets += 1
+                    }
+                    // The sub-box at rest anywhere along its path, and its centre's own path.
+                    let at = r();
+                    assert_eq!(
+                        sweep.box_test_at_pose(at, cc, q, Some(&near)) == Sweep::Clear,
+                        sweep.box_test_at_pose(at, cc, q, None) == Sweep::Clear,
+                        "{m}"
+                    );
+                    assert_eq!(
+                        sweep.box_test_among(cc, DVec3::ZERO, &near, None) == Sweep::Clear,
+                        sweep.box_test(cc, DVec3::ZERO) == Sweep::Clear,
+                        "{m}"
+                    );
+                }
+            }
+            // Both answers occur, so the comparison means something.
+            assert!(
+                clear > 60 && meets > 60,
+                "{m}: clear {clear}, meets {meets}"
+            );
+        }
+    }
+
+    /// Whether segment a–b crosses triangle t (Möller–Trumbore, closed).
+    fn segment_crosses(a: DVec3, b: DVec3, t: &[DVec3; 3]) -> bool {
+        let (e1, e2, d) = (t[1] - t[0], t[2] - t[0], b - a);
+        let p = d.cross(e2);
+        let det = e1.dot(p);
+        if det.abs() < 1e-300 {
+            return false;
+        }
+        let s = a - t[0];
+        let u = s.dot(p) / det;
+        let q = s.cross(e1);
+        let v = d.dot(q) / det;
+        let w = e2.dot(q) / det;
+        u >= 0.0 && v >= 0.0 && u + v <= 1.0 && (0.0..=1.0).contains(&w)
+    }
+
+    #[test]
+    fn a_box_swept_clear_has_no_sampled_point_on_a_triangle_at_any_sampled_pose() {
+        // Dense samples of each box cleared (corners, edge midpoints, random interior points),
+        // each moved through 200 poses: no step of any sample's path crosses a triangle. The
+        // same boxes tested at rest only (a wrong method for a moving box) do cross, so the
+        // sampling can tell.
+        let mut seed = 17u64;
+        let mut r = || rng(&mut seed);
+        let bvh = soup(&mut r);
+        for m in planar_motions() {
+            let sweep = SlabSweep::new(PlanarMotion::new(&m, 1e-9).unwrap(), &bvh, 1e-9);
+            let (mut cleared, mut wrong) = (0, 0);
+            for _ in 0..150 {
+                let c = DVec3::new(r(), r(), r());
+                let h = DVec3::new(r(), r(), r()) * 0.03 + DVec3::splat(0.002);
+                let swept = sweep.box_test(c, h) == Sweep::Clear;
+                let rest = sweep.box_test_at_pose(0.0, c, h, None) == Sweep::Clear;
+                if !swept && !rest {
+                    continue;
+                }
+                let mut pts = Vec::new();
+                for k in 0..27 {
+                    let t = |a: usize| ((k / 3usize.pow(a as u32)) % 3) as f64 - 1.0;
+                    pts.push(c + DVec3::new(t(0) * h.x, t(1) * h.y, t(2) * h.z));
+                }
+                for _ in 0..20 {
+                    pts.push(c + (DVec3::new(r(), r(), r()) * 2.0 - 1.0) * h);
+                }
+                let poses = m.sample(200);
+                let crosses = pts.iter().any(|&p| {
+                    poses.windows(2).any(|w| {
+                        let (a, b) = (w[0].transform_point3(p), w[1].transform_point3(p));
+                        bvh.tris.iter().any(|t| segment_crosses(a, b, t))
+                    })
+                });
+                if swept {
+                    cleared += 1;
+                    assert!(
+                        !crosses,
+                        "{m}: a swept-clear box {c} ± {h} crosses a triangle"
+                    );
+                } else if crosses {
+                    wrong += 1;
+                }
+            }
+            assert!(cleared >= 5, "{m}: {cleared} boxes cleared");
+            assert!(wrong > 0, "{m}: the at-rest test is never wrong here");
+        }
     }
 }

@@ -13,9 +13,13 @@
 //! what is left after the last level is undecided: the exact maximal element's volume lies
 //! between the certified volume and the certified plus undecided volume.
 //!
-//! The swept test is [`PlanarMotion::box_clear`] (exact swept slab against the triangles) for
-//! rotations about a grid axis and translations across it, and otherwise the ball of the box's
-//! half-diagonal by certified sphere tracing ([`crate::geom::trajectory::ball_sweep_clear`]).
+//! The swept test is [`SlabSweep::box_test`] (exact swept slab against the triangles, in the
+//! frame of each part of the motion: [`PlanarMotion`]) for every rotation, screw, translation,
+//! keyframe segment about a fixed line and sequence of these, and otherwise (a keyframe segment
+//! that turns while it translates across its axis) the ball of the box's half-diagonal by
+//! certified sphere tracing ([`crate::geom::trajectory::ball_sweep_clear`]). Where the whole
+//! motion is planar about one grid axis, a box whose reach holds only faces parallel to the axis
+//! is not halved along it; otherwise boxes are halved along every axis.
 //!
 //! Under a planar motion a boundary cell's swept-slab test collects every triangle in its reach,
 //! and its sub-cells (and their probes) test only those, passing their own lists down: a sub-box
@@ -29,13 +33,21 @@ use glam::{DAffine3, DVec3};
 use rayon::prelude::*;
 
 use crate::geom::motion::Motion;
-use crate::geom::planar_sweep::{PlanarMotion, SlabSweep, Sweep as SlabVerdict};
+use crate::geom::planar_motion::PlanarMotion;
+use crate::geom::planar_sweep::{Near, SlabSweep, Sweep as SlabVerdict};
 use crate::geom::pmc::MeshSolid;
 use crate::geom::trajectory::{ball_sweep_clear, has_exact_test, trajectory_meets_surface};
 use crate::geom::{GridSpec, Solid};
 
-/// Levels of sub-cells below a grid cell at the boundary: down to 1/8 of the cell's edge.
+/// Levels of sub-cells below every grid cell at the boundary: down to 1/8 of the cell's edge.
 pub const SUBCELL_LEVELS: u32 = 3;
+
+/// The deepest level the adaptive refinement takes a boundary cell to: 1/64 of its edge.
+pub const MAX_SUBCELL_LEVELS: u32 = 6;
+
+/// The adaptive refinement's global budget, as a multiple of the sub-box tests of the first
+/// pass (every boundary cell to [`SUBCELL_LEVELS`]).
+pub const REFINE_BUDGET: f64 = 1.0;
 
 /// Cells along each axis of the blocks handed to threads (the octree's roots).
 const BLOCK: usize = 16;
@@ -56,11 +68,32 @@ pub struct Certified {
     pub undecided_volume: f64,
     /// Which swept test decided the boxes: `swept_slab` or `swept_ball`.
     pub test: &'static str,
+    /// How deep boundary cells were refined, and at what cost.
+    pub refinement: Refinement,
+}
+
+/// What the refinement of boundary cells did: the first pass takes every boundary cell to
+/// `base_levels`; then, level by level, the cells with the most volume still undecided are
+/// refined one level deeper while the estimated cost fits the budget.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Refinement {
+    /// Sub-cell levels of the first pass.
+    pub base_levels: u32,
+    /// The deepest level any cell reached.
+    pub depth_reached: u32,
+    /// Sub-box tests of the first pass.
+    pub first_pass_tests: u64,
+    /// Sub-box tests the adaptive passes may spend (estimated before each level).
+    pub budget_tests: u64,
+    /// Sub-box tests the adaptive passes spent.
+    pub spent_tests: u64,
+    /// Boundary cells refined past `base_levels`.
+    pub cells_refined: usize,
 }
 
 /// How boxes are decided.
-enum Sweep<'a> {
-    Slab(SlabSweep<'a>),
+enum Sweep {
+    Slab(SlabSweep),
     Ball,
 }
 
@@ -76,18 +109,30 @@ enum Verdict {
 pub struct Certifier<'a> {
     envelope: &'a MeshSolid,
     motion: &'a Motion,
-    sweep: Sweep<'a>,
+    sweep: Sweep,
     tol: f64,
     levels: u32,
+    budget: f64,
     exact_centre: bool,
     start: DAffine3,
-    probes: Vec<DAffine3>,
+    probes: Vec<(f64, DAffine3)>,
 }
 
 #[derive(Default, Clone, Copy)]
 struct Tally {
     inside: f64,
     outside: f64,
+    /// Sub-boxes tested.
+    tests: u64,
+    /// Sub-boxes left undecided at the last level.
+    leaves: u64,
+}
+
+/// A boundary cell after a pass: where it is and what was proved.
+#[derive(Clone, Copy)]
+struct Boundary {
+    idx: usize,
+    tally: Tally,
 }
 
 impl<'a> Certifier<'a> {
@@ -105,12 +150,24 @@ impl<'a> Certifier<'a> {
             sweep,
             tol,
             levels,
+            budget: 0.0,
             exact_centre: has_exact_test(motion),
             start: motion.pose(0.0),
             probes: (0..PROBE_POSES)
-                .map(|j| motion.pose(j as f64 / (PROBE_POSES - 1) as f64))
+                .map(|j| {
+                    let s = j as f64 / (PROBE_POSES - 1) as f64;
+                    (s, motion.pose(s))
+                })
                 .collect(),
         }
+    }
+
+    /// With adaptive refinement: after the first pass, boundary cells are refined deeper (up to
+    /// [`MAX_SUBCELL_LEVELS`]), most undecided volume first, while the sub-box tests fit
+    /// `budget` times those of the first pass (0: no refinement past `levels`).
+    pub fn with_budget(mut self, budget: f64) -> Self {
+        self.budget = budget.max(0.0);
+        self
     }
 
     /// The name of the swept test that certifies cells under `motion` for `envelope`, without
@@ -152,7 +209,7 @@ impl<'a> Certifier<'a> {
     /// The axis a planar motion keeps (halved only where a slanted face is in reach).
     fn kept_axis(&self) -> Option<usize> {
         match &self.sweep {
-            Sweep::Slab(p) => Some(p.motion().axis()),
+            Sweep::Slab(p) => p.motion().grid_axis(),
             Sweep::Ball => None,
         }
     }
@@ -164,16 +221,15 @@ impl<'a> Certifier<'a> {
     /// With `candidates` (the triangles in reach of a box containing this one, under a planar
     /// motion), the swept and at-rest tests look at those only: the centre's path and the box at
     /// every pose lie inside the region the containing box sweeps.
-    fn leaves_somewhere(&self, c: DVec3, h: DVec3, candidates: Option<&[u32]>) -> bool {
+    fn leaves_somewhere(&self, c: DVec3, h: DVec3, candidates: Option<&Near>) -> bool {
         if let (Sweep::Slab(p), Some(cands)) = (&self.sweep, candidates) {
             if p.box_test_among(c, DVec3::ZERO, cands, None) == SlabVerdict::Clear && self.inside(c)
             {
                 return false; // the centre stays inside
             }
-            return self.probes.iter().any(|pose| {
-                let y = pose.transform_point3(c);
-                p.box_test_at_rest_among(y, h, cands) == SlabVerdict::Clear
-                    && !self.envelope.contains(y)
+            return self.probes.iter().any(|(s, pose)| {
+                p.box_test_at_pose(*s, c, h, Some(cands)) == SlabVerdict::Clear
+                    && !self.envelope.contains(pose.transform_point3(c))
             });
         }
         if self.exact_centre
@@ -182,10 +238,10 @@ impl<'a> Certifier<'a> {
         {
             return false; // the centre stays inside: no pose can put the whole box outside
         }
-        self.probes.iter().any(|pose| {
+        self.probes.iter().any(|(s, pose)| {
             let y = pose.transform_point3(c);
             let clear = match &self.sweep {
-                Sweep::Slab(p) => p.box_test_at_rest(y, h) == SlabVerdict::Clear,
+                Sweep::Slab(p) => p.box_test_at_pose(*s, c, h, None) == SlabVerdict::Clear,
                 Sweep::Ball => self.envelope.bvh().distance(y) > h.length() + self.tol,
             };
             clear && !self.envelope.contains(y)
@@ -205,7 +261,7 @@ impl<'a> Certifier<'a> {
             d[1].div_ceil(BLOCK),
             d[2].div_ceil(BLOCK),
         ];
-        let blocks: Vec<(Vec<usize>, Tally)> = (0..nb[0] * nb[1] * nb[2])
+        let blocks: Vec<(Vec<usize>, Tally, Vec<Boundary>)> = (0..nb[0] * nb[1] * nb[2])
             .into_par_iter()
             .map(|b| {
                 let (bi, bj, bk) = (b % nb[0], (b / nb[0]) % nb[1], b / (nb[0] * nb[1]));
@@ -217,24 +273,29 @@ impl<'a> Certifier<'a> {
                 ];
                 let mut kept = Vec::new();
                 let mut tally = Tally::default();
+                let mut edge = Vec::new();
                 let any = (lo[2]..hi[2]).any(|k| {
                     (lo[1]..hi[1]).any(|j| (lo[0]..hi[0]).any(|i| mask[spec.index(i, j, k)]))
                 });
                 if any {
-                    self.block(spec, planar, mask, lo, hi, &mut kept, &mut tally);
+                    let mut out = (&mut kept, &mut tally, &mut edge);
+                    self.block(spec, planar, mask, lo, hi, &mut out);
                 }
-                (kept, tally)
+                (kept, tally, edge)
             })
             .collect();
         let mut cells = vec![false; spec.len()];
         let mut tally = Tally::default();
-        for (kept, t) in blocks {
+        let mut edge = Vec::new();
+        for (kept, t, e) in blocks {
             for i in kept {
                 cells[i] = true;
             }
             tally.inside += t.inside;
             tally.outside += t.outside;
+            edge.extend(e);
         }
+        let refinement = self.refine(spec, planar, &mut edge, &mut cells, &mut tally);
         let total = mask.iter().filter(|&&m| m).count() as f64 * spec.cell_volume();
         Certified {
             cells,
@@ -242,7 +303,123 @@ impl<'a> Certifier<'a> {
             outside_volume: tally.outside,
             undecided_volume: (total - tally.inside - tally.outside).max(0.0),
             test: self.test(),
+            refinement,
         }
+    }
+
+    /// The adaptive passes over the boundary cells `edge` of the first pass (see
+    /// [`Refinement`]): each level, the cells with undecided volume, most first, are split again
+    /// one level deeper (from the cell down, so every answer is that of a fresh split at that
+    /// depth) while the estimated tests fit what is left of the budget. A deeper split decides
+    /// everything the shallower one did (the same tests above its last level), so the volumes
+    /// only grow. The estimate of a cell is its last cost plus 2^d tests for each leaf left
+    /// undecided (d the axes halved); the order and the choice depend on the first pass only,
+    /// so the result does not depend on thread timing.
+    fn refine(
+        &self,
+        spec: &GridSpec,
+        planar: bool,
+        edge: &mut [Boundary],
+        cells: &mut [bool],
+        tally: &mut Tally,
+    ) -> Refinement {
+        let first: u64 = edge.iter().map(|b| b.tally.tests).sum();
+        let mut r = Refinement {
+            base_levels: self.levels,
+            depth_reached: if edge.is_empty() { 0 } else { self.levels },
+            first_pass_tests: first,
+            budget_tests: (self.budget * first as f64) as u64,
+            ..Refinement::default()
+        };
+        if self.budget <= 0.0 || self.levels == 0 {
+            return r;
+        }
+        let v = spec.cell_volume();
+        let fan: u64 = if planar { 4 } else { 8 };
+        let mut refined = vec![false; edge.len()];
+        for level in self.levels + 1..=MAX_SUBCELL_LEVELS {
+            let undecided = |b: &Boundary| v - b.tally.inside - b.tally.outside;
+            let mut order: Vec<usize> = (0..edge.len())
+                .filter(|&i| undecided(&edge[i]) > 1e-12 * v && edge[i].tally.leaves > 0)
+                .collect();
+            order.sort_by(|&a, &b| {
+                undecided(&edge[b])
+                    .total_cmp(&undecided(&edge[a]))
+                    .then(edge[a].idx.cmp(&edge[b].idx))
+            });
+            let mut chosen = Vec::new();
+            let mut est = 0u64;
+            for i in order {
+                let e = edge[i].tally.tests + fan * edge[i].tally.leaves;
+                if r.spent_tests + est + e > r.budget_tests {
+                    break;
+                }
+                est += e;
+                chosen.push(i);
+            }
+            if chosen.is_empty() {
+                break;
+            }
+            let results: Vec<(usize, Tally, bool)> = chosen
+                .par_iter()
+                .map(|&i| {
+                    let (t, a) = self.refine_cell(spec, planar, edge[i].idx, level);
+                    (i, t, a)
+                })
+                .collect();
+            for (i, t, a) in results {
+                let old = edge[i].tally;
+                tally.inside += t.inside - old.inside;
+                tally.outside += t.outside - old.outside;
+                r.spent_tests += t.tests;
+                if a {
+                    cells[edge[i].idx] = true;
+                }
+                edge[i].tally = t;
+                refined[i] = true;
+            }
+            r.depth_reached = level;
+        }
+        r.cells_refined = refined.iter().filter(|&&x| x).count();
+        r
+    }
+
+    /// Split boundary cell `idx` (not clear, not proved outside) `levels` deep.
+    fn refine_cell(&self, spec: &GridSpec, planar: bool, idx: usize, levels: u32) -> (Tally, bool) {
+        let [i, j, k] = spec.coords(idx);
+        let (c, h) = Self::cell_box(spec, planar, [i, j, k], [i + 1, j + 1, k + 1]);
+        let verdict = self.test_box(c, h);
+        self.boundary_cell(c, h, planar, levels, verdict)
+    }
+
+    /// The sub-cells of a boundary cell (its swept test said `verdict`), `levels` deep: under a
+    /// planar motion its swept test again, collecting the triangles in reach (its sub-cells need
+    /// test only those), then [`Certifier::split`].
+    fn boundary_cell(
+        &self,
+        c: DVec3,
+        h: DVec3,
+        planar: bool,
+        levels: u32,
+        verdict: Verdict,
+    ) -> (Tally, bool) {
+        let mut near = Near::default();
+        let verdict = match &self.sweep {
+            Sweep::Slab(p) if levels > 1 => verdict_of(p.box_test_collect(c, h, &mut near)),
+            _ => verdict,
+        };
+        let candidates = matches!(self.sweep, Sweep::Slab(_)) && levels > 1;
+        let split_axis = matches!(verdict, Verdict::Meets { split_axis: true });
+        let (mut t, all_in) = self.split(
+            c,
+            h,
+            planar,
+            split_axis,
+            levels,
+            candidates.then_some(&near),
+        );
+        t.tests += 1;
+        (t, all_in)
     }
 
     /// The box of cells [lo, hi) as centre and half-extents (a planar grid's boxes are sections).
@@ -267,12 +444,12 @@ impl<'a> Certifier<'a> {
         mask: &[bool],
         lo: [usize; 3],
         hi: [usize; 3],
-        kept: &mut Vec<usize>,
-        tally: &mut Tally,
+        out: &mut (&mut Vec<usize>, &mut Tally, &mut Vec<Boundary>),
     ) {
         let (c, h) = Self::cell_box(spec, planar, lo, hi);
         let single = (0..3).all(|a| hi[a] - lo[a] == 1);
         let verdict = self.test_box(c, h);
+        let (kept, tally, edge) = out;
         // A box decided as a whole: every selected cell in it inside (kept) or outside.
         let mut decide = |inside: bool| {
             let v = spec.cell_volume();
@@ -304,29 +481,13 @@ impl<'a> Certifier<'a> {
         if single {
             let idx = spec.index(lo[0], lo[1], lo[2]);
             if mask[idx] {
-                // The triangles in reach of the cell: its sub-cells need test only those.
-                let mut near = Vec::new();
-                let verdict = match &self.sweep {
-                    Sweep::Slab(p) if self.levels > 1 => {
-                        verdict_of(p.box_test_collect(c, h, &mut near))
-                    }
-                    _ => verdict,
-                };
-                let candidates = matches!(self.sweep, Sweep::Slab(_)) && self.levels > 1;
-                let split_axis = matches!(verdict, Verdict::Meets { split_axis: true });
-                let (t, all_in) = self.split(
-                    c,
-                    h,
-                    planar,
-                    split_axis,
-                    self.levels,
-                    candidates.then_some(&near[..]),
-                );
+                let (t, all_in) = self.boundary_cell(c, h, planar, self.levels, verdict);
                 if all_in {
                     kept.push(idx);
                 }
                 tally.inside += t.inside;
                 tally.outside += t.outside;
+                edge.push(Boundary { idx, tally: t });
             }
             return;
         }
@@ -341,7 +502,8 @@ impl<'a> Certifier<'a> {
         for &(k0, k1) in &halves(2) {
             for &(j0, j1) in &halves(1) {
                 for &(i0, i1) in &halves(0) {
-                    self.block(spec, planar, mask, [i0, j0, k0], [i1, j1, k1], kept, tally);
+                    let mut out = (&mut **kept, &mut **tally, &mut **edge);
+                    self.block(spec, planar, mask, [i0, j0, k0], [i1, j1, k1], &mut out);
                 }
             }
         }
@@ -359,7 +521,7 @@ impl<'a> Certifier<'a> {
         planar: bool,
         split_axis: bool,
         level: u32,
-        candidates: Option<&[u32]>,
+        candidates: Option<&Near>,
     ) -> (Tally, bool) {
         let mut t = Tally::default();
         if level == 0 {
@@ -384,7 +546,7 @@ impl<'a> Certifier<'a> {
         // Clear children all contain the parent's centre, so their union is connected and
         // misses ∂E: they lie on one side, found once.
         let mut side: Option<bool> = None;
-        let mut near = Vec::new();
+        let mut near = Near::default();
         for s in 0..8usize {
             if (0..3).any(|a| !halve[a] && s & (1 << a) != 0) {
                 continue;
@@ -399,10 +561,10 @@ impl<'a> Certifier<'a> {
                 }
             };
             let cc = c + DVec3::new(off(0), off(1), off(2));
+            t.tests += 1;
             // Below the last level nothing is split: a first triangle in reach decides.
             let verdict = match (&self.sweep, candidates) {
                 (Sweep::Slab(p), Some(cands)) => {
-                    near.clear();
                     verdict_of(p.box_test_among(cc, q, cands, (level > 1).then_some(&mut near)))
                 }
                 _ => self.test_box(cc, q),
@@ -420,7 +582,8 @@ impl<'a> Certifier<'a> {
                     if level == 1 {
                         // The last level: nothing below to find inside; left undecided.
                         all_in = false;
-                    } else if self.leaves_somewhere(cc, q, candidates.map(|_| &near[..])) {
+                        t.leaves += 1;
+                    } else if self.leaves_somewhere(cc, q, candidates.map(|_| &near)) {
                         t.outside += v;
                         all_in = false;
                     } else {
@@ -430,10 +593,12 @@ impl<'a> Certifier<'a> {
                             planar,
                             split_axis,
                             level - 1,
-                            candidates.map(|_| &near[..]),
+                            candidates.map(|_| &near),
                         );
                         t.inside += sub.inside;
                         t.outside += sub.outside;
+                        t.tests += sub.tests;
+                        t.leaves += sub.leaves;
                         all_in &= a;
                     }
                 }

@@ -10,7 +10,7 @@ use crate::geom::trajectory::{
     ball_stays_inside, has_exact_test, min_signed_distance, trajectory_meets_surface,
 };
 use crate::geom::{GridSpec, Occupancy, Solid, TriMesh};
-use crate::prune::certify::{Certifier, SUBCELL_LEVELS};
+use crate::prune::certify::{Certifier, REFINE_BUDGET, SUBCELL_LEVELS};
 use crate::prune::check::{CHECK_POSES, Check, check_points_of};
 use crate::prune::{Classified, MarginAt, Mode, PointwiseConstraint};
 use rayon::prelude::*;
@@ -135,12 +135,14 @@ impl PointwiseConstraint for ContainmentUnderMotion {
                     self.name
                 )));
             }
-            let c =
-                Certifier::new(&self.envelope, &self.motion, SUBCELL_LEVELS).classify(spec, mask);
+            let c = Certifier::new(&self.envelope, &self.motion, SUBCELL_LEVELS)
+                .with_budget(REFINE_BUDGET)
+                .classify(spec, mask);
             return Ok(Classified {
                 cells: c.cells,
                 certified_volume: Some(c.certified_volume),
                 undecided_volume: Some(c.undecided_volume),
+                refinement: Some(c.refinement),
             });
         }
         Ok(Classified {
@@ -152,6 +154,7 @@ impl PointwiseConstraint for ContainmentUnderMotion {
                 .collect(),
             certified_volume: None,
             undecided_volume: None,
+            refinement: None,
         })
     }
     fn margin(&self, x: DVec3) -> Option<f64> {

@@ -112,6 +112,7 @@ pub trait PointwiseConstraint: Send + Sync {
             cells: self.classify(spec, mode, mask)?,
             certified_volume: None,
             undecided_volume: None,
+            refinement: None,
         })
     }
 }
@@ -125,6 +126,8 @@ pub struct Classified {
     pub certified_volume: Option<f64>,
     /// Volume neither proved feasible nor infeasible at the finest sub-cell level (`inner` only).
     pub undecided_volume: Option<f64>,
+    /// How deep the boundary cells were refined, under which budget (`inner` only).
+    pub refinement: Option<certify::Refinement>,
 }
 
 /// What one constraint did to the domain.
@@ -157,6 +160,9 @@ pub struct Provenance {
     /// Volume of boundary sub-cells left undecided (certified `inner` results only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub undecided_volume: Option<f64>,
+    /// Depth and cost of the boundary cells' refinement (certified `inner` results only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refinement: Option<certify::Refinement>,
 }
 
 /// The maximal element of a set of pointwise constraints on a domain grid.
@@ -200,6 +206,7 @@ pub fn prune(
             cells: ok,
             certified_volume,
             undecided_volume,
+            refinement,
         } = c.classify_volumes(&spec, mode, &domain.cells)?;
         let removed: Vec<bool> = domain
             .cells
@@ -224,6 +231,7 @@ pub fn prune(
             poses: c.test_used(mode).and_then(|t| t.1),
             certified_volume,
             undecided_volume,
+            refinement,
         });
     }
     let preserved: Vec<bool> = match preserved {

@@ -69,6 +69,11 @@ pub struct ConstraintReport {
     /// `certified_volume + undecided_volume`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub undecided_volume: Option<f64>,
+    /// Certified containment under motion: how deep the boundary cells were refined
+    /// (`base_levels` for all, then up to `depth_reached` where most volume was undecided) and
+    /// the sub-box tests of the first pass, the adaptive budget and what was spent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refinement: Option<crate::prune::certify::Refinement>,
 }
 
 /// The exported surface.
