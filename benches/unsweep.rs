@@ -153,11 +153,18 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
             pts.len()
         );
         if let (Some(cert), Some(und)) = (got.certified_volume, got.undecided_volume) {
+            let r = got.refinement.unwrap_or_default();
             println!(
-                "| ours inner, certified down to 1/{} cells (same run) | — | {cert:.7} | {:+.3}% (undecided {und:.4}; V∞ ≤ {:.4}) | — |",
-                1 << feasible::prune::certify::SUBCELL_LEVELS,
+                "| ours inner, certified down to 1/{} cells, {} cells to 1/{} (same run) | — | {cert:.7} | {:+.3}% (undecided {und:.4}; V∞ ≤ {:.4}) | — |",
+                1 << r.base_levels,
+                r.cells_refined,
+                1 << r.depth_reached,
                 pct(cert),
                 cert + und
+            );
+            println!(
+                "refinement: {} sub-box tests in the first pass, budget {}, spent {}",
+                r.first_pass_tests, r.budget_tests, r.spent_tests
             );
         }
     }

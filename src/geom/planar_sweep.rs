@@ -667,6 +667,14 @@ impl<'p> Reach<'p> {
         if !self.crosses(at.lo, at.hi) {
             return None;
         }
+        // The clipped part projects inside the whole triangle's projection.
+        let (tmin, tmax) = (
+            at.uv[0].min(at.uv[1]).min(at.uv[2]),
+            at.uv[0].max(at.uv[1]).max(at.uv[2]),
+        );
+        if self.apart(tmin, tmax) {
+            return None;
+        }
         let mut poly = [DVec2::ZERO; 5];
         let n = if at.parallel {
             poly[..2].copy_from_slice(&at.uv[..2]);

@@ -53,7 +53,7 @@ pub const REFINE_BUDGET: f64 = 1.0;
 const BLOCK: usize = 16;
 
 /// Poses at which a box that is not clear is probed for lying wholly outside E.
-const PROBE_POSES: usize = 16;
+const PROBE_POSES: usize = 6;
 
 /// The result of a certified classification.
 #[derive(Clone, Debug)]
