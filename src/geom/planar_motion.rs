@@ -71,8 +71,8 @@ impl Frame {
         }
     }
 
-    /// A frame whose w axis is the unit vector `w` (the grid frame where `w` is ±e_k... only
-    /// +e_k; −e_k is the grid frame with the sign folded into the parts).
+    /// A frame whose w axis is the unit vector `w` (the grid frame where `w` is +e_k; for −e_k
+    /// [`PlanarMotion::new`] takes the grid frame and folds the sign into the part).
     pub fn about(w: DVec3) -> Frame {
         if let Some(k) = (0..3).find(|&k| w[k] >= 1.0 - 1e-12) {
             return Frame::grid(k);
@@ -222,14 +222,14 @@ impl PlanarMotion {
                 .position(|f| f.w().dot(a).abs() >= 1.0 - 1e-12)
         };
         for (_, r) in &raw {
-            if let Raw::Turn { axis, .. } = r {
-                if find(&frames, *axis).is_none() {
-                    let k = (0..3).find(|&k| axis[k].abs() >= 1.0 - 1e-12);
-                    frames.push(match k {
-                        Some(k) => Frame::grid(k),
-                        None => Frame::about(*axis),
-                    });
-                }
+            if let Raw::Turn { axis, .. } = r
+                && find(&frames, *axis).is_none()
+            {
+                let k = (0..3).find(|&k| axis[k].abs() >= 1.0 - 1e-12);
+                frames.push(match k {
+                    Some(k) => Frame::grid(k),
+                    None => Frame::about(*axis),
+                });
             }
         }
         if frames.is_empty() {
