@@ -1,5 +1,5 @@
 //! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
-//! `cargo bench --bench unsweep [-- quick] [latch | oblique | levels]`. `-- levels`: the rocker arm's certified
+//! `cargo bench --bench unsweep [-- quick] [latch | oblique | rocker | levels]`. `-- levels`: the rocker arm's certified
 //! volume and time by sub-cell depth. Needs the Python packages of tests/reference.
 //! `-- latch05 [center] [inner]` (both by default): the latch at voxel 0.05 (96M cells) alone,
 //! without manifold3d: cells per second, peak RSS of each mode and the per-cell arrays held.
@@ -372,17 +372,20 @@ fn main() {
         oblique(quick); // `-- oblique`: the oblique rotation only
         return;
     }
+    let rocker_only = std::env::args().any(|a| a == "rocker");
     let latch_path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj");
     let latch = load_mesh(latch_path).unwrap();
     let swing = Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0).unwrap();
-    case(
-        "latch",
-        latch_path,
-        &latch,
-        swing,
-        if quick { 0.25 } else { 0.1 },
-        &[22, 43, 85, 169, 337],
-    );
+    if !rocker_only {
+        case(
+            "latch",
+            latch_path,
+            &latch,
+            swing,
+            if quick { 0.25 } else { 0.1 },
+            &[22, 43, 85, 169, 337],
+        );
+    }
     if std::env::args().any(|a| a == "latch") {
         return; // `-- latch`: the latch case only
     }
@@ -390,7 +393,9 @@ fn main() {
         levels(quick); // `-- levels`: the rocker arm's certified volume and time by sub-cell depth
         return;
     }
-    oblique(quick);
+    if !rocker_only {
+        oblique(quick);
+    }
     let rocker_path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/meshes/rocker-arm.obj");
     if let Ok(rocker) = load_mesh(rocker_path) {
         let b = rocker.bounds();
