@@ -52,6 +52,16 @@ pub const MAX_FRAMES: usize = 8;
 /// taken as a rotation about a fixed line (the drift added to the reach of every box).
 pub const MAX_DRIFT: f64 = 1e3;
 
+/// How far apart (the sine of the angle) two unit axes may be and share a frame: rounding only.
+/// A frame's w must be the axis itself: a point at distance ρ turning by δ about an axis off by
+/// ε strays about ρ δ ε from the arc the frame sees.
+const PARALLEL: f64 = 1e-14;
+
+/// `Some(k)` where the unit vector `a` is exactly ±e_k (its other components zero).
+fn grid_axis_of(a: DVec3) -> Option<usize> {
+    (0..3).find(|&k| a[(k + 1) % 3] == 0.0 && a[(k + 2) % 3] == 0.0 && a[k] != 0.0)
+}
+
 /// A right-handed orthonormal frame: world → (u, v, w) is `rot · p`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Frame {
@@ -74,7 +84,7 @@ impl Frame {
     /// A frame whose w axis is the unit vector `w` (the grid frame where `w` is +e_k; for −e_k
     /// [`PlanarMotion::new`] takes the grid frame and folds the sign into the part).
     pub fn about(w: DVec3) -> Frame {
-        if let Some(k) = (0..3).find(|&k| w[k] >= 1.0 - 1e-12) {
+        if let Some(k) = grid_axis_of(w).filter(|&k| w[k] > 0.0) {
             return Frame::grid(k);
         }
         let j = (0..3)
@@ -219,14 +229,13 @@ impl PlanarMotion {
         let find = |frames: &[Frame], a: DVec3| {
             frames
                 .iter()
-                .position(|f| f.w().dot(a).abs() >= 1.0 - 1e-12)
+                .position(|f| f.w().cross(a).length() <= PARALLEL)
         };
         for (_, r) in &raw {
             if let Raw::Turn { axis, .. } = r
                 && find(&frames, *axis).is_none()
             {
-                let k = (0..3).find(|&k| axis[k].abs() >= 1.0 - 1e-12);
-                frames.push(match k {
+                frames.push(match grid_axis_of(*axis) {
                     Some(k) => Frame::grid(k),
                     None => Frame::about(*axis),
                 });
@@ -654,6 +663,18 @@ mod tests {
         assert_eq!(PlanarMotion::new(&rz, 1e-9).unwrap().grid_axis(), Some(2));
         let t = Motion::translation(vec![DVec3::ZERO, DVec3::new(1.0, 2.0, 0.0)]).unwrap();
         assert_eq!(PlanarMotion::new(&t, 1e-9).unwrap().grid_axis(), Some(2));
+        // An axis off z by 1e-7 rad is not taken as z: its frame is its own.
+        let near_z =
+            Motion::rotation_deg(DVec3::new(1e-7, 0.0, 1.0), DVec3::ONE, 0.0, 30.0).unwrap();
+        let pm = PlanarMotion::new(&near_z, 1e-9).unwrap();
+        assert_eq!(pm.grid_axis(), None);
+        assert!(
+            pm.frames()[0]
+                .w()
+                .cross(DVec3::new(1e-7, 0.0, 1.0).normalize())
+                .length()
+                < 1e-15
+        );
         let skew = Motion::rotation_deg(DVec3::new(1.0, 1.0, 0.0), DVec3::ONE, 0.0, 30.0).unwrap();
         let pm = PlanarMotion::new(&skew, 1e-9).unwrap();
         assert_eq!((pm.grid_axis(), pm.frames().len()), (None, 1));
