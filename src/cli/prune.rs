@@ -199,6 +199,7 @@ pub fn prune_report(
                 poses: p.poses,
                 certified_volume: p.certified_volume,
                 undecided_volume: p.undecided_volume,
+                refinement: p.refinement,
             })
             .collect(),
         checks,
