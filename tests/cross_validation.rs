@@ -153,7 +153,12 @@ fn volumes_match_manifold3d_and_exports_round_trip() {
             // Our own reader.
             let back = MeshReport::of(&load_mesh(&out).unwrap());
             // STL and GLB store f32: compare against the volume of the f32-rounded mesh.
-            let tol = if ext == "obj" { 1e-12 } else { 1e-6 };
+            // OBJ and 3MF carry full f64 coordinates; STL and GLB f32.
+            let tol = if ext == "obj" || ext == "3mf" {
+                1e-12
+            } else {
+                1e-6
+            };
             assert!(
                 back.closed && back.consistently_oriented && back.manifold == ours.manifold,
                 "{name}.{ext}: topology changed in the round trip\n{}",
@@ -203,7 +208,7 @@ fn exported_isosurfaces_are_closed_for_manifold3d() {
         .unwrap();
         let ours = MeshReport::of(&surface);
         assert!(ours.is_watertight(), "{name}: {}", ours.summary());
-        for ext in ["stl", "glb", "obj"] {
+        for ext in ["stl", "glb", "obj", "3mf"] {
             let out = dir.path().join(format!("{name}.iso.{ext}"));
             save_mesh(&surface, &out).unwrap();
             let r: serde_json::Value = serde_json::from_str(&reference(
@@ -222,6 +227,40 @@ fn exported_isosurfaces_are_closed_for_manifold3d() {
             );
         }
     }
+}
+
+/// A 3MF package of several objects (as `front.3mf`) reads back in trimesh as that many closed
+/// bodies with our volumes, side by side where we placed them.
+#[test]
+fn a_multi_object_3mf_reads_back_in_trimesh_as_closed_bodies_with_our_volume() {
+    if !python_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let a = load_mesh(shared_mesh("fandisk.obj")).unwrap();
+    let mut b = feasible::geom::Cuboid::new(glam::DVec3::ZERO, glam::DVec3::new(1.0, 2.0, 3.0))
+        .unwrap()
+        .mesh();
+    let shift = a.bounds().max.x + 1.0;
+    for p in &mut b.vertices {
+        p.x += shift;
+    }
+    let bytes = feasible::geom::io::write_3mf_objects(&[("fandisk", &a), ("box", &b)]).unwrap();
+    let out = dir.path().join("two.3mf");
+    std::fs::write(&out, bytes).unwrap();
+    let r: serde_json::Value = serde_json::from_str(&reference(
+        "mesh_reference.py",
+        &[out.to_str().unwrap(), "--json"],
+    ))
+    .unwrap();
+    assert_eq!(r["is_watertight"], true, "{r}");
+    assert_eq!(r["bodies_face"], 2, "{r}");
+    assert_eq!(r["manifold3d"]["status"], "NoError", "{r}");
+    let ours = a.signed_volume() + b.signed_volume();
+    let v = r["trimesh_volume"].as_f64().unwrap();
+    assert!((v - ours).abs() / ours < 1e-12, "{v} vs {ours}");
+    let max_x = r["bbox_max"][0].as_f64().unwrap();
+    assert!((max_x - (shift + 1.0)).abs() < 1e-12, "{r}");
 }
 
 /// The latch unsweep against manifold3d's intersection of N rotated copies, run side by side:

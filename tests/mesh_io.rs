@@ -1,10 +1,15 @@
 //! Mesh files: OBJ groups and polygons, STL ASCII and binary, glTF node transforms, primitives
-//! and modes, GLB round trip.
+//! and modes, GLB and 3MF round trips.
 
 use base64::Engine;
-use feasible::geom::io::{parse_gltf, parse_obj, parse_stl, write_glb, write_obj, write_stl};
+use feasible::geom::io::{
+    parse_3mf, parse_gltf, parse_obj, parse_stl, write_3mf, write_3mf_objects, write_glb,
+    write_obj, write_stl,
+};
 use feasible::geom::{MeshReport, TriMesh};
 use glam::DVec3;
+
+mod common;
 
 const TET_OBJ: &str =
     "o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\ng b\nf 1 4 3\nf 2 3 4\n";
@@ -101,4 +106,56 @@ fn glb_round_trip_keeps_topology_and_volume() {
     assert_eq!(back.vertices, tet.vertices);
     let obj = parse_obj(write_obj(&tet).as_bytes()).unwrap();
     assert_eq!(obj, tet);
+}
+
+#[test]
+fn a_3mf_round_trip_returns_every_vertex_bit_for_bit_and_every_triangle() {
+    for name in ["spot.obj", "fandisk.obj"] {
+        let m = feasible::geom::load_mesh(common::shared_mesh(name)).unwrap();
+        let back = parse_3mf(&write_3mf(&m).unwrap()).unwrap();
+        assert_eq!(back.triangles, m.triangles, "{name}");
+        assert_eq!(back.vertices, m.vertices, "{name}");
+        assert_eq!(back.signed_volume(), m.signed_volume());
+        // Through files, by extension, as `mesh convert` does.
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("m.3mf");
+        feasible::geom::save_mesh(&m, &p).unwrap();
+        assert_eq!(feasible::geom::load_mesh(&p).unwrap(), m, "{name}");
+        // The writer is deterministic: the same mesh gives the same bytes.
+        assert_eq!(std::fs::read(&p).unwrap(), write_3mf(&m).unwrap());
+    }
+}
+
+#[test]
+fn a_multi_object_3mf_reads_back_as_every_object_merged_in_order() {
+    let tet = parse_obj(TET_OBJ.as_bytes()).unwrap();
+    let mut moved = tet.clone();
+    for p in &mut moved.vertices {
+        *p += DVec3::new(5.0, 0.0, 0.0);
+    }
+    let back = parse_3mf(&write_3mf_objects(&[("a", &tet), ("b & <c>", &moved)]).unwrap()).unwrap();
+    let (n, t) = (tet.vertices.len(), tet.triangles.len());
+    assert_eq!(back.vertices.len(), 2 * n);
+    assert_eq!(&back.vertices[..n], &tet.vertices[..]);
+    assert_eq!(&back.vertices[n..], &moved.vertices[..]);
+    assert_eq!(back.triangles[t], tet.triangles[0].map(|i| i + n as u32));
+    assert!((back.signed_volume() - 2.0 * tet.signed_volume()).abs() < 1e-15);
+}
+
+#[test]
+fn mesh_convert_writes_a_3mf_that_reads_back_as_the_stl() {
+    let d = tempfile::tempdir().unwrap();
+    let tet = parse_obj(TET_OBJ.as_bytes()).unwrap();
+    let stl = d.path().join("t.stl");
+    std::fs::write(&stl, write_stl(&tet)).unwrap();
+    let out = d.path().join("t.3mf");
+    let (code, _, err) = common::feasible(&[
+        "mesh",
+        "convert",
+        stl.to_str().unwrap(),
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let back = feasible::geom::load_mesh(&out).unwrap();
+    assert_eq!(back, parse_stl(&write_stl(&tet)).unwrap());
 }

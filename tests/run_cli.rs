@@ -59,6 +59,7 @@ fn run_writes_the_whole_report_checks_every_design_and_reruns_identically() {
         "maximal.stl",
         "maximal.grid",
         "section.png",
+        "front.3mf",
     ] {
         assert!(out.join(f).is_file(), "{f} missing; {err}");
     }
@@ -113,6 +114,66 @@ fn run_writes_the_whole_report_checks_every_design_and_reruns_identically() {
             assert!(r["value"].as_f64().unwrap() <= limit);
         }
     }
+    // Each delivered mesh was checked itself, beside its grid, and passes; every mesh of the run
+    // (the maximal set's and the designs', in every format) is the one thickness, 1 mm, and the
+    // mass is area × thickness × density.
+    let density = 8.0e-9; // SS304, t/mm³
+    let maximal = feasible::geom::load_mesh(out.join("maximal.stl")).unwrap();
+    let z_extent = |m: &feasible::geom::TriMesh| {
+        let b = m.bounds();
+        (b.min.z, b.max.z)
+    };
+    assert_eq!(z_extent(&maximal), (0.0, 1.0));
+    for d in designs {
+        let mesh_rows = d["check"]["mesh_rows"].as_array().unwrap();
+        for name in ["swing clearance", "clamp"] {
+            let r = mesh_rows.iter().find(|r| r["name"] == name).unwrap();
+            assert_eq!(r["ok"], true, "{name} (mesh): {r}");
+            assert!(r["margin"].as_f64().unwrap() >= 0.0, "{r}");
+            assert!(r["worst_point"].is_array(), "{r}");
+        }
+        assert!(d["check"]["mesh"].as_str().unwrap().ends_with(".stl"));
+        let f = &d["files"];
+        let stl = feasible::geom::load_mesh(out.join(f["stl"].as_str().unwrap())).unwrap();
+        let threemf = feasible::geom::load_mesh(out.join(f["threemf"].as_str().unwrap())).unwrap();
+        assert_eq!(z_extent(&threemf), (0.0, 1.0));
+        assert_eq!(z_extent(&stl), (0.0, 1.0));
+        assert_eq!(stl.triangles, threemf.triangles);
+        // The grid's area × 1 mm × density is the mass `check` reports.
+        let (grid, _) =
+            feasible::geom::Occupancy::read_grid(&out.join(f["grid"].as_str().unwrap())).unwrap();
+        let rows = d["check"]["rows"].as_array().unwrap();
+        let mass = rows.iter().find(|r| r["name"] == "mass limit").unwrap()["value"]
+            .as_f64()
+            .unwrap();
+        let expected = grid.volume() * 1.0 * density;
+        assert!(
+            (mass - expected).abs() <= 1e-9 * expected,
+            "{mass} vs {expected}"
+        );
+    }
+    // front.3mf: every design as its own object, side by side, the same triangles in all.
+    let front = feasible::geom::load_mesh(out.join("front.3mf")).unwrap();
+    let total: usize = designs
+        .iter()
+        .map(|d| d["files"]["triangles"].as_u64().unwrap() as usize)
+        .sum();
+    assert_eq!(front.triangles.len(), total);
+    assert_eq!(z_extent(&front), (0.0, 1.0));
+    assert_eq!(report["front_3mf"], "front.3mf");
+    // `check` on the delivered 3MF stands alone and checks the mesh itself.
+    let last_3mf = designs.last().unwrap()["files"]["threemf"]
+        .as_str()
+        .unwrap();
+    let (code, stdout, err) = feasible(&[
+        "check",
+        out.join("problem.toml").to_str().unwrap(),
+        out.join(last_3mf).to_str().unwrap(),
+        "--json",
+    ]);
+    let r: serde_json::Value = serde_json::from_str(&stdout).unwrap_or_default();
+    assert_eq!(code, 0, "{stdout}\n{err}");
+    assert_eq!(r["mesh_rows"].as_array().map(Vec::len), Some(2), "{r}");
     let undelivered = report["undelivered"].as_array().unwrap();
     let heavier = undelivered
         .iter()
@@ -206,6 +267,12 @@ fn run_writes_the_whole_report_checks_every_design_and_reruns_identically() {
     );
     let rows = dom.matches("<tr class=\"check\">").count();
     assert!(rows >= 4, "{rows} check rows");
+    let mesh_rows = dom.matches("<tr class=\"check mesh\">").count();
+    assert_eq!(
+        mesh_rows, 2,
+        "the two pointwise constraints on each delivered mesh"
+    );
+    assert!(dom.contains("swing clearance (mesh)") && dom.contains("front.3mf"));
     assert!(dom.contains("swing clearance"));
     let shot = d.path().join("page.png");
     let st = Command::new(&browser)

@@ -33,9 +33,11 @@ pub struct AnalyzeArgs {
 }
 
 /// Read a design file onto the model's grid: `.grid` (resampled at cell centres), `.vti`, or a
-/// mesh ([`crate::workflow::read_design`]).
+/// mesh (a 2D part's as a plate of the material's thickness,
+/// [`crate::workflow::read_design_plate`]).
 pub fn read_design(path: &Path, model: &Model) -> anyhow::Result<Occupancy> {
-    Ok(crate::workflow::read_design(path, model.grid)?.occupancy)
+    let thickness = (model.lattice.dim == 2).then_some(model.material.thickness);
+    Ok(crate::workflow::read_design_plate(path, model.grid, thickness)?.occupancy)
 }
 
 /// Run the analysis.

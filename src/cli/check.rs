@@ -7,15 +7,16 @@ use clap::Args;
 
 use crate::problem::Problem;
 use crate::report::write_json;
-use crate::workflow::{Checker, read_design};
+use crate::workflow::Checker;
 
 /// Arguments of `feasible check`.
 #[derive(Args, Debug)]
 pub struct CheckArgs {
     /// The problem file (TOML; see docs/problem-file.md).
     pub problem: PathBuf,
-    /// The design: a closed mesh (.stl, .obj, .gltf, .glb; cells whose centre is inside are
-    /// solid), a `.grid` file (e.g. from `feasible prune` or `explore`) or a `.vti`.
+    /// The design: a closed mesh (.stl, .obj, .gltf, .glb, .3mf; cells whose centre is inside
+    /// are solid, and the mesh itself is checked against every pointwise constraint), a `.grid`
+    /// file (e.g. from `feasible prune` or `explore`) or a `.vti`.
     pub design: PathBuf,
     /// Print the report as JSON on stdout instead of the table.
     #[arg(long)]
@@ -43,7 +44,7 @@ pub fn run(args: &CheckArgs) -> Result<bool> {
     let mut checker = Checker::new(&problem)?;
     bar.set_position(1);
     bar.set_message("reading the design");
-    let design = read_design(&args.design, checker.grid())?;
+    let design = checker.read_design(&args.design)?;
     bar.set_position(2);
     bar.set_message("evaluating every requirement");
     let report = checker

@@ -59,6 +59,8 @@ pub(super) struct DesignFiles {
     pub(super) grid: String,
     pub(super) stl: String,
     pub(super) glb: String,
+    /// The same mesh as 3MF (millimetres, transforms baked in), for slicers.
+    pub(super) threemf: String,
     pub(super) png: String,
     pub(super) mesh_volume: f64,
     pub(super) triangles: usize,
@@ -93,7 +95,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     )?;
     let mut designs = Vec::new();
     for d in &front.designs {
-        designs.push(write_design(&args.out.join("designs"), &model, d)?);
+        designs.push(write_design(&args.out.join("designs"), &model, d)?.0);
     }
     let report = FrontReport {
         problem: args.problem.display().to_string(),
@@ -432,10 +434,14 @@ where
     Ok(())
 }
 
-/// A kept design: its cells (`.grid`), its smoothed surface (`.stl`, `.glb`, closed and
+/// A kept design: its cells (`.grid`), its smoothed surface (`.stl`, `.glb`, `.3mf`, closed and
 /// manifold: the isosurface of the nodal field at τ) and a picture (2D: the design; 3D: its
-/// three middle sections).
-pub(super) fn write_design(dir: &Path, model: &Model, d: &Design) -> Result<DesignFiles> {
+/// three middle sections). Returns the files and the delivered mesh.
+pub(super) fn write_design(
+    dir: &Path,
+    model: &Model,
+    d: &Design,
+) -> Result<(DesignFiles, geom::TriMesh)> {
     let stem = format!("vf_{:.3}", d.volume_fraction);
     let occ = Occupancy {
         spec: model.grid,
@@ -452,13 +458,15 @@ pub(super) fn write_design(dir: &Path, model: &Model, d: &Design) -> Result<Desi
             report.summary()
         );
     }
-    let (stl, glb, png) = (
+    let (stl, glb, threemf, png) = (
         format!("{stem}.stl"),
         format!("{stem}.glb"),
+        format!("{stem}.3mf"),
         format!("{stem}.png"),
     );
     geom::save_mesh(&mesh, dir.join(&stl))?;
     geom::save_mesh(&mesh, dir.join(&glb))?;
+    geom::save_mesh(&mesh, dir.join(&threemf))?;
     let spec = model.grid;
     let paint: Vec<(&[bool], [u8; 3])> = vec![
         (&d.start, [225, 225, 225]),
@@ -471,13 +479,17 @@ pub(super) fn write_design(dir: &Path, model: &Model, d: &Design) -> Result<Desi
         &paint,
         crate::report::sections_scale(&spec),
     )?;
-    Ok(DesignFiles {
-        volume_fraction: d.volume_fraction,
-        grid: format!("designs/{grid}"),
-        stl: format!("designs/{stl}"),
-        glb: format!("designs/{glb}"),
-        png: format!("designs/{png}"),
-        mesh_volume: mesh.signed_volume(),
-        triangles: mesh.triangles.len(),
-    })
+    Ok((
+        DesignFiles {
+            volume_fraction: d.volume_fraction,
+            grid: format!("designs/{grid}"),
+            stl: format!("designs/{stl}"),
+            glb: format!("designs/{glb}"),
+            threemf: format!("designs/{threemf}"),
+            png: format!("designs/{png}"),
+            mesh_volume: mesh.signed_volume(),
+            triangles: mesh.triangles.len(),
+        },
+        mesh,
+    ))
 }

@@ -35,6 +35,19 @@ pub struct PruneArgs {
     pub quiet: bool,
 }
 
+/// The mesh of a maximal element's cells for export: a 2D part extruded to its one thickness
+/// ([`Problem::thickness`]), like every other mesh of the problem.
+pub(super) fn export_mesh(
+    problem: &Problem,
+    mut mesh: geom::TriMesh,
+    spec: &geom::GridSpec,
+) -> geom::TriMesh {
+    if let (true, Some(t)) = (spec.is_planar(), problem.thickness()) {
+        geom::isosurface::extrude_to_thickness(&mut mesh, spec.origin.z, spec.spacing, t);
+    }
+    mesh
+}
+
 /// The colours of a maximal element's picture: the domain grey, each constraint's removed cells
 /// in its palette colour, the maximal element blue, preserved cells green (later on top).
 pub(super) fn maximal_paint(max: &crate::prune::MaximalElement) -> Vec<(&[bool], [u8; 3])> {
@@ -86,6 +99,7 @@ pub fn run(args: &PruneArgs) -> Result<()> {
     } else {
         geom::isosurface::occupancy_surface(&max.occupancy)?
     };
+    let surface = export_mesh(&problem, surface, &spec);
     geom::save_mesh(&surface, args.out.join("maximal.stl"))?;
     geom::save_mesh(&surface, args.out.join("maximal.glb"))?;
     let k = spec.dims[2] / 2;

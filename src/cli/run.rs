@@ -86,6 +86,8 @@ pub(crate) struct RunReport {
     stop_reason: StopReason,
     stop_text: String,
     designs: Vec<CheckedDesign>,
+    /// Every kept design's mesh, side by side on one plate (one object and build item each).
+    front_3mf: Option<String>,
     /// Every kept design passes every requirement with a bound.
     all_ok: bool,
     seconds: Timings,
@@ -180,7 +182,11 @@ fn run_staged(
     max.occupancy
         .write_grid(Some(&max.preserved), &staging.join("maximal.grid"))?;
     geom::save_mesh(
-        &geom::isosurface::occupancy_surface(&max.occupancy)?,
+        &super::prune::export_mesh(
+            &problem,
+            geom::isosurface::occupancy_surface(&max.occupancy)?,
+            &spec,
+        ),
         staging.join("maximal.stl"),
     )?;
     crate::report::sections_png(
@@ -250,14 +256,29 @@ fn run_staged(
     let tc = Instant::now();
     let mut checker = Checker::new(&problem)?.with_start(max.occupancy.clone())?;
     let mut designs = Vec::new();
+    let mut meshes = Vec::new();
     for d in &front.designs {
-        let files = write_design(&staging.join("designs"), &model, d)?;
+        let (files, mesh) = write_design(&staging.join("designs"), &model, d)?;
         let occ = Occupancy {
             spec: model.grid,
             cells: d.density.iter().map(|&x| x >= 0.5).collect(),
         };
-        let check = checker.check(&DesignInput::new(&files.grid, occ))?;
+        // The grid and, beside it, the mesh that is delivered (the same surface in every
+        // mesh file of the design).
+        let input = DesignInput::new(&files.grid, occ).with_mesh(&files.stl, mesh.clone());
+        let check = checker.check(&input)?;
+        meshes.push((format!("vf_{:.3}", d.volume_fraction), mesh));
         designs.push(CheckedDesign { files, check });
+    }
+    let report_meshes_empty = meshes.is_empty();
+    if !meshes.is_empty() {
+        let laid = plate_layout(&meshes);
+        let objects: Vec<(&str, &geom::TriMesh)> =
+            laid.iter().map(|(n, m)| (n.as_str(), m)).collect();
+        let bytes = geom::io::write_3mf_objects(&objects)
+            .map_err(|m| crate::Error::format(staging.join("front.3mf"), m))?;
+        std::fs::write(staging.join("front.3mf"), bytes)
+            .with_context(|| format!("cannot write {}", staging.join("front.3mf").display()))?;
     }
     let check_seconds = tc.elapsed().as_secs_f64();
     let all_ok = designs.iter().all(|d| d.check.all_ok);
@@ -301,6 +322,7 @@ fn run_staged(
         undelivered: front.undelivered.clone(),
         stop_text: stop_text(&front.stop_reason),
         stop_reason: front.stop_reason.clone(),
+        front_3mf: (!report_meshes_empty).then(|| "front.3mf".to_string()),
         designs,
         all_ok,
         seconds: Timings {
@@ -326,6 +348,32 @@ fn run_staged(
         out.join("index.html").display()
     ));
     Ok(all_ok)
+}
+
+/// The kept designs side by side on a print plate, for `front.3mf`: each moved (a translation
+/// only, baked into its vertices) so that its box starts at `z = 0`, `y = 0` and a gap of a
+/// tenth of the largest box side (at least 2 mm) after the previous one along `x`.
+fn plate_layout(meshes: &[(String, geom::TriMesh)]) -> Vec<(String, geom::TriMesh)> {
+    let boxes: Vec<geom::Aabb> = meshes.iter().map(|(_, m)| m.bounds()).collect();
+    let largest = boxes
+        .iter()
+        .map(|b| b.size().max_element())
+        .fold(0.0, f64::max);
+    let gap = (0.1 * largest).max(2.0);
+    let mut x = 0.0;
+    meshes
+        .iter()
+        .zip(&boxes)
+        .map(|((name, m), b)| {
+            let shift = glam::DVec3::new(x - b.min.x, -b.min.y, -b.min.z);
+            x += b.size().x + gap;
+            let mut moved = m.clone();
+            for p in &mut moved.vertices {
+                *p += shift;
+            }
+            (name.clone(), moved)
+        })
+        .collect()
 }
 
 /// The report as a JSON value (what the HTML page reads).
@@ -363,7 +411,7 @@ fn publish(staging: &Path, out: &Path) -> Result<()> {
 }
 
 /// Mesh-file extensions whose string values are copied beside `problem.toml`.
-const MESH_EXTENSIONS: [&str; 5] = ["obj", "stl", "gltf", "glb", "grid"];
+const MESH_EXTENSIONS: [&str; 6] = ["obj", "stl", "gltf", "glb", "3mf", "grid"];
 
 /// The problem text with every referenced mesh file copied into `dir` (flat, by file name) and
 /// its path rewritten to that name.

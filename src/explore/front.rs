@@ -210,10 +210,12 @@ impl Design {
         let mut mesh = isosurface::isosurface(&ScalarField { spec, values }, self.tau)?;
         if dim == 2 {
             // Extruded by one sub-cell: stretch to the plate's thickness.
-            let s = model.material.thickness / spec.spacing;
-            for p in &mut mesh.vertices {
-                p.z = g.origin.z + (p.z - g.origin.z) * s;
-            }
+            isosurface::extrude_to_thickness(
+                &mut mesh,
+                g.origin.z,
+                spec.spacing,
+                model.material.thickness,
+            );
         }
         Ok(mesh)
     }

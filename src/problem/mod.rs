@@ -94,6 +94,20 @@ impl Problem {
         }
     }
 
+    /// A 2D part's thickness, `[material] thickness` (default 1), used alike in mass, in every
+    /// 3D export (the maximal set's mesh and the designs' meshes are the planar outline extruded
+    /// from `origin.z` to `origin.z + thickness`) and in reading a 3D mesh back as a 2D design;
+    /// `None` for a 3D problem.
+    pub fn thickness(&self) -> Option<f64> {
+        if self.dim() != 2 {
+            return None;
+        }
+        Some(match &self.file.material {
+            Some(crate::problem::spec::MaterialSpec::Table(t)) => t.thickness.unwrap_or(1.0),
+            _ => 1.0,
+        })
+    }
+
     /// The voxel grid of the domain: cells of edge `[domain] voxel` covering its box or mesh.
     pub fn grid(&self) -> Result<GridSpec> {
         let (domain, voxel) = self.domain()?;

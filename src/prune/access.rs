@@ -414,6 +414,16 @@ impl FixtureAccessibility {
         Ok(out)
     }
 
+    /// The direct head–fixture test at the footprint of each point.
+    fn footprint_check(&self, points: &[DVec3], method: &str) -> Check {
+        let bad: Vec<DVec3> = points
+            .par_iter()
+            .filter(|p| self.collides_at(p.x, p.y))
+            .copied()
+            .collect();
+        Check::new(self, method, points.len(), &bad)
+    }
+
     /// Direct check at one tool position: does the head (rotated by each angle, translated by
     /// (x, y, 0)) meet the fixtures? Triangle pairs by parry3d (GJK), plus containment either way.
     pub fn collides_at(&self, x: f64, y: f64) -> bool {
@@ -502,16 +512,15 @@ impl PointwiseConstraint for FixtureAccessibility {
                     .map(move |&(a, b)| DVec3::new(x.x + a * h, x.y + b * h, x.z))
             })
             .collect();
-        let bad: Vec<DVec3> = pts
-            .par_iter()
-            .filter(|p| self.collides_at(p.x, p.y))
-            .copied()
-            .collect();
-        Some(Check::new(
-            self,
+        Some(self.footprint_check(
+            &pts,
             "design footprint (3 x 3 points per cell for inner) by direct head-fixture intersection tests (parry3d)",
-            pts.len(),
-            &bad,
+        ))
+    }
+    fn check_points(&self, points: &[DVec3]) -> Option<Check> {
+        Some(self.footprint_check(
+            points,
+            "the footprint (x, y) of each point by direct head-fixture intersection tests (parry3d)",
         ))
     }
     fn name(&self) -> &str {
@@ -616,32 +625,10 @@ fn component_representatives(m: &TriMesh) -> Vec<DVec3> {
 }
 
 impl MinkowskiContainment {
-    /// The constraint for a closed envelope and a body.
-    pub fn new(name: &str, envelope_mesh: &TriMesh, body: Body) -> Result<Self> {
-        let envelope = closed_solid(envelope_mesh, &format!("the envelope of `{name}`"))?;
-        let body_solid = match &body {
-            Body::Mesh(m) => Some(closed_solid(m, &format!("the body of `{name}`"))?),
-            Body::Ball(_) => None,
-        };
-        Ok(Self {
-            name: name.into(),
-            envelope,
-            envelope_reps: component_representatives(envelope_mesh),
-            body,
-            body_solid,
-            envelope_winding: MeshSolid::new(envelope_mesh, PmcMethod::Winding)?,
-        })
-    }
-}
-
-impl PointwiseConstraint for MinkowskiContainment {
-    fn check(&self, design: &Occupancy, mode: Mode) -> Option<Check> {
-        // x + B ⊆ E at the check points, tested with winding numbers of E (independent of the
-        // ray parity and the convolution that pruned): a ball by 26 points on its sphere and its
-        // centre, a mesh body by its vertices and triangle centroids.
-        let winding = &self.envelope_winding;
-        let eps = crate::prune::check::tie_tolerance(winding);
-        let probes: Vec<DVec3> = match &self.body {
+    /// The points of the body tested at each design point: a ball by 26 points on its sphere
+    /// and its centre, a mesh body by its vertices and triangle centroids.
+    fn probes(&self) -> Vec<DVec3> {
+        match &self.body {
             Body::Ball(rho) => {
                 let mut v = vec![DVec3::ZERO];
                 for a in -1i32..=1 {
@@ -663,11 +650,16 @@ impl PointwiseConstraint for MinkowskiContainment {
                 }));
                 v
             }
-        };
-        let pts = check_points_of(design, mode);
-        let stride = (pts.len() * probes.len()).div_ceil(2_000_000).max(1);
-        let pts: Vec<DVec3> = pts.into_iter().step_by(stride).collect();
-        let bad: Vec<DVec3> = pts
+        }
+    }
+
+    /// x + B ⊆ E at `points`, tested with winding numbers of E (independent of the ray parity
+    /// and the convolution that pruned) at the body's [`MinkowskiContainment::probes`].
+    fn probe_check(&self, points: &[DVec3], method: &str) -> Check {
+        let winding = &self.envelope_winding;
+        let eps = crate::prune::check::tie_tolerance(winding);
+        let probes = self.probes();
+        let bad: Vec<DVec3> = points
             .par_iter()
             .filter(|&&x| {
                 probes
@@ -676,11 +668,47 @@ impl PointwiseConstraint for MinkowskiContainment {
             })
             .copied()
             .collect();
-        Some(Check::new(
-            self,
+        Check::new(self, method, points.len(), &bad)
+    }
+
+    /// The constraint for a closed envelope and a body.
+    pub fn new(name: &str, envelope_mesh: &TriMesh, body: Body) -> Result<Self> {
+        let envelope = closed_solid(envelope_mesh, &format!("the envelope of `{name}`"))?;
+        let body_solid = match &body {
+            Body::Mesh(m) => Some(closed_solid(m, &format!("the body of `{name}`"))?),
+            Body::Ball(_) => None,
+        };
+        Ok(Self {
+            name: name.into(),
+            envelope,
+            envelope_reps: component_representatives(envelope_mesh),
+            body,
+            body_solid,
+            envelope_winding: MeshSolid::new(envelope_mesh, PmcMethod::Winding)?,
+        })
+    }
+}
+
+impl PointwiseConstraint for MinkowskiContainment {
+    fn check(&self, design: &Occupancy, mode: Mode) -> Option<Check> {
+        let probes = self.probes().len();
+        let pts = check_points_of(design, mode);
+        let stride = (pts.len() * probes).div_ceil(2_000_000).max(1);
+        let pts: Vec<DVec3> = pts.into_iter().step_by(stride).collect();
+        Some(self.probe_check(
+            &pts,
             "boundary and interior cells (corners for inner): points of the moved body inside the envelope by winding numbers",
-            pts.len(),
-            &bad,
+        ))
+    }
+    fn check_points(&self, points: &[DVec3]) -> Option<Check> {
+        // At most about 4M winding queries: the points evenly strided beyond that.
+        let stride = (points.len() * self.probes().len())
+            .div_ceil(4_000_000)
+            .max(1);
+        let pts: Vec<DVec3> = points.iter().step_by(stride).copied().collect();
+        Some(self.probe_check(
+            &pts,
+            "each point: points of the moved body inside the envelope by winding numbers",
         ))
     }
     fn name(&self) -> &str {

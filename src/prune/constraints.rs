@@ -186,6 +186,40 @@ impl PointwiseConstraint for ContainmentUnderMotion {
         c.ok = r.exits == 0;
         Some(c)
     }
+    fn check_points(&self, points: &[DVec3]) -> Option<Check> {
+        let taus = self.motion.sample(CHECK_POSES);
+        let eps = crate::prune::check::tie_tolerance(&self.envelope);
+        let exact = has_exact_test(&self.motion);
+        let start = self.motion.pose(0.0);
+        let bad: Vec<DVec3> = points
+            .par_iter()
+            .with_min_len(16)
+            .filter(|&&x| {
+                taus.iter().any(|t| {
+                    crate::prune::check::wrong_side(
+                        &self.envelope,
+                        t.transform_point3(x),
+                        true,
+                        eps,
+                    )
+                }) || (exact
+                    && (!self.envelope.contains(start.transform_point3(x))
+                        || trajectory_meets_surface(&self.envelope, &self.motion, x)))
+            })
+            .copied()
+            .collect();
+        let method = if exact {
+            format!(
+                "each point at {CHECK_POSES} evenly spaced poses and by the exact trajectory test the pruner uses (arc / segment against the envelope's triangles)"
+            )
+        } else {
+            format!("each point at {CHECK_POSES} evenly spaced poses")
+        };
+        let mut c = Check::new(self, &method, points.len(), &bad);
+        c.exact = exact;
+        c.poses = Some(taus.len());
+        Some(c)
+    }
 }
 
 /// Which side of a closed region a keep-in / keep-out constraint requires.
@@ -265,21 +299,28 @@ impl PointwiseConstraint for KeepRegion {
         self.margin(x).map(|m| (m - rho, m + rho))
     }
     fn check(&self, design: &Occupancy, mode: Mode) -> Option<Check> {
-        // Independent membership: the generalized winding number instead of ray parity.
+        Some(self.winding_check(
+            &check_points_of(design, mode),
+            "boundary and interior cells (corners for inner) against the region by winding numbers",
+        ))
+    }
+    fn check_points(&self, points: &[DVec3]) -> Option<Check> {
+        Some(self.winding_check(points, "each point against the region by winding numbers"))
+    }
+}
+
+impl KeepRegion {
+    /// Independent membership at `points`: the generalized winding number instead of the ray
+    /// parity that pruned.
+    fn winding_check(&self, points: &[DVec3], method: &str) -> Check {
         let winding = &self.winding;
         let eps = crate::prune::check::tie_tolerance(winding);
         let want_inside = self.side == Side::In;
-        let pts = check_points_of(design, mode);
-        let bad: Vec<DVec3> = pts
+        let bad: Vec<DVec3> = points
             .par_iter()
             .filter(|&&x| crate::prune::check::wrong_side(winding, x, want_inside, eps))
             .copied()
             .collect();
-        Some(Check::new(
-            self,
-            "boundary and interior cells (corners for inner) against the region by winding numbers",
-            pts.len(),
-            &bad,
-        ))
+        Check::new(self, method, points.len(), &bad)
     }
 }

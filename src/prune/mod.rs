@@ -86,6 +86,13 @@ pub trait PointwiseConstraint: Send + Sync {
     fn check(&self, _design: &Occupancy, _mode: Mode) -> Option<check::Check> {
         None
     }
+    /// Forward-test arbitrary points (a delivered mesh's vertices and dense surface samples) by
+    /// the same test as [`PointwiseConstraint::check`] and, where the pruner has an exact test
+    /// that applies (the trajectory test of rotations and translations), by that one too: a
+    /// point fails when either test fails it. `None` where the constraint has no forward test.
+    fn check_points(&self, _points: &[DVec3]) -> Option<check::Check> {
+        None
+    }
     /// Which membership test decides cells in `mode`, and its pose count where it samples poses:
     /// `("exact", None)`, `("swept_slab", None)`, `("sampled", Some(n))`. `None`
     /// where the constraint has a single method.

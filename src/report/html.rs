@@ -116,16 +116,24 @@ pub fn write_index(dir: &Path, r: &Value) -> Result<()> {
             h,
             "<figure id=\"vf_{vf:.3}\"><a href=\"{png}\"><img alt=\"design at {vf:.3}\" src=\"{uri}\"></a>\
              <figcaption>vf {vf:.3} {mark} — <a href=\"{stl}\">stl</a> <a href=\"{glb}\">glb</a> \
-             <a href=\"{grid}\">grid</a></figcaption></figure>",
+             <a href=\"{threemf}\">3mf</a> <a href=\"{grid}\">grid</a></figcaption></figure>",
             png = esc(f["png"].as_str().unwrap_or("")),
             uri = png_uri(&dir.join(f["png"].as_str().unwrap_or("")))?,
             mark = if ok { "✓" } else { "✗" },
             stl = esc(f["stl"].as_str().unwrap_or("")),
             glb = esc(f["glb"].as_str().unwrap_or("")),
+            threemf = esc(f["threemf"].as_str().unwrap_or("")),
             grid = esc(f["grid"].as_str().unwrap_or("")),
         );
     }
     h.push_str("</div>");
+    if let Some(f) = r["front_3mf"].as_str() {
+        let _ = write!(
+            h,
+            "<p>Every design on one plate, side by side: <a href=\"{0}\">{0}</a> (3MF, millimetres).</p>",
+            esc(f)
+        );
+    }
 
     // The 3D view of the lightest design.
     if let Some(d) = designs.last() {
@@ -184,9 +192,32 @@ pub fn write_index(dir: &Path, r: &Value) -> Result<()> {
         );
     }
     h.push_str("</tr>");
+    check_rows(&mut h, &designs, "rows", "", "check");
+    // The delivered meshes' own rows, beside the grids'.
+    if designs.iter().any(|d| {
+        d["check"]["mesh_rows"]
+            .as_array()
+            .is_some_and(|a| !a.is_empty())
+    }) {
+        let _ = write!(
+            h,
+            "<tr><th colspan=\"{}\">the delivered mesh of each design, itself against every pointwise constraint (vertices and dense surface samples)</th></tr>",
+            designs.len() + 2
+        );
+        check_rows(&mut h, &designs, "mesh_rows", " (mesh)", "check mesh");
+    }
+    h.push_str("</table><p>Data: <a href=\"report.json\">report.json</a>, <a href=\"pareto.csv\">pareto.csv</a>, <a href=\"problem.toml\">problem.toml</a>.</p></body></html>\n");
+    let path = dir.join("index.html");
+    std::fs::write(&path, h).map_err(|e| Error::io(&path, e))
+}
+
+/// One table row per requirement named in the first design's `key` rows (`rows` or
+/// `mesh_rows`), one cell per design: pass/FAIL with the margin, the detail and the worst point
+/// as the cell's title.
+fn check_rows(h: &mut String, designs: &[Value], key: &str, suffix: &str, class: &str) {
     let names: Vec<String> = designs
         .first()
-        .and_then(|d| d["check"]["rows"].as_array())
+        .and_then(|d| d["check"][key].as_array())
         .map(|rows| {
             rows.iter()
                 .filter_map(|r| r["name"].as_str().map(str::to_string))
@@ -194,19 +225,20 @@ pub fn write_index(dir: &Path, r: &Value) -> Result<()> {
         })
         .unwrap_or_default();
     for n in &names {
-        let class = designs[0]["check"]["rows"]
+        let class_of = designs[0]["check"][key]
             .as_array()
             .and_then(|rows| rows.iter().find(|r| r["name"] == n.as_str()))
             .map(|r| class_text(&r["class"]))
             .unwrap_or_default();
         let _ = write!(
             h,
-            "<tr class=\"check\"><td>{}</td><td>{}</td>",
+            "<tr class=\"{class}\"><td>{}{}</td><td>{}</td>",
             esc(n),
-            esc(&class)
+            esc(suffix),
+            esc(&class_of)
         );
-        for d in &designs {
-            let row = d["check"]["rows"]
+        for d in designs {
+            let row = d["check"][key]
                 .as_array()
                 .and_then(|rows| rows.iter().find(|r| r["name"] == n.as_str()));
             let cell = match row {
@@ -221,9 +253,17 @@ pub fn write_index(dir: &Path, r: &Value) -> Result<()> {
                     } else {
                         num(&r["value"])
                     };
+                    let at = match r["worst_point"].as_array() {
+                        Some(p) => format!(
+                            "; worst point ({})",
+                            p.iter().map(num).collect::<Vec<_>>().join(", ")
+                        ),
+                        None => String::new(),
+                    };
                     format!(
-                        "<td class=\"{cls}\" title=\"{}\">{mark} {} {}</td>",
+                        "<td class=\"{cls}\" title=\"{}{}\">{mark} {} {}</td>",
                         esc(r["detail"].as_str().unwrap_or("")),
+                        esc(&at),
                         esc(&shown),
                         esc(r["unit"].as_str().unwrap_or(""))
                     )
@@ -234,9 +274,6 @@ pub fn write_index(dir: &Path, r: &Value) -> Result<()> {
         }
         h.push_str("</tr>");
     }
-    h.push_str("</table><p>Data: <a href=\"report.json\">report.json</a>, <a href=\"pareto.csv\">pareto.csv</a>, <a href=\"problem.toml\">problem.toml</a>.</p></body></html>\n");
-    let path = dir.join("index.html");
-    std::fs::write(&path, h).map_err(|e| Error::io(&path, e))
 }
 
 fn class_text(v: &Value) -> String {

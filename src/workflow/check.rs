@@ -37,6 +37,7 @@ use crate::problem::prune::Constraints;
 use crate::report::GridReport;
 use crate::workflow::classify::{Class, Requirement, Source, classify};
 use crate::workflow::design::DesignInput;
+use crate::workflow::mesh_check::{MeshSamples, mesh_row};
 
 /// At most this many of a containment-under-motion constraint's checked points get the
 /// continuous margin (evenly strided, plus the first failing point): that margin follows the
@@ -72,7 +73,8 @@ pub struct CheckRow {
 }
 
 impl CheckRow {
-    fn new(r: &Requirement, method: impl Into<String>) -> CheckRow {
+    /// A row of requirement `r`, evaluated by `method`, with no value yet.
+    pub(crate) fn new(r: &Requirement, method: impl Into<String>) -> CheckRow {
         CheckRow {
             name: r.name.clone(),
             kind: r.kind.clone(),
@@ -112,6 +114,11 @@ pub struct CheckReport {
     pub design_volume: f64,
     /// One row per requirement, in the plan's order.
     pub rows: Vec<CheckRow>,
+    /// The delivered mesh, when the design has one (a mesh file, or the mesh a run wrote).
+    pub mesh: Option<String>,
+    /// One row per pointwise constraint on the delivered mesh itself
+    /// ([`crate::workflow::mesh_check`]); empty without a mesh.
+    pub mesh_rows: Vec<CheckRow>,
     /// Rows that pass.
     pub passed: usize,
     /// Rows that fail.
@@ -224,6 +231,12 @@ impl<'p> Checker<'p> {
     /// The problem's grid (designs must be read onto it, [`crate::workflow::read_design`]).
     pub fn grid(&self) -> GridSpec {
         self.grid
+    }
+
+    /// Read a design file onto this problem's grid, a 2D part's mesh at its thickness
+    /// ([`crate::workflow::read_design_plate`]).
+    pub fn read_design(&self, path: &std::path::Path) -> Result<DesignInput> {
+        crate::workflow::read_design_plate(path, self.grid, self.problem.thickness())
     }
 
     /// The requirements, classified, in the order of the rows.
@@ -430,15 +443,22 @@ impl<'p> Checker<'p> {
             };
             rows.push(row);
         }
-        let failed = rows.iter().filter(|r| r.ok == Some(false)).count();
-        let passed = rows.iter().filter(|r| r.ok == Some(true)).count();
-        let values = rows.len() - failed - passed;
+        let mesh_rows = match &design.mesh {
+            Some(m) => self.mesh_rows(&m.mesh),
+            None => Vec::new(),
+        };
+        let all = || rows.iter().chain(&mesh_rows);
+        let failed = all().filter(|r| r.ok == Some(false)).count();
+        let passed = all().filter(|r| r.ok == Some(true)).count();
+        let values = rows.len() + mesh_rows.len() - failed - passed;
         Ok(CheckReport {
             problem: self.problem.path.display().to_string(),
             design: design.path.display().to_string(),
             grid: GridReport::new(&spec, self.problem.dim()),
             design_volume: occ.volume(),
             rows,
+            mesh: design.mesh.as_ref().map(|m| m.path.display().to_string()),
+            mesh_rows,
             passed,
             failed,
             values,
@@ -446,6 +466,22 @@ impl<'p> Checker<'p> {
             warnings,
             seconds: t0.elapsed().as_secs_f64(),
         })
+    }
+
+    /// One row per pointwise constraint on `mesh` itself: its vertices and dense surface
+    /// samples ([`crate::workflow::mesh_check`]).
+    fn mesh_rows(&self, mesh: &crate::geom::TriMesh) -> Vec<CheckRow> {
+        let samples = MeshSamples::new(mesh, &self.grid);
+        self.requirements
+            .iter()
+            .filter_map(|r| match r.source {
+                Source::Constraint { index } => {
+                    let (c, mode) = &self.constraints[index];
+                    Some(mesh_row(r, c.as_ref(), *mode, &samples))
+                }
+                _ => None,
+            })
+            .collect()
     }
 
     /// Ω ⊆ Ω0: a mesh's bounding box inside the domain's (to half a voxel, the resolution of
@@ -692,6 +728,7 @@ impl fmt::Display for CheckReport {
             .rows
             .iter()
             .map(|r| r.name.chars().count())
+            .chain(self.mesh_rows.iter().map(|r| r.name.chars().count() + 7))
             .max()
             .unwrap_or(4)
             .max(11);
@@ -725,6 +762,35 @@ impl fmt::Display for CheckReport {
                 writeln!(f, "{:<w$}    ↳{at} {}", "", r.detail)?;
             }
         }
+        if let Some(mesh) = &self.mesh {
+            writeln!(
+                f,
+                "the delivered mesh {mesh}, itself against every pointwise constraint:"
+            )?;
+            for r in &self.mesh_rows {
+                let result = match r.ok {
+                    Some(true) => "pass",
+                    Some(false) => "FAIL",
+                    None => "value",
+                };
+                writeln!(
+                    f,
+                    "{:<w$}  {:<9}  {:<6}  {:>11}  {:>11}  {:>11}  {}",
+                    format!("{} (mesh)", r.name),
+                    r.class.as_str(),
+                    result,
+                    num(r.value),
+                    num(r.limit),
+                    num(r.margin),
+                    r.unit
+                )?;
+                let at = r
+                    .worst_point
+                    .map(|p| format!(" worst point ({:.4}, {:.4}, {:.4});", p[0], p[1], p[2]))
+                    .unwrap_or_default();
+                writeln!(f, "{:<w$}    ↳{at} {}", "", r.detail)?;
+            }
+        }
         for m in &self.warnings {
             writeln!(f, "warning: {m}")?;
         }
@@ -735,11 +801,17 @@ impl fmt::Display for CheckReport {
                 self.passed, self.values, self.design
             )
         } else {
-            let names: Vec<&str> = self
+            let names: Vec<String> = self
                 .rows
                 .iter()
                 .filter(|r| r.ok == Some(false))
-                .map(|r| r.name.as_str())
+                .map(|r| r.name.clone())
+                .chain(
+                    self.mesh_rows
+                        .iter()
+                        .filter(|r| r.ok == Some(false))
+                        .map(|r| format!("{} (mesh)", r.name)),
+                )
                 .collect();
             write!(
                 f,

@@ -1,11 +1,17 @@
-//! A design from any source on a problem's grid: a `.grid` file, a `.vti`, or a closed mesh (STL, OBJ, glTF/GLB).
+//! A design from any source on a problem's grid: a `.grid` file, a `.vti`, or a closed mesh (STL, OBJ, glTF/GLB, 3MF).
+//!
+//! A mesh design is voxelised at the cell centres for the grid's rows and kept whole for the
+//! mesh's own rows ([`crate::workflow::mesh_check`]). For a 2D problem a mesh is a plate: its
+//! `z` from `origin.z` to `origin.z + thickness` (the part's one thickness,
+//! [`crate::problem::Problem::thickness`]) is squeezed onto the grid's one layer before
+//! voxelising, so that the cells are read at the plate's mid-thickness.
 
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::fea::vtk::read_design_vti;
 use crate::geom::grid::voxelize;
-use crate::geom::{Aabb, GridSpec, MeshSolid, Occupancy, PmcMethod, load_mesh};
+use crate::geom::{Aabb, GridSpec, MeshSolid, Occupancy, PmcMethod, TriMesh, load_mesh};
 
 /// A design read onto a grid, with what the grid cannot hold.
 #[derive(Clone, Debug)]
@@ -17,6 +23,17 @@ pub struct DesignInput {
     /// For a mesh design, the mesh's bounding box (the part outside the grid is not in
     /// `occupancy`; `check` tests the box against the domain).
     pub mesh_bounds: Option<Aabb>,
+    /// The delivered mesh, checked itself against the pointwise constraints.
+    pub mesh: Option<DeliveredMesh>,
+}
+
+/// A design's mesh as delivered (to a slicer, to CAM), in the problem's frame and units.
+#[derive(Clone, Debug)]
+pub struct DeliveredMesh {
+    /// The mesh file.
+    pub path: PathBuf,
+    /// The mesh.
+    pub mesh: TriMesh,
 }
 
 impl DesignInput {
@@ -27,7 +44,19 @@ impl DesignInput {
             path: path.into(),
             occupancy,
             mesh_bounds: None,
+            mesh: None,
         }
+    }
+
+    /// The same design with its delivered mesh (written to `path`), whose own rows the check
+    /// adds.
+    pub fn with_mesh(mut self, path: impl Into<PathBuf>, mesh: TriMesh) -> DesignInput {
+        self.mesh_bounds = Some(mesh.bounds());
+        self.mesh = Some(DeliveredMesh {
+            path: path.into(),
+            mesh,
+        });
+        self
     }
 }
 
@@ -36,24 +65,49 @@ impl DesignInput {
 /// format (cells whose centre is inside are solid; ray parity for closed meshes, winding
 /// numbers otherwise). An error naming the file when the design has no solid cell on the grid.
 pub fn read_design(path: &Path, grid: GridSpec) -> Result<DesignInput> {
+    read_design_plate(path, grid, None)
+}
+
+/// [`read_design`] for a problem whose 2D part has `thickness` (`None`: 3D, or a planar mesh
+/// read as one layer): a mesh's `z` range `[origin.z, origin.z + thickness]` is squeezed onto
+/// the grid's layer before voxelising. The kept mesh is the file's, unchanged.
+pub fn read_design_plate(
+    path: &Path,
+    grid: GridSpec,
+    thickness: Option<f64>,
+) -> Result<DesignInput> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
-    let (occupancy, mesh_bounds) = match ext.as_str() {
-        "vti" => (read_design_vti(path, &grid)?, None),
-        "grid" => (Occupancy::read_grid(path)?.0.resample(grid), None),
-        "stl" | "obj" | "gltf" | "glb" => {
+    let (occupancy, mesh_bounds, mesh) = match ext.as_str() {
+        "vti" => (read_design_vti(path, &grid)?, None, None),
+        "grid" => (Occupancy::read_grid(path)?.0.resample(grid), None, None),
+        "stl" | "obj" | "gltf" | "glb" | "3mf" => {
             let mesh = load_mesh(path)?;
-            let solid = MeshSolid::new(&mesh, PmcMethod::Auto)
+            let mut layer = mesh.clone();
+            if let (true, Some(t)) = (grid.is_planar(), thickness) {
+                crate::geom::isosurface::squeeze_to_layer(
+                    &mut layer,
+                    grid.origin.z,
+                    grid.spacing,
+                    t,
+                );
+            }
+            let solid = MeshSolid::new(&layer, PmcMethod::Auto)
                 .map_err(|e| Error::format(path, e.to_string()))?;
-            (voxelize(&solid, grid), Some(mesh.bounds()))
+            let bounds = mesh.bounds();
+            let delivered = DeliveredMesh {
+                path: path.to_path_buf(),
+                mesh,
+            };
+            (voxelize(&solid, grid), Some(bounds), Some(delivered))
         }
         _ => {
             return Err(Error::format(
                 path,
-                "unknown design format: give a .grid, .vti, .stl, .obj, .gltf or .glb file",
+                "unknown design format: give a .grid, .vti, .stl, .obj, .gltf, .glb or .3mf file",
             ));
         }
     };
@@ -71,5 +125,6 @@ pub fn read_design(path: &Path, grid: GridSpec) -> Result<DesignInput> {
         path: path.to_path_buf(),
         occupancy,
         mesh_bounds,
+        mesh,
     })
 }

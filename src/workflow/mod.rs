@@ -24,9 +24,10 @@
 pub mod check;
 pub mod classify;
 pub mod design;
+pub mod mesh_check;
 pub mod plan;
 
 pub use check::{CheckReport, CheckRow, Checker, check};
 pub use classify::{Class, Requirement, Source, classify, explore_terms};
-pub use design::{DesignInput, read_design};
+pub use design::{DeliveredMesh, DesignInput, read_design, read_design_plate};
 pub use plan::{Phase, Plan, Step};

@@ -1,8 +1,9 @@
-//! Mesh files: load and save by extension — OBJ (tobj), glTF 2.0 `.gltf`/`.glb` (gltf), STL binary and ASCII.
+//! Mesh files: load and save by extension — OBJ (tobj), glTF 2.0 `.gltf`/`.glb` (gltf), STL binary and ASCII, 3MF (zip + roxmltree).
 
 mod gltf_io;
 mod obj;
 mod stl;
+mod threemf;
 
 use std::path::Path;
 
@@ -12,6 +13,7 @@ use crate::geom::mesh::TriMesh;
 pub use gltf_io::{parse_gltf, write_glb};
 pub use obj::{parse_obj, write_obj};
 pub use stl::{parse_stl, write_stl};
+pub use threemf::{parse_3mf, write_3mf, write_3mf_objects};
 
 /// The mesh file formats, by extension.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -24,6 +26,8 @@ pub enum MeshFormat {
     Glb,
     /// STL, binary or ASCII.
     Stl,
+    /// 3MF package (core specification), millimetres.
+    ThreeMf,
 }
 
 impl MeshFormat {
@@ -38,9 +42,10 @@ impl MeshFormat {
             Some("gltf") => Ok(Self::Gltf),
             Some("glb") => Ok(Self::Glb),
             Some("stl") => Ok(Self::Stl),
+            Some("3mf") => Ok(Self::ThreeMf),
             _ => Err(Error::format(
                 path,
-                "unknown mesh file extension; use .obj, .gltf, .glb or .stl",
+                "unknown mesh file extension; use .obj, .gltf, .glb, .stl or .3mf",
             )),
         }
     }
@@ -60,6 +65,7 @@ pub fn load_mesh(path: impl AsRef<Path>) -> Result<TriMesh> {
     let mesh = match format {
         MeshFormat::Obj => parse_obj(&bytes),
         MeshFormat::Stl => parse_stl(&bytes),
+        MeshFormat::ThreeMf => parse_3mf(&bytes),
         MeshFormat::Gltf | MeshFormat::Glb => {
             let base = path.parent().unwrap_or(Path::new("."));
             gltf_io::parse_gltf_skipping(&bytes, Some(base)).map(|(m, s)| {
@@ -86,13 +92,14 @@ pub fn load_mesh(path: impl AsRef<Path>) -> Result<TriMesh> {
     Ok(mesh)
 }
 
-/// Write a mesh, choosing the format by extension (STL is written binary).
+/// Write a mesh, choosing the format by extension (STL is written binary, 3MF in millimetres).
 pub fn save_mesh(mesh: &TriMesh, path: impl AsRef<Path>) -> Result<()> {
     let path = path.as_ref();
     let bytes = match MeshFormat::of(path)? {
         MeshFormat::Obj => write_obj(mesh).into_bytes(),
         MeshFormat::Stl => write_stl(mesh),
         MeshFormat::Glb => write_glb(mesh).map_err(|m| Error::format(path, m))?,
+        MeshFormat::ThreeMf => write_3mf(mesh).map_err(|m| Error::format(path, m))?,
         MeshFormat::Gltf => {
             return Err(Error::format(
                 path,

@@ -64,6 +64,25 @@ pub fn isosurface(field: &ScalarField, level: f64) -> Result<TriMesh> {
     extract(&field.spec, &src)
 }
 
+/// Stretch the one-layer extrusion of a planar grid's isosurface (z from `origin_z` to
+/// `origin_z + layer`, see [`isosurface`]) to a plate of `thickness`: z from `origin_z` to
+/// `origin_z + thickness`. The outline is unchanged; the mesh stays closed and outward-oriented
+/// (an affine map of positive determinant). Every 3D export of a 2D part goes through it, so all
+/// of one problem's meshes have the same z extent.
+pub fn extrude_to_thickness(mesh: &mut TriMesh, origin_z: f64, layer: f64, thickness: f64) {
+    let s = thickness / layer;
+    for p in &mut mesh.vertices {
+        p.z = origin_z + (p.z - origin_z) * s;
+    }
+}
+
+/// The inverse of [`extrude_to_thickness`]: a plate from `origin_z` to `origin_z + thickness`
+/// squeezed to one layer of `layer`, so that its mid-thickness lies at the cell centres of a
+/// planar grid of that spacing.
+pub fn squeeze_to_layer(mesh: &mut TriMesh, origin_z: f64, layer: f64, thickness: f64) {
+    extrude_to_thickness(mesh, origin_z, thickness, layer);
+}
+
 /// The boundary of the occupied cells, as the 0.5 isosurface of the 0/1 occupancy field:
 /// closed, outward-oriented and 2-manifold even where cells touch only at an edge or a corner.
 /// Empty when no cell is occupied.
