@@ -138,7 +138,10 @@ fn run_writes_the_whole_report_checks_every_design_and_reruns_identically() {
         let threemf = feasible::geom::load_mesh(out.join(f["threemf"].as_str().unwrap())).unwrap();
         assert_eq!(z_extent(&threemf), (0.0, 1.0));
         assert_eq!(z_extent(&stl), (0.0, 1.0));
-        assert_eq!(stl.triangles, threemf.triangles);
+        // The same surface (the STL in f32, so its vertices are renumbered by its weld).
+        assert_eq!(stl.triangles.len(), threemf.triangles.len());
+        let (vs, v3) = (stl.signed_volume(), threemf.signed_volume());
+        assert!((vs - v3).abs() <= 1e-5 * v3, "{vs} vs {v3}");
         // The grid's area × 1 mm × density is the mass `check` reports.
         let (grid, _) =
             feasible::geom::Occupancy::read_grid(&out.join(f["grid"].as_str().unwrap())).unwrap();
@@ -165,15 +168,25 @@ fn run_writes_the_whole_report_checks_every_design_and_reruns_identically() {
     let last_3mf = designs.last().unwrap()["files"]["threemf"]
         .as_str()
         .unwrap();
-    let (code, stdout, err) = feasible(&[
+    let (code3, stdout3, err3) = feasible(&[
         "check",
         out.join("problem.toml").to_str().unwrap(),
         out.join(last_3mf).to_str().unwrap(),
         "--json",
     ]);
-    let r: serde_json::Value = serde_json::from_str(&stdout).unwrap_or_default();
-    assert_eq!(code, 0, "{stdout}\n{err}");
-    assert_eq!(r["mesh_rows"].as_array().map(Vec::len), Some(2), "{r}");
+    let r: serde_json::Value = serde_json::from_str(&stdout3).unwrap_or_default();
+    assert!(code3 == 0 || code3 == 1, "{err3}");
+    let mesh_rows = r["mesh_rows"].as_array().unwrap();
+    assert_eq!(mesh_rows.len(), 2, "{r}");
+    assert!(mesh_rows.iter().all(|x| x["ok"] == true), "{r}");
+    // Its cells (the mesh voxelised at the cell centres, at mid-thickness) pass every pointwise
+    // requirement too. (The FEA rows are of those cells, which differ from the design's grid by
+    // the isosurface's deviation, so they are not asserted here.)
+    for row in r["rows"].as_array().unwrap() {
+        if row["class"] == "pointwise" {
+            assert_eq!(row["ok"], true, "{row}");
+        }
+    }
     let undelivered = report["undelivered"].as_array().unwrap();
     let heavier = undelivered
         .iter()

@@ -43,7 +43,8 @@ pub(super) fn export_mesh(
     spec: &geom::GridSpec,
 ) -> geom::TriMesh {
     if let (true, Some(t)) = (spec.is_planar(), problem.thickness()) {
-        geom::isosurface::extrude_to_thickness(&mut mesh, spec.origin.z, spec.spacing, t);
+        let layer = [spec.origin.z, spec.origin.z + spec.spacing];
+        geom::isosurface::map_z(&mut mesh, layer, geom::isosurface::plate_z(spec, t));
     }
     mesh
 }

@@ -210,11 +210,10 @@ impl Design {
         let mut mesh = isosurface::isosurface(&ScalarField { spec, values }, self.tau)?;
         if dim == 2 {
             // Extruded by one sub-cell: stretch to the plate's thickness.
-            isosurface::extrude_to_thickness(
+            isosurface::map_z(
                 &mut mesh,
-                g.origin.z,
-                spec.spacing,
-                model.material.thickness,
+                [g.origin.z, g.origin.z + spec.spacing],
+                isosurface::plate_z(&g, model.material.thickness),
             );
         }
         Ok(mesh)

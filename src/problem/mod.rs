@@ -96,7 +96,8 @@ impl Problem {
 
     /// A 2D part's thickness, `[material] thickness` (default 1), used alike in mass, in every
     /// 3D export (the maximal set's mesh and the designs' meshes are the planar outline extruded
-    /// from `origin.z` to `origin.z + thickness`) and in reading a 3D mesh back as a 2D design;
+    /// over [`crate::geom::isosurface::plate_z`]: from the grid's plane, `z = 0`, up to
+    /// `z = thickness`) and in reading a 3D mesh back as a 2D design;
     /// `None` for a 3D problem.
     pub fn thickness(&self) -> Option<f64> {
         if self.dim() != 2 {

@@ -2,8 +2,8 @@
 //!
 //! A mesh design is voxelised at the cell centres for the grid's rows and kept whole for the
 //! mesh's own rows ([`crate::workflow::mesh_check`]). For a 2D problem a mesh is a plate: its
-//! `z` from `origin.z` to `origin.z + thickness` (the part's one thickness,
-//! [`crate::problem::Problem::thickness`]) is squeezed onto the grid's one layer before
+//! `z` range [`crate::geom::isosurface::plate_z`] (from the grid's plane up by the part's one
+//! thickness, [`crate::problem::Problem::thickness`]) is mapped onto the grid's one layer before
 //! voxelising, so that the cells are read at the plate's mid-thickness.
 
 use std::path::{Path, PathBuf};
@@ -69,8 +69,8 @@ pub fn read_design(path: &Path, grid: GridSpec) -> Result<DesignInput> {
 }
 
 /// [`read_design`] for a problem whose 2D part has `thickness` (`None`: 3D, or a planar mesh
-/// read as one layer): a mesh's `z` range `[origin.z, origin.z + thickness]` is squeezed onto
-/// the grid's layer before voxelising. The kept mesh is the file's, unchanged.
+/// read as one layer): a mesh's `z` range, the plate [`crate::geom::isosurface::plate_z`], is
+/// mapped onto the grid's layer before voxelising. The kept mesh is the file's, unchanged.
 pub fn read_design_plate(
     path: &Path,
     grid: GridSpec,
@@ -88,11 +88,10 @@ pub fn read_design_plate(
             let mesh = load_mesh(path)?;
             let mut layer = mesh.clone();
             if let (true, Some(t)) = (grid.is_planar(), thickness) {
-                crate::geom::isosurface::squeeze_to_layer(
+                crate::geom::isosurface::map_z(
                     &mut layer,
-                    grid.origin.z,
-                    grid.spacing,
-                    t,
+                    crate::geom::isosurface::plate_z(&grid, t),
+                    [grid.origin.z, grid.origin.z + grid.spacing],
                 );
             }
             let solid = MeshSolid::new(&layer, PmcMethod::Auto)

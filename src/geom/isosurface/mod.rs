@@ -64,23 +64,24 @@ pub fn isosurface(field: &ScalarField, level: f64) -> Result<TriMesh> {
     extract(&field.spec, &src)
 }
 
-/// Stretch the one-layer extrusion of a planar grid's isosurface (z from `origin_z` to
-/// `origin_z + layer`, see [`isosurface`]) to a plate of `thickness`: z from `origin_z` to
-/// `origin_z + thickness`. The outline is unchanged; the mesh stays closed and outward-oriented
-/// (an affine map of positive determinant). Every 3D export of a 2D part goes through it, so all
-/// of one problem's meshes have the same z extent.
-pub fn extrude_to_thickness(mesh: &mut TriMesh, origin_z: f64, layer: f64, thickness: f64) {
-    let s = thickness / layer;
-    for p in &mut mesh.vertices {
-        p.z = origin_z + (p.z - origin_z) * s;
-    }
+/// The z range `[z0, z0 + thickness]` of a 2D part's plate on the planar grid `spec`: from the
+/// grid's plane (its cell centres' `z`, where the problem is evaluated) up by the part's
+/// thickness. Every 3D mesh of a 2D part spans it ([`map_z`]), so all of one problem's meshes
+/// have the same z extent.
+pub fn plate_z(spec: &GridSpec, thickness: f64) -> [f64; 2] {
+    let z0 = spec.origin.z + 0.5 * spec.spacing;
+    [z0, z0 + thickness]
 }
 
-/// The inverse of [`extrude_to_thickness`]: a plate from `origin_z` to `origin_z + thickness`
-/// squeezed to one layer of `layer`, so that its mid-thickness lies at the cell centres of a
-/// planar grid of that spacing.
-pub fn squeeze_to_layer(mesh: &mut TriMesh, origin_z: f64, layer: f64, thickness: f64) {
-    extrude_to_thickness(mesh, origin_z, thickness, layer);
+/// Map the mesh's `z` affinely from the range `from` onto `to` (`[min, max]`, both increasing):
+/// the one-layer extrusion of a planar isosurface (`[origin.z, origin.z + spacing]`) onto the
+/// part's plate ([`plate_z`]), or a plate back onto the grid's layer. The outline is unchanged
+/// and the mesh stays closed and outward-oriented (a map of positive determinant).
+pub fn map_z(mesh: &mut TriMesh, from: [f64; 2], to: [f64; 2]) {
+    let s = (to[1] - to[0]) / (from[1] - from[0]);
+    for p in &mut mesh.vertices {
+        p.z = to[0] + (p.z - from[0]) * s;
+    }
 }
 
 /// The boundary of the occupied cells, as the 0.5 isosurface of the 0/1 occupancy field:
