@@ -116,3 +116,88 @@ fn the_same_mesh_a_tenth_of_a_voxel_inside_passes_with_that_margin() {
     let (_, text, _) = feasible(&["check", p.to_str().unwrap(), inside.to_str().unwrap()]);
     assert!(text.contains("slide (mesh)"), "{text}");
 }
+
+/// A design's mesh on a start set whose elements meet only at corners and edges (where samples
+/// at element centres let the isosurface cut into the element between): every point of the
+/// mesh lies in the closed union of the start elements, and the mesh still fills them.
+#[test]
+fn a_design_mesh_never_leaves_its_start_set_even_where_start_elements_meet_at_a_corner() {
+    for dim in [2, 3] {
+        let (box_, support, load) = if dim == 2 {
+            ("{ min = [0, 0], max = [4, 4] }", "x-", "[1, 0]")
+        } else {
+            ("{ min = [0, 0, 0], max = [4, 4, 4] }", "x-", "[1, 0, 0]")
+        };
+        let text = format!(
+            r#"name = "corners"
+material = "unit"
+[domain]
+box = {box_}
+voxel = 1.0
+[[support]]
+region = {{ face = "{support}" }}
+[[load]]
+region = {{ face = "x+" }}
+force = {load}
+"#
+        );
+        let problem = feasible::problem::Problem::parse(&text, Path::new("corners.toml")).unwrap();
+        let model = problem.model().unwrap();
+        let g = model.grid;
+        let lat = model.lattice;
+        // Start: a diagonal of elements (corner contacts), plus an edge-only contact in 3D.
+        let mut start = vec![false; lat.num_elems()];
+        let mut keep = vec![[0, 0, 0], [1, 1, 0], [2, 2, 0], [3, 1, 0]];
+        if dim == 3 {
+            keep = vec![[0, 0, 0], [1, 1, 1], [2, 2, 2], [3, 3, 2], [2, 1, 1]];
+        }
+        for [i, j, k] in &keep {
+            start[lat.elem(*i, *j, *k)] = true;
+        }
+        let design = feasible::explore::Design {
+            volume_fraction: 1.0,
+            density: vec![1.0; lat.num_elems()],
+            nodal_field: vec![1.0; lat.num_nodes()],
+            tau: 0.5,
+            start: start.clone(),
+            frozen: vec![false; lat.num_elems()],
+        };
+        let mesh = design.mesh(&model, 2).unwrap();
+        assert!(feasible::geom::MeshReport::of(&mesh).is_watertight());
+        let samples = feasible::workflow::mesh_check::MeshSamples::new(&mesh, &g);
+        let h = g.spacing;
+        let outside = |p: DVec3| -> f64 {
+            // Distance from p to the closed union of start elements (2D: in the plane).
+            (0..lat.num_elems())
+                .filter(|&e| start[e])
+                .map(|e| {
+                    let [i, j, k] = lat.elem_coords(e);
+                    let lo = g.origin + DVec3::new(i as f64, j as f64, k as f64) * h;
+                    let mut d = (lo - p).max(p - (lo + DVec3::splat(h))).max(DVec3::ZERO);
+                    if dim == 2 {
+                        d.z = 0.0;
+                    }
+                    d.length()
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let worst = samples
+            .points
+            .iter()
+            .map(|&p| outside(p))
+            .fold(0.0, f64::max);
+        assert!(
+            worst <= 1e-12,
+            "{dim}D: a mesh point is {worst} outside the start set"
+        );
+        // It fills most of the start elements: the clamp costs at most half a sample square at a
+        // convex corner of the start set (here every element is such a corner, four times).
+        let cell = if dim == 2 { h * h * 1.0 } else { h * h * h };
+        let full = keep.len() as f64 * cell;
+        let v = mesh.signed_volume();
+        assert!(
+            v > 0.5 * full && v <= full * (1.0 + 1e-12),
+            "{dim}D: {v} of {full}"
+        );
+    }
+}

@@ -4,6 +4,7 @@
 //! set (frozen elements solid); `density` is the per-element fraction of that set the solve
 //! used, and [`Design::mesh`] exports the same set's boundary as a closed mesh.
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::Result;
@@ -155,64 +156,110 @@ impl ParetoFront {
 impl Design {
     /// The design's boundary as a closed, outward-oriented 2-manifold mesh: the isosurface at τ of
     /// the nodal field's bilinear/trilinear interpolant, sampled `refine` times per element edge
-    /// (2 is a good default), outside the start set nothing, frozen elements solid. A planar
-    /// (2D) model is extruded to the material thickness.
+    /// (2 is a good default) on a lattice whose planes include every element face, outside the
+    /// start set nothing, frozen elements solid. A planar (2D) model is extruded onto the part's
+    /// plate ([`isosurface::plate_z`]).
+    ///
+    /// **The mesh never leaves the start set** (the closed union of its elements): a sample on
+    /// the start set's boundary (in the closure of a start element and of an element that is not,
+    /// or of the grid's edge) is clamped just below τ, and samples outside are outside. Every
+    /// lattice cube, hence every tetrahedron of the isosurface's split, lies in one element; in
+    /// an element outside the start set every sample is then outside, so no surface passes
+    /// through it. (Samples at element centres, with the start set's boundary between them, let
+    /// the split's diagonal cut the corner of an element outside the start set where two start
+    /// elements meet only at a corner.)
     pub fn mesh(&self, model: &Model, refine: usize) -> Result<TriMesh> {
         let r = refine.max(1);
         let g = model.grid;
         let lat = model.lattice;
         let dim = lat.dim;
+        let hs = g.spacing / r as f64;
+        // Sample (I, J, K) sits at g.origin + (I, J, K)·hs: the isosurface's samples are cell
+        // centres, so the sample grid starts half a sample before the element grid.
         let dims = [
-            g.dims[0] * r,
-            g.dims[1] * r,
-            if dim == 3 { g.dims[2] * r } else { 1 },
+            g.dims[0] * r + 1,
+            g.dims[1] * r + 1,
+            if dim == 3 { g.dims[2] * r + 1 } else { 1 },
         ];
-        let spec = GridSpec::new(g.origin, g.spacing / r as f64, dims)?;
+        let half = glam::DVec3::new(0.5 * hs, 0.5 * hs, if dim == 3 { 0.5 * hs } else { 0.0 });
+        let spec = GridSpec::new(g.origin - half, hs, dims)?;
         let nn = lat.nodes_per_elem();
-        let mut values = vec![f64::NAN; spec.len()];
-        let rz = if dim == 3 { r } else { 1 };
-        for e in 0..lat.num_elems() {
-            if !self.start[e] {
-                continue;
+        let below = self.tau - f64::EPSILON * self.tau.abs().max(1.0);
+        // The elements whose closure holds lattice coordinate `c` along an axis of `n` elements
+        // (`None`: beyond the grid's edge).
+        let owners = |c: usize, n: usize| -> [Option<usize>; 2] {
+            let e = c / r;
+            let inside = |e: usize| (e < n).then_some(e);
+            if c % r == 0 {
+                [e.checked_sub(1).and_then(inside), inside(e)]
+            } else {
+                [inside(e), inside(e)]
             }
-            let [i, j, k] = lat.elem_coords(e);
-            let en = lat.elem_nodes(i, j, k);
-            for c in 0..rz {
-                for b in 0..r {
-                    for a in 0..r {
-                        let xi = [
-                            (a as f64 + 0.5) / r as f64,
-                            (b as f64 + 0.5) / r as f64,
-                            (c as f64 + 0.5) / r as f64,
-                        ];
-                        let mut v = 0.0;
-                        for (l, &n) in en[..nn].iter().enumerate() {
-                            let w: f64 = (0..dim)
-                                .map(|ax| {
-                                    if (l >> ax) & 1 == 1 {
-                                        xi[ax]
-                                    } else {
-                                        1.0 - xi[ax]
-                                    }
-                                })
-                                .product();
-                            v += w * self.nodal_field[n];
+        };
+        let values: Vec<f64> = (0..spec.len())
+            .into_par_iter()
+            .map(|idx| {
+                let [ci, cj, ck] = spec.coords(idx);
+                let ox = owners(ci, g.dims[0]);
+                let oy = owners(cj, g.dims[1]);
+                let oz = if dim == 3 {
+                    owners(ck, g.dims[2])
+                } else {
+                    [Some(0), Some(0)]
+                };
+                let (mut first, mut boundary, mut frozen) = (None, false, false);
+                for ez in oz {
+                    for ey in oy {
+                        for ex in ox {
+                            match (ex, ey, ez) {
+                                (Some(i), Some(j), Some(k)) if self.start[lat.elem(i, j, k)] => {
+                                    let e = lat.elem(i, j, k);
+                                    frozen |= self.frozen[e];
+                                    first.get_or_insert([i, j, k]);
+                                }
+                                _ => boundary = true,
+                            }
                         }
-                        if self.frozen[e] {
-                            v = v.max(self.tau);
-                        }
-                        let idx = spec.index(i * r + a, j * r + b, k * rz + c);
-                        values[idx] = v;
                     }
                 }
-            }
-        }
+                let Some([i, j, k]) = first else {
+                    return f64::NAN;
+                };
+                let xi = [
+                    ci as f64 / r as f64 - i as f64,
+                    cj as f64 / r as f64 - j as f64,
+                    if dim == 3 {
+                        ck as f64 / r as f64 - k as f64
+                    } else {
+                        0.0
+                    },
+                ];
+                let en = lat.elem_nodes(i, j, k);
+                let mut v = 0.0;
+                for (l, &n) in en[..nn].iter().enumerate() {
+                    let w: f64 = (0..dim)
+                        .map(|ax| {
+                            if (l >> ax) & 1 == 1 {
+                                xi[ax]
+                            } else {
+                                1.0 - xi[ax]
+                            }
+                        })
+                        .product();
+                    v += w * self.nodal_field[n];
+                }
+                if frozen {
+                    v = v.max(self.tau);
+                }
+                if boundary { v.min(below) } else { v }
+            })
+            .collect();
         let mut mesh = isosurface::isosurface(&ScalarField { spec, values }, self.tau)?;
         if dim == 2 {
             // Extruded by one sub-cell: stretch to the plate's thickness.
             isosurface::map_z(
                 &mut mesh,
-                [g.origin.z, g.origin.z + spec.spacing],
+                [g.origin.z, g.origin.z + hs],
                 isosurface::plate_z(&g, model.material.thickness),
             );
         }

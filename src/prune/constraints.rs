@@ -204,13 +204,21 @@ impl PointwiseConstraint for ContainmentUnderMotion {
                     )
                 }) || (exact
                     && (!self.envelope.contains(start.transform_point3(x))
-                        || trajectory_meets_surface(&self.envelope, &self.motion, x)))
+                        || trajectory_meets_surface(&self.envelope, &self.motion, x))
+                    // A trajectory that only touches the surface (a point on a face the motion
+                    // keeps in its plane) is a tie, inside the closed set: it fails only when
+                    // the continuous margin confirms it leaves by more than the tolerance.
+                    && match self.swept().margin_until(x, eps) {
+                        MarginAt::Exact(g) => g > eps,
+                        MarginAt::Above(_) => true,
+                        MarginAt::AtMost(_) => false,
+                    })
             })
             .copied()
             .collect();
         let method = if exact {
             format!(
-                "each point at {CHECK_POSES} evenly spaced poses and by the exact trajectory test the pruner uses (arc / segment against the envelope's triangles)"
+                "each point at {CHECK_POSES} evenly spaced poses and by the exact trajectory test the pruner uses (arc / segment against the envelope's triangles; a touching trajectory fails only where the swept margin exceeds the tie tolerance)"
             )
         } else {
             format!("each point at {CHECK_POSES} evenly spaced poses")
