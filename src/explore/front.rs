@@ -190,7 +190,7 @@ impl Design {
         let owners = |c: usize, n: usize| -> [Option<usize>; 2] {
             let e = c / r;
             let inside = |e: usize| (e < n).then_some(e);
-            if c % r == 0 {
+            if c.is_multiple_of(r) {
                 [e.checked_sub(1).and_then(inside), inside(e)]
             } else {
                 [inside(e), inside(e)]
