@@ -9,8 +9,10 @@
 //!   spacing)`, so no point of a triangle is farther than `spacing` from a tested point. Beyond
 //!   [`MAX_SAMPLES`] the spacing grows until the samples fit (the row says which spacing was
 //!   used). For a planar (2D) problem the mesh is the outline extruded to the part's thickness;
-//!   the points are projected onto the grid's plane (the cell centres' `z`), where the
-//!   constraints are evaluated, and duplicates removed.
+//!   it is projected onto the grid's plane (the cell centres' `z`, where the constraints are
+//!   evaluated) before sampling: its top cap (which then covers the outline's region and edges;
+//!   the bottom cap and the walls project onto it) is sampled, with every vertex, and duplicate
+//!   points are removed.
 //! * **Tests.** Each pointwise constraint's [`crate::prune::PointwiseConstraint::check_points`]:
 //!   containment under motion at [`crate::prune::check::CHECK_POSES`] evenly spaced poses and by
 //!   the exact trajectory test the pruner uses (rotations, translations); keep-in / keep-out by
@@ -56,6 +58,27 @@ impl MeshSamples {
     /// The vertices of `mesh` and samples on its triangles at most `SAMPLE_SPACING` voxels of
     /// `grid` apart (see the module documentation).
     pub fn new(mesh: &TriMesh, grid: &GridSpec) -> MeshSamples {
+        // A 2D part's plate is projected first, and only its top cap sampled: the walls would
+        // only repeat the outline's edges, the bottom cap the top.
+        let projected;
+        let (vertices, triangles) = (mesh.vertices.len(), mesh.triangles.len());
+        let mesh = if grid.is_planar() {
+            let z = grid.center(0, 0, 0).z;
+            let mut m = mesh.clone();
+            for p in &mut m.vertices {
+                p.z = z;
+            }
+            // The top cap covers the outline's region once: the bottom cap projects onto it and
+            // the walls onto its boundary edges.
+            m.triangles.retain(|t| {
+                let [a, b, c] = t.map(|i| m.vertices[i as usize]);
+                (b - a).cross(c - a).z > 0.0
+            });
+            projected = m;
+            &projected
+        } else {
+            mesh
+        };
         let mut spacing = SAMPLE_SPACING * grid.spacing;
         let count = |s: f64| -> usize {
             (0..mesh.triangles.len())
@@ -92,10 +115,6 @@ impl MeshSamples {
                 }),
         );
         if grid.is_planar() {
-            let z = grid.center(0, 0, 0).z;
-            for p in &mut points {
-                p.z = z;
-            }
             points.par_sort_unstable_by(|p, q| {
                 p.to_array()
                     .map(f64::to_bits)
@@ -105,8 +124,8 @@ impl MeshSamples {
         }
         MeshSamples {
             points,
-            vertices: mesh.vertices.len(),
-            triangles: mesh.triangles.len(),
+            vertices,
+            triangles,
             spacing,
         }
     }
