@@ -59,6 +59,7 @@ fn run_writes_the_whole_report_checks_every_design_and_reruns_identically() {
         "maximal.stl",
         "maximal.grid",
         "section.png",
+        "front.3mf",
     ] {
         assert!(out.join(f).is_file(), "{f} missing; {err}");
     }
@@ -111,6 +112,79 @@ fn run_writes_the_whole_report_checks_every_design_and_reruns_identically() {
             let r = rows.iter().find(|r| r["name"] == name).unwrap();
             assert_eq!(r["ok"], true, "{name}: {r}");
             assert!(r["value"].as_f64().unwrap() <= limit);
+        }
+    }
+    // Each delivered mesh was checked itself, beside its grid, and passes; every mesh of the run
+    // (the maximal set's and the designs', in every format) is the one thickness, 1 mm, and the
+    // mass is area × thickness × density.
+    let density = 8.0e-9; // SS304, t/mm³
+    let maximal = feasible::geom::load_mesh(out.join("maximal.stl")).unwrap();
+    let z_extent = |m: &feasible::geom::TriMesh| {
+        let b = m.bounds();
+        (b.min.z, b.max.z)
+    };
+    assert_eq!(z_extent(&maximal), (0.0, 1.0));
+    for d in designs {
+        let mesh_rows = d["check"]["mesh_rows"].as_array().unwrap();
+        for name in ["swing clearance", "clamp"] {
+            let r = mesh_rows.iter().find(|r| r["name"] == name).unwrap();
+            assert_eq!(r["ok"], true, "{name} (mesh): {r}");
+            assert!(r["margin"].as_f64().unwrap() >= 0.0, "{r}");
+            assert!(r["worst_point"].is_array(), "{r}");
+        }
+        assert!(d["check"]["mesh"].as_str().unwrap().ends_with(".stl"));
+        let f = &d["files"];
+        let stl = feasible::geom::load_mesh(out.join(f["stl"].as_str().unwrap())).unwrap();
+        let threemf = feasible::geom::load_mesh(out.join(f["threemf"].as_str().unwrap())).unwrap();
+        assert_eq!(z_extent(&threemf), (0.0, 1.0));
+        assert_eq!(z_extent(&stl), (0.0, 1.0));
+        // The same surface (the STL in f32, so its vertices are renumbered by its weld).
+        assert_eq!(stl.triangles.len(), threemf.triangles.len());
+        let (vs, v3) = (stl.signed_volume(), threemf.signed_volume());
+        assert!((vs - v3).abs() <= 1e-5 * v3, "{vs} vs {v3}");
+        // The grid's area × 1 mm × density is the mass `check` reports.
+        let (grid, _) =
+            feasible::geom::Occupancy::read_grid(&out.join(f["grid"].as_str().unwrap())).unwrap();
+        let rows = d["check"]["rows"].as_array().unwrap();
+        let mass = rows.iter().find(|r| r["name"] == "mass limit").unwrap()["value"]
+            .as_f64()
+            .unwrap();
+        let expected = grid.volume() * 1.0 * density;
+        assert!(
+            (mass - expected).abs() <= 1e-9 * expected,
+            "{mass} vs {expected}"
+        );
+    }
+    // front.3mf: every design as its own object, side by side, the same triangles in all.
+    let front = feasible::geom::load_mesh(out.join("front.3mf")).unwrap();
+    let total: usize = designs
+        .iter()
+        .map(|d| d["files"]["triangles"].as_u64().unwrap() as usize)
+        .sum();
+    assert_eq!(front.triangles.len(), total);
+    assert_eq!(z_extent(&front), (0.0, 1.0));
+    assert_eq!(report["front_3mf"], "front.3mf");
+    // `check` on the delivered 3MF stands alone and checks the mesh itself.
+    let last_3mf = designs.last().unwrap()["files"]["threemf"]
+        .as_str()
+        .unwrap();
+    let (code3, stdout3, err3) = feasible(&[
+        "check",
+        out.join("problem.toml").to_str().unwrap(),
+        out.join(last_3mf).to_str().unwrap(),
+        "--json",
+    ]);
+    let r: serde_json::Value = serde_json::from_str(&stdout3).unwrap_or_default();
+    assert!(code3 == 0 || code3 == 1, "{err3}");
+    let mesh_rows = r["mesh_rows"].as_array().unwrap();
+    assert_eq!(mesh_rows.len(), 2, "{r}");
+    assert!(mesh_rows.iter().all(|x| x["ok"] == true), "{r}");
+    // Its cells (the mesh voxelised at the cell centres, at mid-thickness) pass every pointwise
+    // requirement too. (The FEA rows are of those cells, which differ from the design's grid by
+    // the isosurface's deviation, so they are not asserted here.)
+    for row in r["rows"].as_array().unwrap() {
+        if row["class"] == "pointwise" {
+            assert_eq!(row["ok"], true, "{row}");
         }
     }
     let undelivered = report["undelivered"].as_array().unwrap();
@@ -206,6 +280,12 @@ fn run_writes_the_whole_report_checks_every_design_and_reruns_identically() {
     );
     let rows = dom.matches("<tr class=\"check\">").count();
     assert!(rows >= 4, "{rows} check rows");
+    let mesh_rows = dom.matches("<tr class=\"check mesh\">").count();
+    assert_eq!(
+        mesh_rows, 2,
+        "the two pointwise constraints on each delivered mesh"
+    );
+    assert!(dom.contains("swing clearance (mesh)") && dom.contains("front.3mf"));
     assert!(dom.contains("swing clearance"));
     let shot = d.path().join("page.png");
     let st = Command::new(&browser)

@@ -64,6 +64,26 @@ pub fn isosurface(field: &ScalarField, level: f64) -> Result<TriMesh> {
     extract(&field.spec, &src)
 }
 
+/// The z range `[z0, z0 + thickness]` of a 2D part's plate on the planar grid `spec`: from the
+/// grid's plane (its cell centres' `z`, where the problem is evaluated) up by the part's
+/// thickness. Every 3D mesh of a 2D part spans it ([`map_z`]), so all of one problem's meshes
+/// have the same z extent.
+pub fn plate_z(spec: &GridSpec, thickness: f64) -> [f64; 2] {
+    let z0 = spec.origin.z + 0.5 * spec.spacing;
+    [z0, z0 + thickness]
+}
+
+/// Map the mesh's `z` affinely from the range `from` onto `to` (`[min, max]`, both increasing):
+/// the one-layer extrusion of a planar isosurface (`[origin.z, origin.z + spacing]`) onto the
+/// part's plate ([`plate_z`]), or a plate back onto the grid's layer. The outline is unchanged
+/// and the mesh stays closed and outward-oriented (a map of positive determinant).
+pub fn map_z(mesh: &mut TriMesh, from: [f64; 2], to: [f64; 2]) {
+    let s = (to[1] - to[0]) / (from[1] - from[0]);
+    for p in &mut mesh.vertices {
+        p.z = to[0] + (p.z - from[0]) * s;
+    }
+}
+
 /// The boundary of the occupied cells, as the 0.5 isosurface of the 0/1 occupancy field:
 /// closed, outward-oriented and 2-manifold even where cells touch only at an edge or a corner.
 /// Empty when no cell is occupied.
