@@ -233,7 +233,11 @@ impl Problem {
             let t0 = Instant::now();
             let (max, constraints) =
                 problem.maximal_element(|i, n, _| w.step("prune", fraction(i, n)))?;
-            let surface = feasible::geom::isosurface::occupancy_surface(&max.occupancy)?;
+            let surface = cli::prune::export_mesh(
+                problem,
+                feasible::geom::isosurface::occupancy_surface(&max.occupancy)?,
+                &max.occupancy.spec,
+            );
             let report =
                 cli::prune::prune_report(problem, &max, &constraints, &surface, false, t0, |_| {});
             let text = serde_json::to_string(&report)

@@ -38,7 +38,7 @@ pub struct PruneArgs {
 
 /// The mesh of a maximal element's cells for export: a 2D part extruded to its one thickness
 /// ([`Problem::thickness`]), like every other mesh of the problem.
-pub(super) fn export_mesh(
+pub fn export_mesh(
     problem: &Problem,
     mut mesh: geom::TriMesh,
     spec: &geom::GridSpec,
