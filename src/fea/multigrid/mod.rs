@@ -470,7 +470,7 @@ impl Hierarchy {
             return;
         }
         let mut d = std::mem::take(&mut self.work[l].d);
-        self.presmooth(op, l, b, x, t, &mut d);
+        self.smooth_level(op, l, b, x, t, &mut d, true);
         // Coarse correction: b_c = Pᵀ (b − A x), solved recursively, then x += P x_c.
         let mut wc = std::mem::take(&mut self.work[l + 1]);
         {
@@ -484,12 +484,15 @@ impl Hierarchy {
             prolong_add(&lf.lat, &lc.lat, &wc.x, x, &lf.mask);
         }
         self.work[l + 1] = wc;
-        self.postsmooth(op, l, b, x, t, &mut d);
+        self.smooth_level(op, l, b, x, t, &mut d, false);
         self.work[l].d = d;
     }
 
-    /// Smoothing from `x = 0` before the coarse correction; `t`, `d` scratch.
-    fn presmooth(
+    /// Smoothing on level `l`: from `x = 0` before the coarse correction (`from_zero`), or
+    /// from the corrected `x` after it (the same polynomial, so the V-cycle stays symmetric);
+    /// `t`, `d` scratch.
+    #[allow(clippy::too_many_arguments)]
+    fn smooth_level(
         &self,
         op: &FineOperator,
         l: usize,
@@ -497,35 +500,20 @@ impl Hierarchy {
         x: &mut [f64],
         t: &mut [f64],
         d: &mut Vec<f64>,
+        from_zero: bool,
     ) {
         match self.smoother {
             Smoother::Jacobi => {
-                jacobi_first(x, b, &self.levels[l].inv_diag);
-                for _ in 1..self.sweeps {
+                let mut sweeps = self.sweeps;
+                if from_zero {
+                    jacobi_first(x, b, &self.levels[l].inv_diag);
+                    sweeps -= 1;
+                }
+                for _ in 0..sweeps {
                     self.smooth(op, l, b, x, t);
                 }
             }
-            Smoother::Chebyshev => self.chebyshev(op, l, b, x, t, d, true),
-        }
-    }
-
-    /// Smoothing from the corrected `x`, the adjoint of [`Hierarchy::presmooth`].
-    fn postsmooth(
-        &self,
-        op: &FineOperator,
-        l: usize,
-        b: &[f64],
-        x: &mut [f64],
-        t: &mut [f64],
-        d: &mut Vec<f64>,
-    ) {
-        match self.smoother {
-            Smoother::Jacobi => {
-                for _ in 0..self.sweeps {
-                    self.smooth(op, l, b, x, t);
-                }
-            }
-            Smoother::Chebyshev => self.chebyshev(op, l, b, x, t, d, false),
+            Smoother::Chebyshev => self.chebyshev(op, l, b, x, t, d, from_zero),
         }
     }
 
