@@ -64,11 +64,19 @@ impl DirectSolver {
         dead: &[bool],
         symbolic: Option<&Symbolic>,
     ) -> Result<(Self, Symbolic)> {
-        let n = a.lat.num_dofs();
-        let t = a.lower_triplets(dead);
-        let mat = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &t)
+        Self::from_lower_triplets(a.lat.num_dofs(), &a.lower_triplets(dead), symbolic)
+    }
+
+    /// Factor the `n × n` symmetric matrix whose lower triangle `t` lists (unique entries),
+    /// reusing `symbolic` when given (it must come from the same pattern).
+    pub fn from_lower_triplets(
+        n: usize,
+        t: &[Triplet<usize, usize, f64>],
+        symbolic: Option<&Symbolic>,
+    ) -> Result<(Self, Symbolic)> {
+        let mat = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, t)
             .map_err(|e| Error::Invalid(format!("cannot assemble the coarse matrix: {e:?}")))?;
-        let map = value_map(&mat, &t)?;
+        let map = value_map(&mat, t)?;
         let symbolic = match symbolic {
             Some(s) => s.clone(),
             None => {
@@ -116,6 +124,21 @@ impl DirectSolver {
             return Err(Error::Numerical(
                 "the operator does not match the factorisation's lattice (internal)".into(),
             ));
+        }
+        self.factor()
+    }
+
+    /// Factor again with new `values` for the triplets [`DirectSolver::from_lower_triplets`]
+    /// was built from, in their order (same pattern).
+    pub fn refactor_lower(&mut self, values: &[f64]) -> Result<()> {
+        if values.len() != self.map.len() {
+            return Err(Error::Numerical(
+                "the operator does not match the factorisation's pattern (internal)".into(),
+            ));
+        }
+        let vals = self.mat.val_mut();
+        for (v, &p) in values.iter().zip(&self.map) {
+            vals[p] = *v;
         }
         self.factor()
     }

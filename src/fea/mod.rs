@@ -23,6 +23,7 @@
 //! assert!(sol.compliance() > 0.0);
 //! ```
 
+pub mod active;
 pub mod adjoint;
 pub mod bc;
 pub mod direct;
@@ -40,7 +41,7 @@ pub use adjoint::solve_rhs;
 pub use bc::{Face, Load, LoadKind, Region, Support};
 pub use element::{Element, Material, Plane};
 pub use lattice::Lattice;
-pub use model::{Method, Model, SolverOptions};
+pub use model::{Layout, Method, Model, SolverOptions};
 pub use multigrid::MultigridOptions;
 pub use post::{ElementFields, element_fields, element_stresses, reactions};
 pub use solve::{CaseSolution, Solution, Solver, solve, solve_with};

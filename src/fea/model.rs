@@ -24,6 +24,19 @@ pub enum Method {
     Direct,
 }
 
+/// How the multigrid-preconditioned solve stores the system.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Layout {
+    /// Sparse when the model has an active set ([`Model::active`]), dense otherwise.
+    Auto,
+    /// Every cell of the box, cells outside the model held by identity rows
+    /// ([`crate::fea::multigrid`]).
+    Dense,
+    /// Only the active elements and their nodes, as bricks ([`crate::fea::active`]).
+    Sparse,
+}
+
 /// Solver settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverOptions {
@@ -39,6 +52,8 @@ pub struct SolverOptions {
     pub multigrid: MultigridOptions,
     /// Look for material islands not connected to a support (a connected-components pass per solve).
     pub check_islands: bool,
+    /// Dense or sparse storage of the multigrid solve.
+    pub layout: Layout,
 }
 
 impl Default for SolverOptions {
@@ -50,6 +65,7 @@ impl Default for SolverOptions {
             direct_max_dofs: 5000,
             multigrid: MultigridOptions::default(),
             check_islands: true,
+            layout: Layout::Auto,
         }
     }
 }
@@ -385,6 +401,15 @@ impl Model {
             mg_symbolic: SymbolicCache::default(),
             direct_symbolic: SymbolicCache::default(),
         })
+    }
+
+    /// Whether a multigrid solve with `opts` uses the sparse active grid ([`Layout`]).
+    pub fn sparse(&self, opts: &SolverOptions) -> bool {
+        match opts.layout {
+            Layout::Auto => self.active.is_some(),
+            Layout::Dense => false,
+            Layout::Sparse => true,
+        }
     }
 
     /// Spatial dimension, 2 or 3.

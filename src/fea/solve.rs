@@ -5,6 +5,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
+use crate::fea::active::ActiveSystem;
 use crate::fea::model::{Method, Model, SolverOptions, VOID_LEVEL};
 use crate::fea::multigrid::{DirectSolver, Hierarchy, MultigridOptions, fine_stencil};
 use crate::fea::operator::{FineOperator, dot};
@@ -86,6 +87,7 @@ pub fn solve_with(
 pub struct Solver<'m> {
     model: &'m Model,
     mg: Option<(MultigridOptions, Hierarchy)>,
+    active: Option<ActiveSystem>,
     direct: Option<DirectSolver>,
     /// The element scales the hierarchy was last built for (a repeated solve of the same
     /// design, e.g. at a tighter tolerance, reuses it as it is).
@@ -100,6 +102,7 @@ impl<'m> Solver<'m> {
         Self {
             model,
             mg: None,
+            active: None,
             direct: None,
             built_for: Vec::new(),
             builds: 0,
@@ -195,6 +198,7 @@ impl<'m> Solver<'m> {
             .map(|c| case_force(model, c, element_scale))
             .collect();
         let mut cases = Vec::with_capacity(model.cases.len());
+        let mut residuals: Vec<Option<f64>> = Vec::new();
         let setup_seconds;
         let levels;
         match method {
@@ -224,6 +228,34 @@ impl<'m> Solver<'m> {
                         u[d] = 0.0;
                     }
                     cases.push((u, 0usize));
+                }
+            }
+            _ if model.sparse(opts) => {
+                let rebuild = self
+                    .active
+                    .as_ref()
+                    .is_none_or(|a| *a.options() != opts.multigrid);
+                if rebuild {
+                    self.active = None;
+                    self.active = Some(ActiveSystem::new(model, &opts.multigrid)?);
+                    self.builds += 1;
+                }
+                let Some(sys) = &mut self.active else {
+                    return Err(Error::Numerical("sparse system missing (internal)".into()));
+                };
+                sys.set_design(element_scale)?;
+                setup_seconds = t0.elapsed().as_secs_f64();
+                levels = sys.num_levels();
+                for (c, f) in forces.iter().enumerate() {
+                    let x0 = warm
+                        .and_then(|w| w.cases.get(c))
+                        .map(|w| w.displacement.as_slice())
+                        .filter(|w| w.len() == n);
+                    let r = sys.solve(f, x0, opts).map_err(|e| {
+                        Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
+                    })?;
+                    residuals.push(Some(r.relative_residual));
+                    cases.push((r.displacement, r.iterations));
                 }
             }
             _ => {
@@ -257,16 +289,22 @@ impl<'m> Solver<'m> {
             }
         }
         let mut out = Vec::with_capacity(cases.len());
-        for ((u, iterations), f) in cases.into_iter().zip(forces) {
-            let mut ku = vec![0.0; n];
-            op.apply(&u, &mut ku);
-            let fnorm = dot(&f, &f).sqrt();
-            let rnorm = ku
-                .iter()
-                .zip(&f)
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f64>()
-                .sqrt();
+        for (c, ((u, iterations), f)) in cases.into_iter().zip(forces).enumerate() {
+            let relative_residual = match residuals.get(c).copied().flatten() {
+                Some(r) => r,
+                None => {
+                    let mut ku = vec![0.0; n];
+                    op.apply(&u, &mut ku);
+                    let fnorm = dot(&f, &f).sqrt();
+                    let rnorm = ku
+                        .iter()
+                        .zip(&f)
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum::<f64>()
+                        .sqrt();
+                    if fnorm > 0.0 { rnorm / fnorm } else { 0.0 }
+                }
+            };
             let compliance = dot(&f, &u);
             let all_finite = u.iter().all(|v| v.is_finite());
             let max_displacement =
@@ -285,7 +323,7 @@ impl<'m> Solver<'m> {
                 compliance,
                 max_displacement,
                 iterations,
-                relative_residual: if fnorm > 0.0 { rnorm / fnorm } else { 0.0 },
+                relative_residual,
             });
         }
         Ok(Solution {
@@ -357,12 +395,51 @@ pub(crate) fn pcg(
     pcg_owned(op, h, f.to_vec(), x0, opts)
 }
 
+/// A symmetric positive definite system with a preconditioner, as [`pcg_system`] needs it.
+pub(crate) trait Preconditioned {
+    /// `y = A x` (identity rows at the fixed dofs).
+    fn apply(&self, x: &[f64], y: &mut [f64]);
+    /// The fixed dofs (held at zero).
+    fn fixed(&self) -> &[usize];
+    /// `z = M⁻¹ r`; `scratch` holds one value per dof (overwritten).
+    fn precondition(&mut self, r: &[f64], z: &mut [f64], scratch: &mut [f64]);
+}
+
+/// The dense path's system: the matrix-free fine operator and its multigrid hierarchy.
+struct Dense<'a, 'b> {
+    op: &'a FineOperator<'b>,
+    h: &'a mut Hierarchy,
+}
+
+impl Preconditioned for Dense<'_, '_> {
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        self.op.apply(x, y);
+    }
+    fn fixed(&self) -> &[usize] {
+        self.op.fixed
+    }
+    fn precondition(&mut self, r: &[f64], z: &mut [f64], scratch: &mut [f64]) {
+        self.h.precondition_with(self.op, r, z, scratch);
+    }
+}
+
 /// [`pcg`] taking the right-hand side by value: its storage becomes the residual (one vector
 /// fewer held during the iterations). The fine V-cycle's scratch is the `K p` vector, free
 /// between its uses.
 pub(crate) fn pcg_owned(
     op: &FineOperator,
     h: &mut Hierarchy,
+    f: Vec<f64>,
+    x0: Option<&[f64]>,
+    opts: &SolverOptions,
+) -> Result<Pcg> {
+    pcg_system(&mut Dense { op, h }, f, x0, opts)
+}
+
+/// Preconditioned conjugate gradients for any [`Preconditioned`] system, the right-hand side
+/// taken by value (it becomes the residual).
+pub(crate) fn pcg_system<S: Preconditioned>(
+    sys: &mut S,
     f: Vec<f64>,
     x0: Option<&[f64]>,
     opts: &SolverOptions,
@@ -377,11 +454,11 @@ pub(crate) fn pcg_owned(
         Some(w) if w.iter().all(|v| v.is_finite()) => w.to_vec(),
         _ => vec![0.0; n],
     };
-    for &d in op.fixed {
+    for &d in sys.fixed() {
         x[d] = 0.0;
     }
     let mut q = vec![0.0; n];
-    op.apply(&x, &mut q);
+    sys.apply(&x, &mut q);
     let mut r = f;
     r.par_iter_mut().zip(&q).for_each(|(a, b)| *a -= b);
     let tol = opts.tolerance * fnorm;
@@ -389,13 +466,13 @@ pub(crate) fn pcg_owned(
         return Ok(done(x, 0));
     }
     let mut z = vec![0.0; n];
-    h.precondition_with(op, &r, &mut z, &mut q);
+    sys.precondition(&r, &mut z, &mut q);
     let mut p = z.clone();
     let mut rz = dot(&r, &z);
     let (mut t_apply, mut t_prec) = (0.0, 0.0);
     for it in 1..=opts.max_iterations {
         let t = Instant::now();
-        op.apply(&p, &mut q);
+        sys.apply(&p, &mut q);
         t_apply += t.elapsed().as_secs_f64();
         let pq = dot(&p, &q);
         if !(pq > 0.0 && pq.is_finite() && rz.is_finite()) {
@@ -413,7 +490,7 @@ pub(crate) fn pcg_owned(
             return Ok(done(x, it));
         }
         let t = Instant::now();
-        h.precondition_with(op, &r, &mut z, &mut q);
+        sys.precondition(&r, &mut z, &mut q);
         t_prec += t.elapsed().as_secs_f64();
         let rz_new = dot(&r, &z);
         let beta = rz_new / rz;

@@ -96,6 +96,7 @@ impl Problem {
                 max_coarse_dofs: s.max_coarse_dofs.unwrap_or(d.multigrid.max_coarse_dofs),
             },
             check_islands: true,
+            layout: s.layout.unwrap_or(d.layout),
         };
         if !(options.multigrid.omega > 0.0 && options.multigrid.omega < 1.0) {
             return Err(self.err(format!(

@@ -269,6 +269,8 @@ pub struct SolverSpec {
     pub max_coarse_dofs: Option<usize>,
     /// `auto` solves directly up to this many dofs, default 5000.
     pub direct_max_dofs: Option<usize>,
+    /// `auto` (default: sparse for a mesh domain, dense for a box), `dense` or `sparse`.
+    pub layout: Option<crate::fea::model::Layout>,
 }
 
 /// `[[support]]`.

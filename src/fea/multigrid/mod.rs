@@ -142,7 +142,7 @@ impl Work {
 const PAR_MIN_LEN: usize = 16 * 1024;
 
 /// `x = d ∘ b` (the first Jacobi sweep from zero).
-fn jacobi_first(x: &mut [f64], b: &[f64], d: &[f32]) {
+pub(crate) fn jacobi_first(x: &mut [f64], b: &[f64], d: &[f32]) {
     let f = |((x, b), d): ((&mut f64, &f64), &f32)| *x = f64::from(*d) * b;
     if x.len() < PAR_MIN_LEN {
         x.iter_mut().zip(b).zip(d).for_each(f);
@@ -153,7 +153,7 @@ fn jacobi_first(x: &mut [f64], b: &[f64], d: &[f32]) {
 
 /// One Chebyshev step: `d = c_old d + c_res D⁻¹ (b − t)` (`t = A x`, or 0 when `None`),
 /// then `x += d`.
-fn chebyshev_step(
+pub(crate) fn chebyshev_step(
     x: &mut [f64],
     d: &mut [f64],
     b: &[f64],
@@ -190,7 +190,7 @@ fn chebyshev_step(
 }
 
 /// `x += d ∘ (b − t)` with `t = A x` (a Jacobi sweep).
-fn jacobi_update(x: &mut [f64], b: &[f64], t: &[f64], d: &[f32]) {
+pub(crate) fn jacobi_update(x: &mut [f64], b: &[f64], t: &[f64], d: &[f32]) {
     let f = |(((x, b), t), d): (((&mut f64, &f64), &f64), &f32)| *x += f64::from(*d) * (b - t);
     if x.len() < PAR_MIN_LEN {
         x.iter_mut().zip(b).zip(t).zip(d).for_each(f);
@@ -208,7 +208,7 @@ fn apply_level(op: &FineOperator, lv: &Level, x: &[f64], y: &mut [f64]) {
 }
 
 /// `omega / diag` into `out`, zero at masked dofs or non-positive diagonals.
-fn inverse_diagonal(omega: f64, diag: &[f64], mask: &[bool], out: &mut Vec<f32>) {
+pub(crate) fn inverse_diagonal(omega: f64, diag: &[f64], mask: &[bool], out: &mut Vec<f32>) {
     out.clear();
     out.extend(diag.iter().zip(mask).map(|(&g, &m)| {
         if m || g <= 0.0 {
@@ -637,7 +637,7 @@ fn fill_levels(
     Ok(())
 }
 
-fn mask_zero(x: &mut [f64], mask: &[bool]) {
+pub(crate) fn mask_zero(x: &mut [f64], mask: &[bool]) {
     for (v, &m) in x.iter_mut().zip(mask) {
         if m {
             *v = 0.0;

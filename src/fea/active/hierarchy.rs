@@ -1,0 +1,399 @@
+//! Geometric multigrid on a sparse active grid: the brick set coarsened level by level,
+//! element-wise Galerkin coarse operators, Chebyshev–Jacobi (or damped Jacobi) smoothing, a
+//! symmetric V-cycle and a sparse Cholesky at the bottom.
+//!
+//! The same cycle as the dense [`crate::fea::multigrid::Hierarchy`] (the same smoother, the
+//! same masked `P`, the same Galerkin operators, so the same iteration counts up to rounding),
+//! on storage that follows the active set: level `l + 1`'s elements are the parents of level
+//! `l`'s, its nodes their corners. Coarsening stops at [`MultigridOptions::max_coarse_dofs`]
+//! dofs, or when a level no longer shrinks. Everything that does not depend on the design
+//! (levels, transfers, children, the fixed patterns, the coarsest pattern and its symbolic
+//! analysis) is built once; [`ActiveHierarchy::set_design`] recomputes the numbers.
+
+use faer::sparse::Triplet;
+
+use crate::error::{Error, Result};
+use crate::fea::active::galerkin::{FirstLevel, Interpolation, matrices_from_level};
+use crate::fea::active::kernel::{self, Matrices};
+use crate::fea::active::level::ActiveLevel;
+use crate::fea::active::transfer::Transfer;
+use crate::fea::direct::{DirectSolver, Symbolic};
+use crate::fea::multigrid::chebyshev::{self, Bounds, Recurrence};
+use crate::fea::multigrid::{
+    MultigridOptions, Smoother, chebyshev_step, inverse_diagonal, jacobi_first, jacobi_update,
+    mask_zero,
+};
+
+/// Work vectors of a coarse level.
+#[derive(Default)]
+struct Work {
+    b: Vec<f64>,
+    x: Vec<f64>,
+    t: Vec<f64>,
+    d: Vec<f64>,
+}
+
+/// The coarsest level's assembled lower triangle: unique (row, col) pairs and, per element
+/// matrix entry, its pair (or `u32::MAX` above the diagonal).
+struct CoarsePattern {
+    pairs: Vec<(usize, usize)>,
+    slot: Vec<u32>,
+}
+
+/// A multigrid V-cycle preconditioner on a sparse active grid.
+pub struct ActiveHierarchy {
+    opts: MultigridOptions,
+    interp: Interpolation,
+    first: FirstLevel,
+    ke: Vec<f64>,
+    levels: Vec<ActiveLevel>,
+    /// `children[l]`: per element of level `l + 1`, its children on level `l`.
+    children: Vec<Vec<[u32; 8]>>,
+    /// `transfers[l]`: between levels `l` and `l + 1`.
+    transfers: Vec<Transfer>,
+    /// Per fine element, its fixed local dofs as bits.
+    patterns: Vec<u32>,
+    /// Per level, fixed (fine) or dead (coarse) dofs.
+    masks: Vec<Vec<bool>>,
+    /// Per level, the fixed or dead dof indices.
+    masked: Vec<Vec<usize>>,
+    /// Per level ≥ 1, its element matrices (level 0's entry is empty).
+    mats: Vec<Vec<f32>>,
+    /// The fine element scales of the current design.
+    scale: Vec<f64>,
+    inv_diag: Vec<Vec<f32>>,
+    bounds: Vec<Bounds>,
+    pattern: Option<CoarsePattern>,
+    symbolic: Option<Symbolic>,
+    coarse: Option<DirectSolver>,
+    work: Vec<Work>,
+}
+
+impl ActiveHierarchy {
+    /// The hierarchy above `fine` with shared element matrix `ke` and fixed fine dofs
+    /// `fixed_mask` (one flag per dof of `fine`); no design yet.
+    pub fn new(
+        fine: ActiveLevel,
+        ke: &[f64],
+        fixed_mask: Vec<bool>,
+        opts: &MultigridOptions,
+    ) -> Result<Self> {
+        let d = fine.lat.dim;
+        let nn = fine.lat.nodes_per_elem();
+        let patterns: Vec<u32> = fine
+            .conn
+            .iter()
+            .map(|c| {
+                (0..d * nn)
+                    .filter(|&l| fixed_mask[d * c[l / d] as usize + l % d])
+                    .fold(0u32, |p, l| p | (1 << l))
+            })
+            .collect();
+        let mut levels = vec![fine];
+        let mut children = Vec::new();
+        let mut transfers = Vec::new();
+        loop {
+            let last = &levels[levels.len() - 1];
+            if last.num_dofs() <= opts.max_coarse_dofs || last.lat.coarsened() == last.lat {
+                break;
+            }
+            let c = last.coarsened()?;
+            if c.num_nodes() >= last.num_nodes() {
+                break;
+            }
+            children.push(last.children_of(&c));
+            transfers.push(Transfer::new(last, &c)?);
+            levels.push(c);
+        }
+        let interp = Interpolation::new(d);
+        let first = FirstLevel::new(&interp, ke);
+        let nl = levels.len();
+        let mut masks = vec![fixed_mask];
+        masks.extend(levels[1..].iter().map(|l| vec![false; l.num_dofs()]));
+        Ok(Self {
+            opts: *opts,
+            interp,
+            first,
+            ke: ke.to_vec(),
+            children,
+            transfers,
+            patterns,
+            masked: vec![Vec::new(); nl],
+            mats: vec![Vec::new(); nl],
+            scale: Vec::new(),
+            inv_diag: vec![Vec::new(); nl],
+            bounds: vec![Bounds::from_estimate(1.0); nl],
+            pattern: None,
+            symbolic: None,
+            coarse: None,
+            work: levels
+                .iter()
+                .map(|l| {
+                    let n = l.num_dofs();
+                    Work {
+                        b: vec![0.0; n],
+                        x: vec![0.0; n],
+                        t: vec![0.0; n],
+                        d: Vec::new(),
+                    }
+                })
+                .collect(),
+            masks,
+            levels,
+        })
+    }
+
+    /// The fine level.
+    pub fn fine(&self) -> &ActiveLevel {
+        &self.levels[0]
+    }
+
+    /// Number of levels.
+    pub fn num_levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Dofs of each level, finest first.
+    pub fn level_dofs(&self) -> Vec<usize> {
+        self.levels.iter().map(|l| l.num_dofs()).collect()
+    }
+
+    /// The fixed fine dofs.
+    pub fn fixed(&self) -> &[usize] {
+        &self.masked[0]
+    }
+
+    /// Bytes held by the hierarchy's index, transfers, matrices and work vectors.
+    pub fn bytes(&self) -> usize {
+        let lv: usize = self.levels.iter().map(|l| l.bytes()).sum();
+        let tr: usize = self.transfers.iter().map(|t| t.bytes()).sum();
+        let ch: usize = self.children.iter().map(|c| c.len() * 32).sum();
+        let mats: usize = self.mats.iter().map(|m| m.len() * 4).sum();
+        let work: usize = self
+            .work
+            .iter()
+            .map(|w| 8 * (w.b.len() + w.x.len() + w.t.len() + w.d.len()))
+            .sum();
+        let diag: usize = self.inv_diag.iter().map(|d| d.len() * 4).sum();
+        lv + tr + ch + mats + work + diag + 12 * self.scale.len()
+    }
+
+    /// Build every level's numbers for fine element scales `scale` (the fine level's order).
+    pub fn set_design(&mut self, scale: &[f64]) -> Result<()> {
+        let t0 = std::time::Instant::now();
+        self.scale.clear();
+        self.scale.extend_from_slice(scale);
+        let nl = self.levels.len();
+        for l in 1..nl {
+            let m = if l == 1 {
+                self.first.matrices(
+                    &self.interp,
+                    &self.ke,
+                    &self.children[0],
+                    &self.scale,
+                    &self.patterns,
+                )
+            } else {
+                matrices_from_level(&self.interp, &self.children[l - 1], &self.mats[l - 1])
+            };
+            self.mats[l] = m;
+        }
+        let factor = match self.opts.smoother {
+            Smoother::Jacobi => self.opts.omega,
+            Smoother::Chebyshev => 1.0,
+        };
+        for l in 0..nl {
+            let diag = kernel::diagonal(&self.levels[l], self.matrices(l));
+            if l > 0 {
+                // Dead coarse dofs: no fine dof interpolates into them through a free dof.
+                self.masks[l] = diag.iter().map(|&g| g == 0.0).collect();
+            }
+            self.masked[l] = (0..diag.len()).filter(|&i| self.masks[l][i]).collect();
+            let mut inv = Vec::new();
+            inverse_diagonal(factor, &diag, &self.masks[l], &mut inv);
+            self.inv_diag[l] = inv;
+            if self.opts.smoother == Smoother::Chebyshev && l + 1 < nl {
+                let this = &*self;
+                let est = chebyshev::estimate_lambda_max(
+                    |x, y| this.apply_level(l, x, y),
+                    &this.inv_diag[l],
+                    &this.masks[l],
+                );
+                log::debug!("sparse multigrid: level {l} λ_max(D⁻¹A) ≈ {est:.4}");
+                self.bounds[l] = Bounds::from_estimate(est);
+            }
+        }
+        self.factor_coarsest()?;
+        log::debug!(
+            "sparse multigrid set-up: {nl} levels {:?} dofs, {:.4} s",
+            self.level_dofs(),
+            t0.elapsed().as_secs_f64()
+        );
+        Ok(())
+    }
+
+    fn matrices(&self, l: usize) -> Matrices<'_> {
+        if l == 0 {
+            Matrices::Shared {
+                ke: &self.ke,
+                scale: &self.scale,
+            }
+        } else {
+            Matrices::PerElement(&self.mats[l])
+        }
+    }
+
+    /// `y = A_l x` with identity rows at the level's masked dofs.
+    pub fn apply_level(&self, l: usize, x: &[f64], y: &mut [f64]) {
+        kernel::apply(&self.levels[l], self.matrices(l), x, y);
+        for &i in &self.masked[l] {
+            y[i] = x[i];
+        }
+    }
+
+    /// Assemble and factor the coarsest level (the pattern and its analysis once).
+    fn factor_coarsest(&mut self) -> Result<()> {
+        let l = self.levels.len() - 1;
+        let lv = &self.levels[l];
+        let d = lv.lat.dim;
+        let nd = d * lv.lat.nodes_per_elem();
+        let n = lv.num_dofs();
+        let dof = |e: usize, i: usize| d * lv.conn[e][i / d] as usize + i % d;
+        if self.pattern.is_none() {
+            let mut index = std::collections::HashMap::new();
+            let mut pairs = Vec::new();
+            let mut slot = vec![u32::MAX; lv.num_elems() * nd * nd];
+            for i in 0..n {
+                index.insert((i, i), pairs.len());
+                pairs.push((i, i));
+            }
+            for e in 0..lv.num_elems() {
+                for i in 0..nd {
+                    for j in 0..nd {
+                        let (r, c) = (dof(e, i), dof(e, j));
+                        if r < c {
+                            continue;
+                        }
+                        let k = *index.entry((r, c)).or_insert_with(|| {
+                            pairs.push((r, c));
+                            pairs.len() - 1
+                        });
+                        slot[(e * nd + i) * nd + j] = k as u32;
+                    }
+                }
+            }
+            self.pattern = Some(CoarsePattern { pairs, slot });
+        }
+        let Some(p) = &self.pattern else {
+            return Err(Error::Numerical("coarsest pattern missing (internal)".into()));
+        };
+        let mut values = vec![0.0; p.pairs.len()];
+        let mats = self.matrices(l);
+        for (k, &s) in p.slot.iter().enumerate() {
+            if s == u32::MAX {
+                continue;
+            }
+            let v = match mats {
+                Matrices::Shared { ke, scale } => scale[k / (nd * nd)] * ke[k % (nd * nd)],
+                Matrices::PerElement(m) => f64::from(m[k]),
+            };
+            values[s as usize] += v;
+        }
+        let mask = &self.masks[l];
+        for (k, &(r, c)) in p.pairs.iter().enumerate() {
+            if mask[r] || mask[c] {
+                values[k] = if r == c { 1.0 } else { 0.0 };
+            }
+        }
+        match &mut self.coarse {
+            Some(solver) => solver.refactor_lower(&values)?,
+            None => {
+                let t: Vec<Triplet<usize, usize, f64>> = p
+                    .pairs
+                    .iter()
+                    .zip(&values)
+                    .map(|(&(r, c), &v)| Triplet::new(r, c, v))
+                    .collect();
+                let (solver, sym) =
+                    DirectSolver::from_lower_triplets(n, &t, self.symbolic.as_ref())?;
+                self.symbolic = Some(sym);
+                self.coarse = Some(solver);
+            }
+        }
+        Ok(())
+    }
+
+    /// `z = M⁻¹ r`: one symmetric V-cycle; `scratch` holds one value per fine dof.
+    pub fn precondition(&mut self, r: &[f64], z: &mut [f64], scratch: &mut [f64]) {
+        self.vcycle(0, r, z, scratch);
+    }
+
+    fn vcycle(&mut self, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
+        let last = self.levels.len() - 1;
+        if l == last {
+            x.copy_from_slice(b);
+            mask_zero(x, &self.masks[l]);
+            if let Some(c) = &mut self.coarse {
+                c.solve_in_place(x);
+            }
+            mask_zero(x, &self.masks[l]);
+            return;
+        }
+        let d = self.levels[l].lat.dim;
+        let mut dir = std::mem::take(&mut self.work[l].d);
+        self.smooth(l, b, x, t, &mut dir, true);
+        let mut wc = std::mem::take(&mut self.work[l + 1]);
+        self.apply_level(l, x, t);
+        for (ti, bi) in t.iter_mut().zip(b) {
+            *ti = bi - *ti;
+        }
+        self.transfers[l].restrict(d, t, &mut wc.b, &self.masks[l], &self.masks[l + 1]);
+        self.vcycle(l + 1, &wc.b, &mut wc.x, &mut wc.t);
+        self.transfers[l].prolong_add(d, &wc.x, x, &self.masks[l]);
+        self.work[l + 1] = wc;
+        self.smooth(l, b, x, t, &mut dir, false);
+        self.work[l].d = dir;
+    }
+
+    /// Smoothing on level `l`, from `x = 0` (`from_zero`) or from the corrected `x`.
+    fn smooth(
+        &self,
+        l: usize,
+        b: &[f64],
+        x: &mut [f64],
+        t: &mut [f64],
+        dir: &mut Vec<f64>,
+        from_zero: bool,
+    ) {
+        let inv = &self.inv_diag[l];
+        match self.opts.smoother {
+            Smoother::Jacobi => {
+                let mut sweeps = self.opts.sweeps;
+                if from_zero {
+                    jacobi_first(x, b, inv);
+                    sweeps -= 1;
+                }
+                for _ in 0..sweeps {
+                    self.apply_level(l, x, t);
+                    jacobi_update(x, b, t, inv);
+                }
+            }
+            Smoother::Chebyshev => {
+                let mut rec = Recurrence::new(self.bounds[l]);
+                dir.resize(x.len(), 0.0);
+                if from_zero {
+                    x.fill(0.0);
+                    chebyshev_step(x, dir, b, None, inv, 0.0, rec.first());
+                } else {
+                    self.apply_level(l, x, t);
+                    chebyshev_step(x, dir, b, Some(t), inv, 0.0, rec.first());
+                }
+                for _ in 1..self.opts.sweeps {
+                    self.apply_level(l, x, t);
+                    let (c_old, c_res) = rec.step();
+                    chebyshev_step(x, dir, b, Some(t), inv, c_old, c_res);
+                }
+            }
+        }
+    }
+}

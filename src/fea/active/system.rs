@@ -1,0 +1,150 @@
+//! A model's stiffness system on its sparse active grid: the compact numbering of the active
+//! elements and their nodes, the maps to and from the box's numbering, and PCG with the sparse
+//! V-cycle.
+//!
+//! The compact system is the dense system restricted to the active nodes: the dense path holds
+//! every node outside the model by an identity row ([`crate::fea::Model::fixed`]) and gives the
+//! elements outside stiffness 0, so both have the same solution, to the solver's tolerance. The
+//! maps are gathers and scatters by the levels' box indices; vectors outside the active set
+//! are zero.
+
+use crate::error::Result;
+use crate::fea::active::bricks::BrickSet;
+use crate::fea::active::hierarchy::ActiveHierarchy;
+use crate::fea::active::level::ActiveLevel;
+use crate::fea::model::{Model, SolverOptions};
+use crate::fea::multigrid::MultigridOptions;
+use crate::fea::operator::dot;
+use crate::fea::solve::{Preconditioned, pcg_system};
+
+/// The compact system of a model and its sparse multigrid hierarchy.
+pub struct ActiveSystem {
+    h: ActiveHierarchy,
+    opts: MultigridOptions,
+    /// The compact element scales the hierarchy was built for.
+    built_for: Vec<f64>,
+}
+
+/// One solve's result in the box numbering.
+pub struct ActiveSolve {
+    /// Displacements, one value per dof of the box lattice (zero outside the active set).
+    pub displacement: Vec<f64>,
+    /// CG iterations.
+    pub iterations: usize,
+    /// `‖f − K u‖ / ‖f‖` on the compact system.
+    pub relative_residual: f64,
+}
+
+impl Preconditioned for ActiveHierarchy {
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        self.apply_level(0, x, y);
+    }
+    fn fixed(&self) -> &[usize] {
+        ActiveHierarchy::fixed(self)
+    }
+    fn precondition(&mut self, r: &[f64], z: &mut [f64], scratch: &mut [f64]) {
+        ActiveHierarchy::precondition(self, r, z, scratch);
+    }
+}
+
+impl ActiveSystem {
+    /// The sparse system of `model`: its active elements ([`Model::active`], all cells when
+    /// `None`), their nodes, and the supports' fixed dofs among them.
+    pub fn new(model: &Model, opts: &MultigridOptions) -> Result<Self> {
+        let lat = model.lattice;
+        let set = match &model.active {
+            Some(a) => BrickSet::from_mask(lat.dim, lat.elems, a),
+            None => BrickSet::from_mask(lat.dim, lat.elems, &vec![true; lat.num_elems()]),
+        };
+        let level = ActiveLevel::new(lat, set)?;
+        let d = lat.dim;
+        let fixed_mask: Vec<bool> = (0..level.num_dofs())
+            .map(|i| model.fixed_mask[d * level.node_box(i / d) + i % d])
+            .collect();
+        let h = ActiveHierarchy::new(level, &model.element.stiffness, fixed_mask, opts)?;
+        Ok(Self {
+            h,
+            opts: *opts,
+            built_for: Vec::new(),
+        })
+    }
+
+    /// The multigrid options it was built with.
+    pub fn options(&self) -> &MultigridOptions {
+        &self.opts
+    }
+
+    /// The hierarchy.
+    pub fn hierarchy(&self) -> &ActiveHierarchy {
+        &self.h
+    }
+
+    /// Number of multigrid levels.
+    pub fn num_levels(&self) -> usize {
+        self.h.num_levels()
+    }
+
+    /// Per active element (compact order), the value of the box array `v`.
+    pub fn gather_elems(&self, v: &[f64]) -> Vec<f64> {
+        let fine = self.h.fine();
+        (0..fine.num_elems()).map(|e| v[fine.elem_box(e)]).collect()
+    }
+
+    /// Per compact dof, the value of the box dof vector `v`.
+    pub fn gather_dofs(&self, v: &[f64]) -> Vec<f64> {
+        let fine = self.h.fine();
+        let d = fine.lat.dim;
+        (0..fine.num_dofs())
+            .map(|i| v[d * fine.node_box(i / d) + i % d])
+            .collect()
+    }
+
+    /// The box dof vector of compact `v` (zero outside the active set).
+    pub fn scatter_dofs(&self, v: &[f64]) -> Vec<f64> {
+        let fine = self.h.fine();
+        let d = fine.lat.dim;
+        let mut out = vec![0.0; fine.lat.num_dofs()];
+        for (i, &x) in v.iter().enumerate() {
+            out[d * fine.node_box(i / d) + i % d] = x;
+        }
+        out
+    }
+
+    /// Build the hierarchy's numbers for the box element scales `scale` (kept if unchanged).
+    pub fn set_design(&mut self, scale: &[f64]) -> Result<()> {
+        let compact = self.gather_elems(scale);
+        if compact != self.built_for {
+            self.built_for.clear();
+            self.h.set_design(&compact)?;
+            self.built_for = compact;
+        }
+        Ok(())
+    }
+
+    /// Solve for the box right-hand side `f` (zero at fixed dofs) with the design of the last
+    /// [`ActiveSystem::set_design`], starting from the box vector `warm` when given.
+    pub fn solve(
+        &mut self,
+        f: &[f64],
+        warm: Option<&[f64]>,
+        opts: &SolverOptions,
+    ) -> Result<ActiveSolve> {
+        let fc = self.gather_dofs(f);
+        let x0 = warm.map(|w| self.gather_dofs(w));
+        let r = pcg_system(&mut self.h, fc.clone(), x0.as_deref(), opts)?;
+        let mut ku = vec![0.0; fc.len()];
+        self.h.apply_level(0, &r.x, &mut ku);
+        let fnorm = dot(&fc, &fc).sqrt();
+        let rnorm = ku
+            .iter()
+            .zip(&fc)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
+        Ok(ActiveSolve {
+            displacement: self.scatter_dofs(&r.x),
+            iterations: r.iterations,
+            relative_residual: if fnorm > 0.0 { rnorm / fnorm } else { 0.0 },
+        })
+    }
+}

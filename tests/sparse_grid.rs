@@ -1,0 +1,250 @@
+//! The sparse active grid solves the same system as the dense box, on the active cells only.
+
+use feasible::fea::active::{ActiveSystem, BrickSet};
+use feasible::fea::{
+    Layout, Load, LoadKind, Material, Method, Model, Region, SolverOptions, Support, solve_with,
+};
+use feasible::geom::GridSpec;
+use feasible::problem::Problem;
+use glam::DVec3;
+use std::path::Path;
+
+fn layout(o: SolverOptions, layout: Layout) -> SolverOptions {
+    SolverOptions {
+        layout,
+        method: Method::Multigrid,
+        tolerance: 1e-12,
+        ..o
+    }
+}
+
+/// Largest displacement difference on the model's nodes over the largest displacement.
+fn max_rel_diff(a: &[f64], b: &[f64]) -> f64 {
+    let m = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    a.iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        / m
+}
+
+/// Solve `model` with both layouts; returns (dense, sparse) compliance, iterations and the
+/// relative displacement difference.
+fn both(model: &Model, scale: &[f64]) -> (f64, f64, usize, usize, f64) {
+    let d = solve_with(model, scale, None, &layout(model.options, Layout::Dense)).unwrap();
+    let s = solve_with(model, scale, None, &layout(model.options, Layout::Sparse)).unwrap();
+    let diff = max_rel_diff(&d.cases[0].displacement, &s.cases[0].displacement);
+    (
+        d.compliance(),
+        s.compliance(),
+        d.iterations(),
+        s.iterations(),
+        diff,
+    )
+}
+
+/// A 2D L-shape (three quarters of a 64×64 box) and a 3D L-shaped bracket: the sparse and the
+/// dense layouts give the same compliance to 1e-9 and the same displacements to 1e-8 of the
+/// largest (both solved to 1e-12), the sparse solve taking at most 10% more iterations (the
+/// same V-cycle; the dense one keeps some levels in single precision). A third of the design at void
+/// stiffness, in 4-cell blocks, changes nothing. Solving the box without
+/// the active set instead (its outside at the void stiffness 1e-6) is off by more than twice the
+/// 1e-9 bound: the comparison is tight enough to see that model change.
+#[test]
+fn sparse_and_dense_layouts_agree_on_an_l_shape_in_2d_and_3d() {
+    for dims in [[64usize, 64, 1], [24, 24, 12]] {
+        let dim = if dims[2] == 1 { 2 } else { 3 };
+        let grid = GridSpec::new(DVec3::ZERO, 1.0, dims).unwrap();
+        let ne = dims[0] * dims[1] * dims[2];
+        let active: Vec<bool> = (0..ne)
+            .map(|e| {
+                let (i, j) = (e % dims[0], (e / dims[0]) % dims[1]);
+                i < dims[0] / 2 || j < dims[1] / 2
+            })
+            .collect();
+        let support = Support {
+            name: "wall".into(),
+            region: Region::Face(feasible::fea::Face::parse("y-").unwrap()),
+            fix: [true; 3],
+        };
+        let load = Load {
+            name: "tip".into(),
+            case: "default".into(),
+            region: Region::Box {
+                min: DVec3::new(0.0, dims[1] as f64 - 1.5, -1.0),
+                max: DVec3::new(2.0, dims[1] as f64 + 1.0, dims[2] as f64 + 1.0),
+            },
+            kind: LoadKind::Force(DVec3::new(1.0, -0.5, 0.0)),
+        };
+        let mut material = Material::default();
+        if dim == 2 {
+            material.thickness = 1.0;
+        }
+        let model = Model::on_cells(
+            grid.clone(),
+            material,
+            &[support],
+            &[load],
+            SolverOptions::default(),
+            Some(&active),
+        )
+        .unwrap();
+        let mut scale = vec![1.0; ne];
+        for (e, s) in scale.iter_mut().enumerate() {
+            let (i, j) = (e % dims[0], (e / dims[0]) % dims[1]);
+            if (i / 4 + j / 4) % 3 == 0 && j > 3 {
+                *s = 1e-6;
+            }
+        }
+        let (cd, cs, itd, its, diff) = both(&model, &scale);
+        eprintln!("{dim}D L-shape: dense {cd} ({itd} it), sparse {cs} ({its} it), diff {diff:e}");
+        assert!((cd - cs).abs() / cd < 1e-9, "{cd} vs {cs}");
+        assert!(diff < 1e-8, "{diff}");
+        assert!(10 * its <= 11 * itd, "{itd} vs {its}");
+
+        // The box without an active set: its outside is void, not absent.
+        let boxed = Model::on_cells(
+            grid,
+            Material::default(),
+            &model_supports(dims),
+            &[model_load(dims)],
+            SolverOptions::default(),
+            None,
+        )
+        .unwrap();
+        let sb: Vec<f64> = scale
+            .iter()
+            .zip(&active)
+            .map(|(&s, &a)| if a { s } else { 1e-6 })
+            .collect();
+        let cb = solve_with(&boxed, &sb, None, &layout(boxed.options, Layout::Dense))
+            .unwrap()
+            .compliance();
+        eprintln!("  the box with void outside: {cb} ({:e} off)", (cb - cd).abs() / cd);
+        let void_effect = (cb - cd).abs() / cd;
+        assert!(void_effect < 1e-7, "{cb} vs {cd}");
+        assert!(void_effect > 100.0 * (cd - cs).abs() / cd, "{cb} vs {cd} vs {cs}");
+    }
+}
+
+fn model_supports(_dims: [usize; 3]) -> Vec<Support> {
+    vec![Support {
+        name: "wall".into(),
+        region: Region::Face(feasible::fea::Face::parse("y-").unwrap()),
+        fix: [true; 3],
+    }]
+}
+
+fn model_load(dims: [usize; 3]) -> Load {
+    Load {
+        name: "tip".into(),
+        case: "default".into(),
+        region: Region::Box {
+            min: DVec3::new(0.0, dims[1] as f64 - 1.5, -1.0),
+            max: DVec3::new(2.0, dims[1] as f64 + 1.0, dims[2] as f64 + 1.0),
+        },
+        kind: LoadKind::Force(DVec3::new(1.0, -0.5, 0.0)),
+    }
+}
+
+/// The rocker arm at 2 mm as a mesh domain (27% of its box): the same compliance and
+/// displacements with both layouts, and the sparse system holds only the part's cells.
+#[test]
+fn sparse_and_dense_layouts_agree_on_the_rocker_arm() {
+    let p = Problem::read(Path::new("data/rocker/rocker.toml")).unwrap();
+    let model = p.model().unwrap();
+    let design = p.domain_design().unwrap();
+    let scale = model.element_scales(design.as_ref()).unwrap();
+    let (cd, cs, itd, its, diff) = both(&model, &scale);
+    eprintln!("rocker: dense {cd} ({itd} it), sparse {cs} ({its} it), diff {diff:e}");
+    assert!((cd - cs).abs() / cd < 1e-9, "{cd} vs {cs}");
+    assert!(diff < 1e-8, "{diff}");
+    assert!(itd.abs_diff(its) <= 2, "{itd} vs {its}");
+    let sys = ActiveSystem::new(&model, &model.options.multigrid).unwrap();
+    let active = model.active.as_ref().unwrap();
+    assert_eq!(
+        sys.hierarchy().fine().num_elems(),
+        active.iter().filter(|&&a| a).count()
+    );
+}
+
+/// A thin diagonal strut (3% of a 48×48×48 box): the sparse solve takes at most 2× the
+/// iterations of the solid box, and its index holds a few bricks per cell layer.
+#[test]
+fn a_thin_strut_in_a_big_box_does_not_blow_up_the_iterations() {
+    let n = 48usize;
+    let grid = GridSpec::new(DVec3::ZERO, 1.0, [n, n, n]).unwrap();
+    let ne = n * n * n;
+    let strut: Vec<bool> = (0..ne)
+        .map(|e| {
+            let (i, j, k) = (e % n, (e / n) % n, e / (n * n));
+            let p = DVec3::new(i as f64, j as f64, k as f64) + 0.5;
+            let axis = DVec3::ONE.normalize();
+            (p - axis * p.dot(axis)).length() <= 3.3
+        })
+        .collect();
+    let frac = strut.iter().filter(|&&a| a).count() as f64 / ne as f64;
+    let support = Support {
+        name: "base".into(),
+        region: Region::Box {
+            min: DVec3::splat(-1.0),
+            max: DVec3::splat(2.5),
+        },
+        fix: [true; 3],
+    };
+    let load = |at: f64| Load {
+        name: "top".into(),
+        case: "default".into(),
+        region: Region::Box {
+            min: DVec3::splat(at - 2.5),
+            max: DVec3::splat(at + 1.0),
+        },
+        kind: LoadKind::Force(DVec3::new(1.0, -1.0, 0.0)),
+    };
+    let model = Model::on_cells(
+        grid.clone(),
+        Material::default(),
+        std::slice::from_ref(&support),
+        &[load(n as f64)],
+        SolverOptions::default(),
+        Some(&strut),
+    )
+    .unwrap();
+    let s = solve_with(
+        &model,
+        &vec![1.0; ne],
+        None,
+        &layout(model.options, Layout::Sparse),
+    )
+    .unwrap();
+    let solid = Model::new(
+        grid,
+        Material::default(),
+        &[Support {
+            region: Region::Face(feasible::fea::Face::parse("z-").unwrap()),
+            ..support
+        }],
+        &[Load {
+            region: Region::Face(feasible::fea::Face::parse("z+").unwrap()),
+            ..load(n as f64)
+        }],
+        SolverOptions::default(),
+    )
+    .unwrap();
+    let b = solve_with(
+        &solid,
+        &vec![1.0; ne],
+        None,
+        &layout(solid.options, Layout::Dense),
+    )
+    .unwrap();
+    eprintln!(
+        "strut {:.1}%: {} iterations; solid box {}",
+        100.0 * frac,
+        s.iterations(),
+        b.iterations()
+    );
+    assert!((0.02..0.04).contains(&frac), "{frac}");
+    assert!(s.iterations() <= 2 * b.iterations(), "{} vs {}", s.iterations(), b.iterations());
+    let set = BrickSet::from_mask(3, [n, n, n], model.active.as_ref().unwrap());
+    assert!(set.num_bricks() <= n * 4, "{} bricks", set.num_bricks());
+}
