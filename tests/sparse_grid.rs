@@ -45,10 +45,11 @@ fn both(model: &Model, scale: &[f64]) -> (f64, f64, usize, usize, f64) {
 /// A 2D L-shape (three quarters of a 64×64 box) and a 3D L-shaped bracket: the sparse and the
 /// dense layouts give the same compliance to 1e-9 and the same displacements to 1e-8 of the
 /// largest (both solved to 1e-12), the sparse solve taking at most 10% more iterations (the
-/// same V-cycle; the dense one keeps some levels in single precision). A third of the design at void
-/// stiffness, in 4-cell blocks, changes nothing. Solving the box without
-/// the active set instead (its outside at the void stiffness 1e-6) is off by more than twice the
-/// 1e-9 bound: the comparison is tight enough to see that model change.
+/// same V-cycle; the dense one keeps some levels in single precision). A third of the design
+/// at void stiffness, in 4-cell blocks, changes nothing. The box without an active set (its
+/// outside at the void stiffness 1e-6 instead of absent) differs by the void's stiffness: below
+/// 1e-4 (1.2e-9 in 2D, 1.2e-5 in 3D), and over 100× the layouts' difference, so the comparison
+/// sees that change of model.
 #[test]
 fn sparse_and_dense_layouts_agree_on_an_l_shape_in_2d_and_3d() {
     for dims in [[64usize, 64, 1], [24, 24, 12]] {
@@ -119,10 +120,16 @@ fn sparse_and_dense_layouts_agree_on_an_l_shape_in_2d_and_3d() {
         let cb = solve_with(&boxed, &sb, None, &layout(boxed.options, Layout::Dense))
             .unwrap()
             .compliance();
-        eprintln!("  the box with void outside: {cb} ({:e} off)", (cb - cd).abs() / cd);
+        eprintln!(
+            "  the box with void outside: {cb} ({:e} off)",
+            (cb - cd).abs() / cd
+        );
         let void_effect = (cb - cd).abs() / cd;
         assert!(void_effect < 1e-4, "{cb} vs {cd}");
-        assert!(void_effect > 100.0 * (cd - cs).abs() / cd, "{cb} vs {cd} vs {cs}");
+        assert!(
+            void_effect > 100.0 * (cd - cs).abs() / cd,
+            "{cb} vs {cd} vs {cs}"
+        );
     }
 }
 
@@ -244,7 +251,12 @@ fn a_thin_strut_in_a_big_box_does_not_blow_up_the_iterations() {
         b.iterations()
     );
     assert!((0.02..0.04).contains(&frac), "{frac}");
-    assert!(s.iterations() <= 2 * b.iterations(), "{} vs {}", s.iterations(), b.iterations());
+    assert!(
+        s.iterations() <= 2 * b.iterations(),
+        "{} vs {}",
+        s.iterations(),
+        b.iterations()
+    );
     let set = BrickSet::from_mask(3, [n, n, n], model.active.as_ref().unwrap());
     assert!(set.num_bricks() <= n * 4, "{} bricks", set.num_bricks());
 }

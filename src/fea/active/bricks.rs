@@ -217,7 +217,11 @@ impl BrickSet {
 
     /// The (brick key, mask) pairs of the set, in key order.
     pub(crate) fn pairs(&self) -> Vec<(u64, u64)> {
-        self.keys.iter().copied().zip(self.masks.iter().copied()).collect()
+        self.keys
+            .iter()
+            .copied()
+            .zip(self.masks.iter().copied())
+            .collect()
     }
 
     /// Index memory in bytes (keys, masks and counts).
@@ -246,7 +250,11 @@ mod tests {
                 assert!(mask[e]);
             }
             for e in (0..n).filter(|&e| !mask[e]) {
-                let c = [e % dims[0], (e / dims[0]) % dims[1], e / (dims[0] * dims[1])];
+                let c = [
+                    e % dims[0],
+                    (e / dims[0]) % dims[1],
+                    e / (dims[0] * dims[1]),
+                ];
                 assert_eq!(set.rank(c), None);
             }
             let again = BrickSet::from_cells(dim, cells.iter().rev().copied());
@@ -255,6 +263,9 @@ mod tests {
         for c in [[0, 0, 0], [5, 1 << 20, 77], [(1 << 21) - 1, 3, 1 << 19]] {
             assert_eq!(unmorton(morton(c, 3), 3), c);
         }
-        assert_eq!(unmorton(morton([1 << 31, 12345, 0], 2), 2), [1 << 31, 12345, 0]);
+        assert_eq!(
+            unmorton(morton([1 << 31, 12345, 0], 2), 2),
+            [1 << 31, 12345, 0]
+        );
     }
 }

@@ -42,11 +42,7 @@ impl Interpolation {
                             .filter_map(|m| {
                                 let mb = corner(m);
                                 let w: f64 = (0..dim)
-                                    .map(|a| {
-                                        omega(
-                                            (pb[a] + lb[a]) as isize - 2 * mb[a] as isize,
-                                        )
-                                    })
+                                    .map(|a| omega((pb[a] + lb[a]) as isize - 2 * mb[a] as isize))
                                     .product();
                                 (w != 0.0).then_some((m, w))
                             })
@@ -128,46 +124,47 @@ impl FirstLevel {
         let nd = d << d;
         let nc = 1usize << d;
         let mut out = vec![0.0f32; children.len() * nd * nd];
-        out.par_chunks_mut(nd * nd)
-            .zip(children)
-            .for_each_init(
-                || (vec![0.0; nd * nd], vec![0.0; nd * nd], vec![0.0; nd * nd]),
-                |(acc, t, masked), (o, ch)| {
-                    acc.fill(0.0);
-                    for (p, &c) in ch[..nc].iter().enumerate() {
-                        if c == NONE {
-                            continue;
-                        }
-                        let c = c as usize;
-                        let s = scale[c];
-                        if patterns[c] == 0 {
-                            for (a, m) in acc.iter_mut().zip(&self.products[p]) {
-                                *a += s * m;
-                            }
-                        } else {
-                            let pat = patterns[c];
-                            for i in 0..nd {
-                                for j in 0..nd {
-                                    let fixed = (pat >> i | pat >> j) & 1 == 1;
-                                    masked[i * nd + j] =
-                                        if fixed { 0.0 } else { s * ke[i * nd + j] };
-                                }
-                            }
-                            interp.add_product(p, masked, t, acc);
-                        }
+        out.par_chunks_mut(nd * nd).zip(children).for_each_init(
+            || (vec![0.0; nd * nd], vec![0.0; nd * nd], vec![0.0; nd * nd]),
+            |(acc, t, masked), (o, ch)| {
+                acc.fill(0.0);
+                for (p, &c) in ch[..nc].iter().enumerate() {
+                    if c == NONE {
+                        continue;
                     }
-                    for (o, a) in o.iter_mut().zip(acc.iter()) {
-                        *o = *a as f32;
+                    let c = c as usize;
+                    let s = scale[c];
+                    if patterns[c] == 0 {
+                        for (a, m) in acc.iter_mut().zip(&self.products[p]) {
+                            *a += s * m;
+                        }
+                    } else {
+                        let pat = patterns[c];
+                        for i in 0..nd {
+                            for j in 0..nd {
+                                let fixed = (pat >> i | pat >> j) & 1 == 1;
+                                masked[i * nd + j] = if fixed { 0.0 } else { s * ke[i * nd + j] };
+                            }
+                        }
+                        interp.add_product(p, masked, t, acc);
                     }
-                },
-            );
+                }
+                for (o, a) in o.iter_mut().zip(acc.iter()) {
+                    *o = *a as f32;
+                }
+            },
+        );
         out
     }
 }
 
 /// Element matrices of the coarse elements whose children (on a coarse level themselves) are
 /// `children` with matrices `fine` (single precision, consecutive).
-pub fn matrices_from_level(interp: &Interpolation, children: &[[u32; 8]], fine: &[f32]) -> Vec<f32> {
+pub fn matrices_from_level(
+    interp: &Interpolation,
+    children: &[[u32; 8]],
+    fine: &[f32],
+) -> Vec<f32> {
     let d = interp.dim;
     let nd = d << d;
     let nc = 1usize << d;

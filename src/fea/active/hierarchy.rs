@@ -285,7 +285,9 @@ impl ActiveHierarchy {
             self.pattern = Some(CoarsePattern { pairs, slot });
         }
         let Some(p) = &self.pattern else {
-            return Err(Error::Numerical("coarsest pattern missing (internal)".into()));
+            return Err(Error::Numerical(
+                "coarsest pattern missing (internal)".into(),
+            ));
         };
         let mut values = vec![0.0; p.pairs.len()];
         let mats = self.matrices(l);

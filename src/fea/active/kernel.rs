@@ -74,7 +74,8 @@ fn apply_dim<const D: usize, const ND: usize>(
                             let me = &mats[e * ND * ND..(e + 1) * ND * ND];
                             for (r, a) in acc.iter_mut().enumerate() {
                                 let row = &me[(D * l + r) * ND..(D * l + r + 1) * ND];
-                                let v: f64 = row.iter().zip(&xe).map(|(k, x)| f64::from(*k) * x).sum();
+                                let v: f64 =
+                                    row.iter().zip(&xe).map(|(k, x)| f64::from(*k) * x).sum();
                                 *a += v;
                             }
                         }
