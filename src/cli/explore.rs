@@ -75,6 +75,8 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     let (start, start_kind) = start_set(&problem, &model, args.from.as_deref(), || {
         Ok(super::prune::maximal_with_progress(&problem, args.quiet)?.0)
     })?;
+    // Only the start set is in the system: exploration never adds material outside it.
+    let model = problem.model_on(&start.occupancy)?;
     let settings = &settings_of(&problem)?;
     let front = trace_problem(
         &problem,

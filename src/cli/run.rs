@@ -263,7 +263,8 @@ fn run_staged(
 
     // Explore.
     let te = Instant::now();
-    let model = problem.model()?;
+    // Only the maximal element is in the system: exploration never adds material outside it.
+    let model = problem.model_on(&max.occupancy)?;
     let mut settings = problem.file.explore.clone();
     settings.term = crate::workflow::classify::explore_terms(&problem)?;
     if settings.designs_at.is_empty() {

@@ -5,11 +5,12 @@
 //! right-hand sides with the same stiffness as [`crate::fea::solve()`]: the same element scales,
 //! the same fixed dofs (homogeneous: `x = 0` there, whatever `b` holds), the same method choice
 //! (`model.options`: direct below `direct_max_dofs`, else multigrid-preconditioned CG with the
-//! same hierarchy settings and tolerance `‖b − K x‖ ≤ tol ‖b‖`). The factorisation or hierarchy
+//! same hierarchy settings and tolerance `‖b − K x‖ ≤ tol ‖b‖`, dense or sparse as the forward solve). The factorisation or hierarchy
 //! is built once per call and shared by all right-hand sides. The CG loop is a copy of the
 //! forward solve's (kept private there); both use the public operator and hierarchy.
 
 use crate::error::{Error, Result};
+use crate::fea::active::ActiveSystem;
 use crate::fea::model::{Method, Model, SolverOptions};
 use crate::fea::multigrid::{DirectSolver, Hierarchy, fine_stencil};
 use crate::fea::operator::FineOperator;
@@ -118,6 +119,17 @@ fn solve_in_pool(
                     ));
                 }
                 out.push(x);
+            }
+        }
+        _ if model.sparse(opts) => {
+            let mut sys = ActiveSystem::new(model, &opts.multigrid)?;
+            sys.set_design(&system_scale)?;
+            for (i, b) in rhs.iter().enumerate() {
+                let x0 = warm
+                    .and_then(|w| w.get(i))
+                    .map(|w| w.as_slice())
+                    .filter(|w| w.len() == n);
+                out.push(sys.solve(b, x0, opts)?.displacement);
             }
         }
         _ => {

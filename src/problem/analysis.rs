@@ -206,6 +206,40 @@ impl Problem {
         Model::on_cells(grid, material, &supports, &loads, options, active).map_err(|e| self.err(e))
     }
 
+    /// The model for exploring from `start`: only the start set's cells are in the system.
+    ///
+    /// Exploration only removes material, so no design it traces has solid outside its start
+    /// set; the cells outside would sit at the void stiffness in a box model and are left out
+    /// here (with their nodes), which changes a compliance by that void stiffness only (see
+    /// `tests/sparse_grid.rs`). Supports and loads select among the start set's nodes, so a
+    /// load whose region the pruning emptied is an error, not a force on void. A start set that
+    /// covers the whole box gives the box model ([`Problem::model`]).
+    pub fn model_on(&self, start: &Occupancy) -> Result<Model> {
+        if start.cells.iter().all(|&c| c) {
+            return self.model();
+        }
+        let grid = self.grid()?;
+        if start.spec.dims != grid.dims {
+            return Err(self.err(format!(
+                "the start set's grid {:?} is not the problem's {:?}",
+                start.spec.dims, grid.dims
+            )));
+        }
+        let material = self.material()?;
+        let options = self.solver_options()?;
+        let supports = self.supports()?;
+        let loads = self.loads()?;
+        Model::on_cells(
+            grid,
+            material,
+            &supports,
+            &loads,
+            options,
+            Some(&start.cells),
+        )
+        .map_err(|e| self.err(e))
+    }
+
     /// The design the problem describes before any pruning: the domain's cells (centre inside)
     /// for a mesh domain, `None` (every cell solid) for a box.
     pub fn domain_design(&self) -> Result<Option<Occupancy>> {

@@ -61,7 +61,19 @@ impl ActiveSystem {
         let fixed_mask: Vec<bool> = (0..level.num_dofs())
             .map(|i| model.fixed_mask[d * level.node_box(i / d) + i % d])
             .collect();
-        let h = ActiveHierarchy::new(level, &model.element.stiffness, fixed_mask, opts)?;
+        Self::from_parts(level, &model.element.stiffness, fixed_mask, opts)
+    }
+
+    /// The system of the active elements of `fine` with shared element matrix `ke` and fixed
+    /// dofs `fixed_mask` (one flag per dof of `fine`), without a [`Model`]: nothing of the size
+    /// of the box is allocated (for domains whose box would not fit).
+    pub fn from_parts(
+        fine: ActiveLevel,
+        ke: &[f64],
+        fixed_mask: Vec<bool>,
+        opts: &MultigridOptions,
+    ) -> Result<Self> {
+        let h = ActiveHierarchy::new(fine, ke, fixed_mask, opts)?;
         Ok(Self {
             h,
             opts: *opts,
@@ -113,12 +125,39 @@ impl ActiveSystem {
     /// Build the hierarchy's numbers for the box element scales `scale` (kept if unchanged).
     pub fn set_design(&mut self, scale: &[f64]) -> Result<()> {
         let compact = self.gather_elems(scale);
-        if compact != self.built_for {
+        self.set_compact_design(&compact)
+    }
+
+    /// Build the hierarchy's numbers for compact element scales (the fine level's order).
+    pub fn set_compact_design(&mut self, compact: &[f64]) -> Result<()> {
+        if compact != self.built_for.as_slice() {
             self.built_for.clear();
-            self.h.set_design(&compact)?;
-            self.built_for = compact;
+            self.h.set_design(compact)?;
+            self.built_for = compact.to_vec();
         }
         Ok(())
+    }
+
+    /// PCG on the compact system for compact right-hand side `f` (zero at fixed dofs): the
+    /// compact solution, iterations and relative residual `‖f − K u‖ / ‖f‖`.
+    pub fn solve_compact(
+        &mut self,
+        f: &[f64],
+        x0: Option<&[f64]>,
+        opts: &SolverOptions,
+    ) -> Result<(Vec<f64>, usize, f64)> {
+        let r = pcg_system(&mut self.h, f.to_vec(), x0, opts)?;
+        let mut ku = vec![0.0; f.len()];
+        self.h.apply_level(0, &r.x, &mut ku);
+        let fnorm = dot(f, f).sqrt();
+        let rnorm = ku
+            .iter()
+            .zip(f)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
+        let rel = if fnorm > 0.0 { rnorm / fnorm } else { 0.0 };
+        Ok((r.x, r.iterations, rel))
     }
 
     /// Solve for the box right-hand side `f` (zero at fixed dofs) with the design of the last
@@ -131,20 +170,11 @@ impl ActiveSystem {
     ) -> Result<ActiveSolve> {
         let fc = self.gather_dofs(f);
         let x0 = warm.map(|w| self.gather_dofs(w));
-        let r = pcg_system(&mut self.h, fc.clone(), x0.as_deref(), opts)?;
-        let mut ku = vec![0.0; fc.len()];
-        self.h.apply_level(0, &r.x, &mut ku);
-        let fnorm = dot(&fc, &fc).sqrt();
-        let rnorm = ku
-            .iter()
-            .zip(&fc)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f64>()
-            .sqrt();
+        let (x, iterations, relative_residual) = self.solve_compact(&fc, x0.as_deref(), opts)?;
         Ok(ActiveSolve {
-            displacement: self.scatter_dofs(&r.x),
-            iterations: r.iterations,
-            relative_residual: if fnorm > 0.0 { rnorm / fnorm } else { 0.0 },
+            displacement: self.scatter_dofs(&x),
+            iterations,
+            relative_residual,
         })
     }
 }

@@ -1,0 +1,201 @@
+//! Sparse active grid benchmark: cost follows the material, not the box.
+//!
+//! `cargo bench --bench sparse_grid -- [tube] [big] [--scale N]`.
+//!
+//! `tube`: a hollow tube (outer radius 12,
+//! inner 9, length 48 voxels; 10k cells) placed in boxes of 1×, 8× and 64× its bounding box,
+//! solved with the sparse layout, and with the dense layout in the same run for reference. Each
+//! row prints the solve time, CG iterations, multigrid levels, the sparse hierarchy's bytes
+//! and the peak RSS of the solve (the model's box-sized vectors included).
+//!
+//! `big`: a spherical shell (outer radius 200 voxels, 10 thick: 5.0×10^6 cells) in a 464³
+//! box (10^8 cells), built with [`ActiveSystem::from_parts`] (no box-sized vector: a
+//! [`Model`] on this box holds dof vectors of the whole box, about 7 GiB), clamped below
+//! z = 40 and pulled down above z = 424; one solve to 1e-8, its time, iterations and peak RSS.
+//! Run on the target machine (2 cores).
+
+mod common;
+
+use feasible::fea::active::{ActiveLevel, ActiveSystem, BrickSet};
+use feasible::fea::lattice::Lattice;
+use feasible::fea::{
+    Layout, Load, LoadKind, Material, Method, Model, Region, SolverOptions, Support, solve_with,
+};
+use feasible::geom::GridSpec;
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// The tube model in a box of `m` times its bounding box per axis (`m` = 1, 2, 4 → volume 1×,
+/// 8×, 64×), the tube in the box's middle; `s` scales the tube.
+fn tube(m: usize, s: usize) -> Model {
+    let (len, r_out, r_in) = (48 * s, 12.0 * s as f64, 9.0 * s as f64);
+    let bb = [len, 2 * r_out as usize, 2 * r_out as usize];
+    let dims = [bb[0] * m, bb[1] * m, bb[2] * m];
+    let off = [
+        (dims[0] - bb[0]) / 2,
+        (dims[1] - bb[1]) / 2,
+        (dims[2] - bb[2]) / 2,
+    ];
+    let grid = GridSpec::new(DVec3::ZERO, 1.0, dims).expect("grid");
+    let ne = dims[0] * dims[1] * dims[2];
+    let c = DVec3::new(0.0, off[1] as f64 + r_out, off[2] as f64 + r_out);
+    let active: Vec<bool> = (0..ne)
+        .map(|e| {
+            let (i, j, k) = (
+                e % dims[0],
+                (e / dims[0]) % dims[1],
+                e / (dims[0] * dims[1]),
+            );
+            let r = ((j as f64 + 0.5 - c.y).powi(2) + (k as f64 + 0.5 - c.z).powi(2)).sqrt();
+            i >= off[0] && i < off[0] + bb[0] && r <= r_out && r >= r_in
+        })
+        .collect();
+    let x0 = off[0] as f64;
+    let support = Support {
+        name: "end".into(),
+        region: Region::Box {
+            min: DVec3::new(x0 - 0.5, -1.0, -1.0),
+            max: DVec3::new(x0 + 0.5, dims[1] as f64 + 1.0, dims[2] as f64 + 1.0),
+        },
+        fix: [true; 3],
+    };
+    let x1 = x0 + len as f64;
+    let load = Load {
+        name: "tip".into(),
+        case: "default".into(),
+        region: Region::Box {
+            min: DVec3::new(x1 - 0.5, -1.0, -1.0),
+            max: DVec3::new(x1 + 0.5, dims[1] as f64 + 1.0, dims[2] as f64 + 1.0),
+        },
+        kind: LoadKind::Force(DVec3::new(0.0, 0.0, -1.0)),
+    };
+    Model::on_cells(
+        grid,
+        Material::default(),
+        &[support],
+        &[load],
+        SolverOptions {
+            method: Method::Multigrid,
+            ..SolverOptions::default()
+        },
+        Some(&active),
+    )
+    .expect("tube model")
+}
+
+/// The 10^8-cell box with a 5×10^6-cell shell, solved once on its active cells only.
+fn big() {
+    let n = 464usize;
+    let (r_out, r_in) = (200.0f64, 190.0f64);
+    let c = n as f64 / 2.0;
+    let (t0, cells) = (std::time::Instant::now(), {
+        let cells: Vec<[usize; 3]> = (0..n * n)
+            .into_par_iter()
+            .flat_map_iter(|row| {
+                let (j, k) = (row % n, row / n);
+                (0..n).filter_map(move |i| {
+                    let p = [i, j, k].map(|v| v as f64 + 0.5 - c);
+                    let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+                    (r <= r_out && r >= r_in).then_some([i, j, k])
+                })
+            })
+            .collect();
+        cells
+    });
+    let count = cells.len();
+    let lat = Lattice::new(3, [n, n, n]);
+    let level = ActiveLevel::new(lat, BrickSet::from_cells(3, cells)).expect("level");
+    let fixed: Vec<bool> = (0..level.num_dofs())
+        .map(|i| level.node_cells[i / 3][2] <= 40)
+        .collect();
+    let top: Vec<usize> = (0..level.num_nodes())
+        .filter(|&m| level.node_cells[m][2] >= 424)
+        .collect();
+    let mut f = vec![0.0; level.num_dofs()];
+    for &m in &top {
+        f[3 * m + 2] = -1.0 / top.len() as f64;
+    }
+    let ke = feasible::fea::Element::new(&Material::default(), 3, 1.0).stiffness;
+    let opts = SolverOptions::default();
+    let mut sys = ActiveSystem::from_parts(level, &ke, fixed, &opts.multigrid).expect("system");
+    let index_s = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    sys.set_compact_design(&vec![1.0; count]).expect("design");
+    let setup_s = t1.elapsed().as_secs_f64();
+    let (u, it, rel) = sys.solve_compact(&f, None, &opts).expect("solve");
+    let solve_s = t1.elapsed().as_secs_f64();
+    let compliance: f64 = f.iter().zip(&u).map(|(a, b)| a * b).sum();
+    println!(
+        "| 464³ = {} box cells, shell {} cells ({:.1}%) | index + levels {:.1} s | set-up {:.1} s | set-up + solve {:.1} s | {} CG it, residual {:.1e} | {} levels | hierarchy {:.0} MiB | peak RSS {:.0} MiB | compliance {:.6e} |",
+        n * n * n,
+        count,
+        100.0 * count as f64 / (n * n * n) as f64,
+        index_s,
+        setup_s,
+        solve_s,
+        it,
+        rel,
+        sys.num_levels(),
+        sys.hierarchy().bytes() as f64 / 1048576.0,
+        common::peak_rss_mib(),
+        compliance
+    );
+}
+
+fn main() {
+    let args = common::args();
+    if args.iter().any(|a| a == "big") {
+        big();
+        if !args.iter().any(|a| a == "tube") {
+            return;
+        }
+    }
+    let s = args
+        .iter()
+        .position(|a| a == "--scale")
+        .and_then(|i| args.get(i + 1)?.parse().ok())
+        .unwrap_or(1);
+    println!(
+        "| box / tube bbox | box cells | tube cells | layout | solve s | CG it | levels | hierarchy MiB | peak RSS MiB |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for m in [1usize, 2, 4] {
+        let model = tube(m, s);
+        let cells = model
+            .active
+            .as_ref()
+            .map_or(0, |a| a.iter().filter(|&&x| x).count());
+        let scale = vec![1.0; model.lattice.num_elems()];
+        for layout in [Layout::Sparse, Layout::Dense] {
+            if layout == Layout::Dense && m == 4 && s > 1 {
+                continue;
+            }
+            common::reset_peak_rss();
+            let opts = SolverOptions {
+                layout,
+                ..model.options
+            };
+            let (sol, t) =
+                common::timed(|| solve_with(&model, &scale, None, &opts).expect("solve"));
+            let bytes = if layout == Layout::Sparse {
+                let mut sys = ActiveSystem::new(&model, &opts.multigrid).expect("system");
+                sys.set_design(&scale).expect("design");
+                format!("{:.1}", sys.hierarchy().bytes() as f64 / 1048576.0)
+            } else {
+                "-".into()
+            };
+            println!(
+                "| {}× | {} | {} | {:?} | {:.3} | {} | {} | {} | {:.0} |",
+                m * m * m,
+                model.lattice.num_elems(),
+                cells,
+                layout,
+                t,
+                sol.iterations(),
+                sol.levels,
+                bytes,
+                common::peak_rss_mib()
+            );
+        }
+    }
+}
