@@ -53,6 +53,68 @@ impl Error {
             source,
         }
     }
+
+    /// The same kind of error with every `from` in its file name and message replaced by
+    /// `to`: for a front end that works on a copy of the user's file and reports the user's
+    /// file (`feasible run` reads the problem's copy in its staging folder). An I/O error keeps
+    /// its [`std::io::ErrorKind`].
+    pub fn renamed(&self, from: &str, to: &str) -> Self {
+        let r = |s: &str| s.replace(from, to);
+        match self {
+            Error::Io { path, source } => Error::Io {
+                path: PathBuf::from(r(&path.to_string_lossy())),
+                source: std::io::Error::new(source.kind(), r(&source.to_string())),
+            },
+            Error::Format { path, message } => Error::Format {
+                path: PathBuf::from(r(&path.to_string_lossy())),
+                message: r(message),
+            },
+            Error::Invalid(m) => Error::Invalid(r(m)),
+            Error::Infeasible(m) => Error::Infeasible(r(m)),
+            Error::Numerical(m) => Error::Numerical(r(m)),
+            Error::Cancelled => Error::Cancelled,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Error;
+
+    #[test]
+    fn a_renamed_error_keeps_its_kind_and_names_the_new_file_everywhere() {
+        let copy = "/tmp/.out.partial/problem.toml";
+        let user = "in/latch.toml";
+        let cases = [
+            Error::format(copy, format!("[domain] voxel; see {copy}")),
+            Error::Invalid(format!("{copy}: bad")),
+            Error::Infeasible(format!("{copy}: constraint `clamp` removes `bore`")),
+            Error::Numerical(format!("{copy}: not connected to any support")),
+            Error::io(
+                copy,
+                std::io::Error::new(std::io::ErrorKind::NotFound, "gone"),
+            ),
+            Error::Cancelled,
+        ];
+        for e in &cases {
+            let r = e.renamed(copy, user);
+            assert_eq!(
+                std::mem::discriminant(e),
+                std::mem::discriminant(&r),
+                "{e} became {r}"
+            );
+            assert_eq!(r.to_string(), e.to_string().replace(copy, user));
+        }
+        let Error::Io { source, .. } = cases[4].renamed(copy, user) else {
+            unreachable!("an I/O error stays one")
+        };
+        assert_eq!(source.kind(), std::io::ErrorKind::NotFound);
+        // A message that does not name the copy is unchanged.
+        assert_eq!(
+            Error::Invalid("x".into()).renamed(copy, user).to_string(),
+            "x"
+        );
+    }
 }
 
 /// Result alias of the library.

@@ -350,3 +350,79 @@ fn a_run_whose_limits_no_traced_design_meets_ends_naming_the_constraint() {
     assert!(err.contains("latch.toml"), "{err}");
     assert!(!out.exists());
 }
+
+/// A 10 × 10 plate whose keep-out box removes the preserved bore: infeasible at pruning.
+const BORE_REMOVED: &str = r#"
+name = "bore"
+material = "unit"
+[domain]
+box = { min = [0, 0], max = [10, 10] }
+voxel = 0.5
+[[support]]
+name = "wall"
+region = { face = "x-" }
+[[load]]
+name = "tip"
+region = { point = [10, 5] }
+force = [0, -1]
+[[constraint]]
+name = "clamp"
+kind = "keep_out"
+region = { box = { min = [0, 0], max = [5, 5] } }
+[[preserve]]
+name = "bore"
+region = { box = { min = [1, 1], max = [2, 2] } }
+"#;
+
+#[test]
+fn a_failed_run_keeps_the_library_errors_kind_and_names_the_users_file() {
+    let d = tempfile::tempdir().unwrap();
+    let problem = d.path().join("in/bore.toml");
+    std::fs::create_dir_all(problem.parent().unwrap()).unwrap();
+    std::fs::write(&problem, BORE_REMOVED).unwrap();
+    let out = d.path().join("out");
+    let e = feasible::cli::run::run_source(
+        BORE_REMOVED,
+        &problem,
+        problem.parent().unwrap(),
+        true,
+        Some(out.clone()),
+        true,
+        std::time::Instant::now(),
+        &mut |_, _| std::ops::ControlFlow::Continue(()),
+    )
+    .unwrap_err();
+    let message = feasible::cli::error_chain(&e);
+    assert!(
+        matches!(
+            e.downcast_ref::<feasible::Error>(),
+            Some(feasible::Error::Infeasible(_))
+        ),
+        "{e:?}"
+    );
+    assert!(
+        message.contains("clamp") && message.contains("bore"),
+        "{message}"
+    );
+    assert!(
+        message.contains(&problem.display().to_string()),
+        "{message}"
+    );
+    assert!(!message.contains("partial"), "{message}");
+    // Nothing is left: neither the folder nor its staging copy.
+    let left: Vec<_> = std::fs::read_dir(d.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left, vec![std::ffi::OsString::from("in")]);
+    // The command prints the same message.
+    let (code, _, err) = feasible(&[
+        "run",
+        problem.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains(&message), "{err}\n{message}");
+}

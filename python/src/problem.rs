@@ -242,13 +242,14 @@ impl Problem {
                 cli::prune::prune_report(problem, &max, &constraints, &surface, false, t0, |_| {});
             let text = serde_json::to_string(&report)
                 .map_err(|e| feasible::Error::Invalid(e.to_string()))?;
-            Ok((max, text))
+            Ok((max, text, surface))
         });
-        let (max, report) = watch.finish(out)?;
+        let (max, report, surface) = watch.finish(out)?;
         watch.done("prune")?;
         Ok(Maximal {
             max: Arc::new(max),
             report,
+            surface,
         })
     }
 

@@ -176,6 +176,8 @@ pub struct Maximal {
     pub max: Arc<MaximalElement>,
     /// `report.json` of `feasible prune`, as JSON text.
     pub report: String,
+    /// The exported surface (`maximal.stl` of `feasible prune`; a 2D part at its thickness).
+    pub surface: geom::TriMesh,
 }
 
 #[pymethods]
@@ -222,9 +224,10 @@ impl Maximal {
             .call_method1("loads", (self.report.as_str(),))
     }
 
-    /// The closed, manifold boundary of the maximal element's cells (`maximal.stl`).
-    fn mesh(&self, py: Python<'_>) -> PyResult<Mesh> {
-        surface(py, &self.max.occupancy)
+    /// The closed, manifold boundary of the maximal element's cells, as exported: the mesh of
+    /// `feasible prune`'s `maximal.stl` (a 2D part extruded to the problem's one thickness).
+    fn mesh(&self) -> Mesh {
+        Mesh::of(self.surface.clone())
     }
 
     /// Write `maximal.grid` (with the preserved cells), as `feasible prune` does.

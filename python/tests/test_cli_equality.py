@@ -46,6 +46,22 @@ def test_the_maximal_element_equals_the_clis_bit_for_bit(voxel_fixture, request,
     # The grid Python writes is the CLI's file.
     m.save(tmp_path / "py.grid")
     assert json.loads((tmp_path / "py.grid").read_text()) == g
+    # The mesh is the one the CLI exports: the same maximal.stl, byte for byte, and the same
+    # triangles and volume; a 2D part at the problem's one (unit) thickness, not one voxel.
+    mesh = m.mesh()
+    mesh.save(tmp_path / "py.stl")
+    assert (tmp_path / "py.stl").read_bytes() == (tmp_path / "cli" / "maximal.stl").read_bytes()
+    cli_mesh = feasible.Mesh.load(tmp_path / "cli" / "maximal.stl").report()
+    ours_mesh = mesh.report()
+    assert ours_mesh["triangles"] == cli_mesh["triangles"] == cli_report["surface"]["triangles"]
+    assert ours_mesh["vertices"] == cli_mesh["vertices"]
+    assert ours_mesh["signed_volume"] == pytest.approx(cli_mesh["signed_volume"], rel=1e-6)
+    assert ours_mesh["signed_volume"] == pytest.approx(cli_report["surface"]["volume"], rel=1e-12)
+    z = mesh.vertices[:, 2]
+    assert z.max() - z.min() == pytest.approx(1.0, rel=1e-12)
+    # The 0.5 isosurface of the cells: their area times the thickness, but for the corners it
+    # cuts where cells touch only at a vertex (a plain one-voxel surface at 0.5 mm is half).
+    assert ours_mesh["signed_volume"] == pytest.approx(m.volume * 1.0, rel=1e-2)
     # Axis order: cell [i, j, 0] is the cell whose centre is origin + (i + 1/2, j + 1/2) * h.
     centres = m.grid.centers()
     i, j = 7, 5

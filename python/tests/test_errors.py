@@ -143,3 +143,63 @@ def test_a_constraint_that_removes_a_preserved_region_is_an_infeasible_error():
     }
     with pytest.raises(feasible.InfeasibleError, match="clamp"):
         feasible.Problem.from_dict(d).prune()
+
+
+def write_problem(folder, d):
+    """The problem dict `d` as a TOML file in `folder` (the run reads a real file)."""
+    f = folder / f"{d['name']}.toml"
+    f.write_text(feasible.Problem.from_dict(d).to_toml())
+    return f
+
+
+def assert_run_raises(path, out, cls, match):
+    """`feasible.run(path)` raises exactly `cls` naming the user's file, and leaves nothing."""
+    with pytest.raises(cls, match=match) as e:
+        feasible.run(path, out=out)
+    # Not a subclass standing in for it (ProblemError is a ValueError, not an ArithmeticError).
+    assert type(e.value) is cls, type(e.value)
+    assert str(path) in str(e.value) and "partial" not in str(e.value), str(e.value)
+    assert sorted(p.name for p in out.parent.iterdir()) == [path.name]
+
+
+def test_run_raises_infeasible_error_for_a_removed_preserved_region(tmp_path):
+    d = {
+        "name": "bore",
+        "material": "unit",
+        "domain": {"box": {"min": [0, 0], "max": [10, 10]}, "voxel": 0.5},
+        "support": [{"name": "wall", "region": {"face": "x-"}}],
+        "load": [{"name": "tip", "region": {"point": [10, 5]}, "force": [0, -1]}],
+        "constraint": [{"name": "clamp", "kind": "keep_out",
+                        "region": {"box": {"min": [0, 0], "max": [5, 5]}}}],
+        "preserve": [{"name": "bore", "region": {"box": {"min": [1, 1], "max": [2, 2]}}}],
+    }
+    path = write_problem(tmp_path, d)
+    assert_run_raises(path, tmp_path / "out", feasible.InfeasibleError, "clamp.*removes.*preserved")
+
+
+def test_run_raises_infeasible_error_when_no_design_meets_the_limits(tmp_path):
+    d = cantilever_dict(max_displacement=1e-9)
+    path = write_problem(tmp_path, d)
+    assert_run_raises(path, tmp_path / "out", feasible.InfeasibleError, "max_displacement")
+
+
+def test_run_raises_numerical_error_when_the_solver_cannot_converge(tmp_path):
+    # One CG iteration on a multigrid hierarchy coarsened below the problem: no convergence.
+    d = cantilever_dict()
+    d["solver"] = {"method": "multigrid", "max_iterations": 1, "max_coarse_dofs": 10}
+    path = write_problem(tmp_path, d)
+    assert_run_raises(path, tmp_path / "out", feasible.NumericalError,
+                      "did not reach the tolerance .* in 1 iterations")
+    # With the default solver the same problem runs: the input, not the package, fails.
+    del d["solver"]
+    path = write_problem(tmp_path, d)
+    assert feasible.run(path, out=tmp_path / "ok")["designs"]
+
+
+def test_run_raises_os_errors_for_files(tmp_path):
+    path = write_problem(tmp_path, cantilever_dict())
+    with pytest.raises(FileNotFoundError, match="nope.toml"):
+        feasible.run(tmp_path / "nope.toml", out=tmp_path / "out")
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(OSError, match="a_file"):
+        feasible.run(path, out=tmp_path / "a_file" / "out")

@@ -16,7 +16,7 @@ def test_memory_does_not_grow_over_200_prune_calls(latch_coarse):
 
     def prune_and_touch():
         m = problem.prune()
-        _ = m.occupancy, m.report, m.grid
+        _ = m.occupancy, m.report, m.grid, m.mesh().vertices
         return m.volume
 
     for _ in range(20):  # warm up allocator pools

@@ -159,14 +159,39 @@ pub fn run_source(
         // A failed run leaves no staging folder, and its messages name the user's problem
         // file, not the copy the run reads.
         let _ = std::fs::remove_dir_all(&staging);
-        if let Some(crate::Error::Cancelled) = e.downcast_ref::<crate::Error>() {
-            return Err(e);
-        }
         let copy = staging.join("problem.toml").display().to_string();
-        let msg = format!("{e:#}").replace(&copy, &source.display().to_string());
-        return Err(anyhow::anyhow!(msg));
+        return Err(renamed(&e, &copy, &source.display().to_string()));
     }
     result
+}
+
+/// `e` with every `from` in its messages replaced by `to`, keeping what a front end tells
+/// errors apart by: the library error inside keeps its kind ([`crate::Error::renamed`]; an
+/// infeasible run stays [`crate::Error::Infeasible`]), an I/O error its
+/// [`std::io::ErrorKind`], and the contexts above them stay contexts. An error with neither
+/// inside becomes one message.
+fn renamed(e: &anyhow::Error, from: &str, to: &str) -> anyhow::Error {
+    let r = |s: &str| s.replace(from, to);
+    let mut contexts = Vec::new();
+    let mut inner: Option<anyhow::Error> = None;
+    for cause in e.chain() {
+        if let Some(lib) = cause.downcast_ref::<crate::Error>() {
+            inner = Some(lib.renamed(from, to).into());
+            break;
+        }
+        if let Some(io) = cause.downcast_ref::<std::io::Error>() {
+            inner = Some(std::io::Error::new(io.kind(), r(&io.to_string())).into());
+            break;
+        }
+        contexts.push(r(&cause.to_string()));
+    }
+    let Some(mut out) = inner else {
+        return anyhow::anyhow!(r(&format!("{e:#}")));
+    };
+    for c in contexts.into_iter().rev() {
+        out = out.context(c);
+    }
+    out
 }
 
 /// What [`run_staged`] needs of the command line.

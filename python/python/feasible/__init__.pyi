@@ -125,7 +125,7 @@ class Maximal:
     def report(self) -> dict[str, Any]:
         """The dict of `feasible prune`'s report.json."""
     def mesh(self) -> Mesh:
-        """The boundary of the maximal element's cells."""
+        """The boundary of the maximal element's cells as exported (maximal.stl; 2D: at the thickness)."""
     def save(self, path: _Path) -> None:
         """Write maximal.grid."""
 
