@@ -77,6 +77,9 @@ impl Error {
     }
 }
 
+/// Result alias of the library.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
 #[cfg(test)]
 mod tests {
     use super::Error;
@@ -116,6 +119,3 @@ mod tests {
         );
     }
 }
-
-/// Result alias of the library.
-pub type Result<T, E = Error> = std::result::Result<T, E>;
