@@ -9,7 +9,8 @@
             Mesh: benches/pmc_bench.py's closed bumpy icosphere (--subdivisions 8: 1,310,720
             triangles); points uniform in its box (seeded).
   explore   feasible.Problem.load(P).explore() on data/explore/cantilever2d.toml against the
-            CLI's `feasible explore P --out DIR` (whole process, and front.json's seconds).
+            CLI's `feasible explore P --out DIR` (whole process, and front.json's seconds),
+            and the trace alone in both (the sum of the front points' own seconds).
 
 Each timing is the best and the median of --repeat runs, the methods alternating, with a
 pause of 0.3 s before each (libigl's and embree's worker threads spin for a while after a call,
@@ -103,24 +104,33 @@ def contains_case(a, tmp):
 def explore_case(a, tmp):
     path = ROOT / "data" / "explore" / "cantilever2d.toml"
     problem = feasible.Problem.load(path)
-    py_t, cli_t, cli_inner = [], [], []
+    py_t, cli_t, cli_inner, py_trace, cli_trace = [], [], [], [], []
     for r in range(a.repeat):
         time.sleep(0.3)
         t = time.perf_counter()
         front = problem.explore()
         py_t.append(time.perf_counter() - t)
+        py_trace.append(float(np.sum(front.points["seconds"])))
         out = tmp / f"cli{r}"
         time.sleep(0.3)
         t = time.perf_counter()
         subprocess.run([str(a.feasible), "-q", "explore", str(path), "--out", str(out)], check=True)
         cli_t.append(time.perf_counter() - t)
-        cli_inner.append(json.loads((out / "front.json").read_text())["seconds"])
+        report = json.loads((out / "front.json").read_text())
+        cli_inner.append(report["seconds"])
+        # The cantilever has no limits: every traced point is delivered.
+        cli_trace.append(sum(p["seconds"] for p in report["points"]))
     p, c, ci = min(py_t), min(cli_t), min(cli_inner)
     mp, mc = float(np.median(py_t)), float(np.median(cli_t))
+    tp, tc = min(py_trace), min(cli_trace)
+    mtp, mtc = float(np.median(py_trace)), float(np.median(cli_trace))
     print(f"explore: {path.name}, {len(front)} points, best (median) of {a.repeat}")
     print(f"  problem.explore()          {p:.3f} s ({mp:.3f})  ({p / c:.3f}x ({mp / mc:.3f}x) the CLI process, "
           f"{p / ci:.3f}x its own seconds)")
-    print(f"  feasible explore (process) {c:.3f} s ({mc:.3f})  (front.json seconds {ci:.3f}, incl. writing designs)")
+    print(f"  feasible explore (process) {c:.3f} s ({mc:.3f})  (front.json seconds {ci:.3f}, incl. "
+          "pruning, plotting the front and writing designs)")
+    print(f"  the trace alone (sum of the front points' seconds): Python {tp:.3f} s ({mtp:.3f}), "
+          f"CLI {tc:.3f} s ({mtc:.3f}): {tp / tc:.3f}x ({mtp / mtc:.3f}x)")
 
 
 def main():

@@ -27,5 +27,6 @@ def test_memory_does_not_grow_over_200_prune_calls(latch_coarse):
     gc.collect()
     growth = rss_bytes() - before
     assert len(volumes) == 1
-    # One prune result is ~100 kB of cells and reports; a leak of one per call would be 20 MB.
+    # One prune result (cells, report, surface) holds ~60 kB: 50 kept results grow RSS by 3 MiB,
+    # so a leak of one per call would be ~12 MiB over 200 calls.
     assert growth < 8 * 2**20, f"RSS grew by {growth / 2**20:.1f} MiB over 200 prunes"
