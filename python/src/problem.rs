@@ -363,11 +363,14 @@ impl Problem {
                 }
             };
             let min_vf = s.min_volume_fraction;
-            cli::explore::trace_observed(problem, m, &start, s, &mut |p| {
+            // As the CLI: only the start set's cells are in the system.
+            let on_start = problem.model_on(&start.occupancy)?;
+            cli::explore::trace_observed(problem, &on_start, &start, s, &mut |p| {
                 w.step("explore", cli::explore::done_fraction(p, min_vf))
             })
+            .map(|f| (f, on_start))
         });
-        let front = watch.finish_anyhow(front)?;
+        let (front, model) = watch.finish_anyhow(front)?;
         watch.done("explore")?;
         let stop = cli::explore::stop_text(&front.stop_reason);
         Ok(Front {

@@ -29,61 +29,102 @@ pub enum Matrices<'a> {
 /// Nodes per parallel task.
 const NODES_PER_TASK: usize = 2048;
 
-/// `y = K x` on `level` (no boundary conditions).
+/// `y = K x` on `level` (no boundary conditions): with AVX2 + FMA where the CPU has them.
 pub fn apply(level: &ActiveLevel, m: Matrices, x: &[f64], y: &mut [f64]) {
+    apply_with(crate::fea::operator::has_avx2_fma(), level, m, x, y);
+}
+
+/// [`apply`] with the AVX2 + FMA build of the kernel when `fast` (which must come from
+/// `has_avx2_fma`), the portable one otherwise (the reference in the tests).
+pub fn apply_with(fast: bool, level: &ActiveLevel, m: Matrices, x: &[f64], y: &mut [f64]) {
+    let d = level.lat.dim;
+    y.par_chunks_mut(d * NODES_PER_TASK)
+        .enumerate()
+        .for_each(|(c, ys)| {
+            let first = c * NODES_PER_TASK;
+            #[cfg(target_arch = "x86_64")]
+            if fast {
+                // SAFETY: the CPU supports AVX2 and FMA (checked at run time by the caller).
+                unsafe { nodes_avx2(level, m, x, ys, first) };
+                return;
+            }
+            let _ = fast;
+            nodes(level, m, x, ys, first);
+        });
+}
+
+/// [`nodes`] compiled for AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn nodes_avx2(level: &ActiveLevel, m: Matrices, x: &[f64], ys: &mut [f64], first: usize) {
+    nodes(level, m, x, ys, first);
+}
+
+/// The rows of `y` of nodes `first..` (as many as `ys` holds).
+#[inline(always)]
+fn nodes(level: &ActiveLevel, m: Matrices, x: &[f64], ys: &mut [f64], first: usize) {
     if level.lat.dim == 2 {
-        apply_dim::<2, 8>(level, m, x, y);
+        nodes_dim::<2, 8>(level, m, x, ys, first);
     } else {
-        apply_dim::<3, 24>(level, m, x, y);
+        nodes_dim::<3, 24>(level, m, x, ys, first);
     }
 }
 
-fn apply_dim<const D: usize, const ND: usize>(
+/// Per node, per incident element: the element's displacements gathered (and scaled), then the
+/// node's `D` rows of the element matrix times them, in 4-lane partial sums that vectorise
+/// (one horizontal sum per node, not per element).
+#[inline(always)]
+fn nodes_dim<const D: usize, const ND: usize>(
     level: &ActiveLevel,
     m: Matrices,
     x: &[f64],
-    y: &mut [f64],
+    ys: &mut [f64],
+    first: usize,
 ) {
     let nn = ND / D;
-    y.par_chunks_mut(D * NODES_PER_TASK)
-        .enumerate()
-        .for_each(|(c, ys)| {
-            let mut xe = [0.0f64; ND];
-            for (i, yn) in ys.chunks_exact_mut(D).enumerate() {
-                let n = c * NODES_PER_TASK + i;
-                let mut acc = [0.0f64; D];
-                for (l, &e) in level.incidence[n][..nn].iter().enumerate() {
-                    if e == NONE {
-                        continue;
-                    }
-                    let e = e as usize;
-                    for (mi, &node) in level.conn[e][..nn].iter().enumerate() {
-                        let base = D * node as usize;
-                        xe[D * mi..D * mi + D].copy_from_slice(&x[base..base + D]);
-                    }
-                    match m {
-                        Matrices::Shared { ke, scale } => {
-                            let s = scale[e];
-                            for (r, a) in acc.iter_mut().enumerate() {
-                                let row = &ke[(D * l + r) * ND..(D * l + r + 1) * ND];
-                                let v: f64 = row.iter().zip(&xe).map(|(k, x)| k * x).sum();
-                                *a += s * v;
-                            }
+    let mut xe = [0.0f64; ND];
+    let mut row = [0.0f64; ND];
+    for (i, yn) in ys.chunks_exact_mut(D).enumerate() {
+        let n = first + i;
+        let mut acc = [[0.0f64; 4]; D];
+        for (l, &e) in level.incidence[n][..nn].iter().enumerate() {
+            if e == NONE {
+                continue;
+            }
+            let e = e as usize;
+            let s = match m {
+                Matrices::Shared { scale, .. } => scale[e],
+                Matrices::PerElement(_) => 1.0,
+            };
+            for (mi, &node) in level.conn[e][..nn].iter().enumerate() {
+                let base = D * node as usize;
+                for a in 0..D {
+                    xe[D * mi + a] = s * x[base + a];
+                }
+            }
+            for (r, acc_r) in acc.iter_mut().enumerate() {
+                let k = D * l + r;
+                let rk: &[f64] = match m {
+                    Matrices::Shared { ke, .. } => &ke[k * ND..(k + 1) * ND],
+                    Matrices::PerElement(mats) => {
+                        let src = &mats[(e * ND + k) * ND..(e * ND + k + 1) * ND];
+                        for (o, v) in row.iter_mut().zip(src) {
+                            *o = f64::from(*v);
                         }
-                        Matrices::PerElement(mats) => {
-                            let me = &mats[e * ND * ND..(e + 1) * ND * ND];
-                            for (r, a) in acc.iter_mut().enumerate() {
-                                let row = &me[(D * l + r) * ND..(D * l + r + 1) * ND];
-                                let v: f64 =
-                                    row.iter().zip(&xe).map(|(k, x)| f64::from(*k) * x).sum();
-                                *a += v;
-                            }
-                        }
+                        &row
+                    }
+                };
+                for (kc, xc) in rk.chunks_exact(4).zip(xe.chunks_exact(4)) {
+                    for q in 0..4 {
+                        acc_r[q] += kc[q] * xc[q];
                     }
                 }
-                yn.copy_from_slice(&acc);
             }
-        });
+        }
+        for (y, a) in yn.iter_mut().zip(&acc) {
+            *y = (a[0] + a[1]) + (a[2] + a[3]);
+        }
+    }
 }
 
 /// The diagonal of `K` on `level` (no boundary conditions).
@@ -108,4 +149,69 @@ pub fn diagonal(level: &ActiveLevel, m: Matrices) -> Vec<f64> {
         }
     });
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fea::active::bricks::BrickSet;
+    use crate::fea::lattice::Lattice;
+
+    fn hash(i: usize) -> f64 {
+        let mut z = (i as u64).wrapping_add(0x9e3779b97f4a7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
+
+    /// Both kernels (AVX2 where the CPU has it, and the portable one) equal the plain
+    /// element-by-element scatter `y += K_e x_e`, with shared and per-element matrices, in 2D
+    /// and 3D, on an irregular active set.
+    #[test]
+    fn node_gather_equals_the_element_scatter() {
+        for dim in [2usize, 3] {
+            let dims = [13, 9, if dim == 2 { 1 } else { 7 }];
+            let lat = Lattice::new(dim, dims);
+            let mask: Vec<bool> = (0..lat.num_elems()).map(|e| hash(e) > -0.2).collect();
+            let level = ActiveLevel::new(lat, BrickSet::from_mask(dim, dims, &mask)).unwrap();
+            let nd = dim << dim;
+            let ke: Vec<f64> = (0..nd * nd).map(|i| hash(1000 + i)).collect();
+            let scale: Vec<f64> = (0..level.num_elems()).map(|e| 1.0 + hash(e + 7)).collect();
+            let mats: Vec<f32> = (0..level.num_elems() * nd * nd)
+                .map(|i| hash(i + 99) as f32)
+                .collect();
+            let x: Vec<f64> = (0..level.num_dofs()).map(|i| hash(i + 5000)).collect();
+            for m in [
+                Matrices::Shared { ke: &ke, scale: &scale },
+                Matrices::PerElement(&mats),
+            ] {
+                let mut reference = vec![0.0; x.len()];
+                for (e, conn) in level.conn.iter().enumerate() {
+                    for i in 0..nd {
+                        for j in 0..nd {
+                            let k = match m {
+                                Matrices::Shared { ke, scale } => scale[e] * ke[i * nd + j],
+                                Matrices::PerElement(mt) => f64::from(mt[(e * nd + i) * nd + j]),
+                            };
+                            let (ri, cj) = (
+                                dim * conn[i / dim] as usize + i % dim,
+                                dim * conn[j / dim] as usize + j % dim,
+                            );
+                            reference[ri] += k * x[cj];
+                        }
+                    }
+                }
+                let top = reference.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                for fast in [false, crate::fea::operator::has_avx2_fma()] {
+                    let mut y = vec![f64::NAN; x.len()];
+                    apply_with(fast, &level, m, &x, &mut y);
+                    let err = y
+                        .iter()
+                        .zip(&reference)
+                        .fold(0.0f64, |a, (p, q)| a.max((p - q).abs()));
+                    assert!(err <= 1e-13 * top, "dim {dim} fast {fast}: {err}");
+                }
+            }
+        }
+    }
 }
