@@ -29,6 +29,7 @@
 
 pub mod cancel;
 pub mod cli;
+pub mod dist;
 pub mod error;
 pub mod explore;
 pub mod fea;

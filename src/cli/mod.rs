@@ -59,15 +59,64 @@ pub type Step<'a> = dyn FnMut(&str, f64) -> std::ops::ControlFlow<()> + 'a;
 /// Run a parsed command line: `Ok(true)` on success, `Ok(false)` when the command ran but its
 /// verdict is negative (`check` with a failing requirement: exit status 1), `Err` on bad input.
 pub fn run(cli: Cli) -> anyhow::Result<bool> {
+    run_on(cli, &crate::dist::Serial)
+}
+
+/// [`run`] as one of the ranks of `comm` (`mpirun -np N feasible …`; see [`crate::dist`]): only
+/// rank 0 prints progress, summaries and warnings, and writes files. `prune` splits its cells
+/// over the ranks; every other command is not distributed yet: rank 0 runs it alone, exactly as
+/// one process, while the other ranks wait, and it says so in a warning. Each rank's default
+/// memory budget is the available memory shared by the ranks on its machine.
+pub fn run_on(cli: Cli, comm: &dyn crate::dist::Communicator) -> anyhow::Result<bool> {
     // Warnings of the library (e.g. a skipped glTF primitive) always show; -v adds timings.
-    init_logging(if cli.verbose {
+    init_logging(if !comm.is_root() {
+        log::LevelFilter::Error
+    } else if cli.verbose {
         log::LevelFilter::Debug
     } else {
         log::LevelFilter::Warn
     });
-    crate::memory::set_limit(cli.max_memory);
-    let quiet = cli.quiet;
-    match cli.command {
+    let shared = crate::dist::world::local_ranks().filter(|&k| k > 1 && comm.size() > 1);
+    let default_budget = shared.and_then(|k| crate::memory::available().map(|a| a / k as u64));
+    crate::memory::set_limit(cli.max_memory.or(default_budget));
+    let quiet = cli.quiet || !comm.is_root();
+    if let Command::Prune(mut a) = cli.command {
+        a.quiet = quiet;
+        return prune::run_on(&a, comm).map(|_| true);
+    }
+    if comm.size() == 1 {
+        return dispatch(cli.command, quiet);
+    }
+    let verdict = if comm.is_root() {
+        log::warn!(
+            "`{}` is not distributed yet: rank 0 computes it alone, as one process would, while the other {} ranks wait (only `prune` splits its work over the ranks)",
+            command_name(&cli.command),
+            comm.size() - 1
+        );
+        dispatch(cli.command, quiet)?
+    } else {
+        true
+    };
+    comm.barrier();
+    Ok(verdict)
+}
+
+/// The verb of a command, as typed.
+fn command_name(c: &Command) -> &'static str {
+    match c {
+        Command::Mesh(_) => "mesh",
+        Command::Prune(_) => "prune",
+        Command::Analyze(_) => "analyze",
+        Command::Explore(_) => "explore",
+        Command::Plan(_) => "plan",
+        Command::Check(_) => "check",
+        Command::Run(_) => "run",
+    }
+}
+
+/// Run one command in this process alone.
+fn dispatch(command: Command, quiet: bool) -> anyhow::Result<bool> {
+    match command {
         Command::Mesh(c) => mesh::run(c, quiet).map(|_| true),
         Command::Prune(mut a) => {
             a.quiet = quiet;

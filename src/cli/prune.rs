@@ -70,7 +70,9 @@ pub(super) fn maximal_with_progress(
     crate::prune::MaximalElement,
     crate::problem::prune::Constraints,
 )> {
-    maximal_observed(problem, quiet, &mut |_, _| ControlFlow::Continue(()))
+    maximal_observed_on(&crate::dist::Serial, problem, quiet, &mut |_, _| {
+        ControlFlow::Continue(())
+    })
 }
 
 /// [`maximal_with_progress`], also calling `step("prune", fraction)` before each constraint,
@@ -83,8 +85,21 @@ pub(super) fn maximal_observed(
     crate::prune::MaximalElement,
     crate::problem::prune::Constraints,
 )> {
+    maximal_observed_on(&crate::dist::Serial, problem, quiet, step)
+}
+
+/// [`maximal_observed`] by the ranks of `comm` together (every rank calls it).
+fn maximal_observed_on(
+    comm: &dyn crate::dist::Communicator,
+    problem: &Problem,
+    quiet: bool,
+    step: &mut super::Step<'_>,
+) -> crate::Result<(
+    crate::prune::MaximalElement,
+    crate::problem::prune::Constraints,
+)> {
     let bar = super::progress(quiet, 0, "prune");
-    let out = problem.maximal_element(|i, n, name| {
+    let out = problem.maximal_element_on(comm, |i, n, name| {
         bar.set_length(n as u64);
         bar.set_position(i as u64);
         bar.set_message(name.to_string());
@@ -96,10 +111,36 @@ pub(super) fn maximal_observed(
 
 /// Run `feasible prune`.
 pub fn run(args: &PruneArgs) -> Result<()> {
+    run_on(args, &crate::dist::Serial)
+}
+
+/// Run `feasible prune` as one of the ranks of `comm`: they classify the cells together
+/// ([`crate::prune::distributed`]); rank 0 then writes the files and runs the forward checks
+/// alone while the others wait, so the files are those of one process.
+pub fn run_on(args: &PruneArgs, comm: &dyn crate::dist::Communicator) -> Result<()> {
     let t0 = Instant::now();
     let problem = Problem::read(&args.problem)?;
     problem.check_memory("prune", crate::memory::Work::Prune)?;
-    let (max, constraints) = maximal_with_progress(&problem, args.quiet)?;
+    let (max, constraints) = maximal_observed_on(comm, &problem, args.quiet, &mut |_, _| {
+        ControlFlow::Continue(())
+    })?;
+    if !comm.is_root() {
+        comm.barrier();
+        return Ok(());
+    }
+    write_outputs(args, &problem, &max, &constraints, t0)?;
+    comm.barrier();
+    Ok(())
+}
+
+/// The files and summary of `feasible prune` for the maximal element `max` of `problem`.
+fn write_outputs(
+    args: &PruneArgs,
+    problem: &Problem,
+    max: &crate::prune::MaximalElement,
+    constraints: &crate::problem::prune::Constraints,
+    t0: Instant,
+) -> Result<()> {
     let spec = max.occupancy.spec;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
@@ -110,23 +151,23 @@ pub fn run(args: &PruneArgs) -> Result<()> {
     max.occupancy
         .write_grid(Some(&max.preserved), &args.out.join("maximal.grid"))?;
     let surface = if args.smooth {
-        smooth_surface(&max, &constraints)?
+        smooth_surface(max, constraints)?
     } else {
         geom::isosurface::occupancy_surface(&max.occupancy)?
     };
-    let surface = export_mesh(&problem, surface, &spec);
+    let surface = export_mesh(problem, surface, &spec);
     geom::save_mesh(&surface, args.out.join("maximal.stl"))?;
     geom::save_mesh(&surface, args.out.join("maximal.glb"))?;
     let k = section_layer(&spec);
-    let paint = maximal_paint(&max);
+    let paint = maximal_paint(max);
     let scale = (800 / spec.dims[0].max(spec.dims[1])).clamp(1, 8);
     crate::report::section_png(&args.out.join("section.png"), &spec, k, &paint, scale)?;
 
     bar.set_position(1);
     let report = prune_report(
-        &problem,
-        &max,
-        &constraints,
+        problem,
+        max,
+        constraints,
         &surface,
         args.smooth,
         t0,

@@ -14,7 +14,7 @@ use crate::prune::access::{Body, FixtureAccessibility, MinkowskiContainment};
 use crate::prune::constraints::{
     ContainmentUnderMotion, KeepRegion, Side, TrajectoryTest, closed_solid,
 };
-use crate::prune::{Domain, MaximalElement, Mode, PointwiseConstraint, prune};
+use crate::prune::{Domain, MaximalElement, Mode, PointwiseConstraint, prune_on};
 
 /// The pointwise constraints of a problem, each with its mode.
 pub type Constraints = Vec<(Box<dyn PointwiseConstraint>, Mode)>;
@@ -26,6 +26,16 @@ impl Problem {
     /// may stop the call ([`crate::cancel`]).
     pub fn maximal_element<R: crate::cancel::Flow>(
         &self,
+        on_constraint: impl FnMut(usize, usize, &str) -> R,
+    ) -> Result<(MaximalElement, Constraints)> {
+        self.maximal_element_on(&crate::dist::Serial, on_constraint)
+    }
+
+    /// [`Problem::maximal_element`] by the ranks of `comm` together ([`crate::prune::prune_on`]):
+    /// every rank calls it and gets the same result, that of one process.
+    pub fn maximal_element_on<R: crate::cancel::Flow>(
+        &self,
+        comm: &dyn crate::dist::Communicator,
         mut on_constraint: impl FnMut(usize, usize, &str) -> R,
     ) -> Result<(MaximalElement, Constraints)> {
         let spec = self.grid()?;
@@ -38,9 +48,13 @@ impl Problem {
         let constraints = self.constraints()?;
         let n = constraints.len();
         // An infeasible problem stays an infeasible error (named by the file), a stop a stop.
-        let mut max = prune(&cells, preserved.as_deref(), &constraints, |i, name| {
-            on_constraint(i, n, name)
-        })
+        let mut max = prune_on(
+            comm,
+            &cells,
+            preserved.as_deref(),
+            &constraints,
+            |i, name| on_constraint(i, n, name),
+        )
         .map_err(|e| match e {
             Error::Infeasible(m) => Error::Infeasible(format!("{}: {m}", self.path.display())),
             Error::Cancelled => Error::Cancelled,

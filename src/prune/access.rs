@@ -766,6 +766,10 @@ impl PointwiseConstraint for MinkowskiContainment {
         // The ball body's margin is a signed distance shifted: 1-Lipschitz.
         self.margin(x).map(|m| (m - rho, m + rho))
     }
+    /// A ball body is tested cell by cell; a mesh body by convolutions over the whole grid.
+    fn cellwise(&self, _mode: Mode) -> bool {
+        self.body_solid.is_none()
+    }
     fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Vec<bool>> {
         let Some(body) = &self.body_solid else {
             let r = mode.radius(spec);

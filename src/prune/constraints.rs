@@ -124,6 +124,11 @@ impl PointwiseConstraint for ContainmentUnderMotion {
             ),
         })
     }
+    /// Centre mode tests each selected cell alone; inner mode's certified octree spends one
+    /// refinement budget over all boundary cells, so its cells depend on the whole mask.
+    fn cellwise(&self, mode: Mode) -> bool {
+        mode == Mode::Center
+    }
     fn classify(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Vec<bool>> {
         Ok(self.classify_volumes(spec, mode, mask)?.cells)
     }
@@ -296,6 +301,10 @@ impl PointwiseConstraint for KeepRegion {
     }
     fn admits(&self, x: DVec3, r: f64) -> bool {
         self.on_side(self.region.contains(x)) && (r == 0.0 || self.region.bvh().distance(x) >= r)
+    }
+    /// The default classification: [`PointwiseConstraint::admits`] at each selected cell.
+    fn cellwise(&self, _mode: Mode) -> bool {
+        true
     }
     fn margin(&self, x: DVec3) -> Option<f64> {
         let d = self.region.bvh().distance(x);

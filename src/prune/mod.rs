@@ -9,6 +9,7 @@ pub mod access;
 pub mod certify;
 pub mod check;
 pub mod constraints;
+pub mod distributed;
 pub mod surface;
 
 use std::time::Instant;
@@ -16,6 +17,7 @@ use std::time::Instant;
 use glam::DVec3;
 use rayon::prelude::*;
 
+use crate::dist::{Communicator, Serial};
 use crate::error::{Error, Result};
 use crate::geom::{GridSpec, Occupancy};
 
@@ -112,6 +114,14 @@ pub trait PointwiseConstraint: Send + Sync {
             .map(|(i, &m)| m && self.admits(spec.center_of(i), r))
             .collect())
     }
+    /// Whether, in `mode`, [`PointwiseConstraint::classify_volumes`] decides every selected cell
+    /// from that cell alone (not from the mask's other cells nor the grid as a whole) and reports
+    /// no volumes: then the mask may be split into parts classified apart (by the ranks of a
+    /// distributed run, [`distributed`]) and the union is the whole answer. `false` (the
+    /// default, always safe) has the whole mask classified at once.
+    fn cellwise(&self, _mode: Mode) -> bool {
+        false
+    }
     /// [`PointwiseConstraint::classify`] with, where the constraint certifies below the cell
     /// (containment under motion in `inner` mode, [`certify`]), the volumes it proved.
     fn classify_volumes(&self, spec: &GridSpec, mode: Mode, mask: &[bool]) -> Result<Classified> {
@@ -200,6 +210,18 @@ pub fn prune<R: crate::cancel::Flow>(
     domain: &Occupancy,
     preserved: Option<&[bool]>,
     constraints: &[(Box<dyn PointwiseConstraint>, Mode)],
+    on_constraint: impl FnMut(usize, &str) -> R,
+) -> Result<MaximalElement> {
+    prune_on(&Serial, domain, preserved, constraints, on_constraint)
+}
+
+/// [`prune`] by the ranks of `comm` together ([`distributed::classify_on`]): every rank calls it
+/// with the same arguments and gets the same maximal element, bit for bit that of one process.
+pub fn prune_on<R: crate::cancel::Flow>(
+    comm: &dyn Communicator,
+    domain: &Occupancy,
+    preserved: Option<&[bool]>,
+    constraints: &[(Box<dyn PointwiseConstraint>, Mode)],
     mut on_constraint: impl FnMut(usize, &str) -> R,
 ) -> Result<MaximalElement> {
     let spec = domain.spec;
@@ -214,7 +236,7 @@ pub fn prune<R: crate::cancel::Flow>(
             certified_volume,
             undecided_volume,
             refinement,
-        } = c.classify_volumes(&spec, mode, &domain.cells)?;
+        } = distributed::classify_on(comm, c.as_ref(), &spec, mode, &domain.cells)?;
         let removed: Vec<bool> = domain
             .cells
             .iter()

@@ -1,0 +1,354 @@
+//! `mpirun -np N feasible prune …` (feature `mpi`) against one process: the same maximal
+//! element bit for bit and the same files on 1 to 4 ranks, on a box, a grid whose cells do not
+//! divide evenly by the rank count, a mesh domain and a certified (inner, rank-0) constraint;
+//! a killed rank or an error on one rank ends every rank within seconds.
+//!
+//! Open MPI is kept on this machine: shared memory and self only (`btl = self,vader`, the `ob1`
+//! layer, no UCX), its runtime on the loopback interface; `--oversubscribe` lets 3 and 4 ranks
+//! share 2 cores. CI runs as root, hence the two `OMPI_ALLOW_RUN_AS_ROOT` variables.
+#![cfg(feature = "mpi")]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const EXE: &str = env!("CARGO_BIN_EXE_feasible");
+const LATCH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj");
+
+/// `mpirun` on loopback and shared memory only, `np` ranks of `feasible args`.
+fn mpirun(np: usize, args: &[&str]) -> Command {
+    let mut c = Command::new("mpirun");
+    c.args([
+        "--oversubscribe",
+        "--bind-to",
+        "none",
+        "-np",
+        &np.to_string(),
+        EXE,
+    ])
+    .args(args)
+    .env("OMPI_MCA_btl", "self,vader")
+    .env("OMPI_MCA_pml", "ob1")
+    .env("OMPI_MCA_mtl", "^ofi,psm2")
+    .env("OMPI_MCA_btl_vader_single_copy_mechanism", "none")
+    .env("OMPI_MCA_oob_tcp_if_include", "lo")
+    .env("OMPI_MCA_btl_tcp_if_include", "lo")
+    .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+    .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+    // 4 ranks on 2 cores: one thread each keeps the machine usable.
+    .env("RAYON_NUM_THREADS", "1");
+    c
+}
+
+fn output(mut c: Command) -> Output {
+    c.output()
+        .expect("mpirun (openmpi-bin) must be on PATH to test the `mpi` feature")
+}
+
+/// A problem file in `dir`.
+fn problem(dir: &Path, name: &str, body: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, body).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+/// The latch swing problem on `domain` (a TOML `box = …` or `mesh = …`) in `mode`.
+fn swing(domain: &str, voxel: f64, mode: &str) -> String {
+    format!(
+        r#"
+material = "SS304"
+[domain]
+{domain}
+voxel = {voxel}
+mode = "{mode}"
+
+[[constraint]]
+name = "swing clearance"
+kind = "containment_under_motion"
+envelope = "{LATCH}"
+motion = {{ kind = "rotation", axis = [0, 0, 1], pivot = [6, 6, 0], from_deg = 0, to_deg = -21 }}
+
+[[constraint]]
+name = "clamp"
+kind = "keep_out"
+region = {{ box = {{ min = [30, 0, 0], max = [36, 3, 5] }} }}
+
+[[preserve]]
+name = "pivot bore"
+region = {{ box = {{ min = [4.5, 4.5, 1], max = [7.5, 7.5, 4] }} }}
+"#
+    )
+}
+
+/// `report.json` without its timings (which differ from run to run).
+fn report_without_timings(dir: &Path) -> serde_json::Value {
+    fn strip(v: &mut serde_json::Value) {
+        match v {
+            serde_json::Value::Object(m) => {
+                m.retain(|k, _| !k.contains("seconds"));
+                m.values_mut().for_each(strip);
+            }
+            serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
+            _ => {}
+        }
+    }
+    let text = std::fs::read_to_string(dir.join("report.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    strip(&mut v);
+    v
+}
+
+/// Prune `problem` in one process and on 1 to 4 ranks; every file equal to one process's.
+fn same_files_on_1_to_4_ranks(dir: &Path, problem: &str) {
+    let serial = dir.join("serial");
+    let out = Command::new(EXE)
+        .args([
+            "prune",
+            problem,
+            "--out",
+            serial.to_str().unwrap(),
+            "--quiet",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let grid = std::fs::read(serial.join("maximal.grid")).unwrap();
+    for np in 1..=4 {
+        let d: PathBuf = dir.join(format!("np{np}"));
+        let out = output(mpirun(
+            np,
+            &["prune", problem, "--out", d.to_str().unwrap(), "--quiet"],
+        ));
+        assert!(
+            out.status.success(),
+            "{np} ranks: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            std::fs::read(d.join("maximal.grid")).unwrap() == grid,
+            "{np} ranks: the maximal element differs from one process's"
+        );
+        for f in ["maximal.stl", "maximal.glb", "section.png"] {
+            assert!(
+                std::fs::read(d.join(f)).unwrap() == std::fs::read(serial.join(f)).unwrap(),
+                "{np} ranks: {f} differs"
+            );
+        }
+        assert_eq!(
+            report_without_timings(&d),
+            report_without_timings(&serial),
+            "{np} ranks: report.json differs"
+        );
+    }
+}
+
+#[test]
+fn a_box_domain_gives_the_same_maximal_element_and_files_on_1_to_4_ranks() {
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "box.toml",
+        &swing(
+            "box = { min = [0, 0, 0], max = [60, 40, 5] }",
+            1.0,
+            "center",
+        ),
+    );
+    same_files_on_1_to_4_ranks(d.path(), &p);
+}
+
+#[test]
+fn a_grid_of_10915_cells_split_unevenly_over_2_3_and_4_ranks_gives_the_same_files() {
+    // 59 × 37 × 5 = 10915 cells: not a multiple of 2, 3 or 4.
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "uneven.toml",
+        &swing(
+            "box = { min = [0, 0, 0], max = [59, 37, 5] }",
+            1.0,
+            "center",
+        ),
+    );
+    let spec = feasible::problem::Problem::read(Path::new(&p))
+        .unwrap()
+        .grid()
+        .unwrap();
+    assert_eq!(spec.len(), 10915);
+    same_files_on_1_to_4_ranks(d.path(), &p);
+}
+
+#[test]
+fn a_mesh_domain_gives_the_same_maximal_element_and_files_on_1_to_4_ranks() {
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "mesh.toml",
+        &swing(&format!("mesh = \"{LATCH}\""), 1.0, "center"),
+    );
+    same_files_on_1_to_4_ranks(d.path(), &p);
+}
+
+#[test]
+fn a_certified_inner_constraint_computed_on_rank_0_gives_the_same_files_on_1_to_4_ranks() {
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "inner.toml",
+        &swing("box = { min = [0, 0, 0], max = [60, 40, 5] }", 1.0, "inner"),
+    );
+    same_files_on_1_to_4_ranks(d.path(), &p);
+}
+
+#[test]
+fn an_error_on_rank_0_alone_ends_every_rank_with_its_message_and_status_1() {
+    // The ranks prune together; then rank 0 alone fails to create the output folder (a file is
+    // in the way) while the others wait for it.
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "box.toml",
+        &swing(
+            "box = { min = [0, 0, 0], max = [60, 40, 5] }",
+            1.0,
+            "center",
+        ),
+    );
+    let blocker = d.path().join("not-a-folder");
+    std::fs::write(&blocker, "x").unwrap();
+    let t = Instant::now();
+    let out = output(mpirun(
+        3,
+        &["prune", &p, "--out", blocker.to_str().unwrap(), "--quiet"],
+    ));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("error (rank 0 of 3): cannot create"), "{err}");
+    assert!(t.elapsed() < Duration::from_secs(60), "{:?}", t.elapsed());
+}
+
+#[test]
+fn a_bad_problem_file_under_mpirun_is_an_error_with_status_1_on_every_rank() {
+    let d = tempfile::tempdir().unwrap();
+    let missing = d.path().join("missing.toml");
+    let out = output(mpirun(
+        2,
+        &["prune", missing.to_str().unwrap(), "--out", "x", "--quiet"],
+    ));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("missing.toml"), "{err}");
+}
+
+/// The `feasible` processes whose parent is `pid`.
+fn ranks_of(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid …: the comm may hold spaces, so split after its last ')'.
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let comm = &stat[open + 1..close];
+        let ppid = stat[close + 1..].split_whitespace().nth(1);
+        if comm == "feasible" && ppid == Some(&pid.to_string()) {
+            out.push(p);
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Whether process `pid` is gone (or a zombie: it has ended).
+fn ended(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(s) => s
+            .rfind(')')
+            .and_then(|c| s[c + 1..].split_whitespace().next().map(|st| st == "Z"))
+            .unwrap_or(true),
+        Err(_) => true,
+    }
+}
+
+fn kill(pid: u32) {
+    let _ = Command::new("kill")
+        .args(["-KILL", &pid.to_string()])
+        .status();
+}
+
+/// Kill `child` and its ranks (the test's clean-up when something hangs).
+fn kill_all(child: &mut Child, ranks: &[u32]) {
+    for &r in ranks {
+        kill(r);
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+#[test]
+fn killing_one_rank_mid_prune_ends_the_others_within_seconds_with_a_nonzero_status() {
+    // 12 million cells of exact trajectory tests: about a minute per core, killed after 2 s.
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "big.toml",
+        &swing(
+            "box = { min = [0, 0, 0], max = [60, 40, 5] }",
+            0.1,
+            "center",
+        ),
+    );
+    let out = d.path().join("out");
+    let mut child = mpirun(3, &["prune", &p, "--out", out.to_str().unwrap(), "--quiet"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("mpirun (openmpi-bin) must be on PATH to test the `mpi` feature");
+    let t = Instant::now();
+    let mut ranks = Vec::new();
+    while ranks.len() < 3 && t.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(100));
+        ranks = ranks_of(child.id());
+    }
+    if ranks.len() < 3 {
+        kill_all(&mut child, &ranks);
+        panic!("mpirun did not start 3 ranks in 60 s: {ranks:?}");
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before a rank was killed; make the problem bigger"
+    );
+    let victim = ranks[1];
+    kill(victim);
+    let killed = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if killed.elapsed() > Duration::from_secs(30) {
+            kill_all(&mut child, &ranks);
+            panic!("the other ranks still ran 30 s after rank {victim} was killed");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let waited = killed.elapsed();
+    assert!(!status.success(), "{status:?}");
+    let others: Vec<u32> = ranks.iter().copied().filter(|&r| r != victim).collect();
+    std::thread::sleep(Duration::from_millis(500));
+    let alive: Vec<u32> = others.iter().copied().filter(|&r| !ended(r)).collect();
+    for &r in &alive {
+        kill(r);
+    }
+    assert!(alive.is_empty(), "ranks {alive:?} outlived mpirun");
+    assert!(waited < Duration::from_secs(15), "took {waited:?} to end");
+}
