@@ -80,12 +80,12 @@ region = {{ box = {{ min = [4.5, 4.5, 1], max = [7.5, 7.5, 4] }} }}
     )
 }
 
-/// `report.json` without its timings (which differ from run to run).
+/// `report.json` without its timings (`seconds`, `points_per_second`: they differ run to run).
 fn report_without_timings(dir: &Path) -> serde_json::Value {
     fn strip(v: &mut serde_json::Value) {
         match v {
             serde_json::Value::Object(m) => {
-                m.retain(|k, _| !k.contains("seconds"));
+                m.retain(|k, _| !k.contains("second"));
                 m.values_mut().for_each(strip);
             }
             serde_json::Value::Array(a) => a.iter_mut().for_each(strip),

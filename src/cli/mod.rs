@@ -89,9 +89,12 @@ pub fn run_on(cli: Cli, comm: &dyn crate::dist::Communicator) -> anyhow::Result<
     }
     let verdict = if comm.is_root() {
         log::warn!(
-            "`{}` is not distributed yet: rank 0 computes it alone, as one process would, while the other {} ranks wait (only `prune` splits its work over the ranks)",
+            "`{}` is not distributed yet: rank 0 computes it alone, as one process would, while {} (only `prune` splits its work over the ranks)",
             command_name(&cli.command),
-            comm.size() - 1
+            match comm.size() - 1 {
+                1 => "rank 1 waits".to_string(),
+                n => format!("the other {n} ranks wait"),
+            }
         );
         dispatch(cli.command, quiet)?
     } else {
