@@ -31,7 +31,7 @@ mod tests {
 
     #[test]
     fn a_mask_survives_packing_at_every_length_around_a_byte() {
-        for n in 0..20 {
+        for n in 0usize..20 {
             let cells: Vec<bool> = (0..n).map(|i| (i * 7 + 3) % 5 < 2).collect();
             let bytes = pack(&cells);
             assert_eq!(bytes.len(), n.div_ceil(8));

@@ -65,7 +65,7 @@ mod tests {
                 let sel: Vec<bool> = (0..n)
                     .map(|_| {
                         seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
-                        (seed >> 33) % 3 != 0
+                        !(seed >> 33).is_multiple_of(3)
                     })
                     .collect();
                 check(&sel, parts);
