@@ -1,7 +1,8 @@
 //! `mpirun -np N feasible prune …` (feature `mpi`) against one process: the same maximal
 //! element bit for bit and the same files on 1 to 4 ranks, on a box, a grid whose cells do not
 //! divide evenly by the rank count, a mesh domain and a certified (inner, rank-0) constraint;
-//! a killed rank or an error on one rank ends every rank within seconds.
+//! a killed rank or an error on one rank ends every rank within seconds; and the communicator's
+//! collectives on 3 ranks (this test binary launched by `mpirun`) against their definitions.
 //!
 //! Open MPI is kept on this machine: shared memory and self only (`btl = self,vader`, the `ob1`
 //! layer, no UCX), its runtime on the loopback interface; `--oversubscribe` lets 3 and 4 ranks
@@ -17,6 +18,11 @@ const LATCH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj");
 
 /// `mpirun` on loopback and shared memory only, `np` ranks of `feasible args`.
 fn mpirun(np: usize, args: &[&str]) -> Command {
+    mpirun_exe(np, Path::new(EXE), args)
+}
+
+/// [`mpirun`] of any program `exe`.
+fn mpirun_exe(np: usize, exe: &Path, args: &[&str]) -> Command {
     let mut c = Command::new("mpirun");
     c.args([
         "--oversubscribe",
@@ -24,8 +30,8 @@ fn mpirun(np: usize, args: &[&str]) -> Command {
         "none",
         "-np",
         &np.to_string(),
-        EXE,
     ])
+    .arg(exe)
     .args(args)
     .env("OMPI_MCA_btl", "self,vader")
     .env("OMPI_MCA_pml", "ob1")
@@ -351,4 +357,83 @@ fn killing_one_rank_mid_prune_ends_the_others_within_seconds_with_a_nonzero_stat
     }
     assert!(alive.is_empty(), "ranks {alive:?} outlived mpirun");
     assert!(waited < Duration::from_secs(15), "took {waited:?} to end");
+}
+
+/// The body of [`the_collectives_of_mpi_ranks_match_their_definitions_on_3_ranks`] on each rank.
+fn collectives_on_this_rank() {
+    use feasible::dist::{Communicator, Reduce};
+    let comm = feasible::dist::world().expect("MPI world");
+    let (r, n) = (comm.rank(), comm.size());
+    assert_eq!(n, 3);
+    // Gather: rank r sends r + 1 bytes of value r; rank 0 gets them in rank order.
+    let mine = vec![r as u8; r + 1];
+    match comm.gather_bytes(&mine) {
+        Some(parts) => {
+            assert_eq!(r, 0);
+            assert_eq!(parts, vec![vec![0u8], vec![1, 1], vec![2, 2, 2]]);
+        }
+        None => assert_ne!(r, 0),
+    }
+    assert_eq!(
+        comm.allgather_bytes(&mine),
+        vec![vec![0u8], vec![1, 1], vec![2, 2, 2]]
+    );
+    // Broadcast: rank 0's buffer (of its length) everywhere.
+    let mut b = if r == 0 { vec![7u8; 5] } else { vec![9u8; 40] };
+    comm.broadcast_bytes(&mut b);
+    assert_eq!(b, vec![7u8; 5]);
+    // Sums fold in rank order: (1e16 + 1) + 1 = 1e16, where 1e16 + (1 + 1) would not be.
+    let mut v = [if r == 0 { 1e16 } else { 1.0 }, r as f64 - 1.0];
+    comm.allreduce_f64(&mut v, Reduce::Sum);
+    assert_eq!(v[0].to_bits(), ((1e16f64 + 1.0) + 1.0).to_bits());
+    assert_ne!(v[0], 1e16 + 2.0);
+    assert_eq!(v[1], 0.0);
+    let mut v = [r as f64 * 1.5, -(r as f64)];
+    comm.allreduce_f64(&mut v, Reduce::Max);
+    assert_eq!(v, [3.0, 0.0]);
+    let mut v = [r as f64 * 1.5, -(r as f64)];
+    comm.allreduce_f64(&mut v, Reduce::Min);
+    assert_eq!(v, [0.0, -2.0]);
+    let mut u = [r as u64 + 10, 1u64 << (10 * r)];
+    comm.allreduce_u64(&mut u, Reduce::Sum);
+    assert_eq!(u, [33, 1 + (1 << 10) + (1 << 20)]);
+    let mut u = [r as u64 + 10, 100 - r as u64];
+    comm.allreduce_u64(&mut u, Reduce::Max);
+    assert_eq!(u, [12, 100]);
+    let mut u = [r as u64 + 10, 100 - r as u64];
+    comm.allreduce_u64(&mut u, Reduce::Min);
+    assert_eq!(u, [10, 98]);
+    comm.barrier();
+}
+
+#[test]
+fn the_collectives_of_mpi_ranks_match_their_definitions_on_3_ranks() {
+    // Under mpirun this test binary is each rank (the variable says so); otherwise it launches
+    // itself on 3 ranks, running only this test.
+    if std::env::var_os("FEASIBLE_TEST_RANK").is_some() {
+        collectives_on_this_rank();
+        return;
+    }
+    let exe = std::env::current_exe().unwrap();
+    let mut c = mpirun_exe(
+        3,
+        &exe,
+        &[
+            "--exact",
+            "the_collectives_of_mpi_ranks_match_their_definitions_on_3_ranks",
+            "--test-threads=1",
+            "--nocapture",
+        ],
+    );
+    c.env("FEASIBLE_TEST_RANK", "1");
+    let out = output(c);
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Every rank ran the test (and none was filtered out).
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(stdout.matches("1 passed").count(), 3, "{stdout}");
 }
