@@ -88,6 +88,11 @@ region = {{ box = {{ min = [4.5, 4.5, 1], max = [7.5, 7.5, 4] }} }}
 
 /// `report.json` without its timings (`seconds`, `points_per_second`: they differ run to run).
 fn report_without_timings(dir: &Path) -> serde_json::Value {
+    json_without_timings(&dir.join("report.json"))
+}
+
+/// A JSON file without its timings (every key that names seconds).
+fn json_without_timings(path: &Path) -> serde_json::Value {
     fn strip(v: &mut serde_json::Value) {
         match v {
             serde_json::Value::Object(m) => {
@@ -98,7 +103,7 @@ fn report_without_timings(dir: &Path) -> serde_json::Value {
             _ => {}
         }
     }
-    let text = std::fs::read_to_string(dir.join("report.json")).unwrap();
+    let text = std::fs::read_to_string(path).unwrap();
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     strip(&mut v);
     v
@@ -208,6 +213,50 @@ fn a_certified_inner_constraint_computed_on_rank_0_gives_the_same_files_on_1_to_
         &swing("box = { min = [0, 0, 0], max = [60, 40, 5] }", 1.0, "inner"),
     );
     same_files_on_1_to_4_ranks(d.path(), &p);
+}
+
+#[test]
+fn analyze_on_3_ranks_is_computed_by_rank_0_alone_says_so_and_writes_the_files_of_one_process() {
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.toml"))
+        .unwrap()
+        .replace("voxel = 0.25", "voxel = 1.0")
+        .replace("\"latch.obj\"", &format!("\"{LATCH}\""));
+    let p = problem(d.path(), "latch.toml", &text);
+    let serial = d.path().join("serial");
+    // One thread, as each rank: the solver's parallel sums follow rayon's split, so two thread
+    // counts may differ in the last bits (about 1e-12 relative here).
+    let out = Command::new(EXE)
+        .args(["analyze", &p, "--out", serial.to_str().unwrap(), "--quiet"])
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ranks = d.path().join("np3");
+    let out = output(mpirun(
+        3,
+        &["analyze", &p, "--out", ranks.to_str().unwrap()],
+    ));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("`analyze` is not distributed yet: rank 0 computes it alone"),
+        "{err}"
+    );
+    assert_eq!(err.matches("not distributed yet").count(), 1, "{err}");
+    assert_eq!(
+        json_without_timings(&ranks.join("analysis.json")),
+        json_without_timings(&serial.join("analysis.json"))
+    );
+    assert!(
+        std::fs::read(ranks.join("analysis.vti")).unwrap()
+            == std::fs::read(serial.join("analysis.vti")).unwrap(),
+        "analysis.vti differs"
+    );
 }
 
 #[test]
