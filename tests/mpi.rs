@@ -410,7 +410,7 @@ fn killing_one_rank_mid_prune_ends_the_others_within_seconds_with_a_nonzero_stat
 
 /// The body of [`the_collectives_of_mpi_ranks_match_their_definitions_on_3_ranks`] on each rank.
 fn collectives_on_this_rank() {
-    use feasible::dist::{Communicator, Reduce};
+    use feasible::dist::Reduce;
     let comm = feasible::dist::world().expect("MPI world");
     let (r, n) = (comm.rank(), comm.size());
     assert_eq!(n, 3);
