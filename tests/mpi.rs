@@ -1,0 +1,488 @@
+//! `mpirun -np N feasible prune …` (feature `mpi`) against one process: the same maximal
+//! element bit for bit and the same files on 1 to 4 ranks, on a box, a grid whose cells do not
+//! divide evenly by the rank count, a mesh domain and a certified (inner, rank-0) constraint;
+//! a killed rank or an error on one rank ends every rank within seconds; and the communicator's
+//! collectives on 3 ranks (this test binary launched by `mpirun`) against their definitions.
+//!
+//! Open MPI is kept on this machine: shared memory and self only (`btl = self,vader`, the `ob1`
+//! layer, no UCX), its runtime on the loopback interface; `--oversubscribe` lets 3 and 4 ranks
+//! share 2 cores. CI runs as root, hence the two `OMPI_ALLOW_RUN_AS_ROOT` variables.
+#![cfg(feature = "mpi")]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const EXE: &str = env!("CARGO_BIN_EXE_feasible");
+const LATCH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj");
+
+/// `mpirun` on loopback and shared memory only, `np` ranks of `feasible args`.
+fn mpirun(np: usize, args: &[&str]) -> Command {
+    mpirun_exe(np, Path::new(EXE), args)
+}
+
+/// [`mpirun`] of any program `exe`.
+fn mpirun_exe(np: usize, exe: &Path, args: &[&str]) -> Command {
+    let mut c = Command::new("mpirun");
+    c.args([
+        "--oversubscribe",
+        "--bind-to",
+        "none",
+        "-np",
+        &np.to_string(),
+    ])
+    .arg(exe)
+    .args(args)
+    .env("OMPI_MCA_btl", "self,vader")
+    .env("OMPI_MCA_pml", "ob1")
+    .env("OMPI_MCA_mtl", "^ofi,psm2")
+    .env("OMPI_MCA_btl_vader_single_copy_mechanism", "none")
+    .env("OMPI_MCA_oob_tcp_if_include", "lo")
+    .env("OMPI_MCA_btl_tcp_if_include", "lo")
+    .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+    .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+    // 4 ranks on 2 cores: one thread each keeps the machine usable.
+    .env("RAYON_NUM_THREADS", "1");
+    c
+}
+
+fn output(mut c: Command) -> Output {
+    c.output()
+        .expect("mpirun (openmpi-bin) must be on PATH to test the `mpi` feature")
+}
+
+/// A problem file in `dir`.
+fn problem(dir: &Path, name: &str, body: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, body).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+/// The latch swing problem on `domain` (a TOML `box = …` or `mesh = …`) in `mode`.
+fn swing(domain: &str, voxel: f64, mode: &str) -> String {
+    format!(
+        r#"
+material = "SS304"
+[domain]
+{domain}
+voxel = {voxel}
+mode = "{mode}"
+
+[[constraint]]
+name = "swing clearance"
+kind = "containment_under_motion"
+envelope = "{LATCH}"
+motion = {{ kind = "rotation", axis = [0, 0, 1], pivot = [6, 6, 0], from_deg = 0, to_deg = -21 }}
+
+[[constraint]]
+name = "clamp"
+kind = "keep_out"
+region = {{ box = {{ min = [30, 0, 0], max = [36, 3, 5] }} }}
+
+[[preserve]]
+name = "pivot bore"
+region = {{ box = {{ min = [4.5, 4.5, 1], max = [7.5, 7.5, 4] }} }}
+"#
+    )
+}
+
+/// `report.json` without its timings (`seconds`, `points_per_second`: they differ run to run).
+fn report_without_timings(dir: &Path) -> serde_json::Value {
+    json_without_timings(&dir.join("report.json"))
+}
+
+/// A JSON file without its timings (every key that names seconds).
+fn json_without_timings(path: &Path) -> serde_json::Value {
+    fn strip(v: &mut serde_json::Value) {
+        match v {
+            serde_json::Value::Object(m) => {
+                m.retain(|k, _| !k.contains("second"));
+                m.values_mut().for_each(strip);
+            }
+            serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
+            _ => {}
+        }
+    }
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    strip(&mut v);
+    v
+}
+
+/// Prune `problem` in one process and on 1 to 4 ranks; every file equal to one process's.
+fn same_files_on_1_to_4_ranks(dir: &Path, problem: &str) {
+    let serial = dir.join("serial");
+    let out = Command::new(EXE)
+        .args([
+            "prune",
+            problem,
+            "--out",
+            serial.to_str().unwrap(),
+            "--quiet",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let grid = std::fs::read(serial.join("maximal.grid")).unwrap();
+    for np in 1..=4 {
+        let d: PathBuf = dir.join(format!("np{np}"));
+        let out = output(mpirun(
+            np,
+            &["prune", problem, "--out", d.to_str().unwrap(), "--quiet"],
+        ));
+        assert!(
+            out.status.success(),
+            "{np} ranks: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            std::fs::read(d.join("maximal.grid")).unwrap() == grid,
+            "{np} ranks: the maximal element differs from one process's"
+        );
+        for f in ["maximal.stl", "maximal.glb", "section.png"] {
+            assert!(
+                std::fs::read(d.join(f)).unwrap() == std::fs::read(serial.join(f)).unwrap(),
+                "{np} ranks: {f} differs"
+            );
+        }
+        assert_eq!(
+            report_without_timings(&d),
+            report_without_timings(&serial),
+            "{np} ranks: report.json differs"
+        );
+    }
+}
+
+#[test]
+fn a_box_domain_gives_the_same_maximal_element_and_files_on_1_to_4_ranks() {
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "box.toml",
+        &swing(
+            "box = { min = [0, 0, 0], max = [60, 40, 5] }",
+            1.0,
+            "center",
+        ),
+    );
+    same_files_on_1_to_4_ranks(d.path(), &p);
+}
+
+#[test]
+fn a_grid_of_10915_cells_split_unevenly_over_2_3_and_4_ranks_gives_the_same_files() {
+    // 59 × 37 × 5 = 10915 cells: not a multiple of 2, 3 or 4.
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "uneven.toml",
+        &swing(
+            "box = { min = [0, 0, 0], max = [59, 37, 5] }",
+            1.0,
+            "center",
+        ),
+    );
+    let spec = feasible::problem::Problem::read(Path::new(&p))
+        .unwrap()
+        .grid()
+        .unwrap();
+    assert_eq!(spec.len(), 10915);
+    same_files_on_1_to_4_ranks(d.path(), &p);
+}
+
+#[test]
+fn a_mesh_domain_gives_the_same_maximal_element_and_files_on_1_to_4_ranks() {
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "mesh.toml",
+        &swing(&format!("mesh = \"{LATCH}\""), 1.0, "center"),
+    );
+    same_files_on_1_to_4_ranks(d.path(), &p);
+}
+
+#[test]
+fn a_certified_inner_constraint_computed_on_rank_0_gives_the_same_files_on_1_to_4_ranks() {
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "inner.toml",
+        &swing("box = { min = [0, 0, 0], max = [60, 40, 5] }", 1.0, "inner"),
+    );
+    same_files_on_1_to_4_ranks(d.path(), &p);
+}
+
+#[test]
+fn analyze_on_3_ranks_is_computed_by_rank_0_alone_says_so_and_writes_the_files_of_one_process() {
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.toml"))
+        .unwrap()
+        .replace("voxel = 0.25", "voxel = 1.0")
+        .replace("\"latch.obj\"", &format!("\"{LATCH}\""));
+    let p = problem(d.path(), "latch.toml", &text);
+    let serial = d.path().join("serial");
+    // One thread, as each rank: the solver's parallel sums follow rayon's split, so two thread
+    // counts may differ in the last bits (about 1e-12 relative here).
+    let out = Command::new(EXE)
+        .args(["analyze", &p, "--out", serial.to_str().unwrap(), "--quiet"])
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ranks = d.path().join("np3");
+    let out = output(mpirun(
+        3,
+        &["analyze", &p, "--out", ranks.to_str().unwrap()],
+    ));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("`analyze` is not distributed yet: rank 0 computes it alone"),
+        "{err}"
+    );
+    assert_eq!(err.matches("not distributed yet").count(), 1, "{err}");
+    assert_eq!(
+        json_without_timings(&ranks.join("analysis.json")),
+        json_without_timings(&serial.join("analysis.json"))
+    );
+    assert!(
+        std::fs::read(ranks.join("analysis.vti")).unwrap()
+            == std::fs::read(serial.join("analysis.vti")).unwrap(),
+        "analysis.vti differs"
+    );
+}
+
+#[test]
+fn an_error_on_rank_0_alone_ends_every_rank_with_its_message_and_status_1() {
+    // The ranks prune together; then rank 0 alone fails to create the output folder (a file is
+    // in the way) while the others wait for it.
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "box.toml",
+        &swing(
+            "box = { min = [0, 0, 0], max = [60, 40, 5] }",
+            1.0,
+            "center",
+        ),
+    );
+    let blocker = d.path().join("not-a-folder");
+    std::fs::write(&blocker, "x").unwrap();
+    let t = Instant::now();
+    let out = output(mpirun(
+        3,
+        &["prune", &p, "--out", blocker.to_str().unwrap(), "--quiet"],
+    ));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("error (rank 0 of 3): cannot create"), "{err}");
+    assert!(t.elapsed() < Duration::from_secs(60), "{:?}", t.elapsed());
+}
+
+#[test]
+fn a_bad_problem_file_under_mpirun_is_an_error_with_status_1_on_every_rank() {
+    let d = tempfile::tempdir().unwrap();
+    let missing = d.path().join("missing.toml");
+    let out = output(mpirun(
+        2,
+        &["prune", missing.to_str().unwrap(), "--out", "x", "--quiet"],
+    ));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("missing.toml"), "{err}");
+}
+
+/// The `feasible` processes whose parent is `pid`.
+fn ranks_of(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid …: the comm may hold spaces, so split after its last ')'.
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let comm = &stat[open + 1..close];
+        let ppid = stat[close + 1..].split_whitespace().nth(1);
+        if comm == "feasible" && ppid == Some(&pid.to_string()) {
+            out.push(p);
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Whether process `pid` is gone (or a zombie: it has ended).
+fn ended(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(s) => s
+            .rfind(')')
+            .and_then(|c| s[c + 1..].split_whitespace().next().map(|st| st == "Z"))
+            .unwrap_or(true),
+        Err(_) => true,
+    }
+}
+
+fn kill(pid: u32) {
+    let _ = Command::new("kill")
+        .args(["-KILL", &pid.to_string()])
+        .status();
+}
+
+/// Kill `child` and its ranks (the test's clean-up when something hangs).
+fn kill_all(child: &mut Child, ranks: &[u32]) {
+    for &r in ranks {
+        kill(r);
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+#[test]
+fn killing_one_rank_mid_prune_ends_the_others_within_seconds_with_a_nonzero_status() {
+    // 12 million cells of exact trajectory tests: about a minute per core, killed after 2 s.
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "big.toml",
+        &swing(
+            "box = { min = [0, 0, 0], max = [60, 40, 5] }",
+            0.1,
+            "center",
+        ),
+    );
+    let out = d.path().join("out");
+    let mut child = mpirun(3, &["prune", &p, "--out", out.to_str().unwrap(), "--quiet"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("mpirun (openmpi-bin) must be on PATH to test the `mpi` feature");
+    let t = Instant::now();
+    let mut ranks = Vec::new();
+    while ranks.len() < 3 && t.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(100));
+        ranks = ranks_of(child.id());
+    }
+    if ranks.len() < 3 {
+        kill_all(&mut child, &ranks);
+        panic!("mpirun did not start 3 ranks in 60 s: {ranks:?}");
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before a rank was killed; make the problem bigger"
+    );
+    let victim = ranks[1];
+    kill(victim);
+    let killed = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if killed.elapsed() > Duration::from_secs(30) {
+            kill_all(&mut child, &ranks);
+            panic!("the other ranks still ran 30 s after rank {victim} was killed");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let waited = killed.elapsed();
+    assert!(!status.success(), "{status:?}");
+    let others: Vec<u32> = ranks.iter().copied().filter(|&r| r != victim).collect();
+    std::thread::sleep(Duration::from_millis(500));
+    let alive: Vec<u32> = others.iter().copied().filter(|&r| !ended(r)).collect();
+    for &r in &alive {
+        kill(r);
+    }
+    assert!(alive.is_empty(), "ranks {alive:?} outlived mpirun");
+    assert!(waited < Duration::from_secs(15), "took {waited:?} to end");
+}
+
+/// The body of [`the_collectives_of_mpi_ranks_match_their_definitions_on_3_ranks`] on each rank.
+fn collectives_on_this_rank() {
+    use feasible::dist::Reduce;
+    let comm = feasible::dist::world().expect("MPI world");
+    let (r, n) = (comm.rank(), comm.size());
+    assert_eq!(n, 3);
+    // Gather: rank r sends r + 1 bytes of value r; rank 0 gets them in rank order.
+    let mine = vec![r as u8; r + 1];
+    match comm.gather_bytes(&mine) {
+        Some(parts) => {
+            assert_eq!(r, 0);
+            assert_eq!(parts, vec![vec![0u8], vec![1, 1], vec![2, 2, 2]]);
+        }
+        None => assert_ne!(r, 0),
+    }
+    assert_eq!(
+        comm.allgather_bytes(&mine),
+        vec![vec![0u8], vec![1, 1], vec![2, 2, 2]]
+    );
+    // Broadcast: rank 0's buffer (of its length) everywhere.
+    let mut b = if r == 0 { vec![7u8; 5] } else { vec![9u8; 40] };
+    comm.broadcast_bytes(&mut b);
+    assert_eq!(b, vec![7u8; 5]);
+    // Sums fold in rank order: (1e16 + 1) + 1 = 1e16, where 1e16 + (1 + 1) would not be.
+    let mut v = [if r == 0 { 1e16 } else { 1.0 }, r as f64 - 1.0];
+    comm.allreduce_f64(&mut v, Reduce::Sum);
+    assert_eq!(v[0].to_bits(), ((1e16f64 + 1.0) + 1.0).to_bits());
+    assert_ne!(v[0], 1e16 + 2.0);
+    assert_eq!(v[1], 0.0);
+    let mut v = [r as f64 * 1.5, -(r as f64)];
+    comm.allreduce_f64(&mut v, Reduce::Max);
+    assert_eq!(v, [3.0, 0.0]);
+    let mut v = [r as f64 * 1.5, -(r as f64)];
+    comm.allreduce_f64(&mut v, Reduce::Min);
+    assert_eq!(v, [0.0, -2.0]);
+    let mut u = [r as u64 + 10, 1u64 << (10 * r)];
+    comm.allreduce_u64(&mut u, Reduce::Sum);
+    assert_eq!(u, [33, 1 + (1 << 10) + (1 << 20)]);
+    let mut u = [r as u64 + 10, 100 - r as u64];
+    comm.allreduce_u64(&mut u, Reduce::Max);
+    assert_eq!(u, [12, 100]);
+    let mut u = [r as u64 + 10, 100 - r as u64];
+    comm.allreduce_u64(&mut u, Reduce::Min);
+    assert_eq!(u, [10, 98]);
+    comm.barrier();
+}
+
+#[test]
+fn the_collectives_of_mpi_ranks_match_their_definitions_on_3_ranks() {
+    // Under mpirun this test binary is each rank (the variable says so); otherwise it launches
+    // itself on 3 ranks, running only this test.
+    if std::env::var_os("FEASIBLE_TEST_RANK").is_some() {
+        collectives_on_this_rank();
+        return;
+    }
+    let exe = std::env::current_exe().unwrap();
+    let mut c = mpirun_exe(
+        3,
+        &exe,
+        &[
+            "--exact",
+            "the_collectives_of_mpi_ranks_match_their_definitions_on_3_ranks",
+            "--test-threads=1",
+            "--nocapture",
+        ],
+    );
+    c.env("FEASIBLE_TEST_RANK", "1");
+    let out = output(c);
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Every rank ran the test (and none was filtered out).
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(stdout.matches("1 passed").count(), 3, "{stdout}");
+}
