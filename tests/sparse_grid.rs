@@ -81,7 +81,7 @@ fn sparse_and_dense_layouts_agree_on_an_l_shape_in_2d_and_3d() {
             material.thickness = 1.0;
         }
         let model = Model::on_cells(
-            grid.clone(),
+            grid,
             material,
             &[support],
             &[load],
@@ -208,7 +208,7 @@ fn a_thin_strut_in_a_big_box_does_not_blow_up_the_iterations() {
         kind: LoadKind::Force(DVec3::new(1.0, -1.0, 0.0)),
     };
     let model = Model::on_cells(
-        grid.clone(),
+        grid,
         Material::default(),
         std::slice::from_ref(&support),
         &[load(n as f64)],
