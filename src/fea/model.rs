@@ -204,7 +204,8 @@ impl Model {
                 let (dropped, pieces) = kept.dropped;
                 if dropped > 0 {
                     warnings.push(format!(
-                        "{dropped} of the domain's cells, in {pieces} piece(s) joined to the \
+                        "{dropped} of the model's cells (the mesh domain's, or exploration's start set), \
+                         in {pieces} piece(s) joined to the \
                          supported part by edges or corners only (no shared face), or not at all, \
                          are left out of the model: a voxel model carries no load through them"
                     ));
@@ -215,7 +216,8 @@ impl Model {
         let node_active = active.as_ref().map(|a| active_nodes(&lattice, a));
         let in_model = |n: &usize| node_active.as_ref().is_none_or(|m| m[*n]);
         let outside = if active.is_some() {
-            " of the domain's cells (a mesh domain's cells are those whose centre is inside)"
+            " of the model's cells (a mesh domain's cells, whose centre is inside, or exploration's \
+             start set)"
         } else {
             ""
         };

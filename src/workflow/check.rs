@@ -158,6 +158,8 @@ pub struct Checker<'p> {
     term_settings: Vec<TermSettings>,
     /// The start set of exploration (the maximal element, or the domain), when known.
     start: Option<Occupancy>,
+    /// The analysis model on the start set's cells (as exploration's), built on first use.
+    start_model: Option<Model>,
 }
 
 impl<'p> Checker<'p> {
@@ -210,6 +212,7 @@ impl<'p> Checker<'p> {
             terms,
             term_settings,
             start,
+            start_model: None,
         })
     }
 
@@ -273,8 +276,29 @@ impl<'p> Checker<'p> {
         let mut rows = Vec::new();
         let mut warnings = Vec::new();
 
-        // The analysis, once, when there are loads.
-        let analysis = match &self.model {
+        // The analysis, once, when there are loads: on the start set's cells, as exploration
+        // analyses its designs (a design with solid outside the start set: on both).
+        let fresh;
+        let on_start = match (&self.model, &self.start) {
+            (Some(_), Some(start)) => {
+                let inside = occ.cells.iter().zip(&start.cells).all(|(&d, &s)| s || !d);
+                if inside {
+                    if self.start_model.is_none() {
+                        self.start_model = Some(self.problem.model_on(start)?);
+                    }
+                    self.start_model.as_ref()
+                } else {
+                    let mut both = start.clone();
+                    for (b, &d) in both.cells.iter_mut().zip(&occ.cells) {
+                        *b |= d;
+                    }
+                    fresh = self.problem.model_on(&both)?;
+                    Some(&fresh)
+                }
+            }
+            (m, _) => m.as_ref(),
+        };
+        let analysis = match on_start {
             Some(model) => {
                 let scale = model.element_scales(Some(occ))?;
                 let sol = solve(model, &scale, None).map_err(|e| {
