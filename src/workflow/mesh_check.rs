@@ -7,8 +7,9 @@
 //! * **Points.** Every vertex, plus samples on every triangle at most [`SAMPLE_SPACING`] voxels
 //!   apart: the barycentric lattice `(i/n, j/n)`, `i + j <= n`, with `n = ceil(longest edge /
 //!   spacing)`, so no point of a triangle is farther than `spacing` from a tested point. Beyond
-//!   [`MAX_SAMPLES`] the spacing grows until the samples fit (the row says which spacing was
-//!   used). For a planar (2D) problem the mesh is the outline extruded to the part's thickness;
+//!   [`MAX_SAMPLES`] the spacing grows until the samples fit, or until only the corners are
+//!   left (a mesh of more than a third of [`MAX_SAMPLES`] triangles; the row says which spacing
+//!   was used). For a planar (2D) problem the mesh is the outline extruded to the part's thickness;
 //!   it is projected onto the grid's plane (the cell centres' `z`, where the constraints are
 //!   evaluated) before sampling: its top cap (which then covers the outline's region and edges;
 //!   the bottom cap and the walls project onto it) is sampled, with every vertex, and duplicate
@@ -90,7 +91,9 @@ impl MeshSamples {
                 .sum()
         };
         let mut total = count(spacing);
-        while total > MAX_SAMPLES {
+        // Fewer than three samples per triangle (its corners) is not possible: stop there.
+        let floor = 3 * mesh.triangles.len();
+        while total > MAX_SAMPLES && total > floor {
             spacing *= ((total as f64 / MAX_SAMPLES as f64).sqrt()).max(1.1);
             total = count(spacing);
         }
@@ -212,6 +215,41 @@ pub fn mesh_row(
 mod tests {
     use super::*;
     use crate::geom::Cuboid;
+
+    /// A mesh with more triangles than a third of the sample budget (the corners alone exceed
+    /// it): the spacing stops growing once every triangle is down to its corners, and every
+    /// vertex is tested (this looped forever before).
+    #[test]
+    fn a_mesh_finer_than_the_sample_budget_is_sampled_at_its_vertices() {
+        let n = 260usize;
+        let grid = GridSpec::new(DVec3::ZERO, 1.0, [4, 4, 4]).unwrap();
+        let vertices: Vec<DVec3> = (0..(n + 1) * (n + 1))
+            .map(|i| {
+                DVec3::new(
+                    (i % (n + 1)) as f64 / n as f64,
+                    (i / (n + 1)) as f64 / n as f64,
+                    0.5,
+                )
+            })
+            .collect();
+        let mut triangles = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                let v = (j * (n + 1) + i) as u32;
+                let w = v + (n + 1) as u32;
+                triangles.push([v, v + 1, w + 1]);
+                triangles.push([v, w + 1, w]);
+            }
+        }
+        assert!(3 * triangles.len() > MAX_SAMPLES);
+        let mesh = TriMesh {
+            vertices,
+            triangles,
+        };
+        let s = MeshSamples::new(&mesh, &grid);
+        assert_eq!(s.points.len(), mesh.vertices.len());
+        assert!(s.spacing >= 2.0f64.sqrt() / n as f64);
+    }
 
     #[test]
     fn every_point_of_every_triangle_is_within_the_spacing_of_a_sample() {

@@ -182,7 +182,10 @@ mod tests {
                 .collect();
             let x: Vec<f64> = (0..level.num_dofs()).map(|i| hash(i + 5000)).collect();
             for m in [
-                Matrices::Shared { ke: &ke, scale: &scale },
+                Matrices::Shared {
+                    ke: &ke,
+                    scale: &scale,
+                },
                 Matrices::PerElement(&mats),
             ] {
                 let mut reference = vec![0.0; x.len()];
