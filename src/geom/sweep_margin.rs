@@ -424,6 +424,146 @@ fn arc_lower_bound(bvh: &TriangleBvh, planes: &SweepTables, span: &ArcSpan, cap:
     best
 }
 
+/// Radii of the balls about a point that a rotation's arc certifies: `(inside, outside)`, at
+/// most one of them positive ([`SweepTables::ball_radii`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BallRadii {
+    /// Every point within this distance of the point stays inside the solid at every pose.
+    pub inside: f64,
+    /// Every point within this distance of the point is outside the solid at some pose.
+    pub outside: f64,
+}
+
+/// The most pieces an arc is cut into for [`SweepTables::ball_radii`] (a power of two).
+pub const MAX_ARC_PIECES: usize = 64;
+
+impl SweepTables {
+    /// The distance from `p` to the surface up to `cap` (`cap` where none is nearer) and
+    /// whether `p` is inside: [`SweepTables::signed`] with the search stopped at `cap`.
+    fn signed_capped(&self, solid: &MeshSolid, p: DVec3, cap: f64, scale: f64) -> (f64, bool) {
+        let (d2, slot) = self.nearest(solid.bvh(), p, cap * cap);
+        if slot == usize::MAX {
+            return (cap, solid.contains(p));
+        }
+        let d = d2.sqrt();
+        if d == 0.0 {
+            return (0.0, false);
+        }
+        if self.orient != 0.0 {
+            let f = &self.faces[slot];
+            let pd = f.n.dot(p) - f.nk;
+            if !f.flat && pd.abs() >= d * (1.0 - 1e-9) && d > 1e-9 * scale {
+                return (d, pd * self.orient < 0.0);
+            }
+        }
+        (d, solid.contains(p))
+    }
+
+    /// `min(target, L)` with L a lower bound of the distance from `arc` to the surface: the bound
+    /// of [`arc_lower_bound`] over pieces of the arc, halved where a piece's bound is below the
+    /// target until it is no longer than `len` (or [`MAX_ARC_PIECES`] pieces of the whole).
+    /// A face's bound takes the least plane and edge distances over the piece independently,
+    /// which on a long arc can be far below the true distance (the arc passes beside a long
+    /// facet, beyond one edge here and another there); over a short piece it is near it. Pieces
+    /// whose bound reaches the target are not halved. The least over the pieces bounds the arc.
+    fn arc_bound_in_pieces(
+        &self,
+        solid: &MeshSolid,
+        arc: &Arc,
+        target: f64,
+        len: f64,
+        tol: f64,
+    ) -> f64 {
+        let mut best = target;
+        let min_sweep = arc.sweep / MAX_ARC_PIECES as f64;
+        let mut stack: Vec<(f64, f64)> = vec![(0.0, arc.sweep)];
+        while let Some((phi, d)) = stack.pop() {
+            let (sn, cs) = phi.sin_cos();
+            let piece = Arc {
+                e1: cs * arc.e1 + sn * arc.e2,
+                e2: -sn * arc.e1 + cs * arc.e2,
+                sweep: d,
+                ..*arc
+            };
+            let span = ArcSpan::new(piece, d.sin_cos());
+            let b = arc_lower_bound(solid.bvh(), self, &span, best);
+            if b >= best {
+                continue;
+            }
+            if arc.rho * d <= len || d <= min_sweep * (1.0 + 1e-9) {
+                best = b;
+                if best <= 2.0 * tol {
+                    return best;
+                }
+            } else {
+                stack.push((phi + 0.5 * d, 0.5 * d));
+                stack.push((phi, 0.5 * d));
+            }
+        }
+        best
+    }
+
+    /// The distance-ball certificates of `x` under the rotation `motion` (the motion these
+    /// tables were built for), radii capped at `cap`, less `tol`:
+    ///
+    /// - inside: where `x` starts inside at distance d0 from the surface and the lower bound L
+    ///   of the distance from its arc to the surface (`arc_bound_in_pieces`, pieces no longer
+    ///   than `cap`, capped at d0 and `cap`) is positive, the arc — connected, starting inside — never comes within L of the surface,
+    ///   so the moved `x` is inside at depth at least L at every pose, and every point within
+    ///   L of `x` stays within L of the moved `x` (the motion is rigid): inside all along;
+    /// - outside: where `x` is outside at distance d at the start, the end or half-way, every
+    ///   point within d of `x` is outside at that pose.
+    ///
+    /// `None` for motions other than rotations.
+    pub fn ball_radii(
+        &self,
+        solid: &MeshSolid,
+        motion: &Motion,
+        x: DVec3,
+        cap: f64,
+        tol: f64,
+    ) -> Option<BallRadii> {
+        let Motion::Rotation {
+            axis,
+            pivot,
+            from,
+            to,
+        } = motion
+        else {
+            return None;
+        };
+        let scale = solid.bounds().size().max_element();
+        let y0 = self.ends[0].transform_point3(x);
+        let (d0, in0) = self.signed_capped(solid, y0, cap + tol, scale);
+        if !in0 {
+            return Some(BallRadii {
+                inside: 0.0,
+                outside: (d0 - tol).max(0.0),
+            });
+        }
+        let l = match Arc::new(y0, *axis, *pivot, to - from) {
+            Some(arc) => self.arc_bound_in_pieces(solid, &arc, d0.min(cap), cap, tol),
+            None => d0,
+        };
+        if l > 2.0 * tol {
+            return Some(BallRadii {
+                inside: (l - tol).min(cap),
+                outside: 0.0,
+            });
+        }
+        for pose in [self.ends[1], motion.pose(0.5)] {
+            let (d, inside) = self.signed_capped(solid, pose.transform_point3(x), cap + tol, scale);
+            if !inside {
+                return Some(BallRadii {
+                    inside: 0.0,
+                    outside: (d - tol).max(0.0),
+                });
+            }
+        }
+        Some(BallRadii::default())
+    }
+}
+
 /// A margin −msd at a point, as far as it was evaluated ([`SweptMargin::margin_until`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum MarginAt {

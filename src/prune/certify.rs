@@ -21,6 +21,16 @@
 //! motion is planar about one grid axis, a box whose reach holds only faces parallel to the axis
 //! is not halved along it; otherwise boxes are halved along every axis.
 //!
+//! Under a rotation about an axis that is not a grid axis, boundary cells are decided instead by
+//! distance balls at lattice samples ([`BallCover`], from [`BALL_LEVELS`] levels, deeper under
+//! the budget): no face is parallel to such an axis, so a sub-box test halves boxes along every
+//! axis (8 children a level) and its disc × slab region is loose, while a sample's ball reaches
+//! the boundary of the feasible set itself. Measured on the oblique bracket at voxel 0.5 (one
+//! machine, consecutive runs, no adaptive pass): balls at 2 levels certify −4.63% of V∞ in
+//! 3.6 s, sub-box tests at 3 levels −5.28% in 5.4 s; about a grid axis the sub-box tests win (the
+//! latch at voxel 0.25: −1.04% in 0.28 s against −0.86% in 6.0 s; the rocker arm at 128 voxels:
+//! −3.52% in 2.6 s against −4.35% in 5.5 s), so they stay there.
+//!
 //! Under a planar motion a boundary cell's swept-slab test collects every triangle in its reach,
 //! and its sub-cells (and their probes) test only those, passing their own lists down: a sub-box
 //! sweeps inside its box's region (its centre's path stays within the distance between the
@@ -36,11 +46,17 @@ use crate::geom::motion::Motion;
 use crate::geom::planar_motion::PlanarMotion;
 use crate::geom::planar_sweep::{Near, SlabSweep, Sweep as SlabVerdict};
 use crate::geom::pmc::MeshSolid;
+use crate::prune::ball_cover::BallCover;
 use crate::geom::trajectory::{ball_sweep_clear, has_exact_test, trajectory_meets_surface};
 use crate::geom::{GridSpec, Solid};
 
 /// Levels of sub-cells below every grid cell at the boundary: down to 1/8 of the cell's edge.
 pub const SUBCELL_LEVELS: u32 = 3;
+
+/// Levels of the ball cover's lattice below every grid cell at the boundary, where the balls
+/// decide boundary cells (rotations about an axis other than a grid axis): down to 1/4 of the
+/// cell's edge, each box split into [`crate::prune::ball_cover::MICRO`]³ micro-boxes.
+pub const BALL_LEVELS: u32 = 2;
 
 /// The deepest level the adaptive refinement takes a boundary cell to: 1/64 of its edge.
 pub const MAX_SUBCELL_LEVELS: u32 = 6;
@@ -48,6 +64,11 @@ pub const MAX_SUBCELL_LEVELS: u32 = 6;
 /// The adaptive refinement's global budget, as a multiple of the sub-box tests of the first
 /// pass (every boundary cell to [`SUBCELL_LEVELS`]).
 pub const REFINE_BUDGET: f64 = 1.0;
+
+/// The adaptive refinement's budget where distance balls decide boundary cells: none (measured
+/// on the oblique bracket at voxel 0.25: a budget of the first pass's samples took the
+/// certified volume from −2.095% to −2.024% of V∞ for 1.9× the time).
+pub const BALL_REFINE_BUDGET: f64 = 0.0;
 
 /// Cells along each axis of the blocks handed to threads (the octree's roots).
 const BLOCK: usize = 16;
@@ -66,7 +87,8 @@ pub struct Certified {
     pub outside_volume: f64,
     /// Volume neither proved inside nor outside at the finest level.
     pub undecided_volume: f64,
-    /// Which swept test decided the boxes: `swept_slab` or `swept_ball`.
+    /// Which swept test decided the boxes: `swept_slab`, `swept_slab_balls` (the swept slab for
+    /// blocks and cells, distance balls for the boundary cells' sub-boxes) or `swept_ball`.
     pub test: &'static str,
     /// How deep boundary cells were refined, and at what cost.
     pub refinement: Refinement,
@@ -116,6 +138,7 @@ pub struct Certifier<'a> {
     exact_centre: bool,
     start: DAffine3,
     probes: Vec<(f64, DAffine3)>,
+    balls: Option<BallCover<'a>>,
 }
 
 #[derive(Default, Clone, Copy)]
@@ -144,6 +167,14 @@ impl<'a> Certifier<'a> {
             Some(p) => Sweep::Slab(SlabSweep::new(p, envelope.bvh(), tol)),
             None => Sweep::Ball,
         };
+        let balls = match &sweep {
+            // Rotations about an axis that is not a grid axis (measured: the balls certify more
+            // volume per second there; about a grid axis the sub-box tests do).
+            Sweep::Slab(p) if p.motion().grid_axis().is_none() => {
+                BallCover::new(envelope, motion, tol)
+            }
+            _ => None,
+        };
         Self {
             envelope,
             motion,
@@ -152,6 +183,7 @@ impl<'a> Certifier<'a> {
             levels,
             budget: 0.0,
             exact_centre: has_exact_test(motion),
+            balls,
             start: motion.pose(0.0),
             probes: (0..PROBE_POSES)
                 .map(|j| {
@@ -170,11 +202,30 @@ impl<'a> Certifier<'a> {
         self
     }
 
+    /// The classifier with the standard depth and budget of the method that decides boundary
+    /// cells: [`BALL_LEVELS`] and [`BALL_REFINE_BUDGET`] where distance balls do,
+    /// [`SUBCELL_LEVELS`] and [`REFINE_BUDGET`] where sub-box tests do.
+    pub fn standard(envelope: &'a MeshSolid, motion: &'a Motion) -> Self {
+        let c = Self::new(envelope, motion, SUBCELL_LEVELS);
+        if c.balls.is_some() {
+            Self {
+                levels: BALL_LEVELS,
+                ..c
+            }
+            .with_budget(BALL_REFINE_BUDGET)
+        } else {
+            c.with_budget(REFINE_BUDGET)
+        }
+    }
+
     /// The name of the swept test that certifies cells under `motion` for `envelope`, without
     /// building the test.
     pub fn test_for(envelope: &MeshSolid, motion: &Motion) -> &'static str {
         let tol = 1e-9 * envelope.bounds().size().max_element();
         match PlanarMotion::new(motion, tol) {
+            Some(p) if p.grid_axis().is_none() && matches!(motion, Motion::Rotation { .. }) => {
+                "swept_slab_balls"
+            }
             Some(_) => "swept_slab",
             None => "swept_ball",
         }
@@ -182,9 +233,10 @@ impl<'a> Certifier<'a> {
 
     /// The name of the swept test used.
     pub fn test(&self) -> &'static str {
-        match self.sweep {
-            Sweep::Slab(_) => "swept_slab",
-            Sweep::Ball => "swept_ball",
+        match (&self.sweep, &self.balls) {
+            (Sweep::Slab(_), Some(_)) => "swept_slab_balls",
+            (Sweep::Slab(_), None) => "swept_slab",
+            (Sweep::Ball, _) => "swept_ball",
         }
     }
 
@@ -335,7 +387,12 @@ impl<'a> Certifier<'a> {
             return r;
         }
         let v = spec.cell_volume();
-        let fan: u64 = if planar { 4 } else { 8 };
+        let fan: u64 = match (&self.balls, planar) {
+            (Some(_), true) => 5,
+            (Some(_), false) => 19,
+            (None, true) => 4,
+            (None, false) => 8,
+        };
         let mut refined = vec![false; edge.len()];
         for level in self.levels + 1..=MAX_SUBCELL_LEVELS {
             let undecided = |b: &Boundary| v - b.tally.inside - b.tally.outside;
@@ -403,6 +460,16 @@ impl<'a> Certifier<'a> {
         levels: u32,
         verdict: Verdict,
     ) -> (Tally, bool) {
+        if let Some(b) = &self.balls {
+            let cv = b.cover(c, h, planar, levels);
+            let t = Tally {
+                inside: cv.inside,
+                outside: cv.outside,
+                tests: cv.samples,
+                leaves: cv.leaves,
+            };
+            return (t, cv.all_in);
+        }
         let mut near = Near::default();
         let verdict = match &self.sweep {
             Sweep::Slab(p) if levels > 1 => verdict_of(p.box_test_collect(c, h, &mut near)),

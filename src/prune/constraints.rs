@@ -10,7 +10,7 @@ use crate::geom::trajectory::{
     ball_stays_inside, has_exact_test, min_signed_distance, trajectory_meets_surface,
 };
 use crate::geom::{GridSpec, Occupancy, Solid, TriMesh};
-use crate::prune::certify::{Certifier, REFINE_BUDGET, SUBCELL_LEVELS};
+use crate::prune::certify::Certifier;
 use crate::prune::check::{CHECK_POSES, Check, check_points_of};
 use crate::prune::{Classified, MarginAt, Mode, PointwiseConstraint};
 use rayon::prelude::*;
@@ -135,8 +135,7 @@ impl PointwiseConstraint for ContainmentUnderMotion {
                     self.name
                 )));
             }
-            let c = Certifier::new(&self.envelope, &self.motion, SUBCELL_LEVELS)
-                .with_budget(REFINE_BUDGET)
+            let c = Certifier::standard(&self.envelope, &self.motion)
                 .classify(spec, mask);
             return Ok(Classified {
                 cells: c.cells,

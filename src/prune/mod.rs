@@ -6,6 +6,7 @@
 //! Ω*_P = Ω0 ∩ Ω*_1 ∩ … ∩ Ω*_n and the per-constraint provenance do not depend on the order.
 
 pub mod access;
+pub mod ball_cover;
 pub mod certify;
 pub mod check;
 pub mod constraints;

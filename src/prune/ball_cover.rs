@@ -1,0 +1,457 @@
+//! Distance-ball certificates of a boundary cell under a rotation: samples on a lattice over the
+//! cell, each with the radius of a ball proved inside E at every pose (or outside at one pose),
+//! and the cell's sub-boxes that those balls cover.
+//!
+//! **Samples.** For a lattice point x, [`SweepTables::ball_radii`] gives the radius L of a ball
+//! about x of which every point stays inside E all along (x starts inside, and the closed-form
+//! lower bound of the distance from its arc to ∂E is L: the moved x is at depth ≥ L at every
+//! pose and the motion is rigid), or the radius d of a ball of which every point is outside E at
+//! the start, the end or half-way (x is outside at distance d there). Radii are capped at the
+//! cell's diagonal (no larger ball covers more of the cell) and reduced by the contact tolerance.
+//!
+//! **Cover.** The cell is a box of the lattice (2^levels steps per axis; a planar grid's cell is
+//! a section, one layer). A box is split into m^d micro-boxes (m = [`MICRO`]); a micro-box is
+//! proved inside when its farthest point from some sample's centre is nearer than that sample's
+//! inside radius (the closed micro-box lies in the open ball), outside likewise. The samples
+//! tried are the box's corners and its parent's. A box whose micro-boxes are all inside (or all
+//! outside) is decided; otherwise it is halved along every axis of the cell and its halves are
+//! decided the same way, down to `levels`; at the last level its micro-boxes proved inside count
+//! towards the certified volume, those proved outside towards the outside volume, and the rest
+//! is undecided. A cell is kept when every box of it was decided inside.
+//!
+//! Why it pays against the swept box tests of [`crate::prune::certify`]: a box test decides a
+//! sub-box only when the whole region it sweeps misses ∂E, so the undecided band is about a
+//! sub-box thick; balls about lattice points reach up to the boundary of U, and the union of the
+//! corners' balls leaves a band of about a fifth of the lattice step uncovered (for a plane
+//! boundary, a point at height h under the nearest corner at height h + δ and lateral offset s is
+//! covered when s² ≤ h² + 2hδ), so the same certified volume needs a coarser lattice.
+
+use std::collections::HashMap;
+
+use glam::DVec3;
+
+use crate::geom::motion::Motion;
+use crate::geom::pmc::MeshSolid;
+use crate::geom::sweep_margin::{BallRadii, SweepTables};
+
+/// Micro-boxes per axis of each box, for the cover test.
+pub const MICRO: usize = 4;
+
+/// The ball certificates of one envelope under one rotation.
+pub struct BallCover<'a> {
+    solid: &'a MeshSolid,
+    motion: &'a Motion,
+    tables: SweepTables,
+    tol: f64,
+    /// A wrong method, for the tests to catch: the start pose's distance as the inside radius.
+    #[cfg(test)]
+    start_only: bool,
+}
+
+/// What the cover of one cell proved.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Cover {
+    /// Volume proved inside U.
+    pub inside: f64,
+    /// Volume proved outside U.
+    pub outside: f64,
+    /// Lattice samples evaluated.
+    pub samples: u64,
+    /// Boxes of the last level left (partly) undecided.
+    pub leaves: u64,
+    /// Whether every point of the cell was proved inside.
+    pub all_in: bool,
+}
+
+/// One sample: its point and its radii.
+#[derive(Clone, Copy)]
+struct Ball {
+    x: DVec3,
+    r: BallRadii,
+}
+
+/// Decided boxes, as `(min, max, inside)`.
+type Boxes = Vec<(DVec3, DVec3, bool)>;
+
+/// The lattice of one cell: corner, step, samples evaluated so far, and where decided boxes are
+/// listed (tests).
+struct Lattice<'b> {
+    min: DVec3,
+    step: DVec3,
+    n: u32,
+    cap: f64,
+    seen: HashMap<u32, Ball>,
+    planar: bool,
+    boxes: Option<&'b mut Boxes>,
+}
+
+impl<'a> BallCover<'a> {
+    /// The certificates of containment in `solid` under `motion` with contact tolerance `tol`,
+    /// or `None` where `motion` is not a rotation.
+    pub fn new(solid: &'a MeshSolid, motion: &'a Motion, tol: f64) -> Option<Self> {
+        if !matches!(motion, Motion::Rotation { .. }) {
+            return None;
+        }
+        Some(Self {
+            solid,
+            motion,
+            tables: SweepTables::new(solid, motion),
+            tol,
+            #[cfg(test)]
+            start_only: false,
+        })
+    }
+
+    /// The radii of the balls about `x` (capped at `cap`).
+    pub fn radii(&self, x: DVec3, cap: f64) -> BallRadii {
+        #[cfg(test)]
+        if self.start_only {
+            let scale = self.solid.bounds().size().max_element();
+            let y0 = self.motion.pose(0.0).transform_point3(x);
+            let (d, inside) = self.tables.signed(self.solid, y0, scale);
+            let r = (d - self.tol).clamp(0.0, cap);
+            return if inside {
+                BallRadii {
+                    inside: r,
+                    outside: 0.0,
+                }
+            } else {
+                BallRadii {
+                    inside: 0.0,
+                    outside: r,
+                }
+            };
+        }
+        self.tables
+            .ball_radii(self.solid, self.motion, x, cap, self.tol)
+            .unwrap_or_default()
+    }
+
+    /// Decide the cell of centre `c` and half-extents `h` (h.z = 0 for a planar grid's section)
+    /// down to `levels` halvings.
+    pub fn cover(&self, c: DVec3, h: DVec3, planar: bool, levels: u32) -> Cover {
+        self.cover_into(c, h, planar, levels, None)
+    }
+
+    /// [`BallCover::cover`], also listing every box it decided as `(min, max, inside)` (for
+    /// tests: every point of an inside box must stay inside, every point of an outside box
+    /// must leave).
+    pub fn cover_boxes(
+        &self,
+        c: DVec3,
+        h: DVec3,
+        planar: bool,
+        levels: u32,
+    ) -> (Cover, Boxes) {
+        let mut boxes = Vec::new();
+        let cover = self.cover_into(c, h, planar, levels, Some(&mut boxes));
+        (cover, boxes)
+    }
+
+    fn cover_into(
+        &self,
+        c: DVec3,
+        h: DVec3,
+        planar: bool,
+        levels: u32,
+        boxes: Option<&mut Boxes>,
+    ) -> Cover {
+        let n = 1u32 << levels;
+        let mut lat = Lattice {
+            min: c - h,
+            step: 2.0 * h / n as f64,
+            n,
+            cap: 2.0 * h.length(),
+            seen: HashMap::with_capacity(64),
+            planar,
+            boxes,
+        };
+        let mut out = Cover {
+            all_in: true,
+            ..Cover::default()
+        };
+        self.visit(&mut lat, [0, 0, 0], n, &[], levels, &mut out);
+        out.samples = lat.seen.len() as u64;
+        out
+    }
+
+    fn sample(&self, lat: &mut Lattice, p: [u32; 3]) -> Ball {
+        let key = p[0] + (lat.n + 1) * (p[1] + (lat.n + 1) * p[2]);
+        if let Some(b) = lat.seen.get(&key) {
+            return *b;
+        }
+        let x = lat.min + lat.step * DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        let b = Ball {
+            x,
+            r: self.radii(x, lat.cap),
+        };
+        lat.seen.insert(key, b);
+        b
+    }
+
+    /// Decide the box of lattice corner `lo` and `size` steps per axis, `levels` more halvings;
+    /// `parent`: the samples at its parent's corners.
+    fn visit(
+        &self,
+        lat: &mut Lattice,
+        lo: [u32; 3],
+        size: u32,
+        parent: &[Ball],
+        levels: u32,
+        out: &mut Cover,
+    ) {
+        let corners = if lat.planar { 4 } else { 8 };
+        let mut balls = [Ball {
+            x: DVec3::ZERO,
+            r: BallRadii::default(),
+        }; 16];
+        for (k, b) in balls[..corners].iter_mut().enumerate() {
+            let p = [
+                lo[0] + size * (k as u32 & 1),
+                lo[1] + size * ((k as u32 >> 1) & 1),
+                lo[2] + size * ((k as u32 >> 2) & 1),
+            ];
+            *b = self.sample(lat, p);
+        }
+        let np = parent.len().min(16 - corners);
+        balls[corners..corners + np].copy_from_slice(&parent[..np]);
+        let balls = &balls[..corners + np];
+        let min = lat.min + lat.step * DVec3::new(lo[0] as f64, lo[1] as f64, lo[2] as f64);
+        let ext = lat.step * size as f64;
+        let max = min + ext;
+        let vol = if lat.planar {
+            ext.x * ext.y
+        } else {
+            ext.x * ext.y * ext.z
+        };
+        let last = levels == 0 || size == 1;
+        let (nin, nout, total) = micro_cover(
+            balls,
+            min,
+            max,
+            lat.planar,
+            if last { lat.boxes.as_deref_mut() } else { None },
+        );
+        if nin == total {
+            out.inside += vol;
+            if let (Some(b), false) = (lat.boxes.as_deref_mut(), last) {
+                b.push((min, max, true));
+            }
+            return;
+        }
+        if nout == total {
+            out.outside += vol;
+            out.all_in = false;
+            if let (Some(b), false) = (lat.boxes.as_deref_mut(), last) {
+                b.push((min, max, false));
+            }
+            return;
+        }
+        if last {
+            let mv = vol / total as f64;
+            out.inside += nin as f64 * mv;
+            out.outside += nout as f64 * mv;
+            out.leaves += 1;
+            out.all_in = false;
+            return;
+        }
+        let half = size / 2;
+        let mut own = [balls[0]; 8];
+        own[..corners].copy_from_slice(&balls[..corners]);
+        let own = &own[..corners];
+        let kz = if lat.planar { 1 } else { 2 };
+        for dz in 0..kz {
+            for dy in 0..2 {
+                for dx in 0..2 {
+                    let clo = [lo[0] + dx * half, lo[1] + dy * half, lo[2] + dz * half];
+                    self.visit(lat, clo, half, own, levels - 1, out);
+                }
+            }
+        }
+    }
+}
+
+/// The farthest distance from `x` to the box [min, max].
+fn farthest(x: DVec3, min: DVec3, max: DVec3) -> f64 {
+    (x - min).abs().max((max - x).abs()).length()
+}
+
+/// Of the micro-boxes of [min, max] (m per axis, one layer when `planar`): how many lie in an
+/// inside ball, how many in an outside ball, and how many there are; with `boxes`, each decided
+/// micro-box is listed (the whole box where one ball decides it).
+fn micro_cover(
+    balls: &[Ball],
+    min: DVec3,
+    max: DVec3,
+    planar: bool,
+    mut boxes: Option<&mut Boxes>,
+) -> (usize, usize, usize) {
+    let mz = if planar { 1 } else { MICRO };
+    let total = MICRO * MICRO * mz;
+    let mut whole = |inside: bool| {
+        if let Some(b) = boxes.as_deref_mut() {
+            b.push((min, max, inside));
+        }
+    };
+    if balls
+        .iter()
+        .any(|b| b.r.inside > 0.0 && farthest(b.x, min, max) < b.r.inside)
+    {
+        whole(true);
+        return (total, 0, total);
+    }
+    if balls
+        .iter()
+        .any(|b| b.r.outside > 0.0 && farthest(b.x, min, max) < b.r.outside)
+    {
+        whole(false);
+        return (0, total, total);
+    }
+    if balls.iter().all(|b| b.r.inside == 0.0 && b.r.outside == 0.0) {
+        return (0, 0, total);
+    }
+    let d = (max - min) / MICRO as f64;
+    let (mut nin, mut nout) = (0, 0);
+    for k in 0..mz {
+        for j in 0..MICRO {
+            for i in 0..MICRO {
+                let a = min + d * DVec3::new(i as f64, j as f64, k as f64);
+                let b = if planar {
+                    DVec3::new(a.x + d.x, a.y + d.y, a.z)
+                } else {
+                    a + d
+                };
+                if balls
+                    .iter()
+                    .any(|s| s.r.inside > 0.0 && farthest(s.x, a, b) < s.r.inside)
+                {
+                    nin += 1;
+                    if let Some(out) = boxes.as_deref_mut() {
+                        out.push((a, b, true));
+                    }
+                } else if balls
+                    .iter()
+                    .any(|s| s.r.outside > 0.0 && farthest(s.x, a, b) < s.r.outside)
+                {
+                    nout += 1;
+                    if let Some(out) = boxes.as_deref_mut() {
+                        out.push((a, b, false));
+                    }
+                }
+            }
+        }
+    }
+    (nin, nout, total)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::Solid;
+    use crate::geom::pmc::PmcMethod;
+    use crate::geom::trajectory::trajectory_meets_surface;
+
+    fn bracket() -> MeshSolid {
+        let m = crate::geom::load_mesh(concat!(env!("CARGO_MANIFEST_DIR"), "/data/bracket.obj"))
+            .expect("bracket mesh");
+        MeshSolid::new(&m, PmcMethod::Auto).expect("closed")
+    }
+
+    struct Rng(u64);
+    impl Rng {
+        fn unit(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// The exact reference: the point starts inside and its arc never meets the surface.
+    fn stays(solid: &MeshSolid, m: &Motion, x: DVec3) -> bool {
+        solid.contains(m.pose(0.0).transform_point3(x)) && !trajectory_meets_surface(solid, m, x)
+    }
+
+    /// Every decided box of cells around the surface, sampled at its corners, edge and face
+    /// midpoints, centre and random interior points: (points checked, points on the wrong side,
+    /// inside volume, outside volume).
+    fn check(cover: &BallCover, solid: &MeshSolid, m: &Motion, seed: u64) -> (usize, usize, f64, f64) {
+        let mut rng = Rng(seed);
+        let bvh = solid.bvh();
+        let (mut n, mut bad, mut vin, mut vout) = (0, 0, 0.0, 0.0);
+        for _ in 0..12 {
+            // A cell about a random triangle's random point.
+            let t = bvh.tris[(rng.unit() * bvh.tris.len() as f64) as usize % bvh.tris.len()];
+            let (a, b) = (rng.unit(), rng.unit());
+            let (a, b) = if a + b > 1.0 { (1.0 - a, 1.0 - b) } else { (a, b) };
+            let p = t[0] + a * (t[1] - t[0]) + b * (t[2] - t[0]);
+            let e = 0.8 + 0.8 * rng.unit();
+            let c = p + DVec3::new(rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5) * e;
+            let h = DVec3::splat(0.5 * e);
+            let (got, boxes) = cover.cover_boxes(c, h, false, 3);
+            vin += got.inside;
+            vout += got.outside;
+            for (lo, hi, inside) in boxes {
+                let mut pts = Vec::new();
+                for k in 0..27 {
+                    let f = |d: usize| [0.0, 0.5, 1.0][d];
+                    let w = DVec3::new(f(k % 3), f((k / 3) % 3), f(k / 9));
+                    pts.push(lo + (hi - lo) * w);
+                }
+                for _ in 0..2 {
+                    let w = DVec3::new(rng.unit(), rng.unit(), rng.unit());
+                    pts.push(lo + (hi - lo) * w);
+                }
+                for x in pts {
+                    n += 1;
+                    if stays(solid, m, x) != inside {
+                        bad += 1;
+                    }
+                }
+            }
+        }
+        (n, bad, vin, vout)
+    }
+
+    #[test]
+    fn every_point_of_a_box_the_balls_decide_is_on_the_side_the_exact_arc_test_finds() {
+        let solid = bracket();
+        let b = solid.bounds();
+        let mid = 0.5 * (b.min + b.max);
+        let tol = 1e-9 * b.size().max_element();
+        let motions = [
+            // Oblique, about the centre; oblique about an off-centre pivot, the other way and
+            // not from rest; about a grid axis through a corner of the bounds.
+            Motion::rotation_deg(DVec3::new(0.35, -0.45, 0.82), mid, 0.0, 25.0).unwrap(),
+            Motion::rotation_deg(DVec3::new(-0.7, 0.2, 0.4), b.min, 10.0, -30.0).unwrap(),
+            Motion::rotation_deg(DVec3::Z, b.max, 0.0, 40.0).unwrap(),
+        ];
+        for (i, m) in motions.iter().enumerate() {
+            let cover = BallCover::new(&solid, m, tol).expect("a rotation");
+            let (n, bad, vin, vout) = check(&cover, &solid, m, 11 + i as u64);
+            assert_eq!(bad, 0, "motion {i}: {bad} of {n} points on the wrong side");
+            assert!(n > 2000, "motion {i}: only {n} points checked");
+            assert!(vin > 0.0 && vout > 0.0, "motion {i}: inside {vin}, outside {vout}");
+            // A wrong method: balls of the start pose's distance, as if the part did not move.
+            let wrong = BallCover {
+                start_only: true,
+                ..BallCover::new(&solid, m, tol).expect("a rotation")
+            };
+            let (n, bad, _, _) = check(&wrong, &solid, m, 11 + i as u64);
+            assert!(bad > 0, "motion {i}: the start-pose balls were not caught ({n} points)");
+        }
+    }
+
+    #[test]
+    fn the_cover_of_a_cell_deep_inside_or_far_outside_is_decided_whole() {
+        let solid = bracket();
+        let b = solid.bounds();
+        let m = Motion::rotation_deg(DVec3::Z, 0.5 * (b.min + b.max), 0.0, 1.0).unwrap();
+        let cover = BallCover::new(&solid, &m, 1e-9).expect("a rotation");
+        let far = cover.cover(b.max + DVec3::splat(5.0), DVec3::splat(0.25), false, 3);
+        assert_eq!(far.outside, 0.125);
+        assert!(!far.all_in);
+        assert!(far.samples <= 8);
+    }
+}
