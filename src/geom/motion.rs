@@ -142,6 +142,27 @@ impl Motion {
         Ok(Motion::Keyframes(poses))
     }
 
+    /// A rotation or screw as `(axis, pivot, to − from, advance)` (advance 0 for a rotation);
+    /// `None` for other motions.
+    pub fn turn(&self) -> Option<(DVec3, DVec3, f64, f64)> {
+        match *self {
+            Motion::Rotation {
+                axis,
+                pivot,
+                from,
+                to,
+            } => Some((axis, pivot, to - from, 0.0)),
+            Motion::Screw {
+                axis,
+                pivot,
+                from,
+                to,
+                advance,
+            } => Some((axis, pivot, to - from, advance)),
+            _ => None,
+        }
+    }
+
     /// The pose at parameter `s` (clamped to [0, 1]).
     pub fn pose(&self, s: f64) -> DAffine3 {
         let s = s.clamp(0.0, 1.0);

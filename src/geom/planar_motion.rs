@@ -411,46 +411,25 @@ fn raw_parts(
     out: &mut Vec<(Base, Raw)>,
 ) -> bool {
     let at = |a: f64| s0 + (s1 - s0) * a;
+    if let Some((axis, pivot, delta, advance)) = m.turn() {
+        out.push((
+            Base {
+                start: m.pose(0.0) * pre,
+                s0,
+                s1,
+            },
+            Raw::Turn {
+                axis,
+                pivot,
+                delta,
+                advance,
+                drift: 0.0,
+            },
+        ));
+        return true;
+    }
     match m {
-        Motion::Rotation {
-            axis,
-            pivot,
-            from,
-            to,
-        } => out.push((
-            Base {
-                start: m.pose(0.0) * pre,
-                s0,
-                s1,
-            },
-            Raw::Turn {
-                axis: *axis,
-                pivot: *pivot,
-                delta: to - from,
-                advance: 0.0,
-                drift: 0.0,
-            },
-        )),
-        Motion::Screw {
-            axis,
-            pivot,
-            from,
-            to,
-            advance,
-        } => out.push((
-            Base {
-                start: m.pose(0.0) * pre,
-                s0,
-                s1,
-            },
-            Raw::Turn {
-                axis: *axis,
-                pivot: *pivot,
-                delta: to - from,
-                advance: *advance,
-                drift: 0.0,
-            },
-        )),
+        Motion::Rotation { .. } | Motion::Screw { .. } => {} // a turn, pushed above
         Motion::Translation { path } => {
             let total: f64 = path.windows(2).map(|w| w[0].distance(w[1])).sum();
             let mut done = 0.0;

@@ -459,13 +459,13 @@ impl SweepTables {
         (d, solid.contains(p))
     }
 
-    /// `min(target, L)` with L a lower bound of the distance from `arc` to the surface: the bound
-    /// of [`arc_lower_bound`] over pieces of the arc, halved where a piece's bound is below the
-    /// target until it is no longer than `len` (or [`MAX_ARC_PIECES`] pieces of the whole).
-    /// A face's bound takes the least plane and edge distances over the piece independently,
-    /// which on a long arc can be far below the true distance (the arc passes beside a long
-    /// facet, beyond one edge here and another there); over a short piece it is near it. Pieces
-    /// whose bound reaches the target are not halved. The least over the pieces bounds the arc.
+    /// `min(target, L)` with L a lower bound of the distance from `arc` to the surface: the least
+    /// bound of [`arc_lower_bound`] over equal pieces of the arc no longer than `len` (at most
+    /// [`MAX_ARC_PIECES`]). A face's bound takes the least plane and edge distances over the
+    /// piece independently, which on a long arc can be far below the true distance (the arc
+    /// passes beside a long facet, beyond one edge here and another there); over a short piece
+    /// it is near it. (Halving pieces only where their bound is low was tried: the boxes of the
+    /// long pieces hold many faces, and it cost about 5× more on the oblique bracket.)
     fn arc_bound_in_pieces(
         &self,
         solid: &MeshSolid,
@@ -474,30 +474,22 @@ impl SweepTables {
         len: f64,
         tol: f64,
     ) -> f64 {
+        let k = ((arc.rho * arc.sweep / len.max(f64::MIN_POSITIVE)).ceil() as usize)
+            .clamp(1, MAX_ARC_PIECES);
+        let d = arc.sweep / k as f64;
+        let sc = d.sin_cos();
         let mut best = target;
-        let min_sweep = arc.sweep / MAX_ARC_PIECES as f64;
-        let mut stack: Vec<(f64, f64)> = vec![(0.0, arc.sweep)];
-        while let Some((phi, d)) = stack.pop() {
-            let (sn, cs) = phi.sin_cos();
+        for j in 0..k {
+            let (sn, cs) = (j as f64 * d).sin_cos();
             let piece = Arc {
                 e1: cs * arc.e1 + sn * arc.e2,
                 e2: -sn * arc.e1 + cs * arc.e2,
                 sweep: d,
                 ..*arc
             };
-            let span = ArcSpan::new(piece, d.sin_cos());
-            let b = arc_lower_bound(solid.bvh(), self, &span, best);
-            if b >= best {
-                continue;
-            }
-            if arc.rho * d <= len || d <= min_sweep * (1.0 + 1e-9) {
-                best = b;
-                if best <= 2.0 * tol {
-                    return best;
-                }
-            } else {
-                stack.push((phi + 0.5 * d, 0.5 * d));
-                stack.push((phi, 0.5 * d));
+            best = best.min(arc_lower_bound(solid.bvh(), self, &ArcSpan::new(piece, sc), best));
+            if best <= 2.0 * tol {
+                break;
             }
         }
         best
@@ -508,7 +500,7 @@ impl SweepTables {
     ///
     /// - inside: where `x` starts inside at distance d0 from the surface and the lower bound L
     ///   of the distance from its arc to the surface (`arc_bound_in_pieces`, pieces no longer
-    ///   than `cap`, capped at d0 and `cap`) is positive, the arc — connected, starting inside — never comes within L of the surface,
+    ///   than `cap / 2`, capped at d0 and `cap`) is positive, the arc — connected, starting inside — never comes within L of the surface,
     ///   so the moved `x` is inside at depth at least L at every pose, and every point within
     ///   L of `x` stays within L of the moved `x` (the motion is rigid): inside all along;
     /// - outside: where `x` is outside at distance d at the start, the end or half-way, every
@@ -542,7 +534,7 @@ impl SweepTables {
             });
         }
         let l = match Arc::new(y0, *axis, *pivot, to - from) {
-            Some(arc) => self.arc_bound_in_pieces(solid, &arc, d0.min(cap), cap, tol),
+            Some(arc) => self.arc_bound_in_pieces(solid, &arc, d0.min(cap), 0.5 * cap, tol),
             None => d0,
         };
         if l > 2.0 * tol {

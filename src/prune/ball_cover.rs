@@ -17,7 +17,8 @@
 //! outside) is decided; otherwise it is halved along every axis of the cell and its halves are
 //! decided the same way, down to `levels`; at the last level its micro-boxes proved inside count
 //! towards the certified volume, those proved outside towards the outside volume, and the rest
-//! is undecided. A cell is kept when every box of it was decided inside.
+//! is undecided. A cell is kept when every box of it was decided inside. Neighbouring cells of a
+//! block share the samples on their common faces ([`Samples`]).
 //!
 //! Why it pays against the swept box tests of [`crate::prune::certify`]: a box test decides a
 //! sub-box only when the whole region it sweeps misses ∂E, so the undecided band is about a
@@ -70,6 +71,14 @@ struct Ball {
     r: BallRadii,
 }
 
+/// Samples shared by the cells of one grid decided with the same levels (so the same lattice
+/// and the same cap): keyed by their lattice point over the whole grid, so that a point on the
+/// face between two boundary cells is evaluated once.
+#[derive(Default)]
+pub struct Samples {
+    map: HashMap<u64, Ball>,
+}
+
 /// Decided boxes, as `(min, max, inside)`.
 type Boxes = Vec<(DVec3, DVec3, bool)>;
 
@@ -78,9 +87,9 @@ type Boxes = Vec<(DVec3, DVec3, bool)>;
 struct Lattice<'b> {
     min: DVec3,
     step: DVec3,
-    n: u32,
     cap: f64,
-    seen: HashMap<u32, Ball>,
+    seen: &'b mut Samples,
+    offset: [u64; 3],
     planar: bool,
     boxes: Option<&'b mut Boxes>,
 }
@@ -130,7 +139,22 @@ impl<'a> BallCover<'a> {
     /// Decide the cell of centre `c` and half-extents `h` (h.z = 0 for a planar grid's section)
     /// down to `levels` halvings.
     pub fn cover(&self, c: DVec3, h: DVec3, planar: bool, levels: u32) -> Cover {
-        self.cover_into(c, h, planar, levels, None)
+        self.cover_into(c, h, planar, levels, None, &mut Samples::default(), [0; 3])
+    }
+
+    /// [`BallCover::cover`] of the cell at grid coordinates `cell`, with the samples of its
+    /// neighbours decided before (same grid, same `levels`) taken from `samples`.
+    pub fn cover_shared(
+        &self,
+        (c, h): (DVec3, DVec3),
+        planar: bool,
+        levels: u32,
+        cell: [usize; 3],
+        samples: &mut Samples,
+    ) -> Cover {
+        let n = 1u64 << levels;
+        let offset = cell.map(|i| i as u64 * n);
+        self.cover_into(c, h, planar, levels, None, samples, offset)
     }
 
     /// [`BallCover::cover`], also listing every box it decided as `(min, max, inside)` (for
@@ -144,7 +168,15 @@ impl<'a> BallCover<'a> {
         levels: u32,
     ) -> (Cover, Boxes) {
         let mut boxes = Vec::new();
-        let cover = self.cover_into(c, h, planar, levels, Some(&mut boxes));
+        let cover = self.cover_into(
+            c,
+            h,
+            planar,
+            levels,
+            Some(&mut boxes),
+            &mut Samples::default(),
+            [0; 3],
+        );
         (cover, boxes)
     }
 
@@ -155,14 +187,16 @@ impl<'a> BallCover<'a> {
         planar: bool,
         levels: u32,
         boxes: Option<&mut Boxes>,
+        seen: &mut Samples,
+        offset: [u64; 3],
     ) -> Cover {
         let n = 1u32 << levels;
         let mut lat = Lattice {
             min: c - h,
             step: 2.0 * h / n as f64,
-            n,
             cap: 2.0 * h.length(),
-            seen: HashMap::with_capacity(64),
+            seen,
+            offset,
             planar,
             boxes,
         };
@@ -171,21 +205,22 @@ impl<'a> BallCover<'a> {
             ..Cover::default()
         };
         self.visit(&mut lat, [0, 0, 0], n, &[], levels, &mut out);
-        out.samples = lat.seen.len() as u64;
         out
     }
 
-    fn sample(&self, lat: &mut Lattice, p: [u32; 3]) -> Ball {
-        let key = p[0] + (lat.n + 1) * (p[1] + (lat.n + 1) * p[2]);
-        if let Some(b) = lat.seen.get(&key) {
+    fn sample(&self, lat: &mut Lattice, p: [u32; 3], out: &mut Cover) -> Ball {
+        let g = [0, 1, 2].map(|a| lat.offset[a] + p[a] as u64);
+        let key = (g[0] << 42) | (g[1] << 21) | g[2];
+        if let Some(b) = lat.seen.map.get(&key) {
             return *b;
         }
+        out.samples += 1;
         let x = lat.min + lat.step * DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
         let b = Ball {
             x,
             r: self.radii(x, lat.cap),
         };
-        lat.seen.insert(key, b);
+        lat.seen.map.insert(key, b);
         b
     }
 
@@ -211,7 +246,7 @@ impl<'a> BallCover<'a> {
                 lo[1] + size * ((k as u32 >> 1) & 1),
                 lo[2] + size * ((k as u32 >> 2) & 1),
             ];
-            *b = self.sample(lat, p);
+            *b = self.sample(lat, p, out);
         }
         let np = parent.len().min(16 - corners);
         balls[corners..corners + np].copy_from_slice(&parent[..np]);
@@ -438,7 +473,11 @@ mod tests {
                 start_only: true,
                 ..BallCover::new(&solid, m, tol).expect("a rotation")
             };
-            let (n, bad, _, _) = check(&wrong, &solid, m, 11 + i as u64);
+            let (nw, bad, _, _) = check(&wrong, &solid, m, 11 + i as u64);
+            eprintln!(
+                "motion {i}: {n} points, inside {vin:.3}, outside {vout:.3}; start-pose balls: {bad} of {nw} wrong"
+            );
+            let n = nw;
             assert!(bad > 0, "motion {i}: the start-pose balls were not caught ({n} points)");
         }
     }

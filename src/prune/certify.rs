@@ -46,7 +46,7 @@ use crate::geom::motion::Motion;
 use crate::geom::planar_motion::PlanarMotion;
 use crate::geom::planar_sweep::{Near, SlabSweep, Sweep as SlabVerdict};
 use crate::geom::pmc::MeshSolid;
-use crate::prune::ball_cover::BallCover;
+use crate::prune::ball_cover::{BallCover, Cover, Samples};
 use crate::geom::trajectory::{ball_sweep_clear, has_exact_test, trajectory_meets_surface};
 use crate::geom::{GridSpec, Solid};
 
@@ -103,7 +103,8 @@ pub struct Refinement {
     pub base_levels: u32,
     /// The deepest level any cell reached.
     pub depth_reached: u32,
-    /// Sub-box tests of the first pass.
+    /// Sub-box tests of the first pass (lattice samples where distance balls decide boundary
+    /// cells).
     pub first_pass_tests: u64,
     /// Sub-box tests the adaptive passes may spend (estimated before each level).
     pub budget_tests: u64,
@@ -330,7 +331,8 @@ impl<'a> Certifier<'a> {
                     (lo[1]..hi[1]).any(|j| (lo[0]..hi[0]).any(|i| mask[spec.index(i, j, k)]))
                 });
                 if any {
-                    let mut out = (&mut kept, &mut tally, &mut edge);
+                    let mut samples = Samples::default();
+                    let mut out = (&mut kept, &mut tally, &mut edge, &mut samples);
                     self.block(spec, planar, mask, lo, hi, &mut out);
                 }
                 (kept, tally, edge)
@@ -461,14 +463,7 @@ impl<'a> Certifier<'a> {
         verdict: Verdict,
     ) -> (Tally, bool) {
         if let Some(b) = &self.balls {
-            let cv = b.cover(c, h, planar, levels);
-            let t = Tally {
-                inside: cv.inside,
-                outside: cv.outside,
-                tests: cv.samples,
-                leaves: cv.leaves,
-            };
-            return (t, cv.all_in);
+            return tally_of(b.cover(c, h, planar, levels));
         }
         let mut near = Near::default();
         let verdict = match &self.sweep {
@@ -511,12 +506,12 @@ impl<'a> Certifier<'a> {
         mask: &[bool],
         lo: [usize; 3],
         hi: [usize; 3],
-        out: &mut (&mut Vec<usize>, &mut Tally, &mut Vec<Boundary>),
+        out: &mut Out,
     ) {
         let (c, h) = Self::cell_box(spec, planar, lo, hi);
         let single = (0..3).all(|a| hi[a] - lo[a] == 1);
         let verdict = self.test_box(c, h);
-        let (kept, tally, edge) = out;
+        let (kept, tally, edge, samples) = out;
         // A box decided as a whole: every selected cell in it inside (kept) or outside.
         let mut decide = |inside: bool| {
             let v = spec.cell_volume();
@@ -548,7 +543,16 @@ impl<'a> Certifier<'a> {
         if single {
             let idx = spec.index(lo[0], lo[1], lo[2]);
             if mask[idx] {
-                let (t, all_in) = self.boundary_cell(c, h, planar, self.levels, verdict);
+                let (t, all_in) = match &self.balls {
+                    Some(b) => tally_of(b.cover_shared(
+                        (c, h),
+                        planar,
+                        self.levels,
+                        lo,
+                        samples,
+                    )),
+                    None => self.boundary_cell(c, h, planar, self.levels, verdict),
+                };
                 if all_in {
                     kept.push(idx);
                 }
@@ -569,7 +573,7 @@ impl<'a> Certifier<'a> {
         for &(k0, k1) in &halves(2) {
             for &(j0, j1) in &halves(1) {
                 for &(i0, i1) in &halves(0) {
-                    let mut out = (&mut **kept, &mut **tally, &mut **edge);
+                    let mut out = (&mut **kept, &mut **tally, &mut **edge, &mut **samples);
                     self.block(spec, planar, mask, [i0, j0, k0], [i1, j1, k1], &mut out);
                 }
             }
@@ -673,6 +677,26 @@ impl<'a> Certifier<'a> {
         }
         (t, all_in)
     }
+}
+
+/// What a block's walk collects: kept cells, volumes, boundary cells, and the ball samples its
+/// boundary cells share.
+type Out<'o> = (
+    &'o mut Vec<usize>,
+    &'o mut Tally,
+    &'o mut Vec<Boundary>,
+    &'o mut Samples,
+);
+
+/// A ball cover's volumes and samples as a tally, and whether all of the cell is inside.
+fn tally_of(cv: Cover) -> (Tally, bool) {
+    let t = Tally {
+        inside: cv.inside,
+        outside: cv.outside,
+        tests: cv.samples,
+        leaves: cv.leaves,
+    };
+    (t, cv.all_in)
 }
 
 fn verdict_of(v: SlabVerdict) -> Verdict {
