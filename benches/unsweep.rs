@@ -1,5 +1,7 @@
 //! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
-//! `cargo bench --bench unsweep [-- quick] [latch | oblique | rocker | levels]`. `-- levels`: the rocker arm's certified
+//! `cargo bench --bench unsweep [-- quick] [latch | oblique | rocker | levels] [subbox]`
+//! (`subbox`: also the inner mode with boundary cells by sub-box tests where distance balls
+//! would decide them, same run). `-- levels`: the rocker arm's certified
 //! volume and time by sub-cell depth. Needs the Python packages of tests/reference.
 //! `-- latch05 [center] [inner]` (both by default): the latch at voxel 0.05 (96M cells) alone,
 //! without manifold3d: cells per second, peak RSS of each mode and the per-cell arrays held.
@@ -80,7 +82,7 @@ fn exits(
 fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, ns: &[usize]) {
     let Motion::Rotation {
         axis, pivot, to, ..
-    } = motion
+    } = motion.clone()
     else {
         unreachable!()
     };
@@ -167,6 +169,36 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
                 r.first_pass_tests, r.budget_tests, r.spent_tests
             );
         }
+    }
+    if std::env::args().any(|a| a == "subbox") {
+        // `-- subbox`: the boundary cells by sub-box tests (the method before the distance
+        // balls), same run.
+        let cells = domain.cells(spec, Mode::Center);
+        let t = Instant::now();
+        let got = feasible::prune::certify::Certifier::new(
+            c.envelope(),
+            &motion,
+            feasible::prune::certify::SUBCELL_LEVELS,
+        )
+        .with_budget(feasible::prune::certify::REFINE_BUDGET)
+        .with_sub_boxes()
+        .classify(&spec, &cells.cells);
+        let s = t.elapsed().as_secs_f64();
+        let pct = |x: f64| 100.0 * (x - v_inf) / v_inf;
+        let whole = got.cells.iter().filter(|&&k| k).count() as f64 * spec.cell_volume();
+        println!(
+            "| ours inner by sub-box tests ({:.2}× center time), whole cells kept | {s:.2} | {whole:.7} | {:+.3}% | — |",
+            s / center_s,
+            pct(whole)
+        );
+        println!(
+            "| ours inner by sub-box tests, certified, {} cells to 1/{} | — | {:.7} | {:+.3}% (undecided {:.4}) | — |",
+            got.refinement.cells_refined,
+            1 << got.refinement.depth_reached,
+            got.certified_volume,
+            pct(got.certified_volume),
+            got.undecided_volume
+        );
     }
     for r in m["results"].as_array().into_iter().flatten() {
         let n = r["n"].as_u64().unwrap_or(0);

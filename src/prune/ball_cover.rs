@@ -265,6 +265,7 @@ impl<'a> BallCover<'a> {
             min,
             max,
             lat.planar,
+            last,
             if last { lat.boxes.as_deref_mut() } else { None },
         );
         if nin == total {
@@ -306,43 +307,53 @@ impl<'a> BallCover<'a> {
     }
 }
 
-/// The farthest distance from `x` to the box [min, max].
-fn farthest(x: DVec3, min: DVec3, max: DVec3) -> f64 {
-    (x - min).abs().max((max - x).abs()).length()
+/// The squared farthest distance from `x` to the box [min, max].
+fn farthest2(x: DVec3, min: DVec3, max: DVec3) -> f64 {
+    (x - min).abs().max((max - x).abs()).length_squared()
 }
 
 /// Of the micro-boxes of [min, max] (m per axis, one layer when `planar`): how many lie in an
 /// inside ball, how many in an outside ball, and how many there are; with `boxes`, each decided
-/// micro-box is listed (the whole box where one ball decides it).
+/// micro-box is listed (the whole box where one ball decides it). Without `counts` the scan
+/// stops once the box is known to be neither all inside nor all outside (then the counts
+/// returned are only below the total).
 fn micro_cover(
     balls: &[Ball],
     min: DVec3,
     max: DVec3,
     planar: bool,
+    counts: bool,
     mut boxes: Option<&mut Boxes>,
 ) -> (usize, usize, usize) {
     let mz = if planar { 1 } else { MICRO };
     let total = MICRO * MICRO * mz;
+    // The balls with a radius, as (centre, squared radius), inside ones and outside ones.
+    let (mut ins, mut outs) = ([(DVec3::ZERO, 0.0); 16], [(DVec3::ZERO, 0.0); 16]);
+    let (mut ni, mut no) = (0, 0);
+    for b in balls {
+        if b.r.inside > 0.0 {
+            ins[ni] = (b.x, b.r.inside * b.r.inside);
+            ni += 1;
+        } else if b.r.outside > 0.0 {
+            outs[no] = (b.x, b.r.outside * b.r.outside);
+            no += 1;
+        }
+    }
+    let (ins, outs) = (&ins[..ni], &outs[..no]);
     let mut whole = |inside: bool| {
         if let Some(b) = boxes.as_deref_mut() {
             b.push((min, max, inside));
         }
     };
-    if balls
-        .iter()
-        .any(|b| b.r.inside > 0.0 && farthest(b.x, min, max) < b.r.inside)
-    {
+    if ins.iter().any(|&(x, r2)| farthest2(x, min, max) < r2) {
         whole(true);
         return (total, 0, total);
     }
-    if balls
-        .iter()
-        .any(|b| b.r.outside > 0.0 && farthest(b.x, min, max) < b.r.outside)
-    {
+    if outs.iter().any(|&(x, r2)| farthest2(x, min, max) < r2) {
         whole(false);
         return (0, total, total);
     }
-    if balls.iter().all(|b| b.r.inside == 0.0 && b.r.outside == 0.0) {
+    if ins.is_empty() && outs.is_empty() {
         return (0, 0, total);
     }
     let d = (max - min) / MICRO as f64;
@@ -356,22 +367,21 @@ fn micro_cover(
                 } else {
                     a + d
                 };
-                if balls
-                    .iter()
-                    .any(|s| s.r.inside > 0.0 && farthest(s.x, a, b) < s.r.inside)
-                {
+                if ins.iter().any(|&(x, r2)| farthest2(x, a, b) < r2) {
                     nin += 1;
                     if let Some(out) = boxes.as_deref_mut() {
                         out.push((a, b, true));
                     }
-                } else if balls
-                    .iter()
-                    .any(|s| s.r.outside > 0.0 && farthest(s.x, a, b) < s.r.outside)
-                {
+                } else if outs.iter().any(|&(x, r2)| farthest2(x, a, b) < r2) {
                     nout += 1;
                     if let Some(out) = boxes.as_deref_mut() {
                         out.push((a, b, false));
                     }
+                }
+                let seen = i + MICRO * (j + MICRO * k) + 1;
+                if !counts && nin < seen && nout < seen {
+                    // Some micro-box is not inside and some is not outside: mixed.
+                    return (nin, nout, total);
                 }
             }
         }

@@ -195,6 +195,13 @@ impl<'a> Certifier<'a> {
         }
     }
 
+    /// Boundary cells decided by sub-box tests even where distance balls would decide them (to
+    /// compare the two; [`Certifier::standard`] chooses).
+    pub fn with_sub_boxes(mut self) -> Self {
+        self.balls = None;
+        self
+    }
+
     /// With adaptive refinement: after the first pass, boundary cells are refined deeper (up to
     /// [`MAX_SUBCELL_LEVELS`]), most undecided volume first, while the sub-box tests fit
     /// `budget` times those of the first pass (0: no refinement past `levels`).
