@@ -165,8 +165,11 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
                 cert + und
             );
             println!(
-                "refinement: {} sub-box tests in the first pass, budget {}, spent {}",
-                r.first_pass_tests, r.budget_tests, r.spent_tests
+                "refinement ({}): {} tests in the first pass (sub-box tests, or lattice samples for the balls), budget {}, spent {}",
+                c.test_used(Mode::Inner).map(|t| t.0).unwrap_or_default(),
+                r.first_pass_tests,
+                r.budget_tests,
+                r.spent_tests
             );
         }
     }

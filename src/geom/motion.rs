@@ -142,23 +142,23 @@ impl Motion {
         Ok(Motion::Keyframes(poses))
     }
 
-    /// A rotation or screw as `(axis, pivot, to − from, advance)` (advance 0 for a rotation);
+    /// A rotation or screw as `(axis, pivot, from, to, advance)` (advance 0 for a rotation);
     /// `None` for other motions.
-    pub fn turn(&self) -> Option<(DVec3, DVec3, f64, f64)> {
+    pub fn turn(&self) -> Option<(DVec3, DVec3, f64, f64, f64)> {
         match *self {
             Motion::Rotation {
                 axis,
                 pivot,
                 from,
                 to,
-            } => Some((axis, pivot, to - from, 0.0)),
+            } => Some((axis, pivot, from, to, 0.0)),
             Motion::Screw {
                 axis,
                 pivot,
                 from,
                 to,
                 advance,
-            } => Some((axis, pivot, to - from, advance)),
+            } => Some((axis, pivot, from, to, advance)),
             _ => None,
         }
     }
@@ -166,23 +166,13 @@ impl Motion {
     /// The pose at parameter `s` (clamped to [0, 1]).
     pub fn pose(&self, s: f64) -> DAffine3 {
         let s = s.clamp(0.0, 1.0);
+        if let Some((axis, pivot, from, to, advance)) = self.turn() {
+            // (A rotation's advance is 0: the translation is the identity, exactly.)
+            return DAffine3::from_translation(axis * (advance * s))
+                * rotation_about(axis, pivot, from + s * (to - from));
+        }
         match self {
-            Motion::Rotation {
-                axis,
-                pivot,
-                from,
-                to,
-            } => rotation_about(*axis, *pivot, from + s * (to - from)),
-            Motion::Screw {
-                axis,
-                pivot,
-                from,
-                to,
-                advance,
-            } => {
-                DAffine3::from_translation(*axis * (advance * s))
-                    * rotation_about(*axis, *pivot, from + s * (to - from))
-            }
+            Motion::Rotation { .. } | Motion::Screw { .. } => DAffine3::IDENTITY, // returned above
             Motion::Translation { path } => DAffine3::from_translation(polyline_at(path, s)),
             Motion::Keyframes(k) => {
                 let n = k.len() - 1;

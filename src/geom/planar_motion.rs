@@ -411,7 +411,7 @@ fn raw_parts(
     out: &mut Vec<(Base, Raw)>,
 ) -> bool {
     let at = |a: f64| s0 + (s1 - s0) * a;
-    if let Some((axis, pivot, delta, advance)) = m.turn() {
+    if let Some((axis, pivot, from, to, advance)) = m.turn() {
         out.push((
             Base {
                 start: m.pose(0.0) * pre,
@@ -421,7 +421,7 @@ fn raw_parts(
             Raw::Turn {
                 axis,
                 pivot,
-                delta,
+                delta: to - from,
                 advance,
                 drift: 0.0,
             },

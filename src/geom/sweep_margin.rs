@@ -487,7 +487,12 @@ impl SweepTables {
                 sweep: d,
                 ..*arc
             };
-            best = best.min(arc_lower_bound(solid.bvh(), self, &ArcSpan::new(piece, sc), best));
+            best = best.min(arc_lower_bound(
+                solid.bvh(),
+                self,
+                &ArcSpan::new(piece, sc),
+                best,
+            ));
             if best <= 2.0 * tol {
                 break;
             }
@@ -515,15 +520,10 @@ impl SweepTables {
         cap: f64,
         tol: f64,
     ) -> Option<BallRadii> {
-        let Motion::Rotation {
-            axis,
-            pivot,
-            from,
-            to,
-        } = motion
-        else {
+        if !matches!(motion, Motion::Rotation { .. }) {
             return None;
-        };
+        }
+        let (axis, pivot, from, to, _) = motion.turn()?;
         let scale = solid.bounds().size().max_element();
         let y0 = self.ends[0].transform_point3(x);
         let (d0, in0) = self.signed_capped(solid, y0, cap + tol, scale);
@@ -533,7 +533,7 @@ impl SweepTables {
                 outside: (d0 - tol).max(0.0),
             });
         }
-        let l = match Arc::new(y0, *axis, *pivot, to - from) {
+        let l = match Arc::new(y0, axis, pivot, to - from) {
             Some(arc) => self.arc_bound_in_pieces(solid, &arc, d0.min(cap), 0.5 * cap, tol),
             None => d0,
         };

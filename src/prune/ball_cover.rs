@@ -139,7 +139,13 @@ impl<'a> BallCover<'a> {
     /// Decide the cell of centre `c` and half-extents `h` (h.z = 0 for a planar grid's section)
     /// down to `levels` halvings.
     pub fn cover(&self, c: DVec3, h: DVec3, planar: bool, levels: u32) -> Cover {
-        self.cover_into(c, h, planar, levels, None, &mut Samples::default(), [0; 3])
+        self.cover_into(
+            (c, h),
+            planar,
+            levels,
+            None,
+            (&mut Samples::default(), [0; 3]),
+        )
     }
 
     /// [`BallCover::cover`] of the cell at grid coordinates `cell`, with the samples of its
@@ -154,41 +160,33 @@ impl<'a> BallCover<'a> {
     ) -> Cover {
         let n = 1u64 << levels;
         let offset = cell.map(|i| i as u64 * n);
-        self.cover_into(c, h, planar, levels, None, samples, offset)
+        self.cover_into((c, h), planar, levels, None, (samples, offset))
     }
 
     /// [`BallCover::cover`], also listing every box it decided as `(min, max, inside)` (for
     /// tests: every point of an inside box must stay inside, every point of an outside box
     /// must leave).
-    pub fn cover_boxes(
-        &self,
-        c: DVec3,
-        h: DVec3,
-        planar: bool,
-        levels: u32,
-    ) -> (Cover, Boxes) {
+    pub fn cover_boxes(&self, c: DVec3, h: DVec3, planar: bool, levels: u32) -> (Cover, Boxes) {
         let mut boxes = Vec::new();
         let cover = self.cover_into(
-            c,
-            h,
+            (c, h),
             planar,
             levels,
             Some(&mut boxes),
-            &mut Samples::default(),
-            [0; 3],
+            (&mut Samples::default(), [0; 3]),
         );
         (cover, boxes)
     }
 
+    /// The cover of the cell (c, h), listing decided boxes to `boxes`, with the samples `seen`
+    /// keyed by lattice point plus `offset` (the cell's first lattice point over the grid).
     fn cover_into(
         &self,
-        c: DVec3,
-        h: DVec3,
+        (c, h): (DVec3, DVec3),
         planar: bool,
         levels: u32,
         boxes: Option<&mut Boxes>,
-        seen: &mut Samples,
-        offset: [u64; 3],
+        (seen, offset): (&mut Samples, [u64; 3]),
     ) -> Cover {
         let n = 1u32 << levels;
         let mut lat = Lattice {
@@ -421,7 +419,12 @@ mod tests {
     /// Every decided box of cells around the surface, sampled at its corners, edge and face
     /// midpoints, centre and random interior points: (points checked, points on the wrong side,
     /// inside volume, outside volume).
-    fn check(cover: &BallCover, solid: &MeshSolid, m: &Motion, seed: u64) -> (usize, usize, f64, f64) {
+    fn check(
+        cover: &BallCover,
+        solid: &MeshSolid,
+        m: &Motion,
+        seed: u64,
+    ) -> (usize, usize, f64, f64) {
         let mut rng = Rng(seed);
         let bvh = solid.bvh();
         let (mut n, mut bad, mut vin, mut vout) = (0, 0, 0.0, 0.0);
@@ -429,7 +432,11 @@ mod tests {
             // A cell about a random triangle's random point.
             let t = bvh.tris[(rng.unit() * bvh.tris.len() as f64) as usize % bvh.tris.len()];
             let (a, b) = (rng.unit(), rng.unit());
-            let (a, b) = if a + b > 1.0 { (1.0 - a, 1.0 - b) } else { (a, b) };
+            let (a, b) = if a + b > 1.0 {
+                (1.0 - a, 1.0 - b)
+            } else {
+                (a, b)
+            };
             let p = t[0] + a * (t[1] - t[0]) + b * (t[2] - t[0]);
             let e = 0.8 + 0.8 * rng.unit();
             let c = p + DVec3::new(rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5) * e;
@@ -477,7 +484,10 @@ mod tests {
             let (n, bad, vin, vout) = check(&cover, &solid, m, 11 + i as u64);
             assert_eq!(bad, 0, "motion {i}: {bad} of {n} points on the wrong side");
             assert!(n > 2000, "motion {i}: only {n} points checked");
-            assert!(vin > 0.0 && vout > 0.0, "motion {i}: inside {vin}, outside {vout}");
+            assert!(
+                vin > 0.0 && vout > 0.0,
+                "motion {i}: inside {vin}, outside {vout}"
+            );
             // A wrong method: balls of the start pose's distance, as if the part did not move.
             let wrong = BallCover {
                 start_only: true,
@@ -488,7 +498,10 @@ mod tests {
                 "motion {i}: {n} points, inside {vin:.3}, outside {vout:.3}; start-pose balls: {bad} of {nw} wrong"
             );
             let n = nw;
-            assert!(bad > 0, "motion {i}: the start-pose balls were not caught ({n} points)");
+            assert!(
+                bad > 0,
+                "motion {i}: the start-pose balls were not caught ({n} points)"
+            );
         }
     }
 

@@ -22,14 +22,16 @@
 //! is not halved along it; otherwise boxes are halved along every axis.
 //!
 //! Under a rotation about an axis that is not a grid axis, boundary cells are decided instead by
-//! distance balls at lattice samples ([`BallCover`], from [`BALL_LEVELS`] levels, deeper under
-//! the budget): no face is parallel to such an axis, so a sub-box test halves boxes along every
+//! distance balls at lattice samples ([`BallCover`], [`BALL_LEVELS`] levels; deeper only under an
+//! explicit budget, [`BALL_REFINE_BUDGET`] being none): no face is parallel to such an axis, so a sub-box test halves boxes along every
 //! axis (8 children a level) and its disc × slab region is loose, while a sample's ball reaches
-//! the boundary of the feasible set itself. Measured on the oblique bracket at voxel 0.5 (one
-//! machine, consecutive runs, no adaptive pass): balls at 2 levels certify −4.63% of V∞ in
-//! 3.6 s, sub-box tests at 3 levels −5.28% in 5.4 s; about a grid axis the sub-box tests win (the
-//! latch at voxel 0.25: −1.04% in 0.28 s against −0.86% in 6.0 s; the rocker arm at 128 voxels:
-//! −3.52% in 2.6 s against −4.35% in 5.5 s), so they stay there.
+//! the boundary of the feasible set itself. Measured (`cargo bench --bench unsweep -- oblique
+//! subbox`, one run) on the oblique bracket at voxel 0.25: balls at 2 levels certify −1.77% of
+//! V∞ in 22.2 s, sub-box tests at 3 levels with the adaptive budget −2.50% in 25.5 s. About a
+//! grid axis the sub-box tests win (consecutive runs of a first version of the balls, arc pieces
+//! as long as the cell's diagonal and no shared samples, no adaptive pass: the latch at voxel 0.25,
+//! −1.04% in 0.28 s against −0.86% in 6.0 s; the rocker arm at 128 voxels, −3.52% in 2.6 s
+//! against −4.35% in 5.5 s), so they stay there.
 //!
 //! Under a planar motion a boundary cell's swept-slab test collects every triangle in its reach,
 //! and its sub-cells (and their probes) test only those, passing their own lists down: a sub-box
@@ -46,9 +48,9 @@ use crate::geom::motion::Motion;
 use crate::geom::planar_motion::PlanarMotion;
 use crate::geom::planar_sweep::{Near, SlabSweep, Sweep as SlabVerdict};
 use crate::geom::pmc::MeshSolid;
-use crate::prune::ball_cover::{BallCover, Cover, Samples};
 use crate::geom::trajectory::{ball_sweep_clear, has_exact_test, trajectory_meets_surface};
 use crate::geom::{GridSpec, Solid};
+use crate::prune::ball_cover::{BallCover, Cover, Samples};
 
 /// Levels of sub-cells below every grid cell at the boundary: down to 1/8 of the cell's edge.
 pub const SUBCELL_LEVELS: u32 = 3;
@@ -551,13 +553,7 @@ impl<'a> Certifier<'a> {
             let idx = spec.index(lo[0], lo[1], lo[2]);
             if mask[idx] {
                 let (t, all_in) = match &self.balls {
-                    Some(b) => tally_of(b.cover_shared(
-                        (c, h),
-                        planar,
-                        self.levels,
-                        lo,
-                        samples,
-                    )),
+                    Some(b) => tally_of(b.cover_shared((c, h), planar, self.levels, lo, samples)),
                     None => self.boundary_cell(c, h, planar, self.levels, verdict),
                 };
                 if all_in {

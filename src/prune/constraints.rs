@@ -135,8 +135,7 @@ impl PointwiseConstraint for ContainmentUnderMotion {
                     self.name
                 )));
             }
-            let c = Certifier::standard(&self.envelope, &self.motion)
-                .classify(spec, mask);
+            let c = Certifier::standard(&self.envelope, &self.motion).classify(spec, mask);
             return Ok(Classified {
                 cells: c.cells,
                 certified_volume: Some(c.certified_volume),
