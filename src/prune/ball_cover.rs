@@ -35,8 +35,10 @@ use crate::geom::motion::Motion;
 use crate::geom::pmc::MeshSolid;
 use crate::geom::sweep_margin::{BallRadii, SweepTables};
 
-/// Micro-boxes per axis of each box, for the cover test.
-pub const MICRO: usize = 4;
+/// Micro-boxes per axis of each box, for the cover test (measured on the oblique bracket at
+/// voxel 0.5, 2 levels: 4 → −3.76% of V∞ in 4.5 CPU s, 8 → −2.78% in 6.8 s, 16 → −2.30% in
+/// 23.5 s).
+pub const MICRO: usize = 8;
 
 /// The ball certificates of one envelope under one rotation.
 pub struct BallCover<'a> {
@@ -425,10 +427,13 @@ mod tests {
         m: &Motion,
         seed: u64,
     ) -> (usize, usize, f64, f64) {
+        // Cells from one stream, sample points from another: the cells do not depend on how
+        // many boxes were decided.
         let mut rng = Rng(seed);
+        let mut pick = Rng(seed ^ 0x9e37_79b9_7f4a_7c15);
         let bvh = solid.bvh();
         let (mut n, mut bad, mut vin, mut vout) = (0, 0, 0.0, 0.0);
-        for _ in 0..12 {
+        for _ in 0..16 {
             // A cell about a random triangle's random point.
             let t = bvh.tris[(rng.unit() * bvh.tris.len() as f64) as usize % bvh.tris.len()];
             let (a, b) = (rng.unit(), rng.unit());
@@ -441,7 +446,7 @@ mod tests {
             let e = 0.8 + 0.8 * rng.unit();
             let c = p + DVec3::new(rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5) * e;
             let h = DVec3::splat(0.5 * e);
-            let (got, boxes) = cover.cover_boxes(c, h, false, 3);
+            let (got, boxes) = cover.cover_boxes(c, h, false, 2);
             vin += got.inside;
             vout += got.outside;
             for (lo, hi, inside) in boxes {
@@ -452,7 +457,7 @@ mod tests {
                     pts.push(lo + (hi - lo) * w);
                 }
                 for _ in 0..2 {
-                    let w = DVec3::new(rng.unit(), rng.unit(), rng.unit());
+                    let w = DVec3::new(pick.unit(), pick.unit(), pick.unit());
                     pts.push(lo + (hi - lo) * w);
                 }
                 for x in pts {

@@ -26,8 +26,8 @@
 //! explicit budget, [`BALL_REFINE_BUDGET`] being none): no face is parallel to such an axis, so a sub-box test halves boxes along every
 //! axis (8 children a level) and its disc × slab region is loose, while a sample's ball reaches
 //! the boundary of the feasible set itself. Measured (`cargo bench --bench unsweep -- oblique
-//! subbox`, one run) on the oblique bracket at voxel 0.25: balls at 2 levels certify −1.77% of
-//! V∞ in 22.2 s, sub-box tests at 3 levels with the adaptive budget −2.50% in 25.5 s. About a
+//! subbox`, one run) on the oblique bracket at voxel 0.25: balls at 2 levels certify −1.28% of
+//! V∞ in 30.5 s, sub-box tests at 3 levels with the adaptive budget −2.50% in 25.6 s. About a
 //! grid axis the sub-box tests win (consecutive runs of a first version of the balls, arc pieces
 //! as long as the cell's diagonal and no shared samples, no adaptive pass: the latch at voxel 0.25,
 //! −1.04% in 0.28 s against −0.86% in 6.0 s; the rocker arm at 128 voxels, −3.52% in 2.6 s
