@@ -424,6 +424,138 @@ fn arc_lower_bound(bvh: &TriangleBvh, planes: &SweepTables, span: &ArcSpan, cap:
     best
 }
 
+/// Radii of the balls about a point that a rotation's arc certifies: `(inside, outside)`, at
+/// most one of them positive ([`SweepTables::ball_radii`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BallRadii {
+    /// Every point within this distance of the point stays inside the solid at every pose.
+    pub inside: f64,
+    /// Every point within this distance of the point is outside the solid at some pose.
+    pub outside: f64,
+}
+
+/// The most pieces an arc is cut into for [`SweepTables::ball_radii`] (a power of two).
+pub const MAX_ARC_PIECES: usize = 64;
+
+impl SweepTables {
+    /// The distance from `p` to the surface up to `cap` (`cap` where none is nearer) and
+    /// whether `p` is inside: [`SweepTables::signed`] with the search stopped at `cap`.
+    fn signed_capped(&self, solid: &MeshSolid, p: DVec3, cap: f64, scale: f64) -> (f64, bool) {
+        let (d2, slot) = self.nearest(solid.bvh(), p, cap * cap);
+        if slot == usize::MAX {
+            return (cap, solid.contains(p));
+        }
+        let d = d2.sqrt();
+        if d == 0.0 {
+            return (0.0, false);
+        }
+        if self.orient != 0.0 {
+            let f = &self.faces[slot];
+            let pd = f.n.dot(p) - f.nk;
+            if !f.flat && pd.abs() >= d * (1.0 - 1e-9) && d > 1e-9 * scale {
+                return (d, pd * self.orient < 0.0);
+            }
+        }
+        (d, solid.contains(p))
+    }
+
+    /// `min(target, L)` with L a lower bound of the distance from `arc` to the surface: the least
+    /// bound of [`arc_lower_bound`] over equal pieces of the arc no longer than `len` (at most
+    /// [`MAX_ARC_PIECES`]). A face's bound takes the least plane and edge distances over the
+    /// piece independently, which on a long arc can be far below the true distance (the arc
+    /// passes beside a long facet, beyond one edge here and another there); over a short piece
+    /// it is near it. (Halving pieces only where their bound is low was tried: the boxes of the
+    /// long pieces hold many faces, and it cost about 5× more on the oblique bracket.)
+    fn arc_bound_in_pieces(
+        &self,
+        solid: &MeshSolid,
+        arc: &Arc,
+        target: f64,
+        len: f64,
+        tol: f64,
+    ) -> f64 {
+        let k = ((arc.rho * arc.sweep / len.max(f64::MIN_POSITIVE)).ceil() as usize)
+            .clamp(1, MAX_ARC_PIECES);
+        let d = arc.sweep / k as f64;
+        let sc = d.sin_cos();
+        let mut best = target;
+        for j in 0..k {
+            let (sn, cs) = (j as f64 * d).sin_cos();
+            let piece = Arc {
+                e1: cs * arc.e1 + sn * arc.e2,
+                e2: -sn * arc.e1 + cs * arc.e2,
+                sweep: d,
+                ..*arc
+            };
+            best = best.min(arc_lower_bound(
+                solid.bvh(),
+                self,
+                &ArcSpan::new(piece, sc),
+                best,
+            ));
+            if best <= 2.0 * tol {
+                break;
+            }
+        }
+        best
+    }
+
+    /// The distance-ball certificates of `x` under the rotation `motion` (the motion these
+    /// tables were built for), radii capped at `cap`, less `tol`:
+    ///
+    /// - inside: where `x` starts inside at distance d0 from the surface and the lower bound L
+    ///   of the distance from its arc to the surface (`arc_bound_in_pieces`, pieces no longer
+    ///   than `cap / 2`, capped at d0 and `cap`) is positive, the arc — connected, starting inside — never comes within L of the surface,
+    ///   so the moved `x` is inside at depth at least L at every pose, and every point within
+    ///   L of `x` stays within L of the moved `x` (the motion is rigid): inside all along;
+    /// - outside: where `x` is outside at distance d at the start, the end or half-way, every
+    ///   point within d of `x` is outside at that pose.
+    ///
+    /// `None` for motions other than rotations.
+    pub fn ball_radii(
+        &self,
+        solid: &MeshSolid,
+        motion: &Motion,
+        x: DVec3,
+        cap: f64,
+        tol: f64,
+    ) -> Option<BallRadii> {
+        if !matches!(motion, Motion::Rotation { .. }) {
+            return None;
+        }
+        let (axis, pivot, from, to, _) = motion.turn()?;
+        let scale = solid.bounds().size().max_element();
+        let y0 = self.ends[0].transform_point3(x);
+        let (d0, in0) = self.signed_capped(solid, y0, cap + tol, scale);
+        if !in0 {
+            return Some(BallRadii {
+                inside: 0.0,
+                outside: (d0 - tol).max(0.0),
+            });
+        }
+        let l = match Arc::new(y0, axis, pivot, to - from) {
+            Some(arc) => self.arc_bound_in_pieces(solid, &arc, d0.min(cap), 0.5 * cap, tol),
+            None => d0,
+        };
+        if l > 2.0 * tol {
+            return Some(BallRadii {
+                inside: (l - tol).min(cap),
+                outside: 0.0,
+            });
+        }
+        for pose in [self.ends[1], motion.pose(0.5)] {
+            let (d, inside) = self.signed_capped(solid, pose.transform_point3(x), cap + tol, scale);
+            if !inside {
+                return Some(BallRadii {
+                    inside: 0.0,
+                    outside: (d - tol).max(0.0),
+                });
+            }
+        }
+        Some(BallRadii::default())
+    }
+}
+
 /// A margin −msd at a point, as far as it was evaluated ([`SweptMargin::margin_until`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum MarginAt {
