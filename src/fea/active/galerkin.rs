@@ -120,42 +120,53 @@ impl FirstLevel {
         scale: &[f64],
         patterns: &[u32],
     ) -> Vec<f32> {
-        let d = interp.dim;
-        let nd = d << d;
-        let nc = 1usize << d;
-        let mut out = vec![0.0f32; children.len() * nd * nd];
-        out.par_chunks_mut(nd * nd).zip(children).for_each_init(
-            || (vec![0.0; nd * nd], vec![0.0; nd * nd], vec![0.0; nd * nd]),
-            |(acc, t, masked), (o, ch)| {
-                acc.fill(0.0);
-                for (p, &c) in ch[..nc].iter().enumerate() {
-                    if c == NONE {
-                        continue;
-                    }
-                    let c = c as usize;
-                    let s = scale[c];
-                    if patterns[c] == 0 {
-                        for (a, m) in acc.iter_mut().zip(&self.products[p]) {
-                            *a += s * m;
-                        }
-                    } else {
-                        let pat = patterns[c];
-                        for i in 0..nd {
-                            for j in 0..nd {
-                                let fixed = (pat >> i | pat >> j) & 1 == 1;
-                                masked[i * nd + j] = if fixed { 0.0 } else { s * ke[i * nd + j] };
-                            }
-                        }
-                        interp.add_product(p, masked, t, acc);
+        let nd = interp.dim << interp.dim;
+        per_coarse_element(interp.dim, children, |p, c, t, masked, acc| {
+            let s = scale[c];
+            if patterns[c] == 0 {
+                for (a, m) in acc.iter_mut().zip(&self.products[p]) {
+                    *a += s * m;
+                }
+            } else {
+                let pat = patterns[c];
+                for i in 0..nd {
+                    for j in 0..nd {
+                        let fixed = (pat >> i | pat >> j) & 1 == 1;
+                        masked[i * nd + j] = if fixed { 0.0 } else { s * ke[i * nd + j] };
                     }
                 }
-                for (o, a) in o.iter_mut().zip(acc.iter()) {
-                    *o = *a as f32;
-                }
-            },
-        );
-        out
+                interp.add_product(p, masked, t, acc);
+            }
+        })
     }
+}
+
+/// Per coarse element (its children listed in `children`), the single-precision sum over its
+/// present children of `add(p, child, t, k, acc)`, which adds child `child` at offset `p` to
+/// the f64 accumulator `acc` (`t` and `k` are `nd × nd` scratch).
+fn per_coarse_element(
+    dim: usize,
+    children: &[[u32; 8]],
+    add: impl Fn(usize, usize, &mut [f64], &mut [f64], &mut [f64]) + Sync,
+) -> Vec<f32> {
+    let nd = dim << dim;
+    let nc = 1usize << dim;
+    let mut out = vec![0.0f32; children.len() * nd * nd];
+    out.par_chunks_mut(nd * nd).zip(children).for_each_init(
+        || (vec![0.0; nd * nd], vec![0.0; nd * nd], vec![0.0; nd * nd]),
+        |(acc, t, k), (o, ch)| {
+            acc.fill(0.0);
+            for (p, &c) in ch[..nc].iter().enumerate() {
+                if c != NONE {
+                    add(p, c as usize, t, k, acc);
+                }
+            }
+            for (o, a) in o.iter_mut().zip(acc.iter()) {
+                *o = *a as f32;
+            }
+        },
+    );
+    out
 }
 
 /// Element matrices of the coarse elements whose children (on a coarse level themselves) are
@@ -165,30 +176,13 @@ pub fn matrices_from_level(
     children: &[[u32; 8]],
     fine: &[f32],
 ) -> Vec<f32> {
-    let d = interp.dim;
-    let nd = d << d;
-    let nc = 1usize << d;
-    let mut out = vec![0.0f32; children.len() * nd * nd];
-    out.par_chunks_mut(nd * nd).zip(children).for_each_init(
-        || (vec![0.0; nd * nd], vec![0.0; nd * nd], vec![0.0; nd * nd]),
-        |(acc, t, k), (o, ch)| {
-            acc.fill(0.0);
-            for (p, &c) in ch[..nc].iter().enumerate() {
-                if c == NONE {
-                    continue;
-                }
-                let c = c as usize;
-                for (kv, f) in k.iter_mut().zip(&fine[c * nd * nd..(c + 1) * nd * nd]) {
-                    *kv = f64::from(*f);
-                }
-                interp.add_product(p, k, t, acc);
-            }
-            for (o, a) in o.iter_mut().zip(acc.iter()) {
-                *o = *a as f32;
-            }
-        },
-    );
-    out
+    let nd = interp.dim << interp.dim;
+    per_coarse_element(interp.dim, children, |p, c, t, k, acc| {
+        for (kv, f) in k.iter_mut().zip(&fine[c * nd * nd..(c + 1) * nd * nd]) {
+            *kv = f64::from(*f);
+        }
+        interp.add_product(p, k, t, acc);
+    })
 }
 
 #[cfg(test)]

@@ -18,11 +18,8 @@ use crate::fea::active::kernel::{self, Matrices};
 use crate::fea::active::level::ActiveLevel;
 use crate::fea::active::transfer::Transfer;
 use crate::fea::direct::{DirectSolver, Symbolic};
-use crate::fea::multigrid::chebyshev::{self, Bounds, Recurrence};
-use crate::fea::multigrid::{
-    MultigridOptions, Smoother, chebyshev_step, inverse_diagonal, jacobi_first, jacobi_update,
-    mask_zero,
-};
+use crate::fea::multigrid::chebyshev::{self, Bounds};
+use crate::fea::multigrid::{MultigridOptions, SmoothLevel, Smoother, inverse_diagonal, mask_zero};
 
 /// Work vectors of a coarse level.
 #[derive(Default)]
@@ -367,35 +364,12 @@ impl ActiveHierarchy {
         dir: &mut Vec<f64>,
         from_zero: bool,
     ) {
-        let inv = &self.inv_diag[l];
-        match self.opts.smoother {
-            Smoother::Jacobi => {
-                let mut sweeps = self.opts.sweeps;
-                if from_zero {
-                    jacobi_first(x, b, inv);
-                    sweeps -= 1;
-                }
-                for _ in 0..sweeps {
-                    self.apply_level(l, x, t);
-                    jacobi_update(x, b, t, inv);
-                }
-            }
-            Smoother::Chebyshev => {
-                let mut rec = Recurrence::new(self.bounds[l]);
-                dir.resize(x.len(), 0.0);
-                if from_zero {
-                    x.fill(0.0);
-                    chebyshev_step(x, dir, b, None, inv, 0.0, rec.first());
-                } else {
-                    self.apply_level(l, x, t);
-                    chebyshev_step(x, dir, b, Some(t), inv, 0.0, rec.first());
-                }
-                for _ in 1..self.opts.sweeps {
-                    self.apply_level(l, x, t);
-                    let (c_old, c_res) = rec.step();
-                    chebyshev_step(x, dir, b, Some(t), inv, c_old, c_res);
-                }
-            }
-        }
+        let level = SmoothLevel {
+            smoother: self.opts.smoother,
+            sweeps: self.opts.sweeps,
+            bounds: self.bounds[l],
+            inv_diag: &self.inv_diag[l],
+        };
+        level.smooth(|x, y| self.apply_level(l, x, y), b, x, t, dir, from_zero);
     }
 }

@@ -142,7 +142,7 @@ impl Work {
 const PAR_MIN_LEN: usize = 16 * 1024;
 
 /// `x = d ∘ b` (the first Jacobi sweep from zero).
-pub(crate) fn jacobi_first(x: &mut [f64], b: &[f64], d: &[f32]) {
+fn jacobi_first(x: &mut [f64], b: &[f64], d: &[f32]) {
     let f = |((x, b), d): ((&mut f64, &f64), &f32)| *x = f64::from(*d) * b;
     if x.len() < PAR_MIN_LEN {
         x.iter_mut().zip(b).zip(d).for_each(f);
@@ -153,7 +153,7 @@ pub(crate) fn jacobi_first(x: &mut [f64], b: &[f64], d: &[f32]) {
 
 /// One Chebyshev step: `d = c_old d + c_res D⁻¹ (b − t)` (`t = A x`, or 0 when `None`),
 /// then `x += d`.
-pub(crate) fn chebyshev_step(
+fn chebyshev_step(
     x: &mut [f64],
     d: &mut [f64],
     b: &[f64],
@@ -190,7 +190,7 @@ pub(crate) fn chebyshev_step(
 }
 
 /// `x += d ∘ (b − t)` with `t = A x` (a Jacobi sweep).
-pub(crate) fn jacobi_update(x: &mut [f64], b: &[f64], t: &[f64], d: &[f32]) {
+fn jacobi_update(x: &mut [f64], b: &[f64], t: &[f64], d: &[f32]) {
     let f = |(((x, b), t), d): (((&mut f64, &f64), &f64), &f32)| *x += f64::from(*d) * (b - t);
     if x.len() < PAR_MIN_LEN {
         x.iter_mut().zip(b).zip(t).zip(d).for_each(f);
@@ -449,13 +449,6 @@ impl Hierarchy {
         self.vcycle(op, 0, r, z, scratch);
     }
 
-    /// `x += ω D⁻¹ (b − A x)` on level `l`, `t` scratch.
-    fn smooth(&self, op: &FineOperator, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
-        let lv = &self.levels[l];
-        apply_level(op, lv, x, t);
-        jacobi_update(x, b, t, &lv.inv_diag);
-    }
-
     /// One V-cycle for `A_l x = b` on level `l`, from `x = 0`; `t` is scratch.
     fn vcycle(&mut self, op: &FineOperator, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
         let last = self.levels.len() - 1;
@@ -502,48 +495,72 @@ impl Hierarchy {
         d: &mut Vec<f64>,
         from_zero: bool,
     ) {
-        match self.smoother {
-            Smoother::Jacobi => {
-                let mut sweeps = self.sweeps;
-                if from_zero {
-                    jacobi_first(x, b, &self.levels[l].inv_diag);
-                    sweeps -= 1;
-                }
-                for _ in 0..sweeps {
-                    self.smooth(op, l, b, x, t);
-                }
-            }
-            Smoother::Chebyshev => self.chebyshev(op, l, b, x, t, d, from_zero),
-        }
+        let lv = &self.levels[l];
+        let level = SmoothLevel {
+            smoother: self.smoother,
+            sweeps: self.sweeps,
+            bounds: lv.bounds,
+            inv_diag: &lv.inv_diag,
+        };
+        level.smooth(|x, y| apply_level(op, lv, x, y), b, x, t, d, from_zero);
     }
+}
 
-    /// `sweeps` steps of the Chebyshev recurrence on level `l` ([`chebyshev`]); `from_zero`
-    /// skips the first residual (`x = 0`, `r = b`).
+/// One level's smoother as both hierarchies (dense and [`crate::fea::active`]) run it.
+pub(crate) struct SmoothLevel<'a> {
+    /// Chebyshev or Jacobi.
+    pub smoother: Smoother,
+    /// Jacobi sweeps or the Chebyshev degree.
+    pub sweeps: usize,
+    /// The Chebyshev interval (unused by Jacobi).
+    pub bounds: chebyshev::Bounds,
+    /// `ω / diag` (Jacobi) or `1 / diag` (Chebyshev), zero at masked dofs.
+    pub inv_diag: &'a [f32],
+}
+
+impl SmoothLevel<'_> {
+    /// Smooth `A x = b` (`apply` is `y = A x`): from `x = 0` when `from_zero`, else from `x`;
+    /// `t` and `d` are scratch. Jacobi: `sweeps` damped sweeps. Chebyshev: `sweeps` steps of
+    /// the recurrence ([`chebyshev`]).
     #[allow(clippy::too_many_arguments)]
-    fn chebyshev(
+    pub fn smooth(
         &self,
-        op: &FineOperator,
-        l: usize,
+        apply: impl Fn(&[f64], &mut [f64]),
         b: &[f64],
         x: &mut [f64],
         t: &mut [f64],
         d: &mut Vec<f64>,
         from_zero: bool,
     ) {
-        let lv = &self.levels[l];
-        let mut rec = chebyshev::Recurrence::new(lv.bounds);
-        d.resize(x.len(), 0.0);
-        if from_zero {
-            x.fill(0.0);
-            chebyshev_step(x, d, b, None, &lv.inv_diag, 0.0, rec.first());
-        } else {
-            apply_level(op, lv, x, t);
-            chebyshev_step(x, d, b, Some(t), &lv.inv_diag, 0.0, rec.first());
-        }
-        for _ in 1..self.sweeps {
-            apply_level(op, lv, x, t);
-            let (c_old, c_res) = rec.step();
-            chebyshev_step(x, d, b, Some(t), &lv.inv_diag, c_old, c_res);
+        let inv = self.inv_diag;
+        match self.smoother {
+            Smoother::Jacobi => {
+                let mut sweeps = self.sweeps;
+                if from_zero {
+                    jacobi_first(x, b, inv);
+                    sweeps -= 1;
+                }
+                for _ in 0..sweeps {
+                    apply(x, t);
+                    jacobi_update(x, b, t, inv);
+                }
+            }
+            Smoother::Chebyshev => {
+                let mut rec = chebyshev::Recurrence::new(self.bounds);
+                d.resize(x.len(), 0.0);
+                if from_zero {
+                    x.fill(0.0);
+                    chebyshev_step(x, d, b, None, inv, 0.0, rec.first());
+                } else {
+                    apply(x, t);
+                    chebyshev_step(x, d, b, Some(t), inv, 0.0, rec.first());
+                }
+                for _ in 1..self.sweeps {
+                    apply(x, t);
+                    let (c_old, c_res) = rec.step();
+                    chebyshev_step(x, d, b, Some(t), inv, c_old, c_res);
+                }
+            }
         }
     }
 }
