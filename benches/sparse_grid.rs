@@ -1,6 +1,11 @@
 //! Sparse active grid benchmark: cost follows the material, not the box.
 //!
-//! `cargo bench --bench sparse_grid -- [tube] [big] [--scale N]`.
+//! `cargo bench --bench sparse_grid -- [tube] [big] [kernel] [--scale N]`.
+//!
+//! `kernel`: one fine-level `y = K x` on the tube (scale N) and on a solid box of about the
+//! same cell count, per element and apply: the coloured element kernel in each instruction set
+//! this CPU runs, the node-gather formulation it replaced (written here, the reference), and
+//! the dense structured AVX-512/AVX2 operator on the solid box, all in the same run.
 //!
 //! `tube`: a hollow tube (outer radius 12,
 //! inner 9, length 48 voxels; 10k cells) placed in boxes of 1×, 8× and 64× its bounding box,
@@ -142,19 +147,147 @@ fn big() {
     );
 }
 
+/// The node-gather formulation of `y = K x` with a shared scaled matrix (the sparse kernel
+/// before the coloured element kernel): per node, per incident element, the element's values
+/// gathered and the node's rows applied.
+fn apply_gather(level: &ActiveLevel, ke: &[f64], scale: &[f64], x: &[f64], y: &mut [f64]) {
+    y.par_chunks_mut(3 * 2048).enumerate().for_each(|(c, ys)| {
+        let first = c * 2048;
+        let mut xe = [0.0f64; 24];
+        for (i, yn) in ys.chunks_exact_mut(3).enumerate() {
+            let n = first + i;
+            let mut acc = [[0.0f64; 4]; 3];
+            for (l, &e) in level.incidence[n].iter().enumerate() {
+                if e == u32::MAX {
+                    continue;
+                }
+                let e = e as usize;
+                for (mi, &node) in level.conn[e].iter().enumerate() {
+                    for a in 0..3 {
+                        xe[3 * mi + a] = scale[e] * x[3 * node as usize + a];
+                    }
+                }
+                for (r, acc_r) in acc.iter_mut().enumerate() {
+                    let k = 3 * l + r;
+                    for (kc, xc) in ke[k * 24..(k + 1) * 24]
+                        .chunks_exact(4)
+                        .zip(xe.chunks_exact(4))
+                    {
+                        for q in 0..4 {
+                            acc_r[q] += kc[q] * xc[q];
+                        }
+                    }
+                }
+            }
+            for (y, a) in yn.iter_mut().zip(&acc) {
+                *y = (a[0] + a[1]) + (a[2] + a[3]);
+            }
+        }
+    });
+}
+
+/// Seconds per call of `f`: the least of 5 runs of `reps` calls.
+fn per_call(reps: usize, mut f: impl FnMut()) -> f64 {
+    (0..5)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            for _ in 0..reps {
+                f();
+            }
+            t.elapsed().as_secs_f64() / reps as f64
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The kernel table (see the module docs).
+fn kernels(s: usize) {
+    use feasible::fea::active::kernel::{self, Isa, Matrices};
+    let model = tube(1, s);
+    let mask = model.active.clone().expect("tube mask");
+    let lat = model.lattice;
+    let level = ActiveLevel::new(lat, BrickSet::from_mask(3, lat.elems, &mask)).expect("level");
+    let ke = model.element.stiffness.clone();
+    let ne = level.num_elems();
+    let scale: Vec<f64> = (0..ne).map(|e| 1.0 + (e % 7) as f64 * 0.1).collect();
+    let x: Vec<f64> = (0..level.num_dofs())
+        .map(|i| ((i * 7919) % 1000) as f64 * 1e-3)
+        .collect();
+    let mut y = vec![0.0; x.len()];
+    let reps = (2_000_000 / ne).max(3);
+    println!("| kernel | elements | ns per element per apply | vs node gather |");
+    println!("|---|---|---|---|");
+    let gather = per_call(reps, || apply_gather(&level, &ke, &scale, &x, &mut y));
+    let mut reference = y.clone();
+    apply_gather(&level, &ke, &scale, &x, &mut reference);
+    println!(
+        "| sparse node gather (previous) | {ne} | {:.1} | 1.00 |",
+        1e9 * gather / ne as f64
+    );
+    let best = Isa::best();
+    for isa in [Isa::Portable, Isa::Avx2, Isa::Avx512] {
+        if (isa == Isa::Avx512 && best != Isa::Avx512)
+            || (isa == Isa::Avx2 && best == Isa::Portable)
+        {
+            continue;
+        }
+        let m = Matrices::Shared {
+            ke: &ke,
+            scale: &scale,
+        };
+        let t = per_call(reps, || kernel::apply_with(isa, &level, m, &x, &mut y));
+        let err = y
+            .iter()
+            .zip(&reference)
+            .fold(0.0f64, |a, (p, q)| a.max((p - q).abs()));
+        println!(
+            "| sparse coloured elements, {isa:?} | {ne} | {:.1} | {:.2} (max diff {err:.1e}) |",
+            1e9 * t / ne as f64,
+            gather / t
+        );
+    }
+    // The dense operator on a solid box of about as many cells.
+    let side = (ne as f64).cbrt().round() as usize;
+    let dims = [side, side, side];
+    let dense = Lattice::new(3, dims);
+    let nb = dense.num_elems();
+    let scale_b: Vec<f64> = (0..nb).map(|e| 1.0 + (e % 7) as f64 * 0.1).collect();
+    let xb: Vec<f64> = (0..dense.num_dofs())
+        .map(|i| ((i * 7919) % 1000) as f64 * 1e-3)
+        .collect();
+    let mut yb = vec![0.0; xb.len()];
+    let op = feasible::fea::operator::FineOperator {
+        lat: dense,
+        ke: &ke,
+        scale: &scale_b,
+        fixed: &[],
+    };
+    let t = per_call(reps, || op.apply_free(&xb, &mut yb));
+    println!(
+        "| dense structured, solid {side}³ box | {nb} | {:.1} | {:.2} |",
+        1e9 * t / nb as f64,
+        (gather / ne as f64) / (t / nb as f64)
+    );
+}
+
 fn main() {
     let args = common::args();
+    let s = args
+        .iter()
+        .position(|a| a == "--scale")
+        .and_then(|i| args.get(i + 1)?.parse().ok())
+        .unwrap_or(1);
+    if args.iter().any(|a| a == "kernel") {
+        kernels(s);
+        if !args.iter().any(|a| a == "tube" || a == "big") {
+            return;
+        }
+    }
     if args.iter().any(|a| a == "big") {
         big();
         if !args.iter().any(|a| a == "tube") {
             return;
         }
     }
-    let s = args
-        .iter()
-        .position(|a| a == "--scale")
-        .and_then(|i| args.get(i + 1)?.parse().ok())
-        .unwrap_or(1);
     println!(
         "| box / tube bbox | box cells | tube cells | layout | solve s | CG it | levels | hierarchy MiB | peak RSS MiB |"
     );

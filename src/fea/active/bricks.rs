@@ -215,6 +215,20 @@ impl BrickSet {
         out
     }
 
+    /// The cell ranks of each brick (`start..end`, in key order), split by colour: the parity
+    /// of the brick's coordinates, `2^dim` colours. Two bricks of one colour are at least one
+    /// brick apart along some axis, so their cells share no corner: the cells of one colour's
+    /// bricks can scatter to their corners concurrently without conflicts.
+    pub fn colour_ranges(&self) -> Vec<Vec<(u32, u32)>> {
+        let mut out = vec![Vec::new(); 1 << self.dim];
+        for (i, &key) in self.keys.iter().enumerate() {
+            let c = unmorton(key, self.dim);
+            let colour = (c[0] & 1) | (c[1] & 1) << 1 | (c[2] & 1) << 2;
+            out[colour].push((self.counts[i], self.counts[i + 1]));
+        }
+        out
+    }
+
     /// The (brick key, mask) pairs of the set, in key order.
     pub(crate) fn pairs(&self) -> Vec<(u64, u64)> {
         self.keys
@@ -260,6 +274,42 @@ mod tests {
             let again = BrickSet::from_cells(dim, cells.iter().rev().copied());
             assert_eq!(again, set);
         }
+    }
+
+    /// The colour ranges partition the ranks, and two bricks of one colour share no corner
+    /// of any of their cells (brute force over the cells' corners).
+    #[test]
+    fn bricks_of_one_colour_share_no_corner() {
+        for dim in [2, 3] {
+            let dims = [37, 29, if dim == 2 { 1 } else { 19 }];
+            let n = dims[0] * dims[1] * dims[2];
+            let mask: Vec<bool> = (0..n).map(|i| (i * 7919) % 7 < 3).collect();
+            let set = BrickSet::from_mask(dim, dims, &mask);
+            let cells = set.cells();
+            let colours = set.colour_ranges();
+            assert_eq!(colours.len(), 1 << dim);
+            let mut seen = vec![0u32; set.len()];
+            for ranges in &colours {
+                let mut owner = std::collections::HashMap::new();
+                for (b, &(s, e)) in ranges.iter().enumerate() {
+                    for r in s..e {
+                        seen[r as usize] += 1;
+                        let c = cells[r as usize];
+                        for l in 0..(1 << dim) {
+                            let k = [c[0] + (l & 1), c[1] + (l >> 1 & 1), c[2] + (l >> 2 & 1)];
+                            let first = *owner.entry(k).or_insert(b);
+                            assert_eq!(first, b, "dim {dim}: corner {k:?} shared");
+                        }
+                    }
+                }
+            }
+            assert!(seen.iter().all(|&s| s == 1));
+        }
+    }
+
+    /// Morton codes of extreme coordinates invert.
+    #[test]
+    fn morton_codes_invert_at_the_extremes() {
         for c in [[0, 0, 0], [5, 1 << 20, 77], [(1 << 21) - 1, 3, 1 << 19]] {
             assert_eq!(unmorton(morton(c, 3), 3), c);
         }

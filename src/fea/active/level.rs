@@ -32,6 +32,9 @@ pub struct ActiveLevel {
     pub conn: Vec<[u32; 8]>,
     /// Per node, the element having it as local corner `l`, or [`NONE`].
     pub incidence: Vec<[u32; 8]>,
+    /// The elements' brick ranges by colour ([`BrickSet::colour_ranges`]): the order of the
+    /// conflict-free element scatter.
+    pub colours: Vec<Vec<(u32, u32)>>,
 }
 
 fn to_u32(c: [usize; 3]) -> [u32; 3] {
@@ -116,10 +119,12 @@ impl ActiveLevel {
                 "sparse grid: an element corner is missing from the node set (internal)".into(),
             ));
         }
+        let colours = elems.colour_ranges();
         Ok(Self {
             lat,
             elems,
             nodes,
+            colours,
             elem_cells,
             node_cells,
             conn,
@@ -196,5 +201,6 @@ impl ActiveLevel {
             + self.nodes.index_bytes()
             + (self.elem_cells.len() + self.node_cells.len()) * 12
             + (self.conn.len() + self.incidence.len()) * 32
+            + self.colours.iter().map(|c| c.len() * 8).sum::<usize>()
     }
 }
