@@ -200,18 +200,15 @@ unsafe fn elements_dim<const D: usize, const ND: usize, const I: u8>(
         match m {
             Matrices::Shared { ke, scale } => {
                 let s = scale[e];
-                for v in xe.iter_mut() {
-                    *v *= s;
-                }
                 let ke = &ke[..ND * ND];
                 // SAFETY: `ke` holds `ND` columns of `ND`; the instruction set is the caller's.
                 unsafe {
                     match I {
                         #[cfg(target_arch = "x86_64")]
-                        AVX512 => simd::columns_f64_avx512::<ND>(ke.as_ptr(), &xe, &mut ye),
+                        AVX512 => simd::columns_f64_avx512::<ND>(ke.as_ptr(), &xe, s, &mut ye),
                         #[cfg(target_arch = "x86_64")]
-                        AVX2 => simd::columns_f64_avx2::<ND>(ke.as_ptr(), &xe, &mut ye),
-                        _ => columns(ke, &xe, &mut ye, |k: &f64| *k),
+                        AVX2 => simd::columns_f64_avx2::<ND>(ke.as_ptr(), &xe, s, &mut ye),
+                        _ => columns(ke, &xe, s, &mut ye, |k: &f64| *k),
                     }
                 }
             }
@@ -221,10 +218,10 @@ unsafe fn elements_dim<const D: usize, const ND: usize, const I: u8>(
                 unsafe {
                     match I {
                         #[cfg(target_arch = "x86_64")]
-                        AVX512 => simd::columns_f32_avx512::<ND>(me.as_ptr(), &xe, &mut ye),
+                        AVX512 => simd::columns_f32_avx512::<ND>(me.as_ptr(), &xe, 1.0, &mut ye),
                         #[cfg(target_arch = "x86_64")]
-                        AVX2 => simd::columns_f32_avx2::<ND>(me.as_ptr(), &xe, &mut ye),
-                        _ => columns(me, &xe, &mut ye, |k: &f32| f64::from(*k)),
+                        AVX2 => simd::columns_f32_avx2::<ND>(me.as_ptr(), &xe, 1.0, &mut ye),
+                        _ => columns(me, &xe, 1.0, &mut ye, |k: &f32| f64::from(*k)),
                     }
                 }
             }
@@ -242,19 +239,29 @@ unsafe fn elements_dim<const D: usize, const ND: usize, const I: u8>(
     }
 }
 
-/// The portable column product `ye = Σ_c xe[c] K[c]` (row `c` of `k` read as column `c`).
+/// The portable column product `ye = s Σ_c xe[c] K[c]` (row `c` of `k` read as column `c`).
 #[inline(always)]
-fn columns<T, const ND: usize>(k: &[T], xe: &[f64; ND], ye: &mut [f64; ND], f: impl Fn(&T) -> f64) {
+fn columns<T, const ND: usize>(
+    k: &[T],
+    xe: &[f64; ND],
+    s: f64,
+    ye: &mut [f64; ND],
+    f: impl Fn(&T) -> f64,
+) {
     for (col, &xc) in k.chunks_exact(ND).zip(xe) {
         for (y, kv) in ye.iter_mut().zip(col) {
             *y = f(kv).mul_add(xc, *y);
         }
     }
+    for y in ye.iter_mut() {
+        *y *= s;
+    }
 }
 
 /// The column products in explicit vector registers (`ND` a multiple of 8): one broadcast of
 /// `xe[c]` and `ND / 8` (AVX-512) or `ND / 4` (AVX2) fused multiply-adds per column, the
-/// accumulators held in registers throughout.
+/// accumulators held in registers throughout and scaled once at the end (scaling `xe` instead
+/// would reload the gathered scalars as vectors, a store-forwarding stall).
 #[cfg(target_arch = "x86_64")]
 mod simd {
     use std::arch::x86_64::*;
@@ -262,8 +269,8 @@ mod simd {
     /// Accumulators of `ND` f64 in 512-bit registers (at most 3).
     macro_rules! product {
         ($name:ident, $t:ty, $width:expr, $reg:ty, $zero:ident, $set1:ident, $fma:ident,
-         $store:ident, $load:expr, $feat:literal) => {
-            /// `ye = Σ_c xe[c] K[c]` with `K` read from `k` (`ND × ND`, row `c` as column `c`).
+         $mul:ident, $store:ident, $load:expr, $feat:literal) => {
+            /// `ye = s Σ_c xe[c] K[c]` with `K` read from `k` (`ND × ND`, row `c` as column `c`).
             ///
             /// # Safety
             /// `k` must point at `ND * ND` values; the CPU must run the instruction set.
@@ -272,6 +279,7 @@ mod simd {
             pub(super) unsafe fn $name<const ND: usize>(
                 k: *const $t,
                 xe: &[f64; ND],
+                s: f64,
                 ye: &mut [f64; ND],
             ) {
                 const MAX: usize = 6;
@@ -288,8 +296,9 @@ mod simd {
                             *a = $fma(kv, b, *a);
                         }
                     }
+                    let sv = $set1(s);
                     for (r, a) in acc.iter().enumerate().take(regs) {
-                        $store(ye.as_mut_ptr().add($width * r), *a);
+                        $store(ye.as_mut_ptr().add($width * r), $mul(*a, sv));
                     }
                 }
             }
@@ -304,6 +313,7 @@ mod simd {
         _mm512_setzero_pd,
         _mm512_set1_pd,
         _mm512_fmadd_pd,
+        _mm512_mul_pd,
         _mm512_storeu_pd,
         |p: *const f64| _mm512_loadu_pd(p),
         "avx512f"
@@ -316,6 +326,7 @@ mod simd {
         _mm512_setzero_pd,
         _mm512_set1_pd,
         _mm512_fmadd_pd,
+        _mm512_mul_pd,
         _mm512_storeu_pd,
         |p: *const f32| _mm512_cvtps_pd(_mm256_loadu_ps(p)),
         "avx512f"
@@ -328,6 +339,7 @@ mod simd {
         _mm256_setzero_pd,
         _mm256_set1_pd,
         _mm256_fmadd_pd,
+        _mm256_mul_pd,
         _mm256_storeu_pd,
         |p: *const f64| _mm256_loadu_pd(p),
         "avx2,fma"
@@ -340,6 +352,7 @@ mod simd {
         _mm256_setzero_pd,
         _mm256_set1_pd,
         _mm256_fmadd_pd,
+        _mm256_mul_pd,
         _mm256_storeu_pd,
         |p: *const f32| _mm256_cvtps_pd(_mm_loadu_ps(p)),
         "avx2,fma"
