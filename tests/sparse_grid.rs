@@ -49,7 +49,8 @@ fn both(model: &Model, scale: &[f64]) -> (f64, f64, usize, usize, f64) {
 /// at void stiffness, in 4-cell blocks, changes nothing. The box without an active set (its
 /// outside at the void stiffness 1e-6 instead of absent) differs by the void's stiffness: below
 /// 1e-4 (1.2e-9 in 2D, 1.2e-5 in 3D), and over 100× the layouts' difference, so the comparison
-/// sees that change of model.
+/// sees that change of model. The sparse coarse matrices stored in f64 instead of f32 give the
+/// same compliance and displacements, the f32 ones taking at most 10% more iterations.
 #[test]
 fn sparse_and_dense_layouts_agree_on_an_l_shape_in_2d_and_3d() {
     for dims in [[64usize, 64, 1], [24, 24, 12]] {
@@ -101,6 +102,24 @@ fn sparse_and_dense_layouts_agree_on_an_l_shape_in_2d_and_3d() {
         assert!((cd - cs).abs() / cd < 1e-9, "{cd} vs {cs}");
         assert!(diff < 1e-8, "{diff}");
         assert!(10 * its <= 11 * itd, "{itd} vs {its}");
+
+        // Coarse matrices stored in f64 (the reference for the default f32): the same
+        // compliance and displacements, and the f32 hierarchy within 10% of its iterations.
+        let mut o64 = layout(model.options, Layout::Sparse);
+        o64.multigrid.coarse_precision = feasible::fea::multigrid::Precision::Double;
+        let s64 = solve_with(&model, &scale, None, &o64).unwrap();
+        let s32 = solve_with(&model, &scale, None, &layout(model.options, Layout::Sparse)).unwrap();
+        let d64 = max_rel_diff(&s64.cases[0].displacement, &s32.cases[0].displacement);
+        eprintln!(
+            "  coarse f64: {} ({} it) against f32 {} ({} it), displacements {d64:e}",
+            s64.compliance(),
+            s64.iterations(),
+            s32.compliance(),
+            s32.iterations()
+        );
+        assert!((s64.compliance() - s32.compliance()).abs() / cs < 1e-9);
+        assert!(d64 < 1e-8, "{d64}");
+        assert!(10 * s32.iterations() <= 11 * s64.iterations());
 
         // The box without an active set: its outside is void, not absent.
         let boxed = Model::on_cells(
@@ -172,6 +191,22 @@ fn sparse_and_dense_layouts_agree_on_the_rocker_arm() {
         sys.hierarchy().fine().num_elems(),
         active.iter().filter(|&&a| a).count()
     );
+}
+
+/// The cow as a mesh domain: its edge-joined legs make the sparse coarsest operator only
+/// semidefinite (the factorisation fails without the diagonal raise; dense keeps that level
+/// as a smoothed one). Both layouts give the same compliance and displacements.
+#[test]
+fn the_sparse_layout_solves_the_cow_whose_coarsest_operator_is_semidefinite() {
+    let p = Problem::read(Path::new("data/meshdomains/cow.toml")).unwrap();
+    let model = p.model().unwrap();
+    let design = p.domain_design().unwrap();
+    let scale = model.element_scales(design.as_ref()).unwrap();
+    let (cd, cs, itd, its, diff) = both(&model, &scale);
+    eprintln!("cow: dense {cd} ({itd} it), sparse {cs} ({its} it), diff {diff:e}");
+    assert!((cd - cs).abs() / cd < 1e-9, "{cd} vs {cs}");
+    assert!(diff < 1e-8, "{diff}");
+    assert!(its <= itd, "{itd} vs {its}");
 }
 
 /// A thin diagonal strut (3% of a 48×48×48 box): the sparse solve takes at most 2× the

@@ -94,6 +94,7 @@ impl Problem {
                 omega: s.jacobi_omega.unwrap_or(d.multigrid.omega),
                 sweeps: s.smoothing_sweeps.unwrap_or(d.multigrid.sweeps),
                 max_coarse_dofs: s.max_coarse_dofs.unwrap_or(d.multigrid.max_coarse_dofs),
+                coarse_precision: s.coarse_precision.unwrap_or(d.multigrid.coarse_precision),
             },
             check_islands: true,
             layout: s.layout.unwrap_or(d.layout),

@@ -267,6 +267,8 @@ pub struct SolverSpec {
     pub jacobi_omega: Option<f64>,
     /// Coarsest multigrid level size (dofs), default 3000.
     pub max_coarse_dofs: Option<usize>,
+    /// `single` (default) or `double`: storage of the sparse layout's coarse element matrices.
+    pub coarse_precision: Option<crate::fea::multigrid::Precision>,
     /// `auto` solves directly up to this many dofs, default 5000.
     pub direct_max_dofs: Option<usize>,
     /// `auto` (default: sparse for a mesh domain, dense for a box), `dense` or `sparse`.

@@ -8,8 +8,8 @@
 //! rows and columns of fixed fine dofs removed (the dense path's masked `P`). On the first
 //! coarse level `K̃_c = s_c K_e` for a child without fixed dofs, so `K_E = Σ s_c M_p` with the
 //! eight products `M_p` computed once; children at a support take the explicit product. Deeper
-//! levels take the products of the level below (stored in single precision, computed in
-//! double). Sources: the dense path (`multigrid::galerkin`), which computes the same operator
+//! levels take the products of the level below (computed in double precision, stored as
+//! [`Entry`]: f32 by default, f64 for reference). Sources: the dense path (`multigrid::galerkin`), which computes the same operator
 //! in stencil storage; Trottenberg, Oosterlee & Schüller, *Multigrid* (2001), §5.2.
 
 use rayon::prelude::*;
@@ -110,16 +110,36 @@ impl FirstLevel {
         Self { products }
     }
 
-    /// Element matrices (single precision, consecutive) of the coarse elements whose children
+    /// Every coarse level's element matrices into `mats` (entry `l` for level `l ≥ 1`; entry 0
+    /// stays empty): level 1 from the fine scales, each further one from the level below.
+    pub fn levels<T: Entry>(
+        &self,
+        interp: &Interpolation,
+        ke: &[f64],
+        children: &[Vec<[u32; 8]>],
+        scale: &[f64],
+        patterns: &[u32],
+        mats: &mut [Vec<T>],
+    ) {
+        for l in 1..mats.len() {
+            mats[l] = if l == 1 {
+                self.matrices(interp, ke, &children[0], scale, patterns)
+            } else {
+                matrices_from_level(interp, &children[l - 1], &mats[l - 1])
+            };
+        }
+    }
+
+    /// Element matrices (stored as `T`, consecutive) of the coarse elements whose children
     /// are `children`, for fine scales `scale` and per-fine-element fixed-dof bit patterns.
-    pub fn matrices(
+    pub fn matrices<T: Entry>(
         &self,
         interp: &Interpolation,
         ke: &[f64],
         children: &[[u32; 8]],
         scale: &[f64],
         patterns: &[u32],
-    ) -> Vec<f32> {
+    ) -> Vec<T> {
         let nd = interp.dim << interp.dim;
         per_coarse_element(interp.dim, children, |p, c, t, masked, acc| {
             let s = scale[c];
@@ -141,17 +161,17 @@ impl FirstLevel {
     }
 }
 
-/// Per coarse element (its children listed in `children`), the single-precision sum over its
+/// Per coarse element (its children listed in `children`), the sum (stored as `T`) over its
 /// present children of `add(p, child, t, k, acc)`, which adds child `child` at offset `p` to
 /// the f64 accumulator `acc` (`t` and `k` are `nd × nd` scratch).
-fn per_coarse_element(
+fn per_coarse_element<T: Entry>(
     dim: usize,
     children: &[[u32; 8]],
     add: impl Fn(usize, usize, &mut [f64], &mut [f64], &mut [f64]) + Sync,
-) -> Vec<f32> {
+) -> Vec<T> {
     let nd = dim << dim;
     let nc = 1usize << dim;
-    let mut out = vec![0.0f32; children.len() * nd * nd];
+    let mut out = vec![T::from_f64(0.0); children.len() * nd * nd];
     out.par_chunks_mut(nd * nd).zip(children).for_each_init(
         || (vec![0.0; nd * nd], vec![0.0; nd * nd], vec![0.0; nd * nd]),
         |(acc, t, k), (o, ch)| {
@@ -162,7 +182,7 @@ fn per_coarse_element(
                 }
             }
             for (o, a) in o.iter_mut().zip(acc.iter()) {
-                *o = *a as f32;
+                *o = T::from_f64(*a);
             }
         },
     );
@@ -170,19 +190,45 @@ fn per_coarse_element(
 }
 
 /// Element matrices of the coarse elements whose children (on a coarse level themselves) are
-/// `children` with matrices `fine` (single precision, consecutive).
-pub fn matrices_from_level(
+/// `children` with matrices `fine` (stored as `T`, consecutive).
+pub fn matrices_from_level<T: Entry>(
     interp: &Interpolation,
     children: &[[u32; 8]],
-    fine: &[f32],
-) -> Vec<f32> {
+    fine: &[T],
+) -> Vec<T> {
     let nd = interp.dim << interp.dim;
     per_coarse_element(interp.dim, children, |p, c, t, k, acc| {
         for (kv, f) in k.iter_mut().zip(&fine[c * nd * nd..(c + 1) * nd * nd]) {
-            *kv = f64::from(*f);
+            *kv = f.to_f64();
         }
         interp.add_product(p, k, t, acc);
     })
+}
+
+/// A stored matrix entry: the coarse matrices are computed in f64 and stored as `Self`.
+pub trait Entry: Copy + Send + Sync {
+    /// The stored value of `v` (rounded to nearest).
+    fn from_f64(v: f64) -> Self;
+    /// The value, exactly.
+    fn to_f64(self) -> f64;
+}
+
+impl Entry for f32 {
+    fn from_f64(v: f64) -> Self {
+        v as f32
+    }
+    fn to_f64(self) -> f64 {
+        f64::from(self)
+    }
+}
+
+impl Entry for f64 {
+    fn from_f64(v: f64) -> Self {
+        v
+    }
+    fn to_f64(self) -> f64 {
+        self
+    }
 }
 
 #[cfg(test)]

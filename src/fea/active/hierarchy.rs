@@ -13,13 +13,15 @@
 use faer::sparse::Triplet;
 
 use crate::error::{Error, Result};
-use crate::fea::active::galerkin::{FirstLevel, Interpolation, matrices_from_level};
+use crate::fea::active::galerkin::{FirstLevel, Interpolation};
 use crate::fea::active::kernel::{self, Matrices};
 use crate::fea::active::level::ActiveLevel;
 use crate::fea::active::transfer::Transfer;
 use crate::fea::direct::{DirectSolver, Symbolic};
 use crate::fea::multigrid::chebyshev::{self, Bounds};
-use crate::fea::multigrid::{MultigridOptions, SmoothLevel, Smoother, inverse_diagonal, mask_zero};
+use crate::fea::multigrid::{
+    MultigridOptions, Precision, SmoothLevel, Smoother, inverse_diagonal, mask_zero,
+};
 
 /// Work vectors of a coarse level.
 #[derive(Default)]
@@ -35,6 +37,12 @@ struct Work {
 struct CoarsePattern {
     pairs: Vec<(usize, usize)>,
     slot: Vec<u32>,
+}
+
+/// The element matrices of the coarse levels, in their storage precision.
+enum CoarseMats {
+    Single(Vec<Vec<f32>>),
+    Double(Vec<Vec<f64>>),
 }
 
 /// A multigrid V-cycle preconditioner on a sparse active grid.
@@ -55,7 +63,7 @@ pub struct ActiveHierarchy {
     /// Per level, the fixed or dead dof indices.
     masked: Vec<Vec<usize>>,
     /// Per level ≥ 1, its element matrices (level 0's entry is empty).
-    mats: Vec<Vec<f32>>,
+    mats: CoarseMats,
     /// The fine element scales of the current design.
     scale: Vec<f64>,
     inv_diag: Vec<Vec<f32>>,
@@ -116,7 +124,10 @@ impl ActiveHierarchy {
             transfers,
             patterns,
             masked: vec![Vec::new(); nl],
-            mats: vec![Vec::new(); nl],
+            mats: match opts.coarse_precision {
+                Precision::Single => CoarseMats::Single(vec![Vec::new(); nl]),
+                Precision::Double => CoarseMats::Double(vec![Vec::new(); nl]),
+            },
             scale: Vec::new(),
             inv_diag: vec![Vec::new(); nl],
             bounds: vec![Bounds::from_estimate(1.0); nl],
@@ -165,7 +176,10 @@ impl ActiveHierarchy {
         let lv: usize = self.levels.iter().map(|l| l.bytes()).sum();
         let tr: usize = self.transfers.iter().map(|t| t.bytes()).sum();
         let ch: usize = self.children.iter().map(|c| c.len() * 32).sum();
-        let mats: usize = self.mats.iter().map(|m| m.len() * 4).sum();
+        let mats: usize = match &self.mats {
+            CoarseMats::Single(m) => m.iter().map(|m| m.len() * 4).sum(),
+            CoarseMats::Double(m) => m.iter().map(|m| m.len() * 8).sum(),
+        };
         let work: usize = self
             .work
             .iter()
@@ -181,19 +195,23 @@ impl ActiveHierarchy {
         self.scale.clear();
         self.scale.extend_from_slice(scale);
         let nl = self.levels.len();
-        for l in 1..nl {
-            let m = if l == 1 {
-                self.first.matrices(
-                    &self.interp,
-                    &self.ke,
-                    &self.children[0],
-                    &self.scale,
-                    &self.patterns,
-                )
-            } else {
-                matrices_from_level(&self.interp, &self.children[l - 1], &self.mats[l - 1])
-            };
-            self.mats[l] = m;
+        match &mut self.mats {
+            CoarseMats::Single(m) => self.first.levels(
+                &self.interp,
+                &self.ke,
+                &self.children,
+                &self.scale,
+                &self.patterns,
+                m,
+            ),
+            CoarseMats::Double(m) => self.first.levels(
+                &self.interp,
+                &self.ke,
+                &self.children,
+                &self.scale,
+                &self.patterns,
+                m,
+            ),
         }
         let factor = match self.opts.smoother {
             Smoother::Jacobi => self.opts.omega,
@@ -236,7 +254,10 @@ impl ActiveHierarchy {
                 scale: &self.scale,
             }
         } else {
-            Matrices::PerElement(&self.mats[l])
+            match &self.mats {
+                CoarseMats::Single(m) => Matrices::PerElement(&m[l]),
+                CoarseMats::Double(m) => Matrices::PerElement64(&m[l]),
+            }
         }
     }
 
@@ -295,6 +316,7 @@ impl ActiveHierarchy {
             let v = match mats {
                 Matrices::Shared { ke, scale } => scale[k / (nd * nd)] * ke[k % (nd * nd)],
                 Matrices::PerElement(m) => f64::from(m[k]),
+                Matrices::PerElement64(m) => m[k],
             };
             values[s as usize] += v;
         }
@@ -304,22 +326,53 @@ impl ActiveHierarchy {
                 values[k] = if r == c { 1.0 } else { 0.0 };
             }
         }
-        match &mut self.coarse {
-            Some(solver) => solver.refactor_lower(&values)?,
-            None => {
-                let t: Vec<Triplet<usize, usize, f64>> = p
-                    .pairs
-                    .iter()
-                    .zip(&values)
-                    .map(|(&(r, c), &v)| Triplet::new(r, c, v))
-                    .collect();
-                let (solver, sym) =
-                    DirectSolver::from_lower_triplets(n, &t, self.symbolic.as_ref())?;
-                self.symbolic = Some(sym);
-                self.coarse = Some(solver);
+        // The Galerkin operator of a part whose thin pieces coarsen to fewer live fine nodes
+        // than coarse corners is only semidefinite (a coarse vector whose interpolation
+        // vanishes on every free fine dof: the cow's edge-joined legs at 4 voxels). Those
+        // vectors do not act on the fine level, so any positive value on them gives the same
+        // correction: on a failed factorisation, the diagonal is raised by `ε · diag` with
+        // growing `ε`. This changes the preconditioner only; CG solves the true system to its
+        // tolerance either way.
+        let diagonal: Vec<usize> = (0..p.pairs.len())
+            .filter(|&k| p.pairs[k].0 == p.pairs[k].1)
+            .collect();
+        let mut shifted = values.clone();
+        let mut last = None;
+        for eps in [0.0, 1e-12, 1e-10, 1e-8, 1e-6] {
+            for &k in &diagonal {
+                shifted[k] = values[k] * (1.0 + eps);
+            }
+            let r = match &mut self.coarse {
+                Some(solver) => solver.refactor_lower(&shifted),
+                None => {
+                    let t: Vec<Triplet<usize, usize, f64>> = p
+                        .pairs
+                        .iter()
+                        .zip(&shifted)
+                        .map(|(&(r, c), &v)| Triplet::new(r, c, v))
+                        .collect();
+                    DirectSolver::from_lower_triplets(n, &t, self.symbolic.as_ref()).map(
+                        |(solver, sym)| {
+                            self.symbolic = Some(sym);
+                            self.coarse = Some(solver);
+                        },
+                    )
+                }
+            };
+            match r {
+                Ok(()) => {
+                    if eps > 0.0 {
+                        log::debug!(
+                            "sparse multigrid: the coarsest operator is semidefinite; factored \
+                             with its diagonal raised by {eps:e}"
+                        );
+                    }
+                    return Ok(());
+                }
+                Err(e) => last = Some(e),
             }
         }
-        Ok(())
+        Err(last.unwrap_or_else(|| Error::Numerical("coarsest factorisation (internal)".into())))
     }
 
     /// `z = M⁻¹ r`: one symmetric V-cycle; `scratch` holds one value per fine dof.

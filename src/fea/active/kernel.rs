@@ -10,8 +10,8 @@
 //! no conflict, and every value of `y` receives its elements' contributions in the same order
 //! (colour, then brick, then element) whatever the number of threads, so results are
 //! reproducible bit for bit. The fine level shares one element matrix scaled per element
-//! ([`Matrices::Shared`]); coarse levels hold one single-precision Galerkin matrix per element
-//! ([`Matrices::PerElement`]). Boundary conditions are the caller's (identity rows at fixed
+//! ([`Matrices::Shared`]); coarse levels hold one Galerkin matrix per element, in single
+//! ([`Matrices::PerElement`], the default) or double precision ([`Matrices::PerElement64`]). Boundary conditions are the caller's (identity rows at fixed
 //! dofs).
 //!
 //! Element matrices must be symmetric (stiffness matrices and their Galerkin products are):
@@ -33,6 +33,8 @@ pub enum Matrices<'a> {
     },
     /// One row-major `nd × nd` single-precision matrix per element, consecutive.
     PerElement(&'a [f32]),
+    /// One row-major `nd × nd` double-precision matrix per element, consecutive.
+    PerElement64(&'a [f64]),
 }
 
 /// The instruction set a kernel is compiled for.
@@ -87,6 +89,7 @@ pub fn apply_with(isa: Isa, level: &ActiveLevel, m: Matrices, x: &[f64], y: &mut
             assert!(ke.len() == nd * nd && scale.len() == level.num_elems())
         }
         Matrices::PerElement(mats) => assert!(mats.len() == level.num_elems() * nd * nd),
+        Matrices::PerElement64(mats) => assert!(mats.len() == level.num_elems() * nd * nd),
     }
     y.par_chunks_mut(1 << 16).for_each(|c| c.fill(0.0));
     let out = Out(y.as_mut_ptr());
@@ -222,6 +225,19 @@ unsafe fn elements_dim<const D: usize, const ND: usize, const I: u8>(
                         #[cfg(target_arch = "x86_64")]
                         AVX2 => simd::columns_f32_avx2::<ND>(me.as_ptr(), &xe, 1.0, &mut ye),
                         _ => columns(me, &xe, 1.0, &mut ye, |k: &f32| f64::from(*k)),
+                    }
+                }
+            }
+            Matrices::PerElement64(mats) => {
+                let me = &mats[e * ND * ND..(e + 1) * ND * ND];
+                // SAFETY: as above.
+                unsafe {
+                    match I {
+                        #[cfg(target_arch = "x86_64")]
+                        AVX512 => simd::columns_f64_avx512::<ND>(me.as_ptr(), &xe, 1.0, &mut ye),
+                        #[cfg(target_arch = "x86_64")]
+                        AVX2 => simd::columns_f64_avx2::<ND>(me.as_ptr(), &xe, 1.0, &mut ye),
+                        _ => columns(me, &xe, 1.0, &mut ye, |k: &f64| *k),
                     }
                 }
             }
@@ -376,6 +392,7 @@ pub fn diagonal(level: &ActiveLevel, m: Matrices) -> Vec<f64> {
                 *y += match m {
                     Matrices::Shared { ke, scale } => scale[e] * ke[i * nd + i],
                     Matrices::PerElement(mats) => f64::from(mats[e * nd * nd + i * nd + i]),
+                    Matrices::PerElement64(mats) => mats[e * nd * nd + i * nd + i],
                 };
             }
         }
@@ -419,6 +436,7 @@ mod tests {
                     hash(99 + e * nd * nd + sym(i / nd, i % nd)) as f32
                 })
                 .collect();
+            let mats64: Vec<f64> = mats.iter().map(|&v| f64::from(v) * 1.25).collect();
             let x: Vec<f64> = (0..level.num_dofs()).map(|i| hash(i + 5000)).collect();
             for m in [
                 Matrices::Shared {
@@ -426,6 +444,7 @@ mod tests {
                     scale: &scale,
                 },
                 Matrices::PerElement(&mats),
+                Matrices::PerElement64(&mats64),
             ] {
                 let mut reference = vec![0.0; x.len()];
                 for (e, conn) in level.conn.iter().enumerate() {
@@ -434,6 +453,7 @@ mod tests {
                             let k = match m {
                                 Matrices::Shared { ke, scale } => scale[e] * ke[i * nd + j],
                                 Matrices::PerElement(mt) => f64::from(mt[(e * nd + i) * nd + j]),
+                                Matrices::PerElement64(mt) => mt[(e * nd + i) * nd + j],
                             };
                             let (ri, cj) = (
                                 dim * conn[i / dim] as usize + i % dim,

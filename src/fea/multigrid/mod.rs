@@ -44,6 +44,17 @@ pub enum Smoother {
     Jacobi,
 }
 
+/// Storage precision of the sparse grid's coarse element matrices (computed in f64 either
+/// way; CG and the fine level are always f64).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// f32: half the memory traffic of the coarse levels (the default; README, "Precision").
+    Single,
+    /// f64: the reference.
+    Double,
+}
+
 /// Multigrid settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MultigridOptions {
@@ -56,6 +67,8 @@ pub struct MultigridOptions {
     pub sweeps: usize,
     /// Stop coarsening once a level has at most this many dofs.
     pub max_coarse_dofs: usize,
+    /// Storage of the sparse layout's coarse element matrices.
+    pub coarse_precision: Precision,
 }
 
 impl Default for MultigridOptions {
@@ -65,6 +78,7 @@ impl Default for MultigridOptions {
             omega: 0.6,
             sweeps: 2,
             max_coarse_dofs: 3000,
+            coarse_precision: Precision::Single,
         }
     }
 }
