@@ -10,7 +10,8 @@
 //! `tube`: a hollow tube (outer radius 12,
 //! inner 9, length 48 voxels; 10k cells) placed in boxes of 1×, 8× and 64× its bounding box,
 //! solved with the sparse layout, and with the dense layout in the same run for reference. Each
-//! row prints the solve time, CG iterations, multigrid levels, the sparse hierarchy's bytes
+//! row prints the solve time (the least of three for the sparse layout), CG iterations,
+//! multigrid levels, the sparse hierarchy's bytes
 //! and the peak RSS of the solve (the model's box-sized vectors included).
 //!
 //! `big`: a spherical shell (outer radius 200 voxels, 10 thick: 5.0×10^6 cells) in a 464³
@@ -308,8 +309,12 @@ fn main() {
                 layout,
                 ..model.options
             };
-            let (sol, t) =
-                common::timed(|| solve_with(&model, &scale, None, &opts).expect("solve"));
+            // The least of three solves for the sparse layout (one for dense: 64× takes long).
+            let runs = if layout == Layout::Sparse { 3 } else { 1 };
+            let (sol, t) = (0..runs)
+                .map(|_| common::timed(|| solve_with(&model, &scale, None, &opts).expect("solve")))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .expect("one run");
             let bytes = if layout == Layout::Sparse {
                 let mut sys = ActiveSystem::new(&model, &opts.multigrid).expect("system");
                 sys.set_design(&scale).expect("design");
