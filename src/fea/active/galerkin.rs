@@ -190,11 +190,11 @@ fn per_coarse_element<T: Entry>(
 }
 
 /// Element matrices of the coarse elements whose children (on a coarse level themselves) are
-/// `children` with matrices `fine` (stored as `T`, consecutive).
-pub fn matrices_from_level<T: Entry>(
+/// `children` with matrices `fine` (stored as `S`, consecutive), stored as `T`.
+pub fn matrices_from_level<S: Entry, T: Entry>(
     interp: &Interpolation,
     children: &[[u32; 8]],
-    fine: &[T],
+    fine: &[S],
 ) -> Vec<T> {
     let nd = interp.dim << interp.dim;
     per_coarse_element(interp.dim, children, |p, c, t, k, acc| {

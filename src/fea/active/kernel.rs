@@ -375,6 +375,137 @@ mod simd {
     );
 }
 
+/// Nodes per task of [`apply_list`].
+const NODES_PER_TASK: usize = 2048;
+
+/// The rows of `K x` of the nodes `list` (no boundary conditions), gathered node by node:
+/// `out[d k .. d k + d]` is node `list[k]`'s. A distributed operator computes its interior and
+/// interface rows apart with it. Each node sums, over its (at most `2^dim`) incident
+/// elements, its rows of the element matrix times the element's values, in 4-lane partial
+/// sums; the rows equal [`apply`]'s to rounding (a different order of the same terms).
+pub fn apply_list(level: &ActiveLevel, m: Matrices, x: &[f64], list: &[u32], out: &mut [f64]) {
+    let d = level.lat.dim;
+    assert!(
+        out.len() == d * list.len(),
+        "sparse kernel: row list length"
+    );
+    let fast = crate::fea::operator::has_avx2_fma();
+    out.par_chunks_mut(d * NODES_PER_TASK)
+        .zip(list.par_chunks(NODES_PER_TASK))
+        .for_each(|(ys, ns)| {
+            #[cfg(target_arch = "x86_64")]
+            if fast {
+                // SAFETY: the CPU supports AVX2 and FMA (checked at run time above).
+                unsafe { rows_avx2(level, m, x, ys, ns) };
+                return;
+            }
+            let _ = fast;
+            rows(level, m, x, ys, ns);
+        });
+}
+
+/// [`rows`] compiled for AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn rows_avx2(level: &ActiveLevel, m: Matrices, x: &[f64], ys: &mut [f64], list: &[u32]) {
+    rows(level, m, x, ys, list);
+}
+
+/// The rows of the nodes `list` into `ys`.
+#[inline(always)]
+fn rows(level: &ActiveLevel, m: Matrices, x: &[f64], ys: &mut [f64], list: &[u32]) {
+    if level.lat.dim == 2 {
+        rows_dim::<2, 8>(level, m, x, ys, list);
+    } else {
+        rows_dim::<3, 24>(level, m, x, ys, list);
+    }
+}
+
+/// Per node, per incident element: the element's values gathered, then the node's `D` rows of
+/// the element matrix times them (scaled at the end), in 4-lane partial sums.
+#[inline(always)]
+fn rows_dim<const D: usize, const ND: usize>(
+    level: &ActiveLevel,
+    m: Matrices,
+    x: &[f64],
+    ys: &mut [f64],
+    list: &[u32],
+) {
+    let nn = ND / D;
+    let mut xe = [0.0f64; ND];
+    for (yn, &n) in ys.chunks_exact_mut(D).zip(list) {
+        let mut acc = [[0.0f64; 4]; D];
+        for (l, &e) in level.incidence[n as usize][..nn].iter().enumerate() {
+            if e == NONE {
+                continue;
+            }
+            let e = e as usize;
+            for (mi, &node) in level.conn[e][..nn].iter().enumerate() {
+                xe[D * mi..D * mi + D]
+                    .copy_from_slice(&x[D * node as usize..D * node as usize + D]);
+            }
+            let s = match m {
+                Matrices::Shared { scale, .. } => scale[e],
+                _ => 1.0,
+            };
+            for (r, acc_r) in acc.iter_mut().enumerate() {
+                let k = D * l + r;
+                let mut part = [0.0f64; 4];
+                let mut add = |kc: &[f64; 4], xc: &[f64]| {
+                    for q in 0..4 {
+                        part[q] += kc[q] * xc[q];
+                    }
+                };
+                match m {
+                    Matrices::Shared { ke, .. } => {
+                        for (kc, xc) in ke[k * ND..(k + 1) * ND]
+                            .chunks_exact(4)
+                            .zip(xe.chunks_exact(4))
+                        {
+                            add(&[kc[0], kc[1], kc[2], kc[3]], xc);
+                        }
+                    }
+                    Matrices::PerElement(mats) => {
+                        let src = &mats[(e * ND + k) * ND..(e * ND + k + 1) * ND];
+                        for (kc, xc) in src.chunks_exact(4).zip(xe.chunks_exact(4)) {
+                            add(&kc.map_f64(), xc);
+                        }
+                    }
+                    Matrices::PerElement64(mats) => {
+                        let src = &mats[(e * ND + k) * ND..(e * ND + k + 1) * ND];
+                        for (kc, xc) in src.chunks_exact(4).zip(xe.chunks_exact(4)) {
+                            add(&[kc[0], kc[1], kc[2], kc[3]], xc);
+                        }
+                    }
+                }
+                for q in 0..4 {
+                    acc_r[q] += s * part[q];
+                }
+            }
+        }
+        for (y, a) in yn.iter_mut().zip(&acc) {
+            *y = (a[0] + a[1]) + (a[2] + a[3]);
+        }
+    }
+}
+
+/// Four single-precision entries as f64.
+trait MapF64 {
+    fn map_f64(&self) -> [f64; 4];
+}
+
+impl MapF64 for [f32] {
+    #[inline(always)]
+    fn map_f64(&self) -> [f64; 4] {
+        [
+            f64::from(self[0]),
+            f64::from(self[1]),
+            f64::from(self[2]),
+            f64::from(self[3]),
+        ]
+    }
+}
+
 /// The diagonal of `K` on `level` (no boundary conditions).
 pub fn diagonal(level: &ActiveLevel, m: Matrices) -> Vec<f64> {
     let d = level.lat.dim;
@@ -415,7 +546,8 @@ mod tests {
 
     /// Every build of the kernel (portable, AVX2, AVX-512 where the CPU has them) equals the
     /// plain element-by-element scatter `y += K_e x_e`, with shared and per-element symmetric
-    /// matrices, in 2D and 3D, on an irregular active set large enough to run in parallel.
+    /// matrices, in 2D and 3D, on an irregular active set large enough to run in parallel; and
+    /// so do the node-gathered rows of a list of nodes.
     #[test]
     fn coloured_element_kernel_equals_the_plain_scatter_in_every_build() {
         for dim in [2usize, 3] {
@@ -484,6 +616,20 @@ mod tests {
                     match &first {
                         None => first = Some(y),
                         Some(f) => assert!(f == &y, "dim {dim} {isa:?} differs in bits"),
+                    }
+                }
+                // Rows of a list of nodes (every third, backwards) are those rows of the
+                // reference.
+                let list: Vec<u32> = (0..level.num_nodes() as u32).rev().step_by(3).collect();
+                let mut out = vec![f64::NAN; dim * list.len()];
+                apply_list(&level, m, &x, &list, &mut out);
+                for (k, &n) in list.iter().enumerate() {
+                    for a in 0..dim {
+                        let (p, q) = (out[dim * k + a], reference[dim * n as usize + a]);
+                        assert!(
+                            (p - q).abs() <= 1e-13 * top,
+                            "dim {dim}: row list {p} vs {q}"
+                        );
                     }
                 }
             }
