@@ -15,6 +15,7 @@ pub mod motion;
 pub mod planar_motion;
 pub mod planar_sweep;
 pub mod pmc;
+pub mod polar_unsweep;
 pub mod polygon;
 pub mod solid;
 pub mod sweep_margin;

@@ -47,6 +47,7 @@ use rayon::prelude::*;
 use crate::geom::motion::Motion;
 use crate::geom::planar_motion::PlanarMotion;
 use crate::geom::planar_sweep::{Near, SlabSweep, Sweep as SlabVerdict};
+use crate::geom::polar_unsweep::PolarUnsweep;
 use crate::geom::pmc::MeshSolid;
 use crate::geom::trajectory::{ball_sweep_clear, has_exact_test, trajectory_meets_surface};
 use crate::geom::{GridSpec, Solid};
@@ -71,6 +72,10 @@ pub const REFINE_BUDGET: f64 = 1.0;
 /// on the oblique bracket at voxel 0.25: a budget of the first pass's samples took the
 /// certified volume from −2.095% to −2.024% of V∞ for 1.9× the time).
 pub const BALL_REFINE_BUDGET: f64 = 0.0;
+
+/// Bands and slabs of the polar unsweep per cell edge, where it certifies the volume (rotations
+/// on 3D grids): see [`crate::geom::polar_unsweep`].
+pub const POLAR_SPLIT: u32 = 8;
 
 /// Cells along each axis of the blocks handed to threads (the octree's roots).
 const BLOCK: usize = 16;
@@ -114,6 +119,9 @@ pub struct Refinement {
     pub spent_tests: u64,
     /// Boundary cells refined past `base_levels`.
     pub cells_refined: usize,
+    /// Where the polar unsweep certified the volume ([`crate::geom::polar_unsweep`]): bands and
+    /// slabs per cell edge (0 where it was not used).
+    pub polar_split: u32,
 }
 
 /// How boxes are decided.
@@ -142,6 +150,8 @@ pub struct Certifier<'a> {
     start: DAffine3,
     probes: Vec<(f64, DAffine3)>,
     balls: Option<BallCover<'a>>,
+    polar: Option<PolarUnsweep<'a>>,
+    polar_split: u32,
 }
 
 #[derive(Default, Clone, Copy)]
@@ -187,6 +197,8 @@ impl<'a> Certifier<'a> {
             budget: 0.0,
             exact_centre: has_exact_test(motion),
             balls,
+            polar: None,
+            polar_split: 0,
             start: motion.pose(0.0),
             probes: (0..PROBE_POSES)
                 .map(|j| {
@@ -204,6 +216,20 @@ impl<'a> Certifier<'a> {
         self
     }
 
+    /// With the polar unsweep certifying the volume, `split` bands and slabs per cell edge, where
+    /// the motion is a rotation by less than a full turn (otherwise unchanged): boundary cells
+    /// are then kept when the polar region holds them, not refined by sub-boxes or balls, on 3D
+    /// grids (a one-layer 2D grid keeps the octree's method).
+    pub fn with_polar(mut self, split: u32) -> Self {
+        if split > 0 {
+            self.polar = PolarUnsweep::new(self.envelope, self.motion, self.tol);
+            if self.polar.is_some() {
+                self.polar_split = split;
+            }
+        }
+        self
+    }
+
     /// With adaptive refinement: after the first pass, boundary cells are refined deeper (up to
     /// [`MAX_SUBCELL_LEVELS`]), most undecided volume first, while the sub-box tests fit
     /// `budget` times those of the first pass (0: no refinement past `levels`).
@@ -216,8 +242,10 @@ impl<'a> Certifier<'a> {
     /// cells: [`BALL_LEVELS`] and [`BALL_REFINE_BUDGET`] where distance balls do,
     /// [`SUBCELL_LEVELS`] and [`REFINE_BUDGET`] where sub-box tests do.
     pub fn standard(envelope: &'a MeshSolid, motion: &'a Motion) -> Self {
-        let c = Self::new(envelope, motion, SUBCELL_LEVELS);
-        if c.balls.is_some() {
+        let c = Self::new(envelope, motion, SUBCELL_LEVELS).with_polar(POLAR_SPLIT);
+        if c.polar.is_some() {
+            c.with_budget(REFINE_BUDGET)
+        } else if c.balls.is_some() {
             Self {
                 levels: BALL_LEVELS,
                 ..c
@@ -232,6 +260,11 @@ impl<'a> Certifier<'a> {
     /// building the test.
     pub fn test_for(envelope: &MeshSolid, motion: &Motion) -> &'static str {
         let tol = 1e-9 * envelope.bounds().size().max_element();
+        if let Motion::Rotation { from, to, .. } = *motion {
+            if (to - from).abs() < std::f64::consts::TAU {
+                return "swept_slab_polar";
+            }
+        }
         match PlanarMotion::new(motion, tol) {
             Some(p) if p.grid_axis().is_none() && matches!(motion, Motion::Rotation { .. }) => {
                 "swept_slab_balls"
@@ -243,6 +276,9 @@ impl<'a> Certifier<'a> {
 
     /// The name of the swept test used.
     pub fn test(&self) -> &'static str {
+        if self.polar.is_some() {
+            return "swept_slab_polar";
+        }
         match (&self.sweep, &self.balls) {
             (Sweep::Slab(_), Some(_)) => "swept_slab_balls",
             (Sweep::Slab(_), None) => "swept_slab",
@@ -318,6 +354,9 @@ impl<'a> Certifier<'a> {
     pub fn classify(&self, spec: &GridSpec, mask: &[bool]) -> Certified {
         let d = spec.dims;
         let planar = spec.is_planar();
+        // The polar unsweep certifies the volume on 3D grids; the octree then stops at the cells.
+        let polar = self.polar.as_ref().filter(|_| !planar);
+        let levels = if polar.is_some() { 0 } else { self.levels };
         let nb = [
             d[0].div_ceil(BLOCK),
             d[1].div_ceil(BLOCK),
@@ -342,7 +381,7 @@ impl<'a> Certifier<'a> {
                 if any {
                     let mut samples = Samples::default();
                     let mut out = (&mut kept, &mut tally, &mut edge, &mut samples);
-                    self.block(spec, planar, mask, lo, hi, &mut out);
+                    self.block(spec, planar, levels, mask, lo, hi, &mut out);
                 }
                 (kept, tally, edge)
             })
@@ -358,15 +397,78 @@ impl<'a> Certifier<'a> {
             tally.outside += t.outside;
             edge.extend(e);
         }
-        let refinement = self.refine(spec, planar, &mut edge, &mut cells, &mut tally);
         let total = mask.iter().filter(|&&m| m).count() as f64 * spec.cell_volume();
+        if let Some(p) = polar {
+            return self.classify_polar(p, spec, mask, &edge, cells, tally, total);
+        }
+        let refinement = self.refine(spec, planar, &mut edge, &mut cells, &mut tally);
+        let test = if self.polar.is_some() {
+            // A one-layer grid: the octree's own method.
+            Self::new(self.envelope, self.motion, self.levels).test()
+        } else {
+            self.test()
+        };
         Certified {
             cells,
             certified_volume: tally.inside,
             outside_volume: tally.outside,
             undecided_volume: (total - tally.inside - tally.outside).max(0.0),
-            test: self.test(),
+            test,
             refinement,
+        }
+    }
+
+    /// The polar unsweep's part of [`Certifier::classify`]: the region of `polar_split` bands
+    /// and slabs per cell edge; the boundary cells `edge` it holds are kept; the certified volume
+    /// is the larger of the kept cells' and the region's sectors that lie in selected cells (a
+    /// sector whose box meets a cell not selected, or leaves the grid, is not counted).
+    #[allow(clippy::too_many_arguments)]
+    fn classify_polar(
+        &self,
+        p: &PolarUnsweep,
+        spec: &GridSpec,
+        mask: &[bool],
+        edge: &[Boundary],
+        mut cells: Vec<bool>,
+        mut tally: Tally,
+        total: f64,
+    ) -> Certified {
+        let a = spec.spacing / f64::from(self.polar_split);
+        let region = p.region(a, a);
+        let v = spec.cell_volume();
+        let kept: Vec<usize> = edge
+            .par_iter()
+            .filter(|b| !cells[b.idx])
+            .filter(|b| {
+                let [i, j, k] = spec.coords(b.idx);
+                let (c, h) = Self::cell_box(spec, false, [i, j, k], [i + 1, j + 1, k + 1]);
+                p.box_inside(&region, c, h)
+            })
+            .map(|b| b.idx)
+            .collect();
+        for &i in &kept {
+            cells[i] = true;
+            tally.inside += v;
+        }
+        let masked = MaskCount::new(spec, mask);
+        let in_mask: f64 = region
+            .sectors
+            .par_iter()
+            .filter(|s| masked.all_selected(spec, p.sector_bounds(s)))
+            .map(|s| s.volume())
+            .sum();
+        let certified = tally.inside.max(in_mask);
+        Certified {
+            cells,
+            certified_volume: certified,
+            outside_volume: tally.outside,
+            undecided_volume: (total - certified - tally.outside).max(0.0),
+            test: "swept_slab_polar",
+            refinement: Refinement {
+                first_pass_tests: region.clips,
+                polar_split: self.polar_split,
+                ..Refinement::default()
+            },
         }
     }
 
@@ -512,6 +614,7 @@ impl<'a> Certifier<'a> {
         &self,
         spec: &GridSpec,
         planar: bool,
+        levels: u32,
         mask: &[bool],
         lo: [usize; 3],
         hi: [usize; 3],
@@ -553,8 +656,8 @@ impl<'a> Certifier<'a> {
             let idx = spec.index(lo[0], lo[1], lo[2]);
             if mask[idx] {
                 let (t, all_in) = match &self.balls {
-                    Some(b) => tally_of(b.cover_shared((c, h), planar, self.levels, lo, samples)),
-                    None => self.boundary_cell(c, h, planar, self.levels, verdict),
+                    Some(b) => tally_of(b.cover_shared((c, h), planar, levels, lo, samples)),
+                    None => self.boundary_cell(c, h, planar, levels, verdict),
                 };
                 if all_in {
                     kept.push(idx);
@@ -577,7 +680,7 @@ impl<'a> Certifier<'a> {
             for &(j0, j1) in &halves(1) {
                 for &(i0, i1) in &halves(0) {
                     let mut out = (&mut **kept, &mut **tally, &mut **edge, &mut **samples);
-                    self.block(spec, planar, mask, [i0, j0, k0], [i1, j1, k1], &mut out);
+                    self.block(spec, planar, levels, mask, [i0, j0, k0], [i1, j1, k1], &mut out);
                 }
             }
         }
@@ -679,6 +782,68 @@ impl<'a> Certifier<'a> {
             }
         }
         (t, all_in)
+    }
+}
+
+/// Selected cells counted over boxes of cells: a summed-volume table of the mask.
+struct MaskCount {
+    sums: Vec<u32>,
+    dims: [usize; 3],
+}
+
+impl MaskCount {
+    fn new(spec: &GridSpec, mask: &[bool]) -> Self {
+        let [nx, ny, nz] = spec.dims;
+        let (sx, sy) = (nx + 1, ny + 1);
+        let mut sums = vec![0u32; sx * sy * (nz + 1)];
+        let at = |i: usize, j: usize, k: usize| (k * sy + j) * sx + i;
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let m = u32::from(mask[spec.index(i, j, k)]);
+                    sums[at(i + 1, j + 1, k + 1)] = m + sums[at(i, j + 1, k + 1)]
+                        + sums[at(i + 1, j, k + 1)]
+                        + sums[at(i + 1, j + 1, k)]
+                        - sums[at(i, j, k + 1)]
+                        - sums[at(i, j + 1, k)]
+                        - sums[at(i + 1, j, k)]
+                        + sums[at(i, j, k)];
+                }
+            }
+        }
+        Self {
+            sums,
+            dims: spec.dims,
+        }
+    }
+
+    /// Whether every cell meeting the world box (lo, hi) is in the grid and selected.
+    fn all_selected(&self, spec: &GridSpec, (lo, hi): (DVec3, DVec3)) -> bool {
+        let a = spec.spacing;
+        let mut r = [(0usize, 0usize); 3];
+        for ax in 0..3 {
+            let l = (lo[ax] - spec.origin[ax]) / a;
+            let h = (hi[ax] - spec.origin[ax]) / a;
+            if l < 0.0 || h > self.dims[ax] as f64 {
+                return false;
+            }
+            // Cells from floor(l) to ceil(h) (exclusive), one more each side against rounding.
+            let i0 = (l.floor() as usize).saturating_sub(1);
+            let i1 = ((h.ceil() as usize) + 1).min(self.dims[ax]);
+            r[ax] = (i0, i1);
+        }
+        let (sx, sy) = (self.dims[0] + 1, self.dims[1] + 1);
+        let at = |i: usize, j: usize, k: usize| self.sums[(k * sy + j) * sx + i] as i64;
+        let ([i0, j0, k0], [i1, j1, k1]) = (
+            [r[0].0, r[1].0, r[2].0],
+            [r[0].1, r[1].1, r[2].1],
+        );
+        let n = at(i1, j1, k1) - at(i0, j1, k1) - at(i1, j0, k1) - at(i1, j1, k0)
+            + at(i0, j0, k1)
+            + at(i0, j1, k0)
+            + at(i1, j0, k0)
+            - at(i0, j0, k0);
+        n == ((i1 - i0) * (j1 - j0) * (k1 - k0)) as i64
     }
 }
 

@@ -134,6 +134,7 @@ fn encode(c: &Classified) -> Vec<u8> {
         r.budget_tests,
         r.spent_tests,
         r.cells_refined as u64,
+        u64::from(r.polar_split),
     ] {
         out.extend(w.to_le_bytes());
     }
@@ -157,9 +158,10 @@ fn decode(wire: &[u8], len: usize) -> Classified {
         budget_tests: w(3),
         spent_tests: w(4),
         cells_refined: w(5) as usize,
+        polar_split: w(6) as u32,
     });
     let mut cells = vec![false; len];
-    bits::unpack_into(&wire[19 + 48..], &mut cells);
+    bits::unpack_into(&wire[19 + 56..], &mut cells);
     Classified {
         cells,
         certified_volume: volume(0),
@@ -186,6 +188,7 @@ mod tests {
                 budget_tests: 17,
                 spent_tests: 5,
                 cells_refined: 123_456,
+                polar_split: 8,
             }),
         };
         let back = decode(&encode(&full), cells.len());

@@ -1,0 +1,823 @@
+//! The set unswept by a rotation, certified in polar coordinates about its axis: exact in angle,
+//! conservative only across bands of radius and slabs along the axis.
+//!
+//! **Why polar.** In a frame whose w axis is the rotation's axis (through its pivot), a point
+//! with polar coordinates (ρ, θ, w) is moved by the rotation by φ to (ρ, θ + φ, w). So x lies in
+//! the unswept set U = {x : R(φ) x ∈ E for every φ ∈ [φ_lo, φ_hi]} iff the ring of radius ρ at
+//! height w is inside E over the angles [θ + φ_lo, θ + φ_hi]. The angular direction is a plain
+//! shift: the faces of U that come from the start and end poses' faces of E across the turning
+//! direction (the long sides of a part swung about one end) cost nothing, whatever their slant.
+//!
+//! **Certificate.** The (ρ, w) half-plane is cut into closed bands [ρ0, ρ1] and open slabs
+//! (w0, w1). For one band × slab B, every triangle that crosses the open slab is clipped to the
+//! closed slab and projected onto the (u, v) plane (a convex polygon P); the angles of P ∩ the
+//! annulus [ρ0 − ε, ρ1 + ε] form one interval (P not containing the axis spans less than π, its
+//! extreme angles over the annulus are at vertices of P in the annulus or crossings of its
+//! edges with the two circles, since the angle is monotone along a segment and along an arc), or
+//! every angle (P within ε of the axis). Padded by ε / ρ0, these *blocked* intervals cover the
+//! angles of every point of ∂E in B. Between them lie *free* intervals [a, b]: the sector
+//! S = [ρ0, ρ1] × [a, b] × (w0, w1) is connected and holds no point of ∂E, so it lies wholly
+//! inside E or wholly outside; its side is that of any one point of it (a point-in-mesh test), or
+//! that of a free sector of the previous band of the same slab that it shares points with (their
+//! union is connected and free of ∂E). A free inside sector of angular length L certifies every
+//! x of B with θ + φ_lo ≥ a and θ + φ_hi ≤ b: its moved ring stays in S. That is a sector of
+//! angle L − (φ_hi − φ_lo) (the whole ring when no triangle blocks B and it is inside), of volume
+//! ½ (ρ1² − ρ0²)(w1 − w0)(L − Θ). Only free intervals longer than Θ can certify, so only those
+//! are tested for their side.
+//!
+//! Triangles are found per band × slab through a bin grid over (ρ, w) (each triangle in the bins
+//! its ρ range — distance from the axis to its projection, farthest corner — and w range
+//! cover). Slabs are independent (one thread each); bands are walked outwards so that free
+//! sectors inherit their side.
+//!
+//! The result is a set of sectors proved to lie in U ([`PolarUnsweep::contains`] says whether
+//! a point lies in one); its volume is a lower bound of U's, converging to it as the bands and
+//! slabs thin (the loss is about the area of ∂U times half the band or slab width, weighted by
+//! the radial and axial components of its normal).
+
+use std::f64::consts::{PI, TAU};
+
+use glam::{DVec2, DVec3};
+use rayon::prelude::*;
+
+use crate::geom::Solid;
+use crate::geom::motion::Motion;
+use crate::geom::planar_motion::Frame;
+use crate::geom::pmc::MeshSolid;
+
+/// A triangle in the rotation's frame, relative to the pivot, with its ranges of radius and w.
+#[derive(Clone, Copy, Debug)]
+struct PolarTri {
+    p: [DVec3; 3],
+    rho_lo: f64,
+    rho_hi: f64,
+    w_lo: f64,
+    w_hi: f64,
+}
+
+/// One certified sector: every point with radius in [rho0, rho1], w in (w0, w1) and angle (its
+/// own, at rest, in the frame) in [t0, t0 + len] is in U (`len` = 2π: the whole ring).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sector {
+    /// Inner radius.
+    pub rho0: f64,
+    /// Outer radius.
+    pub rho1: f64,
+    /// Lower end of the open slab.
+    pub w0: f64,
+    /// Upper end of the open slab.
+    pub w1: f64,
+    /// First angle (radians, any turn).
+    pub t0: f64,
+    /// Angular length (≤ 2π).
+    pub len: f64,
+    /// The band's index (radius from `band · d_rho`).
+    pub band: u32,
+    /// The slab's index.
+    pub slab: u32,
+}
+
+impl Sector {
+    /// The sector's volume.
+    pub fn volume(&self) -> f64 {
+        0.5 * (self.rho1 * self.rho1 - self.rho0 * self.rho0) * (self.w1 - self.w0) * self.len
+    }
+}
+
+/// The certified sectors of a rotation and what they cost.
+#[derive(Clone, Debug, Default)]
+pub struct PolarRegion {
+    /// The sectors proved inside U.
+    pub sectors: Vec<Sector>,
+    /// Their total volume.
+    pub volume: f64,
+    /// Bands × slabs examined.
+    pub band_slabs: u64,
+    /// Triangle clips (triangles examined against a band × slab).
+    pub clips: u64,
+    /// Point-in-mesh tests for the side of a free sector.
+    pub side_tests: u64,
+    /// Bands, slabs, their widths and the lowest w: the lattice of bands × slabs.
+    pub bands: usize,
+    /// Slabs.
+    pub slabs: usize,
+    /// Band width.
+    pub d_rho: f64,
+    /// Slab width.
+    pub d_w: f64,
+    /// w at the bottom of slab 0.
+    pub w_min: f64,
+    /// Sectors of band × slab (slab · bands + band) are `sectors[starts[i]..starts[i + 1]]`.
+    pub starts: Vec<u32>,
+}
+
+/// The polar unsweep of one rotation against one envelope.
+pub struct PolarUnsweep<'a> {
+    envelope: &'a MeshSolid,
+    frame: Frame,
+    pivot: DVec3,
+    /// Lowest angle of the turn (the rotation turns by every angle in [phi_lo, phi_lo + theta]).
+    phi_lo: f64,
+    /// Angle turned, in [0, 2π).
+    theta: f64,
+    tris: Vec<PolarTri>,
+    rho_max: f64,
+    w_min: f64,
+    w_max: f64,
+    eps: f64,
+}
+
+/// A free interval of one band × slab: [a, b] (b − a ≤ 2π; `full`: the whole ring) and its side
+/// where known.
+#[derive(Clone, Copy, Debug)]
+struct Free {
+    a: f64,
+    b: f64,
+    full: bool,
+    inside: Option<bool>,
+}
+
+impl<'a> PolarUnsweep<'a> {
+    /// The unsweep of `motion` for `envelope`, where `motion` is a rotation turning by less than
+    /// a full turn (`None` otherwise); `eps`: the width by which bands are widened when looking
+    /// for triangles (a bound on rounding, e.g. 1e-9 of the envelope's size).
+    pub fn new(envelope: &'a MeshSolid, motion: &Motion, eps: f64) -> Option<Self> {
+        let Motion::Rotation {
+            axis,
+            pivot,
+            from,
+            to,
+        } = *motion
+        else {
+            return None;
+        };
+        let theta = (to - from).abs();
+        if !(theta < TAU) {
+            return None;
+        }
+        let frame = Frame::about(axis);
+        let tris: Vec<PolarTri> = envelope
+            .bvh()
+            .tris
+            .iter()
+            .map(|t| {
+                let p = t.map(|q| frame.apply(q - pivot));
+                let uv = p.map(|q| q.truncate());
+                PolarTri {
+                    p,
+                    rho_lo: origin_to_triangle(uv),
+                    rho_hi: uv.iter().map(|q| q.length()).fold(0.0, f64::max),
+                    w_lo: p[0].z.min(p[1].z).min(p[2].z),
+                    w_hi: p[0].z.max(p[1].z).max(p[2].z),
+                }
+            })
+            .collect();
+        let rho_max = tris.iter().map(|t| t.rho_hi).fold(0.0, f64::max);
+        let w_min = tris.iter().map(|t| t.w_lo).fold(f64::INFINITY, f64::min);
+        let w_max = tris.iter().map(|t| t.w_hi).fold(f64::NEG_INFINITY, f64::max);
+        if tris.is_empty() || !(rho_max > 0.0) {
+            return None;
+        }
+        Some(Self {
+            envelope,
+            frame,
+            pivot,
+            phi_lo: from.min(to),
+            theta,
+            tris,
+            rho_max,
+            w_min,
+            w_max,
+            eps,
+        })
+    }
+
+    /// The frame coordinates (relative to the pivot) of the world point `x`.
+    fn local(&self, x: DVec3) -> DVec3 {
+        self.frame.apply(x - self.pivot)
+    }
+
+    /// The world point of polar coordinates (ρ, θ, w).
+    fn world(&self, rho: f64, t: f64, w: f64) -> DVec3 {
+        let l = DVec3::new(rho * t.cos(), rho * t.sin(), w);
+        self.pivot + self.frame.rot.transpose() * l
+    }
+
+    /// A world box containing the sectors of any region (the envelope's region in polar
+    /// coordinates turned back by the lowest angle, bounded by its radius and w range).
+    pub fn bounds(&self) -> (DVec3, DVec3) {
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        for k in 0..8 {
+            let s = |b: usize| if k & b == 0 { -1.0 } else { 1.0 };
+            let l = DVec3::new(
+                s(1) * self.rho_max,
+                s(2) * self.rho_max,
+                if k & 4 == 0 { self.w_min } else { self.w_max },
+            );
+            let p = self.pivot + self.frame.rot.transpose() * l;
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+        (lo, hi)
+    }
+
+    /// The certified sectors with bands of width at most `d_rho` and slabs of width at most
+    /// `d_w`, over the envelope's range of radius and w.
+    pub fn region(&self, d_rho: f64, d_w: f64) -> PolarRegion {
+        let nb = ((self.rho_max + self.eps) / d_rho).ceil().max(1.0) as usize;
+        let ns = ((self.w_max - self.w_min) / d_w).ceil().max(1.0) as usize;
+        let d_rho = (self.rho_max + self.eps) / nb as f64;
+        let d_w = (self.w_max - self.w_min) / ns as f64;
+        let rho_at = |i: usize| if i == nb { self.rho_max + self.eps } else { i as f64 * d_rho };
+        let w_at = |k: usize| {
+            if k == ns {
+                self.w_max
+            } else {
+                self.w_min + k as f64 * d_w
+            }
+        };
+        // Bins of BIN × BIN bands × slabs.
+        const BIN: usize = 8;
+        let (nbr, nbw) = (nb.div_ceil(BIN), ns.div_ceil(BIN));
+        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbr * nbw];
+        // A triangle goes into the bins of the bands and slabs its ranges meet, each range
+        // widened by half a band or slab against rounding of the indices.
+        let idx = |x: f64, n: usize| ((x.floor().max(0.0) as usize) / BIN).min(n - 1);
+        for (i, t) in self.tris.iter().enumerate() {
+            let r0 = idx((t.rho_lo - self.eps) / d_rho - 0.5, nbr);
+            let r1 = idx((t.rho_hi + self.eps) / d_rho + 0.5, nbr);
+            let k0 = idx((t.w_lo - self.w_min) / d_w - 0.5, nbw);
+            let k1 = idx((t.w_hi - self.w_min) / d_w + 0.5, nbw);
+            for kb in k0..=k1 {
+                for rb in r0..=r1 {
+                    bins[kb * nbr + rb].push(i as u32);
+                }
+            }
+        }
+        let per_slab: Vec<PolarRegion> = (0..ns)
+            .into_par_iter()
+            .map(|k| {
+                let (w0, w1) = (w_at(k), w_at(k + 1));
+                let mut out = PolarRegion::default();
+                let mut prev: Vec<Free> = Vec::new();
+                let mut blocked: Vec<(f64, f64)> = Vec::new();
+                let mut poly: Vec<DVec2> = Vec::with_capacity(8);
+                for i in 0..nb {
+                    let (r0, r1) = (rho_at(i), rho_at(i + 1));
+                    out.band_slabs += 1;
+                    blocked.clear();
+                    let bin = &bins[(k / BIN) * nbr + i / BIN];
+                    let mut all = false;
+                    for &ti in bin {
+                        let t = &self.tris[ti as usize];
+                        if !(t.w_lo < w1 && t.w_hi > w0) {
+                            continue; // does not cross the open slab
+                        }
+                        if t.rho_lo > r1 + self.eps || t.rho_hi < r0 - self.eps {
+                            continue;
+                        }
+                        out.clips += 1;
+                        clip_to_slab(&t.p, w0, w1, &mut poly);
+                        match angular_range(&poly, r0 - self.eps, r1 + self.eps, self.eps) {
+                            Range::None => {}
+                            Range::Full => {
+                                all = true;
+                                break;
+                            }
+                            Range::Some(lo, hi) => {
+                                let pad = 1e-9 + self.eps / r0.max(self.eps);
+                                push_cyclic(&mut blocked, lo - pad, hi + pad);
+                            }
+                        }
+                    }
+                    let mut free = if all {
+                        Vec::new()
+                    } else {
+                        free_intervals(&mut blocked)
+                    };
+                    // Sides: inherited from an overlapping free sector of the previous band,
+                    // else tested where the interval can certify.
+                    for f in &mut free {
+                        f.inside = prev
+                            .iter()
+                            .find(|p| p.inside.is_some() && overlaps(p, f))
+                            .and_then(|p| p.inside);
+                        if f.inside.is_none() && (f.full || f.b - f.a > self.theta) {
+                            let (rm, wm) = (0.5 * (r0 + r1), 0.5 * (w0 + w1));
+                            let tm = if f.full { 0.0 } else { 0.5 * (f.a + f.b) };
+                            out.side_tests += 1;
+                            f.inside = Some(self.envelope.contains(self.world(rm, tm, wm)));
+                        }
+                        if f.inside == Some(true) {
+                            let (t0, len) = if f.full {
+                                (0.0, TAU)
+                            } else {
+                                (f.a - self.phi_lo, f.b - f.a - self.theta)
+                            };
+                            if len > 0.0 {
+                                let s = Sector {
+                                    rho0: r0,
+                                    rho1: r1,
+                                    w0,
+                                    w1,
+                                    t0,
+                                    len,
+                                    band: i as u32,
+                                    slab: k as u32,
+                                };
+                                out.volume += s.volume();
+                                out.sectors.push(s);
+                            }
+                        }
+                    }
+                    prev = free;
+                }
+                out
+            })
+            .collect();
+        let mut all = PolarRegion {
+            bands: nb,
+            slabs: ns,
+            d_rho,
+            d_w,
+            w_min: self.w_min,
+            ..PolarRegion::default()
+        };
+        for r in per_slab {
+            all.volume += r.volume;
+            all.band_slabs += r.band_slabs;
+            all.clips += r.clips;
+            all.side_tests += r.side_tests;
+            all.sectors.extend(r.sectors);
+        }
+        // Sectors come slab by slab, band by band.
+        all.starts = vec![0; nb * ns + 1];
+        for s in &all.sectors {
+            all.starts[s.slab as usize * nb + s.band as usize + 1] += 1;
+        }
+        for i in 0..nb * ns {
+            all.starts[i + 1] += all.starts[i];
+        }
+        all
+    }
+
+    /// A world box containing the sector `s`.
+    pub fn sector_bounds(&self, s: &Sector) -> (DVec3, DVec3) {
+        // In the frame: the arc's box (its ends at both radii, and the outer radius at every
+        // axis direction the arc passes), times the slab.
+        let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+        let mut add = |p: DVec2| {
+            lo = lo.min(p);
+            hi = hi.max(p);
+        };
+        if s.len >= TAU {
+            add(DVec2::splat(-s.rho1));
+            add(DVec2::splat(s.rho1));
+        } else {
+            for t in [s.t0, s.t0 + s.len] {
+                let d = DVec2::new(t.cos(), t.sin());
+                add(d * s.rho0);
+                add(d * s.rho1);
+            }
+            let first = (s.t0 / (0.5 * PI)).ceil() as i64;
+            let mut q = first;
+            while (q as f64) * 0.5 * PI <= s.t0 + s.len {
+                let t = q as f64 * 0.5 * PI;
+                add(DVec2::new(t.cos(), t.sin()) * s.rho1);
+                q += 1;
+            }
+        }
+        // Rounding of the directions: widen by eps.
+        let (lo, hi) = (lo - self.eps, hi + self.eps);
+        let (mut wlo, mut whi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for k in 0..8 {
+            let l = DVec3::new(
+                if k & 1 == 0 { lo.x } else { hi.x },
+                if k & 2 == 0 { lo.y } else { hi.y },
+                if k & 4 == 0 { s.w0 } else { s.w1 },
+            );
+            let p = self.pivot + self.frame.rot.transpose() * l;
+            wlo = wlo.min(p);
+            whi = whi.max(p);
+        }
+        (wlo - self.eps, whi + self.eps)
+    }
+
+    /// Whether every point of the world box of centre `c` and half-extents `h` lies in
+    /// `region`'s sectors (or their closure: the planes between slabs, limits of points of both,
+    /// are in U, a closed set). Conservative: the box is taken as its ball in the plane (radius
+    /// |h|) and its w range; for every band and slab these meet, one sector must hold the box's
+    /// angles.
+    pub fn box_inside(&self, region: &PolarRegion, c: DVec3, h: DVec3) -> bool {
+        if region.bands == 0 {
+            return false;
+        }
+        let l = self.local(c);
+        let m = self.frame.rot;
+        let hw = (0..3).map(|j| m.row(2)[j].abs() * h[j]).sum::<f64>();
+        let r = h.length() + self.eps;
+        let rho_c = l.truncate().length();
+        let (w_lo, w_hi) = (l.z - hw - self.eps, l.z + hw + self.eps);
+        let top = region.w_min + region.slabs as f64 * region.d_w;
+        if w_lo < region.w_min || w_hi > top {
+            return false;
+        }
+        let (rho_lo, rho_hi) = ((rho_c - r).max(0.0), rho_c + r);
+        let idx = |x: f64| x.floor().max(0.0) as usize;
+        let b0 = idx(rho_lo / region.d_rho - 1e-6);
+        let b1 = idx(rho_hi / region.d_rho + 1e-6);
+        let k0 = idx((w_lo - region.w_min) / region.d_w - 1e-6);
+        let k1 = idx((w_hi - region.w_min) / region.d_w + 1e-6).min(region.slabs - 1);
+        if b1 >= region.bands {
+            return false;
+        }
+        // The box's angles: within asin(r / ρ_c) of its centre's, or all of them.
+        let arc = (rho_c > r).then(|| {
+            let a = (r / rho_c).asin() + 1e-9;
+            (l.y.atan2(l.x) - a, 2.0 * a)
+        });
+        (k0..=k1).all(|k| {
+            (b0..=b1).all(|b| {
+                let i = k * region.bands + b;
+                let here = &region.sectors[region.starts[i] as usize..region.starts[i + 1] as usize];
+                here.iter().any(|s| {
+                    s.len >= TAU
+                        || arc.is_some_and(|(t, len)| (t - s.t0).rem_euclid(TAU) + len <= s.len)
+                })
+            })
+        })
+    }
+
+    /// The polar coordinates (ρ, θ ∈ (−π, π], w) of the world point `x` in the frame.
+    pub fn polar(&self, x: DVec3) -> (f64, f64, f64) {
+        let l = self.local(x);
+        (l.truncate().length(), l.y.atan2(l.x), l.z)
+    }
+
+    /// Whether the world point `x` lies in one of `region`'s sectors.
+    pub fn contains(&self, region: &PolarRegion, x: DVec3) -> bool {
+        let (rho, t, w) = self.polar(x);
+        region.sectors.iter().any(|s| {
+            rho >= s.rho0
+                && rho <= s.rho1
+                && w > s.w0
+                && w < s.w1
+                && (s.len >= TAU || (t - s.t0).rem_euclid(TAU) <= s.len)
+        })
+    }
+}
+
+/// The angles of a polygon's part in an annulus.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Range {
+    None,
+    Full,
+    /// From the first angle to the second (absolute angles, lo ≤ hi, hi − lo < π + 2 pads).
+    Some(f64, f64),
+}
+
+/// The angles of the points of the convex polygon `poly` whose radius lies in [r0, r1]: an
+/// interval containing them all (see the module docs), every angle where `poly` comes within
+/// `eps` of the origin, or none.
+fn angular_range(poly: &[DVec2], r0: f64, r1: f64, eps: f64) -> Range {
+    if poly.is_empty() {
+        return Range::None;
+    }
+    let rmax = poly.iter().map(|p| p.length()).fold(0.0, f64::max);
+    if rmax < r0 {
+        return Range::None; // inside the inner circle (a convex hull of points within it)
+    }
+    if origin_to_polygon(poly) <= eps {
+        return Range::Full;
+    }
+    let c = poly.iter().copied().sum::<DVec2>() / poly.len() as f64;
+    let base = c.y.atan2(c.x);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut add = |p: DVec2| {
+        let a = c.perp_dot(p).atan2(c.dot(p));
+        lo = lo.min(a);
+        hi = hi.max(a);
+    };
+    let n = poly.len();
+    for i in 0..n {
+        let a = poly[i];
+        let l = a.length();
+        if l >= r0 && l <= r1 {
+            add(a);
+        }
+        if n == 1 {
+            break;
+        }
+        let b = poly[(i + 1) % n];
+        let d = b - a;
+        let dd = d.length_squared();
+        if dd == 0.0 {
+            continue;
+        }
+        for r in [r0, r1] {
+            if r <= 0.0 {
+                continue;
+            }
+            // |a + t d|² = r²: dd t² + 2 (a·d) t + |a|² − r² = 0.
+            let bq = a.dot(d);
+            let cq = a.length_squared() - r * r;
+            let disc = bq * bq - dd * cq;
+            if disc < 0.0 {
+                continue;
+            }
+            let s = disc.sqrt();
+            for t in [(-bq - s) / dd, (-bq + s) / dd] {
+                if (0.0..=1.0).contains(&t) {
+                    add(a + d * t);
+                }
+            }
+        }
+    }
+    if lo > hi {
+        return Range::None;
+    }
+    Range::Some(base + lo, base + hi)
+}
+
+/// Push the blocked interval [lo, hi] (absolute angles, hi − lo < 2π) as intervals within
+/// [−π, π].
+fn push_cyclic(out: &mut Vec<(f64, f64)>, lo: f64, hi: f64) {
+    if hi - lo >= TAU {
+        out.push((-PI, PI));
+        return;
+    }
+    let len = hi - lo;
+    let lo = (lo + PI).rem_euclid(TAU) - PI;
+    let hi = lo + len;
+    if hi <= PI {
+        out.push((lo, hi));
+    } else {
+        out.push((lo, PI));
+        out.push((-PI, hi - TAU));
+    }
+}
+
+/// The free intervals between the blocked ones (merged here), cyclically: the last one runs from
+/// the last blocked end to the first blocked start plus 2π.
+fn free_intervals(blocked: &mut [(f64, f64)]) -> Vec<Free> {
+    if blocked.is_empty() {
+        return vec![Free {
+            a: -PI,
+            b: PI,
+            full: true,
+            inside: None,
+        }];
+    }
+    blocked.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut merged: Vec<(f64, f64)> = Vec::with_capacity(blocked.len());
+    for &(lo, hi) in blocked.iter() {
+        match merged.last_mut() {
+            Some(m) if lo <= m.1 => m.1 = m.1.max(hi),
+            _ => merged.push((lo, hi)),
+        }
+    }
+    let mut free = Vec::with_capacity(merged.len());
+    for i in 0..merged.len() {
+        let a = merged[i].1;
+        let b = if i + 1 < merged.len() {
+            merged[i + 1].0
+        } else {
+            merged[0].0 + TAU
+        };
+        if b > a {
+            free.push(Free {
+                a,
+                b,
+                full: false,
+                inside: None,
+            });
+        }
+    }
+    free
+}
+
+/// Whether two free intervals share an angle (cyclically).
+fn overlaps(p: &Free, f: &Free) -> bool {
+    if p.full || f.full {
+        return true;
+    }
+    [-TAU, 0.0, TAU]
+        .iter()
+        .any(|&s| p.a + s <= f.b && f.a <= p.b + s)
+}
+
+/// The triangle `p` clipped to the closed slab w0 ≤ w ≤ w1, projected onto (u, v), into `out`
+/// (a convex polygon, possibly empty).
+fn clip_to_slab(p: &[DVec3; 3], w0: f64, w1: f64, out: &mut Vec<DVec2>) {
+    let mut a: [DVec3; 8] = [DVec3::ZERO; 8];
+    let mut b: [DVec3; 8] = [DVec3::ZERO; 8];
+    a[..3].copy_from_slice(p);
+    let mut na = 3;
+    for (lim, keep_below) in [(w1, true), (w0, false)] {
+        let inside = |q: &DVec3| if keep_below { q.z <= lim } else { q.z >= lim };
+        let mut nb = 0;
+        for i in 0..na {
+            let (s, e) = (a[i], a[(i + 1) % na]);
+            let (si, ei) = (inside(&s), inside(&e));
+            if si {
+                b[nb] = s;
+                nb += 1;
+            }
+            if si != ei {
+                let t = (lim - s.z) / (e.z - s.z);
+                let mut q = s + (e - s) * t;
+                q.z = lim;
+                b[nb] = q;
+                nb += 1;
+            }
+        }
+        a[..nb].copy_from_slice(&b[..nb]);
+        na = nb;
+        if na == 0 {
+            break;
+        }
+    }
+    out.clear();
+    out.extend(a[..na].iter().map(|q| q.truncate()));
+}
+
+/// Distance from the origin to a triangle in the plane.
+fn origin_to_triangle(t: [DVec2; 3]) -> f64 {
+    origin_to_polygon(&t)
+}
+
+/// Distance from the origin to a convex polygon (0 inside it).
+fn origin_to_polygon(poly: &[DVec2]) -> f64 {
+    let n = poly.len();
+    match n {
+        0 => f64::INFINITY,
+        1 => poly[0].length(),
+        _ => {
+            let area: f64 = (0..n).map(|i| poly[i].perp_dot(poly[(i + 1) % n])).sum();
+            let inside = n > 2
+                && area != 0.0
+                && (0..n).all(|i| {
+                    let e = (poly[(i + 1) % n] - poly[i]).perp_dot(-poly[i]);
+                    if area > 0.0 { e >= 0.0 } else { e <= 0.0 }
+                });
+            if inside {
+                return 0.0;
+            }
+            (0..n)
+                .map(|i| {
+                    let (a, b) = (poly[i], poly[(i + 1) % n]);
+                    let d = b - a;
+                    let l = d.length_squared();
+                    let t = if l == 0.0 {
+                        0.0
+                    } else {
+                        (-a.dot(d) / l).clamp(0.0, 1.0)
+                    };
+                    (a + d * t).length()
+                })
+                .fold(f64::INFINITY, f64::min)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::pmc::PmcMethod;
+    use crate::geom::trajectory::trajectory_meets_surface;
+
+    fn mesh(name: &str) -> crate::geom::TriMesh {
+        crate::geom::load_mesh(&format!("{}/data/{name}", env!("CARGO_MANIFEST_DIR")))
+            .expect("test mesh")
+    }
+
+    fn solid(name: &str) -> MeshSolid {
+        MeshSolid::new(&mesh(name), PmcMethod::Auto).expect("closed")
+    }
+
+    struct Rng(u64);
+    impl Rng {
+        fn unit(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// The exact reference: the point starts inside and its arc never meets the surface.
+    fn stays(solid: &MeshSolid, m: &Motion, x: DVec3) -> bool {
+        solid.contains(m.pose(0.0).transform_point3(x)) && !trajectory_meets_surface(solid, m, x)
+    }
+
+    /// Points of `region`'s sectors (the 8 corners of each sampled sector, 1e-9 of it inside,
+    /// and 8 random points), against the exact reference: (points, wrong points).
+    fn check(p: &PolarUnsweep, region: &PolarRegion, m: &Motion, seed: u64) -> (usize, usize) {
+        let mut rng = Rng(seed);
+        let (mut n, mut bad) = (0, 0);
+        let step = (region.sectors.len() / 3000).max(1);
+        for s in region.sectors.iter().step_by(step) {
+            let e = 1e-9;
+            let mut pts = Vec::new();
+            for k in 0..8 {
+                let f = |b: usize| if k & b == 0 { e } else { 1.0 - e };
+                pts.push((f(1), f(2), f(4)));
+            }
+            for _ in 0..8 {
+                pts.push((rng.unit(), rng.unit(), rng.unit().clamp(e, 1.0 - e)));
+            }
+            for (a, b, c) in pts {
+                let rho = s.rho0 + a * (s.rho1 - s.rho0);
+                let t = s.t0 + b * s.len;
+                let w = s.w0 + c * (s.w1 - s.w0);
+                let x = p.world(rho, t, w);
+                n += 1;
+                if !stays(p.envelope, m, x) {
+                    bad += 1;
+                }
+            }
+        }
+        (n, bad)
+    }
+
+    fn motions(solid: &MeshSolid) -> Vec<Motion> {
+        let b = solid.bounds();
+        let c = 0.5 * (b.min + b.max);
+        vec![
+            // Oblique, about the centre.
+            Motion::rotation_deg(DVec3::new(0.35, -0.45, 0.82), c, 0.0, 25.0).expect("motion"),
+            // Oblique the other way, not from rest, about a corner.
+            Motion::rotation_deg(DVec3::new(-0.6, 0.3, 0.74), b.min, 10.0, -30.0)
+                .expect("motion"),
+            // About z through a point beside the part.
+            Motion::rotation_deg(DVec3::Z, DVec3::new(b.max.x, c.y, 0.0), 0.0, 40.0)
+                .expect("motion"),
+        ]
+    }
+
+    #[test]
+    fn every_sampled_point_of_a_certified_sector_stays_inside_along_the_exact_arc() {
+        for (name, split) in [("bracket.obj", 0.25), ("latch.obj", 0.25)] {
+            let e = solid(name);
+            let tol = 1e-9 * e.bounds().size().max_element();
+            for (i, m) in motions(&e).iter().enumerate() {
+                let p = PolarUnsweep::new(&e, m, tol).expect("a rotation");
+                let r = p.region(split, split);
+                let (n, bad) = check(&p, &r, m, 7 + i as u64);
+                assert!(r.volume > 0.0 && n > 1_000, "{name} motion {i}: {n} points");
+                eprintln!("{name} motion {i}: {n} points, {bad} wrong, {} sectors", r.sectors.len());
+                assert_eq!(bad, 0, "{name} motion {i}: {bad} of {n} points leave E");
+                // Decided by sectors: the region's volume is at most E's.
+                let v_e = mesh(name).signed_volume().abs();
+                assert!(r.volume <= v_e * (1.0 + 1e-9), "{} > {v_e}", r.volume);
+            }
+        }
+    }
+
+    #[test]
+    fn a_region_that_forgets_part_of_the_turn_is_caught_leaving_e() {
+        // The wrong method: free sectors certified for half the turn only.
+        let e = solid("bracket.obj");
+        let tol = 1e-9 * e.bounds().size().max_element();
+        for (i, m) in motions(&e).iter().enumerate() {
+            let mut p = PolarUnsweep::new(&e, m, tol).expect("a rotation");
+            p.theta *= 0.5;
+            let r = p.region(0.5, 0.5);
+            let (n, bad) = check(&p, &r, m, 11 + i as u64);
+            assert!(bad > n / 100, "motion {i}: only {bad} of {n} points caught");
+        }
+    }
+
+    #[test]
+    fn the_region_converges_to_the_unswept_volume_from_below() {
+        // The latch turned about z: U's volume by the exact test at the centres of a fine
+        // lattice (a reference independent of the sectors), against the region at two widths.
+        let e = solid("latch.obj");
+        let tol = 1e-9 * e.bounds().size().max_element();
+        let m = Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0)
+            .expect("motion");
+        let p = PolarUnsweep::new(&e, &m, tol).expect("a rotation");
+        let b = e.bounds();
+        let h = 0.25;
+        let n = ((b.size() / h).ceil()).as_uvec3();
+        let mut count = 0usize;
+        for k in 0..n.z {
+            for j in 0..n.y {
+                for i in 0..n.x {
+                    let x = b.min + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * h;
+                    if stays(&e, &m, x) {
+                        count += 1;
+                    }
+                }
+            }
+        }
+        let v_ref = count as f64 * h * h * h;
+        let coarse = p.region(1.0, 5.0).volume;
+        let fine = p.region(0.125, 5.0).volume;
+        assert!(coarse < fine, "{coarse} !< {fine}");
+        assert!(fine <= v_ref * 1.01, "{fine} vs lattice {v_ref}");
+        assert!(fine >= v_ref * 0.98, "{fine} vs lattice {v_ref}");
+    }
+}
