@@ -1,7 +1,7 @@
 //! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
 //! `cargo bench --bench unsweep [-- quick] [latch | oblique | rocker | levels] [subbox]`
 //! (`subbox`: also the inner mode with boundary cells by sub-box tests where distance balls
-//! would decide them, same run). `-- levels`: the rocker arm's certified
+//! would decide them, same run). `-- levels [polar]`: the rocker arm's certified
 //! volume and time by sub-cell depth. Needs the Python packages of tests/reference.
 //! `-- latch05 [center] [inner]` (both by default): the latch at voxel 0.05 (96M cells) alone,
 //! without manifold3d: cells per second, peak RSS of each mode and the per-cell arrays held.
@@ -154,7 +154,23 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
             pct(v),
             pts.len()
         );
-        if let (Some(cert), Some(und)) = (got.certified_volume, got.undecided_volume) {
+        if let (Some(cert), Some(und), Some(r)) = (
+            got.certified_volume,
+            got.undecided_volume,
+            got.refinement.filter(|r| r.polar_split > 0),
+        ) {
+            println!(
+                "| ours inner, certified by polar sectors, {} bands and slabs per cell edge (same run) | — | {cert:.7} | {:+.3}% (undecided {und:.4}; V∞ ≤ {:.4}) | — |",
+                r.polar_split,
+                pct(cert),
+                cert + und
+            );
+            println!(
+                "polar unsweep ({}): {} triangle clips",
+                c.test_used(Mode::Inner).map(|t| t.0).unwrap_or_default(),
+                r.first_pass_tests
+            );
+        } else if let (Some(cert), Some(und)) = (got.certified_volume, got.undecided_volume) {
             let r = got.refinement.unwrap_or_default();
             println!(
                 "| ours inner, certified down to 1/{} cells, {} cells to 1/{} (same run) | — | {cert:.7} | {:+.3}% (undecided {und:.4}; V∞ ≤ {:.4}) | — |",
@@ -353,7 +369,13 @@ fn levels(quick: bool) {
         "| center | {tc:.2} | 1 | {vc:.7} | {:+.2}% | — |",
         100.0 * (vc - v_inf) / v_inf
     );
-    for levels in 0..=feasible::prune::certify::SUBCELL_LEVELS {
+    // `-- levels polar`: the polar rows only.
+    let sub_levels = if std::env::args().any(|a| a == "polar") {
+        0..=0
+    } else {
+        0..=feasible::prune::certify::SUBCELL_LEVELS
+    };
+    for levels in sub_levels {
         let t = Instant::now();
         let got = feasible::prune::certify::Certifier::new(c.envelope(), &motion, levels)
             .classify(&spec, &mask);
@@ -364,6 +386,38 @@ fn levels(quick: bool) {
             got.certified_volume,
             100.0 * (got.certified_volume - v_inf) / v_inf,
             got.undecided_volume
+        );
+    }
+    // The polar unsweep by bands and slabs per cell edge (octree to the cells, then the region).
+    println!("| polar bands × slabs per cell edge | seconds | × center | certified | vs V∞ | undecided / whole cells kept |");
+    println!("|---|---|---|---|---|---|");
+    for (split, split_w, depth, tau) in [
+        (2, 2, 0, 0.0),
+        (4, 4, 0, 0.0),
+        (8, 8, 0, 0.0),
+        (16, 16, 0, 0.0),
+        (32, 32, 0, 0.0),
+        (8, 8, 1, 1e-3),
+        (8, 8, 2, 1e-3),
+        (8, 8, 2, 1e-4),
+        (8, 8, 3, 1e-4),
+        (4, 4, 3, 1e-4),
+    ] {
+        let t = Instant::now();
+        let got = feasible::prune::certify::Certifier::new(c.envelope(), &motion, 0)
+            .with_polar_splits(split, split_w)
+            .with_polar_refine(depth, tau)
+            .classify(&spec, &mask);
+        let s = t.elapsed().as_secs_f64();
+        let whole = got.cells.iter().filter(|&&k| k).count() as f64 * spec.cell_volume();
+        println!(
+            "| {split} × {split_w}, refined {depth} (τ {tau:e} cells) | {s:.2} | {:.1} | {:.7} | {:+.2}% | {:.7} / {:+.2}% ({} clips) |",
+            s / tc,
+            got.certified_volume,
+            100.0 * (got.certified_volume - v_inf) / v_inf,
+            got.undecided_volume,
+            100.0 * (whole - v_inf) / v_inf,
+            got.refinement.first_pass_tests
         );
     }
 }

@@ -183,7 +183,7 @@ fn no_certified_cell_under_an_oblique_rotation_screw_or_keyframes_has_a_violatin
     // Twelve more containment problems, two of each oblique kind: every sample of every
     // certified cell (corners, edge and face midpoints, centre, and random interior points)
     // stays inside at 120 poses and passes the exact (or sphere-traced) trajectory test. The
-    // swept-slab certificate serves all but the last kind (with distance balls for the
+    // swept-slab certificate serves all but the last kind (with the polar unsweep for the
     // boundary cells of the oblique rotations), the ball the last.
     let mut rng = Rng(2027);
     let (mut kept_total, mut samples) = (0usize, 0usize);
@@ -248,7 +248,7 @@ fn no_certified_cell_under_an_oblique_rotation_screw_or_keyframes_has_a_violatin
         &failures[..failures.len().min(10)]
     );
     assert_eq!(tests.get("swept_slab"), Some(&8), "{tests:?}");
-    assert_eq!(tests.get("swept_slab_balls"), Some(&2), "{tests:?}");
+    assert_eq!(tests.get("swept_slab_polar"), Some(&2), "{tests:?}");
     assert_eq!(tests.get("swept_ball"), Some(&2), "{tests:?}");
 }
 

@@ -25,10 +25,11 @@
 //! ½ (ρ1² − ρ0²)(w1 − w0)(L − Θ). Only free intervals longer than Θ can certify, so only those
 //! are tested for their side.
 //!
-//! Triangles are found per band × slab through a bin grid over (ρ, w) (each triangle in the bins
-//! its ρ range — distance from the axis to its projection, farthest corner — and w range
-//! cover). Slabs are independent (one thread each); bands are walked outwards so that free
-//! sectors inherit their side.
+//! Slabs are independent (one thread each). A slab's triangles come from a bin of slabs (each
+//! triangle in the bins its w range meets); each is clipped to the slab once, and its angular
+//! range computed for every band between its polygon's least and greatest radius (the angles
+//! compared by cross products, two arctangents per band). Then the bands are walked outwards,
+//! so that free sectors inherit their side.
 //!
 //! The result is a set of sectors proved to lie in U ([`PolarUnsweep::contains`] says whether
 //! a point lies in one); its volume is a lower bound of U's, converging to it as the bands and
@@ -37,7 +38,7 @@
 
 use std::f64::consts::{PI, TAU};
 
-use glam::{DVec2, DVec3};
+use glam::{DAffine3, DVec2, DVec3};
 use rayon::prelude::*;
 
 use crate::geom::Solid;
@@ -45,11 +46,10 @@ use crate::geom::motion::Motion;
 use crate::geom::planar_motion::Frame;
 use crate::geom::pmc::MeshSolid;
 
-/// A triangle in the rotation's frame, relative to the pivot, with its ranges of radius and w.
+/// A triangle in the rotation's frame, relative to the pivot, with its largest radius and w range.
 #[derive(Clone, Copy, Debug)]
 struct PolarTri {
     p: [DVec3; 3],
-    rho_lo: f64,
     rho_hi: f64,
     w_lo: f64,
     w_hi: f64,
@@ -75,6 +75,8 @@ pub struct Sector {
     pub band: u32,
     /// The slab's index.
     pub slab: u32,
+    /// Whether the sector spans its whole band × slab (not a quarter of a refined one).
+    pub whole: bool,
 }
 
 impl Sector {
@@ -125,6 +127,7 @@ pub struct PolarUnsweep<'a> {
     w_min: f64,
     w_max: f64,
     eps: f64,
+    start_inv: DAffine3,
 }
 
 /// A free interval of one band × slab: [a, b] (b − a ≤ 2π; `full`: the whole ring) and its side
@@ -165,7 +168,6 @@ impl<'a> PolarUnsweep<'a> {
                 let uv = p.map(|q| q.truncate());
                 PolarTri {
                     p,
-                    rho_lo: origin_to_triangle(uv),
                     rho_hi: uv.iter().map(|q| q.length()).fold(0.0, f64::max),
                     w_lo: p[0].z.min(p[1].z).min(p[2].z),
                     w_hi: p[0].z.max(p[1].z).max(p[2].z),
@@ -189,6 +191,7 @@ impl<'a> PolarUnsweep<'a> {
             w_min,
             w_max,
             eps,
+            start_inv: motion.pose(0.0).inverse(),
         })
     }
 
@@ -203,28 +206,38 @@ impl<'a> PolarUnsweep<'a> {
         self.pivot + self.frame.rot.transpose() * l
     }
 
-    /// A world box containing the sectors of any region (the envelope's region in polar
-    /// coordinates turned back by the lowest angle, bounded by its radius and w range).
+    /// A world box containing the sectors of any region: the envelope's box turned back from
+    /// the start pose (every point of U starts inside E).
     pub fn bounds(&self) -> (DVec3, DVec3) {
+        let b = self.envelope.bounds();
         let mut lo = DVec3::splat(f64::INFINITY);
         let mut hi = DVec3::splat(f64::NEG_INFINITY);
         for k in 0..8 {
-            let s = |b: usize| if k & b == 0 { -1.0 } else { 1.0 };
-            let l = DVec3::new(
-                s(1) * self.rho_max,
-                s(2) * self.rho_max,
-                if k & 4 == 0 { self.w_min } else { self.w_max },
+            let c = DVec3::new(
+                if k & 1 == 0 { b.min.x } else { b.max.x },
+                if k & 2 == 0 { b.min.y } else { b.max.y },
+                if k & 4 == 0 { b.min.z } else { b.max.z },
             );
-            let p = self.pivot + self.frame.rot.transpose() * l;
+            let p = self.start_inv.transform_point3(c);
             lo = lo.min(p);
             hi = hi.max(p);
         }
-        (lo, hi)
+        (lo - self.eps, hi + self.eps)
     }
 
     /// The certified sectors with bands of width at most `d_rho` and slabs of width at most
     /// `d_w`, over the envelope's range of radius and w.
     pub fn region(&self, d_rho: f64, d_w: f64) -> PolarRegion {
+        self.region_refined(d_rho, d_w, 0, 0.0)
+    }
+
+    /// [`PolarUnsweep::region`], then every band × slab whose free intervals could gain more
+    /// than `tau` of volume in its quarters ([`gain`] times its volume) is split in four (half
+    /// the band, half the slab), its quarters decided against the triangles that blocked it and
+    /// split again the same way, `depth` times at most. A quarter's free intervals take their
+    /// side from the free sector of its parent they share points with, or a point test. The
+    /// sectors of a split band × slab are its quarters' (marked not whole).
+    pub fn region_refined(&self, d_rho: f64, d_w: f64, depth: u32, tau: f64) -> PolarRegion {
         let nb = ((self.rho_max + self.eps) / d_rho).ceil().max(1.0) as usize;
         let ns = ((self.w_max - self.w_min) / d_w).ceil().max(1.0) as usize;
         let d_rho = (self.rho_max + self.eps) / nb as f64;
@@ -237,22 +250,17 @@ impl<'a> PolarUnsweep<'a> {
                 self.w_min + k as f64 * d_w
             }
         };
-        // Bins of BIN × BIN bands × slabs.
+        // Slab bins of BIN slabs each: a triangle goes into those its w range meets, widened
+        // by half a slab against rounding of the indices.
         const BIN: usize = 8;
-        let (nbr, nbw) = (nb.div_ceil(BIN), ns.div_ceil(BIN));
-        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbr * nbw];
-        // A triangle goes into the bins of the bands and slabs its ranges meet, each range
-        // widened by half a band or slab against rounding of the indices.
+        let nbw = ns.div_ceil(BIN);
+        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbw];
         let idx = |x: f64, n: usize| ((x.floor().max(0.0) as usize) / BIN).min(n - 1);
         for (i, t) in self.tris.iter().enumerate() {
-            let r0 = idx((t.rho_lo - self.eps) / d_rho - 0.5, nbr);
-            let r1 = idx((t.rho_hi + self.eps) / d_rho + 0.5, nbr);
             let k0 = idx((t.w_lo - self.w_min) / d_w - 0.5, nbw);
             let k1 = idx((t.w_hi - self.w_min) / d_w + 0.5, nbw);
-            for kb in k0..=k1 {
-                for rb in r0..=r1 {
-                    bins[kb * nbr + rb].push(i as u32);
-                }
+            for bin in &mut bins[k0..=k1] {
+                bin.push(i as u32);
             }
         }
         let per_slab: Vec<PolarRegion> = (0..ns)
@@ -261,77 +269,88 @@ impl<'a> PolarUnsweep<'a> {
                 let (w0, w1) = (w_at(k), w_at(k + 1));
                 let mut out = PolarRegion::default();
                 let mut prev: Vec<Free> = Vec::new();
-                let mut blocked: Vec<(f64, f64)> = Vec::new();
+                // The blocked intervals (band, lo, hi, triangle), and per band whether every
+                // angle is.
+                let mut blocked: Vec<(u32, f64, f64, u32)> = Vec::new();
+                let mut full = vec![false; nb];
                 let mut poly: Vec<DVec2> = Vec::with_capacity(8);
+                // Each triangle crossing the open slab, clipped once, into the bands it meets.
+                for &ti in &bins[k / BIN] {
+                    let t = &self.tris[ti as usize];
+                    if !(t.w_lo < w1 && t.w_hi > w0) {
+                        continue;
+                    }
+                    clip_to_slab(&t.p, w0, w1, &mut poly);
+                    if poly.is_empty() {
+                        continue;
+                    }
+                    out.clips += 1;
+                    let lo = origin_to_polygon(&poly);
+                    let hi = poly.iter().map(|q| q.length()).fold(0.0, f64::max);
+                    // Bands whose widened annulus the polygon's radii may meet (one more each
+                    // side against rounding: the range test below is exact per band).
+                    let b0 = (((lo - self.eps) / d_rho).floor().max(0.0) as usize).saturating_sub(1);
+                    let b1 = ((((hi + self.eps) / d_rho).floor().max(0.0) as usize) + 1).min(nb - 1);
+                    if lo <= self.eps {
+                        // The polygon reaches the axis: every band up to its outer radius is
+                        // blocked all round.
+                        for (i, f) in full[..=b1].iter_mut().enumerate() {
+                            *f |= rho_at(i) - self.eps <= hi;
+                        }
+                        continue;
+                    }
+                    for i in b0..=b1 {
+                        if full[i] {
+                            continue;
+                        }
+                        let (r0, r1) = (rho_at(i), rho_at(i + 1));
+                        if hi < r0 - self.eps {
+                            continue; // within the band's inner circle
+                        }
+                        if let Some((lo, hi)) = angular_range(&poly, r0 - self.eps, r1 + self.eps)
+                        {
+                            let pad = 1e-9 + self.eps / r0.max(self.eps);
+                            push_cyclic(&mut blocked, (i as u32, ti), lo - pad, hi + pad);
+                        }
+                    }
+                }
+                blocked.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+                let mut free: Vec<Free> = Vec::new();
+                let mut tris: Vec<u32> = Vec::new();
+                let mut at = 0;
                 for i in 0..nb {
                     let (r0, r1) = (rho_at(i), rho_at(i + 1));
                     out.band_slabs += 1;
-                    blocked.clear();
-                    let bin = &bins[(k / BIN) * nbr + i / BIN];
-                    let mut all = false;
-                    for &ti in bin {
-                        let t = &self.tris[ti as usize];
-                        if !(t.w_lo < w1 && t.w_hi > w0) {
-                            continue; // does not cross the open slab
-                        }
-                        if t.rho_lo > r1 + self.eps || t.rho_hi < r0 - self.eps {
-                            continue;
-                        }
-                        out.clips += 1;
-                        clip_to_slab(&t.p, w0, w1, &mut poly);
-                        match angular_range(&poly, r0 - self.eps, r1 + self.eps, self.eps) {
-                            Range::None => {}
-                            Range::Full => {
-                                all = true;
-                                break;
-                            }
-                            Range::Some(lo, hi) => {
-                                let pad = 1e-9 + self.eps / r0.max(self.eps);
-                                push_cyclic(&mut blocked, lo - pad, hi + pad);
-                            }
-                        }
+                    let start = at;
+                    while at < blocked.len() && blocked[at].0 as usize == i {
+                        at += 1;
                     }
-                    let mut free = if all {
-                        Vec::new()
-                    } else {
-                        free_intervals(&mut blocked)
+                    free.clear();
+                    if !full[i] {
+                        free_intervals(blocked[start..at].iter().map(|b| (b.1, b.2)), &mut free);
+                    }
+                    let cell = Cell {
+                        r0,
+                        r1,
+                        w0,
+                        w1,
+                        band: i as u32,
+                        slab: k as u32,
                     };
-                    // Sides: inherited from an overlapping free sector of the previous band,
-                    // else tested where the interval can certify.
-                    for f in &mut free {
-                        f.inside = prev
-                            .iter()
-                            .find(|p| p.inside.is_some() && overlaps(p, f))
-                            .and_then(|p| p.inside);
-                        if f.inside.is_none() && (f.full || f.b - f.a > self.theta) {
-                            let (rm, wm) = (0.5 * (r0 + r1), 0.5 * (w0 + w1));
-                            let tm = if f.full { 0.0 } else { 0.5 * (f.a + f.b) };
-                            out.side_tests += 1;
-                            f.inside = Some(self.envelope.contains(self.world(rm, tm, wm)));
-                        }
-                        if f.inside == Some(true) {
-                            let (t0, len) = if f.full {
-                                (0.0, TAU)
-                            } else {
-                                (f.a - self.phi_lo, f.b - f.a - self.theta)
-                            };
-                            if len > 0.0 {
-                                let s = Sector {
-                                    rho0: r0,
-                                    rho1: r1,
-                                    w0,
-                                    w1,
-                                    t0,
-                                    len,
-                                    band: i as u32,
-                                    slab: k as u32,
-                                };
-                                out.volume += s.volume();
-                                out.sectors.push(s);
-                            }
-                        }
+                    self.sides(&cell, &mut free, &prev, &mut out);
+                    let refine = depth > 0
+                        && !full[i]
+                        && gain(&free, self.theta) * cell.volume() > tau;
+                    if refine {
+                        tris.clear();
+                        tris.extend(blocked[start..at].iter().map(|b| b.3));
+                        tris.sort_unstable();
+                        tris.dedup();
+                        self.refine_cell(&cell, &tris, &free, depth, tau, &mut out);
+                    } else {
+                        self.emit(&cell, &free, true, &mut out);
                     }
-                    prev = free;
+                    std::mem::swap(&mut prev, &mut free);
                 }
                 out
             })
@@ -441,12 +460,124 @@ impl<'a> PolarUnsweep<'a> {
             (b0..=b1).all(|b| {
                 let i = k * region.bands + b;
                 let here = &region.sectors[region.starts[i] as usize..region.starts[i + 1] as usize];
-                here.iter().any(|s| {
+                here.iter().filter(|s| s.whole).any(|s| {
                     s.len >= TAU
                         || arc.is_some_and(|(t, len)| (t - s.t0).rem_euclid(TAU) + len <= s.len)
                 })
             })
         })
+    }
+
+    /// The sides of the free intervals `free` of `cell`: inherited from a free sector of `prev`
+    /// (the previous band, or the parent) they share an angle with, else tested where the
+    /// interval can certify.
+    fn sides(&self, cell: &Cell, free: &mut [Free], prev: &[Free], out: &mut PolarRegion) {
+        for f in free.iter_mut() {
+            f.inside = prev
+                .iter()
+                .find(|p| p.inside.is_some() && overlaps(p, f))
+                .and_then(|p| p.inside);
+            if f.inside.is_none() && (f.full || f.b - f.a > self.theta) {
+                let (rm, wm) = (0.5 * (cell.r0 + cell.r1), 0.5 * (cell.w0 + cell.w1));
+                let tm = if f.full { 0.0 } else { 0.5 * (f.a + f.b) };
+                out.side_tests += 1;
+                f.inside = Some(self.envelope.contains(self.world(rm, tm, wm)));
+            }
+        }
+    }
+
+    /// The sectors certified by the free inside intervals of `cell` into `out`.
+    fn emit(&self, cell: &Cell, free: &[Free], whole: bool, out: &mut PolarRegion) {
+        for f in free.iter().filter(|f| f.inside == Some(true)) {
+            let (t0, len) = if f.full {
+                (0.0, TAU)
+            } else {
+                (f.a - self.phi_lo, f.b - f.a - self.theta)
+            };
+            if len > 0.0 {
+                let s = Sector {
+                    rho0: cell.r0,
+                    rho1: cell.r1,
+                    w0: cell.w0,
+                    w1: cell.w1,
+                    t0,
+                    len,
+                    band: cell.band,
+                    slab: cell.slab,
+                    whole,
+                };
+                out.volume += s.volume();
+                out.sectors.push(s);
+            }
+        }
+    }
+
+    /// Split `cell` (whose free intervals with their sides are `parent`, blocked only by
+    /// triangles of `tris`) in four, each decided as in [`PolarUnsweep::region`] and split
+    /// again while [`gain`] says so, `depth` levels.
+    fn refine_cell(
+        &self,
+        cell: &Cell,
+        tris: &[u32],
+        parent: &[Free],
+        depth: u32,
+        tau: f64,
+        out: &mut PolarRegion,
+    ) {
+        let rm = 0.5 * (cell.r0 + cell.r1);
+        let wm = 0.5 * (cell.w0 + cell.w1);
+        let mut poly: Vec<DVec2> = Vec::with_capacity(8);
+        for (r0, r1) in [(cell.r0, rm), (rm, cell.r1)] {
+            for (w0, w1) in [(cell.w0, wm), (wm, cell.w1)] {
+                let sub = Cell {
+                    r0,
+                    r1,
+                    w0,
+                    w1,
+                    ..*cell
+                };
+                out.band_slabs += 1;
+                let mut blocked: Vec<(u32, f64, f64, u32)> = Vec::new();
+                let mut full = false;
+                for &ti in tris {
+                    let t = &self.tris[ti as usize];
+                    if !(t.w_lo < w1 && t.w_hi > w0) {
+                        continue;
+                    }
+                    clip_to_slab(&t.p, w0, w1, &mut poly);
+                    if poly.is_empty() {
+                        continue;
+                    }
+                    out.clips += 1;
+                    let hi = poly.iter().map(|q| q.length()).fold(0.0, f64::max);
+                    if hi < r0 - self.eps {
+                        continue;
+                    }
+                    if origin_to_polygon(&poly) <= self.eps {
+                        full = true;
+                        break;
+                    }
+                    if let Some((lo, hi)) = angular_range(&poly, r0 - self.eps, r1 + self.eps) {
+                        let pad = 1e-9 + self.eps / r0.max(self.eps);
+                        push_cyclic(&mut blocked, (0, ti), lo - pad, hi + pad);
+                    }
+                }
+                let mut free = Vec::new();
+                if !full {
+                    blocked.sort_unstable_by(|a, b| a.1.total_cmp(&b.1));
+                    free_intervals(blocked.iter().map(|b| (b.1, b.2)), &mut free);
+                }
+                self.sides(&sub, &mut free, parent, out);
+                if depth > 1 && !full && gain(&free, self.theta) * sub.volume() > tau {
+                    let mut sub_tris: Vec<u32> = blocked.iter().map(|b| b.3).collect();
+                    sub_tris.sort_unstable();
+                    sub_tris.dedup();
+                    self.refine_cell(&sub, &sub_tris, &free, depth - 1, tau, out);
+                } else {
+                    self.emit(&sub, &free, false, out);
+                }
+            }
+        }
     }
 
     /// The polar coordinates (ρ, θ ∈ (−π, π], w) of the world point `x` in the frame.
@@ -468,36 +599,74 @@ impl<'a> PolarUnsweep<'a> {
     }
 }
 
-/// The angles of a polygon's part in an annulus.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Range {
-    None,
-    Full,
-    /// From the first angle to the second (absolute angles, lo ≤ hi, hi − lo < π + 2 pads).
-    Some(f64, f64),
+/// One band × slab (or a quarter of one): radii [r0, r1], the open slab (w0, w1), and the
+/// indices of the band and slab of the lattice it lies in.
+#[derive(Clone, Copy, Debug)]
+struct Cell {
+    r0: f64,
+    r1: f64,
+    w0: f64,
+    w1: f64,
+    band: u32,
+    slab: u32,
 }
 
-/// The angles of the points of the convex polygon `poly` whose radius lies in [r0, r1]: an
-/// interval containing them all (see the module docs), every angle where `poly` comes within
-/// `eps` of the origin, or none.
-fn angular_range(poly: &[DVec2], r0: f64, r1: f64, eps: f64) -> Range {
-    if poly.is_empty() {
-        return Range::None;
+impl Cell {
+    fn volume(&self) -> f64 {
+        0.5 * (self.r1 * self.r1 - self.r0 * self.r0) * (self.w1 - self.w0)
     }
-    let rmax = poly.iter().map(|p| p.length()).fold(0.0, f64::max);
-    if rmax < r0 {
-        return Range::None; // inside the inner circle (a convex hull of points within it)
+}
+
+/// What refining a band × slab could gain, in radians of certified angle: for each free interval
+/// not known outside, the blocked angles on both sides of it if it certifies (it may grow into
+/// them), or its length plus theirs less the angle turned if it does not yet. A heuristic only:
+/// whatever is refined, every sector is proved.
+fn gain(free: &[Free], theta: f64) -> f64 {
+    let n = free.len();
+    if n == 0 || free[0].full {
+        return 0.0;
     }
-    if origin_to_polygon(poly) <= eps {
-        return Range::Full;
+    let mut g = 0.0;
+    for j in 0..n {
+        let f = &free[j];
+        if f.inside == Some(false) {
+            continue;
+        }
+        let left = if j == 0 {
+            f.a - (free[n - 1].b - TAU)
+        } else {
+            f.a - free[j - 1].b
+        };
+        let right = if j + 1 == n {
+            free[0].a + TAU - f.b
+        } else {
+            free[j + 1].a - f.b
+        };
+        let len = f.b - f.a;
+        g += if len > theta {
+            left + right
+        } else {
+            (len + left + right - theta).max(0.0)
+        };
     }
-    let c = poly.iter().copied().sum::<DVec2>() / poly.len() as f64;
-    let base = c.y.atan2(c.x);
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    g.min(TAU)
+}
+
+/// The angles of the points of the convex polygon `poly` whose radius lies in [r0, r1], as an
+/// interval (lo, hi) with hi − lo ≤ π containing them all (see the module docs), or none; the
+/// polygon must not come within the rounding tolerance of the origin (the caller blocks every
+/// angle there).
+fn angular_range(poly: &[DVec2], r0: f64, r1: f64) -> Option<(f64, f64)> {
+    // The candidates' extreme directions, compared by cross products (they span less than π),
+    // then turned into angles once.
+    let (mut lo, mut hi): (Option<DVec2>, Option<DVec2>) = (None, None);
     let mut add = |p: DVec2| {
-        let a = c.perp_dot(p).atan2(c.dot(p));
-        lo = lo.min(a);
-        hi = hi.max(a);
+        if lo.is_none_or(|l| l.perp_dot(p) < 0.0) {
+            lo = Some(p);
+        }
+        if hi.is_none_or(|h| h.perp_dot(p) > 0.0) {
+            hi = Some(p);
+        }
     };
     let n = poly.len();
     for i in 0..n {
@@ -534,67 +703,68 @@ fn angular_range(poly: &[DVec2], r0: f64, r1: f64, eps: f64) -> Range {
             }
         }
     }
-    if lo > hi {
-        return Range::None;
+    match (lo, hi) {
+        (Some(l), Some(h)) => {
+            let a = l.y.atan2(l.x);
+            // The span from lo counter-clockwise to hi, in [0, π].
+            let span = l.perp_dot(h).atan2(l.dot(h)).max(0.0);
+            Some((a, a + span))
+        }
+        _ => None,
     }
-    Range::Some(base + lo, base + hi)
 }
 
-/// Push the blocked interval [lo, hi] (absolute angles, hi − lo < 2π) as intervals within
-/// [−π, π].
-fn push_cyclic(out: &mut Vec<(f64, f64)>, lo: f64, hi: f64) {
+/// Push the blocked interval [lo, hi] of band `band` (absolute angles), met by triangle `tri`,
+/// as intervals within [−π, π].
+fn push_cyclic(out: &mut Vec<(u32, f64, f64, u32)>, (band, tri): (u32, u32), lo: f64, hi: f64) {
     if hi - lo >= TAU {
-        out.push((-PI, PI));
+        out.push((band, -PI, PI, tri));
         return;
     }
     let len = hi - lo;
     let lo = (lo + PI).rem_euclid(TAU) - PI;
     let hi = lo + len;
     if hi <= PI {
-        out.push((lo, hi));
+        out.push((band, lo, hi, tri));
     } else {
-        out.push((lo, PI));
-        out.push((-PI, hi - TAU));
+        out.push((band, lo, PI, tri));
+        out.push((band, -PI, hi - TAU, tri));
     }
 }
 
-/// The free intervals between the blocked ones (merged here), cyclically: the last one runs from
-/// the last blocked end to the first blocked start plus 2π.
-fn free_intervals(blocked: &mut [(f64, f64)]) -> Vec<Free> {
-    if blocked.is_empty() {
-        return vec![Free {
+/// The free intervals between the blocked ones (`sorted` by their start), cyclically, into
+/// `out`: the last one runs from the last blocked end to the first blocked start plus 2π.
+fn free_intervals(sorted: impl Iterator<Item = (f64, f64)>, out: &mut Vec<Free>) {
+    let mut first: Option<f64> = None;
+    let mut end = f64::NEG_INFINITY;
+    for (lo, hi) in sorted {
+        match first {
+            None => first = Some(lo),
+            Some(_) if lo > end => out.push(Free {
+                a: end,
+                b: lo,
+                full: false,
+                inside: None,
+            }),
+            Some(_) => {}
+        }
+        end = end.max(hi);
+    }
+    match first {
+        None => out.push(Free {
             a: -PI,
             b: PI,
             full: true,
             inside: None,
-        }];
+        }),
+        Some(f) if f + TAU > end => out.push(Free {
+            a: end,
+            b: f + TAU,
+            full: false,
+            inside: None,
+        }),
+        Some(_) => {}
     }
-    blocked.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut merged: Vec<(f64, f64)> = Vec::with_capacity(blocked.len());
-    for &(lo, hi) in blocked.iter() {
-        match merged.last_mut() {
-            Some(m) if lo <= m.1 => m.1 = m.1.max(hi),
-            _ => merged.push((lo, hi)),
-        }
-    }
-    let mut free = Vec::with_capacity(merged.len());
-    for i in 0..merged.len() {
-        let a = merged[i].1;
-        let b = if i + 1 < merged.len() {
-            merged[i + 1].0
-        } else {
-            merged[0].0 + TAU
-        };
-        if b > a {
-            free.push(Free {
-                a,
-                b,
-                full: false,
-                inside: None,
-            });
-        }
-    }
-    free
 }
 
 /// Whether two free intervals share an angle (cyclically).
@@ -640,11 +810,6 @@ fn clip_to_slab(p: &[DVec3; 3], w0: f64, w1: f64, out: &mut Vec<DVec2>) {
     }
     out.clear();
     out.extend(a[..na].iter().map(|q| q.truncate()));
-}
-
-/// Distance from the origin to a triangle in the plane.
-fn origin_to_triangle(t: [DVec2; 3]) -> f64 {
-    origin_to_polygon(&t)
 }
 
 /// Distance from the origin to a convex polygon (0 inside it).

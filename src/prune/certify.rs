@@ -152,6 +152,9 @@ pub struct Certifier<'a> {
     balls: Option<BallCover<'a>>,
     polar: Option<PolarUnsweep<'a>>,
     polar_split: u32,
+    polar_split_w: u32,
+    polar_depth: u32,
+    polar_tau: f64,
 }
 
 #[derive(Default, Clone, Copy)]
@@ -199,6 +202,9 @@ impl<'a> Certifier<'a> {
             balls,
             polar: None,
             polar_split: 0,
+            polar_split_w: 0,
+            polar_depth: 0,
+            polar_tau: 0.0,
             start: motion.pose(0.0),
             probes: (0..PROBE_POSES)
                 .map(|j| {
@@ -220,13 +226,28 @@ impl<'a> Certifier<'a> {
     /// the motion is a rotation by less than a full turn (otherwise unchanged): boundary cells
     /// are then kept when the polar region holds them, not refined by sub-boxes or balls, on 3D
     /// grids (a one-layer 2D grid keeps the octree's method).
-    pub fn with_polar(mut self, split: u32) -> Self {
-        if split > 0 {
+    pub fn with_polar(self, split: u32) -> Self {
+        self.with_polar_splits(split, split)
+    }
+
+    /// [`Certifier::with_polar`] with `split_rho` bands and `split_w` slabs per cell edge
+    /// (`polar_split` reports the bands).
+    pub fn with_polar_splits(mut self, split_rho: u32, split_w: u32) -> Self {
+        if split_rho > 0 && split_w > 0 {
             self.polar = PolarUnsweep::new(self.envelope, self.motion, self.tol);
             if self.polar.is_some() {
-                self.polar_split = split;
+                self.polar_split = split_rho;
+                self.polar_split_w = split_w;
             }
         }
+        self
+    }
+
+    /// With the polar unsweep's bands × slabs refined up to `depth` times where they could gain
+    /// more than `tau` cell volumes ([`PolarUnsweep::region_refined`]).
+    pub fn with_polar_refine(mut self, depth: u32, tau: f64) -> Self {
+        self.polar_depth = depth;
+        self.polar_tau = tau;
         self
     }
 
@@ -433,8 +454,23 @@ impl<'a> Certifier<'a> {
         mut tally: Tally,
         total: f64,
     ) -> Certified {
-        let a = spec.spacing / f64::from(self.polar_split);
-        let region = p.region(a, a);
+        let region = p.region_refined(
+            spec.spacing / f64::from(self.polar_split),
+            spec.spacing / f64::from(self.polar_split_w),
+            self.polar_depth,
+            self.polar_tau * spec.cell_volume(),
+        );
+        if std::env::var_os("FEASIBLE_POLAR_DEBUG").is_some() {
+            eprintln!(
+                "polar: {} bands x {} slabs, {} clips, {} side tests, {} sectors, all selected: {}",
+                region.bands,
+                region.slabs,
+                region.clips,
+                region.side_tests,
+                region.sectors.len(),
+                MaskCount::new(spec, mask).all_selected(spec, p.bounds(), 4.0 * self.tol)
+            );
+        }
         let v = spec.cell_volume();
         let kept: Vec<usize> = edge
             .par_iter()
@@ -451,12 +487,16 @@ impl<'a> Certifier<'a> {
             tally.inside += v;
         }
         let masked = MaskCount::new(spec, mask);
-        let in_mask: f64 = region
-            .sectors
-            .par_iter()
-            .filter(|s| masked.all_selected(spec, p.sector_bounds(s)))
-            .map(|s| s.volume())
-            .sum();
+        let in_mask: f64 = if masked.all_selected(spec, p.bounds(), 4.0 * self.tol) {
+            region.volume // every sector lies in the box, and every cell meeting it is selected
+        } else {
+            region
+                .sectors
+                .par_iter()
+                .filter(|s| masked.all_selected(spec, p.sector_bounds(s), 4.0 * self.tol))
+                .map(|s| s.volume())
+                .sum()
+        };
         let certified = tally.inside.max(in_mask);
         Certified {
             cells,
@@ -817,16 +857,19 @@ impl MaskCount {
         }
     }
 
-    /// Whether every cell meeting the world box (lo, hi) is in the grid and selected.
-    fn all_selected(&self, spec: &GridSpec, (lo, hi): (DVec3, DVec3)) -> bool {
+    /// Whether every cell meeting the world box (lo, hi) is in the grid and selected; the box
+    /// may pass the grid's faces by `tol` (the contact tolerance: the sectors' boxes are widened
+    /// by it against rounding, and a grid fitted to the envelope's box has its faces there).
+    fn all_selected(&self, spec: &GridSpec, (lo, hi): (DVec3, DVec3), tol: f64) -> bool {
         let a = spec.spacing;
         let mut r = [(0usize, 0usize); 3];
         for ax in 0..3 {
             let l = (lo[ax] - spec.origin[ax]) / a;
             let h = (hi[ax] - spec.origin[ax]) / a;
-            if l < 0.0 || h > self.dims[ax] as f64 {
+            if l < -tol / a || h > self.dims[ax] as f64 + tol / a {
                 return false;
             }
+            let (l, h) = (l.max(0.0), h.min(self.dims[ax] as f64));
             // Cells from floor(l) to ceil(h) (exclusive), one more each side against rounding.
             let i0 = (l.floor() as usize).saturating_sub(1);
             let i1 = ((h.ceil() as usize) + 1).min(self.dims[ax]);
