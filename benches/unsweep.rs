@@ -331,7 +331,12 @@ fn latch05(modes: &[Mode]) {
 /// The rocker arm's certified volume and time against the number of sub-cell levels, beside
 /// center mode in the same run: what each level of refinement buys.
 fn levels(quick: bool) {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/meshes/rocker-arm.obj");
+    let bracket = std::env::args().any(|a| a == "bracket");
+    let path = if bracket {
+        concat!(env!("CARGO_MANIFEST_DIR"), "/data/bracket.obj")
+    } else {
+        concat!(env!("CARGO_MANIFEST_DIR"), "/data/meshes/rocker-arm.obj")
+    };
     let Ok(rocker) = load_mesh(path) else {
         println!("rocker-arm mesh missing");
         return;
@@ -342,8 +347,20 @@ fn levels(quick: bool) {
         0.5 * (b.min.y + b.max.y),
         0.5 * (b.min.z + b.max.z),
     );
-    let motion = Motion::rotation_deg(DVec3::Z, pivot, 0.0, 30.0).unwrap();
-    let n = if quick { 128.0 } else { 256.0 };
+    let motion = if bracket {
+        let axis = DVec3::new(0.35, -0.45, 0.82);
+        Motion::rotation_deg(axis, 0.5 * (b.min + b.max), 0.0, 25.0).unwrap()
+    } else {
+        Motion::rotation_deg(DVec3::Z, pivot, 0.0, 30.0).unwrap()
+    };
+    // The rocker arm at 256 voxels along its longest side (128 with `quick`); the bracket
+    // (`-- levels bracket`) at voxel 0.25 (0.5 with `quick`), as in `-- oblique`.
+    let n = match (bracket, quick) {
+        (true, false) => b.size().max_element() / 0.25,
+        (true, true) => b.size().max_element() / 0.5,
+        (false, true) => 128.0,
+        (false, false) => 256.0,
+    };
     let c = ContainmentUnderMotion::new("rocker", &rocker, motion.clone(), TrajectoryTest::Exact)
         .unwrap();
     let domain = Domain::Box {
@@ -352,14 +369,19 @@ fn levels(quick: bool) {
     };
     let spec = domain.grid(b.size().max_element() / n).unwrap();
     let mask = domain.cells(spec, Mode::Center).cells;
-    // V∞ of the rocker arm from manifold3d's extrapolation (`cargo bench --bench unsweep`).
-    let v_inf = 0.0169261;
+    // V∞ from manifold3d's extrapolation (`cargo bench --bench unsweep`, stored).
+    let v_inf = if bracket { 4963.7443234 } else { 0.0169261 };
     let t = Instant::now();
     let centre = c.classify_volumes(&spec, Mode::Center, &mask).unwrap();
     let tc = t.elapsed().as_secs_f64();
     let vc = centre.cells.iter().filter(|&&k| k).count() as f64 * spec.cell_volume();
     println!(
-        "\n## rocker-arm, {} cells: certified volume by sub-cell levels",
+        "\n## {}, {} cells: certified volume by sub-cell levels",
+        if bracket {
+            "bracket (oblique)"
+        } else {
+            "rocker-arm"
+        },
         spec.len()
     );
     println!("V∞ = {v_inf} (manifold3d's extrapolation, stored from the full bench)");
@@ -389,29 +411,19 @@ fn levels(quick: bool) {
         );
     }
     // The polar unsweep by bands and slabs per cell edge (octree to the cells, then the region).
-    println!("| polar bands × slabs per cell edge | seconds | × center | certified | vs V∞ | undecided / whole cells kept |");
+    println!(
+        "| polar bands × slabs per cell edge | seconds | × center | certified | vs V∞ | undecided / whole cells kept |"
+    );
     println!("|---|---|---|---|---|---|");
-    for (split, split_w, depth, tau) in [
-        (2, 2, 0, 0.0),
-        (4, 4, 0, 0.0),
-        (8, 8, 0, 0.0),
-        (16, 16, 0, 0.0),
-        (32, 32, 0, 0.0),
-        (8, 8, 1, 1e-3),
-        (8, 8, 2, 1e-3),
-        (8, 8, 2, 1e-4),
-        (8, 8, 3, 1e-4),
-        (4, 4, 3, 1e-4),
-    ] {
+    for (split, split_w) in [(2, 2), (4, 4), (8, 8), (16, 16), (24, 24), (32, 32)] {
         let t = Instant::now();
         let got = feasible::prune::certify::Certifier::new(c.envelope(), &motion, 0)
             .with_polar_splits(split, split_w)
-            .with_polar_refine(depth, tau)
             .classify(&spec, &mask);
         let s = t.elapsed().as_secs_f64();
         let whole = got.cells.iter().filter(|&&k| k).count() as f64 * spec.cell_volume();
         println!(
-            "| {split} × {split_w}, refined {depth} (τ {tau:e} cells) | {s:.2} | {:.1} | {:.7} | {:+.2}% | {:.7} / {:+.2}% ({} clips) |",
+            "| {split} × {split_w} | {s:.2} | {:.1} | {:.7} | {:+.2}% | {:.7} / {:+.2}% ({} clips) |",
             s / tc,
             got.certified_volume,
             100.0 * (got.certified_volume - v_inf) / v_inf,

@@ -451,7 +451,7 @@ fn the_report_records_the_trajectory_test_and_a_sampled_check_with_exits_fails()
         "--allow-failed-checks",
     ]);
     assert_eq!(code, 0, "{err}");
-    for (keys, test) in [("", "exact"), ("mode = \"inner\"", "swept_slab")] {
+    for (keys, test) in [("", "exact"), ("mode = \"inner\"", "swept_slab_polar")] {
         let p = swing_problem(&d, keys);
         let (code, err) = run(&["prune", &p, "--out", out.to_str().unwrap(), "--quiet"]);
         assert_eq!(code, 0, "{err}");
@@ -461,9 +461,11 @@ fn the_report_records_the_trajectory_test_and_a_sampled_check_with_exits_fails()
         let k = &report["constraints"][0];
         assert_eq!(k["test"], test);
         assert!(k.get("poses").is_none());
-        if test == "swept_slab" {
-            // The certified volume counts sub-cells too: at least the kept cells, and with the
-            // undecided volume it bounds the centre-mode volume's limit from above.
+        if test == "swept_slab_polar" {
+            // The certified volume is the polar sectors' (or the kept cells', if larger): at
+            // least the kept cells, and with the undecided volume it bounds the centre-mode
+            // volume's limit from above; the report says the polar split.
+            assert_eq!(k["refinement"]["polar_split"], 18, "{k}");
             let (cert, und) = (
                 k["certified_volume"].as_f64().unwrap(),
                 k["undecided_volume"].as_f64().unwrap(),

@@ -55,35 +55,19 @@ struct PolarTri {
     w_hi: f64,
 }
 
-/// One certified sector: every point with radius in [rho0, rho1], w in (w0, w1) and angle (its
-/// own, at rest, in the frame) in [t0, t0 + len] is in U (`len` = 2π: the whole ring).
+/// One certified sector: every point with radius in band `band`'s [ρ0, ρ1], w in slab
+/// `slab`'s open (w0, w1) and angle (its own, at rest, in the frame) in [t0, t0 + len] is in U
+/// (`len` = 2π: the whole ring). [`PolarRegion::extent`] gives the band's and slab's ends.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sector {
-    /// Inner radius.
-    pub rho0: f64,
-    /// Outer radius.
-    pub rho1: f64,
-    /// Lower end of the open slab.
-    pub w0: f64,
-    /// Upper end of the open slab.
-    pub w1: f64,
     /// First angle (radians, any turn).
     pub t0: f64,
     /// Angular length (≤ 2π).
     pub len: f64,
-    /// The band's index (radius from `band · d_rho`).
+    /// The band's index.
     pub band: u32,
     /// The slab's index.
     pub slab: u32,
-    /// Whether the sector spans its whole band × slab (not a quarter of a refined one).
-    pub whole: bool,
-}
-
-impl Sector {
-    /// The sector's volume.
-    pub fn volume(&self) -> f64 {
-        0.5 * (self.rho1 * self.rho1 - self.rho0 * self.rho0) * (self.w1 - self.w0) * self.len
-    }
 }
 
 /// The certified sectors of a rotation and what they cost.
@@ -111,6 +95,38 @@ pub struct PolarRegion {
     pub w_min: f64,
     /// Sectors of band × slab (slab · bands + band) are `sectors[starts[i]..starts[i + 1]]`.
     pub starts: Vec<u32>,
+    /// The outer radius of the last band.
+    pub rho_end: f64,
+    /// w at the top of the last slab.
+    pub w_end: f64,
+}
+
+impl PolarRegion {
+    /// The band's radii and the slab's ends of sector `s`: (ρ0, ρ1, w0, w1).
+    pub fn extent(&self, s: &Sector) -> (f64, f64, f64, f64) {
+        let (i, k) = (s.band as usize, s.slab as usize);
+        let rho = |i: usize| {
+            if i == self.bands {
+                self.rho_end
+            } else {
+                i as f64 * self.d_rho
+            }
+        };
+        let w = |k: usize| {
+            if k == self.slabs {
+                self.w_end
+            } else {
+                self.w_min + k as f64 * self.d_w
+            }
+        };
+        (rho(i), rho(i + 1), w(k), w(k + 1))
+    }
+
+    /// The volume of sector `s`.
+    pub fn volume_of(&self, s: &Sector) -> f64 {
+        let (r0, r1, w0, w1) = self.extent(s);
+        0.5 * (r1 * r1 - r0 * r0) * (w1 - w0) * s.len
+    }
 }
 
 /// The polar unsweep of one rotation against one envelope.
@@ -176,7 +192,10 @@ impl<'a> PolarUnsweep<'a> {
             .collect();
         let rho_max = tris.iter().map(|t| t.rho_hi).fold(0.0, f64::max);
         let w_min = tris.iter().map(|t| t.w_lo).fold(f64::INFINITY, f64::min);
-        let w_max = tris.iter().map(|t| t.w_hi).fold(f64::NEG_INFINITY, f64::max);
+        let w_max = tris
+            .iter()
+            .map(|t| t.w_hi)
+            .fold(f64::NEG_INFINITY, f64::max);
         if tris.is_empty() || !(rho_max > 0.0) {
             return None;
         }
@@ -228,21 +247,17 @@ impl<'a> PolarUnsweep<'a> {
     /// The certified sectors with bands of width at most `d_rho` and slabs of width at most
     /// `d_w`, over the envelope's range of radius and w.
     pub fn region(&self, d_rho: f64, d_w: f64) -> PolarRegion {
-        self.region_refined(d_rho, d_w, 0, 0.0)
-    }
-
-    /// [`PolarUnsweep::region`], then every band × slab whose free intervals could gain more
-    /// than `tau` of volume in its quarters ([`gain`] times its volume) is split in four (half
-    /// the band, half the slab), its quarters decided against the triangles that blocked it and
-    /// split again the same way, `depth` times at most. A quarter's free intervals take their
-    /// side from the free sector of its parent they share points with, or a point test. The
-    /// sectors of a split band × slab are its quarters' (marked not whole).
-    pub fn region_refined(&self, d_rho: f64, d_w: f64, depth: u32, tau: f64) -> PolarRegion {
         let nb = ((self.rho_max + self.eps) / d_rho).ceil().max(1.0) as usize;
         let ns = ((self.w_max - self.w_min) / d_w).ceil().max(1.0) as usize;
         let d_rho = (self.rho_max + self.eps) / nb as f64;
         let d_w = (self.w_max - self.w_min) / ns as f64;
-        let rho_at = |i: usize| if i == nb { self.rho_max + self.eps } else { i as f64 * d_rho };
+        let rho_at = |i: usize| {
+            if i == nb {
+                self.rho_max + self.eps
+            } else {
+                i as f64 * d_rho
+            }
+        };
         let w_at = |k: usize| {
             if k == ns {
                 self.w_max
@@ -289,8 +304,10 @@ impl<'a> PolarUnsweep<'a> {
                     let hi = poly.iter().map(|q| q.length()).fold(0.0, f64::max);
                     // Bands whose widened annulus the polygon's radii may meet (one more each
                     // side against rounding: the range test below is exact per band).
-                    let b0 = (((lo - self.eps) / d_rho).floor().max(0.0) as usize).saturating_sub(1);
-                    let b1 = ((((hi + self.eps) / d_rho).floor().max(0.0) as usize) + 1).min(nb - 1);
+                    let b0 =
+                        (((lo - self.eps) / d_rho).floor().max(0.0) as usize).saturating_sub(1);
+                    let b1 =
+                        ((((hi + self.eps) / d_rho).floor().max(0.0) as usize) + 1).min(nb - 1);
                     if lo <= self.eps {
                         // The polygon reaches the axis: every band up to its outer radius is
                         // blocked all round.
@@ -307,8 +324,7 @@ impl<'a> PolarUnsweep<'a> {
                         if hi < r0 - self.eps {
                             continue; // within the band's inner circle
                         }
-                        if let Some((lo, hi)) = angular_range(&poly, r0 - self.eps, r1 + self.eps)
-                        {
+                        if let Some((lo, hi)) = angular_range(&poly, r0 - self.eps, r1 + self.eps) {
                             let pad = 1e-9 + self.eps / r0.max(self.eps);
                             push_cyclic(&mut blocked, (i as u32, ti), lo - pad, hi + pad);
                         }
@@ -316,7 +332,6 @@ impl<'a> PolarUnsweep<'a> {
                 }
                 blocked.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
                 let mut free: Vec<Free> = Vec::new();
-                let mut tris: Vec<u32> = Vec::new();
                 let mut at = 0;
                 for i in 0..nb {
                     let (r0, r1) = (rho_at(i), rho_at(i + 1));
@@ -338,18 +353,7 @@ impl<'a> PolarUnsweep<'a> {
                         slab: k as u32,
                     };
                     self.sides(&cell, &mut free, &prev, &mut out);
-                    let refine = depth > 0
-                        && !full[i]
-                        && gain(&free, self.theta) * cell.volume() > tau;
-                    if refine {
-                        tris.clear();
-                        tris.extend(blocked[start..at].iter().map(|b| b.3));
-                        tris.sort_unstable();
-                        tris.dedup();
-                        self.refine_cell(&cell, &tris, &free, depth, tau, &mut out);
-                    } else {
-                        self.emit(&cell, &free, true, &mut out);
-                    }
+                    self.emit(&cell, &free, &mut out);
                     std::mem::swap(&mut prev, &mut free);
                 }
                 out
@@ -361,6 +365,8 @@ impl<'a> PolarUnsweep<'a> {
             d_rho,
             d_w,
             w_min: self.w_min,
+            rho_end: self.rho_max + self.eps,
+            w_end: self.w_max,
             ..PolarRegion::default()
         };
         for r in per_slab {
@@ -382,7 +388,8 @@ impl<'a> PolarUnsweep<'a> {
     }
 
     /// A world box containing the sector `s`.
-    pub fn sector_bounds(&self, s: &Sector) -> (DVec3, DVec3) {
+    pub fn sector_bounds(&self, region: &PolarRegion, s: &Sector) -> (DVec3, DVec3) {
+        let (rho0, rho1, w0, w1) = region.extent(s);
         // In the frame: the arc's box (its ends at both radii, and the outer radius at every
         // axis direction the arc passes), times the slab.
         let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
@@ -391,19 +398,19 @@ impl<'a> PolarUnsweep<'a> {
             hi = hi.max(p);
         };
         if s.len >= TAU {
-            add(DVec2::splat(-s.rho1));
-            add(DVec2::splat(s.rho1));
+            add(DVec2::splat(-rho1));
+            add(DVec2::splat(rho1));
         } else {
             for t in [s.t0, s.t0 + s.len] {
                 let d = DVec2::new(t.cos(), t.sin());
-                add(d * s.rho0);
-                add(d * s.rho1);
+                add(d * rho0);
+                add(d * rho1);
             }
             let first = (s.t0 / (0.5 * PI)).ceil() as i64;
             let mut q = first;
             while (q as f64) * 0.5 * PI <= s.t0 + s.len {
                 let t = q as f64 * 0.5 * PI;
-                add(DVec2::new(t.cos(), t.sin()) * s.rho1);
+                add(DVec2::new(t.cos(), t.sin()) * rho1);
                 q += 1;
             }
         }
@@ -414,7 +421,7 @@ impl<'a> PolarUnsweep<'a> {
             let l = DVec3::new(
                 if k & 1 == 0 { lo.x } else { hi.x },
                 if k & 2 == 0 { lo.y } else { hi.y },
-                if k & 4 == 0 { s.w0 } else { s.w1 },
+                if k & 4 == 0 { w0 } else { w1 },
             );
             let p = self.pivot + self.frame.rot.transpose() * l;
             wlo = wlo.min(p);
@@ -459,8 +466,9 @@ impl<'a> PolarUnsweep<'a> {
         (k0..=k1).all(|k| {
             (b0..=b1).all(|b| {
                 let i = k * region.bands + b;
-                let here = &region.sectors[region.starts[i] as usize..region.starts[i + 1] as usize];
-                here.iter().filter(|s| s.whole).any(|s| {
+                let here =
+                    &region.sectors[region.starts[i] as usize..region.starts[i + 1] as usize];
+                here.iter().any(|s| {
                     s.len >= TAU
                         || arc.is_some_and(|(t, len)| (t - s.t0).rem_euclid(TAU) + len <= s.len)
                 })
@@ -487,7 +495,7 @@ impl<'a> PolarUnsweep<'a> {
     }
 
     /// The sectors certified by the free inside intervals of `cell` into `out`.
-    fn emit(&self, cell: &Cell, free: &[Free], whole: bool, out: &mut PolarRegion) {
+    fn emit(&self, cell: &Cell, free: &[Free], out: &mut PolarRegion) {
         for f in free.iter().filter(|f| f.inside == Some(true)) {
             let (t0, len) = if f.full {
                 (0.0, TAU)
@@ -495,87 +503,13 @@ impl<'a> PolarUnsweep<'a> {
                 (f.a - self.phi_lo, f.b - f.a - self.theta)
             };
             if len > 0.0 {
-                let s = Sector {
-                    rho0: cell.r0,
-                    rho1: cell.r1,
-                    w0: cell.w0,
-                    w1: cell.w1,
+                out.volume += cell.volume() * len;
+                out.sectors.push(Sector {
                     t0,
                     len,
                     band: cell.band,
                     slab: cell.slab,
-                    whole,
-                };
-                out.volume += s.volume();
-                out.sectors.push(s);
-            }
-        }
-    }
-
-    /// Split `cell` (whose free intervals with their sides are `parent`, blocked only by
-    /// triangles of `tris`) in four, each decided as in [`PolarUnsweep::region`] and split
-    /// again while [`gain`] says so, `depth` levels.
-    fn refine_cell(
-        &self,
-        cell: &Cell,
-        tris: &[u32],
-        parent: &[Free],
-        depth: u32,
-        tau: f64,
-        out: &mut PolarRegion,
-    ) {
-        let rm = 0.5 * (cell.r0 + cell.r1);
-        let wm = 0.5 * (cell.w0 + cell.w1);
-        let mut poly: Vec<DVec2> = Vec::with_capacity(8);
-        for (r0, r1) in [(cell.r0, rm), (rm, cell.r1)] {
-            for (w0, w1) in [(cell.w0, wm), (wm, cell.w1)] {
-                let sub = Cell {
-                    r0,
-                    r1,
-                    w0,
-                    w1,
-                    ..*cell
-                };
-                out.band_slabs += 1;
-                let mut blocked: Vec<(u32, f64, f64, u32)> = Vec::new();
-                let mut full = false;
-                for &ti in tris {
-                    let t = &self.tris[ti as usize];
-                    if !(t.w_lo < w1 && t.w_hi > w0) {
-                        continue;
-                    }
-                    clip_to_slab(&t.p, w0, w1, &mut poly);
-                    if poly.is_empty() {
-                        continue;
-                    }
-                    out.clips += 1;
-                    let hi = poly.iter().map(|q| q.length()).fold(0.0, f64::max);
-                    if hi < r0 - self.eps {
-                        continue;
-                    }
-                    if origin_to_polygon(&poly) <= self.eps {
-                        full = true;
-                        break;
-                    }
-                    if let Some((lo, hi)) = angular_range(&poly, r0 - self.eps, r1 + self.eps) {
-                        let pad = 1e-9 + self.eps / r0.max(self.eps);
-                        push_cyclic(&mut blocked, (0, ti), lo - pad, hi + pad);
-                    }
-                }
-                let mut free = Vec::new();
-                if !full {
-                    blocked.sort_unstable_by(|a, b| a.1.total_cmp(&b.1));
-                    free_intervals(blocked.iter().map(|b| (b.1, b.2)), &mut free);
-                }
-                self.sides(&sub, &mut free, parent, out);
-                if depth > 1 && !full && gain(&free, self.theta) * sub.volume() > tau {
-                    let mut sub_tris: Vec<u32> = blocked.iter().map(|b| b.3).collect();
-                    sub_tris.sort_unstable();
-                    sub_tris.dedup();
-                    self.refine_cell(&sub, &sub_tris, &free, depth - 1, tau, out);
-                } else {
-                    self.emit(&sub, &free, false, out);
-                }
+                });
             }
         }
     }
@@ -590,10 +524,11 @@ impl<'a> PolarUnsweep<'a> {
     pub fn contains(&self, region: &PolarRegion, x: DVec3) -> bool {
         let (rho, t, w) = self.polar(x);
         region.sectors.iter().any(|s| {
-            rho >= s.rho0
-                && rho <= s.rho1
-                && w > s.w0
-                && w < s.w1
+            let (rho0, rho1, w0, w1) = region.extent(s);
+            rho >= rho0
+                && rho <= rho1
+                && w > w0
+                && w < w1
                 && (s.len >= TAU || (t - s.t0).rem_euclid(TAU) <= s.len)
         })
     }
@@ -615,41 +550,6 @@ impl Cell {
     fn volume(&self) -> f64 {
         0.5 * (self.r1 * self.r1 - self.r0 * self.r0) * (self.w1 - self.w0)
     }
-}
-
-/// What refining a band × slab could gain, in radians of certified angle: for each free interval
-/// not known outside, the blocked angles on both sides of it if it certifies (it may grow into
-/// them), or its length plus theirs less the angle turned if it does not yet. A heuristic only:
-/// whatever is refined, every sector is proved.
-fn gain(free: &[Free], theta: f64) -> f64 {
-    let n = free.len();
-    if n == 0 || free[0].full {
-        return 0.0;
-    }
-    let mut g = 0.0;
-    for j in 0..n {
-        let f = &free[j];
-        if f.inside == Some(false) {
-            continue;
-        }
-        let left = if j == 0 {
-            f.a - (free[n - 1].b - TAU)
-        } else {
-            f.a - free[j - 1].b
-        };
-        let right = if j + 1 == n {
-            free[0].a + TAU - f.b
-        } else {
-            free[j + 1].a - f.b
-        };
-        let len = f.b - f.a;
-        g += if len > theta {
-            left + right
-        } else {
-            (len + left + right - theta).max(0.0)
-        };
-    }
-    g.min(TAU)
 }
 
 /// The angles of the points of the convex polygon `poly` whose radius lies in [r0, r1], as an
@@ -894,9 +794,10 @@ mod tests {
                 pts.push((rng.unit(), rng.unit(), rng.unit().clamp(e, 1.0 - e)));
             }
             for (a, b, c) in pts {
-                let rho = s.rho0 + a * (s.rho1 - s.rho0);
+                let (rho0, rho1, w0, w1) = region.extent(s);
+                let rho = rho0 + a * (rho1 - rho0);
                 let t = s.t0 + b * s.len;
-                let w = s.w0 + c * (s.w1 - s.w0);
+                let w = w0 + c * (w1 - w0);
                 let x = p.world(rho, t, w);
                 n += 1;
                 if !stays(p.envelope, m, x) {
@@ -914,8 +815,7 @@ mod tests {
             // Oblique, about the centre.
             Motion::rotation_deg(DVec3::new(0.35, -0.45, 0.82), c, 0.0, 25.0).expect("motion"),
             // Oblique the other way, not from rest, about a corner.
-            Motion::rotation_deg(DVec3::new(-0.6, 0.3, 0.74), b.min, 10.0, -30.0)
-                .expect("motion"),
+            Motion::rotation_deg(DVec3::new(-0.6, 0.3, 0.74), b.min, 10.0, -30.0).expect("motion"),
             // About z through a point beside the part.
             Motion::rotation_deg(DVec3::Z, DVec3::new(b.max.x, c.y, 0.0), 0.0, 40.0)
                 .expect("motion"),
@@ -932,7 +832,10 @@ mod tests {
                 let r = p.region(split, split);
                 let (n, bad) = check(&p, &r, m, 7 + i as u64);
                 assert!(r.volume > 0.0 && n > 1_000, "{name} motion {i}: {n} points");
-                eprintln!("{name} motion {i}: {n} points, {bad} wrong, {} sectors", r.sectors.len());
+                eprintln!(
+                    "{name} motion {i}: {n} points, {bad} wrong, {} sectors",
+                    r.sectors.len()
+                );
                 assert_eq!(bad, 0, "{name} motion {i}: {bad} of {n} points leave E");
                 // Decided by sectors: the region's volume is at most E's.
                 let v_e = mesh(name).signed_volume().abs();
@@ -961,8 +864,8 @@ mod tests {
         // lattice (a reference independent of the sectors), against the region at two widths.
         let e = solid("latch.obj");
         let tol = 1e-9 * e.bounds().size().max_element();
-        let m = Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0)
-            .expect("motion");
+        let m =
+            Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0).expect("motion");
         let p = PolarUnsweep::new(&e, &m, tol).expect("a rotation");
         let b = e.bounds();
         let h = 0.25;

@@ -47,8 +47,8 @@ use rayon::prelude::*;
 use crate::geom::motion::Motion;
 use crate::geom::planar_motion::PlanarMotion;
 use crate::geom::planar_sweep::{Near, SlabSweep, Sweep as SlabVerdict};
-use crate::geom::polar_unsweep::PolarUnsweep;
 use crate::geom::pmc::MeshSolid;
+use crate::geom::polar_unsweep::PolarUnsweep;
 use crate::geom::trajectory::{ball_sweep_clear, has_exact_test, trajectory_meets_surface};
 use crate::geom::{GridSpec, Solid};
 use crate::prune::ball_cover::{BallCover, Cover, Samples};
@@ -74,8 +74,10 @@ pub const REFINE_BUDGET: f64 = 1.0;
 pub const BALL_REFINE_BUDGET: f64 = 0.0;
 
 /// Bands and slabs of the polar unsweep per cell edge, where it certifies the volume (rotations
-/// on 3D grids): see [`crate::geom::polar_unsweep`].
-pub const POLAR_SPLIT: u32 = 8;
+/// on 3D grids): see [`crate::geom::polar_unsweep`]. The loss halves and the cost of the polar
+/// pass grows 4× with each doubling (`cargo bench --bench unsweep -- levels polar [bracket]`):
+/// on the rocker arm at 256 voxels 8 gave −1.09% of V∞, 16 −0.55%, 32 −0.27%.
+pub const POLAR_SPLIT: u32 = 18;
 
 /// Cells along each axis of the blocks handed to threads (the octree's roots).
 const BLOCK: usize = 16;
@@ -153,8 +155,6 @@ pub struct Certifier<'a> {
     polar: Option<PolarUnsweep<'a>>,
     polar_split: u32,
     polar_split_w: u32,
-    polar_depth: u32,
-    polar_tau: f64,
 }
 
 #[derive(Default, Clone, Copy)]
@@ -203,8 +203,6 @@ impl<'a> Certifier<'a> {
             polar: None,
             polar_split: 0,
             polar_split_w: 0,
-            polar_depth: 0,
-            polar_tau: 0.0,
             start: motion.pose(0.0),
             probes: (0..PROBE_POSES)
                 .map(|j| {
@@ -240,14 +238,6 @@ impl<'a> Certifier<'a> {
                 self.polar_split_w = split_w;
             }
         }
-        self
-    }
-
-    /// With the polar unsweep's bands × slabs refined up to `depth` times where they could gain
-    /// more than `tau` cell volumes ([`PolarUnsweep::region_refined`]).
-    pub fn with_polar_refine(mut self, depth: u32, tau: f64) -> Self {
-        self.polar_depth = depth;
-        self.polar_tau = tau;
         self
     }
 
@@ -454,15 +444,15 @@ impl<'a> Certifier<'a> {
         mut tally: Tally,
         total: f64,
     ) -> Certified {
-        let region = p.region_refined(
+        let t = std::time::Instant::now();
+        let region = p.region(
             spec.spacing / f64::from(self.polar_split),
             spec.spacing / f64::from(self.polar_split_w),
-            self.polar_depth,
-            self.polar_tau * spec.cell_volume(),
         );
         if std::env::var_os("FEASIBLE_POLAR_DEBUG").is_some() {
             eprintln!(
-                "polar: {} bands x {} slabs, {} clips, {} side tests, {} sectors, all selected: {}",
+                "polar: {:.2} s, {} bands x {} slabs, {} clips, {} side tests, {} sectors, all selected: {}",
+                t.elapsed().as_secs_f64(),
                 region.bands,
                 region.slabs,
                 region.clips,
@@ -493,8 +483,8 @@ impl<'a> Certifier<'a> {
             region
                 .sectors
                 .par_iter()
-                .filter(|s| masked.all_selected(spec, p.sector_bounds(s), 4.0 * self.tol))
-                .map(|s| s.volume())
+                .filter(|s| masked.all_selected(spec, p.sector_bounds(&region, s), 4.0 * self.tol))
+                .map(|s| region.volume_of(s))
                 .sum()
         };
         let certified = tally.inside.max(in_mask);
@@ -720,7 +710,15 @@ impl<'a> Certifier<'a> {
             for &(j0, j1) in &halves(1) {
                 for &(i0, i1) in &halves(0) {
                     let mut out = (&mut **kept, &mut **tally, &mut **edge, &mut **samples);
-                    self.block(spec, planar, levels, mask, [i0, j0, k0], [i1, j1, k1], &mut out);
+                    self.block(
+                        spec,
+                        planar,
+                        levels,
+                        mask,
+                        [i0, j0, k0],
+                        [i1, j1, k1],
+                        &mut out,
+                    );
                 }
             }
         }
@@ -841,7 +839,8 @@ impl MaskCount {
             for j in 0..ny {
                 for i in 0..nx {
                     let m = u32::from(mask[spec.index(i, j, k)]);
-                    sums[at(i + 1, j + 1, k + 1)] = m + sums[at(i, j + 1, k + 1)]
+                    sums[at(i + 1, j + 1, k + 1)] = m
+                        + sums[at(i, j + 1, k + 1)]
                         + sums[at(i + 1, j, k + 1)]
                         + sums[at(i + 1, j + 1, k)]
                         - sums[at(i, j, k + 1)]
@@ -877,10 +876,7 @@ impl MaskCount {
         }
         let (sx, sy) = (self.dims[0] + 1, self.dims[1] + 1);
         let at = |i: usize, j: usize, k: usize| self.sums[(k * sy + j) * sx + i] as i64;
-        let ([i0, j0, k0], [i1, j1, k1]) = (
-            [r[0].0, r[1].0, r[2].0],
-            [r[0].1, r[1].1, r[2].1],
-        );
+        let ([i0, j0, k0], [i1, j1, k1]) = ([r[0].0, r[1].0, r[2].0], [r[0].1, r[1].1, r[2].1]);
         let n = at(i1, j1, k1) - at(i0, j1, k1) - at(i1, j0, k1) - at(i1, j1, k0)
             + at(i0, j0, k1)
             + at(i0, j1, k0)
@@ -916,5 +912,61 @@ fn verdict_of(v: SlabVerdict) -> Verdict {
         SlabVerdict::Meets { slanted } => Verdict::Meets {
             split_axis: slanted,
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::pmc::PmcMethod;
+
+    #[test]
+    fn the_polar_volume_counts_only_sectors_in_selected_cells() {
+        // The latch swung about z on a 3D grid, with the cells of x < 30 selected: the
+        // certified volume stays below U's volume there (the exact test at the centres of a
+        // fine lattice of that half, an independent reference) and below the whole grid's.
+        let m = crate::geom::load_mesh(concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj"))
+            .expect("latch");
+        let e = MeshSolid::new(&m, PmcMethod::Auto).expect("closed");
+        let motion =
+            Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0).expect("motion");
+        let b = e.bounds();
+        let spec = GridSpec::covering(b.min, b.max, 1.0).expect("grid");
+        let all = vec![true; spec.len()];
+        let half: Vec<bool> = (0..spec.len())
+            .map(|i| spec.center_of(i).x < 30.0)
+            .collect();
+        let c = Certifier::standard(&e, &motion);
+        let (whole, part) = (c.classify(&spec, &all), c.classify(&spec, &half));
+        assert_eq!(whole.test, "swept_slab_polar");
+        let h = 0.25;
+        let n = ((DVec3::new(30.0, b.max.y, b.max.z) - b.min) / h)
+            .ceil()
+            .as_uvec3();
+        let mut count = 0usize;
+        for k in 0..n.z {
+            for j in 0..n.y {
+                for i in 0..n.x {
+                    let x = b.min + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * h;
+                    if e.contains(x) && !trajectory_meets_surface(&e, &motion, x) {
+                        count += 1;
+                    }
+                }
+            }
+        }
+        let v_half = count as f64 * h * h * h;
+        assert!(
+            part.certified_volume > 0.5 * v_half,
+            "{} vs {v_half}",
+            part.certified_volume
+        );
+        assert!(
+            part.certified_volume <= 1.01 * v_half,
+            "{} vs {v_half}",
+            part.certified_volume
+        );
+        assert!(part.certified_volume < whole.certified_volume);
+        // Every kept cell is selected.
+        assert!((0..spec.len()).all(|i| !part.cells[i] || half[i]));
     }
 }
