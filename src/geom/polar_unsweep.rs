@@ -171,7 +171,7 @@ impl<'a> PolarUnsweep<'a> {
             return None;
         };
         let theta = (to - from).abs();
-        if !(theta < TAU) {
+        if theta.is_nan() || theta >= TAU {
             return None;
         }
         let frame = Frame::about(axis);
@@ -196,7 +196,7 @@ impl<'a> PolarUnsweep<'a> {
             .iter()
             .map(|t| t.w_hi)
             .fold(f64::NEG_INFINITY, f64::max);
-        if tris.is_empty() || !(rho_max > 0.0) {
+        if tris.is_empty() || rho_max.is_nan() || rho_max <= 0.0 {
             return None;
         }
         Some(Self {
@@ -316,6 +316,7 @@ impl<'a> PolarUnsweep<'a> {
                         }
                         continue;
                     }
+                    #[allow(clippy::needless_range_loop)] // i is also the band's index
                     for i in b0..=b1 {
                         if full[i] {
                             continue;
@@ -333,6 +334,7 @@ impl<'a> PolarUnsweep<'a> {
                 blocked.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
                 let mut free: Vec<Free> = Vec::new();
                 let mut at = 0;
+                #[allow(clippy::needless_range_loop)] // i is also the band's index
                 for i in 0..nb {
                     let (r0, r1) = (rho_at(i), rho_at(i + 1));
                     out.band_slabs += 1;
@@ -753,7 +755,7 @@ mod tests {
     use crate::geom::trajectory::trajectory_meets_surface;
 
     fn mesh(name: &str) -> crate::geom::TriMesh {
-        crate::geom::load_mesh(&format!("{}/data/{name}", env!("CARGO_MANIFEST_DIR")))
+        crate::geom::load_mesh(format!("{}/data/{name}", env!("CARGO_MANIFEST_DIR")))
             .expect("test mesh")
     }
 

@@ -21,6 +21,19 @@
 //! motion is planar about one grid axis, a box whose reach holds only faces parallel to the axis
 //! is not halved along it; otherwise boxes are halved along every axis.
 //!
+//! Every rotation by less than a full turn on a 3D grid goes through the polar unsweep instead
+//! ([`PolarUnsweep`], [`Certifier::standard`] with [`POLAR_SPLIT`]): the octree stops at the
+//! cells (no sub-cells); a boundary cell is kept when the polar region's sectors hold it
+//! ([`PolarUnsweep::box_inside`]), and the certified volume is that of the sectors lying in
+//! selected cells (a summed-volume table of the mask; every sector when the box holding them all
+//! lies in selected cells), or the kept cells' if larger. Both are sets proved inside U, so the
+//! larger volume is a proved lower bound. Measured (`cargo bench --bench unsweep`, one run):
+//! latch −0.045% of V∞ in 1.18× the centre time, oblique bracket −0.707% in 11.3× (the octree to
+//! the cells alone takes 7×), rocker arm −0.487% in 4.2×, against −0.39% (0.84×), −1.28%
+//! (54×) and −1.65% (21×) by sub-cells and balls. The rest of this paragraph and the next apply
+//! to the other motions, to 2D grids, and to [`Certifier::new`] without
+//! [`Certifier::with_polar`].
+//!
 //! Under a rotation about an axis that is not a grid axis, boundary cells are decided instead by
 //! distance balls at lattice samples ([`BallCover`], [`BALL_LEVELS`] levels; deeper only under an
 //! explicit budget, [`BALL_REFINE_BUDGET`] being none): no face is parallel to such an axis, so a sub-box test halves boxes along every
@@ -271,10 +284,10 @@ impl<'a> Certifier<'a> {
     /// building the test.
     pub fn test_for(envelope: &MeshSolid, motion: &Motion) -> &'static str {
         let tol = 1e-9 * envelope.bounds().size().max_element();
-        if let Motion::Rotation { from, to, .. } = *motion {
-            if (to - from).abs() < std::f64::consts::TAU {
-                return "swept_slab_polar";
-            }
+        if let Motion::Rotation { from, to, .. } = *motion
+            && (to - from).abs() < std::f64::consts::TAU
+        {
+            return "swept_slab_polar";
         }
         match PlanarMotion::new(motion, tol) {
             Some(p) if p.grid_axis().is_none() && matches!(motion, Motion::Rotation { .. }) => {
