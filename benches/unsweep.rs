@@ -1,8 +1,9 @@
 //! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
 //! `cargo bench --bench unsweep [-- quick] [latch | oblique | rocker | levels] [subbox]`
 //! (`subbox`: also the inner mode with boundary cells by sub-box tests where distance balls
-//! would decide them, same run). `-- levels [polar]`: the rocker arm's certified
-//! volume and time by sub-cell depth. Needs the Python packages of tests/reference.
+//! would decide them, same run). `-- levels [polar] [bracket]`: the rocker arm's (or the oblique
+//! bracket's) certified volume and time by sub-cell depth (`polar`: level 0 only), then by the
+//! polar unsweep's bands × slabs per cell edge. Needs the Python packages of tests/reference.
 //! `-- latch05 [center] [inner]` (both by default): the latch at voxel 0.05 (96M cells) alone,
 //! without manifold3d: cells per second, peak RSS of each mode and the per-cell arrays held.
 //!
