@@ -1,8 +1,9 @@
 //! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
 //! `cargo bench --bench unsweep [-- quick] [latch | oblique | rocker | levels] [subbox]`
 //! (`subbox`: also the inner mode with boundary cells by sub-box tests where distance balls
-//! would decide them, same run). `-- levels`: the rocker arm's certified
-//! volume and time by sub-cell depth. Needs the Python packages of tests/reference.
+//! would decide them, same run). `-- levels [polar] [bracket]`: the rocker arm's (or the oblique
+//! bracket's) certified volume and time by sub-cell depth (`polar`: level 0 only), then by the
+//! polar unsweep's bands × slabs per cell edge. Needs the Python packages of tests/reference.
 //! `-- latch05 [center] [inner]` (both by default): the latch at voxel 0.05 (96M cells) alone,
 //! without manifold3d: cells per second, peak RSS of each mode and the per-cell arrays held.
 //!
@@ -154,7 +155,23 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
             pct(v),
             pts.len()
         );
-        if let (Some(cert), Some(und)) = (got.certified_volume, got.undecided_volume) {
+        if let (Some(cert), Some(und), Some(r)) = (
+            got.certified_volume,
+            got.undecided_volume,
+            got.refinement.filter(|r| r.polar_split > 0),
+        ) {
+            println!(
+                "| ours inner, certified by polar sectors, {} bands and slabs per cell edge (same run) | — | {cert:.7} | {:+.3}% (undecided {und:.4}; V∞ ≤ {:.4}) | — |",
+                r.polar_split,
+                pct(cert),
+                cert + und
+            );
+            println!(
+                "polar unsweep ({}): {} triangle clips",
+                c.test_used(Mode::Inner).map(|t| t.0).unwrap_or_default(),
+                r.first_pass_tests
+            );
+        } else if let (Some(cert), Some(und)) = (got.certified_volume, got.undecided_volume) {
             let r = got.refinement.unwrap_or_default();
             println!(
                 "| ours inner, certified down to 1/{} cells, {} cells to 1/{} (same run) | — | {cert:.7} | {:+.3}% (undecided {und:.4}; V∞ ≤ {:.4}) | — |",
@@ -315,7 +332,12 @@ fn latch05(modes: &[Mode]) {
 /// The rocker arm's certified volume and time against the number of sub-cell levels, beside
 /// center mode in the same run: what each level of refinement buys.
 fn levels(quick: bool) {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/meshes/rocker-arm.obj");
+    let bracket = std::env::args().any(|a| a == "bracket");
+    let path = if bracket {
+        concat!(env!("CARGO_MANIFEST_DIR"), "/data/bracket.obj")
+    } else {
+        concat!(env!("CARGO_MANIFEST_DIR"), "/data/meshes/rocker-arm.obj")
+    };
     let Ok(rocker) = load_mesh(path) else {
         println!("rocker-arm mesh missing");
         return;
@@ -326,8 +348,20 @@ fn levels(quick: bool) {
         0.5 * (b.min.y + b.max.y),
         0.5 * (b.min.z + b.max.z),
     );
-    let motion = Motion::rotation_deg(DVec3::Z, pivot, 0.0, 30.0).unwrap();
-    let n = if quick { 128.0 } else { 256.0 };
+    let motion = if bracket {
+        let axis = DVec3::new(0.35, -0.45, 0.82);
+        Motion::rotation_deg(axis, 0.5 * (b.min + b.max), 0.0, 25.0).unwrap()
+    } else {
+        Motion::rotation_deg(DVec3::Z, pivot, 0.0, 30.0).unwrap()
+    };
+    // The rocker arm at 256 voxels along its longest side (128 with `quick`); the bracket
+    // (`-- levels bracket`) at voxel 0.25 (0.5 with `quick`), as in `-- oblique`.
+    let n = match (bracket, quick) {
+        (true, false) => b.size().max_element() / 0.25,
+        (true, true) => b.size().max_element() / 0.5,
+        (false, true) => 128.0,
+        (false, false) => 256.0,
+    };
     let c = ContainmentUnderMotion::new("rocker", &rocker, motion.clone(), TrajectoryTest::Exact)
         .unwrap();
     let domain = Domain::Box {
@@ -336,14 +370,19 @@ fn levels(quick: bool) {
     };
     let spec = domain.grid(b.size().max_element() / n).unwrap();
     let mask = domain.cells(spec, Mode::Center).cells;
-    // V∞ of the rocker arm from manifold3d's extrapolation (`cargo bench --bench unsweep`).
-    let v_inf = 0.0169261;
+    // V∞ from manifold3d's extrapolation (`cargo bench --bench unsweep`, stored).
+    let v_inf = if bracket { 4963.7443234 } else { 0.0169261 };
     let t = Instant::now();
     let centre = c.classify_volumes(&spec, Mode::Center, &mask).unwrap();
     let tc = t.elapsed().as_secs_f64();
     let vc = centre.cells.iter().filter(|&&k| k).count() as f64 * spec.cell_volume();
     println!(
-        "\n## rocker-arm, {} cells: certified volume by sub-cell levels",
+        "\n## {}, {} cells: certified volume by sub-cell levels",
+        if bracket {
+            "bracket (oblique)"
+        } else {
+            "rocker-arm"
+        },
         spec.len()
     );
     println!("V∞ = {v_inf} (manifold3d's extrapolation, stored from the full bench)");
@@ -353,7 +392,13 @@ fn levels(quick: bool) {
         "| center | {tc:.2} | 1 | {vc:.7} | {:+.2}% | — |",
         100.0 * (vc - v_inf) / v_inf
     );
-    for levels in 0..=feasible::prune::certify::SUBCELL_LEVELS {
+    // `-- levels polar`: the polar rows only.
+    let sub_levels = if std::env::args().any(|a| a == "polar") {
+        0..=0
+    } else {
+        0..=feasible::prune::certify::SUBCELL_LEVELS
+    };
+    for levels in sub_levels {
         let t = Instant::now();
         let got = feasible::prune::certify::Certifier::new(c.envelope(), &motion, levels)
             .classify(&spec, &mask);
@@ -364,6 +409,28 @@ fn levels(quick: bool) {
             got.certified_volume,
             100.0 * (got.certified_volume - v_inf) / v_inf,
             got.undecided_volume
+        );
+    }
+    // The polar unsweep by bands and slabs per cell edge (octree to the cells, then the region).
+    println!(
+        "| polar bands × slabs per cell edge | seconds | × center | certified | vs V∞ | undecided / whole cells kept |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for (split, split_w) in [(2, 2), (4, 4), (8, 8), (16, 16), (24, 24), (32, 32)] {
+        let t = Instant::now();
+        let got = feasible::prune::certify::Certifier::new(c.envelope(), &motion, 0)
+            .with_polar_splits(split, split_w)
+            .classify(&spec, &mask);
+        let s = t.elapsed().as_secs_f64();
+        let whole = got.cells.iter().filter(|&&k| k).count() as f64 * spec.cell_volume();
+        println!(
+            "| {split} × {split_w} | {s:.2} | {:.1} | {:.7} | {:+.2}% | {:.7} / {:+.2}% ({} clips) |",
+            s / tc,
+            got.certified_volume,
+            100.0 * (got.certified_volume - v_inf) / v_inf,
+            got.undecided_volume,
+            100.0 * (whole - v_inf) / v_inf,
+            got.refinement.first_pass_tests
         );
     }
 }

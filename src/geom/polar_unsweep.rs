@@ -1,0 +1,893 @@
+//! The set unswept by a rotation, certified in polar coordinates about its axis: exact in angle,
+//! conservative only across bands of radius and slabs along the axis.
+//!
+//! **Why polar.** In a frame whose w axis is the rotation's axis (through its pivot), a point
+//! with polar coordinates (ρ, θ, w) is moved by the rotation by φ to (ρ, θ + φ, w). So x lies in
+//! the unswept set U = {x : R(φ) x ∈ E for every φ ∈ [φ_lo, φ_hi]} iff the ring of radius ρ at
+//! height w is inside E over the angles [θ + φ_lo, θ + φ_hi]. The angular direction is a plain
+//! shift: the faces of U that come from the start and end poses' faces of E across the turning
+//! direction (the long sides of a part swung about one end) cost nothing, whatever their slant.
+//!
+//! **Certificate.** The (ρ, w) half-plane is cut into closed bands [ρ0, ρ1] and open slabs
+//! (w0, w1). For one band × slab B, every triangle that crosses the open slab is clipped to the
+//! closed slab and projected onto the (u, v) plane (a convex polygon P); the angles of P ∩ the
+//! annulus [ρ0 − ε, ρ1 + ε] form one interval (P not containing the axis spans less than π, its
+//! extreme angles over the annulus are at vertices of P in the annulus or crossings of its
+//! edges with the two circles, since the angle is monotone along a segment and along an arc), or
+//! every angle (P within ε of the axis). Padded by ε / ρ0, these *blocked* intervals cover the
+//! angles of every point of ∂E in B. Between them lie *free* intervals [a, b]: the sector
+//! S = [ρ0, ρ1] × [a, b] × (w0, w1) is connected and holds no point of ∂E, so it lies wholly
+//! inside E or wholly outside; its side is that of any one point of it (a point-in-mesh test), or
+//! that of a free sector of the previous band of the same slab that it shares points with (their
+//! union is connected and free of ∂E). A free inside sector of angular length L certifies every
+//! x of B with θ + φ_lo ≥ a and θ + φ_hi ≤ b: its moved ring stays in S. That is a sector of
+//! angle L − (φ_hi − φ_lo) (the whole ring when no triangle blocks B and it is inside), of volume
+//! ½ (ρ1² − ρ0²)(w1 − w0)(L − Θ). Only free intervals longer than Θ can certify, so only those
+//! are tested for their side.
+//!
+//! Slabs are independent (one thread each). A slab's triangles come from a bin of slabs (each
+//! triangle in the bins its w range meets); each is clipped to the slab once, and its angular
+//! range computed for every band between its polygon's least and greatest radius (the angles
+//! compared by cross products, two arctangents per band). Then the bands are walked outwards,
+//! so that free sectors inherit their side.
+//!
+//! The result is a set of sectors proved to lie in U ([`PolarUnsweep::contains`] says whether
+//! a point lies in one); its volume is a lower bound of U's, converging to it as the bands and
+//! slabs thin (the loss is about the area of ∂U times half the band or slab width, weighted by
+//! the radial and axial components of its normal).
+
+use std::f64::consts::{PI, TAU};
+
+use glam::{DAffine3, DVec2, DVec3};
+use rayon::prelude::*;
+
+use crate::geom::Solid;
+use crate::geom::motion::Motion;
+use crate::geom::planar_motion::Frame;
+use crate::geom::pmc::MeshSolid;
+
+/// A triangle in the rotation's frame, relative to the pivot, with its largest radius and w range.
+#[derive(Clone, Copy, Debug)]
+struct PolarTri {
+    p: [DVec3; 3],
+    rho_hi: f64,
+    w_lo: f64,
+    w_hi: f64,
+}
+
+/// One certified sector: every point with radius in band `band`'s [ρ0, ρ1], w in slab
+/// `slab`'s open (w0, w1) and angle (its own, at rest, in the frame) in [t0, t0 + len] is in U
+/// (`len` = 2π: the whole ring). [`PolarRegion::extent`] gives the band's and slab's ends.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sector {
+    /// First angle (radians, any turn).
+    pub t0: f64,
+    /// Angular length (≤ 2π).
+    pub len: f64,
+    /// The band's index.
+    pub band: u32,
+    /// The slab's index.
+    pub slab: u32,
+}
+
+/// The certified sectors of a rotation and what they cost.
+#[derive(Clone, Debug, Default)]
+pub struct PolarRegion {
+    /// The sectors proved inside U.
+    pub sectors: Vec<Sector>,
+    /// Their total volume.
+    pub volume: f64,
+    /// Bands × slabs examined.
+    pub band_slabs: u64,
+    /// Triangle clips (triangles examined against a band × slab).
+    pub clips: u64,
+    /// Point-in-mesh tests for the side of a free sector.
+    pub side_tests: u64,
+    /// Bands, slabs, their widths and the lowest w: the lattice of bands × slabs.
+    pub bands: usize,
+    /// Slabs.
+    pub slabs: usize,
+    /// Band width.
+    pub d_rho: f64,
+    /// Slab width.
+    pub d_w: f64,
+    /// w at the bottom of slab 0.
+    pub w_min: f64,
+    /// Sectors of band × slab (slab · bands + band) are `sectors[starts[i]..starts[i + 1]]`.
+    pub starts: Vec<u32>,
+    /// The outer radius of the last band.
+    pub rho_end: f64,
+    /// w at the top of the last slab.
+    pub w_end: f64,
+}
+
+impl PolarRegion {
+    /// The band's radii and the slab's ends of sector `s`: (ρ0, ρ1, w0, w1).
+    pub fn extent(&self, s: &Sector) -> (f64, f64, f64, f64) {
+        let (i, k) = (s.band as usize, s.slab as usize);
+        let rho = |i: usize| {
+            if i == self.bands {
+                self.rho_end
+            } else {
+                i as f64 * self.d_rho
+            }
+        };
+        let w = |k: usize| {
+            if k == self.slabs {
+                self.w_end
+            } else {
+                self.w_min + k as f64 * self.d_w
+            }
+        };
+        (rho(i), rho(i + 1), w(k), w(k + 1))
+    }
+
+    /// The volume of sector `s`.
+    pub fn volume_of(&self, s: &Sector) -> f64 {
+        let (r0, r1, w0, w1) = self.extent(s);
+        0.5 * (r1 * r1 - r0 * r0) * (w1 - w0) * s.len
+    }
+}
+
+/// The polar unsweep of one rotation against one envelope.
+pub struct PolarUnsweep<'a> {
+    envelope: &'a MeshSolid,
+    frame: Frame,
+    pivot: DVec3,
+    /// Lowest angle of the turn (the rotation turns by every angle in [phi_lo, phi_lo + theta]).
+    phi_lo: f64,
+    /// Angle turned, in [0, 2π).
+    theta: f64,
+    tris: Vec<PolarTri>,
+    rho_max: f64,
+    w_min: f64,
+    w_max: f64,
+    eps: f64,
+    start_inv: DAffine3,
+}
+
+/// A free interval of one band × slab: [a, b] (b − a ≤ 2π; `full`: the whole ring) and its side
+/// where known.
+#[derive(Clone, Copy, Debug)]
+struct Free {
+    a: f64,
+    b: f64,
+    full: bool,
+    inside: Option<bool>,
+}
+
+impl<'a> PolarUnsweep<'a> {
+    /// The unsweep of `motion` for `envelope`, where `motion` is a rotation turning by less than
+    /// a full turn (`None` otherwise); `eps`: the width by which bands are widened when looking
+    /// for triangles (a bound on rounding, e.g. 1e-9 of the envelope's size).
+    pub fn new(envelope: &'a MeshSolid, motion: &Motion, eps: f64) -> Option<Self> {
+        let Motion::Rotation {
+            axis,
+            pivot,
+            from,
+            to,
+        } = *motion
+        else {
+            return None;
+        };
+        let theta = (to - from).abs();
+        if theta.is_nan() || theta >= TAU {
+            return None;
+        }
+        let frame = Frame::about(axis);
+        let tris: Vec<PolarTri> = envelope
+            .bvh()
+            .tris
+            .iter()
+            .map(|t| {
+                let p = t.map(|q| frame.apply(q - pivot));
+                let uv = p.map(|q| q.truncate());
+                PolarTri {
+                    p,
+                    rho_hi: uv.iter().map(|q| q.length()).fold(0.0, f64::max),
+                    w_lo: p[0].z.min(p[1].z).min(p[2].z),
+                    w_hi: p[0].z.max(p[1].z).max(p[2].z),
+                }
+            })
+            .collect();
+        let rho_max = tris.iter().map(|t| t.rho_hi).fold(0.0, f64::max);
+        let w_min = tris.iter().map(|t| t.w_lo).fold(f64::INFINITY, f64::min);
+        let w_max = tris
+            .iter()
+            .map(|t| t.w_hi)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if tris.is_empty() || rho_max.is_nan() || rho_max <= 0.0 {
+            return None;
+        }
+        Some(Self {
+            envelope,
+            frame,
+            pivot,
+            phi_lo: from.min(to),
+            theta,
+            tris,
+            rho_max,
+            w_min,
+            w_max,
+            eps,
+            start_inv: motion.pose(0.0).inverse(),
+        })
+    }
+
+    /// The frame coordinates (relative to the pivot) of the world point `x`.
+    fn local(&self, x: DVec3) -> DVec3 {
+        self.frame.apply(x - self.pivot)
+    }
+
+    /// The world point of polar coordinates (ρ, θ, w).
+    fn world(&self, rho: f64, t: f64, w: f64) -> DVec3 {
+        let l = DVec3::new(rho * t.cos(), rho * t.sin(), w);
+        self.pivot + self.frame.rot.transpose() * l
+    }
+
+    /// A world box containing the sectors of any region: the envelope's box turned back from
+    /// the start pose (every point of U starts inside E).
+    pub fn bounds(&self) -> (DVec3, DVec3) {
+        let b = self.envelope.bounds();
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        for k in 0..8 {
+            let c = DVec3::new(
+                if k & 1 == 0 { b.min.x } else { b.max.x },
+                if k & 2 == 0 { b.min.y } else { b.max.y },
+                if k & 4 == 0 { b.min.z } else { b.max.z },
+            );
+            let p = self.start_inv.transform_point3(c);
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+        (lo - self.eps, hi + self.eps)
+    }
+
+    /// The certified sectors with bands of width at most `d_rho` and slabs of width at most
+    /// `d_w`, over the envelope's range of radius and w.
+    pub fn region(&self, d_rho: f64, d_w: f64) -> PolarRegion {
+        let nb = ((self.rho_max + self.eps) / d_rho).ceil().max(1.0) as usize;
+        let ns = ((self.w_max - self.w_min) / d_w).ceil().max(1.0) as usize;
+        let d_rho = (self.rho_max + self.eps) / nb as f64;
+        let d_w = (self.w_max - self.w_min) / ns as f64;
+        let rho_at = |i: usize| {
+            if i == nb {
+                self.rho_max + self.eps
+            } else {
+                i as f64 * d_rho
+            }
+        };
+        let w_at = |k: usize| {
+            if k == ns {
+                self.w_max
+            } else {
+                self.w_min + k as f64 * d_w
+            }
+        };
+        // Slab bins of BIN slabs each: a triangle goes into those its w range meets, widened
+        // by half a slab against rounding of the indices.
+        const BIN: usize = 8;
+        let nbw = ns.div_ceil(BIN);
+        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbw];
+        let idx = |x: f64, n: usize| ((x.floor().max(0.0) as usize) / BIN).min(n - 1);
+        for (i, t) in self.tris.iter().enumerate() {
+            let k0 = idx((t.w_lo - self.w_min) / d_w - 0.5, nbw);
+            let k1 = idx((t.w_hi - self.w_min) / d_w + 0.5, nbw);
+            for bin in &mut bins[k0..=k1] {
+                bin.push(i as u32);
+            }
+        }
+        let per_slab: Vec<PolarRegion> = (0..ns)
+            .into_par_iter()
+            .map(|k| {
+                let (w0, w1) = (w_at(k), w_at(k + 1));
+                let mut out = PolarRegion::default();
+                let mut prev: Vec<Free> = Vec::new();
+                // The blocked intervals (band, lo, hi, triangle), and per band whether every
+                // angle is.
+                let mut blocked: Vec<(u32, f64, f64, u32)> = Vec::new();
+                let mut full = vec![false; nb];
+                let mut poly: Vec<DVec2> = Vec::with_capacity(8);
+                // Each triangle crossing the open slab, clipped once, into the bands it meets.
+                for &ti in &bins[k / BIN] {
+                    let t = &self.tris[ti as usize];
+                    if !(t.w_lo < w1 && t.w_hi > w0) {
+                        continue;
+                    }
+                    clip_to_slab(&t.p, w0, w1, &mut poly);
+                    if poly.is_empty() {
+                        continue;
+                    }
+                    out.clips += 1;
+                    let lo = origin_to_polygon(&poly);
+                    let hi = poly.iter().map(|q| q.length()).fold(0.0, f64::max);
+                    // Bands whose widened annulus the polygon's radii may meet (one more each
+                    // side against rounding: the range test below is exact per band).
+                    let b0 =
+                        (((lo - self.eps) / d_rho).floor().max(0.0) as usize).saturating_sub(1);
+                    let b1 =
+                        ((((hi + self.eps) / d_rho).floor().max(0.0) as usize) + 1).min(nb - 1);
+                    if lo <= self.eps {
+                        // The polygon reaches the axis: every band up to its outer radius is
+                        // blocked all round.
+                        for (i, f) in full[..=b1].iter_mut().enumerate() {
+                            *f |= rho_at(i) - self.eps <= hi;
+                        }
+                        continue;
+                    }
+                    #[allow(clippy::needless_range_loop)] // i is also the band's index
+                    for i in b0..=b1 {
+                        if full[i] {
+                            continue;
+                        }
+                        let (r0, r1) = (rho_at(i), rho_at(i + 1));
+                        if hi < r0 - self.eps {
+                            continue; // within the band's inner circle
+                        }
+                        if let Some((lo, hi)) = angular_range(&poly, r0 - self.eps, r1 + self.eps) {
+                            let pad = 1e-9 + self.eps / r0.max(self.eps);
+                            push_cyclic(&mut blocked, (i as u32, ti), lo - pad, hi + pad);
+                        }
+                    }
+                }
+                blocked.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+                let mut free: Vec<Free> = Vec::new();
+                let mut at = 0;
+                #[allow(clippy::needless_range_loop)] // i is also the band's index
+                for i in 0..nb {
+                    let (r0, r1) = (rho_at(i), rho_at(i + 1));
+                    out.band_slabs += 1;
+                    let start = at;
+                    while at < blocked.len() && blocked[at].0 as usize == i {
+                        at += 1;
+                    }
+                    free.clear();
+                    if !full[i] {
+                        free_intervals(blocked[start..at].iter().map(|b| (b.1, b.2)), &mut free);
+                    }
+                    let cell = Cell {
+                        r0,
+                        r1,
+                        w0,
+                        w1,
+                        band: i as u32,
+                        slab: k as u32,
+                    };
+                    self.sides(&cell, &mut free, &prev, &mut out);
+                    self.emit(&cell, &free, &mut out);
+                    std::mem::swap(&mut prev, &mut free);
+                }
+                out
+            })
+            .collect();
+        let mut all = PolarRegion {
+            bands: nb,
+            slabs: ns,
+            d_rho,
+            d_w,
+            w_min: self.w_min,
+            rho_end: self.rho_max + self.eps,
+            w_end: self.w_max,
+            ..PolarRegion::default()
+        };
+        for r in per_slab {
+            all.volume += r.volume;
+            all.band_slabs += r.band_slabs;
+            all.clips += r.clips;
+            all.side_tests += r.side_tests;
+            all.sectors.extend(r.sectors);
+        }
+        // Sectors come slab by slab, band by band.
+        all.starts = vec![0; nb * ns + 1];
+        for s in &all.sectors {
+            all.starts[s.slab as usize * nb + s.band as usize + 1] += 1;
+        }
+        for i in 0..nb * ns {
+            all.starts[i + 1] += all.starts[i];
+        }
+        all
+    }
+
+    /// A world box containing the sector `s`.
+    pub fn sector_bounds(&self, region: &PolarRegion, s: &Sector) -> (DVec3, DVec3) {
+        let (rho0, rho1, w0, w1) = region.extent(s);
+        // In the frame: the arc's box (its ends at both radii, and the outer radius at every
+        // axis direction the arc passes), times the slab.
+        let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+        let mut add = |p: DVec2| {
+            lo = lo.min(p);
+            hi = hi.max(p);
+        };
+        if s.len >= TAU {
+            add(DVec2::splat(-rho1));
+            add(DVec2::splat(rho1));
+        } else {
+            for t in [s.t0, s.t0 + s.len] {
+                let d = DVec2::new(t.cos(), t.sin());
+                add(d * rho0);
+                add(d * rho1);
+            }
+            let first = (s.t0 / (0.5 * PI)).ceil() as i64;
+            let mut q = first;
+            while (q as f64) * 0.5 * PI <= s.t0 + s.len {
+                let t = q as f64 * 0.5 * PI;
+                add(DVec2::new(t.cos(), t.sin()) * rho1);
+                q += 1;
+            }
+        }
+        // Rounding of the directions: widen by eps.
+        let (lo, hi) = (lo - self.eps, hi + self.eps);
+        let (mut wlo, mut whi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for k in 0..8 {
+            let l = DVec3::new(
+                if k & 1 == 0 { lo.x } else { hi.x },
+                if k & 2 == 0 { lo.y } else { hi.y },
+                if k & 4 == 0 { w0 } else { w1 },
+            );
+            let p = self.pivot + self.frame.rot.transpose() * l;
+            wlo = wlo.min(p);
+            whi = whi.max(p);
+        }
+        (wlo - self.eps, whi + self.eps)
+    }
+
+    /// Whether every point of the world box of centre `c` and half-extents `h` lies in
+    /// `region`'s sectors (or their closure: the planes between slabs, limits of points of both,
+    /// are in U, a closed set). Conservative: the box is taken as its ball in the plane (radius
+    /// |h|) and its w range; for every band and slab these meet, one sector must hold the box's
+    /// angles.
+    pub fn box_inside(&self, region: &PolarRegion, c: DVec3, h: DVec3) -> bool {
+        if region.bands == 0 {
+            return false;
+        }
+        let l = self.local(c);
+        let m = self.frame.rot;
+        let hw = (0..3).map(|j| m.row(2)[j].abs() * h[j]).sum::<f64>();
+        let r = h.length() + self.eps;
+        let rho_c = l.truncate().length();
+        let (w_lo, w_hi) = (l.z - hw - self.eps, l.z + hw + self.eps);
+        let top = region.w_min + region.slabs as f64 * region.d_w;
+        if w_lo < region.w_min || w_hi > top {
+            return false;
+        }
+        let (rho_lo, rho_hi) = ((rho_c - r).max(0.0), rho_c + r);
+        let idx = |x: f64| x.floor().max(0.0) as usize;
+        let b0 = idx(rho_lo / region.d_rho - 1e-6);
+        let b1 = idx(rho_hi / region.d_rho + 1e-6);
+        let k0 = idx((w_lo - region.w_min) / region.d_w - 1e-6);
+        let k1 = idx((w_hi - region.w_min) / region.d_w + 1e-6).min(region.slabs - 1);
+        if b1 >= region.bands {
+            return false;
+        }
+        // The box's angles: within asin(r / ρ_c) of its centre's, or all of them.
+        let arc = (rho_c > r).then(|| {
+            let a = (r / rho_c).asin() + 1e-9;
+            (l.y.atan2(l.x) - a, 2.0 * a)
+        });
+        (k0..=k1).all(|k| {
+            (b0..=b1).all(|b| {
+                let i = k * region.bands + b;
+                let here =
+                    &region.sectors[region.starts[i] as usize..region.starts[i + 1] as usize];
+                here.iter().any(|s| {
+                    s.len >= TAU
+                        || arc.is_some_and(|(t, len)| (t - s.t0).rem_euclid(TAU) + len <= s.len)
+                })
+            })
+        })
+    }
+
+    /// The sides of the free intervals `free` of `cell`: inherited from a free sector of `prev`
+    /// (the previous band, or the parent) they share an angle with, else tested where the
+    /// interval can certify.
+    fn sides(&self, cell: &Cell, free: &mut [Free], prev: &[Free], out: &mut PolarRegion) {
+        for f in free.iter_mut() {
+            f.inside = prev
+                .iter()
+                .find(|p| p.inside.is_some() && overlaps(p, f))
+                .and_then(|p| p.inside);
+            if f.inside.is_none() && (f.full || f.b - f.a > self.theta) {
+                let (rm, wm) = (0.5 * (cell.r0 + cell.r1), 0.5 * (cell.w0 + cell.w1));
+                let tm = if f.full { 0.0 } else { 0.5 * (f.a + f.b) };
+                out.side_tests += 1;
+                f.inside = Some(self.envelope.contains(self.world(rm, tm, wm)));
+            }
+        }
+    }
+
+    /// The sectors certified by the free inside intervals of `cell` into `out`.
+    fn emit(&self, cell: &Cell, free: &[Free], out: &mut PolarRegion) {
+        for f in free.iter().filter(|f| f.inside == Some(true)) {
+            let (t0, len) = if f.full {
+                (0.0, TAU)
+            } else {
+                (f.a - self.phi_lo, f.b - f.a - self.theta)
+            };
+            if len > 0.0 {
+                out.volume += cell.volume() * len;
+                out.sectors.push(Sector {
+                    t0,
+                    len,
+                    band: cell.band,
+                    slab: cell.slab,
+                });
+            }
+        }
+    }
+
+    /// The polar coordinates (ρ, θ ∈ (−π, π], w) of the world point `x` in the frame.
+    pub fn polar(&self, x: DVec3) -> (f64, f64, f64) {
+        let l = self.local(x);
+        (l.truncate().length(), l.y.atan2(l.x), l.z)
+    }
+
+    /// Whether the world point `x` lies in one of `region`'s sectors.
+    pub fn contains(&self, region: &PolarRegion, x: DVec3) -> bool {
+        let (rho, t, w) = self.polar(x);
+        region.sectors.iter().any(|s| {
+            let (rho0, rho1, w0, w1) = region.extent(s);
+            rho >= rho0
+                && rho <= rho1
+                && w > w0
+                && w < w1
+                && (s.len >= TAU || (t - s.t0).rem_euclid(TAU) <= s.len)
+        })
+    }
+}
+
+/// One band × slab (or a quarter of one): radii [r0, r1], the open slab (w0, w1), and the
+/// indices of the band and slab of the lattice it lies in.
+#[derive(Clone, Copy, Debug)]
+struct Cell {
+    r0: f64,
+    r1: f64,
+    w0: f64,
+    w1: f64,
+    band: u32,
+    slab: u32,
+}
+
+impl Cell {
+    fn volume(&self) -> f64 {
+        0.5 * (self.r1 * self.r1 - self.r0 * self.r0) * (self.w1 - self.w0)
+    }
+}
+
+/// The angles of the points of the convex polygon `poly` whose radius lies in [r0, r1], as an
+/// interval (lo, hi) with hi − lo ≤ π containing them all (see the module docs), or none; the
+/// polygon must not come within the rounding tolerance of the origin (the caller blocks every
+/// angle there).
+fn angular_range(poly: &[DVec2], r0: f64, r1: f64) -> Option<(f64, f64)> {
+    // The candidates' extreme directions, compared by cross products (they span less than π),
+    // then turned into angles once.
+    let (mut lo, mut hi): (Option<DVec2>, Option<DVec2>) = (None, None);
+    let mut add = |p: DVec2| {
+        if lo.is_none_or(|l| l.perp_dot(p) < 0.0) {
+            lo = Some(p);
+        }
+        if hi.is_none_or(|h| h.perp_dot(p) > 0.0) {
+            hi = Some(p);
+        }
+    };
+    let n = poly.len();
+    for i in 0..n {
+        let a = poly[i];
+        let l = a.length();
+        if l >= r0 && l <= r1 {
+            add(a);
+        }
+        if n == 1 {
+            break;
+        }
+        let b = poly[(i + 1) % n];
+        let d = b - a;
+        let dd = d.length_squared();
+        if dd == 0.0 {
+            continue;
+        }
+        for r in [r0, r1] {
+            if r <= 0.0 {
+                continue;
+            }
+            // |a + t d|² = r²: dd t² + 2 (a·d) t + |a|² − r² = 0.
+            let bq = a.dot(d);
+            let cq = a.length_squared() - r * r;
+            let disc = bq * bq - dd * cq;
+            if disc < 0.0 {
+                continue;
+            }
+            let s = disc.sqrt();
+            for t in [(-bq - s) / dd, (-bq + s) / dd] {
+                if (0.0..=1.0).contains(&t) {
+                    add(a + d * t);
+                }
+            }
+        }
+    }
+    match (lo, hi) {
+        (Some(l), Some(h)) => {
+            let a = l.y.atan2(l.x);
+            // The span from lo counter-clockwise to hi, in [0, π].
+            let span = l.perp_dot(h).atan2(l.dot(h)).max(0.0);
+            Some((a, a + span))
+        }
+        _ => None,
+    }
+}
+
+/// Push the blocked interval [lo, hi] of band `band` (absolute angles), met by triangle `tri`,
+/// as intervals within [−π, π].
+fn push_cyclic(out: &mut Vec<(u32, f64, f64, u32)>, (band, tri): (u32, u32), lo: f64, hi: f64) {
+    if hi - lo >= TAU {
+        out.push((band, -PI, PI, tri));
+        return;
+    }
+    let len = hi - lo;
+    let lo = (lo + PI).rem_euclid(TAU) - PI;
+    let hi = lo + len;
+    if hi <= PI {
+        out.push((band, lo, hi, tri));
+    } else {
+        out.push((band, lo, PI, tri));
+        out.push((band, -PI, hi - TAU, tri));
+    }
+}
+
+/// The free intervals between the blocked ones (`sorted` by their start), cyclically, into
+/// `out`: the last one runs from the last blocked end to the first blocked start plus 2π.
+fn free_intervals(sorted: impl Iterator<Item = (f64, f64)>, out: &mut Vec<Free>) {
+    let mut first: Option<f64> = None;
+    let mut end = f64::NEG_INFINITY;
+    for (lo, hi) in sorted {
+        match first {
+            None => first = Some(lo),
+            Some(_) if lo > end => out.push(Free {
+                a: end,
+                b: lo,
+                full: false,
+                inside: None,
+            }),
+            Some(_) => {}
+        }
+        end = end.max(hi);
+    }
+    match first {
+        None => out.push(Free {
+            a: -PI,
+            b: PI,
+            full: true,
+            inside: None,
+        }),
+        Some(f) if f + TAU > end => out.push(Free {
+            a: end,
+            b: f + TAU,
+            full: false,
+            inside: None,
+        }),
+        Some(_) => {}
+    }
+}
+
+/// Whether two free intervals share an angle (cyclically).
+fn overlaps(p: &Free, f: &Free) -> bool {
+    if p.full || f.full {
+        return true;
+    }
+    [-TAU, 0.0, TAU]
+        .iter()
+        .any(|&s| p.a + s <= f.b && f.a <= p.b + s)
+}
+
+/// The triangle `p` clipped to the closed slab w0 ≤ w ≤ w1, projected onto (u, v), into `out`
+/// (a convex polygon, possibly empty).
+fn clip_to_slab(p: &[DVec3; 3], w0: f64, w1: f64, out: &mut Vec<DVec2>) {
+    let mut a: [DVec3; 8] = [DVec3::ZERO; 8];
+    let mut b: [DVec3; 8] = [DVec3::ZERO; 8];
+    a[..3].copy_from_slice(p);
+    let mut na = 3;
+    for (lim, keep_below) in [(w1, true), (w0, false)] {
+        let inside = |q: &DVec3| if keep_below { q.z <= lim } else { q.z >= lim };
+        let mut nb = 0;
+        for i in 0..na {
+            let (s, e) = (a[i], a[(i + 1) % na]);
+            let (si, ei) = (inside(&s), inside(&e));
+            if si {
+                b[nb] = s;
+                nb += 1;
+            }
+            if si != ei {
+                let t = (lim - s.z) / (e.z - s.z);
+                let mut q = s + (e - s) * t;
+                q.z = lim;
+                b[nb] = q;
+                nb += 1;
+            }
+        }
+        a[..nb].copy_from_slice(&b[..nb]);
+        na = nb;
+        if na == 0 {
+            break;
+        }
+    }
+    out.clear();
+    out.extend(a[..na].iter().map(|q| q.truncate()));
+}
+
+/// Distance from the origin to a convex polygon (0 inside it).
+fn origin_to_polygon(poly: &[DVec2]) -> f64 {
+    let n = poly.len();
+    match n {
+        0 => f64::INFINITY,
+        1 => poly[0].length(),
+        _ => {
+            let area: f64 = (0..n).map(|i| poly[i].perp_dot(poly[(i + 1) % n])).sum();
+            let inside = n > 2
+                && area != 0.0
+                && (0..n).all(|i| {
+                    let e = (poly[(i + 1) % n] - poly[i]).perp_dot(-poly[i]);
+                    if area > 0.0 { e >= 0.0 } else { e <= 0.0 }
+                });
+            if inside {
+                return 0.0;
+            }
+            (0..n)
+                .map(|i| {
+                    let (a, b) = (poly[i], poly[(i + 1) % n]);
+                    let d = b - a;
+                    let l = d.length_squared();
+                    let t = if l == 0.0 {
+                        0.0
+                    } else {
+                        (-a.dot(d) / l).clamp(0.0, 1.0)
+                    };
+                    (a + d * t).length()
+                })
+                .fold(f64::INFINITY, f64::min)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::pmc::PmcMethod;
+    use crate::geom::trajectory::trajectory_meets_surface;
+
+    fn mesh(name: &str) -> crate::geom::TriMesh {
+        crate::geom::load_mesh(format!("{}/data/{name}", env!("CARGO_MANIFEST_DIR")))
+            .expect("test mesh")
+    }
+
+    fn solid(name: &str) -> MeshSolid {
+        MeshSolid::new(&mesh(name), PmcMethod::Auto).expect("closed")
+    }
+
+    struct Rng(u64);
+    impl Rng {
+        fn unit(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// The exact reference: the point starts inside and its arc never meets the surface.
+    fn stays(solid: &MeshSolid, m: &Motion, x: DVec3) -> bool {
+        solid.contains(m.pose(0.0).transform_point3(x)) && !trajectory_meets_surface(solid, m, x)
+    }
+
+    /// Points of `region`'s sectors (the 8 corners of each sampled sector, 1e-9 of it inside,
+    /// and 8 random points), against the exact reference: (points, wrong points).
+    fn check(p: &PolarUnsweep, region: &PolarRegion, m: &Motion, seed: u64) -> (usize, usize) {
+        let mut rng = Rng(seed);
+        let (mut n, mut bad) = (0, 0);
+        let step = (region.sectors.len() / 3000).max(1);
+        for s in region.sectors.iter().step_by(step) {
+            let e = 1e-9;
+            let mut pts = Vec::new();
+            for k in 0..8 {
+                let f = |b: usize| if k & b == 0 { e } else { 1.0 - e };
+                pts.push((f(1), f(2), f(4)));
+            }
+            for _ in 0..8 {
+                pts.push((rng.unit(), rng.unit(), rng.unit().clamp(e, 1.0 - e)));
+            }
+            for (a, b, c) in pts {
+                let (rho0, rho1, w0, w1) = region.extent(s);
+                let rho = rho0 + a * (rho1 - rho0);
+                let t = s.t0 + b * s.len;
+                let w = w0 + c * (w1 - w0);
+                let x = p.world(rho, t, w);
+                n += 1;
+                if !stays(p.envelope, m, x) {
+                    bad += 1;
+                }
+            }
+        }
+        (n, bad)
+    }
+
+    fn motions(solid: &MeshSolid) -> Vec<Motion> {
+        let b = solid.bounds();
+        let c = 0.5 * (b.min + b.max);
+        vec![
+            // Oblique, about the centre.
+            Motion::rotation_deg(DVec3::new(0.35, -0.45, 0.82), c, 0.0, 25.0).expect("motion"),
+            // Oblique the other way, not from rest, about a corner.
+            Motion::rotation_deg(DVec3::new(-0.6, 0.3, 0.74), b.min, 10.0, -30.0).expect("motion"),
+            // About z through a point beside the part.
+            Motion::rotation_deg(DVec3::Z, DVec3::new(b.max.x, c.y, 0.0), 0.0, 40.0)
+                .expect("motion"),
+        ]
+    }
+
+    #[test]
+    fn every_sampled_point_of_a_certified_sector_stays_inside_along_the_exact_arc() {
+        for (name, split) in [("bracket.obj", 0.25), ("latch.obj", 0.25)] {
+            let e = solid(name);
+            let tol = 1e-9 * e.bounds().size().max_element();
+            for (i, m) in motions(&e).iter().enumerate() {
+                let p = PolarUnsweep::new(&e, m, tol).expect("a rotation");
+                let r = p.region(split, split);
+                let (n, bad) = check(&p, &r, m, 7 + i as u64);
+                assert!(r.volume > 0.0 && n > 1_000, "{name} motion {i}: {n} points");
+                eprintln!(
+                    "{name} motion {i}: {n} points, {bad} wrong, {} sectors",
+                    r.sectors.len()
+                );
+                assert_eq!(bad, 0, "{name} motion {i}: {bad} of {n} points leave E");
+                // Decided by sectors: the region's volume is at most E's.
+                let v_e = mesh(name).signed_volume().abs();
+                assert!(r.volume <= v_e * (1.0 + 1e-9), "{} > {v_e}", r.volume);
+            }
+        }
+    }
+
+    #[test]
+    fn a_region_that_forgets_part_of_the_turn_is_caught_leaving_e() {
+        // The wrong method: free sectors certified for half the turn only.
+        let e = solid("bracket.obj");
+        let tol = 1e-9 * e.bounds().size().max_element();
+        for (i, m) in motions(&e).iter().enumerate() {
+            let mut p = PolarUnsweep::new(&e, m, tol).expect("a rotation");
+            p.theta *= 0.5;
+            let r = p.region(0.5, 0.5);
+            let (n, bad) = check(&p, &r, m, 11 + i as u64);
+            assert!(bad > n / 100, "motion {i}: only {bad} of {n} points caught");
+        }
+    }
+
+    #[test]
+    fn the_region_converges_to_the_unswept_volume_from_below() {
+        // The latch turned about z: U's volume by the exact test at the centres of a fine
+        // lattice (a reference independent of the sectors), against the region at two widths.
+        let e = solid("latch.obj");
+        let tol = 1e-9 * e.bounds().size().max_element();
+        let m =
+            Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0).expect("motion");
+        let p = PolarUnsweep::new(&e, &m, tol).expect("a rotation");
+        let b = e.bounds();
+        let h = 0.25;
+        let n = ((b.size() / h).ceil()).as_uvec3();
+        let mut count = 0usize;
+        for k in 0..n.z {
+            for j in 0..n.y {
+                for i in 0..n.x {
+                    let x = b.min + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * h;
+                    if stays(&e, &m, x) {
+                        count += 1;
+                    }
+                }
+            }
+        }
+        let v_ref = count as f64 * h * h * h;
+        let coarse = p.region(1.0, 5.0).volume;
+        let fine = p.region(0.125, 5.0).volume;
+        assert!(coarse < fine, "{coarse} !< {fine}");
+        assert!(fine <= v_ref * 1.01, "{fine} vs lattice {v_ref}");
+        assert!(fine >= v_ref * 0.98, "{fine} vs lattice {v_ref}");
+    }
+}
