@@ -5,6 +5,12 @@
 //! once, so every implementation reduces in the same order ([`crate::dist::reduce`]): the
 //! ranks' buffers are gathered on rank 0, folded in rank order, and the result broadcast. Every
 //! rank must call a collective, with buffers of the lengths the method states, in the same order.
+//!
+//! Point to point, [`Communicator::exchange_f64`] sends f64 halos to a list of neighbour ranks
+//! and receives theirs, without blocking while the caller's `overlap` work runs: it is not a
+//! collective (only the ranks that exchange call it), but each send must be matched by the
+//! peer's receive of the same length in the same exchange, and messages between two ranks are
+//! received in the order they were sent (MPI's non-overtaking rule).
 
 use super::reduce::{Reduce, Reducible};
 
@@ -25,6 +31,17 @@ pub trait Communicator {
     fn barrier(&self);
     /// End every rank now with exit status `code` (`MPI_Abort`); one rank: exit the process.
     fn abort(&self, code: i32) -> !;
+    /// Send each `(rank, values)` of `sends` to that rank and receive, for each
+    /// `(rank, buffer)` of `recvs`, a message of exactly `buffer.len()` values from that rank;
+    /// `overlap` runs while the messages are in flight (it must not need the received values),
+    /// then the call waits, without keeping a core busy, until every message has arrived and
+    /// every send buffer may be reused. Messages to or from this rank itself are not allowed.
+    fn exchange_f64(
+        &self,
+        sends: &[(usize, &[f64])],
+        recvs: &mut [(usize, &mut [f64])],
+        overlap: &mut dyn FnMut(),
+    );
 
     /// Whether this is rank 0, the one that prints and writes.
     fn is_root(&self) -> bool {

@@ -6,19 +6,44 @@
 //! collectives spin, and a spinning rank that has finished takes a core from one still working
 //! when ranks share cores (2 cores here). MPI is initialised with `MPI_THREAD_FUNNELED`: rayon's
 //! threads compute, only the main thread calls MPI. Dropping the value finalises MPI.
+//!
+//! Halo exchanges are `MPI_Irecv` / `MPI_Isend` (one tag, so messages between two ranks match in
+//! the order they were posted) inside an rsmpi request scope; the caller's overlap work runs,
+//! then the requests are tested in turn, yielding and then sleeping (up to 1 ms: a halo is
+//! short, a coarse solve on rank 0 is not) between rounds, for the same reason as the barrier.
 
 use std::time::Duration;
 
-use mpi::datatype::PartitionMut;
+use mpi::datatype::{Equivalence, PartitionMut};
 use mpi::environment::Universe;
+use mpi::request::Request;
 use mpi::topology::SimpleCommunicator;
-use mpi::traits::{Communicator as _, CommunicatorCollectives, Root};
+use mpi::traits::{Communicator as _, CommunicatorCollectives, Destination, Root, Source};
 use mpi::{Count, Threading};
 
 use super::communicator::Communicator;
 
 /// The largest piece one MPI call moves (its count is a C `int`).
 const CHUNK: usize = 1 << 30;
+
+/// The tag of halo messages.
+const HALO_TAG: i32 = 24;
+
+/// Call `done` until it says so: a few rounds back to back (yielding the core), then with sleeps
+/// that double from 20 µs up to `cap`.
+fn politely(cap: Duration, mut done: impl FnMut() -> bool) {
+    for _ in 0..64 {
+        if done() {
+            return;
+        }
+        std::thread::yield_now();
+    }
+    let mut nap = Duration::from_micros(20);
+    while !done() {
+        std::thread::sleep(nap);
+        nap = (nap * 2).min(cap);
+    }
+}
 
 /// `MPI_COMM_WORLD` of an `mpirun` launch.
 pub struct Mpi {
@@ -96,18 +121,73 @@ impl Communicator for Mpi {
     }
 
     fn barrier(&self) {
-        let mut request = self.world.immediate_barrier();
-        let mut nap = Duration::from_micros(20);
-        loop {
-            match request.test() {
-                Ok(_) => return,
+        let mut request = Some(self.world.immediate_barrier());
+        politely(Duration::from_millis(10), || match request.take() {
+            None => true,
+            Some(r) => match r.test() {
+                Ok(_) => true,
                 Err(r) => {
-                    request = r;
-                    std::thread::sleep(nap);
-                    nap = (nap * 2).min(Duration::from_millis(10));
+                    request = Some(r);
+                    false
                 }
+            },
+        });
+    }
+
+    fn exchange_f64(
+        &self,
+        sends: &[(usize, &[f64])],
+        recvs: &mut [(usize, &mut [f64])],
+        overlap: &mut dyn FnMut(),
+    ) {
+        let me = self.rank();
+        mpi::request::scope(|scope| {
+            // Per request: it (until it completes) and, for a receive, its peer and length.
+            type Pending<'a, 's> = (
+                Option<Request<'a, [f64], &'s mpi::request::LocalScope<'a>>>,
+                Option<(usize, usize)>,
+            );
+            let mut pending: Vec<Pending> = Vec::with_capacity(sends.len() + recvs.len());
+            for (rank, buf) in recvs.iter_mut() {
+                assert_ne!(*rank, me, "exchange_f64: rank {me} receives from itself");
+                let n = buf.len();
+                let p = self.world.process_at_rank(*rank as i32);
+                let r = p.immediate_receive_into_with_tag(scope, &mut **buf, HALO_TAG);
+                pending.push((Some(r), Some((*rank, n))));
             }
-        }
+            for (rank, values) in sends {
+                assert_ne!(*rank, me, "exchange_f64: rank {me} sends to itself");
+                let p = self.world.process_at_rank(*rank as i32);
+                pending.push((
+                    Some(p.immediate_send_with_tag(scope, *values, HALO_TAG)),
+                    None,
+                ));
+            }
+            overlap();
+            politely(Duration::from_millis(1), || {
+                let mut all = true;
+                for (slot, recv) in pending.iter_mut() {
+                    let Some(r) = slot.take() else { continue };
+                    match r.test() {
+                        Ok(status) => {
+                            if let Some((rank, n)) = *recv {
+                                let got = status.count(f64::equivalent_datatype()) as usize;
+                                assert_eq!(
+                                    got, n,
+                                    "exchange_f64: rank {me} expected {n} values from rank \
+                                     {rank} and got {got} (both sides must agree on the halo)"
+                                );
+                            }
+                        }
+                        Err(r) => {
+                            *slot = Some(r);
+                            all = false;
+                        }
+                    }
+                }
+                all
+            });
+        });
     }
 
     fn abort(&self, code: i32) -> ! {

@@ -34,6 +34,22 @@ pub fn equal_ranges(selected: &[bool], parts: usize) -> Vec<Range<usize>> {
     starts.windows(2).map(|w| w[0]..w[1]).collect()
 }
 
+/// Split `0..total` items of equal weight into `parts` contiguous ranges: part p is
+/// `⌈p·n/N⌉ .. ⌈(p+1)·n/N⌉` (what [`equal_ranges`] gives for all items selected), so sizes
+/// differ by at most one. O(N), for a sequence that is not held as a mask (the elements of a
+/// sparse grid in their Z-order).
+pub fn equal_split(total: usize, parts: usize) -> Vec<Range<usize>> {
+    assert!(parts > 0, "equal_split: at least one part");
+    (0..parts)
+        .map(|p| (p * total).div_ceil(parts)..((p + 1) * total).div_ceil(parts))
+        .collect()
+}
+
+/// The part of `ranges` (from [`equal_split`] or [`equal_ranges`]) holding item `i`.
+pub fn part_of(ranges: &[Range<usize>], i: usize) -> usize {
+    ranges.partition_point(|r| r.end <= i)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -71,6 +87,20 @@ mod tests {
                 check(&sel, parts);
                 check(&vec![true; n], parts);
                 check(&vec![false; n], parts);
+            }
+        }
+    }
+
+    #[test]
+    fn the_even_split_is_the_split_of_a_mask_of_selected_items_and_locates_every_item() {
+        for n in [0, 1, 7, 64, 1001] {
+            for parts in 1..=6 {
+                let r = equal_split(n, parts);
+                assert_eq!(r, equal_ranges(&vec![true; n], parts), "{n} {parts}");
+                for i in 0..n {
+                    let p = part_of(&r, i);
+                    assert!(r[p].contains(&i), "{i} in part {p} of {r:?}");
+                }
             }
         }
     }

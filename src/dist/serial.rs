@@ -21,6 +21,19 @@ impl Communicator for Serial {
     fn abort(&self, code: i32) -> ! {
         std::process::exit(code)
     }
+    /// One rank has no neighbours: both lists must be empty; `overlap` runs.
+    fn exchange_f64(
+        &self,
+        sends: &[(usize, &[f64])],
+        recvs: &mut [(usize, &mut [f64])],
+        overlap: &mut dyn FnMut(),
+    ) {
+        assert!(
+            sends.is_empty() && recvs.is_empty(),
+            "Serial::exchange_f64: one rank has no neighbour to exchange with"
+        );
+        overlap();
+    }
 }
 
 #[cfg(test)]
@@ -44,5 +57,14 @@ mod tests {
         c.allreduce_u64(&mut u, Reduce::Max);
         assert_eq!(u, [3, 8]);
         c.barrier();
+        let mut ran = false;
+        c.exchange_f64(&[], &mut [], &mut || ran = true);
+        assert!(ran, "the overlap work runs");
+    }
+
+    #[test]
+    #[should_panic(expected = "no neighbour")]
+    fn one_rank_refuses_a_message_to_itself() {
+        Serial.exchange_f64(&[(0, &[1.0][..])], &mut [], &mut || ());
     }
 }

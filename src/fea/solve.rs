@@ -4,8 +4,9 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+use crate::dist::Communicator;
 use crate::error::{Error, Result};
-use crate::fea::active::ActiveSystem;
+use crate::fea::active::{ActiveSystem, DistributedSystem};
 use crate::fea::model::{Method, Model, SolverOptions, VOID_LEVEL};
 use crate::fea::multigrid::{DirectSolver, Hierarchy, MultigridOptions, fine_stencil};
 use crate::fea::operator::{FineOperator, dot};
@@ -69,6 +70,34 @@ pub fn solve(model: &Model, element_scale: &[f64], warm: Option<&Solution>) -> R
     solve_with(model, element_scale, warm, &model.options)
 }
 
+/// [`solve`] on the ranks of `comm` (every rank calls it with the same model): the sparse
+/// layout's multigrid solve is distributed ([`DistributedSystem`]), and every rank returns the
+/// same [`Solution`]; other methods and layouts run on every rank alike.
+pub fn solve_on(
+    comm: &dyn Communicator,
+    model: &Model,
+    element_scale: &[f64],
+    warm: Option<&Solution>,
+) -> Result<Solution> {
+    Solver::on(model, comm).solve(element_scale, warm, &model.options)
+}
+
+/// Whether [`solve_on`] distributes the solve of `model` with `opts` over `comm`'s ranks: more
+/// than one rank, the sparse layout and an iterative method (a system too small to coarsen is
+/// still solved whole on every rank).
+pub fn distributes(comm: &dyn Communicator, model: &Model, opts: &SolverOptions) -> bool {
+    comm.size() > 1 && model.sparse(opts) && resolved_method(model, opts) != Method::Direct
+}
+
+/// The method `Auto` stands for on `model`.
+fn resolved_method(model: &Model, opts: &SolverOptions) -> Method {
+    match opts.method {
+        Method::Auto if model.num_dofs() <= opts.direct_max_dofs => Method::Direct,
+        Method::Auto => Method::Multigrid,
+        m => m,
+    }
+}
+
 /// [`solve`] with explicit solver options.
 pub fn solve_with(
     model: &Model,
@@ -85,6 +114,20 @@ pub fn solve_with(
 /// factorisation's matrix pattern. Every solve rebuilds the numbers for its design, so a kept
 /// solver gives the same iterates as a fresh one.
 pub struct Solver<'m> {
+    core: Core<'m>,
+    /// The ranks a sparse solve is distributed over (`None`: this process alone).
+    ranks: Option<Ranks<'m>>,
+}
+
+/// The ranks of a [`Solver::on`] and this rank's part of the distributed system.
+struct Ranks<'m> {
+    comm: &'m dyn Communicator,
+    dist: Option<DistributedSystem<'m>>,
+}
+
+/// What a [`Solver`] keeps of one process's systems (sent to a pool thread for a solve that
+/// does not communicate: MPI is called from the thread that started it).
+struct Core<'m> {
     model: &'m Model,
     mg: Option<(MultigridOptions, Hierarchy)>,
     active: Option<ActiveSystem>,
@@ -100,19 +143,31 @@ impl<'m> Solver<'m> {
     /// A solver for `model`; nothing is built before the first solve.
     pub fn new(model: &'m Model) -> Self {
         Self {
-            model,
-            mg: None,
-            active: None,
-            direct: None,
-            built_for: Vec::new(),
-            builds: 0,
+            core: Core {
+                model,
+                mg: None,
+                active: None,
+                direct: None,
+                built_for: Vec::new(),
+                builds: 0,
+            },
+            ranks: None,
+        }
+    }
+
+    /// A solver for `model` on the ranks of `comm` (see [`solve_on`]); every rank must make the
+    /// same calls.
+    pub fn on(model: &'m Model, comm: &'m dyn Communicator) -> Self {
+        Self {
+            ranks: Some(Ranks { comm, dist: None }),
+            ..Self::new(model)
         }
     }
 
     /// How many times a multigrid hierarchy was built from scratch (once, unless the multigrid
     /// options changed between solves).
     pub fn builds(&self) -> usize {
-        self.builds
+        self.core.builds
     }
 
     /// [`solve_with`] for `element_scale`, reusing what this solver kept from earlier solves.
@@ -122,11 +177,20 @@ impl<'m> Solver<'m> {
         warm: Option<&Solution>,
         opts: &SolverOptions,
     ) -> Result<Solution> {
+        if let Some(ranks) = self.ranks.as_mut().filter(|r| r.comm.size() > 1) {
+            // On this thread, which may call MPI.
+            return self
+                .core
+                .solve_in_pool(element_scale, warm, opts, Some(ranks));
+        }
         // Run on a pool thread: the many short parallel loops of a solve then split work between
         // pool threads directly instead of each handing off from the caller's thread.
-        rayon::scope(|_| self.solve_in_pool(element_scale, warm, opts))
+        let core = &mut self.core;
+        rayon::scope(|_| core.solve_in_pool(element_scale, warm, opts, None))
     }
+}
 
+impl<'m> Core<'m> {
     /// Make the hierarchy ready for `op`: refreshed in place, or built for new options.
     fn prepare_multigrid(&mut self, op: &FineOperator, opts: &SolverOptions) -> Result<()> {
         let model = self.model;
@@ -162,6 +226,7 @@ impl<'m> Solver<'m> {
         element_scale: &[f64],
         warm: Option<&Solution>,
         opts: &SolverOptions,
+        mut ranks: Option<&mut Ranks<'m>>,
     ) -> Result<Solution> {
         let model = self.model;
         let t0 = Instant::now();
@@ -189,10 +254,21 @@ impl<'m> Solver<'m> {
             fixed: &model.fixed,
         };
         let n = model.num_dofs();
-        let method = match opts.method {
-            Method::Auto if n <= opts.direct_max_dofs => Method::Direct,
-            Method::Auto => Method::Multigrid,
-            m => m,
+        let method = resolved_method(model, opts);
+        let distributed = match ranks.as_deref_mut() {
+            Some(r) if distributes(r.comm, model, opts) => {
+                let rebuild = r
+                    .dist
+                    .as_ref()
+                    .is_none_or(|a| *a.options() != opts.multigrid);
+                if rebuild {
+                    r.dist = None;
+                    r.dist = DistributedSystem::new(r.comm, model, &opts.multigrid)?;
+                    self.builds += usize::from(r.dist.is_some());
+                }
+                r.dist.is_some()
+            }
+            _ => false,
         };
         let mut forces: Vec<Vec<f64>> = (0..model.cases.len())
             .map(|c| case_force(model, c, element_scale))
@@ -228,6 +304,32 @@ impl<'m> Solver<'m> {
                         u[d] = 0.0;
                     }
                     cases.push((u, 0usize));
+                }
+            }
+            _ if distributed => {
+                let Some(sys) = ranks.and_then(|r| r.dist.as_mut()) else {
+                    return Err(Error::Numerical(
+                        "distributed system missing (internal)".into(),
+                    ));
+                };
+                sys.set_design(&sys.gather_elems(element_scale))?;
+                setup_seconds = t0.elapsed().as_secs_f64();
+                levels = sys.num_levels();
+                for (c, f) in forces.iter().enumerate() {
+                    let x0 = warm
+                        .and_then(|w| w.cases.get(c))
+                        .map(|w| w.displacement.as_slice())
+                        .filter(|w| w.len() == n)
+                        .map(|w| sys.gather_dofs(w));
+                    let (before, cpu) = (sys.traffic(), crate::dist::cpu_seconds());
+                    let (x, iterations, rel) = sys
+                        .solve(&sys.gather_dofs(f), x0.as_deref(), opts)
+                        .map_err(|e| {
+                            Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
+                        })?;
+                    sys.log_traffic(before, cpu, iterations);
+                    residuals.push(Some(rel));
+                    cases.push((sys.to_box(&x), iterations));
                 }
             }
             _ if model.sparse(opts) => {
@@ -403,6 +505,11 @@ pub(crate) trait Preconditioned {
     fn fixed(&self) -> &[usize];
     /// `z = M⁻¹ r`; `scratch` holds one value per dof (overwritten).
     fn precondition(&mut self, r: &[f64], z: &mut [f64], scratch: &mut [f64]);
+    /// A dot product from this process's part of it: the part itself for one process, the
+    /// sum over the ranks for a distributed system.
+    fn sum(&self, local: f64) -> f64 {
+        local
+    }
 }
 
 /// The dense path's system: the matrix-free fine operator and its multigrid hierarchy.
@@ -445,7 +552,7 @@ pub(crate) fn pcg_system<S: Preconditioned>(
     opts: &SolverOptions,
 ) -> Result<Pcg> {
     let n = f.len();
-    let fnorm = dot(&f, &f).sqrt();
+    let fnorm = sys.sum(dot(&f, &f)).sqrt();
     let done = |x, iterations| Pcg { x, iterations };
     if fnorm == 0.0 {
         return Ok(done(vec![0.0; n], 0));
@@ -462,19 +569,19 @@ pub(crate) fn pcg_system<S: Preconditioned>(
     let mut r = f;
     r.par_iter_mut().zip(&q).for_each(|(a, b)| *a -= b);
     let tol = opts.tolerance * fnorm;
-    if dot(&r, &r).sqrt() <= tol {
+    if sys.sum(dot(&r, &r)).sqrt() <= tol {
         return Ok(done(x, 0));
     }
     let mut z = vec![0.0; n];
     sys.precondition(&r, &mut z, &mut q);
     let mut p = z.clone();
-    let mut rz = dot(&r, &z);
+    let mut rz = sys.sum(dot(&r, &z));
     let (mut t_apply, mut t_prec) = (0.0, 0.0);
     for it in 1..=opts.max_iterations {
         let t = Instant::now();
         sys.apply(&p, &mut q);
         t_apply += t.elapsed().as_secs_f64();
-        let pq = dot(&p, &q);
+        let pq = sys.sum(dot(&p, &q));
         if !(pq > 0.0 && pq.is_finite() && rz.is_finite()) {
             return Err(Error::Numerical(format!(
                 "conjugate gradients broke down at iteration {it} (pᵀKp = {pq}): the stiffness is \
@@ -482,7 +589,7 @@ pub(crate) fn pcg_system<S: Preconditioned>(
             )));
         }
         let alpha = rz / pq;
-        let rn = cg_step(alpha, &p, &q, &mut x, &mut r).sqrt();
+        let rn = sys.sum(cg_step(alpha, &p, &q, &mut x, &mut r)).sqrt();
         if rn <= tol {
             log::debug!(
                 "pcg: {it} iterations, fine applies {t_apply:.4} s, V-cycles {t_prec:.4} s"
@@ -492,7 +599,7 @@ pub(crate) fn pcg_system<S: Preconditioned>(
         let t = Instant::now();
         sys.precondition(&r, &mut z, &mut q);
         t_prec += t.elapsed().as_secs_f64();
-        let rz_new = dot(&r, &z);
+        let rz_new = sys.sum(dot(&r, &z));
         let beta = rz_new / rz;
         rz = rz_new;
         p.par_iter_mut()

@@ -215,6 +215,79 @@ impl BrickSet {
         out
     }
 
+    /// The coordinates of the cells of ranks `range`, in rank order (a contiguous piece of the
+    /// Z-order, as a rank of a distributed run owns it).
+    pub fn cells_in(&self, range: std::ops::Range<usize>) -> Vec<[usize; 3]> {
+        let b = brick_edge(self.dim);
+        let mut out = Vec::with_capacity(range.len());
+        if range.is_empty() {
+            return out;
+        }
+        // The brick holding the first cell: the last one whose count is at most its rank.
+        let first = self.counts.partition_point(|&c| c as usize <= range.start) - 1;
+        for i in first..self.keys.len() {
+            let start = self.counts[i] as usize;
+            if start >= range.end {
+                break;
+            }
+            let base = unmorton(self.keys[i], self.dim).map(|v| v * b);
+            let mut bits = self.masks[i];
+            let mut r = start;
+            while bits != 0 {
+                let t = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                if range.contains(&r) {
+                    let l = if self.dim == 2 {
+                        [t % b, t / b, 0]
+                    } else {
+                        [t % b, (t / b) % b, t / (b * b)]
+                    };
+                    out.push([base[0] + l[0], base[1] + l[1], base[2] + l[2]]);
+                }
+                r += 1;
+            }
+        }
+        out
+    }
+
+    /// The set of the cells' parents (`c / 2` per axis), brick by brick: the parents of one
+    /// brick's cells lie in one brick of the coarser lattice.
+    pub fn parents(&self) -> Self {
+        let b = brick_edge(self.dim);
+        let half = b / 2;
+        let mut pairs: Vec<(u64, u64)> = self
+            .keys
+            .iter()
+            .zip(&self.masks)
+            .map(|(&key, &m)| {
+                let bc = unmorton(key, self.dim);
+                // The coarse brick and the offset of this brick's parents in it.
+                let off = bc.map(|v| (v % 2) * half);
+                let ckey = morton(bc.map(|v| v / 2), self.dim);
+                let mut mask = 0u64;
+                let mut bits = m;
+                while bits != 0 {
+                    let t = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    let l = if self.dim == 2 {
+                        [t % b, t / b, 0]
+                    } else {
+                        [t % b, (t / b) % b, t / (b * b)]
+                    };
+                    let p = [off[0] + l[0] / 2, off[1] + l[1] / 2, off[2] + l[2] / 2];
+                    let bit = if self.dim == 2 {
+                        p[0] + b * p[1]
+                    } else {
+                        p[0] + b * (p[1] + b * p[2])
+                    };
+                    mask |= 1u64 << bit;
+                }
+                (ckey, mask)
+            })
+            .collect();
+        Self::from_pairs(self.dim, &mut pairs)
+    }
+
     /// The (brick key, mask) pairs of the set, in key order.
     pub(crate) fn pairs(&self) -> Vec<(u64, u64)> {
         self.keys
@@ -259,6 +332,14 @@ mod tests {
             }
             let again = BrickSet::from_cells(dim, cells.iter().rev().copied());
             assert_eq!(again, set);
+            // A piece of the order is the slice of the listed cells; parents brick by brick
+            // are the parents cell by cell.
+            let n = set.len();
+            for range in [0..0, 0..1, 3..40, 17..n, 0..n, n - 1..n] {
+                assert_eq!(set.cells_in(range.clone()), cells[range]);
+            }
+            let parents = BrickSet::from_cells(dim, cells.iter().map(|c| c.map(|v| v / 2)));
+            assert_eq!(set.parents(), parents);
         }
         for c in [[0, 0, 0], [5, 1 << 20, 77], [(1 << 21) - 1, 3, 1 << 19]] {
             assert_eq!(unmorton(morton(c, 3), 3), c);

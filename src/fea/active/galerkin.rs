@@ -120,8 +120,22 @@ impl FirstLevel {
         scale: &[f64],
         patterns: &[u32],
     ) -> Vec<f32> {
+        self.matrices_as(interp, ke, children, scale, patterns, |v| v as f32)
+    }
+
+    /// [`FirstLevel::matrices`] stored by `store` from the f64 sums: `f64` keeps a partial sum
+    /// (a coarse element whose children are split between ranks) exact to add to the others.
+    pub fn matrices_as<T: Copy + Default + Send>(
+        &self,
+        interp: &Interpolation,
+        ke: &[f64],
+        children: &[[u32; 8]],
+        scale: &[f64],
+        patterns: &[u32],
+        store: fn(f64) -> T,
+    ) -> Vec<T> {
         let nd = interp.dim << interp.dim;
-        per_coarse_element(interp.dim, children, |p, c, t, masked, acc| {
+        per_coarse_element(interp.dim, children, store, |p, c, t, masked, acc| {
             let s = scale[c];
             if patterns[c] == 0 {
                 for (a, m) in acc.iter_mut().zip(&self.products[p]) {
@@ -141,17 +155,18 @@ impl FirstLevel {
     }
 }
 
-/// Per coarse element (its children listed in `children`), the single-precision sum over its
-/// present children of `add(p, child, t, k, acc)`, which adds child `child` at offset `p` to
-/// the f64 accumulator `acc` (`t` and `k` are `nd × nd` scratch).
-fn per_coarse_element(
+/// Per coarse element (its children listed in `children`), the sum over its present children
+/// of `add(p, child, t, k, acc)`, which adds child `child` at offset `p` to the f64 accumulator
+/// `acc` (`t` and `k` are `nd × nd` scratch), stored by `store` (single precision, or f64).
+fn per_coarse_element<T: Copy + Default + Send>(
     dim: usize,
     children: &[[u32; 8]],
+    store: fn(f64) -> T,
     add: impl Fn(usize, usize, &mut [f64], &mut [f64], &mut [f64]) + Sync,
-) -> Vec<f32> {
+) -> Vec<T> {
     let nd = dim << dim;
     let nc = 1usize << dim;
-    let mut out = vec![0.0f32; children.len() * nd * nd];
+    let mut out = vec![T::default(); children.len() * nd * nd];
     out.par_chunks_mut(nd * nd).zip(children).for_each_init(
         || (vec![0.0; nd * nd], vec![0.0; nd * nd], vec![0.0; nd * nd]),
         |(acc, t, k), (o, ch)| {
@@ -162,7 +177,7 @@ fn per_coarse_element(
                 }
             }
             for (o, a) in o.iter_mut().zip(acc.iter()) {
-                *o = *a as f32;
+                *o = store(*a);
             }
         },
     );
@@ -177,12 +192,17 @@ pub fn matrices_from_level(
     fine: &[f32],
 ) -> Vec<f32> {
     let nd = interp.dim << interp.dim;
-    per_coarse_element(interp.dim, children, |p, c, t, k, acc| {
-        for (kv, f) in k.iter_mut().zip(&fine[c * nd * nd..(c + 1) * nd * nd]) {
-            *kv = f64::from(*f);
-        }
-        interp.add_product(p, k, t, acc);
-    })
+    per_coarse_element(
+        interp.dim,
+        children,
+        |v| v as f32,
+        |p, c, t, k, acc| {
+            for (kv, f) in k.iter_mut().zip(&fine[c * nd * nd..(c + 1) * nd * nd]) {
+                *kv = f64::from(*f);
+            }
+            interp.add_product(p, k, t, acc);
+        },
+    )
 }
 
 #[cfg(test)]

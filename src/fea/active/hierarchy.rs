@@ -21,6 +21,13 @@ use crate::fea::direct::{DirectSolver, Symbolic};
 use crate::fea::multigrid::chebyshev::{self, Bounds};
 use crate::fea::multigrid::{MultigridOptions, SmoothLevel, Smoother, inverse_diagonal, mask_zero};
 
+/// The box index (the lattice's dof numbering) of dof `i` of `level`: the seed of its
+/// smoother's eigenvalue estimate.
+pub(crate) fn box_dof(level: &ActiveLevel, i: usize) -> u64 {
+    let d = level.lat.dim;
+    (d * level.node_box(i / d) + i % d) as u64
+}
+
 /// Work vectors of a coarse level.
 #[derive(Default)]
 struct Work {
@@ -41,7 +48,9 @@ struct CoarsePattern {
 pub struct ActiveHierarchy {
     opts: MultigridOptions,
     interp: Interpolation,
-    first: FirstLevel,
+    /// The products of the fine element matrix; `None` when level 0's element matrices are
+    /// given ([`ActiveHierarchy::with_root_matrices`]).
+    first: Option<FirstLevel>,
     ke: Vec<f64>,
     levels: Vec<ActiveLevel>,
     /// `children[l]`: per element of level `l + 1`, its children on level `l`.
@@ -75,6 +84,24 @@ impl ActiveHierarchy {
         fixed_mask: Vec<bool>,
         opts: &MultigridOptions,
     ) -> Result<Self> {
+        Self::build(fine, Some(ke), fixed_mask, opts)
+    }
+
+    /// The hierarchy above `root` whose element matrices are given per element
+    /// ([`ActiveHierarchy::set_root_matrices`]) instead of a shared matrix and a design: a
+    /// distributed solve agglomerates its first coarse level onto rank 0 as such a hierarchy.
+    /// Level 0's dead dofs (diagonal 0) are masked like a coarse level's; none is fixed.
+    pub fn with_root_matrices(root: ActiveLevel, opts: &MultigridOptions) -> Result<Self> {
+        let n = root.num_dofs();
+        Self::build(root, None, vec![false; n], opts)
+    }
+
+    fn build(
+        fine: ActiveLevel,
+        ke: Option<&[f64]>,
+        fixed_mask: Vec<bool>,
+        opts: &MultigridOptions,
+    ) -> Result<Self> {
         let d = fine.lat.dim;
         let nn = fine.lat.nodes_per_elem();
         let patterns: Vec<u32> = fine
@@ -103,7 +130,7 @@ impl ActiveHierarchy {
             levels.push(c);
         }
         let interp = Interpolation::new(d);
-        let first = FirstLevel::new(&interp, ke);
+        let first = ke.map(|ke| FirstLevel::new(&interp, ke));
         let nl = levels.len();
         let mut masks = vec![fixed_mask];
         masks.extend(levels[1..].iter().map(|l| vec![false; l.num_dofs()]));
@@ -111,7 +138,7 @@ impl ActiveHierarchy {
             opts: *opts,
             interp,
             first,
-            ke: ke.to_vec(),
+            ke: ke.map(<[f64]>::to_vec).unwrap_or_default(),
             children,
             transfers,
             patterns,
@@ -177,21 +204,42 @@ impl ActiveHierarchy {
 
     /// Build every level's numbers for fine element scales `scale` (the fine level's order).
     pub fn set_design(&mut self, scale: &[f64]) -> Result<()> {
-        let t0 = std::time::Instant::now();
         self.scale.clear();
         self.scale.extend_from_slice(scale);
+        self.set_numbers()
+    }
+
+    /// Build every level's numbers for level 0's element matrices `mats` (single precision,
+    /// `nd × nd` per element of level 0, consecutive) of a [`ActiveHierarchy::with_root_matrices`]
+    /// hierarchy.
+    pub fn set_root_matrices(&mut self, mats: Vec<f32>) -> Result<()> {
+        let nd = self.levels[0].lat.dim * self.levels[0].lat.nodes_per_elem();
+        if self.first.is_some() || mats.len() != nd * nd * self.levels[0].num_elems() {
+            return Err(Error::Numerical(format!(
+                "root matrices: {} values for {} elements of {nd} × {nd} (internal)",
+                mats.len(),
+                self.levels[0].num_elems()
+            )));
+        }
+        self.mats[0] = mats;
+        self.set_numbers()
+    }
+
+    /// The Galerkin matrices, diagonals, masks, smoother intervals and the coarsest
+    /// factorisation for the current level-0 numbers.
+    fn set_numbers(&mut self) -> Result<()> {
+        let t0 = std::time::Instant::now();
         let nl = self.levels.len();
         for l in 1..nl {
-            let m = if l == 1 {
-                self.first.matrices(
+            let m = match (&self.first, l) {
+                (Some(first), 1) => first.matrices(
                     &self.interp,
                     &self.ke,
                     &self.children[0],
                     &self.scale,
                     &self.patterns,
-                )
-            } else {
-                matrices_from_level(&self.interp, &self.children[l - 1], &self.mats[l - 1])
+                ),
+                _ => matrices_from_level(&self.interp, &self.children[l - 1], &self.mats[l - 1]),
             };
             self.mats[l] = m;
         }
@@ -201,7 +249,7 @@ impl ActiveHierarchy {
         };
         for l in 0..nl {
             let diag = kernel::diagonal(&self.levels[l], self.matrices(l));
-            if l > 0 {
+            if l > 0 || self.first.is_none() {
                 // Dead coarse dofs: no fine dof interpolates into them through a free dof.
                 self.masks[l] = diag.iter().map(|&g| g == 0.0).collect();
             }
@@ -211,10 +259,15 @@ impl ActiveHierarchy {
             self.inv_diag[l] = inv;
             if self.opts.smoother == Smoother::Chebyshev && l + 1 < nl {
                 let this = &*self;
-                let est = chebyshev::estimate_lambda_max(
+                let lv = &this.levels[l];
+                // Started from the values of the box dof indices (as the dense path), so a
+                // distributed level's pieces start from the same vector.
+                let est = chebyshev::estimate_lambda_max_with(
                     |x, y| this.apply_level(l, x, y),
                     &this.inv_diag[l],
                     &this.masks[l],
+                    |i| box_dof(lv, i),
+                    |v| v,
                 );
                 log::debug!("sparse multigrid: level {l} λ_max(D⁻¹A) ≈ {est:.4}");
                 self.bounds[l] = Bounds::from_estimate(est);
@@ -230,7 +283,7 @@ impl ActiveHierarchy {
     }
 
     fn matrices(&self, l: usize) -> Matrices<'_> {
-        if l == 0 {
+        if l == 0 && self.first.is_some() {
             Matrices::Shared {
                 ke: &self.ke,
                 scale: &self.scale,

@@ -40,33 +40,56 @@ pub fn apply_with(fast: bool, level: &ActiveLevel, m: Matrices, x: &[f64], y: &m
     let d = level.lat.dim;
     y.par_chunks_mut(d * NODES_PER_TASK)
         .enumerate()
-        .for_each(|(c, ys)| {
-            let first = c * NODES_PER_TASK;
-            #[cfg(target_arch = "x86_64")]
-            if fast {
-                // SAFETY: the CPU supports AVX2 and FMA (checked at run time by the caller).
-                unsafe { nodes_avx2(level, m, x, ys, first) };
-                return;
-            }
-            let _ = fast;
-            nodes(level, m, x, ys, first);
-        });
+        .for_each(|(c, ys)| rows(fast, level, m, x, ys, Rows::From(c * NODES_PER_TASK)));
+}
+
+/// The rows of `K x` of the nodes `list` (no boundary conditions): `out[d k .. d k + d]` is
+/// node `list[k]`'s (a distributed operator computes its interior and interface nodes apart).
+pub fn apply_list(level: &ActiveLevel, m: Matrices, x: &[f64], list: &[u32], out: &mut [f64]) {
+    let d = level.lat.dim;
+    let fast = crate::fea::operator::has_avx2_fma();
+    out.par_chunks_mut(d * NODES_PER_TASK)
+        .zip(list.par_chunks(NODES_PER_TASK))
+        .for_each(|(ys, ns)| rows(fast, level, m, x, ys, Rows::List(ns)));
+}
+
+/// Which nodes a task computes: consecutive ones from a first, or a list.
+#[derive(Clone, Copy)]
+enum Rows<'a> {
+    From(usize),
+    List(&'a [u32]),
+}
+
+/// One task's rows, with the AVX2 + FMA build when `fast`.
+#[inline]
+fn rows(fast: bool, level: &ActiveLevel, m: Matrices, x: &[f64], ys: &mut [f64], which: Rows) {
+    #[cfg(target_arch = "x86_64")]
+    if fast {
+        // SAFETY: the CPU supports AVX2 and FMA (checked at run time by the caller).
+        unsafe { nodes_avx2(level, m, x, ys, which) };
+        return;
+    }
+    let _ = fast;
+    nodes(level, m, x, ys, which);
 }
 
 /// [`nodes`] compiled for AVX2 + FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn nodes_avx2(level: &ActiveLevel, m: Matrices, x: &[f64], ys: &mut [f64], first: usize) {
-    nodes(level, m, x, ys, first);
+unsafe fn nodes_avx2(level: &ActiveLevel, m: Matrices, x: &[f64], ys: &mut [f64], which: Rows) {
+    nodes(level, m, x, ys, which);
 }
 
-/// The rows of `y` of nodes `first..` (as many as `ys` holds).
+/// The rows of `y` of the nodes `which` (as many as `ys` holds).
 #[inline(always)]
-fn nodes(level: &ActiveLevel, m: Matrices, x: &[f64], ys: &mut [f64], first: usize) {
-    if level.lat.dim == 2 {
-        nodes_dim::<2, 8>(level, m, x, ys, first);
-    } else {
-        nodes_dim::<3, 24>(level, m, x, ys, first);
+fn nodes(level: &ActiveLevel, m: Matrices, x: &[f64], ys: &mut [f64], which: Rows) {
+    match (level.lat.dim == 2, which) {
+        (true, Rows::From(f)) => nodes_dim::<2, 8>(level, m, x, ys, f..),
+        (true, Rows::List(l)) => nodes_dim::<2, 8>(level, m, x, ys, l.iter().map(|&n| n as usize)),
+        (false, Rows::From(f)) => nodes_dim::<3, 24>(level, m, x, ys, f..),
+        (false, Rows::List(l)) => {
+            nodes_dim::<3, 24>(level, m, x, ys, l.iter().map(|&n| n as usize))
+        }
     }
 }
 
@@ -79,13 +102,12 @@ fn nodes_dim<const D: usize, const ND: usize>(
     m: Matrices,
     x: &[f64],
     ys: &mut [f64],
-    first: usize,
+    ids: impl Iterator<Item = usize>,
 ) {
     let nn = ND / D;
     let mut xe = [0.0f64; ND];
     let mut row = [0.0f64; ND];
-    for (i, yn) in ys.chunks_exact_mut(D).enumerate() {
-        let n = first + i;
+    for (yn, n) in ys.chunks_exact_mut(D).zip(ids) {
         let mut acc = [[0.0f64; 4]; D];
         for (l, &e) in level.incidence[n][..nn].iter().enumerate() {
             if e == NONE {
@@ -213,6 +235,16 @@ mod tests {
                         .zip(&reference)
                         .fold(0.0f64, |a, (p, q)| a.max((p - q).abs()));
                     assert!(err <= 1e-13 * top, "dim {dim} fast {fast}: {err}");
+                }
+                // Rows of a list of nodes (every third, backwards) are those rows of `apply`.
+                let mut y = vec![0.0; x.len()];
+                apply(&level, m, &x, &mut y);
+                let list: Vec<u32> = (0..level.num_nodes() as u32).rev().step_by(3).collect();
+                let mut out = vec![f64::NAN; dim * list.len()];
+                apply_list(&level, m, &x, &list, &mut out);
+                for (k, &n) in list.iter().enumerate() {
+                    let n = n as usize;
+                    assert_eq!(out[dim * k..dim * k + dim], y[dim * n..dim * n + dim]);
                 }
             }
         }

@@ -10,7 +10,9 @@
 //! - [`transfer`]: prolongation and restriction between levels;
 //! - [`galerkin`]: element-wise Galerkin coarse operators;
 //! - [`hierarchy`]: the V-cycle (Chebyshev–Jacobi or Jacobi, Cholesky at the bottom);
-//! - [`system`]: a model's compact system, the box↔compact maps, and PCG.
+//! - [`system`]: a model's compact system, the box↔compact maps, and PCG;
+//! - [`distributed`]: the same system split over the ranks of a communicator (fine level
+//!   decomposed along the Z-order with a ghost layer, coarse levels agglomerated on rank 0).
 //!
 //! The dense path ([`crate::fea::multigrid`]) solves the same system on the whole box, holding
 //! the nodes outside by identity rows; it is the sparse path's reference in the tests
@@ -20,6 +22,7 @@
 //! 2018) for the solver on the active set.
 
 pub mod bricks;
+pub mod distributed;
 pub mod galerkin;
 pub mod hierarchy;
 pub mod kernel;
@@ -28,6 +31,7 @@ pub mod system;
 pub mod transfer;
 
 pub use bricks::BrickSet;
+pub use distributed::DistributedSystem;
 pub use hierarchy::ActiveHierarchy;
 pub use level::ActiveLevel;
 pub use system::{ActiveSolve, ActiveSystem};

@@ -53,13 +53,27 @@ impl Bounds {
 /// `inv_diag`), from a fixed pseudo-random start that is zero at `mask`ed dofs; `apply` is
 /// `y = A x`. Returns 1 for an empty or fully masked level.
 pub fn estimate_lambda_max(
-    mut apply: impl FnMut(&[f64], &mut [f64]),
+    apply: impl FnMut(&[f64], &mut [f64]),
     inv_diag: &[f32],
     mask: &[bool],
 ) -> f64 {
+    estimate_lambda_max_with(apply, inv_diag, mask, |i| i as u64, |v| v)
+}
+
+/// [`estimate_lambda_max`] for a piece of a distributed vector: the start at dof `i` is the
+/// pseudo-random value of `seed(i)` (a global index), and `sum` completes every local dot
+/// product over the ranks (identity for one process).
+pub fn estimate_lambda_max_with(
+    mut apply: impl FnMut(&[f64], &mut [f64]),
+    inv_diag: &[f32],
+    mask: &[bool],
+    seed: impl Fn(usize) -> u64,
+    sum: impl Fn(f64) -> f64,
+) -> f64 {
     let n = inv_diag.len();
+    let dot = |a: &[f64], b: &[f64]| sum(dot(a, b));
     let mut r: Vec<f64> = (0..n)
-        .map(|i| if mask[i] { 0.0 } else { unit_hash(i as u64) })
+        .map(|i| if mask[i] { 0.0 } else { unit_hash(seed(i)) })
         .collect();
     let mut z: Vec<f64> = r
         .iter()

@@ -1,0 +1,877 @@
+//! The sparse system distributed over the ranks of a [`Communicator`]: each rank owns a
+//! contiguous piece of the fine level's Z-order, and the coarse levels are agglomerated on
+//! rank 0.
+//!
+//! Decomposition (every rank computes it from the replicated brick index, without talking):
+//! - the active elements, in their brick Z-order ([`BrickSet`] rank), are split into N
+//!   contiguous ranges of ⌊E/N⌋ or ⌈E/N⌉ elements ([`crate::dist::equal_split`]); a rank owns
+//!   its range. Every element costs the same in the matrix-free operator (one row block per
+//!   corner), so equal counts are equal work; the Z-order keeps each piece compact, so its
+//!   surface (the halo) is small;
+//! - a rank's local nodes are the corners of its elements. A node belongs to the lowest rank
+//!   among the owners of its (up to 2^dim) elements; the others hold it as a ghost: one layer
+//!   of ghost nodes;
+//! - vectors are held per local dof with the owned values, and zero at ghosts, so a local dot
+//!   product over all of them is this rank's share of the global one ([`Communicator`]'s
+//!   `allreduce_f64` adds the shares in rank order).
+//!
+//! The operator `y = K x` on the owned rows: (1) ghost values are received from their owners
+//! (non-blocking) while the nodes that need none are computed (no element of theirs has a
+//! ghost); (2) the nodes shared with other ranks are computed (partial sums over this rank's
+//! elements); (3) the partial sums of the ghosts go to their owners while the remaining nodes
+//! are computed; (4) each owner adds the partials it received in rank order (its own first:
+//! it is the lowest toucher). Identity rows at supports, zeros at ghosts.
+//!
+//! Multigrid: the fine level is smoothed distributed (the same Chebyshev–Jacobi or Jacobi as
+//! [`crate::fea::active::ActiveHierarchy`], its eigenvalue estimate started from the same box-
+//! indexed vector with distributed dot products). The first coarse level and everything below
+//! it live on rank 0 (agglomeration): each rank restricts its residual onto the parents of its
+//! elements, rank 0 adds the pieces (in rank order), runs the serial V-cycle of
+//! [`ActiveHierarchy::with_root_matrices`] from there, and sends each rank the coarse
+//! correction at its coarse nodes. The first coarse level's Galerkin matrices are computed
+//! where the fine elements are (per coarse element, the sum over this rank's children, in
+//! f64) and added on rank 0, so the coarse operator is the serial one up to the rounding of
+//! that sum. PCG is [`crate::fea::solve::pcg_system`] with distributed dot products: with the
+//! same preconditioner up to rounding, iteration counts match one process and the solution
+//! agrees to the solver tolerance.
+//!
+//! Sources: the additive (assembled-by-owner) halo of element-partitioned finite elements, as
+//! in PETSc's `DMDA`/`MatAssembly` with `ADD_VALUES`; agglomeration of coarse levels as in
+//! PETSc's `PCTELESCOPE` and Aage et al., *Giga-voxel computational morphogenesis for
+//! structural design* (Nature 2017).
+
+use std::cell::Cell;
+use std::collections::{BTreeMap, HashMap};
+use std::ops::Range;
+
+use crate::dist::{Communicator, Reduce, equal_split, part_of};
+use crate::error::{Error, Result};
+use crate::fea::active::bricks::BrickSet;
+use crate::fea::active::galerkin::{FirstLevel, Interpolation};
+use crate::fea::active::hierarchy::{ActiveHierarchy, box_dof};
+use crate::fea::active::kernel::{self, Matrices};
+use crate::fea::active::level::{ActiveLevel, NONE, corner};
+use crate::fea::active::transfer::Transfer;
+use crate::fea::lattice::Lattice;
+use crate::fea::model::{Model, SolverOptions};
+use crate::fea::multigrid::chebyshev::{self, Bounds};
+use crate::fea::multigrid::{MultigridOptions, SmoothLevel, Smoother, inverse_diagonal};
+use crate::fea::operator::dot;
+use crate::fea::solve::{Preconditioned, pcg_system};
+
+/// Messages and bytes this rank has sent.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Traffic {
+    /// Point-to-point messages sent (halos and the coarse agglomeration).
+    pub messages: u64,
+    /// Their payload in bytes.
+    pub bytes: u64,
+    /// Reductions (each an all-reduce over the ranks).
+    pub reductions: u64,
+}
+
+/// One neighbour rank and the local nodes exchanged with it, in the global Z-order (the same
+/// order on both sides).
+struct Peer {
+    rank: usize,
+    /// Nodes this rank owns that the peer touches: their values go to the peer, its partial
+    /// sums come back.
+    mine: Vec<u32>,
+    /// Nodes the peer owns that this rank touches (ghosts): their values come from the peer,
+    /// this rank's partial sums go to it.
+    theirs: Vec<u32>,
+}
+
+/// Rank 0's agglomerated coarse levels.
+struct Root {
+    h: ActiveHierarchy,
+    /// Per rank, the global index of each of its local coarse nodes.
+    nodes: Vec<Vec<u32>>,
+    /// Per rank, the global index of each of its local coarse elements.
+    elems: Vec<Vec<u32>>,
+    /// Per global coarse element, the number of ranks holding children of it.
+    holders: Vec<u8>,
+}
+
+/// The sparse system of one rank of a distributed solve (see the module documentation).
+pub struct DistributedSystem<'c> {
+    comm: &'c dyn Communicator,
+    opts: MultigridOptions,
+    /// The element range of every rank.
+    ranges: Vec<Range<usize>>,
+    /// This rank's elements and their nodes.
+    level: ActiveLevel,
+    ke: Vec<f64>,
+    scale: Vec<f64>,
+    /// Per local node: whether this rank owns it.
+    owned: Vec<bool>,
+    /// Per local dof: fixed by a support.
+    fixed: Vec<bool>,
+    /// Per local dof: fixed or a ghost (held at zero in every vector).
+    mask: Vec<bool>,
+    masked: Vec<usize>,
+    peers: Vec<Peer>,
+    /// Nodes whose rows need no ghost value, nodes shared with other ranks, and the others.
+    deep: Vec<u32>,
+    shared: Vec<u32>,
+    rest: Vec<u32>,
+    inv_diag: Vec<f32>,
+    bounds: Bounds,
+    /// The parents of this rank's elements and their nodes.
+    coarse: ActiveLevel,
+    coarse_mask: Vec<bool>,
+    children: Vec<[u32; 8]>,
+    patterns: Vec<u32>,
+    transfer: Transfer,
+    interp: Interpolation,
+    first: FirstLevel,
+    root: Option<Root>,
+    dir: Vec<f64>,
+    traffic: Cell<Traffic>,
+    built_for: Vec<f64>,
+    global_nodes: u64,
+}
+
+/// The values of `nodes` (`d` per node) of `v`, consecutive.
+fn pack(v: &[f64], d: usize, nodes: &[u32]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(d * nodes.len());
+    for &n in nodes {
+        out.extend_from_slice(&v[d * n as usize..d * n as usize + d]);
+    }
+    out
+}
+
+/// Write (or, with `add`, add) packed values back at `nodes`.
+fn unpack(v: &mut [f64], d: usize, nodes: &[u32], packed: &[f64], add: bool) {
+    for (k, &n) in nodes.iter().enumerate() {
+        let dst = &mut v[d * n as usize..d * n as usize + d];
+        let src = &packed[d * k..d * k + d];
+        for (a, b) in dst.iter_mut().zip(src) {
+            if add {
+                *a += b;
+            } else {
+                *a = *b;
+            }
+        }
+    }
+}
+
+fn cells_to_bytes(cells: &[[u32; 3]]) -> Vec<u8> {
+    cells
+        .iter()
+        .flat_map(|c| c.iter().flat_map(|v| v.to_le_bytes()))
+        .collect()
+}
+
+fn bytes_to_cells(bytes: &[u8]) -> Vec<[usize; 3]> {
+    bytes
+        .chunks_exact(12)
+        .map(|c| {
+            let w = |i: usize| u32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]) as usize;
+            [w(0), w(4), w(8)]
+        })
+        .collect()
+}
+
+impl<'c> DistributedSystem<'c> {
+    /// This rank's part of the sparse system of `model` (replicated on every rank): its active
+    /// elements ([`Model::active`], all cells when `None`), split as the module states. `None`
+    /// (on every rank) when the system is too small to coarsen (the serial hierarchy would be
+    /// its fine level alone, solved directly): it is then solved whole.
+    pub fn new(
+        comm: &'c dyn Communicator,
+        model: &Model,
+        opts: &MultigridOptions,
+    ) -> Result<Option<Self>> {
+        let lat = model.lattice;
+        let global = match &model.active {
+            Some(a) => BrickSet::from_mask(lat.dim, lat.elems, a),
+            None => BrickSet::from_mask(lat.dim, lat.elems, &vec![true; lat.num_elems()]),
+        };
+        Self::from_parts(
+            comm,
+            lat,
+            &global,
+            &model.element.stiffness,
+            |i| model.fixed_mask[i],
+            opts,
+        )
+    }
+
+    /// This rank's part of the system of the active elements `global` (the same set on every
+    /// rank) on `lat`, with shared element matrix `ke` and box dof `i` fixed where
+    /// `fixed(i)`; `None` as in [`DistributedSystem::new`]. Every rank must call it (it
+    /// communicates).
+    pub fn from_parts(
+        comm: &'c dyn Communicator,
+        lat: Lattice,
+        global: &BrickSet,
+        ke: &[f64],
+        fixed: impl Fn(usize) -> bool,
+        opts: &MultigridOptions,
+    ) -> Result<Option<Self>> {
+        let (me, n) = (comm.rank(), comm.size());
+        let d = lat.dim;
+        let nn = lat.nodes_per_elem();
+        let ranges = equal_split(global.len(), n);
+        let mine = BrickSet::from_cells(d, global.cells_in(ranges[me].clone()));
+        let level = ActiveLevel::new(lat, mine)?;
+        let nodes = level.num_nodes();
+        // Owners and touchers of every local node.
+        let mut owned = vec![false; nodes];
+        let mut shared = vec![false; nodes];
+        let mut peers: BTreeMap<usize, Peer> = BTreeMap::new();
+        let new_peer = |rank| Peer {
+            rank,
+            mine: Vec::new(),
+            theirs: Vec::new(),
+        };
+        for (k, &c) in level.node_cells.iter().enumerate() {
+            let c = c.map(|v| v as usize);
+            let mut touch = [usize::MAX; 8];
+            let mut t = 0;
+            for l in 0..nn {
+                let o = corner(l);
+                if (0..3).any(|a| c[a] < o[a]) {
+                    continue;
+                }
+                if let Some(g) = global.rank([c[0] - o[0], c[1] - o[1], c[2] - o[2]]) {
+                    let r = part_of(&ranges, g);
+                    if !touch[..t].contains(&r) {
+                        touch[t] = r;
+                        t += 1;
+                    }
+                }
+            }
+            let owner = touch[..t].iter().copied().min().unwrap_or(me);
+            owned[k] = owner == me;
+            shared[k] = t > 1;
+            if owner == me {
+                for &q in touch[..t].iter().filter(|&&q| q != me) {
+                    peers
+                        .entry(q)
+                        .or_insert_with(|| new_peer(q))
+                        .mine
+                        .push(k as u32);
+                }
+            } else {
+                peers
+                    .entry(owner)
+                    .or_insert_with(|| new_peer(owner))
+                    .theirs
+                    .push(k as u32);
+            }
+        }
+        let peers: Vec<Peer> = peers.into_values().collect();
+        let (mut deep, mut shared_list, mut rest) = (Vec::new(), Vec::new(), Vec::new());
+        for k in 0..nodes {
+            if shared[k] {
+                shared_list.push(k as u32);
+                continue;
+            }
+            let needs_ghost = level.incidence[k][..nn].iter().any(|&e| {
+                e != NONE
+                    && level.conn[e as usize][..nn]
+                        .iter()
+                        .any(|&m| !owned[m as usize])
+            });
+            if needs_ghost {
+                rest.push(k as u32);
+            } else {
+                deep.push(k as u32);
+            }
+        }
+        let fixed_local: Vec<bool> = (0..d * nodes)
+            .map(|i| fixed(d * level.node_box(i / d) + i % d))
+            .collect();
+        let mask: Vec<bool> = (0..d * nodes)
+            .map(|i| fixed_local[i] || !owned[i / d])
+            .collect();
+        let masked = (0..mask.len()).filter(|&i| mask[i]).collect();
+        let patterns: Vec<u32> = level
+            .conn
+            .iter()
+            .map(|c| {
+                (0..d * nn)
+                    .filter(|&l| fixed_local[d * c[l / d] as usize + l % d])
+                    .fold(0u32, |p, l| p | (1 << l))
+            })
+            .collect();
+        // The first coarse level exists by the serial hierarchy's rule, decided globally.
+        let mut count = [owned.iter().filter(|&&o| o).count() as u64];
+        comm.allreduce_u64(&mut count, Reduce::Sum);
+        let global_nodes = count[0];
+        if d as u64 * global_nodes <= opts.max_coarse_dofs as u64 || lat.coarsened() == lat {
+            return Ok(None);
+        }
+        let level1 = if me == 0 {
+            Some(ActiveLevel::new(lat.coarsened(), global.parents())?)
+        } else {
+            None
+        };
+        let mut coarse_nodes = [level1.as_ref().map_or(0, |l| l.num_nodes() as u64)];
+        comm.allreduce_u64(&mut coarse_nodes, Reduce::Max);
+        if coarse_nodes[0] >= global_nodes {
+            return Ok(None);
+        }
+        let coarse = level.coarsened()?;
+        let children = level.children_of(&coarse);
+        let transfer = Transfer::new(&level, &coarse)?;
+        // Rank 0 numbers every rank's coarse nodes and elements globally.
+        let node_parts = comm.gather_bytes(&cells_to_bytes(&coarse.node_cells));
+        let elem_parts = comm.gather_bytes(&cells_to_bytes(&coarse.elem_cells));
+        let root = match (level1, node_parts, elem_parts) {
+            (Some(l1), Some(np), Some(ep)) => {
+                let index = |set: &BrickSet, parts: Vec<Vec<u8>>| -> Result<Vec<Vec<u32>>> {
+                    parts
+                        .iter()
+                        .map(|p| {
+                            bytes_to_cells(p)
+                                .into_iter()
+                                .map(|c| set.rank(c).map(|r| r as u32))
+                                .collect::<Option<Vec<u32>>>()
+                                .ok_or_else(|| {
+                                    Error::Numerical(
+                                        "distributed multigrid: a rank's coarse cell is not on \
+                                         the coarse level (internal)"
+                                            .into(),
+                                    )
+                                })
+                        })
+                        .collect()
+                };
+                let nodes = index(&l1.nodes, np)?;
+                let elems = index(&l1.elems, ep)?;
+                let mut holders = vec![0u8; l1.num_elems()];
+                for part in &elems {
+                    for &g in part {
+                        holders[g as usize] = holders[g as usize].saturating_add(1);
+                    }
+                }
+                Some(Root {
+                    h: ActiveHierarchy::with_root_matrices(l1, opts)?,
+                    nodes,
+                    elems,
+                    holders,
+                })
+            }
+            _ => None,
+        };
+        let interp = Interpolation::new(d);
+        let first = FirstLevel::new(&interp, ke);
+        Ok(Some(Self {
+            comm,
+            opts: *opts,
+            ranges,
+            coarse_mask: vec![false; coarse.num_dofs()],
+            coarse,
+            children,
+            patterns,
+            transfer,
+            interp,
+            first,
+            root,
+            ke: ke.to_vec(),
+            scale: Vec::new(),
+            owned,
+            fixed: fixed_local,
+            mask,
+            masked,
+            peers,
+            deep,
+            shared: shared_list,
+            rest,
+            inv_diag: Vec::new(),
+            bounds: Bounds::from_estimate(1.0),
+            level,
+            dir: Vec::new(),
+            traffic: Cell::new(Traffic::default()),
+            built_for: Vec::new(),
+            global_nodes,
+        }))
+    }
+
+    /// The multigrid options it was built with.
+    pub fn options(&self) -> &MultigridOptions {
+        &self.opts
+    }
+
+    /// Log (debug level, rank 0) the traffic and CPU time per CG iteration and rank of the
+    /// solve that took `iterations` since `before` and process CPU time `cpu` (seconds), and
+    /// the partition's imbalance. Every rank calls it (a gather).
+    pub fn log_traffic(&self, before: Traffic, cpu: f64, iterations: usize) {
+        let now = self.traffic();
+        let per = |a: u64, b: u64| (a - b) as f64 / iterations.max(1) as f64;
+        let mine = [
+            per(now.messages, before.messages),
+            per(now.bytes, before.bytes),
+            per(now.reductions, before.reductions),
+            (crate::dist::cpu_seconds() - cpu) / iterations.max(1) as f64,
+            self.level.num_elems() as f64,
+            self.ghosts() as f64,
+        ];
+        let bytes: Vec<u8> = mine.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let Some(parts) = self.comm.gather_bytes(&bytes) else {
+            return;
+        };
+        let rows: Vec<Vec<f64>> = parts
+            .iter()
+            .map(|p| {
+                p.chunks_exact(8)
+                    .map(|c| {
+                        let mut a = [0u8; 8];
+                        a.copy_from_slice(c);
+                        f64::from_le_bytes(a)
+                    })
+                    .collect()
+            })
+            .collect();
+        let col = |k: usize| -> Vec<f64> { rows.iter().map(|r| r[k]).collect() };
+        let span = |v: &[f64]| {
+            let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = v.iter().copied().fold(0.0, f64::max);
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            (lo, hi, mean)
+        };
+        let (ml, mh, _) = span(&col(0));
+        let (bl, bh, bm) = span(&col(1));
+        let (_, rh, _) = span(&col(2));
+        let (cl, ch, cm) = span(&col(3));
+        let (el, eh, em) = span(&col(4));
+        let (_, gh, _) = span(&col(5));
+        log::debug!(
+            "distributed solve on {} ranks, {iterations} CG iterations; per iteration and rank:              {ml:.1}–{mh:.1} messages, {bl:.0}–{bh:.0} bytes (mean {bm:.0}), {rh:.0} reductions,              CPU {:.3}–{:.3} ms (mean {:.3}); elements per rank {el:.0}–{eh:.0} (imbalance              max/mean {:.4}), at most {gh:.0} ghost nodes",
+            rows.len(),
+            1e3 * cl,
+            1e3 * ch,
+            1e3 * cm,
+            eh / em.max(1.0)
+        );
+    }
+
+    /// This rank's elements and their nodes.
+    pub fn level(&self) -> &ActiveLevel {
+        &self.level
+    }
+
+    /// The global element range (Z-order ranks) of every rank.
+    pub fn ranges(&self) -> &[Range<usize>] {
+        &self.ranges
+    }
+
+    /// Per local node, whether this rank owns it.
+    pub fn owned(&self) -> &[bool] {
+        &self.owned
+    }
+
+    /// The neighbour ranks this rank exchanges halos with.
+    pub fn neighbours(&self) -> Vec<usize> {
+        self.peers.iter().map(|p| p.rank).collect()
+    }
+
+    /// Ghost nodes held (nodes of this rank's elements owned by another rank).
+    pub fn ghosts(&self) -> usize {
+        self.peers.iter().map(|p| p.theirs.len()).sum()
+    }
+
+    /// Number of nodes over all ranks.
+    pub fn global_nodes(&self) -> u64 {
+        self.global_nodes
+    }
+
+    /// Number of levels of the whole hierarchy (the fine one here plus rank 0's), the same on
+    /// every rank.
+    pub fn num_levels(&self) -> usize {
+        let mut l = [self.root.as_ref().map_or(0, |r| r.h.num_levels() as u64)];
+        self.comm.allreduce_u64(&mut l, Reduce::Max);
+        1 + l[0] as usize
+    }
+
+    /// Messages, bytes and reductions sent by this rank so far.
+    pub fn traffic(&self) -> Traffic {
+        self.traffic.get()
+    }
+
+    /// Bytes held by this rank's level, transfer and (rank 0) the agglomerated hierarchy.
+    pub fn bytes(&self) -> usize {
+        let ex: usize = self
+            .peers
+            .iter()
+            .map(|p| 4 * (p.mine.len() + p.theirs.len()))
+            .sum();
+        self.level.bytes()
+            + self.coarse.bytes()
+            + self.transfer.bytes()
+            + ex
+            + self.root.as_ref().map_or(0, |r| r.h.bytes())
+    }
+
+    fn count(&self, sends: &[(usize, &[f64])]) {
+        let mut t = self.traffic.get();
+        t.messages += sends.len() as u64;
+        t.bytes += 8 * sends.iter().map(|s| s.1.len() as u64).sum::<u64>();
+        self.traffic.set(t);
+    }
+
+    /// The sum over the ranks of this rank's `local` share.
+    pub fn allsum(&self, local: f64) -> f64 {
+        let mut t = self.traffic.get();
+        t.reductions += 1;
+        self.traffic.set(t);
+        let mut v = [local];
+        self.comm.allreduce_f64(&mut v, Reduce::Sum);
+        v[0]
+    }
+
+    /// Send the partial sums of ghosts in `y` to their owners while `overlap` runs, then add
+    /// the partials received for owned nodes (in rank order, after this rank's own).
+    fn reverse(&self, y: &mut [f64], overlap: &mut dyn FnMut()) {
+        let d = self.level.lat.dim;
+        let bufs: Vec<(usize, Vec<f64>)> = self
+            .peers
+            .iter()
+            .filter(|p| !p.theirs.is_empty())
+            .map(|p| (p.rank, pack(y, d, &p.theirs)))
+            .collect();
+        let mut recv: Vec<(usize, Vec<f64>)> = self
+            .peers
+            .iter()
+            .filter(|p| !p.mine.is_empty())
+            .map(|p| (p.rank, vec![0.0; d * p.mine.len()]))
+            .collect();
+        {
+            let sends: Vec<(usize, &[f64])> = bufs.iter().map(|(r, b)| (*r, &b[..])).collect();
+            let mut recvs: Vec<(usize, &mut [f64])> =
+                recv.iter_mut().map(|(r, b)| (*r, &mut b[..])).collect();
+            self.count(&sends);
+            self.comm.exchange_f64(&sends, &mut recvs, overlap);
+        }
+        for (rank, buf) in &recv {
+            if let Some(p) = self.peers.iter().find(|p| p.rank == *rank) {
+                unpack(y, d, &p.mine, buf, true);
+            }
+        }
+    }
+
+    fn matrices(&self) -> Matrices<'_> {
+        Matrices::Shared {
+            ke: &self.ke,
+            scale: &self.scale,
+        }
+    }
+
+    /// `y = K x` on the owned rows (identity at supports, zero at ghosts); `x` holds owned
+    /// values and zeros at ghosts. Every rank calls it together.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let d = self.level.lat.dim;
+        let m = self.matrices();
+        let mut xl = x.to_vec();
+        // (1) Ghost values from their owners, while the nodes that need none are computed.
+        let bufs: Vec<(usize, Vec<f64>)> = self
+            .peers
+            .iter()
+            .filter(|p| !p.mine.is_empty())
+            .map(|p| (p.rank, pack(x, d, &p.mine)))
+            .collect();
+        let mut recv: Vec<(usize, Vec<f64>)> = self
+            .peers
+            .iter()
+            .filter(|p| !p.theirs.is_empty())
+            .map(|p| (p.rank, vec![0.0; d * p.theirs.len()]))
+            .collect();
+        let mut out_deep = vec![0.0; d * self.deep.len()];
+        {
+            let sends: Vec<(usize, &[f64])> = bufs.iter().map(|(r, b)| (*r, &b[..])).collect();
+            let mut recvs: Vec<(usize, &mut [f64])> =
+                recv.iter_mut().map(|(r, b)| (*r, &mut b[..])).collect();
+            self.count(&sends);
+            let xr = &xl;
+            self.comm.exchange_f64(&sends, &mut recvs, &mut || {
+                kernel::apply_list(&self.level, m, xr, &self.deep, &mut out_deep)
+            });
+        }
+        for (rank, buf) in &recv {
+            if let Some(p) = self.peers.iter().find(|p| p.rank == *rank) {
+                unpack(&mut xl, d, &p.theirs, buf, false);
+            }
+        }
+        unpack(y, d, &self.deep, &out_deep, false);
+        // (2) The shared nodes' partial sums.
+        let mut out = vec![0.0; d * self.shared.len()];
+        kernel::apply_list(&self.level, m, &xl, &self.shared, &mut out);
+        unpack(y, d, &self.shared, &out, false);
+        // (3) Partials to the owners while the remaining nodes are computed; (4) added.
+        let mut out_rest = vec![0.0; d * self.rest.len()];
+        self.reverse(y, &mut || {
+            kernel::apply_list(&self.level, m, &xl, &self.rest, &mut out_rest)
+        });
+        unpack(y, d, &self.rest, &out_rest, false);
+        for &i in &self.masked {
+            y[i] = if self.owned[i / d] { x[i] } else { 0.0 };
+        }
+    }
+
+    /// Per local element, the value of the box element array `v`.
+    pub fn gather_elems(&self, v: &[f64]) -> Vec<f64> {
+        (0..self.level.num_elems())
+            .map(|e| v[self.level.elem_box(e)])
+            .collect()
+    }
+
+    /// Per local dof, the value of the box dof vector `v` at owned dofs, zero at ghosts.
+    pub fn gather_dofs(&self, v: &[f64]) -> Vec<f64> {
+        let d = self.level.lat.dim;
+        (0..self.level.num_dofs())
+            .map(|i| {
+                if self.owned[i / d] {
+                    v[d * self.level.node_box(i / d) + i % d]
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    }
+
+    /// The box dof vector of the ranks' local vectors `local` (owned values), on every rank
+    /// (zero outside the active set): an all-gather of (box node, values) pairs.
+    pub fn to_box(&self, local: &[f64]) -> Vec<f64> {
+        let d = self.level.lat.dim;
+        let mut bytes = Vec::new();
+        for k in (0..self.level.num_nodes()).filter(|&k| self.owned[k]) {
+            bytes.extend((self.level.node_box(k) as u64).to_le_bytes());
+            for a in 0..d {
+                bytes.extend(local[d * k + a].to_le_bytes());
+            }
+        }
+        let mut out = vec![0.0; self.level.lat.num_dofs()];
+        let word = |c: &[u8]| {
+            let mut a = [0u8; 8];
+            a.copy_from_slice(c);
+            a
+        };
+        for part in self.comm.allgather_bytes(&bytes) {
+            for rec in part.chunks_exact(8 * (d + 1)) {
+                let node = u64::from_le_bytes(word(&rec[..8])) as usize;
+                for a in 0..d {
+                    out[d * node + a] = f64::from_le_bytes(word(&rec[8 * (a + 1)..8 * (a + 2)]));
+                }
+            }
+        }
+        out
+    }
+
+    /// Build the numbers for this rank's element scales `scale` (its elements' order; kept if
+    /// unchanged): the fine diagonal and smoother interval, the first coarse level's Galerkin
+    /// matrices (added on rank 0) and rank 0's hierarchy below.
+    pub fn set_design(&mut self, scale: &[f64]) -> Result<()> {
+        if scale == self.built_for.as_slice() && !scale.is_empty() {
+            return Ok(());
+        }
+        self.built_for.clear();
+        self.scale = scale.to_vec();
+        let mut diag = kernel::diagonal(&self.level, self.matrices());
+        self.reverse(&mut diag, &mut || ());
+        let factor = match self.opts.smoother {
+            Smoother::Jacobi => self.opts.omega,
+            Smoother::Chebyshev => 1.0,
+        };
+        inverse_diagonal(factor, &diag, &self.mask, &mut self.inv_diag);
+        if self.opts.smoother == Smoother::Chebyshev {
+            let this = &*self;
+            let est = chebyshev::estimate_lambda_max_with(
+                |x, y| this.apply(x, y),
+                &this.inv_diag,
+                &this.mask,
+                |i| box_dof(&this.level, i),
+                |v| this.allsum(v),
+            );
+            self.bounds = Bounds::from_estimate(est);
+        }
+        let partial = self.first.matrices_as(
+            &self.interp,
+            &self.ke,
+            &self.children,
+            &self.scale,
+            &self.patterns,
+            |v| v,
+        );
+        self.agglomerate(partial)?;
+        self.built_for = scale.to_vec();
+        Ok(())
+    }
+
+    /// Add the ranks' partial first-coarse-level matrices on rank 0 (one rank's message at a
+    /// time) and build rank 0's hierarchy from them.
+    fn agglomerate(&mut self, partial: Vec<f64>) -> Result<()> {
+        let me = self.comm.rank();
+        let nd = self.level.lat.dim * self.level.lat.nodes_per_elem();
+        let nd2 = nd * nd;
+        let Some(root) = &mut self.root else {
+            let sends = [(0usize, &partial[..])];
+            self.count(&sends);
+            self.comm.exchange_f64(&sends, &mut [], &mut || ());
+            return Ok(());
+        };
+        let n_coarse = root.holders.len();
+        let mut mats = vec![0.0f32; n_coarse * nd2];
+        let mut split: HashMap<u32, Vec<f64>> = HashMap::new();
+        let mut add = |r: usize, data: &[f64]| {
+            for (k, &g) in root.elems[r].iter().enumerate() {
+                let src = &data[k * nd2..(k + 1) * nd2];
+                if root.holders[g as usize] == 1 {
+                    for (o, v) in mats[g as usize * nd2..(g as usize + 1) * nd2]
+                        .iter_mut()
+                        .zip(src)
+                    {
+                        *o = *v as f32;
+                    }
+                } else {
+                    let acc = split.entry(g).or_insert_with(|| vec![0.0; nd2]);
+                    for (a, v) in acc.iter_mut().zip(src) {
+                        *a += v;
+                    }
+                }
+            }
+        };
+        add(me, &partial);
+        drop(partial);
+        for r in 1..self.comm.size() {
+            let mut buf = vec![0.0; root.elems[r].len() * nd2];
+            self.comm
+                .exchange_f64(&[], &mut [(r, &mut buf[..])], &mut || ());
+            add(r, &buf);
+        }
+        for (g, acc) in split {
+            for (o, v) in mats[g as usize * nd2..(g as usize + 1) * nd2]
+                .iter_mut()
+                .zip(&acc)
+            {
+                *o = *v as f32;
+            }
+        }
+        root.h.set_root_matrices(mats)
+    }
+
+    /// The coarse correction of the restricted residual `bc` (this rank's coarse nodes,
+    /// partial sums): added on rank 0, one V-cycle of its hierarchy, its values at this rank's
+    /// coarse nodes sent back.
+    fn coarse_correction(&mut self, bc: &[f64]) -> Vec<f64> {
+        let d = self.level.lat.dim;
+        let mut xc = vec![0.0; bc.len()];
+        let Some(root) = &mut self.root else {
+            let sends = [(0usize, bc)];
+            self.count(&sends);
+            self.comm.exchange_f64(&sends, &mut [], &mut || ());
+            self.comm
+                .exchange_f64(&[], &mut [(0, &mut xc[..])], &mut || ());
+            return xc;
+        };
+        let n = self.comm.size();
+        let mut bufs: Vec<Vec<f64>> = (0..n)
+            .map(|r| {
+                if r == 0 {
+                    Vec::new()
+                } else {
+                    vec![0.0; d * root.nodes[r].len()]
+                }
+            })
+            .collect();
+        {
+            let mut recvs: Vec<(usize, &mut [f64])> = bufs
+                .iter_mut()
+                .enumerate()
+                .skip(1)
+                .map(|(r, b)| (r, &mut b[..]))
+                .collect();
+            self.comm.exchange_f64(&[], &mut recvs, &mut || ());
+        }
+        let ng = root.h.fine().num_dofs();
+        let mut b = vec![0.0; ng];
+        for r in 0..n {
+            let part = if r == 0 { bc } else { &bufs[r][..] };
+            unpack(&mut b, d, &root.nodes[r], part, true);
+        }
+        let mut z = vec![0.0; ng];
+        let mut scratch = vec![0.0; ng];
+        root.h.precondition(&b, &mut z, &mut scratch);
+        let out: Vec<Vec<f64>> = (1..n).map(|r| pack(&z, d, &root.nodes[r])).collect();
+        let sends: Vec<(usize, &[f64])> = out
+            .iter()
+            .enumerate()
+            .map(|(k, v)| (k + 1, &v[..]))
+            .collect();
+        let mut t = self.traffic.get();
+        t.messages += sends.len() as u64;
+        t.bytes += 8 * sends.iter().map(|s| s.1.len() as u64).sum::<u64>();
+        self.traffic.set(t);
+        self.comm.exchange_f64(&sends, &mut [], &mut || ());
+        pack(&z, d, &root.nodes[0])
+    }
+
+    fn smoother(&self) -> SmoothLevel<'_> {
+        SmoothLevel {
+            smoother: self.opts.smoother,
+            sweeps: self.opts.sweeps,
+            bounds: self.bounds,
+            inv_diag: &self.inv_diag,
+        }
+    }
+
+    /// PCG for this rank's part `f` of the right-hand side (owned values, zero at supports
+    /// and ghosts), from `x0` when given: this rank's part of the solution, the iterations
+    /// and the global `‖f − K u‖ / ‖f‖`.
+    pub fn solve(
+        &mut self,
+        f: &[f64],
+        x0: Option<&[f64]>,
+        opts: &SolverOptions,
+    ) -> Result<(Vec<f64>, usize, f64)> {
+        let r = pcg_system(self, f.to_vec(), x0, opts)?;
+        let mut ku = vec![0.0; f.len()];
+        self.apply(&r.x, &mut ku);
+        let rr: f64 = ku.iter().zip(f).map(|(a, b)| (a - b) * (a - b)).sum();
+        let mut v = [rr, dot(f, f)];
+        self.comm.allreduce_f64(&mut v, Reduce::Sum);
+        let rel = if v[1] > 0.0 {
+            (v[0] / v[1]).sqrt()
+        } else {
+            0.0
+        };
+        Ok((r.x, r.iterations, rel))
+    }
+}
+
+impl Preconditioned for DistributedSystem<'_> {
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        DistributedSystem::apply(self, x, y);
+    }
+    fn fixed(&self) -> &[usize] {
+        &self.masked
+    }
+    fn precondition(&mut self, r: &[f64], z: &mut [f64], scratch: &mut [f64]) {
+        let d = self.level.lat.dim;
+        let mut dir = std::mem::take(&mut self.dir);
+        self.smoother()
+            .smooth(|x, y| self.apply(x, y), r, z, scratch, &mut dir, true);
+        self.apply(z, scratch);
+        for (t, b) in scratch.iter_mut().zip(r) {
+            *t = b - *t;
+        }
+        let mut bc = vec![0.0; self.coarse.num_dofs()];
+        self.transfer
+            .restrict(d, scratch, &mut bc, &self.fixed, &self.coarse_mask);
+        let xc = self.coarse_correction(&bc);
+        self.transfer.prolong_add(d, &xc, z, &self.fixed);
+        for (k, &o) in self.owned.iter().enumerate() {
+            if !o {
+                z[d * k..d * k + d].fill(0.0);
+            }
+        }
+        self.smoother()
+            .smooth(|x, y| self.apply(x, y), r, z, scratch, &mut dir, false);
+        self.dir = dir;
+    }
+    fn sum(&self, local: f64) -> f64 {
+        self.allsum(local)
+    }
+}
