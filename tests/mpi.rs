@@ -486,3 +486,313 @@ fn the_collectives_of_mpi_ranks_match_their_definitions_on_3_ranks() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(stdout.matches("1 passed").count(), 3, "{stdout}");
 }
+
+/// Numbers of two JSON values equal to `rel` relative (and `1e-9` absolute, for sums that
+/// cancel such as a force imbalance), everything else equal; `iterations` may differ by one.
+fn assert_json_close(a: &serde_json::Value, b: &serde_json::Value, rel: f64, at: &str) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            assert_eq!(
+                x.keys().collect::<Vec<_>>(),
+                y.keys().collect::<Vec<_>>(),
+                "{at}"
+            );
+            for (k, v) in x {
+                let at = format!("{at}.{k}");
+                if k == "iterations" {
+                    let (p, q) = (v.as_u64().unwrap(), y[k].as_u64().unwrap());
+                    assert!(p.abs_diff(q) <= 1, "{at}: {p} vs {q}");
+                } else {
+                    assert_json_close(v, &y[k], rel, &at);
+                }
+            }
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "{at}");
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                assert_json_close(p, q, rel, &format!("{at}[{i}]"));
+            }
+        }
+        (Value::Number(p), Value::Number(q)) if p.is_f64() || q.is_f64() => {
+            let (p, q) = (p.as_f64().unwrap(), q.as_f64().unwrap());
+            assert!(
+                (p - q).abs() <= rel * p.abs().max(q.abs()) + 1e-9,
+                "{at}: {p} vs {q}"
+            );
+        }
+        _ => assert_eq!(a, b, "{at}"),
+    }
+}
+
+/// The arrays of a `.vti` file by name (base64 with a 64-bit length header, as written).
+fn vti_arrays(path: &Path) -> Vec<(String, Vec<f64>)> {
+    use base64::Engine as _;
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut out = Vec::new();
+    for piece in text.split("<DataArray").skip(1) {
+        let name = piece
+            .split("Name=\"")
+            .nth(1)
+            .unwrap()
+            .split('"')
+            .next()
+            .unwrap();
+        let body = piece
+            .split_once('>')
+            .unwrap()
+            .1
+            .split('<')
+            .next()
+            .unwrap()
+            .trim();
+        let bytes = base64::engine::general_purpose::STANDARD
+            .decode(body)
+            .unwrap();
+        let values = bytes[8..]
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        out.push((name.to_string(), values));
+    }
+    out
+}
+
+/// `analyze` of `problem` in one process and on 1 to 4 ranks: analysis.json agrees (compliance
+/// to 1e-10, every number to 1e-9) and analysis.vti's arrays agree to 1e-9 of their largest
+/// value (the design exactly); the solve is distributed (the -v log's traffic line, on rank 0
+/// only) and no rank-0-alone warning is given.
+fn analyze_agrees_on_1_to_4_ranks(dir: &Path, problem: &str) {
+    let serial = dir.join("serial");
+    let out = Command::new(EXE)
+        .args([
+            "analyze",
+            problem,
+            "--out",
+            serial.to_str().unwrap(),
+            "--quiet",
+        ])
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json = json_without_timings(&serial.join("analysis.json"));
+    let vti = vti_arrays(&serial.join("analysis.vti"));
+    assert!(json["levels"].as_u64().unwrap() >= 2, "{json}");
+    for np in 1..=4 {
+        let ranks = dir.join(format!("np{np}"));
+        let out = output(mpirun(
+            np,
+            &["analyze", problem, "--out", ranks.to_str().unwrap(), "-v"],
+        ));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{np} ranks: {err}");
+        assert!(!err.contains("not distributed yet"), "{err}");
+        if np > 1 {
+            assert_eq!(
+                err.matches(&format!("distributed solve on {np} ranks"))
+                    .count(),
+                1,
+                "{err}"
+            );
+        }
+        let got = json_without_timings(&ranks.join("analysis.json"));
+        let (c, c1) = (
+            got["compliance"].as_f64().unwrap(),
+            json["compliance"].as_f64().unwrap(),
+        );
+        assert!(((c - c1) / c1).abs() < 1e-10, "{np} ranks: {c} vs {c1}");
+        assert_json_close(&got, &json, 1e-9, "analysis.json");
+        let arrays = vti_arrays(&ranks.join("analysis.vti"));
+        assert_eq!(arrays.len(), vti.len());
+        for ((name, a), (name1, b)) in arrays.iter().zip(&vti) {
+            assert_eq!(name, name1);
+            if name == "design" {
+                assert_eq!(a, b);
+                continue;
+            }
+            let top = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let diff = a
+                .iter()
+                .zip(b)
+                .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+            assert!(diff <= 1e-9 * top, "{np} ranks, {name}: {diff} of {top}");
+        }
+    }
+}
+
+/// A sparse-layout box of 31×19×7 = 4123 cells (divisible by none of 2, 3, 4), held at x−,
+/// loaded at x+.
+#[test]
+fn analyze_of_a_sparse_box_of_4123_cells_is_distributed_and_agrees_with_one_process_on_1_to_4_ranks()
+ {
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "box.toml",
+        r#"
+material = "Al6061"
+[domain]
+box = { min = [0, 0, 0], max = [31, 19, 7] }
+voxel = 1.0
+[[support]]
+name = "wall"
+region = { box = { min = [-0.5, -1, -1], max = [0.5, 20, 8] } }
+[[load]]
+name = "tip"
+region = { box = { min = [30.5, -1, -1], max = [31.5, 2, 8] } }
+force = [0, -100, 20]
+[solver]
+layout = "sparse"
+method = "multigrid"
+tolerance = 1e-12
+max_coarse_dofs = 1000
+"#,
+    );
+    analyze_agrees_on_1_to_4_ranks(d.path(), &p);
+}
+
+/// The latch mesh as the domain (an active set inside its box, on the sparse layout by
+/// default) at 0.5 mm.
+#[test]
+fn analyze_of_a_mesh_domain_is_distributed_and_agrees_with_one_process_on_1_to_4_ranks() {
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "latch.toml",
+        &format!(
+            r#"
+material = "SS304"
+[domain]
+mesh = "{LATCH}"
+voxel = 0.5
+[[support]]
+name = "pivot pin"
+region = {{ box = {{ min = [4.5, 4.5, 1], max = [7.5, 7.5, 4] }} }}
+[[load]]
+name = "pin contact"
+region = {{ box = {{ min = [20, 8.5, 0.5], max = [24, 9.5, 4.5] }} }}
+force = [0, -100, 0]
+[solver]
+method = "multigrid"
+tolerance = 1e-12
+"#
+        ),
+    );
+    analyze_agrees_on_1_to_4_ranks(d.path(), &p);
+}
+
+/// The body of [`halos_and_the_distributed_solver_run_over_mpi_on_3_ranks`] on each rank: the
+/// ring exchange of `Threads`' test, and the distributed sparse solve against the serial one
+/// computed by this rank alone.
+fn halos_and_solver_on_this_rank() {
+    use feasible::fea::active::{ActiveSystem, DistributedSystem};
+    use feasible::fea::{Face, Load, LoadKind, Material, Model, Region, SolverOptions, Support};
+    let comm = feasible::dist::world().expect("MPI world");
+    let (r, n) = (comm.rank(), comm.size());
+    // A ring both ways with messages of lengths that name their ends, overlapped work run once.
+    let make = |from: usize, to: usize| -> Vec<f64> {
+        (0..from + 2 * to + 1)
+            .map(|k| from as f64 + k as f64 / 8.0)
+            .collect()
+    };
+    let (next, prev) = ((r + 1) % n, (r + n - 1) % n);
+    let (a, b) = (make(r, next), make(r, prev));
+    let mut from_prev = vec![f64::NAN; make(prev, r).len()];
+    let mut from_next = vec![f64::NAN; make(next, r).len()];
+    let mut ran = 0;
+    comm.exchange_f64(
+        &[(next, &a[..]), (prev, &b[..])],
+        &mut [(prev, &mut from_prev[..]), (next, &mut from_next[..])],
+        &mut || ran += 1,
+    );
+    assert_eq!(
+        (ran, from_prev, from_next),
+        (1, make(prev, r), make(next, r))
+    );
+    // The distributed solve.
+    let dims = [23usize, 11, 5];
+    let grid = feasible::geom::GridSpec::new(glam::DVec3::ZERO, 1.0, dims).unwrap();
+    let ne = dims[0] * dims[1] * dims[2];
+    let active: Vec<bool> = (0..ne)
+        .map(|e| (e % 23) < 12 || (e / 23) % 11 < 4)
+        .collect();
+    let support = Support {
+        name: "wall".into(),
+        region: Region::Face(Face::parse("x-").unwrap()),
+        fix: [true; 3],
+    };
+    let load = Load {
+        name: "tip".into(),
+        case: "default".into(),
+        region: Region::Face(Face::parse("x+").unwrap()),
+        kind: LoadKind::Force(glam::DVec3::new(0.0, -1.0, 0.5)),
+    };
+    let mut opts = SolverOptions {
+        tolerance: 1e-12,
+        ..SolverOptions::default()
+    };
+    opts.multigrid.max_coarse_dofs = 300;
+    let model = Model::on_cells(
+        grid,
+        Material::default(),
+        &[support],
+        &[load],
+        opts,
+        Some(&active),
+    )
+    .unwrap();
+    let scale = vec![1.0; ne];
+    let mut f = model.force(0, &scale);
+    for &i in &model.fixed {
+        f[i] = 0.0;
+    }
+    let mut serial = ActiveSystem::new(&model, &opts.multigrid).unwrap();
+    serial.set_design(&scale).unwrap();
+    let s = serial.solve(&f, None, &opts).unwrap();
+    let mut sys = DistributedSystem::new(&*comm, &model, &opts.multigrid)
+        .unwrap()
+        .unwrap();
+    sys.set_design(&sys.gather_elems(&scale)).unwrap();
+    let (x, it, _) = sys.solve(&sys.gather_dofs(&f), None, &opts).unwrap();
+    let u = sys.to_box(&x);
+    let c: f64 = f.iter().zip(&u).map(|(p, q)| p * q).sum();
+    let c1: f64 = f.iter().zip(&s.displacement).map(|(p, q)| p * q).sum();
+    assert!(((c - c1) / c1).abs() < 1e-10, "{c} vs {c1}");
+    assert!(it.abs_diff(s.iterations) <= 1, "{it} vs {}", s.iterations);
+    assert!(sys.traffic().messages > 0);
+    comm.barrier();
+}
+
+#[test]
+fn halos_and_the_distributed_solver_run_over_mpi_on_3_ranks() {
+    if std::env::var_os("FEASIBLE_TEST_RANK").is_some() {
+        halos_and_solver_on_this_rank();
+        return;
+    }
+    let exe = std::env::current_exe().unwrap();
+    let mut c = mpirun_exe(
+        3,
+        &exe,
+        &[
+            "--exact",
+            "halos_and_the_distributed_solver_run_over_mpi_on_3_ranks",
+            "--test-threads=1",
+            "--nocapture",
+        ],
+    );
+    c.env("FEASIBLE_TEST_RANK", "1");
+    let out = output(c);
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(stdout.matches("1 passed").count(), 3, "{stdout}");
+}

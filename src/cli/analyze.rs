@@ -4,9 +4,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
+use crate::dist::{Communicator, Serial};
 use crate::fea::Model;
 use crate::fea::post::{element_fields, max_solid_displacement, reactions, total};
-use crate::fea::solve::solve;
+use crate::fea::solve::{distributes, solve_on};
 use crate::fea::vtk::{Field, write_vti};
 use crate::geom::Occupancy;
 use crate::problem::Problem;
@@ -70,8 +71,21 @@ pub fn analyze(
     design: Option<&Occupancy>,
     design_name: Option<String>,
 ) -> anyhow::Result<Analysed> {
+    analyze_on(&Serial, problem, model, design, design_name)
+}
+
+/// [`analyze`] on the ranks of `comm` (every rank calls it with the same problem, model and
+/// design): the solve is distributed where [`distributes`] says so, and every rank returns the
+/// same analysis.
+pub fn analyze_on(
+    comm: &dyn Communicator,
+    problem: &Problem,
+    model: &Model,
+    design: Option<&Occupancy>,
+    design_name: Option<String>,
+) -> anyhow::Result<Analysed> {
     let scale = model.element_scales(design).map_err(|e| problem.err(e))?;
-    let sol = solve(model, &scale, None).map_err(|e| problem.err(e))?;
+    let sol = solve_on(comm, model, &scale, None).map_err(|e| problem.err(e))?;
     let d = model.dim();
     let mut reports = Vec::new();
     let mut cases = Vec::new();
@@ -149,11 +163,22 @@ pub fn errors_message(problem: &Problem, errors: usize, json_path: &Path) -> Str
 
 /// Run the analysis.
 pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
+    run_on(args, &Serial).map(|_| ())
+}
+
+/// Run the analysis on the ranks of `comm` (`mpirun`; every rank calls it): the model is built
+/// on every rank, the solve distributed over them, and rank 0 writes the files. `Ok(false)`,
+/// with nothing written, where `comm` has several ranks and the problem's solve is not
+/// distributed (not the sparse layout, or a direct solve): the caller then runs it on rank 0.
+pub fn run_on(args: &AnalyzeArgs, comm: &dyn Communicator) -> anyhow::Result<bool> {
     let problem = Problem::read(&args.problem)?;
     problem.check_memory("analyze", crate::memory::Work::Analyze)?;
     let bar = super::progress(args.quiet, 3, "analyze");
     bar.set_message("building the model (supports, loads, element stiffness)");
     let model = problem.model()?;
+    if comm.size() > 1 && !distributes(comm, &model, &model.options) {
+        return Ok(false);
+    }
     bar.set_position(1);
     bar.set_message("reading the design");
     let design = match &args.design {
@@ -167,8 +192,13 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
         model.cases.len()
     ));
     let name = args.design.as_ref().map(|p| p.display().to_string());
-    let analysed = analyze(&problem, &model, design.as_ref(), name)?;
+    let analysed = analyze_on(comm, &problem, &model, design.as_ref(), name)?;
     bar.finish_and_clear();
+    if !comm.is_root() {
+        // Rank 0 writes; an error there ends every rank.
+        comm.barrier();
+        return Ok(true);
+    }
     let report = &analysed.report;
     for w in &report.warnings {
         eprintln!("warning: {w}");
@@ -225,7 +255,8 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
     if !report.errors.is_empty() {
         anyhow::bail!(errors_message(&problem, report.errors.len(), &json_path));
     }
-    Ok(())
+    comm.barrier();
+    Ok(true)
 }
 
 fn as_field((name, values): &(String, Vec<f64>), components: usize) -> Field<'_> {

@@ -64,8 +64,10 @@ pub fn run(cli: Cli) -> anyhow::Result<bool> {
 
 /// [`run`] as one of the ranks of `comm` (`mpirun -np N feasible …`; see [`crate::dist`]): only
 /// rank 0 prints progress, summaries and warnings, and writes files. `prune` splits its cells
-/// over the ranks; every other command is not distributed yet: rank 0 runs it alone, exactly as
-/// one process, while the other ranks wait, and it says so in a warning. Each rank's default
+/// over the ranks; `analyze` distributes its solve when the problem uses the sparse layout
+/// ([`crate::fea::solve::distributes`]); every other command (and an `analyze` that cannot be
+/// distributed) is not distributed yet: rank 0 runs it alone, exactly as one process, while the
+/// other ranks wait, and it says so in a warning. Each rank's default
 /// memory budget is the available memory shared by the ranks on its machine.
 pub fn run_on(cli: Cli, comm: &dyn crate::dist::Communicator) -> anyhow::Result<bool> {
     // Warnings of the library (e.g. a skipped glTF primitive) always show; -v adds timings.
@@ -87,16 +89,35 @@ pub fn run_on(cli: Cli, comm: &dyn crate::dist::Communicator) -> anyhow::Result<
     if comm.size() == 1 {
         return dispatch(cli.command, quiet);
     }
+    let command = match cli.command {
+        Command::Analyze(mut a) => {
+            a.quiet = quiet;
+            match analyze::run_on(&a, comm)? {
+                true => return Ok(true),
+                false => Command::Analyze(a),
+            }
+        }
+        c => c,
+    };
+    rank_0_alone(command, comm, quiet)
+}
+
+/// Rank 0 runs `command` alone, as one process would, while the other ranks wait.
+fn rank_0_alone(
+    command: Command,
+    comm: &dyn crate::dist::Communicator,
+    quiet: bool,
+) -> anyhow::Result<bool> {
     let verdict = if comm.is_root() {
         log::warn!(
-            "`{}` is not distributed yet: rank 0 computes it alone, as one process would, while {} (only `prune` splits its work over the ranks)",
-            command_name(&cli.command),
+            "`{}` is not distributed yet: rank 0 computes it alone, as one process would, while {} (only `prune`, and `analyze` of a problem on the sparse layout, split their work over the ranks)",
+            command_name(&command),
             match comm.size() - 1 {
                 1 => "rank 1 waits".to_string(),
                 n => format!("the other {n} ranks wait"),
             }
         );
-        dispatch(cli.command, quiet)?
+        dispatch(command, quiet)?
     } else {
         true
     };
