@@ -362,12 +362,21 @@ fn killing_one_rank_mid_prune_ends_the_others_within_seconds_with_a_nonzero_stat
             "center",
         ),
     );
-    let out = d.path().join("out");
-    let mut child = mpirun(3, &["prune", &p, "--out", out.to_str().unwrap(), "--quiet"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("mpirun (openmpi-bin) must be on PATH to test the `mpi` feature");
+    kill_rank_1_after(d.path(), "prune", &p, Duration::from_secs(2));
+}
+
+/// Run `command problem` on 3 ranks, SIGKILL rank 1 after `after`: mpirun must exit non-zero
+/// within 15 s, leaving no rank behind.
+fn kill_rank_1_after(dir: &Path, command: &str, problem: &str, after: Duration) {
+    let out = dir.join("out");
+    let mut child = mpirun(
+        3,
+        &[command, problem, "--out", out.to_str().unwrap(), "--quiet"],
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::piped())
+    .spawn()
+    .expect("mpirun (openmpi-bin) must be on PATH to test the `mpi` feature");
     let t = Instant::now();
     let mut ranks = Vec::new();
     while ranks.len() < 3 && t.elapsed() < Duration::from_secs(60) {
@@ -378,7 +387,7 @@ fn killing_one_rank_mid_prune_ends_the_others_within_seconds_with_a_nonzero_stat
         kill_all(&mut child, &ranks);
         panic!("mpirun did not start 3 ranks in 60 s: {ranks:?}");
     }
-    std::thread::sleep(Duration::from_secs(2));
+    std::thread::sleep(after);
     assert!(
         child.try_wait().unwrap().is_none(),
         "the run ended before a rank was killed; make the problem bigger"
@@ -406,6 +415,35 @@ fn killing_one_rank_mid_prune_ends_the_others_within_seconds_with_a_nonzero_stat
     }
     assert!(alive.is_empty(), "ranks {alive:?} outlived mpirun");
     assert!(waited < Duration::from_secs(15), "took {waited:?} to end");
+}
+
+#[test]
+fn killing_one_rank_mid_solve_ends_the_others_within_seconds_with_a_nonzero_status() {
+    // A distributed analysis of 512 k elements to 1e-12 (tens of seconds on 3 ranks), killed
+    // after 4 s, in its CG iterations (the model is built in about a second).
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(
+        d.path(),
+        "big.toml",
+        r#"
+material = "Al6061"
+[domain]
+box = { min = [0, 0, 0], max = [160, 80, 40] }
+voxel = 1.0
+[[support]]
+name = "wall"
+region = { box = { min = [-0.5, -1, -1], max = [0.5, 81, 41] } }
+[[load]]
+name = "tip"
+region = { box = { min = [159.5, -1, -1], max = [161, 81, 41] } }
+force = [0, -100, 0]
+[solver]
+layout = "sparse"
+method = "multigrid"
+tolerance = 1e-12
+"#,
+    );
+    kill_rank_1_after(d.path(), "analyze", &p, Duration::from_secs(4));
 }
 
 /// The body of [`the_collectives_of_mpi_ranks_match_their_definitions_on_3_ranks`] on each rank.

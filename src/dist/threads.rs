@@ -23,10 +23,13 @@ enum Kind {
     Halo,
 }
 
+/// The queues of messages, by (sender, receiver, mailbox).
+type Mail = HashMap<(usize, usize, Kind), VecDeque<Vec<u8>>>;
+
 /// What the ranks of one group share.
 #[derive(Default)]
 struct Shared {
-    mail: Mutex<HashMap<(usize, usize, Kind), VecDeque<Vec<u8>>>>,
+    mail: Mutex<Mail>,
     arrived: Condvar,
     failed: AtomicBool,
 }

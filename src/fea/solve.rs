@@ -353,9 +353,17 @@ impl<'m> Core<'m> {
                         .and_then(|w| w.cases.get(c))
                         .map(|w| w.displacement.as_slice())
                         .filter(|w| w.len() == n);
+                    let cpu = crate::dist::cpu_seconds();
                     let r = sys.solve(f, x0, opts).map_err(|e| {
                         Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
                     })?;
+                    log::debug!(
+                        "sparse solve: {} elements, {} CG iterations, process CPU {:.3} ms per \
+                         iteration",
+                        sys.hierarchy().fine().num_elems(),
+                        r.iterations,
+                        1e3 * (crate::dist::cpu_seconds() - cpu) / r.iterations.max(1) as f64
+                    );
                     residuals.push(Some(r.relative_residual));
                     cases.push((r.displacement, r.iterations));
                 }

@@ -264,8 +264,8 @@ impl<'c> DistributedSystem<'c> {
         }
         let peers: Vec<Peer> = peers.into_values().collect();
         let (mut deep, mut shared_list, mut rest) = (Vec::new(), Vec::new(), Vec::new());
-        for k in 0..nodes {
-            if shared[k] {
+        for (k, &is_shared) in shared.iter().enumerate() {
+            if is_shared {
                 shared_list.push(k as u32);
                 continue;
             }
@@ -787,8 +787,8 @@ impl<'c> DistributedSystem<'c> {
         }
         let ng = root.h.fine().num_dofs();
         let mut b = vec![0.0; ng];
-        for r in 0..n {
-            let part = if r == 0 { bc } else { &bufs[r][..] };
+        for (r, buf) in bufs.iter().enumerate() {
+            let part = if r == 0 { bc } else { &buf[..] };
             unpack(&mut b, d, &root.nodes[r], part, true);
         }
         let mut z = vec![0.0; ng];
