@@ -1,8 +1,12 @@
 //! `mpirun -np N feasible prune …` (feature `mpi`) against one process: the same maximal
 //! element bit for bit and the same files on 1 to 4 ranks, on a box, a grid whose cells do not
 //! divide evenly by the rank count, a mesh domain and a certified (inner, rank-0) constraint;
-//! a killed rank or an error on one rank ends every rank within seconds; and the communicator's
-//! collectives on 3 ranks (this test binary launched by `mpirun`) against their definitions.
+//! `mpirun -np N feasible analyze …` distributed over 1 to 4 ranks (a sparse box whose cells do
+//! not divide by N, a mesh domain) against one process: compliance to 1e-10, every number of
+//! analysis.json and every array of analysis.vti to 1e-9; a killed rank (mid-prune, mid-solve)
+//! or an error on one rank ends every rank within seconds; and the communicator's collectives,
+//! its halo exchange and the distributed sparse solver on 3 ranks (this test binary launched by
+//! `mpirun`) against their definitions and the serial solver.
 //!
 //! Open MPI is kept on this machine: shared memory and self only (`btl = self,vader`, the `ob1`
 //! layer, no UCX), its runtime on the loopback interface; `--oversubscribe` lets 3 and 4 ranks
