@@ -77,12 +77,14 @@ struct RankSolve {
     ghosts: usize,
     neighbours: Vec<usize>,
     levels: usize,
+    decomposed: usize,
 }
 
-fn solve_on(comm: &dyn Communicator, model: &Model, scale: &[f64]) -> RankSolve {
-    let mut sys = DistributedSystem::new(comm, model, &model.options.multigrid)
-        .unwrap()
-        .expect("large enough to distribute");
+fn solve_on(comm: &dyn Communicator, model: &Model, scale: &[f64], min_piece: usize) -> RankSolve {
+    let mut sys =
+        DistributedSystem::with_min_piece(comm, model, &model.options.multigrid, min_piece)
+            .unwrap()
+            .expect("large enough to distribute");
     sys.set_design(&sys.gather_elems(scale)).unwrap();
     let f = sys.gather_dofs(&force(model, scale));
     let (x, iterations, residual) = sys.solve(&f, None, &model.options).unwrap();
@@ -95,6 +97,7 @@ fn solve_on(comm: &dyn Communicator, model: &Model, scale: &[f64]) -> RankSolve 
         ghosts: sys.ghosts(),
         neighbours: sys.neighbours(),
         levels: sys.num_levels(),
+        decomposed: sys.decomposed_levels(),
     }
 }
 
@@ -106,14 +109,15 @@ fn max_rel_diff(a: &[f64], b: &[f64]) -> f64 {
         / m
 }
 
-/// On 1 to 4 ranks, a 3D bracket of 19×15×7 cells (1,442 active) and a 2D one of 45×33: the
+/// On 1 to 4 ranks, with the fine level alone decomposed and with every level but the coarsest,
+/// a 3D bracket of 19×15×7 cells (1,442 active) and a 2D one of 45×33: the
 /// compliance agrees with the serial sparse solve to 1e-10 and the displacements to 1e-9 of
 /// the largest, at the same number of iterations (±1), with the elements split ⌊E/N⌋/⌈E/N⌉,
 /// every node owned by exactly one rank, ghosts on every rank but 0, and the neighbour relation
 /// symmetric.
 #[test]
 fn distributed_solves_on_1_to_4_ranks_match_the_serial_sparse_solve() {
-    for dims in [[19usize, 15, 7], [45, 33, 1]] {
+    for dims in [[19usize, 15, 7], [45, 33, 1], [27, 21, 9]] {
         let (model, scale) = bracket(dims);
         let f = force(&model, &scale);
         let mut serial = ActiveSystem::new(&model, &model.options.multigrid).unwrap();
@@ -128,13 +132,22 @@ fn distributed_solves_on_1_to_4_ranks_match_the_serial_sparse_solve() {
             serial.num_levels()
         );
         assert!(serial.num_levels() >= 3);
-        for n in 1..=4 {
-            let ranks = Threads::run(n, |c| solve_on(c, &model, &scale));
+        // The fine level alone decomposed (the default on grids this small), and every level
+        // but the coarsest.
+        for (n, min_piece) in (1..=4).flat_map(|n| [(n, usize::MAX), (n, 1)]) {
+            let ranks = Threads::run(n, |c| solve_on(c, &model, &scale, min_piece));
+            let want = if min_piece == 1 {
+                serial.num_levels() - 1
+            } else {
+                1
+            };
+            assert_eq!(ranks[0].decomposed, want, "{n} ranks");
             let u = &ranks[0].u;
             let c: f64 = f.iter().zip(u).map(|(a, b)| a * b).sum();
             let diff = max_rel_diff(&s.displacement, u);
             eprintln!(
-                "  {n} ranks: {c} in {} it (rel {:e}), displacement diff {diff:e}, ghosts {:?}",
+                "  {n} ranks, {want} decomposed: {c} in {} it (rel {:e}), displacement diff \
+                 {diff:e}, ghosts {:?}",
                 ranks[0].iterations,
                 ((c - cs) / cs).abs(),
                 ranks.iter().map(|r| r.ghosts).collect::<Vec<_>>()
@@ -215,7 +228,12 @@ fn the_distributed_system_on_one_serial_rank_has_no_neighbours_and_solves_alike(
     let mut serial = ActiveSystem::new(&model, &model.options.multigrid).unwrap();
     serial.set_design(&scale).unwrap();
     let s = serial.solve(&f, None, &model.options).unwrap();
-    let r = solve_on(&Serial, &model, &scale);
+    let r = solve_on(
+        &Serial,
+        &model,
+        &scale,
+        feasible::fea::active::distributed::MIN_PIECE,
+    );
     assert!(r.neighbours.is_empty() && r.ghosts == 0);
     assert!(max_rel_diff(&s.displacement, &r.u) < 1e-9);
     assert!(r.iterations.abs_diff(s.iterations) <= 1);

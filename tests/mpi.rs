@@ -796,17 +796,26 @@ fn halos_and_solver_on_this_rank() {
     let mut serial = ActiveSystem::new(&model, &opts.multigrid).unwrap();
     serial.set_design(&scale).unwrap();
     let s = serial.solve(&f, None, &opts).unwrap();
-    let mut sys = DistributedSystem::new(&*comm, &model, &opts.multigrid)
-        .unwrap()
-        .unwrap();
-    sys.set_design(&sys.gather_elems(&scale)).unwrap();
-    let (x, it, _) = sys.solve(&sys.gather_dofs(&f), None, &opts).unwrap();
-    let u = sys.to_box(&x);
-    let c: f64 = f.iter().zip(&u).map(|(p, q)| p * q).sum();
     let c1: f64 = f.iter().zip(&s.displacement).map(|(p, q)| p * q).sum();
-    assert!(((c - c1) / c1).abs() < 1e-10, "{c} vs {c1}");
-    assert!(it.abs_diff(s.iterations) <= 1, "{it} vs {}", s.iterations);
-    assert!(sys.traffic().messages > 0);
+    // The fine level alone decomposed, and every level but the coarsest.
+    for min_piece in [usize::MAX, 1] {
+        let mut sys = DistributedSystem::with_min_piece(&*comm, &model, &opts.multigrid, min_piece)
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            sys.decomposed_levels() > 1,
+            min_piece == 1,
+            "{}",
+            sys.decomposed_levels()
+        );
+        sys.set_design(&sys.gather_elems(&scale)).unwrap();
+        let (x, it, _) = sys.solve(&sys.gather_dofs(&f), None, &opts).unwrap();
+        let u = sys.to_box(&x);
+        let c: f64 = f.iter().zip(&u).map(|(p, q)| p * q).sum();
+        assert!(((c - c1) / c1).abs() < 1e-10, "{c} vs {c1}");
+        assert!(it.abs_diff(s.iterations) <= 1, "{it} vs {}", s.iterations);
+        assert!(sys.traffic().messages > 0);
+    }
     comm.barrier();
 }
 

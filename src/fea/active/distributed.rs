@@ -22,18 +22,25 @@
 //! are computed; (4) each owner adds the partials it received in rank order (its own first:
 //! it is the lowest toucher). Identity rows at supports, zeros at ghosts.
 //!
-//! Multigrid: the fine level is smoothed distributed (the same Chebyshev–Jacobi or Jacobi as
-//! [`crate::fea::active::ActiveHierarchy`], its eigenvalue estimate started from the same box-
-//! indexed vector with distributed dot products). The first coarse level and everything below
-//! it live on rank 0 (agglomeration): each rank restricts its residual onto the parents of its
-//! elements, rank 0 adds the pieces (in rank order), runs the serial V-cycle of
-//! [`ActiveHierarchy::with_root_matrices`] from there, and sends each rank the coarse
-//! correction at its coarse nodes. The first coarse level's Galerkin matrices are computed
-//! where the fine elements are (per coarse element, the sum over this rank's children, in
-//! f64) and added on rank 0, so the coarse operator is the serial one up to the rounding of
-//! that sum. PCG is [`crate::fea::solve::pcg_system`] with distributed dot products: with the
-//! same preconditioner up to rounding, iteration counts match one process and the solution
-//! agrees to the solver tolerance.
+//! Multigrid: the fine level and the coarse levels that still hold at least
+//! [`MIN_PIECE`] elements per rank (and are not the coarsest) are *pieces*: decomposed the
+//! same way, each rank keeping the parents of its elements of the level below (a Z-order range
+//! stays compact), with the same ownership rule (a coarse element is held by every rank that
+//! holds one of its children) and the same halo operator. A coarse piece's element matrices
+//! are this rank's partial Galerkin sums (over its own children): the Galerkin product is linear
+//! in the children, so the operator's additive halo sums them to the serial coarse operator, and
+//! no coarse element needs to be moved. Each piece is smoothed as
+//! [`crate::fea::active::ActiveHierarchy`] smooths the level (the same Chebyshev–Jacobi, its
+//! λ_max estimate started from the same box-indexed vector, with distributed dot products);
+//! restriction is local plus a partial-sum exchange, prolongation a ghost exchange plus local.
+//! The first level below the pieces and everything under it live on rank 0 (agglomeration):
+//! each rank restricts its residual onto the parents of its last piece's elements, rank 0 adds
+//! the pieces (in rank order), runs the serial V-cycle of
+//! [`ActiveHierarchy::with_root_matrices`] from there, and sends each rank the correction at
+//! its coarse nodes. That level's Galerkin matrices are computed where the children are (in
+//! f64) and added on rank 0. So the coarse operators are the serial ones up to the rounding of
+//! the split sums, and PCG ([`crate::fea::solve::pcg_system`] with distributed dot products)
+//! takes the iterations of one process and agrees with it to the solver tolerance.
 //!
 //! Sources: the additive (assembled-by-owner) halo of element-partitioned finite elements, as
 //! in PETSc's `DMDA`/`MatAssembly` with `ADD_VALUES`; agglomeration of coarse levels as in
@@ -47,7 +54,9 @@ use std::ops::Range;
 use crate::dist::{Communicator, Reduce, equal_split, part_of};
 use crate::error::{Error, Result};
 use crate::fea::active::bricks::BrickSet;
-use crate::fea::active::galerkin::{FirstLevel, Interpolation};
+use crate::fea::active::galerkin::{
+    FirstLevel, Interpolation, matrices_from_level, matrices_from_level_as,
+};
 use crate::fea::active::hierarchy::{ActiveHierarchy, box_dof};
 use crate::fea::active::kernel::{self, Matrices};
 use crate::fea::active::level::{ActiveLevel, NONE, corner};
@@ -93,21 +102,19 @@ struct Root {
     holders: Vec<u8>,
 }
 
-/// The sparse system of one rank of a distributed solve (see the module documentation).
-pub struct DistributedSystem<'c> {
-    comm: &'c dyn Communicator,
-    opts: MultigridOptions,
-    /// The element range of every rank.
-    ranges: Vec<Range<usize>>,
-    /// This rank's elements and their nodes.
+/// The fewest elements per rank a coarse level must hold to be decomposed rather than
+/// agglomerated on rank 0.
+pub const MIN_PIECE: usize = 4096;
+
+/// One decomposed level on this rank: its elements and nodes, ownership, halo lists and
+/// smoother.
+struct Piece {
     level: ActiveLevel,
-    ke: Vec<f64>,
-    scale: Vec<f64>,
     /// Per local node: whether this rank owns it.
     owned: Vec<bool>,
-    /// Per local dof: fixed by a support.
+    /// Per local dof: fixed by a support (fine level) or dead (coarse: no stiffness).
     fixed: Vec<bool>,
-    /// Per local dof: fixed or a ghost (held at zero in every vector).
+    /// Per local dof: fixed, dead or a ghost (held at zero in every vector).
     mask: Vec<bool>,
     masked: Vec<usize>,
     peers: Vec<Peer>,
@@ -117,16 +124,163 @@ pub struct DistributedSystem<'c> {
     rest: Vec<u32>,
     inv_diag: Vec<f32>,
     bounds: Bounds,
-    /// The parents of this rank's elements and their nodes.
-    coarse: ActiveLevel,
-    coarse_mask: Vec<bool>,
-    children: Vec<[u32; 8]>,
+    /// This rank's partial element matrices (coarse pieces; empty on the fine level).
+    mats: Vec<f32>,
+    dir: Vec<f64>,
+}
+
+impl Piece {
+    /// The piece of `level` (this rank's elements and their nodes): a node belongs to the lowest
+    /// rank that holds one of its elements; `holders(cell, out)` appends the ranks holding the
+    /// level's element at `cell` (none where it is not active anywhere).
+    fn new(
+        level: ActiveLevel,
+        me: usize,
+        holders: &dyn Fn([usize; 3], &mut Vec<usize>),
+        fixed: Vec<bool>,
+    ) -> Self {
+        let d = level.lat.dim;
+        let nn = level.lat.nodes_per_elem();
+        let nodes = level.num_nodes();
+        let mut owned = vec![false; nodes];
+        let mut shared = vec![false; nodes];
+        let mut peers: BTreeMap<usize, Peer> = BTreeMap::new();
+        let new_peer = |rank| Peer {
+            rank,
+            mine: Vec::new(),
+            theirs: Vec::new(),
+        };
+        let mut touch = Vec::new();
+        for (k, &c) in level.node_cells.iter().enumerate() {
+            let c = c.map(|v| v as usize);
+            touch.clear();
+            for l in 0..nn {
+                let o = corner(l);
+                if (0..3).any(|a| c[a] < o[a]) {
+                    continue;
+                }
+                holders([c[0] - o[0], c[1] - o[1], c[2] - o[2]], &mut touch);
+            }
+            touch.sort_unstable();
+            touch.dedup();
+            let owner = touch.first().copied().unwrap_or(me);
+            owned[k] = owner == me;
+            shared[k] = touch.len() > 1;
+            if owner == me {
+                for &q in touch.iter().filter(|&&q| q != me) {
+                    peers
+                        .entry(q)
+                        .or_insert_with(|| new_peer(q))
+                        .mine
+                        .push(k as u32);
+                }
+            } else {
+                peers
+                    .entry(owner)
+                    .or_insert_with(|| new_peer(owner))
+                    .theirs
+                    .push(k as u32);
+            }
+        }
+        let (mut deep, mut shared_list, mut rest) = (Vec::new(), Vec::new(), Vec::new());
+        for (k, &is_shared) in shared.iter().enumerate() {
+            if is_shared {
+                shared_list.push(k as u32);
+                continue;
+            }
+            let needs_ghost = level.incidence[k][..nn].iter().any(|&e| {
+                e != NONE
+                    && level.conn[e as usize][..nn]
+                        .iter()
+                        .any(|&m| !owned[m as usize])
+            });
+            if needs_ghost {
+                rest.push(k as u32);
+            } else {
+                deep.push(k as u32);
+            }
+        }
+        let mut piece = Self {
+            level,
+            owned,
+            fixed,
+            mask: Vec::new(),
+            masked: Vec::new(),
+            peers: peers.into_values().collect(),
+            deep,
+            shared: shared_list,
+            rest,
+            inv_diag: Vec::new(),
+            bounds: Bounds::from_estimate(1.0),
+            mats: Vec::new(),
+            dir: Vec::new(),
+        };
+        debug_assert_eq!(piece.fixed.len(), d * nodes);
+        piece.set_mask();
+        piece
+    }
+
+    /// The mask from the fixed (or dead) dofs and the ghosts.
+    fn set_mask(&mut self) {
+        let d = self.level.lat.dim;
+        self.mask = (0..self.fixed.len())
+            .map(|i| self.fixed[i] || !self.owned[i / d])
+            .collect();
+        self.masked = (0..self.mask.len()).filter(|&i| self.mask[i]).collect();
+    }
+
+    fn owned_count(&self) -> u64 {
+        self.owned.iter().filter(|&&o| o).count() as u64
+    }
+}
+
+/// The ranks holding the element at `cell` of level `depth` (0: the fine level): the owners of
+/// its fine descendants.
+fn holders_at(
+    global: &BrickSet,
+    ranges: &[Range<usize>],
+    nn: usize,
+    depth: usize,
+    cell: [usize; 3],
+    out: &mut Vec<usize>,
+) {
+    if depth == 0 {
+        if let Some(g) = global.rank(cell) {
+            let r = part_of(ranges, g);
+            if !out.contains(&r) {
+                out.push(r);
+            }
+        }
+        return;
+    }
+    for p in 0..nn {
+        let o = corner(p);
+        let child = [2 * cell[0] + o[0], 2 * cell[1] + o[1], 2 * cell[2] + o[2]];
+        holders_at(global, ranges, nn, depth - 1, child, out);
+    }
+}
+
+/// The sparse system of one rank of a distributed solve (see the module documentation).
+pub struct DistributedSystem<'c> {
+    comm: &'c dyn Communicator,
+    opts: MultigridOptions,
+    /// The element range of every rank.
+    ranges: Vec<Range<usize>>,
+    /// The decomposed levels, finest first.
+    pieces: Vec<Piece>,
+    /// The parents of the last piece's elements: the level gathered on rank 0.
+    agg: ActiveLevel,
+    /// `children[l]`: per element of local level `l + 1` (a piece or `agg`), its children in
+    /// piece `l`.
+    children: Vec<Vec<[u32; 8]>>,
+    /// `transfers[l]`: between piece `l` and local level `l + 1`.
+    transfers: Vec<Transfer>,
+    ke: Vec<f64>,
+    scale: Vec<f64>,
     patterns: Vec<u32>,
-    transfer: Transfer,
     interp: Interpolation,
     first: FirstLevel,
     root: Option<Root>,
-    dir: Vec<f64>,
     traffic: Cell<Traffic>,
     built_for: Vec<f64>,
     global_nodes: u64,
@@ -183,6 +337,17 @@ impl<'c> DistributedSystem<'c> {
         model: &Model,
         opts: &MultigridOptions,
     ) -> Result<Option<Self>> {
+        Self::with_min_piece(comm, model, opts, MIN_PIECE)
+    }
+
+    /// [`DistributedSystem::new`], decomposing coarse levels while they hold at least
+    /// `min_piece` elements per rank (1: every level that is not the coarsest).
+    pub fn with_min_piece(
+        comm: &'c dyn Communicator,
+        model: &Model,
+        opts: &MultigridOptions,
+        min_piece: usize,
+    ) -> Result<Option<Self>> {
         let lat = model.lattice;
         let global = match &model.active {
             Some(a) => BrickSet::from_mask(lat.dim, lat.elems, a),
@@ -195,13 +360,15 @@ impl<'c> DistributedSystem<'c> {
             &model.element.stiffness,
             |i| model.fixed_mask[i],
             opts,
+            min_piece,
         )
     }
 
     /// This rank's part of the system of the active elements `global` (the same set on every
     /// rank) on `lat`, with shared element matrix `ke` and box dof `i` fixed where
-    /// `fixed(i)`; `None` as in [`DistributedSystem::new`]. Every rank must call it (it
-    /// communicates).
+    /// `fixed(i)`; coarse levels are decomposed while they hold at least `min_piece` elements
+    /// per rank ([`MIN_PIECE`] from [`DistributedSystem::new`]). `None` as in
+    /// [`DistributedSystem::new`]. Every rank must call it (it communicates).
     pub fn from_parts(
         comm: &'c dyn Communicator,
         lat: Lattice,
@@ -209,6 +376,7 @@ impl<'c> DistributedSystem<'c> {
         ke: &[f64],
         fixed: impl Fn(usize) -> bool,
         opts: &MultigridOptions,
+        min_piece: usize,
     ) -> Result<Option<Self>> {
         let (me, n) = (comm.rank(), comm.size());
         let d = lat.dim;
@@ -216,78 +384,9 @@ impl<'c> DistributedSystem<'c> {
         let ranges = equal_split(global.len(), n);
         let mine = BrickSet::from_cells(d, global.cells_in(ranges[me].clone()));
         let level = ActiveLevel::new(lat, mine)?;
-        let nodes = level.num_nodes();
-        // Owners and touchers of every local node.
-        let mut owned = vec![false; nodes];
-        let mut shared = vec![false; nodes];
-        let mut peers: BTreeMap<usize, Peer> = BTreeMap::new();
-        let new_peer = |rank| Peer {
-            rank,
-            mine: Vec::new(),
-            theirs: Vec::new(),
-        };
-        for (k, &c) in level.node_cells.iter().enumerate() {
-            let c = c.map(|v| v as usize);
-            let mut touch = [usize::MAX; 8];
-            let mut t = 0;
-            for l in 0..nn {
-                let o = corner(l);
-                if (0..3).any(|a| c[a] < o[a]) {
-                    continue;
-                }
-                if let Some(g) = global.rank([c[0] - o[0], c[1] - o[1], c[2] - o[2]]) {
-                    let r = part_of(&ranges, g);
-                    if !touch[..t].contains(&r) {
-                        touch[t] = r;
-                        t += 1;
-                    }
-                }
-            }
-            let owner = touch[..t].iter().copied().min().unwrap_or(me);
-            owned[k] = owner == me;
-            shared[k] = t > 1;
-            if owner == me {
-                for &q in touch[..t].iter().filter(|&&q| q != me) {
-                    peers
-                        .entry(q)
-                        .or_insert_with(|| new_peer(q))
-                        .mine
-                        .push(k as u32);
-                }
-            } else {
-                peers
-                    .entry(owner)
-                    .or_insert_with(|| new_peer(owner))
-                    .theirs
-                    .push(k as u32);
-            }
-        }
-        let peers: Vec<Peer> = peers.into_values().collect();
-        let (mut deep, mut shared_list, mut rest) = (Vec::new(), Vec::new(), Vec::new());
-        for (k, &is_shared) in shared.iter().enumerate() {
-            if is_shared {
-                shared_list.push(k as u32);
-                continue;
-            }
-            let needs_ghost = level.incidence[k][..nn].iter().any(|&e| {
-                e != NONE
-                    && level.conn[e as usize][..nn]
-                        .iter()
-                        .any(|&m| !owned[m as usize])
-            });
-            if needs_ghost {
-                rest.push(k as u32);
-            } else {
-                deep.push(k as u32);
-            }
-        }
-        let fixed_local: Vec<bool> = (0..d * nodes)
+        let fixed_local: Vec<bool> = (0..level.num_dofs())
             .map(|i| fixed(d * level.node_box(i / d) + i % d))
             .collect();
-        let mask: Vec<bool> = (0..d * nodes)
-            .map(|i| fixed_local[i] || !owned[i / d])
-            .collect();
-        let masked = (0..mask.len()).filter(|&i| mask[i]).collect();
         let patterns: Vec<u32> = level
             .conn
             .iter()
@@ -297,31 +396,70 @@ impl<'c> DistributedSystem<'c> {
                     .fold(0u32, |p, l| p | (1 << l))
             })
             .collect();
+        let fine = Piece::new(
+            level,
+            me,
+            &|c, out| holders_at(global, &ranges, nn, 0, c, out),
+            fixed_local,
+        );
+        let global_count = |p: &Piece| {
+            let mut c = [p.owned_count()];
+            comm.allreduce_u64(&mut c, Reduce::Sum);
+            c[0]
+        };
+        let global_nodes = global_count(&fine);
         // The first coarse level exists by the serial hierarchy's rule, decided globally.
-        let mut count = [owned.iter().filter(|&&o| o).count() as u64];
-        comm.allreduce_u64(&mut count, Reduce::Sum);
-        let global_nodes = count[0];
         if d as u64 * global_nodes <= opts.max_coarse_dofs as u64 || lat.coarsened() == lat {
             return Ok(None);
         }
-        let level1 = if me == 0 {
-            Some(ActiveLevel::new(lat.coarsened(), global.parents())?)
+        // Coarse levels: decomposed while large enough, then agglomerated (level `k`).
+        let mut pieces = vec![fine];
+        let mut children = Vec::new();
+        let mut transfers = Vec::new();
+        let mut global_sets = vec![global.parents()];
+        let mut nodes_above = global_nodes;
+        let agg = loop {
+            let l = pieces.len();
+            let last = &pieces[l - 1];
+            let coarse = last.level.coarsened()?;
+            children.push(last.level.children_of(&coarse));
+            transfers.push(Transfer::new(&last.level, &coarse)?);
+            let set = &global_sets[l - 1];
+            let clat = coarse.lat;
+            let nd = coarse.num_dofs();
+            let piece = Piece::new(
+                coarse,
+                me,
+                &|c, out| holders_at(global, &ranges, nn, l, c, out),
+                vec![false; nd],
+            );
+            let nodes = global_count(&piece);
+            let decompose = set.len() >= min_piece.saturating_mul(n)
+                && d as u64 * nodes > opts.max_coarse_dofs as u64
+                && clat.coarsened() != clat
+                && nodes < nodes_above;
+            if nodes >= nodes_above && l == 1 {
+                return Ok(None);
+            }
+            if !decompose {
+                break piece.level;
+            }
+            nodes_above = nodes;
+            let next = set.parents();
+            global_sets.push(next);
+            pieces.push(piece);
+        };
+        let k = pieces.len();
+        let level_k = if me == 0 {
+            Some(ActiveLevel::new(agg.lat, global_sets[k - 1].clone())?)
         } else {
             None
         };
-        let mut coarse_nodes = [level1.as_ref().map_or(0, |l| l.num_nodes() as u64)];
-        comm.allreduce_u64(&mut coarse_nodes, Reduce::Max);
-        if coarse_nodes[0] >= global_nodes {
-            return Ok(None);
-        }
-        let coarse = level.coarsened()?;
-        let children = level.children_of(&coarse);
-        let transfer = Transfer::new(&level, &coarse)?;
         // Rank 0 numbers every rank's coarse nodes and elements globally.
-        let node_parts = comm.gather_bytes(&cells_to_bytes(&coarse.node_cells));
-        let elem_parts = comm.gather_bytes(&cells_to_bytes(&coarse.elem_cells));
-        let root = match (level1, node_parts, elem_parts) {
-            (Some(l1), Some(np), Some(ep)) => {
+        let node_parts = comm.gather_bytes(&cells_to_bytes(&agg.node_cells));
+        let elem_parts = comm.gather_bytes(&cells_to_bytes(&agg.elem_cells));
+        let root = match (level_k, node_parts, elem_parts) {
+            (Some(lk), Some(np), Some(ep)) => {
                 let index = |set: &BrickSet, parts: Vec<Vec<u8>>| -> Result<Vec<Vec<u32>>> {
                     parts
                         .iter()
@@ -340,16 +478,16 @@ impl<'c> DistributedSystem<'c> {
                         })
                         .collect()
                 };
-                let nodes = index(&l1.nodes, np)?;
-                let elems = index(&l1.elems, ep)?;
-                let mut holders = vec![0u8; l1.num_elems()];
+                let nodes = index(&lk.nodes, np)?;
+                let elems = index(&lk.elems, ep)?;
+                let mut holders = vec![0u8; lk.num_elems()];
                 for part in &elems {
                     for &g in part {
                         holders[g as usize] = holders[g as usize].saturating_add(1);
                     }
                 }
                 Some(Root {
-                    h: ActiveHierarchy::with_root_matrices(l1, opts)?,
+                    h: ActiveHierarchy::with_root_matrices(lk, opts)?,
                     nodes,
                     elems,
                     holders,
@@ -363,28 +501,16 @@ impl<'c> DistributedSystem<'c> {
             comm,
             opts: *opts,
             ranges,
-            coarse_mask: vec![false; coarse.num_dofs()],
-            coarse,
+            pieces,
+            agg,
             children,
+            transfers,
+            ke: ke.to_vec(),
+            scale: Vec::new(),
             patterns,
-            transfer,
             interp,
             first,
             root,
-            ke: ke.to_vec(),
-            scale: Vec::new(),
-            owned,
-            fixed: fixed_local,
-            mask,
-            masked,
-            peers,
-            deep,
-            shared: shared_list,
-            rest,
-            inv_diag: Vec::new(),
-            bounds: Bounds::from_estimate(1.0),
-            level,
-            dir: Vec::new(),
             traffic: Cell::new(Traffic::default()),
             built_for: Vec::new(),
             global_nodes,
@@ -407,7 +533,7 @@ impl<'c> DistributedSystem<'c> {
             per(now.bytes, before.bytes),
             per(now.reductions, before.reductions),
             (crate::dist::cpu_seconds() - cpu) / iterations.max(1) as f64,
-            self.level.num_elems() as f64,
+            self.pieces[0].level.num_elems() as f64,
             self.ghosts() as f64,
         ];
         let bytes: Vec<u8> = mine.iter().flat_map(|v| v.to_le_bytes()).collect();
@@ -451,7 +577,7 @@ impl<'c> DistributedSystem<'c> {
 
     /// This rank's elements and their nodes.
     pub fn level(&self) -> &ActiveLevel {
-        &self.level
+        &self.pieces[0].level
     }
 
     /// The global element range (Z-order ranks) of every rank.
@@ -459,32 +585,37 @@ impl<'c> DistributedSystem<'c> {
         &self.ranges
     }
 
-    /// Per local node, whether this rank owns it.
+    /// Per local node of the fine level, whether this rank owns it.
     pub fn owned(&self) -> &[bool] {
-        &self.owned
+        &self.pieces[0].owned
     }
 
-    /// The neighbour ranks this rank exchanges halos with.
+    /// The neighbour ranks this rank exchanges fine-level halos with.
     pub fn neighbours(&self) -> Vec<usize> {
-        self.peers.iter().map(|p| p.rank).collect()
+        self.pieces[0].peers.iter().map(|p| p.rank).collect()
     }
 
-    /// Ghost nodes held (nodes of this rank's elements owned by another rank).
+    /// Ghost nodes held on the fine level (nodes of this rank's elements owned by another rank).
     pub fn ghosts(&self) -> usize {
-        self.peers.iter().map(|p| p.theirs.len()).sum()
+        self.pieces[0].peers.iter().map(|p| p.theirs.len()).sum()
     }
 
-    /// Number of nodes over all ranks.
+    /// Number of fine-level nodes over all ranks.
     pub fn global_nodes(&self) -> u64 {
         self.global_nodes
     }
 
-    /// Number of levels of the whole hierarchy (the fine one here plus rank 0's), the same on
-    /// every rank.
+    /// Number of decomposed levels (the fine one and the coarse ones above [`MIN_PIECE`]).
+    pub fn decomposed_levels(&self) -> usize {
+        self.pieces.len()
+    }
+
+    /// Number of levels of the whole hierarchy (the decomposed ones plus rank 0's), the same
+    /// on every rank.
     pub fn num_levels(&self) -> usize {
         let mut l = [self.root.as_ref().map_or(0, |r| r.h.num_levels() as u64)];
         self.comm.allreduce_u64(&mut l, Reduce::Max);
-        1 + l[0] as usize
+        self.pieces.len() + l[0] as usize
     }
 
     /// Messages, bytes and reductions sent by this rank so far.
@@ -492,17 +623,23 @@ impl<'c> DistributedSystem<'c> {
         self.traffic.get()
     }
 
-    /// Bytes held by this rank's level, transfer and (rank 0) the agglomerated hierarchy.
+    /// Bytes held by this rank's levels, transfers and (rank 0) the agglomerated hierarchy.
     pub fn bytes(&self) -> usize {
-        let ex: usize = self
-            .peers
+        let pieces: usize = self
+            .pieces
             .iter()
-            .map(|p| 4 * (p.mine.len() + p.theirs.len()))
+            .map(|p| {
+                let ex: usize = p
+                    .peers
+                    .iter()
+                    .map(|q| 4 * (q.mine.len() + q.theirs.len()))
+                    .sum();
+                p.level.bytes() + ex + 4 * p.mats.len()
+            })
             .sum();
-        self.level.bytes()
-            + self.coarse.bytes()
-            + self.transfer.bytes()
-            + ex
+        pieces
+            + self.agg.bytes()
+            + self.transfers.iter().map(Transfer::bytes).sum::<usize>()
             + self.root.as_ref().map_or(0, |r| r.h.bytes())
     }
 
@@ -523,21 +660,23 @@ impl<'c> DistributedSystem<'c> {
         v[0]
     }
 
-    /// Send the partial sums of ghosts in `y` to their owners while `overlap` runs, then add
-    /// the partials received for owned nodes (in rank order, after this rank's own).
-    fn reverse(&self, y: &mut [f64], overlap: &mut dyn FnMut()) {
-        let d = self.level.lat.dim;
-        let bufs: Vec<(usize, Vec<f64>)> = self
+    /// On piece `l`: send the partial sums of ghosts in `y` to their owners while `overlap`
+    /// runs, then add the partials received for owned nodes (in rank order, after this rank's
+    /// own).
+    fn reverse(&self, l: usize, y: &mut [f64], overlap: &mut dyn FnMut()) {
+        let p = &self.pieces[l];
+        let d = p.level.lat.dim;
+        let bufs: Vec<(usize, Vec<f64>)> = p
             .peers
             .iter()
-            .filter(|p| !p.theirs.is_empty())
-            .map(|p| (p.rank, pack(y, d, &p.theirs)))
+            .filter(|q| !q.theirs.is_empty())
+            .map(|q| (q.rank, pack(y, d, &q.theirs)))
             .collect();
-        let mut recv: Vec<(usize, Vec<f64>)> = self
+        let mut recv: Vec<(usize, Vec<f64>)> = p
             .peers
             .iter()
-            .filter(|p| !p.mine.is_empty())
-            .map(|p| (p.rank, vec![0.0; d * p.mine.len()]))
+            .filter(|q| !q.mine.is_empty())
+            .map(|q| (q.rank, vec![0.0; d * q.mine.len()]))
             .collect();
         {
             let sends: Vec<(usize, &[f64])> = bufs.iter().map(|(r, b)| (*r, &b[..])).collect();
@@ -547,84 +686,105 @@ impl<'c> DistributedSystem<'c> {
             self.comm.exchange_f64(&sends, &mut recvs, overlap);
         }
         for (rank, buf) in &recv {
-            if let Some(p) = self.peers.iter().find(|p| p.rank == *rank) {
-                unpack(y, d, &p.mine, buf, true);
+            if let Some(q) = p.peers.iter().find(|q| q.rank == *rank) {
+                unpack(y, d, &q.mine, buf, true);
             }
         }
     }
 
-    fn matrices(&self) -> Matrices<'_> {
-        Matrices::Shared {
-            ke: &self.ke,
-            scale: &self.scale,
-        }
-    }
-
-    /// `y = K x` on the owned rows (identity at supports, zero at ghosts); `x` holds owned
-    /// values and zeros at ghosts. Every rank calls it together.
-    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
-        let d = self.level.lat.dim;
-        let m = self.matrices();
-        let mut xl = x.to_vec();
-        // (1) Ghost values from their owners, while the nodes that need none are computed.
-        let bufs: Vec<(usize, Vec<f64>)> = self
+    /// On piece `l`: the owners' values of the ghosts of `x` into `x` (sent while `overlap`
+    /// runs, which must not read the ghosts).
+    fn forward(&self, l: usize, x: &mut [f64], overlap: &mut dyn FnMut(&[f64])) {
+        let p = &self.pieces[l];
+        let d = p.level.lat.dim;
+        let bufs: Vec<(usize, Vec<f64>)> = p
             .peers
             .iter()
-            .filter(|p| !p.mine.is_empty())
-            .map(|p| (p.rank, pack(x, d, &p.mine)))
+            .filter(|q| !q.mine.is_empty())
+            .map(|q| (q.rank, pack(x, d, &q.mine)))
             .collect();
-        let mut recv: Vec<(usize, Vec<f64>)> = self
+        let mut recv: Vec<(usize, Vec<f64>)> = p
             .peers
             .iter()
-            .filter(|p| !p.theirs.is_empty())
-            .map(|p| (p.rank, vec![0.0; d * p.theirs.len()]))
+            .filter(|q| !q.theirs.is_empty())
+            .map(|q| (q.rank, vec![0.0; d * q.theirs.len()]))
             .collect();
-        let mut out_deep = vec![0.0; d * self.deep.len()];
         {
             let sends: Vec<(usize, &[f64])> = bufs.iter().map(|(r, b)| (*r, &b[..])).collect();
             let mut recvs: Vec<(usize, &mut [f64])> =
                 recv.iter_mut().map(|(r, b)| (*r, &mut b[..])).collect();
             self.count(&sends);
-            let xr = &xl;
-            self.comm.exchange_f64(&sends, &mut recvs, &mut || {
-                kernel::apply_list(&self.level, m, xr, &self.deep, &mut out_deep)
-            });
+            let xr = &*x;
+            self.comm
+                .exchange_f64(&sends, &mut recvs, &mut || overlap(xr));
         }
         for (rank, buf) in &recv {
-            if let Some(p) = self.peers.iter().find(|p| p.rank == *rank) {
-                unpack(&mut xl, d, &p.theirs, buf, false);
+            if let Some(q) = p.peers.iter().find(|q| q.rank == *rank) {
+                unpack(x, d, &q.theirs, buf, false);
             }
         }
-        unpack(y, d, &self.deep, &out_deep, false);
-        // (2) The shared nodes' partial sums.
-        let mut out = vec![0.0; d * self.shared.len()];
-        kernel::apply_list(&self.level, m, &xl, &self.shared, &mut out);
-        unpack(y, d, &self.shared, &out, false);
-        // (3) Partials to the owners while the remaining nodes are computed; (4) added.
-        let mut out_rest = vec![0.0; d * self.rest.len()];
-        self.reverse(y, &mut || {
-            kernel::apply_list(&self.level, m, &xl, &self.rest, &mut out_rest)
+    }
+
+    fn matrices(&self, l: usize) -> Matrices<'_> {
+        if l == 0 {
+            Matrices::Shared {
+                ke: &self.ke,
+                scale: &self.scale,
+            }
+        } else {
+            Matrices::PerElement(&self.pieces[l].mats)
+        }
+    }
+
+    /// `y = K x` on the owned rows of the fine level (identity at supports, zero at ghosts);
+    /// `x` holds owned values and zeros at ghosts. Every rank calls it together.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        self.apply_piece(0, x, y);
+    }
+
+    /// [`DistributedSystem::apply`] on piece `l`.
+    fn apply_piece(&self, l: usize, x: &[f64], y: &mut [f64]) {
+        let p = &self.pieces[l];
+        let d = p.level.lat.dim;
+        let m = self.matrices(l);
+        let mut xl = x.to_vec();
+        // (1) Ghost values from their owners, while the nodes that need none are computed.
+        let mut out_deep = vec![0.0; d * p.deep.len()];
+        self.forward(l, &mut xl, &mut |xr| {
+            kernel::apply_list(&p.level, m, xr, &p.deep, &mut out_deep)
         });
-        unpack(y, d, &self.rest, &out_rest, false);
-        for &i in &self.masked {
-            y[i] = if self.owned[i / d] { x[i] } else { 0.0 };
+        unpack(y, d, &p.deep, &out_deep, false);
+        // (2) The shared nodes' partial sums.
+        let mut out = vec![0.0; d * p.shared.len()];
+        kernel::apply_list(&p.level, m, &xl, &p.shared, &mut out);
+        unpack(y, d, &p.shared, &out, false);
+        // (3) Partials to the owners while the remaining nodes are computed; (4) added.
+        let mut out_rest = vec![0.0; d * p.rest.len()];
+        self.reverse(l, y, &mut || {
+            kernel::apply_list(&p.level, m, &xl, &p.rest, &mut out_rest)
+        });
+        unpack(y, d, &p.rest, &out_rest, false);
+        for &i in &p.masked {
+            y[i] = if p.owned[i / d] { x[i] } else { 0.0 };
         }
     }
 
     /// Per local element, the value of the box element array `v`.
     pub fn gather_elems(&self, v: &[f64]) -> Vec<f64> {
-        (0..self.level.num_elems())
-            .map(|e| v[self.level.elem_box(e)])
+        let level = self.level();
+        (0..level.num_elems())
+            .map(|e| v[level.elem_box(e)])
             .collect()
     }
 
     /// Per local dof, the value of the box dof vector `v` at owned dofs, zero at ghosts.
     pub fn gather_dofs(&self, v: &[f64]) -> Vec<f64> {
-        let d = self.level.lat.dim;
-        (0..self.level.num_dofs())
+        let (level, owned) = (self.level(), self.owned());
+        let d = level.lat.dim;
+        (0..level.num_dofs())
             .map(|i| {
-                if self.owned[i / d] {
-                    v[d * self.level.node_box(i / d) + i % d]
+                if owned[i / d] {
+                    v[d * level.node_box(i / d) + i % d]
                 } else {
                     0.0
                 }
@@ -635,15 +795,16 @@ impl<'c> DistributedSystem<'c> {
     /// The box dof vector of the ranks' local vectors `local` (owned values), on every rank
     /// (zero outside the active set): an all-gather of (box node, values) pairs.
     pub fn to_box(&self, local: &[f64]) -> Vec<f64> {
-        let d = self.level.lat.dim;
+        let (level, owned) = (self.level(), self.owned());
+        let d = level.lat.dim;
         let mut bytes = Vec::new();
-        for k in (0..self.level.num_nodes()).filter(|&k| self.owned[k]) {
-            bytes.extend((self.level.node_box(k) as u64).to_le_bytes());
+        for k in (0..level.num_nodes()).filter(|&k| owned[k]) {
+            bytes.extend((level.node_box(k) as u64).to_le_bytes());
             for a in 0..d {
                 bytes.extend(local[d * k + a].to_le_bytes());
             }
         }
-        let mut out = vec![0.0; self.level.lat.num_dofs()];
+        let mut out = vec![0.0; level.lat.num_dofs()];
         let word = |c: &[u8]| {
             let mut a = [0u8; 8];
             a.copy_from_slice(c);
@@ -661,50 +822,90 @@ impl<'c> DistributedSystem<'c> {
     }
 
     /// Build the numbers for this rank's element scales `scale` (its elements' order; kept if
-    /// unchanged): the fine diagonal and smoother interval, the first coarse level's Galerkin
-    /// matrices (added on rank 0) and rank 0's hierarchy below.
+    /// unchanged): every piece's partial Galerkin matrices, diagonal, dead dofs and smoother
+    /// interval, the agglomerated level's matrices (added on rank 0) and rank 0's hierarchy.
     pub fn set_design(&mut self, scale: &[f64]) -> Result<()> {
         if scale == self.built_for.as_slice() && !scale.is_empty() {
             return Ok(());
         }
         self.built_for.clear();
         self.scale = scale.to_vec();
-        let mut diag = kernel::diagonal(&self.level, self.matrices());
-        self.reverse(&mut diag, &mut || ());
         let factor = match self.opts.smoother {
             Smoother::Jacobi => self.opts.omega,
             Smoother::Chebyshev => 1.0,
         };
-        inverse_diagonal(factor, &diag, &self.mask, &mut self.inv_diag);
-        if self.opts.smoother == Smoother::Chebyshev {
-            let this = &*self;
-            let est = chebyshev::estimate_lambda_max_with(
-                |x, y| this.apply(x, y),
-                &this.inv_diag,
-                &this.mask,
-                |i| box_dof(&this.level, i),
-                |v| this.allsum(v),
-            );
-            self.bounds = Bounds::from_estimate(est);
+        for l in 0..self.pieces.len() {
+            if l == 1 {
+                self.pieces[1].mats = self.first.matrices(
+                    &self.interp,
+                    &self.ke,
+                    &self.children[0],
+                    &self.scale,
+                    &self.patterns,
+                );
+            } else if l > 1 {
+                let m = matrices_from_level(
+                    &self.interp,
+                    &self.children[l - 1],
+                    &self.pieces[l - 1].mats,
+                );
+                self.pieces[l].mats = m;
+            }
+            let mut diag = kernel::diagonal(&self.pieces[l].level, self.matrices(l));
+            self.reverse(l, &mut diag, &mut || ());
+            let p = &mut self.pieces[l];
+            let d = p.level.lat.dim;
+            if l > 0 {
+                // Dead coarse dofs: no stiffness (decided by the owner, from the whole sum).
+                p.fixed = (0..diag.len())
+                    .map(|i| p.owned[i / d] && diag[i] == 0.0)
+                    .collect();
+                p.set_mask();
+            }
+            let mut inv = Vec::new();
+            inverse_diagonal(factor, &diag, &p.mask, &mut inv);
+            p.inv_diag = inv;
+            if self.opts.smoother == Smoother::Chebyshev {
+                let this = &*self;
+                let p = &this.pieces[l];
+                let est = chebyshev::estimate_lambda_max_with(
+                    |x, y| this.apply_piece(l, x, y),
+                    &p.inv_diag,
+                    &p.mask,
+                    |i| box_dof(&p.level, i),
+                    |v| this.allsum(v),
+                );
+                self.pieces[l].bounds = Bounds::from_estimate(est);
+            }
         }
-        let partial = self.first.matrices_as(
-            &self.interp,
-            &self.ke,
-            &self.children,
-            &self.scale,
-            &self.patterns,
-            |v| v,
-        );
+        let k = self.pieces.len();
+        let partial = if k == 1 {
+            self.first.matrices_as(
+                &self.interp,
+                &self.ke,
+                &self.children[0],
+                &self.scale,
+                &self.patterns,
+                |v| v,
+            )
+        } else {
+            matrices_from_level_as(
+                &self.interp,
+                &self.children[k - 1],
+                &self.pieces[k - 1].mats,
+                |v| v,
+            )
+        };
         self.agglomerate(partial)?;
         self.built_for = scale.to_vec();
         Ok(())
     }
 
-    /// Add the ranks' partial first-coarse-level matrices on rank 0 (one rank's message at a
-    /// time) and build rank 0's hierarchy from them.
+    /// Add the ranks' partial matrices of the agglomerated level on rank 0 (one rank's message
+    /// at a time) and build rank 0's hierarchy from them.
     fn agglomerate(&mut self, partial: Vec<f64>) -> Result<()> {
         let me = self.comm.rank();
-        let nd = self.level.lat.dim * self.level.lat.nodes_per_elem();
+        let nd = self.agg.lat.dim * self.agg.lat.nodes_per_elem();
         let nd2 = nd * nd;
         let Some(root) = &mut self.root else {
             let sends = [(0usize, &partial[..])];
@@ -756,7 +957,7 @@ impl<'c> DistributedSystem<'c> {
     /// partial sums): added on rank 0, one V-cycle of its hierarchy, its values at this rank's
     /// coarse nodes sent back.
     fn coarse_correction(&mut self, bc: &[f64]) -> Vec<f64> {
-        let d = self.level.lat.dim;
+        let d = self.agg.lat.dim;
         let mut xc = vec![0.0; bc.len()];
         let Some(root) = &mut self.root else {
             let sends = [(0usize, bc)];
@@ -808,13 +1009,54 @@ impl<'c> DistributedSystem<'c> {
         pack(&z, d, &root.nodes[0])
     }
 
-    fn smoother(&self) -> SmoothLevel<'_> {
+    fn smoother(&self, l: usize) -> SmoothLevel<'_> {
+        let p = &self.pieces[l];
         SmoothLevel {
             smoother: self.opts.smoother,
             sweeps: self.opts.sweeps,
-            bounds: self.bounds,
-            inv_diag: &self.inv_diag,
+            bounds: p.bounds,
+            inv_diag: &p.inv_diag,
         }
+    }
+
+    /// One V-cycle from piece `l` for `b` (owned values): `x` (owned values, zero at ghosts).
+    fn vcycle(&mut self, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
+        let d = self.agg.lat.dim;
+        let mut dir = std::mem::take(&mut self.pieces[l].dir);
+        self.smoother(l)
+            .smooth(|x, y| self.apply_piece(l, x, y), b, x, t, &mut dir, true);
+        self.apply_piece(l, x, t);
+        for (ti, bi) in t.iter_mut().zip(b) {
+            *ti = bi - *ti;
+        }
+        // Local restriction onto the next level's local nodes (partial sums).
+        let next = if l + 1 < self.pieces.len() {
+            &self.pieces[l + 1].level
+        } else {
+            &self.agg
+        };
+        let nc = next.num_dofs();
+        let mut bc = vec![0.0; nc];
+        self.transfers[l].restrict(d, t, &mut bc, &self.pieces[l].mask, &vec![false; nc]);
+        let xc = if l + 1 < self.pieces.len() {
+            // The owners add the partials; then a V-cycle there; then the ghosts' values.
+            self.reverse(l + 1, &mut bc, &mut || ());
+            for &i in &self.pieces[l + 1].masked {
+                bc[i] = 0.0;
+            }
+            let mut xc = vec![0.0; nc];
+            let mut tc = vec![0.0; nc];
+            self.vcycle(l + 1, &bc, &mut xc, &mut tc);
+            self.forward(l + 1, &mut xc, &mut |_| ());
+            xc
+        } else {
+            self.coarse_correction(&bc)
+        };
+        // The mask holds the ghosts too: they stay zero.
+        self.transfers[l].prolong_add(d, &xc, x, &self.pieces[l].mask);
+        self.smoother(l)
+            .smooth(|x, y| self.apply_piece(l, x, y), b, x, t, &mut dir, false);
+        self.pieces[l].dir = dir;
     }
 
     /// PCG for this rank's part `f` of the right-hand side (owned values, zero at supports
@@ -846,30 +1088,10 @@ impl Preconditioned for DistributedSystem<'_> {
         DistributedSystem::apply(self, x, y);
     }
     fn fixed(&self) -> &[usize] {
-        &self.masked
+        &self.pieces[0].masked
     }
     fn precondition(&mut self, r: &[f64], z: &mut [f64], scratch: &mut [f64]) {
-        let d = self.level.lat.dim;
-        let mut dir = std::mem::take(&mut self.dir);
-        self.smoother()
-            .smooth(|x, y| self.apply(x, y), r, z, scratch, &mut dir, true);
-        self.apply(z, scratch);
-        for (t, b) in scratch.iter_mut().zip(r) {
-            *t = b - *t;
-        }
-        let mut bc = vec![0.0; self.coarse.num_dofs()];
-        self.transfer
-            .restrict(d, scratch, &mut bc, &self.fixed, &self.coarse_mask);
-        let xc = self.coarse_correction(&bc);
-        self.transfer.prolong_add(d, &xc, z, &self.fixed);
-        for (k, &o) in self.owned.iter().enumerate() {
-            if !o {
-                z[d * k..d * k + d].fill(0.0);
-            }
-        }
-        self.smoother()
-            .smooth(|x, y| self.apply(x, y), r, z, scratch, &mut dir, false);
-        self.dir = dir;
+        self.vcycle(0, r, z, scratch);
     }
     fn sum(&self, local: f64) -> f64 {
         self.allsum(local)

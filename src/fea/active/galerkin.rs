@@ -191,18 +191,24 @@ pub fn matrices_from_level(
     children: &[[u32; 8]],
     fine: &[f32],
 ) -> Vec<f32> {
+    matrices_from_level_as(interp, children, fine, |v| v as f32)
+}
+
+/// [`matrices_from_level`] stored by `store` from the f64 sums (`f64` for partial sums that
+/// other ranks' parts are added to).
+pub fn matrices_from_level_as<T: Copy + Default + Send>(
+    interp: &Interpolation,
+    children: &[[u32; 8]],
+    fine: &[f32],
+    store: fn(f64) -> T,
+) -> Vec<T> {
     let nd = interp.dim << interp.dim;
-    per_coarse_element(
-        interp.dim,
-        children,
-        |v| v as f32,
-        |p, c, t, k, acc| {
-            for (kv, f) in k.iter_mut().zip(&fine[c * nd * nd..(c + 1) * nd * nd]) {
-                *kv = f64::from(*f);
-            }
-            interp.add_product(p, k, t, acc);
-        },
-    )
+    per_coarse_element(interp.dim, children, store, |p, c, t, k, acc| {
+        for (kv, f) in k.iter_mut().zip(&fine[c * nd * nd..(c + 1) * nd * nd]) {
+            *kv = f64::from(*f);
+        }
+        interp.add_product(p, k, t, acc);
+    })
 }
 
 #[cfg(test)]
