@@ -1,6 +1,6 @@
 //! The sparse system distributed over the ranks of a [`Communicator`]: each rank owns a
-//! contiguous piece of the fine level's Z-order, and the coarse levels are agglomerated on
-//! rank 0.
+//! contiguous piece of the fine level's Z-order (and its parents on the large coarse levels),
+//! and the small coarse levels are agglomerated on rank 0.
 //!
 //! Decomposition (every rank computes it from the replicated brick index, without talking):
 //! - the active elements, in their brick Z-order ([`BrickSet`] rank), are split into N

@@ -11,8 +11,9 @@
 //! - [`galerkin`]: element-wise Galerkin coarse operators;
 //! - [`hierarchy`]: the V-cycle (Chebyshev–Jacobi or Jacobi, Cholesky at the bottom);
 //! - [`system`]: a model's compact system, the box↔compact maps, and PCG;
-//! - [`distributed`]: the same system split over the ranks of a communicator (fine level
-//!   decomposed along the Z-order with a ghost layer, coarse levels agglomerated on rank 0).
+//! - [`distributed`]: the same system split over the ranks of a communicator (levels
+//!   decomposed along the Z-order with a ghost layer, the small coarse ones agglomerated on
+//!   rank 0).
 //!
 //! The dense path ([`crate::fea::multigrid`]) solves the same system on the whole box, holding
 //! the nodes outside by identity rows; it is the sparse path's reference in the tests
