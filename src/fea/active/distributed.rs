@@ -566,12 +566,14 @@ impl<'c> DistributedSystem<'c> {
         let (el, eh, em) = span(&col(4));
         let (_, gh, _) = span(&col(5));
         log::debug!(
-            "distributed solve on {} ranks, {iterations} CG iterations; per iteration and rank:              {ml:.1}–{mh:.1} messages, {bl:.0}–{bh:.0} bytes (mean {bm:.0}), {rh:.0} reductions,              CPU {:.3}–{:.3} ms (mean {:.3}); elements per rank {el:.0}–{eh:.0} (imbalance              max/mean {:.4}), at most {gh:.0} ghost nodes",
+            "distributed solve on {} ranks, {iterations} CG iterations; per iteration and rank:              {ml:.1}–{mh:.1} messages, {bl:.0}–{bh:.0} bytes (mean {bm:.0}), {rh:.0} reductions,              CPU {:.3}–{:.3} ms (mean {:.3}); elements per rank {el:.0}–{eh:.0} (imbalance              max/mean {:.4}), at most {gh:.0} ghost nodes; {} of {} levels decomposed",
             rows.len(),
             1e3 * cl,
             1e3 * ch,
             1e3 * cm,
-            eh / em.max(1.0)
+            eh / em.max(1.0),
+            self.pieces.len(),
+            self.pieces.len() + self.root.as_ref().map_or(0, |r| r.h.num_levels()),
         );
     }
 
