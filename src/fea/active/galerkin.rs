@@ -110,26 +110,6 @@ impl FirstLevel {
         Self { products }
     }
 
-    /// Every coarse level's element matrices into `mats` (entry `l` for level `l ≥ 1`; entry 0
-    /// stays empty): level 1 from the fine scales, each further one from the level below.
-    pub fn levels<T: Entry>(
-        &self,
-        interp: &Interpolation,
-        ke: &[f64],
-        children: &[Vec<[u32; 8]>],
-        scale: &[f64],
-        patterns: &[u32],
-        mats: &mut [Vec<T>],
-    ) {
-        for l in 1..mats.len() {
-            mats[l] = if l == 1 {
-                self.matrices(interp, ke, &children[0], scale, patterns)
-            } else {
-                matrices_from_level(interp, &children[l - 1], &mats[l - 1])
-            };
-        }
-    }
-
     /// Element matrices (stored as `T`, consecutive) of the coarse elements whose children
     /// are `children`, for fine scales `scale` and per-fine-element fixed-dof bit patterns.
     pub fn matrices<T: Entry>(

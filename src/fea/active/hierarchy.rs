@@ -13,7 +13,7 @@
 use faer::sparse::Triplet;
 
 use crate::error::{Error, Result};
-use crate::fea::active::galerkin::{FirstLevel, Interpolation};
+use crate::fea::active::galerkin::{Entry, FirstLevel, Interpolation, matrices_from_level};
 use crate::fea::active::kernel::{self, Matrices};
 use crate::fea::active::level::ActiveLevel;
 use crate::fea::active::transfer::Transfer;
@@ -22,6 +22,13 @@ use crate::fea::multigrid::chebyshev::{self, Bounds};
 use crate::fea::multigrid::{
     MultigridOptions, Precision, SmoothLevel, Smoother, inverse_diagonal, mask_zero,
 };
+
+/// The box index (the lattice's dof numbering) of dof `i` of `level`: the seed of its
+/// smoother's eigenvalue estimate.
+pub(crate) fn box_dof(level: &ActiveLevel, i: usize) -> u64 {
+    let d = level.lat.dim;
+    (d * level.node_box(i / d) + i % d) as u64
+}
 
 /// Work vectors of a coarse level.
 #[derive(Default)]
@@ -39,6 +46,26 @@ struct CoarsePattern {
     slot: Vec<u32>,
 }
 
+/// Every coarse level's element matrices into `mats` (entry `l` for level `l ≥ 1`): level 1
+/// from the fine scales when `first` is given, otherwise (and for every further level) from the
+/// level below, whose entry 0 then holds the given root matrices.
+fn coarse_levels<T: Entry>(
+    first: Option<&FirstLevel>,
+    interp: &Interpolation,
+    ke: &[f64],
+    children: &[Vec<[u32; 8]>],
+    scale: &[f64],
+    patterns: &[u32],
+    mats: &mut [Vec<T>],
+) {
+    for l in 1..mats.len() {
+        mats[l] = match (first, l) {
+            (Some(f), 1) => f.matrices(interp, ke, &children[0], scale, patterns),
+            _ => matrices_from_level(interp, &children[l - 1], &mats[l - 1]),
+        };
+    }
+}
+
 /// The element matrices of the coarse levels, in their storage precision.
 enum CoarseMats {
     Single(Vec<Vec<f32>>),
@@ -49,7 +76,9 @@ enum CoarseMats {
 pub struct ActiveHierarchy {
     opts: MultigridOptions,
     interp: Interpolation,
-    first: FirstLevel,
+    /// The products of the fine element matrix; `None` when level 0's element matrices are
+    /// given ([`ActiveHierarchy::with_root_matrices`]).
+    first: Option<FirstLevel>,
     ke: Vec<f64>,
     levels: Vec<ActiveLevel>,
     /// `children[l]`: per element of level `l + 1`, its children on level `l`.
@@ -83,6 +112,24 @@ impl ActiveHierarchy {
         fixed_mask: Vec<bool>,
         opts: &MultigridOptions,
     ) -> Result<Self> {
+        Self::build(fine, Some(ke), fixed_mask, opts)
+    }
+
+    /// The hierarchy above `root` whose element matrices are given per element
+    /// ([`ActiveHierarchy::set_root_matrices`]) instead of a shared matrix and a design: a
+    /// distributed solve agglomerates its first coarse level onto rank 0 as such a hierarchy.
+    /// Level 0's dead dofs (diagonal 0) are masked like a coarse level's; none is fixed.
+    pub fn with_root_matrices(root: ActiveLevel, opts: &MultigridOptions) -> Result<Self> {
+        let n = root.num_dofs();
+        Self::build(root, None, vec![false; n], opts)
+    }
+
+    fn build(
+        fine: ActiveLevel,
+        ke: Option<&[f64]>,
+        fixed_mask: Vec<bool>,
+        opts: &MultigridOptions,
+    ) -> Result<Self> {
         let d = fine.lat.dim;
         let nn = fine.lat.nodes_per_elem();
         let patterns: Vec<u32> = fine
@@ -111,7 +158,7 @@ impl ActiveHierarchy {
             levels.push(c);
         }
         let interp = Interpolation::new(d);
-        let first = FirstLevel::new(&interp, ke);
+        let first = ke.map(|ke| FirstLevel::new(&interp, ke));
         let nl = levels.len();
         let mut masks = vec![fixed_mask];
         masks.extend(levels[1..].iter().map(|l| vec![false; l.num_dofs()]));
@@ -119,7 +166,7 @@ impl ActiveHierarchy {
             opts: *opts,
             interp,
             first,
-            ke: ke.to_vec(),
+            ke: ke.map(<[f64]>::to_vec).unwrap_or_default(),
             children,
             transfers,
             patterns,
@@ -191,12 +238,38 @@ impl ActiveHierarchy {
 
     /// Build every level's numbers for fine element scales `scale` (the fine level's order).
     pub fn set_design(&mut self, scale: &[f64]) -> Result<()> {
-        let t0 = std::time::Instant::now();
         self.scale.clear();
         self.scale.extend_from_slice(scale);
+        self.set_numbers()
+    }
+
+    /// Build every level's numbers for level 0's element matrices `mats` (single precision,
+    /// `nd × nd` per element of level 0, consecutive) of a [`ActiveHierarchy::with_root_matrices`]
+    /// hierarchy.
+    pub fn set_root_matrices(&mut self, mats: Vec<f32>) -> Result<()> {
+        let nd = self.levels[0].lat.dim * self.levels[0].lat.nodes_per_elem();
+        if self.first.is_some() || mats.len() != nd * nd * self.levels[0].num_elems() {
+            return Err(Error::Numerical(format!(
+                "root matrices: {} values for {} elements of {nd} × {nd} (internal)",
+                mats.len(),
+                self.levels[0].num_elems()
+            )));
+        }
+        match &mut self.mats {
+            CoarseMats::Single(m) => m[0] = mats,
+            CoarseMats::Double(m) => m[0] = mats.iter().map(|&v| f64::from(v)).collect(),
+        }
+        self.set_numbers()
+    }
+
+    /// The Galerkin matrices, diagonals, masks, smoother intervals and the coarsest
+    /// factorisation for the current level-0 numbers.
+    fn set_numbers(&mut self) -> Result<()> {
+        let t0 = std::time::Instant::now();
         let nl = self.levels.len();
         match &mut self.mats {
-            CoarseMats::Single(m) => self.first.levels(
+            CoarseMats::Single(m) => coarse_levels(
+                self.first.as_ref(),
                 &self.interp,
                 &self.ke,
                 &self.children,
@@ -204,7 +277,8 @@ impl ActiveHierarchy {
                 &self.patterns,
                 m,
             ),
-            CoarseMats::Double(m) => self.first.levels(
+            CoarseMats::Double(m) => coarse_levels(
+                self.first.as_ref(),
                 &self.interp,
                 &self.ke,
                 &self.children,
@@ -219,7 +293,7 @@ impl ActiveHierarchy {
         };
         for l in 0..nl {
             let diag = kernel::diagonal(&self.levels[l], self.matrices(l));
-            if l > 0 {
+            if l > 0 || self.first.is_none() {
                 // Dead coarse dofs: no fine dof interpolates into them through a free dof.
                 self.masks[l] = diag.iter().map(|&g| g == 0.0).collect();
             }
@@ -229,10 +303,15 @@ impl ActiveHierarchy {
             self.inv_diag[l] = inv;
             if self.opts.smoother == Smoother::Chebyshev && l + 1 < nl {
                 let this = &*self;
-                let est = chebyshev::estimate_lambda_max(
+                let lv = &this.levels[l];
+                // Started from the values of the box dof indices (as the dense path), so a
+                // distributed level's pieces start from the same vector.
+                let est = chebyshev::estimate_lambda_max_with(
                     |x, y| this.apply_level(l, x, y),
                     &this.inv_diag[l],
                     &this.masks[l],
+                    |i| box_dof(lv, i),
+                    |v| v,
                 );
                 log::debug!("sparse multigrid: level {l} λ_max(D⁻¹A) ≈ {est:.4}");
                 self.bounds[l] = Bounds::from_estimate(est);
@@ -248,7 +327,7 @@ impl ActiveHierarchy {
     }
 
     fn matrices(&self, l: usize) -> Matrices<'_> {
-        if l == 0 {
+        if l == 0 && self.first.is_some() {
             Matrices::Shared {
                 ke: &self.ke,
                 scale: &self.scale,
