@@ -54,9 +54,7 @@ use std::ops::Range;
 use crate::dist::{Communicator, Reduce, equal_split, part_of};
 use crate::error::{Error, Result};
 use crate::fea::active::bricks::BrickSet;
-use crate::fea::active::galerkin::{
-    FirstLevel, Interpolation, matrices_from_level,
-};
+use crate::fea::active::galerkin::{FirstLevel, Interpolation, matrices_from_level};
 use crate::fea::active::hierarchy::{ActiveHierarchy, box_dof};
 use crate::fea::active::kernel::{self, Matrices};
 use crate::fea::active::level::{ActiveLevel, NONE, corner};
