@@ -3,7 +3,7 @@
 //! This is the forward problem of containment, independent of how the design was made; it is
 //! how every result is re-checked.
 
-use glam::DVec3;
+use glam::{DAffine3, DVec3};
 use rayon::prelude::*;
 
 use crate::geom::motion::Motion;
@@ -35,6 +35,43 @@ pub fn wrong_side(solid: &MeshSolid, p: DVec3, inside: bool, eps: f64) -> bool {
     solid.contains(p) != inside && solid.bvh().distance(p) > eps
 }
 
+/// Whether `x` is on the wrong side of `envelope` (outside it by more than `eps`) at one of the
+/// poses `taus`: the answer of [`wrong_side`] at every pose, with fewer membership tests. A pose
+/// whose image `q` is inside at distance `d` from the surface proves every later image within
+/// `d` of `q` inside as well (the open ball of radius `d` about `q` meets no surface and is
+/// connected), so those are not tested; 720 poses of a swing move a point by a small fraction
+/// of its clearance from one to the next. Balls smaller than `1000 eps` are not used (a
+/// membership test within rounding of the surface proves nothing about its neighbourhood).
+pub fn leaves_at_some_pose(envelope: &MeshSolid, taus: &[DAffine3], x: DVec3, eps: f64) -> bool {
+    leaves_with_balls(envelope, taus, x, eps, 1.0 - 1e-9)
+}
+
+/// [`leaves_at_some_pose`] with balls of `factor` times the clearance (below 1 to be sound).
+fn leaves_with_balls(
+    envelope: &MeshSolid,
+    taus: &[DAffine3],
+    x: DVec3,
+    eps: f64,
+    factor: f64,
+) -> bool {
+    let mut ball: Option<(DVec3, f64)> = None;
+    for t in taus {
+        let q = t.transform_point3(x);
+        if let Some((c, r)) = ball
+            && (q - c).length() < r
+        {
+            continue;
+        }
+        let inside = envelope.contains(q);
+        let d = envelope.bvh().distance(q);
+        if !inside && d > eps {
+            return true;
+        }
+        ball = (inside && d > 1000.0 * eps).then_some((q, d * factor));
+    }
+    false
+}
+
 /// Test every point at `poses` evenly spaced poses of `motion`: it must stay inside `envelope`
 /// (to [`tie_tolerance`]).
 pub fn check_points(
@@ -49,10 +86,7 @@ pub fn check_points(
         .par_iter()
         .enumerate()
         .with_min_len(16)
-        .filter(|(_, x)| {
-            taus.iter()
-                .any(|t| wrong_side(envelope, t.transform_point3(**x), true, eps))
-        })
+        .filter(|(_, x)| leaves_at_some_pose(envelope, &taus, **x, eps))
         .map(|(i, _)| i)
         .collect();
     ContainmentReport {
@@ -170,5 +204,65 @@ impl Check {
             poses: None,
             ok: bad.is_empty(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::pmc::PmcMethod;
+
+    fn hash(i: u64) -> f64 {
+        let mut z = i.wrapping_add(0x9e3779b97f4a7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// The ball-skipping test gives the answer of testing every pose with `wrong_side`, on
+    /// random points over the latch's box (inside, outside and leaving part-way) under three
+    /// swings, one of them about an oblique axis. Balls three times too large (a wrong
+    /// certificate) miss points that leave.
+    #[test]
+    fn skipping_poses_inside_clearance_balls_gives_the_every_pose_answer() {
+        let m = crate::geom::load_mesh(concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj"))
+            .expect("latch");
+        let e = MeshSolid::new(&m, PmcMethod::Auto).expect("closed");
+        let eps = tie_tolerance(&e);
+        let b = e.bounds();
+        let motions = [
+            Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0),
+            Motion::rotation_deg(DVec3::Z, DVec3::new(30.0, 20.0, 0.0), 5.0, 40.0),
+            Motion::rotation_deg(
+                DVec3::new(0.3, -0.2, 0.9).normalize(),
+                DVec3::new(20.0, 10.0, 2.5),
+                0.0,
+                8.0,
+            ),
+        ];
+        let (mut leave, mut stay, mut missed) = (0, 0, 0);
+        for (k, motion) in motions.into_iter().enumerate() {
+            let taus = motion.expect("motion").sample(180);
+            for i in 0..1500u64 {
+                let r = DVec3::new(hash(3 * i), hash(3 * i + 1), hash(3 * i + 2));
+                let x = b.min + r * (b.max - b.min);
+                let plain = taus
+                    .iter()
+                    .any(|t| wrong_side(&e, t.transform_point3(x), true, eps));
+                let fast = leaves_at_some_pose(&e, &taus, x, eps);
+                assert_eq!(fast, plain, "motion {k}, point {x}");
+                if plain && !leaves_with_balls(&e, &taus, x, eps, 3.0) {
+                    missed += 1;
+                }
+                if plain {
+                    leave += 1;
+                } else {
+                    stay += 1;
+                }
+            }
+        }
+        // Both answers occur, so the comparison sees both kinds of mistake.
+        assert!(leave > 500 && stay > 500, "{leave} leave, {stay} stay");
+        assert!(missed > 0, "the oversized balls missed no leaving point");
     }
 }

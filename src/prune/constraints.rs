@@ -201,14 +201,8 @@ impl PointwiseConstraint for ContainmentUnderMotion {
             .par_iter()
             .with_min_len(16)
             .filter(|&&x| {
-                taus.iter().any(|t| {
-                    crate::prune::check::wrong_side(
-                        &self.envelope,
-                        t.transform_point3(x),
-                        true,
-                        eps,
-                    )
-                }) || (exact
+                crate::prune::check::leaves_at_some_pose(&self.envelope, &taus, x, eps)
+                    || (exact
                     && (!self.envelope.contains(start.transform_point3(x))
                         || trajectory_meets_surface(&self.envelope, &self.motion, x))
                     // A trajectory that only touches the surface (a point on a face the motion
