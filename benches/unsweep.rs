@@ -168,7 +168,9 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
             );
             println!(
                 "polar unsweep ({}): {} triangle clips",
-                c.test_used(Mode::Inner).map(|t| t.0).unwrap_or_default(),
+                c.test_used(Mode::Inner, &spec)
+                    .map(|t| t.0)
+                    .unwrap_or_default(),
                 r.first_pass_tests
             );
         } else if let (Some(cert), Some(und)) = (got.certified_volume, got.undecided_volume) {
@@ -183,7 +185,9 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
             );
             println!(
                 "refinement ({}): {} tests in the first pass (sub-box tests, or lattice samples for the balls), budget {}, spent {}",
-                c.test_used(Mode::Inner).map(|t| t.0).unwrap_or_default(),
+                c.test_used(Mode::Inner, &spec)
+                    .map(|t| t.0)
+                    .unwrap_or_default(),
                 r.first_pass_tests,
                 r.budget_tests,
                 r.spent_tests

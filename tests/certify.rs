@@ -205,7 +205,8 @@ fn no_certified_cell_under_an_oblique_rotation_screw_or_keyframes_has_a_violatin
         let got = c
             .classify_volumes(&spec, Mode::Inner, &cells.cells)
             .unwrap();
-        let test = feasible::prune::certify::Certifier::test_for(c.envelope(), &motion);
+        let test =
+            feasible::prune::certify::Certifier::test_for(c.envelope(), &motion, spec.is_planar());
         *tests.entry(test).or_insert(0usize) += 1;
         let poses = motion.sample(120);
         let mut kept = 0;

@@ -280,11 +280,13 @@ impl<'a> Certifier<'a> {
         }
     }
 
-    /// The name of the swept test that certifies cells under `motion` for `envelope`, without
-    /// building the test.
-    pub fn test_for(envelope: &MeshSolid, motion: &Motion) -> &'static str {
+    /// The name of the swept test that certifies cells under `motion` for `envelope` on a grid
+    /// that is `planar` (one layer: the polar unsweep does not run there) or not, without
+    /// building the test: the `test` that [`Certifier::classify`] reports.
+    pub fn test_for(envelope: &MeshSolid, motion: &Motion, planar: bool) -> &'static str {
         let tol = 1e-9 * envelope.bounds().size().max_element();
-        if let Motion::Rotation { from, to, .. } = *motion
+        if !planar
+            && let Motion::Rotation { from, to, .. } = *motion
             && (to - from).abs() < std::f64::consts::TAU
         {
             return "swept_slab_polar";
@@ -932,6 +934,37 @@ fn verdict_of(v: SlabVerdict) -> Verdict {
 mod tests {
     use super::*;
     use crate::geom::pmc::PmcMethod;
+
+    /// The test the report names ([`Certifier::test_for`]) is the one that ran: the polar
+    /// unsweep on a 3D grid, the octree's swept slab on a one-layer grid (where the polar pass
+    /// does not run).
+    #[test]
+    fn the_named_test_is_the_one_that_ran_on_3d_and_one_layer_grids() {
+        let m = crate::geom::load_mesh(concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj"))
+            .expect("latch");
+        let e = MeshSolid::new(&m, PmcMethod::Auto).expect("closed");
+        let motion =
+            Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0).expect("motion");
+        let b = e.bounds();
+        let spec3 = GridSpec::covering(b.min, b.max, 2.0).expect("grid");
+        let n = ((b.max - b.min) / 2.0).ceil().as_uvec3();
+        let spec2 = GridSpec::new(
+            DVec3::new(b.min.x, b.min.y, 2.0),
+            2.0,
+            [n.x as usize, n.y as usize, 1],
+        )
+        .expect("grid");
+        assert!(spec2.is_planar() && !spec3.is_planar());
+        let c = Certifier::standard(&e, &motion);
+        for spec in [spec3, spec2] {
+            let got = c.classify(&spec, &vec![true; spec.len()]);
+            assert_eq!(got.test, Certifier::test_for(&e, &motion, spec.is_planar()));
+        }
+        assert_ne!(
+            Certifier::test_for(&e, &motion, true),
+            Certifier::test_for(&e, &motion, false)
+        );
+    }
 
     #[test]
     fn the_polar_volume_counts_only_sectors_in_selected_cells() {

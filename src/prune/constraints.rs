@@ -112,14 +112,14 @@ impl PointwiseConstraint for ContainmentUnderMotion {
             TrajectoryTest::Exact => ball_stays_inside(&self.envelope, &self.motion, x, r),
         }
     }
-    fn test_used(&self, mode: Mode) -> Option<(String, Option<usize>)> {
+    fn test_used(&self, mode: Mode, spec: &GridSpec) -> Option<(String, Option<usize>)> {
         Some(match self.test {
             TrajectoryTest::Sampled(n) => ("sampled".into(), Some(n)),
             TrajectoryTest::Exact if mode == Mode::Center && has_exact_test(&self.motion) => {
                 ("exact".into(), None)
             }
             TrajectoryTest::Exact => (
-                Certifier::test_for(&self.envelope, &self.motion).into(),
+                Certifier::test_for(&self.envelope, &self.motion, spec.is_planar()).into(),
                 None,
             ),
         })

@@ -96,10 +96,10 @@ pub trait PointwiseConstraint: Send + Sync {
     fn check_points(&self, _points: &[DVec3]) -> Option<check::Check> {
         None
     }
-    /// Which membership test decides cells in `mode`, and its pose count where it samples poses:
-    /// `("exact", None)`, `("swept_slab", None)`, `("sampled", Some(n))`. `None`
+    /// Which membership test decides cells of `spec` in `mode`, and its pose count where it
+    /// samples poses: `("exact", None)`, `("swept_slab", None)`, `("sampled", Some(n))`. `None`
     /// where the constraint has a single method.
-    fn test_used(&self, _mode: Mode) -> Option<(String, Option<usize>)> {
+    fn test_used(&self, _mode: Mode, _spec: &GridSpec) -> Option<(String, Option<usize>)> {
         None
     }
     /// Classify the cells of `spec` selected by `mask` (unselected cells come out `false`).
@@ -257,8 +257,8 @@ pub fn prune_on<R: crate::cancel::Flow>(
             removed_volume: n_removed as f64 * spec.cell_volume(),
             seconds: t.elapsed().as_secs_f64(),
             mode,
-            test: c.test_used(mode).map(|t| t.0),
-            poses: c.test_used(mode).and_then(|t| t.1),
+            test: c.test_used(mode, &spec).map(|t| t.0),
+            poses: c.test_used(mode, &spec).and_then(|t| t.1),
             certified_volume,
             undecided_volume,
             refinement,
