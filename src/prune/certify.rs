@@ -935,16 +935,22 @@ mod tests {
     use super::*;
     use crate::geom::pmc::PmcMethod;
 
-    /// The test the report names ([`Certifier::test_for`]) is the one that ran: the polar
-    /// unsweep on a 3D grid, the octree's swept slab on a one-layer grid (where the polar pass
-    /// does not run).
-    #[test]
-    fn the_named_test_is_the_one_that_ran_on_3d_and_one_layer_grids() {
+    /// The latch's envelope and its swing, 21° clockwise about the pivot.
+    fn latch_swing() -> (MeshSolid, Motion) {
         let m = crate::geom::load_mesh(concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj"))
             .expect("latch");
         let e = MeshSolid::new(&m, PmcMethod::Auto).expect("closed");
         let motion =
             Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0).expect("motion");
+        (e, motion)
+    }
+
+    /// The test the report names ([`Certifier::test_for`]) is the one that ran: the polar
+    /// unsweep on a 3D grid, the octree's swept slab on a one-layer grid (where the polar pass
+    /// does not run).
+    #[test]
+    fn the_named_test_is_the_one_that_ran_on_3d_and_one_layer_grids() {
+        let (e, motion) = latch_swing();
         let b = e.bounds();
         let spec3 = GridSpec::covering(b.min, b.max, 2.0).expect("grid");
         let n = ((b.max - b.min) / 2.0).ceil().as_uvec3();
@@ -971,11 +977,7 @@ mod tests {
         // The latch swung about z on a 3D grid, with the cells of x < 30 selected: the
         // certified volume stays below U's volume there (the exact test at the centres of a
         // fine lattice of that half, an independent reference) and below the whole grid's.
-        let m = crate::geom::load_mesh(concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj"))
-            .expect("latch");
-        let e = MeshSolid::new(&m, PmcMethod::Auto).expect("closed");
-        let motion =
-            Motion::rotation_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0).expect("motion");
+        let (e, motion) = latch_swing();
         let b = e.bounds();
         let spec = GridSpec::covering(b.min, b.max, 1.0).expect("grid");
         let all = vec![true; spec.len()];

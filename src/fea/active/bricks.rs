@@ -98,6 +98,18 @@ fn unmorton(key: u64, dim: usize) -> [usize; 3] {
     }
 }
 
+/// The cell offset inside its brick of mask bit `t` (x fastest; the inverse of [`locate`]'s
+/// bit).
+#[inline]
+fn bit_offset(dim: usize, t: usize) -> [usize; 3] {
+    let b = brick_edge(dim);
+    if dim == 2 {
+        [t % b, t / b, 0]
+    } else {
+        [t % b, (t / b) % b, t / (b * b)]
+    }
+}
+
 impl BrickSet {
     /// The set of the given cells (any order, duplicates allowed). Coordinates must be below
     /// 2^21 per axis (2^32 in 2D); the third is ignored in 2D.
@@ -204,11 +216,7 @@ impl BrickSet {
             while bits != 0 {
                 let t = bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                let l = if self.dim == 2 {
-                    [t % b, t / b, 0]
-                } else {
-                    [t % b, (t / b) % b, t / (b * b)]
-                };
+                let l = bit_offset(self.dim, t);
                 out.push([base[0] + l[0], base[1] + l[1], base[2] + l[2]]);
             }
         }
@@ -251,11 +259,7 @@ impl BrickSet {
                 let t = bits.trailing_zeros() as usize;
                 bits &= bits - 1;
                 if range.contains(&r) {
-                    let l = if self.dim == 2 {
-                        [t % b, t / b, 0]
-                    } else {
-                        [t % b, (t / b) % b, t / (b * b)]
-                    };
+                    let l = bit_offset(self.dim, t);
                     out.push([base[0] + l[0], base[1] + l[1], base[2] + l[2]]);
                 }
                 r += 1;
@@ -283,11 +287,7 @@ impl BrickSet {
                 while bits != 0 {
                     let t = bits.trailing_zeros() as usize;
                     bits &= bits - 1;
-                    let l = if self.dim == 2 {
-                        [t % b, t / b, 0]
-                    } else {
-                        [t % b, (t / b) % b, t / (b * b)]
-                    };
+                    let l = bit_offset(self.dim, t);
                     let p = [off[0] + l[0] / 2, off[1] + l[1] / 2, off[2] + l[2] / 2];
                     let bit = if self.dim == 2 {
                         p[0] + b * p[1]
