@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import feasible
-from conftest import DATA
+from conftest import DATA, latch_problem
 
 
 def interrupter(delay, start_phase):
@@ -29,9 +29,10 @@ def interrupter(delay, start_phase):
     return progress, state
 
 
-def test_sigint_during_explore_raises_keyboard_interrupt_within_a_second():
-    # The built-in latch at full resolution: its exploration takes about 15 s.
-    problem = feasible.Problem.load(DATA / "latch2d.toml")
+def test_sigint_during_explore_raises_keyboard_interrupt_within_a_second(tmp_path):
+    # The latch at half the built-in voxel (154k cells): its exploration takes 20-40 s here (the
+    # built-in one now finishes in under a second, before the signal).
+    problem = feasible.Problem.load(latch_problem(tmp_path / "problem", 0.125))
     progress, state = interrupter(0.5, "explore")
     with pytest.raises(KeyboardInterrupt):
         problem.explore(progress=progress)
@@ -99,14 +100,16 @@ def test_long_calls_release_the_gil():
 
 
 def test_sigint_during_run_leaves_no_output_folder(tmp_path):
-    out = tmp_path / "latch"
+    problem = latch_problem(tmp_path / "problem", 0.125)
+    out = tmp_path / "out" / "latch"
+    out.parent.mkdir()
     progress, state = interrupter(0.5, "explore")
     with pytest.raises(KeyboardInterrupt):
-        feasible.run(DATA / "latch2d.toml", out=out, progress=progress)
+        feasible.run(problem, out=out, progress=progress)
     t1 = time.perf_counter()
     state["timer"].cancel()
-    assert state["fired"] is not None and t1 - state["fired"] < 1.0  # the whole run takes ~30 s
+    assert state["fired"] is not None and t1 - state["fired"] < 1.0
     phases = {p for p, _ in state["seen"]}
     assert "prune" in phases and "check" not in phases
     assert not out.exists()
-    assert list(tmp_path.iterdir()) == []  # no .latch.partial either
+    assert list(out.parent.iterdir()) == []  # no .latch.partial either
