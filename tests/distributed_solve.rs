@@ -238,3 +238,22 @@ fn the_distributed_system_on_one_serial_rank_has_no_neighbours_and_solves_alike(
     assert!(max_rel_diff(&s.displacement, &r.u) < 1e-9);
     assert!(r.iterations.abs_diff(s.iterations) <= 1);
 }
+
+/// `[solver] deflate_pieces` has no distributed form yet: a distributed solve with it is an
+/// error on every rank that says so, not a solve without it; one process still deflates.
+#[test]
+fn a_distributed_solve_with_deflation_is_refused_with_the_key_to_change() {
+    let (mut model, scale) = bracket([17, 13, 1]);
+    model.options.multigrid.deflate = true;
+    model.options.method = feasible::fea::Method::Multigrid;
+    let errors = Threads::run(2, |c| {
+        feasible::fea::solve::solve_on(c, &model, &scale, None)
+            .err()
+            .map(|e| e.to_string())
+    });
+    for e in errors {
+        let e = e.expect("a distributed solve with deflation must fail");
+        assert!(e.contains("deflate_pieces"), "{e}");
+    }
+    assert!(feasible::fea::solve::solve_on(&Serial, &model, &scale, None).is_ok());
+}

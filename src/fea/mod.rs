@@ -26,6 +26,7 @@
 pub mod active;
 pub mod adjoint;
 pub mod bc;
+pub mod deflation;
 pub mod direct;
 pub mod element;
 pub mod lattice;

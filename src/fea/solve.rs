@@ -7,6 +7,7 @@ use rayon::prelude::*;
 use crate::dist::Communicator;
 use crate::error::{Error, Result};
 use crate::fea::active::{ActiveSystem, DistributedSystem};
+use crate::fea::deflation::{Deflated, Deflation};
 use crate::fea::model::{Method, Model, SolverOptions, VOID_LEVEL};
 use crate::fea::multigrid::{DirectSolver, Hierarchy, MultigridOptions, fine_stencil};
 use crate::fea::operator::{FineOperator, dot};
@@ -256,6 +257,14 @@ impl<'m> Core<'m> {
         let n = model.num_dofs();
         let method = resolved_method(model, opts);
         let distributed = match ranks.as_deref_mut() {
+            Some(r) if distributes(r.comm, model, opts) && opts.multigrid.deflate => {
+                return Err(Error::Invalid(
+                    "[solver] deflate_pieces = true is not available under mpirun yet (the \
+                     distributed solver has no deflation space); set it to false, or run one \
+                     process"
+                        .into(),
+                ));
+            }
             Some(r) if distributes(r.comm, model, opts) => {
                 let rebuild = r
                     .dist
@@ -346,6 +355,9 @@ impl<'m> Core<'m> {
                     return Err(Error::Numerical("sparse system missing (internal)".into()));
                 };
                 sys.set_design(element_scale)?;
+                if let Some(d) = sys.deflation() {
+                    log::debug!("deflation: {} free pieces", d.num_pieces());
+                }
                 setup_seconds = t0.elapsed().as_secs_f64();
                 levels = sys.num_levels();
                 for (c, f) in forces.iter().enumerate() {
@@ -378,6 +390,18 @@ impl<'m> Core<'m> {
                 };
                 h.coarse_seconds = 0.0;
                 levels = h.num_levels();
+                let mut deflation = match opts.multigrid.deflate {
+                    true => Deflation::pieces(
+                        &model.lattice,
+                        element_scale,
+                        &model.fixed_mask,
+                        &model.element.stiffness,
+                    )?,
+                    false => None,
+                };
+                if let Some(d) = &deflation {
+                    log::debug!("deflation: {} free pieces", d.num_pieces());
+                }
                 for (c, f) in forces.iter_mut().enumerate() {
                     let x0 = warm
                         .and_then(|w| w.cases.get(c))
@@ -385,9 +409,10 @@ impl<'m> Core<'m> {
                         .filter(|w| w.len() == n);
                     // The force vector becomes the residual during the iterations; built again
                     // after them.
-                    let r = pcg_owned(&op, h, std::mem::take(f), x0, opts).map_err(|e| {
-                        Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
-                    })?;
+                    let r = pcg_owned(&op, h, std::mem::take(f), x0, opts, deflation.as_mut())
+                        .map_err(|e| {
+                            Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
+                        })?;
                     *f = case_force(model, c, element_scale);
                     cases.push((r.x, r.iterations));
                 }
@@ -502,7 +527,7 @@ pub(crate) fn pcg(
     x0: Option<&[f64]>,
     opts: &SolverOptions,
 ) -> Result<Pcg> {
-    pcg_owned(op, h, f.to_vec(), x0, opts)
+    pcg_owned(op, h, f.to_vec(), x0, opts, None)
 }
 
 /// A symmetric positive definite system with a preconditioner, as [`pcg_system`] needs it.
@@ -547,8 +572,13 @@ pub(crate) fn pcg_owned(
     f: Vec<f64>,
     x0: Option<&[f64]>,
     opts: &SolverOptions,
+    deflation: Option<&mut Deflation>,
 ) -> Result<Pcg> {
-    pcg_system(&mut Dense { op, h }, f, x0, opts)
+    let inner = &mut Dense { op, h };
+    match deflation {
+        Some(deflation) => pcg_system(&mut Deflated { inner, deflation }, f, x0, opts),
+        None => pcg_system(inner, f, x0, opts),
+    }
 }
 
 /// Preconditioned conjugate gradients for any [`Preconditioned`] system, the right-hand side

@@ -95,6 +95,7 @@ impl Problem {
                 sweeps: s.smoothing_sweeps.unwrap_or(d.multigrid.sweeps),
                 max_coarse_dofs: s.max_coarse_dofs.unwrap_or(d.multigrid.max_coarse_dofs),
                 coarse_precision: s.coarse_precision.unwrap_or(d.multigrid.coarse_precision),
+                deflate: s.deflate_pieces.unwrap_or(d.multigrid.deflate),
             },
             check_islands: true,
             layout: s.layout.unwrap_or(d.layout),

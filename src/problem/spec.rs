@@ -269,6 +269,8 @@ pub struct SolverSpec {
     pub max_coarse_dofs: Option<usize>,
     /// `single` (default) or `double`: storage of the sparse layout's coarse element matrices.
     pub coarse_precision: Option<crate::fea::multigrid::Precision>,
+    /// Deflate the rigid motions of the design's pieces that no support holds, default false.
+    pub deflate_pieces: Option<bool>,
     /// `auto` solves directly up to this many dofs, default 5000.
     pub direct_max_dofs: Option<usize>,
     /// `auto` (default: sparse for a mesh domain, dense for a box), `dense` or `sparse`.

@@ -12,6 +12,7 @@ use crate::error::Result;
 use crate::fea::active::bricks::BrickSet;
 use crate::fea::active::hierarchy::ActiveHierarchy;
 use crate::fea::active::level::ActiveLevel;
+use crate::fea::deflation::{Deflated, Deflation};
 use crate::fea::model::{Model, SolverOptions};
 use crate::fea::multigrid::MultigridOptions;
 use crate::fea::operator::dot;
@@ -23,6 +24,10 @@ pub struct ActiveSystem {
     opts: MultigridOptions,
     /// The compact element scales the hierarchy was built for.
     built_for: Vec<f64>,
+    /// The shared element matrix (for the deflation space's `K Z`).
+    ke: Vec<f64>,
+    /// The rigid motions of the design's free pieces ([`MultigridOptions::deflate`]).
+    deflation: Option<Deflation>,
 }
 
 /// One solve's result in the box numbering.
@@ -78,6 +83,8 @@ impl ActiveSystem {
             h,
             opts: *opts,
             built_for: Vec::new(),
+            ke: ke.to_vec(),
+            deflation: None,
         })
     }
 
@@ -132,10 +139,24 @@ impl ActiveSystem {
     pub fn set_compact_design(&mut self, compact: &[f64]) -> Result<()> {
         if compact != self.built_for.as_slice() {
             self.built_for.clear();
+            self.deflation = None;
             self.h.set_design(compact)?;
+            if self.opts.deflate {
+                let fine = self.h.fine();
+                let mut fixed = vec![false; fine.num_dofs()];
+                for &d in self.h.fixed() {
+                    fixed[d] = true;
+                }
+                self.deflation = Deflation::pieces(fine, compact, &fixed, &self.ke)?;
+            }
             self.built_for = compact.to_vec();
         }
         Ok(())
+    }
+
+    /// The deflation space of the current design, if it has free pieces.
+    pub fn deflation(&self) -> Option<&Deflation> {
+        self.deflation.as_ref()
     }
 
     /// PCG on the compact system for compact right-hand side `f` (zero at fixed dofs): the
@@ -146,7 +167,18 @@ impl ActiveSystem {
         x0: Option<&[f64]>,
         opts: &SolverOptions,
     ) -> Result<(Vec<f64>, usize, f64)> {
-        let r = pcg_system(&mut self.h, f.to_vec(), x0, opts)?;
+        let r = match &mut self.deflation {
+            Some(deflation) => pcg_system(
+                &mut Deflated {
+                    inner: &mut self.h,
+                    deflation,
+                },
+                f.to_vec(),
+                x0,
+                opts,
+            )?,
+            None => pcg_system(&mut self.h, f.to_vec(), x0, opts)?,
+        };
         let mut ku = vec![0.0; f.len()];
         self.h.apply_level(0, &r.x, &mut ku);
         let fnorm = dot(f, f).sqrt();

@@ -69,6 +69,10 @@ pub struct MultigridOptions {
     pub max_coarse_dofs: usize,
     /// Storage of the sparse layout's coarse element matrices.
     pub coarse_precision: Precision,
+    /// Add the rigid motions of the design's pieces that no support holds as a coarse space
+    /// ([`crate::fea::deflation`]; off by default: the distributed solver has no deflation
+    /// yet, and one process must give what N give).
+    pub deflate: bool,
 }
 
 impl Default for MultigridOptions {
@@ -79,6 +83,7 @@ impl Default for MultigridOptions {
             sweeps: 2,
             max_coarse_dofs: 3000,
             coarse_precision: Precision::Single,
+            deflate: false,
         }
     }
 }
