@@ -271,6 +271,7 @@ fn state<'a>(
         stress: &[],
         active,
         volume_fraction: density.iter().sum::<f64>() / density.len() as f64,
+        comm: &feasible::dist::Serial,
     }
 }
 

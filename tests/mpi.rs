@@ -847,3 +847,202 @@ fn halos_and_the_distributed_solver_run_over_mpi_on_3_ranks() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(stdout.matches("1 passed").count(), 3, "{stdout}");
 }
+
+/// A small explore problem on the latch mesh as the domain at 1 mm (an active set of
+/// about 1,600 cells, on the sparse layout), with a stress p-norm term (an adjoint solve per
+/// iteration) and a keep-out (the pointwise constraint pruned first, on every rank).
+fn latch_explore() -> String {
+    format!(
+        r#"
+material = "SS304"
+[domain]
+mesh = "{LATCH}"
+voxel = 1.0
+[[constraint]]
+name = "clamp"
+kind = "keep_out"
+region = {{ box = {{ min = [30, 0, 0], max = [36, 3, 5] }} }}
+[[support]]
+name = "pivot pin"
+region = {{ box = {{ min = [4.5, 4.5, 0], max = [7.5, 7.5, 5] }} }}
+[[load]]
+name = "pin contact"
+region = {{ box = {{ min = [20, 8, 0], max = [24, 10, 5] }} }}
+force = [0, -100, 0]
+[solver]
+method = "multigrid"
+tolerance = 1e-10
+max_coarse_dofs = 600
+[explore]
+min_volume_fraction = 0.75
+step = 0.05
+max_step = 0.1
+designs_at = [0.85]
+max_displacement = 1.0
+[[explore.term]]
+kind = "stress"
+p = 6
+"#
+    )
+}
+
+/// The files under `dir`, relative, sorted.
+fn files_under(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p.strip_prefix(dir).unwrap().display().to_string());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// The front points of one process and of `np` ranks: the same count, volume fractions and
+/// inner iterations, compliance to 1e-10 relative, every other number to 1e-9.
+fn assert_same_points(np: usize, got: &serde_json::Value, one: &serde_json::Value) {
+    let (p, q) = (got.as_array().unwrap(), one.as_array().unwrap());
+    assert!(q.len() >= 3, "{} points", q.len());
+    assert_eq!(p.len(), q.len(), "{np} ranks: front points");
+    for (i, (a, b)) in p.iter().zip(q).enumerate() {
+        let (c, c1) = (
+            a["compliance"].as_f64().unwrap(),
+            b["compliance"].as_f64().unwrap(),
+        );
+        assert!(((c - c1) / c1).abs() < 1e-10, "{np} ranks, point {i}: {c} vs {c1}");
+        assert_eq!(a["volume_fraction"], b["volume_fraction"], "{np} ranks, point {i}");
+        assert_eq!(a["inner_iterations"], b["inner_iterations"], "{np} ranks, point {i}");
+        let mut a = a.clone();
+        let mut b = b.clone();
+        // CG iterations summed over a point's solves: ±1 per solve at most.
+        let (k, k1) = (
+            a["cg_iterations"].as_u64().unwrap(),
+            b["cg_iterations"].as_u64().unwrap(),
+        );
+        assert!(
+            k.abs_diff(k1) <= b["solves"].as_u64().unwrap(),
+            "{np} ranks, point {i}: {k} vs {k1} CG iterations"
+        );
+        a["cg_iterations"] = 0.into();
+        b["cg_iterations"] = 0.into();
+        assert_json_close(&a, &b, 1e-9, &format!("{np} ranks, point {i}"));
+    }
+}
+
+/// Every `.grid` and `.png` under `dir` as under `one` (the designs' cells and pictures).
+fn assert_same_designs(np: usize, dir: &Path, one: &Path) {
+    let files = files_under(one);
+    assert_eq!(files_under(dir), files, "{np} ranks: the files written");
+    let designs: Vec<&String> = files
+        .iter()
+        .filter(|f| f.ends_with(".grid") || f.ends_with(".png"))
+        .collect();
+    assert!(designs.len() >= 4, "{designs:?}");
+    for f in designs {
+        assert!(
+            std::fs::read(dir.join(f)).unwrap() == std::fs::read(one.join(f)).unwrap(),
+            "{np} ranks: {f} differs from one process's"
+        );
+    }
+}
+
+#[test]
+fn explore_of_a_mesh_domain_is_distributed_and_has_the_front_and_designs_of_one_process_on_1_to_4_ranks()
+ {
+    let d = tempfile::tempdir().unwrap();
+    let p = problem(d.path(), "latch.toml", &latch_explore());
+    let serial = d.path().join("serial");
+    let out = Command::new(EXE)
+        .args(["explore", &p, "--out", serial.to_str().unwrap(), "--quiet"])
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let one = json_without_timings(&serial.join("front.json"));
+    assert!(one["points"][0]["terms"][0]["value"].as_f64().unwrap() > 0.0);
+    for np in 1..=4 {
+        let ranks = d.path().join(format!("np{np}"));
+        let out = output(mpirun(
+            np,
+            &["explore", &p, "--out", ranks.to_str().unwrap(), "-v"],
+        ));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{np} ranks: {err}");
+        assert!(!err.contains("not distributed"), "{err}");
+        if np > 1 {
+            // Every forward solve and adjoint solve of the trace, on every rank.
+            assert!(
+                err.matches(&format!("distributed solve on {np} ranks")).count() > 20,
+                "{err}"
+            );
+        }
+        let got = json_without_timings(&ranks.join("front.json"));
+        assert_same_points(np, &got["points"], &one["points"]);
+        assert_eq!(got["designs"], one["designs"], "{np} ranks: designs");
+        assert_eq!(got["stop_reason"], one["stop_reason"]);
+        assert_same_designs(np, &ranks, &serial);
+    }
+}
+
+#[test]
+fn run_of_a_pruned_latch_is_distributed_and_reports_the_check_rows_of_one_process_on_2_and_3_ranks()
+ {
+    let d = tempfile::tempdir().unwrap();
+    let text = swing(
+        "box = { min = [0, 0, 0], max = [60, 40, 5] }",
+        1.0,
+        "center",
+    ) + r#"
+[[support]]
+name = "pivot pin"
+region = { box = { min = [4.5, 4.5, 0], max = [7.5, 7.5, 5] } }
+[[load]]
+name = "pin contact"
+region = { box = { min = [20, 8, 0], max = [24, 10, 5] } }
+force = [0, -100, 0]
+[solver]
+method = "multigrid"
+tolerance = 1e-10
+max_coarse_dofs = 600
+[explore]
+min_volume_fraction = 0.7
+step = 0.05
+max_step = 0.1
+designs_at = [0.9, 0.8]
+max_displacement = 1.0
+mass_limit = 1e-4
+"#;
+    let p = problem(d.path(), "swing.toml", &text);
+    let serial = d.path().join("serial");
+    let out = Command::new(EXE)
+        .args(["run", &p, "--out", serial.to_str().unwrap(), "--quiet"])
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    let one = report_without_timings(&serial);
+    for np in [2, 3] {
+        let ranks = d.path().join(format!("np{np}"));
+        let got = output(mpirun(np, &["run", &p, "--out", ranks.to_str().unwrap(), "-v"]));
+        let err = String::from_utf8_lossy(&got.stderr);
+        assert_eq!(got.status.code(), out.status.code(), "{np} ranks: {err}");
+        assert!(!err.contains("not distributed"), "{err}");
+        assert!(
+            err.matches(&format!("distributed solve on {np} ranks")).count() > 20,
+            "{err}"
+        );
+        let report = report_without_timings(&ranks);
+        assert_same_points(np, &report["points"], &one["points"]);
+        let (rows, rows1) = (&report["designs"], &one["designs"]);
+        assert!(rows.as_array().unwrap().len() >= 3, "{rows}");
+        assert_json_close(rows, rows1, 1e-9, &format!("{np} ranks: designs"));
+        assert_eq!(report["all_ok"], one["all_ok"]);
+        assert_eq!(report["prune"], one["prune"]);
+        assert_same_designs(np, &ranks, &serial);
+    }
+}

@@ -9,6 +9,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use serde::Serialize;
 
+use crate::dist::{Communicator, Serial};
 use crate::explore::{
     self, Design, Event, FrontPoint, ParetoFront, Progress, Start, StopReason, build_filter,
     build_term,
@@ -68,17 +69,30 @@ pub(super) struct DesignFiles {
 
 /// Run `feasible explore`.
 pub fn run(args: &ExploreArgs) -> Result<()> {
+    run_on(args, &Serial)
+}
+
+/// Run `feasible explore` as one of the ranks of `comm` (`mpirun`; every rank calls it): they
+/// prune together, trace together ([`explore::trace_on`]: the solves distributed, the rest
+/// replicated; rank 0 alone where the solve does not distribute, [`super::tracing_ranks`]),
+/// and rank 0 writes the files.
+pub fn run_on(args: &ExploreArgs, comm: &dyn Communicator) -> Result<()> {
     let t0 = Instant::now();
     let problem = Problem::read(&args.problem)?;
     problem.check_memory("explore", crate::memory::Work::Explore)?;
     let model = problem.model()?;
     let (start, start_kind) = start_set(&problem, &model, args.from.as_deref(), || {
-        Ok(super::prune::maximal_with_progress(&problem, args.quiet)?.0)
+        Ok(super::prune::maximal_with_progress(comm, &problem, args.quiet)?.0)
     })?;
     // Only the start set is in the system: exploration never adds material outside it.
     let model = problem.model_on(&start.occupancy)?;
     let settings = &settings_of(&problem)?;
+    let Some(ranks) = super::tracing_ranks(comm, &model, "explore") else {
+        comm.barrier();
+        return Ok(());
+    };
     let front = trace_problem(
+        ranks,
         &problem,
         &model,
         &start,
@@ -86,6 +100,11 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         args.quiet,
         &mut |_, _| std::ops::ControlFlow::Continue(()),
     )?;
+    if !comm.is_root() {
+        // Rank 0 writes; an error there ends every rank.
+        comm.barrier();
+        return Ok(());
+    }
 
     std::fs::create_dir_all(args.out.join("designs"))
         .with_context(|| format!("cannot create {}", args.out.display()))?;
@@ -132,13 +151,16 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
             args.out.display()
         );
     }
+    comm.barrier();
     Ok(())
 }
 
 /// Validate `settings`, build its terms and filters, and trace the front of `model` from
-/// `start` with a progress bar (hidden when `quiet`) and `step("explore", fraction)` at every
-/// iteration, which may stop the trace; errors name the problem's table.
+/// `start` on the ranks of `comm` with a progress bar (hidden when `quiet`) and
+/// `step("explore", fraction)` at every iteration, which may stop the trace; errors name the
+/// problem's table.
 pub(super) fn trace_problem(
+    comm: &dyn Communicator,
     problem: &Problem,
     model: &Model,
     start: &Start,
@@ -162,7 +184,7 @@ pub(super) fn trace_problem(
         ));
         step("explore", done)
     };
-    let front = trace_observed(problem, model, start, settings, &mut observer)?;
+    let front = trace_observed_on(comm, problem, model, start, settings, &mut observer)?;
     bar.finish_and_clear();
     Ok(front)
 }
@@ -175,6 +197,19 @@ pub fn done_fraction(p: &Progress, min_vf: f64) -> f64 {
 /// [`trace_problem`] with any observer instead of the progress bar: it sees every iteration
 /// and may stop the trace ([`crate::cancel`]). Model warnings go to stderr.
 pub fn trace_observed<R: crate::cancel::Flow>(
+    problem: &Problem,
+    model: &Model,
+    start: &Start,
+    settings: &explore::Settings,
+    observer: &mut impl FnMut(&Progress) -> R,
+) -> Result<ParetoFront> {
+    trace_observed_on(&Serial, problem, model, start, settings, observer)
+}
+
+/// [`trace_observed`] on the ranks of `comm` (every rank calls it): model warnings from rank 0
+/// only.
+pub fn trace_observed_on<R: crate::cancel::Flow>(
+    comm: &dyn Communicator,
     problem: &Problem,
     model: &Model,
     start: &Start,
@@ -196,11 +231,14 @@ pub fn trace_observed<R: crate::cancel::Flow>(
         .map(|f| build_filter(f, &model.grid))
         .collect::<crate::Result<Vec<_>>>()
         .map_err(|e| problem.err(format!("[[explore.filter]]: {e}")))?;
-    for w in &model.warnings {
-        eprintln!("warning: {w}");
+    if comm.is_root() {
+        for w in &model.warnings {
+            eprintln!("warning: {w}");
+        }
     }
     // The error keeps its kind (infeasible, numerical) under the file's name.
-    explore::trace(model, start, settings, &mut terms, &filters, observer).map_err(|e| match e {
+    let traced = explore::trace_on(comm, model, start, settings, &mut terms, &filters, observer);
+    traced.map_err(|e| match e {
         crate::Error::Cancelled => e.into(),
         e => anyhow::Error::new(e).context(problem.path.display().to_string()),
     })

@@ -65,9 +65,11 @@ pub fn run(cli: Cli) -> anyhow::Result<bool> {
 /// [`run`] as one of the ranks of `comm` (`mpirun -np N feasible …`; see [`crate::dist`]): only
 /// rank 0 prints progress, summaries and warnings, and writes files. `prune` splits its cells
 /// over the ranks; `analyze` distributes its solve when the problem uses the sparse layout
-/// ([`crate::fea::solve::distributes`]); every other command (and an `analyze` that cannot be
-/// distributed) is not distributed yet: rank 0 runs it alone, exactly as one process, while the
-/// other ranks wait, and it says so in a warning. Each rank's default
+/// ([`crate::fea::solve::distributes`]); `explore` and `run` prune together and distribute
+/// every solve of the trace (and of `run`'s checks) when the start set's model does
+/// ([`tracing_ranks`]), the rest of their work replicated. Every other command (and an
+/// `analyze` that cannot be distributed) is not distributed yet: rank 0 runs it alone, exactly
+/// as one process, while the other ranks wait, and it says so in a warning. Each rank's default
 /// memory budget is the available memory shared by the ranks on its machine.
 pub fn run_on(cli: Cli, comm: &dyn crate::dist::Communicator) -> anyhow::Result<bool> {
     // Warnings of the library (e.g. a skipped glTF primitive) always show; -v adds timings.
@@ -97,9 +99,38 @@ pub fn run_on(cli: Cli, comm: &dyn crate::dist::Communicator) -> anyhow::Result<
                 false => Command::Analyze(a),
             }
         }
+        Command::Explore(mut a) => {
+            a.quiet = quiet;
+            return explore::run_on(&a, comm).map(|_| true);
+        }
+        Command::Run(mut a) if a.problem.is_some() => {
+            a.quiet = quiet;
+            return run::run_on(&a, comm);
+        }
         c => c,
     };
     rank_0_alone(command, comm, quiet)
+}
+
+/// The ranks that trace `model` for `verb` (`explore`, `run`): all of `comm` when its solve
+/// distributes ([`crate::fea::solve::distributes`]); otherwise rank 0 alone, as one process
+/// (a warning says so), and `None` on the other ranks, which then only wait for it.
+pub(crate) fn tracing_ranks<'c>(
+    comm: &'c dyn crate::dist::Communicator,
+    model: &crate::fea::Model,
+    verb: &str,
+) -> Option<&'c dyn crate::dist::Communicator> {
+    if comm.size() == 1 || crate::fea::solve::distributes(comm, model, &model.options) {
+        return Some(comm);
+    }
+    if !comm.is_root() {
+        return None;
+    }
+    log::warn!(
+        "the solves of `{verb}` are not distributed for this problem (they are for the sparse layout with an iterative method): rank 0 traces the front alone, as one process would, while the other {} rank(s) wait",
+        comm.size() - 1
+    );
+    Some(&crate::dist::Serial)
 }
 
 /// Rank 0 runs `command` alone, as one process would, while the other ranks wait.
@@ -110,7 +141,7 @@ fn rank_0_alone(
 ) -> anyhow::Result<bool> {
     let verdict = if comm.is_root() {
         log::warn!(
-            "`{}` is not distributed yet: rank 0 computes it alone, as one process would, while {} (only `prune`, and `analyze` of a problem on the sparse layout, split their work over the ranks)",
+"`{}` is not distributed yet: rank 0 computes it alone, as one process would, while {} (only `prune`, and `analyze`, `explore` and `run PROBLEM` of a problem on the sparse layout, split their work over the ranks)",
             command_name(&command),
             match comm.size() - 1 {
                 1 => "rank 1 waits".to_string(),

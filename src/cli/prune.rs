@@ -62,34 +62,22 @@ pub(super) fn maximal_paint(max: &crate::prune::MaximalElement) -> Vec<(&[bool],
     paint
 }
 
-/// The problem's maximal element, with a progress bar per constraint (hidden when `quiet`).
+/// The problem's maximal element by the ranks of `comm` together (every rank calls it), with a
+/// progress bar per constraint (hidden when `quiet`).
 pub(super) fn maximal_with_progress(
+    comm: &dyn crate::dist::Communicator,
     problem: &Problem,
     quiet: bool,
 ) -> crate::Result<(
     crate::prune::MaximalElement,
     crate::problem::prune::Constraints,
 )> {
-    maximal_observed_on(&crate::dist::Serial, problem, quiet, &mut |_, _| {
-        ControlFlow::Continue(())
-    })
+    maximal_observed_on(comm, problem, quiet, &mut |_, _| ControlFlow::Continue(()))
 }
 
 /// [`maximal_with_progress`], also calling `step("prune", fraction)` before each constraint,
 /// which may stop the call ([`crate::cancel`]).
-pub(super) fn maximal_observed(
-    problem: &Problem,
-    quiet: bool,
-    step: &mut super::Step<'_>,
-) -> crate::Result<(
-    crate::prune::MaximalElement,
-    crate::problem::prune::Constraints,
-)> {
-    maximal_observed_on(&crate::dist::Serial, problem, quiet, step)
-}
-
-/// [`maximal_observed`] by the ranks of `comm` together (every rank calls it).
-fn maximal_observed_on(
+pub(super) fn maximal_observed_on(
     comm: &dyn crate::dist::Communicator,
     problem: &Problem,
     quiet: bool,
@@ -121,9 +109,7 @@ pub fn run_on(args: &PruneArgs, comm: &dyn crate::dist::Communicator) -> Result<
     let t0 = Instant::now();
     let problem = Problem::read(&args.problem)?;
     problem.check_memory("prune", crate::memory::Work::Prune)?;
-    let (max, constraints) = maximal_observed_on(comm, &problem, args.quiet, &mut |_, _| {
-        ControlFlow::Continue(())
-    })?;
+    let (max, constraints) = maximal_with_progress(comm, &problem, args.quiet)?;
     if !comm.is_root() {
         comm.barrier();
         return Ok(());

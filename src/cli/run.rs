@@ -20,6 +20,7 @@ use super::explore::{
     Column, DesignFiles, Limits, column, plot_front, stop_text, trace_problem, write_csv,
     write_design,
 };
+use crate::dist::{Communicator, Serial};
 use crate::explore::{FrontPoint, Start, StopReason, Undelivered};
 use crate::geom::{self, Occupancy};
 use crate::problem::Problem;
@@ -104,6 +105,17 @@ struct Timings {
 
 /// Run `feasible run`: `Ok(true)` when every kept design passes every check.
 pub fn run(args: &RunArgs) -> Result<bool> {
+    run_on(args, &Serial)
+}
+
+/// Run `feasible run` as one of the ranks of `comm` (`mpirun`; every rank calls it): they prune
+/// together, trace the front together ([`crate::explore::trace_on`]) and check every design
+/// together (each check's analysis distributed, [`Checker::on`]) when the solve distributes
+/// ([`super::tracing_ranks`]; rank 0 alone otherwise). Only rank 0 writes: the other ranks
+/// read the user's problem and its meshes where they are (so the built-in problem, whose
+/// envelope only rank 0 writes, runs on rank 0 alone, [`super::run_on`]). Every rank returns
+/// rank 0's verdict.
+pub fn run_on(args: &RunArgs, comm: &dyn Communicator) -> Result<bool> {
     let t0 = Instant::now();
     let (text, source, base) = match &args.problem {
         Some(p) => (
@@ -118,7 +130,8 @@ pub fn run(args: &RunArgs) -> Result<bool> {
         ),
     };
     let given = args.problem.is_some();
-    run_source(
+    run_source_on(
+        comm,
         &text,
         &source,
         &base,
@@ -146,6 +159,22 @@ pub fn run_source(
     t0: Instant,
     step: &mut super::Step<'_>,
 ) -> Result<bool> {
+    run_source_on(&Serial, text, source, base, given, out, quiet, t0, step)
+}
+
+/// [`run_source`] as one of the ranks of `comm` ([`run_on`]).
+#[allow(clippy::too_many_arguments)]
+fn run_source_on(
+    comm: &dyn Communicator,
+    text: &str,
+    source: &Path,
+    base: &Path,
+    given: bool,
+    out: Option<PathBuf>,
+    quiet: bool,
+    t0: Instant,
+    step: &mut super::Step<'_>,
+) -> Result<bool> {
     let first = Problem::parse(text, source)?;
     first.check_memory("run", crate::memory::Work::Explore)?;
     let out = out.unwrap_or_else(|| Path::new("feasible-out").join(first.name()));
@@ -153,12 +182,19 @@ pub fn run_source(
         check_out(&out, source)?;
     }
     let staging = partial_dir(&out)?;
-    let mut args = Staged { given, quiet, step };
+    let mut args = Staged {
+        given,
+        quiet,
+        step,
+        comm,
+    };
     let result = run_staged(&mut args, t0, text, source, base, &out, &staging);
     if let Err(e) = result {
         // A failed run leaves no staging folder, and its messages name the user's problem
         // file, not the copy the run reads.
-        let _ = std::fs::remove_dir_all(&staging);
+        if comm.is_root() {
+            let _ = std::fs::remove_dir_all(&staging);
+        }
         let copy = staging.join("problem.toml").display().to_string();
         return Err(renamed(&e, &copy, &source.display().to_string()));
     }
@@ -202,9 +238,12 @@ struct Staged<'a, 'b> {
     quiet: bool,
     /// The front end's step callback.
     step: &'a mut super::Step<'b>,
+    /// The ranks running together; only rank 0 writes (the others read the user's problem).
+    comm: &'a dyn Communicator,
 }
 
-/// The run proper, written into `staging` and published to `out` at the end.
+/// The run proper, written into `staging` and published to `out` at the end (by rank 0; the
+/// other ranks compute with it and write nothing).
 fn run_staged(
     args: &mut Staged<'_, '_>,
     t0: Instant,
@@ -214,29 +253,19 @@ fn run_staged(
     out: &Path,
     staging: &Path,
 ) -> Result<bool> {
-    if staging.exists() {
-        std::fs::remove_dir_all(staging)
-            .with_context(|| format!("cannot remove the stale {}", staging.display()))?;
-    }
-    std::fs::create_dir_all(staging.join("designs"))
-        .with_context(|| format!("cannot create {}", staging.display()))?;
-    let resolved = if args.given {
-        copy_problem(text, source, base, staging)?
+    let comm = args.comm;
+    let problem = if comm.is_root() {
+        stage(args, text, source, base, staging)?
     } else {
-        std::fs::write(staging.join("latch2d.obj"), BUILTIN_ENVELOPE)
-            .with_context(|| format!("cannot write into {}", staging.display()))?;
-        text.to_string()
+        Problem::parse(text, source)?
     };
-    let problem_path = staging.join("problem.toml");
-    std::fs::write(&problem_path, &resolved)
-        .with_context(|| format!("cannot write {}", problem_path.display()))?;
-    let problem = Problem::read(&problem_path)?;
     let quiet = args.quiet;
     let say = move |s: String| {
         if !quiet {
             eprintln!("{s}");
         }
     };
+    let root = comm.is_root();
 
     // Plan.
     let plan = Plan::new(&problem)?;
@@ -244,24 +273,12 @@ fn run_staged(
 
     // Prune.
     let tp = Instant::now();
-    let (max, _) = super::prune::maximal_observed(&problem, args.quiet, args.step)?;
+    let (max, _) = super::prune::maximal_observed_on(comm, &problem, args.quiet, args.step)?;
     let spec = max.occupancy.spec;
-    max.occupancy
-        .write_grid(Some(&max.preserved), &staging.join("maximal.grid"))?;
-    geom::save_mesh(
-        &super::prune::export_mesh(
-            &problem,
-            geom::isosurface::occupancy_surface(&max.occupancy)?,
-            &spec,
-        ),
-        staging.join("maximal.stl"),
-    )?;
-    crate::report::sections_png(
-        &staging.join("section.png"),
-        &spec,
-        &super::prune::maximal_paint(&max),
-        crate::report::sections_scale(&spec),
-    )?;
+    if root {
+        write_maximal(&problem, &max, staging)?;
+    }
+
     let prune = PruneSummary {
         domain_volume: max.domain.volume(),
         maximal_volume: max.volume(),
@@ -301,7 +318,10 @@ fn run_staged(
         }
     }
     let start = Start::maximal(&max);
-    let front = trace_problem(&problem, &model, &start, &settings, args.quiet, args.step)?;
+    let Some(ranks) = super::tracing_ranks(comm, &model, "run") else {
+        return Ok(verdict(comm, false));
+    };
+    let front = trace_problem(ranks, &problem, &model, &start, &settings, quiet, args.step)?;
     let explore_seconds = te.elapsed().as_secs_f64();
     say(format!(
         "explored: {} front points to vf {:.3} in {:.1} s; {}",
@@ -322,23 +342,33 @@ fn run_staged(
 
     // Check every kept design against every requirement.
     let tc = Instant::now();
-    let mut checker = Checker::new(&problem)?.with_start(max.occupancy.clone())?;
+    let mut checker = Checker::new(&problem)?
+        .with_start(max.occupancy.clone())?
+        .on(ranks);
     let mut designs = Vec::new();
     let mut meshes = Vec::new();
     let n = front.designs.len();
     for (i, d) in front.designs.iter().enumerate() {
         crate::cancel::check((args.step)("check", i as f64 / n as f64))?;
-        let (files, mesh) = write_design(&staging.join("designs"), &model, d)?;
         let occ = Occupancy {
             spec: model.grid,
             cells: d.density.iter().map(|&x| x >= 0.5).collect(),
         };
+        if !root {
+            // The analysis of the check together; rank 0 checks the delivered files.
+            checker.check(&DesignInput::new(format!("vf_{:.3}", d.volume_fraction), occ))?;
+            continue;
+        }
+        let (files, mesh) = write_design(&staging.join("designs"), &model, d)?;
         // The grid and, beside it, the mesh that is delivered (the same surface in every
         // mesh file of the design).
         let input = DesignInput::new(&files.grid, occ).with_mesh(&files.stl, mesh.clone());
         let check = checker.check(&input)?;
         meshes.push((format!("vf_{:.3}", d.volume_fraction), mesh));
         designs.push(CheckedDesign { files, check });
+    }
+    if !root {
+        return Ok(verdict(comm, false));
     }
     let report_meshes_empty = meshes.is_empty();
     if !meshes.is_empty() {
@@ -417,8 +447,72 @@ fn run_staged(
         t0.elapsed().as_secs_f64(),
         out.join("index.html").display()
     ));
-    Ok(all_ok)
+    Ok(verdict(comm, all_ok))
 }
+
+/// Rank 0's verdict `ok` on every rank (a broadcast: the other ranks call it when their share
+/// is done and wait there for rank 0's files).
+fn verdict(comm: &dyn Communicator, ok: bool) -> bool {
+    let mut v = [f64::from(u8::from(ok))];
+    comm.broadcast_f64(&mut v);
+    v[0] == 1.0
+}
+
+/// Rank 0's staging folder, made afresh with the problem copied into it (its meshes beside
+/// it, or the built-in envelope), and the problem read from there.
+fn stage(
+    args: &Staged<'_, '_>,
+    text: &str,
+    source: &Path,
+    base: &Path,
+    staging: &Path,
+) -> Result<Problem> {
+    if staging.exists() {
+        std::fs::remove_dir_all(staging)
+            .with_context(|| format!("cannot remove the stale {}", staging.display()))?;
+    }
+    std::fs::create_dir_all(staging.join("designs"))
+        .with_context(|| format!("cannot create {}", staging.display()))?;
+    let resolved = if args.given {
+        copy_problem(text, source, base, staging)?
+    } else {
+        std::fs::write(staging.join("latch2d.obj"), BUILTIN_ENVELOPE)
+            .with_context(|| format!("cannot write into {}", staging.display()))?;
+        text.to_string()
+    };
+    let problem_path = staging.join("problem.toml");
+    std::fs::write(&problem_path, &resolved)
+        .with_context(|| format!("cannot write {}", problem_path.display()))?;
+    Ok(Problem::read(&problem_path)?)
+}
+
+
+/// The maximal element's files in `staging`: its grid, surface and section picture.
+fn write_maximal(
+    problem: &Problem,
+    max: &crate::prune::MaximalElement,
+    staging: &Path,
+) -> Result<()> {
+    let spec = max.occupancy.spec;
+    max.occupancy
+        .write_grid(Some(&max.preserved), &staging.join("maximal.grid"))?;
+    geom::save_mesh(
+        &super::prune::export_mesh(
+            problem,
+            geom::isosurface::occupancy_surface(&max.occupancy)?,
+            &spec,
+        ),
+        staging.join("maximal.stl"),
+    )?;
+    crate::report::sections_png(
+        &staging.join("section.png"),
+        &spec,
+        &super::prune::maximal_paint(max),
+        crate::report::sections_scale(&spec),
+    )?;
+    Ok(())
+}
+
 
 /// The kept designs side by side on a print plate, for `front.3mf`: each moved (a translation
 /// only, baked into its vertices) so that its box starts at `z = 0`, `y = 0` and a gap of a

@@ -61,6 +61,32 @@ pub trait Communicator {
         decode_parts(&wire)
     }
 
+    /// Rank 0's `values` on every rank (the same length everywhere): a broadcast. The replicated
+    /// parts of a distributed loop take rank 0's result of a step whose rounding may depend on
+    /// the thread schedule (a parallel sum), so that every rank goes on from the same bits.
+    fn broadcast_f64(&self, values: &mut [f64]) {
+        if self.size() == 1 {
+            return;
+        }
+        let mut wire: Vec<u8> = if self.is_root() {
+            values.iter().flat_map(|v| v.to_le_bytes()).collect()
+        } else {
+            Vec::new()
+        };
+        self.broadcast_bytes(&mut wire);
+        assert_eq!(
+            wire.len(),
+            8 * values.len(),
+            "broadcast_f64: rank 0 sent {} values, rank {} expects {} (every rank must pass as many)",
+            wire.len() / 8,
+            self.rank(),
+            values.len()
+        );
+        for (v, b) in values.iter_mut().zip(decode_values(&wire, f64::from_le_bytes)) {
+            *v = b;
+        }
+    }
+
     /// Reduce `values` (the same length on every rank) element by element over the ranks, in
     /// rank order; every rank gets the result in `values`. Bit for bit reproducible for a given
     /// number of ranks.

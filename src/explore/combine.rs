@@ -48,6 +48,8 @@ pub struct Analysed<'a> {
     pub weights: &'a [f64],
     /// The step's target volume fraction.
     pub volume_fraction: f64,
+    /// The ranks analysing the design together (the terms' own solves go through them).
+    pub comm: &'a dyn crate::dist::Communicator,
 }
 
 /// Compute T̂ for a design.
@@ -77,6 +79,7 @@ pub fn sensitivity(
             stress: &stresses,
             active: &a.roles.active,
             volume_fraction: a.volume_fraction,
+            comm: a.comm,
         };
         for t in terms.iter_mut() {
             let ev = t.evaluate(&state)?;

@@ -61,4 +61,4 @@ pub use support::{SupportSettings, SupportTerm};
 pub use term::{DesignState, Term, TermEval, TermRole};
 pub use terms::{TermSettings, WeightSettings, build_term};
 pub use tool::{ToolSettings, ToolTerm};
-pub use trace::{Event, Progress, trace};
+pub use trace::{Event, Progress, trace, trace_on};

@@ -20,7 +20,8 @@
 //! where σ_vm² = σᵀ M σ (M the von Mises quadratic form, built from
 //! [`crate::fea::Material::von_mises`] by polarisation, so plane strain's σ_zz is included),
 //! solved by [`crate::fea::adjoint::solve_rhs`] with the same solver and element scales as the
-//! forward solve (warm-started from the previous λ).
+//! forward solve (warm-started from the previous λ); on several ranks it is distributed where the
+//! forward solve is ([`crate::fea::active::distributed::solve_rhs_on`]).
 //!
 //! **Topological derivative** (change of σ_PN per unit volume of a hole punched at x; the
 //! crate's sign: positive = removing hurts):
@@ -56,7 +57,8 @@ use crate::error::{Error, Result};
 use crate::explore::term::{DesignState, Term, TermEval, TermRole};
 use crate::explore::terms::WeightSettings;
 use crate::fea::Model;
-use crate::fea::adjoint::solve_rhs;
+use crate::dist::{Communicator, Serial};
+use crate::fea::active::distributed::solve_rhs_on;
 use crate::fea::element::Plane;
 use crate::fea::model::VOID_LEVEL;
 
@@ -157,7 +159,8 @@ impl StressTerm {
     /// The full computation for a design: p-norm, adjoints and topological derivative.
     pub fn sensitivity(&self, state: &DesignState) -> Result<StressSensitivity> {
         let warm = self.last_adjoint.as_deref();
-        stress_sensitivity(
+        stress_sensitivity_on(
+            state.comm,
             state.model,
             state.density,
             &state
@@ -240,6 +243,20 @@ fn gather(model: &Model, u: &[f64], e: usize, out: &mut [f64; 24]) -> [usize; 8]
 /// load case), its adjoints and topological derivative; `warm` are start vectors for the
 /// adjoint CG. The stiffness scale is `max(density, void scale)`, as in the forward solve.
 pub fn stress_sensitivity(
+    model: &Model,
+    density: &[f64],
+    u: &[&[f64]],
+    p: f64,
+    warm: Option<&[Vec<f64>]>,
+) -> Result<StressSensitivity> {
+    stress_sensitivity_on(&Serial, model, density, u, p, warm)
+}
+
+/// [`stress_sensitivity`] on the ranks of `comm` (every rank calls it with the same design):
+/// the adjoint solves are distributed where the forward solve is
+/// ([`crate::fea::active::distributed::solve_rhs_on`]); the rest is computed on every rank.
+pub fn stress_sensitivity_on(
+    comm: &dyn Communicator,
     model: &Model,
     density: &[f64],
     u: &[&[f64]],
@@ -360,7 +377,7 @@ pub fn stress_sensitivity(
         }
         gradient.push(g);
     }
-    let adjoint = solve_rhs(model, &scale, &gradient, warm)?;
+    let adjoint = solve_rhs_on(comm, model, &scale, &gradient, warm, &model.options)?;
     let sig_l: Vec<Vec<f64>> = adjoint.iter().map(|x| material_stress(x)).collect();
     let vol = model.element.volume * ne as f64;
     let (field, direct): (Vec<f64>, Vec<f64>) = (0..ne)

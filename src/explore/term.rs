@@ -7,6 +7,7 @@
 //! Sign convention for both: a larger field value means "removing material here hurts", so the
 //! element is kept longer. The tracer keeps the superlevel set {T̂ ≥ τ}.
 
+use crate::dist::Communicator;
 use crate::error::Result;
 use crate::fea::{Model, Solution};
 
@@ -36,6 +37,9 @@ pub struct DesignState<'a> {
     pub active: &'a [bool],
     /// The volume fraction being targeted in this step (of the start set's volume).
     pub volume_fraction: f64,
+    /// The ranks that analyse the design together (every rank evaluates the term; a term's own
+    /// solves, e.g. an adjoint, go through them): [`crate::dist::Serial`] in one process.
+    pub comm: &'a dyn Communicator,
 }
 
 /// What a term returns for one design.

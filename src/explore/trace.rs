@@ -28,12 +28,21 @@
 //! `relax_after` inner iterations, then the new field's share decays geometrically (×0.8 per
 //! iteration). Near topology changes the plain loop can cycle between two designs forever; the
 //! decaying share makes the design, and so the compliance, settle.
+//!
+//! On several ranks ([`trace_on`]) every FE solve (and a term's adjoint solve) is distributed
+//! over them where the sparse solve is ([`crate::fea::solve::distributes`]); the rest of the
+//! loop (sensitivity, smoothing, threshold, connectivity, the step control) runs on every rank,
+//! replicated, from the same inputs. Its parallel sums may round differently with the thread
+//! schedule, so after each threshold every rank takes rank 0's design, and after each solve
+//! rank 0's compliance ([`crate::dist::Communicator::broadcast_f64`]): every decision of the
+//! loop is then taken from the same bits on every rank, and the trace is rank 0's.
 
 use std::time::Instant;
 
 use rayon::prelude::*;
 
 use crate::cancel::{self, Flow};
+use crate::dist::{Communicator, Serial};
 use crate::error::{Error, Result};
 use crate::explore::combine::{Analysed, Sensitivity, sensitivity};
 use crate::explore::connect::{clear_floating, disconnected_load};
@@ -94,8 +103,23 @@ pub fn trace<R: Flow>(
     filters: &[Box<dyn Filter>],
     observer: &mut impl FnMut(&Progress) -> R,
 ) -> Result<ParetoFront> {
+    trace_on(&Serial, model, start, settings, terms, filters, observer)
+}
+
+/// [`trace`] on the ranks of `comm` (every rank calls it with the same model, start, settings,
+/// terms and filters): the solves are distributed over them, the rest replicated (see the
+/// module doc), and every rank returns rank 0's front.
+pub fn trace_on<R: Flow>(
+    comm: &dyn Communicator,
+    model: &Model,
+    start: &Start,
+    settings: &Settings,
+    terms: &mut [Box<dyn Term>],
+    filters: &[Box<dyn Filter>],
+    observer: &mut impl FnMut(&Progress) -> R,
+) -> Result<ParetoFront> {
     let observer = &mut |p: &Progress| cancel::check(observer(p).flow());
-    let mut tracer = Tracer::new(model, start, settings)?;
+    let mut tracer = Tracer::new(comm, model, start, settings)?;
     let mut cur = tracer.initial(terms, filters, observer)?;
     let mut front = tracer.begin(&cur);
     // The lightest delivered design so far (kept at the end), when limits can exclude points.
@@ -329,6 +353,8 @@ struct Outcome {
 
 struct Tracer<'a> {
     model: &'a Model,
+    /// The ranks tracing together.
+    comm: &'a dyn Communicator,
     /// One solver for every design of the trace: its hierarchy is kept between solves.
     solver: std::cell::RefCell<Solver<'a>>,
     settings: &'a Settings,
@@ -349,7 +375,12 @@ struct Tracer<'a> {
 }
 
 impl<'a> Tracer<'a> {
-    fn new(model: &'a Model, start: &Start, settings: &'a Settings) -> Result<Self> {
+    fn new(
+        comm: &'a dyn Communicator,
+        model: &'a Model,
+        start: &Start,
+        settings: &'a Settings,
+    ) -> Result<Self> {
         settings.validate(model)?;
         let roles = Roles::new(model, start)?;
         let start_count = roles.start.iter().filter(|&&s| s).count() as f64;
@@ -372,7 +403,8 @@ impl<'a> Tracer<'a> {
         landmarks.sort_by(|a, b| b.total_cmp(a));
         Ok(Tracer {
             model,
-            solver: std::cell::RefCell::new(Solver::new(model)),
+            comm,
+            solver: std::cell::RefCell::new(Solver::on(model, comm)),
             settings,
             roles,
             weights: settings.weights(model),
@@ -556,8 +588,12 @@ impl<'a> Tracer<'a> {
                 &self.roles.frozen,
                 s.subsamples,
             );
-            let tau = ls.find(target_elems)?;
-            let mut density = ls.density(tau, &self.roles.frozen);
+            let mut tau = [ls.find(target_elems)?];
+            let mut density = ls.density(tau[0], &self.roles.frozen);
+            // Every rank goes on from rank 0's design (see the module doc).
+            self.comm.broadcast_f64(&mut tau);
+            self.comm.broadcast_f64(&mut density);
+            let tau = tau[0];
             if s.check_connectivity
                 && let Some(l) = disconnected_load(lat, &self.roles, &density)
             {
@@ -675,13 +711,15 @@ impl<'a> Tracer<'a> {
                 Error::Invalid(m) => Error::Numerical(m),
                 e => e,
             })?;
-        let j = sol
+        let mut j = [sol
             .cases
             .iter()
             .zip(&self.weights)
             .map(|(c, w)| w * c.compliance)
-            .sum();
-        Ok((sol, j))
+            .sum()];
+        // The steps are decided on rank 0's compliance (see the module doc).
+        self.comm.broadcast_f64(&mut j);
+        Ok((sol, j[0]))
     }
 
     fn sensitivity(
@@ -702,6 +740,7 @@ impl<'a> Tracer<'a> {
             solution,
             weights: &self.weights,
             volume_fraction: vf,
+            comm: self.comm,
         };
         sensitivity(&a, terms, filters)
     }

@@ -30,7 +30,8 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::explore::{DesignState, FilterSettings, Term, TermSettings, build_term};
-use crate::fea::{Model, element_stresses, solve};
+use crate::fea::solve::solve_on;
+use crate::fea::{Model, element_stresses};
 use crate::geom::{GridSpec, Occupancy};
 use crate::problem::Problem;
 use crate::problem::prune::Constraints;
@@ -160,6 +161,8 @@ pub struct Checker<'p> {
     start: Option<Occupancy>,
     /// The analysis model on the start set's cells (as exploration's), built on first use.
     start_model: Option<Model>,
+    /// The ranks that analyse together ([`Checker::on`]); one process by default.
+    comm: &'p dyn crate::dist::Communicator,
 }
 
 impl<'p> Checker<'p> {
@@ -213,7 +216,16 @@ impl<'p> Checker<'p> {
             term_settings,
             start,
             start_model: None,
+            comm: &crate::dist::Serial,
         })
+    }
+
+    /// Analyse on the ranks of `comm` (every rank then checks the same designs in the same
+    /// order): the solve is distributed where [`crate::fea::solve::distributes`] says so, and
+    /// every rank gets the same report.
+    pub fn on(mut self, comm: &'p dyn crate::dist::Communicator) -> Self {
+        self.comm = comm;
+        self
     }
 
     /// Use `start` as the start set of exploration (e.g. the maximal element a run already
@@ -301,7 +313,7 @@ impl<'p> Checker<'p> {
         let analysis = match on_start {
             Some(model) => {
                 let scale = model.element_scales(Some(occ))?;
-                let sol = solve(model, &scale, None).map_err(|e| {
+                let sol = solve_on(self.comm, model, &scale, None).map_err(|e| {
                     Error::format(
                         &design.path,
                         format!("the analysis of the design failed: {e}"),
@@ -337,6 +349,7 @@ impl<'p> Checker<'p> {
                 stress: &stress,
                 active: &start_cells.cells,
                 volume_fraction,
+                comm: self.comm,
             };
             for t in self.terms.iter_mut() {
                 term_evals.push(Some(t.evaluate(&state)?));

@@ -822,10 +822,15 @@ impl<'c> DistributedSystem<'c> {
     }
 
     /// Build the numbers for this rank's element scales `scale` (its elements' order; kept if
-    /// unchanged): every piece's partial Galerkin matrices, diagonal, dead dofs and smoother
+    /// unchanged on every rank: every rank must call it): every piece's partial Galerkin matrices, diagonal, dead dofs and smoother
     /// interval, the agglomerated level's matrices (added on rank 0) and rank 0's hierarchy.
     pub fn set_design(&mut self, scale: &[f64]) -> Result<()> {
-        if scale == self.built_for.as_slice() && !scale.is_empty() {
+        // Kept only if no rank's scales changed: a design may change on some ranks' elements
+        // alone, and the build communicates.
+        let same = scale == self.built_for.as_slice() && !scale.is_empty();
+        let mut changed = [u64::from(!same)];
+        self.comm.allreduce_u64(&mut changed, Reduce::Max);
+        if changed[0] == 0 {
             return Ok(());
         }
         self.built_for.clear();
@@ -1094,4 +1099,54 @@ impl Preconditioned for DistributedSystem<'_> {
     fn sum(&self, local: f64) -> f64 {
         self.allsum(local)
     }
+}
+
+/// [`crate::fea::adjoint::solve_rhs_with`] on the ranks of `comm` (every rank calls it with the
+/// same model, scales and right-hand sides): where [`crate::fea::solve::distributes`] holds,
+/// one [`DistributedSystem`] for the design solves every `K(element_scale) x = b` (`x = 0` at
+/// the fixed dofs; `warm` start vectors, one per right-hand side), and every rank returns the
+/// same box dof vectors (all-gathered); otherwise, and for a system too small to coarsen, every
+/// rank solves them whole, as one process does.
+pub fn solve_rhs_on(
+    comm: &dyn Communicator,
+    model: &Model,
+    element_scale: &[f64],
+    rhs: &[Vec<f64>],
+    warm: Option<&[Vec<f64>]>,
+    opts: &SolverOptions,
+) -> Result<Vec<Vec<f64>>> {
+    let serial = || crate::fea::adjoint::solve_rhs_with(model, element_scale, rhs, warm, opts);
+    let (ne, n) = (model.lattice.num_elems(), model.num_dofs());
+    // The serial entry point reports wrong lengths (on every rank alike).
+    if !crate::fea::solve::distributes(comm, model, opts)
+        || element_scale.len() != ne
+        || rhs.iter().any(|b| b.len() != n)
+    {
+        return serial();
+    }
+    let Some(mut sys) = DistributedSystem::new(comm, model, &opts.multigrid)? else {
+        return serial();
+    };
+    let scale = model.system_scale(element_scale);
+    sys.set_design(&sys.gather_elems(&scale))?;
+    let mut out = Vec::with_capacity(rhs.len());
+    for (i, b) in rhs.iter().enumerate() {
+        let mut b = b.clone();
+        for &d in &model.fixed {
+            b[d] = 0.0;
+        }
+        let x0 = warm
+            .and_then(|w| w.get(i))
+            .filter(|w| w.len() == n)
+            .map(|w| sys.gather_dofs(w));
+        let (x, _, _) = sys.solve(&sys.gather_dofs(&b), x0.as_deref(), opts)?;
+        let x = sys.to_box(&x);
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Numerical(
+                "the distributed adjoint solve produced non-finite values".into(),
+            ));
+        }
+        out.push(x);
+    }
+    Ok(out)
 }
