@@ -869,6 +869,10 @@ region = {{ box = {{ min = [4.5, 4.5, 0], max = [7.5, 7.5, 5] }} }}
 name = "pin contact"
 region = {{ box = {{ min = [20, 8, 0], max = [24, 10, 5] }} }}
 force = [0, -100, 0]
+[[load]]
+name = "safety stop"
+region = {{ box = {{ min = [0, 27, 0], max = [3, 31, 5] }} }}
+force = [40, 0, 0]
 [solver]
 method = "multigrid"
 tolerance = 1e-10
@@ -884,6 +888,16 @@ kind = "stress"
 p = 6
 "#
     )
+}
+
+/// The FE solves a trace spent (`solves` of its delivered and undelivered points).
+fn solves_of(front: &serde_json::Value) -> u64 {
+    let points = front["points"].as_array().unwrap().iter();
+    let undelivered = front["undelivered"].as_array().unwrap().iter();
+    points
+        .chain(undelivered.map(|u| &u["point"]))
+        .map(|p| p["solves"].as_u64().unwrap())
+        .sum()
 }
 
 /// The files under `dir`, relative, sorted.
@@ -975,16 +989,19 @@ fn explore_of_a_mesh_domain_is_distributed_and_has_the_front_and_designs_of_one_
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(out.status.success(), "{np} ranks: {err}");
         assert!(!err.contains("not distributed"), "{err}");
-        if np > 1 {
-            // Every forward solve and adjoint solve of the trace, on every rank.
-            assert!(
-                err.matches(&format!("distributed solve on {np} ranks")).count() > 20,
-                "{err}"
-            );
-        }
         let got = json_without_timings(&ranks.join("front.json"));
+        if np > 1 {
+            // Every forward solve of the trace distributed, and the stress term's adjoints.
+            let solves = solves_of(&got);
+            let distributed = format!("distributed solve on {np} ranks");
+            assert_eq!(err.matches(&distributed).count() as u64, solves, "{err}");
+            let adjoints = format!("distributed adjoint solve on {np} ranks");
+            assert!(err.matches(&adjoints).count() as u64 > solves / 2, "{err}");
+        }
         assert_same_points(np, &got["points"], &one["points"]);
-        assert_eq!(got["designs"], one["designs"], "{np} ranks: designs");
+        // The surfaces (isosurfaces of the smoothed field, which follows the solves to their
+        // tolerance): the same triangle counts, volumes to 1e-7.
+        assert_json_close(&got["designs"], &one["designs"], 1e-7, "designs");
         assert_eq!(got["stop_reason"], one["stop_reason"]);
         assert_same_designs(np, &ranks, &serial);
     }
@@ -1032,11 +1049,15 @@ mass_limit = 1e-4
         let err = String::from_utf8_lossy(&got.stderr);
         assert_eq!(got.status.code(), out.status.code(), "{np} ranks: {err}");
         assert!(!err.contains("not distributed"), "{err}");
-        assert!(
-            err.matches(&format!("distributed solve on {np} ranks")).count() > 20,
+        let report = report_without_timings(&ranks);
+        // Every solve of the trace and one analysis per checked design, distributed.
+        let checked = report["designs"].as_array().unwrap().len() as u64;
+        let distributed = format!("distributed solve on {np} ranks");
+        assert_eq!(
+            err.matches(&distributed).count() as u64,
+            solves_of(&report) + checked,
             "{err}"
         );
-        let report = report_without_timings(&ranks);
         assert_same_points(np, &report["points"], &one["points"]);
         let (rows, rows1) = (&report["designs"], &one["designs"]);
         assert!(rows.as_array().unwrap().len() >= 3, "{rows}");

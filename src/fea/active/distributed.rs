@@ -1130,6 +1130,7 @@ pub fn solve_rhs_on(
     let scale = model.system_scale(element_scale);
     sys.set_design(&sys.gather_elems(&scale))?;
     let mut out = Vec::with_capacity(rhs.len());
+    let mut iterations = 0;
     for (i, b) in rhs.iter().enumerate() {
         let mut b = b.clone();
         for &d in &model.fixed {
@@ -1139,7 +1140,8 @@ pub fn solve_rhs_on(
             .and_then(|w| w.get(i))
             .filter(|w| w.len() == n)
             .map(|w| sys.gather_dofs(w));
-        let (x, _, _) = sys.solve(&sys.gather_dofs(&b), x0.as_deref(), opts)?;
+        let (x, k, _) = sys.solve(&sys.gather_dofs(&b), x0.as_deref(), opts)?;
+        iterations += k;
         let x = sys.to_box(&x);
         if x.iter().any(|v| !v.is_finite()) {
             return Err(Error::Numerical(
@@ -1148,5 +1150,10 @@ pub fn solve_rhs_on(
         }
         out.push(x);
     }
+    log::debug!(
+        "distributed adjoint solve on {} ranks: {} right-hand side(s), {iterations} CG iterations",
+        comm.size(),
+        rhs.len()
+    );
     Ok(out)
 }
