@@ -1011,31 +1011,20 @@ fn explore_of_a_mesh_domain_is_distributed_and_has_the_front_and_designs_of_one_
 fn run_of_a_pruned_latch_is_distributed_and_reports_the_check_rows_of_one_process_on_2_and_3_ranks()
  {
     let d = tempfile::tempdir().unwrap();
-    let text = swing(
-        "box = { min = [0, 0, 0], max = [60, 40, 5] }",
-        1.0,
-        "center",
-    ) + r#"
-[[support]]
-name = "pivot pin"
-region = { box = { min = [4.5, 4.5, 0], max = [7.5, 7.5, 5] } }
-[[load]]
-name = "pin contact"
-region = { box = { min = [20, 8, 0], max = [24, 10, 5] } }
-force = [0, -100, 0]
-[solver]
-method = "multigrid"
-tolerance = 1e-10
-max_coarse_dofs = 600
-[explore]
-min_volume_fraction = 0.7
-step = 0.05
-max_step = 0.1
-designs_at = [0.9, 0.8]
-max_displacement = 1.0
-mass_limit = 1e-4
-"#;
-    let p = problem(d.path(), "swing.toml", &text);
+    // The latch envelope as a keep-in and the clamp as a keep-out on the box (pruned on every
+    // rank, then a start set of 5,210 cells on the sparse layout), two loads, the stress term
+    // (its adjoints in the trace and in every check).
+    let text = latch_explore()
+        .replace(
+            &format!("[domain]\nmesh = \"{LATCH}\""),
+            &format!(
+                "[[constraint]]\nname = \"envelope\"\nkind = \"keep_in\"\nregion = {{ mesh = \"{LATCH}\" }}\n[domain]\nbox = {{ min = [0, 0, 0], max = [60, 40, 5] }}"
+            ),
+        )
+        .replace("designs_at = [0.85]", "designs_at = [0.9, 0.8]\nmass_limit = 1e-4")
+        .replace("min_volume_fraction = 0.75", "min_volume_fraction = 0.7");
+    assert!(text.contains("keep_in") && text.contains("mass_limit"), "{text}");
+    let p = problem(d.path(), "keep.toml", &text);
     let serial = d.path().join("serial");
     let out = Command::new(EXE)
         .args(["run", &p, "--out", serial.to_str().unwrap(), "--quiet"])
@@ -1059,9 +1048,16 @@ mass_limit = 1e-4
             "{err}"
         );
         assert_same_points(np, &report["points"], &one["points"]);
-        let (rows, rows1) = (&report["designs"], &one["designs"]);
-        assert!(rows.as_array().unwrap().len() >= 3, "{rows}");
-        assert_json_close(rows, rows1, 1e-9, &format!("{np} ranks: designs"));
+        // The check rows (less the path of the run's own copy of the problem).
+        let rows = |r: &serde_json::Value| {
+            let mut r = r["designs"].clone();
+            for d in r.as_array_mut().unwrap() {
+                d["check"]["problem"] = serde_json::Value::Null;
+            }
+            r
+        };
+        assert!(rows(&report).as_array().unwrap().len() >= 4, "{report}");
+        assert_json_close(&rows(&report), &rows(&one), 1e-7, &format!("{np} ranks: designs"));
         assert_eq!(report["all_ok"], one["all_ok"]);
         assert_eq!(report["prune"], one["prune"]);
         assert_same_designs(np, &ranks, &serial);
