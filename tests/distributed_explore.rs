@@ -6,9 +6,7 @@
 use std::cell::Cell;
 
 use feasible::dist::{Communicator, Threads};
-use feasible::explore::{
-    self, ParetoFront, Settings, Start, StressSettings, StressTerm, Term,
-};
+use feasible::explore::{self, ParetoFront, Settings, Start, StressSettings, StressTerm, Term};
 use feasible::fea::{
     Face, Load, LoadKind, Material, Method, Model, Region, SolverOptions, Support,
 };
@@ -24,7 +22,11 @@ fn bracket() -> Model {
     let ne = dims[0] * dims[1] * dims[2];
     let active: Vec<bool> = (0..ne)
         .map(|e| {
-            let (i, j, k) = (e % dims[0], (e / dims[0]) % dims[1], e / (dims[0] * dims[1]));
+            let (i, j, k) = (
+                e % dims[0],
+                (e / dims[0]) % dims[1],
+                e / (dims[0] * dims[1]),
+            );
             (i < 8 || j < 6) && !(i == 16 && j == 0 && k == 2)
         })
         .collect();
@@ -57,7 +59,16 @@ fn bracket() -> Model {
         Some(&active),
     )
     .unwrap();
-    assert_eq!(model.active.as_ref().unwrap().iter().filter(|&&a| a).count(), 473);
+    assert_eq!(
+        model
+            .active
+            .as_ref()
+            .unwrap()
+            .iter()
+            .filter(|&&a| a)
+            .count(),
+        473
+    );
     model
 }
 
@@ -120,17 +131,32 @@ fn on_ranks(model: &Model, n: usize, with_stress: bool) -> Vec<(ParetoFront, usi
             inner: t,
             exchanges: Cell::new(0),
         };
-        let mut terms = if with_stress { stress(model) } else { Vec::new() };
+        let mut terms = if with_stress {
+            stress(model)
+        } else {
+            Vec::new()
+        };
         let start = Start::domain(model);
-        let front =
-            explore::trace_on(&comm, model, &start, &settings(), &mut terms, &[], &mut |_| {})
-                .unwrap();
+        let front = explore::trace_on(
+            &comm,
+            model,
+            &start,
+            &settings(),
+            &mut terms,
+            &[],
+            &mut |_| {},
+        )
+        .unwrap();
         (front, comm.exchanges.get())
     })
 }
 
 fn one_process(model: &Model, with_stress: bool) -> ParetoFront {
-    let mut terms = if with_stress { stress(model) } else { Vec::new() };
+    let mut terms = if with_stress {
+        stress(model)
+    } else {
+        Vec::new()
+    };
     explore::trace(
         model,
         &Start::domain(model),
@@ -167,13 +193,24 @@ fn assert_same_front(one: &ParetoFront, ranks: &[(ParetoFront, usize)], n: usize
             .zip(&e.density)
             .filter(|(a, b)| (*a - *b).abs() > 1e-12)
             .count();
-        assert_eq!(differ, 0, "{n} ranks, vf {}: {differ} elements differ", d.volume_fraction);
+        assert_eq!(
+            differ, 0,
+            "{n} ranks, vf {}: {differ} elements differ",
+            d.volume_fraction
+        );
     }
     for (r, (other, exchanges)) in ranks.iter().enumerate() {
-        assert!(*exchanges > 100, "rank {r} of {n}: {exchanges} halo exchanges");
+        assert!(
+            *exchanges > 100,
+            "rank {r} of {n}: {exchanges} halo exchanges"
+        );
         assert_eq!(other.points.len(), front.points.len(), "rank {r} of {n}");
         for (p, q) in other.points.iter().zip(&front.points) {
-            assert_eq!(p.compliance.to_bits(), q.compliance.to_bits(), "rank {r} of {n}");
+            assert_eq!(
+                p.compliance.to_bits(),
+                q.compliance.to_bits(),
+                "rank {r} of {n}"
+            );
         }
         for (d, e) in other.designs.iter().zip(&front.designs) {
             assert_eq!(d.density, e.density, "rank {r} of {n}");
@@ -183,7 +220,7 @@ fn assert_same_front(one: &ParetoFront, ranks: &[(ParetoFront, usize)], n: usize
 
 #[test]
 fn the_trace_of_an_uneven_sparse_bracket_on_2_to_4_ranks_has_the_points_and_designs_of_one_process()
- {
+{
     let model = bracket();
     let one = one_process(&model, false);
     for n in 2..=4 {

@@ -929,9 +929,18 @@ fn assert_same_points(np: usize, got: &serde_json::Value, one: &serde_json::Valu
             a["compliance"].as_f64().unwrap(),
             b["compliance"].as_f64().unwrap(),
         );
-        assert!(((c - c1) / c1).abs() < 1e-10, "{np} ranks, point {i}: {c} vs {c1}");
-        assert_eq!(a["volume_fraction"], b["volume_fraction"], "{np} ranks, point {i}");
-        assert_eq!(a["inner_iterations"], b["inner_iterations"], "{np} ranks, point {i}");
+        assert!(
+            ((c - c1) / c1).abs() < 1e-10,
+            "{np} ranks, point {i}: {c} vs {c1}"
+        );
+        assert_eq!(
+            a["volume_fraction"], b["volume_fraction"],
+            "{np} ranks, point {i}"
+        );
+        assert_eq!(
+            a["inner_iterations"], b["inner_iterations"],
+            "{np} ranks, point {i}"
+        );
         let mut a = a.clone();
         let mut b = b.clone();
         // CG iterations summed over a point's solves: ±1 per solve at most.
@@ -977,7 +986,11 @@ fn explore_of_a_mesh_domain_is_distributed_and_has_the_front_and_designs_of_one_
         .env("RAYON_NUM_THREADS", "1")
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let one = json_without_timings(&serial.join("front.json"));
     assert!(one["points"][0]["terms"][0]["value"].as_f64().unwrap() > 0.0);
     for np in 1..=4 {
@@ -1009,7 +1022,7 @@ fn explore_of_a_mesh_domain_is_distributed_and_has_the_front_and_designs_of_one_
 
 #[test]
 fn run_of_a_pruned_latch_is_distributed_and_reports_the_check_rows_of_one_process_on_2_and_3_ranks()
- {
+{
     let d = tempfile::tempdir().unwrap();
     // The latch envelope as a keep-in and the clamp as a keep-out on the box (pruned on every
     // rank, then a start set of 5,210 cells on the sparse layout), two loads, the stress term
@@ -1023,7 +1036,10 @@ fn run_of_a_pruned_latch_is_distributed_and_reports_the_check_rows_of_one_proces
         )
         .replace("designs_at = [0.85]", "designs_at = [0.9, 0.8]\nmass_limit = 1e-4")
         .replace("min_volume_fraction = 0.75", "min_volume_fraction = 0.7");
-    assert!(text.contains("keep_in") && text.contains("mass_limit"), "{text}");
+    assert!(
+        text.contains("keep_in") && text.contains("mass_limit"),
+        "{text}"
+    );
     let p = problem(d.path(), "keep.toml", &text);
     let serial = d.path().join("serial");
     let out = Command::new(EXE)
@@ -1034,7 +1050,10 @@ fn run_of_a_pruned_latch_is_distributed_and_reports_the_check_rows_of_one_proces
     let one = report_without_timings(&serial);
     for np in [2, 3] {
         let ranks = d.path().join(format!("np{np}"));
-        let got = output(mpirun(np, &["run", &p, "--out", ranks.to_str().unwrap(), "-v"]));
+        let got = output(mpirun(
+            np,
+            &["run", &p, "--out", ranks.to_str().unwrap(), "-v"],
+        ));
         let err = String::from_utf8_lossy(&got.stderr);
         assert_eq!(got.status.code(), out.status.code(), "{np} ranks: {err}");
         assert!(!err.contains("not distributed"), "{err}");
@@ -1057,7 +1076,12 @@ fn run_of_a_pruned_latch_is_distributed_and_reports_the_check_rows_of_one_proces
             r
         };
         assert!(rows(&report).as_array().unwrap().len() >= 4, "{report}");
-        assert_json_close(&rows(&report), &rows(&one), 1e-7, &format!("{np} ranks: designs"));
+        assert_json_close(
+            &rows(&report),
+            &rows(&one),
+            1e-7,
+            &format!("{np} ranks: designs"),
+        );
         assert_eq!(report["all_ok"], one["all_ok"]);
         assert_eq!(report["prune"], one["prune"]);
         assert_same_designs(np, &ranks, &serial);

@@ -141,7 +141,7 @@ fn rank_0_alone(
 ) -> anyhow::Result<bool> {
     let verdict = if comm.is_root() {
         log::warn!(
-"`{}` is not distributed yet: rank 0 computes it alone, as one process would, while {} (only `prune`, and `analyze`, `explore` and `run PROBLEM` of a problem on the sparse layout, split their work over the ranks)",
+            "`{}` is not distributed yet: rank 0 computes it alone, as one process would, while {} (only `prune`, and `analyze`, `explore` and `run PROBLEM` of a problem on the sparse layout, split their work over the ranks)",
             command_name(&command),
             match comm.size() - 1 {
                 1 => "rank 1 waits".to_string(),

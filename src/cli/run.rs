@@ -356,7 +356,10 @@ fn run_staged(
         };
         if !root {
             // The analysis of the check together; rank 0 checks the delivered files.
-            checker.check(&DesignInput::new(format!("vf_{:.3}", d.volume_fraction), occ))?;
+            checker.check(&DesignInput::new(
+                format!("vf_{:.3}", d.volume_fraction),
+                occ,
+            ))?;
             continue;
         }
         let (files, mesh) = write_design(&staging.join("designs"), &model, d)?;
@@ -486,7 +489,6 @@ fn stage(
     Ok(Problem::read(&problem_path)?)
 }
 
-
 /// The maximal element's files in `staging`: its grid, surface and section picture.
 fn write_maximal(
     problem: &Problem,
@@ -512,7 +514,6 @@ fn write_maximal(
     )?;
     Ok(())
 }
-
 
 /// The kept designs side by side on a print plate, for `front.3mf`: each moved (a translation
 /// only, baked into its vertices) so that its box starts at `z = 0`, `y = 0` and a gap of a

@@ -82,7 +82,10 @@ pub trait Communicator {
             self.rank(),
             values.len()
         );
-        for (v, b) in values.iter_mut().zip(decode_values(&wire, f64::from_le_bytes)) {
+        for (v, b) in values
+            .iter_mut()
+            .zip(decode_values(&wire, f64::from_le_bytes))
+        {
             *v = b;
         }
     }

@@ -53,11 +53,11 @@
 use rayon::prelude::*;
 use serde::Deserialize;
 
+use crate::dist::{Communicator, Serial};
 use crate::error::{Error, Result};
 use crate::explore::term::{DesignState, Term, TermEval, TermRole};
 use crate::explore::terms::WeightSettings;
 use crate::fea::Model;
-use crate::dist::{Communicator, Serial};
 use crate::fea::active::distributed::solve_rhs_on;
 use crate::fea::element::Plane;
 use crate::fea::model::VOID_LEVEL;
