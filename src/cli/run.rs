@@ -355,7 +355,7 @@ fn run_staged(
             cells: d.density.iter().map(|&x| x >= 0.5).collect(),
         };
         if !root {
-            // The analysis of the check together; rank 0 checks the delivered files.
+            // The check's analysis together; rank 0 evaluates the rows on the delivered files.
             checker.check(&DesignInput::new(
                 format!("vf_{:.3}", d.volume_fraction),
                 occ,

@@ -221,8 +221,9 @@ impl<'p> Checker<'p> {
     }
 
     /// Analyse on the ranks of `comm` (every rank then checks the same designs in the same
-    /// order): the solve is distributed where [`crate::fea::solve::distributes`] says so, and
-    /// every rank gets the same report.
+    /// order): the solve (and a term's adjoint) is distributed where
+    /// [`crate::fea::solve::distributes`] says so. Rank 0 gets the report; the other ranks
+    /// only take part in the analysis, and their reports have no rows.
     pub fn on(mut self, comm: &'p dyn crate::dist::Communicator) -> Self {
         self.comm = comm;
         self
@@ -356,7 +357,11 @@ impl<'p> Checker<'p> {
             }
         }
 
-        let req = self.requirements.clone();
+        // The other ranks of [`Checker::on`] only take part in the analysis and the terms.
+        let req = match self.comm.is_root() {
+            true => self.requirements.clone(),
+            false => Vec::new(),
+        };
         for r in &req {
             let row = match (&r.source, r.kind.as_str()) {
                 (Source::Domain, _) => self.domain_row(r, design),
