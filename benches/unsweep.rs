@@ -3,7 +3,8 @@
 //! (`subbox`: also the inner mode with boundary cells by sub-box tests where distance balls
 //! would decide them, same run). `-- levels [polar] [bracket]`: the rocker arm's (or the oblique
 //! bracket's) certified volume and time by sub-cell depth (`polar`: level 0 only), then by the
-//! polar unsweep's bands × slabs per cell edge. Needs the Python packages of tests/reference.
+//! polar unsweep's bands × slabs per cell edge (`standard`: only `Certifier::standard`, what
+//! `mode = "inner"` runs). Needs the Python packages of tests/reference.
 //! `-- latch05 [center] [inner]` (both by default): the latch at voxel 0.05 (96M cells) alone,
 //! without manifold3d: cells per second, peak RSS of each mode and the per-cell arrays held.
 //!
@@ -396,6 +397,26 @@ fn levels(quick: bool) {
         "| center | {tc:.2} | 1 | {vc:.7} | {:+.2}% | — |",
         100.0 * (vc - v_inf) / v_inf
     );
+    // `-- levels standard`: the standard certifier only (what `mode = "inner"` runs), its
+    // certified, outside and kept whole cells' volumes.
+    if std::env::args().any(|a| a == "standard") {
+        let t = Instant::now();
+        let got = feasible::prune::certify::Certifier::standard(c.envelope(), &motion)
+            .classify(&spec, &mask);
+        let s = t.elapsed().as_secs_f64();
+        let whole = got.cells.iter().filter(|&&k| k).count() as f64 * spec.cell_volume();
+        println!(
+            "| standard ({}) | {s:.2} | {:.2} | {:.7} | {:+.3}% | {:.7} (outside {:.7}); whole cells kept {:+.3}% |",
+            got.test,
+            s / tc,
+            got.certified_volume,
+            100.0 * (got.certified_volume - v_inf) / v_inf,
+            got.undecided_volume,
+            got.outside_volume,
+            100.0 * (whole - v_inf) / v_inf,
+        );
+        return;
+    }
     // `-- levels polar`: the polar rows only.
     let sub_levels = if std::env::args().any(|a| a == "polar") {
         0..=0

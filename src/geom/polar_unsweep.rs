@@ -77,6 +77,15 @@ pub struct PolarRegion {
     pub sectors: Vec<Sector>,
     /// Their total volume.
     pub volume: f64,
+    /// The volume of the points of the lattice proved *outside* U: those whose arc meets a free
+    /// outside sector (an interval [a, b] outside E rules out every rest angle θ with
+    /// [θ + φ_lo, θ + φ_hi] meeting it, an arc of angle b − a + Θ), counted once per band × slab
+    /// (the union of these arcs). Every point of the world outside the lattice (radius past the
+    /// last band, w outside the slabs) is outside E at every pose, hence outside U too.
+    pub outside: f64,
+    /// The sectors of rest angles proved outside U (their union has volume `outside`), kept
+    /// only where asked for (tests).
+    pub outside_sectors: Vec<Sector>,
     /// Bands × slabs examined.
     pub band_slabs: u64,
     /// Triangle clips (triangles examined against a band × slab).
@@ -127,6 +136,18 @@ impl PolarRegion {
         let (r0, r1, w0, w1) = self.extent(s);
         0.5 * (r1 * r1 - r0 * r0) * (w1 - w0) * s.len
     }
+
+    /// The volume of the lattice: the cylinder of radius `rho_end` between `w_min` and `w_end`.
+    pub fn lattice_volume(&self) -> f64 {
+        PI * self.rho_end * self.rho_end * (self.w_end - self.w_min)
+    }
+
+    /// A lower bound of the volume of the points of a set of volume `total` proved outside U:
+    /// every point of it but those of the lattice not proved outside (vol(M ∖ N) ≥ vol(M) −
+    /// vol(N), with N the lattice less [`PolarRegion::outside`]'s points).
+    pub fn outside_of(&self, total: f64) -> f64 {
+        (total - (self.lattice_volume() - self.outside)).max(0.0)
+    }
 }
 
 /// The polar unsweep of one rotation against one envelope.
@@ -144,6 +165,8 @@ pub struct PolarUnsweep<'a> {
     w_max: f64,
     eps: f64,
     start_inv: DAffine3,
+    /// Whether [`PolarRegion::outside_sectors`] are kept.
+    record_outside: bool,
 }
 
 /// A free interval of one band × slab: [a, b] (b − a ≤ 2π; `full`: the whole ring) and its side
@@ -211,6 +234,7 @@ impl<'a> PolarUnsweep<'a> {
             w_max,
             eps,
             start_inv: motion.pose(0.0).inverse(),
+            record_outside: false,
         })
     }
 
@@ -284,11 +308,12 @@ impl<'a> PolarUnsweep<'a> {
                 let (w0, w1) = (w_at(k), w_at(k + 1));
                 let mut out = PolarRegion::default();
                 let mut prev: Vec<Free> = Vec::new();
-                // The blocked intervals (band, lo, hi, triangle), and per band whether every
+                // The blocked intervals (band, lo, hi), and per band whether every
                 // angle is.
-                let mut blocked: Vec<(u32, f64, f64, u32)> = Vec::new();
+                let mut blocked: Vec<(u32, f64, f64)> = Vec::new();
                 let mut full = vec![false; nb];
                 let mut poly: Vec<DVec2> = Vec::with_capacity(8);
+                let mut arcs: Vec<(f64, f64)> = Vec::new();
                 // Each triangle crossing the open slab, clipped once, into the bands it meets.
                 for &ti in &bins[k / BIN] {
                     let t = &self.tris[ti as usize];
@@ -326,25 +351,35 @@ impl<'a> PolarUnsweep<'a> {
                             continue; // within the band's inner circle
                         }
                         if let Some((lo, hi)) = angular_range(&poly, r0 - self.eps, r1 + self.eps) {
-                            let pad = 1e-9 + self.eps / r0.max(self.eps);
-                            push_cyclic(&mut blocked, (i as u32, ti), lo - pad, hi + pad);
+                            let pad = 1e-9 + 2.0 * ATAN_ERR + self.eps / r0.max(self.eps);
+                            push_cyclic(&mut blocked, i as u32, lo - pad, hi + pad);
                         }
                     }
                 }
-                blocked.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+                // By band (a counting sort), then by start within each band.
+                let mut starts = vec![0u32; nb + 1];
+                for b in &blocked {
+                    starts[b.0 as usize + 1] += 1;
+                }
+                for i in 0..nb {
+                    starts[i + 1] += starts[i];
+                }
+                let mut by_band = vec![(0.0, 0.0); blocked.len()];
+                let mut next = starts.clone();
+                for &(i, lo, hi) in &blocked {
+                    by_band[next[i as usize] as usize] = (lo, hi);
+                    next[i as usize] += 1;
+                }
                 let mut free: Vec<Free> = Vec::new();
-                let mut at = 0;
                 #[allow(clippy::needless_range_loop)] // i is also the band's index
                 for i in 0..nb {
                     let (r0, r1) = (rho_at(i), rho_at(i + 1));
                     out.band_slabs += 1;
-                    let start = at;
-                    while at < blocked.len() && blocked[at].0 as usize == i {
-                        at += 1;
-                    }
+                    let here = &mut by_band[starts[i] as usize..starts[i + 1] as usize];
+                    here.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
                     free.clear();
                     if !full[i] {
-                        free_intervals(blocked[start..at].iter().map(|b| (b.1, b.2)), &mut free);
+                        free_intervals(here.iter().copied(), &mut free);
                     }
                     let cell = Cell {
                         r0,
@@ -356,6 +391,7 @@ impl<'a> PolarUnsweep<'a> {
                     };
                     self.sides(&cell, &mut free, &prev, &mut out);
                     self.emit(&cell, &free, &mut out);
+                    out.outside += cell.volume() * self.outside_arcs(&cell, &free, &mut arcs, &mut out);
                     std::mem::swap(&mut prev, &mut free);
                 }
                 out
@@ -373,6 +409,8 @@ impl<'a> PolarUnsweep<'a> {
         };
         for r in per_slab {
             all.volume += r.volume;
+            all.outside += r.outside;
+            all.outside_sectors.extend(r.outside_sectors);
             all.band_slabs += r.band_slabs;
             all.clips += r.clips;
             all.side_tests += r.side_tests;
@@ -462,8 +500,8 @@ impl<'a> PolarUnsweep<'a> {
         }
         // The box's angles: within asin(r / ρ_c) of its centre's, or all of them.
         let arc = (rho_c > r).then(|| {
-            let a = (r / rho_c).asin() + 1e-9;
-            (l.y.atan2(l.x) - a, 2.0 * a)
+            let a = (r / rho_c).asin() + 1e-9 + ATAN_ERR;
+            (fast_atan2(l.y, l.x) - a, 2.0 * a)
         });
         (k0..=k1).all(|k| {
             (b0..=b1).all(|b| {
@@ -472,7 +510,7 @@ impl<'a> PolarUnsweep<'a> {
                     &region.sectors[region.starts[i] as usize..region.starts[i + 1] as usize];
                 here.iter().any(|s| {
                     s.len >= TAU
-                        || arc.is_some_and(|(t, len)| (t - s.t0).rem_euclid(TAU) + len <= s.len)
+                        || arc.is_some_and(|(t, len)| turn_from(s.t0, t) + len <= s.len)
                 })
             })
         })
@@ -487,7 +525,9 @@ impl<'a> PolarUnsweep<'a> {
                 .iter()
                 .find(|p| p.inside.is_some() && overlaps(p, f))
                 .and_then(|p| p.inside);
-            if f.inside.is_none() && (f.full || f.b - f.a > self.theta) {
+            // Every free interval's side is wanted: the long inside ones certify, every outside
+            // one proves the arcs meeting it outside.
+            if f.inside.is_none() {
                 let (rm, wm) = (0.5 * (cell.r0 + cell.r1), 0.5 * (cell.w0 + cell.w1));
                 let tm = if f.full { 0.0 } else { 0.5 * (f.a + f.b) };
                 out.side_tests += 1;
@@ -502,7 +542,7 @@ impl<'a> PolarUnsweep<'a> {
             let (t0, len) = if f.full {
                 (0.0, TAU)
             } else {
-                (f.a - self.phi_lo, f.b - f.a - self.theta)
+                (wrap_pi(f.a - self.phi_lo), f.b - f.a - self.theta)
             };
             if len > 0.0 {
                 out.volume += cell.volume() * len;
@@ -516,10 +556,73 @@ impl<'a> PolarUnsweep<'a> {
         }
     }
 
+    /// The angle (≤ 2π) of the rest angles θ whose arc [θ + φ_lo, θ + φ_hi] meets one of the
+    /// free outside intervals of `free` (one band × slab): the measure of the union, on the
+    /// circle, of the intervals [a − Θ, b]. `arcs` is scratch space.
+    fn outside_arcs(
+        &self,
+        cell: &Cell,
+        free: &[Free],
+        arcs: &mut Vec<(f64, f64)>,
+        out: &mut PolarRegion,
+    ) -> f64 {
+        arcs.clear();
+        for f in free.iter().filter(|f| f.inside == Some(false)) {
+            let len = f.b - f.a + self.theta;
+            if self.record_outside {
+                out.outside_sectors.push(Sector {
+                    t0: f.a - self.theta - self.phi_lo,
+                    len: if f.full { TAU } else { len.min(TAU) },
+                    band: cell.band,
+                    slab: cell.slab,
+                });
+            }
+            if f.full || len >= TAU {
+                return TAU;
+            }
+            let s = (f.a - self.theta).rem_euclid(TAU);
+            if s + len > TAU {
+                arcs.push((s, TAU));
+                arcs.push((0.0, s + len - TAU));
+            } else {
+                arcs.push((s, s + len));
+            }
+        }
+        arcs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        let (mut len, mut end) = (0.0, f64::NEG_INFINITY);
+        for &(s, e) in arcs.iter() {
+            if e > end {
+                len += e - s.max(end);
+                end = e;
+            }
+        }
+        len.min(TAU)
+    }
+
     /// The polar coordinates (ρ, θ ∈ (−π, π], w) of the world point `x` in the frame.
     pub fn polar(&self, x: DVec3) -> (f64, f64, f64) {
         let l = self.local(x);
         (l.truncate().length(), l.y.atan2(l.x), l.z)
+    }
+
+    /// Whether the world point `x` may lie in one of `region`'s sectors: whether a sector of the
+    /// band and slab holding `x` holds its angle (the slab taken closed). A necessary condition
+    /// of [`PolarUnsweep::box_inside`] for a box containing `x`, tested in constant time.
+    pub fn may_hold(&self, region: &PolarRegion, x: DVec3) -> bool {
+        if region.bands == 0 {
+            return false;
+        }
+        let l = self.local(x);
+        let (rho, t, w) = (l.truncate().length(), fast_atan2(l.y, l.x), l.z);
+        let b = (rho / region.d_rho).floor();
+        let k = ((w - region.w_min) / region.d_w).floor();
+        if !(b >= 0.0 && k >= 0.0 && (b as usize) < region.bands && (k as usize) < region.slabs) {
+            return false;
+        }
+        let i = k as usize * region.bands + b as usize;
+        region.sectors[region.starts[i] as usize..region.starts[i + 1] as usize]
+            .iter()
+            .any(|s| s.len >= TAU || turn_from(s.t0, t) <= s.len)
     }
 
     /// Whether the world point `x` lies in one of `region`'s sectors.
@@ -607,30 +710,95 @@ fn angular_range(poly: &[DVec2], r0: f64, r1: f64) -> Option<(f64, f64)> {
     }
     match (lo, hi) {
         (Some(l), Some(h)) => {
-            let a = l.y.atan2(l.x);
-            // The span from lo counter-clockwise to hi, in [0, π].
-            let span = l.perp_dot(h).atan2(l.dot(h)).max(0.0);
+            let a = fast_atan2(l.y, l.x);
+            // The span from lo counter-clockwise to hi, in [0, π]; each angle is within
+            // ATAN_ERR, so the caller pads by twice that.
+            let span = fast_atan2(l.perp_dot(h), l.dot(h)).max(0.0);
             Some((a, a + span))
         }
         _ => None,
     }
 }
 
-/// Push the blocked interval [lo, hi] of band `band` (absolute angles), met by triangle `tri`,
-/// as intervals within [−π, π].
-fn push_cyclic(out: &mut Vec<(u32, f64, f64, u32)>, (band, tri): (u32, u32), lo: f64, hi: f64) {
+/// A bound on the error of [`fast_atan2`] (radians): 8 times the largest error of its
+/// polynomial (1.2e-10 on a lattice of 2M points of its interval); its unit test checks the
+/// whole function against `f64::atan2` within a quarter of this.
+const ATAN_ERR: f64 = 1e-9;
+
+/// tan(π/8): where [`fast_atan2`]'s second reduction starts.
+const TAN_PI_8: f64 = 0.414_213_562_373_095_03;
+
+/// atan2(y, x) within [`ATAN_ERR`] (in [−π, π]; 0 at the origin), about twice as fast as
+/// `f64::atan2`: the octant reduction to t = min/max ∈ [0, 1], then atan t = π/4 +
+/// atan((t − 1)/(t + 1)) above tan(π/8), and on [−tan(π/8), tan(π/8)] an odd polynomial of
+/// degree 11 (a minimax fit, iteratively reweighted least squares, made for this crate).
+fn fast_atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den) = if ay <= ax { (ay, ax) } else { (ax, ay) };
+    if den == 0.0 {
+        return 0.0;
+    }
+    let t = num / den;
+    let (u, base) = if t > TAN_PI_8 {
+        ((t - 1.0) / (t + 1.0), FRAC_PI_4)
+    } else {
+        (t, 0.0)
+    };
+    let u2 = u * u;
+    let p = 0.999_999_996_270_963_9
+        + u2 * (-0.333_332_711_094_319_5
+            + u2 * (0.199_970_232_304_363_75
+                + u2 * (-0.142_241_618_184_323_18
+                    + u2 * (0.104_806_015_818_411_55 + u2 * -0.058_378_019_149_502_08))));
+    let mut a = base + u * p;
+    if ay > ax {
+        a = FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y < 0.0 { -a } else { a }
+}
+
+/// The angle `t` less 2π times the nearest whole number of turns: in [−π, π] (for the angles
+/// the region computes, within a few turns of 0, without a division).
+fn wrap_pi(t: f64) -> f64 {
+    if (-PI..=PI).contains(&t) {
+        t
+    } else {
+        (t + PI).rem_euclid(TAU) - PI
+    }
+}
+
+/// The angle turned counter-clockwise from `t0` to `t`, in [0, 2π) (for angles within a few
+/// turns of each other, by additions).
+fn turn_from(t0: f64, t: f64) -> f64 {
+    let d = t - t0;
+    if (0.0..TAU).contains(&d) {
+        d
+    } else if (-TAU..0.0).contains(&d) {
+        d + TAU
+    } else {
+        d.rem_euclid(TAU)
+    }
+}
+
+/// Push the blocked interval [lo, hi] of band `band` (absolute angles) as intervals within
+/// [−π, π].
+fn push_cyclic(out: &mut Vec<(u32, f64, f64)>, band: u32, lo: f64, hi: f64) {
     if hi - lo >= TAU {
-        out.push((band, -PI, PI, tri));
+        out.push((band, -PI, PI));
         return;
     }
     let len = hi - lo;
-    let lo = (lo + PI).rem_euclid(TAU) - PI;
+    let lo = wrap_pi(lo);
     let hi = lo + len;
     if hi <= PI {
-        out.push((band, lo, hi, tri));
+        out.push((band, lo, hi));
     } else {
-        out.push((band, lo, PI, tri));
-        out.push((band, -PI, hi - TAU, tri));
+        out.push((band, lo, PI));
+        out.push((band, -PI, hi - TAU));
     }
 }
 
@@ -846,6 +1014,99 @@ mod tests {
         }
     }
 
+    /// Points of the sectors proved outside (the 8 corners, 1e-9 of each inside, and 8 random
+    /// points of each sampled sector) that the exact reference finds in U: (points, wrong).
+    fn check_outside(
+        p: &PolarUnsweep,
+        region: &PolarRegion,
+        sectors: &[Sector],
+        m: &Motion,
+        seed: u64,
+    ) -> (usize, usize) {
+        let mut rng = Rng(seed);
+        let (mut n, mut bad) = (0, 0);
+        let step = (sectors.len() / 2000).max(1);
+        let e = 1e-9;
+        for s in sectors.iter().step_by(step) {
+            let (rho0, rho1, w0, w1) = region.extent(s);
+            for k in 0..16 {
+                let (a, b, c) = if k < 8 {
+                    let f = |bit: usize| if k & bit == 0 { e } else { 1.0 - e };
+                    (f(1), f(2), f(4))
+                } else {
+                    (rng.unit(), rng.unit(), rng.unit().clamp(e, 1.0 - e))
+                };
+                let x = p.world(
+                    rho0 + a * (rho1 - rho0),
+                    s.t0 + b * s.len,
+                    w0 + c * (w1 - w0),
+                );
+                n += 1;
+                if stays(p.envelope, m, x) {
+                    bad += 1;
+                }
+            }
+        }
+        (n, bad)
+    }
+
+    #[test]
+    fn every_sampled_point_proved_outside_leaves_e_along_its_exact_arc() {
+        for (name, split) in [("bracket.obj", 0.25), ("latch.obj", 0.5)] {
+            let e = solid(name);
+            let tol = 1e-9 * e.bounds().size().max_element();
+            for (i, m) in motions(&e).iter().enumerate() {
+                let mut p = PolarUnsweep::new(&e, m, tol).expect("a rotation");
+                p.record_outside = true;
+                let r = p.region(split, split);
+                let (n, bad) = check_outside(&p, &r, &r.outside_sectors, m, 17 + i as u64);
+                eprintln!("{name} motion {i}: {n} outside points, {bad} wrong");
+                assert!(n > 1_000 && r.outside > 0.0, "{name} motion {i}: {n} points");
+                assert_eq!(bad, 0, "{name} motion {i}: {bad} of {n} points stay in E");
+                // Inside and outside are disjoint parts of the lattice.
+                assert!(r.volume + r.outside <= r.lattice_volume() * (1.0 + 1e-9));
+                // The wrong method: each outside arc widened by a further half turn at both
+                // ends is caught holding points of U.
+                let wide: Vec<Sector> = r
+                    .outside_sectors
+                    .iter()
+                    .filter(|s| s.len + p.theta < TAU)
+                    .map(|s| Sector {
+                        t0: s.t0 - 0.5 * p.theta,
+                        len: s.len + p.theta,
+                        ..*s
+                    })
+                    .collect();
+                let (n, bad) = check_outside(&p, &r, &wide, m, 19 + i as u64);
+                assert!(bad > n / 200, "{name} motion {i}: only {bad} of {n} caught");
+            }
+        }
+    }
+
+    #[test]
+    fn the_fast_arctangent_is_within_its_bound_of_the_library_one_all_round() {
+        // 1M directions evenly around the circle, at three scales, and the axes and diagonals.
+        let mut worst: f64 = 0.0;
+        let n = 1_000_000;
+        for i in 0..n {
+            let t = -PI + TAU * (i as f64 + 0.5) / n as f64;
+            for r in [1e-7, 1.0, 3e5] {
+                let (y, x) = (r * t.sin(), r * t.cos());
+                let d = (fast_atan2(y, x) - y.atan2(x)).abs();
+                worst = worst.max(d.min((d - TAU).abs()));
+            }
+        }
+        for (y, x) in [(0.0, 1.0), (1.0, 0.0), (0.0, -1.0), (-1.0, 0.0), (1.0, 1.0), (-2.0, 2.0)] {
+            let d = (fast_atan2(y, x) - f64::atan2(y, x)).abs();
+            worst = worst.max(d.min((d - TAU).abs()));
+        }
+        assert!(worst < 0.25 * ATAN_ERR, "{worst}");
+        // A polynomial of lower degree would not be (the check can fail): atan t ≈ t − t³/3
+        // at t = tan(π/8) is off by 2.5e-4.
+        let u = TAN_PI_8;
+        assert!((u - u * u * u / 3.0 - u.atan()).abs() > ATAN_ERR);
+    }
+
     #[test]
     fn a_region_that_forgets_part_of_the_turn_is_caught_leaving_e() {
         // The wrong method: free sectors certified for half the turn only.
@@ -861,7 +1122,7 @@ mod tests {
     }
 
     #[test]
-    fn the_region_converges_to_the_unswept_volume_from_below() {
+    fn the_region_converges_to_the_unswept_volume_from_below_and_its_outside_from_above() {
         // The latch turned about z: U's volume by the exact test at the centres of a fine
         // lattice (a reference independent of the sectors), against the region at two widths.
         let e = solid("latch.obj");
@@ -884,10 +1145,16 @@ mod tests {
             }
         }
         let v_ref = count as f64 * h * h * h;
-        let coarse = p.region(1.0, 5.0).volume;
-        let fine = p.region(0.125, 5.0).volume;
+        let box_volume = (n.x * n.y * n.z) as f64 * h * h * h;
+        let (coarse, fine) = (p.region(1.0, 5.0), p.region(0.125, 5.0));
+        let (coarse, fine_out, fine) = (coarse.volume, fine.outside_of(box_volume), fine.volume);
         assert!(coarse < fine, "{coarse} !< {fine}");
         assert!(fine <= v_ref * 1.01, "{fine} vs lattice {v_ref}");
         assert!(fine >= v_ref * 0.98, "{fine} vs lattice {v_ref}");
+        // The volume proved outside, within the lattice's box: at most the box less U, and
+        // close to it (inside and outside converge from both sides).
+        let v_out = box_volume - v_ref;
+        assert!(fine_out <= v_out * 1.01, "{fine_out} vs lattice {v_out}");
+        assert!(fine_out >= v_out * 0.97, "{fine_out} vs lattice {v_out}");
     }
 }

@@ -92,6 +92,10 @@ pub const BALL_REFINE_BUDGET: f64 = 0.0;
 /// on the rocker arm at 256 voxels 8 gave −1.09% of V∞, 16 −0.55%, 32 −0.27%.
 pub const POLAR_SPLIT: u32 = 18;
 
+/// Bands and slabs per cell edge of the coarse polar region that decides most kept cells (a
+/// cell's footprint then meets a few of its bands × slabs; the fine region decides the rest).
+pub const POLAR_COARSE_SPLIT: u32 = 2;
+
 /// Cells along each axis of the blocks handed to threads (the octree's roots).
 const BLOCK: usize = 16;
 
@@ -380,9 +384,11 @@ impl<'a> Certifier<'a> {
     pub fn classify(&self, spec: &GridSpec, mask: &[bool]) -> Certified {
         let d = spec.dims;
         let planar = spec.is_planar();
-        // The polar unsweep certifies the volume on 3D grids; the octree then stops at the cells.
-        let polar = self.polar.as_ref().filter(|_| !planar);
-        let levels = if polar.is_some() { 0 } else { self.levels };
+        // The polar unsweep decides every cell on 3D grids, without the octree.
+        if let Some(p) = self.polar.as_ref().filter(|_| !planar) {
+            return self.classify_polar(p, spec, mask);
+        }
+        let levels = self.levels;
         let nb = [
             d[0].div_ceil(BLOCK),
             d[1].div_ceil(BLOCK),
@@ -424,9 +430,6 @@ impl<'a> Certifier<'a> {
             edge.extend(e);
         }
         let total = mask.iter().filter(|&&m| m).count() as f64 * spec.cell_volume();
-        if let Some(p) = polar {
-            return self.classify_polar(p, spec, mask, &edge, cells, tally, total);
-        }
         let refinement = self.refine(spec, planar, &mut edge, &mut cells, &mut tally);
         let test = if self.polar.is_some() {
             // A one-layer grid: the octree's own method.
@@ -444,55 +447,43 @@ impl<'a> Certifier<'a> {
         }
     }
 
-    /// The polar unsweep's part of [`Certifier::classify`]: the region of `polar_split` bands
-    /// and slabs per cell edge; the boundary cells `edge` it holds are kept; the certified volume
-    /// is the larger of the kept cells' and the region's sectors that lie in selected cells (a
-    /// sector whose box meets a cell not selected, or leaves the grid, is not counted).
-    #[allow(clippy::too_many_arguments)]
-    fn classify_polar(
-        &self,
-        p: &PolarUnsweep,
-        spec: &GridSpec,
-        mask: &[bool],
-        edge: &[Boundary],
-        mut cells: Vec<bool>,
-        mut tally: Tally,
-        total: f64,
-    ) -> Certified {
+    /// [`Certifier::classify`] by the polar unsweep alone (no octree): a selected cell is kept
+    /// when the sectors of a coarse region ([`POLAR_COARSE_SPLIT`]) or, failing that, of the
+    /// fine region (`polar_split` bands and slabs per cell edge) hold it
+    /// ([`PolarUnsweep::box_inside`]); the certified volume is the larger of the kept cells'
+    /// and that of the fine region's sectors lying in selected cells (a sector whose box meets a
+    /// cell not selected, or leaves the grid, is not counted); the outside volume is what the
+    /// fine region proves outside U ([`crate::geom::polar_unsweep::PolarRegion::outside_of`]).
+    fn classify_polar(&self, p: &PolarUnsweep, spec: &GridSpec, mask: &[bool]) -> Certified {
         let t = std::time::Instant::now();
         let region = p.region(
             spec.spacing / f64::from(self.polar_split),
             spec.spacing / f64::from(self.polar_split_w),
         );
-        if std::env::var_os("FEASIBLE_POLAR_DEBUG").is_some() {
-            eprintln!(
-                "polar: {:.2} s, {} bands x {} slabs, {} clips, {} side tests, {} sectors, all selected: {}",
-                t.elapsed().as_secs_f64(),
-                region.bands,
-                region.slabs,
-                region.clips,
-                region.side_tests,
-                region.sectors.len(),
-                MaskCount::new(spec, mask).all_selected(spec, p.bounds(), 4.0 * self.tol)
-            );
-        }
-        let v = spec.cell_volume();
-        let kept: Vec<usize> = edge
+        let t_region = t.elapsed().as_secs_f64();
+        let coarse_split = f64::from(POLAR_COARSE_SPLIT);
+        let coarse = p.region(spec.spacing / coarse_split, spec.spacing / coarse_split);
+        let t_coarse = t.elapsed().as_secs_f64();
+        let cells: Vec<bool> = mask
             .par_iter()
-            .filter(|b| !cells[b.idx])
-            .filter(|b| {
-                let [i, j, k] = spec.coords(b.idx);
-                let (c, h) = Self::cell_box(spec, false, [i, j, k], [i + 1, j + 1, k + 1]);
-                p.box_inside(&region, c, h)
+            .enumerate()
+            .with_min_len(256)
+            .map(|(idx, &m)| {
+                m && {
+                    let [i, j, k] = spec.coords(idx);
+                    let (c, h) = Self::cell_box(spec, false, [i, j, k], [i + 1, j + 1, k + 1]);
+                    p.box_inside(&coarse, c, h)
+                        || (p.may_hold(&region, c) && p.box_inside(&region, c, h))
+                }
             })
-            .map(|b| b.idx)
             .collect();
-        for &i in &kept {
-            cells[i] = true;
-            tally.inside += v;
-        }
+        let t_cells = t.elapsed().as_secs_f64();
+        let v = spec.cell_volume();
+        let kept = cells.par_iter().filter(|&&k| k).count() as f64 * v;
+        let total = mask.par_iter().filter(|&&m| m).count() as f64 * v;
         let masked = MaskCount::new(spec, mask);
-        let in_mask: f64 = if masked.all_selected(spec, p.bounds(), 4.0 * self.tol) {
+        let all_selected = masked.all_selected(spec, p.bounds(), 4.0 * self.tol);
+        let in_mask: f64 = if all_selected {
             region.volume // every sector lies in the box, and every cell meeting it is selected
         } else {
             region
@@ -502,12 +493,26 @@ impl<'a> Certifier<'a> {
                 .map(|s| region.volume_of(s))
                 .sum()
         };
-        let certified = tally.inside.max(in_mask);
+        if std::env::var_os("FEASIBLE_POLAR_DEBUG").is_some() {
+            eprintln!(
+                "polar: region {t_region:.2} s ({} bands x {} slabs, {} clips, {} side tests, {} sectors), coarse {:.2} s, cells {:.2} s, total {:.2} s; all selected: {all_selected}",
+                region.bands,
+                region.slabs,
+                region.clips,
+                region.side_tests,
+                region.sectors.len(),
+                t_coarse - t_region,
+                t_cells - t_coarse,
+                t.elapsed().as_secs_f64(),
+            );
+        }
+        let certified = kept.max(in_mask);
+        let outside = region.outside_of(total).max(coarse.outside_of(total));
         Certified {
             cells,
             certified_volume: certified,
-            outside_volume: tally.outside,
-            undecided_volume: (total - certified - tally.outside).max(0.0),
+            outside_volume: outside,
+            undecided_volume: (total - certified - outside).max(0.0),
             test: "swept_slab_polar",
             refinement: Refinement {
                 first_pass_tests: region.clips,
