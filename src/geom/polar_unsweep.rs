@@ -137,6 +137,82 @@ impl PolarRegion {
         0.5 * (r1 * r1 - r0 * r0) * (w1 - w0) * s.len
     }
 
+    /// The region of `g` × `g` of this region's bands × slabs each (the last ones fewer): a
+    /// group's sectors are the angles every one of its members' sectors holds (the intersection
+    /// of their unions), so every point of them lies in a sector of this region. Fewer lookups
+    /// for [`PolarUnsweep::box_inside`], at the price of the group's extent. Volumes and counts
+    /// are not carried over (`volume` is that of the grouped sectors).
+    pub fn grouped(&self, g: usize) -> PolarRegion {
+        let g = g.max(1);
+        let (nb, ns) = (self.bands.div_ceil(g), self.slabs.div_ceil(g));
+        let groups: Vec<Vec<Sector>> = (0..nb * ns)
+            .into_par_iter()
+            .map(|gi| {
+                let (bg, sg) = (gi % nb, gi / nb);
+                // The common angles, as sorted disjoint intervals within [0, 2π).
+                let mut common: Vec<(f64, f64)> = vec![(0.0, TAU)];
+                let mut member: Vec<(f64, f64)> = Vec::new();
+                let mut next: Vec<(f64, f64)> = Vec::new();
+                'all: for k in sg * g..((sg + 1) * g).min(self.slabs) {
+                    for b in bg * g..((bg + 1) * g).min(self.bands) {
+                        let i = k * self.bands + b;
+                        member.clear();
+                        for s in &self.sectors[self.starts[i] as usize..self.starts[i + 1] as usize]
+                        {
+                            push_wrapped(&mut member, s.t0, s.len);
+                        }
+                        member.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+                        intersect(&common, &member, &mut next);
+                        std::mem::swap(&mut common, &mut next);
+                        if common.is_empty() {
+                            break 'all;
+                        }
+                    }
+                }
+                // Back to sectors, joining an interval ending at 2π with one starting at 0.
+                let mut out = Vec::new();
+                let n = common.len();
+                let joined = n > 1 && common[0].0 <= 0.0 && common[n - 1].1 >= TAU;
+                for (j, &(a, b)) in common.iter().enumerate() {
+                    let (a, b) = if joined && j == 0 {
+                        continue;
+                    } else if joined && j == n - 1 {
+                        (a, b + common[0].1)
+                    } else {
+                        (a, b)
+                    };
+                    if b > a {
+                        out.push(Sector {
+                            t0: wrap_pi(a),
+                            len: if n == 1 && a <= 0.0 && b >= TAU { TAU } else { b - a },
+                            band: bg as u32,
+                            slab: sg as u32,
+                        });
+                    }
+                }
+                out
+            })
+            .collect();
+        let mut r = PolarRegion {
+            bands: nb,
+            slabs: ns,
+            d_rho: self.d_rho * g as f64,
+            d_w: self.d_w * g as f64,
+            w_min: self.w_min,
+            rho_end: self.rho_end,
+            w_end: self.w_end,
+            ..PolarRegion::default()
+        };
+        r.starts = Vec::with_capacity(nb * ns + 1);
+        r.starts.push(0);
+        for gs in groups {
+            r.sectors.extend(gs);
+            r.starts.push(r.sectors.len() as u32);
+        }
+        r.volume = r.sectors.iter().map(|s| r.volume_of(s)).sum();
+        r
+    }
+
     /// The volume of the lattice: the cylinder of radius `rho_end` between `w_min` and `w_end`.
     pub fn lattice_volume(&self) -> f64 {
         PI * self.rho_end * self.rho_end * (self.w_end - self.w_min)
@@ -310,7 +386,8 @@ impl<'a> PolarUnsweep<'a> {
                 let mut prev: Vec<Free> = Vec::new();
                 // The blocked intervals (band, lo, hi), and per band whether every
                 // angle is.
-                let mut blocked: Vec<(u32, f64, f64)> = Vec::new();
+                let mut blocked: Vec<(u32, f64, f64)> = Vec::with_capacity(4 * bins[k / BIN].len());
+                out.sectors.reserve(nb);
                 let mut full = vec![false; nb];
                 let mut poly: Vec<DVec2> = Vec::with_capacity(8);
                 let mut arcs: Vec<(f64, f64)> = Vec::new();
@@ -341,6 +418,7 @@ impl<'a> PolarUnsweep<'a> {
                         }
                         continue;
                     }
+                    let prep = Prepared::new(&poly);
                     #[allow(clippy::needless_range_loop)] // i is also the band's index
                     for i in b0..=b1 {
                         if full[i] {
@@ -350,7 +428,10 @@ impl<'a> PolarUnsweep<'a> {
                         if hi < r0 - self.eps {
                             continue; // within the band's inner circle
                         }
-                        if let Some((lo, hi)) = angular_range(&poly, r0 - self.eps, r1 + self.eps) {
+                        if lo > r1 + self.eps {
+                            continue; // beyond the band's outer circle
+                        }
+                        if let Some((lo, hi)) = prep.angular_range(r0 - self.eps, r1 + self.eps) {
                             let pad = 1e-9 + 2.0 * ATAN_ERR + self.eps / r0.max(self.eps);
                             push_cyclic(&mut blocked, i as u32, lo - pad, hi + pad);
                         }
@@ -407,6 +488,8 @@ impl<'a> PolarUnsweep<'a> {
             w_end: self.w_max,
             ..PolarRegion::default()
         };
+        all.sectors
+            .reserve_exact(per_slab.iter().map(|r| r.sectors.len()).sum());
         for r in per_slab {
             all.volume += r.volume;
             all.outside += r.outside;
@@ -660,7 +743,8 @@ impl Cell {
 /// The angles of the points of the convex polygon `poly` whose radius lies in [r0, r1], as an
 /// interval (lo, hi) with hi − lo ≤ π containing them all (see the module docs), or none; the
 /// polygon must not come within the rounding tolerance of the origin (the caller blocks every
-/// angle there).
+/// angle there). The plain form of [`Prepared::angular_range`], its tests' reference.
+#[cfg(test)]
 fn angular_range(poly: &[DVec2], r0: f64, r1: f64) -> Option<(f64, f64)> {
     // The candidates' extreme directions, compared by cross products (they span less than π),
     // then turned into angles once.
@@ -708,15 +792,123 @@ fn angular_range(poly: &[DVec2], r0: f64, r1: f64) -> Option<(f64, f64)> {
             }
         }
     }
+    angles_of(lo, hi)
+}
+
+/// The extreme directions `lo` and `hi` (less than π apart) as angles (lo, lo + span): each
+/// within [`ATAN_ERR`], so the caller pads by twice that.
+fn angles_of(lo: Option<DVec2>, hi: Option<DVec2>) -> Option<(f64, f64)> {
     match (lo, hi) {
         (Some(l), Some(h)) => {
             let a = fast_atan2(l.y, l.x);
-            // The span from lo counter-clockwise to hi, in [0, π]; each angle is within
-            // ATAN_ERR, so the caller pads by twice that.
+            // The span from lo counter-clockwise to hi, in [0, π].
             let span = fast_atan2(l.perp_dot(h), l.dot(h)).max(0.0);
             Some((a, a + span))
         }
         _ => None,
+    }
+}
+
+/// A convex polygon (at most 8 vertices) prepared for [`Prepared::angular_range`] over many
+/// annuli: each vertex with its squared radius, each edge with the terms of its circle
+/// crossings and the squared radii it spans (a circle outside them cannot cross it: |a + t d|
+/// is convex in t, least at the foot of the origin's perpendicular, greatest at an end).
+struct Prepared {
+    n: usize,
+    verts: [(DVec2, f64); 8],
+    edges: [Edge; 8],
+    n_edges: usize,
+}
+
+/// An edge a + t d (t ∈ [0, 1]) of a [`Prepared`] polygon: dd = |d|², bq = a·d, aa = |a|², and
+/// its squared radii [lo2, hi2] widened against rounding.
+#[derive(Clone, Copy, Default)]
+struct Edge {
+    a: DVec2,
+    d: DVec2,
+    dd: f64,
+    bq: f64,
+    aa: f64,
+    lo2: f64,
+    hi2: f64,
+}
+
+impl Prepared {
+    fn new(poly: &[DVec2]) -> Self {
+        let n = poly.len().min(8);
+        let mut p = Prepared {
+            n,
+            verts: [(DVec2::ZERO, 0.0); 8],
+            edges: [Edge::default(); 8],
+            n_edges: 0,
+        };
+        for i in 0..n {
+            p.verts[i] = (poly[i], poly[i].length_squared());
+        }
+        if n > 1 {
+            for i in 0..n {
+                let (a, b) = (poly[i], poly[(i + 1) % n]);
+                let d = b - a;
+                let dd = d.length_squared();
+                if dd == 0.0 {
+                    continue;
+                }
+                let bq = a.dot(d);
+                let foot = (-bq / dd).clamp(0.0, 1.0);
+                let hi2 = p.verts[i].1.max(b.length_squared());
+                let slack = 1e-9 * hi2;
+                p.edges[p.n_edges] = Edge {
+                    a,
+                    d,
+                    dd,
+                    bq,
+                    aa: p.verts[i].1,
+                    lo2: (a + d * foot).length_squared() - slack,
+                    hi2: hi2 + slack,
+                };
+                p.n_edges += 1;
+            }
+        }
+        p
+    }
+
+    /// [`angular_range`] of the polygon over [r0, r1]: the same candidates (vertices in the
+    /// annulus, crossings of the edges with the two circles), skipping the circles an edge's
+    /// radii do not reach.
+    fn angular_range(&self, r0: f64, r1: f64) -> Option<(f64, f64)> {
+        let (mut lo, mut hi): (Option<DVec2>, Option<DVec2>) = (None, None);
+        let mut add = |p: DVec2| {
+            if lo.is_none_or(|l| l.perp_dot(p) < 0.0) {
+                lo = Some(p);
+            }
+            if hi.is_none_or(|h| h.perp_dot(p) > 0.0) {
+                hi = Some(p);
+            }
+        };
+        let (r0s, r1s) = (r0 * r0, r1 * r1);
+        for &(v, l2) in &self.verts[..self.n] {
+            if (r0 <= 0.0 || l2 >= r0s) && l2 <= r1s {
+                add(v);
+            }
+        }
+        for e in &self.edges[..self.n_edges] {
+            for (r, r2) in [(r0, r0s), (r1, r1s)] {
+                if r <= 0.0 || r2 < e.lo2 || r2 > e.hi2 {
+                    continue;
+                }
+                let disc = e.bq * e.bq - e.dd * (e.aa - r2);
+                if disc < 0.0 {
+                    continue;
+                }
+                let s = disc.sqrt();
+                for t in [(-e.bq - s) / e.dd, (-e.bq + s) / e.dd] {
+                    if (0.0..=1.0).contains(&t) {
+                        add(e.a + e.d * t);
+                    }
+                }
+            }
+        }
+        angles_of(lo, hi)
     }
 }
 
@@ -781,6 +973,39 @@ fn turn_from(t0: f64, t: f64) -> f64 {
         d + TAU
     } else {
         d.rem_euclid(TAU)
+    }
+}
+
+/// Push the angles [t0, t0 + len] (len ≥ 2π: all of them) as intervals within [0, 2π].
+fn push_wrapped(out: &mut Vec<(f64, f64)>, t0: f64, len: f64) {
+    if len >= TAU {
+        out.push((0.0, TAU));
+        return;
+    }
+    let a = t0.rem_euclid(TAU);
+    if a + len <= TAU {
+        out.push((a, a + len));
+    } else {
+        out.push((a, TAU));
+        out.push((0.0, a + len - TAU));
+    }
+}
+
+/// The intersection of two sorted lists of disjoint closed intervals, into `out` (sorted).
+fn intersect(a: &[(f64, f64)], b: &[(f64, f64)], out: &mut Vec<(f64, f64)>) {
+    out.clear();
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        let lo = a[i].0.max(b[j].0);
+        let hi = a[i].1.min(b[j].1);
+        if lo <= hi {
+            out.push((lo, hi));
+        }
+        if a[i].1 < b[j].1 {
+            i += 1;
+        } else {
+            j += 1;
+        }
     }
 }
 
@@ -1080,6 +1305,94 @@ mod tests {
                 let (n, bad) = check_outside(&p, &r, &wide, m, 19 + i as u64);
                 assert!(bad > n / 200, "{name} motion {i}: only {bad} of {n} caught");
             }
+        }
+    }
+
+    #[test]
+    fn the_prepared_angular_range_equals_the_plain_one_on_random_clipped_triangles() {
+        // Random triangles clipped to random slabs, against random annuli: the prepared form
+        // (edges skipping circles out of their reach) gives the plain form's interval.
+        let mut rng = Rng(99);
+        let (mut some, mut differs_without_crossings) = (0, 0);
+        let mut poly = Vec::new();
+        for _ in 0..20_000 {
+            let mut q = || DVec3::new(8.0 * rng.unit() - 4.0, 8.0 * rng.unit() - 4.0, rng.unit());
+            let tri = [q(), q(), q()];
+            let w0 = rng.unit() * 0.8;
+            clip_to_slab(&tri, w0, w0 + 0.2 * rng.unit(), &mut poly);
+            if poly.is_empty() || origin_to_polygon(&poly) < 1e-6 {
+                continue;
+            }
+            let prep = Prepared::new(&poly);
+            let r0 = 6.0 * rng.unit();
+            let r1 = r0 + rng.unit();
+            let (a, b) = (angular_range(&poly, r0, r1), prep.angular_range(r0, r1));
+            match (a, b) {
+                (Some(a), Some(b)) => {
+                    some += 1;
+                    assert!((a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12, "{a:?} {b:?}");
+                    // Vertices alone (no crossings) would miss part of the range often.
+                    let mut lo_hi: Option<(f64, f64)> = None;
+                    for v in poly.iter().filter(|v| (r0..=r1).contains(&v.length())) {
+                        let t = v.y.atan2(v.x);
+                        lo_hi = Some(lo_hi.map_or((t, t), |(l, h)| (l.min(t), h.max(t))));
+                    }
+                    if lo_hi.is_none_or(|(l, h)| h - l < a.1 - a.0 - 1e-6) {
+                        differs_without_crossings += 1;
+                    }
+                }
+                (None, None) => {}
+                _ => panic!("{a:?} vs {b:?} for {poly:?} over [{r0}, {r1}]"),
+            }
+        }
+        assert!(some > 2_000, "{some}");
+        assert!(differs_without_crossings > some / 10, "{differs_without_crossings} of {some}");
+    }
+
+    #[test]
+    fn every_point_of_a_grouped_region_lies_in_a_sector_of_the_fine_one() {
+        // The bracket's oblique turn: points of the grouped sectors (corners 1e-9 inside and
+        // random points) lie in the fine region's sectors and stay inside along the exact arc.
+        let e = solid("bracket.obj");
+        let tol = 1e-9 * e.bounds().size().max_element();
+        let m = &motions(&e)[0];
+        let p = PolarUnsweep::new(&e, m, tol).expect("a rotation");
+        let fine = p.region(0.2, 0.2);
+        for g in [2, 3, 7] {
+            let grouped = fine.grouped(g);
+            assert!(grouped.volume > 0.5 * fine.volume && grouped.volume <= fine.volume);
+            let mut rng = Rng(g as u64);
+            let escapes = |sectors: &[Sector], rng: &mut Rng| {
+                let mut n = 0;
+                for s in sectors.iter().step_by((sectors.len() / 2000).max(1)) {
+                    let (r0, r1, w0, w1) = grouped.extent(s);
+                    for _ in 0..8 {
+                        let x = p.world(
+                            r0 + rng.unit() * (r1 - r0),
+                            s.t0 + rng.unit() * s.len,
+                            w0 + rng.unit().clamp(1e-9, 1.0 - 1e-9) * (w1 - w0),
+                        );
+                        n += usize::from(!p.contains(&fine, x));
+                    }
+                }
+                n
+            };
+            assert_eq!(escapes(&grouped.sectors, &mut rng), 0, "group {g}");
+            let (n, bad) = check(&p, &grouped, m, 23);
+            assert!(n > 1_000 && bad == 0, "group {g}: {bad} of {n} leave E");
+            // The wrong method: the union of the members' angles, not their intersection
+            // (sectors widened by half their length) is caught.
+            let wide: Vec<Sector> = grouped
+                .sectors
+                .iter()
+                .filter(|s| s.len < PI)
+                .map(|s| Sector {
+                    t0: s.t0 - 0.25 * s.len,
+                    len: 1.5 * s.len,
+                    ..*s
+                })
+                .collect();
+            assert!(escapes(&wide, &mut rng) > 100, "group {g}");
         }
     }
 

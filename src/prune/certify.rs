@@ -92,9 +92,15 @@ pub const BALL_REFINE_BUDGET: f64 = 0.0;
 /// on the rocker arm at 256 voxels 8 gave −1.09% of V∞, 16 −0.55%, 32 −0.27%.
 pub const POLAR_SPLIT: u32 = 18;
 
-/// Bands and slabs per cell edge of the coarse polar region that decides most kept cells (a
-/// cell's footprint then meets a few of its bands × slabs; the fine region decides the rest).
-pub const POLAR_COARSE_SPLIT: u32 = 2;
+/// Bands and slabs of the fine polar region per band and slab of the grouped region that
+/// decides kept cells ([`crate::geom::polar_unsweep::PolarRegion::grouped`]): with
+/// [`POLAR_SPLIT`], a sixth of a cell (a cell's footprint then meets about 12 × 12 of them,
+/// where the fine region's would be 32 × 32).
+pub const POLAR_GROUP: usize = 3;
+
+/// Cells along each axis of the blocks the coarse polar region is asked to hold whole before
+/// their cells are tested one by one.
+const POLAR_BLOCK: usize = 4;
 
 /// Cells along each axis of the blocks handed to threads (the octree's roots).
 const BLOCK: usize = 16;
@@ -447,10 +453,10 @@ impl<'a> Certifier<'a> {
         }
     }
 
-    /// [`Certifier::classify`] by the polar unsweep alone (no octree): a selected cell is kept
-    /// when the sectors of a coarse region ([`POLAR_COARSE_SPLIT`]) or, failing that, of the
-    /// fine region (`polar_split` bands and slabs per cell edge) hold it
-    /// ([`PolarUnsweep::box_inside`]); the certified volume is the larger of the kept cells'
+    /// [`Certifier::classify`] by the polar unsweep alone (no octree): the region of
+    /// `polar_split` bands and slabs per cell edge; a selected cell is kept when the sectors of
+    /// its grouped form ([`POLAR_GROUP`]) hold it ([`PolarUnsweep::box_inside`]; whole blocks
+    /// of cells first, and a cell's centre must lie in a fine sector); the certified volume is the larger of the kept cells'
     /// and that of the fine region's sectors lying in selected cells (a sector whose box meets a
     /// cell not selected, or leaves the grid, is not counted); the outside volume is what the
     /// fine region proves outside U ([`crate::geom::polar_unsweep::PolarRegion::outside_of`]).
@@ -461,9 +467,24 @@ impl<'a> Certifier<'a> {
             spec.spacing / f64::from(self.polar_split_w),
         );
         let t_region = t.elapsed().as_secs_f64();
-        let coarse_split = f64::from(POLAR_COARSE_SPLIT);
-        let coarse = p.region(spec.spacing / coarse_split, spec.spacing / coarse_split);
+        // Grouped regions (every point of their sectors is in a fine sector): bands × slabs of
+        // a sixth of a cell, and of a whole cell.
+        let medium = region.grouped(POLAR_GROUP);
+        let coarse = medium.grouped((self.polar_split as usize).div_ceil(POLAR_GROUP).max(1));
         let t_coarse = t.elapsed().as_secs_f64();
+        // Blocks of POLAR_BLOCK³ cells held whole by the coarse sectors first (the interior),
+        // then the cells of the others one by one.
+        let d = spec.dims;
+        let nb = d.map(|n| n.div_ceil(POLAR_BLOCK));
+        let block_in: Vec<bool> = (0..nb[0] * nb[1] * nb[2])
+            .into_par_iter()
+            .map(|b| {
+                let lo = [b % nb[0], (b / nb[0]) % nb[1], b / (nb[0] * nb[1])].map(|x| x * POLAR_BLOCK);
+                let hi = [0, 1, 2].map(|a| (lo[a] + POLAR_BLOCK).min(d[a]));
+                let (c, h) = Self::cell_box(spec, false, lo, hi);
+                p.box_inside(&coarse, c, h)
+            })
+            .collect();
         let cells: Vec<bool> = mask
             .par_iter()
             .enumerate()
@@ -471,9 +492,17 @@ impl<'a> Certifier<'a> {
             .map(|(idx, &m)| {
                 m && {
                     let [i, j, k] = spec.coords(idx);
+                    let b = (i / POLAR_BLOCK)
+                        + nb[0] * ((j / POLAR_BLOCK) + nb[1] * (k / POLAR_BLOCK));
+                    if block_in[b] {
+                        return true;
+                    }
+                    // A cell whose centre no medium sector may hold is not tested further (a
+                    // necessary condition: every coarse sector lies in medium ones, and
+                    // box_inside looks at the centre's band × slab).
                     let (c, h) = Self::cell_box(spec, false, [i, j, k], [i + 1, j + 1, k + 1]);
-                    p.box_inside(&coarse, c, h)
-                        || (p.may_hold(&region, c) && p.box_inside(&region, c, h))
+                    p.may_hold(&medium, c)
+                        && (p.box_inside(&coarse, c, h) || p.box_inside(&medium, c, h))
                 }
             })
             .collect();
@@ -494,6 +523,14 @@ impl<'a> Certifier<'a> {
                 .sum()
         };
         if std::env::var_os("FEASIBLE_POLAR_DEBUG").is_some() {
+            let per_block = POLAR_BLOCK.pow(3) as f64;
+            eprintln!(
+                "polar cells: {} blocks, {} held whole ({:.0} cells at most), {} kept",
+                block_in.len(),
+                block_in.iter().filter(|&&b| b).count(),
+                block_in.iter().filter(|&&b| b).count() as f64 * per_block,
+                cells.iter().filter(|&&k| k).count()
+            );
             eprintln!(
                 "polar: region {t_region:.2} s ({} bands x {} slabs, {} clips, {} side tests, {} sectors), coarse {:.2} s, cells {:.2} s, total {:.2} s; all selected: {all_selected}",
                 region.bands,
@@ -507,7 +544,7 @@ impl<'a> Certifier<'a> {
             );
         }
         let certified = kept.max(in_mask);
-        let outside = region.outside_of(total).max(coarse.outside_of(total));
+        let outside = region.outside_of(total);
         Certified {
             cells,
             certified_volume: certified,
