@@ -553,6 +553,21 @@ impl<'a> PolarUnsweep<'a> {
         (wlo - self.eps, whi + self.eps)
     }
 
+    /// [`PolarUnsweep::box_inside`], or else each of the box's 8 halves by this, `levels` more
+    /// times: the box is the union of its halves, and their balls and w ranges are tighter.
+    pub fn box_inside_split(&self, region: &PolarRegion, c: DVec3, h: DVec3, levels: u32) -> bool {
+        if self.box_inside(region, c, h) {
+            return true;
+        }
+        levels > 0
+            && (0..8).all(|k| {
+                let q = 0.5 * h;
+                let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
+                let cc = c + DVec3::new(s(1) * q.x, s(2) * q.y, s(4) * q.z);
+                self.box_inside_split(region, cc, q, levels - 1)
+            })
+    }
+
     /// Whether every point of the world box of centre `c` and half-extents `h` lies in
     /// `region`'s sectors (or their closure: the planes between slabs, limits of points of both,
     /// are in U, a closed set). Conservative: the box is taken as its ball in the plane (radius

@@ -98,6 +98,10 @@ pub const POLAR_SPLIT: u32 = 18;
 /// where the fine region's would be 32 × 32).
 pub const POLAR_GROUP: usize = 3;
 
+/// Levels of halving of a cell that the grouped region does not hold whole: it is kept when
+/// all its eighths are held (tighter footprints), down to this depth.
+pub const POLAR_CELL_SPLIT: u32 = 2;
+
 /// Cells along each axis of the blocks the coarse polar region is asked to hold whole before
 /// their cells are tested one by one.
 const POLAR_BLOCK: usize = 4;
@@ -502,7 +506,8 @@ impl<'a> Certifier<'a> {
                     // box_inside looks at the centre's band × slab).
                     let (c, h) = Self::cell_box(spec, false, [i, j, k], [i + 1, j + 1, k + 1]);
                     p.may_hold(&medium, c)
-                        && (p.box_inside(&coarse, c, h) || p.box_inside(&medium, c, h))
+                        && (p.box_inside(&coarse, c, h)
+                            || p.box_inside_split(&medium, c, h, POLAR_CELL_SPLIT))
                 }
             })
             .collect();
