@@ -73,8 +73,9 @@ pub struct Sector {
 /// The certified sectors of a rotation and what they cost.
 #[derive(Clone, Debug, Default)]
 pub struct PolarRegion {
-    /// The sectors proved inside U.
-    pub sectors: Vec<Sector>,
+    /// The sectors proved inside U, slab by slab (band by band within a slab): `chunks[k]` are
+    /// slab k's (kept apart: no copy into one list).
+    pub chunks: Vec<Vec<Sector>>,
     /// Their total volume.
     pub volume: f64,
     /// The volume of the points of the lattice proved *outside* U: those whose arc meets a free
@@ -102,8 +103,8 @@ pub struct PolarRegion {
     pub d_w: f64,
     /// w at the bottom of slab 0.
     pub w_min: f64,
-    /// Sectors of band × slab (slab · bands + band) are `sectors[starts[i]..starts[i + 1]]`.
-    pub starts: Vec<u32>,
+    /// The sectors of band b of slab k are `chunks[k][starts[k][b]..starts[k][b + 1]]`.
+    pub starts: Vec<Vec<u32>>,
     /// The outer radius of the last band.
     pub rho_end: f64,
     /// w at the top of the last slab.
@@ -131,6 +132,22 @@ impl PolarRegion {
         (rho(i), rho(i + 1), w(k), w(k + 1))
     }
 
+    /// The sectors of band `b` of slab `k`.
+    pub fn at(&self, b: usize, k: usize) -> &[Sector] {
+        let st = &self.starts[k];
+        &self.chunks[k][st[b] as usize..st[b + 1] as usize]
+    }
+
+    /// Every sector, slab by slab.
+    pub fn sectors(&self) -> impl Iterator<Item = &Sector> {
+        self.chunks.iter().flatten()
+    }
+
+    /// The number of sectors.
+    pub fn sector_count(&self) -> usize {
+        self.chunks.iter().map(Vec::len).sum()
+    }
+
     /// The volume of sector `s`.
     pub fn volume_of(&self, s: &Sector) -> f64 {
         let (r0, r1, w0, w1) = self.extent(s);
@@ -155,10 +172,8 @@ impl PolarRegion {
                 let mut next: Vec<(f64, f64)> = Vec::new();
                 'all: for k in sg * g..((sg + 1) * g).min(self.slabs) {
                     for b in bg * g..((bg + 1) * g).min(self.bands) {
-                        let i = k * self.bands + b;
                         member.clear();
-                        for s in &self.sectors[self.starts[i] as usize..self.starts[i + 1] as usize]
-                        {
+                        for s in self.at(b, k) {
                             push_wrapped(&mut member, s.t0, s.len);
                         }
                         member.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
@@ -203,13 +218,19 @@ impl PolarRegion {
             w_end: self.w_end,
             ..PolarRegion::default()
         };
-        r.starts = Vec::with_capacity(nb * ns + 1);
-        r.starts.push(0);
-        for gs in groups {
-            r.sectors.extend(gs);
-            r.starts.push(r.sectors.len() as u32);
+        // Groups come slab by slab, band by band.
+        for row in groups.chunks(nb) {
+            let mut chunk = Vec::new();
+            let mut st = Vec::with_capacity(nb + 1);
+            for gs in row {
+                st.push(chunk.len() as u32);
+                chunk.extend_from_slice(gs);
+            }
+            st.push(chunk.len() as u32);
+            r.chunks.push(chunk);
+            r.starts.push(st);
         }
-        r.volume = r.sectors.iter().map(|s| r.volume_of(s)).sum();
+        r.volume = r.sectors().map(|s| r.volume_of(s)).sum();
         r
     }
 
@@ -387,7 +408,8 @@ impl<'a> PolarUnsweep<'a> {
                 // The blocked intervals (band, lo, hi), and per band whether every
                 // angle is.
                 let mut blocked: Vec<(u32, f64, f64)> = Vec::with_capacity(4 * bins[k / BIN].len());
-                out.sectors.reserve(nb);
+                let mut chunk: Vec<Sector> = Vec::with_capacity(nb);
+                let mut st: Vec<u32> = Vec::with_capacity(nb + 1);
                 let mut full = vec![false; nb];
                 let mut poly: Vec<DVec2> = Vec::with_capacity(8);
                 let mut arcs: Vec<(f64, f64)> = Vec::new();
@@ -456,6 +478,7 @@ impl<'a> PolarUnsweep<'a> {
                 for i in 0..nb {
                     let (r0, r1) = (rho_at(i), rho_at(i + 1));
                     out.band_slabs += 1;
+                    st.push(chunk.len() as u32);
                     let here = &mut by_band[starts[i] as usize..starts[i + 1] as usize];
                     here.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
                     free.clear();
@@ -471,10 +494,13 @@ impl<'a> PolarUnsweep<'a> {
                         slab: k as u32,
                     };
                     self.sides(&cell, &mut free, &prev, &mut out);
-                    self.emit(&cell, &free, &mut out);
+                    out.volume += self.emit(&cell, &free, &mut chunk);
                     out.outside += cell.volume() * self.outside_arcs(&cell, &free, &mut arcs, &mut out);
                     std::mem::swap(&mut prev, &mut free);
                 }
+                st.push(chunk.len() as u32);
+                out.chunks.push(chunk);
+                out.starts.push(st);
                 out
             })
             .collect();
@@ -488,8 +514,6 @@ impl<'a> PolarUnsweep<'a> {
             w_end: self.w_max,
             ..PolarRegion::default()
         };
-        all.sectors
-            .reserve_exact(per_slab.iter().map(|r| r.sectors.len()).sum());
         for r in per_slab {
             all.volume += r.volume;
             all.outside += r.outside;
@@ -497,15 +521,8 @@ impl<'a> PolarUnsweep<'a> {
             all.band_slabs += r.band_slabs;
             all.clips += r.clips;
             all.side_tests += r.side_tests;
-            all.sectors.extend(r.sectors);
-        }
-        // Sectors come slab by slab, band by band.
-        all.starts = vec![0; nb * ns + 1];
-        for s in &all.sectors {
-            all.starts[s.slab as usize * nb + s.band as usize + 1] += 1;
-        }
-        for i in 0..nb * ns {
-            all.starts[i + 1] += all.starts[i];
+            all.chunks.extend(r.chunks);
+            all.starts.extend(r.starts);
         }
         all
     }
@@ -603,10 +620,7 @@ impl<'a> PolarUnsweep<'a> {
         });
         (k0..=k1).all(|k| {
             (b0..=b1).all(|b| {
-                let i = k * region.bands + b;
-                let here =
-                    &region.sectors[region.starts[i] as usize..region.starts[i + 1] as usize];
-                here.iter().any(|s| {
+                region.at(b, k).iter().any(|s| {
                     s.len >= TAU
                         || arc.is_some_and(|(t, len)| turn_from(s.t0, t) + len <= s.len)
                 })
@@ -634,8 +648,9 @@ impl<'a> PolarUnsweep<'a> {
         }
     }
 
-    /// The sectors certified by the free inside intervals of `cell` into `out`.
-    fn emit(&self, cell: &Cell, free: &[Free], out: &mut PolarRegion) {
+    /// The sectors certified by the free inside intervals of `cell` into `out`; their volume.
+    fn emit(&self, cell: &Cell, free: &[Free], out: &mut Vec<Sector>) -> f64 {
+        let mut volume = 0.0;
         for f in free.iter().filter(|f| f.inside == Some(true)) {
             let (t0, len) = if f.full {
                 (0.0, TAU)
@@ -643,8 +658,8 @@ impl<'a> PolarUnsweep<'a> {
                 (wrap_pi(f.a - self.phi_lo), f.b - f.a - self.theta)
             };
             if len > 0.0 {
-                out.volume += cell.volume() * len;
-                out.sectors.push(Sector {
+                volume += cell.volume() * len;
+                out.push(Sector {
                     t0,
                     len,
                     band: cell.band,
@@ -652,6 +667,7 @@ impl<'a> PolarUnsweep<'a> {
                 });
             }
         }
+        volume
     }
 
     /// The angle (≤ 2π) of the rest angles θ whose arc [θ + φ_lo, θ + φ_hi] meets one of the
@@ -717,8 +733,8 @@ impl<'a> PolarUnsweep<'a> {
         if !(b >= 0.0 && k >= 0.0 && (b as usize) < region.bands && (k as usize) < region.slabs) {
             return false;
         }
-        let i = k as usize * region.bands + b as usize;
-        region.sectors[region.starts[i] as usize..region.starts[i + 1] as usize]
+        region
+            .at(b as usize, k as usize)
             .iter()
             .any(|s| s.len >= TAU || turn_from(s.t0, t) <= s.len)
     }
@@ -726,7 +742,7 @@ impl<'a> PolarUnsweep<'a> {
     /// Whether the world point `x` lies in one of `region`'s sectors.
     pub fn contains(&self, region: &PolarRegion, x: DVec3) -> bool {
         let (rho, t, w) = self.polar(x);
-        region.sectors.iter().any(|s| {
+        region.sectors().any(|s| {
             let (rho0, rho1, w0, w1) = region.extent(s);
             rho >= rho0
                 && rho <= rho1
@@ -1192,8 +1208,8 @@ mod tests {
     fn check(p: &PolarUnsweep, region: &PolarRegion, m: &Motion, seed: u64) -> (usize, usize) {
         let mut rng = Rng(seed);
         let (mut n, mut bad) = (0, 0);
-        let step = (region.sectors.len() / 3000).max(1);
-        for s in region.sectors.iter().step_by(step) {
+        let step = (region.sector_count() / 3000).max(1);
+        for s in region.sectors().step_by(step) {
             let e = 1e-9;
             let mut pts = Vec::new();
             for k in 0..8 {
@@ -1244,7 +1260,7 @@ mod tests {
                 assert!(r.volume > 0.0 && n > 1_000, "{name} motion {i}: {n} points");
                 eprintln!(
                     "{name} motion {i}: {n} points, {bad} wrong, {} sectors",
-                    r.sectors.len()
+                    r.sector_count()
                 );
                 assert_eq!(bad, 0, "{name} motion {i}: {bad} of {n} points leave E");
                 // Decided by sectors: the region's volume is at most E's.
@@ -1392,13 +1408,13 @@ mod tests {
                 }
                 n
             };
-            assert_eq!(escapes(&grouped.sectors, &mut rng), 0, "group {g}");
+            let all: Vec<Sector> = grouped.sectors().copied().collect();
+            assert_eq!(escapes(&all, &mut rng), 0, "group {g}");
             let (n, bad) = check(&p, &grouped, m, 23);
             assert!(n > 1_000 && bad == 0, "group {g}: {bad} of {n} leave E");
             // The wrong method: the union of the members' angles, not their intersection
             // (sectors widened by half their length) is caught.
-            let wide: Vec<Sector> = grouped
-                .sectors
+            let wide: Vec<Sector> = all
                 .iter()
                 .filter(|s| s.len < PI)
                 .map(|s| Sector {

@@ -521,8 +521,9 @@ impl<'a> Certifier<'a> {
             region.volume // every sector lies in the box, and every cell meeting it is selected
         } else {
             region
-                .sectors
+                .chunks
                 .par_iter()
+                .flat_map_iter(|c| c.iter())
                 .filter(|s| masked.all_selected(spec, p.sector_bounds(&region, s), 4.0 * self.tol))
                 .map(|s| region.volume_of(s))
                 .sum()
@@ -542,7 +543,7 @@ impl<'a> Certifier<'a> {
                 region.slabs,
                 region.clips,
                 region.side_tests,
-                region.sectors.len(),
+                region.sector_count(),
                 t_coarse - t_region,
                 t_cells - t_coarse,
                 t.elapsed().as_secs_f64(),
