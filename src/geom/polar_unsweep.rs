@@ -600,8 +600,11 @@ impl<'a> PolarUnsweep<'a> {
         let r = h.length() + self.eps;
         let rho_c = l.truncate().length();
         let (w_lo, w_hi) = (l.z - hw - self.eps, l.z + hw + self.eps);
-        let top = region.w_min + region.slabs as f64 * region.d_w;
-        if w_lo < region.w_min || w_hi > top {
+        // The box may pass the lattice's ends (the envelope's least and greatest w) by the
+        // contact tolerance, 4 ε: a grid fitted to the envelope's box has its faces there (a
+        // flat face across the axis, like the latch's top and bottom), and the box's range is
+        // padded by ε against rounding. Its slabs are then clamped to the lattice's.
+        if w_lo < region.w_min - 4.0 * self.eps || w_hi > region.w_end + 4.0 * self.eps {
             return false;
         }
         let (rho_lo, rho_hi) = ((rho_c - r).max(0.0), rho_c + r);
