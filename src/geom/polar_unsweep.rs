@@ -199,7 +199,11 @@ impl PolarRegion {
                     if b > a {
                         out.push(Sector {
                             t0: wrap_pi(a),
-                            len: if n == 1 && a <= 0.0 && b >= TAU { TAU } else { b - a },
+                            len: if n == 1 && a <= 0.0 && b >= TAU {
+                                TAU
+                            } else {
+                                b - a
+                            },
                             band: bg as u32,
                             slab: sg as u32,
                         });
@@ -495,7 +499,8 @@ impl<'a> PolarUnsweep<'a> {
                     };
                     self.sides(&cell, &mut free, &prev, &mut out);
                     out.volume += self.emit(&cell, &free, &mut chunk);
-                    out.outside += cell.volume() * self.outside_arcs(&cell, &free, &mut arcs, &mut out);
+                    out.outside +=
+                        cell.volume() * self.outside_arcs(&cell, &free, &mut arcs, &mut out);
                     std::mem::swap(&mut prev, &mut free);
                 }
                 st.push(chunk.len() as u32);
@@ -624,8 +629,7 @@ impl<'a> PolarUnsweep<'a> {
         (k0..=k1).all(|k| {
             (b0..=b1).all(|b| {
                 region.at(b, k).iter().any(|s| {
-                    s.len >= TAU
-                        || arc.is_some_and(|(t, len)| turn_from(s.t0, t) + len <= s.len)
+                    s.len >= TAU || arc.is_some_and(|(t, len)| turn_from(s.t0, t) + len <= s.len)
                 })
             })
         })
@@ -876,8 +880,8 @@ impl Prepared {
             edges: [Edge::default(); 8],
             n_edges: 0,
         };
-        for i in 0..n {
-            p.verts[i] = (poly[i], poly[i].length_squared());
+        for (v, q) in p.verts.iter_mut().zip(&poly[..n]) {
+            *v = (*q, q.length_squared());
         }
         if n > 1 {
             for i in 0..n {
@@ -1320,7 +1324,10 @@ mod tests {
                 let r = p.region(split, split);
                 let (n, bad) = check_outside(&p, &r, &r.outside_sectors, m, 17 + i as u64);
                 eprintln!("{name} motion {i}: {n} outside points, {bad} wrong");
-                assert!(n > 1_000 && r.outside > 0.0, "{name} motion {i}: {n} points");
+                assert!(
+                    n > 1_000 && r.outside > 0.0,
+                    "{name} motion {i}: {n} points"
+                );
                 assert_eq!(bad, 0, "{name} motion {i}: {bad} of {n} points stay in E");
                 // Inside and outside are disjoint parts of the lattice.
                 assert!(r.volume + r.outside <= r.lattice_volume() * (1.0 + 1e-9));
@@ -1364,7 +1371,10 @@ mod tests {
             match (a, b) {
                 (Some(a), Some(b)) => {
                     some += 1;
-                    assert!((a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12, "{a:?} {b:?}");
+                    assert!(
+                        (a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12,
+                        "{a:?} {b:?}"
+                    );
                     // Vertices alone (no crossings) would miss part of the range often.
                     let mut lo_hi: Option<(f64, f64)> = None;
                     for v in poly.iter().filter(|v| (r0..=r1).contains(&v.length())) {
@@ -1380,7 +1390,10 @@ mod tests {
             }
         }
         assert!(some > 2_000, "{some}");
-        assert!(differs_without_crossings > some / 10, "{differs_without_crossings} of {some}");
+        assert!(
+            differs_without_crossings > some / 10,
+            "{differs_without_crossings} of {some}"
+        );
     }
 
     #[test]
@@ -1443,7 +1456,14 @@ mod tests {
                 worst = worst.max(d.min((d - TAU).abs()));
             }
         }
-        for (y, x) in [(0.0, 1.0), (1.0, 0.0), (0.0, -1.0), (-1.0, 0.0), (1.0, 1.0), (-2.0, 2.0)] {
+        for (y, x) in [
+            (0.0, 1.0),
+            (1.0, 0.0),
+            (0.0, -1.0),
+            (-1.0, 0.0),
+            (1.0, 1.0),
+            (-2.0, 2.0),
+        ] {
             let d = (fast_atan2(y, x) - f64::atan2(y, x)).abs();
             worst = worst.max(d.min((d - TAU).abs()));
         }

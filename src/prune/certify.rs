@@ -483,7 +483,8 @@ impl<'a> Certifier<'a> {
         let block_in: Vec<bool> = (0..nb[0] * nb[1] * nb[2])
             .into_par_iter()
             .map(|b| {
-                let lo = [b % nb[0], (b / nb[0]) % nb[1], b / (nb[0] * nb[1])].map(|x| x * POLAR_BLOCK);
+                let lo =
+                    [b % nb[0], (b / nb[0]) % nb[1], b / (nb[0] * nb[1])].map(|x| x * POLAR_BLOCK);
                 let hi = [0, 1, 2].map(|a| (lo[a] + POLAR_BLOCK).min(d[a]));
                 let (c, h) = Self::cell_box(spec, false, lo, hi);
                 p.box_inside(&coarse, c, h)
@@ -496,8 +497,8 @@ impl<'a> Certifier<'a> {
             .map(|(idx, &m)| {
                 m && {
                     let [i, j, k] = spec.coords(idx);
-                    let b = (i / POLAR_BLOCK)
-                        + nb[0] * ((j / POLAR_BLOCK) + nb[1] * (k / POLAR_BLOCK));
+                    let b =
+                        (i / POLAR_BLOCK) + nb[0] * ((j / POLAR_BLOCK) + nb[1] * (k / POLAR_BLOCK));
                     if block_in[b] {
                         return true;
                     }
