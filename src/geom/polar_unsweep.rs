@@ -35,6 +35,23 @@
 //! a point lies in one); its volume is a lower bound of U's, converging to it as the bands and
 //! slabs thin (the loss is about the area of ∂U times half the band or slab width, weighted by
 //! the radial and axial components of its normal).
+//!
+//! **Outside.** A free interval [a, b] that lies outside E proves every point of the band × slab
+//! whose arc meets it outside U: the rest angles [a − Θ, b] (shifted by φ_lo), counted once per
+//! band × slab as the measure of their union ([`PolarRegion::outside`]); every point off the
+//! lattice is outside E at every pose. So the volume of any set M outside U is at least
+//! vol(M) − (the lattice's volume − the outside volume) ([`PolarRegion::outside_of`]). Every
+//! free interval's side is therefore found (inherited, else one point test).
+//!
+//! **Grouped regions.** [`PolarRegion::grouped`] merges g × g bands × slabs into one, whose
+//! sectors are the angles every member's sectors hold (sorted interval lists intersected): each
+//! point of them lies in a member's sector, so [`PolarUnsweep::box_inside`] against the groups
+//! proves what it would against the members, with g² fewer lookups.
+//!
+//! **Speed.** Each clipped polygon is prepared once for all its bands (its edges skip the circles
+//! out of their reach, `Prepared`); the two angles per band come from `fast_atan2` (within
+//! `ATAN_ERR` = 1e-9, added to the padding); the blocked intervals are sorted by band by counting, then
+//! within each band; sectors stay in per-slab lists (no copy into one).
 
 use std::f64::consts::{PI, TAU};
 

@@ -22,17 +22,22 @@
 //! is not halved along it; otherwise boxes are halved along every axis.
 //!
 //! Every rotation by less than a full turn on a 3D grid goes through the polar unsweep instead
-//! ([`PolarUnsweep`], [`Certifier::standard`] with [`POLAR_SPLIT`]): the octree stops at the
-//! cells (no sub-cells); a boundary cell is kept when the polar region's sectors hold it
-//! ([`PolarUnsweep::box_inside`]), and the certified volume is that of the sectors lying in
-//! selected cells (a summed-volume table of the mask; every sector when the box holding them all
-//! lies in selected cells), or the kept cells' if larger. Both are sets proved inside U, so the
-//! larger volume is a proved lower bound. Measured (`cargo bench --bench unsweep`, one run):
-//! latch −0.045% of V∞ in 1.18× the centre time, oblique bracket −0.707% in 11.3× (the octree to
-//! the cells alone takes 7×), rocker arm −0.487% in 4.2×, against −0.39% (0.84×), −1.28%
-//! (54×) and −1.65% (21×) by sub-cells and balls. The rest of this paragraph and the next apply
-//! to the other motions, to 2D grids, and to [`Certifier::new`] without
-//! [`Certifier::with_polar`].
+//! ([`PolarUnsweep`], [`Certifier::standard`] with [`POLAR_SPLIT`]), and no octree runs: the
+//! region of [`POLAR_SPLIT`] bands and slabs per cell edge is grouped ([`POLAR_GROUP`] × that,
+//! a group's sectors being the angles all its members' sectors hold, so they lie in the fine
+//! ones; then groups of a whole cell); blocks of [`POLAR_BLOCK`]³ cells the whole-cell groups
+//! hold are kept, then each selected cell whose centre a group sector may hold is kept when the
+//! groups hold it ([`PolarUnsweep::box_inside`]) or, [`POLAR_CELL_SPLIT`] levels down, all its
+//! eighths. The certified volume is that of the sectors lying in selected cells (a
+//! summed-volume table of the mask; every sector when the box holding them all lies in selected
+//! cells), or the kept cells' if larger: both are sets proved inside U. The outside volume is
+//! the mask's less the lattice's points not proved outside by a free outside interval. Measured
+//! (`FEASIBLE_POLAR_DEBUG=1 cargo bench --bench unsweep`, one run on the shared 2-core machine):
+//! latch −0.045% of V∞ in about 1.0× the centre time, oblique bracket −0.707% in about 2.2–2.8×,
+//! rocker arm −0.487% in about 2.3–3.3× (the README's bench table has the run), against 1.18×,
+//! 11.3× and 4.2× with the octree down to the cells first, and −0.39% (0.84×), −1.28% (54×) and
+//! −1.65% (21×) by sub-cells and balls. The rest of this paragraph and the next apply to the
+//! other motions, to 2D grids, and to [`Certifier::new`] without [`Certifier::with_polar`].
 //!
 //! Under a rotation about an axis that is not a grid axis, boundary cells are decided instead by
 //! distance balls at lattice samples ([`BallCover`], [`BALL_LEVELS`] levels; deeper only under an
@@ -104,7 +109,7 @@ pub const POLAR_CELL_SPLIT: u32 = 2;
 
 /// Cells along each axis of the blocks the coarse polar region is asked to hold whole before
 /// their cells are tested one by one.
-const POLAR_BLOCK: usize = 4;
+pub const POLAR_BLOCK: usize = 4;
 
 /// Cells along each axis of the blocks handed to threads (the octree's roots).
 const BLOCK: usize = 16;
