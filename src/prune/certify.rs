@@ -106,7 +106,7 @@ pub const POLAR_GROUP: usize = 3;
 
 /// Levels of halving of a cell that the grouped region does not hold whole: it is kept when
 /// all its eighths are held (tighter footprints), down to this depth.
-pub const POLAR_CELL_SPLIT: u32 = 1;
+pub const POLAR_CELL_SPLIT: u32 = 2;
 
 /// Cells along each axis of the blocks the coarse polar region is asked to hold whole before
 /// their cells are tested one by one.
