@@ -27,15 +27,15 @@
 //! a group's sectors being the angles all its members' sectors hold, so they lie in the fine
 //! ones; then groups of a whole cell); blocks of [`POLAR_BLOCK`]³ cells the whole-cell groups
 //! hold are kept, then each selected cell whose centre a group sector may hold is kept when the
-//! groups hold it ([`PolarUnsweep::box_inside`]) or all its
+//! groups hold it ([`PolarUnsweep::box_inside`]) or, [`POLAR_CELL_SPLIT`] levels down, all its
 //! eighths. The certified volume is that of the sectors lying in selected cells (a
 //! summed-volume table of the mask; every sector when the box holding them all lies in selected
 //! cells), or the kept cells' if larger: both are sets proved inside U. The outside volume is
 //! the mask's less the lattice's points not proved outside by a free outside interval. Measured
 //! (`FEASIBLE_POLAR_DEBUG=1 cargo bench --bench unsweep`, one run on the shared 2-core machine):
-//! latch −0.045% of V∞ in 0.86× the centre time, oblique bracket −0.707% in 2.69×, rocker arm
-//! −0.487% in 2.57× (the README's bench table has the run; other runs 0.8–1.0×, 2.1–3.0× and
-//! 2.2–3.3× as the shared machine's load varied), against 1.18×,
+//! latch −0.045% of V∞ in 0.73× the centre time, oblique bracket −0.707% in 2.45×, rocker arm
+//! −0.487% in 2.31× (the README's bench table has the run; an earlier run under more load gave
+//! 0.83×, 3.02× and 2.70×), against 1.18×,
 //! 11.3× and 4.2× with the octree down to the cells first, and −0.39% (0.84×), −1.28% (54×) and
 //! −1.65% (21×) by sub-cells and balls. The rest of this paragraph and the next apply to the
 //! other motions, to 2D grids, and to [`Certifier::new`] without [`Certifier::with_polar`].
