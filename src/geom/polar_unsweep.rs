@@ -35,6 +35,23 @@
 //! a point lies in one); its volume is a lower bound of U's, converging to it as the bands and
 //! slabs thin (the loss is about the area of ∂U times half the band or slab width, weighted by
 //! the radial and axial components of its normal).
+//!
+//! **Outside.** A free interval [a, b] that lies outside E proves every point of the band × slab
+//! whose arc meets it outside U: the rest angles [a − Θ, b] (shifted by φ_lo), counted once per
+//! band × slab as the measure of their union ([`PolarRegion::outside`]); every point off the
+//! lattice is outside E at every pose. So the volume of any set M outside U is at least
+//! vol(M) − (the lattice's volume − the outside volume) ([`PolarRegion::outside_of`]). Every
+//! free interval's side is therefore found (inherited, else one point test).
+//!
+//! **Grouped regions.** [`PolarRegion::grouped`] merges g × g bands × slabs into one, whose
+//! sectors are the angles every member's sectors hold (sorted interval lists intersected): each
+//! point of them lies in a member's sector, so [`PolarUnsweep::box_inside`] against the groups
+//! proves what it would against the members, with g² fewer lookups.
+//!
+//! **Speed.** Each clipped polygon is prepared once for all its bands (its edges skip the circles
+//! out of their reach, `Prepared`); the two angles per band come from `fast_atan2` (within
+//! `ATAN_ERR` = 1e-9, added to the padding); the blocked intervals are sorted by band by counting, then
+//! within each band; sectors stay in per-slab lists (no copy into one).
 
 use std::f64::consts::{PI, TAU};
 
@@ -73,10 +90,20 @@ pub struct Sector {
 /// The certified sectors of a rotation and what they cost.
 #[derive(Clone, Debug, Default)]
 pub struct PolarRegion {
-    /// The sectors proved inside U.
-    pub sectors: Vec<Sector>,
+    /// The sectors proved inside U, slab by slab (band by band within a slab): `chunks[k]` are
+    /// slab k's (kept apart: no copy into one list).
+    pub chunks: Vec<Vec<Sector>>,
     /// Their total volume.
     pub volume: f64,
+    /// The volume of the points of the lattice proved *outside* U: those whose arc meets a free
+    /// outside sector (an interval [a, b] outside E rules out every rest angle θ with
+    /// [θ + φ_lo, θ + φ_hi] meeting it, an arc of angle b − a + Θ), counted once per band × slab
+    /// (the union of these arcs). Every point of the world outside the lattice (radius past the
+    /// last band, w outside the slabs) is outside E at every pose, hence outside U too.
+    pub outside: f64,
+    /// The sectors of rest angles proved outside U (their union has volume `outside`), kept
+    /// only where asked for (tests).
+    pub outside_sectors: Vec<Sector>,
     /// Bands × slabs examined.
     pub band_slabs: u64,
     /// Triangle clips (triangles examined against a band × slab).
@@ -93,8 +120,8 @@ pub struct PolarRegion {
     pub d_w: f64,
     /// w at the bottom of slab 0.
     pub w_min: f64,
-    /// Sectors of band × slab (slab · bands + band) are `sectors[starts[i]..starts[i + 1]]`.
-    pub starts: Vec<u32>,
+    /// The sectors of band b of slab k are `chunks[k][starts[k][b]..starts[k][b + 1]]`.
+    pub starts: Vec<Vec<u32>>,
     /// The outer radius of the last band.
     pub rho_end: f64,
     /// w at the top of the last slab.
@@ -122,10 +149,122 @@ impl PolarRegion {
         (rho(i), rho(i + 1), w(k), w(k + 1))
     }
 
+    /// The sectors of band `b` of slab `k`.
+    pub fn at(&self, b: usize, k: usize) -> &[Sector] {
+        let st = &self.starts[k];
+        &self.chunks[k][st[b] as usize..st[b + 1] as usize]
+    }
+
+    /// Every sector, slab by slab.
+    pub fn sectors(&self) -> impl Iterator<Item = &Sector> {
+        self.chunks.iter().flatten()
+    }
+
+    /// The number of sectors.
+    pub fn sector_count(&self) -> usize {
+        self.chunks.iter().map(Vec::len).sum()
+    }
+
     /// The volume of sector `s`.
     pub fn volume_of(&self, s: &Sector) -> f64 {
         let (r0, r1, w0, w1) = self.extent(s);
         0.5 * (r1 * r1 - r0 * r0) * (w1 - w0) * s.len
+    }
+
+    /// The region of `g` × `g` of this region's bands × slabs each (the last ones fewer): a
+    /// group's sectors are the angles every one of its members' sectors holds (the intersection
+    /// of their unions), so every point of them lies in a sector of this region. Fewer lookups
+    /// for [`PolarUnsweep::box_inside`], at the price of the group's extent. Volumes and counts
+    /// are not carried over (`volume` is that of the grouped sectors).
+    pub fn grouped(&self, g: usize) -> PolarRegion {
+        let g = g.max(1);
+        let (nb, ns) = (self.bands.div_ceil(g), self.slabs.div_ceil(g));
+        let groups: Vec<Vec<Sector>> = (0..nb * ns)
+            .into_par_iter()
+            .map(|gi| {
+                let (bg, sg) = (gi % nb, gi / nb);
+                // The common angles, as sorted disjoint intervals within [0, 2π).
+                let mut common: Vec<(f64, f64)> = vec![(0.0, TAU)];
+                let mut member: Vec<(f64, f64)> = Vec::new();
+                let mut next: Vec<(f64, f64)> = Vec::new();
+                'all: for k in sg * g..((sg + 1) * g).min(self.slabs) {
+                    for b in bg * g..((bg + 1) * g).min(self.bands) {
+                        member.clear();
+                        for s in self.at(b, k) {
+                            push_wrapped(&mut member, s.t0, s.len);
+                        }
+                        member.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+                        intersect(&common, &member, &mut next);
+                        std::mem::swap(&mut common, &mut next);
+                        if common.is_empty() {
+                            break 'all;
+                        }
+                    }
+                }
+                // Back to sectors, joining an interval ending at 2π with one starting at 0.
+                let mut out = Vec::new();
+                let n = common.len();
+                let joined = n > 1 && common[0].0 <= 0.0 && common[n - 1].1 >= TAU;
+                for (j, &(a, b)) in common.iter().enumerate() {
+                    let (a, b) = if joined && j == 0 {
+                        continue;
+                    } else if joined && j == n - 1 {
+                        (a, b + common[0].1)
+                    } else {
+                        (a, b)
+                    };
+                    if b > a {
+                        out.push(Sector {
+                            t0: wrap_pi(a),
+                            len: if n == 1 && a <= 0.0 && b >= TAU {
+                                TAU
+                            } else {
+                                b - a
+                            },
+                            band: bg as u32,
+                            slab: sg as u32,
+                        });
+                    }
+                }
+                out
+            })
+            .collect();
+        let mut r = PolarRegion {
+            bands: nb,
+            slabs: ns,
+            d_rho: self.d_rho * g as f64,
+            d_w: self.d_w * g as f64,
+            w_min: self.w_min,
+            rho_end: self.rho_end,
+            w_end: self.w_end,
+            ..PolarRegion::default()
+        };
+        // Groups come slab by slab, band by band.
+        for row in groups.chunks(nb) {
+            let mut chunk = Vec::new();
+            let mut st = Vec::with_capacity(nb + 1);
+            for gs in row {
+                st.push(chunk.len() as u32);
+                chunk.extend_from_slice(gs);
+            }
+            st.push(chunk.len() as u32);
+            r.chunks.push(chunk);
+            r.starts.push(st);
+        }
+        r.volume = r.sectors().map(|s| r.volume_of(s)).sum();
+        r
+    }
+
+    /// The volume of the lattice: the cylinder of radius `rho_end` between `w_min` and `w_end`.
+    pub fn lattice_volume(&self) -> f64 {
+        PI * self.rho_end * self.rho_end * (self.w_end - self.w_min)
+    }
+
+    /// A lower bound of the volume of the points of a set of volume `total` proved outside U:
+    /// every point of it but those of the lattice not proved outside (vol(M ∖ N) ≥ vol(M) −
+    /// vol(N), with N the lattice less [`PolarRegion::outside`]'s points).
+    pub fn outside_of(&self, total: f64) -> f64 {
+        (total - (self.lattice_volume() - self.outside)).max(0.0)
     }
 }
 
@@ -144,6 +283,8 @@ pub struct PolarUnsweep<'a> {
     w_max: f64,
     eps: f64,
     start_inv: DAffine3,
+    /// Whether [`PolarRegion::outside_sectors`] are kept.
+    record_outside: bool,
 }
 
 /// A free interval of one band × slab: [a, b] (b − a ≤ 2π; `full`: the whole ring) and its side
@@ -211,6 +352,7 @@ impl<'a> PolarUnsweep<'a> {
             w_max,
             eps,
             start_inv: motion.pose(0.0).inverse(),
+            record_outside: false,
         })
     }
 
@@ -284,11 +426,14 @@ impl<'a> PolarUnsweep<'a> {
                 let (w0, w1) = (w_at(k), w_at(k + 1));
                 let mut out = PolarRegion::default();
                 let mut prev: Vec<Free> = Vec::new();
-                // The blocked intervals (band, lo, hi, triangle), and per band whether every
+                // The blocked intervals (band, lo, hi), and per band whether every
                 // angle is.
-                let mut blocked: Vec<(u32, f64, f64, u32)> = Vec::new();
+                let mut blocked: Vec<(u32, f64, f64)> = Vec::with_capacity(4 * bins[k / BIN].len());
+                let mut chunk: Vec<Sector> = Vec::with_capacity(nb);
+                let mut st: Vec<u32> = Vec::with_capacity(nb + 1);
                 let mut full = vec![false; nb];
                 let mut poly: Vec<DVec2> = Vec::with_capacity(8);
+                let mut arcs: Vec<(f64, f64)> = Vec::new();
                 // Each triangle crossing the open slab, clipped once, into the bands it meets.
                 for &ti in &bins[k / BIN] {
                     let t = &self.tris[ti as usize];
@@ -316,6 +461,7 @@ impl<'a> PolarUnsweep<'a> {
                         }
                         continue;
                     }
+                    let prep = Prepared::new(&poly);
                     #[allow(clippy::needless_range_loop)] // i is also the band's index
                     for i in b0..=b1 {
                         if full[i] {
@@ -325,26 +471,40 @@ impl<'a> PolarUnsweep<'a> {
                         if hi < r0 - self.eps {
                             continue; // within the band's inner circle
                         }
-                        if let Some((lo, hi)) = angular_range(&poly, r0 - self.eps, r1 + self.eps) {
-                            let pad = 1e-9 + self.eps / r0.max(self.eps);
-                            push_cyclic(&mut blocked, (i as u32, ti), lo - pad, hi + pad);
+                        if lo > r1 + self.eps {
+                            continue; // beyond the band's outer circle
+                        }
+                        if let Some((lo, hi)) = prep.angular_range(r0 - self.eps, r1 + self.eps) {
+                            let pad = 1e-9 + 2.0 * ATAN_ERR + self.eps / r0.max(self.eps);
+                            push_cyclic(&mut blocked, i as u32, lo - pad, hi + pad);
                         }
                     }
                 }
-                blocked.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+                // By band (a counting sort), then by start within each band.
+                let mut starts = vec![0u32; nb + 1];
+                for b in &blocked {
+                    starts[b.0 as usize + 1] += 1;
+                }
+                for i in 0..nb {
+                    starts[i + 1] += starts[i];
+                }
+                let mut by_band = vec![(0.0, 0.0); blocked.len()];
+                let mut next = starts.clone();
+                for &(i, lo, hi) in &blocked {
+                    by_band[next[i as usize] as usize] = (lo, hi);
+                    next[i as usize] += 1;
+                }
                 let mut free: Vec<Free> = Vec::new();
-                let mut at = 0;
                 #[allow(clippy::needless_range_loop)] // i is also the band's index
                 for i in 0..nb {
                     let (r0, r1) = (rho_at(i), rho_at(i + 1));
                     out.band_slabs += 1;
-                    let start = at;
-                    while at < blocked.len() && blocked[at].0 as usize == i {
-                        at += 1;
-                    }
+                    st.push(chunk.len() as u32);
+                    let here = &mut by_band[starts[i] as usize..starts[i + 1] as usize];
+                    here.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
                     free.clear();
                     if !full[i] {
-                        free_intervals(blocked[start..at].iter().map(|b| (b.1, b.2)), &mut free);
+                        free_intervals(here.iter().copied(), &mut free);
                     }
                     let cell = Cell {
                         r0,
@@ -355,9 +515,14 @@ impl<'a> PolarUnsweep<'a> {
                         slab: k as u32,
                     };
                     self.sides(&cell, &mut free, &prev, &mut out);
-                    self.emit(&cell, &free, &mut out);
+                    out.volume += self.emit(&cell, &free, &mut chunk);
+                    out.outside +=
+                        cell.volume() * self.outside_arcs(&cell, &free, &mut arcs, &mut out);
                     std::mem::swap(&mut prev, &mut free);
                 }
+                st.push(chunk.len() as u32);
+                out.chunks.push(chunk);
+                out.starts.push(st);
                 out
             })
             .collect();
@@ -373,18 +538,13 @@ impl<'a> PolarUnsweep<'a> {
         };
         for r in per_slab {
             all.volume += r.volume;
+            all.outside += r.outside;
+            all.outside_sectors.extend(r.outside_sectors);
             all.band_slabs += r.band_slabs;
             all.clips += r.clips;
             all.side_tests += r.side_tests;
-            all.sectors.extend(r.sectors);
-        }
-        // Sectors come slab by slab, band by band.
-        all.starts = vec![0; nb * ns + 1];
-        for s in &all.sectors {
-            all.starts[s.slab as usize * nb + s.band as usize + 1] += 1;
-        }
-        for i in 0..nb * ns {
-            all.starts[i + 1] += all.starts[i];
+            all.chunks.extend(r.chunks);
+            all.starts.extend(r.starts);
         }
         all
     }
@@ -432,6 +592,21 @@ impl<'a> PolarUnsweep<'a> {
         (wlo - self.eps, whi + self.eps)
     }
 
+    /// [`PolarUnsweep::box_inside`], or else each of the box's 8 halves by this, `levels` more
+    /// times: the box is the union of its halves, and their balls and w ranges are tighter.
+    pub fn box_inside_split(&self, region: &PolarRegion, c: DVec3, h: DVec3, levels: u32) -> bool {
+        if self.box_inside(region, c, h) {
+            return true;
+        }
+        levels > 0
+            && (0..8).all(|k| {
+                let q = 0.5 * h;
+                let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
+                let cc = c + DVec3::new(s(1) * q.x, s(2) * q.y, s(4) * q.z);
+                self.box_inside_split(region, cc, q, levels - 1)
+            })
+    }
+
     /// Whether every point of the world box of centre `c` and half-extents `h` lies in
     /// `region`'s sectors (or their closure: the planes between slabs, limits of points of both,
     /// are in U, a closed set). Conservative: the box is taken as its ball in the plane (radius
@@ -447,8 +622,11 @@ impl<'a> PolarUnsweep<'a> {
         let r = h.length() + self.eps;
         let rho_c = l.truncate().length();
         let (w_lo, w_hi) = (l.z - hw - self.eps, l.z + hw + self.eps);
-        let top = region.w_min + region.slabs as f64 * region.d_w;
-        if w_lo < region.w_min || w_hi > top {
+        // The box may pass the lattice's ends (the envelope's least and greatest w) by the
+        // contact tolerance, 4 ε: a grid fitted to the envelope's box has its faces there (a
+        // flat face across the axis, like the latch's top and bottom), and the box's range is
+        // padded by ε against rounding. Its slabs are then clamped to the lattice's.
+        if w_lo < region.w_min - 4.0 * self.eps || w_hi > region.w_end + 4.0 * self.eps {
             return false;
         }
         let (rho_lo, rho_hi) = ((rho_c - r).max(0.0), rho_c + r);
@@ -462,17 +640,13 @@ impl<'a> PolarUnsweep<'a> {
         }
         // The box's angles: within asin(r / ρ_c) of its centre's, or all of them.
         let arc = (rho_c > r).then(|| {
-            let a = (r / rho_c).asin() + 1e-9;
-            (l.y.atan2(l.x) - a, 2.0 * a)
+            let a = (r / rho_c).asin() + 1e-9 + ATAN_ERR;
+            (fast_atan2(l.y, l.x) - a, 2.0 * a)
         });
         (k0..=k1).all(|k| {
             (b0..=b1).all(|b| {
-                let i = k * region.bands + b;
-                let here =
-                    &region.sectors[region.starts[i] as usize..region.starts[i + 1] as usize];
-                here.iter().any(|s| {
-                    s.len >= TAU
-                        || arc.is_some_and(|(t, len)| (t - s.t0).rem_euclid(TAU) + len <= s.len)
+                region.at(b, k).iter().any(|s| {
+                    s.len >= TAU || arc.is_some_and(|(t, len)| turn_from(s.t0, t) + len <= s.len)
                 })
             })
         })
@@ -487,7 +661,9 @@ impl<'a> PolarUnsweep<'a> {
                 .iter()
                 .find(|p| p.inside.is_some() && overlaps(p, f))
                 .and_then(|p| p.inside);
-            if f.inside.is_none() && (f.full || f.b - f.a > self.theta) {
+            // Every free interval's side is wanted: the long inside ones certify, every outside
+            // one proves the arcs meeting it outside.
+            if f.inside.is_none() {
                 let (rm, wm) = (0.5 * (cell.r0 + cell.r1), 0.5 * (cell.w0 + cell.w1));
                 let tm = if f.full { 0.0 } else { 0.5 * (f.a + f.b) };
                 out.side_tests += 1;
@@ -496,17 +672,18 @@ impl<'a> PolarUnsweep<'a> {
         }
     }
 
-    /// The sectors certified by the free inside intervals of `cell` into `out`.
-    fn emit(&self, cell: &Cell, free: &[Free], out: &mut PolarRegion) {
+    /// The sectors certified by the free inside intervals of `cell` into `out`; their volume.
+    fn emit(&self, cell: &Cell, free: &[Free], out: &mut Vec<Sector>) -> f64 {
+        let mut volume = 0.0;
         for f in free.iter().filter(|f| f.inside == Some(true)) {
             let (t0, len) = if f.full {
                 (0.0, TAU)
             } else {
-                (f.a - self.phi_lo, f.b - f.a - self.theta)
+                (wrap_pi(f.a - self.phi_lo), f.b - f.a - self.theta)
             };
             if len > 0.0 {
-                out.volume += cell.volume() * len;
-                out.sectors.push(Sector {
+                volume += cell.volume() * len;
+                out.push(Sector {
                     t0,
                     len,
                     band: cell.band,
@@ -514,6 +691,50 @@ impl<'a> PolarUnsweep<'a> {
                 });
             }
         }
+        volume
+    }
+
+    /// The angle (≤ 2π) of the rest angles θ whose arc [θ + φ_lo, θ + φ_hi] meets one of the
+    /// free outside intervals of `free` (one band × slab): the measure of the union, on the
+    /// circle, of the intervals [a − Θ, b]. `arcs` is scratch space.
+    fn outside_arcs(
+        &self,
+        cell: &Cell,
+        free: &[Free],
+        arcs: &mut Vec<(f64, f64)>,
+        out: &mut PolarRegion,
+    ) -> f64 {
+        arcs.clear();
+        for f in free.iter().filter(|f| f.inside == Some(false)) {
+            let len = f.b - f.a + self.theta;
+            if self.record_outside {
+                out.outside_sectors.push(Sector {
+                    t0: f.a - self.theta - self.phi_lo,
+                    len: if f.full { TAU } else { len.min(TAU) },
+                    band: cell.band,
+                    slab: cell.slab,
+                });
+            }
+            if f.full || len >= TAU {
+                return TAU;
+            }
+            let s = (f.a - self.theta).rem_euclid(TAU);
+            if s + len > TAU {
+                arcs.push((s, TAU));
+                arcs.push((0.0, s + len - TAU));
+            } else {
+                arcs.push((s, s + len));
+            }
+        }
+        arcs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        let (mut len, mut end) = (0.0, f64::NEG_INFINITY);
+        for &(s, e) in arcs.iter() {
+            if e > end {
+                len += e - s.max(end);
+                end = e;
+            }
+        }
+        len.min(TAU)
     }
 
     /// The polar coordinates (ρ, θ ∈ (−π, π], w) of the world point `x` in the frame.
@@ -522,10 +743,30 @@ impl<'a> PolarUnsweep<'a> {
         (l.truncate().length(), l.y.atan2(l.x), l.z)
     }
 
+    /// Whether the world point `x` may lie in one of `region`'s sectors: whether a sector of the
+    /// band and slab holding `x` holds its angle (the slab taken closed). A necessary condition
+    /// of [`PolarUnsweep::box_inside`] for a box containing `x`, tested in constant time.
+    pub fn may_hold(&self, region: &PolarRegion, x: DVec3) -> bool {
+        if region.bands == 0 {
+            return false;
+        }
+        let l = self.local(x);
+        let (rho, t, w) = (l.truncate().length(), fast_atan2(l.y, l.x), l.z);
+        let b = (rho / region.d_rho).floor();
+        let k = ((w - region.w_min) / region.d_w).floor();
+        if !(b >= 0.0 && k >= 0.0 && (b as usize) < region.bands && (k as usize) < region.slabs) {
+            return false;
+        }
+        region
+            .at(b as usize, k as usize)
+            .iter()
+            .any(|s| s.len >= TAU || turn_from(s.t0, t) <= s.len)
+    }
+
     /// Whether the world point `x` lies in one of `region`'s sectors.
     pub fn contains(&self, region: &PolarRegion, x: DVec3) -> bool {
         let (rho, t, w) = self.polar(x);
-        region.sectors.iter().any(|s| {
+        region.sectors().any(|s| {
             let (rho0, rho1, w0, w1) = region.extent(s);
             rho >= rho0
                 && rho <= rho1
@@ -557,7 +798,8 @@ impl Cell {
 /// The angles of the points of the convex polygon `poly` whose radius lies in [r0, r1], as an
 /// interval (lo, hi) with hi − lo ≤ π containing them all (see the module docs), or none; the
 /// polygon must not come within the rounding tolerance of the origin (the caller blocks every
-/// angle there).
+/// angle there). The plain form of [`Prepared::angular_range`], its tests' reference.
+#[cfg(test)]
 fn angular_range(poly: &[DVec2], r0: f64, r1: f64) -> Option<(f64, f64)> {
     // The candidates' extreme directions, compared by cross products (they span less than π),
     // then turned into angles once.
@@ -605,32 +847,238 @@ fn angular_range(poly: &[DVec2], r0: f64, r1: f64) -> Option<(f64, f64)> {
             }
         }
     }
+    angles_of(lo, hi)
+}
+
+/// The extreme directions `lo` and `hi` (less than π apart) as angles (lo, lo + span): each
+/// within [`ATAN_ERR`], so the caller pads by twice that.
+fn angles_of(lo: Option<DVec2>, hi: Option<DVec2>) -> Option<(f64, f64)> {
     match (lo, hi) {
         (Some(l), Some(h)) => {
-            let a = l.y.atan2(l.x);
+            let a = fast_atan2(l.y, l.x);
             // The span from lo counter-clockwise to hi, in [0, π].
-            let span = l.perp_dot(h).atan2(l.dot(h)).max(0.0);
+            let span = fast_atan2(l.perp_dot(h), l.dot(h)).max(0.0);
             Some((a, a + span))
         }
         _ => None,
     }
 }
 
-/// Push the blocked interval [lo, hi] of band `band` (absolute angles), met by triangle `tri`,
-/// as intervals within [−π, π].
-fn push_cyclic(out: &mut Vec<(u32, f64, f64, u32)>, (band, tri): (u32, u32), lo: f64, hi: f64) {
+/// A convex polygon (at most 8 vertices) prepared for [`Prepared::angular_range`] over many
+/// annuli: each vertex with its squared radius, each edge with the terms of its circle
+/// crossings and the squared radii it spans (a circle outside them cannot cross it: |a + t d|
+/// is convex in t, least at the foot of the origin's perpendicular, greatest at an end).
+struct Prepared {
+    n: usize,
+    verts: [(DVec2, f64); 8],
+    edges: [Edge; 8],
+    n_edges: usize,
+}
+
+/// An edge a + t d (t ∈ [0, 1]) of a [`Prepared`] polygon: dd = |d|², bq = a·d, aa = |a|², and
+/// its squared radii [lo2, hi2] widened against rounding.
+#[derive(Clone, Copy, Default)]
+struct Edge {
+    a: DVec2,
+    d: DVec2,
+    dd: f64,
+    bq: f64,
+    aa: f64,
+    lo2: f64,
+    hi2: f64,
+}
+
+impl Prepared {
+    fn new(poly: &[DVec2]) -> Self {
+        let n = poly.len().min(8);
+        let mut p = Prepared {
+            n,
+            verts: [(DVec2::ZERO, 0.0); 8],
+            edges: [Edge::default(); 8],
+            n_edges: 0,
+        };
+        for (v, q) in p.verts.iter_mut().zip(&poly[..n]) {
+            *v = (*q, q.length_squared());
+        }
+        if n > 1 {
+            for i in 0..n {
+                let (a, b) = (poly[i], poly[(i + 1) % n]);
+                let d = b - a;
+                let dd = d.length_squared();
+                if dd == 0.0 {
+                    continue;
+                }
+                let bq = a.dot(d);
+                let foot = (-bq / dd).clamp(0.0, 1.0);
+                let hi2 = p.verts[i].1.max(b.length_squared());
+                let slack = 1e-9 * hi2;
+                p.edges[p.n_edges] = Edge {
+                    a,
+                    d,
+                    dd,
+                    bq,
+                    aa: p.verts[i].1,
+                    lo2: (a + d * foot).length_squared() - slack,
+                    hi2: hi2 + slack,
+                };
+                p.n_edges += 1;
+            }
+        }
+        p
+    }
+
+    /// [`angular_range`] of the polygon over [r0, r1]: the same candidates (vertices in the
+    /// annulus, crossings of the edges with the two circles), skipping the circles an edge's
+    /// radii do not reach.
+    fn angular_range(&self, r0: f64, r1: f64) -> Option<(f64, f64)> {
+        let (mut lo, mut hi): (Option<DVec2>, Option<DVec2>) = (None, None);
+        let mut add = |p: DVec2| {
+            if lo.is_none_or(|l| l.perp_dot(p) < 0.0) {
+                lo = Some(p);
+            }
+            if hi.is_none_or(|h| h.perp_dot(p) > 0.0) {
+                hi = Some(p);
+            }
+        };
+        let (r0s, r1s) = (r0 * r0, r1 * r1);
+        for &(v, l2) in &self.verts[..self.n] {
+            if (r0 <= 0.0 || l2 >= r0s) && l2 <= r1s {
+                add(v);
+            }
+        }
+        for e in &self.edges[..self.n_edges] {
+            for (r, r2) in [(r0, r0s), (r1, r1s)] {
+                if r <= 0.0 || r2 < e.lo2 || r2 > e.hi2 {
+                    continue;
+                }
+                let disc = e.bq * e.bq - e.dd * (e.aa - r2);
+                if disc < 0.0 {
+                    continue;
+                }
+                let s = disc.sqrt();
+                for t in [(-e.bq - s) / e.dd, (-e.bq + s) / e.dd] {
+                    if (0.0..=1.0).contains(&t) {
+                        add(e.a + e.d * t);
+                    }
+                }
+            }
+        }
+        angles_of(lo, hi)
+    }
+}
+
+/// A bound on the error of [`fast_atan2`] (radians): 8 times the largest error of its
+/// polynomial (1.2e-10 on a lattice of 2M points of its interval); its unit test checks the
+/// whole function against `f64::atan2` within a quarter of this.
+const ATAN_ERR: f64 = 1e-9;
+
+/// tan(π/8): where [`fast_atan2`]'s second reduction starts.
+const TAN_PI_8: f64 = 0.414_213_562_373_095_03;
+
+/// atan2(y, x) within [`ATAN_ERR`] (in [−π, π]; 0 at the origin), about twice as fast as
+/// `f64::atan2`: the octant reduction to t = min/max ∈ [0, 1], then atan t = π/4 +
+/// atan((t − 1)/(t + 1)) above tan(π/8), and on [−tan(π/8), tan(π/8)] an odd polynomial of
+/// degree 11 (a minimax fit, iteratively reweighted least squares, made for this crate).
+fn fast_atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den) = if ay <= ax { (ay, ax) } else { (ax, ay) };
+    if den == 0.0 {
+        return 0.0;
+    }
+    let t = num / den;
+    let (u, base) = if t > TAN_PI_8 {
+        ((t - 1.0) / (t + 1.0), FRAC_PI_4)
+    } else {
+        (t, 0.0)
+    };
+    let u2 = u * u;
+    let p = 0.999_999_996_270_963_9
+        + u2 * (-0.333_332_711_094_319_5
+            + u2 * (0.199_970_232_304_363_75
+                + u2 * (-0.142_241_618_184_323_18
+                    + u2 * (0.104_806_015_818_411_55 + u2 * -0.058_378_019_149_502_08))));
+    let mut a = base + u * p;
+    if ay > ax {
+        a = FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y < 0.0 { -a } else { a }
+}
+
+/// The angle `t` less 2π times the nearest whole number of turns: in [−π, π] (for the angles
+/// the region computes, within a few turns of 0, without a division).
+fn wrap_pi(t: f64) -> f64 {
+    if (-PI..=PI).contains(&t) {
+        t
+    } else {
+        (t + PI).rem_euclid(TAU) - PI
+    }
+}
+
+/// The angle turned counter-clockwise from `t0` to `t`, in [0, 2π) (for angles within a few
+/// turns of each other, by additions).
+fn turn_from(t0: f64, t: f64) -> f64 {
+    let d = t - t0;
+    if (0.0..TAU).contains(&d) {
+        d
+    } else if (-TAU..0.0).contains(&d) {
+        d + TAU
+    } else {
+        d.rem_euclid(TAU)
+    }
+}
+
+/// Push the angles [t0, t0 + len] (len ≥ 2π: all of them) as intervals within [0, 2π].
+fn push_wrapped(out: &mut Vec<(f64, f64)>, t0: f64, len: f64) {
+    if len >= TAU {
+        out.push((0.0, TAU));
+        return;
+    }
+    let a = t0.rem_euclid(TAU);
+    if a + len <= TAU {
+        out.push((a, a + len));
+    } else {
+        out.push((a, TAU));
+        out.push((0.0, a + len - TAU));
+    }
+}
+
+/// The intersection of two sorted lists of disjoint closed intervals, into `out` (sorted).
+fn intersect(a: &[(f64, f64)], b: &[(f64, f64)], out: &mut Vec<(f64, f64)>) {
+    out.clear();
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        let lo = a[i].0.max(b[j].0);
+        let hi = a[i].1.min(b[j].1);
+        if lo <= hi {
+            out.push((lo, hi));
+        }
+        if a[i].1 < b[j].1 {
+            i += 1;
+        } else {
+            j += 1;
+        }
+    }
+}
+
+/// Push the blocked interval [lo, hi] of band `band` (absolute angles) as intervals within
+/// [−π, π].
+fn push_cyclic(out: &mut Vec<(u32, f64, f64)>, band: u32, lo: f64, hi: f64) {
     if hi - lo >= TAU {
-        out.push((band, -PI, PI, tri));
+        out.push((band, -PI, PI));
         return;
     }
     let len = hi - lo;
-    let lo = (lo + PI).rem_euclid(TAU) - PI;
+    let lo = wrap_pi(lo);
     let hi = lo + len;
     if hi <= PI {
-        out.push((band, lo, hi, tri));
+        out.push((band, lo, hi));
     } else {
-        out.push((band, lo, PI, tri));
-        out.push((band, -PI, hi - TAU, tri));
+        out.push((band, lo, PI));
+        out.push((band, -PI, hi - TAU));
     }
 }
 
@@ -784,8 +1232,8 @@ mod tests {
     fn check(p: &PolarUnsweep, region: &PolarRegion, m: &Motion, seed: u64) -> (usize, usize) {
         let mut rng = Rng(seed);
         let (mut n, mut bad) = (0, 0);
-        let step = (region.sectors.len() / 3000).max(1);
-        for s in region.sectors.iter().step_by(step) {
+        let step = (region.sector_count() / 3000).max(1);
+        for s in region.sectors().step_by(step) {
             let e = 1e-9;
             let mut pts = Vec::new();
             for k in 0..8 {
@@ -836,7 +1284,7 @@ mod tests {
                 assert!(r.volume > 0.0 && n > 1_000, "{name} motion {i}: {n} points");
                 eprintln!(
                     "{name} motion {i}: {n} points, {bad} wrong, {} sectors",
-                    r.sectors.len()
+                    r.sector_count()
                 );
                 assert_eq!(bad, 0, "{name} motion {i}: {bad} of {n} points leave E");
                 // Decided by sectors: the region's volume is at most E's.
@@ -844,6 +1292,203 @@ mod tests {
                 assert!(r.volume <= v_e * (1.0 + 1e-9), "{} > {v_e}", r.volume);
             }
         }
+    }
+
+    /// Points of the sectors proved outside (the 8 corners, 1e-9 of each inside, and 8 random
+    /// points of each sampled sector) that the exact reference finds in U: (points, wrong).
+    fn check_outside(
+        p: &PolarUnsweep,
+        region: &PolarRegion,
+        sectors: &[Sector],
+        m: &Motion,
+        seed: u64,
+    ) -> (usize, usize) {
+        let mut rng = Rng(seed);
+        let (mut n, mut bad) = (0, 0);
+        let step = (sectors.len() / 2000).max(1);
+        let e = 1e-9;
+        for s in sectors.iter().step_by(step) {
+            let (rho0, rho1, w0, w1) = region.extent(s);
+            for k in 0..16 {
+                let (a, b, c) = if k < 8 {
+                    let f = |bit: usize| if k & bit == 0 { e } else { 1.0 - e };
+                    (f(1), f(2), f(4))
+                } else {
+                    (rng.unit(), rng.unit(), rng.unit().clamp(e, 1.0 - e))
+                };
+                let x = p.world(
+                    rho0 + a * (rho1 - rho0),
+                    s.t0 + b * s.len,
+                    w0 + c * (w1 - w0),
+                );
+                n += 1;
+                if stays(p.envelope, m, x) {
+                    bad += 1;
+                }
+            }
+        }
+        (n, bad)
+    }
+
+    #[test]
+    fn every_sampled_point_proved_outside_leaves_e_along_its_exact_arc() {
+        for (name, split) in [("bracket.obj", 0.25), ("latch.obj", 0.5)] {
+            let e = solid(name);
+            let tol = 1e-9 * e.bounds().size().max_element();
+            for (i, m) in motions(&e).iter().enumerate() {
+                let mut p = PolarUnsweep::new(&e, m, tol).expect("a rotation");
+                p.record_outside = true;
+                let r = p.region(split, split);
+                let (n, bad) = check_outside(&p, &r, &r.outside_sectors, m, 17 + i as u64);
+                eprintln!("{name} motion {i}: {n} outside points, {bad} wrong");
+                assert!(
+                    n > 1_000 && r.outside > 0.0,
+                    "{name} motion {i}: {n} points"
+                );
+                assert_eq!(bad, 0, "{name} motion {i}: {bad} of {n} points stay in E");
+                // Inside and outside are disjoint parts of the lattice.
+                assert!(r.volume + r.outside <= r.lattice_volume() * (1.0 + 1e-9));
+                // The wrong method: each outside arc widened by a further half turn at both
+                // ends is caught holding points of U.
+                let wide: Vec<Sector> = r
+                    .outside_sectors
+                    .iter()
+                    .filter(|s| s.len + p.theta < TAU)
+                    .map(|s| Sector {
+                        t0: s.t0 - 0.5 * p.theta,
+                        len: s.len + p.theta,
+                        ..*s
+                    })
+                    .collect();
+                let (n, bad) = check_outside(&p, &r, &wide, m, 19 + i as u64);
+                assert!(bad > n / 200, "{name} motion {i}: only {bad} of {n} caught");
+            }
+        }
+    }
+
+    #[test]
+    fn the_prepared_angular_range_equals_the_plain_one_on_random_clipped_triangles() {
+        // Random triangles clipped to random slabs, against random annuli: the prepared form
+        // (edges skipping circles out of their reach) gives the plain form's interval.
+        let mut rng = Rng(99);
+        let (mut some, mut differs_without_crossings) = (0, 0);
+        let mut poly = Vec::new();
+        for _ in 0..20_000 {
+            let mut q = || DVec3::new(8.0 * rng.unit() - 4.0, 8.0 * rng.unit() - 4.0, rng.unit());
+            let tri = [q(), q(), q()];
+            let w0 = rng.unit() * 0.8;
+            clip_to_slab(&tri, w0, w0 + 0.2 * rng.unit(), &mut poly);
+            if poly.is_empty() || origin_to_polygon(&poly) < 1e-6 {
+                continue;
+            }
+            let prep = Prepared::new(&poly);
+            let r0 = 6.0 * rng.unit();
+            let r1 = r0 + rng.unit();
+            let (a, b) = (angular_range(&poly, r0, r1), prep.angular_range(r0, r1));
+            match (a, b) {
+                (Some(a), Some(b)) => {
+                    some += 1;
+                    assert!(
+                        (a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12,
+                        "{a:?} {b:?}"
+                    );
+                    // Vertices alone (no crossings) would miss part of the range often.
+                    let mut lo_hi: Option<(f64, f64)> = None;
+                    for v in poly.iter().filter(|v| (r0..=r1).contains(&v.length())) {
+                        let t = v.y.atan2(v.x);
+                        lo_hi = Some(lo_hi.map_or((t, t), |(l, h)| (l.min(t), h.max(t))));
+                    }
+                    if lo_hi.is_none_or(|(l, h)| h - l < a.1 - a.0 - 1e-6) {
+                        differs_without_crossings += 1;
+                    }
+                }
+                (None, None) => {}
+                _ => panic!("{a:?} vs {b:?} for {poly:?} over [{r0}, {r1}]"),
+            }
+        }
+        assert!(some > 2_000, "{some}");
+        assert!(
+            differs_without_crossings > some / 10,
+            "{differs_without_crossings} of {some}"
+        );
+    }
+
+    #[test]
+    fn every_point_of_a_grouped_region_lies_in_a_sector_of_the_fine_one() {
+        // The bracket's oblique turn: points of the grouped sectors (corners 1e-9 inside and
+        // random points) lie in the fine region's sectors and stay inside along the exact arc.
+        let e = solid("bracket.obj");
+        let tol = 1e-9 * e.bounds().size().max_element();
+        let m = &motions(&e)[0];
+        let p = PolarUnsweep::new(&e, m, tol).expect("a rotation");
+        let fine = p.region(0.2, 0.2);
+        for g in [2, 3, 7] {
+            let grouped = fine.grouped(g);
+            assert!(grouped.volume > 0.5 * fine.volume && grouped.volume <= fine.volume);
+            let mut rng = Rng(g as u64);
+            let escapes = |sectors: &[Sector], rng: &mut Rng| {
+                let mut n = 0;
+                for s in sectors.iter().step_by((sectors.len() / 2000).max(1)) {
+                    let (r0, r1, w0, w1) = grouped.extent(s);
+                    for _ in 0..8 {
+                        let x = p.world(
+                            r0 + rng.unit() * (r1 - r0),
+                            s.t0 + rng.unit() * s.len,
+                            w0 + rng.unit().clamp(1e-9, 1.0 - 1e-9) * (w1 - w0),
+                        );
+                        n += usize::from(!p.contains(&fine, x));
+                    }
+                }
+                n
+            };
+            let all: Vec<Sector> = grouped.sectors().copied().collect();
+            assert_eq!(escapes(&all, &mut rng), 0, "group {g}");
+            let (n, bad) = check(&p, &grouped, m, 23);
+            assert!(n > 1_000 && bad == 0, "group {g}: {bad} of {n} leave E");
+            // The wrong method: the union of the members' angles, not their intersection
+            // (sectors widened by half their length) is caught.
+            let wide: Vec<Sector> = all
+                .iter()
+                .filter(|s| s.len < PI)
+                .map(|s| Sector {
+                    t0: s.t0 - 0.25 * s.len,
+                    len: 1.5 * s.len,
+                    ..*s
+                })
+                .collect();
+            assert!(escapes(&wide, &mut rng) > 100, "group {g}");
+        }
+    }
+
+    #[test]
+    fn the_fast_arctangent_is_within_its_bound_of_the_library_one_all_round() {
+        // 1M directions evenly around the circle, at three scales, and the axes and diagonals.
+        let mut worst: f64 = 0.0;
+        let n = 1_000_000;
+        for i in 0..n {
+            let t = -PI + TAU * (i as f64 + 0.5) / n as f64;
+            for r in [1e-7, 1.0, 3e5] {
+                let (y, x) = (r * t.sin(), r * t.cos());
+                let d = (fast_atan2(y, x) - y.atan2(x)).abs();
+                worst = worst.max(d.min((d - TAU).abs()));
+            }
+        }
+        for (y, x) in [
+            (0.0, 1.0),
+            (1.0, 0.0),
+            (0.0, -1.0),
+            (-1.0, 0.0),
+            (1.0, 1.0),
+            (-2.0, 2.0),
+        ] {
+            let d = (fast_atan2(y, x) - f64::atan2(y, x)).abs();
+            worst = worst.max(d.min((d - TAU).abs()));
+        }
+        assert!(worst < 0.25 * ATAN_ERR, "{worst}");
+        // A polynomial of lower degree would not be (the check can fail): atan t ≈ t − t³/3
+        // at t = tan(π/8) is off by 2.5e-4.
+        let u = TAN_PI_8;
+        assert!((u - u * u * u / 3.0 - u.atan()).abs() > ATAN_ERR);
     }
 
     #[test]
@@ -861,7 +1506,7 @@ mod tests {
     }
 
     #[test]
-    fn the_region_converges_to_the_unswept_volume_from_below() {
+    fn the_region_converges_to_the_unswept_volume_from_below_and_its_outside_from_above() {
         // The latch turned about z: U's volume by the exact test at the centres of a fine
         // lattice (a reference independent of the sectors), against the region at two widths.
         let e = solid("latch.obj");
@@ -884,10 +1529,16 @@ mod tests {
             }
         }
         let v_ref = count as f64 * h * h * h;
-        let coarse = p.region(1.0, 5.0).volume;
-        let fine = p.region(0.125, 5.0).volume;
+        let box_volume = (n.x * n.y * n.z) as f64 * h * h * h;
+        let (coarse, fine) = (p.region(1.0, 5.0), p.region(0.125, 5.0));
+        let (coarse, fine_out, fine) = (coarse.volume, fine.outside_of(box_volume), fine.volume);
         assert!(coarse < fine, "{coarse} !< {fine}");
         assert!(fine <= v_ref * 1.01, "{fine} vs lattice {v_ref}");
         assert!(fine >= v_ref * 0.98, "{fine} vs lattice {v_ref}");
+        // The volume proved outside, within the lattice's box: at most the box less U, and
+        // close to it (inside and outside converge from both sides).
+        let v_out = box_volume - v_ref;
+        assert!(fine_out <= v_out * 1.01, "{fine_out} vs lattice {v_out}");
+        assert!(fine_out >= v_out * 0.97, "{fine_out} vs lattice {v_out}");
     }
 }

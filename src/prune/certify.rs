@@ -22,17 +22,23 @@
 //! is not halved along it; otherwise boxes are halved along every axis.
 //!
 //! Every rotation by less than a full turn on a 3D grid goes through the polar unsweep instead
-//! ([`PolarUnsweep`], [`Certifier::standard`] with [`POLAR_SPLIT`]): the octree stops at the
-//! cells (no sub-cells); a boundary cell is kept when the polar region's sectors hold it
-//! ([`PolarUnsweep::box_inside`]), and the certified volume is that of the sectors lying in
-//! selected cells (a summed-volume table of the mask; every sector when the box holding them all
-//! lies in selected cells), or the kept cells' if larger. Both are sets proved inside U, so the
-//! larger volume is a proved lower bound. Measured (`cargo bench --bench unsweep`, one run):
-//! latch −0.045% of V∞ in 1.18× the centre time, oblique bracket −0.707% in 11.3× (the octree to
-//! the cells alone takes 7×), rocker arm −0.487% in 4.2×, against −0.39% (0.84×), −1.28%
-//! (54×) and −1.65% (21×) by sub-cells and balls. The rest of this paragraph and the next apply
-//! to the other motions, to 2D grids, and to [`Certifier::new`] without
-//! [`Certifier::with_polar`].
+//! ([`PolarUnsweep`], [`Certifier::standard`] with [`POLAR_SPLIT`]), and no octree runs: the
+//! region of [`POLAR_SPLIT`] bands and slabs per cell edge is grouped ([`POLAR_GROUP`] × that,
+//! a group's sectors being the angles all its members' sectors hold, so they lie in the fine
+//! ones; then groups of a whole cell); blocks of [`POLAR_BLOCK`]³ cells the whole-cell groups
+//! hold are kept, then each selected cell whose centre a group sector may hold is kept when the
+//! groups hold it ([`PolarUnsweep::box_inside`]) or, [`POLAR_CELL_SPLIT`] levels down, all its
+//! eighths. The certified volume is that of the sectors lying in selected cells (a
+//! summed-volume table of the mask; every sector when the box holding them all lies in selected
+//! cells), or the kept cells' if larger: both are sets proved inside U. The outside volume is
+//! the mask's less the lattice's points not proved outside by a free outside interval. Measured
+//! (`FEASIBLE_POLAR_DEBUG=1 cargo bench --bench unsweep`, one run on the shared 2-core machine):
+//! latch −0.045% of V∞ in 0.73× the centre time, oblique bracket −0.707% in 2.45×, rocker arm
+//! −0.487% in 2.31× (the README's bench table has the run; an earlier run under more load gave
+//! 0.83×, 3.02× and 2.70×), against 1.18×,
+//! 11.3× and 4.2× with the octree down to the cells first, and −0.39% (0.84×), −1.28% (54×) and
+//! −1.65% (21×) by sub-cells and balls. The rest of this paragraph and the next apply to the
+//! other motions, to 2D grids, and to [`Certifier::new`] without [`Certifier::with_polar`].
 //!
 //! Under a rotation about an axis that is not a grid axis, boundary cells are decided instead by
 //! distance balls at lattice samples ([`BallCover`], [`BALL_LEVELS`] levels; deeper only under an
@@ -91,6 +97,20 @@ pub const BALL_REFINE_BUDGET: f64 = 0.0;
 /// pass grows 4× with each doubling (`cargo bench --bench unsweep -- levels polar [bracket]`):
 /// on the rocker arm at 256 voxels 8 gave −1.09% of V∞, 16 −0.55%, 32 −0.27%.
 pub const POLAR_SPLIT: u32 = 18;
+
+/// Bands and slabs of the fine polar region per band and slab of the grouped region that
+/// decides kept cells ([`crate::geom::polar_unsweep::PolarRegion::grouped`]): with
+/// [`POLAR_SPLIT`], a sixth of a cell (a cell's footprint then meets about 12 × 12 of them,
+/// where the fine region's would be 32 × 32).
+pub const POLAR_GROUP: usize = 3;
+
+/// Levels of halving of a cell that the grouped region does not hold whole: it is kept when
+/// all its eighths are held (tighter footprints), down to this depth.
+pub const POLAR_CELL_SPLIT: u32 = 2;
+
+/// Cells along each axis of the blocks the coarse polar region is asked to hold whole before
+/// their cells are tested one by one.
+pub const POLAR_BLOCK: usize = 4;
 
 /// Cells along each axis of the blocks handed to threads (the octree's roots).
 const BLOCK: usize = 16;
@@ -380,9 +400,11 @@ impl<'a> Certifier<'a> {
     pub fn classify(&self, spec: &GridSpec, mask: &[bool]) -> Certified {
         let d = spec.dims;
         let planar = spec.is_planar();
-        // The polar unsweep certifies the volume on 3D grids; the octree then stops at the cells.
-        let polar = self.polar.as_ref().filter(|_| !planar);
-        let levels = if polar.is_some() { 0 } else { self.levels };
+        // The polar unsweep decides every cell on 3D grids, without the octree.
+        if let Some(p) = self.polar.as_ref().filter(|_| !planar) {
+            return self.classify_polar(p, spec, mask);
+        }
+        let levels = self.levels;
         let nb = [
             d[0].div_ceil(BLOCK),
             d[1].div_ceil(BLOCK),
@@ -424,9 +446,6 @@ impl<'a> Certifier<'a> {
             edge.extend(e);
         }
         let total = mask.iter().filter(|&&m| m).count() as f64 * spec.cell_volume();
-        if let Some(p) = polar {
-            return self.classify_polar(p, spec, mask, &edge, cells, tally, total);
-        }
         let refinement = self.refine(spec, planar, &mut edge, &mut cells, &mut tally);
         let test = if self.polar.is_some() {
             // A one-layer grid: the octree's own method.
@@ -444,70 +463,106 @@ impl<'a> Certifier<'a> {
         }
     }
 
-    /// The polar unsweep's part of [`Certifier::classify`]: the region of `polar_split` bands
-    /// and slabs per cell edge; the boundary cells `edge` it holds are kept; the certified volume
-    /// is the larger of the kept cells' and the region's sectors that lie in selected cells (a
-    /// sector whose box meets a cell not selected, or leaves the grid, is not counted).
-    #[allow(clippy::too_many_arguments)]
-    fn classify_polar(
-        &self,
-        p: &PolarUnsweep,
-        spec: &GridSpec,
-        mask: &[bool],
-        edge: &[Boundary],
-        mut cells: Vec<bool>,
-        mut tally: Tally,
-        total: f64,
-    ) -> Certified {
+    /// [`Certifier::classify`] by the polar unsweep alone (no octree): the region of
+    /// `polar_split` bands and slabs per cell edge; a selected cell is kept when the sectors of
+    /// its grouped form ([`POLAR_GROUP`]) hold it ([`PolarUnsweep::box_inside`]; whole blocks
+    /// of cells first, and a cell's centre must lie in a fine sector); the certified volume is the larger of the kept cells'
+    /// and that of the fine region's sectors lying in selected cells (a sector whose box meets a
+    /// cell not selected, or leaves the grid, is not counted); the outside volume is what the
+    /// fine region proves outside U ([`crate::geom::polar_unsweep::PolarRegion::outside_of`]).
+    fn classify_polar(&self, p: &PolarUnsweep, spec: &GridSpec, mask: &[bool]) -> Certified {
         let t = std::time::Instant::now();
         let region = p.region(
             spec.spacing / f64::from(self.polar_split),
             spec.spacing / f64::from(self.polar_split_w),
         );
-        if std::env::var_os("FEASIBLE_POLAR_DEBUG").is_some() {
-            eprintln!(
-                "polar: {:.2} s, {} bands x {} slabs, {} clips, {} side tests, {} sectors, all selected: {}",
-                t.elapsed().as_secs_f64(),
-                region.bands,
-                region.slabs,
-                region.clips,
-                region.side_tests,
-                region.sectors.len(),
-                MaskCount::new(spec, mask).all_selected(spec, p.bounds(), 4.0 * self.tol)
-            );
-        }
-        let v = spec.cell_volume();
-        let kept: Vec<usize> = edge
-            .par_iter()
-            .filter(|b| !cells[b.idx])
-            .filter(|b| {
-                let [i, j, k] = spec.coords(b.idx);
-                let (c, h) = Self::cell_box(spec, false, [i, j, k], [i + 1, j + 1, k + 1]);
-                p.box_inside(&region, c, h)
+        let t_region = t.elapsed().as_secs_f64();
+        // Grouped regions (every point of their sectors is in a fine sector): bands × slabs of
+        // a sixth of a cell, and of a whole cell.
+        let medium = region.grouped(POLAR_GROUP);
+        let coarse = medium.grouped((self.polar_split as usize).div_ceil(POLAR_GROUP).max(1));
+        let t_coarse = t.elapsed().as_secs_f64();
+        // Blocks of POLAR_BLOCK³ cells held whole by the coarse sectors first (the interior),
+        // then the cells of the others one by one.
+        let d = spec.dims;
+        let nb = d.map(|n| n.div_ceil(POLAR_BLOCK));
+        let block_in: Vec<bool> = (0..nb[0] * nb[1] * nb[2])
+            .into_par_iter()
+            .map(|b| {
+                let lo =
+                    [b % nb[0], (b / nb[0]) % nb[1], b / (nb[0] * nb[1])].map(|x| x * POLAR_BLOCK);
+                let hi = [0, 1, 2].map(|a| (lo[a] + POLAR_BLOCK).min(d[a]));
+                let (c, h) = Self::cell_box(spec, false, lo, hi);
+                p.box_inside(&coarse, c, h)
             })
-            .map(|b| b.idx)
             .collect();
-        for &i in &kept {
-            cells[i] = true;
-            tally.inside += v;
-        }
+        let cells: Vec<bool> = mask
+            .par_iter()
+            .enumerate()
+            .with_min_len(256)
+            .map(|(idx, &m)| {
+                m && {
+                    let [i, j, k] = spec.coords(idx);
+                    let b =
+                        (i / POLAR_BLOCK) + nb[0] * ((j / POLAR_BLOCK) + nb[1] * (k / POLAR_BLOCK));
+                    if block_in[b] {
+                        return true;
+                    }
+                    // A cell whose centre no medium sector may hold is not tested further (a
+                    // necessary condition: every coarse sector lies in medium ones, and
+                    // box_inside looks at the centre's band × slab).
+                    let (c, h) = Self::cell_box(spec, false, [i, j, k], [i + 1, j + 1, k + 1]);
+                    p.may_hold(&medium, c)
+                        && (p.box_inside(&coarse, c, h)
+                            || p.box_inside_split(&medium, c, h, POLAR_CELL_SPLIT))
+                }
+            })
+            .collect();
+        let t_cells = t.elapsed().as_secs_f64();
+        let v = spec.cell_volume();
+        let kept = cells.par_iter().filter(|&&k| k).count() as f64 * v;
+        let total = mask.par_iter().filter(|&&m| m).count() as f64 * v;
         let masked = MaskCount::new(spec, mask);
-        let in_mask: f64 = if masked.all_selected(spec, p.bounds(), 4.0 * self.tol) {
+        let all_selected = masked.all_selected(spec, p.bounds(), 4.0 * self.tol);
+        let in_mask: f64 = if all_selected {
             region.volume // every sector lies in the box, and every cell meeting it is selected
         } else {
             region
-                .sectors
+                .chunks
                 .par_iter()
+                .flat_map_iter(|c| c.iter())
                 .filter(|s| masked.all_selected(spec, p.sector_bounds(&region, s), 4.0 * self.tol))
                 .map(|s| region.volume_of(s))
                 .sum()
         };
-        let certified = tally.inside.max(in_mask);
+        if std::env::var_os("FEASIBLE_POLAR_DEBUG").is_some() {
+            let per_block = POLAR_BLOCK.pow(3) as f64;
+            eprintln!(
+                "polar cells: {} blocks, {} held whole ({:.0} cells at most), {} kept",
+                block_in.len(),
+                block_in.iter().filter(|&&b| b).count(),
+                block_in.iter().filter(|&&b| b).count() as f64 * per_block,
+                cells.iter().filter(|&&k| k).count()
+            );
+            eprintln!(
+                "polar: region {t_region:.2} s ({} bands x {} slabs, {} clips, {} side tests, {} sectors), coarse {:.2} s, cells {:.2} s, total {:.2} s; all selected: {all_selected}",
+                region.bands,
+                region.slabs,
+                region.clips,
+                region.side_tests,
+                region.sector_count(),
+                t_coarse - t_region,
+                t_cells - t_coarse,
+                t.elapsed().as_secs_f64(),
+            );
+        }
+        let certified = kept.max(in_mask);
+        let outside = region.outside_of(total);
         Certified {
             cells,
             certified_volume: certified,
-            outside_volume: tally.outside,
-            undecided_volume: (total - certified - tally.outside).max(0.0),
+            outside_volume: outside,
+            undecided_volume: (total - certified - outside).max(0.0),
             test: "swept_slab_polar",
             refinement: Refinement {
                 first_pass_tests: region.clips,
