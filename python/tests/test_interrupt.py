@@ -12,6 +12,16 @@ import feasible
 from conftest import DATA, latch_problem
 
 
+@pytest.fixture
+def python_sigint():
+    """Python's own SIGINT handler, as in a terminal or a notebook, for the test's duration. A
+    process started in the background by a non-interactive shell inherits SIGINT ignored, and
+    Python then installs no handler, so the signal would do nothing (CI may start us so)."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
 def interrupter(delay, start_phase):
     """A progress callable that sends SIGINT `delay` s after the first step of `start_phase`."""
     state = {"seen": [], "timer": None, "fired": None}
@@ -29,7 +39,7 @@ def interrupter(delay, start_phase):
     return progress, state
 
 
-def test_sigint_during_explore_raises_keyboard_interrupt_within_a_second(tmp_path):
+def test_sigint_during_explore_raises_keyboard_interrupt_within_a_second(tmp_path, python_sigint):
     # The latch at half the built-in voxel (154k cells): its exploration takes 20-40 s here (the
     # built-in one now finishes in under a second, before the signal).
     problem = feasible.Problem.load(latch_problem(tmp_path / "problem", 0.125))
@@ -99,7 +109,7 @@ def test_long_calls_release_the_gil():
     assert len(during) >= max(3, 0.2 * (t1 - t0) / 0.005), (len(during), t1 - t0)
 
 
-def test_sigint_during_run_leaves_no_output_folder(tmp_path):
+def test_sigint_during_run_leaves_no_output_folder(tmp_path, python_sigint):
     problem = latch_problem(tmp_path / "problem", 0.125)
     out = tmp_path / "out" / "latch"
     out.parent.mkdir()
