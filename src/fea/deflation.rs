@@ -426,22 +426,23 @@ fn piece_columns(
     for &e in &elems {
         let en = cells.elem_nodes(e);
         let s = scale[e];
+        // Every element here touches the piece, and all its nodes are in the footprint.
+        let inside: [bool; 8] =
+            std::array::from_fn(|l| l < nn && nodes.binary_search(&en[l]).is_ok());
+        let slot: [usize; 8] = std::array::from_fn(|l| {
+            if l < nn {
+                foot.partition_point(|&x| x < en[l])
+            } else {
+                0
+            }
+        });
         for m in 0..modes {
-            let mut any = false;
             for l in 0..nn {
-                let inside = nodes.binary_search(&en[l]).is_ok();
                 for a in 0..d {
-                    zl[d * l + a] = if inside { mode(m, en[l], a) } else { 0.0 };
-                    any |= inside;
+                    zl[d * l + a] = if inside[l] { mode(m, en[l], a) } else { 0.0 };
                 }
             }
-            if !any {
-                continue;
-            }
-            for (l, &n) in en.iter().enumerate().take(nn) {
-                let Ok(f) = foot.binary_search(&n) else {
-                    continue;
-                };
+            for (l, &f) in slot.iter().enumerate().take(nn) {
                 for a in 0..d {
                     let row = &ke[(d * l + a) * nl..(d * l + a + 1) * nl];
                     let y: f64 = row.iter().zip(&zl).map(|(k, x)| k * x).sum();
@@ -549,7 +550,8 @@ mod tests {
     use crate::geom::GridSpec;
     use glam::DVec3;
 
-    /// A 3D cantilever clamped at x- and pulled down at x+, with the given layout.
+    /// A cantilever clamped at x- and pulled down at x+, with the given layout (2D on a grid of
+    /// one layer).
     fn cantilever(dims: [usize; 3], layout: Layout) -> Model {
         let grid = GridSpec::new(DVec3::ZERO, 1.0, dims).unwrap();
         let support = Support {
@@ -608,15 +610,11 @@ mod tests {
         s
     }
 
-    fn system_fixed(model: &Model) -> Vec<bool> {
-        model.fixed_mask.clone()
-    }
-
     #[test]
     fn the_element_products_equal_the_operator_applied_to_the_rigid_motions() {
         let model = cantilever([18, 8, 8], Layout::Dense);
         let scale = design_with_pieces(&model.lattice);
-        let fixed = system_fixed(&model);
+        let fixed = model.fixed_mask.clone();
         let d = Deflation::pieces(&model.lattice, &scale, &fixed, &model.element.stiffness)
             .unwrap()
             .unwrap();
@@ -662,7 +660,7 @@ mod tests {
     fn the_balancing_preconditioner_is_symmetric_and_removes_the_deflated_error() {
         let model = cantilever([18, 8, 8], Layout::Dense);
         let scale = design_with_pieces(&model.lattice);
-        let fixed = system_fixed(&model);
+        let fixed = model.fixed_mask.clone();
         let mut d = Deflation::pieces(&model.lattice, &scale, &fixed, &model.element.stiffness)
             .unwrap()
             .unwrap();
@@ -729,6 +727,26 @@ mod tests {
         assert!(err <= 1e-6 * big, "{err} of {big}");
     }
 
+    /// Solve `scale` on `model` to 1e-10 with and without deflation: the same compliance to
+    /// 1e-8, in at most half the iterations with it.
+    fn assert_deflation_halves_the_iterations(model: &Model, scale: &[f64], what: &str) {
+        let run = |deflate: bool| {
+            let mut o = model.options;
+            o.tolerance = 1e-10;
+            o.multigrid.deflate = deflate;
+            solve_with(model, scale, None, &o).unwrap()
+        };
+        let (plain, deflated) = (run(false), run(true));
+        let (cp, cd) = (plain.compliance(), deflated.compliance());
+        assert!((cp - cd).abs() <= 1e-8 * cp, "{what}: {cp} vs {cd}");
+        let (ip, id) = (plain.iterations(), deflated.iterations());
+        eprintln!("{what}: {ip} CG iterations, {id} deflated");
+        assert!(
+            2 * id <= ip,
+            "{what}: {id} iterations deflated against {ip} without"
+        );
+    }
+
     /// The same solution with and without deflation, in at most half the iterations with it,
     /// on both layouts.
     #[test]
@@ -736,51 +754,17 @@ mod tests {
         for layout in [Layout::Dense, Layout::Sparse] {
             let model = cantilever([24, 10, 10], layout);
             let scale = design_with_pieces(&model.lattice);
-            let run = |deflate: bool| {
-                let mut o = model.options;
-                o.tolerance = 1e-10;
-                o.multigrid.deflate = deflate;
-                solve_with(&model, &scale, None, &o).unwrap()
-            };
-            let (plain, deflated) = (run(false), run(true));
-            let (cp, cd) = (plain.compliance(), deflated.compliance());
-            assert!((cp - cd).abs() <= 1e-8 * cp, "{layout:?}: {cp} vs {cd}");
-            let (ip, id) = (plain.iterations(), deflated.iterations());
-            eprintln!("{layout:?}: {ip} CG iterations, {id} deflated");
-            assert!(
-                2 * id <= ip,
-                "{layout:?}: {id} iterations deflated against {ip} without"
-            );
+            assert_deflation_halves_the_iterations(&model, &scale, &format!("{layout:?}"));
         }
     }
 
     /// In 2D (three modes per piece): loose squares beside a beam, one of them joined to
-    /// another by a corner; the same solution in at most half the iterations, and E's columns are 3 per piece.
+    /// another by a corner; the same solution in at most half the iterations, and E's columns
+    /// are 3 per piece.
     #[test]
     fn deflation_works_in_2d_with_three_modes_per_piece() {
-        let grid = GridSpec::new(DVec3::ZERO, 1.0, [40, 16, 1]).unwrap();
-        let support = Support {
-            name: "wall".into(),
-            region: Region::Face(Face::parse("x-").unwrap()),
-            fix: [true; 3],
-        };
-        let load = Load {
-            name: "tip".into(),
-            case: "default".into(),
-            region: Region::Face(Face::parse("x+").unwrap()),
-            kind: LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)),
-        };
-        let options = SolverOptions {
-            method: Method::Multigrid,
-            check_islands: false,
-            tolerance: 1e-10,
-            multigrid: crate::fea::MultigridOptions {
-                max_coarse_dofs: 200,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        let model = Model::new(grid, Material::default(), &[support], &[load], options).unwrap();
+        let mut model = cantilever([40, 16, 1], Layout::Dense);
+        model.options.multigrid.max_coarse_dofs = 200;
         let lat = model.lattice;
         let mut scale = vec![1e-6; lat.num_elems()];
         for i in 0..40 {
@@ -801,19 +785,6 @@ mod tests {
             .unwrap()
             .unwrap();
         assert_eq!((d.num_pieces(), d.num_columns()), (6, 18));
-        let run = |deflate: bool| {
-            let mut o = model.options;
-            o.multigrid.deflate = deflate;
-            solve_with(&model, &scale, None, &o).unwrap()
-        };
-        let (plain, deflated) = (run(false), run(true));
-        let (cp, cd) = (plain.compliance(), deflated.compliance());
-        assert!((cp - cd).abs() <= 1e-8 * cp, "{cp} vs {cd}");
-        let (ip, id) = (plain.iterations(), deflated.iterations());
-        eprintln!("2D: {ip} CG iterations, {id} deflated");
-        assert!(
-            2 * id <= ip,
-            "{id} iterations deflated against {ip} without"
-        );
+        assert_deflation_halves_the_iterations(&model, &scale, "2D");
     }
 }
