@@ -222,3 +222,70 @@ fn a_thin_diagonal_strut_in_a_big_box_keeps_the_iteration_count_flat() {
         sb.iterations()
     );
 }
+
+/// The rocker arm at 1 mm as its front left it at vf 0.70 without the minimum member
+/// thickness (`data/rocker/rocker-1mm-vf0.70.grid`, written by `feasible explore` with
+/// `clear_thin = false`): its one-cell-thick skins and the pieces they hold make the solve
+/// need 788 CG iterations. Clearing the thin members and then what floats
+/// (`explore::thin::clear_thin`, `connect::clear_floating`, as the tracer does) brings it to
+/// at most 60, 5× the solid box's 12; the floating pieces alone (198 iterations) do not. The
+/// compliance moves by the removed cells' share only (under 3%).
+#[test]
+fn clearing_one_cell_thick_members_bounds_the_cg_iterations_on_a_real_part_design() {
+    use feasible::explore::connect::clear_floating;
+    use feasible::explore::start::Roles;
+    use feasible::explore::thin::clear_thin;
+    let text = std::fs::read_to_string("data/rocker/rocker.toml")
+        .unwrap()
+        .replace("voxel = 2.0", "voxel = 1.0");
+    let p = Problem::parse(&text, Path::new("data/rocker/rocker.toml")).unwrap();
+    let model = p.model().unwrap();
+    let design = feasible::cli::analyze::read_design(
+        Path::new("data/rocker/rocker-1mm-vf0.70.grid"),
+        &model,
+    )
+    .unwrap();
+    let roles = Roles::new(&model, &Start::domain(&model)).unwrap();
+    let lat = &model.lattice;
+    let density: Vec<f64> = design
+        .cells
+        .iter()
+        .map(|&c| f64::from(u8::from(c)))
+        .collect();
+    let solve = |density: &[f64], max_iterations: usize| {
+        let occ = feasible::geom::Occupancy {
+            spec: design.spec,
+            cells: density.iter().map(|&d| d >= 0.5).collect(),
+        };
+        let scale = model.element_scales(Some(&occ)).unwrap();
+        let opts = SolverOptions {
+            max_iterations,
+            ..model.options
+        };
+        solve_with(&model, &scale, None, &opts)
+    };
+    // Without the rule, after clearing only what floats: far above the bound.
+    let mut floating = density.clone();
+    clear_floating(lat, &roles, &mut floating);
+    assert!(
+        solve(&floating, 150).is_err(),
+        "the floating pieces alone converge in 150"
+    );
+    // With it.
+    let mut cleared = density.clone();
+    let n = clear_thin(lat, &roles, &mut cleared);
+    clear_floating(lat, &roles, &mut cleared);
+    let solid = |d: &[f64]| d.iter().filter(|&&v| v >= 0.5).count();
+    eprintln!(
+        "cleared {n} thin or dust cells; {} -> {} solid",
+        solid(&density),
+        solid(&cleared)
+    );
+    assert!(n > 500, "{n}");
+    let with = solve(&cleared, 2000).unwrap();
+    eprintln!("with the rule: {} CG iterations", with.iterations());
+    assert!(with.iterations() <= 60, "{}", with.iterations());
+    let reference = solve(&floating, 2000).unwrap();
+    let rel = (with.compliance() - reference.compliance()) / reference.compliance();
+    assert!((0.0..0.03).contains(&rel), "compliance moved by {rel}");
+}

@@ -8,7 +8,8 @@
 //!
 //! One concept per file: [`tsf`] (hole sensitivities of the compliance, 2D and 3D),
 //! [`combine`] (augmented and penalised field), [`smooth`] (nodal averaging), [`threshold`]
-//! (level set and its fractional volume), [`connect`] (load paths), [`start`] (start set and
+//! (level set and its fractional volume), [`thin`] (the minimum member thickness),
+//! [`connect`] (load paths), [`start`] (start set and
 //! frozen elements), [`settings`], [`front`] (results), [`trace`] (the loop); the terms
 //! [`support`], [`stress`], [`tool`] (with their settings in [`terms`]) and [`filters`].
 //!
@@ -46,6 +47,7 @@ pub mod stress;
 pub mod support;
 pub mod term;
 pub mod terms;
+pub mod thin;
 pub mod threshold;
 pub mod tool;
 pub mod trace;

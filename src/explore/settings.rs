@@ -61,6 +61,11 @@ pub struct Settings {
     pub subsamples: usize,
     /// Reject steps that disconnect a load from the supports.
     pub check_connectivity: bool,
+    /// Clear material one cell thick and cut cells beside no material from every thresholded
+    /// design ([`crate::explore::thin`]): the minimum member thickness of two cells that keeps
+    /// the solver's iteration counts bounded on real parts. Off by default: on coarse grids it
+    /// costs front quality (see the module).
+    pub clear_thin: bool,
     /// CG tolerance of the tracer's solves (relative residual); `None`: the model's.
     pub solver_tolerance: Option<f64>,
     /// Constraint terms, `[[explore.term]]` (support volume, stress, tool access); the caller
@@ -90,6 +95,7 @@ impl Default for Settings {
             case_weights: BTreeMap::new(),
             subsamples: 4,
             check_connectivity: true,
+            clear_thin: false,
             solver_tolerance: None,
             term: Vec::new(),
             filter: Vec::new(),

@@ -52,6 +52,7 @@ use crate::explore::settings::Settings;
 use crate::explore::smooth;
 use crate::explore::start::{Roles, Start};
 use crate::explore::term::Term;
+use crate::explore::thin::clear_thin;
 use crate::explore::threshold::LevelSet;
 use crate::fea::{Model, Solution, Solver, SolverOptions};
 
@@ -594,6 +595,10 @@ impl<'a> Tracer<'a> {
             self.comm.broadcast_f64(&mut tau);
             self.comm.broadcast_f64(&mut density);
             let tau = tau[0];
+            if s.clear_thin {
+                let n = clear_thin(lat, &self.roles, &mut density);
+                log::debug!("threshold: cleared {n} thin or dust elements");
+            }
             if s.check_connectivity
                 && let Some(l) = disconnected_load(lat, &self.roles, &density)
             {

@@ -57,6 +57,7 @@ pub fn count(lat: &Lattice, solid: &[bool]) -> Counts {
     for e in (0..solid.len()).filter(|&e| solid[e]) {
         c.solid += 1;
         let [i, j, k] = lat.elem_coords(e).map(|v| v as isize);
+        let mut thin = false;
         for d in axes {
             let (fi, fj, fk) = (i + d[0], j + d[1], k + d[2]);
             if at(fi, fj, fk) {
@@ -66,12 +67,12 @@ pub fn count(lat: &Lattice, solid: &[bool]) -> Counts {
                     lat.elem(fi as usize, fj as usize, fk as usize),
                 );
             }
-            if !at(fi, fj, fk) && !at(i - d[0], j - d[1], k - d[2]) {
-                c.thin_cells += 1;
-                // Counted once per cell, whichever axis is thin first.
-                break;
-            }
+            // Counted once per cell, whichever axis is thin first; every axis still joins
+            // its face neighbour (a `break` here once left the islands overcounted: 290 face
+            // components on a rocker design that has 19).
+            thin |= !at(fi, fj, fk) && !at(i - d[0], j - d[1], k - d[2]);
         }
+        c.thin_cells += usize::from(thin);
         // Diagonal neighbours with larger index, each pair once.
         let ks: &[isize] = if lat.dim == 2 { &[0] } else { &[-1, 0, 1] };
         for &dk in ks {
@@ -284,5 +285,17 @@ mod tests {
             .collect();
         let c = count(&lat, &grid(&lat, &plate));
         assert_eq!((c.thin_cells, c.face_components, c.edge_joints), (12, 1, 0));
+    }
+
+    #[test]
+    fn a_bar_thin_across_its_first_axis_is_still_one_face_component() {
+        // Thin along x, the first axis tested: its cells must still join along z.
+        let lat = Lattice::new(3, [4, 3, 5]);
+        let bar: Vec<[usize; 3]> = (0..5).map(|k| [1, 1, k]).collect();
+        let c = count(&lat, &grid(&lat, &bar));
+        assert_eq!(
+            (c.solid, c.thin_cells, c.face_components, c.island_cells),
+            (5, 5, 1, 0)
+        );
     }
 }
