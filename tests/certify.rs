@@ -11,7 +11,9 @@ use feasible::fea::{Face, Load, LoadKind, Material, Model, Region, SolverOptions
 use feasible::geom::motion::Motion;
 use feasible::geom::polygon::{Extrusion, Polygon};
 use feasible::geom::trajectory::Arc;
-use feasible::geom::{Cuboid, GridSpec, Occupancy, TriMesh};
+use feasible::geom::pmc::PmcMethod;
+use feasible::geom::{Cuboid, GridSpec, MeshSolid, Occupancy, TriMesh};
+use feasible::prune::certify::Certifier;
 use feasible::prune::access::{Body, FixtureAccessibility, MinkowskiContainment};
 use feasible::prune::{
     ContainmentUnderMotion, Domain, KeepRegion, Mode, PointwiseConstraint, Side, TrajectoryTest,
@@ -84,29 +86,48 @@ fn random_body(rng: &mut Rng) -> TriMesh {
     }
 }
 
-/// A random rigid motion: a rotation about a random axis through a random pivot, a translation
-/// along a random two-segment path, or a sequence of both (the later part from where the
-/// earlier ended).
-fn random_motion(rng: &mut Rng) -> Motion {
-    let rotation = |rng: &mut Rng| {
-        let axis = DVec3::new(
+/// A random rigid motion of kind `kind` (mod 5): a rotation about a random axis through a
+/// random pivot, a translation along a random two-segment path, a sequence of both (the later
+/// part from where the earlier ended), a screw about a random axis, or a sequence of a rotation
+/// and a screw about one line (the screw's pivot elsewhere on it).
+fn random_motion(rng: &mut Rng, kind: usize) -> Motion {
+    let axis = |rng: &mut Rng| {
+        DVec3::new(
             rng.next_f64() - 0.5,
             rng.next_f64() - 0.5,
             1.0 + rng.next_f64(),
         )
-        .normalize();
-        let pivot = rng.point_in(DVec3::ZERO, DVec3::new(5.0, 4.0, 2.0));
-        Motion::rotation_deg(axis, pivot, 0.0, 25.0 * (2.0 * rng.next_f64() - 1.0)).unwrap()
+        .normalize()
+    };
+    let pivot = |rng: &mut Rng| rng.point_in(DVec3::ZERO, DVec3::new(5.0, 4.0, 2.0));
+    let angle = |rng: &mut Rng| 25.0 * (2.0 * rng.next_f64() - 1.0);
+    let rotation = |rng: &mut Rng| {
+        let (a, p) = (axis(rng), pivot(rng));
+        Motion::rotation_deg(a, p, 0.0, angle(rng)).unwrap()
+    };
+    let screw = |rng: &mut Rng, a: DVec3, p: DVec3| {
+        let from = 10.0 * rng.next_f64();
+        Motion::screw_deg(a, p, from, angle(rng), 0.6 * (rng.next_f64() - 0.5)).unwrap()
     };
     let translation = |rng: &mut Rng| {
         let a = rng.point_in(DVec3::splat(-0.4), DVec3::splat(0.4));
         let b = a + rng.point_in(DVec3::splat(-0.4), DVec3::splat(0.4));
         Motion::translation(vec![DVec3::ZERO, a, b]).unwrap()
     };
-    match (rng.next_f64() * 3.0) as usize {
+    match kind % 5 {
         0 => rotation(rng),
         1 => translation(rng),
-        _ => Motion::Sequence(vec![rotation(rng), translation(rng)]),
+        2 => Motion::Sequence(vec![rotation(rng), translation(rng)]),
+        3 => {
+            let (a, p) = (axis(rng), pivot(rng));
+            screw(rng, a, p)
+        }
+        _ => {
+            let (a, p) = (axis(rng), pivot(rng));
+            let first = Motion::rotation_deg(a, p, 0.0, 0.5 * angle(rng)).unwrap();
+            let along = p + a * (2.0 * rng.next_f64() - 1.0);
+            Motion::Sequence(vec![first, screw(rng, a, along)])
+        }
     }
 }
 
@@ -248,8 +269,8 @@ fn no_certified_cell_under_an_oblique_rotation_screw_or_keyframes_has_a_violatin
         failures.len(),
         &failures[..failures.len().min(10)]
     );
-    assert_eq!(tests.get("swept_slab"), Some(&8), "{tests:?}");
-    assert_eq!(tests.get("swept_slab_polar"), Some(&2), "{tests:?}");
+    assert_eq!(tests.get("swept_slab"), Some(&4), "{tests:?}");
+    assert_eq!(tests.get("swept_slab_polar"), Some(&6), "{tests:?}");
     assert_eq!(tests.get("swept_ball"), Some(&2), "{tests:?}");
 }
 
@@ -271,25 +292,31 @@ fn cell_samples(spec: &GridSpec, i: usize, flat: bool) -> Vec<DVec3> {
 
 #[test]
 fn no_certified_cell_of_a_random_problem_has_a_violating_point() {
+    // Twenty problems, four of each constraint kind plus a fifth motion (one of each motion
+    // kind: rotation, translation, rotation then translation, screw, rotation then screw about
+    // one line). Every sample of every certified cell (corners, edge and face midpoints,
+    // centre; under a motion also random interior points, at 120 poses) satisfies the
+    // constraint.
     let mut rng = Rng(2026);
     let (mut kept_total, mut samples) = (0usize, 0usize);
     let mut failures = Vec::new();
-    for trial in 0..16 {
+    let mut tests = std::collections::BTreeMap::new();
+    for trial in 0..20 {
         let env = random_envelope(&mut rng);
         let eb = env.bounds();
+        let mut motion = None;
         let (c, flat): (Box<dyn PointwiseConstraint>, bool) = match trial % 4 {
-            0 => (
-                Box::new(
-                    ContainmentUnderMotion::new(
-                        "motion",
-                        &env,
-                        random_motion(&mut rng),
-                        TrajectoryTest::Exact,
-                    )
-                    .unwrap(),
-                ),
-                false,
-            ),
+            0 => {
+                let m = random_motion(&mut rng, trial / 4);
+                motion = Some(m.clone());
+                (
+                    Box::new(
+                        ContainmentUnderMotion::new("motion", &env, m, TrajectoryTest::Exact)
+                            .unwrap(),
+                    ),
+                    false,
+                )
+            }
             1 => (
                 Box::new(
                     MinkowskiContainment::new("body", &env, Body::Mesh(random_body(&mut rng)))
@@ -348,18 +375,44 @@ fn no_certified_cell_of_a_random_problem_has_a_violating_point() {
         let spec = domain.grid(0.45).unwrap();
         let cells = domain.cells(spec, Mode::Inner);
         let inner = c.classify(&spec, Mode::Inner, &cells.cells).unwrap();
+        // Under a motion: its poses and the envelope as a solid, for the dense pose sampling.
+        let poses = motion.as_ref().map(|m| {
+            let e = MeshSolid::new(&env, PmcMethod::Auto).unwrap();
+            let test = Certifier::test_for(&e, m, spec.is_planar());
+            *tests.entry(test).or_insert(0usize) += 1;
+            (m.sample(120), e)
+        });
+        let mut kept = 0;
         for i in (0..spec.len()).filter(|&i| inner[i]) {
-            kept_total += 1;
-            for p in cell_samples(&spec, i, flat) {
+            kept += 1;
+            let mut pts = cell_samples(&spec, i, flat);
+            if poses.is_some() {
+                let c0 = spec.center_of(i);
+                for _ in 0..8 {
+                    pts.push(c0 + rng.point_in(DVec3::splat(-0.5), DVec3::splat(0.5)) * spec.spacing);
+                }
+            }
+            for p in pts {
                 samples += 1;
-                if !c.admits(p, 0.0) {
+                let at_poses = poses
+                    .as_ref()
+                    .is_none_or(|(q, e)| inside_at_poses(e, q, p));
+                if !at_poses || !c.admits(p, 0.0) {
                     failures.push(format!("trial {trial} ({}): {p}", c.kind()));
                     break;
                 }
             }
         }
+        kept_total += kept;
+        if motion.is_some() {
+            assert!(kept > 0, "trial {trial} ({motion:?}) certifies nothing");
+        }
     }
-    eprintln!("{kept_total} certified cells, {samples} samples");
+    eprintln!("{kept_total} certified cells, {samples} samples, tests {tests:?}");
+    // The rotation, the screw and the sequence about one line are certified by the polar
+    // unsweep; the other two motions by the swept slab.
+    assert_eq!(tests.get("swept_slab_polar"), Some(&3), "{tests:?}");
+    assert_eq!(tests.get("swept_slab"), Some(&2), "{tests:?}");
     assert!(
         failures.is_empty(),
         "{} certified cells hold a violating point: {:#?}",

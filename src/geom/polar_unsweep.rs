@@ -55,12 +55,12 @@
 
 use std::f64::consts::{PI, TAU};
 
-use glam::{DAffine3, DVec2, DVec3};
+use glam::{DAffine3, DMat3, DVec2, DVec3};
 use rayon::prelude::*;
 
 use crate::geom::Solid;
 use crate::geom::motion::Motion;
-use crate::geom::planar_motion::Frame;
+use crate::geom::planar_motion::{Frame, Move, PlanarMotion};
 use crate::geom::pmc::MeshSolid;
 
 /// A triangle in the rotation's frame, relative to the pivot, with its largest radius and w range.
@@ -268,15 +268,144 @@ impl PolarRegion {
     }
 }
 
+/// A motion every pose of which is a turn about one fixed line, plus a shift along it, after a
+/// fixed rigid map: τ(s) = T(φ(s), α(s)) ∘ `rest`, with φ(s) running continuously over exactly
+/// [φ_lo, φ_lo + Θ] (Θ < 2π) and α(s) within `shift` ∋ 0 (T(0, 0) at s = 0 after `rest`, or
+/// `rest` = τ(0)). What the polar unsweep certifies.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PolarTurn {
+    /// The frame whose w axis is the line's direction.
+    pub frame: Frame,
+    /// A point of the line (world).
+    pub pivot: DVec3,
+    /// The fixed map before the turns.
+    pub rest: DAffine3,
+    /// The least angle turned.
+    pub phi_lo: f64,
+    /// The angle swept, in [0, 2π).
+    pub theta: f64,
+    /// The least and greatest shift along the line (w).
+    pub shift: (f64, f64),
+}
+
+impl PolarTurn {
+    /// The turn of `motion`, or `None` where it is not one (or sweeps a full turn or more):
+    /// - a rotation: `rest` the identity, φ over [from, to], no shift;
+    /// - a screw: the same, α over [0, advance] (α(s) = s · advance);
+    /// - a sequence or keyframes whose planar parts ([`PlanarMotion`]) all turn about one line
+    ///   (one frame, pivots within `tol` / 1000 of each other, no drift past that) or stand
+    ///   still: `rest` = τ(0), and each part's start pose, relative to it, a turn about the
+    ///   line (rotation entries within 1e-12, across-axis offset within `tol` / 1000); the
+    ///   parts' angles and shifts chained (each part starting where the previous ended, within
+    ///   1e-9 rad and `tol`), their union the range.
+    pub fn of(motion: &Motion, tol: f64) -> Option<PolarTurn> {
+        if let Some((axis, pivot, from, to, advance)) = motion.turn() {
+            let theta = (to - from).abs();
+            if !(theta < TAU && advance.is_finite()) {
+                return None;
+            }
+            return Some(PolarTurn {
+                frame: Frame::about(axis),
+                pivot,
+                rest: DAffine3::IDENTITY,
+                phi_lo: from.min(to),
+                theta,
+                shift: (advance.min(0.0), advance.max(0.0)),
+            });
+        }
+        if !matches!(motion, Motion::Sequence(_) | Motion::Keyframes(_)) {
+            return None;
+        }
+        let pm = PlanarMotion::new(motion, tol)?;
+        let [frame] = *pm.frames() else {
+            return None;
+        };
+        let fine = 1e-3 * tol;
+        let mut axis_uv: Option<DVec2> = None;
+        for p in pm.parts() {
+            match p.moves {
+                Move::Turn { pivot, .. } => {
+                    if p.drift > fine || axis_uv.is_some_and(|a| a.distance(pivot) > fine) {
+                        return None;
+                    }
+                    axis_uv.get_or_insert(pivot);
+                }
+                Move::Slide { d } if d.length() <= fine => {}
+                Move::Slide { .. } => return None,
+            }
+        }
+        let uv = axis_uv?;
+        let pivot = frame.rot.transpose() * DVec3::new(uv.x, uv.y, 0.0);
+        let w = frame.w();
+        let rest = pm.parts().first()?.start;
+        let rest_inv = rest.inverse();
+        let (mut lo, mut hi, mut a_lo, mut a_hi) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let (mut end_phi, mut end_alpha) = (0.0, 0.0);
+        for p in pm.parts() {
+            // The start pose relative to `rest`: a turn by φ about the line and a shift α.
+            let m = p.start * rest_inv;
+            let f = frame.rot * m.matrix3 * frame.rot.transpose();
+            let raw = f.x_axis.y.atan2(f.x_axis.x);
+            let (c, s) = (raw.cos(), raw.sin());
+            let ideal = DMat3::from_cols(
+                DVec3::new(c, s, 0.0),
+                DVec3::new(-s, c, 0.0),
+                DVec3::new(0.0, 0.0, 1.0),
+            );
+            let off = (f - ideal).to_cols_array().iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let d = m.transform_point3(pivot) - pivot;
+            let alpha = d.dot(w);
+            if !(off <= 1e-12 && (d - w * alpha).length() <= fine) {
+                return None;
+            }
+            // The angle's turn nearest to where the previous part ended.
+            let phi = raw + TAU * ((end_phi - raw) / TAU).round();
+            if (phi - end_phi).abs() > 1e-9 || (alpha - end_alpha).abs() > tol {
+                return None;
+            }
+            let (delta, advance) = match p.moves {
+                Move::Turn { delta, advance, .. } => (delta, advance),
+                Move::Slide { .. } => (0.0, 0.0),
+            };
+            (end_phi, end_alpha) = (phi + delta, alpha + advance);
+            lo = lo.min(phi.min(end_phi));
+            hi = hi.max(phi.max(end_phi));
+            a_lo = a_lo.min(alpha.min(end_alpha));
+            a_hi = a_hi.max(alpha.max(end_alpha));
+        }
+        let theta = hi - lo;
+        if !(theta < TAU && a_lo.is_finite() && a_hi.is_finite()) {
+            return None;
+        }
+        Some(PolarTurn {
+            frame,
+            pivot,
+            rest,
+            phi_lo: lo,
+            theta,
+            shift: (a_lo, a_hi),
+        })
+    }
+}
+
 /// The polar unsweep of one rotation against one envelope.
 pub struct PolarUnsweep<'a> {
     envelope: &'a MeshSolid,
     frame: Frame,
     pivot: DVec3,
+    /// The fixed map before the turns: a point x has rest coordinates `rest(x)`.
+    rest: DAffine3,
+    /// Its inverse.
+    rest_inv: DAffine3,
+    /// The frame's rows composed with `rest`'s rotation: a world direction in the frame.
+    rest_rot: DMat3,
     /// Lowest angle of the turn (the rotation turns by every angle in [phi_lo, phi_lo + theta]).
     phi_lo: f64,
     /// Angle turned, in [0, 2π).
     theta: f64,
+    /// The shifts along the axis, [lo, hi] ∋ 0 (a screw's advance): each slab's triangles are
+    /// those of the slab widened by them.
+    shift: (f64, f64),
     tris: Vec<PolarTri>,
     rho_max: f64,
     w_min: f64,
@@ -298,24 +427,13 @@ struct Free {
 }
 
 impl<'a> PolarUnsweep<'a> {
-    /// The unsweep of `motion` for `envelope`, where `motion` is a rotation turning by less than
-    /// a full turn (`None` otherwise); `eps`: the width by which bands are widened when looking
-    /// for triangles (a bound on rounding, e.g. 1e-9 of the envelope's size).
+    /// The unsweep of `motion` for `envelope`, where `motion` is a turn about one fixed line by
+    /// less than a full turn ([`PolarTurn::of`]; `None` otherwise); `eps`: the width by which
+    /// bands are widened when looking for triangles (a bound on rounding, e.g. 1e-9 of the
+    /// envelope's size).
     pub fn new(envelope: &'a MeshSolid, motion: &Motion, eps: f64) -> Option<Self> {
-        let Motion::Rotation {
-            axis,
-            pivot,
-            from,
-            to,
-        } = *motion
-        else {
-            return None;
-        };
-        let theta = (to - from).abs();
-        if theta.is_nan() || theta >= TAU {
-            return None;
-        }
-        let frame = Frame::about(axis);
+        let turn = PolarTurn::of(motion, eps)?;
+        let (frame, pivot) = (turn.frame, turn.pivot);
         let tris: Vec<PolarTri> = envelope
             .bvh()
             .tris
@@ -344,8 +462,12 @@ impl<'a> PolarUnsweep<'a> {
             envelope,
             frame,
             pivot,
-            phi_lo: from.min(to),
-            theta,
+            rest: turn.rest,
+            rest_inv: turn.rest.inverse(),
+            rest_rot: frame.rot * turn.rest.matrix3,
+            phi_lo: turn.phi_lo,
+            theta: turn.theta,
+            shift: turn.shift,
             tris,
             rho_max,
             w_min,
@@ -356,15 +478,21 @@ impl<'a> PolarUnsweep<'a> {
         })
     }
 
-    /// The frame coordinates (relative to the pivot) of the world point `x`.
+    /// The frame coordinates (relative to the pivot) of the world point `x` at rest (moved by
+    /// the fixed map before the turns).
     fn local(&self, x: DVec3) -> DVec3 {
-        self.frame.apply(x - self.pivot)
+        self.frame.apply(self.rest.transform_point3(x) - self.pivot)
     }
 
-    /// The world point of polar coordinates (ρ, θ, w).
+    /// The point of E's space of polar coordinates (ρ, θ, w) in the frame.
     fn world(&self, rho: f64, t: f64, w: f64) -> DVec3 {
         let l = DVec3::new(rho * t.cos(), rho * t.sin(), w);
         self.pivot + self.frame.rot.transpose() * l
+    }
+
+    /// The world point whose rest coordinates are (ρ, θ, w): where a sector's points are.
+    pub fn rest_point(&self, rho: f64, t: f64, w: f64) -> DVec3 {
+        self.rest_inv.transform_point3(self.world(rho, t, w))
     }
 
     /// A world box containing the sectors of any region: the envelope's box turned back from
@@ -413,9 +541,13 @@ impl<'a> PolarUnsweep<'a> {
         let nbw = ns.div_ceil(BIN);
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbw];
         let idx = |x: f64, n: usize| ((x.floor().max(0.0) as usize) / BIN).min(n - 1);
+        // A slab's triangles are those crossing it widened by the shifts (a screw's advance):
+        // every pose puts its points' w there. A triangle is binned by the rest w of the slabs
+        // whose widened slab it may cross.
+        let (s_lo, s_hi) = self.shift;
         for (i, t) in self.tris.iter().enumerate() {
-            let k0 = idx((t.w_lo - self.w_min) / d_w - 0.5, nbw);
-            let k1 = idx((t.w_hi - self.w_min) / d_w + 0.5, nbw);
+            let k0 = idx((t.w_lo - s_hi - self.w_min) / d_w - 0.5, nbw);
+            let k1 = idx((t.w_hi - s_lo - self.w_min) / d_w + 0.5, nbw);
             for bin in &mut bins[k0..=k1] {
                 bin.push(i as u32);
             }
@@ -424,6 +556,8 @@ impl<'a> PolarUnsweep<'a> {
             .into_par_iter()
             .map(|k| {
                 let (w0, w1) = (w_at(k), w_at(k + 1));
+                // The swept slab: the open (w0 + lo, w1 + hi), which holds the rest slab.
+                let (c0, c1) = (w0 + s_lo, w1 + s_hi);
                 let mut out = PolarRegion::default();
                 let mut prev: Vec<Free> = Vec::new();
                 // The blocked intervals (band, lo, hi), and per band whether every
@@ -437,10 +571,10 @@ impl<'a> PolarUnsweep<'a> {
                 // Each triangle crossing the open slab, clipped once, into the bands it meets.
                 for &ti in &bins[k / BIN] {
                     let t = &self.tris[ti as usize];
-                    if !(t.w_lo < w1 && t.w_hi > w0) {
+                    if !(t.w_lo < c1 && t.w_hi > c0) {
                         continue;
                     }
-                    clip_to_slab(&t.p, w0, w1, &mut poly);
+                    clip_to_slab(&t.p, c0, c1, &mut poly);
                     if poly.is_empty() {
                         continue;
                     }
@@ -585,7 +719,9 @@ impl<'a> PolarUnsweep<'a> {
                 if k & 2 == 0 { lo.y } else { hi.y },
                 if k & 4 == 0 { w0 } else { w1 },
             );
-            let p = self.pivot + self.frame.rot.transpose() * l;
+            let p = self
+                .rest_inv
+                .transform_point3(self.pivot + self.frame.rot.transpose() * l);
             wlo = wlo.min(p);
             whi = whi.max(p);
         }
@@ -617,7 +753,7 @@ impl<'a> PolarUnsweep<'a> {
             return false;
         }
         let l = self.local(c);
-        let m = self.frame.rot;
+        let m = self.rest_rot;
         let hw = (0..3).map(|j| m.row(2)[j].abs() * h[j]).sum::<f64>();
         let r = h.length() + self.eps;
         let rho_c = l.truncate().length();
@@ -1222,9 +1358,137 @@ mod tests {
         }
     }
 
-    /// The exact reference: the point starts inside and its arc never meets the surface.
+    /// The reference: the point starts inside and its trajectory never meets the surface (the
+    /// exact test where the motion has one, else inside at 1500 evenly spaced poses).
     fn stays(solid: &MeshSolid, m: &Motion, x: DVec3) -> bool {
+        if !crate::geom::trajectory::has_exact_test(m) {
+            return (0..=1500).all(|i| {
+                solid.contains(m.pose(f64::from(i) / 1500.0).transform_point3(x))
+            });
+        }
         solid.contains(m.pose(0.0).transform_point3(x)) && !trajectory_meets_surface(solid, m, x)
+    }
+
+    /// Screws, and sequences and keyframes turning about one line (a sequence's parts with
+    /// pivots apart along it), about the solid's centre.
+    fn screws(solid: &MeshSolid) -> Vec<Motion> {
+        let b = solid.bounds();
+        let c = 0.5 * (b.min + b.max);
+        let size = b.size().max_element();
+        let a = DVec3::new(0.35, -0.45, 0.82).normalize();
+        // Keys x ↦ q x + c + along a: relative to the first, turns about the line through c
+        // (the lerped translation moves along it only).
+        let key = |phi: f64, along: f64| {
+            let q = glam::DQuat::from_axis_angle(a, phi.to_radians());
+            DAffine3::from_rotation_translation(q, c + a * along)
+        };
+        vec![
+            Motion::screw_deg(a, c, 0.0, 20.0, 0.04 * size).expect("motion"),
+            Motion::screw_deg(DVec3::Z, DVec3::new(b.max.x, c.y, 0.0), 5.0, -30.0, -0.03 * size)
+                .expect("motion"),
+            Motion::Sequence(vec![
+                Motion::rotation_deg(a, c, 0.0, 12.0).expect("motion"),
+                Motion::screw_deg(a, c + 0.3 * size * a, 4.0, -10.0, 0.02 * size)
+                    .expect("motion"),
+            ]),
+            Motion::keyframes(vec![key(0.0, 0.0), key(10.0, 0.01 * size), key(18.0, 0.03 * size)])
+                .expect("motion"),
+        ]
+    }
+
+    #[test]
+    fn every_pose_of_a_polar_turn_is_a_turn_about_its_line_within_its_ranges() {
+        // 2000 poses of each motion, against its PolarTurn: τ(s) rest⁻¹ is a turn about the line by an angle in [φ_lo, φ_lo + Θ] and a shift in the shift range, the
+        // ends of both reached (within a sampling step).
+        let e = solid("bracket.obj");
+        let tol = 1e-9 * e.bounds().size().max_element();
+        let mut all = motions(&e);
+        all.extend(screws(&e));
+        for m in &all {
+            let t = PolarTurn::of(m, tol).expect("a turn about one line");
+            let w = t.frame.w();
+            let inv = t.rest.inverse();
+            let (mut lo, mut hi, mut a_lo, mut a_hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+            for i in 0..=2000 {
+                let r = m.pose(f64::from(i) / 2000.0) * inv;
+                // Points of the line move along it only; others turn about it.
+                let d = r.transform_point3(t.pivot) - t.pivot;
+                let alpha = d.dot(w);
+                assert!((d - w * alpha).length() < 1e-9, "{m}: off the line");
+                let u = t.frame.rot.row(0);
+                let ru = t.frame.rot * r.transform_vector3(u);
+                assert!(ru.z.abs() < 1e-9, "{m}: not about the line");
+                let raw = ru.y.atan2(ru.x);
+                let phi = raw + TAU * ((t.phi_lo + 0.5 * t.theta - raw) / TAU).round();
+                assert!(
+                    phi >= t.phi_lo - 1e-9 && phi <= t.phi_lo + t.theta + 1e-9,
+                    "{m}: angle {phi} out of [{}, +{}]",
+                    t.phi_lo,
+                    t.theta
+                );
+                assert!(alpha >= t.shift.0 - 1e-9 && alpha <= t.shift.1 + 1e-9, "{m}: shift");
+                (lo, hi, a_lo, a_hi) = (lo.min(phi), hi.max(phi), a_lo.min(alpha), a_hi.max(alpha));
+            }
+            let step = 2.0 * t.theta / 2000.0 + 1e-9;
+            assert!(lo - t.phi_lo < step && t.phi_lo + t.theta - hi < step, "{m}: range");
+            let astep = 2.0 * (t.shift.1 - t.shift.0) / 2000.0 + 1e-9;
+            assert!(a_lo - t.shift.0 < astep && t.shift.1 - a_hi < astep, "{m}: shifts");
+        }
+        // Not one line: two axes, a screw then a translation, keyframes that turn while they
+        // move across their axis, a full turn.
+        let b = e.bounds();
+        let c = 0.5 * (b.min + b.max);
+        let a = DVec3::new(0.35, -0.45, 0.82).normalize();
+        for m in [
+            Motion::Sequence(vec![
+                Motion::rotation_deg(a, c, 0.0, 10.0).expect("motion"),
+                Motion::rotation_deg(DVec3::Z, c, 0.0, 10.0).expect("motion"),
+            ]),
+            Motion::Sequence(vec![
+                Motion::rotation_deg(a, c, 0.0, 10.0).expect("motion"),
+                Motion::rotation_deg(a, c + DVec3::X, 0.0, 10.0).expect("motion"),
+            ]),
+            Motion::Sequence(vec![
+                Motion::screw_deg(a, c, 0.0, 10.0, 1.0).expect("motion"),
+                Motion::translation(vec![DVec3::ZERO, DVec3::X]).expect("motion"),
+            ]),
+            Motion::keyframes(vec![
+                DAffine3::IDENTITY,
+                DAffine3::from_rotation_translation(glam::DQuat::from_rotation_z(0.3), DVec3::X),
+            ])
+            .expect("motion"),
+            Motion::rotation_deg(a, c, 0.0, 360.0).expect("motion"),
+            Motion::Sequence(vec![
+                Motion::rotation_deg(a, c, 0.0, 200.0).expect("motion"),
+                Motion::rotation_deg(a, c, 0.0, 170.0).expect("motion"),
+            ]),
+        ] {
+            assert_eq!(PolarTurn::of(&m, tol), None, "{m}");
+        }
+    }
+
+    #[test]
+    fn every_sampled_point_of_a_screws_sectors_stays_inside_and_unwidened_slabs_are_caught() {
+        // Screws and turns about one line with shifts: sampled points of the sectors stay
+        // inside at 1500 poses. The wrong method, slabs not widened by the shifts (as if the
+        // part did not advance), certifies points that leave.
+        for (name, split) in [("bracket.obj", 0.5), ("latch.obj", 0.5)] {
+            let e = solid(name);
+            let tol = 1e-9 * e.bounds().size().max_element();
+            for (i, m) in screws(&e).iter().enumerate() {
+                let mut p = PolarUnsweep::new(&e, m, tol).expect("a turn about one line");
+                let r = p.region(split, split);
+                let (n, bad) = check(&p, &r, m, 31 + i as u64);
+                eprintln!("{name} screw {i}: {n} points, {bad} wrong");
+                assert!(r.volume > 0.0 && n > 1_000, "{name} motion {i}: {n} points");
+                assert_eq!(bad, 0, "{name} motion {i}: {bad} of {n} points leave E");
+                p.shift = (0.0, 0.0);
+                let r = p.region(split, split);
+                let (n, bad) = check(&p, &r, m, 37 + i as u64);
+                eprintln!("{name} screw {i}, unwidened: {n} points, {bad} wrong");
+                assert!(bad > n / 200, "{name} motion {i}: only {bad} of {n} caught");
+            }
+        }
     }
 
     /// Points of `region`'s sectors (the 8 corners of each sampled sector, 1e-9 of it inside,
@@ -1248,7 +1512,7 @@ mod tests {
                 let rho = rho0 + a * (rho1 - rho0);
                 let t = s.t0 + b * s.len;
                 let w = w0 + c * (w1 - w0);
-                let x = p.world(rho, t, w);
+                let x = p.rest_point(rho, t, w);
                 n += 1;
                 if !stays(p.envelope, m, x) {
                     bad += 1;

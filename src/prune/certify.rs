@@ -67,7 +67,7 @@ use crate::geom::motion::Motion;
 use crate::geom::planar_motion::PlanarMotion;
 use crate::geom::planar_sweep::{Near, SlabSweep, Sweep as SlabVerdict};
 use crate::geom::pmc::MeshSolid;
-use crate::geom::polar_unsweep::PolarUnsweep;
+use crate::geom::polar_unsweep::{PolarTurn, PolarUnsweep};
 use crate::geom::trajectory::{ball_sweep_clear, has_exact_test, trajectory_meets_surface};
 use crate::geom::{GridSpec, Solid};
 use crate::prune::ball_cover::{BallCover, Cover, Samples};
@@ -305,10 +305,7 @@ impl<'a> Certifier<'a> {
     /// building the test: the `test` that [`Certifier::classify`] reports.
     pub fn test_for(envelope: &MeshSolid, motion: &Motion, planar: bool) -> &'static str {
         let tol = 1e-9 * envelope.bounds().size().max_element();
-        if !planar
-            && let Motion::Rotation { from, to, .. } = *motion
-            && (to - from).abs() < std::f64::consts::TAU
-        {
+        if !planar && PolarTurn::of(motion, tol).is_some() {
             return "swept_slab_polar";
         }
         match PlanarMotion::new(motion, tol) {
