@@ -1482,6 +1482,7 @@ mod tests {
                 eprintln!("{name} screw {i}: {n} points, {bad} wrong");
                 assert!(r.volume > 0.0 && n > 1_000, "{name} motion {i}: {n} points");
                 assert_eq!(bad, 0, "{name} motion {i}: {bad} of {n} points leave E");
+                assert!(p.shift.1 - p.shift.0 > 0.0, "{name} motion {i} shifts");
                 p.shift = (0.0, 0.0);
                 let r = p.region(split, split);
                 let (n, bad) = check(&p, &r, m, 37 + i as u64);
@@ -1496,7 +1497,13 @@ mod tests {
     fn check(p: &PolarUnsweep, region: &PolarRegion, m: &Motion, seed: u64) -> (usize, usize) {
         let mut rng = Rng(seed);
         let (mut n, mut bad) = (0, 0);
-        let step = (region.sector_count() / 3000).max(1);
+        // Fewer sectors where the reference samples poses (it costs 1500 point tests).
+        let most = if crate::geom::trajectory::has_exact_test(m) {
+            3000
+        } else {
+            300
+        };
+        let step = (region.sector_count() / most).max(1);
         for s in region.sectors().step_by(step) {
             let e = 1e-9;
             let mut pts = Vec::new();
