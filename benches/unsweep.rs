@@ -1,5 +1,5 @@
 //! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
-//! `cargo bench --bench unsweep [-- quick] [latch | oblique | rocker | levels] [subbox]`
+//! `cargo bench --bench unsweep [-- quick] [latch | oblique | screw | rocker | levels] [subbox]`
 //! (`subbox`: also the inner mode with boundary cells by sub-box tests where distance balls
 //! would decide them, same run). `-- levels [polar] [bracket]`: the rocker arm's (or the oblique
 //! bracket's) certified volume and time by sub-cell depth (`polar`: level 0 only), then by the
@@ -18,15 +18,16 @@ use std::process::Command;
 use std::time::Instant;
 
 use feasible::geom::motion::Motion;
+use feasible::geom::trajectory::has_exact_test;
 use feasible::geom::{GridSpec, MeshSolid, PmcMethod, Solid, TriMesh, load_mesh};
 use feasible::prune::{ContainmentUnderMotion, Domain, Mode, PointwiseConstraint, TrajectoryTest};
 use glam::DVec3;
 
+/// manifold3d's intersection of N moved copies for the turn (axis, pivot, from, to, advance)
+/// (radians; the advance along the axis, a screw's) at each N of `ns`, in `dir`.
 fn manifold3d(
     envelope: &str,
-    axis: DVec3,
-    pivot: DVec3,
-    to_deg: f64,
+    (axis, pivot, from, to, advance): (DVec3, DVec3, f64, f64, f64),
     ns: &[usize],
     dir: &str,
 ) -> serde_json::Value {
@@ -40,11 +41,14 @@ fn manifold3d(
         .args([axis.x, axis.y, axis.z].map(|v| v.to_string()));
     cmd.arg("--pivot")
         .args([pivot.x, pivot.y, pivot.z].map(|v| v.to_string()));
+    let t = axis.normalize() * advance;
+    cmd.arg("--translate")
+        .args([t.x, t.y, t.z].map(|v| v.to_string()));
     cmd.args([
         "--from-deg",
-        "0",
+        &from.to_degrees().to_string(),
         "--to-deg",
-        &to_deg.to_string(),
+        &to.to_degrees().to_string(),
         "--out-dir",
         dir,
         "--n",
@@ -82,12 +86,7 @@ fn exits(
 }
 
 fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, ns: &[usize]) {
-    let Motion::Rotation {
-        axis, pivot, to, ..
-    } = motion.clone()
-    else {
-        unreachable!()
-    };
+    let turn = motion.turn().expect("a rotation or screw");
     println!(
         "\n## {name}: {} triangles, voxel {voxel}",
         env.triangles.len()
@@ -100,7 +99,7 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
     };
     let spec = domain.grid(voxel).unwrap();
     let dir = tempfile_dir();
-    let m = manifold3d(env_path, axis, pivot, to.to_degrees(), ns, &dir);
+    let m = manifold3d(env_path, turn, ns, &dir);
     let v_inf = m["v_inf"].as_f64().unwrap_or(f64::NAN);
     println!("manifold3d extrapolated limit V∞ = {v_inf:.7}");
     println!("| method | seconds | volume | error vs V∞ | exits / interior samples |");
@@ -133,6 +132,13 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
                 .collect()
         } else {
             pts
+        };
+        // A screw's test is certified sphere tracing (slower): every k-th point, 200k at most.
+        let pts: Vec<DVec3> = if has_exact_test(&motion) {
+            pts
+        } else {
+            let k = pts.len().div_ceil(200_000).max(1);
+            pts.into_iter().step_by(k).collect()
         };
         use rayon::prelude::*;
         let bad = pts.par_iter().filter(|&&p| !c.admits(p, 0.0)).count();
@@ -225,13 +231,15 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
             got.undecided_volume
         );
     }
+    // The interior samples of manifold3d's solids (fewer for a screw's sphere tracing).
+    let lattice = if has_exact_test(&motion) { 128 } else { 48 };
     for r in m["results"].as_array().into_iter().flatten() {
         let n = r["n"].as_u64().unwrap_or(0);
         let v = r["volume"].as_f64().unwrap_or(f64::NAN);
         let secs = r["boolean_s"].as_f64().unwrap_or(f64::NAN);
         let (bad, total) = match r["obj"].as_str().map(load_mesh) {
             Some(Ok(mesh)) => match MeshSolid::new(&mesh, PmcMethod::Auto) {
-                Ok(s) => exits(&s, (b.min, b.max), 128, &c),
+                Ok(s) => exits(&s, (b.min, b.max), lattice, &c),
                 Err(_) => (0, 0),
             },
             _ => (0, 0),
@@ -479,6 +487,24 @@ fn oblique(quick: bool) {
     );
 }
 
+/// A screw: data/bracket.obj turned 25° about the oblique axis through its centre while it
+/// advances 0.5 (two cells) along it, at voxel 0.25 (0.5 with `quick`).
+fn screw(quick: bool) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bracket.obj");
+    let bracket = load_mesh(path).unwrap();
+    let b = bracket.bounds();
+    let axis = DVec3::new(0.35, -0.45, 0.82);
+    let m = Motion::screw_deg(axis, 0.5 * (b.min + b.max), 0.0, 25.0, 0.5).unwrap();
+    case(
+        "bracket, screw: 25° about an oblique axis, advancing 0.5 along it",
+        path,
+        &bracket,
+        m,
+        if quick { 0.5 } else { 0.25 },
+        &[22, 43, 85, 169],
+    );
+}
+
 fn main() {
     if std::env::args().any(|a| a == "latch05") {
         let mut modes: Vec<Mode> = Vec::new();
@@ -497,6 +523,10 @@ fn main() {
     let quick = std::env::args().any(|a| a == "quick");
     if std::env::args().any(|a| a == "oblique") {
         oblique(quick); // `-- oblique`: the oblique rotation only
+        return;
+    }
+    if std::env::args().any(|a| a == "screw") {
+        screw(quick); // `-- screw`: the oblique screw only
         return;
     }
     let rocker_only = std::env::args().any(|a| a == "rocker");
@@ -522,6 +552,7 @@ fn main() {
     }
     if !rocker_only {
         oblique(quick);
+        screw(quick);
     }
     let rocker_path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/meshes/rocker-arm.obj");
     if let Ok(rocker) = load_mesh(rocker_path) {

@@ -8,6 +8,16 @@
 //! shift: the faces of U that come from the start and end poses' faces of E across the turning
 //! direction (the long sides of a part swung about one end) cost nothing, whatever their slant.
 //!
+//! **Screws and turns about one line.** Where every pose is such a turn by φ plus a shift α
+//! along the axis, after a fixed map `rest` ([`PolarTurn`]: a screw, α = s · advance; a sequence
+//! or keyframes whose parts all turn about one line), a point x is taken at its rest coordinates
+//! rest(x), and every pose puts a point of the slab (w0, w1) into the *widened* slab
+//! (w0 + α_lo, w1 + α_hi) (α_lo ≤ 0 ≤ α_hi): the certificate below takes the triangles crossing
+//! that instead, and its sectors, side tests (the rest slab lies in the widened one) and outside
+//! arcs (the angles run continuously over [φ_lo, φ_hi], so an arc meeting a free outside interval
+//! is there at some pose, in the widened slab) stay sound. Without the widening points are
+//! certified that leave E (the tests' wrong variant).
+//!
 //! **Certificate.** The (ρ, w) half-plane is cut into closed bands [ρ0, ρ1] and open slabs
 //! (w0, w1). For one band × slab B, every triangle that crosses the open slab is clipped to the
 //! closed slab and projected onto the (u, v) plane (a convex polygon P); the angles of P ∩ the

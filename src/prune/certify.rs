@@ -21,8 +21,10 @@
 //! motion is planar about one grid axis, a box whose reach holds only faces parallel to the axis
 //! is not halved along it; otherwise boxes are halved along every axis.
 //!
-//! Every rotation by less than a full turn on a 3D grid goes through the polar unsweep instead
-//! ([`PolarUnsweep`], [`Certifier::standard`] with [`POLAR_SPLIT`]), and no octree runs: the
+//! Every rotation or screw by less than a full turn, and every sequence or keyframes turning
+//! about one fixed line ([`PolarTurn`]), on a 3D grid goes through the polar unsweep instead
+//! ([`PolarUnsweep`], [`Certifier::standard`] with [`POLAR_SPLIT`]; the slabs widened by the
+//! shifts along the axis), and no octree runs: the
 //! region of [`POLAR_SPLIT`] bands and slabs per cell edge is grouped ([`POLAR_GROUP`] × that,
 //! a group's sectors being the angles all its members' sectors hold, so they lie in the fine
 //! ones; then groups of a whole cell); blocks of [`POLAR_BLOCK`]³ cells the whole-cell groups
