@@ -9,12 +9,12 @@ mod common;
 use common::{Rng, cuboid_mesh};
 use feasible::fea::{Face, Load, LoadKind, Material, Model, Region, SolverOptions, Support};
 use feasible::geom::motion::Motion;
+use feasible::geom::pmc::PmcMethod;
 use feasible::geom::polygon::{Extrusion, Polygon};
 use feasible::geom::trajectory::Arc;
-use feasible::geom::pmc::PmcMethod;
 use feasible::geom::{Cuboid, GridSpec, MeshSolid, Occupancy, TriMesh};
-use feasible::prune::certify::Certifier;
 use feasible::prune::access::{Body, FixtureAccessibility, MinkowskiContainment};
+use feasible::prune::certify::Certifier;
 use feasible::prune::{
     ContainmentUnderMotion, Domain, KeepRegion, Mode, PointwiseConstraint, Side, TrajectoryTest,
 };
@@ -389,14 +389,14 @@ fn no_certified_cell_of_a_random_problem_has_a_violating_point() {
             if poses.is_some() {
                 let c0 = spec.center_of(i);
                 for _ in 0..8 {
-                    pts.push(c0 + rng.point_in(DVec3::splat(-0.5), DVec3::splat(0.5)) * spec.spacing);
+                    pts.push(
+                        c0 + rng.point_in(DVec3::splat(-0.5), DVec3::splat(0.5)) * spec.spacing,
+                    );
                 }
             }
             for p in pts {
                 samples += 1;
-                let at_poses = poses
-                    .as_ref()
-                    .is_none_or(|(q, e)| inside_at_poses(e, q, p));
+                let at_poses = poses.as_ref().is_none_or(|(q, e)| inside_at_poses(e, q, p));
                 if !at_poses || !c.admits(p, 0.0) {
                     failures.push(format!("trial {trial} ({}): {p}", c.kind()));
                     break;

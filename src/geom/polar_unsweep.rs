@@ -362,7 +362,10 @@ impl PolarTurn {
                 DVec3::new(-s, c, 0.0),
                 DVec3::new(0.0, 0.0, 1.0),
             );
-            let off = (f - ideal).to_cols_array().iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let off = (f - ideal)
+                .to_cols_array()
+                .iter()
+                .fold(0.0f64, |a, v| a.max(v.abs()));
             let d = m.transform_point3(pivot) - pivot;
             let alpha = d.dot(w);
             if !(off <= 1e-12 && (d - w * alpha).length() <= fine) {
@@ -1372,9 +1375,8 @@ mod tests {
     /// exact test where the motion has one, else inside at 1500 evenly spaced poses).
     fn stays(solid: &MeshSolid, m: &Motion, x: DVec3) -> bool {
         if !crate::geom::trajectory::has_exact_test(m) {
-            return (0..=1500).all(|i| {
-                solid.contains(m.pose(f64::from(i) / 1500.0).transform_point3(x))
-            });
+            return (0..=1500)
+                .all(|i| solid.contains(m.pose(f64::from(i) / 1500.0).transform_point3(x)));
         }
         solid.contains(m.pose(0.0).transform_point3(x)) && !trajectory_meets_surface(solid, m, x)
     }
@@ -1394,15 +1396,24 @@ mod tests {
         };
         vec![
             Motion::screw_deg(a, c, 0.0, 20.0, 0.04 * size).expect("motion"),
-            Motion::screw_deg(DVec3::Z, DVec3::new(b.max.x, c.y, 0.0), 5.0, -30.0, -0.03 * size)
-                .expect("motion"),
+            Motion::screw_deg(
+                DVec3::Z,
+                DVec3::new(b.max.x, c.y, 0.0),
+                5.0,
+                -30.0,
+                -0.03 * size,
+            )
+            .expect("motion"),
             Motion::Sequence(vec![
                 Motion::rotation_deg(a, c, 0.0, 12.0).expect("motion"),
-                Motion::screw_deg(a, c + 0.3 * size * a, 4.0, -10.0, 0.02 * size)
-                    .expect("motion"),
+                Motion::screw_deg(a, c + 0.3 * size * a, 4.0, -10.0, 0.02 * size).expect("motion"),
             ]),
-            Motion::keyframes(vec![key(0.0, 0.0), key(10.0, 0.01 * size), key(18.0, 0.03 * size)])
-                .expect("motion"),
+            Motion::keyframes(vec![
+                key(0.0, 0.0),
+                key(10.0, 0.01 * size),
+                key(18.0, 0.03 * size),
+            ])
+            .expect("motion"),
         ]
     }
 
@@ -1436,13 +1447,22 @@ mod tests {
                     t.phi_lo,
                     t.theta
                 );
-                assert!(alpha >= t.shift.0 - 1e-9 && alpha <= t.shift.1 + 1e-9, "{m}: shift");
+                assert!(
+                    alpha >= t.shift.0 - 1e-9 && alpha <= t.shift.1 + 1e-9,
+                    "{m}: shift"
+                );
                 (lo, hi, a_lo, a_hi) = (lo.min(phi), hi.max(phi), a_lo.min(alpha), a_hi.max(alpha));
             }
             let step = 2.0 * t.theta / 2000.0 + 1e-9;
-            assert!(lo - t.phi_lo < step && t.phi_lo + t.theta - hi < step, "{m}: range");
+            assert!(
+                lo - t.phi_lo < step && t.phi_lo + t.theta - hi < step,
+                "{m}: range"
+            );
             let astep = 2.0 * (t.shift.1 - t.shift.0) / 2000.0 + 1e-9;
-            assert!(a_lo - t.shift.0 < astep && t.shift.1 - a_hi < astep, "{m}: shifts");
+            assert!(
+                a_lo - t.shift.0 < astep && t.shift.1 - a_hi < astep,
+                "{m}: shifts"
+            );
         }
         // Not one line: two axes, a screw then a translation, keyframes that turn while they
         // move across their axis, a full turn.
