@@ -1,5 +1,6 @@
 //! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
-//! `cargo bench --bench unsweep [-- quick] [latch | oblique | screw | rocker | levels] [subbox]`
+//! `cargo bench --bench unsweep [-- quick] [latch | oblique | screw [advance=A] | rocker | levels]
+//! [subbox]`
 //! (`subbox`: also the inner mode with boundary cells by sub-box tests where distance balls
 //! would decide them, same run). `-- levels [polar] [bracket]`: the rocker arm's (or the oblique
 //! bracket's) certified volume and time by sub-cell depth (`polar`: level 0 only), then by the
@@ -488,15 +489,18 @@ fn oblique(quick: bool) {
 }
 
 /// A screw: data/bracket.obj turned 25° about the oblique axis through its centre while it
-/// advances 0.5 (two cells) along it, at voxel 0.25 (0.5 with `quick`).
+/// advances 0.5 (two cells; `advance=A` sets it) along it, at voxel 0.25 (0.5 with `quick`).
 fn screw(quick: bool) {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bracket.obj");
     let bracket = load_mesh(path).unwrap();
     let b = bracket.bounds();
     let axis = DVec3::new(0.35, -0.45, 0.82);
-    let m = Motion::screw_deg(axis, 0.5 * (b.min + b.max), 0.0, 25.0, 0.5).unwrap();
+    let advance = std::env::args()
+        .find_map(|a| a.strip_prefix("advance=")?.parse::<f64>().ok())
+        .unwrap_or(0.5);
+    let m = Motion::screw_deg(axis, 0.5 * (b.min + b.max), 0.0, 25.0, advance).unwrap();
     case(
-        "bracket, screw: 25° about an oblique axis, advancing 0.5 along it",
+        &format!("bracket, screw: 25° about an oblique axis, advancing {advance} along it"),
         path,
         &bracket,
         m,

@@ -329,7 +329,9 @@ fn preserved_cells_removed_by_a_constraint_are_a_conflict_and_empty_results_an_e
 }
 
 #[test]
-fn screw_and_keyframe_motions_are_certified_by_sphere_tracing() {
+fn a_screw_keeps_no_cell_a_sample_of_which_leaves_at_500_poses_in_either_mode() {
+    // Inner mode on this 3D grid certifies the screw by the polar unsweep (slabs widened by
+    // the advance), center mode tests each centre by certified sphere tracing.
     let env = latch();
     let screw = Motion::screw_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -15.0, 1.0).unwrap();
     let c =
@@ -349,6 +351,10 @@ fn screw_and_keyframe_motions_are_certified_by_sphere_tracing() {
         let r = check_points(&pts, c.envelope(), &screw, 500);
         assert_eq!(r.exits, 0, "{mode:?}: {:?}", r.first_exit);
     }
+    assert_eq!(
+        c.test_used(Mode::Inner, &spec).map(|t| t.0).as_deref(),
+        Some("swept_slab_polar")
+    );
 }
 
 #[test]
