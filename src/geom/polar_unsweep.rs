@@ -73,6 +73,11 @@ use crate::geom::motion::Motion;
 use crate::geom::planar_motion::{Frame, Move, PlanarMotion};
 use crate::geom::pmc::MeshSolid;
 
+/// The most sub-turns a screw's region is cut into ([`PolarUnsweep::region`]): each is
+/// certified with its slabs widened by its own advance (a whole number of slabs), and the
+/// screw's sectors are the intersection of theirs, turned and shifted into place.
+pub const SCREW_PIECES: usize = 8;
+
 /// A triangle in the rotation's frame, relative to the pivot, with its largest radius and w range.
 #[derive(Clone, Copy, Debug)]
 struct PolarTri {
@@ -193,50 +198,10 @@ impl PolarRegion {
             .into_par_iter()
             .map(|gi| {
                 let (bg, sg) = (gi % nb, gi / nb);
-                // The common angles, as sorted disjoint intervals within [0, 2π).
-                let mut common: Vec<(f64, f64)> = vec![(0.0, TAU)];
-                let mut member: Vec<(f64, f64)> = Vec::new();
-                let mut next: Vec<(f64, f64)> = Vec::new();
-                'all: for k in sg * g..((sg + 1) * g).min(self.slabs) {
-                    for b in bg * g..((bg + 1) * g).min(self.bands) {
-                        member.clear();
-                        for s in self.at(b, k) {
-                            push_wrapped(&mut member, s.t0, s.len);
-                        }
-                        member.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-                        intersect(&common, &member, &mut next);
-                        std::mem::swap(&mut common, &mut next);
-                        if common.is_empty() {
-                            break 'all;
-                        }
-                    }
-                }
-                // Back to sectors, joining an interval ending at 2π with one starting at 0.
-                let mut out = Vec::new();
-                let n = common.len();
-                let joined = n > 1 && common[0].0 <= 0.0 && common[n - 1].1 >= TAU;
-                for (j, &(a, b)) in common.iter().enumerate() {
-                    let (a, b) = if joined && j == 0 {
-                        continue;
-                    } else if joined && j == n - 1 {
-                        (a, b + common[0].1)
-                    } else {
-                        (a, b)
-                    };
-                    if b > a {
-                        out.push(Sector {
-                            t0: wrap_pi(a),
-                            len: if n == 1 && a <= 0.0 && b >= TAU {
-                                TAU
-                            } else {
-                                b - a
-                            },
-                            band: bg as u32,
-                            slab: sg as u32,
-                        });
-                    }
-                }
-                out
+                let members = (sg * g..((sg + 1) * g).min(self.slabs)).flat_map(|k| {
+                    (bg * g..((bg + 1) * g).min(self.bands)).map(move |b| (self.at(b, k), 0.0))
+                });
+                common_sectors(members, bg as u32, sg as u32)
             })
             .collect();
         let mut r = PolarRegion {
@@ -402,6 +367,7 @@ impl PolarTurn {
 }
 
 /// The polar unsweep of one rotation against one envelope.
+#[derive(Clone)]
 pub struct PolarUnsweep<'a> {
     envelope: &'a MeshSolid,
     frame: Frame,
@@ -427,6 +393,11 @@ pub struct PolarUnsweep<'a> {
     start_inv: DAffine3,
     /// Whether [`PolarRegion::outside_sectors`] are kept.
     record_outside: bool,
+    /// Whether slabs are widened by the shifts (false only in the tests' wrong variant).
+    widen: bool,
+    /// A screw's (start angle, signed angle turned, signed advance), where the shift moves with
+    /// the angle: its region is the intersection of its sub-turns' ([`SCREW_PIECES`]).
+    screw: Option<(f64, f64, f64)>,
 }
 
 /// A free interval of one band × slab: [a, b] (b − a ≤ 2π; `full`: the whole ring) and its side
@@ -488,6 +459,13 @@ impl<'a> PolarUnsweep<'a> {
             eps,
             start_inv: motion.pose(0.0).inverse(),
             record_outside: false,
+            widen: true,
+            screw: match *motion {
+                Motion::Screw {
+                    from, to, advance, ..
+                } if advance != 0.0 => Some((from, to - from, advance)),
+                _ => None,
+            },
         })
     }
 
@@ -530,10 +508,95 @@ impl<'a> PolarUnsweep<'a> {
     /// The certified sectors with bands of width at most `d_rho` and slabs of width at most
     /// `d_w`, over the envelope's range of radius and w.
     pub fn region(&self, d_rho: f64, d_w: f64) -> PolarRegion {
-        let nb = ((self.rho_max + self.eps) / d_rho).ceil().max(1.0) as usize;
+        if let Some((from, turn, advance)) = self.screw {
+            // Slabs per sub-turn's advance, so that at most SCREW_PIECES sub-turns cover it.
+            let m = (advance.abs() / (SCREW_PIECES as f64 * d_w))
+                .ceil()
+                .max(1.0) as usize;
+            let k = (advance.abs() / (m as f64 * d_w)).ceil() as usize;
+            if k >= 2 {
+                return self.screw_region(d_rho, (from, turn, advance), k, m);
+            }
+        }
         let ns = ((self.w_max - self.w_min) / d_w).ceil().max(1.0) as usize;
+        self.region_on(d_rho, (self.w_max - self.w_min) / ns as f64, ns, self.w_max)
+    }
+
+    /// A screw's region as the intersection of its `k` sub-turns', each advancing `m` slabs:
+    /// sub-turn j is T(j δ, j a) after sub-turn 0 (δ, a: a k-th of the turn and the advance), so
+    /// x ∈ U iff T(j δ, j a) x lies in sub-turn 0's unswept set U₀ for every j, and a sector of
+    /// U₀'s region in slab q + j m σ (σ the advance's sign) certifies, turned back by j δ, points
+    /// of slab q. The slabs are a whole fraction of a sub-turn's advance (no wider than asked)
+    /// and all of one width (the lattice ends past the envelope, w_min + ns d_w). Points proved
+    /// outside U₀ are outside U (its poses are U's), so U₀'s outside volume is kept.
+    fn screw_region(
+        &self,
+        d_rho: f64,
+        (from, turn, advance): (f64, f64, f64),
+        k: usize,
+        m: usize,
+    ) -> PolarRegion {
+        let d_w = advance.abs() / (k * m) as f64;
+        let ns = ((self.w_max - self.w_min) / d_w).ceil().max(1.0) as usize;
+        let (delta, a) = (turn / k as f64, advance / k as f64);
+        let mut sub = self.clone();
+        sub.screw = None;
+        sub.phi_lo = from.min(from + delta);
+        sub.theta = delta.abs();
+        // Padded by the rounding bound: the shift by j sub-turns is j m slabs up to rounding.
+        sub.shift = (a.min(0.0) - self.eps, a.max(0.0) + self.eps);
+        let r0 = sub.region_on(d_rho, d_w, ns, self.w_min + ns as f64 * d_w);
+        let step = (m as isize) * if advance < 0.0 { -1 } else { 1 };
+        let nb = r0.bands;
+        let per_slab: Vec<(Vec<Sector>, Vec<u32>)> = (0..ns)
+            .into_par_iter()
+            .map(|q| {
+                let mut chunk = Vec::new();
+                let mut st = Vec::with_capacity(nb + 1);
+                for b in 0..nb {
+                    st.push(chunk.len() as u32);
+                    let members = (0..k).map(|j| {
+                        let slab = q as isize + j as isize * step;
+                        let sectors = usize::try_from(slab)
+                            .ok()
+                            .filter(|&s| s < ns)
+                            .map_or(&[][..], |s| r0.at(b, s));
+                        (sectors, -(j as f64) * delta)
+                    });
+                    chunk.extend(common_sectors(members, b as u32, q as u32));
+                }
+                st.push(chunk.len() as u32);
+                (chunk, st)
+            })
+            .collect();
+        let mut r = PolarRegion {
+            outside: r0.outside,
+            outside_sectors: r0.outside_sectors.clone(),
+            band_slabs: r0.band_slabs,
+            clips: r0.clips,
+            side_tests: r0.side_tests,
+            bands: nb,
+            slabs: ns,
+            d_rho: r0.d_rho,
+            d_w,
+            w_min: r0.w_min,
+            rho_end: r0.rho_end,
+            w_end: r0.w_end,
+            ..PolarRegion::default()
+        };
+        for (chunk, st) in per_slab {
+            r.chunks.push(chunk);
+            r.starts.push(st);
+        }
+        r.volume = r.sectors().map(|s| r.volume_of(s)).sum();
+        r
+    }
+
+    /// [`PolarUnsweep::region`] on `ns` slabs of width `d_w` from the envelope's least w, the
+    /// last ending at `w_end`.
+    fn region_on(&self, d_rho: f64, d_w: f64, ns: usize, w_end: f64) -> PolarRegion {
+        let nb = ((self.rho_max + self.eps) / d_rho).ceil().max(1.0) as usize;
         let d_rho = (self.rho_max + self.eps) / nb as f64;
-        let d_w = (self.w_max - self.w_min) / ns as f64;
         let rho_at = |i: usize| {
             if i == nb {
                 self.rho_max + self.eps
@@ -543,7 +606,7 @@ impl<'a> PolarUnsweep<'a> {
         };
         let w_at = |k: usize| {
             if k == ns {
-                self.w_max
+                w_end
             } else {
                 self.w_min + k as f64 * d_w
             }
@@ -557,7 +620,7 @@ impl<'a> PolarUnsweep<'a> {
         // A slab's triangles are those crossing it widened by the shifts (a screw's advance):
         // every pose puts its points' w there. A triangle is binned by the rest w of the slabs
         // whose widened slab it may cross.
-        let (s_lo, s_hi) = self.shift;
+        let (s_lo, s_hi) = if self.widen { self.shift } else { (0.0, 0.0) };
         for (i, t) in self.tris.iter().enumerate() {
             let k0 = idx((t.w_lo - s_hi - self.w_min) / d_w - 0.5, nbw);
             let k1 = idx((t.w_hi - s_lo - self.w_min) / d_w + 0.5, nbw);
@@ -680,7 +743,7 @@ impl<'a> PolarUnsweep<'a> {
             d_w,
             w_min: self.w_min,
             rho_end: self.rho_max + self.eps,
-            w_end: self.w_max,
+            w_end,
             ..PolarRegion::default()
         };
         for r in per_slab {
@@ -1180,6 +1243,58 @@ fn turn_from(t0: f64, t: f64) -> f64 {
     }
 }
 
+/// The angles that every member's sectors hold, each member's turned by its angle (the
+/// intersection of their unions), as sectors of band `band` and slab `slab`; none where a member
+/// has none.
+fn common_sectors<'s>(
+    members: impl Iterator<Item = (&'s [Sector], f64)>,
+    band: u32,
+    slab: u32,
+) -> Vec<Sector> {
+    // The common angles, as sorted disjoint intervals within [0, 2π).
+    let mut common: Vec<(f64, f64)> = vec![(0.0, TAU)];
+    let mut member: Vec<(f64, f64)> = Vec::new();
+    let mut next: Vec<(f64, f64)> = Vec::new();
+    for (sectors, turn) in members {
+        member.clear();
+        for s in sectors {
+            push_wrapped(&mut member, s.t0 + turn, s.len);
+        }
+        member.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        intersect(&common, &member, &mut next);
+        std::mem::swap(&mut common, &mut next);
+        if common.is_empty() {
+            return Vec::new();
+        }
+    }
+    // Back to sectors, joining an interval ending at 2π with one starting at 0.
+    let mut out = Vec::new();
+    let n = common.len();
+    let joined = n > 1 && common[0].0 <= 0.0 && common[n - 1].1 >= TAU;
+    for (j, &(a, b)) in common.iter().enumerate() {
+        let (a, b) = if joined && j == 0 {
+            continue;
+        } else if joined && j == n - 1 {
+            (a, b + common[0].1)
+        } else {
+            (a, b)
+        };
+        if b > a {
+            out.push(Sector {
+                t0: wrap_pi(a),
+                len: if n == 1 && a <= 0.0 && b >= TAU {
+                    TAU
+                } else {
+                    b - a
+                },
+                band,
+                slab,
+            });
+        }
+    }
+    out
+}
+
 /// Push the angles [t0, t0 + len] (len ≥ 2π: all of them) as intervals within [0, 2π].
 fn push_wrapped(out: &mut Vec<(f64, f64)>, t0: f64, len: f64) {
     if len >= TAU {
@@ -1508,12 +1623,22 @@ mod tests {
             for (i, m) in screws(&e).iter().enumerate() {
                 let mut p = PolarUnsweep::new(&e, m, tol).expect("a turn about one line");
                 let r = p.region(split, split);
+                // The screws (the first two) are cut into sub-turns: their slabs divide the
+                // advance.
+                if let Some((_, _, adv)) = p.screw {
+                    let q = adv.abs() / r.d_w;
+                    assert!(
+                        (q - q.round()).abs() < 1e-6 && q > 1.5,
+                        "{name} motion {i}: {q}"
+                    );
+                }
+                assert_eq!(p.screw.is_some(), i < 2, "{name} motion {i}");
                 let (n, bad) = check(&p, &r, m, 31 + i as u64);
                 eprintln!("{name} screw {i}: {n} points, {bad} wrong");
                 assert!(r.volume > 0.0 && n > 1_000, "{name} motion {i}: {n} points");
                 assert_eq!(bad, 0, "{name} motion {i}: {bad} of {n} points leave E");
                 assert!(p.shift.1 - p.shift.0 > 0.0, "{name} motion {i} shifts");
-                p.shift = (0.0, 0.0);
+                p.widen = false;
                 let r = p.region(split, split);
                 let (n, bad) = check(&p, &r, m, 37 + i as u64);
                 eprintln!("{name} screw {i}, unwidened: {n} points, {bad} wrong");
