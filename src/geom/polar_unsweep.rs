@@ -16,7 +16,11 @@
 //! that instead, and its sectors, side tests (the rest slab lies in the widened one) and outside
 //! arcs (the angles run continuously over [φ_lo, φ_hi], so an arc meeting a free outside interval
 //! is there at some pose, in the widened slab) stay sound. Without the widening points are
-//! certified that leave E (the tests' wrong variant).
+//! certified that leave E (the tests' wrong variant). A screw, whose shift moves with its
+//! angle, is cut into at most [`SCREW_PIECES`] sub-turns each advancing a whole number of
+//! slabs; the first one's region is computed (widened by its own advance only) and the screw's
+//! sectors are the intersection of its sectors turned back and shifted by each sub-turn's start
+//! (`screw_region`), much tighter than one slab widened by the whole advance.
 //!
 //! **Certificate.** The (ρ, w) half-plane is cut into closed bands [ρ0, ρ1] and open slabs
 //! (w0, w1). For one band × slab B, every triangle that crosses the open slab is clipped to the
