@@ -8,6 +8,20 @@
 //! shift: the faces of U that come from the start and end poses' faces of E across the turning
 //! direction (the long sides of a part swung about one end) cost nothing, whatever their slant.
 //!
+//! **Screws and turns about one line.** Where every pose is such a turn by φ plus a shift α
+//! along the axis, after a fixed map `rest` ([`PolarTurn`]: a screw, α = s · advance; a sequence
+//! or keyframes whose parts all turn about one line), a point x is taken at its rest coordinates
+//! rest(x), and every pose puts a point of the slab (w0, w1) into the *widened* slab
+//! (w0 + α_lo, w1 + α_hi) (α_lo ≤ 0 ≤ α_hi): the certificate below takes the triangles crossing
+//! that instead, and its sectors, side tests (the rest slab lies in the widened one) and outside
+//! arcs (the angles run continuously over [φ_lo, φ_hi], so an arc meeting a free outside interval
+//! is there at some pose, in the widened slab) stay sound. Without the widening points are
+//! certified that leave E (the tests' wrong variant). A screw, whose shift moves with its
+//! angle, is cut into at most [`SCREW_PIECES`] sub-turns each advancing a whole number of
+//! slabs; the first one's region is computed (widened by its own advance only) and the screw's
+//! sectors are the intersection of its sectors turned back and shifted by each sub-turn's start
+//! (`screw_region`), much tighter than one slab widened by the whole advance.
+//!
 //! **Certificate.** The (ρ, w) half-plane is cut into closed bands [ρ0, ρ1] and open slabs
 //! (w0, w1). For one band × slab B, every triangle that crosses the open slab is clipped to the
 //! closed slab and projected onto the (u, v) plane (a convex polygon P); the angles of P ∩ the
@@ -55,13 +69,18 @@
 
 use std::f64::consts::{PI, TAU};
 
-use glam::{DAffine3, DVec2, DVec3};
+use glam::{DAffine3, DMat3, DVec2, DVec3};
 use rayon::prelude::*;
 
 use crate::geom::Solid;
 use crate::geom::motion::Motion;
-use crate::geom::planar_motion::Frame;
+use crate::geom::planar_motion::{Frame, Move, PlanarMotion};
 use crate::geom::pmc::MeshSolid;
+
+/// The most sub-turns a screw's region is cut into ([`PolarUnsweep::region`]): each is
+/// certified with its slabs widened by its own advance (a whole number of slabs), and the
+/// screw's sectors are the intersection of theirs, turned and shifted into place.
+pub const SCREW_PIECES: usize = 8;
 
 /// A triangle in the rotation's frame, relative to the pivot, with its largest radius and w range.
 #[derive(Clone, Copy, Debug)]
@@ -183,50 +202,10 @@ impl PolarRegion {
             .into_par_iter()
             .map(|gi| {
                 let (bg, sg) = (gi % nb, gi / nb);
-                // The common angles, as sorted disjoint intervals within [0, 2π).
-                let mut common: Vec<(f64, f64)> = vec![(0.0, TAU)];
-                let mut member: Vec<(f64, f64)> = Vec::new();
-                let mut next: Vec<(f64, f64)> = Vec::new();
-                'all: for k in sg * g..((sg + 1) * g).min(self.slabs) {
-                    for b in bg * g..((bg + 1) * g).min(self.bands) {
-                        member.clear();
-                        for s in self.at(b, k) {
-                            push_wrapped(&mut member, s.t0, s.len);
-                        }
-                        member.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-                        intersect(&common, &member, &mut next);
-                        std::mem::swap(&mut common, &mut next);
-                        if common.is_empty() {
-                            break 'all;
-                        }
-                    }
-                }
-                // Back to sectors, joining an interval ending at 2π with one starting at 0.
-                let mut out = Vec::new();
-                let n = common.len();
-                let joined = n > 1 && common[0].0 <= 0.0 && common[n - 1].1 >= TAU;
-                for (j, &(a, b)) in common.iter().enumerate() {
-                    let (a, b) = if joined && j == 0 {
-                        continue;
-                    } else if joined && j == n - 1 {
-                        (a, b + common[0].1)
-                    } else {
-                        (a, b)
-                    };
-                    if b > a {
-                        out.push(Sector {
-                            t0: wrap_pi(a),
-                            len: if n == 1 && a <= 0.0 && b >= TAU {
-                                TAU
-                            } else {
-                                b - a
-                            },
-                            band: bg as u32,
-                            slab: sg as u32,
-                        });
-                    }
-                }
-                out
+                let members = (sg * g..((sg + 1) * g).min(self.slabs)).flat_map(|k| {
+                    (bg * g..((bg + 1) * g).min(self.bands)).map(move |b| (self.at(b, k), 0.0))
+                });
+                common_sectors(members, bg as u32, sg as u32)
             })
             .collect();
         let mut r = PolarRegion {
@@ -268,15 +247,148 @@ impl PolarRegion {
     }
 }
 
+/// A motion every pose of which is a turn about one fixed line, plus a shift along it, after a
+/// fixed rigid map: τ(s) = T(φ(s), α(s)) ∘ `rest`, with φ(s) running continuously over exactly
+/// [φ_lo, φ_lo + Θ] (Θ < 2π) and α(s) within `shift` ∋ 0 (T(0, 0) at s = 0 after `rest`, or
+/// `rest` = τ(0)). What the polar unsweep certifies.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PolarTurn {
+    /// The frame whose w axis is the line's direction.
+    pub frame: Frame,
+    /// A point of the line (world).
+    pub pivot: DVec3,
+    /// The fixed map before the turns.
+    pub rest: DAffine3,
+    /// The least angle turned.
+    pub phi_lo: f64,
+    /// The angle swept, in [0, 2π).
+    pub theta: f64,
+    /// The least and greatest shift along the line (w).
+    pub shift: (f64, f64),
+}
+
+impl PolarTurn {
+    /// The turn of `motion`, or `None` where it is not one (or sweeps a full turn or more):
+    /// - a rotation: `rest` the identity, φ over [from, to], no shift;
+    /// - a screw: the same, α over [0, advance] (α(s) = s · advance);
+    /// - a sequence or keyframes whose planar parts ([`PlanarMotion`]) all turn about one line
+    ///   (one frame, pivots within `tol` / 1000 of each other, no drift past that) or stand
+    ///   still: `rest` = τ(0), and each part's start pose, relative to it, a turn about the
+    ///   line (rotation entries within 1e-12, across-axis offset within `tol` / 1000); the
+    ///   parts' angles and shifts chained (each part starting where the previous ended, within
+    ///   1e-9 rad and `tol`), their union the range.
+    pub fn of(motion: &Motion, tol: f64) -> Option<PolarTurn> {
+        if let Some((axis, pivot, from, to, advance)) = motion.turn() {
+            let theta = (to - from).abs();
+            if !(theta < TAU && advance.is_finite()) {
+                return None;
+            }
+            return Some(PolarTurn {
+                frame: Frame::about(axis),
+                pivot,
+                rest: DAffine3::IDENTITY,
+                phi_lo: from.min(to),
+                theta,
+                shift: (advance.min(0.0), advance.max(0.0)),
+            });
+        }
+        if !matches!(motion, Motion::Sequence(_) | Motion::Keyframes(_)) {
+            return None;
+        }
+        let pm = PlanarMotion::new(motion, tol)?;
+        let [frame] = *pm.frames() else {
+            return None;
+        };
+        let fine = 1e-3 * tol;
+        let mut axis_uv: Option<DVec2> = None;
+        for p in pm.parts() {
+            match p.moves {
+                Move::Turn { pivot, .. } => {
+                    if p.drift > fine || axis_uv.is_some_and(|a| a.distance(pivot) > fine) {
+                        return None;
+                    }
+                    axis_uv.get_or_insert(pivot);
+                }
+                Move::Slide { d } if d.length() <= fine => {}
+                Move::Slide { .. } => return None,
+            }
+        }
+        let uv = axis_uv?;
+        let pivot = frame.rot.transpose() * DVec3::new(uv.x, uv.y, 0.0);
+        let w = frame.w();
+        let rest = pm.parts().first()?.start;
+        let rest_inv = rest.inverse();
+        let (mut lo, mut hi, mut a_lo, mut a_hi) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let (mut end_phi, mut end_alpha) = (0.0, 0.0);
+        for p in pm.parts() {
+            // The start pose relative to `rest`: a turn by φ about the line and a shift α.
+            let m = p.start * rest_inv;
+            let f = frame.rot * m.matrix3 * frame.rot.transpose();
+            let raw = f.x_axis.y.atan2(f.x_axis.x);
+            let (c, s) = (raw.cos(), raw.sin());
+            let ideal = DMat3::from_cols(
+                DVec3::new(c, s, 0.0),
+                DVec3::new(-s, c, 0.0),
+                DVec3::new(0.0, 0.0, 1.0),
+            );
+            let off = (f - ideal)
+                .to_cols_array()
+                .iter()
+                .fold(0.0f64, |a, v| a.max(v.abs()));
+            let d = m.transform_point3(pivot) - pivot;
+            let alpha = d.dot(w);
+            if !(off <= 1e-12 && (d - w * alpha).length() <= fine) {
+                return None;
+            }
+            // The angle's turn nearest to where the previous part ended.
+            let phi = raw + TAU * ((end_phi - raw) / TAU).round();
+            if (phi - end_phi).abs() > 1e-9 || (alpha - end_alpha).abs() > tol {
+                return None;
+            }
+            let (delta, advance) = match p.moves {
+                Move::Turn { delta, advance, .. } => (delta, advance),
+                Move::Slide { .. } => (0.0, 0.0),
+            };
+            (end_phi, end_alpha) = (phi + delta, alpha + advance);
+            lo = lo.min(phi.min(end_phi));
+            hi = hi.max(phi.max(end_phi));
+            a_lo = a_lo.min(alpha.min(end_alpha));
+            a_hi = a_hi.max(alpha.max(end_alpha));
+        }
+        let theta = hi - lo;
+        if !(theta < TAU && a_lo.is_finite() && a_hi.is_finite()) {
+            return None;
+        }
+        Some(PolarTurn {
+            frame,
+            pivot,
+            rest,
+            phi_lo: lo,
+            theta,
+            shift: (a_lo, a_hi),
+        })
+    }
+}
+
 /// The polar unsweep of one rotation against one envelope.
+#[derive(Clone)]
 pub struct PolarUnsweep<'a> {
     envelope: &'a MeshSolid,
     frame: Frame,
     pivot: DVec3,
+    /// The fixed map before the turns: a point x has rest coordinates `rest(x)`.
+    rest: DAffine3,
+    /// Its inverse.
+    rest_inv: DAffine3,
+    /// The frame's rows composed with `rest`'s rotation: a world direction in the frame.
+    rest_rot: DMat3,
     /// Lowest angle of the turn (the rotation turns by every angle in [phi_lo, phi_lo + theta]).
     phi_lo: f64,
     /// Angle turned, in [0, 2π).
     theta: f64,
+    /// The shifts along the axis, [lo, hi] ∋ 0 (a screw's advance): each slab's triangles are
+    /// those of the slab widened by them.
+    shift: (f64, f64),
     tris: Vec<PolarTri>,
     rho_max: f64,
     w_min: f64,
@@ -285,6 +397,11 @@ pub struct PolarUnsweep<'a> {
     start_inv: DAffine3,
     /// Whether [`PolarRegion::outside_sectors`] are kept.
     record_outside: bool,
+    /// Whether slabs are widened by the shifts (false only in the tests' wrong variant).
+    widen: bool,
+    /// A screw's (start angle, signed angle turned, signed advance), where the shift moves with
+    /// the angle: its region is the intersection of its sub-turns' ([`SCREW_PIECES`]).
+    screw: Option<(f64, f64, f64)>,
 }
 
 /// A free interval of one band × slab: [a, b] (b − a ≤ 2π; `full`: the whole ring) and its side
@@ -298,24 +415,13 @@ struct Free {
 }
 
 impl<'a> PolarUnsweep<'a> {
-    /// The unsweep of `motion` for `envelope`, where `motion` is a rotation turning by less than
-    /// a full turn (`None` otherwise); `eps`: the width by which bands are widened when looking
-    /// for triangles (a bound on rounding, e.g. 1e-9 of the envelope's size).
+    /// The unsweep of `motion` for `envelope`, where `motion` is a turn about one fixed line by
+    /// less than a full turn ([`PolarTurn::of`]; `None` otherwise); `eps`: the width by which
+    /// bands are widened when looking for triangles (a bound on rounding, e.g. 1e-9 of the
+    /// envelope's size).
     pub fn new(envelope: &'a MeshSolid, motion: &Motion, eps: f64) -> Option<Self> {
-        let Motion::Rotation {
-            axis,
-            pivot,
-            from,
-            to,
-        } = *motion
-        else {
-            return None;
-        };
-        let theta = (to - from).abs();
-        if theta.is_nan() || theta >= TAU {
-            return None;
-        }
-        let frame = Frame::about(axis);
+        let turn = PolarTurn::of(motion, eps)?;
+        let (frame, pivot) = (turn.frame, turn.pivot);
         let tris: Vec<PolarTri> = envelope
             .bvh()
             .tris
@@ -344,8 +450,12 @@ impl<'a> PolarUnsweep<'a> {
             envelope,
             frame,
             pivot,
-            phi_lo: from.min(to),
-            theta,
+            rest: turn.rest,
+            rest_inv: turn.rest.inverse(),
+            rest_rot: frame.rot * turn.rest.matrix3,
+            phi_lo: turn.phi_lo,
+            theta: turn.theta,
+            shift: turn.shift,
             tris,
             rho_max,
             w_min,
@@ -353,18 +463,31 @@ impl<'a> PolarUnsweep<'a> {
             eps,
             start_inv: motion.pose(0.0).inverse(),
             record_outside: false,
+            widen: true,
+            screw: match *motion {
+                Motion::Screw {
+                    from, to, advance, ..
+                } if advance != 0.0 => Some((from, to - from, advance)),
+                _ => None,
+            },
         })
     }
 
-    /// The frame coordinates (relative to the pivot) of the world point `x`.
+    /// The frame coordinates (relative to the pivot) of the world point `x` at rest (moved by
+    /// the fixed map before the turns).
     fn local(&self, x: DVec3) -> DVec3 {
-        self.frame.apply(x - self.pivot)
+        self.frame.apply(self.rest.transform_point3(x) - self.pivot)
     }
 
-    /// The world point of polar coordinates (ρ, θ, w).
+    /// The point of E's space of polar coordinates (ρ, θ, w) in the frame.
     fn world(&self, rho: f64, t: f64, w: f64) -> DVec3 {
         let l = DVec3::new(rho * t.cos(), rho * t.sin(), w);
         self.pivot + self.frame.rot.transpose() * l
+    }
+
+    /// The world point whose rest coordinates are (ρ, θ, w): where a sector's points are.
+    pub fn rest_point(&self, rho: f64, t: f64, w: f64) -> DVec3 {
+        self.rest_inv.transform_point3(self.world(rho, t, w))
     }
 
     /// A world box containing the sectors of any region: the envelope's box turned back from
@@ -389,10 +512,95 @@ impl<'a> PolarUnsweep<'a> {
     /// The certified sectors with bands of width at most `d_rho` and slabs of width at most
     /// `d_w`, over the envelope's range of radius and w.
     pub fn region(&self, d_rho: f64, d_w: f64) -> PolarRegion {
-        let nb = ((self.rho_max + self.eps) / d_rho).ceil().max(1.0) as usize;
+        if let Some((from, turn, advance)) = self.screw {
+            // Slabs per sub-turn's advance, so that at most SCREW_PIECES sub-turns cover it.
+            let m = (advance.abs() / (SCREW_PIECES as f64 * d_w))
+                .ceil()
+                .max(1.0) as usize;
+            let k = (advance.abs() / (m as f64 * d_w)).ceil() as usize;
+            if k >= 2 {
+                return self.screw_region(d_rho, (from, turn, advance), k, m);
+            }
+        }
         let ns = ((self.w_max - self.w_min) / d_w).ceil().max(1.0) as usize;
+        self.region_on(d_rho, (self.w_max - self.w_min) / ns as f64, ns, self.w_max)
+    }
+
+    /// A screw's region as the intersection of its `k` sub-turns', each advancing `m` slabs:
+    /// sub-turn j is T(j δ, j a) after sub-turn 0 (δ, a: a k-th of the turn and the advance), so
+    /// x ∈ U iff T(j δ, j a) x lies in sub-turn 0's unswept set U₀ for every j, and a sector of
+    /// U₀'s region in slab q + j m σ (σ the advance's sign) certifies, turned back by j δ, points
+    /// of slab q. The slabs are a whole fraction of a sub-turn's advance (no wider than asked)
+    /// and all of one width (the lattice ends past the envelope, w_min + ns d_w). Points proved
+    /// outside U₀ are outside U (its poses are U's), so U₀'s outside volume is kept.
+    fn screw_region(
+        &self,
+        d_rho: f64,
+        (from, turn, advance): (f64, f64, f64),
+        k: usize,
+        m: usize,
+    ) -> PolarRegion {
+        let d_w = advance.abs() / (k * m) as f64;
+        let ns = ((self.w_max - self.w_min) / d_w).ceil().max(1.0) as usize;
+        let (delta, a) = (turn / k as f64, advance / k as f64);
+        let mut sub = self.clone();
+        sub.screw = None;
+        sub.phi_lo = from.min(from + delta);
+        sub.theta = delta.abs();
+        // Padded by the rounding bound: the shift by j sub-turns is j m slabs up to rounding.
+        sub.shift = (a.min(0.0) - self.eps, a.max(0.0) + self.eps);
+        let r0 = sub.region_on(d_rho, d_w, ns, self.w_min + ns as f64 * d_w);
+        let step = (m as isize) * if advance < 0.0 { -1 } else { 1 };
+        let nb = r0.bands;
+        let per_slab: Vec<(Vec<Sector>, Vec<u32>)> = (0..ns)
+            .into_par_iter()
+            .map(|q| {
+                let mut chunk = Vec::new();
+                let mut st = Vec::with_capacity(nb + 1);
+                for b in 0..nb {
+                    st.push(chunk.len() as u32);
+                    let members = (0..k).map(|j| {
+                        let slab = q as isize + j as isize * step;
+                        let sectors = usize::try_from(slab)
+                            .ok()
+                            .filter(|&s| s < ns)
+                            .map_or(&[][..], |s| r0.at(b, s));
+                        (sectors, -(j as f64) * delta)
+                    });
+                    chunk.extend(common_sectors(members, b as u32, q as u32));
+                }
+                st.push(chunk.len() as u32);
+                (chunk, st)
+            })
+            .collect();
+        let mut r = PolarRegion {
+            outside: r0.outside,
+            outside_sectors: r0.outside_sectors.clone(),
+            band_slabs: r0.band_slabs,
+            clips: r0.clips,
+            side_tests: r0.side_tests,
+            bands: nb,
+            slabs: ns,
+            d_rho: r0.d_rho,
+            d_w,
+            w_min: r0.w_min,
+            rho_end: r0.rho_end,
+            w_end: r0.w_end,
+            ..PolarRegion::default()
+        };
+        for (chunk, st) in per_slab {
+            r.chunks.push(chunk);
+            r.starts.push(st);
+        }
+        r.volume = r.sectors().map(|s| r.volume_of(s)).sum();
+        r
+    }
+
+    /// [`PolarUnsweep::region`] on `ns` slabs of width `d_w` from the envelope's least w, the
+    /// last ending at `w_end`.
+    fn region_on(&self, d_rho: f64, d_w: f64, ns: usize, w_end: f64) -> PolarRegion {
+        let nb = ((self.rho_max + self.eps) / d_rho).ceil().max(1.0) as usize;
         let d_rho = (self.rho_max + self.eps) / nb as f64;
-        let d_w = (self.w_max - self.w_min) / ns as f64;
         let rho_at = |i: usize| {
             if i == nb {
                 self.rho_max + self.eps
@@ -402,7 +610,7 @@ impl<'a> PolarUnsweep<'a> {
         };
         let w_at = |k: usize| {
             if k == ns {
-                self.w_max
+                w_end
             } else {
                 self.w_min + k as f64 * d_w
             }
@@ -413,9 +621,13 @@ impl<'a> PolarUnsweep<'a> {
         let nbw = ns.div_ceil(BIN);
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbw];
         let idx = |x: f64, n: usize| ((x.floor().max(0.0) as usize) / BIN).min(n - 1);
+        // A slab's triangles are those crossing it widened by the shifts (a screw's advance):
+        // every pose puts its points' w there. A triangle is binned by the rest w of the slabs
+        // whose widened slab it may cross.
+        let (s_lo, s_hi) = if self.widen { self.shift } else { (0.0, 0.0) };
         for (i, t) in self.tris.iter().enumerate() {
-            let k0 = idx((t.w_lo - self.w_min) / d_w - 0.5, nbw);
-            let k1 = idx((t.w_hi - self.w_min) / d_w + 0.5, nbw);
+            let k0 = idx((t.w_lo - s_hi - self.w_min) / d_w - 0.5, nbw);
+            let k1 = idx((t.w_hi - s_lo - self.w_min) / d_w + 0.5, nbw);
             for bin in &mut bins[k0..=k1] {
                 bin.push(i as u32);
             }
@@ -424,6 +636,8 @@ impl<'a> PolarUnsweep<'a> {
             .into_par_iter()
             .map(|k| {
                 let (w0, w1) = (w_at(k), w_at(k + 1));
+                // The swept slab: the open (w0 + lo, w1 + hi), which holds the rest slab.
+                let (c0, c1) = (w0 + s_lo, w1 + s_hi);
                 let mut out = PolarRegion::default();
                 let mut prev: Vec<Free> = Vec::new();
                 // The blocked intervals (band, lo, hi), and per band whether every
@@ -437,10 +651,10 @@ impl<'a> PolarUnsweep<'a> {
                 // Each triangle crossing the open slab, clipped once, into the bands it meets.
                 for &ti in &bins[k / BIN] {
                     let t = &self.tris[ti as usize];
-                    if !(t.w_lo < w1 && t.w_hi > w0) {
+                    if !(t.w_lo < c1 && t.w_hi > c0) {
                         continue;
                     }
-                    clip_to_slab(&t.p, w0, w1, &mut poly);
+                    clip_to_slab(&t.p, c0, c1, &mut poly);
                     if poly.is_empty() {
                         continue;
                     }
@@ -533,7 +747,7 @@ impl<'a> PolarUnsweep<'a> {
             d_w,
             w_min: self.w_min,
             rho_end: self.rho_max + self.eps,
-            w_end: self.w_max,
+            w_end,
             ..PolarRegion::default()
         };
         for r in per_slab {
@@ -585,7 +799,9 @@ impl<'a> PolarUnsweep<'a> {
                 if k & 2 == 0 { lo.y } else { hi.y },
                 if k & 4 == 0 { w0 } else { w1 },
             );
-            let p = self.pivot + self.frame.rot.transpose() * l;
+            let p = self
+                .rest_inv
+                .transform_point3(self.pivot + self.frame.rot.transpose() * l);
             wlo = wlo.min(p);
             whi = whi.max(p);
         }
@@ -617,7 +833,7 @@ impl<'a> PolarUnsweep<'a> {
             return false;
         }
         let l = self.local(c);
-        let m = self.frame.rot;
+        let m = self.rest_rot;
         let hw = (0..3).map(|j| m.row(2)[j].abs() * h[j]).sum::<f64>();
         let r = h.length() + self.eps;
         let rho_c = l.truncate().length();
@@ -1031,6 +1247,58 @@ fn turn_from(t0: f64, t: f64) -> f64 {
     }
 }
 
+/// The angles that every member's sectors hold, each member's turned by its angle (the
+/// intersection of their unions), as sectors of band `band` and slab `slab`; none where a member
+/// has none.
+fn common_sectors<'s>(
+    members: impl Iterator<Item = (&'s [Sector], f64)>,
+    band: u32,
+    slab: u32,
+) -> Vec<Sector> {
+    // The common angles, as sorted disjoint intervals within [0, 2π).
+    let mut common: Vec<(f64, f64)> = vec![(0.0, TAU)];
+    let mut member: Vec<(f64, f64)> = Vec::new();
+    let mut next: Vec<(f64, f64)> = Vec::new();
+    for (sectors, turn) in members {
+        member.clear();
+        for s in sectors {
+            push_wrapped(&mut member, s.t0 + turn, s.len);
+        }
+        member.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        intersect(&common, &member, &mut next);
+        std::mem::swap(&mut common, &mut next);
+        if common.is_empty() {
+            return Vec::new();
+        }
+    }
+    // Back to sectors, joining an interval ending at 2π with one starting at 0.
+    let mut out = Vec::new();
+    let n = common.len();
+    let joined = n > 1 && common[0].0 <= 0.0 && common[n - 1].1 >= TAU;
+    for (j, &(a, b)) in common.iter().enumerate() {
+        let (a, b) = if joined && j == 0 {
+            continue;
+        } else if joined && j == n - 1 {
+            (a, b + common[0].1)
+        } else {
+            (a, b)
+        };
+        if b > a {
+            out.push(Sector {
+                t0: wrap_pi(a),
+                len: if n == 1 && a <= 0.0 && b >= TAU {
+                    TAU
+                } else {
+                    b - a
+                },
+                band,
+                slab,
+            });
+        }
+    }
+    out
+}
+
 /// Push the angles [t0, t0 + len] (len ≥ 2π: all of them) as intervals within [0, 2π].
 fn push_wrapped(out: &mut Vec<(f64, f64)>, t0: f64, len: f64) {
     if len >= TAU {
@@ -1222,9 +1490,165 @@ mod tests {
         }
     }
 
-    /// The exact reference: the point starts inside and its arc never meets the surface.
+    /// The reference: the point starts inside and its trajectory never meets the surface (the
+    /// exact test where the motion has one, else inside at 1500 evenly spaced poses).
     fn stays(solid: &MeshSolid, m: &Motion, x: DVec3) -> bool {
+        if !crate::geom::trajectory::has_exact_test(m) {
+            return (0..=1500)
+                .all(|i| solid.contains(m.pose(f64::from(i) / 1500.0).transform_point3(x)));
+        }
         solid.contains(m.pose(0.0).transform_point3(x)) && !trajectory_meets_surface(solid, m, x)
+    }
+
+    /// Screws, and sequences and keyframes turning about one line (a sequence's parts with
+    /// pivots apart along it), about the solid's centre.
+    fn screws(solid: &MeshSolid) -> Vec<Motion> {
+        let b = solid.bounds();
+        let c = 0.5 * (b.min + b.max);
+        let size = b.size().max_element();
+        let a = DVec3::new(0.35, -0.45, 0.82).normalize();
+        // Keys x ↦ q x + c + along a: relative to the first, turns about the line through c
+        // (the lerped translation moves along it only).
+        let key = |phi: f64, along: f64| {
+            let q = glam::DQuat::from_axis_angle(a, phi.to_radians());
+            DAffine3::from_rotation_translation(q, c + a * along)
+        };
+        vec![
+            Motion::screw_deg(a, c, 0.0, 20.0, 0.04 * size).expect("motion"),
+            Motion::screw_deg(
+                DVec3::Z,
+                DVec3::new(b.max.x, c.y, 0.0),
+                5.0,
+                -30.0,
+                -0.03 * size,
+            )
+            .expect("motion"),
+            Motion::Sequence(vec![
+                Motion::rotation_deg(a, c, 0.0, 12.0).expect("motion"),
+                Motion::screw_deg(a, c + 0.3 * size * a, 4.0, -10.0, 0.02 * size).expect("motion"),
+            ]),
+            Motion::keyframes(vec![
+                key(0.0, 0.0),
+                key(10.0, 0.01 * size),
+                key(18.0, 0.03 * size),
+            ])
+            .expect("motion"),
+        ]
+    }
+
+    #[test]
+    fn every_pose_of_a_polar_turn_is_a_turn_about_its_line_within_its_ranges() {
+        // 2000 poses of each motion, against its PolarTurn: τ(s) rest⁻¹ is a turn about the line by an angle in [φ_lo, φ_lo + Θ] and a shift in the shift range, the
+        // ends of both reached (within a sampling step).
+        let e = solid("bracket.obj");
+        let tol = 1e-9 * e.bounds().size().max_element();
+        let mut all = motions(&e);
+        all.extend(screws(&e));
+        for m in &all {
+            let t = PolarTurn::of(m, tol).expect("a turn about one line");
+            let w = t.frame.w();
+            let inv = t.rest.inverse();
+            let (mut lo, mut hi, mut a_lo, mut a_hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+            for i in 0..=2000 {
+                let r = m.pose(f64::from(i) / 2000.0) * inv;
+                // Points of the line move along it only; others turn about it.
+                let d = r.transform_point3(t.pivot) - t.pivot;
+                let alpha = d.dot(w);
+                assert!((d - w * alpha).length() < 1e-9, "{m}: off the line");
+                let u = t.frame.rot.row(0);
+                let ru = t.frame.rot * r.transform_vector3(u);
+                assert!(ru.z.abs() < 1e-9, "{m}: not about the line");
+                let raw = ru.y.atan2(ru.x);
+                let phi = raw + TAU * ((t.phi_lo + 0.5 * t.theta - raw) / TAU).round();
+                assert!(
+                    phi >= t.phi_lo - 1e-9 && phi <= t.phi_lo + t.theta + 1e-9,
+                    "{m}: angle {phi} out of [{}, +{}]",
+                    t.phi_lo,
+                    t.theta
+                );
+                assert!(
+                    alpha >= t.shift.0 - 1e-9 && alpha <= t.shift.1 + 1e-9,
+                    "{m}: shift"
+                );
+                (lo, hi, a_lo, a_hi) = (lo.min(phi), hi.max(phi), a_lo.min(alpha), a_hi.max(alpha));
+            }
+            let step = 2.0 * t.theta / 2000.0 + 1e-9;
+            assert!(
+                lo - t.phi_lo < step && t.phi_lo + t.theta - hi < step,
+                "{m}: range"
+            );
+            let astep = 2.0 * (t.shift.1 - t.shift.0) / 2000.0 + 1e-9;
+            assert!(
+                a_lo - t.shift.0 < astep && t.shift.1 - a_hi < astep,
+                "{m}: shifts"
+            );
+        }
+        // Not one line: two axes, a screw then a translation, keyframes that turn while they
+        // move across their axis, a full turn.
+        let b = e.bounds();
+        let c = 0.5 * (b.min + b.max);
+        let a = DVec3::new(0.35, -0.45, 0.82).normalize();
+        for m in [
+            Motion::Sequence(vec![
+                Motion::rotation_deg(a, c, 0.0, 10.0).expect("motion"),
+                Motion::rotation_deg(DVec3::Z, c, 0.0, 10.0).expect("motion"),
+            ]),
+            Motion::Sequence(vec![
+                Motion::rotation_deg(a, c, 0.0, 10.0).expect("motion"),
+                Motion::rotation_deg(a, c + DVec3::X, 0.0, 10.0).expect("motion"),
+            ]),
+            Motion::Sequence(vec![
+                Motion::screw_deg(a, c, 0.0, 10.0, 1.0).expect("motion"),
+                Motion::translation(vec![DVec3::ZERO, DVec3::X]).expect("motion"),
+            ]),
+            Motion::keyframes(vec![
+                DAffine3::IDENTITY,
+                DAffine3::from_rotation_translation(glam::DQuat::from_rotation_z(0.3), DVec3::X),
+            ])
+            .expect("motion"),
+            Motion::rotation_deg(a, c, 0.0, 360.0).expect("motion"),
+            Motion::Sequence(vec![
+                Motion::rotation_deg(a, c, 0.0, 200.0).expect("motion"),
+                Motion::rotation_deg(a, c, 0.0, 170.0).expect("motion"),
+            ]),
+        ] {
+            assert_eq!(PolarTurn::of(&m, tol), None, "{m}");
+        }
+    }
+
+    #[test]
+    fn every_sampled_point_of_a_screws_sectors_stays_inside_and_unwidened_slabs_are_caught() {
+        // Screws and turns about one line with shifts: sampled points of the sectors stay
+        // inside at 1500 poses. The wrong method, slabs not widened by the shifts (as if the
+        // part did not advance), certifies points that leave.
+        for (name, split) in [("bracket.obj", 0.5), ("latch.obj", 0.5)] {
+            let e = solid(name);
+            let tol = 1e-9 * e.bounds().size().max_element();
+            for (i, m) in screws(&e).iter().enumerate() {
+                let mut p = PolarUnsweep::new(&e, m, tol).expect("a turn about one line");
+                let r = p.region(split, split);
+                // The screws (the first two) are cut into sub-turns: their slabs divide the
+                // advance.
+                if let Some((_, _, adv)) = p.screw {
+                    let q = adv.abs() / r.d_w;
+                    assert!(
+                        (q - q.round()).abs() < 1e-6 && q > 1.5,
+                        "{name} motion {i}: {q}"
+                    );
+                }
+                assert_eq!(p.screw.is_some(), i < 2, "{name} motion {i}");
+                let (n, bad) = check(&p, &r, m, 31 + i as u64);
+                eprintln!("{name} screw {i}: {n} points, {bad} wrong");
+                assert!(r.volume > 0.0 && n > 1_000, "{name} motion {i}: {n} points");
+                assert_eq!(bad, 0, "{name} motion {i}: {bad} of {n} points leave E");
+                assert!(p.shift.1 - p.shift.0 > 0.0, "{name} motion {i} shifts");
+                p.widen = false;
+                let r = p.region(split, split);
+                let (n, bad) = check(&p, &r, m, 37 + i as u64);
+                eprintln!("{name} screw {i}, unwidened: {n} points, {bad} wrong");
+                assert!(bad > n / 200, "{name} motion {i}: only {bad} of {n} caught");
+            }
+        }
     }
 
     /// Points of `region`'s sectors (the 8 corners of each sampled sector, 1e-9 of it inside,
@@ -1232,7 +1656,13 @@ mod tests {
     fn check(p: &PolarUnsweep, region: &PolarRegion, m: &Motion, seed: u64) -> (usize, usize) {
         let mut rng = Rng(seed);
         let (mut n, mut bad) = (0, 0);
-        let step = (region.sector_count() / 3000).max(1);
+        // Fewer sectors where the reference samples poses (it costs 1500 point tests).
+        let most = if crate::geom::trajectory::has_exact_test(m) {
+            3000
+        } else {
+            300
+        };
+        let step = (region.sector_count() / most).max(1);
         for s in region.sectors().step_by(step) {
             let e = 1e-9;
             let mut pts = Vec::new();
@@ -1248,7 +1678,7 @@ mod tests {
                 let rho = rho0 + a * (rho1 - rho0);
                 let t = s.t0 + b * s.len;
                 let w = w0 + c * (w1 - w0);
-                let x = p.world(rho, t, w);
+                let x = p.rest_point(rho, t, w);
                 n += 1;
                 if !stays(p.envelope, m, x) {
                     bad += 1;

@@ -21,8 +21,10 @@
 //! motion is planar about one grid axis, a box whose reach holds only faces parallel to the axis
 //! is not halved along it; otherwise boxes are halved along every axis.
 //!
-//! Every rotation by less than a full turn on a 3D grid goes through the polar unsweep instead
-//! ([`PolarUnsweep`], [`Certifier::standard`] with [`POLAR_SPLIT`]), and no octree runs: the
+//! Every rotation or screw by less than a full turn, and every sequence or keyframes turning
+//! about one fixed line ([`PolarTurn`]), on a 3D grid goes through the polar unsweep instead
+//! ([`PolarUnsweep`], [`Certifier::standard`] with [`POLAR_SPLIT`]; the slabs widened by the
+//! shifts along the axis), and no octree runs: the
 //! region of [`POLAR_SPLIT`] bands and slabs per cell edge is grouped ([`POLAR_GROUP`] × that,
 //! a group's sectors being the angles all its members' sectors hold, so they lie in the fine
 //! ones; then groups of a whole cell); blocks of [`POLAR_BLOCK`]³ cells the whole-cell groups
@@ -67,7 +69,7 @@ use crate::geom::motion::Motion;
 use crate::geom::planar_motion::PlanarMotion;
 use crate::geom::planar_sweep::{Near, SlabSweep, Sweep as SlabVerdict};
 use crate::geom::pmc::MeshSolid;
-use crate::geom::polar_unsweep::PolarUnsweep;
+use crate::geom::polar_unsweep::{PolarTurn, PolarUnsweep};
 use crate::geom::trajectory::{ball_sweep_clear, has_exact_test, trajectory_meets_surface};
 use crate::geom::{GridSpec, Solid};
 use crate::prune::ball_cover::{BallCover, Cover, Samples};
@@ -305,10 +307,7 @@ impl<'a> Certifier<'a> {
     /// building the test: the `test` that [`Certifier::classify`] reports.
     pub fn test_for(envelope: &MeshSolid, motion: &Motion, planar: bool) -> &'static str {
         let tol = 1e-9 * envelope.bounds().size().max_element();
-        if !planar
-            && let Motion::Rotation { from, to, .. } = *motion
-            && (to - from).abs() < std::f64::consts::TAU
-        {
+        if !planar && PolarTurn::of(motion, tol).is_some() {
             return "swept_slab_polar";
         }
         match PlanarMotion::new(motion, tol) {
