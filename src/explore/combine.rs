@@ -3,10 +3,22 @@
 //! T̂ = 𝒯_J / max|𝒯_J| + Σ_augment w_i(v) F_i / max|F_i| + Σ_penalty w_j(v) g_j, the maxima over
 //! the start set, then every filter in order. 𝒯_J is the per-element compliance sensitivity
 //! (weighted over load cases, [`crate::explore::tsf::element_tsf`]); larger means "keep".
+//!
+//! On several ranks ([`sensitivity_on`]) without terms and filters, each rank computes T̂ on its
+//! share of the elements only ([`Local`]: its owned elements and three layers of neighbours),
+//! element by element with the whole-box arithmetic, the maximum reduced over the ranks (exact):
+//! the bits of one process there. Terms (their values and fields are sums over every element)
+//! and filters (extrusion columns, mirror pairs and the feature-size halo reach across the
+//! ranks' pieces) need the whole field: with any of them every rank computes the whole field
+//! from the whole displacement it holds (the solver all-gathers it), as one process does, and
+//! the tracer then reads its share of it; the result is the same field, at one process's cost.
+
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::explore::filter::Filter;
 use crate::explore::front::TermPoint;
+use crate::explore::local::Local;
 use crate::explore::start::Roles;
 use crate::explore::term::{DesignState, Term, TermRole};
 use crate::explore::tsf;
@@ -50,6 +62,56 @@ pub struct Analysed<'a> {
     pub volume_fraction: f64,
     /// The ranks analysing the design together (the terms' own solves go through them).
     pub comm: &'a dyn crate::dist::Communicator,
+}
+
+/// [`sensitivity`] on this rank's share `local` of the elements (see the module doc): the
+/// field is exact on [`Local::sensitivity_elems`] (zero elsewhere) when there are no terms and
+/// no filters, and whole otherwise; the term values are the whole design's either way.
+pub fn sensitivity_on(
+    a: &Analysed,
+    local: &Local,
+    terms: &mut [Box<dyn Term>],
+    filters: &[Box<dyn Filter>],
+) -> Result<Sensitivity> {
+    if local.is_whole() || !terms.is_empty() || !filters.is_empty() {
+        return sensitivity(a, terms, filters);
+    }
+    let model = a.model;
+    let elems = local.sensitivity_elems();
+    let cases: Vec<&[f64]> = a
+        .solution
+        .cases
+        .iter()
+        .map(|c| c.displacement.as_slice())
+        .collect();
+    let vals: Vec<f64> = elems
+        .par_iter()
+        .map(|&e| tsf::element_tsf_at(model, a.scale, &cases, a.weights, e))
+        .collect();
+    let mut field = vec![0.0; model.lattice.num_elems()];
+    elems.iter().zip(vals).for_each(|(&e, v)| field[e] = v);
+    let m = local.max_abs_start(a.comm, &field, a.roles);
+    elems.iter().for_each(|&e| field[e] /= m);
+    // The first element (in box order) that is not finite, over every rank's owned ones.
+    let bad = local
+        .owned()
+        .iter()
+        .copied()
+        .find(|&e| !field[e].is_finite())
+        .map_or(u64::MAX, |e| e as u64);
+    let mut first = [bad];
+    a.comm.allreduce_u64(&mut first, crate::dist::Reduce::Min);
+    if first[0] != u64::MAX {
+        let e = first[0] as usize;
+        return Err(Error::Numerical(format!(
+            "the sensitivity of element {e} (cell {:?}) is not finite",
+            model.lattice.elem_coords(e)
+        )));
+    }
+    Ok(Sensitivity {
+        field,
+        terms: Vec::new(),
+    })
 }
 
 /// Compute T̂ for a design.

@@ -39,6 +39,7 @@ pub mod connect;
 pub mod filter;
 pub mod filters;
 pub mod front;
+pub mod local;
 pub mod settings;
 pub mod smooth;
 pub mod start;

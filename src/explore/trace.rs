@@ -30,12 +30,18 @@
 //! decaying share makes the design, and so the compliance, settle.
 //!
 //! On several ranks ([`trace_on`]) every FE solve (and a term's adjoint solve) is distributed
-//! over them where the sparse solve is ([`crate::fea::solve::distributes`]); the rest of the
-//! loop (sensitivity, smoothing, threshold, connectivity, the step control) runs on every rank,
-//! replicated, from the same inputs. Its parallel sums may round differently with the thread
-//! schedule, so after each threshold every rank takes rank 0's design, and after each solve
-//! rank 0's compliance ([`crate::dist::Communicator::broadcast_f64`]): every decision of the
-//! loop is then taken from the same bits on every rank, and the trace is rank 0's.
+//! over them where the sparse solve is ([`crate::fea::solve::distributes`]). The sensitivity
+//! (without terms and filters), the smoothing and the level set are split too: each rank works
+//! on the elements it owns in the solver's split and the layers of neighbours they read
+//! ([`crate::explore::local`]), with one process's arithmetic there; τ is a global bisection on
+//! reduced counts and a distributed radix selection ([`LevelSet::find_on`]), and the design is
+//! all-gathered from the ranks' cells ([`LevelSet::density_on`]), so every rank holds the same
+//! design, the bits of one process. Connectivity, the floating-material clean-up and the step
+//! control run on every rank on that gathered design (a gather of the fine label map, not a
+//! distributed union-find). The compliance sums the solver's per-case values, which may round
+//! with the thread schedule, so after each solve every rank takes rank 0's
+//! ([`crate::dist::Communicator::broadcast_f64`]): every decision of the loop is then taken
+//! from the same bits on every rank, and the trace is rank 0's.
 
 use std::time::Instant;
 
@@ -44,12 +50,12 @@ use rayon::prelude::*;
 use crate::cancel::{self, Flow};
 use crate::dist::{Communicator, Serial};
 use crate::error::{Error, Result};
-use crate::explore::combine::{Analysed, Sensitivity, sensitivity};
+use crate::explore::combine::{Analysed, Sensitivity, sensitivity_on};
 use crate::explore::connect::{clear_floating, disconnected_load};
 use crate::explore::filter::Filter;
 use crate::explore::front::{Design, FrontPoint, ParetoFront, StopReason, Undelivered};
+use crate::explore::local::Local;
 use crate::explore::settings::Settings;
-use crate::explore::smooth;
 use crate::explore::start::{Roles, Start};
 use crate::explore::term::Term;
 use crate::explore::threshold::LevelSet;
@@ -338,7 +344,9 @@ impl Current {
         Design {
             volume_fraction: self.vf,
             density: self.density.clone(),
-            nodal_field: self.nodal.clone(),
+            nodal_field: t
+                .local
+                .whole_nodal(t.comm, &t.model.lattice, &self.field, &self.nodal),
             tau: self.tau,
             start: t.roles.start.clone(),
             frozen: t.roles.frozen.clone(),
@@ -359,6 +367,10 @@ struct Tracer<'a> {
     solver: std::cell::RefCell<Solver<'a>>,
     settings: &'a Settings,
     roles: Roles,
+    /// This rank's share of the elements (the whole box on one rank).
+    local: Local,
+    /// Frozen elements in all.
+    frozen_count: usize,
     weights: Vec<f64>,
     /// Start-set size in elements.
     start_count: f64,
@@ -401,7 +413,11 @@ impl<'a> Tracer<'a> {
             }
         }
         landmarks.sort_by(|a, b| b.total_cmp(a));
+        let local = Local::new(comm, model, &roles);
+        let frozen_count = roles.frozen.iter().filter(|&&f| f).count();
         Ok(Tracer {
+            local,
+            frozen_count,
             model,
             comm,
             solver: std::cell::RefCell::new(Solver::on(model, comm)),
@@ -500,11 +516,13 @@ impl<'a> Tracer<'a> {
         let (solution, compliance) = self.solve(&density, None, self.tolerance())?;
         let sens = self.sensitivity(&density, &solution, 1.0, terms, filters)?;
         let lat = &self.model.lattice;
-        let mut field = sens.field.clone();
+        let mut field = vec![0.0; lat.num_elems()];
         let mut nodal = vec![0.0; lat.num_nodes()];
-        smooth::smooth(lat, &mut field, &mut nodal);
-        smooth::to_nodes(lat, &field, &mut nodal);
-        let tau = self.start_nodes_min(&nodal);
+        self.local.smooth(lat, &sens.field, &mut field, &mut nodal);
+        self.local.to_nodes(lat, &field, &mut nodal);
+        let tau = self
+            .local
+            .start_nodes_min(self.comm, lat, &nodal, &self.roles);
         observer(&self.progress(Event::Start, 1.0, 0.0, 0, compliance))?;
         let max_displacement = self.max_displacement(&density, &solution);
         Ok(Current {
@@ -571,29 +589,33 @@ impl<'a> Tracer<'a> {
         let target_elems = target * self.start_count;
         let mut result = Err(Failure::NotConverged(s.max_inner_iterations));
         for it in 1..=s.max_inner_iterations {
-            smoothed.copy_from_slice(&sens.field);
-            smooth::smooth(lat, &mut smoothed, &mut nodal);
+            self.local
+                .smooth(lat, &sens.field, &mut smoothed, &mut nodal);
             // Half old, half new; past `relax_after` iterations the new share decays by 0.8 per
             // iteration, so that a loop caught in a cycle settles instead of oscillating.
             let alpha = 0.5 * 0.8f64.powi(it.saturating_sub(s.relax_after) as i32);
-            field
-                .par_iter_mut()
-                .zip(&smoothed)
-                .for_each(|(f, g)| *f += alpha * (g - *f));
-            smooth::to_nodes(lat, &field, &mut nodal);
-            let ls = LevelSet::new(
-                lat,
-                &nodal,
-                &self.roles.active,
-                &self.roles.frozen,
-                s.subsamples,
-            );
-            let mut tau = [ls.find(target_elems)?];
-            let mut density = ls.density(tau[0], &self.roles.frozen);
-            // Every rank goes on from rank 0's design (see the module doc).
-            self.comm.broadcast_f64(&mut tau);
-            self.comm.broadcast_f64(&mut density);
-            let tau = tau[0];
+            self.local.relax(&mut field, &smoothed, alpha);
+            self.local.to_nodes(lat, &field, &mut nodal);
+            let ls = if self.local.is_whole() {
+                LevelSet::new(
+                    lat,
+                    &nodal,
+                    &self.roles.active,
+                    &self.roles.frozen,
+                    s.subsamples,
+                )
+            } else {
+                LevelSet::from_elems(
+                    lat,
+                    &nodal,
+                    self.local.level_cells(),
+                    self.frozen_count,
+                    s.subsamples,
+                )
+            };
+            // τ and the design are the same bits on every rank (see the module doc).
+            let tau = ls.find_on(self.comm, target_elems)?;
+            let mut density = ls.density_on(self.comm, tau, &self.roles.frozen);
             if s.check_connectivity
                 && let Some(l) = disconnected_load(lat, &self.roles, &density)
             {
@@ -742,7 +764,7 @@ impl<'a> Tracer<'a> {
             volume_fraction: vf,
             comm: self.comm,
         };
-        sensitivity(&a, terms, filters)
+        sensitivity_on(&a, &self.local, terms, filters)
     }
 
     /// Largest nodal displacement over nodes of elements with fraction ≥ ½, over all cases.
@@ -769,20 +791,6 @@ impl<'a> Tracer<'a> {
                     .reduce(|| 0.0, f64::max)
             })
             .fold(0.0, f64::max)
-    }
-
-    /// Smallest nodal value over the start set's nodes (the level that keeps all of it).
-    fn start_nodes_min(&self, nodal: &[f64]) -> f64 {
-        let lat = &self.model.lattice;
-        let nn = lat.nodes_per_elem();
-        (0..lat.num_elems())
-            .filter(|&e| self.roles.start[e])
-            .flat_map(|e| {
-                let [i, j, k] = lat.elem_coords(e);
-                lat.elem_nodes(i, j, k)[..nn].to_vec()
-            })
-            .map(|n| nodal[n])
-            .fold(f64::INFINITY, f64::min)
     }
 
     /// The next target below `vf`: `vf − step`, but not past a landmark or the frozen volume.

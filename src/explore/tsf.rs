@@ -115,6 +115,28 @@ pub fn element_tsf(
     });
 }
 
+/// The compliance sensitivity of element `e` alone, from the displacements of the load cases
+/// (`cases[c]`, box dofs) and their `weights`: [`element_tsf`]'s value at `e`, the same
+/// arithmetic (the stress of [`crate::fea::element_stress`], the same sum), so the same bits.
+/// The tracer's distributed sensitivity computes its rank's elements with it.
+pub fn element_tsf_at(
+    model: &Model,
+    scale: &[f64],
+    cases: &[&[f64]],
+    weights: &[f64],
+    e: usize,
+) -> f64 {
+    let nv = model.element.nv;
+    let mat = model.material;
+    let mut sigma = [0.0; 6];
+    let mut sum = 0.0;
+    for (u, &w) in cases.iter().zip(weights) {
+        crate::fea::element_stress(model, scale, u, e, &mut sigma[..nv]);
+        sum += w * point(&mat, &sigma[..nv]);
+    }
+    sum / scale[e]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -44,5 +44,5 @@ pub use element::{Element, Material, Plane};
 pub use lattice::Lattice;
 pub use model::{Layout, Method, Model, SolverOptions};
 pub use multigrid::MultigridOptions;
-pub use post::{ElementFields, element_fields, element_stresses, reactions};
+pub use post::{ElementFields, element_fields, element_stress, element_stresses, reactions};
 pub use solve::{CaseSolution, Solution, Solver, solve, solve_with};

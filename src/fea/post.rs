@@ -349,27 +349,36 @@ pub fn max_solid_displacement(model: &Model, scale: &[f64], u: &[f64]) -> f64 {
 /// tensor components τ, not engineering strains), multiplied by the element's scale.
 pub fn element_stresses(model: &Model, scale: &[f64], u: &[f64]) -> Vec<f64> {
     let lat = model.lattice;
+    let nv = model.element.nv;
+    let mut out = vec![0.0; lat.num_elems() * nv];
+    out.par_chunks_mut(nv)
+        .enumerate()
+        .for_each(|(e, s)| element_stress(model, scale, u, e, s));
+    out
+}
+
+/// The element-centre stress of element `e` alone into `out` (its `nv` Voigt components), as
+/// [`element_stresses`] computes it (the same arithmetic, so the same bits): for the tracer's
+/// distributed sensitivity, which needs the elements of one rank only.
+pub fn element_stress(model: &Model, scale: &[f64], u: &[f64], e: usize, out: &mut [f64]) {
+    let lat = model.lattice;
     let el = &model.element;
     let (d, nn, nv, ndof) = (lat.dim, lat.nodes_per_elem(), el.nv, el.ndof);
-    let mut out = vec![0.0; lat.num_elems() * nv];
-    out.par_chunks_mut(nv).enumerate().for_each(|(e, s)| {
-        let [i, j, k] = lat.elem_coords(e);
-        let en = lat.elem_nodes(i, j, k);
-        let mut ue = [0.0; 24];
-        for l in 0..nn {
-            for a in 0..d {
-                ue[d * l + a] = u[d * en[l] + a];
-            }
+    let [i, j, k] = lat.elem_coords(e);
+    let en = lat.elem_nodes(i, j, k);
+    let mut ue = [0.0; 24];
+    for l in 0..nn {
+        for a in 0..d {
+            ue[d * l + a] = u[d * en[l] + a];
         }
-        let mut eps = [0.0; 6];
-        for (r, er) in eps.iter_mut().enumerate().take(nv) {
-            let row = &el.b_center[r * ndof..(r + 1) * ndof];
-            *er = row.iter().zip(&ue[..ndof]).map(|(b, x)| b * x).sum();
-        }
-        for (r, sr) in s.iter_mut().enumerate() {
-            let row = &el.constitutive[r * nv..(r + 1) * nv];
-            *sr = scale[e] * row.iter().zip(&eps[..nv]).map(|(c, x)| c * x).sum::<f64>();
-        }
-    });
-    out
+    }
+    let mut eps = [0.0; 6];
+    for (r, er) in eps.iter_mut().enumerate().take(nv) {
+        let row = &el.b_center[r * ndof..(r + 1) * ndof];
+        *er = row.iter().zip(&ue[..ndof]).map(|(b, x)| b * x).sum();
+    }
+    for (r, sr) in out[..nv].iter_mut().enumerate() {
+        let row = &el.constitutive[r * nv..(r + 1) * nv];
+        *sr = scale[e] * row.iter().zip(&eps[..nv]).map(|(c, x)| c * x).sum::<f64>();
+    }
 }
