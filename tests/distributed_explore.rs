@@ -2,11 +2,19 @@
 //! under `mpirun` in `tests/mpi.rs`) against one process: every solve of the trace, the stress
 //! term's adjoint solves included, is distributed ([`explore::trace_on`]), and the front has the
 //! same points (compliance to 1e-10 relative) and the same designs, on every rank.
+//!
+//! The sensitivity, smoothing and threshold are split over the ranks too
+//! ([`feasible::explore::local`]): the designs' densities, τ and nodal fields are compared with
+//! one process's, and the split itself (owned elements disjoint and covering, layers bounded).
 
 use std::cell::Cell;
 
 use feasible::dist::{Communicator, Threads};
-use feasible::explore::{self, ParetoFront, Settings, Start, StressSettings, StressTerm, Term};
+use feasible::explore::local::Local;
+use feasible::explore::start::Roles;
+use feasible::explore::{
+    self, Extrusion, Filter, ParetoFront, Settings, Start, StressSettings, StressTerm, Term,
+};
 use feasible::fea::{
     Face, Load, LoadKind, Material, Method, Model, Region, SolverOptions, Support,
 };
@@ -126,6 +134,16 @@ impl Communicator for Counting<'_> {
 
 /// The front on `n` ranks, from every rank, with each rank's halo exchanges.
 fn on_ranks(model: &Model, n: usize, with_stress: bool) -> Vec<(ParetoFront, usize)> {
+    on_ranks_filtered(model, n, with_stress, &[])
+}
+
+/// [`on_ranks`] with `filters` on the sensitivity.
+fn on_ranks_filtered(
+    model: &Model,
+    n: usize,
+    with_stress: bool,
+    filters: &[Box<dyn Filter>],
+) -> Vec<(ParetoFront, usize)> {
     Threads::run(n, |t| {
         let comm = Counting {
             inner: t,
@@ -143,7 +161,7 @@ fn on_ranks(model: &Model, n: usize, with_stress: bool) -> Vec<(ParetoFront, usi
             &start,
             &settings(),
             &mut terms,
-            &[],
+            filters,
             &mut |_| {},
         )
         .unwrap();
@@ -152,6 +170,14 @@ fn on_ranks(model: &Model, n: usize, with_stress: bool) -> Vec<(ParetoFront, usi
 }
 
 fn one_process(model: &Model, with_stress: bool) -> ParetoFront {
+    one_process_filtered(model, with_stress, &[])
+}
+
+fn one_process_filtered(
+    model: &Model,
+    with_stress: bool,
+    filters: &[Box<dyn Filter>],
+) -> ParetoFront {
     let mut terms = if with_stress {
         stress(model)
     } else {
@@ -162,7 +188,7 @@ fn one_process(model: &Model, with_stress: bool) -> ParetoFront {
         &Start::domain(model),
         &settings(),
         &mut terms,
-        &[],
+        filters,
         &mut |_| {},
     )
     .unwrap()
@@ -180,6 +206,14 @@ fn assert_same_front(one: &ParetoFront, ranks: &[(ParetoFront, usize)], n: usize
         assert_eq!(p.inner_iterations, q.inner_iterations, "{n} ranks");
         let rel = ((p.compliance - q.compliance) / q.compliance).abs();
         assert!(rel < 1e-10, "{n} ranks, vf {}: {rel:e}", p.volume_fraction);
+        // τ comes from the ranks' nodal fields (one process's arithmetic on a solution equal
+        // to the solver's rounding): a wrong split, layer or reduction moves it far more.
+        let rel = ((p.tau - q.tau) / q.tau).abs();
+        assert!(
+            rel < 1e-9,
+            "{n} ranks, vf {}: tau {rel:e}",
+            p.volume_fraction
+        );
         for (a, b) in p.terms.iter().zip(&q.terms) {
             let rel = ((a.value - b.value) / b.value).abs();
             assert!(rel < 1e-10, "{n} ranks, {}: {rel:e}", a.name);
@@ -193,9 +227,23 @@ fn assert_same_front(one: &ParetoFront, ranks: &[(ParetoFront, usize)], n: usize
             .zip(&e.density)
             .filter(|(a, b)| (*a - *b).abs() > 1e-12)
             .count();
+        // No ties at the threshold on this problem: no element differs.
         assert_eq!(
             differ, 0,
             "{n} ranks, vf {}: {differ} elements differ",
+            d.volume_fraction
+        );
+        // The whole nodal field (gathered from the ranks' layers), at every node of the box.
+        let scale = e.nodal_field.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let worst = d
+            .nodal_field
+            .iter()
+            .zip(&e.nodal_field)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst <= 1e-9 * scale,
+            "{n} ranks, vf {}: nodal field differs by {worst:e} (of {scale:e})",
             d.volume_fraction
         );
     }
@@ -214,6 +262,8 @@ fn assert_same_front(one: &ParetoFront, ranks: &[(ParetoFront, usize)], n: usize
         }
         for (d, e) in other.designs.iter().zip(&front.designs) {
             assert_eq!(d.density, e.density, "rank {r} of {n}");
+            assert_eq!(d.tau.to_bits(), e.tau.to_bits(), "rank {r} of {n}");
+            assert_eq!(d.nodal_field, e.nodal_field, "rank {r} of {n}");
         }
     }
 }
@@ -235,5 +285,131 @@ fn with_a_stress_term_its_adjoint_solves_are_distributed_too_and_the_front_is_on
     assert!(one.points.iter().all(|p| p.terms.len() == 1));
     for n in [2, 3] {
         assert_same_front(&one, &on_ranks(&model, n, true), n);
+    }
+}
+
+/// The largest differences between two fronts of the same points: volume fraction, relative
+/// compliance.
+fn front_gap(a: &ParetoFront, b: &ParetoFront) -> (f64, f64) {
+    assert_eq!(a.points.len(), b.points.len(), "points");
+    a.points
+        .iter()
+        .zip(&b.points)
+        .fold((0.0, 0.0), |(v, c), (p, q)| {
+            (
+                f64::max(v, (p.volume_fraction - q.volume_fraction).abs()),
+                f64::max(c, ((p.compliance - q.compliance) / q.compliance).abs()),
+            )
+        })
+}
+
+#[test]
+fn with_an_extrusion_filter_every_rank_filters_the_whole_field_and_the_front_is_one_process_s_up_to_ties()
+ {
+    // The filter's column means reach across the ranks' pieces: every rank filters the whole
+    // field (see `explore::combine`). The means make the nodal values of a column equal up to
+    // the rounding of the node averages: samples tie with τ, and a perturbation of the
+    // solution moves them across it, after which the fixed-point loop lands elsewhere within
+    // the front's resolution. The yardstick is one process's own sensitivity to that: its
+    // front re-solved to 1e-12 instead of 1e-10.
+    let model = bracket();
+    let filters: Vec<Box<dyn Filter>> = vec![Box::new(Extrusion { axis: 2 })];
+    let one = one_process_filtered(&model, false, &filters);
+    assert!(one.points.len() >= 4, "{} points", one.points.len());
+    let mut tight = bracket();
+    tight.options.tolerance = 1e-12;
+    let (dv1, dc1) = front_gap(&one_process_filtered(&tight, false, &filters), &one);
+    // A sub-cell is 1/64 of an element of the 473-element start set.
+    let sub = 1.0 / (64.0 * 473.0);
+    assert!(
+        dv1 > 0.0,
+        "the yardstick moved nothing: the test would not see ties"
+    );
+    // Without the filter the same perturbation moves nothing (no ties there).
+    let plain = one_process(&model, false);
+    let tight_plain = one_process_filtered(&tight, false, &[]);
+    assert_eq!(front_gap(&tight_plain, &plain).0, 0.0);
+    for n in [2, 4] {
+        let ranks = on_ranks_filtered(&model, n, false, &filters);
+        let front = &ranks[0].0;
+        let (dv, dc) = front_gap(front, &one);
+        let mut cells = 0;
+        assert_eq!(front.designs.len(), one.designs.len());
+        for (d, e) in front.designs.iter().zip(&one.designs) {
+            cells += d
+                .density
+                .iter()
+                .zip(&e.density)
+                .filter(|(a, b)| (*a - *b).abs() > 1e-12)
+                .count();
+        }
+        eprintln!(
+            "extrusion, {n} ranks: volume fractions within {:.1} sub-cells, compliance {dc:.1e} \
+             (one process re-solved: {:.1} sub-cells, {dc1:.1e}); {cells} elements differ over \
+             {} designs",
+            dv / sub,
+            dv1 / sub,
+            one.designs.len()
+        );
+        assert!(
+            dv <= 4.0 * dv1 + 2.0 * sub,
+            "{n} ranks: vf {dv:e} against {dv1:e}"
+        );
+        assert!(
+            dc <= 4.0 * dc1 + 1e-10,
+            "{n} ranks: compliance {dc:e} against {dc1:e}"
+        );
+        for (r, (other, _)) in ranks.iter().enumerate() {
+            for (d, e) in other.designs.iter().zip(&front.designs) {
+                assert_eq!(d.density, e.density, "rank {r} of {n}");
+                assert_eq!(d.nodal_field, e.nodal_field, "rank {r} of {n}");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_ranks_own_disjoint_pieces_that_cover_the_active_set_with_three_bounded_layers() {
+    let model = bracket();
+    let start = Start::domain(&model);
+    let roles = Roles::new(&model, &start).unwrap();
+    let active = model.active.clone().unwrap();
+    let changeable = roles.active.iter().filter(|&&a| a).count();
+    for n in 2..=4 {
+        let shares = Threads::run(n, |t| {
+            let l = Local::new(t, &model, &roles);
+            (
+                l.owned().to_vec(),
+                l.level_cells().len(),
+                l.layers().clone(),
+            )
+        });
+        let mut seen = vec![0usize; active.len()];
+        for (owned, _, _) in &shares {
+            owned.iter().for_each(|&e| seen[e] += 1);
+        }
+        for (e, &c) in seen.iter().enumerate() {
+            assert_eq!(c, usize::from(active[e]), "{n} ranks, element {e}");
+        }
+        let level: usize = shares.iter().map(|s| s.1).sum();
+        assert_eq!(level, changeable, "{n} ranks: level-set cells");
+        let lat = model.lattice;
+        for (r, (owned, _, layers)) in shares.iter().enumerate() {
+            // ⌊473/n⌋ or ⌈473/n⌉ owned.
+            assert!(owned.len() == 473 / n || owned.len() == 473_usize.div_ceil(n));
+            // Layer k: the elements within k cells of an owned one along every axis (brute force).
+            for (k, layer) in layers.iter().enumerate() {
+                let expect: Vec<usize> = (0..lat.num_elems())
+                    .filter(|&e| {
+                        let c = lat.elem_coords(e);
+                        owned.iter().any(|&o| {
+                            let d = lat.elem_coords(o);
+                            (0..3).all(|a| c[a].abs_diff(d[a]) <= k + 1)
+                        })
+                    })
+                    .collect();
+                assert_eq!(layer, &expect, "rank {r} of {n}, layer {}", k + 1);
+            }
+        }
     }
 }

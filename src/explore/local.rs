@@ -125,6 +125,11 @@ impl Local {
         &self.layers[2]
     }
 
+    /// `N(M)`, `N²(M)` and `N³(M)`, ascending (empty for the whole box).
+    pub fn layers(&self) -> &[Vec<usize>; 3] {
+        &self.layers
+    }
+
     /// How many elements this rank computes the sensitivity, the field and the nodes of:
     /// `(|M|, |N²(M)|, |N³(M)|)` (the replicated share is the layers beyond `M`).
     pub fn sizes(&self) -> (usize, usize, usize) {
