@@ -848,6 +848,123 @@ fn halos_and_the_distributed_solver_run_over_mpi_on_3_ranks() {
     assert_eq!(stdout.matches("1 passed").count(), 3, "{stdout}");
 }
 
+/// The body of [`the_trace_without_terms_over_mpi_on_3_ranks_has_the_tau_designs_and_nodal_fields_of_one_process`]
+/// on each rank: the trace of a sparse L bracket on the MPI ranks (the sensitivity, smoothing
+/// and level set split over them, `explore::local`) against the one-process trace this rank
+/// computes alone.
+fn trace_on_this_rank() {
+    use feasible::explore::{self, Settings, Start};
+    use feasible::fea::{
+        Face, Load, LoadKind, Material, Method, Model, Region, SolverOptions, Support,
+    };
+    let comm = feasible::dist::world().expect("MPI world");
+    // 19 × 11 × 4 cells, an L of 572 active cells (divides by 3 unevenly).
+    let dims = [19usize, 11, 4];
+    let grid = feasible::geom::GridSpec::new(glam::DVec3::ZERO, 1.0, dims).unwrap();
+    let ne = dims[0] * dims[1] * dims[2];
+    let active: Vec<bool> = (0..ne).map(|e| (e % 19) < 8 || (e / 19) % 11 < 5).collect();
+    assert_eq!(active.iter().filter(|&&a| a).count(), 572);
+    let support = Support {
+        name: "wall".into(),
+        region: Region::Face(Face::parse("y-").unwrap()),
+        fix: [true; 3],
+    };
+    let load = Load {
+        name: "tip".into(),
+        case: "default".into(),
+        region: Region::Box {
+            min: glam::DVec3::new(-1.0, 9.5, -1.0),
+            max: glam::DVec3::new(2.0, 12.0, 5.0),
+        },
+        kind: LoadKind::Force(glam::DVec3::new(1.0, -0.5, 0.3)),
+    };
+    let mut opts = SolverOptions {
+        tolerance: 1e-10,
+        method: Method::Multigrid,
+        ..SolverOptions::default()
+    };
+    opts.multigrid.max_coarse_dofs = 300;
+    let model = Model::on_cells(
+        grid,
+        Material::default(),
+        &[support],
+        &[load],
+        opts,
+        Some(&active),
+    )
+    .unwrap();
+    let settings = Settings {
+        min_volume_fraction: 0.7,
+        step: 0.05,
+        max_step: 0.1,
+        designs_at: vec![0.85],
+        ..Settings::default()
+    };
+    let start = Start::domain(&model);
+    let got =
+        explore::trace_on(&*comm, &model, &start, &settings, &mut [], &[], &mut |_| {}).unwrap();
+    let one = explore::trace(&model, &start, &settings, &mut [], &[], &mut |_| {}).unwrap();
+    assert!(one.points.len() >= 4, "{} points", one.points.len());
+    assert_eq!(got.points.len(), one.points.len());
+    for (p, q) in got.points.iter().zip(&one.points) {
+        assert_eq!(p.volume_fraction, q.volume_fraction);
+        assert_eq!(p.inner_iterations, q.inner_iterations);
+        assert!(((p.compliance - q.compliance) / q.compliance).abs() < 1e-10);
+        assert!(
+            ((p.tau - q.tau) / q.tau).abs() < 1e-9,
+            "{} vs {}",
+            p.tau,
+            q.tau
+        );
+    }
+    assert_eq!(got.designs.len(), one.designs.len());
+    for (d, e) in got.designs.iter().zip(&one.designs) {
+        // No ties on this problem: the same fractions everywhere.
+        assert_eq!(d.density, e.density, "vf {}", e.volume_fraction);
+        let scale = e.nodal_field.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (a, b) in d.nodal_field.iter().zip(&e.nodal_field) {
+            assert!((a - b).abs() <= 1e-9 * scale, "{a} vs {b}");
+        }
+    }
+    // Every rank holds rank 0's front, bit for bit: gather the designs' bits on rank 0.
+    let bits: Vec<u8> = got
+        .designs
+        .iter()
+        .flat_map(|d| d.density.iter().chain(&d.nodal_field).chain([&d.tau]))
+        .flat_map(|v| v.to_bits().to_le_bytes())
+        .collect();
+    if let Some(parts) = comm.gather_bytes(&bits) {
+        assert!(parts.iter().all(|p| p == &parts[0]));
+    }
+    comm.barrier();
+}
+
+#[test]
+fn the_trace_without_terms_over_mpi_on_3_ranks_has_the_tau_designs_and_nodal_fields_of_one_process()
+{
+    if std::env::var_os("FEASIBLE_TEST_RANK").is_some() {
+        trace_on_this_rank();
+        return;
+    }
+    let exe = std::env::current_exe().unwrap();
+    let name = "the_trace_without_terms_over_mpi_on_3_ranks_has_the_tau_designs_and_nodal_fields_of_one_process";
+    let mut c = mpirun_exe(
+        3,
+        &exe,
+        &["--exact", name, "--test-threads=1", "--nocapture"],
+    );
+    c.env("FEASIBLE_TEST_RANK", "1");
+    let out = output(c);
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(stdout.matches("1 passed").count(), 3, "{stdout}");
+}
+
 /// A small explore problem on the latch mesh as the domain at 1 mm (an active set of
 /// about 1,600 cells, on the sparse layout), with a stress p-norm term (an adjoint solve per
 /// iteration) and a keep-out (the pointwise constraint pruned first, on every rank).

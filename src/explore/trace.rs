@@ -125,6 +125,7 @@ pub fn trace_on<R: Flow>(
     observer: &mut impl FnMut(&Progress) -> R,
 ) -> Result<ParetoFront> {
     let observer = &mut |p: &Progress| cancel::check(observer(p).flow());
+    let cpu0 = crate::dist::cpu_seconds();
     let mut tracer = Tracer::new(comm, model, start, settings)?;
     let mut cur = tracer.initial(terms, filters, observer)?;
     let mut front = tracer.begin(&cur);
@@ -173,6 +174,7 @@ pub fn trace_on<R: Flow>(
         .designs
         .dedup_by(|a, b| (a.volume_fraction - b.volume_fraction).abs() < 1e-12);
     front.stop_reason = stop_reason;
+    tracer.log_cpu(crate::dist::cpu_seconds() - cpu0);
     deliver(&mut front, settings)?;
     Ok(front)
 }
@@ -371,6 +373,10 @@ struct Tracer<'a> {
     local: Local,
     /// Frozen elements in all.
     frozen_count: usize,
+    /// This rank's CPU seconds in the split part of the loop (sensitivity with its terms,
+    /// smoothing, level set, τ, the design's gather) and in the replicated part
+    /// (connectivity, floating material, displacement and mass of the design).
+    cpu: std::cell::Cell<[f64; 2]>,
     weights: Vec<f64>,
     /// Start-set size in elements.
     start_count: f64,
@@ -418,6 +424,7 @@ impl<'a> Tracer<'a> {
         Ok(Tracer {
             local,
             frozen_count,
+            cpu: std::cell::Cell::new([0.0; 2]),
             model,
             comm,
             solver: std::cell::RefCell::new(Solver::on(model, comm)),
@@ -431,6 +438,50 @@ impl<'a> Tracer<'a> {
             keep,
             mass_target,
         })
+    }
+
+    /// Run `f`, adding its CPU time (this process, 10 ms ticks) to part `slot` of
+    /// [`Tracer::cpu`].
+    fn timed<T>(&self, slot: usize, f: impl FnOnce() -> T) -> T {
+        let t0 = crate::dist::cpu_seconds();
+        let out = f();
+        let mut c = self.cpu.get();
+        c[slot] += crate::dist::cpu_seconds() - t0;
+        self.cpu.set(c);
+        out
+    }
+
+    /// Log (debug level, rank 0) every rank's CPU time in the trace and in its split and
+    /// replicated parts (the rest is the solves). Every rank calls it (a gather).
+    fn log_cpu(&self, total: f64) {
+        let [split, repl] = self.cpu.get();
+        let (m, n2, n3) = self.local.sizes();
+        let mine: Vec<u8> = [total, split, repl, m as f64, n2 as f64, n3 as f64]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let Some(parts) = self.comm.gather_bytes(&mine) else {
+            return;
+        };
+        for (r, p) in parts.iter().enumerate() {
+            let v: Vec<f64> = p
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+                .collect();
+            log::debug!(
+                "trace CPU, rank {r} of {}: {:.1} s, of which split loop {:.1} s (sensitivity, \
+                 smoothing, level set, τ, gather; {:.0} owned elements, {:.0} with two layers, \
+                 {:.0} with three) and replicated loop {:.1} s (connectivity, floating material, \
+                 design displacement and mass); the rest is solves",
+                parts.len(),
+                v[0],
+                v[1],
+                v[3],
+                v[4],
+                v[5],
+                v[2]
+            );
+        }
     }
 
     /// Whether a design is delivered: within the mass limit and the displacement bound.
@@ -589,11 +640,12 @@ impl<'a> Tracer<'a> {
         let target_elems = target * self.start_count;
         let mut result = Err(Failure::NotConverged(s.max_inner_iterations));
         for it in 1..=s.max_inner_iterations {
-            self.local
-                .smooth(lat, &sens.field, &mut smoothed, &mut nodal);
             // Half old, half new; past `relax_after` iterations the new share decays by 0.8 per
             // iteration, so that a loop caught in a cycle settles instead of oscillating.
             let alpha = 0.5 * 0.8f64.powi(it.saturating_sub(s.relax_after) as i32);
+            let t0 = crate::dist::cpu_seconds();
+            self.local
+                .smooth(lat, &sens.field, &mut smoothed, &mut nodal);
             self.local.relax(&mut field, &smoothed, alpha);
             self.local.to_nodes(lat, &field, &mut nodal);
             let ls = if self.local.is_whole() {
@@ -616,13 +668,23 @@ impl<'a> Tracer<'a> {
             // τ and the design are the same bits on every rank (see the module doc).
             let tau = ls.find_on(self.comm, target_elems)?;
             let mut density = ls.density_on(self.comm, tau, &self.roles.frozen);
-            if s.check_connectivity
-                && let Some(l) = disconnected_load(lat, &self.roles, &density)
-            {
+            let mut c = self.cpu.get();
+            c[0] += crate::dist::cpu_seconds() - t0;
+            self.cpu.set(c);
+            let disconnected = self.timed(1, || {
+                let l = s
+                    .check_connectivity
+                    .then(|| disconnected_load(lat, &self.roles, &density))
+                    .flatten();
+                if l.is_none() {
+                    clear_floating(lat, &self.roles, &mut density);
+                }
+                l
+            });
+            if let Some(l) = disconnected {
                 result = Err(Failure::Disconnected(l));
                 break;
             }
-            clear_floating(lat, &self.roles, &mut density);
             // Inner iterates are solved to a looser tolerance; the one that ends the loop is
             // solved again to the full tolerance (from the loose solution, on the same
             // hierarchy) before its compliance and sensitivity are used.
@@ -639,10 +701,16 @@ impl<'a> Tracer<'a> {
             sens = self.sensitivity(&density, &solution, target, terms, filters)?;
             observer(&self.progress(Event::Inner, target, step, it, compliance))?;
             j_prev = compliance;
+            let (vf, max_displacement) = self.timed(1, || {
+                (
+                    density.iter().sum::<f64>() / self.start_count,
+                    self.max_displacement(&density, &solution),
+                )
+            });
             let cur = Current {
                 target,
-                vf: density.iter().sum::<f64>() / self.start_count,
-                max_displacement: self.max_displacement(&density, &solution),
+                vf,
+                max_displacement,
                 density,
                 solution,
                 compliance,
@@ -674,7 +742,7 @@ impl<'a> Tracer<'a> {
             }
             let rejected = jumped && !accept_jump;
             if !rejected {
-                cur.mass = self.cell_mass(&cur.density);
+                cur.mass = self.timed(1, || self.cell_mass(&cur.density));
                 cur.design_disp =
                     self.design_displacement(&cur.density, &cur.solution, &mut spent)?;
             }
@@ -764,7 +832,7 @@ impl<'a> Tracer<'a> {
             volume_fraction: vf,
             comm: self.comm,
         };
-        sensitivity_on(&a, &self.local, terms, filters)
+        self.timed(0, || sensitivity_on(&a, &self.local, terms, filters))
     }
 
     /// Largest nodal displacement over nodes of elements with fraction ≥ ½, over all cases.
