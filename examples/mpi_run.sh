@@ -2,7 +2,8 @@
 # `feasible run` distributed (README, "Distributed runs"): the latch of data/latch.toml by one
 # process and by `mpirun -np N` for N = 1, 2, 4 (one rayon thread per rank), on loopback and
 # shared memory only. Prints each run's wall time and each rank's CPU time and peak RSS
-# (/usr/bin/time), rank 0's explore/check summary lines, and whether report.json's front points
+# (/usr/bin/time), every rank's CPU in the trace and its split and replicated parts (rank 0's
+# `-v` log), rank 0's explore/check summary lines, and whether report.json's front points
 # and check rows equal one process's (compliance to 1e-10 relative, every other number to 1e-9;
 # timings and the staging path left out).
 # Usage: examples/mpi_run.sh [OUT_DIR] [RANKS...] (default /tmp/mpi_run 1 2 4; a one-process
@@ -23,15 +24,15 @@ echo "== one process"
 if [ -f "$out/one/report.json" ]; then
   echo "(kept from an earlier run: $out/one)"
 else
-  /usr/bin/time -f "$fmt" "$bin" run data/latch.toml --out "$out/one" 2>&1 |
-    grep -E "^(explored|delivered|latch|rank CPU)" || true
+  /usr/bin/time -f "$fmt" "$bin" -v run data/latch.toml --out "$out/one" 2>&1 |
+    grep -E "^(explored|delivered|latch|rank CPU)|trace CPU" || true
 fi
 for np in $ranks; do
   echo "== mpirun -np $np"
   start=$(date +%s.%N)
   mpirun --oversubscribe --bind-to none -np "$np" /usr/bin/time -f "$fmt" \
-    "$bin" run data/latch.toml --out "$out/np$np" 2>&1 |
-    grep -E "^(explored|delivered|latch|rank CPU)" || true
+    "$bin" -v run data/latch.toml --out "$out/np$np" 2>&1 |
+    grep -E "^(explored|delivered|latch|rank CPU)|trace CPU" || true
   echo "wall (mpirun) $(echo "$(date +%s.%N) - $start" | bc) s"
   python3 - "$out/one/report.json" "$out/np$np/report.json" <<'PY'
 import json, sys
