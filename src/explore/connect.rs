@@ -82,32 +82,12 @@ fn reached_from(
         .filter(|&e| roles.supported[e] && material(density[e]))
         .collect();
     stack.iter().for_each(|&e| seen[e] = true);
-    let [nx, ny, nz] = lat.elems;
     while let Some(e) = stack.pop() {
-        let [i, j, k] = lat.elem_coords(e);
-        let mut visit = |o: usize| {
+        for o in lat.face_neighbours(e).into_iter().flatten() {
             if !seen[o] && material(density[o]) {
                 seen[o] = true;
                 stack.push(o);
             }
-        };
-        if i > 0 {
-            visit(e - 1);
-        }
-        if i + 1 < nx {
-            visit(e + 1);
-        }
-        if j > 0 {
-            visit(e - nx);
-        }
-        if j + 1 < ny {
-            visit(e + nx);
-        }
-        if k > 0 {
-            visit(e - nx * ny);
-        }
-        if k + 1 < nz {
-            visit(e + nx * ny);
         }
     }
     seen

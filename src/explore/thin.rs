@@ -67,7 +67,7 @@ pub fn clear_thin(lat: &Lattice, roles: &Roles, density: &mut [f64]) -> usize {
         clear.iter().for_each(|&e| density[e] = 0.0);
         candidates.clear();
         for &e in &clear {
-            for n in face_neighbours(lat, e).into_iter().flatten() {
+            for n in lat.face_neighbours(e).into_iter().flatten() {
                 if !marked[n] && density[n] > 0.0 {
                     marked[n] = true;
                     candidates.push(n);
@@ -85,7 +85,7 @@ fn qualifies(lat: &Lattice, roles: &Roles, density: &[f64], e: usize) -> bool {
     if d <= 0.0 || roles.frozen[e] {
         return false;
     }
-    let nb = face_neighbours(lat, e);
+    let nb = lat.face_neighbours(e);
     let material = |n: Option<usize>| n.is_some_and(|n| density[n] >= SOLID_FRACTION);
     if d < SOLID_FRACTION {
         return !nb.iter().any(|&n| material(n));
@@ -95,26 +95,6 @@ fn qualifies(lat: &Lattice, roles: &Roles, density: &[f64], e: usize) -> bool {
         let made_void = |n: Option<usize>| n.is_some_and(|n| roles.start[n]);
         !material(lo) && !material(hi) && (made_void(lo) || made_void(hi))
     })
-}
-
-/// The face neighbours of element `e`, as (lower, upper) pairs per axis: `[x−, x+, y−, y+,
-/// z−, z+]` (`None` past the grid, and for z in 2D).
-fn face_neighbours(lat: &Lattice, e: usize) -> [Option<usize>; 6] {
-    let c = lat.elem_coords(e);
-    let mut out = [None; 6];
-    for a in 0..lat.dim {
-        let mut lo = c;
-        if c[a] > 0 {
-            lo[a] -= 1;
-            out[2 * a] = Some(lat.elem(lo[0], lo[1], lo[2]));
-        }
-        let mut hi = c;
-        if c[a] + 1 < lat.elems[a] {
-            hi[a] += 1;
-            out[2 * a + 1] = Some(lat.elem(hi[0], hi[1], hi[2]));
-        }
-    }
-    out
 }
 
 #[cfg(test)]

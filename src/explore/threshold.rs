@@ -95,6 +95,20 @@ struct Cell {
 }
 
 impl Cell {
+    /// Element `e`'s corner values from `nodal`, with their range.
+    fn gather(lat: &Lattice, nodal: &[f64], e: usize) -> Self {
+        let nn = lat.nodes_per_elem();
+        let [i, j, k] = lat.elem_coords(e);
+        let en = lat.elem_nodes(i, j, k);
+        let mut v = [0.0; 8];
+        for l in 0..nn {
+            v[l] = nodal[en[l]];
+        }
+        let lo = v[..nn].iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = v[..nn].iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        Cell { elem: e, v, lo, hi }
+    }
+
     /// How many of the element's samples are at least `tau` (all, none, or counted).
     #[inline]
     fn above(&self, sub: &SubSamples, tau: f64) -> u64 {
@@ -130,21 +144,10 @@ impl LevelSet {
     /// Gather the corner values of each `active` element of `lat` from `nodal`; `frozen` elements
     /// count as solid.
     pub fn new(lat: &Lattice, nodal: &[f64], active: &[bool], frozen: &[bool], s: usize) -> Self {
-        let nn = lat.nodes_per_elem();
         let cells = (0..lat.num_elems())
             .into_par_iter()
             .filter(|&e| active[e])
-            .map(|e| {
-                let [i, j, k] = lat.elem_coords(e);
-                let en = lat.elem_nodes(i, j, k);
-                let mut v = [0.0; 8];
-                for l in 0..nn {
-                    v[l] = nodal[en[l]];
-                }
-                let lo = v[..nn].iter().copied().fold(f64::INFINITY, f64::min);
-                let hi = v[..nn].iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                Cell { elem: e, v, lo, hi }
-            })
+            .map(|e| Cell::gather(lat, nodal, e))
             .collect();
         Self {
             cells,
@@ -163,20 +166,9 @@ impl LevelSet {
         frozen: usize,
         s: usize,
     ) -> Self {
-        let nn = lat.nodes_per_elem();
         let cells = elems
             .par_iter()
-            .map(|&e| {
-                let [i, j, k] = lat.elem_coords(e);
-                let en = lat.elem_nodes(i, j, k);
-                let mut v = [0.0; 8];
-                for l in 0..nn {
-                    v[l] = nodal[en[l]];
-                }
-                let lo = v[..nn].iter().copied().fold(f64::INFINITY, f64::min);
-                let hi = v[..nn].iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                Cell { elem: e, v, lo, hi }
-            })
+            .map(|&e| Cell::gather(lat, nodal, e))
             .collect();
         Self {
             cells,

@@ -78,6 +78,22 @@ impl Lattice {
         [e % d[0], (e / d[0]) % d[1], e / (d[0] * d[1])]
     }
 
+    /// The face neighbours of element `e`, as (lower, upper) pairs per axis: `[x−, x+, y−,
+    /// y+, z−, z+]`, `None` past the grid (so z is `None` in 2D).
+    #[inline]
+    pub fn face_neighbours(&self, e: usize) -> [Option<usize>; 6] {
+        let [nx, ny, nz] = self.elems;
+        let [i, j, k] = self.elem_coords(e);
+        [
+            (i > 0).then(|| e - 1),
+            (i + 1 < nx).then(|| e + 1),
+            (j > 0).then(|| e - nx),
+            (j + 1 < ny).then(|| e + nx),
+            (k > 0).then(|| e - nx * ny),
+            (k + 1 < nz).then(|| e + nx * ny),
+        ]
+    }
+
     /// The corner nodes of element `(i, j, k)` in local (binary) order; only the first
     /// [`Lattice::nodes_per_elem`] entries are meaningful.
     #[inline]
