@@ -295,3 +295,148 @@ fn a_thin_strut_in_a_big_box_does_not_blow_up_the_iterations() {
     let set = BrickSet::from_mask(3, [n, n, n], model.active.as_ref().unwrap());
     assert!(set.num_bricks() <= n * 4, "{} bricks", set.num_bricks());
 }
+
+/// Sizes of the components of `solid` (cells joined by a face, an edge or a corner) that
+/// touch no cell with `x == 0` (the supported face), by breadth-first search: the reference
+/// for the islands the solver reports.
+fn unsupported_piece_sizes(dims: [usize; 3], solid: &[bool]) -> Vec<usize> {
+    let idx = |c: [usize; 3]| c[0] + dims[0] * (c[1] + dims[1] * c[2]);
+    let mut seen = vec![false; solid.len()];
+    let mut sizes = Vec::new();
+    for start in 0..solid.len() {
+        if !solid[start] || seen[start] {
+            continue;
+        }
+        let (mut queue, mut size, mut supported) = (vec![start], 0, false);
+        seen[start] = true;
+        while let Some(e) = queue.pop() {
+            let c = [
+                e % dims[0],
+                (e / dims[0]) % dims[1],
+                e / (dims[0] * dims[1]),
+            ];
+            size += 1;
+            supported |= c[0] == 0;
+            for dz in -1i64..=1 {
+                for dy in -1i64..=1 {
+                    for dx in -1i64..=1 {
+                        let n = [c[0] as i64 + dx, c[1] as i64 + dy, c[2] as i64 + dz];
+                        if (0..3).any(|a| n[a] < 0 || n[a] >= dims[a] as i64) {
+                            continue;
+                        }
+                        let o = idx([n[0] as usize, n[1] as usize, n[2] as usize]);
+                        if solid[o] && !seen[o] {
+                            seen[o] = true;
+                            queue.push(o);
+                        }
+                    }
+                }
+            }
+        }
+        if !supported {
+            sizes.push(size);
+        }
+    }
+    sizes.sort_unstable();
+    sizes
+}
+
+/// A mesh-domain-like model (an active set with a notch) under its own weight and a point
+/// load on a detached block: the sparse layout, which touches only the active cells, reports
+/// the dense layout's islands word for word, the same force vector bit for bit (the weights
+/// added in the box's element order), the same largest displacement and compliance. The
+/// islands' sizes are those of a breadth-first search; cells outside the model are no material
+/// even at scale 1 (they would otherwise join the detached blocks to the beam).
+#[test]
+fn the_sparse_layout_reports_the_dense_layouts_islands_forces_and_largest_displacement() {
+    let dims = [16usize, 8, 8];
+    let grid = GridSpec::new(DVec3::ZERO, 1.0, dims).unwrap();
+    let ne = dims[0] * dims[1] * dims[2];
+    let cell = |e: usize| {
+        [
+            e % dims[0],
+            (e / dims[0]) % dims[1],
+            e / (dims[0] * dims[1]),
+        ]
+    };
+    // The model: the box less a notch x in 6..8, y ≥ 3 (two cells wide: no node is shared).
+    let active: Vec<bool> = (0..ne)
+        .map(|e| {
+            let c = cell(e);
+            !((6..8).contains(&c[0]) && c[1] >= 3)
+        })
+        .collect();
+    // The design: a beam along x at y < 3; a block beyond the notch, its layer next to the
+    // notch void (x = 8 void as well), and a small loose block at the far end; everything
+    // outside the model at scale 1.
+    let scale: Vec<f64> = (0..ne)
+        .map(|e| {
+            let c = cell(e);
+            let solid = c[1] < 3
+                || (c[0] >= 9 && c[0] < 13 && c[1] >= 4)
+                || (c[0] >= 14 && c[1] >= 5 && c[2] < 2);
+            if !active[e] || solid { 1.0 } else { 1e-6 }
+        })
+        .collect();
+    let supports = vec![Support {
+        name: "wall".into(),
+        region: Region::Face(feasible::fea::Face::parse("x-").unwrap()),
+        fix: [true; 3],
+    }];
+    let loads = vec![
+        Load {
+            name: "weight".into(),
+            case: "default".into(),
+            region: Region::Face(feasible::fea::Face::parse("x-").unwrap()),
+            kind: LoadKind::Gravity(DVec3::new(0.0, -9810.0, 0.0)),
+        },
+        Load {
+            name: "push".into(),
+            case: "default".into(),
+            region: Region::Box {
+                min: DVec3::new(10.0, 7.5, -1.0),
+                max: DVec3::new(12.0, 9.0, 9.0),
+            },
+            kind: LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)),
+        },
+    ];
+    let model = Model::on_cells(
+        grid,
+        Material::default(),
+        &supports,
+        &loads,
+        SolverOptions::default(),
+        Some(&active),
+    )
+    .unwrap();
+    let d = solve_with(&model, &scale, None, &layout(model.options, Layout::Dense)).unwrap();
+    let s = solve_with(&model, &scale, None, &layout(model.options, Layout::Sparse)).unwrap();
+    assert_eq!(s.errors, d.errors);
+    assert_eq!(s.warnings, d.warnings);
+    assert_eq!(d.errors.len(), 1, "{:?}", d.errors);
+    assert!(
+        d.errors[0].contains("of the load of case 'default'"),
+        "{}",
+        d.errors[0]
+    );
+    let solid: Vec<bool> = (0..ne).map(|e| active[e] && scale[e] >= 1e-3).collect();
+    let reported: Vec<usize> = d
+        .errors
+        .iter()
+        .chain(&d.warnings)
+        .filter_map(|m| m.strip_prefix("material island of "))
+        .map(|m| m.split(' ').next().unwrap().parse().unwrap())
+        .collect();
+    let mut reported_sorted = reported.clone();
+    reported_sorted.sort_unstable();
+    assert_eq!(reported_sorted, unsupported_piece_sizes(dims, &solid));
+    assert_eq!(reported.len(), 2, "{reported:?}");
+    assert_eq!(
+        s.cases[0].force, d.cases[0].force,
+        "forces differ in some bit"
+    );
+    let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
+    assert!(rel(s.compliance(), d.compliance()) < 1e-9);
+    assert!(rel(s.cases[0].max_displacement, d.cases[0].max_displacement) < 1e-9);
+    assert!(max_rel_diff(&d.cases[0].displacement, &s.cases[0].displacement) < 1e-8);
+}

@@ -75,23 +75,28 @@ fn solve_in_pool(
     opts: &SolverOptions,
 ) -> Result<Vec<Vec<f64>>> {
     let system_scale = model.system_scale(element_scale);
-    let op = FineOperator {
-        lat: model.lattice,
-        ke: &model.element.stiffness,
-        scale: &system_scale,
-        fixed: &model.fixed,
-    };
     let n = model.num_dofs();
     let method = match opts.method {
         Method::Auto if n <= opts.direct_max_dofs => Method::Direct,
         Method::Auto => Method::Multigrid,
         m => m,
     };
+    // The sparse system has no dof outside the model; the box's systems hold them at zero.
+    let held = match model.sparse(opts) && method != Method::Direct {
+        true => std::borrow::Cow::Borrowed(model.fixed.as_slice()),
+        false => model.held_dofs(),
+    };
+    let op = FineOperator {
+        lat: model.lattice,
+        ke: &model.element.stiffness,
+        scale: &system_scale,
+        fixed: &held,
+    };
     let rhs: Vec<Vec<f64>> = rhs
         .iter()
         .map(|b| {
             let mut b = b.clone();
-            for &d in &model.fixed {
+            for &d in held.iter() {
                 b[d] = 0.0;
             }
             b
@@ -110,7 +115,7 @@ fn solve_in_pool(
             for b in rhs {
                 let mut x = b;
                 direct.solve_in_place(&mut x);
-                for &d in &model.fixed {
+                for &d in held.iter() {
                     x[d] = 0.0;
                 }
                 if x.iter().any(|v| !v.is_finite()) {

@@ -625,7 +625,7 @@ mod tests {
             lat: model.lattice,
             ke: &model.element.stiffness,
             scale: &scale,
-            fixed: &model.fixed,
+            fixed: &model.held_dofs(),
         };
         let n = model.num_dofs();
         for (z, kz) in d.z.iter().zip(&d.kz) {
@@ -682,7 +682,7 @@ mod tests {
             (0..n)
                 .map(|i| if fixed[i] { 0.0 } else { 1.0 + (i % 7) as f64 })
                 .collect(),
-            model.fixed.clone(),
+            model.held_dofs().into_owned(),
         );
         let vec = |seed: usize| -> Vec<f64> {
             (0..n)
@@ -709,7 +709,7 @@ mod tests {
             lat: model.lattice,
             ke: &model.element.stiffness,
             scale: &scale,
-            fixed: &model.fixed,
+            fixed: &model.held_dofs(),
         };
         let mut z = vec![0.0; n];
         d.z[3].axpy(1.0, &mut z);

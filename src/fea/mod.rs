@@ -29,6 +29,7 @@ pub mod bc;
 pub mod deflation;
 pub mod direct;
 pub mod element;
+pub mod islands;
 pub mod lattice;
 pub mod mechanisms;
 pub mod model;

@@ -111,10 +111,12 @@ pub struct Model {
     pub material: Material,
     /// The shared element matrices.
     pub element: Element,
-    /// Dofs held at zero, sorted: the supports' fixed dofs and every dof of a node outside the
-    /// model (identity rows of the system).
+    /// The dofs the supports fix, sorted (all at nodes of the model). The dense layout also
+    /// holds every dof of a node outside the model at zero ([`Model::held_dofs`]); the sparse
+    /// layout has no such dof, so nothing of the size of the box is listed.
     pub fixed: Vec<usize>,
-    /// Per-dof flag: in [`Model::fixed`].
+    /// Per-dof flag: held at zero, i.e. in [`Model::fixed`] or at a node outside the model
+    /// (the dense layout's identity rows).
     pub fixed_mask: Vec<bool>,
     /// The elements in the system (`None`: all). The others have stiffness 0 whatever the
     /// design says ([`Model::system_scale`]), and a node that touches none of the active
@@ -269,7 +271,6 @@ impl Model {
                 fixed_mask[dim * n..dim * (n + 1)].fill(true);
             }
         }
-        let fixed: Vec<usize> = (0..ndof).filter(|&d| fixed_mask[d]).collect();
 
         let mut cases: Vec<LoadCase> = Vec::new();
         for l in loads {
@@ -468,6 +469,20 @@ impl Model {
                     .iter()
                     .zip(a)
                     .map(|(&s, &a)| if a { s } else { 0.0 })
+                    .collect(),
+            ),
+        }
+    }
+
+    /// The dofs the dense layout holds at zero, sorted: [`Model::fixed`] and, with an active
+    /// set, every dof of a node outside the model (listed afresh on each call, a pass over the
+    /// box: for the dense layout and the direct solver, whose systems have those rows).
+    pub fn held_dofs(&self) -> std::borrow::Cow<'_, [usize]> {
+        match &self.active {
+            None => std::borrow::Cow::Borrowed(&self.fixed),
+            Some(_) => std::borrow::Cow::Owned(
+                (0..self.num_dofs())
+                    .filter(|&d| self.fixed_mask[d])
                     .collect(),
             ),
         }

@@ -3,6 +3,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
+use crate::fea::active::level::ActiveLevel;
 use crate::fea::lattice::corner_bit;
 use crate::fea::model::{Model, VOID_LEVEL};
 use crate::fea::operator::FineOperator;
@@ -77,200 +78,10 @@ pub fn total(model: &Model, v: &[f64], dofs: Option<&[usize]>) -> DVec3 {
     t
 }
 
-/// Material islands (elements at scale ≥ 1e-3 connected through shared nodes) that touch no
-/// support float on the ersatz material. Returns `(warnings, errors)`: an island that carries no
-/// load is a warning; one that carries load — a force on its nodes or its own weight under
-/// gravity — is an error-level warning naming its share of each case's load (the sum of the
-/// nodal force magnitudes on its nodes over that sum on all nodes), since the displacements
-/// and compliance then describe the ersatz material rather than the part.
-pub fn islands(model: &Model, scale: &[f64]) -> (Vec<String>, Vec<String>) {
-    let lat = model.lattice;
-    let d = lat.dim;
-    let ne = lat.num_elems();
-    let solid: Vec<bool> = scale.iter().map(|&s| s >= VOID_LEVEL).collect();
-    let mut parent: Vec<usize> = (0..ne).collect();
-    fn find(p: &mut [usize], mut x: usize) -> usize {
-        while p[x] != x {
-            p[x] = p[p[x]];
-            x = p[x];
-        }
-        x
-    }
-    let [nx, ny, nz] = lat.elems;
-    // "Earlier" neighbours (each pair once), as coordinate offsets and linear index offsets.
-    let zr: &[isize] = if d == 3 { &[-1, 0] } else { &[0] };
-    let mut earlier = Vec::new();
-    for &dz in zr {
-        for dy in -1isize..=1 {
-            for dx in -1isize..=1 {
-                if (dz, dy, dx) < (0, 0, 0) {
-                    let lin = dx + nx as isize * (dy + ny as isize * dz);
-                    earlier.push(([dx, dy, dz], lin));
-                }
-            }
-        }
-    }
-    let mut e = 0;
-    for k in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                if solid[e] {
-                    // e's root so far; components link under their smallest element.
-                    let mut re = e;
-                    for &(o, lin) in &earlier {
-                        let inside = |c: usize, oc: isize, n: usize| {
-                            let v = c as isize + oc;
-                            v >= 0 && (v as usize) < n
-                        };
-                        if !(inside(i, o[0], nx) && inside(j, o[1], ny) && inside(k, o[2], nz)) {
-                            continue;
-                        }
-                        let other = (e as isize + lin) as usize;
-                        if solid[other] {
-                            let ro = find(&mut parent, other);
-                            if ro != re {
-                                let (lo, hi) = (ro.min(re), ro.max(re));
-                                parent[hi] = lo;
-                                re = lo;
-                            }
-                        }
-                    }
-                }
-                e += 1;
-            }
-        }
-    }
-    // Per node: does it carry a fixed dof, a load?
-    let mut node_fixed = vec![false; lat.num_nodes()];
-    for &g in &model.fixed {
-        node_fixed[g / d] = true;
-    }
-    let nn = lat.nodes_per_elem();
-    // Which components touch a support (indexed by root).
-    let mut supported = vec![false; ne];
-    let for_each_solid = |f: &mut dyn FnMut(usize, [usize; 3])| {
-        let mut e = 0;
-        for k in 0..nz {
-            for j in 0..ny {
-                for i in 0..nx {
-                    if solid[e] {
-                        f(e, [i, j, k]);
-                    }
-                    e += 1;
-                }
-            }
-        }
-    };
-    for_each_solid(&mut |e, [i, j, k]| {
-        let r = find(&mut parent, e);
-        parent[e] = r;
-        if !supported[r] {
-            supported[r] = lat.elem_nodes(i, j, k)[..nn].iter().any(|&n| node_fixed[n]);
-        }
-    });
-    let islands: Vec<usize> = (0..ne)
-        .filter(|&e| solid[e] && parent[e] == e && !supported[e])
-        .collect();
-    if islands.is_empty() {
-        return (Vec::new(), Vec::new());
-    }
-    // Size, bounding box and load of the unsupported islands only (usually none).
-    #[derive(Clone, Copy)]
-    struct Island {
-        count: usize,
-        lo: [usize; 3],
-        hi: [usize; 3],
-    }
-    let mut stats: rustc_hash::FxHashMap<usize, Island> = islands
-        .iter()
-        .map(|&r| {
-            let empty = Island {
-                count: 0,
-                lo: [usize::MAX; 3],
-                hi: [0; 3],
-            };
-            (r, empty)
-        })
-        .collect();
-    // The island (root) of each node of an unsupported island's elements.
-    let mut node_island = vec![usize::MAX; lat.num_nodes()];
-    for_each_solid(&mut |e, c| {
-        if let Some(st) = stats.get_mut(&parent[e]) {
-            st.count += 1;
-            for (a, &ca) in c.iter().enumerate() {
-                st.lo[a] = st.lo[a].min(ca);
-                st.hi[a] = st.hi[a].max(ca);
-            }
-            let en = lat.elem_nodes(c[0], c[1], c[2]);
-            en[..nn].iter().for_each(|&n| node_island[n] = parent[e]);
-        }
-    });
-    // Per case, each island's share of the load (gravity included, by the design's weights).
-    let mut shares: rustc_hash::FxHashMap<usize, Vec<f64>> = islands
-        .iter()
-        .map(|&r| (r, vec![0.0; model.cases.len()]))
-        .collect();
-    for c in 0..model.cases.len() {
-        let f = model.force(c, scale);
-        let mut total = 0.0;
-        for (n, fn_) in f.chunks(d).enumerate() {
-            let m = fn_.iter().map(|x| x * x).sum::<f64>().sqrt();
-            total += m;
-            if node_island[n] != usize::MAX
-                && let Some(s) = shares.get_mut(&node_island[n])
-            {
-                s[c] += m;
-            }
-        }
-        if total > 0.0 {
-            shares.values_mut().for_each(|s| s[c] /= total);
-        }
-    }
-    let mut warnings = Vec::new();
-    let mut errors = Vec::new();
-    for &r in &islands {
-        let Island { count, lo, hi } = stats[&r];
-        let h = model.grid.spacing;
-        let p0 = model.grid.origin + DVec3::new(lo[0] as f64, lo[1] as f64, lo[2] as f64) * h;
-        let p1 = model.grid.origin
-            + DVec3::new(hi[0] as f64 + 1.0, hi[1] as f64 + 1.0, hi[2] as f64 + 1.0) * h;
-        let what = format!(
-            "material island of {count} elements in box {p0} .. {p1} is not connected to any support"
-        );
-        // A share below 1e-6 is the ersatz weight of void elements around it, not a load.
-        let carried: Vec<String> = shares[&r]
-            .iter()
-            .zip(&model.cases)
-            .filter(|(s, _)| **s > 1e-6)
-            .map(|(s, case)| {
-                let pct = 100.0 * s;
-                let pct = if pct >= 0.1 {
-                    format!("{pct:.1}%")
-                } else {
-                    format!("{pct:.2e}%")
-                };
-                format!("{pct} of the load of case '{}'", case.name)
-            })
-            .collect();
-        if carried.is_empty() {
-            if warnings.len() < 5 {
-                warnings.push(format!("{what}; it carries no load"));
-            } else if warnings.len() == 5 {
-                warnings.push("... and more unsupported islands that carry no load".into());
-            }
-        } else {
-            errors.push(format!(
-                "{what} and carries {} (forces on its nodes and its own weight): only the ersatz void material holds it, so the displacements and compliance do not describe the part; connect it to a support or remove it",
-                carried.join(", ")
-            ));
-        }
-    }
-    (warnings, errors)
-}
-
-/// The warnings of [`islands`] followed by its error-level warnings, as one list.
+/// The warnings of [`islands`](crate::fea::islands::islands) followed by its error-level
+/// warnings, as one list.
 pub fn island_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
-    let (mut w, e) = islands(model, scale);
+    let (mut w, e) = crate::fea::islands::islands(model, scale);
     w.extend(e);
     w
 }
@@ -294,7 +105,8 @@ pub fn void_load_warnings(model: &Model, scale: &[f64]) -> Vec<String> {
                 }
                 ec[a] = v;
             }
-            scale[lat.elem(ec[0], ec[1], ec[2])] >= VOID_LEVEL
+            let e = lat.elem(ec[0], ec[1], ec[2]);
+            scale[e] >= VOID_LEVEL && model.active.as_ref().is_none_or(|a| a[e])
         })
     };
     let mut out = Vec::new();
@@ -330,7 +142,26 @@ pub fn max_solid_displacement(model: &Model, scale: &[f64], u: &[f64]) -> f64 {
             }
         }
     }
-    solid_node
+    largest_norm(&solid_node, d, u)
+}
+
+/// [`max_solid_displacement`] on the fine level of a sparse system: `scale` per active element
+/// and `u` per dof, both in the level's order.
+pub fn max_solid_displacement_on_level(level: &ActiveLevel, scale: &[f64], u: &[f64]) -> f64 {
+    let d = level.lat.dim;
+    let nn = level.lat.nodes_per_elem();
+    let mut solid_node = vec![false; level.num_nodes()];
+    for (e, _) in scale.iter().enumerate().filter(|(_, s)| **s > VOID_LEVEL) {
+        for &n in &level.conn[e][..nn] {
+            solid_node[n as usize] = true;
+        }
+    }
+    largest_norm(&solid_node, d, u)
+}
+
+/// The largest `d`-vector norm of `u` over the flagged nodes (0 when none is).
+fn largest_norm(flagged: &[bool], d: usize, u: &[f64]) -> f64 {
+    flagged
         .par_iter()
         .enumerate()
         .filter(|&(_, &s)| s)

@@ -232,10 +232,17 @@ impl<'m> Core<'m> {
         let model = self.model;
         let t0 = Instant::now();
         check_scales(model, element_scale)?;
+        let method = resolved_method(model, opts);
+        let distributed = ranks
+            .as_deref()
+            .is_some_and(|r| distributes(r.comm, model, opts));
+        if model.sparse(opts) && method != Method::Direct && !distributed {
+            return self.solve_sparse(element_scale, warm, opts, t0);
+        }
         let mut warnings = Vec::new();
         let mut errors = Vec::new();
         if opts.check_islands {
-            let (w, e) = crate::fea::post::islands(model, element_scale);
+            let (w, e) = crate::fea::islands::islands(model, element_scale);
             warnings.extend(w);
             errors.extend(e);
         }
@@ -248,14 +255,19 @@ impl<'m> Core<'m> {
         log::debug!("solve: design checks {:.4} s", t0.elapsed().as_secs_f64());
         let system_scale = model.system_scale(element_scale);
         let element_scale: &[f64] = &system_scale;
+        // The distributed system has no dof outside the model either; the box's direct and
+        // dense systems hold them by identity rows.
+        let held = match distributed {
+            true => std::borrow::Cow::Borrowed(model.fixed.as_slice()),
+            false => model.held_dofs(),
+        };
         let op = FineOperator {
             lat: model.lattice,
             ke: &model.element.stiffness,
             scale: element_scale,
-            fixed: &model.fixed,
+            fixed: &held,
         };
         let n = model.num_dofs();
-        let method = resolved_method(model, opts);
         let distributed = match ranks.as_deref_mut() {
             Some(r) if distributes(r.comm, model, opts) && opts.multigrid.deflate => {
                 return Err(Error::Invalid(
@@ -280,7 +292,7 @@ impl<'m> Core<'m> {
             _ => false,
         };
         let mut forces: Vec<Vec<f64>> = (0..model.cases.len())
-            .map(|c| case_force(model, c, element_scale))
+            .map(|c| case_force(model, c, element_scale, &held))
             .collect();
         let mut cases = Vec::with_capacity(model.cases.len());
         let mut residuals: Vec<Option<f64>> = Vec::new();
@@ -309,7 +321,7 @@ impl<'m> Core<'m> {
                 for f in &forces {
                     let mut u = f.clone();
                     direct.solve_in_place(&mut u);
-                    for &d in &model.fixed {
+                    for &d in held.iter() {
                         u[d] = 0.0;
                     }
                     cases.push((u, 0usize));
@@ -339,45 +351,6 @@ impl<'m> Core<'m> {
                     sys.log_traffic(before, cpu, iterations);
                     residuals.push(Some(rel));
                     cases.push((sys.to_box(&x), iterations));
-                }
-            }
-            _ if model.sparse(opts) => {
-                let rebuild = self
-                    .active
-                    .as_ref()
-                    .is_none_or(|a| *a.options() != opts.multigrid);
-                if rebuild {
-                    self.active = None;
-                    self.active = Some(ActiveSystem::new(model, &opts.multigrid)?);
-                    self.builds += 1;
-                }
-                let Some(sys) = &mut self.active else {
-                    return Err(Error::Numerical("sparse system missing (internal)".into()));
-                };
-                sys.set_design(element_scale)?;
-                if let Some(d) = sys.deflation() {
-                    log::debug!("deflation: {} free pieces", d.num_pieces());
-                }
-                setup_seconds = t0.elapsed().as_secs_f64();
-                levels = sys.num_levels();
-                for (c, f) in forces.iter().enumerate() {
-                    let x0 = warm
-                        .and_then(|w| w.cases.get(c))
-                        .map(|w| w.displacement.as_slice())
-                        .filter(|w| w.len() == n);
-                    let cpu = crate::dist::cpu_seconds();
-                    let r = sys.solve(f, x0, opts).map_err(|e| {
-                        Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
-                    })?;
-                    log::debug!(
-                        "sparse solve: {} elements, {} CG iterations, process CPU {:.3} ms per \
-                         iteration",
-                        sys.hierarchy().fine().num_elems(),
-                        r.iterations,
-                        1e3 * (crate::dist::cpu_seconds() - cpu) / r.iterations.max(1) as f64
-                    );
-                    residuals.push(Some(r.relative_residual));
-                    cases.push((r.displacement, r.iterations));
                 }
             }
             _ => {
@@ -413,7 +386,7 @@ impl<'m> Core<'m> {
                         .map_err(|e| {
                             Error::Invalid(format!("load case '{}': {e}", model.cases[c].name))
                         })?;
-                    *f = case_force(model, c, element_scale);
+                    *f = case_force(model, c, element_scale, &held);
                     cases.push((r.x, r.iterations));
                 }
                 log::debug!(
@@ -471,12 +444,112 @@ impl<'m> Core<'m> {
             errors,
         })
     }
+
+    /// One process's solve on the sparse active grid: every pass (the design checks, forces,
+    /// compliance, largest displacement) runs on the active elements and their nodes, and the
+    /// box vectors of the [`Solution`] are written only there, so the cost follows the part,
+    /// not its box.
+    fn solve_sparse(
+        &mut self,
+        element_scale: &[f64],
+        warm: Option<&Solution>,
+        opts: &SolverOptions,
+        t0: Instant,
+    ) -> Result<Solution> {
+        let model = self.model;
+        let rebuild = self
+            .active
+            .as_ref()
+            .is_none_or(|a| *a.options() != opts.multigrid);
+        if rebuild {
+            self.active = None;
+            self.active = Some(ActiveSystem::new(model, &opts.multigrid)?);
+            self.builds += 1;
+        }
+        let Some(sys) = &mut self.active else {
+            return Err(Error::Numerical("sparse system missing (internal)".into()));
+        };
+        let scale = sys.gather_elems(element_scale);
+        // The design first: the fixed dofs below are the hierarchy's, known once it has one.
+        sys.set_compact_design(&scale)?;
+        let forces: Vec<Vec<f64>> = (0..model.cases.len())
+            .map(|c| sys.case_force(model, c, &scale))
+            .collect();
+        let (mut warnings, mut errors) = (Vec::new(), Vec::new());
+        if opts.check_islands {
+            let fine = sys.hierarchy().fine();
+            let fixed = sys.hierarchy().fixed();
+            let (w, e) = crate::fea::islands::islands_on_level(model, fine, &scale, fixed, &forces);
+            warnings.extend(w);
+            errors.extend(e);
+        }
+        warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
+        if log::log_enabled!(log::Level::Debug) {
+            let solid = model.system_scale(element_scale);
+            let solid: Vec<bool> = solid.iter().map(|&s| s >= 0.5).collect();
+            let c = crate::fea::mechanisms::count(&model.lattice, &solid);
+            log::debug!("solve: near-mechanisms of the cells of scale ≥ ½: {c:?}");
+        }
+        log::debug!("solve: design checks {:.4} s", t0.elapsed().as_secs_f64());
+        if let Some(d) = sys.deflation() {
+            log::debug!("deflation: {} free pieces", d.num_pieces());
+        }
+        let setup_seconds = t0.elapsed().as_secs_f64();
+        let mut cases = Vec::with_capacity(model.cases.len());
+        for (c, f) in forces.iter().enumerate() {
+            let x0 = warm
+                .and_then(|w| w.cases.get(c))
+                .map(|w| w.displacement.as_slice())
+                .filter(|w| w.len() == model.num_dofs())
+                .map(|w| sys.gather_dofs(w));
+            let cpu = crate::dist::cpu_seconds();
+            let (u, iterations, relative_residual) = sys
+                .solve_compact(f, x0.as_deref(), opts)
+                .map_err(|e| Error::Invalid(format!("load case '{}': {e}", model.cases[c].name)))?;
+            log::debug!(
+                "sparse solve: {} elements, {iterations} CG iterations, process CPU {:.3} ms per \
+                 iteration",
+                sys.hierarchy().fine().num_elems(),
+                1e3 * (crate::dist::cpu_seconds() - cpu) / iterations.max(1) as f64
+            );
+            let compliance = dot(f, &u);
+            if !(compliance.is_finite() && u.iter().all(|v| v.is_finite())) {
+                return Err(Error::Invalid(
+                    "the solve produced non-finite displacements; check the material and the loads"
+                        .into(),
+                ));
+            }
+            let max_displacement = crate::fea::post::max_solid_displacement_on_level(
+                sys.hierarchy().fine(),
+                &scale,
+                &u,
+            );
+            cases.push(CaseSolution {
+                name: model.cases[c].name.clone(),
+                displacement: sys.scatter_dofs(&u),
+                force: sys.scatter_dofs(f),
+                compliance,
+                max_displacement,
+                iterations,
+                relative_residual,
+            });
+        }
+        Ok(Solution {
+            cases,
+            method: Method::Multigrid,
+            levels: sys.num_levels(),
+            seconds: t0.elapsed().as_secs_f64(),
+            setup_seconds,
+            warnings,
+            errors,
+        })
+    }
 }
 
-/// The force vector of load case `c`, zero at the fixed dofs.
-fn case_force(model: &Model, c: usize, element_scale: &[f64]) -> Vec<f64> {
+/// The force vector of load case `c`, zero at the `held` dofs.
+fn case_force(model: &Model, c: usize, element_scale: &[f64], held: &[usize]) -> Vec<f64> {
     let mut f = model.force(c, element_scale);
-    for &d in &model.fixed {
+    for &d in held {
         f[d] = 0.0;
     }
     f

@@ -11,12 +11,13 @@
 use crate::error::Result;
 use crate::fea::active::bricks::BrickSet;
 use crate::fea::active::hierarchy::ActiveHierarchy;
-use crate::fea::active::level::ActiveLevel;
+use crate::fea::active::level::{ActiveLevel, NONE};
 use crate::fea::deflation::{Deflated, Deflation};
 use crate::fea::model::{Model, SolverOptions};
 use crate::fea::multigrid::MultigridOptions;
 use crate::fea::operator::dot;
 use crate::fea::solve::{Preconditioned, pcg_system};
+use rayon::prelude::*;
 
 /// The compact system of a model and its sparse multigrid hierarchy.
 pub struct ActiveSystem {
@@ -127,6 +128,38 @@ impl ActiveSystem {
             out[d * fine.node_box(i / d) + i % d] = x;
         }
         out
+    }
+
+    /// Load case `c`'s force on the compact dofs for compact element scales `scale`, zero at
+    /// the fixed dofs: [`Model::force`] restricted to the active nodes, with the same bits
+    /// (each node adds its elements' weights in the box's element order). Call it after
+    /// [`ActiveSystem::set_design`], which settles the fixed dofs.
+    pub fn case_force(&self, model: &Model, c: usize, scale: &[f64]) -> Vec<f64> {
+        let fine = self.h.fine();
+        let (d, nn) = (fine.lat.dim, fine.lat.nodes_per_elem());
+        let case = &model.cases[c];
+        let mut f = self.gather_dofs(&case.force);
+        let g = case.gravity;
+        if g != glam::DVec3::ZERO && model.material.density > 0.0 {
+            let w = model.material.density * model.element.volume / nn as f64;
+            f.par_chunks_mut(d).enumerate().for_each(|(n, fn_)| {
+                // The element with node n as corner l lies below it by l's bits: a larger l is
+                // an earlier element of the box.
+                for l in (0..nn).rev() {
+                    let e = fine.incidence[n][l];
+                    if e != NONE {
+                        let s = scale[e as usize];
+                        for a in 0..d {
+                            fn_[a] += w * s.min(1.0) * g[a];
+                        }
+                    }
+                }
+            });
+        }
+        for &i in self.h.fixed() {
+            f[i] = 0.0;
+        }
+        f
     }
 
     /// Build the hierarchy's numbers for the box element scales `scale` (kept if unchanged).
