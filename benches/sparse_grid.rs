@@ -1,6 +1,6 @@
 //! Sparse active grid benchmark: cost follows the material, not the box.
 //!
-//! `cargo bench --bench sparse_grid -- [tube] [big] [kernel] [--scale N]`.
+//! `cargo bench --bench sparse_grid -- [tube] [big] [big-model] [kernel] [--scale N]`.
 //!
 //! `kernel`: one fine-level `y = K x` on the tube (scale N) and on a solid box of about the
 //! same cell count, per element and apply: the coloured element kernel in each instruction set
@@ -15,10 +15,14 @@
 //! and the peak RSS of the solve (the model's box-sized vectors included).
 //!
 //! `big`: a spherical shell (outer radius 200 voxels, 10 thick: 5.0×10^6 cells) in a 464³
-//! box (10^8 cells), built with [`ActiveSystem::from_parts`] (no box-sized vector: a
-//! [`Model`] on this box holds dof vectors of the whole box, about 7 GiB), clamped below
+//! box (10^8 cells), built with [`ActiveSystem::from_parts`] (no box-sized vector at all),
+//! clamped below
 //! z = 40 and pulled down above z = 424; one solve to 1e-8, its time, iterations and peak RSS.
 //! Run on the target machine (2 cores).
+//!
+//! `big-model`: the same shell and boundary conditions through the public path, a [`Model`] on
+//! the box with the shell as its active set and one `solve_with` (box element scales in,
+//! box displacements out, written at the shell's nodes only).
 
 mod common;
 
@@ -145,6 +149,75 @@ fn big() {
         sys.hierarchy().bytes() as f64 / 1048576.0,
         common::peak_rss_mib(),
         compliance
+    );
+}
+
+/// The same shell as [`big`] through the public path: a [`Model`] on the 10^8-cell box with the
+/// shell as its active set (the supports and the load as regions), and one [`solve_with`]
+/// from box element scales. Prints the model's build time and peak RSS, then the solve's (peak
+/// RSS reset in between), and the compliance, which must be [`big`]'s.
+fn big_model() {
+    let n = 464usize;
+    let (r_out, r_in) = (200.0f64, 190.0f64);
+    let c = n as f64 / 2.0;
+    let t0 = std::time::Instant::now();
+    let active: Vec<bool> = (0..n * n * n)
+        .into_par_iter()
+        .map(|e| {
+            let p = [e % n, (e / n) % n, e / (n * n)].map(|v| v as f64 + 0.5 - c);
+            let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+            r <= r_out && r >= r_in
+        })
+        .collect();
+    let count = active.iter().filter(|&&a| a).count();
+    let grid = GridSpec::new(DVec3::ZERO, 1.0, [n, n, n]).expect("grid");
+    let support = Support {
+        name: "base".into(),
+        region: Region::Box {
+            min: DVec3::splat(-1.0),
+            max: DVec3::new(n as f64 + 1.0, n as f64 + 1.0, 40.0),
+        },
+        fix: [true; 3],
+    };
+    let load = Load {
+        name: "top".into(),
+        case: "default".into(),
+        region: Region::Box {
+            min: DVec3::new(-1.0, -1.0, 424.0),
+            max: DVec3::splat(n as f64 + 1.0),
+        },
+        kind: LoadKind::Force(DVec3::new(0.0, 0.0, -1.0)),
+    };
+    let opts = SolverOptions {
+        layout: Layout::Sparse,
+        method: Method::Multigrid,
+        ..SolverOptions::default()
+    };
+    let model = Model::on_cells(
+        grid,
+        Material::default(),
+        &[support],
+        &[load],
+        opts,
+        Some(&active),
+    )
+    .expect("model");
+    drop(active);
+    let model_s = t0.elapsed().as_secs_f64();
+    let model_rss = common::peak_rss_mib();
+    common::reset_peak_rss();
+    let scale = vec![1.0; n * n * n];
+    let t1 = std::time::Instant::now();
+    let sol = solve_with(&model, &scale, None, &opts).expect("solve");
+    println!(
+        "| Model on the 464³ box, shell {count} cells | model built {model_s:.1} s, peak RSS {model_rss:.0} MiB | solve {:.1} s (set-up {:.1} s) | {} CG it, residual {:.1e} | {} levels | solve's peak RSS {:.0} MiB (box element scales included) | compliance {:.6e} |",
+        t1.elapsed().as_secs_f64(),
+        sol.setup_seconds,
+        sol.iterations(),
+        sol.cases[0].relative_residual,
+        sol.levels,
+        common::peak_rss_mib(),
+        sol.compliance()
     );
 }
 
@@ -282,6 +355,10 @@ fn main() {
         if !args.iter().any(|a| a == "tube" || a == "big") {
             return;
         }
+    }
+    if args.iter().any(|a| a == "big-model") {
+        big_model();
+        return;
     }
     if args.iter().any(|a| a == "big") {
         big();
