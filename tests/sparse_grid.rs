@@ -342,9 +342,11 @@ fn unsupported_piece_sizes(dims: [usize; 3], solid: &[bool]) -> Vec<usize> {
 }
 
 /// A mesh-domain-like model (an active set with a notch) under its own weight and a point
-/// load on a detached block: the sparse layout, which touches only the active cells, reports
-/// the dense layout's islands word for word, the same force vector bit for bit (the weights
-/// added in the box's element order), the same largest displacement and compliance. The
+/// load on a detached block, with uneven element scales: the sparse layout, which touches only
+/// the active cells, reports the dense layout's islands word for word (their load shares
+/// counting the supported nodes' loads), the same force vector bit for bit (the weights added
+/// in the box's element order; in any other order some bits differ), the same largest
+/// displacement and compliance. The
 /// islands' sizes are those of a breadth-first search; cells outside the model are no material
 /// even at scale 1 (they would otherwise join the detached blocks to the beam).
 #[test]
@@ -375,7 +377,14 @@ fn the_sparse_layout_reports_the_dense_layouts_islands_forces_and_largest_displa
             let solid = c[1] < 3
                 || (c[0] >= 9 && c[0] < 13 && c[1] >= 4)
                 || (c[0] >= 14 && c[1] >= 5 && c[2] < 2);
-            if !active[e] || solid { 1.0 } else { 1e-6 }
+            // Uneven scales, so that the order of each node's weight sums shows in its bits.
+            if !active[e] {
+                1.0
+            } else if solid {
+                0.55 + 0.045 * ((e * 37) % 11) as f64
+            } else {
+                1e-6 * (1.0 + (e % 7) as f64 / 3.0)
+            }
         })
         .collect();
     let supports = vec![Support {
@@ -400,20 +409,27 @@ fn the_sparse_layout_reports_the_dense_layouts_islands_forces_and_largest_displa
             kind: LoadKind::Force(DVec3::new(0.0, -1.0, 0.0)),
         },
     ];
+    // A density that makes the weights comparable with the point load.
+    let material = Material {
+        density: 1e-6,
+        ..Material::default()
+    };
     let model = Model::on_cells(
         grid,
-        Material::default(),
+        material,
         &supports,
         &loads,
         SolverOptions::default(),
         Some(&active),
     )
     .unwrap();
+    assert!(model.cases[0].gravity != DVec3::ZERO);
     let d = solve_with(&model, &scale, None, &layout(model.options, Layout::Dense)).unwrap();
     let s = solve_with(&model, &scale, None, &layout(model.options, Layout::Sparse)).unwrap();
     assert_eq!(s.errors, d.errors);
     assert_eq!(s.warnings, d.warnings);
-    assert_eq!(d.errors.len(), 1, "{:?}", d.errors);
+    // Both blocks carry load: the pushed one, and the loose one its own weight.
+    assert_eq!(d.errors.len(), 2, "{:?}", d.errors);
     assert!(
         d.errors[0].contains("of the load of case 'default'"),
         "{}",

@@ -99,7 +99,7 @@ pub fn islands(model: &Model, scale: &[f64]) -> (Vec<String>, Vec<String>) {
 
 /// [`islands`] on the fine level of a sparse system: `scale` per active element (the level's
 /// order), `fixed` the level's fixed dofs, `forces[c]` load case `c`'s force on the level's
-/// dofs.
+/// dofs, the fixed ones included (as [`Model::force`] gives it).
 pub fn islands_on_level(
     model: &Model,
     level: &ActiveLevel,

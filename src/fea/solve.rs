@@ -472,17 +472,19 @@ impl<'m> Core<'m> {
         let scale = sys.gather_elems(element_scale);
         // The design first: the fixed dofs below are the hierarchy's, known once it has one.
         sys.set_compact_design(&scale)?;
-        let forces: Vec<Vec<f64>> = (0..model.cases.len())
-            .map(|c| sys.case_force(model, c, &scale))
+        let mut forces: Vec<Vec<f64>> = (0..model.cases.len())
+            .map(|c| sys.case_load(model, c, &scale))
             .collect();
         let (mut warnings, mut errors) = (Vec::new(), Vec::new());
         if opts.check_islands {
+            // The islands' shares of the loads count the supported nodes' loads too.
             let fine = sys.hierarchy().fine();
             let fixed = sys.hierarchy().fixed();
             let (w, e) = crate::fea::islands::islands_on_level(model, fine, &scale, fixed, &forces);
             warnings.extend(w);
             errors.extend(e);
         }
+        forces.iter_mut().for_each(|f| sys.zero_fixed(f));
         warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
         if log::log_enabled!(log::Level::Debug) {
             let solid = model.system_scale(element_scale);
