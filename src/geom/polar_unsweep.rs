@@ -20,7 +20,9 @@
 //! angle, is cut into at most [`SCREW_PIECES`] sub-turns each advancing a whole number of
 //! slabs; the first one's region is computed (widened by its own advance only) and the screw's
 //! sectors are the intersection of its sectors turned back and shifted by each sub-turn's start
-//! (`screw_region`), much tighter than one slab widened by the whole advance.
+//! (`screw_region`), much tighter than one slab widened by the whole advance. Its outside arcs
+//! are the union, over the sub-turns, of the first one's outside arcs turned back and shifted
+//! the same way (a point that leaves E in any sub-turn is outside U).
 //!
 //! **Certificate.** The (ρ, w) half-plane is cut into closed bands [ρ0, ρ1] and open slabs
 //! (w0, w1). For one band × slab B, every triangle that crosses the open slab is clipped to the
@@ -120,8 +122,9 @@ pub struct PolarRegion {
     /// (the union of these arcs). Every point of the world outside the lattice (radius past the
     /// last band, w outside the slabs) is outside E at every pose, hence outside U too.
     pub outside: f64,
-    /// The sectors of rest angles proved outside U (their union has volume `outside`), kept
-    /// only where asked for (tests).
+    /// The sectors of rest angles proved outside U (their union has volume `outside`), slab by
+    /// slab and band by band, kept only where asked for (tests, and a screw's sub-turn 0, whose
+    /// arcs the screw's outside is made of).
     pub outside_sectors: Vec<Sector>,
     /// Bands × slabs examined.
     pub band_slabs: u64,
@@ -395,7 +398,7 @@ pub struct PolarUnsweep<'a> {
     w_max: f64,
     eps: f64,
     start_inv: DAffine3,
-    /// Whether [`PolarRegion::outside_sectors`] are kept.
+    /// Whether [`PolarRegion::outside_sectors`] are kept (tests; a screw's sub-turn 0).
     record_outside: bool,
     /// Whether slabs are widened by the shifts (false only in the tests' wrong variant).
     widen: bool,
@@ -531,8 +534,16 @@ impl<'a> PolarUnsweep<'a> {
     /// x ∈ U iff T(j δ, j a) x lies in sub-turn 0's unswept set U₀ for every j, and a sector of
     /// U₀'s region in slab q + j m σ (σ the advance's sign) certifies, turned back by j δ, points
     /// of slab q. The slabs are a whole fraction of a sub-turn's advance (no wider than asked)
-    /// and all of one width (the lattice ends past the envelope, w_min + ns d_w). Points proved
-    /// outside U₀ are outside U (its poses are U's), so U₀'s outside volume is kept.
+    /// and all of one width (the lattice ends past the envelope, w_min + ns d_w).
+    ///
+    /// Outside: x ∉ U iff T(j δ, j a) x ∉ U₀ for some j. So a rest angle θ of band b, slab q is
+    /// proved outside where θ + j δ lies in one of U₀'s outside arcs of band b, slab q + j m σ
+    /// (kept for this: `record_outside`), or where that slab is off the lattice (every point
+    /// beyond the envelope's w range is outside E at sub-turn 0's start, so outside U₀), or
+    /// where slab q + k m σ is (the screw's last pose is T(k δ, k a) after sub-turn 0's first,
+    /// which puts such a point beyond the envelope's w range). Per band
+    /// × slab, the measure of the union over j of those arcs, turned back by j δ like the
+    /// sectors, is what is proved outside.
     fn screw_region(
         &self,
         d_rho: f64,
@@ -545,37 +556,87 @@ impl<'a> PolarUnsweep<'a> {
         let (delta, a) = (turn / k as f64, advance / k as f64);
         let mut sub = self.clone();
         sub.screw = None;
+        sub.record_outside = true;
         sub.phi_lo = from.min(from + delta);
         sub.theta = delta.abs();
         // Padded by the rounding bound: the shift by j sub-turns is j m slabs up to rounding.
         sub.shift = (a.min(0.0) - self.eps, a.max(0.0) + self.eps);
-        let r0 = sub.region_on(d_rho, d_w, ns, self.w_min + ns as f64 * d_w);
+        let mut r0 = sub.region_on(d_rho, d_w, ns, self.w_min + ns as f64 * d_w);
         let step = (m as isize) * if advance < 0.0 { -1 } else { 1 };
         let nb = r0.bands;
-        let per_slab: Vec<(Vec<Sector>, Vec<u32>)> = (0..ns)
+        // U₀'s outside arcs by band × slab (they come slab by slab, band by band; the sort
+        // only makes sure).
+        let mut outs = std::mem::take(&mut r0.outside_sectors);
+        outs.sort_by_key(|s| (s.slab, s.band));
+        let mut out_at = vec![0usize; nb * ns + 1];
+        for s in &outs {
+            out_at[s.slab as usize * nb + s.band as usize + 1] += 1;
+        }
+        for i in 0..nb * ns {
+            out_at[i + 1] += out_at[i];
+        }
+        let outs_of = |b: usize, s: usize| &outs[out_at[s * nb + b]..out_at[s * nb + b + 1]];
+        // The sub-turns' slabs of rest slab q, none where the slab is off the lattice.
+        let slab_of = |q: usize, j: usize| {
+            usize::try_from(q as isize + j as isize * step)
+                .ok()
+                .filter(|&s| s < ns)
+        };
+        let record = self.record_outside;
+        type Slab = (Vec<Sector>, Vec<u32>, f64, Vec<Sector>);
+        let per_slab: Vec<Slab> = (0..ns)
             .into_par_iter()
             .map(|q| {
                 let mut chunk = Vec::new();
                 let mut st = Vec::with_capacity(nb + 1);
+                let (mut outside, mut recorded) = (0.0, Vec::new());
+                let mut arcs: Vec<(f64, f64)> = Vec::new();
                 for b in 0..nb {
                     st.push(chunk.len() as u32);
                     let members = (0..k).map(|j| {
-                        let slab = q as isize + j as isize * step;
-                        let sectors = usize::try_from(slab)
-                            .ok()
-                            .filter(|&s| s < ns)
-                            .map_or(&[][..], |s| r0.at(b, s));
+                        let sectors = slab_of(q, j).map_or(&[][..], |s| r0.at(b, s));
                         (sectors, -(j as f64) * delta)
                     });
                     chunk.extend(common_sectors(members, b as u32, q as u32));
+                    arcs.clear();
+                    // j = k: the screw's last pose, T(k δ, k a) after sub-turn 0's first, where
+                    // only a slab off the lattice proves anything (U₀ is not asked of it).
+                    for j in 0..=k {
+                        match slab_of(q, j) {
+                            Some(s) if j < k => {
+                                for o in outs_of(b, s) {
+                                    push_wrapped(&mut arcs, o.t0 - j as f64 * delta, o.len);
+                                }
+                            }
+                            Some(_) => {}
+                            None => {
+                                arcs.clear();
+                                arcs.push((0.0, TAU));
+                                break;
+                            }
+                        }
+                    }
+                    let len = merge_arcs(&mut arcs);
+                    let ring = Sector {
+                        t0: 0.0,
+                        len,
+                        band: b as u32,
+                        slab: q as u32,
+                    };
+                    outside += r0.volume_of(&ring);
+                    if record {
+                        recorded.extend(arcs.iter().map(|&(a, e)| Sector {
+                            t0: a,
+                            len: e - a,
+                            ..ring
+                        }));
+                    }
                 }
                 st.push(chunk.len() as u32);
-                (chunk, st)
+                (chunk, st, outside, recorded)
             })
             .collect();
         let mut r = PolarRegion {
-            outside: r0.outside,
-            outside_sectors: r0.outside_sectors.clone(),
             band_slabs: r0.band_slabs,
             clips: r0.clips,
             side_tests: r0.side_tests,
@@ -588,9 +649,11 @@ impl<'a> PolarUnsweep<'a> {
             w_end: r0.w_end,
             ..PolarRegion::default()
         };
-        for (chunk, st) in per_slab {
+        for (chunk, st, outside, recorded) in per_slab {
             r.chunks.push(chunk);
             r.starts.push(st);
+            r.outside += outside;
+            r.outside_sectors.extend(recorded);
         }
         r.volume = r.sectors().map(|s| r.volume_of(s)).sum();
         r
@@ -934,23 +997,9 @@ impl<'a> PolarUnsweep<'a> {
             if f.full || len >= TAU {
                 return TAU;
             }
-            let s = (f.a - self.theta).rem_euclid(TAU);
-            if s + len > TAU {
-                arcs.push((s, TAU));
-                arcs.push((0.0, s + len - TAU));
-            } else {
-                arcs.push((s, s + len));
-            }
+            push_wrapped(arcs, f.a - self.theta, len);
         }
-        arcs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-        let (mut len, mut end) = (0.0, f64::NEG_INFINITY);
-        for &(s, e) in arcs.iter() {
-            if e > end {
-                len += e - s.max(end);
-                end = e;
-            }
-        }
-        len.min(TAU)
+        merge_arcs(arcs)
     }
 
     /// The polar coordinates (ρ, θ ∈ (−π, π], w) of the world point `x` in the frame.
@@ -1312,6 +1361,24 @@ fn push_wrapped(out: &mut Vec<(f64, f64)>, t0: f64, len: f64) {
         out.push((a, TAU));
         out.push((0.0, a + len - TAU));
     }
+}
+
+/// Sort the intervals `arcs` (within [0, 2π]) and merge those that overlap, in place: their union
+/// as sorted disjoint intervals. Returns its measure (≤ 2π).
+fn merge_arcs(arcs: &mut Vec<(f64, f64)>) -> f64 {
+    arcs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let mut n = 0;
+    for i in 0..arcs.len() {
+        let (s, e) = arcs[i];
+        if n > 0 && s <= arcs[n - 1].1 {
+            arcs[n - 1].1 = arcs[n - 1].1.max(e);
+        } else {
+            arcs[n] = (s, e);
+            n += 1;
+        }
+    }
+    arcs.truncate(n);
+    arcs.iter().map(|&(s, e)| e - s).sum::<f64>().min(TAU)
 }
 
 /// The intersection of two sorted lists of disjoint closed intervals, into `out` (sorted).
@@ -1725,7 +1792,9 @@ mod tests {
     }
 
     /// Points of the sectors proved outside (the 8 corners, 1e-9 of each inside, and 8 random
-    /// points of each sampled sector) that the exact reference finds in U: (points, wrong).
+    /// points of each sampled sector) that the reference finds in U: (points, wrong). The
+    /// reference is the exact test where the motion has one, else certified sphere tracing (the
+    /// point stays strictly inside at every pose: a sure violation).
     fn check_outside(
         p: &PolarUnsweep,
         region: &PolarRegion,
@@ -1746,13 +1815,18 @@ mod tests {
                 } else {
                     (rng.unit(), rng.unit(), rng.unit().clamp(e, 1.0 - e))
                 };
-                let x = p.world(
+                let x = p.rest_point(
                     rho0 + a * (rho1 - rho0),
                     s.t0 + b * s.len,
                     w0 + c * (w1 - w0),
                 );
                 n += 1;
-                if stays(p.envelope, m, x) {
+                let in_u = if crate::geom::trajectory::has_exact_test(m) {
+                    stays(p.envelope, m, x)
+                } else {
+                    crate::geom::trajectory::ball_stays_inside(p.envelope, m, x, 0.0)
+                };
+                if in_u {
                     bad += 1;
                 }
             }
@@ -1794,6 +1868,76 @@ mod tests {
                 assert!(bad > n / 200, "{name} motion {i}: only {bad} of {n} caught");
             }
         }
+    }
+
+    #[test]
+    fn every_sampled_point_a_screw_proves_outside_leaves_e_at_some_pose() {
+        // The screws' outside arcs, the union over the sub-turns of the first one's turned
+        // back and shifted, against certified sphere tracing. The wrong method, each arc
+        // widened at both ends by half the turn over one slab's advance, is caught holding
+        // points of U.
+        for name in ["bracket.obj", "latch.obj"] {
+            let e = solid(name);
+            let tol = 1e-9 * e.bounds().size().max_element();
+            for (i, m) in screws(&e).iter().take(2).enumerate() {
+                let mut p = PolarUnsweep::new(&e, m, tol).expect("a screw");
+                p.record_outside = true;
+                let r = p.region(0.5, 0.5);
+                let (n, bad) = check_outside(&p, &r, &r.outside_sectors, m, 23 + i as u64);
+                eprintln!("{name} screw {i}: {n} outside points, {bad} wrong");
+                assert!(n > 1_000 && r.outside > 0.0, "{name} screw {i}: {n} points");
+                assert_eq!(bad, 0, "{name} screw {i}: {bad} of {n} points stay in E");
+                assert!(r.volume + r.outside <= r.lattice_volume() * (1.0 + 1e-9));
+                let (_, turn, _) = p.screw.expect("a screw");
+                let half = 0.5 * turn.abs() * r.d_w / p.shift.1.max(-p.shift.0);
+                let wide: Vec<Sector> = r
+                    .outside_sectors
+                    .iter()
+                    .filter(|s| s.len + 2.0 * half < TAU)
+                    .map(|s| Sector {
+                        t0: s.t0 - half,
+                        len: s.len + 2.0 * half,
+                        ..*s
+                    })
+                    .collect();
+                let (n, bad) = check_outside(&p, &r, &wide, m, 29 + i as u64);
+                eprintln!("{name} screw {i}, widened: {n} outside points, {bad} wrong");
+                assert!(bad > n / 200, "{name} screw {i}: only {bad} of {n} caught");
+            }
+        }
+    }
+
+    #[test]
+    fn a_screws_outside_comes_within_a_few_percent_of_the_box_less_its_unswept_set() {
+        // The latch screwed about z: the box less U at the centres of a lattice, U taken at 241
+        // poses (a superset of U, so its complement is proved-outside's upper reference), against
+        // the region's outside bound. Only sub-turn 0's outside (the bound before the union) is
+        // far below it.
+        let e = solid("latch.obj");
+        let tol = 1e-9 * e.bounds().size().max_element();
+        let m = Motion::screw_deg(DVec3::Z, DVec3::new(6.0, 6.0, 0.0), 0.0, -21.0, 1.0)
+            .expect("motion");
+        let p = PolarUnsweep::new(&e, &m, tol).expect("a screw");
+        let b = e.bounds();
+        let h = 0.5;
+        let n = ((b.size() / h).ceil()).as_uvec3();
+        let poses: Vec<DAffine3> = (0..=240).map(|i| m.pose(f64::from(i) / 240.0)).collect();
+        let count = (0..n.x * n.y * n.z)
+            .into_par_iter()
+            .filter(|&c| {
+                let (i, j, k) = (c % n.x, (c / n.x) % n.y, c / (n.x * n.y));
+                let x = b.min + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * h;
+                poses.iter().all(|q| e.contains(q.transform_point3(x)))
+            })
+            .count();
+        let box_volume = (n.x * n.y * n.z) as f64 * h * h * h;
+        let v_out = box_volume - count as f64 * h * h * h;
+        let r = p.region(0.125, 0.25);
+        assert!(r.d_w < 0.3 && r.slabs > 4, "sub-turns: {} slabs", r.slabs);
+        let out = r.outside_of(box_volume);
+        eprintln!("proved outside {out}, lattice {v_out}, box {box_volume}");
+        assert!(out <= v_out * 1.01, "{out} vs lattice {v_out}");
+        assert!(out >= v_out * 0.97, "{out} vs lattice {v_out}");
     }
 
     #[test]
