@@ -751,10 +751,9 @@ impl<'a> PolarUnsweep<'a> {
                         if lo > r1 + self.eps {
                             continue; // beyond the band's outer circle
                         }
-                        // In pseudo-angles, unpadded: the free intervals between them are
-                        // turned into angles and shrunk by the padding below.
-                        if let Some((lo, hi)) = prep.pseudo_range(r0 - self.eps, r1 + self.eps) {
-                            push_cyclic_pseudo(&mut blocked, i as u32, lo, hi);
+                        if let Some((lo, hi)) = prep.angular_range(r0 - self.eps, r1 + self.eps) {
+                            let pad = 1e-9 + 2.0 * ATAN_ERR + self.eps / r0.max(self.eps);
+                            push_cyclic(&mut blocked, i as u32, lo - pad, hi + pad);
                         }
                     }
                 }
@@ -783,17 +782,6 @@ impl<'a> PolarUnsweep<'a> {
                     free.clear();
                     if !full[i] {
                         free_intervals(here.iter().copied(), &mut free);
-                        // The blocked intervals padded by `pad` (radians; rounding, the two
-                        // arctangents' errors, and ε over the radius) are the free ones shrunk
-                        // by it at both ends, in angles.
-                        let pad = 1e-9 + 2.0 * ATAN_ERR + self.eps / r0.max(self.eps);
-                        free.retain_mut(|f| {
-                            f.full || {
-                                (f.a, f.b) =
-                                    (angle_of_pseudo(f.a) + pad, angle_of_pseudo(f.b) - pad);
-                                f.a < f.b
-                            }
-                        });
                     }
                     let cell = Cell {
                         r0,
@@ -1129,7 +1117,6 @@ fn angular_range(poly: &[DVec2], r0: f64, r1: f64) -> Option<(f64, f64)> {
 
 /// The extreme directions `lo` and `hi` (less than π apart) as angles (lo, lo + span): each
 /// within [`ATAN_ERR`], so the caller pads by twice that.
-#[cfg(test)]
 fn angles_of(lo: Option<DVec2>, hi: Option<DVec2>) -> Option<(f64, f64)> {
     match (lo, hi) {
         (Some(l), Some(h)) => {
@@ -1208,27 +1195,7 @@ impl Prepared {
     /// [`angular_range`] of the polygon over [r0, r1]: the same candidates (vertices in the
     /// annulus, crossings of the edges with the two circles), skipping the circles an edge's
     /// radii do not reach.
-    #[cfg(test)]
     fn angular_range(&self, r0: f64, r1: f64) -> Option<(f64, f64)> {
-        let (lo, hi) = self.extremes(r0, r1);
-        angles_of(lo, hi)
-    }
-
-    /// The range of [`Prepared::angular_range`] in pseudo-angles ([`pseudo_angle`]): (lo, lo +
-    /// span) with the same extreme directions, no arctangent.
-    fn pseudo_range(&self, r0: f64, r1: f64) -> Option<(f64, f64)> {
-        match self.extremes(r0, r1) {
-            (Some(l), Some(h)) => {
-                let a = pseudo_angle(l);
-                Some((a, a + pseudo_span(l, h, a)))
-            }
-            _ => None,
-        }
-    }
-
-    /// The extreme directions (clockwise-most, counter-clockwise-most) of the polygon's points
-    /// with radius in [r0, r1].
-    fn extremes(&self, r0: f64, r1: f64) -> (Option<DVec2>, Option<DVec2>) {
         let (mut lo, mut hi): (Option<DVec2>, Option<DVec2>) = (None, None);
         let mut add = |p: DVec2| {
             if lo.is_none_or(|l| l.perp_dot(p) < 0.0) {
@@ -1261,60 +1228,8 @@ impl Prepared {
                 }
             }
         }
-        (lo, hi)
+        angles_of(lo, hi)
     }
-}
-
-/// The pseudo-angle of the direction `v` ≠ 0: a continuous, strictly increasing function of its
-/// angle θ ∈ (−π, π] onto (−2, 2] (r = v.y / (|v.x| + |v.y|), then r for v.x ≥ 0 and ±2 − r
-/// otherwise; 0 at the origin), of slope dp/dθ in [1/2, 1]: it orders angles like `atan2` with
-/// one division. [`angle_of_pseudo`] is its inverse.
-fn pseudo_angle(v: DVec2) -> f64 {
-    let n = v.x.abs() + v.y.abs();
-    if n == 0.0 {
-        return 0.0;
-    }
-    let r = v.y / n;
-    if v.x >= 0.0 {
-        r
-    } else if v.y >= 0.0 {
-        2.0 - r
-    } else {
-        -2.0 - r
-    }
-}
-
-/// The pseudo-angle span from the direction `l` (pseudo-angle `pl`) counter-clockwise to `h`,
-/// less than π apart: in [0, π). A difference below 0 is a wrap past 2 (add 4), unless `h` is
-/// within a quarter turn of `l` (l·h > 0), where the span is below π/2 < 2 and a wrap to
-/// above 2 can only be rounding of an empty span.
-fn pseudo_span(l: DVec2, h: DVec2, pl: f64) -> f64 {
-    let mut d = pseudo_angle(h) - pl;
-    if d < 0.0 {
-        d += 4.0;
-    }
-    if d > 2.0 && l.dot(h) > 0.0 { 0.0 } else { d }
-}
-
-/// The angle (radians) of the pseudo-angle `p` (any real: whole periods of 4 are whole turns),
-/// within [`ATAN_ERR`]: the direction of pseudo-angle p − 4k ∈ [−2, 2) on the unit diamond
-/// (|x| + |y| = 1), its [`fast_atan2`], plus 2πk.
-fn angle_of_pseudo(p: f64) -> f64 {
-    let k = ((p + 2.0) * 0.25).floor();
-    let q = p - 4.0 * k;
-    let (x, y) = if q < -1.0 {
-        let r = -2.0 - q;
-        (-(1.0 + r), r)
-    } else if q <= 1.0 {
-        (1.0 - q.abs(), q)
-    } else {
-        let r = 2.0 - q;
-        (-(1.0 - r), r)
-    };
-    let a = fast_atan2(y, x);
-    // q = −2 is the angle −π (fast_atan2 answers π there).
-    let a = if q < -1.0 && a > 0.0 { a - TAU } else { a };
-    a + TAU * k
 }
 
 /// A bound on the error of [`fast_atan2`] (radians): 8 times the largest error of its
@@ -1484,20 +1399,26 @@ fn intersect(a: &[(f64, f64)], b: &[(f64, f64)], out: &mut Vec<(f64, f64)>) {
     }
 }
 
-/// Push the blocked interval [lo, hi] of band `band` (pseudo-angles, lo in [−2, 2], hi − lo <
-/// 4) as intervals within [−2, 2].
-fn push_cyclic_pseudo(out: &mut Vec<(u32, f64, f64)>, band: u32, lo: f64, hi: f64) {
-    if hi <= 2.0 {
+/// Push the blocked interval [lo, hi] of band `band` (absolute angles) as intervals within
+/// [−π, π].
+fn push_cyclic(out: &mut Vec<(u32, f64, f64)>, band: u32, lo: f64, hi: f64) {
+    if hi - lo >= TAU {
+        out.push((band, -PI, PI));
+        return;
+    }
+    let len = hi - lo;
+    let lo = wrap_pi(lo);
+    let hi = lo + len;
+    if hi <= PI {
         out.push((band, lo, hi));
     } else {
-        out.push((band, lo, 2.0));
-        out.push((band, -2.0, hi - 4.0));
+        out.push((band, lo, PI));
+        out.push((band, -PI, hi - TAU));
     }
 }
 
-/// The free intervals between the blocked ones (`sorted` by their start; pseudo-angles, one turn
-/// is 4 from −2), cyclically, into `out`: the last one runs from the last blocked end to the
-/// first blocked start plus 4; none blocked: the whole ring (`full`, its ends ∓π).
+/// The free intervals between the blocked ones (`sorted` by their start), cyclically, into
+/// `out`: the last one runs from the last blocked end to the first blocked start plus 2π.
 fn free_intervals(sorted: impl Iterator<Item = (f64, f64)>, out: &mut Vec<Free>) {
     let mut first: Option<f64> = None;
     let mut end = f64::NEG_INFINITY;
@@ -1521,9 +1442,9 @@ fn free_intervals(sorted: impl Iterator<Item = (f64, f64)>, out: &mut Vec<Free>)
             full: true,
             inside: None,
         }),
-        Some(f) if f + 4.0 > end => out.push(Free {
+        Some(f) if f + TAU > end => out.push(Free {
             a: end,
-            b: f + 4.0,
+            b: f + TAU,
             full: false,
             inside: None,
         }),
@@ -2142,67 +2063,6 @@ mod tests {
         // at t = tan(π/8) is off by 2.5e-4.
         let u = TAN_PI_8;
         assert!((u - u * u * u / 3.0 - u.atan()).abs() > ATAN_ERR);
-    }
-
-    #[test]
-    fn pseudo_angles_order_directions_like_angles_and_turn_back_into_them_within_the_bound() {
-        // 200k random directions at 3 scales, and the axes and diagonals: the pseudo-angle
-        // turned back is the library's angle within ATAN_ERR / 2 (whole turns apart by 4), and
-        // sorting by it sorts by angle. Spans between random pairs less than π apart, from the
-        // pseudo-angles, turn back into the library's span; the plain difference clamped at 0
-        // (the wrong rule) does not.
-        let mut rng = Rng(41);
-        let mut dirs: Vec<DVec2> = [-1.0, 0.0, 1.0]
-            .iter()
-            .flat_map(|&x| [-1.0, 0.0, 1.0].map(|y| DVec2::new(x, y)))
-            .filter(|v| *v != DVec2::ZERO)
-            .collect();
-        for i in 0..200_000 {
-            let scale = [1e-6, 1.0, 1e6][i % 3];
-            let t = (rng.unit() * 2.0 - 1.0) * PI;
-            dirs.push(DVec2::new(t.cos(), t.sin()) * scale);
-        }
-        let near = |a: f64, b: f64| (a - b).abs() <= 0.5 * ATAN_ERR;
-        for v in &dirs {
-            let p = pseudo_angle(*v);
-            assert!(p > -2.0 && p <= 2.0, "{v}: {p}");
-            let want = v.y.atan2(v.x);
-            for k in [-1.0, 0.0, 1.0, 2.0] {
-                let got = angle_of_pseudo(p + 4.0 * k);
-                assert!(near(got, want + TAU * k), "{v}: {got} vs {want} (k = {k})");
-            }
-        }
-        let mut by_angle: Vec<(f64, f64)> = dirs
-            .iter()
-            .map(|v| (v.y.atan2(v.x), pseudo_angle(*v)))
-            .collect();
-        by_angle.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for w in by_angle.windows(2) {
-            assert!(w[0].0 == w[1].0 || w[0].1 < w[1].1, "{w:?}");
-        }
-        let mut wrong = 0;
-        for _ in 0..100_000 {
-            let t = (rng.unit() * 2.0 - 1.0) * PI;
-            let span = rng.unit() * (PI - 1e-6);
-            let (l, h) = (
-                DVec2::new(t.cos(), t.sin()),
-                DVec2::new((t + span).cos(), (t + span).sin()),
-            );
-            let pl = pseudo_angle(l);
-            let got = angle_of_pseudo(pl + pseudo_span(l, h, pl)) - angle_of_pseudo(pl);
-            assert!((got - span).abs() < 1e-8, "{t} + {span}: {got}");
-            let plain = angle_of_pseudo(pl + (pseudo_angle(h) - pl).max(0.0)) - angle_of_pseudo(pl);
-            if (plain - span).abs() > 1e-6 {
-                wrong += 1;
-            }
-        }
-        assert!(
-            wrong > 1000,
-            "the plain difference is wrong only {wrong} times"
-        );
-        // A span too small to order: zero, not a whole turn.
-        let l = DVec2::new(-1.0, 1e-300);
-        assert_eq!(pseudo_span(l, l, pseudo_angle(l)), 0.0);
     }
 
     #[test]
