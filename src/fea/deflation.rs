@@ -287,6 +287,9 @@ impl<S: Preconditioned + ?Sized> Preconditioned for Deflated<'_, S> {
     fn sum(&self, local: f64) -> f64 {
         self.inner.sum(local)
     }
+    fn flexible(&self) -> bool {
+        self.inner.flexible()
+    }
 }
 
 /// The element scale from which an element belongs to a piece (the near-mechanism counts'

@@ -96,6 +96,7 @@ impl Problem {
                 max_coarse_dofs: s.max_coarse_dofs.unwrap_or(d.multigrid.max_coarse_dofs),
                 coarse_precision: s.coarse_precision.unwrap_or(d.multigrid.coarse_precision),
                 deflate: s.deflate_pieces.unwrap_or(d.multigrid.deflate),
+                cycle: s.cycle.unwrap_or(d.multigrid.cycle),
             },
             check_islands: true,
             layout: s.layout.unwrap_or(d.layout),

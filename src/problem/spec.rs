@@ -271,6 +271,8 @@ pub struct SolverSpec {
     pub coarse_precision: Option<crate::fea::multigrid::Precision>,
     /// Deflate the rigid motions of the design's pieces that no support holds, default false.
     pub deflate_pieces: Option<bool>,
+    /// `v` (default), `w` or `k`: the multigrid cycle shape.
+    pub cycle: Option<crate::fea::multigrid::Cycle>,
     /// `auto` solves directly up to this many dofs, default 5000.
     pub direct_max_dofs: Option<usize>,
     /// `auto` (default: sparse for a mesh domain, dense for a box), `dense` or `sparse`.

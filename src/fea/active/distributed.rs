@@ -376,6 +376,15 @@ impl<'c> DistributedSystem<'c> {
         opts: &MultigridOptions,
         min_piece: usize,
     ) -> Result<Option<Self>> {
+        if opts.cycle != crate::fea::multigrid::Cycle::V {
+            // The W and K shapes would visit the agglomerated coarse levels several times per
+            // cycle; not built for the distributed levels yet (issue #23, item 0).
+            return Err(Error::Invalid(format!(
+                "[solver] cycle = \"{}\" is not available under mpirun yet (the distributed \
+                 solver has the V-cycle only); set cycle = \"v\", or run one process",
+                opts.cycle.key()
+            )));
+        }
         let (me, n) = (comm.rank(), comm.size());
         let d = lat.dim;
         let nn = lat.nodes_per_elem();

@@ -19,6 +19,7 @@ use crate::fea::active::level::ActiveLevel;
 use crate::fea::active::transfer::Transfer;
 use crate::fea::direct::{DirectSolver, Symbolic};
 use crate::fea::multigrid::chebyshev::{self, Bounds};
+use crate::fea::multigrid::cycle::{Krylov, Levels, solve_coarse};
 use crate::fea::multigrid::{
     MultigridOptions, Precision, SmoothLevel, Smoother, inverse_diagonal, mask_zero,
 };
@@ -101,6 +102,8 @@ pub struct ActiveHierarchy {
     symbolic: Option<Symbolic>,
     coarse: Option<DirectSolver>,
     work: Vec<Work>,
+    /// Per level, the W or K step's work vectors ([`crate::fea::multigrid::cycle`]).
+    krylov: Vec<Krylov>,
 }
 
 impl ActiveHierarchy {
@@ -193,6 +196,7 @@ impl ActiveHierarchy {
                     }
                 })
                 .collect(),
+            krylov: levels.iter().map(|_| Krylov::default()).collect(),
             masks,
             levels,
         })
@@ -201,6 +205,12 @@ impl ActiveHierarchy {
     /// The fine level.
     pub fn fine(&self) -> &ActiveLevel {
         &self.levels[0]
+    }
+
+    /// Whether the preconditioner is nonlinear ([`crate::fea::multigrid::Cycle::flexible`]):
+    /// CG must be flexible.
+    pub fn flexible(&self) -> bool {
+        self.opts.cycle.flexible()
     }
 
     /// Number of levels.
@@ -479,7 +489,8 @@ impl ActiveHierarchy {
             *ti = bi - *ti;
         }
         self.transfers[l].restrict(d, t, &mut wc.b, &self.masks[l], &self.masks[l + 1]);
-        self.vcycle(l + 1, &wc.b, &mut wc.x, &mut wc.t);
+        let shape = self.opts.cycle;
+        solve_coarse(self, shape, l + 1, &wc.b, &mut wc.x, &mut wc.t);
         self.transfers[l].prolong_add(d, &wc.x, x, &self.masks[l]);
         self.work[l + 1] = wc;
         self.smooth(l, b, x, t, &mut dir, false);
@@ -503,5 +514,20 @@ impl ActiveHierarchy {
             inv_diag: &self.inv_diag[l],
         };
         level.smooth(|x, y| self.apply_level(l, x, y), b, x, t, dir, from_zero);
+    }
+}
+
+impl Levels for ActiveHierarchy {
+    fn num_levels(&self) -> usize {
+        self.levels.len()
+    }
+    fn apply(&self, m: usize, x: &[f64], y: &mut [f64]) {
+        self.apply_level(m, x, y);
+    }
+    fn cycle(&mut self, m: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
+        self.vcycle(m, b, x, t);
+    }
+    fn krylov(&mut self, m: usize) -> &mut Krylov {
+        &mut self.krylov[m]
     }
 }

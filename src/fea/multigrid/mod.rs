@@ -11,6 +11,7 @@
 //! coarse dof whose interpolation touches only fixed dofs is *dead* (identity, no coupling).
 
 pub mod chebyshev;
+pub mod cycle;
 mod galerkin;
 mod stencil;
 mod transfer;
@@ -26,6 +27,8 @@ use galerkin::{
 };
 
 pub use crate::fea::direct::{DirectSolver, Symbolic, SymbolicCache};
+pub use cycle::Cycle;
+use cycle::{Krylov, Levels, solve_coarse};
 pub use stencil::{
     HalfStencil, Stencil, assemble_elements, assemble_elements_half, fine_stencil,
     neighbour_offsets, stencil_len,
@@ -73,6 +76,8 @@ pub struct MultigridOptions {
     /// ([`crate::fea::deflation`]; off by default: the distributed solver has no deflation
     /// yet, and one process must give what N give).
     pub deflate: bool,
+    /// The cycle shape ([`cycle`]): how each coarse level is solved.
+    pub cycle: Cycle,
 }
 
 impl Default for MultigridOptions {
@@ -84,6 +89,7 @@ impl Default for MultigridOptions {
             max_coarse_dofs: 3000,
             coarse_precision: Precision::Single,
             deflate: false,
+            cycle: Cycle::V,
         }
     }
 }
@@ -245,10 +251,13 @@ pub(crate) fn inverse_diagonal(omega: f64, diag: &[f64], mask: &[bool], out: &mu
 /// Cholesky analysis, work vectors).
 pub struct Hierarchy {
     smoother: Smoother,
+    cycle: Cycle,
     omega: f64,
     sweeps: usize,
     levels: Vec<Level>,
     work: Vec<Work>,
+    /// Per level, the W or K step's work vectors.
+    krylov: Vec<Krylov>,
     coarse: DirectSolver,
     /// Per fine element, its fixed local dofs as bits.
     patterns: Vec<u32>,
@@ -380,8 +389,11 @@ impl Hierarchy {
             "multigrid set-up: coarse factor {:.4} s",
             t0.elapsed().as_secs_f64()
         );
+        let krylov = levels.iter().map(|_| Krylov::default()).collect();
         Ok(Self {
             smoother: opts.smoother,
+            cycle: opts.cycle,
+            krylov,
             omega: opts.omega,
             sweeps: opts.sweeps.max(1),
             levels,
@@ -442,6 +454,11 @@ impl Hierarchy {
         self.levels.len()
     }
 
+    /// Whether the preconditioner is nonlinear ([`Cycle::flexible`]): CG must be flexible.
+    pub fn flexible(&self) -> bool {
+        self.cycle.flexible()
+    }
+
     /// Dofs of the coarsest level.
     pub fn coarse_dofs(&self) -> usize {
         self.levels.last().map_or(0, |l| l.lat.num_dofs())
@@ -490,7 +507,15 @@ impl Hierarchy {
             apply_level(op, lf, x, t);
             restrict_residual(&lf.lat, &lc.lat, b, t, &mut wc.b, &lc.mask);
         }
-        self.vcycle(op, l + 1, &wc.b, &mut wc.x, &mut wc.t);
+        let shape = self.cycle;
+        solve_coarse(
+            &mut DenseLevels { h: self, op },
+            shape,
+            l + 1,
+            &wc.b,
+            &mut wc.x,
+            &mut wc.t,
+        );
         {
             let (lf, lc) = (&self.levels[l], &self.levels[l + 1]);
             prolong_add(&lf.lat, &lc.lat, &wc.x, x, &lf.mask);
@@ -522,6 +547,27 @@ impl Hierarchy {
             inv_diag: &lv.inv_diag,
         };
         level.smooth(|x, y| apply_level(op, lv, x, y), b, x, t, d, from_zero);
+    }
+}
+
+/// The dense hierarchy with its fine operator, as [`cycle::solve_coarse`] sees it.
+struct DenseLevels<'a, 'b> {
+    h: &'a mut Hierarchy,
+    op: &'a FineOperator<'b>,
+}
+
+impl Levels for DenseLevels<'_, '_> {
+    fn num_levels(&self) -> usize {
+        self.h.levels.len()
+    }
+    fn apply(&self, m: usize, x: &[f64], y: &mut [f64]) {
+        apply_level(self.op, &self.h.levels[m], x, y);
+    }
+    fn cycle(&mut self, m: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
+        self.h.vcycle(self.op, m, b, x, t);
+    }
+    fn krylov(&mut self, m: usize) -> &mut Krylov {
+        &mut self.h.krylov[m]
     }
 }
 
