@@ -257,3 +257,31 @@ fn a_distributed_solve_with_deflation_is_refused_with_the_key_to_change() {
     }
     assert!(feasible::fea::solve::solve_on(&Serial, &model, &scale, None).is_ok());
 }
+
+/// `[solver] cycle = "w"` has no distributed form yet: a distributed solve with it is an error on
+/// every rank that names the key, forward and adjoint alike; one process still runs it.
+#[test]
+fn a_distributed_solve_with_the_w_cycle_is_refused_with_the_key_to_change() {
+    let (mut model, scale) = bracket([17, 13, 1]);
+    model.options.multigrid.cycle = feasible::fea::multigrid::Cycle::W;
+    model.options.method = feasible::fea::Method::Multigrid;
+    let errors = Threads::run(2, |c| {
+        let forward = feasible::fea::solve::solve_on(c, &model, &scale, None).err();
+        let rhs = vec![vec![1.0; model.num_dofs()]];
+        let adjoint = feasible::fea::active::distributed::solve_rhs_on(
+            c,
+            &model,
+            &scale,
+            &rhs,
+            None,
+            &model.options,
+        )
+        .err();
+        [forward, adjoint].map(|e| e.map(|e| e.to_string()))
+    });
+    for e in errors.into_iter().flatten() {
+        let e = e.expect("a distributed solve with the W-cycle must fail");
+        assert!(e.contains("[solver] cycle"), "{e}");
+    }
+    assert!(feasible::fea::solve::solve_on(&Serial, &model, &scale, None).is_ok());
+}

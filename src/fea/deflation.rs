@@ -287,9 +287,6 @@ impl<S: Preconditioned + ?Sized> Preconditioned for Deflated<'_, S> {
     fn sum(&self, local: f64) -> f64 {
         self.inner.sum(local)
     }
-    fn flexible(&self) -> bool {
-        self.inner.flexible()
-    }
 }
 
 /// The element scale from which an element belongs to a piece (the near-mechanism counts'
@@ -543,7 +540,7 @@ fn factor(m: usize, lower: Vec<(usize, usize, f64)>) -> Result<DirectSolver> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::fea::operator::FineOperator;
     use crate::fea::{
@@ -555,7 +552,7 @@ mod tests {
 
     /// A cantilever clamped at x- and pulled down at x+, with the given layout (2D on a grid of
     /// one layer).
-    fn cantilever(dims: [usize; 3], layout: Layout) -> Model {
+    pub(crate) fn cantilever(dims: [usize; 3], layout: Layout) -> Model {
         let grid = GridSpec::new(DVec3::ZERO, 1.0, dims).unwrap();
         let support = Support {
             name: "wall".into(),

@@ -543,11 +543,6 @@ pub(crate) trait Preconditioned {
     fn sum(&self, local: f64) -> f64 {
         local
     }
-    /// Whether the preconditioner is nonlinear ([`crate::fea::multigrid::Cycle::K`]): CG then
-    /// takes the flexible (Polak–Ribière) `β`.
-    fn flexible(&self) -> bool {
-        false
-    }
 }
 
 /// The dense path's system: the matrix-free fine operator and its multigrid hierarchy.
@@ -565,9 +560,6 @@ impl Preconditioned for Dense<'_, '_> {
     }
     fn precondition(&mut self, r: &[f64], z: &mut [f64], scratch: &mut [f64]) {
         self.h.precondition_with(self.op, r, z, scratch);
-    }
-    fn flexible(&self) -> bool {
-        self.h.flexible()
     }
 }
 
@@ -590,10 +582,7 @@ pub(crate) fn pcg_owned(
 }
 
 /// Preconditioned conjugate gradients for any [`Preconditioned`] system, the right-hand side
-/// taken by value (it becomes the residual). For a nonlinear preconditioner
-/// ([`Preconditioned::flexible`]) `β = rₖ₊₁ᵀ(zₖ₊₁ − zₖ) / rₖᵀzₖ` (Polak–Ribière: flexible CG,
-/// Notay 2000), which equals the classic `β` for a fixed SPD preconditioner in exact arithmetic
-/// and keeps CG converging when the preconditioner varies (the K-cycle).
+/// taken by value (it becomes the residual).
 pub(crate) fn pcg_system<S: Preconditioned>(
     sys: &mut S,
     f: Vec<f64>,
@@ -626,7 +615,6 @@ pub(crate) fn pcg_system<S: Preconditioned>(
     let mut p = z.clone();
     let mut rz = sys.sum(dot(&r, &z));
     let (mut t_apply, mut t_prec) = (0.0, 0.0);
-    let flexible = sys.flexible();
     for it in 1..=opts.max_iterations {
         let t = Instant::now();
         sys.apply(&p, &mut q);
@@ -646,13 +634,11 @@ pub(crate) fn pcg_system<S: Preconditioned>(
             );
             return Ok(done(x, it));
         }
-        // rₖ₊₁ᵀzₖ, before z is overwritten (flexible CG only).
-        let r_zold = if flexible { sys.sum(dot(&r, &z)) } else { 0.0 };
         let t = Instant::now();
         sys.precondition(&r, &mut z, &mut q);
         t_prec += t.elapsed().as_secs_f64();
         let rz_new = sys.sum(dot(&r, &z));
-        let beta = (rz_new - r_zold) / rz;
+        let beta = rz_new / rz;
         rz = rz_new;
         p.par_iter_mut()
             .zip(&z)

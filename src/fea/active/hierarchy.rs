@@ -19,7 +19,7 @@ use crate::fea::active::level::ActiveLevel;
 use crate::fea::active::transfer::Transfer;
 use crate::fea::direct::{DirectSolver, Symbolic};
 use crate::fea::multigrid::chebyshev::{self, Bounds};
-use crate::fea::multigrid::cycle::{Krylov, Levels, solve_coarse};
+use crate::fea::multigrid::cycle::{Levels, Residual, solve_coarse};
 use crate::fea::multigrid::{
     MultigridOptions, Precision, SmoothLevel, Smoother, inverse_diagonal, mask_zero,
 };
@@ -102,8 +102,8 @@ pub struct ActiveHierarchy {
     symbolic: Option<Symbolic>,
     coarse: Option<DirectSolver>,
     work: Vec<Work>,
-    /// Per level, the W or K step's work vectors ([`crate::fea::multigrid::cycle`]).
-    krylov: Vec<Krylov>,
+    /// Per level, the W step's work vectors ([`crate::fea::multigrid::cycle`]).
+    residual: Vec<Residual>,
 }
 
 impl ActiveHierarchy {
@@ -196,7 +196,7 @@ impl ActiveHierarchy {
                     }
                 })
                 .collect(),
-            krylov: levels.iter().map(|_| Krylov::default()).collect(),
+            residual: levels.iter().map(|_| Residual::default()).collect(),
             masks,
             levels,
         })
@@ -205,12 +205,6 @@ impl ActiveHierarchy {
     /// The fine level.
     pub fn fine(&self) -> &ActiveLevel {
         &self.levels[0]
-    }
-
-    /// Whether the preconditioner is nonlinear ([`crate::fea::multigrid::Cycle::flexible`]):
-    /// CG must be flexible.
-    pub fn flexible(&self) -> bool {
-        self.opts.cycle.flexible()
     }
 
     /// Number of levels.
@@ -527,7 +521,7 @@ impl Levels for ActiveHierarchy {
     fn cycle(&mut self, m: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
         self.vcycle(m, b, x, t);
     }
-    fn krylov(&mut self, m: usize) -> &mut Krylov {
-        &mut self.krylov[m]
+    fn residual(&mut self, m: usize) -> &mut Residual {
+        &mut self.residual[m]
     }
 }

@@ -50,9 +50,6 @@ impl Preconditioned for ActiveHierarchy {
     fn precondition(&mut self, r: &[f64], z: &mut [f64], scratch: &mut [f64]) {
         ActiveHierarchy::precondition(self, r, z, scratch);
     }
-    fn flexible(&self) -> bool {
-        self.flexible()
-    }
 }
 
 impl ActiveSystem {

@@ -1,34 +1,29 @@
-//! The cycle shape: how a multigrid level solves its coarse-level problem (V, W or K-cycle),
+//! The cycle shape: how a multigrid level solves its coarse-level problem (V or W-cycle),
 //! shared by the dense [`crate::fea::multigrid::Hierarchy`] and the sparse
 //! [`crate::fea::active::ActiveHierarchy`].
 //!
 //! A cycle on level `l` smooths, restricts the residual, asks level `l + 1` for an
 //! approximate solution of `A_{l+1} x = b` ([`solve_coarse`]), prolongates it and smooths again.
 //! What [`solve_coarse`] does on level `m = l + 1` is the cycle shape:
-//! - [`Cycle::V`]: one cycle on level `m` (the classic V-cycle).
+//! - [`Cycle::V`]: one cycle on level `m` (the classic V-cycle, the default).
 //! - [`Cycle::W`]: two stationary cycles on level `m`, the second on the residual of the first
-//!   (`x = B b`, `x += B (b − A x)`; Hackbusch, "Multi-grid methods and applications", 1985,
-//!   §2.4). The operator `2B − BAB` is symmetric, and positive definite because the V-cycle's
-//!   error propagator `I − BA` has its spectrum in `[0, 1)` in the `A` inner product; the outer CG
-//!   stays the plain one.
-//! - [`Cycle::K`]: two steps of flexible CG on level `m`, preconditioned by one cycle there
-//!   (the K-cycle of Notay and Vassilevski, "Recursive Krylov-based multigrid cycles", Numer.
-//!   Linear Algebra Appl. 15, 2008, Algorithm 2.1; the second step is skipped when the first
-//!   reduced the residual below [`K_THRESHOLD`] of its start). The step lengths depend on the
-//!   residual, so the preconditioner is *not* linear: the outer CG must be flexible
-//!   (Polak–Ribière `β`, Notay, "Flexible conjugate gradients", SIAM J. Sci. Comput. 22, 2000);
-//!   [`Cycle::flexible`] says so and [`crate::fea::solve`]'s CG switches on it. The coarse
-//!   Krylov steps adapt to the coarse operator's small eigenvalues (the bending of members
-//!   thinner than the coarse cells, which the coarse levels represent badly), which a fixed
-//!   polynomial such as the W-cycle's does not.
+//!   (`x = B b`, then `x += B (b − A x)`; the W-cycle, `γ = 2`, of Hackbusch, "Multi-grid methods
+//!   and applications", 1985, §2.4), so level `l` is visited `2^(l−1)` times per fine cycle.
 //!
 //! Invariants: the coarsest level is always solved directly, whatever the shape; a level's
-//! answer is zero at its masked dofs (the cycle's, the smoothers' and the transfers' masks); a
-//! zero right-hand side gives a zero answer. V and W are fixed symmetric positive definite
-//! operators; K is a nonlinear one, bounded for any SPD `A` since each step minimises the
-//! `A`-norm of the error over a Krylov space that contains the V-cycle's answer.
-
-use crate::fea::operator::dot;
+//! answer is zero at its masked dofs (the smoothers', the transfers' and the direct solve's
+//! masks keep it so); the preconditioner stays a fixed linear operator. The W step's operator
+//! `2B − BAB` is symmetric when `B` is, and positive definite when `B` is and the spectrum of
+//! `BA` lies in `(0, 2)` (its eigenvalues are `1 − (1 − μ)²` for `μ ∈ λ(BA)`); the symmetric
+//! Chebyshev-smoothed V-cycle with an exact coarsest solve has `λ(BA) ⊂ (0, 1]`, so the outer CG
+//! stays the plain one (`fea::multigrid::tests`, `fea::active::tests` check symmetry and the
+//! solution against the direct solver).
+//!
+//! Tried and not kept (issue #23, note s7): the K-cycle (two flexible-CG steps per coarse level,
+//! Notay and Vassilevski 2008) with a flexible (Polak–Ribière) outer CG. On a solid box it saved
+//! one iteration in 14; on the rocker arm's thin-member design (`data/rocker`) it took 3,232
+//! iterations against the V-cycle's 787: the truncated flexible CG loses the superlinear
+//! convergence that plain CG gets from the design's isolated small eigenvalues.
 
 /// The cycle shape (`[solver] cycle`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -36,46 +31,29 @@ use crate::fea::operator::dot;
 pub enum Cycle {
     /// One visit of each coarse level per cycle (the default).
     V,
-    /// Two stationary visits per coarse level (`2^l` visits of level `l`).
+    /// Two stationary visits per coarse level (`2^(l−1)` visits of level `l`).
     W,
-    /// Two flexible-CG steps per coarse level, each preconditioned by one cycle there
-    /// (nonlinear: the outer CG is flexible).
-    K,
 }
 
 impl Cycle {
-    /// Whether the preconditioner is nonlinear, so that the outer CG must be flexible.
-    pub fn flexible(self) -> bool {
-        self == Cycle::K
-    }
-
     /// The `[solver] cycle` value naming this shape.
     pub fn key(self) -> &'static str {
         match self {
             Cycle::V => "v",
             Cycle::W => "w",
-            Cycle::K => "k",
         }
     }
 }
 
-/// The K-cycle takes its second step only when the first left more than this share of the
-/// residual's norm (Notay and Vassilevski's `t = 0.25`).
-pub const K_THRESHOLD: f64 = 0.25;
-
-/// Work vectors of one coarse level's W or K step (allocated on first use).
+/// Work vectors of one coarse level's W step (allocated on first use).
 #[derive(Default)]
-pub(crate) struct Krylov {
-    /// First direction `c₁` (K), or the first cycle's answer (W).
-    c1: Vec<f64>,
-    /// `A c₁` (K), or the residual after the first cycle (W).
-    v1: Vec<f64>,
-    /// Second direction `c₂`, or the second cycle's answer.
-    c2: Vec<f64>,
-    /// `A c₂`.
-    v2: Vec<f64>,
-    /// The residual after the first step.
+pub(crate) struct Residual {
+    /// `A x` after the first cycle.
+    ax: Vec<f64>,
+    /// The residual `b − A x` after the first cycle.
     r: Vec<f64>,
+    /// The second cycle's answer.
+    e: Vec<f64>,
 }
 
 /// What [`solve_coarse`] needs of a hierarchy.
@@ -88,8 +66,8 @@ pub(crate) trait Levels {
     /// One cycle (or, on the coarsest level, the direct solve) for `A_m x = b` from `x = 0`;
     /// `t` is scratch of level `m`'s length.
     fn cycle(&mut self, m: usize, b: &[f64], x: &mut [f64], t: &mut [f64]);
-    /// Level `m`'s work vectors, lent out.
-    fn krylov(&mut self, m: usize) -> &mut Krylov;
+    /// Level `m`'s work vectors.
+    fn residual(&mut self, m: usize) -> &mut Residual;
 }
 
 /// An approximate solution of `A_m x = b` on coarse level `m ≥ 1` by the cycle shape `shape`
@@ -102,78 +80,204 @@ pub(crate) fn solve_coarse<H: Levels>(
     x: &mut [f64],
     t: &mut [f64],
 ) {
+    h.cycle(m, b, x, t);
     if shape == Cycle::V || m + 1 >= h.num_levels() {
-        h.cycle(m, b, x, t);
         return;
     }
     let n = b.len();
-    let mut k = std::mem::take(h.krylov(m));
-    for v in [&mut k.c1, &mut k.v1, &mut k.c2, &mut k.v2, &mut k.r] {
+    let mut w = std::mem::take(h.residual(m));
+    for v in [&mut w.ax, &mut w.r, &mut w.e] {
         v.resize(n, 0.0);
     }
-    match shape {
-        Cycle::V => unreachable!("handled above"),
-        Cycle::W => {
-            h.cycle(m, b, x, t);
-            h.apply(m, x, &mut k.v1);
-            for (r, (bi, ai)) in k.r.iter_mut().zip(b.iter().zip(&k.v1)) {
-                *r = bi - ai;
-            }
-            h.cycle(m, &k.r, &mut k.c2, t);
-            for (xi, ei) in x.iter_mut().zip(&k.c2) {
-                *xi += ei;
-            }
-        }
-        Cycle::K => k_step(h, m, b, x, t, &mut k),
+    h.apply(m, x, &mut w.ax);
+    for (r, (bi, ai)) in w.r.iter_mut().zip(b.iter().zip(&w.ax)) {
+        *r = bi - ai;
     }
-    *h.krylov(m) = k;
+    h.cycle(m, &w.r, &mut w.e, t);
+    for (xi, ei) in x.iter_mut().zip(&w.e) {
+        *xi += ei;
+    }
+    *h.residual(m) = w;
 }
 
-/// Notay and Vassilevski's two flexible-CG steps (module docs), into `x`.
-fn k_step<H: Levels>(
-    h: &mut H,
-    m: usize,
-    b: &[f64],
-    x: &mut [f64],
-    t: &mut [f64],
-    k: &mut Krylov,
-) {
-    h.cycle(m, b, &mut k.c1, t);
-    h.apply(m, &k.c1, &mut k.v1);
-    let rho1 = dot(&k.c1, &k.v1);
-    let alpha1 = dot(&k.c1, b);
-    if !(rho1 > 0.0 && rho1.is_finite()) {
-        // A zero right-hand side (or a cycle that gave nothing): the answer is zero.
-        x.fill(0.0);
-        return;
-    }
-    let s1 = alpha1 / rho1;
-    for (r, (bi, vi)) in k.r.iter_mut().zip(b.iter().zip(&k.v1)) {
-        *r = bi - s1 * vi;
-    }
-    let (rn, bn) = (dot(&k.r, &k.r), dot(b, b));
-    if rn <= K_THRESHOLD * K_THRESHOLD * bn {
-        for (xi, ci) in x.iter_mut().zip(&k.c1) {
-            *xi = s1 * ci;
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fea::active::{ActiveHierarchy, ActiveLevel, BrickSet};
+    use crate::fea::deflation::tests::cantilever;
+    use crate::fea::lattice::Lattice;
+    use crate::fea::multigrid::{Hierarchy, MultigridOptions, SymbolicCache};
+    use crate::fea::operator::FineOperator;
+    use crate::fea::{Layout, Method, Model, SolverOptions, solve_with};
+
+    /// A thin-member design: bars one cell thick along x (at `j, k ≡ 1 mod 3`), two void cells
+    /// apart, held by solid blocks at both ends; everything else void (1e-6). The bars are
+    /// thinner than every coarse cell, as the rocker arm's skins and struts are.
+    fn thin_bars(lat: &Lattice) -> Vec<f64> {
+        let [nx, ny, nz] = lat.elems;
+        let mut s = vec![1e-6; lat.num_elems()];
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    if (j % 3 == 1 && k % 3 == 1) || i < 2 || i + 2 >= nx {
+                        s[lat.elem(i, j, k)] = 1.0;
+                    }
+                }
+            }
         }
-        return;
+        s
     }
-    h.cycle(m, &k.r, &mut k.c2, t);
-    h.apply(m, &k.c2, &mut k.v2);
-    let gamma = dot(&k.c2, &k.v1);
-    let beta = dot(&k.c2, &k.v2);
-    let alpha2 = dot(&k.c2, &k.r);
-    let rho2 = beta - gamma * gamma / rho1;
-    if !(rho2 > 0.0 && rho2.is_finite()) {
-        // c₂ adds no new direction: the first step is the answer.
-        for (xi, ci) in x.iter_mut().zip(&k.c1) {
-            *xi = s1 * ci;
+
+    /// The model's solver options with `cycle` and a coarsest level of at most 200 dofs.
+    fn with_cycle(model: &Model, cycle: Cycle) -> SolverOptions {
+        let mut o = model.options;
+        o.multigrid.cycle = cycle;
+        o.multigrid.max_coarse_dofs = 200;
+        o
+    }
+
+    /// A pseudo-random vector, zero at the fixed dofs.
+    fn vector(model: &Model, seed: usize) -> Vec<f64> {
+        (0..model.num_dofs())
+            .map(|i| {
+                if model.fixed_mask[i] {
+                    0.0
+                } else {
+                    (((i * 7919 + seed * 104_729) % 1000) as f64 / 500.0) - 1.0
+                }
+            })
+            .collect()
+    }
+
+    /// `B x` for each of `xs` by the dense and by the sparse hierarchy of `opts` (the sparse one
+    /// on every cell, mapped back to box numbering), on design `scale`.
+    fn preconditioned(
+        model: &Model,
+        scale: &[f64],
+        opts: &MultigridOptions,
+        xs: &[Vec<f64>],
+    ) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+        let lat = model.lattice;
+        let n = model.num_dofs();
+        let op = FineOperator {
+            lat,
+            ke: &model.element.stiffness,
+            scale,
+            fixed: &model.fixed,
+        };
+        let mut dense =
+            Hierarchy::new(&op, &model.fixed_mask, opts, &SymbolicCache::default()).unwrap();
+        assert!(dense.num_levels() >= 3, "{}", dense.num_levels());
+        let set = BrickSet::from_mask(lat.dim, lat.elems, &vec![true; lat.num_elems()]);
+        let level = ActiveLevel::new(lat, set).unwrap();
+        let d = lat.dim;
+        let box_dof: Vec<usize> = (0..level.num_dofs())
+            .map(|i| d * level.node_box(i / d) + i % d)
+            .collect();
+        let fixed: Vec<bool> = box_dof.iter().map(|&b| model.fixed_mask[b]).collect();
+        let compact: Vec<f64> = (0..level.num_elems())
+            .map(|e| scale[level.elem_box(e)])
+            .collect();
+        let mut sparse =
+            ActiveHierarchy::new(level, &model.element.stiffness, fixed, opts).unwrap();
+        sparse.set_design(&compact).unwrap();
+        let mut out = (Vec::new(), Vec::new());
+        for x in xs {
+            let mut z = vec![0.0; n];
+            dense.precondition(&op, x, &mut z);
+            out.0.push(z);
+            let xc: Vec<f64> = box_dof.iter().map(|&b| x[b]).collect();
+            let (mut zc, mut t) = (vec![0.0; xc.len()], vec![0.0; xc.len()]);
+            sparse.precondition(&xc, &mut zc, &mut t);
+            let mut z = vec![0.0; n];
+            for (k, &b) in box_dof.iter().enumerate() {
+                z[b] = zc[k];
+            }
+            out.1.push(z);
         }
-        return;
+        out
     }
-    let a1 = s1 - gamma * alpha2 / (rho1 * rho2);
-    let a2 = alpha2 / rho2;
-    for (xi, (c1, c2)) in x.iter_mut().zip(k.c1.iter().zip(&k.c2)) {
-        *xi = a1 * c1 + a2 * c2;
+
+    fn dot(a: &[f64], b: &[f64]) -> f64 {
+        a.iter().zip(b).map(|(a, b)| a * b).sum()
+    }
+
+    /// The W-cycle is a symmetric positive definite operator on both layouts (`yᵀ B x = xᵀ B y`
+    /// to 1e-10, `xᵀ B x > 0`), the two layouts give the same `B x` (to single-precision
+    /// coarse storage), and it is not the V-cycle: for `x = A y`, `B_W x` and `B_V x` (both
+    /// near `y`) differ by over 1% of `y`.
+    #[test]
+    fn the_w_cycle_is_symmetric_positive_definite_and_the_same_on_both_layouts() {
+        let model = cantilever([16, 8, 8], Layout::Dense);
+        let scale = thin_bars(&model.lattice);
+        let y = vector(&model, 3);
+        let mut ay = vec![0.0; y.len()];
+        FineOperator {
+            lat: model.lattice,
+            ke: &model.element.stiffness,
+            scale: &scale,
+            fixed: &model.fixed,
+        }
+        .apply(&y, &mut ay);
+        let xs = [vector(&model, 1), vector(&model, 2), ay];
+        let w = with_cycle(&model, Cycle::W).multigrid;
+        let v = with_cycle(&model, Cycle::V).multigrid;
+        let (wd, ws) = preconditioned(&model, &scale, &w, &xs);
+        let (vd, _) = preconditioned(&model, &scale, &v, &xs);
+        for (what, b) in [("dense", &wd), ("sparse", &ws)] {
+            let (a, c) = (dot(&xs[1], &b[0]), dot(&xs[0], &b[1]));
+            assert!(
+                (a - c).abs() <= 1e-10 * a.abs().max(c.abs()),
+                "{what}: {a} vs {c}"
+            );
+            for (x, bx) in xs.iter().zip(b.iter()) {
+                assert!(dot(x, bx) > 0.0, "{what}");
+            }
+        }
+        let diff = |a: &[f64], b: &[f64]| {
+            let d = a.iter().zip(b).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+            (d / dot(b, b)).sqrt()
+        };
+        for k in 0..3 {
+            assert!(diff(&ws[k], &wd[k]) < 1e-5, "{}", diff(&ws[k], &wd[k]));
+        }
+        let (near_w, near_v) = (diff(&wd[2], &y), diff(&vd[2], &y));
+        let apart = diff(&wd[2], &vd[2]) * dot(&vd[2], &vd[2]).sqrt() / dot(&y, &y).sqrt();
+        eprintln!("|B_W A y − y| {near_w:.3e}, |B_V A y − y| {near_v:.3e}, apart {apart:.3e}");
+        assert!(apart > 1e-2, "{apart}");
+    }
+
+    /// CG preconditioned by the W-cycle reaches the direct solver's displacements to 1e-9 on
+    /// the thin-bar design, on both layouts, in fewer iterations than the V-cycle.
+    #[test]
+    fn cg_with_the_w_cycle_reaches_the_direct_solution_in_fewer_iterations_than_the_v_cycle() {
+        for layout in [Layout::Dense, Layout::Sparse] {
+            let base = cantilever([24, 8, 8], layout);
+            let scale = thin_bars(&base.lattice);
+            let mut direct = base.options;
+            direct.method = Method::Direct;
+            let reference = solve_with(&base, &scale, None, &direct).unwrap();
+            let u = &reference.cases[0].displacement;
+            let mut iterations = Vec::new();
+            for cycle in [Cycle::V, Cycle::W] {
+                let mut o = with_cycle(&base, cycle);
+                o.tolerance = 1e-13;
+                let s = solve_with(&base, &scale, None, &o).unwrap();
+                let got = &s.cases[0].displacement;
+                let err = got
+                    .iter()
+                    .zip(u)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                let big = u.iter().map(|v| v.abs()).fold(0.0, f64::max);
+                assert!(err <= 1e-9 * big, "{layout:?} {cycle:?}: {err} of {big}");
+                iterations.push(s.iterations());
+            }
+            eprintln!(
+                "{layout:?}: V {} W {} CG iterations",
+                iterations[0], iterations[1]
+            );
+            assert!(iterations[1] < iterations[0], "{layout:?}: {iterations:?}");
+        }
     }
 }

@@ -28,7 +28,7 @@ use galerkin::{
 
 pub use crate::fea::direct::{DirectSolver, Symbolic, SymbolicCache};
 pub use cycle::Cycle;
-use cycle::{Krylov, Levels, solve_coarse};
+use cycle::{Levels, Residual, solve_coarse};
 pub use stencil::{
     HalfStencil, Stencil, assemble_elements, assemble_elements_half, fine_stencil,
     neighbour_offsets, stencil_len,
@@ -256,8 +256,8 @@ pub struct Hierarchy {
     sweeps: usize,
     levels: Vec<Level>,
     work: Vec<Work>,
-    /// Per level, the W or K step's work vectors.
-    krylov: Vec<Krylov>,
+    /// Per level, the W step's work vectors.
+    residual: Vec<Residual>,
     coarse: DirectSolver,
     /// Per fine element, its fixed local dofs as bits.
     patterns: Vec<u32>,
@@ -389,11 +389,11 @@ impl Hierarchy {
             "multigrid set-up: coarse factor {:.4} s",
             t0.elapsed().as_secs_f64()
         );
-        let krylov = levels.iter().map(|_| Krylov::default()).collect();
+        let residual = levels.iter().map(|_| Residual::default()).collect();
         Ok(Self {
             smoother: opts.smoother,
             cycle: opts.cycle,
-            krylov,
+            residual,
             omega: opts.omega,
             sweeps: opts.sweeps.max(1),
             levels,
@@ -452,11 +452,6 @@ impl Hierarchy {
     /// Number of levels, fine included.
     pub fn num_levels(&self) -> usize {
         self.levels.len()
-    }
-
-    /// Whether the preconditioner is nonlinear ([`Cycle::flexible`]): CG must be flexible.
-    pub fn flexible(&self) -> bool {
-        self.cycle.flexible()
     }
 
     /// Dofs of the coarsest level.
@@ -566,8 +561,8 @@ impl Levels for DenseLevels<'_, '_> {
     fn cycle(&mut self, m: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
         self.h.vcycle(self.op, m, b, x, t);
     }
-    fn krylov(&mut self, m: usize) -> &mut Krylov {
-        &mut self.h.krylov[m]
+    fn residual(&mut self, m: usize) -> &mut Residual {
+        &mut self.h.residual[m]
     }
 }
 
