@@ -1,6 +1,7 @@
 //! Geometric multigrid on a sparse active grid: the brick set coarsened level by level,
 //! element-wise Galerkin coarse operators, Chebyshev–Jacobi (or damped Jacobi) smoothing, a
-//! symmetric V-cycle and a sparse Cholesky at the bottom.
+//! symmetric V- or W-cycle ([`crate::fea::multigrid::cycle`], the same code as the dense
+//! hierarchy's) and a sparse Cholesky at the bottom.
 //!
 //! The same cycle as the dense [`crate::fea::multigrid::Hierarchy`] (the same smoother, the
 //! same masked `P`, the same Galerkin operators, so the same iteration counts up to rounding),

@@ -12,18 +12,30 @@
 //!
 //! Invariants: the coarsest level is always solved directly, whatever the shape; a level's
 //! answer is zero at its masked dofs (the smoothers', the transfers' and the direct solve's
-//! masks keep it so); the preconditioner stays a fixed linear operator. The W step's operator
-//! `2B − BAB` is symmetric when `B` is, and positive definite when `B` is and the spectrum of
-//! `BA` lies in `(0, 2)` (its eigenvalues are `1 − (1 − μ)²` for `μ ∈ λ(BA)`); the symmetric
-//! Chebyshev-smoothed V-cycle with an exact coarsest solve has `λ(BA) ⊂ (0, 1]`, so the outer CG
-//! stays the plain one (`fea::multigrid::tests`, `fea::active::tests` check symmetry and the
-//! solution against the direct solver).
+//! masks keep it so); the preconditioner stays a fixed linear operator, so the outer CG stays
+//! the plain one. The W step's operator `2B − BAB` is symmetric when `B` is, and positive
+//! definite when `B` is and `λ(BA) ⊂ (0, 2)` (its eigenvalues are `1 − (1 − μ)²`, `μ ∈ λ(BA)`);
+//! the symmetric V-cycle with an exact coarsest solve has `λ(BA) ⊂ (0, 1]` whenever its
+//! Chebyshev smoothers' error polynomials are bounded by 1 on the level's spectrum (their
+//! interval's upper end covers `λ_max`, [`crate::fea::multigrid::chebyshev::SAFETY`]). The
+//! tests below check symmetry, positivity, the same `B x` on both layouts and CG against the
+//! direct solver.
 //!
-//! Tried and not kept (issue #23, note s7): the K-cycle (two flexible-CG steps per coarse level,
-//! Notay and Vassilevski 2008) with a flexible (Polak–Ribière) outer CG. On a solid box it saved
-//! one iteration in 14; on the rocker arm's thin-member design (`data/rocker`) it took 3,232
-//! iterations against the V-cycle's 787: the truncated flexible CG loses the superlinear
-//! convergence that plain CG gets from the design's isolated small eigenvalues.
+//! Measured (issue #23, note s7; release, 2 loaded cores): on the rocker arm's 1 mm front to
+//! vf 0.4 (64 solves, the same front), W takes 2,492 CG iterations against V's 3,175 (largest
+//! 164 / 214, median 25 / 35), but 73.5 s of CPU against 46.3 s: a W iteration costs 1.6 V
+//! iterations, since the sparse coarse levels cost more per dof than the fine one. Neither
+//! shape can reach the 3× box goal there: with the first coarse level solved exactly
+//! (`max_coarse_dofs = 30000`, a two-grid method) the stored vf 0.70 design still needs 780
+//! iterations (788 with the V-cycle), so the slow modes are missing from the first coarse
+//! *space*, not solved badly by the levels below it.
+//!
+//! Tried and not kept: the K-cycle (two flexible-CG steps per coarse level, Notay and
+//! Vassilevski, "Recursive Krylov-based multigrid cycles", 2008) with a flexible
+//! (Polak–Ribière) outer CG. On a solid box it saved one iteration in 14; on the stored vf 0.70
+//! design (dense layout) it took 3,232 iterations against the V-cycle's 787: the truncated
+//! flexible CG loses the superlinear convergence that plain CG gets from the design's isolated
+//! small eigenvalues.
 
 /// The cycle shape (`[solver] cycle`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -200,6 +212,18 @@ mod tests {
 
     fn dot(a: &[f64], b: &[f64]) -> f64 {
         a.iter().zip(b).map(|(a, b)| a * b).sum()
+    }
+
+    /// `[solver] cycle` reads "v" and "w" and refuses anything else (the key's documented values).
+    #[test]
+    fn the_solver_cycle_key_reads_v_and_w_and_refuses_other_values() {
+        let read = |v: &str| {
+            toml::from_str::<crate::problem::spec::SolverSpec>(&format!("cycle = \"{v}\""))
+        };
+        assert_eq!(read("v").unwrap().cycle, Some(Cycle::V));
+        assert_eq!(read("w").unwrap().cycle, Some(Cycle::W));
+        assert!(read("k").is_err());
+        assert_eq!(Cycle::W.key(), "w");
     }
 
     /// The W-cycle is a symmetric positive definite operator on both layouts (`yᵀ B x = xᵀ B y`

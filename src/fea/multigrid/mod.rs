@@ -1,6 +1,6 @@
 //! Geometric multigrid for voxel elasticity: Galerkin coarse levels `Pᵀ A P` in structured stencil
-//! storage, damped Jacobi smoothing, a symmetric V-cycle and a sparse Cholesky
-//! ([`DirectSolver`]) at the bottom.
+//! storage, Chebyshev–Jacobi (or damped Jacobi) smoothing, a symmetric V- or W-cycle
+//! ([`cycle`]) and a sparse Cholesky ([`DirectSolver`]) at the bottom.
 //!
 //! Levels halve the lattice (`ceil(n / 2)` elements per axis) until one has at most
 //! [`MultigridOptions::max_coarse_dofs`] dofs. The fine level is matrix-free ([`FineOperator`]);
