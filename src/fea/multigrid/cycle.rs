@@ -28,7 +28,9 @@
 //! shape can reach the 3× box goal there: with the first coarse level solved exactly
 //! (`max_coarse_dofs = 30000`, a two-grid method) the stored vf 0.70 design still needs 780
 //! iterations (788 with the V-cycle), so the slow modes are missing from the first coarse
-//! *space*, not solved badly by the levels below it.
+//! *space*, not solved badly by the levels below it. With `deflate_pieces = true` the same design
+//! takes 220 (V), 187 (W) and 124 (two-grid) iterations: once the loose pieces are deflated the
+//! lower levels matter, and W recovers a third of the gap to the exact two-grid method.
 //!
 //! Tried and not kept: the K-cycle (two flexible-CG steps per coarse level, Notay and
 //! Vassilevski, "Recursive Krylov-based multigrid cycles", 2008) with a flexible
