@@ -21,10 +21,10 @@
 //! tests below check symmetry, positivity, the same `B x` on both layouts and CG against the
 //! direct solver.
 //!
-//! Measured (issue #23, note s7; release, 2 loaded cores): on the rocker arm's 1 mm front to
-//! vf 0.4 (64 solves, the same front), W takes 2,492 CG iterations against V's 3,175 (largest
-//! 164 / 214, median 25 / 35), but 73.5 s of CPU against 46.3 s: a W iteration costs 1.6 V
-//! iterations, since the sparse coarse levels cost more per dof than the fine one. Neither
+//! Measured (issue #23, note s7; release, 2 loaded cores, run back to back): on the rocker
+//! arm's 1 mm front to vf 0.4 (64 solves, the same front), W takes 2,492 CG iterations against
+//! V's 3,175 (largest 164 / 214, median 25 / 35) in 46.0 s of CPU against 44.9 s: a W
+//! iteration costs about 1.3 V iterations, so W is a wash in CPU and V stays the default. Neither
 //! shape can reach the 3× box goal there: with the first coarse level solved exactly
 //! (`max_coarse_dofs = 30000`, a two-grid method) the stored vf 0.70 design still needs 780
 //! iterations (788 with the V-cycle), so the slow modes are missing from the first coarse
