@@ -1,6 +1,7 @@
 //! Geometric multigrid on a sparse active grid: the brick set coarsened level by level,
 //! element-wise Galerkin coarse operators, Chebyshev–Jacobi (or damped Jacobi) smoothing, a
-//! symmetric V-cycle and a sparse Cholesky at the bottom.
+//! symmetric V- or W-cycle ([`crate::fea::multigrid::cycle`], the same code as the dense
+//! hierarchy's) and a sparse Cholesky at the bottom.
 //!
 //! The same cycle as the dense [`crate::fea::multigrid::Hierarchy`] (the same smoother, the
 //! same masked `P`, the same Galerkin operators, so the same iteration counts up to rounding),
@@ -19,6 +20,7 @@ use crate::fea::active::level::ActiveLevel;
 use crate::fea::active::transfer::Transfer;
 use crate::fea::direct::{DirectSolver, Symbolic};
 use crate::fea::multigrid::chebyshev::{self, Bounds};
+use crate::fea::multigrid::cycle::{Levels, Residual, solve_coarse};
 use crate::fea::multigrid::{
     MultigridOptions, Precision, SmoothLevel, Smoother, inverse_diagonal, mask_zero,
 };
@@ -101,6 +103,8 @@ pub struct ActiveHierarchy {
     symbolic: Option<Symbolic>,
     coarse: Option<DirectSolver>,
     work: Vec<Work>,
+    /// Per level, the W step's work vectors ([`crate::fea::multigrid::cycle`]).
+    residual: Vec<Residual>,
 }
 
 impl ActiveHierarchy {
@@ -193,6 +197,7 @@ impl ActiveHierarchy {
                     }
                 })
                 .collect(),
+            residual: levels.iter().map(|_| Residual::default()).collect(),
             masks,
             levels,
         })
@@ -479,7 +484,8 @@ impl ActiveHierarchy {
             *ti = bi - *ti;
         }
         self.transfers[l].restrict(d, t, &mut wc.b, &self.masks[l], &self.masks[l + 1]);
-        self.vcycle(l + 1, &wc.b, &mut wc.x, &mut wc.t);
+        let shape = self.opts.cycle;
+        solve_coarse(self, shape, l + 1, &wc.b, &mut wc.x, &mut wc.t);
         self.transfers[l].prolong_add(d, &wc.x, x, &self.masks[l]);
         self.work[l + 1] = wc;
         self.smooth(l, b, x, t, &mut dir, false);
@@ -503,5 +509,20 @@ impl ActiveHierarchy {
             inv_diag: &self.inv_diag[l],
         };
         level.smooth(|x, y| self.apply_level(l, x, y), b, x, t, dir, from_zero);
+    }
+}
+
+impl Levels for ActiveHierarchy {
+    fn num_levels(&self) -> usize {
+        self.levels.len()
+    }
+    fn apply(&self, m: usize, x: &[f64], y: &mut [f64]) {
+        self.apply_level(m, x, y);
+    }
+    fn cycle(&mut self, m: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
+        self.vcycle(m, b, x, t);
+    }
+    fn residual(&mut self, m: usize) -> &mut Residual {
+        &mut self.residual[m]
     }
 }
