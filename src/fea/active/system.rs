@@ -130,11 +130,10 @@ impl ActiveSystem {
         out
     }
 
-    /// Load case `c`'s force on the compact dofs for compact element scales `scale`, zero at
-    /// the fixed dofs: [`Model::force`] restricted to the active nodes, with the same bits
-    /// (each node adds its elements' weights in the box's element order). Call it after
-    /// [`ActiveSystem::set_design`], which settles the fixed dofs.
-    pub fn case_force(&self, model: &Model, c: usize, scale: &[f64]) -> Vec<f64> {
+    /// Load case `c`'s force on the compact dofs for compact element scales `scale`, the fixed
+    /// dofs included: [`Model::force`] restricted to the active nodes, with the same bits (each
+    /// node adds its elements' weights in the box's element order).
+    pub fn case_load(&self, model: &Model, c: usize, scale: &[f64]) -> Vec<f64> {
         let fine = self.h.fine();
         let (d, nn) = (fine.lat.dim, fine.lat.nodes_per_elem());
         let case = &model.cases[c];
@@ -156,10 +155,15 @@ impl ActiveSystem {
                 }
             });
         }
+        f
+    }
+
+    /// `f` with its fixed dofs set to zero (the right-hand side of the compact system). Call it
+    /// after [`ActiveSystem::set_design`], which settles the fixed dofs.
+    pub fn zero_fixed(&self, f: &mut [f64]) {
         for &i in self.h.fixed() {
             f[i] = 0.0;
         }
-        f
     }
 
     /// Build the hierarchy's numbers for the box element scales `scale` (kept if unchanged).
