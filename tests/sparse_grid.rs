@@ -368,14 +368,15 @@ fn the_sparse_layout_reports_the_dense_layouts_islands_forces_and_largest_displa
             !((6..8).contains(&c[0]) && c[1] >= 3)
         })
         .collect();
-    // The design: a beam along x at y < 3; a block beyond the notch, its layer next to the
-    // notch void (x = 8 void as well), and a small loose block at the far end; everything
-    // outside the model at scale 1.
+    // The design: a beam along x at y < 3; a block beyond the notch (x ≥ 8, y ≥ 4: it shares
+    // nodes with the notch's cells, outside the model, but none with the beam); a small loose
+    // block at the far end; everything outside the model at scale 1 (so the notch's cells
+    // would join the block to the beam if they counted as material).
     let scale: Vec<f64> = (0..ne)
         .map(|e| {
             let c = cell(e);
             let solid = c[1] < 3
-                || (c[0] >= 9 && c[0] < 13 && c[1] >= 4)
+                || (c[0] >= 8 && c[0] < 13 && c[1] >= 4)
                 || (c[0] >= 14 && c[1] >= 5 && c[2] < 2);
             // Uneven scales, so that the order of each node's weight sums shows in its bits.
             if !active[e] {
