@@ -93,21 +93,26 @@ fn tube(m: usize, s: usize) -> Model {
     .expect("tube model")
 }
 
+/// Cells per axis of the 10^8-cell box of [`big`] and [`big_model`].
+const BIG_N: usize = 464;
+
+/// Whether cell `[i, j, k]` of the big box is in the spherical shell (outer radius 200 voxels,
+/// inner 190, centred in the box).
+fn in_shell(c: [usize; 3]) -> bool {
+    let p = c.map(|v| v as f64 + 0.5 - BIG_N as f64 / 2.0);
+    let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+    (190.0..=200.0).contains(&r)
+}
+
 /// The 10^8-cell box with a 5×10^6-cell shell, solved once on its active cells only.
 fn big() {
-    let n = 464usize;
-    let (r_out, r_in) = (200.0f64, 190.0f64);
-    let c = n as f64 / 2.0;
+    let n = BIG_N;
     let (t0, cells) = (std::time::Instant::now(), {
         let cells: Vec<[usize; 3]> = (0..n * n)
             .into_par_iter()
             .flat_map_iter(|row| {
                 let (j, k) = (row % n, row / n);
-                (0..n).filter_map(move |i| {
-                    let p = [i, j, k].map(|v| v as f64 + 0.5 - c);
-                    let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-                    (r <= r_out && r >= r_in).then_some([i, j, k])
-                })
+                (0..n).filter_map(move |i| in_shell([i, j, k]).then_some([i, j, k]))
             })
             .collect();
         cells
@@ -157,17 +162,11 @@ fn big() {
 /// from box element scales. Prints the model's build time and peak RSS, then the solve's (peak
 /// RSS reset in between), and the compliance, which must be [`big`]'s.
 fn big_model() {
-    let n = 464usize;
-    let (r_out, r_in) = (200.0f64, 190.0f64);
-    let c = n as f64 / 2.0;
+    let n = BIG_N;
     let t0 = std::time::Instant::now();
     let active: Vec<bool> = (0..n * n * n)
         .into_par_iter()
-        .map(|e| {
-            let p = [e % n, (e / n) % n, e / (n * n)].map(|v| v as f64 + 0.5 - c);
-            let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-            r <= r_out && r >= r_in
-        })
+        .map(|e| in_shell([e % n, (e / n) % n, e / (n * n)]))
         .collect();
     let count = active.iter().filter(|&&a| a).count();
     let grid = GridSpec::new(DVec3::ZERO, 1.0, [n, n, n]).expect("grid");

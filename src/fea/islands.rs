@@ -12,6 +12,8 @@
 //! depend on the numbering, and the islands are listed by their smallest box element index on
 //! both layouts, so the messages are the same.
 
+use std::borrow::Cow;
+
 use glam::DVec3;
 
 use crate::fea::active::level::ActiveLevel;
@@ -93,7 +95,7 @@ pub fn islands(model: &Model, scale: &[f64]) -> (Vec<String>, Vec<String>) {
     }
     // The force leaves out the weight of cells outside the model.
     find(model, &BoxCells(model), &solid, &node_fixed, &|c| {
-        model.force(c, scale)
+        Cow::Owned(model.force(c, scale))
     })
 }
 
@@ -113,7 +115,9 @@ pub fn islands_on_level(
     for &g in fixed {
         node_fixed[g / d] = true;
     }
-    find(model, level, &solid, &node_fixed, &|c| forces[c].clone())
+    find(model, level, &solid, &node_fixed, &|c| {
+        Cow::Borrowed(&forces[c])
+    })
 }
 
 fn root(p: &mut [usize], mut x: usize) -> usize {
@@ -126,12 +130,12 @@ fn root(p: &mut [usize], mut x: usize) -> usize {
 
 /// The islands of the `solid` elements of `set`; `force_of(c)` is case `c`'s force vector on
 /// the set's nodes (called only when there is an island).
-fn find(
+fn find<'f>(
     model: &Model,
     set: &dyn Elements,
     solid: &[bool],
     node_fixed: &[bool],
-    force_of: &dyn Fn(usize) -> Vec<f64>,
+    force_of: &dyn Fn(usize) -> Cow<'f, [f64]>,
 ) -> (Vec<String>, Vec<String>) {
     let d = model.dim();
     let nn = model.lattice.nodes_per_elem();

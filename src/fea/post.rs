@@ -17,6 +17,22 @@ pub struct ElementFields {
     pub von_mises: Vec<f64>,
 }
 
+/// The values of dof vector `u` at element `e`'s corners, `dim` per corner in the local
+/// corner order (the first `dim · 2^dim` entries).
+fn element_values(model: &Model, u: &[f64], e: usize) -> [f64; 24] {
+    let lat = model.lattice;
+    let (d, nn) = (lat.dim, lat.nodes_per_elem());
+    let [i, j, k] = lat.elem_coords(e);
+    let en = lat.elem_nodes(i, j, k);
+    let mut ue = [0.0; 24];
+    for l in 0..nn {
+        for a in 0..d {
+            ue[d * l + a] = u[d * en[l] + a];
+        }
+    }
+    ue
+}
+
 /// Element strain energy density and von Mises stress for displacement `u` under `scale`.
 pub fn element_fields(model: &Model, scale: &[f64], u: &[f64]) -> ElementFields {
     let lat = model.lattice;
@@ -26,14 +42,7 @@ pub fn element_fields(model: &Model, scale: &[f64], u: &[f64]) -> ElementFields 
     let (sed, vm): (Vec<f64>, Vec<f64>) = (0..lat.num_elems())
         .into_par_iter()
         .map(|e| {
-            let [i, j, k] = lat.elem_coords(e);
-            let en = lat.elem_nodes(i, j, k);
-            let mut ue = [0.0; 24];
-            for l in 0..nn {
-                for a in 0..d {
-                    ue[d * l + a] = u[d * en[l] + a];
-                }
-            }
+            let ue = element_values(model, u, e);
             let ue = &ue[..d * nn];
             let s = scale[e];
             let sed = 0.5 * s * el.energy2(ue) / el.volume;
@@ -192,17 +201,9 @@ pub fn element_stresses(model: &Model, scale: &[f64], u: &[f64]) -> Vec<f64> {
 /// [`element_stresses`] computes it (the same arithmetic, so the same bits): for the tracer's
 /// distributed sensitivity, which needs the elements of one rank only.
 pub fn element_stress(model: &Model, scale: &[f64], u: &[f64], e: usize, out: &mut [f64]) {
-    let lat = model.lattice;
     let el = &model.element;
-    let (d, nn, nv, ndof) = (lat.dim, lat.nodes_per_elem(), el.nv, el.ndof);
-    let [i, j, k] = lat.elem_coords(e);
-    let en = lat.elem_nodes(i, j, k);
-    let mut ue = [0.0; 24];
-    for l in 0..nn {
-        for a in 0..d {
-            ue[d * l + a] = u[d * en[l] + a];
-        }
-    }
+    let (nv, ndof) = (el.nv, el.ndof);
+    let ue = element_values(model, u, e);
     let mut eps = [0.0; 6];
     for (r, er) in eps.iter_mut().enumerate().take(nv) {
         let row = &el.b_center[r * ndof..(r + 1) * ndof];
