@@ -9,7 +9,8 @@
 //!
 //! `tube`: a hollow tube (outer radius 12,
 //! inner 9, length 48 voxels; 10k cells) placed in boxes of 1×, 8× and 64× its bounding box,
-//! solved with the sparse layout, and with the dense layout in the same run for reference. Each
+//! solved with the sparse layout (the design on the tube's cells, [`solve_cells`]), and with the
+//! dense layout (the design on the box) in the same run for reference. Each
 //! row prints the solve time (the least of three for the sparse layout), CG iterations,
 //! multigrid levels, the sparse hierarchy's bytes
 //! and the peak RSS of the solve (the model's box-sized vectors included).
@@ -21,15 +22,16 @@
 //! Run on the target machine (2 cores).
 //!
 //! `big-model`: the same shell and boundary conditions through the public path, a [`Model`] on
-//! the box with the shell as its active set and one `solve_with` (box element scales in,
-//! box displacements out, written at the shell's nodes only).
+//! the box with the shell as its active set and one `solve_cells` (the design on the shell's
+//! cells in, the displacements and forces out on its nodes, [`feasible::fea::NodalField`]).
 
 mod common;
 
 use feasible::fea::active::{ActiveLevel, ActiveSystem, BrickSet};
 use feasible::fea::lattice::Lattice;
 use feasible::fea::{
-    Layout, Load, LoadKind, Material, Method, Model, Region, SolverOptions, Support, solve_with,
+    Layout, Load, LoadKind, Material, Method, Model, Region, SolverOptions, Support, solve_cells,
+    solve_with,
 };
 use feasible::geom::GridSpec;
 use glam::DVec3;
@@ -158,8 +160,8 @@ fn big() {
 }
 
 /// The same shell as [`big`] through the public path: a [`Model`] on the 10^8-cell box with the
-/// shell as its active set (the supports and the load as regions), and one [`solve_with`]
-/// from box element scales. Prints the model's build time and peak RSS, then the solve's (peak
+/// shell as its active set (the supports and the load as regions), and one [`solve_cells`]
+/// from scales on the shell's cells. Prints the model's build time and peak RSS, then the solve's (peak
 /// RSS reset in between), and the compliance, which must be [`big`]'s.
 fn big_model() {
     let n = BIG_N;
@@ -205,11 +207,11 @@ fn big_model() {
     let model_s = t0.elapsed().as_secs_f64();
     let model_rss = common::peak_rss_mib();
     common::reset_peak_rss();
-    let scale = vec![1.0; n * n * n];
+    let scale = vec![1.0; count];
     let t1 = std::time::Instant::now();
-    let sol = solve_with(&model, &scale, None, &opts).expect("solve");
+    let sol = solve_cells(&model, &scale, None, &opts).expect("solve");
     println!(
-        "| Model on the 464³ box, shell {count} cells | model built {model_s:.1} s, peak RSS {model_rss:.0} MiB | solve {:.1} s (set-up {:.1} s) | {} CG it, residual {:.1e} | {} levels | solve's peak RSS {:.0} MiB (box element scales included) | compliance {:.6e} |",
+        "| Model on the 464³ box, shell {count} cells | model built {model_s:.1} s, peak RSS {model_rss:.0} MiB | solve {:.1} s (set-up {:.1} s) | {} CG it, residual {:.1e} | {} levels | solve's peak RSS {:.0} MiB (the design on the shell's cells) | compliance {:.6e} |",
         t1.elapsed().as_secs_f64(),
         sol.setup_seconds,
         sol.iterations(),
@@ -375,11 +377,14 @@ fn main() {
             .active
             .as_ref()
             .map_or(0, |a| a.iter().filter(|&&x| x).count());
-        let scale = vec![1.0; model.lattice.num_elems()];
+        // The sparse layout takes the design on the model's cells (nothing of the box's size);
+        // the dense one on the box.
+        let cell_scale = vec![1.0; cells];
         for layout in [Layout::Sparse, Layout::Dense] {
             if layout == Layout::Dense && m == 4 && s > 1 {
                 continue;
             }
+            let box_scale = (layout == Layout::Dense).then(|| vec![1.0; model.lattice.num_elems()]);
             common::reset_peak_rss();
             let opts = SolverOptions {
                 layout,
@@ -388,12 +393,18 @@ fn main() {
             // The least of three solves for the sparse layout (one for dense: 64× takes long).
             let runs = if layout == Layout::Sparse { 3 } else { 1 };
             let (sol, t) = (0..runs)
-                .map(|_| common::timed(|| solve_with(&model, &scale, None, &opts).expect("solve")))
+                .map(|_| {
+                    common::timed(|| match &box_scale {
+                        Some(scale) => solve_with(&model, scale, None, &opts).expect("solve"),
+                        None => solve_cells(&model, &cell_scale, None, &opts).expect("solve"),
+                    })
+                })
                 .min_by(|a, b| a.1.total_cmp(&b.1))
                 .expect("one run");
             let bytes = if layout == Layout::Sparse {
                 let mut sys = ActiveSystem::new(&model, &opts.multigrid).expect("system");
-                sys.set_design(&scale).expect("design");
+                sys.set_compact_design(&sys.from_box_order(&cell_scale))
+                    .expect("design");
                 format!("{:.1}", sys.hierarchy().bytes() as f64 / 1048576.0)
             } else {
                 "-".into()

@@ -1,13 +1,16 @@
 //! Unsweep bench, side by side with manifold3d's intersection of N moved copies (one run):
-//! `cargo bench --bench unsweep [-- quick] [latch | oblique | screw [advance=A] | rocker | levels]
-//! [subbox]`
+//! `cargo bench --bench unsweep [-- quick] [latch | oblique | screw [advance=A] | keyframes |
+//! rocker | levels]
+//! [subbox] [vinf=V]`
 //! (`subbox`: also the inner mode with boundary cells by sub-box tests where distance balls
 //! would decide them, same run). `-- levels [polar] [bracket]`: the rocker arm's (or the oblique
 //! bracket's) certified volume and time by sub-cell depth (`polar`: level 0 only), then by the
 //! polar unsweep's bands × slabs per cell edge (`standard`: only `Certifier::standard`, what
-//! `mode = "inner"` runs). Needs the Python packages of tests/reference.
+//! `mode = "inner"` runs; `splits=18x18,18x12`: those bands × slabs instead of the default
+//! list). Needs the Python packages of tests/reference.
 //! `-- latch05 [center] [inner]` (both by default): the latch at voxel 0.05 (96M cells) alone,
 //! without manifold3d: cells per second, peak RSS of each mode and the per-cell arrays held.
+//! `vinf=V`: V∞ = V as given (an earlier run's), manifold3d not run (repeated timings).
 //!
 //! For each case: our center and inner results (time, volume, error against manifold3d's
 //! extrapolated limit), manifold3d's N-copy results (time, volume), and for every result the
@@ -87,7 +90,9 @@ fn exits(
 }
 
 fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, ns: &[usize]) {
-    let turn = motion.turn().expect("a rotation or screw");
+    // manifold3d's reference needs one turn (a rotation or a screw); other motions (keyframes)
+    // are compared with the centre-mode volume of the same run instead.
+    let turn = motion.turn();
     println!(
         "\n## {name}: {} triangles, voxel {voxel}",
         env.triangles.len()
@@ -99,23 +104,43 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
         max: b.max,
     };
     let spec = domain.grid(voxel).unwrap();
-    let dir = tempfile_dir();
-    let m = manifold3d(env_path, turn, ns, &dir);
-    let v_inf = m["v_inf"].as_f64().unwrap_or(f64::NAN);
-    println!("manifold3d extrapolated limit V∞ = {v_inf:.7}");
+    // `vinf=V`: V∞ given (from an earlier run), manifold3d not run (A/B timings).
+    let given = std::env::args().find_map(|a| a.strip_prefix("vinf=")?.parse::<f64>().ok());
+    let m = match (given, turn) {
+        (Some(v), _) => serde_json::json!({ "v_inf": v, "results": [] }),
+        (None, Some(turn)) => manifold3d(env_path, turn, ns, &tempfile_dir()),
+        (None, None) => serde_json::json!({ "results": [] }),
+    };
+    let mut v_inf = m["v_inf"].as_f64().unwrap_or(f64::NAN);
+    if v_inf.is_nan() {
+        println!("no manifold3d reference for this motion: percentages against our center volume");
+    } else {
+        let whence = if given.is_some() {
+            "given"
+        } else {
+            "manifold3d extrapolated limit"
+        };
+        println!("{whence} V∞ = {v_inf:.7}");
+    }
     println!("| method | seconds | volume | error vs V∞ | exits / interior samples |");
     println!("|---|---|---|---|---|");
     let mut center_s = f64::NAN;
+    let mut cpu_s = [0.0; 2];
     for mode in [Mode::Center, Mode::Inner] {
         let t = Instant::now();
+        let cpu = common::cpu_seconds();
         let cells = domain.cells(spec, Mode::Center);
         let got = c.classify_volumes(&spec, mode, &cells.cells).unwrap();
         let s = t.elapsed().as_secs_f64();
+        cpu_s[usize::from(mode == Mode::Inner)] = common::cpu_seconds() - cpu;
         let occ = feasible::geom::Occupancy {
             spec,
             cells: got.cells,
         };
         let v = occ.volume();
+        if v_inf.is_nan() {
+            v_inf = v; // the center volume: the reference where manifold3d has none
+        }
         // Exits of our cells: every cell centre (center) or corner (inner) along the exact test.
         // Corners are taken 1e-6 of a cell inside the cell: a corner on a flat face of the
         // envelope (inner keeps the cells lying on the latch's top and bottom faces) is on ∂E,
@@ -202,6 +227,13 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
             );
         }
     }
+    // CPU time (all threads): steadier than the wall time on a loaded machine.
+    println!(
+        "CPU seconds: center {:.2}, inner {:.2} ({:.2}× center)",
+        cpu_s[0],
+        cpu_s[1],
+        cpu_s[1] / cpu_s[0]
+    );
     if std::env::args().any(|a| a == "subbox") {
         // `-- subbox`: the boundary cells by sub-box tests (the method before the distance
         // balls), same run.
@@ -387,8 +419,10 @@ fn levels(quick: bool) {
     // V∞ from manifold3d's extrapolation (`cargo bench --bench unsweep`, stored).
     let v_inf = if bracket { 4963.7443234 } else { 0.0169261 };
     let t = Instant::now();
+    let cpu = common::cpu_seconds();
     let centre = c.classify_volumes(&spec, Mode::Center, &mask).unwrap();
     let tc = t.elapsed().as_secs_f64();
+    let cpu_c = common::cpu_seconds() - cpu;
     let vc = centre.cells.iter().filter(|&&k| k).count() as f64 * spec.cell_volume();
     println!(
         "\n## {}, {} cells: certified volume by sub-cell levels",
@@ -410,9 +444,11 @@ fn levels(quick: bool) {
     // certified, outside and kept whole cells' volumes.
     if std::env::args().any(|a| a == "standard") {
         let t = Instant::now();
+        let cpu = common::cpu_seconds();
         let got = feasible::prune::certify::Certifier::standard(c.envelope(), &motion)
             .classify(&spec, &mask);
         let s = t.elapsed().as_secs_f64();
+        let cpu = common::cpu_seconds() - cpu;
         let whole = got.cells.iter().filter(|&&k| k).count() as f64 * spec.cell_volume();
         println!(
             "| standard ({}) | {s:.2} | {:.2} | {:.7} | {:+.3}% | {:.7} (outside {:.7}); whole cells kept {:+.3}% |",
@@ -423,6 +459,11 @@ fn levels(quick: bool) {
             got.undecided_volume,
             got.outside_volume,
             100.0 * (whole - v_inf) / v_inf,
+        );
+        // CPU time (all threads): steadier than the wall time on a loaded machine.
+        println!(
+            "CPU seconds: center {cpu_c:.2}, standard {cpu:.2} ({:.2}× center)",
+            cpu / cpu_c
         );
         return;
     }
@@ -450,7 +491,20 @@ fn levels(quick: bool) {
         "| polar bands × slabs per cell edge | seconds | × center | certified | vs V∞ | undecided / whole cells kept |"
     );
     println!("|---|---|---|---|---|---|");
-    for (split, split_w) in [(2, 2), (4, 4), (8, 8), (16, 16), (24, 24), (32, 32)] {
+    // `splits=R1xW1,R2xW2,…`: those bands × slabs per cell edge instead.
+    let splits: Vec<(u32, u32)> = std::env::args()
+        .find_map(|a| {
+            a.strip_prefix("splits=").map(|l| {
+                l.split(',')
+                    .filter_map(|p| {
+                        let (r, w) = p.split_once('x')?;
+                        Some((r.parse().ok()?, w.parse().ok()?))
+                    })
+                    .collect()
+            })
+        })
+        .unwrap_or_else(|| vec![(2, 2), (4, 4), (8, 8), (16, 16), (24, 24), (32, 32)]);
+    for (split, split_w) in splits {
         let t = Instant::now();
         let got = feasible::prune::certify::Certifier::new(c.envelope(), &motion, 0)
             .with_polar_splits(split, split_w)
@@ -509,6 +563,37 @@ fn screw(quick: bool) {
     );
 }
 
+/// Keyframes with shifts: data/bracket.obj (its centre moved to the origin) turned about the
+/// oblique axis through its centre,
+/// 15° while it advances 0.5 along the axis, then 10° more while it comes back 0.3 (two keyframe
+/// segments, each a screw in the axis' frame; the polar unsweep cuts them into 4 pieces), at
+/// voxel 0.25 (0.5 with `quick`). No manifold3d reference: compared with our center volume.
+fn keyframes(quick: bool) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bracket.obj");
+    // The bracket with its centre at the origin: a keyframe segment interpolates rotation and
+    // translation apart, so it turns about a fixed line only if that line passes the origin.
+    let b = load_mesh(path).unwrap().bounds();
+    let bracket = load_mesh(path)
+        .unwrap()
+        .transformed(&glam::DAffine3::from_translation(-0.5 * (b.min + b.max)));
+    let axis = DVec3::new(0.35, -0.45, 0.82).normalize();
+    let key = |deg: f64, shift: f64| {
+        glam::DAffine3::from_rotation_translation(
+            glam::DQuat::from_axis_angle(axis, deg.to_radians()),
+            axis * shift,
+        )
+    };
+    let m = Motion::keyframes(vec![key(0.0, 0.0), key(15.0, 0.5), key(25.0, 0.2)]).unwrap();
+    case(
+        "bracket, keyframes: 15° about an oblique axis advancing 0.5, then 10° more coming back 0.3",
+        path,
+        &bracket,
+        m,
+        if quick { 0.5 } else { 0.25 },
+        &[],
+    );
+}
+
 fn main() {
     if std::env::args().any(|a| a == "latch05") {
         let mut modes: Vec<Mode> = Vec::new();
@@ -531,6 +616,10 @@ fn main() {
     }
     if std::env::args().any(|a| a == "screw") {
         screw(quick); // `-- screw`: the oblique screw only
+        return;
+    }
+    if std::env::args().any(|a| a == "keyframes") {
+        keyframes(quick); // `-- keyframes`: the oblique keyframes with shifts only
         return;
     }
     let rocker_only = std::env::args().any(|a| a == "rocker");

@@ -98,6 +98,10 @@ pub enum Work {
     Prune,
     /// Pruning with FFT correlations (fixture accessibility, Minkowski containment).
     PruneFft,
+    /// Building an analysis model: its arrays over the box (element flags, load vectors, the
+    /// design read onto the grid), before the part's own cost ([`Work::Analyze`] on the cells
+    /// that the solve holds).
+    Model,
     /// One linear-elastic analysis.
     Analyze,
     /// An exploration (analysis plus fields and designs).
@@ -111,6 +115,15 @@ impl Work {
         match self {
             Work::Voxelize => 16.0,
             Work::Prune => 24.0,
+            // Measured: a 10^8-cell box builds its sparse model in 1.07 GiB (about 11 bytes a
+            // cell), plus the design's occupancy and the domain's.
+            Work::Model => {
+                if three {
+                    32.0
+                } else {
+                    24.0
+                }
+            }
             // Real FFTs on a grid padded to twice the size along each axis, a few of them.
             Work::PruneFft => {
                 if three {

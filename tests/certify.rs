@@ -177,7 +177,7 @@ fn oblique_motion(rng: &mut Rng, kind: usize) -> Motion {
             let key = |i: f64| {
                 glam::DAffine3::from_rotation_translation(
                     glam::DQuat::from_axis_angle(a, i * th),
-                    t0 + a * (0.1 * i),
+                    t0 + a * (0.3 * i),
                 )
             };
             Motion::keyframes(vec![key(0.0), key(1.0), key(2.0)]).unwrap()

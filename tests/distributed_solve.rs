@@ -258,20 +258,33 @@ fn a_distributed_solve_with_deflation_is_refused_with_the_key_to_change() {
     assert!(feasible::fea::solve::solve_on(&Serial, &model, &scale, None).is_ok());
 }
 
-/// `[solver] cycle = "w"` has no distributed form yet: a distributed solve with it is an error on
-/// every rank that names the key, forward and adjoint alike; one process still runs it.
+/// `[solver] cycle = "w"` and `coarse_space = "material"` have no distributed form yet: a
+/// distributed solve with either is an error on every rank that names the key, forward and
+/// adjoint alike; one process still runs it.
 #[test]
-fn a_distributed_solve_with_the_w_cycle_is_refused_with_the_key_to_change() {
-    let (mut model, scale) = bracket([17, 13, 1]);
-    model.options.multigrid.cycle = feasible::fea::multigrid::Cycle::W;
-    model.options.method = feasible::fea::Method::Multigrid;
+fn a_distributed_solve_with_the_w_cycle_or_the_material_coarse_space_is_refused_with_the_key() {
+    for key in ["[solver] cycle", "[solver] coarse_space"] {
+        let (mut model, scale) = bracket([17, 13, 1]);
+        model.options.method = feasible::fea::Method::Multigrid;
+        if key.ends_with("cycle") {
+            model.options.multigrid.cycle = feasible::fea::multigrid::Cycle::W;
+        } else {
+            model.options.multigrid.coarse_space = feasible::fea::multigrid::CoarseSpace::Material;
+        }
+        refused(&model, &scale, key);
+    }
+}
+
+/// Every rank's forward and adjoint distributed solve of `model` fails naming `key`; one
+/// process solves it.
+fn refused(model: &Model, scale: &[f64], key: &str) {
     let errors = Threads::run(2, |c| {
-        let forward = feasible::fea::solve::solve_on(c, &model, &scale, None).err();
+        let forward = feasible::fea::solve::solve_on(c, model, scale, None).err();
         let rhs = vec![vec![1.0; model.num_dofs()]];
         let adjoint = feasible::fea::active::distributed::solve_rhs_on(
             c,
-            &model,
-            &scale,
+            model,
+            scale,
             &rhs,
             None,
             &model.options,
@@ -280,8 +293,8 @@ fn a_distributed_solve_with_the_w_cycle_is_refused_with_the_key_to_change() {
         [forward, adjoint].map(|e| e.map(|e| e.to_string()))
     });
     for e in errors.into_iter().flatten() {
-        let e = e.expect("a distributed solve with the W-cycle must fail");
-        assert!(e.contains("[solver] cycle"), "{e}");
+        let e = e.unwrap_or_else(|| panic!("a distributed solve with {key} must fail"));
+        assert!(e.contains(key), "{e}");
     }
-    assert!(feasible::fea::solve::solve_on(&Serial, &model, &scale, None).is_ok());
+    assert!(feasible::fea::solve::solve_on(&Serial, model, scale, None).is_ok());
 }

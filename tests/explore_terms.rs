@@ -325,8 +325,8 @@ fn the_support_term_reports_volume_and_the_exact_removal_change_per_unit_volume(
 
 fn p_norm(model: &Model, density: &[f64], p: f64) -> (f64, Vec<f64>) {
     let sol = solve(model, &scales(model, density), None).unwrap();
-    let u = &sol.cases[0].displacement;
-    let s = stress_sensitivity(model, density, &[u.as_slice()], p, None).unwrap();
+    let u = sol.cases[0].displacement.to_box();
+    let s = stress_sensitivity(model, density, &[u], p, None).unwrap();
     (s.p_norm, s.field)
 }
 
@@ -486,9 +486,9 @@ fn the_stress_adjoint_by_multigrid_equals_the_adjoint_by_the_direct_solver() {
         let n = md.lattice.num_elems();
         let density: Vec<f64> = (0..n).map(|e| if e % 5 == 2 { 0.0 } else { 1.0 }).collect();
         let sol = solve(&md, &scales(&md, &density), None).unwrap();
-        let u = &sol.cases[0].displacement;
-        let a = stress_sensitivity(&md, &density, &[u.as_slice()], 8.0, None).unwrap();
-        let b = stress_sensitivity(&mm, &density, &[u.as_slice()], 8.0, None).unwrap();
+        let u = sol.cases[0].displacement.to_box();
+        let a = stress_sensitivity(&md, &density, &[u], 8.0, None).unwrap();
+        let b = stress_sensitivity(&mm, &density, &[u], 8.0, None).unwrap();
         let m = a.adjoint[0].iter().map(|v| v.abs()).fold(0.0, f64::max);
         let err = a.adjoint[0]
             .iter()
@@ -520,7 +520,8 @@ fn the_stress_term_reports_the_p_norm_and_a_limit() {
         .evaluate(&state(&model, &density, &sol, &active))
         .unwrap();
     assert_eq!(ev.limit, Some(2.0));
-    let vm = feasible::fea::element_fields(&model, &density, &sol.cases[0].displacement).von_mises;
+    let vm = feasible::fea::element_fields(&model, &density, sol.cases[0].displacement.to_box())
+        .von_mises;
     let want = (vm.iter().map(|s| s.powi(6)).sum::<f64>() / vm.len() as f64).powf(1.0 / 6.0);
     assert!(
         (ev.value - want).abs() < 1e-10 * want,

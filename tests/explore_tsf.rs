@@ -74,7 +74,7 @@ fn probe(model: &Model, centres: &[DVec3], r: f64) -> Vec<Probe> {
     let full = vec![1.0; ne];
     let sol = solve(model, &full, None).unwrap();
     let j0 = sol.compliance();
-    let sigma = element_stresses(model, &full, &sol.cases[0].displacement);
+    let sigma = element_stresses(model, &full, sol.cases[0].displacement.to_box());
     let mut t = vec![0.0; ne];
     tsf::element_tsf(model, &full, std::slice::from_ref(&sigma), &[1.0], &mut t);
     let nv = model.element.nv;

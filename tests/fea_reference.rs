@@ -183,7 +183,7 @@ fn cantilever_tip(n: usize) -> f64 {
     )
     .unwrap();
     let sol = solve_with(&m, &m.element_scales(None).unwrap(), None, &m.options).unwrap();
-    let u = &sol.cases[0].displacement;
+    let u = sol.cases[0].displacement.to_box();
     let tip: Vec<f64> = (0..m.lattice.num_nodes())
         .filter(|&v| (m.node_position(v).x - l).abs() < 1e-9)
         .map(|v| -u[3 * v + 2])

@@ -63,7 +63,10 @@ fn multigrid_matches_direct_2d_and_3d() {
         let mut o = opts(Method::Multigrid, 1e-12);
         o.multigrid.max_coarse_dofs = 200;
         let g = solve_with(&m, &s, None, &o).unwrap();
-        let e = rel(&g.cases[0].displacement, &d.cases[0].displacement);
+        let e = rel(
+            g.cases[0].displacement.to_box(),
+            d.cases[0].displacement.to_box(),
+        );
         eprintln!(
             "{dims:?}: levels {} iterations {} rel {e:e} compliance {}",
             g.levels, g.cases[0].iterations, d.cases[0].compliance
@@ -109,7 +112,10 @@ fn an_interior_support_on_an_odd_grid_does_not_break_the_coarse_level() {
     let g = solve_with(&m, &s, None, &o).unwrap();
     assert_eq!(g.levels, 2, "the coarse level was dropped");
     assert!(g.cases[0].iterations < 40, "{}", g.cases[0].iterations);
-    let e = rel(&g.cases[0].displacement, &d.cases[0].displacement);
+    let e = rel(
+        g.cases[0].displacement.to_box(),
+        d.cases[0].displacement.to_box(),
+    );
     assert!(e < 1e-8, "{e}");
 }
 
@@ -169,7 +175,10 @@ fn the_fast_multigrid_path_matches_direct_on_a_design_with_voids() {
         let mut o = opts(Method::Multigrid, tol);
         o.multigrid.max_coarse_dofs = 200;
         let g = solve_with(&m, &s, None, &o).unwrap();
-        let e = rel(&g.cases[0].displacement, &d.cases[0].displacement);
+        let e = rel(
+            g.cases[0].displacement.to_box(),
+            d.cases[0].displacement.to_box(),
+        );
         let ce = (g.compliance() / d.compliance() - 1.0).abs();
         eprintln!(
             "tol {tol:e}: levels {} iterations {} rel {e:e} compliance {ce:e}",
@@ -222,7 +231,7 @@ fn patch_test_uniform_tension_is_exact() {
             let mut o = opts(method, 1e-13);
             o.multigrid.max_coarse_dofs = 50;
             let sol = solve_with(&m, &s, None, &o).unwrap();
-            let u = &sol.cases[0].displacement;
+            let u = sol.cases[0].displacement.to_box();
             let (e, nu) = (mat.youngs_modulus, mat.poisson_ratio);
             // Strains of the exact solution.
             let (exx, elat) = if dim == 2 && plane == feasible::fea::Plane::Strain {
@@ -352,7 +361,7 @@ fn mbb_full_solid_compliance_matches_direct() {
     );
     assert!(((cd - cg) / cd).abs() < 1e-10, "{cd} vs {cg}");
     // Reactions balance the load.
-    let r = feasible::fea::reactions(&m, &s, 0, &g.cases[0].displacement);
+    let r = feasible::fea::reactions(&m, &s, 0, g.cases[0].displacement.to_box());
     let tot = feasible::fea::post::total(&m, &r, None);
     assert!((tot.y - 1.0).abs() < 1e-9 && tot.x.abs() < 1e-9, "{tot}");
 }
@@ -476,7 +485,7 @@ fn load_cases_and_reactions_balance() {
     for (c, cs) in sol.cases.iter().enumerate() {
         let r = feasible::fea::post::total(
             &m,
-            &feasible::fea::reactions(&m, &s, c, &cs.displacement),
+            &feasible::fea::reactions(&m, &s, c, cs.displacement.to_box()),
             None,
         );
         let f = feasible::fea::post::total(&m, &m.force(c, &s), None);
@@ -607,7 +616,13 @@ fn robustness_errors_and_warnings() {
             "{:?}",
             sol.warnings
         );
-        assert!(sol.cases[0].displacement.iter().all(|v| v.is_finite()));
+        assert!(
+            sol.cases[0]
+                .displacement
+                .to_box()
+                .iter()
+                .all(|v| v.is_finite())
+        );
     }
 }
 
@@ -624,9 +639,10 @@ fn a_case_max_displacement_is_over_the_nodes_of_solid_elements_only() {
     }
     let sol = solve_with(&m, &s, None, &opts(Method::Direct, 1e-10)).unwrap();
     let c = &sol.cases[0];
-    let solid = feasible::fea::post::max_solid_displacement(&m, &s, &c.displacement);
+    let solid = feasible::fea::post::max_solid_displacement(&m, &s, c.displacement.to_box());
     let all = c
         .displacement
+        .to_box()
         .chunks(2)
         .map(|v| (v[0] * v[0] + v[1] * v[1]).sqrt())
         .fold(0.0, f64::max);
@@ -664,11 +680,17 @@ fn a_reused_hierarchy_solves_like_a_fresh_one() {
                 assert_eq!(solver.builds(), 1);
                 assert_eq!(reused.iterations(), fresh.iterations(), "{dims:?}");
             }
-            let e = rel(&reused.cases[0].displacement, &fresh.cases[0].displacement);
+            let e = rel(
+                reused.cases[0].displacement.to_box(),
+                fresh.cases[0].displacement.to_box(),
+            );
             assert!(e < 1e-12, "{dims:?} {method:?}: reused vs fresh {e:e}");
             // And back to the first design: the same as its own fresh solve.
             let again = solver.solve(&first, None, &o).unwrap();
-            let e = rel(&again.cases[0].displacement, &a.cases[0].displacement);
+            let e = rel(
+                again.cases[0].displacement.to_box(),
+                a.cases[0].displacement.to_box(),
+            );
             assert!(e < 1e-12, "{dims:?} {method:?}: first design again {e:e}");
         }
     }

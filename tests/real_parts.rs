@@ -126,13 +126,17 @@ fn a_mesh_domain_model_matches_the_box_model_with_vanishing_void() {
         )
         .unwrap();
         let rel = (sp.compliance() - sb.compliance()).abs() / sp.compliance();
-        let (up, ub) = (&sp.cases[0].displacement, &sb.cases[0].displacement);
+        let (up, ub) = (
+            sp.cases[0].displacement.to_box(),
+            sb.cases[0].displacement.to_box(),
+        );
         let umax = up.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let held = part.fixed_mask();
         let dmax = up
             .iter()
             .zip(ub)
             .enumerate()
-            .filter(|(d, _)| !part.fixed_mask[*d])
+            .filter(|(d, _)| !held[*d])
             .fold(0.0f64, |a, (_, (x, y))| a.max((x - y).abs()));
         eprintln!(
             "void {void}: compliance {rel:e}, displacement {:e}",

@@ -496,7 +496,7 @@ fn prune_and_analyze_show_progress_for_every_long_phase() {
     let prune = include_str!("../src/cli/prune.rs");
     assert!(prune.contains("forward check of") && prune.contains("extracting the surface"));
     let analyze = include_str!("../src/cli/analyze.rs");
-    assert!(analyze.contains("building the model") && analyze.contains("solving {} dofs"));
+    assert!(analyze.contains("building the model") && analyze.contains("solving {} cells"));
 }
 
 // ---- 10. Keys that do not belong ----------------------------------------------------------

@@ -259,9 +259,12 @@ impl Problem {
     /// analysis does not describe the part (e.g. a load on a floating island).
     #[pyo3(signature = (design = None))]
     fn analyze(&self, py: Python<'_>, design: Option<&Bound<'_, PyAny>>) -> PyResult<Analysis> {
-        self.check_memory("analyze", Work::Analyze)?;
+        self.check_memory("analyze", Work::Model)?;
         let problem = &self.problem;
         let model = py.detach(|| problem.model()).map_err(py_err)?;
+        problem
+            .check_model_memory("analyze", &model, Work::Analyze)
+            .map_err(py_err)?;
         let (occ, name) = match design {
             None => (py.detach(|| problem.domain_design()).map_err(py_err)?, None),
             Some(d) => {

@@ -277,13 +277,13 @@ impl Analysis {
     /// The nodal displacements of the first load case: float64 (nodes, dim).
     #[getter]
     fn displacement<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        rows(py, self.cases[0].displacement.clone(), self.dim)
+        rows(py, self.cases[0].displacement.to_box().to_vec(), self.dim)
     }
 
     /// The von Mises stress per element of the first load case: float64 (elements,).
     #[getter]
     fn von_mises<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(numpy::PyArray1::from_vec(py, self.cases[0].von_mises.clone()).into_any())
+        Ok(numpy::PyArray1::from_vec(py, self.cases[0].von_mises_on_box()).into_any())
     }
 
     /// The reaction force of each support in the first load case: {support name: [fx, fy(, fz)]}.
@@ -308,13 +308,13 @@ impl Analysis {
     /// The nodal displacements of load case `case`: float64 (nodes, dim).
     fn case_displacement<'py>(&self, py: Python<'py>, case: usize) -> PyResult<Bound<'py, PyAny>> {
         let c = self.case(case)?;
-        rows(py, c.displacement.clone(), self.dim)
+        rows(py, c.displacement.to_box().to_vec(), self.dim)
     }
 
     /// The von Mises stress per element of load case `case`: float64 (elements,).
     fn case_von_mises<'py>(&self, py: Python<'py>, case: usize) -> PyResult<Bound<'py, PyAny>> {
         let c = self.case(case)?;
-        Ok(numpy::PyArray1::from_vec(py, c.von_mises.clone()).into_any())
+        Ok(numpy::PyArray1::from_vec(py, c.von_mises_on_box()).into_any())
     }
 
     /// The report: the same dict as `feasible analyze`'s `analysis.json`.

@@ -5,10 +5,13 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use crate::dist::{Communicator, Serial};
-use crate::fea::Model;
-use crate::fea::post::{element_fields, max_solid_displacement, reactions, total};
-use crate::fea::solve::{distributes, solve_on};
-use crate::fea::vtk::{Field, write_vti};
+use crate::fea::field::DofValues as _;
+use crate::fea::post::{
+    OnCells, cell_fields, max_solid_displacement_cells, reaction_rows, reaction_total,
+};
+use crate::fea::solve::{Design, Solver, distributes};
+use crate::fea::vtk::{Field, write_vti, write_vtu};
+use crate::fea::{CellList, Model};
 use crate::geom::Occupancy;
 use crate::problem::Problem;
 use crate::report::{AnalysisReport, CaseReport, GridReport, ReactionReport, write_json};
@@ -24,14 +27,34 @@ pub struct AnalyzeArgs {
     /// Default: the domain (every cell of a box domain, the cells inside a mesh domain).
     #[arg(long)]
     pub design: Option<PathBuf>,
-    /// Output directory (created): analysis.json and analysis.vti.
+    /// Output directory (created): analysis.json, and analysis.vti or analysis.vtu (`--vtk`).
     #[arg(long)]
     pub out: PathBuf,
+    /// The VTK file: `vti` (an image of the domain's whole box), `vtu` (the model's cells
+    /// only, as hexahedra or quads on their corner nodes) or `auto` (vti while the box has at
+    /// most 2^24 cells, else vtu).
+    #[arg(long, value_enum, default_value_t = VtkFormat::Auto)]
+    pub vtk: VtkFormat,
     /// Print only warnings and errors (no summary).
     /// Set from the global `-q/--quiet`.
     #[arg(skip)]
     pub quiet: bool,
 }
+
+/// Which VTK file `feasible analyze` writes.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VtkFormat {
+    /// `vti` up to 2^24 box cells ([`VTI_MAX_CELLS`]), `vtu` beyond.
+    Auto,
+    /// `analysis.vti`: VTK ImageData on the whole box.
+    Vti,
+    /// `analysis.vtu`: VTK UnstructuredGrid of the model's cells.
+    Vtu,
+}
+
+/// The most box cells for which `--vtk auto` writes an image of the box (2^24, about 1.7e7:
+/// a `.vti` of about 0.6 GB with one displacement and three cell fields).
+pub const VTI_MAX_CELLS: usize = 1 << 24;
 
 /// Read a design file onto the model's grid: `.grid` (resampled at cell centres), `.vti`, or a
 /// mesh (a 2D part's as a plate of the material's thickness,
@@ -41,11 +64,15 @@ pub fn read_design(path: &Path, model: &Model) -> anyhow::Result<Occupancy> {
     Ok(crate::workflow::read_design_plate(path, model.grid, thickness)?.occupancy)
 }
 
-/// One analysis, computed: the report of `analysis.json` and the fields of `analysis.vti`.
+/// One analysis, computed: the report of `analysis.json` and the fields of the VTK file, on the
+/// model's cells.
 pub struct Analysed {
     /// `analysis.json`.
     pub report: AnalysisReport,
-    /// The element scales the design gave (1 solid, the void scale elsewhere).
+    /// The model's cells, the order of `scale` and of the cell fields.
+    pub cells: std::sync::Arc<CellList>,
+    /// The element scales the design gave on the model's cells (1 solid, the void scale
+    /// elsewhere).
     pub scale: Vec<f64>,
     /// Per load case, in the problem's order.
     pub cases: Vec<CaseFields>,
@@ -55,12 +82,22 @@ pub struct Analysed {
 pub struct CaseFields {
     /// The load case's name.
     pub name: String,
-    /// Nodal displacements, `dim` values per lattice node ([`crate::fea::lattice::Lattice::node`]).
-    pub displacement: Vec<f64>,
-    /// Von Mises stress per element.
+    /// Nodal displacements, `dim` values per lattice node ([`crate::fea::lattice::Lattice::node`]):
+    /// on the box, or on the model's nodes only after a sparse solve (zero elsewhere).
+    pub displacement: crate::fea::NodalField,
+    /// The model's cells ([`Analysed::cells`]), the order of the cell fields.
+    pub cells: std::sync::Arc<CellList>,
+    /// Von Mises stress per cell of the model.
     pub von_mises: Vec<f64>,
-    /// Strain energy density per element.
+    /// Strain energy density per cell of the model.
     pub strain_energy_density: Vec<f64>,
+}
+
+impl CaseFields {
+    /// The von Mises stress per element of the box (0 at the cells outside the model).
+    pub fn von_mises_on_box(&self) -> Vec<f64> {
+        self.cells.to_box(&self.von_mises, 0.0)
+    }
 }
 
 /// Analyse `design` (default: the problem's domain) on `model`, the model of `problem`;
@@ -84,20 +121,30 @@ pub fn analyze_on(
     design: Option<&Occupancy>,
     design_name: Option<String>,
 ) -> anyhow::Result<Analysed> {
-    let scale = model.element_scales(design).map_err(|e| problem.err(e))?;
-    let sol = solve_on(comm, model, &scale, None).map_err(|e| problem.err(e))?;
+    // The design, its solve and every field on the model's cells: nothing of the box's size
+    // beyond the model's own (for a part in a large box, see `Design::Cells`).
+    let cells = std::sync::Arc::new(CellList::of(model));
+    let scale = model.cell_scales(design).map_err(|e| problem.err(e))?;
+    let sol = Solver::on(model, comm)
+        .solve_design(Design::Cells(&scale), None, &model.options)
+        .map_err(|e| problem.err(e))?;
+    let on_cells = OnCells {
+        cells: &cells,
+        scale: &scale,
+    };
     let d = model.dim();
     let mut reports = Vec::new();
     let mut cases = Vec::new();
     for (c, cs) in sol.cases.iter().enumerate() {
-        let r = reactions(model, &scale, c, &cs.displacement);
-        let applied = total(model, &model.force(c, &scale), None);
-        let reacted = total(model, &r, None);
-        let fields = element_fields(model, &scale, &cs.displacement);
+        let u = &cs.displacement;
+        let r = reaction_rows(model, &on_cells, c, u);
+        let applied = model.total_load_cells(c, &scale);
+        let reacted = reaction_total(model, &r, None);
+        let fields = cell_fields(model, &cells, &scale, u);
         reports.push(CaseReport {
             name: cs.name.clone(),
             compliance: cs.compliance,
-            max_displacement: max_solid_displacement(model, &scale, &cs.displacement),
+            max_displacement: max_solid_displacement_cells(model, &cells, &scale, u),
             iterations: cs.iterations,
             relative_residual: cs.relative_residual,
             applied_force: applied.to_array()[..d].to_vec(),
@@ -108,14 +155,15 @@ pub fn analyze_on(
                 .iter()
                 .map(|s| ReactionReport {
                     support: s.name.clone(),
-                    force: total(model, &r, Some(&s.dofs)).to_array()[..d].to_vec(),
+                    force: reaction_total(model, &r, Some(&s.dofs)).to_array()[..d].to_vec(),
                 })
                 .collect(),
             max_von_mises: fields.von_mises.iter().copied().fold(0.0, f64::max),
         });
         cases.push(CaseFields {
             name: cs.name.clone(),
-            displacement: cs.displacement.clone(),
+            displacement: u.clone(),
+            cells: cells.clone(),
             von_mises: fields.von_mises,
             strain_energy_density: fields.strain_energy_density,
         });
@@ -127,8 +175,12 @@ pub fn analyze_on(
         design: design_name,
         grid: GridReport::new(&model.grid, d),
         elements: model.lattice.num_elems(),
-        solid_elements: design.map_or(model.lattice.num_elems(), |o| o.count()),
-        dofs: model.num_dofs(),
+        solid_elements: design.map_or(model.num_cells(), |o| o.count()),
+        // The model's: its cells' nodes (every node of the box when it has no active set).
+        dofs: match cells.is_whole_box() {
+            true => model.num_dofs(),
+            false => d * cells.nodes().len(),
+        },
         fixed_dofs: model.support_dofs(),
         method: format!("{:?}", sol.method).to_lowercase(),
         levels: sol.levels,
@@ -146,6 +198,7 @@ pub fn analyze_on(
     };
     Ok(Analysed {
         report,
+        cells,
         scale,
         cases,
     })
@@ -172,23 +225,28 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
 /// distributed (not the sparse layout, or a direct solve): the caller then runs it on rank 0.
 pub fn run_on(args: &AnalyzeArgs, comm: &dyn Communicator) -> anyhow::Result<bool> {
     let problem = Problem::read(&args.problem)?;
-    problem.check_memory("analyze", crate::memory::Work::Analyze)?;
+    // The box's arrays first, then the solve on the cells it holds (the part's alone on the
+    // sparse layout).
+    problem.check_memory("analyze", crate::memory::Work::Model)?;
     let bar = super::progress(args.quiet, 3, "analyze");
     bar.set_message("building the model (supports, loads, element stiffness)");
     let model = problem.model()?;
+    problem.check_model_memory("analyze", &model, crate::memory::Work::Analyze)?;
     if comm.size() > 1 && !distributes(comm, &model, &model.options) {
         return Ok(false);
     }
     bar.set_position(1);
     bar.set_message("reading the design");
+    // Without a design, every cell of the model is solid (the domain's cells: the model was
+    // built on them, so they are not voxelised again).
     let design = match &args.design {
-        None => problem.domain_design()?,
+        None => None,
         Some(p) => Some(read_design(p, &model)?),
     };
     bar.set_position(2);
     bar.set_message(format!(
-        "solving {} dofs, {} load case(s)",
-        model.num_dofs(),
+        "solving {} cells, {} load case(s)",
+        model.num_cells(),
         model.cases.len()
     ));
     let name = args.design.as_ref().map(|p| p.display().to_string());
@@ -209,33 +267,17 @@ pub fn run_on(args: &AnalyzeArgs, comm: &dyn Communicator) -> anyhow::Result<boo
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
 
-    let mut point_data: Vec<(String, Vec<f64>)> = Vec::new();
-    let mut cell_data: Vec<(String, Vec<f64>)> = vec![("design".into(), analysed.scale.clone())];
-    let single = analysed.cases.len() == 1;
-    let d = model.dim();
-    for cs in &analysed.cases {
-        let suffix = if single {
-            String::new()
-        } else {
-            format!("_{}", cs.name)
-        };
-        let mut u3 = vec![0.0; 3 * model.lattice.num_nodes()];
-        for (n, chunk) in cs.displacement.chunks(d).enumerate() {
-            u3[3 * n..3 * n + d].copy_from_slice(chunk);
-        }
-        point_data.push((format!("displacement{suffix}"), u3));
-        cell_data.push((
-            format!("strain_energy_density{suffix}"),
-            cs.strain_energy_density.clone(),
-        ));
-        cell_data.push((format!("von_mises{suffix}"), cs.von_mises.clone()));
-    }
     let json_path = args.out.join("analysis.json");
     write_json(&json_path, report)?;
-    let vti_path = args.out.join("analysis.vti");
-    let points: Vec<Field> = point_data.iter().map(|f| as_field(f, 3)).collect();
-    let cells: Vec<Field> = cell_data.iter().map(|f| as_field(f, 1)).collect();
-    write_vti(&vti_path, &model.grid, &points, &cells)?;
+    let vtu = match args.vtk {
+        VtkFormat::Auto => model.lattice.num_elems() > VTI_MAX_CELLS,
+        VtkFormat::Vti => false,
+        VtkFormat::Vtu => true,
+    };
+    let vtk_path = args
+        .out
+        .join(if vtu { "analysis.vtu" } else { "analysis.vti" });
+    write_vtk(&vtk_path, &model, &analysed, vtu)?;
     if !args.quiet {
         eprintln!(
             "{} dofs, {} load case(s), {} in {:.3} s ({} iterations, {} levels): compliance {}, \
@@ -249,7 +291,7 @@ pub fn run_on(args: &AnalyzeArgs, comm: &dyn Communicator) -> anyhow::Result<boo
             crate::report::sci(report.compliance, 6),
             crate::report::sci(report.max_displacement, 6),
             json_path.display(),
-            vti_path.display()
+            vtk_path.display()
         );
     }
     if !report.errors.is_empty() {
@@ -257,6 +299,60 @@ pub fn run_on(args: &AnalyzeArgs, comm: &dyn Communicator) -> anyhow::Result<boo
     }
     comm.barrier();
     Ok(true)
+}
+
+/// Write the analysis's VTK file: an image of the box (`.vti`; the cells outside the model at
+/// 0) or the model's cells alone (`.vtu`). Arrays: `design` and per load case
+/// `displacement`, `strain_energy_density` and `von_mises` (suffixed `_CASE` when there are
+/// several cases).
+pub fn write_vtk(path: &Path, model: &Model, analysed: &Analysed, vtu: bool) -> anyhow::Result<()> {
+    let d = model.dim();
+    let cells = &analysed.cells;
+    let nodes = vtu.then(|| cells.nodes());
+    // On the box: every node; on the cells: their corner nodes, ascending.
+    let num_points = nodes
+        .as_ref()
+        .map_or(model.lattice.num_nodes(), |n| n.len());
+    let on_cells = |v: &[f64]| match vtu {
+        true => v.to_vec(),
+        false => cells.to_box(v, 0.0),
+    };
+    let mut point_data: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut cell_data: Vec<(String, Vec<f64>)> = vec![("design".into(), on_cells(&analysed.scale))];
+    let single = analysed.cases.len() == 1;
+    for cs in &analysed.cases {
+        let suffix = if single {
+            String::new()
+        } else {
+            format!("_{}", cs.name)
+        };
+        let mut u3 = vec![0.0; 3 * num_points];
+        match &nodes {
+            Some(nodes) => {
+                for (p, n) in nodes.iter().enumerate() {
+                    cs.displacement.node_into(n, &mut u3[3 * p..3 * p + d]);
+                }
+            }
+            None => {
+                for (n, chunk) in cs.displacement.nodes() {
+                    u3[3 * n..3 * n + d].copy_from_slice(chunk);
+                }
+            }
+        }
+        point_data.push((format!("displacement{suffix}"), u3));
+        cell_data.push((
+            format!("strain_energy_density{suffix}"),
+            on_cells(&cs.strain_energy_density),
+        ));
+        cell_data.push((format!("von_mises{suffix}"), on_cells(&cs.von_mises)));
+    }
+    let points: Vec<Field> = point_data.iter().map(|f| as_field(f, 3)).collect();
+    let cell_fields: Vec<Field> = cell_data.iter().map(|f| as_field(f, 1)).collect();
+    match &nodes {
+        Some(nodes) => write_vtu(path, &model.grid, cells, nodes, &points, &cell_fields)?,
+        None => write_vti(path, &model.grid, &points, &cell_fields)?,
+    }
+    Ok(())
 }
 
 fn as_field((name, values): &(String, Vec<f64>), components: usize) -> Field<'_> {

@@ -82,7 +82,7 @@ pub fn sensitivity_on(
         .solution
         .cases
         .iter()
-        .map(|c| c.displacement.as_slice())
+        .map(|c| c.displacement.to_box())
         .collect();
     let vals: Vec<f64> = elems
         .par_iter()
@@ -126,7 +126,7 @@ pub fn sensitivity(
         .solution
         .cases
         .iter()
-        .map(|c| element_stresses(model, a.scale, &c.displacement))
+        .map(|c| element_stresses(model, a.scale, c.displacement.to_box()))
         .collect();
     let mut field = vec![0.0; ne];
     tsf::element_tsf(model, a.scale, &stresses, a.weights, &mut field);

@@ -167,7 +167,7 @@ impl StressTerm {
                 .solution
                 .cases
                 .iter()
-                .map(|c| c.displacement.as_slice())
+                .map(|c| c.displacement.to_box())
                 .collect::<Vec<_>>(),
             self.p,
             warm,
@@ -510,7 +510,7 @@ mod tests {
         let m = model([12, 4, 1], Plane::Stress);
         let density = vec![1.0; m.lattice.num_elems()];
         let sol = solve(&m, &density, None).unwrap();
-        let u = sol.cases[0].displacement.clone();
+        let u = sol.cases[0].displacement.to_box().to_vec();
         let s = stress_sensitivity(&m, &density, &[&u], 6.0, None).unwrap();
         let pn = |x: &[f64]| {
             stress_sensitivity(&m, &density, &[x], 6.0, None)
@@ -520,7 +520,7 @@ mod tests {
         let umax = u.iter().map(|v| v.abs()).fold(0.0, f64::max);
         let h = 1e-6 * umax;
         for dof in [30, 41, 57, 80] {
-            if m.fixed_mask[dof] {
+            if m.fixed_mask()[dof] {
                 continue;
             }
             let (mut a, mut b) = (u.clone(), u.clone());
@@ -540,7 +540,7 @@ mod tests {
         let m = model([16, 6, 1], Plane::Stress);
         let density = vec![1.0; m.lattice.num_elems()];
         let sol = solve(&m, &density, None).unwrap();
-        let u = sol.cases[0].displacement.as_slice();
+        let u = sol.cases[0].displacement.to_box();
         let p = 8.0;
         let one = stress_sensitivity(&m, &density, &[u], p, None).unwrap();
         let two = stress_sensitivity(&m, &density, &[u, u], p, None).unwrap();

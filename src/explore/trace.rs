@@ -857,6 +857,7 @@ impl<'a> Tracer<'a> {
             .iter()
             .map(|c| {
                 c.displacement
+                    .to_box()
                     .par_chunks(d)
                     .zip(&solid_node)
                     .filter(|(_, s)| **s)

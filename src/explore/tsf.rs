@@ -131,7 +131,7 @@ pub fn element_tsf_at(
     let mut sigma = [0.0; 6];
     let mut sum = 0.0;
     for (u, &w) in cases.iter().zip(weights) {
-        crate::fea::element_stress(model, scale, u, e, &mut sigma[..nv]);
+        crate::fea::element_stress(model, scale, *u, e, &mut sigma[..nv]);
         sum += w * point(&mat, &sigma[..nv]);
     }
     sum / scale[e]

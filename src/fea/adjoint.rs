@@ -105,12 +105,10 @@ fn solve_in_pool(
     let mut out = Vec::with_capacity(rhs.len());
     match method {
         Method::Direct => {
-            let st = fine_stencil(&op, &model.fixed_mask);
-            let (mut direct, sym) = DirectSolver::new(
-                &st,
-                &model.fixed_mask,
-                model.direct_symbolic.get(&model.lattice),
-            )?;
+            let mask = model.fixed_mask();
+            let st = fine_stencil(&op, &mask);
+            let (mut direct, sym) =
+                DirectSolver::new(&st, &mask, model.direct_symbolic.get(&model.lattice))?;
             model.direct_symbolic.set(model.lattice, sym);
             for b in rhs {
                 let mut x = b;
@@ -138,8 +136,12 @@ fn solve_in_pool(
             }
         }
         _ => {
-            let mut h =
-                Hierarchy::new(&op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
+            let mut h = Hierarchy::new(
+                &op,
+                &model.fixed_mask(),
+                &opts.multigrid,
+                &model.mg_symbolic,
+            )?;
             for (i, b) in rhs.iter().enumerate() {
                 let x0 = warm
                     .and_then(|w| w.get(i))
@@ -199,9 +201,9 @@ mod tests {
                 }
             }
             let sol = solve(&m, &scale, None).unwrap();
-            let f = sol.cases[0].force.clone();
+            let f = sol.cases[0].force.to_box().to_vec();
             let x = solve_rhs(&m, &scale, &[f], None).unwrap();
-            let u = &sol.cases[0].displacement;
+            let u = sol.cases[0].displacement.to_box();
             let err = x[0]
                 .iter()
                 .zip(u)

@@ -614,7 +614,7 @@ pub(crate) mod tests {
     fn the_element_products_equal_the_operator_applied_to_the_rigid_motions() {
         let model = cantilever([18, 8, 8], Layout::Dense);
         let scale = design_with_pieces(&model.lattice);
-        let fixed = model.fixed_mask.clone();
+        let fixed = model.fixed_mask().into_owned();
         let d = Deflation::pieces(&model.lattice, &scale, &fixed, &model.element.stiffness)
             .unwrap()
             .unwrap();
@@ -660,7 +660,7 @@ pub(crate) mod tests {
     fn the_balancing_preconditioner_is_symmetric_and_removes_the_deflated_error() {
         let model = cantilever([18, 8, 8], Layout::Dense);
         let scale = design_with_pieces(&model.lattice);
-        let fixed = model.fixed_mask.clone();
+        let fixed = model.fixed_mask().into_owned();
         let mut d = Deflation::pieces(&model.lattice, &scale, &fixed, &model.element.stiffness)
             .unwrap()
             .unwrap();
@@ -781,7 +781,7 @@ pub(crate) mod tests {
         for (di, dj) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
             scale[lat.elem(6 + di, 3 + dj, 0)] = 1.0;
         }
-        let d = Deflation::pieces(&lat, &scale, &model.fixed_mask, &model.element.stiffness)
+        let d = Deflation::pieces(&lat, &scale, &model.fixed_mask(), &model.element.stiffness)
             .unwrap()
             .unwrap();
         assert_eq!((d.num_pieces(), d.num_columns()), (6, 18));

@@ -26,9 +26,11 @@
 pub mod active;
 pub mod adjoint;
 pub mod bc;
+pub mod cells;
 pub mod deflation;
 pub mod direct;
 pub mod element;
+pub mod field;
 pub mod islands;
 pub mod lattice;
 pub mod mechanisms;
@@ -41,9 +43,11 @@ pub mod vtk;
 
 pub use adjoint::solve_rhs;
 pub use bc::{Face, Load, LoadKind, Region, Support};
+pub use cells::CellList;
 pub use element::{Element, Material, Plane};
+pub use field::{ActiveNodes, NodalField};
 pub use lattice::Lattice;
 pub use model::{Layout, Method, Model, SolverOptions};
 pub use multigrid::MultigridOptions;
 pub use post::{ElementFields, element_fields, element_stress, element_stresses, reactions};
-pub use solve::{CaseSolution, Solution, Solver, solve, solve_with};
+pub use solve::{CaseSolution, Design, Solution, Solver, solve, solve_cells, solve_with};

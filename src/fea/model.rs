@@ -115,9 +115,12 @@ pub struct Model {
     /// holds every dof of a node outside the model at zero ([`Model::held_dofs`]); the sparse
     /// layout has no such dof, so nothing of the size of the box is listed.
     pub fixed: Vec<usize>,
-    /// Per-dof flag: held at zero, i.e. in [`Model::fixed`] or at a node outside the model
-    /// (the dense layout's identity rows).
-    pub fixed_mask: Vec<bool>,
+    /// [`Model::fixed_mask`] kept for a model without an active set (the box's own systems
+    /// use it on every solve); a model with one computes it on demand, so that a part in a
+    /// 10^8-cell box keeps no flag per box dof.
+    box_mask: Option<Vec<bool>>,
+    /// How many cells the model has ([`Model::num_cells`]), counted once.
+    num_cells: usize,
     /// The elements in the system (`None`: all). The others have stiffness 0 whatever the
     /// design says ([`Model::system_scale`]), and a node that touches none of the active
     /// elements is no degree of freedom: it is held at zero and no support or load selects it.
@@ -395,7 +398,10 @@ impl Model {
             material,
             element,
             fixed,
-            fixed_mask,
+            box_mask: active.is_none().then_some(fixed_mask),
+            num_cells: active
+                .as_ref()
+                .map_or(lattice.num_elems(), |a| a.iter().filter(|&&x| x).count()),
             active,
             supports: infos,
             cases,
@@ -431,32 +437,56 @@ impl Model {
         match design {
             None => Ok(vec![1.0; self.lattice.num_elems()]),
             Some(o) => {
-                if o.spec.dims != self.grid.dims {
-                    return Err(Error::Invalid(format!(
-                        "design grid {:?} does not match the domain grid {:?}",
-                        o.spec.dims, self.grid.dims
-                    )));
-                }
-                // Same cells, not only as many: origin and spacing to rounding.
-                let tol = 1e-9 * self.grid.spacing.max(1e-300);
-                if (o.spec.origin - self.grid.origin).abs().max_element() > tol {
-                    return Err(Error::Invalid(format!(
-                        "design grid origin {} does not match the domain grid origin {}; put the design on the problem's grid",
-                        o.spec.origin, self.grid.origin
-                    )));
-                }
-                if (o.spec.spacing - self.grid.spacing).abs() > tol {
-                    return Err(Error::Invalid(format!(
-                        "design grid spacing {} does not match the domain grid spacing {}; use the problem's voxel",
-                        o.spec.spacing, self.grid.spacing
-                    )));
-                }
+                self.check_design_grid(o)?;
                 Ok(o.cells
                     .iter()
                     .map(|&c| if c { 1.0 } else { self.material.void_scale })
                     .collect())
             }
         }
+    }
+
+    /// [`Model::element_scales`] on the model's cells only ([`Model::cells`], the order of a
+    /// [`crate::fea::solve::Design::Cells`] design): nothing of the box's size.
+    pub fn cell_scales(&self, design: Option<&Occupancy>) -> Result<Vec<f64>> {
+        match design {
+            None => Ok(vec![1.0; self.num_cells]),
+            Some(o) => {
+                self.check_design_grid(o)?;
+                Ok(self
+                    .cells()
+                    .map(|e| match o.cells[e] {
+                        true => 1.0,
+                        false => self.material.void_scale,
+                    })
+                    .collect())
+            }
+        }
+    }
+
+    /// A design's grid must be the model's: the same cells, not only as many (origin and
+    /// spacing to rounding).
+    fn check_design_grid(&self, o: &Occupancy) -> Result<()> {
+        if o.spec.dims != self.grid.dims {
+            return Err(Error::Invalid(format!(
+                "design grid {:?} does not match the domain grid {:?}",
+                o.spec.dims, self.grid.dims
+            )));
+        }
+        let tol = 1e-9 * self.grid.spacing.max(1e-300);
+        if (o.spec.origin - self.grid.origin).abs().max_element() > tol {
+            return Err(Error::Invalid(format!(
+                "design grid origin {} does not match the domain grid origin {}; put the design on the problem's grid",
+                o.spec.origin, self.grid.origin
+            )));
+        }
+        if (o.spec.spacing - self.grid.spacing).abs() > tol {
+            return Err(Error::Invalid(format!(
+                "design grid spacing {} does not match the domain grid spacing {}; use the problem's voxel",
+                o.spec.spacing, self.grid.spacing
+            )));
+        }
+        Ok(())
     }
 
     /// The stiffness scales the system uses for a design's `scale`: the same, but 0 on the
@@ -480,12 +510,38 @@ impl Model {
     pub fn held_dofs(&self) -> std::borrow::Cow<'_, [usize]> {
         match &self.active {
             None => std::borrow::Cow::Borrowed(&self.fixed),
-            Some(_) => std::borrow::Cow::Owned(
-                (0..self.num_dofs())
-                    .filter(|&d| self.fixed_mask[d])
-                    .collect(),
-            ),
+            Some(_) => {
+                let mask = self.fixed_mask();
+                std::borrow::Cow::Owned((0..self.num_dofs()).filter(|&d| mask[d]).collect())
+            }
         }
+    }
+
+    /// Per box dof: held at zero, i.e. in [`Model::fixed`] or at a node outside the model (the
+    /// dense layout's identity rows). Kept for a model without an active set; built on each
+    /// call (a pass over the box) for one with it, for the box's own systems only.
+    pub fn fixed_mask(&self) -> std::borrow::Cow<'_, [bool]> {
+        if let Some(m) = &self.box_mask {
+            return std::borrow::Cow::Borrowed(m);
+        }
+        let d = self.dim();
+        let mut mask = vec![false; self.num_dofs()];
+        if let Some(a) = &self.active {
+            let inside = active_nodes(&self.lattice, a);
+            for (n, _) in inside.iter().enumerate().filter(|(_, i)| !**i) {
+                mask[d * n..d * (n + 1)].fill(true);
+            }
+        }
+        for &f in &self.fixed {
+            mask[f] = true;
+        }
+        std::borrow::Cow::Owned(mask)
+    }
+
+    /// Whether box dof `dof` of a node of the model is fixed by a support (a binary search in
+    /// [`Model::fixed`]; nothing of the box's size).
+    pub fn is_support_dof(&self, dof: usize) -> bool {
+        self.fixed.binary_search(&dof).is_ok()
     }
 
     /// The dofs the supports fix (without the nodes outside the model).
@@ -517,6 +573,73 @@ impl Model {
             }
         }
         f
+    }
+
+    /// The sum per axis of [`Model::force`]`(c, scale)` (gravity included), without building
+    /// the vector: the case's nodal loads, plus each model element's weight.
+    pub fn total_load(&self, c: usize, scale: &[f64]) -> DVec3 {
+        // In order, so that the report's bits do not depend on the thread count.
+        let w: f64 = scale
+            .iter()
+            .enumerate()
+            .filter(|&(e, _)| self.active.as_ref().is_none_or(|a| a[e]))
+            .map(|(_, &s)| s.min(1.0))
+            .sum();
+        self.load_with_weight(c, w)
+    }
+
+    /// [`Model::total_load`] for a design on the model's cells (one scale per cell, in
+    /// [`Model::cells`] order): the same sum, so the same bits.
+    pub fn total_load_cells(&self, c: usize, cell_scale: &[f64]) -> DVec3 {
+        self.load_with_weight(c, cell_scale.iter().map(|&s| s.min(1.0)).sum())
+    }
+
+    /// The case's nodal loads plus the weight of `w` solid elements' worth of material.
+    fn load_with_weight(&self, c: usize, w: f64) -> DVec3 {
+        let case = &self.cases[c];
+        let d = self.dim();
+        let mut t = DVec3::ZERO;
+        for (i, &f) in case.force.iter().enumerate() {
+            t[i % d] += f;
+        }
+        let g = case.gravity;
+        if g != DVec3::ZERO && self.material.density > 0.0 {
+            let m = self.material.density * self.element.volume * w;
+            for a in 0..d {
+                t[a] += m * g[a];
+            }
+        }
+        t
+    }
+
+    /// The model's cells ([`Model::active`]; every cell when it has none), as box element
+    /// indices in ascending order: the order of a [`crate::fea::solve::Design::Cells`] design.
+    pub fn cells(&self) -> impl Iterator<Item = usize> + '_ {
+        let ne = self.lattice.num_elems();
+        (0..ne).filter(move |&e| self.active.as_ref().is_none_or(|a| a[e]))
+    }
+
+    /// How many cells the model has ([`Model::cells`]).
+    pub fn num_cells(&self) -> usize {
+        self.num_cells
+    }
+
+    /// The box element scales of a design on the model's cells: its values at the model's
+    /// cells, 1 at the others (which are in no system: [`Model::system_scale`] gives them 0).
+    ///
+    /// # Panics
+    /// If `cell_scale` does not hold one value per cell (the solve checks it first).
+    pub fn cells_to_box(&self, cell_scale: &[f64]) -> Vec<f64> {
+        assert_eq!(
+            cell_scale.len(),
+            self.num_cells,
+            "a design of the wrong length"
+        );
+        let mut out = vec![1.0; self.lattice.num_elems()];
+        for (e, &s) in self.cells().zip(cell_scale) {
+            out[e] = s;
+        }
+        out
     }
 
     /// Position of node `n`.

@@ -784,12 +784,17 @@ unsafe fn element_kernel_avx2<const NE: usize>(
     element_kernel(k, ue, s, out);
 }
 
-/// Parallel dot product.
+/// Parallel dot product, with the same bits on every run and thread count.
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.par_chunks(8192)
+    // The chunks' partial sums are added in chunk order: a parallel `sum` would associate
+    // them as the threads happened to split the work, so the last bits (and a CG's iteration
+    // count) could change from run to run.
+    let parts: Vec<f64> = a
+        .par_chunks(8192)
         .zip(b.par_chunks(8192))
         .map(|(x, y)| dot_serial(x, y))
-        .sum()
+        .collect();
+    parts.iter().sum()
 }
 
 /// Serial dot product with eight partial sums (independent additions, which vectorise; a

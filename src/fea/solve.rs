@@ -8,6 +8,7 @@ use crate::dist::Communicator;
 use crate::error::{Error, Result};
 use crate::fea::active::{ActiveSystem, DistributedSystem};
 use crate::fea::deflation::{Deflated, Deflation};
+use crate::fea::field::NodalField;
 use crate::fea::model::{Method, Model, SolverOptions, VOID_LEVEL};
 use crate::fea::multigrid::{DirectSolver, Hierarchy, MultigridOptions, fine_stencil};
 use crate::fea::operator::{FineOperator, dot};
@@ -17,10 +18,11 @@ use crate::fea::operator::{FineOperator, dot};
 pub struct CaseSolution {
     /// Load case name.
     pub name: String,
-    /// Nodal displacements, interleaved per node (`dim` values each).
-    pub displacement: Vec<f64>,
-    /// The applied nodal forces (gravity included).
-    pub force: Vec<f64>,
+    /// Nodal displacements, `dim` values per node: on the box's nodes (dense layout, direct
+    /// and distributed solves) or on the active nodes only (a one-process sparse solve).
+    pub displacement: NodalField,
+    /// The applied nodal forces (gravity included), on the same nodes as the displacements.
+    pub force: NodalField,
     /// Compliance `fᵀu` (twice the strain energy).
     pub compliance: f64,
     /// Largest nodal displacement magnitude over the nodes of solid elements (the part, not
@@ -62,6 +64,29 @@ impl Solution {
     pub fn compliance(&self) -> f64 {
         self.cases.iter().map(|c| c.compliance).sum()
     }
+}
+
+/// A design given to a solve: per-element stiffness scales (1 = solid; void is the ersatz
+/// scale, e.g. 1e-6).
+#[derive(Clone, Copy, Debug)]
+pub enum Design<'a> {
+    /// One scale per cell of the box, in the lattice's order ([`Model::element_scales`]).
+    Box(&'a [f64]),
+    /// One scale per cell of the model ([`Model::active`]; every cell when it has none), in
+    /// ascending box order ([`Model::cells`]): for a part whose box is too big for a box
+    /// design. A sparse solve then allocates nothing of the box's size; it still reads the
+    /// load cases' box force vectors at the active nodes.
+    Cells(&'a [f64]),
+}
+
+/// [`solve_with`] for a design on the model's cells only ([`Design::Cells`]).
+pub fn solve_cells(
+    model: &Model,
+    cell_scale: &[f64],
+    warm: Option<&Solution>,
+    opts: &SolverOptions,
+) -> Result<Solution> {
+    Solver::new(model).solve_design(Design::Cells(cell_scale), warm, opts)
 }
 
 /// Solve every load case of `model` for the design given by per-element stiffness scales
@@ -178,16 +203,24 @@ impl<'m> Solver<'m> {
         warm: Option<&Solution>,
         opts: &SolverOptions,
     ) -> Result<Solution> {
+        self.solve_design(Design::Box(element_scale), warm, opts)
+    }
+
+    /// [`Solver::solve`] for a design given on the box or on the model's cells.
+    pub fn solve_design(
+        &mut self,
+        design: Design<'_>,
+        warm: Option<&Solution>,
+        opts: &SolverOptions,
+    ) -> Result<Solution> {
         if let Some(ranks) = self.ranks.as_mut().filter(|r| r.comm.size() > 1) {
             // On this thread, which may call MPI.
-            return self
-                .core
-                .solve_in_pool(element_scale, warm, opts, Some(ranks));
+            return self.core.solve_in_pool(design, warm, opts, Some(ranks));
         }
         // Run on a pool thread: the many short parallel loops of a solve then split work between
         // pool threads directly instead of each handing off from the caller's thread.
         let core = &mut self.core;
-        rayon::scope(|_| core.solve_in_pool(element_scale, warm, opts, None))
+        rayon::scope(|_| core.solve_in_pool(design, warm, opts, None))
     }
 }
 
@@ -203,14 +236,19 @@ impl<'m> Core<'m> {
                 if let Err(e) = h.refresh(op) {
                     // A coarsest level that no longer factors: build afresh (it may be dropped).
                     log::debug!("multigrid refresh failed ({e}); building afresh");
-                    *h =
-                        Hierarchy::new(op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
+                    *h = Hierarchy::new(
+                        op,
+                        &model.fixed_mask(),
+                        &opts.multigrid,
+                        &model.mg_symbolic,
+                    )?;
                     self.builds += 1;
                 }
             }
             _ => {
                 self.built_for.clear();
-                let h = Hierarchy::new(op, &model.fixed_mask, &opts.multigrid, &model.mg_symbolic)?;
+                let h =
+                    Hierarchy::new(op, &model.fixed_mask(), &opts.multigrid, &model.mg_symbolic)?;
                 self.mg = Some((opts.multigrid, h));
                 self.builds += 1;
             }
@@ -224,21 +262,34 @@ impl<'m> Core<'m> {
 
     fn solve_in_pool(
         &mut self,
-        element_scale: &[f64],
+        design: Design<'_>,
         warm: Option<&Solution>,
         opts: &SolverOptions,
         mut ranks: Option<&mut Ranks<'m>>,
     ) -> Result<Solution> {
         let model = self.model;
         let t0 = Instant::now();
-        check_scales(model, element_scale)?;
+        match design {
+            Design::Box(s) => check_scales(model, s)?,
+            Design::Cells(s) => check_cell_scales(model, s)?,
+        }
         let method = resolved_method(model, opts);
         let distributed = ranks
             .as_deref()
             .is_some_and(|r| distributes(r.comm, model, opts));
         if model.sparse(opts) && method != Method::Direct && !distributed {
-            return self.solve_sparse(element_scale, warm, opts, t0);
+            return self.solve_sparse(design, warm, opts, t0);
         }
+        // The box's systems: a design on the model's cells goes onto the box (the cells
+        // outside are in no system, whatever their scale).
+        let boxed;
+        let element_scale = match design {
+            Design::Box(s) => s,
+            Design::Cells(s) => {
+                boxed = model.cells_to_box(s);
+                &boxed[..]
+            }
+        };
         let mut warnings = Vec::new();
         let mut errors = Vec::new();
         if opts.check_islands {
@@ -300,16 +351,17 @@ impl<'m> Core<'m> {
         let levels;
         match method {
             Method::Direct => {
-                let st = fine_stencil(&op, &model.fixed_mask);
+                let mask = model.fixed_mask();
+                let st = fine_stencil(&op, &mask);
                 let direct = match &mut self.direct {
                     Some(d) => {
-                        d.refactor(&st, &model.fixed_mask)?;
+                        d.refactor(&st, &mask)?;
                         d
                     }
                     None => {
                         let (d, sym) = DirectSolver::new(
                             &st,
-                            &model.fixed_mask,
+                            &mask,
                             model.direct_symbolic.get(&model.lattice),
                         )?;
                         model.direct_symbolic.set(model.lattice, sym);
@@ -339,8 +391,9 @@ impl<'m> Core<'m> {
                 for (c, f) in forces.iter().enumerate() {
                     let x0 = warm
                         .and_then(|w| w.cases.get(c))
-                        .map(|w| w.displacement.as_slice())
-                        .filter(|w| w.len() == n)
+                        .map(|w| &w.displacement)
+                        .filter(|w| w.num_box_dofs() == n)
+                        .map(|w| w.to_box())
                         .map(|w| sys.gather_dofs(w));
                     let (before, cpu) = (sys.traffic(), crate::dist::cpu_seconds());
                     let (x, iterations, rel) = sys
@@ -367,7 +420,7 @@ impl<'m> Core<'m> {
                     true => Deflation::pieces(
                         &model.lattice,
                         element_scale,
-                        &model.fixed_mask,
+                        &model.fixed_mask(),
                         &model.element.stiffness,
                     )?,
                     false => None,
@@ -378,8 +431,9 @@ impl<'m> Core<'m> {
                 for (c, f) in forces.iter_mut().enumerate() {
                     let x0 = warm
                         .and_then(|w| w.cases.get(c))
-                        .map(|w| w.displacement.as_slice())
-                        .filter(|w| w.len() == n);
+                        .map(|w| &w.displacement)
+                        .filter(|w| w.num_box_dofs() == n)
+                        .map(|w| w.to_box());
                     // The force vector becomes the residual during the iterations; built again
                     // after them.
                     let r = pcg_owned(&op, h, std::mem::take(f), x0, opts, deflation.as_mut())
@@ -426,8 +480,8 @@ impl<'m> Core<'m> {
             let idx = out.len();
             out.push(CaseSolution {
                 name: model.cases[idx].name.clone(),
-                displacement: u,
-                force: f,
+                displacement: NodalField::on_box(model.dim(), u),
+                force: NodalField::on_box(model.dim(), f),
                 compliance,
                 max_displacement,
                 iterations,
@@ -447,11 +501,11 @@ impl<'m> Core<'m> {
 
     /// One process's solve on the sparse active grid: every pass (the design checks, forces,
     /// compliance, largest displacement) runs on the active elements and their nodes, and the
-    /// box vectors of the [`Solution`] are written only there, so the cost follows the part,
-    /// not its box.
+    /// [`Solution`]'s fields stay on the active nodes ([`NodalField`]), so the cost follows the
+    /// part, not its box.
     fn solve_sparse(
         &mut self,
-        element_scale: &[f64],
+        design: Design<'_>,
         warm: Option<&Solution>,
         opts: &SolverOptions,
         t0: Instant,
@@ -469,7 +523,10 @@ impl<'m> Core<'m> {
         let Some(sys) = &mut self.active else {
             return Err(Error::Numerical("sparse system missing (internal)".into()));
         };
-        let scale = sys.gather_elems(element_scale);
+        let scale = match design {
+            Design::Box(s) => sys.gather_elems(s),
+            Design::Cells(s) => sys.from_box_order(s),
+        };
         // The design first: the fixed dofs below are the hierarchy's, known once it has one.
         sys.set_compact_design(&scale)?;
         let mut forces: Vec<Vec<f64>> = (0..model.cases.len())
@@ -485,8 +542,12 @@ impl<'m> Core<'m> {
             errors.extend(e);
         }
         forces.iter_mut().for_each(|f| sys.zero_fixed(f));
-        warnings.extend(crate::fea::post::void_load_warnings(model, element_scale));
-        if log::log_enabled!(log::Level::Debug) {
+        warnings.extend(crate::fea::post::void_load_warnings_on_level(
+            model,
+            sys.hierarchy().fine(),
+            &scale,
+        ));
+        if let (true, Design::Box(element_scale)) = (log::log_enabled!(log::Level::Debug), design) {
             let solid = model.system_scale(element_scale);
             let solid: Vec<bool> = solid.iter().map(|&s| s >= 0.5).collect();
             let c = crate::fea::mechanisms::count(&model.lattice, &solid);
@@ -501,9 +562,9 @@ impl<'m> Core<'m> {
         for (c, f) in forces.iter().enumerate() {
             let x0 = warm
                 .and_then(|w| w.cases.get(c))
-                .map(|w| w.displacement.as_slice())
-                .filter(|w| w.len() == model.num_dofs())
-                .map(|w| sys.gather_dofs(w));
+                .map(|w| &w.displacement)
+                .filter(|w| w.num_box_dofs() == model.num_dofs())
+                .map(|w| w.gather_to(sys.nodes()));
             let cpu = crate::dist::cpu_seconds();
             let (u, iterations, relative_residual) = sys
                 .solve_compact(f, x0.as_deref(), opts)
@@ -528,8 +589,8 @@ impl<'m> Core<'m> {
             );
             cases.push(CaseSolution {
                 name: model.cases[c].name.clone(),
-                displacement: sys.scatter_dofs(&u),
-                force: sys.scatter_dofs(f),
+                displacement: sys.field(u),
+                force: sys.field(f.clone()),
                 compliance,
                 max_displacement,
                 iterations,
@@ -565,14 +626,49 @@ fn check_scales(model: &Model, s: &[f64]) -> Result<()> {
             s.len()
         )));
     }
-    if let Some((e, v)) = s
+    check_values(model, s, |e| (format!("element {e}"), String::new()), |e| e)
+}
+
+/// [`check_scales`] for a design on the model's cells ([`Design::Cells`]).
+fn check_cell_scales(model: &Model, s: &[f64]) -> Result<()> {
+    let nc = model.num_cells();
+    if s.len() != nc {
+        return Err(Error::Invalid(format!(
+            "the design on the model's cells has {} values but the model has {nc} cells",
+            s.len()
+        )));
+    }
+    let element = |i: usize| model.cells().nth(i).unwrap_or(0);
+    check_values(
+        model,
+        s,
+        |i| {
+            (
+                format!("the model's cell {i}"),
+                format!("element {}, ", element(i)),
+            )
+        },
+        element,
+    )
+}
+
+/// The scales of a design are positive and finite, and some are solid: `name` gives value
+/// `i`'s label and what goes before its cell in the parentheses, `element` its box element.
+fn check_values(
+    model: &Model,
+    s: &[f64],
+    name: impl Fn(usize) -> (String, String),
+    element: impl Fn(usize) -> usize,
+) -> Result<()> {
+    if let Some((i, v)) = s
         .par_iter()
         .enumerate()
         .find_first(|(_, v)| !(v.is_finite() && **v > 0.0))
     {
+        let (e, (label, before)) = (element(i), name(i));
         return Err(Error::Invalid(format!(
-            "element {e} (cell {:?}, centre {}) has stiffness scale {v}: scales must be positive and \
-             finite (void is the ersatz scale, e.g. 1e-6, not 0)",
+            "{label} ({before}cell {:?}, centre {}) has stiffness scale {v}: scales must be \
+             positive and finite (void is the ersatz scale, e.g. 1e-6, not 0)",
             model.lattice.elem_coords(e),
             model.grid.center_of(e)
         )));

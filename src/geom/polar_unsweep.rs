@@ -22,7 +22,11 @@
 //! sectors are the intersection of its sectors turned back and shifted by each sub-turn's start
 //! (`screw_region`), much tighter than one slab widened by the whole advance. Its outside arcs
 //! are the union, over the sub-turns, of the first one's outside arcs turned back and shifted
-//! the same way (a point that leaves E in any sub-turn is outside U).
+//! the same way (a point that leaves E in any sub-turn is outside U). A sequence or keyframes
+//! with shifts is cut into at most [`PART_GROUPS`] pieces (its parts, those whose shifts span
+//! many slabs cut further); each piece's region is computed on the lattice shifted by its first
+//! shift with its slabs widened by its own shifts, and the motion's sectors are the intersection
+//! of the pieces', its outside arcs their union (`parts_region`).
 //!
 //! **Certificate.** The (ρ, w) half-plane is cut into closed bands [ρ0, ρ1] and open slabs
 //! (w0, w1). For one band × slab B, every triangle that crosses the open slab is clipped to the
@@ -130,6 +134,8 @@ pub struct PolarRegion {
     pub band_slabs: u64,
     /// Triangle clips (triangles examined against a band × slab).
     pub clips: u64,
+    /// Angular ranges computed: a clipped triangle against one band (its radial span's).
+    pub band_clips: u64,
     /// Point-in-mesh tests for the side of a free sector.
     pub side_tests: u64,
     /// Bands, slabs, their widths and the lowest w: the lattice of bands × slabs.
@@ -250,11 +256,92 @@ impl PolarRegion {
     }
 }
 
+/// The most groups of consecutive parts a motion of several turns with shifts is certified by
+/// ([`PolarUnsweep::region`]): each group's region is computed with its slabs widened by its own
+/// shifts only, and the motion's sectors are the intersection of theirs.
+pub const PART_GROUPS: usize = 8;
+
+/// One part of a [`PolarTurn`] (a rotation's or screw's whole range, a sequence's rotation or
+/// screw, a keyframe segment): over the motion's parameters `s`, its poses are T(φ, α) ∘ rest
+/// with φ and α linear in the parameter, from (`phi0`, `alpha0`) to (`phi0` + `delta`,
+/// `alpha0` + `advance`) (a rotation's or screw's angle and advance are; a keyframe segment's
+/// slerp turns about a fixed axis at a constant rate and its lerp shifts at one).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TurnPart {
+    /// The motion's parameter range.
+    pub s: (f64, f64),
+    /// The angle at the part's first pose.
+    pub phi0: f64,
+    /// The angle turned over the part (signed).
+    pub delta: f64,
+    /// The shift at the part's first pose.
+    pub alpha0: f64,
+    /// The shift over the part (signed).
+    pub advance: f64,
+}
+
+impl TurnPart {
+    /// As a [`Piece`]: its angles' and shifts' ranges.
+    fn piece(&self) -> Piece {
+        let (p1, a1) = (self.phi0 + self.delta, self.alpha0 + self.advance);
+        Piece {
+            alpha0: self.alpha0,
+            phi: (self.phi0.min(p1), self.phi0.max(p1)),
+            shift: (self.alpha0.min(a1), self.alpha0.max(a1)),
+        }
+    }
+}
+
+/// A run of a [`PolarTurn`]'s poses: angles running continuously over `phi`, shifts within
+/// `shift`, starting at the shift `alpha0` (in `shift`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Piece {
+    alpha0: f64,
+    phi: (f64, f64),
+    shift: (f64, f64),
+}
+
+impl Piece {
+    /// The run of `self` then `next` (chained: `next` starts where `self` ends).
+    fn then(self, next: Piece) -> Piece {
+        Piece {
+            alpha0: self.alpha0,
+            phi: (self.phi.0.min(next.phi.0), self.phi.1.max(next.phi.1)),
+            shift: (
+                self.shift.0.min(next.shift.0),
+                self.shift.1.max(next.shift.1),
+            ),
+        }
+    }
+}
+
+/// The turn by φ (in (−π, π]) about the frame's w line through `pivot`, and the shift α along
+/// it, that the rigid map `m` is: where its rotation entries are within 1e-12 of such a turn's
+/// and it moves the pivot across the line by at most `fine`.
+fn turn_of(frame: &Frame, pivot: DVec3, m: DAffine3, fine: f64) -> Option<(f64, f64)> {
+    let f = frame.rot * m.matrix3 * frame.rot.transpose();
+    let raw = f.x_axis.y.atan2(f.x_axis.x);
+    let (c, s) = (raw.cos(), raw.sin());
+    let ideal = DMat3::from_cols(
+        DVec3::new(c, s, 0.0),
+        DVec3::new(-s, c, 0.0),
+        DVec3::new(0.0, 0.0, 1.0),
+    );
+    let off = (f - ideal)
+        .to_cols_array()
+        .iter()
+        .fold(0.0f64, |a, v| a.max(v.abs()));
+    let w = frame.w();
+    let d = m.transform_point3(pivot) - pivot;
+    let alpha = d.dot(w);
+    (off <= 1e-12 && (d - w * alpha).length() <= fine).then_some((raw, alpha))
+}
+
 /// A motion every pose of which is a turn about one fixed line, plus a shift along it, after a
 /// fixed rigid map: τ(s) = T(φ(s), α(s)) ∘ `rest`, with φ(s) running continuously over exactly
 /// [φ_lo, φ_lo + Θ] (Θ < 2π) and α(s) within `shift` ∋ 0 (T(0, 0) at s = 0 after `rest`, or
 /// `rest` = τ(0)). What the polar unsweep certifies.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct PolarTurn {
     /// The frame whose w axis is the line's direction.
     pub frame: Frame,
@@ -268,6 +355,9 @@ pub struct PolarTurn {
     pub theta: f64,
     /// The least and greatest shift along the line (w).
     pub shift: (f64, f64),
+    /// Its parts in order, chained (each starts where the previous one ended): one for a
+    /// rotation or a screw; their ranges' unions are `phi_lo` + [0, `theta`] and `shift`.
+    pub parts: Vec<TurnPart>,
 }
 
 impl PolarTurn {
@@ -293,6 +383,13 @@ impl PolarTurn {
                 phi_lo: from.min(to),
                 theta,
                 shift: (advance.min(0.0), advance.max(0.0)),
+                parts: vec![TurnPart {
+                    s: (0.0, 1.0),
+                    phi0: from,
+                    delta: to - from,
+                    alpha0: 0.0,
+                    advance,
+                }],
             });
         }
         if !matches!(motion, Motion::Sequence(_) | Motion::Keyframes(_)) {
@@ -318,31 +415,14 @@ impl PolarTurn {
         }
         let uv = axis_uv?;
         let pivot = frame.rot.transpose() * DVec3::new(uv.x, uv.y, 0.0);
-        let w = frame.w();
         let rest = pm.parts().first()?.start;
         let rest_inv = rest.inverse();
         let (mut lo, mut hi, mut a_lo, mut a_hi) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
         let (mut end_phi, mut end_alpha) = (0.0, 0.0);
+        let mut parts = Vec::with_capacity(pm.parts().len());
         for p in pm.parts() {
             // The start pose relative to `rest`: a turn by φ about the line and a shift α.
-            let m = p.start * rest_inv;
-            let f = frame.rot * m.matrix3 * frame.rot.transpose();
-            let raw = f.x_axis.y.atan2(f.x_axis.x);
-            let (c, s) = (raw.cos(), raw.sin());
-            let ideal = DMat3::from_cols(
-                DVec3::new(c, s, 0.0),
-                DVec3::new(-s, c, 0.0),
-                DVec3::new(0.0, 0.0, 1.0),
-            );
-            let off = (f - ideal)
-                .to_cols_array()
-                .iter()
-                .fold(0.0f64, |a, v| a.max(v.abs()));
-            let d = m.transform_point3(pivot) - pivot;
-            let alpha = d.dot(w);
-            if !(off <= 1e-12 && (d - w * alpha).length() <= fine) {
-                return None;
-            }
+            let (raw, alpha) = turn_of(&frame, pivot, p.start * rest_inv, fine)?;
             // The angle's turn nearest to where the previous part ended.
             let phi = raw + TAU * ((end_phi - raw) / TAU).round();
             if (phi - end_phi).abs() > 1e-9 || (alpha - end_alpha).abs() > tol {
@@ -353,6 +433,13 @@ impl PolarTurn {
                 Move::Slide { .. } => (0.0, 0.0),
             };
             (end_phi, end_alpha) = (phi + delta, alpha + advance);
+            parts.push(TurnPart {
+                s: (p.s0, p.s1),
+                phi0: phi,
+                delta,
+                alpha0: alpha,
+                advance,
+            });
             lo = lo.min(phi.min(end_phi));
             hi = hi.max(phi.max(end_phi));
             a_lo = a_lo.min(alpha.min(end_alpha));
@@ -369,6 +456,7 @@ impl PolarTurn {
             phi_lo: lo,
             theta,
             shift: (a_lo, a_hi),
+            parts,
         })
     }
 }
@@ -405,6 +493,11 @@ pub struct PolarUnsweep<'a> {
     /// A screw's (start angle, signed angle turned, signed advance), where the shift moves with
     /// the angle: its region is the intersection of its sub-turns' ([`SCREW_PIECES`]).
     screw: Option<(f64, f64, f64)>,
+    /// The motion's parts ([`PolarTurn::parts`]): with shifts and more than one, its region is
+    /// the intersection of its pieces' ([`PART_GROUPS`]).
+    parts: Vec<TurnPart>,
+    /// The motion (its poses where parts are cut).
+    motion: Motion,
 }
 
 /// A free interval of one band × slab: [a, b] (b − a ≤ 2π; `full`: the whole ring) and its side
@@ -473,6 +566,8 @@ impl<'a> PolarUnsweep<'a> {
                 } if advance != 0.0 => Some((from, to - from, advance)),
                 _ => None,
             },
+            parts: turn.parts,
+            motion: motion.clone(),
         })
     }
 
@@ -526,7 +621,110 @@ impl<'a> PolarUnsweep<'a> {
             }
         }
         let ns = ((self.w_max - self.w_min) / d_w).ceil().max(1.0) as usize;
-        self.region_on(d_rho, (self.w_max - self.w_min) / ns as f64, ns, self.w_max)
+        let d_w = (self.w_max - self.w_min) / ns as f64;
+        if self.parts.len() > 1 && self.shift != (0.0, 0.0) {
+            return self.parts_region(d_rho, d_w, ns);
+        }
+        self.region_on(d_rho, d_w, ns, self.w_max)
+    }
+
+    /// A motion of several parts with shifts as the intersection of its pieces' unswept sets
+    /// ([`PolarUnsweep::pieces`]): piece g's poses are T(φ, α) ∘ rest with φ running
+    /// continuously over its angles and α within its shifts, starting at α_g. So with
+    /// y = T(0, α_g) rest(x), whose polar coordinates are x's at rest shifted by α_g along the
+    /// axis, x stays inside over the piece iff T(φ, α − α_g) y does, a turn with shifts
+    /// α − α_g ∋ 0: piece g's region is computed on the rest lattice shifted by α_g (its slab q
+    /// holds exactly the y of the points of rest slab q, up to rounding, padded by ε), with its
+    /// slabs widened by its own shifts, and its sectors and outside arcs apply to rest slab q as
+    /// they are. U is the intersection of the pieces' unswept sets (sectors: the angles every
+    /// piece's hold); a point outside any piece's is outside U (outside arcs: their union).
+    /// Each piece's widening spans its own shifts, not the whole motion's.
+    fn parts_region(&self, d_rho: f64, d_w: f64, ns: usize) -> PolarRegion {
+        let pieces = self.pieces(d_w);
+        let g = pieces.len();
+        let subs: Vec<PolarRegion> = pieces
+            .iter()
+            .map(|pc| {
+                let a0 = pc.alpha0;
+                let mut sub = self.clone();
+                sub.parts = Vec::new();
+                sub.record_outside = true;
+                sub.phi_lo = pc.phi.0;
+                sub.theta = pc.phi.1 - pc.phi.0;
+                sub.shift = (pc.shift.0 - a0 - self.eps, pc.shift.1 - a0 + self.eps);
+                sub.w_min = self.w_min + a0;
+                sub.w_max = self.w_max + a0;
+                sub.region_on(d_rho, d_w, ns, sub.w_max)
+            })
+            .collect();
+        let members: Vec<(usize, isize, f64)> = (0..g).map(|i| (i, 0, 0.0)).collect();
+        self.combine(subs, &members, None, d_w, ns, self.w_max)
+    }
+
+    /// The motion's parts as at most [`PART_GROUPS`] pieces: runs of consecutive whole parts
+    /// where there are more parts than that; otherwise every part, those whose shifts span
+    /// most slabs (more than two per piece) cut further at equal steps of their parameter (their
+    /// angle and shift are linear in it, [`TurnPart`]). A cut's angle and shift are read from the
+    /// motion's pose there and must agree with the part's line and with the linear values
+    /// (within 1e-9 rad and ε), else the part stays whole.
+    fn pieces(&self, d_w: f64) -> Vec<Piece> {
+        let n = self.parts.len();
+        if n >= PART_GROUPS {
+            return (0..PART_GROUPS)
+                .filter_map(|g| {
+                    let run = &self.parts[g * n / PART_GROUPS..(g + 1) * n / PART_GROUPS];
+                    run.iter().map(TurnPart::piece).reduce(Piece::then)
+                })
+                .collect();
+        }
+        let span = |i: usize, c: usize| self.parts[i].advance.abs() / c as f64;
+        let mut cuts = vec![1usize; n];
+        for _ in n..PART_GROUPS {
+            let Some(i) = (0..n).max_by(|&a, &b| span(a, cuts[a]).total_cmp(&span(b, cuts[b])))
+            else {
+                break;
+            };
+            if span(i, cuts[i]) <= 2.0 * d_w {
+                break;
+            }
+            cuts[i] += 1;
+        }
+        let mut out = Vec::with_capacity(PART_GROUPS);
+        for (p, &c) in self.parts.iter().zip(&cuts) {
+            match self.cut(p, c) {
+                Some(ps) => out.extend(ps),
+                None => out.push(p.piece()),
+            }
+        }
+        out
+    }
+
+    /// Part `p` cut into `c` pieces at equal steps of its parameter, or `None` where a cut's
+    /// pose is not the turn the part's linear angle and shift give there.
+    fn cut(&self, p: &TurnPart, c: usize) -> Option<Vec<Piece>> {
+        let fine = 1e-3 * self.eps;
+        let ends: Vec<(f64, f64)> = (0..=c)
+            .map(|j| {
+                let f = j as f64 / c as f64;
+                let (phi, alpha) = (p.phi0 + f * p.delta, p.alpha0 + f * p.advance);
+                if j == 0 || j == c {
+                    return Some((phi, alpha));
+                }
+                let pose = self.motion.pose(p.s.0 + f * (p.s.1 - p.s.0)) * self.rest_inv;
+                let (raw, a) = turn_of(&self.frame, self.pivot, pose, fine)?;
+                let t = raw + TAU * ((phi - raw) / TAU).round();
+                ((t - phi).abs() <= 1e-9 && (a - alpha).abs() <= self.eps).then_some((t, a))
+            })
+            .collect::<Option<_>>()?;
+        Some(
+            ends.windows(2)
+                .map(|e| Piece {
+                    alpha0: e[0].1,
+                    phi: (e[0].0.min(e[1].0), e[0].0.max(e[1].0)),
+                    shift: (e[0].1.min(e[1].1), e[0].1.max(e[1].1)),
+                })
+                .collect(),
+        )
     }
 
     /// A screw's region as the intersection of its `k` sub-turns', each advancing `m` slabs:
@@ -561,27 +759,65 @@ impl<'a> PolarUnsweep<'a> {
         sub.theta = delta.abs();
         // Padded by the rounding bound: the shift by j sub-turns is j m slabs up to rounding.
         sub.shift = (a.min(0.0) - self.eps, a.max(0.0) + self.eps);
-        let mut r0 = sub.region_on(d_rho, d_w, ns, self.w_min + ns as f64 * d_w);
+        let r0 = sub.region_on(d_rho, d_w, ns, self.w_min + ns as f64 * d_w);
         let step = (m as isize) * if advance < 0.0 { -1 } else { 1 };
-        let nb = r0.bands;
-        // U₀'s outside arcs by band × slab (they come slab by slab, band by band; the sort
-        // only makes sure).
-        let mut outs = std::mem::take(&mut r0.outside_sectors);
-        outs.sort_by_key(|s| (s.slab, s.band));
-        let mut out_at = vec![0usize; nb * ns + 1];
-        for s in &outs {
-            out_at[s.slab as usize * nb + s.band as usize + 1] += 1;
-        }
-        for i in 0..nb * ns {
-            out_at[i + 1] += out_at[i];
-        }
-        let outs_of = |b: usize, s: usize| &outs[out_at[s * nb + b]..out_at[s * nb + b + 1]];
-        // The sub-turns' slabs of rest slab q, none where the slab is off the lattice.
-        let slab_of = |q: usize, j: usize| {
-            usize::try_from(q as isize + j as isize * step)
-                .ok()
-                .filter(|&s| s < ns)
+        // Sub-turn j: U₀'s slab q + j m σ, turned back by j δ; the last pose (j = k) proves
+        // only by putting a point off the lattice.
+        let members: Vec<(usize, isize, f64)> = (0..k)
+            .map(|j| (0, j as isize * step, -(j as f64) * delta))
+            .collect();
+        self.combine(
+            vec![r0],
+            &members,
+            Some(k as isize * step),
+            d_w,
+            ns,
+            self.w_min + ns as f64 * d_w,
+        )
+    }
+
+    /// The region on the rest lattice (`ns` slabs of width `d_w` from the envelope's least w,
+    /// the last ending at `w_end`; the bands of `subs`) of the points of which every member
+    /// (sub-region i, slab offset o, turn t) proves: a point of rest band b, slab q, angle θ is
+    /// certified where θ + t lies in a sector of band b, slab q + o of sub-region i for every
+    /// member (the angles every member holds, turned back), and proved outside where, for some
+    /// member, θ + t lies in one of those outside arcs ([`PolarRegion::outside_sectors`],
+    /// recorded) or slab q + o is off the lattice, or where slab q + `last` is (a pose that
+    /// puts the point beyond the envelope's w range). The outside volume is, per band × slab,
+    /// the measure of that union.
+    fn combine(
+        &self,
+        mut subs: Vec<PolarRegion>,
+        members: &[(usize, isize, f64)],
+        last: Option<isize>,
+        d_w: f64,
+        ns: usize,
+        w_end: f64,
+    ) -> PolarRegion {
+        let nb = subs[0].bands;
+        // Each sub-region's outside arcs by band × slab (they come slab by slab, band by band;
+        // the sort only makes sure).
+        let outs: Vec<(Vec<Sector>, Vec<usize>)> = subs
+            .iter_mut()
+            .map(|r| {
+                let mut outs = std::mem::take(&mut r.outside_sectors);
+                outs.sort_by_key(|s| (s.slab, s.band));
+                let mut at = vec![0usize; nb * ns + 1];
+                for s in &outs {
+                    at[s.slab as usize * nb + s.band as usize + 1] += 1;
+                }
+                for i in 0..nb * ns {
+                    at[i + 1] += at[i];
+                }
+                (outs, at)
+            })
+            .collect();
+        let outs_of = |i: usize, b: usize, s: usize| {
+            let (o, at) = &outs[i];
+            &o[at[s * nb + b]..at[s * nb + b + 1]]
         };
+        // A member's slab of rest slab q, none where it is off the lattice.
+        let slab_of = |q: usize, o: isize| usize::try_from(q as isize + o).ok().filter(|&s| s < ns);
         let record = self.record_outside;
         type Slab = (Vec<Sector>, Vec<u32>, f64, Vec<Sector>);
         let per_slab: Vec<Slab> = (0..ns)
@@ -593,28 +829,33 @@ impl<'a> PolarUnsweep<'a> {
                 let mut arcs: Vec<(f64, f64)> = Vec::new();
                 for b in 0..nb {
                     st.push(chunk.len() as u32);
-                    let members = (0..k).map(|j| {
-                        let sectors = slab_of(q, j).map_or(&[][..], |s| r0.at(b, s));
-                        (sectors, -(j as f64) * delta)
+                    let sectors = members.iter().map(|&(i, o, t)| {
+                        let sectors = slab_of(q, o).map_or(&[][..], |s| subs[i].at(b, s));
+                        (sectors, t)
                     });
-                    chunk.extend(common_sectors(members, b as u32, q as u32));
+                    chunk.extend(common_sectors(sectors, b as u32, q as u32));
                     arcs.clear();
-                    // j = k: the screw's last pose, T(k δ, k a) after sub-turn 0's first, where
-                    // only a slab off the lattice proves anything (U₀ is not asked of it).
-                    for j in 0..=k {
-                        match slab_of(q, j) {
-                            Some(s) if j < k => {
-                                for o in outs_of(b, s) {
-                                    push_wrapped(&mut arcs, o.t0 - j as f64 * delta, o.len);
+                    let off = last.is_some_and(|o| slab_of(q, o).is_none());
+                    for &(i, o, t) in members {
+                        if off {
+                            break;
+                        }
+                        match slab_of(q, o) {
+                            Some(s) => {
+                                for a in outs_of(i, b, s) {
+                                    push_wrapped(&mut arcs, a.t0 + t, a.len);
                                 }
                             }
-                            Some(_) => {}
                             None => {
                                 arcs.clear();
                                 arcs.push((0.0, TAU));
                                 break;
                             }
                         }
+                    }
+                    if off {
+                        arcs.clear();
+                        arcs.push((0.0, TAU));
                     }
                     let len = merge_arcs(&mut arcs);
                     let ring = Sector {
@@ -623,7 +864,7 @@ impl<'a> PolarUnsweep<'a> {
                         band: b as u32,
                         slab: q as u32,
                     };
-                    outside += r0.volume_of(&ring);
+                    outside += subs[0].volume_of(&ring);
                     if record {
                         recorded.extend(arcs.iter().map(|&(a, e)| Sector {
                             t0: a,
@@ -636,17 +877,19 @@ impl<'a> PolarUnsweep<'a> {
                 (chunk, st, outside, recorded)
             })
             .collect();
+        let sum = |f: fn(&PolarRegion) -> u64| subs.iter().map(f).sum::<u64>();
         let mut r = PolarRegion {
-            band_slabs: r0.band_slabs,
-            clips: r0.clips,
-            side_tests: r0.side_tests,
+            band_slabs: sum(|r| r.band_slabs),
+            clips: sum(|r| r.clips),
+            band_clips: sum(|r| r.band_clips),
+            side_tests: sum(|r| r.side_tests),
             bands: nb,
             slabs: ns,
-            d_rho: r0.d_rho,
+            d_rho: subs[0].d_rho,
             d_w,
-            w_min: r0.w_min,
-            rho_end: r0.rho_end,
-            w_end: r0.w_end,
+            w_min: self.w_min,
+            rho_end: subs[0].rho_end,
+            w_end,
             ..PolarRegion::default()
         };
         for (chunk, st, outside, recorded) in per_slab {
@@ -751,6 +994,7 @@ impl<'a> PolarUnsweep<'a> {
                         if lo > r1 + self.eps {
                             continue; // beyond the band's outer circle
                         }
+                        out.band_clips += 1;
                         if let Some((lo, hi)) = prep.angular_range(r0 - self.eps, r1 + self.eps) {
                             let pad = 1e-9 + 2.0 * ATAN_ERR + self.eps / r0.max(self.eps);
                             push_cyclic(&mut blocked, i as u32, lo - pad, hi + pad);
@@ -819,6 +1063,7 @@ impl<'a> PolarUnsweep<'a> {
             all.outside_sectors.extend(r.outside_sectors);
             all.band_slabs += r.band_slabs;
             all.clips += r.clips;
+            all.band_clips += r.band_clips;
             all.side_tests += r.side_tests;
             all.chunks.extend(r.chunks);
             all.starts.extend(r.starts);
@@ -1687,7 +1932,9 @@ mod tests {
     fn every_sampled_point_of_a_screws_sectors_stays_inside_and_unwidened_slabs_are_caught() {
         // Screws and turns about one line with shifts: sampled points of the sectors stay
         // inside at 1500 poses. The wrong method, slabs not widened by the shifts (as if the
-        // part did not advance), certifies points that leave.
+        // part did not advance), certifies points that leave. The sequence and the keyframes
+        // go by their parts (each group widened by its own shifts), which certify more than
+        // one slab widened by all of them.
         for (name, split) in [("bracket.obj", 0.5), ("latch.obj", 0.5)] {
             let e = solid(name);
             let tol = 1e-9 * e.bounds().size().max_element();
@@ -1704,6 +1951,30 @@ mod tests {
                     );
                 }
                 assert_eq!(p.screw.is_some(), i < 2, "{name} motion {i}");
+                assert_eq!(p.parts.len() > 1, i >= 2, "{name} motion {i}");
+                if i >= 2 {
+                    // Against one slab widened by all the shifts: about as much at this split
+                    // (the shifts span a slab or two, no part is cut), more where they span
+                    // several (parts cut); more outside either way.
+                    // (The finer split on the bracket only: the test stays quick.)
+                    let finer: &[f64] = if name == "bracket.obj" { &[0.15] } else { &[] };
+                    for &d in std::iter::once(&split).chain(finer) {
+                        let r = p.region(d, d);
+                        let ns = ((p.w_max - p.w_min) / d).ceil() as usize;
+                        let one = p.region_on(d, (p.w_max - p.w_min) / ns as f64, ns, p.w_max);
+                        eprintln!(
+                            "{name} motion {i} at {d}: {} pieces, {:.4} certified ({:.4} by one widened slab), {:.4} outside ({:.4})",
+                            p.pieces(r.d_w).len(),
+                            r.volume,
+                            one.volume,
+                            r.outside,
+                            one.outside
+                        );
+                        let gain = if d < split { 1.001 } else { 0.999 };
+                        assert!(r.volume > gain * one.volume, "{name} motion {i} at {d}");
+                        assert!(r.outside > one.outside, "{name} motion {i} at {d}");
+                    }
+                }
                 let (n, bad) = check(&p, &r, m, 31 + i as u64);
                 eprintln!("{name} screw {i}: {n} points, {bad} wrong");
                 assert!(r.volume > 0.0 && n > 1_000, "{name} motion {i}: {n} points");
@@ -1873,13 +2144,14 @@ mod tests {
     #[test]
     fn every_sampled_point_a_screw_proves_outside_leaves_e_at_some_pose() {
         // The screws' outside arcs, the union over the sub-turns of the first one's turned
-        // back and shifted, against certified sphere tracing. The wrong method, each arc
-        // widened at both ends by half the turn over one slab's advance, is caught holding
-        // points of U.
+        // back and shifted, and the sequence's and keyframes', the union over their groups of
+        // parts, against certified sphere tracing. The wrong method, each arc widened at both
+        // ends by half the turn over one slab's advance (a screw) or a quarter of the turn, is
+        // caught holding points of U.
         for name in ["bracket.obj", "latch.obj"] {
             let e = solid(name);
             let tol = 1e-9 * e.bounds().size().max_element();
-            for (i, m) in screws(&e).iter().take(2).enumerate() {
+            for (i, m) in screws(&e).iter().enumerate() {
                 let mut p = PolarUnsweep::new(&e, m, tol).expect("a screw");
                 p.record_outside = true;
                 let r = p.region(0.5, 0.5);
@@ -1888,8 +2160,10 @@ mod tests {
                 assert!(n > 1_000 && r.outside > 0.0, "{name} screw {i}: {n} points");
                 assert_eq!(bad, 0, "{name} screw {i}: {bad} of {n} points stay in E");
                 assert!(r.volume + r.outside <= r.lattice_volume() * (1.0 + 1e-9));
-                let (_, turn, _) = p.screw.expect("a screw");
-                let half = 0.5 * turn.abs() * r.d_w / p.shift.1.max(-p.shift.0);
+                let half = match p.screw {
+                    Some((_, turn, _)) => 0.5 * turn.abs() * r.d_w / p.shift.1.max(-p.shift.0),
+                    None => 0.25 * p.theta,
+                };
                 let wide: Vec<Sector> = r
                     .outside_sectors
                     .iter()

@@ -97,6 +97,7 @@ impl Problem {
                 coarse_precision: s.coarse_precision.unwrap_or(d.multigrid.coarse_precision),
                 deflate: s.deflate_pieces.unwrap_or(d.multigrid.deflate),
                 cycle: s.cycle.unwrap_or(d.multigrid.cycle),
+                coarse_space: s.coarse_space.unwrap_or(d.multigrid.coarse_space),
             },
             check_islands: true,
             layout: s.layout.unwrap_or(d.layout),

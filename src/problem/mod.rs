@@ -117,6 +117,24 @@ impl Problem {
             .map_err(|e| self.err(format!("[domain] voxel: {e}")))
     }
 
+    /// Refuse `work` on `model` when its estimated peak memory exceeds the budget, like
+    /// [`Problem::check_memory`], counting the cells the solve holds: the model's cells alone on
+    /// the sparse layout ([`crate::fea::Model::sparse`]), every cell of the box on the dense one.
+    /// Call [`Problem::check_memory`] with [`crate::memory::Work::Model`] before building it.
+    pub fn check_model_memory(
+        &self,
+        what: &str,
+        model: &crate::fea::Model,
+        work: crate::memory::Work,
+    ) -> Result<()> {
+        let cells = match model.sparse(&model.options) {
+            true => model.num_cells(),
+            false => model.lattice.num_elems(),
+        };
+        crate::memory::check(what, work, cells as u64, model.grid.spacing, self.dim())
+            .map_err(|e| self.err(format!("[domain] voxel: {e}")))
+    }
+
     /// Refuse `work` (what a command does on the domain grid) when its estimated peak memory
     /// exceeds the available memory or `--max-memory` ([`crate::memory::check`]); the error
     /// names the file, the estimate and the `[domain] voxel` that would fit. Pruning work is

@@ -273,6 +273,8 @@ pub struct SolverSpec {
     pub deflate_pieces: Option<bool>,
     /// `v` (default), `w` or `k`: the multigrid cycle shape.
     pub cycle: Option<crate::fea::multigrid::Cycle>,
+    /// `geometric` (default) or `material`: the sparse layout's coarse space.
+    pub coarse_space: Option<crate::fea::multigrid::CoarseSpace>,
     /// `auto` solves directly up to this many dofs, default 5000.
     pub direct_max_dofs: Option<usize>,
     /// `auto` (default: sparse for a mesh domain, dense for a box), `dense` or `sparse`.

@@ -62,6 +62,8 @@
 //! (`planar_sweep`'s tests compare them); on the rocker arm this takes the inner time from 55.7 s
 //! to 22.9 s at 256 voxels.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use glam::{DAffine3, DVec3};
 use rayon::prelude::*;
 
@@ -145,7 +147,8 @@ pub struct Certified {
 pub struct Refinement {
     /// Sub-cell levels of the first pass.
     pub base_levels: u32,
-    /// The deepest level any cell reached.
+    /// The deepest level any cell reached (the polar unsweep: [`POLAR_CELL_SPLIT`] where a
+    /// cell was tried by its eighths, 0 where every cell was decided whole).
     pub depth_reached: u32,
     /// Sub-box tests of the first pass (lattice samples where distance balls decide boundary
     /// cells).
@@ -154,7 +157,8 @@ pub struct Refinement {
     pub budget_tests: u64,
     /// Sub-box tests the adaptive passes spent.
     pub spent_tests: u64,
-    /// Boundary cells refined past `base_levels`.
+    /// Boundary cells refined past `base_levels` (the polar unsweep: cells tried by their
+    /// eighths, which the whole-cell sectors do not hold).
     pub cells_refined: usize,
     /// Where the polar unsweep certified the volume ([`crate::geom::polar_unsweep`]): bands and
     /// slabs per cell edge (0 where it was not used).
@@ -495,6 +499,8 @@ impl<'a> Certifier<'a> {
                 p.box_inside(&coarse, c, h)
             })
             .collect();
+        // Cells tried by their eighths (the coarse sectors do not hold them whole).
+        let split = AtomicUsize::new(0);
         let cells: Vec<bool> = mask
             .par_iter()
             .enumerate()
@@ -512,8 +518,10 @@ impl<'a> Certifier<'a> {
                     // box_inside looks at the centre's band × slab).
                     let (c, h) = Self::cell_box(spec, false, [i, j, k], [i + 1, j + 1, k + 1]);
                     p.may_hold(&medium, c)
-                        && (p.box_inside(&coarse, c, h)
-                            || p.box_inside_split(&medium, c, h, POLAR_CELL_SPLIT))
+                        && (p.box_inside(&coarse, c, h) || {
+                            split.fetch_add(1, Ordering::Relaxed);
+                            p.box_inside_split(&medium, c, h, POLAR_CELL_SPLIT)
+                        })
                 }
             })
             .collect();
@@ -544,10 +552,11 @@ impl<'a> Certifier<'a> {
                 cells.iter().filter(|&&k| k).count()
             );
             eprintln!(
-                "polar: region {t_region:.2} s ({} bands x {} slabs, {} clips, {} side tests, {} sectors), coarse {:.2} s, cells {:.2} s, total {:.2} s; all selected: {all_selected}",
+                "polar: region {t_region:.2} s ({} bands x {} slabs, {} clips, {} band clips, {} side tests, {} sectors), coarse {:.2} s, cells {:.2} s, total {:.2} s; all selected: {all_selected}",
                 region.bands,
                 region.slabs,
                 region.clips,
+                region.band_clips,
                 region.side_tests,
                 region.sector_count(),
                 t_coarse - t_region,
@@ -557,6 +566,7 @@ impl<'a> Certifier<'a> {
         }
         let certified = kept.max(in_mask);
         let outside = region.outside_of(total);
+        let refined = split.into_inner();
         Certified {
             cells,
             certified_volume: certified,
@@ -566,6 +576,8 @@ impl<'a> Certifier<'a> {
             refinement: Refinement {
                 first_pass_tests: region.clips,
                 polar_split: self.polar_split,
+                cells_refined: refined,
+                depth_reached: if refined > 0 { POLAR_CELL_SPLIT } else { 0 },
                 ..Refinement::default()
             },
         }
@@ -1024,6 +1036,23 @@ mod tests {
             Certifier::test_for(&e, &motion, true),
             Certifier::test_for(&e, &motion, false)
         );
+    }
+
+    #[test]
+    fn the_polar_refinement_reports_the_depth_its_cells_were_tried_at() {
+        // The latch swung about z on a 3D grid: cells that the whole-cell sectors do not hold
+        // are tried by their eighths, POLAR_CELL_SPLIT levels down, and the report says so
+        // (with the polar split), not the octree's depth 0.
+        let (e, motion) = latch_swing();
+        let b = e.bounds();
+        let spec = GridSpec::covering(b.min, b.max, 1.0).expect("grid");
+        let got = Certifier::standard(&e, &motion).classify(&spec, &vec![true; spec.len()]);
+        let r = got.refinement;
+        assert_eq!(got.test, "swept_slab_polar");
+        assert_eq!(r.polar_split, POLAR_SPLIT);
+        assert!(r.cells_refined > 0, "{r:?}");
+        assert!(r.cells_refined < spec.len(), "{r:?}");
+        assert_eq!(r.depth_reached, POLAR_CELL_SPLIT, "{r:?}");
     }
 
     #[test]

@@ -341,7 +341,7 @@ impl<'p> Checker<'p> {
             let stress: Vec<Vec<f64>> = sol
                 .cases
                 .iter()
-                .map(|c| element_stresses(model, scale, &c.displacement))
+                .map(|c| element_stresses(model, scale, c.displacement.to_box()))
                 .collect();
             let state = DesignState {
                 model,

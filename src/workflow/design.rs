@@ -1,4 +1,4 @@
-//! A design from any source on a problem's grid: a `.grid` file, a `.vti`, or a closed mesh (STL, OBJ, glTF/GLB, 3MF).
+//! A design from any source on a problem's grid: a `.grid` file, a `.vti` or `.vtu`, or a closed mesh (STL, OBJ, glTF/GLB, 3MF).
 //!
 //! A mesh design is voxelised at the cell centres for the grid's rows and kept whole for the
 //! mesh's own rows ([`crate::workflow::mesh_check`]). For a 2D problem a mesh is a plate: its
@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
-use crate::fea::vtk::read_design_vti;
+use crate::fea::vtk::{read_design_vti, read_design_vtu};
 use crate::geom::grid::voxelize;
 use crate::geom::{Aabb, GridSpec, MeshSolid, Occupancy, PmcMethod, TriMesh, load_mesh};
 
@@ -61,7 +61,8 @@ impl DesignInput {
 }
 
 /// Read a design file onto `grid`: `.grid` (resampled at the cell centres), `.vti` (the cell
-/// array `design`, `density` or `occupancy`, thresholded at 0.5), or a mesh of any supported
+/// array `design`, `density` or `occupancy`, thresholded at 0.5), `.vtu` (the same array on the
+/// cells its `box_cell` array places, [`read_design_vtu`]), or a mesh of any supported
 /// format (cells whose centre is inside are solid; ray parity for closed meshes, winding
 /// numbers otherwise). An error naming the file when the design has no solid cell on the grid.
 pub fn read_design(path: &Path, grid: GridSpec) -> Result<DesignInput> {
@@ -83,6 +84,7 @@ pub fn read_design_plate(
         .to_ascii_lowercase();
     let (occupancy, mesh_bounds, mesh) = match ext.as_str() {
         "vti" => (read_design_vti(path, &grid)?, None, None),
+        "vtu" => (read_design_vtu(path, &grid)?, None, None),
         "grid" => (Occupancy::read_grid(path)?.0.resample(grid), None, None),
         "stl" | "obj" | "gltf" | "glb" | "3mf" => {
             let mesh = load_mesh(path)?;
@@ -106,7 +108,7 @@ pub fn read_design_plate(
         _ => {
             return Err(Error::format(
                 path,
-                "unknown design format: give a .grid, .vti, .stl, .obj, .gltf, .glb or .3mf file",
+                "unknown design format: give a .grid, .vti, .vtu, .stl, .obj, .gltf, .glb or .3mf file",
             ));
         }
     };

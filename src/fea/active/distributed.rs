@@ -356,7 +356,7 @@ impl<'c> DistributedSystem<'c> {
             lat,
             &global,
             &model.element.stiffness,
-            |i| model.fixed_mask[i],
+            |i| model.is_support_dof(i),
             opts,
             min_piece,
         )
@@ -383,6 +383,16 @@ impl<'c> DistributedSystem<'c> {
                 "[solver] cycle = \"{}\" is not available under mpirun yet (the distributed \
                  solver has the V-cycle only); set cycle = \"v\", or run one process",
                 opts.cycle.key()
+            )));
+        }
+        if opts.coarse_space != crate::fea::multigrid::CoarseSpace::Geometric {
+            // The duplicated coarse levels are design-dependent and unstructured; the
+            // distributed levels are decomposed once along the Z-order (issue #23, item 0).
+            return Err(Error::Invalid(format!(
+                "[solver] coarse_space = \"{}\" is not available under mpirun yet (the \
+                 distributed solver has the geometric coarse space only); set coarse_space = \
+                 \"geometric\", or run one process",
+                opts.coarse_space.key()
             )));
         }
         let (me, n) = (comm.rank(), comm.size());

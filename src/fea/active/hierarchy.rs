@@ -248,6 +248,28 @@ impl ActiveHierarchy {
         self.set_numbers()
     }
 
+    /// Set the fine element scales `scale` only (level 0's operator and fixed dofs), leaving the
+    /// coarse levels without numbers: for a solve preconditioned by another coarse space
+    /// ([`crate::fea::active::material`]), which must not call [`ActiveHierarchy::precondition`].
+    pub fn set_fine_scale(&mut self, scale: &[f64]) {
+        self.scale.clear();
+        self.scale.extend_from_slice(scale);
+        self.masked[0] = (0..self.masks[0].len())
+            .filter(|&i| self.masks[0][i])
+            .collect();
+    }
+
+    /// The fine element scales of the current design.
+    pub fn scale(&self) -> &[f64] {
+        &self.scale
+    }
+
+    /// The shared fine element matrix (empty for a [`ActiveHierarchy::with_root_matrices`]
+    /// hierarchy).
+    pub fn ke(&self) -> &[f64] {
+        &self.ke
+    }
+
     /// Build every level's numbers for level 0's element matrices `mats` (single precision,
     /// `nd × nd` per element of level 0, consecutive) of a [`ActiveHierarchy::with_root_matrices`]
     /// hierarchy.

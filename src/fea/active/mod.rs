@@ -10,6 +10,8 @@
 //! - [`transfer`]: prolongation and restriction between levels;
 //! - [`galerkin`]: element-wise Galerkin coarse operators;
 //! - [`hierarchy`]: the V-cycle (Chebyshev–Jacobi or Jacobi, Cholesky at the bottom);
+//! - [`material`]: the material-aware coarse space (duplicated coarse elements per material
+//!   component; `[solver] coarse_space = "material"`);
 //! - [`system`]: a model's compact system, the box↔compact maps, and PCG;
 //! - [`distributed`]: the same system split over the ranks of a communicator (levels
 //!   decomposed along the Z-order with a ghost layer, the small coarse ones agglomerated on
@@ -28,6 +30,7 @@ pub mod galerkin;
 pub mod hierarchy;
 pub mod kernel;
 pub mod level;
+pub mod material;
 pub mod system;
 pub mod transfer;
 

@@ -12,12 +12,15 @@ use crate::error::Result;
 use crate::fea::active::bricks::BrickSet;
 use crate::fea::active::hierarchy::ActiveHierarchy;
 use crate::fea::active::level::{ActiveLevel, NONE};
+use crate::fea::active::material::{MaterialHierarchy, MaterialSystem};
 use crate::fea::deflation::{Deflated, Deflation};
+use crate::fea::field::{ActiveNodes, NodalField};
 use crate::fea::model::{Model, SolverOptions};
-use crate::fea::multigrid::MultigridOptions;
+use crate::fea::multigrid::{CoarseSpace, MultigridOptions};
 use crate::fea::operator::dot;
 use crate::fea::solve::{Preconditioned, pcg_system};
 use rayon::prelude::*;
+use std::sync::Arc;
 
 /// The compact system of a model and its sparse multigrid hierarchy.
 pub struct ActiveSystem {
@@ -29,6 +32,14 @@ pub struct ActiveSystem {
     ke: Vec<f64>,
     /// The rigid motions of the design's free pieces ([`MultigridOptions::deflate`]).
     deflation: Option<Deflation>,
+    /// The fine level's nodes, shared by the solutions' fields.
+    nodes: Arc<ActiveNodes>,
+    /// Per compact element, its place among the active elements in ascending box order
+    /// ([`ActiveSystem::from_box_order`]), built on first use.
+    box_order: std::sync::OnceLock<Vec<u32>>,
+    /// The material-aware coarse space of the current design ([`CoarseSpace::Material`]); the
+    /// geometric levels of `h` then hold no numbers.
+    material: Option<MaterialHierarchy>,
 }
 
 /// One solve's result in the box numbering.
@@ -65,7 +76,7 @@ impl ActiveSystem {
         let level = ActiveLevel::new(lat, set)?;
         let d = lat.dim;
         let fixed_mask: Vec<bool> = (0..level.num_dofs())
-            .map(|i| model.fixed_mask[d * level.node_box(i / d) + i % d])
+            .map(|i| model.is_support_dof(d * level.node_box(i / d) + i % d))
             .collect();
         Self::from_parts(level, &model.element.stiffness, fixed_mask, opts)
     }
@@ -79,13 +90,17 @@ impl ActiveSystem {
         fixed_mask: Vec<bool>,
         opts: &MultigridOptions,
     ) -> Result<Self> {
+        let nodes = Arc::new(ActiveNodes::of_level(&fine));
         let h = ActiveHierarchy::new(fine, ke, fixed_mask, opts)?;
         Ok(Self {
+            nodes,
+            box_order: std::sync::OnceLock::new(),
             h,
             opts: *opts,
             built_for: Vec::new(),
             ke: ke.to_vec(),
             deflation: None,
+            material: None,
         })
     }
 
@@ -94,20 +109,57 @@ impl ActiveSystem {
         &self.opts
     }
 
+    /// The fine level's nodes: where this system's [`NodalField`]s live.
+    pub fn nodes(&self) -> &Arc<ActiveNodes> {
+        &self.nodes
+    }
+
+    /// The compact dof vector `v` as a field on this system's nodes.
+    pub fn field(&self, v: Vec<f64>) -> NodalField {
+        NodalField::on_nodes(self.h.fine().lat.dim, v, self.nodes.clone())
+    }
+
     /// The hierarchy.
     pub fn hierarchy(&self) -> &ActiveHierarchy {
         &self.h
     }
 
-    /// Number of multigrid levels.
+    /// Number of multigrid levels (of the material coarse space when it is used).
     pub fn num_levels(&self) -> usize {
-        self.h.num_levels()
+        self.material
+            .as_ref()
+            .map_or(self.h.num_levels(), MaterialHierarchy::num_levels)
+    }
+
+    /// The material-aware coarse space of the current design, when
+    /// [`CoarseSpace::Material`] is set.
+    pub fn material(&self) -> Option<&MaterialHierarchy> {
+        self.material.as_ref()
     }
 
     /// Per active element (compact order), the value of the box array `v`.
     pub fn gather_elems(&self, v: &[f64]) -> Vec<f64> {
         let fine = self.h.fine();
         (0..fine.num_elems()).map(|e| v[fine.elem_box(e)]).collect()
+    }
+
+    /// Per active element (compact order), the value of `v`, which holds one value per active
+    /// element in ascending box order (a design given on the model's cells only).
+    pub fn from_box_order(&self, v: &[f64]) -> Vec<f64> {
+        let order = self.box_order.get_or_init(|| {
+            let fine = self.h.fine();
+            let mut by_box: Vec<(usize, u32)> = (0..fine.num_elems())
+                .into_par_iter()
+                .map(|e| (fine.elem_box(e), e as u32))
+                .collect();
+            by_box.par_sort_unstable();
+            let mut order = vec![0u32; by_box.len()];
+            for (i, &(_, e)) in by_box.iter().enumerate() {
+                order[e as usize] = i as u32;
+            }
+            order
+        });
+        order.iter().map(|&i| v[i as usize]).collect()
     }
 
     /// Per compact dof, the value of the box dof vector `v`.
@@ -177,7 +229,14 @@ impl ActiveSystem {
         if compact != self.built_for.as_slice() {
             self.built_for.clear();
             self.deflation = None;
-            self.h.set_design(compact)?;
+            self.material = None;
+            match self.opts.coarse_space {
+                CoarseSpace::Geometric => self.h.set_design(compact)?,
+                CoarseSpace::Material => {
+                    self.h.set_fine_scale(compact);
+                    self.material = Some(MaterialHierarchy::new(&self.h, &self.opts)?);
+                }
+            }
             if self.opts.deflate {
                 let fine = self.h.fine();
                 let mut fixed = vec![false; fine.num_dofs()];
@@ -204,8 +263,29 @@ impl ActiveSystem {
         x0: Option<&[f64]>,
         opts: &SolverOptions,
     ) -> Result<(Vec<f64>, usize, f64)> {
-        let r = match &mut self.deflation {
-            Some(deflation) => pcg_system(
+        let r = match (&mut self.material, &mut self.deflation) {
+            (Some(cycle), Some(deflation)) => pcg_system(
+                &mut Deflated {
+                    inner: &mut MaterialSystem {
+                        fine: &self.h,
+                        cycle,
+                    },
+                    deflation,
+                },
+                f.to_vec(),
+                x0,
+                opts,
+            )?,
+            (Some(cycle), None) => pcg_system(
+                &mut MaterialSystem {
+                    fine: &self.h,
+                    cycle,
+                },
+                f.to_vec(),
+                x0,
+                opts,
+            )?,
+            (None, Some(deflation)) => pcg_system(
                 &mut Deflated {
                     inner: &mut self.h,
                     deflation,
@@ -214,7 +294,7 @@ impl ActiveSystem {
                 x0,
                 opts,
             )?,
-            None => pcg_system(&mut self.h, f.to_vec(), x0, opts)?,
+            (None, None) => pcg_system(&mut self.h, f.to_vec(), x0, opts)?,
         };
         let mut ku = vec![0.0; f.len()];
         self.h.apply_level(0, &r.x, &mut ku);

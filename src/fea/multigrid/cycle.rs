@@ -115,7 +115,7 @@ pub(crate) fn solve_coarse<H: Levels>(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::fea::active::{ActiveHierarchy, ActiveLevel, BrickSet};
     use crate::fea::deflation::tests::cantilever;
@@ -127,7 +127,7 @@ mod tests {
     /// A thin-member design: bars one cell thick along x (at `j, k ≡ 1 mod 3`), two void cells
     /// apart, held by solid blocks at both ends; everything else void (1e-6). The bars are
     /// thinner than every coarse cell, as the rocker arm's skins and struts are.
-    fn thin_bars(lat: &Lattice) -> Vec<f64> {
+    pub(crate) fn thin_bars(lat: &Lattice) -> Vec<f64> {
         let [nx, ny, nz] = lat.elems;
         let mut s = vec![1e-6; lat.num_elems()];
         for k in 0..nz {
@@ -154,7 +154,7 @@ mod tests {
     fn vector(model: &Model, seed: usize) -> Vec<f64> {
         (0..model.num_dofs())
             .map(|i| {
-                if model.fixed_mask[i] {
+                if model.fixed_mask()[i] {
                     0.0
                 } else {
                     (((i * 7919 + seed * 104_729) % 1000) as f64 / 500.0) - 1.0
@@ -180,7 +180,7 @@ mod tests {
             fixed: &model.fixed,
         };
         let mut dense =
-            Hierarchy::new(&op, &model.fixed_mask, opts, &SymbolicCache::default()).unwrap();
+            Hierarchy::new(&op, &model.fixed_mask(), opts, &SymbolicCache::default()).unwrap();
         assert!(dense.num_levels() >= 3, "{}", dense.num_levels());
         let set = BrickSet::from_mask(lat.dim, lat.elems, &vec![true; lat.num_elems()]);
         let level = ActiveLevel::new(lat, set).unwrap();
@@ -188,7 +188,8 @@ mod tests {
         let box_dof: Vec<usize> = (0..level.num_dofs())
             .map(|i| d * level.node_box(i / d) + i % d)
             .collect();
-        let fixed: Vec<bool> = box_dof.iter().map(|&b| model.fixed_mask[b]).collect();
+        let mask = model.fixed_mask();
+        let fixed: Vec<bool> = box_dof.iter().map(|&b| mask[b]).collect();
         let compact: Vec<f64> = (0..level.num_elems())
             .map(|e| scale[level.elem_box(e)])
             .collect();
@@ -283,13 +284,13 @@ mod tests {
             let mut direct = base.options;
             direct.method = Method::Direct;
             let reference = solve_with(&base, &scale, None, &direct).unwrap();
-            let u = &reference.cases[0].displacement;
+            let u = reference.cases[0].displacement.to_box();
             let mut iterations = Vec::new();
             for cycle in [Cycle::V, Cycle::W] {
                 let mut o = with_cycle(&base, cycle);
                 o.tolerance = 1e-13;
                 let s = solve_with(&base, &scale, None, &o).unwrap();
-                let got = &s.cases[0].displacement;
+                let got = s.cases[0].displacement.to_box();
                 let err = got
                     .iter()
                     .zip(u)

@@ -26,6 +26,7 @@ use galerkin::{
     galerkin_from_elements_half, galerkin_from_stencil,
 };
 
+pub use crate::fea::active::material::CoarseSpace;
 pub use crate::fea::direct::{DirectSolver, Symbolic, SymbolicCache};
 pub use cycle::Cycle;
 use cycle::{Levels, Residual, solve_coarse};
@@ -78,6 +79,9 @@ pub struct MultigridOptions {
     pub deflate: bool,
     /// The cycle shape ([`cycle`]): how each coarse level is solved.
     pub cycle: Cycle,
+    /// The sparse layout's coarse space ([`crate::fea::active::material`]); the dense layout
+    /// always uses the geometric one.
+    pub coarse_space: CoarseSpace,
 }
 
 impl Default for MultigridOptions {
@@ -90,6 +94,7 @@ impl Default for MultigridOptions {
             coarse_precision: Precision::Single,
             deflate: false,
             cycle: Cycle::V,
+            coarse_space: CoarseSpace::Geometric,
         }
     }
 }
