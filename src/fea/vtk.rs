@@ -36,6 +36,21 @@ fn encode(values: &[f64]) -> String {
     base64::engine::general_purpose::STANDARD.encode(bytes)
 }
 
+/// Refuse a field whose length is not `n` entries of its components (`what`: "point" or
+/// "cell", for the message).
+fn check_field_lengths(fields: &[Field], n: usize, what: &str) -> Result<()> {
+    match fields.iter().find(|f| f.values.len() != n * f.components) {
+        Some(f) => Err(Error::Invalid(format!(
+            "VTK {what} field '{}' has {} values, expected {} ({n} {what}s × {} components)",
+            f.name,
+            f.values.len(),
+            n * f.components,
+            f.components
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// Write a `.vti` file on the grid's node lattice: point fields have one entry per grid node
 /// (corner), cell fields one per cell. A planar grid is written with zero z extent.
 pub fn write_vti(path: &Path, grid: &GridSpec, points: &[Field], cells: &[Field]) -> Result<()> {
@@ -57,17 +72,11 @@ pub fn write_vti(path: &Path, grid: &GridSpec, points: &[Field], cells: &[Field]
         o.x, o.y, o.z
     );
     let _ = writeln!(s, "    <Piece Extent=\"0 {nx} 0 {ny} 0 {ez}\">");
-    for (tag, fields, n) in [("PointData", points, npts), ("CellData", cells, ncells)] {
+    check_field_lengths(points, npts, "point")?;
+    check_field_lengths(cells, ncells, "cell")?;
+    for (tag, fields) in [("PointData", points), ("CellData", cells)] {
         let _ = writeln!(s, "      <{tag}>");
         for f in fields {
-            if f.values.len() != n * f.components {
-                return Err(Error::Invalid(format!(
-                    "VTK field '{}' has {} values, expected {}",
-                    f.name,
-                    f.values.len(),
-                    n * f.components
-                )));
-            }
             let _ = writeln!(
                 s,
                 "        <DataArray type=\"Float64\" Name=\"{}\" NumberOfComponents=\"{}\" format=\"binary\">",
@@ -137,18 +146,8 @@ pub fn write_vtu(
     let planar = lat.dim == 2;
     let (np, nc) = (nodes.len(), cells.len());
     let corners = if planar { 4 } else { 8 };
-    for (fields, n, what) in [(points, np, "point"), (cell_fields, nc, "cell")] {
-        for f in fields {
-            if f.values.len() != n * f.components {
-                return Err(Error::Invalid(format!(
-                    "VTK {what} field '{}' has {} values, expected {}",
-                    f.name,
-                    f.values.len(),
-                    n * f.components
-                )));
-            }
-        }
-    }
+    check_field_lengths(points, np, "point")?;
+    check_field_lengths(cell_fields, nc, "cell")?;
     let io = |e: std::io::Error| Error::io(path, e);
     let file = std::fs::File::create(path).map_err(io)?;
     let mut out = std::io::BufWriter::with_capacity(1 << 20, file);

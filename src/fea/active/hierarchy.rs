@@ -22,7 +22,7 @@ use crate::fea::direct::{DirectSolver, Symbolic};
 use crate::fea::multigrid::chebyshev::{self, Bounds};
 use crate::fea::multigrid::cycle::{Levels, Residual, solve_coarse};
 use crate::fea::multigrid::{
-    MultigridOptions, Precision, SmoothLevel, Smoother, inverse_diagonal, mask_zero,
+    MultigridOptions, Precision, SmoothLevel, Smoother, Work, inverse_diagonal, solve_coarsest,
 };
 
 /// The box index (the lattice's dof numbering) of dof `i` of `level`: the seed of its
@@ -30,15 +30,6 @@ use crate::fea::multigrid::{
 pub(crate) fn box_dof(level: &ActiveLevel, i: usize) -> u64 {
     let d = level.lat.dim;
     (d * level.node_box(i / d) + i % d) as u64
-}
-
-/// Work vectors of a coarse level.
-#[derive(Default)]
-struct Work {
-    b: Vec<f64>,
-    x: Vec<f64>,
-    t: Vec<f64>,
-    d: Vec<f64>,
 }
 
 /// The coarsest level's assembled lower triangle: unique (row, col) pairs and, per element
@@ -189,12 +180,7 @@ impl ActiveHierarchy {
                 .iter()
                 .map(|l| {
                     let n = l.num_dofs();
-                    Work {
-                        b: vec![0.0; n],
-                        x: vec![0.0; n],
-                        t: vec![0.0; n],
-                        d: Vec::new(),
-                    }
+                    Work::new(n, false)
                 })
                 .collect(),
             residual: levels.iter().map(|_| Residual::default()).collect(),
@@ -489,12 +475,7 @@ impl ActiveHierarchy {
     fn vcycle(&mut self, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
         let last = self.levels.len() - 1;
         if l == last {
-            x.copy_from_slice(b);
-            mask_zero(x, &self.masks[l]);
-            if let Some(c) = &mut self.coarse {
-                c.solve_in_place(x);
-            }
-            mask_zero(x, &self.masks[l]);
+            solve_coarsest(self.coarse.as_mut(), &self.masks[l], b, x);
             return;
         }
         let d = self.levels[l].lat.dim;

@@ -110,7 +110,7 @@ use crate::fea::model::VOID_LEVEL;
 use crate::fea::multigrid::chebyshev::{self, Bounds};
 use crate::fea::multigrid::cycle::{Levels, Residual, solve_coarse};
 use crate::fea::multigrid::{
-    MultigridOptions, Precision, SmoothLevel, Smoother, inverse_diagonal, mask_zero,
+    MultigridOptions, Precision, SmoothLevel, Smoother, Work, inverse_diagonal, solve_coarsest,
 };
 use crate::fea::solve::Preconditioned;
 
@@ -832,15 +832,6 @@ fn first_level(
     Ok(a)
 }
 
-/// Work vectors of a coarse level.
-#[derive(Default)]
-struct Work {
-    b: Vec<f64>,
-    x: Vec<f64>,
-    t: Vec<f64>,
-    d: Vec<f64>,
-}
-
 /// The multigrid cycle on the material-aware coarse space of one design, above the fine level
 /// of an [`ActiveHierarchy`] (which applies level 0).
 pub struct MaterialHierarchy {
@@ -945,12 +936,7 @@ impl MaterialHierarchy {
         h.work.push(Work::default());
         for a in &h.ops {
             let n = a.num_nodes() * d;
-            h.work.push(Work {
-                b: vec![0.0; n],
-                x: vec![0.0; n],
-                t: vec![0.0; n],
-                d: Vec::new(),
-            });
+            h.work.push(Work::new(n, false));
         }
         let factor = match opts.smoother {
             Smoother::Jacobi => opts.omega,
@@ -1139,12 +1125,7 @@ impl MaterialHierarchy {
     fn vcycle(&mut self, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
         let last = self.ops.len();
         if l == last {
-            x.copy_from_slice(b);
-            mask_zero(x, &self.masks[l]);
-            if let Some(c) = &mut self.coarse {
-                c.solve_in_place(x);
-            }
-            mask_zero(x, &self.masks[l]);
+            solve_coarsest(self.coarse.as_mut(), &self.masks[l], b, x);
             return;
         }
         let d = self.dim;
@@ -1211,9 +1192,8 @@ impl Preconditioned for MaterialSystem<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fea::active::BrickSet;
     use crate::fea::deflation::tests::cantilever;
-    use crate::fea::multigrid::cycle::tests::thin_bars;
+    use crate::fea::multigrid::cycle::tests::{WholeBox, thin_bars, whole_box};
     use crate::fea::{Layout, Method, Model, SolverOptions, solve_with};
 
     /// The fine hierarchy (every cell active) and the material cycle of `model` on design
@@ -1223,18 +1203,12 @@ mod tests {
         scale: &[f64],
         opts: &MultigridOptions,
     ) -> (ActiveHierarchy, MaterialHierarchy, Vec<usize>) {
-        let lat = model.lattice;
-        let set = BrickSet::from_mask(lat.dim, lat.elems, &vec![true; lat.num_elems()]);
-        let level = ActiveLevel::new(lat, set).unwrap();
-        let d = lat.dim;
-        let box_dof: Vec<usize> = (0..level.num_dofs())
-            .map(|i| d * level.node_box(i / d) + i % d)
-            .collect();
-        let mask = model.fixed_mask();
-        let fixed: Vec<bool> = box_dof.iter().map(|&b| mask[b]).collect();
-        let compact: Vec<f64> = (0..level.num_elems())
-            .map(|e| scale[level.elem_box(e)])
-            .collect();
+        let WholeBox {
+            level,
+            box_dof,
+            fixed,
+            compact,
+        } = whole_box(model, scale);
         let mut h = ActiveHierarchy::new(level, &model.element.stiffness, fixed, opts).unwrap();
         h.set_fine_scale(&compact);
         let m = MaterialHierarchy::new(&h, opts).unwrap();

@@ -142,6 +142,41 @@ pub(crate) mod tests {
         s
     }
 
+    /// The sparse fine level of a model on every cell of its box, with its data in compact
+    /// order.
+    pub(crate) struct WholeBox {
+        /// The level: every box cell active.
+        pub(crate) level: ActiveLevel,
+        /// Per compact dof, its box dof.
+        pub(crate) box_dof: Vec<usize>,
+        /// Per compact dof, whether the model fixes it.
+        pub(crate) fixed: Vec<bool>,
+        /// Per compact element, the design `scale`'s value (given in box order).
+        pub(crate) compact: Vec<f64>,
+    }
+
+    /// [`WholeBox`] for `model` and the box-order design `scale`.
+    pub(crate) fn whole_box(model: &Model, scale: &[f64]) -> WholeBox {
+        let lat = model.lattice;
+        let set = BrickSet::from_mask(lat.dim, lat.elems, &vec![true; lat.num_elems()]);
+        let level = ActiveLevel::new(lat, set).unwrap();
+        let d = lat.dim;
+        let box_dof: Vec<usize> = (0..level.num_dofs())
+            .map(|i| d * level.node_box(i / d) + i % d)
+            .collect();
+        let mask = model.fixed_mask();
+        let fixed = box_dof.iter().map(|&b| mask[b]).collect();
+        let compact = (0..level.num_elems())
+            .map(|e| scale[level.elem_box(e)])
+            .collect();
+        WholeBox {
+            level,
+            box_dof,
+            fixed,
+            compact,
+        }
+    }
+
     /// The model's solver options with `cycle` and a coarsest level of at most 200 dofs.
     fn with_cycle(model: &Model, cycle: Cycle) -> SolverOptions {
         let mut o = model.options;
@@ -182,17 +217,12 @@ pub(crate) mod tests {
         let mut dense =
             Hierarchy::new(&op, &model.fixed_mask(), opts, &SymbolicCache::default()).unwrap();
         assert!(dense.num_levels() >= 3, "{}", dense.num_levels());
-        let set = BrickSet::from_mask(lat.dim, lat.elems, &vec![true; lat.num_elems()]);
-        let level = ActiveLevel::new(lat, set).unwrap();
-        let d = lat.dim;
-        let box_dof: Vec<usize> = (0..level.num_dofs())
-            .map(|i| d * level.node_box(i / d) + i % d)
-            .collect();
-        let mask = model.fixed_mask();
-        let fixed: Vec<bool> = box_dof.iter().map(|&b| mask[b]).collect();
-        let compact: Vec<f64> = (0..level.num_elems())
-            .map(|e| scale[level.elem_box(e)])
-            .collect();
+        let WholeBox {
+            level,
+            box_dof,
+            fixed,
+            compact,
+        } = whole_box(model, scale);
         let mut sparse =
             ActiveHierarchy::new(level, &model.element.stiffness, fixed, opts).unwrap();
         sparse.set_design(&compact).unwrap();

@@ -146,17 +146,22 @@ struct Level {
 
 /// Work vectors of one level: right-hand side, iterate, scratch (the fine level uses only the
 /// scratch: its right-hand side and iterate are the caller's).
+/// Shared by the dense and the sparse hierarchies and the material coarse space.
 #[derive(Default)]
-struct Work {
-    b: Vec<f64>,
-    x: Vec<f64>,
-    t: Vec<f64>,
+pub(crate) struct Work {
+    /// The level's right-hand side.
+    pub(crate) b: Vec<f64>,
+    /// The level's iterate.
+    pub(crate) x: Vec<f64>,
+    /// Scratch (a residual or an operator product).
+    pub(crate) t: Vec<f64>,
     /// The Chebyshev direction (allocated on first use).
-    d: Vec<f64>,
+    pub(crate) d: Vec<f64>,
 }
 
 impl Work {
-    fn new(n: usize, fine: bool) -> Self {
+    /// Zeroed vectors of `n` dofs; a `fine` level's are left empty (the solver lends its own).
+    pub(crate) fn new(n: usize, fine: bool) -> Self {
         // The fine level's scratch is allocated on first use (the solver lends its own).
         let m = if fine { 0 } else { n };
         Self {
@@ -489,13 +494,9 @@ impl Hierarchy {
     fn vcycle(&mut self, op: &FineOperator, l: usize, b: &[f64], x: &mut [f64], t: &mut [f64]) {
         let last = self.levels.len() - 1;
         if l == last {
-            let mask = &self.levels[l].mask;
-            x.copy_from_slice(b);
-            mask_zero(x, mask);
             let t0 = std::time::Instant::now();
-            self.coarse.solve_in_place(x);
+            solve_coarsest(Some(&mut self.coarse), &self.levels[l].mask, b, x);
             self.coarse_seconds += t0.elapsed().as_secs_f64();
-            mask_zero(x, mask);
             return;
         }
         let mut d = std::mem::take(&mut self.work[l].d);
@@ -719,6 +720,23 @@ fn fill_levels(
     Ok(())
 }
 
+/// The coarsest level's answer to `A x = b`: `b` with its masked dofs zeroed, solved in place by
+/// `coarse` (when the level has its factor), and masked again, so the answer is zero there.
+pub(crate) fn solve_coarsest(
+    coarse: Option<&mut DirectSolver>,
+    mask: &[bool],
+    b: &[f64],
+    x: &mut [f64],
+) {
+    x.copy_from_slice(b);
+    mask_zero(x, mask);
+    if let Some(c) = coarse {
+        c.solve_in_place(x);
+    }
+    mask_zero(x, mask);
+}
+
+/// Zero the entries of `x` where `mask` is set.
 pub(crate) fn mask_zero(x: &mut [f64], mask: &[bool]) {
     for (v, &m) in x.iter_mut().zip(mask) {
         if m {
