@@ -7,6 +7,7 @@ use std::path::Path;
 use std::process::Command;
 
 use base64::Engine as _;
+use feasible::geom::Occupancy;
 
 const LATCH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/latch.obj");
 const MBB: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/fea/mbb2d.toml");
@@ -347,5 +348,148 @@ fn a_written_vtu_reads_back_as_the_same_design_and_one_from_another_grid_is_refu
     assert!(
         err.contains("analysis.vtu") && err.contains("use the same domain and voxel"),
         "{err}"
+    );
+}
+
+/// The MBB beam's problem with `design` (`solid(i, j)` on its 60 × 20 grid), as the library
+/// reads it: the problem and the design's occupancy.
+fn mbb_design(solid: impl Fn(usize, usize) -> bool) -> (feasible::problem::Problem, Occupancy) {
+    let problem = feasible::problem::Problem::read(Path::new(MBB)).unwrap();
+    let spec = problem.grid().unwrap();
+    let cells = (0..spec.len())
+        .map(|e| {
+            let [i, j, _] = spec.coords(e);
+            solid(i, j)
+        })
+        .collect();
+    (problem, Occupancy { spec, cells })
+}
+
+/// `analyze --design` solves on the design's cells alone: its dofs are the design's nodes,
+/// and its compliance is that of the design on the box's model (void cells at 1e-6 around
+/// it, an independent assembly of the same design) to the void stiffness's effect, bounded
+/// here by 1e-4 and positive (the void only stiffens). The box's model gives the
+/// same compliance only where the design is the whole box.
+#[test]
+fn analyze_with_a_design_solves_on_its_cells_and_agrees_with_the_box_model_to_the_void_stiffness() {
+    use feasible::cli::analyze::{analyze, model_for};
+    // The MBB beam, its right half above y = 10 void (x ≥ 30, y ≥ 10).
+    let (problem, design) = mbb_design(|i, j| j < 10 || i < 30);
+    let model = model_for(&problem, Some(&design)).unwrap();
+    let solid = design.cells.iter().filter(|&&c| c).count();
+    assert_eq!(model.num_cells(), solid);
+    let got = analyze(&problem, &model, Some(&design), None)
+        .unwrap()
+        .report;
+    // The design's nodes: 61 × 11 below y = 10, and 31 × 10 above it.
+    assert_eq!(got.dofs, 2 * (61 * 11 + 31 * 10));
+    assert!(got.errors.is_empty() && got.warnings.is_empty(), "{got:?}");
+    let on_box = problem.model().unwrap();
+    let scale = on_box.element_scales(Some(&design)).unwrap();
+    let reference = feasible::fea::solve(&on_box, &scale, None)
+        .unwrap()
+        .compliance();
+    let rel = (got.compliance - reference) / reference;
+    eprintln!(
+        "design cells {} / box {reference}: {rel:.3e}",
+        got.compliance
+    );
+    assert!(rel > 0.0 && rel < 1e-4, "{rel:e}");
+    // The whole box as a design: the box's model, the same compliance.
+    let (_, whole) = mbb_design(|_, _| true);
+    let model = model_for(&problem, Some(&whole)).unwrap();
+    let full = analyze(&problem, &model, Some(&whole), None)
+        .unwrap()
+        .report;
+    let none = analyze(&problem, &on_box, None, None).unwrap().report;
+    assert_eq!(full.compliance, none.compliance);
+    assert_eq!(full.dofs, none.dofs);
+}
+
+/// The MBB beam's problem with its load `F` (1 N down) on `region` instead (a TOML inline
+/// table), written to `dir/name`.
+fn mbb_loaded(dir: &Path, name: &str, region: &str) -> feasible::problem::Problem {
+    let text = std::fs::read_to_string(MBB).unwrap().replace(
+        "region = { point = [0, 20] }",
+        &format!("region = {region}"),
+    );
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    feasible::problem::Problem::read(&path).unwrap()
+}
+
+/// What the design's model leaves out is reported, never dropped silently. The part: the
+/// beam's lower left (x < 30, y < 10) and lower strip (y < 9), which hold both supports, and a
+/// 4 × 4 block B (30..34 × 10..14) that touches the part at the corner (30, 10) only, so no
+/// face joins it to a support. A load on the box 26..34 × 10..14 (45 grid nodes; 29 on the
+/// design, 24 of them B's alone) is an error that names B's 24 nodes, and a warning names
+/// the 16 on void. A load on a block that touches nothing is a numerical error that names the
+/// island and its share of the load.
+#[test]
+fn the_design_models_left_out_pieces_and_void_loaded_nodes_are_reported() {
+    use feasible::cli::analyze::{analyze, model_for};
+    let dir = tempfile::tempdir().unwrap();
+    let part = |i: usize, j: usize| (i < 30 && j < 10) || j < 9;
+    let problem = mbb_loaded(
+        dir.path(),
+        "corner.toml",
+        "{ box = { min = [26, 10], max = [34, 14] } }",
+    );
+    let (_, design) =
+        mbb_design(|i, j| part(i, j) || ((30..34).contains(&i) && (10..14).contains(&j)));
+    let model = model_for(&problem, Some(&design)).unwrap();
+    assert_eq!(model.num_cells(), 30 * 10 + 30 * 9, "B is left out");
+    let report = analyze(&problem, &model, Some(&design), None)
+        .unwrap()
+        .report;
+    assert_eq!(report.errors.len(), 1, "{:?}", report.errors);
+    assert!(
+        report.errors[0].contains("load 'F'") && report.errors[0].contains("24 of its 29 nodes"),
+        "{}",
+        report.errors[0]
+    );
+    let void = report
+        .warnings
+        .iter()
+        .find(|w| w.contains("touch no cell of the design"));
+    assert!(
+        void.is_some_and(|w| w.contains("16 of the 45 nodes")),
+        "{:?}",
+        report.warnings
+    );
+    assert!(
+        report
+            .warnings
+            .iter()
+            .any(|w| w.contains("16 of the model's cells")),
+        "the left-out cells: {:?}",
+        report.warnings
+    );
+    // Without B the same load is no error: its nodes on the part are held.
+    let (_, without) = mbb_design(part);
+    let model = model_for(&problem, Some(&without)).unwrap();
+    let report = analyze(&problem, &model, Some(&without), None)
+        .unwrap()
+        .report;
+    assert!(report.errors.is_empty(), "{:?}", report.errors);
+    // A loaded block that touches nothing.
+    let problem = mbb_loaded(
+        dir.path(),
+        "island.toml",
+        "{ box = { min = [40, 14], max = [44, 18] } }",
+    );
+    let (_, design) =
+        mbb_design(|i, j| part(i, j) || ((40..44).contains(&i) && (14..18).contains(&j)));
+    let Err(err) = model_for(&problem, Some(&design)) else {
+        panic!("a loaded block that touches nothing was analysed");
+    };
+    let text = err.to_string();
+    assert!(matches!(err, feasible::Error::Numerical(_)), "{text}");
+    assert!(
+        text.contains("island.toml")
+            && text.contains("island of 16 elements")
+            && text.contains("not connected to any support")
+            && text.contains("100.0%"),
+        "{text}"
     );
 }

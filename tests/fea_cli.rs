@@ -206,7 +206,8 @@ fn analyze_with_mesh_region_and_mesh_design() {
             serde_json::from_str(&std::fs::read_to_string(out.join("analysis.json")).unwrap())
                 .unwrap();
         assert_eq!(j["solid_elements"].as_u64().unwrap(), 12 * 4 * 2);
-        assert_eq!(j["fixed_dofs"].as_u64().unwrap(), 5 * 5 * 3);
+        // The wall's nodes on the part (the design's cells are the model): 5 × 3 of its 5 × 5.
+        assert_eq!(j["fixed_dofs"].as_u64().unwrap(), 5 * 3 * 3);
         results.push(j["compliance"].as_f64().unwrap());
     }
     assert!(

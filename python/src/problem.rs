@@ -261,18 +261,27 @@ impl Problem {
     fn analyze(&self, py: Python<'_>, design: Option<&Bound<'_, PyAny>>) -> PyResult<Analysis> {
         self.check_memory("analyze", Work::Model)?;
         let problem = &self.problem;
-        let model = py.detach(|| problem.model()).map_err(py_err)?;
+        // With a design, the model holds its cells only (as `feasible analyze --design`).
+        let (model, occ, name) = match design {
+            None => {
+                let model = py.detach(|| problem.model()).map_err(py_err)?;
+                let occ = py.detach(|| problem.domain_design()).map_err(py_err)?;
+                (model, occ, None)
+            }
+            Some(d) => {
+                let grid = problem.grid().map_err(py_err)?;
+                let input = design_input(py, d, grid)?;
+                let name = input.path.display().to_string();
+                let occ = input.occupancy;
+                let model = py
+                    .detach(|| problem.model_of_design(&occ))
+                    .map_err(py_err)?;
+                (model, Some(occ), Some(name))
+            }
+        };
         problem
             .check_model_memory("analyze", &model, Work::Analyze)
             .map_err(py_err)?;
-        let (occ, name) = match design {
-            None => (py.detach(|| problem.domain_design()).map_err(py_err)?, None),
-            Some(d) => {
-                let input = design_input(py, d, model.grid)?;
-                let name = input.path.display().to_string();
-                (Some(input.occupancy), Some(name))
-            }
-        };
         let analysed = py
             .detach(|| cli::analyze::analyze(problem, &model, occ.as_ref(), name))
             .map_err(py_anyhow)?;

@@ -64,6 +64,26 @@ pub fn read_design(path: &Path, model: &Model) -> anyhow::Result<Occupancy> {
     Ok(crate::workflow::read_design_plate(path, model.grid, thickness)?.occupancy)
 }
 
+/// [`read_design`] onto the grid of `problem`, before its model is built (the model of a
+/// design holds the design's cells only, [`Problem::model_of_design`]).
+pub fn read_design_of(path: &Path, problem: &Problem) -> anyhow::Result<Occupancy> {
+    let grid = problem.grid()?;
+    let thickness = match grid.is_planar() {
+        true => Some(problem.material()?.thickness),
+        false => None,
+    };
+    Ok(crate::workflow::read_design_plate(path, grid, thickness)?.occupancy)
+}
+
+/// The model that `analyze` solves: the domain's cells without a design, the design's cells
+/// within them with one ([`Problem::model_of_design`]).
+pub fn model_for(problem: &Problem, design: Option<&Occupancy>) -> crate::Result<Model> {
+    match design {
+        None => problem.model(),
+        Some(d) => problem.model_of_design(d),
+    }
+}
+
 /// One analysis, computed: the report of `analysis.json` and the fields of the VTK file, on the
 /// model's cells.
 pub struct Analysed {
@@ -194,7 +214,7 @@ pub fn analyze_on(
             .fold(0.0, f64::max),
         cases: reports,
         warnings,
-        errors: sol.errors.clone(),
+        errors: model.errors.iter().chain(&sol.errors).cloned().collect(),
     };
     Ok(Analysed {
         report,
@@ -229,20 +249,20 @@ pub fn run_on(args: &AnalyzeArgs, comm: &dyn Communicator) -> anyhow::Result<boo
     // sparse layout).
     problem.check_memory("analyze", crate::memory::Work::Model)?;
     let bar = super::progress(args.quiet, 3, "analyze");
+    bar.set_message("reading the design");
+    let design = match &args.design {
+        None => None,
+        Some(p) => Some(read_design_of(p, &problem)?),
+    };
+    bar.set_position(1);
     bar.set_message("building the model (supports, loads, element stiffness)");
-    let model = problem.model()?;
+    // Without a design, every cell of the model (the domain's) is solid; with one, the model
+    // holds its cells only.
+    let model = model_for(&problem, design.as_ref())?;
     problem.check_model_memory("analyze", &model, crate::memory::Work::Analyze)?;
     if comm.size() > 1 && !distributes(comm, &model, &model.options) {
         return Ok(false);
     }
-    bar.set_position(1);
-    bar.set_message("reading the design");
-    // Without a design, every cell of the model is solid (the domain's cells: the model was
-    // built on them, so they are not voxelised again).
-    let design = match &args.design {
-        None => None,
-        Some(p) => Some(read_design(p, &model)?),
-    };
     bar.set_position(2);
     bar.set_message(format!(
         "solving {} cells, {} load case(s)",

@@ -133,6 +133,9 @@ pub struct Model {
     pub options: SolverOptions,
     /// Warnings found while building (the solve adds design-dependent ones).
     pub warnings: Vec<String>,
+    /// Error-level findings of the build, with which the results do not describe the part: a
+    /// piece of a design, left out of the model, that carries load ([`Model::on_design_cells`]).
+    pub errors: Vec<String>,
     pub(crate) mg_symbolic: SymbolicCache,
     pub(crate) direct_symbolic: SymbolicCache,
 }
@@ -161,6 +164,155 @@ impl Model {
         options: SolverOptions,
         active: Option<&[bool]>,
     ) -> Result<Model> {
+        let on = Cells {
+            grid,
+            material,
+            supports,
+            loads,
+            options,
+        };
+        Ok(on.build(active, Pieces::Supported)?.0)
+    }
+
+    /// The model of a design (`analyze --design`): [`Model::on_cells`] on the design's cells
+    /// (`design`, one flag per grid cell, already within the domain's), with nothing hidden by
+    /// the pieces it leaves out.
+    ///
+    /// [`Model::on_cells`] leaves out the pieces that no face joins to a support. The solve
+    /// would no longer see those among them that no node joins to one (its islands,
+    /// [`crate::fea::islands`]), so where a piece is left out the islands are found first on
+    /// the model with every piece in, as the solve finds them on a box model: an island that
+    /// carries no load is a warning, one that carries load (a force on its nodes, or its weight
+    /// under gravity) an error in [`Model::errors`]. Where a load acts on left-out pieces alone
+    /// the model cannot hold it, and the error is [`Error::Numerical`] with those islands.
+    ///
+    /// A force acts on its region's nodes in the model, the design's: where the region holds
+    /// nodes of the `domain`'s cells (`None`: the box) that touch no cell of the design, a
+    /// warning says how many (a model of the domain's cells would put their share of the force
+    /// on the ersatz material).
+    pub fn on_design_cells(
+        grid: GridSpec,
+        material: Material,
+        supports: &[Support],
+        loads: &[Load],
+        options: SolverOptions,
+        design: &[bool],
+        domain: Option<&[bool]>,
+    ) -> Result<Model> {
+        let on = Cells {
+            grid,
+            material,
+            supports,
+            loads,
+            options,
+        };
+        let mut model = on.design_model(design)?;
+        let lat = model.lattice;
+        let on_design = active_nodes(&lat, design);
+        let on_domain = domain.map(|d| active_nodes(&lat, d));
+        let on_model = model.active.as_ref().map(|a| active_nodes(&lat, a));
+        for l in loads
+            .iter()
+            .filter(|l| matches!(l.kind, LoadKind::Force(_)))
+        {
+            let Ok(nodes) = l.region.select(&grid, &lat) else {
+                continue;
+            };
+            let (mut all, mut designed, mut held) = (0, 0, 0);
+            for n in nodes {
+                if on_domain.as_ref().is_none_or(|m| m[n]) {
+                    all += 1;
+                    designed += on_design[n] as usize;
+                    held += on_model.as_ref().is_none_or(|m| m[n]) as usize;
+                }
+            }
+            if held < designed {
+                model.errors.push(format!(
+                    "load '{}' (case '{}'): {} of its {designed} nodes on the design lie on pieces \
+                     that no face joins to a support, left out of the model; the part cannot \
+                     carry that share of the force: join those pieces to the part by faces",
+                    l.name,
+                    l.case,
+                    designed - held
+                ));
+            }
+            if designed < all {
+                model.warnings.push(format!(
+                    "load '{}' (case '{}'): {} of the {all} nodes its region holds on the domain \
+                     touch no cell of the design; its force acts on the other {designed}, on the \
+                     part",
+                    l.name,
+                    l.case,
+                    all - designed
+                ));
+            }
+        }
+        Ok(model)
+    }
+}
+
+impl Cells<'_> {
+    /// [`Model::on_design_cells`] but its warning on the loads' nodes.
+    fn design_model(&self, design: &[bool]) -> Result<Model> {
+        let on = self;
+        // The usual model first; only a design with left-out pieces builds the whole one (one
+        // model at a time: each holds arrays of the box's size).
+        let kept = on.build(Some(design), Pieces::Supported);
+        if matches!(kept, Ok((_, 0))) {
+            return Ok(kept?.0);
+        }
+        let kept = kept.map(|(m, _)| m);
+        let kept_err = kept.as_ref().err().map(ToString::to_string);
+        drop(kept);
+        let whole = on.build(Some(design), Pieces::All)?.0;
+        let ones = vec![1.0; whole.lattice.num_elems()];
+        let (warnings, errors) = crate::fea::islands::islands(&whole, &ones);
+        drop(whole);
+        match on.build(Some(design), Pieces::Supported) {
+            Ok((mut m, _)) => {
+                m.warnings.extend(warnings);
+                m.errors.extend(errors);
+                Ok(m)
+            }
+            Err(e) if errors.is_empty() => Err(e),
+            Err(_) => Err(Error::Numerical(format!(
+                "{} ({}); connect the design's pieces to a support, or remove them",
+                errors.join("; "),
+                kept_err.unwrap_or_default()
+            ))),
+        }
+    }
+}
+
+/// Which pieces of the active cells a model holds.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Pieces {
+    /// Those that faces join to a support (a model that can be solved without ersatz material).
+    Supported,
+    /// Every one (for finding the islands of a design; its floating pieces make it singular).
+    All,
+}
+
+/// What a model is built from, but its cells.
+struct Cells<'a> {
+    grid: GridSpec,
+    material: Material,
+    supports: &'a [Support],
+    loads: &'a [Load],
+    options: SolverOptions,
+}
+
+impl Cells<'_> {
+    /// The model on the `active` cells (`None`: the box) holding `pieces` of them, and how many
+    /// active cells it left out.
+    fn build(&self, active: Option<&[bool]>, pieces: Pieces) -> Result<(Model, usize)> {
+        let Cells {
+            grid,
+            material,
+            supports,
+            loads,
+            options,
+        } = *self;
         material.validate()?;
         if !(options.tolerance.is_finite() && options.tolerance > 0.0) {
             return Err(Error::Invalid(format!(
@@ -193,8 +345,10 @@ impl Model {
         };
         // Only the pieces of the cells that are face-connected to a support are in the model
         // (a piece held by an edge or a corner turns about it: a mechanism).
+        let mut left_out = 0;
         let active = match active {
             None => None,
+            Some(a) if pieces == Pieces::All => Some(a),
             Some(a) => {
                 let node_active = active_nodes(&lattice, &a);
                 let mut supported = Vec::new();
@@ -207,9 +361,10 @@ impl Model {
                 }
                 let kept = crate::fea::mechanisms::supported_pieces(&lattice, &a, &supported);
                 let (dropped, pieces) = kept.dropped;
+                left_out = dropped;
                 if dropped > 0 {
                     warnings.push(format!(
-                        "{dropped} of the model's cells (the mesh domain's, or exploration's start set), \
+                        "{dropped} of the model's cells (the mesh domain's, a design's, or exploration's start set), \
                          in {pieces} piece(s) joined to the \
                          supported part by edges or corners only (no shared face), or not at all, \
                          are left out of the model: a voxel model carries no load through them"
@@ -392,7 +547,7 @@ impl Model {
         if cases.is_empty() {
             warnings.push("no loads: the displacement is zero".into());
         }
-        Ok(Model {
+        let model = Model {
             grid,
             lattice,
             material,
@@ -407,11 +562,15 @@ impl Model {
             cases,
             options,
             warnings,
+            errors: Vec::new(),
             mg_symbolic: SymbolicCache::default(),
             direct_symbolic: SymbolicCache::default(),
-        })
+        };
+        Ok((model, left_out))
     }
+}
 
+impl Model {
     /// Whether a multigrid solve with `opts` uses the sparse active grid ([`Layout`]).
     pub fn sparse(&self, opts: &SolverOptions) -> bool {
         match opts.layout {

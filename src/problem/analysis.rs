@@ -244,6 +244,54 @@ impl Problem {
         .map_err(|e| self.err(e))
     }
 
+    /// The model for analysing `design` (`analyze --design`): only its cells within the
+    /// domain's are in the system, so a part's analysis costs its own cells, not its box's.
+    ///
+    /// Supports and loads select among the design's nodes, as on exploration's start set
+    /// ([`Problem::model_on`]); the pieces that no face joins to a support are left out, and
+    /// the islands among them are reported as the solve reports them, a loaded one as an error
+    /// ([`Model::on_design_cells`]). The compliance differs from that of the design on the
+    /// domain's model by the void stiffness only (`tests/analyze_cells.rs`).
+    pub fn model_of_design(&self, design: &Occupancy) -> Result<Model> {
+        let grid = self.grid()?;
+        if design.spec.dims != grid.dims {
+            return Err(self.err(format!(
+                "the design's grid {:?} is not the problem's {:?}; read it onto the problem's grid",
+                design.spec.dims, grid.dims
+            )));
+        }
+        let mut cells = design.cells.clone();
+        let domain = self.domain_design()?;
+        if let Some(domain) = &domain {
+            for (c, &d) in cells.iter_mut().zip(&domain.cells) {
+                *c &= d;
+            }
+        }
+        if !cells.iter().any(|&c| c) {
+            return Err(self.err(
+                "the design has no solid cell inside the domain: nothing to analyse; check that \
+                 the design file is of this problem",
+            ));
+        }
+        let material = self.material()?;
+        let options = self.solver_options()?;
+        let supports = self.supports()?;
+        let loads = self.loads()?;
+        Model::on_design_cells(
+            grid,
+            material,
+            &supports,
+            &loads,
+            options,
+            &cells,
+            domain.as_ref().map(|d| d.cells.as_slice()),
+        )
+        .map_err(|e| match e {
+            Error::Numerical(m) => Error::Numerical(format!("{}: {m}", self.path.display())),
+            e => self.err(e),
+        })
+    }
+
     /// The design the problem describes before any pruning: the domain's cells (centre inside)
     /// for a mesh domain, `None` (every cell solid) for a box.
     pub fn domain_design(&self) -> Result<Option<Occupancy>> {
