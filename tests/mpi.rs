@@ -604,7 +604,7 @@ fn vti_arrays(path: &Path) -> Vec<(String, Vec<f64>)> {
 /// to 1e-10, every number to 1e-9) and analysis.vti's arrays agree to 1e-9 of their largest
 /// value (the design exactly); the solve is distributed (the -v log's traffic line, on rank 0
 /// only) and no rank-0-alone warning is given.
-fn analyze_agrees_on_1_to_4_ranks(dir: &Path, problem: &str) {
+fn analyze_agrees_on_1_to_4_ranks(dir: &Path, problem: &str, extra: &[&str]) {
     let serial = dir.join("serial");
     let out = Command::new(EXE)
         .args([
@@ -614,6 +614,7 @@ fn analyze_agrees_on_1_to_4_ranks(dir: &Path, problem: &str) {
             serial.to_str().unwrap(),
             "--quiet",
         ])
+        .args(extra)
         .env("RAYON_NUM_THREADS", "1")
         .output()
         .unwrap();
@@ -627,10 +628,9 @@ fn analyze_agrees_on_1_to_4_ranks(dir: &Path, problem: &str) {
     assert!(json["levels"].as_u64().unwrap() >= 2, "{json}");
     for np in 1..=4 {
         let ranks = dir.join(format!("np{np}"));
-        let out = output(mpirun(
-            np,
-            &["analyze", problem, "--out", ranks.to_str().unwrap(), "-v"],
-        ));
+        let mut args = vec!["analyze", problem, "--out", ranks.to_str().unwrap(), "-v"];
+        args.extend(extra);
+        let out = output(mpirun(np, &args));
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(out.status.success(), "{np} ranks: {err}");
         assert!(!err.contains("not distributed yet"), "{err}");
@@ -695,7 +695,22 @@ tolerance = 1e-12
 max_coarse_dofs = 1000
 "#,
     );
-    analyze_agrees_on_1_to_4_ranks(d.path(), &p);
+    analyze_agrees_on_1_to_4_ranks(d.path(), &p, &[]);
+    // A design on it, a slot through z cut out (x 10..20, y 6..13): its model is its own cells.
+    let spec = feasible::geom::GridSpec::new(glam::DVec3::ZERO, 1.0, [31, 19, 7]).unwrap();
+    let cells = (0..spec.len())
+        .map(|e| {
+            let [i, j, _] = spec.coords(e);
+            !((10..20).contains(&i) && (6..13).contains(&j))
+        })
+        .collect();
+    let design = d.path().join("slot.grid");
+    feasible::geom::Occupancy { spec, cells }
+        .write_grid(None, &design)
+        .unwrap();
+    let with = d.path().join("design");
+    std::fs::create_dir_all(&with).unwrap();
+    analyze_agrees_on_1_to_4_ranks(&with, &p, &["--design", design.to_str().unwrap()]);
 }
 
 /// The latch mesh as the domain (an active set inside its box, on the sparse layout by
@@ -725,7 +740,7 @@ tolerance = 1e-12
 "#
         ),
     );
-    analyze_agrees_on_1_to_4_ranks(d.path(), &p);
+    analyze_agrees_on_1_to_4_ranks(d.path(), &p, &[]);
 }
 
 /// The body of [`halos_and_the_distributed_solver_run_over_mpi_on_3_ranks`] on each rank: the

@@ -79,12 +79,14 @@ fn a_free_block_under_gravity_is_an_error_level_island_that_names_half_the_load(
         &["blocks.toml", "island of 16 elements", "error-level"],
     );
     // The blocks are equal, so the free one carries half the weight (an independent count:
-    // 16 of the 32 solid elements, the ersatz void weighing 1e-6 as much).
+    // 16 of the 32 solid elements; the design's model holds no void). The free block is left
+    // out of the model (a warning), but not as an island that carries no load.
     assert!(
         err.contains("carries 50.0% of the load of case 'default'"),
         "{err}"
     );
-    assert!(!err.contains("carries no load"), "{err}");
+    assert!(err.contains("16 of the model's cells"), "{err}");
+    assert!(!err.contains("; it carries no load"), "{err}");
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("analysis.json")).unwrap()).unwrap();
     let errors = report["errors"].as_array().unwrap();
