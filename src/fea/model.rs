@@ -257,13 +257,11 @@ impl Cells<'_> {
         let on = self;
         // The usual model first; only a design with left-out pieces builds the whole one (one
         // model at a time: each holds arrays of the box's size).
-        let kept = on.build(Some(design), Pieces::Supported);
-        if matches!(kept, Ok((_, 0))) {
-            return Ok(kept?.0);
-        }
-        let kept = kept.map(|(m, _)| m);
-        let kept_err = kept.as_ref().err().map(ToString::to_string);
-        drop(kept);
+        let kept_err = match on.build(Some(design), Pieces::Supported) {
+            Ok((m, 0)) => return Ok(m),
+            Ok(_) => None,
+            Err(e) => Some(e.to_string()),
+        };
         let whole = on.build(Some(design), Pieces::All)?.0;
         let ones = vec![1.0; whole.lattice.num_elems()];
         let (warnings, errors) = crate::fea::islands::islands(&whole, &ones);
