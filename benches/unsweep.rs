@@ -125,6 +125,7 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
     println!("| method | seconds | volume | error vs V∞ | exits / interior samples |");
     println!("|---|---|---|---|---|");
     let mut center_s = f64::NAN;
+    let mut center_cells: Vec<bool> = Vec::new();
     let mut cpu_s = [0.0; 2];
     for mode in [Mode::Center, Mode::Inner] {
         let t = Instant::now();
@@ -133,6 +134,32 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
         let got = c.classify_volumes(&spec, mode, &cells.cells).unwrap();
         let s = t.elapsed().as_secs_f64();
         cpu_s[usize::from(mode == Mode::Inner)] = common::cpu_seconds() - cpu;
+        if mode == Mode::Center {
+            center_cells = got.cells.clone();
+        } else if std::env::args().any(|a| a == "bound") {
+            // `bound`: the best any whole-cell certificate could keep, as an upper bound: the
+            // kept cells plus the centre cells not kept whose 27 lattice points (corners, edge
+            // and face midpoints, centre; 1e-6 of a cell inside) all pass the exact test.
+            use rayon::prelude::*;
+            let d = (0.5 - 1e-6) * spec.spacing;
+            let passing = (0..spec.len())
+                .into_par_iter()
+                .filter(|&i| center_cells[i] && !got.cells[i])
+                .filter(|&i| {
+                    let c0 = spec.center_of(i);
+                    (0..27).all(|k| {
+                        let t = |j: usize| (((k / 3usize.pow(j as u32)) % 3) as f64 - 1.0) * d;
+                        c.admits(c0 + DVec3::new(t(0), t(1), t(2)), 0.0)
+                    })
+                })
+                .count();
+            let kept = got.cells.iter().filter(|&&k| k).count();
+            let bound = (kept + passing) as f64 * spec.cell_volume();
+            println!(
+                "whole cells: {kept} kept; {passing} more pass all 27 lattice points: no whole-cell set can keep more than {bound:.4} ({:+.3}% of V∞)",
+                100.0 * (bound - v_inf) / v_inf
+            );
+        }
         let occ = feasible::geom::Occupancy {
             spec,
             cells: got.cells,
@@ -200,11 +227,16 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
                 cert + und
             );
             println!(
-                "polar unsweep ({}): {} triangle clips",
+                "polar unsweep ({}): cells to 1/{} of their edge, {} to 1/{} by the adaptive passes; {} box tests in the first pass, budget {}, spent {}",
                 c.test_used(Mode::Inner, &spec)
                     .map(|t| t.0)
                     .unwrap_or_default(),
-                r.first_pass_tests
+                1 << r.base_levels,
+                r.cells_refined,
+                1 << r.depth_reached,
+                r.first_pass_tests,
+                r.budget_tests,
+                r.spent_tests
             );
         } else if let (Some(cert), Some(und)) = (got.certified_volume, got.undecided_volume) {
             let r = got.refinement.unwrap_or_default();
@@ -512,7 +544,7 @@ fn levels(quick: bool) {
         let s = t.elapsed().as_secs_f64();
         let whole = got.cells.iter().filter(|&&k| k).count() as f64 * spec.cell_volume();
         println!(
-            "| {split} × {split_w} | {s:.2} | {:.1} | {:.7} | {:+.2}% | {:.7} / {:+.2}% ({} clips) |",
+            "| {split} × {split_w} | {s:.2} | {:.1} | {:.7} | {:+.2}% | {:.7} / {:+.2}% ({} box tests) |",
             s / tc,
             got.certified_volume,
             100.0 * (got.certified_volume - v_inf) / v_inf,

@@ -1131,6 +1131,50 @@ impl<'a> PolarUnsweep<'a> {
             })
     }
 
+    /// How much of the world box of centre `c` and half-extents `h` the sectors of `region`
+    /// hold: the box if [`PolarUnsweep::box_inside`] holds it, else (while `levels` > 0) each of
+    /// its 8 halves by this, one level fewer. Every box counted as held lies in the sectors, so
+    /// a [`Held::fraction`] of 1 certifies the whole box. A leaf left undecided whose centre no
+    /// sector of `fine` may hold ([`PolarUnsweep::may_hold`]; `fine` is `region` or a region
+    /// whose sectors hold `region`'s) marks the box [`Held::hopeless`]: no box containing that
+    /// point is held by either at any depth.
+    pub fn box_held(
+        &self,
+        region: &PolarRegion,
+        fine: &PolarRegion,
+        c: DVec3,
+        h: DVec3,
+        levels: u32,
+    ) -> Held {
+        let mut held = Held {
+            fraction: 0.0,
+            tests: 1,
+            undecided: 0,
+            hopeless: false,
+        };
+        if self.box_inside(region, c, h) {
+            held.fraction = 1.0;
+        } else if levels == 0 {
+            held.undecided = 1;
+            held.hopeless = !self.may_hold(fine, c);
+        } else {
+            let q = 0.5 * h;
+            for k in 0..8 {
+                let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
+                let cc = c + DVec3::new(s(1) * q.x, s(2) * q.y, s(4) * q.z);
+                let e = self.box_held(region, fine, cc, q, levels - 1);
+                held.fraction += 0.125 * e.fraction;
+                held.tests += e.tests;
+                held.undecided += e.undecided;
+                held.hopeless |= e.hopeless;
+                if held.hopeless {
+                    break; // the box cannot be held whole: the rest is not worth testing
+                }
+            }
+        }
+        held
+    }
+
     /// Whether every point of the world box of centre `c` and half-extents `h` lies in
     /// `region`'s sectors (or their closure: the planes between slabs, limits of points of both,
     /// are in U, a closed set). Conservative: the box is taken as its ball in the plane (radius
@@ -1285,6 +1329,19 @@ impl<'a> PolarUnsweep<'a> {
                 && (s.len >= TAU || (t - s.t0).rem_euclid(TAU) <= s.len)
         })
     }
+}
+
+/// What [`PolarUnsweep::box_held`] proved of a box split down to sub-boxes.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Held {
+    /// The fraction of the box's volume held by the sectors (1: all of it).
+    pub fraction: f64,
+    /// Boxes tested ([`PolarUnsweep::box_inside`] calls).
+    pub tests: u64,
+    /// Sub-boxes left undecided at the last level.
+    pub undecided: u64,
+    /// Whether a point of the box is proved to lie in no sector: it can never be held whole.
+    pub hopeless: bool,
 }
 
 /// One band × slab (or a quarter of one): radii [r0, r1], the open slab (w0, w1), and the
@@ -2306,6 +2363,54 @@ mod tests {
                 .collect();
             assert!(escapes(&wide, &mut rng) > 100, "group {g}");
         }
+    }
+
+    #[test]
+    fn the_held_fraction_is_whole_exactly_where_the_plain_split_holds_and_hopeless_is_never_held() {
+        // The bracket's oblique turn, boxes of 1 to 2 units around random points of its box: the
+        // walk that counts what is held (and stops at a hopeless leaf) calls a box held whole
+        // exactly where the short-circuit split does, at 0 to 2 levels; its fraction is that of
+        // the held leaves; and a box it finds hopeless is not held by the fine region even 2
+        // levels deeper.
+        let e = solid("bracket.obj");
+        let tol = 1e-9 * e.bounds().size().max_element();
+        let m = &motions(&e)[0];
+        let p = PolarUnsweep::new(&e, m, tol).expect("a rotation");
+        let fine = p.region(0.1, 0.1);
+        let medium = fine.grouped(3);
+        let b = e.bounds();
+        let mut rng = Rng(7);
+        let (mut whole, mut part, mut hopeless) = (0, 0, 0);
+        for _ in 0..600 {
+            let c = b.min + (b.max - b.min) * DVec3::new(rng.unit(), rng.unit(), rng.unit());
+            let h = DVec3::splat(0.5 + 0.5 * rng.unit());
+            for levels in 0..=2 {
+                let held = p.box_held(&medium, &fine, c, h, levels);
+                let plain = p.box_inside_split(&medium, c, h, levels);
+                assert_eq!(held.fraction >= 1.0, plain, "{c} {h} {levels}: {held:?}");
+                assert!(held.tests >= 1 && (0.0..=1.0).contains(&held.fraction));
+                if held.hopeless {
+                    hopeless += 1;
+                    assert!(held.fraction < 1.0);
+                    assert!(
+                        !p.box_inside_split(&fine, c, h, levels + 2),
+                        "{c} {h} {levels}"
+                    );
+                } else if held.fraction >= 1.0 {
+                    whole += 1;
+                } else {
+                    part += 1;
+                    // Not hopeless: the leaves were all walked, held or undecided.
+                    let leaves = 8f64.powi(levels as i32);
+                    let undecided = held.undecided as f64 / leaves;
+                    assert!((held.fraction + undecided - 1.0).abs() < 1e-12, "{held:?}");
+                }
+            }
+        }
+        assert!(
+            whole > 50 && part > 50 && hopeless > 50,
+            "{whole} {part} {hopeless}"
+        );
     }
 
     #[test]

@@ -30,7 +30,11 @@
 //! ones; then groups of a whole cell); blocks of [`POLAR_BLOCK`]³ cells the whole-cell groups
 //! hold are kept, then each selected cell whose centre a group sector may hold is kept when the
 //! groups hold it ([`PolarUnsweep::box_inside`]) or, [`POLAR_CELL_SPLIT`] levels down, all its
-//! eighths. The certified volume is that of the sectors lying in selected cells (a
+//! eighths ([`PolarUnsweep::box_held`]; a cell with a corner or an undecided leaf's centre in
+//! no fine sector is hopeless and dropped). The adaptive passes then split the cells left partly
+//! undecided deeper against the fine region, level by level down to [`POLAR_MAX_CELL_SPLIT`],
+//! the least undecided first, while the box tests fit the budget ([`POLAR_REFINE_BUDGET`] times
+//! the first pass's). The certified volume is that of the sectors lying in selected cells (a
 //! summed-volume table of the mask; every sector when the box holding them all lies in selected
 //! cells), or the kept cells' if larger: both are sets proved inside U. The outside volume is
 //! the mask's less the lattice's points not proved outside by a free outside interval. Measured
@@ -62,7 +66,7 @@
 //! (`planar_sweep`'s tests compare them); on the rocker arm this takes the inner time from 55.7 s
 //! to 22.9 s at 256 voxels.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
 use glam::{DAffine3, DVec3};
 use rayon::prelude::*;
@@ -71,7 +75,7 @@ use crate::geom::motion::Motion;
 use crate::geom::planar_motion::PlanarMotion;
 use crate::geom::planar_sweep::{Near, SlabSweep, Sweep as SlabVerdict};
 use crate::geom::pmc::MeshSolid;
-use crate::geom::polar_unsweep::{PolarTurn, PolarUnsweep};
+use crate::geom::polar_unsweep::{Held, PolarRegion, PolarTurn, PolarUnsweep};
 use crate::geom::trajectory::{ball_sweep_clear, has_exact_test, trajectory_meets_surface};
 use crate::geom::{GridSpec, Solid};
 use crate::prune::ball_cover::{BallCover, Cover, Samples};
@@ -112,6 +116,17 @@ pub const POLAR_GROUP: usize = 3;
 /// all its eighths are held (tighter footprints), down to this depth.
 pub const POLAR_CELL_SPLIT: u32 = 2;
 
+/// The polar unsweep's adaptive budget, as a multiple of the box tests of its first pass
+/// ([`Certifier::standard`]). Measured on the oblique bracket at voxel 0.25 (`FEASIBLE_POLAR_DEBUG=1
+/// cargo bench --bench unsweep -- oblique`, budgets in one sitting): the first pass keeps 260,824
+/// whole cells; 0.1 keeps 2,744 more in 0.07 s, 0.25 5,086 more in 0.21 s, 0.5 6,670 in 0.28 s,
+/// 1.0 7,426 in 0.45 s (the whole inner classification takes about 2.6 s).
+pub const POLAR_REFINE_BUDGET: f64 = 0.25;
+
+/// The deepest level the polar unsweep's adaptive passes take a cell to (1/16 of its edge),
+/// where [`POLAR_CELL_SPLIT`] levels do not hold it whole ([`Certifier::with_budget`]'s budget).
+pub const POLAR_MAX_CELL_SPLIT: u32 = 4;
+
 /// Cells along each axis of the blocks the coarse polar region is asked to hold whole before
 /// their cells are tested one by one.
 pub const POLAR_BLOCK: usize = 4;
@@ -147,18 +162,18 @@ pub struct Certified {
 pub struct Refinement {
     /// Sub-cell levels of the first pass.
     pub base_levels: u32,
-    /// The deepest level any cell reached (the polar unsweep: [`POLAR_CELL_SPLIT`] where a
-    /// cell was tried by its eighths, 0 where every cell was decided whole).
+    /// The deepest level any cell reached (the polar unsweep: at least [`POLAR_CELL_SPLIT`]
+    /// where a cell was tried by its eighths, 0 where every cell was decided whole).
     pub depth_reached: u32,
     /// Sub-box tests of the first pass (lattice samples where distance balls decide boundary
-    /// cells).
+    /// cells; the polar unsweep: box tests against its sectors).
     pub first_pass_tests: u64,
     /// Sub-box tests the adaptive passes may spend (estimated before each level).
     pub budget_tests: u64,
     /// Sub-box tests the adaptive passes spent.
     pub spent_tests: u64,
-    /// Boundary cells refined past `base_levels` (the polar unsweep: cells tried by their
-    /// eighths, which the whole-cell sectors do not hold).
+    /// Boundary cells refined past `base_levels` (the polar unsweep: cells its adaptive passes
+    /// split deeper than [`POLAR_CELL_SPLIT`]).
     pub cells_refined: usize,
     /// Where the polar unsweep certified the volume ([`crate::geom::polar_unsweep`]): bands and
     /// slabs per cell edge (0 where it was not used).
@@ -290,11 +305,12 @@ impl<'a> Certifier<'a> {
 
     /// The classifier with the standard depth and budget of the method that decides boundary
     /// cells: [`BALL_LEVELS`] and [`BALL_REFINE_BUDGET`] where distance balls do,
-    /// [`SUBCELL_LEVELS`] and [`REFINE_BUDGET`] where sub-box tests do.
+    /// [`SUBCELL_LEVELS`] and [`REFINE_BUDGET`] where sub-box tests do, [`POLAR_REFINE_BUDGET`]
+    /// where the polar unsweep does.
     pub fn standard(envelope: &'a MeshSolid, motion: &'a Motion) -> Self {
         let c = Self::new(envelope, motion, SUBCELL_LEVELS).with_polar(POLAR_SPLIT);
         if c.polar.is_some() {
-            c.with_budget(REFINE_BUDGET)
+            c.with_budget(POLAR_REFINE_BUDGET)
         } else if c.balls.is_some() {
             Self {
                 levels: BALL_LEVELS,
@@ -499,9 +515,12 @@ impl<'a> Certifier<'a> {
                 p.box_inside(&coarse, c, h)
             })
             .collect();
-        // Cells tried by their eighths (the coarse sectors do not hold them whole).
-        let split = AtomicUsize::new(0);
-        let cells: Vec<bool> = mask
+        // Cells tried by their eighths (the coarse sectors do not hold them whole), down to
+        // POLAR_CELL_SPLIT levels; those neither kept nor hopeless go to the adaptive passes.
+        let tests = AtomicU64::new(0);
+        let tried = AtomicUsize::new(0);
+        let open = std::sync::Mutex::new(Vec::new());
+        let mut cells: Vec<bool> = mask
             .par_iter()
             .enumerate()
             .with_min_len(256)
@@ -517,14 +536,38 @@ impl<'a> Certifier<'a> {
                     // necessary condition: every coarse sector lies in medium ones, and
                     // box_inside looks at the centre's band × slab).
                     let (c, h) = Self::cell_box(spec, false, [i, j, k], [i + 1, j + 1, k + 1]);
-                    p.may_hold(&medium, c)
-                        && (p.box_inside(&coarse, c, h) || {
-                            split.fetch_add(1, Ordering::Relaxed);
-                            p.box_inside_split(&medium, c, h, POLAR_CELL_SPLIT)
-                        })
+                    if !p.may_hold(&medium, c) {
+                        return false;
+                    }
+                    tests.fetch_add(1, Ordering::Relaxed);
+                    if p.box_inside(&coarse, c, h) {
+                        return true;
+                    }
+                    // Nor a cell with a corner in no fine sector: no box holding it is held.
+                    if !polar_corners_may_hold(p, &region, c, h) {
+                        return false;
+                    }
+                    tried.fetch_add(1, Ordering::Relaxed);
+                    let held = p.box_held(&medium, &region, c, h, POLAR_CELL_SPLIT);
+                    tests.fetch_add(held.tests, Ordering::Relaxed);
+                    if held.fraction >= 1.0 {
+                        return true;
+                    }
+                    if !held.hopeless {
+                        open.lock()
+                            .unwrap_or_else(|e| e.into_inner())
+                            .push((idx, held));
+                    }
+                    false
                 }
             })
             .collect();
+        let mut open = open.into_inner().unwrap_or_else(|e| e.into_inner());
+        open.sort_unstable_by_key(|&(idx, _)| idx);
+        let first = tests.into_inner();
+        let t_first = t.elapsed().as_secs_f64();
+        let kept_first = cells.par_iter().filter(|&&k| k).count();
+        let refinement = self.refine_polar(p, &region, spec, &mut open, &mut cells, first);
         let t_cells = t.elapsed().as_secs_f64();
         let v = spec.cell_volume();
         let kept = cells.par_iter().filter(|&&k| k).count() as f64 * v;
@@ -545,11 +588,14 @@ impl<'a> Certifier<'a> {
         if std::env::var_os("FEASIBLE_POLAR_DEBUG").is_some() {
             let per_block = POLAR_BLOCK.pow(3) as f64;
             eprintln!(
-                "polar cells: {} blocks, {} held whole ({:.0} cells at most), {} kept",
+                "polar cells: {} blocks, {} held whole ({:.0} cells at most), {kept_first} kept by the first pass in {:.2} s ({} tried by their eighths), {} after the adaptive passes in {:.2} s ({refinement:?})",
                 block_in.len(),
                 block_in.iter().filter(|&&b| b).count(),
                 block_in.iter().filter(|&&b| b).count() as f64 * per_block,
-                cells.iter().filter(|&&k| k).count()
+                t_first - t_coarse,
+                tried.load(Ordering::Relaxed),
+                cells.iter().filter(|&&k| k).count(),
+                t_cells - t_first,
             );
             eprintln!(
                 "polar: region {t_region:.2} s ({} bands x {} slabs, {} clips, {} band clips, {} side tests, {} sectors), coarse {:.2} s, cells {:.2} s, total {:.2} s; all selected: {all_selected}",
@@ -566,7 +612,6 @@ impl<'a> Certifier<'a> {
         }
         let certified = kept.max(in_mask);
         let outside = region.outside_of(total);
-        let refined = split.into_inner();
         Certified {
             cells,
             certified_volume: certified,
@@ -574,13 +619,81 @@ impl<'a> Certifier<'a> {
             undecided_volume: (total - certified - outside).max(0.0),
             test: "swept_slab_polar",
             refinement: Refinement {
-                first_pass_tests: region.clips,
-                polar_split: self.polar_split,
-                cells_refined: refined,
-                depth_reached: if refined > 0 { POLAR_CELL_SPLIT } else { 0 },
-                ..Refinement::default()
+                depth_reached: if tried.into_inner() > 0 {
+                    refinement.depth_reached
+                } else {
+                    0
+                },
+                ..refinement
             },
         }
+    }
+
+    /// The adaptive passes of the polar unsweep over the cells `open` that the first pass tried
+    /// down to [`POLAR_CELL_SPLIT`] levels and neither kept nor found hopeless (a point of them
+    /// in no fine sector): each level down to [`POLAR_MAX_CELL_SPLIT`], those with the least
+    /// volume still undecided first (a cell is kept only when none of it is left, so these are
+    /// the ones a deeper split can finish), split again from the cell down against the fine
+    /// region `fine` (whose sectors hold the grouped ones', so a deeper split holds all that the
+    /// shallower one did) while the estimated tests fit the budget, [`Certifier::with_budget`]
+    /// times the first pass's `first` box tests. A cell's estimate is its last cost plus 8 tests
+    /// for each sub-box left undecided; the order and the choice depend on earlier passes only,
+    /// so the result does not depend on thread timing. The certified volume is the fine
+    /// sectors' either way: the passes decide which cells are kept whole.
+    fn refine_polar(
+        &self,
+        p: &PolarUnsweep,
+        fine: &PolarRegion,
+        spec: &GridSpec,
+        open: &mut Vec<(usize, Held)>,
+        cells: &mut [bool],
+        first: u64,
+    ) -> Refinement {
+        let mut r = Refinement {
+            base_levels: POLAR_CELL_SPLIT,
+            depth_reached: POLAR_CELL_SPLIT,
+            first_pass_tests: first,
+            budget_tests: (self.budget * first as f64) as u64,
+            polar_split: self.polar_split,
+            ..Refinement::default()
+        };
+        let mut refined = std::collections::HashSet::new();
+        for level in POLAR_CELL_SPLIT + 1..=POLAR_MAX_CELL_SPLIT {
+            open.sort_by(|(a, ha), (b, hb)| hb.fraction.total_cmp(&ha.fraction).then(a.cmp(b)));
+            let mut take = 0;
+            let mut est = 0u64;
+            for (_, h) in open.iter() {
+                let e = h.tests + 8 * h.undecided;
+                if r.spent_tests + est + e > r.budget_tests {
+                    break;
+                }
+                est += e;
+                take += 1;
+            }
+            if take == 0 {
+                break;
+            }
+            let results: Vec<(usize, Held)> = open[..take]
+                .par_iter()
+                .map(|&(idx, _)| {
+                    let [i, j, k] = spec.coords(idx);
+                    let (c, h) = Self::cell_box(spec, false, [i, j, k], [i + 1, j + 1, k + 1]);
+                    (idx, p.box_held(fine, fine, c, h, level))
+                })
+                .collect();
+            for (slot, (idx, held)) in results.into_iter().enumerate() {
+                r.spent_tests += held.tests;
+                refined.insert(idx);
+                if held.fraction >= 1.0 {
+                    cells[idx] = true;
+                }
+                open[slot] = (idx, held);
+            }
+            open.retain(|(_, h)| h.fraction < 1.0 && !h.hopeless);
+            r.depth_reached = level;
+        }
+        r.cells_refined = refined.len();
+        r
     }
 
     /// The adaptive passes over the boundary cells `edge` of the first pass (see
@@ -977,6 +1090,17 @@ type Out<'o> = (
 );
 
 /// A ball cover's volumes and samples as a tally, and whether all of the cell is inside.
+/// Whether a sector of `region` may hold each corner of the box of centre `c` and half-extents
+/// `h` (taken 1e-6 of the box inside, off the faces between cells): a necessary condition of the
+/// box, or any split of it, being held by `region` or a region whose sectors lie in its.
+fn polar_corners_may_hold(p: &PolarUnsweep, region: &PolarRegion, c: DVec3, h: DVec3) -> bool {
+    let d = (1.0 - 1e-6) * h;
+    (0..8).all(|k| {
+        let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
+        p.may_hold(region, c + DVec3::new(s(1) * d.x, s(2) * d.y, s(4) * d.z))
+    })
+}
+
 fn tally_of(cv: Cover) -> (Tally, bool) {
     let t = Tally {
         inside: cv.inside,
@@ -1041,8 +1165,9 @@ mod tests {
     #[test]
     fn the_polar_refinement_reports_the_depth_its_cells_were_tried_at() {
         // The latch swung about z on a 3D grid: cells that the whole-cell sectors do not hold
-        // are tried by their eighths, POLAR_CELL_SPLIT levels down, and the report says so
-        // (with the polar split), not the octree's depth 0.
+        // are tried by their eighths, POLAR_CELL_SPLIT levels down (deeper where the adaptive
+        // passes take them), and the report says so (with the polar split), not the octree's
+        // depth 0.
         let (e, motion) = latch_swing();
         let b = e.bounds();
         let spec = GridSpec::covering(b.min, b.max, 1.0).expect("grid");
@@ -1050,9 +1175,93 @@ mod tests {
         let r = got.refinement;
         assert_eq!(got.test, "swept_slab_polar");
         assert_eq!(r.polar_split, POLAR_SPLIT);
-        assert!(r.cells_refined > 0, "{r:?}");
+        assert!(r.first_pass_tests > 0, "{r:?}");
         assert!(r.cells_refined < spec.len(), "{r:?}");
-        assert_eq!(r.depth_reached, POLAR_CELL_SPLIT, "{r:?}");
+        assert!(r.depth_reached >= POLAR_CELL_SPLIT, "{r:?}");
+        assert!(r.depth_reached <= POLAR_MAX_CELL_SPLIT, "{r:?}");
+    }
+
+    #[test]
+    fn the_polar_adaptive_passes_keep_more_whole_cells_within_their_budget_and_each_stays_inside() {
+        // The bracket swung 25° about an oblique axis through its centre, voxel 1: the cells
+        // that two levels of eighths leave partly undecided are split deeper, least undecided
+        // first, within the budget. The kept cells are a superset of those without the passes
+        // (budget 0), more of them, and every point sampled in the added ones (corners and edge
+        // midpoints 1e-6 of a cell inside, the centre, random interior points) stays inside
+        // along the exact arc.
+        use crate::geom::trajectory::trajectory_meets_surface;
+        let m = crate::geom::load_mesh(concat!(env!("CARGO_MANIFEST_DIR"), "/data/bracket.obj"))
+            .expect("bracket");
+        let e = MeshSolid::new(&m, PmcMethod::Auto).expect("closed");
+        let b = e.bounds();
+        let axis = DVec3::new(0.35, -0.45, 0.82);
+        let motion = Motion::rotation_deg(axis, 0.5 * (b.min + b.max), 0.0, 25.0).expect("motion");
+        let spec = GridSpec::covering(b.min, b.max, 1.0).expect("grid");
+        let mask = vec![true; spec.len()];
+        let got = Certifier::standard(&e, &motion).classify(&spec, &mask);
+        let base = Certifier::standard(&e, &motion)
+            .with_budget(0.0)
+            .classify(&spec, &mask);
+        let (r, r0) = (got.refinement, base.refinement);
+        assert_eq!(got.test, "swept_slab_polar");
+        assert_eq!(r.base_levels, POLAR_CELL_SPLIT);
+        assert_eq!(r.first_pass_tests, r0.first_pass_tests);
+        assert_eq!(
+            r.budget_tests,
+            (POLAR_REFINE_BUDGET * r.first_pass_tests as f64) as u64
+        );
+        assert!(
+            r.spent_tests > 0 && r.spent_tests <= r.budget_tests,
+            "{r:?}"
+        );
+        assert!(r.depth_reached > POLAR_CELL_SPLIT, "{r:?}");
+        assert!(r.depth_reached <= POLAR_MAX_CELL_SPLIT, "{r:?}");
+        assert!(r.cells_refined > 0, "{r:?}");
+        assert_eq!(
+            (r0.depth_reached, r0.cells_refined, r0.spent_tests),
+            (2, 0, 0)
+        );
+        assert!((0..spec.len()).all(|i| !base.cells[i] || got.cells[i]));
+        let added: Vec<usize> = (0..spec.len())
+            .filter(|&i| got.cells[i] && !base.cells[i])
+            .collect();
+        assert!(!added.is_empty() && added.len() <= r.cells_refined, "{r:?}");
+        let mut seed = 11u64;
+        let mut unit = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let d = 0.5 - 1e-6;
+        let mut bad = 0;
+        for &i in &added {
+            let c = spec.center_of(i);
+            let mut pts = vec![c];
+            for x in [-d, 0.0, d] {
+                for y in [-d, 0.0, d] {
+                    for z in [-d, 0.0, d] {
+                        // Corners and edge midpoints (two or three coordinates at ± d).
+                        let ends = [x, y, z].iter().filter(|&&t| t != 0.0).count();
+                        if ends >= 2 {
+                            pts.push(c + DVec3::new(x, y, z) * spec.spacing);
+                        }
+                    }
+                }
+            }
+            for _ in 0..8 {
+                pts.push(c + DVec3::new(unit(), unit(), unit()) * spec.spacing);
+            }
+            bad += pts
+                .iter()
+                .filter(|&&x| {
+                    !e.contains(motion.pose(0.0).transform_point3(x))
+                        || trajectory_meets_surface(&e, &motion, x)
+                })
+                .count();
+        }
+        assert_eq!(bad, 0, "of {} added cells", added.len());
+        assert!(got.certified_volume >= base.certified_volume);
     }
 
     #[test]
