@@ -1262,6 +1262,34 @@ mod tests {
         }
         assert_eq!(bad, 0, "of {} added cells", added.len());
         assert!(got.certified_volume >= base.certified_volume);
+        // The wrong rule, keeping the cells not kept that two levels of eighths hold at least
+        // half of, is caught by the same samples.
+        let p = PolarUnsweep::new(&e, &motion, 1e-9 * b.size().max_element()).expect("turn");
+        let fine = p.region(spec.spacing / 18.0, spec.spacing / 18.0);
+        let medium = fine.grouped(POLAR_GROUP);
+        let caught = (0..spec.len())
+            .filter(|&i| !got.cells[i])
+            .filter(|&i| {
+                let [x, y, z] = spec.coords(i);
+                let (c, h) = Certifier::cell_box(&spec, false, [x, y, z], [x + 1, y + 1, z + 1]);
+                p.box_held(&medium, &medium, c, h, POLAR_CELL_SPLIT)
+                    .fraction
+                    >= 0.5
+            })
+            .filter(|&i| {
+                let c = spec.center_of(i);
+                [-d, d].iter().any(|&x| {
+                    [-d, d].iter().any(|&y| {
+                        [-d, d].iter().any(|&z| {
+                            let q = c + DVec3::new(x, y, z) * spec.spacing;
+                            !e.contains(motion.pose(0.0).transform_point3(q))
+                                || trajectory_meets_surface(&e, &motion, q)
+                        })
+                    })
+                })
+            })
+            .count();
+        assert!(caught > 0, "the samples never catch a half-held cell");
     }
 
     #[test]
