@@ -1175,38 +1175,27 @@ impl<'a> PolarUnsweep<'a> {
         held
     }
 
-    /// Whether every point of the world box of centre `c` and half-extents `h` lies in
-    /// `region`'s sectors (or their closure: the planes between slabs, limits of points of both,
-    /// are in U, a closed set). Conservative: the box is taken as its ball in the plane (radius
-    /// |h|) and its w range; for every band and slab these meet, one sector must hold the box's
-    /// angles.
-    pub fn box_inside(&self, region: &PolarRegion, c: DVec3, h: DVec3) -> bool {
-        if region.bands == 0 {
-            return false;
-        }
+    /// [`PolarUnsweep::box_inside`] with the box taken as its ball in the plane (radius |h|)
+    /// and its w range: looser than its corners' hull (every band and angle the hull meets, the
+    /// ball does), but cheaper, so tried first.
+    fn ball_holds(&self, region: &PolarRegion, c: DVec3, h: DVec3) -> bool {
         let l = self.local(c);
         let m = self.rest_rot;
         let hw = (0..3).map(|j| m.row(2)[j].abs() * h[j]).sum::<f64>();
         let r = h.length() + self.eps;
         let rho_c = l.truncate().length();
         let (w_lo, w_hi) = (l.z - hw - self.eps, l.z + hw + self.eps);
-        // The box may pass the lattice's ends (the envelope's least and greatest w) by the
-        // contact tolerance, 4 ε: a grid fitted to the envelope's box has its faces there (a
-        // flat face across the axis, like the latch's top and bottom), and the box's range is
-        // padded by ε against rounding. Its slabs are then clamped to the lattice's.
         if w_lo < region.w_min - 4.0 * self.eps || w_hi > region.w_end + 4.0 * self.eps {
             return false;
         }
-        let (rho_lo, rho_hi) = ((rho_c - r).max(0.0), rho_c + r);
         let idx = |x: f64| x.floor().max(0.0) as usize;
-        let b0 = idx(rho_lo / region.d_rho - 1e-6);
-        let b1 = idx(rho_hi / region.d_rho + 1e-6);
+        let b0 = idx((rho_c - r).max(0.0) / region.d_rho - 1e-6);
+        let b1 = idx((rho_c + r) / region.d_rho + 1e-6);
         let k0 = idx((w_lo - region.w_min) / region.d_w - 1e-6);
         let k1 = idx((w_hi - region.w_min) / region.d_w + 1e-6).min(region.slabs - 1);
         if b1 >= region.bands {
             return false;
         }
-        // The box's angles: within asin(r / ρ_c) of its centre's, or all of them.
         let arc = (rho_c > r).then(|| {
             let a = (r / rho_c).asin() + 1e-9 + ATAN_ERR;
             (fast_atan2(l.y, l.x) - a, 2.0 * a)
@@ -1217,6 +1206,73 @@ impl<'a> PolarUnsweep<'a> {
                     s.len >= TAU || arc.is_some_and(|(t, len)| turn_from(s.t0, t) + len <= s.len)
                 })
             })
+        })
+    }
+
+    /// Whether every point of the world box of centre `c` and half-extents `h` lies in
+    /// `region`'s sectors (or their closure: the planes between slabs, limits of points of both,
+    /// are in U, a closed set). The box's points in the frame have (u, v) in the convex hull P
+    /// of its corners' and w in its corners' range; for every band whose annulus P meets, its
+    /// angles over the band (widened by ε) are an interval ([`Prepared::angular_range`], as for
+    /// a clipped triangle, padded alike), and for every slab the w range meets one sector of
+    /// that band and slab must hold it. A box whose P reaches the axis needs every band it
+    /// meets whole all round. The ball of the box ([`PolarUnsweep::ball_holds`]) is tried first.
+    pub fn box_inside(&self, region: &PolarRegion, c: DVec3, h: DVec3) -> bool {
+        region.bands > 0 && (self.ball_holds(region, c, h) || self.hull_holds(region, c, h))
+    }
+
+    /// [`PolarUnsweep::box_inside`] by the box's corners' hull alone.
+    fn hull_holds(&self, region: &PolarRegion, c: DVec3, h: DVec3) -> bool {
+        let mut uv = [DVec2::ZERO; 8];
+        let (mut w_lo, mut w_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (k, q) in uv.iter_mut().enumerate() {
+            let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
+            let l = self.local(c + DVec3::new(s(1) * h.x, s(2) * h.y, s(4) * h.z));
+            *q = l.truncate();
+            w_lo = w_lo.min(l.z);
+            w_hi = w_hi.max(l.z);
+        }
+        let (w_lo, w_hi) = (w_lo - self.eps, w_hi + self.eps);
+        // The box may pass the lattice's ends (the envelope's least and greatest w) by the
+        // contact tolerance, 4 ε: a grid fitted to the envelope's box has its faces there (a
+        // flat face across the axis, like the latch's top and bottom), and the box's range is
+        // padded by ε against rounding. Its slabs are then clamped to the lattice's.
+        if w_lo < region.w_min - 4.0 * self.eps || w_hi > region.w_end + 4.0 * self.eps {
+            return false;
+        }
+        let (hull, n) = convex_hull(uv);
+        let hull = &hull[..n];
+        let rho_lo = origin_to_polygon(hull);
+        let rho_hi = uv.iter().map(|q| q.length()).fold(0.0, f64::max);
+        let idx = |x: f64| x.floor().max(0.0) as usize;
+        let b0 = idx((rho_lo - self.eps) / region.d_rho - 1e-6);
+        let b1 = idx((rho_hi + self.eps) / region.d_rho + 1e-6);
+        let k0 = idx((w_lo - region.w_min) / region.d_w - 1e-6);
+        let k1 = idx((w_hi - region.w_min) / region.d_w + 1e-6).min(region.slabs - 1);
+        if b1 >= region.bands {
+            return false;
+        }
+        let slabs_hold = |b: usize, arc: Option<(f64, f64)>| {
+            (k0..=k1).all(|k| {
+                region.at(b, k).iter().any(|s| {
+                    s.len >= TAU || arc.is_some_and(|(t, len)| turn_from(s.t0, t) + len <= s.len)
+                })
+            })
+        };
+        if rho_lo <= self.eps {
+            return (0..=b1).all(|b| slabs_hold(b, None));
+        }
+        let prep = Prepared::new(hull);
+        (b0..=b1).all(|b| {
+            let r0 = b as f64 * region.d_rho;
+            let r1 = r0 + region.d_rho;
+            match prep.angular_range(r0 - self.eps, r1 + self.eps) {
+                None => true, // P does not meet this band's annulus
+                Some((lo, hi)) => {
+                    let pad = 1e-9 + 2.0 * ATAN_ERR + self.eps / r0.max(self.eps);
+                    slabs_hold(b, Some((lo - pad, hi - lo + 2.0 * pad)))
+                }
+            }
         })
     }
 
@@ -1799,6 +1855,34 @@ fn clip_to_slab(p: &[DVec3; 3], w0: f64, w1: f64, out: &mut Vec<DVec2>) {
     out.extend(a[..na].iter().map(|q| q.truncate()));
 }
 
+/// The convex hull of 8 points (Andrew's monotone chain), counter-clockwise, and its number of
+/// vertices (collinear points dropped; all 8 equal give one vertex).
+fn convex_hull(mut pts: [DVec2; 8]) -> ([DVec2; 8], usize) {
+    pts.sort_unstable_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    let mut out = [DVec2::ZERO; 16];
+    let mut n = 0;
+    let turn = |o: DVec2, a: DVec2, b: DVec2| (a - o).perp_dot(b - o);
+    for &p in &pts {
+        while n >= 2 && turn(out[n - 2], out[n - 1], p) <= 0.0 {
+            n -= 1;
+        }
+        out[n] = p;
+        n += 1;
+    }
+    let lower = n + 1;
+    for &p in pts.iter().rev().skip(1) {
+        while n >= lower && turn(out[n - 2], out[n - 1], p) <= 0.0 {
+            n -= 1;
+        }
+        out[n] = p;
+        n += 1;
+    }
+    let n = (n - 1).max(1); // the last point is the first
+    let mut hull = [DVec2::ZERO; 8];
+    hull[..n.min(8)].copy_from_slice(&out[..n.min(8)]);
+    (hull, n.min(8))
+}
+
 /// Distance from the origin to a convex polygon (0 inside it).
 fn origin_to_polygon(poly: &[DVec2]) -> f64 {
     let n = poly.len();
@@ -2362,6 +2446,52 @@ mod tests {
                 })
                 .collect();
             assert!(escapes(&wide, &mut rng) > 100, "group {g}");
+        }
+    }
+
+    #[test]
+    fn a_box_held_by_its_corners_hull_has_every_sampled_point_in_a_sector_and_holds_what_its_ball_did()
+     {
+        // The bracket's oblique turn and a turn about z, boxes of 0.05 to 2 units around
+        // random points: every box the ball test holds, the hull test holds; every box the
+        // hull test holds has its corners (1e-9 of the box inside) and 24 random points in the
+        // region's sectors; the hull test holds more boxes than the ball test. So the ball,
+        // tried first by box_inside, is a fast path only.
+        let e = solid("bracket.obj");
+        let tol = 1e-9 * e.bounds().size().max_element();
+        let b = e.bounds();
+        for (mi, m) in motions(&e).iter().enumerate().step_by(2) {
+            let p = PolarUnsweep::new(&e, m, tol).expect("a rotation");
+            let region = p.region(0.1, 0.1).grouped(2);
+            let mut rng = Rng(31 + mi as u64);
+            let (mut held, mut ball, mut outside) = (0, 0, 0);
+            for _ in 0..4000 {
+                let c = b.min + (b.max - b.min) * DVec3::new(rng.unit(), rng.unit(), rng.unit());
+                let h = DVec3::new(rng.unit(), rng.unit(), rng.unit()) * 1.0 + 0.025;
+                let by_hull = p.hull_holds(&region, c, h);
+                let by_ball = p.ball_holds(&region, c, h);
+                assert!(by_hull || !by_ball, "motion {mi}: {c} {h}");
+                held += usize::from(by_hull);
+                ball += usize::from(by_ball);
+                if by_hull {
+                    let mut pts: Vec<DVec3> = (0..8)
+                        .map(|k| {
+                            let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
+                            c + DVec3::new(s(1), s(2), s(4)) * h * (1.0 - 1e-9)
+                        })
+                        .collect();
+                    for _ in 0..24 {
+                        let t = DVec3::new(rng.unit(), rng.unit(), rng.unit()) * 2.0 - 1.0;
+                        pts.push(c + t * h);
+                    }
+                    outside += pts.iter().filter(|&&x| !p.may_hold(&region, x)).count();
+                }
+            }
+            assert_eq!(outside, 0, "motion {mi}: points of held boxes in no sector");
+            assert!(
+                held > ball && ball > 50,
+                "motion {mi}: {held} by the hull, {ball} by the ball"
+            );
         }
     }
 
