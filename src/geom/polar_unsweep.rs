@@ -1116,21 +1116,6 @@ impl<'a> PolarUnsweep<'a> {
         (wlo - self.eps, whi + self.eps)
     }
 
-    /// [`PolarUnsweep::box_inside`], or else each of the box's 8 halves by this, `levels` more
-    /// times: the box is the union of its halves, and their balls and w ranges are tighter.
-    pub fn box_inside_split(&self, region: &PolarRegion, c: DVec3, h: DVec3, levels: u32) -> bool {
-        if self.box_inside(region, c, h) {
-            return true;
-        }
-        levels > 0
-            && (0..8).all(|k| {
-                let q = 0.5 * h;
-                let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
-                let cc = c + DVec3::new(s(1) * q.x, s(2) * q.y, s(4) * q.z);
-                self.box_inside_split(region, cc, q, levels - 1)
-            })
-    }
-
     /// How much of the world box of centre `c` and half-extents `h` the sectors of `region`
     /// hold: the box if [`PolarUnsweep::box_inside`] holds it, else (while `levels` > 0) each of
     /// its 8 halves by this, one level fewer. Every box counted as held lies in the sectors, so
@@ -2495,6 +2480,27 @@ mod tests {
         }
     }
 
+    /// The plain split, the reference of [`PolarUnsweep::box_held`]: the box held whole, or else
+    /// each of its 8 halves by this, `levels` more times (stopping at the first that fails).
+    fn split_holds(
+        p: &PolarUnsweep,
+        region: &PolarRegion,
+        c: DVec3,
+        h: DVec3,
+        levels: u32,
+    ) -> bool {
+        if p.box_inside(region, c, h) {
+            return true;
+        }
+        levels > 0
+            && (0..8).all(|k| {
+                let q = 0.5 * h;
+                let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
+                let cc = c + DVec3::new(s(1) * q.x, s(2) * q.y, s(4) * q.z);
+                split_holds(p, region, cc, q, levels - 1)
+            })
+    }
+
     #[test]
     fn the_held_fraction_is_whole_exactly_where_the_plain_split_holds_and_hopeless_is_never_held() {
         // The bracket's oblique turn, boxes of 1 to 2 units around random points of its box: the
@@ -2516,14 +2522,14 @@ mod tests {
             let h = DVec3::splat(0.5 + 0.5 * rng.unit());
             for levels in 0..=2 {
                 let held = p.box_held(&medium, &fine, c, h, levels);
-                let plain = p.box_inside_split(&medium, c, h, levels);
+                let plain = split_holds(&p, &medium, c, h, levels);
                 assert_eq!(held.fraction >= 1.0, plain, "{c} {h} {levels}: {held:?}");
                 assert!(held.tests >= 1 && (0.0..=1.0).contains(&held.fraction));
                 if held.hopeless {
                     hopeless += 1;
                     assert!(held.fraction < 1.0);
                     assert!(
-                        !p.box_inside_split(&fine, c, h, levels + 2),
+                        !split_holds(&p, &fine, c, h, levels + 2),
                         "{c} {h} {levels}"
                     );
                 } else if held.fraction >= 1.0 {
