@@ -465,6 +465,27 @@ fn the_design_models_left_out_pieces_and_void_loaded_nodes_are_reported() {
         "the left-out cells: {:?}",
         report.warnings
     );
+    // A load on B alone: an input error (not an island's numerical one: a corner holds B)
+    // that says B is left out and why, not only that the load selects no node.
+    let on_b = mbb_loaded(
+        dir.path(),
+        "on-corner.toml",
+        "{ box = { min = [31, 11], max = [33, 13] } }",
+    );
+    let Err(err) = model_for(&on_b, Some(&design)) else {
+        panic!("a load on a corner-joined block alone was analysed");
+    };
+    let text = err.to_string();
+    assert!(!matches!(err, feasible::Error::Numerical(_)), "{text}");
+    assert!(
+        text.contains("on-corner.toml")
+            && text.contains("load 'F'")
+            && text.contains("lies wholly on cells left out of the model")
+            && text.contains("9 grid node(s)")
+            && text.contains("16 cell(s) in 1 piece(s)")
+            && text.contains("edges or corners only"),
+        "{text}"
+    );
     // Without B the same load is no error: its nodes on the part are held.
     let (_, without) = mbb_design(part);
     let model = model_for(&problem, Some(&without)).unwrap();

@@ -344,6 +344,10 @@ impl Cells<'_> {
         // Only the pieces of the cells that are face-connected to a support are in the model
         // (a piece held by an edge or a corner turns about it: a mechanism).
         let mut left_out = 0;
+        // The nodes of the given cells where pieces are left out (to say why a load on them
+        // selects no node of the model).
+        let mut given_nodes: Option<Vec<bool>> = None;
+        let mut left_pieces = 0;
         let active = match active {
             None => None,
             Some(a) if pieces == Pieces::All => Some(a),
@@ -360,6 +364,7 @@ impl Cells<'_> {
                 let kept = crate::fea::mechanisms::supported_pieces(&lattice, &a, &supported);
                 let (dropped, pieces) = kept.dropped;
                 left_out = dropped;
+                left_pieces = pieces;
                 if dropped > 0 {
                     warnings.push(format!(
                         "{dropped} of the model's cells (the mesh domain's, a design's, or exploration's start set), \
@@ -367,6 +372,9 @@ impl Cells<'_> {
                          supported part by edges or corners only (no shared face), or not at all, \
                          are left out of the model: a voxel model carries no load through them"
                     ));
+                }
+                if dropped > 0 {
+                    given_nodes = Some(node_active);
                 }
                 Some(kept.cells)
             }
@@ -451,7 +459,23 @@ impl Cells<'_> {
                         return Err(named(Error::Invalid(format!("force {f} is not finite"))));
                     }
                     nodes = l.region.select(&grid, &lattice).map_err(named)?;
+                    let on_given = given_nodes
+                        .as_ref()
+                        .map_or(0, |g| nodes.iter().filter(|&&n| g[n]).count());
                     nodes.retain(in_model);
+                    if nodes.is_empty() && on_given > 0 {
+                        return Err(Error::Invalid(format!(
+                            "load '{}' ({:?}) lies wholly on cells left out of the model: its \
+                             region holds {on_given} grid node(s) of the given cells (a design's, a mesh \
+                             domain's or exploration's start set), \
+                             all on the {left_out} cell(s) in {left_pieces} piece(s) that no face \
+                             joins to a support (joined by edges or corners only, or not at \
+                             all), through which a voxel model carries no load; join that piece \
+                             to the part by a face (thicken the joint), or move the load onto \
+                             the part",
+                            l.name, l.region
+                        )));
+                    }
                     if nodes.is_empty() {
                         return Err(Error::Invalid(format!(
                             "load '{}' ({:?}) selects no grid node{outside}: it cannot act on the \
