@@ -1145,9 +1145,7 @@ impl<'a> PolarUnsweep<'a> {
         } else {
             let q = 0.5 * h;
             for k in 0..8 {
-                let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
-                let cc = c + DVec3::new(s(1) * q.x, s(2) * q.y, s(4) * q.z);
-                let e = self.box_held(region, fine, cc, q, levels - 1);
+                let e = self.box_held(region, fine, box_corner(c, q, k), q, levels - 1);
                 held.fraction += 0.125 * e.fraction;
                 held.tests += e.tests;
                 held.undecided += e.undecided;
@@ -1211,8 +1209,7 @@ impl<'a> PolarUnsweep<'a> {
         let mut uv = [DVec2::ZERO; 8];
         let (mut w_lo, mut w_hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for (k, q) in uv.iter_mut().enumerate() {
-            let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
-            let l = self.local(c + DVec3::new(s(1) * h.x, s(2) * h.y, s(4) * h.z));
+            let l = self.local(box_corner(c, h, k));
             *q = l.truncate();
             w_lo = w_lo.min(l.z);
             w_hi = w_hi.max(l.z);
@@ -1868,6 +1865,13 @@ fn convex_hull(mut pts: [DVec2; 8]) -> ([DVec2; 8], usize) {
     (hull, n.min(8))
 }
 
+/// Corner `k` (0..8) of the box of centre `c` and half-extents `h`: bit 1 of `k` takes +x,
+/// bit 2 +y, bit 4 +z (the sub-box centres of a split are those of half of `h`).
+pub(crate) fn box_corner(c: DVec3, h: DVec3, k: usize) -> DVec3 {
+    let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
+    c + DVec3::new(s(1) * h.x, s(2) * h.y, s(4) * h.z)
+}
+
 /// Distance from the origin to a convex polygon (0 inside it).
 fn origin_to_polygon(poly: &[DVec2]) -> f64 {
     let n = poly.len();
@@ -2459,12 +2463,8 @@ mod tests {
                 held += usize::from(by_hull);
                 ball += usize::from(by_ball);
                 if by_hull {
-                    let mut pts: Vec<DVec3> = (0..8)
-                        .map(|k| {
-                            let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
-                            c + DVec3::new(s(1), s(2), s(4)) * h * (1.0 - 1e-9)
-                        })
-                        .collect();
+                    let mut pts: Vec<DVec3> =
+                        (0..8).map(|k| box_corner(c, h * (1.0 - 1e-9), k)).collect();
                     for _ in 0..24 {
                         let t = DVec3::new(rng.unit(), rng.unit(), rng.unit()) * 2.0 - 1.0;
                         pts.push(c + t * h);
@@ -2493,12 +2493,8 @@ mod tests {
             return true;
         }
         levels > 0
-            && (0..8).all(|k| {
-                let q = 0.5 * h;
-                let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
-                let cc = c + DVec3::new(s(1) * q.x, s(2) * q.y, s(4) * q.z);
-                split_holds(p, region, cc, q, levels - 1)
-            })
+            && (0..8)
+                .all(|k| split_holds(p, region, box_corner(c, 0.5 * h, k), 0.5 * h, levels - 1))
     }
 
     #[test]

@@ -75,7 +75,7 @@ use crate::geom::motion::Motion;
 use crate::geom::planar_motion::PlanarMotion;
 use crate::geom::planar_sweep::{Near, SlabSweep, Sweep as SlabVerdict};
 use crate::geom::pmc::MeshSolid;
-use crate::geom::polar_unsweep::{Held, PolarRegion, PolarTurn, PolarUnsweep};
+use crate::geom::polar_unsweep::{Held, PolarRegion, PolarTurn, PolarUnsweep, box_corner};
 use crate::geom::trajectory::{ball_sweep_clear, has_exact_test, trajectory_meets_surface};
 use crate::geom::{GridSpec, Solid};
 use crate::prune::ball_cover::{BallCover, Cover, Samples};
@@ -1089,18 +1089,15 @@ type Out<'o> = (
     &'o mut Samples,
 );
 
-/// A ball cover's volumes and samples as a tally, and whether all of the cell is inside.
 /// Whether a sector of `region` may hold each corner of the box of centre `c` and half-extents
 /// `h` (taken 1e-6 of the box inside, off the faces between cells): a necessary condition of the
 /// box, or any split of it, being held by `region` or a region whose sectors lie in its.
 fn polar_corners_may_hold(p: &PolarUnsweep, region: &PolarRegion, c: DVec3, h: DVec3) -> bool {
     let d = (1.0 - 1e-6) * h;
-    (0..8).all(|k| {
-        let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
-        p.may_hold(region, c + DVec3::new(s(1) * d.x, s(2) * d.y, s(4) * d.z))
-    })
+    (0..8).all(|k| p.may_hold(region, box_corner(c, d, k)))
 }
 
+/// A ball cover's volumes and samples as a tally, and whether all of the cell is inside.
 fn tally_of(cv: Cover) -> (Tally, bool) {
     let t = Tally {
         inside: cv.inside,
