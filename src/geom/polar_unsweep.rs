@@ -205,6 +205,22 @@ impl PolarRegion {
     /// for [`PolarUnsweep::box_inside`], at the price of the group's extent. Volumes and counts
     /// are not carried over (`volume` is that of the grouped sectors).
     pub fn grouped(&self, g: usize) -> PolarRegion {
+        self.group_by(g, false)
+    }
+
+    /// The region of `g` × `g` of this region's bands × slabs each whose sectors are the angles
+    /// *some* member's sectors hold (the union of theirs, each widened by [`SPREAD_PAD`] against
+    /// the rounding of its turn into [0, 2π)): every point of this region's sectors has its
+    /// angle in a sector of the group holding its band and slab. Not a certificate (a point of
+    /// it need not lie in U): the region that [`PolarUnsweep::may_meet`] rules boxes out by.
+    pub fn spread(&self, g: usize) -> PolarRegion {
+        self.group_by(g, true)
+    }
+
+    /// The region of `g` × `g` of this region's bands × slabs each, a group's sectors being
+    /// the angles every member's sectors hold ([`common_sectors`]) or, where `union`, those some
+    /// member's do ([`union_sectors`]).
+    fn group_by(&self, g: usize, union: bool) -> PolarRegion {
         let g = g.max(1);
         let (nb, ns) = (self.bands.div_ceil(g), self.slabs.div_ceil(g));
         let groups: Vec<Vec<Sector>> = (0..nb * ns)
@@ -214,7 +230,11 @@ impl PolarRegion {
                 let members = (sg * g..((sg + 1) * g).min(self.slabs)).flat_map(|k| {
                     (bg * g..((bg + 1) * g).min(self.bands)).map(move |b| (self.at(b, k), 0.0))
                 });
-                common_sectors(members, bg as u32, sg as u32)
+                if union {
+                    union_sectors(members, bg as u32, sg as u32)
+                } else {
+                    common_sectors(members, bg as u32, sg as u32)
+                }
             })
             .collect();
         let mut r = PolarRegion {
@@ -1355,6 +1375,46 @@ impl<'a> PolarUnsweep<'a> {
             .any(|s| s.len >= TAU || turn_from(s.t0, t) <= s.len)
     }
 
+    /// Whether a point of the world box of centre `c` and half-extents `h` may lie in one of
+    /// `region`'s sectors: whether some band × slab that the box's ball in the plane (radius
+    /// |h|) and its w range meet has a sector meeting the ball's angles (all of them where the
+    /// ball reaches the axis). Against [`PolarRegion::spread`] of a region `r`, a box this
+    /// rules out has no point that [`PolarUnsweep::may_hold`] finds in `r`: the cheap test that
+    /// rules out whole blocks of cells far from U.
+    pub fn may_meet(&self, region: &PolarRegion, c: DVec3, h: DVec3) -> bool {
+        if region.bands == 0 {
+            return false;
+        }
+        let l = self.local(c);
+        let m = self.rest_rot;
+        let hw = (0..3).map(|j| m.row(2)[j].abs() * h[j]).sum::<f64>() + self.eps;
+        let r = h.length() + self.eps;
+        let rho_c = l.truncate().length();
+        let idx = |x: f64| x.floor().max(0.0) as usize;
+        let b0 = idx((rho_c - r).max(0.0) / region.d_rho - 1e-6);
+        let b1 = idx((rho_c + r) / region.d_rho + 1e-6).min(region.bands - 1);
+        let k0 = idx((l.z - hw - region.w_min) / region.d_w - 1e-6);
+        let k1 = idx((l.z + hw - region.w_min) / region.d_w + 1e-6).min(region.slabs - 1);
+        if b0 > b1 || k0 > k1 {
+            return false;
+        }
+        // The ball's angles, padded for the arctangents here and in may_hold.
+        let arc = (rho_c > r).then(|| {
+            let a = (r / rho_c).asin() + 1e-9 + 2.0 * ATAN_ERR;
+            (fast_atan2(l.y, l.x) - a, 2.0 * a)
+        });
+        (k0..=k1).any(|k| {
+            (b0..=b1).any(|b| {
+                region.at(b, k).iter().any(|s| {
+                    s.len >= TAU
+                        || arc.is_none_or(|(t, len)| {
+                            turn_from(s.t0, t) <= s.len || turn_from(t, s.t0) <= len
+                        })
+                })
+            })
+        })
+    }
+
     /// Whether the world point `x` lies in one of `region`'s sectors.
     pub fn contains(&self, region: &PolarRegion, x: DVec3) -> bool {
         let (rho, t, w) = self.polar(x);
@@ -1660,7 +1720,38 @@ fn common_sectors<'s>(
             return Vec::new();
         }
     }
-    // Back to sectors, joining an interval ending at 2π with one starting at 0.
+    sectors_of(&common, band, slab)
+}
+
+/// The angles that some member's sectors hold, each member's turned by its angle and every
+/// sector widened by [`SPREAD_PAD`] each side (the union of theirs), as sectors of band `band`
+/// and slab `slab`.
+fn union_sectors<'s>(
+    members: impl Iterator<Item = (&'s [Sector], f64)>,
+    band: u32,
+    slab: u32,
+) -> Vec<Sector> {
+    let mut arcs: Vec<(f64, f64)> = Vec::new();
+    for (sectors, turn) in members {
+        for s in sectors {
+            push_wrapped(
+                &mut arcs,
+                s.t0 + turn - SPREAD_PAD,
+                s.len + 2.0 * SPREAD_PAD,
+            );
+        }
+    }
+    merge_arcs(&mut arcs);
+    sectors_of(&arcs, band, slab)
+}
+
+/// How far [`PolarRegion::spread`] widens each member's sector, each side (radians): well past
+/// the rounding of turning an angle of a few turns into [0, 2π).
+pub const SPREAD_PAD: f64 = 1e-12;
+
+/// Sorted disjoint intervals within [0, 2π] as sectors of band `band` and slab `slab`, joining
+/// an interval ending at 2π with one starting at 0 (all of [0, 2π]: the whole ring).
+fn sectors_of(common: &[(f64, f64)], band: u32, slab: u32) -> Vec<Sector> {
     let mut out = Vec::new();
     let n = common.len();
     let joined = n > 1 && common[0].0 <= 0.0 && common[n - 1].1 >= TAU;
@@ -2347,13 +2438,28 @@ mod tests {
     #[test]
     fn the_prepared_angular_range_equals_the_plain_one_on_random_clipped_triangles() {
         // Random triangles clipped to random slabs, against random annuli: the prepared form
-        // (edges skipping circles out of their reach) gives the plain form's interval.
+        // (edges skipping circles out of their reach) gives the plain form's interval. A quarter
+        // of the triangles stand upright (their polygons are segments) and a quarter lie in a
+        // plane through the axis (segments along a ray), as faces parallel to the axis do.
         let mut rng = Rng(99);
-        let (mut some, mut differs_without_crossings) = (0, 0);
+        let (mut some, mut differs_without_crossings, mut segments) = (0, 0, 0);
         let mut poly = Vec::new();
-        for _ in 0..20_000 {
+        for i in 0..40_000 {
             let mut q = || DVec3::new(8.0 * rng.unit() - 4.0, 8.0 * rng.unit() - 4.0, rng.unit());
-            let tri = [q(), q(), q()];
+            let mut tri = [q(), q(), q()];
+            match i % 4 {
+                1 => {
+                    let s = rng.unit();
+                    tri[2] = (tri[0] * s + tri[1] * (1.0 - s)).with_z(tri[2].z);
+                }
+                2 => {
+                    let dir = tri[0].truncate().normalize();
+                    for v in &mut tri {
+                        *v = (dir * (0.3 + 4.0 * rng.unit())).extend(v.z);
+                    }
+                }
+                _ => {}
+            }
             let w0 = rng.unit() * 0.8;
             clip_to_slab(&tri, w0, w0 + 0.2 * rng.unit(), &mut poly);
             if poly.is_empty() || origin_to_polygon(&poly) < 1e-6 {
@@ -2366,6 +2472,7 @@ mod tests {
             match (a, b) {
                 (Some(a), Some(b)) => {
                     some += 1;
+                    segments += usize::from(i % 4 != 0);
                     assert!(
                         (a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12,
                         "{a:?} {b:?}"
@@ -2384,7 +2491,7 @@ mod tests {
                 _ => panic!("{a:?} vs {b:?} for {poly:?} over [{r0}, {r1}]"),
             }
         }
-        assert!(some > 2_000, "{some}");
+        assert!(some > 4_000 && segments > 2_000, "{some}, {segments}");
         assert!(
             differs_without_crossings > some / 10,
             "{differs_without_crossings} of {some}"
@@ -2436,6 +2543,49 @@ mod tests {
                 .collect();
             assert!(escapes(&wide, &mut rng) > 100, "group {g}");
         }
+    }
+
+    #[test]
+    fn a_box_the_spread_region_rules_out_has_no_point_a_medium_sector_may_hold() {
+        // The bracket's oblique turn, boxes of 0.05 to 2 units around random points of the
+        // lattice's box: where `may_meet` against the spread region rules a box out, no sampled
+        // point of it (corners, centre, random) passes `may_hold` against the medium region.
+        // Ruling out by the groups' common angles instead (the wrong grouping) is caught.
+        let e = solid("bracket.obj");
+        let tol = 1e-9 * e.bounds().size().max_element();
+        let m = &motions(&e)[0];
+        let p = PolarUnsweep::new(&e, m, tol).expect("a rotation");
+        let medium = p.region(0.1, 0.1).grouped(3);
+        let (spread, common) = (medium.spread(4), medium.grouped(4));
+        let (lo, hi) = p.bounds();
+        let mut rng = Rng(5);
+        let (mut out, mut met, mut wrong) = (0, 0, 0);
+        for _ in 0..4000 {
+            let c = lo + (hi - lo) * DVec3::new(rng.unit(), rng.unit(), rng.unit());
+            let h = DVec3::new(rng.unit(), rng.unit(), rng.unit()) * (0.025 + rng.unit());
+            let mut pts: Vec<DVec3> = (0..8).map(|k| box_corner(c, h, k)).collect();
+            pts.push(c);
+            for _ in 0..40 {
+                let u = DVec3::new(rng.unit(), rng.unit(), rng.unit()) * 2.0 - DVec3::ONE;
+                pts.push(c + h * u);
+            }
+            let held = pts.iter().any(|&x| p.may_hold(&medium, x));
+            met += usize::from(held);
+            if !p.may_meet(&spread, c, h) {
+                out += 1;
+                assert!(!held, "box {c} ± {h}: ruled out, yet a point may be held");
+            }
+            wrong += usize::from(held && !p.may_meet(&common, c, h));
+        }
+        eprintln!("{out} ruled out, {met} with a point held, {wrong} wrongly ruled out");
+        assert!(
+            out > 400 && met > 400,
+            "{out} ruled out, {met} with a point held"
+        );
+        assert!(
+            wrong > 20,
+            "the common angles rule out {wrong} boxes with a point held"
+        );
     }
 
     #[test]

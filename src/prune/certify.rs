@@ -28,7 +28,11 @@
 //! region of [`POLAR_SPLIT`] bands and slabs per cell edge is grouped ([`POLAR_GROUP`] × that,
 //! a group's sectors being the angles all its members' sectors hold, so they lie in the fine
 //! ones; then groups of a whole cell); blocks of [`POLAR_BLOCK`]³ cells the whole-cell groups
-//! hold are kept, then each selected cell whose centre a group sector may hold is kept when the
+//! hold are kept, those with no point a group sector may hold are dropped (the groups' angles
+//! united over two cells, [`crate::geom::polar_unsweep::PolarRegion::spread`], tested by the
+//! block's ball, [`PolarUnsweep::may_meet`]: 19,652 of the oblique bracket's 30,000 blocks,
+//! the first pass from 0.42–0.47 s to 0.36–0.37 s, kept cells unchanged, alternating runs on
+//! the idle machine), then each selected cell whose centre a group sector may hold is kept when the
 //! groups hold it ([`PolarUnsweep::box_inside`]) or, [`POLAR_CELL_SPLIT`] levels down, all its
 //! eighths ([`PolarUnsweep::box_held`]; a cell with a corner or an undecided leaf's centre in
 //! no fine sector is hopeless and dropped). The adaptive passes then split the cells left partly
@@ -219,6 +223,17 @@ struct Tally {
     tests: u64,
     /// Sub-boxes left undecided at the last level.
     leaves: u64,
+}
+
+/// What the polar unsweep's first pass found of a block of [`POLAR_BLOCK`]³ cells.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Block {
+    /// Held whole by the whole-cell groups: every selected cell of it is kept.
+    In,
+    /// No point of it may lie in a medium sector ([`PolarUnsweep::may_meet`]): none is.
+    Out,
+    /// Its cells are tried one by one.
+    Cells,
 }
 
 /// A boundary cell after a pass: where it is and what was proved.
@@ -499,20 +514,30 @@ impl<'a> Certifier<'a> {
         // Grouped regions (every point of their sectors is in a fine sector): bands × slabs of
         // a sixth of a cell, and of a whole cell.
         let medium = region.grouped(POLAR_GROUP);
-        let coarse = medium.grouped((self.polar_split as usize).div_ceil(POLAR_GROUP).max(1));
+        let per_cell = (self.polar_split as usize).div_ceil(POLAR_GROUP).max(1);
+        let coarse = medium.grouped(per_cell);
+        // The medium sectors' angles spread over groups of two cells: what rules blocks out.
+        let spread = medium.spread(2 * per_cell);
         let t_coarse = t.elapsed().as_secs_f64();
         // Blocks of POLAR_BLOCK³ cells held whole by the coarse sectors first (the interior),
-        // then the cells of the others one by one.
+        // or with no point a medium sector may hold (far from U: none of their cells passes
+        // `may_hold` below), then the cells of the others one by one.
         let d = spec.dims;
         let nb = d.map(|n| n.div_ceil(POLAR_BLOCK));
-        let block_in: Vec<bool> = (0..nb[0] * nb[1] * nb[2])
+        let blocks: Vec<Block> = (0..nb[0] * nb[1] * nb[2])
             .into_par_iter()
             .map(|b| {
                 let lo =
                     [b % nb[0], (b / nb[0]) % nb[1], b / (nb[0] * nb[1])].map(|x| x * POLAR_BLOCK);
                 let hi = [0, 1, 2].map(|a| (lo[a] + POLAR_BLOCK).min(d[a]));
                 let (c, h) = Self::cell_box(spec, false, lo, hi);
-                p.box_inside(&coarse, c, h)
+                if !p.may_meet(&spread, c, h) {
+                    Block::Out
+                } else if p.box_inside(&coarse, c, h) {
+                    Block::In
+                } else {
+                    Block::Cells
+                }
             })
             .collect();
         // Cells tried by their eighths (the coarse sectors do not hold them whole), down to
@@ -529,8 +554,10 @@ impl<'a> Certifier<'a> {
                     let [i, j, k] = spec.coords(idx);
                     let b =
                         (i / POLAR_BLOCK) + nb[0] * ((j / POLAR_BLOCK) + nb[1] * (k / POLAR_BLOCK));
-                    if block_in[b] {
-                        return true;
+                    match blocks[b] {
+                        Block::In => return true,
+                        Block::Out => return false,
+                        Block::Cells => {}
                     }
                     // A cell whose centre no medium sector may hold is not tested further (a
                     // necessary condition: every coarse sector lies in medium ones, and
@@ -588,10 +615,11 @@ impl<'a> Certifier<'a> {
         if std::env::var_os("FEASIBLE_POLAR_DEBUG").is_some() {
             let per_block = POLAR_BLOCK.pow(3) as f64;
             eprintln!(
-                "polar cells: {} blocks, {} held whole ({:.0} cells at most), {kept_first} kept by the first pass in {:.2} s ({} tried by their eighths), {} after the adaptive passes in {:.2} s ({refinement:?})",
-                block_in.len(),
-                block_in.iter().filter(|&&b| b).count(),
-                block_in.iter().filter(|&&b| b).count() as f64 * per_block,
+                "polar cells: {} blocks, {} held whole ({:.0} cells at most), {} ruled out, {kept_first} kept by the first pass in {:.2} s ({} tried by their eighths), {} after the adaptive passes in {:.2} s ({refinement:?})",
+                blocks.len(),
+                blocks.iter().filter(|&&b| b == Block::In).count(),
+                blocks.iter().filter(|&&b| b == Block::In).count() as f64 * per_block,
+                blocks.iter().filter(|&&b| b == Block::Out).count(),
                 t_first - t_coarse,
                 tried.load(Ordering::Relaxed),
                 cells.iter().filter(|&&k| k).count(),
