@@ -45,7 +45,8 @@
 //! (`FEASIBLE_POLAR_DEBUG=1 cargo bench --bench unsweep`, one run on the shared 2-core machine):
 //! latch −0.045% of V∞ in 0.73× the centre time, oblique bracket −0.707% in 2.45×, rocker arm
 //! −0.487% in 2.31× (the README's bench table has the run; an earlier run under more load gave
-//! 0.83×, 3.02× and 2.70×), against 1.18×,
+//! 0.83×, 3.02× and 2.70×; the oblique bracket on an idle machine, center then fastest, 3.06×
+//! in the twelfth session's alternating runs), against 1.18×,
 //! 11.3× and 4.2× with the octree down to the cells first, and −0.39% (0.84×), −1.28% (54×) and
 //! −1.65% (21×) by sub-cells and balls. The rest of this paragraph and the next apply to the
 //! other motions, to 2D grids, and to [`Certifier::new`] without [`Certifier::with_polar`].
