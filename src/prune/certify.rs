@@ -31,8 +31,8 @@
 //! hold are kept, those with no point a group sector may hold are dropped (the groups' angles
 //! united over two cells, [`crate::geom::polar_unsweep::PolarRegion::spread`], tested by the
 //! block's ball, [`PolarUnsweep::may_meet`]: 19,652 of the oblique bracket's 30,000 blocks,
-//! the first pass from 0.42–0.47 s to 0.36–0.37 s, kept cells unchanged, alternating runs on
-//! the idle machine), then each selected cell whose centre a group sector may hold is kept when the
+//! the first pass from 0.42–0.47 s to 0.36–0.37 s, alternating runs on the idle machine; the
+//! latch's at voxel 0.1 from 0.82 s to 0.26 s; kept cells unchanged), then each selected cell whose centre a group sector may hold is kept when the
 //! groups hold it ([`PolarUnsweep::box_inside`]) or, [`POLAR_CELL_SPLIT`] levels down, all its
 //! eighths ([`PolarUnsweep::box_held`]; a cell with a corner or an undecided leaf's centre in
 //! no fine sector is hopeless and dropped). The adaptive passes then split the cells left partly
