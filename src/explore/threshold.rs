@@ -220,14 +220,14 @@ impl LevelSet {
         }
         let mut ext = [
             self.cells
-                .iter()
+                .par_iter()
                 .map(|c| c.lo)
-                .fold(f64::INFINITY, f64::min),
+                .reduce(|| f64::INFINITY, f64::min),
             -self
                 .cells
-                .iter()
+                .par_iter()
                 .map(|c| c.hi)
-                .fold(f64::NEG_INFINITY, f64::max),
+                .reduce(|| f64::NEG_INFINITY, f64::max),
         ];
         comm.allreduce_f64(&mut ext, Reduce::Min);
         let (mut lo, mut hi) = (ext[0], -ext[1]);
@@ -256,8 +256,12 @@ impl LevelSet {
             } else {
                 hi = mid;
             }
-            let mut moved = [open.iter().filter(|c| c.lo >= hi).count() as u64, 0];
-            open.retain(|c| c.lo < hi && c.hi >= lo);
+            // In parallel (the order of `open` is kept: rayon's collect keeps it).
+            let mut moved = [open.par_iter().filter(|c| c.lo >= hi).count() as u64, 0];
+            open = open
+                .into_par_iter()
+                .filter(|c| c.lo < hi && c.hi >= lo)
+                .collect();
             moved[1] = open.len() as u64;
             sum(&mut moved);
             solid += moved[0];
@@ -358,10 +362,26 @@ fn kth_largest(comm: &dyn Communicator, samples: &[f64], k: u64) -> f64 {
     let mut prefix = 0u64;
     for round in 0..8 {
         let shift = 56 - 8 * round;
-        let mut hist = vec![0u64; 256];
-        for &c in &cand {
-            hist[((c >> shift) & 255) as usize] += 1;
-        }
+        // The byte's histogram by chunks in parallel (integer sums: the same whatever the
+        // split), then the candidates whose byte is the k-th largest's, in order.
+        let mut hist = cand
+            .par_chunks(1 << 14)
+            .fold(
+                || vec![0u64; 256],
+                |mut h, chunk| {
+                    for &c in chunk {
+                        h[((c >> shift) & 255) as usize] += 1;
+                    }
+                    h
+                },
+            )
+            .reduce(
+                || vec![0u64; 256],
+                |mut a, b| {
+                    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                    a
+                },
+            );
         comm.allreduce_u64(&mut hist, Reduce::Sum);
         let mut b = 255;
         while hist[b] < k {
@@ -369,7 +389,10 @@ fn kth_largest(comm: &dyn Communicator, samples: &[f64], k: u64) -> f64 {
             b -= 1;
         }
         prefix |= (b as u64) << shift;
-        cand.retain(|&c| (c >> shift) & 255 == b as u64);
+        cand = cand
+            .into_par_iter()
+            .filter(|&c| (c >> shift) & 255 == b as u64)
+            .collect();
     }
     unkey(prefix)
 }
@@ -416,6 +439,30 @@ mod tests {
         let mut all: Vec<f64> = ls.cells.iter().flat_map(|c| ls.sub.values(&c.v)).collect();
         all.sort_by(|a, b| b.total_cmp(a));
         all[k - 1]
+    }
+
+    #[test]
+    fn the_radix_selection_over_many_parallel_chunks_is_the_sorted_kth_largest() {
+        // 100k samples (several histogram chunks), a tenth of them tied at 0.5.
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        let samples: Vec<f64> = (0..100_000)
+            .map(|i| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                if i % 10 == 0 {
+                    0.5
+                } else {
+                    (x >> 11) as f64 / (1u64 << 53) as f64 - 0.3
+                }
+            })
+            .collect();
+        let mut sorted = samples.clone();
+        sorted.sort_by(|a, b| b.total_cmp(a));
+        for k in [1, 17, 12_345, 50_000, 99_999, 100_000] {
+            let got = kth_largest(&Serial, &samples, k as u64);
+            assert_eq!(got.to_bits(), sorted[k - 1].to_bits(), "k = {k}");
+        }
     }
 
     #[test]
