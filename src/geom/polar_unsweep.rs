@@ -71,7 +71,12 @@
 //! **Speed.** Each clipped polygon is prepared once for all its bands (its edges skip the circles
 //! out of their reach, `Prepared`); the two angles per band come from `fast_atan2` (within
 //! `ATAN_ERR` = 1e-9, added to the padding); the blocked intervals are sorted by band by counting, then
-//! within each band; sectors stay in per-slab lists (no copy into one).
+//! within each band; sectors stay in per-slab lists (no copy into one). Grouped regions are
+//! built a row of groups (g slabs) per task, straight into the row's list, each thread reusing
+//! its scratch lists (no list per group, no serial copy): on the oblique bracket the three
+//! groupings of `prune::certify` take 0.13–0.17 s instead of 0.26–0.32 s (`FEASIBLE_POLAR_DEBUG=1
+//! cargo bench --bench unsweep -- oblique`, alternating runs on a loaded machine), with the same
+//! sectors.
 
 use std::f64::consts::{PI, TAU};
 
@@ -218,23 +223,32 @@ impl PolarRegion {
     }
 
     /// The region of `g` × `g` of this region's bands × slabs each, a group's sectors being
-    /// the angles every member's sectors hold ([`common_sectors`]) or, where `union`, those some
-    /// member's do ([`union_sectors`]).
+    /// the angles every member's sectors hold ([`common_into`]) or, where `union`, those some
+    /// member's do ([`union_into`]).
     fn group_by(&self, g: usize, union: bool) -> PolarRegion {
         let g = g.max(1);
         let (nb, ns) = (self.bands.div_ceil(g), self.slabs.div_ceil(g));
-        let groups: Vec<Vec<Sector>> = (0..nb * ns)
+        // Row by row (a group of slabs, in parallel): its groups band by band into the row's
+        // chunk, with one thread's scratch lists reused from group to group.
+        let rows: Vec<(Vec<Sector>, Vec<u32>)> = (0..ns)
             .into_par_iter()
-            .map(|gi| {
-                let (bg, sg) = (gi % nb, gi / nb);
-                let members = (sg * g..((sg + 1) * g).min(self.slabs)).flat_map(|k| {
-                    (bg * g..((bg + 1) * g).min(self.bands)).map(move |b| (self.at(b, k), 0.0))
-                });
-                if union {
-                    union_sectors(members, bg as u32, sg as u32)
-                } else {
-                    common_sectors(members, bg as u32, sg as u32)
+            .map_init(Scratch::default, |scratch, sg| {
+                let mut chunk = Vec::new();
+                let mut st = Vec::with_capacity(nb + 1);
+                for bg in 0..nb {
+                    st.push(chunk.len() as u32);
+                    let members = (sg * g..((sg + 1) * g).min(self.slabs)).flat_map(|k| {
+                        (bg * g..((bg + 1) * g).min(self.bands)).map(move |b| (self.at(b, k), 0.0))
+                    });
+                    let (band, slab) = (bg as u32, sg as u32);
+                    if union {
+                        union_into(members, band, slab, scratch, &mut chunk);
+                    } else {
+                        common_into(members, band, slab, scratch, &mut chunk);
+                    }
                 }
+                st.push(chunk.len() as u32);
+                (chunk, st)
             })
             .collect();
         let mut r = PolarRegion {
@@ -247,18 +261,7 @@ impl PolarRegion {
             w_end: self.w_end,
             ..PolarRegion::default()
         };
-        // Groups come slab by slab, band by band.
-        for row in groups.chunks(nb) {
-            let mut chunk = Vec::new();
-            let mut st = Vec::with_capacity(nb + 1);
-            for gs in row {
-                st.push(chunk.len() as u32);
-                chunk.extend_from_slice(gs);
-            }
-            st.push(chunk.len() as u32);
-            r.chunks.push(chunk);
-            r.starts.push(st);
-        }
+        (r.chunks, r.starts) = rows.into_iter().unzip();
         r.volume = r.sectors().map(|s| r.volume_of(s)).sum();
         r
     }
@@ -847,13 +850,14 @@ impl<'a> PolarUnsweep<'a> {
                 let mut st = Vec::with_capacity(nb + 1);
                 let (mut outside, mut recorded) = (0.0, Vec::new());
                 let mut arcs: Vec<(f64, f64)> = Vec::new();
+                let mut scratch = Scratch::default();
                 for b in 0..nb {
                     st.push(chunk.len() as u32);
                     let sectors = members.iter().map(|&(i, o, t)| {
                         let sectors = slab_of(q, o).map_or(&[][..], |s| subs[i].at(b, s));
                         (sectors, t)
                     });
-                    chunk.extend(common_sectors(sectors, b as u32, q as u32));
+                    common_into(sectors, b as u32, q as u32, &mut scratch, &mut chunk);
                     arcs.clear();
                     let off = last.is_some_and(|o| slab_of(q, o).is_none());
                     for &(i, o, t) in members {
@@ -1696,53 +1700,67 @@ fn turn_from(t0: f64, t: f64) -> f64 {
     }
 }
 
+/// Scratch lists of angle intervals for [`common_into`] and [`union_into`], reused from one
+/// group to the next.
+#[derive(Default)]
+struct Scratch {
+    common: Vec<(f64, f64)>,
+    member: Vec<(f64, f64)>,
+    next: Vec<(f64, f64)>,
+}
+
 /// The angles that every member's sectors hold, each member's turned by its angle (the
-/// intersection of their unions), as sectors of band `band` and slab `slab`; none where a member
-/// has none.
-fn common_sectors<'s>(
+/// intersection of their unions), as sectors of band `band` and slab `slab` pushed onto `out`
+/// (none where a member has none), with `scratch`'s lists.
+fn common_into<'s>(
     members: impl Iterator<Item = (&'s [Sector], f64)>,
     band: u32,
     slab: u32,
-) -> Vec<Sector> {
+    scratch: &mut Scratch,
+    out: &mut Vec<Sector>,
+) {
     // The common angles, as sorted disjoint intervals within [0, 2π).
-    let mut common: Vec<(f64, f64)> = vec![(0.0, TAU)];
-    let mut member: Vec<(f64, f64)> = Vec::new();
-    let mut next: Vec<(f64, f64)> = Vec::new();
+    let Scratch {
+        common,
+        member,
+        next,
+    } = scratch;
+    common.clear();
+    common.push((0.0, TAU));
     for (sectors, turn) in members {
         member.clear();
         for s in sectors {
-            push_wrapped(&mut member, s.t0 + turn, s.len);
+            push_wrapped(member, s.t0 + turn, s.len);
         }
         member.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-        intersect(&common, &member, &mut next);
-        std::mem::swap(&mut common, &mut next);
+        intersect(common, member, next);
+        std::mem::swap(common, next);
         if common.is_empty() {
-            return Vec::new();
+            return;
         }
     }
-    sectors_of(&common, band, slab)
+    sectors_into(common, band, slab, out);
 }
 
 /// The angles that some member's sectors hold, each member's turned by its angle and every
 /// sector widened by [`SPREAD_PAD`] each side (the union of theirs), as sectors of band `band`
-/// and slab `slab`.
-fn union_sectors<'s>(
+/// and slab `slab` pushed onto `out`, with `scratch`'s lists.
+fn union_into<'s>(
     members: impl Iterator<Item = (&'s [Sector], f64)>,
     band: u32,
     slab: u32,
-) -> Vec<Sector> {
-    let mut arcs: Vec<(f64, f64)> = Vec::new();
+    scratch: &mut Scratch,
+    out: &mut Vec<Sector>,
+) {
+    let arcs = &mut scratch.member;
+    arcs.clear();
     for (sectors, turn) in members {
         for s in sectors {
-            push_wrapped(
-                &mut arcs,
-                s.t0 + turn - SPREAD_PAD,
-                s.len + 2.0 * SPREAD_PAD,
-            );
+            push_wrapped(arcs, s.t0 + turn - SPREAD_PAD, s.len + 2.0 * SPREAD_PAD);
         }
     }
-    merge_arcs(&mut arcs);
-    sectors_of(&arcs, band, slab)
+    merge_arcs(arcs);
+    sectors_into(arcs, band, slab, out);
 }
 
 /// How far [`PolarRegion::spread`] widens each member's sector, each side (radians): well past
@@ -1751,8 +1769,7 @@ pub const SPREAD_PAD: f64 = 1e-12;
 
 /// Sorted disjoint intervals within [0, 2π] as sectors of band `band` and slab `slab`, joining
 /// an interval ending at 2π with one starting at 0 (all of [0, 2π]: the whole ring).
-fn sectors_of(common: &[(f64, f64)], band: u32, slab: u32) -> Vec<Sector> {
-    let mut out = Vec::new();
+fn sectors_into(common: &[(f64, f64)], band: u32, slab: u32, out: &mut Vec<Sector>) {
     let n = common.len();
     let joined = n > 1 && common[0].0 <= 0.0 && common[n - 1].1 >= TAU;
     for (j, &(a, b)) in common.iter().enumerate() {
@@ -1776,7 +1793,6 @@ fn sectors_of(common: &[(f64, f64)], band: u32, slab: u32) -> Vec<Sector> {
             });
         }
     }
-    out
 }
 
 /// Push the angles [t0, t0 + len] (len ≥ 2π: all of them) as intervals within [0, 2π].
