@@ -533,6 +533,30 @@ struct Free {
     inside: Option<bool>,
 }
 
+/// The ball about a box, in a [`PolarUnsweep`]'s frame ([`PolarUnsweep::ball`]).
+struct Ball {
+    /// The box's centre in the frame.
+    l: DVec3,
+    /// The ball's radius: the box's half-diagonal, widened by ε.
+    r: f64,
+    /// The box's half-extent along w (not widened).
+    hw: f64,
+    /// The centre's distance from the axis.
+    rho_c: f64,
+}
+
+impl Ball {
+    /// Where the axis lies outside the ball, the angles it spans seen from the axis as (start,
+    /// length), padded by 1e-9 and `atan_errs` times [`ATAN_ERR`] each side (computed only
+    /// here: the callers' early exits skip it).
+    fn arc(&self, atan_errs: f64) -> Option<(f64, f64)> {
+        (self.rho_c > self.r).then(|| {
+            let a = (self.r / self.rho_c).asin() + 1e-9 + atan_errs * ATAN_ERR;
+            (fast_atan2(self.l.y, self.l.x) - a, 2.0 * a)
+        })
+    }
+}
+
 impl<'a> PolarUnsweep<'a> {
     /// The unsweep of `motion` for `envelope`, where `motion` is a turn about one fixed line by
     /// less than a full turn ([`PolarTurn::of`]; `None` otherwise); `eps`: the width by which
@@ -1182,15 +1206,27 @@ impl<'a> PolarUnsweep<'a> {
         held
     }
 
+    /// The ball about the world box of centre `c` and half-extents `h`, in the frame: what
+    /// [`PolarUnsweep::ball_holds`] and [`PolarUnsweep::may_meet`] test against sectors.
+    fn ball(&self, c: DVec3, h: DVec3) -> Ball {
+        let l = self.local(c);
+        let m = self.rest_rot;
+        let r = h.length() + self.eps;
+        let rho_c = l.truncate().length();
+        Ball {
+            l,
+            r,
+            hw: (0..3).map(|j| m.row(2)[j].abs() * h[j]).sum::<f64>(),
+            rho_c,
+        }
+    }
+
     /// [`PolarUnsweep::box_inside`] with the box taken as its ball in the plane (radius |h|)
     /// and its w range: looser than its corners' hull (every band and angle the hull meets, the
     /// ball does), but cheaper, so tried first.
     fn ball_holds(&self, region: &PolarRegion, c: DVec3, h: DVec3) -> bool {
-        let l = self.local(c);
-        let m = self.rest_rot;
-        let hw = (0..3).map(|j| m.row(2)[j].abs() * h[j]).sum::<f64>();
-        let r = h.length() + self.eps;
-        let rho_c = l.truncate().length();
+        let ball = self.ball(c, h);
+        let Ball { l, r, hw, rho_c } = ball;
         let (w_lo, w_hi) = (l.z - hw - self.eps, l.z + hw + self.eps);
         if w_lo < region.w_min - 4.0 * self.eps || w_hi > region.w_end + 4.0 * self.eps {
             return false;
@@ -1203,10 +1239,7 @@ impl<'a> PolarUnsweep<'a> {
         if b1 >= region.bands {
             return false;
         }
-        let arc = (rho_c > r).then(|| {
-            let a = (r / rho_c).asin() + 1e-9 + ATAN_ERR;
-            (fast_atan2(l.y, l.x) - a, 2.0 * a)
-        });
+        let arc = ball.arc(1.0);
         (k0..=k1).all(|k| {
             (b0..=b1).all(|b| {
                 region.at(b, k).iter().any(|s| {
@@ -1389,11 +1422,9 @@ impl<'a> PolarUnsweep<'a> {
         if region.bands == 0 {
             return false;
         }
-        let l = self.local(c);
-        let m = self.rest_rot;
-        let hw = (0..3).map(|j| m.row(2)[j].abs() * h[j]).sum::<f64>() + self.eps;
-        let r = h.length() + self.eps;
-        let rho_c = l.truncate().length();
+        let ball = self.ball(c, h);
+        let Ball { l, r, hw, rho_c } = ball;
+        let hw = hw + self.eps;
         let idx = |x: f64| x.floor().max(0.0) as usize;
         let b0 = idx((rho_c - r).max(0.0) / region.d_rho - 1e-6);
         let b1 = idx((rho_c + r) / region.d_rho + 1e-6).min(region.bands - 1);
@@ -1403,10 +1434,7 @@ impl<'a> PolarUnsweep<'a> {
             return false;
         }
         // The ball's angles, padded for the arctangents here and in may_hold.
-        let arc = (rho_c > r).then(|| {
-            let a = (r / rho_c).asin() + 1e-9 + 2.0 * ATAN_ERR;
-            (fast_atan2(l.y, l.x) - a, 2.0 * a)
-        });
+        let arc = ball.arc(2.0);
         (k0..=k1).any(|k| {
             (b0..=b1).any(|b| {
                 region.at(b, k).iter().any(|s| {
