@@ -11,6 +11,8 @@
 //! `-- latch05 [center] [inner]` (both by default): the latch at voxel 0.05 (96M cells) alone,
 //! without manifold3d: cells per second, peak RSS of each mode and the per-cell arrays held.
 //! `vinf=V`: V∞ = V as given (an earlier run's), manifold3d not run (repeated timings).
+//! `repeat=N`: first N alternating runs of center and inner mode per case, with the best time
+//! of each and their ratio (on a loaded machine the single runs of the table vary by ±20%).
 //!
 //! For each case: our center and inner results (time, volume, error against manifold3d's
 //! extrapolated limit), manifold3d's N-copy results (time, volume), and for every result the
@@ -121,6 +123,42 @@ fn case(name: &str, env_path: &str, env: &TriMesh, motion: Motion, voxel: f64, n
             "manifold3d extrapolated limit"
         };
         println!("{whence} V∞ = {v_inf:.7}");
+    }
+    // `repeat=N`: N alternating runs of the two modes (centre, inner, centre, …) first, and
+    // the best time of each: the ratio a loaded machine's noise leaves least room in.
+    if let Some(n) = std::env::args().find_map(|a| a.strip_prefix("repeat=")?.parse::<usize>().ok())
+    {
+        let mut runs = [Vec::new(), Vec::new()];
+        let mut cpus = [Vec::new(), Vec::new()];
+        for _ in 0..n {
+            for (i, mode) in [Mode::Center, Mode::Inner].into_iter().enumerate() {
+                let t = Instant::now();
+                let cpu = common::cpu_seconds();
+                let cells = domain.cells(spec, Mode::Center);
+                let got = c.classify_volumes(&spec, mode, &cells.cells).unwrap();
+                std::hint::black_box(&got);
+                runs[i].push(t.elapsed().as_secs_f64());
+                cpus[i].push(common::cpu_seconds() - cpu);
+            }
+        }
+        let best = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+        let list = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.2}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        println!(
+            "{n} alternating runs: center {} s, inner {} s; best center {:.2} s, best inner {:.2} s ({:.2}× center); best CPU seconds center {:.2}, inner {:.2} ({:.2}×)",
+            list(&runs[0]),
+            list(&runs[1]),
+            best(&runs[0]),
+            best(&runs[1]),
+            best(&runs[1]) / best(&runs[0]),
+            best(&cpus[0]),
+            best(&cpus[1]),
+            best(&cpus[1]) / best(&cpus[0]),
+        );
     }
     println!("| method | seconds | volume | error vs V∞ | exits / interior samples |");
     println!("|---|---|---|---|---|");
