@@ -76,7 +76,11 @@
 //! its scratch lists (no list per group, no serial copy): on the oblique bracket the three
 //! groupings of `prune::certify` take 0.13–0.17 s instead of 0.26–0.32 s (`FEASIBLE_POLAR_DEBUG=1
 //! cargo bench --bench unsweep -- oblique`, alternating runs on a loaded machine), with the same
-//! sectors.
+//! sectors. A crossing's parameter is kept when t·|d|² lies in [0, |d|²] (one product by the
+//! stored 1/|d|² for the kept ones, no division per root), and each band's angular padding is
+//! computed once per region. The first took the bracket's inner time from 2.26 to 2.21 s (best
+//! of 4 alternating runs, quiet machine, `-- oblique vinf=… repeat=4`); with it inner is 2.90×
+//! center (best of 6; README, issue 27's table).
 
 use std::f64::consts::{PI, TAU};
 
@@ -969,6 +973,11 @@ impl<'a> PolarUnsweep<'a> {
                 self.w_min + k as f64 * d_w
             }
         };
+        // Each band's padding of its blocked intervals (the rounding of the angles, and ε at
+        // its inner radius), computed once for every slab.
+        let pads: Vec<f64> = (0..nb)
+            .map(|i| 1e-9 + 2.0 * ATAN_ERR + self.eps / rho_at(i).max(self.eps))
+            .collect();
         // Slab bins of BIN slabs each: a triangle goes into those its w range meets, widened
         // by half a slab against rounding of the indices.
         const BIN: usize = 8;
@@ -1044,7 +1053,7 @@ impl<'a> PolarUnsweep<'a> {
                         }
                         out.band_clips += 1;
                         if let Some((lo, hi)) = prep.angular_range(r0 - self.eps, r1 + self.eps) {
-                            let pad = 1e-9 + 2.0 * ATAN_ERR + self.eps / r0.max(self.eps);
+                            let pad = pads[i];
                             push_cyclic(&mut blocked, i as u32, lo - pad, hi + pad);
                         }
                     }
@@ -1572,13 +1581,14 @@ struct Prepared {
     n_edges: usize,
 }
 
-/// An edge a + t d (t ∈ [0, 1]) of a [`Prepared`] polygon: dd = |d|², bq = a·d, aa = |a|², and
+/// An edge a + t d (t ∈ [0, 1]) of a [`Prepared`] polygon: dd = |d|² (and 1/dd), bq = a·d, aa = |a|², and
 /// its squared radii [lo2, hi2] widened against rounding.
 #[derive(Clone, Copy, Default)]
 struct Edge {
     a: DVec2,
     d: DVec2,
     dd: f64,
+    inv_dd: f64,
     bq: f64,
     aa: f64,
     lo2: f64,
@@ -1613,6 +1623,7 @@ impl Prepared {
                     a,
                     d,
                     dd,
+                    inv_dd: 1.0 / dd,
                     bq,
                     aa: p.verts[i].1,
                     lo2: (a + d * foot).length_squared() - slack,
@@ -1628,13 +1639,18 @@ impl Prepared {
     /// annulus, crossings of the edges with the two circles), skipping the circles an edge's
     /// radii do not reach.
     fn angular_range(&self, r0: f64, r1: f64) -> Option<(f64, f64)> {
-        let (mut lo, mut hi): (Option<DVec2>, Option<DVec2>) = (None, None);
+        // The extreme directions so far (`any`: whether there is one), as in the plain form.
+        let (mut lo, mut hi, mut any) = (DVec2::ZERO, DVec2::ZERO, false);
         let mut add = |p: DVec2| {
-            if lo.is_none_or(|l| l.perp_dot(p) < 0.0) {
-                lo = Some(p);
+            if !any {
+                (lo, hi, any) = (p, p, true);
+                return;
             }
-            if hi.is_none_or(|h| h.perp_dot(p) > 0.0) {
-                hi = Some(p);
+            if lo.perp_dot(p) < 0.0 {
+                lo = p;
+            }
+            if hi.perp_dot(p) > 0.0 {
+                hi = p;
             }
         };
         let (r0s, r1s) = (r0 * r0, r1 * r1);
@@ -1652,15 +1668,17 @@ impl Prepared {
                 if disc < 0.0 {
                     continue;
                 }
+                // t · dd in [0, dd] is t in [0, 1]: one product per crossing kept.
                 let s = disc.sqrt();
-                for t in [(-e.bq - s) / e.dd, (-e.bq + s) / e.dd] {
-                    if (0.0..=1.0).contains(&t) {
-                        add(e.a + e.d * t);
+                for td in [-e.bq - s, -e.bq + s] {
+                    if (0.0..=e.dd).contains(&td) {
+                        add(e.a + e.d * (td * e.inv_dd));
                     }
                 }
             }
         }
-        angles_of(lo, hi)
+        any.then_some(())?;
+        angles_of(Some(lo), Some(hi))
     }
 }
 
