@@ -1581,8 +1581,8 @@ struct Prepared {
     n_edges: usize,
 }
 
-/// An edge a + t d (t ∈ [0, 1]) of a [`Prepared`] polygon: dd = |d|² (and 1/dd), bq = a·d, aa = |a|², and
-/// its squared radii [lo2, hi2] widened against rounding.
+/// An edge a + t d (t ∈ [0, 1]) of a [`Prepared`] polygon: dd = |d|² (and 1/dd), bq = a·d,
+/// aa = |a|², and its squared radii [lo2, hi2] widened against rounding.
 #[derive(Clone, Copy, Default)]
 struct Edge {
     a: DVec2,
@@ -1677,7 +1677,9 @@ impl Prepared {
                 }
             }
         }
-        any.then_some(())?;
+        if !any {
+            return None;
+        }
         angles_of(Some(lo), Some(hi))
     }
 }
