@@ -69,9 +69,13 @@
 //! proves what it would against the members, with g² fewer lookups.
 //!
 //! **Speed.** Each clipped polygon is prepared once for all its bands (its edges skip the circles
-//! out of their reach, `Prepared`); the two angles per band come from `fast_atan2` (within
-//! `ATAN_ERR` = 1e-9, added to the padding); the blocked intervals are sorted by band by counting, then
-//! within each band; sectors stay in per-slab lists (no copy into one). Grouped regions are
+//! out of their reach, `Prepared`); the two angles per band are its first vertex's angle plus
+//! the turn to the extreme direction lo, and lo's plus the turn to hi, the turns by
+//! `near_atan2` (a short series where a turn is below atan(1/8), as for polygons of small
+//! angular extent; `fast_atan2` elsewhere), each arctangent within a quarter of `ATAN_ERR` =
+//! 1e-9, and twice `ATAN_ERR` is added to the padding; the blocked intervals are sorted by band
+//! by counting, then within each band, in lists each thread reuses from slab to slab; sectors
+//! stay in per-slab lists (no copy into one). Grouped regions are
 //! built a row of groups (g slabs) per task, straight into the row's list, each thread reusing
 //! its scratch lists (no list per group, no serial copy): on the oblique bracket the three
 //! groupings of `prune::certify` take 0.13–0.17 s instead of 0.26–0.32 s (`FEASIBLE_POLAR_DEBUG=1
@@ -997,32 +1001,42 @@ impl<'a> PolarUnsweep<'a> {
         }
         let per_slab: Vec<PolarRegion> = (0..ns)
             .into_par_iter()
-            .map(|k| {
+            .map_init(SlabScratch::default, |sc, k| {
                 let (w0, w1) = (w_at(k), w_at(k + 1));
                 // The swept slab: the open (w0 + lo, w1 + hi), which holds the rest slab.
                 let (c0, c1) = (w0 + s_lo, w1 + s_hi);
                 let mut out = PolarRegion::default();
-                let mut prev: Vec<Free> = Vec::new();
-                // The blocked intervals (band, lo, hi), and per band whether every
-                // angle is.
-                let mut blocked: Vec<(u32, f64, f64)> = Vec::with_capacity(4 * bins[k / BIN].len());
+                // This thread's lists, emptied: the blocked intervals (band, lo, hi), and per
+                // band whether every angle is.
+                let SlabScratch {
+                    prev,
+                    free,
+                    blocked,
+                    by_band,
+                    starts,
+                    next,
+                    full,
+                    poly,
+                    arcs,
+                } = sc;
+                prev.clear();
+                blocked.clear();
+                full.clear();
+                full.resize(nb, false);
                 let mut chunk: Vec<Sector> = Vec::with_capacity(nb);
                 let mut st: Vec<u32> = Vec::with_capacity(nb + 1);
-                let mut full = vec![false; nb];
-                let mut poly: Vec<DVec2> = Vec::with_capacity(8);
-                let mut arcs: Vec<(f64, f64)> = Vec::new();
                 // Each triangle crossing the open slab, clipped once, into the bands it meets.
                 for &ti in &bins[k / BIN] {
                     let t = &self.tris[ti as usize];
                     if !(t.w_lo < c1 && t.w_hi > c0) {
                         continue;
                     }
-                    clip_to_slab(&t.p, c0, c1, &mut poly);
+                    clip_to_slab(&t.p, c0, c1, poly);
                     if poly.is_empty() {
                         continue;
                     }
                     out.clips += 1;
-                    let lo = origin_to_polygon(&poly);
+                    let lo = origin_to_polygon(poly);
                     let hi = poly.iter().map(|q| q.length()).fold(0.0, f64::max);
                     // Bands whose widened annulus the polygon's radii may meet (one more each
                     // side against rounding: the range test below is exact per band).
@@ -1038,7 +1052,7 @@ impl<'a> PolarUnsweep<'a> {
                         }
                         continue;
                     }
-                    let prep = Prepared::new(&poly);
+                    let prep = Prepared::new(poly);
                     #[allow(clippy::needless_range_loop)] // i is also the band's index
                     for i in b0..=b1 {
                         if full[i] {
@@ -1054,25 +1068,29 @@ impl<'a> PolarUnsweep<'a> {
                         out.band_clips += 1;
                         if let Some((lo, hi)) = prep.angular_range(r0 - self.eps, r1 + self.eps) {
                             let pad = pads[i];
-                            push_cyclic(&mut blocked, i as u32, lo - pad, hi + pad);
+                            push_cyclic(blocked, i as u32, lo - pad, hi + pad);
                         }
                     }
                 }
-                // By band (a counting sort), then by start within each band.
-                let mut starts = vec![0u32; nb + 1];
-                for b in &blocked {
+                // By band (a counting sort), then by start within each band. `by_band` only
+                // grows (every entry below blocked.len() is written here before it is read).
+                starts.clear();
+                starts.resize(nb + 1, 0);
+                for b in blocked.iter() {
                     starts[b.0 as usize + 1] += 1;
                 }
                 for i in 0..nb {
                     starts[i + 1] += starts[i];
                 }
-                let mut by_band = vec![(0.0, 0.0); blocked.len()];
-                let mut next = starts.clone();
-                for &(i, lo, hi) in &blocked {
+                if by_band.len() < blocked.len() {
+                    by_band.resize(blocked.len(), (0.0, 0.0));
+                }
+                next.clear();
+                next.extend_from_slice(starts);
+                for &(i, lo, hi) in blocked.iter() {
                     by_band[next[i as usize] as usize] = (lo, hi);
                     next[i as usize] += 1;
                 }
-                let mut free: Vec<Free> = Vec::new();
                 #[allow(clippy::needless_range_loop)] // i is also the band's index
                 for i in 0..nb {
                     let (r0, r1) = (rho_at(i), rho_at(i + 1));
@@ -1082,7 +1100,7 @@ impl<'a> PolarUnsweep<'a> {
                     here.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
                     free.clear();
                     if !full[i] {
-                        free_intervals(here.iter().copied(), &mut free);
+                        free_intervals(here.iter().copied(), free);
                     }
                     let cell = Cell {
                         r0,
@@ -1092,11 +1110,10 @@ impl<'a> PolarUnsweep<'a> {
                         band: i as u32,
                         slab: k as u32,
                     };
-                    self.sides(&cell, &mut free, &prev, &mut out);
-                    out.volume += self.emit(&cell, &free, &mut chunk);
-                    out.outside +=
-                        cell.volume() * self.outside_arcs(&cell, &free, &mut arcs, &mut out);
-                    std::mem::swap(&mut prev, &mut free);
+                    self.sides(&cell, free, prev, &mut out);
+                    out.volume += self.emit(&cell, free, &mut chunk);
+                    out.outside += cell.volume() * self.outside_arcs(&cell, free, arcs, &mut out);
+                    std::mem::swap(prev, free);
                 }
                 st.push(chunk.len() as u32);
                 out.chunks.push(chunk);
@@ -1483,6 +1500,27 @@ pub struct Held {
     pub hopeless: bool,
 }
 
+/// One thread's lists for the slabs of [`PolarUnsweep::region_on`], reused from one slab to the
+/// next (emptied, not freed).
+#[derive(Default)]
+struct SlabScratch {
+    /// The free intervals of the previous band and of this one.
+    prev: Vec<Free>,
+    free: Vec<Free>,
+    /// The blocked intervals (band, lo, hi) as pushed, and by band.
+    blocked: Vec<(u32, f64, f64)>,
+    by_band: Vec<(f64, f64)>,
+    /// Each band's first entry in `by_band`, and the next free one while sorting.
+    starts: Vec<u32>,
+    next: Vec<u32>,
+    /// Per band, whether every angle is blocked.
+    full: Vec<bool>,
+    /// A triangle clipped to the slab.
+    poly: Vec<DVec2>,
+    /// Scratch for the outside arcs.
+    arcs: Vec<(f64, f64)>,
+}
+
 /// One band × slab (or a quarter of one): radii [r0, r1], the open slab (w0, w1), and the
 /// indices of the band and slab of the lattice it lies in.
 #[derive(Clone, Copy, Debug)]
@@ -1557,7 +1595,9 @@ fn angular_range(poly: &[DVec2], r0: f64, r1: f64) -> Option<(f64, f64)> {
 }
 
 /// The extreme directions `lo` and `hi` (less than π apart) as angles (lo, lo + span): each
-/// within [`ATAN_ERR`], so the caller pads by twice that.
+/// within [`ATAN_ERR`], so the caller pads by twice that (the plain form's; the prepared one
+/// takes them relative to a reference direction).
+#[cfg(test)]
 fn angles_of(lo: Option<DVec2>, hi: Option<DVec2>) -> Option<(f64, f64)> {
     match (lo, hi) {
         (Some(l), Some(h)) => {
@@ -1579,6 +1619,11 @@ struct Prepared {
     verts: [(DVec2, f64); 8],
     edges: [Edge; 8],
     n_edges: usize,
+    /// A reference direction (the first vertex) and its angle: the angles of the extreme
+    /// directions are taken relative to it ([`near_atan2`], small for a polygon of small angular
+    /// extent).
+    c: DVec2,
+    c_angle: f64,
 }
 
 /// An edge a + t d (t ∈ [0, 1]) of a [`Prepared`] polygon: dd = |d|² (and 1/dd), bq = a·d,
@@ -1603,7 +1648,10 @@ impl Prepared {
             verts: [(DVec2::ZERO, 0.0); 8],
             edges: [Edge::default(); 8],
             n_edges: 0,
+            c: poly.first().copied().unwrap_or(DVec2::X),
+            c_angle: 0.0,
         };
+        p.c_angle = fast_atan2(p.c.y, p.c.x);
         for (v, q) in p.verts.iter_mut().zip(&poly[..n]) {
             *v = (*q, q.length_squared());
         }
@@ -1680,7 +1728,29 @@ impl Prepared {
         if !any {
             return None;
         }
-        angles_of(Some(lo), Some(hi))
+        // lo's angle as the reference's plus lo's turn from it, and hi's as lo's plus its turn
+        // from lo: both turns are small for a polygon of small angular extent, and each of the
+        // three arctangents is within a quarter of ATAN_ERR, so each end is within the 2·ATAN_ERR
+        // the caller pads by.
+        let a = self.c_angle + near_atan2(self.c.perp_dot(lo), self.c.dot(lo));
+        let span = near_atan2(lo.perp_dot(hi), lo.dot(hi)).max(0.0);
+        Some((a, a + span))
+    }
+}
+
+/// Where [`near_atan2`] takes its short series: |y| ≤ x / 8.
+const NEAR: f64 = 0.125;
+
+/// atan2(y, x) as [`fast_atan2`], faster for directions near the positive x axis: where
+/// |y| ≤ x / 8, atan t (t = y / x) by its Taylor series to t⁹ (the remainder is below
+/// t¹¹/11 ≤ 1.2e-11 there); elsewhere [`fast_atan2`].
+fn near_atan2(y: f64, x: f64) -> f64 {
+    if y.abs() <= NEAR * x {
+        let t = y / x;
+        let t2 = t * t;
+        t * (1.0 + t2 * (-1.0 / 3.0 + t2 * (0.2 + t2 * (-1.0 / 7.0 + t2 * (1.0 / 9.0)))))
+    } else {
+        fast_atan2(y, x)
     }
 }
 
@@ -2507,6 +2577,7 @@ mod tests {
         // plane through the axis (segments along a ray), as faces parallel to the axis do.
         let mut rng = Rng(99);
         let (mut some, mut differs_without_crossings, mut segments) = (0, 0, 0);
+        let mut worst: f64 = 0.0;
         let mut poly = Vec::new();
         for i in 0..40_000 {
             let mut q = || DVec3::new(8.0 * rng.unit() - 4.0, 8.0 * rng.unit() - 4.0, rng.unit());
@@ -2537,10 +2608,14 @@ mod tests {
                 (Some(a), Some(b)) => {
                     some += 1;
                     segments += usize::from(i % 4 != 0);
-                    assert!(
-                        (a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12,
-                        "{a:?} {b:?}"
-                    );
+                    // The same ends up to the arctangents' rounding (the prepared form's
+                    // angles are relative to its first vertex's, so within a turn).
+                    let d0 = wrap_pi(a.0 - b.0).abs();
+                    let d1 = ((a.1 - a.0) - (b.1 - b.0)).abs();
+                    assert!(d0 < ATAN_ERR && d1 < ATAN_ERR, "{a:?} {b:?}");
+                    // The worst difference of the ends over all (each form's arctangents are
+                    // within a quarter of ATAN_ERR each).
+                    worst = worst.max(d0).max((wrap_pi(a.1 - b.1)).abs());
                     // Vertices alone (no crossings) would miss part of the range often.
                     let mut lo_hi: Option<(f64, f64)> = None;
                     for v in poly.iter().filter(|v| (r0..=r1).contains(&v.length())) {
@@ -2556,6 +2631,7 @@ mod tests {
             }
         }
         assert!(some > 4_000 && segments > 2_000, "{some}, {segments}");
+        assert!(worst < ATAN_ERR, "{worst}");
         assert!(
             differs_without_crossings > some / 10,
             "{differs_without_crossings} of {some}"
@@ -2788,6 +2864,30 @@ mod tests {
         // at t = tan(π/8) is off by 2.5e-4.
         let u = TAN_PI_8;
         assert!((u - u * u * u / 3.0 - u.atan()).abs() > ATAN_ERR);
+    }
+
+    #[test]
+    fn the_near_arctangent_is_within_its_bound_near_the_axis_and_all_round() {
+        // Directions densely within its series' reach (|y| ≤ x/8) and all round the circle, at
+        // three scales, against the library's arctangent.
+        let mut worst: f64 = 0.0;
+        let n = 400_000;
+        for i in 0..n {
+            let s = (i as f64 + 0.5) / n as f64;
+            for t in [(2.0 * s - 1.0) * NEAR.atan() * 1.01, -PI + TAU * s] {
+                for r in [1e-7, 1.0, 3e5] {
+                    let (y, x) = (r * t.sin(), r * t.cos());
+                    let d = (near_atan2(y, x) - y.atan2(x)).abs();
+                    worst = worst.max(d.min((d - TAU).abs()));
+                }
+            }
+        }
+        assert!(worst < 0.25 * ATAN_ERR, "{worst}");
+        // A series two terms shorter would not be (the check can fail): its remainder at
+        // t = 1/8 is about t⁷/7 = 7e-8.
+        let t = NEAR;
+        let short = t * (1.0 - t * t / 3.0 + t.powi(4) / 5.0);
+        assert!((short - t.atan()).abs() > ATAN_ERR);
     }
 
     #[test]
