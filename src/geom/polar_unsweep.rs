@@ -85,8 +85,7 @@
 //! computed once per region. The first took the bracket's inner time from 2.26 to 2.21 s (best
 //! of 4 alternating runs, quiet machine, `-- oblique vinf=… repeat=4`); with it inner is 2.90×
 //! center (best of 6; README, issue 27's table). The turns by `near_atan2` and the reused slab
-//! lists (no fresh, zeroed list per slab: fresh pages cost about 1.6 µs each on the VM these
-//! figures come from) took the bracket's best inner time from 2.97–3.13 s to 2.56–2.65 s and
+//! lists (no new, zeroed lists per slab) took the bracket's best inner time from 2.97–3.13 s to 2.56–2.65 s and
 //! the rocker's from 2.58 to 2.22 s (best of 6 and of 4 alternating runs against the code
 //! before, under mild load; the same sectors).
 
