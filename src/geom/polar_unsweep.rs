@@ -71,8 +71,8 @@
 //! **Speed.** Each clipped polygon is prepared once for all its bands (its edges skip the circles
 //! out of their reach, `Prepared`); the two angles per band are its first vertex's angle plus
 //! the turn to the extreme direction lo, and lo's plus the turn to hi, the turns by
-//! `near_atan2` (a short series where a turn is below atan(1/8), as for polygons of small
-//! angular extent; `fast_atan2` elsewhere), each arctangent within a quarter of `ATAN_ERR` =
+//! `near_atan2` (`fast_atan2`'s polynomial at once where a turn is below π/8, as for polygons
+//! of small angular extent, without its octant reduction; `fast_atan2` elsewhere), each arctangent within a quarter of `ATAN_ERR` =
 //! 1e-9, and twice `ATAN_ERR` is added to the padding; the blocked intervals are sorted by band
 //! by counting, then within each band, in lists each thread reuses from slab to slab; sectors
 //! stay in per-slab lists (no copy into one). Grouped regions are
@@ -1622,7 +1622,7 @@ struct Prepared {
     verts: [(DVec2, f64); 8],
     edges: [Edge; 8],
     n_edges: usize,
-    /// A reference direction (the first vertex) and its angle: the angles of the extreme
+    /// A reference direction (the vertices' mean) and its angle: the angles of the extreme
     /// directions are taken relative to it ([`near_atan2`], small for a polygon of small angular
     /// extent).
     c: DVec2,
@@ -1651,7 +1651,8 @@ impl Prepared {
             verts: [(DVec2::ZERO, 0.0); 8],
             edges: [Edge::default(); 8],
             n_edges: 0,
-            c: poly.first().copied().unwrap_or(DVec2::X),
+            // The vertices' mean: a point of the polygon, so within its angles.
+            c: poly[..n].iter().copied().sum::<DVec2>() / n.max(1) as f64,
             c_angle: 0.0,
         };
         p.c_angle = fast_atan2(p.c.y, p.c.x);
@@ -1741,20 +1742,25 @@ impl Prepared {
     }
 }
 
-/// Where [`near_atan2`] takes its short series: |y| ≤ x / 8.
-const NEAR: f64 = 0.125;
-
-/// atan2(y, x) as [`fast_atan2`], faster for directions near the positive x axis: where
-/// |y| ≤ x / 8, atan t (t = y / x) by its Taylor series to t⁹ (the remainder is below
-/// t¹¹/11 ≤ 1.2e-11 there); elsewhere [`fast_atan2`].
+/// atan2(y, x) as [`fast_atan2`], faster for directions within π/8 of the positive x axis
+/// (|y| ≤ tan(π/8) x): there atan t (t = y / x) is [`atan_core`] at once, with no octant
+/// reduction; elsewhere [`fast_atan2`].
 fn near_atan2(y: f64, x: f64) -> f64 {
-    if y.abs() <= NEAR * x {
-        let t = y / x;
-        let t2 = t * t;
-        t * (1.0 + t2 * (-1.0 / 3.0 + t2 * (0.2 + t2 * (-1.0 / 7.0 + t2 * (1.0 / 9.0)))))
+    if y.abs() <= TAN_PI_8 * x {
+        atan_core(y / x)
     } else {
         fast_atan2(y, x)
     }
+}
+
+/// atan u for |u| ≤ tan(π/8): the odd polynomial of degree 11 of [`fast_atan2`].
+fn atan_core(u: f64) -> f64 {
+    let u2 = u * u;
+    u * (0.999_999_996_270_963_9
+        + u2 * (-0.333_332_711_094_319_5
+            + u2 * (0.199_970_232_304_363_75
+                + u2 * (-0.142_241_618_184_323_18
+                    + u2 * (0.104_806_015_818_411_55 + u2 * -0.058_378_019_149_502_08)))))
 }
 
 /// A bound on the error of [`fast_atan2`] (radians): 8 times the largest error of its
@@ -1782,13 +1788,7 @@ fn fast_atan2(y: f64, x: f64) -> f64 {
     } else {
         (t, 0.0)
     };
-    let u2 = u * u;
-    let p = 0.999_999_996_270_963_9
-        + u2 * (-0.333_332_711_094_319_5
-            + u2 * (0.199_970_232_304_363_75
-                + u2 * (-0.142_241_618_184_323_18
-                    + u2 * (0.104_806_015_818_411_55 + u2 * -0.058_378_019_149_502_08))));
-    let mut a = base + u * p;
+    let mut a = base + atan_core(u);
     if ay > ax {
         a = FRAC_PI_2 - a;
     }
@@ -2871,13 +2871,13 @@ mod tests {
 
     #[test]
     fn the_near_arctangent_is_within_its_bound_near_the_axis_and_all_round() {
-        // Directions densely within its series' reach (|y| ≤ x/8) and all round the circle, at
-        // three scales, against the library's arctangent.
+        // Directions densely within its polynomial's reach (|y| ≤ tan(π/8) x) and all round
+        // the circle, at three scales, against the library's arctangent.
         let mut worst: f64 = 0.0;
         let n = 400_000;
         for i in 0..n {
             let s = (i as f64 + 0.5) / n as f64;
-            for t in [(2.0 * s - 1.0) * NEAR.atan() * 1.01, -PI + TAU * s] {
+            for t in [(2.0 * s - 1.0) * PI / 8.0 * 1.01, -PI + TAU * s] {
                 for r in [1e-7, 1.0, 3e5] {
                     let (y, x) = (r * t.sin(), r * t.cos());
                     let d = (near_atan2(y, x) - y.atan2(x)).abs();
@@ -2886,11 +2886,13 @@ mod tests {
             }
         }
         assert!(worst < 0.25 * ATAN_ERR, "{worst}");
-        // A series two terms shorter would not be (the check can fail): its remainder at
-        // t = 1/8 is about t⁷/7 = 7e-8.
-        let t = NEAR;
-        let short = t * (1.0 - t * t / 3.0 + t.powi(4) / 5.0);
-        assert!((short - t.atan()).abs() > ATAN_ERR);
+        // Taylor's series of the same degree would not be (the check can fail): its remainder
+        // at t = tan(π/8) is about t¹³/13 = 8e-7.
+        let t = TAN_PI_8;
+        let taylor: f64 = (0..6)
+            .map(|k| (-1.0f64).powi(k) * t.powi(2 * k + 1) / f64::from(2 * k + 1))
+            .sum();
+        assert!((taylor - t.atan()).abs() > ATAN_ERR);
     }
 
     #[test]
