@@ -86,8 +86,9 @@
 //! of 4 alternating runs, quiet machine, `-- oblique vinf=… repeat=4`); with it inner is 2.90×
 //! center (best of 6; README, issue 27's table). The turns by `near_atan2` and the reused slab
 //! lists (no new, zeroed lists per slab) took the bracket's best inner time from 2.97–3.13 s to 2.56–2.65 s and
-//! the rocker's from 2.58 to 2.22 s (best of 6 and of 4 alternating runs against the code
-//! before, under mild load; the same sectors).
+//! the rocker's from 2.58 to 2.22 s in one set (best of 6 and of 4 alternating runs against
+//! the code before, under load), 2.44–2.72 to 2.41–2.43 s for the bracket in a later one
+//! (the same sectors; README, issue 27's table).
 
 use std::f64::consts::{PI, TAU};
 
