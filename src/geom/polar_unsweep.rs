@@ -69,13 +69,14 @@
 //! proves what it would against the members, with g² fewer lookups.
 //!
 //! **Speed.** Each clipped polygon is prepared once for all its bands (its edges skip the circles
-//! out of their reach, `Prepared`); the two angles per band are its first vertex's angle plus
-//! the turn to the extreme direction lo, and lo's plus the turn to hi, the turns by
+//! out of their reach, `Prepared`); the two angles per band are the angle of its vertices'
+//! mean plus the turn to the extreme direction lo, and lo's plus the turn to hi, the turns by
 //! `near_atan2` (`fast_atan2`'s polynomial at once where a turn is below π/8, as for polygons
-//! of small angular extent, without its octant reduction; `fast_atan2` elsewhere), each arctangent within a quarter of `ATAN_ERR` =
-//! 1e-9, and twice `ATAN_ERR` is added to the padding; the blocked intervals are sorted by band
-//! by counting, then within each band, in lists each thread reuses from slab to slab; sectors
-//! stay in per-slab lists (no copy into one). Grouped regions are
+//! of small angular extent, without its octant reduction; `fast_atan2` elsewhere), each
+//! arctangent within a quarter of `ATAN_ERR` = 1e-9, and twice `ATAN_ERR` is added to the
+//! padding; the blocked intervals are sorted by band by counting, then within each band, in
+//! lists each thread reuses from slab to slab; sectors stay in per-slab lists (no copy into
+//! one). Grouped regions are
 //! built a row of groups (g slabs) per task, straight into the row's list, each thread reusing
 //! its scratch lists (no list per group, no serial copy): on the oblique bracket the three
 //! groupings of `prune::certify` take 0.13–0.17 s instead of 0.26–0.32 s (`FEASIBLE_POLAR_DEBUG=1
@@ -85,10 +86,11 @@
 //! computed once per region. The first took the bracket's inner time from 2.26 to 2.21 s (best
 //! of 4 alternating runs, quiet machine, `-- oblique vinf=… repeat=4`); with it inner is 2.90×
 //! center (best of 6; README, issue 27's table). The turns by `near_atan2` and the reused slab
-//! lists (no new, zeroed lists per slab) took the bracket's best inner time from 2.97–3.13 s to 2.56–2.65 s and
-//! the rocker's from 2.58 to 2.22 s in one set (best of 6 and of 4 alternating runs against
-//! the code before, under load), 2.44–2.72 to 2.41–2.43 s for the bracket in a later one
-//! (the same sectors; README, issue 27's table).
+//! lists (no new, zeroed lists per slab) took the bracket's best inner time from 2.97–3.13 s
+//! to 2.56–2.65 s and the rocker's from 2.58 to 2.22 s in one set (best of 6 and of 4
+//! alternating runs against the code before, under load), and the bracket's from 2.18–2.20 s
+//! to 2.08–2.11 s on a quiet machine (2.72× center; the same sectors; README, issue 27's
+//! table).
 
 use std::f64::consts::{PI, TAU};
 
@@ -2613,7 +2615,7 @@ mod tests {
                     some += 1;
                     segments += usize::from(i % 4 != 0);
                     // The same ends up to the arctangents' rounding (the prepared form's
-                    // angles are relative to its first vertex's, so within a turn).
+                    // angles are relative to its vertices' mean's, so within a turn).
                     let d0 = wrap_pi(a.0 - b.0).abs();
                     let d1 = ((a.1 - a.0) - (b.1 - b.0)).abs();
                     assert!(d0 < ATAN_ERR && d1 < ATAN_ERR, "{a:?} {b:?}");
